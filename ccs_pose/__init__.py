@@ -1,0 +1,21 @@
+"""CCS Type 1 socket pose from one stereo-camera frame (the thesis pipeline and better).
+
+The library never logs or draws: ``run(frame, params)`` returns a ``Trace`` holding every
+intermediate result, and the viewer (``ccs_viz``) turns traces into Rerun views.
+"""
+
+from .frame import Frame, Intrinsics, Rect, Rectangles, Truth
+from .params import Params
+from .trace import EllipseFit, Pose, Trace
+
+__version__ = "0.1.0"
+
+__all__ = ["Frame", "Intrinsics", "Rect", "Rectangles", "Truth", "Params", "Trace", "EllipseFit", "Pose",
+           "run", "__version__"]
+
+
+def run(frame: Frame, params: Params | None = None) -> Trace:
+    """Run the pipeline selected by ``params.method`` on one frame."""
+    from .pipeline import run as _run
+
+    return _run(frame, params or Params())

@@ -1,0 +1,209 @@
+"""What one camera frame is, before any processing: the pipeline's only input.
+
+Every source (simulator, dataset folder, ZED, RealSense, video) produces these, and a
+recording stores exactly these fields, so a replay starts from the same bytes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of the left camera, pixels; ``dist`` is OpenCV's (k1, k2, p1, p2, k3)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    dist: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        vals = (self.fx, self.fy, self.cx, self.cy, *self.dist)
+        if not all(np.isfinite(v) for v in vals):
+            raise ValueError(f"intrinsics must be finite numbers, got {vals}")
+        if self.fx <= 0 or self.fy <= 0:
+            raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+        object.__setattr__(self, "dist", tuple(float(d) for d in self.dist))
+
+    @property
+    def K(self) -> np.ndarray:
+        """3×3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def dist_array(self) -> np.ndarray:
+        return np.asarray(self.dist, dtype=np.float64)
+
+    @property
+    def f_mean(self) -> float:
+        return 0.5 * (self.fx + self.fy)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "dist": list(self.dist)}
+
+    @classmethod
+    def from_json(cls, obj: Any) -> "Intrinsics":
+        """Accept both calibration forms of DATASET.md: a dict, or the thesis's flat list."""
+        if isinstance(obj, dict):
+            try:
+                dist = obj.get("dist", [0.0] * 5)
+                return cls(float(obj["fx"]), float(obj["fy"]), float(obj["cx"]), float(obj["cy"]),
+                           tuple(float(d) for d in dist))
+            except KeyError as e:
+                raise ValueError(f"calibration is missing {e.args[0]!r}") from None
+        if isinstance(obj, (list, tuple)) and len(obj) in (4, 9):
+            v = [float(x) for x in obj]
+            return cls(v[0], v[1], v[2], v[3], tuple(v[4:]) or (0.0,) * 5)
+        raise ValueError("calibration must be {fx, fy, cx, cy, dist} or [fx, fy, cx, cy, k1, k2, p1, p2, k3]")
+
+    @classmethod
+    def zed_mini_hd720(cls) -> "Intrinsics":
+        """A ZED Mini left camera at HD720, rectified (no distortion)."""
+        return cls(700.0, 700.0, 640.0, 360.0)
+
+
+@dataclass(frozen=True)
+class Rect:
+    """Axis-aligned pixel rectangle, ``x1 <= x < x2``, ``y1 <= y < y2`` once validated.
+
+    Stored as given by the detector, so an inverted rectangle survives until the pipeline
+    rejects it with a reason instead of being silently swapped.
+    """
+
+    x1: int
+    y1: int
+    x2: int
+    y2: int
+
+    @property
+    def is_inverted(self) -> bool:
+        return self.x2 <= self.x1 or self.y2 <= self.y1
+
+    @property
+    def width(self) -> int:
+        return self.x2 - self.x1
+
+    @property
+    def height(self) -> int:
+        return self.y2 - self.y1
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return (0.5 * (self.x1 + self.x2), 0.5 * (self.y1 + self.y2))
+
+    def contains(self, u: float, v: float) -> bool:
+        """Strictly inside, as the thesis's ``is_inside``."""
+        return self.x1 < u < self.x2 and self.y1 < v < self.y2
+
+    def as_list(self) -> list[int]:
+        return [self.x1, self.y1, self.x2, self.y2]
+
+    def inside_image(self, width: int, height: int) -> bool:
+        return 0 <= self.x1 and 0 <= self.y1 and self.x2 <= width and self.y2 <= height
+
+
+@dataclass(frozen=True)
+class Rectangles:
+    """The detector's output: upper (J1772) and lower (DC) boxes; either may be missing."""
+
+    upper: Rect | None = None
+    lower: Rect | None = None
+
+    @property
+    def count(self) -> int:
+        return (self.upper is not None) + (self.lower is not None)
+
+    def as_numbers(self) -> list[int]:
+        """The 0, 4 or 8 integers of a ``NAME.txt`` file (upper first)."""
+        out: list[int] = []
+        if self.upper is not None:
+            out += self.upper.as_list()
+            if self.lower is not None:
+                out += self.lower.as_list()
+        return out
+
+    @classmethod
+    def from_numbers(cls, nums: Sequence[float]) -> "Rectangles":
+        nums = [int(round(float(n))) for n in nums]
+        if len(nums) == 0:
+            return cls()
+        if len(nums) == 4:
+            return cls(upper=Rect(*nums))
+        if len(nums) == 8:
+            return cls(upper=Rect(*nums[:4]), lower=Rect(*nums[4:]))
+        raise ValueError(f"rectangles need 0, 4 or 8 numbers, got {len(nums)}")
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth a simulated frame carries; never seen by the pipeline."""
+
+    R: np.ndarray  # (3, 3) socket -> camera
+    t_mm: np.ndarray  # (3,)
+    condition: str = "unknown"
+    centres_px: np.ndarray | None = None  # (8, 2) projected PnP centres
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"R": np.asarray(self.R).tolist(), "t_mm": np.asarray(self.t_mm).tolist(),
+                             "condition": self.condition}
+        if self.centres_px is not None:
+            d["centres_px"] = np.asarray(self.centres_px).tolist()
+        d.update(self.extra)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Truth":
+        known = {"R", "t_mm", "condition", "centres_px"}
+        cp = d.get("centres_px")
+        return cls(np.asarray(d["R"], dtype=np.float64), np.asarray(d["t_mm"], dtype=np.float64),
+                   str(d.get("condition", "unknown")),
+                   None if cp is None else np.asarray(cp, dtype=np.float64),
+                   {k: v for k, v in d.items() if k not in known})
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One frame of input.
+
+    image: (H, W, 3) uint8 BGR, the left camera.
+    depth_mm: (H, W) float32 millimetres, NaN where invalid; None for cameras without depth.
+    """
+
+    name: str
+    image: np.ndarray
+    depth_mm: np.ndarray | None
+    intrinsics: Intrinsics
+    rects: Rectangles
+    index: int = 0
+    timestamp_s: float | None = None
+    truth: Truth | None = None
+
+    def __post_init__(self) -> None:
+        img = self.image
+        if not (isinstance(img, np.ndarray) and img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3):
+            raise ValueError(f"frame {self.name}: image must be (H, W, 3) uint8 BGR, got "
+                             f"{getattr(img, 'shape', None)} {getattr(img, 'dtype', type(img).__name__)}")
+        if self.depth_mm is not None:
+            d = self.depth_mm
+            if not isinstance(d, np.ndarray) or d.shape != img.shape[:2]:
+                raise ValueError(f"frame {self.name}: depth must be {img.shape[:2]}, got {getattr(d, 'shape', None)}")
+            if d.dtype != np.float32:
+                object.__setattr__(self, "depth_mm", d.astype(np.float32))
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        return (self.image.shape[1], self.image.shape[0])
+
+
+def parse_numbers(text: str) -> list[float]:
+    """All numbers in a rectangle file, whatever the separators (brackets, commas, spaces)."""
+    import re
+
+    return [float(t) for t in re.findall(r"[-+]?\d+(?:\.\d+)?", text)]

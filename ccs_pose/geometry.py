@@ -1,0 +1,71 @@
+"""Rotations and the robot frame, stated once.
+
+Camera frame: OpenCV's (x right, y down, z forward). Socket frame: SOCKET.md (x right,
+y down, z into the face). Robot (xArm 5 TCP) frame, thesis Listing A.5:
+x_rob = t_z (towards the socket), y_rob = t_x, z_rob = t_y; roll about the optical axis
+(camera z), pitch about camera x, yaw about camera y, from R = Rz(roll) Ry(yaw) Rx(pitch)
+(thesis Eq. 3.3).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+
+def euler_zyx_deg(R: np.ndarray) -> tuple[float, float, float]:
+    """(rx, ry, rz) in degrees with R = Rz(rz) @ Ry(ry) @ Rx(rx)."""
+    R = np.asarray(R, dtype=np.float64)
+    sy = math.hypot(R[0, 0], R[1, 0])
+    if sy > 1e-6:
+        rx = math.atan2(R[2, 1], R[2, 2])
+        ry = math.atan2(-R[2, 0], sy)
+        rz = math.atan2(R[1, 0], R[0, 0])
+    else:  # gimbal lock: ry = ±90°, rz folded into rx
+        rx = math.atan2(-R[1, 2], R[1, 1])
+        ry = math.atan2(-R[2, 0], sy)
+        rz = 0.0
+    return math.degrees(rx), math.degrees(ry), math.degrees(rz)
+
+
+def rotation_from_euler_deg(rx: float, ry: float, rz: float) -> np.ndarray:
+    """Inverse of ``euler_zyx_deg``: R = Rz(rz) @ Ry(ry) @ Rx(rx)."""
+    a, b, c = (math.radians(v) for v in (rx, ry, rz))
+    Rx = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    Ry = np.array([[math.cos(b), 0, math.sin(b)], [0, 1, 0], [-math.sin(b), 0, math.cos(b)]])
+    Rz = np.array([[math.cos(c), -math.sin(c), 0], [math.sin(c), math.cos(c), 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def robot_from_pose(R: np.ndarray, t_mm: np.ndarray) -> dict[str, float]:
+    """The socket pose in the xArm TCP frame: x, y, z in mm; roll, pitch, yaw in degrees."""
+    rx, ry, rz = euler_zyx_deg(R)
+    t = np.asarray(t_mm, dtype=np.float64).ravel()
+    return {"x": float(t[2]), "y": float(t[0]), "z": float(t[1]), "roll": rz, "pitch": rx, "yaw": ry}
+
+
+def rvec_from_R(R: np.ndarray) -> np.ndarray:
+    rvec, _ = cv2.Rodrigues(np.asarray(R, dtype=np.float64))
+    return rvec.ravel()
+
+
+def R_from_rvec(rvec: np.ndarray) -> np.ndarray:
+    R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))
+    return R
+
+
+def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Angle of the rotation taking Rb to Ra (geodesic distance), degrees."""
+    c = (np.trace(np.asarray(Ra).T @ np.asarray(Rb)) - 1.0) / 2.0
+    return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
+
+
+def project(points_mm: np.ndarray, R: np.ndarray, t_mm: np.ndarray, K: np.ndarray,
+            dist: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) socket-frame points → (N, 2) pixels, through OpenCV's model."""
+    pts, _ = cv2.projectPoints(np.asarray(points_mm, dtype=np.float64).reshape(-1, 1, 3), rvec_from_R(R),
+                               np.asarray(t_mm, dtype=np.float64).reshape(3, 1), K,
+                               np.zeros(5) if dist is None else dist)
+    return pts.reshape(-1, 2)

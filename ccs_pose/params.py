@@ -1,0 +1,154 @@
+"""Every tunable constant of the pipeline, in one validated, serialisable object.
+
+The defaults of the thesis method are the thesis's own values (chapter 4, Listings
+A.2–A.5). A recording stores ``Params.to_dict()``; ``Params.from_dict`` of that restores
+the exact run, and ``with_overrides(["gamma=0.8"])`` is what ``--set`` does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field, fields
+from typing import Any, Iterable, Mapping
+
+METHODS = ("thesis", "robust")
+
+
+@dataclass(frozen=True)
+class Params:
+    """Pipeline parameters. Units: pixels unless the name says otherwise."""
+
+    method: str = "thesis"
+    """'thesis' reproduces chapter 4 faithfully; 'robust' is the improved method."""
+
+    # --- preprocessing (thesis Listing A.2) ---
+    median_ksize: int = 5
+    """Median filter aperture; odd, >= 3."""
+    gamma: float = 0.7
+    """Power-law exponent applied after equalisation; > 0."""
+    block_size: int = 13
+    """Adaptive-threshold neighbourhood; odd, >= 3."""
+    thresh_c: float = 0.0
+    """Constant subtracted from the neighbourhood mean."""
+    canny_low: float = 200.0
+    canny_high: float = 300.0
+    canny_aperture: int = 7
+    """Sobel aperture of Canny: 3, 5 or 7."""
+
+    # --- ellipse fitting (thesis Listing A.3/A.4) ---
+    min_contour_points: int = 6
+    """Contours with fewer points are rejected before fitting (a conic has 5 dof)."""
+    max_residual: float = 700.0
+    """Gate on the algebraic residual ||D θ|| of the direct fit."""
+    axis_ratio_tol: float = 0.3
+    """Accept 1 - tol < major/minor < 1 + tol."""
+
+    # --- classification (thesis Listing A.3) ---
+    size_tol: float = 0.2
+    """Relative tolerance on the expected mean radius of each size class."""
+    one_rect_min_fraction: float = 0.3
+    """One-rectangle case: drop ellipses smaller than this fraction of the large radius."""
+    one_rect_medium_ratio: float = 1.3
+    one_rect_xlarge_ratio: float = 4.0
+
+    # --- pose (thesis Listing A.5) ---
+    min_points: int = 4
+    """Fewest distinct centres PnP is run on."""
+
+    # --- robust method (issue 6); ignored by 'thesis' ---
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        problems = list(_problems(self))
+        if problems:
+            raise ValueError("invalid parameters: " + "; ".join(problems))
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["extra"] = dict(self.extra)
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "Params":
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown parameter(s): {', '.join(unknown)}")
+        return cls(**{k: _coerce(k, v) for k, v in d.items()})
+
+    @classmethod
+    def from_json(cls, text: str) -> "Params":
+        return cls.from_dict(json.loads(text))
+
+    def replace(self, **changes: Any) -> "Params":
+        return dataclasses.replace(self, **{k: _coerce(k, v) for k, v in changes.items()})
+
+    def with_overrides(self, assignments: Iterable[str]) -> "Params":
+        """Apply ``name=value`` strings as given to ``--set``."""
+        changes: dict[str, Any] = {}
+        for a in assignments:
+            if "=" not in a:
+                raise ValueError(f"--set expects name=value, got {a!r}")
+            k, v = (s.strip() for s in a.split("=", 1))
+            changes[k] = v
+        return self.replace(**changes)
+
+
+def field_names() -> list[str]:
+    return [f.name for f in fields(Params) if f.name != "extra"]
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """Turn a string from the command line (or a JSON number) into the field's type."""
+    types = {f.name: f.type for f in fields(Params)}
+    if name not in types:
+        raise ValueError(f"unknown parameter {name!r}; known: {', '.join(field_names())}")
+    t = str(types[name])
+    try:
+        if name == "extra":
+            return dict(json.loads(value) if isinstance(value, str) else value)
+        if t == "int":
+            f = float(value)
+            if f != int(f):
+                raise ValueError
+            return int(f)
+        if t == "float":
+            return float(value)
+        return str(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"parameter {name} must be {t}, got {value!r}") from None
+
+
+def _problems(p: Params) -> Iterable[str]:
+    if p.method not in METHODS:
+        yield f"method must be one of {', '.join(METHODS)}, got {p.method!r}"
+    if p.median_ksize < 3 or p.median_ksize % 2 == 0:
+        yield f"median_ksize must be odd and >= 3, got {p.median_ksize}"
+    if not p.gamma > 0:
+        yield f"gamma must be > 0, got {p.gamma}"
+    if p.block_size < 3 or p.block_size % 2 == 0:
+        yield f"block_size must be odd and >= 3, got {p.block_size}"
+    if p.canny_low < 0 or p.canny_high < 0:
+        yield f"Canny thresholds must be >= 0, got {p.canny_low}, {p.canny_high}"
+    if p.canny_low > p.canny_high:
+        yield f"canny_low must not exceed canny_high, got {p.canny_low} > {p.canny_high}"
+    if p.canny_aperture not in (3, 5, 7):
+        yield f"canny_aperture must be 3, 5 or 7, got {p.canny_aperture}"
+    if p.min_contour_points < 5:
+        yield f"min_contour_points must be >= 5 (a conic has 5 degrees of freedom), got {p.min_contour_points}"
+    if not p.max_residual > 0:
+        yield f"max_residual must be > 0, got {p.max_residual}"
+    for name in ("axis_ratio_tol", "size_tol", "one_rect_min_fraction"):
+        v = getattr(p, name)
+        if not 0 <= v < 1:
+            yield f"{name} must be in [0, 1), got {v}"
+    for name in ("one_rect_medium_ratio", "one_rect_xlarge_ratio"):
+        if not getattr(p, name) > 0:
+            yield f"{name} must be > 0, got {getattr(p, name)}"
+    if not 4 <= p.min_points <= 8:
+        yield f"min_points must be between 4 and 8, got {p.min_points}"
