@@ -1,0 +1,1 @@
+"""One module per ``ccs-viz`` command; each defines a click command and stays thin."""
