@@ -71,25 +71,26 @@ class Intrinsics:
 class Rect:
     """Axis-aligned pixel rectangle, ``x1 <= x < x2``, ``y1 <= y < y2`` once validated.
 
-    Stored as given by the detector, so an inverted rectangle survives until the pipeline
-    rejects it with a reason instead of being silently swapped.
+    Stored as given by the detector (integers), so an inverted rectangle survives until
+    the pipeline rejects it with a reason instead of being silently swapped. The
+    classifier's sub-rectangles may have half-pixel edges.
     """
 
-    x1: int
-    y1: int
-    x2: int
-    y2: int
+    x1: float
+    y1: float
+    x2: float
+    y2: float
 
     @property
     def is_inverted(self) -> bool:
         return self.x2 <= self.x1 or self.y2 <= self.y1
 
     @property
-    def width(self) -> int:
+    def width(self) -> float:
         return self.x2 - self.x1
 
     @property
-    def height(self) -> int:
+    def height(self) -> float:
         return self.y2 - self.y1
 
     @property
@@ -100,7 +101,7 @@ class Rect:
         """Strictly inside, as the thesis's ``is_inside``."""
         return self.x1 < u < self.x2 and self.y1 < v < self.y2
 
-    def as_list(self) -> list[int]:
+    def as_list(self) -> list[float]:
         return [self.x1, self.y1, self.x2, self.y2]
 
     def inside_image(self, width: int, height: int) -> bool:
@@ -120,12 +121,12 @@ class Rectangles:
 
     def as_numbers(self) -> list[int]:
         """The 0, 4 or 8 integers of a ``NAME.txt`` file (upper first)."""
-        out: list[int] = []
+        out: list[float] = []
         if self.upper is not None:
             out += self.upper.as_list()
             if self.lower is not None:
                 out += self.lower.as_list()
-        return out
+        return [int(round(v)) for v in out]
 
     @classmethod
     def from_numbers(cls, nums: Sequence[float]) -> "Rectangles":

@@ -1,0 +1,180 @@
+"""Direct least-squares ellipse fitting (Halíř & Flusser 1998), batched over contours.
+
+The thesis fits every contour with the numerically stable form of Fitzgibbon's direct
+fit and gates on the algebraic residual ``||D θ||`` with ``θ = [θ1; θ2]`` and
+``|θ1| = 1`` (thesis Eqs. 4.16–4.19). That residual depends on the coordinate scale
+but not on translation, so each contour is centred and scaled before fitting and the
+residual is scaled back: ``||D θ||_raw = s² ||D θ||_normalised``. The results are
+those of a fit in raw full-image pixels, with far better conditioning.
+
+All contours of a frame are fitted at once: their scatter matrices come from one
+pass over the concatenated points, and the 3×3 eigenproblems are solved as a stack.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .trace import EllipseFit
+
+_C1_INV = np.linalg.inv(np.array([[0.0, 0.0, 2.0], [0.0, -1.0, 0.0], [2.0, 0.0, 0.0]]))
+
+
+@dataclass(frozen=True)
+class FitGates:
+    """The thesis's acceptance gates (Listing A.3)."""
+
+    min_points: int = 5
+    max_residual: float = 700.0
+    axis_ratio_tol: float = 0.3
+
+
+def fit_contours(contours: list[np.ndarray], gates: FitGates = FitGates()) -> list[EllipseFit]:
+    """Fit every contour; return one ``EllipseFit`` per contour, in order.
+
+    contours: each (N, 2) pixel coordinates (u, v). Rejections carry a reason:
+    too few points, singular scatter matrix, no (or no unique) elliptical solution,
+    residual above the gate, axis ratio outside the gate.
+    """
+    fits: list[EllipseFit | None] = [None] * len(contours)
+    big = [i for i, c in enumerate(contours) if len(c) >= gates.min_points]
+    for i, c in enumerate(contours):
+        if len(c) < gates.min_points:
+            fits[i] = _rejected(i, len(c), f"too few points ({len(c)} < {gates.min_points})")
+    if big:
+        for i, fit in zip(big, _fit_batch([contours[i] for i in big], big)):
+            fits[i] = _gate(fit, gates)
+    return [f for f in fits if f is not None]
+
+
+def fit_ellipse(points: np.ndarray) -> EllipseFit:
+    """Fit one point set, ungated (for tests and interactive use)."""
+    return _fit_batch([np.asarray(points)], [0])[0]
+
+
+# --------------------------------------------------------------------------- internals
+def _rejected(i: int, n: int, reason: str) -> EllipseFit:
+    return EllipseFit(i, n, None, None, None, None, None, reason)
+
+
+def _gate(fit: EllipseFit, g: FitGates) -> EllipseFit:
+    if fit.reason is not None:
+        return fit
+    assert fit.residual is not None and fit.axes is not None
+    ratio = fit.axes[0] / fit.axes[1] if fit.axes[1] > 0 else math.inf
+    reason = None
+    if not fit.residual < g.max_residual:
+        reason = f"residual {fit.residual:.0f} >= {g.max_residual:g}"
+    elif not (1 - g.axis_ratio_tol) < ratio < (1 + g.axis_ratio_tol):
+        reason = f"axis ratio {ratio:.2f} outside ({1 - g.axis_ratio_tol:g}, {1 + g.axis_ratio_tol:g})"
+    if reason is None:
+        return fit
+    return EllipseFit(fit.contour, fit.n_points, fit.center, fit.axes, fit.angle_deg, fit.residual, fit.conic, reason)
+
+
+def _moments(contours: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-contour mean, scale and the 15 monomial sums x^i y^j (i + j <= 4) of normalised points."""
+    lengths = np.array([len(c) for c in contours])
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    pts = np.concatenate([np.asarray(c, dtype=np.float64).reshape(-1, 2) for c in contours])
+    mean = np.add.reduceat(pts, starts, axis=0) / lengths[:, None]
+    centred = pts - np.repeat(mean, lengths, axis=0)
+    scale = np.sqrt(np.add.reduceat((centred**2).sum(axis=1), starts) / lengths)
+    scale[scale == 0] = 1.0
+    q = centred / np.repeat(scale, lengths)[:, None]
+    x, y = q[:, 0], q[:, 1]
+    x2, y2, xy = x * x, y * y, x * y
+    mono = np.stack([np.ones_like(x), x, y, x2, xy, y2, x2 * x, x2 * y, x * y2, y2 * y,
+                     x2 * x2, x2 * xy, x2 * y2, xy * y2, y2 * y2], axis=1)
+    return mean, scale, np.add.reduceat(mono, starts, axis=0), lengths
+
+
+# index of each monomial x^i y^j in the stack built by _moments
+_MONO = {(0, 0): 0, (1, 0): 1, (0, 1): 2, (2, 0): 3, (1, 1): 4, (0, 2): 5, (3, 0): 6, (2, 1): 7, (1, 2): 8,
+         (0, 3): 9, (4, 0): 10, (3, 1): 11, (2, 2): 12, (1, 3): 13, (0, 4): 14}
+_Q = [(2, 0), (1, 1), (0, 2)]  # D1 columns: x², xy, y²
+_L = [(1, 0), (0, 1), (0, 0)]  # D2 columns: x, y, 1
+
+
+def _scatter(m: np.ndarray, rows: list, cols: list) -> np.ndarray:
+    idx = [[_MONO[(a[0] + b[0], a[1] + b[1])] for b in cols] for a in rows]
+    return m[:, idx]
+
+
+def _fit_batch(contours: list[np.ndarray], ids: list[int]) -> list[EllipseFit]:
+    mean, scale, m, lengths = _moments(contours)
+    S1, S2, S3 = _scatter(m, _Q, _Q), _scatter(m, _Q, _L), _scatter(m, _L, _L)
+    ok = np.abs(np.linalg.det(S3)) > 1e-9 * np.maximum(1.0, lengths.astype(float)) ** 3
+    S3 = np.where(ok[:, None, None], S3, np.eye(3))
+    T = -np.linalg.solve(S3, np.transpose(S2, (0, 2, 1)))  # θ2 = T θ1  (Eq. 4.19)
+    M = _C1_INV @ (S1 + S2 @ T)  # reduced scatter matrix
+    with np.errstate(all="ignore"):
+        _, V = np.linalg.eig(M)
+    V = V.real
+    con = 4.0 * V[:, 0, :] * V[:, 2, :] - V[:, 1, :] ** 2  # (K, 3): 4ac - b² of each eigenvector
+    n_pos = (con > 0).sum(axis=1)
+    pick = np.argmax(con > 0, axis=1)
+    t1 = V[np.arange(len(V)), :, pick]
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.einsum("kij,kj->ki", T, t1)
+    r2 = (np.einsum("ki,kij,kj->k", t1, S1, t1) + 2 * np.einsum("ki,kij,kj->k", t1, S2, t2)
+          + np.einsum("ki,kij,kj->k", t2, S3, t2))
+    residual = np.sqrt(np.maximum(r2, 0.0)) * scale**2
+    theta = np.concatenate([t1, t2], axis=1)
+    centre, axes, angle, real = _geometry(theta)
+    conic = _denormalise(theta, mean, scale)
+    centre = centre * scale[:, None] + mean
+    axes = axes * scale[:, None]
+
+    out = []
+    for k, i in enumerate(ids):
+        n = int(lengths[k])
+        if not ok[k]:
+            out.append(_rejected(i, n, "singular scatter matrix (degenerate contour)"))
+        elif n_pos[k] != 1:
+            out.append(_rejected(i, n, "no elliptical solution" if n_pos[k] == 0 else "ambiguous elliptical solution"))
+        elif not real[k]:
+            out.append(_rejected(i, n, "conic is not a real ellipse"))
+        else:
+            out.append(EllipseFit(i, n, (float(centre[k, 0]), float(centre[k, 1])),
+                                  (float(axes[k, 0]), float(axes[k, 1])), float(angle[k]), float(residual[k]),
+                                  tuple(conic[k].tolist()), None))
+    return out
+
+
+def _geometry(theta: np.ndarray):
+    """Centres, semi-axes (major, minor), major-axis angles (deg) of conics A x² + B xy + C y² + D x + E y + F.
+
+    theta: (K, 6). Returns also a mask of the conics that are real ellipses.
+    """
+    theta = np.where((theta[:, 0] + theta[:, 2] < 0)[:, None], -theta, theta)  # positive-definite quadratic
+    A, B, C, D, E, F = theta.T
+    den = 4 * A * C - B * B
+    with np.errstate(all="ignore"):
+        cx = (B * E - 2 * C * D) / den
+        cy = (B * D - 2 * A * E) / den
+        f0 = A * cx * cx + B * cx * cy + C * cy * cy + D * cx + E * cy + F
+        # eigenvalues of [[A, B/2], [B/2, C]], ascending
+        mid, rad = 0.5 * (A + C), 0.5 * np.hypot(A - C, B)
+        lam_small, lam_big = mid - rad, mid + rad
+        major = np.sqrt(-f0 / lam_small)
+        minor = np.sqrt(-f0 / lam_big)
+        # eigenvector of the smaller eigenvalue gives the major axis direction
+        angle = np.degrees(0.5 * np.arctan2(B, A - C) + 0.5 * np.pi) % 180.0
+    real = (den > 0) & (lam_small > 0) & (f0 < 0) & np.isfinite(major) & np.isfinite(minor)
+    return np.stack([cx, cy], 1), np.stack([major, minor], 1), angle, real
+
+
+def _denormalise(theta: np.ndarray, mean: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Conic coefficients in raw pixel coordinates (substituting x = (u - mx)/s), scaled so |θ1| = 1."""
+    A, B, C, D, E, F = theta.T
+    mx, my = mean.T
+    a, b, c = A / s**2, B / s**2, C / s**2
+    d = D / s - 2 * a * mx - b * my
+    e = E / s - 2 * c * my - b * mx
+    f = F - (D / s) * mx - (E / s) * my + a * mx * mx + b * mx * my + c * my * my
+    raw = np.stack([a, b, c, d, e, f], axis=1)
+    return raw / np.linalg.norm(raw[:, :3], axis=1, keepdims=True)

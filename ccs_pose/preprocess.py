@@ -1,0 +1,90 @@
+"""Crop and image preprocessing (thesis §4.4, Listing A.2), one function per stage.
+
+Each stage is a plain OpenCV call so the viewer can show exactly what the next stage
+saw; the crop-sized uint8 images go into the trace under the names of
+``trace.STAGE_IMAGES``.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .frame import Rect, Rectangles
+from .params import Params
+
+
+class CropError(ValueError):
+    """The detector's rectangles cannot give a crop; the message is the frame's reason."""
+
+
+def check_rectangles(rects: Rectangles, width: int, height: int) -> None:
+    """Reject rectangles the pipeline cannot use, with a one-line reason."""
+    if rects.upper is None:
+        raise CropError("detector gave no rectangles" if rects.lower is None else "no upper (J1772) rectangle")
+    for label, r in (("upper", rects.upper), ("lower", rects.lower)):
+        if r is None:
+            continue
+        if r.is_inverted:
+            raise CropError(f"{label} rectangle is inverted ({r.x1},{r.y1})-({r.x2},{r.y2})")
+        if r.x2 <= 0 or r.y2 <= 0 or r.x1 >= width or r.y1 >= height:
+            raise CropError(f"{label} rectangle ({r.x1},{r.y1})-({r.x2},{r.y2}) is outside the {width}×{height} image")
+
+
+def thesis_crop(rects: Rectangles, width: int, height: int) -> Rect:
+    """The thesis's crop: with both boxes, the lower box's columns from the top of the upper
+    box to the bottom of the lower one; with only the upper box, that box. Clipped to the image."""
+    check_rectangles(rects, width, height)
+    up, lo = rects.upper, rects.lower
+    assert up is not None
+    r = up if lo is None else Rect(lo.x1, up.y1, lo.x2, lo.y2)
+    crop = Rect(max(0, int(r.x1)), max(0, int(r.y1)), min(width, int(r.x2)), min(height, int(r.y2)))
+    if crop.is_inverted or crop.width < 8 or crop.height < 8:
+        raise CropError(f"crop ({r.x1},{r.y1})-({r.x2},{r.y2}) is empty or smaller than 8×8 px")
+    return crop
+
+
+def union_crop(rects: Rectangles, width: int, height: int, margin: float = 0.1) -> Rect:
+    """Both boxes' union grown by ``margin`` of its size, clipped: tolerant of jittered boxes."""
+    check_rectangles(rects, width, height)
+    boxes = [r for r in (rects.upper, rects.lower) if r is not None]
+    x1, y1 = min(b.x1 for b in boxes), min(b.y1 for b in boxes)
+    x2, y2 = max(b.x2 for b in boxes), max(b.y2 for b in boxes)
+    mx, my = margin * (x2 - x1), margin * (y2 - y1)
+    crop = Rect(max(0, int(x1 - mx)), max(0, int(y1 - my)), min(width, int(np.ceil(x2 + mx))),
+                min(height, int(np.ceil(y2 + my))))
+    if crop.is_inverted or crop.width < 8 or crop.height < 8:
+        raise CropError(f"crop {crop.as_list()} is empty or smaller than 8×8 px")
+    return crop
+
+
+def gamma_lut(gamma: float) -> np.ndarray:
+    """uint8 lookup table of floor(255 · (v / 255) ** gamma): the thesis's power law, exactly."""
+    v = np.arange(256, dtype=np.float64)
+    return (((v / 255.0) ** gamma) * 255.0).astype(np.uint8)
+
+
+def stages(image_bgr: np.ndarray, crop: Rect, p: Params) -> dict[str, np.ndarray]:
+    """gray → median → equalized → gamma → threshold → canny, on the crop."""
+    roi = image_bgr[crop.y1:crop.y2, crop.x1:crop.x2]
+    out: dict[str, np.ndarray] = {}
+    out["gray"] = cv2.cvtColor(roi, cv2.COLOR_BGR2GRAY)
+    out["median"] = cv2.medianBlur(out["gray"], p.median_ksize)
+    out["equalized"] = cv2.equalizeHist(out["median"])
+    out["gamma"] = cv2.LUT(out["equalized"], gamma_lut(p.gamma))
+    out["threshold"] = cv2.adaptiveThreshold(out["gamma"], 255, cv2.ADAPTIVE_THRESH_MEAN_C,
+                                             cv2.THRESH_BINARY_INV, p.block_size, p.thresh_c)
+    out["canny"] = cv2.Canny(out["threshold"], p.canny_low, p.canny_high, apertureSize=p.canny_aperture)
+    return out
+
+
+def contours(edges: np.ndarray, crop: Rect) -> list[np.ndarray]:
+    """All contours of the edge image, every point kept, in full-image pixels.
+
+    The thesis pastes the edges into a black full-size image first; a one-pixel black
+    border around the crop gives the same contours without the full-size copy.
+    """
+    padded = cv2.copyMakeBorder(edges, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    found, _ = cv2.findContours(padded, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE,
+                                offset=(crop.x1 - 1, crop.y1 - 1))
+    return [c.reshape(-1, 2) for c in found]

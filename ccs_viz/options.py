@@ -1,0 +1,43 @@
+"""Click options shared by several commands, and turning them into ``Params``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Callable, Iterable
+
+import click
+
+from ccs_pose.params import METHODS, Params
+
+from .errors import UserError
+
+
+def params_options(fn: Callable) -> Callable:
+    """``--method``, ``--set name=value`` (repeatable) and ``--params FILE.json``."""
+    fn = click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+                      help="Override one parameter (repeatable), e.g. --set gamma=0.8.")(fn)
+    fn = click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
+                      help="Start from parameters saved as JSON (Params.to_json()).")(fn)
+    fn = click.option("--method", type=click.Choice(METHODS), default=None,
+                      help="Pipeline method: 'thesis' (faithful baseline) or 'robust'.")(fn)
+    return fn
+
+
+def build_params(method: str | None, params_file: Path | None, overrides: Iterable[str],
+                 base: Params | None = None) -> Params:
+    """Params from (in order) a base, a JSON file, --method, --set; errors as one line."""
+    try:
+        p = base or Params()
+        if params_file is not None:
+            try:
+                p = Params.from_json(params_file.read_text())
+            except OSError as e:
+                raise UserError(f"{params_file}: {e.strerror}") from None
+            except json.JSONDecodeError as e:
+                raise UserError(f"{params_file}: not JSON ({e.msg})") from None
+        if method is not None:
+            p = p.replace(method=method)
+        return p.with_overrides(overrides)
+    except ValueError as e:
+        raise UserError(str(e)) from None

@@ -1,0 +1,60 @@
+"""A socket drawn with plain OpenCV at a known pose: the tests' independent ground truth.
+
+Deliberately not the simulator: flat discs and rings at the model's circles, projected
+with ``cv2.projectPoints``, so the pipeline's answer can be checked against geometry
+that nothing else in the project computed.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles
+from ccs_pose.geometry import rotation_from_euler_deg, rvec_from_R
+from ccs_pose.model import CIRCLES
+
+INTR = Intrinsics(700.0, 700.0, 640.0, 360.0)
+# drawing order and grey level: bores dark, sleeves and pins lighter, on a dark face
+_FILL = [(10, 30), (7, 140), (8, 140), (9, 140), (5, 140), (6, 140), (1, 30), (2, 30), (3, 150), (4, 150)]
+
+
+def project_mm(pts: np.ndarray, R: np.ndarray, t: np.ndarray, intr: Intrinsics = INTR) -> np.ndarray:
+    uv, _ = cv2.projectPoints(np.asarray(pts, np.float64).reshape(-1, 1, 3), rvec_from_R(R),
+                              np.asarray(t, np.float64).reshape(3, 1), intr.K, intr.dist_array)
+    return uv.reshape(-1, 2)
+
+
+def rim(cid: int, n: int = 180) -> np.ndarray:
+    c = CIRCLES[cid]
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.stack([c.center_mm[0] + c.radius_mm * np.cos(a), c.center_mm[1] + c.radius_mm * np.sin(a),
+                     np.zeros(n)], 1)
+
+
+def box(uv: np.ndarray, margin: float) -> Rect:
+    lo, hi = uv.min(0) - margin, uv.max(0) + margin
+    return Rect(int(np.floor(lo[0])), int(np.floor(lo[1])), int(np.ceil(hi[0])), int(np.ceil(hi[1])))
+
+
+def draw_socket(rx: float = 0.0, ry: float = 0.0, rz: float = 0.0, t=(0.0, -10.0, 320.0), *,
+                noise: float = 2.0, seed: int = 0, rects: str = "both", name: str = "drawn") -> Frame:
+    """A 1280×720 frame of the socket at R = Rz Ry Rx (degrees), t in mm."""
+    R, t = rotation_from_euler_deg(rx, ry, rz), np.asarray(t, np.float64)
+    img = np.full((720, 1280), 170, np.uint8)
+    face = project_mm(np.array([[-30, -25, 0], [30, -25, 0], [30, 55, 0], [-30, 55, 0]], float), R, t)
+    cv2.fillPoly(img, [np.round(face * 16).astype(np.int32)], 60, cv2.LINE_AA, shift=4)
+    for cid, grey in _FILL:
+        uv = project_mm(rim(cid), R, t)
+        cv2.fillPoly(img, [np.round(uv * 16).astype(np.int32)], grey, cv2.LINE_AA, shift=4)
+    rng = np.random.default_rng(seed)
+    img = np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
+    up = box(project_mm(rim(10), R, t), 4)
+    lo = box(np.vstack([project_mm(rim(1), R, t), project_mm(rim(2), R, t)]), 4)
+    rr = {"both": Rectangles(up, lo), "upper": Rectangles(up), "none": Rectangles()}[rects]
+    # depth of the socket plane along each pixel's ray: n·X = n·t with X = z K^-1 [u v 1]
+    n = R[:, 2]
+    u, v = np.meshgrid(np.arange(1280), np.arange(720))
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u, float)], -1)
+    depth = (n @ t / (rays @ n)).astype(np.float32)
+    return Frame(name, cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), depth, INTR, rr)
