@@ -42,7 +42,17 @@ def initial_translation(rects: Rectangles, z_mm: float, intr: Intrinsics) -> np.
 
 def solve_iterative(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics,
                     t0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
-    """cv2.solvePnP(SOLVEPNP_ITERATIVE), from (0, t0) when a guess is given. None when it fails."""
+    """cv2.solvePnP(SOLVEPNP_ITERATIVE), from (0, t0) when a guess is given.
+
+    None when it fails — including the cases OpenCV reports as success although nothing
+    was solved: non-finite input, object points that do not span a plane (it then hands
+    back the initial guess), or a socket behind the camera.
+    """
+    if not (np.all(np.isfinite(image_pts)) and np.all(np.isfinite(object_pts))) or len(image_pts) < 4:
+        return None
+    spread = object_pts - object_pts.mean(axis=0)
+    if np.linalg.matrix_rank(spread, tol=1e-6) < 2:
+        return None
     K, dist = intr.K, intr.dist_array
     obj, img = object_pts.reshape(-1, 1, 3).astype(np.float64), image_pts.reshape(-1, 1, 2).astype(np.float64)
     try:
@@ -53,7 +63,7 @@ def solve_iterative(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrins
             ok, rvec, tvec = cv2.solvePnP(obj, img, K, dist, rvec, tvec, True, flags=cv2.SOLVEPNP_ITERATIVE)
     except cv2.error:
         return None
-    if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
+    if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))) or tvec[2, 0] <= 0:
         return None
     return rvec.ravel(), tvec.ravel()
 

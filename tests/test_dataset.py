@@ -1,0 +1,84 @@
+"""Dataset folders: every encoding DATASET.md allows reads back to the same frame; bad files are one-line errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ccs_pose.dataset import DatasetError, iter_frames, read_frame, write_calibration, write_frame
+from ccs_pose.frame import Intrinsics, Rectangles
+from drawing import draw_socket
+
+
+@pytest.fixture
+def folder(tmp_path):
+    write_calibration(tmp_path, draw_socket().intrinsics)
+    return tmp_path
+
+
+@pytest.mark.parametrize("fmt", ["npy", "png", "txt"])
+def test_dataset_depth_encodings_round_trip(folder, fmt):
+    f = draw_socket(name="0001")
+    depth = f.depth_mm.copy()
+    depth[100:120, 200:260] = np.nan
+    import dataclasses
+    write_frame(folder, dataclasses.replace(f, depth_mm=depth), depth_format=fmt)
+    g = read_frame(folder, "0001")
+    assert np.array_equal(g.image, f.image)
+    assert g.rects == f.rects
+    assert np.isnan(g.depth_mm[110, 230]) and g.depth_mm.dtype == np.float32
+    valid = np.isfinite(depth)
+    tol = {"npy": 0, "png": 0.5, "txt": 0.05}[fmt]
+    assert np.nanmax(np.abs(g.depth_mm[valid] - depth[valid])) <= tol
+
+
+@pytest.mark.parametrize("text,upper,lower", [
+    ("(408, 325) (475, 390) (381, 416) (481, 458)", [408, 325, 475, 390], [381, 416, 481, 458]),
+    ("[408,325],[475,390]\n[381,416],[481,458]", [408, 325, 475, 390], [381, 416, 481, 458]),
+    ("408 325 475 390", [408, 325, 475, 390], None),
+    ("", None, None),
+])
+def test_dataset_rectangle_spellings(folder, text, upper, lower):
+    write_frame(folder, draw_socket(name="a"))
+    (folder / "a.txt").write_text(text)
+    r = read_frame(folder, "a").rects
+    assert (r.upper.as_list() if r.upper else None) == upper
+    assert (r.lower.as_list() if r.lower else None) == lower
+
+
+def test_dataset_depth_txt_with_nan_and_inf(folder):
+    write_frame(folder, draw_socket(name="a"))
+    (folder / "a_depth.npy").unlink()
+    rows = ["nan inf -inf 300.5 " + " ".join(["301"] * 1276)] + [" ".join(["300"] * 1280)] * 719
+    (folder / "a_depth.txt").write_text("\n".join(rows))
+    d = read_frame(folder, "a").depth_mm
+    assert np.isnan(d[0, :3]).all() and d[0, 3] == 300.5 and d[5, 5] == 300
+
+
+def test_dataset_calibration_list_form(tmp_path):
+    (tmp_path / "calibration.json").write_text(json.dumps([700, 701, 640, 360, 0.1, 0, 0, 0, 0]))
+    f = draw_socket(name="a")
+    write_frame(tmp_path, f)
+    assert read_frame(tmp_path, "a").intrinsics == Intrinsics(700, 701, 640, 360, (0.1, 0, 0, 0, 0))
+
+
+@pytest.mark.parametrize("damage,words", [
+    (lambda d: (d / "a.png").write_bytes(b"\x89PNG broken"), "not a readable image"),
+    (lambda d: (d / "a_depth.npy").write_bytes(b"nope"), "corrupt depth"),
+    (lambda d: (d / "a_depth.npy").unlink(), "depth missing"),
+    (lambda d: (d / "a.txt").unlink(), "rectangle file missing"),
+    (lambda d: (d / "a.txt").write_text("1 2 3"), "0, 4 or 8 numbers"),
+])
+def test_dataset_bad_files_are_one_line_errors(folder, damage, words):
+    write_frame(folder, draw_socket(name="a"))
+    write_frame(folder, draw_socket(name="b"))
+    damage(folder)
+    items = dict(iter_frames(folder))
+    assert isinstance(items["a"], DatasetError) and words in str(items["a"]) and "\n" not in str(items["a"])
+    assert not isinstance(items["b"], DatasetError), "the next frame still reads"
+
+
+def test_dataset_empty_rectangles_mean_nothing_detected(folder):
+    f = draw_socket(name="a", rects="none")
+    write_frame(folder, f)
+    assert read_frame(folder, "a").rects == Rectangles()
