@@ -1,0 +1,48 @@
+"""A dataset folder (DATASET.md) played as a stream, in name order.
+
+Frames keep the folder's rectangles, depth and ground truth. A dataset has no capture
+times, so frame i is stamped ``i / fps`` seconds (fps 30 unless given). A frame whose
+files are missing or corrupt is reported as a ``FrameError`` and skipped; its index is
+kept free, so indices stay the frames' positions in the folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Iterator
+
+from ccs_pose.dataset import DatasetError, iter_frames, list_names, read_calibration
+from ccs_pose.frame import Frame
+from ccs_pose.source import SourceError
+
+from .base import BaseSource, OnError
+
+
+class FolderSource(BaseSource):
+    def __init__(self, folder: str | Path, *, fps: float = 30.0, frames: int | None = None,
+                 on_error: OnError | None = None) -> None:
+        path = Path(folder)
+        super().__init__(f"folder:{path.name or path}", frames=frames, on_error=on_error)
+        if not fps > 0:
+            raise SourceError(f"fps must be positive, got {fps}")
+        try:
+            names = list_names(path)  # checks the folder first ...
+            read_calibration(path)  # ... then fails at open, not at the first frame
+        except DatasetError as e:
+            raise SourceError(str(e)) from None
+        if not names:
+            raise SourceError(f"{path}: no images in this dataset folder")
+        self.folder, self.fps, self.names = path, float(fps), names
+
+    def _frames(self) -> Iterator[Frame]:
+        try:
+            items = iter_frames(self.folder)
+            for index, (name, item) in enumerate(items):
+                if isinstance(item, DatasetError):
+                    self.report(name, index, str(item))
+                    continue
+                yield dataclasses.replace(item, timestamp_s=item.index / self.fps)
+        except DatasetError as e:  # calibration deleted while playing: nothing more can be read
+            self.report("calibration", -1, str(e))
+        self.end_reason = "end of dataset"

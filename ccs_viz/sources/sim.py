@@ -1,0 +1,40 @@
+"""The simulator's scenes (``ccs_pose.sim``) as a live source — the default of ``ccs-viz live``.
+
+Frames carry the simulator's own rectangles (what a perfect detector would return, or
+the failure the scene simulates) and ground truth; the viewer can show both.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterator
+
+from ccs_pose.frame import Frame
+from ccs_pose.source import SourceError
+
+from .base import BaseSource, OnError
+
+
+class SimLiveSource(BaseSource):
+    """``ccs_pose.sim.SimSource`` with the shared source surface (frame limit, errors, end reason)."""
+
+    def __init__(self, trajectory: str | None = None, *, frames: int | None = None, seed: int = 0,
+                 config: Any = None, realtime: bool = False, on_error: OnError | None = None) -> None:
+        try:
+            from ccs_pose.sim import SceneConfig, SimSource
+        except ImportError as e:
+            raise SourceError(f"the simulator is not available ({e})") from None
+        trajectory = trajectory or "approach"
+        super().__init__(f"sim:{trajectory}", frames=frames, on_error=on_error)
+        try:
+            self._sim = SimSource(trajectory=trajectory, frames=frames, seed=seed,
+                                  config=config if config is not None else SceneConfig(), realtime=realtime)
+        except ValueError as e:
+            raise SourceError(f"sim: {str(e).splitlines()[0]}") from None
+        self.name = getattr(self._sim, "name", self.name)
+
+    def _frames(self) -> Iterator[Frame]:
+        yield from self._sim
+        self.end_reason = "end of trajectory"
+
+    def _release(self) -> None:
+        self._sim.close()
