@@ -1,0 +1,66 @@
+"""Many frames through the pipeline: loading a dataset once, results as contract dicts.
+
+Shared by ``eval`` and ``tune``: a frame that cannot be read becomes its ``error``
+result, and the batch goes on.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from .dataset import DatasetError, list_names, read_calibration, read_frame, read_truth
+from .frame import Frame
+from .params import Params
+from .trace import error_result
+
+Loaded = tuple[str, "Frame | DatasetError"]
+
+
+def load_frames(folder: Path, names: Sequence[str] | None = None) -> list[Loaded]:
+    """(name, Frame) or (name, DatasetError) for each name (default: every frame), read once."""
+    folder = Path(folder)
+    intr = read_calibration(folder)
+    out: list[Loaded] = []
+    for i, name in enumerate(list_names(folder) if names is None else names):
+        try:
+            out.append((name, read_frame(folder, name, intr, index=i)))
+        except DatasetError as e:
+            out.append((name, e))
+    return out
+
+
+def run_one(name: str, item: "Frame | DatasetError", params: Params) -> dict[str, Any]:
+    """The result-contract dict of one loaded frame."""
+    from .pipeline import run
+
+    if isinstance(item, DatasetError):
+        return error_result(name, str(item))
+    return run(item, params).to_result()
+
+
+def run_all(loaded: Iterable[Loaded], params: Params,
+            progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+    out = []
+    for name, item in loaded:
+        out.append(run_one(name, item, params))
+        if progress is not None:
+            progress(1)
+    return out
+
+
+def truth_names(folder: Path) -> list[str]:
+    """Names that have ``gt/NAME.json``, in name order."""
+    gt = Path(folder) / "gt"
+    return sorted(p.stem for p in gt.glob("*.json")) if gt.is_dir() else []
+
+
+def load_truths(folder: Path, names: Sequence[str] | None = None) -> dict[str, Mapping[str, Any]]:
+    """Frame name → ground-truth dict (``gt/NAME.json`` as written); raises DatasetError if corrupt."""
+    out = {}
+    for name in truth_names(folder) if names is None else names:
+        t = read_truth(Path(folder), name)
+        if t is None:
+            raise DatasetError(f"{Path(folder) / 'gt' / name}.json: ground truth missing")
+        out[name] = t.to_dict()
+    return out
