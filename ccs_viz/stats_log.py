@@ -3,7 +3,8 @@
 Entity paths (one tree, for the logging and the blueprint):
 
 - ``eval/table``: the terminal table (TextDocument);
-- ``eval/<method>/<group>/centres_hist`` and ``.../circle_rate``: BarCharts (shares);
+- ``eval/<method>/group/<group>/centres_hist`` and ``.../circle_rate``: BarCharts (shares;
+  groups ``all``, each condition, each subset such as ``LED``);
 - ``eval/<method>/frame/{n_centres,n_points,error/<axis>,position_error_mm,rotation_error_deg}``:
   Scalars on the ``frame`` timeline (index of the frame in name order);
 - ``tune/ge4``, ``tune/ge6``: Tensors (rows: second axis, columns: first axis);
@@ -59,7 +60,7 @@ def log_evaluation(rec, evaluations: Sequence[Evaluation], table: str, figures: 
     for ev in evaluations:
         root = f"eval/{_slug(ev.method)}"
         for g in ev.groups:
-            base = f"{root}/{_slug(g.kind if g.kind == 'all' else g.name)}"
+            base = f"{root}/group/{_slug(g.name)}"
             rec.log(f"{base}/centres_hist", rr.BarChart(np.asarray(g.centres_share, dtype=np.float64)), static=True)
             rates = np.array([g.circle_rate[c] for c in sorted(g.circle_rate)], dtype=np.float64)
             rec.log(f"{base}/circle_rate", rr.BarChart(rates, abscissa=np.arange(1, len(rates) + 1)), static=True)
@@ -89,8 +90,8 @@ def _eval_blueprint(evaluations: Sequence[Evaluation], figure_names: Sequence[st
     return rrb.Blueprint(rrb.Tabs(
         rrb.Horizontal(rrb.TextDocumentView(origin="eval/table", name="table"), _figure_views(figure_names),
                        column_shares=[2, 3], name="summary"),
-        *[rrb.Grid(rrb.BarChartView(origin=f"{r}/all/centres_hist", name=f"{r}: centres per frame"),
-                   rrb.BarChartView(origin=f"{r}/all/circle_rate", name=f"{r}: per-circle rate"),
+        *[rrb.Grid(rrb.BarChartView(origin=f"{r}/group/all/centres_hist", name=f"{r}: centres per frame"),
+                   rrb.BarChartView(origin=f"{r}/group/all/circle_rate", name=f"{r}: per-circle rate"),
                    rrb.TimeSeriesView(origin=f"{r}/frame/error", name=f"{r}: error per frame"),
                    rrb.TimeSeriesView(origin=f"{r}/frame", contents=[f"{r}/frame/n_centres", f"{r}/frame/n_points"],
                                       name=f"{r}: centres per frame"), name=r.split("/")[-1])

@@ -209,7 +209,13 @@ def test_eval_cli_reads_results_and_writes_json_png_rrd(tmp_path):
     assert ev["subsets"]["LED"]["share_ge4"] == pytest.approx(2 / 3)
     for png in ("centres_hist.png", "circle_rates.png", "pose_errors.png"):
         assert (out / png).stat().st_size > 1000
-    assert (out / "eval.rrd").stat().st_size > 1000
+    from rerun.chunk import RrdReader
+
+    entities = {c.entity_path for c in RrdReader(str(out / "eval.rrd")).stream()}
+    for e in ("/eval/table", "/eval/thesis/group/all/centres_hist", "/eval/thesis/group/LED/circle_rate",
+              "/eval/thesis/group/dark/centres_hist", "/eval/thesis/frame/error/roll", "/eval/thesis/frame/n_centres",
+              "/plots/centres_hist"):
+        assert e in entities, e
 
 
 def test_eval_cli_bad_results_line_is_one_line_error(tmp_path):

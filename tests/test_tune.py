@@ -130,6 +130,10 @@ def test_tune_cli_jobs_1_and_2_agree_with_direct_runs(drawn_dataset, tmp_path):
         assert [int(row[f"frames_{k}_centres"]) for k in range(9)] == list(direct.hist)
     for name in ("heatmap_ge4.png", "heatmap_ge6.png", "curves_ge6.png", "tune.rrd"):
         assert (tmp_path / "j1" / name).stat().st_size > 1000
+    from rerun.chunk import RrdReader
+
+    entities = {c.entity_path for c in RrdReader(str(tmp_path / "j1" / "tune.rrd")).stream()}
+    assert {"/tune/ge4", "/tune/ge6", "/tune/table", "/tune/curves/ge6/11", "/plots/heatmap_ge4"} <= entities
     assert "Validation: 3 frames" in r1.output and ">= 4 centres" in r1.output
 
 
