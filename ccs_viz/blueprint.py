@@ -1,0 +1,60 @@
+"""The default layout: the whole pipeline of one frame visible at a glance.
+
+Top: the left image with the detector's boxes (a tab holds the raw depth), the ellipse
+overlay on the gray crop, and the six stage images as a 3 × 2 grid. Bottom: the 3-D view
+(point cloud, camera frustum, socket model under its PnP pose), the time series and the
+per-frame status log. Every origin is a path from ``ccs_viz.paths``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from . import paths
+
+
+EYE_M = (-0.30, -0.22, -0.12)
+"""Default 3-D eye: behind, above and left of the camera (camera frame: x right, y down, z forward)."""
+LOOK_AT_M = (0.0, 0.0, 0.35)
+"""Where the socket usually is during an approach."""
+
+
+def blueprint() -> Any:
+    import rerun.blueprint as rrb
+
+    stages = [rrb.Spatial2DView(origin=path, contents="$origin", name=name)
+              for name, path in paths.STAGES.items()]
+    series = rrb.Tabs(
+        rrb.TimeSeriesView(origin="series/position_mm", name="position (mm)"),
+        rrb.TimeSeriesView(origin="series/rotation_deg", name="angles (°)"),
+        rrb.TimeSeriesView(origin="series/quality", name="centres, reprojection"),
+        rrb.TimeSeriesView(origin=paths.STAGE_MS, name="stage ms"),
+        name="series",
+    )
+    top = rrb.Horizontal(
+        rrb.Tabs(
+            rrb.Spatial2DView(origin=paths.IMAGE, name="left image + boxes"),
+            rrb.Spatial2DView(origin=paths.RAW_DEPTH, contents="$origin", name="depth"),
+        ),
+        rrb.Spatial2DView(origin=paths.OVERLAY, name="ellipses (crop)"),
+        rrb.Grid(*stages, grid_columns=3, name="stages"),
+        column_shares=[3, 2, 3],
+    )
+    bottom = rrb.Horizontal(
+        rrb.Spatial3DView(origin=paths.WORLD, name="3-D (camera frame, m)",
+                          eye_controls=rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0))),
+        series,
+        rrb.Vertical(
+            rrb.TextLogView(origin=paths.STATUS_LOG, name="status"),
+            rrb.TextDocumentView(origin=paths.RESULT, name="result"),
+            row_shares=[1, 1],
+        ),
+        column_shares=[3, 3, 2],
+    )
+    return rrb.Blueprint(
+        rrb.Vertical(top, bottom, row_shares=[5, 4]),
+        rrb.TimePanel(timeline="frame", state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        auto_views=False,
+    )

@@ -1,0 +1,40 @@
+"""``ccs-viz compare A.rrd B.rrd``: per-frame differences of two runs; exit 0 = agree, 1 = differ.
+
+Reads each recording's logged per-frame results (nothing is recomputed); the definition
+of "agree" and its tolerances are in ``ccs_viz.compare``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+
+@click.command("compare")
+@click.argument("a", metavar="A.rrd", type=click.Path(path_type=Path))
+@click.argument("b", metavar="B.rrd", type=click.Path(path_type=Path))
+@click.option("--tol-mm", type=float, default=1e-6, show_default=True, help="Largest translation difference that agrees.")
+@click.option("--tol-deg", type=float, default=1e-6, show_default=True, help="Largest rotation difference that agrees.")
+@click.option("--tol-px", type=float, default=1e-6, show_default=True, help="Largest circle-centre difference that agrees.")
+@click.option("--all", "show_all", is_flag=True, help="List every frame, not only the first 40.")
+def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show_all: bool) -> None:
+    """Compare two recordings frame by frame (differing frames first); exit 1 when they differ."""
+    from ..compare import Tolerance, diff_runs, summary, table
+    from ..rrd import open_recording
+
+    results = []
+    for path in (a, b):
+        with open_recording(path) as rec:
+            res = rec.results()
+            if rec.truncated_at is not None:
+                click.echo(f"{path}: file truncated at byte {rec.truncated_at}; comparing its {len(res)} complete "
+                           "results", err=True)
+            results.append(res)
+    diffs = diff_runs(results[0], results[1], Tolerance(tol_mm, tol_deg, tol_px))
+    click.echo(f"A = {a}\nB = {b}")
+    click.echo(table(diffs, None if show_all else 40))
+    click.echo(summary(diffs))
+    if any(not d.agree for d in diffs):
+        sys.exit(1)

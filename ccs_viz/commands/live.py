@@ -1,0 +1,99 @@
+"""``ccs-viz live [SOURCE [ARG]]``: run the pipeline on a stream and log every stage to Rerun.
+
+Parse, open the source and the sinks, run the shared loop, close: the sinks are closed
+on every way out (end of stream, ``--frames``, Ctrl-C, a source error), so a saved
+``.rrd`` is always complete.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ccs_pose.source import SourceError
+
+from ..errors import UserError
+from ..options import build_params, params_options
+from ..sinks import options_from, sink_options
+
+KINDS = ("sim", "zed", "realsense", "folder", "video")
+
+
+@click.command("live")
+@click.argument("source", type=click.Choice(KINDS), default="sim")
+@click.argument("arg", required=False)
+@click.option("--frames", type=click.IntRange(min=1), default=None, help="Stop after N frames.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed of the simulator.")
+@click.option("--depth-mm", type=float, default=None, help="Constant depth plane of a video source (mm).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
+@params_options
+@sink_options
+def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, model: Path | None,
+         method: str | None, params_file: Path | None, overrides: tuple[str, ...], **sink_kw: object) -> None:
+    """Log every stage of every frame of SOURCE (sim, zed, realsense, folder DATASET, video FILE|INDEX).
+
+    With no sink option, spawns the viewer when there is a display, else saves into
+    recordings/ and prints the path.
+    """
+    from ..blueprint import blueprint
+    from ..log import log_session, log_source_error
+    from ..recorder import graceful_stop, live_items, record
+    from ..sinks import open_session, wait_while_serving
+    from ..sources import open_source
+
+    params = build_params(method, params_file, overrides)
+    src = _open(open_source, source, arg, frames, depth_mm, seed, model)
+    name = f"live {src.name}"
+    session = open_session(options_from(**sink_kw), name, blueprint())
+    for line in session.where:
+        click.echo(line, err=True)
+    stop_reason = None
+    try:
+        log_session(session.rec, params, source=src.name)
+        with graceful_stop() as stop:
+            try:
+                stats = record(live_items(_errors_logged(src, session.rec, log_source_error)), session.rec, params,
+                               max_frames=frames, stop=stop)
+            except SourceError as e:
+                stop_reason, stats = str(e), None
+    finally:
+        src.close()
+        session.close()
+    if stats is None:
+        raise UserError(f"{src.name}: {stop_reason}")
+    end = getattr(src, "end_reason", None)
+    click.echo(f"{stats.summary()}" + (f"; source: {end}" if end and not stats.interrupted else ""), err=True)
+    if session.file is not None:
+        click.echo(f"recording: {session.file}")
+    wait_while_serving(session)
+
+
+def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm: float | None, seed: int,
+          model: Path | None):
+    """The source (wrapped with the detector when ``--model`` is given); errors as one line."""
+    try:
+        src = open_source(kind, arg, frames=frames, depth_mm=depth_mm, seed=seed)
+    except SourceError as e:
+        raise UserError(str(e)) from None
+    if model is None:
+        return src
+    from ccs_pose.detector import DetectorError, YoloDetector, with_detector
+
+    try:
+        return with_detector(src, YoloDetector(model))
+    except DetectorError as e:
+        src.close()
+        raise UserError(str(e)) from None
+
+
+def _errors_logged(src, rec, log_error):
+    """The source's frames; frames it had to skip are logged to the status log as they show up."""
+    seen = 0
+    for frame in src:
+        errors = getattr(src, "errors", [])
+        for err in errors[seen:]:
+            log_error(rec, err.name, err.reason)
+        seen = len(errors)
+        yield frame

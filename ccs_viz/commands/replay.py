@@ -1,0 +1,80 @@
+"""``ccs-viz replay SESSION.rrd``: re-run the pipeline on a recording's raw inputs.
+
+The raw inputs are read back with rerun-sdk's reader, the recorded ``Params`` are the
+starting point (``--set``/``--method``/``--params`` override them), and the new run is
+logged with the same layout (``-o new.rrd`` or a viewer), so the two can be opened side
+by side. ``--compare`` then prints what changed and exits 1 when the runs differ.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from ..options import build_params, params_options
+from ..sinks import options_from, sink_options
+
+
+@click.command("replay")
+@click.argument("session_file", metavar="SESSION.rrd", type=click.Path(path_type=Path))
+@params_options
+@sink_options
+@click.option("--compare", "compare_runs", is_flag=True,
+              help="Compare the new run with the recorded one; exit 1 when they differ.")
+@click.option("--all", "show_all", is_flag=True, help="With --compare: list every frame, not only the first 40.")
+def replay(session_file: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
+           compare_runs: bool, show_all: bool, **sink_kw: object) -> None:
+    """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording."""
+    from ..blueprint import blueprint
+    from ..log import log_session
+    from ..recorder import graceful_stop, record
+    from ..rrd import open_recording
+    from ..sinks import open_session, wait_while_serving
+
+    with open_recording(session_file) as recording:
+        recording.require_frames()
+        params = build_params(method, params_file, overrides, base=recording.params)
+        from ccs_pose import __version__
+
+        if recording.version != __version__:
+            click.echo(f"note: recorded with ccs-viz {recording.version}, replaying with {__version__}", err=True)
+        changed = _changed(recording.params, params)
+        name = f"replay {session_file.name}" + (f" ({changed})" if changed else "")
+        session = open_session(options_from(**sink_kw), name, blueprint())
+        for line in session.where:
+            click.echo(line, err=True)
+        try:
+            log_session(session.rec, params, source=f"replay:{session_file.name}",
+                        note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
+            items = ((rf.seq, rf.frame, rf.capture_ns) for rf in recording.frames())
+            with graceful_stop() as stop:
+                stats = record(items, session.rec, params, stop=stop)
+        finally:
+            session.close()
+        if recording.truncated_at is not None:
+            click.echo(f"{session_file}: file truncated at byte {recording.truncated_at}: recovered "
+                       f"{stats.frames} complete frames, dropped {recording.incomplete} incomplete", err=True)
+        click.echo(f"replayed {stats.summary()}" + (f" with {changed}" if changed else " with the recorded parameters"),
+                   err=True)
+        if session.file is not None:
+            click.echo(f"recording: {session.file}")
+        recorded = recording.results() if compare_runs else {}
+    if compare_runs:
+        from ..compare import diff_runs, summary, table
+
+        diffs = diff_runs({s: r for s, r in recorded.items() if s in stats.results}, stats.results)
+        click.echo(table(diffs, None if show_all else 40))
+        click.echo(summary(diffs))
+        wait_while_serving(session)
+        if any(not d.agree for d in diffs):
+            sys.exit(1)
+        return
+    wait_while_serving(session)
+
+
+def _changed(old, new) -> str:
+    """``gamma=0.3, method=robust``: the parameters that differ from the recording's."""
+    a, b = old.to_dict(), new.to_dict()
+    return ", ".join(f"{k}={b[k]}" for k in b if a.get(k) != b[k])

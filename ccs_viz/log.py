@@ -1,0 +1,333 @@
+"""Turn one ``Frame`` and its ``Trace`` into Rerun entities: one function per view.
+
+Nothing here recomputes a pipeline stage; everything drawn is read off the Trace.
+Whatever a frame does not have (no crop, no pose, no depth) is cleared, so the viewer
+never shows the previous frame's stale result next to the current image.
+Entity paths come from ``ccs_viz.paths``; units are stated there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from ccs_pose import __version__
+from ccs_pose.frame import Frame, Rect, Rectangles
+from ccs_pose.model import CIRCLES, CIRCLE_IDS, circle_points_mm
+from ccs_pose.params import Params
+from ccs_pose.trace import Trace
+
+from . import paths
+from .pointcloud import CloudSettings, socket_cloud
+
+SIZE_COLORS: dict[str, tuple[int, int, int]] = {
+    "small": (255, 160, 0), "medium": (60, 220, 90), "large": (70, 150, 255), "xlarge": (230, 70, 230)}
+"""Accepted ellipses, coloured by the size class of the circle they were classified as."""
+UNCLASSIFIED = (255, 255, 255, 200)
+"""Accepted by the fit gates but assigned to no circle."""
+REJECTED = (150, 150, 150, 90)
+CONTOUR = (0, 200, 255, 110)
+RECT_COLORS = {"upper": (255, 220, 0), "lower": (0, 200, 255)}
+CENTRE = (255, 60, 60)
+REPROJECTED = (60, 255, 60)
+TRUTH = (200, 200, 200, 150)
+MM = 1e-3
+"""Millimetres → metres, the unit of the 3-D view."""
+
+
+def capture_ns(frame: Frame) -> int:
+    """Capture time in ns since the Unix epoch: the source's timestamp, else now."""
+    t = frame.timestamp_s if frame.timestamp_s is not None else time.time()
+    return int(round(t * 1e9))
+
+
+# ----------------------------------------------------------------------------- session
+def log_session(rec: Any, params: Params, *, source: str, note: str = "") -> None:
+    """Recording properties (marker, format, version, Params) and the static scene."""
+    import rerun as rr
+
+    rec.send_property(paths.PROPERTY, rr.AnyValues(
+        marker=paths.MARKER, format=paths.FORMAT_VERSION, version=__version__,
+        params=params.to_json(), source=source, note=note))
+    rec.log(paths.WORLD, rr.ViewCoordinates.RDF, static=True)
+    series = {**{p: f"{k} (mm)" for k, p in paths.POSITION.items()},
+              **{p: f"{k} (°)" for k, p in paths.ROTATION.items()},
+              paths.CENTRES_FOUND: "centres found (of 8)", paths.REPROJECTION: "reprojection error (px)"}
+    for path, name in series.items():
+        rec.log(path, rr.SeriesLines(names=name), rr.SeriesPoints(names=name, marker_sizes=2.0), static=True)
+
+
+def set_time(rec: Any, seq: int, t_ns: int) -> None:
+    """Both timelines: the frame sequence and the capture time."""
+    import numpy as np_
+
+    rec.set_time("frame", sequence=seq)
+    rec.set_time("capture_time", timestamp=np_.datetime64(t_ns, "ns"))
+
+
+def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
+              cloud: CloudSettings = CloudSettings()) -> None:
+    """Everything for one frame: raw inputs, then every view of the trace."""
+    set_time(rec, seq, t_ns)
+    log_raw(rec, frame, t_ns)
+    log_trace(rec, frame, trace, cloud)
+
+
+def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = CloudSettings()) -> None:
+    log_rects(rec, frame.rects)
+    log_stages(rec, trace)
+    log_fits(rec, trace)
+    log_subrects(rec, trace)
+    log_centres(rec, trace)
+    log_camera(rec, frame)
+    log_points(rec, frame, trace, cloud)
+    log_socket(rec, trace)
+    log_truth(rec, frame)
+    log_series(rec, trace)
+    log_status(rec, trace)
+    log_result(rec, trace)
+
+
+# ----------------------------------------------------------------------------- raw inputs
+def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
+    """The Frame exactly: lossless BGR image, float32 depth (NaNs kept), calibration, rects, meta."""
+    import rerun as rr
+
+    rec.log(paths.RAW_IMAGE, rr.Image(frame.image, color_model="BGR"))
+    if frame.depth_mm is not None:
+        rec.log(paths.RAW_DEPTH, rr.DepthImage(frame.depth_mm, meter=1000.0))
+    else:
+        rec.log(paths.RAW_DEPTH, rr.Clear(recursive=False))
+    rec.log(paths.RAW_CALIBRATION, rr.AnyValues(calibration=json.dumps(frame.intrinsics.to_dict())))
+    rec.log(paths.RAW_RECTS, rr.AnyValues(rects=json.dumps(rects_to_json(frame.rects))))
+    meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
+            "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None,
+            "truth": None if frame.truth is None else frame.truth.to_dict()}
+    rec.log(paths.RAW_FRAME, rr.AnyValues(meta=json.dumps(meta, default=_json_default)))
+
+
+def rects_to_json(rects: Rectangles) -> dict[str, list[int] | None]:
+    """Both boxes separately (a lower box without an upper one must survive the round trip)."""
+    return {k: None if r is None else [int(v) for v in r.as_list()]
+            for k, r in (("upper", rects.upper), ("lower", rects.lower))}
+
+
+# ----------------------------------------------------------------------------- 2-D views
+def log_rects(rec: Any, rects: Rectangles) -> None:
+    import rerun as rr
+
+    boxes = [(name, r) for name, r in (("upper", rects.upper), ("lower", rects.lower)) if r is not None]
+    rec.log(paths.RECTS, rr.Boxes2D(
+        mins=[(r.x1, r.y1) for _, r in boxes], sizes=[(r.width, r.height) for _, r in boxes],
+        labels=[n for n, _ in boxes], colors=[RECT_COLORS[n] for n, _ in boxes]))
+
+
+def log_stages(rec: Any, trace: Trace) -> None:
+    """The six crop-sized preprocessing images; cleared when the frame never got a crop."""
+    import rerun as rr
+
+    for name, path in paths.STAGES.items():
+        img = trace.images.get(name)
+        if img is None:
+            rec.log(path, rr.Clear(recursive=False))
+        else:
+            rec.log(path, rr.Image(img))
+
+
+def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:
+    """(K, n + 1, 2) closed polylines of K rotated ellipses (semi-axes, angle of the major axis)."""
+    t = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    a, b = axes[:, 0:1], axes[:, 1:2]
+    th = np.radians(angles_deg)[:, None]
+    x, y = a * np.cos(t), b * np.sin(t)
+    u = centers[:, 0:1] + x * np.cos(th) - y * np.sin(th)
+    v = centers[:, 1:2] + x * np.sin(th) + y * np.cos(th)
+    return np.stack([u, v], axis=2)
+
+
+def _origin(trace: Trace) -> np.ndarray:
+    """Top-left corner of the crop, to move full-image pixels into crop pixels."""
+    c = trace.crop
+    return np.zeros(2) if c is None else np.array([c.x1, c.y1], dtype=np.float64)
+
+
+def log_fits(rec: Any, trace: Trace) -> None:
+    """All contours and every fit on the gray crop; accepted ones also on the full image."""
+    import rerun as rr
+
+    o = _origin(trace)
+    rec.log(paths.CONTOURS, rr.LineStrips2D([np.asarray(c, np.float64) - o for c in trace.contours],
+                                            colors=CONTOUR, radii=0.5))
+    circle_of = {i: cid for cid, i in trace.circles.items()}
+    drawable = [(i, f) for i, f in enumerate(trace.fits) if f.center is not None and f.axes is not None]
+    acc = [(i, f) for i, f in drawable if f.accepted]
+    rej = [(i, f) for i, f in drawable if not f.accepted]
+    for path, fits, labels, colors in (
+        (paths.ACCEPTED, acc, [str(circle_of.get(i, "?")) for i, _ in acc],
+         [SIZE_COLORS[CIRCLES[circle_of[i]].size] if i in circle_of else UNCLASSIFIED for i, _ in acc]),
+        (paths.REJECTED, rej, [f.reason or "" for _, f in rej], REJECTED),
+    ):
+        strips = _strips(fits) - o if fits else []
+        rec.log(path, rr.LineStrips2D(strips, labels=labels, colors=colors, radii=1.0 if path == paths.ACCEPTED else 0.5,
+                                      show_labels=path == paths.ACCEPTED))
+    classified = [(cid, trace.fits[i]) for cid, i in sorted(trace.circles.items())]
+    rec.log(paths.IMAGE_ELLIPSES, rr.LineStrips2D(
+        _strips(classified) if classified else [], labels=[str(c) for c, _ in classified],
+        colors=[SIZE_COLORS[CIRCLES[c].size] for c, _ in classified], radii=1.5))
+
+
+def _strips(fits: list[tuple[Any, Any]]) -> np.ndarray:
+    return ellipse_polylines(np.array([f.center for _, f in fits], np.float64),
+                             np.array([f.axes for _, f in fits], np.float64),
+                             np.array([f.angle_deg or 0.0 for _, f in fits], np.float64))
+
+
+def log_subrects(rec: Any, trace: Trace) -> None:
+    import rerun as rr
+
+    o = _origin(trace)
+    items = sorted(trace.subrects.items())
+    rec.log(paths.SUBRECTS, rr.Boxes2D(
+        mins=[(r.x1 - o[0], r.y1 - o[1]) for _, r in items], sizes=[(r.width, r.height) for _, r in items],
+        labels=[n for n, _ in items], colors=(255, 255, 255, 120), radii=0.5, show_labels=False))
+
+
+def log_centres(rec: Any, trace: Trace) -> None:
+    """PnP's image points (labelled with the centre index) and their reprojection."""
+    import rerun as rr
+
+    o = _origin(trace)
+    pts = np.asarray(trace.image_points, np.float64).reshape(-1, 2)
+    labels = [f"c{k}" for k in trace.centre_ids]
+    rec.log(paths.CENTRES, rr.Points2D(pts - o, labels=labels, colors=CENTRE, radii=2.5))
+    rep = np.asarray(trace.reprojected, np.float64).reshape(-1, 2)
+    if not trace.ok:
+        rep = np.zeros((0, 2))
+    rec.log(paths.REPROJECTED, rr.Points2D(rep - o, colors=REPROJECTED, radii=1.5))
+    rec.log(paths.IMAGE_REPROJECTED, rr.Points2D(rep, colors=REPROJECTED, radii=2.5))
+
+
+# ----------------------------------------------------------------------------- 3-D views
+def log_camera(rec: Any, frame: Frame) -> None:
+    import rerun as rr
+
+    w, h = frame.size
+    rec.log(paths.CAMERA, rr.Pinhole(image_from_camera=frame.intrinsics.K, resolution=[w, h],
+                                     image_plane_distance=0.1))
+
+
+def log_points(rec: Any, frame: Frame, trace: Trace, settings: CloudSettings) -> None:
+    import rerun as rr
+
+    crop = trace.crop or _union(frame.rects)
+    if frame.depth_mm is None or crop is None:
+        rec.log(paths.POINTS, rr.Clear(recursive=False))
+        return
+    pts, cols = socket_cloud(frame.depth_mm, frame.image, frame.intrinsics, crop, trace.z_mean_mm, settings)
+    rec.log(paths.POINTS, rr.Points3D(pts, colors=cols, radii=0.6 * settings.voxel_m))
+
+
+def _union(rects: Rectangles) -> Rect | None:
+    rs = [r for r in (rects.upper, rects.lower) if r is not None and not r.is_inverted]
+    if not rs:
+        return None
+    return Rect(min(r.x1 for r in rs), min(r.y1 for r in rs), max(r.x2 for r in rs), max(r.y2 for r in rs))
+
+
+def _model_strips() -> list[np.ndarray]:
+    """The ten rims in the socket frame, metres, closed."""
+    out = []
+    for cid in CIRCLE_IDS:
+        p = circle_points_mm(cid, 48) * MM
+        out.append(np.vstack([p, p[:1]]))
+    return out
+
+
+def log_socket(rec: Any, trace: Trace) -> None:
+    """PnP pose as Transform3D (socket → camera), the model's rims and the socket's axes."""
+    import rerun as rr
+
+    if not trace.ok or trace.pose is None:
+        rec.log(paths.SOCKET, rr.Clear(recursive=True))
+        return
+    p = trace.pose
+    rec.log(paths.SOCKET, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
+                                         mat3x3=np.asarray(p.R, np.float64)),
+            rr.TransformAxes3D(axis_length=0.03))
+    rec.log(paths.SOCKET_MODEL, rr.LineStrips3D(
+        _model_strips(), labels=[str(c) for c in CIRCLE_IDS],
+        colors=[SIZE_COLORS[CIRCLES[c].size] for c in CIRCLE_IDS], radii=0.0006))
+
+
+def log_truth(rec: Any, frame: Frame) -> None:
+    """The simulator's ground-truth pose, dimmed, to compare with the estimate."""
+    import rerun as rr
+
+    if frame.truth is None:
+        rec.log(paths.TRUTH, rr.Clear(recursive=True))
+        return
+    rec.log(paths.TRUTH, rr.Transform3D(translation=np.asarray(frame.truth.t_mm, np.float64) * MM,
+                                        mat3x3=np.asarray(frame.truth.R, np.float64)))
+    rec.log(paths.TRUTH_MODEL, rr.LineStrips3D(_model_strips(), colors=TRUTH, radii=0.0003))
+
+
+# ----------------------------------------------------------------------------- series and text
+def log_series(rec: Any, trace: Trace) -> None:
+    """Pose (robot frame), centres found, reprojection error, per-stage milliseconds."""
+    import rerun as rr
+
+    rec.log(paths.CENTRES_FOUND, rr.Scalars(float(trace.n_points)))
+    if trace.ok and trace.pose is not None:
+        robot = trace.pose.robot
+        for k, path in {**paths.POSITION, **paths.ROTATION}.items():
+            rec.log(path, rr.Scalars(float(robot[k])))
+        rec.log(paths.REPROJECTION, rr.Scalars(float(trace.pose.reprojection_px)))
+    for stage, ms in trace.timings_ms.items():
+        rec.log(paths.stage_ms(stage), rr.Scalars(float(ms)))
+    if trace.timings_ms:
+        rec.log(paths.stage_ms("total"), rr.Scalars(float(sum(trace.timings_ms.values()))))
+
+
+def status_line(trace: Trace) -> str:
+    if trace.ok and trace.pose is not None:
+        r = trace.pose.robot
+        return (f"{trace.frame}: ok, {trace.n_points} centres, reprojection {trace.pose.reprojection_px:.2f} px, "
+                f"x {r['x']:.1f} y {r['y']:.1f} z {r['z']:.1f} mm")
+    code = f" ({trace.failure})" if trace.failure else ""
+    return f"{trace.frame}: {trace.status}{code}: {trace.reason or 'no reason given'}"
+
+
+def log_status(rec: Any, trace: Trace) -> None:
+    import rerun as rr
+
+    level = {"ok": rr.TextLogLevel.INFO, "error": rr.TextLogLevel.ERROR}.get(trace.status, rr.TextLogLevel.WARN)
+    rec.log(paths.STATUS_LOG, rr.TextLog(status_line(trace), level=level))
+
+
+def log_source_error(rec: Any, name: str, reason: str) -> None:
+    """A frame the source could not deliver (it is skipped; the session goes on)."""
+    import rerun as rr
+
+    rec.log(paths.STATUS_LOG, rr.TextLog(f"{name}: skipped by the source: {reason}", level=rr.TextLogLevel.ERROR))
+
+
+def log_result(rec: Any, trace: Trace) -> None:
+    """The per-frame result contract as JSON: what ``ccs-viz compare`` reads back."""
+    import rerun as rr
+
+    rec.log(paths.RESULT, rr.TextDocument(json.dumps(trace.to_result(), indent=1, default=_json_default),
+                                          media_type=rr.MediaType.TEXT))
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, float) and math.isnan(o):
+        return None
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

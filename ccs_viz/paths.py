@@ -1,0 +1,91 @@
+"""The one tree of Rerun entity paths, used by the logging, the blueprint and the reader.
+
+Overlays live under the image they annotate, so a view rooted at an image shows its
+annotations and nothing else. Two coordinate systems appear:
+
+* ``camera/image/**``: full-image pixels (u right, v down) of the left camera.
+* ``crop/**``: pixels of the crop the pipeline processed (full-image minus the crop's
+  top-left corner); the overlays on the gray crop are the pipeline's own geometry.
+* ``world/**``: the 3-D view, the left camera frame in **metres** (x right, y down,
+  z forward: RDF). The socket sits under ``world/socket`` with its PnP pose.
+
+``raw/**`` (and ``camera/image``, which is logged once, losslessly, as the raw input
+and the view at the same time) holds exactly what a replay needs to rebuild each Frame.
+"""
+
+from __future__ import annotations
+
+from ccs_pose.trace import STAGE_IMAGES
+
+# --- the left image and what annotates it (full-image pixels) -----------------------------
+IMAGE = "camera/image"
+"""Left image, BGR uint8, lossless: the camera view and the raw input in one."""
+RECTS = "camera/image/rects"
+"""Detector rectangles (upper J1772, lower DC)."""
+IMAGE_ELLIPSES = "camera/image/ellipses"
+"""Accepted, classified ellipses, labelled with their circle id."""
+IMAGE_REPROJECTED = "camera/image/reprojected"
+"""The socket model's PnP centres reprojected with the estimated pose."""
+
+# --- the crop: six stage images and the fitting overlays (crop pixels) --------------------
+STAGES: dict[str, str] = {name: f"crop/{name}" for name in STAGE_IMAGES}
+"""crop/gray, crop/median, crop/equalized, crop/gamma, crop/threshold, crop/canny."""
+OVERLAY = STAGES["gray"]
+"""The image the ellipse overlay is drawn on."""
+CONTOURS = f"{OVERLAY}/contours"
+ACCEPTED = f"{OVERLAY}/ellipses/accepted"
+REJECTED = f"{OVERLAY}/ellipses/rejected"
+SUBRECTS = f"{OVERLAY}/subrects"
+CENTRES = f"{OVERLAY}/centres"
+"""The image points PnP was given (detected centres), labelled with the centre index."""
+REPROJECTED = f"{OVERLAY}/reprojected"
+
+# --- 3-D, camera frame, metres ------------------------------------------------------------
+WORLD = "world"
+CAMERA = "world/camera"
+"""Pinhole of the left camera (the frustum)."""
+POINTS = "world/points"
+"""Depth back-projected around the socket, voxel down-sampled."""
+SOCKET = "world/socket"
+"""Transform3D socket -> camera from PnP, with TransformAxes3D."""
+SOCKET_MODEL = "world/socket/model"
+"""The ten circles in the socket frame (static)."""
+TRUTH = "world/truth"
+"""Ground-truth pose of a simulated frame (absent for real cameras)."""
+TRUTH_MODEL = "world/truth/model"
+
+# --- time series --------------------------------------------------------------------------
+POSITION = {k: f"series/position_mm/{k}" for k in ("x", "y", "z")}
+"""Robot (xArm TCP) frame position, mm."""
+ROTATION = {k: f"series/rotation_deg/{k}" for k in ("roll", "pitch", "yaw")}
+"""Robot frame angles, degrees."""
+CENTRES_FOUND = "series/quality/centres"
+REPROJECTION = "series/quality/reprojection_px"
+STAGE_MS = "series/stage_ms"
+"""Parent of one series per pipeline stage (``series/stage_ms/<stage>``) plus ``total``."""
+
+
+def stage_ms(stage: str) -> str:
+    return f"{STAGE_MS}/{stage}"
+
+
+# --- text ---------------------------------------------------------------------------------
+STATUS_LOG = "log/status"
+"""One TextLog line per frame: status and reason."""
+RESULT = "results/frame"
+"""The frame's ``Trace.to_result()`` as JSON (what ``compare`` reads)."""
+
+# --- raw inputs (with IMAGE) --------------------------------------------------------------
+RAW_IMAGE = IMAGE
+RAW_DEPTH = "raw/depth"
+"""Depth, float32 millimetres with NaN, exactly as the Frame held it (DepthImage, meter=1000)."""
+RAW_CALIBRATION = "raw/calibration"
+RAW_RECTS = "raw/rects"
+RAW_FRAME = "raw/frame"
+"""Frame name, source index, timestamp, ground truth: JSON."""
+
+PROPERTY = "ccs_viz"
+"""Recording property (entity ``/__properties/ccs_viz``) carrying marker, version, Params."""
+MARKER = "ccs-viz recording"
+FORMAT_VERSION = 1
+"""Bumped when the raw-input layout changes, so an old reader refuses a newer file."""

@@ -1,0 +1,300 @@
+"""Read a ccs-viz recording back: its Params and version, its raw Frames, its per-frame results.
+
+Reading uses rerun-sdk's own reader (``rerun.chunk.RrdReader``). A ``.rrd`` cut short (a
+killed process, a full disk, a power loss) has no footer and ends inside a message; the
+reader refuses such a file, so ``_recover`` walks the file's message framing, keeps every
+complete message and hands that prefix to the reader. A frame counts as recovered when
+all its raw inputs (image, calibration, rectangles, metadata and, when it had one, depth)
+made it into the file; the others are counted and dropped.
+
+The .rrd framing (rerun 0.41, ``re_log_encoding``): a 12-byte stream header ``RRF2`` +
+version + options, then messages of a 16-byte header (kind u64 LE, payload length u64 LE)
+and the payload; kind 0 is the end-of-stream message, followed by a 32-byte trailer that
+ends in ``RRF2FOOT`` + u32.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles, Truth
+from ccs_pose.params import Params
+
+from . import paths
+from .errors import UserError
+from .sinks import APPLICATION_ID
+
+FOURCC = b"RRF2"
+STREAM_HEADER = 12
+MESSAGE_HEADER = 16
+TRAILER = 32
+CONTENT_KINDS = (1, 2, 3)
+"""SetStoreInfo, ArrowMsg, BlueprintActivationCommand."""
+END_KIND = 0
+
+_RAW = (paths.RAW_IMAGE, paths.RAW_CALIBRATION, paths.RAW_RECTS, paths.RAW_FRAME)
+
+
+@dataclass(frozen=True)
+class RecordedFrame:
+    """One replayable frame: its position on the ``frame`` timeline and the Frame itself."""
+
+    seq: int
+    frame: Frame
+    capture_ns: int
+
+
+@dataclass
+class Recording:
+    """An opened ccs-viz recording. Use as a context manager (a truncated file needs a temp copy)."""
+
+    path: Path
+    properties: dict[str, Any]
+    truncated_at: int | None = None
+    """File size when the file was cut short; None when complete."""
+    incomplete: int = 0
+    """Frames seen with some but not all raw inputs (set after iterating ``frames()``)."""
+    _readable: Path | None = None
+    _tmpdir: str | None = field(default=None, repr=False)
+
+    @property
+    def params(self) -> Params:
+        try:
+            return Params.from_json(self.properties["params"])
+        except (KeyError, ValueError, TypeError) as e:
+            raise UserError(f"{self.path}: recorded parameters unreadable ({str(e).splitlines()[0]})") from None
+
+    @property
+    def version(self) -> str:
+        return str(self.properties.get("version", "unknown"))
+
+    def frames(self) -> Iterator[RecordedFrame]:
+        """Every complete frame, as its raw inputs complete in the file (file order)."""
+        pending: dict[int, dict[str, Any]] = {}
+        self.incomplete = 0
+        content = ["/" + p for p in _RAW + (paths.RAW_DEPTH,)]
+        for path, seq, value in self._rows(content):
+            got = pending.setdefault(seq, {})
+            got[path] = value
+            if _complete(got):
+                yield _frame(seq, pending.pop(seq), self.path)
+        self.incomplete = len(pending)
+
+    def require_frames(self) -> None:
+        """A one-line error unless the file holds raw inputs (a frame's metadata at least)."""
+        for _ in self._rows(["/" + paths.RAW_FRAME]):
+            return
+        raise UserError(f"{self.path}: no raw inputs to replay (no frame was recorded)")
+
+    def results(self) -> dict[int, dict[str, Any]]:
+        """The logged ``Trace.to_result()`` of every frame, by ``frame`` sequence."""
+        out: dict[int, dict[str, Any]] = {}
+        for _, seq, text in self._rows(["/" + paths.RESULT]):
+            try:
+                out[seq] = json.loads(text)
+            except json.JSONDecodeError:
+                raise UserError(f"{self.path}: frame {seq} has an unreadable result") from None
+        return out
+
+    def _rows(self, content: list[str]) -> Iterator[tuple[str, int, Any]]:
+        """(entity path, frame sequence, decoded value) of every data row under ``content``."""
+        from rerun.chunk import RrdReader
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            reader = RrdReader(str(self._readable or self.path))
+        try:
+            for chunk in reader.stream().filter(content=content, is_static=False):
+                yield from _decode_chunk(chunk)
+        except RuntimeError as e:  # a damaged message past the framing check: keep what came before
+            warnings.warn(f"{self.path}: stopped reading at a damaged message ({str(e).splitlines()[0]})")
+
+    def close(self) -> None:
+        if self._tmpdir is not None:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            self._tmpdir = None
+
+    def __enter__(self) -> "Recording":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_recording(path: str | Path) -> Recording:
+    """Open and validate a ccs-viz .rrd; a foreign or unusable file is a one-line UserError."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such file")
+    with open(path, "rb") as f:
+        head = f.read(STREAM_HEADER)
+    if head[:4] != FOURCC:
+        raise UserError(f"{path}: not a Rerun 0.41 recording (.rrd)")
+    rec = Recording(path, {})
+    reader = _try_reader(path)
+    if reader is None:
+        cut = _recover(path)
+        if cut is None:
+            raise UserError(f"{path}: damaged beyond recovery (no complete message)")
+        rec._tmpdir = tempfile.mkdtemp(prefix="ccs-viz-recover-")
+        rec._readable = Path(rec._tmpdir) / path.name
+        _copy_prefix(path, rec._readable, cut)
+        rec.truncated_at = path.stat().st_size
+        reader = _try_reader(rec._readable)
+        if reader is None:
+            rec.close()
+            raise UserError(f"{path}: damaged beyond recovery (the Rerun reader refuses its complete part)")
+    stores = reader.recordings()
+    if not stores:
+        rec.close()
+        what = "cut short before any frame was written" if rec.truncated_at else "holds no recording"
+        raise UserError(f"{path}: {what}")
+    if not any(s.application_id == APPLICATION_ID for s in stores):
+        rec.close()
+        raise UserError(f"{path}: not a ccs-viz recording (application {stores[0].application_id!r})")
+    rec.properties = _properties(reader)
+    if rec.properties.get("marker") != paths.MARKER:
+        rec.close()
+        raise UserError(f"{path}: not a ccs-viz recording (no ccs-viz recording properties)")
+    fmt = int(rec.properties.get("format", 0))
+    if fmt != paths.FORMAT_VERSION:
+        rec.close()
+        raise UserError(f"{path}: recording format {fmt}, this ccs-viz reads format {paths.FORMAT_VERSION}")
+    return rec
+
+
+def _try_reader(path: Path) -> Any | None:
+    from rerun.chunk import RrdReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            reader = RrdReader(str(path))
+            reader.recordings()  # the reader is lazy: this is where a cut file fails
+            return reader
+    except RuntimeError:
+        return None
+
+
+def _recover(path: Path) -> int | None:
+    """Length of the longest prefix made of whole messages (no end-of-stream), or None."""
+    size = path.stat().st_size
+    good: int | None = None
+    with open(path, "rb") as f:
+        off = 0
+        while True:
+            f.seek(off)
+            head = f.read(MESSAGE_HEADER)
+            if head[:4] == FOURCC and len(head) >= STREAM_HEADER:
+                off += STREAM_HEADER
+                continue
+            if len(head) < MESSAGE_HEADER:
+                break
+            kind, length = struct.unpack("<QQ", head)
+            end = off + MESSAGE_HEADER + length
+            if kind not in CONTENT_KINDS or end > size:
+                break  # end-of-stream with a lost trailer, garbage, or a message cut short
+            off = end
+            good = off
+    return good
+
+
+def _copy_prefix(src: Path, dst: Path, n: int) -> None:
+    with open(src, "rb") as fi, open(dst, "wb") as fo:
+        left = n
+        while left > 0:
+            buf = fi.read(min(left, 1 << 22))
+            if not buf:
+                break
+            fo.write(buf)
+            left -= len(buf)
+
+
+def _properties(reader: Any) -> dict[str, Any]:
+    """The ``ccs_viz`` recording property's values (strings and numbers)."""
+    out: dict[str, Any] = {}
+    entity = "/__properties/" + paths.PROPERTY
+    for chunk in reader.stream().filter(content=entity):
+        rb = chunk.to_record_batch()
+        for name in rb.schema.names:
+            if name.startswith("rerun.") or name in ("log_time",):
+                continue
+            cell = rb.column(name)[rb.num_rows - 1].as_py()
+            if cell:
+                out[name] = cell[0]
+    return out
+
+
+# ----------------------------------------------------------------------------- decoding
+def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
+    path = chunk.entity_path.lstrip("/")
+    rb = chunk.to_record_batch()
+    names = set(rb.schema.names)
+    if "frame" not in names:
+        return
+    seqs = rb.column("frame").to_numpy(zero_copy_only=False)
+    if path in (paths.RAW_IMAGE, paths.RAW_DEPTH):
+        kind = "Image" if path == paths.RAW_IMAGE else "DepthImage"
+        if f"{kind}:buffer" not in names or f"{kind}:format" not in names:
+            return  # e.g. a Clear of the depth of a frame without depth
+        bufs, fmts = rb.column(f"{kind}:buffer"), rb.column(f"{kind}:format")
+        for i, seq in enumerate(seqs):
+            b, f = bufs[i], fmts[i].as_py()
+            if b.is_valid and len(b) and f:
+                yield path, int(seq), (b.values[0].values.to_numpy(zero_copy_only=False), f[0])
+        return
+    column = {paths.RAW_CALIBRATION: "calibration", paths.RAW_RECTS: "rects", paths.RAW_FRAME: "meta",
+              paths.RESULT: "TextDocument:text"}.get(path)
+    if column is None or column not in names:
+        return
+    col = rb.column(column)
+    for i, seq in enumerate(seqs):
+        cell = col[i].as_py()
+        if cell:
+            yield path, int(seq), cell[0]
+
+
+def _complete(got: dict[str, Any]) -> bool:
+    if not all(p in got for p in _RAW):
+        return False
+    meta = json.loads(got[paths.RAW_FRAME])
+    return paths.RAW_DEPTH in got or not meta.get("has_depth", False)
+
+
+def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
+    """Rebuild the exact Frame from its raw rows."""
+    import rerun as rr
+
+    meta = json.loads(got[paths.RAW_FRAME])
+    data, fmt = got[paths.RAW_IMAGE]
+    if fmt.get("color_model") != rr.ColorModel.BGR.value or fmt.get("channel_datatype") != rr.ChannelDatatype.U8.value:
+        raise UserError(f"{src}: frame {seq}: raw image is not 8-bit BGR")
+    image = np.array(data, dtype=np.uint8).reshape(fmt["height"], fmt["width"], 3)
+    depth = None
+    if meta.get("has_depth"):
+        dbytes, dfmt = got[paths.RAW_DEPTH]
+        if dfmt.get("channel_datatype") != rr.ChannelDatatype.F32.value:
+            raise UserError(f"{src}: frame {seq}: raw depth is not float32")
+        depth = np.frombuffer(np.asarray(dbytes, np.uint8).tobytes(), np.float32).reshape(dfmt["height"], dfmt["width"])
+        depth = depth.copy()
+    rects = json.loads(got[paths.RAW_RECTS])
+    truth = meta.get("truth")
+    frame = Frame(
+        name=meta["name"], image=image, depth_mm=depth,
+        intrinsics=Intrinsics.from_json(json.loads(got[paths.RAW_CALIBRATION])),
+        rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
+                         lower=None if rects["lower"] is None else Rect(*rects["lower"])),
+        index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
+        truth=None if truth is None else Truth.from_dict(truth))
+    return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
+
+

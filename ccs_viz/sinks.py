@@ -1,0 +1,160 @@
+"""Where a session's recording goes: a spawned viewer, a file, the web viewer, a remote viewer.
+
+Any combination may be given. With none, a machine with a display spawns the native
+viewer; a headless one (no ``DISPLAY``/``WAYLAND_DISPLAY``) saves into ``recordings/``
+and says where. ``close()`` flushes and disconnects, which writes the file's footer: a
+session that ends (frames exhausted, ``--frames`` reached, Ctrl-C) leaves a complete file.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .errors import UserError
+
+APPLICATION_ID = "ccs-viz"
+DEFAULT_GRPC_PORT = 9876
+DEFAULT_WEB_PORT = 9090
+
+
+@dataclass(frozen=True)
+class SinkOptions:
+    """What the command line asked for."""
+
+    spawn: bool = False
+    save: Path | None = None
+    serve_web: bool = False
+    connect: str | None = None
+    web_port: int = DEFAULT_WEB_PORT
+    grpc_port: int = DEFAULT_GRPC_PORT
+
+    @property
+    def any(self) -> bool:
+        return self.spawn or self.save is not None or self.serve_web or self.connect is not None
+
+
+@dataclass
+class Session:
+    """An open recording stream and a description of where it goes."""
+
+    rec: Any
+    where: list[str] = field(default_factory=list)
+    file: Path | None = None
+    serving: bool = False
+
+    def close(self) -> None:
+        """Flush everything and close the sinks (writes the .rrd footer)."""
+        self.rec.flush(timeout_sec=60.0)
+        self.rec.disconnect()
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
+
+
+def default_file(folder: Path = Path("recordings")) -> Path:
+    return folder / time.strftime("session-%Y%m%d-%H%M%S.rrd")
+
+
+def resolve(opts: SinkOptions) -> SinkOptions:
+    """Fill in the default sink: spawn with a display, else a file in ``recordings/``."""
+    if opts.any:
+        return opts
+    if has_display():
+        return SinkOptions(spawn=True, web_port=opts.web_port, grpc_port=opts.grpc_port)
+    return SinkOptions(save=default_file(), web_port=opts.web_port, grpc_port=opts.grpc_port)
+
+
+def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
+    """A new recording (own id, never the global one) with the requested sinks attached."""
+    import rerun as rr
+
+    opts = resolve(opts)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+    rec.send_recording_name(name)
+    sinks: list[Any] = []
+    session = Session(rec)
+    if opts.save is not None:
+        path = Path(opts.save)
+        if path.suffix != ".rrd":
+            raise UserError(f"{path}: a recording file must end in .rrd")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with open(path, "wb"):
+                pass
+        except OSError as e:
+            raise UserError(f"{path}: cannot write ({e.strerror})") from None
+        sinks.append(rr.FileSink(str(path)))
+        session.file = path
+        session.where.append(f"saving to {path}")
+    if opts.spawn:
+        try:
+            rr.spawn(port=opts.grpc_port, connect=False)
+        except Exception as e:  # the SDK raises plain RuntimeError/FileNotFoundError here
+            raise UserError(f"cannot start the Rerun viewer ({str(e).splitlines()[0]}); "
+                            "use --save FILE.rrd or --serve-web") from None
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{opts.grpc_port}/proxy"))
+        session.where.append("viewer spawned")
+    if opts.connect is not None:
+        if not opts.connect.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+            raise UserError(f"--connect expects rerun+http://HOST:PORT/proxy, got {opts.connect!r}")
+        sinks.append(rr.GrpcSink(opts.connect))
+        session.where.append(f"streaming to {opts.connect}")
+    if opts.serve_web:
+        server = rr.GrpcServerSink(port=opts.grpc_port)
+        sinks.append(server)
+        session.serving = True
+    try:
+        rec.set_sinks(*sinks, default_blueprint=blueprint)
+    except (ValueError, RuntimeError) as e:
+        raise UserError(f"cannot open the Rerun sinks: {str(e).splitlines()[0]}") from None
+    if opts.serve_web:
+        rr.serve_web_viewer(web_port=opts.web_port, open_browser=False, connect_to=server.uri)
+        session.where.append(f"web viewer at http://localhost:{opts.web_port}/?url={server.uri}")
+    return session
+
+
+def sink_options(fn: Callable) -> Callable:
+    """``--spawn``, ``--save FILE.rrd`` (``-o``), ``--serve-web``, ``--connect URL``, ports."""
+    import click
+
+    for opt in reversed([
+        click.option("--spawn", is_flag=True, help="Spawn the native Rerun viewer and stream to it."),
+        click.option("--save", "-o", "save", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                     help="Write the recording to FILE.rrd."),
+        click.option("--serve-web", is_flag=True,
+                     help="Serve the Rerun web viewer on localhost (for a headless robot computer)."),
+        click.option("--connect", metavar="URL", default=None,
+                     help="Stream to a running viewer, e.g. rerun+http://HOST:9876/proxy."),
+        click.option("--web-port", type=int, default=DEFAULT_WEB_PORT, show_default=True,
+                     help="HTTP port of --serve-web."),
+        click.option("--grpc-port", type=int, default=DEFAULT_GRPC_PORT, show_default=True,
+                     help="gRPC port of --spawn / --serve-web."),
+    ]):
+        fn = opt(fn)
+    return fn
+
+
+def options_from(spawn: bool, save: Path | None, serve_web: bool, connect: str | None, web_port: int,
+                 grpc_port: int) -> SinkOptions:
+    return SinkOptions(spawn, save, serve_web, connect, web_port, grpc_port)
+
+
+def wait_while_serving(session: Session) -> None:
+    """Keep the web viewer up after the session until Ctrl-C (the data lives in this process)."""
+    import click
+
+    if not session.serving:
+        return
+    click.echo("session done; the web viewer keeps serving it - Ctrl-C to quit", err=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
