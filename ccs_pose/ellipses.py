@@ -13,6 +13,7 @@ pass over the concatenated points, and the 3×3 eigenproblems are solved as a st
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -72,7 +73,7 @@ def _gate(fit: EllipseFit, g: FitGates) -> EllipseFit:
         reason = f"axis ratio {ratio:.2f} outside ({1 - g.axis_ratio_tol:g}, {1 + g.axis_ratio_tol:g})"
     if reason is None:
         return fit
-    return EllipseFit(fit.contour, fit.n_points, fit.center, fit.axes, fit.angle_deg, fit.residual, fit.conic, reason)
+    return dataclasses.replace(fit, reason=reason)
 
 
 def _moments(contours: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -89,7 +90,7 @@ def _moments(contours: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.nda
     x2, y2, xy = x * x, y * y, x * y
     mono = np.stack([np.ones_like(x), x, y, x2, xy, y2, x2 * x, x2 * y, x * y2, y2 * y,
                      x2 * x2, x2 * xy, x2 * y2, xy * y2, y2 * y2], axis=1)
-    return mean, scale, np.add.reduceat(mono, starts, axis=0), lengths
+    return mean, scale, np.add.reduceat(mono, starts, axis=0), lengths, q, starts
 
 
 # index of each monomial x^i y^j in the stack built by _moments
@@ -105,7 +106,7 @@ def _scatter(m: np.ndarray, rows: list, cols: list) -> np.ndarray:
 
 
 def _fit_batch(contours: list[np.ndarray], ids: list[int]) -> list[EllipseFit]:
-    mean, scale, m, lengths = _moments(contours)
+    mean, scale, m, lengths, q, starts = _moments(contours)
     S1, S2, S3 = _scatter(m, _Q, _Q), _scatter(m, _Q, _L), _scatter(m, _L, _L)
     ok = np.abs(np.linalg.det(S3)) > 1e-9 * np.maximum(1.0, lengths.astype(float)) ** 3
     S3 = np.where(ok[:, None, None], S3, np.eye(3))
@@ -124,6 +125,7 @@ def _fit_batch(contours: list[np.ndarray], ids: list[int]) -> list[EllipseFit]:
           + np.einsum("ki,kij,kj->k", t2, S3, t2))
     residual = np.sqrt(np.maximum(r2, 0.0)) * scale**2
     theta = np.concatenate([t1, t2], axis=1)
+    edge_rms = _sampson_rms(theta, q, starts, lengths) * scale
     centre, axes, angle, real = _geometry(theta)
     conic = _denormalise(theta, mean, scale)
     centre = centre * scale[:, None] + mean
@@ -141,8 +143,19 @@ def _fit_batch(contours: list[np.ndarray], ids: list[int]) -> list[EllipseFit]:
         else:
             out.append(EllipseFit(i, n, (float(centre[k, 0]), float(centre[k, 1])),
                                   (float(axes[k, 0]), float(axes[k, 1])), float(angle[k]), float(residual[k]),
-                                  tuple(conic[k].tolist()), None))
+                                  tuple(conic[k].tolist()), None, float(edge_rms[k])))
     return out
+
+
+def _sampson_rms(theta: np.ndarray, q: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Per contour, RMS of |F| / |∇F| over its (normalised) points: first-order geometric distance."""
+    A, B, C, D, E, F = (np.repeat(theta[:, k], lengths) for k in range(6))
+    x, y = q[:, 0], q[:, 1]
+    val = A * x * x + B * x * y + C * y * y + D * x + E * y + F
+    gx, gy = 2 * A * x + B * y + D, B * x + 2 * C * y + E
+    with np.errstate(all="ignore"):
+        d2 = val * val / np.maximum(gx * gx + gy * gy, 1e-24)
+    return np.sqrt(np.add.reduceat(d2, starts) / lengths)
 
 
 def _geometry(theta: np.ndarray):

@@ -37,7 +37,7 @@ class Params:
     """Sobel aperture of Canny: 3, 5 or 7."""
 
     # --- ellipse fitting (thesis Listing A.3/A.4) ---
-    min_contour_points: int = 6
+    min_contour_points: int = 5
     """Contours with fewer points are rejected before fitting (a conic has 5 dof)."""
     max_residual: float = 700.0
     """Gate on the algebraic residual ||D θ|| of the direct fit."""
@@ -56,8 +56,28 @@ class Params:
     min_points: int = 4
     """Fewest distinct centres PnP is run on."""
 
-    # --- robust method (issue 6); ignored by 'thesis' ---
+    # --- robust method; ignored by 'thesis' ---
+    candidate_max_edge_rms: float = 1.5
+    """Robust: a candidate ellipse's RMS geometric (Sampson) distance to its contour, px."""
+    candidate_axis_ratio: float = 1.6
+    """Robust: largest major/minor of a candidate (steeper views than the thesis's 1.3)."""
+    match_tol: float = 0.35
+    """Robust: matching radius around a predicted centre, as a fraction of the large radius."""
+    refine_edges: int = 1
+    """Robust: 1 = re-measure every circle on sub-pixel gray-level edges around its predicted ellipse."""
+    min_edge_support: float = 0.6
+    """Robust: share of rays that must find the edge for a model-guided circle to count."""
+    correct_centres: int = 1
+    """Robust: 1 = correct ellipse centres for perspective with the current pose."""
+    max_reprojection_px: float = 1.5
+    """Robust: a pose whose RMS reprojection error exceeds this is untrusted."""
+    max_depth_disagreement_mm: float = 20.0
+    """Robust: untrusted when PnP's distance and the depth map's disagree by more (0 = no check)."""
+    min_ambiguity_ratio: float = 1.5
+    """Robust: with fewer than 6 centres, IPPE's second solution must fit this much worse."""
+
     extra: Mapping[str, Any] = field(default_factory=dict)
+    """Free-form, for experiments; stored with the recording like every other field."""
 
     def __post_init__(self) -> None:
         problems = list(_problems(self))
@@ -152,3 +172,17 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     if not 4 <= p.min_points <= 8:
         yield f"min_points must be between 4 and 8, got {p.min_points}"
+    for name in ("candidate_max_edge_rms", "match_tol", "max_reprojection_px", "candidate_axis_ratio"):
+        if not getattr(p, name) > 0:
+            yield f"{name} must be > 0, got {getattr(p, name)}"
+    if p.candidate_axis_ratio < 1:
+        yield f"candidate_axis_ratio must be >= 1, got {p.candidate_axis_ratio}"
+    for name in ("refine_edges", "correct_centres"):
+        if getattr(p, name) not in (0, 1):
+            yield f"{name} must be 0 or 1, got {getattr(p, name)}"
+    if not 0 < p.min_edge_support <= 1:
+        yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
+    if p.max_depth_disagreement_mm < 0:
+        yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
+    if p.min_ambiguity_ratio < 1:
+        yield f"min_ambiguity_ratio must be >= 1, got {p.min_ambiguity_ratio}"

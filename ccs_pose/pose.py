@@ -82,3 +82,60 @@ def make_pose(rvec: np.ndarray, tvec: np.ndarray, image_pts: np.ndarray, object_
     R = R_from_rvec(rvec)
     return Pose(R=R, t_mm=np.asarray(tvec, dtype=np.float64), reprojection_px=rms,
                 robot=robot_from_pose(R, tvec), covariance=covariance), proj
+
+
+# --------------------------------------------------------------------------- robust method
+def pose_from_homography(H: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """(rvec, t_mm) from a socket-plane → image homography: K⁻¹H ∝ [r1 r2 t] (Zhang 2000, §3.1)."""
+    M = np.linalg.solve(intr.K, H)
+    lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
+    if M[2, 2] * lam < 0:
+        lam = -lam
+    r1, r2, t = lam * M[:, 0], lam * M[:, 1], lam * M[:, 2]
+    U, _, Vt = np.linalg.svd(np.column_stack([r1, r2, np.cross(r1, r2)]))
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    rvec, _ = cv2.Rodrigues(R)
+    return rvec.ravel(), t
+
+
+def solve_ippe(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Both IPPE solutions of the planar PnP (Collins & Bartoli 2014), best first: (rvec, t_mm, RMS px)."""
+    if len(image_pts) < 4 or not np.all(np.isfinite(image_pts)):
+        return []
+    try:
+        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(object_pts.reshape(-1, 1, 3).astype(np.float64),
+                                                    image_pts.reshape(-1, 1, 2).astype(np.float64),
+                                                    intr.K, intr.dist_array, flags=cv2.SOLVEPNP_IPPE)
+    except cv2.error:
+        return []
+    sols = [(np.asarray(r).ravel(), np.asarray(t).ravel(), float(np.ravel(e)[0]))
+            for r, t, e in zip(rvecs, tvecs, np.asarray(errs).reshape(-1)) if np.ravel(t)[2] > 0]
+    return sorted(sols, key=lambda s: s[2])
+
+
+def refine_lm(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+              tvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt refinement of the reprojection error from a given pose."""
+    r, t = rvec.reshape(3, 1).copy(), np.asarray(tvec, float).reshape(3, 1).copy()
+    r, t = cv2.solvePnPRefineLM(object_pts.reshape(-1, 1, 3).astype(np.float64),
+                                image_pts.reshape(-1, 1, 2).astype(np.float64), intr.K, intr.dist_array, r, t)
+    return r.ravel(), t.ravel()
+
+
+def pose_covariance(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                    tvec: np.ndarray, sigma_floor_px: float = 0.05) -> np.ndarray:
+    """6×6 covariance of (rvec rad, t mm) from the reprojection Jacobian: σ² (JᵀJ)⁻¹.
+
+    σ² is the residual variance (2N − 6 degrees of freedom), floored so that a perfect
+    fit on few points does not claim zero uncertainty.
+    """
+    proj, J = cv2.projectPoints(object_pts.reshape(-1, 1, 3), rvec.reshape(3, 1), np.reshape(tvec, (3, 1)),
+                                intr.K, intr.dist_array)
+    J = J[:, :6]
+    res = (proj.reshape(-1, 2) - image_pts).ravel()
+    dof = max(len(res) - 6, 1)
+    s2 = max(float(res @ res) / dof, sigma_floor_px**2)
+    try:
+        return s2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return np.full((6, 6), np.inf)

@@ -45,6 +45,10 @@ class EllipseFit:
     residual: float | None
     conic: tuple[float, ...] | None
     reason: str | None
+    edge_rms: float | None = None
+    """RMS geometric (Sampson) distance of the contour's points to the fit, px."""
+    source: str = "contour"
+    """'contour' (fitted to a contour), or 'edges' (re-measured on sub-pixel gray edges)."""
 
     @property
     def accepted(self) -> bool:
@@ -59,7 +63,7 @@ class EllipseFit:
     def to_json(self) -> dict[str, Any]:
         return {"center": list(self.center) if self.center else None,
                 "axes": list(self.axes) if self.axes else None,
-                "angle_deg": self.angle_deg, "residual": self.residual}
+                "angle_deg": self.angle_deg, "residual": self.residual, "source": self.source}
 
 
 @dataclass(frozen=True)

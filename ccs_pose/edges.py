@@ -1,0 +1,154 @@
+"""Sub-pixel gray-level edges around a predicted ellipse (the robust method's measurement).
+
+The thesis measures circles on contours of a binarised image, so every centre carries
+the threshold's pixel quantisation and its bias. Here a circle is re-measured on the
+gray image itself: rays are cast along the normals of the ellipse the current pose
+predicts, each ray's intensity profile is differentiated, and the gradient peak nearest
+the prediction is located to a fraction of a pixel by a parabola through its three
+samples. A direct ellipse fit to those points is the measurement; the share of rays
+that found a clear edge is its support.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .ellipses import fit_ellipse
+
+
+@dataclass(frozen=True)
+class EdgeMeasurement:
+    center: tuple[float, float]
+    axes: tuple[float, float]
+    angle_deg: float
+    support: float
+    """Share of rays whose edge was found and kept (0..1)."""
+    rms_px: float
+    """RMS geometric distance of the kept edge points to the fitted ellipse."""
+    points: np.ndarray
+    """(M, 2) kept sub-pixel edge points, full-image px."""
+
+
+def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points on ellipses and their unit outward normals.
+
+    center (m, 2), axes (m, 2) semi-axes, angle_deg (m,) — or one ellipse's scalars.
+    Returns (m, n, 2) points and (m, n, 2) normals (squeezed to (n, 2) for one ellipse).
+    """
+    single = np.ndim(angle_deg) == 0
+    C = np.atleast_2d(np.asarray(center, float))
+    A = np.atleast_2d(np.asarray(axes, float))
+    th = np.radians(np.atleast_1d(np.asarray(angle_deg, float)))[:, None]
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)[None, :]
+    a, b = A[:, :1], A[:, 1:2]
+    c, s = np.cos(th), np.sin(th)
+    x, y = a * np.cos(t), b * np.sin(t)
+    pts = np.stack([C[:, :1] + c * x - s * y, C[:, 1:2] + s * x + c * y], -1)
+    nx, ny = b * np.cos(t), a * np.sin(t)  # gradient of the implicit form, in the ellipse frame
+    nrm = np.stack([c * nx - s * ny, s * nx + c * ny], -1)
+    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    return (pts[0], nrm[0]) if single else (pts, nrm)
+
+
+def measure_ellipses(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple], *,
+                     n_rays: int = 64, n_samples: int = 17, min_contrast: float = 3.0,
+                     min_support: float = 0.5) -> list[EdgeMeasurement | None]:
+    """Re-measure predicted ellipses on a gray crop, all at once.
+
+    gray: (H, W) float32 crop (smoothed); origin: the crop's (x, y) in the full image;
+    predictions: (center, (major, minor), angle_deg) in full-image px. Each ray searches
+    ±(1.5 px + 20 % of the minor axis). min_contrast: smallest gradient peak, gray levels
+    per px, that counts as an edge. An entry is None when fewer than ``min_support`` of
+    its rays find the edge.
+    """
+    m = len(predictions)
+    if m == 0:
+        return []
+    centers = np.array([p[0] for p in predictions], float).reshape(m, 2)
+    axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
+    P, N = ellipse_points(centers, axes, np.array([p[2] for p in predictions], float), n_rays)  # (m, rays, 2)
+    step = (2 * (1.5 + 0.2 * axes.min(axis=1)) / (n_samples - 1))[:, None, None]
+    offs = (np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step  # (m, 1, samples)
+    S = P[:, :, None, :] + offs[..., None] * N[:, :, None, :] - np.asarray(origin, float)
+    prof = cv2.remap(gray, S[..., 0].reshape(m * n_rays, n_samples).astype(np.float32),
+                     S[..., 1].reshape(m * n_rays, n_samples).astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).reshape(m, n_rays, n_samples)
+    inside = ((S[..., 0] >= 0) & (S[..., 1] >= 0) & (S[..., 0] <= gray.shape[1] - 1)
+              & (S[..., 1] <= gray.shape[0] - 1)).all(axis=2)
+    grad = np.empty_like(prof)
+    grad[..., 1:-1] = (prof[..., 2:] - prof[..., :-2]) * 0.5
+    grad[..., 0] = grad[..., -1] = 0.0
+    grad /= step  # gray levels per px
+    # One polarity all round the rim: keep the dominant sign of each ellipse.
+    pos = np.sum(np.maximum(grad, 0) ** 2, axis=(1, 2)) >= np.sum(np.minimum(grad, 0) ** 2, axis=(1, 2))
+    g = grad * np.where(pos, 1.0, -1.0)[:, None, None]
+    u = np.linspace(-1, 1, n_samples)
+    k = np.argmax(g * np.exp(-0.5 * (u / 0.6) ** 2), axis=2)
+    k = _climb(g, k)
+    peak = np.take_along_axis(g, k[..., None], 2)[..., 0]
+    km = np.take_along_axis(g, np.clip(k - 1, 0, None)[..., None], 2)[..., 0]
+    kp = np.take_along_axis(g, np.clip(k + 1, None, n_samples - 1)[..., None], 2)[..., 0]
+    den = km - 2 * peak + kp
+    with np.errstate(all="ignore"):
+        frac = np.where(np.abs(den) > 1e-9, 0.5 * (km - kp) / den, 0.0)
+    s = (k - (n_samples - 1) / 2 + np.clip(frac, -0.5, 0.5)) * step[:, :, 0]
+    edge = P + s[..., None] * N
+    ok = inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
+    return _fit_robust([edge[i][ok[i]] for i in range(m)], n_rays, min_support)
+
+
+def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Move each chosen sample uphill to the local maximum of the unweighted profile."""
+    last = g.shape[2] - 1
+    for _ in range(3):
+        left = np.take_along_axis(g, np.clip(k - 1, 0, None)[..., None], 2)[..., 0]
+        right = np.take_along_axis(g, np.clip(k + 1, None, last)[..., None], 2)[..., 0]
+        here = np.take_along_axis(g, k[..., None], 2)[..., 0]
+        k = np.where((right > here) & (right >= left) & (k < last), k + 1,
+                     np.where((left > here) & (k > 0), k - 1, k))
+    return k
+
+
+def _fit_robust(point_sets: list[np.ndarray], n_rays: int, min_support: float) -> list[EdgeMeasurement | None]:
+    """Ellipses through each set of edge points; one refit without the points far from the first fit."""
+    from .ellipses import FitGates, fit_contours
+
+    need = max(6, int(np.ceil(min_support * n_rays)))
+    gates = FitGates(min_points=need, max_residual=np.inf, axis_ratio_tol=0.99)
+    out: list[EdgeMeasurement | None] = [None] * len(point_sets)
+    sets = list(point_sets)
+    todo = list(range(len(sets)))
+    for last in (False, True):
+        fits = fit_contours([sets[i] for i in todo], gates)
+        again = []
+        for i, f in zip(todo, fits):
+            if not f.accepted:
+                out[i] = None
+                continue
+            d = np.abs(_distance(sets[i], f.center, f.axes, f.angle_deg))
+            inl = d < max(4.5 * float(np.mean(d)), 0.3)  # mean |d| ≈ 0.8 σ: about 3.5 σ
+            out[i] = EdgeMeasurement(f.center, f.axes, f.angle_deg, len(sets[i]) / n_rays,
+                                     float(np.sqrt(np.mean(d[inl] ** 2))) if inl.any() else float("inf"), sets[i])
+            if not last and not inl.all():
+                sets[i] = sets[i][inl]
+                again.append(i)
+        todo = again
+        if not todo:
+            break
+    return [o if o is not None and o.support >= min_support else None for o in out]
+
+
+def _distance(points: np.ndarray, center, axes, angle_deg: float) -> np.ndarray:
+    """Signed approximate (first-order) distance of points to an ellipse, px."""
+    th = math.radians(angle_deg)
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = points[:, 0] - center[0], points[:, 1] - center[1]
+    x, y = c * dx + s * dy, -s * dx + c * dy
+    a, b = axes
+    f = (x / a) ** 2 + (y / b) ** 2 - 1.0
+    gx, gy = 2 * x / a**2, 2 * y / b**2
+    return f / np.maximum(np.hypot(gx, gy), 1e-12)

@@ -1,0 +1,298 @@
+"""The robust method: the thesis's candidates, matched by geometry, re-measured, corrected, trusted or not.
+
+Measured on simulated scenes, the thesis's method finds most circles to well under a
+pixel, but in most frames at least one circle is assigned to the wrong model point, and
+such a wrong correspondence is what makes the gross pose errors. The steps here, each
+kept in the trace:
+
+1. crop: the union of the boxes with a margin (one box: extended to where the DC part
+   must be), so jittered or single boxes still hold the socket;
+2. candidates: the thesis's preprocessing, contours and direct fits, gated on the
+   geometric edge distance instead of the scale-dependent algebraic residual;
+3. matching: the ten circles as one rigid pattern (``match``), not by sub-rectangles;
+4. measurement: every circle re-measured on sub-pixel gray-level edges around the
+   ellipse that the current pose predicts (``edges``) — also circles no contour found;
+5. pose: each ellipse centre corrected for perspective (``conics``), planar PnP by IPPE
+   (both solutions), Levenberg–Marquardt, iterated; covariance from the Jacobian;
+6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
+   with few points, or whose distance disagrees with the depth map is reported as
+   'untrusted' with its reason instead of being returned as a pose.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from . import trace as T
+from .classify import mean_depth
+from .conics import predict_circles, predict_circles_h
+from .edges import measure_ellipses
+from .ellipses import FitGates, fit_contours
+from .frame import Frame, Rect, Rectangles
+from .geometry import R_from_rvec
+from .match import Candidate, match
+from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, SIZE_RATIOS
+from .params import Params
+from .pipeline import _timed
+from .pose import make_pose, pose_covariance, refine_lm, solve_ippe
+from .preprocess import CropError, check_rectangles, contours, stages
+
+_MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
+# Face points for the depth check: the top of the J1772 ring, between its bore and its outside.
+_RING = np.array([[17.3 * math.cos(a), -1.76 + 17.3 * math.sin(a), 0.0]
+                  for a in np.linspace(0, 2 * math.pi, 24, endpoint=False)])
+
+
+def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
+    """Union of the boxes plus 15 %; with only the upper box, grown down and sideways to the DC part.
+
+    In the socket frame the J1772 box spans about 31 mm and the DC part reaches 35 mm
+    below it and 6.5 mm beyond it on each side (SOCKET.md), hence the factors.
+    """
+    check_rectangles(rects, width, height)
+    up = rects.upper
+    assert up is not None
+    boxes = [up] if rects.lower is None else [up, rects.lower]
+    if rects.lower is None:
+        boxes.append(Rect(up.x1 - 0.25 * up.width, up.y2, up.x2 + 0.25 * up.width, up.y2 + 1.2 * up.height))
+    x1, y1 = min(b.x1 for b in boxes), min(b.y1 for b in boxes)
+    x2, y2 = max(b.x2 for b in boxes), max(b.y2 for b in boxes)
+    mx, my = 0.15 * (x2 - x1), 0.15 * (y2 - y1)
+    crop = Rect(max(0, int(x1 - mx)), max(0, int(y1 - my)), min(width, int(math.ceil(x2 + mx))),
+                min(height, int(math.ceil(y2 + my))))
+    if crop.is_inverted or crop.width < 8 or crop.height < 8:
+        raise CropError(f"crop {crop.as_list()} is empty or smaller than 8×8 px")
+    return crop
+
+
+def _gate_candidates(fits: list[T.EllipseFit], p: Params, large_px: float | None) -> list[T.EllipseFit]:
+    """Replace the thesis's residual gate by the geometric edge distance; drop impossible sizes."""
+    lo = 0.7 * SIZE_RATIOS["small"] * large_px if large_px else 1.5
+    hi = 1.35 * SIZE_RATIOS["xlarge"] * large_px if large_px else math.inf
+    out = []
+    for f in fits:
+        reason = f.reason
+        if f.center is not None and f.axes is not None and (reason is None or reason.startswith(("residual", "axis"))):
+            ratio = f.axes[0] / max(f.axes[1], 1e-9)
+            if f.edge_rms is not None and f.edge_rms > p.candidate_max_edge_rms:
+                reason = f"edge distance {f.edge_rms:.2f} px > {p.candidate_max_edge_rms:g}"
+            elif ratio >= p.candidate_axis_ratio:
+                reason = f"axis ratio {ratio:.2f} >= {p.candidate_axis_ratio:g}"
+            elif not lo <= f.mean_radius <= hi:
+                reason = f"radius {f.mean_radius:.1f} px outside {lo:.1f}..{hi:.1f} for this depth"
+            else:
+                reason = None
+        out.append(f if reason == f.reason else T.EllipseFit(
+            f.contour, f.n_points, f.center, f.axes, f.angle_deg, f.residual, f.conic, reason, f.edge_rms))
+    return out
+
+
+def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, frame: Frame) -> float | None:
+    """Median difference (measured − predicted) of the depth on the J1772 ring's top, mm."""
+    if depth is None:
+        return None
+    R = R_from_rvec(rvec)
+    X = _RING @ R.T + tvec
+    uv, _ = cv2.projectPoints(_RING.reshape(-1, 1, 3), rvec.reshape(3, 1), tvec.reshape(3, 1),
+                              frame.intrinsics.K, frame.intrinsics.dist_array)
+    uv = np.round(uv.reshape(-1, 2)).astype(int)
+    h, w = depth.shape
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    if not inside.any():
+        return None
+    d = depth[uv[inside, 1], uv[inside, 0]] - X[inside, 2]
+    d = d[np.isfinite(d)]
+    return float(np.median(d)) if len(d) >= 4 else None
+
+
+def _select_centres(measured: dict[int, tuple[np.ndarray, float]]) -> tuple[list[int], list[int]]:
+    """Per PnP centre, the circle that provides it (rims before the concentric pins)."""
+    ks, cids = [], []
+    for k, sources in enumerate(CENTRE_SOURCES):
+        for cid in sources:
+            if cid in measured:
+                ks.append(k)
+                cids.append(cid)
+                break
+    return ks, cids
+
+
+def run_robust(frame: Frame, p: Params) -> T.Trace:
+    tr = T.Trace(frame=frame.name, params=p)
+    w, h = frame.size
+    intr = frame.intrinsics
+    with _timed(tr, "preprocess"):
+        try:
+            tr.crop = robust_crop(frame.rects, w, h)
+        except CropError as e:
+            return tr.fail(T.BAD_RECTANGLES, str(e))
+        tr.images = stages(frame.image, tr.crop, p)
+    with _timed(tr, "contours"):
+        tr.contours = contours(tr.images["canny"], tr.crop)
+    tr.z_mean_mm = mean_depth(frame.depth_mm, tr.crop)
+    large_px = LARGE_RADIUS_MM * intr.f_mean / tr.z_mean_mm if tr.z_mean_mm else None
+    if large_px is not None:
+        tr.expected_radius_px = {k: r * large_px for k, r in SIZE_RATIOS.items()}
+    with _timed(tr, "fit"):
+        raw = fit_contours(tr.contours, FitGates(p.min_contour_points, math.inf, 0.99))
+        tr.fits = _gate_candidates(raw, p, large_px)
+    cands = [Candidate(i, np.array(f.center), f.mean_radius) for i, f in enumerate(tr.fits) if f.accepted]
+    if not cands:
+        return tr.fail(T.NO_ELLIPSES, f"no candidate ellipse among {len(tr.fits)} contours")
+    with _timed(tr, "classify"):
+        m = match(cands, large_px, tol=p.match_tol)
+        if m is None:
+            return tr.fail(T.TOO_FEW_CENTRES, f"no consistent pattern of 3+ circles among {len(cands)} candidates")
+        tr.notes["match"] = {"circles": dict(m.circles), "hypotheses": m.hypotheses, "score": round(m.score, 3)}
+        tr.circles = dict(m.circles)
+    with _timed(tr, "pnp"):
+        out = _measure_and_solve(tr, frame, p, m.H)
+    tr.notes.pop("blur", None)
+    return out
+
+
+def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray) -> T.Trace:
+    intr = frame.intrinsics
+    measured: dict[int, tuple[np.ndarray, float]] = {}  # id → (ellipse centre, radius px)
+    for cid, i in tr.circles.items():
+        measured[cid] = (np.array(tr.fits[i].center), tr.fits[i].mean_radius)
+    tr.notes["edges"] = {}
+    if p.refine_edges:
+        _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, list(_MODEL))
+    sol = _solve(tr, frame, p, measured)
+    if p.refine_edges and sol is not None:
+        # second pass: the pose predicts better than the match did; look again for what is missing
+        missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
+        if missing:
+            pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
+            if _remeasure(tr, p, pred, measured, missing):
+                sol = _solve(tr, frame, p, measured)
+    if sol is None:
+        return tr
+    rvec, tvec, sols = sol
+    cov = pose_covariance(tr.image_points, tr.object_points, intr, rvec, tvec)
+    tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, intr, cov)
+    tr.notes["ippe"] = [{"rvec": s[0].tolist(), "t_mm": s[1].tolist(), "rms_px": s[2]} for s in sols]
+    tr.notes["sigma"] = {"t_mm": np.sqrt(np.diag(cov)[3:]).tolist(),
+                         "rot_deg": np.degrees(np.sqrt(np.diag(cov)[:3])).tolist()}
+    return _trust(tr, frame, p, sols, rvec, tvec)
+
+
+def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.ndarray, float]]):
+    """IPPE + LM on the measured centres, corrected for perspective, with up to two outliers dropped.
+
+    Sets the trace's correspondences; returns (rvec, tvec, IPPE solutions) or None (trace failed).
+    """
+    intr = frame.intrinsics
+    ks, cids = _select_centres(measured)
+    tr.centre_ids = ks
+    tr.object_points = CENTRES_MM[ks]
+    tr.image_points = np.array([measured[c][0] for c in cids]).reshape(-1, 2)
+    if len(ks) < p.min_points:
+        tr.fail(T.TOO_FEW_CENTRES, f"{len(ks)} distinct centres found, PnP needs {p.min_points}")
+        return None
+    obj, raw_uv = tr.object_points, tr.image_points
+    uv = raw_uv.copy()
+    sols: list = []
+    dropped: list[int] = []
+    for _ in range(4 if p.correct_centres else 2):
+        sols = solve_ippe(uv, obj, intr)
+        if not sols:
+            tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
+            return None
+        rvec, tvec = refine_lm(uv, obj, intr, sols[0][0], sols[0][1])
+        worst = _outlier(uv, obj, intr, rvec, tvec)
+        if worst is not None and len(ks) > 4 and len(dropped) < 2:
+            dropped.append(cids[worst])
+            keep = [j for j in range(len(ks)) if j != worst]
+            ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
+            obj, raw_uv, uv = obj[keep], raw_uv[keep], uv[keep]
+            continue
+        if p.correct_centres:
+            uv = raw_uv + _perspective_offsets(rvec, tvec, intr.K, cids)
+    for cid in dropped:
+        tr.circles.pop(cid, None)
+        measured.pop(cid, None)
+    tr.notes["dropped_outliers"] = dropped
+    tr.notes["centre_correction_px"] = {str(c): (uv[j] - raw_uv[j]).round(4).tolist() for j, c in enumerate(cids)}
+    tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
+    return rvec, tvec, sols
+
+
+def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec) -> int | None:
+    """Index of a correspondence whose reprojection error stands out (> 4× the median and > 0.75 px)."""
+    from .pose import reprojection
+
+    err = np.linalg.norm(reprojection(obj, rvec, tvec, intr) - uv, axis=1)
+    j = int(np.argmax(err))
+    return j if err[j] > max(4.0 * float(np.median(err)), 0.75) else None
+
+
+def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int]) -> bool:
+    """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added."""
+    crop = tr.crop
+    assert crop is not None
+    if "blur" not in tr.notes:  # the smoothed gray is shared by both passes, not kept in the trace
+        tr.notes["blur"] = cv2.GaussianBlur(tr.images["gray"].astype(np.float32), (0, 0), 1.0)
+    gray = tr.notes["blur"]
+    ids = [c for c in ids if c in pred and _inside(pred[c]["ellipse"], crop)]
+    guesses = []
+    for cid in ids:
+        c, ax, ang = pred[cid]["ellipse"]
+        if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
+            f = tr.fits[tr.circles[cid]]  # the matched contour's fit is the closer first guess
+            c, ax, ang = np.array(f.center), f.axes, f.angle_deg
+        guesses.append((c, ax, ang))
+    found = measure_ellipses(gray, (int(crop.x1), int(crop.y1)), guesses, min_support=p.min_edge_support)
+    added = False
+    for cid, mres in zip(ids, found):
+        pc, pax, _ = pred[cid]["ellipse"]
+        if mres is None:
+            tr.notes["edges"][str(cid)] = "no edge"
+            continue
+        off = float(np.hypot(*(np.array(mres.center) - pc)))
+        size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
+        ok = off < 0.25 * pax[1] + 1.0 and abs(size - 1) < 0.25 and mres.rms_px < 0.6
+        tr.notes["edges"][str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
+                                       "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
+        if not ok:
+            continue
+        tr.fits.append(T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
+                                    None, None, None, mres.rms_px, "edges"))
+        tr.circles[cid] = len(tr.fits) - 1
+        measured[cid] = (np.array(mres.center), 0.5 * (mres.axes[0] + mres.axes[1]))
+        added = True
+    return added
+
+
+def _inside(ellipse, crop: Rect) -> bool:
+    c, ax, _ = ellipse
+    return crop.x1 + ax[0] < c[0] < crop.x2 - ax[0] and crop.y1 + ax[0] < c[1] < crop.y2 - ax[0]
+
+
+def _perspective_offsets(rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray, cids: list[int]) -> np.ndarray:
+    """Projected circle centre minus projected ellipse centre, per circle (px)."""
+    pred = predict_circles(R_from_rvec(rvec), tvec, K, {c: _MODEL[c] for c in cids})
+    return np.array([pred[c]["centre_px"] - pred[c]["ellipse"][0] if c in pred else np.zeros(2) for c in cids])
+
+
+def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
+    assert tr.pose is not None
+    reasons = []
+    if tr.pose.reprojection_px > p.max_reprojection_px:
+        reasons.append(f"reprojection {tr.pose.reprojection_px:.2f} px > {p.max_reprojection_px:g}")
+    ratio = sols[1][2] / max(sols[0][2], 1e-9) if len(sols) > 1 else math.inf
+    tr.notes["ambiguity_ratio"] = None if math.isinf(ratio) else round(ratio, 3)
+    if tr.n_points < 6 and ratio < p.min_ambiguity_ratio:
+        reasons.append(f"planar ambiguity unresolved with {tr.n_points} centres (ratio {ratio:.2f})")
+    dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
+    tr.notes["depth_disagreement_mm"] = dz
+    if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:
+        reasons.append(f"depth map disagrees by {dz:+.0f} mm")
+    if reasons:
+        return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
+    tr.status = "ok"
+    return tr

@@ -1,0 +1,85 @@
+"""``ccs-viz bench pipeline``: processing time per 1280×720 frame, per stage and in total.
+
+Frames are rendered (or read) before timing starts, so only the pipeline is measured.
+The same run also times a baseline: the fit stage done one contour at a time (the
+shape of the thesis's loop), so the batched fit's gain is measured on the same
+frames and the same noisy machine.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ccs_pose.ellipses import fit_ellipse
+from ccs_pose.frame import Frame
+from ccs_pose.pipeline import run
+
+from ..options import build_params, params_options
+
+
+def _frames(n: int, seed: int, dataset: Path | None) -> list[Frame]:
+    if dataset is not None:
+        from ccs_pose.dataset import DatasetError, iter_frames
+
+        return [f for _, f in iter_frames(dataset) if not isinstance(f, DatasetError)][:n]
+    from ccs_pose.sim import SimSource
+
+    with SimSource(trajectory="random", frames=n, seed=seed) as src:
+        return list(src)
+
+
+def _stats(ms: list[float]) -> str:
+    a = np.asarray(ms)
+    return f"median {np.median(a):7.3f}  p90 {np.percentile(a, 90):7.3f}  mean {a.mean():7.3f}"
+
+
+@click.command("pipeline")
+@click.option("--frames", "n", default=100, show_default=True, help="Distinct frames.")
+@click.option("--repeat", default=5, show_default=True, help="Passes over the frames.")
+@click.option("--seed", default=7, show_default=True)
+@click.option("--dataset", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Time a dataset folder's frames instead of simulated ones.")
+@click.option("--threads", type=int, default=None, help="cv2.setNumThreads (default: OpenCV's choice).")
+@params_options
+def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads: int | None, method: str | None,
+                   params_file: Path | None, overrides: tuple[str, ...]) -> None:
+    """Median per-stage and total milliseconds of the pipeline on 1280×720 frames."""
+    import cv2
+
+    if threads is not None:
+        cv2.setNumThreads(threads)
+    params = build_params(method, params_file, overrides)
+    frames = _frames(n, seed, dataset)
+    click.echo(f"{len(frames)} frames of {frames[0].size[0]}×{frames[0].size[1]}, method {params.method}, "
+               f"{repeat} passes, cv2 threads {cv2.getNumThreads()}")
+    for f in frames[:3]:
+        run(f, params)  # warm-up: imports, OpenCV's lazy init
+    stage_ms: dict[str, list[float]] = {}
+    total, loop_fit, batched_fit = [], [], []
+    for _ in range(repeat):
+        for f in frames:
+            t0 = time.perf_counter()
+            tr = run(f, params)
+            total.append((time.perf_counter() - t0) * 1e3)
+            for k, v in tr.timings_ms.items():
+                stage_ms.setdefault(k, []).append(v)
+            if tr.contours and "fit" in tr.timings_ms:
+                batched_fit.append(tr.timings_ms["fit"])
+                t0 = time.perf_counter()
+                for c in tr.contours:
+                    if len(c) >= params.min_contour_points:
+                        fit_ellipse(c)
+                loop_fit.append((time.perf_counter() - t0) * 1e3)
+    click.echo("per stage (ms):")
+    for k, v in stage_ms.items():
+        click.echo(f"  {k:<12} {_stats(v)}")
+    click.echo(f"  {'TOTAL':<12} {_stats(total)}")
+    if loop_fit:
+        click.echo(f"baseline, fit one contour at a time (ms): {_stats(loop_fit)}")
+        click.echo(f"batched fit (ms):                          {_stats(batched_fit)}")
+    click.echo(f"target: median total <= 5 ms -> {'met' if np.median(total) <= 5 else 'NOT met'} "
+               f"({np.median(total):.2f} ms)")
