@@ -75,6 +75,12 @@ class Params:
     """Robust: untrusted when PnP's distance and the depth map's disagree by more (0 = no check)."""
     min_ambiguity_ratio: float = 1.5
     """Robust: with fewer than 6 centres, IPPE's second solution must fit this much worse."""
+    fuse_depth_plane: int = 1
+    """Robust: 1 = fuse the tilt of the depth map's face plane with PnP's (needs depth)."""
+    depth_plane_sigma_floor_deg: float = 0.3
+    """Robust: smallest σ the face plane's normal is credited with (stereo noise is correlated)."""
+    max_plane_disagreement_deg: float = 6.0
+    """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -177,7 +183,9 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     if p.candidate_axis_ratio < 1:
         yield f"candidate_axis_ratio must be >= 1, got {p.candidate_axis_ratio}"
-    for name in ("refine_edges", "correct_centres"):
+    if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0:
+        yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
+    for name in ("refine_edges", "correct_centres", "fuse_depth_plane"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 < p.min_edge_support <= 1:

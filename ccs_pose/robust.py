@@ -174,6 +174,8 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray) -> T
         return tr
     rvec, tvec, sols = sol
     cov = pose_covariance(tr.image_points, tr.object_points, intr, rvec, tvec)
+    if p.fuse_depth_plane and frame.depth_mm is not None:
+        rvec, tvec = _fuse_plane(tr, frame, p, rvec, tvec, cov)
     tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, intr, cov)
     tr.notes["ippe"] = [{"rvec": s[0].tolist(), "t_mm": s[1].tolist(), "rms_px": s[2]} for s in sols]
     tr.notes["sigma"] = {"t_mm": np.sqrt(np.diag(cov)[3:]).tolist(),
@@ -220,6 +222,28 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     tr.notes["centre_correction_px"] = {str(c): (uv[j] - raw_uv[j]).round(4).tolist() for j, c in enumerate(cids)}
     tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
     return rvec, tvec, sols
+
+
+def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
+    """Fuse PnP's tilt with the depth map's face plane, inverse-variance weighted (``plane``)."""
+    from .plane import align_normal, fit_face_plane, fuse_normals, refine_translation, tilt_sigma
+
+    plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec)
+    if plane is None:
+        tr.notes["plane"] = "too few valid depth samples on the face"
+        return rvec, tvec
+    R = R_from_rvec(rvec)
+    s_pnp = tilt_sigma(R, cov[:3, :3])
+    s_dep = max(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
+    angle = math.degrees(math.acos(float(np.clip(R[:, 2] @ plane.normal, -1, 1))))
+    n = fuse_normals(R[:, 2], s_pnp, plane.normal, s_dep)
+    R2 = align_normal(R, n)
+    t2 = refine_translation(R2, tvec, tr.object_points, tr.image_points, frame.intrinsics)
+    tr.notes["plane"] = {"normal": plane.normal.round(6).tolist(), "points": plane.n_points,
+                         "rms_mm": round(plane.rms_mm, 3), "sigma_deg": round(math.degrees(s_dep), 4),
+                         "pnp_sigma_deg": round(math.degrees(s_pnp), 4), "disagreement_deg": round(angle, 3)}
+    rv, _ = cv2.Rodrigues(R2)
+    return rv.ravel(), t2
 
 
 def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec) -> int | None:
@@ -288,6 +312,10 @@ def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
     tr.notes["ambiguity_ratio"] = None if math.isinf(ratio) else round(ratio, 3)
     if tr.n_points < 6 and ratio < p.min_ambiguity_ratio:
         reasons.append(f"planar ambiguity unresolved with {tr.n_points} centres (ratio {ratio:.2f})")
+    plane = tr.notes.get("plane")
+    if isinstance(plane, dict) and p.max_plane_disagreement_deg > 0 and \
+            plane["disagreement_deg"] > p.max_plane_disagreement_deg:
+        reasons.append(f"depth plane and PnP tilt differ by {plane['disagreement_deg']:.1f}°")
     dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
     tr.notes["depth_disagreement_mm"] = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:

@@ -1,0 +1,101 @@
+"""The robust method: drawn poses come back to a fraction of a mm and degree; doubtful poses say so."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ccs_pose import Params, run
+from ccs_pose.conics import predict_circles
+from ccs_pose.frame import Rect, Rectangles
+from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
+from ccs_pose.match import Candidate, match
+from ccs_pose.model import CIRCLES
+from drawing import draw_socket
+
+ROBUST = Params(method="robust")
+POSES = [dict(rx=10, ry=-8, rz=5, t=(0, -10, 320)), dict(rx=15, t=(20, 0, 420)), dict(ry=12, t=(-30, 20, 260)),
+         dict(rx=-20, ry=15, rz=-10, t=(0, 0, 500))]
+
+
+def _truth(pose):
+    return rotation_from_euler_deg(pose.get("rx", 0), pose.get("ry", 0), pose.get("rz", 0)), np.array(pose["t"], float)
+
+
+@pytest.mark.parametrize("pose", POSES)
+def test_robust_recovers_drawn_pose(pose):
+    tr = run(draw_socket(noise=1.0, **pose), ROBUST)
+    R, t = _truth(pose)
+    assert tr.ok, tr.reason
+    assert tr.n_points >= 7
+    assert np.linalg.norm(tr.pose.t_mm - t) < 1.0
+    assert rotation_angle_deg(tr.pose.R, R) < 0.6
+    assert tr.pose.covariance is not None and np.all(np.isfinite(np.diag(tr.pose.covariance)))
+
+
+def test_robust_is_more_accurate_than_thesis_on_the_same_frames():
+    errs = {"thesis": [], "robust": []}
+    for pose in POSES:
+        f = draw_socket(noise=1.0, **pose)
+        R, t = _truth(pose)
+        for m in errs:
+            tr = run(f, Params(method=m))
+            errs[m].append(np.linalg.norm(tr.pose.t_mm - t) if tr.pose is not None else 99.0)
+    assert np.mean(errs["robust"]) < 0.5 * np.mean(errs["thesis"])
+
+
+def test_robust_one_rectangle_and_jittered_boxes():
+    pose = POSES[1]
+    f = draw_socket(noise=1.0, rects="upper", **pose)
+    R, t = _truth(pose)
+    tr = run(f, ROBUST)
+    assert tr.ok and np.linalg.norm(tr.pose.t_mm - t) < 1.0
+    up, lo = draw_socket(**pose).rects.upper, draw_socket(**pose).rects.lower
+    shifted = Rectangles(Rect(up.x1 + 9, up.y1 - 7, up.x2 + 9, up.y2 - 7), Rect(lo.x1 - 8, lo.y1 + 6, lo.x2 - 8, lo.y2 + 6))
+    tr = run(dataclasses.replace(f, rects=shifted), ROBUST)
+    assert tr.ok and np.linalg.norm(tr.pose.t_mm - t) < 1.0
+
+
+def test_robust_without_depth_gets_scale_from_the_circles():
+    pose = POSES[0]
+    f = dataclasses.replace(draw_socket(noise=1.0, **pose), depth_mm=None)
+    R, t = _truth(pose)
+    tr = run(f, ROBUST)
+    assert tr.ok, tr.reason
+    assert np.linalg.norm(tr.pose.t_mm - t) < 2.0 and rotation_angle_deg(tr.pose.R, R) < 1.5
+
+
+def test_robust_distrusts_a_pose_the_depth_map_contradicts():
+    f = draw_socket(noise=1.0, **POSES[1])
+    tr = run(dataclasses.replace(f, depth_mm=f.depth_mm + 80.0), ROBUST)
+    assert tr.status == "no_pose" and tr.failure == "untrusted" and "depth" in tr.reason
+    assert tr.pose is not None, "the doubtful pose stays in the trace for the viewer"
+    assert "pose" not in tr.to_result()
+
+
+def test_perspective_correction_moves_centres_to_the_projected_centre():
+    R, t = rotation_from_euler_deg(20, -15, 0), np.array([0.0, 0.0, 280.0])
+    K = draw_socket().intrinsics.K
+    pred = predict_circles(R, t, K, {c: (*CIRCLES[c].center_mm, CIRCLES[c].radius_mm) for c in CIRCLES})
+    off = np.linalg.norm(pred[10]["centre_px"] - pred[10]["ellipse"][0])
+    assert off > 0.5, "the ellipse centre of the shroud is measurably not its circle's centre"
+    f = draw_socket(noise=0.5, rx=20, ry=-15, t=(0, 0, 280))
+    on = run(f, ROBUST)
+    off_ = run(f, ROBUST.replace(correct_centres=0, fuse_depth_plane=0))
+    on_nofuse = run(f, ROBUST.replace(fuse_depth_plane=0))
+    assert on.ok and off_.ok
+    assert np.linalg.norm(on_nofuse.pose.t_mm - t) < np.linalg.norm(off_.pose.t_mm - t)
+
+
+def test_match_ignores_a_decoy_with_the_right_size_in_the_right_box():
+    """The thesis takes any small ellipse in the lower-left box for pin 3; the pattern match does not."""
+    R, t = rotation_from_euler_deg(5, 5, 0), np.array([0.0, 0.0, 350.0])
+    K = draw_socket().intrinsics.K
+    pred = predict_circles(R, t, K, {c: (*CIRCLES[c].center_mm, CIRCLES[c].radius_mm) for c in CIRCLES})
+    cands = [Candidate(i, p["ellipse"][0], sum(p["ellipse"][1]) / 2) for i, p in enumerate(pred.values())]
+    ids = list(pred)
+    decoy = Candidate(99, pred[3]["ellipse"][0] + np.array([-9.0, 6.0]), cands[ids.index(3)].radius)
+    m = match([decoy] + cands, 9.5 * 700 / 350)
+    assert m is not None
+    assert m.circles[3] == ids.index(3) and 99 not in m.circles.values()
+    assert len(m.circles) == 10
