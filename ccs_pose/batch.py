@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from .dataset import DatasetError, list_names, read_calibration, read_frame, read_truth
+from .dataset import DatasetError, list_names, read_calibration, read_frame, read_rectangles, read_truth
 from .frame import Frame
 from .params import Params
 from .trace import error_result
@@ -46,6 +46,23 @@ def run_all(loaded: Iterable[Loaded], params: Params,
         out.append(run_one(name, item, params))
         if progress is not None:
             progress(1)
+    return out
+
+
+def with_detections(folder: Path, names: Sequence[str]) -> list[str]:
+    """The names whose rectangle file holds at least the upper box.
+
+    The thesis studied only images "for which the neural network generates valid output"
+    (§4.7, chapter 5); this is that selection. A missing or corrupt rectangle file counts
+    as no output.
+    """
+    out = []
+    for name in names:
+        try:
+            if read_rectangles(Path(folder) / f"{name}.txt").count > 0:
+                out.append(name)
+        except DatasetError:
+            continue
     return out
 
 

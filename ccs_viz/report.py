@@ -140,7 +140,7 @@ def render(columns: Sequence[Column], rows: Sequence[Row], reference: Sequence[t
             lines.append(label)
         else:
             lines.append(label.ljust(lw) + "".join(c.rjust(w) for c, w in zip(cells, widths)))
-    return "\n".join(lines)
+    return "\n".join(line.rstrip() for line in lines)
 
 
 def format_evaluation(evaluations: Sequence[Evaluation], *, led_subset: str | None = "LED",
@@ -177,4 +177,4 @@ def format_grid(title: str, values: Sequence[Sequence[float]], row_name: str, ro
              " " * lw + "".join(c.rjust(w - 1) + " " for c in col_labels)]
     for lab, row in zip(row_labels, cells):
         lines.append(f"{lab:<{lw}}" + "".join(c.rjust(w) for c in row))
-    return "\n".join(lines)
+    return "\n".join(line.rstrip() for line in lines)

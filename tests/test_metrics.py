@@ -226,3 +226,20 @@ def test_eval_cli_bad_results_line_is_one_line_error(tmp_path):
     r = CliRunner().invoke(cli, ["eval", str(ds), "--results", str(res)])
     assert r.exit_code != 0
     assert "line 2" in str(r.exception) or "line 2" in r.output
+
+
+def test_eval_cli_detected_only_drops_frames_without_rectangles(tmp_path):
+    """The thesis scored only frames the detector found: f3's empty rectangle file drops it."""
+    from ccs_viz.cli import cli
+
+    ds, res = _write_dataset(tmp_path)
+    for name in ("f0", "f1", "f2", "f4", "f5"):
+        (ds / f"{name}.txt").write_text("(408, 325) (475, 390) (381, 416) (481, 458)\n")
+    (ds / "f3.txt").write_text("")
+    r = CliRunner().invoke(cli, ["eval", str(ds), "--results", str(res), "--detected-only",
+                                 "--json", str(tmp_path / "s.json")])
+    assert r.exit_code == 0, r.output
+    g = json.loads((tmp_path / "s.json").read_text())["evaluations"][0]["all"]
+    assert g["n_frames"] == 5
+    assert g["centres_hist"] == [1, 1, 0, 0, 1, 0, 0, 1, 1]  # f3's 0 gone, f5 (missing) stays
+    assert g["share_ge4"] == pytest.approx(3 / 5)

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import click
 
-from ccs_pose.batch import load_frames, load_truths, run_all
+from ccs_pose.batch import load_frames, load_truths, run_all, with_detections
 from ccs_pose.dataset import DatasetError
 from ccs_pose.metrics import Evaluation, Tolerance, evaluate
 from ccs_pose.params import METHODS
@@ -58,7 +58,7 @@ def _method_of(results: list[dict[str, Any]], path: Path) -> str:
 
 def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence[str], params_file: Path | None,
                  overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: Tolerance,
-                 quiet: bool = False) -> list[Evaluation]:
+                 quiet: bool = False, detected_only: bool = False) -> list[Evaluation]:
     """One Evaluation per result file or per method run here, all on the same truths."""
     try:
         truths = load_truths(dataset)
@@ -66,16 +66,25 @@ def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence
         raise UserError(str(e)) from None
     if not truths:
         raise UserError(f"{dataset}: no ground truth (expected {Path(dataset) / 'gt'}/NAME.json)")
+    names = None
+    if detected_only:
+        names = with_detections(dataset, sorted(truths))
+        click.echo(f"--detected-only: {len(names)} of {len(truths)} frames have detector rectangles", err=True)
+        truths = {n: truths[n] for n in names}
+        if not truths:
+            raise UserError(f"{dataset}: no frame has detector rectangles")
     conditions = sorted({str(t.get("condition", "unknown")) for t in truths.values()})
     led_conds = list(led) if led else default_led_conditions(conditions)
     subsets = {"LED": led_conds} if led_conds else {}
     runs: list[tuple[str, list[dict[str, Any]]]] = []
     for path in results_files:
         res = read_results(path)
+        if names is not None:
+            res = [r for r in res if r["frame"] in truths]
         runs.append((_method_of(res, path), res))
     if not results_files:
         try:
-            loaded = load_frames(dataset)
+            loaded = load_frames(dataset, names)
         except DatasetError as e:
             raise UserError(str(e)) from None
         if not loaded:
@@ -154,12 +163,14 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
               help="A classified circle farther than this from its id's true projection is a wrong correspondence...")
 @click.option("--tolerance-radius", type=click.FloatRange(min=0), default=0.25, show_default=True,
               help="... or farther than this fraction of its fitted radius, whichever is larger.")
+@click.option("--detected-only", is_flag=True,
+              help="Only frames with detector rectangles (the thesis scored only those).")
 @click.option("--no-thesis", is_flag=True, help="Leave out the thesis's published numbers.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str, ...], compare_methods: bool,
              params_file: Path | None, overrides: tuple[str, ...], json_path: Path | None, out_dir: Path | None,
              rrd: Path | None, min_centres: int, led: tuple[str, ...], tolerance_px: float, tolerance_radius: float,
-             no_thesis: bool, quiet: bool) -> None:
+             detected_only: bool, no_thesis: bool, quiet: bool) -> None:
     """Score results on DATASET against DATASET/gt, as the thesis's chapter 5."""
     from ..report import format_evaluation
 
@@ -168,7 +179,7 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
     if compare_methods:
         methods = tuple(dict.fromkeys((*methods, "thesis", "robust")))
     evaluations = evaluate_all(dataset, results_files, methods, params_file, overrides, led, min_centres,
-                               Tolerance(tolerance_px, tolerance_radius), quiet)
+                               Tolerance(tolerance_px, tolerance_radius), quiet, detected_only)
     table = format_evaluation(evaluations, show_thesis=not no_thesis)
     click.echo(f"{dataset}: {evaluations[0].overall.n_frames} frames with ground truth")
     click.echo(table)

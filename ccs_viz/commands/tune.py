@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import click
 
-from ccs_pose.batch import load_frames, load_truths, run_all, truth_names
+from ccs_pose.batch import load_frames, load_truths, run_all, truth_names, with_detections
 from ccs_pose.dataset import DatasetError, list_names
 from ccs_pose.params import Params
 from ccs_pose.tuning import Axis, CellScore, Selection, grid_cells, parse_axis, run_grid, score_results, select, \
@@ -175,16 +175,22 @@ class _Null:
 @click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE", help="Fix one non-grid parameter.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Folder for tune_grid.csv, the PNGs and tune.rrd.")
+@click.option("--detected-only", is_flag=True,
+              help="Only frames with detector rectangles (the thesis's 240 images all had them).")
 @click.option("--no-validation", is_flag=True, help="Only the grid on the training half.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def tune(dataset: Path, gamma: str | None, block_size: str | None, axes_generic: tuple[str, ...], split: float,
          seed: int, jobs: int, select_min4: float, method: str | None, params_file: Path | None,
-         overrides: tuple[str, ...], out_dir: Path | None, no_validation: bool, quiet: bool) -> None:
+         overrides: tuple[str, ...], out_dir: Path | None, detected_only: bool, no_validation: bool,
+         quiet: bool) -> None:
     """Grid-search parameters on half of DATASET and score the choice on the other half."""
     base = build_params(method, params_file, overrides)
     axes = build_axes(gamma, block_size, axes_generic, base)
     try:
         names = list_names(dataset)
+        if detected_only:
+            n_all, names = len(names), with_detections(dataset, names)
+            click.echo(f"--detected-only: {len(names)} of {n_all} frames have detector rectangles")
         train, val = split_names(names, split, seed)
     except (DatasetError, ValueError) as e:
         raise UserError(str(e)) from None
