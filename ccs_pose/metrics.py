@@ -12,8 +12,9 @@ Definitions (the thesis's where it has one):
 - *detected centres* of a frame: the distinct PnP centres (0..7) its classified circles give
   (circle 1 or 3 → centre 0, 2 or 4 → centre 1, ...); Figure 5.1 counts these, max 8.
 - a circle is *detected* when the result classifies it (Figure 5.3); it is *correct* when, in
-  addition, its centre lies within ``Tolerance`` of the true projection of that id, and a
-  *wrong correspondence* otherwise.
+  addition, its centre lies within ``Tolerance`` of the true projection of that id (or of
+  the true image-ellipse centre, when the truth has it), and a *wrong correspondence*
+  otherwise.
 - *pose error* per robot axis: predicted robot pose minus ``robot_from_pose(gt R, gt t_mm)``,
   millimetres and degrees, angles wrapped into (-180, 180]. Tables 5.1 / 5.2 are standard
   deviations; we give mean, std and RMS, all population statistics (ddof = 0), so
@@ -112,35 +113,53 @@ def wrap_deg(d: float) -> float:
     return float(d - 360.0 * math.ceil((d - 180.0) / 360.0))
 
 
-def circles_px_of(truth: Mapping[str, Any]) -> dict[int, np.ndarray | None] | None:
-    """The truth's per-id projected centres, from ``{"1": [u, v] | null}`` or a list of 10 (id order)."""
-    raw = truth.get("circles_px")
-    if raw is None:
-        return None
+def _per_id_points(raw: Any, key: str) -> dict[int, np.ndarray | None]:
     if isinstance(raw, Mapping):
         items = {int(k): v for k, v in raw.items()}
     elif isinstance(raw, Sequence) and len(raw) == len(CIRCLE_IDS):
         items = dict(zip(CIRCLE_IDS, raw))
     else:
-        raise ValueError(f"circles_px must map circle ids to [u, v] or list {len(CIRCLE_IDS)} points")
+        raise ValueError(f"{key} must map circle ids to [u, v] or list {len(CIRCLE_IDS)} points")
     return {cid: (None if items.get(cid) is None else np.asarray(items[cid], dtype=np.float64)[:2])
             for cid in CIRCLE_IDS}
+
+
+def circles_px_of(truth: Mapping[str, Any]) -> dict[int, list[np.ndarray]] | None:
+    """Per circle id, where a correct detection's centre may lie (pixels), or None without truth.
+
+    ``circles_px`` (``{"1": [u, v] | null}`` or a list of 10 in id order) is the projection of
+    the circle's 3-D centre; ``ellipse_centres_px``, when the truth has it, is the centre of
+    the circle's image ellipse — where a perfect fit lands; the two differ under
+    perspective. A null entry means the circle has no true image position.
+    """
+    raw = truth.get("circles_px")
+    if raw is None:
+        return None
+    refs = {cid: [] for cid in CIRCLE_IDS}
+    for key in ("circles_px", "ellipse_centres_px"):
+        if truth.get(key) is None:
+            continue
+        for cid, uv in _per_id_points(truth[key], key).items():
+            if uv is not None and (key == "circles_px" or refs[cid]):
+                refs[cid].append(uv)
+    return refs
 
 
 def _detected_ids(result: Mapping[str, Any]) -> tuple[int, ...]:
     return tuple(sorted(int(k) for k in (result.get("circles") or {})))
 
 
-def _wrong_ids(result: Mapping[str, Any], truth_px: dict[int, np.ndarray | None], tol: Tolerance) -> tuple[int, ...]:
+def _wrong_ids(result: Mapping[str, Any], truth_px: dict[int, list[np.ndarray]], tol: Tolerance) -> tuple[int, ...]:
     wrong = []
     for key, c in (result.get("circles") or {}).items():
         cid = int(key)
-        true_uv = truth_px.get(cid)
+        refs = truth_px.get(cid) or []
         center = c.get("center") if isinstance(c, Mapping) else None
-        if true_uv is None or center is None:
+        if not refs or center is None:
             wrong.append(cid)
             continue
-        dist = float(np.hypot(*(np.asarray(center, dtype=np.float64)[:2] - true_uv)))
+        uv = np.asarray(center, dtype=np.float64)[:2]
+        dist = min(float(np.hypot(*(uv - ref))) for ref in refs)
         if not dist <= tol.limit_px(c.get("axes")):
             wrong.append(cid)
     return tuple(sorted(wrong))

@@ -243,3 +243,13 @@ def test_eval_cli_detected_only_drops_frames_without_rectangles(tmp_path):
     assert g["n_frames"] == 5
     assert g["centres_hist"] == [1, 1, 0, 0, 1, 0, 0, 1, 1]  # f3's 0 gone, f5 (missing) stays
     assert g["share_ge4"] == pytest.approx(3 / 5)
+
+
+def test_metrics_ellipse_centre_also_accepted_as_truth():
+    """Under perspective the fitted centre sits at the image ellipse's centre, not the projected one."""
+    px = _truth_px()
+    ell = {k: [u + 5.0, v] for k, (u, v) in px.items()}  # 5 px away from the projection
+    res = {"frame": "a", "status": "no_pose", "circles": _circles([5], offsets={5: 5.0}), "n_points": 1}
+    only_proj = score_frame(res, {"R": I3, "t_mm": T0, "circles_px": px})
+    both = score_frame(res, {"R": I3, "t_mm": T0, "circles_px": px, "ellipse_centres_px": ell})
+    assert only_proj.wrong == (5,) and both.wrong == ()
