@@ -11,13 +11,12 @@ that found a clear edge is its support.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from .ellipses import fit_ellipse
+from .ellipses import fit_padded
 
 
 @dataclass(frozen=True)
@@ -98,7 +97,7 @@ def measure_ellipses(gray: np.ndarray, origin: tuple[int, int], predictions: lis
     s = (k - (n_samples - 1) / 2 + np.clip(frac, -0.5, 0.5)) * step[:, :, 0]
     edge = P + s[..., None] * N
     ok = inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
-    return _fit_robust([edge[i][ok[i]] for i in range(m)], n_rays, min_support)
+    return _fit_robust(edge, ok, min_support)
 
 
 def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -113,42 +112,37 @@ def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:
     return k
 
 
-def _fit_robust(point_sets: list[np.ndarray], n_rays: int, min_support: float) -> list[EdgeMeasurement | None]:
-    """Ellipses through each set of edge points; one refit without the points far from the first fit."""
-    from .ellipses import FitGates, fit_contours
-
-    need = max(6, int(np.ceil(min_support * n_rays)))
-    gates = FitGates(min_points=need, max_residual=np.inf, axis_ratio_tol=0.99)
-    out: list[EdgeMeasurement | None] = [None] * len(point_sets)
-    sets = list(point_sets)
-    todo = list(range(len(sets)))
+def _fit_robust(edge: np.ndarray, ok: np.ndarray, min_support: float) -> list[EdgeMeasurement | None]:
+    """Ellipses through each ellipse's edge points; one refit without the points far from the first fit."""
+    n_rays = edge.shape[1]
+    keep = ok.copy()
     for last in (False, True):
-        fits = fit_contours([sets[i] for i in todo], gates)
-        again = []
-        for i, f in zip(todo, fits):
-            if not f.accepted:
-                out[i] = None
-                continue
-            d = np.abs(_distance(sets[i], f.center, f.axes, f.angle_deg))
-            inl = d < max(4.5 * float(np.mean(d)), 0.3)  # mean |d| ≈ 0.8 σ: about 3.5 σ
-            out[i] = EdgeMeasurement(f.center, f.axes, f.angle_deg, len(sets[i]) / n_rays,
-                                     float(np.sqrt(np.mean(d[inl] ** 2))) if inl.any() else float("inf"), sets[i])
-            if not last and not inl.all():
-                sets[i] = sets[i][inl]
-                again.append(i)
-        todo = again
-        if not todo:
+        centre, axes, angle, good = fit_padded(edge, keep)
+        d = np.abs(_distance_batch(edge, centre, axes, angle))
+        dm = np.where(keep, d, 0.0).sum(axis=1) / np.maximum(keep.sum(axis=1), 1)
+        inl = keep & (d < np.maximum(4.5 * dm, 0.3)[:, None])  # mean |d| ≈ 0.8 σ: about 3.5 σ
+        if last or np.array_equal(inl, keep):
             break
-    return [o if o is not None and o.support >= min_support else None for o in out]
+        keep = inl
+    out: list[EdgeMeasurement | None] = []
+    for i in range(len(edge)):
+        sup = float(keep[i].sum()) / n_rays
+        if not good[i] or sup < min_support or not np.all(np.isfinite(axes[i])):
+            out.append(None)
+            continue
+        rms = float(np.sqrt(np.mean(d[i][keep[i]] ** 2)))
+        out.append(EdgeMeasurement((float(centre[i, 0]), float(centre[i, 1])), (float(axes[i, 0]), float(axes[i, 1])),
+                                   float(angle[i]), sup, rms, edge[i][keep[i]]))
+    return out
 
 
-def _distance(points: np.ndarray, center, axes, angle_deg: float) -> np.ndarray:
-    """Signed approximate (first-order) distance of points to an ellipse, px."""
-    th = math.radians(angle_deg)
-    c, s = math.cos(th), math.sin(th)
-    dx, dy = points[:, 0] - center[0], points[:, 1] - center[1]
+def _distance_batch(points: np.ndarray, center: np.ndarray, axes: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
+    """Signed first-order distances of (m, n, 2) points to m ellipses, px."""
+    th = np.radians(angle_deg)[:, None]
+    c, s = np.cos(th), np.sin(th)
+    dx, dy = points[..., 0] - center[:, :1], points[..., 1] - center[:, 1:2]
     x, y = c * dx + s * dy, -s * dx + c * dy
-    a, b = axes
-    f = (x / a) ** 2 + (y / b) ** 2 - 1.0
-    gx, gy = 2 * x / a**2, 2 * y / b**2
-    return f / np.maximum(np.hypot(gx, gy), 1e-12)
+    a, b = np.maximum(axes[:, :1], 1e-9), np.maximum(axes[:, 1:2], 1e-9)
+    with np.errstate(all="ignore"):
+        f = (x / a) ** 2 + (y / b) ** 2 - 1.0
+        return f / np.maximum(np.hypot(2 * x / a**2, 2 * y / b**2), 1e-12)

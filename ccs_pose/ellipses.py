@@ -13,7 +13,6 @@ pass over the concatenated points, and the 3×3 eigenproblems are solved as a st
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -41,19 +40,21 @@ def fit_contours(contours: list[np.ndarray], gates: FitGates = FitGates()) -> li
     residual above the gate, axis ratio outside the gate.
     """
     fits: list[EllipseFit | None] = [None] * len(contours)
-    big = [i for i, c in enumerate(contours) if len(c) >= gates.min_points]
+    big = []
     for i, c in enumerate(contours):
-        if len(c) < gates.min_points:
+        if len(c) >= gates.min_points:
+            big.append(i)
+        else:
             fits[i] = _rejected(i, len(c), f"too few points ({len(c)} < {gates.min_points})")
     if big:
-        for i, fit in zip(big, _fit_batch([contours[i] for i in big], big)):
-            fits[i] = _gate(fit, gates)
-    return [f for f in fits if f is not None]
+        for i, fit in zip(big, _fit_batch([contours[i] for i in big], big, gates)):
+            fits[i] = fit
+    return fits  # type: ignore[return-value]
 
 
 def fit_ellipse(points: np.ndarray) -> EllipseFit:
     """Fit one point set, ungated (for tests and interactive use)."""
-    return _fit_batch([np.asarray(points)], [0])[0]
+    return _fit_batch([np.asarray(points)], [0], None)[0]
 
 
 # --------------------------------------------------------------------------- internals
@@ -61,35 +62,32 @@ def _rejected(i: int, n: int, reason: str) -> EllipseFit:
     return EllipseFit(i, n, None, None, None, None, None, reason)
 
 
-def _gate(fit: EllipseFit, g: FitGates) -> EllipseFit:
-    if fit.reason is not None:
-        return fit
-    assert fit.residual is not None and fit.axes is not None
-    ratio = fit.axes[0] / fit.axes[1] if fit.axes[1] > 0 else math.inf
-    reason = None
-    if not fit.residual < g.max_residual:
-        reason = f"residual {fit.residual:.0f} >= {g.max_residual:g}"
-    elif not (1 - g.axis_ratio_tol) < ratio < (1 + g.axis_ratio_tol):
-        reason = f"axis ratio {ratio:.2f} outside ({1 - g.axis_ratio_tol:g}, {1 + g.axis_ratio_tol:g})"
-    if reason is None:
-        return fit
-    return dataclasses.replace(fit, reason=reason)
-
-
 def _moments(contours: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per-contour mean, scale and the 15 monomial sums x^i y^j (i + j <= 4) of normalised points."""
     lengths = np.array([len(c) for c in contours])
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    pts = np.concatenate([np.asarray(c, dtype=np.float64).reshape(-1, 2) for c in contours])
+    pts = np.concatenate(contours).reshape(-1, 2).astype(np.float64)
     mean = np.add.reduceat(pts, starts, axis=0) / lengths[:, None]
     centred = pts - np.repeat(mean, lengths, axis=0)
     scale = np.sqrt(np.add.reduceat((centred**2).sum(axis=1), starts) / lengths)
     scale[scale == 0] = 1.0
     q = centred / np.repeat(scale, lengths)[:, None]
     x, y = q[:, 0], q[:, 1]
-    x2, y2, xy = x * x, y * y, x * y
-    mono = np.stack([np.ones_like(x), x, y, x2, xy, y2, x2 * x, x2 * y, x * y2, y2 * y,
-                     x2 * x2, x2 * xy, x2 * y2, xy * y2, y2 * y2], axis=1)
+    mono = np.empty((len(q), 15))
+    mono[:, 0] = 1.0
+    mono[:, 1], mono[:, 2] = x, y
+    np.multiply(x, x, out=mono[:, 3])
+    np.multiply(x, y, out=mono[:, 4])
+    np.multiply(y, y, out=mono[:, 5])
+    np.multiply(mono[:, 3], x, out=mono[:, 6])
+    np.multiply(mono[:, 3], y, out=mono[:, 7])
+    np.multiply(mono[:, 5], x, out=mono[:, 8])
+    np.multiply(mono[:, 5], y, out=mono[:, 9])
+    np.multiply(mono[:, 3], mono[:, 3], out=mono[:, 10])
+    np.multiply(mono[:, 3], mono[:, 4], out=mono[:, 11])
+    np.multiply(mono[:, 3], mono[:, 5], out=mono[:, 12])
+    np.multiply(mono[:, 4], mono[:, 5], out=mono[:, 13])
+    np.multiply(mono[:, 5], mono[:, 5], out=mono[:, 14])
     return mean, scale, np.add.reduceat(mono, starts, axis=0), lengths, q, starts
 
 
@@ -105,7 +103,7 @@ def _scatter(m: np.ndarray, rows: list, cols: list) -> np.ndarray:
     return m[:, idx]
 
 
-def _fit_batch(contours: list[np.ndarray], ids: list[int]) -> list[EllipseFit]:
+def _fit_batch(contours: list[np.ndarray], ids: list[int], gates: FitGates | None) -> list[EllipseFit]:
     mean, scale, m, lengths, q, starts = _moments(contours)
     S1, S2, S3 = _scatter(m, _Q, _Q), _scatter(m, _Q, _L), _scatter(m, _L, _L)
     ok = np.abs(np.linalg.det(S3)) > 1e-9 * np.maximum(1.0, lengths.astype(float)) ** 3
@@ -131,19 +129,35 @@ def _fit_batch(contours: list[np.ndarray], ids: list[int]) -> list[EllipseFit]:
     centre = centre * scale[:, None] + mean
     axes = axes * scale[:, None]
 
+    good = ok & (n_pos == 1) & real
+    with np.errstate(all="ignore"):
+        ratio = axes[:, 0] / axes[:, 1]
+    if gates is not None:
+        res_bad = ~(residual < gates.max_residual)
+        lo, hi = 1 - gates.axis_ratio_tol, 1 + gates.axis_ratio_tol
+        ratio_bad = ~((lo < ratio) & (ratio < hi))
+    else:
+        res_bad = ratio_bad = np.zeros(len(ids), bool)
+    # Python floats once for the whole batch: per-element numpy scalars are slow to build.
+    c_l, a_l, ang_l, res_l = centre.tolist(), axes.tolist(), angle.tolist(), residual.tolist()
+    con_l, rms_l, n_l, good_l = conic.tolist(), edge_rms.tolist(), lengths.tolist(), good.tolist()
+    rb_l, qb_l, q_l = res_bad.tolist(), ratio_bad.tolist(), ratio.tolist()
     out = []
     for k, i in enumerate(ids):
-        n = int(lengths[k])
-        if not ok[k]:
-            out.append(_rejected(i, n, "singular scatter matrix (degenerate contour)"))
+        if good_l[k]:
+            reason = None
+            if rb_l[k]:
+                reason = f"residual {res_l[k]:.0f} >= {gates.max_residual:g}"
+            elif qb_l[k]:
+                reason = f"axis ratio {q_l[k]:.2f} outside ({lo:g}, {hi:g})"
+            out.append(EllipseFit(i, n_l[k], tuple(c_l[k]), tuple(a_l[k]), ang_l[k], res_l[k], tuple(con_l[k]),
+                                  reason, rms_l[k]))
+        elif not ok[k]:
+            out.append(_rejected(i, n_l[k], "singular scatter matrix (degenerate contour)"))
         elif n_pos[k] != 1:
-            out.append(_rejected(i, n, "no elliptical solution" if n_pos[k] == 0 else "ambiguous elliptical solution"))
-        elif not real[k]:
-            out.append(_rejected(i, n, "conic is not a real ellipse"))
+            out.append(_rejected(i, n_l[k], "no elliptical solution" if n_pos[k] == 0 else "ambiguous elliptical solution"))
         else:
-            out.append(EllipseFit(i, n, (float(centre[k, 0]), float(centre[k, 1])),
-                                  (float(axes[k, 0]), float(axes[k, 1])), float(angle[k]), float(residual[k]),
-                                  tuple(conic[k].tolist()), None, float(edge_rms[k])))
+            out.append(_rejected(i, n_l[k], "conic is not a real ellipse"))
     return out
 
 
@@ -191,3 +205,33 @@ def _denormalise(theta: np.ndarray, mean: np.ndarray, s: np.ndarray) -> np.ndarr
     f = F - (D / s) * mx - (E / s) * my + a * mx * mx + b * mx * my + c * my * my
     raw = np.stack([a, b, c, d, e, f], axis=1)
     return raw / np.linalg.norm(raw[:, :3], axis=1, keepdims=True)
+
+
+def fit_padded(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Direct fits of m point sets padded to one length, without per-fit objects (the edge re-measurement's hot path).
+
+    points: (m, n, 2) px; mask: (m, n) bool, which points count. Returns centres (m, 2),
+    semi-axes (m, 2) major first, angles (m,) degrees, and a mask of the sets that gave an ellipse.
+    """
+    w = mask.astype(np.float64)
+    cnt = np.maximum(w.sum(axis=1), 1.0)
+    mean = (points * w[..., None]).sum(axis=1) / cnt[:, None]
+    c = (points - mean[:, None, :]) * w[..., None]
+    scale = np.sqrt((c**2).sum(axis=(1, 2)) / cnt)
+    scale[scale == 0] = 1.0
+    x, y = c[..., 0] / scale[:, None], c[..., 1] / scale[:, None]
+    D = np.stack([x * x, x * y, y * y, x, y, w], axis=2) * w[..., None]  # padded rows are all zero
+    S = np.einsum("mni,mnj->mij", D, D)
+    S1, S2, S3 = S[:, :3, :3], S[:, :3, 3:], S[:, 3:, 3:]
+    ok = (mask.sum(axis=1) >= 6) & (np.abs(np.linalg.det(S3)) > 1e-9 * np.maximum(cnt, 1.0) ** 3)
+    S3 = np.where(ok[:, None, None], S3, np.eye(3))
+    T = -np.linalg.solve(S3, np.transpose(S2, (0, 2, 1)))
+    with np.errstate(all="ignore"):
+        _, V = np.linalg.eig(_C1_INV @ (S1 + S2 @ T))
+    V = V.real
+    con = 4.0 * V[:, 0, :] * V[:, 2, :] - V[:, 1, :] ** 2
+    ok &= (con > 0).sum(axis=1) == 1
+    t1 = V[np.arange(len(V)), :, np.argmax(con > 0, axis=1)]
+    theta = np.concatenate([t1, np.einsum("kij,kj->ki", T, t1)], axis=1)
+    centre, axes, angle, real = _geometry(theta)
+    return centre * scale[:, None] + mean, axes * scale[:, None], angle, ok & real

@@ -106,33 +106,38 @@ def distinct_centres(circles: dict[int, int]) -> int:
     return sum(any(c in circles for c in src) for src in CENTRE_SOURCES)
 
 
+_IA = np.array([int(np.flatnonzero(_IDS == a)[0]) for a, _ in _ANCHORS])
+_IB = np.array([int(np.flatnonzero(_IDS == b)[0]) for _, b in _ANCHORS])
+_DM = _XY[_IB] - _XY[_IA]  # (A, 2) model baselines, mm
+_DM_LEN = np.hypot(_DM[:, 0], _DM[:, 1])
+_DM_ANG = np.arctan2(_DM[:, 1], _DM[:, 0])
+
+
 def _hypotheses(xy: np.ndarray, r: np.ndarray, large_px: float | None, size_tol: float,
                 max_roll_deg: float) -> np.ndarray:
-    """All anchor-pair similarities, as rows (scale px/mm, roll rad, tx, ty)."""
+    """All anchor-pair similarities at once, as rows (scale px/mm, roll rad, tx, ty)."""
     d = np.maximum(np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2), 1e-9)
     ang = np.arctan2(xy[None, :, 1] - xy[:, None, 1], xy[None, :, 0] - xy[:, None, 0])
-    rows = []
-    for a, b in _ANCHORS:
-        ia, ib = int(np.flatnonzero(_IDS == a)[0]), int(np.flatnonzero(_IDS == b)[0])
-        dm = _XY[ib] - _XY[ia]
-        s_pair = d / np.hypot(*dm)
-        # each candidate's radius must agree with the scale the pair implies
-        ok = (np.abs(np.log((r / _R[ia])[:, None] / s_pair)) < np.log1p(size_tol)) & \
-             (np.abs(np.log((r / _R[ib])[None, :] / s_pair)) < np.log1p(size_tol))
-        if large_px is not None:
-            ok &= np.abs(np.log(s_pair * _R[0] / large_px)) < np.log1p(0.35)
-        np.fill_diagonal(ok, False)
-        i, j = np.nonzero(ok)
-        if len(i) == 0:
-            continue
-        th = (ang[i, j] - np.arctan2(dm[1], dm[0]) + np.pi) % (2 * np.pi) - np.pi
-        keep = np.abs(th) <= np.radians(max_roll_deg)
-        i, j, th, s = i[keep], j[keep], th[keep], s_pair[i[keep], j[keep]]
-        c, si = s * np.cos(th), s * np.sin(th)
-        tx = xy[i, 0] - (c * _XY[ia, 0] - si * _XY[ia, 1])
-        ty = xy[i, 1] - (si * _XY[ia, 0] + c * _XY[ia, 1])
-        rows.append(np.stack([s, th, tx, ty], 1))
-    return np.concatenate(rows) if rows else np.zeros((0, 4))
+    log_r = np.log(np.maximum(r, 1e-9))
+    s_pair = d[None] / _DM_LEN[:, None, None]  # (A, n, n) px per mm if (i, j) were anchor (a, b)
+    log_s = np.log(s_pair)
+    lim = np.log1p(size_tol)
+    # each candidate's radius must agree with the scale the pair implies
+    ok = (np.abs(log_r[None, :, None] - np.log(_R[_IA])[:, None, None] - log_s) < lim) & \
+         (np.abs(log_r[None, None, :] - np.log(_R[_IB])[:, None, None] - log_s) < lim)
+    if large_px is not None:
+        ok &= np.abs(log_s + np.log(_R[0] / large_px)) < np.log1p(0.35)
+    ok[:, np.arange(len(r)), np.arange(len(r))] = False
+    A, i, j = np.nonzero(ok)
+    th = (ang[i, j] - _DM_ANG[A] + np.pi) % (2 * np.pi) - np.pi
+    keep = np.abs(th) <= np.radians(max_roll_deg)
+    A, i, th = A[keep], i[keep], th[keep]
+    s = s_pair[A, i, j[keep]]
+    c, si = s * np.cos(th), s * np.sin(th)
+    ax, ay = _XY[_IA[A], 0], _XY[_IA[A], 1]
+    tx = xy[i, 0] - (c * ax - si * ay)
+    ty = xy[i, 1] - (si * ax + c * ay)
+    return np.stack([s, th, tx, ty], 1)
 
 
 def _score_all(hyp: np.ndarray, xy: np.ndarray, r: np.ndarray, tol: float, size_tol: float) -> np.ndarray:
@@ -187,7 +192,7 @@ def _refine(S: np.ndarray, cands: list[Candidate], xy: np.ndarray, r: np.ndarray
     centres, radii = _predict(S)
     circles, score = _assign(centres, radii, cands, xy, r, tol * radii[0], size_tol)
     H = S
-    for tighten in (0.6, 0.35):
+    for tighten in (0.5,):
         if distinct_centres(circles) < 3:
             return None, 0.0
         H = _fit_map(circles, cands, H)

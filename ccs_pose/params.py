@@ -57,6 +57,8 @@ class Params:
     """Fewest distinct centres PnP is run on."""
 
     # --- robust method; ignored by 'thesis' ---
+    candidate_min_points: int = 12
+    """Robust: contours with fewer points are not fitted (the smallest circle at 600 mm has ~20)."""
     candidate_max_edge_rms: float = 1.5
     """Robust: a candidate ellipse's RMS geometric (Sampson) distance to its contour, px."""
     candidate_axis_ratio: float = 1.6
@@ -181,6 +183,8 @@ def _problems(p: Params) -> Iterable[str]:
     for name in ("candidate_max_edge_rms", "match_tol", "max_reprojection_px", "candidate_axis_ratio"):
         if not getattr(p, name) > 0:
             yield f"{name} must be > 0, got {getattr(p, name)}"
+    if p.candidate_min_points < 5:
+        yield f"candidate_min_points must be >= 5, got {p.candidate_min_points}"
     if p.candidate_axis_ratio < 1:
         yield f"candidate_axis_ratio must be >= 1, got {p.candidate_axis_ratio}"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0:

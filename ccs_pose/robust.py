@@ -137,7 +137,7 @@ def run_robust(frame: Frame, p: Params) -> T.Trace:
     if large_px is not None:
         tr.expected_radius_px = {k: r * large_px for k, r in SIZE_RATIOS.items()}
     with _timed(tr, "fit"):
-        raw = fit_contours(tr.contours, FitGates(p.min_contour_points, math.inf, 0.99))
+        raw = fit_contours(tr.contours, FitGates(p.candidate_min_points, math.inf, 0.99))
         tr.fits = _gate_candidates(raw, p, large_px)
     cands = [Candidate(i, np.array(f.center), f.mean_radius) for i, f in enumerate(tr.fits) if f.accepted]
     if not cands:
@@ -166,7 +166,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray) -> T
     if p.refine_edges and sol is not None:
         # second pass: the pose predicts better than the match did; look again for what is missing
         missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
-        if missing:
+        if missing and len(tr.centre_ids) < 8:
             pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
             if _remeasure(tr, p, pred, measured, missing):
                 sol = _solve(tr, frame, p, measured)
@@ -200,7 +200,7 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     uv = raw_uv.copy()
     sols: list = []
     dropped: list[int] = []
-    for _ in range(4 if p.correct_centres else 2):
+    for _ in range(3 if p.correct_centres else 2):
         sols = solve_ippe(uv, obj, intr)
         if not sols:
             tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
