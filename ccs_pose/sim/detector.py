@@ -1,0 +1,76 @@
+"""The YOLOv8 detector, emulated from the projected geometry (thesis §4.2.2).
+
+* upper rectangle: encloses the J1772 part (circles 5–10): the box of the projected shroud
+  rim (and the ground sleeve, which overhangs it) plus 1 mm;
+* lower rectangle: encloses the DC part (circles 1–4): the box of both DC rims plus
+  2.8 mm sideways and 1 mm up and down (the thesis's example file is 100×42 px at about
+  350 mm, i.e. about 50×21 mm around 44.3×19 mm of bores);
+* every corner jitters by ``jitter_px`` (Gaussian), as a network's boxes do;
+* in poor light the network sometimes returns only the upper box, sometimes nothing.
+  The thesis gives no rates; the ones below are a guess, stated here once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..frame import Rect, Rectangles
+from ..model import CIRCLES
+from .raster import Canvas
+
+OUTCOMES = {  # P(both), P(upper only); the rest is P(none)
+    "led": (0.98, 0.02),
+    "daylight": (0.93, 0.05),
+    "dark": (0.65, 0.20),
+    "glare": (0.70, 0.18),
+}
+
+UPPER_MARGIN_MM = (1.0, 1.0)
+LOWER_MARGIN_MM = (2.8, 1.0)
+
+
+def rim_points(circle_ids: tuple[int, ...], n: int = 48) -> np.ndarray:
+    """(len·n, 3) socket-frame points on the rims (z = 0) of the given circles."""
+    phi = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    out = []
+    for cid in circle_ids:
+        c = CIRCLES[cid]
+        out.append(np.stack([c.center_mm[0] + c.radius_mm * np.cos(phi), c.center_mm[1] + c.radius_mm * np.sin(phi),
+                             np.zeros(n)], axis=1))
+    return np.concatenate(out)
+
+
+def exact_boxes(canvas: Canvas) -> tuple[np.ndarray, np.ndarray]:
+    """(4,) float upper and lower boxes x1, y1, x2, y2 from the geometry, before jitter."""
+    return (_box(canvas, (10, 8), UPPER_MARGIN_MM), _box(canvas, (1, 2), LOWER_MARGIN_MM))
+
+
+def _box(canvas: Canvas, ids: tuple[int, ...], margin_mm: tuple[float, float]) -> np.ndarray:
+    pts = rim_points(ids)
+    uv = canvas.project(pts)
+    z = float(np.mean(canvas.to_cam(pts)[:, 2]))
+    mx, my = (m * canvas.K[0, 0] / z for m in margin_mm)
+    return np.array([uv[:, 0].min() - mx, uv[:, 1].min() - my, uv[:, 0].max() + mx, uv[:, 1].max() + my])
+
+
+def detect(canvas: Canvas, condition: str, rng: np.random.Generator, jitter_px: float) -> Rectangles:
+    """The rectangles the network would return for this frame."""
+    upper, lower = exact_boxes(canvas)
+    p_both, p_upper = OUTCOMES.get(condition, (0.95, 0.03))
+    draw = rng.random()
+    jit = rng.normal(0.0, jitter_px, size=8) if jitter_px > 0 else np.zeros(8)
+    if draw >= p_both + p_upper:
+        return Rectangles()
+    up = _to_rect(upper + jit[:4], canvas.w, canvas.h)
+    if draw >= p_both or up is None:
+        return Rectangles(upper=up)
+    return Rectangles(upper=up, lower=_to_rect(lower + jit[4:], canvas.w, canvas.h))
+
+
+def _to_rect(box: np.ndarray, w: int, h: int) -> Rect | None:
+    x1, y1, x2, y2 = (int(round(v)) for v in box)
+    x1, x2 = max(0, min(w, x1)), max(0, min(w, x2))
+    y1, y2 = max(0, min(h, y1)), max(0, min(h, y2))
+    if x2 - x1 < 2 or y2 - y1 < 2:
+        return None
+    return Rect(x1, y1, x2, y2)

@@ -1,0 +1,221 @@
+"""The thesis's four lighting conditions as lights, exposure and sensor settings.
+
+Radiometry is linear and relative: an irradiance of 1 is "a well lit lab bench". Each
+frame draws its own lights from the condition's ranges (so "daylight" varies from frame
+to frame, as the thesis's did), then the camera's auto-exposure picks an exposure that
+brings a centre-weighted mix of body paint and socket plastic to mid-grey, up to the
+sensor's highest gain. That cap is what makes "dark" dark and noisy.
+
+Conditions (thesis §4.2.2, §5.1):
+
+* ``led``      adequate LED light: two lamps set up around the socket, a dim room.
+* ``daylight`` varying natural light: sun from a random direction, bright sky, and
+               sometimes a hard shadow edge across the scene.
+* ``dark``     no light: only stray light, the camera at full gain, long exposure.
+* ``glare``    excessive light: a strong lamp close to the camera whose mirror
+               highlight on the glossy black plastic burns out part of the socket.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .socket3d import Material
+
+CONDITIONS = ("led", "daylight", "dark", "glare")
+
+
+@dataclass(frozen=True)
+class Light:
+    """A point light (``position`` mm, socket frame) or a directional one (``direction``).
+
+    irradiance: (B, G, R) on a surface facing it, at the socket origin (point lights
+    fall off with the inverse square of the distance from there).
+    """
+
+    irradiance: tuple[float, float, float]
+    position: tuple[float, float, float] | None = None
+    direction: tuple[float, float, float] | None = None
+    """Unit vector from the scene *towards* a directional light."""
+
+
+@dataclass(frozen=True)
+class Glare:
+    """A mirror highlight of ``lights[light]`` on the glossy planes, drawn as a soft blob."""
+
+    light: int
+    sigma_mm: float
+    strength: float
+    """Peak added brightness as a fraction of full scale (> 1 saturates)."""
+
+
+@dataclass(frozen=True)
+class Shadow:
+    """A straight shadow edge in the image (a car pillar, a person): display gain ``factor`` on one side."""
+
+    normal: tuple[float, float]
+    offset_px: float
+    softness_px: float
+    factor: float
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """Everything about light and sensor for one frame."""
+
+    condition: str
+    lights: tuple[Light, ...]
+    ambient: tuple[float, float, float]
+    sky_spec: float
+    """Environment reflection on glossy surfaces (bright sky on black plastic)."""
+    exposure_max: float
+    gain_noise: float
+    """Read-noise standard deviation at unit gain, linear full-scale units."""
+    blur_sigma_px: float
+    motion_px: float = 0.0
+    motion_angle_deg: float = 0.0
+    glare: tuple[Glare, ...] = ()
+    veil: float = 0.0
+    """Veiling glare: display levels added everywhere (stray light in the lens)."""
+    shadow: Shadow | None = None
+    extras: dict = field(default_factory=dict)
+
+
+def sample_lighting(condition: str, rng: np.random.Generator, cam_pos: np.ndarray, R: np.ndarray) -> Lighting:
+    """Draw one frame's lights for ``condition``.
+
+    cam_pos: camera centre in the socket frame (mm); R: socket → camera rotation (a
+    lamp mounted next to the camera is placed in the camera's frame).
+    """
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+    u = rng.uniform
+    if condition == "led":
+        return Lighting("led", _led_lamps(rng), ambient=_grey(u(0.04, 0.10)), sky_spec=0.02,
+                        exposure_max=8.0, gain_noise=0.0004, blur_sigma_px=u(0.5, 0.9),
+                        glare=(Glare(0, u(6.0, 12.0), u(0.15, 0.35)), Glare(1, u(6.0, 12.0), u(0.15, 0.35))))
+    if condition == "daylight":
+        elev = np.radians(u(20.0, 70.0))
+        az = u(0.0, 2.0 * np.pi)
+        d = (np.sin(elev) * np.cos(az), np.sin(elev) * np.sin(az), -np.cos(elev))
+        sun = u(0.2, 1.5)
+        sky = u(0.12, 0.5)
+        shadow = None
+        if rng.random() < 0.35:
+            a = u(0.0, 2.0 * np.pi)
+            shadow = Shadow((float(np.cos(a)), float(np.sin(a))), u(-250.0, 250.0), u(3.0, 40.0),
+                            float(((sky + 0.1 * sun) / (sky + sun)) ** (1 / 2.2)))
+        return Lighting("daylight", (Light((0.9 * sun, 0.97 * sun, sun), direction=d),),
+                        ambient=(1.08 * sky, 1.0 * sky, 0.9 * sky), sky_spec=u(0.03, 0.15),
+                        exposure_max=8.0, gain_noise=0.0004, blur_sigma_px=u(0.5, 1.0), shadow=shadow)
+    if condition == "dark":
+        stray = u(0.0, 0.03)
+        lights = (Light(_grey(stray), position=(u(-600, 600), u(-600, -100), u(-900, -400))),)
+        motion = u(1.5, 6.0) if rng.random() < 0.5 else 0.0
+        return Lighting("dark", lights, ambient=_grey(u(0.003, 0.012)), sky_spec=0.0,
+                        exposure_max=u(10.0, 16.0), gain_noise=0.0004, blur_sigma_px=u(0.7, 1.3),
+                        motion_px=motion, motion_angle_deg=u(0.0, 180.0))
+    # glare: the LED lamps plus a strong lamp within 80 mm of the camera, pointing at the socket
+    off_cam = np.array([u(-80, 80), u(-80, 80), 0.0])
+    lamp = cam_pos + R.T @ off_cam
+    strong = u(3.0, 8.0)
+    lights = _led_lamps(rng) + (Light(_grey(strong), position=tuple(float(v) for v in lamp)),)
+    return Lighting("glare", lights, ambient=_grey(u(0.05, 0.12)), sky_spec=0.03, exposure_max=8.0,
+                    gain_noise=0.0004, blur_sigma_px=u(0.6, 1.0),
+                    glare=(Glare(2, u(6.0, 20.0), u(1.5, 4.0)),), veil=u(10.0, 40.0))
+
+
+def _led_lamps(rng: np.random.Generator) -> tuple[Light, ...]:
+    u = rng.uniform
+    return tuple(Light((1.05 * e, 1.0 * e, 0.95 * e), position=(s * u(150, 300), -u(100, 300), -u(300, 500)))
+                 for s, e in ((-1.0, u(0.6, 1.0)), (1.0, u(0.6, 1.0))))
+
+
+def _grey(v: float) -> tuple[float, float, float]:
+    return (v, v, v)
+
+
+# ----------------------------------------------------------------------------- shading
+class Shader:
+    """Flat shading of surface patches into display values, for one frame's lights and exposure."""
+
+    def __init__(self, lighting: Lighting, cam_pos: np.ndarray) -> None:
+        self.lighting = lighting
+        self.cam_pos = np.asarray(cam_pos, np.float64)
+        self.exposure = 1.0
+        self._E = np.array([lt.irradiance for lt in lighting.lights], np.float64).reshape(-1, 3)
+        self._amb = np.asarray(lighting.ambient, np.float64)
+
+    @property
+    def n_lights(self) -> int:
+        return len(self.lighting.lights)
+
+    def light_dirs(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(k, L, 3) unit vectors towards each light and (k, L) inverse-square falloff."""
+        points = np.atleast_2d(points)
+        dirs = np.empty((len(points), self.n_lights, 3))
+        fall = np.ones((len(points), self.n_lights))
+        for j, lt in enumerate(self.lighting.lights):
+            if lt.position is None:
+                dirs[:, j] = lt.direction
+            else:
+                p = np.asarray(lt.position)
+                v = p - points
+                d2 = np.einsum("ij,ij->i", v, v)
+                dirs[:, j] = v / np.sqrt(d2)[:, None]
+                fall[:, j] = float(p @ p) / d2
+        return dirs, fall
+
+    def radiance(self, mat: Material, normals: np.ndarray, points: np.ndarray, ao: float | np.ndarray = 1.0,
+                 light_frac: np.ndarray | None = None) -> np.ndarray:
+        """(k, 3) linear radiance of patches: Lambert + Blinn-Phong + ambient·ao + sky reflection.
+
+        light_frac: (k, L) fraction of each patch lit by each light (cast shadows), default 1.
+        """
+        normals = np.atleast_2d(normals)
+        points = np.atleast_2d(points)
+        k = len(points)
+        dirs, fall = self.light_dirs(points)
+        ndl = np.clip(np.einsum("kj,klj->kl", normals, dirs), 0.0, None)
+        w = ndl * fall
+        if light_frac is not None:
+            w = w * light_frac
+        diffuse = w @ self._E
+        ao_arr = np.broadcast_to(np.asarray(ao, np.float64), (k,))
+        L = np.asarray(mat.albedo) * (diffuse + ao_arr[:, None] * self._amb)
+        view = self.cam_pos - points
+        view /= np.linalg.norm(view, axis=1, keepdims=True)
+        if mat.spec > 0:
+            h = dirs + view[:, None, :]
+            h /= np.linalg.norm(h, axis=2, keepdims=True)
+            ndh = np.clip(np.einsum("kj,klj->kl", normals, h), 0.0, None)
+            spec = mat.spec * (ndh ** mat.shininess) * (ndl > 0) * fall
+            if light_frac is not None:
+                spec = spec * light_frac
+            L = L + spec @ self._E
+        if self.lighting.sky_spec > 0 and mat.gloss:
+            ndv = np.clip(np.einsum("kj,kj->k", normals, view), 0.0, 1.0)
+            L = L + (mat.gloss / 255.0) * self.lighting.sky_spec * (ao_arr * ndv)[:, None]
+        return L
+
+    def display(self, L: np.ndarray) -> np.ndarray:
+        """Linear radiance → 8-bit display values (exposure, clip, sRGB curve)."""
+        x = np.clip(np.asarray(L) * self.exposure, 0.0, 1.0)
+        v = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+        return 255.0 * v
+
+    def shade(self, mat: Material, normals: np.ndarray, points: np.ndarray, ao: float | np.ndarray = 1.0,
+              light_frac: np.ndarray | None = None) -> np.ndarray:
+        """(k, 3) display colours (floats 0..255, BGR)."""
+        return self.display(self.radiance(mat, normals, points, ao, light_frac))
+
+    def auto_expose(self, body: Material, plastic: Material) -> float:
+        """Auto-exposure: the frame's mean (mostly paint, some socket plastic) → 18 % grey."""
+        n = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]])
+        p = np.array([[0.0, 60.0, -35.0], [0.0, 17.0, 0.0]])
+        L = np.concatenate([self.radiance(body, n[:1], p[:1]), self.radiance(plastic, n[1:], p[1:])])
+        meter = float(0.75 * np.mean(L[0]) + 0.25 * np.mean(L[1]))
+        self.exposure = float(np.clip(0.18 / max(meter, 1e-6), 0.05, self.lighting.exposure_max))
+        return self.exposure

@@ -1,0 +1,180 @@
+"""Projecting 3-D polygons and painting them, far to near, into three buffers.
+
+The renderer is a painter's algorithm over flat-shaded convex polygons:
+
+* ``image``: (H, W, 3) uint8 BGR, display values, anti-aliased edges (``cv2.LINE_AA`` with
+  4 fractional bits, so edges sit at 1/16-pixel precision);
+* ``label``: (H, W) uint8, which *plane* (and material) each pixel shows, no anti-aliasing;
+  the depth map and the glare mask are read from it through per-label tables;
+* the per-label tables: inverse-depth coefficients ``1/Z = a·u + b·v + c`` of each plane
+  (exact for a pinhole camera) and the plane's gloss.
+
+Occlusion inside a bore is handled by clipping everything seen through an opening to that
+opening's projected (convex) outline, with ``cv2.intersectConvexConvex``.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+SHIFT = 4
+_SCALE = float(1 << SHIFT)
+NEAR_MM = 20.0
+"""Polygons are clipped to camera z >= 20 mm before projection."""
+MAX_LABELS = 256
+
+
+class Canvas:
+    """Buffers of one frame plus the camera that projects socket-frame points into them."""
+
+    def __init__(self, image: np.ndarray, R: np.ndarray, t_mm: np.ndarray, K: np.ndarray,
+                 dist: np.ndarray | None = None) -> None:
+        self.image = image
+        self.h, self.w = image.shape[:2]
+        self.label = np.zeros((self.h, self.w), np.uint8)
+        self.R = np.asarray(R, np.float64)
+        self.t = np.asarray(t_mm, np.float64).reshape(3)
+        self.K = np.asarray(K, np.float64)
+        self.Kinv = np.linalg.inv(self.K)
+        self.dist = None if dist is None or not np.any(dist) else np.asarray(dist, np.float64)
+        self.cam_pos = -self.R.T @ self.t
+        """Camera centre in the socket frame, mm."""
+        self.inv_depth = np.zeros((MAX_LABELS, 3), np.float64)
+        self.gloss = np.zeros(MAX_LABELS, np.uint8)
+        self.group = np.zeros(MAX_LABELS, np.uint8)
+        """0: the car (body, door), 1: the socket and its pocket; glare highlights differ per group."""
+        self._labels: dict[tuple, int] = {}
+        self.guard = np.array([[-2 * self.w, -2 * self.h], [3 * self.w, -2 * self.h],
+                                [3 * self.w, 3 * self.h], [-2 * self.w, 3 * self.h]], np.float32)
+
+    # ------------------------------------------------------------------ camera
+    def to_cam(self, pts: np.ndarray) -> np.ndarray:
+        """(n, 3) socket-frame mm → (n, 3) camera-frame mm."""
+        return pts @ self.R.T + self.t
+
+    def project(self, pts: np.ndarray) -> np.ndarray:
+        """(n, 3) socket-frame mm → (n, 2) pixels (points must be in front of the camera)."""
+        pc = self.to_cam(np.asarray(pts, np.float64))
+        if self.dist is None:
+            z = pc[:, 2:3]
+            uv = pc[:, :2] / z
+            return uv * (self.K[0, 0], self.K[1, 1]) + (self.K[0, 2], self.K[1, 2])
+        out, _ = cv2.projectPoints(pc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K, self.dist)
+        return out.reshape(-1, 2)
+
+    def facing(self, normals: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """(n,) bool: the surface with these socket-frame normals faces the camera."""
+        return np.einsum("ij,ij->i", normals, self.cam_pos - points) > 1e-9
+
+    # ------------------------------------------------------------------ labels (planes)
+    def plane_labels(self, normals: np.ndarray, points: np.ndarray, gloss: np.ndarray,
+                     group: np.ndarray) -> np.ndarray:
+        """(k,) labels of the planes through ``points`` with ``normals`` (socket frame).
+
+        Each table row holds (a, b, c) with 1/Z = a·u + b·v + c for a pixel (u, v) showing
+        the plane: from n_c · X = d with X = Z · K⁻¹ [u, v, 1]ᵀ. Patches on the same plane
+        with the same gloss and group share a label; past 255 planes the last is reused
+        (the depth of such a tiny patch is then approximate).
+        """
+        n_c = np.asarray(normals, np.float64) @ self.R.T
+        x_c = np.asarray(points, np.float64) @ self.R.T + self.t
+        d = np.einsum("ij,ij->i", n_c, x_c)
+        d = np.where(np.abs(d) < 1e-9, 1e-9, d)
+        coef = (n_c @ self.Kinv) / d[:, None]
+        key = np.column_stack([np.round(n_c, 4), np.round(d, 2), gloss, group])
+        uniq, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        start = len(self._labels) + 1
+        ids = np.minimum(start + np.arange(len(uniq)), MAX_LABELS - 1)
+        for k, row in enumerate(uniq):
+            lab = int(ids[k])
+            self.inv_depth[lab] = coef[first[k]]
+            self.gloss[lab] = int(gloss[first[k]])
+            self.group[lab] = int(group[first[k]])
+            self._labels[tuple(row)] = lab
+        return ids[inv.ravel()]
+
+    def set_background_plane(self, normal: np.ndarray, point: np.ndarray, gloss: int) -> None:
+        """Label 0: the plane every pixel shows before anything is painted."""
+        n_c = self.R @ np.asarray(normal, np.float64)
+        d = float(n_c @ (self.R @ np.asarray(point, np.float64) + self.t))
+        self.inv_depth[0] = (n_c @ self.Kinv) / d
+        self.gloss[0] = gloss
+
+    # ------------------------------------------------------------------ painting
+    def fill(self, poly_px: np.ndarray, colour, label: int) -> None:
+        """Paint one convex or simple polygon (n, 2) pixels."""
+        if len(poly_px) < 3:
+            return
+        pts = (np.asarray(poly_px) * _SCALE + 0.5).astype(np.int32).reshape(1, -1, 2)
+        cv2.fillPoly(self.image, pts, colour, cv2.LINE_AA, SHIFT)
+        cv2.fillPoly(self.label, pts, int(label), cv2.LINE_8, SHIFT)
+
+    def fill_clipped(self, poly_px: np.ndarray, clip_px: np.ndarray | None, colour, label: int) -> None:
+        """Paint the part of a convex polygon inside a convex clip outline (None: no clip)."""
+        if clip_px is None:
+            self.fill(poly_px, colour, label)
+            return
+        clipped = clip_convex(poly_px, clip_px)
+        if clipped is not None:
+            self.fill(clipped, colour, label)
+
+    def fill_3d(self, pts: np.ndarray, colour, label: int, clip_px: np.ndarray | None = None) -> None:
+        """Project socket-frame points (clipped to the near plane) and paint them."""
+        pts = clip_near(self, pts)
+        if len(pts) >= 3:
+            poly = self.project(pts)
+            if clip_px is None and np.abs(poly).max() > 4 * max(self.w, self.h):
+                clip_px = self.guard
+            self.fill_clipped(poly, clip_px, colour, label)
+
+    def polyline_3d(self, pts: np.ndarray, colour, thickness: int = 1) -> None:
+        """A thin dark line (panel gap) on the image only; its depth is the plane's."""
+        pts = clip_near(self, pts)
+        if len(pts) >= 2:
+            p = np.round(self.project(pts) * _SCALE).astype(np.int32).reshape(1, -1, 2)
+            cv2.polylines(self.image, p, False, colour, thickness, cv2.LINE_AA, SHIFT)
+
+
+def clip_convex(poly: np.ndarray, clip: np.ndarray) -> np.ndarray | None:
+    """Intersection of two convex pixel polygons, or None when they do not overlap."""
+    area, inter = cv2.intersectConvexConvex(np.asarray(poly, np.float32).reshape(-1, 1, 2),
+                                            np.asarray(clip, np.float32).reshape(-1, 1, 2))
+    if area <= 1e-3 or inter is None or len(inter) < 3:
+        return None
+    return inter.reshape(-1, 2).astype(np.float64)
+
+
+def clip_near(canvas: Canvas, pts: np.ndarray) -> np.ndarray:
+    """Sutherland–Hodgman clip of a 3-D polygon (socket frame) to camera z >= NEAR_MM."""
+    pts = np.asarray(pts, np.float64)
+    z = pts @ canvas.R[2] + canvas.t[2]
+    if np.all(z >= NEAR_MM):
+        return pts
+    out = []
+    n = len(pts)
+    for i in range(n):
+        a, b = pts[i], pts[(i + 1) % n]
+        za, zb = z[i], z[(i + 1) % n]
+        if za >= NEAR_MM:
+            out.append(a)
+        if (za >= NEAR_MM) != (zb >= NEAR_MM):
+            s = (NEAR_MM - za) / (zb - za)
+            out.append(a + s * (b - a))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+def inside_convex(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(n,) bool: which (n, 2) points lie strictly inside the convex polygon (either winding)."""
+    poly = np.asarray(poly, np.float64).reshape(-1, 2)
+    pts = np.asarray(pts, np.float64).reshape(-1, 2)
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    cross = (b[None, :, 0] - a[None, :, 0]) * (pts[:, None, 1] - a[None, :, 1]) \
+        - (b[None, :, 1] - a[None, :, 1]) * (pts[:, None, 0] - a[None, :, 0])
+    return np.all(cross > 0, axis=1) | np.all(cross < 0, axis=1)
+
+
+def convex_hull(pts: np.ndarray) -> np.ndarray:
+    """(n, 2) → convex hull (m, 2), for cylinder silhouettes."""
+    return cv2.convexHull(np.asarray(pts, np.float32)).reshape(-1, 2).astype(np.float64)

@@ -1,0 +1,183 @@
+"""``render``: one simulated frame (image, depth, rectangles) with its exact ground truth."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..frame import Frame, Truth
+from ..geometry import robot_from_pose
+from ..model import CENTRES_MM, CIRCLES, CIRCLE_IDS
+from . import socket3d as S
+from .car import N_CARS, car as make_car
+from .config import SceneConfig
+from .depth import stereo_depth
+from .detector import exact_boxes, detect
+from .lighting import Shader, sample_lighting
+from .raster import Canvas, inside_convex
+from .scene import SceneDrawer
+from .sensor import add_glare, add_noise, apply_optics
+
+SeedLike = int | list[int] | tuple[int, ...] | np.random.Generator | np.random.SeedSequence | None
+
+
+def as_rng(seed: SeedLike) -> np.random.Generator:
+    """A Generator from an int, a list of ints, a SeedSequence or a Generator (used as is)."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    return np.random.default_rng(seed)
+
+
+def circle_centre_3d(cid: int) -> np.ndarray:
+    """Socket-frame centre of the physical circle: rims at z = 0, DC pin tips (3, 4) deeper."""
+    x, y = CIRCLES[cid].center_mm
+    return np.array([x, y, S.DC_PIN_TIP_Z if cid in (3, 4) else 0.0])
+
+
+def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLike = 0,
+           config: SceneConfig | None = None, *, name: str = "sim", index: int = 0,
+           timestamp_s: float | None = None, timings: dict[str, float] | None = None) -> Frame:
+    """Render the CCS Type 1 inlet seen from the pose (socket → camera: X_cam = R X + t, mm).
+
+    Everything random (lights, car, noise, jitter, detector outcome) comes from ``seed``,
+    so the same arguments give the same bytes. ``timings``, when given, receives the
+    milliseconds of each stage (scene, optics, noise, rects, depth).
+    """
+    config = config or SceneConfig()
+    R, t = _check_pose(R, t_mm)
+    rng = as_rng(seed)
+    clock = _Clock(timings)
+    intr = config.intrinsics
+    car = make_car(config.car if config.car is not None else int(rng.integers(N_CARS)))
+    canvas = Canvas(np.empty((config.height, config.width, 3), np.uint8), R, t, intr.K, intr.dist_array)
+    lighting = sample_lighting(condition, rng, canvas.cam_pos, R)
+    shader = Shader(lighting, canvas.cam_pos)
+    exposure = shader.auto_expose(car.paint, S.BLACK_PLASTIC)
+    drawer = SceneDrawer(canvas, shader, car)
+    drawer.draw()
+    glare_px = add_glare(canvas, lighting, S.BODY_Z, S.FACE_Z)
+    clock.lap("scene")
+    roi = drawer.detail_roi()
+    image = apply_optics(canvas.image, lighting, roi)
+    clock.lap("optics")
+    gain = max(1.0, exposure)
+    image = add_noise(image, gain, lighting.gain_noise, rng)
+    clock.lap("noise")
+    rects = detect(canvas, condition, rng, config.rect_jitter_px)
+    clock.lap("rects")
+    depth = _depth(canvas, drawer, image, condition, rng, config) if config.depth else None
+    clock.lap("depth")
+    truth = _truth(canvas, drawer, condition, seed, car.index, exposure, gain, glare_px)
+    clock.lap("truth")
+    return Frame(name=name, image=image, depth_mm=depth, intrinsics=intr, rects=rects, index=index,
+                 timestamp_s=timestamp_s, truth=truth)
+
+
+def _depth(canvas: Canvas, drawer: SceneDrawer, image: np.ndarray, condition: str, rng: np.random.Generator,
+           config: SceneConfig) -> np.ndarray:
+    doors = ()
+    if drawer.door_px is not None and drawer.door_label is not None:
+        doors = ((drawer.box_of(drawer.door_px, 2), drawer.door_label),)
+    return stereo_depth(canvas, image, condition, rng, config.sigma_disparity_px, drawer.detail_roi(door=False), doors)
+
+
+def _check_pose(R: np.ndarray, t_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    R = np.asarray(R, np.float64)
+    t = np.asarray(t_mm, np.float64).reshape(-1)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) \
+            or np.linalg.det(R) < 0:
+        raise ValueError("R must be a 3×3 rotation matrix (socket → camera)")
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise ValueError(f"t_mm must be 3 finite numbers, got {t_mm!r}")
+    if t[2] < 100.0:
+        raise ValueError(f"the socket must be at least 100 mm in front of the camera, got t_z = {t[2]:.1f} mm")
+    return R, t
+
+
+def ellipse_centre_px(canvas: Canvas, cx: float, cy: float, r: float, z: float) -> tuple[float, float]:
+    """Centre of the image ellipse of a circle (socket plane z), from its image conic.
+
+    The plane z = const maps to the image by H = K [r1 r2 r3·z + t]; the circle's conic
+    C0 maps to C = H⁻ᵀ C0 H⁻¹, whose centre solves [[A, B], [B, C]]·x = −[D, E].
+    Under perspective this differs from the projection of the circle's centre.
+    """
+    H = canvas.K @ np.column_stack([canvas.R[:, 0], canvas.R[:, 1], canvas.R[:, 2] * z + canvas.t])
+    C0 = np.array([[1.0, 0.0, -cx], [0.0, 1.0, -cy], [-cx, -cy, cx * cx + cy * cy - r * r]])
+    Hi = np.linalg.inv(H)
+    C = Hi.T @ C0 @ Hi
+    u, v = np.linalg.solve(C[:2, :2], -C[:2, 2])
+    return float(u), float(v)
+
+
+def _truth(canvas: Canvas, drawer: SceneDrawer, condition: str, seed: SeedLike, car_index: int,
+           exposure: float, gain: float, glare_px: list) -> Truth:
+    centres = canvas.project(CENTRES_MM)
+    circles_px: dict[str, list[float]] = {}
+    ell_px: dict[str, list[float]] = {}
+    visible: list[int] = []
+    for cid in CIRCLE_IDS:
+        c3 = circle_centre_3d(cid)
+        circles_px[str(cid)] = [float(v) for v in canvas.project(c3[None])[0]]
+        ell_px[str(cid)] = list(ellipse_centre_px(canvas, c3[0], c3[1], CIRCLES[cid].radius_mm, c3[2]))
+        if _visible(canvas, drawer, cid, c3):
+            visible.append(cid)
+    upper, lower = exact_boxes(canvas)
+    extra: dict[str, Any] = {
+        "K": canvas.K.tolist(),
+        "circles_px": circles_px,
+        "ellipse_centres_px": ell_px,
+        "visible": visible,
+        "robot": robot_from_pose(canvas.R, canvas.t),
+        "seed": _seed_json(seed),
+        "car": car_index,
+        "exposure": round(exposure, 4),
+        "gain": round(gain, 3),
+        "glare_px": [[round(u, 1), round(v, 1)] for u, v in glare_px],
+        "rects_exact": {"upper": [round(float(v), 2) for v in upper], "lower": [round(float(v), 2) for v in lower]},
+    }
+    return Truth(R=canvas.R.copy(), t_mm=canvas.t.copy(), condition=condition, centres_px=centres, extra=extra)
+
+
+def _visible(canvas: Canvas, drawer: SceneDrawer, cid: int, c3: np.ndarray) -> bool:
+    """The whole rim is inside the image, not behind the door, and (pins) not hidden by the bore."""
+    phi = np.linspace(0.0, 2.0 * np.pi, 32, endpoint=False)
+    r = CIRCLES[cid].radius_mm
+    rim = np.stack([c3[0] + r * np.cos(phi), c3[1] + r * np.sin(phi), np.full_like(phi, c3[2])], axis=1)
+    uv = canvas.project(rim)
+    if not (np.all(uv[:, 0] >= 1) and np.all(uv[:, 0] <= canvas.w - 2) and np.all(uv[:, 1] >= 1)
+            and np.all(uv[:, 1] <= canvas.h - 2)):
+        return False
+    if drawer.door_px is not None and inside_convex(drawer.door_px, uv).any():
+        return False
+    if cid in (3, 4):
+        bore = CIRCLES[cid - 2]
+        ring = np.stack([bore.center_mm[0] + (bore.radius_mm - S.CHAMFER_MM) * np.cos(phi),
+                         bore.center_mm[1] + (bore.radius_mm - S.CHAMFER_MM) * np.sin(phi),
+                         np.full_like(phi, S.CHAMFER_MM)], axis=1)
+        if not inside_convex(canvas.project(ring), uv).all():
+            return False
+    return True
+
+
+def _seed_json(seed: SeedLike) -> int | list[int] | None:
+    """The seed as JSON (an int or a list of ints), None when a Generator was passed."""
+    if isinstance(seed, (int, np.integer)):
+        return int(seed)
+    if isinstance(seed, (list, tuple)) and all(isinstance(s, (int, np.integer)) for s in seed):
+        return [int(s) for s in seed]
+    return None
+
+
+class _Clock:
+    def __init__(self, out: dict[str, float] | None) -> None:
+        self.out = out
+        self.t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        if self.out is None:
+            return
+        now = time.perf_counter()
+        self.out[name] = self.out.get(name, 0.0) + 1000.0 * (now - self.t)
+        self.t = now

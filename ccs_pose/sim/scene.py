@@ -1,0 +1,485 @@
+"""Painting the car, the pocket and the inlet, far to near, with parallax and cast shadows.
+
+Every surface is a set of flat-shaded convex patches in the socket frame; the camera's
+view of them follows from the pose alone, so at an angle the bore walls, the pin sides
+and the floors' lit crescents shift against the rims exactly as on the real part.
+
+Cast shadows are computed where they shape the image the pipeline sees: inside a
+circular bore, the lit part of the floor for a light is the floor disk intersected with
+the opening shifted along the light (a lens-shaped crescent), and a wall facet is lit
+from the rim down to where the opposite rim cuts the light off.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+from typing import Callable
+
+import numpy as np
+
+from ..model import CIRCLES
+from . import socket3d as S
+from .car import Car, reflection_texture
+from .lighting import Shader
+from .raster import Canvas, clip_convex, clip_near, convex_hull
+
+import cv2
+
+Z_AXIS_OUT = np.array([0.0, 0.0, -1.0])
+"""Normal of every face-parallel surface: towards the camera side (−z)."""
+
+Clip = np.ndarray | None
+Contents = Callable[[np.ndarray | None], None]
+
+
+_PRISMS: dict[tuple[int, bool], tuple[np.ndarray, ...]] = {}
+
+
+def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(xy, next vertex, edge midpoints, horizontal facet normals) of a convex outline.
+
+    Cached for the fixed (read-only, cached) outlines of ``socket3d``; computed afresh for others.
+    """
+    key = (id(xy), outward)
+    if not xy.flags.writeable and key in _PRISMS:
+        return _PRISMS[key]  # type: ignore[return-value]
+    xy = np.asarray(xy, np.float64)
+    nxt = np.roll(xy, -1, axis=0)
+    mid = 0.5 * (xy + nxt)
+    edge = nxt - xy
+    nrm = np.stack([edge[:, 1], -edge[:, 0]], axis=1)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True) + 1e-12
+    flip = np.einsum("ij,ij->i", nrm, mid - xy.mean(axis=0)) < 0
+    nrm[flip] *= -1.0
+    if not outward:
+        nrm = -nrm
+    out = (xy, nxt, mid, np.concatenate([nrm, np.zeros((len(nrm), 1))], axis=1))
+    if not xy.flags.writeable:
+        _PRISMS[key] = out
+    return out
+
+
+class SceneDrawer:
+    """Draws one frame's scene into a ``Canvas`` with a ``Shader``."""
+
+    def __init__(self, canvas: Canvas, shader: Shader, car: Car, n_facets: int = 24) -> None:
+        self.c = canvas
+        self.sh = shader
+        self.car = car
+        self.n = n_facets
+        self.door_px: np.ndarray | None = None
+        """Projected outline of the charge-port door (for occlusion in the ground truth)."""
+        self.pocket_px: np.ndarray | None = None
+        # deferred patches: shaded and labelled in one vectorised pass at the end
+        self._polys: list[np.ndarray] = []
+        self._mats: list[S.Material] = []
+        self._door_patch: int | None = None
+        self.door_label: int | None = None
+        """Label of the door's plane once painted (one big single-plane region)."""
+        self._rows: list[tuple] = []  # (shade normal, shade point, ao, light_frac | None, label normal, label point, group)
+
+    # ================================================================== top level
+    def draw(self) -> None:
+        self.body()
+        self.pocket()
+        self.flange()
+        self.inlet_body()
+        self.dc_part()
+        self.j1772_part()
+        self.latch()
+        self.door()
+        self.flush()
+
+    def emit(self, poly_px: np.ndarray | None, mat: S.Material, normal, point, ao: float = 1.0,
+             light_frac: np.ndarray | None = None, clip: Clip = None, label_normal=None, label_point=None,
+             group: int = 1) -> None:
+        """Queue one convex patch (pixels), clipped now, shaded and painted at ``flush``."""
+        if poly_px is None:
+            return
+        if clip is not None:
+            poly_px = clip_convex(poly_px, clip)
+            if poly_px is None:
+                return
+        self._polys.append(poly_px)
+        self._mats.append(mat)
+        self._rows.append((normal, point, ao, light_frac,
+                           normal if label_normal is None else label_normal,
+                           point if label_point is None else label_point, group))
+
+    def flush(self) -> None:
+        """Shade all queued patches per material, label their planes, paint far to near."""
+        k = len(self._polys)
+        if not k:
+            return
+        L = self.sh.n_lights
+        normals = np.array([r[0] for r in self._rows], np.float64).reshape(k, 3)
+        points = np.array([r[1] for r in self._rows], np.float64).reshape(k, 3)
+        ao = np.array([r[2] for r in self._rows], np.float64)
+        frac = np.ones((k, L))
+        for i, r in enumerate(self._rows):
+            if r[3] is not None:
+                frac[i] = np.asarray(r[3]).reshape(L)
+        cols = np.empty((k, 3))
+        mat_ids: dict[int, list[int]] = {}
+        for i, m in enumerate(self._mats):
+            mat_ids.setdefault(id(m), []).append(i)
+        for idx in mat_ids.values():
+            ix = np.array(idx)
+            cols[ix] = self.sh.shade(self._mats[idx[0]], normals[ix], points[ix], ao[ix], frac[ix] if L else None)
+        lab_n = np.array([r[4] for r in self._rows], np.float64).reshape(k, 3)
+        lab_p = np.array([r[5] for r in self._rows], np.float64).reshape(k, 3)
+        gloss = np.array([m.gloss for m in self._mats])
+        group = np.array([r[6] for r in self._rows])
+        labels = self.c.plane_labels(lab_n, lab_p, gloss, group)
+        if self._door_patch is not None:
+            self.door_label = int(labels[self._door_patch])
+        cols_l = np.round(cols).astype(int).tolist()
+        for poly, col, lab in zip(self._polys, cols_l, labels.tolist()):
+            self.c.fill(poly, col, lab)
+        self._polys, self._mats, self._rows = [], [], []
+
+    def detail_roi(self, pad: int = 8, door: bool = True) -> tuple[int, int, int, int]:
+        """(x0, y0, x1, y1): the region holding everything but the plain body (pocket, door)."""
+        polys = [p for p in (self.pocket_px, self.door_px if door else None) if p is not None]
+        if not polys:
+            return (0, 0, 0, 0)
+        return self.box_of(np.concatenate(polys), pad)
+
+    def box_of(self, pts: np.ndarray, pad: int) -> tuple[int, int, int, int]:
+        x0, y0 = np.floor(pts.min(axis=0)).astype(int) - pad
+        x1, y1 = np.ceil(pts.max(axis=0)).astype(int) + pad + 1
+        return (int(np.clip(x0, 0, self.c.w)), int(np.clip(y0, 0, self.c.h)),
+                int(np.clip(x1, 0, self.c.w)), int(np.clip(y1, 0, self.c.h)))
+
+    # ================================================================== primitives
+    def flat(self, xy: np.ndarray, z: float, mat: S.Material, ao: float = 1.0, clip: Clip = None,
+             light_frac: np.ndarray | None = None) -> None:
+        """A face-parallel convex patch (outline ``xy`` at depth ``z``)."""
+        pts = S.with_z(xy, z)
+        centre = pts.mean(axis=0)
+        self.emit(self.c.project(pts), mat, Z_AXIS_OUT, centre, ao, light_frac, clip)
+
+    def prism_sides(self, xy: np.ndarray, z_front: float, z_back: float, mat: S.Material, outward: bool,
+                    ao: float = 1.0, clip: Clip = None, shadow_chord: float | None = None) -> None:
+        """Side walls of a straight prism with convex outline ``xy`` from ``z_front`` to ``z_back``.
+
+        outward=True: the outside of a boss (normals away from the outline's centre);
+        False: the inside of a hole (normals towards it). ``shadow_chord``: for a
+        circular hole of that diameter, split each wall facet at the depth where the
+        opposite rim shadows the strongest light.
+        """
+        xy, nxt, mid, normals = _prism_geometry(xy, outward)
+        zc = 0.5 * (z_front + z_back)
+        cent = S.with_z(mid, zc)
+        vis = self.c.facing(normals, cent)
+        if not vis.any():
+            return
+        idx = np.flatnonzero(vis)
+        height = z_back - z_front
+        split = None
+        if shadow_chord is not None and self.sh.n_lights:
+            split = self._wall_split(normals[idx], cent[idx], shadow_chord, height)
+        if split is None:
+            quads = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), np.full(len(idx), z_back))
+            for k, i in enumerate(idx):
+                self.emit(quads[k], mat, normals[i], cent[i], ao, None, clip)
+            return
+        depth_lit, lit_frac_rest = split
+        zs = z_front + np.clip(depth_lit, 0.0, height)
+        top = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), zs)
+        bottom = self._quads(xy[idx], nxt[idx], zs, np.full(len(idx), z_back))
+        key = self._key_light
+        for k, i in enumerate(idx):
+            if zs[k] > z_front + 1e-3:
+                p = np.array([mid[i, 0], mid[i, 1], 0.5 * (z_front + zs[k])])
+                self.emit(top[k], mat, normals[i], p, ao, lit_frac_rest[k], clip, label_point=cent[i])
+            if zs[k] < z_back - 1e-3:
+                frac = lit_frac_rest[k].copy()
+                frac[key] = 0.0
+                p = np.array([mid[i, 0], mid[i, 1], 0.5 * (zs[k] + z_back)])
+                self.emit(bottom[k], mat, normals[i], p, ao, frac, clip, label_point=cent[i])
+
+    def _quads(self, a: np.ndarray, b: np.ndarray, z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
+        """(m, 4, 2) projected wall quads between x–y edges a→b and depths z0 → z1."""
+        m = len(a)
+        pts = np.empty((m, 4, 3))
+        pts[:, 0, :2], pts[:, 0, 2] = a, z0
+        pts[:, 1, :2], pts[:, 1, 2] = b, z0
+        pts[:, 2, :2], pts[:, 2, 2] = b, z1
+        pts[:, 3, :2], pts[:, 3, 2] = a, z1
+        return self.c.project(pts.reshape(-1, 3)).reshape(m, 4, 2)
+
+    @property
+    def _key_light(self) -> int:
+        """Index of the strongest light (its shadow line is drawn sharp)."""
+        E = [sum(lt.irradiance) for lt in self.sh.lighting.lights]
+        return int(np.argmax(E))
+
+    def _wall_split(self, normals, cents, chord_d, height):
+        """Depth below the rim to which each inner-wall facet is lit by the key light.
+
+        A wall point s mm below the opening sees a light at polar angle θ when the ray
+        travels less than the chord across the hole before rising s: s·tanθ < chord, with
+        chord = d·(n_in · l̂_xy) for a circle of diameter d. Other lights get the lit
+        fraction of the facet instead of a sharp line.
+        """
+        dirs, _ = self.sh.light_dirs(cents)
+        lz = -dirs[:, :, 2]
+        lxy = np.linalg.norm(dirs[:, :, :2], axis=2)
+        cosang = np.einsum("kj,klj->kl", normals[:, :2], dirs[:, :, :2]) / (lxy + 1e-12)
+        chord = chord_d * np.clip(cosang, 0.0, None)
+        tan = lxy / np.maximum(lz, 1e-6)
+        lit_depth = np.where(lz > 0, chord / np.maximum(tan, 1e-6), 0.0)
+        frac = np.clip(lit_depth / max(height, 1e-6), 0.0, 1.0)
+        key = self._key_light
+        frac_rest = frac.copy()
+        frac_rest[:, key] = 1.0
+        return lit_depth[:, key], frac_rest
+
+    # ------------------------------------------------------------------ circular bore
+    def bore(self, cx: float, cy: float, r_rim: float, chamfer: float, z_floor: float, wall: S.Material,
+             floor: S.Material, n: int, contents: Contents | None = None, z_rim: float = 0.0,
+             after_chamfer: Contents | None = None) -> np.ndarray:
+        """A round hole in the face-parallel plane ``z_rim``: chamfer, wall, floor, what stands in it.
+
+        Returns the projected outline of the opening's inner edge (the clip used inside).
+        """
+        r_w = r_rim - chamfer
+        z_top = z_rim + chamfer
+        open_xy = S.circle_xy(cx, cy, r_w, n)
+        clip = self.c.project(S.with_z(open_xy, z_top))
+        depth = z_floor - z_top
+        sky = r_w * r_w / (r_w * r_w + depth * depth)
+        # 1. the whole opening in the wall's mean shade (hides seams between facets)
+        self.emit(clip, wall, Z_AXIS_OUT, (cx, cy, z_top + 0.5 * depth), 0.5 * sky)
+        # 2. walls, lit from the rim down to the shadow line
+        n_wall = max(8, n // 2)
+        self.prism_sides(S.circle_xy(cx, cy, r_w, n_wall), z_top, z_floor, wall, outward=False,
+                         ao=0.3 + 0.7 * sky, clip=clip, shadow_chord=2.0 * r_w)
+        # 3. floor and its lit crescents
+        self.floor_with_crescents(cx, cy, r_w, z_top, z_floor, floor, sky, clip, n)
+        if contents is not None:
+            contents(clip)
+        # 4. chamfer ring (in front of everything inside)
+        if chamfer > 0:
+            self.chamfer(cx, cy, r_rim, chamfer, z_rim, n)
+        if after_chamfer is not None:
+            after_chamfer(clip)
+        return clip
+
+    def floor_with_crescents(self, cx, cy, r, z_top, z_floor, mat, sky, clip, n) -> None:
+        floor_xy = S.circle_xy(cx, cy, r, max(8, n // 2))
+        self.flat(floor_xy, z_floor, mat, ao=sky, clip=clip, light_frac=np.zeros((1, self.sh.n_lights)))
+        if not self.sh.n_lights:
+            return
+        centre = np.array([[cx, cy, z_floor]])
+        dirs, fall = self.sh.light_dirs(centre)
+        strength = np.array([sum(lt.irradiance) for lt in self.sh.lighting.lights]) * fall[0] * np.clip(-dirs[0, :, 2], 0, None)
+        lits: dict[int, np.ndarray] = {}
+        for j in np.flatnonzero(strength > 0.02 * max(strength.max(), 1e-9))[:3]:
+            d = dirs[0, j]
+            if d[2] >= -1e-6:
+                continue
+            s = (z_top - z_floor) / d[2]
+            shifted = floor_xy - s * d[:2]
+            lens = clip_convex(floor_xy, shifted)
+            if lens is not None:
+                lits[int(j)] = lens
+        keys = sorted(lits)
+        for size in range(1, len(keys) + 1):
+            for subset in combinations(keys, size):
+                region = lits[subset[0]]
+                for j in subset[1:]:
+                    region = clip_convex(region, lits[j]) if region is not None else None
+                if region is None:
+                    continue
+                frac = np.zeros((1, self.sh.n_lights))
+                frac[0, list(subset)] = 1.0
+                self.flat(region, z_floor, mat, ao=sky, clip=clip, light_frac=frac)
+
+    def chamfer(self, cx, cy, r_rim, chamfer, z_rim, n) -> None:
+        """45° chamfer from the rim (r_rim, z_rim) down to (r_rim − c, z_rim + c)."""
+        phi = np.linspace(0.0, 2.0 * np.pi, n + 1)
+        mid = 0.5 * (phi[:-1] + phi[1:])
+        normals = np.stack([-np.cos(mid), -np.sin(mid), -np.ones_like(mid)], axis=1) / np.sqrt(2.0)
+        rc = r_rim - 0.5 * chamfer
+        cents = np.stack([cx + rc * np.cos(mid), cy + rc * np.sin(mid), np.full_like(mid, z_rim + 0.5 * chamfer)], axis=1)
+        outer = np.stack([cx + r_rim * np.cos(phi), cy + r_rim * np.sin(phi)], axis=1)
+        inner = np.stack([cx + (r_rim - chamfer) * np.cos(phi), cy + (r_rim - chamfer) * np.sin(phi)], axis=1)
+        P_o = self.c.project(S.with_z(outer, z_rim))
+        P_i = self.c.project(S.with_z(inner, z_rim + chamfer))
+        for i in range(n):
+            quad = np.array([P_o[i], P_o[i + 1], P_i[i + 1], P_i[i]])
+            self.emit(quad, S.BLACK_PLASTIC, normals[i], cents[i], 0.9)
+
+    def pin(self, cx, cy, r, z_tip, z_base, mat: S.Material, clip: Clip, n: int,
+            cap: tuple[float, float, S.Material] | None = None) -> None:
+        """A metal pin (cylinder) standing from ``z_base`` up to its tip at ``z_tip``."""
+        ring = S.circle_xy(cx, cy, r, n)
+        tip_px = self.c.project(S.with_z(ring, z_tip))
+        base_px = self.c.project(S.with_z(ring, z_base))
+        hull = convex_hull(np.concatenate([tip_px, base_px]))
+        self.emit(hull, mat, (1.0, 0.0, 0.0), (cx + r, cy, 0.5 * (z_tip + z_base)), 0.5, None, clip,
+                  label_normal=Z_AXIS_OUT, label_point=(cx, cy, 0.5 * (z_tip + z_base)))
+        self.prism_sides(ring, z_tip, z_base, mat, outward=True, ao=0.5, clip=clip)
+        self.flat(ring, z_tip, mat, ao=0.8, clip=clip)
+        if cap is not None:
+            rc, zc, cmat = cap
+            self.flat(S.circle_xy(cx, cy, rc, n), zc, cmat, ao=0.8, clip=clip)
+
+    # ================================================================== the car
+    def body(self) -> None:
+        """Paint with smooth lighting (shaded on a coarse grid), reflections, lines."""
+        c = self.c
+        paint = self.car.paint
+        c.set_background_plane(Z_AXIS_OUT, (0.0, 0.0, S.BODY_Z), paint.gloss)
+        gw, gh = 16, 9
+        us = (np.arange(gw) + 0.5) * c.w / gw - 0.5
+        vs = (np.arange(gh) + 0.5) * c.h / gh - 0.5
+        uu, vv = np.meshgrid(us, vs)
+        rays = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], axis=1) @ c.Kinv.T @ c.R  # socket frame
+        s = (S.BODY_Z - c.cam_pos[2]) / np.where(np.abs(rays[:, 2]) < 1e-9, 1e-9, rays[:, 2])
+        pts = c.cam_pos + s[:, None] * rays
+        behind = s <= 0
+        pts[behind] = (0.0, 0.0, S.BODY_Z)
+        normals = np.tile(Z_AXIS_OUT, (len(pts), 1))
+        below = self._crease_side(pts)
+        normals[below] = self._crease_normal()
+        cols = np.round(self.sh.shade(paint, normals, pts, 1.0)).reshape(gh, gw, 3).astype(np.uint8)
+        cv2.resize(cols, (c.w, c.h), dst=c.image, interpolation=cv2.INTER_LINEAR)
+        self._add_reflection()
+        # the character line and a panel gap
+        y = self.car.crease_y_mm
+        line = np.array([[-900.0, y, S.BODY_Z], [900.0, y, S.BODY_Z]])
+        hl = self.sh.shade(paint, np.array([[0.0, -0.5, -0.87] if y < 0 else [0.0, 0.5, -0.87]]), line[:1], 1.0)[0]
+        c.polyline_3d(line, (np.clip(hl * 1.2 + 10, 0, 255)).tolist(), 2)
+        gx = self.car.gap_x_mm
+        c.polyline_3d(np.array([[gx, -900.0, S.BODY_Z], [gx, 900.0, S.BODY_Z]]), (8, 8, 8), 2)
+
+    def _crease_side(self, pts: np.ndarray) -> np.ndarray:
+        y = self.car.crease_y_mm
+        return pts[:, 1] > y if y > 0 else pts[:, 1] < y
+
+    def _crease_normal(self) -> np.ndarray:
+        a = np.radians(self.car.crease_tilt_deg)
+        sgn = 1.0 if self.car.crease_y_mm > 0 else -1.0
+        return np.array([0.0, sgn * np.sin(a), -np.cos(a)])
+
+    def _add_reflection(self) -> None:
+        c = self.c
+        margin = 96
+        tex = reflection_texture(self.car.index, c.w, c.h, margin)
+        far = np.array([[0.85 * c.cam_pos[0], 0.85 * c.cam_pos[1], S.BODY_Z + 2000.0]])
+        off = c.project(far)[0] - (c.K[0, 2], c.K[1, 2])
+        x0 = int(np.clip(margin - off[0], 0, 2 * margin))
+        y0 = int(np.clip(margin - off[1], 0, 2 * margin))
+        cv2.add(c.image, tex[y0:y0 + c.h, x0:x0 + c.w], dst=c.image)
+
+    def door(self) -> None:
+        """The open charge-port door, hinged on one side of the pocket, in front of everything."""
+        side = self.car.door_side
+        hx, hy = S.POCKET_HALF
+        cy = S.POCKET_CENTRE[1]
+        a = np.radians(180.0 - self.car.door_open_deg)
+        width = 2.0 * hx
+        hinge_x = side * hx
+        far_x = hinge_x + side * width * np.cos(a)
+        far_z = S.BODY_Z - width * np.sin(a)
+        quad = np.array([[hinge_x, cy - hy, S.BODY_Z], [far_x, cy - hy, far_z], [far_x, cy + hy, far_z],
+                         [hinge_x, cy + hy, S.BODY_Z]])
+        n = np.cross(quad[1] - quad[0], quad[3] - quad[0])
+        n /= np.linalg.norm(n)
+        cent = quad.mean(axis=0)
+        if n @ (self.c.cam_pos - cent) < 0:
+            n = -n
+        inner = S.Material(tuple(0.6 * a for a in self.car.paint.albedo), spec=0.05, shininess=30.0, gloss=150)
+        near = clip_near(self.c, quad)
+        if len(near) >= 3:
+            poly = self.c.project(near)
+            poly = clip_convex(poly, self.c.guard) if np.abs(poly).max() > 4 * max(self.c.w, self.c.h) else poly
+            self.emit(poly, inner, n, cent, 1.0, group=0)
+            self.door_px = poly
+            self._door_patch = len(self._polys) - 1
+
+    # ================================================================== pocket and housing
+    def pocket(self) -> None:
+        xy = S.rounded_rect_xy(*S.POCKET_CENTRE, *S.POCKET_HALF, S.POCKET_CORNER)
+        clip = self.c.project(S.with_z(xy, S.BODY_Z))
+        self.pocket_px = clip
+        self.emit(clip, S.POCKET, Z_AXIS_OUT, (0.0, 17.0, S.POCKET_FLOOR_Z), 0.6)
+        self.prism_sides(xy, S.BODY_Z, S.POCKET_FLOOR_Z, S.POCKET, outward=False, ao=0.7, clip=clip)
+        self.flat(xy, S.POCKET_FLOOR_Z, S.POCKET, ao=0.7, clip=clip)
+
+    def flange(self) -> None:
+        xy = S.rounded_rect_xy(*S.FLANGE_CENTRE, *S.FLANGE_HALF, S.FLANGE_CORNER)
+        self.flat(xy, S.FLANGE_Z, S.BLACK_PLASTIC, ao=0.8, clip=self.pocket_px)
+        for sx, sy in S.SCREWS:
+            head = S.circle_xy(sx, sy, S.SCREW_RADIUS, 16)
+            self.prism_sides(head, S.FLANGE_Z - 1.2, S.FLANGE_Z, S.SCREW, outward=True, ao=0.8)
+            self.flat(head, S.FLANGE_Z - 1.2, S.SCREW, ao=0.9)
+            hexa = S.circle_xy(sx, sy, 1.2, 6)
+            self.flat(hexa, S.FLANGE_Z - 1.2, S.MATTE_PLASTIC, ao=0.3)
+
+    def inlet_body(self) -> None:
+        xy = S.web_outline_xy()
+        self.prism_sides(xy, S.WEB_Z, S.FLANGE_Z, S.BLACK_PLASTIC, outward=True, ao=0.8)
+        self.flat(xy, S.WEB_Z, S.BLACK_PLASTIC, ao=0.9)
+
+    def latch(self) -> None:
+        x1, x2, y1, y2, zf = S.LATCH
+        xy = np.array([[x1, y1], [x2, y1], [x2, y2], [x1, y2]])
+        self.prism_sides(xy, zf, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
+        self.flat(xy, zf, S.BLACK_PLASTIC, ao=1.0)
+
+    # ================================================================== the inlet's two parts
+    def dc_part(self) -> None:
+        c1, c2 = S.dc_centres()
+        r_boss = CIRCLES[1].radius_mm + S.DC_BOSS_MARGIN
+        boss = S.stadium_xy(c1, c2, r_boss)
+        self.prism_sides(boss, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
+        self.flat(boss, S.FACE_Z, S.BLACK_PLASTIC)
+        for cid, pin_id in ((1, 3), (2, 4)):
+            cx, cy = CIRCLES[cid].center_mm
+            r_pin = CIRCLES[pin_id].radius_mm
+
+            def contents(clip, cx=cx, cy=cy, r_pin=r_pin):
+                self.pin(cx, cy, r_pin, S.DC_PIN_TIP_Z, S.DC_BORE_DEPTH, S.METAL, clip, 16,
+                         cap=(S.DC_CAP_RADIUS, S.DC_CAP_Z, S.CAP_PLASTIC))
+
+            self.bore(cx, cy, CIRCLES[cid].radius_mm, S.CHAMFER_MM, S.DC_BORE_DEPTH, S.MATTE_PLASTIC,
+                      S.MATTE_PLASTIC, self.n, contents)
+
+    def j1772_part(self) -> None:
+        sx, sy = S.shroud_centre()
+        ring = S.circle_xy(sx, sy, S.SHROUD_RING_OUTER, self.n + 8)
+        self.prism_sides(ring, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
+        self.flat(ring, S.FACE_Z, S.BLACK_PLASTIC)
+        order = sorted(S.sleeve_ids(), key=lambda i: -np.linalg.norm(
+            self.c.cam_pos - np.array([*CIRCLES[i].center_mm, 0.5 * S.SHROUD_DEPTH])))
+
+        def sleeve_sides(clip):
+            for i in order:
+                x, y = CIRCLES[i].center_mm
+                tube = S.circle_xy(x, y, CIRCLES[i].radius_mm, 12)
+                self.prism_sides(tube, S.FACE_Z, S.SHROUD_DEPTH, S.BLACK_PLASTIC, outward=True, ao=0.6, clip=clip)
+
+        def sleeve_tops(_clip):
+            for i in order:
+                self.sleeve_top(i)
+
+        self.bore(sx, sy, CIRCLES[10].radius_mm, S.CHAMFER_MM, S.SHROUD_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC,
+                  self.n + 8, sleeve_sides, after_chamfer=sleeve_tops)
+
+    def sleeve_top(self, cid: int) -> None:
+        circ = CIRCLES[cid]
+        x, y = circ.center_mm
+        r = circ.radius_mm
+        self.flat(S.circle_xy(x, y, r, 20), S.FACE_Z, S.BLACK_PLASTIC)
+        r_hole = r - S.SLEEVE_WALL[circ.size]
+        r_pin = S.SLEEVE_PIN_RADIUS[circ.size]
+
+        def contents(clip):
+            self.pin(x, y, r_pin, S.SLEEVE_PIN_TIP_Z, S.SLEEVE_HOLE_DEPTH, S.METAL, clip, 8)
+
+        # the hole's rim is a sharp edge (a chamfer of a fraction of a pixel is not drawn)
+        self.bore(x, y, r_hole, 0.0, S.SLEEVE_HOLE_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC, 12, contents)

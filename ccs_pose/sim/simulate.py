@@ -1,0 +1,71 @@
+"""Writing simulated datasets in the thesis's folder format, ground truth included."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..dataset import write_calibration, write_frame
+from .config import SceneConfig
+from .render import render
+from .trajectory import approach, random_poses, thesis_protocol
+
+DATASET_TRAJECTORIES = ("random", "protocol", "approach")
+
+
+def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, conditions: Sequence[str] | None = None,
+                     distance_mm: Sequence[float] | None = None, max_angle_deg: float | None = None,
+                     config: SceneConfig | None = None, trajectory: str = "random", depth_format: str = "npy",
+                     progress: Callable[[int, int], None] | None = None) -> list[str]:
+    """Render ``frames`` frames into ``out_dir`` (DATASET.md layout plus ``gt/NAME.json``).
+
+    Frame i uses the condition ``conditions[i % len(conditions)]`` and the seed
+    ``[seed, i]``, so any frame can be re-rendered alone. Poses: ``random`` within
+    the distance and angle ranges, ``protocol`` the thesis's 36 poses (cycled), or
+    ``approach`` robot approaches of 60 frames. Returns the frame names.
+    """
+    if frames < 0:
+        raise ValueError(f"frames must be >= 0, got {frames}")
+    if depth_format not in ("npy", "txt", "png"):
+        raise ValueError(f"depth format must be npy, txt or png, got {depth_format!r}")
+    if trajectory not in DATASET_TRAJECTORIES:
+        raise ValueError(f"unknown trajectory {trajectory!r}; known: {', '.join(DATASET_TRAJECTORIES)}")
+    cfg = config or SceneConfig()
+    changes: dict = {}
+    if conditions is not None:
+        changes["conditions"] = tuple(conditions)
+    if distance_mm is not None:
+        changes["distance_mm"] = tuple(float(v) for v in distance_mm)
+    if max_angle_deg is not None:
+        changes["max_angle_deg"] = float(max_angle_deg)
+    cfg = dataclasses.replace(cfg, **changes) if changes else cfg
+    poses = _poses(trajectory, frames, seed, cfg)
+    out = Path(out_dir)
+    write_calibration(out, cfg.intrinsics)
+    width = max(4, len(str(max(frames - 1, 0))))
+    names = []
+    for i, (R, t) in enumerate(poses):
+        name = f"{i:0{width}d}"
+        cond = cfg.conditions[i % len(cfg.conditions)]
+        write_frame(out, render(R, t, cond, [seed, i], cfg, name=name, index=i), depth_format)
+        names.append(name)
+        if progress is not None:
+            progress(i + 1, frames)
+    return names
+
+
+def _poses(trajectory: str, n: int, seed: int, cfg: SceneConfig) -> list:
+    rng = np.random.default_rng([seed, 0x7A1])
+    kw = dict(intrinsics=cfg.intrinsics, width=cfg.width, height=cfg.height)
+    if trajectory == "random":
+        return random_poses(n, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)
+    if trajectory == "protocol":
+        base = thesis_protocol(intrinsics=cfg.intrinsics)
+        return [base[i % len(base)] for i in range(n)]
+    poses: list = []
+    while len(poses) < n:
+        poses += approach(60, rng, max_angle_deg=min(12.0, cfg.max_angle_deg), **kw)
+    return poses[:n]

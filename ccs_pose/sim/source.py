@@ -1,0 +1,95 @@
+"""The simulator as a frame source (``ccs_pose.source.Source``): the camera every user has."""
+
+from __future__ import annotations
+
+import time
+from itertools import count
+from typing import Iterator
+
+import numpy as np
+
+from ..frame import Frame
+from .config import SceneConfig
+from .render import render
+from .trajectory import Pose, approach, random_poses, thesis_protocol
+
+TRAJECTORIES = ("approach", "random", "protocol")
+
+
+class SimSource:
+    """Rendered frames along a trajectory; deterministic by ``seed``.
+
+    trajectory: "approach" (a robot closing in, again and again from new starts, one
+    lighting condition per approach), "random" (independent poses within the config's
+    ranges) or "protocol" (the thesis's 36 evaluation poses).
+    frames: how many frames; None means endless for "approach" and "random", and once
+    through for "protocol".
+    Frame i is named ``{i:06d}``, has ``index`` i and ``timestamp_s`` = i / fps; with
+    ``realtime`` the iterator also waits so that frames come at ``fps``.
+    """
+
+    def __init__(self, trajectory: str = "approach", frames: int | None = None, seed: int = 0,
+                 config: SceneConfig | None = None, realtime: bool = False, fps: float = 30.0,
+                 approach_frames: int = 150) -> None:
+        if trajectory not in TRAJECTORIES:
+            raise ValueError(f"unknown trajectory {trajectory!r}; known: {', '.join(TRAJECTORIES)}")
+        if frames is not None and (not isinstance(frames, (int, np.integer)) or frames < 0):
+            raise ValueError(f"frames must be None or a non-negative integer, got {frames!r}")
+        if not fps > 0:
+            raise ValueError(f"fps must be > 0, got {fps}")
+        if approach_frames < 2:
+            raise ValueError(f"approach_frames must be >= 2, got {approach_frames}")
+        self.name = f"sim:{trajectory}"
+        self.trajectory = trajectory
+        self.frames = None if frames is None else int(frames)
+        self.seed = int(seed)
+        self.config = config or SceneConfig()
+        self.realtime = realtime
+        self.fps = float(fps)
+        self.approach_frames = int(approach_frames)
+        self._closed = False
+
+    def __iter__(self) -> Iterator[Frame]:
+        t0 = time.monotonic()
+        limit = self.frames
+        if limit is None and self.trajectory == "protocol":
+            limit = len(thesis_protocol())
+        for i, (pose, condition) in enumerate(self._poses()):
+            if self._closed or (limit is not None and i >= limit):
+                return
+            if self.realtime:
+                wait = t0 + i / self.fps - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+            R, t = pose
+            yield render(R, t, condition, [self.seed, i], self.config, name=f"{i:06d}", index=i,
+                         timestamp_s=i / self.fps)
+
+    def _poses(self) -> Iterator[tuple[Pose, str]]:
+        """Endless (pose, condition) pairs for the trajectory."""
+        cfg = self.config
+        conds = cfg.conditions
+        rng = np.random.default_rng([self.seed, 0x7A1])
+        kw = dict(intrinsics=cfg.intrinsics, width=cfg.width, height=cfg.height)
+        if self.trajectory == "random":
+            for i in count():
+                yield random_poses(1, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)[0], conds[i % len(conds)]
+        elif self.trajectory == "protocol":
+            poses = thesis_protocol(intrinsics=cfg.intrinsics)
+            for i in count():
+                yield poses[i % len(poses)], conds[(i // len(poses)) % len(conds)]
+        else:
+            for cycle in count():
+                cond = conds[cycle % len(conds)]
+                for pose in approach(self.approach_frames, rng, max_angle_deg=min(12.0, cfg.max_angle_deg), **kw):
+                    yield pose, cond
+
+    def close(self) -> None:
+        """Stop iteration after the current frame (idempotent)."""
+        self._closed = True
+
+    def __enter__(self) -> "SimSource":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
