@@ -14,8 +14,8 @@ __all__ = ["Frame", "Intrinsics", "Rect", "Rectangles", "Truth", "Params", "Trac
            "run", "__version__"]
 
 
-def run(frame: Frame, params: Params | None = None) -> Trace:
-    """Run the pipeline selected by ``params.method`` on one frame."""
+def run(frame: Frame, params: Params | None = None, prior: tuple | None = None) -> Trace:
+    """Run the pipeline selected by ``params.method`` on one frame (see ``pipeline.run``)."""
     from .pipeline import run as _run
 
-    return _run(frame, params or Params())
+    return _run(frame, params or Params(), prior)

@@ -30,7 +30,14 @@ def _timed(tr: T.Trace, stage: str) -> Iterator[None]:
         tr.timings_ms[stage] = tr.timings_ms.get(stage, 0.0) + (time.perf_counter() - t0) * 1e3
 
 
-def run(frame: Frame, params: Params) -> T.Trace:
+def run(frame: Frame, params: Params, prior: tuple | None = None) -> T.Trace:
+    """One frame through the method ``params.method`` selects.
+
+    prior: (R, t_mm) of the socket from the previous frames (the live tracker), used by
+    the robust method to find the circles when the contours alone do not, and to pick
+    between the two planar PnP solutions when few centres are found. The thesis
+    method ignores it.
+    """
     if not isinstance(frame, Frame):
         raise TypeError(f"run() needs a Frame, got {type(frame).__name__}")
     if not isinstance(params, Params):
@@ -38,7 +45,7 @@ def run(frame: Frame, params: Params) -> T.Trace:
     if params.method == "robust":
         from .robust import run_robust
 
-        return run_robust(frame, params)
+        return run_robust(frame, params, prior)
     return run_thesis(frame, params)
 
 

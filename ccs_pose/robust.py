@@ -28,11 +28,11 @@ import numpy as np
 
 from . import trace as T
 from .classify import mean_depth
-from .conics import predict_circles, predict_circles_h
+from .conics import plane_homography, predict_circles, predict_circles_h
 from .edges import measure_ellipses
 from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
-from .geometry import R_from_rvec
+from .geometry import R_from_rvec, rotation_angle_deg
 from .match import Candidate, match
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, SIZE_RATIOS
 from .params import Params
@@ -120,10 +120,12 @@ def _select_centres(measured: dict[int, tuple[np.ndarray, float]]) -> tuple[list
     return ks, cids
 
 
-def run_robust(frame: Frame, p: Params) -> T.Trace:
+def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     tr = T.Trace(frame=frame.name, params=p)
-    w, h = frame.size
     intr = frame.intrinsics
+    if prior is not None:
+        tr.notes["prior"] = {"R": np.asarray(prior[0]).tolist(), "t_mm": np.asarray(prior[1]).tolist()}
+    w, h = frame.size
     with _timed(tr, "preprocess"):
         try:
             tr.crop = robust_crop(frame.rects, w, h)
@@ -140,21 +142,26 @@ def run_robust(frame: Frame, p: Params) -> T.Trace:
         raw = fit_contours(tr.contours, FitGates(p.candidate_min_points, math.inf, 0.99))
         tr.fits = _gate_candidates(raw, p, large_px)
     cands = [Candidate(i, np.array(f.center), f.mean_radius) for i, f in enumerate(tr.fits) if f.accepted]
-    if not cands:
+    if not cands and prior is None:
         return tr.fail(T.NO_ELLIPSES, f"no candidate ellipse among {len(tr.fits)} contours")
     with _timed(tr, "classify"):
         m = match(cands, large_px, tol=p.match_tol)
-        if m is None:
+        if m is not None:
+            tr.notes["match"] = {"circles": dict(m.circles), "hypotheses": m.hypotheses, "score": round(m.score, 3)}
+            tr.circles = dict(m.circles)
+            H = m.H
+        elif prior is not None and p.refine_edges:
+            tr.notes["match"] = "none: circles predicted from the tracked pose"
+            H = plane_homography(np.asarray(prior[0]), np.asarray(prior[1]), intr.K)
+        else:
             return tr.fail(T.TOO_FEW_CENTRES, f"no consistent pattern of 3+ circles among {len(cands)} candidates")
-        tr.notes["match"] = {"circles": dict(m.circles), "hypotheses": m.hypotheses, "score": round(m.score, 3)}
-        tr.circles = dict(m.circles)
     with _timed(tr, "pnp"):
-        out = _measure_and_solve(tr, frame, p, m.H)
+        out = _measure_and_solve(tr, frame, p, H, prior)
     tr.notes.pop("blur", None)
     return out
 
 
-def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray) -> T.Trace:
+def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prior: tuple | None = None) -> T.Trace:
     intr = frame.intrinsics
     measured: dict[int, tuple[np.ndarray, float]] = {}  # id → (ellipse centre, radius px)
     for cid, i in tr.circles.items():
@@ -162,14 +169,14 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray) -> T
     tr.notes["edges"] = {}
     if p.refine_edges:
         _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, list(_MODEL))
-    sol = _solve(tr, frame, p, measured)
+    sol = _solve(tr, frame, p, measured, prior)
     if p.refine_edges and sol is not None:
         # second pass: the pose predicts better than the match did; look again for what is missing
         missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
         if missing and len(tr.centre_ids) < 8:
             pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
             if _remeasure(tr, p, pred, measured, missing):
-                sol = _solve(tr, frame, p, measured)
+                sol = _solve(tr, frame, p, measured, prior)
     if sol is None:
         return tr
     rvec, tvec, sols = sol
@@ -183,7 +190,8 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray) -> T
     return _trust(tr, frame, p, sols, rvec, tvec)
 
 
-def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.ndarray, float]]):
+def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.ndarray, float]],
+           prior: tuple | None = None):
     """IPPE + LM on the measured centres, corrected for perspective, with up to two outliers dropped.
 
     Sets the trace's correspondences; returns (rvec, tvec, IPPE solutions) or None (trace failed).
@@ -205,6 +213,10 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
         if not sols:
             tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
             return None
+        if prior is not None and len(sols) > 1 and len(ks) < 6:
+            sols.sort(key=lambda s: rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])))
+            tr.notes["ippe_prior_deg"] = [round(rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])), 3)
+                                          for s in sols]
         rvec, tvec = refine_lm(uv, obj, intr, sols[0][0], sols[0][1])
         worst = _outlier(uv, obj, intr, rvec, tvec)
         if worst is not None and len(ks) > 4 and len(dropped) < 2:
@@ -310,7 +322,9 @@ def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
         reasons.append(f"reprojection {tr.pose.reprojection_px:.2f} px > {p.max_reprojection_px:g}")
     ratio = sols[1][2] / max(sols[0][2], 1e-9) if len(sols) > 1 else math.inf
     tr.notes["ambiguity_ratio"] = None if math.isinf(ratio) else round(ratio, 3)
-    if tr.n_points < 6 and ratio < p.min_ambiguity_ratio:
+    by_prior = tr.notes.get("ippe_prior_deg")
+    resolved_by_prior = bool(by_prior) and by_prior[0] < 3.0 and by_prior[1] > 2 * by_prior[0] + 1.0
+    if tr.n_points < 6 and ratio < p.min_ambiguity_ratio and not resolved_by_prior:
         reasons.append(f"planar ambiguity unresolved with {tr.n_points} centres (ratio {ratio:.2f})")
     plane = tr.notes.get("plane")
     if isinstance(plane, dict) and p.max_plane_disagreement_deg > 0 and \

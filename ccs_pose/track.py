@@ -1,0 +1,121 @@
+"""Frame-to-frame tracking of the socket pose for live use.
+
+A robot approaching the socket sees it move smoothly; single-frame poses jitter by
+their noise and, rarely, jump when a frame is misread. The tracker keeps a smoothed
+pose with its uncertainty:
+
+* each new pose comes with its covariance from the PnP Jacobian (``Pose.covariance``);
+* it is compared with the track's prediction by a Mahalanobis gate (χ² with 6 degrees
+  of freedom); a pose outside the gate is an outlier: reported, not fused;
+* inside the gate it is fused by inverse-covariance weighting (an information-form
+  update of a random-walk model whose process noise allows for the robot's motion);
+* after ``max_misses`` frames without an accepted pose the track is dropped and the
+  next pose starts a new one, so a socket that really moved is followed again.
+
+The tracker is pure state over traces: it never changes a frame's own result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import R_from_rvec, rvec_from_R, robot_from_pose
+from .trace import Trace
+
+CHI2_6_999 = 22.46
+"""χ²(6) quantile 0.999: the outlier gate."""
+
+
+@dataclass
+class TrackState:
+    """The track after one frame."""
+
+    frame: str
+    status: str
+    """'tracking' | 'outlier' | 'coasting' | 'lost' | 'started'."""
+    R: np.ndarray | None = None
+    t_mm: np.ndarray | None = None
+    sigma_t_mm: np.ndarray | None = None
+    sigma_rot_deg: np.ndarray | None = None
+    mahalanobis2: float | None = None
+    robot: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        out: dict = {"frame": self.frame, "status": self.status, "mahalanobis2": self.mahalanobis2}
+        if self.R is not None and self.t_mm is not None:
+            out.update(R=self.R.tolist(), t_mm=self.t_mm.tolist(), robot=self.robot,
+                       sigma_t_mm=self.sigma_t_mm.tolist(), sigma_rot_deg=self.sigma_rot_deg.tolist())
+        return out
+
+
+class Tracker:
+    """Smoothed socket pose over a stream of traces."""
+
+    def __init__(self, process_t_mm: float = 2.0, process_rot_deg: float = 0.5, max_misses: int = 5,
+                 gate: float = CHI2_6_999) -> None:
+        self.q = np.diag([math.radians(process_rot_deg) ** 2] * 3 + [process_t_mm**2] * 3)
+        self.max_misses, self.gate = max_misses, gate
+        self.x: np.ndarray | None = None  # (rvec, t_mm)
+        self.P: np.ndarray | None = None
+        self.misses = 0
+
+    def reset(self) -> None:
+        self.x = self.P = None
+        self.misses = 0
+
+    def update(self, tr: Trace) -> TrackState:
+        z, Rz = self._measurement(tr)
+        if self.x is not None:
+            self.P = self.P + self.q  # random walk: the socket may have moved relative to the camera
+        if z is None:
+            return self._miss(tr.frame)
+        if self.x is None:
+            self.x, self.P, self.misses = z, Rz, 0
+            return self._state(tr.frame, "started", None)
+        d = z - self.x
+        d[:3] = _rot_diff(z[:3], self.x[:3])
+        S = self.P + Rz
+        m2 = float(d @ np.linalg.solve(S, d))
+        if m2 > self.gate:
+            st = self._miss(tr.frame, "outlier")
+            st.mahalanobis2 = m2
+            return st
+        K = self.P @ np.linalg.inv(S)
+        upd = K @ d
+        self.x = np.concatenate([rvec_from_R(R_from_rvec(upd[:3]) @ R_from_rvec(self.x[:3])), self.x[3:] + upd[3:]])
+        self.P = (np.eye(6) - K) @ self.P
+        self.misses = 0
+        return self._state(tr.frame, "tracking", m2)
+
+    # ------------------------------------------------------------------ internals
+    @staticmethod
+    def _measurement(tr: Trace) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if not tr.ok or tr.pose is None or tr.pose.covariance is None:
+            return None, None
+        cov = np.asarray(tr.pose.covariance)
+        if not np.all(np.isfinite(cov)):
+            return None, None
+        return np.concatenate([rvec_from_R(tr.pose.R), tr.pose.t_mm]), cov + np.eye(6) * 1e-9
+
+    def _miss(self, frame: str, status: str = "coasting") -> TrackState:
+        if self.x is None:
+            return TrackState(frame, "lost")
+        self.misses += 1
+        if self.misses > self.max_misses:
+            self.reset()
+            return TrackState(frame, "lost")
+        return self._state(frame, status, None)
+
+    def _state(self, frame: str, status: str, m2: float | None) -> TrackState:
+        assert self.x is not None and self.P is not None
+        R, t = R_from_rvec(self.x[:3]), self.x[3:].copy()
+        sd = np.sqrt(np.maximum(np.diag(self.P), 0.0))
+        return TrackState(frame, status, R, t, sd[3:], np.degrees(sd[:3]), m2, robot_from_pose(R, t))
+
+
+def _rot_diff(r_new: np.ndarray, r_old: np.ndarray) -> np.ndarray:
+    """Rotation vector taking the old rotation to the new one (left-multiplied, camera frame)."""
+    return rvec_from_R(R_from_rvec(r_new) @ R_from_rvec(r_old).T)

@@ -1,0 +1,52 @@
+"""The live tracker: smoother than single frames, rejects a misread frame, follows a real move."""
+
+import numpy as np
+
+from ccs_pose.geometry import R_from_rvec, rotation_angle_deg, rotation_from_euler_deg
+from ccs_pose.params import Params
+from ccs_pose.trace import Pose, Trace
+from ccs_pose.track import Tracker
+
+
+def _trace(i: int, R, t, cov=None, ok=True) -> Trace:
+    tr = Trace(frame=f"{i:04d}", params=Params(method="robust"))
+    if ok:
+        cov = np.diag([np.radians(0.3) ** 2] * 3 + [0.5**2] * 3) if cov is None else cov
+        tr.pose = Pose(R=R, t_mm=np.asarray(t, float), reprojection_px=0.1, robot={}, covariance=cov)
+        tr.status = "ok"
+    return tr
+
+
+def _noisy(rng, R, t):
+    dR = R_from_rvec(rng.normal(0, np.radians(0.3), 3))
+    return dR @ R, t + rng.normal(0, 0.5, 3)
+
+
+def test_track_is_smoother_than_single_frames():
+    rng = np.random.default_rng(1)
+    R0, t0 = rotation_from_euler_deg(3, -2, 1), np.array([5.0, -3.0, 350.0])
+    trk = Tracker(process_t_mm=0.05, process_rot_deg=0.02)
+    raw, smooth = [], []
+    for i in range(60):
+        R, t = _noisy(rng, R0, t0)
+        st = trk.update(_trace(i, R, t))
+        raw.append(np.linalg.norm(t - t0))
+        smooth.append(np.linalg.norm(st.t_mm - t0))
+    assert np.mean(smooth[20:]) < 0.5 * np.mean(raw[20:])
+    assert rotation_angle_deg(st.R, R0) < 0.2
+    assert np.all(st.sigma_t_mm < 0.5)
+
+
+def test_track_rejects_a_misread_frame_and_follows_a_real_move():
+    rng = np.random.default_rng(2)
+    R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
+    trk = Tracker(max_misses=3)
+    for i in range(10):
+        trk.update(_trace(i, *_noisy(rng, R0, t0)))
+    jump = trk.update(_trace(10, R0, t0 + [0, 0, 40.0]))
+    assert jump.status == "outlier" and jump.mahalanobis2 > 22
+    assert abs(jump.t_mm[2] - 300) < 1.5, "the outlier is not fused"
+    assert trk.update(_trace(11, R0, t0, ok=False)).status == "coasting"
+    states = [trk.update(_trace(12 + k, R0, t0 + [0, 0, 40.0])).status for k in range(5)]
+    assert "lost" in states and states[-1] in ("started", "tracking")
+    assert abs(trk.x[5] - 340) < 1.5
