@@ -35,41 +35,55 @@ DARK_LEVEL = {"led": 6, "daylight": 6, "dark": 14, "glare": 6}
 """Display level below which stereo matching fails (texture-less black)."""
 
 
-@lru_cache(maxsize=2)
-def pixel_grids(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W) float32 u and v pixel coordinates."""
-    u = np.tile(np.arange(width, dtype=np.float32), (height, 1))
-    v = np.tile(np.arange(height, dtype=np.float32)[:, None], (1, width))
+@lru_cache(maxsize=4)
+def pixel_grids(width: int, height: int, step: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(H/step, W/step) float32 full-resolution pixel coordinates of a grid's samples.
+
+    Sample (i, j) of a grid with ``step`` 2 stands for the 2×2 block whose centre is
+    pixel (2j + 0.5, 2i + 0.5), which is where ``cv2.resize`` puts it when upsampling.
+    """
+    off = 0.5 * (step - 1)
+    u = np.tile(np.arange(width // step, dtype=np.float32) * step + off, (height // step, 1))
+    v = np.tile((np.arange(height // step, dtype=np.float32) * step + off)[:, None], (1, width // step))
     return u, v
 
 
 Box = tuple[int, int, int, int]
 
 
-def true_depth(canvas: Canvas, roi: Box | None = None, single_planes: tuple[tuple[Box, int], ...] = ()) -> np.ndarray:
-    """(H, W) float32 mm: the exact depth of the surface each pixel shows.
+def true_depth(canvas: Canvas, roi: Box | None = None, single_planes: tuple[tuple[Box, int], ...] = (),
+               step: int = 1) -> np.ndarray:
+    """(H/step, W/step) float32 mm: the exact depth of the surface each (sampled) pixel shows.
 
-    roi (x0, y0, x1, y1): where labels of many planes occur (the pocket and the socket);
-    single_planes: (box, label) of big regions of one plane (the open door). Elsewhere
-    the body's plane (label 0) is evaluated directly, which is far cheaper than the
-    per-pixel table look-up.
+    roi (x0, y0, x1, y1), full-resolution pixels: where labels of many planes occur (the
+    pocket and the socket); single_planes: (box, label) of big regions of one plane (the
+    open door). Elsewhere the body's plane (label 0) is evaluated directly, which is far
+    cheaper than the per-pixel table look-up.
     """
-    u, v = pixel_grids(canvas.w, canvas.h)
+    u, v = pixel_grids(canvas.w, canvas.h, step)
+    label = canvas.label if step == 1 else np.ascontiguousarray(canvas.label[::step, ::step][:u.shape[0], :u.shape[1]])
     a0, b0, c0 = (float(x) for x in canvas.inv_depth[0])
     inv = cv2.addWeighted(u, a0, v, b0, c0)
-    for (x0, y0, x1, y1), lab in single_planes:
-        if x1 > x0 and y1 > y0:
+
+    def sub(box: Box) -> tuple[slice, slice] | None:
+        x0, y0, x1, y1 = (int(b) // step for b in box)
+        x1, y1 = min(x1 + 1, u.shape[1]), min(y1 + 1, u.shape[0])
+        return (slice(y0, y1), slice(x0, x1)) if x1 > x0 and y1 > y0 else None
+
+    for box, lab in single_planes:
+        sl = sub(box)
+        if sl is not None:
             a, b, c = (float(x) for x in canvas.inv_depth[lab])
-            plane = cv2.addWeighted(u[y0:y1, x0:x1], a, v[y0:y1, x0:x1], b, c)
-            np.copyto(inv[y0:y1, x0:x1], plane, where=canvas.label[y0:y1, x0:x1] == lab)
-    x0, y0, x1, y1 = roi if roi is not None else (0, 0, canvas.w, canvas.h)
-    if x1 > x0 and y1 > y0:
+            plane = cv2.addWeighted(u[sl], a, v[sl], b, c)
+            np.copyto(inv[sl], plane, where=label[sl] == lab)
+    sl = sub(roi if roi is not None else (0, 0, canvas.w, canvas.h))
+    if sl is not None:
         tab = canvas.inv_depth.astype(np.float32)
-        lab = canvas.label[y0:y1, x0:x1]
+        lab = np.ascontiguousarray(label[sl])
         a = cv2.LUT(lab, tab[:, 0].reshape(1, 256))
         b = cv2.LUT(lab, tab[:, 1].reshape(1, 256))
         c = cv2.LUT(lab, tab[:, 2].reshape(1, 256))
-        inv[y0:y1, x0:x1] = cv2.add(cv2.add(cv2.multiply(a, u[y0:y1, x0:x1]), cv2.multiply(b, v[y0:y1, x0:x1])), c)
+        inv[sl] = cv2.add(cv2.add(cv2.multiply(a, u[sl]), cv2.multiply(b, v[sl])), c)
     inv = np.maximum(inv, np.float32(1e-6))
     return cv2.divide(1.0, inv, dtype=cv2.CV_32F)
 
@@ -77,35 +91,43 @@ def true_depth(canvas: Canvas, roi: Box | None = None, single_planes: tuple[tupl
 def stereo_depth(canvas: Canvas, image: np.ndarray, condition: str, rng: np.random.Generator,
                  sigma_disparity_px: float = 0.5, roi: Box | None = None,
                  single_planes: tuple[tuple[Box, int], ...] = ()) -> np.ndarray:
-    """(H, W) float32 mm with NaN where invalid: what the stereo camera would report."""
+    """(H, W) float32 mm with NaN where invalid: what the stereo camera would report.
+
+    Computed on a half-resolution grid and upsampled bilinearly: stereo depth has no
+    full-resolution detail (the matching window is several pixels wide), and a quarter
+    of the pixels is a quarter of the cost. Invalid cells stay NaN after upsampling (and
+    spread by a pixel, as a matcher's invalid regions do).
+    """
     h, w = canvas.h, canvas.w
-    z = cv2.blur(true_depth(canvas, roi, single_planes), (5, 5))
-    hs, ws = h // COARSE + 2, w // COARSE + 2
+    step = 2
+    z = cv2.blur(true_depth(canvas, roi, single_planes, step), (3, 3))
+    zh, zw = z.shape
+    c = COARSE // step
+    hs, ws = zh // c + 2, zw // c + 2
     # noise: σ_Z = k·Z², on the coarse grid (it varies slowly), bilinearly upsampled
-    half = COARSE // 2
-    z_small = cv2.copyMakeBorder(np.ascontiguousarray(z[half::COARSE, half::COARSE][:hs - 2, :ws - 2]),
+    z_small = cv2.copyMakeBorder(np.ascontiguousarray(z[c // 2::c, c // 2::c][:hs - 2, :ws - 2]),
                                  1, 1, 1, 1, cv2.BORDER_REPLICATE)
     k = sigma_disparity_px / (canvas.K[0, 0] * BASELINE_MM)
     noise_small = (1.5 * k) * z_small * z_small * rng.standard_normal((hs, ws), dtype=np.float32)
-    z = cv2.add(z, _upsample(noise_small, w, h))
+    z = cv2.add(z, _upsample(noise_small, zw, zh, c))
     # invalid: blotches, dark texture-less areas, burnt-out glare — decided on the coarse grid
     blot = cv2.GaussianBlur(rng.standard_normal((hs, ws), dtype=np.float32), (0, 0), 1.5)
     frac = INVALID_FRACTION.get(condition, 0.03)
     blot -= np.float32(np.quantile(blot, 1.0 - frac))
-    g_small = cv2.cvtColor(np.ascontiguousarray(image[half::COARSE, half::COARSE][:hs - 2, :ws - 2]),
+    g_small = cv2.cvtColor(np.ascontiguousarray(image[COARSE // 2::COARSE, COARSE // 2::COARSE][:hs - 2, :ws - 2]),
                            cv2.COLOR_BGR2GRAY)
     g_small = cv2.copyMakeBorder(g_small, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
     lost = (g_small < DARK_LEVEL.get(condition, 6)) | (g_small > 250)
     blot[lost] = np.float32(1.0)
-    bad = _upsample(blot, w, h) > 0
-    z[bad] = np.nan
+    z[_upsample(blot, zw, zh, c) > 0] = np.nan
+    z = cv2.resize(z, (w, h), interpolation=cv2.INTER_LINEAR)
     z_far = float(np.nanmedian(z[::32, ::32])) if np.isfinite(z[::32, ::32]).any() else 1000.0
     band = int(min(w, canvas.K[0, 0] * BASELINE_MM / max(z_far, 1.0)))
     z[:, :band] = np.nan
     return z
 
 
-def _upsample(small: np.ndarray, w: int, h: int) -> np.ndarray:
-    """Bilinear upsampling of a coarse grid with a one-cell border to (H, W)."""
-    big = cv2.resize(small, (w + 2 * COARSE, h + 2 * COARSE), interpolation=cv2.INTER_LINEAR)
-    return big[COARSE:COARSE + h, COARSE:COARSE + w]
+def _upsample(small: np.ndarray, w: int, h: int, cell: int) -> np.ndarray:
+    """Bilinear upsampling of a coarse grid (cells of ``cell`` px, one-cell border) to (h, w)."""
+    big = cv2.resize(small, ((small.shape[1]) * cell, (small.shape[0]) * cell), interpolation=cv2.INTER_LINEAR)
+    return big[cell:cell + h, cell:cell + w]

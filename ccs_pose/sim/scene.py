@@ -403,7 +403,7 @@ class SceneDrawer:
 
     # ================================================================== pocket and housing
     def pocket(self) -> None:
-        xy = S.rounded_rect_xy(*S.POCKET_CENTRE, *S.POCKET_HALF, S.POCKET_CORNER)
+        xy = S.rounded_rect_xy(*S.POCKET_CENTRE, *S.POCKET_HALF, S.POCKET_CORNER, 4)
         clip = self.c.project(S.with_z(xy, S.BODY_Z))
         self.pocket_px = clip
         self.emit(clip, S.POCKET, Z_AXIS_OUT, (0.0, 17.0, S.POCKET_FLOOR_Z), 0.6)
@@ -414,7 +414,7 @@ class SceneDrawer:
         xy = S.rounded_rect_xy(*S.FLANGE_CENTRE, *S.FLANGE_HALF, S.FLANGE_CORNER)
         self.flat(xy, S.FLANGE_Z, S.BLACK_PLASTIC, ao=0.8, clip=self.pocket_px)
         for sx, sy in S.SCREWS:
-            head = S.circle_xy(sx, sy, S.SCREW_RADIUS, 16)
+            head = S.circle_xy(sx, sy, S.SCREW_RADIUS, 8)
             self.prism_sides(head, S.FLANGE_Z - 1.2, S.FLANGE_Z, S.SCREW, outward=True, ao=0.8)
             self.flat(head, S.FLANGE_Z - 1.2, S.SCREW, ao=0.9)
             hexa = S.circle_xy(sx, sy, 1.2, 6)
@@ -435,7 +435,7 @@ class SceneDrawer:
     def dc_part(self) -> None:
         c1, c2 = S.dc_centres()
         r_boss = CIRCLES[1].radius_mm + S.DC_BOSS_MARGIN
-        boss = S.stadium_xy(c1, c2, r_boss)
+        boss = S.stadium_xy(c1, c2, r_boss, 12)
         self.prism_sides(boss, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
         self.flat(boss, S.FACE_Z, S.BLACK_PLASTIC)
         for cid, pin_id in ((1, 3), (2, 4)):
@@ -451,7 +451,7 @@ class SceneDrawer:
 
     def j1772_part(self) -> None:
         sx, sy = S.shroud_centre()
-        ring = S.circle_xy(sx, sy, S.SHROUD_RING_OUTER, self.n + 8)
+        ring = S.circle_xy(sx, sy, S.SHROUD_RING_OUTER, self.n)
         self.prism_sides(ring, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
         self.flat(ring, S.FACE_Z, S.BLACK_PLASTIC)
         order = sorted(S.sleeve_ids(), key=lambda i: -np.linalg.norm(

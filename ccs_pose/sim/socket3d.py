@@ -152,8 +152,8 @@ def web_outline_xy() -> np.ndarray:
     import cv2
 
     sc = shroud_centre()
-    pts = np.concatenate([circle_xy(sc[0], sc[1], SHROUD_RING_OUTER + 3.0, 48),
-                          stadium_xy(*dc_centres(), CIRCLES[1].radius_mm + DC_BOSS_MARGIN + 3.0)])
+    pts = np.concatenate([circle_xy(sc[0], sc[1], SHROUD_RING_OUTER + 3.0, 24),
+                          stadium_xy(*dc_centres(), CIRCLES[1].radius_mm + DC_BOSS_MARGIN + 3.0, 8)])
     hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2)
     return _frozen(hull.astype(np.float64))
 

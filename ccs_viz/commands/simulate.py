@@ -1,0 +1,87 @@
+"""``ccs-viz simulate OUT``: a simulated dataset in the thesis's format, with ground truth.
+
+    ccs-viz simulate OUT --frames 240 --seed 1 --conditions led,daylight,dark,glare \\
+        --distance 200:450 --angles 15
+
+writes ``OUT/calibration.json``, ``OUT/NAME.png``, ``OUT/NAME.txt``, ``OUT/NAME_depth.npy``
+and ``OUT/gt/NAME.json`` (R, t_mm socket → camera, K, the eight projected centres, the
+condition, …) for every frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from pathlib import Path
+
+import click
+
+from ..errors import UserError
+
+
+def parse_range(text: str) -> tuple[float, float]:
+    """'200:450' → (200.0, 450.0); a single number means a fixed distance."""
+    parts = text.replace(",", ":").split(":")
+    try:
+        vals = [float(p) for p in parts if p.strip()]
+    except ValueError:
+        raise UserError(f"--distance expects MIN:MAX in mm, got {text!r}") from None
+    if len(vals) == 1:
+        vals = vals * 2
+    if len(vals) != 2:
+        raise UserError(f"--distance expects MIN:MAX in mm, got {text!r}")
+    return vals[0], vals[1]
+
+
+@click.command("simulate")
+@click.argument("out", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--frames", "n", type=click.IntRange(min=1), default=240, show_default=True, help="Frames to render.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Same seed, same bytes.")
+@click.option("--conditions", default="led,daylight,dark,glare", show_default=True,
+              help="Lighting conditions, comma-separated; frame i gets the (i mod n)-th.")
+@click.option("--distance", default="200:450", show_default=True, help="Distance range MIN:MAX in mm.")
+@click.option("--angles", type=float, default=15.0, show_default=True,
+              help="Roll, pitch and yaw each uniform within ± this many degrees.")
+@click.option("--trajectory", type=click.Choice(["random", "protocol", "approach"]), default="random",
+              show_default=True, help="random poses, the thesis's 36 protocol poses, or robot approaches.")
+@click.option("--depth-format", type=click.Choice(["npy", "txt", "png"]), default="npy", show_default=True)
+@click.option("--jitter", type=float, default=None, help="Detector rectangle jitter in px (default 2).")
+@click.option("--force", is_flag=True, help="Write into OUT even if it already holds a dataset.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def simulate(out: Path, n: int, seed: int, conditions: str, distance: str, angles: float, trajectory: str,
+             depth_format: str, jitter: float | None, force: bool, quiet: bool) -> None:
+    """Render simulated CCS Type 1 scenes with ground truth into the dataset folder OUT."""
+    from ccs_pose.sim import SceneConfig, simulate_dataset
+
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out}: exists and is not a folder")
+    if (out / "calibration.json").exists() and not force:
+        raise UserError(f"{out}: already holds a dataset; pass --force to write into it")
+    conds = tuple(c.strip() for c in conditions.split(",") if c.strip())
+    try:
+        cfg = SceneConfig(conditions=conds, distance_mm=parse_range(distance), max_angle_deg=angles,
+                          **({} if jitter is None else {"rect_jitter_px": jitter}))
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    t0 = time.perf_counter()
+    with click.progressbar(length=n, label="rendering", file=None if not quiet else _Null()) as bar:
+        try:
+            names = simulate_dataset(out, n, seed, config=cfg, trajectory=trajectory, depth_format=depth_format,
+                                     progress=lambda i, total: bar.update(1))
+        except ValueError as e:
+            raise UserError(str(e).splitlines()[0]) from None
+        except OSError as e:
+            raise UserError(f"{out}: cannot write ({e.strerror or e})") from None
+    dt = time.perf_counter() - t0
+    per = Counter(conds[i % len(conds)] for i in range(len(names)))
+    click.echo(f"wrote {len(names)} frames to {out} in {dt:.1f} s "
+               f"({', '.join(f'{c} {k}' for c, k in per.items())}; seed {seed})")
+
+
+class _Null:
+    def write(self, *_: object) -> None: ...
+
+    def flush(self) -> None: ...
+
+    def isatty(self) -> bool:
+        return False
