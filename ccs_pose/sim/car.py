@@ -54,7 +54,7 @@ def car(index: int) -> Car:
         raise ValueError(f"car index must be 0..{N_CARS - 1}, got {index}")
     rng = np.random.default_rng([7919, index])
     name, albedo = _PAINTS[index]
-    return Car(index=index, paint_name=name, paint=Material(albedo, spec=0.15, shininess=60.0, gloss=230),
+    return Car(index=index, paint_name=name, paint=Material(albedo, spec=0.05, shininess=6.0, gloss=230),
                gap_x_mm=float(rng.choice([-1, 1]) * rng.uniform(120, 260)),
                crease_y_mm=float(rng.uniform(-150, -90) if rng.random() < 0.5 else rng.uniform(140, 200)),
                crease_tilt_deg=float(rng.uniform(8, 20)), door_side=int(rng.choice([-1, 1])),

@@ -22,10 +22,12 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from . import socket3d as S
 from .raster import Canvas
 
 BASELINE_MM = 63.0
 """ZED Mini stereo baseline."""
+MAX_DEPTH_MM = 20000.0
 COARSE = 8
 """Correlation length of the depth noise and blotches, pixels."""
 
@@ -84,8 +86,19 @@ def true_depth(canvas: Canvas, roi: Box | None = None, single_planes: tuple[tupl
         b = cv2.LUT(lab, tab[:, 1].reshape(1, 256))
         c = cv2.LUT(lab, tab[:, 2].reshape(1, 256))
         inv[sl] = cv2.add(cv2.add(cv2.multiply(a, u[sl]), cv2.multiply(b, v[sl])), c)
-    inv = np.maximum(inv, np.float32(1e-6))
+    # A facet seen almost edge-on covers a pixel or two whose centre is off the facet, where its
+    # plane may be anywhere: clamp to the depth range the scene's geometry can have.
+    z_lo, z_hi = scene_depth_range(canvas)
+    inv = np.clip(inv, np.float32(1.0 / z_hi), np.float32(1.0 / z_lo))
     return cv2.divide(1.0, inv, dtype=cv2.CV_32F)
+
+
+def scene_depth_range(canvas: Canvas) -> tuple[float, float]:
+    """(min, max) camera depth, mm, of the box holding the pocket, the socket and the open door."""
+    xs, ys, zs = (-260.0, 260.0), (-120.0, 160.0), (S.BODY_Z - 140.0, S.DC_BORE_DEPTH + 1.0)
+    corners = np.array(np.meshgrid(xs, ys, zs, indexing="ij")).reshape(3, -1).T
+    zc = canvas.to_cam(corners)[:, 2]
+    return max(float(zc.min()), 10.0), min(max(float(zc.max()), 20.0), MAX_DEPTH_MM)
 
 
 def stereo_depth(canvas: Canvas, image: np.ndarray, condition: str, rng: np.random.Generator,

@@ -191,7 +191,8 @@ class Shader:
             h = dirs + view[:, None, :]
             h /= np.linalg.norm(h, axis=2, keepdims=True)
             ndh = np.clip(np.einsum("kj,klj->kl", normals, h), 0.0, None)
-            spec = mat.spec * (ndh ** mat.shininess) * (ndl > 0) * fall
+            # normalised Blinn-Phong (the diffuse term omits 1/π, so the lobe omits it too)
+            spec = mat.spec * (mat.shininess + 8.0) / 8.0 * (ndh ** mat.shininess) * ndl * fall
             if light_frac is not None:
                 spec = spec * light_frac
             L = L + spec @ self._E

@@ -74,8 +74,8 @@ class Canvas:
 
         Each table row holds (a, b, c) with 1/Z = a·u + b·v + c for a pixel (u, v) showing
         the plane: from n_c · X = d with X = Z · K⁻¹ [u, v, 1]ᵀ. Patches on the same plane
-        with the same gloss and group share a label; past 255 planes the last is reused
-        (the depth of such a tiny patch is then approximate).
+        with the same gloss and group share a label; more than 255 planes is a bug of the
+        scene (small parts use face-parallel planes to stay well below).
         """
         n_c = np.asarray(normals, np.float64) @ self.R.T
         x_c = np.asarray(points, np.float64) @ self.R.T + self.t
@@ -85,7 +85,9 @@ class Canvas:
         key = np.column_stack([np.round(n_c, 4), np.round(d, 2), gloss, group])
         uniq, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
         start = len(self._labels) + 1
-        ids = np.minimum(start + np.arange(len(uniq)), MAX_LABELS - 1)
+        if start + len(uniq) > MAX_LABELS:
+            raise ValueError(f"scene has {start + len(uniq) - 1} depth planes; the label buffer holds {MAX_LABELS - 1}")
+        ids = start + np.arange(len(uniq))
         for k, row in enumerate(uniq):
             lab = int(ids[k])
             self.inv_depth[lab] = coef[first[k]]

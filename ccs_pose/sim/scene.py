@@ -160,7 +160,8 @@ class SceneDrawer:
         self.emit(self.c.project(pts), mat, Z_AXIS_OUT, centre, ao, light_frac, clip)
 
     def prism_sides(self, xy: np.ndarray, z_front: float, z_back: float, mat: S.Material, outward: bool,
-                    ao: float = 1.0, clip: Clip = None, shadow_chord: float | None = None) -> None:
+                    ao: float = 1.0, clip: Clip = None, shadow_chord: float | None = None,
+                    exact_planes: bool = True) -> None:
         """Side walls of a straight prism with convex outline ``xy`` from ``z_front`` to ``z_back``.
 
         outward=True: the outside of a boss (normals away from the outline's centre);
@@ -176,13 +177,16 @@ class SceneDrawer:
             return
         idx = np.flatnonzero(vis)
         height = z_back - z_front
+        # depth planes: each facet's own, or (small parts) the face-parallel plane at mid-depth,
+        # which keeps the label count (≤ 255 planes) for the parts that matter
+        lab_n = None if exact_planes else Z_AXIS_OUT
         split = None
         if shadow_chord is not None and self.sh.n_lights:
             split = self._wall_split(normals[idx], cent[idx], shadow_chord, height)
         if split is None:
             quads = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), np.full(len(idx), z_back))
             for k, i in enumerate(idx):
-                self.emit(quads[k], mat, normals[i], cent[i], ao, None, clip)
+                self.emit(quads[k], mat, normals[i], cent[i], ao, None, clip, label_normal=lab_n)
             return
         depth_lit, lit_frac_rest = split
         zs = z_front + np.clip(depth_lit, 0.0, height)
@@ -192,12 +196,13 @@ class SceneDrawer:
         for k, i in enumerate(idx):
             if zs[k] > z_front + 1e-3:
                 p = np.array([mid[i, 0], mid[i, 1], 0.5 * (z_front + zs[k])])
-                self.emit(top[k], mat, normals[i], p, ao, lit_frac_rest[k], clip, label_point=cent[i])
+                self.emit(top[k], mat, normals[i], p, ao, lit_frac_rest[k], clip, label_normal=lab_n,
+                          label_point=cent[i])
             if zs[k] < z_back - 1e-3:
                 frac = lit_frac_rest[k].copy()
                 frac[key] = 0.0
                 p = np.array([mid[i, 0], mid[i, 1], 0.5 * (zs[k] + z_back)])
-                self.emit(bottom[k], mat, normals[i], p, ao, frac, clip, label_point=cent[i])
+                self.emit(bottom[k], mat, normals[i], p, ao, frac, clip, label_normal=lab_n, label_point=cent[i])
 
     def _quads(self, a: np.ndarray, b: np.ndarray, z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
         """(m, 4, 2) projected wall quads between x–y edges a→b and depths z0 → z1."""
@@ -255,14 +260,14 @@ class SceneDrawer:
         # 2. walls, lit from the rim down to the shadow line
         n_wall = max(8, n // 2)
         self.prism_sides(S.circle_xy(cx, cy, r_w, n_wall), z_top, z_floor, wall, outward=False,
-                         ao=0.3 + 0.7 * sky, clip=clip, shadow_chord=2.0 * r_w)
+                         ao=0.3 + 0.7 * sky, clip=clip, shadow_chord=2.0 * r_w, exact_planes=r_w > 5.0)
         # 3. floor and its lit crescents
         self.floor_with_crescents(cx, cy, r_w, z_top, z_floor, floor, sky, clip, n)
         if contents is not None:
             contents(clip)
-        # 4. chamfer ring (in front of everything inside)
+        # 4. the rounded rim (in front of everything inside)
         if chamfer > 0:
-            self.chamfer(cx, cy, r_rim, chamfer, z_rim, n)
+            self.chamfer(cx, cy, r_rim, chamfer, z_rim, n, 2 if chamfer >= 0.4 else 1)
         if after_chamfer is not None:
             after_chamfer(clip)
         return clip
@@ -297,20 +302,36 @@ class SceneDrawer:
                 frac[0, list(subset)] = 1.0
                 self.flat(region, z_floor, mat, ao=sky, clip=clip, light_frac=frac)
 
-    def chamfer(self, cx, cy, r_rim, chamfer, z_rim, n) -> None:
-        """45° chamfer from the rim (r_rim, z_rim) down to (r_rim − c, z_rim + c)."""
+    def chamfer(self, cx, cy, r_rim, rho, z_rim, n, bands: int = 2) -> None:
+        """The rounded rim: a quarter-round of radius ``rho`` from the face into the bore.
+
+        It starts on the face at the circle (r_rim, z_rim), tangent to it, and ends on the
+        wall at (r_rim − rho, z_rim + rho); ``bands`` flat bands approximate the curve, each
+        with the normal of its middle. A glossy rounded rim always has a band whose normal
+        halves the angle between a lamp and the camera, so it shows bright arcs — the
+        strongest cue a real bore's outline gives.
+        """
         phi = np.linspace(0.0, 2.0 * np.pi, n + 1)
         mid = 0.5 * (phi[:-1] + phi[1:])
-        normals = np.stack([-np.cos(mid), -np.sin(mid), -np.ones_like(mid)], axis=1) / np.sqrt(2.0)
-        rc = r_rim - 0.5 * chamfer
-        cents = np.stack([cx + rc * np.cos(mid), cy + rc * np.sin(mid), np.full_like(mid, z_rim + 0.5 * chamfer)], axis=1)
-        outer = np.stack([cx + r_rim * np.cos(phi), cy + r_rim * np.sin(phi)], axis=1)
-        inner = np.stack([cx + (r_rim - chamfer) * np.cos(phi), cy + (r_rim - chamfer) * np.sin(phi)], axis=1)
-        P_o = self.c.project(S.with_z(outer, z_rim))
-        P_i = self.c.project(S.with_z(inner, z_rim + chamfer))
-        for i in range(n):
-            quad = np.array([P_o[i], P_o[i + 1], P_i[i + 1], P_i[i]])
-            self.emit(quad, S.BLACK_PLASTIC, normals[i], cents[i], 0.9)
+        r_w = r_rim - rho
+        th = np.linspace(0.0, 0.5 * np.pi, bands + 1)
+        # profile points (radius, depth) and band normals in the (r, z) half-plane
+        prof_r = r_w + rho - rho * np.sin(th)
+        prof_z = z_rim + rho - rho * np.cos(th)
+        rings = [self.c.project(np.stack([cx + pr * np.cos(phi), cy + pr * np.sin(phi), np.full_like(phi, pz)], axis=1))
+                 for pr, pz in zip(prof_r, prof_z)]
+        for b in range(bands):
+            tm = 0.5 * (th[b] + th[b + 1])
+            nr, nz = -np.sin(tm), -np.cos(tm)
+            normals = np.stack([nr * np.cos(mid), nr * np.sin(mid), np.full_like(mid, nz)], axis=1)
+            rc = 0.5 * (prof_r[b] + prof_r[b + 1])
+            zc = 0.5 * (prof_z[b] + prof_z[b + 1])
+            cents = np.stack([cx + rc * np.cos(mid), cy + rc * np.sin(mid), np.full_like(mid, zc)], axis=1)
+            P_o, P_i = rings[b], rings[b + 1]
+            for i in range(n):
+                quad = np.array([P_o[i], P_o[i + 1], P_i[i + 1], P_i[i]])
+                self.emit(quad, S.BLACK_PLASTIC, normals[i], cents[i], 0.9, label_normal=Z_AXIS_OUT,
+                          label_point=(cx, cy, zc))
 
     def pin(self, cx, cy, r, z_tip, z_base, mat: S.Material, clip: Clip, n: int,
             cap: tuple[float, float, S.Material] | None = None) -> None:
@@ -321,7 +342,7 @@ class SceneDrawer:
         hull = convex_hull(np.concatenate([tip_px, base_px]))
         self.emit(hull, mat, (1.0, 0.0, 0.0), (cx + r, cy, 0.5 * (z_tip + z_base)), 0.5, None, clip,
                   label_normal=Z_AXIS_OUT, label_point=(cx, cy, 0.5 * (z_tip + z_base)))
-        self.prism_sides(ring, z_tip, z_base, mat, outward=True, ao=0.5, clip=clip)
+        self.prism_sides(ring, z_tip, z_base, mat, outward=True, ao=0.5, clip=clip, exact_planes=False)
         self.flat(ring, z_tip, mat, ao=0.8, clip=clip)
         if cap is not None:
             rc, zc, cmat = cap
@@ -460,8 +481,9 @@ class SceneDrawer:
         def sleeve_sides(clip):
             for i in order:
                 x, y = CIRCLES[i].center_mm
-                tube = S.circle_xy(x, y, CIRCLES[i].radius_mm, 12)
-                self.prism_sides(tube, S.FACE_Z, S.SHROUD_DEPTH, S.BLACK_PLASTIC, outward=True, ao=0.6, clip=clip)
+                tube = S.circle_xy(x, y, S.sleeve_outer_radius(i), 12)
+                self.prism_sides(tube, S.FACE_Z, S.SHROUD_DEPTH, S.BLACK_PLASTIC, outward=True, ao=0.6, clip=clip,
+                                 exact_planes=False)
 
         def sleeve_tops(_clip):
             for i in order:
@@ -473,13 +495,11 @@ class SceneDrawer:
     def sleeve_top(self, cid: int) -> None:
         circ = CIRCLES[cid]
         x, y = circ.center_mm
-        r = circ.radius_mm
-        self.flat(S.circle_xy(x, y, r, 20), S.FACE_Z, S.BLACK_PLASTIC)
-        r_hole = r - S.SLEEVE_WALL[circ.size]
+        self.flat(S.circle_xy(x, y, S.sleeve_outer_radius(cid), 20), S.FACE_Z, S.BLACK_PLASTIC)
+        r_hole = circ.radius_mm
         r_pin = S.SLEEVE_PIN_RADIUS[circ.size]
 
         def contents(clip):
             self.pin(x, y, r_pin, S.SLEEVE_PIN_TIP_Z, S.SLEEVE_HOLE_DEPTH, S.METAL, clip, 8)
 
-        # the hole's rim is a sharp edge (a chamfer of a fraction of a pixel is not drawn)
-        self.bore(x, y, r_hole, 0.0, S.SLEEVE_HOLE_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC, 12, contents)
+        self.bore(x, y, r_hole, S.SLEEVE_RIM_MM, S.SLEEVE_HOLE_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC, 12, contents)

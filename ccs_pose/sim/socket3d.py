@@ -6,14 +6,17 @@ circle's rim in the plane z = 0. Depths below the face are therefore positive z.
 The ten circles keep the positions and radii of ``ccs_pose.model.CIRCLES``; what this
 module adds is what the thesis's camera saw around them:
 
-* circles 1, 2 are the rims of the DC bores (20 mm deep, chamfered); circles 3, 4 are
+* circles 1, 2 are the rims of the DC bores (20 mm deep, rounded edges); circles 3, 4 are
   the metal DC pins standing in them, their tips 5 mm below the face, each with a
   touch-proof plastic cap as real CCS pins have;
 * circle 10 is the rim of the J1772 shroud bore (15 mm deep) at the top of a raised ring;
-* circles 5–9 are the rims of the pin sleeves (plastic tubes rising from the shroud's
-  floor to the face), each with a hole and a metal pin inside. The ground sleeve (8)
-  reaches 0.6 mm past the shroud's rim, so there it merges with the ring, as the
-  model's numbers imply;
+* circles 5–9 are the holes of the pin sleeves: plastic tubes rising from the shroud's
+  floor to the face, a metal pin inside each hole. The circle is the hole's rim, not the
+  tube's outside: with the model's positions and radii, circles 5–9 come within 0.1 mm
+  of the shroud's rim (8 even crosses it), which fits holes in tubes whose walls are
+  moulded into the shroud wall, and no tube standing free in the cavity. So the tubes'
+  outsides (2 mm and 2.5 mm walls) merge with the shroud wall and break circle 10's
+  outline, while the holes stay clean;
 * a web plate 3 mm behind the face joins the ring and the DC boss; a flange, screws,
   a latch catch, the car's charge-port pocket and its door complete the scene.
 
@@ -31,8 +34,10 @@ import numpy as np
 from ..model import CIRCLES
 
 # ----------------------------------------------------------------------------- materials
-# Linear diffuse albedo (B, G, R), specular strength, Blinn-Phong exponent, gloss (0..255,
-# how strongly a glare highlight shows on it).
+# Linear diffuse albedo (B, G, R); specular reflectance at normal incidence and Blinn-Phong
+# exponent (the shader normalises the lobe, so a glossy surface's highlight peaks at
+# spec·(n+8)/8 of the irradiance, ~7× the diffuse of black plastic); gloss (0..255: how
+# strongly a lamp's mirror highlight shows on a flat patch of it).
 
 
 @dataclass(frozen=True)
@@ -43,15 +48,15 @@ class Material:
     gloss: int = 0
 
 
-BLACK_PLASTIC = Material((0.032, 0.032, 0.034), spec=0.02, shininess=40.0, gloss=200)
+BLACK_PLASTIC = Material((0.032, 0.032, 0.034), spec=0.04, shininess=60.0, gloss=200)
 """The inlet's glossy black housing plastic."""
-MATTE_PLASTIC = Material((0.026, 0.026, 0.028), spec=0.0, gloss=40)
+MATTE_PLASTIC = Material((0.026, 0.026, 0.028), spec=0.03, shininess=8.0, gloss=40)
 """Inside the bores: the same plastic, rougher, never polished by a plug."""
-CAP_PLASTIC = Material((0.06, 0.06, 0.065), spec=0.01, shininess=20.0, gloss=80)
+CAP_PLASTIC = Material((0.06, 0.06, 0.065), spec=0.04, shininess=20.0, gloss=80)
 """Touch-proof caps on the DC pins."""
-METAL = Material((0.42, 0.47, 0.52), spec=0.9, shininess=25.0, gloss=255)
+METAL = Material((0.42, 0.47, 0.52), spec=0.6, shininess=25.0, gloss=255)
 """Silver-plated copper pins."""
-SCREW = Material((0.30, 0.31, 0.32), spec=0.5, shininess=15.0, gloss=220)
+SCREW = Material((0.30, 0.31, 0.32), spec=0.4, shininess=15.0, gloss=220)
 POCKET = Material((0.05, 0.05, 0.05), spec=0.0, gloss=30)
 """The charge-port pocket's moulded liner."""
 
@@ -66,8 +71,10 @@ POCKET_FLOOR_Z = 9.0
 BODY_Z = -35.0
 """The car's outer body panel: 35 mm in front of the socket face."""
 
-CHAMFER_MM = 0.5
-"""Width (and depth) of the 45° chamfer on every bore rim."""
+CHAMFER_MM = 0.6
+"""Radius of the rounded rim of the DC bores and the shroud (a moulded edge, not a sharp corner)."""
+SLEEVE_RIM_MM = 0.3
+"""Radius of the rounded rim of the sleeve holes."""
 
 DC_BORE_DEPTH = 20.0
 DC_PIN_TIP_Z = 5.0
@@ -79,8 +86,8 @@ DC_BOSS_MARGIN = 3.2
 SHROUD_DEPTH = 15.0
 SHROUD_RING_OUTER = 19.0
 
-SLEEVE_WALL = {"small": 1.1, "medium": 1.5}
-"""Tube wall of the pin sleeves; the circle is the tube's outer rim."""
+SLEEVE_WALL = {"small": 2.0, "medium": 2.5}
+"""Tube wall of the pin sleeves; the circle is the hole, the tube's outside is this much larger."""
 SLEEVE_PIN_RADIUS = {"small": 0.8, "medium": 1.4}
 SLEEVE_PIN_TIP_Z = 2.5
 SLEEVE_HOLE_DEPTH = 11.0
@@ -109,6 +116,12 @@ def shroud_centre() -> tuple[float, float]:
 
 def sleeve_ids() -> tuple[int, ...]:
     return (5, 6, 7, 8, 9)
+
+
+def sleeve_outer_radius(circle_id: int) -> float:
+    """Outside radius of the tube around hole ``circle_id`` (5–9), mm."""
+    c = CIRCLES[circle_id]
+    return c.radius_mm + SLEEVE_WALL[c.size]
 
 
 # ----------------------------------------------------------------------------- outlines
