@@ -144,14 +144,15 @@ def line_chart(title: str, x: Sequence[float], series: Mapping[str, Sequence[flo
     names = list(series)
     vals = np.array([[float(v) for v in series[n]] for n in names], dtype=np.float64)
     finite = vals[np.isfinite(vals)]
-    if ylim is None:
+    step = None
+    if ylim is None:  # round ticks around the data
         lo = float(finite.min()) if finite.size else 0.0
         hi = float(finite.max()) if finite.size else 1.0
-        span = max(hi - lo, 1e-9)
-        ylim = (max(0.0, lo - 0.1 * span), hi + 0.1 * span)
+        _, step = _nice_ticks(max(hi - lo, 1e-6))
+        ylim = (max(0.0, math.floor(lo / step - 1e-9) * step), math.ceil(hi / step + 1e-9) * step)
     legend_w = max(cv2.getTextSize(n, FONT, 0.45, 1)[0][0] for n in names) + 40
-    ax = _Axes(img, 78, 50, size[0] - 20 - legend_w, size[1] - 62, *ylim)
-    ax.draw_y_axis(fmt)
+    ax = _Axes(img, 78, 56, size[0] - 20 - legend_w, size[1] - 62, *ylim)
+    ax.draw_y_axis(fmt, step)
     xs = np.asarray(x, dtype=np.float64)
     x0, x1 = float(xs.min()), float(xs.max())
     px = (lambda v: int(round(ax.l + 20 + (v - x0) / (x1 - x0) * (ax.r - ax.l - 40)))) if x1 > x0 else \

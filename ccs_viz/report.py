@@ -43,12 +43,12 @@ def num(x: float | None, digits: int = 2) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
 
-def columns_of(evaluations: Sequence[Evaluation]) -> list[Column]:
-    """All / each condition / each subset, with the methods side by side inside each group."""
+def columns_of(evaluations: Sequence[Evaluation], groups: Sequence[str] | None = None) -> list[Column]:
+    """All / each condition / each subset (or just ``groups``), the methods side by side in each."""
     multi = len(evaluations) > 1
     names: list[str] = []
     for ev in evaluations:
-        names += [g.name for g in ev.groups if g.name not in names]
+        names += [g.name for g in ev.groups if g.name not in names and (groups is None or g.name in groups)]
     cols = []
     for name in names:
         for ev in evaluations:
@@ -144,7 +144,7 @@ def render(columns: Sequence[Column], rows: Sequence[Row], reference: Sequence[t
 
 
 def format_evaluation(evaluations: Sequence[Evaluation], *, led_subset: str | None = "LED",
-                      show_thesis: bool = True) -> str:
+                      show_thesis: bool = True, groups: Sequence[str] | None = None) -> str:
     """The chapter-5 table of one or more methods on the same frames, thesis alongside."""
     ev0 = evaluations[0]
     with_truth = any(g.circle_correct is not None for ev in evaluations for g in ev.groups)
@@ -154,7 +154,7 @@ def format_evaluation(evaluations: Sequence[Evaluation], *, led_subset: str | No
         reference.append(("thesis", thesis.VALIDATION))
         if led_subset and any(led_subset in ev.subsets for ev in evaluations):
             reference.append((f"thesis {led_subset}", thesis.LED))
-    text = render(columns_of(evaluations), eval_rows(ev0.min_centres, with_truth, codes), reference)
+    text = render(columns_of(evaluations, groups), eval_rows(ev0.min_centres, with_truth, codes), reference)
     notes = ["Errors: predicted - true, robot (TCP) frame; population mean/std/RMS. Gross: > 10 mm or > 5 deg."]
     if show_thesis:
         notes.append("Thesis: real ZED Mini images; position std over 18 positions, orientation over 69 images.")

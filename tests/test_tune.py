@@ -135,6 +135,23 @@ def test_tune_cli_jobs_1_and_2_agree_with_direct_runs(drawn_dataset, tmp_path):
     entities = {c.entity_path for c in RrdReader(str(tmp_path / "j1" / "tune.rrd")).stream()}
     assert {"/tune/ge4", "/tune/ge6", "/tune/table", "/tune/curves/ge6/11", "/plots/heatmap_ge4"} <= entities
     assert "Validation: 3 frames" in r1.output and ">= 4 centres" in r1.output
+    train_txt = (tmp_path / "j1" / "training.txt").read_text().split()
+    val_txt = (tmp_path / "j1" / "validation.txt").read_text().split()
+    assert train_txt == train and sorted(train_txt + val_txt) == [f"{i:04d}" for i in range(6)]
+
+
+def test_eval_cli_names_file_scores_only_those_frames(drawn_dataset, tmp_path):
+    from ccs_viz.cli import cli
+
+    (tmp_path / "v.txt").write_text("0001\n0004\n# a comment\n\n0005\n")
+    r = CliRunner().invoke(cli, ["eval", str(drawn_dataset), "--names", str(tmp_path / "v.txt"), "--quiet",
+                                 "--json", str(tmp_path / "s.json")])
+    assert r.exit_code == 0, r.output
+    ev = json.loads((tmp_path / "s.json").read_text())["evaluations"][0]
+    assert [f["frame"] for f in ev["frames"]] == ["0001", "0004", "0005"]
+    (tmp_path / "bad.txt").write_text("0001\nnope\n")
+    r = CliRunner().invoke(cli, ["eval", str(drawn_dataset), "--names", str(tmp_path / "bad.txt")])
+    assert r.exit_code != 0 and "no ground truth" in str(r.exception)
 
 
 def test_tune_cli_rejects_bad_axis(drawn_dataset):

@@ -46,6 +46,19 @@ def read_results(path: Path) -> list[dict[str, Any]]:
     return out
 
 
+def read_names(path: Path) -> list[str]:
+    """Frame names, one per line (blank lines and # comments skipped)."""
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError as e:
+        raise UserError(f"{path}: {e.strerror or e}") from None
+    names = [ln.split("#", 1)[0].strip() for ln in lines]
+    names = [n for n in names if n]
+    if not names:
+        raise UserError(f"{path}: no frame names")
+    return names
+
+
 def default_led_conditions(conditions: Sequence[str]) -> list[str]:
     """The thesis's 'adequate LED light' subset: conditions named led*, unless --led says otherwise."""
     return [c for c in conditions if c.lower().startswith("led")]
@@ -58,8 +71,12 @@ def _method_of(results: list[dict[str, Any]], path: Path) -> str:
 
 def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence[str], params_file: Path | None,
                  overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: Tolerance,
-                 quiet: bool = False, detected_only: bool = False) -> list[Evaluation]:
-    """One Evaluation per result file or per method run here, all on the same truths."""
+                 quiet: bool = False, detected_only: bool = False,
+                 only: Sequence[str] | None = None) -> list[Evaluation]:
+    """One Evaluation per result file or per method run here, all on the same truths.
+
+    ``only``: score just these frame names (e.g. a tuner's validation half).
+    """
     try:
         truths = load_truths(dataset)
     except DatasetError as e:
@@ -67,8 +84,14 @@ def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence
     if not truths:
         raise UserError(f"{dataset}: no ground truth (expected {Path(dataset) / 'gt'}/NAME.json)")
     names = None
+    if only is not None:
+        unknown = sorted(set(only) - set(truths))
+        if unknown:
+            raise UserError(f"--names: {len(unknown)} frame(s) have no ground truth, e.g. {unknown[0]!r}")
+        truths = {n: truths[n] for n in sorted(set(only))}
+        names = list(truths)
     if detected_only:
-        names = with_detections(dataset, sorted(truths))
+        names = with_detections(dataset, list(truths))
         click.echo(f"--detected-only: {len(names)} of {len(truths)} frames have detector rectangles", err=True)
         truths = {n: truths[n] for n in names}
         if not truths:
@@ -163,6 +186,8 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
               help="A classified circle farther than this from its id's true projection is a wrong correspondence...")
 @click.option("--tolerance-radius", type=click.FloatRange(min=0), default=0.25, show_default=True,
               help="... or farther than this fraction of its fitted radius, whichever is larger.")
+@click.option("--names", "names_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Score only the frames named in this file, one per line (e.g. tune's validation.txt).")
 @click.option("--detected-only", is_flag=True,
               help="Only frames with detector rectangles (the thesis scored only those).")
 @click.option("--no-thesis", is_flag=True, help="Leave out the thesis's published numbers.")
@@ -170,7 +195,7 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
 def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str, ...], compare_methods: bool,
              params_file: Path | None, overrides: tuple[str, ...], json_path: Path | None, out_dir: Path | None,
              rrd: Path | None, min_centres: int, led: tuple[str, ...], tolerance_px: float, tolerance_radius: float,
-             detected_only: bool, no_thesis: bool, quiet: bool) -> None:
+             names_file: Path | None, detected_only: bool, no_thesis: bool, quiet: bool) -> None:
     """Score results on DATASET against DATASET/gt, as the thesis's chapter 5."""
     from ..report import format_evaluation
 
@@ -179,7 +204,8 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
     if compare_methods:
         methods = tuple(dict.fromkeys((*methods, "thesis", "robust")))
     evaluations = evaluate_all(dataset, results_files, methods, params_file, overrides, led, min_centres,
-                               Tolerance(tolerance_px, tolerance_radius), quiet, detected_only)
+                               Tolerance(tolerance_px, tolerance_radius), quiet, detected_only,
+                               read_names(names_file) if names_file else None)
     table = format_evaluation(evaluations, show_thesis=not no_thesis)
     click.echo(f"{dataset}: {evaluations[0].overall.n_frames} frames with ground truth")
     click.echo(table)

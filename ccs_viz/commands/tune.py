@@ -146,7 +146,8 @@ def validate(dataset: Path, names: list[str], base: Params, chosen: dict[str, An
     conds = sorted({str(t.get("condition", "unknown")) for t in truths.values()})
     led = [c for c in conds if c.lower().startswith("led")]
     evs = [evaluate(res, truths, method=label, subsets={"LED": led} if led else None) for label, res in results]
-    return f"Validation: {len(names)} frames\n" + format_evaluation(evs)
+    return (f"Validation: {len(names)} frames (per condition: ccs-viz eval DATASET --names OUT/validation.txt)\n"
+            + format_evaluation(evs, groups=("all", "LED")))
 
 
 class _Null:
@@ -221,12 +222,13 @@ def tune(dataset: Path, gamma: str | None, block_size: str | None, axes_generic:
         click.echo("\n" + v)
         report += "\n\n" + v
     if out_dir is not None:
-        for p in write_outputs(out_dir, axes, cells, sel, report):
+        for p in write_outputs(out_dir, axes, cells, sel, report, train, val):
             click.echo(f"wrote {p}")
 
 
 def write_outputs(out_dir: Path, axes: Sequence[Axis], cells: Sequence[CellScore], sel: Selection,
-                  report: str) -> list[Path]:
+                  report: str, train: Sequence[str], val: Sequence[str]) -> list[Path]:
+    """tune_grid.csv, training.txt / validation.txt (frame names), the PNGs, tune.rrd."""
     from ..figures import grid_matrix, tune_figures
     from ..plots import save_png
     from ..stats_log import log_tune, open_recording
@@ -234,6 +236,9 @@ def write_outputs(out_dir: Path, axes: Sequence[Axis], cells: Sequence[CellScore
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [out_dir / "tune_grid.csv"]
     write_csv(written[0], axes, cells, sel)
+    for fname, names in (("training.txt", train), ("validation.txt", val)):
+        (out_dir / fname).write_text("".join(n + "\n" for n in names))
+        written.append(out_dir / fname)
     figures = tune_figures(axes, cells, sel)
     written += [save_png(out_dir / f"{name}.png", img) for name, img in figures.items()]
     rec = open_recording(out_dir / "tune.rrd", f"tune {out_dir.name}")
