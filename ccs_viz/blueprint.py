@@ -19,13 +19,25 @@ LOOK_AT_M = (0.0, 0.0, 0.35)
 """Where the socket usually is during an approach."""
 
 
+def _log_columns() -> Any:
+    """frame, level and the status line; the entity path is always the same, so hidden."""
+    import rerun.blueprint as rrb
+    from rerun.blueprint.encodings import TextLogColumn, TextLogColumnKind
+
+    return rrb.TextLogColumns(text_log_columns=[TextLogColumn(TextLogColumnKind.LogLevel),
+                                                TextLogColumn(TextLogColumnKind.Body),
+                                                TextLogColumn(TextLogColumnKind.EntityPath, visible=False)])
+
+
 def blueprint() -> Any:
     import rerun.blueprint as rrb
 
     stages = [rrb.Spatial2DView(origin=path, contents="$origin", name=name)
               for name, path in paths.STAGES.items()]
     series = rrb.Tabs(
-        rrb.TimeSeriesView(origin="series/position_mm", name="position (mm)"),
+        rrb.TimeSeriesView(origin="series/position_mm", contents=paths.POSITION["x"], name="distance x (mm)"),
+        rrb.TimeSeriesView(origin="series/position_mm", contents=[paths.POSITION["y"], paths.POSITION["z"]],
+                           name="offset y, z (mm)"),
         rrb.TimeSeriesView(origin="series/rotation_deg", name="angles (°)"),
         rrb.TimeSeriesView(origin="series/quality", name="centres, reprojection"),
         rrb.TimeSeriesView(origin=paths.STAGE_MS, name="stage ms"),
@@ -34,7 +46,7 @@ def blueprint() -> Any:
     top = rrb.Horizontal(
         rrb.Tabs(
             rrb.Spatial2DView(origin=paths.IMAGE, name="left image + boxes"),
-            rrb.Spatial2DView(origin=paths.RAW_DEPTH, contents="$origin", name="depth"),
+            rrb.Spatial2DView(origin=paths.DEPTH_VIEW, contents="$origin", name="depth (half res.)"),
         ),
         rrb.Spatial2DView(origin=paths.OVERLAY, name="ellipses (crop)"),
         rrb.Grid(*stages, grid_columns=3, name="stages"),
@@ -45,7 +57,7 @@ def blueprint() -> Any:
                           eye_controls=rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0))),
         series,
         rrb.Vertical(
-            rrb.TextLogView(origin=paths.STATUS_LOG, name="status"),
+            rrb.TextLogView(origin=paths.STATUS_LOG, name="status", columns=_log_columns()),
             rrb.TextDocumentView(origin=paths.RESULT, name="result"),
             row_shares=[1, 1],
         ),

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from ccs_pose.geometry import rotation_angle_deg
 
 
 @dataclass(frozen=True)
@@ -67,7 +66,7 @@ def diff_frame(seq: int, a: dict[str, Any] | None, b: dict[str, Any] | None, tol
     pa, pb = a.get("pose"), b.get("pose")
     if pa is not None and pb is not None:
         d.dt_mm = float(np.linalg.norm(np.subtract(pa["t_mm"], pb["t_mm"])))
-        d.dr_deg = rotation_angle_deg(np.asarray(pa["R"]), np.asarray(pb["R"]))
+        d.dr_deg = rotation_difference_deg(np.asarray(pa["R"]), np.asarray(pb["R"]))
         if d.dt_mm > tol.mm:
             d.changes.append(f"position moved {d.dt_mm:.3g} mm")
         if d.dr_deg > tol.deg:
@@ -79,6 +78,16 @@ def diff_frame(seq: int, a: dict[str, Any] | None, b: dict[str, Any] | None, tol
 
 def _list(xs: list[int]) -> str:
     return ",".join(str(x) for x in sorted(xs)) or "-"
+
+
+def rotation_difference_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Geodesic angle between two rotations, accurate near zero.
+
+    ``acos((tr(RaᵀRb) - 1) / 2)`` cannot resolve angles below ~1e-6° (acos is flat at 1);
+    ``‖Ra − Rb‖_F = 2√2 sin(θ/2)`` can, so identical poses give exactly 0.
+    """
+    s = np.linalg.norm(np.asarray(Ra, np.float64) - np.asarray(Rb, np.float64)) / (2.0 * np.sqrt(2.0))
+    return float(np.degrees(2.0 * np.arcsin(min(1.0, s))))
 
 
 def _ids(circles: dict[str, Any]) -> str:

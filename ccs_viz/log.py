@@ -8,9 +8,9 @@ Entity paths come from ``ccs_viz.paths``; units are stated there.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -30,7 +30,7 @@ SIZE_COLORS: dict[str, tuple[int, int, int]] = {
 UNCLASSIFIED = (255, 255, 255, 200)
 """Accepted by the fit gates but assigned to no circle."""
 REJECTED = (150, 150, 150, 90)
-CONTOUR = (0, 200, 255, 110)
+CONTOUR = (0, 255, 255, 70)
 RECT_COLORS = {"upper": (255, 220, 0), "lower": (0, 200, 255)}
 CENTRE = (255, 60, 60)
 REPROJECTED = (60, 255, 60)
@@ -39,9 +39,13 @@ MM = 1e-3
 """Millimetres → metres, the unit of the 3-D view."""
 
 
-def capture_ns(frame: Frame) -> int:
-    """Capture time in ns since the Unix epoch: the source's timestamp, else now."""
-    t = frame.timestamp_s if frame.timestamp_s is not None else time.time()
+def capture_ns(frame: Frame, fallback_s: float) -> int:
+    """Capture time in ns on the ``capture_time`` timeline (a duration since the stream began).
+
+    Sources stamp frames in seconds since their first frame (``Frame.timestamp_s``); a frame
+    without a stamp gets ``fallback_s``, the session's own clock.
+    """
+    t = frame.timestamp_s if frame.timestamp_s is not None else fallback_s
     return int(round(t * 1e9))
 
 
@@ -62,11 +66,9 @@ def log_session(rec: Any, params: Params, *, source: str, note: str = "") -> Non
 
 
 def set_time(rec: Any, seq: int, t_ns: int) -> None:
-    """Both timelines: the frame sequence and the capture time."""
-    import numpy as np_
-
+    """Both timelines: the frame sequence and the capture time (ns since the stream began)."""
     rec.set_time("frame", sequence=seq)
-    rec.set_time("capture_time", timestamp=np_.datetime64(t_ns, "ns"))
+    rec.set_time("capture_time", duration=np.timedelta64(t_ns, "ns"))
 
 
 def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
@@ -99,15 +101,51 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
 
     rec.log(paths.RAW_IMAGE, rr.Image(frame.image, color_model="BGR"))
     if frame.depth_mm is not None:
-        rec.log(paths.RAW_DEPTH, rr.DepthImage(frame.depth_mm, meter=1000.0))
+        h, w = frame.depth_mm.shape
+        p0, p1, p2, p3 = depth_planes(frame.depth_mm)
+        rec.log(paths.RAW_DEPTH, rr.AnyValues(encoding=paths.DEPTH_ENCODING, width=w, height=h,
+                                              plane0=p0, plane1=p1, plane2=p2, plane3=p3))
+        rec.log(paths.DEPTH_VIEW, rr.DepthImage(depth_preview(frame.depth_mm), meter=1000.0))
     else:
         rec.log(paths.RAW_DEPTH, rr.Clear(recursive=False))
+        rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
     rec.log(paths.RAW_CALIBRATION, rr.AnyValues(calibration=json.dumps(frame.intrinsics.to_dict())))
     rec.log(paths.RAW_RECTS, rr.AnyValues(rects=json.dumps(rects_to_json(frame.rects))))
     meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
             "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None,
             "truth": None if frame.truth is None else frame.truth.to_dict()}
     rec.log(paths.RAW_FRAME, rr.AnyValues(meta=json.dumps(meta, default=_json_default)))
+
+
+def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
+    """float32 depth as its four byte planes, each (H·W,) uint8: exact, and a third smaller after LZ4.
+
+    The sign/exponent bytes of a depth map barely change from pixel to pixel, so storing
+    byte k of every pixel together lets the recording's LZ4 compress them away.
+    """
+    import cv2
+
+    d = np.ascontiguousarray(depth_mm, dtype=np.float32)
+    h, w = d.shape
+    return [p.reshape(-1) for p in cv2.split(d.view(np.uint8).reshape(h, w, 4))]
+
+
+def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.ndarray:
+    """Inverse of ``depth_planes``: the identical (H, W) float32 array, NaNs included."""
+    import cv2
+
+    b = [np.ascontiguousarray(p, dtype=np.uint8).reshape(height, width) for p in planes]
+    return np.ascontiguousarray(cv2.merge(b)).view(np.float32).reshape(height, width)
+
+
+def depth_preview(depth_mm: np.ndarray) -> np.ndarray:
+    """Half-resolution uint16 millimetres (0 = invalid) for the depth view; never read back."""
+    import cv2
+
+    h, w = depth_mm.shape
+    half = cv2.resize(depth_mm, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_NEAREST)
+    np.nan_to_num(half, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+    return np.clip(half, 0.0, 65535.0, out=half).astype(np.uint16)
 
 
 def rects_to_json(rects: Rectangles) -> dict[str, list[int] | None]:
@@ -149,6 +187,26 @@ def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndar
     return np.stack([u, v], axis=2)
 
 
+def strips2d(strips: list[np.ndarray] | np.ndarray, offset: np.ndarray | None = None) -> Any:
+    """Polylines as the LineStrip2D arrow column, built in one go (rerun's per-strip path costs ~10 µs each).
+
+    strips: (N_i, 2) arrays or one (K, N, 2) array, pixels; ``offset`` is subtracted from every point.
+    """
+    import pyarrow as pa
+    from rerun.components import LineStrip2DBatch
+
+    dt = LineStrip2DBatch._ARROW_DATATYPE
+    lens = np.fromiter((len(s) for s in strips), np.int32, len(strips))
+    offsets = np.zeros(len(strips) + 1, np.int32)
+    np.cumsum(lens, out=offsets[1:])
+    flat = (np.concatenate([np.asarray(s).reshape(-1, 2) for s in strips]) if len(strips)
+            else np.zeros((0, 2))).astype(np.float32)
+    if offset is not None:
+        flat -= np.asarray(offset, np.float32)
+    inner = pa.FixedSizeListArray.from_arrays(pa.array(flat.reshape(-1)), type=dt.value_type)
+    return pa.ListArray.from_arrays(pa.array(offsets), inner, type=dt)
+
+
 def _origin(trace: Trace) -> np.ndarray:
     """Top-left corner of the crop, to move full-image pixels into crop pixels."""
     c = trace.crop
@@ -160,27 +218,37 @@ def log_fits(rec: Any, trace: Trace) -> None:
     import rerun as rr
 
     o = _origin(trace)
-    rec.log(paths.CONTOURS, rr.LineStrips2D([np.asarray(c, np.float64) - o for c in trace.contours],
-                                            colors=CONTOUR, radii=0.5))
+    rec.log(paths.CONTOURS, rr.LineStrips2D(strips2d(trace.contours, o), colors=CONTOUR, radii=0.3))
     circle_of = {i: cid for cid, i in trace.circles.items()}
-    drawable = [(i, f) for i, f in enumerate(trace.fits) if f.center is not None and f.axes is not None]
+    drawable = [(i, f) for i, f in enumerate(trace.fits) if _drawable(f, trace.crop)]
     acc = [(i, f) for i, f in drawable if f.accepted]
     rej = [(i, f) for i, f in drawable if not f.accepted]
     for path, fits, labels, colors in (
-        (paths.ACCEPTED, acc, [str(circle_of.get(i, "?")) for i, _ in acc],
+        (paths.ACCEPTED, acc, [str(circle_of.get(i, "")) for i, _ in acc],
          [SIZE_COLORS[CIRCLES[circle_of[i]].size] if i in circle_of else UNCLASSIFIED for i, _ in acc]),
         (paths.REJECTED, rej, [f.reason or "" for _, f in rej], REJECTED),
     ):
-        strips = _strips(fits) - o if fits else []
-        rec.log(path, rr.LineStrips2D(strips, labels=labels, colors=colors, radii=1.0 if path == paths.ACCEPTED else 0.5,
+        rec.log(path, rr.LineStrips2D(strips2d(_strips(fits), o), labels=labels, colors=colors, radii=1.0 if path == paths.ACCEPTED else 0.5,
                                       show_labels=path == paths.ACCEPTED))
     classified = [(cid, trace.fits[i]) for cid, i in sorted(trace.circles.items())]
     rec.log(paths.IMAGE_ELLIPSES, rr.LineStrips2D(
-        _strips(classified) if classified else [], labels=[str(c) for c, _ in classified],
+        strips2d(_strips(classified)), labels=[str(c) for c, _ in classified],
         colors=[SIZE_COLORS[CIRCLES[c].size] for c, _ in classified], radii=1.5))
 
 
+def _drawable(fit: Any, crop: Rect | None) -> bool:
+    """A fit with a shape, not absurdly larger than the crop (a degenerate conic's huge
+    axes would zoom the view out until the crop vanishes); such fits stay in the result."""
+    if fit.center is None or fit.axes is None or not all(map(math.isfinite, (*fit.center, *fit.axes))):
+        return False
+    if crop is None:
+        return True
+    return max(fit.axes) <= max(crop.width, crop.height)
+
+
 def _strips(fits: list[tuple[Any, Any]]) -> np.ndarray:
+    if not fits:
+        return np.zeros((0, 49, 2))
     return ellipse_polylines(np.array([f.center for _, f in fits], np.float64),
                              np.array([f.axes for _, f in fits], np.float64),
                              np.array([f.angle_deg or 0.0 for _, f in fits], np.float64))
@@ -217,7 +285,7 @@ def log_camera(rec: Any, frame: Frame) -> None:
 
     w, h = frame.size
     rec.log(paths.CAMERA, rr.Pinhole(image_from_camera=frame.intrinsics.K, resolution=[w, h],
-                                     image_plane_distance=0.1))
+                                     image_plane_distance=0.05))
 
 
 def log_points(rec: Any, frame: Frame, trace: Trace, settings: CloudSettings) -> None:
@@ -238,13 +306,19 @@ def _union(rects: Rectangles) -> Rect | None:
     return Rect(min(r.x1 for r in rs), min(r.y1 for r in rs), max(r.x2 for r in rs), max(r.y2 for r in rs))
 
 
-def _model_strips() -> list[np.ndarray]:
-    """The ten rims in the socket frame, metres, closed."""
-    out = []
+@functools.lru_cache(maxsize=2)
+def _model(truth: bool) -> Any:
+    """The ten rims in the socket frame, metres, closed: built once, logged under each pose."""
+    import rerun as rr
+
+    strips = []
     for cid in CIRCLE_IDS:
         p = circle_points_mm(cid, 48) * MM
-        out.append(np.vstack([p, p[:1]]))
-    return out
+        strips.append(np.vstack([p, p[:1]]))
+    if truth:
+        return rr.LineStrips3D(strips, colors=TRUTH, radii=0.0003)
+    return rr.LineStrips3D(strips, labels=[str(c) for c in CIRCLE_IDS],
+                           colors=[SIZE_COLORS[CIRCLES[c].size] for c in CIRCLE_IDS], radii=0.0006)
 
 
 def log_socket(rec: Any, trace: Trace) -> None:
@@ -258,9 +332,7 @@ def log_socket(rec: Any, trace: Trace) -> None:
     rec.log(paths.SOCKET, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
                                          mat3x3=np.asarray(p.R, np.float64)),
             rr.TransformAxes3D(axis_length=0.03))
-    rec.log(paths.SOCKET_MODEL, rr.LineStrips3D(
-        _model_strips(), labels=[str(c) for c in CIRCLE_IDS],
-        colors=[SIZE_COLORS[CIRCLES[c].size] for c in CIRCLE_IDS], radii=0.0006))
+    rec.log(paths.SOCKET_MODEL, _model(False))
 
 
 def log_truth(rec: Any, frame: Frame) -> None:
@@ -272,7 +344,7 @@ def log_truth(rec: Any, frame: Frame) -> None:
         return
     rec.log(paths.TRUTH, rr.Transform3D(translation=np.asarray(frame.truth.t_mm, np.float64) * MM,
                                         mat3x3=np.asarray(frame.truth.R, np.float64)))
-    rec.log(paths.TRUTH_MODEL, rr.LineStrips3D(_model_strips(), colors=TRUTH, radii=0.0003))
+    rec.log(paths.TRUTH_MODEL, _model(True))
 
 
 # ----------------------------------------------------------------------------- series and text

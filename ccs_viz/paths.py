@@ -26,6 +26,8 @@ IMAGE_ELLIPSES = "camera/image/ellipses"
 """Accepted, classified ellipses, labelled with their circle id."""
 IMAGE_REPROJECTED = "camera/image/reprojected"
 """The socket model's PnP centres reprojected with the estimated pose."""
+DEPTH_VIEW = "camera/depth"
+"""Depth for viewing: half resolution, uint16 mm. The exact depth is ``raw/depth``."""
 
 # --- the crop: six stage images and the fitting overlays (crop pixels) --------------------
 STAGES: dict[str, str] = {name: f"crop/{name}" for name in STAGE_IMAGES}
@@ -78,7 +80,8 @@ RESULT = "results/frame"
 # --- raw inputs (with IMAGE) --------------------------------------------------------------
 RAW_IMAGE = IMAGE
 RAW_DEPTH = "raw/depth"
-"""Depth, float32 millimetres with NaN, exactly as the Frame held it (DepthImage, meter=1000)."""
+"""Depth, float32 millimetres with NaN, exactly as the Frame held it, as byte planes (log.depth_planes)."""
+DEPTH_ENCODING = "float32-byte-planes"
 RAW_CALIBRATION = "raw/calibration"
 RAW_RECTS = "raw/rects"
 RAW_FRAME = "raw/frame"

@@ -45,8 +45,83 @@ class Stats:
 
 def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
     """Number a source's frames on the ``frame`` timeline and stamp their capture time."""
+    t0: float | None = None
     for seq, frame in enumerate(frames):
-        yield seq, frame, log.capture_ns(frame)
+        now = time.monotonic()
+        t0 = now if t0 is None else t0
+        yield seq, frame, log.capture_ns(frame, now - t0)
+
+
+class Prefetch:
+    """Iterate ``frames`` in a background thread, ``depth`` frames ahead.
+
+    Rendering (sim) or waiting for a camera then overlaps with the pipeline and the
+    logging on the other core; NumPy, OpenCV and camera SDKs release the GIL while they
+    work. The main thread keeps the signals (Ctrl-C) and all Rerun logging. An exception
+    in the source is re-raised in the consumer; ``close()`` stops the thread before the
+    caller closes the source.
+    """
+
+    _END = object()
+
+    def __init__(self, frames: Iterable[Frame], depth: int = 2) -> None:
+        import queue
+        import threading
+
+        self._q: "queue.Queue[Any]" = queue.Queue(maxsize=depth)
+        self._stop = threading.Event()
+        self._it = iter(frames)
+        self._thread = threading.Thread(target=self._work, name="ccs-viz-source", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        import queue
+
+        item: Any = self._END
+        try:
+            for item in self._it:
+                while not self._stop.is_set():
+                    try:
+                        self._q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    return
+            item = self._END
+        except BaseException as e:  # noqa: BLE001 - handed to the consumer, which re-raises it
+            item = _Raised(e)
+        while not self._stop.is_set():
+            try:
+                self._q.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    def __iter__(self) -> Iterator[Frame]:
+        import queue
+
+        while True:
+            try:
+                item = self._q.get(timeout=0.1)
+            except queue.Empty:
+                if not self._thread.is_alive() and self._q.empty():
+                    return
+                continue
+            if item is self._END:
+                return
+            if isinstance(item, _Raised):
+                raise item.error
+            yield item
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout_s)
+
+
+@dataclass(frozen=True)
+class _Raised:
+    error: BaseException
 
 
 def run_pipeline(frame: Frame, params: Params) -> Trace:
@@ -81,6 +156,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             trace = run_pipeline(frame, params)
             t2 = time.perf_counter()
             log.log_frame(rec, seq, frame, trace, t_ns, cloud)
+            rec.flush(timeout_sec=0.0)  # hand the whole frame to the sinks now: a cut file loses whole frames
             t3 = time.perf_counter()
             stats.frames += 1
             stats.status[trace.status] += 1

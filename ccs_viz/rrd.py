@@ -31,6 +31,7 @@ from ccs_pose.params import Params
 
 from . import paths
 from .errors import UserError
+from .log import depth_from_planes
 from .sinks import APPLICATION_ID
 
 FOURCC = b"RRF2"
@@ -242,15 +243,25 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
     if "frame" not in names:
         return
     seqs = rb.column("frame").to_numpy(zero_copy_only=False)
-    if path in (paths.RAW_IMAGE, paths.RAW_DEPTH):
-        kind = "Image" if path == paths.RAW_IMAGE else "DepthImage"
-        if f"{kind}:buffer" not in names or f"{kind}:format" not in names:
-            return  # e.g. a Clear of the depth of a frame without depth
-        bufs, fmts = rb.column(f"{kind}:buffer"), rb.column(f"{kind}:format")
+    if path == paths.RAW_IMAGE:
+        if "Image:buffer" not in names or "Image:format" not in names:
+            return
+        bufs, fmts = rb.column("Image:buffer"), rb.column("Image:format")
         for i, seq in enumerate(seqs):
             b, f = bufs[i], fmts[i].as_py()
             if b.is_valid and len(b) and f:
                 yield path, int(seq), (b.values[0].values.to_numpy(zero_copy_only=False), f[0])
+        return
+    if path == paths.RAW_DEPTH:
+        keys = ("plane0", "plane1", "plane2", "plane3", "width", "height", "encoding")
+        if not set(keys) <= names:
+            return  # e.g. the Clear of a frame without depth
+        cols = {k: rb.column(k) for k in keys}
+        for i, seq in enumerate(seqs):
+            planes = [cols[f"plane{k}"][i] for k in range(4)]
+            if all(p.is_valid and len(p) for p in planes):
+                yield path, int(seq), ([p.values.to_numpy(zero_copy_only=False) for p in planes],
+                                       {k: cols[k][i].as_py()[0] for k in ("width", "height", "encoding")})
         return
     column = {paths.RAW_CALIBRATION: "calibration", paths.RAW_RECTS: "rects", paths.RAW_FRAME: "meta",
               paths.RESULT: "TextDocument:text"}.get(path)
@@ -281,11 +292,10 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
     image = np.array(data, dtype=np.uint8).reshape(fmt["height"], fmt["width"], 3)
     depth = None
     if meta.get("has_depth"):
-        dbytes, dfmt = got[paths.RAW_DEPTH]
-        if dfmt.get("channel_datatype") != rr.ChannelDatatype.F32.value:
-            raise UserError(f"{src}: frame {seq}: raw depth is not float32")
-        depth = np.frombuffer(np.asarray(dbytes, np.uint8).tobytes(), np.float32).reshape(dfmt["height"], dfmt["width"])
-        depth = depth.copy()
+        planes, dmeta = got[paths.RAW_DEPTH]
+        if dmeta["encoding"] != paths.DEPTH_ENCODING or any(len(p) != dmeta["width"] * dmeta["height"] for p in planes):
+            raise UserError(f"{src}: frame {seq}: raw depth is not {paths.DEPTH_ENCODING} of its size")
+        depth = depth_from_planes(planes, dmeta["width"], dmeta["height"])
     rects = json.loads(got[paths.RAW_RECTS])
     truth = meta.get("truth")
     frame = Frame(

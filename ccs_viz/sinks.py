@@ -15,6 +15,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
+from urllib.parse import quote
 
 from .errors import UserError
 
@@ -49,9 +50,26 @@ class Session:
     serving: bool = False
 
     def close(self) -> None:
-        """Flush everything and close the sinks (writes the .rrd footer)."""
+        """Flush everything and close the sinks (writes the .rrd footer, stops a web server)."""
         self.rec.flush(timeout_sec=60.0)
         self.rec.disconnect()
+
+    def serve_until_interrupted(self) -> None:
+        """With ``--serve-web``, keep serving the finished session until Ctrl-C; else return at once.
+
+        The data lives in this process's gRPC server, which ``close()`` shuts down.
+        """
+        import click
+
+        if not self.serving:
+            return
+        self.rec.flush(timeout_sec=60.0)
+        click.echo("session done; still serving it to the web viewer - Ctrl-C to quit", err=True)
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
 
 
 def has_display() -> bool:
@@ -107,16 +125,17 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         sinks.append(rr.GrpcSink(opts.connect))
         session.where.append(f"streaming to {opts.connect}")
     if opts.serve_web:
-        server = rr.GrpcServerSink(port=opts.grpc_port)
-        sinks.append(server)
+        sinks.append(rr.GrpcServerSink(port=opts.grpc_port))
         session.serving = True
     try:
         rec.set_sinks(*sinks, default_blueprint=blueprint)
     except (ValueError, RuntimeError) as e:
         raise UserError(f"cannot open the Rerun sinks: {str(e).splitlines()[0]}") from None
     if opts.serve_web:
-        rr.serve_web_viewer(web_port=opts.web_port, open_browser=False, connect_to=server.uri)
-        session.where.append(f"web viewer at http://localhost:{opts.web_port}/?url={server.uri}")
+        grpc = f"rerun+http://localhost:{opts.grpc_port}/proxy"
+        rr.serve_web_viewer(web_port=opts.web_port, open_browser=False, connect_to=grpc)
+        session.where.append(f"web viewer at http://localhost:{opts.web_port}/?url={quote(grpc, safe='')} "
+                             "(from another machine: its host name instead of localhost)")
     return session
 
 
@@ -144,17 +163,3 @@ def sink_options(fn: Callable) -> Callable:
 def options_from(spawn: bool, save: Path | None, serve_web: bool, connect: str | None, web_port: int,
                  grpc_port: int) -> SinkOptions:
     return SinkOptions(spawn, save, serve_web, connect, web_port, grpc_port)
-
-
-def wait_while_serving(session: Session) -> None:
-    """Keep the web viewer up after the session until Ctrl-C (the data lives in this process)."""
-    import click
-
-    if not session.serving:
-        return
-    click.echo("session done; the web viewer keeps serving it - Ctrl-C to quit", err=True)
-    try:
-        while True:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass

@@ -22,6 +22,7 @@ import click
 def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show_all: bool) -> None:
     """Compare two recordings frame by frame (differing frames first); exit 1 when they differ."""
     from ..compare import Tolerance, diff_runs, summary, table
+    from ..errors import UserError
     from ..rrd import open_recording
 
     results = []
@@ -32,6 +33,9 @@ def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show
                 click.echo(f"{path}: file truncated at byte {rec.truncated_at}; comparing its {len(res)} complete "
                            "results", err=True)
             results.append(res)
+    for path, res in zip((a, b), results):
+        if not res:
+            raise UserError(f"{path}: no per-frame results to compare")
     diffs = diff_runs(results[0], results[1], Tolerance(tol_mm, tol_deg, tol_px))
     click.echo(f"A = {a}\nB = {b}")
     click.echo(table(diffs, None if show_all else 40))

@@ -39,8 +39,8 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     """
     from ..blueprint import blueprint
     from ..log import log_session, log_source_error
-    from ..recorder import graceful_stop, live_items, record
-    from ..sinks import open_session, wait_while_serving
+    from ..recorder import Prefetch, graceful_stop, live_items, record
+    from ..sinks import open_session
     from ..sources import open_source
 
     params = build_params(method, params_file, overrides)
@@ -49,25 +49,25 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     session = open_session(options_from(**sink_kw), name, blueprint())
     for line in session.where:
         click.echo(line, err=True)
-    stop_reason = None
+    ahead = Prefetch(src)
     try:
-        log_session(session.rec, params, source=src.name)
-        with graceful_stop() as stop:
-            try:
-                stats = record(live_items(_errors_logged(src, session.rec, log_source_error)), session.rec, params,
-                               max_frames=frames, stop=stop)
-            except SourceError as e:
-                stop_reason, stats = str(e), None
+        try:
+            log_session(session.rec, params, source=src.name)
+            with graceful_stop() as stop:
+                stats = record(live_items(_errors_logged(ahead, src, session.rec, log_source_error)), session.rec,
+                               params, max_frames=frames, stop=stop)
+        except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
+            raise UserError(f"{src.name}: {e}") from None
+        finally:
+            ahead.close()
+            src.close()
+        end = getattr(src, "end_reason", None)
+        click.echo(stats.summary() + (f"; source: {end}" if end and not stats.interrupted else ""), err=True)
+        if session.file is not None:
+            click.echo(f"recording: {session.file}")
+        session.serve_until_interrupted()
     finally:
-        src.close()
         session.close()
-    if stats is None:
-        raise UserError(f"{src.name}: {stop_reason}")
-    end = getattr(src, "end_reason", None)
-    click.echo(f"{stats.summary()}" + (f"; source: {end}" if end and not stats.interrupted else ""), err=True)
-    if session.file is not None:
-        click.echo(f"recording: {session.file}")
-    wait_while_serving(session)
 
 
 def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm: float | None, seed: int,
@@ -88,10 +88,10 @@ def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm:
         raise UserError(str(e)) from None
 
 
-def _errors_logged(src, rec, log_error):
+def _errors_logged(frames, src, rec, log_error):
     """The source's frames; frames it had to skip are logged to the status log as they show up."""
     seen = 0
-    for frame in src:
+    for frame in frames:
         errors = getattr(src, "errors", [])
         for err in errors[seen:]:
             log_error(rec, err.name, err.reason)

@@ -13,6 +13,9 @@ from pathlib import Path
 
 import click
 
+from ccs_pose import __version__
+
+from ..errors import UserError
 from ..options import build_params, params_options
 from ..sinks import options_from, sink_options
 
@@ -29,15 +32,13 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
     """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording."""
     from ..blueprint import blueprint
     from ..log import log_session
-    from ..recorder import graceful_stop, record
+    from ..recorder import Prefetch, graceful_stop, record
     from ..rrd import open_recording
-    from ..sinks import open_session, wait_while_serving
+    from ..sinks import open_session
 
     with open_recording(session_file) as recording:
         recording.require_frames()
         params = build_params(method, params_file, overrides, base=recording.params)
-        from ccs_pose import __version__
-
         if recording.version != __version__:
             click.echo(f"note: recorded with ccs-viz {recording.version}, replaying with {__version__}", err=True)
         changed = _changed(recording.params, params)
@@ -48,30 +49,39 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
         try:
             log_session(session.rec, params, source=f"replay:{session_file.name}",
                         note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
-            items = ((rf.seq, rf.frame, rf.capture_ns) for rf in recording.frames())
-            with graceful_stop() as stop:
-                stats = record(items, session.rec, params, stop=stop)
+            ahead = Prefetch(recording.frames())
+            try:
+                with graceful_stop() as stop:
+                    stats = record(((rf.seq, rf.frame, rf.capture_ns) for rf in ahead), session.rec, params,
+                                   stop=stop)
+            finally:
+                ahead.close()
+            if stats.frames == 0 and not stats.interrupted:
+                raise UserError(f"{session_file}: no complete frame to replay "
+                                f"({recording.incomplete} incomplete)")
+            if recording.truncated_at is not None:
+                click.echo(f"{session_file}: file truncated at byte {recording.truncated_at}: recovered "
+                           f"{stats.frames} complete frames, dropped {recording.incomplete} incomplete", err=True)
+            click.echo(f"replayed {stats.summary()}"
+                       + (f" with {changed}" if changed else " with the recorded parameters"), err=True)
+            if session.file is not None:
+                click.echo(f"recording: {session.file}")
+            differ = _compare(recording.results(), stats.results, show_all) if compare_runs else False
+            session.serve_until_interrupted()
         finally:
             session.close()
-        if recording.truncated_at is not None:
-            click.echo(f"{session_file}: file truncated at byte {recording.truncated_at}: recovered "
-                       f"{stats.frames} complete frames, dropped {recording.incomplete} incomplete", err=True)
-        click.echo(f"replayed {stats.summary()}" + (f" with {changed}" if changed else " with the recorded parameters"),
-                   err=True)
-        if session.file is not None:
-            click.echo(f"recording: {session.file}")
-        recorded = recording.results() if compare_runs else {}
-    if compare_runs:
-        from ..compare import diff_runs, summary, table
+    if differ:
+        sys.exit(1)
 
-        diffs = diff_runs({s: r for s, r in recorded.items() if s in stats.results}, stats.results)
-        click.echo(table(diffs, None if show_all else 40))
-        click.echo(summary(diffs))
-        wait_while_serving(session)
-        if any(not d.agree for d in diffs):
-            sys.exit(1)
-        return
-    wait_while_serving(session)
+
+def _compare(recorded: dict, replayed: dict, show_all: bool) -> bool:
+    """Print the per-frame table of the recorded run against the replay; True when they differ."""
+    from ..compare import diff_runs, summary, table
+
+    diffs = diff_runs({s: r for s, r in recorded.items() if s in replayed}, replayed)
+    click.echo(table(diffs, None if show_all else 40))
+    click.echo(summary(diffs))
+    return any(not d.agree for d in diffs)
 
 
 def _changed(old, new) -> str:

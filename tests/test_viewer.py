@@ -1,0 +1,290 @@
+"""The Rerun viewer: live sessions to .rrd, exact raw inputs, replay, compare, truncation, foreign files.
+
+Headless throughout (files only, no viewer). One short simulated session is recorded once
+per module and reused; each test copies what it cuts or rewrites.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ccs_pose import Params, run
+from ccs_pose.frame import Frame, Rect, Rectangles, Truth
+from ccs_viz import paths
+from ccs_viz.cli import cli
+from ccs_viz.errors import UserError
+from ccs_viz.log import log_frame, log_session
+from ccs_viz.pointcloud import CloudSettings, socket_cloud
+from ccs_viz.rrd import open_recording
+from ccs_viz.sinks import SinkOptions, open_session
+from drawing import draw_socket
+
+FRAMES = 5
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+def cli_main(*args: str) -> subprocess.CompletedProcess:
+    """The installed entry point, as a user runs it (one-line errors, exit codes)."""
+    return subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def entities(path: Path) -> set[str]:
+    from rerun.chunk import RrdReader
+
+    return {c.entity_path.lstrip("/") for c in RrdReader(str(path)).stream()}
+
+
+def results_without_timings(res: dict[int, dict]) -> dict[int, dict]:
+    return {k: {kk: vv for kk, vv in v.items() if kk != "timings_ms"} for k, v in res.items()}
+
+
+def stage_image(path: Path, stage: str) -> dict[int, bytes]:
+    """Raw bytes of one crop stage image per frame, read back from a recording."""
+    from rerun.chunk import RrdReader
+
+    out: dict[int, bytes] = {}
+    for c in RrdReader(str(path)).stream().filter(content="/" + paths.STAGES[stage]):
+        rb = c.to_record_batch()
+        if "Image:buffer" not in rb.schema.names:
+            continue
+        for seq, buf in zip(rb.column("frame").to_pylist(), rb.column("Image:buffer")):
+            out[seq] = buf.values[0].values.to_numpy(zero_copy_only=False).tobytes()
+    return out
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("live") / "session.rrd"
+    res = invoke("live", "sim", "protocol", "--frames", str(FRAMES), "--save", str(out))
+    assert res.exit_code == 0, res.output
+    return out
+
+
+# ----------------------------------------------------------------------------- live
+def test_live_logs_every_stage_entity(session):
+    found = entities(session)
+    expected = {paths.IMAGE, paths.RECTS, paths.IMAGE_ELLIPSES, paths.IMAGE_REPROJECTED, *paths.STAGES.values(),
+                paths.CONTOURS, paths.ACCEPTED, paths.REJECTED, paths.SUBRECTS, paths.CENTRES, paths.REPROJECTED,
+                paths.WORLD, paths.CAMERA, paths.POINTS, paths.SOCKET, paths.SOCKET_MODEL,
+                *paths.POSITION.values(), *paths.ROTATION.values(), paths.CENTRES_FOUND, paths.REPROJECTION,
+                paths.stage_ms("preprocess"), paths.stage_ms("total"), paths.STATUS_LOG, paths.RESULT,
+                paths.RAW_DEPTH, paths.RAW_CALIBRATION, paths.RAW_RECTS, paths.RAW_FRAME,
+                "__properties/" + paths.PROPERTY}
+    assert expected <= found, f"missing: {sorted(expected - found)}"
+
+
+def test_live_recording_carries_params_version_and_blueprint(session):
+    from rerun.chunk import RrdReader
+
+    from ccs_pose import __version__
+
+    with open_recording(session) as rec:
+        assert rec.params == Params()
+        assert rec.version == __version__
+        assert rec.truncated_at is None
+        res = rec.results()
+    assert sorted(res) == list(range(FRAMES))
+    assert any(r["status"] == "ok" for r in res.values()), "the sim approach should give poses"
+    assert RrdReader(str(session)).blueprints(), "the default layout must travel with the file"
+
+
+def test_live_frames_replayed_are_the_frames_seen(session):
+    """Raw inputs are exact: re-running the pipeline on the recorded frames gives the logged results."""
+    with open_recording(session) as rec:
+        logged = results_without_timings(rec.results())
+        again = {r.seq: run(r.frame, rec.params).to_result() for r in rec.frames()}
+    assert results_without_timings(again) == logged
+
+
+def test_live_missing_dataset_is_one_line_error(tmp_path):
+    p = cli_main("live", "folder", str(tmp_path / "nope"), "--frames", "1", "--save", str(tmp_path / "x.rrd"))
+    assert p.returncode == 2
+    assert p.stderr.count("\n") == 1 and p.stderr.startswith("ccs-viz: error:"), p.stderr
+
+
+def test_live_without_sink_or_display_saves_into_recordings(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "live", "--frames", "1"],
+                       capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    files = list((tmp_path / "recordings").glob("session-*.rrd"))
+    assert len(files) == 1 and str(files[0].relative_to(tmp_path)) in p.stdout + p.stderr
+
+
+def test_live_ctrl_c_leaves_complete_file(tmp_path):
+    out = tmp_path / "cut.rrd"
+    proc = subprocess.Popen([sys.executable, "-c", "from ccs_viz.cli import main; main()", "live", "sim",
+                             "--save", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and (not out.exists() or out.stat().st_size < 2_000_000):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "interrupted" in err
+    with open_recording(out) as rec:
+        assert rec.truncated_at is None, "Ctrl-C must leave the footer written"
+        assert sum(1 for _ in rec.frames()) >= 1 and rec.incomplete == 0
+
+
+# ----------------------------------------------------------------------------- raw inputs
+def _odd_frames() -> list[Frame]:
+    """Frames that stress the round trip: NaN/inf depth, no depth, a lower box alone, no boxes, truth."""
+    a = draw_socket(rx=8, t=(5, -10, 350), name="nan-depth")
+    d = a.depth_mm.copy()
+    d[:40, :] = np.nan
+    d[40:50, :7] = np.inf
+    truth = Truth(np.eye(3), np.array([5.0, -10.0, 350.0]), "drawn", extra={"note": "x"})
+    a = dataclasses.replace(a, depth_mm=d, truth=truth, index=7, timestamp_s=12.25)
+    b = dataclasses.replace(draw_socket(name="no-depth"), depth_mm=None, rects=Rectangles(lower=Rect(500, 400, 700, 480)))
+    c = dataclasses.replace(draw_socket(name="no-rects"), rects=Rectangles(), index=9)
+    return [a, b, c]
+
+
+def test_raw_inputs_round_trip_exactly(tmp_path):
+    out = tmp_path / "raw.rrd"
+    frames, params = _odd_frames(), Params(gamma=0.6)
+    s = open_session(SinkOptions(save=out), "test", None)
+    log_session(s.rec, params, source="drawn")
+    for seq, f in enumerate(frames):
+        log_frame(s.rec, seq, f, run(f, params), 40_000_000 * seq)
+    s.close()
+    with open_recording(out) as rec:
+        back = list(rec.frames())
+        assert rec.params == params
+    assert [r.seq for r in back] == [0, 1, 2]
+    for r, f in zip(back, frames):
+        g = r.frame
+        assert g.image.tobytes() == f.image.tobytes()
+        assert (g.depth_mm is None) == (f.depth_mm is None)
+        if f.depth_mm is not None:
+            assert g.depth_mm.dtype == np.float32 and g.depth_mm.tobytes() == f.depth_mm.tobytes()  # NaNs too
+        assert (g.name, g.index, g.timestamp_s, g.intrinsics, g.rects) == (f.name, f.index, f.timestamp_s,
+                                                                          f.intrinsics, f.rects)
+        assert (g.truth is None) == (f.truth is None)
+    assert np.array_equal(back[0].frame.truth.t_mm, frames[0].truth.t_mm) and back[0].frame.truth.extra == {"note": "x"}
+    assert back[2].capture_ns == 80_000_000
+
+
+# ----------------------------------------------------------------------------- replay / compare
+def test_replay_reproduces_results_bit_for_bit(session, tmp_path):
+    out = tmp_path / "replay.rrd"
+    res = invoke("replay", str(session), "-o", str(out), "--compare")
+    assert res.exit_code == 0, res.output
+    assert "the runs agree" in res.output
+    with open_recording(session) as a, open_recording(out) as b:
+        assert results_without_timings(a.results()) == results_without_timings(b.results())
+    assert stage_image(session, "gamma") == stage_image(out, "gamma")
+    assert paths.ACCEPTED in entities(out), "the replay must have the same layout"
+
+
+def test_replay_with_other_gamma_gives_different_trace(session, tmp_path):
+    out = tmp_path / "gamma.rrd"
+    res = invoke("replay", str(session), "-o", str(out), "--set", "gamma=0.3")
+    assert res.exit_code == 0, res.output
+    with open_recording(out) as rec:
+        assert rec.params.gamma == 0.3
+    a, b = stage_image(session, "gamma"), stage_image(out, "gamma")
+    assert set(a) == set(b) and all(a[k] != b[k] for k in a), "gamma=0.3 must change the gamma image"
+    assert stage_image(session, "equalized") == stage_image(out, "equalized"), "stages before gamma unchanged"
+
+
+def test_compare_exit_status_says_whether_runs_agree(session, tmp_path):
+    same, other = tmp_path / "same.rrd", tmp_path / "other.rrd"
+    assert invoke("replay", str(session), "-o", str(same)).exit_code == 0
+    assert invoke("replay", str(session), "-o", str(other), "--set", "max_residual=5").exit_code == 0
+    agree = invoke("compare", str(session), str(same))
+    assert agree.exit_code == 0 and "0 differ" in agree.output
+    differ = invoke("compare", str(session), str(other))
+    assert differ.exit_code == 1, differ.output
+    lines = differ.output.splitlines()
+    first_row = lines[lines.index(next(l for l in lines if l.startswith("-----"))) + 1]
+    assert "agree" not in first_row.split("  ")[-1], "differing frames come first"
+
+
+def test_replay_recovers_truncated_file(session, tmp_path):
+    data = session.read_bytes()
+    with open_recording(session) as rec:
+        full = results_without_timings({r.seq: run(r.frame, rec.params).to_result() for r in rec.frames()})
+    recovered = []
+    for frac in (0.35, 0.7, 0.97):
+        cut = tmp_path / f"cut{frac}.rrd"
+        cut.write_bytes(data[: int(len(data) * frac)])
+        out = tmp_path / f"rep{frac}.rrd"
+        p = cli_main("replay", str(cut), "-o", str(out))
+        assert p.returncode == 0, p.stderr
+        assert "truncated" in p.stderr and "recovered" in p.stderr
+        with open_recording(out) as rec:
+            got = results_without_timings(rec.results())
+        assert all(got[k] == full[k] for k in got), "a recovered frame must replay as the original"
+        recovered.append(len(got))
+    assert recovered == sorted(recovered) and recovered[-1] >= FRAMES - 2, recovered
+
+
+def test_replay_rejects_foreign_rrd_in_one_line(tmp_path):
+    import rerun as rr
+
+    foreign = tmp_path / "foreign.rrd"
+    rec = rr.RecordingStream("someone_else", recording_id=uuid.uuid4())
+    rec.save(str(foreign))
+    rec.log("points", rr.Points3D([[0, 0, 0]]))
+    rec.flush()
+    rec.disconnect()
+    garbage = tmp_path / "garbage.rrd"
+    garbage.write_bytes(b"not a recording at all" * 10)
+    for path, words in ((foreign, "not a ccs-viz recording"), (garbage, "not a Rerun")):
+        p = cli_main("replay", str(path), "-o", str(tmp_path / "x.rrd"))
+        assert p.returncode == 2
+        assert p.stderr.count("\n") == 1 and words in p.stderr, p.stderr
+
+
+def test_replay_of_recording_without_frames_is_clear_error(tmp_path):
+    empty = tmp_path / "empty.rrd"
+    s = open_session(SinkOptions(save=empty), "test", None)
+    log_session(s.rec, Params(), source="nothing")
+    s.close()
+    with open_recording(empty) as rec, pytest.raises(UserError, match="no raw inputs"):
+        rec.require_frames()
+    p = cli_main("replay", str(empty), "-o", str(tmp_path / "x.rrd"))
+    assert p.returncode == 2 and "no raw inputs" in p.stderr and p.stderr.count("\n") == 1
+
+
+# ----------------------------------------------------------------------------- point cloud
+def test_pointcloud_backprojects_plane_at_its_depth():
+    f = draw_socket(t=(0, 0, 400))
+    crop = Rect(560, 280, 720, 440)
+    pts, cols = socket_cloud(f.depth_mm, f.image, f.intrinsics, crop, None, CloudSettings(voxel_m=0.002))
+    assert len(pts) > 100 and cols.shape == pts.shape and cols.dtype == np.uint8
+    assert np.allclose(pts[:, 2], 0.4, atol=0.002), "a fronto-parallel plane at 400 mm"
+    span = pts[:, :2].max(0) - pts[:, :2].min(0)
+    assert np.all(span > 0.08), "crop plus margin covers about 230 px ≈ 0.13 m"
+
+
+def test_pointcloud_numpy_fallback_matches_open3d(monkeypatch):
+    from ccs_viz import pointcloud
+
+    f = draw_socket(rx=20, t=(10, 0, 380))
+    crop = Rect(560, 260, 760, 460)
+    a, ca = socket_cloud(f.depth_mm, f.image, f.intrinsics, crop, None)
+    monkeypatch.setattr(pointcloud, "_open3d", lambda: None)
+    b, cb = socket_cloud(f.depth_mm, f.image, f.intrinsics, crop, None)
+    assert len(a) > 1000 and abs(len(a) - len(b)) <= 0.02 * len(a), (len(a), len(b))
+    for k in range(3):
+        assert abs(np.median(a[:, k]) - np.median(b[:, k])) < 0.001
+    assert abs(float(ca.mean()) - float(cb.mean())) < 2.0
