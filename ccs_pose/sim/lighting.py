@@ -111,11 +111,13 @@ def sample_lighting(condition: str, rng: np.random.Generator, cam_pos: np.ndarra
                         ambient=(1.08 * sky, 1.0 * sky, 0.9 * sky), sky_spec=u(0.03, 0.15),
                         exposure_max=8.0, gain_noise=0.0004, blur_sigma_px=u(0.5, 1.0), shadow=shadow)
     if condition == "dark":
-        stray = u(0.0, 0.03)
+        # a few hundredths of the LED light: the camera's longest exposure and highest gain
+        # (8–16× the base) cannot make up for it
+        stray = u(0.0, 0.008)
         lights = (Light(_grey(stray), position=(u(-600, 600), u(-600, -100), u(-900, -400))),)
         motion = u(1.5, 6.0) if rng.random() < 0.5 else 0.0
-        return Lighting("dark", lights, ambient=_grey(u(0.003, 0.012)), sky_spec=0.0,
-                        exposure_max=u(10.0, 16.0), gain_noise=0.0004, blur_sigma_px=u(0.7, 1.3),
+        return Lighting("dark", lights, ambient=_grey(u(0.001, 0.004)), sky_spec=0.0,
+                        exposure_max=u(8.0, 16.0), gain_noise=0.0004, blur_sigma_px=u(0.7, 1.3),
                         motion_px=motion, motion_angle_deg=u(0.0, 180.0))
     # glare: the LED lamps plus a strong lamp within 80 mm of the camera, pointing at the socket
     off_cam = np.array([u(-80, 80), u(-80, 80), 0.0])

@@ -12,6 +12,8 @@ from the rim down to where the opposite rim cuts the light off.
 
 from __future__ import annotations
 
+import dataclasses
+from functools import lru_cache
 from itertools import combinations
 from typing import Callable
 
@@ -33,6 +35,12 @@ Contents = Callable[[np.ndarray | None], None]
 
 
 _PRISMS: dict[tuple[int, bool], tuple[np.ndarray, ...]] = {}
+
+
+@lru_cache(maxsize=None)
+def _matte(mat: S.Material) -> S.Material:
+    """The material without its specular lobe (for flat-shaded large patches)."""
+    return dataclasses.replace(mat, spec=0.0)
 
 
 def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -153,8 +161,15 @@ class SceneDrawer:
 
     # ================================================================== primitives
     def flat(self, xy: np.ndarray, z: float, mat: S.Material, ao: float = 1.0, clip: Clip = None,
-             light_frac: np.ndarray | None = None) -> None:
-        """A face-parallel convex patch (outline ``xy`` at depth ``z``)."""
+             light_frac: np.ndarray | None = None, spec: bool = True) -> None:
+        """A face-parallel convex patch (outline ``xy`` at depth ``z``).
+
+        spec=False for large flat patches: a lamp's mirror highlight on them is a localised
+        blob (``sensor.add_glare``), which flat shading at the centroid would smear over
+        the whole patch.
+        """
+        if not spec:
+            mat = _matte(mat)
         pts = S.with_z(xy, z)
         centre = pts.mean(axis=0)
         self.emit(self.c.project(pts), mat, Z_AXIS_OUT, centre, ao, light_frac, clip)
@@ -274,7 +289,7 @@ class SceneDrawer:
 
     def floor_with_crescents(self, cx, cy, r, z_top, z_floor, mat, sky, clip, n) -> None:
         floor_xy = S.circle_xy(cx, cy, r, max(8, n // 2))
-        self.flat(floor_xy, z_floor, mat, ao=sky, clip=clip, light_frac=np.zeros((1, self.sh.n_lights)))
+        self.flat(floor_xy, z_floor, mat, ao=sky, clip=clip, light_frac=np.zeros((1, self.sh.n_lights)), spec=False)
         if not self.sh.n_lights:
             return
         centre = np.array([[cx, cy, z_floor]])
@@ -300,7 +315,7 @@ class SceneDrawer:
                     continue
                 frac = np.zeros((1, self.sh.n_lights))
                 frac[0, list(subset)] = 1.0
-                self.flat(region, z_floor, mat, ao=sky, clip=clip, light_frac=frac)
+                self.flat(region, z_floor, mat, ao=sky, clip=clip, light_frac=frac, spec=False)
 
     def chamfer(self, cx, cy, r_rim, rho, z_rim, n, bands: int = 2) -> None:
         """The rounded rim: a quarter-round of radius ``rho`` from the face into the bore.
@@ -429,11 +444,11 @@ class SceneDrawer:
         self.pocket_px = clip
         self.emit(clip, S.POCKET, Z_AXIS_OUT, (0.0, 17.0, S.POCKET_FLOOR_Z), 0.6)
         self.prism_sides(xy, S.BODY_Z, S.POCKET_FLOOR_Z, S.POCKET, outward=False, ao=0.7, clip=clip)
-        self.flat(xy, S.POCKET_FLOOR_Z, S.POCKET, ao=0.7, clip=clip)
+        self.flat(xy, S.POCKET_FLOOR_Z, S.POCKET, ao=0.7, clip=clip, spec=False)
 
     def flange(self) -> None:
         xy = S.rounded_rect_xy(*S.FLANGE_CENTRE, *S.FLANGE_HALF, S.FLANGE_CORNER)
-        self.flat(xy, S.FLANGE_Z, S.BLACK_PLASTIC, ao=0.8, clip=self.pocket_px)
+        self.flat(xy, S.FLANGE_Z, S.BLACK_PLASTIC, ao=0.8, clip=self.pocket_px, spec=False)
         for sx, sy in S.SCREWS:
             head = S.circle_xy(sx, sy, S.SCREW_RADIUS, 8)
             self.prism_sides(head, S.FLANGE_Z - 1.2, S.FLANGE_Z, S.SCREW, outward=True, ao=0.8)
@@ -444,13 +459,13 @@ class SceneDrawer:
     def inlet_body(self) -> None:
         xy = S.web_outline_xy()
         self.prism_sides(xy, S.WEB_Z, S.FLANGE_Z, S.BLACK_PLASTIC, outward=True, ao=0.8)
-        self.flat(xy, S.WEB_Z, S.BLACK_PLASTIC, ao=0.9)
+        self.flat(xy, S.WEB_Z, S.BLACK_PLASTIC, ao=0.9, spec=False)
 
     def latch(self) -> None:
         x1, x2, y1, y2, zf = S.LATCH
         xy = np.array([[x1, y1], [x2, y1], [x2, y2], [x1, y2]])
         self.prism_sides(xy, zf, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
-        self.flat(xy, zf, S.BLACK_PLASTIC, ao=1.0)
+        self.flat(xy, zf, S.BLACK_PLASTIC, ao=1.0, spec=False)
 
     # ================================================================== the inlet's two parts
     def dc_part(self) -> None:
@@ -458,7 +473,7 @@ class SceneDrawer:
         r_boss = CIRCLES[1].radius_mm + S.DC_BOSS_MARGIN
         boss = S.stadium_xy(c1, c2, r_boss, 12)
         self.prism_sides(boss, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
-        self.flat(boss, S.FACE_Z, S.BLACK_PLASTIC)
+        self.flat(boss, S.FACE_Z, S.BLACK_PLASTIC, spec=False)
         for cid, pin_id in ((1, 3), (2, 4)):
             cx, cy = CIRCLES[cid].center_mm
             r_pin = CIRCLES[pin_id].radius_mm
@@ -474,7 +489,7 @@ class SceneDrawer:
         sx, sy = S.shroud_centre()
         ring = S.circle_xy(sx, sy, S.SHROUD_RING_OUTER, self.n)
         self.prism_sides(ring, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
-        self.flat(ring, S.FACE_Z, S.BLACK_PLASTIC)
+        self.flat(ring, S.FACE_Z, S.BLACK_PLASTIC, spec=False)
         order = sorted(S.sleeve_ids(), key=lambda i: -np.linalg.norm(
             self.c.cam_pos - np.array([*CIRCLES[i].center_mm, 0.5 * S.SHROUD_DEPTH])))
 
@@ -495,7 +510,7 @@ class SceneDrawer:
     def sleeve_top(self, cid: int) -> None:
         circ = CIRCLES[cid]
         x, y = circ.center_mm
-        self.flat(S.circle_xy(x, y, S.sleeve_outer_radius(cid), 20), S.FACE_Z, S.BLACK_PLASTIC)
+        self.flat(S.circle_xy(x, y, S.sleeve_outer_radius(cid), 20), S.FACE_Z, S.BLACK_PLASTIC, spec=False)
         r_hole = circ.radius_mm
         r_pin = S.SLEEVE_PIN_RADIUS[circ.size]
 
