@@ -394,6 +394,13 @@ class Evaluation:
         """All, then each condition (name order), then each subset."""
         return [self.overall, *self.conditions.values(), *self.subsets.values()]
 
+    @property
+    def distinct_groups(self) -> list[GroupSummary]:
+        """``groups`` without the subsets that are just one condition (shown under that name)."""
+        return [g for g in self.groups
+                if not (g.kind == "subset" and len(self.subset_conditions.get(g.name, ())) == 1
+                        and self.subset_conditions[g.name][0] in self.conditions)]
+
     def group(self, name: str) -> GroupSummary:
         for g in self.groups:
             if g.name == name:

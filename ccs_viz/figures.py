@@ -20,7 +20,7 @@ def eval_series(evaluations: Sequence[Evaluation]) -> list[tuple[str, GroupSumma
     """The bar series: one method → all, each condition, each subset; several → each method on all."""
     if len(evaluations) == 1:
         ev = evaluations[0]
-        return [(f"{g.name} (n={g.n_frames})", g) for g in ev.groups]
+        return [(f"{g.name} (n={g.n_frames})", g) for g in ev.distinct_groups]
     return [(ev.method, ev.overall) for ev in evaluations]
 
 

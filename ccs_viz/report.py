@@ -48,7 +48,8 @@ def columns_of(evaluations: Sequence[Evaluation], groups: Sequence[str] | None =
     multi = len(evaluations) > 1
     names: list[str] = []
     for ev in evaluations:
-        names += [g.name for g in ev.groups if g.name not in names and (groups is None or g.name in groups)]
+        names += [g.name for g in (ev.groups if groups else ev.distinct_groups)
+                  if g.name not in names and (groups is None or g.name in groups)]
     cols = []
     for name in names:
         for ev in evaluations:
