@@ -85,6 +85,8 @@ class SceneDrawer:
         self.door_label: int | None = None
         """Label of the door's plane once painted (one big single-plane region)."""
         self._rows: list[tuple] = []  # (shade normal, shade point, ao, light_frac | None, label normal, label point, group)
+        self._shaded: dict[int, np.ndarray] = {}
+        """Patches shaded when queued (merged runs of the rounded rims): index → display colour."""
 
     # ================================================================== top level
     def draw(self) -> None:
@@ -130,7 +132,10 @@ class SceneDrawer:
         cols = np.empty((k, 3))
         mat_ids: dict[int, list[int]] = {}
         for i, m in enumerate(self._mats):
-            mat_ids.setdefault(id(m), []).append(i)
+            if i in self._shaded:
+                cols[i] = self._shaded[i]
+            else:
+                mat_ids.setdefault(id(m), []).append(i)
         for idx in mat_ids.values():
             ix = np.array(idx)
             cols[ix] = self.sh.shade(self._mats[idx[0]], normals[ix], points[ix], ao[ix], frac[ix] if L else None)
@@ -144,7 +149,7 @@ class SceneDrawer:
         cols_l = np.round(cols).astype(int).tolist()
         for poly, col, lab in zip(self._polys, cols_l, labels.tolist()):
             self.c.fill(poly, col, lab)
-        self._polys, self._mats, self._rows = [], [], []
+        self._polys, self._mats, self._rows, self._shaded = [], [], [], {}
 
     def detail_roi(self, pad: int = 8, door: bool = True) -> tuple[int, int, int, int]:
         """(x0, y0, x1, y1): the region holding everything but the plain body (pocket, door)."""
@@ -176,7 +181,7 @@ class SceneDrawer:
 
     def prism_sides(self, xy: np.ndarray, z_front: float, z_back: float, mat: S.Material, outward: bool,
                     ao: float = 1.0, clip: Clip = None, shadow_chord: float | None = None,
-                    exact_planes: bool = True) -> None:
+                    exact_planes: bool = True, sharp_shadow: bool = True) -> None:
         """Side walls of a straight prism with convex outline ``xy`` from ``z_front`` to ``z_back``.
 
         outward=True: the outside of a boss (normals away from the outline's centre);
@@ -204,10 +209,17 @@ class SceneDrawer:
                 self.emit(quads[k], mat, normals[i], cent[i], ao, None, clip, label_normal=lab_n)
             return
         depth_lit, lit_frac_rest = split
+        key = self._key_light
+        if not sharp_shadow:  # small holes: each facet's lit fraction instead of a shadow line
+            frac = lit_frac_rest.copy()
+            frac[:, key] = np.clip(depth_lit / max(height, 1e-6), 0.0, 1.0)
+            quads = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), np.full(len(idx), z_back))
+            for k, i in enumerate(idx):
+                self.emit(quads[k], mat, normals[i], cent[i], ao, frac[k], clip, label_normal=lab_n)
+            return
         zs = z_front + np.clip(depth_lit, 0.0, height)
         top = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), zs)
         bottom = self._quads(xy[idx], nxt[idx], zs, np.full(len(idx), z_back))
-        key = self._key_light
         for k, i in enumerate(idx):
             if zs[k] > z_front + 1e-3:
                 p = np.array([mid[i, 0], mid[i, 1], 0.5 * (z_front + zs[k])])
@@ -275,7 +287,8 @@ class SceneDrawer:
         # 2. walls, lit from the rim down to the shadow line
         n_wall = max(8, n // 2)
         self.prism_sides(S.circle_xy(cx, cy, r_w, n_wall), z_top, z_floor, wall, outward=False,
-                         ao=0.3 + 0.7 * sky, clip=clip, shadow_chord=2.0 * r_w, exact_planes=r_w > 5.0)
+                         ao=0.3 + 0.7 * sky, clip=clip, shadow_chord=2.0 * r_w, exact_planes=r_w > 5.0,
+                         sharp_shadow=r_w > 5.0)
         # 3. floor and its lit crescents
         self.floor_with_crescents(cx, cy, r_w, z_top, z_floor, floor, sky, clip, n)
         if contents is not None:
@@ -343,10 +356,17 @@ class SceneDrawer:
             zc = 0.5 * (prof_z[b] + prof_z[b + 1])
             cents = np.stack([cx + rc * np.cos(mid), cy + rc * np.sin(mid), np.full_like(mid, zc)], axis=1)
             P_o, P_i = rings[b], rings[b + 1]
-            for i in range(n):
-                quad = np.array([P_o[i], P_o[i + 1], P_i[i + 1], P_i[i]])
-                self.emit(quad, S.BLACK_PLASTIC, normals[i], cents[i], 0.9, label_normal=Z_AXIS_OUT,
-                          label_point=(cx, cy, zc))
+            # shade the band now and paint runs of facets whose colours differ by at most three
+            # levels (below the sensor noise) as one non-convex, simple polygon: a fraction of the fills
+            cols = self.sh.shade(S.BLACK_PLASTIC, normals, cents, 0.9)
+            start = 0
+            for i in range(1, n + 1):
+                if i == n or np.abs(cols[i] - cols[start]).max() > 3.0:
+                    run = np.concatenate([P_o[start:i + 1], P_i[start:i + 1][::-1]])
+                    self.emit(run, S.BLACK_PLASTIC, normals[start], cents[start], 0.9, label_normal=Z_AXIS_OUT,
+                              label_point=(cx, cy, zc))
+                    self._shaded[len(self._polys) - 1] = cols[start:i].mean(axis=0)
+                    start = i
 
     def pin(self, cx, cy, r, z_tip, z_base, mat: S.Material, clip: Clip, n: int,
             cap: tuple[float, float, S.Material] | None = None) -> None:
