@@ -112,24 +112,6 @@ class Canvas:
         cv2.fillPoly(self.image, pts, colour, cv2.LINE_AA, SHIFT)
         cv2.fillPoly(self.label, pts, int(label), cv2.LINE_8, SHIFT)
 
-    def fill_clipped(self, poly_px: np.ndarray, clip_px: np.ndarray | None, colour, label: int) -> None:
-        """Paint the part of a convex polygon inside a convex clip outline (None: no clip)."""
-        if clip_px is None:
-            self.fill(poly_px, colour, label)
-            return
-        clipped = clip_convex(poly_px, clip_px)
-        if clipped is not None:
-            self.fill(clipped, colour, label)
-
-    def fill_3d(self, pts: np.ndarray, colour, label: int, clip_px: np.ndarray | None = None) -> None:
-        """Project socket-frame points (clipped to the near plane) and paint them."""
-        pts = clip_near(self, pts)
-        if len(pts) >= 3:
-            poly = self.project(pts)
-            if clip_px is None and np.abs(poly).max() > 4 * max(self.w, self.h):
-                clip_px = self.guard
-            self.fill_clipped(poly, clip_px, colour, label)
-
     def polyline_3d(self, pts: np.ndarray, colour, thickness: int = 1) -> None:
         """A thin dark line (panel gap) on the image only; its depth is the plane's."""
         pts = clip_near(self, pts)

@@ -17,6 +17,7 @@ from functools import lru_cache
 from itertools import combinations
 from typing import Callable
 
+import cv2
 import numpy as np
 
 from ..model import CIRCLES
@@ -24,8 +25,6 @@ from . import socket3d as S
 from .car import Car, reflection_texture
 from .lighting import Shader
 from .raster import Canvas, clip_convex, clip_near, convex_hull
-
-import cv2
 
 Z_AXIS_OUT = np.array([0.0, 0.0, -1.0])
 """Normal of every face-parallel surface: towards the camera side (−z)."""

@@ -108,14 +108,15 @@ def _blob(canvas: Canvas, uv: np.ndarray, sigma_px: float, peak: float, group: i
         return
     xs = np.exp(-0.5 * ((np.arange(x0, x1, dtype=np.float32) - uv[0]) / sigma_px) ** 2)
     ys = np.exp(-0.5 * ((np.arange(y0, y1, dtype=np.float32) - uv[1]) / sigma_px) ** 2)
-    blob = np.outer(ys, xs) * np.float32(peak)
-    lab = canvas.label[y0:y1, x0:x1]
-    table = np.where(canvas.group == group, canvas.gloss, 0).astype(np.float32) / 255.0
-    weight = cv2.LUT(lab, table.reshape(1, 256))
-    add = blob * weight
+    # integer arithmetic: blob (may exceed 255 — it saturates where the surface is glossy
+    # enough) × per-pixel gloss of the surface seen / 255, added with saturation
+    blob = np.minimum(np.outer(ys, xs) * np.float32(peak), np.float32(65535)).astype(np.uint16)
+    table = np.where(canvas.group == group, canvas.gloss, 0).astype(np.uint16)
+    weight = cv2.LUT(canvas.label[y0:y1, x0:x1], table.reshape(1, 256).astype(np.float32)).astype(np.uint16)
+    add = cv2.multiply(blob, weight, scale=1.0 / 255.0)
+    add8 = cv2.convertScaleAbs(add)  # saturates at 255
     roi = canvas.image[y0:y1, x0:x1]
-    add3 = cv2.merge([add, add, add])
-    canvas.image[y0:y1, x0:x1] = np.clip(roi.astype(np.float32) + add3, 0, 255).astype(np.uint8)
+    cv2.add(roi, cv2.merge([add8, add8, add8]), dst=roi)
 
 
 def apply_optics(image: np.ndarray, lighting: Lighting, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
