@@ -124,14 +124,15 @@ def rs_expected_colour_bgr(k: int) -> np.ndarray:
     return rng.integers(0, 256, (RS_H, RS_W, 3), dtype=np.uint8)
 
 
-def rs_depth_raw() -> np.ndarray:
-    """350 mm left of depth column 40, 500 mm from it on (in 0.1 mm units)."""
-    d = np.full((RS_H, RS_W), 3500, np.uint16)
-    d[:, 40:] = 5000
+def rs_depth_raw(k: int) -> np.ndarray:
+    """Frame k: 350 + k mm left of depth column 40, 500 + k mm from it on (in 0.1 mm units)."""
+    d = np.full((RS_H, RS_W), 3500 + 10 * k, np.uint16)
+    d[:, 40:] = 5000 + 10 * k
     return d
 
 
-def record_software_device(path: Path) -> Path:
+def record_software_device(path: Path, colour_first: bool = False) -> Path:
+    """Record N_RS depth + colour frames; ``colour_first`` injects each colour image before its depth."""
     import pyrealsense2 as rs
 
     def intrinsics(p: dict) -> "rs.intrinsics":
@@ -162,8 +163,9 @@ def record_software_device(path: Path) -> Path:
     colour_sensor.start(sink)
     keep = []  # librealsense reads the pixel buffers after on_video_frame returns
     for k in range(N_RS):
-        for sensor, prof, pixels, bpp in ((depth_sensor, dp, rs_depth_raw(), 2),
-                                          (colour_sensor, cp, rs_expected_colour_bgr(k)[:, :, ::-1].copy(), 3)):
+        pair = [(depth_sensor, dp, rs_depth_raw(k), 2),
+                (colour_sensor, cp, rs_expected_colour_bgr(k)[:, :, ::-1].copy(), 3)]  # RGB pixels
+        for sensor, prof, pixels, bpp in pair[::-1] if colour_first else pair:
             keep.append(pixels)
             f = rs.software_video_frame()
             f.pixels, f.bpp, f.stride, f.profile = pixels, bpp, RS_W * bpp, prof
@@ -177,16 +179,17 @@ def record_software_device(path: Path) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def rs_recording(tmp_path_factory) -> Path:
+@pytest.fixture(scope="module", params=["depth_first", "colour_first"])
+def rs_recording(request, tmp_path_factory) -> Path:
     pytest.importorskip("pyrealsense2")
     folder = tmp_path_factory.mktemp("rs")
+    colour_first = request.param == "colour_first"
     try:
-        return record_software_device(folder / "socket.bag")
+        return record_software_device(folder / "socket.bag", colour_first)
     except RuntimeError as e:
         if ".db3" not in str(e):
             raise
-        return record_software_device(folder / "socket.db3")  # librealsense >= 2.57 writes ROS 2 files
+        return record_software_device(folder / "socket.db3", colour_first)  # librealsense >= 2.57: ROS 2 files
 
 
 def test_realsense_recording_plays_every_frame_in_mm_with_colour_intrinsics(rs_recording):
@@ -200,7 +203,7 @@ def test_realsense_recording_plays_every_frame_in_mm_with_colour_intrinsics(rs_r
         assert np.array_equal(f.image, rs_expected_colour_bgr(k))  # rgb8 recorded -> BGR, lossless
         assert f.depth_mm.dtype == np.float32 and f.depth_mm.shape == (RS_H, RS_W)
         centre_left, centre_right = f.depth_mm[20:40, 15:30], f.depth_mm[20:40, 45:60]
-        assert np.all(centre_left == 350.0) and np.all(centre_right == 500.0)
+        assert np.all(centre_left == 350.0 + k) and np.all(centre_right == 500.0 + k)  # this image's depth
         assert f.rects == Rectangles()
 
 

@@ -16,6 +16,7 @@ The stream ends cleanly at the end of a recording, or when a camera delivers not
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -95,6 +96,12 @@ def intrinsics_from_rs(fx: float, fy: float, ppx: float, ppy: float, model: str,
 
 
 # --------------------------------------------------------------------------- the source
+def _depth_gap_ms(frames: Any) -> float:
+    """|depth time − colour time| of a frameset, ms; infinite without depth."""
+    depth, colour = frames.get_depth_frame(), frames.get_color_frame()
+    return abs(depth.get_timestamp() - colour.get_timestamp()) if depth else float("inf")
+
+
 def _is_recording(arg: str) -> bool:
     return Path(arg).suffix.lower() in RECORDING_SUFFIXES or Path(arg).is_file()
 
@@ -110,6 +117,7 @@ class RealSenseSource(BaseSource):
         self.timeout_s = float(timeout_s)
         self._pipe = rs.pipeline()
         self._started_pipe = False
+        self._resumer: threading.Thread | None = None
         cfg = self._config(arg, width, height, fps)
         try:
             if self.recording is not None:
@@ -144,14 +152,27 @@ class RealSenseSource(BaseSource):
         return cfg
 
     def _not_real_time(self, cfg: Any) -> None:
-        """Play every recorded frame, as fast as we consume them.
+        """Prepare to play every recorded frame, as fast as we consume them.
 
-        ``pipeline.start`` plays in real time from its first instant, dropping frames
-        before ``set_real_time(False)`` could be called on its device; so the config is
-        resolved first (the pipeline then starts that very playback device) and switched.
+        Switched on the device the pipeline is about to start (the config resolves it
+        once and the pipeline reuses it), not after ``start``: playback begins with the
+        first sensor that starts, so frames already pass — and the other stream's are
+        dropped — while ``start`` is still starting the second. Paused until then
+        (``_paired`` resumes); without it runs lost their first frames about 1 time in 20.
         """
-        resolved = cfg.resolve(self.rs.pipeline_wrapper(self._pipe))
-        resolved.get_device().as_playback().set_real_time(False)
+        playback = cfg.resolve(self.rs.pipeline_wrapper(self._pipe)).get_device().as_playback()
+        playback.set_real_time(False)
+        playback.pause()
+
+    def _resume_playback(self) -> None:
+        """Un-pause the recording from a helper thread while this one starts taking frames.
+
+        ``resume()`` waits for librealsense's reader thread, which can itself be waiting for
+        its first frame to be taken: called here it blocked for librealsense's 10 s timeout
+        in about 1 start in 5; from a thread, 0 in 160.
+        """
+        self._resumer = threading.Thread(target=self._playback.resume, name="realsense-resume", daemon=True)
+        self._resumer.start()
 
     def _read_calibration(self, profile: Any, device: Any) -> tuple[float, Intrinsics]:
         rs = self.rs
@@ -174,6 +195,7 @@ class RealSenseSource(BaseSource):
             self.close()
             raise SourceError(f"{self.name}: {e}") from None
         # the device stores the scale as float32: 7 significant digits, so 0.0001 stays 0.0001
+        self.colour_fps = float(colour.fps()) or 30.0
         return float(f"{scale_m:.7g}") * 1000.0, intr
 
     def _wait(self) -> Any | None:
@@ -194,22 +216,41 @@ class RealSenseSource(BaseSource):
         self.end_reason = f"camera stopped delivering frames (nothing for {self.timeout_s:g} s)"
         return None
 
+    def _paired(self) -> Iterator[Any]:
+        """One frameset per colour image, holding the depth frame nearest to it in time.
+
+        The pipeline's syncer pairs each new frame of either stream with the other's
+        latest, so a colour image can come first with the previous depth and again with its
+        own; it is held until a depth within half a colour frame period arrives, or passed
+        on with the nearest depth seen when the next colour image shows up.
+        """
+        tolerance_ms = 500.0 / self.colour_fps
+        pending, pending_no, done_no = None, None, None
+        if self._playback is not None:
+            self._resume_playback()
+        while (fs := self._wait()) is not None:
+            colour = fs.get_color_frame()
+            number = colour.get_frame_number() if colour else None
+            if number is None or number == done_no:
+                continue
+            if number != pending_no:
+                if pending is not None:
+                    yield pending
+                pending, pending_no = fs, number
+            elif _depth_gap_ms(fs) < _depth_gap_ms(pending):
+                pending = fs
+            if _depth_gap_ms(pending) <= tolerance_ms:
+                yield pending
+                pending, done_no = None, number
+        if pending is not None:
+            yield pending
+
     def _frames(self) -> Iterator[Frame]:
         clock = Clock()
-        last_colour = None
-        index = 0
-        while (frames := self._wait()) is not None:
+        for index, frames in enumerate(self._paired()):
             aligned = self._align.process(frames)
             colour, depth = aligned.get_color_frame(), aligned.get_depth_frame()
-            # The syncer repeats the newer stream's partner: one Frame per new colour image. A
-            # recording's numbers only grow (frames queued before the rewind come again);
-            # a camera's may restart after a hardware reset, so there only repeats are skipped.
-            number = colour.get_frame_number() if colour else None
-            if number is None or number == last_colour or (
-                    self._playback is not None and last_colour is not None and number < last_colour):
-                continue
-            last_colour = number
-            name = f"{number:06d}"
+            name = f"{colour.get_frame_number():06d}"
             try:
                 fmt = str(colour.get_profile().format()).split(".")[-1]
                 image = colour_to_bgr(np.asanyarray(colour.get_data()), fmt)
@@ -218,12 +259,12 @@ class RealSenseSource(BaseSource):
                               rects=Rectangles(), index=index, timestamp_s=clock.seconds(colour.get_timestamp() / 1000))
             except ValueError as e:  # unsupported pixel format, depth/colour size mismatch
                 self.report(name, index, str(e))
-                frame = None
-            index += 1
-            if frame is not None:
-                yield frame
+                continue
+            yield frame
 
     def _release(self) -> None:
+        if self._resumer is not None:
+            self._resumer.join(timeout=2.0)
         if self._started_pipe:
             self._started_pipe = False
             try:
