@@ -453,14 +453,20 @@ def test_zed_no_camera_is_one_line(monkeypatch):
 
 
 # --------------------------------------------------------------------------- simulator
-def test_sim_source_yields_frames_with_truth():
-    sim = pytest.importorskip("ccs_pose.sim")
-    if not hasattr(sim, "SimSource"):
-        pytest.skip("ccs_pose.sim.SimSource not written yet")
+def test_sim_source_yields_frames_with_truth_and_rectangles():
     with open_source("sim", frames=3, seed=1) as src:
         got = list(src)
+    assert src.name == "sim:approach" and src.end_reason == "frame limit reached"
     assert [f.index for f in got] == [0, 1, 2]
-    assert all(f.truth is not None and f.depth_mm is not None for f in got)
-    times = [f.timestamp_s for f in got]
-    assert times == sorted(times) and len(set(times)) == 3
-    assert src.end_reason == "frame limit reached"
+    assert [f.timestamp_s for f in got] == pytest.approx([0, 1 / 30, 2 / 30])
+    assert all(f.truth is not None and f.depth_mm is not None and f.rects.count >= 1 for f in got)
+    again = list(open_source("sim", frames=1, seed=1))[0]
+    assert np.array_equal(again.image, got[0].image)  # deterministic by seed
+
+
+def test_sim_protocol_ends_by_itself_and_bad_trajectory_is_one_line():
+    src = open_source("sim", "protocol", config=None)
+    assert sum(1 for _ in src) == 36 and src.end_reason == "end of trajectory"
+    with pytest.raises(SourceError) as e:
+        open_source("sim", "orbit")
+    assert "unknown trajectory 'orbit'" in one_line(e)

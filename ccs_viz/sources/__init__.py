@@ -27,7 +27,7 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
 
 # options each kind accepts besides frames / on_error
 _OPTIONS: dict[str, set[str]] = {
-    "sim": {"config", "realtime"},
+    "sim": {"config", "realtime", "fps"},
     "zed": {"resolution", "depth_mode"},
     "realsense": {"width", "height", "fps", "timeout_s"},
     "folder": {"fps"},

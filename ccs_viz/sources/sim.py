@@ -18,7 +18,8 @@ class SimLiveSource(BaseSource):
     """``ccs_pose.sim.SimSource`` with the shared source surface (frame limit, errors, end reason)."""
 
     def __init__(self, trajectory: str | None = None, *, frames: int | None = None, seed: int = 0,
-                 config: Any = None, realtime: bool = False, on_error: OnError | None = None) -> None:
+                 config: Any = None, realtime: bool = False, fps: float = 30.0,
+                 on_error: OnError | None = None) -> None:
         try:
             from ccs_pose.sim import SceneConfig, SimSource
         except ImportError as e:
@@ -27,14 +28,14 @@ class SimLiveSource(BaseSource):
         super().__init__(f"sim:{trajectory}", frames=frames, on_error=on_error)
         try:
             self._sim = SimSource(trajectory=trajectory, frames=frames, seed=seed,
-                                  config=config if config is not None else SceneConfig(), realtime=realtime)
+                                  config=config if config is not None else SceneConfig(), realtime=realtime, fps=fps)
         except ValueError as e:
             raise SourceError(f"sim: {str(e).splitlines()[0]}") from None
         self.name = getattr(self._sim, "name", self.name)
 
     def _frames(self) -> Iterator[Frame]:
         yield from self._sim
-        self.end_reason = "end of trajectory"
+        self.end_reason = "end of trajectory"  # only "protocol" ends by itself
 
     def _release(self) -> None:
         self._sim.close()
