@@ -66,6 +66,12 @@ def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarr
     return out
 
 
+def _area(xy: np.ndarray) -> float:
+    """Area of a simple polygon (shoelace), in its units squared."""
+    x, y = xy[:, 0], xy[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
 class SceneDrawer:
     """Draws one frame's scene into a ``Canvas`` with a ``Shader``."""
 
@@ -300,10 +306,38 @@ class SceneDrawer:
         return clip
 
     def floor_with_crescents(self, cx, cy, r, z_top, z_floor, mat, sky, clip, n) -> None:
+        """The floor of a round hole, lit where a lamp shines past the rim (a lens-shaped crescent).
+
+        Small floors (the sleeve holes, a few pixels across) get the lit share of their
+        area as one shade instead of drawn crescents.
+        """
         floor_xy = S.circle_xy(cx, cy, r, max(8, n // 2))
-        self.flat(floor_xy, z_floor, mat, ao=sky, clip=clip, light_frac=np.zeros((1, self.sh.n_lights)), spec=False)
         if not self.sh.n_lights:
+            self.flat(floor_xy, z_floor, mat, ao=sky, clip=clip, spec=False)
             return
+        lits = self._crescents(cx, cy, r, z_top, z_floor, floor_xy)
+        if r < 6.0:
+            frac = np.zeros((1, self.sh.n_lights))
+            area = _area(floor_xy)
+            for j, lens in lits.items():
+                frac[0, j] = _area(lens) / area
+            self.flat(floor_xy, z_floor, mat, ao=sky, clip=clip, light_frac=frac, spec=False)
+            return
+        self.flat(floor_xy, z_floor, mat, ao=sky, clip=clip, light_frac=np.zeros((1, self.sh.n_lights)), spec=False)
+        keys = sorted(lits)
+        for size in range(1, len(keys) + 1):
+            for subset in combinations(keys, size):
+                region = lits[subset[0]]
+                for j in subset[1:]:
+                    region = clip_convex(region, lits[j]) if region is not None else None
+                if region is None:
+                    continue
+                frac = np.zeros((1, self.sh.n_lights))
+                frac[0, list(subset)] = 1.0
+                self.flat(region, z_floor, mat, ao=sky, clip=clip, light_frac=frac, spec=False)
+
+    def _crescents(self, cx, cy, r, z_top, z_floor, floor_xy) -> dict[int, np.ndarray]:
+        """Light index → the floor's lit lens (x–y, mm) for the (up to three) strongest lamps."""
         centre = np.array([[cx, cy, z_floor]])
         dirs, fall = self.sh.light_dirs(centre)
         strength = np.array([sum(lt.irradiance) for lt in self.sh.lighting.lights]) * fall[0] * np.clip(-dirs[0, :, 2], 0, None)
@@ -317,17 +351,7 @@ class SceneDrawer:
             lens = clip_convex(floor_xy, shifted)
             if lens is not None:
                 lits[int(j)] = lens
-        keys = sorted(lits)
-        for size in range(1, len(keys) + 1):
-            for subset in combinations(keys, size):
-                region = lits[subset[0]]
-                for j in subset[1:]:
-                    region = clip_convex(region, lits[j]) if region is not None else None
-                if region is None:
-                    continue
-                frac = np.zeros((1, self.sh.n_lights))
-                frac[0, list(subset)] = 1.0
-                self.flat(region, z_floor, mat, ao=sky, clip=clip, light_frac=frac, spec=False)
+        return lits
 
     def chamfer(self, cx, cy, r_rim, rho, z_rim, n, bands: int = 2) -> None:
         """The rounded rim: a quarter-round of radius ``rho`` from the face into the bore.
@@ -376,7 +400,8 @@ class SceneDrawer:
         hull = convex_hull(np.concatenate([tip_px, base_px]))
         self.emit(hull, mat, (1.0, 0.0, 0.0), (cx + r, cy, 0.5 * (z_tip + z_base)), 0.5, None, clip,
                   label_normal=Z_AXIS_OUT, label_point=(cx, cy, 0.5 * (z_tip + z_base)))
-        self.prism_sides(ring, z_tip, z_base, mat, outward=True, ao=0.5, clip=clip, exact_planes=False)
+        if r >= 1.5:  # thinner pins are 2–3 px wide: their silhouette in one shade is the picture
+            self.prism_sides(ring, z_tip, z_base, mat, outward=True, ao=0.5, clip=clip, exact_planes=False)
         self.flat(ring, z_tip, mat, ao=0.8, clip=clip)
         if cap is not None:
             rc, zc, cmat = cap
@@ -470,7 +495,6 @@ class SceneDrawer:
         self.flat(xy, S.FLANGE_Z, S.BLACK_PLASTIC, ao=0.8, clip=self.pocket_px, spec=False)
         for sx, sy in S.SCREWS:
             head = S.circle_xy(sx, sy, S.SCREW_RADIUS, 8)
-            self.prism_sides(head, S.FLANGE_Z - 1.2, S.FLANGE_Z, S.SCREW, outward=True, ao=0.8)
             self.flat(head, S.FLANGE_Z - 1.2, S.SCREW, ao=0.9)
             hexa = S.circle_xy(sx, sy, 1.2, 6)
             self.flat(hexa, S.FLANGE_Z - 1.2, S.MATTE_PLASTIC, ao=0.3)
@@ -515,7 +539,7 @@ class SceneDrawer:
         def sleeve_sides(clip):
             for i in order:
                 x, y = CIRCLES[i].center_mm
-                tube = S.circle_xy(x, y, S.sleeve_outer_radius(i), 12)
+                tube = S.circle_xy(x, y, S.sleeve_outer_radius(i), 10)
                 self.prism_sides(tube, S.FACE_Z, S.SHROUD_DEPTH, S.BLACK_PLASTIC, outward=True, ao=0.6, clip=clip,
                                  exact_planes=False)
 
