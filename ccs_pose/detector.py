@@ -30,6 +30,7 @@ from .frame import Frame, Rect, Rectangles
 
 PAD_VALUE = 114  # ultralytics' letterbox grey
 DEFAULT_CLASS_MAP: Mapping[str, int] = {"upper": 0, "lower": 1}
+MAX_CANDIDATES = 300  # best-scoring boxes kept for NMS
 BACKENDS = ("auto", "onnxruntime", "opencv")
 
 
@@ -124,9 +125,11 @@ def decode(output: np.ndarray, box: Letterbox, conf: float, iou: float) -> list[
     scores_all = pred[:, 4:]
     class_ids = np.argmax(scores_all, axis=1)
     scores = scores_all[np.arange(len(pred)), class_ids]
-    sel = scores >= conf
-    if not np.any(sel):
+    sel = np.flatnonzero(scores >= conf)
+    if sel.size == 0:
         return []
+    if sel.size > MAX_CANDIDATES:  # as ultralytics' max_det: the NMS loop stays short on noisy images
+        sel = sel[np.argsort(-scores[sel], kind="stable")[:MAX_CANDIDATES]]
     cx, cy, w, h = pred[sel, :4].T
     xyxy = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], axis=1)
     scores, class_ids = scores[sel], class_ids[sel]

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ccs_pose.detector import (DetectorError, Letterbox, YoloDetector, letterbox, nms, parse_class_map,
+from ccs_pose.detector import (DetectorError, Letterbox, YoloDetector, decode, letterbox, nms, parse_class_map,
                                with_detector)
 from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles
 
@@ -170,6 +170,20 @@ def test_detector_nms_keeps_disjoint_and_best_first():
     scores = np.array([0.5, 0.9, 0.7, 0.4])
     assert nms(boxes, scores, 0.45).tolist() == [1, 2]
     assert nms(boxes, scores, 0.99).tolist() == [1, 2, 0, 3]
+
+
+def test_detector_decode_keeps_best_of_many_candidates():
+    # 1000 disjoint 10×10 boxes all above conf: at most 300 survive, the best one first.
+    n = 1000
+    cx = (np.arange(n) % 40) * 16.0 + 8
+    cy = (np.arange(n) // 40) * 16.0 + 8
+    scores = np.linspace(0.3, 0.9, n)[np.random.default_rng(5).permutation(n)]
+    out = np.stack([cx, cy, np.full(n, 10.0), np.full(n, 10.0), scores])[None].astype(np.float32)
+    dets = decode(out, Letterbox(1.0, 0, 0), conf=0.25, iou=0.45)
+    best = int(np.argmax(scores))
+    assert len(dets) == 300 and dets[0].score == pytest.approx(0.9)
+    assert (dets[0].x1, dets[0].y1) == pytest.approx((cx[best] - 5, cy[best] - 5))
+    assert [d.score for d in dets] == sorted((d.score for d in dets), reverse=True)
 
 
 def test_detector_letterbox_pads_with_grey_and_rgb_order():
