@@ -12,7 +12,6 @@ from typing import Any
 
 from . import paths
 
-
 EYE_M = (-0.30, -0.22, -0.12)
 """Default 3-D eye: behind, above and left of the camera (camera frame: x right, y down, z forward)."""
 LOOK_AT_M = (0.0, 0.0, 0.35)

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 
-
 @dataclass(frozen=True)
 class Tolerance:
     mm: float = 1e-6
@@ -117,7 +116,7 @@ def table(diffs: list[FrameDiff], limit: int | None = None) -> str:
                      "-" if d.dt_mm is None else f"{d.dt_mm:.2e}", "-" if d.dr_deg is None else f"{d.dr_deg:.2e}",
                      "; ".join(d.changes) or "agree"))
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    fmt = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()  # noqa: E731
+    fmt = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
     out = [fmt(head), fmt(tuple("-" * w for w in widths)), *(fmt(r) for r in rows)]
     if limit is not None and len(diffs) > limit:
         out.append(f"... {len(diffs) - limit} more (--all shows every frame)")

@@ -17,7 +17,7 @@ import numpy as np
 
 from ccs_pose import __version__
 from ccs_pose.frame import Frame, Rect, Rectangles
-from ccs_pose.model import CIRCLES, CIRCLE_IDS, circle_points_mm
+from ccs_pose.model import CIRCLE_IDS, CIRCLES, circle_points_mm
 from ccs_pose.params import Params
 from ccs_pose.trace import Trace
 
@@ -37,6 +37,7 @@ REPROJECTED = (60, 255, 60)
 TRUTH = (200, 200, 200, 150)
 MM = 1e-3
 """Millimetres → metres, the unit of the 3-D view."""
+DEFAULT_CLOUD = CloudSettings()
 
 
 def capture_ns(frame: Frame, fallback_s: float) -> int:
@@ -46,7 +47,7 @@ def capture_ns(frame: Frame, fallback_s: float) -> int:
     without a stamp gets ``fallback_s``, the session's own clock.
     """
     t = frame.timestamp_s if frame.timestamp_s is not None else fallback_s
-    return int(round(t * 1e9))
+    return round(t * 1e9)
 
 
 # ----------------------------------------------------------------------------- session
@@ -72,14 +73,14 @@ def set_time(rec: Any, seq: int, t_ns: int) -> None:
 
 
 def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
-              cloud: CloudSettings = CloudSettings()) -> None:
+              cloud: CloudSettings = DEFAULT_CLOUD) -> None:
     """Everything for one frame: raw inputs, then every view of the trace."""
     set_time(rec, seq, t_ns)
     log_raw(rec, frame, t_ns)
     log_trace(rec, frame, trace, cloud)
 
 
-def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = CloudSettings()) -> None:
+def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAULT_CLOUD) -> None:
     log_rects(rec, frame.rects)
     log_stages(rec, trace)
     log_fits(rec, trace)
@@ -99,7 +100,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
     """The Frame exactly: lossless BGR image, float32 depth (NaNs kept), calibration, rects, meta."""
     import rerun as rr
 
-    rec.log(paths.RAW_IMAGE, rr.Image(frame.image, color_model="BGR"))
+    rec.log(paths.RAW_IMAGE, image_u8(frame.image, "BGR"))
     if frame.depth_mm is not None:
         h, w = frame.depth_mm.shape
         p0, p1, p2, p3 = depth_planes(frame.depth_mm)
@@ -115,6 +116,26 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
             "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None,
             "truth": None if frame.truth is None else frame.truth.to_dict()}
     rec.log(paths.RAW_FRAME, rr.AnyValues(meta=json.dumps(meta, default=_json_default)))
+
+
+def image_u8(img: np.ndarray, color_model: str) -> Any:
+    """An 8-bit rr.Image whose buffer is the array's own memory (no copy).
+
+    rerun's ``rr.Image(array)`` copies the pixels through ``tobytes()`` (~0.7 ms for
+    1280×720×3); the arrow buffer here wraps the array instead. Frames and traces are never
+    mutated after logging, so the shared memory is safe. img: (H, W, 3) BGR or (H, W) gray.
+    """
+    import pyarrow as pa
+    import rerun as rr
+    from rerun.components import ImageBufferBatch
+
+    flat = np.ascontiguousarray(img, dtype=np.uint8).reshape(-1)
+    values = pa.Array.from_buffers(pa.uint8(), flat.size, [None, pa.py_buffer(flat)])
+    buf = pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), values,
+                                   type=ImageBufferBatch._ARROW_DATATYPE)
+    fmt = rr.components.ImageFormat(width=img.shape[1], height=img.shape[0], color_model=color_model,
+                                    channel_datatype="U8")
+    return rr.Image.from_fields(buffer=buf, format=fmt)
 
 
 def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
@@ -173,7 +194,7 @@ def log_stages(rec: Any, trace: Trace) -> None:
         if img is None:
             rec.log(path, rr.Clear(recursive=False))
         else:
-            rec.log(path, rr.Image(img))
+            rec.log(path, image_u8(img, "L"))
 
 
 def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:
@@ -271,7 +292,7 @@ def log_centres(rec: Any, trace: Trace) -> None:
     o = _origin(trace)
     pts = np.asarray(trace.image_points, np.float64).reshape(-1, 2)
     labels = [f"c{k}" for k in trace.centre_ids]
-    rec.log(paths.CENTRES, rr.Points2D(pts - o, labels=labels, colors=CENTRE, radii=2.5))
+    rec.log(paths.CENTRES, rr.Points2D(pts - o, labels=labels, colors=CENTRE, radii=1.5, show_labels=False))
     rep = np.asarray(trace.reprojected, np.float64).reshape(-1, 2)
     if not trace.ok:
         rep = np.zeros((0, 2))

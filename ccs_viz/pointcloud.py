@@ -54,7 +54,7 @@ def region(crop: Rect, size: tuple[int, int], margin: float) -> Rect | None:
     """The crop grown by ``margin`` × its larger side, clipped to the (width, height) image."""
     if crop.is_inverted:
         return None
-    pad = int(round(margin * max(crop.width, crop.height)))
+    pad = round(margin * max(crop.width, crop.height))
     w, h = size
     r = Rect(max(0, crop.x1 - pad), max(0, crop.y1 - pad), min(w, crop.x2 + pad), min(h, crop.y2 + pad))
     return None if r.is_inverted else r

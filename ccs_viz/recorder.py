@@ -10,9 +10,10 @@ from __future__ import annotations
 import signal
 import time
 from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any
 
 from ccs_pose.frame import Frame
 from ccs_pose.params import Params
@@ -68,7 +69,7 @@ class Prefetch:
         import queue
         import threading
 
-        self._q: "queue.Queue[Any]" = queue.Queue(maxsize=depth)
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
         self._stop = threading.Event()
         self._it = iter(frames)
         self._thread = threading.Thread(target=self._work, name="ccs-viz-source", daemon=True)
@@ -137,7 +138,7 @@ def run_pipeline(frame: Frame, params: Params) -> Trace:
 
 
 def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int | None = None,
-           cloud: CloudSettings = CloudSettings(), on_frame: Callable[[int, Trace], None] | None = None,
+           cloud: CloudSettings = log.DEFAULT_CLOUD, on_frame: Callable[[int, Trace], None] | None = None,
            stop: StopRequest | None = None) -> Stats:
     """Run and log every item until the items end, ``max_frames``, a stop request or Ctrl-C."""
     stats = Stats()

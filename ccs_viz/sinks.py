@@ -12,9 +12,10 @@ import os
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 from urllib.parse import quote
 
 from .errors import UserError
@@ -50,8 +51,17 @@ class Session:
     serving: bool = False
 
     def close(self) -> None:
-        """Flush everything and close the sinks (writes the .rrd footer, stops a web server)."""
-        self.rec.flush(timeout_sec=60.0)
+        """Flush everything and close the sinks (writes the .rrd footer, stops a web server).
+
+        A viewer that went away mid-session cannot take the rest: the file is still
+        completed, and the loss is one line.
+        """
+        try:
+            self.rec.flush(timeout_sec=30.0)
+        except RuntimeError as e:
+            self.rec.disconnect()
+            raise UserError(f"not every frame reached the viewer ({str(e).splitlines()[0]})"
+                            + (f"; {self.file} is complete" if self.file else "")) from None
         self.rec.disconnect()
 
     def serve_until_interrupted(self) -> None:
@@ -89,6 +99,20 @@ def resolve(opts: SinkOptions) -> SinkOptions:
     return SinkOptions(save=default_file(), web_port=opts.web_port, grpc_port=opts.grpc_port)
 
 
+def _check_listening(url: str) -> None:
+    """Fail in one line, before the session starts, when nothing listens at a --connect URL."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.replace("rerun+", "", 1).replace("rerun://", "https://", 1))
+    host, port = parts.hostname or "127.0.0.1", parts.port or (443 if parts.scheme == "https" else 9876)
+    try:
+        socket.create_connection((host, port), timeout=3.0).close()
+    except OSError as e:
+        raise UserError(f"no Rerun viewer listening at {url} ({e.strerror or e}); start one with "
+                        f"`rerun --port {port}` or use --spawn / --save") from None
+
+
 def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
     """A new recording (own id, never the global one) with the requested sinks attached."""
     import rerun as rr
@@ -112,16 +136,21 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         session.file = path
         session.where.append(f"saving to {path}")
     if opts.spawn:
+        if not has_display():
+            raise UserError("--spawn needs a display (DISPLAY is not set); use --serve-web or --save FILE.rrd")
         try:
             rr.spawn(port=opts.grpc_port, connect=False)
-        except Exception as e:  # the SDK raises plain RuntimeError/FileNotFoundError here
+        except (RuntimeError, OSError) as e:  # no `rerun` executable, or it failed to start
             raise UserError(f"cannot start the Rerun viewer ({str(e).splitlines()[0]}); "
                             "use --save FILE.rrd or --serve-web") from None
-        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{opts.grpc_port}/proxy"))
+        url = f"rerun+http://127.0.0.1:{opts.grpc_port}/proxy"
+        _check_listening(url)
+        sinks.append(rr.GrpcSink(url))
         session.where.append("viewer spawned")
     if opts.connect is not None:
         if not opts.connect.startswith(("rerun://", "rerun+http://", "rerun+https://")):
             raise UserError(f"--connect expects rerun+http://HOST:PORT/proxy, got {opts.connect!r}")
+        _check_listening(opts.connect)
         sinks.append(rr.GrpcSink(opts.connect))
         session.where.append(f"streaming to {opts.connect}")
     if opts.serve_web:

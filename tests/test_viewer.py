@@ -7,7 +7,6 @@ per module and reused; each test copies what it cuts or rewrites.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import signal
 import subprocess
@@ -19,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from drawing import draw_socket
 
 from ccs_pose import Params, run
 from ccs_pose.frame import Frame, Rect, Rectangles, Truth
@@ -29,7 +29,6 @@ from ccs_viz.log import log_frame, log_session
 from ccs_viz.pointcloud import CloudSettings, socket_cloud
 from ccs_viz.rrd import open_recording
 from ccs_viz.sinks import SinkOptions, open_session
-from drawing import draw_socket
 
 FRAMES = 5
 
@@ -41,7 +40,7 @@ def invoke(*args: str):
 def cli_main(*args: str) -> subprocess.CompletedProcess:
     """The installed entry point, as a user runs it (one-line errors, exit codes)."""
     return subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", *args],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
 
 
 def entities(path: Path) -> set[str]:
@@ -121,7 +120,7 @@ def test_live_missing_dataset_is_one_line_error(tmp_path):
 def test_live_without_sink_or_display_saves_into_recordings(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "live", "--frames", "1"],
-                       capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+                       capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120, check=False)
     assert p.returncode == 0, p.stderr
     files = list((tmp_path / "recordings").glob("session-*.rrd"))
     assert len(files) == 1 and str(files[0].relative_to(tmp_path)) in p.stdout + p.stderr

@@ -25,15 +25,15 @@ import click
 def bench_live(frames: int, seed: int, keep: Path | None) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
     from ccs_pose import Params
+    from ccs_pose.source import SourceError
 
     from ..blueprint import blueprint
+    from ..errors import UserError
     from ..log import log_session
     from ..recorder import live_items, record
     from ..rrd import open_recording
     from ..sinks import SinkOptions, open_session
     from ..sources import open_source
-    from ..errors import UserError
-    from ccs_pose.source import SourceError
 
     params = Params()
     with tempfile.TemporaryDirectory(prefix="ccs-viz-bench-") as tmp:
