@@ -7,7 +7,8 @@ machine may be shared, so medians are quoted, and the thread's CPU time is shown
 the wall time (CPU time does not count waiting for a busy core).
 
 A baseline in the same run — allocating and filling a frame's image and depth, and
-nothing else — shows how much of the time is the unavoidable memory traffic.
+nothing else — shows how much of the time is the unavoidable memory traffic; a fixed
+OpenCV workload timed between the frames gauges how busy the core was.
 """
 
 from __future__ import annotations
@@ -68,8 +69,12 @@ def bench_sim(n: int, seed: int, conditions: str, core: int | None, no_depth: bo
     for i in range(N_CARS):
         render(*poses[i % n], conds[i % len(conds)], i, SceneConfig(car=i, conditions=conds, depth=not no_depth))
     base = _baseline(cfg.width, cfg.height, n)
-    wall, cpu, stages, by_cond = [], [], {}, {}
+    ref_img = np.random.default_rng(0).integers(0, 256, (cfg.height, cfg.width, 3), dtype=np.uint8)
+    wall, cpu, stages, by_cond, ref = [], [], {}, {}, []
     for i, (R, t) in enumerate(poses):
+        r0 = time.perf_counter()
+        _reference(ref_img)
+        ref.append(1000 * (time.perf_counter() - r0))
         cond = conds[i % len(conds)]
         tm: dict[str, float] = {}
         w0, c0 = time.perf_counter(), time.thread_time()
@@ -89,8 +94,19 @@ def bench_sim(n: int, seed: int, conditions: str, core: int | None, no_depth: bo
     click.echo("  stages (median ms): " + "  ".join(f"{k} {np.median(v):.2f}" for k, v in stages.items()))
     click.echo("  per condition (median wall ms): " + "  ".join(f"{k} {np.median(v):.2f}" for k, v in by_cond.items()))
     click.echo(f"  baseline: allocate + fill image{' and depth' if not no_depth else ''}: median {base:.2f} ms")
+    click.echo(f"  load gauge: a fixed OpenCV workload between frames took median {np.median(ref):.2f} ms "
+               f"(p90 {np.percentile(ref, 90):.2f}); it rises with contention for the core")
     verdict = "meets" if 1000 / wm >= 30.0 else "misses"
     click.echo(f"  {verdict} the 30 frames/s target on one core (wall median)")
+
+
+def _reference(img: np.ndarray) -> None:
+    """A fixed amount of OpenCV work (blur, LUT, multiply on one frame), timed between frames."""
+    import cv2
+
+    out = cv2.GaussianBlur(img, (5, 5), 0)
+    out = cv2.LUT(out, np.arange(256, dtype=np.uint8)[::-1].copy())
+    cv2.multiply(out, img, scale=1.0 / 255.0)
 
 
 def _baseline(w: int, h: int, n: int) -> float:
