@@ -60,7 +60,8 @@ def true_depth(canvas: Canvas, roi: Box | None = None, single_planes: tuple[tupl
     roi (x0, y0, x1, y1), full-resolution pixels: where labels of many planes occur (the
     pocket and the socket); single_planes: (box, label) of big regions of one plane (the
     open door). Elsewhere the body's plane (label 0) is evaluated directly, which is far
-    cheaper than the per-pixel table look-up.
+    cheaper than the per-pixel table look-up. Exact for a pinhole camera (the ZED's rectified
+    images); with lens distortion in the intrinsics it is the depth at the undistorted pixel.
     """
     u, v = pixel_grids(canvas.w, canvas.h, step)
     label = canvas.label if step == 1 else np.ascontiguousarray(canvas.label[::step, ::step][:u.shape[0], :u.shape[1]])
