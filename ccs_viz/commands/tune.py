@@ -35,7 +35,7 @@ def build_axes(gamma: str | None, block_size: str | None, generic: Sequence[str]
     if gamma:
         specs.append(("gamma", gamma))
     if block_size:
-        specs.append(("block_size", block_size))
+        specs.append(("block-size", block_size))
     for item in generic:
         if "=" not in item:
             raise UserError(f"--axis expects name=start:stop:step or name=v1,v2,..., got {item!r}")
