@@ -11,6 +11,7 @@ that found a clear edge is its support.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -53,10 +54,49 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
     return (pts[0], nrm[0]) if single else (pts, nrm)
 
 
+def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_window: np.ndarray,
+                  polarity: np.ndarray | None, n_samples: int, min_contrast: float):
+    """Sub-pixel offset of the edge along each ray, and which rays found one.
+
+    P, N: (m, rays, 2) ray origins (on the predicted ellipse) and unit outward normals;
+    half_window: (m,) px searched either side. polarity: (m,) +1 where the image gets
+    brighter outwards (a hole in the face), -1 where darker (a bright pin), None to take
+    each ellipse's dominant sign.
+    """
+    m, n_rays = P.shape[:2]
+    step = (2 * half_window / (n_samples - 1))[:, None, None]
+    offs = (np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step
+    S = P[:, :, None, :] + offs[..., None] * N[:, :, None, :] - np.asarray(origin, float)
+    prof = cv2.remap(gray, S[..., 0].reshape(m * n_rays, n_samples).astype(np.float32),
+                     S[..., 1].reshape(m * n_rays, n_samples).astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).reshape(m, n_rays, n_samples)
+    inside = ((S[..., 0] >= 0) & (S[..., 1] >= 0) & (S[..., 0] <= gray.shape[1] - 1)
+              & (S[..., 1] <= gray.shape[0] - 1)).all(axis=2)
+    grad = np.empty_like(prof)
+    grad[..., 1:-1] = (prof[..., 2:] - prof[..., :-2]) * 0.5
+    grad[..., 0] = grad[..., -1] = 0.0
+    grad /= step  # gray levels per px
+    u = np.linspace(-1, 1, n_samples)
+    if polarity is None:  # the sign that dominates close to the prediction, per ellipse
+        near = grad * np.exp(-0.5 * (u / 0.35) ** 2)
+        pos = np.sum(np.maximum(near, 0) ** 2, axis=(1, 2)) >= np.sum(np.minimum(near, 0) ** 2, axis=(1, 2))
+        polarity = np.where(pos, 1.0, -1.0)
+    g = grad * np.asarray(polarity, float)[:, None, None]
+    k = _climb(g, np.argmax(g * np.exp(-0.5 * (u / 0.6) ** 2), axis=2))
+    peak = np.take_along_axis(g, k[..., None], 2)[..., 0]
+    km = np.take_along_axis(g, np.clip(k - 1, 0, None)[..., None], 2)[..., 0]
+    kp = np.take_along_axis(g, np.clip(k + 1, None, n_samples - 1)[..., None], 2)[..., 0]
+    den = km - 2 * peak + kp
+    with np.errstate(all="ignore"):
+        frac = np.where(np.abs(den) > 1e-9, 0.5 * (km - kp) / den, 0.0)
+    s = (k - (n_samples - 1) / 2 + np.clip(frac, -0.5, 0.5)) * step[:, :, 0]
+    return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
+
+
 def measure_ellipses(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple], *,
                      n_rays: int = 64, n_samples: int = 17, min_contrast: float = 3.0,
                      min_support: float = 0.5) -> list[EdgeMeasurement | None]:
-    """Re-measure predicted ellipses on a gray crop, all at once.
+    """Re-measure predicted ellipses on a gray crop, all at once, fitting a free ellipse.
 
     gray: (H, W) float32 crop (smoothed); origin: the crop's (x, y) in the full image;
     predictions: (center, (major, minor), angle_deg) in full-image px. Each ray searches
@@ -69,35 +109,71 @@ def measure_ellipses(gray: np.ndarray, origin: tuple[int, int], predictions: lis
         return []
     centers = np.array([p[0] for p in predictions], float).reshape(m, 2)
     axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
-    P, N = ellipse_points(centers, axes, np.array([p[2] for p in predictions], float), n_rays)  # (m, rays, 2)
-    step = (2 * (1.5 + 0.2 * axes.min(axis=1)) / (n_samples - 1))[:, None, None]
-    offs = (np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step  # (m, 1, samples)
-    S = P[:, :, None, :] + offs[..., None] * N[:, :, None, :] - np.asarray(origin, float)
-    prof = cv2.remap(gray, S[..., 0].reshape(m * n_rays, n_samples).astype(np.float32),
-                     S[..., 1].reshape(m * n_rays, n_samples).astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE).reshape(m, n_rays, n_samples)
-    inside = ((S[..., 0] >= 0) & (S[..., 1] >= 0) & (S[..., 0] <= gray.shape[1] - 1)
-              & (S[..., 1] <= gray.shape[0] - 1)).all(axis=2)
-    grad = np.empty_like(prof)
-    grad[..., 1:-1] = (prof[..., 2:] - prof[..., :-2]) * 0.5
-    grad[..., 0] = grad[..., -1] = 0.0
-    grad /= step  # gray levels per px
-    # One polarity all round the rim: keep the dominant sign of each ellipse.
-    pos = np.sum(np.maximum(grad, 0) ** 2, axis=(1, 2)) >= np.sum(np.minimum(grad, 0) ** 2, axis=(1, 2))
-    g = grad * np.where(pos, 1.0, -1.0)[:, None, None]
-    u = np.linspace(-1, 1, n_samples)
-    k = np.argmax(g * np.exp(-0.5 * (u / 0.6) ** 2), axis=2)
-    k = _climb(g, k)
-    peak = np.take_along_axis(g, k[..., None], 2)[..., 0]
-    km = np.take_along_axis(g, np.clip(k - 1, 0, None)[..., None], 2)[..., 0]
-    kp = np.take_along_axis(g, np.clip(k + 1, None, n_samples - 1)[..., None], 2)[..., 0]
-    den = km - 2 * peak + kp
-    with np.errstate(all="ignore"):
-        frac = np.where(np.abs(den) > 1e-9, 0.5 * (km - kp) / den, 0.0)
-    s = (k - (n_samples - 1) / 2 + np.clip(frac, -0.5, 0.5)) * step[:, :, 0]
-    edge = P + s[..., None] * N
-    ok = inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
-    return _fit_robust(edge, ok, min_support)
+    P, N = ellipse_points(centers, axes, np.array([p[2] for p in predictions], float), n_rays)
+    s, ok = _edge_offsets(gray, origin, P, N, 1.5 + 0.2 * axes.min(axis=1), None, n_samples, min_contrast)
+    return _fit_robust(P + s[..., None] * N, ok, min_support)
+
+
+def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple], polarity: np.ndarray | None,
+                    far: np.ndarray, *, n_rays: int = 64, n_samples: int = 17, min_contrast: float = 3.0,
+                    min_support: float = 0.5, window: float = 0.2) -> list[EdgeMeasurement | None]:
+    """Re-measure the centres (and scale) of ellipses whose shape the pose predicts.
+
+    Where the camera looks into a bore at an angle, the far wall shows inside the rim
+    and the rim's edge there is weak or replaced by the wall's; around a pin, its near
+    side does the same. A free ellipse fit then drifts by up to a pixel. Here the shape
+    (axes ratio, angle) is the prediction's, only the centre shift δ and a scale κ are
+    estimated, by least squares on the rays that see the rim cleanly:
+    ``s_i = n_i·δ + κ (p_i − c)·n_i``.
+
+    window: each ray searches ±(1.5 px + window × minor axis); smaller once the pose is good.
+    polarity: (m,) +1 for holes, −1 for pins, or None to let each ellipse's edges decide. far: (m, 2) image direction, at each
+    ellipse, of the side where the camera looks into the hole (away from the camera's
+    foot on the socket plane), zeros when it looks straight in. There the lit chamfer
+    or wall top joins the face and the edge moves inwards by β·cos φ (φ from that
+    direction), a fourth unknown: ``s_i = n_i·δ + κ (p_i − c)·n_i − β max(0, n_i·far)``.
+    """
+    m = len(predictions)
+    if m == 0:
+        return []
+    centers = np.array([p[0] for p in predictions], float).reshape(m, 2)
+    axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
+    angles = np.array([p[2] for p in predictions], float)
+    P, N = ellipse_points(centers, axes, angles, n_rays)
+    s, ok = _edge_offsets(gray, origin, P, N, 1.5 + window * axes.min(axis=1), polarity, n_samples, min_contrast)
+    far = np.asarray(far, float)
+    usable = np.ones(ok.shape, bool)
+    keep = ok
+    radial = np.einsum("mrk,mrk->mr", P - centers[:, None, :], N)
+    wall = -np.maximum(np.einsum("mrk,mk->mr", N, far), 0.0)
+    has_wall = np.linalg.norm(far, axis=1) > 0
+    A = np.concatenate([N, radial[..., None], wall[..., None]], axis=2)  # (m, rays, 4): δx, δy, κ, β
+    out: list[EdgeMeasurement | None] = []
+    for i in range(m):
+        sel = keep[i]
+        n_use = int(usable[i].sum())
+        Ai = A[i] if has_wall[i] else A[i][:, :3]
+        for _ in range(3):  # trim at 3 robust σ (MAD): a neighbour's edge must not drag the rim
+            if sel.sum() < max(8, min_support * n_use):
+                break
+            x, *_ = np.linalg.lstsq(Ai[sel], s[i][sel], rcond=None)
+            res = Ai @ x - s[i]
+            sigma = 1.4826 * float(np.median(np.abs(res[sel])))
+            new = keep[i] & (np.abs(res) < max(3.0 * sigma, 0.25))
+            if np.array_equal(new, sel):
+                break
+            sel = new
+        support = float(sel.sum()) / max(n_use, 1)
+        if sel.sum() < max(8, min_support * n_use) or support < min_support:
+            out.append(None)
+            continue
+        x, *_ = np.linalg.lstsq(Ai[sel], s[i][sel], rcond=None)
+        rms = float(np.sqrt(np.mean((Ai[sel] @ x - s[i][sel]) ** 2)))
+        c = centers[i] + x[:2]
+        pts = P[i][sel] + s[i][sel][:, None] * N[i][sel]
+        out.append(EdgeMeasurement((float(c[0]), float(c[1])), (float(axes[i, 0] * (1 + x[2])),
+                                   float(axes[i, 1] * (1 + x[2]))), float(angles[i]), support, rms, pts))
+    return out
 
 
 def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:

@@ -202,7 +202,7 @@ def _refine(S: np.ndarray, cands: list[Candidate], xy: np.ndarray, r: np.ndarray
 
 
 def _fit_map(circles: dict[int, int], cands: list[Candidate], H0: np.ndarray) -> np.ndarray:
-    """Homography from the matched centres (affine with three; H0 kept with fewer)."""
+    """Plane → image map from the matched centres: a homography from six, an affine from three to five."""
     by_index = {c.index: c for c in cands}
     src, dst, seen = [], [], set()
     for cid in sorted(circles):  # concentric pairs give one point: keep the rim (lower id)
@@ -213,11 +213,12 @@ def _fit_map(circles: dict[int, int], cands: list[Candidate], H0: np.ndarray) ->
         src.append(xy)
         dst.append(by_index[circles[cid]].center)
     S, D = np.array(src, float), np.array(dst, float)
-    if len(S) >= 4:
+    if len(S) >= 6:  # enough points for the perspective terms not to chase the noise
         H, _ = cv2.findHomography(S, D, 0)
         if H is not None and np.all(np.isfinite(H)):
             return H / H[2, 2]
-    if len(S) == 3:
-        A = cv2.getAffineTransform(S.astype(np.float32), D.astype(np.float32))
-        return np.vstack([A, [0, 0, 1]])
+    if len(S) >= 3:  # least-squares affine
+        X = np.column_stack([S, np.ones(len(S))])
+        A, *_ = np.linalg.lstsq(X, D, rcond=None)
+        return np.vstack([A.T, [0, 0, 1]])
     return H0

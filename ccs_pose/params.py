@@ -77,10 +77,18 @@ class Params:
     """Robust: untrusted when PnP's distance and the depth map's disagree by more (0 = no check)."""
     min_ambiguity_ratio: float = 1.5
     """Robust: with fewer than 6 centres, IPPE's second solution must fit this much worse."""
+    rim_depth_mm: float = 1.7
+    """Robust: depth below the face at which the rims' measured edges behave. A chamfer or a
+    visible wall pulls the far side of a rim inwards, so the measured circle acts as if it lay
+    a little deeper than the face; calibrate it on data with ground truth (``ccs-viz tune``)."""
+    pin_depth_mm: float = 5.0
+    """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
     """Robust: 1 = fuse the tilt of the depth map's face plane with PnP's (needs depth)."""
     depth_plane_sigma_floor_deg: float = 0.3
     """Robust: smallest σ the face plane's normal is credited with (stereo noise is correlated)."""
+    depth_plane_sigma_mm: float = 1.0
+    """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused)."""
     max_plane_disagreement_deg: float = 6.0
     """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
 
@@ -187,7 +195,9 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"candidate_min_points must be >= 5, got {p.candidate_min_points}"
     if p.candidate_axis_ratio < 1:
         yield f"candidate_axis_ratio must be >= 1, got {p.candidate_axis_ratio}"
-    if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0:
+    if not (-20 <= p.rim_depth_mm <= 20 and -20 <= p.pin_depth_mm <= 20):
+        yield "rim_depth_mm and pin_depth_mm must be within ±20 mm"
+    if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane"):
         if getattr(p, name) not in (0, 1):

@@ -29,7 +29,7 @@ import numpy as np
 from . import trace as T
 from .classify import mean_depth
 from .conics import plane_homography, predict_circles, predict_circles_h
-from .edges import measure_ellipses
+from .edges import measure_centres
 from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
 from .geometry import R_from_rvec, rotation_angle_deg
@@ -66,6 +66,31 @@ def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
     if crop.is_inverted or crop.width < 8 or crop.height < 8:
         raise CropError(f"crop {crop.as_list()} is empty or smaller than 8×8 px")
     return crop
+
+
+def box_hypothesis(rects: Rectangles) -> np.ndarray:
+    """Socket plane → image similarity from the detector's boxes alone.
+
+    The upper box is centred on the J1772 shroud (circle 10, centre y = −1.76 mm), the
+    lower on the middle of the DC bores (y = 39.79 mm): two points give scale and roll.
+    With only the upper box, its size gives the scale (the shroud is 31.4 mm across) and
+    the roll is taken as zero. Good to a few pixels: enough for the edge search.
+    """
+    up = rects.upper
+    assert up is not None
+    cu = np.array(up.center)
+    top, bottom = np.array([0.0, CIRCLES[10].center_mm[1]]), np.array([0.0, CIRCLES[1].center_mm[1]])
+    if rects.lower is not None:
+        v = np.array(rects.lower.center) - cu
+        s = float(np.hypot(*v)) / float(bottom[1] - top[1])
+        roll = math.atan2(v[1], v[0]) - math.pi / 2
+    else:
+        s = 0.5 * (up.width + up.height) / (2 * CIRCLES[10].radius_mm)
+        roll = 0.0
+    c, si = s * math.cos(roll), s * math.sin(roll)
+    M = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])
+    M[:2, 2] = cu - M[:2, :2] @ top
+    return M
 
 
 def _gate_candidates(fits: list[T.EllipseFit], p: Params, large_px: float | None) -> list[T.EllipseFit]:
@@ -153,6 +178,9 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
         elif prior is not None and p.refine_edges:
             tr.notes["match"] = "none: circles predicted from the tracked pose"
             H = plane_homography(np.asarray(prior[0]), np.asarray(prior[1]), intr.K)
+        elif p.refine_edges:
+            tr.notes["match"] = f"none among {len(cands)} candidates: circles predicted from the detector's boxes"
+            H = box_hypothesis(frame.rects)
         else:
             return tr.fail(T.TOO_FEW_CENTRES, f"no consistent pattern of 3+ circles among {len(cands)} candidates")
     with _timed(tr, "pnp"):
@@ -174,8 +202,9 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         # second pass: the pose predicts better than the match did; look again for what is missing
         missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
         if missing and len(tr.centre_ids) < 8:
+            # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
             pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
-            if _remeasure(tr, p, pred, measured, missing):
+            if _remeasure(tr, p, pred, measured, missing, window=0.05):
                 sol = _solve(tr, frame, p, measured, prior)
     if sol is None:
         return tr
@@ -199,17 +228,19 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     intr = frame.intrinsics
     ks, cids = _select_centres(measured)
     tr.centre_ids = ks
-    tr.object_points = CENTRES_MM[ks]
+    tr.object_points = _object_points(ks, cids, p)
     tr.image_points = np.array([measured[c][0] for c in cids]).reshape(-1, 2)
     if len(ks) < p.min_points:
         tr.fail(T.TOO_FEW_CENTRES, f"{len(ks)} distinct centres found, PnP needs {p.min_points}")
         return None
     obj, raw_uv = tr.object_points, tr.image_points
+    flat = obj.copy()
+    flat[:, 2] = 0.0  # IPPE needs the plane; LM then uses the effective depths
     uv = raw_uv.copy()
     sols: list = []
     dropped: list[int] = []
     for _ in range(3 if p.correct_centres else 2):
-        sols = solve_ippe(uv, obj, intr)
+        sols = solve_ippe(uv, flat, intr)
         if not sols:
             tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
             return None
@@ -223,10 +254,10 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
             dropped.append(cids[worst])
             keep = [j for j in range(len(ks)) if j != worst]
             ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
-            obj, raw_uv, uv = obj[keep], raw_uv[keep], uv[keep]
+            obj, flat, raw_uv, uv = obj[keep], flat[keep], raw_uv[keep], uv[keep]
             continue
         if p.correct_centres:
-            uv = raw_uv + _perspective_offsets(rvec, tvec, intr.K, cids)
+            uv = raw_uv + _perspective_offsets(rvec, tvec, intr.K, cids, p)
     for cid in dropped:
         tr.circles.pop(cid, None)
         measured.pop(cid, None)
@@ -251,6 +282,13 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
     n = fuse_normals(R[:, 2], s_pnp, plane.normal, s_dep)
     R2 = align_normal(R, n)
     t2 = refine_translation(R2, tvec, tr.object_points, tr.image_points, frame.intrinsics)
+    if p.depth_plane_sigma_mm > 0:
+        # distance along the face normal: PnP's (σ from its covariance) against the plane's offset
+        n2 = R2[:, 2]
+        s2_pnp = float(n2 @ cov[3:, 3:] @ n2)
+        w = s2_pnp / (s2_pnp + p.depth_plane_sigma_mm**2)
+        t2 = t2 + n2 * (w * (plane.offset_mm - float(n2 @ t2)))
+        tr.notes["plane_distance_weight"] = round(w, 3)
     tr.notes["plane"] = {"normal": plane.normal.round(6).tolist(), "points": plane.n_points,
                          "rms_mm": round(plane.rms_mm, 3), "sigma_deg": round(math.degrees(s_dep), 4),
                          "pnp_sigma_deg": round(math.degrees(s_pnp), 4), "disagreement_deg": round(angle, 3)}
@@ -267,7 +305,7 @@ def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec) -> int | None:
     return j if err[j] > max(4.0 * float(np.median(err)), 0.75) else None
 
 
-def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int]) -> bool:
+def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int], window: float = 0.2) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added."""
     crop = tr.crop
     assert crop is not None
@@ -279,10 +317,10 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
     for cid in ids:
         c, ax, ang = pred[cid]["ellipse"]
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
-            f = tr.fits[tr.circles[cid]]  # the matched contour's fit is the closer first guess
-            c, ax, ang = np.array(f.center), f.axes, f.angle_deg
+            c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = measure_ellipses(gray, (int(crop.x1), int(crop.y1)), guesses, min_support=p.min_edge_support)
+    found = measure_centres(gray, (int(crop.x1), int(crop.y1)), guesses, None, np.zeros((len(ids), 2)),
+                            min_support=p.min_edge_support, window=window)
     added = False
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid]["ellipse"]
@@ -309,10 +347,30 @@ def _inside(ellipse, crop: Rect) -> bool:
     return crop.x1 + ax[0] < c[0] < crop.x2 - ax[0] and crop.y1 + ax[0] < c[1] < crop.y2 - ax[0]
 
 
-def _perspective_offsets(rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray, cids: list[int]) -> np.ndarray:
-    """Projected circle centre minus projected ellipse centre, per circle (px)."""
-    pred = predict_circles(R_from_rvec(rvec), tvec, K, {c: _MODEL[c] for c in cids})
-    return np.array([pred[c]["centre_px"] - pred[c]["ellipse"][0] if c in pred else np.zeros(2) for c in cids])
+def _circle_z(cid: int, p: Params) -> float:
+    """Effective depth below the face at which a circle's measured edge behaves (see Params)."""
+    return p.pin_depth_mm if cid in (3, 4) else p.rim_depth_mm
+
+
+def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
+    obj = CENTRES_MM[ks].copy().reshape(-1, 3)
+    obj[:, 2] = [_circle_z(c, p) for c in cids]
+    return obj
+
+
+def _perspective_offsets(rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray, cids: list[int],
+                         p: Params) -> np.ndarray:
+    """Projected circle centre minus projected ellipse centre, per circle (px), each at its effective depth."""
+    R = R_from_rvec(rvec)
+    out = np.zeros((len(cids), 2))
+    for z in {_circle_z(c, p) for c in cids}:
+        idx = [j for j, c in enumerate(cids) if _circle_z(c, p) == z]
+        pred = predict_circles(R, R[:, 2] * z + tvec, K, {cids[j]: _MODEL[cids[j]] for j in idx})
+        for j in idx:
+            c = cids[j]
+            if c in pred:
+                out[j] = pred[c]["centre_px"] - pred[c]["ellipse"][0]
+    return out
 
 
 def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:

@@ -13,7 +13,7 @@ from ccs_pose.match import Candidate, match
 from ccs_pose.model import CIRCLES
 from drawing import draw_socket
 
-ROBUST = Params(method="robust")
+ROBUST = Params(method="robust", rim_depth_mm=0.0, pin_depth_mm=0.0)  # drawn discs: flat, no chamfers
 POSES = [dict(rx=10, ry=-8, rz=5, t=(0, -10, 320)), dict(rx=15, t=(20, 0, 420)), dict(ry=12, t=(-30, 20, 260)),
          dict(rx=-20, ry=15, rz=-10, t=(0, 0, 500))]
 
@@ -73,18 +73,26 @@ def test_robust_distrusts_a_pose_the_depth_map_contradicts():
     assert "pose" not in tr.to_result()
 
 
-def test_perspective_correction_moves_centres_to_the_projected_centre():
+def test_perspective_correction_makes_exact_ellipse_centres_give_the_exact_pose():
+    """PnP on ellipse centres is biased under perspective; correcting them with the pose removes the bias."""
+    from ccs_pose.model import CENTRES_MM
+    from ccs_pose.pose import refine_lm, solve_ippe
+    from ccs_pose.robust import _perspective_offsets
+
     R, t = rotation_from_euler_deg(20, -15, 0), np.array([0.0, 0.0, 280.0])
-    K = draw_socket().intrinsics.K
-    pred = predict_circles(R, t, K, {c: (*CIRCLES[c].center_mm, CIRCLES[c].radius_mm) for c in CIRCLES})
-    off = np.linalg.norm(pred[10]["centre_px"] - pred[10]["ellipse"][0])
-    assert off > 0.5, "the ellipse centre of the shroud is measurably not its circle's centre"
-    f = draw_socket(noise=0.5, rx=20, ry=-15, t=(0, 0, 280))
-    on = run(f, ROBUST)
-    off_ = run(f, ROBUST.replace(correct_centres=0, fuse_depth_plane=0))
-    on_nofuse = run(f, ROBUST.replace(fuse_depth_plane=0))
-    assert on.ok and off_.ok
-    assert np.linalg.norm(on_nofuse.pose.t_mm - t) < np.linalg.norm(off_.pose.t_mm - t)
+    intr = draw_socket().intrinsics
+    cids = [1, 2, 5, 6, 7, 8, 9, 10]
+    pred = predict_circles(R, t, intr.K, {c: (*CIRCLES[c].center_mm, CIRCLES[c].radius_mm) for c in cids})
+    ellipse_uv = np.array([pred[c]["ellipse"][0] for c in cids])
+    assert np.linalg.norm(pred[10]["centre_px"] - pred[10]["ellipse"][0]) > 0.5
+    sol = solve_ippe(ellipse_uv, CENTRES_MM, intr)[0]
+    r, tv = refine_lm(ellipse_uv, CENTRES_MM, intr, sol[0], sol[1])
+    naive = np.linalg.norm(tv - t)
+    for _ in range(3):
+        uv = ellipse_uv + _perspective_offsets(r, tv, intr.K, cids, ROBUST.replace(rim_depth_mm=0.0))
+        r, tv = refine_lm(uv, CENTRES_MM, intr, r, tv)
+    assert naive > 0.1
+    assert np.linalg.norm(tv - t) < 0.1 * naive
 
 
 def test_match_ignores_a_decoy_with_the_right_size_in_the_right_box():
