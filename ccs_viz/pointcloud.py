@@ -85,12 +85,16 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
     if not valid.any():
         return _empty()
     d[~valid] = 0.0
-    rgb = np.ascontiguousarray(image_bgr[r.y1:r.y2, r.x1:r.x2, ::-1])
-    cx, cy = intr.cx - r.x1, intr.cy - r.y1
+    # Pixels much finer than the voxel only cost time: keep every s-th row and column so that
+    # about two samples still fall in each voxel (pixel footprint = z / f mm).
+    s = max(1, int(settings.voxel_m * 1000.0 / (2.0 * z_ref_mm / intr.f_mean)))
+    d = np.ascontiguousarray(d[::s, ::s])
+    rgb = np.ascontiguousarray(image_bgr[r.y1:r.y2:s, r.x1:r.x2:s, ::-1])
+    fx, fy, cx, cy = intr.fx / s, intr.fy / s, (intr.cx - r.x1) / s, (intr.cy - r.y1) / s
     o3d = _open3d()
     if o3d is not None:
-        return _cloud_open3d(o3d, d, rgb, intr.fx, intr.fy, cx, cy, settings.voxel_m)
-    return _cloud_numpy(d, rgb, intr.fx, intr.fy, cx, cy, settings.voxel_m)
+        return _cloud_open3d(o3d, d, rgb, fx, fy, cx, cy, settings.voxel_m)
+    return _cloud_numpy(d, rgb, fx, fy, cx, cy, settings.voxel_m)
 
 
 def _empty() -> tuple[np.ndarray, np.ndarray]:

@@ -209,3 +209,38 @@ def graceful_stop() -> Iterator[StopRequest]:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
+                  stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None) -> Stats:
+    """A live source's frames, read one ahead in a thread, run and logged.
+
+    Frames the source had to skip (``src.errors``) go to the status log as they show up.
+    The caller still owns (and closes) the source.
+    """
+    ahead = Prefetch(src)
+    try:
+        return record(live_items(_errors_logged(ahead, src, rec)), rec, params, max_frames=max_frames, stop=stop,
+                      on_frame=on_frame)
+    finally:
+        ahead.close()
+
+
+def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,
+                     on_frame: Callable[[int, Trace], None] | None = None) -> Stats:
+    """Replay: a recording's frames (``ccs_viz.rrd.Recording``), read ahead, on their recorded timelines."""
+    ahead = Prefetch(recording.frames())
+    try:
+        return record(((r.seq, r.frame, r.capture_ns) for r in ahead), rec, params, stop=stop, on_frame=on_frame)
+    finally:
+        ahead.close()
+
+
+def _errors_logged(frames: Iterable[Frame], src: Any, rec: Any) -> Iterator[Frame]:
+    seen = 0
+    for frame in frames:
+        errors = getattr(src, "errors", [])
+        for err in errors[seen:]:
+            log.log_source_error(rec, err.name, err.reason)
+        seen = len(errors)
+        yield frame

@@ -1,10 +1,14 @@
 """``ccs-viz bench live``: the live loop's throughput with everything logged to a file.
 
-The simulator at 1280×720 renders a frame, the pipeline runs, every view and every raw
-input is logged to an ``.rrd`` file; then that file is replayed (read back, pipeline,
-logged to a second file). Reported: frames per second of the whole loop (wall time to
-the completed file, and the median per frame), where the time goes (render, pipeline,
-logging: medians of the same run), ``.rrd`` bytes per frame, replay frames per second.
+Exactly what ``ccs-viz live sim --save FILE`` does (the same ``record_source``: the
+simulator rendering one frame ahead in a thread, the pipeline, every view and every raw
+input logged), at 1280×720; then that file replayed (``record_recording``: read back,
+pipeline, logged to a second file). Reported: frames per second of the whole loop (wall
+time until the file is complete, and the median frame interval), where the main
+thread's time goes (waiting for the next frame, pipeline, logging: medians of the same
+run), the process's CPU time per frame (all threads, Rerun's encoder included: what a
+machine needs per frame whatever else runs on it), ``.rrd`` bytes per frame, replay
+frames per second. The first ``--warmup`` frames (imports, caches) are not timed.
 """
 
 from __future__ import annotations
@@ -18,11 +22,12 @@ import click
 
 
 @click.command("live")
-@click.option("--frames", type=click.IntRange(min=5), default=100, show_default=True)
+@click.option("--frames", type=click.IntRange(min=10), default=100, show_default=True)
+@click.option("--warmup", type=click.IntRange(min=0), default=5, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--keep", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Keep the live recording here instead of a temporary file.")
-def bench_live(frames: int, seed: int, keep: Path | None) -> None:
+def bench_live(frames: int, warmup: int, seed: int, keep: Path | None) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
     from ccs_pose import Params
     from ccs_pose.source import SourceError
@@ -30,60 +35,59 @@ def bench_live(frames: int, seed: int, keep: Path | None) -> None:
     from ..blueprint import blueprint
     from ..errors import UserError
     from ..log import log_session
-    from ..recorder import live_items, record
+    from ..recorder import record_recording, record_source
     from ..rrd import open_recording
     from ..sinks import SinkOptions, open_session
     from ..sources import open_source
 
+    if warmup >= frames:
+        raise UserError(f"--warmup ({warmup}) must be below --frames ({frames})")
     params = Params()
     with tempfile.TemporaryDirectory(prefix="ccs-viz-bench-") as tmp:
         live_file = keep or Path(tmp) / "live.rrd"
-        replay_file = Path(tmp) / "replay.rrd"
         try:
             src = open_source("sim", None, frames=frames, seed=seed)
         except SourceError as e:
             raise UserError(str(e)) from None
-        _warm_up(params)
+        live = _Clock(warmup)
         session = open_session(SinkOptions(save=live_file), "bench live", blueprint())
-        t0 = time.perf_counter()
         try:
             log_session(session.rec, params, source=src.name)
-            stats = record(live_items(src), session.rec, params)
+            stats = record_source(src, session.rec, params, on_frame=live.tick)
         finally:
             src.close()
             session.close()
-        live_s = time.perf_counter() - t0
-        size = live_file.stat().st_size
-        w, h = _size_of(live_file)
+        live.stop()
+        n_bytes = live_file.stat().st_size
 
-        session = open_session(SinkOptions(save=replay_file), "bench replay", blueprint())
-        t0 = time.perf_counter()
+        replay = _Clock(warmup)
+        session = open_session(SinkOptions(save=Path(tmp) / "replay.rrd"), "bench replay", blueprint())
         try:
             with open_recording(live_file) as rec:
                 log_session(session.rec, rec.params, source="replay")
-                rstats = record(((r.seq, r.frame, r.capture_ns) for r in rec.frames()), session.rec, rec.params)
+                rstats = record_recording(rec, session.rec, rec.params, on_frame=replay.tick)
         finally:
             session.close()
-        replay_s = time.perf_counter() - t0
+        replay.stop()
 
-        t0 = time.perf_counter()
-        with open_recording(live_file) as rec:
-            n_read = sum(1 for _ in rec.frames())
-        read_s = time.perf_counter() - t0
-
-    n = stats.frames
-    render = [f - p - lg for f, p, lg in zip(stats.frame_ms, stats.pipeline_ms, stats.log_ms)]
+    skip = slice(warmup, None)
+    wait = [f - p - lg for f, p, lg in zip(stats.frame_ms, stats.pipeline_ms, stats.log_ms)][skip]
     med = statistics.median
+    from ccs_pose.sim import SceneConfig
+
+    cfg = SceneConfig()  # what open_source("sim") renders
+    size = f"{cfg.width}×{cfg.height}"
     rows = [
-        ("frames", f"{n} sim frames at {w}×{h}, seed {seed}"),
-        ("live fps (to complete file)", f"{n / live_s:.1f}"),
-        ("live fps (median frame)", f"{1000.0 / med(stats.frame_ms):.1f}"),
-        ("  render ms (median)", f"{med(render):.2f}"),
-        ("  pipeline ms (median)", f"{med(stats.pipeline_ms):.2f}"),
-        ("  logging ms (median)", f"{med(stats.log_ms):.2f}"),
-        (".rrd bytes per frame", f"{size / max(n, 1):,.0f}  ({size / 1e6:.1f} MB total)"),
-        ("replay fps (read + pipeline + log)", f"{rstats.frames / replay_s:.1f}"),
-        ("read-back fps (frames only)", f"{n_read / read_s:.1f}"),
+        ("frames", f"{stats.frames} sim frames at {size}, seed {seed} ({warmup} warm-up frames not timed)"),
+        ("live fps (until the file is complete)", f"{live.fps():.1f}"),
+        ("live fps (median frame interval)", f"{1000.0 / med(stats.frame_ms[skip]):.1f}"),
+        ("  wait for next frame ms (median)", f"{med(wait):.2f}"),
+        ("  pipeline ms (median)", f"{med(stats.pipeline_ms[skip]):.2f}"),
+        ("  logging ms (median)", f"{med(stats.log_ms[skip]):.2f}"),
+        ("  CPU ms per frame, all threads", f"{live.cpu_ms():.1f}"),
+        (".rrd bytes per frame", f"{n_bytes / max(stats.frames, 1):,.0f}  ({n_bytes / 1e6:.1f} MB in all)"),
+        ("replay fps (read + pipeline + log)", f"{replay.fps():.1f}  ({rstats.frames} frames)"),
+        ("  replay CPU ms per frame", f"{replay.cpu_ms():.1f}"),
     ]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
@@ -92,19 +96,26 @@ def bench_live(frames: int, seed: int, keep: Path | None) -> None:
         click.echo(f"live recording kept: {keep}")
 
 
-def _warm_up(params) -> None:
-    """Pay the one-time imports (rerun, open3d, the pipeline's) before the clock starts."""
-    import rerun  # noqa: F401
+class _Clock:
+    """Wall and CPU time from the end of the warm-up frames until ``stop()`` (file closed)."""
 
-    from ..pointcloud import _open3d
+    def __init__(self, warmup: int) -> None:
+        self.warmup, self.n = warmup, 0
+        self.t0 = self.c0 = self.t1 = self.c1 = 0.0
 
-    _open3d()
+    def tick(self, _seq: int, _trace: object) -> None:
+        self.n += 1
+        if self.n == self.warmup or (self.warmup == 0 and self.n == 1):
+            self.t0, self.c0 = time.perf_counter(), time.process_time()
 
+    def stop(self) -> None:
+        self.t1, self.c1 = time.perf_counter(), time.process_time()
 
-def _size_of(path: Path) -> tuple[int, int]:
-    from ..rrd import open_recording
+    def timed(self) -> int:
+        return self.n - max(self.warmup, 1)
 
-    with open_recording(path) as rec:
-        for r in rec.frames():
-            return r.frame.size
-    return (0, 0)
+    def fps(self) -> float:
+        return self.timed() / max(self.t1 - self.t0, 1e-9)
+
+    def cpu_ms(self) -> float:
+        return 1e3 * (self.c1 - self.c0) / max(self.timed(), 1)

@@ -38,28 +38,29 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     recordings/ and prints the path.
     """
     from ..blueprint import blueprint
-    from ..log import log_session, log_source_error
-    from ..recorder import Prefetch, graceful_stop, live_items, record
+    from ..log import log_session
+    from ..recorder import graceful_stop, record_source
     from ..sinks import open_session
     from ..sources import open_source
 
     params = build_params(method, params_file, overrides)
     src = _open(open_source, source, arg, frames, depth_mm, seed, model)
     name = f"live {src.name}"
-    session = open_session(options_from(**sink_kw), name, blueprint())
+    try:
+        session = open_session(options_from(**sink_kw), name, blueprint())
+    except BaseException:
+        src.close()
+        raise
     for line in session.where:
         click.echo(line, err=True)
-    ahead = Prefetch(src)
     try:
         try:
             log_session(session.rec, params, source=src.name)
             with graceful_stop() as stop:
-                stats = record(live_items(_errors_logged(ahead, src, session.rec, log_source_error)), session.rec,
-                               params, max_frames=frames, stop=stop)
+                stats = record_source(src, session.rec, params, max_frames=frames, stop=stop)
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:
-            ahead.close()
             src.close()
         end = getattr(src, "end_reason", None)
         click.echo(stats.summary() + (f"; source: {end}" if end and not stats.interrupted else ""), err=True)
@@ -86,14 +87,3 @@ def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm:
     except DetectorError as e:
         src.close()
         raise UserError(str(e)) from None
-
-
-def _errors_logged(frames, src, rec, log_error):
-    """The source's frames; frames it had to skip are logged to the status log as they show up."""
-    seen = 0
-    for frame in frames:
-        errors = getattr(src, "errors", [])
-        for err in errors[seen:]:
-            log_error(rec, err.name, err.reason)
-        seen = len(errors)
-        yield frame

@@ -32,7 +32,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
     """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording."""
     from ..blueprint import blueprint
     from ..log import log_session
-    from ..recorder import Prefetch, graceful_stop, record
+    from ..recorder import graceful_stop, record_recording
     from ..rrd import open_recording
     from ..sinks import open_session
 
@@ -49,13 +49,8 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
         try:
             log_session(session.rec, params, source=f"replay:{session_file.name}",
                         note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
-            ahead = Prefetch(recording.frames())
-            try:
-                with graceful_stop() as stop:
-                    stats = record(((rf.seq, rf.frame, rf.capture_ns) for rf in ahead), session.rec, params,
-                                   stop=stop)
-            finally:
-                ahead.close()
+            with graceful_stop() as stop:
+                stats = record_recording(recording, session.rec, params, stop=stop)
             if stats.frames == 0 and not stats.interrupted:
                 raise UserError(f"{session_file}: no complete frame to replay "
                                 f"({recording.incomplete} incomplete)")
