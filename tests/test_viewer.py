@@ -207,7 +207,7 @@ def test_replay_with_other_gamma_gives_different_trace(session, tmp_path):
 def test_compare_exit_status_says_whether_runs_agree(session, tmp_path):
     same, other = tmp_path / "same.rrd", tmp_path / "other.rrd"
     assert invoke("replay", str(session), "-o", str(same)).exit_code == 0
-    assert invoke("replay", str(session), "-o", str(other), "--set", "max_residual=5").exit_code == 0
+    assert invoke("replay", str(session), "-o", str(other), "--set", "min_points=8").exit_code == 0
     agree = invoke("compare", str(session), str(same))
     assert agree.exit_code == 0 and "0 differ" in agree.output
     differ = invoke("compare", str(session), str(other))
