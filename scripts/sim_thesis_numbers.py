@@ -29,11 +29,12 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=240)
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--conditions", default="led,daylight,dark,glare")
+    ap.add_argument("--method", default="thesis", help="Pipeline method (default: the thesis's).")
     ap.add_argument("--json", help="Also write the evaluation (without frames) here.")
     args = ap.parse_args()
     cfg = SceneConfig(conditions=tuple(args.conditions.split(",")))
     poses = random_poses(args.frames, np.random.default_rng([args.seed, 0x7A1]), cfg.distance_mm, cfg.max_angle_deg)
-    params = Params()
+    params = Params(method=args.method)
     results, truths = [], {}
     t0 = time.perf_counter()
     for i, (R, t) in enumerate(poses):
@@ -41,8 +42,8 @@ def main() -> None:
         frame = render(R, t, cfg.conditions[i % len(cfg.conditions)], [args.seed, i], cfg, name=name, index=i)
         results.append(run(frame, params).to_result())
         truths[name] = frame.truth.to_dict()
-    ev = evaluate(results, truths, method="thesis", subsets={"LED": ["led"]})
-    print(f"{args.frames} simulated frames, seed {args.seed}, thesis parameters, "
+    ev = evaluate(results, truths, method=args.method, subsets={"LED": ["led"]})
+    print(f"{args.frames} simulated frames, seed {args.seed}, method {args.method} (default parameters), "
           f"{time.perf_counter() - t0:.0f} s")
     print(f"{'group':16s} {'n':>4s} {'>=4':>6s} {'>=6':>6s} {'8':>6s} {'circle mean':>11s}  "
           + " ".join(f"{c:>4d}" for c in range(1, 11)) + "   wrong  std x/y/z mm  std roll/pitch/yaw deg")
