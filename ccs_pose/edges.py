@@ -142,38 +142,50 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     P, N = ellipse_points(centers, axes, angles, n_rays)
     s, ok = _edge_offsets(gray, origin, P, N, 1.5 + window * axes.min(axis=1), polarity, n_samples, min_contrast)
     far = np.asarray(far, float)
-    usable = np.ones(ok.shape, bool)
-    keep = ok
     radial = np.einsum("mrk,mrk->mr", P - centers[:, None, :], N)
     wall = -np.maximum(np.einsum("mrk,mk->mr", N, far), 0.0)
     has_wall = np.linalg.norm(far, axis=1) > 0
     A = np.concatenate([N, radial[..., None], wall[..., None]], axis=2)  # (m, rays, 4): δx, δy, κ, β
+    A[~has_wall, :, 3] = 0.0
+    need = max(8.0, min_support * n_rays)
+    sel = ok.copy()
+    for _ in range(3):  # trim at 3 robust σ (MAD): a neighbour's edge must not drag the rim
+        x = _weighted_lstsq(A, s, sel, has_wall)
+        res = np.einsum("mrk,mk->mr", A, x) - s
+        absr = np.sort(np.where(sel, np.abs(res), np.inf), axis=1)
+        cnt = sel.sum(axis=1)
+        med = absr[np.arange(m), np.maximum(cnt - 1, 0) // 2]
+        sigma = 1.4826 * np.where(cnt > 0, med, 0.0)
+        new = ok & (np.abs(res) < np.maximum(3.0 * sigma, 0.25)[:, None])
+        if np.array_equal(new, sel):
+            break
+        sel = new
+    x = _weighted_lstsq(A, s, sel, has_wall)
+    res = np.einsum("mrk,mk->mr", A, x) - s
+    count = sel.sum(axis=1)
+    rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
     out: list[EdgeMeasurement | None] = []
     for i in range(m):
-        sel = keep[i]
-        n_use = int(usable[i].sum())
-        Ai = A[i] if has_wall[i] else A[i][:, :3]
-        for _ in range(3):  # trim at 3 robust σ (MAD): a neighbour's edge must not drag the rim
-            if sel.sum() < max(8, min_support * n_use):
-                break
-            x, *_ = np.linalg.lstsq(Ai[sel], s[i][sel], rcond=None)
-            res = Ai @ x - s[i]
-            sigma = 1.4826 * float(np.median(np.abs(res[sel])))
-            new = keep[i] & (np.abs(res) < max(3.0 * sigma, 0.25))
-            if np.array_equal(new, sel):
-                break
-            sel = new
-        support = float(sel.sum()) / max(n_use, 1)
-        if sel.sum() < max(8, min_support * n_use) or support < min_support:
+        support = float(count[i]) / n_rays
+        if count[i] < need or support < min_support or not np.all(np.isfinite(x[i])):
             out.append(None)
             continue
-        x, *_ = np.linalg.lstsq(Ai[sel], s[i][sel], rcond=None)
-        rms = float(np.sqrt(np.mean((Ai[sel] @ x - s[i][sel]) ** 2)))
-        c = centers[i] + x[:2]
-        pts = P[i][sel] + s[i][sel][:, None] * N[i][sel]
-        out.append(EdgeMeasurement((float(c[0]), float(c[1])), (float(axes[i, 0] * (1 + x[2])),
-                                   float(axes[i, 1] * (1 + x[2]))), float(angles[i]), support, rms, pts))
+        c = centers[i] + x[i, :2]
+        pts = P[i][sel[i]] + s[i][sel[i]][:, None] * N[i][sel[i]]
+        k = 1.0 + float(x[i, 2])
+        out.append(EdgeMeasurement((float(c[0]), float(c[1])), (float(axes[i, 0] * k), float(axes[i, 1] * k)),
+                                   float(angles[i]), support, float(rms[i]), pts))
     return out
+
+
+def _weighted_lstsq(A: np.ndarray, b: np.ndarray, w: np.ndarray, has_wall: np.ndarray) -> np.ndarray:
+    """Per ellipse, least squares of A x = b over the rays where w is true (batched normal equations)."""
+    W = w.astype(np.float64)
+    AtA = np.einsum("mri,mr,mrj->mij", A, W, A)
+    Atb = np.einsum("mri,mr,mr->mi", A, W, b)
+    AtA[~has_wall, 3, 3] = 1.0  # β is not estimated there: keep the system regular
+    AtA += np.eye(A.shape[2]) * 1e-9
+    return np.linalg.solve(AtA, Atb[..., None])[..., 0]
 
 
 def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Every tunable constant of the pipeline, in one validated, serialisable object.
 
-The defaults of the thesis method are the thesis's own values (chapter 4, Listings
-A.2–A.5). A recording stores ``Params.to_dict()``; ``Params.from_dict`` of that restores
+The default method is the robust one; the preprocessing and gate defaults are the
+thesis's own values (chapter 4, Listings A.2–A.5), shared by both methods. A recording stores ``Params.to_dict()``; ``Params.from_dict`` of that restores
 the exact run, and ``with_overrides(["gamma=0.8"])`` is what ``--set`` does.
 """
 
@@ -19,8 +19,8 @@ METHODS = ("thesis", "robust")
 class Params:
     """Pipeline parameters. Units: pixels unless the name says otherwise."""
 
-    method: str = "thesis"
-    """'thesis' reproduces chapter 4 faithfully; 'robust' is the improved method."""
+    method: str = "robust"
+    """'robust' (the default) or 'thesis', which reproduces chapter 4 faithfully."""
 
     # --- preprocessing (thesis Listing A.2) ---
     median_ksize: int = 5
@@ -57,8 +57,8 @@ class Params:
     """Fewest distinct centres PnP is run on."""
 
     # --- robust method; ignored by 'thesis' ---
-    candidate_min_points: int = 12
-    """Robust: contours with fewer points are not fitted (the smallest circle at 600 mm has ~20)."""
+    candidate_min_points: int = 20
+    """Robust: contours with fewer points are not fitted (the smallest circle at 600 mm has ~24)."""
     candidate_max_edge_rms: float = 1.5
     """Robust: a candidate ellipse's RMS geometric (Sampson) distance to its contour, px."""
     candidate_axis_ratio: float = 1.6

@@ -47,7 +47,7 @@ _RING = np.array([[17.3 * math.cos(a), -1.76 + 17.3 * math.sin(a), 0.0]
 
 
 def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
-    """Union of the boxes plus 15 %; with only the upper box, grown down and sideways to the DC part.
+    """Union of the boxes plus 6 %; with only the upper box, grown down and sideways to the DC part.
 
     In the socket frame the J1772 box spans about 31 mm and the DC part reaches 35 mm
     below it and 6.5 mm beyond it on each side (SOCKET.md), hence the factors.
@@ -60,7 +60,7 @@ def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
         boxes.append(Rect(up.x1 - 0.25 * up.width, up.y2, up.x2 + 0.25 * up.width, up.y2 + 1.2 * up.height))
     x1, y1 = min(b.x1 for b in boxes), min(b.y1 for b in boxes)
     x2, y2 = max(b.x2 for b in boxes), max(b.y2 for b in boxes)
-    mx, my = 0.15 * (x2 - x1), 0.15 * (y2 - y1)
+    mx, my = 0.06 * (x2 - x1), 0.06 * (y2 - y1)
     crop = Rect(max(0, int(x1 - mx)), max(0, int(y1 - my)), min(width, int(math.ceil(x2 + mx))),
                 min(height, int(math.ceil(y2 + my))))
     if crop.is_inverted or crop.width < 8 or crop.height < 8:
@@ -201,7 +201,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
     if p.refine_edges and sol is not None:
         # second pass: the pose predicts better than the match did; look again for what is missing
         missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
-        if missing and len(tr.centre_ids) < 8:
+        if missing and len(tr.centre_ids) < 7:
             # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
             pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
             if _remeasure(tr, p, pred, measured, missing, window=0.05):
@@ -239,7 +239,8 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     uv = raw_uv.copy()
     sols: list = []
     dropped: list[int] = []
-    for _ in range(3 if p.correct_centres else 2):
+    rounds = 0
+    while rounds < (2 if p.correct_centres else 1):
         sols = solve_ippe(uv, flat, intr)
         if not sols:
             tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
@@ -256,6 +257,7 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
             ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
             obj, flat, raw_uv, uv = obj[keep], flat[keep], raw_uv[keep], uv[keep]
             continue
+        rounds += 1
         if p.correct_centres:
             uv = raw_uv + _perspective_offsets(rvec, tvec, intr.K, cids, p)
     for cid in dropped:
