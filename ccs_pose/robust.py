@@ -167,7 +167,7 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
         raw = fit_contours(tr.contours, FitGates(p.candidate_min_points, math.inf, 0.99))
         tr.fits = _gate_candidates(raw, p, large_px)
     cands = [Candidate(i, np.array(f.center), f.mean_radius) for i, f in enumerate(tr.fits) if f.accepted]
-    if not cands and prior is None:
+    if not cands and not p.refine_edges:
         return tr.fail(T.NO_ELLIPSES, f"no candidate ellipse among {len(tr.fits)} contours")
     with _timed(tr, "classify"):
         m = match(cands, large_px, tol=p.match_tol)
