@@ -12,9 +12,10 @@ from typing import Any
 
 from . import paths
 
-EYE_M = (-0.30, -0.22, -0.12)
-"""Default 3-D eye: behind, above and left of the camera (camera frame: x right, y down, z forward)."""
-LOOK_AT_M = (0.0, 0.0, 0.35)
+EYE_M = (-0.2, -0.15, -0.05)
+"""Default 3-D eye: above and left of the camera, a little ahead of it (camera frame: x right, y down,
+z forward), so that the socket (cloud, model, axes) and the camera frustum are both in view."""
+LOOK_AT_M = (0.0, 0.0, 0.30)
 """Where the socket usually is during an approach."""
 
 
