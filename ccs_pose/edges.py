@@ -115,7 +115,7 @@ def measure_ellipses(gray: np.ndarray, origin: tuple[int, int], predictions: lis
 
 
 def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple], polarity: np.ndarray | None,
-                    far: np.ndarray, *, n_rays: int = 64, n_samples: int = 17, min_contrast: float = 3.0,
+                    far: np.ndarray, *, n_rays: int = 48, n_samples: int = 13, min_contrast: float = 3.0,
                     min_support: float = 0.5, window: float = 0.2) -> list[EdgeMeasurement | None]:
     """Re-measure the centres (and scale) of ellipses whose shape the pose predicts.
 
