@@ -89,6 +89,15 @@ class Params:
     """Robust: smallest σ the face plane's normal is credited with (stereo noise is correlated)."""
     depth_plane_sigma_mm: float = 1.0
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused)."""
+    track: int = 1
+    """Robust, live and replay only: 1 = track the socket from frame to frame (``ccs_pose.track``)."""
+    track_skip_candidates: int = 1
+    """Robust, when tracking: 1 = measure the circles where the tracked pose predicts them and skip
+    the contours and the pattern match (falls back to them when that finds too little)."""
+    track_process_mm: float = 2.0
+    """Tracker: how far (σ, mm) the socket may move relative to the camera between two frames."""
+    track_process_deg: float = 0.5
+    """Tracker: how far (σ, degrees) it may turn between two frames."""
     max_plane_disagreement_deg: float = 6.0
     """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
 
@@ -199,7 +208,9 @@ def _problems(p: Params) -> Iterable[str]:
         yield "rim_depth_mm and pin_depth_mm must be within ±20 mm"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
-    for name in ("refine_edges", "correct_centres", "fuse_depth_plane"):
+    if not (p.track_process_mm > 0 and p.track_process_deg > 0):
+        yield "track_process_mm and track_process_deg must be > 0"
+    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "track", "track_skip_candidates"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 < p.min_edge_support <= 1:

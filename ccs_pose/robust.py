@@ -157,12 +157,25 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
         except CropError as e:
             return tr.fail(T.BAD_RECTANGLES, str(e))
         tr.images = stages(frame.image, tr.crop, p)
-    with _timed(tr, "contours"):
-        tr.contours = contours(tr.images["canny"], tr.crop)
     tr.z_mean_mm = mean_depth(frame.depth_mm, tr.crop)
     large_px = LARGE_RADIUS_MM * intr.f_mean / tr.z_mean_mm if tr.z_mean_mm else None
     if large_px is not None:
         tr.expected_radius_px = {k: r * large_px for k, r in SIZE_RATIOS.items()}
+    if prior is not None and p.refine_edges and p.track_skip_candidates:
+        # Tracking: the previous pose predicts every circle; measure them directly and skip the
+        # contours and the pattern match, unless that finds too little.
+        with _timed(tr, "pnp"):
+            out = _measure_and_solve(tr, frame, p, plane_homography(np.asarray(prior[0]), np.asarray(prior[1]),
+                                                                     intr.K), prior)
+        tr.notes.pop("blur", None)
+        if out.ok or out.failure == T.UNTRUSTED:
+            out.notes["match"] = "skipped: circles predicted from the tracked pose"
+            return out
+        tr = T.Trace(frame=frame.name, params=p, crop=tr.crop, images=tr.images, z_mean_mm=tr.z_mean_mm,
+                     expected_radius_px=tr.expected_radius_px, timings_ms=dict(tr.timings_ms),
+                     notes={"prior": tr.notes["prior"], "tracked_attempt": out.reason})
+    with _timed(tr, "contours"):
+        tr.contours = contours(tr.images["canny"], tr.crop)
     with _timed(tr, "fit"):
         raw = fit_contours(tr.contours, FitGates(p.candidate_min_points, math.inf, 0.99))
         tr.fits = _gate_candidates(raw, p, large_px)

@@ -50,3 +50,23 @@ def test_track_rejects_a_misread_frame_and_follows_a_real_move():
     states = [trk.update(_trace(12 + k, R0, t0 + [0, 0, 40.0])).status for k in range(5)]
     assert "lost" in states and states[-1] in ("started", "tracking")
     assert abs(trk.x[5] - 340) < 1.5
+
+
+def test_tracked_frames_skip_the_search_and_keep_the_accuracy():
+    """Live: the tracked pose predicts the circles, so the contours and the match are skipped."""
+    from ccs_pose import run
+    from ccs_pose.sim import SimSource
+
+    params = Params()
+    with SimSource(trajectory="approach", frames=12, seed=5) as src:
+        frames = list(src)
+    trk, prior, skipped, errs = Tracker(params.track_process_mm, params.track_process_deg), None, 0, []
+    for f in frames:
+        tr = run(f, params, prior)
+        skipped += tr.notes.get("match") == "skipped: circles predicted from the tracked pose"
+        if tr.ok:
+            errs.append(np.linalg.norm(tr.pose.t_mm - f.truth.t_mm))
+        st = trk.update(tr)
+        prior = (st.R, st.t_mm) if st.R is not None else None
+    assert skipped >= 8
+    assert len(errs) >= 10 and np.median(errs) < 1.5
