@@ -101,21 +101,23 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
     import rerun as rr
 
     rec.log(paths.RAW_IMAGE, image_u8(frame.image, "BGR"))
-    if frame.depth_mm is not None:
-        h, w = frame.depth_mm.shape
-        p0, p1, p2, p3 = depth_planes(frame.depth_mm)
-        rec.log(paths.RAW_DEPTH, rr.AnyValues(encoding=paths.DEPTH_ENCODING, width=w, height=h,
-                                              plane0=p0, plane1=p1, plane2=p2, plane3=p3))
-        rec.log(paths.DEPTH_VIEW, rr.DepthImage(depth_preview(frame.depth_mm), meter=1000.0))
-    else:
-        rec.log(paths.RAW_DEPTH, rr.Clear(recursive=False))
-        rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
-    rec.log(paths.RAW_CALIBRATION, rr.AnyValues(calibration=json.dumps(frame.intrinsics.to_dict())))
-    rec.log(paths.RAW_RECTS, rr.AnyValues(rects=json.dumps(rects_to_json(frame.rects))))
     meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
             "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None,
             "truth": None if frame.truth is None else frame.truth.to_dict()}
-    rec.log(paths.RAW_FRAME, rr.AnyValues(meta=json.dumps(meta, default=_json_default)))
+    values: dict[str, Any] = {"meta": json.dumps(meta, default=_json_default),
+                              "calibration": json.dumps(frame.intrinsics.to_dict()),
+                              "rects": json.dumps(rects_to_json(frame.rects))}
+    if frame.depth_mm is not None:
+        h, w = frame.depth_mm.shape
+        planes = depth_planes(frame.depth_mm)
+        values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h,
+                      **{f"depth_plane{k}": p for k, p in enumerate(planes)})
+        rec.log(paths.DEPTH_VIEW, rr.DepthImage(depth_preview(frame.depth_mm), meter=1000.0))
+    else:
+        rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
+    # one row: with depth it is several MB and leaves the batcher at once, so a file cut
+    # short holds every earlier frame's raw inputs whole
+    rec.log(paths.RAW_FRAME, rr.AnyValues(**values))
 
 
 def image_u8(img: np.ndarray, color_model: str) -> Any:

@@ -79,16 +79,15 @@ RESULT = "results/frame"
 
 # --- raw inputs (with IMAGE) --------------------------------------------------------------
 RAW_IMAGE = IMAGE
-RAW_DEPTH = "raw/depth"
-"""Depth, float32 millimetres with NaN, exactly as the Frame held it, as byte planes (log.depth_planes)."""
-DEPTH_ENCODING = "float32-byte-planes"
-RAW_CALIBRATION = "raw/calibration"
-RAW_RECTS = "raw/rects"
 RAW_FRAME = "raw/frame"
-"""Frame name, source index, timestamp, ground truth: JSON."""
+"""Everything else a Frame holds, in one row per frame, so it reaches the file in one piece:
+``meta`` (name, source index, timestamp, capture time, ground truth: JSON), ``calibration``
+and ``rects`` (JSON), and the depth (float32 mm, NaN kept, exactly) as four byte planes
+``depth_plane0..3`` with ``depth_width``, ``depth_height``, ``depth_encoding``."""
+DEPTH_ENCODING = "float32-byte-planes"
 
 PROPERTY = "ccs_viz"
 """Recording property (entity ``/__properties/ccs_viz``) carrying marker, version, Params."""
 MARKER = "ccs-viz recording"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Bumped when the raw-input layout changes, so an old reader refuses a newer file."""

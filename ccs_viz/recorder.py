@@ -53,78 +53,6 @@ def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
         yield seq, frame, log.capture_ns(frame, now - t0)
 
 
-class Prefetch:
-    """Iterate ``frames`` in a background thread, ``depth`` frames ahead.
-
-    Rendering (sim) or waiting for a camera then overlaps with the pipeline and the
-    logging on the other core; NumPy, OpenCV and camera SDKs release the GIL while they
-    work. The main thread keeps the signals (Ctrl-C) and all Rerun logging. An exception
-    in the source is re-raised in the consumer; ``close()`` stops the thread before the
-    caller closes the source.
-    """
-
-    _END = object()
-
-    def __init__(self, frames: Iterable[Frame], depth: int = 2) -> None:
-        import queue
-        import threading
-
-        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
-        self._stop = threading.Event()
-        self._it = iter(frames)
-        self._thread = threading.Thread(target=self._work, name="ccs-viz-source", daemon=True)
-        self._thread.start()
-
-    def _work(self) -> None:
-        import queue
-
-        item: Any = self._END
-        try:
-            for item in self._it:
-                while not self._stop.is_set():
-                    try:
-                        self._q.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if self._stop.is_set():
-                    return
-            item = self._END
-        except BaseException as e:  # noqa: BLE001 - handed to the consumer, which re-raises it
-            item = _Raised(e)
-        while not self._stop.is_set():
-            try:
-                self._q.put(item, timeout=0.1)
-                return
-            except queue.Full:
-                continue
-
-    def __iter__(self) -> Iterator[Frame]:
-        import queue
-
-        while True:
-            try:
-                item = self._q.get(timeout=0.1)
-            except queue.Empty:
-                if not self._thread.is_alive() and self._q.empty():
-                    return
-                continue
-            if item is self._END:
-                return
-            if isinstance(item, _Raised):
-                raise item.error
-            yield item
-
-    def close(self, timeout_s: float = 10.0) -> None:
-        self._stop.set()
-        self._thread.join(timeout_s)
-
-
-@dataclass(frozen=True)
-class _Raised:
-    error: BaseException
-
-
 def run_pipeline(frame: Frame, params: Params) -> Trace:
     """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on."""
     from ccs_pose import run
@@ -157,7 +85,6 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             trace = run_pipeline(frame, params)
             t2 = time.perf_counter()
             log.log_frame(rec, seq, frame, trace, t_ns, cloud)
-            rec.flush(timeout_sec=0.0)  # hand the whole frame to the sinks now: a cut file loses whole frames
             t3 = time.perf_counter()
             stats.frames += 1
             stats.status[trace.status] += 1
@@ -213,27 +140,23 @@ def graceful_stop() -> Iterator[StopRequest]:
 
 def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
                   stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None) -> Stats:
-    """A live source's frames, read one ahead in a thread, run and logged.
+    """A live source's frames, run and logged, one after the other.
 
     Frames the source had to skip (``src.errors``) go to the status log as they show up.
-    The caller still owns (and closes) the source.
+    The caller still owns (and closes) the source. Reading the source in a thread was
+    measured slower on two cores (bench live: 18 vs 22 frames/s): the render, the
+    pipeline and Rerun's encoder threads already keep both cores busy, and a second
+    Python thread only adds GIL hand-overs.
     """
-    ahead = Prefetch(src)
-    try:
-        return record(live_items(_errors_logged(ahead, src, rec)), rec, params, max_frames=max_frames, stop=stop,
-                      on_frame=on_frame)
-    finally:
-        ahead.close()
+    return record(live_items(_errors_logged(src, src, rec)), rec, params, max_frames=max_frames, stop=stop,
+                  on_frame=on_frame)
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,
                      on_frame: Callable[[int, Trace], None] | None = None) -> Stats:
-    """Replay: a recording's frames (``ccs_viz.rrd.Recording``), read ahead, on their recorded timelines."""
-    ahead = Prefetch(recording.frames())
-    try:
-        return record(((r.seq, r.frame, r.capture_ns) for r in ahead), rec, params, stop=stop, on_frame=on_frame)
-    finally:
-        ahead.close()
+    """Replay: a recording's frames (``ccs_viz.rrd.Recording``) on their recorded timelines."""
+    return record(((r.seq, r.frame, r.capture_ns) for r in recording.frames()), rec, params, stop=stop,
+                  on_frame=on_frame)
 
 
 def _errors_logged(frames: Iterable[Frame], src: Any, rec: Any) -> Iterator[Frame]:

@@ -43,7 +43,9 @@ CONTENT_KINDS = (1, 2, 3)
 """SetStoreInfo, ArrowMsg, BlueprintActivationCommand."""
 END_KIND = 0
 
-_RAW = (paths.RAW_IMAGE, paths.RAW_CALIBRATION, paths.RAW_RECTS, paths.RAW_FRAME)
+_RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
+_FRAME_TEXT = ("meta", "calibration", "rects")
+_FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
 
 
 @dataclass(frozen=True)
@@ -80,15 +82,26 @@ class Recording:
         return str(self.properties.get("version", "unknown"))
 
     def frames(self) -> Iterator[RecordedFrame]:
-        """Every complete frame, as its raw inputs complete in the file (file order)."""
+        """Every complete frame, in ``frame`` order.
+
+        A frame's image and its ``raw/frame`` row can reach the file in different chunks
+        (a frame without depth is small and waits in Rerun's batcher), so complete frames
+        are held until the frames before them are out; the writer numbers frames 0, 1, 2 ...
+        """
         pending: dict[int, dict[str, Any]] = {}
+        ready: dict[int, dict[str, Any]] = {}
         self.incomplete = 0
-        content = ["/" + p for p in _RAW + (paths.RAW_DEPTH,)]
-        for path, seq, value in self._rows(content):
+        next_seq = 0
+        for path, seq, value in self._rows(["/" + p for p in _RAW]):
             got = pending.setdefault(seq, {})
             got[path] = value
-            if _complete(got):
-                yield _frame(seq, pending.pop(seq), self.path)
+            if all(p in got for p in _RAW):
+                ready[seq] = pending.pop(seq)
+            while next_seq in ready:
+                yield _frame(next_seq, ready.pop(next_seq), self.path)
+                next_seq += 1
+        for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
+            yield _frame(seq, ready.pop(seq), self.path)
         self.incomplete = len(pending)
 
     def require_frames(self) -> None:
@@ -253,55 +266,61 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
             if b.is_valid and len(b) and f:
                 yield path, int(seq), (b.values[0].values.to_numpy(zero_copy_only=False), f[0])
         return
-    if path == paths.RAW_DEPTH:
-        keys = ("plane0", "plane1", "plane2", "plane3", "width", "height", "encoding")
-        if not set(keys) <= names:
-            return  # e.g. the Clear of a frame without depth
-        cols = {k: rb.column(k) for k in keys}
-        for i, seq in enumerate(seqs):
-            planes = [cols[f"plane{k}"][i] for k in range(4)]
-            if all(p.is_valid and len(p) for p in planes):
-                yield path, int(seq), ([p.values.to_numpy(zero_copy_only=False) for p in planes],
-                                       {k: cols[k][i].as_py()[0] for k in ("width", "height", "encoding")})
+    if path == paths.RAW_FRAME:
+        yield from _frame_rows(rb, names, seqs)
         return
-    column = {paths.RAW_CALIBRATION: "calibration", paths.RAW_RECTS: "rects", paths.RAW_FRAME: "meta",
-              paths.RESULT: "TextDocument:text"}.get(path)
-    if column is None or column not in names:
+    if path != paths.RESULT or "TextDocument:text" not in names:
         return
-    col = rb.column(column)
+    col = rb.column("TextDocument:text")
     for i, seq in enumerate(seqs):
         cell = col[i].as_py()
         if cell:
             yield path, int(seq), cell[0]
 
 
-def _complete(got: dict[str, Any]) -> bool:
-    if not all(p in got for p in _RAW):
-        return False
-    meta = json.loads(got[paths.RAW_FRAME])
-    return paths.RAW_DEPTH in got or not meta.get("has_depth", False)
+def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[str, int, Any]]:
+    """raw/frame rows as dicts: the JSON texts, and the depth's planes and size when present."""
+    if not set(_FRAME_TEXT) <= names:
+        return
+    depth = set(_FRAME_DEPTH) <= names
+    cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH or k.startswith("depth_plane")}
+    for i, seq in enumerate(seqs):
+        row: dict[str, Any] = {}
+        for k in _FRAME_TEXT + (_FRAME_DEPTH if depth else ()):
+            cell = cols[k][i].as_py()
+            if cell:
+                row[k] = cell[0]
+        if not all(k in row for k in _FRAME_TEXT):
+            continue
+        if depth and "depth_encoding" in row:
+            cells = [cols.get(f"depth_plane{k}") for k in range(4)]
+            planes = [c[i] for c in cells if c is not None]
+            if len(planes) == 4 and all(p.is_valid and len(p) for p in planes):
+                row["depth_planes"] = [p.values.to_numpy(zero_copy_only=False) for p in planes]
+        yield paths.RAW_FRAME, int(seq), row
 
 
 def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
     """Rebuild the exact Frame from its raw rows."""
     import rerun as rr
 
-    meta = json.loads(got[paths.RAW_FRAME])
+    row = got[paths.RAW_FRAME]
+    meta = json.loads(row["meta"])
     data, fmt = got[paths.RAW_IMAGE]
     if fmt.get("color_model") != rr.ColorModel.BGR.value or fmt.get("channel_datatype") != rr.ChannelDatatype.U8.value:
         raise UserError(f"{src}: frame {seq}: raw image is not 8-bit BGR")
     image = np.array(data, dtype=np.uint8).reshape(fmt["height"], fmt["width"], 3)
     depth = None
     if meta.get("has_depth"):
-        planes, dmeta = got[paths.RAW_DEPTH]
-        if dmeta["encoding"] != paths.DEPTH_ENCODING or any(len(p) != dmeta["width"] * dmeta["height"] for p in planes):
+        w, h, planes = row.get("depth_width"), row.get("depth_height"), row.get("depth_planes")
+        if row.get("depth_encoding") != paths.DEPTH_ENCODING or planes is None or any(len(p) != w * h for p in planes):
             raise UserError(f"{src}: frame {seq}: raw depth is not {paths.DEPTH_ENCODING} of its size")
-        depth = depth_from_planes(planes, dmeta["width"], dmeta["height"])
-    rects = json.loads(got[paths.RAW_RECTS])
+        depth = depth_from_planes(planes, w, h)
+    rects = json.loads(row["rects"])
     truth = meta.get("truth")
     frame = Frame(
         name=meta["name"], image=image, depth_mm=depth,
-        intrinsics=Intrinsics.from_json(json.loads(got[paths.RAW_CALIBRATION])),
+        intrinsics=Intrinsics.from_json(json.loads(row["calibration"])),
         rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
                          lower=None if rects["lower"] is None else Rect(*rects["lower"])),
         index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),

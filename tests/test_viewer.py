@@ -83,7 +83,7 @@ def test_live_logs_every_stage_entity(session):
                 paths.WORLD, paths.CAMERA, paths.POINTS, paths.SOCKET, paths.SOCKET_MODEL,
                 *paths.POSITION.values(), *paths.ROTATION.values(), paths.CENTRES_FOUND, paths.REPROJECTION,
                 paths.stage_ms("preprocess"), paths.stage_ms("total"), paths.STATUS_LOG, paths.RESULT,
-                paths.RAW_DEPTH, paths.RAW_CALIBRATION, paths.RAW_RECTS, paths.RAW_FRAME,
+                paths.DEPTH_VIEW, paths.RAW_FRAME,
                 "__properties/" + paths.PROPERTY}
     assert expected <= found, f"missing: {sorted(expected - found)}"
 

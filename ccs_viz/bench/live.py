@@ -25,9 +25,11 @@ import click
 @click.option("--frames", type=click.IntRange(min=10), default=100, show_default=True)
 @click.option("--warmup", type=click.IntRange(min=0), default=5, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--method", type=click.Choice(["thesis", "robust"]), default=None,
+              help="Pipeline method (default: Params' default).")
 @click.option("--keep", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Keep the live recording here instead of a temporary file.")
-def bench_live(frames: int, warmup: int, seed: int, keep: Path | None) -> None:
+def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Path | None) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
     from ccs_pose import Params
     from ccs_pose.source import SourceError
@@ -42,7 +44,7 @@ def bench_live(frames: int, warmup: int, seed: int, keep: Path | None) -> None:
 
     if warmup >= frames:
         raise UserError(f"--warmup ({warmup}) must be below --frames ({frames})")
-    params = Params()
+    params = Params() if method is None else Params(method=method)
     with tempfile.TemporaryDirectory(prefix="ccs-viz-bench-") as tmp:
         live_file = keep or Path(tmp) / "live.rrd"
         try:
@@ -78,7 +80,8 @@ def bench_live(frames: int, warmup: int, seed: int, keep: Path | None) -> None:
     cfg = SceneConfig()  # what open_source("sim") renders
     size = f"{cfg.width}×{cfg.height}"
     rows = [
-        ("frames", f"{stats.frames} sim frames at {size}, seed {seed} ({warmup} warm-up frames not timed)"),
+        ("frames", (f"{stats.frames} sim frames at {size}, seed {seed}, method {params.method} "
+                    f"({warmup} warm-up frames not timed)")),
         ("live fps (until the file is complete)", f"{live.fps():.1f}"),
         ("live fps (median frame interval)", f"{1000.0 / med(stats.frame_ms[skip]):.1f}"),
         ("  wait for next frame ms (median)", f"{med(wait):.2f}"),
