@@ -4,8 +4,8 @@ Reading uses rerun-sdk's own reader (``rerun.chunk.RrdReader``). A ``.rrd`` cut 
 killed process, a full disk, a power loss) has no footer and ends inside a message; the
 reader refuses such a file, so ``_recover`` walks the file's message framing, keeps every
 complete message and hands that prefix to the reader. A frame counts as recovered when
-all its raw inputs (image, calibration, rectangles, metadata and, when it had one, depth)
-made it into the file; the others are counted and dropped.
+both its raw rows (``camera/image`` and ``raw/frame``: metadata, calibration, rectangles,
+depth) made it into the file; the others are counted and dropped.
 
 The .rrd framing (rerun 0.41, ``re_log_encoding``): a 12-byte stream header ``RRF2`` +
 version + options, then messages of a 16-byte header (kind u64 LE, payload length u64 LE)
@@ -38,10 +38,8 @@ from .sinks import APPLICATION_ID
 FOURCC = b"RRF2"
 STREAM_HEADER = 12
 MESSAGE_HEADER = 16
-TRAILER = 32
 CONTENT_KINDS = (1, 2, 3)
-"""SetStoreInfo, ArrowMsg, BlueprintActivationCommand."""
-END_KIND = 0
+"""SetStoreInfo, ArrowMsg, BlueprintActivationCommand (0, end of stream, is never kept)."""
 
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 _FRAME_TEXT = ("meta", "calibration", "rects")
@@ -67,6 +65,8 @@ class Recording:
     """File size when the file was cut short; None when complete."""
     incomplete: int = 0
     """Frames seen with some but not all raw inputs (set after iterating ``frames()``)."""
+    damage: str | None = None
+    """Why reading stopped early inside the complete part of the file, if it did."""
     _readable: Path | None = None
     _tmpdir: str | None = field(default=None, repr=False)
 
@@ -131,7 +131,7 @@ class Recording:
             for chunk in reader.stream().filter(content=content, is_static=False):
                 yield from _decode_chunk(chunk)
         except RuntimeError as e:  # a damaged message past the framing check: keep what came before
-            warnings.warn(f"{self.path}: stopped reading at a damaged message ({str(e).splitlines()[0]})")
+            self.damage = f"stopped reading at a damaged message ({str(e).splitlines()[0]})"
 
     def close(self) -> None:
         if self._tmpdir is not None:

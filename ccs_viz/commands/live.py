@@ -32,10 +32,18 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
 @sink_options
 def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, model: Path | None,
          method: str | None, params_file: Path | None, overrides: tuple[str, ...], **sink_kw: object) -> None:
-    """Log every stage of every frame of SOURCE (sim, zed, realsense, folder DATASET, video FILE|INDEX).
+    """Log every stage of every frame of SOURCE to Rerun (default: the simulator).
+
+    \b
+    SOURCE ARG:
+      sim [approach|random|protocol]   simulated robot approach (default), random poses, thesis protocol
+      zed [FILE.svo]                   ZED camera, or a recorded .svo
+      realsense [SERIAL|FILE.bag]      RealSense camera, or a recorded .bag/.db3
+      folder DATASET                   a dataset folder played as a stream
+      video FILE|INDEX                 a video file or camera index (depth: --depth-mm, or none)
 
     With no sink option, spawns the viewer when there is a display, else saves into
-    recordings/ and prints the path.
+    recordings/ and prints the path. Ctrl-C stops after the current frame; the file is complete.
     """
     from ..blueprint import blueprint
     from ..log import log_session

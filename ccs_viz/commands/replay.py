@@ -54,6 +54,8 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
             if stats.frames == 0 and not stats.interrupted:
                 raise UserError(f"{session_file}: no complete frame to replay "
                                 f"({recording.incomplete} incomplete)")
+            if recording.damage is not None:
+                click.echo(f"{session_file}: {recording.damage}", err=True)
             if recording.truncated_at is not None:
                 click.echo(f"{session_file}: file truncated at byte {recording.truncated_at}: recovered "
                            f"{stats.frames} complete frames, dropped {recording.incomplete} incomplete", err=True)
