@@ -35,11 +35,14 @@ def blueprint() -> Any:
     stages = [rrb.Spatial2DView(origin=path, contents="$origin", name=name)
               for name, path in paths.STAGES.items()]
     series = rrb.Tabs(
-        rrb.TimeSeriesView(origin="series/position_mm", contents=paths.POSITION["x"], name="distance x (mm)"),
+        rrb.TimeSeriesView(origin="series", contents=[paths.POSITION["x"], paths.TRACKED["x"], paths.OTHER_SERIES["x"]],
+                           name="distance x (mm)"),
         rrb.TimeSeriesView(origin="series/position_mm", contents=[paths.POSITION["y"], paths.POSITION["z"]],
                            name="offset y, z (mm)"),
         rrb.TimeSeriesView(origin="series/rotation_deg", name="angles (°)"),
         rrb.TimeSeriesView(origin="series/quality", name="centres, reprojection"),
+        rrb.TimeSeriesView(origin="series/tracked", name="tracked pose"),
+        rrb.TimeSeriesView(origin="series/other", name="second method (--also)"),
         rrb.TimeSeriesView(origin=paths.STAGE_MS, name="stage ms"),
         name="series",
     )

@@ -426,3 +426,48 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, float) and math.isnan(o):
         return None
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+# ----------------------------------------------------------------------------- tracking and a second method
+def log_track(rec: Any, state: Any) -> None:
+    """The tracker's smoothed pose and its 1-σ uncertainty (``ccs_pose.track.TrackState``)."""
+    import rerun as rr
+
+    if state is None or state.R is None:
+        rec.log(paths.TRACK, rr.Clear(recursive=True))
+        return
+    rec.log(paths.TRACK, rr.Transform3D(translation=np.asarray(state.t_mm, np.float64) * MM,
+                                        mat3x3=np.asarray(state.R, np.float64)), rr.TransformAxes3D(axis_length=0.02))
+    for k, path in paths.TRACKED.items():
+        rec.log(path, rr.Scalars(float(state.robot[k])))
+    # robot x, y, z are camera z, x, y
+    for k, v in zip(("x", "y", "z"), (state.sigma_t_mm[2], state.sigma_t_mm[0], state.sigma_t_mm[1])):
+        rec.log(paths.TRACK_SIGMA[k], rr.Scalars(float(v)))
+
+
+def log_other(rec: Any, trace: Trace) -> None:
+    """A second method's result on the same frame: its ellipses, its pose, its series and status."""
+    import rerun as rr
+
+    fits = [(trace.fits[i], cid) for cid, i in sorted(trace.circles.items())]
+    if fits:
+        f = np.array([x.center for x, _ in fits], float)
+        ax = np.array([x.axes for x, _ in fits], float)
+        ang = np.array([x.angle_deg for x, _ in fits], float)
+        rec.log(paths.IMAGE_OTHER, rr.LineStrips2D(list(ellipse_polylines(f, ax, ang)), colors=(255, 0, 255),
+                                                   radii=0.5, labels=[f"{trace.params.method} {c}" for _, c in fits]))
+    else:
+        rec.log(paths.IMAGE_OTHER, rr.Clear(recursive=True))
+    rec.log(paths.OTHER_SERIES["centres"], rr.Scalars(float(trace.n_points)))
+    if trace.ok and trace.pose is not None:
+        p = trace.pose
+        rec.log(paths.OTHER, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
+                                            mat3x3=np.asarray(p.R, np.float64)), rr.TransformAxes3D(axis_length=0.015))
+        rec.log(paths.OTHER_MODEL, _model(True))
+        for k in ("x", "y", "z", "roll", "pitch", "yaw"):
+            rec.log(paths.OTHER_SERIES[k], rr.Scalars(float(p.robot[k])))
+    else:
+        rec.log(paths.OTHER, rr.Clear(recursive=True))
+    rec.log(paths.STATUS_LOG, rr.TextLog(f"[{trace.params.method}] {status_line(trace)}", level=rr.TextLogLevel.DEBUG))
+    rec.log(paths.RESULT_OTHER, rr.TextDocument(json.dumps(trace.to_result(), indent=1, default=_json_default),
+                                                media_type=rr.MediaType.TEXT))

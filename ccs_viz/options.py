@@ -24,6 +24,18 @@ def params_options(fn: Callable) -> Callable:
     return fn
 
 
+def also_option(fn: Callable) -> Callable:
+    """``--also METHOD``: run a second method on every frame and show it beside the first."""
+    return click.option("--also", type=click.Choice(METHODS), default=None,
+                        help="Also run this method on every frame and show its ellipses, pose and series "
+                             "(e.g. --also thesis next to the robust default).")(fn)
+
+
+def also_params(also: str | None, params: Params) -> Params | None:
+    """The second method's parameters: the same ones, other method, no tracking."""
+    return None if also is None else params.replace(method=also, track=0)
+
+
 def build_params(method: str | None, params_file: Path | None, overrides: Iterable[str],
                  base: Params | None = None) -> Params:
     """Params from (in order) a base, a JSON file, --method, --set; errors as one line."""

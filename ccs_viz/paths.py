@@ -56,11 +56,25 @@ TRUTH = "world/truth"
 """Ground-truth pose of a simulated frame (absent for real cameras)."""
 TRUTH_MODEL = "world/truth/model"
 
+TRACK = "world/track"
+"""The tracker's smoothed pose (Transform3D + axes): live and replay with ``track`` on."""
+OTHER = "world/other"
+"""The pose of the second method (``--also thesis``), to see both methods on one recording."""
+OTHER_MODEL = "world/other/model"
+IMAGE_OTHER = "camera/image/other"
+"""The second method's classified ellipses and centres on the left image."""
+
 # --- time series --------------------------------------------------------------------------
 POSITION = {k: f"series/position_mm/{k}" for k in ("x", "y", "z")}
 """Robot (xArm TCP) frame position, mm."""
 ROTATION = {k: f"series/rotation_deg/{k}" for k in ("roll", "pitch", "yaw")}
 """Robot frame angles, degrees."""
+TRACKED = {k: f"series/tracked/{k}" for k in ("x", "y", "z", "roll", "pitch", "yaw")}
+"""The tracker's smoothed pose, robot frame (mm, degrees)."""
+TRACK_SIGMA = {k: f"series/tracked/sigma_{k}" for k in ("x", "y", "z")}
+"""Its 1-σ uncertainty, mm."""
+OTHER_SERIES = {k: f"series/other/{k}" for k in ("x", "y", "z", "roll", "pitch", "yaw", "centres")}
+"""The second method's pose (robot frame) and centres found."""
 CENTRES_FOUND = "series/quality/centres"
 REPROJECTION = "series/quality/reprojection_px"
 STAGE_MS = "series/stage_ms"
@@ -76,6 +90,8 @@ STATUS_LOG = "log/status"
 """One TextLog line per frame: status and reason."""
 RESULT = "results/frame"
 """The frame's ``Trace.to_result()`` as JSON (what ``compare`` reads)."""
+RESULT_OTHER = "results/other"
+"""The second method's result, same contract."""
 
 # --- raw inputs (with IMAGE) --------------------------------------------------------------
 RAW_IMAGE = IMAGE

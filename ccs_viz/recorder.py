@@ -53,24 +53,40 @@ def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
         yield seq, frame, log.capture_ns(frame, now - t0)
 
 
-def run_pipeline(frame: Frame, params: Params) -> Trace:
+def run_pipeline(frame: Frame, params: Params, prior: tuple | None = None) -> Trace:
     """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on."""
     from ccs_pose import run
 
     try:
-        return run(frame, params)
+        return run(frame, params, prior)
     except Exception as e:  # noqa: BLE001 - a bug on one frame must not end the recording; it is reported
         tr = Trace(frame=frame.name, params=params)
         return tr.fail("pipeline_error", f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}",
                        status="error")
 
 
+def make_tracker(params: Params) -> Any:
+    """The live tracker when the parameters ask for one (robust method, ``track`` = 1), else None."""
+    if params.method != "robust" or not params.track:
+        return None
+    from ccs_pose.track import Tracker
+
+    return Tracker(params.track_process_mm, params.track_process_deg)
+
+
 def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int | None = None,
            cloud: CloudSettings = log.DEFAULT_CLOUD, on_frame: Callable[[int, Trace], None] | None = None,
-           stop: StopRequest | None = None) -> Stats:
-    """Run and log every item until the items end, ``max_frames``, a stop request or Ctrl-C."""
+           stop: StopRequest | None = None, also: Params | None = None) -> Stats:
+    """Run and log every item until the items end, ``max_frames``, a stop request or Ctrl-C.
+
+    With tracking on (``make_tracker``), each frame gets the previous frames' tracked pose as
+    its prior and the tracker's state is logged; a replay runs the same loop, so it gets the
+    same priors. ``also``: a second method run on every frame and shown next to the first.
+    """
     stats = Stats()
     it = iter(items)
+    tracker = make_tracker(params)
+    prior = None
     try:
         while max_frames is None or stats.frames < max_frames:
             if stop:
@@ -82,13 +98,21 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             except StopIteration:
                 break
             t1 = time.perf_counter()
-            trace = run_pipeline(frame, params)
+            trace = run_pipeline(frame, params, prior)
+            state = tracker.update(trace) if tracker is not None else None
+            prior = (state.R, state.t_mm) if state is not None and state.R is not None else None
             t2 = time.perf_counter()
             log.log_frame(rec, seq, frame, trace, t_ns, cloud)
+            if tracker is not None:
+                log.log_track(rec, state)
+            if also is not None:
+                log.log_other(rec, run_pipeline(frame, also))
             t3 = time.perf_counter()
             stats.frames += 1
             stats.status[trace.status] += 1
             stats.results[seq] = trace.to_result()
+            if state is not None:
+                stats.results[seq]["track"] = state.to_json()
             stats.pipeline_ms.append((t2 - t1) * 1e3)
             stats.log_ms.append((t3 - t2) * 1e3)
             stats.frame_ms.append((t3 - t0) * 1e3)
@@ -139,7 +163,8 @@ def graceful_stop() -> Iterator[StopRequest]:
 
 
 def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
-                  stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None) -> Stats:
+                  stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None,
+                  also: Params | None = None) -> Stats:
     """A live source's frames, run and logged, one after the other.
 
     Frames the source had to skip (``src.errors``) go to the status log as they show up.
@@ -149,14 +174,14 @@ def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None 
     Python thread only adds GIL hand-overs.
     """
     return record(live_items(_errors_logged(src, src, rec)), rec, params, max_frames=max_frames, stop=stop,
-                  on_frame=on_frame)
+                  on_frame=on_frame, also=also)
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,
-                     on_frame: Callable[[int, Trace], None] | None = None) -> Stats:
+                     on_frame: Callable[[int, Trace], None] | None = None, also: Params | None = None) -> Stats:
     """Replay: a recording's frames (``ccs_viz.rrd.Recording``) on their recorded timelines."""
     return record(((r.seq, r.frame, r.capture_ns) for r in recording.frames()), rec, params, stop=stop,
-                  on_frame=on_frame)
+                  on_frame=on_frame, also=also)
 
 
 def _errors_logged(frames: Iterable[Frame], src: Any, rec: Any) -> Iterator[Frame]:

@@ -287,3 +287,19 @@ def test_pointcloud_numpy_fallback_matches_open3d(monkeypatch):
     for k in range(3):
         assert abs(np.median(a[:, k]) - np.median(b[:, k])) < 0.001
     assert abs(float(ca.mean()) - float(cb.mean())) < 2.0
+
+
+def test_live_tracks_and_shows_a_second_method(tmp_path):
+    """Live: the tracker's smoothed pose and, with --also, the thesis method's result sit beside
+    the robust one in the same recording, and a replay reproduces both (priors included)."""
+    out = tmp_path / "both.rrd"
+    res = invoke("live", "sim", "--frames", "6", "--also", "thesis", "--save", str(out))
+    assert res.exit_code == 0, res.output
+    ents = entities(out)
+    for path in (paths.TRACK, paths.OTHER, paths.IMAGE_OTHER, paths.RESULT_OTHER, paths.TRACKED["x"],
+                 paths.TRACK_SIGMA["x"], paths.OTHER_SERIES["centres"]):
+        assert path in ents, path
+    again = tmp_path / "again.rrd"
+    res = invoke("replay", str(out), "-o", str(again), "--compare")
+    assert res.exit_code == 0, res.output
+    assert "6 agree" in res.output

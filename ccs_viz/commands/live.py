@@ -14,7 +14,7 @@ import click
 from ccs_pose.source import SourceError
 
 from ..errors import UserError
-from ..options import build_params, params_options
+from ..options import also_option, also_params, build_params, params_options
 from ..sinks import options_from, sink_options
 
 KINDS = ("sim", "zed", "realsense", "folder", "video")
@@ -29,9 +29,11 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
 @params_options
+@also_option
 @sink_options
 def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, model: Path | None,
-         method: str | None, params_file: Path | None, overrides: tuple[str, ...], **sink_kw: object) -> None:
+         method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
+         **sink_kw: object) -> None:
     """Log every stage of every frame of SOURCE to Rerun (default: the simulator).
 
     \b
@@ -65,7 +67,8 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
         try:
             log_session(session.rec, params, source=src.name)
             with graceful_stop() as stop:
-                stats = record_source(src, session.rec, params, max_frames=frames, stop=stop)
+                stats = record_source(src, session.rec, params, max_frames=frames, stop=stop,
+                                      also=also_params(also, params))
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:

@@ -16,19 +16,20 @@ import click
 from ccs_pose import __version__
 
 from ..errors import UserError
-from ..options import build_params, params_options
+from ..options import also_option, also_params, build_params, params_options
 from ..sinks import options_from, sink_options
 
 
 @click.command("replay")
 @click.argument("session_file", metavar="SESSION.rrd", type=click.Path(path_type=Path))
 @params_options
+@also_option
 @sink_options
 @click.option("--compare", "compare_runs", is_flag=True,
               help="Compare the new run with the recorded one; exit 1 when they differ.")
 @click.option("--all", "show_all", is_flag=True, help="With --compare: list every frame, not only the first 40.")
 def replay(session_file: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
-           compare_runs: bool, show_all: bool, **sink_kw: object) -> None:
+           also: str | None, compare_runs: bool, show_all: bool, **sink_kw: object) -> None:
     """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording."""
     from ..blueprint import blueprint
     from ..log import log_session
@@ -50,7 +51,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
             log_session(session.rec, params, source=f"replay:{session_file.name}",
                         note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
             with graceful_stop() as stop:
-                stats = record_recording(recording, session.rec, params, stop=stop)
+                stats = record_recording(recording, session.rec, params, stop=stop, also=also_params(also, params))
             if stats.frames == 0 and not stats.interrupted:
                 raise UserError(f"{session_file}: no complete frame to replay "
                                 f"({recording.incomplete} incomplete)")
