@@ -5,19 +5,16 @@ the threshold's pixel quantisation and its bias. Here a circle is re-measured on
 gray image itself: rays are cast along the normals of the ellipse the current pose
 predicts, each ray's intensity profile is differentiated, and the gradient peak nearest
 the prediction is located to a fraction of a pixel by a parabola through its three
-samples. A direct ellipse fit to those points is the measurement; the share of rays
-that found a clear edge is its support.
+samples. The centre and scale of the predicted ellipse that best explain those edge
+points are the measurement; the share of rays that found a clear edge is its support.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
-from .ellipses import fit_padded
 
 
 @dataclass(frozen=True)
@@ -58,6 +55,9 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
                   polarity: np.ndarray | None, n_samples: int, min_contrast: float):
     """Sub-pixel offset of the edge along each ray, and which rays found one.
 
+    The gradient peak nearest the prediction (weighted towards it, then climbed to the
+    unweighted local maximum) is located by a parabola through its three samples.
+
     P, N: (m, rays, 2) ray origins (on the predicted ellipse) and unit outward normals;
     half_window: (m,) px searched either side. polarity: (m,) +1 where the image gets
     brighter outwards (a hole in the face), -1 where darker (a bright pin), None to take
@@ -93,45 +93,22 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
 
 
-def measure_ellipses(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple], *,
-                     n_rays: int = 64, n_samples: int = 17, min_contrast: float = 3.0,
-                     min_support: float = 0.5) -> list[EdgeMeasurement | None]:
-    """Re-measure predicted ellipses on a gray crop, all at once, fitting a free ellipse.
-
-    gray: (H, W) float32 crop (smoothed); origin: the crop's (x, y) in the full image;
-    predictions: (center, (major, minor), angle_deg) in full-image px. Each ray searches
-    ±(1.5 px + 20 % of the minor axis). min_contrast: smallest gradient peak, gray levels
-    per px, that counts as an edge. An entry is None when fewer than ``min_support`` of
-    its rays find the edge.
-    """
-    m = len(predictions)
-    if m == 0:
-        return []
-    centers = np.array([p[0] for p in predictions], float).reshape(m, 2)
-    axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
-    P, N = ellipse_points(centers, axes, np.array([p[2] for p in predictions], float), n_rays)
-    s, ok = _edge_offsets(gray, origin, P, N, 1.5 + 0.2 * axes.min(axis=1), None, n_samples, min_contrast)
-    return _fit_robust(P + s[..., None] * N, ok, min_support)
-
-
-def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple], polarity: np.ndarray | None,
-                    far: np.ndarray, *, n_rays: int = 48, n_samples: int = 13, min_contrast: float = 3.0,
-                    min_support: float = 0.5, window: float = 0.2) -> list[EdgeMeasurement | None]:
+def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple],
+                    polarity: np.ndarray | None = None, *, n_rays: int = 48, n_samples: int = 13,
+                    min_contrast: float = 3.0, min_support: float = 0.5,
+                    window: float = 0.2) -> list[EdgeMeasurement | None]:
     """Re-measure the centres (and scale) of ellipses whose shape the pose predicts.
 
-    Where the camera looks into a bore at an angle, the far wall shows inside the rim
-    and the rim's edge there is weak or replaced by the wall's; around a pin, its near
-    side does the same. A free ellipse fit then drifts by up to a pixel. Here the shape
-    (axes ratio, angle) is the prediction's, only the centre shift δ and a scale κ are
-    estimated, by least squares on the rays that see the rim cleanly:
-    ``s_i = n_i·δ + κ (p_i − c)·n_i``.
+    A free ellipse fit to the edge points drifts where neighbours' edges, lit chamfers or
+    the visible walls of a bore disturb part of the rim (measured on simulated scenes:
+    0.8 px against 1.1 px RMS for a free fit). Here the shape (axis ratio, angle) is the
+    prediction's, and only the centre shift δ and a scale κ are estimated, by least
+    squares over the rays, ``s_i = n_i·δ + κ (p_i − c)·n_i``, trimmed at 3 robust σ.
 
-    window: each ray searches ±(1.5 px + window × minor axis); smaller once the pose is good.
-    polarity: (m,) +1 for holes, −1 for pins, or None to let each ellipse's edges decide. far: (m, 2) image direction, at each
-    ellipse, of the side where the camera looks into the hole (away from the camera's
-    foot on the socket plane), zeros when it looks straight in. There the lit chamfer
-    or wall top joins the face and the edge moves inwards by β·cos φ (φ from that
-    direction), a fourth unknown: ``s_i = n_i·δ + κ (p_i − c)·n_i − β max(0, n_i·far)``.
+    predictions: (center, (major, minor), angle_deg) in full-image px. window: each ray
+    searches ±(1.5 px + window × minor axis); smaller once the pose is good. polarity:
+    (m,) +1 for holes, −1 for pins, or None to let each ellipse's edges decide. An entry
+    is None when fewer than ``min_support`` of the rays keep an edge.
     """
     m = len(predictions)
     if m == 0:
@@ -141,16 +118,12 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     angles = np.array([p[2] for p in predictions], float)
     P, N = ellipse_points(centers, axes, angles, n_rays)
     s, ok = _edge_offsets(gray, origin, P, N, 1.5 + window * axes.min(axis=1), polarity, n_samples, min_contrast)
-    far = np.asarray(far, float)
     radial = np.einsum("mrk,mrk->mr", P - centers[:, None, :], N)
-    wall = -np.maximum(np.einsum("mrk,mk->mr", N, far), 0.0)
-    has_wall = np.linalg.norm(far, axis=1) > 0
-    A = np.concatenate([N, radial[..., None], wall[..., None]], axis=2)  # (m, rays, 4): δx, δy, κ, β
-    A[~has_wall, :, 3] = 0.0
+    A = np.concatenate([N, radial[..., None]], axis=2)  # (m, rays, 3): δx, δy, κ
     need = max(8.0, min_support * n_rays)
     sel = ok.copy()
     for _ in range(3):  # trim at 3 robust σ (MAD): a neighbour's edge must not drag the rim
-        x = _weighted_lstsq(A, s, sel, has_wall)
+        x = _weighted_lstsq(A, s, sel)
         res = np.einsum("mrk,mk->mr", A, x) - s
         absr = np.sort(np.where(sel, np.abs(res), np.inf), axis=1)
         cnt = sel.sum(axis=1)
@@ -160,7 +133,7 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
         if np.array_equal(new, sel):
             break
         sel = new
-    x = _weighted_lstsq(A, s, sel, has_wall)
+    x = _weighted_lstsq(A, s, sel)
     res = np.einsum("mrk,mk->mr", A, x) - s
     count = sel.sum(axis=1)
     rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
@@ -178,12 +151,11 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     return out
 
 
-def _weighted_lstsq(A: np.ndarray, b: np.ndarray, w: np.ndarray, has_wall: np.ndarray) -> np.ndarray:
+def _weighted_lstsq(A: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Per ellipse, least squares of A x = b over the rays where w is true (batched normal equations)."""
     W = w.astype(np.float64)
     AtA = np.einsum("mri,mr,mrj->mij", A, W, A)
     Atb = np.einsum("mri,mr,mr->mi", A, W, b)
-    AtA[~has_wall, 3, 3] = 1.0  # β is not estimated there: keep the system regular
     AtA += np.eye(A.shape[2]) * 1e-9
     return np.linalg.solve(AtA, Atb[..., None])[..., 0]
 
@@ -198,39 +170,3 @@ def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:
         k = np.where((right > here) & (right >= left) & (k < last), k + 1,
                      np.where((left > here) & (k > 0), k - 1, k))
     return k
-
-
-def _fit_robust(edge: np.ndarray, ok: np.ndarray, min_support: float) -> list[EdgeMeasurement | None]:
-    """Ellipses through each ellipse's edge points; one refit without the points far from the first fit."""
-    n_rays = edge.shape[1]
-    keep = ok.copy()
-    for last in (False, True):
-        centre, axes, angle, good = fit_padded(edge, keep)
-        d = np.abs(_distance_batch(edge, centre, axes, angle))
-        dm = np.where(keep, d, 0.0).sum(axis=1) / np.maximum(keep.sum(axis=1), 1)
-        inl = keep & (d < np.maximum(4.5 * dm, 0.3)[:, None])  # mean |d| ≈ 0.8 σ: about 3.5 σ
-        if last or np.array_equal(inl, keep):
-            break
-        keep = inl
-    out: list[EdgeMeasurement | None] = []
-    for i in range(len(edge)):
-        sup = float(keep[i].sum()) / n_rays
-        if not good[i] or sup < min_support or not np.all(np.isfinite(axes[i])):
-            out.append(None)
-            continue
-        rms = float(np.sqrt(np.mean(d[i][keep[i]] ** 2)))
-        out.append(EdgeMeasurement((float(centre[i, 0]), float(centre[i, 1])), (float(axes[i, 0]), float(axes[i, 1])),
-                                   float(angle[i]), sup, rms, edge[i][keep[i]]))
-    return out
-
-
-def _distance_batch(points: np.ndarray, center: np.ndarray, axes: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
-    """Signed first-order distances of (m, n, 2) points to m ellipses, px."""
-    th = np.radians(angle_deg)[:, None]
-    c, s = np.cos(th), np.sin(th)
-    dx, dy = points[..., 0] - center[:, :1], points[..., 1] - center[:, 1:2]
-    x, y = c * dx + s * dy, -s * dx + c * dy
-    a, b = np.maximum(axes[:, :1], 1e-9), np.maximum(axes[:, 1:2], 1e-9)
-    with np.errstate(all="ignore"):
-        f = (x / a) ** 2 + (y / b) ** 2 - 1.0
-        return f / np.maximum(np.hypot(2 * x / a**2, 2 * y / b**2), 1e-12)

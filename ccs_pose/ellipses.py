@@ -13,7 +13,6 @@ pass over the concatenated points, and the 3×3 eigenproblems are solved as a st
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -205,33 +204,3 @@ def _denormalise(theta: np.ndarray, mean: np.ndarray, s: np.ndarray) -> np.ndarr
     f = F - (D / s) * mx - (E / s) * my + a * mx * mx + b * mx * my + c * my * my
     raw = np.stack([a, b, c, d, e, f], axis=1)
     return raw / np.linalg.norm(raw[:, :3], axis=1, keepdims=True)
-
-
-def fit_padded(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Direct fits of m point sets padded to one length, without per-fit objects (the edge re-measurement's hot path).
-
-    points: (m, n, 2) px; mask: (m, n) bool, which points count. Returns centres (m, 2),
-    semi-axes (m, 2) major first, angles (m,) degrees, and a mask of the sets that gave an ellipse.
-    """
-    w = mask.astype(np.float64)
-    cnt = np.maximum(w.sum(axis=1), 1.0)
-    mean = (points * w[..., None]).sum(axis=1) / cnt[:, None]
-    c = (points - mean[:, None, :]) * w[..., None]
-    scale = np.sqrt((c**2).sum(axis=(1, 2)) / cnt)
-    scale[scale == 0] = 1.0
-    x, y = c[..., 0] / scale[:, None], c[..., 1] / scale[:, None]
-    D = np.stack([x * x, x * y, y * y, x, y, w], axis=2) * w[..., None]  # padded rows are all zero
-    S = np.einsum("mni,mnj->mij", D, D)
-    S1, S2, S3 = S[:, :3, :3], S[:, :3, 3:], S[:, 3:, 3:]
-    ok = (mask.sum(axis=1) >= 6) & (np.abs(np.linalg.det(S3)) > 1e-9 * np.maximum(cnt, 1.0) ** 3)
-    S3 = np.where(ok[:, None, None], S3, np.eye(3))
-    T = -np.linalg.solve(S3, np.transpose(S2, (0, 2, 1)))
-    with np.errstate(all="ignore"):
-        _, V = np.linalg.eig(_C1_INV @ (S1 + S2 @ T))
-    V = V.real
-    con = 4.0 * V[:, 0, :] * V[:, 2, :] - V[:, 1, :] ** 2
-    ok &= (con > 0).sum(axis=1) == 1
-    t1 = V[np.arange(len(V)), :, np.argmax(con > 0, axis=1)]
-    theta = np.concatenate([t1, np.einsum("kij,kj->ki", T, t1)], axis=1)
-    centre, axes, angle, real = _geometry(theta)
-    return centre * scale[:, None] + mean, axes * scale[:, None], angle, ok & real

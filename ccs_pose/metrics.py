@@ -34,7 +34,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .geometry import R_from_rvec, euler_zyx_deg, robot_from_pose, rotation_angle_deg, rotation_from_euler_deg
+from .geometry import R_from_rvec, robot_from_pose, rotation_angle_deg, rotation_from_euler_deg
 from .model import CIRCLE_IDS, centre_index_of
 
 POSITION_AXES = ("x", "y", "z")

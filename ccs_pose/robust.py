@@ -363,8 +363,8 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = measure_centres(gray, (int(crop.x1), int(crop.y1)), guesses, None, np.zeros((len(ids), 2)),
-                            min_support=p.min_edge_support, window=window)
+    found = measure_centres(gray, (int(crop.x1), int(crop.y1)), guesses, min_support=p.min_edge_support,
+                            window=window)
     added = False
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid]["ellipse"]

@@ -63,7 +63,7 @@ def _poses(trajectory: str, n: int, seed: int, cfg: SceneConfig) -> list:
     if trajectory == "random":
         return random_poses(n, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)
     if trajectory == "protocol":
-        base = thesis_protocol(intrinsics=cfg.intrinsics)
+        base = thesis_protocol()
         return [base[i % len(base)] for i in range(n)]
     poses: list = []
     while len(poses) < n:

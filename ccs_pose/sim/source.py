@@ -75,7 +75,7 @@ class SimSource:
             for i in count():
                 yield random_poses(1, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)[0], conds[i % len(conds)]
         elif self.trajectory == "protocol":
-            poses = thesis_protocol(intrinsics=cfg.intrinsics)
+            poses = thesis_protocol()
             for i in count():
                 yield poses[i % len(poses)], conds[(i // len(poses)) % len(conds)]
         else:

@@ -80,8 +80,7 @@ def random_poses(n: int, rng: np.random.Generator | int | None = None, distance_
     return out
 
 
-def thesis_protocol(distance_mm: float = 350.0, max_angle_deg: float = 15.0, step_deg: float = 5.0,
-                    intrinsics: Intrinsics | None = None) -> list[Pose]:
+def thesis_protocol(distance_mm: float = 350.0, max_angle_deg: float = 15.0, step_deg: float = 5.0) -> list[Pose]:
     """The thesis's evaluation poses (§5.2): 18 camera positions, then angle sweeps.
 
     * positions: three distances (distance − 50, distance, distance + 50 mm) × three
@@ -92,7 +91,6 @@ def thesis_protocol(distance_mm: float = 350.0, max_angle_deg: float = 15.0, ste
       solution is the opposite angle, as in the thesis.
     Labels in the same order: ``protocol_labels``.
     """
-    intr = intrinsics or Intrinsics.zed_mini_hd720()
     out: list[Pose] = []
     for z in (distance_mm - 50.0, distance_mm, distance_mm + 50.0):
         for x in (-40.0, 0.0, 40.0):
