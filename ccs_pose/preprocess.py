@@ -44,20 +44,6 @@ def thesis_crop(rects: Rectangles, width: int, height: int) -> Rect:
     return crop
 
 
-def union_crop(rects: Rectangles, width: int, height: int, margin: float = 0.1) -> Rect:
-    """Both boxes' union grown by ``margin`` of its size, clipped: tolerant of jittered boxes."""
-    check_rectangles(rects, width, height)
-    boxes = [r for r in (rects.upper, rects.lower) if r is not None]
-    x1, y1 = min(b.x1 for b in boxes), min(b.y1 for b in boxes)
-    x2, y2 = max(b.x2 for b in boxes), max(b.y2 for b in boxes)
-    mx, my = margin * (x2 - x1), margin * (y2 - y1)
-    crop = Rect(max(0, int(x1 - mx)), max(0, int(y1 - my)), min(width, int(np.ceil(x2 + mx))),
-                min(height, int(np.ceil(y2 + my))))
-    if crop.is_inverted or crop.width < 8 or crop.height < 8:
-        raise CropError(f"crop {crop.as_list()} is empty or smaller than 8×8 px")
-    return crop
-
-
 def gamma_lut(gamma: float) -> np.ndarray:
     """uint8 lookup table of floor(255 · (v / 255) ** gamma): the thesis's power law, exactly."""
     v = np.arange(256, dtype=np.float64)

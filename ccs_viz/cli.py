@@ -1,17 +1,14 @@
-"""The ``ccs-viz`` command line: a thin click group.
-
-Commands are imported only when invoked, so ``ccs-viz --help`` stays fast and a command
-never pays for another's heavy imports (rerun, open3d, camera SDKs).
-"""
+"""The ``ccs-viz`` command line: a thin click group whose commands load when invoked."""
 
 from __future__ import annotations
 
-import importlib
 import sys
 
 import click
 
 from ccs_pose import __version__
+
+from .lazy import LazyGroup
 
 # name -> (module, attribute, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
@@ -26,22 +23,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
 }
 
 
-class LazyGroup(click.Group):
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return list(COMMANDS)
-
-    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
-        if name not in COMMANDS:
-            return None
-        module, attr, _ = COMMANDS[name]
-        return getattr(importlib.import_module(module), attr)
-
-    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
-        with formatter.section("Commands"):
-            formatter.write_dl([(n, h) for n, (_, _, h) in COMMANDS.items()])
-
-
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=LazyGroup, lazy=COMMANDS, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ccs-viz")
 def cli() -> None:
     """See, step by step, why the vision system found - or missed - the CCS socket's pose."""

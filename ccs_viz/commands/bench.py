@@ -5,9 +5,9 @@ Each subcommand lives next to what it measures and is imported only when invoked
 
 from __future__ import annotations
 
-import importlib
-
 import click
+
+from ..lazy import LazyGroup
 
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "pipeline": ("ccs_viz.bench.pipeline", "bench_pipeline", "Pipeline time per 1280×720 frame, per stage."),
@@ -17,21 +17,6 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
 }
 
 
-class _LazyBench(click.Group):
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return list(SUBCOMMANDS)
-
-    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
-        if name not in SUBCOMMANDS:
-            return None
-        module, attr, _ = SUBCOMMANDS[name]
-        return getattr(importlib.import_module(module), attr)
-
-    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
-        with formatter.section("Benchmarks"):
-            formatter.write_dl([(n, h) for n, (_, _, h) in SUBCOMMANDS.items()])
-
-
-@click.group(cls=_LazyBench)
+@click.group(cls=LazyGroup, lazy=SUBCOMMANDS, section="Benchmarks")
 def bench() -> None:
     """Benchmarks. Medians over repeated runs; the machine is shared and noisy."""
