@@ -89,6 +89,9 @@ class Params:
     """Robust: smallest σ the face plane's normal is credited with (stereo noise is correlated)."""
     depth_plane_sigma_mm: float = 1.0
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused)."""
+    boxes_first: int = 1
+    """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
+    the contours only when that finds fewer than six centres or an untrusted pose."""
     track: int = 1
     """Robust, live and replay only: 1 = track the socket from frame to frame (``ccs_pose.track``)."""
     track_skip_candidates: int = 1
@@ -210,7 +213,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
-    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "track", "track_skip_candidates"):
+    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "track", "track_skip_candidates",
+                 "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 < p.min_edge_support <= 1:

@@ -161,19 +161,26 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     large_px = LARGE_RADIUS_MM * intr.f_mean / tr.z_mean_mm if tr.z_mean_mm else None
     if large_px is not None:
         tr.expected_radius_px = {k: r * large_px for k, r in SIZE_RATIOS.items()}
+    # Shortcuts before the contour search: measure the circles where the tracked pose (live) or
+    # the detector's two boxes predict them; keep the result when it is good enough, else search.
+    shortcuts = []
     if prior is not None and p.refine_edges and p.track_skip_candidates:
-        # Tracking: the previous pose predicts every circle; measure them directly and skip the
-        # contours and the pattern match, unless that finds too little.
+        shortcuts.append(("the tracked pose", plane_homography(np.asarray(prior[0]), np.asarray(prior[1]), intr.K),
+                          lambda t: t.ok or t.failure == T.UNTRUSTED, False))
+    if p.refine_edges and p.boxes_first and frame.rects.lower is not None:
+        shortcuts.append(("the detector's boxes", box_hypothesis(frame.rects),
+                          lambda t: t.ok and t.n_points >= 6, True))
+    for what, H0, good, refresh in shortcuts:
         with _timed(tr, "pnp"):
-            out = _measure_and_solve(tr, frame, p, plane_homography(np.asarray(prior[0]), np.asarray(prior[1]),
-                                                                     intr.K), prior)
-        tr.notes.pop("blur", None)
-        if out.ok or out.failure == T.UNTRUSTED:
-            out.notes["match"] = "skipped: circles predicted from the tracked pose"
+            out = _measure_and_solve(tr, frame, p, H0, prior, refresh_all=refresh)
+        out.notes.pop("blur", None)
+        if good(out):
+            out.notes["match"] = f"skipped: circles predicted from {what}"
             return out
         tr = T.Trace(frame=frame.name, params=p, crop=tr.crop, images=tr.images, z_mean_mm=tr.z_mean_mm,
-                     expected_radius_px=tr.expected_radius_px, timings_ms=dict(tr.timings_ms),
-                     notes={"prior": tr.notes["prior"], "tracked_attempt": out.reason})
+                     expected_radius_px=tr.expected_radius_px, timings_ms=dict(out.timings_ms),
+                     notes={**{k: v for k, v in tr.notes.items() if k == "prior"},
+                            "shortcut_tried": f"{what}: {out.reason or out.status}"})
     with _timed(tr, "contours"):
         tr.contours = contours(tr.images["canny"], tr.crop)
     with _timed(tr, "fit"):
@@ -202,7 +209,8 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     return out
 
 
-def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prior: tuple | None = None) -> T.Trace:
+def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prior: tuple | None = None,
+                       refresh_all: bool = False) -> T.Trace:
     intr = frame.intrinsics
     measured: dict[int, tuple[np.ndarray, float]] = {}  # id → (ellipse centre, radius px)
     for cid, i in tr.circles.items():
@@ -219,13 +227,18 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
                 break
     sol = _solve(tr, frame, p, measured, prior)
     if p.refine_edges and sol is not None:
-        # second pass: the pose predicts better than the match did; look again for what is missing
+        # Second pass, from the pose. With only a similarity behind the first (the boxes), the
+        # shapes were round: measure every circle again with the shapes the pose predicts, which
+        # the centre fit relies on. Otherwise look again, narrowly, only for what is missing.
+        pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
+        if refresh_all:
+            if _remeasure(tr, p, pred, measured, list(_MODEL)):
+                sol = _solve(tr, frame, p, measured, prior) or sol
         missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
         if missing and len(tr.centre_ids) < 7:
             # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
-            pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
             if _remeasure(tr, p, pred, measured, missing, window=0.05):
-                sol = _solve(tr, frame, p, measured, prior)
+                sol = _solve(tr, frame, p, measured, prior) or sol
     if sol is None:
         return tr
     rvec, tvec, sols = sol
@@ -378,9 +391,13 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
                                        "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if not ok:
             continue
-        tr.fits.append(T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
-                                    None, None, None, mres.rms_px, "edges"))
-        tr.circles[cid] = len(tr.fits) - 1
+        fit = T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
+                           None, None, None, mres.rms_px, "edges")
+        if cid in tr.circles and tr.fits[tr.circles[cid]].source == "edges":
+            tr.fits[tr.circles[cid]] = fit  # a better measurement of the same circle replaces the first
+        else:
+            tr.fits.append(fit)
+            tr.circles[cid] = len(tr.fits) - 1
         measured[cid] = (np.array(mres.center), 0.5 * (mres.axes[0] + mres.axes[1]))
         added = True
     return added
