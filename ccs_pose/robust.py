@@ -7,16 +7,19 @@ kept in the trace:
 
 1. crop: the union of the boxes with a margin (one box: extended to where the DC part
    must be), so jittered or single boxes still hold the socket;
+   shortcut: measure the circles (step 4) where the tracked pose (live) or the two boxes
+   put them; when that gives a trusted pose from six or more centres, steps 2–3 are skipped;
 2. candidates: the thesis's preprocessing, contours and direct fits, gated on the
    geometric edge distance instead of the scale-dependent algebraic residual;
 3. matching: the ten circles as one rigid pattern (``match``), not by sub-rectangles;
 4. measurement: every circle re-measured on sub-pixel gray-level edges around the
    ellipse that the current pose predicts (``edges``) — also circles no contour found;
 5. pose: each ellipse centre corrected for perspective (``conics``), planar PnP by IPPE
-   (both solutions), Levenberg–Marquardt, iterated; covariance from the Jacobian;
+   (both solutions), Levenberg–Marquardt, iterated; covariance from the Jacobian; the
+   depth map's face plane (``plane``) fused into the tilt and the distance;
 6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
-   with few points, or whose distance disagrees with the depth map is reported as
-   'untrusted' with its reason instead of being returned as a pose.
+   with few points, or whose distance or tilt disagrees with the depth map is reported
+   as 'untrusted' with its reason instead of being returned as a pose.
 """
 
 from __future__ import annotations
