@@ -1,8 +1,10 @@
 """Every tunable constant of the pipeline, in one validated, serialisable object.
 
 The default method is the robust one; the preprocessing and gate defaults are the
-thesis's own values (chapter 4, Listings A.2–A.5), shared by both methods. A recording stores ``Params.to_dict()``; ``Params.from_dict`` of that restores
-the exact run, and ``with_overrides(["gamma=0.8"])`` is what ``--set`` does.
+thesis's own values (chapter 4, Listings A.2–A.5), shared by both methods. The robust
+method's values were chosen on simulated scenes of one seed and validated on others.
+A recording stores ``Params.to_dict()``; ``Params.from_dict`` of that restores the exact
+run, and ``with_overrides(["gamma=0.8"])`` is what ``--set`` does.
 """
 
 from __future__ import annotations
