@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterator
 
 from . import trace as T
 from .classify import classify_thesis, mean_depth
 from .ellipses import FitGates, fit_contours
-from .frame import Frame
+from .frame import Frame, Rect, Rectangles
 from .params import Params
 from .pose import correspondences, initial_translation, make_pose, solve_iterative
 from .preprocess import CropError, contours, stages, thesis_crop
@@ -53,16 +53,27 @@ def gates(p: Params) -> FitGates:
     return FitGates(p.min_contour_points, p.max_residual, p.axis_ratio_tol)
 
 
-def run_thesis(frame: Frame, p: Params) -> T.Trace:
-    """The thesis's method, faithfully (chapter 4, Appendix A)."""
-    tr = T.Trace(frame=frame.name, params=p)
+def crop_and_stages(tr: T.Trace, frame: Frame, p: Params, crop: Callable[[Rectangles, int, int], Rect]) -> bool:
+    """The crop (each method has its own rule) and the six stage images, timed as 'preprocess'.
+
+    False, with the trace failed, when the rectangles give no crop.
+    """
     w, h = frame.size
     with _timed(tr, "preprocess"):
         try:
-            tr.crop = thesis_crop(frame.rects, w, h)
+            tr.crop = crop(frame.rects, w, h)
         except CropError as e:
-            return tr.fail(T.BAD_RECTANGLES, str(e))
+            tr.fail(T.BAD_RECTANGLES, str(e))
+            return False
         tr.images = stages(frame.image, tr.crop, p)
+    return True
+
+
+def run_thesis(frame: Frame, p: Params) -> T.Trace:
+    """The thesis's method, faithfully (chapter 4, Appendix A)."""
+    tr = T.Trace(frame=frame.name, params=p)
+    if not crop_and_stages(tr, frame, p, thesis_crop):
+        return tr
     with _timed(tr, "contours"):
         tr.contours = contours(tr.images["canny"], tr.crop)
     with _timed(tr, "fit"):

@@ -39,9 +39,9 @@ from .geometry import R_from_rvec, rotation_angle_deg
 from .match import Candidate, distinct_centres, match
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, SIZE_RATIOS
 from .params import Params
-from .pipeline import _timed
+from .pipeline import _timed, crop_and_stages
 from .pose import make_pose, pose_covariance, refine_lm, solve_ippe
-from .preprocess import CropError, check_rectangles, contours, stages
+from .preprocess import CropError, check_rectangles, contours
 
 _MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
 # Face points for the depth check: the top of the J1772 ring, between its bore and its outside.
@@ -153,13 +153,8 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     intr = frame.intrinsics
     if prior is not None:
         tr.notes["prior"] = {"R": np.asarray(prior[0]).tolist(), "t_mm": np.asarray(prior[1]).tolist()}
-    w, h = frame.size
-    with _timed(tr, "preprocess"):
-        try:
-            tr.crop = robust_crop(frame.rects, w, h)
-        except CropError as e:
-            return tr.fail(T.BAD_RECTANGLES, str(e))
-        tr.images = stages(frame.image, tr.crop, p)
+    if not crop_and_stages(tr, frame, p, robust_crop):
+        return tr
     tr.z_mean_mm = mean_depth(frame.depth_mm, tr.crop)
     large_px = LARGE_RADIUS_MM * intr.f_mean / tr.z_mean_mm if tr.z_mean_mm else None
     if large_px is not None:

@@ -24,7 +24,7 @@ from ccs_pose.tuning import Axis, CellScore, Selection, grid_cells, parse_axis, 
     split_names
 
 from ..errors import UserError
-from ..options import build_params
+from ..options import build_params, params_options
 
 THESIS_GRID = (("gamma", "0.1:1.0:0.1"), ("block_size", "5:21:2"))
 
@@ -170,10 +170,7 @@ class _Null:
 @click.option("--jobs", type=click.IntRange(1, 64), default=2, show_default=True, help="Worker processes.")
 @click.option("--select-min4", type=click.FloatRange(0, 1), default=0.93, show_default=True,
               help="Selection rule: cells with at least this share of >= 4 centres are eligible.")
-@click.option("--method", type=click.Choice(("thesis", "robust")), default=None, help="Pipeline method tuned.")
-@click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Start from parameters saved as JSON.")
-@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE", help="Fix one non-grid parameter.")
+@params_options
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Folder for tune_grid.csv, the PNGs and tune.rrd.")
 @click.option("--detected-only", is_flag=True,
