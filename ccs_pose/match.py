@@ -202,23 +202,29 @@ def _refine(S: np.ndarray, cands: list[Candidate], xy: np.ndarray, r: np.ndarray
 
 
 def _fit_map(circles: dict[int, int], cands: list[Candidate], H0: np.ndarray) -> np.ndarray:
-    """Plane → image map from the matched centres: a homography from six, an affine from three to five."""
     by_index = {c.index: c for c in cands}
-    src, dst, seen = [], [], set()
-    for cid in sorted(circles):  # concentric pairs give one point: keep the rim (lower id)
-        xy = CIRCLES[cid].center_mm
-        if xy in seen:
-            continue
-        seen.add(xy)
-        src.append(xy)
-        dst.append(by_index[circles[cid]].center)
-    S, D = np.array(src, float), np.array(dst, float)
-    if len(S) >= 6:  # enough points for the perspective terms not to chase the noise
+    return plane_map({cid: by_index[i].center for cid, i in circles.items()}, H0)
+
+
+def plane_map(centres_px: dict[int, np.ndarray], H0: np.ndarray | None = None) -> np.ndarray | None:
+    """Socket plane (mm) → image (px) map through circle centres (circle id → image point).
+
+    Concentric circles give one point (the rim's, the lower id, is kept). A homography
+    from six points, where the perspective terms no longer chase the noise; a
+    least-squares affine from three to five; a similarity from two; H0 with fewer.
+    """
+    seen: dict[tuple[float, float], np.ndarray] = {}
+    for cid in sorted(centres_px):
+        seen.setdefault(CIRCLES[cid].center_mm, np.asarray(centres_px[cid], float))
+    S, D = np.array(list(seen), float).reshape(-1, 2), np.array(list(seen.values()), float).reshape(-1, 2)
+    if len(S) >= 6:
         H, _ = cv2.findHomography(S, D, 0)
         if H is not None and np.all(np.isfinite(H)):
             return H / H[2, 2]
-    if len(S) >= 3:  # least-squares affine
+    if len(S) >= 3:
         X = np.column_stack([S, np.ones(len(S))])
         A, *_ = np.linalg.lstsq(X, D, rcond=None)
         return np.vstack([A.T, [0, 0, 1]])
+    if len(S) == 2:
+        return _similarity(S[0], S[1], D[0], D[1])
     return H0

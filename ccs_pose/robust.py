@@ -36,7 +36,7 @@ from .edges import measure_centres
 from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
 from .geometry import R_from_rvec, rotation_angle_deg
-from .match import Candidate, distinct_centres, match
+from .match import Candidate, distinct_centres, match, plane_map
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, SIZE_RATIOS
 from .params import Params
 from .pipeline import _timed, crop_and_stages
@@ -220,7 +220,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
             found = _edge_found(tr)
             if not 2 <= distinct_centres({c: 0 for c in found}) < p.min_points:
                 break
-            H = _map_from(found, measured)
+            H = plane_map({c: measured[c][0] for c in found})
             if not _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, [c for c in _MODEL if c not in found]):
                 break
     sol = _solve(tr, frame, p, measured, prior)
@@ -331,24 +331,6 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
 
 def _edge_found(tr: T.Trace) -> list[int]:
     return [c for c, i in tr.circles.items() if tr.fits[i].source == "edges"]
-
-
-def _map_from(cids: list[int], measured: dict[int, tuple[np.ndarray, float]]) -> np.ndarray:
-    """Socket plane → image map through measured centres: a similarity from two, an affine from more."""
-    seen: dict[tuple[float, float], np.ndarray] = {}
-    for c in sorted(cids):  # concentric circles give one point; keep the rim
-        seen.setdefault(CIRCLES[c].center_mm, measured[c][0])
-    src = np.array(list(seen), float)
-    dst = np.array(list(seen.values()), float)
-    if len(src) == 2:
-        dm, di = src[1] - src[0], dst[1] - dst[0]
-        sc = np.hypot(*di) / np.hypot(*dm)
-        th = math.atan2(di[1], di[0]) - math.atan2(dm[1], dm[0])
-        A = sc * np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
-        return np.vstack([np.column_stack([A, dst[0] - A @ src[0]]), [0, 0, 1]])
-    X = np.column_stack([src, np.ones(len(src))])
-    M, *_ = np.linalg.lstsq(X, dst, rcond=None)
-    return np.vstack([M.T, [0, 0, 1]])
 
 
 def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec) -> int | None:
