@@ -49,7 +49,7 @@ def blueprint() -> Any:
     top = rrb.Horizontal(
         rrb.Tabs(
             rrb.Spatial2DView(origin=paths.IMAGE, name="left image + boxes"),
-            rrb.Spatial2DView(origin=paths.DEPTH_VIEW, contents="$origin", name="depth (half res.)"),
+            rrb.Spatial2DView(origin=paths.DEPTH_VIEW, contents="$origin", name="depth (¼ res.)"),
         ),
         rrb.Spatial2DView(origin=paths.OVERLAY, name="ellipses (crop)"),
         rrb.Grid(*stages, grid_columns=3, name="stages"),

@@ -109,9 +109,8 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
                               "rects": json.dumps(rects_to_json(frame.rects))}
     if frame.depth_mm is not None:
         h, w = frame.depth_mm.shape
-        planes = depth_planes(frame.depth_mm)
-        values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h,
-                      **{f"depth_plane{k}": p for k, p in enumerate(planes)})
+        values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h)
+        values.update({f"depth_plane{k}": _u8_array(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
         rec.log(paths.DEPTH_VIEW, rr.DepthImage(depth_preview(frame.depth_mm), meter=1000.0))
     else:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
@@ -140,6 +139,13 @@ def image_u8(img: np.ndarray, color_model: str) -> Any:
     return rr.Image.from_fields(buffer=buf, format=fmt)
 
 
+def _u8_array(a: np.ndarray) -> Any:
+    """A pyarrow uint8 array over the array's own memory: AnyValues takes it as is (no parsing, no copy)."""
+    import pyarrow as pa
+
+    return pa.Array.from_buffers(pa.uint8(), a.size, [None, pa.py_buffer(a)])
+
+
 def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
     """float32 depth as its four byte planes, each (H·W,) uint8: exact, and a third smaller after LZ4.
 
@@ -161,12 +167,21 @@ def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.n
     return np.ascontiguousarray(cv2.merge(b)).view(np.float32).reshape(height, width)
 
 
+PREVIEW_STEP = 4
+"""The depth view shows every 4th pixel of every 4th row."""
+
+
 def depth_preview(depth_mm: np.ndarray) -> np.ndarray:
-    """Half-resolution uint16 millimetres (0 = invalid) for the depth view; never read back."""
+    """Quarter-resolution uint16 millimetres (0 = invalid) for the depth view; never read back.
+
+    It is only a picture of where the depth is and where it is missing (the exact depth is
+    in the raw row, the metric one in the point cloud); a quarter of the size is a sixteenth
+    of the bytes to encode and store.
+    """
     import cv2
 
     h, w = depth_mm.shape
-    half = cv2.resize(depth_mm, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_NEAREST)
+    half = cv2.resize(depth_mm, (max(1, w // PREVIEW_STEP), max(1, h // PREVIEW_STEP)), interpolation=cv2.INTER_NEAREST)
     np.nan_to_num(half, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
     return np.clip(half, 0.0, 65535.0, out=half).astype(np.uint16)
 

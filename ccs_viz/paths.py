@@ -27,7 +27,7 @@ IMAGE_ELLIPSES = "camera/image/ellipses"
 IMAGE_REPROJECTED = "camera/image/reprojected"
 """The socket model's PnP centres reprojected with the estimated pose."""
 DEPTH_VIEW = "camera/depth"
-"""Depth for viewing: half resolution, uint16 mm. The exact depth is ``raw/depth``."""
+"""Depth for viewing: quarter resolution, uint16 mm. The exact depth is in ``raw/frame``."""
 
 # --- the crop: six stage images and the fitting overlays (crop pixels) --------------------
 STAGES: dict[str, str] = {name: f"crop/{name}" for name in STAGE_IMAGES}

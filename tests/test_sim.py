@@ -256,6 +256,32 @@ def test_sim_source_frames_carry_index_time_truth_and_stop_on_close():
         SimSource("teleport")
 
 
+def test_render_process_gives_the_same_frames_and_stops_its_child():
+    """live renders in a child process: same bytes as in-process, and nothing left running."""
+    import psutil
+
+    here = list(SimSource("approach", frames=3, seed=4))
+    away = list(SimSource("approach", frames=3, seed=4, render_process=True))
+    assert [f.name for f in away] == [f.name for f in here]
+    for a, b in zip(here, away):
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.depth_mm, b.depth_mm, equal_nan=True)
+        assert a.rects == b.rects and a.truth.to_dict() == b.truth.to_dict()
+    it = iter(SimSource("approach", seed=4, render_process=True))  # endless, left early
+    next(it)
+    it.close()
+    assert not [c for c in psutil.Process().children() if "ccs_pose.sim.process" in c.cmdline()]
+
+
+def test_render_process_that_dies_ends_the_sim_source_cleanly(monkeypatch):
+    from ccs_pose.sim import process
+    from ccs_viz.sources import open_source
+
+    monkeypatch.setattr(process, "__name__", "ccs_pose.sim.no_such_module")  # the child cannot start
+    with open_source("sim", frames=5, seed=1) as src:
+        got = list(src)
+    assert got == [] and "render process ended unexpectedly" in src.end_reason
+
+
 # --------------------------------------------------------------------------- command
 def test_simulate_command_writes_a_dataset_read_back_with_its_truth(tmp_path):
     from ccs_viz.commands.simulate import simulate

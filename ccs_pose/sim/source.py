@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from contextlib import closing
 from itertools import count
 from typing import Iterator
 
@@ -26,11 +27,13 @@ class SimSource:
     through for "protocol".
     Frame i is named ``{i:06d}``, has ``index`` i and ``timestamp_s`` = i / fps; with
     ``realtime`` the iterator also waits so that frames come at ``fps``.
+    render_process: render in a child process, a few frames ahead (``sim.process``); the
+    same bytes, and the calling thread is free for the pipeline and the logging.
     """
 
     def __init__(self, trajectory: str = "approach", frames: int | None = None, seed: int = 0,
                  config: SceneConfig | None = None, realtime: bool = False, fps: float = 30.0,
-                 approach_frames: int = 150) -> None:
+                 approach_frames: int = 150, render_process: bool = False) -> None:
         if trajectory not in TRAJECTORIES:
             raise ValueError(f"unknown trajectory {trajectory!r}; known: {', '.join(TRAJECTORIES)}")
         if frames is not None and (not isinstance(frames, (int, np.integer)) or frames < 0):
@@ -47,20 +50,36 @@ class SimSource:
         self.realtime = realtime
         self.fps = float(fps)
         self.approach_frames = int(approach_frames)
+        self.render_process = bool(render_process)
         self._closed = False
 
     def __iter__(self) -> Iterator[Frame]:
         t0 = time.monotonic()
+        with closing(self._rendered()) as frames:  # closing stops a render process at once
+            for i, frame in enumerate(frames):
+                if self._closed:
+                    return
+                if self.realtime:
+                    wait = t0 + i / self.fps - time.monotonic()
+                    if wait > 0:
+                        time.sleep(wait)
+                yield frame
+
+    def _rendered(self) -> Iterator[Frame]:
+        """Frames as fast as they render, here or in the render process."""
         limit = self.frames
         if limit is None and self.trajectory == "protocol":
             limit = len(thesis_protocol())
+        if self.render_process:
+            from .process import frames_in_process
+
+            spec = dict(trajectory=self.trajectory, frames=limit, seed=self.seed, config=self.config,
+                        fps=self.fps, approach_frames=self.approach_frames)
+            yield from frames_in_process(spec, self.config.width, self.config.height)
+            return
         for i, (pose, condition) in enumerate(self._poses()):
-            if self._closed or (limit is not None and i >= limit):
+            if limit is not None and i >= limit:
                 return
-            if self.realtime:
-                wait = t0 + i / self.fps - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
             R, t = pose
             yield render(R, t, condition, [self.seed, i], self.config, name=f"{i:06d}", index=i,
                          timestamp_s=i / self.fps)

@@ -1,18 +1,20 @@
 """``ccs-viz bench live``: the live loop's throughput with everything logged to a file.
 
 Exactly what ``ccs-viz live sim --save FILE`` does (the same ``record_source``: the
-simulator rendering one frame ahead in a thread, the pipeline, every view and every raw
-input logged), at 1280×720; then that file replayed (``record_recording``: read back,
+simulator rendering a few frames ahead in its own process, the pipeline, every view and
+every raw input logged), at 1280×720; then that file replayed (``record_recording``: read back,
 pipeline, logged to a second file). Reported: frames per second of the whole loop (wall
 time until the file is complete, and the median frame interval), where the main
 thread's time goes (waiting for the next frame, pipeline, logging: medians of the same
-run), the process's CPU time per frame (all threads, Rerun's encoder included: what a
-machine needs per frame whatever else runs on it), ``.rrd`` bytes per frame, replay
+run), the CPU time per frame of this process (all threads, Rerun's encoder included) and of the
+render process (its whole life, start-up included): what a machine needs per frame
+whatever else runs on it, ``.rrd`` bytes per frame, replay
 frames per second. The first ``--warmup`` frames (imports, caches) are not timed.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -88,6 +90,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         ("  pipeline ms (median)", f"{med(stats.pipeline_ms[skip]):.2f}"),
         ("  logging ms (median)", f"{med(stats.log_ms[skip]):.2f}"),
         ("  CPU ms per frame, all threads", f"{live.cpu_ms():.1f}"),
+        ("  render process CPU ms per frame", f"{live.child_cpu_ms():.1f}" if live.child_cpu_ms() else "none"),
         (".rrd bytes per frame", f"{n_bytes / max(stats.frames, 1):,.0f}  ({n_bytes / 1e6:.1f} MB in all)"),
         ("replay fps (read + pipeline + log)", f"{replay.fps():.1f}  ({rstats.frames} frames)"),
         ("  replay CPU ms per frame", f"{replay.cpu_ms():.1f}"),
@@ -105,6 +108,9 @@ class _Clock:
     def __init__(self, warmup: int) -> None:
         self.warmup, self.n = warmup, 0
         self.t0 = self.c0 = self.t1 = self.c1 = 0.0
+        t = os.times()
+        self.children0 = t.children_user + t.children_system  # reaped children only
+        self.children = 0.0
 
     def tick(self, _seq: int, _trace: object) -> None:
         self.n += 1
@@ -113,12 +119,18 @@ class _Clock:
 
     def stop(self) -> None:
         self.t1, self.c1 = time.perf_counter(), time.process_time()
+        t = os.times()
+        self.children = t.children_user + t.children_system - self.children0
 
     def timed(self) -> int:
         return self.n - max(self.warmup, 1)
 
     def fps(self) -> float:
         return self.timed() / max(self.t1 - self.t0, 1e-9)
+
+    def child_cpu_ms(self) -> float:
+        """CPU of the processes started and reaped since this clock was made, per timed frame."""
+        return 1e3 * self.children / max(self.timed(), 1)
 
     def cpu_ms(self) -> float:
         return 1e3 * (self.c1 - self.c0) / max(self.timed(), 1)

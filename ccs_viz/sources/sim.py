@@ -15,11 +15,15 @@ from .base import BaseSource, OnError
 
 
 class SimLiveSource(BaseSource):
-    """``ccs_pose.sim.SimSource`` with the shared source surface (frame limit, errors, end reason)."""
+    """``ccs_pose.sim.SimSource`` with the shared source surface (frame limit, errors, end reason).
+
+    It renders in a child process by default (``render_process``): on two cores that is
+    what lets the live loop keep up with 30 frames/s (``ccs-viz bench live``).
+    """
 
     def __init__(self, trajectory: str | None = None, *, frames: int | None = None, seed: int = 0,
                  config: Any = None, realtime: bool = False, fps: float = 30.0,
-                 on_error: OnError | None = None) -> None:
+                 on_error: OnError | None = None, render_process: bool = True) -> None:
         try:
             from ccs_pose.sim import SceneConfig, SimSource
         except ImportError as e:
@@ -28,13 +32,20 @@ class SimLiveSource(BaseSource):
         super().__init__(f"sim:{trajectory}", frames=frames, on_error=on_error)
         try:
             self._sim = SimSource(trajectory=trajectory, frames=frames, seed=seed,
-                                  config=config if config is not None else SceneConfig(), realtime=realtime, fps=fps)
+                                  config=config if config is not None else SceneConfig(), realtime=realtime, fps=fps,
+                                  render_process=render_process)
         except ValueError as e:
             raise SourceError(f"sim: {str(e).splitlines()[0]}") from None
         self.name = getattr(self._sim, "name", self.name)
 
     def _frames(self) -> Iterator[Frame]:
-        yield from self._sim
+        from ccs_pose.sim.process import RenderProcessError
+
+        try:
+            yield from self._sim
+        except RenderProcessError as e:  # like a camera that stops: the session ends, file complete
+            self.end_reason = str(e)
+            return
         self.end_reason = "end of trajectory"  # only "protocol" ends by itself
 
     def _release(self) -> None:
