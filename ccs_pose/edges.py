@@ -96,7 +96,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
 def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple],
                     polarity: np.ndarray | None = None, *, n_rays: int = 48, n_samples: int = 13,
                     min_contrast: float = 3.0, min_support: float = 0.5,
-                    window: float = 0.2) -> list[EdgeMeasurement | None]:
+                    window: float = 0.2, exclude: list[np.ndarray | None] | None = None) -> list[EdgeMeasurement | None]:
     """Re-measure the centres (and scale) of ellipses whose shape the pose predicts.
 
     A free ellipse fit to the edge points drifts where neighbours' edges, lit chamfers or
@@ -107,8 +107,11 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
 
     predictions: (center, (major, minor), angle_deg) in full-image px. window: each ray
     searches ±(1.5 px + window × minor axis); smaller once the pose is good. polarity:
-    (m,) +1 for holes, −1 for pins, or None to let each ellipse's edges decide. An entry
-    is None when fewer than ``min_support`` of the rays keep an edge.
+    (m,) +1 for holes, −1 for pins, or None to let each ellipse's edges decide. exclude:
+    per prediction, None or (k, 3) discs (cx, cy, r px) known to hide or crowd the rim
+    (the sleeves inside the J1772 shroud): rays starting inside one are not cast, and the
+    support counts only the rays that were. An entry is None when fewer than
+    ``min_support`` of the cast rays keep an edge.
     """
     m = len(predictions)
     if m == 0:
@@ -118,9 +121,16 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     angles = np.array([p[2] for p in predictions], float)
     P, N = ellipse_points(centers, axes, angles, n_rays)
     s, ok = _edge_offsets(gray, origin, P, N, 1.5 + window * axes.min(axis=1), polarity, n_samples, min_contrast)
+    cast = np.ones(ok.shape, bool)
+    for i, discs in enumerate(exclude or []):
+        if discs is not None and len(discs):
+            d = np.asarray(discs, float).reshape(-1, 3)
+            near = np.linalg.norm(P[i][:, None, :] - d[None, :, :2], axis=2) < d[None, :, 2]
+            cast[i] = ~near.any(axis=1)
+    ok &= cast
     radial = np.einsum("mrk,mrk->mr", P - centers[:, None, :], N)
     A = np.concatenate([N, radial[..., None]], axis=2)  # (m, rays, 3): δx, δy, κ
-    need = max(8.0, min_support * n_rays)
+    n_cast = cast.sum(axis=1)
     sel = ok.copy()
     for _ in range(3):  # trim at 3 robust σ (MAD): a neighbour's edge must not drag the rim
         x = _weighted_lstsq(A, s, sel)
@@ -139,8 +149,8 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
     out: list[EdgeMeasurement | None] = []
     for i in range(m):
-        support = float(count[i]) / n_rays
-        if count[i] < need or support < min_support or not np.all(np.isfinite(x[i])):
+        support = float(count[i]) / max(int(n_cast[i]), 1)
+        if count[i] < 8 or support < min_support or not np.all(np.isfinite(x[i])):
             out.append(None)
             continue
         c = centers[i] + x[i, :2]

@@ -356,8 +356,7 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = measure_centres(gray, (int(crop.x1), int(crop.y1)), guesses, min_support=p.min_edge_support,
-                            window=window)
+    found = _measure(gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window)
     added = False
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid]["ellipse"]
@@ -381,6 +380,36 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
         measured[cid] = (np.array(mres.center), 0.5 * (mres.axes[0] + mres.axes[1]))
         added = True
     return added
+
+
+SHROUD_RAYS = 96
+"""Rays around the J1772 shroud (circle 10): sleeves hide about three quarters of its rim."""
+SLEEVE_CLEARANCE_MM = 3.3
+"""Rays this close to a sleeve hole's rim are not cast on the shroud's: the sleeve's tube wall
+(2–2.5 mm on a CCS1 inlet, merged with the shroud's wall) and its chamfer are there."""
+
+
+def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: dict, p: Params,
+             window: float) -> list:
+    """``measure_centres`` for the circles; the shroud apart, on the arcs between the sleeves.
+
+    Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
+    crosses it), so on most rays the nearest edge is a sleeve's: those rays are not cast,
+    and the shroud gets more rays so that the free arcs still hold enough of them.
+    """
+    out: list = [None] * len(ids)
+    rest = [j for j, c in enumerate(ids) if c != 10]
+    found = measure_centres(gray, origin, [guesses[j] for j in rest], min_support=p.min_edge_support, window=window)
+    for j, res in zip(rest, found):
+        out[j] = res
+    if 10 in ids:
+        j = ids.index(10)
+        px_per_mm = float(np.mean(pred[10]["ellipse"][1])) / CIRCLES[10].radius_mm
+        discs = np.array([[*pred[c]["ellipse"][0], float(np.max(pred[c]["ellipse"][1])) + SLEEVE_CLEARANCE_MM * px_per_mm]
+                          for c in (5, 6, 7, 8, 9) if c in pred])
+        out[j] = measure_centres(gray, origin, [guesses[j]], min_support=p.min_edge_support, window=window,
+                                 n_rays=SHROUD_RAYS, exclude=[discs])[0]
+    return out
 
 
 def _inside(ellipse, crop: Rect) -> bool:

@@ -210,6 +210,17 @@ def test_detector_encloses_the_parts_and_fails_more_in_the_dark():
     counts = {c: [detect(canvas, c, rng, 2.0).count for _ in range(300)] for c in ("led", "dark")}
     assert counts["led"].count(2) > 280
     assert counts["dark"].count(1) > 20 and counts["dark"].count(0) > 10
+    faint = [detect(canvas, "led", rng, 2.0, cnr=3.0).count for _ in range(300)]
+    assert 100 < faint.count(0) < 200  # halfway up the Rose ramp: half the frames get nothing
+    assert all(detect(canvas, "led", rng, 2.0, cnr=0.9).count == 0 for _ in range(50))
+
+
+def test_a_socket_the_image_does_not_show_gets_no_rectangles():
+    """Complete darkness: the rims sit below the noise, so the emulated network finds nothing."""
+    R, t = pose(3.0, -4.0, 1.0)
+    lit, dark = render(R, t, "led", 9), render(R, t, "dark", 9)
+    assert lit.truth.extra["rim_cnr"] > 5.0 and lit.rects.count == 2
+    assert dark.truth.extra["rim_cnr"] < 1.0 and dark.rects.count == 0
 
 
 # --------------------------------------------------------------------------- trajectories and source

@@ -7,7 +7,12 @@
   350 mm, i.e. about 50×21 mm around 44.3×19 mm of bores);
 * every corner jitters by ``jitter_px`` (Gaussian), as a network's boxes do;
 * in poor light the network sometimes returns only the upper box, sometimes nothing.
-  The thesis gives no rates; the ones below are a guess, stated here once.
+  The thesis gives no rates; the ones below are a guess, stated here once;
+* and it cannot find what the image does not show (the thesis: it fails "in complete
+  darkness"). The emulation knows where the socket is, a network does not, so each
+  outcome's chance is scaled by the socket's visibility: the contrast of its rims against
+  the sensor noise (``rim_cnr``), through the Rose criterion — a feature below a
+  contrast-to-noise ratio of about 1 is not seen at all, one above about 5 reliably.
 """
 
 from __future__ import annotations
@@ -24,6 +29,9 @@ OUTCOMES = {  # P(both), P(upper only); the rest is P(none)
     "dark": (0.65, 0.20),
     "glare": (0.70, 0.18),
 }
+
+ROSE_CNR = (1.0, 5.0)
+"""Rim contrast-to-noise ratios at which detection starts, and at which it is no longer limited."""
 
 UPPER_MARGIN_MM = (1.0, 1.0)
 LOWER_MARGIN_MM = (2.8, 1.0)
@@ -53,18 +61,56 @@ def _box(canvas: Canvas, ids: tuple[int, ...], margin_mm: tuple[float, float]) -
     return np.array([uv[:, 0].min() - mx, uv[:, 1].min() - my, uv[:, 0].max() + mx, uv[:, 1].max() + my])
 
 
-def detect(canvas: Canvas, condition: str, rng: np.random.Generator, jitter_px: float) -> Rectangles:
-    """The rectangles the network would return for this frame."""
+def detect(canvas: Canvas, condition: str, rng: np.random.Generator, jitter_px: float,
+           cnr: float = np.inf) -> Rectangles:
+    """The rectangles the network would return for this frame; ``cnr``: ``rim_cnr`` of the image."""
     upper, lower = exact_boxes(canvas)
     p_both, p_upper = OUTCOMES.get(condition, (0.95, 0.03))
+    seen = visibility(cnr)
     draw = rng.random()
     jit = rng.normal(0.0, jitter_px, size=8) if jitter_px > 0 else np.zeros(8)
-    if draw >= p_both + p_upper:
+    if draw >= seen * (p_both + p_upper):
         return Rectangles()
     up = _to_rect(upper + jit[:4], canvas.w, canvas.h)
-    if draw >= p_both or up is None:
+    if draw >= seen * p_both or up is None:
         return Rectangles(upper=up)
     return Rectangles(upper=up, lower=_to_rect(lower + jit[4:], canvas.w, canvas.h))
+
+
+def visibility(cnr: float) -> float:
+    """0..1: how far the socket's rims stand out of the noise, on the Rose criterion's ramp."""
+    lo, hi = ROSE_CNR
+    return float(np.clip((cnr - lo) / (hi - lo), 0.0, 1.0))
+
+
+def rim_cnr(image: np.ndarray, canvas: Canvas, noise_sigma: np.ndarray) -> float:
+    """Contrast-to-noise ratio of the socket's rims in the noise-free image.
+
+    For the two DC bores and the J1772 shroud (circles 1, 2, 10): the gray level just
+    outside the rim (the face) against the level inside (the bore), medians over a ring of
+    samples, divided by the sensor's noise σ at the face's level (``noise_sigma``: σ per
+    display value, from the sensor model). The median over the three rims is returned;
+    0 when they are out of the image.
+    """
+    h, w = image.shape[:2]
+    phi = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+    ratios = []
+    for cid, (k_out, k_in) in ((1, (1.15, 0.75)), (2, (1.15, 0.75)), (10, (1.05, 0.97))):
+        c = CIRCLES[cid]
+        levels = []
+        for k in (k_out, k_in):
+            ring = np.stack([c.center_mm[0] + k * c.radius_mm * np.cos(phi),
+                             c.center_mm[1] + k * c.radius_mm * np.sin(phi), np.zeros_like(phi)], axis=1)
+            uv = np.round(canvas.project(ring)).astype(int)
+            ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+            if ok.sum() < 16:
+                break
+            bgr = image[uv[ok, 1], uv[ok, 0]].astype(np.float64)
+            levels.append(float(np.median(bgr @ np.array([0.114, 0.587, 0.299]))))
+        if len(levels) == 2:
+            face = int(np.clip(round(levels[0]), 0, 255))
+            ratios.append(abs(levels[0] - levels[1]) / max(float(noise_sigma[face]), 0.25))
+    return float(np.median(ratios)) if ratios else 0.0
 
 
 def _to_rect(box: np.ndarray, w: int, h: int) -> Rect | None:

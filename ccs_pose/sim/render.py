@@ -14,11 +14,11 @@ from . import socket3d as S
 from .car import N_CARS, car as make_car
 from .config import SceneConfig
 from .depth import stereo_depth
-from .detector import exact_boxes, detect
+from .detector import detect, exact_boxes, rim_cnr
 from .lighting import Shader, sample_lighting
 from .raster import Canvas, inside_convex
 from .scene import SceneDrawer
-from .sensor import add_glare, add_noise, apply_optics
+from .sensor import add_glare, add_noise, apply_optics, noise_sigma
 
 SeedLike = int | list[int] | tuple[int, ...] | np.random.Generator | np.random.SeedSequence | None
 
@@ -63,13 +63,14 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     image = apply_optics(canvas.image, lighting, roi)
     clock.lap("optics")
     gain = max(1.0, exposure)
+    cnr = rim_cnr(image, canvas, noise_sigma(gain, lighting.gain_noise))
     image = add_noise(image, gain, lighting.gain_noise, rng)
     clock.lap("noise")
-    rects = detect(canvas, condition, rng, config.rect_jitter_px)
+    rects = detect(canvas, condition, rng, config.rect_jitter_px, cnr)
     clock.lap("rects")
     depth = _depth(canvas, drawer, image, condition, rng, config) if config.depth else None
     clock.lap("depth")
-    truth = _truth(canvas, drawer, condition, seed, car.index, exposure, gain, glare_px)
+    truth = _truth(canvas, drawer, condition, seed, car.index, exposure, gain, glare_px, cnr)
     clock.lap("truth")
     return Frame(name=name, image=image, depth_mm=depth, intrinsics=intr, rects=rects, index=index,
                  timestamp_s=timestamp_s, truth=truth)
@@ -112,7 +113,7 @@ def ellipse_centre_px(canvas: Canvas, cx: float, cy: float, r: float, z: float) 
 
 
 def _truth(canvas: Canvas, drawer: SceneDrawer, condition: str, seed: SeedLike, car_index: int,
-           exposure: float, gain: float, glare_px: list) -> Truth:
+           exposure: float, gain: float, glare_px: list, cnr: float) -> Truth:
     centres = canvas.project(CENTRES_MM)
     circles_px: dict[str, list[float]] = {}
     ell_px: dict[str, list[float]] = {}
@@ -134,6 +135,7 @@ def _truth(canvas: Canvas, drawer: SceneDrawer, condition: str, seed: SeedLike, 
         "car": car_index,
         "exposure": round(exposure, 4),
         "gain": round(gain, 3),
+        "rim_cnr": round(cnr, 2),
         "glare_px": [[round(u, 1), round(v, 1)] for u, v in glare_px],
         "rects_exact": {"upper": [round(float(v), 2) for v in upper], "lower": [round(float(v), 2) for v in lower]},
     }

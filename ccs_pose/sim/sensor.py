@@ -67,6 +67,11 @@ def sigma_lut(gain: float, read: float) -> np.ndarray:
     return np.clip(np.round(4.0 * sig), 0, 255).astype(np.uint8)
 
 
+def noise_sigma(gain: float, read: float) -> np.ndarray:
+    """(256,) the noise σ that ``add_noise`` gives each display value, in display levels."""
+    return sigma_lut(round(float(gain), 2), float(read)).astype(np.float64) / 4.0
+
+
 def add_glare(canvas: Canvas, lighting: Lighting, body_z: float, face_z: float) -> list[tuple[float, float]]:
     """Add the mirror highlights of ``lighting.glare``; returns their pixel centres (socket plane)."""
     centres = []
