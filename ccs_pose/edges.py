@@ -12,6 +12,7 @@ points are the measurement; the share of rays that found a clear edge is its sup
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -66,31 +67,38 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     m, n_rays = P.shape[:2]
     step = (2 * half_window / (n_samples - 1))[:, None, None]
     offs = (np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step
-    S = P[:, :, None, :] + offs[..., None] * N[:, :, None, :] - np.asarray(origin, float)
-    prof = cv2.remap(gray, S[..., 0].reshape(m * n_rays, n_samples).astype(np.float32),
-                     S[..., 1].reshape(m * n_rays, n_samples).astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE).reshape(m, n_rays, n_samples)
-    inside = ((S[..., 0] >= 0) & (S[..., 1] >= 0) & (S[..., 0] <= gray.shape[1] - 1)
-              & (S[..., 1] <= gray.shape[0] - 1)).all(axis=2)
-    grad = np.empty_like(prof)
-    grad[..., 1:-1] = (prof[..., 2:] - prof[..., :-2]) * 0.5
-    grad[..., 0] = grad[..., -1] = 0.0
-    grad /= step  # gray levels per px
-    u = np.linspace(-1, 1, n_samples)
+    S = (P[:, :, None, :] - np.asarray(origin, float)) + offs[..., None] * N[:, :, None, :]
+    S32 = S.astype(np.float32).reshape(m * n_rays, n_samples, 2)
+    prof = cv2.remap(gray, S32, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    ends = S[:, :, [0, -1], :]  # a ray is a segment: inside the image when both ends are
+    inside = ((ends[..., 0] >= 0) & (ends[..., 1] >= 0) & (ends[..., 0] <= gray.shape[1] - 1)
+              & (ends[..., 1] <= gray.shape[0] - 1)).all(axis=2)
+    # gradient along each ray (gray levels per px), zero-padded at both ends
+    g = np.zeros((m * n_rays, n_samples), np.float32)
+    g[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) * 0.5
+    g *= np.repeat(1.0 / step[:, 0, 0], n_rays).astype(np.float32)[:, None]
+    near_w, pick_w = _weights(n_samples)
     if polarity is None:  # the sign that dominates close to the prediction, per ellipse
-        near = grad * np.exp(-0.5 * (u / 0.35) ** 2)
-        pos = np.sum(np.maximum(near, 0) ** 2, axis=(1, 2)) >= np.sum(np.minimum(near, 0) ** 2, axis=(1, 2))
+        near = (g * near_w).reshape(m, -1)
+        pos = np.sum(np.maximum(near, 0) ** 2, axis=1) >= np.sum(np.minimum(near, 0) ** 2, axis=1)
         polarity = np.where(pos, 1.0, -1.0)
-    g = grad * np.asarray(polarity, float)[:, None, None]
-    k = _climb(g, np.argmax(g * np.exp(-0.5 * (u / 0.6) ** 2), axis=2))
-    peak = np.take_along_axis(g, k[..., None], 2)[..., 0]
-    km = np.take_along_axis(g, np.clip(k - 1, 0, None)[..., None], 2)[..., 0]
-    kp = np.take_along_axis(g, np.clip(k + 1, None, n_samples - 1)[..., None], 2)[..., 0]
+    g *= np.repeat(np.asarray(polarity, np.float32), n_rays)[:, None]
+    rows = np.arange(m * n_rays)
+    k = _climb(g, rows, np.argmax(g * pick_w, axis=1))
+    peak, km, kp = g[rows, k], g[rows, np.maximum(k - 1, 0)], g[rows, np.minimum(k + 1, n_samples - 1)]
     den = km - 2 * peak + kp
     with np.errstate(all="ignore"):
         frac = np.where(np.abs(den) > 1e-9, 0.5 * (km - kp) / den, 0.0)
-    s = (k - (n_samples - 1) / 2 + np.clip(frac, -0.5, 0.5)) * step[:, :, 0]
+    k, peak = k.reshape(m, n_rays), peak.reshape(m, n_rays)
+    s = (k - (n_samples - 1) / 2 + np.clip(frac.reshape(m, n_rays), -0.5, 0.5)) * step[:, :, 0]
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
+
+
+@lru_cache(maxsize=4)
+def _weights(n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Along-ray weights favouring the prediction: for the polarity vote and for picking the peak."""
+    u = np.linspace(-1, 1, n_samples)
+    return (np.exp(-0.5 * (u / 0.35) ** 2).astype(np.float32), np.exp(-0.5 * (u / 0.6) ** 2).astype(np.float32))
 
 
 def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple],
@@ -163,20 +171,17 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
 
 def _weighted_lstsq(A: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Per ellipse, least squares of A x = b over the rays where w is true (batched normal equations)."""
-    W = w.astype(np.float64)
-    AtA = np.einsum("mri,mr,mrj->mij", A, W, A)
-    Atb = np.einsum("mri,mr,mr->mi", A, W, b)
-    AtA += np.eye(A.shape[2]) * 1e-9
-    return np.linalg.solve(AtA, Atb[..., None])[..., 0]
+    Aw = A * w[..., None]
+    AtA = np.matmul(Aw.transpose(0, 2, 1), A) + np.eye(A.shape[2]) * 1e-9
+    Atb = np.matmul(Aw.transpose(0, 2, 1), b[..., None])
+    return np.linalg.solve(AtA, Atb)[..., 0]
 
 
-def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Move each chosen sample uphill to the local maximum of the unweighted profile."""
-    last = g.shape[2] - 1
+def _climb(g: np.ndarray, rows: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Move each chosen sample uphill to the local maximum of the unweighted profile (g: rays × samples)."""
+    last = g.shape[1] - 1
     for _ in range(3):
-        left = np.take_along_axis(g, np.clip(k - 1, 0, None)[..., None], 2)[..., 0]
-        right = np.take_along_axis(g, np.clip(k + 1, None, last)[..., None], 2)[..., 0]
-        here = np.take_along_axis(g, k[..., None], 2)[..., 0]
+        left, right, here = g[rows, np.maximum(k - 1, 0)], g[rows, np.minimum(k + 1, last)], g[rows, k]
         k = np.where((right > here) & (right >= left) & (k < last), k + 1,
                      np.where((left > here) & (k > 0), k - 1, k))
     return k

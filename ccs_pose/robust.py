@@ -223,7 +223,8 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
             H = plane_map({c: measured[c][0] for c in found})
             if not _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, [c for c in _MODEL if c not in found]):
                 break
-    sol = _solve(tr, frame, p, measured, prior)
+    # a pose only to predict from, when every circle is measured again below: one round is enough
+    sol = _solve(tr, frame, p, measured, prior, rounds=1 if p.refine_edges and refresh_all else 2)
     if p.refine_edges and sol is not None:
         # Second pass, from the pose. With only a similarity behind the first (the boxes), the
         # shapes were round: measure every circle again with the shapes the pose predicts, which
@@ -251,7 +252,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
 
 
 def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.ndarray, float]],
-           prior: tuple | None = None):
+           prior: tuple | None = None, rounds: int = 2):
     """IPPE + LM on the measured centres, corrected for perspective, with up to two outliers dropped.
 
     Sets the trace's correspondences; returns (rvec, tvec, IPPE solutions) or None (trace failed).
@@ -270,8 +271,8 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     uv = raw_uv.copy()
     sols: list = []
     dropped: list[int] = []
-    rounds = 0
-    while rounds < (2 if p.correct_centres else 1):
+    max_rounds, rounds = (rounds if p.correct_centres else 1), 0
+    while rounds < max_rounds:
         sols = solve_ippe(uv, flat, intr)
         if not sols:
             tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
@@ -382,8 +383,8 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
     return added
 
 
-SHROUD_RAYS = 96
-"""Rays around the J1772 shroud (circle 10): sleeves hide about three quarters of its rim."""
+N_RAYS = 96
+"""Rays per circle: the shroud keeps about a quarter of them between the sleeves."""
 SLEEVE_CLEARANCE_MM = 3.3
 """Rays this close to a sleeve hole's rim are not cast on the shroud's: the sleeve's tube wall
 (2–2.5 mm on a CCS1 inlet, merged with the shroud's wall) and its chamfer are there."""
@@ -391,25 +392,20 @@ SLEEVE_CLEARANCE_MM = 3.3
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: dict, p: Params,
              window: float) -> list:
-    """``measure_centres`` for the circles; the shroud apart, on the arcs between the sleeves.
+    """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
-    crosses it), so on most rays the nearest edge is a sleeve's: those rays are not cast,
-    and the shroud gets more rays so that the free arcs still hold enough of them.
+    crosses it), so on most of the shroud's rays the nearest edge is a sleeve's: those rays
+    are not cast. The free arcs keep about a quarter of them, enough for the centre.
     """
-    out: list = [None] * len(ids)
-    rest = [j for j, c in enumerate(ids) if c != 10]
-    found = measure_centres(gray, origin, [guesses[j] for j in rest], min_support=p.min_edge_support, window=window)
-    for j, res in zip(rest, found):
-        out[j] = res
+    exclude: list[np.ndarray | None] = [None] * len(ids)
     if 10 in ids:
-        j = ids.index(10)
         px_per_mm = float(np.mean(pred[10]["ellipse"][1])) / CIRCLES[10].radius_mm
-        discs = np.array([[*pred[c]["ellipse"][0], float(np.max(pred[c]["ellipse"][1])) + SLEEVE_CLEARANCE_MM * px_per_mm]
-                          for c in (5, 6, 7, 8, 9) if c in pred])
-        out[j] = measure_centres(gray, origin, [guesses[j]], min_support=p.min_edge_support, window=window,
-                                 n_rays=SHROUD_RAYS, exclude=[discs])[0]
-    return out
+        exclude[ids.index(10)] = np.array([
+            [*pred[c]["ellipse"][0], float(np.max(pred[c]["ellipse"][1])) + SLEEVE_CLEARANCE_MM * px_per_mm]
+            for c in (5, 6, 7, 8, 9) if c in pred])
+    return measure_centres(gray, origin, guesses, min_support=p.min_edge_support, window=window, exclude=exclude,
+                           n_rays=N_RAYS)
 
 
 def _inside(ellipse, crop: Rect) -> bool:
