@@ -18,6 +18,10 @@ import cv2
 import numpy as np
 
 
+HIDDEN_SIDE_COS = -0.2
+"""Rays are cast only where the normal points at least this much away from a hidden side."""
+
+
 @dataclass(frozen=True)
 class EdgeMeasurement:
     center: tuple[float, float]
@@ -104,7 +108,8 @@ def _weights(n_samples: int) -> tuple[np.ndarray, np.ndarray]:
 def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple],
                     polarity: np.ndarray | None = None, *, n_rays: int = 48, n_samples: int = 13,
                     min_contrast: float = 3.0, min_support: float = 0.5,
-                    window: float = 0.2, exclude: list[np.ndarray | None] | None = None) -> list[EdgeMeasurement | None]:
+                    window: float = 0.2, exclude: list[np.ndarray | None] | None = None,
+                    hidden_side: list[np.ndarray | None] | None = None) -> list[EdgeMeasurement | None]:
     """Re-measure the centres (and scale) of ellipses whose shape the pose predicts.
 
     A free ellipse fit to the edge points drifts where neighbours' edges, lit chamfers or
@@ -118,8 +123,10 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     (m,) +1 for holes, −1 for pins, or None to let each ellipse's edges decide. exclude:
     per prediction, None or (k, 3) discs (cx, cy, r px) known to hide or crowd the rim
     (the sleeves inside the J1772 shroud): rays starting inside one are not cast, and the
-    support counts only the rays that were. An entry is None when fewer than
-    ``min_support`` of the cast rays keep an edge.
+    support counts only the rays that were. hidden_side: per prediction, None or an image
+    direction (2,) in which the rim is not seen against its background (the side of a pin
+    towards which its cylinder runs): rays whose normal points that way are not cast. An
+    entry is None when fewer than ``min_support`` of the cast rays keep an edge.
     """
     m = len(predictions)
     if m == 0:
@@ -135,6 +142,9 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
             d = np.asarray(discs, float).reshape(-1, 3)
             near = np.linalg.norm(P[i][:, None, :] - d[None, :, :2], axis=2) < d[None, :, 2]
             cast[i] = ~near.any(axis=1)
+    for i, d in enumerate(hidden_side or []):
+        if d is not None:
+            cast[i] &= N[i] @ np.asarray(d, float) < HIDDEN_SIDE_COS
     ok &= cast
     radial = np.einsum("mrk,mrk->mr", P - centers[:, None, :], N)
     A = np.concatenate([N, radial[..., None]], axis=2)  # (m, rays, 3): δx, δy, κ

@@ -229,7 +229,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         # Second pass, from the pose. With only a similarity behind the first (the boxes), the
         # shapes were round: measure every circle again with the shapes the pose predicts, which
         # the centre fit relies on. Otherwise look again, narrowly, only for what is missing.
-        pred = predict_circles(R_from_rvec(sol[0]), sol[1], intr.K, _MODEL)
+        pred = _predict_at_depth(R_from_rvec(sol[0]), sol[1], intr.K, p)
         if refresh_all:
             if _remeasure(tr, p, pred, measured, list(_MODEL)):
                 sol = _solve(tr, frame, p, measured, prior) or sol
@@ -273,15 +273,17 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     dropped: list[int] = []
     max_rounds, rounds = (rounds if p.correct_centres else 1), 0
     while rounds < max_rounds:
-        sols = solve_ippe(uv, flat, intr)
-        if not sols:
-            tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
-            return None
-        if prior is not None and len(sols) > 1 and len(ks) < 6:
-            sols.sort(key=lambda s: rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])))
-            tr.notes["ippe_prior_deg"] = [round(rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])), 3)
-                                          for s in sols]
-        rvec, tvec = refine_lm(uv, obj, intr, sols[0][0], sols[0][1])
+        if rounds == 0:  # the corrections move the centres by a fraction of a pixel: LM from there suffices
+            sols = solve_ippe(uv, flat, intr)
+            if not sols:
+                tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
+                return None
+            if prior is not None and len(sols) > 1 and len(ks) < 6:
+                sols.sort(key=lambda s: rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])))
+                tr.notes["ippe_prior_deg"] = [round(rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])), 3)
+                                              for s in sols]
+            rvec, tvec = sols[0][0], sols[0][1]
+        rvec, tvec = refine_lm(uv, obj, intr, rvec, tvec)
         worst = _outlier(uv, obj, intr, rvec, tvec)
         if worst is not None and len(ks) > 4 and len(dropped) < 2:
             dropped.append(cids[worst])
@@ -390,6 +392,25 @@ SLEEVE_CLEARANCE_MM = 3.3
 (2–2.5 mm on a CCS1 inlet, merged with the shroud's wall) and its chamfer are there."""
 
 
+def _predict_at_depth(R: np.ndarray, t: np.ndarray, K: np.ndarray, p: Params) -> dict:
+    """Each circle's image ellipse with the pose, at its effective depth (rims, pin tips), and for
+    the pins the image direction in which their cylinders run (``axis_px``)."""
+    pred: dict = {}
+    for z in sorted({_circle_z(c, p) for c in _MODEL}):
+        pred.update(predict_circles(R, R[:, 2] * z + t, K, {c: _MODEL[c] for c in _MODEL if _circle_z(c, p) == z}))
+    for cid in (3, 4):
+        if cid in pred:
+            x, y = CIRCLES[cid].center_mm
+            a, b = (K @ (R @ np.array([x, y, z]) + t) for z in (_circle_z(cid, p), PIN_BASE_MM))
+            d = b[:2] / b[2] - a[:2] / a[2]
+            pred[cid]["axis_px"] = d
+    return pred
+
+
+PIN_BASE_MM = 20.0
+"""Depth of the DC bores' floor, where the pins stand (a CCS1 inlet's bores are about 20 mm deep)."""
+
+
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: dict, p: Params,
              window: float) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
@@ -404,8 +425,13 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
         exclude[ids.index(10)] = np.array([
             [*pred[c]["ellipse"][0], float(np.max(pred[c]["ellipse"][1])) + SLEEVE_CLEARANCE_MM * px_per_mm]
             for c in (5, 6, 7, 8, 9) if c in pred])
+    hidden: list[np.ndarray | None] = [None] * len(ids)
+    for j, cid in enumerate(ids):
+        d = pred[cid].get("axis_px")
+        if d is not None and float(np.hypot(*d)) > 0.5:  # the pin's side shows: keep the rim's far side
+            hidden[j] = d / float(np.hypot(*d))
     return measure_centres(gray, origin, guesses, min_support=p.min_edge_support, window=window, exclude=exclude,
-                           n_rays=N_RAYS)
+                           hidden_side=hidden, n_rays=N_RAYS)
 
 
 def _inside(ellipse, crop: Rect) -> bool:
