@@ -57,19 +57,36 @@ def predict_circles(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray, circles: dic
     return predict_circles_h(plane_homography(R, t_mm, K), circles)
 
 
+def predict_circles_at(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray,
+                       circles: dict[int, tuple[float, float, float, float]]) -> dict[int, dict[str, object]]:
+    """As ``predict_circles`` for circles (cx, cy, r, z) each in its own face-parallel plane z mm deep."""
+    ids = list(circles)
+    z = np.array([circles[i][3] for i in ids], float)
+    cols = np.empty((len(ids), 3, 3))
+    cols[:, :, 0], cols[:, :, 1] = R[:, 0], R[:, 1]
+    cols[:, :, 2] = z[:, None] * R[:, 2] + np.asarray(t_mm, float).ravel()
+    return predict_circles_h(K @ cols, {i: circles[i][:3] for i in ids})
+
+
 def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, float]]) -> dict[int, dict[str, object]]:
-    """As ``predict_circles``, from a socket-plane → image homography (batched over circles)."""
+    """As ``predict_circles``, from a socket-plane → image homography (batched over circles).
+
+    H: one (3, 3) homography, or (n, 3, 3), one per circle (planes at different depths).
+    """
     ids = list(circles)
     if not ids:
         return {}
     Hi = np.linalg.inv(H)
+    if Hi.ndim == 2:
+        Hi = Hi[None]
+        H = np.asarray(H)[None]
     c = np.array([circles[i] for i in ids], float)  # (n, 3)
     C = np.zeros((len(ids), 3, 3))
     C[:, 0, 0] = C[:, 1, 1] = 1.0
     C[:, 0, 2] = C[:, 2, 0] = -c[:, 0]
     C[:, 1, 2] = C[:, 2, 1] = -c[:, 1]
     C[:, 2, 2] = c[:, 0] ** 2 + c[:, 1] ** 2 - c[:, 2] ** 2
-    Q = Hi.T[None] @ C @ Hi[None]
+    Q = Hi.transpose(0, 2, 1) @ C @ Hi
     A, b = Q[:, :2, :2], Q[:, :2, 2]
     det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
     centre = -np.linalg.solve(A, b[..., None])[..., 0]
@@ -81,7 +98,7 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
     with np.errstate(all="ignore"):
         major, minor = np.sqrt(f / lam_small), np.sqrt(f / lam_big)
     angle = np.degrees(0.5 * np.arctan2(2 * a12, a11 - a22) + 0.5 * np.pi) % 180.0
-    ph = (H @ np.column_stack([c[:, 0], c[:, 1], np.ones(len(ids))]).T).T
+    ph = (H @ np.column_stack([c[:, 0], c[:, 1], np.ones(len(ids))])[:, :, None])[:, :, 0]
     proj = ph[:, :2] / ph[:, 2:3]
     ok = (det > 0) & (lam_small > 0) & np.isfinite(major) & np.isfinite(minor) & (ph[:, 2] > 0)
     return {cid: {"ellipse": (centre[k], (float(major[k]), float(minor[k])), float(angle[k])), "centre_px": proj[k]}

@@ -156,8 +156,8 @@ def _score_all(hyp: np.ndarray, xy: np.ndarray, r: np.ndarray, tol: float, size_
 
 
 def match(cands: list[Candidate], large_px: float | None, *, tol: float = 0.35, size_tol: float = 0.3,
-          max_roll_deg: float = 60.0, top: int = 4) -> Match | None:
-    """Match candidates to the ten circles; None when no hypothesis explains three or more centres.
+          max_roll_deg: float = 60.0, top: int = 4, min_distinct: int = 3) -> Match | None:
+    """Match candidates to the ten circles; None when no hypothesis explains ``min_distinct`` centres.
 
     large_px: expected radius of the DC bores from the depth map (None: no depth, the
     scale comes from the hypotheses alone). tol: matching radius as a fraction of the
@@ -175,7 +175,7 @@ def match(cands: list[Candidate], large_px: float | None, *, tol: float = 0.35, 
     for h in np.argsort(-scores)[:top]:
         s, th, tx, ty = hyp[h]
         S = np.array([[s * np.cos(th), -s * np.sin(th), tx], [s * np.sin(th), s * np.cos(th), ty], [0, 0, 1.0]])
-        circles, score = _refine(S, cands, xy, r, tol, size_tol)
+        circles, score = _refine(S, cands, xy, r, tol, size_tol, min_distinct)
         if circles is not None and (best is None or score > best[0]):
             best = (score, circles, S)
             if distinct_centres(circles) >= 7:  # nothing left to gain from weaker hypotheses
@@ -187,18 +187,18 @@ def match(cands: list[Candidate], large_px: float | None, *, tol: float = 0.35, 
 
 
 def _refine(S: np.ndarray, cands: list[Candidate], xy: np.ndarray, r: np.ndarray, tol: float,
-            size_tol: float) -> tuple[dict[int, int] | None, float]:
+            size_tol: float, min_distinct: int = 3) -> tuple[dict[int, int] | None, float]:
     """Greedy matches under S, then twice: fit a map to them, predict, match with a smaller radius."""
     centres, radii = _predict(S)
     circles, score = _assign(centres, radii, cands, xy, r, tol * radii[0], size_tol)
     H = S
     for tighten in (0.5,):
-        if distinct_centres(circles) < 3:
+        if distinct_centres(circles) < min_distinct:
             return None, 0.0
         H = _fit_map(circles, cands, H)
         centres, radii = _predict(H)
         circles, score = _assign(centres, radii, cands, xy, r, tol * tighten * radii[0], size_tol)
-    return (circles, score) if distinct_centres(circles) >= 3 else (None, 0.0)
+    return (circles, score) if distinct_centres(circles) >= min_distinct else (None, 0.0)
 
 
 def _fit_map(circles: dict[int, int], cands: list[Candidate], H0: np.ndarray) -> np.ndarray:

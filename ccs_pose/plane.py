@@ -46,9 +46,14 @@ class FacePlane:
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
                    min_points: int = 30) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few."""
-    uv, _ = cv2.projectPoints(FACE_POINTS_MM.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)), np.reshape(tvec, (3, 1)),
-                              intr.K, intr.dist_array)
-    px = np.round(uv.reshape(-1, 2)).astype(int)
+    if np.any(intr.dist_array):
+        uv, _ = cv2.projectPoints(FACE_POINTS_MM.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
+                                  np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
+        uv = uv.reshape(-1, 2)
+    else:  # rectified (ZED, RealSense, the simulator): the pinhole alone
+        X = FACE_POINTS_MM @ cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0].T + np.reshape(tvec, (1, 3))
+        uv = X[:, :2] / X[:, 2:3] * (intr.fx, intr.fy) + (intr.cx, intr.cy)
+    px = np.round(uv).astype(int)
     h, w = depth_mm.shape
     ok = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
     px = px[ok]
@@ -60,9 +65,11 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     X = np.column_stack([(px[:, 0] - intr.cx) / intr.fx * z, (px[:, 1] - intr.cy) / intr.fy * z, z])
     keep = np.ones(len(X), bool)
     for _ in range(3):
-        c = X[keep].mean(axis=0)
-        _, s, Vt = np.linalg.svd(X[keep] - c, full_matrices=False)
-        n = Vt[2]
+        Xk = X[keep]
+        c = Xk.mean(axis=0)
+        D = Xk - c
+        w, V = np.linalg.eigh(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
+        n = V[:, 0]
         res = (X - c) @ n
         sigma = float(np.sqrt(np.mean(res[keep] ** 2)))
         new = np.abs(res) < max(2.5 * sigma, 0.5)
@@ -72,8 +79,8 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     if n[2] < 0:
         n = -n
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
-    # (singular value = √N · RMS spread). Stereo noise is spatially correlated, so this is a floor.
-    sigma_n = float(sigma / max(float(s[1]), 1e-9))
+    # (√eigenvalue = √N · RMS spread). Stereo noise is spatially correlated, so this is a floor.
+    sigma_n = float(sigma / max(float(np.sqrt(max(w[1], 0.0))), 1e-9))
     return FacePlane(n, float(n @ c), sigma_n, int(keep.sum()), sigma)
 
 
@@ -108,7 +115,10 @@ def tilt_sigma(R: np.ndarray, rot_cov: np.ndarray) -> float:
 def refine_translation(R: np.ndarray, t0: np.ndarray, obj: np.ndarray, uv: np.ndarray, intr: Intrinsics,
                        iterations: int = 5) -> np.ndarray:
     """Translation minimising the reprojection error with the rotation held fixed (Gauss–Newton)."""
-    xn = cv2.undistortPoints(uv.reshape(-1, 1, 2).astype(np.float64), intr.K, intr.dist_array).reshape(-1, 2)
+    if np.any(intr.dist_array):
+        xn = cv2.undistortPoints(uv.reshape(-1, 1, 2).astype(np.float64), intr.K, intr.dist_array).reshape(-1, 2)
+    else:
+        xn = (np.asarray(uv, float).reshape(-1, 2) - (intr.cx, intr.cy)) / (intr.fx, intr.fy)
     t = np.asarray(t0, float).copy()
     RX = obj @ R.T
     for _ in range(iterations):

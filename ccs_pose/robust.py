@@ -31,7 +31,7 @@ import numpy as np
 
 from . import trace as T
 from .classify import mean_depth
-from .conics import plane_homography, predict_circles, predict_circles_h
+from .conics import plane_homography, predict_circles_at, predict_circles_h
 from .edges import measure_centres
 from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
@@ -189,6 +189,12 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
         return tr.fail(T.NO_ELLIPSES, f"no candidate ellipse among {len(tr.fits)} contours")
     with _timed(tr, "classify"):
         m = match(cands, large_px, tol=p.match_tol)
+        if m is None and p.refine_edges:
+            # both DC bores (their pins concentric) place the socket far better than the boxes do,
+            # even when nothing of the J1772 part survived the contours (steep views, glare)
+            pair = match(cands, large_px, tol=p.match_tol, min_distinct=2)
+            if pair is not None and {1, 2} <= set(pair.circles):
+                m = pair
         if m is not None:
             tr.notes["match"] = {"circles": dict(m.circles), "hypotheses": m.hypotheses, "score": round(m.score, 3)}
             tr.circles = dict(m.circles)
@@ -215,7 +221,11 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         measured[cid] = (np.array(tr.fits[i].center), tr.fits[i].mean_radius)
     tr.notes["edges"] = {}
     if p.refine_edges:
-        _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, list(_MODEL))
+        # the first look from the boxes only has to place the pattern: fewer rays will do, and
+        # what needs the pose (the pins at their depth, the shroud between its sleeves) waits
+        first = [c for c in _MODEL if c not in REFRESH_ALWAYS] if refresh_all else list(_MODEL)
+        _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, first,
+                   n_rays=FIRST_LOOK_RAYS if refresh_all else N_RAYS)
         for _ in range(2):  # too few for PnP: a map fitted to what was found predicts the rest better
             found = _edge_found(tr)
             if not 2 <= distinct_centres({c: 0 for c in found}) < p.min_points:
@@ -231,7 +241,8 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         # the centre fit relies on. Otherwise look again, narrowly, only for what is missing.
         pred = _predict_at_depth(R_from_rvec(sol[0]), sol[1], intr.K, p)
         if refresh_all:
-            if _remeasure(tr, p, pred, measured, list(_MODEL)):
+            again = [c for c in _MODEL if c not in _edge_found(tr) or c in REFRESH_ALWAYS]
+            if _remeasure(tr, p, pred, measured, again):
                 sol = _solve(tr, frame, p, measured, prior) or sol
         missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
         if missing and len(tr.centre_ids) < 7:
@@ -292,7 +303,7 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
             obj, flat, raw_uv, uv = obj[keep], flat[keep], raw_uv[keep], uv[keep]
             continue
         rounds += 1
-        if p.correct_centres:
+        if rounds < max_rounds:  # the points of the last round are the ones the pose was solved on
             uv = raw_uv + _perspective_offsets(rvec, tvec, intr.K, cids, p)
     for cid in dropped:
         tr.circles.pop(cid, None)
@@ -345,7 +356,8 @@ def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec) -> int | None:
     return j if err[j] > max(4.0 * float(np.median(err)), 0.75) else None
 
 
-def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int], window: float = 0.2) -> bool:
+def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int], window: float = 0.2,
+               n_rays: int | None = None) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added."""
     crop = tr.crop
     assert crop is not None
@@ -359,7 +371,7 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = _measure(gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window)
+    found = _measure(gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window, n_rays or N_RAYS)
     added = False
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid]["ellipse"]
@@ -387,17 +399,21 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
 
 N_RAYS = 96
 """Rays per circle: the shroud keeps about a quarter of them between the sleeves."""
-SLEEVE_CLEARANCE_MM = 3.3
+REFRESH_ALWAYS = (3, 4, 10)
+"""Measured again once the pose is known even when the first look found them: the pins at their
+depth and on their free side, the shroud between its sleeves."""
+FIRST_LOOK_RAYS = 48
+"""Rays per circle for the first look from the detector's boxes (every circle is measured again)."""
+SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
 """Rays this close to a sleeve hole's rim are not cast on the shroud's: the sleeve's tube wall
-(2–2.5 mm on a CCS1 inlet, merged with the shroud's wall) and its chamfer are there."""
+(2 mm around the small holes, 2.5 mm around the medium ones on a CCS1 inlet, merged with the
+shroud's wall) and 0.8 mm for its chamfer are there."""
 
 
 def _predict_at_depth(R: np.ndarray, t: np.ndarray, K: np.ndarray, p: Params) -> dict:
     """Each circle's image ellipse with the pose, at its effective depth (rims, pin tips), and for
     the pins the image direction in which their cylinders run (``axis_px``)."""
-    pred: dict = {}
-    for z in sorted({_circle_z(c, p) for c in _MODEL}):
-        pred.update(predict_circles(R, R[:, 2] * z + t, K, {c: _MODEL[c] for c in _MODEL if _circle_z(c, p) == z}))
+    pred = predict_circles_at(R, t, K, {c: (*_MODEL[c], _circle_z(c, p)) for c in _MODEL})
     for cid in (3, 4):
         if cid in pred:
             x, y = CIRCLES[cid].center_mm
@@ -412,7 +428,7 @@ PIN_BASE_MM = 20.0
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: dict, p: Params,
-             window: float) -> list:
+             window: float, n_rays: int = 96) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
@@ -423,7 +439,7 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     if 10 in ids:
         px_per_mm = float(np.mean(pred[10]["ellipse"][1])) / CIRCLES[10].radius_mm
         exclude[ids.index(10)] = np.array([
-            [*pred[c]["ellipse"][0], float(np.max(pred[c]["ellipse"][1])) + SLEEVE_CLEARANCE_MM * px_per_mm]
+            [*pred[c]["ellipse"][0], float(np.max(pred[c]["ellipse"][1])) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
             for c in (5, 6, 7, 8, 9) if c in pred])
     hidden: list[np.ndarray | None] = [None] * len(ids)
     for j, cid in enumerate(ids):
@@ -431,7 +447,7 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
         if d is not None and float(np.hypot(*d)) > 0.5:  # the pin's side shows: keep the rim's far side
             hidden[j] = d / float(np.hypot(*d))
     return measure_centres(gray, origin, guesses, min_support=p.min_edge_support, window=window, exclude=exclude,
-                           hidden_side=hidden, n_rays=N_RAYS)
+                           hidden_side=hidden, n_rays=n_rays)
 
 
 def _inside(ellipse, crop: Rect) -> bool:
@@ -453,16 +469,9 @@ def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
 def _perspective_offsets(rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray, cids: list[int],
                          p: Params) -> np.ndarray:
     """Projected circle centre minus projected ellipse centre, per circle (px), each at its effective depth."""
-    R = R_from_rvec(rvec)
-    out = np.zeros((len(cids), 2))
-    for z in {_circle_z(c, p) for c in cids}:
-        idx = [j for j, c in enumerate(cids) if _circle_z(c, p) == z]
-        pred = predict_circles(R, R[:, 2] * z + tvec, K, {cids[j]: _MODEL[cids[j]] for j in idx})
-        for j in idx:
-            c = cids[j]
-            if c in pred:
-                out[j] = pred[c]["centre_px"] - pred[c]["ellipse"][0]
-    return out
+    pred = predict_circles_at(R_from_rvec(rvec), tvec, K, {c: (*_MODEL[c], _circle_z(c, p)) for c in cids})
+    return np.array([pred[c]["centre_px"] - pred[c]["ellipse"][0] if c in pred else np.zeros(2) for c in cids]
+                    ).reshape(-1, 2)
 
 
 def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:

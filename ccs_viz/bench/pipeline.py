@@ -1,9 +1,10 @@
 """``ccs-viz bench pipeline``: processing time per 1280×720 frame, per stage and in total.
 
 Frames are rendered (or read) before timing starts, so only the pipeline is measured.
-The same run also times a baseline: the fit stage done one contour at a time (the
-shape of the thesis's loop), so the batched fit's gain is measured on the same
-frames and the same noisy machine.
+The same run also times baselines on the same frames and the same noisy machine: the
+fit stage done one contour at a time (the shape of the thesis's loop), so the batched
+fit's gain is measured; and, for any other method, the thesis's method itself, run
+right after it on each frame, so both see the same load.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from ccs_pose.ellipses import fit_ellipse
 from ccs_pose.frame import Frame
+from ccs_pose.params import Params
 from ccs_pose.pipeline import run
 
 from ..options import build_params, params_options
@@ -58,13 +60,18 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
                f"{repeat} passes, cv2 threads {cv2.getNumThreads()}")
     for f in frames[:3]:
         run(f, params)  # warm-up: imports, OpenCV's lazy init
+    thesis = Params(method="thesis") if params.method != "thesis" else None
     stage_ms: dict[str, list[float]] = {}
-    total, loop_fit, batched_fit = [], [], []
+    total, loop_fit, batched_fit, thesis_ms = [], [], [], []
     for _ in range(repeat):
         for f in frames:
             t0 = time.perf_counter()
             tr = run(f, params)
             total.append((time.perf_counter() - t0) * 1e3)
+            if thesis is not None:
+                t0 = time.perf_counter()
+                run(f, thesis)
+                thesis_ms.append((time.perf_counter() - t0) * 1e3)
             for k, v in tr.timings_ms.items():
                 stage_ms.setdefault(k, []).append(v)
             if tr.contours and "fit" in tr.timings_ms:
@@ -78,6 +85,8 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
     for k, v in stage_ms.items():
         click.echo(f"  {k:<12} {_stats(v)}")
     click.echo(f"  {'TOTAL':<12} {_stats(total)}")
+    if thesis_ms:
+        click.echo(f"baseline, the thesis's method on the same frames (ms): {_stats(thesis_ms)}")
     if loop_fit:
         click.echo(f"baseline, fit one contour at a time (ms): {_stats(loop_fit)}")
         click.echo(f"batched fit (ms):                          {_stats(batched_fit)}")
