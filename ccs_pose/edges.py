@@ -70,10 +70,12 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     """
     m, n_rays = P.shape[:2]
     step = (2 * half_window / (n_samples - 1))[:, None, None]
-    offs = (np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step
-    S = (P[:, :, None, :] - np.asarray(origin, float)) + offs[..., None] * N[:, :, None, :]
-    S32 = S.astype(np.float32).reshape(m * n_rays, n_samples, 2)
-    prof = cv2.remap(gray, S32, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    offs = ((np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step).astype(np.float32)
+    P0 = (P - np.asarray(origin, float)).astype(np.float32)
+    N32 = N.astype(np.float32)
+    S = P0[:, :, None, :] + offs[..., None] * N32[:, :, None, :]
+    prof = cv2.remap(gray, S.reshape(m * n_rays, n_samples, 2), None, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
     ends = S[:, :, [0, -1], :]  # a ray is a segment: inside the image when both ends are
     inside = ((ends[..., 0] >= 0) & (ends[..., 1] >= 0) & (ends[..., 0] <= gray.shape[1] - 1)
               & (ends[..., 1] <= gray.shape[0] - 1)).all(axis=2)

@@ -18,7 +18,7 @@ from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
 from .params import Params
 from .pose import correspondences, initial_translation, make_pose, solve_iterative
-from .preprocess import CropError, contours, stages, thesis_crop
+from .preprocess import CropError, StageImages, contours, stages, thesis_crop
 
 
 @contextmanager
@@ -53,9 +53,11 @@ def gates(p: Params) -> FitGates:
     return FitGates(p.min_contour_points, p.max_residual, p.axis_ratio_tol)
 
 
-def crop_and_stages(tr: T.Trace, frame: Frame, p: Params, crop: Callable[[Rectangles, int, int], Rect]) -> bool:
+def crop_and_stages(tr: T.Trace, frame: Frame, p: Params, crop: Callable[[Rectangles, int, int], Rect],
+                    lazy: bool = False) -> bool:
     """The crop (each method has its own rule) and the six stage images, timed as 'preprocess'.
 
+    lazy: only the gray crop now, the other stages when first read (``StageImages``).
     False, with the trace failed, when the rectangles give no crop.
     """
     w, h = frame.size
@@ -65,7 +67,7 @@ def crop_and_stages(tr: T.Trace, frame: Frame, p: Params, crop: Callable[[Rectan
         except CropError as e:
             tr.fail(T.BAD_RECTANGLES, str(e))
             return False
-        tr.images = stages(frame.image, tr.crop, p)
+        tr.images = StageImages(frame.image, tr.crop, p) if lazy else stages(frame.image, tr.crop, p)
     return True
 
 

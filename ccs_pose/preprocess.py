@@ -7,6 +7,8 @@ saw; the crop-sized uint8 images go into the trace under the names of
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+
 import cv2
 import numpy as np
 
@@ -50,11 +52,11 @@ def gamma_lut(gamma: float) -> np.ndarray:
     return (((v / 255.0) ** gamma) * 255.0).astype(np.uint8)
 
 
-def stages(image_bgr: np.ndarray, crop: Rect, p: Params) -> dict[str, np.ndarray]:
-    """gray → median → equalized → gamma → threshold → canny, on the crop."""
-    roi = image_bgr[crop.y1:crop.y2, crop.x1:crop.x2]
+def stages(image_bgr: np.ndarray, crop: Rect, p: Params, gray: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """gray → median → equalized → gamma → threshold → canny, on the crop (``gray``: already converted)."""
     out: dict[str, np.ndarray] = {}
-    out["gray"] = cv2.cvtColor(roi, cv2.COLOR_BGR2GRAY)
+    out["gray"] = gray if gray is not None else cv2.cvtColor(image_bgr[crop.y1:crop.y2, crop.x1:crop.x2],
+                                                             cv2.COLOR_BGR2GRAY)
     out["median"] = cv2.medianBlur(out["gray"], p.median_ksize)
     out["equalized"] = cv2.equalizeHist(out["median"])
     out["gamma"] = cv2.LUT(out["equalized"], gamma_lut(p.gamma))
@@ -62,6 +64,37 @@ def stages(image_bgr: np.ndarray, crop: Rect, p: Params) -> dict[str, np.ndarray
                                              cv2.THRESH_BINARY_INV, p.block_size, p.thresh_c)
     out["canny"] = cv2.Canny(out["threshold"], p.canny_low, p.canny_high, apertureSize=p.canny_aperture)
     return out
+
+
+class StageImages(Mapping[str, np.ndarray]):
+    """The six stage images of a crop, gray at once, the rest the first time one is read.
+
+    The robust method measures on the gray crop and reaches for the thesis's threshold and
+    edges only when its shortcuts fail; a robot that only wants the pose should not pay for
+    them (0.5–0.7 ms a frame, most of it the 7×7 Canny), while the viewer and the tests still
+    find every stage, computed by ``stages`` from the same crop, bit for bit the same.
+    """
+
+    def __init__(self, image_bgr: np.ndarray, crop: Rect, p: Params) -> None:
+        self._source = (image_bgr, crop, p)
+        self._images: dict[str, np.ndarray] = {
+            "gray": cv2.cvtColor(image_bgr[crop.y1:crop.y2, crop.x1:crop.x2], cv2.COLOR_BGR2GRAY)}
+
+    def _all(self) -> dict[str, np.ndarray]:
+        if len(self._images) == 1:
+            self._images = stages(*self._source, gray=self._images["gray"])
+        return self._images
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "gray":
+            return self._images["gray"]
+        return self._all()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
 
 
 def contours(edges: np.ndarray, crop: Rect) -> list[np.ndarray]:

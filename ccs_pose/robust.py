@@ -153,7 +153,7 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     intr = frame.intrinsics
     if prior is not None:
         tr.notes["prior"] = {"R": np.asarray(prior[0]).tolist(), "t_mm": np.asarray(prior[1]).tolist()}
-    if not crop_and_stages(tr, frame, p, robust_crop):
+    if not crop_and_stages(tr, frame, p, robust_crop, lazy=True):
         return tr
     tr.z_mean_mm = mean_depth(frame.depth_mm, tr.crop)
     large_px = LARGE_RADIUS_MM * intr.f_mean / tr.z_mean_mm if tr.z_mean_mm else None

@@ -7,6 +7,7 @@ unless a name says ``_crop``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -94,7 +95,7 @@ class Trace:
     """Stable failure code (see module constants) when status is not 'ok'."""
     reason: str | None = None
     crop: Rect | None = None
-    images: dict[str, np.ndarray] = field(default_factory=dict)
+    images: Mapping[str, np.ndarray] = field(default_factory=dict)
     contours: list[np.ndarray] = field(default_factory=list)
     """Each (N, 2) int32 full-image pixel coordinates."""
     fits: list[EllipseFit] = field(default_factory=list)

@@ -32,6 +32,19 @@ def test_pipeline_thesis_recovers_drawn_pose(pose):
     assert tr.pose.robot["y"] == pytest.approx(tr.pose.t_mm[0])
 
 
+def test_robust_trace_gives_every_stage_on_demand_identical_to_the_thesis_stages():
+    """The robust method computes the thesis's stages only when read; they are the same images."""
+    from ccs_pose.preprocess import StageImages, stages
+
+    frame = draw_socket(noise=1.0, rx=8, t=(5, 0, 330))
+    tr = run(frame, Params())
+    assert isinstance(tr.images, StageImages) and tr.ok and tr.notes["match"].startswith("skipped")
+    eager = stages(frame.image, tr.crop, Params())
+    assert list(tr.images) == list(STAGE_IMAGES)
+    for name in STAGE_IMAGES:
+        assert np.array_equal(tr.images[name], eager[name])
+
+
 def test_pipeline_trace_keeps_every_stage():
     tr = run(draw_socket(noise=1.0, rx=15, t=(20, 0, 420)), THESIS)
     h, w = tr.crop.height, tr.crop.width
