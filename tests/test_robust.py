@@ -107,3 +107,66 @@ def test_match_ignores_a_decoy_with_the_right_size_in_the_right_box():
     assert m is not None
     assert m.circles[3] == ids.index(3) and 99 not in m.circles.values()
     assert len(m.circles) == 10
+
+
+def _sim_frame(pitch: float, yaw: float, roll: float = 0.0, z: float = 320.0, seed: int = 3):
+    from ccs_pose.sim import render
+    from ccs_pose.sim.trajectory import AIM_MM
+
+    R = rotation_from_euler_deg(pitch, yaw, roll)
+    return render(R, np.array([0.0, 0.0, z]) - R @ AIM_MM, "led", seed)
+
+
+def test_robust_finds_all_eight_centres_shroud_included_in_a_simulated_scene():
+    """The J1772 shroud (circle 10) is measured on the arcs between its sleeves: all 8 centres."""
+    f = _sim_frame(5.0, -4.0, 2.0)
+    tr = run(f, Params())
+    assert tr.ok, tr.reason
+    assert tr.n_points == 8 and 10 in tr.circles and {3, 4} <= set(tr.circles)
+    assert np.linalg.norm(tr.pose.t_mm - f.truth.t_mm) < 1.0
+    assert rotation_angle_deg(tr.pose.R, f.truth.R) < 1.0
+
+
+def test_robust_measures_the_pins_at_their_depth_in_a_steep_view():
+    """Seen obliquely, a DC pin shows its side: its tip is found 5 mm down, on the side away from it."""
+    f = _sim_frame(12.0, 10.0, z=300.0, seed=4)
+    tr = run(f, Params())
+    assert tr.ok, tr.reason
+    for cid in (3, 4):
+        assert cid in tr.circles
+        fit = tr.fits[tr.circles[cid]]
+        tip = np.array(f.truth.extra["ellipse_centres_px"][str(cid)])  # the pin tip's ellipse, exactly
+        assert fit.source == "edges" and np.hypot(*(np.array(fit.center) - tip)) < 0.75
+
+
+def test_edge_rays_inside_an_excluded_disc_are_not_cast():
+    """Tubes crowding most of a rim (the sleeves in the shroud) drag an unmasked fit; masked, the
+    rays between them give the centre."""
+    import cv2
+
+    from ccs_pose.edges import measure_centres
+
+    img = np.full((200, 200), 120.0, np.float32)
+    cv2.circle(img, (100 * 16, 100 * 16), 40 * 16, 20, -1, cv2.LINE_AA, 4)  # a dark bore
+    tubes = []
+    for a in np.radians([30, 90, 150, 220, 320]):  # five bright tubes over its rim, like sleeves 5–9
+        c = (100 + 34 * np.cos(a), 100 + 34 * np.sin(a))
+        cv2.circle(img, (int(round(c[0] * 16)), int(round(c[1] * 16))), 14 * 16, 230, -1, cv2.LINE_AA, 4)
+        tubes.append([c[0], c[1], 16.0])
+    gray = cv2.GaussianBlur(img, (0, 0), 1.0)
+    guess = [((101.5, 98.5), (40.0, 40.0), 0.0)]
+    plain = measure_centres(gray, (0, 0), guess, n_rays=96)[0]
+    masked = measure_centres(gray, (0, 0), guess, n_rays=96, exclude=[np.array(tubes)])[0]
+    assert masked is not None and np.hypot(masked.center[0] - 100.0, masked.center[1] - 100.0) < 0.2
+    assert masked.rms_px < 0.3 and 0.2 < len(masked.points) / 96 < 0.6  # only the free arcs
+    assert plain is None or plain.rms_px > 0.6 or np.hypot(plain.center[0] - 100.0, plain.center[1] - 100.0) > 0.5
+
+
+def test_match_falls_back_to_the_dc_bores_when_nothing_else_was_found():
+    R, t = rotation_from_euler_deg(12, -10, 0), np.array([0.0, 0.0, 330.0])
+    K = draw_socket().intrinsics.K
+    pred = predict_circles(R, t, K, {c: (*CIRCLES[c].center_mm, CIRCLES[c].radius_mm) for c in (1, 2, 3, 4)})
+    cands = [Candidate(i, p["ellipse"][0], sum(p["ellipse"][1]) / 2) for i, p in enumerate(pred.values())]
+    assert match(cands, 9.5 * 700 / 330) is None  # two distinct centres: no pattern by default
+    pair = match(cands, 9.5 * 700 / 330, min_distinct=2)
+    assert pair is not None and pair.circles == {1: 0, 2: 1, 3: 2, 4: 3}
