@@ -224,8 +224,10 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         # the first look from the boxes only has to place the pattern: fewer rays will do, and
         # what needs the pose (the pins at their depth, the shroud between its sleeves) waits
         first = [c for c in _MODEL if c not in REFRESH_ALWAYS] if refresh_all else list(_MODEL)
-        _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, first,
-                   n_rays=FIRST_LOOK_RAYS if refresh_all else N_RAYS)
+        # from the tracked pose, every circle at its depth (pins, shroud) as in the second pass
+        first_pred = (_predict_at_depth(np.asarray(prior[0]), np.asarray(prior[1]), intr.K, p)
+                      if prior is not None and not refresh_all else predict_circles_h(H, _MODEL))
+        _remeasure(tr, p, first_pred, measured, first, n_rays=FIRST_LOOK_RAYS if refresh_all else N_RAYS)
         for _ in range(2):  # too few for PnP: a map fitted to what was found predicts the rest better
             found = _edge_found(tr)
             if not 2 <= distinct_centres({c: 0 for c in found}) < p.min_points:
