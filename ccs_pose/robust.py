@@ -166,15 +166,22 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
         shortcuts.append(("the tracked pose", plane_homography(np.asarray(prior[0]), np.asarray(prior[1]), intr.K),
                           lambda t: t.ok or t.failure == T.UNTRUSTED, False))
     if p.refine_edges and p.boxes_first and frame.rects.lower is not None:
-        shortcuts.append(("the detector's boxes", box_hypothesis(frame.rects),
-                          lambda t: t.ok and t.n_points >= 6, True))
+        M = box_hypothesis(frame.rects)
+        shortcuts.append(("the detector's boxes", M, lambda t: t.ok and t.n_points >= 6, True))
+    tried: T.Trace | None = None  # a shortcut that found centres but no pose good enough
     for what, H0, good, refresh in shortcuts:
+        look_from = None
+        if refresh and frame.depth_mm is not None:
+            look_from = tilted_box_pose(frame, H0)
         with _timed(tr, "pnp"):
-            out = _measure_and_solve(tr, frame, p, H0, prior, refresh_all=refresh)
+            out = _measure_and_solve(tr, frame, p, H0, prior, refresh_all=refresh, look_from=look_from)
         out.notes.pop("blur", None)
         if good(out):
             out.notes["match"] = f"skipped: circles predicted from {what}"
             return out
+        if tried is None or out.n_points > tried.n_points:
+            out.notes["match"] = f"shortcut: circles predicted from {what}"
+            tried = out
         tr = T.Trace(frame=frame.name, params=p, crop=tr.crop, images=tr.images, z_mean_mm=tr.z_mean_mm,
                      expected_radius_px=tr.expected_radius_px, timings_ms=dict(out.timings_ms),
                      notes={**{k: v for k, v in tr.notes.items() if k == "prior"},
@@ -210,11 +217,42 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     with _timed(tr, "pnp"):
         out = _measure_and_solve(tr, frame, p, H, prior)
     tr.notes.pop("blur", None)
+    if not out.ok and tried is not None and tried.n_points > out.n_points:
+        # the search found less than the shortcut did: report the shortcut's centres, and its
+        # failure (no pose is returned either way), rather than fewer
+        tried.notes["search_tried"] = f"{out.reason or out.status} ({out.n_points} centres)"
+        tried.timings_ms = dict(out.timings_ms)
+        return tried
     return out
 
 
+def tilted_box_pose(frame: Frame, M: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The boxes' similarity as a pose, tilted to the depth map's face plane.
+
+    The boxes give where the socket is, how large and how rolled, but they cannot show a tilt;
+    seen 15° off in two axes, a frontal guess puts the J1772 circles 3–5 px off, too far for
+    their edges. The face plane, sampled where the frontal guess puts the face, gives the tilt.
+    None when the plane cannot be fitted.
+    """
+    from .plane import align_normal, fit_face_plane
+
+    intr = frame.intrinsics
+    s = float(np.hypot(M[0, 0], M[1, 0]))  # px per mm
+    roll = math.atan2(M[1, 0], M[0, 0])
+    z = intr.f_mean / max(s, 1e-9)
+    u0 = M[:2, 2]  # the socket frame's origin in the image
+    ray = np.array([(u0[0] - intr.cx) / intr.fx, (u0[1] - intr.cy) / intr.fy, 1.0])
+    R0 = np.array([[math.cos(roll), -math.sin(roll), 0.0], [math.sin(roll), math.cos(roll), 0.0], [0.0, 0.0, 1.0]])
+    rv0, _ = cv2.Rodrigues(R0)
+    plane = fit_face_plane(frame.depth_mm, intr, rv0.ravel(), ray * z)
+    if plane is None or plane.normal @ ray <= 1e-3:
+        return None
+    R1 = align_normal(R0, plane.normal)
+    return R1, ray * (plane.offset_mm / float(plane.normal @ ray))
+
+
 def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prior: tuple | None = None,
-                       refresh_all: bool = False) -> T.Trace:
+                       refresh_all: bool = False, look_from: tuple | None = None) -> T.Trace:
     intr = frame.intrinsics
     measured: dict[int, tuple[np.ndarray, float]] = {}  # id → (ellipse centre, radius px)
     for cid, i in tr.circles.items():
@@ -225,8 +263,10 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         # what needs the pose (the pins at their depth, the shroud between its sleeves) waits
         first = [c for c in _MODEL if c not in REFRESH_ALWAYS] if refresh_all else list(_MODEL)
         # from the tracked pose, every circle at its depth (pins, shroud) as in the second pass
-        first_pred = (_predict_at_depth(np.asarray(prior[0]), np.asarray(prior[1]), intr.K, p)
-                      if prior is not None and not refresh_all else predict_circles_h(H, _MODEL))
+        if look_from is None and prior is not None and not refresh_all:
+            look_from = prior
+        first_pred = (predict_circles_h(H, _MODEL) if look_from is None else
+                      _predict_at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), intr.K, p))
         _remeasure(tr, p, first_pred, measured, first, n_rays=FIRST_LOOK_RAYS if refresh_all else N_RAYS)
         for _ in range(2):  # too few for PnP: a map fitted to what was found predicts the rest better
             found = _edge_found(tr)
