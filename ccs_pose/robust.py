@@ -337,7 +337,7 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
                                               for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
         rvec, tvec = refine_lm(uv, obj, intr, rvec, tvec)
-        worst = _outlier(uv, obj, intr, rvec, tvec)
+        worst = _outlier(uv, obj, intr, rvec, tvec, cids)
         if worst is not None and len(ks) > 4 and len(dropped) < 2:
             dropped.append(cids[worst])
             keep = [j for j in range(len(ks)) if j != worst]
@@ -389,13 +389,20 @@ def _edge_found(tr: T.Trace) -> list[int]:
     return [c for c, i in tr.circles.items() if tr.fits[i].source == "edges"]
 
 
-def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec) -> int | None:
-    """Index of a correspondence whose reprojection error stands out (> 4× the median and > 0.75 px)."""
+def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int]) -> int | None:
+    """Index of a correspondence whose reprojection error stands out (> 4× the median and > 0.75 px),
+    each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
     from .pose import reprojection
 
     err = np.linalg.norm(reprojection(obj, rvec, tvec, intr) - uv, axis=1)
+    err = err / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
     j = int(np.argmax(err))
     return j if err[j] > max(4.0 * float(np.median(err)), 0.75) else None
+
+
+CENTRE_SCATTER = {10: 1.5}
+"""How much more a circle's centre scatters than a whole rim's: the shroud is measured on a
+quarter of its rim (between the sleeves), so its centre is about 1.5 times less certain."""
 
 
 def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int], window: float = 0.2,
