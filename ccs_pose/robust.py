@@ -451,7 +451,7 @@ N_RAYS = 96
 REFRESH_ALWAYS = (3, 4, 10)
 """Measured again once the pose is known even when the first look found them: the pins at their
 depth and on their free side, the shroud between its sleeves."""
-FIRST_LOOK_RAYS = 48
+FIRST_LOOK_RAYS = 32
 """Rays per circle for the first look from the detector's boxes (every circle is measured again)."""
 SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
 """Rays this close to a sleeve hole's rim are not cast on the shroud's: the sleeve's tube wall
