@@ -20,6 +20,7 @@ small pickles the other.
 from __future__ import annotations
 
 import pickle
+import signal
 import struct
 import subprocess
 import sys
@@ -120,6 +121,7 @@ def _render_loop() -> None:
 
     from .source import SimSource
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes our stdin
     cv2.setNumThreads(1)  # the parent's pipeline has the other core
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing but messages on the pipe
