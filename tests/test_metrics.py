@@ -253,3 +253,25 @@ def test_metrics_ellipse_centre_also_accepted_as_truth():
     only_proj = score_frame(res, {"R": I3, "t_mm": T0, "circles_px": px})
     both = score_frame(res, {"R": I3, "t_mm": T0, "circles_px": px, "ellipse_centres_px": ell})
     assert only_proj.wrong == (5,) and both.wrong == ()
+
+
+def test_eval_cli_upper_only_runs_the_one_rectangle_case(tmp_path):
+    """--upper-only drops every lower box first: the thesis's method then sees no DC circle."""
+    from ccs_viz.cli import cli
+
+    ds = tmp_path / "sim"
+    r = CliRunner().invoke(cli, ["simulate", str(ds), "--frames", "3", "--seed", "5", "--conditions", "led",
+                                 "--quiet"])
+    assert r.exit_code == 0, r.output
+    summaries = {}
+    for flag in ((), ("--upper-only",)):
+        out = tmp_path / f"s{len(flag)}.json"
+        r = CliRunner().invoke(cli, ["eval", str(ds), "--method", "thesis", "--quiet", "--json", str(out), *flag])
+        assert r.exit_code == 0, r.output
+        summaries[flag] = json.loads(out.read_text())["evaluations"][0]["all"]
+    both, one = summaries[()], summaries[("--upper-only",)]
+    assert both["n_frames"] == one["n_frames"] == 3
+    assert sum(both["circle_detected"][str(c)] for c in (1, 2)) > 0
+    assert all(one["circle_detected"][str(c)] == 0 for c in (1, 2, 3, 4))
+    r = CliRunner().invoke(cli, ["eval", str(ds), "--results", str(out), "--upper-only"])
+    assert r.exit_code != 0 and "--upper-only" in str(r.exception)

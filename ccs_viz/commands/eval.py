@@ -11,6 +11,7 @@ Several methods side by side: ``--method thesis --method robust`` (or
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any, Sequence
@@ -19,6 +20,7 @@ import click
 
 from ccs_pose.batch import load_frames, load_truths, run_all, with_detections
 from ccs_pose.dataset import DatasetError
+from ccs_pose.frame import Rectangles
 from ccs_pose.metrics import Evaluation, Tolerance, evaluate
 from ccs_pose.params import METHODS
 
@@ -72,10 +74,11 @@ def _method_of(results: list[dict[str, Any]], path: Path) -> str:
 def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence[str], params_file: Path | None,
                  overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: Tolerance,
                  quiet: bool = False, detected_only: bool = False,
-                 only: Sequence[str] | None = None) -> list[Evaluation]:
+                 only: Sequence[str] | None = None, upper_only: bool = False) -> list[Evaluation]:
     """One Evaluation per result file or per method run here, all on the same truths.
 
-    ``only``: score just these frame names (e.g. a tuner's validation half).
+    ``only``: score just these frame names (e.g. a tuner's validation half). ``upper_only``:
+    run on every frame as if the detector had returned only its upper (J1772) box.
     """
     try:
         truths = load_truths(dataset)
@@ -112,6 +115,9 @@ def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence
             raise UserError(str(e)) from None
         if not loaded:
             raise UserError(f"{dataset}: no frames (no NAME.png files); use --results to score a result file")
+        if upper_only:
+            loaded = [(n, f if isinstance(f, DatasetError) else dataclasses.replace(f, rects=Rectangles(f.rects.upper)))
+                      for n, f in loaded]
         for m in methods or (None,):
             params = build_params(m, params_file, overrides)
             with click.progressbar(length=len(loaded), label=f"{params.method}", file=_stderr(quiet)) as bar:
@@ -190,22 +196,25 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
               help="Score only the frames named in this file, one per line (e.g. tune's validation.txt).")
 @click.option("--detected-only", is_flag=True,
               help="Only frames with detector rectangles (the thesis scored only those).")
+@click.option("--upper-only", is_flag=True,
+              help="Drop every frame's lower (DC) box first: the detector's one-rectangle case.")
 @click.option("--no-thesis", is_flag=True, help="Leave out the thesis's published numbers.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str, ...], compare_methods: bool,
              params_file: Path | None, overrides: tuple[str, ...], json_path: Path | None, out_dir: Path | None,
              rrd: Path | None, min_centres: int, led: tuple[str, ...], tolerance_px: float, tolerance_radius: float,
-             names_file: Path | None, detected_only: bool, no_thesis: bool, quiet: bool) -> None:
+             names_file: Path | None, detected_only: bool, upper_only: bool, no_thesis: bool, quiet: bool) -> None:
     """Score results on DATASET against DATASET/gt, as the thesis's chapter 5."""
     from ..report import format_evaluation
 
-    if results_files and (methods or compare_methods or overrides or params_file):
-        raise UserError("--results scores existing results; it cannot be combined with --method/--set/--params")
+    if results_files and (methods or compare_methods or overrides or params_file or upper_only):
+        raise UserError("--results scores existing results; it cannot be combined with "
+                        "--method/--set/--params/--upper-only")
     if compare_methods:
         methods = tuple(dict.fromkeys((*methods, "thesis", "robust")))
     evaluations = evaluate_all(dataset, results_files, methods, params_file, overrides, led, min_centres,
                                Tolerance(tolerance_px, tolerance_radius), quiet, detected_only,
-                               read_names(names_file) if names_file else None)
+                               read_names(names_file) if names_file else None, upper_only)
     table = format_evaluation(evaluations, show_thesis=not no_thesis)
     click.echo(f"{dataset}: {evaluations[0].overall.n_frames} frames with ground truth")
     click.echo(table)
