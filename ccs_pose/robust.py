@@ -133,7 +133,14 @@ def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, fr
         return None
     d = depth[uv[inside, 1], uv[inside, 0]] - X[inside, 2]
     d = d[np.isfinite(d)]
-    return float(np.median(d)) if len(d) >= 4 else None
+    return _median(d) if len(d) >= 4 else None
+
+
+def _median(v: np.ndarray) -> float:
+    """np.median of a short 1-D array, without its general-purpose overhead (called per PnP round)."""
+    s = np.sort(v)
+    n = len(s)
+    return float(0.5 * (s[(n - 1) // 2] + s[n // 2]))
 
 
 def _select_centres(measured: dict[int, tuple[np.ndarray, float]]) -> tuple[list[int], list[int]]:
@@ -397,7 +404,7 @@ def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int])
     err = np.linalg.norm(reprojection(obj, rvec, tvec, intr) - uv, axis=1)
     err = err / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
     j = int(np.argmax(err))
-    return j if err[j] > max(4.0 * float(np.median(err)), 0.75) else None
+    return j if err[j] > max(4.0 * _median(err), 0.75) else None
 
 
 CENTRE_SCATTER = {10: 1.5}
