@@ -94,18 +94,19 @@ def rim_cnr(image: np.ndarray, canvas: Canvas, noise_sigma: np.ndarray) -> float
     """
     h, w = image.shape[:2]
     phi = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+    rings = [(cid, k) for cid, ks in ((1, (1.15, 0.75)), (2, (1.15, 0.75)), (10, (1.05, 0.97))) for k in ks]
+    pts = np.concatenate([np.stack([CIRCLES[c].center_mm[0] + k * CIRCLES[c].radius_mm * np.cos(phi),
+                                    CIRCLES[c].center_mm[1] + k * CIRCLES[c].radius_mm * np.sin(phi),
+                                    np.zeros_like(phi)], axis=1) for c, k in rings])
+    uv = np.round(canvas.project(pts)).astype(int).reshape(len(rings), len(phi), 2)  # one projection for all
+    ok = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
     ratios = []
-    for cid, (k_out, k_in) in ((1, (1.15, 0.75)), (2, (1.15, 0.75)), (10, (1.05, 0.97))):
-        c = CIRCLES[cid]
+    for j in range(0, len(rings), 2):  # (outside, inside) ring pairs
         levels = []
-        for k in (k_out, k_in):
-            ring = np.stack([c.center_mm[0] + k * c.radius_mm * np.cos(phi),
-                             c.center_mm[1] + k * c.radius_mm * np.sin(phi), np.zeros_like(phi)], axis=1)
-            uv = np.round(canvas.project(ring)).astype(int)
-            ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-            if ok.sum() < 16:
+        for r in (j, j + 1):
+            if ok[r].sum() < 16:
                 break
-            bgr = image[uv[ok, 1], uv[ok, 0]].astype(np.float64)
+            bgr = image[uv[r, ok[r], 1], uv[r, ok[r], 0]].astype(np.float64)
             levels.append(float(np.median(bgr @ np.array([0.114, 0.587, 0.299]))))
         if len(levels) == 2:
             face = int(np.clip(round(levels[0]), 0, 255))

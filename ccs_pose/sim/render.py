@@ -118,11 +118,13 @@ def _truth(canvas: Canvas, drawer: SceneDrawer, condition: str, seed: SeedLike, 
     circles_px: dict[str, list[float]] = {}
     ell_px: dict[str, list[float]] = {}
     visible: list[int] = []
-    for cid in CIRCLE_IDS:
-        c3 = circle_centre_3d(cid)
+    c3s = np.array([circle_centre_3d(cid) for cid in CIRCLE_IDS])
+    seen = _visible(canvas, drawer, c3s)
+    for k, cid in enumerate(CIRCLE_IDS):
+        c3 = c3s[k]
         circles_px[str(cid)] = [float(v) for v in canvas.project(c3[None])[0]]
         ell_px[str(cid)] = list(ellipse_centre_px(canvas, c3[0], c3[1], CIRCLES[cid].radius_mm, c3[2]))
-        if _visible(canvas, drawer, cid, c3):
+        if seen[k]:
             visible.append(cid)
     upper, lower = exact_boxes(canvas)
     extra: dict[str, Any] = {
@@ -142,25 +144,26 @@ def _truth(canvas: Canvas, drawer: SceneDrawer, condition: str, seed: SeedLike, 
     return Truth(R=canvas.R.copy(), t_mm=canvas.t.copy(), condition=condition, centres_px=centres, extra=extra)
 
 
-def _visible(canvas: Canvas, drawer: SceneDrawer, cid: int, c3: np.ndarray) -> bool:
-    """The whole rim is inside the image, not behind the door, and (pins) not hidden by the bore."""
+def _visible(canvas: Canvas, drawer: SceneDrawer, c3s: np.ndarray) -> list[bool]:
+    """Per circle (in ``CIRCLE_IDS`` order, centres ``c3s``): the whole rim is inside the image,
+    not behind the door, and (pins) not hidden by the bore."""
     phi = np.linspace(0.0, 2.0 * np.pi, 32, endpoint=False)
-    r = CIRCLES[cid].radius_mm
-    rim = np.stack([c3[0] + r * np.cos(phi), c3[1] + r * np.sin(phi), np.full_like(phi, c3[2])], axis=1)
-    uv = canvas.project(rim)
-    if not (np.all(uv[:, 0] >= 1) and np.all(uv[:, 0] <= canvas.w - 2) and np.all(uv[:, 1] >= 1)
-            and np.all(uv[:, 1] <= canvas.h - 2)):
-        return False
-    if drawer.door_px is not None and inside_convex(drawer.door_px, uv).any():
-        return False
-    if cid in (3, 4):
-        bore = CIRCLES[cid - 2]
-        ring = np.stack([bore.center_mm[0] + (bore.radius_mm - S.CHAMFER_MM) * np.cos(phi),
-                         bore.center_mm[1] + (bore.radius_mm - S.CHAMFER_MM) * np.sin(phi),
-                         np.full_like(phi, S.CHAMFER_MM)], axis=1)
-        if not inside_convex(canvas.project(ring), uv).all():
-            return False
-    return True
+    r = np.array([CIRCLES[cid].radius_mm for cid in CIRCLE_IDS])[:, None]
+    rim = np.stack([c3s[:, :1] + r * np.cos(phi), c3s[:, 1:2] + r * np.sin(phi),
+                    np.broadcast_to(c3s[:, 2:3], (len(c3s), len(phi)))], axis=2)
+    uv = canvas.project(rim.reshape(-1, 3)).reshape(len(c3s), len(phi), 2)  # every rim in one projection
+    seen = ((uv[..., 0] >= 1) & (uv[..., 0] <= canvas.w - 2) & (uv[..., 1] >= 1) & (uv[..., 1] <= canvas.h - 2)).all(1)
+    if drawer.door_px is not None:
+        seen &= ~inside_convex(drawer.door_px, uv.reshape(-1, 2)).reshape(len(c3s), len(phi)).any(axis=1)
+    out = [bool(v) for v in seen]
+    for k, cid in enumerate(CIRCLE_IDS):
+        if cid in (3, 4) and out[k]:
+            bore = CIRCLES[cid - 2]
+            ring = np.stack([bore.center_mm[0] + (bore.radius_mm - S.CHAMFER_MM) * np.cos(phi),
+                             bore.center_mm[1] + (bore.radius_mm - S.CHAMFER_MM) * np.sin(phi),
+                             np.full_like(phi, S.CHAMFER_MM)], axis=1)
+            out[k] = bool(inside_convex(canvas.project(ring), uv[k]).all())
+    return out
 
 
 def _seed_json(seed: SeedLike) -> int | list[int] | None:
