@@ -116,7 +116,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
     # one row: with depth it is several MB and leaves the batcher at once, so a file cut
     # short holds every earlier frame's raw inputs whole
-    rec.log(paths.RAW_FRAME, rr.AnyValues(**values))
+    rec.log(paths.RAW_FRAME, rr.AnyValues(**{k: _arrow(v) for k, v in values.items()}))
 
 
 def image_u8(img: np.ndarray, color_model: str) -> Any:
@@ -137,6 +137,18 @@ def image_u8(img: np.ndarray, color_model: str) -> Any:
     fmt = rr.components.ImageFormat(width=img.shape[1], height=img.shape[0], color_model=color_model,
                                     channel_datatype="U8")
     return rr.Image.from_fields(buffer=buf, format=fmt)
+
+
+def _arrow(v: Any) -> Any:
+    """One AnyValues value as the arrow array rerun would infer (string, int64), built directly:
+    rerun's inference tries several parsers per value (~0.1 ms each, every frame)."""
+    import pyarrow as pa
+
+    if isinstance(v, str):
+        return pa.array([v], pa.string())
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+        return pa.array([int(v)], pa.int64())
+    return v
 
 
 def _u8_array(a: np.ndarray) -> Any:
