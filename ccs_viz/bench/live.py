@@ -47,6 +47,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
     if warmup >= frames:
         raise UserError(f"--warmup ({warmup}) must be below --frames ({frames})")
     params = Params() if method is None else Params(method=method)
+    render_ms = _render_baseline(seed)
     with tempfile.TemporaryDirectory(prefix="ccs-viz-bench-") as tmp:
         live_file = keep or Path(tmp) / "live.rrd"
         try:
@@ -94,12 +95,38 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         (".rrd bytes per frame", f"{n_bytes / max(stats.frames, 1):,.0f}  ({n_bytes / 1e6:.1f} MB in all)"),
         ("replay fps (read + pipeline + log)", f"{replay.fps():.1f}  ({rstats.frames} frames)"),
         ("  replay CPU ms per frame", f"{replay.cpu_ms():.1f}"),
+        ("baseline: one sim frame, alone (ms)", f"{render_ms:.1f} median of {BASELINE_FRAMES}, before the run "
+                                                f"(how fast this machine is right now)"),
     ]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"{k.ljust(width)}  {v}")
     if keep is not None:
         click.echo(f"live recording kept: {keep}")
+
+
+BASELINE_FRAMES = 30
+
+
+def _render_baseline(seed: int) -> float:
+    """Median ms to render one frame of the same trajectory here, with nothing else running.
+
+    The machine is shared: its speed drifts by a third from one minute to the next, so the
+    live numbers are printed next to this, measured in the same run.
+    """
+    from ccs_pose.sim import SimSource
+
+    times = []
+    it = iter(SimSource("approach", frames=BASELINE_FRAMES + 2, seed=seed))
+    next(it)  # warm-up: caches, lazy imports
+    while True:
+        t0 = time.perf_counter()
+        try:
+            next(it)
+        except StopIteration:
+            break
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
 
 
 class _Clock:
