@@ -17,7 +17,6 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-
 HIDDEN_SIDE_COS = -0.2
 """Rays are cast only where the normal points at least this much away from a hidden side."""
 

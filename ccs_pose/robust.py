@@ -8,18 +8,25 @@ kept in the trace:
 1. crop: the union of the boxes with a margin (one box: extended to where the DC part
    must be), so jittered or single boxes still hold the socket;
    shortcut: measure the circles (step 4) where the tracked pose (live) or the two boxes
-   put them; when that gives a trusted pose from six or more centres, steps 2–3 are skipped;
+   put them (the boxes' similarity tilted to the depth map's face plane); when that gives
+   a trusted pose from six or more centres, steps 2–3 are skipped, and the thesis's later
+   stage images are computed only if someone reads them;
 2. candidates: the thesis's preprocessing, contours and direct fits, gated on the
    geometric edge distance instead of the scale-dependent algebraic residual;
 3. matching: the ten circles as one rigid pattern (``match``), not by sub-rectangles;
+   with nothing else, the two DC bores alone;
 4. measurement: every circle re-measured on sub-pixel gray-level edges around the
-   ellipse that the current pose predicts (``edges``) — also circles no contour found;
+   ellipse that the current pose predicts (``edges``) — also circles no contour found —
+   each at its depth (the DC pins' tips 5 mm down, measured on the side their cylinders
+   do not hide), the J1772 shroud (10) only between the sleeves that crowd its rim;
 5. pose: each ellipse centre corrected for perspective (``conics``), planar PnP by IPPE
    (both solutions), Levenberg–Marquardt, iterated; covariance from the Jacobian; the
    depth map's face plane (``plane``) fused into the tilt and the distance;
 6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
    with few points, or whose distance or tilt disagrees with the depth map is reported
-   as 'untrusted' with its reason instead of being returned as a pose.
+   as 'untrusted' with its reason instead of being returned as a pose. When the search
+   finds fewer centres than a shortcut did, the shortcut's centres are reported (still
+   without a pose).
 """
 
 from __future__ import annotations
@@ -282,12 +289,12 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
             H = plane_map({c: measured[c][0] for c in found})
             if not _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, [c for c in _MODEL if c not in found]):
                 break
-    # a pose only to predict from, when every circle is measured again below: one round is enough
+    # a pose only to predict from, when what needs the pose is measured again below: one round will do
     sol = _solve(tr, frame, p, measured, prior, rounds=1 if p.refine_edges and refresh_all else 2)
     if p.refine_edges and sol is not None:
-        # Second pass, from the pose. With only a similarity behind the first (the boxes), the
-        # shapes were round: measure every circle again with the shapes the pose predicts, which
-        # the centre fit relies on. Otherwise look again, narrowly, only for what is missing.
+        # Second pass, from the pose. After the boxes' first look: measure what the first look
+        # left out or missed (the pins at their depth, the shroud between its sleeves) with the
+        # shapes the pose predicts. In every case look again, narrowly, for what is still missing.
         pred = _predict_at_depth(R_from_rvec(sol[0]), sol[1], intr.K, p)
         if refresh_all:
             again = [c for c in _MODEL if c not in _edge_found(tr) or c in REFRESH_ALWAYS]
@@ -484,7 +491,7 @@ PIN_BASE_MM = 20.0
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: dict, p: Params,
-             window: float, n_rays: int = 96) -> list:
+             window: float, n_rays: int = N_RAYS) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
@@ -495,7 +502,7 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     if 10 in ids:
         px_per_mm = float(np.mean(pred[10]["ellipse"][1])) / CIRCLES[10].radius_mm
         exclude[ids.index(10)] = np.array([
-            [*pred[c]["ellipse"][0], float(np.max(pred[c]["ellipse"][1])) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
+            [*pred[c]["ellipse"][0], max(pred[c]["ellipse"][1]) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
             for c in (5, 6, 7, 8, 9) if c in pred])
     hidden: list[np.ndarray | None] = [None] * len(ids)
     for j, cid in enumerate(ids):

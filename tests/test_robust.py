@@ -151,7 +151,7 @@ def test_edge_rays_inside_an_excluded_disc_are_not_cast():
     tubes = []
     for a in np.radians([30, 90, 150, 220, 320]):  # five bright tubes over its rim, like sleeves 5–9
         c = (100 + 34 * np.cos(a), 100 + 34 * np.sin(a))
-        cv2.circle(img, (int(round(c[0] * 16)), int(round(c[1] * 16))), 14 * 16, 230, -1, cv2.LINE_AA, 4)
+        cv2.circle(img, (round(c[0] * 16), round(c[1] * 16)), 14 * 16, 230, -1, cv2.LINE_AA, 4)
         tubes.append([c[0], c[1], 16.0])
     gray = cv2.GaussianBlur(img, (0, 0), 1.0)
     guess = [((101.5, 98.5), (40.0, 40.0), 0.0)]

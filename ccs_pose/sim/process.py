@@ -24,12 +24,14 @@ import signal
 import struct
 import subprocess
 import sys
+from collections.abc import Iterator
 from multiprocessing import shared_memory
-from typing import Any, BinaryIO, Iterator
+from typing import Any, BinaryIO
 
 import numpy as np
 
 from ..frame import Frame
+
 
 class RenderProcessError(RuntimeError):
     """The render process failed or vanished; the message says how."""

@@ -95,8 +95,8 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         (".rrd bytes per frame", f"{n_bytes / max(stats.frames, 1):,.0f}  ({n_bytes / 1e6:.1f} MB in all)"),
         ("replay fps (read + pipeline + log)", f"{replay.fps():.1f}  ({rstats.frames} frames)"),
         ("  replay CPU ms per frame", f"{replay.cpu_ms():.1f}"),
-        ("baseline: one sim frame, alone (ms)", f"{render_ms:.1f} median of {BASELINE_FRAMES}, before the run "
-                                                f"(how fast this machine is right now)"),
+        ("baseline: one sim frame, alone (ms)",
+         f"{render_ms:.1f} median of {BASELINE_FRAMES}, before the run (how fast this machine is right now)"),
     ]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
