@@ -141,8 +141,8 @@ def _render_loop() -> None:
             if frame.depth_mm is not None:
                 np.frombuffer(buf, np.float32, width * height, offset=img_bytes).reshape(height, width)[...] = \
                     frame.depth_mm
-            fields = dict(name=frame.name, intrinsics=frame.intrinsics, rects=frame.rects, index=frame.index,
-                          timestamp_s=frame.timestamp_s, truth=frame.truth)
+            fields = {"name": frame.name, "intrinsics": frame.intrinsics, "rects": frame.rects, "index": frame.index,
+                      "timestamp_s": frame.timestamp_s, "truth": frame.truth}
             _send(out, (k, fields, frame.depth_mm is not None))
         _send(out, None)
     except (EOFError, BrokenPipeError):

@@ -73,8 +73,8 @@ class SimSource:
         if self.render_process:
             from .process import frames_in_process
 
-            spec = dict(trajectory=self.trajectory, frames=limit, seed=self.seed, config=self.config,
-                        fps=self.fps, approach_frames=self.approach_frames)
+            spec = {"trajectory": self.trajectory, "frames": limit, "seed": self.seed, "config": self.config,
+                    "fps": self.fps, "approach_frames": self.approach_frames}
             yield from frames_in_process(spec, self.config.width, self.config.height)
             return
         for i, (pose, condition) in enumerate(self._poses()):
@@ -89,7 +89,7 @@ class SimSource:
         cfg = self.config
         conds = cfg.conditions
         rng = np.random.default_rng([self.seed, 0x7A1])
-        kw = dict(intrinsics=cfg.intrinsics, width=cfg.width, height=cfg.height)
+        kw = {"intrinsics": cfg.intrinsics, "width": cfg.width, "height": cfg.height}
         if self.trajectory == "random":
             for i in count():
                 yield random_poses(1, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)[0], conds[i % len(conds)]
