@@ -17,8 +17,8 @@ from .base import BaseSource, OnError
 class SimLiveSource(BaseSource):
     """``ccs_pose.sim.SimSource`` with the shared source surface (frame limit, errors, end reason).
 
-    It renders in a child process by default (``render_process``): on two cores that is
-    what lets the live loop keep up with 30 frames/s (``ccs-viz bench live``).
+    It renders in a child process by default (``render_process``): on two cores that took
+    the live loop from about 21 to 27–31 frames/s on a quiet machine (``ccs-viz bench live``).
     """
 
     def __init__(self, trajectory: str | None = None, *, frames: int | None = None, seed: int = 0,
