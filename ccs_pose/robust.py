@@ -179,7 +179,8 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     if prior is not None and p.refine_edges and p.track_skip_candidates:
         shortcuts.append(("the tracked pose", plane_homography(np.asarray(prior[0]), np.asarray(prior[1]), intr.K),
                           lambda t: t.ok or t.failure == T.UNTRUSTED, False))
-    if p.refine_edges and p.boxes_first and frame.rects.lower is not None:
+    # the boxes: both, or the upper one alone when the depth map can give the tilt (its roll is then 0)
+    if p.refine_edges and p.boxes_first and (frame.rects.lower is not None or frame.depth_mm is not None):
         M = box_hypothesis(frame.rects)
         shortcuts.append(("the detector's boxes", M, lambda t: t.ok and t.n_points >= 6, True))
     tried: T.Trace | None = None  # a shortcut that found centres but no pose good enough
