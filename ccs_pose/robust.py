@@ -257,13 +257,48 @@ def tilted_box_pose(frame: Frame, M: np.ndarray) -> tuple[np.ndarray, np.ndarray
     z = intr.f_mean / max(s, 1e-9)
     u0 = M[:2, 2]  # the socket frame's origin in the image
     ray = np.array([(u0[0] - intr.cx) / intr.fx, (u0[1] - intr.cy) / intr.fy, 1.0])
-    R0 = np.array([[math.cos(roll), -math.sin(roll), 0.0], [math.sin(roll), math.cos(roll), 0.0], [0.0, 0.0, 1.0]])
-    rv0, _ = cv2.Rodrigues(R0)
-    plane = fit_face_plane(frame.depth_mm, intr, rv0.ravel(), ray * z)
-    if plane is None or plane.normal @ ray <= 1e-3:
-        return None
-    R1 = align_normal(R0, plane.normal)
-    return R1, ray * (plane.offset_mm / float(plane.normal @ ray))
+    R, t = np.array([[math.cos(roll), -math.sin(roll), 0.0], [math.sin(roll), math.cos(roll), 0.0],
+                     [0.0, 0.0, 1.0]]), ray * z
+    for _ in range(3):  # a steep face seen as frontal puts samples in the bores: sample again where it is
+        rv, _ = cv2.Rodrigues(R)
+        plane = fit_face_plane(frame.depth_mm, intr, rv.ravel(), t)
+        if plane is None or plane.normal @ ray <= 1e-3:
+            return None
+        tilt = math.degrees(math.acos(float(np.clip(R[:, 2] @ plane.normal, -1.0, 1.0))))
+        R, t = align_normal(R, plane.normal), ray * (plane.offset_mm / float(plane.normal @ ray))
+        if tilt < TILT_SETTLED_DEG:
+            break
+    if frame.rects.lower is not None:
+        R = _roll_to_boxes(R, t, intr.K, frame.rects)
+    return R, t
+
+
+def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangles) -> np.ndarray:
+    """Turn R about the face normal until the shroud → DC line projects along the boxes' centres.
+
+    The boxes' similarity takes its roll from that line in the image; on a face tilted 15°
+    in two axes, perspective turns the line by several degrees, so the roll is matched in
+    the tilted plane instead (twice: the projection is not linear in the angle).
+    """
+    want = np.subtract(rects.lower.center, rects.upper.center)  # type: ignore[union-attr]
+    ends = np.array([[0.0, CIRCLES[10].center_mm[1], 0.0], [0.0, CIRCLES[1].center_mm[1], 0.0]])
+
+    def miss(Rr: np.ndarray) -> float:  # image angle from the projected line to the boxes' line
+        uv = (K @ (ends @ Rr.T + t).T).T
+        have = uv[1, :2] / uv[1, 2] - uv[0, :2] / uv[0, 2]
+        return math.remainder(math.atan2(want[1], want[0]) - math.atan2(have[1], have[0]), math.tau)
+
+    n = R[:, 2]
+    Kx = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+    for _ in range(2):
+        a = miss(R)
+        turned = [(np.eye(3) + math.sin(s * a) * Kx + (1 - math.cos(s * a)) * Kx @ Kx) @ R for s in (1.0, -1.0)]
+        R = min(turned, key=lambda Rr: abs(miss(Rr)))
+    return R
+
+
+TILT_SETTLED_DEG = 2.0
+"""The face plane is sampled again from the tilted pose while the tilt still moves more than this."""
 
 
 def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prior: tuple | None = None,
