@@ -297,7 +297,7 @@ def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangle
     return R
 
 
-TILT_SETTLED_DEG = 2.0
+TILT_SETTLED_DEG = 3.0
 """The face plane is sampled again from the tilted pose while the tilt still moves more than this."""
 
 
