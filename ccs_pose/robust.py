@@ -289,11 +289,9 @@ def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangle
         return math.remainder(math.atan2(want[1], want[0]) - math.atan2(have[1], have[0]), math.tau)
 
     n = R[:, 2]
-    Kx = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
     for _ in range(2):
         a = miss(R)
-        turned = [(np.eye(3) + math.sin(s * a) * Kx + (1 - math.cos(s * a)) * Kx @ Kx) @ R for s in (1.0, -1.0)]
-        R = min(turned, key=lambda Rr: abs(miss(Rr)))
+        R = min((R_from_rvec(s * a * n) @ R for s in (1.0, -1.0)), key=lambda Rr: abs(miss(Rr)))
     return R
 
 

@@ -131,8 +131,7 @@ def image_u8(img: np.ndarray, color_model: str) -> Any:
     from rerun.components import ImageBufferBatch
 
     flat = np.ascontiguousarray(img, dtype=np.uint8).reshape(-1)
-    values = pa.Array.from_buffers(pa.uint8(), flat.size, [None, pa.py_buffer(flat)])
-    buf = pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), values,
+    buf = pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), _u8_array(flat),
                                    type=ImageBufferBatch._ARROW_DATATYPE)
     fmt = rr.components.ImageFormat(width=img.shape[1], height=img.shape[0], color_model=color_model,
                                     channel_datatype="U8")
