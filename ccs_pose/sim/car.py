@@ -80,8 +80,8 @@ def reflection_texture(index: int, width: int, height: int, margin: int) -> np.n
         x, y = rng.integers(0, w // 4), rng.integers(0, h // 4)
         cv2.line(small, (int(x), int(y)), (int(x + rng.integers(20, 120)), int(y + rng.integers(-10, 10))),
                  (1.0, 1.0, 1.0), int(rng.integers(2, 5)))
-    small = cv2.GaussianBlur(small, (0, 0), 3.0)
-    big = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-    big = cv2.GaussianBlur(big, (0, 0), 6.0)
-    gain = car(index).reflection_gain
-    return np.clip(big * gain, 0, 255).astype(np.uint8)
+    # one blur at quarter resolution stands for the blur there (σ 3) and the one a full-size
+    # image would get (σ 6 = 1.5 here): within one level of blurring at full size, at 1/20 of the cost
+    small = cv2.GaussianBlur(small, (0, 0), float(np.hypot(3.0, 6.0 / 4)))
+    small = np.clip(small * car(index).reflection_gain, 0, 255).astype(np.uint8)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)

@@ -38,19 +38,23 @@ def circle_centre_3d(cid: int) -> np.ndarray:
 
 def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLike = 0,
            config: SceneConfig | None = None, *, name: str = "sim", index: int = 0,
-           timestamp_s: float | None = None, timings: dict[str, float] | None = None) -> Frame:
+           timestamp_s: float | None = None, timings: dict[str, float] | None = None,
+           car: int | None = None) -> Frame:
     """Render the CCS Type 1 inlet seen from the pose (socket → camera: X_cam = R X + t, mm).
 
     Everything random (lights, car, noise, jitter, detector outcome) comes from ``seed``,
     so the same arguments give the same bytes. ``timings``, when given, receives the
-    milliseconds of each stage (scene, optics, noise, rects, depth).
+    milliseconds of each stage (scene, optics, noise, rects, depth). ``car`` puts this car
+    body around the socket whatever the config and the seed say (one car for a whole
+    approach); the seed's own draw still happens, so lights and noise stay as they were.
     """
     config = config or SceneConfig()
     R, t = _check_pose(R, t_mm)
     rng = as_rng(seed)
     clock = _Clock(timings)
     intr = config.intrinsics
-    car = make_car(config.car if config.car is not None else int(rng.integers(N_CARS)))
+    car_index = config.car if config.car is not None else int(rng.integers(N_CARS))
+    car = make_car(car_index if car is None else car)
     canvas = Canvas(np.empty((config.height, config.width, 3), np.uint8), R, t, intr.K, intr.dist_array)
     lighting = sample_lighting(condition, rng, canvas.cam_pos, R)
     shader = Shader(lighting, canvas.cam_pos)

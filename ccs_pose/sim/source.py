@@ -10,6 +10,7 @@ from typing import Iterator
 import numpy as np
 
 from ..frame import Frame
+from .car import N_CARS
 from .config import SceneConfig
 from .render import render
 from .trajectory import Pose, approach, random_poses, thesis_protocol
@@ -21,7 +22,7 @@ class SimSource:
     """Rendered frames along a trajectory; deterministic by ``seed``.
 
     trajectory: "approach" (a robot closing in, again and again from new starts, one
-    lighting condition per approach), "random" (independent poses within the config's
+    lighting condition and one car per approach), "random" (independent poses within the config's
     ranges) or "protocol" (the thesis's 36 evaluation poses).
     frames: how many frames; None means endless for "approach" and "random", and once
     through for "protocol".
@@ -77,31 +78,36 @@ class SimSource:
                     "fps": self.fps, "approach_frames": self.approach_frames}
             yield from frames_in_process(spec, self.config.width, self.config.height)
             return
-        for i, (pose, condition) in enumerate(self._poses()):
+        for i, (pose, condition, car) in enumerate(self._poses()):
             if limit is not None and i >= limit:
                 return
             R, t = pose
             yield render(R, t, condition, [self.seed, i], self.config, name=f"{i:06d}", index=i,
-                         timestamp_s=i / self.fps)
+                         timestamp_s=i / self.fps, car=car)
 
-    def _poses(self) -> Iterator[tuple[Pose, str]]:
-        """Endless (pose, condition) pairs for the trajectory."""
+    def _poses(self) -> Iterator[tuple[Pose, str, int | None]]:
+        """Endless (pose, condition, car) for the trajectory; car None: the frame's seed picks it.
+
+        An approach keeps one car, as a robot closing in on one car does (and a new car body
+        costs the renderer its reflection texture once).
+        """
         cfg = self.config
         conds = cfg.conditions
         rng = np.random.default_rng([self.seed, 0x7A1])
         kw = {"intrinsics": cfg.intrinsics, "width": cfg.width, "height": cfg.height}
         if self.trajectory == "random":
             for i in count():
-                yield random_poses(1, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)[0], conds[i % len(conds)]
+                yield random_poses(1, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)[0], conds[i % len(conds)], None
         elif self.trajectory == "protocol":
             poses = thesis_protocol()
             for i in count():
-                yield poses[i % len(poses)], conds[(i // len(poses)) % len(conds)]
+                yield poses[i % len(poses)], conds[(i // len(poses)) % len(conds)], None
         else:
             for cycle in count():
                 cond = conds[cycle % len(conds)]
+                car = cfg.car if cfg.car is not None else int(np.random.default_rng([self.seed, cycle, 0xCA7]).integers(N_CARS))
                 for pose in approach(self.approach_frames, rng, max_angle_deg=min(12.0, cfg.max_angle_deg), **kw):
-                    yield pose, cond
+                    yield pose, cond, car
 
     def close(self) -> None:
         """Stop iteration after the current frame (idempotent)."""
