@@ -114,8 +114,11 @@ _DM_ANG = np.arctan2(_DM[:, 1], _DM[:, 0])
 
 
 def _hypotheses(xy: np.ndarray, r: np.ndarray, large_px: float | None, size_tol: float,
-                max_roll_deg: float) -> np.ndarray:
-    """All anchor-pair similarities at once, as rows (scale px/mm, roll rad, tx, ty)."""
+                max_roll_deg: float, anchors: tuple[tuple[int, int], ...] | None = None) -> np.ndarray:
+    """All anchor-pair similarities at once, as rows (scale px/mm, roll rad, tx, ty).
+
+    anchors: only these model pairs seed hypotheses (default: every pair in ``_ANCHORS``).
+    """
     d = np.maximum(np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2), 1e-9)
     ang = np.arctan2(xy[None, :, 1] - xy[:, None, 1], xy[None, :, 0] - xy[:, None, 0])
     log_r = np.log(np.maximum(r, 1e-9))
@@ -128,6 +131,8 @@ def _hypotheses(xy: np.ndarray, r: np.ndarray, large_px: float | None, size_tol:
     if large_px is not None:
         ok &= np.abs(log_s + np.log(_R[0] / large_px)) < np.log1p(0.35)
     ok[:, np.arange(len(r)), np.arange(len(r))] = False
+    if anchors is not None:
+        ok &= np.isin(np.arange(len(_ANCHORS)), [_ANCHORS.index(a) for a in anchors])[:, None, None]
     A, i, j = np.nonzero(ok)
     th = (ang[i, j] - _DM_ANG[A] + np.pi) % (2 * np.pi) - np.pi
     keep = np.abs(th) <= np.radians(max_roll_deg)
@@ -156,18 +161,19 @@ def _score_all(hyp: np.ndarray, xy: np.ndarray, r: np.ndarray, tol: float, size_
 
 
 def match(cands: list[Candidate], large_px: float | None, *, tol: float = 0.35, size_tol: float = 0.3,
-          max_roll_deg: float = 60.0, top: int = 4, min_distinct: int = 3) -> Match | None:
+          max_roll_deg: float = 60.0, top: int = 4, min_distinct: int = 3,
+          anchors: tuple[tuple[int, int], ...] | None = None) -> Match | None:
     """Match candidates to the ten circles; None when no hypothesis explains ``min_distinct`` centres.
 
     large_px: expected radius of the DC bores from the depth map (None: no depth, the
     scale comes from the hypotheses alone). tol: matching radius as a fraction of the
-    hypothesis's large-circle radius.
+    hypothesis's large-circle radius. anchors: seed hypotheses from these model pairs only.
     """
     if len(cands) < 2:
         return None
     xy = np.array([c.center for c in cands], float)
     r = np.array([c.radius for c in cands], float)
-    hyp = _hypotheses(xy, r, large_px, size_tol, max_roll_deg)
+    hyp = _hypotheses(xy, r, large_px, size_tol, max_roll_deg, anchors)
     if len(hyp) == 0:
         return None
     scores = _score_all(hyp, xy, r, tol, size_tol)

@@ -214,8 +214,11 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
         if m is None and p.refine_edges:
             # both DC bores (their pins concentric) place the socket far better than the boxes do,
             # even when nothing of the J1772 part survived the contours (steep views, glare)
-            pair = match(cands, large_px, tol=p.match_tol, min_distinct=2)
-            if pair is not None and {1, 2} <= set(pair.circles):
+            # (seeded by the bores or their pins only: two junk candidates that happen to fit
+            # another pair would otherwise outscore the bores)
+            pair = match(cands, large_px, tol=p.match_tol, min_distinct=2, anchors=((1, 2), (3, 4)),
+                         size_tol=PAIR_SIZE_TOL)
+            if pair is not None and pair.circles.keys() & {1, 3} and pair.circles.keys() & {2, 4}:
                 m = pair
         if m is not None:
             tr.notes["match"] = {"circles": dict(m.circles), "hypotheses": m.hypotheses, "score": round(m.score, 3)}
@@ -241,7 +244,7 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     return out
 
 
-def tilted_box_pose(frame: Frame, M: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
     """The boxes' similarity as a pose, tilted to the depth map's face plane.
 
     The boxes give where the socket is, how large and how rolled, but they cannot show a tilt;
@@ -268,9 +271,48 @@ def tilted_box_pose(frame: Frame, M: np.ndarray) -> tuple[np.ndarray, np.ndarray
         R, t = align_normal(R, plane.normal), ray * (plane.offset_mm / float(plane.normal @ ray))
         if tilt < TILT_SETTLED_DEG:
             break
-    if frame.rects.lower is not None:
+    if roll_to_boxes and frame.rects.lower is not None:
         R = _roll_to_boxes(R, t, intr.K, frame.rects)
     return R, t
+
+
+def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """A pose from two or three circle centres and the depth map's face plane, for when PnP has too few.
+
+    Centres alone give position, scale and roll in the image but no tilt, so the circles
+    far from them (the DC bores seen from the J1772 part, 40 mm away, or the other way
+    round) are predicted several pixels off on a steep face and their edges are missed.
+    The face plane gives the tilt; each centre's ray meets the plane (a pin's at its depth
+    below it), and the points' layout in the plane gives the roll and the position.
+    centres: measured image centres by circle id, at least two distinct centres.
+    """
+    if frame.depth_mm is None:
+        return None
+    ks, cids = _select_centres({c: (centres[c], 0.0) for c in centres})
+    if len(cids) < 2:
+        return None
+    ks = np.asarray(ks)
+    look = tilted_box_pose(frame, plane_map({c: centres[c] for c in cids}), roll_to_boxes=False)
+    if look is None:
+        return None
+    R0, t0 = look
+    n = R0[:, 2]
+    Kinv = np.linalg.inv(frame.intrinsics.K)
+    X = []
+    for cid in cids:  # where each circle's centre line meets the face plane z = 0
+        ray = Kinv @ np.array([*centres[cid], 1.0])
+        dz = _circle_z(cid, p)
+        X.append(ray * ((n @ t0 + dz) / float(n @ ray)) - dz * n)
+    X = np.array(X)
+    m = CENTRES_MM[ks][:, :2]
+    e1 = np.cross(n, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    q = np.column_stack([(X - X.mean(0)) @ e1, (X - X.mean(0)) @ e2])
+    mc = m - m.mean(0)
+    th = math.atan2(float(np.sum(mc[:, 0] * q[:, 1] - mc[:, 1] * q[:, 0])), float(np.sum(mc * q)))
+    R = np.column_stack([math.cos(th) * e1 + math.sin(th) * e2, -math.sin(th) * e1 + math.cos(th) * e2, n])
+    return R, X.mean(0) - R @ np.array([*m.mean(0), 0.0])
 
 
 def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangles) -> np.ndarray:
@@ -295,6 +337,8 @@ def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangle
     return R
 
 
+PAIR_SIZE_TOL = 0.45
+"""The DC-pair fallback's size tolerance: a pin's contour often runs round its bright halo."""
 TILT_SETTLED_DEG = 3.0
 """The face plane is sampled again from the tilted pose while the tilt still moves more than this."""
 
@@ -316,6 +360,18 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         first_pred = (predict_circles_h(H, _MODEL) if look_from is None else
                       _predict_at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), intr.K, p))
         _remeasure(tr, p, first_pred, measured, first, n_rays=FIRST_LOOK_RAYS if refresh_all else N_RAYS)
+        if refresh_all and distinct_centres({c: 0 for c in _edge_found(tr)}) < 2:
+            # the boxes were too far off for the narrow look (their corners jitter by pixels):
+            # the large circles again, over twice the distance
+            _remeasure(tr, p, first_pred, measured, [c for c in WIDE_LOOK if c not in _edge_found(tr)],
+                       window=0.45, reach=0.5)
+            found = _edge_found(tr)
+            if len(found) == 1:  # one circle found shows how far the boxes put everything off
+                off = measured[found[0]][0] - first_pred[found[0]]["ellipse"][0]
+                first_pred = {c: {**v, "ellipse": (v["ellipse"][0] + off, *v["ellipse"][1:])}
+                              for c, v in first_pred.items()}
+                _remeasure(tr, p, first_pred, measured, [c for c in first if c not in found],
+                           n_rays=FIRST_LOOK_RAYS)
         for _ in range(2):  # too few for PnP: a map fitted to what was found predicts the rest better
             found = _edge_found(tr)
             if not 2 <= distinct_centres({c: 0 for c in found}) < p.min_points:
@@ -323,6 +379,13 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
             H = plane_map({c: measured[c][0] for c in found})
             if not _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, [c for c in _MODEL if c not in found]):
                 break
+        found = _edge_found(tr)
+        if distinct_centres({c: 0 for c in found}) < p.min_points:
+            # still too few: the DC centres and the face plane make a pose to predict from (the
+            # DC bores only: a J1772 centre after a poor first look may sit on a neighbour's edge)
+            look = plane_pose(frame, p, {c: measured[c][0] for c in found if c in (1, 2, 3, 4)})
+            if look is not None:
+                _remeasure(tr, p, _predict_at_depth(*look, intr.K, p), measured, [c for c in _MODEL if c not in found])
     # a pose only to predict from, when what needs the pose is measured again below: one round will do
     sol = _solve(tr, frame, p, measured, prior, rounds=1 if p.refine_edges and refresh_all else 2)
     if p.refine_edges and sol is not None:
@@ -454,7 +517,7 @@ quarter of its rim (between the sleeves), so its centre is about 1.5 times less 
 
 
 def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int], window: float = 0.2,
-               n_rays: int | None = None) -> bool:
+               n_rays: int | None = None, reach: float = 0.25) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added."""
     crop = tr.crop
     assert crop is not None
@@ -477,7 +540,7 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
             continue
         off = float(np.hypot(*(np.array(mres.center) - pc)))
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
-        ok = off < 0.25 * pax[1] + 1.0 and abs(size - 1) < 0.25 and mres.rms_px < 0.6
+        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < 0.25 and mres.rms_px < 0.6
         tr.notes["edges"][str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                        "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if not ok:
@@ -499,6 +562,8 @@ N_RAYS = 96
 REFRESH_ALWAYS = (3, 4, 10)
 """Measured again once the pose is known even when the first look found them: the pins at their
 depth and on their free side, the shroud between its sleeves."""
+WIDE_LOOK = (1, 2, 7, 9)
+"""Looked for again, farther out, when the boxes' first look found fewer than two centres."""
 FIRST_LOOK_RAYS = 32
 """Rays per circle for the first look from the detector's boxes (every circle is measured again)."""
 SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}

@@ -170,3 +170,34 @@ def test_match_falls_back_to_the_dc_bores_when_nothing_else_was_found():
     assert match(cands, 9.5 * 700 / 330) is None  # two distinct centres: no pattern by default
     pair = match(cands, 9.5 * 700 / 330, min_distinct=2)
     assert pair is not None and pair.circles == {1: 0, 2: 1, 3: 2, 4: 3}
+
+
+def test_dc_pair_fallback_is_not_outscored_by_two_junk_candidates():
+    """Seeded by the bores or their pins only, the fallback takes bore 2 and both pins over a junk
+    pair that happens to fit two sleeves (a pin's contour runs round its bright halo: 30 % too large)."""
+    R, t = rotation_from_euler_deg(4, 14, 0), np.array([0.0, 0.0, 420.0])
+    K = draw_socket().intrinsics.K
+    pred = predict_circles(R, t, K, {c: (*CIRCLES[c].center_mm, CIRCLES[c].radius_mm) for c in CIRCLES})
+    e = {c: (pred[c]["ellipse"][0], sum(pred[c]["ellipse"][1]) / 2) for c in pred}
+    cands = [Candidate(0, e[2][0], e[2][1]), Candidate(1, e[3][0], 1.3 * e[3][1]),
+             Candidate(2, e[4][0], 1.3 * e[4][1]),
+             Candidate(3, e[9][0] + (15.0, 9.0), e[9][1]), Candidate(4, e[5][0] + (15.0, 9.0), e[5][1])]
+    junk = match(cands, 9.5 * 700 / 420, min_distinct=2)  # any anchor, the usual size tolerance
+    assert junk is not None and {9, 5} <= set(junk.circles)
+    pair = match(cands, 9.5 * 700 / 420, min_distinct=2, anchors=((1, 2), (3, 4)), size_tol=0.45)
+    assert pair is not None and {2: 0, 3: 1, 4: 2}.items() <= pair.circles.items()
+    assert not {9, 5} & set(pair.circles)
+
+
+def test_plane_pose_from_the_two_dc_centres_and_the_face_plane_predicts_the_j1772_part():
+    """Two centres cannot show a 14° tilt; with the depth map's face plane they predict the
+    sleeves 40 mm away within a pixel, close enough for their edges."""
+    from ccs_pose.robust import _predict_at_depth, plane_pose
+
+    f = _sim_frame(14.0, -6.0, 4.0, z=400.0, seed=8)
+    tc = {int(k): np.array(v) for k, v in f.truth.extra["ellipse_centres_px"].items()}
+    R, t = plane_pose(f, Params(), {1: tc[1], 2: tc[2]})
+    assert rotation_angle_deg(R, f.truth.R) < 2.0
+    pred = _predict_at_depth(R, t, f.intrinsics.K, Params())
+    assert max(np.hypot(*(pred[c]["ellipse"][0] - tc[c])) for c in (5, 6, 7, 8, 9)) < 1.5
+    assert plane_pose(dataclasses.replace(f, depth_mm=None), Params(), {1: tc[1], 2: tc[2]}) is None
