@@ -277,7 +277,7 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True) -> 
 
 
 def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
-    """A pose from two or three circle centres and the depth map's face plane, for when PnP has too few.
+    """A pose from two or more distinct circle centres and the depth map's face plane, for when PnP has too few.
 
     Centres alone give position, scale and roll in the image but no tilt, so the circles
     far from them (the DC bores seen from the J1772 part, 40 mm away, or the other way
@@ -305,7 +305,9 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
         X.append(ray * ((n @ t0 + dz) / float(n @ ray)) - dz * n)
     X = np.array(X)
     m = CENTRES_MM[ks][:, :2]
-    e1 = np.cross(n, [0.0, 1.0, 0.0])
+    e1 = np.cross(n, [0.0, 1.0, 0.0])  # any in-plane basis will do; a face seen edge-on has none
+    if np.linalg.norm(e1) < 1e-6:
+        return None
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(n, e1)
     q = np.column_stack([(X - X.mean(0)) @ e1, (X - X.mean(0)) @ e2])
