@@ -267,6 +267,15 @@ def test_sim_source_frames_carry_index_time_truth_and_stop_on_close():
         SimSource("teleport")
 
 
+def test_an_approach_keeps_one_car_and_one_light_and_the_next_may_change_them():
+    """A robot closes in on one car: its body (and the reflection in its paint) stays for the approach."""
+    frames = list(SimSource("approach", frames=6, seed=5, approach_frames=3))
+    cars = [f.truth.extra["car"] for f in frames]
+    conds = [f.truth.condition for f in frames]
+    assert cars[0] == cars[1] == cars[2] and cars[3] == cars[4] == cars[5]
+    assert conds[:3] == ["led"] * 3 and conds[3:] == ["daylight"] * 3
+
+
 def test_render_process_gives_the_same_frames_and_stops_its_child():
     """live renders in a child process: same bytes as in-process, and nothing left running."""
     import psutil
