@@ -382,13 +382,17 @@ class SceneDrawer:
             # shade the band now and paint runs of facets whose colours differ by at most three
             # levels (below the sensor noise) as one non-convex, simple polygon: a fraction of the fills
             cols = self.sh.shade(S.BLACK_PLASTIC, normals, cents, 0.9)
+            # (a run's mean from running sums, the comparison on plain floats: this loop runs
+            # some 300 times a frame, and numpy's per-call cost was most of its time)
+            cl = cols.tolist()
+            sums = np.vstack([np.zeros((1, 3)), np.cumsum(cols, axis=0)])
             start = 0
             for i in range(1, n + 1):
-                if i == n or np.abs(cols[i] - cols[start]).max() > 3.0:
+                if i == n or max(abs(a - b) for a, b in zip(cl[i], cl[start])) > 3.0:
                     run = np.concatenate([P_o[start:i + 1], P_i[start:i + 1][::-1]])
                     self.emit(run, S.BLACK_PLASTIC, normals[start], cents[start], 0.9, label_normal=Z_AXIS_OUT,
                               label_point=(cx, cy, zc))
-                    self._shaded[len(self._polys) - 1] = cols[start:i].mean(axis=0)
+                    self._shaded[len(self._polys) - 1] = (sums[i] - sums[start]) / (i - start)
                     start = i
 
     def pin(self, cx, cy, r, z_tip, z_base, mat: S.Material, clip: Clip, n: int,
