@@ -383,9 +383,12 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
                 break
         found = _edge_found(tr)
         if distinct_centres({c: 0 for c in found}) < p.min_points:
-            # still too few: the DC centres and the face plane make a pose to predict from (the
-            # DC bores only: a J1772 centre after a poor first look may sit on a neighbour's edge)
-            look = plane_pose(frame, p, {c: measured[c][0] for c in found if c in (1, 2, 3, 4)})
+            # still too few: the centres and the face plane make a pose to predict from (the DC
+            # bores alone when both were found: a J1772 centre after a poor first look may sit
+            # on a neighbour's edge)
+            dc = [c for c in found if c in (1, 2, 3, 4)]
+            use = dc if distinct_centres({c: 0 for c in dc}) == 2 else found
+            look = plane_pose(frame, p, {c: measured[c][0] for c in use})
             if look is not None:
                 _remeasure(tr, p, _predict_at_depth(*look, intr.K, p), measured, [c for c in _MODEL if c not in found])
     # a pose only to predict from, when what needs the pose is measured again below: one round will do
