@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -303,3 +304,18 @@ def test_live_tracks_and_shows_a_second_method(tmp_path):
     res = invoke("replay", str(out), "-o", str(again), "--compare")
     assert res.exit_code == 0, res.output
     assert "6 agree" in res.output
+
+
+def test_bench_live_reports_fps_bytes_replay_and_where_the_cpu_goes(tmp_path):
+    """The benchmark's rows, from a real (short) sim → pipeline → .rrd → replay run."""
+    keep = tmp_path / "live.rrd"
+    res = invoke("bench", "live", "--frames", "12", "--warmup", "2", "--keep", str(keep))
+    assert res.exit_code == 0, res.output
+    rows = dict(m.groups() for m in map(re.compile(r"^\s*(.+?)\s{2,}(.*)$").match, res.output.splitlines()) if m)
+    assert float(rows["live fps (until the file is complete)"]) > 0
+    assert float(rows["replay fps (read + pipeline + log)"].split()[0]) > 0
+    assert int(rows[".rrd bytes per frame"].split()[0].replace(",", "")) * 12 <= keep.stat().st_size + 12
+    if sys.platform.startswith("linux"):  # per-thread CPU from /proc: the main thread and Rerun's writer
+        assert "main" in rows["by thread"] and "file_writer" in rows["by thread"]
+    with open_recording(keep) as rec:
+        assert len(list(rec.frames())) == 12

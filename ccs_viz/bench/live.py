@@ -6,7 +6,8 @@ every raw input logged), at 1280×720; then that file replayed (``record_recordi
 pipeline, logged to a second file). Reported: frames per second of the whole loop (wall
 time until the file is complete, and the median frame interval), where the main
 thread's time goes (waiting for the next frame, pipeline, logging: medians of the same
-run), the CPU time per frame of this process (all threads, Rerun's encoder included) and of the
+run), the CPU time per frame of this process (all threads, Rerun's encoder included; and
+thread by thread, where /proc tells) and of the
 render process (its whole life, start-up included): what a machine needs per frame
 whatever else runs on it, ``.rrd`` bytes per frame, replay
 frames per second. The first ``--warmup`` frames (imports, caches) are not timed.
@@ -59,6 +60,8 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         try:
             log_session(session.rec, params, source=src.name)
             stats = record_source(src, session.rec, params, on_frame=live.tick)
+            session.rec.flush(timeout_sec=30.0)  # Rerun's threads end with the session: read them first
+            live.threads_done()
         finally:
             src.close()
             session.close()
@@ -91,6 +94,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         ("  pipeline ms (median)", f"{med(stats.pipeline_ms[skip]):.2f}"),
         ("  logging ms (median)", f"{med(stats.log_ms[skip]):.2f}"),
         ("  CPU ms per frame, this process", f"{live.cpu_ms():.1f}  (all threads, Rerun's included)"),
+        ("    by thread", live.threads_ms() or "unknown (no /proc)"),
         ("  CPU ms per frame, render process",
          f"{live.child_cpu_ms():.1f}  (its whole life, start-up included)" if live.child_cpu_ms() else "none"),
         (".rrd bytes per frame", f"{n_bytes / max(stats.frames, 1):,.0f}  ({n_bytes / 1e6:.1f} MB in all)"),
@@ -139,11 +143,24 @@ class _Clock:
         t = os.times()
         self.children0 = t.children_user + t.children_system  # reaped children only
         self.children = 0.0
+        self.threads0: dict[str, float] = {}
+        self.threads: dict[str, float] = {}
 
     def tick(self, _seq: int, _trace: object) -> None:
         self.n += 1
         if self.n == self.warmup or (self.warmup == 0 and self.n == 1):
             self.t0, self.c0 = time.perf_counter(), time.process_time()
+            self.threads0 = thread_cpu()
+
+    def threads_done(self) -> None:
+        """Per-thread CPU since the warm-up, read while the threads still exist."""
+        now = thread_cpu()
+        self.threads = {k: v - self.threads0.get(k, 0.0) for k, v in now.items()}
+
+    def threads_ms(self) -> str:
+        """'main 21.3, file_writer 17.9, ...' ms per timed frame, largest first."""
+        per = sorted(((1e3 * v / max(self.timed(), 1), k) for k, v in self.threads.items()), reverse=True)
+        return ", ".join(f"{k} {ms:.1f}" for ms, k in per if ms >= 0.05)
 
     def stop(self) -> None:
         self.t1, self.c1 = time.perf_counter(), time.process_time()
@@ -162,3 +179,30 @@ class _Clock:
 
     def cpu_ms(self) -> float:
         return 1e3 * (self.c1 - self.c0) / max(self.timed(), 1)
+
+
+def thread_cpu() -> dict[str, float]:
+    """CPU seconds of this process's threads by name, the calling thread as 'main' (Linux; else {}).
+
+    Rerun's file writer and chunk batcher are threads of this process: their share is what
+    writing the recording costs, next to the pipeline and the logging calls in the main thread.
+    """
+    import threading
+
+    try:
+        tids = os.listdir("/proc/self/task")
+        tick = os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, AttributeError):
+        return {}
+    me = str(threading.get_native_id())
+    out: dict[str, float] = {}
+    for tid in tids:
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                stat = f.read()
+        except OSError:
+            continue  # ended meanwhile
+        rest = stat[stat.rindex(")") + 2:].split()  # the name may hold spaces and parentheses
+        name = "main" if tid == me else stat[stat.index("(") + 1:stat.rindex(")")]
+        out[name] = out.get(name, 0.0) + (int(rest[11]) + int(rest[12])) / tick
+    return out
