@@ -86,8 +86,9 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
         return _empty()
     d[~valid] = 0.0
     # Pixels much finer than the voxel only cost time: keep every s-th row and column so that
-    # about two samples still fall in each voxel (pixel footprint = z / f mm).
-    s = max(1, int(settings.voxel_m * 1000.0 / (2.0 * z_ref_mm / intr.f_mean)))
+    # 1.5 to 3 samples still fall across each voxel (pixel footprint = z / f mm); at 450 mm that
+    # is every second pixel, a quarter of the points for half the voxel filling time.
+    s = max(1, round(settings.voxel_m * 1000.0 / (2.0 * z_ref_mm / intr.f_mean)))
     d = np.ascontiguousarray(d[::s, ::s])
     rgb = np.ascontiguousarray(image_bgr[r.y1:r.y2:s, r.x1:r.x2:s, ::-1])
     fx, fy, cx, cy = intr.fx / s, intr.fy / s, (intr.cx - r.x1) / s, (intr.cy - r.y1) / s
@@ -121,7 +122,10 @@ def _cloud_numpy(d: np.ndarray, rgb: np.ndarray, fx: float, fy: float, cx: float
     z = d[v, u].astype(np.float64) / 1000.0
     pts = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1)
     cols = rgb[v, u].astype(np.float64)
-    keys = np.floor(pts / voxel_m).astype(np.int64)
+    if not len(pts):
+        return _empty()
+    # open3d's grid: its origin half a voxel below the points' minimum
+    keys = np.floor((pts - (pts.min(axis=0) - 0.5 * voxel_m)) / voxel_m).astype(np.int64)
     _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.ravel()
     n = len(counts)

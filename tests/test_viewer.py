@@ -284,7 +284,7 @@ def test_pointcloud_numpy_fallback_matches_open3d(monkeypatch):
     a, ca = socket_cloud(f.depth_mm, f.image, f.intrinsics, crop, None)
     monkeypatch.setattr(pointcloud, "_open3d", lambda: None)
     b, cb = socket_cloud(f.depth_mm, f.image, f.intrinsics, crop, None)
-    assert len(a) > 1000 and abs(len(a) - len(b)) <= 0.02 * len(a), (len(a), len(b))
+    assert len(a) > 1000 and abs(len(a) - len(b)) <= 0.005 * len(a), (len(a), len(b))  # the same voxel grid
     for k in range(3):
         assert abs(np.median(a[:, k]) - np.median(b[:, k])) < 0.001
     assert abs(float(ca.mean()) - float(cb.mean())) < 2.0
