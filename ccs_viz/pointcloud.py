@@ -86,8 +86,8 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
         return _empty()
     d[~valid] = 0.0
     # Pixels much finer than the voxel only cost time: keep every s-th row and column so that
-    # 1.5 to 3 samples still fall across each voxel (pixel footprint = z / f mm); at 450 mm that
-    # is every second pixel, a quarter of the points for half the voxel filling time.
+    # one and a half to three samples still fall across each voxel (pixel footprint = z / f mm);
+    # at 450 mm that is every second pixel: a quarter of the points, half the time to fill voxels.
     s = max(1, round(settings.voxel_m * 1000.0 / (2.0 * z_ref_mm / intr.f_mean)))
     d = np.ascontiguousarray(d[::s, ::s])
     rgb = np.ascontiguousarray(image_bgr[r.y1:r.y2:s, r.x1:r.x2:s, ::-1])

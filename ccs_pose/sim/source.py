@@ -105,7 +105,9 @@ class SimSource:
         else:
             for cycle in count():
                 cond = conds[cycle % len(conds)]
-                car = cfg.car if cfg.car is not None else int(np.random.default_rng([self.seed, cycle, 0xCA7]).integers(N_CARS))
+                car = cfg.car
+                if car is None:
+                    car = int(np.random.default_rng([self.seed, cycle, 0xCA7]).integers(N_CARS))
                 for pose in approach(self.approach_frames, rng, max_angle_deg=min(12.0, cfg.max_angle_deg), **kw):
                     yield pose, cond, car
 
