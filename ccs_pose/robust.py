@@ -44,7 +44,7 @@ from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
 from .geometry import R_from_rvec, rotation_angle_deg
 from .match import Candidate, distinct_centres, match, plane_map
-from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, SIZE_RATIOS
+from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, SIZE_RATIOS, centre_index_of
 from .params import Params
 from .pipeline import _timed, crop_and_stages
 from .pose import make_pose, pose_covariance, refine_lm, solve_ippe
@@ -310,11 +310,28 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
         return None
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(n, e1)
-    q = np.column_stack([(X - X.mean(0)) @ e1, (X - X.mean(0)) @ e2])
-    mc = m - m.mean(0)
-    th = math.atan2(float(np.sum(mc[:, 0] * q[:, 1] - mc[:, 1] * q[:, 0])), float(np.sum(mc * q)))
-    R = np.column_stack([math.cos(th) * e1 + math.sin(th) * e2, -math.sin(th) * e1 + math.cos(th) * e2, n])
-    return R, X.mean(0) - R @ np.array([*m.mean(0), 0.0])
+    q_all = np.column_stack([X @ e1, X @ e2])
+    keep = np.ones(len(X), bool)
+    while True:
+        # the depth gives the scale, so the points must lie as the model's do, to a couple of
+        # millimetres: a centre taken from a neighbour's edge often does not, and is dropped
+        # while two remain (two that disagree give no pose)
+        q, mk = q_all[keep] - q_all[keep].mean(0), m[keep] - m[keep].mean(0)
+        th = math.atan2(float(np.sum(mk[:, 0] * q[:, 1] - mk[:, 1] * q[:, 0])), float(np.sum(mk * q)))
+        c, s = math.cos(th), math.sin(th)
+        res = np.full(len(X), np.inf)
+        res[keep] = np.hypot(c * mk[:, 0] - s * mk[:, 1] - q[:, 0], s * mk[:, 0] + c * mk[:, 1] - q[:, 1])
+        worst = int(np.argmax(np.where(keep, res, -1.0)))
+        if res[worst] <= PLANE_POSE_TOL_MM:
+            break
+        if keep.sum() <= 2:
+            return None
+        keep[worst] = False
+    if not keep.all():  # the plane was sampled where the dropped centre helped to put the face
+        kept = {int(k) for k, ok in zip(ks, keep) if ok}  # PnP centres (a bore and its pin are one)
+        return plane_pose(frame, p, {c: v for c, v in centres.items() if centre_index_of(c) in kept})
+    R = np.column_stack([c * e1 + s * e2, -s * e1 + c * e2, n])
+    return R, X[keep].mean(0) - R @ np.array([*m[keep].mean(0), 0.0])
 
 
 def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangles) -> np.ndarray:
@@ -339,6 +356,9 @@ def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangle
     return R
 
 
+PLANE_POSE_TOL_MM = 2.0
+"""How far a centre met on the face plane may lie from where the others put it (half a pixel
+of centre noise is 0.3 mm at 450 mm; a centre taken from a neighbour's edge is often 3 mm off)."""
 PAIR_SIZE_TOL = 0.45
 """The DC-pair fallback's size tolerance: a pin's contour often runs round its bright halo."""
 TILT_SETTLED_DEG = 3.0

@@ -201,3 +201,6 @@ def test_plane_pose_from_the_two_dc_centres_and_the_face_plane_predicts_the_j177
     pred = _predict_at_depth(R, t, f.intrinsics.K, Params())
     assert max(np.hypot(*(pred[c]["ellipse"][0] - tc[c])) for c in (5, 6, 7, 8, 9)) < 1.5
     assert plane_pose(dataclasses.replace(f, depth_mm=None), Params(), {1: tc[1], 2: tc[2]}) is None
+    # a centre taken from a neighbour's edge does not lie where the others put it: it is dropped
+    R2, _ = plane_pose(f, Params(), {1: tc[1], 2: tc[2], 9: tc[9] + (6.0, -5.0)})
+    assert rotation_angle_deg(R2, R) < 0.5
