@@ -283,8 +283,10 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
     far from them (the DC bores seen from the J1772 part, 40 mm away, or the other way
     round) are predicted several pixels off on a steep face and their edges are missed.
     The face plane gives the tilt; each centre's ray meets the plane (a pin's at its depth
-    below it), and the points' layout in the plane gives the roll and the position.
-    centres: measured image centres by circle id, at least two distinct centres.
+    below it), and the points' layout in the plane gives the roll and the position; a centre
+    that does not fit that layout (``PLANE_POSE_TOL_MM``) is left out.
+    centres: measured image centres by circle id, at least two distinct centres. None when
+    there is no depth, no plane, or no two centres that agree.
     """
     if frame.depth_mm is None:
         return None
