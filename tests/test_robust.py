@@ -191,7 +191,7 @@ def test_dc_pair_fallback_is_not_outscored_by_two_junk_candidates():
 
 def test_plane_pose_from_the_two_dc_centres_and_the_face_plane_predicts_the_j1772_part():
     """Two centres cannot show a 14° tilt; with the depth map's face plane they predict the
-    sleeves 40 mm away within a pixel, close enough for their edges."""
+    sleeves 40 mm away within a pixel and a half, close enough for their edges."""
     from ccs_pose.robust import _predict_at_depth, plane_pose
 
     f = _sim_frame(14.0, -6.0, 4.0, z=400.0, seed=8)
