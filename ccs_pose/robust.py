@@ -44,7 +44,7 @@ from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
 from .geometry import R_from_rvec, rotation_angle_deg
 from .match import Candidate, distinct_centres, match, plane_map
-from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, SIZE_RATIOS, centre_index_of
+from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, LOWER_IDS, SIZE_RATIOS, centre_index_of
 from .params import Params
 from .pipeline import _timed, crop_and_stages
 from .pose import make_pose, pose_covariance, refine_lm, solve_ippe
@@ -218,7 +218,7 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
             # another pair would otherwise outscore the bores)
             pair = match(cands, large_px, tol=p.match_tol, min_distinct=2, anchors=((1, 2), (3, 4)),
                          size_tol=PAIR_SIZE_TOL)
-            if pair is not None and pair.circles.keys() & {1, 3} and pair.circles.keys() & {2, 4}:
+            if pair is not None and all(pair.circles.keys() & set(src) for src in CENTRE_SOURCES[:2]):
                 m = pair
         if m is not None:
             tr.notes["match"] = {"circles": dict(m.circles), "hypotheses": m.hypotheses, "score": round(m.score, 3)}
@@ -408,7 +408,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
             # still too few: the centres and the face plane make a pose to predict from (the DC
             # bores alone when both were found: a J1772 centre after a poor first look may sit
             # on a neighbour's edge)
-            dc = [c for c in found if c in (1, 2, 3, 4)]
+            dc = [c for c in found if c in LOWER_IDS]
             use = dc if distinct_centres({c: 0 for c in dc}) == 2 else found
             look = plane_pose(frame, p, {c: measured[c][0] for c in use})
             if look is not None:
