@@ -88,9 +88,16 @@ class Params:
     fuse_depth_plane: int = 1
     """Robust: 1 = fuse the tilt of the depth map's face plane with PnP's (needs depth)."""
     depth_plane_sigma_floor_deg: float = 0.3
-    """Robust: smallest σ the face plane's normal is credited with (stereo noise is correlated)."""
+    """Robust: σ added (in quadrature) to the face plane's own σ of its normal, for what the
+    fit cannot see (a face not quite flat, depth biased near the bores' edges)."""
+    depth_noise_cell_px: int = 16
+    """Robust: width (px) over which the depth map's errors are correlated: a stereo matcher's
+    window and the smoothing after it (the simulator's noise, on an 8 px grid bilinearly
+    upsampled, links pixels up to 16 px apart). The face plane counts one sample per cell
+    as independent when it weighs its normal against PnP's (1 = every pixel independent)."""
     depth_plane_sigma_mm: float = 1.0
-    """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused)."""
+    """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused);
+    a distance more than three combined σ from PnP's is not fused."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -211,6 +218,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"candidate_axis_ratio must be >= 1, got {p.candidate_axis_ratio}"
     if not (-20 <= p.rim_depth_mm <= 20 and -20 <= p.pin_depth_mm <= 20):
         yield "rim_depth_mm and pin_depth_mm must be within ±20 mm"
+    if not 1 <= p.depth_noise_cell_px <= 64:
+        yield "depth_noise_cell_px must be within 1..64"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):

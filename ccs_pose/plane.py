@@ -7,6 +7,11 @@ its final approach. The depth map measures the same tilt to first order: 5° acr
 the face is 5 mm of depth. Sampling the depth only where the model has face (the top
 of the J1772 ring and the DC boss around the bores, both in the plane z = 0), at the
 pixels the current pose predicts, keeps the bores, pins and background out of the fit.
+
+The plane then corrects PnP's pose as a measurement with its own covariance
+(``update_with_plane``): stereo errors are correlated over the matcher's window, so the
+plane is credited with one independent sample per cell of that size, and it tilts more
+freely about the face's long axis than about its short one.
 """
 
 from __future__ import annotations
@@ -38,14 +43,21 @@ class FacePlane:
     offset_mm: float
     """n · X = offset for points X on the plane."""
     sigma_rad: float
-    """Standard deviation of the normal's direction."""
+    """Standard deviation of the normal's direction about its worse-determined axis."""
     n_points: int
     rms_mm: float
+    normal_cov: np.ndarray | None = None
+    """3×3 covariance (rad², camera frame, rank 2) of the normal's direction: the tilt about
+    the face's long axis is worse determined than about its short one."""
 
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
-                   min_points: int = 30) -> FacePlane | None:
-    """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few."""
+                   min_points: int = 30, cell_px: int = 1) -> FacePlane | None:
+    """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
+
+    ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
+    widens the normal's σ by √(points per occupied cell).
+    """
     if np.any(intr.dist_array):
         uv, _ = cv2.projectPoints(FACE_POINTS_MM.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
                                   np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
@@ -79,9 +91,21 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     if n[2] < 0:
         n = -n
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
-    # (√eigenvalue = √N · RMS spread). Stereo noise is spatially correlated, so this is a floor.
-    sigma_n = float(sigma / max(float(np.sqrt(max(w[1], 0.0))), 1e-9))
-    return FacePlane(n, float(n @ c), sigma_n, int(keep.sum()), sigma)
+    # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
+    # the matcher's window, so only one point per window-sized cell counts as independent.
+    # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
+    inflate = keep.sum() / _independent(px[keep], cell_px)
+    lam = np.maximum(w[1:], 1e-18)
+    sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
+    cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
+    return FacePlane(n, float(n @ c), sigma_n, int(keep.sum()), sigma, cov)
+
+
+def _independent(px: np.ndarray, cell: int) -> int:
+    """How many cell × cell blocks the pixels fall in: the independent samples among them."""
+    if cell <= 1:
+        return len(px)
+    return len(np.unique((px[:, 1] // cell) * 100003 + px[:, 0] // cell))
 
 
 def align_normal(R: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -98,13 +122,6 @@ def align_normal(R: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return rot @ R
 
 
-def fuse_normals(n_pnp: np.ndarray, sigma_pnp: float, n_depth: np.ndarray, sigma_depth: float) -> np.ndarray:
-    """Inverse-variance weighted mean of two unit normals (small-angle approximation)."""
-    w1, w2 = 1.0 / max(sigma_pnp, 1e-9) ** 2, 1.0 / max(sigma_depth, 1e-9) ** 2
-    n = w1 * n_pnp + w2 * n_depth
-    return n / np.linalg.norm(n)
-
-
 def tilt_sigma(R: np.ndarray, rot_cov: np.ndarray) -> float:
     """σ (rad) of a pose's normal direction from the 3×3 covariance of its rotation vector."""
     n = R[:, 2]
@@ -112,26 +129,77 @@ def tilt_sigma(R: np.ndarray, rot_cov: np.ndarray) -> float:
     return float(math.sqrt(max(np.trace(P @ rot_cov @ P) / 2.0, 0.0)))
 
 
-def refine_translation(R: np.ndarray, t0: np.ndarray, obj: np.ndarray, uv: np.ndarray, intr: Intrinsics,
-                       iterations: int = 5) -> np.ndarray:
-    """Translation minimising the reprojection error with the rotation held fixed (Gauss–Newton)."""
-    if np.any(intr.dist_array):
-        xn = cv2.undistortPoints(uv.reshape(-1, 1, 2).astype(np.float64), intr.K, intr.dist_array).reshape(-1, 2)
-    else:
-        xn = (np.asarray(uv, float).reshape(-1, 2) - (intr.cx, intr.cy)) / (intr.fx, intr.fy)
-    t = np.asarray(t0, float).copy()
-    RX = obj @ R.T
-    for _ in range(iterations):
-        p = RX + t
-        z = p[:, 2]
-        r = np.concatenate([p[:, 0] / z - xn[:, 0], p[:, 1] / z - xn[:, 1]])
-        J = np.zeros((2 * len(p), 3))
-        J[: len(p), 0] = 1 / z
-        J[: len(p), 2] = -p[:, 0] / z**2
-        J[len(p):, 1] = 1 / z
-        J[len(p):, 2] = -p[:, 1] / z**2
-        step, *_ = np.linalg.lstsq(J, -r, rcond=None)
-        t += step
-        if np.linalg.norm(step) < 1e-6:
+@dataclass(frozen=True)
+class PlaneUpdate:
+    rvec: np.ndarray
+    tvec: np.ndarray
+    covariance: np.ndarray
+    """6×6 covariance of (rvec, t_mm) after the update."""
+    tilt_gap_deg: float
+    """Angle between PnP's normal and the plane's before the update."""
+    distance_gap_mm: float
+    """The plane's offset minus PnP's, along the plane's normal, before the update."""
+    distance_used: bool
+    """False when the distances disagreed beyond their noise and only the tilt was fused."""
+
+
+def _tangent_basis(n: np.ndarray) -> np.ndarray:
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = a - n * float(n @ a)
+    e1 /= np.linalg.norm(e1)
+    return np.column_stack([e1, np.cross(n, e1)])
+
+
+def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane: FacePlane, sigma_floor_rad: float,
+                      sigma_distance_mm: float, gate_sigma: float = 3.0) -> PlaneUpdate:
+    """PnP's pose corrected by the face plane as a measurement (an iterated Kalman update).
+
+    The plane measures two things of the pose: the direction of its z axis (2 degrees of
+    freedom) and the distance of its origin along that axis. PnP's tilt and distance errors
+    are correlated (a slightly tilted pattern a little nearer looks nearly the same), so
+    the update goes through PnP's full covariance: correcting the tilt also corrects the
+    distance and the sideways position that went wrong with it, which fusing the normal
+    alone and re-fitting the translation does not. A distance farther from PnP's than
+    ``gate_sigma`` times their combined σ (glare, a bore in the samples) is left out and
+    only the tilt is used. ``sigma_distance_mm`` 0: the tilt only. ``sigma_floor_rad`` is
+    added (in quadrature) to the plane's own σ of the normal, for what the fit cannot see
+    (a face that is not quite flat, depth that is biased near edges).
+    """
+    B = _tangent_basis(plane.normal)
+
+    def h(x: np.ndarray) -> np.ndarray:
+        n = cv2.Rodrigues(x[:3].reshape(3, 1))[0][:, 2]
+        return np.array([*(B.T @ n), float(plane.normal @ x[3:])])
+
+    z = np.array([0.0, 0.0, plane.offset_mm])
+    x0 = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
+    P = np.asarray(cov, np.float64)
+    steps = np.array([1e-6] * 3 + [1e-3] * 3)
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        return np.column_stack([(h(x + e) - h(x - e)) / (2 * e[k]) for k, e in enumerate(np.diag(steps))])
+
+    r0 = z - h(x0)
+    Rm = np.zeros((3, 3))
+    Rm[:2, :2] = np.eye(2) * sigma_normal_rad**2 if plane.normal_cov is None else B.T @ plane.normal_cov @ B
+    Rm[:2, :2] += np.eye(2) * sigma_floor_rad**2
+    Rm[2, 2] = sigma_distance_mm**2
+    use = [0, 1]
+    H0 = jac(x0)
+    if sigma_distance_mm > 0 and abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2]):
+        use = [0, 1, 2]
+    Rm = Rm[np.ix_(use, use)]
+    x = x0.copy()
+    for _ in range(3):  # iterated: relinearise at the estimate (the tilt can move by degrees)
+        H = jac(x)[use]
+        r = (z - h(x))[use] - H @ (x0 - x)
+        S = H @ P @ H.T + Rm
+        K = P @ H.T @ np.linalg.inv(S)
+        x_new = x0 + K @ r
+        if np.max(np.abs(x_new - x)) < 1e-9:
+            x = x_new
             break
-    return t
+        x = x_new
+    P_new = (np.eye(6) - K @ H) @ P
+    tilt = math.degrees(math.acos(float(np.clip(cv2.Rodrigues(x0[:3].reshape(3, 1))[0][:, 2] @ plane.normal, -1, 1))))
+    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), 2 in use)

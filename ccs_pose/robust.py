@@ -434,7 +434,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
     rvec, tvec, sols = sol
     cov = pose_covariance(tr.image_points, tr.object_points, intr, rvec, tvec)
     if p.fuse_depth_plane and frame.depth_mm is not None:
-        rvec, tvec = _fuse_plane(tr, frame, p, rvec, tvec, cov)
+        rvec, tvec, cov = _fuse_plane(tr, frame, p, rvec, tvec, cov)
     tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, intr, cov)
     tr.notes["ippe"] = [{"rvec": s[0].tolist(), "t_mm": s[1].tolist(), "rms_px": s[2]} for s in sols]
     tr.notes["sigma"] = {"t_mm": np.sqrt(np.diag(cov)[3:]).tolist(),
@@ -494,33 +494,30 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     return rvec, tvec, sols
 
 
-def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
-    """Fuse PnP's tilt with the depth map's face plane, inverse-variance weighted (``plane``)."""
-    from .plane import align_normal, fit_face_plane, fuse_normals, refine_translation, tilt_sigma
+DISTANCE_GATE_SIGMA = 3.0
+"""The face plane's distance is fused only within this many σ of PnP's."""
 
-    plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec)
+
+def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
+    """PnP's pose updated with the depth map's face plane (``plane.update_with_plane``).
+
+    Returns (rvec, tvec, covariance after the update).
+    """
+    from .plane import fit_face_plane, tilt_sigma, update_with_plane
+
+    plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px)
     if plane is None:
         tr.notes["plane"] = "too few valid depth samples on the face"
-        return rvec, tvec
-    R = R_from_rvec(rvec)
-    s_pnp = tilt_sigma(R, cov[:3, :3])
-    s_dep = max(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
-    angle = math.degrees(math.acos(float(np.clip(R[:, 2] @ plane.normal, -1, 1))))
-    n = fuse_normals(R[:, 2], s_pnp, plane.normal, s_dep)
-    R2 = align_normal(R, n)
-    t2 = refine_translation(R2, tvec, tr.object_points, tr.image_points, frame.intrinsics)
-    if p.depth_plane_sigma_mm > 0:
-        # distance along the face normal: PnP's (σ from its covariance) against the plane's offset
-        n2 = R2[:, 2]
-        s2_pnp = float(n2 @ cov[3:, 3:] @ n2)
-        w = s2_pnp / (s2_pnp + p.depth_plane_sigma_mm**2)
-        t2 = t2 + n2 * (w * (plane.offset_mm - float(n2 @ t2)))
-        tr.notes["plane_distance_weight"] = round(w, 3)
+        return rvec, tvec, cov
+    s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
+    up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
+                           p.depth_plane_sigma_mm, DISTANCE_GATE_SIGMA)
     tr.notes["plane"] = {"normal": plane.normal.round(6).tolist(), "points": plane.n_points,
                          "rms_mm": round(plane.rms_mm, 3), "sigma_deg": round(math.degrees(s_dep), 4),
-                         "pnp_sigma_deg": round(math.degrees(s_pnp), 4), "disagreement_deg": round(angle, 3)}
-    rv, _ = cv2.Rodrigues(R2)
-    return rv.ravel(), t2
+                         "pnp_sigma_deg": round(math.degrees(tilt_sigma(R_from_rvec(rvec), cov[:3, :3])), 4),
+                         "disagreement_deg": round(up.tilt_gap_deg, 3),
+                         "distance_gap_mm": round(up.distance_gap_mm, 3), "distance_used": up.distance_used}
+    return up.rvec, up.tvec, up.covariance
 
 
 def _edge_found(tr: T.Trace) -> list[int]:

@@ -1,0 +1,89 @@
+"""The depth map's face plane: an honest σ for correlated stereo noise, and a pose update
+that corrects what went wrong together with PnP's tilt."""
+
+import cv2
+import numpy as np
+import pytest
+
+from ccs_pose.frame import Intrinsics
+from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
+from ccs_pose.model import CENTRES_MM
+from ccs_pose.plane import FacePlane, fit_face_plane, update_with_plane
+from ccs_pose.pose import pose_covariance
+
+INTR = Intrinsics(fx=700.0, fy=700.0, cx=640.0, cy=360.0)
+R_TRUE = rotation_from_euler_deg(8.0, -10.0, 3.0)
+T_TRUE = np.array([10.0, -5.0, 380.0])
+
+
+def _plane_depth(rng: np.random.Generator, sigma_mm: float, grid_px: int = 8) -> np.ndarray:
+    """Depth of the socket's face plane, with noise correlated like a stereo matcher's:
+    independent on a grid_px grid, bilinearly upsampled."""
+    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
+    n, d = R_TRUE[:, 2], float(R_TRUE[:, 2] @ T_TRUE)
+    z = d / (n[0] * (u - INTR.cx) / INTR.fx + n[1] * (v - INTR.cy) / INTR.fy + n[2])
+    coarse = rng.normal(0.0, sigma_mm, (720 // grid_px + 1, 1280 // grid_px + 1)).astype(np.float32)
+    noise = cv2.resize(coarse, None, fx=grid_px, fy=grid_px, interpolation=cv2.INTER_LINEAR)[:720, :1280]
+    return (z + noise).astype(np.float32)
+
+
+def _mahalanobis2(plane: FacePlane) -> float:
+    """Squared normal error in units of the plane's own covariance (2 on average when honest)."""
+    e = plane.normal - R_TRUE[:, 2]
+    return float(e @ np.linalg.pinv(plane.normal_cov) @ e)
+
+
+def test_face_plane_sigma_is_honest_for_correlated_depth_noise():
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    m2 = {1: [], 16: []}
+    for seed in range(30):
+        depth = _plane_depth(np.random.default_rng(seed), sigma_mm=1.5)
+        for cell in m2:
+            plane = fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=cell)
+            m2[cell].append(_mahalanobis2(plane))
+    # every pixel taken as independent claims several times the precision the plane has
+    assert np.mean(m2[1]) > 8.0
+    # one sample per correlated cell: errors the size the plane says
+    assert 0.7 < np.mean(m2[16]) < 4.0
+
+
+def _pnp_like_error():
+    """PnP's pose off along its own worst-determined direction (tilt and distance together),
+    with the covariance PnP would report for eight centres at 0.3 px."""
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    uv = cv2.projectPoints(CENTRES_MM, rvec, T_TRUE, INTR.K, None)[0].reshape(-1, 2)
+    uv += np.random.default_rng(0).normal(0.0, 0.3, uv.shape)
+    cov = pose_covariance(uv, CENTRES_MM, INTR, rvec, T_TRUE, sigma_floor_px=0.3)
+    w, V = np.linalg.eigh(cov)
+    x = np.concatenate([rvec, T_TRUE]) + 2.0 * np.sqrt(w[-1]) * V[:, -1]  # a 2σ error
+    return x[:3], x[3:], cov
+
+
+def _true_plane(offset_error_mm: float = 0.0) -> FacePlane:
+    n = R_TRUE[:, 2]
+    return FacePlane(n, float(n @ T_TRUE) + offset_error_mm, np.radians(0.2), 300, 1.0,
+                     np.radians(0.2) ** 2 * (np.eye(3) - np.outer(n, n)))
+
+
+def test_plane_update_corrects_the_distance_that_went_wrong_with_the_tilt():
+    rvec, tvec, cov = _pnp_like_error()
+    tilt0 = rotation_angle_deg(cv2.Rodrigues(rvec)[0], R_TRUE)
+    pos0 = np.linalg.norm(tvec - T_TRUE)
+    assert tilt0 > 2.0 and pos0 > 2.0, "the set-up: PnP off by degrees and millimetres"
+    up = update_with_plane(rvec, tvec, cov, _true_plane(), np.radians(0.1), 1.0)
+    assert up.distance_used
+    assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.25 * tilt0
+    assert np.linalg.norm(up.tvec - T_TRUE) < 0.25 * pos0  # also sideways, through PnP's correlations
+    assert np.trace(up.covariance) < np.trace(cov)
+
+
+def test_plane_update_leaves_out_a_distance_far_from_pnps():
+    rvec, tvec, cov = _pnp_like_error()
+    n = R_TRUE[:, 2]
+    near = update_with_plane(rvec, tvec, cov, _true_plane(), np.radians(0.1), 1.0)
+    far = update_with_plane(rvec, tvec, cov, _true_plane(offset_error_mm=25.0), np.radians(0.1), 1.0)
+    assert near.distance_used and not far.distance_used
+    assert far.distance_gap_mm == pytest.approx(near.distance_gap_mm + 25.0, abs=1e-6)
+    # the tilt is still corrected; the distance is PnP's, tilt-corrected, not pulled 25 mm
+    assert rotation_angle_deg(cv2.Rodrigues(far.rvec)[0], R_TRUE) < 1.0
+    assert abs(float(n @ (far.tvec - near.tvec))) < 3.0
