@@ -409,6 +409,8 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
             # bores alone when both were found: a J1772 centre after a poor first look may sit
             # on a neighbour's edge)
             dc = [c for c in found if c in LOWER_IDS]
+            if distinct_centres({c: 0 for c in dc}) < 2:  # a bore's edges too rough: its contour fit
+                dc = [c for c in tr.circles if c in LOWER_IDS]
             use = dc if distinct_centres({c: 0 for c in dc}) == 2 else found
             look = plane_pose(frame, p, {c: measured[c][0] for c in use})
             if look is not None:
