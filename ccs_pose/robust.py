@@ -414,7 +414,8 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
             use = dc if distinct_centres({c: 0 for c in dc}) == 2 else found
             look = plane_pose(frame, p, {c: measured[c][0] for c in use})
             if look is not None:
-                _remeasure(tr, p, _predict_at_depth(*look, intr.K, p), measured, [c for c in _MODEL if c not in found])
+                _remeasure(tr, p, _predict_at_depth(*look, intr.K, p), measured, [c for c in _MODEL if c not in found],
+                           min_contrast=LAST_LOOK_CONTRAST)
     # a pose only to predict from, when what needs the pose is measured again below: one round will do
     sol = _solve(tr, frame, p, measured, prior, rounds=1 if p.refine_edges and refresh_all else 2)
     if p.refine_edges and sol is not None:
@@ -542,8 +543,16 @@ CENTRE_SCATTER = {10: 1.5}
 quarter of its rim (between the sleeves), so its centre is about 1.5 times less certain."""
 
 
+EDGE_CONTRAST = 3.0
+"""Smallest gradient (gray levels per px) that counts as a rim's edge."""
+LAST_LOOK_CONTRAST = 2.0
+"""... in the last look, from the face plane's pose, when too few centres were found otherwise:
+the pose predicts the rims to a pixel or so, and the frame has nothing left to lose (dark
+sleeve holes in a dark face under glare, seen from 400 mm, stay under the usual threshold)."""
+
+
 def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int], window: float = 0.2,
-               n_rays: int | None = None, reach: float = 0.25) -> bool:
+               n_rays: int | None = None, reach: float = 0.25, min_contrast: float = EDGE_CONTRAST) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added."""
     crop = tr.crop
     assert crop is not None
@@ -557,7 +566,7 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = _measure(gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window, n_rays or N_RAYS)
+    found = _measure(gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window, n_rays or N_RAYS, min_contrast)
     added = False
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid]["ellipse"]
@@ -616,7 +625,7 @@ PIN_BASE_MM = 20.0
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: dict, p: Params,
-             window: float, n_rays: int = N_RAYS) -> list:
+             window: float, n_rays: int = N_RAYS, min_contrast: float = EDGE_CONTRAST) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
@@ -634,7 +643,8 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
         d = pred[cid].get("axis_px")
         if d is not None and float(np.hypot(*d)) > 0.5:  # the pin's side shows: keep the rim's far side
             hidden[j] = d / float(np.hypot(*d))
-    return measure_centres(gray, origin, guesses, min_support=p.min_edge_support, window=window, exclude=exclude,
+    return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=p.min_edge_support,
+                           window=window, exclude=exclude,
                            hidden_side=hidden, n_rays=n_rays)
 
 
