@@ -167,39 +167,37 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     """
     B = _tangent_basis(plane.normal)
 
-    def h(x: np.ndarray) -> np.ndarray:
-        n = cv2.Rodrigues(x[:3].reshape(3, 1))[0][:, 2]
-        return np.array([*(B.T @ n), float(plane.normal @ x[3:])])
+    def h_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(normal's tangent components, distance along the plane's normal) and its 3×6 Jacobian."""
+        R, dR = cv2.Rodrigues(x[:3].reshape(3, 1))  # dR: (3, 9), d(R row-major)/d(rvec)
+        H = np.zeros((3, 6))
+        H[:2, :3] = B.T @ dR[:, 2::3].T  # R[:, 2] is entries 2, 5, 8
+        H[2, 3:] = plane.normal
+        return np.array([*(B.T @ R[:, 2]), float(plane.normal @ x[3:])]), H
 
     z = np.array([0.0, 0.0, plane.offset_mm])
     x0 = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
     P = np.asarray(cov, np.float64)
-    steps = np.array([1e-6] * 3 + [1e-3] * 3)
-
-    def jac(x: np.ndarray) -> np.ndarray:
-        return np.column_stack([(h(x + e) - h(x - e)) / (2 * e[k]) for k, e in enumerate(np.diag(steps))])
-
-    r0 = z - h(x0)
+    h0, H0 = h_and_jacobian(x0)
+    r0 = z - h0
     Rm = np.zeros((3, 3))
-    Rm[:2, :2] = np.eye(2) * sigma_normal_rad**2 if plane.normal_cov is None else B.T @ plane.normal_cov @ B
-    Rm[:2, :2] += np.eye(2) * sigma_floor_rad**2
+    Rm[:2, :2] = np.eye(2) * sigma_floor_rad**2 + (0.0 if plane.normal_cov is None else B.T @ plane.normal_cov @ B)
     Rm[2, 2] = sigma_distance_mm**2
     use = [0, 1]
-    H0 = jac(x0)
     if sigma_distance_mm > 0 and abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2]):
         use = [0, 1, 2]
     Rm = Rm[np.ix_(use, use)]
-    x = x0.copy()
-    for _ in range(3):  # iterated: relinearise at the estimate (the tilt can move by degrees)
-        H = jac(x)[use]
-        r = (z - h(x))[use] - H @ (x0 - x)
-        S = H @ P @ H.T + Rm
-        K = P @ H.T @ np.linalg.inv(S)
+    x, hx, Hx = x0, h0, H0
+    for _ in range(3):  # iterated: relinearised at the estimate (the tilt can move by degrees)
+        H = Hx[use]
+        r = (z - hx)[use] - H @ (x0 - x)
+        K = P @ H.T @ np.linalg.inv(H @ P @ H.T + Rm)
         x_new = x0 + K @ r
-        if np.max(np.abs(x_new - x)) < 1e-9:
-            x = x_new
-            break
+        done = np.max(np.abs(x_new - x)) < 1e-9
         x = x_new
+        if done:
+            break
+        hx, Hx = h_and_jacobian(x)
     P_new = (np.eye(6) - K @ H) @ P
-    tilt = math.degrees(math.acos(float(np.clip(cv2.Rodrigues(x0[:3].reshape(3, 1))[0][:, 2] @ plane.normal, -1, 1))))
+    tilt = math.degrees(math.asin(min(1.0, math.hypot(h0[0], h0[1]))))  # PnP's normal off the plane's
     return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), 2 in use)
