@@ -34,6 +34,12 @@ class EdgeMeasurement:
     """(M, 2) kept sub-pixel edge points, full-image px."""
 
 
+@lru_cache(maxsize=8)
+def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)[None, :]
+    return np.cos(t), np.sin(t)
+
+
 def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Points on ellipses and their unit outward normals.
 
@@ -44,12 +50,12 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
     C = np.atleast_2d(np.asarray(center, float))
     A = np.atleast_2d(np.asarray(axes, float))
     th = np.radians(np.atleast_1d(np.asarray(angle_deg, float)))[:, None]
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)[None, :]
+    cos_t, sin_t = _unit_circle(n)
     a, b = A[:, :1], A[:, 1:2]
     c, s = np.cos(th), np.sin(th)
-    x, y = a * np.cos(t), b * np.sin(t)
+    x, y = a * cos_t, b * sin_t
     pts = np.stack([C[:, :1] + c * x - s * y, C[:, 1:2] + s * x + c * y], -1)
-    nx, ny = b * np.cos(t), a * np.sin(t)  # gradient of the implicit form, in the ellipse frame
+    nx, ny = b * cos_t, a * sin_t  # gradient of the implicit form, in the ellipse frame
     nrm = np.stack([c * nx - s * ny, s * nx + c * ny], -1)
     nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
     return (pts[0], nrm[0]) if single else (pts, nrm)

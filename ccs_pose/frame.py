@@ -7,9 +7,15 @@ recording stores exactly these fields, so a replay starts from the same bytes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Sequence
 
 import numpy as np
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 @dataclass(frozen=True)
@@ -30,14 +36,21 @@ class Intrinsics:
             raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
         object.__setattr__(self, "dist", tuple(float(d) for d in self.dist))
 
-    @property
+    # Built once per Intrinsics (the pipeline asks for them dozens of times a frame), read-only
+    # because they are shared.
+    @cached_property
     def K(self) -> np.ndarray:
         """3×3 camera matrix."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        return _frozen(np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]))
 
-    @property
+    @cached_property
     def dist_array(self) -> np.ndarray:
-        return np.asarray(self.dist, dtype=np.float64)
+        return _frozen(np.asarray(self.dist, dtype=np.float64))
+
+    @cached_property
+    def distorted(self) -> bool:
+        """Whether ``dist`` is not all zero (a rectified camera's, like the ZED's, is)."""
+        return any(self.dist)
 
     @property
     def f_mean(self) -> float:

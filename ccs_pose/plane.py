@@ -58,34 +58,38 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
     widens the normal's σ by √(points per occupied cell).
     """
-    if np.any(intr.dist_array):
+    if intr.distorted:
         uv, _ = cv2.projectPoints(FACE_POINTS_MM.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
                                   np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
         uv = uv.reshape(-1, 2)
     else:  # rectified (ZED, RealSense, the simulator): the pinhole alone
         X = FACE_POINTS_MM @ cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0].T + np.reshape(tvec, (1, 3))
         uv = X[:, :2] / X[:, 2:3] * (intr.fx, intr.fy) + (intr.cx, intr.cy)
-    px = np.round(uv).astype(int)
-    h, w = depth_mm.shape
-    ok = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
-    px = px[ok]
+    px = np.rint(uv).astype(np.intp)
+    img_h, img_w = depth_mm.shape
+    px = px[(px[:, 0] >= 0) & (px[:, 0] < img_w) & (px[:, 1] >= 0) & (px[:, 1] < img_h)]
     z = depth_mm[px[:, 1], px[:, 0]].astype(np.float64)
-    good = np.isfinite(z) & (z > 0)
+    good = z > 0  # False for NaN too
     px, z = px[good], z[good]
     if len(z) < min_points:
         return None
-    X = np.column_stack([(px[:, 0] - intr.cx) / intr.fx * z, (px[:, 1] - intr.cy) / intr.fy * z, z])
+    X = np.empty((len(z), 3))
+    X[:, 0] = (px[:, 0] - intr.cx) * (z / intr.fx)
+    X[:, 1] = (px[:, 1] - intr.cy) * (z / intr.fy)
+    X[:, 2] = z
     keep = np.ones(len(X), bool)
     for _ in range(3):
         Xk = X[keep]
-        c = Xk.mean(axis=0)
+        c = Xk.sum(axis=0) / len(Xk)
         D = Xk - c
         w, V = np.linalg.eigh(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
         n = V[:, 0]
-        res = (X - c) @ n
-        sigma = float(np.sqrt(np.mean(res[keep] ** 2)))
+        res = X @ n - float(c @ n)
+        rk = res[keep]
+        sigma = math.sqrt(float(rk @ rk) / len(rk))
         new = np.abs(res) < max(2.5 * sigma, 0.5)
-        if new.sum() < min_points or np.array_equal(new, keep):
+        n_new = int(np.count_nonzero(new))
+        if n_new < min_points or (n_new == len(rk) and np.array_equal(new, keep)):
             break
         keep = new
     if n[2] < 0:
@@ -94,18 +98,23 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
     # the matcher's window, so only one point per window-sized cell counts as independent.
     # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
-    inflate = keep.sum() / _independent(px[keep], cell_px)
+    n_kept = int(np.count_nonzero(keep))
+    inflate = n_kept / _independent(px[keep], cell_px, img_w)
     lam = np.maximum(w[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
-    return FacePlane(n, float(n @ c), sigma_n, int(keep.sum()), sigma, cov)
+    return FacePlane(n, float(n @ c), sigma_n, n_kept, sigma, cov)
 
 
-def _independent(px: np.ndarray, cell: int) -> int:
-    """How many cell × cell blocks the pixels fall in: the independent samples among them."""
+def _independent(px: np.ndarray, cell: int, width: int) -> int:
+    """How many cell × cell blocks the pixels (of an image ``width`` wide) fall in: the
+    independent samples among them."""
     if cell <= 1:
         return len(px)
-    return len(np.unique((px[:, 1] // cell) * 100003 + px[:, 0] // cell))
+    idx = (px[:, 1] // cell) * (width // cell + 1) + px[:, 0] // cell
+    seen = np.zeros(int(idx.max()) + 1, bool)
+    seen[idx] = True
+    return int(np.count_nonzero(seen))
 
 
 def align_normal(R: np.ndarray, normal: np.ndarray) -> np.ndarray:
