@@ -110,7 +110,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
     if frame.depth_mm is not None:
         h, w = frame.depth_mm.shape
         values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h)
-        values.update({f"depth_plane{k}": _u8_array(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
+        values.update({f"depth_plane{k}": _u16_array(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
         rec.log(paths.DEPTH_VIEW, rr.DepthImage(depth_preview(frame.depth_mm), meter=1000.0))
     else:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
@@ -157,25 +157,32 @@ def _u8_array(a: np.ndarray) -> Any:
     return pa.Array.from_buffers(pa.uint8(), a.size, [None, pa.py_buffer(a)])
 
 
+def _u16_array(a: np.ndarray) -> Any:
+    """A pyarrow uint16 array over the array's own memory: AnyValues takes it as is (no parsing, no copy)."""
+    import pyarrow as pa
+
+    return pa.Array.from_buffers(pa.uint16(), a.size, [None, pa.py_buffer(a)])
+
+
 def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
-    """float32 depth as its four byte planes, each (H·W,) uint8: exact, and a third smaller after LZ4.
+    """float32 depth as its low and high 16 bits, each (H·W,) uint16: exact, and 40 % smaller after LZ4.
 
-    The sign/exponent bytes of a depth map barely change from pixel to pixel, so storing
-    byte k of every pixel together lets the recording's LZ4 compress them away.
+    The high halves (sign, exponent, the leading mantissa bits) barely change from pixel
+    to pixel, so storing them apart from the noisy low halves lets the recording's LZ4
+    compress them away (as well as splitting all four bytes does, at a quarter of the cost).
     """
-    import cv2
-
-    d = np.ascontiguousarray(depth_mm, dtype=np.float32)
-    h, w = d.shape
-    return [p.reshape(-1) for p in cv2.split(d.view(np.uint8).reshape(h, w, 4))]
+    d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint16).reshape(-1, 2)
+    return [np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])]  # little-endian: low half first
 
 
-def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.ndarray:
-    """Inverse of ``depth_planes``: the identical (H, W) float32 array, NaNs included."""
-    import cv2
-
-    b = [np.ascontiguousarray(p, dtype=np.uint8).reshape(height, width) for p in planes]
-    return np.ascontiguousarray(cv2.merge(b)).view(np.float32).reshape(height, width)
+def depth_from_planes(planes: list[np.ndarray], width: int, height: int,
+                      encoding: str = paths.DEPTH_ENCODING) -> np.ndarray:
+    """Inverse of ``depth_planes`` (or of the older four byte planes): the identical (H, W)
+    float32 array, NaNs included."""
+    out = np.empty((height * width, len(planes)), np.uint16 if encoding == "float32-halves" else np.uint8)
+    for k, p in enumerate(planes):
+        out[:, k] = p
+    return out.view(np.float32).reshape(height, width)
 
 
 PREVIEW_STEP = 4

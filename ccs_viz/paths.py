@@ -98,9 +98,12 @@ RAW_IMAGE = IMAGE
 RAW_FRAME = "raw/frame"
 """Everything else a Frame holds, in one row per frame, so it reaches the file in one piece:
 ``meta`` (name, source index, timestamp, capture time, ground truth: JSON), ``calibration``
-and ``rects`` (JSON), and the depth (float32 mm, NaN kept, exactly) as four byte planes
-``depth_plane0..3`` with ``depth_width``, ``depth_height``, ``depth_encoding``."""
-DEPTH_ENCODING = "float32-byte-planes"
+and ``rects`` (JSON), and the depth (float32 mm, NaN kept, exactly) as planes
+``depth_plane0..`` with ``depth_width``, ``depth_height``, ``depth_encoding``."""
+DEPTH_ENCODING = "float32-halves"
+"""How new recordings store the depth: its low and its high 16 bits as two uint16 planes."""
+DEPTH_PLANES = {"float32-halves": 2, "float32-byte-planes": 4}
+"""Depth encodings replay reads, with their plane counts (four byte planes: older recordings)."""
 
 PROPERTY = "ccs_viz"
 """Recording property (entity ``/__properties/ccs_viz``) carrying marker, version, Params."""

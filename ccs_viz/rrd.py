@@ -293,9 +293,9 @@ def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[st
         if not all(k in row for k in _FRAME_TEXT):
             continue
         if depth and "depth_encoding" in row:
-            cells = [cols.get(f"depth_plane{k}") for k in range(4)]
+            cells = [cols.get(f"depth_plane{k}") for k in range(paths.DEPTH_PLANES.get(row["depth_encoding"], 0))]
             planes = [c[i] for c in cells if c is not None]
-            if len(planes) == 4 and all(p.is_valid and len(p) for p in planes):
+            if planes and len(planes) == len(cells) and all(p.is_valid and len(p) for p in planes):
                 row["depth_planes"] = [p.values.to_numpy(zero_copy_only=False) for p in planes]
         yield paths.RAW_FRAME, int(seq), row
 
@@ -313,9 +313,10 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
     depth = None
     if meta.get("has_depth"):
         w, h, planes = row.get("depth_width"), row.get("depth_height"), row.get("depth_planes")
-        if row.get("depth_encoding") != paths.DEPTH_ENCODING or planes is None or any(len(p) != w * h for p in planes):
-            raise UserError(f"{src}: frame {seq}: raw depth is not {paths.DEPTH_ENCODING} of its size")
-        depth = depth_from_planes(planes, w, h)
+        encoding = row.get("depth_encoding")
+        if encoding not in paths.DEPTH_PLANES or planes is None or any(len(p) != w * h for p in planes):
+            raise UserError(f"{src}: frame {seq}: raw depth is not one of {', '.join(paths.DEPTH_PLANES)} of its size")
+        depth = depth_from_planes(planes, w, h, encoding)
     rects = json.loads(row["rects"])
     truth = meta.get("truth")
     frame = Frame(

@@ -182,6 +182,29 @@ def test_raw_inputs_round_trip_exactly(tmp_path):
     assert back[2].capture_ns == 80_000_000
 
 
+def test_recordings_with_the_older_byte_plane_depth_still_replay_exactly(tmp_path, monkeypatch):
+    """Recordings attached to old bug reports stored the depth as four byte planes."""
+    import ccs_viz.log as log
+
+    def byte_planes(depth_mm):
+        d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint8).reshape(-1, 4)
+        return [np.ascontiguousarray(d[:, k]) for k in range(4)]
+
+    monkeypatch.setattr(log, "depth_planes", byte_planes)
+    monkeypatch.setattr(log, "_u16_array", log._u8_array)
+    monkeypatch.setattr(paths, "DEPTH_ENCODING", "float32-byte-planes")
+    out = tmp_path / "old.rrd"
+    f = _odd_frames()[0]
+    s = open_session(SinkOptions(save=out), "test", None)
+    log_session(s.rec, Params(), source="drawn")
+    log_frame(s.rec, 0, f, run(f, Params()), 0)
+    s.close()
+    monkeypatch.undo()
+    with open_recording(out) as rec:
+        (back,) = list(rec.frames())
+    assert back.frame.depth_mm.tobytes() == f.depth_mm.tobytes()
+
+
 # ----------------------------------------------------------------------------- replay / compare
 def test_replay_reproduces_results_bit_for_bit(session, tmp_path):
     out = tmp_path / "replay.rrd"
