@@ -38,9 +38,8 @@ def test_face_plane_sigma_is_honest_for_correlated_depth_noise():
     m2 = {1: [], 16: []}
     for seed in range(30):
         depth = _plane_depth(np.random.default_rng(seed), sigma_mm=1.5)
-        for cell in m2:
-            plane = fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=cell)
-            m2[cell].append(_mahalanobis2(plane))
+        for cell, values in m2.items():
+            values.append(_mahalanobis2(fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=cell)))
     # every pixel taken as independent claims several times the precision the plane has
     assert np.mean(m2[1]) > 8.0
     # one sample per correlated cell: errors the size the plane says

@@ -184,7 +184,7 @@ def test_raw_inputs_round_trip_exactly(tmp_path):
 
 def test_recordings_with_the_older_byte_plane_depth_still_replay_exactly(tmp_path, monkeypatch):
     """Recordings attached to old bug reports stored the depth as four byte planes."""
-    import ccs_viz.log as log
+    from ccs_viz import log
 
     def byte_planes(depth_mm):
         d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint8).reshape(-1, 4)
