@@ -377,7 +377,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
     if p.refine_edges:
         # the first look from the boxes only has to place the pattern: fewer rays will do, and
         # what needs the pose (the pins at their depth, the shroud between its sleeves) waits
-        first = [c for c in _MODEL if c not in REFRESH_ALWAYS] if refresh_all else list(_MODEL)
+        first = [c for c in _MODEL if c not in NEEDS_POSE] if refresh_all else list(_MODEL)
         # from the tracked pose, every circle at its depth (pins, shroud) as in the second pass
         if look_from is None and prior is not None and not refresh_all:
             look_from = prior
@@ -419,14 +419,14 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
     # a pose only to predict from, when what needs the pose is measured again below: one round will do
     sol = _solve(tr, frame, p, measured, prior, rounds=1 if p.refine_edges and refresh_all else 2)
     if p.refine_edges and sol is not None:
-        # Second pass, from the pose. After the boxes' first look: measure what the first look
-        # left out or missed (the pins at their depth, the shroud between its sleeves) with the
-        # shapes the pose predicts. In every case look again, narrowly, for what is still missing.
+        # Second pass, from the pose. After the boxes' first look: every circle again, with all
+        # its rays and the shape the pose predicts (the first look's few rays around the boxes'
+        # shapes only placed the pattern), and what the first look left out (the pins at their
+        # depth, the shroud between its sleeves). In every case look again, narrowly, for what
+        # is still missing.
         pred = _predict_at_depth(R_from_rvec(sol[0]), sol[1], intr.K, p)
-        if refresh_all:
-            again = [c for c in _MODEL if c not in _edge_found(tr) or c in REFRESH_ALWAYS]
-            if _remeasure(tr, p, pred, measured, again):
-                sol = _solve(tr, frame, p, measured, prior) or sol
+        if refresh_all and _remeasure(tr, p, pred, measured, list(_MODEL)):
+            sol = _solve(tr, frame, p, measured, prior) or sol
         missing = [c for c in _MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
         if missing and len(tr.centre_ids) < 7:
             # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
@@ -594,13 +594,14 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
 
 N_RAYS = 96
 """Rays per circle: the shroud keeps about a quarter of them between the sleeves."""
-REFRESH_ALWAYS = (3, 4, 10)
-"""Measured again once the pose is known even when the first look found them: the pins at their
-depth and on their free side, the shroud between its sleeves."""
+NEEDS_POSE = (3, 4, 10)
+"""Left out of the boxes' first look, as they need the pose: the pins at their depth and on
+their free side, the shroud between its sleeves."""
 WIDE_LOOK = (1, 2, 7, 9)
 """Looked for again, farther out, when the boxes' first look found fewer than two centres."""
-FIRST_LOOK_RAYS = 32
-"""Rays per circle for the first look from the detector's boxes (every circle is measured again)."""
+FIRST_LOOK_RAYS = 16
+"""Rays per circle for the first look from the detector's boxes (every circle is measured again
+from the pose it gives)."""
 SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
 """Rays this close to a sleeve hole's rim are not cast on the shroud's: the sleeve's tube wall
 (2 mm around the small holes, 2.5 mm around the medium ones on a CCS1 inlet, merged with the
