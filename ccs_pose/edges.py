@@ -78,12 +78,13 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     offs = ((np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step).astype(np.float32)
     P0 = (P - np.asarray(origin, float)).astype(np.float32)
     N32 = N.astype(np.float32)
-    S = P0[:, :, None, :] + offs[..., None] * N32[:, :, None, :]
-    prof = cv2.remap(gray, S.reshape(m * n_rays, n_samples, 2), None, cv2.INTER_LINEAR,
+    # sample positions, x and y apart (two single-channel maps for remap: no interleaving)
+    Sx = P0[:, :, 0, None] + offs * N32[:, :, 0, None]
+    Sy = P0[:, :, 1, None] + offs * N32[:, :, 1, None]
+    prof = cv2.remap(gray, Sx.reshape(m * n_rays, n_samples), Sy.reshape(m * n_rays, n_samples), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
-    ends = S[:, :, [0, -1], :]  # a ray is a segment: inside the image when both ends are
-    inside = ((ends[..., 0] >= 0) & (ends[..., 1] >= 0) & (ends[..., 0] <= gray.shape[1] - 1)
-              & (ends[..., 1] <= gray.shape[0] - 1)).all(axis=2)
+    ex, ey = Sx[:, :, ::n_samples - 1], Sy[:, :, ::n_samples - 1]  # a ray is a segment: inside when both ends are
+    inside = ((ex >= 0) & (ey >= 0) & (ex <= gray.shape[1] - 1) & (ey <= gray.shape[0] - 1)).all(axis=2)
     # gradient along each ray (gray levels per px), zero-padded at both ends
     g = np.zeros((m * n_rays, n_samples), np.float32)
     g[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) * 0.5
@@ -196,9 +197,10 @@ def _weighted_lstsq(A: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 def _climb(g: np.ndarray, rows: np.ndarray, k: np.ndarray) -> np.ndarray:
     """Move each chosen sample uphill to the local maximum of the unweighted profile (g: rays × samples)."""
-    last = g.shape[1] - 1
+    n = g.shape[1]
+    last, flat, base = n - 1, g.ravel(), rows * n  # flat indices: cheaper than (row, column) pairs
     for _ in range(3):
-        left, right, here = g[rows, np.maximum(k - 1, 0)], g[rows, np.minimum(k + 1, last)], g[rows, k]
-        k = np.where((right > here) & (right >= left) & (k < last), k + 1,
-                     np.where((left > here) & (k > 0), k - 1, k))
+        here, left, right = flat[base + k], flat[base + np.maximum(k - 1, 0)], flat[base + np.minimum(k + 1, last)]
+        up = (right > here) & (right >= left) & (k < last)
+        k = k + up - (~up & (left > here) & (k > 0))
     return k
