@@ -90,11 +90,14 @@ class Params:
     depth_plane_sigma_floor_deg: float = 0.3
     """Robust: σ added (in quadrature) to the face plane's own σ of its normal, for what the
     fit cannot see (a face not quite flat, depth biased near the bores' edges)."""
-    depth_noise_cell_px: int = 16
-    """Robust: width (px) over which the depth map's errors are correlated: a stereo matcher's
-    window and the smoothing after it (the simulator's noise, on an 8 px grid bilinearly
-    upsampled, links pixels up to 16 px apart). The face plane counts one sample per cell
-    as independent when it weighs its normal against PnP's (1 = every pixel independent)."""
+    depth_noise_cell_px: int = 32
+    """Robust: width (px) over which the depth map's errors are taken as correlated. The face
+    plane counts one sample per cell as independent when it weighs its normal against PnP's
+    (1 = every pixel independent). The stereo noise alone would make it 16 (a matcher's window
+    and the smoothing after it; the simulator's, on an 8 px grid bilinearly upsampled, links
+    pixels up to 16 px apart), but the plane also errs where its noise model does not see:
+    depth smoothed across the bores' rims, walls seen at an angle. On the tuning sets the
+    pitch and yaw errors together are smallest at 24–32 px, and most even at 32."""
     depth_plane_sigma_mm: float = 1.0
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused);
     a distance more than three combined σ from PnP's is not fused."""
