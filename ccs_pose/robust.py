@@ -519,7 +519,9 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
                          "rms_mm": round(plane.rms_mm, 3), "sigma_deg": round(math.degrees(s_dep), 4),
                          "pnp_sigma_deg": round(math.degrees(tilt_sigma(R_from_rvec(rvec), cov[:3, :3])), 4),
                          "disagreement_deg": round(up.tilt_gap_deg, 3),
-                         "distance_gap_mm": round(up.distance_gap_mm, 3), "distance_used": up.distance_used}
+                         "distance_gap_mm": round(up.distance_gap_mm, 3), "distance_used": up.distance_used,
+                         "moved_deg": round(rotation_angle_deg(R_from_rvec(rvec), R_from_rvec(up.rvec)), 3),
+                         "moved_mm": round(float(np.linalg.norm(np.asarray(up.tvec) - np.ravel(tvec))), 3)}
     return up.rvec, up.tvec, up.covariance
 
 

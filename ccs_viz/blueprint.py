@@ -61,7 +61,8 @@ def blueprint() -> Any:
         series,
         rrb.Vertical(
             rrb.TextLogView(origin=paths.STATUS_LOG, name="status", columns=_log_columns()),
-            rrb.TextDocumentView(origin=paths.RESULT, name="result"),
+            rrb.Tabs(rrb.TextDocumentView(origin=paths.RESULT, name="result"),
+                     rrb.TextDocumentView(origin=paths.NOTES, name="why (method notes)")),
             row_shares=[1, 1],
         ),
         column_shares=[3, 3, 2],

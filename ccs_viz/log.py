@@ -444,11 +444,14 @@ def log_source_error(rec: Any, name: str, reason: str) -> None:
 
 
 def log_result(rec: Any, trace: Trace) -> None:
-    """The per-frame result contract as JSON: what ``ccs-viz compare`` reads back."""
+    """The per-frame result contract as JSON (what ``ccs-viz compare`` reads back), and the
+    method's notes on how it got there."""
     import rerun as rr
 
     rec.log(paths.RESULT, rr.TextDocument(json.dumps(trace.to_result(), indent=1, default=_json_default),
                                           media_type=rr.MediaType.TEXT))
+    rec.log(paths.NOTES, rr.TextDocument(json.dumps(trace.notes, indent=1, default=_json_default),
+                                         media_type=rr.MediaType.TEXT))
 
 
 def _json_default(o: Any) -> Any:

@@ -92,6 +92,9 @@ RESULT = "results/frame"
 """The frame's ``Trace.to_result()`` as JSON (what ``compare`` reads)."""
 RESULT_OTHER = "results/other"
 """The second method's result, same contract."""
+NOTES = "results/notes"
+"""The method's own account of the frame (``Trace.notes`` as JSON): the pattern match, each
+circle's edge measurement, dropped outliers, the face plane and how far it moved the pose."""
 
 # --- raw inputs (with IMAGE) --------------------------------------------------------------
 RAW_IMAGE = IMAGE

@@ -83,7 +83,7 @@ def test_live_logs_every_stage_entity(session):
                 paths.CONTOURS, paths.ACCEPTED, paths.REJECTED, paths.SUBRECTS, paths.CENTRES, paths.REPROJECTED,
                 paths.WORLD, paths.CAMERA, paths.POINTS, paths.SOCKET, paths.SOCKET_MODEL,
                 *paths.POSITION.values(), *paths.ROTATION.values(), paths.CENTRES_FOUND, paths.REPROJECTION,
-                paths.stage_ms("preprocess"), paths.stage_ms("total"), paths.STATUS_LOG, paths.RESULT,
+                paths.stage_ms("preprocess"), paths.stage_ms("total"), paths.STATUS_LOG, paths.RESULT, paths.NOTES,
                 paths.DEPTH_VIEW, paths.RAW_FRAME,
                 "__properties/" + paths.PROPERTY}
     assert expected <= found, f"missing: {sorted(expected - found)}"
