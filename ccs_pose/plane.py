@@ -9,9 +9,9 @@ of the J1772 ring and the DC boss around the bores, both in the plane z = 0), at
 pixels the current pose predicts, keeps the bores, pins and background out of the fit.
 
 The plane then corrects PnP's pose as a measurement with its own covariance
-(``update_with_plane``): stereo errors are correlated over the matcher's window, so the
-plane is credited with one independent sample per cell of that size, and it tilts more
-freely about the face's long axis than about its short one.
+(``update_with_plane``): stereo errors are correlated over a matcher's window and more, so
+the plane is credited with one independent sample per cell (``Params.depth_noise_cell_px``),
+and it tilts more freely about the face's long axis than about its short one.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ kept in the trace:
    do not hide), the J1772 shroud (10) only between the sleeves that crowd its rim;
 5. pose: each ellipse centre corrected for perspective (``conics``), planar PnP by IPPE
    (both solutions), Levenberg–Marquardt, iterated; covariance from the Jacobian; the
-   depth map's face plane (``plane``) fused into the tilt and the distance;
+   depth map's face plane (``plane``) then corrects tilt and distance as a measurement
+   through that covariance;
 6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
    with few points, or whose distance or tilt disagrees with the depth map is reported
    as 'untrusted' with its reason instead of being returned as a pose. When the search
@@ -647,8 +648,7 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
         if d is not None and float(np.hypot(*d)) > 0.5:  # the pin's side shows: keep the rim's far side
             hidden[j] = d / float(np.hypot(*d))
     return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=p.min_edge_support,
-                           window=window, exclude=exclude,
-                           hidden_side=hidden, n_rays=n_rays)
+                           window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
 
 
 def _inside(ellipse, crop: Rect) -> bool:

@@ -165,11 +165,12 @@ def _u16_array(a: np.ndarray) -> Any:
 
 
 def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
-    """float32 depth as its low and high 16 bits, each (H·W,) uint16: exact, and 40 % smaller after LZ4.
+    """float32 depth as its low and high 16 bits, each (H·W,) uint16: exact, and after LZ4 40 %
+    smaller than the float32 bytes would be.
 
     The high halves (sign, exponent, the leading mantissa bits) barely change from pixel
     to pixel, so storing them apart from the noisy low halves lets the recording's LZ4
-    compress them away (as well as splitting all four bytes does, at a quarter of the cost).
+    compress them away (within 2 % of what splitting all four bytes gives, at half the cost).
     """
     d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint16).reshape(-1, 2)
     return [np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])]  # little-endian: low half first
