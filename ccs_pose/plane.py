@@ -187,6 +187,8 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     z = np.array([0.0, 0.0, plane.offset_mm])
     x0 = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
     P = np.asarray(cov, np.float64)
+    if not np.all(np.isfinite(P)):  # PnP could not say (a singular Jacobian): a vague prior, the plane decides
+        P = np.diag([1.0] * 3 + [1e4] * 3)
     h0, H0 = h_and_jacobian(x0)
     r0 = z - h0
     Rm = np.zeros((3, 3))

@@ -86,3 +86,14 @@ def test_plane_update_leaves_out_a_distance_far_from_pnps():
     # the tilt is still corrected; the distance is PnP's, tilt-corrected, not pulled 25 mm
     assert rotation_angle_deg(cv2.Rodrigues(far.rvec)[0], R_TRUE) < 1.0
     assert abs(float(n @ (far.tvec - near.tvec))) < 3.0
+
+
+def test_plane_update_without_a_usable_pnp_covariance_follows_the_plane():
+    """pose_covariance returns inf when PnP's Jacobian is singular: the tilt and the distance
+    then come from the plane, and the pose stays finite."""
+    rvec, tvec, _ = _pnp_like_error()
+    up = update_with_plane(rvec, tvec, np.full((6, 6), np.inf), _true_plane(), np.radians(0.1), 1.0)
+    assert np.all(np.isfinite(up.rvec)) and np.all(np.isfinite(up.tvec))
+    assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.5 * rotation_angle_deg(cv2.Rodrigues(rvec)[0], R_TRUE)
+    n = R_TRUE[:, 2]
+    assert abs(float(n @ (up.tvec - T_TRUE))) < 1.0
