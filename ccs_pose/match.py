@@ -20,6 +20,7 @@ one-box case are handled alike.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import cv2
@@ -102,7 +103,8 @@ def _assign(centres: np.ndarray, radii: np.ndarray, cands: list[Candidate], cand
     return circles, score
 
 
-def distinct_centres(circles: dict[int, int]) -> int:
+def distinct_centres(circles: Collection[int]) -> int:
+    """How many PnP centres the circle ids give (a bore and its pin are one); a dict counts its keys."""
     return sum(any(c in circles for c in src) for src in CENTRE_SOURCES)
 
 

@@ -33,6 +33,7 @@ kept in the trace:
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 
 import cv2
 import numpy as np
@@ -151,8 +152,8 @@ def _median(v: np.ndarray) -> float:
     return float(0.5 * (s[(n - 1) // 2] + s[n // 2]))
 
 
-def _select_centres(measured: dict[int, tuple[np.ndarray, float]]) -> tuple[list[int], list[int]]:
-    """Per PnP centre, the circle that provides it (rims before the concentric pins)."""
+def _select_centres(measured: Collection[int]) -> tuple[list[int], list[int]]:
+    """Per PnP centre, the circle among ``measured`` (ids) that provides it (rims before the concentric pins)."""
     ks, cids = [], []
     for k, sources in enumerate(CENTRE_SOURCES):
         for cid in sources:
@@ -289,9 +290,11 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
     centres: measured image centres by circle id, at least two distinct centres. None when
     there is no depth, no plane, or no two centres that agree.
     """
+    from .plane import tangent_basis
+
     if frame.depth_mm is None:
         return None
-    ks, cids = _select_centres({c: (centres[c], 0.0) for c in centres})
+    ks, cids = _select_centres(centres)
     if len(cids) < 2:
         return None
     ks = np.asarray(ks)
@@ -308,11 +311,7 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
         X.append(ray * ((n @ t0 + dz) / float(n @ ray)) - dz * n)
     X = np.array(X)
     m = CENTRES_MM[ks][:, :2]
-    e1 = np.cross(n, [0.0, 1.0, 0.0])  # any in-plane basis will do; a face seen edge-on has none
-    if np.linalg.norm(e1) < 1e-6:
-        return None
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n, e1)
+    e1, e2 = tangent_basis(n).T  # any in-plane axes will do: the roll is found against them
     q_all = np.column_stack([X @ e1, X @ e2])
     keep = np.ones(len(X), bool)
     while True:
@@ -385,7 +384,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         first_pred = (predict_circles_h(H, _MODEL) if look_from is None else
                       _predict_at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), intr.K, p))
         _remeasure(tr, p, first_pred, measured, first, n_rays=FIRST_LOOK_RAYS if refresh_all else N_RAYS)
-        if refresh_all and distinct_centres({c: 0 for c in _edge_found(tr)}) < 2:
+        if refresh_all and distinct_centres(_edge_found(tr)) < 2:
             # the boxes were too far off for the narrow look (their corners jitter by pixels):
             # the large circles again, over twice the distance
             _remeasure(tr, p, first_pred, measured, [c for c in WIDE_LOOK if c not in _edge_found(tr)],
@@ -399,20 +398,20 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
                            n_rays=FIRST_LOOK_RAYS)
         for _ in range(2):  # too few for PnP: a map fitted to what was found predicts the rest better
             found = _edge_found(tr)
-            if not 2 <= distinct_centres({c: 0 for c in found}) < p.min_points:
+            if not 2 <= distinct_centres(found) < p.min_points:
                 break
             H = plane_map({c: measured[c][0] for c in found})
             if not _remeasure(tr, p, predict_circles_h(H, _MODEL), measured, [c for c in _MODEL if c not in found]):
                 break
         found = _edge_found(tr)
-        if distinct_centres({c: 0 for c in found}) < p.min_points:
+        if distinct_centres(found) < p.min_points:
             # still too few: the centres and the face plane make a pose to predict from (the DC
             # bores alone when both were found: a J1772 centre after a poor first look may sit
             # on a neighbour's edge)
             dc = [c for c in found if c in LOWER_IDS]
-            if distinct_centres({c: 0 for c in dc}) < 2:  # a bore's edges too rough: its contour fit
+            if distinct_centres(dc) < 2:  # a bore's edges too rough: its contour fit
                 dc = [c for c in tr.circles if c in LOWER_IDS]
-            use = dc if distinct_centres({c: 0 for c in dc}) == 2 else found
+            use = dc if distinct_centres(dc) == 2 else found
             look = plane_pose(frame, p, {c: measured[c][0] for c in use})
             if look is not None:
                 _remeasure(tr, p, _predict_at_depth(*look, intr.K, p), measured, [c for c in _MODEL if c not in found],
