@@ -86,7 +86,7 @@ class Params:
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
-    """Robust: 1 = fuse the tilt of the depth map's face plane with PnP's (needs depth)."""
+    """Robust: 1 = correct PnP's tilt and distance with the depth map's face plane (needs depth)."""
     depth_plane_sigma_floor_deg: float = 0.3
     """Robust: σ added (in quadrature) to the face plane's own σ of its normal, for what the
     fit cannot see (a face not quite flat, depth biased near the bores' edges)."""

@@ -46,7 +46,7 @@ class FacePlane:
     """Standard deviation of the normal's direction about its worse-determined axis."""
     n_points: int
     rms_mm: float
-    normal_cov: np.ndarray | None = None
+    normal_cov: np.ndarray
     """3×3 covariance (rad², camera frame, rank 2) of the normal's direction: the tilt about
     the face's long axis is worse determined than about its short one."""
 
@@ -152,7 +152,8 @@ class PlaneUpdate:
     """False when the distances disagreed beyond their noise and only the tilt was fused."""
 
 
-def _tangent_basis(n: np.ndarray) -> np.ndarray:
+def tangent_basis(n: np.ndarray) -> np.ndarray:
+    """(3, 2) orthonormal in-plane axes e1, e2 = n × e1 of the plane with unit normal n."""
     a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = a - n * float(n @ a)
     e1 /= np.linalg.norm(e1)
@@ -174,7 +175,7 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     added (in quadrature) to the plane's own σ of the normal, for what the fit cannot see
     (a face that is not quite flat, depth that is biased near edges).
     """
-    B = _tangent_basis(plane.normal)
+    B = tangent_basis(plane.normal)
 
     def h_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(normal's tangent components, distance along the plane's normal) and its 3×6 Jacobian."""
@@ -192,7 +193,7 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     h0, H0 = h_and_jacobian(x0)
     r0 = z - h0
     Rm = np.zeros((3, 3))
-    Rm[:2, :2] = np.eye(2) * sigma_floor_rad**2 + (0.0 if plane.normal_cov is None else B.T @ plane.normal_cov @ B)
+    Rm[:2, :2] = np.eye(2) * sigma_floor_rad**2 + B.T @ plane.normal_cov @ B
     Rm[2, 2] = sigma_distance_mm**2
     use = [0, 1]
     if sigma_distance_mm > 0 and abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2]):

@@ -176,11 +176,10 @@ def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
     return [np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])]  # little-endian: low half first
 
 
-def depth_from_planes(planes: list[np.ndarray], width: int, height: int,
-                      encoding: str = paths.DEPTH_ENCODING) -> np.ndarray:
-    """Inverse of ``depth_planes`` (or of the older four byte planes): the identical (H, W)
-    float32 array, NaNs included."""
-    out = np.empty((height * width, len(planes)), np.uint16 if encoding == "float32-halves" else np.uint8)
+def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.ndarray:
+    """Inverse of ``depth_planes`` (two 16-bit halves, or the older recordings' four byte planes):
+    the identical (H, W) float32 array, NaNs included."""
+    out = np.empty((height * width, len(planes)), np.dtype(f"u{4 // len(planes)}"))
     for k, p in enumerate(planes):
         out[:, k] = p
     return out.view(np.float32).reshape(height, width)

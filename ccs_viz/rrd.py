@@ -316,7 +316,7 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
         encoding = row.get("depth_encoding")
         if encoding not in paths.DEPTH_PLANES or planes is None or any(len(p) != w * h for p in planes):
             raise UserError(f"{src}: frame {seq}: raw depth is not one of {', '.join(paths.DEPTH_PLANES)} of its size")
-        depth = depth_from_planes(planes, w, h, encoding)
+        depth = depth_from_planes(planes, w, h)
     rects = json.loads(row["rects"])
     truth = meta.get("truth")
     frame = Frame(
