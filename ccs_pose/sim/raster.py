@@ -112,6 +112,24 @@ class Canvas:
         cv2.fillPoly(self.image, pts, colour, cv2.LINE_AA, SHIFT)
         cv2.fillPoly(self.label, pts, int(label), cv2.LINE_8, SHIFT)
 
+    def fill_all(self, polys: list[np.ndarray], colours: list, labels: list[int]) -> None:
+        """Paint polygons in order, as ``fill`` one by one would (the same pixels).
+
+        The fixed-point conversion runs once over all vertices: per polygon it was four
+        numpy calls for a handful of points, and a frame paints some 330 polygons.
+        """
+        if not polys:
+            return
+        pts = (np.concatenate(polys) * _SCALE + 0.5).astype(np.int32)
+        start = 0
+        for poly, colour, label in zip(polys, colours, labels):
+            end = start + len(poly)
+            if end - start >= 3:
+                p = [pts[start:end]]
+                cv2.fillPoly(self.image, p, colour, cv2.LINE_AA, SHIFT)
+                cv2.fillPoly(self.label, p, label, cv2.LINE_8, SHIFT)
+            start = end
+
     def polyline_3d(self, pts: np.ndarray, colour, thickness: int = 1) -> None:
         """A thin dark line (panel gap) on the image only; its depth is the plane's."""
         pts = clip_near(self, pts)

@@ -151,9 +151,7 @@ class SceneDrawer:
         labels = self.c.plane_labels(lab_n, lab_p, gloss, group)
         if self._door_patch is not None:
             self.door_label = int(labels[self._door_patch])
-        cols_l = np.round(cols).astype(int).tolist()
-        for poly, col, lab in zip(self._polys, cols_l, labels.tolist()):
-            self.c.fill(poly, col, lab)
+        self.c.fill_all(self._polys, np.round(cols).astype(int).tolist(), labels.tolist())
         self._polys, self._mats, self._rows, self._shaded = [], [], [], {}
 
     def detail_roi(self, pad: int = 8, door: bool = True) -> tuple[int, int, int, int]:
