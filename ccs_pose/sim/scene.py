@@ -66,6 +66,63 @@ def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarr
     return out
 
 
+@lru_cache(maxsize=None)
+def _chamfer_geometry(cx: float, cy: float, r_rim: float, rho: float, z_rim: float, n: int,
+                      bands: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, ...]]:
+    """A rounded rim's fixed geometry (socket frame): the band edges (bands + 1, n + 1, 3), each
+    band facet's normal and centre (bands, n, 3), and each band's mean depth.
+
+    Only the projection and the shading change from frame to frame; this part was most of the
+    chamfer's numpy calls, eight rims a frame. Read-only, as the outlines of ``socket3d`` are.
+    """
+    phi = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    mid = 0.5 * (phi[:-1] + phi[1:])
+    r_w = r_rim - rho
+    th = np.linspace(0.0, 0.5 * np.pi, bands + 1)
+    # profile points (radius, depth) and band normals in the (r, z) half-plane
+    prof_r = r_w + rho - rho * np.sin(th)
+    prof_z = z_rim + rho - rho * np.cos(th)
+    rings = np.stack([np.stack([cx + pr * np.cos(phi), cy + pr * np.sin(phi), np.full_like(phi, pz)], axis=1)
+                      for pr, pz in zip(prof_r, prof_z)])
+    normals, cents, zcs = [], [], []
+    for b in range(bands):
+        tm = 0.5 * (th[b] + th[b + 1])
+        nr, nz = -np.sin(tm), -np.cos(tm)
+        normals.append(np.stack([nr * np.cos(mid), nr * np.sin(mid), np.full_like(mid, nz)], axis=1))
+        rc = 0.5 * (prof_r[b] + prof_r[b + 1])
+        zc = 0.5 * (prof_z[b] + prof_z[b + 1])
+        cents.append(np.stack([cx + rc * np.cos(mid), cy + rc * np.sin(mid), np.full_like(mid, zc)], axis=1))
+        zcs.append(zc)
+    out = (rings, np.stack(normals), np.stack(cents))
+    for a in out:
+        a.setflags(write=False)
+    return (*out, tuple(zcs))
+
+
+def _colour_runs(cols: np.ndarray, tol: float) -> list[tuple[int, int, np.ndarray]]:
+    """(first, end, mean colour) of runs of consecutive facets within ``tol`` levels of the run's first.
+
+    A run ends at the first facet whose colour differs from its first facet's by more than
+    ``tol`` in some channel. The pairwise differences are one numpy call and the search is on
+    plain floats: this runs some 20 times a frame, and per-facet numpy calls were most of its time.
+    """
+    n = len(cols)
+    far = (np.abs(cols[:, None, :] - cols[None, :, :]).max(axis=2) > tol).tolist()
+    sums = np.vstack([np.zeros((1, 3)), np.cumsum(cols, axis=0)])
+    bounds = []
+    start = 0
+    while start < n:
+        row = far[start]
+        end = start + 1
+        while end < n and not row[end]:
+            end += 1
+        bounds.append((start, end))
+        start = end
+    ix = np.array(bounds)
+    means = (sums[ix[:, 1]] - sums[ix[:, 0]]) / (ix[:, 1] - ix[:, 0])[:, None]
+    return [(i0, i1, means[k]) for k, (i0, i1) in enumerate(bounds)]
+
+
 def _area(xy: np.ndarray) -> float:
     """Area of a simple polygon (shoelace), in its units squared."""
     x, y = xy[:, 0], xy[:, 1]
@@ -360,38 +417,20 @@ class SceneDrawer:
         halves the angle between a lamp and the camera, so it shows bright arcs — the
         strongest cue a real bore's outline gives.
         """
-        phi = np.linspace(0.0, 2.0 * np.pi, n + 1)
-        mid = 0.5 * (phi[:-1] + phi[1:])
-        r_w = r_rim - rho
-        th = np.linspace(0.0, 0.5 * np.pi, bands + 1)
-        # profile points (radius, depth) and band normals in the (r, z) half-plane
-        prof_r = r_w + rho - rho * np.sin(th)
-        prof_z = z_rim + rho - rho * np.cos(th)
-        rings = [self.c.project(np.stack([cx + pr * np.cos(phi), cy + pr * np.sin(phi), np.full_like(phi, pz)], axis=1))
-                 for pr, pz in zip(prof_r, prof_z)]
+        rings3d, normals, cents, zcs = _chamfer_geometry(cx, cy, r_rim, rho, z_rim, n, bands)
+        # all the band edges in one projection
+        rings = self.c.project(rings3d.reshape(-1, 3)).reshape(bands + 1, n + 1, 2)
         for b in range(bands):
-            tm = 0.5 * (th[b] + th[b + 1])
-            nr, nz = -np.sin(tm), -np.cos(tm)
-            normals = np.stack([nr * np.cos(mid), nr * np.sin(mid), np.full_like(mid, nz)], axis=1)
-            rc = 0.5 * (prof_r[b] + prof_r[b + 1])
-            zc = 0.5 * (prof_z[b] + prof_z[b + 1])
-            cents = np.stack([cx + rc * np.cos(mid), cy + rc * np.sin(mid), np.full_like(mid, zc)], axis=1)
             P_o, P_i = rings[b], rings[b + 1]
             # shade the band now and paint runs of facets whose colours differ by at most three
             # levels (below the sensor noise) as one non-convex, simple polygon: a fraction of the fills
-            cols = self.sh.shade(S.BLACK_PLASTIC, normals, cents, 0.9)
-            # (a run's mean from running sums, the comparison on plain floats: this loop runs
-            # some 300 times a frame, and numpy's per-call cost was most of its time)
-            cl = cols.tolist()
-            sums = np.vstack([np.zeros((1, 3)), np.cumsum(cols, axis=0)])
-            start = 0
-            for i in range(1, n + 1):
-                if i == n or max(abs(a - b) for a, b in zip(cl[i], cl[start])) > 3.0:
-                    run = np.concatenate([P_o[start:i + 1], P_i[start:i + 1][::-1]])
-                    self.emit(run, S.BLACK_PLASTIC, normals[start], cents[start], 0.9, label_normal=Z_AXIS_OUT,
-                              label_point=(cx, cy, zc))
-                    self._shaded[len(self._polys) - 1] = (sums[i] - sums[start]) / (i - start)
-                    start = i
+            cols = self.sh.shade(S.BLACK_PLASTIC, normals[b], cents[b], 0.9)
+            label_point = (cx, cy, zcs[b])
+            for i0, i1, col in _colour_runs(cols, 3.0):
+                run = np.concatenate([P_o[i0:i1 + 1], P_i[i0:i1 + 1][::-1]])
+                self.emit(run, S.BLACK_PLASTIC, normals[b, i0], cents[b, i0], 0.9, label_normal=Z_AXIS_OUT,
+                          label_point=label_point)
+                self._shaded[len(self._polys) - 1] = col
 
     def pin(self, cx, cy, r, z_tip, z_base, mat: S.Material, clip: Clip, n: int,
             cap: tuple[float, float, S.Material] | None = None) -> None:
