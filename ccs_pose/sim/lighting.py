@@ -149,6 +149,12 @@ class Shader:
         self.exposure = 1.0
         self._E = np.array([lt.irradiance for lt in lighting.lights], np.float64).reshape(-1, 3)
         self._amb = np.asarray(lighting.ambient, np.float64)
+        # per light, made once: (index, position array, |position|²) or (index, direction);
+        # light_dirs runs some 40 times a frame
+        self._point_lights = [(j, p, float(p @ p)) for j, p in
+                              ((j, np.asarray(lt.position)) for j, lt in enumerate(lighting.lights)
+                               if lt.position is not None)]
+        self._sun_lights = [(j, lt.direction) for j, lt in enumerate(lighting.lights) if lt.position is None]
 
     @property
     def n_lights(self) -> int:
@@ -159,15 +165,13 @@ class Shader:
         points = np.atleast_2d(points)
         dirs = np.empty((len(points), self.n_lights, 3))
         fall = np.ones((len(points), self.n_lights))
-        for j, lt in enumerate(self.lighting.lights):
-            if lt.position is None:
-                dirs[:, j] = lt.direction
-            else:
-                p = np.asarray(lt.position)
-                v = p - points
-                d2 = np.einsum("ij,ij->i", v, v)
-                dirs[:, j] = v / np.sqrt(d2)[:, None]
-                fall[:, j] = float(p @ p) / d2
+        for j, direction in self._sun_lights:
+            dirs[:, j] = direction
+        for j, p, p2 in self._point_lights:
+            v = p - points
+            d2 = np.einsum("ij,ij->i", v, v)
+            dirs[:, j] = v / np.sqrt(d2)[:, None]
+            fall[:, j] = p2 / d2
         return dirs, fall
 
     def radiance(self, mat: Material, normals: np.ndarray, points: np.ndarray, ao: float | np.ndarray = 1.0,

@@ -39,6 +39,10 @@ class Canvas:
         self.Kinv = np.linalg.inv(self.K)
         self.dist = None if dist is None or not np.any(dist) else np.asarray(dist, np.float64)
         self.cam_pos = -self.R.T @ self.t
+        self._RT = self.R.T
+        self._f = np.array([self.K[0, 0], self.K[1, 1]])
+        self._c = np.array([self.K[0, 2], self.K[1, 2]])
+        """Focal lengths and principal point as arrays, made once (``project`` runs ~130 times a frame)."""
         """Camera centre in the socket frame, mm."""
         self.inv_depth = np.zeros((MAX_LABELS, 3), np.float64)
         self.gloss = np.zeros(MAX_LABELS, np.uint8)
@@ -55,11 +59,9 @@ class Canvas:
 
     def project(self, pts: np.ndarray) -> np.ndarray:
         """(n, 3) socket-frame mm → (n, 2) pixels (points must be in front of the camera)."""
-        pc = self.to_cam(np.asarray(pts, np.float64))
+        pc = np.asarray(pts, np.float64) @ self._RT + self.t
         if self.dist is None:
-            z = pc[:, 2:3]
-            uv = pc[:, :2] / z
-            return uv * (self.K[0, 0], self.K[1, 1]) + (self.K[0, 2], self.K[1, 2])
+            return pc[:, :2] / pc[:, 2:3] * self._f + self._c
         out, _ = cv2.projectPoints(pc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K, self.dist)
         return out.reshape(-1, 2)
 

@@ -123,6 +123,27 @@ def _colour_runs(cols: np.ndarray, tol: float) -> list[tuple[int, int, np.ndarra
     return [(i0, i1, means[k]) for k, (i0, i1) in enumerate(bounds)]
 
 
+_LIFTED: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _lifted(xy: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3) outline ``xy`` at depth z and its mean point; cached (read-only) for the fixed outlines.
+
+    Some 50 face-parallel patches a frame lift the same cached outlines to the same depths.
+    The cache keeps ``xy`` itself alive, so its id cannot be reused by another array.
+    """
+    key = (id(xy), z)
+    if not xy.flags.writeable and key in _LIFTED:
+        return _LIFTED[key][1:]
+    pts = S.with_z(xy, z)
+    centre = pts.mean(axis=0)
+    if not xy.flags.writeable:
+        pts.setflags(write=False)
+        centre.setflags(write=False)
+        _LIFTED[key] = (xy, pts, centre)
+    return pts, centre
+
+
 def _area(xy: np.ndarray) -> float:
     """Area of a simple polygon (shoelace), in its units squared."""
     x, y = xy[:, 0], xy[:, 1]
@@ -235,8 +256,7 @@ class SceneDrawer:
         """
         if not spec:
             mat = _matte(mat)
-        pts = S.with_z(xy, z)
-        centre = pts.mean(axis=0)
+        pts, centre = _lifted(xy, z)
         self.emit(self.c.project(pts), mat, Z_AXIS_OUT, centre, ao, light_frac, clip)
 
     def prism_sides(self, xy: np.ndarray, z_front: float, z_back: float, mat: S.Material, outward: bool,
