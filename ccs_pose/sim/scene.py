@@ -62,6 +62,8 @@ def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarr
         nrm = -nrm
     out = (xy, nxt, mid, np.concatenate([nrm, np.zeros((len(nrm), 1))], axis=1))
     if not xy.flags.writeable:
+        for a in out[1:]:
+            a.setflags(write=False)  # cached: read-only like the outline (and ``_lifted`` caches on it)
         _PRISMS[key] = out
     return out
 
@@ -270,8 +272,7 @@ class SceneDrawer:
         opposite rim shadows the strongest light.
         """
         xy, nxt, mid, normals = _prism_geometry(xy, outward)
-        zc = 0.5 * (z_front + z_back)
-        cent = S.with_z(mid, zc)
+        cent = _lifted(mid, 0.5 * (z_front + z_back))[0]
         vis = self.c.facing(normals, cent)
         if not vis.any():
             return
