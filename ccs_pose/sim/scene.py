@@ -13,7 +13,7 @@ from the rim down to where the opposite rim cuts the light off.
 from __future__ import annotations
 
 import dataclasses
-from functools import lru_cache
+from functools import cache, lru_cache
 from itertools import combinations
 from typing import Callable
 
@@ -68,7 +68,7 @@ def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarr
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _chamfer_geometry(cx: float, cy: float, r_rim: float, rho: float, z_rim: float, n: int,
                       bands: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, ...]]:
     """A rounded rim's fixed geometry (socket frame): the band edges (bands + 1, n + 1, 3), each
