@@ -39,11 +39,11 @@ class Canvas:
         self.Kinv = np.linalg.inv(self.K)
         self.dist = None if dist is None or not np.any(dist) else np.asarray(dist, np.float64)
         self.cam_pos = -self.R.T @ self.t
+        """Camera centre in the socket frame, mm."""
         self._RT = self.R.T
         self._f = np.array([self.K[0, 0], self.K[1, 1]])
         self._c = np.array([self.K[0, 2], self.K[1, 2]])
         """Focal lengths and principal point as arrays, made once (``project`` runs ~130 times a frame)."""
-        """Camera centre in the socket frame, mm."""
         self.inv_depth = np.zeros((MAX_LABELS, 3), np.float64)
         self.gloss = np.zeros(MAX_LABELS, np.uint8)
         self.group = np.zeros(MAX_LABELS, np.uint8)
