@@ -54,10 +54,16 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
     a, b = A[:, :1], A[:, 1:2]
     c, s = np.cos(th), np.sin(th)
     x, y = a * cos_t, b * sin_t
-    pts = np.stack([C[:, :1] + c * x - s * y, C[:, 1:2] + s * x + c * y], -1)
+    # written into preallocated (m, n, 2) arrays: np.stack and np.linalg.norm over a last axis of
+    # two cost more than the arithmetic itself (the same operations, the same values)
+    pts = np.empty((len(C), n, 2))
+    pts[..., 0] = C[:, :1] + c * x - s * y
+    pts[..., 1] = C[:, 1:2] + s * x + c * y
     nx, ny = b * cos_t, a * sin_t  # gradient of the implicit form, in the ellipse frame
-    nrm = np.stack([c * nx - s * ny, s * nx + c * ny], -1)
-    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    ux, uy = c * nx - s * ny, s * nx + c * ny
+    length = np.sqrt(ux * ux + uy * uy)
+    nrm = np.empty_like(pts)
+    nrm[..., 0], nrm[..., 1] = ux / length, uy / length
     return (pts[0], nrm[0]) if single else (pts, nrm)
 
 
@@ -83,11 +89,14 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     Sy = P0[:, :, 1, None] + offs * N32[:, :, 1, None]
     prof = cv2.remap(gray, Sx.reshape(m * n_rays, n_samples), Sy.reshape(m * n_rays, n_samples), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
-    ex, ey = Sx[:, :, ::n_samples - 1], Sy[:, :, ::n_samples - 1]  # a ray is a segment: inside when both ends are
-    inside = ((ex >= 0) & (ey >= 0) & (ex <= gray.shape[1] - 1) & (ey <= gray.shape[0] - 1)).all(axis=2)
-    # gradient along each ray (gray levels per px), zero-padded at both ends
-    g = np.zeros((m * n_rays, n_samples), np.float32)
-    g[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) * 0.5
+    inside = _segments_inside(Sx, Sy, gray.shape[1] - 1, gray.shape[0] - 1)
+    # gradient along each ray (gray levels per px), zero-padded at both ends; taken on the
+    # flattened profiles (one contiguous difference, cheaper than on 13-sample rows), whose
+    # differences across two rays are then zeroed with the ends
+    flat = prof.ravel()
+    g = np.empty((m * n_rays, n_samples), np.float32)
+    g.ravel()[1:-1] = (flat[2:] - flat[:-2]) * 0.5
+    g[:, 0] = g[:, -1] = 0.0
     g *= np.repeat(1.0 / step[:, 0, 0], n_rays).astype(np.float32)[:, None]
     near_w, pick_w = _weights(n_samples)
     if polarity is None:  # the sign that dominates close to the prediction, per ellipse
@@ -104,6 +113,16 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     k, peak = k.reshape(m, n_rays), peak.reshape(m, n_rays)
     s = (k - (n_samples - 1) / 2 + np.clip(frac.reshape(m, n_rays), -0.5, 0.5)) * step[:, :, 0]
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
+
+
+def _segments_inside(Sx: np.ndarray, Sy: np.ndarray, x_max: float, y_max: float) -> np.ndarray:
+    """(m, rays) whether each ray's segment (samples along the last axis) lies in [0, x_max] × [0, y_max]:
+    a segment is inside when both its ends are."""
+    inside = np.ones(Sx.shape[:2], bool)
+    for S, hi in ((Sx, x_max), (Sy, y_max)):
+        for end in (S[:, :, 0], S[:, :, -1]):
+            inside &= (end >= 0) & (end <= hi)
+    return inside
 
 
 @lru_cache(maxsize=4)
@@ -157,9 +176,10 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     radial = np.einsum("mrk,mrk->mr", P - centers[:, None, :], N)
     A = np.concatenate([N, radial[..., None]], axis=2)  # (m, rays, 3): δx, δy, κ
     n_cast = cast.sum(axis=1)
+    G = _normal_products(A, s)
     sel = ok.copy()
     for _ in range(3):  # trim at 3 robust σ (MAD): a neighbour's edge must not drag the rim
-        x = _weighted_lstsq(A, s, sel)
+        x = _weighted_lstsq(G, sel)
         res = np.einsum("mrk,mk->mr", A, x) - s
         absr = np.sort(np.where(sel, np.abs(res), np.inf), axis=1)
         cnt = sel.sum(axis=1)
@@ -169,38 +189,77 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
         if np.array_equal(new, sel):
             break
         sel = new
-    x = _weighted_lstsq(A, s, sel)
+    x = _weighted_lstsq(G, sel)
     res = np.einsum("mrk,mk->mr", A, x) - s
     count = sel.sum(axis=1)
     rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
+    return _measurements(centers, axes, angles, P + s[..., None] * N, x, sel, count, n_cast, rms, min_support)
+
+
+def _measurements(centers: np.ndarray, axes: np.ndarray, angles: np.ndarray, edges: np.ndarray, x: np.ndarray,
+                  sel: np.ndarray, count: np.ndarray, n_cast: np.ndarray, rms: np.ndarray,
+                  min_support: float) -> list[EdgeMeasurement | None]:
+    """One ``EdgeMeasurement`` per ellipse from the batched fit (edges: (m, rays, 2) edge points).
+
+    The per-ellipse values are read as Python lists first: indexing numpy scalars one by one
+    costs more than the arithmetic.
+    """
+    finite = np.isfinite(x).all(axis=1).tolist()
+    shift = (centers + x[:, :2]).tolist()
+    scale = (1.0 + x[:, 2]).tolist()
     out: list[EdgeMeasurement | None] = []
-    for i in range(m):
-        support = float(count[i]) / max(int(n_cast[i]), 1)
-        if count[i] < 8 or support < min_support or not np.all(np.isfinite(x[i])):
+    for i, (n_sel, n_all) in enumerate(zip(count.tolist(), n_cast.tolist())):
+        support = float(n_sel) / max(n_all, 1)
+        if n_sel < 8 or support < min_support or not finite[i]:
             out.append(None)
             continue
-        c = centers[i] + x[i, :2]
-        pts = P[i][sel[i]] + s[i][sel[i]][:, None] * N[i][sel[i]]
-        k = 1.0 + float(x[i, 2])
-        out.append(EdgeMeasurement((float(c[0]), float(c[1])), (float(axes[i, 0] * k), float(axes[i, 1] * k)),
-                                   float(angles[i]), support, float(rms[i]), pts))
+        (cx, cy), k = shift[i], scale[i]
+        out.append(EdgeMeasurement((cx, cy), (float(axes[i, 0] * k), float(axes[i, 1] * k)), float(angles[i]),
+                                   support, float(rms[i]), edges[i][sel[i]]))
     return out
 
 
-def _weighted_lstsq(A: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Per ellipse, least squares of A x = b over the rays where w is true (batched normal equations)."""
-    Aw = A * w[..., None]
-    AtA = np.matmul(Aw.transpose(0, 2, 1), A) + np.eye(A.shape[2]) * 1e-9
-    Atb = np.matmul(Aw.transpose(0, 2, 1), b[..., None])
-    return np.linalg.solve(AtA, Atb)[..., 0]
+def _normal_products(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m, rays, 12): per ray the entries of aᵀa (9) and aᵀb (3), so that each trimming round's
+    normal equations are one weighted sum over the rays (one matmul) instead of two."""
+    m, n, k = A.shape
+    G = np.empty((m, n, k * k + k))
+    G[..., :k * k] = (A[..., :, None] * A[..., None, :]).reshape(m, n, k * k)
+    G[..., k * k:] = A * b[..., None]
+    return G
+
+
+def _weighted_lstsq(G: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Per ellipse, least squares over the rays where w is true, from ``_normal_products`` G."""
+    m, k = G.shape[0], 3
+    sums = np.matmul(w[:, None, :].astype(float), G)[:, 0]
+    AtA = sums[:, :k * k].reshape(m, k, k) + np.eye(k) * 1e-9
+    return np.linalg.solve(AtA, sums[:, k * k:, None])[..., 0]
 
 
 def _climb(g: np.ndarray, rows: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Move each chosen sample uphill to the local maximum of the unweighted profile (g: rays × samples)."""
+    """Move each chosen sample uphill to the local maximum of the unweighted profile (g: rays × samples).
+
+    Each sample's step (+1 to a higher right neighbour not below the left one, −1 to a higher
+    left one, 0 at a maximum) is tabulated once, on the flattened profiles (contiguous
+    comparisons are much cheaper than on 13-sample rows; the rows' ends are then patched), so
+    the three climbing steps are one gather each.
+    """
     n = g.shape[1]
-    last, flat, base = n - 1, g.ravel(), rows * n  # flat indices: cheaper than (row, column) pairs
+    f = g.ravel()
+    rise = np.empty(f.size, bool)  # the right neighbour is higher
+    rise[:-1] = f[1:] > f[:-1]
+    rise.reshape(-1, n)[:, -1] = False
+    fall = np.empty(f.size, bool)  # the left neighbour is higher
+    fall[1:] = f[:-1] > f[1:]
+    fall.reshape(-1, n)[:, 0] = False
+    not_below = np.empty(f.size, bool)  # the right neighbour not below the left one (at a row's start: itself)
+    not_below[1:-1] = f[2:] >= f[:-2]
+    not_below.reshape(-1, n)[:, 0] = True
+    not_below[-1] = True
+    up = rise & not_below
+    step = up.view(np.int8) - (fall & ~up).view(np.int8)
+    base = rows * n  # flat indices: cheaper than (row, column) pairs
     for _ in range(3):
-        here, left, right = flat[base + k], flat[base + np.maximum(k - 1, 0)], flat[base + np.minimum(k + 1, last)]
-        up = (right > here) & (right >= left) & (k < last)
-        k = k + up - (~up & (left > here) & (k > 0))
+        k = k + step[base + k]
     return k
