@@ -58,31 +58,81 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
     widens the normal's σ by √(points per occupied cell).
     """
+    px, X = _face_samples(depth_mm, intr, rvec, tvec)
+    if len(X) < min_points:
+        return None
+    n, c, w, V, sigma, keep = _trimmed_plane(X, min_points)
+    # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
+    # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
+    # the matcher's window, so only one point per window-sized cell counts as independent.
+    # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
+    n_kept = int(np.count_nonzero(keep))
+    inflate = n_kept / _independent(px[keep], cell_px, depth_mm.shape[1])
+    lam = np.maximum(w[1:], 1e-18)
+    sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
+    cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
+    return FacePlane(n, float(n @ c), sigma_n, n_kept, sigma, cov)
+
+
+def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                  tvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pixels (N, 2), camera-frame points (N, 3) mm) of the valid depth where the pose puts the face points.
+
+    The image columns are handled one by one: on 1-D arrays each step is a single fast loop,
+    where the (N, 2) forms broadcast and stride (the same arithmetic, the same values).
+    """
     if intr.distorted:
         uv, _ = cv2.projectPoints(FACE_POINTS_MM.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
                                   np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
-        uv = uv.reshape(-1, 2)
+        u, v = uv[:, 0, 0], uv[:, 0, 1]
     else:  # rectified (ZED, RealSense, the simulator): the pinhole alone
         X = FACE_POINTS_MM @ cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0].T + np.reshape(tvec, (1, 3))
-        uv = X[:, :2] / X[:, 2:3] * (intr.fx, intr.fy) + (intr.cx, intr.cy)
-    px = np.rint(uv).astype(np.intp)
+        u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
+    pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
     img_h, img_w = depth_mm.shape
-    px = px[(px[:, 0] >= 0) & (px[:, 0] < img_w) & (px[:, 1] >= 0) & (px[:, 1] < img_h)]
-    z = depth_mm[px[:, 1], px[:, 0]].astype(np.float64)
+    on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
+    pu, pv = pu[on], pv[on]
+    z = depth_mm[pv, pu].astype(np.float64)
     good = z > 0  # False for NaN too
-    px, z = px[good], z[good]
-    if len(z) < min_points:
-        return None
+    pu, pv, z = pu[good], pv[good], z[good]
     X = np.empty((len(z), 3))
-    X[:, 0] = (px[:, 0] - intr.cx) * (z / intr.fx)
-    X[:, 1] = (px[:, 1] - intr.cy) * (z / intr.fy)
+    X[:, 0] = (pu - intr.cx) * (z / intr.fx)
+    X[:, 1] = (pv - intr.cy) * (z / intr.fy)
     X[:, 2] = z
+    return np.column_stack([pu, pv]), X
+
+
+try:  # np.linalg.eigh's own LAPACK kernel, without its checks and error-state setup
+    from numpy.linalg._umath_linalg import eigh_lo as _EIGH_LO
+except ImportError:  # pragma: no cover - a numpy that moved it
+    _EIGH_LO = None
+
+
+def _eigh3(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.linalg.eigh`` of one symmetric 3×3 (float64), bit for bit, at a sixth of its cost.
+
+    On a 3×3, eigh's argument checks and error-state context cost several times its LAPACK
+    call, and the face plane solves one per trimming round (nine a frame). Another solver
+    (cv2.eigen: Jacobi) differs in the last bits, which the later steps turn into changed
+    edge picks; calling eigh's kernel keeps the results exactly as they were.
+    """
+    if _EIGH_LO is None:  # pragma: no cover
+        return np.linalg.eigh(S)
+    return _EIGH_LO(S, signature="d->dd")
+
+
+def _trimmed_plane(X: np.ndarray, min_points: int):
+    """Plane through the points, refitted up to three times on those within 2.5 σ (at least 0.5 mm).
+
+    Returns (unit normal, centroid, scatter eigenvalues ascending, eigenvectors as columns,
+    residual σ, kept mask).
+    """
     keep = np.ones(len(X), bool)
     for _ in range(3):
         Xk = X[keep]
         c = Xk.sum(axis=0) / len(Xk)
         D = Xk - c
-        w, V = np.linalg.eigh(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
+        w, V = _eigh3(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
         n = V[:, 0]
         res = X @ n - float(c @ n)
         rk = res[keep]
@@ -94,16 +144,7 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
         keep = new
     if n[2] < 0:
         n = -n
-    # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
-    # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
-    # the matcher's window, so only one point per window-sized cell counts as independent.
-    # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
-    n_kept = int(np.count_nonzero(keep))
-    inflate = n_kept / _independent(px[keep], cell_px, img_w)
-    lam = np.maximum(w[1:], 1e-18)
-    sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
-    cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
-    return FacePlane(n, float(n @ c), sigma_n, n_kept, sigma, cov)
+    return n, c, w, V, sigma, keep
 
 
 def _independent(px: np.ndarray, cell: int, width: int) -> int:
@@ -117,11 +158,18 @@ def _independent(px: np.ndarray, cell: int, width: int) -> int:
     return int(np.count_nonzero(seen))
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors: np.cross's formula without its general-purpose overhead (~15 µs a call)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def align_normal(R: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """The rotation closest to R whose z axis is ``normal``: R rotated by the smallest angle."""
     z = R[:, 2]
-    v = np.cross(z, normal)
-    s, c = np.linalg.norm(v), float(z @ normal)
+    v = cross3(z, normal)
+    s, c = math.sqrt(float(v @ v)), float(z @ normal)
     if s < 1e-12:
         return R
     k = v / s
@@ -156,8 +204,10 @@ def tangent_basis(n: np.ndarray) -> np.ndarray:
     """(3, 2) orthonormal in-plane axes e1, e2 = n × e1 of the plane with unit normal n."""
     a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = a - n * float(n @ a)
-    e1 /= np.linalg.norm(e1)
-    return np.column_stack([e1, np.cross(n, e1)])
+    e1 /= math.sqrt(float(e1 @ e1))
+    B = np.empty((3, 2))
+    B[:, 0], B[:, 1] = e1, cross3(n, e1)
+    return B
 
 
 def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane: FacePlane, sigma_floor_rad: float,
@@ -195,15 +245,15 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     Rm = np.zeros((3, 3))
     Rm[:2, :2] = np.eye(2) * sigma_floor_rad**2 + B.T @ plane.normal_cov @ B
     Rm[2, 2] = sigma_distance_mm**2
-    use = [0, 1]
+    use = 2  # the measurement's first rows used: the tilt, and the distance if it passes the gate
     if sigma_distance_mm > 0 and abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2]):
-        use = [0, 1, 2]
-    Rm = Rm[np.ix_(use, use)]
+        use = 3
+    Rm = Rm[:use, :use]
     x, hx, Hx = x0, h0, H0
     for _ in range(3):  # iterated: relinearised at the estimate (the tilt can move by degrees)
-        H = Hx[use]
-        r = (z - hx)[use] - H @ (x0 - x)
-        K = P @ H.T @ np.linalg.inv(H @ P @ H.T + Rm)
+        H = Hx[:use]
+        r = (z - hx)[:use] - H @ (x0 - x)
+        K = P @ H.T @ cv2.invert(H @ P @ H.T + Rm)[1]  # 2×2 or 3×3: OpenCV inverts these in closed form
         x_new = x0 + K @ r
         done = np.max(np.abs(x_new - x)) < 1e-9
         x = x_new
@@ -212,4 +262,4 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         hx, Hx = h_and_jacobian(x)
     P_new = (np.eye(6) - K @ H) @ P
     tilt = math.degrees(math.asin(min(1.0, math.hypot(h0[0], h0[1]))))  # PnP's normal off the plane's
-    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), 2 in use)
+    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3)
