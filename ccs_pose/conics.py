@@ -12,8 +12,11 @@ corrects measured centres before PnP.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
+
+from . import linalg3
 
 
 def plane_homography(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -76,20 +79,15 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
     ids = list(circles)
     if not ids:
         return {}
-    Hi = np.linalg.inv(H)
+    Hi = linalg3.inv(H)
     if Hi.ndim == 2:
         Hi = Hi[None]
         H = np.asarray(H)[None]
-    c = np.array([circles[i] for i in ids], float)  # (n, 3)
-    C = np.zeros((len(ids), 3, 3))
-    C[:, 0, 0] = C[:, 1, 1] = 1.0
-    C[:, 0, 2] = C[:, 2, 0] = -c[:, 0]
-    C[:, 1, 2] = C[:, 2, 1] = -c[:, 1]
-    C[:, 2, 2] = c[:, 0] ** 2 + c[:, 1] ** 2 - c[:, 2] ** 2
+    C, centres_h = _circle_conics(tuple((i, *circles[i]) for i in ids))
     Q = Hi.transpose(0, 2, 1) @ C @ Hi
     A, b = Q[:, :2, :2], Q[:, :2, 2]
     det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
-    centre = -np.linalg.solve(A, b[..., None])[..., 0]
+    centre = -linalg3.solve(A, b[..., None])[..., 0]  # a degenerate conic's NaN is dropped below
     f0 = np.einsum("ni,nij,nj->n", centre, A, centre) + 2 * np.einsum("ni,ni->n", b, centre) + Q[:, 2, 2]
     sgn = np.where(f0 < 0, 1.0, -1.0)  # make -f0 > 0 with A positive definite
     a11, a12, a22, f = A[:, 0, 0] * sgn, A[:, 0, 1] * sgn, A[:, 1, 1] * sgn, -f0 * sgn
@@ -98,8 +96,27 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
     with np.errstate(all="ignore"):
         major, minor = np.sqrt(f / lam_small), np.sqrt(f / lam_big)
     angle = np.degrees(0.5 * np.arctan2(2 * a12, a11 - a22) + 0.5 * np.pi) % 180.0
-    ph = (H @ np.column_stack([c[:, 0], c[:, 1], np.ones(len(ids))])[:, :, None])[:, :, 0]
+    ph = (H @ centres_h)[:, :, 0]
     proj = ph[:, :2] / ph[:, 2:3]
-    ok = (det > 0) & (lam_small > 0) & np.isfinite(major) & np.isfinite(minor) & (ph[:, 2] > 0)
-    return {cid: {"ellipse": (centre[k], (float(major[k]), float(minor[k])), float(angle[k])), "centre_px": proj[k]}
+    ok = ((det > 0) & (lam_small > 0) & np.isfinite(major) & np.isfinite(minor) & (ph[:, 2] > 0)).tolist()
+    major, minor, angle = major.tolist(), minor.tolist(), angle.tolist()  # Python floats, as float() gave
+    return {cid: {"ellipse": (centre[k], (major[k], minor[k]), angle[k]), "centre_px": proj[k]}
             for k, cid in enumerate(ids) if ok[k]}
+
+
+@lru_cache(maxsize=32)
+def _circle_conics(circles: tuple[tuple[int, float, float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3, 3) conics and (n, 3, 1) homogeneous centres of circles (id, cx, cy, r), socket plane.
+
+    The same few circle sets (the model's, at their depths) are predicted several times a
+    frame; their conics do not change. Read-only: the arrays are shared between calls.
+    """
+    c = np.array([ci[1:] for ci in circles], float)  # (n, 3)
+    C = np.zeros((len(circles), 3, 3))
+    C[:, 0, 0] = C[:, 1, 1] = 1.0
+    C[:, 0, 2] = C[:, 2, 0] = -c[:, 0]
+    C[:, 1, 2] = C[:, 2, 1] = -c[:, 1]
+    C[:, 2, 2] = c[:, 0] ** 2 + c[:, 1] ** 2 - c[:, 2] ** 2
+    centres_h = np.column_stack([c[:, 0], c[:, 1], np.ones(len(circles))])[:, :, None]
+    C.flags.writeable = centres_h.flags.writeable = False
+    return C, centres_h

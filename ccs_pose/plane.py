@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import linalg3
 from .frame import Intrinsics
 
 
@@ -102,25 +103,6 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
     return np.column_stack([pu, pv]), X
 
 
-try:  # np.linalg.eigh's own LAPACK kernel, without its checks and error-state setup
-    from numpy.linalg._umath_linalg import eigh_lo as _EIGH_LO
-except ImportError:  # pragma: no cover - a numpy that moved it
-    _EIGH_LO = None
-
-
-def _eigh3(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.linalg.eigh`` of one symmetric 3×3 (float64), bit for bit, at a sixth of its cost.
-
-    On a 3×3, eigh's argument checks and error-state context cost several times its LAPACK
-    call, and the face plane solves one per trimming round (nine a frame). Another solver
-    (cv2.eigen: Jacobi) differs in the last bits, which the later steps turn into changed
-    edge picks; calling eigh's kernel keeps the results exactly as they were.
-    """
-    if _EIGH_LO is None:  # pragma: no cover
-        return np.linalg.eigh(S)
-    return _EIGH_LO(S, signature="d->dd")
-
-
 def _trimmed_plane(X: np.ndarray, min_points: int):
     """Plane through the points, refitted up to three times on those within 2.5 σ (at least 0.5 mm).
 
@@ -132,7 +114,7 @@ def _trimmed_plane(X: np.ndarray, min_points: int):
         Xk = X[keep]
         c = Xk.sum(axis=0) / len(Xk)
         D = Xk - c
-        w, V = _eigh3(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
+        w, V = linalg3.eigh(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
         n = V[:, 0]
         res = X @ n - float(c @ n)
         rk = res[keep]
