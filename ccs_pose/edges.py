@@ -223,10 +223,10 @@ def _normal_products(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(m, rays, 12): per ray the entries of aᵀa (9) and aᵀb (3), so that each trimming round's
     normal equations are one weighted sum over the rays (one matmul) instead of two."""
     m, n, k = A.shape
-    G = np.empty((m, n, k * k + k))
-    G[..., :k * k] = (A[..., :, None] * A[..., None, :]).reshape(m, n, k * k)
-    G[..., k * k:] = A * b[..., None]
-    return G
+    G = np.empty((m, n, k + 1, k))  # rows 0..k-1: aᵀa, row k: aᵀb — written in place, no temporaries
+    np.multiply(A[..., :, None], A[..., None, :], out=G[..., :k, :])
+    np.multiply(A, b[..., None], out=G[..., k, :])
+    return G.reshape(m, n, k * k + k)
 
 
 def _weighted_lstsq(G: np.ndarray, w: np.ndarray) -> np.ndarray:
