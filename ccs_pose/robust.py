@@ -492,7 +492,8 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
         tr.circles.pop(cid, None)
         measured.pop(cid, None)
     tr.notes["dropped_outliers"] = dropped
-    tr.notes["centre_correction_px"] = {str(c): (uv[j] - raw_uv[j]).round(4).tolist() for j, c in enumerate(cids)}
+    correction = (uv - raw_uv).round(4).tolist()  # rounded at once: one numpy call, not one per centre
+    tr.notes["centre_correction_px"] = {str(c): correction[j] for j, c in enumerate(cids)}
     tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
     return rvec, tvec, sols
 
@@ -513,14 +514,15 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
         tr.notes["plane"] = "too few valid depth samples on the face"
         return rvec, tvec, cov
     s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
+    R = R_from_rvec(rvec)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
                            p.depth_plane_sigma_mm, DISTANCE_GATE_SIGMA)
     tr.notes["plane"] = {"normal": plane.normal.round(6).tolist(), "points": plane.n_points,
                          "rms_mm": round(plane.rms_mm, 3), "sigma_deg": round(math.degrees(s_dep), 4),
-                         "pnp_sigma_deg": round(math.degrees(tilt_sigma(R_from_rvec(rvec), cov[:3, :3])), 4),
+                         "pnp_sigma_deg": round(math.degrees(tilt_sigma(R, cov[:3, :3])), 4),
                          "disagreement_deg": round(up.tilt_gap_deg, 3),
                          "distance_gap_mm": round(up.distance_gap_mm, 3), "distance_used": up.distance_used,
-                         "moved_deg": round(rotation_angle_deg(R_from_rvec(rvec), R_from_rvec(up.rvec)), 3),
+                         "moved_deg": round(rotation_angle_deg(R, R_from_rvec(up.rvec)), 3),
                          "moved_mm": round(float(np.linalg.norm(np.asarray(up.tvec) - np.ravel(tvec))), 3)}
     return up.rvec, up.tvec, up.covariance
 
@@ -575,7 +577,7 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
         if mres is None:
             tr.notes["edges"][str(cid)] = "no edge"
             continue
-        off = float(np.hypot(*(np.array(mres.center) - pc)))
+        off = float(np.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1]))
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
         ok = off < reach * pax[1] + 1.0 and abs(size - 1) < 0.25 and mres.rms_px < 0.6
         tr.notes["edges"][str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
@@ -637,7 +639,8 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     """
     exclude: list[np.ndarray | None] = [None] * len(ids)
     if 10 in ids:
-        px_per_mm = float(np.mean(pred[10]["ellipse"][1])) / CIRCLES[10].radius_mm
+        major, minor = pred[10]["ellipse"][1]
+        px_per_mm = (major + minor) / 2 / CIRCLES[10].radius_mm  # np.mean's own sum and division
         exclude[ids.index(10)] = np.array([
             [*pred[c]["ellipse"][0], max(pred[c]["ellipse"][1]) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
             for c in (5, 6, 7, 8, 9) if c in pred])
