@@ -16,8 +16,6 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import linalg3
-
 
 def plane_homography(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Socket plane (x, y, 1) mm → image (u, v, 1) px."""
@@ -79,7 +77,7 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
     ids = list(circles)
     if not ids:
         return {}
-    Hi = linalg3.inv(H)
+    Hi = np.linalg.inv(H)
     if Hi.ndim == 2:
         Hi = Hi[None]
         H = np.asarray(H)[None]
@@ -87,7 +85,7 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
     Q = Hi.transpose(0, 2, 1) @ C @ Hi
     A, b = Q[:, :2, :2], Q[:, :2, 2]
     det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
-    centre = -linalg3.solve(A, b[..., None])[..., 0]  # a degenerate conic's NaN is dropped below
+    centre = -np.linalg.solve(A, b[..., None])[..., 0]
     f0 = np.einsum("ni,nij,nj->n", centre, A, centre) + 2 * np.einsum("ni,ni->n", b, centre) + Q[:, 2, 2]
     sgn = np.where(f0 < 0, 1.0, -1.0)  # make -f0 > 0 with A positive definite
     a11, a12, a22, f = A[:, 0, 0] * sgn, A[:, 0, 1] * sgn, A[:, 1, 1] * sgn, -f0 * sgn

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from . import linalg3
 from .frame import Intrinsics
 
 
@@ -114,7 +113,7 @@ def _trimmed_plane(X: np.ndarray, min_points: int):
         Xk = X[keep]
         c = Xk.sum(axis=0) / len(Xk)
         D = Xk - c
-        w, V = linalg3.eigh(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
+        w, V = np.linalg.eigh(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
         n = V[:, 0]
         res = X @ n - float(c @ n)
         rk = res[keep]
