@@ -149,6 +149,17 @@ def clip_convex(poly: np.ndarray, clip: np.ndarray) -> np.ndarray | None:
     return inter.reshape(-1, 2).astype(np.float64)
 
 
+def clip_convex_many(polys: np.ndarray, clip: np.ndarray) -> list[np.ndarray | None]:
+    """``clip_convex`` of each of (m, n, 2) polygons with one clip: the float32 conversions happen once."""
+    polys32 = np.asarray(polys, np.float32)
+    clip32 = np.asarray(clip, np.float32).reshape(-1, 1, 2)
+    out: list[np.ndarray | None] = []
+    for poly in polys32:
+        area, inter = cv2.intersectConvexConvex(poly, clip32)
+        out.append(None if area <= 1e-3 or inter is None or len(inter) < 3 else inter.reshape(-1, 2).astype(np.float64))
+    return out
+
+
 def clip_near(canvas: Canvas, pts: np.ndarray) -> np.ndarray:
     """Sutherland–Hodgman clip of a 3-D polygon (socket frame) to camera z >= NEAR_MM."""
     pts = np.asarray(pts, np.float64)

@@ -24,7 +24,7 @@ from ..model import CIRCLES
 from . import socket3d as S
 from .car import Car, reflection_texture
 from .lighting import Shader
-from .raster import Canvas, clip_convex, clip_near, convex_hull
+from .raster import Canvas, clip_convex, clip_convex_many, clip_near, convex_hull
 
 Z_AXIS_OUT = np.array([0.0, 0.0, -1.0])
 """Normal of every face-parallel surface: towards the camera side (−z)."""
@@ -201,6 +201,27 @@ class SceneDrawer:
                            normal if label_normal is None else label_normal,
                            point if label_point is None else label_point, group))
 
+    def _emit_facets(self, quads: np.ndarray, mat: S.Material, normals: np.ndarray, points: np.ndarray, ao: float,
+                     fracs: np.ndarray | None, clip: Clip, label_normal: np.ndarray | None,
+                     label_points: np.ndarray) -> None:
+        """Queue (m, 4, 2) wall quads as ``emit`` one by one would (the same polygons, rows and order).
+
+        The quads and the clip are converted to float32 once for all facets instead of twice per
+        facet: prism walls are about 200 of the 330 patches of a frame.
+        """
+        if clip is None:
+            polys: list[np.ndarray | None] = list(quads)
+        else:
+            polys = clip_convex_many(quads, clip)
+        for k, poly in enumerate(polys):
+            if poly is None:
+                continue
+            n = normals[k]
+            self._polys.append(poly)
+            self._mats.append(mat)
+            self._rows.append((n, points[k], ao, None if fracs is None else fracs[k],
+                               n if label_normal is None else label_normal, label_points[k], 1))
+
     def flush(self) -> None:
         """Shade all queued patches per material, label their planes, paint far to near."""
         k = len(self._polys)
@@ -286,8 +307,7 @@ class SceneDrawer:
             split = self._wall_split(normals[idx], cent[idx], shadow_chord, height)
         if split is None:
             quads = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), np.full(len(idx), z_back))
-            for k, i in enumerate(idx):
-                self.emit(quads[k], mat, normals[i], cent[i], ao, None, clip, label_normal=lab_n)
+            self._emit_facets(quads, mat, normals[idx], cent[idx], ao, None, clip, lab_n, cent[idx])
             return
         depth_lit, lit_frac_rest = split
         key = self._key_light
@@ -295,22 +315,20 @@ class SceneDrawer:
             frac = lit_frac_rest.copy()
             frac[:, key] = np.clip(depth_lit / max(height, 1e-6), 0.0, 1.0)
             quads = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), np.full(len(idx), z_back))
-            for k, i in enumerate(idx):
-                self.emit(quads[k], mat, normals[i], cent[i], ao, frac[k], clip, label_normal=lab_n)
+            self._emit_facets(quads, mat, normals[idx], cent[idx], ao, frac, clip, lab_n, cent[idx])
             return
         zs = z_front + np.clip(depth_lit, 0.0, height)
-        top = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), zs)
-        bottom = self._quads(xy[idx], nxt[idx], zs, np.full(len(idx), z_back))
-        for k, i in enumerate(idx):
-            if zs[k] > z_front + 1e-3:
-                p = np.array([mid[i, 0], mid[i, 1], 0.5 * (z_front + zs[k])])
-                self.emit(top[k], mat, normals[i], p, ao, lit_frac_rest[k], clip, label_normal=lab_n,
-                          label_point=cent[i])
-            if zs[k] < z_back - 1e-3:
-                frac = lit_frac_rest[k].copy()
-                frac[key] = 0.0
-                p = np.array([mid[i, 0], mid[i, 1], 0.5 * (zs[k] + z_back)])
-                self.emit(bottom[k], mat, normals[i], p, ao, frac, clip, label_normal=lab_n, label_point=cent[i])
+        m = len(idx)
+        # facet k's lit top part (rows 2k) then its shadowed bottom part (rows 2k + 1), as drawn
+        quads = np.stack([self._quads(xy[idx], nxt[idx], np.full(m, z_front), zs),
+                          self._quads(xy[idx], nxt[idx], zs, np.full(m, z_back))], axis=1).reshape(2 * m, 4, 2)
+        pts = np.repeat(mid[idx], 2, axis=0)
+        pts = np.concatenate([pts, np.stack([0.5 * (z_front + zs), 0.5 * (zs + z_back)], axis=1).reshape(-1, 1)], axis=1)
+        fracs = np.repeat(lit_frac_rest, 2, axis=0)
+        fracs[1::2, key] = 0.0
+        keep = np.stack([zs > z_front + 1e-3, zs < z_back - 1e-3], axis=1).ravel()
+        two = np.repeat(idx, 2)[keep]
+        self._emit_facets(quads[keep], mat, normals[two], pts[keep], ao, fracs[keep], clip, lab_n, cent[two])
 
     def _quads(self, a: np.ndarray, b: np.ndarray, z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
         """(m, 4, 2) projected wall quads between x–y edges a→b and depths z0 → z1."""
