@@ -140,6 +140,18 @@ def _grey(v: float) -> tuple[float, float, float]:
 
 
 # ----------------------------------------------------------------------------- shading
+def _rows3(a) -> np.ndarray:
+    """``np.atleast_2d`` for (3,) or (k, 3) points and normals, without its Python overhead."""
+    a = np.asarray(a)
+    return a.reshape(1, 3) if a.ndim == 1 else a
+
+
+def _norms(v: np.ndarray) -> np.ndarray:
+    """Euclidean norms over the last axis, kept: ``np.linalg.norm(v, axis=-1, keepdims=True)``'s own
+    arithmetic (``sqrt(add.reduce(v * v))``) without its argument handling; shading calls it twice."""
+    return np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))
+
+
 class Shader:
     """Flat shading of surface patches into display values, for one frame's lights and exposure."""
 
@@ -155,6 +167,12 @@ class Shader:
                               ((j, np.asarray(lt.position)) for j, lt in enumerate(lighting.lights)
                                if lt.position is not None)]
         self._sun_lights = [(j, lt.direction) for j, lt in enumerate(lighting.lights) if lt.position is None]
+        # all point lights as arrays, so light_dirs handles them in one broadcast instead of a loop
+        self._point_ix = np.array([j for j, _, _ in self._point_lights], np.intp)
+        self._point_pos = np.array([p for _, p, _ in self._point_lights], np.float64).reshape(-1, 3)
+        self._point_p2 = np.array([p2 for _, _, p2 in self._point_lights], np.float64)
+        self._only_points = not self._sun_lights and bool(np.all(self._point_ix == np.arange(len(self._point_ix))))
+        """Every light is a point light, in order: light_dirs returns the broadcast result as it is."""
 
     @property
     def n_lights(self) -> int:
@@ -162,16 +180,22 @@ class Shader:
 
     def light_dirs(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(k, L, 3) unit vectors towards each light and (k, L) inverse-square falloff."""
-        points = np.atleast_2d(points)
+        points = _rows3(points)
+        if self._only_points and len(self._point_ix):
+            v = self._point_pos - points[:, None, :]
+            d2 = np.einsum("klj,klj->kl", v, v)
+            return v / np.sqrt(d2)[:, :, None], self._point_p2 / d2
         dirs = np.empty((len(points), self.n_lights, 3))
         fall = np.ones((len(points), self.n_lights))
         for j, direction in self._sun_lights:
             dirs[:, j] = direction
-        for j, p, p2 in self._point_lights:
-            v = p - points
-            d2 = np.einsum("ij,ij->i", v, v)
-            dirs[:, j] = v / np.sqrt(d2)[:, None]
-            fall[:, j] = p2 / d2
+        if len(self._point_ix):
+            # (k, P, 3): the same element-wise operations as one light at a time (the same values),
+            # in a handful of numpy calls instead of five per light (~40 calls a frame)
+            v = self._point_pos - points[:, None, :]
+            d2 = np.einsum("klj,klj->kl", v, v)
+            dirs[:, self._point_ix] = v / np.sqrt(d2)[:, :, None]
+            fall[:, self._point_ix] = self._point_p2 / d2
         return dirs, fall
 
     def radiance(self, mat: Material, normals: np.ndarray, points: np.ndarray, ao: float | np.ndarray = 1.0,
@@ -179,24 +203,26 @@ class Shader:
         """(k, 3) linear radiance of patches: Lambert + Blinn-Phong + ambient·ao + sky reflection.
 
         light_frac: (k, L) fraction of each patch lit by each light (cast shadows), default 1.
+        Some 25 calls a frame on a dozen patches each, so numpy's Python wrappers were a third of
+        its time: ``np.maximum(x, 0)`` is what ``np.clip(x, 0, None)`` runs, ``_norms`` what
+        ``np.linalg.norm`` runs (the same values); ~52 → ~36 µs a call.
         """
-        normals = np.atleast_2d(normals)
-        points = np.atleast_2d(points)
-        k = len(points)
+        normals = _rows3(normals)
+        points = _rows3(points)
         dirs, fall = self.light_dirs(points)
-        ndl = np.clip(np.einsum("kj,klj->kl", normals, dirs), 0.0, None)
+        ndl = np.maximum(np.einsum("kj,klj->kl", normals, dirs), 0.0)
         w = ndl * fall
         if light_frac is not None:
             w = w * light_frac
         diffuse = w @ self._E
-        ao_arr = np.broadcast_to(np.asarray(ao, np.float64), (k,))
-        L = np.asarray(mat.albedo) * (diffuse + ao_arr[:, None] * self._amb)
+        ao_col = np.asarray(ao, np.float64).reshape(-1, 1)  # (1, 1) or (k, 1): broadcasts as (k,) would
+        L = np.asarray(mat.albedo) * (diffuse + ao_col * self._amb)
         view = self.cam_pos - points
-        view /= np.linalg.norm(view, axis=1, keepdims=True)
+        view /= _norms(view)
         if mat.spec > 0:
             h = dirs + view[:, None, :]
-            h /= np.linalg.norm(h, axis=2, keepdims=True)
-            ndh = np.clip(np.einsum("kj,klj->kl", normals, h), 0.0, None)
+            h /= _norms(h)
+            ndh = np.maximum(np.einsum("kj,klj->kl", normals, h), 0.0)
             # normalised Blinn-Phong (the diffuse term omits 1/π, so the lobe omits it too)
             spec = mat.spec * (mat.shininess + 8.0) / 8.0 * (ndh ** mat.shininess) * ndl * fall
             if light_frac is not None:
@@ -204,7 +230,7 @@ class Shader:
             L = L + spec @ self._E
         if self.lighting.sky_spec > 0 and mat.gloss:
             ndv = np.clip(np.einsum("kj,kj->k", normals, view), 0.0, 1.0)
-            L = L + (mat.gloss / 255.0) * self.lighting.sky_spec * (ao_arr * ndv)[:, None]
+            L = L + (mat.gloss / 255.0) * self.lighting.sky_spec * (ao_col * ndv[:, None])
         return L
 
     def display(self, L: np.ndarray) -> np.ndarray:
