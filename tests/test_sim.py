@@ -17,7 +17,7 @@ from ccs_pose.sim import (SceneConfig, SimSource, approach, circle_centre_3d, pr
                           thesis_protocol)
 from ccs_pose.sim.depth import BASELINE_MM
 from ccs_pose.sim.detector import detect
-from ccs_pose.sim.raster import Canvas
+from ccs_pose.sim.raster import Canvas, unique_rows
 from ccs_pose.sim.trajectory import AIM_MM, in_image
 
 K = np.array([[700.0, 0.0, 640.0], [0.0, 700.0, 360.0], [0.0, 0.0, 1.0]])
@@ -321,3 +321,14 @@ def test_simulate_command_writes_a_dataset_read_back_with_its_truth(tmp_path):
         assert f.depth_mm.shape == (720, 720 * 16 // 9) and f.rects.count in (0, 1, 2)
     again = CliRunner().invoke(simulate, [str(out), "--frames", "1"])
     assert again.exit_code != 0 and "--force" in str(again.exception or again.output)
+
+
+def test_unique_rows_is_np_unique_over_rows_with_first_indices_and_inverse():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        key = rng.integers(-2, 3, (int(rng.integers(1, 60)), 4)).astype(float)
+        key[rng.random(key.shape) < 0.15] = -0.0  # equal to 0.0: merged, the earliest row kept, as np.unique does
+        want = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        got = unique_rows(key)
+        assert got[0].tobytes() == want[0].tobytes()
+        assert np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2].ravel())

@@ -85,17 +85,16 @@ class Canvas:
         d = np.where(np.abs(d) < 1e-9, 1e-9, d)
         coef = (n_c @ self.Kinv) / d[:, None]
         key = np.column_stack([np.round(n_c, 4), np.round(d, 2), gloss, group])
-        uniq, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        uniq, first, inv = unique_rows(key)
         start = len(self._labels) + 1
         if start + len(uniq) > MAX_LABELS:
             raise ValueError(f"scene has {start + len(uniq) - 1} depth planes; the label buffer holds {MAX_LABELS - 1}")
         ids = start + np.arange(len(uniq))
-        for k, row in enumerate(uniq):
-            lab = int(ids[k])
-            self.inv_depth[lab] = coef[first[k]]
-            self.gloss[lab] = int(gloss[first[k]])
-            self.group[lab] = int(group[first[k]])
-            self._labels[tuple(row)] = lab
+        # the table rows in three fancy assignments, not four per plane (~100 planes a frame: ~0.3 ms)
+        self.inv_depth[ids] = coef[first]
+        self.gloss[ids] = gloss[first]
+        self.group[ids] = group[first]
+        self._labels.update(zip(map(tuple, uniq.tolist()), ids.tolist()))
         return ids[inv.ravel()]
 
     def set_background_plane(self, normal: np.ndarray, point: np.ndarray, gloss: int) -> None:
@@ -138,6 +137,25 @@ class Canvas:
         if len(pts) >= 2:
             p = np.round(self.project(pts) * _SCALE).astype(np.int32).reshape(1, -1, 2)
             cv2.polylines(self.image, p, False, colour, thickness, cv2.LINE_AA, SHIFT)
+
+
+def unique_rows(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(key, axis=0, return_index=True, return_inverse=True)`` for a 2-D float array.
+
+    The same rows in the same (lexicographic) order, the same first indices (a stable sort, so the
+    earliest of equal rows; rows are equal when all their values compare equal, as in ``np.unique``)
+    and the inverse: a stable ``lexsort`` instead of the structured-dtype sort, ~35 µs instead of
+    ~220 µs for a frame's 330 patches.
+    """
+    order = np.lexsort(key.T[::-1])
+    ordered = key[order]
+    new = np.empty(len(key), bool)
+    new[:1] = True
+    np.any(ordered[1:] != ordered[:-1], axis=1, out=new[1:])
+    inv = np.empty(len(key), np.intp)
+    inv[order] = np.cumsum(new) - 1
+    first = order[new]
+    return key[first], first, inv
 
 
 def clip_convex(poly: np.ndarray, clip: np.ndarray) -> np.ndarray | None:
