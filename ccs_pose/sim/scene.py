@@ -13,7 +13,7 @@ from the rim down to where the opposite rim cuts the light off.
 from __future__ import annotations
 
 import dataclasses
-from functools import cache, lru_cache
+from functools import cache, cached_property, lru_cache
 from itertools import combinations
 from typing import Callable
 
@@ -147,9 +147,13 @@ def _lifted(xy: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _area(xy: np.ndarray) -> float:
-    """Area of a simple polygon (shoelace), in its units squared."""
+    """Area of a simple polygon (shoelace), in its units squared.
+
+    The next vertices by slicing (the arrays ``np.roll`` makes, without its ~5 µs of Python): the
+    small floors' lit shares call this ten times a frame.
+    """
     x, y = xy[:, 0], xy[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    return 0.5 * abs(float(np.dot(x, np.concatenate((y[1:], y[:1]))) - np.dot(y, np.concatenate((x[1:], x[:1])))))
 
 
 class SceneDrawer:
@@ -340,11 +344,16 @@ class SceneDrawer:
         pts[:, 3, :2], pts[:, 3, 2] = a, z1
         return self.c.project(pts.reshape(-1, 3)).reshape(m, 4, 2)
 
-    @property
+    @cached_property
     def _key_light(self) -> int:
-        """Index of the strongest light (its shadow line is drawn sharp)."""
-        E = [sum(lt.irradiance) for lt in self.sh.lighting.lights]
-        return int(np.argmax(E))
+        """Index of the strongest light (its shadow line is drawn sharp); the frame's lights are fixed,
+        so it is found once, not on each of the walls that ask."""
+        return int(np.argmax(self._light_power))
+
+    @cached_property
+    def _light_power(self) -> np.ndarray:
+        """(L,) each light's summed irradiance, for the key light and the crescents (eight floors a frame)."""
+        return np.array([sum(lt.irradiance) for lt in self.sh.lighting.lights])
 
     def _wall_split(self, normals, cents, chord_d, height):
         """Depth below the rim to which each inner-wall facet is lit by the key light.
@@ -356,9 +365,10 @@ class SceneDrawer:
         """
         dirs, _ = self.sh.light_dirs(cents)
         lz = -dirs[:, :, 2]
-        lxy = np.linalg.norm(dirs[:, :, :2], axis=2)
-        cosang = np.einsum("kj,klj->kl", normals[:, :2], dirs[:, :, :2]) / (lxy + 1e-12)
-        chord = chord_d * np.clip(cosang, 0.0, None)
+        dxy = dirs[:, :, :2]
+        lxy = np.sqrt(np.add.reduce(dxy * dxy, axis=2))  # np.linalg.norm(dxy, axis=2)'s arithmetic
+        cosang = np.einsum("kj,klj->kl", normals[:, :2], dxy) / (lxy + 1e-12)
+        chord = chord_d * np.maximum(cosang, 0.0)  # what np.clip(cosang, 0.0, None) runs
         tan = lxy / np.maximum(lz, 1e-6)
         lit_depth = np.where(lz > 0, chord / np.maximum(tan, 1e-6), 0.0)
         frac = np.clip(lit_depth / max(height, 1e-6), 0.0, 1.0)
@@ -434,7 +444,7 @@ class SceneDrawer:
         """Light index → the floor's lit lens (x–y, mm) for the (up to three) strongest lamps."""
         centre = np.array([[cx, cy, z_floor]])
         dirs, fall = self.sh.light_dirs(centre)
-        strength = np.array([sum(lt.irradiance) for lt in self.sh.lighting.lights]) * fall[0] * np.clip(-dirs[0, :, 2], 0, None)
+        strength = self._light_power * fall[0] * np.maximum(-dirs[0, :, 2], 0)  # np.clip(.., 0, None) runs maximum
         lits: dict[int, np.ndarray] = {}
         for j in np.flatnonzero(strength > 0.02 * max(strength.max(), 1e-9))[:3]:
             d = dirs[0, j]
@@ -475,14 +485,15 @@ class SceneDrawer:
             cap: tuple[float, float, S.Material] | None = None) -> None:
         """A metal pin (cylinder) standing from ``z_base`` up to its tip at ``z_tip``."""
         ring = S.circle_xy(cx, cy, r, n)
-        tip_px = self.c.project(S.with_z(ring, z_tip))
+        tip_pts, tip_centre = _lifted(ring, z_tip)
+        tip_px = self.c.project(tip_pts)
         base_px = self.c.project(S.with_z(ring, z_base))
         hull = convex_hull(np.concatenate([tip_px, base_px]))
         self.emit(hull, mat, (1.0, 0.0, 0.0), (cx + r, cy, 0.5 * (z_tip + z_base)), 0.5, None, clip,
                   label_normal=Z_AXIS_OUT, label_point=(cx, cy, 0.5 * (z_tip + z_base)))
         if r >= 1.5:  # thinner pins are 2–3 px wide: their silhouette in one shade is the picture
             self.prism_sides(ring, z_tip, z_base, mat, outward=True, ao=0.5, clip=clip, exact_planes=False)
-        self.flat(ring, z_tip, mat, ao=0.8, clip=clip)
+        self.emit(tip_px, mat, Z_AXIS_OUT, tip_centre, 0.8, None, clip)  # the tip: flat(ring, z_tip), projected once
         if cap is not None:
             rc, zc, cmat = cap
             self.flat(S.circle_xy(cx, cy, rc, n), zc, cmat, ao=0.8, clip=clip)
