@@ -105,18 +105,22 @@ def _colour_runs(cols: np.ndarray, tol: float) -> list[tuple[int, int, np.ndarra
     """(first, end, mean colour) of runs of consecutive facets within ``tol`` levels of the run's first.
 
     A run ends at the first facet whose colour differs from its first facet's by more than
-    ``tol`` in some channel. The pairwise differences are one numpy call and the search is on
-    plain floats: this runs some 20 times a frame, and per-facet numpy calls were most of its time.
+    ``tol`` in some channel (the colours are finite display values). The scan is on plain floats:
+    each facet is compared once, with its run's first; the (n, n, 3) table of all pairwise
+    differences it replaces cost ~37 µs for a 24-facet band, the scan ~5 µs (11 bands a frame).
     """
-    n = len(cols)
-    far = (np.abs(cols[:, None, :] - cols[None, :, :]).max(axis=2) > tol).tolist()
+    rows = cols.tolist()
+    n = len(rows)
     sums = np.vstack([np.zeros((1, 3)), np.cumsum(cols, axis=0)])
     bounds = []
     start = 0
     while start < n:
-        row = far[start]
+        r0, g0, b0 = rows[start]
         end = start + 1
-        while end < n and not row[end]:
+        while end < n:
+            r, g, b = rows[end]
+            if abs(r - r0) > tol or abs(g - g0) > tol or abs(b - b0) > tol:
+                break
             end += 1
         bounds.append((start, end))
         start = end
@@ -468,18 +472,37 @@ class SceneDrawer:
         """
         rings3d, normals, cents, zcs = _chamfer_geometry(cx, cy, r_rim, rho, z_rim, n, bands)
         # all the band edges in one projection
-        rings = self.c.project(rings3d.reshape(-1, 3)).reshape(bands + 1, n + 1, 2)
+        rings = self.c.project(rings3d.reshape(-1, 3))
         for b in range(bands):
-            P_o, P_i = rings[b], rings[b + 1]
             # shade the band now and paint runs of facets whose colours differ by at most three
             # levels (below the sensor noise) as one non-convex, simple polygon: a fraction of the fills
             cols = self.sh.shade(S.BLACK_PLASTIC, normals[b], cents[b], 0.9)
-            label_point = (cx, cy, zcs[b])
-            for i0, i1, col in _colour_runs(cols, 3.0):
-                run = np.concatenate([P_o[i0:i1 + 1], P_i[i0:i1 + 1][::-1]])
-                self.emit(run, S.BLACK_PLASTIC, normals[b, i0], cents[b, i0], 0.9, label_normal=Z_AXIS_OUT,
-                          label_point=label_point)
-                self._shaded[len(self._polys) - 1] = col
+            self._queue_runs(rings, b * (n + 1), (b + 1) * (n + 1), _colour_runs(cols, 3.0), normals[b], cents[b],
+                             (cx, cy, zcs[b]))
+
+    def _queue_runs(self, rings: np.ndarray, outer: int, inner: int, runs: list[tuple[int, int, np.ndarray]],
+                    normals: np.ndarray, cents: np.ndarray, label_point: tuple[float, float, float]) -> None:
+        """Queue a band's runs (already shaded) as ``emit`` would: facets i0..i1 of the outer edge, then
+        back along the inner one; ``rings`` holds all the band edges' pixels, ``outer``/``inner`` where
+        this band's two edges start in it.
+
+        All the runs' vertices are gathered by one fancy index and each run is a slice of it: per run
+        a concatenation and two slices cost ~7 µs, and a frame queues some 100 runs.
+        """
+        idx: list[int] = []
+        ends = []
+        for i0, i1, _ in runs:
+            idx.extend(range(outer + i0, outer + i1 + 1))
+            idx.extend(range(inner + i1, inner + i0 - 1, -1))
+            ends.append(len(idx))
+        pts = rings[idx]
+        start = 0
+        for (i0, _, col), end in zip(runs, ends):
+            self._shaded[len(self._polys)] = col
+            self._polys.append(pts[start:end])
+            self._mats.append(S.BLACK_PLASTIC)
+            self._rows.append((normals[i0], cents[i0], 0.9, None, Z_AXIS_OUT, label_point, 1))
+            start = end
 
     def pin(self, cx, cy, r, z_tip, z_base, mat: S.Material, clip: Clip, n: int,
             cap: tuple[float, float, S.Material] | None = None) -> None:
