@@ -327,16 +327,17 @@ class SceneDrawer:
             return
         zs = z_front + np.clip(depth_lit, 0.0, height)
         m = len(idx)
-        # facet k's lit top part (rows 2k) then its shadowed bottom part (rows 2k + 1), as drawn
-        quads = np.stack([self._quads(xy[idx], nxt[idx], np.full(m, z_front), zs),
-                          self._quads(xy[idx], nxt[idx], zs, np.full(m, z_back))], axis=1).reshape(2 * m, 4, 2)
-        pts = np.repeat(mid[idx], 2, axis=0)
-        pts = np.concatenate([pts, np.stack([0.5 * (z_front + zs), 0.5 * (zs + z_back)], axis=1).reshape(-1, 1)], axis=1)
-        fracs = np.repeat(lit_frac_rest, 2, axis=0)
-        fracs[1::2, key] = 0.0
+        # facet k's lit top part (rows 2k) then its shadowed bottom part (rows 2k + 1), as drawn,
+        # the parts that are there projected in one call
+        z0 = np.stack([np.full(m, z_front), zs], axis=1).ravel()
+        z1 = np.stack([zs, np.full(m, z_back)], axis=1).ravel()
         keep = np.stack([zs > z_front + 1e-3, zs < z_back - 1e-3], axis=1).ravel()
         two = np.repeat(idx, 2)[keep]
-        self._emit_facets(quads[keep], mat, normals[two], pts[keep], ao, fracs[keep], clip, lab_n, cent[two])
+        quads = self._quads(xy[two], nxt[two], z0[keep], z1[keep])
+        pts = np.concatenate([mid[two], (0.5 * (z0 + z1))[keep, None]], axis=1)
+        fracs = np.repeat(lit_frac_rest, 2, axis=0)
+        fracs[1::2, key] = 0.0
+        self._emit_facets(quads, mat, normals[two], pts, ao, fracs[keep], clip, lab_n, cent[two])
 
     def _quads(self, a: np.ndarray, b: np.ndarray, z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
         """(m, 4, 2) projected wall quads between x–y edges a→b and depths z0 → z1."""
@@ -509,9 +510,9 @@ class SceneDrawer:
         """A metal pin (cylinder) standing from ``z_base`` up to its tip at ``z_tip``."""
         ring = S.circle_xy(cx, cy, r, n)
         tip_pts, tip_centre = _lifted(ring, z_tip)
-        tip_px = self.c.project(tip_pts)
-        base_px = self.c.project(S.with_z(ring, z_base))
-        hull = convex_hull(np.concatenate([tip_px, base_px]))
+        both_px = self.c.project(np.concatenate([tip_pts, S.with_z(ring, z_base)]))  # tip and base in one call
+        tip_px = both_px[:len(tip_pts)]
+        hull = convex_hull(both_px)
         self.emit(hull, mat, (1.0, 0.0, 0.0), (cx + r, cy, 0.5 * (z_tip + z_base)), 0.5, None, clip,
                   label_normal=Z_AXIS_OUT, label_point=(cx, cy, 0.5 * (z_tip + z_base)))
         if r >= 1.5:  # thinner pins are 2–3 px wide: their silhouette in one shade is the picture
