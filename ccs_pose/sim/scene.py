@@ -13,7 +13,7 @@ from the rim down to where the opposite rim cuts the light off.
 from __future__ import annotations
 
 import dataclasses
-from functools import cache, lru_cache
+from functools import cache, cached_property, lru_cache
 from itertools import combinations
 from typing import Callable
 
@@ -24,7 +24,7 @@ from ..model import CIRCLES
 from . import socket3d as S
 from .car import Car, reflection_texture
 from .lighting import Shader
-from .raster import Canvas, clip_convex, clip_near, convex_hull
+from .raster import Canvas, clip_convex, clip_convex_many, clip_near, convex_hull
 
 Z_AXIS_OUT = np.array([0.0, 0.0, -1.0])
 """Normal of every face-parallel surface: towards the camera side (−z)."""
@@ -105,18 +105,22 @@ def _colour_runs(cols: np.ndarray, tol: float) -> list[tuple[int, int, np.ndarra
     """(first, end, mean colour) of runs of consecutive facets within ``tol`` levels of the run's first.
 
     A run ends at the first facet whose colour differs from its first facet's by more than
-    ``tol`` in some channel. The pairwise differences are one numpy call and the search is on
-    plain floats: this runs some 20 times a frame, and per-facet numpy calls were most of its time.
+    ``tol`` in some channel (the colours are finite display values). The scan is on plain floats:
+    each facet is compared once, with its run's first; the (n, n, 3) table of all pairwise
+    differences it replaces cost ~37 µs for a 24-facet band, the scan ~5 µs (11 bands a frame).
     """
-    n = len(cols)
-    far = (np.abs(cols[:, None, :] - cols[None, :, :]).max(axis=2) > tol).tolist()
+    rows = cols.tolist()
+    n = len(rows)
     sums = np.vstack([np.zeros((1, 3)), np.cumsum(cols, axis=0)])
     bounds = []
     start = 0
     while start < n:
-        row = far[start]
+        r0, g0, b0 = rows[start]
         end = start + 1
-        while end < n and not row[end]:
+        while end < n:
+            r, g, b = rows[end]
+            if abs(r - r0) > tol or abs(g - g0) > tol or abs(b - b0) > tol:
+                break
             end += 1
         bounds.append((start, end))
         start = end
@@ -147,9 +151,13 @@ def _lifted(xy: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _area(xy: np.ndarray) -> float:
-    """Area of a simple polygon (shoelace), in its units squared."""
+    """Area of a simple polygon (shoelace), in its units squared.
+
+    The next vertices by slicing (the arrays ``np.roll`` makes, without its ~5 µs of Python): the
+    small floors' lit shares call this ten times a frame.
+    """
     x, y = xy[:, 0], xy[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    return 0.5 * abs(float(np.dot(x, np.concatenate((y[1:], y[:1]))) - np.dot(y, np.concatenate((x[1:], x[:1])))))
 
 
 class SceneDrawer:
@@ -200,6 +208,27 @@ class SceneDrawer:
         self._rows.append((normal, point, ao, light_frac,
                            normal if label_normal is None else label_normal,
                            point if label_point is None else label_point, group))
+
+    def _emit_facets(self, quads: np.ndarray, mat: S.Material, normals: np.ndarray, points: np.ndarray, ao: float,
+                     fracs: np.ndarray | None, clip: Clip, label_normal: np.ndarray | None,
+                     label_points: np.ndarray) -> None:
+        """Queue (m, 4, 2) wall quads as ``emit`` one by one would (the same polygons, rows and order).
+
+        The quads and the clip are converted to float32 once for all facets instead of twice per
+        facet: prism walls are about 200 of the 330 patches of a frame.
+        """
+        if clip is None:
+            polys: list[np.ndarray | None] = list(quads)
+        else:
+            polys = clip_convex_many(quads, clip)
+        for k, poly in enumerate(polys):
+            if poly is None:
+                continue
+            n = normals[k]
+            self._polys.append(poly)
+            self._mats.append(mat)
+            self._rows.append((n, points[k], ao, None if fracs is None else fracs[k],
+                               n if label_normal is None else label_normal, label_points[k], 1))
 
     def flush(self) -> None:
         """Shade all queued patches per material, label their planes, paint far to near."""
@@ -286,8 +315,7 @@ class SceneDrawer:
             split = self._wall_split(normals[idx], cent[idx], shadow_chord, height)
         if split is None:
             quads = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), np.full(len(idx), z_back))
-            for k, i in enumerate(idx):
-                self.emit(quads[k], mat, normals[i], cent[i], ao, None, clip, label_normal=lab_n)
+            self._emit_facets(quads, mat, normals[idx], cent[idx], ao, None, clip, lab_n, cent[idx])
             return
         depth_lit, lit_frac_rest = split
         key = self._key_light
@@ -295,22 +323,21 @@ class SceneDrawer:
             frac = lit_frac_rest.copy()
             frac[:, key] = np.clip(depth_lit / max(height, 1e-6), 0.0, 1.0)
             quads = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), np.full(len(idx), z_back))
-            for k, i in enumerate(idx):
-                self.emit(quads[k], mat, normals[i], cent[i], ao, frac[k], clip, label_normal=lab_n)
+            self._emit_facets(quads, mat, normals[idx], cent[idx], ao, frac, clip, lab_n, cent[idx])
             return
         zs = z_front + np.clip(depth_lit, 0.0, height)
-        top = self._quads(xy[idx], nxt[idx], np.full(len(idx), z_front), zs)
-        bottom = self._quads(xy[idx], nxt[idx], zs, np.full(len(idx), z_back))
-        for k, i in enumerate(idx):
-            if zs[k] > z_front + 1e-3:
-                p = np.array([mid[i, 0], mid[i, 1], 0.5 * (z_front + zs[k])])
-                self.emit(top[k], mat, normals[i], p, ao, lit_frac_rest[k], clip, label_normal=lab_n,
-                          label_point=cent[i])
-            if zs[k] < z_back - 1e-3:
-                frac = lit_frac_rest[k].copy()
-                frac[key] = 0.0
-                p = np.array([mid[i, 0], mid[i, 1], 0.5 * (zs[k] + z_back)])
-                self.emit(bottom[k], mat, normals[i], p, ao, frac, clip, label_normal=lab_n, label_point=cent[i])
+        m = len(idx)
+        # facet k's lit top part (rows 2k) then its shadowed bottom part (rows 2k + 1), as drawn,
+        # the parts that are there projected in one call
+        z0 = np.stack([np.full(m, z_front), zs], axis=1).ravel()
+        z1 = np.stack([zs, np.full(m, z_back)], axis=1).ravel()
+        keep = np.stack([zs > z_front + 1e-3, zs < z_back - 1e-3], axis=1).ravel()
+        two = np.repeat(idx, 2)[keep]
+        quads = self._quads(xy[two], nxt[two], z0[keep], z1[keep])
+        pts = np.concatenate([mid[two], (0.5 * (z0 + z1))[keep, None]], axis=1)
+        fracs = np.repeat(lit_frac_rest, 2, axis=0)
+        fracs[1::2, key] = 0.0
+        self._emit_facets(quads, mat, normals[two], pts, ao, fracs[keep], clip, lab_n, cent[two])
 
     def _quads(self, a: np.ndarray, b: np.ndarray, z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
         """(m, 4, 2) projected wall quads between x–y edges a→b and depths z0 → z1."""
@@ -322,11 +349,16 @@ class SceneDrawer:
         pts[:, 3, :2], pts[:, 3, 2] = a, z1
         return self.c.project(pts.reshape(-1, 3)).reshape(m, 4, 2)
 
-    @property
+    @cached_property
     def _key_light(self) -> int:
-        """Index of the strongest light (its shadow line is drawn sharp)."""
-        E = [sum(lt.irradiance) for lt in self.sh.lighting.lights]
-        return int(np.argmax(E))
+        """Index of the strongest light (its shadow line is drawn sharp); the frame's lights are fixed,
+        so it is found once, not on each of the walls that ask."""
+        return int(np.argmax(self._light_power))
+
+    @cached_property
+    def _light_power(self) -> np.ndarray:
+        """(L,) each light's summed irradiance, for the key light and the crescents (eight floors a frame)."""
+        return np.array([sum(lt.irradiance) for lt in self.sh.lighting.lights])
 
     def _wall_split(self, normals, cents, chord_d, height):
         """Depth below the rim to which each inner-wall facet is lit by the key light.
@@ -338,9 +370,10 @@ class SceneDrawer:
         """
         dirs, _ = self.sh.light_dirs(cents)
         lz = -dirs[:, :, 2]
-        lxy = np.linalg.norm(dirs[:, :, :2], axis=2)
-        cosang = np.einsum("kj,klj->kl", normals[:, :2], dirs[:, :, :2]) / (lxy + 1e-12)
-        chord = chord_d * np.clip(cosang, 0.0, None)
+        dxy = dirs[:, :, :2]
+        lxy = np.sqrt(np.add.reduce(dxy * dxy, axis=2))  # np.linalg.norm(dxy, axis=2)'s arithmetic
+        cosang = np.einsum("kj,klj->kl", normals[:, :2], dxy) / (lxy + 1e-12)
+        chord = chord_d * np.maximum(cosang, 0.0)  # what np.clip(cosang, 0.0, None) runs
         tan = lxy / np.maximum(lz, 1e-6)
         lit_depth = np.where(lz > 0, chord / np.maximum(tan, 1e-6), 0.0)
         frac = np.clip(lit_depth / max(height, 1e-6), 0.0, 1.0)
@@ -416,7 +449,7 @@ class SceneDrawer:
         """Light index → the floor's lit lens (x–y, mm) for the (up to three) strongest lamps."""
         centre = np.array([[cx, cy, z_floor]])
         dirs, fall = self.sh.light_dirs(centre)
-        strength = np.array([sum(lt.irradiance) for lt in self.sh.lighting.lights]) * fall[0] * np.clip(-dirs[0, :, 2], 0, None)
+        strength = self._light_power * fall[0] * np.maximum(-dirs[0, :, 2], 0)  # np.clip(.., 0, None) runs maximum
         lits: dict[int, np.ndarray] = {}
         for j in np.flatnonzero(strength > 0.02 * max(strength.max(), 1e-9))[:3]:
             d = dirs[0, j]
@@ -440,31 +473,51 @@ class SceneDrawer:
         """
         rings3d, normals, cents, zcs = _chamfer_geometry(cx, cy, r_rim, rho, z_rim, n, bands)
         # all the band edges in one projection
-        rings = self.c.project(rings3d.reshape(-1, 3)).reshape(bands + 1, n + 1, 2)
+        rings = self.c.project(rings3d.reshape(-1, 3))
         for b in range(bands):
-            P_o, P_i = rings[b], rings[b + 1]
             # shade the band now and paint runs of facets whose colours differ by at most three
             # levels (below the sensor noise) as one non-convex, simple polygon: a fraction of the fills
             cols = self.sh.shade(S.BLACK_PLASTIC, normals[b], cents[b], 0.9)
-            label_point = (cx, cy, zcs[b])
-            for i0, i1, col in _colour_runs(cols, 3.0):
-                run = np.concatenate([P_o[i0:i1 + 1], P_i[i0:i1 + 1][::-1]])
-                self.emit(run, S.BLACK_PLASTIC, normals[b, i0], cents[b, i0], 0.9, label_normal=Z_AXIS_OUT,
-                          label_point=label_point)
-                self._shaded[len(self._polys) - 1] = col
+            self._queue_runs(rings, b * (n + 1), (b + 1) * (n + 1), _colour_runs(cols, 3.0), normals[b], cents[b],
+                             (cx, cy, zcs[b]))
+
+    def _queue_runs(self, rings: np.ndarray, outer: int, inner: int, runs: list[tuple[int, int, np.ndarray]],
+                    normals: np.ndarray, cents: np.ndarray, label_point: tuple[float, float, float]) -> None:
+        """Queue a band's runs (already shaded) as ``emit`` would: facets i0..i1 of the outer edge, then
+        back along the inner one; ``rings`` holds all the band edges' pixels, ``outer``/``inner`` where
+        this band's two edges start in it.
+
+        All the runs' vertices are gathered by one fancy index and each run is a slice of it: per run
+        a concatenation and two slices cost ~7 µs, and a frame queues some 100 runs.
+        """
+        idx: list[int] = []
+        ends = []
+        for i0, i1, _ in runs:
+            idx.extend(range(outer + i0, outer + i1 + 1))
+            idx.extend(range(inner + i1, inner + i0 - 1, -1))
+            ends.append(len(idx))
+        pts = rings[idx]
+        start = 0
+        for (i0, _, col), end in zip(runs, ends):
+            self._shaded[len(self._polys)] = col
+            self._polys.append(pts[start:end])
+            self._mats.append(S.BLACK_PLASTIC)
+            self._rows.append((normals[i0], cents[i0], 0.9, None, Z_AXIS_OUT, label_point, 1))
+            start = end
 
     def pin(self, cx, cy, r, z_tip, z_base, mat: S.Material, clip: Clip, n: int,
             cap: tuple[float, float, S.Material] | None = None) -> None:
         """A metal pin (cylinder) standing from ``z_base`` up to its tip at ``z_tip``."""
         ring = S.circle_xy(cx, cy, r, n)
-        tip_px = self.c.project(S.with_z(ring, z_tip))
-        base_px = self.c.project(S.with_z(ring, z_base))
-        hull = convex_hull(np.concatenate([tip_px, base_px]))
+        tip_pts, tip_centre = _lifted(ring, z_tip)
+        both_px = self.c.project(np.concatenate([tip_pts, S.with_z(ring, z_base)]))  # tip and base in one call
+        tip_px = both_px[:len(tip_pts)]
+        hull = convex_hull(both_px)
         self.emit(hull, mat, (1.0, 0.0, 0.0), (cx + r, cy, 0.5 * (z_tip + z_base)), 0.5, None, clip,
                   label_normal=Z_AXIS_OUT, label_point=(cx, cy, 0.5 * (z_tip + z_base)))
         if r >= 1.5:  # thinner pins are 2–3 px wide: their silhouette in one shade is the picture
             self.prism_sides(ring, z_tip, z_base, mat, outward=True, ao=0.5, clip=clip, exact_planes=False)
-        self.flat(ring, z_tip, mat, ao=0.8, clip=clip)
+        self.emit(tip_px, mat, Z_AXIS_OUT, tip_centre, 0.8, None, clip)  # the tip: flat(ring, z_tip), projected once
         if cap is not None:
             rc, zc, cmat = cap
             self.flat(S.circle_xy(cx, cy, rc, n), zc, cmat, ao=0.8, clip=clip)
