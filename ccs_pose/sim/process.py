@@ -1,7 +1,7 @@
 """The simulator rendering in a child process, frames handed over through shared memory.
 
-A 1280×720 scene costs ~26 ms of Python and OpenCV on one core; in the live loop the
-pipeline and the logging need the same core for another ~17 ms, so one thread cannot
+A 1280×720 scene costs ~20–25 ms of Python and OpenCV on one core; in the live loop the
+pipeline and the logging need the same core for another ~15 ms, so one thread cannot
 reach 30 frames/s however it is arranged (the GIL serialises a render thread). A child
 process renders frame i + 1, i + 2 while the parent works on frame i. The pixels do not
 go through a pipe (6.5 MB pickled per frame costs as much as it saves): the child writes
