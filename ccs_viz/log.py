@@ -110,7 +110,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
     if frame.depth_mm is not None:
         h, w = frame.depth_mm.shape
         values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h)
-        values.update({f"depth_plane{k}": _u16_array(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
+        values.update({f"depth_plane{k}": _arrow_view(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
         rec.log(paths.DEPTH_VIEW, rr.DepthImage(depth_preview(frame.depth_mm), meter=1000.0))
     else:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
@@ -131,7 +131,7 @@ def image_u8(img: np.ndarray, color_model: str) -> Any:
     from rerun.components import ImageBufferBatch
 
     flat = np.ascontiguousarray(img, dtype=np.uint8).reshape(-1)
-    buf = pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), _u8_array(flat),
+    buf = pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), _arrow_view(flat),
                                    type=ImageBufferBatch._ARROW_DATATYPE)
     fmt = rr.components.ImageFormat(width=img.shape[1], height=img.shape[0], color_model=color_model,
                                     channel_datatype="U8")
@@ -150,18 +150,12 @@ def _arrow(v: Any) -> Any:
     return v
 
 
-def _u8_array(a: np.ndarray) -> Any:
-    """A pyarrow uint8 array over the array's own memory: AnyValues takes it as is (no parsing, no copy)."""
+def _arrow_view(a: np.ndarray) -> Any:
+    """A pyarrow array of a's dtype over a's own memory (contiguous, 1-D): Rerun takes it as is
+    (no parsing, no copy)."""
     import pyarrow as pa
 
-    return pa.Array.from_buffers(pa.uint8(), a.size, [None, pa.py_buffer(a)])
-
-
-def _u16_array(a: np.ndarray) -> Any:
-    """A pyarrow uint16 array over the array's own memory: AnyValues takes it as is (no parsing, no copy)."""
-    import pyarrow as pa
-
-    return pa.Array.from_buffers(pa.uint16(), a.size, [None, pa.py_buffer(a)])
+    return pa.Array.from_buffers(pa.from_numpy_dtype(a.dtype), a.size, [None, pa.py_buffer(a)])
 
 
 def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:

@@ -190,8 +190,7 @@ def test_recordings_with_the_older_byte_plane_depth_still_replay_exactly(tmp_pat
         d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint8).reshape(-1, 4)
         return [np.ascontiguousarray(d[:, k]) for k in range(4)]
 
-    monkeypatch.setattr(log, "depth_planes", byte_planes)
-    monkeypatch.setattr(log, "_u16_array", log._u8_array)
+    monkeypatch.setattr(log, "depth_planes", byte_planes)  # uint8 planes: logged as uint8 arrays
     monkeypatch.setattr(paths, "DEPTH_ENCODING", "float32-byte-planes")
     out = tmp_path / "old.rrd"
     f = _odd_frames()[0]
