@@ -33,7 +33,28 @@ Clip = np.ndarray | None
 Contents = Callable[[np.ndarray | None], None]
 
 
-_PRISMS: dict[tuple[int, bool], tuple[np.ndarray, ...]] = {}
+_FIXED: dict[tuple, tuple] = {}
+"""Geometry derived from the fixed outlines, by (function, id of the outline, argument)."""
+
+
+def _per_fixed_outline(make: Callable[[np.ndarray, object], tuple], xy: np.ndarray, arg: object) -> tuple:
+    """``make(xy, arg)``, computed once for the fixed outlines of ``socket3d`` (read-only and
+    cached there) and afresh for any other; the arrays it returns are made read-only too.
+
+    Keyed by the outline's id: the entry keeps the outline alive, so no other array can take
+    its id while the entry exists.
+    """
+    if xy.flags.writeable:
+        return make(xy, arg)
+    key = (make, id(xy), arg)
+    hit = _FIXED.get(key)
+    if hit is None:
+        out = make(xy, arg)
+        for a in out:
+            if isinstance(a, np.ndarray) and a is not xy:
+                a.setflags(write=False)
+        hit = _FIXED[key] = (xy, out)
+    return hit[1]
 
 
 @lru_cache(maxsize=None)
@@ -47,9 +68,10 @@ def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarr
 
     Cached for the fixed (read-only, cached) outlines of ``socket3d``; computed afresh for others.
     """
-    key = (id(xy), outward)
-    if not xy.flags.writeable and key in _PRISMS:
-        return _PRISMS[key]  # type: ignore[return-value]
+    return _per_fixed_outline(_make_prism_geometry, xy, outward)  # type: ignore[return-value]
+
+
+def _make_prism_geometry(xy: np.ndarray, outward: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     xy = np.asarray(xy, np.float64)
     nxt = np.roll(xy, -1, axis=0)
     mid = 0.5 * (xy + nxt)
@@ -60,12 +82,7 @@ def _prism_geometry(xy: np.ndarray, outward: bool) -> tuple[np.ndarray, np.ndarr
     nrm[flip] *= -1.0
     if not outward:
         nrm = -nrm
-    out = (xy, nxt, mid, np.concatenate([nrm, np.zeros((len(nrm), 1))], axis=1))
-    if not xy.flags.writeable:
-        for a in out[1:]:
-            a.setflags(write=False)  # cached: read-only like the outline (and ``_lifted`` caches on it)
-        _PRISMS[key] = out
-    return out
+    return xy, nxt, mid, np.concatenate([nrm, np.zeros((len(nrm), 1))], axis=1)
 
 
 @cache
@@ -129,25 +146,17 @@ def _colour_runs(cols: np.ndarray, tol: float) -> list[tuple[int, int, np.ndarra
     return [(i0, i1, means[k]) for k, (i0, i1) in enumerate(bounds)]
 
 
-_LIFTED: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
 def _lifted(xy: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 3) outline ``xy`` at depth z and its mean point; cached (read-only) for the fixed outlines.
+    """(n, 3) outline ``xy`` at depth z and its mean point; cached for the fixed outlines.
 
     Some 50 face-parallel patches a frame lift the same cached outlines to the same depths.
-    The cache keeps ``xy`` itself alive, so its id cannot be reused by another array.
     """
-    key = (id(xy), z)
-    if not xy.flags.writeable and key in _LIFTED:
-        return _LIFTED[key][1:]
+    return _per_fixed_outline(_make_lifted, xy, z)  # type: ignore[return-value]
+
+
+def _make_lifted(xy: np.ndarray, z: object) -> tuple[np.ndarray, np.ndarray]:
     pts = S.with_z(xy, z)
-    centre = pts.mean(axis=0)
-    if not xy.flags.writeable:
-        pts.setflags(write=False)
-        centre.setflags(write=False)
-        _LIFTED[key] = (xy, pts, centre)
-    return pts, centre
+    return pts, pts.mean(axis=0)
 
 
 def _area(xy: np.ndarray) -> float:
