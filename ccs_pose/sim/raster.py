@@ -160,22 +160,21 @@ def unique_rows(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def clip_convex(poly: np.ndarray, clip: np.ndarray) -> np.ndarray | None:
     """Intersection of two convex pixel polygons, or None when they do not overlap."""
-    area, inter = cv2.intersectConvexConvex(np.asarray(poly, np.float32).reshape(-1, 1, 2),
-                                            np.asarray(clip, np.float32).reshape(-1, 1, 2))
-    if area <= 1e-3 or inter is None or len(inter) < 3:
-        return None
-    return inter.reshape(-1, 2).astype(np.float64)
+    return _intersect(np.asarray(poly, np.float32).reshape(-1, 1, 2), np.asarray(clip, np.float32).reshape(-1, 1, 2))
 
 
 def clip_convex_many(polys: np.ndarray, clip: np.ndarray) -> list[np.ndarray | None]:
     """``clip_convex`` of each of (m, n, 2) polygons with one clip: the float32 conversions happen once."""
-    polys32 = np.asarray(polys, np.float32)
     clip32 = np.asarray(clip, np.float32).reshape(-1, 1, 2)
-    out: list[np.ndarray | None] = []
-    for poly in polys32:
-        area, inter = cv2.intersectConvexConvex(poly, clip32)
-        out.append(None if area <= 1e-3 or inter is None or len(inter) < 3 else inter.reshape(-1, 2).astype(np.float64))
-    return out
+    return [_intersect(poly, clip32) for poly in np.asarray(polys, np.float32)]
+
+
+def _intersect(poly32: np.ndarray, clip32: np.ndarray) -> np.ndarray | None:
+    """``clip_convex`` on float32 polygons."""
+    area, inter = cv2.intersectConvexConvex(poly32, clip32)
+    if area <= 1e-3 or inter is None or len(inter) < 3:
+        return None
+    return inter.reshape(-1, 2).astype(np.float64)
 
 
 def clip_near(canvas: Canvas, pts: np.ndarray) -> np.ndarray:
