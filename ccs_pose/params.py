@@ -87,6 +87,11 @@ class Params:
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
     """Robust: 1 = correct PnP's tilt and distance with the depth map's face plane (needs depth)."""
+    depth_plane_flange: int = 1
+    """Robust: 1 = the face plane also samples the housing flange round the inlet (parallel to
+    the face; on the modelled inlet 8 mm behind it, but its offset is fitted, not assumed).
+    It reaches twice as far to the sides as the face, so the depth shows the yaw twice as
+    well. 0 for an inlet without a flat flange, or one hidden by the car's pocket."""
     depth_plane_sigma_floor_deg: float = 0.3
     """Robust: σ added (in quadrature) to the face plane's own σ of its normal, for what the
     fit cannot see (a face not quite flat, depth biased near the bores' edges)."""
@@ -227,8 +232,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
-    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "track", "track_skip_candidates",
-                 "boxes_first"):
+    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "depth_plane_flange", "track",
+                 "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 < p.min_edge_support <= 1:

@@ -7,6 +7,9 @@ its final approach. The depth map measures the same tilt to first order: 5° acr
 the face is 5 mm of depth. Sampling the depth only where the model has face (the top
 of the J1772 ring and the DC boss around the bores, both in the plane z = 0), at the
 pixels the current pose predicts, keeps the bores, pins and background out of the fit.
+The housing flange round the inlet is parallel to the face and reaches twice as far to
+the sides, so sampling it as well halves the yaw's σ (the face is 50 mm wide but 90 mm
+tall); its distance behind the face is fitted, not assumed, so only its direction counts.
 
 The plane then corrects PnP's pose as a measurement with its own covariance
 (``update_with_plane``): stereo errors are correlated over a matcher's window and more, so
@@ -35,13 +38,47 @@ FACE_POINTS_MM = np.vstack([_annulus(0.0, -1.76, 16.8, 18.5, 48), _annulus(-12.6
                             _annulus(12.67, 39.79, 10.4, 12.0, 32)])
 """Points of the socket frame on the face (z = 0) away from every bore's rim."""
 
+FLANGE_Z_MM = 8.0
+"""The housing flange the inlet is screwed to: parallel to the face, this far behind it."""
+
+
+def _flange_points(step: float = 2.5, margin: float = 4.0, clear: float = 5.0) -> np.ndarray:
+    """Grid points on the flange (the rounded rectangle 84 × 112 mm around the inlet), ``margin``
+    inside its edge and ``clear`` outside the inlet body that stands on it (the hull of the
+    shroud ring and the DC boss, 3 mm wider, as on the modelled inlet), away from its screws."""
+    ring = [(0.0 + 25.0 * math.cos(a), -1.76 + 25.0 * math.sin(a)) for a in np.linspace(0, 2 * np.pi, 48)]
+    boss = [(x + 15.7 * math.cos(a), 39.79 + 15.7 * math.sin(a)) for x in (-12.67, 12.67)
+            for a in np.linspace(0, 2 * np.pi, 24)]
+    body = cv2.convexHull(np.array(ring + boss, np.float32))
+    keep = []
+    for x in np.arange(-42.0 + margin, 42.0 - margin + 1e-9, step):
+        for y in np.arange(17.0 - 56.0 + margin, 17.0 + 56.0 - margin + 1e-9, step):
+            cx, cy = min(max(x, -32.0), 32.0), min(max(y, -29.0), 63.0)  # rounded corners (10 mm)
+            if math.hypot(x - cx, y - cy) > 10.0 - margin:
+                continue
+            if cv2.pointPolygonTest(body, (float(x), float(y)), True) > -clear:
+                continue
+            if min(math.hypot(x - sx, y - sy) for sx in (-35.0, 35.0) for sy in (-32.0, 66.0)) < 6.0:
+                continue
+            keep.append((x, y, FLANGE_Z_MM))
+    return np.array(keep)
+
+
+FLANGE_POINTS_MM = _flange_points()
+"""Points on the flange, at ``FLANGE_Z_MM``: twice as far out to the sides as the face's (RMS 29 mm
+against 14), where a turn about the vertical axis (the yaw) shows most in the depth."""
+_SAMPLES_MM = np.vstack([FACE_POINTS_MM, FLANGE_POINTS_MM])
+_LEVELS = np.concatenate([np.zeros(len(FACE_POINTS_MM), np.intp), np.ones(len(FLANGE_POINTS_MM), np.intp)])
+"""Face points (level 0) then flange points (level 1): the flange's are a slice off the end."""
+
 
 @dataclass(frozen=True)
 class FacePlane:
     normal: np.ndarray
     """Unit normal in the camera frame, pointing away from the camera (like the socket's z axis)."""
     offset_mm: float
-    """n · X = offset for points X on the plane."""
+    """n · X = offset for points X on the face; NaN when only the flange had depth (its
+    offset from the face is a model's guess, so it gives the tilt alone)."""
     sigma_rad: float
     """Standard deviation of the normal's direction about its worse-determined axis."""
     n_points: int
@@ -49,19 +86,24 @@ class FacePlane:
     normal_cov: np.ndarray
     """3×3 covariance (rad², camera frame, rank 2) of the normal's direction: the tilt about
     the face's long axis is worse determined than about its short one."""
+    n_flange: int = 0
+    """How many of the points were on the flange."""
 
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
-                   min_points: int = 30, cell_px: int = 1) -> FacePlane | None:
+                   min_points: int = 30, cell_px: int = 1, flange: bool = True) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
 
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
     widens the normal's σ by √(points per occupied cell).
+    ``flange``: also sample the housing flange. It is parallel to the face but its distance
+    behind it differs between inlets, so each of the two has its own offset and they share
+    only the normal.
     """
-    px, X = _face_samples(depth_mm, intr, rvec, tvec)
+    px, X, level = _face_samples(depth_mm, intr, rvec, tvec, flange)
     if len(X) < min_points:
         return None
-    n, c, w, V, sigma, keep = _trimmed_plane(X, min_points)
+    n, offsets, w, V, sigma, keep = _trimmed_plane(X, level, min_points)
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
     # the matcher's window, so only one point per window-sized cell counts as independent.
@@ -71,51 +113,73 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     lam = np.maximum(w[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
-    return FacePlane(n, float(n @ c), sigma_n, n_kept, sigma, cov)
+    return FacePlane(n, offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep & (level == 1))))
 
 
-def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
-                  tvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(pixels (N, 2), camera-frame points (N, 3) mm) of the valid depth where the pose puts the face points.
+def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
+                  flange: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(pixels (N, 2), camera-frame points (N, 3) mm, level (N,): 0 face, 1 flange) of the valid
+    depth where the pose puts the face points (and the flange's).
 
     The image columns are handled one by one: on 1-D arrays each step is a single fast loop,
     where the (N, 2) forms broadcast and stride (the same arithmetic, the same values).
     """
+    P = _SAMPLES_MM if flange else FACE_POINTS_MM
+    level = _LEVELS[:len(P)]
     if intr.distorted:
-        uv, _ = cv2.projectPoints(FACE_POINTS_MM.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
+        uv, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
                                   np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
         u, v = uv[:, 0, 0], uv[:, 0, 1]
     else:  # rectified (ZED, RealSense, the simulator): the pinhole alone
-        X = FACE_POINTS_MM @ cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0].T + np.reshape(tvec, (1, 3))
+        X = P @ cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0].T + np.reshape(tvec, (1, 3))
         u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
     pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
     img_h, img_w = depth_mm.shape
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
-    pu, pv = pu[on], pv[on]
+    pu, pv, level = pu[on], pv[on], level[on]
     z = depth_mm[pv, pu].astype(np.float64)
     good = z > 0  # False for NaN too
-    pu, pv, z = pu[good], pv[good], z[good]
+    pu, pv, z, level = pu[good], pv[good], z[good], level[good]
     X = np.empty((len(z), 3))
     X[:, 0] = (pu - intr.cx) * (z / intr.fx)
     X[:, 1] = (pv - intr.cy) * (z / intr.fy)
     X[:, 2] = z
-    return np.column_stack([pu, pv]), X
+    return np.column_stack([pu, pv]), X, level
 
 
-def _trimmed_plane(X: np.ndarray, min_points: int):
-    """Plane through the points, refitted up to three times on those within 2.5 σ (at least 0.5 mm).
+_UPPER = np.triu_indices(3)
+"""The six distinct entries of a symmetric 3×3 (row, column) ..."""
+_FULL = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+"""... and the full matrix, row-major, from them."""
 
-    Returns (unit normal, centroid, scatter eigenvalues ascending, eigenvectors as columns,
-    residual σ, kept mask).
+
+def _trimmed_plane(X: np.ndarray, level: np.ndarray, min_points: int):
+    """Parallel planes through each level's points (one normal, an offset each), refitted up to
+    three times on the points within 2.5 σ (at least 0.5 mm).
+
+    Returns (unit normal, offsets by level (NaN for a level without points), scatter
+    eigenvalues ascending, eigenvectors as columns, residual σ, kept mask).
     """
-    keep = np.ones(len(X), bool)
+    N = len(X)
+    ref = X[N // 2].copy()  # centred on any of the points, the sums lose nothing to the 200–600 mm distance
+    Xt = (X - ref).T.copy()  # (3, N): contiguous rows make the products below fast
+    face = (level == 0).astype(np.float64)
+    flange = 1.0 - face
+    # one row per quantity a fit sums, one column per point: its coordinates by level, its level,
+    # its outer product; a fit on any subset is then one matrix–vector product
+    F = np.empty((14, N))
+    F[0:3], F[3:6], F[6], F[7] = Xt * face, Xt * flange, face, flange
+    F[8:14] = Xt[_UPPER[0]] * Xt[_UPPER[1]]
+    keep = np.ones(N, bool)
     for _ in range(3):
-        Xk = X[keep]
-        c = Xk.sum(axis=0) / len(Xk)
-        D = Xk - c
-        w, V = np.linalg.eigh(D.T @ D)  # ascending: the normal is the smallest axis of the scatter
-        n = V[:, 0]
-        res = X @ n - float(c @ n)
+        s = F @ keep.astype(np.float64)
+        m = s[6:8]
+        cl = s[:6].reshape(2, 3) / np.maximum(m, 1.0)[:, None]  # each level's centroid
+        S = s[8:][_FULL].reshape(3, 3) - s[:3, None] * cl[0] - s[3:6, None] * cl[1]  # the scatter about them
+        _, vals, vecs = cv2.eigen(S)  # descending, as rows: its smallest axis is the normal
+        n = vecs[2]
+        off = cl @ n
+        res = n @ Xt - (off[0] * face + off[1] * flange)
         rk = res[keep]
         sigma = math.sqrt(float(rk @ rk) / len(rk))
         new = np.abs(res) < max(2.5 * sigma, 0.5)
@@ -123,9 +187,11 @@ def _trimmed_plane(X: np.ndarray, min_points: int):
         if n_new < min_points or (n_new == len(rk) and np.array_equal(new, keep)):
             break
         keep = new
+    w, V = vals.ravel()[::-1], vecs[::-1].T
     if n[2] < 0:
         n = -n
-    return n, c, w, V, sigma, keep
+    offsets = [float(n @ (cl[j] + ref)) if m[j] > 0 else math.nan for j in (0, 1)]
+    return n, offsets, w, V, sigma, keep
 
 
 def _independent(px: np.ndarray, cell: int, width: int) -> int:

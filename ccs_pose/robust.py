@@ -189,7 +189,7 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     for what, H0, good, refresh in shortcuts:
         look_from = None
         if refresh and frame.depth_mm is not None:
-            look_from = tilted_box_pose(frame, H0)
+            look_from = tilted_box_pose(frame, H0, flange=bool(p.depth_plane_flange))
         with _timed(tr, "pnp"):
             out = _measure_and_solve(tr, frame, p, H0, prior, refresh_all=refresh, look_from=look_from)
         out.notes.pop("blur", None)
@@ -246,7 +246,8 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     return out
 
 
-def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
+def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
+                    flange: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
     """The boxes' similarity as a pose, tilted to the depth map's face plane.
 
     The boxes give where the socket is, how large and how rolled, but they cannot show a tilt;
@@ -266,8 +267,8 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True) -> 
                      [0.0, 0.0, 1.0]]), ray * z
     for _ in range(3):  # a steep face seen as frontal puts samples in the bores: sample again where it is
         rv, _ = cv2.Rodrigues(R)
-        plane = fit_face_plane(frame.depth_mm, intr, rv.ravel(), t)
-        if plane is None or plane.normal @ ray <= 1e-3:
+        plane = fit_face_plane(frame.depth_mm, intr, rv.ravel(), t, flange=flange)
+        if plane is None or plane.normal @ ray <= 1e-3 or not math.isfinite(plane.offset_mm):
             return None
         tilt = math.degrees(math.acos(float(np.clip(R[:, 2] @ plane.normal, -1.0, 1.0))))
         R, t = align_normal(R, plane.normal), ray * (plane.offset_mm / float(plane.normal @ ray))
@@ -298,7 +299,8 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
     if len(cids) < 2:
         return None
     ks = np.asarray(ks)
-    look = tilted_box_pose(frame, plane_map({c: centres[c] for c in cids}), roll_to_boxes=False)
+    look = tilted_box_pose(frame, plane_map({c: centres[c] for c in cids}), roll_to_boxes=False,
+                           flange=bool(p.depth_plane_flange))
     if look is None:
         return None
     R0, t0 = look
@@ -509,7 +511,8 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
     """
     from .plane import fit_face_plane, tilt_sigma, update_with_plane
 
-    plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px)
+    plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
+                           flange=bool(p.depth_plane_flange))
     if plane is None:
         tr.notes["plane"] = "too few valid depth samples on the face"
         return rvec, tvec, cov
@@ -518,10 +521,11 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
                            p.depth_plane_sigma_mm, DISTANCE_GATE_SIGMA)
     tr.notes["plane"] = {"normal": plane.normal.round(6).tolist(), "points": plane.n_points,
+                         "flange_points": plane.n_flange,
                          "rms_mm": round(plane.rms_mm, 3), "sigma_deg": round(math.degrees(s_dep), 4),
                          "pnp_sigma_deg": round(math.degrees(tilt_sigma(R, cov[:3, :3])), 4),
                          "disagreement_deg": round(up.tilt_gap_deg, 3),
-                         "distance_gap_mm": round(up.distance_gap_mm, 3), "distance_used": up.distance_used,
+                         "distance_gap_mm": round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None, "distance_used": up.distance_used,
                          "moved_deg": round(rotation_angle_deg(R, R_from_rvec(up.rvec)), 3),
                          "moved_mm": round(float(np.linalg.norm(np.asarray(up.tvec) - np.ravel(tvec))), 3)}
     return up.rvec, up.tvec, up.covariance

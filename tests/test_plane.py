@@ -16,15 +16,18 @@ R_TRUE = rotation_from_euler_deg(8.0, -10.0, 3.0)
 T_TRUE = np.array([10.0, -5.0, 380.0])
 
 
-def _plane_depth(rng: np.random.Generator, sigma_mm: float, grid_px: int = 8) -> np.ndarray:
-    """Depth of the socket's face plane, with noise correlated like a stereo matcher's:
-    independent on a grid_px grid, bilinearly upsampled."""
+def _stereo_noise(rng: np.random.Generator, sigma_mm: float, grid_px: int = 8) -> np.ndarray:
+    """Depth noise correlated like a stereo matcher's: independent on a grid_px grid, bilinearly upsampled."""
+    coarse = rng.normal(0.0, sigma_mm, (720 // grid_px + 1, 1280 // grid_px + 1)).astype(np.float32)
+    return cv2.resize(coarse, None, fx=grid_px, fy=grid_px, interpolation=cv2.INTER_LINEAR)[:720, :1280]
+
+
+def _plane_depth(rng: np.random.Generator, sigma_mm: float) -> np.ndarray:
+    """Depth of the socket's face plane, with stereo noise."""
     v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
     n, d = R_TRUE[:, 2], float(R_TRUE[:, 2] @ T_TRUE)
     z = d / (n[0] * (u - INTR.cx) / INTR.fx + n[1] * (v - INTR.cy) / INTR.fy + n[2])
-    coarse = rng.normal(0.0, sigma_mm, (720 // grid_px + 1, 1280 // grid_px + 1)).astype(np.float32)
-    noise = cv2.resize(coarse, None, fx=grid_px, fy=grid_px, interpolation=cv2.INTER_LINEAR)[:720, :1280]
-    return (z + noise).astype(np.float32)
+    return (z + _stereo_noise(rng, sigma_mm)).astype(np.float32)
 
 
 def _mahalanobis2(plane: FacePlane) -> float:
@@ -44,6 +47,43 @@ def test_face_plane_sigma_is_honest_for_correlated_depth_noise():
     assert np.mean(m2[1]) > 8.0
     # one sample per correlated cell: errors the size the plane says
     assert 0.7 < np.mean(m2[16]) < 4.0
+
+
+def _face_and_flange_depth(rng: np.random.Generator, sigma_mm: float, flange_behind_mm: float) -> np.ndarray:
+    """Stereo depth of the inlet in front of its flange: pixels that see the ring (r ≤ 22 mm) or the
+    DC boss (r ≤ 16 mm round each bore) see the face, the others a parallel plane further back."""
+    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], axis=-1)
+    n, d = R_TRUE[:, 2], float(R_TRUE[:, 2] @ T_TRUE)
+    z_face = d / (rays @ n)
+    xy = ((rays * z_face[..., None] - T_TRUE) @ R_TRUE)[..., :2]  # socket-frame point the pixel sees on the face
+    on_inlet = np.hypot(xy[..., 0], xy[..., 1] + 1.76) <= 22.0
+    for x in (-12.67, 12.67):
+        on_inlet |= np.hypot(xy[..., 0] - x, xy[..., 1] - 39.79) <= 16.0
+    z = np.where(on_inlet, z_face, (d + flange_behind_mm) / (rays @ n))
+    return (z + _stereo_noise(rng, sigma_mm)).astype(np.float32)
+
+
+def test_flange_narrows_the_tilt_without_moving_the_face():
+    """The flange lies behind the face by an amount the fit does not assume (here 12 mm, not the
+    modelled inlet's 8): it sharpens the normal, and the face's distance stays the face's."""
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    n, d = R_TRUE[:, 2], float(R_TRUE[:, 2] @ T_TRUE)
+    with_f, without = [], []
+    for seed in range(12):
+        depth = _face_and_flange_depth(np.random.default_rng(seed), 1.5, flange_behind_mm=12.0)
+        a = fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=16)
+        b = fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=16, flange=False)
+        assert a.n_flange > 200 and b.n_flange == 0
+        assert abs(a.offset_mm - d) < 1.0
+        with_f.append((a, np.degrees(np.arccos(min(1.0, float(a.normal @ n))))))
+        without.append((b, np.degrees(np.arccos(min(1.0, float(b.normal @ n))))))
+    def rms(fits: list) -> float:
+        return float(np.sqrt(np.mean([e**2 for _, e in fits])))
+
+    assert rms(with_f) < 0.7 * rms(without)
+    assert np.median([a.sigma_rad for a, _ in with_f]) < 0.7 * np.median([b.sigma_rad for b, _ in without])
+    assert 0.7 < np.mean([_mahalanobis2(a) for a, _ in with_f]) < 4.0  # and its σ still honest
 
 
 def _pnp_like_error():
