@@ -204,3 +204,25 @@ def test_plane_pose_from_the_two_dc_centres_and_the_face_plane_predicts_the_j177
     # a centre taken from a neighbour's edge does not lie where the others put it: it is dropped
     R2, _ = plane_pose(f, Params(), {1: tc[1], 2: tc[2], 9: tc[9] + (6.0, -5.0)})
     assert rotation_angle_deg(R2, R) < 0.5
+
+
+def test_the_flange_in_the_face_plane_sharpens_the_tilt_on_simulated_scenes():
+    """The depth sampled on the housing flange too, twice as far out to the sides as the face:
+    on the same rendered frames (350–450 mm, where stereo depth is poorest) the socket's normal
+    is closer to the truth than from the face alone."""
+    from ccs_pose.sim.config import SceneConfig
+    from ccs_pose.sim.source import SimSource
+
+    config = SceneConfig(conditions=("led", "daylight"), distance_mm=(350.0, 450.0))
+    errors = {1: [], 0: []}
+    for frame in SimSource("random", frames=16, seed=5, config=config):
+        if frame.rects.upper is None:
+            continue
+        n_true = np.asarray(frame.truth.R)[:, 2]
+        for flange, errs in errors.items():
+            tr = run(frame, Params(depth_plane_flange=flange))
+            if tr.pose is not None:
+                errs.append(np.degrees(np.arccos(min(1.0, float(np.asarray(tr.pose.R)[:, 2] @ n_true)))))
+    assert len(errors[1]) >= 12 and len(errors[0]) >= 12
+    rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errors.items()}
+    assert rms[1] < 0.75 * rms[0], rms
