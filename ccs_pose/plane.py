@@ -88,6 +88,8 @@ class FacePlane:
     the face's long axis is worse determined than about its short one."""
     n_flange: int = 0
     """How many of the points were on the flange."""
+    samples: np.ndarray | None = None
+    """(N, 4) int32 of every depth sample: pixel u, v; level (0 face, 1 flange); 1 if the fit kept it."""
 
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
@@ -113,7 +115,8 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     lam = np.maximum(w[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
-    return FacePlane(n, offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep & (level == 1))))
+    samples = np.column_stack([px, level, keep]).astype(np.int32)
+    return FacePlane(n, offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep & (level == 1))), samples)
 
 
 def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,

@@ -516,6 +516,7 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
     if plane is None:
         tr.notes["plane"] = "too few valid depth samples on the face"
         return rvec, tvec, cov
+    tr.depth_samples = plane.samples
     s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
     R = R_from_rvec(rvec)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),

@@ -111,6 +111,9 @@ class Trace:
     initial_t_mm: np.ndarray | None = None
     pose: Pose | None = None
     reprojected: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    depth_samples: np.ndarray | None = None
+    """(N, 4) int32 where the depth map's face plane was sampled: pixel u, v; 0 on the face,
+    1 on the flange; 1 if the fit kept it (``plane.FacePlane.samples``). Robust method only."""
     timings_ms: dict[str, float] = field(default_factory=dict)
     notes: dict[str, Any] = field(default_factory=dict)
     """Method-specific extras (candidate poses, plane fit, tracking state ...)."""

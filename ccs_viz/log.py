@@ -35,6 +35,8 @@ RECT_COLORS = {"upper": (255, 220, 0), "lower": (0, 200, 255)}
 CENTRE = (255, 60, 60)
 REPROJECTED = (60, 255, 60)
 TRUTH = (200, 200, 200, 150)
+DEPTH_SAMPLE_COLORS = np.array([[255, 255, 255, 110], [0, 220, 255, 110], [255, 40, 40, 200]], np.uint8)
+"""The face plane's depth samples: on the face, on the flange, and trimmed by its fit."""
 MM = 1e-3
 """Millimetres → metres, the unit of the 3-D view."""
 DEFAULT_CLOUD = CloudSettings()
@@ -86,6 +88,7 @@ def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAU
     log_fits(rec, trace)
     log_subrects(rec, trace)
     log_centres(rec, trace)
+    log_depth_samples(rec, trace)
     log_camera(rec, frame)
     log_points(rec, frame, trace, cloud)
     log_socket(rec, trace)
@@ -327,6 +330,20 @@ def log_centres(rec: Any, trace: Trace) -> None:
         rep = np.zeros((0, 2))
     rec.log(paths.REPROJECTED, rr.Points2D(rep - o, colors=REPROJECTED, radii=1.5))
     rec.log(paths.IMAGE_REPROJECTED, rr.Points2D(rep, colors=REPROJECTED, radii=2.5))
+
+
+def log_depth_samples(rec: Any, trace: Trace) -> None:
+    """Where the face plane read the depth (white: face, cyan: flange, red: trimmed): a tilt that
+    is off shows here as samples that fell off the face or the flange."""
+    import rerun as rr
+
+    s = trace.depth_samples
+    if s is None or len(s) == 0:
+        rec.log(paths.IMAGE_DEPTH_SAMPLES, rr.Points2D(np.zeros((0, 2))))
+        return
+    kind = np.where(s[:, 3] == 1, s[:, 2], 2)
+    rec.log(paths.IMAGE_DEPTH_SAMPLES, rr.Points2D(s[:, :2].astype(np.float32), colors=DEPTH_SAMPLE_COLORS[kind],
+                                                   radii=1.0))
 
 
 # ----------------------------------------------------------------------------- 3-D views

@@ -26,6 +26,8 @@ IMAGE_ELLIPSES = "camera/image/ellipses"
 """Accepted, classified ellipses, labelled with their circle id."""
 IMAGE_REPROJECTED = "camera/image/reprojected"
 """The socket model's PnP centres reprojected with the estimated pose."""
+IMAGE_DEPTH_SAMPLES = "camera/image/depth_samples"
+"""Where the face plane read the depth: on the face, on the flange, and what its fit trimmed."""
 DEPTH_VIEW = "camera/depth"
 """Depth for viewing: quarter resolution, uint16 mm. The exact depth is in ``raw/frame``."""
 

@@ -79,7 +79,8 @@ def session(tmp_path_factory) -> Path:
 # ----------------------------------------------------------------------------- live
 def test_live_logs_every_stage_entity(session):
     found = entities(session)
-    expected = {paths.IMAGE, paths.RECTS, paths.IMAGE_ELLIPSES, paths.IMAGE_REPROJECTED, *paths.STAGES.values(),
+    expected = {paths.IMAGE, paths.RECTS, paths.IMAGE_ELLIPSES, paths.IMAGE_REPROJECTED, paths.IMAGE_DEPTH_SAMPLES,
+                *paths.STAGES.values(),
                 paths.CONTOURS, paths.ACCEPTED, paths.REJECTED, paths.SUBRECTS, paths.CENTRES, paths.REPROJECTED,
                 paths.WORLD, paths.CAMERA, paths.POINTS, paths.SOCKET, paths.SOCKET_MODEL,
                 *paths.POSITION.values(), *paths.ROTATION.values(), paths.CENTRES_FOUND, paths.REPROJECTION,
