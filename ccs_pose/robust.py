@@ -62,14 +62,15 @@ def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
     """Union of the boxes plus 6 %; with only the upper box, grown down and sideways to the DC part.
 
     In the socket frame the J1772 box spans about 31 mm and the DC part reaches 35 mm
-    below it and 6.5 mm beyond it on each side (SOCKET.md), hence the factors.
+    below it and 6.5 mm beyond it on each side (SOCKET.md); one box shows no roll, and
+    rolled by 15° the DC part's lower corners swing 13 mm further out: hence the factors.
     """
     check_rectangles(rects, width, height)
     up = rects.upper
     assert up is not None
     boxes = [up] if rects.lower is None else [up, rects.lower]
     if rects.lower is None:
-        boxes.append(Rect(up.x1 - 0.25 * up.width, up.y2, up.x2 + 0.25 * up.width, up.y2 + 1.2 * up.height))
+        boxes.append(Rect(up.x1 - 0.6 * up.width, up.y2, up.x2 + 0.6 * up.width, up.y2 + 1.2 * up.height))
     x1, y1 = min(b.x1 for b in boxes), min(b.y1 for b in boxes)
     x2, y2 = max(b.x2 for b in boxes), max(b.y2 for b in boxes)
     mx, my = 0.06 * (x2 - x1), 0.06 * (y2 - y1)
@@ -164,6 +165,17 @@ def _select_centres(measured: Collection[int]) -> tuple[list[int], list[int]]:
     return ks, cids
 
 
+ONE_BOX_ROLLS_DEG = (6.0, -6.0, 12.0, -12.0)
+"""Rolls tried, in turn, when the upper box alone (roll taken as 0) found too little: the first
+look finds the circles within about 3° of roll, and a socket is seldom rolled beyond 15°."""
+
+
+def _turned(roll_deg: float) -> np.ndarray:
+    """Socket-plane rotation by ``roll_deg`` about the model's origin (the shroud's centre, nearly)."""
+    c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     tr = T.Trace(frame=frame.name, params=p)
     intr = frame.intrinsics
@@ -185,6 +197,10 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     if p.refine_edges and p.boxes_first and (frame.rects.lower is not None or frame.depth_mm is not None):
         M = box_hypothesis(frame.rects)
         shortcuts.append(("the detector's boxes", M, lambda t: t.ok and t.n_points >= 6, True))
+        if frame.rects.lower is None:  # one box shows no roll: look again, turned about the shroud's centre
+            for roll in ONE_BOX_ROLLS_DEG:
+                shortcuts.append((f"the upper box, turned {roll:+g}°", M @ _turned(roll),
+                                  lambda t: t.ok and t.n_points >= 6, True))
     tried: T.Trace | None = None  # a shortcut that found centres but no pose good enough
     for what, H0, good, refresh in shortcuts:
         look_from = None

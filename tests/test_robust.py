@@ -226,3 +226,21 @@ def test_the_flange_in_the_face_plane_sharpens_the_tilt_on_simulated_scenes():
     assert len(errors[1]) >= 12 and len(errors[0]) >= 12
     rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errors.items()}
     assert rms[1] < 0.75 * rms[0], rms
+
+
+@pytest.mark.parametrize("roll", [-13.0, 11.0])
+def test_one_box_rolled_socket_is_found_by_turning_the_box(roll):
+    """One box shows no roll: the first look at roll 0 misses a socket rolled by 11–13°, and
+    the looks turned by ±6° and ±12° find it, DC part included (the crop reaches it)."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.trajectory import AIM_MM
+
+    R = rotation_from_euler_deg(5.0, -6.0, roll)
+    t = np.array([0.0, 0.0, 330.0]) - R @ AIM_MM
+    frame = render(R, t, "led", 4)
+    one = dataclasses.replace(frame, rects=Rectangles(frame.rects.upper, None))
+    tr = run(one, Params())
+    assert tr.ok, tr.reason
+    assert "turned" in tr.notes["match"]
+    assert tr.n_points >= 7 and {1, 2} <= set(tr.circles)
+    assert np.linalg.norm(tr.pose.t_mm - t) < 1.5 and rotation_angle_deg(tr.pose.R, R) < 1.0
