@@ -8,8 +8,10 @@ the face is 5 mm of depth. Sampling the depth only where the model has face (the
 of the J1772 ring and the DC boss around the bores, both in the plane z = 0), at the
 pixels the current pose predicts, keeps the bores, pins and background out of the fit.
 The housing flange round the inlet is parallel to the face and reaches twice as far to
-the sides, so sampling it as well halves the yaw's σ (the face is 50 mm wide but 90 mm
-tall); its distance behind the face is fitted, not assumed, so only its direction counts.
+the sides (the face's samples span 50 mm across but 70 mm up and down, so the yaw was its
+weak axis); sampling it as well took the plane's own yaw error from 0.49° to 0.13° RMS at
+200–300 mm and from 1.18° to 0.43° beyond (simulated tuning sets). Its distance behind
+the face is fitted, not assumed, so only its direction counts.
 
 The plane then corrects PnP's pose as a measurement with its own covariance
 (``update_with_plane``): stereo errors are correlated over a matcher's window and more, so

@@ -537,12 +537,13 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
     R = R_from_rvec(rvec)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
                            p.depth_plane_sigma_mm, DISTANCE_GATE_SIGMA)
+    gap_mm = round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None  # None: no face depth
     tr.notes["plane"] = {"normal": plane.normal.round(6).tolist(), "points": plane.n_points,
                          "flange_points": plane.n_flange,
                          "rms_mm": round(plane.rms_mm, 3), "sigma_deg": round(math.degrees(s_dep), 4),
                          "pnp_sigma_deg": round(math.degrees(tilt_sigma(R, cov[:3, :3])), 4),
                          "disagreement_deg": round(up.tilt_gap_deg, 3),
-                         "distance_gap_mm": round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None, "distance_used": up.distance_used,
+                         "distance_gap_mm": gap_mm, "distance_used": up.distance_used,
                          "moved_deg": round(rotation_angle_deg(R, R_from_rvec(up.rvec)), 3),
                          "moved_mm": round(float(np.linalg.norm(np.asarray(up.tvec) - np.ravel(tvec))), 3)}
     return up.rvec, up.tvec, up.covariance
