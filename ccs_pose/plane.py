@@ -108,6 +108,13 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     if len(X) < min_points:
         return None
     n, offsets, w, V, sigma, keep = _trimmed_plane(X, level, min_points)
+    if flange and not _flange_agrees(px, X, level, n, offsets[0], V, keep, cell_px, depth_mm.shape[1]):
+        face = level == 0  # not there, not flat or not parallel: the face alone
+        if np.count_nonzero(face) < min_points:
+            return None
+        n, offsets, w, V, sigma, keep_face = _trimmed_plane(X[face], level[face], min_points)
+        keep = np.zeros(len(X), bool)
+        keep[face] = keep_face
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
     # the matcher's window, so only one point per window-sized cell counts as independent.
@@ -119,6 +126,41 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
     samples = np.column_stack([px, level, keep]).astype(np.int32)
     return FacePlane(n, offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep & (level == 1))), samples)
+
+
+FLANGE_MIN_KEPT = 0.7
+"""Share of its samples the fit must keep for the flange to count: at least 0.94 on the
+simulated inlet (tuning sets, at the true pose); fewer means it is not there or not flat."""
+FLANGE_GATE_CHI2 = 13.8
+"""χ² (2 degrees of freedom, 99.9 %) above which the face, fitted alone, is tilted against the
+joint plane by more than its noise: the flange is then not parallel to it (a car's own panel,
+a bracket) and the face alone decides. It cannot see a flange off by less than the face's
+own σ (about 1° at 400 mm)."""
+
+
+def _flange_agrees(px: np.ndarray, X: np.ndarray, level: np.ndarray, n: np.ndarray, offset: float, V: np.ndarray,
+                   keep: np.ndarray, cell_px: int, width: int) -> bool:
+    """Whether the flange kept enough samples and the face's own residuals show no tilt against
+    the joint plane (a plane fitted to them, in the joint plane's axes, tilts within its noise)."""
+    on_flange, face = level == 1, keep & (level == 0)
+    m = int(np.count_nonzero(face))
+    if not np.any(on_flange) or m < 30:
+        return True  # nothing to judge it by
+    if np.count_nonzero(keep & on_flange) < FLANGE_MIN_KEPT * np.count_nonzero(on_flange):
+        return False
+    P = X[face]
+    r = P @ n - offset
+    D = P - P.sum(axis=0) / m
+    A = np.column_stack([D @ V[:, 1], D @ V[:, 2], np.ones(m)])
+    try:
+        AtA_inv = np.linalg.inv(A.T @ A)
+        coef = AtA_inv @ (A.T @ r)  # the face's tilt against the joint plane (rad, along the two axes)
+        e = r - A @ coef
+        s2 = float(e @ e) / (m - 3) * m / _independent(px[face], cell_px, width)
+        tilt = coef[:2]
+        return float(tilt @ np.linalg.solve(s2 * AtA_inv[:2, :2], tilt)) <= FLANGE_GATE_CHI2
+    except np.linalg.LinAlgError:  # the face's samples on a line, or depth without any noise: nothing to judge by
+        return True
 
 
 def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,

@@ -49,9 +49,11 @@ def test_face_plane_sigma_is_honest_for_correlated_depth_noise():
     assert 0.7 < np.mean(m2[16]) < 4.0
 
 
-def _face_and_flange_depth(rng: np.random.Generator, sigma_mm: float, flange_behind_mm: float) -> np.ndarray:
+def _face_and_flange_depth(rng: np.random.Generator, sigma_mm: float, flange_behind_mm: float,
+                           flange_tilt_deg: float = 0.0) -> np.ndarray:
     """Stereo depth of the inlet in front of its flange: pixels that see the ring (r ≤ 22 mm) or the
-    DC boss (r ≤ 16 mm round each bore) see the face, the others a parallel plane further back."""
+    DC boss (r ≤ 16 mm round each bore) see the face, the others a plane further back, parallel
+    to it or turned by ``flange_tilt_deg`` about the socket's vertical axis."""
     v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
     rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], axis=-1)
     n, d = R_TRUE[:, 2], float(R_TRUE[:, 2] @ T_TRUE)
@@ -60,7 +62,10 @@ def _face_and_flange_depth(rng: np.random.Generator, sigma_mm: float, flange_beh
     on_inlet = np.hypot(xy[..., 0], xy[..., 1] + 1.76) <= 22.0
     for x in (-12.67, 12.67):
         on_inlet |= np.hypot(xy[..., 0] - x, xy[..., 1] - 39.79) <= 16.0
-    z = np.where(on_inlet, z_face, (d + flange_behind_mm) / (rays @ n))
+    a = np.radians(flange_tilt_deg)
+    n_f = R_TRUE @ np.array([np.sin(a), 0.0, np.cos(a)])
+    d_f = float(n_f @ (T_TRUE + R_TRUE @ np.array([0.0, 17.0, flange_behind_mm])))
+    z = np.where(on_inlet, z_face, d_f / (rays @ n_f))
     return (z + _stereo_noise(rng, sigma_mm)).astype(np.float32)
 
 
@@ -84,6 +89,19 @@ def test_flange_narrows_the_tilt_without_moving_the_face():
     assert rms(with_f) < 0.7 * rms(without)
     assert np.median([a.sigma_rad for a, _ in with_f]) < 0.7 * np.median([b.sigma_rad for b, _ in without])
     assert 0.7 < np.mean([_mahalanobis2(a) for a, _ in with_f]) < 4.0  # and its σ still honest
+
+
+def test_a_flange_not_parallel_to_the_face_is_left_out():
+    """A surface round the inlet that is not parallel to its face (turned 4° here) would tilt
+    the plane; its residuals give it away, and the face alone decides."""
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    for seed in range(4):
+        depth = _face_and_flange_depth(np.random.default_rng(seed), 1.0, flange_behind_mm=8.0, flange_tilt_deg=4.0)
+        a = fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=16)
+        b = fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=16, flange=False)
+        assert a.n_flange == 0
+        assert np.allclose(a.normal, b.normal) and a.offset_mm == pytest.approx(b.offset_mm)
+        assert np.count_nonzero(a.samples[:, 2] == 1) > 200 and not np.any(a.samples[a.samples[:, 2] == 1, 3])
 
 
 def _pnp_like_error():
