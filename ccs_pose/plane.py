@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -107,25 +108,30 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     px, X, level = _face_samples(depth_mm, intr, rvec, tvec, flange)
     if len(X) < min_points:
         return None
-    n, offsets, w, V, sigma, keep = _trimmed_plane(X, level, min_points)
-    if flange and not _flange_agrees(px, X, level, n, offsets[0], V, keep, cell_px, depth_mm.shape[1]):
+    width = depth_mm.shape[1]
+    fit = _trimmed_plane(X, level, min_points)
+    inflate = np.count_nonzero(fit.keep) / _independent(px[fit.keep], cell_px, width)
+    if flange and not _flange_agrees(fit, level, inflate):
         face = level == 0  # not there, not flat or not parallel: the face alone
         if np.count_nonzero(face) < min_points:
             return None
-        n, offsets, w, V, sigma, keep_face = _trimmed_plane(X[face], level[face], min_points)
+        alone = _trimmed_plane(X[face], level[face], min_points)
         keep = np.zeros(len(X), bool)
-        keep[face] = keep_face
+        keep[face] = alone.keep
+        fit = alone._replace(keep=keep)
+        inflate = np.count_nonzero(keep) / _independent(px[keep], cell_px, width)
+    n, V, sigma, keep = fit.normal, fit.axes, fit.sigma, fit.keep
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
     # the matcher's window, so only one point per window-sized cell counts as independent.
     # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
     n_kept = int(np.count_nonzero(keep))
-    inflate = n_kept / _independent(px[keep], cell_px, depth_mm.shape[1])
-    lam = np.maximum(w[1:], 1e-18)
+    lam = np.maximum(fit.eigenvalues[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
     samples = np.column_stack([px, level, keep]).astype(np.int32)
-    return FacePlane(n, offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep & (level == 1))), samples)
+    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep & (level == 1))),
+                     samples)
 
 
 FLANGE_MIN_KEPT = 0.7
@@ -138,29 +144,27 @@ a bracket) and the face alone decides. It cannot see a flange off by less than t
 own σ (about 1° at 400 mm)."""
 
 
-def _flange_agrees(px: np.ndarray, X: np.ndarray, level: np.ndarray, n: np.ndarray, offset: float, V: np.ndarray,
-                   keep: np.ndarray, cell_px: int, width: int) -> bool:
-    """Whether the flange kept enough samples and the face's own residuals show no tilt against
-    the joint plane (a plane fitted to them, in the joint plane's axes, tilts within its noise)."""
-    on_flange, face = level == 1, keep & (level == 0)
-    m = int(np.count_nonzero(face))
+def _flange_agrees(fit: "_PlaneFit", level: np.ndarray, inflate: float) -> bool:
+    """Whether the flange kept enough samples and the face's own samples show no tilt against
+    the joint plane: a plane fitted to their residuals, in the joint plane's axes, tilts within
+    its noise. From the face's scatter alone (a 3×3), so it costs microseconds."""
+    on_flange = level == 1
+    m = fit.n_face
     if not np.any(on_flange) or m < 30:
         return True  # nothing to judge it by
-    if np.count_nonzero(keep & on_flange) < FLANGE_MIN_KEPT * np.count_nonzero(on_flange):
+    if np.count_nonzero(fit.keep & on_flange) < FLANGE_MIN_KEPT * np.count_nonzero(on_flange):
         return False
-    P = X[face]
-    r = P @ n - offset
-    D = P - P.sum(axis=0) / m
-    A = np.column_stack([D @ V[:, 1], D @ V[:, 2], np.ones(m)])
+    # residual r = z·n, in-plane coordinates z·e1, z·e2, for z the face points about their centroid
+    B, C, n = fit.axes[:, 1:], fit.face_scatter, fit.normal
+    BCB = B.T @ C @ B
+    BCn = B.T @ C @ n
     try:
-        AtA_inv = np.linalg.inv(A.T @ A)
-        coef = AtA_inv @ (A.T @ r)  # the face's tilt against the joint plane (rad, along the two axes)
-        e = r - A @ coef
-        s2 = float(e @ e) / (m - 3) * m / _independent(px[face], cell_px, width)
-        tilt = coef[:2]
-        return float(tilt @ np.linalg.solve(s2 * AtA_inv[:2, :2], tilt)) <= FLANGE_GATE_CHI2
-    except np.linalg.LinAlgError:  # the face's samples on a line, or depth without any noise: nothing to judge by
+        tilt = np.linalg.solve(BCB, BCn)  # the face's tilt against the joint plane (rad, along e1, e2)
+    except np.linalg.LinAlgError:  # the face's samples on a line: nothing to judge by
         return True
+    # its residual variance, widened for correlated depth as the joint fit's is (``inflate``)
+    s2 = max(float(n @ C @ n - tilt @ BCn), 0.0) / (m - 3) * inflate
+    return s2 <= 0 or float(tilt @ BCB @ tilt) / s2 <= FLANGE_GATE_CHI2
 
 
 def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
@@ -200,30 +204,44 @@ _FULL = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
 """... and the full matrix, row-major, from them."""
 
 
-def _trimmed_plane(X: np.ndarray, level: np.ndarray, min_points: int):
-    """Parallel planes through each level's points (one normal, an offset each), refitted up to
-    three times on the points within 2.5 σ (at least 0.5 mm).
+class _PlaneFit(NamedTuple):
+    normal: np.ndarray
+    offsets: list[float]
+    """By level (face, flange); NaN for a level without points."""
+    eigenvalues: np.ndarray
+    """Of the scatter about the levels' centroids, ascending."""
+    axes: np.ndarray
+    """Its eigenvectors as columns: the normal, then the in-plane axes."""
+    sigma: float
+    """Residual σ (mm)."""
+    keep: np.ndarray
+    face_scatter: np.ndarray
+    """3×3 scatter of the kept face points about their centroid."""
+    n_face: int
 
-    Returns (unit normal, offsets by level (NaN for a level without points), scatter
-    eigenvalues ascending, eigenvectors as columns, residual σ, kept mask).
-    """
+
+def _trimmed_plane(X: np.ndarray, level: np.ndarray, min_points: int) -> _PlaneFit:
+    """Parallel planes through each level's points (one normal, an offset each), refitted up to
+    three times on the points within 2.5 σ (at least 0.5 mm)."""
     N = len(X)
     ref = X[N // 2].copy()  # centred on any of the points, the sums lose nothing to the 200–600 mm distance
     Xt = (X - ref).T.copy()  # (3, N): contiguous rows make the products below fast
     face = (level == 0).astype(np.float64)
     flange = 1.0 - face
-    # one row per quantity a fit sums, one column per point: its coordinates by level, its level,
-    # its outer product; a fit on any subset is then one matrix–vector product
-    F = np.empty((14, N))
+    # one row per quantity a fit sums, one column per point: its coordinates, its level and its
+    # outer product, each by level; a fit on any subset is then one matrix–vector product
+    F = np.empty((20, N))
     F[0:3], F[3:6], F[6], F[7] = Xt * face, Xt * flange, face, flange
-    F[8:14] = Xt[_UPPER[0]] * Xt[_UPPER[1]]
+    outer = Xt[_UPPER[0]] * Xt[_UPPER[1]]
+    F[8:14], F[14:20] = outer * face, outer * flange
     keep = np.ones(N, bool)
     for _ in range(3):
         s = F @ keep.astype(np.float64)
         m = s[6:8]
         cl = s[:6].reshape(2, 3) / np.maximum(m, 1.0)[:, None]  # each level's centroid
-        S = s[8:][_FULL].reshape(3, 3) - s[:3, None] * cl[0] - s[3:6, None] * cl[1]  # the scatter about them
-        _, vals, vecs = cv2.eigen(S)  # descending, as rows: its smallest axis is the normal
+        C_face = s[8:14][_FULL].reshape(3, 3) - s[:3, None] * cl[0]  # each level's scatter about it
+        C_flange = s[14:20][_FULL].reshape(3, 3) - s[3:6, None] * cl[1]
+        _, vals, vecs = cv2.eigen(C_face + C_flange)  # descending, as rows: the smallest axis is the normal
         n = vecs[2]
         off = cl @ n
         res = n @ Xt - (off[0] * face + off[1] * flange)
@@ -234,11 +252,10 @@ def _trimmed_plane(X: np.ndarray, level: np.ndarray, min_points: int):
         if n_new < min_points or (n_new == len(rk) and np.array_equal(new, keep)):
             break
         keep = new
-    w, V = vals.ravel()[::-1], vecs[::-1].T
     if n[2] < 0:
         n = -n
     offsets = [float(n @ (cl[j] + ref)) if m[j] > 0 else math.nan for j in (0, 1)]
-    return n, offsets, w, V, sigma, keep
+    return _PlaneFit(n, offsets, vals.ravel()[::-1], vecs[::-1].T, sigma, keep, C_face, int(m[0]))
 
 
 def _independent(px: np.ndarray, cell: int, width: int) -> int:
