@@ -144,7 +144,7 @@ a bracket) and the face alone decides. It cannot see a flange off by less than t
 own σ (about 1° at 400 mm)."""
 
 
-def _flange_agrees(fit: "_PlaneFit", level: np.ndarray, inflate: float) -> bool:
+def _flange_agrees(fit: _PlaneFit, level: np.ndarray, inflate: float) -> bool:
     """Whether the flange kept enough samples and the face's own samples show no tilt against
     the joint plane: a plane fitted to their residuals, in the joint plane's axes, tilts within
     its noise. From the face's scatter alone (a 3×3), so it costs microseconds."""
