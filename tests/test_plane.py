@@ -104,6 +104,23 @@ def test_a_flange_not_parallel_to_the_face_is_left_out():
         assert np.count_nonzero(a.samples[:, 2] == 1) > 200 and not np.any(a.samples[a.samples[:, 2] == 1, 3])
 
 
+def test_face_without_depth_leaves_the_flange_to_give_the_tilt_but_not_the_distance():
+    """Glare or a dark face can blank the face's depth while the flange keeps it: the flange gives
+    the normal, and as its distance behind the face is not known, the update fuses the tilt alone."""
+    rvec0 = cv2.Rodrigues(R_TRUE)[0].ravel()
+    depth = _face_and_flange_depth(np.random.default_rng(3), 1.0, flange_behind_mm=8.0)
+    face_depth = _face_and_flange_depth(np.random.default_rng(3), 1.0, flange_behind_mm=0.0)
+    depth[depth == face_depth] = np.nan  # the two differ only off the inlet: the face loses its depth
+    plane = fit_face_plane(depth, INTR, rvec0, T_TRUE, cell_px=16)
+    assert plane is not None and plane.n_flange == plane.n_points > 200
+    assert np.isnan(plane.offset_mm)
+    assert np.degrees(np.arccos(min(1.0, float(plane.normal @ R_TRUE[:, 2])))) < 1.0
+    rvec, tvec, cov = _pnp_like_error()
+    up = update_with_plane(rvec, tvec, cov, plane, np.radians(0.1), 1.0)
+    assert not up.distance_used and np.all(np.isfinite(up.rvec)) and np.all(np.isfinite(up.tvec))
+    assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.5 * rotation_angle_deg(cv2.Rodrigues(rvec)[0], R_TRUE)
+
+
 def _pnp_like_error():
     """PnP's pose off along its own worst-determined direction (tilt and distance together),
     with the covariance PnP would report for eight centres at 0.3 px."""
