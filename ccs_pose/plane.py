@@ -154,17 +154,16 @@ def _flange_agrees(fit: _PlaneFit, level: np.ndarray, inflate: float) -> bool:
         return True  # nothing to judge it by
     if np.count_nonzero(fit.keep & on_flange) < FLANGE_MIN_KEPT * np.count_nonzero(on_flange):
         return False
-    # residual r = z·n, in-plane coordinates z·e1, z·e2, for z the face points about their centroid
-    B, C, n = fit.axes[:, 1:], fit.face_scatter, fit.normal
-    BCB = B.T @ C @ B
-    BCn = B.T @ C @ n
-    try:
-        tilt = np.linalg.solve(BCB, BCn)  # the face's tilt against the joint plane (rad, along e1, e2)
-    except np.linalg.LinAlgError:  # the face's samples on a line: nothing to judge by
+    # residual r = z·n, in-plane coordinates z·e1, z·e2, for z the face points about their centroid:
+    # their moments are the face's scatter in the joint plane's axes (normal, e1, e2)
+    (nn, n1, n2), (_, a11, a12), (_, _, a22) = (fit.axes.T @ fit.face_scatter @ fit.axes).tolist()
+    det = a11 * a22 - a12 * a12
+    if det <= 1e-12 * max(a11 * a22, 1e-300):  # the face's samples on a line: nothing to judge by
         return True
+    t1, t2 = (a22 * n1 - a12 * n2) / det, (a11 * n2 - a12 * n1) / det  # its tilt against the joint plane (rad)
     # its residual variance, widened for correlated depth as the joint fit's is (``inflate``)
-    s2 = max(float(n @ C @ n - tilt @ BCn), 0.0) / (m - 3) * inflate
-    return s2 <= 0 or float(tilt @ BCB @ tilt) / s2 <= FLANGE_GATE_CHI2
+    s2 = max(nn - (t1 * n1 + t2 * n2), 0.0) / (m - 3) * inflate
+    return s2 <= 0 or (t1 * (a11 * t1 + a12 * t2) + t2 * (a12 * t1 + a22 * t2)) / s2 <= FLANGE_GATE_CHI2
 
 
 def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
