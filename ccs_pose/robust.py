@@ -44,7 +44,7 @@ from .conics import plane_homography, predict_circles_at, predict_circles_h
 from .edges import measure_centres
 from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles
-from .geometry import R_from_rvec, rotation_angle_deg
+from .geometry import R_from_rvec, rotation_angle_deg, rotation_from_euler_deg
 from .match import Candidate, distinct_centres, match, plane_map
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, LOWER_IDS, SIZE_RATIOS, centre_index_of
 from .params import Params
@@ -170,12 +170,6 @@ ONE_BOX_ROLLS_DEG = (6.0, -6.0, 12.0, -12.0)
 look finds the circles within about 3° of roll, and a socket is seldom rolled beyond 15°."""
 
 
-def _turned(roll_deg: float) -> np.ndarray:
-    """Socket-plane rotation by ``roll_deg`` about the model's origin (the shroud's centre, nearly)."""
-    c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
     tr = T.Trace(frame=frame.name, params=p)
     intr = frame.intrinsics
@@ -199,7 +193,7 @@ def run_robust(frame: Frame, p: Params, prior: tuple | None = None) -> T.Trace:
         shortcuts.append(("the detector's boxes", M, lambda t: t.ok and t.n_points >= 6, True))
         if frame.rects.lower is None:  # one box shows no roll: look again, turned about the shroud's centre
             for roll in ONE_BOX_ROLLS_DEG:
-                shortcuts.append((f"the upper box, turned {roll:+g}°", M @ _turned(roll),
+                shortcuts.append((f"the upper box, turned {roll:+g}°", M @ rotation_from_euler_deg(0.0, 0.0, roll),
                                   lambda t: t.ok and t.n_points >= 6, True))
     tried: T.Trace | None = None  # a shortcut that found centres but no pose good enough
     for what, H0, good, refresh in shortcuts:
