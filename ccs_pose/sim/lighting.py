@@ -181,21 +181,20 @@ class Shader:
     def light_dirs(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(k, L, 3) unit vectors towards each light and (k, L) inverse-square falloff."""
         points = _rows3(points)
-        if self._only_points and len(self._point_ix):
-            v = self._point_pos - points[:, None, :]
-            d2 = np.einsum("klj,klj->kl", v, v)
-            return v / np.sqrt(d2)[:, :, None], self._point_p2 / d2
-        dirs = np.empty((len(points), self.n_lights, 3))
-        fall = np.ones((len(points), self.n_lights))
-        for j, direction in self._sun_lights:
-            dirs[:, j] = direction
         if len(self._point_ix):
             # (k, P, 3): the same element-wise operations as one light at a time (the same values),
             # in a handful of numpy calls instead of five per light (~40 calls a frame)
             v = self._point_pos - points[:, None, :]
             d2 = np.einsum("klj,klj->kl", v, v)
-            dirs[:, self._point_ix] = v / np.sqrt(d2)[:, :, None]
-            fall[:, self._point_ix] = self._point_p2 / d2
+            point_dirs, point_fall = v / np.sqrt(d2)[:, :, None], self._point_p2 / d2
+            if self._only_points:
+                return point_dirs, point_fall
+        dirs = np.empty((len(points), self.n_lights, 3))
+        fall = np.ones((len(points), self.n_lights))
+        for j, direction in self._sun_lights:
+            dirs[:, j] = direction
+        if len(self._point_ix):
+            dirs[:, self._point_ix], fall[:, self._point_ix] = point_dirs, point_fall
         return dirs, fall
 
     def radiance(self, mat: Material, normals: np.ndarray, points: np.ndarray, ao: float | np.ndarray = 1.0,
