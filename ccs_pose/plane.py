@@ -47,8 +47,9 @@ FLANGE_Z_MM = 8.0
 
 def _flange_points(step: float = 2.5, margin: float = 4.0, clear: float = 5.0) -> np.ndarray:
     """Grid points on the flange (the rounded rectangle 84 × 112 mm around the inlet), ``margin``
-    inside its edge and ``clear`` outside the inlet body that stands on it (the hull of the
-    shroud ring and the DC boss, 3 mm wider, as on the modelled inlet), away from its screws."""
+    inside its edge and ``clear`` outside a hull round the inlet body that stands on it (the
+    shroud ring taken 6 mm wider, the DC boss 3 mm: the modelled inlet's web is 3 mm wider than
+    both), and away from its screws."""
     ring = [(0.0 + 25.0 * math.cos(a), -1.76 + 25.0 * math.sin(a)) for a in np.linspace(0, 2 * np.pi, 48)]
     boss = [(x + 15.7 * math.cos(a), 39.79 + 15.7 * math.sin(a)) for x in (-12.67, 12.67)
             for a in np.linspace(0, 2 * np.pi, 24)]
@@ -210,7 +211,7 @@ class _PlaneFit(NamedTuple):
     eigenvalues: np.ndarray
     """Of the scatter about the levels' centroids, ascending."""
     axes: np.ndarray
-    """Its eigenvectors as columns: the normal, then the in-plane axes."""
+    """Its eigenvectors as columns: ± the normal (not turned towards the camera), then the in-plane axes."""
     sigma: float
     """Residual σ (mm)."""
     keep: np.ndarray
