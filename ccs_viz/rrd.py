@@ -314,7 +314,8 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
     if meta.get("has_depth"):
         w, h, planes = row.get("depth_width"), row.get("depth_height"), row.get("depth_planes")
         encoding = row.get("depth_encoding")
-        if encoding not in paths.DEPTH_PLANES or planes is None or any(len(p) != w * h for p in planes):
+        if (encoding not in paths.DEPTH_PLANES or planes is None or not isinstance(w, int) or not isinstance(h, int)
+                or any(len(p) != w * h for p in planes)):
             raise UserError(f"{src}: frame {seq}: raw depth is not one of {', '.join(paths.DEPTH_PLANES)} of its size")
         depth = depth_from_planes(planes, w, h)
     rects = json.loads(row["rects"])
