@@ -68,7 +68,7 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
 
 
 def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_window: np.ndarray,
-                  polarity: np.ndarray | None, n_samples: int, min_contrast: float):
+                  polarity: np.ndarray | None, n_samples: int, min_contrast: float, all_inside: bool = False):
     """Sub-pixel offset of the edge along each ray, and which rays found one.
 
     The gradient peak nearest the prediction (weighted towards it, then climbed to the
@@ -77,7 +77,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     P, N: (m, rays, 2) ray origins (on the predicted ellipse) and unit outward normals;
     half_window: (m,) px searched either side. polarity: (m,) +1 where the image gets
     brighter outwards (a hole in the face), -1 where darker (a bright pin), None to take
-    each ellipse's dominant sign.
+    each ellipse's dominant sign. all_inside: the caller knows every ray lies inside the image.
     """
     m, n_rays = P.shape[:2]
     step = (2 * half_window / (n_samples - 1))[:, None, None]
@@ -89,7 +89,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     Sy = P0[:, :, 1, None] + offs * N32[:, :, 1, None]
     prof = cv2.remap(gray, Sx.reshape(m * n_rays, n_samples), Sy.reshape(m * n_rays, n_samples), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
-    inside = _segments_inside(Sx, Sy, gray.shape[1] - 1, gray.shape[0] - 1)
+    inside = True if all_inside else _segments_inside(Sx, Sy, gray.shape[1] - 1, gray.shape[0] - 1)
     # gradient along each ray (gray levels per px), zero-padded at both ends; taken on the
     # flattened profiles (one contiguous difference, cheaper than on 13-sample rows), whose
     # differences across two rays are then zeroed with the ends
@@ -101,7 +101,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     near_w, pick_w = _weights(n_samples)
     if polarity is None:  # the sign that dominates close to the prediction, per ellipse
         near = (g * near_w).reshape(m, -1)
-        pos = np.sum(np.maximum(near, 0) ** 2, axis=1) >= np.sum(np.minimum(near, 0) ** 2, axis=1)
+        pos = np.sum(near * np.abs(near), axis=1) >= 0  # Σ max(g, 0)² ≥ Σ min(g, 0)², in one pass
         polarity = np.where(pos, 1.0, -1.0)
     g *= np.repeat(np.asarray(polarity, np.float32), n_rays)[:, None]
     rows = np.arange(m * n_rays)
@@ -123,6 +123,16 @@ def _segments_inside(Sx: np.ndarray, Sy: np.ndarray, x_max: float, y_max: float)
         for end in (S[:, :, 0], S[:, :, -1]):
             inside &= (end >= 0) & (end <= hi)
     return inside
+
+
+def _clear_of_border(c: np.ndarray, axes: np.ndarray, half_window: np.ndarray, shape: tuple[int, ...]) -> bool:
+    """Whether every ray of every ellipse (centres c in the gray image's px) stays inside it: each
+    ray lies within the major semi-axis plus its half window of its centre (1 px spare for the
+    float32 samples). The usual case, as the crop has a margin; ``_segments_inside`` then need
+    not test each ray's ends (the same answer)."""
+    reach = (axes.max(axis=1) + half_window + 1.0)[:, None]
+    return bool((c - reach >= 0).all() and (c[:, 0:1] + reach <= shape[1] - 1).all()
+                and (c[:, 1:2] + reach <= shape[0] - 1).all())
 
 
 @lru_cache(maxsize=4)
@@ -162,7 +172,9 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
     angles = np.array([p[2] for p in predictions], float)
     P, N = ellipse_points(centers, axes, angles, n_rays)
-    s, ok = _edge_offsets(gray, origin, P, N, 1.5 + window * axes.min(axis=1), polarity, n_samples, min_contrast)
+    half_window = 1.5 + window * axes.min(axis=1)
+    s, ok = _edge_offsets(gray, origin, P, N, half_window, polarity, n_samples, min_contrast,
+                          _clear_of_border(centers - np.asarray(origin, float), axes, half_window, gray.shape))
     cast = np.ones(ok.shape, bool)
     for i, discs in enumerate(exclude or []):
         if discs is not None and len(discs):
@@ -206,16 +218,15 @@ def _measurements(centers: np.ndarray, axes: np.ndarray, angles: np.ndarray, edg
     """
     finite = np.isfinite(x).all(axis=1).tolist()
     shift = (centers + x[:, :2]).tolist()
-    scale = (1.0 + x[:, 2]).tolist()
+    scaled = (axes * (1.0 + x[:, 2:3])).tolist()
+    angle, rms_px = angles.tolist(), rms.tolist()
     out: list[EdgeMeasurement | None] = []
     for i, (n_sel, n_all) in enumerate(zip(count.tolist(), n_cast.tolist())):
         support = float(n_sel) / max(n_all, 1)
         if n_sel < 8 or support < min_support or not finite[i]:
             out.append(None)
             continue
-        (cx, cy), k = shift[i], scale[i]
-        out.append(EdgeMeasurement((cx, cy), (float(axes[i, 0] * k), float(axes[i, 1] * k)), float(angles[i]),
-                                   support, float(rms[i]), edges[i][sel[i]]))
+        out.append(EdgeMeasurement(tuple(shift[i]), tuple(scaled[i]), angle[i], support, rms_px[i], edges[i][sel[i]]))
     return out
 
 
@@ -229,11 +240,15 @@ def _normal_products(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return G.reshape(m, n, k * k + k)
 
 
+_RIDGE = np.eye(3) * 1e-9
+"""Added to each normal matrix: an ellipse without kept rays solves to zeros, not an error."""
+
+
 def _weighted_lstsq(G: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Per ellipse, least squares over the rays where w is true, from ``_normal_products`` G."""
     m, k = G.shape[0], 3
     sums = np.matmul(w[:, None, :].astype(float), G)[:, 0]
-    AtA = sums[:, :k * k].reshape(m, k, k) + np.eye(k) * 1e-9
+    AtA = sums[:, :k * k].reshape(m, k, k) + _RIDGE
     return np.linalg.solve(AtA, sums[:, k * k:, None])[..., 0]
 
 

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 
@@ -160,6 +161,32 @@ def test_edge_rays_inside_an_excluded_disc_are_not_cast():
     assert masked is not None and np.hypot(masked.center[0] - 100.0, masked.center[1] - 100.0) < 0.2
     assert masked.rms_px < 0.3 and 0.2 < len(masked.points) / 96 < 0.6  # only the free arcs
     assert plain is None or plain.rms_px > 0.6 or np.hypot(plain.center[0] - 100.0, plain.center[1] - 100.0) > 0.5
+
+
+def test_rays_near_the_image_border_are_not_measured_on_replicated_pixels():
+    """An ellipse whose rays cross the crop's edge keeps only the rays inside (the rest would
+    read the border's replicated pixels); the shortcut that skips the per-ray test for
+    ellipses clear of the border gives the same answer as the test itself."""
+    from ccs_pose.edges import _clear_of_border, _segments_inside, ellipse_points, measure_centres
+
+    img = np.full((120, 160), 200.0, np.float32)
+    cv2.circle(img, (150 * 16, 60 * 16), 30 * 16, 40, -1, cv2.LINE_AA, 4)  # a bore cut by the right edge
+    gray = cv2.GaussianBlur(img, (0, 0), 1.0)
+    cut = measure_centres(gray, (0, 0), [((150.0, 60.0), (30.0, 30.0), 0.0)], n_rays=96, min_support=0.0)[0]
+    assert cut is not None and np.all(cut.points[:, 0] <= 159.0) and len(cut.points) < 70
+    rng = np.random.default_rng(3)
+    n_clear = 0
+    for _ in range(400):
+        c = rng.uniform(0, 1, (1, 2)) * [160, 120]
+        ax = np.sort(rng.uniform(2, 30, (1, 2)), axis=1)[:, ::-1]
+        hw = 1.5 + 0.45 * ax.min(axis=1)
+        P, N = ellipse_points(c, ax, rng.uniform(0, 180, 1), 48)
+        offs = np.linspace(-1, 1, 13)[None, None, :] * hw[:, None, None]
+        Sx, Sy = P[..., 0, None] + offs * N[..., 0, None], P[..., 1, None] + offs * N[..., 1, None]
+        if _clear_of_border(c, ax, hw, gray.shape):
+            n_clear += 1
+            assert _segments_inside(Sx, Sy, 159, 119).all()
+    assert n_clear > 50
 
 
 def test_match_falls_back_to_the_dc_bores_when_nothing_else_was_found():
