@@ -44,10 +44,12 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
     from ..rrd import open_recording
     from ..sinks import SinkOptions, open_session
     from ..sources import open_source
+    from ..threads import set_opencv_threads
 
     if warmup >= frames:
         raise UserError(f"--warmup ({warmup}) must be below --frames ({frames})")
     params = Params() if method is None else Params(method=method)
+    set_opencv_threads()  # as ``ccs-viz live`` does
     render_ms = _render_baseline(seed)
     with tempfile.TemporaryDirectory(prefix="ccs-viz-bench-") as tmp:
         live_file = keep or Path(tmp) / "live.rrd"

@@ -21,6 +21,7 @@ from ccs_pose.params import Params
 from ccs_pose.pipeline import run
 
 from ..options import build_params, params_options
+from ..threads import PIPELINE_THREADS, set_opencv_threads
 
 
 def _frames(n: int, seed: int, dataset: Path | None) -> list[Frame]:
@@ -45,15 +46,15 @@ def _stats(ms: list[float]) -> str:
 @click.option("--seed", default=7, show_default=True)
 @click.option("--dataset", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="Time a dataset folder's frames instead of simulated ones.")
-@click.option("--threads", type=int, default=None, help="cv2.setNumThreads (default: OpenCV's choice).")
+@click.option("--threads", type=click.IntRange(min=1), default=PIPELINE_THREADS, show_default=True,
+              help="OpenCV's threads (cv2.setNumThreads), as the commands that run the pipeline set them.")
 @params_options
-def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads: int | None, method: str | None,
+def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads: int, method: str | None,
                    params_file: Path | None, overrides: tuple[str, ...]) -> None:
     """Median per-stage and total milliseconds of the pipeline on 1280×720 frames."""
     import cv2
 
-    if threads is not None:
-        cv2.setNumThreads(threads)
+    set_opencv_threads(threads)
     params = build_params(method, params_file, overrides)
     frames = _frames(n, seed, dataset)
     click.echo(f"{len(frames)} frames of {frames[0].size[0]}×{frames[0].size[1]}, method {params.method}, "

@@ -26,6 +26,7 @@ from ccs_pose.params import METHODS
 
 from ..errors import UserError
 from ..options import build_params
+from ..threads import set_opencv_threads
 
 
 def read_results(path: Path) -> list[dict[str, Any]]:
@@ -118,6 +119,7 @@ def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence
         if upper_only:
             loaded = [(n, f if isinstance(f, DatasetError) else dataclasses.replace(f, rects=Rectangles(f.rects.upper)))
                       for n, f in loaded]
+        set_opencv_threads()
         for m in methods or (None,):
             params = build_params(m, params_file, overrides)
             with click.progressbar(length=len(loaded), label=f"{params.method}", file=_stderr(quiet)) as bar:

@@ -16,6 +16,7 @@ from ccs_pose.source import SourceError
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options
 from ..sinks import options_from, sink_options
+from ..threads import set_opencv_threads
 
 KINDS = ("sim", "zed", "realsense", "folder", "video")
 
@@ -54,6 +55,7 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     from ..sources import open_source
 
     params = build_params(method, params_file, overrides)
+    set_opencv_threads()
     src = _open(open_source, source, arg, frames, depth_mm, seed, model)
     name = f"live {src.name}"
     try:

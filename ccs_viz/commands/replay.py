@@ -18,6 +18,7 @@ from ccs_pose import __version__
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options
 from ..sinks import options_from, sink_options
+from ..threads import set_opencv_threads
 
 
 @click.command("replay")
@@ -40,6 +41,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
     with open_recording(session_file) as recording:
         recording.require_frames()
         params = build_params(method, params_file, overrides, base=recording.params)
+        set_opencv_threads()
         if recording.version != __version__:
             click.echo(f"note: recorded with ccs-viz {recording.version}, replaying with {__version__}", err=True)
         changed = _changed(recording.params, params)

@@ -20,6 +20,7 @@ from ccs_pose.trace import error_result
 
 from ..errors import UserError
 from ..options import build_params, params_options
+from ..threads import set_opencv_threads
 
 
 @click.command("run")
@@ -32,6 +33,7 @@ def run(dataset: Path, out_path: Path, method: str | None, params_file: Path | N
         quiet: bool) -> None:
     """Run the pipeline on every frame of DATASET and write one JSON line per frame."""
     params = build_params(method, params_file, overrides)
+    set_opencv_threads()
     try:
         names = list_names(dataset)
         frames = iter_frames(dataset)
