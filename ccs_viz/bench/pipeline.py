@@ -91,5 +91,11 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
     if loop_fit:
         click.echo(f"baseline, fit one contour at a time (ms): {_stats(loop_fit)}")
         click.echo(f"batched fit (ms):                          {_stats(batched_fit)}")
+    if repeat > 1:  # each frame's fastest pass: what the code costs when nothing else took the core
+        best = np.median(np.min(np.reshape(total, (repeat, -1)), axis=0))
+        line = f"each frame's fastest of {repeat} passes, median (ms): {best:.3f}"
+        if thesis_ms:
+            line += f"; the thesis's method: {np.median(np.min(np.reshape(thesis_ms, (repeat, -1)), axis=0)):.3f}"
+        click.echo(line)
     click.echo(f"target: median total <= 5 ms -> {'met' if np.median(total) <= 5 else 'NOT met'} "
                f"({np.median(total):.2f} ms)")
