@@ -105,6 +105,9 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         ("baseline: one sim frame, alone (ms)",
          f"{render_ms:.1f} median of {BASELINE_FRAMES}, before the run (how fast this machine is right now)"),
     ]
+    fps = round(live.fps(), 1)  # judged as printed
+    rows.append(("target: live fps >= 30 (until complete)",
+                 f"{'met' if fps >= TARGET_FPS else 'NOT met'} ({fps:.1f})"))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"{k.ljust(width)}  {v}")
@@ -113,6 +116,8 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
 
 
 BASELINE_FRAMES = 30
+TARGET_FPS = 30.0
+"""Issue 4's target, judged on the stricter of the two rates (until the file is complete)."""
 
 
 def _render_baseline(seed: int) -> float:
