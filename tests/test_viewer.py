@@ -335,9 +335,9 @@ def test_bench_live_reports_fps_bytes_replay_and_where_the_cpu_goes(tmp_path):
     res = invoke("bench", "live", "--frames", "12", "--warmup", "2", "--keep", str(keep))
     assert res.exit_code == 0, res.output
     rows = dict(m.groups() for m in map(re.compile(r"^\s*(.+?)\s{2,}(.*)$").match, res.output.splitlines()) if m)
-    fps = float(rows["live fps (until every frame is written)"].split()[0])
-    assert 0 < float(rows["live fps (until the file is complete)"].split()[0]) <= fps
-    assert rows["target: live fps >= 30 (every frame written)"].split()[0] == ("met" if fps >= 30 else "NOT")
+    fps = float(rows["live fps (until the file is complete)"])
+    assert fps > 0
+    assert rows["target: live fps >= 30 (until complete)"].split()[0] == ("met" if fps >= 30 else "NOT")
     assert float(rows["replay fps (read + pipeline + log)"].split()[0]) > 0
     assert int(rows[".rrd bytes per frame"].split()[0].replace(",", "")) * 12 <= keep.stat().st_size + 12
     if sys.platform.startswith("linux"):  # per-thread CPU from /proc: the main thread and Rerun's writer

@@ -4,8 +4,7 @@ Exactly what ``ccs-viz live sim --save FILE`` does (the same ``record_source``: 
 simulator rendering a few frames ahead in its own process, the pipeline, every view and
 every raw input logged), at 1280×720; then that file replayed (``record_recording``: read back,
 pipeline, logged to a second file). Reported: frames per second of the whole loop (wall
-time until every frame is written, which the target is judged on; until the file is
-complete, its index written too; and the median frame interval), where the main
+time until the file is complete, and the median frame interval), where the main
 thread's time goes (waiting for the next frame, pipeline, logging: medians of the same
 run), the CPU time per frame of this process (all threads, Rerun's encoder included; and
 thread by thread, where /proc tells) and of the
@@ -64,7 +63,6 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
             log_session(session.rec, params, source=src.name)
             stats = record_source(src, session.rec, params, on_frame=live.tick)
             session.rec.flush(timeout_sec=30.0)  # Rerun's threads end with the session: read them first
-            live.written()
             live.threads_done()
         finally:
             src.close()
@@ -92,9 +90,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
     rows = [
         ("frames", (f"{stats.frames} sim frames at {size}, seed {seed}, method {params.method} "
                     f"({warmup} warm-up frames not timed)")),
-        ("live fps (until every frame is written)", f"{live.fps_written():.1f}  (the recorder's backlog included)"),
-        ("live fps (until the file is complete)", f"{live.fps():.1f}  (and its index written: "
-                                                  f"{live.finish_s():.2f} s once, after the last frame)"),
+        ("live fps (until the file is complete)", f"{live.fps():.1f}"),
         ("live fps (median frame interval)", f"{1000.0 / med(stats.frame_ms[skip]):.1f}"),
         ("  wait for next frame ms (median)", f"{med(wait):.2f}"),
         ("  pipeline ms (median)", f"{med(stats.pipeline_ms[skip]):.2f}"),
@@ -109,8 +105,8 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         ("baseline: one sim frame, alone (ms)",
          f"{render_ms:.1f} median of {BASELINE_FRAMES}, before the run (how fast this machine is right now)"),
     ]
-    fps = round(live.fps_written(), 1)  # judged as printed
-    rows.append(("target: live fps >= 30 (every frame written)",
+    fps = round(live.fps(), 1)  # judged as printed
+    rows.append(("target: live fps >= 30 (until complete)",
                  f"{'met' if fps >= TARGET_FPS else 'NOT met'} ({fps:.1f})"))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
@@ -121,9 +117,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
 
 BASELINE_FRAMES = 30
 TARGET_FPS = 30.0
-"""Issue 4's target, judged on the frames per second until every frame is on disk: the
-writer's backlog counts (a recorder that falls behind cannot keep the rate), the one-off
-index that closing the file writes does not (it does not grow with the frames)."""
+"""Issue 4's target, judged on the stricter of the two rates (until the file is complete)."""
 
 
 def _render_baseline(seed: int) -> float:
@@ -152,7 +146,7 @@ class _Clock:
 
     def __init__(self, warmup: int) -> None:
         self.warmup, self.n = warmup, 0
-        self.t0 = self.c0 = self.t1 = self.c1 = self.t_written = 0.0
+        self.t0 = self.c0 = self.t1 = self.c1 = 0.0
         t = os.times()
         self.children0 = t.children_user + t.children_system  # reaped children only
         self.children = 0.0
@@ -164,10 +158,6 @@ class _Clock:
         if self.n == self.warmup or (self.warmup == 0 and self.n == 1):
             self.t0, self.c0 = time.perf_counter(), time.process_time()
             self.threads0 = thread_cpu()
-
-    def written(self) -> None:
-        """Every frame has reached the file (the recording flushed); closing it is still to come."""
-        self.t_written = time.perf_counter()
 
     def threads_done(self) -> None:
         """Per-thread CPU since the warm-up, read while the threads still exist."""
@@ -189,13 +179,6 @@ class _Clock:
 
     def fps(self) -> float:
         return self.timed() / max(self.t1 - self.t0, 1e-9)
-
-    def fps_written(self) -> float:
-        return self.timed() / max((self.t_written or self.t1) - self.t0, 1e-9)
-
-    def finish_s(self) -> float:
-        """Seconds from every frame written to the file complete (its index and footer)."""
-        return self.t1 - self.t_written if self.t_written else 0.0
 
     def child_cpu_ms(self) -> float:
         """CPU of the processes started and reaped since this clock was made, per timed frame."""
