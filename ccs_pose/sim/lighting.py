@@ -161,16 +161,13 @@ class Shader:
         self.exposure = 1.0
         self._E = np.array([lt.irradiance for lt in lighting.lights], np.float64).reshape(-1, 3)
         self._amb = np.asarray(lighting.ambient, np.float64)
-        # per light, made once: (index, position array, |position|²) or (index, direction);
-        # light_dirs runs some 40 times a frame
-        self._point_lights = [(j, p, float(p @ p)) for j, p in
-                              ((j, np.asarray(lt.position)) for j, lt in enumerate(lighting.lights)
-                               if lt.position is not None)]
+        # made once, as light_dirs runs some 40 times a frame: the suns as (index, direction), the
+        # point lights as arrays (index, position, |position|²), handled in one broadcast
+        points = [(j, np.asarray(lt.position)) for j, lt in enumerate(lighting.lights) if lt.position is not None]
         self._sun_lights = [(j, lt.direction) for j, lt in enumerate(lighting.lights) if lt.position is None]
-        # all point lights as arrays, so light_dirs handles them in one broadcast instead of a loop
-        self._point_ix = np.array([j for j, _, _ in self._point_lights], np.intp)
-        self._point_pos = np.array([p for _, p, _ in self._point_lights], np.float64).reshape(-1, 3)
-        self._point_p2 = np.array([p2 for _, _, p2 in self._point_lights], np.float64)
+        self._point_ix = np.array([j for j, _ in points], np.intp)
+        self._point_pos = np.array([p for _, p in points], np.float64).reshape(-1, 3)
+        self._point_p2 = np.array([float(p @ p) for _, p in points], np.float64)
         self._only_points = not self._sun_lights and bool(np.all(self._point_ix == np.arange(len(self._point_ix))))
         """Every light is a point light, in order: light_dirs returns the broadcast result as it is."""
 

@@ -55,11 +55,11 @@ class Canvas:
     # ------------------------------------------------------------------ camera
     def to_cam(self, pts: np.ndarray) -> np.ndarray:
         """(n, 3) socket-frame mm → (n, 3) camera-frame mm."""
-        return pts @ self.R.T + self.t
+        return pts @ self._RT + self.t
 
     def project(self, pts: np.ndarray) -> np.ndarray:
         """(n, 3) socket-frame mm → (n, 2) pixels (points must be in front of the camera)."""
-        pc = np.asarray(pts, np.float64) @ self._RT + self.t
+        pc = self.to_cam(np.asarray(pts, np.float64))
         if self.dist is None:
             return pc[:, :2] / pc[:, 2:3] * self._f + self._c
         out, _ = cv2.projectPoints(pc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K, self.dist)
@@ -105,19 +105,12 @@ class Canvas:
         self.gloss[0] = gloss
 
     # ------------------------------------------------------------------ painting
-    def fill(self, poly_px: np.ndarray, colour, label: int) -> None:
-        """Paint one convex or simple polygon (n, 2) pixels."""
-        if len(poly_px) < 3:
-            return
-        pts = (np.asarray(poly_px) * _SCALE + 0.5).astype(np.int32).reshape(1, -1, 2)
-        cv2.fillPoly(self.image, pts, colour, cv2.LINE_AA, SHIFT)
-        cv2.fillPoly(self.label, pts, int(label), cv2.LINE_8, SHIFT)
-
     def fill_all(self, polys: list[np.ndarray], colours: list, labels: list[int]) -> None:
-        """Paint polygons in order, as ``fill`` one by one would (the same pixels).
+        """Paint convex or simple polygons ((n, 2) pixels each) in order: the colour into the
+        image (anti-aliased), the plane label into the label map; fewer than 3 points paint nothing.
 
-        The fixed-point conversion runs once over all vertices: per polygon it was four
-        numpy calls for a handful of points, and a frame paints some 330 polygons.
+        The fixed-point conversion runs once over all vertices, not per polygon: a frame
+        paints some 330 polygons of a handful of points.
         """
         if not polys:
             return
