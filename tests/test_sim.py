@@ -292,6 +292,19 @@ def test_render_process_gives_the_same_frames_and_stops_its_child():
     assert not [c for c in psutil.Process().children() if "ccs_pose.sim.process" in c.cmdline()]
 
 
+def test_render_process_runs_on_one_thread():
+    """It shares two cores with the pipeline and Rerun's writer: no idle BLAS threads spinning."""
+    import psutil
+
+    it = iter(SimSource("approach", seed=4, render_process=True))
+    next(it)  # a frame rendered: numpy and OpenCV are loaded and have run
+    try:
+        child, = [c for c in psutil.Process().children() if "ccs_pose.sim.process" in c.cmdline()]
+        assert child.num_threads() == 1
+    finally:
+        it.close()
+
+
 def test_render_process_that_dies_ends_the_sim_source_cleanly(monkeypatch):
     from ccs_pose.sim import process
     from ccs_viz.sources import open_source

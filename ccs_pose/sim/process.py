@@ -19,6 +19,7 @@ small pickles the other.
 
 from __future__ import annotations
 
+import os
 import pickle
 import signal
 import struct
@@ -50,7 +51,8 @@ def frames_in_process(spec: dict[str, Any], width: int, height: int, *, slots: i
     """
     img_bytes = height * width * 3
     mems = [shared_memory.SharedMemory(create=True, size=img_bytes + height * width * 4) for _ in range(slots)]
-    child = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    child = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             env=_one_core_env())
     assert child.stdin is not None and child.stdout is not None
     try:
         _send(child.stdin, (spec, [m.name for m in mems], width, height))
@@ -76,6 +78,17 @@ def frames_in_process(spec: dict[str, Any], width: int, height: int, *, slots: i
         for m in mems:
             m.close()
             m.unlink()
+
+
+def _one_core_env() -> dict[str, str]:
+    """The child's environment: one BLAS thread.
+
+    The child renders on one core by design (OpenCV is set to one thread too). Left to its
+    default, numpy's OpenBLAS starts a thread per core, and their spin-waiting after the
+    renderer's small matrix products took 1.5–1.8 ms of CPU a frame (5–6 % of a render)
+    from the parent's pipeline and Rerun's writer (the child's thread times, 95 frames).
+    """
+    return {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
 
 
 def _give_back(pipe: BinaryIO, k: int) -> None:
