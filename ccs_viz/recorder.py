@@ -109,6 +109,8 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                 log.log_other(rec, run_pipeline(frame, also))
             t3 = time.perf_counter()
             stats.frames += 1
+            if stats.frames == 1:
+                _settle_gc()
             stats.status[trace.status] += 1
             stats.results[seq] = trace.to_result()
             if state is not None:
@@ -125,6 +127,15 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
         if close is not None:
             close()
     return stats
+
+
+def _settle_gc() -> None:
+    """After the first frame (every lazy import done, every cache filled) move what exists into
+    the collector's permanent generation: those objects live as long as the session, and
+    full collections that walk them again and again stall a frame by 30–80 ms each."""
+    import gc
+
+    gc.freeze()
 
 
 class StopRequest:
