@@ -308,6 +308,9 @@ def test_video_bad_inputs_are_one_line(tmp_path):
     with pytest.raises(SourceError) as e:
         open_source("video", str(tmp_path / "missing.avi"))
     assert "video file not found" in one_line(e)
+    with pytest.raises(SourceError) as e:
+        open_source("video", str(tmp_path))  # exists, but a folder
+    assert "not a video file" in one_line(e)
     (tmp_path / "junk.avi").write_text("this is not a video\n" * 50)
     with pytest.raises(SourceError) as e:
         open_source("video", str(tmp_path / "junk.avi"))

@@ -77,8 +77,10 @@ class VideoSource(BaseSource):
 
     @staticmethod
     def _open(index: int | None, arg: str | int) -> cv2.VideoCapture:
-        if index is None and not Path(str(arg)).is_file():
+        if index is None and not Path(str(arg)).exists():
             raise SourceError(f"{arg}: video file not found")
+        if index is None and not Path(str(arg)).is_file():  # a folder, /dev/null, a pipe
+            raise SourceError(f"{arg}: not a video file")
         quiet = cv2.utils.logging.getLogLevel()
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # our one line, not OpenCV's warnings
         try:
