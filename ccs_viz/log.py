@@ -114,7 +114,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
         h, w = frame.depth_mm.shape
         values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h)
         values.update({f"depth_plane{k}": _arrow_view(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
-        rec.log(paths.DEPTH_VIEW, rr.DepthImage(depth_preview(frame.depth_mm), meter=1000.0))
+        rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
     else:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
     # one row: with depth it is several MB and leaves the batcher at once, so a file cut
@@ -129,16 +129,42 @@ def image_u8(img: np.ndarray, color_model: str) -> Any:
     1280×720×3); the arrow buffer here wraps the array instead. Frames and traces are never
     mutated after logging, so the shared memory is safe. img: (H, W, 3) BGR or (H, W) gray.
     """
-    import pyarrow as pa
     import rerun as rr
+
+    return rr.Image.from_fields(buffer=_image_buffer(img, np.uint8),
+                                format=_image_format(img.shape[1], img.shape[0], color_model, "U8"))
+
+
+def depth_image_u16(depth: np.ndarray, meter: float) -> Any:
+    """``rr.DepthImage(depth, meter=meter)`` for (H, W) uint16, without its copy and conversions."""
+    import rerun as rr
+
+    return rr.DepthImage.from_fields(buffer=_image_buffer(depth, np.uint16),
+                                     format=_image_format(depth.shape[1], depth.shape[0], None, "U16"), meter=meter)
+
+
+def _image_buffer(img: np.ndarray, dtype: type) -> Any:
+    """The ImageBuffer component over the array's own bytes."""
+    import pyarrow as pa
     from rerun.components import ImageBufferBatch
 
-    flat = np.ascontiguousarray(img, dtype=np.uint8).reshape(-1)
-    buf = pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), _arrow_view(flat),
-                                   type=ImageBufferBatch._ARROW_DATATYPE)
-    fmt = rr.components.ImageFormat(width=img.shape[1], height=img.shape[0], color_model=color_model,
-                                    channel_datatype="U8")
-    return rr.Image.from_fields(buffer=buf, format=fmt)
+    flat = np.ascontiguousarray(img, dtype=dtype).reshape(-1).view(np.uint8)
+    return pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), _arrow_view(flat),
+                                    type=ImageBufferBatch._ARROW_DATATYPE)
+
+
+@functools.lru_cache(maxsize=32)
+def _image_format(width: int, height: int, color_model: str | None, channel_datatype: str) -> Any:
+    """The ImageFormat component as its arrow array, built once per size and kind: rerun
+    converts a format object afresh on every call (~0.1 ms, most of what logging a small image
+    costs here), and the six stage images of a frame share one size, the raw image and the
+    depth view keep theirs all session."""
+    import rerun as rr
+    from rerun.components import ImageFormatBatch
+
+    fmt = rr.components.ImageFormat(width=width, height=height, color_model=color_model,
+                                    channel_datatype=channel_datatype)
+    return ImageFormatBatch(fmt).as_arrow_array()
 
 
 def _arrow(v: Any) -> Any:
@@ -459,10 +485,32 @@ def log_result(rec: Any, trace: Trace) -> None:
     method's notes on how it got there."""
     import rerun as rr
 
-    rec.log(paths.RESULT, rr.TextDocument(json.dumps(trace.to_result(), indent=1, default=_json_default),
-                                          media_type=rr.MediaType.TEXT))
-    rec.log(paths.NOTES, rr.TextDocument(json.dumps(trace.notes, indent=1, default=_json_default),
-                                         media_type=rr.MediaType.TEXT))
+    rec.log(paths.RESULT, rr.TextDocument(readable_json(trace.to_result()), media_type=rr.MediaType.TEXT))
+    rec.log(paths.NOTES, rr.TextDocument(readable_json(trace.notes), media_type=rr.MediaType.TEXT))
+
+
+def readable_json(d: dict[str, Any]) -> str:
+    """JSON laid out for reading in the viewer: a line per entry, and a line per entry of a
+    nested mapping (a circle, a note); lists and deeper levels stay on their line.
+
+    ``json.dumps(indent=...)`` puts every number on a line of its own (190 lines for one
+    result) and runs in pure Python; here each line is one call of the C encoder, 3× faster.
+    Any JSON reader gets the same values back.
+    """
+    def dumps(v: Any) -> str:
+        return json.dumps(v, default=_json_default)
+
+    def entry(k: Any, v: Any, pad: str) -> str:
+        return f"{pad}{dumps(str(k))}: {dumps(v)}"
+
+    lines = []
+    for k, v in d.items():
+        if isinstance(v, dict) and v and all(isinstance(k2, (str, int)) for k2 in v):
+            inner = ",\n".join(entry(k2, v2, "  ") for k2, v2 in v.items())
+            lines.append(f" {dumps(str(k))}: {{\n{inner}\n }}")
+        else:
+            lines.append(entry(k, v, " "))
+    return "{\n" + ",\n".join(lines) + "\n}"
 
 
 def _json_default(o: Any) -> Any:
@@ -516,5 +564,4 @@ def log_other(rec: Any, trace: Trace) -> None:
     else:
         rec.log(paths.OTHER, rr.Clear(recursive=True))
     rec.log(paths.STATUS_LOG, rr.TextLog(f"[{trace.params.method}] {status_line(trace)}", level=rr.TextLogLevel.DEBUG))
-    rec.log(paths.RESULT_OTHER, rr.TextDocument(json.dumps(trace.to_result(), indent=1, default=_json_default),
-                                                media_type=rr.MediaType.TEXT))
+    rec.log(paths.RESULT_OTHER, rr.TextDocument(readable_json(trace.to_result()), media_type=rr.MediaType.TEXT))
