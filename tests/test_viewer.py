@@ -7,6 +7,7 @@ per module and reused; each test copies what it cuts or rewrites.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import re
 import signal
@@ -23,6 +24,7 @@ from drawing import draw_socket
 
 from ccs_pose import Params, run
 from ccs_pose.frame import Frame, Rect, Rectangles, Truth
+from ccs_pose.sim import SimSource
 from ccs_viz import paths
 from ccs_viz.cli import cli
 from ccs_viz.errors import UserError
@@ -215,6 +217,19 @@ def test_replay_reproduces_results_bit_for_bit(session, tmp_path):
         assert results_without_timings(a.results()) == results_without_timings(b.results())
     assert stage_image(session, "gamma") == stage_image(out, "gamma")
     assert paths.ACCEPTED in entities(out), "the replay must have the same layout"
+
+
+def test_result_document_reads_back_as_the_result_with_a_line_per_circle():
+    from ccs_viz.log import readable_json
+
+    frame = next(iter(SimSource("random", frames=1, seed=3)))
+    result = run(frame, Params()).to_result()
+    text = readable_json(result)
+    assert json.loads(text) == json.loads(json.dumps(result))
+    lines = text.splitlines()
+    for cid in result["circles"]:
+        assert sum(line.lstrip().startswith(f'"{cid}": {{"center"') for line in lines) == 1
+    assert len(lines) < 60, "a screenful, not one number per line"
 
 
 def test_replay_with_other_gamma_gives_different_trace(session, tmp_path):
