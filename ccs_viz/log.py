@@ -494,8 +494,8 @@ def readable_json(d: dict[str, Any]) -> str:
     nested mapping (a circle, a note); lists and deeper levels stay on their line.
 
     ``json.dumps(indent=...)`` puts every number on a line of its own (190 lines for one
-    result) and runs in pure Python; here each line is one call of the C encoder, 3× faster.
-    Any JSON reader gets the same values back.
+    result) and runs in pure Python; here each line is one call of the C encoder (0.16 vs
+    0.23 ms for a result). Any JSON reader gets the same values back.
     """
     def dumps(v: Any) -> str:
         return json.dumps(v, default=_json_default)
