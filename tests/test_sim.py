@@ -276,6 +276,18 @@ def test_an_approach_keeps_one_car_and_one_light_and_the_next_may_change_them():
     assert conds[:3] == ["led"] * 3 and conds[3:] == ["daylight"] * 3
 
 
+def test_render_into_given_arrays_gives_the_same_bytes_there():
+    """The render process renders straight into shared memory: same frame, in the given arrays."""
+    R, t = pose(4.0, -6.0, 3.0, 320.0)
+    ref = render(R, t, "led", 7)
+    image, depth = np.zeros((720, 1280, 3), np.uint8), np.zeros((720, 1280), np.float32)
+    f = render(R, t, "led", 7, out=(image, depth))
+    assert f.image is image and f.depth_mm is depth
+    assert np.array_equal(image, ref.image) and np.array_equal(depth, ref.depth_mm, equal_nan=True)
+    with pytest.raises(ValueError, match="out depth"):
+        render(R, t, "led", 7, out=(image, depth[:, :-1]))
+
+
 def test_render_process_gives_the_same_frames_and_stops_its_child():
     """live renders in a child process: same bytes as in-process, and nothing left running."""
     import psutil

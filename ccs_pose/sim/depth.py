@@ -104,8 +104,9 @@ def scene_depth_range(canvas: Canvas) -> tuple[float, float]:
 
 def stereo_depth(canvas: Canvas, image: np.ndarray, condition: str, rng: np.random.Generator,
                  sigma_disparity_px: float = 0.5, roi: Box | None = None,
-                 single_planes: tuple[tuple[Box, int], ...] = ()) -> np.ndarray:
-    """(H, W) float32 mm with NaN where invalid: what the stereo camera would report.
+                 single_planes: tuple[tuple[Box, int], ...] = (), dst: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) float32 mm with NaN where invalid: what the stereo camera would report
+    (written into ``dst`` when given).
 
     Computed on a half-resolution grid and upsampled bilinearly: stereo depth has no
     full-resolution detail (the matching window is several pixels wide), and a quarter
@@ -134,7 +135,7 @@ def stereo_depth(canvas: Canvas, image: np.ndarray, condition: str, rng: np.rand
     lost = (g_small < DARK_LEVEL.get(condition, 6)) | (g_small > 250)
     blot[lost] = np.float32(1.0)
     z[_upsample(blot, zw, zh, c) > 0] = np.nan
-    z = cv2.resize(z, (w, h), interpolation=cv2.INTER_LINEAR)
+    z = cv2.resize(z, (w, h), dst=dst, interpolation=cv2.INTER_LINEAR)
     z_far = float(np.nanmedian(z[::32, ::32])) if np.isfinite(z[::32, ::32]).any() else 1000.0
     band = int(min(w, canvas.K[0, 0] * BASELINE_MM / max(z_far, 1.0)))
     z[:, :band] = np.nan

@@ -4,9 +4,9 @@ A 1280×720 scene costs ~20–25 ms of Python and OpenCV on one core; in the liv
 pipeline and the logging need the same core for another ~15 ms, so one thread cannot
 reach 30 frames/s however it is arranged (the GIL serialises a render thread). A child
 process renders frame i + 1, i + 2 while the parent works on frame i. The pixels do not
-go through a pipe (6.5 MB pickled per frame costs as much as it saves): the child writes
-them into one of a few shared-memory slots and sends only the slot number and the small
-fields; the parent copies them out (about 1 ms) and hands the slot back. Frame i is
+go through a pipe (6.5 MB pickled per frame costs as much as it saves): the child renders
+them straight into one of a few shared-memory slots and sends only the slot number and the
+small fields; the parent copies them out (about 1 ms) and hands the slot back. Frame i is
 rendered from seed ``[seed, i]`` either way, so the bytes are identical to an in-process
 ``SimSource``.
 
@@ -131,7 +131,7 @@ def _shutdown(child: subprocess.Popen) -> None:
 
 
 def _render_loop() -> None:
-    """Child: render, wait for a free slot, fill it, announce it; stop when stdin closes."""
+    """Child: wait for a free slot, render into it, announce it; stop when stdin closes."""
     import cv2
 
     from .source import SimSource
@@ -146,17 +146,21 @@ def _render_loop() -> None:
         return
     mems = [_attach(n) for n in names]
     img_bytes = height * width * 3
+    views = [(np.frombuffer(m.buf, np.uint8, img_bytes).reshape(height, width, 3),
+              np.frombuffer(m.buf, np.float32, width * height, offset=img_bytes).reshape(height, width)) for m in mems]
+    taken: list[int] = []
+
+    def free_slot() -> tuple[np.ndarray, np.ndarray]:
+        """Wait for a slot the parent has handed back; the next frame is rendered straight into it."""
+        taken.append(_recv(inp))
+        return views[taken[-1]]
+
     try:
-        for frame in SimSource(**spec):
-            k = _recv(inp)
-            buf = mems[k].buf
-            np.frombuffer(buf, np.uint8, img_bytes).reshape(height, width, 3)[...] = frame.image
-            if frame.depth_mm is not None:
-                np.frombuffer(buf, np.float32, width * height, offset=img_bytes).reshape(height, width)[...] = \
-                    frame.depth_mm
+        for frame in SimSource(**spec).frames_into(free_slot):
             fields = {"name": frame.name, "intrinsics": frame.intrinsics, "rects": frame.rects, "index": frame.index,
                       "timestamp_s": frame.timestamp_s, "truth": frame.truth}
-            _send(out, (k, fields, frame.depth_mm is not None))
+            _send(out, (taken.pop(), fields, frame.depth_mm is not None))
+            del frame  # its arrays are the slot's memory: nothing of it may outlive the hand-over
         _send(out, None)
     except (EOFError, BrokenPipeError):
         pass  # the parent stopped reading
@@ -166,8 +170,12 @@ def _render_loop() -> None:
         except (BrokenPipeError, OSError):
             pass
     finally:
+        views.clear()  # the arrays over the segments go first, or closing them fails
         for m in mems:
-            m.close()
+            try:
+                m.close()
+            except BufferError:
+                pass  # a frame still held by a traceback: the exit unmaps it anyway
 
 
 def _attach(name: str) -> shared_memory.SharedMemory:

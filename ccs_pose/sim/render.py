@@ -21,6 +21,8 @@ from .scene import SceneDrawer
 from .sensor import add_glare, add_noise, apply_optics, noise_sigma
 
 SeedLike = int | list[int] | tuple[int, ...] | np.random.Generator | np.random.SeedSequence | None
+Buffers = tuple[np.ndarray, np.ndarray | None]
+"""Where ``render`` writes a frame: the image and (when the config has depth) the depth."""
 
 
 def as_rng(seed: SeedLike) -> np.random.Generator:
@@ -39,7 +41,7 @@ def circle_centre_3d(cid: int) -> np.ndarray:
 def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLike = 0,
            config: SceneConfig | None = None, *, name: str = "sim", index: int = 0,
            timestamp_s: float | None = None, timings: dict[str, float] | None = None,
-           car: int | None = None) -> Frame:
+           car: int | None = None, out: Buffers | None = None) -> Frame:
     """Render the CCS Type 1 inlet seen from the pose (socket → camera: X_cam = R X + t, mm).
 
     Everything random (lights, car, noise, jitter, detector outcome) comes from ``seed``,
@@ -47,9 +49,12 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     milliseconds of each stage (scene, optics, noise, rects, depth). ``car`` puts this car
     body around the socket whatever the config and the seed say (one car for a whole
     approach); the seed's own draw still happens, so lights and noise stay as they were.
+    ``out``: (H, W, 3) uint8 and (H, W) float32 arrays (shared memory, say) that the image
+    and the depth are written into, and that the Frame then holds; the same bytes.
     """
     config = config or SceneConfig()
     R, t = _check_pose(R, t_mm)
+    out_image, out_depth = _check_out(out, config)
     rng = as_rng(seed)
     clock = _Clock(timings)
     intr = config.intrinsics
@@ -68,11 +73,11 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     clock.lap("optics")
     gain = max(1.0, exposure)
     cnr = rim_cnr(image, canvas, noise_sigma(gain, lighting.gain_noise))
-    image = add_noise(image, gain, lighting.gain_noise, rng)
+    image = add_noise(image, gain, lighting.gain_noise, rng, dst=out_image)
     clock.lap("noise")
     rects = detect(canvas, condition, rng, config.rect_jitter_px, cnr)
     clock.lap("rects")
-    depth = _depth(canvas, drawer, image, condition, rng, config) if config.depth else None
+    depth = _depth(canvas, drawer, image, condition, rng, config, out_depth) if config.depth else None
     clock.lap("depth")
     truth = _truth(canvas, drawer, condition, seed, car.index, exposure, gain, glare_px, cnr)
     clock.lap("truth")
@@ -81,11 +86,26 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
 
 
 def _depth(canvas: Canvas, drawer: SceneDrawer, image: np.ndarray, condition: str, rng: np.random.Generator,
-           config: SceneConfig) -> np.ndarray:
+           config: SceneConfig, dst: np.ndarray | None = None) -> np.ndarray:
     doors = ()
     if drawer.door_px is not None and drawer.door_label is not None:
         doors = ((drawer.box_of(drawer.door_px, 2), drawer.door_label),)
-    return stereo_depth(canvas, image, condition, rng, config.sigma_disparity_px, drawer.detail_roi(door=False), doors)
+    return stereo_depth(canvas, image, condition, rng, config.sigma_disparity_px, drawer.detail_roi(door=False), doors,
+                        dst)
+
+
+def _check_out(out: Buffers | None, config: SceneConfig) -> tuple[np.ndarray | None, np.ndarray | None]:
+    if out is None:
+        return None, None
+    image, depth = out
+    h, w = config.height, config.width
+    if not (isinstance(image, np.ndarray) and image.shape == (h, w, 3) and image.dtype == np.uint8
+            and image.flags.c_contiguous):
+        raise ValueError(f"out image must be a contiguous ({h}, {w}, 3) uint8 array")
+    if config.depth and not (isinstance(depth, np.ndarray) and depth.shape == (h, w) and depth.dtype == np.float32
+                             and depth.flags.c_contiguous):
+        raise ValueError(f"out depth must be a contiguous ({h}, {w}) float32 array")
+    return image, depth if config.depth else None
 
 
 def _check_pose(R: np.ndarray, t_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

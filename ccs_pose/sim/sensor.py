@@ -175,8 +175,11 @@ def _motion_kernel(length: float, angle_deg: float) -> np.ndarray:
     return ker / max(float(ker.sum()), 1e-6)
 
 
-def add_noise(image: np.ndarray, gain: float, read: float, rng: np.random.Generator) -> np.ndarray:
-    """Signal-dependent sensor noise; ``gain`` ≥ 1 is the analogue gain of this exposure."""
+def add_noise(image: np.ndarray, gain: float, read: float, rng: np.random.Generator,
+              dst: np.ndarray | None = None) -> np.ndarray:
+    """Signal-dependent sensor noise; ``gain`` ≥ 1 is the analogue gain of this exposure.
+
+    dst: an (H, W, 3) uint8 array to write the result into (and return), else a new one."""
     h, w = image.shape[:2]
     bank = noise_bank(w, h)
     m = NOISE_BANK_MARGIN
@@ -186,4 +189,4 @@ def add_noise(image: np.ndarray, gain: float, read: float, rng: np.random.Genera
     sig = cv2.LUT(image, sigma_lut(round(float(gain), 2), float(read)))
     # noise in display levels = (σ·4) · (|N|·32) / 128, added and subtracted with saturation
     out = cv2.add(image, cv2.multiply(sig, pos, scale=1.0 / 128.0))
-    return cv2.subtract(out, cv2.multiply(sig, neg, scale=1.0 / 128.0))
+    return cv2.subtract(out, cv2.multiply(sig, neg, scale=1.0 / 128.0), dst=dst)

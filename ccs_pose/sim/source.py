@@ -5,14 +5,14 @@ from __future__ import annotations
 import time
 from contextlib import closing
 from itertools import count
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 
 from ..frame import Frame
 from .car import N_CARS
 from .config import SceneConfig
-from .render import render
+from .render import Buffers, render
 from .trajectory import Pose, approach, random_poses, thesis_protocol
 
 TRAJECTORIES = ("approach", "random", "protocol")
@@ -66,24 +66,36 @@ class SimSource:
                         time.sleep(wait)
                 yield frame
 
+    def _limit(self) -> int | None:
+        """How many frames the sequence has (None: endless)."""
+        if self.frames is None and self.trajectory == "protocol":
+            return len(thesis_protocol())
+        return self.frames
+
     def _rendered(self) -> Iterator[Frame]:
         """Frames as fast as they render, here or in the render process."""
-        limit = self.frames
-        if limit is None and self.trajectory == "protocol":
-            limit = len(thesis_protocol())
         if self.render_process:
             from .process import frames_in_process
 
-            spec = {"trajectory": self.trajectory, "frames": limit, "seed": self.seed, "config": self.config,
+            spec = {"trajectory": self.trajectory, "frames": self._limit(), "seed": self.seed, "config": self.config,
                     "fps": self.fps, "approach_frames": self.approach_frames}
             yield from frames_in_process(spec, self.config.width, self.config.height)
             return
+        yield from self.frames_into(None)
+
+    def frames_into(self, buffers: Callable[[], Buffers] | None) -> Iterator[Frame]:
+        """The frames, rendered here; each into the arrays ``buffers()`` returns just before it
+        is rendered (``render``'s ``out``: the render process's shared memory), if given.
+
+        No pacing (``realtime``) and no ``close``: this is the bare sequence ``iter`` paces.
+        """
+        limit = self._limit()
         for i, (pose, condition, car) in enumerate(self._poses()):
             if limit is not None and i >= limit:
                 return
             R, t = pose
             yield render(R, t, condition, [self.seed, i], self.config, name=f"{i:06d}", index=i,
-                         timestamp_s=i / self.fps, car=car)
+                         timestamp_s=i / self.fps, car=car, out=None if buffers is None else buffers())
 
     def _poses(self) -> Iterator[tuple[Pose, str, int | None]]:
         """Endless (pose, condition, car) for the trajectory; car None: the frame's seed picks it.
