@@ -160,7 +160,7 @@ def _render_loop() -> None:
             fields = {"name": frame.name, "intrinsics": frame.intrinsics, "rects": frame.rects, "index": frame.index,
                       "timestamp_s": frame.timestamp_s, "truth": frame.truth}
             _send(out, (taken.pop(), fields, frame.depth_mm is not None))
-            del frame  # its arrays are the slot's memory: nothing of it may outlive the hand-over
+            del frame  # its arrays are views of the slot: none may be left when the segments close
         _send(out, None)
     except (EOFError, BrokenPipeError):
         pass  # the parent stopped reading
