@@ -8,6 +8,7 @@ session that ends (frames exhausted, ``--frames`` reached, Ctrl-C) leaves a comp
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import time
@@ -126,12 +127,7 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         path = Path(opts.save)
         if path.suffix != ".rrd":
             raise UserError(f"{path}: a recording file must end in .rrd")
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with open(path, "wb"):
-                pass
-        except OSError as e:
-            raise UserError(f"{path}: cannot write ({e.strerror})") from None
+        _check_writable(path)
         sinks.append(rr.FileSink(str(path)))
         session.file = path
         session.where.append(f"saving to {path}")
@@ -156,6 +152,8 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
     if opts.serve_web:
         sinks.append(rr.GrpcServerSink(port=opts.grpc_port))
         session.serving = True
+    if session.file is not None:
+        _remove_old(session.file)
     try:
         rec.set_sinks(*sinks, default_blueprint=blueprint)
     except (ValueError, RuntimeError) as e:
@@ -192,3 +190,40 @@ def sink_options(fn: Callable) -> Callable:
 def options_from(spawn: bool, save: Path | None, serve_web: bool, connect: str | None, web_port: int,
                  grpc_port: int) -> SinkOptions:
     return SinkOptions(spawn, save, serve_web, connect, web_port, grpc_port)
+
+
+def _check_writable(path: Path) -> None:
+    """A one-line error now, rather than from Rerun later, when the recording cannot be written.
+
+    Creates a nameless file in the folder to find out, not the recording itself: Rerun's file
+    sink must be the one to create that (see ``_remove_old``).
+    """
+    import tempfile
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR))
+        if path.exists() and not os.access(path, os.W_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
+        with tempfile.TemporaryFile(dir=path.parent):
+            pass
+    except OSError as e:
+        raise UserError(f"{path}: cannot write ({e.strerror})") from None
+
+
+def _remove_old(path: Path) -> None:
+    """Remove an older file at ``path`` (once every other sink is known to work), so that
+    Rerun's file sink creates the recording afresh instead of truncating one.
+
+    Rerun opens the file with O_TRUNC. On ext4, truncating a file, even an empty one, marks it
+    as replaced by truncation, and closing it then starts the write-back of the whole recording
+    inside the close: 0.3 s at the end of a 150-frame session (735 MB) before the file is
+    complete, and the disk busy while the next session starts. A reader that still has the
+    old file open keeps reading the old file.
+    """
+    try:
+        if path.is_file() and not path.is_symlink():
+            path.unlink()
+    except OSError as e:
+        raise UserError(f"{path}: cannot replace ({e.strerror})") from None

@@ -219,6 +219,32 @@ def test_replay_reproduces_results_bit_for_bit(session, tmp_path):
     assert paths.ACCEPTED in entities(out), "the replay must have the same layout"
 
 
+def test_replay_onto_its_own_recording_is_refused_and_the_recording_kept(session, tmp_path):
+    own = tmp_path / "own.rrd"
+    own.write_bytes(session.read_bytes())
+    p = cli_main("replay", str(own), "-o", str(own))
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "being replayed" in p.stderr, p.stderr
+    assert own.read_bytes() == session.read_bytes()
+
+
+def test_saving_over_a_recording_replaces_it_and_a_reader_keeps_the_old_one(session, tmp_path):
+    """A new file, not the old one truncated: whoever still reads the old recording (a viewer,
+    a replay) is not cut off, and ext4 does not write the whole file back inside its close."""
+    out = tmp_path / "again.rrd"
+    out.write_bytes(session.read_bytes())
+    with open(out, "rb") as old_reader:
+        res = invoke("live", "sim", "--frames", "1", "--save", str(out))
+        assert res.exit_code == 0, res.output
+        assert old_reader.read() == session.read_bytes()
+    with open_recording(out) as rec:
+        assert len(rec.results()) == 1
+
+
+def test_unwritable_recording_path_is_one_line_error():
+    p = cli_main("live", "sim", "--frames", "1", "--save", "/proc/x.rrd")  # no file can be made there
+    assert p.returncode == 2 and p.stderr == "ccs-viz: error: /proc/x.rrd: cannot write (No such file or directory)\n"
+
+
 def test_result_document_reads_back_as_the_result_with_a_line_per_circle():
     from ccs_viz.log import readable_json
 

@@ -40,6 +40,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
 
     with open_recording(session_file) as recording:
         recording.require_frames()
+        _check_output(session_file, sink_kw.get("save"))
         params = build_params(method, params_file, overrides, base=recording.params)
         set_opencv_threads()
         if recording.version != __version__:
@@ -72,6 +73,12 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
             session.close()
     if differ:
         sys.exit(1)
+
+
+def _check_output(session_file: Path, out: object) -> None:
+    """``-o`` must not name the recording being replayed: the new run would replace it."""
+    if isinstance(out, Path) and out.exists() and out.samefile(session_file):
+        raise UserError(f"{out}: that is the recording being replayed; write the new run to another file")
 
 
 def _compare(recorded: dict, replayed: dict, show_all: bool) -> bool:
