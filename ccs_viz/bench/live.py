@@ -92,6 +92,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
                     f"({warmup} warm-up frames not timed)")),
         ("live fps (until the file is complete)", f"{live.fps():.1f}"),
         ("live fps (median frame interval)", f"{1000.0 / med(stats.frame_ms[skip]):.1f}"),
+        ("  last frame to file complete ms", f"{live.tail_ms():.0f}"),
         ("  wait for next frame ms (median)", f"{med(wait):.2f}"),
         ("  pipeline ms (median)", f"{med(stats.pipeline_ms[skip]):.2f}"),
         ("  logging ms (median)", f"{med(stats.log_ms[skip]):.2f}"),
@@ -146,7 +147,7 @@ class _Clock:
 
     def __init__(self, warmup: int) -> None:
         self.warmup, self.n = warmup, 0
-        self.t0 = self.c0 = self.t1 = self.c1 = 0.0
+        self.t0 = self.c0 = self.t1 = self.c1 = self.last = 0.0
         t = os.times()
         self.children0 = t.children_user + t.children_system  # reaped children only
         self.children = 0.0
@@ -155,6 +156,7 @@ class _Clock:
 
     def tick(self, _seq: int, _trace: object) -> None:
         self.n += 1
+        self.last = time.perf_counter()
         if self.n == self.warmup or (self.warmup == 0 and self.n == 1):
             self.t0, self.c0 = time.perf_counter(), time.process_time()
             self.threads0 = thread_cpu()
@@ -173,6 +175,10 @@ class _Clock:
         self.t1, self.c1 = time.perf_counter(), time.process_time()
         t = os.times()
         self.children = t.children_user + t.children_system - self.children0
+
+    def tail_ms(self) -> float:
+        """From the last frame's result to the file complete: the writer's backlog and the close."""
+        return 1e3 * (self.t1 - self.last)
 
     def timed(self) -> int:
         return self.n - max(self.warmup, 1)
