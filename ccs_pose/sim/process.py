@@ -159,8 +159,11 @@ def _render_loop() -> None:
         for frame in SimSource(**spec).frames_into(free_slot):
             fields = {"name": frame.name, "intrinsics": frame.intrinsics, "rects": frame.rects, "index": frame.index,
                       "timestamp_s": frame.timestamp_s, "truth": frame.truth}
-            _send(out, (taken.pop(), fields, frame.depth_mm is not None))
-            del frame  # its arrays are views of the slot: none may be left when the segments close
+            has_depth = frame.depth_mm is not None
+            # its arrays are views of the slot: none may be left when the segments close, even
+            # when the parent has stopped reading and the send below breaks
+            del frame
+            _send(out, (taken.pop(), fields, has_depth))
         _send(out, None)
     except (EOFError, BrokenPipeError):
         pass  # the parent stopped reading
