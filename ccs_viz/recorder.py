@@ -38,10 +38,21 @@ class Stats:
     pipeline_ms: list[float] = field(default_factory=list)
     log_ms: list[float] = field(default_factory=list)
     interrupted: bool = False
+    stopped: str | None = None
+    """Why the loop stopped early on its own (the disk nearly full), else None."""
 
     def summary(self) -> str:
         parts = ", ".join(f"{n} {s}" for s, n in sorted(self.status.items()))
-        return f"{self.frames} frames ({parts or 'none'})" + (", interrupted" if self.interrupted else "")
+        return (f"{_frames(self.frames)} ({parts or 'none'})" + (", interrupted" if self.interrupted else "")
+                + (", stopped early" if self.stopped else ""))
+
+    def stopped_message(self, file: Any) -> str:
+        """The one line for a session that stopped early: why, and that its file is whole."""
+        return f"stopped after {_frames(self.frames)}: {self.stopped}" + (f"; {file} is complete" if file else "")
+
+
+def _frames(n: int) -> str:
+    return f"{n} frame" + ("" if n == 1 else "s")
 
 
 def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
@@ -74,10 +85,15 @@ def make_tracker(params: Params) -> Any:
     return Tracker(params.track_process_mm, params.track_process_deg)
 
 
+Room = Callable[[int], "str | None"]
+"""Given a frame's raw bytes: why the session must stop to keep its file whole, or None (``Session.out_of_room``)."""
+
+
 def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int | None = None,
            cloud: CloudSettings = log.DEFAULT_CLOUD, on_frame: Callable[[int, Trace], None] | None = None,
-           stop: StopRequest | None = None, also: Params | None = None) -> Stats:
-    """Run and log every item until the items end, ``max_frames``, a stop request or Ctrl-C.
+           stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None) -> Stats:
+    """Run and log every item until the items end, ``max_frames``, a stop request, Ctrl-C or
+    (``room``) a disk about to fill up.
 
     With tracking on (``make_tracker``), each frame gets the previous frames' tracked pose as
     its prior and the tracker's state is logged; a replay runs the same loop, so it gets the
@@ -120,6 +136,10 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             stats.frame_ms.append((t3 - t0) * 1e3)
             if on_frame is not None:
                 on_frame(seq, trace)
+            if room is not None:
+                stats.stopped = room(frame.image.nbytes + (0 if frame.depth_mm is None else frame.depth_mm.nbytes))
+                if stats.stopped:
+                    break
     except KeyboardInterrupt:
         stats.interrupted = True
     finally:
@@ -175,7 +195,7 @@ def graceful_stop() -> Iterator[StopRequest]:
 
 def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
                   stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None,
-                  also: Params | None = None) -> Stats:
+                  also: Params | None = None, room: Room | None = None) -> Stats:
     """A live source's frames, run and logged, one after the other.
 
     Frames the source had to skip (``src.errors``) go to the status log as they show up.
@@ -185,14 +205,15 @@ def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None 
     Python thread only adds GIL hand-overs.
     """
     return record(live_items(_errors_logged(src, src, rec)), rec, params, max_frames=max_frames, stop=stop,
-                  on_frame=on_frame, also=also)
+                  on_frame=on_frame, also=also, room=room)
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,
-                     on_frame: Callable[[int, Trace], None] | None = None, also: Params | None = None) -> Stats:
+                     on_frame: Callable[[int, Trace], None] | None = None, also: Params | None = None,
+                     room: Room | None = None) -> Stats:
     """Replay: a recording's frames (``ccs_viz.rrd.Recording``) on their recorded timelines."""
     return record(((r.seq, r.frame, r.capture_ns) for r in recording.frames()), rec, params, stop=stop,
-                  on_frame=on_frame, also=also)
+                  on_frame=on_frame, also=also, room=room)
 
 
 def _errors_logged(frames: Iterable[Frame], src: Any, rec: Any) -> Iterator[Frame]:

@@ -187,6 +187,11 @@ def open_recording(path: str | Path) -> Recording:
     return rec
 
 
+def is_complete(path: Path) -> bool:
+    """Whether Rerun's reader takes the whole file (not cut short); about 0.2 s for 700 MB."""
+    return path.is_file() and _try_reader(path) is not None
+
+
 def _try_reader(path: Path) -> Any | None:
     from rerun.chunk import RrdReader
 

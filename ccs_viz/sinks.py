@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 import sys
 import time
 import uuid
@@ -22,6 +23,10 @@ from urllib.parse import quote
 from .errors import UserError
 
 APPLICATION_ID = "ccs-viz"
+ROOM_FRAMES = 10
+"""A session stops when fewer than this many frames (raw size) fit on its file's disk ..."""
+ROOM_SPARE_BYTES = 16 * 2**20
+"""... plus this much for the footer and whatever else writes there."""
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
 
@@ -61,9 +66,36 @@ class Session:
             self.rec.flush(timeout_sec=30.0)
         except RuntimeError as e:
             self.rec.disconnect()
-            raise UserError(f"not every frame reached the viewer ({str(e).splitlines()[0]})"
-                            + (f"; {self.file} is complete" if self.file else "")) from None
+            raise UserError(f"not every frame reached its sink ({str(e).splitlines()[0]})"
+                            + (f"; {self._file_state()}" if self.file else "")) from None
         self.rec.disconnect()
+
+    def _file_state(self) -> str:
+        from .rrd import is_complete
+
+        assert self.file is not None
+        if is_complete(self.file):
+            return f"{self.file} is complete"
+        return f"{self.file} is cut short (ccs-viz replay recovers its complete frames)"
+
+    def out_of_room(self, frame_bytes: int) -> str | None:
+        """Why the session must stop now to keep its file whole (the disk is nearly full), or None.
+
+        A full disk in mid-write cuts the file at some byte, and every later frame is lost
+        while the pipeline runs on; stopping while ``ROOM_FRAMES`` more frames (what Rerun's
+        writer may still hold) and the file's footer fit leaves a complete file instead.
+        frame_bytes: the raw bytes of one frame (image and depth), more than it takes in the file.
+        """
+        if self.file is None:
+            return None
+        try:
+            free = shutil.disk_usage(self.file.parent).free
+        except OSError:
+            return None
+        need = ROOM_FRAMES * frame_bytes + ROOM_SPARE_BYTES
+        if free >= need:
+            return None
+        return f"{free / 2**20:.0f} MB left on the disk of {self.file}, under the {need / 2**20:.0f} MB a session keeps free"
 
     def serve_until_interrupted(self) -> None:
         """With ``--serve-web``, keep serving the finished session until Ctrl-C; else return at once.

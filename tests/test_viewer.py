@@ -30,7 +30,7 @@ from ccs_viz.cli import cli
 from ccs_viz.errors import UserError
 from ccs_viz.log import log_frame, log_session
 from ccs_viz.pointcloud import CloudSettings, socket_cloud
-from ccs_viz.rrd import open_recording
+from ccs_viz.rrd import is_complete, open_recording
 from ccs_viz.sinks import SinkOptions, open_session
 
 FRAMES = 5
@@ -240,6 +240,30 @@ def test_saving_over_a_recording_replaces_it_and_a_reader_keeps_the_old_one(sess
         assert len(rec.results()) == 1
 
 
+def test_live_stops_before_the_disk_is_full_and_leaves_a_complete_file(tmp_path, monkeypatch, capfd):
+    import shutil as real_shutil
+
+    from ccs_viz import sinks
+
+    calls = []
+
+    def disk_usage(path):  # the disk fills up after the second frame
+        calls.append(path)
+        total = 10 * 2**30
+        free = 2**30 if len(calls) < 2 else 60 * 2**20
+        return real_shutil._ntuple_diskusage(total, total - free, free)
+
+    monkeypatch.setattr(sinks.shutil, "disk_usage", disk_usage)
+    out = tmp_path / "full.rrd"
+    res = CliRunner().invoke(cli, ["live", "sim", "--frames", "10", "--save", str(out)])
+    assert isinstance(res.exception, UserError), res.output  # main() prints it as one line, exit status 2
+    assert str(res.exception).startswith(f"stopped after 2 frames: 60 MB left on the disk of {out}")
+    assert str(res.exception).endswith("is complete")
+    assert "Traceback" not in capfd.readouterr().err, "the render process, stopped early, must go quietly"
+    with open_recording(out) as rec:
+        assert rec.truncated_at is None and len(rec.results()) == 2
+
+
 def test_unwritable_recording_path_is_one_line_error():
     p = cli_main("live", "sim", "--frames", "1", "--save", "/proc/x.rrd")  # no file can be made there
     assert p.returncode == 2 and p.stderr == "ccs-viz: error: /proc/x.rrd: cannot write (No such file or directory)\n"
@@ -284,12 +308,14 @@ def test_compare_exit_status_says_whether_runs_agree(session, tmp_path):
 
 def test_replay_recovers_truncated_file(session, tmp_path):
     data = session.read_bytes()
+    assert is_complete(session)
     with open_recording(session) as rec:
         full = results_without_timings({r.seq: run(r.frame, rec.params).to_result() for r in rec.frames()})
     recovered = []
     for frac in (0.35, 0.7, 0.97):
         cut = tmp_path / f"cut{frac}.rrd"
         cut.write_bytes(data[: int(len(data) * frac)])
+        assert not is_complete(cut)
         out = tmp_path / f"rep{frac}.rrd"
         p = cli_main("replay", str(cut), "-o", str(out))
         assert p.returncode == 0, p.stderr

@@ -61,13 +61,15 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         session = open_session(SinkOptions(save=live_file), "bench live", blueprint())
         try:
             log_session(session.rec, params, source=src.name)
-            stats = record_source(src, session.rec, params, on_frame=live.tick)
+            stats = record_source(src, session.rec, params, on_frame=live.tick, room=session.out_of_room)
             session.rec.flush(timeout_sec=30.0)  # Rerun's threads end with the session: read them first
             live.threads_done()
         finally:
             src.close()
             session.close()
         live.stop()
+        if stats.stopped:
+            raise UserError(stats.stopped_message(live_file))
         n_bytes = live_file.stat().st_size
 
         replay = _Clock(warmup)
@@ -75,10 +77,12 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         try:
             with open_recording(live_file) as rec:
                 log_session(session.rec, rec.params, source="replay")
-                rstats = record_recording(rec, session.rec, rec.params, on_frame=replay.tick)
+                rstats = record_recording(rec, session.rec, rec.params, on_frame=replay.tick, room=session.out_of_room)
         finally:
             session.close()
         replay.stop()
+        if rstats.stopped:
+            raise UserError(rstats.stopped_message(None))
 
     skip = slice(warmup, None)
     wait = [f - p - lg for f, p, lg in zip(stats.frame_ms, stats.pipeline_ms, stats.log_ms)][skip]

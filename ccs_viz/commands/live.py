@@ -70,7 +70,7 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
             log_session(session.rec, params, source=src.name)
             with graceful_stop() as stop:
                 stats = record_source(src, session.rec, params, max_frames=frames, stop=stop,
-                                      also=also_params(also, params))
+                                      also=also_params(also, params), room=session.out_of_room)
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:
@@ -82,6 +82,8 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
         session.serve_until_interrupted()
     finally:
         session.close()
+    if stats.stopped:
+        raise UserError(stats.stopped_message(session.file))
 
 
 def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm: float | None, seed: int,

@@ -54,7 +54,8 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
             log_session(session.rec, params, source=f"replay:{session_file.name}",
                         note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
             with graceful_stop() as stop:
-                stats = record_recording(recording, session.rec, params, stop=stop, also=also_params(also, params))
+                stats = record_recording(recording, session.rec, params, stop=stop, also=also_params(also, params),
+                                         room=session.out_of_room)
             if stats.frames == 0 and not stats.interrupted:
                 raise UserError(f"{session_file}: no complete frame to replay "
                                 f"({recording.incomplete} incomplete)")
@@ -71,6 +72,8 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
             session.serve_until_interrupted()
         finally:
             session.close()
+    if stats.stopped:
+        raise UserError(stats.stopped_message(session.file))
     if differ:
         sys.exit(1)
 
