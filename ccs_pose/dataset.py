@@ -149,19 +149,35 @@ def write_calibration(folder: Path, intr: Intrinsics) -> None:
 
 
 def write_frame(folder: Path, frame: Frame, depth_format: str = "npy") -> None:
-    """Write a frame in the dataset format (and its ground truth, when it has one)."""
+    """Write a frame in the dataset format (and its ground truth, when it has one).
+
+    All or nothing: when a file cannot be written (a full disk), the frame's files written so far
+    are removed before the error goes on, so the folder never holds half a frame (a cut depth
+    file that only its reader would find out about).
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(folder / f"{frame.name}.png"), frame.image):
-        raise DatasetError(f"{folder / frame.name}.png: could not write")
-    nums = frame.rects.as_numbers()
-    pairs = [f"({nums[i]}, {nums[i + 1]})" for i in range(0, len(nums), 2)]
-    (folder / f"{frame.name}.txt").write_text(" ".join(pairs) + ("\n" if pairs else ""))
-    if frame.depth_mm is not None:
-        write_depth(folder / f"{frame.name}_depth.{depth_format}", frame.depth_mm)
-    if frame.truth is not None:
-        (folder / "gt").mkdir(exist_ok=True)
-        (folder / "gt" / f"{frame.name}.json").write_text(json.dumps(frame.truth.to_dict()) + "\n")
+    written: list[Path] = []
+
+    def target(path: Path) -> Path:
+        written.append(path)
+        return path
+
+    try:
+        if not cv2.imwrite(str(target(folder / f"{frame.name}.png")), frame.image):
+            raise DatasetError(f"{folder / frame.name}.png: could not write")
+        nums = frame.rects.as_numbers()
+        pairs = [f"({nums[i]}, {nums[i + 1]})" for i in range(0, len(nums), 2)]
+        target(folder / f"{frame.name}.txt").write_text(" ".join(pairs) + ("\n" if pairs else ""))
+        if frame.depth_mm is not None:
+            write_depth(target(folder / f"{frame.name}_depth.{depth_format}"), frame.depth_mm)
+        if frame.truth is not None:
+            (folder / "gt").mkdir(exist_ok=True)
+            target(folder / "gt" / f"{frame.name}.json").write_text(json.dumps(frame.truth.to_dict()) + "\n")
+    except (OSError, DatasetError):
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
 
 
 def write_depth(path: Path, depth_mm: np.ndarray) -> None:

@@ -82,3 +82,22 @@ def test_dataset_empty_rectangles_mean_nothing_detected(folder):
     f = draw_socket(name="a", rects="none")
     write_frame(folder, f)
     assert read_frame(folder, "a").rects == Rectangles()
+
+
+def test_a_frame_that_cannot_be_written_leaves_no_part_of_itself(folder, monkeypatch):
+    """A full disk while writing the depth: the frame's image and rectangles go too, the frames before stay."""
+    import errno
+
+    import ccs_pose.dataset as D
+
+    write_frame(folder, draw_socket(name="a"))
+
+    def full(path, depth):
+        path.write_bytes(b"\x93NUMPY cut")  # what a full disk leaves of the file
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(D, "write_depth", full)
+    with pytest.raises(OSError):
+        write_frame(folder, draw_socket(name="b"))
+    assert sorted(p.name for p in folder.iterdir()) == ["a.png", "a.txt", "a_depth.npy", "calibration.json"]
+    assert [name for name, _ in iter_frames(folder)] == ["a"]

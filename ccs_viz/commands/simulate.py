@@ -64,18 +64,47 @@ def simulate(out: Path, n: int, seed: int, conditions: str, distance: str, angle
     except ValueError as e:
         raise UserError(str(e)) from None
     t0 = time.perf_counter()
+    done = [0]
+
+    def progress(i: int, _total: int) -> None:
+        done[0] = i
+        bar.update(1)
+
     with click.progressbar(length=n, label="rendering", file=None if not quiet else _Null()) as bar:
         try:
             names = simulate_dataset(out, n, seed, config=cfg, trajectory=trajectory, depth_format=depth_format,
-                                     progress=lambda i, total: bar.update(1))
+                                     progress=progress)
+        except OSError as e:
+            raise UserError(_write_failed(out, done[0], e)) from None
         except ValueError as e:
             raise UserError(str(e).splitlines()[0]) from None
-        except OSError as e:
-            raise UserError(f"{out}: cannot write ({e.strerror or e})") from None
     dt = time.perf_counter() - t0
     per = Counter(conds[i % len(conds)] for i in range(len(names)))
     click.echo(f"wrote {len(names)} frames to {out} in {dt:.1f} s "
                f"({', '.join(f'{c} {k}' for c, k in per.items())}; seed {seed})")
+
+
+def _write_failed(out: Path, done: int, e: OSError) -> str:
+    """Why frame ``done`` could not be written, and what the folder holds.
+
+    numpy reports a full disk as "N requested and M written", with no errno: the free
+    space tells.
+    """
+    import shutil
+
+    why = e.strerror or str(e)
+    try:
+        free = shutil.disk_usage(out).free
+    except OSError:
+        free = None
+    if free is not None and free < FULL_BELOW_BYTES:
+        why = f"the disk is full, {free / 2**20:.0f} MB free"
+    kept = f"the {done} frames before it are complete" if done else "no frame was written"
+    return f"{out}: cannot write frame {done} ({why}); its partial files are removed, {kept}"
+
+
+FULL_BELOW_BYTES = 64 * 2**20
+"""Free space under which a failed write is put down to a full disk (a frame takes about 7 MB)."""
 
 
 class _Null:
