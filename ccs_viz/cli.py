@@ -30,7 +30,8 @@ def cli() -> None:
 
 
 def main() -> None:
-    """Entry point: user errors become one line on stderr and exit status 2, not a traceback."""
+    """Entry point: user errors (and the system's: a full disk) become one line on stderr and exit
+    status 2, not a traceback."""
     from ccs_viz.errors import UserError
 
     try:
@@ -47,3 +48,6 @@ def main() -> None:
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
         sys.exit(130)
+    except OSError as e:  # the machine's, not a bug: a full disk, no permission, a folder gone
+        click.echo(f"ccs-viz: error: {e.filename + ': ' if e.filename else ''}{e.strerror or e}", err=True)
+        sys.exit(2)

@@ -5,6 +5,9 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -174,3 +177,11 @@ def test_eval_cli_runs_pipeline_and_matches_results_file(drawn_dataset, tmp_path
     ja, jb = (json.loads((tmp_path / n).read_text())["evaluations"][0] for n in ("a.json", "b.json"))
     assert ja["all"] == jb["all"]
     assert ja["all"]["n_frames"] == 6
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs Linux's /dev/full (a disk that is always full)")
+def test_a_full_disk_is_one_line_not_a_traceback(drawn_dataset):
+    p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "run", str(drawn_dataset),
+                        "--out", "/dev/full"], capture_output=True, text=True, timeout=120, check=False)
+    assert p.returncode == 2
+    assert p.stderr.splitlines()[-1] == "ccs-viz: error: No space left on device" and "Traceback" not in p.stderr
