@@ -77,6 +77,19 @@ def test_folder_corrupt_frame_is_reported_and_skipped(tmp_path):
     assert "0001.png" in src.errors[0].reason and "depth" in src.errors[1].reason
 
 
+def test_live_names_the_frames_it_skipped(tmp_path):
+    import subprocess
+
+    make_dataset(tmp_path / "ds")
+    (tmp_path / "ds" / "0001.png").write_bytes(b"not a png")
+    p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "live", "folder",
+                        str(tmp_path / "ds"), "--save", str(tmp_path / "s.rrd")],
+                       capture_output=True, text=True, timeout=120, check=False)
+    assert p.returncode == 0, p.stderr
+    assert "3 frames (" in p.stderr
+    assert "skipped 1 frame the source could not read: 0001 (" in p.stderr and "0001.png" in p.stderr
+
+
 def test_folder_frame_limit_and_single_iteration(tmp_path):
     make_dataset(tmp_path)
     src = open_source("folder", str(tmp_path), frames=2)

@@ -77,6 +77,9 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
             src.close()
         end = getattr(src, "end_reason", None)
         click.echo(stats.summary() + (f"; source: {end}" if end and not stats.interrupted else ""), err=True)
+        skipped = getattr(src, "errors", [])
+        if skipped:
+            click.echo(skipped_line(skipped), err=True)
         if session.file is not None:
             click.echo(f"recording: {session.file}")
         session.serve_until_interrupted()
@@ -84,6 +87,13 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
         session.close()
     if stats.stopped:
         raise UserError(stats.stopped_message(session.file))
+
+
+def skipped_line(errors: list, show: int = 3) -> str:
+    """'skipped 3 frames the source could not read: 0003 (why); ...': the status log has them all."""
+    listed = "; ".join(f"{e.name} ({e.reason})" for e in errors[:show])
+    more = f"; {len(errors) - show} more in the recording's log/status" if len(errors) > show else ""
+    return f"skipped {len(errors)} frame{'s' if len(errors) != 1 else ''} the source could not read: {listed}{more}"
 
 
 def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm: float | None, seed: int,
