@@ -34,6 +34,8 @@ CONTOUR = (0, 255, 255, 70)
 RECT_COLORS = {"upper": (255, 220, 0), "lower": (0, 200, 255)}
 CENTRE = (255, 60, 60)
 REPROJECTED = (60, 255, 60)
+OTHER = (255, 255, 255)
+"""The second method's (``--also``) ellipses: a colour no size class has."""
 TRUTH = (200, 200, 200, 150)
 DEPTH_SAMPLE_COLORS = np.array([[255, 255, 255, 110], [0, 220, 255, 110], [255, 40, 40, 200]], np.uint8)
 """The face plane's depth samples: on the face, on the flange, and trimmed by its fit."""
@@ -240,7 +242,8 @@ def log_rects(rec: Any, rects: Rectangles) -> None:
     boxes = [(name, r) for name, r in (("upper", rects.upper), ("lower", rects.lower)) if r is not None]
     rec.log(paths.RECTS, rr.Boxes2D(
         mins=[(r.x1, r.y1) for _, r in boxes], sizes=[(r.width, r.height) for _, r in boxes],
-        labels=[n for n, _ in boxes], colors=[RECT_COLORS[n] for n, _ in boxes]))
+        labels=[n for n, _ in boxes], colors=[RECT_COLORS[n] for n, _ in boxes],
+        show_labels=False))  # drawn under each box they would cover the socket's lower half; on hover
 
 
 def log_stages(rec: Any, trace: Trace) -> None:
@@ -310,9 +313,11 @@ def log_fits(rec: Any, trace: Trace) -> None:
         rec.log(path, rr.LineStrips2D(strips2d(_strips(fits), o), labels=labels, colors=colors, radii=1.0 if path == paths.ACCEPTED else 0.5,
                                       show_labels=path == paths.ACCEPTED))
     classified = [(cid, trace.fits[i]) for cid, i in sorted(trace.circles.items())]
+    # on the whole image the socket is a few dozen pixels wide: ten labels there hide it (they
+    # show on hover; the crop view labels every circle)
     rec.log(paths.IMAGE_ELLIPSES, rr.LineStrips2D(
         strips2d(_strips(classified)), labels=[str(c) for c, _ in classified],
-        colors=[SIZE_COLORS[CIRCLES[c].size] for c, _ in classified], radii=1.5))
+        colors=[SIZE_COLORS[CIRCLES[c].size] for c, _ in classified], radii=1.5, show_labels=False))
 
 
 def _drawable(fit: Any, crop: Rect | None) -> bool:
@@ -399,19 +404,20 @@ def _union(rects: Rectangles) -> Rect | None:
     return Rect(min(r.x1 for r in rs), min(r.y1 for r in rs), max(r.x2 for r in rs), max(r.y2 for r in rs))
 
 
-@functools.lru_cache(maxsize=2)
-def _model(truth: bool) -> Any:
-    """The ten rims in the socket frame, metres, closed: built once, logged under each pose."""
+@functools.lru_cache(maxsize=3)
+def _model(kind: str = "estimate") -> Any:
+    """The ten rims in the socket frame, metres, closed: built once, logged under each pose.
+    kind: "estimate" (coloured by size), "truth" (grey) or "other" (the second method's, white)."""
     import rerun as rr
 
     strips = []
     for cid in CIRCLE_IDS:
         p = circle_points_mm(cid, 48) * MM
         strips.append(np.vstack([p, p[:1]]))
-    if truth:
-        return rr.LineStrips3D(strips, colors=TRUTH, radii=0.0003)
-    return rr.LineStrips3D(strips, labels=[str(c) for c in CIRCLE_IDS],
-                           colors=[SIZE_COLORS[CIRCLES[c].size] for c in CIRCLE_IDS], radii=0.0006)
+    if kind != "estimate":
+        return rr.LineStrips3D(strips, colors=TRUTH if kind == "truth" else OTHER, radii=0.0003)
+    return rr.LineStrips3D(strips, labels=[str(c) for c in CIRCLE_IDS],  # on hover: ten labels cover the socket
+                           colors=[SIZE_COLORS[CIRCLES[c].size] for c in CIRCLE_IDS], radii=0.0006, show_labels=False)
 
 
 def log_socket(rec: Any, trace: Trace) -> None:
@@ -425,7 +431,7 @@ def log_socket(rec: Any, trace: Trace) -> None:
     rec.log(paths.SOCKET, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
                                          mat3x3=np.asarray(p.R, np.float64)),
             rr.TransformAxes3D(axis_length=0.03))
-    rec.log(paths.SOCKET_MODEL, _model(False))
+    rec.log(paths.SOCKET_MODEL, _model("estimate"))
 
 
 def log_truth(rec: Any, frame: Frame) -> None:
@@ -437,7 +443,7 @@ def log_truth(rec: Any, frame: Frame) -> None:
         return
     rec.log(paths.TRUTH, rr.Transform3D(translation=np.asarray(frame.truth.t_mm, np.float64) * MM,
                                         mat3x3=np.asarray(frame.truth.R, np.float64)))
-    rec.log(paths.TRUTH_MODEL, _model(True))
+    rec.log(paths.TRUTH_MODEL, _model("truth"))
 
 
 # ----------------------------------------------------------------------------- series and text
@@ -549,8 +555,9 @@ def log_other(rec: Any, trace: Trace) -> None:
         f = np.array([x.center for x, _ in fits], float)
         ax = np.array([x.axes for x, _ in fits], float)
         ang = np.array([x.angle_deg for x, _ in fits], float)
-        rec.log(paths.IMAGE_OTHER, rr.LineStrips2D(list(ellipse_polylines(f, ax, ang)), colors=(255, 0, 255),
-                                                   radii=0.5, labels=[f"{trace.params.method} {c}" for _, c in fits]))
+        rec.log(paths.IMAGE_OTHER, rr.LineStrips2D(list(ellipse_polylines(f, ax, ang)), colors=OTHER,
+                                                   radii=0.5, labels=[f"{trace.params.method} {c}" for _, c in fits],
+                                                   show_labels=False))
     else:
         rec.log(paths.IMAGE_OTHER, rr.Clear(recursive=True))
     rec.log(paths.OTHER_SERIES["centres"], rr.Scalars(float(trace.n_points)))
@@ -558,7 +565,7 @@ def log_other(rec: Any, trace: Trace) -> None:
         p = trace.pose
         rec.log(paths.OTHER, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
                                             mat3x3=np.asarray(p.R, np.float64)), rr.TransformAxes3D(axis_length=0.015))
-        rec.log(paths.OTHER_MODEL, _model(True))
+        rec.log(paths.OTHER_MODEL, _model("other"))
         for k in ("x", "y", "z", "roll", "pitch", "yaw"):
             rec.log(paths.OTHER_SERIES[k], rr.Scalars(float(p.robot[k])))
     else:
