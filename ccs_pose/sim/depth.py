@@ -124,7 +124,9 @@ def stereo_depth(canvas: Canvas, image: np.ndarray, condition: str, rng: np.rand
                                  1, 1, 1, 1, cv2.BORDER_REPLICATE)
     k = sigma_disparity_px / (canvas.K[0, 0] * BASELINE_MM)
     noise_small = (1.5 * k) * z_small * z_small * rng.standard_normal((hs, ws), dtype=np.float32)
-    z = cv2.add(z, _upsample(noise_small, zw, zh, c))
+    # summed in float64, stored in float32: OpenCV >= 5.1's cv2.add does the same for mixed types,
+    # older ones refuse them
+    np.add(z, _upsample(noise_small, zw, zh, c), out=z, casting="unsafe")
     # invalid: blotches, dark texture-less areas, burnt-out glare — decided on the coarse grid
     blot = cv2.GaussianBlur(rng.standard_normal((hs, ws), dtype=np.float32), (0, 0), 1.5)
     frac = INVALID_FRACTION.get(condition, 0.03)
