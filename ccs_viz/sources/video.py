@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
@@ -27,6 +28,22 @@ from ccs_pose.source import SourceError
 from .base import BaseSource, Clock, OnError
 
 ZED_FX_PER_WIDTH = 700.0 / 1280.0
+_LOG_LEVEL_ERROR = 2  # OpenCV's cv::utils::logging::LOG_LEVEL_ERROR
+
+
+@contextmanager
+def _opencv_errors_only() -> Iterator[None]:
+    """OpenCV's own log at errors only, for the duration.
+
+    The API moved: ``cv2.utils.logging`` from OpenCV 4.13, ``cv2.setLogLevel`` before it.
+    """
+    log = getattr(cv2.utils, "logging", cv2)
+    before = log.getLogLevel()
+    log.setLogLevel(_LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        log.setLogLevel(before)
 
 
 def guess_intrinsics(width: int, height: int) -> Intrinsics:
@@ -81,12 +98,8 @@ class VideoSource(BaseSource):
             raise SourceError(f"{arg}: video file not found")
         if index is None and not Path(str(arg)).is_file():  # a folder, /dev/null, a pipe
             raise SourceError(f"{arg}: not a video file")
-        quiet = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # our one line, not OpenCV's warnings
-        try:
+        with _opencv_errors_only():  # our one line, not OpenCV's warnings
             cap = cv2.VideoCapture(index if index is not None else str(arg))
-        finally:
-            cv2.utils.logging.setLogLevel(quiet)
         if not cap.isOpened():
             cap.release()
             if index is not None:
