@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from .frame import Frame, Rect, Rectangles
+from .optional import optional_import
 
 PAD_VALUE = 114  # ultralytics' letterbox grey
 DEFAULT_CLASS_MAP: Mapping[str, int] = {"upper": 0, "lower": 1}
@@ -188,10 +189,8 @@ class _OrtBackend:
     name = "onnxruntime"
 
     def __init__(self, path: Path) -> None:
-        try:
-            import onnxruntime as ort
-        except ImportError:
-            raise DetectorError("the onnxruntime backend needs onnxruntime: pip install onnxruntime") from None
+        ort = optional_import("onnxruntime", "the onnxruntime backend needs onnxruntime: pip install onnxruntime",
+                              DetectorError)
         opts = ort.SessionOptions()
         opts.log_severity_level = 3  # errors only; warnings about unused initialisers are noise
         try:

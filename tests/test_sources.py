@@ -251,6 +251,19 @@ def test_realsense_missing_recording_and_missing_sdk_are_one_line(tmp_path, monk
     assert one_line(e) == "RealSense source needs pyrealsense2: pip install pyrealsense2"
 
 
+def test_installed_but_broken_sdk_is_named_not_reinstalled(tmp_path, monkeypatch):
+    # pyrealsense2 built against numpy 1 under numpy 2 raises this on import; "pip install
+    # pyrealsense2" would be the wrong advice: it is installed
+    (tmp_path / "pyrealsense2").mkdir()
+    (tmp_path / "pyrealsense2" / "__init__.py").write_text(
+        'raise ImportError("numpy.core.multiarray failed to import")\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "pyrealsense2", raising=False)
+    with pytest.raises(SourceError) as e:
+        open_source("realsense")
+    assert one_line(e) == "pyrealsense2 is installed but cannot be imported: numpy.core.multiarray failed to import"
+
+
 def inverse_brown_conrady_residual_px(c: list[float]) -> tuple[float, float]:
     """Max pixel error of the fitted OpenCV distortion over a 1280×720 image, and of no distortion."""
     from ccs_viz.sources.realsense import intrinsics_from_rs

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
+from ccs_pose.optional import optional_import
 from ccs_pose.source import SourceError
 
 from .base import BaseSource, Clock, OnError, depth_to_mm
@@ -34,11 +35,7 @@ POLL_MS = 200
 
 
 def import_rs() -> Any:
-    try:
-        import pyrealsense2 as rs
-    except ImportError:
-        raise SourceError(INSTALL_HINT) from None
-    return rs
+    return optional_import("pyrealsense2", INSTALL_HINT, SourceError)
 
 
 # --------------------------------------------------------------------------- pure conversions

@@ -19,6 +19,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
+from ccs_pose.optional import optional_import
 from ccs_pose.source import SourceError
 
 from .base import BaseSource, Clock, OnError, depth_to_mm
@@ -32,11 +33,7 @@ DEPTH_MODES = ("NEURAL", "ULTRA", "QUALITY", "PERFORMANCE")
 
 
 def import_sl() -> Any:
-    try:
-        import pyzed.sl as sl
-    except ImportError:
-        raise SourceError(INSTALL_HINT) from None
-    return sl
+    return optional_import("pyzed.sl", INSTALL_HINT, SourceError)
 
 
 def zed_frame(index: int, image_bgra: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics,
