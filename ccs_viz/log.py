@@ -23,6 +23,7 @@ from ccs_pose.trace import Trace
 
 from . import paths
 from .pointcloud import CloudSettings, socket_cloud
+from .runtime import runtime
 
 SIZE_COLORS: dict[str, tuple[int, int, int]] = {
     "small": (255, 160, 0), "medium": (60, 220, 90), "large": (70, 150, 255), "xlarge": (230, 70, 230)}
@@ -56,12 +57,12 @@ def capture_ns(frame: Frame, fallback_s: float) -> int:
 
 # ----------------------------------------------------------------------------- session
 def log_session(rec: Any, params: Params, *, source: str, note: str = "") -> None:
-    """Recording properties (marker, format, version, Params) and the static scene."""
+    """Recording properties (marker, format, version, Params, runtime) and the static scene."""
     import rerun as rr
 
     rec.send_property(paths.PROPERTY, rr.AnyValues(
         marker=paths.MARKER, format=paths.FORMAT_VERSION, version=__version__,
-        params=params.to_json(), source=source, note=note))
+        params=params.to_json(), source=source, note=note, runtime=json.dumps(runtime())))
     rec.log(paths.WORLD, rr.ViewCoordinates.RDF, static=True)
     series = {**{p: f"{k} (mm)" for k, p in paths.POSITION.items()},
               **{p: f"{k} (°)" for k, p in paths.ROTATION.items()},

@@ -24,6 +24,18 @@ def params_options(fn: Callable) -> Callable:
     return fn
 
 
+def tolerance_options(fn: Callable) -> Callable:
+    """``--tol-mm``, ``--tol-deg``, ``--tol-px``: how far two runs' results may differ and still agree.
+
+    The defaults agree only to the last digits of one machine; between machines (another CPU,
+    NumPy or OpenCV: ``ccs_viz.runtime``) 1e-3 lets floating-point differences agree.
+    """
+    for name, what in (("px", "circle-centre"), ("deg", "rotation"), ("mm", "translation")):
+        fn = click.option(f"--tol-{name}", type=float, default=1e-6, show_default=True,
+                          help=f"Largest {what} difference that agrees.")(fn)
+    return fn
+
+
 def also_option(fn: Callable) -> Callable:
     """``--also METHOD``: run a second method on every frame and show it beside the first."""
     return click.option("--also", type=click.Choice(METHODS), default=None,

@@ -81,6 +81,15 @@ class Recording:
     def version(self) -> str:
         return str(self.properties.get("version", "unknown"))
 
+    @property
+    def runtime(self) -> dict[str, Any]:
+        """The recording process's libraries and CPU (``ccs_viz.runtime``); {} when not kept."""
+        try:
+            value = json.loads(str(self.properties.get("runtime", "{}")))
+        except json.JSONDecodeError:
+            return {}
+        return value if isinstance(value, dict) else {}
+
     def frames(self) -> Iterator[RecordedFrame]:
         """Every complete frame, in ``frame`` order.
 

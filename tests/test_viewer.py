@@ -31,6 +31,7 @@ from ccs_viz.errors import UserError
 from ccs_viz.log import log_frame, log_session
 from ccs_viz.pointcloud import CloudSettings, socket_cloud
 from ccs_viz.rrd import is_complete, open_recording
+from ccs_viz.runtime import runtime, runtime_note
 from ccs_viz.sinks import SinkOptions, open_session
 
 FRAMES = 5
@@ -100,6 +101,7 @@ def test_live_recording_carries_params_version_and_blueprint(session):
     with open_recording(session) as rec:
         assert rec.params == Params()
         assert rec.version == __version__
+        assert rec.runtime == runtime() and {"numpy", "opencv", "simd"} <= rec.runtime.keys()
         assert rec.truncated_at is None
         res = rec.results()
     assert sorted(res) == list(range(FRAMES))
@@ -304,6 +306,24 @@ def test_compare_exit_status_says_whether_runs_agree(session, tmp_path):
     lines = differ.output.splitlines()
     first_row = lines[lines.index(next(l for l in lines if l.startswith("-----"))) + 1]
     assert "agree" not in first_row.split("  ")[-1], "differing frames come first"
+
+
+def test_replay_and_compare_name_another_machines_libraries_and_cpu(tmp_path, monkeypatch):
+    # a recording made elsewhere: another NumPy, a CPU with AVX-512 (what changes the last digits)
+    elsewhere = {**runtime(), "numpy": "2.0.2", "simd": "AVX512F AVX2 FMA3 AVX SSE42"}
+    monkeypatch.setattr("ccs_viz.log.runtime", lambda: elsewhere)
+    there, here = tmp_path / "there.rrd", tmp_path / "here.rrd"
+    assert invoke("live", "sim", "--frames", "2", "--save", str(there)).exit_code == 0
+    monkeypatch.undo()
+    p = cli_main("replay", str(there), "-o", str(here), "--compare", "--tol-mm", "1e-3", "--tol-deg", "1e-3",
+                 "--tol-px", "1e-3")
+    assert p.returncode == 0, p.stderr
+    assert f"note: recorded → replaying: numpy 2.0.2 → {runtime()['numpy']}, simd AVX512F" in p.stderr
+    assert "--tol-mm" in p.stderr, "the note says how to let such differences agree"
+    p = cli_main("compare", str(there), str(here))
+    assert "note: A → B: numpy 2.0.2 → " in p.stderr
+    assert runtime_note({}, runtime(), "old") is None, "a recording from before runtimes were kept says nothing"
+    assert runtime_note(runtime(), runtime(), "same") is None
 
 
 def test_replay_recovers_truncated_file(session, tmp_path):

@@ -11,21 +11,22 @@ from pathlib import Path
 
 import click
 
+from ..options import tolerance_options
+
 
 @click.command("compare")
 @click.argument("a", metavar="A.rrd", type=click.Path(path_type=Path))
 @click.argument("b", metavar="B.rrd", type=click.Path(path_type=Path))
-@click.option("--tol-mm", type=float, default=1e-6, show_default=True, help="Largest translation difference that agrees.")
-@click.option("--tol-deg", type=float, default=1e-6, show_default=True, help="Largest rotation difference that agrees.")
-@click.option("--tol-px", type=float, default=1e-6, show_default=True, help="Largest circle-centre difference that agrees.")
+@tolerance_options
 @click.option("--all", "show_all", is_flag=True, help="List every frame, not only the first 40.")
 def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show_all: bool) -> None:
     """Compare two recordings frame by frame (differing frames first); exit 1 when they differ."""
     from ..compare import Tolerance, diff_runs, summary, table
     from ..errors import UserError
     from ..rrd import open_recording
+    from ..runtime import runtime_note
 
-    results = []
+    results, runtimes = [], []
     for path in (a, b):
         with open_recording(path) as rec:
             res = rec.results()
@@ -33,6 +34,10 @@ def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show
                 click.echo(f"{path}: file truncated at byte {rec.truncated_at}; comparing its {len(res)} complete "
                            "results", err=True)
             results.append(res)
+            runtimes.append(rec.runtime)
+    note = runtime_note(*runtimes, "A → B")
+    if note:
+        click.echo(f"note: {note}", err=True)
     for path, res in zip((a, b), results):
         if not res:
             raise UserError(f"{path}: no per-frame results to compare")

@@ -15,8 +15,9 @@ import click
 
 from ccs_pose import __version__
 
+from ..compare import Tolerance
 from ..errors import UserError
-from ..options import also_option, also_params, build_params, params_options
+from ..options import also_option, also_params, build_params, params_options, tolerance_options
 from ..sinks import options_from, sink_options
 from ..threads import set_opencv_threads
 
@@ -29,13 +30,16 @@ from ..threads import set_opencv_threads
 @click.option("--compare", "compare_runs", is_flag=True,
               help="Compare the new run with the recorded one; exit 1 when they differ.")
 @click.option("--all", "show_all", is_flag=True, help="With --compare: list every frame, not only the first 40.")
+@tolerance_options
 def replay(session_file: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
-           also: str | None, compare_runs: bool, show_all: bool, **sink_kw: object) -> None:
+           also: str | None, compare_runs: bool, show_all: bool, tol_mm: float, tol_deg: float, tol_px: float,
+           **sink_kw: object) -> None:
     """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording."""
     from ..blueprint import blueprint
     from ..log import log_session
     from ..recorder import graceful_stop, record_recording
     from ..rrd import open_recording
+    from ..runtime import runtime, runtime_note
     from ..sinks import open_session
 
     with open_recording(session_file) as recording:
@@ -45,6 +49,9 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
         set_opencv_threads()
         if recording.version != __version__:
             click.echo(f"note: recorded with ccs-viz {recording.version}, replaying with {__version__}", err=True)
+        note = runtime_note(recording.runtime, runtime(), "recorded → replaying")
+        if note:
+            click.echo(f"note: {note}", err=True)
         changed = _changed(recording.params, params)
         name = f"replay {session_file.name}" + (f" ({changed})" if changed else "")
         session = open_session(options_from(**sink_kw), name, blueprint())
@@ -68,7 +75,8 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
                        + (f" with {changed}" if changed else " with the recorded parameters"), err=True)
             if session.file is not None:
                 click.echo(f"recording: {session.file}")
-            differ = _compare(recording.results(), stats.results, show_all) if compare_runs else False
+            tol = Tolerance(tol_mm, tol_deg, tol_px)
+            differ = _compare(recording.results(), stats.results, tol, show_all) if compare_runs else False
             session.serve_until_interrupted()
         finally:
             session.close()
@@ -84,11 +92,11 @@ def _check_output(session_file: Path, out: object) -> None:
         raise UserError(f"{out}: that is the recording being replayed; write the new run to another file")
 
 
-def _compare(recorded: dict, replayed: dict, show_all: bool) -> bool:
+def _compare(recorded: dict, replayed: dict, tol: Tolerance, show_all: bool) -> bool:
     """Print the per-frame table of the recorded run against the replay; True when they differ."""
     from ..compare import diff_runs, summary, table
 
-    diffs = diff_runs({s: r for s, r in recorded.items() if s in replayed}, replayed)
+    diffs = diff_runs({s: r for s, r in recorded.items() if s in replayed}, replayed, tol)
     click.echo(table(diffs, None if show_all else 40))
     click.echo(summary(diffs))
     return any(not d.agree for d in diffs)
