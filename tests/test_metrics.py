@@ -275,3 +275,19 @@ def test_eval_cli_upper_only_runs_the_one_rectangle_case(tmp_path):
     assert all(one["circle_detected"][str(c)] == 0 for c in (1, 2, 3, 4))
     r = CliRunner().invoke(cli, ["eval", str(ds), "--results", str(out), "--upper-only"])
     assert r.exit_code != 0 and "--upper-only" in str(r.exception)
+
+
+def test_eval_cli_no_depth_runs_a_camera_without_depth(tmp_path):
+    """--no-depth drops every frame's depth: the thesis's method (expected sizes from the depth)
+    returns no pose; the robust method still does, its distance from the circles' sizes."""
+    from ccs_viz.cli import cli
+
+    ds = tmp_path / "sim"
+    assert CliRunner().invoke(cli, ["simulate", str(ds), "--frames", "3", "--seed", "5", "--conditions", "led",
+                                    "--quiet"]).exit_code == 0
+    out = tmp_path / "nd.json"
+    r = CliRunner().invoke(cli, ["eval", str(ds), "--compare-methods", "--no-depth", "--quiet", "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    thesis, robust = (e["all"] for e in json.loads(out.read_text())["evaluations"])
+    assert thesis["n_pose"] == 0 and thesis["failures"] == {"no_depth": 3}
+    assert robust["n_pose"] >= 2 and robust["n_gross"] == 0

@@ -75,11 +75,13 @@ def _method_of(results: list[dict[str, Any]], path: Path) -> str:
 def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence[str], params_file: Path | None,
                  overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: Tolerance,
                  quiet: bool = False, detected_only: bool = False,
-                 only: Sequence[str] | None = None, upper_only: bool = False) -> list[Evaluation]:
+                 only: Sequence[str] | None = None, upper_only: bool = False,
+                 no_depth: bool = False) -> list[Evaluation]:
     """One Evaluation per result file or per method run here, all on the same truths.
 
     ``only``: score just these frame names (e.g. a tuner's validation half). ``upper_only``:
-    run on every frame as if the detector had returned only its upper (J1772) box.
+    run on every frame as if the detector had returned only its upper (J1772) box. ``no_depth``:
+    as if the camera gave no depth (the distance then comes from the circles' known sizes).
     """
     try:
         truths = load_truths(dataset)
@@ -119,6 +121,8 @@ def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence
         if upper_only:
             loaded = [(n, f if isinstance(f, DatasetError) else dataclasses.replace(f, rects=Rectangles(f.rects.upper)))
                       for n, f in loaded]
+        if no_depth:
+            loaded = [(n, f if isinstance(f, DatasetError) else dataclasses.replace(f, depth_mm=None)) for n, f in loaded]
         set_opencv_threads()
         for m in methods or (None,):
             params = build_params(m, params_file, overrides)
@@ -200,23 +204,26 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
               help="Only frames with detector rectangles (the thesis scored only those).")
 @click.option("--upper-only", is_flag=True,
               help="Drop every frame's lower (DC) box first: the detector's one-rectangle case.")
+@click.option("--no-depth", is_flag=True,
+              help="Drop every frame's depth first: a camera without depth (the distance from the circles' sizes).")
 @click.option("--no-thesis", is_flag=True, help="Leave out the thesis's published numbers.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str, ...], compare_methods: bool,
              params_file: Path | None, overrides: tuple[str, ...], json_path: Path | None, out_dir: Path | None,
              rrd: Path | None, min_centres: int, led: tuple[str, ...], tolerance_px: float, tolerance_radius: float,
-             names_file: Path | None, detected_only: bool, upper_only: bool, no_thesis: bool, quiet: bool) -> None:
+             names_file: Path | None, detected_only: bool, upper_only: bool, no_depth: bool, no_thesis: bool,
+             quiet: bool) -> None:
     """Score results on DATASET against DATASET/gt, as the thesis's chapter 5."""
     from ..report import format_evaluation
 
-    if results_files and (methods or compare_methods or overrides or params_file or upper_only):
+    if results_files and (methods or compare_methods or overrides or params_file or upper_only or no_depth):
         raise UserError("--results scores existing results; it cannot be combined with "
-                        "--method/--set/--params/--upper-only")
+                        "--method/--set/--params/--upper-only/--no-depth")
     if compare_methods:
         methods = tuple(dict.fromkeys((*methods, "thesis", "robust")))
     evaluations = evaluate_all(dataset, results_files, methods, params_file, overrides, led, min_centres,
                                Tolerance(tolerance_px, tolerance_radius), quiet, detected_only,
-                               read_names(names_file) if names_file else None, upper_only)
+                               read_names(names_file) if names_file else None, upper_only, no_depth)
     table = format_evaluation(evaluations, show_thesis=not no_thesis)
     click.echo(f"{dataset}: {evaluations[0].overall.n_frames} frames with ground truth")
     click.echo(table)
