@@ -120,6 +120,12 @@ class Params:
     """Tracker: how far (σ, degrees) it may turn between two frames."""
     max_plane_disagreement_deg: float = 6.0
     """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
+    max_rotation_sigma_deg: float = 2.0
+    """Robust: untrusted when the pose's own rotation σ (PnP's Jacobian, after the depth plane's
+    update) exceeds this on any axis (0 = no check). With depth it stays below 2° (at most
+    1.85°, on the farther tuning set). Without depth a nearly frontal pattern's tilt is poorly
+    fixed: on the two tuning sets this limit set aside 6 of the 7 gross failures, and 6 % and
+    10 % of the poses."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -240,5 +246,7 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
     if p.max_depth_disagreement_mm < 0:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
+    if p.max_rotation_sigma_deg < 0:
+        yield f"max_rotation_sigma_deg must be >= 0, got {p.max_rotation_sigma_deg}"
     if p.min_ambiguity_ratio < 1:
         yield f"min_ambiguity_ratio must be >= 1, got {p.min_ambiguity_ratio}"

@@ -66,6 +66,20 @@ def test_robust_without_depth_gets_scale_from_the_circles():
     assert np.linalg.norm(tr.pose.t_mm - t) < 2.0 and rotation_angle_deg(tr.pose.R, R) < 1.5
 
 
+def test_without_depth_a_frontal_tilt_is_uncertain_and_beyond_the_limit_untrusted():
+    f = draw_socket(noise=1.0, t=(0, 0, 450))  # straight on: perspective barely shows the tilt
+    flat = dataclasses.replace(f, depth_mm=None)
+    with_depth, without = run(f, ROBUST), run(flat, ROBUST)
+    sigma = {k: max(tr.notes["sigma"]["rot_deg"]) for k, tr in (("depth", with_depth), ("none", without))}
+    assert with_depth.ok and without.ok, "both within the default limit (2°)"
+    assert sigma["none"] > 3 * sigma["depth"], f"the face plane should fix the tilt: {sigma}"
+    strict = ROBUST.replace(max_rotation_sigma_deg=1.0)
+    assert run(f, strict).ok
+    tr = run(flat, strict)
+    assert tr.failure == "untrusted" and "rotation uncertain" in tr.reason and "no depth" in tr.reason, tr.reason
+    assert "pose" not in tr.to_result()
+
+
 def test_robust_distrusts_a_pose_the_depth_map_contradicts():
     f = draw_socket(noise=1.0, **POSES[1])
     tr = run(dataclasses.replace(f, depth_mm=f.depth_mm + 80.0), ROBUST)
