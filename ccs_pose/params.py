@@ -124,8 +124,9 @@ class Params:
     """Robust: untrusted when the pose's own rotation σ (PnP's Jacobian, after the depth plane's
     update) exceeds this on any axis (0 = no check). With depth it stays below 2° (at most
     1.85°, on the farther tuning set). Without depth a nearly frontal pattern's tilt is poorly
-    fixed: on the two tuning sets this limit set aside 6 of the 7 gross failures, and 6 % and
-    10 % of the poses."""
+    fixed: on the tuning sets (``eval --no-depth``) this limit took the gross failures from
+    1.2 % of the frames to 0, and from 3.6 % to 1.2 % on the farther set, at the cost of 5 and
+    7 % of the frames' poses."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
