@@ -25,10 +25,10 @@ kept in the trace:
    through that covariance;
 6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
    with few points, whose rotation is uncertain by more than ``max_rotation_sigma_deg``
-   (without depth, a nearly frontal view), or whose distance or tilt disagrees with the depth map is reported
-   as 'untrusted' with its reason instead of being returned as a pose. When the search
-   finds fewer centres than a shortcut did, the shortcut's centres are reported (still
-   without a pose).
+   (without depth, a nearly frontal view), or whose distance or tilt disagrees with the
+   depth map is reported as 'untrusted' with its reason instead of being returned as a
+   pose. When the search finds fewer centres than a shortcut did, the shortcut's centres
+   are reported (still without a pose).
 """
 
 from __future__ import annotations
@@ -709,10 +709,11 @@ def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
     if isinstance(plane, dict) and p.max_plane_disagreement_deg > 0 and \
             plane["disagreement_deg"] > p.max_plane_disagreement_deg:
         reasons.append(f"depth plane and PnP tilt differ by {plane['disagreement_deg']:.1f}°")
-    rot_sigma = max(tr.notes["sigma"]["rot_deg"])
-    if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:  # NaN too
-        reasons.append(f"rotation uncertain by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°"
-                       + ("" if frame.depth_mm is not None else " with no depth to fix the tilt"))
+    rot_sigma = float(np.max(tr.notes["sigma"]["rot_deg"]))  # NaN when PnP's Jacobian was singular
+    if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
+        how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
+        reasons.append(f"rotation uncertain {how}" + ("" if frame.depth_mm is not None else
+                                                       " with no depth to fix the tilt"))
     dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
     tr.notes["depth_disagreement_mm"] = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:

@@ -4,9 +4,9 @@ libraries and the CPU's vector instructions.
 NumPy and OpenCV choose their SIMD code paths when they start (SSE4, AVX2, AVX-512, NEON),
 and each path sums and fuses multiply-adds in its own order, so the same recording replayed
 on another machine can move a pose by micrometres (seen here: the example recording, replayed
-by the same code a day later on another host, moved by 5e-6 mm under each of four NumPy and
-OpenCV versions tried). A recording keeps these so that a replay that does not agree to the
-last digit can say why, and which tolerance to use.
+by the same code a day later on another host, moved by up to 3e-4 mm, degrees and px under
+each of four NumPy and OpenCV versions tried). A recording keeps these so that a replay that
+does not agree to the last digit can say why, and which tolerance to use.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import platform
 from typing import Any
 
 SIMD_FEATURES = ("AVX512F", "AVX2", "FMA3", "AVX", "SSE42", "ASIMD", "SVE")
-"""The features that change NumPy's and OpenCV's arithmetic, widest first."""
+"""The CPU features whose presence changes the code paths NumPy and OpenCV take."""
 
 
 def runtime() -> dict[str, str]:
