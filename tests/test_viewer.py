@@ -309,8 +309,9 @@ def test_compare_exit_status_says_whether_runs_agree(session, tmp_path):
 
 
 def test_replay_and_compare_name_another_machines_libraries_and_cpu(tmp_path, monkeypatch):
-    # a recording made elsewhere: another NumPy, a CPU with AVX-512 (what changes the last digits)
-    elsewhere = {**runtime(), "numpy": "2.0.2", "simd": "AVX512F AVX2 FMA3 AVX SSE42"}
+    # a recording made elsewhere: another NumPy, another CPU (what changes the last digits);
+    # values no real machine reports, so that they differ from this one's wherever the test runs
+    elsewhere = {**runtime(), "numpy": "0.0.0+elsewhere", "simd": "AVX1024"}
     monkeypatch.setattr("ccs_viz.log.runtime", lambda: elsewhere)
     there, here = tmp_path / "there.rrd", tmp_path / "here.rrd"
     assert invoke("live", "sim", "--frames", "2", "--save", str(there)).exit_code == 0
@@ -318,10 +319,12 @@ def test_replay_and_compare_name_another_machines_libraries_and_cpu(tmp_path, mo
     p = cli_main("replay", str(there), "-o", str(here), "--compare", "--tol-mm", "1e-3", "--tol-deg", "1e-3",
                  "--tol-px", "1e-3")
     assert p.returncode == 0, p.stderr
-    assert f"note: recorded → replaying: numpy 2.0.2 → {runtime()['numpy']}, simd AVX512F" in p.stderr
+    here_rt = runtime()
+    assert f"note: recorded → replaying: numpy 0.0.0+elsewhere → {here_rt['numpy']}, simd AVX1024 → {here_rt['simd']}" \
+        in p.stderr
     assert "--tol-mm" in p.stderr, "the note says how to let such differences agree"
     p = cli_main("compare", str(there), str(here))
-    assert "note: A → B: numpy 2.0.2 → " in p.stderr
+    assert "note: A → B: numpy 0.0.0+elsewhere → " in p.stderr
     assert runtime_note({}, runtime(), "old") is None, "a recording from before runtimes were kept says nothing"
     assert runtime_note(runtime(), runtime(), "same") is None
 
