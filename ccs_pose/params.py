@@ -120,6 +120,11 @@ class Params:
     """Tracker: how far (σ, degrees) it may turn between two frames."""
     max_plane_disagreement_deg: float = 6.0
     """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
+    min_points_without_depth: int = 5
+    """Robust: a pose from fewer centres on a frame without depth is untrusted. Four centres
+    leave planar PnP two equations to spare, too few to show a misread centre or the wrong one
+    of IPPE's two solutions, and without depth no face plane checks it (the one 4-centre pose
+    on the tuning sets, ``eval --no-depth``, was 30° off; the 5-centre ones within 1.1°)."""
     max_rotation_sigma_deg: float = 2.0
     """Robust: untrusted when the pose's own rotation σ (PnP's Jacobian, after the depth plane's
     update) exceeds this on any axis (0 = no check). With depth it stays below 2° (at most
@@ -247,6 +252,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
     if p.max_depth_disagreement_mm < 0:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
+    if not 4 <= p.min_points_without_depth <= 8:
+        yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
     if p.max_rotation_sigma_deg < 0:
         yield f"max_rotation_sigma_deg must be >= 0, got {p.max_rotation_sigma_deg}"
     if p.min_ambiguity_ratio < 1:

@@ -25,10 +25,10 @@ kept in the trace:
    through that covariance;
 6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
    with few points, whose rotation is uncertain by more than ``max_rotation_sigma_deg``
-   (without depth, a nearly frontal view), or whose distance or tilt disagrees with the
-   depth map is reported as 'untrusted' with its reason instead of being returned as a
-   pose. When the search finds fewer centres than a shortcut did, the shortcut's centres
-   are reported (still without a pose).
+   (without depth, a nearly frontal view), that has no depth and only four centres, or
+   whose distance or tilt disagrees with the depth map is reported as 'untrusted' with its
+   reason instead of being returned as a pose. When the search finds fewer centres than a
+   shortcut did, the shortcut's centres are reported (still without a pose).
 """
 
 from __future__ import annotations
@@ -709,6 +709,8 @@ def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
     if isinstance(plane, dict) and p.max_plane_disagreement_deg > 0 and \
             plane["disagreement_deg"] > p.max_plane_disagreement_deg:
         reasons.append(f"depth plane and PnP tilt differ by {plane['disagreement_deg']:.1f}°")
+    if frame.depth_mm is None and tr.n_points < p.min_points_without_depth:
+        reasons.append(f"{tr.n_points} centres and no depth to check the tilt (needs {p.min_points_without_depth})")
     rot_sigma = float(np.max(tr.notes["sigma"]["rot_deg"]))  # NaN when PnP's Jacobian was singular
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"

@@ -64,6 +64,13 @@ def test_robust_without_depth_gets_scale_from_the_circles():
     tr = run(f, ROBUST)
     assert tr.ok, tr.reason
     assert np.linalg.norm(tr.pose.t_mm - t) < 2.0 and rotation_angle_deg(tr.pose.R, R) < 1.5
+    # too few centres for a frame without depth (here: asking for all 8 of the 7 this view gives)
+    # is untrusted, and only without depth
+    assert tr.n_points == 7
+    strict = ROBUST.replace(min_points_without_depth=8)
+    doubtful = run(f, strict)
+    assert doubtful.failure == "untrusted" and "no depth" in doubtful.reason, doubtful.reason
+    assert run(draw_socket(noise=1.0, **pose), strict).ok
 
 
 def test_without_depth_a_frontal_tilt_is_uncertain_and_beyond_the_limit_untrusted():
