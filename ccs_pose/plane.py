@@ -189,7 +189,7 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
     pu, pv, level = pu[on], pv[on], level[on]
     z = depth_mm[pv, pu].astype(np.float64)
-    good = z > 0  # False for NaN too
+    good = (z > 0) & (z < np.inf)  # NaN, inf and 0 are invalid, as everywhere else (``mean_depth``)
     pu, pv, z, level = pu[good], pv[good], z[good], level[good]
     X = np.empty((len(z), 3))
     X[:, 0] = (pu - intr.cx) * (z / intr.fx)

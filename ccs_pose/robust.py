@@ -142,8 +142,9 @@ def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, fr
     inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
     if not inside.any():
         return None
-    d = depth[uv[inside, 1], uv[inside, 0]] - X[inside, 2]
-    d = d[np.isfinite(d)]
+    z = depth[uv[inside, 1], uv[inside, 0]]
+    ok = (z > 0) & (z < np.inf)  # NaN, inf and 0 are invalid
+    d = z[ok] - X[inside, 2][ok]
     return _median(d) if len(d) >= 4 else None
 
 

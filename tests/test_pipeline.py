@@ -93,6 +93,17 @@ def test_pipeline_all_nan_depth_gives_reason():
     assert tr.failure == "no_depth"
 
 
+@pytest.mark.parametrize("invalid", [0.0, np.inf, -1.0])
+def test_robust_takes_zero_inf_and_negative_depth_as_missing_like_nan(invalid):
+    # cameras mark invalid depth as 0 (PNG, RealSense), ±inf (ZED) or NaN; a map entirely of one
+    # of them is no depth at all: not a face 320 mm off, nor a NaN pose
+    f = draw_socket(noise=1.0, rx=10, ry=-8, rz=5, t=(0, -10, 320))
+    nan = run(_with(f, depth_mm=np.full_like(f.depth_mm, np.nan)), Params())
+    other = run(_with(f, depth_mm=np.full_like(f.depth_mm, invalid)), Params())
+    assert nan.ok and other.ok, other.reason
+    assert np.array_equal(other.pose.t_mm, nan.pose.t_mm) and np.array_equal(other.pose.R, nan.pose.R)
+
+
 def test_pipeline_blank_image_has_no_ellipses():
     f = draw_socket()
     tr = run(_with(f, image=np.full_like(f.image, 128)), THESIS)
