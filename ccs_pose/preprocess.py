@@ -27,8 +27,13 @@ def check_rectangles(rects: Rectangles, width: int, height: int) -> None:
     for label, r in (("upper", rects.upper), ("lower", rects.lower)):
         if r is None:
             continue
+        corners = f"({r.x1},{r.y1})-({r.x2},{r.y2})"
+        if not all(np.isfinite((r.x1, r.y1, r.x2, r.y2))):  # a detector's NaN must not reach int()
+            raise CropError(f"{label} rectangle has a corner that is not a number {corners}")
+        if r.x2 == r.x1 or r.y2 == r.y1:
+            raise CropError(f"{label} rectangle is empty {corners}")
         if r.is_inverted:
-            raise CropError(f"{label} rectangle is inverted ({r.x1},{r.y1})-({r.x2},{r.y2})")
+            raise CropError(f"{label} rectangle is inverted {corners}")
         if r.x2 <= 0 or r.y2 <= 0 or r.x1 >= width or r.y1 >= height:
             raise CropError(f"{label} rectangle ({r.x1},{r.y1})-({r.x2},{r.y2}) is outside the {width}×{height} image")
 

@@ -77,9 +77,13 @@ def _with(frame: Frame, **changes) -> Frame:
     (Rectangles(Rect(1400, 300, 1480, 370)), "bad_rectangles", "outside"),
     (Rectangles(), "bad_rectangles", "no rectangles"),
     (Rectangles(None, Rect(580, 400, 690, 450)), "bad_rectangles", "no upper"),
+    (Rectangles(Rect(600, 300, 600, 370)), "bad_rectangles", "empty"),
+    (Rectangles(Rect(float("nan"), 300, 680, 370)), "bad_rectangles", "not a number"),  # a broken detector's
+    (Rectangles(Rect(600, 300, 680, 370), Rect(580, 400, float("inf"), 450)), "bad_rectangles", "not a number"),
 ])
-def test_pipeline_bad_rectangles_give_reason(rects, failure, words):
-    tr = run(_with(draw_socket(), rects=rects), THESIS)
+@pytest.mark.parametrize("method", ["thesis", "robust"])
+def test_pipeline_bad_rectangles_give_reason(rects, failure, words, method):
+    tr = run(_with(draw_socket(), rects=rects), Params(method=method))
     assert tr.status == "no_pose" and tr.failure == failure and words in tr.reason
     assert "\n" not in tr.reason
 
