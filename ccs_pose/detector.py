@@ -126,7 +126,8 @@ def decode(output: np.ndarray, box: Letterbox, conf: float, iou: float) -> list[
     scores_all = pred[:, 4:]
     class_ids = np.argmax(scores_all, axis=1)
     scores = scores_all[np.arange(len(pred)), class_ids]
-    sel = np.flatnonzero(scores >= conf)
+    # a model gone wrong (a bad export, fp16 overflow) gives NaN or inf: such a box is no detection
+    sel = np.flatnonzero((scores >= conf) & np.isfinite(pred[:, :4]).all(axis=1))
     if sel.size == 0:
         return []
     if sel.size > MAX_CANDIDATES:  # as ultralytics' max_det: the NMS loop stays short on noisy images

@@ -186,6 +186,16 @@ def test_detector_decode_keeps_best_of_many_candidates():
     assert [d.score for d in dets] == sorted((d.score for d in dets), reverse=True)
 
 
+def test_detector_decode_drops_boxes_that_are_not_numbers():
+    # the best-scored candidate has a NaN width, another an infinite centre: both are dropped,
+    # the finite one is kept (before, round(nan) raised out of the live loop)
+    out = np.array([[[100.0, np.inf, 300.0]], [[50.0, 60.0, 70.0]], [[np.nan, 20.0, 20.0]], [[20.0, 20.0, 20.0]],
+                    [[0.9, 0.8, 0.5]]], np.float32).reshape(1, 5, 3)
+    dets = decode(out, Letterbox(1.0, 0, 0), conf=0.25, iou=0.45)
+    assert len(dets) == 1 and dets[0].score == pytest.approx(0.5)
+    assert dets[0].to_rect(1280, 720) == Rect(290, 60, 310, 80)
+
+
 def test_detector_letterbox_pads_with_grey_and_rgb_order():
     img = np.zeros((720, 1280, 3), np.uint8)
     img[:] = (10, 20, 30)  # BGR
