@@ -185,3 +185,12 @@ def test_a_full_disk_is_one_line_not_a_traceback(drawn_dataset):
                         "--out", "/dev/full"], capture_output=True, text=True, timeout=120, check=False)
     assert p.returncode == 2
     assert p.stderr.splitlines()[-1] == "ccs-viz: error: No space left on device" and "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("bench", ["pipeline", "tune"])
+def test_bench_on_a_folder_without_frames_is_one_line(tmp_path, bench):
+    from ccs_viz.cli import cli
+    from ccs_viz.errors import UserError
+
+    r = CliRunner().invoke(cli, ["bench", bench, "--dataset", str(tmp_path), "--frames", "2"])
+    assert isinstance(r.exception, UserError) and str(tmp_path) in str(r.exception)  # main() prints it, exit 2

@@ -20,6 +20,7 @@ from ccs_pose.frame import Frame
 from ccs_pose.params import Params
 from ccs_pose.pipeline import run
 
+from ..errors import UserError
 from ..options import build_params, params_options
 from ..threads import PIPELINE_THREADS, set_opencv_threads
 
@@ -28,7 +29,13 @@ def _frames(n: int, seed: int, dataset: Path | None) -> list[Frame]:
     if dataset is not None:
         from ccs_pose.dataset import DatasetError, iter_frames
 
-        return [f for _, f in iter_frames(dataset) if not isinstance(f, DatasetError)][:n]
+        try:
+            frames = [f for _, f in iter_frames(dataset) if not isinstance(f, DatasetError)][:n]
+        except DatasetError as e:
+            raise UserError(str(e)) from None
+        if not frames:
+            raise UserError(f"{dataset}: no readable frames to time")
+        return frames
     from ccs_pose.sim import SimSource
 
     with SimSource(trajectory="random", frames=n, seed=seed) as src:
