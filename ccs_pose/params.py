@@ -121,10 +121,11 @@ class Params:
     max_plane_disagreement_deg: float = 6.0
     """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
     min_points_without_depth: int = 5
-    """Robust: a pose from fewer centres on a frame without depth is untrusted. Four centres
-    leave planar PnP two equations to spare, too few to show a misread centre or the wrong one
-    of IPPE's two solutions, and without depth no face plane checks it (the one 4-centre pose
-    on the tuning sets, ``eval --no-depth``, was 30° off; the 5-centre ones within 1.1°)."""
+    """Robust: a pose from fewer centres is untrusted when no face plane from the depth checks
+    it (no depth, none valid on the face, or ``fuse_depth_plane=0``). Four centres leave planar
+    PnP two equations to spare, too few to show a misread centre or the wrong one of IPPE's two
+    solutions (the one 4-centre pose on the tuning sets under ``eval --no-depth`` was 30° off;
+    the 5-centre ones were within 1.1°)."""
     max_rotation_sigma_deg: float = 2.0
     """Robust: untrusted when the pose's own rotation σ (PnP's Jacobian, after the depth plane's
     update) exceeds this on any axis (0 = no check). With depth it stays below 2° (at most

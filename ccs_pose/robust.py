@@ -25,7 +25,7 @@ kept in the trace:
    through that covariance;
 6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
    with few points, whose rotation is uncertain by more than ``max_rotation_sigma_deg``
-   (without depth, a nearly frontal view), that has no depth and only four centres, or
+   (without depth, a nearly frontal view), that has no face plane and only four centres, or
    whose distance or tilt disagrees with the depth map is reported as 'untrusted' with its
    reason instead of being returned as a pose. When the search finds fewer centres than a
    shortcut did, the shortcut's centres are reported (still without a pose).
@@ -710,13 +710,14 @@ def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
     if isinstance(plane, dict) and p.max_plane_disagreement_deg > 0 and \
             plane["disagreement_deg"] > p.max_plane_disagreement_deg:
         reasons.append(f"depth plane and PnP tilt differ by {plane['disagreement_deg']:.1f}°")
-    if frame.depth_mm is None and tr.n_points < p.min_points_without_depth:
-        reasons.append(f"{tr.n_points} centres and no depth to check the tilt (needs {p.min_points_without_depth})")
+    # no depth, no valid depth on the face, or fusion switched off: nothing but PnP fixed the tilt
+    no_plane = "" if isinstance(plane, dict) else " with no face plane from the depth to check the tilt"
+    if no_plane and tr.n_points < p.min_points_without_depth:
+        reasons.append(f"{tr.n_points} centres{no_plane} (needs {p.min_points_without_depth})")
     rot_sigma = float(np.max(tr.notes["sigma"]["rot_deg"]))  # NaN when PnP's Jacobian was singular
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
-        reasons.append(f"rotation uncertain {how}" + ("" if frame.depth_mm is not None else
-                                                       " with no depth to fix the tilt"))
+        reasons.append(f"rotation uncertain {how}{no_plane}")
     dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
     tr.notes["depth_disagreement_mm"] = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:

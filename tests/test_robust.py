@@ -69,7 +69,7 @@ def test_robust_without_depth_gets_scale_from_the_circles():
     assert tr.n_points == 7
     strict = ROBUST.replace(min_points_without_depth=8)
     doubtful = run(f, strict)
-    assert doubtful.failure == "untrusted" and "no depth" in doubtful.reason, doubtful.reason
+    assert doubtful.failure == "untrusted" and "no face plane" in doubtful.reason, doubtful.reason
     assert run(draw_socket(noise=1.0, **pose), strict).ok
 
 
@@ -83,7 +83,7 @@ def test_without_depth_a_frontal_tilt_is_uncertain_and_beyond_the_limit_untruste
     strict = ROBUST.replace(max_rotation_sigma_deg=1.0)
     assert run(f, strict).ok
     tr = run(flat, strict)
-    assert tr.failure == "untrusted" and "rotation uncertain" in tr.reason and "no depth" in tr.reason, tr.reason
+    assert tr.failure == "untrusted" and "rotation uncertain" in tr.reason and "no face plane" in tr.reason, tr.reason
     assert "pose" not in tr.to_result()
 
 
