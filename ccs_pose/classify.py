@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .frame import Rect, Rectangles
+from .frame import Rect, Rectangles, valid_depth
 from .model import LARGE_RADIUS_MM, SIZE_RATIOS
 from .params import Params
 from .trace import EllipseFit
@@ -41,7 +41,7 @@ def mean_depth(depth_mm: np.ndarray | None, crop: Rect) -> float | None:
     if depth_mm is None:
         return None
     d = depth_mm[int(crop.y1):int(crop.y2), int(crop.x1):int(crop.x2)]
-    d = d[np.isfinite(d) & (d > 0)]
+    d = d[valid_depth(d)]
     return float(d.mean()) if d.size else None
 
 

@@ -216,6 +216,15 @@ class Frame:
         return (self.image.shape[1], self.image.shape[0])
 
 
+def valid_depth(depth_mm: np.ndarray) -> np.ndarray:
+    """Where a depth map (or samples of one) holds a distance: not NaN, not ±inf, above 0.
+
+    ``Frame.depth_mm`` marks invalid depth with NaN, but cameras and files use 0, ±inf or
+    negative values too (PNG, RealSense, ZED): everything that reads depth asks this.
+    """
+    return np.isfinite(depth_mm) & (depth_mm > 0)
+
+
 def parse_numbers(text: str) -> list[float]:
     """All numbers in a rectangle file, whatever the separators (brackets, commas, spaces)."""
     import re

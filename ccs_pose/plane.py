@@ -28,7 +28,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from .frame import Intrinsics
+from .frame import Intrinsics, valid_depth
 
 
 def _annulus(cx: float, cy: float, r0: float, r1: float, n: int) -> np.ndarray:
@@ -189,7 +189,7 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
     pu, pv, level = pu[on], pv[on], level[on]
     z = depth_mm[pv, pu].astype(np.float64)
-    good = (z > 0) & (z < np.inf)  # NaN, inf and 0 are invalid, as everywhere else (``mean_depth``)
+    good = valid_depth(z)
     pu, pv, z, level = pu[good], pv[good], z[good], level[good]
     X = np.empty((len(z), 3))
     X[:, 0] = (pu - intr.cx) * (z / intr.fx)

@@ -44,7 +44,7 @@ from .classify import mean_depth
 from .conics import plane_homography, predict_circles_at, predict_circles_h
 from .edges import measure_centres
 from .ellipses import FitGates, fit_contours
-from .frame import Frame, Rect, Rectangles
+from .frame import Frame, Rect, Rectangles, valid_depth
 from .geometry import R_from_rvec, rotation_angle_deg, rotation_from_euler_deg
 from .match import Candidate, distinct_centres, match, plane_map
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, LOWER_IDS, SIZE_RATIOS, centre_index_of
@@ -143,7 +143,7 @@ def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, fr
     if not inside.any():
         return None
     z = depth[uv[inside, 1], uv[inside, 0]]
-    ok = (z > 0) & (z < np.inf)  # NaN, inf and 0 are invalid
+    ok = valid_depth(z)
     d = z[ok] - X[inside, 2][ok]
     return _median(d) if len(d) >= 4 else None
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ccs_pose.frame import Intrinsics, Rect
+from ccs_pose.frame import Intrinsics, Rect, valid_depth
 
 _OPEN3D: object | None = None
 _OPEN3D_TRIED = False
@@ -74,10 +74,10 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
     if r is None:
         return _empty()
     d = np.array(depth_mm[r.y1:r.y2, r.x1:r.x2], dtype=np.float32)
-    valid = np.isfinite(d) & (d > 0)
+    valid = valid_depth(d)
     if z_ref_mm is None or not np.isfinite(z_ref_mm):
         inner = depth_mm[max(crop.y1, 0):crop.y2, max(crop.x1, 0):crop.x2]
-        good = inner[np.isfinite(inner) & (inner > 0)]
+        good = inner[valid_depth(inner)]
         if good.size == 0:
             return _empty()
         z_ref_mm = float(np.median(good))

@@ -14,7 +14,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from ccs_pose.frame import Frame
+from ccs_pose.frame import Frame, valid_depth
 from ccs_pose.source import SourceError
 
 
@@ -111,5 +111,5 @@ class Clock:
 def depth_to_mm(raw: np.ndarray, mm_per_unit: float = 1.0) -> np.ndarray:
     """A depth map in device units -> float32 millimetres, NaN where invalid (0, negative, inf, NaN)."""
     d = np.asarray(raw).astype(np.float32) * np.float32(mm_per_unit)
-    d[~np.isfinite(d) | (d <= 0)] = np.nan
+    d[~valid_depth(d)] = np.nan
     return d
