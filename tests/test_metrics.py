@@ -255,14 +255,23 @@ def test_metrics_ellipse_centre_also_accepted_as_truth():
     assert only_proj.wrong == (5,) and both.wrong == ()
 
 
-def test_eval_cli_upper_only_runs_the_one_rectangle_case(tmp_path):
-    """--upper-only drops every lower box first: the thesis's method then sees no DC circle."""
+@pytest.fixture(scope="module")
+def led3(tmp_path_factory):
+    """Three simulated frames in LED light, for the eval command's options."""
     from ccs_viz.cli import cli
 
-    ds = tmp_path / "sim"
+    ds = tmp_path_factory.mktemp("led3") / "sim"
     r = CliRunner().invoke(cli, ["simulate", str(ds), "--frames", "3", "--seed", "5", "--conditions", "led",
                                  "--quiet"])
     assert r.exit_code == 0, r.output
+    return ds
+
+
+def test_eval_cli_upper_only_runs_the_one_rectangle_case(led3, tmp_path):
+    """--upper-only drops every lower box first: the thesis's method then sees no DC circle."""
+    from ccs_viz.cli import cli
+
+    ds = led3
     summaries = {}
     for flag in ((), ("--upper-only",)):
         out = tmp_path / f"s{len(flag)}.json"
@@ -277,16 +286,13 @@ def test_eval_cli_upper_only_runs_the_one_rectangle_case(tmp_path):
     assert r.exit_code != 0 and "--upper-only" in str(r.exception)
 
 
-def test_eval_cli_no_depth_runs_a_camera_without_depth(tmp_path):
+def test_eval_cli_no_depth_runs_a_camera_without_depth(led3, tmp_path):
     """--no-depth drops every frame's depth: the thesis's method (expected sizes from the depth)
     returns no pose; the robust method still does, its distance from the circles' sizes."""
     from ccs_viz.cli import cli
 
-    ds = tmp_path / "sim"
-    assert CliRunner().invoke(cli, ["simulate", str(ds), "--frames", "3", "--seed", "5", "--conditions", "led",
-                                    "--quiet"]).exit_code == 0
     out = tmp_path / "nd.json"
-    r = CliRunner().invoke(cli, ["eval", str(ds), "--compare-methods", "--no-depth", "--quiet", "--json", str(out)])
+    r = CliRunner().invoke(cli, ["eval", str(led3), "--compare-methods", "--no-depth", "--quiet", "--json", str(out)])
     assert r.exit_code == 0, r.output
     thesis, robust = (e["all"] for e in json.loads(out.read_text())["evaluations"])
     assert thesis["n_pose"] == 0 and thesis["failures"] == {"no_depth": 3}

@@ -20,7 +20,7 @@ import click
 
 from ccs_pose.batch import load_frames, load_truths, run_all, with_detections
 from ccs_pose.dataset import DatasetError
-from ccs_pose.frame import Rectangles
+from ccs_pose.frame import Frame, Rectangles
 from ccs_pose.metrics import Evaluation, Tolerance, evaluate
 from ccs_pose.params import METHODS
 
@@ -118,11 +118,8 @@ def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence
             raise UserError(str(e)) from None
         if not loaded:
             raise UserError(f"{dataset}: no frames (no NAME.png files); use --results to score a result file")
-        if upper_only:
-            loaded = [(n, f if isinstance(f, DatasetError) else dataclasses.replace(f, rects=Rectangles(f.rects.upper)))
-                      for n, f in loaded]
-        if no_depth:
-            loaded = [(n, f if isinstance(f, DatasetError) else dataclasses.replace(f, depth_mm=None)) for n, f in loaded]
+        if upper_only or no_depth:
+            loaded = [(n, f if isinstance(f, DatasetError) else _as_if(f, upper_only, no_depth)) for n, f in loaded]
         set_opencv_threads()
         for m in methods or (None,):
             params = build_params(m, params_file, overrides)
@@ -133,6 +130,16 @@ def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence
                 for name, res in runs]
     except (ValueError, KeyError, TypeError) as e:
         raise UserError(f"cannot score: {e}") from None
+
+
+def _as_if(f: Frame, upper_only: bool, no_depth: bool) -> Frame:
+    """The frame as the detector with only its upper box, or a camera without depth, would give it."""
+    changes: dict[str, Any] = {}
+    if upper_only:
+        changes["rects"] = Rectangles(f.rects.upper)
+    if no_depth:
+        changes["depth_mm"] = None
+    return dataclasses.replace(f, **changes)
 
 
 def _stderr(quiet: bool):
