@@ -47,9 +47,16 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
     Returns (m, n, 2) points and (m, n, 2) normals (squeezed to (n, 2) for one ellipse).
     """
     single = np.ndim(angle_deg) == 0
-    C = np.atleast_2d(np.asarray(center, float))
-    A = np.atleast_2d(np.asarray(axes, float))
-    th = np.radians(np.atleast_1d(np.asarray(angle_deg, float)))[:, None]
+    pts, nrm, _ = _rays(np.atleast_2d(np.asarray(center, float)), np.atleast_2d(np.asarray(axes, float)),
+                        np.atleast_1d(np.asarray(angle_deg, float)), n)
+    return (pts[0], nrm[0]) if single else (pts, nrm)
+
+
+def _rays(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``ellipse_points`` of (m, 2) centres and semi-axes and (m,) angles, and (m, n) each point's
+    offset from its centre along its normal, (p − c)·n̂ = a·b / |∇|: rotating both leaves it as in
+    the ellipse's own frame, where it is a·cos t · b·cos t + b·sin t · a·sin t over the gradient's length."""
+    th = np.radians(angle_deg)[:, None]
     cos_t, sin_t = _unit_circle(n)
     a, b = A[:, :1], A[:, 1:2]
     c, s = np.cos(th), np.sin(th)
@@ -64,7 +71,7 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
     length = np.sqrt(ux * ux + uy * uy)
     nrm = np.empty_like(pts)
     nrm[..., 0], nrm[..., 1] = ux / length, uy / length
-    return (pts[0], nrm[0]) if single else (pts, nrm)
+    return pts, nrm, (a * b) / length
 
 
 def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_window: np.ndarray,
@@ -80,39 +87,51 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     each ellipse's dominant sign. all_inside: the caller knows every ray lies inside the image.
     """
     m, n_rays = P.shape[:2]
-    step = (2 * half_window / (n_samples - 1))[:, None, None]
-    offs = ((np.arange(n_samples) - (n_samples - 1) / 2)[None, None, :] * step).astype(np.float32)
+    step = 2 * half_window / (n_samples - 1)  # (m,) px between samples
+    offs = (_sample_offsets(n_samples)[None, None, :] * step[:, None, None]).astype(np.float32)
     P0 = (P - np.asarray(origin, float)).astype(np.float32)
     N32 = N.astype(np.float32)
     # sample positions, x and y apart (two single-channel maps for remap: no interleaving)
-    Sx = P0[:, :, 0, None] + offs * N32[:, :, 0, None]
-    Sy = P0[:, :, 1, None] + offs * N32[:, :, 1, None]
+    Sx = np.multiply(offs, N32[:, :, 0, None])
+    Sx += P0[:, :, 0, None]
+    Sy = np.multiply(offs, N32[:, :, 1, None])
+    Sy += P0[:, :, 1, None]
     prof = cv2.remap(gray, Sx.reshape(m * n_rays, n_samples), Sy.reshape(m * n_rays, n_samples), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
     inside = True if all_inside else _segments_inside(Sx, Sy, gray.shape[1] - 1, gray.shape[0] - 1)
-    # gradient along each ray (gray levels per px), zero-padded at both ends; taken on the
-    # flattened profiles (one contiguous difference, cheaper than on 13-sample rows), whose
-    # differences across two rays are then zeroed with the ends
+    # gradient along each ray, zero-padded at both ends; taken on the flattened profiles (one
+    # contiguous difference, cheaper than on 13-sample rows), whose differences across two rays
+    # are then zeroed with the ends. It sits in a buffer with one spare zero either side, so that
+    # a sample's neighbours are read by flat index without bounds checks.
     flat = prof.ravel()
-    g = np.empty((m * n_rays, n_samples), np.float32)
-    g.ravel()[1:-1] = (flat[2:] - flat[:-2]) * 0.5
+    buf = np.empty(flat.size + 2, np.float32)
+    buf[0] = buf[1] = buf[-2] = buf[-1] = 0.0
+    buf[2:-2] = (flat[2:] - flat[:-2]) * 0.5
+    g = buf[1:-1].reshape(m * n_rays, n_samples)
     g[:, 0] = g[:, -1] = 0.0
-    g *= np.repeat(1.0 / step[:, 0, 0], n_rays).astype(np.float32)[:, None]
-    near_w, pick_w = _weights(n_samples)
-    if polarity is None:  # the sign that dominates close to the prediction, per ellipse
-        near = (g * near_w).reshape(m, -1)
-        pos = np.sum(near * np.abs(near), axis=1) >= 0  # Σ max(g, 0)² ≥ Σ min(g, 0)², in one pass
-        polarity = np.where(pos, 1.0, -1.0)
-    g *= np.repeat(np.asarray(polarity, np.float32), n_rays)[:, None]
+    near_w2, pick_w = _weights(n_samples)
+    if polarity is None:  # the sign that dominates close to the prediction, per ellipse:
+        # Σ max(wg, 0)² ≥ Σ min(wg, 0)², i.e. Σ w²·g·|g| ≥ 0, with the along-ray sum a matrix product
+        vote = (g * np.abs(g)) @ near_w2
+        polarity = np.where(vote.reshape(m, n_rays).sum(axis=1) >= 0, 1.0, -1.0)
+    # per px, and signed so that the edge sought is a maximum (one product: ±1/step per ray)
+    g *= np.repeat((np.asarray(polarity, float) / step).astype(np.float32), n_rays)[:, None]
     rows = np.arange(m * n_rays)
     k = _climb(g, rows, np.argmax(g * pick_w, axis=1))
-    peak, km, kp = g[rows, k], g[rows, np.maximum(k - 1, 0)], g[rows, np.minimum(k + 1, n_samples - 1)]
+    at = rows * n_samples + k + 1  # the peak's index in buf
+    peak, km, kp = buf[at], buf[at - 1], buf[at + 1]  # (at a row's end a neighbour is another row's: never kept)
     den = km - 2 * peak + kp
-    with np.errstate(all="ignore"):
-        frac = np.where(np.abs(den) > 1e-9, 0.5 * (km - kp) / den, 0.0)
+    den[np.abs(den) <= 1e-9] = np.inf  # no parabola: the peak sample itself (0.5 (km − kp) / ∞ = 0)
+    frac = 0.5 * (km - kp) / den
     k, peak = k.reshape(m, n_rays), peak.reshape(m, n_rays)
-    s = (k - (n_samples - 1) / 2 + np.clip(frac.reshape(m, n_rays), -0.5, 0.5)) * step[:, :, 0]
+    s = (k - (n_samples - 1) / 2 + np.clip(frac.reshape(m, n_rays), -0.5, 0.5)) * step[:, None]
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
+
+
+@lru_cache(maxsize=4)
+def _sample_offsets(n_samples: int) -> np.ndarray:
+    """Sample positions along a ray, in steps from its middle."""
+    return np.arange(n_samples) - (n_samples - 1) / 2
 
 
 def _segments_inside(Sx: np.ndarray, Sy: np.ndarray, x_max: float, y_max: float) -> np.ndarray:
@@ -137,9 +156,9 @@ def _clear_of_border(c: np.ndarray, axes: np.ndarray, half_window: np.ndarray, s
 
 @lru_cache(maxsize=4)
 def _weights(n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """Along-ray weights favouring the prediction: for the polarity vote and for picking the peak."""
+    """Along-ray weights favouring the prediction: squared, for the polarity vote; and for picking the peak."""
     u = np.linspace(-1, 1, n_samples)
-    return (np.exp(-0.5 * (u / 0.35) ** 2).astype(np.float32), np.exp(-0.5 * (u / 0.6) ** 2).astype(np.float32))
+    return (np.exp(-0.5 * (u / 0.35) ** 2).astype(np.float32) ** 2, np.exp(-0.5 * (u / 0.6) ** 2).astype(np.float32))
 
 
 def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple],
@@ -171,7 +190,7 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     centers = np.array([p[0] for p in predictions], float).reshape(m, 2)
     axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
     angles = np.array([p[2] for p in predictions], float)
-    P, N = ellipse_points(centers, axes, angles, n_rays)
+    P, N, radial = _rays(centers, axes, angles, n_rays)
     half_window = 1.5 + window * axes.min(axis=1)
     s, ok = _edge_offsets(gray, origin, P, N, half_window, polarity, n_samples, min_contrast,
                           _clear_of_border(centers - np.asarray(origin, float), axes, half_window, gray.shape))
@@ -179,30 +198,31 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     for i, discs in enumerate(exclude or []):
         if discs is not None and len(discs):
             d = np.asarray(discs, float).reshape(-1, 3)
-            near = np.linalg.norm(P[i][:, None, :] - d[None, :, :2], axis=2) < d[None, :, 2]
-            cast[i] = ~near.any(axis=1)
+            dx, dy = P[i][:, 0:1] - d[:, 0], P[i][:, 1:2] - d[:, 1]
+            cast[i] = ~(dx * dx + dy * dy < d[:, 2] ** 2).any(axis=1)
     for i, d in enumerate(hidden_side or []):
         if d is not None:
             cast[i] &= N[i] @ np.asarray(d, float) < HIDDEN_SIDE_COS
     ok &= cast
-    radial = np.einsum("mrk,mrk->mr", P - centers[:, None, :], N)
-    A = np.concatenate([N, radial[..., None]], axis=2)  # (m, rays, 3): δx, δy, κ
+    # per ray, s = a·(δx, δy, κ) with a = (n̂x, n̂y, radial): rows of rays, one (m, 3, rays) array
+    At = np.empty((m, 3, n_rays))
+    At[:, 0], At[:, 1], At[:, 2] = N[..., 0], N[..., 1], radial
     n_cast = cast.sum(axis=1)
-    G = _normal_products(A, s)
-    sel = ok.copy()
-    for _ in range(3):  # trim at 3 robust σ (MAD): a neighbour's edge must not drag the rim
-        x = _weighted_lstsq(G, sel)
-        res = np.einsum("mrk,mk->mr", A, x) - s
+    G = _normal_products(At, s)
+    sel = ok
+    for trim in range(4):  # fit, then trim at 3 robust σ (MAD) and refit, up to three times: a neighbour's
+        x = _weighted_lstsq(G, sel)  # edge must not drag the rim
+        res = np.matmul(x[:, None, :], At)[:, 0] - s
+        if trim == 3:
+            break
         absr = np.sort(np.where(sel, np.abs(res), np.inf), axis=1)
         cnt = sel.sum(axis=1)
         med = absr[np.arange(m), np.maximum(cnt - 1, 0) // 2]
         sigma = 1.4826 * np.where(cnt > 0, med, 0.0)
         new = ok & (np.abs(res) < np.maximum(3.0 * sigma, 0.25)[:, None])
-        if np.array_equal(new, sel):
-            break
+        if not (new ^ sel).any():
+            break  # x and res are already those of the final selection
         sel = new
-    x = _weighted_lstsq(G, sel)
-    res = np.einsum("mrk,mk->mr", A, x) - s
     count = sel.sum(axis=1)
     rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
     return _measurements(centers, axes, angles, P + s[..., None] * N, x, sel, count, n_cast, rms, min_support)
@@ -220,36 +240,43 @@ def _measurements(centers: np.ndarray, axes: np.ndarray, angles: np.ndarray, edg
     shift = (centers + x[:, :2]).tolist()
     scaled = (axes * (1.0 + x[:, 2:3])).tolist()
     angle, rms_px = angles.tolist(), rms.tolist()
+    kept = edges[sel]  # every ellipse's kept points in one gather; each one's are a view into it
+    ends = np.cumsum(count).tolist()
     out: list[EdgeMeasurement | None] = []
     for i, (n_sel, n_all) in enumerate(zip(count.tolist(), n_cast.tolist())):
-        support = float(n_sel) / max(n_all, 1)
+        support = n_sel / max(n_all, 1)
         if n_sel < 8 or support < min_support or not finite[i]:
             out.append(None)
             continue
-        out.append(EdgeMeasurement(tuple(shift[i]), tuple(scaled[i]), angle[i], support, rms_px[i], edges[i][sel[i]]))
+        out.append(EdgeMeasurement(tuple(shift[i]), tuple(scaled[i]), angle[i], support, rms_px[i],
+                                   kept[ends[i] - n_sel:ends[i]]))
     return out
 
 
-def _normal_products(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(m, rays, 12): per ray the entries of aᵀa (9) and aᵀb (3), so that each trimming round's
-    normal equations are one weighted sum over the rays (one matmul) instead of two."""
-    m, n, k = A.shape
-    G = np.empty((m, n, k + 1, k))  # rows 0..k-1: aᵀa, row k: aᵀb — written in place, no temporaries
-    np.multiply(A[..., :, None], A[..., None, :], out=G[..., :k, :])
-    np.multiply(A, b[..., None], out=G[..., k, :])
-    return G.reshape(m, n, k * k + k)
+def _normal_products(At: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m, 9, rays): per ray the six distinct entries of aᵀa and the three of aᵀb (At: (m, 3, rays),
+    the rays' a as rows), so that each trimming round's normal equations are one weighted sum over
+    the rays (one matmul). Rows of rays, not rays of rows: the products are nine long
+    multiplications, not a broadcast over axes of three."""
+    G = np.empty((At.shape[0], 9, At.shape[2]))
+    np.multiply(At[:, :1], At, out=G[:, 0:3])  # a0a0 a0a1 a0a2
+    np.multiply(At[:, 1:2], At[:, 1:], out=G[:, 3:5])  # a1a1 a1a2
+    np.multiply(At[:, 2], At[:, 2], out=G[:, 5])  # a2a2
+    np.multiply(At, b[:, None, :], out=G[:, 6:9])  # aᵀb
+    return G
 
 
+_SYMMETRIC = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+"""The 3×3 normal matrix, row-major, from its six distinct entries."""
 _RIDGE = np.eye(3) * 1e-9
 """Added to each normal matrix: an ellipse without kept rays solves to zeros, not an error."""
 
 
 def _weighted_lstsq(G: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Per ellipse, least squares over the rays where w is true, from ``_normal_products`` G."""
-    m, k = G.shape[0], 3
-    sums = np.matmul(w[:, None, :].astype(float), G)[:, 0]
-    AtA = sums[:, :k * k].reshape(m, k, k) + _RIDGE
-    return np.linalg.solve(AtA, sums[:, k * k:, None])[..., 0]
+    sums = np.matmul(G, w[:, :, None].astype(float))[..., 0]  # (m, 9)
+    AtA = sums[:, _SYMMETRIC].reshape(-1, 3, 3) + _RIDGE
+    return np.linalg.solve(AtA, sums[:, 6:, None])[..., 0]
 
 
 def _climb(g: np.ndarray, rows: np.ndarray, k: np.ndarray) -> np.ndarray:
