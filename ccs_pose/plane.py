@@ -72,8 +72,9 @@ FLANGE_POINTS_MM = _flange_points()
 """Points on the flange, at ``FLANGE_Z_MM``: twice as far out to the sides as the face's (RMS 29 mm
 against 14), where a turn about the vertical axis (the yaw) shows most in the depth."""
 _SAMPLES_MM = np.vstack([FACE_POINTS_MM, FLANGE_POINTS_MM])
-_LEVELS = np.concatenate([np.zeros(len(FACE_POINTS_MM), np.intp), np.ones(len(FLANGE_POINTS_MM), np.intp)])
-"""Face points (level 0) then flange points (level 1): the flange's are a slice off the end."""
+"""Face points, then flange points."""
+_SAMPLES_T, _FACE_T = np.ascontiguousarray(_SAMPLES_MM.T), np.ascontiguousarray(FACE_POINTS_MM.T)
+"""The same as rows (x, y, z)."""
 
 
 @dataclass(frozen=True)
@@ -106,21 +107,21 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     behind it differs between inlets, so each of the two has its own offset and they share
     only the normal.
     """
-    px, X, level = _face_samples(depth_mm, intr, rvec, tvec, flange)
-    if len(X) < min_points:
+    px, X, n_face = _face_samples(depth_mm, intr, rvec, tvec, flange)
+    N = X.shape[1]
+    if N < min_points:
         return None
     width = depth_mm.shape[1]
-    fit = _trimmed_plane(X, level, min_points)
-    inflate = np.count_nonzero(fit.keep) / _independent(px[fit.keep], cell_px, width)
-    if flange and not _flange_agrees(fit, level, inflate):
-        face = level == 0  # not there, not flat or not parallel: the face alone
-        if np.count_nonzero(face) < min_points:
+    fit = _trimmed_plane(X, n_face, min_points)
+    inflate = np.count_nonzero(fit.keep) / _independent(px[:, fit.keep], cell_px, width)
+    if flange and not _flange_agrees(fit, N - n_face, inflate):
+        if n_face < min_points:  # not there, not flat or not parallel: the face alone
             return None
-        alone = _trimmed_plane(X[face], level[face], min_points)
-        keep = np.zeros(len(X), bool)
-        keep[face] = alone.keep
+        alone = _trimmed_plane(X[:, :n_face], n_face, min_points)
+        keep = np.zeros(N, bool)
+        keep[:n_face] = alone.keep
         fit = alone._replace(keep=keep)
-        inflate = np.count_nonzero(keep) / _independent(px[keep], cell_px, width)
+        inflate = np.count_nonzero(keep) / _independent(px[:, keep], cell_px, width)
     n, V, sigma, keep = fit.normal, fit.axes, fit.sigma, fit.keep
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
@@ -130,9 +131,11 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     lam = np.maximum(fit.eigenvalues[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
-    samples = np.column_stack([px, level, keep]).astype(np.int32)
-    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep & (level == 1))),
-                     samples)
+    samples = np.empty((N, 4), np.int32)
+    samples[:, :2] = px.T
+    samples[:n_face, 2], samples[n_face:, 2] = 0, 1
+    samples[:, 3] = keep
+    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples)
 
 
 FLANGE_MIN_KEPT = 0.7
@@ -145,15 +148,15 @@ a bracket) and the face alone decides. It cannot see a flange off by less than t
 own σ (about 1° at 400 mm)."""
 
 
-def _flange_agrees(fit: _PlaneFit, level: np.ndarray, inflate: float) -> bool:
+def _flange_agrees(fit: _PlaneFit, n_flange: int, inflate: float) -> bool:
     """Whether the flange kept enough samples and the face's own samples show no tilt against
     the joint plane: a plane fitted to their residuals, in the joint plane's axes, tilts within
-    its noise. From the face's scatter alone (a 3×3), so it costs microseconds."""
-    on_flange = level == 1
+    its noise. From the face's scatter alone (a 3×3), so it costs microseconds. n_flange: the
+    flange's samples, the last ones of the fit's."""
     m = fit.n_face
-    if not np.any(on_flange) or m < 30:
+    if not n_flange or m < 30:
         return True  # nothing to judge it by
-    if np.count_nonzero(fit.keep & on_flange) < FLANGE_MIN_KEPT * np.count_nonzero(on_flange):
+    if np.count_nonzero(fit.keep[len(fit.keep) - n_flange:]) < FLANGE_MIN_KEPT * n_flange:
         return False
     # residual r = z·n, in-plane coordinates z·e1, z·e2, for z the face points about their centroid:
     # their moments are the face's scatter in the joint plane's axes (normal, e1, e2)
@@ -168,34 +171,34 @@ def _flange_agrees(fit: _PlaneFit, level: np.ndarray, inflate: float) -> bool:
 
 
 def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
-                  flange: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(pixels (N, 2), camera-frame points (N, 3) mm, level (N,): 0 face, 1 flange) of the valid
-    depth where the pose puts the face points (and the flange's).
+                  flange: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
+    """(pixels (2, N): u, v; camera-frame points (3, N) mm; how many of them, the first ones, are on
+    the face) of the valid depth where the pose puts the face points (and the flange's, after them).
 
-    The image columns are handled one by one: on 1-D arrays each step is a single fast loop,
-    where the (N, 2) forms broadcast and stride (the same arithmetic, the same values).
+    Rows, not points: each step is then one long vector operation (the same arithmetic per point).
     """
     P = _SAMPLES_MM if flange else FACE_POINTS_MM
-    level = _LEVELS[:len(P)]
     if intr.distorted:
         uv, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
                                   np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
         u, v = uv[:, 0, 0], uv[:, 0, 1]
     else:  # rectified (ZED, RealSense, the simulator): the pinhole alone
-        X = P @ cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0].T + np.reshape(tvec, (1, 3))
-        u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
+        R = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
+        X = R @ (_SAMPLES_T if flange else _FACE_T) + np.reshape(tvec, (3, 1))
+        u, v = X[0] / X[2] * intr.fx + intr.cx, X[1] / X[2] * intr.fy + intr.cy
     pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
     img_h, img_w = depth_mm.shape
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
-    pu, pv, level = pu[on], pv[on], level[on]
+    pu, pv = pu[on], pv[on]
     z = depth_mm[pv, pu].astype(np.float64)
     good = valid_depth(z)
-    pu, pv, z, level = pu[good], pv[good], z[good], level[good]
-    X = np.empty((len(z), 3))
-    X[:, 0] = (pu - intr.cx) * (z / intr.fx)
-    X[:, 1] = (pv - intr.cy) * (z / intr.fy)
-    X[:, 2] = z
-    return np.column_stack([pu, pv]), X, level
+    n_face = int(np.count_nonzero(good[:np.count_nonzero(on[:len(FACE_POINTS_MM)])]))
+    pu, pv, z = pu[good], pv[good], z[good]
+    X = np.empty((3, len(z)))
+    X[0] = (pu - intr.cx) * (z / intr.fx)
+    X[1] = (pv - intr.cy) * (z / intr.fy)
+    X[2] = z
+    return np.stack([pu, pv]), X, n_face
 
 
 _UPPER = np.triu_indices(3)
@@ -220,31 +223,34 @@ class _PlaneFit(NamedTuple):
     n_face: int
 
 
-def _trimmed_plane(X: np.ndarray, level: np.ndarray, min_points: int) -> _PlaneFit:
-    """Parallel planes through each level's points (one normal, an offset each), refitted up to
-    three times on the points within 2.5 σ (at least 0.5 mm)."""
-    N = len(X)
-    ref = X[N // 2].copy()  # centred on any of the points, the sums lose nothing to the 200–600 mm distance
-    Xt = (X - ref).T.copy()  # (3, N): contiguous rows make the products below fast
-    face = (level == 0).astype(np.float64)
-    flange = 1.0 - face
-    # one row per quantity a fit sums, one column per point: its coordinates, its level and its
-    # outer product, each by level; a fit on any subset is then one matrix–vector product
-    F = np.empty((20, N))
-    F[0:3], F[3:6], F[6], F[7] = Xt * face, Xt * flange, face, flange
-    outer = Xt[_UPPER[0]] * Xt[_UPPER[1]]
-    F[8:14], F[14:20] = outer * face, outer * flange
+def _trimmed_plane(X: np.ndarray, n_face: int, min_points: int) -> _PlaneFit:
+    """Parallel planes through the face's points (the first ``n_face`` of X, (3, N)) and the
+    flange's (the rest), one normal and an offset each, refitted up to three times on the points
+    within 2.5 σ (at least 0.5 mm)."""
+    N = X.shape[1]
+    ref = X[:, N // 2].copy()  # centred on any of the points, the sums lose nothing to the 200–600 mm distance
+    Xt = X - ref[:, None]
+    # one row per quantity a fit sums, one column per point: its coordinates, their products and
+    # a one; a level's sums over any subset of its points are then one matrix–vector product
+    F = np.empty((10, N))
+    F[0:3] = Xt
+    F[3:9] = Xt[_UPPER[0]] * Xt[_UPPER[1]]
+    F[9] = 1.0
     keep = np.ones(N, bool)
+    s = np.empty((2, 10))  # by level: face, flange
     for _ in range(3):
-        s = F @ keep.astype(np.float64)
-        m = s[6:8]
-        cl = s[:6].reshape(2, 3) / np.maximum(m, 1.0)[:, None]  # each level's centroid
-        C_face = s[8:14][_FULL].reshape(3, 3) - s[:3, None] * cl[0]  # each level's scatter about it
-        C_flange = s[14:20][_FULL].reshape(3, 3) - s[3:6, None] * cl[1]
-        _, vals, vecs = cv2.eigen(C_face + C_flange)  # descending, as rows: the smallest axis is the normal
+        kf = keep.astype(np.float64)
+        np.matmul(F[:, :n_face], kf[:n_face], out=s[0])
+        np.matmul(F[:, n_face:], kf[n_face:], out=s[1])
+        m = s[:, 9]
+        cl = s[:, :3] / np.maximum(m, 1.0)[:, None]  # each level's centroid
+        C = s[:, 3:9][:, _FULL].reshape(2, 3, 3) - s[:, :3, None] * cl[:, None, :]  # its scatter about it
+        _, vals, vecs = cv2.eigen(C[0] + C[1])  # descending, as rows: the smallest axis is the normal
         n = vecs[2]
         off = cl @ n
-        res = n @ Xt - (off[0] * face + off[1] * flange)
+        res = n @ Xt
+        res[:n_face] -= off[0]
+        res[n_face:] -= off[1]
         rk = res[keep]
         sigma = math.sqrt(float(rk @ rk) / len(rk))
         new = np.abs(res) < max(2.5 * sigma, 0.5)
@@ -255,15 +261,15 @@ def _trimmed_plane(X: np.ndarray, level: np.ndarray, min_points: int) -> _PlaneF
     if n[2] < 0:
         n = -n
     offsets = [float(n @ (cl[j] + ref)) if m[j] > 0 else math.nan for j in (0, 1)]
-    return _PlaneFit(n, offsets, vals.ravel()[::-1], vecs[::-1].T, sigma, keep, C_face, int(m[0]))
+    return _PlaneFit(n, offsets, vals.ravel()[::-1], vecs[::-1].T, sigma, keep, C[0], int(m[0]))
 
 
 def _independent(px: np.ndarray, cell: int, width: int) -> int:
-    """How many cell × cell blocks the pixels (of an image ``width`` wide) fall in: the
-    independent samples among them."""
+    """How many cell × cell blocks the pixels ((2, N): u, v, of an image ``width`` wide) fall in:
+    the independent samples among them."""
     if cell <= 1:
-        return len(px)
-    idx = (px[:, 1] // cell) * (width // cell + 1) + px[:, 0] // cell
+        return px.shape[1]
+    idx = (px[1] // cell) * (width // cell + 1) + px[0] // cell
     seen = np.zeros(int(idx.max()) + 1, bool)
     seen[idx] = True
     return int(np.count_nonzero(seen))
