@@ -61,60 +61,88 @@ def predict_circles(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray, circles: dic
 def predict_circles_at(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray,
                        circles: dict[int, tuple[float, float, float, float]]) -> dict[int, dict[str, object]]:
     """As ``predict_circles`` for circles (cx, cy, r, z) each in its own face-parallel plane z mm deep."""
-    ids = list(circles)
-    z = np.array([circles[i][3] for i in ids], float)
-    cols = np.empty((len(ids), 3, 3))
+    return predict_circles_h(homographies_at(R, t_mm, K, [c[3] for c in circles.values()]),
+                             {i: c[:3] for i, c in circles.items()})
+
+
+def homographies_at(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray, z_mm) -> np.ndarray:
+    """(n, 3, 3) plane → image homographies of the face-parallel planes z mm deep (z: n depths)."""
+    z = np.asarray(z_mm, float)
+    cols = np.empty((len(z), 3, 3))
     cols[:, :, 0], cols[:, :, 1] = R[:, 0], R[:, 1]
     cols[:, :, 2] = z[:, None] * R[:, 2] + np.asarray(t_mm, float).ravel()
-    return predict_circles_h(K @ cols, {i: circles[i][:3] for i in ids})
+    return K @ cols
 
 
 def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, float]]) -> dict[int, dict[str, object]]:
     """As ``predict_circles``, from a socket-plane → image homography (batched over circles).
 
     H: one (3, 3) homography, or (n, 3, 3), one per circle (planes at different depths).
+
+    Through the dual conics, which map forwards, Q* = H C* Hᵀ, so no inverse is needed: the
+    ellipse's centre is the pole of the line at infinity, Q* (0, 0, 1)ᵀ, and scaled so that
+    Q*₃₃ = −1 the dual is [[S − ccᵀ, −c], [−cᵀ, −1]] with S the ellipse's shape matrix,
+    whose eigenvalues are the squared semi-axes. Q*₃₃ < 0 says the circle stays clear of
+    the vanishing line, i.e. that it images to an ellipse.
     """
     ids = list(circles)
     if not ids:
         return {}
-    Hi = np.linalg.inv(H)
-    if Hi.ndim == 2:
-        Hi = Hi[None]
-        H = np.asarray(H)[None]
-    C, centres_h = _circle_conics(tuple((i, *circles[i]) for i in ids))
-    Q = Hi.transpose(0, 2, 1) @ C @ Hi
-    A, b = Q[:, :2, :2], Q[:, :2, 2]
-    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
-    centre = -np.linalg.solve(A, b[..., None])[..., 0]
-    f0 = np.einsum("ni,nij,nj->n", centre, A, centre) + 2 * np.einsum("ni,ni->n", b, centre) + Q[:, 2, 2]
-    sgn = np.where(f0 < 0, 1.0, -1.0)  # make -f0 > 0 with A positive definite
-    a11, a12, a22, f = A[:, 0, 0] * sgn, A[:, 0, 1] * sgn, A[:, 1, 1] * sgn, -f0 * sgn
-    mid, rad = 0.5 * (a11 + a22), 0.5 * np.hypot(a11 - a22, 2 * a12)
-    lam_small, lam_big = mid - rad, mid + rad
-    with np.errstate(all="ignore"):
-        major, minor = np.sqrt(f / lam_small), np.sqrt(f / lam_big)
-    angle = np.degrees(0.5 * np.arctan2(2 * a12, a11 - a22) + 0.5 * np.pi) % 180.0
+    H = np.asarray(H, float)
+    if H.ndim == 2:
+        H = H[None]
+    D, centres_h = _circle_duals(tuple((i, *circles[i]) for i in ids))
+    Q = H @ D @ H.transpose(0, 2, 1)
+    w = -Q[:, 2, 2]
+    w_safe = np.where(w > 0, w, 1.0)  # an ellipse's; the others are dropped below
+    cx, cy = -Q[:, 0, 2] / w_safe, -Q[:, 1, 2] / w_safe
+    s11, s12, s22 = Q[:, 0, 0] / w_safe + cx * cx, Q[:, 0, 1] / w_safe + cx * cy, Q[:, 1, 1] / w_safe + cy * cy
+    mid, rad = 0.5 * (s11 + s22), 0.5 * np.hypot(s11 - s22, 2 * s12)
+    small = mid - rad
+    major, minor = np.sqrt(mid + rad), np.sqrt(np.maximum(small, 0.0))
+    angle = np.degrees(0.5 * np.arctan2(2 * s12, s11 - s22)) % 180.0
     ph = (H @ centres_h)[:, :, 0]
-    proj = ph[:, :2] / ph[:, 2:3]
-    ok = ((det > 0) & (lam_small > 0) & np.isfinite(major) & np.isfinite(minor) & (ph[:, 2] > 0)).tolist()
+    proj = ph[:, :2] / np.where(ph[:, 2:3] != 0, ph[:, 2:3], 1.0)
+    ok = ((w > 0) & (small > 0) & (ph[:, 2] > 0) & np.isfinite(major) & np.isfinite(cx) & np.isfinite(cy)).tolist()
+    centre = np.column_stack([cx, cy])
     major, minor, angle = major.tolist(), minor.tolist(), angle.tolist()  # Python floats, as float() gave
     return {cid: {"ellipse": (centre[k], (major[k], minor[k]), angle[k]), "centre_px": proj[k]}
             for k, cid in enumerate(ids) if ok[k]}
 
 
-@lru_cache(maxsize=32)
-def _circle_conics(circles: tuple[tuple[int, float, float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 3, 3) conics and (n, 3, 1) homogeneous centres of circles (id, cx, cy, r), socket plane.
+def centre_offsets(H: np.ndarray, circles: dict[int, tuple[float, float, float]]) -> np.ndarray:
+    """(n, 2) projected circle centre minus image-ellipse centre, per circle (``predict_circles_h``'s
+    ``centre_px`` − ``ellipse[0]``, without the shapes); NaN for a circle that images to no ellipse."""
+    ids = list(circles)
+    H = np.asarray(H, float)
+    if H.ndim == 2:
+        H = np.broadcast_to(H, (len(ids), 3, 3))
+    D, centres_h = _circle_duals(tuple((i, *circles[i]) for i in ids))
+    pole = (H @ (D @ H[:, 2, :, None]))[:, :, 0]  # Q* (0, 0, 1)ᵀ: the ellipse's centre, homogeneous
+    ph = (H @ centres_h)[:, :, 0]
+    ok = (pole[:, 2] < 0) & (ph[:, 2] > 0)
+    with np.errstate(all="ignore"):
+        out = ph[:, :2] / ph[:, 2:3] - pole[:, :2] / pole[:, 2:3]
+    out[~ok] = np.nan
+    return out
 
-    The same few circle sets (the model's, at their depths) are predicted several times a
-    frame; their conics do not change. Read-only: the arrays are shared between calls.
+
+@lru_cache(maxsize=32)
+def _circle_duals(circles: tuple[tuple[int, float, float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3, 3) dual conics and (n, 3, 1) homogeneous centres of circles (id, cx, cy, r), socket plane.
+
+    The dual of a circle is [[r² − cx², −cx·cy, −cx], [−cx·cy, r² − cy², −cy], [−cx, −cy, −1]]
+    (the translated diag(r², r², −1)). The same few circle sets (the model's, at their depths)
+    are predicted several times a frame; their duals do not change. Read-only: the arrays are
+    shared between calls.
     """
     c = np.array([ci[1:] for ci in circles], float)  # (n, 3)
-    C = np.zeros((len(circles), 3, 3))
-    C[:, 0, 0] = C[:, 1, 1] = 1.0
-    C[:, 0, 2] = C[:, 2, 0] = -c[:, 0]
-    C[:, 1, 2] = C[:, 2, 1] = -c[:, 1]
-    C[:, 2, 2] = c[:, 0] ** 2 + c[:, 1] ** 2 - c[:, 2] ** 2
-    centres_h = np.column_stack([c[:, 0], c[:, 1], np.ones(len(circles))])[:, :, None]
-    C.flags.writeable = centres_h.flags.writeable = False
-    return C, centres_h
+    x, y, r2 = c[:, 0], c[:, 1], c[:, 2] ** 2
+    D = np.empty((len(circles), 3, 3))
+    D[:, 0, 0], D[:, 1, 1], D[:, 2, 2] = r2 - x * x, r2 - y * y, -1.0
+    D[:, 0, 1] = D[:, 1, 0] = -x * y
+    D[:, 0, 2] = D[:, 2, 0] = -x
+    D[:, 1, 2] = D[:, 2, 1] = -y
+    centres_h = np.column_stack([x, y, np.ones(len(circles))])[:, :, None]
+    D.flags.writeable = centres_h.flags.writeable = False
+    return D, centres_h

@@ -41,7 +41,7 @@ import numpy as np
 
 from . import trace as T
 from .classify import mean_depth
-from .conics import plane_homography, predict_circles_at, predict_circles_h
+from .conics import centre_offsets, homographies_at, plane_homography, predict_circles_at, predict_circles_h
 from .edges import measure_centres
 from .ellipses import FitGates, fit_contours
 from .frame import Frame, Rect, Rectangles, valid_depth
@@ -50,7 +50,7 @@ from .match import Candidate, distinct_centres, match, plane_map
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, LOWER_IDS, SIZE_RATIOS, centre_index_of
 from .params import Params
 from .pipeline import _timed, crop_and_stages
-from .pose import make_pose, pose_covariance, refine_lm, solve_ippe
+from .pose import make_pose, pose_covariance, refine_lm, reprojection, solve_ippe
 from .preprocess import CropError, check_rectangles, contours
 
 _MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
@@ -552,10 +552,8 @@ def _edge_found(tr: T.Trace) -> list[int]:
 def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int]) -> int | None:
     """Index of a correspondence whose reprojection error stands out (> 4× the median and > 0.75 px),
     each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
-    from .pose import reprojection
-
-    err = np.linalg.norm(reprojection(obj, rvec, tvec, intr) - uv, axis=1)
-    err = err / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+    d = reprojection(obj, rvec, tvec, intr) - uv
+    err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
     j = int(np.argmax(err))
     return j if err[j] > max(4.0 * _median(err), 0.75) else None
 
@@ -689,10 +687,11 @@ def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
 
 def _perspective_offsets(rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray, cids: list[int],
                          p: Params) -> np.ndarray:
-    """Projected circle centre minus projected ellipse centre, per circle (px), each at its effective depth."""
-    pred = predict_circles_at(R_from_rvec(rvec), tvec, K, {c: (*_MODEL[c], _circle_z(c, p)) for c in cids})
-    return np.array([pred[c]["centre_px"] - pred[c]["ellipse"][0] if c in pred else np.zeros(2) for c in cids]
-                    ).reshape(-1, 2)
+    """Projected circle centre minus projected ellipse centre, per circle (px), each at its effective
+    depth (0 for a circle the pose images to no ellipse)."""
+    H = homographies_at(R_from_rvec(rvec), tvec, K, [_circle_z(c, p) for c in cids])
+    off = centre_offsets(H, {c: _MODEL[c] for c in cids}).reshape(-1, 2)
+    return np.where(np.isfinite(off), off, 0.0)
 
 
 def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
