@@ -96,8 +96,10 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     Sx += P0[:, :, 0, None]
     Sy = np.multiply(offs, N32[:, :, 1, None])
     Sy += P0[:, :, 1, None]
-    prof = cv2.remap(gray, Sx.reshape(m * n_rays, n_samples), Sy.reshape(m * n_rays, n_samples), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE)
+    # one long row where OpenCV allows it (< 32767 columns): remap pays per row, and 13-sample rows
+    # cost it 1.5-2.5 times as much (the same bilinear values)
+    shape = (1, Sx.size) if Sx.size < _REMAP_MAX_COLS else (m * n_rays, n_samples)
+    prof = cv2.remap(gray, Sx.reshape(shape), Sy.reshape(shape), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     inside = True if all_inside else _segments_inside(Sx, Sy, gray.shape[1] - 1, gray.shape[0] - 1)
     # gradient along each ray, zero-padded at both ends; taken on the flattened profiles (one
     # contiguous difference, cheaper than on 13-sample rows), whose differences across two rays
@@ -126,6 +128,10 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     k, peak = k.reshape(m, n_rays), peak.reshape(m, n_rays)
     s = (k - (n_samples - 1) / 2 + np.clip(frac.reshape(m, n_rays), -0.5, 0.5)) * step[:, None]
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
+
+
+_REMAP_MAX_COLS = 32767
+"""cv2.remap's limit on the width of its output (SHRT_MAX)."""
 
 
 @lru_cache(maxsize=4)
