@@ -58,8 +58,8 @@ def R_from_rvec(rvec: np.ndarray) -> np.ndarray:
 
 def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Angle of the rotation taking Rb to Ra (geodesic distance), degrees."""
-    c = (np.trace(np.asarray(Ra).T @ np.asarray(Rb)) - 1.0) / 2.0
-    return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
+    c = (float(np.vdot(Ra, Rb)) - 1.0) / 2.0  # trace(Raᵀ Rb): the entries' products summed
+    return math.degrees(math.acos(min(max(c, -1.0), 1.0)))
 
 
 def project(points_mm: np.ndarray, R: np.ndarray, t_mm: np.ndarray, K: np.ndarray,

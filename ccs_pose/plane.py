@@ -289,11 +289,7 @@ def align_normal(R: np.ndarray, normal: np.ndarray) -> np.ndarray:
     s, c = math.sqrt(float(v @ v)), float(z @ normal)
     if s < 1e-12:
         return R
-    k = v / s
-    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    ang = math.atan2(s, c)
-    rot = np.eye(3) + math.sin(ang) * Kx + (1 - math.cos(ang)) * Kx @ Kx
-    return rot @ R
+    return cv2.Rodrigues(v * (math.atan2(s, c) / s))[0] @ R  # about z × normal, by the angle between them
 
 
 def tilt_sigma(R: np.ndarray, rot_cov: np.ndarray) -> float:

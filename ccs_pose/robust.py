@@ -282,7 +282,7 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
         plane = fit_face_plane(frame.depth_mm, intr, rv.ravel(), t, flange=flange)
         if plane is None or plane.normal @ ray <= 1e-3 or not math.isfinite(plane.offset_mm):
             return None
-        tilt = math.degrees(math.acos(float(np.clip(R[:, 2] @ plane.normal, -1.0, 1.0))))
+        tilt = math.degrees(math.acos(min(max(float(R[:, 2] @ plane.normal), -1.0), 1.0)))
         R, t = align_normal(R, plane.normal), ray * (plane.offset_mm / float(plane.normal @ ray))
         if tilt < TILT_SETTLED_DEG:
             break
@@ -593,7 +593,7 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
         if mres is None:
             tr.notes["edges"][str(cid)] = "no edge"
             continue
-        off = float(np.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1]))
+        off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
         ok = off < reach * pax[1] + 1.0 and abs(size - 1) < 0.25 and mres.rms_px < 0.6
         tr.notes["edges"][str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
