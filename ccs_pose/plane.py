@@ -295,8 +295,8 @@ def align_normal(R: np.ndarray, normal: np.ndarray) -> np.ndarray:
 def tilt_sigma(R: np.ndarray, rot_cov: np.ndarray) -> float:
     """σ (rad) of a pose's normal direction from the 3×3 covariance of its rotation vector."""
     n = R[:, 2]
-    P = np.eye(3) - np.outer(n, n)
-    return float(math.sqrt(max(np.trace(P @ rot_cov @ P) / 2.0, 0.0)))
+    # trace(P C P) / 2 with P = I − nnᵀ the projection off the normal: (trace C − nᵀCn) / 2 for a unit n
+    return math.sqrt(max((float(np.trace(rot_cov)) - float(n @ rot_cov @ n)) / 2.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -340,18 +340,22 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     """
     B = tangent_basis(plane.normal)
 
+    Bt = B.T
+
     def h_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(normal's tangent components, distance along the plane's normal) and its 3×6 Jacobian."""
         R, dR = cv2.Rodrigues(x[:3].reshape(3, 1))  # dR: (3, 9), d(R row-major)/d(rvec)
         H = np.zeros((3, 6))
-        H[:2, :3] = B.T @ dR[:, 2::3].T  # R[:, 2] is entries 2, 5, 8
+        H[:2, :3] = Bt @ dR[:, 2::3].T  # R[:, 2] is entries 2, 5, 8
         H[2, 3:] = plane.normal
-        return np.array([*(B.T @ R[:, 2]), float(plane.normal @ x[3:])]), H
+        h = np.empty(3)
+        h[:2], h[2] = Bt @ R[:, 2], plane.normal @ x[3:]
+        return h, H
 
     z = np.array([0.0, 0.0, plane.offset_mm])
     x0 = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
     P = np.asarray(cov, np.float64)
-    if not np.all(np.isfinite(P)):  # PnP could not say (a singular Jacobian): a vague prior, the plane decides
+    if not np.isfinite(P).all():  # PnP could not say (a singular Jacobian): a vague prior, the plane decides
         P = np.diag([1.0] * 3 + [1e4] * 3)
     h0, H0 = h_and_jacobian(x0)
     r0 = z - h0
@@ -368,7 +372,7 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         r = (z - hx)[:use] - H @ (x0 - x)
         K = P @ H.T @ cv2.invert(H @ P @ H.T + Rm)[1]  # 2×2 or 3×3: OpenCV inverts these in closed form
         x_new = x0 + K @ r
-        done = np.max(np.abs(x_new - x)) < 1e-9
+        done = float(np.abs(x_new - x).max()) < 1e-9
         x = x_new
         if done:
             break

@@ -133,16 +133,20 @@ def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, fr
     """Median difference (measured − predicted) of the depth on the J1772 ring's top, mm."""
     if depth is None:
         return None
-    R = R_from_rvec(rvec)
-    X = _RING @ R.T + tvec
-    uv, _ = cv2.projectPoints(_RING.reshape(-1, 1, 3), rvec.reshape(3, 1), tvec.reshape(3, 1),
-                              frame.intrinsics.K, frame.intrinsics.dist_array)
-    uv = np.round(uv.reshape(-1, 2)).astype(int)
+    intr = frame.intrinsics
+    X = _RING @ R_from_rvec(rvec).T + tvec
+    if intr.distorted:
+        uv, _ = cv2.projectPoints(_RING.reshape(-1, 1, 3), rvec.reshape(3, 1), tvec.reshape(3, 1), intr.K,
+                                  intr.dist_array)
+        u, v = uv[:, 0, 0], uv[:, 0, 1]
+    else:  # rectified: the pinhole alone
+        u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
+    u, v = np.round(u).astype(int), np.round(v).astype(int)
     h, w = depth.shape
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
     if not inside.any():
         return None
-    z = depth[uv[inside, 1], uv[inside, 0]]
+    z = depth[v[inside], u[inside]]
     ok = valid_depth(z)
     d = z[ok] - X[inside, 2][ok]
     return _median(d) if len(d) >= 4 else None
@@ -541,7 +545,7 @@ def _fuse_plane(tr: T.Trace, frame: Frame, p: Params, rvec, tvec, cov):
                          "disagreement_deg": round(up.tilt_gap_deg, 3),
                          "distance_gap_mm": gap_mm, "distance_used": up.distance_used,
                          "moved_deg": round(rotation_angle_deg(R, R_from_rvec(up.rvec)), 3),
-                         "moved_mm": round(float(np.linalg.norm(np.asarray(up.tvec) - np.ravel(tvec))), 3)}
+                         "moved_mm": round(math.dist(up.tvec.tolist(), np.ravel(tvec).tolist()), 3)}
     return up.rvec, up.tvec, up.covariance
 
 
@@ -632,12 +636,13 @@ def _predict_at_depth(R: np.ndarray, t: np.ndarray, K: np.ndarray, p: Params) ->
     """Each circle's image ellipse with the pose, at its effective depth (rims, pin tips), and for
     the pins the image direction in which their cylinders run (``axis_px``)."""
     pred = predict_circles_at(R, t, K, {c: (*_MODEL[c], _circle_z(c, p)) for c in _MODEL})
-    for cid in (3, 4):
-        if cid in pred:
-            x, y = CIRCLES[cid].center_mm
-            a, b = (K @ (R @ np.array([x, y, z]) + t) for z in (_circle_z(cid, p), PIN_BASE_MM))
-            d = b[:2] / b[2] - a[:2] / a[2]
-            pred[cid]["axis_px"] = d
+    pins = [cid for cid in (3, 4) if cid in pred]
+    if pins:  # each pin's tip and foot, projected together
+        ends = np.array([(*CIRCLES[cid].center_mm, z) for cid in pins for z in (_circle_z(cid, p), PIN_BASE_MM)])
+        uv = (ends @ R.T + np.ravel(t)) @ K.T
+        uv = uv[:, :2] / uv[:, 2:]
+        for j, cid in enumerate(pins):
+            pred[cid]["axis_px"] = uv[2 * j + 1] - uv[2 * j]
     return pred
 
 
