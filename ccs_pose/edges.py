@@ -215,21 +215,19 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     At[:, 0], At[:, 1], At[:, 2] = N[..., 0], N[..., 1], radial
     n_cast = cast.sum(axis=1)
     G = _normal_products(At, s)
-    sel = ok
+    sel, count, each = ok, ok.sum(axis=1), np.arange(m)
     for trim in range(4):  # fit, then trim at 3 robust σ (MAD) and refit, up to three times: a neighbour's
         x = _weighted_lstsq(G, sel)  # edge must not drag the rim
         res = np.matmul(x[:, None, :], At)[:, 0] - s
         if trim == 3:
             break
-        absr = np.sort(np.where(sel, np.abs(res), np.inf), axis=1)
-        cnt = sel.sum(axis=1)
-        med = absr[np.arange(m), np.maximum(cnt - 1, 0) // 2]
-        sigma = 1.4826 * np.where(cnt > 0, med, 0.0)
-        new = ok & (np.abs(res) < np.maximum(3.0 * sigma, 0.25)[:, None])
+        ares = np.abs(res)
+        med = np.sort(np.where(sel, ares, np.inf), axis=1)[each, np.maximum(count - 1, 0) // 2]
+        sigma = 1.4826 * np.where(count > 0, med, 0.0)
+        new = ok & (ares < np.maximum(3.0 * sigma, 0.25)[:, None])
         if not (new ^ sel).any():
             break  # x and res are already those of the final selection
-        sel = new
-    count = sel.sum(axis=1)
+        sel, count = new, new.sum(axis=1)
     rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
     return _measurements(centers, axes, angles, P + s[..., None] * N, x, sel, count, n_cast, rms, min_support)
 

@@ -50,7 +50,7 @@ from .match import Candidate, distinct_centres, match, plane_map
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, LOWER_IDS, SIZE_RATIOS, centre_index_of
 from .params import Params
 from .pipeline import _timed, crop_and_stages
-from .pose import make_pose, pose_covariance, refine_lm, reprojection, solve_ippe
+from .pose import gauss_newton_step, make_pose, pose_covariance, refine_lm, reprojection, solve_ippe
 from .preprocess import CropError, check_rectangles, contours
 
 _MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
@@ -484,6 +484,7 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     sols: list = []
     dropped: list[int] = []
     max_rounds, rounds = (rounds if p.correct_centres else 1), 0
+    nudged = False  # the pose is LM's on these points, and only the corrections moved them since
     while rounds < max_rounds:
         if rounds == 0:  # the corrections move the centres by a fraction of a pixel: LM from there suffices
             sols = solve_ippe(uv, flat, intr)
@@ -495,17 +496,19 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
                 tr.notes["ippe_prior_deg"] = [round(rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])), 3)
                                               for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
-        rvec, tvec = refine_lm(uv, obj, intr, rvec, tvec)
+        rvec, tvec = (gauss_newton_step if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
         worst = _outlier(uv, obj, intr, rvec, tvec, cids)
         if worst is not None and len(ks) > 4 and len(dropped) < 2:
             dropped.append(cids[worst])
             keep = [j for j in range(len(ks)) if j != worst]
             ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
             obj, flat, raw_uv, uv = obj[keep], flat[keep], raw_uv[keep], uv[keep]
+            nudged = False
             continue
         rounds += 1
         if rounds < max_rounds:  # the points of the last round are the ones the pose was solved on
             uv = raw_uv + _perspective_offsets(rvec, tvec, intr.K, cids, p)
+            nudged = True
     for cid in dropped:
         tr.circles.pop(cid, None)
         measured.pop(cid, None)
