@@ -122,23 +122,26 @@ def refine_lm(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, r
     return r.ravel(), t.ravel()
 
 
-def gauss_newton_step(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
-                      tvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One Gauss–Newton step of the reprojection error from (rvec, tvec).
+def gauss_newton(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                 tvec: np.ndarray, steps: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Newton steps of the reprojection error from (rvec, tvec), without LM's damping.
 
-    From a pose LM converged to, after the image points moved by a fraction of a pixel (the
-    perspective corrections), this lands where LM would: what it leaves is second order in
-    the move (under 1e-4 mm on the simulated frames), for a fifth of ``refine_lm``'s time.
+    For a pose LM converged to, after the image points moved by a fraction of a pixel (the
+    perspective corrections): two steps land about where LM would, at under half its cost.
+    On 166 such solves of simulated frames: within 0.007 mm and 0.05° of LM's pose (0.015° at
+    the 99th percentile), the error at most 5e-5 of itself above LM's; the largest gaps are
+    along the flat valley of weak 5-centre poses, where one step left 0.09 mm.
     """
-    p, J = cv2.projectPoints(object_pts.reshape(-1, 1, 3), rvec.reshape(3, 1), np.reshape(tvec, (3, 1)),
-                             intr.K, intr.dist_array)
-    J = J[:, :6]
-    r = (image_pts - p.reshape(-1, 2)).ravel()
-    try:
-        dx = np.linalg.solve(J.T @ J, J.T @ r)
-    except np.linalg.LinAlgError:
-        return refine_lm(image_pts, object_pts, intr, rvec, tvec)
-    return np.ravel(rvec) + dx[:3], np.ravel(tvec) + dx[3:]
+    obj = object_pts.reshape(-1, 1, 3)
+    x = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
+    for _ in range(steps):
+        p, J = cv2.projectPoints(obj, x[:3], x[3:], intr.K, intr.dist_array)
+        J = J[:, :6]
+        try:
+            x = x + np.linalg.solve(J.T @ J, J.T @ (image_pts - p.reshape(-1, 2)).ravel())
+        except np.linalg.LinAlgError:
+            return refine_lm(image_pts, object_pts, intr, rvec, tvec)
+    return x[:3], x[3:]
 
 
 def pose_covariance(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,

@@ -50,7 +50,7 @@ from .match import Candidate, distinct_centres, match, plane_map
 from .model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, LARGE_RADIUS_MM, LOWER_IDS, SIZE_RATIOS, centre_index_of
 from .params import Params
 from .pipeline import _timed, crop_and_stages
-from .pose import gauss_newton_step, make_pose, pose_covariance, refine_lm, reprojection, solve_ippe
+from .pose import gauss_newton, make_pose, pose_covariance, refine_lm, reprojection, solve_ippe
 from .preprocess import CropError, check_rectangles, contours
 
 _MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
@@ -496,7 +496,7 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
                 tr.notes["ippe_prior_deg"] = [round(rotation_angle_deg(R_from_rvec(s[0]), np.asarray(prior[0])), 3)
                                               for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
-        rvec, tvec = (gauss_newton_step if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
+        rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
         worst = _outlier(uv, obj, intr, rvec, tvec, cids)
         if worst is not None and len(ks) > 4 and len(dropped) < 2:
             dropped.append(cids[worst])
