@@ -107,6 +107,40 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     behind it differs between inlets, so each of the two has its own offset and they share
     only the normal.
     """
+    found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
+    if found is None:
+        return None
+    fit, px, n_face, inflate = found
+    n, V, sigma, keep = fit.normal, fit.axes, fit.sigma, fit.keep
+    # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
+    # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
+    # the matcher's window, so only one point per window-sized cell counts as independent.
+    # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
+    n_kept = int(np.count_nonzero(keep))
+    lam = np.maximum(fit.eigenvalues[1:], 1e-18)
+    sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
+    cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
+    N = len(keep)
+    samples = np.empty((N, 4), np.int32)
+    samples[:, :2] = px.T
+    samples[:n_face, 2], samples[n_face:, 2] = 0, 1
+    samples[:, 3] = keep
+    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples)
+
+
+def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
+                   flange: bool = True, min_points: int = 30) -> tuple[np.ndarray, float] | None:
+    """(normal, offset mm) of the face plane as ``fit_face_plane`` finds it, without its
+    uncertainty and samples: for aiming a look at the circles from a rough pose. None if too few
+    samples."""
+    found = _fit(depth_mm, intr, rvec, tvec, min_points, 1, flange)
+    return None if found is None else (found[0].normal, found[0].offsets[0])
+
+
+def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray, min_points: int,
+         cell_px: int, flange: bool) -> tuple[_PlaneFit, np.ndarray, int, float] | None:
+    """The trimmed plane (the face's alone when the flange does not agree with it), with its
+    samples' pixels, how many of them are on the face, and the correlation's inflation."""
     px, X, n_face = _face_samples(depth_mm, intr, rvec, tvec, flange)
     N = X.shape[1]
     if N < min_points:
@@ -122,20 +156,7 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
         keep[:n_face] = alone.keep
         fit = alone._replace(keep=keep)
         inflate = np.count_nonzero(keep) / _independent(px[:, keep], cell_px, width)
-    n, V, sigma, keep = fit.normal, fit.axes, fit.sigma, fit.keep
-    # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
-    # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
-    # the matcher's window, so only one point per window-sized cell counts as independent.
-    # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
-    n_kept = int(np.count_nonzero(keep))
-    lam = np.maximum(fit.eigenvalues[1:], 1e-18)
-    sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
-    cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
-    samples = np.empty((N, 4), np.int32)
-    samples[:, :2] = px.T
-    samples[:n_face, 2], samples[n_face:, 2] = 0, 1
-    samples[:, 3] = keep
-    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples)
+    return fit, px, n_face, inflate
 
 
 FLANGE_MIN_KEPT = 0.7

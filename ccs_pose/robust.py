@@ -271,7 +271,7 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
     their edges. The face plane, sampled where the frontal guess puts the face, gives the tilt.
     None when the plane cannot be fitted.
     """
-    from .plane import align_normal, fit_face_plane
+    from .plane import aim_face_plane, align_normal
 
     intr = frame.intrinsics
     s = float(np.hypot(M[0, 0], M[1, 0]))  # px per mm
@@ -283,11 +283,12 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
                      [0.0, 0.0, 1.0]]), ray * z
     for _ in range(3):  # a steep face seen as frontal puts samples in the bores: sample again where it is
         rv, _ = cv2.Rodrigues(R)
-        plane = fit_face_plane(frame.depth_mm, intr, rv.ravel(), t, flange=flange)
-        if plane is None or plane.normal @ ray <= 1e-3 or not math.isfinite(plane.offset_mm):
+        plane = aim_face_plane(frame.depth_mm, intr, rv.ravel(), t, flange=flange)
+        if plane is None or plane[0] @ ray <= 1e-3 or not math.isfinite(plane[1]):
             return None
-        tilt = math.degrees(math.acos(min(max(float(R[:, 2] @ plane.normal), -1.0), 1.0)))
-        R, t = align_normal(R, plane.normal), ray * (plane.offset_mm / float(plane.normal @ ray))
+        normal, offset = plane
+        tilt = math.degrees(math.acos(min(max(float(R[:, 2] @ normal), -1.0), 1.0)))
+        R, t = align_normal(R, normal), ray * (offset / float(normal @ ray))
         if tilt < TILT_SETTLED_DEG:
             break
     if roll_to_boxes and frame.rects.lower is not None:
