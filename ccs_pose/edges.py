@@ -117,7 +117,8 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
         vote = (g * np.abs(g)) @ near_w2
         polarity = np.where(vote.reshape(m, n_rays).sum(axis=1) >= 0, 1.0, -1.0)
     # per px, and signed so that the edge sought is a maximum (one product: ±1/step per ray)
-    g *= np.repeat((np.asarray(polarity, float) / step).astype(np.float32), n_rays)[:, None]
+    g3 = g.reshape(m, n_rays, n_samples)
+    g3 *= (np.asarray(polarity, float) / step).astype(np.float32)[:, None, None]
     rows = np.arange(m * n_rays)
     k = _climb(g, rows, np.argmax(g * pick_w, axis=1))
     at = rows * n_samples + k + 1  # the peak's index in buf
@@ -126,7 +127,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     den[np.abs(den) <= 1e-9] = np.inf  # no parabola: the peak sample itself (0.5 (km − kp) / ∞ = 0)
     frac = 0.5 * (km - kp) / den
     k, peak = k.reshape(m, n_rays), peak.reshape(m, n_rays)
-    s = (k - (n_samples - 1) / 2 + np.clip(frac.reshape(m, n_rays), -0.5, 0.5)) * step[:, None]
+    s = (k - (n_samples - 1) / 2 + frac.reshape(m, n_rays).clip(-0.5, 0.5)) * step[:, None]
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
 
 
