@@ -2,8 +2,9 @@
 
 A circle (centre c, radius r) in the plane z = 0 of the socket frame is the conic
 C = [[1, 0, -cx], [0, 1, -cy], [-cx, -cy, cx² + cy² - r²]]. Under the plane-to-image
-homography H = K [r1 r2 t] it images to Q = H^-T C H^-1 (Hartley & Zisserman, Result
-2.13). The centre of Q is the ellipse centre the fitter measures; H (cx, cy, 1) is the
+homography H = K [r1 r2 t] it images to Q = H^-T C H^-1, and its dual C* = C^-1 (up to
+scale) to Q* = H C* H^T (Hartley & Zisserman, Results 2.13 and 2.14), which needs no
+inverse. The centre of Q is the ellipse centre the fitter measures; H (cx, cy, 1) is the
 projection of the circle's centre. They differ under perspective — by up to a pixel or
 two for the larger circles at the angles a robot sees — which is why the robust method
 corrects measured centres before PnP.
@@ -11,7 +12,6 @@ corrects measured centres before PnP.
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 
 import numpy as np
@@ -20,36 +20,6 @@ import numpy as np
 def plane_homography(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Socket plane (x, y, 1) mm → image (u, v, 1) px."""
     return K @ np.column_stack([R[:, 0], R[:, 1], np.asarray(t_mm, float).ravel()])
-
-
-def circle_conic(cx: float, cy: float, r: float) -> np.ndarray:
-    return np.array([[1.0, 0.0, -cx], [0.0, 1.0, -cy], [-cx, -cy, cx * cx + cy * cy - r * r]])
-
-
-def image_conic(H: np.ndarray, C: np.ndarray) -> np.ndarray:
-    Hi = np.linalg.inv(H)
-    return Hi.T @ C @ Hi
-
-
-def conic_centre(Q: np.ndarray) -> np.ndarray:
-    """Centre of a central conic given as a symmetric 3×3 matrix."""
-    return -np.linalg.solve(Q[:2, :2], Q[:2, 2])
-
-
-def conic_ellipse(Q: np.ndarray) -> tuple[np.ndarray, tuple[float, float], float] | None:
-    """(centre, (major, minor) semi-axes, major-axis angle in degrees), or None if Q is no real ellipse."""
-    A = Q[:2, :2]
-    if np.linalg.det(A) <= 0:
-        return None
-    c = conic_centre(Q)
-    f0 = float(c @ A @ c + 2 * Q[:2, 2] @ c + Q[2, 2])
-    lam, vec = np.linalg.eigh(A if f0 < 0 else -A)
-    f = -f0 if f0 < 0 else f0
-    if np.any(lam <= 0):
-        return None
-    semi = np.sqrt(f / lam)  # ascending λ → descending semi-axes
-    angle = math.degrees(math.atan2(vec[1, 0], vec[0, 0])) % 180.0
-    return c, (float(semi[0]), float(semi[1])), angle
 
 
 def predict_circles(R: np.ndarray, t_mm: np.ndarray, K: np.ndarray, circles: dict[int, tuple[float, float, float]]
@@ -94,15 +64,15 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
     D, centres_h = _circle_duals(tuple((i, *circles[i]) for i in ids))
     Q = H @ D @ H.transpose(0, 2, 1)
     w = -Q[:, 2, 2]
-    w_safe = np.where(w > 0, w, 1.0)  # an ellipse's; the others are dropped below
-    cx, cy = -Q[:, 0, 2] / w_safe, -Q[:, 1, 2] / w_safe
-    s11, s12, s22 = Q[:, 0, 0] / w_safe + cx * cx, Q[:, 0, 1] / w_safe + cx * cy, Q[:, 1, 1] / w_safe + cy * cy
-    mid, rad = 0.5 * (s11 + s22), 0.5 * np.hypot(s11 - s22, 2 * s12)
-    small = mid - rad
-    major, minor = np.sqrt(mid + rad), np.sqrt(np.maximum(small, 0.0))
-    angle = np.degrees(0.5 * np.arctan2(2 * s12, s11 - s22)) % 180.0
     ph = (H @ centres_h)[:, :, 0]
-    proj = ph[:, :2] / np.where(ph[:, 2:3] != 0, ph[:, 2:3], 1.0)
+    with np.errstate(all="ignore"):  # what is no ellipse (or no finite one) is dropped below
+        cx, cy = -Q[:, 0, 2] / w, -Q[:, 1, 2] / w
+        s11, s12, s22 = Q[:, 0, 0] / w + cx * cx, Q[:, 0, 1] / w + cx * cy, Q[:, 1, 1] / w + cy * cy
+        mid, rad = 0.5 * (s11 + s22), 0.5 * np.hypot(s11 - s22, 2 * s12)
+        small = mid - rad
+        major, minor = np.sqrt(mid + rad), np.sqrt(small)
+        angle = np.degrees(0.5 * np.arctan2(2 * s12, s11 - s22)) % 180.0
+        proj = ph[:, :2] / ph[:, 2:3]
     ok = ((w > 0) & (small > 0) & (ph[:, 2] > 0) & np.isfinite(major) & np.isfinite(cx) & np.isfinite(cy)).tolist()
     centre = np.column_stack([cx, cy])
     major, minor, angle = major.tolist(), minor.tolist(), angle.tolist()  # Python floats, as float() gave

@@ -292,3 +292,29 @@ def test_one_box_rolled_socket_is_found_by_turning_the_box(roll):
     assert "turned" in tr.notes["match"]
     assert tr.n_points >= 7 and {1, 2} <= set(tr.circles)
     assert np.linalg.norm(tr.pose.t_mm - t) < 1.5 and rotation_angle_deg(tr.pose.R, R) < 1.0
+
+
+def test_predicted_ellipses_are_where_the_projected_circles_are():
+    """Each circle's predicted ellipse (through its dual conic) passes through the circle's projected
+    points, and its centre and perspective offset are those of the projected points' ellipse."""
+    from ccs_pose.conics import centre_offsets, plane_homography
+
+    K = draw_socket().intrinsics.K
+    a = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    circles = {c: (*CIRCLES[c].center_mm, CIRCLES[c].radius_mm) for c in CIRCLES}
+    for pitch, yaw, roll, z in ((0, 0, 0, 300), (15, -15, 10, 220), (-22, 18, -30, 600)):
+        R, t = rotation_from_euler_deg(pitch, yaw, roll), np.array([20.0, -10.0, z])
+        pred = predict_circles(R, t, K, circles)
+        offsets = centre_offsets(plane_homography(R, t, K), circles)
+        assert set(pred) == set(circles)
+        for j, (cid, (cx, cy, r)) in enumerate(circles.items()):
+            X = np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a), np.zeros_like(a)]) @ R.T + t
+            uv = (X / X[:, 2:]) @ K.T
+            (c, (major, minor), angle) = pred[cid]["ellipse"]
+            th = np.radians(angle)  # the points in the ellipse's own axes lie on its unit circle
+            d = uv[:, :2] - c
+            u, v = d @ [np.cos(th), np.sin(th)], d @ [-np.sin(th), np.cos(th)]
+            assert np.max(np.abs(np.hypot(u / major, v / minor) - 1)) < 1e-9
+            centre = np.array([cx, cy, 0.0]) @ R.T + t
+            assert np.allclose(pred[cid]["centre_px"], (K @ (centre / centre[2]))[:2], atol=1e-9)
+            assert np.allclose(offsets[j], pred[cid]["centre_px"] - c, atol=1e-9)
