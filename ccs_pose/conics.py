@@ -62,10 +62,10 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
     if H.ndim == 2:
         H = H[None]
     D, centres_h = _circle_duals(tuple((i, *circles[i]) for i in ids))
-    Q = H @ D @ H.transpose(0, 2, 1)
-    w = -Q[:, 2, 2]
-    ph = (H @ centres_h)[:, :, 0]
     with np.errstate(all="ignore"):  # what is no ellipse (or no finite one) is dropped below
+        Q = H @ D @ H.transpose(0, 2, 1)
+        w = -Q[:, 2, 2]
+        ph = (H @ centres_h)[:, :, 0]
         cx, cy = -Q[:, 0, 2] / w, -Q[:, 1, 2] / w
         s11, s12, s22 = Q[:, 0, 0] / w + cx * cx, Q[:, 0, 1] / w + cx * cy, Q[:, 1, 1] / w + cy * cy
         mid, rad = 0.5 * (s11 + s22), 0.5 * np.hypot(s11 - s22, 2 * s12)
@@ -88,11 +88,11 @@ def centre_offsets(H: np.ndarray, circles: dict[int, tuple[float, float, float]]
     if H.ndim == 2:
         H = np.broadcast_to(H, (len(ids), 3, 3))
     D, centres_h = _circle_duals(tuple((i, *circles[i]) for i in ids))
-    pole = (H @ (D @ H[:, 2, :, None]))[:, :, 0]  # Q* (0, 0, 1)ᵀ: the ellipse's centre, homogeneous
-    ph = (H @ centres_h)[:, :, 0]
-    ok = (pole[:, 2] < 0) & (ph[:, 2] > 0)
     with np.errstate(all="ignore"):
+        pole = (H @ (D @ H[:, 2, :, None]))[:, :, 0]  # Q* (0, 0, 1)ᵀ: the ellipse's centre, homogeneous
+        ph = (H @ centres_h)[:, :, 0]
         out = ph[:, :2] / ph[:, 2:3] - pole[:, :2] / pole[:, 2:3]
+    ok = (pole[:, 2] < 0) & (ph[:, 2] > 0)
     out[~ok] = np.nan
     return out
 
