@@ -71,13 +71,20 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
         mid, rad = 0.5 * (s11 + s22), 0.5 * np.hypot(s11 - s22, 2 * s12)
         small = mid - rad
         major, minor = np.sqrt(mid + rad), np.sqrt(small)
-        angle = np.degrees(0.5 * np.arctan2(2 * s12, s11 - s22)) % 180.0
+        # a circle's angle is 0, not whatever the rounding of a zero-width difference gives: it
+        # decides where measure_centres starts its rays, and so should not vary with the machine
+        angle = np.where(rad > CIRCULAR * mid, np.degrees(0.5 * np.arctan2(2 * s12, s11 - s22)) % 180.0, 0.0)
         proj = ph[:, :2] / ph[:, 2:3]
     ok = ((w > 0) & (small > 0) & (ph[:, 2] > 0) & np.isfinite(major) & np.isfinite(cx) & np.isfinite(cy)).tolist()
     centre = np.column_stack([cx, cy])
     major, minor, angle = major.tolist(), minor.tolist(), angle.tolist()  # Python floats, as float() gave
     return {cid: {"ellipse": (centre[k], (major[k], minor[k]), angle[k]), "centre_px": proj[k]}
             for k, cid in enumerate(ids) if ok[k]}
+
+
+CIRCULAR = 1e-9
+"""Semi-axes this close (relative) are a circle: rounding leaves ~1e-12; a face tilted by a
+tenth of a degree already makes them differ by ~1e-6."""
 
 
 def centre_offsets(H: np.ndarray, circles: dict[int, tuple[float, float, float]]) -> np.ndarray:

@@ -318,3 +318,13 @@ def test_predicted_ellipses_are_where_the_projected_circles_are():
             centre = np.array([cx, cy, 0.0]) @ R.T + t
             assert np.allclose(pred[cid]["centre_px"], (K @ (centre / centre[2]))[:2], atol=1e-9)
             assert np.allclose(offsets[j], pred[cid]["centre_px"] - c, atol=1e-9)
+
+
+def test_a_circle_seen_square_on_has_angle_zero():
+    """Where the rays start on a circle should not depend on the rounding of a zero-width axis difference."""
+    K = draw_socket().intrinsics.K
+    pred = predict_circles(np.eye(3), np.array([3.0, -7.0, 350.0]), K, {1: (5.0, 9.0, 6.0), 10: (0.0, -1.76, 12.0)})
+    assert all(p["ellipse"][2] == 0.0 for p in pred.values())
+    turned = predict_circles(rotation_from_euler_deg(0.0, 20.0, 0.0), np.array([0.0, 0.0, 350.0]), K, {1: (0.0, 0.0, 6.0)})
+    (major, minor), angle = turned[1]["ellipse"][1:]
+    assert minor < 0.95 * major and abs(angle - 90.0) < 1.0  # turned about the vertical: the horizontal axis shrinks
