@@ -217,8 +217,9 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     n_cast = cast.sum(axis=1)
     G = _normal_products(At, s)
     sel, count, each = ok, ok.sum(axis=1), np.arange(m)
-    for trim in range(4):  # fit, then trim at 3 robust σ (MAD) and refit, up to three times: a neighbour's
-        x = _weighted_lstsq(G, sel)  # edge must not drag the rim
+    # fit, then trim at 3 robust σ (MAD) and refit, up to three times: a neighbour's edge must not drag the rim
+    for trim in range(4):
+        x = _weighted_lstsq(G, sel)
         res = np.matmul(x[:, None, :], At)[:, 0] - s
         if trim == 3:
             break
