@@ -360,7 +360,6 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     (a face that is not quite flat, depth that is biased near edges).
     """
     B = tangent_basis(plane.normal)
-
     Bt = B.T
 
     def h_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

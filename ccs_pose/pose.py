@@ -8,6 +8,8 @@ the detector's box and the depth map, with zero rotation.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -130,10 +132,13 @@ def gauss_newton(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics
     perspective corrections): two steps land about where LM would, at under half its cost.
     On 166 such solves of simulated frames: within 0.007 mm and 0.05° of LM's pose (0.015° at
     the 99th percentile), the error at most 5e-5 of itself above LM's; the largest gaps are
-    along the flat valley of weak 5-centre poses, where one step left 0.09 mm.
+    along the flat valley of weak 5-centre poses, where one step left 0.09 mm. The steps moved
+    the pose by 0.07° and 0.07 mm (median; 0.84° and 0.43 mm at most, without depth); one that
+    moves it beyond ``GN_MAX_MOVE`` is not trusted to be small, and LM is run instead.
     """
     obj = object_pts.reshape(-1, 1, 3)
-    x = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
+    x0 = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
+    x = x0
     for _ in range(steps):
         p, J = cv2.projectPoints(obj, x[:3], x[3:], intr.K, intr.dist_array)
         J = J[:, :6]
@@ -141,7 +146,15 @@ def gauss_newton(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics
             x = x + np.linalg.solve(J.T @ J, J.T @ (image_pts - p.reshape(-1, 2)).ravel())
         except np.linalg.LinAlgError:
             return refine_lm(image_pts, object_pts, intr, rvec, tvec)
+    d = x - x0
+    if not (math.degrees(math.sqrt(float(d[:3] @ d[:3]))) <= GN_MAX_MOVE[0] and
+            math.sqrt(float(d[3:] @ d[3:])) <= GN_MAX_MOVE[1]):
+        return refine_lm(image_pts, object_pts, intr, rvec, tvec)
     return x[:3], x[3:]
+
+
+GN_MAX_MOVE = (2.0, 2.0)
+"""(°, mm): how far ``gauss_newton`` may move a pose before LM's damping is called for."""
 
 
 def pose_covariance(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
