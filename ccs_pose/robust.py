@@ -19,8 +19,9 @@ kept in the trace:
    ellipse that the current pose predicts (``edges``) — also circles no contour found —
    each at its depth (the DC pins' tips 5 mm down, measured on the side their cylinders
    do not hide), the J1772 shroud (10) only between the sleeves that crowd its rim;
-5. pose: each ellipse centre corrected for perspective (``conics``), planar PnP by IPPE
-   (both solutions), Levenberg–Marquardt, iterated; covariance from the Jacobian; the
+5. pose: planar PnP by IPPE (both solutions) and Levenberg–Marquardt, then each ellipse
+   centre corrected for perspective (``conics``) and the pose moved to the corrected centres
+   by two Gauss–Newton steps; covariance from the Jacobian; the
    depth map's face plane (``plane``) then corrects tilt and distance as a measurement
    through that covariance;
 6. trust: a pose whose reprojection error is high, whose planar ambiguity is unresolved
@@ -487,7 +488,7 @@ def _solve(tr: T.Trace, frame: Frame, p: Params, measured: dict[int, tuple[np.nd
     max_rounds, rounds = (rounds if p.correct_centres else 1), 0
     nudged = False  # the pose is LM's on these points, and only the corrections moved them since
     while rounds < max_rounds:
-        if rounds == 0:  # the corrections move the centres by a fraction of a pixel: LM from there suffices
+        if rounds == 0:  # IPPE once: the corrections then move the centres by a fraction of a pixel
             sols = solve_ippe(uv, flat, intr)
             if not sols:
                 tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
