@@ -435,3 +435,17 @@ def test_bench_live_reports_fps_bytes_replay_and_where_the_cpu_goes(tmp_path):
         assert "main" in rows["by thread"] and "file_writer" in rows["by thread"]
     with open_recording(keep) as rec:
         assert len(list(rec.frames())) == 12
+
+
+def test_the_committed_example_replays_to_its_recorded_poses(tmp_path):
+    """recordings/example.rrd is what a new user replays first: a pipeline change that moves its
+    poses must come with the example re-recorded. Under the runtime it was recorded with, the
+    replay must agree to 1e-3 (another machine's rounding moved it by 3e-4); elsewhere, where a
+    borderline edge can also move a centre, to half a millimetre and degree."""
+    example = Path(__file__).resolve().parent.parent / "recordings" / "example.rrd"
+    with open_recording(example) as rec:
+        tol = "1e-3" if rec.runtime == runtime() else "0.5"
+    res = invoke("replay", str(example), "-o", str(tmp_path / "again.rrd"), "--compare",
+                 "--tol-mm", tol, "--tol-deg", tol, "--tol-px", tol)
+    assert res.exit_code == 0, res.output
+    assert "2 frames: 0 differ, 2 agree" in res.output, res.output
