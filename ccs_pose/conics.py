@@ -91,6 +91,8 @@ def centre_offsets(H: np.ndarray, circles: dict[int, tuple[float, float, float]]
     """(n, 2) projected circle centre minus image-ellipse centre, per circle (``predict_circles_h``'s
     ``centre_px`` − ``ellipse[0]``, without the shapes); NaN for a circle that images to no ellipse."""
     ids = list(circles)
+    if not ids:
+        return np.zeros((0, 2))
     H = np.asarray(H, float)
     if H.ndim == 2:
         H = np.broadcast_to(H, (len(ids), 3, 3))
