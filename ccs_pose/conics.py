@@ -83,8 +83,8 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
 
 
 CIRCULAR = 1e-9
-"""Semi-axes this close (relative) are a circle: rounding leaves ~1e-12; a face tilted by a
-tenth of a degree already makes them differ by ~1e-6."""
+"""An ellipse whose (a² − b²) / (a² + b²) is below this is a circle: rounding leaves ~1e-12,
+a face tilted by a tenth of a degree already gives ~1e-6."""
 
 
 def centre_offsets(H: np.ndarray, circles: dict[int, tuple[float, float, float]]) -> np.ndarray:
