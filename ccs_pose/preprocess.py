@@ -35,7 +35,7 @@ def check_rectangles(rects: Rectangles, width: int, height: int) -> None:
         if r.is_inverted:
             raise CropError(f"{label} rectangle is inverted {corners}")
         if r.x2 <= 0 or r.y2 <= 0 or r.x1 >= width or r.y1 >= height:
-            raise CropError(f"{label} rectangle ({r.x1},{r.y1})-({r.x2},{r.y2}) is outside the {width}×{height} image")
+            raise CropError(f"{label} rectangle {corners} is outside the {width}×{height} image")
 
 
 def thesis_crop(rects: Rectangles, width: int, height: int) -> Rect:
