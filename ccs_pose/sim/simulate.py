@@ -11,7 +11,9 @@ import numpy as np
 from ..dataset import write_calibration, write_frame
 from .config import SceneConfig
 from .render import render
-from .trajectory import approach, random_poses, thesis_protocol
+from ..robot import files as robot_files
+from ..robot.cell import Cell
+from .trajectory import random_poses, robot_approach, thesis_protocol
 
 DATASET_TRAJECTORIES = ("random", "protocol", "approach")
 
@@ -42,30 +44,40 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
     if max_angle_deg is not None:
         changes["max_angle_deg"] = float(max_angle_deg)
     cfg = dataclasses.replace(cfg, **changes) if changes else cfg
-    poses = _poses(trajectory, frames, seed, cfg)
+    poses, robot = _poses(trajectory, frames, seed, cfg)
     out = Path(out_dir)
     write_calibration(out, cfg.intrinsics)
+    if robot is not None:  # the robot's files (ccs_pose.robot.files): the true hand-eye first
+        robot_files.write_truth(out, robot[0][0].cell)
     width = max(4, len(str(max(frames - 1, 0))))
     names = []
     for i, (R, t) in enumerate(poses):
         name = f"{i:0{width}d}"
         cond = cfg.conditions[i % len(cfg.conditions)]
         write_frame(out, render(R, t, cond, [seed, i], cfg, name=name, index=i), depth_format)
+        if robot is not None:
+            robot_files.write_sample(out, name, *robot[i])
         names.append(name)
         if progress is not None:
             progress(i + 1, frames)
     return names
 
 
-def _poses(trajectory: str, n: int, seed: int, cfg: SceneConfig) -> list:
+def _poses(trajectory: str, n: int, seed: int, cfg: SceneConfig) -> tuple[list, list | None]:
+    """The camera poses and, for ``approach`` (flown by the xArm 5 of the seed's cell), each
+    frame's (approach, index in it)."""
     rng = np.random.default_rng([seed, 0x7A1])
     kw = dict(intrinsics=cfg.intrinsics, width=cfg.width, height=cfg.height)
     if trajectory == "random":
-        return random_poses(n, rng, cfg.distance_mm, cfg.max_angle_deg, **kw)
+        return random_poses(n, rng, cfg.distance_mm, cfg.max_angle_deg, **kw), None
     if trajectory == "protocol":
         base = thesis_protocol()
-        return [base[i % len(base)] for i in range(n)]
+        return [base[i % len(base)] for i in range(n)], None
     poses: list = []
+    robot: list = []
+    cell = Cell.for_seed(seed)
     while len(poses) < n:
-        poses += approach(60, rng, max_angle_deg=min(12.0, cfg.max_angle_deg), **kw)
-    return poses[:n]
+        flown = robot_approach(60, rng, cell=cell, max_angle_deg=min(12.0, cfg.max_angle_deg), **kw)
+        poses += flown.poses
+        robot += [(flown, k) for k in range(len(flown.poses))]
+    return poses[:n], robot[:n]

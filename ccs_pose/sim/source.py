@@ -115,12 +115,16 @@ class SimSource:
             for i in count():
                 yield poses[i % len(poses)], conds[(i // len(poses)) % len(conds)], None
         else:
+            from ..robot.cell import Cell
+
+            cell = Cell.for_seed(self.seed)  # flown by the xArm 5 (ccs_viz.sources.robot replays its joints)
             for cycle in count():
                 cond = conds[cycle % len(conds)]
                 car = cfg.car
                 if car is None:
                     car = int(np.random.default_rng([self.seed, cycle, 0xCA7]).integers(N_CARS))
-                for pose in approach(self.approach_frames, rng, max_angle_deg=min(12.0, cfg.max_angle_deg), **kw):
+                for pose in approach(self.approach_frames, rng, max_angle_deg=min(12.0, cfg.max_angle_deg), cell=cell,
+                                     **kw):
                     yield pose, cond, car
 
     def close(self) -> None:

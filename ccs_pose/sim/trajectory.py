@@ -8,7 +8,8 @@ the image, because the detector's rectangles are assumed to have found it.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -16,11 +17,18 @@ from ..frame import Intrinsics
 from ..geometry import rotation_from_euler_deg
 from .detector import rim_points
 
+if TYPE_CHECKING:
+    from ccs_pose.robot.cell import Cell
+
 Pose = tuple[np.ndarray, np.ndarray]
 
 AIM_MM = np.array([0.0, 17.0, 0.0])
 """The point a camera aims at: the middle of the inlet, between shroud and DC bores."""
 MARGIN_PX = 12
+ROBOT_START_DEG = 25.0
+"""How far an approach the arm flies may start tilted (each axis, degrees; it ends aligned): an arm
+that parks wherever its last job left it, and the rotations a hand-eye calibration needs (with
+the ±12° of a camera-only approach the calibration's translation stays 5 mm off)."""
 
 
 def _rng(rng: np.random.Generator | int | None) -> np.random.Generator:
@@ -124,17 +132,56 @@ def _sweep(max_angle_deg: float, step_deg: float) -> list[float]:
 def approach(n: int = 150, rng: np.random.Generator | int | None = None, start_distance_mm: float = 450.0,
              end_distance_mm: float = 200.0, start_offset_mm: tuple[float, float] = (60.0, 40.0),
              max_angle_deg: float = 12.0, intrinsics: Intrinsics | None = None, width: int = 1280,
-             height: int = 720) -> list[Pose]:
+             height: int = 720, cell: "Cell | None" = None) -> list[Pose]:
     """A smooth robot approach: from a random offset, tilted start to aligned and close.
 
     Position and angles ease in and out (smoothstep) from the start to the aligned pose
     ``end_distance_mm`` in front of the socket; a slight tremor (±0.3 mm, ±0.1°, a few Hz
     at 30 frames/s) keeps consecutive frames from being perfectly smooth, as on an arm.
+    With a ``cell`` the xArm 5 flies it (``robot_approach``): it may start tilted by up to
+    ``ROBOT_START_DEG``, and the camera poses are the ones its joints reach, not the ones asked for.
     """
+    return _approach(n, rng, start_distance_mm, end_distance_mm, start_offset_mm, max_angle_deg, intrinsics,
+                     width, height, cell)[0]
+
+
+@dataclass(frozen=True)
+class RobotApproach:
+    """An approach flown by the modelled xArm 5 with the camera on its flange."""
+
+    poses: list[Pose]
+    """Socket → camera at the pose the joints reach (what is rendered)."""
+    joints_deg: np.ndarray
+    """(n, 5) joint angles."""
+    tcp: np.ndarray
+    """(n, 4, 4) TCP → base (X_base = R X_tcp + t), mm: what the robot reports."""
+    residual_deg: np.ndarray
+    """(n,) the rotation of the asked camera pose the arm could not take."""
+    cell: "Cell"
+
+
+def robot_approach(n: int = 150, rng: np.random.Generator | int | None = None, cell: "Cell | None" = None,
+                   **kw: object) -> RobotApproach:
+    """``approach`` flown by the xArm 5 in ``cell`` (default: seed 0's): each asked camera pose
+    becomes a TCP target through the hand-eye transform; the IK's joints (warm-started from
+    the previous frame) give the TCP by forward kinematics, and the camera is put there.
+    The same ``rng`` state gives the same poses as ``approach(..., cell=cell)``."""
+    from ccs_pose.robot.cell import Cell
+
+    poses, robot = _approach(n, rng, cell=cell or Cell.for_seed(0), **kw)  # type: ignore[arg-type]
+    return robot
+
+
+def _approach(n: int, rng: np.random.Generator | int | None, start_distance_mm: float = 450.0,
+              end_distance_mm: float = 200.0, start_offset_mm: tuple[float, float] = (60.0, 40.0),
+              max_angle_deg: float = 12.0, intrinsics: Intrinsics | None = None, width: int = 1280,
+              height: int = 720, cell: "Cell | None" = None) -> tuple[list[Pose], "RobotApproach | None"]:
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
     rng = _rng(rng)
     intr = intrinsics or Intrinsics.zed_mini_hd720()
+    if cell is not None:
+        max_angle_deg = max(max_angle_deg, ROBOT_START_DEG)
     for attempt in range(50):
         shrink = 0.9 ** attempt
         a0 = rng.uniform(-max_angle_deg, max_angle_deg, size=3) * shrink
@@ -152,7 +199,39 @@ def approach(n: int = 150, rng: np.random.Generator | int | None = None, start_d
             xy = (1 - e) * off + 0.3 * tremor[3:5]
             aim_cam = np.array([xy[0], xy[1], z])
             poses.append((R, aim_cam - R @ AIM_MM))
-        if all(in_image(R, t, intr, width, height) for R, t in poses[:: max(1, n // 15)] + poses[-1:]):
-            return poses
+        robot = None if cell is None else _fly(poses, cell)
+        if robot is not None and robot is not _UNREACHABLE:
+            poses = robot.poses
+        if robot is not _UNREACHABLE and all(in_image(R, t, intr, width, height)
+                                             for R, t in poses[:: max(1, n // 15)] + poses[-1:]):
+            return poses, robot
     raise ValueError(f"cannot keep the socket inside a {width}×{height} image for this approach; "
                      "increase end_distance_mm")
+
+
+_UNREACHABLE = object()
+"""``_fly``'s answer for a path the arm cannot follow (a position out of reach or past a limit)."""
+
+
+def _fly(asked: list[Pose], cell: "Cell") -> "RobotApproach | object":
+    from ccs_pose.robot import ik
+    from ccs_pose.robot.transforms import inv, make
+
+    cam_in_tcp = cell.hand_eye
+    tcp_in_cam = inv(cam_in_tcp)
+    joints, tcps, poses, residual = [], [], [], []
+    q = None
+    for R, t in asked:
+        cam_in_base = cell.socket_in_base @ inv(make(R, t))
+        target = cam_in_base @ tcp_in_cam
+        res = ik.solve_best(target) if q is None else ik.solve(target, q)
+        if not res.reached:
+            return _UNREACHABLE
+        q = res.joints_deg
+        cam = inv(res.tcp @ cam_in_tcp) @ cell.socket_in_base  # socket → camera where the arm is
+        joints.append(q)
+        tcps.append(res.tcp)
+        poses.append((cam[:3, :3], cam[:3, 3]))
+        residual.append(res.rotation_residual_deg)
+    return RobotApproach(poses=poses, joints_deg=np.array(joints), tcp=np.array(tcps),
+                         residual_deg=np.array(residual), cell=cell)
