@@ -28,12 +28,12 @@ class Cell:
     """Camera → TCP, 4×4 mm (X_tcp = R X_cam + t)."""
 
     @classmethod
-    def for_seed(cls, seed: int) -> "Cell":
+    def for_seed(cls, seed: int) -> Cell:
         """The cell of a simulator seed (the same for every approach of that seed)."""
         return cls.random(np.random.default_rng([int(seed), 0xCE11]))
 
     @classmethod
-    def random(cls, rng: np.random.Generator) -> "Cell":
+    def random(cls, rng: np.random.Generator) -> Cell:
         """A car parked 650–750 mm in front of the base, turned by up to ±10°, its inlet rolled by
         up to ±3°; a camera tilted by up to ±4° about each axis and 20–60 mm ahead of, ±30 mm
         beside and 40–80 mm above the flange."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .transforms import angle_deg, exp_rotation, inv, log_rotation, make, orthonormal
+from .transforms import angle_deg, exp_rotation, inv, make, orthonormal
 
 OPENCV_METHODS = {"TSAI": cv2.CALIB_HAND_EYE_TSAI, "PARK": cv2.CALIB_HAND_EYE_PARK,
                   "HORAUD": cv2.CALIB_HAND_EYE_HORAUD, "ANDREFF": cv2.CALIB_HAND_EYE_ANDREFF,
@@ -81,8 +81,15 @@ class Calibration:
 
 
 def _opencv(samples: list[Sample], flag: int) -> np.ndarray:
-    R, t = cv2.calibrateHandEye([s.tcp[:3, :3] for s in samples], [s.tcp[:3, 3] for s in samples],
-                                [s.cam[:3, :3] for s in samples], [s.cam[:3, 3] for s in samples], method=flag)
+    """One OpenCV method; its own complaints (Tsai's "not enough informative motions") stay off
+    the terminal: the comparison table shows how far each method is off."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        R, t = cv2.calibrateHandEye([s.tcp[:3, :3] for s in samples], [s.tcp[:3, 3] for s in samples],
+                                    [s.cam[:3, :3] for s in samples], [s.cam[:3, 3] for s in samples], method=flag)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
     if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
         raise HandEyeError("the hand-eye problem is degenerate (the robot's rotations are too alike)")
     return make(orthonormal(R), t.ravel())
@@ -120,7 +127,9 @@ def refine(samples: list[Sample], X0: np.ndarray, iterations: int = 30) -> np.nd
     x = np.zeros(12)
     w_t = 1.0 / np.asarray(SIGMA_CAM_MM)
     w_r = math.degrees(1.0) / SIGMA_ROT_DEG
-    base_in_tcp = [inv(s.tcp) for s in samples]
+    A_inv = np.array([inv(s.tcp) for s in samples])
+    R_meas = np.array([s.cam[:3, :3] for s in samples])
+    t_meas = np.array([s.cam[:3, 3] for s in samples])
 
     def unpack(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         X = make(exp_rotation(v[:3]) @ X0[:3, :3], X0[:3, 3] + v[3:6])
@@ -129,13 +138,10 @@ def refine(samples: list[Sample], X0: np.ndarray, iterations: int = 30) -> np.nd
 
     def residual(v: np.ndarray) -> np.ndarray:
         X, Y = unpack(v)
-        Xi = inv(X)
-        out = []
-        for s, Ai in zip(samples, base_in_tcp):
-            P = Xi @ Ai @ Y  # the socket → camera pose the model predicts
-            out.append(w_t * (s.cam[:3, 3] - P[:3, 3]))
-            out.append(w_r * log_rotation(P[:3, :3].T @ s.cam[:3, :3]))
-        return np.concatenate(out)
+        P = inv(X) @ A_inv @ Y  # (n, 4, 4): the socket → camera poses the model predicts
+        d_t = w_t * (t_meas - P[:, :3, 3])
+        d_r = w_r * _log_many(np.transpose(P[:, :3, :3], (0, 2, 1)) @ R_meas)
+        return np.concatenate([d_t, d_r], axis=1).ravel()
 
     r = residual(x)
     for _ in range(iterations):
@@ -154,6 +160,15 @@ def refine(samples: list[Sample], X0: np.ndarray, iterations: int = 30) -> np.nd
         if np.max(np.abs(step)) < 1e-9:
             break
     return unpack(x)[0]
+
+
+def _log_many(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors of (n, 3, 3) rotations that are far from π (residuals)."""
+    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    a = np.arccos(c)
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    k = np.where(a < 1e-7, 0.5, a / (2.0 * np.sin(np.maximum(a, 1e-12))))
+    return w * k[:, None]
 
 
 def calibrate(samples: list[Sample], truth: np.ndarray | None = None, bootstrap: int = 50,

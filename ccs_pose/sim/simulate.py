@@ -9,10 +9,10 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..dataset import write_calibration, write_frame
-from .config import SceneConfig
-from .render import render
 from ..robot import files as robot_files
 from ..robot.cell import Cell
+from .config import SceneConfig
+from .render import render
 from .trajectory import random_poses, robot_approach, thesis_protocol
 
 DATASET_TRAJECTORIES = ("random", "protocol", "approach")

@@ -8,8 +8,9 @@ the image, because the detector's rectangles are assumed to have found it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -132,7 +133,7 @@ def _sweep(max_angle_deg: float, step_deg: float) -> list[float]:
 def approach(n: int = 150, rng: np.random.Generator | int | None = None, start_distance_mm: float = 450.0,
              end_distance_mm: float = 200.0, start_offset_mm: tuple[float, float] = (60.0, 40.0),
              max_angle_deg: float = 12.0, intrinsics: Intrinsics | None = None, width: int = 1280,
-             height: int = 720, cell: "Cell | None" = None) -> list[Pose]:
+             height: int = 720, cell: Cell | None = None) -> list[Pose]:
     """A smooth robot approach: from a random offset, tilted start to aligned and close.
 
     Position and angles ease in and out (smoothstep) from the start to the aligned pose
@@ -157,10 +158,10 @@ class RobotApproach:
     """(n, 4, 4) TCP → base (X_base = R X_tcp + t), mm: what the robot reports."""
     residual_deg: np.ndarray
     """(n,) the rotation of the asked camera pose the arm could not take."""
-    cell: "Cell"
+    cell: Cell
 
 
-def robot_approach(n: int = 150, rng: np.random.Generator | int | None = None, cell: "Cell | None" = None,
+def robot_approach(n: int = 150, rng: np.random.Generator | int | None = None, cell: Cell | None = None,
                    **kw: object) -> RobotApproach:
     """``approach`` flown by the xArm 5 in ``cell`` (default: seed 0's): each asked camera pose
     becomes a TCP target through the hand-eye transform; the IK's joints (warm-started from
@@ -168,14 +169,13 @@ def robot_approach(n: int = 150, rng: np.random.Generator | int | None = None, c
     The same ``rng`` state gives the same poses as ``approach(..., cell=cell)``."""
     from ccs_pose.robot.cell import Cell
 
-    poses, robot = _approach(n, rng, cell=cell or Cell.for_seed(0), **kw)  # type: ignore[arg-type]
-    return robot
+    return _approach(n, rng, cell=cell or Cell.for_seed(0), **kw)[1]  # type: ignore[arg-type,return-value]
 
 
 def _approach(n: int, rng: np.random.Generator | int | None, start_distance_mm: float = 450.0,
               end_distance_mm: float = 200.0, start_offset_mm: tuple[float, float] = (60.0, 40.0),
               max_angle_deg: float = 12.0, intrinsics: Intrinsics | None = None, width: int = 1280,
-              height: int = 720, cell: "Cell | None" = None) -> tuple[list[Pose], "RobotApproach | None"]:
+              height: int = 720, cell: Cell | None = None) -> tuple[list[Pose], RobotApproach | None]:
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
     rng = _rng(rng)
@@ -213,7 +213,7 @@ _UNREACHABLE = object()
 """``_fly``'s answer for a path the arm cannot follow (a position out of reach or past a limit)."""
 
 
-def _fly(asked: list[Pose], cell: "Cell") -> "RobotApproach | object":
+def _fly(asked: list[Pose], cell: Cell) -> RobotApproach | object:
     from ccs_pose.robot import ik
     from ccs_pose.robot.transforms import inv, make
 

@@ -33,7 +33,8 @@ def handeye(dataset: Path, json_path: Path, results_path: Path | None, bootstrap
             method: str | None, params_file: Path | None, overrides: tuple[str, ...]) -> None:
     """Calibrate the camera → TCP transform of DATASET (socket poses against robot poses)."""
     from ccs_pose.dataset import DatasetError, list_names
-    from ccs_pose.robot import files, handeye as he
+    from ccs_pose.robot import files
+    from ccs_pose.robot import handeye as he
     from ccs_pose.robot.transforms import make
 
     try:

@@ -28,11 +28,15 @@ from ..threads import set_opencv_threads
 @click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Result file (JSON lines), one line per frame.")
 @params_options
+@click.option("--hand-eye", "hand_eye_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Camera → TCP calibration (ccs-viz handeye --json): add the socket in the robot's base frame "
+                   "(base: R, t_mm) from each frame's NAME_robot.json.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def run(dataset: Path, out_path: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
-        quiet: bool) -> None:
+        hand_eye_path: Path | None, quiet: bool) -> None:
     """Run the pipeline on every frame of DATASET and write one JSON line per frame."""
     params = build_params(method, params_file, overrides)
+    add_base = _base_adder(dataset, hand_eye_path)
     set_opencv_threads()
     try:
         names = list_names(dataset)
@@ -52,6 +56,8 @@ def run(dataset: Path, out_path: Path, method: str | None, params_file: Path | N
                     res = error_result(name, str(item))
                 else:
                     res = run_pipeline(item, params).to_result()
+                if add_base is not None:
+                    add_base(res)
                 res["version"] = __version__
                 out.write(json.dumps(res) + "\n")
                 out.flush()
@@ -59,7 +65,51 @@ def run(dataset: Path, out_path: Path, method: str | None, params_file: Path | N
     except DatasetError as e:  # calibration went missing mid-run
         raise UserError(str(e)) from None
     click.echo(summary_table(results, params.method), err=False)
+    if add_base is not None:
+        click.echo(base_summary(results))
     click.echo(f"wrote {len(results)} lines to {out_path}")
+
+
+def _base_adder(dataset: Path, hand_eye_path: Path | None):
+    """A function that adds ``base`` (socket → robot base) to a result, or None without ``--hand-eye``.
+
+    A frame whose robot file is missing or corrupt gets ``base: null`` and ``base_reason``.
+    """
+    if hand_eye_path is None:
+        return None
+    from ccs_pose.robot import files
+    from ccs_pose.robot.base import base_entry
+    from ccs_pose.robot.transforms import make
+
+    try:
+        X = make(*files.read_hand_eye(hand_eye_path))
+    except DatasetError as e:
+        raise UserError(str(e)) from None
+
+    def add(res: dict) -> None:
+        try:
+            rp = files.read_robot(dataset, res["frame"])
+        except DatasetError as e:
+            res["base"], res["base_reason"] = None, str(e)
+            return
+        res["base"] = base_entry(res, None if rp is None else rp.T, X)
+        if res["base"] is None:
+            res["base_reason"] = "no robot pose" if rp is None else "no trusted pose"
+
+    return add
+
+
+def base_summary(results: list[dict]) -> str:
+    """Where the socket stands in the base frame, and how still (it must not move while the arm does)."""
+    import numpy as np
+
+    pts = np.array([r["base"]["t_mm"] for r in results if r.get("base")])
+    if not len(pts):
+        return "socket in the base frame: no frame with both a trusted pose and a robot pose"
+    mean = pts.mean(axis=0)
+    rms = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
+    return (f"socket in the base frame: {len(pts)} frames, at ({mean[0]:.1f}, {mean[1]:.1f}, {mean[2]:.1f}) mm, "
+            f"{rms:.2f} mm RMS about it")
 
 
 class _Null:
