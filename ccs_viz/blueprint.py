@@ -29,7 +29,19 @@ def _log_columns() -> Any:
                                                 TextLogColumn(TextLogColumnKind.EntityPath, visible=False)])
 
 
-def blueprint() -> Any:
+def _robot_series(robot: bool) -> list[Any]:
+    """The robot's time series (``ccs_viz.robot_log``): the socket in the base frame must stand still."""
+    if not robot:
+        return []
+    import rerun.blueprint as rrb
+
+    return [rrb.TimeSeriesView(origin="robot/series/socket_base_mm", name="socket in base (mm)"),
+            rrb.TimeSeriesView(origin="robot/series/joints_deg", name="joints (°)"),
+            rrb.TimeSeriesView(origin="robot/series/unreachable_roll_deg", name="unreachable roll (°)")]
+
+
+def blueprint(robot: bool = False) -> Any:
+    """The layout; ``robot``: a tab beside the 3-D view with the arm in its base frame (``robot/``)."""
     import rerun.blueprint as rrb
 
     stages = [rrb.Spatial2DView(origin=path, contents="$origin", name=name)
@@ -44,6 +56,7 @@ def blueprint() -> Any:
         rrb.TimeSeriesView(origin="series/tracked", name="tracked pose"),
         rrb.TimeSeriesView(origin="series/other", name="second method (--also)"),
         rrb.TimeSeriesView(origin=paths.STAGE_MS, name="stage ms"),
+        *_robot_series(robot),
         name="series",
     )
     top = rrb.Horizontal(
@@ -55,9 +68,10 @@ def blueprint() -> Any:
         rrb.Grid(*stages, grid_columns=3, name="stages"),
         column_shares=[3, 2, 3],
     )
+    world = rrb.Spatial3DView(origin=paths.WORLD, name="3-D (camera frame, m)",
+                              eye_controls=rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0)))
     bottom = rrb.Horizontal(
-        rrb.Spatial3DView(origin=paths.WORLD, name="3-D (camera frame, m)",
-                          eye_controls=rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0))),
+        rrb.Tabs(world, rrb.Spatial3DView(origin="robot", name="robot (base frame, m)")) if robot else world,
         series,
         rrb.Vertical(
             rrb.TextLogView(origin=paths.STATUS_LOG, name="status", columns=_log_columns()),

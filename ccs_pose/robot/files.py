@@ -48,7 +48,7 @@ class RobotPose:
 def parse_transform(d: Any, what: str) -> tuple[np.ndarray, np.ndarray]:
     """(R, t_mm) from ``{"R": 3×3, "t_mm": [3]}``; ValueError with a short reason."""
     if not isinstance(d, dict):
-        raise ValueError(f"{what} must be a JSON object with R and t_mm")
+        raise ValueError(f"{what} must be a JSON object with R and t_mm")  # noqa: TRY004 - a parse error, one line
     missing = [k for k in ("R", "t_mm") if k not in d]
     if missing:
         raise ValueError(f"{what} lacks {', '.join(missing)}")

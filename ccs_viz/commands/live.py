@@ -31,10 +31,15 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
 @params_options
 @also_option
+@click.option("--robot", "robot_spec", default=None, metavar="sim|dataset|xarm:IP|none",
+              help="The arm beside the camera, drawn under robot/ (read only: it never moves the arm). "
+                   "Default: sim for 'sim approach', dataset for a folder with NAME_robot.json.")
+@click.option("--hand-eye", "hand_eye_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Camera → TCP calibration (ccs-viz handeye --json): the socket in the robot's base frame.")
 @sink_options
 def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, model: Path | None,
          method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
-         **sink_kw: object) -> None:
+         robot_spec: str | None, hand_eye_path: Path | None, **sink_kw: object) -> None:
     """Log every stage of every frame of SOURCE to Rerun (default: the simulator).
 
     \b
@@ -57,9 +62,10 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     params = build_params(method, params_file, overrides)
     set_opencv_threads()
     src = _open(open_source, source, arg, frames, depth_mm, seed, model)
+    src = _with_robot(src, robot_spec, source, arg, seed)  # robot hook (#22)
     name = f"live {src.name}"
     try:
-        session = open_session(options_from(**sink_kw), name, blueprint())
+        session = open_session(options_from(**sink_kw), name, blueprint(robot=hasattr(src, "robot")))
     except BaseException:
         src.close()
         raise
@@ -68,9 +74,14 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     try:
         try:
             log_session(session.rec, params, source=src.name)
+            on_frame = None
+            if hasattr(src, "robot"):  # robot hook (#22)
+                from ..robot_session import RobotLogger
+
+                on_frame = RobotLogger(session.rec, src, hand_eye_path)
             with graceful_stop() as stop:
                 stats = record_source(src, session.rec, params, max_frames=frames, stop=stop,
-                                      also=also_params(also, params), room=session.out_of_room)
+                                      also=also_params(also, params), room=session.out_of_room, on_frame=on_frame)
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:
@@ -94,6 +105,18 @@ def skipped_line(errors: list, show: int = 3) -> str:
     listed = "; ".join(f"{e.name} ({e.reason})" for e in errors[:show])
     more = f"; {len(errors) - show} more in the recording's log/status" if len(errors) > show else ""
     return f"skipped {len(errors)} frame{'s' if len(errors) != 1 else ''} the source could not read: {listed}{more}"
+
+
+def _with_robot(src, spec: str | None, kind: str, arg: str | None, seed: int):
+    """The source with the robot read beside every frame (``sources.robot``), or as it is."""
+    from ..sources.robot import RobotTap, default_robot, open_robot
+
+    try:
+        robot = open_robot(spec if spec is not None else default_robot(kind, arg), seed=seed, kind=kind, arg=arg)
+    except SourceError as e:
+        src.close()
+        raise UserError(str(e)) from None
+    return src if robot is None else RobotTap(src, robot)
 
 
 def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm: float | None, seed: int,
