@@ -94,10 +94,10 @@ def test_unreachable_arm_is_one_line_and_nothing_is_recorded(tmp_path: Path):
     pytest.importorskip("xarm")
     p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "live", "--robot",
                         "xarm:127.0.0.1", "--frames", "1", "--save", str(tmp_path / "x.rrd")],
-                       capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True, timeout=60, check=False)
     assert p.returncode == 2
-    assert p.stderr.strip().splitlines() == ["ccs-viz: error: xarm:127.0.0.1: unreachable on port 502 "
-                                             "(Connection refused)"]
+    expected = "ccs-viz: error: xarm:127.0.0.1: unreachable on port 502 (Connection refused)"
+    assert p.stderr.strip().splitlines() == [expected]
 
 
 def test_run_adds_the_socket_in_the_base_frame(tmp_path: Path):
