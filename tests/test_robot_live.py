@@ -40,7 +40,10 @@ def _entities(path: Path) -> tuple[dict[str, set], dict[str, list]]:
 
 def test_the_arm_is_drawn_in_the_live_recording(tmp_path: Path):
     out = tmp_path / "s.rrd"
-    r = CliRunner().invoke(cli, ["live", "--frames", "4", "--save", str(out)], catch_exceptions=False)
+    he = Cell.for_seed(0).hand_eye
+    files.write_hand_eye(tmp_path / "he.json", he[:3, :3], he[:3, 3] + [0.5, 0.0, 0.0], sigma_mm=0.4)
+    r = CliRunner().invoke(cli, ["live", "--frames", "4", "--save", str(out), "--hand-eye", str(tmp_path / "he.json")],
+                           catch_exceptions=False)
     assert r.exit_code == 0, r.output
     ents, series = _entities(out)
     for path in ("/robot/arm/links", "/robot/tcp", "/robot/tcp/camera", "/robot/socket", "/robot/pre_insertion",
@@ -50,6 +53,18 @@ def test_the_arm_is_drawn_in_the_live_recording(tmp_path: Path):
     xs = np.array(series["/robot/series/socket_base_mm/x"])
     true_x = Cell.for_seed(0).socket_in_base[0, 3]
     assert len(xs) >= 3 and np.all(np.abs(xs - true_x) < 5.0)  # the socket stands where the cell put it
+    assert '"calibrated"' in _texts(out, "/robot/status")[-1] and '"base"' in "".join(_texts(out, "/robot/status"))
+
+
+def _texts(path: Path, entity: str) -> list[str]:
+    from rerun.chunk import RrdReader
+
+    out = []
+    for chunk in RrdReader(str(path)).stream().filter(content=entity):
+        rb = chunk.to_record_batch()
+        if "TextDocument:text" in rb.schema.names:
+            out += [v[0] for v in rb.column("TextDocument:text").to_pylist() if v]
+    return out
 
 
 def test_sim_robot_replays_the_flight_the_simulator_renders():

@@ -99,8 +99,13 @@ def solve(target: np.ndarray, seed_deg: np.ndarray | None = None, iterations: in
 
 
 def solve_best(target: np.ndarray, seed_deg: np.ndarray | None = None) -> IKResult:
-    """``solve`` from the given seed and from a few standard postures; the best result
+    """``solve`` from the given seed (kept when it reaches the position: the answer stays on the
+    same branch from frame to frame) or else from a few standard postures, the best of them
     (reached first, then the smallest position error and residual)."""
+    if seed_deg is not None:  # a warm start (the previous frame's answer) that reaches is kept
+        r = solve(target, np.asarray(seed_deg, dtype=np.float64))
+        if r.reached:
+            return r
     seeds = [] if seed_deg is None else [np.asarray(seed_deg, dtype=np.float64)]
     az = math.degrees(math.atan2(target[1, 3], target[0, 3]))
     seeds += [np.array([az, s2, s3, s4, 0.0]) for s2, s3, s4 in ((-45, -45, 0), (0, -90, 0), (-30, -120, 60))]
@@ -110,6 +115,4 @@ def solve_best(target: np.ndarray, seed_deg: np.ndarray | None = None) -> IKResu
         key = (not r.reached, round(r.position_error_mm, 3), r.rotation_residual_deg)
         if best is None or key < best[0]:
             best = (key, r)
-        if r.reached and r.rotation_residual_deg < 1e-6 and seed_deg is not None:
-            break
     return best[1]
