@@ -5,9 +5,10 @@ The socket stands still in the base frame while the arm moves, so for every fram
 with X the camera → TCP transform (OpenCV's AX = XB, ``cv2.calibrateHandEye``). Each of
 OpenCV's five methods is run; a sixth, ``REFINED``, starts from the best of them and
 minimises the difference between each frame's measured socket pose and the one a fixed socket
-predicts, weighted by how well the pipeline measures each component. The
-method whose socket stands stillest is chosen (no ground truth is used for the choice), and
-its uncertainty comes from a bootstrap over the frames.
+predicts, weighted by how well the pipeline measures each component. Every method is scored
+by that weighted residual (``fit_error``; no ground truth is used), the best is chosen, and its
+uncertainty comes from a bootstrap over the frames. The residuals reported beside it say how
+still the socket stands in the base frame under each method's transform.
 """
 
 from __future__ import annotations
@@ -56,13 +57,15 @@ class MethodResult:
     residual_deg: float
     """RMS angle of the per-frame socket rotations in the base frame from their mean."""
     socket_in_base: np.ndarray
+    fit: float = float("nan")
+    """``fit_error``: what the methods are ranked by."""
     error_mm: float | None = None
     error_deg: float | None = None
     """Against a known truth (simulated data), when given."""
 
     def to_json(self) -> dict:
         d = {"method": self.method, "R": self.X[:3, :3].tolist(), "t_mm": self.X[:3, 3].tolist(),
-             "residual_mm": self.residual_mm, "residual_deg": self.residual_deg}
+             "residual_mm": self.residual_mm, "residual_deg": self.residual_deg, "fit": self.fit}
         if self.error_mm is not None:
             d.update(error_mm=self.error_mm, error_deg=self.error_deg)
         return d
@@ -115,7 +118,33 @@ def spread(Ts: np.ndarray) -> tuple[np.ndarray, float, float]:
 
 def _evaluate(method: str, samples: list[Sample], X: np.ndarray) -> MethodResult:
     M, r_mm, r_deg = spread(sockets_in_base(samples, X))
-    return MethodResult(method, X, r_mm, r_deg, M)
+    return MethodResult(method, X, r_mm, r_deg, M, fit_error(samples, X))
+
+
+def _measurement_residual(samples: list[Sample]):
+    """``residual(X, Y)``: every frame's measured socket pose in the camera against the one a
+    socket fixed at Y predicts through the robot's pose and X, each component in units of the
+    pipeline's typical error there (``SIGMA_CAM_MM``, ``SIGMA_ROT_DEG``)."""
+    A_inv = np.array([inv(s.tcp) for s in samples])
+    R_meas = np.array([s.cam[:3, :3] for s in samples])
+    t_meas = np.array([s.cam[:3, 3] for s in samples])
+    w_t = 1.0 / np.asarray(SIGMA_CAM_MM)
+    w_r = math.degrees(1.0) / SIGMA_ROT_DEG
+
+    def residual(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        P = inv(X) @ A_inv @ Y  # (n, 4, 4): the socket → camera poses the model predicts
+        d_t = w_t * (t_meas - P[:, :3, 3])
+        d_r = w_r * _log_many(np.transpose(P[:, :3, :3], (0, 2, 1)) @ R_meas)
+        return np.concatenate([d_t, d_r], axis=1).ravel()
+
+    return residual
+
+
+def fit_error(samples: list[Sample], X: np.ndarray) -> float:
+    """RMS of the weighted measurement residual under X (the socket at its mean base pose):
+    the one score every method is ranked by; 1 means errors the size the pipeline makes."""
+    Y = mean_transform(sockets_in_base(samples, X))
+    return float(np.sqrt(np.mean(_measurement_residual(samples)(X, Y) ** 2)))
 
 
 def refine(samples: list[Sample], X0: np.ndarray, iterations: int = 30) -> np.ndarray:
@@ -125,11 +154,7 @@ def refine(samples: list[Sample], X0: np.ndarray, iterations: int = 30) -> np.nd
     position along the optical axis counts less than one across it, a rotation less than both."""
     Y0 = mean_transform(sockets_in_base(samples, X0))
     x = np.zeros(12)
-    w_t = 1.0 / np.asarray(SIGMA_CAM_MM)
-    w_r = math.degrees(1.0) / SIGMA_ROT_DEG
-    A_inv = np.array([inv(s.tcp) for s in samples])
-    R_meas = np.array([s.cam[:3, :3] for s in samples])
-    t_meas = np.array([s.cam[:3, 3] for s in samples])
+    measured = _measurement_residual(samples)
 
     def unpack(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         X = make(exp_rotation(v[:3]) @ X0[:3, :3], X0[:3, 3] + v[3:6])
@@ -137,11 +162,7 @@ def refine(samples: list[Sample], X0: np.ndarray, iterations: int = 30) -> np.nd
         return X, Y
 
     def residual(v: np.ndarray) -> np.ndarray:
-        X, Y = unpack(v)
-        P = inv(X) @ A_inv @ Y  # (n, 4, 4): the socket → camera poses the model predicts
-        d_t = w_t * (t_meas - P[:, :3, 3])
-        d_r = w_r * _log_many(np.transpose(P[:, :3, :3], (0, 2, 1)) @ R_meas)
-        return np.concatenate([d_t, d_r], axis=1).ravel()
+        return measured(*unpack(v))
 
     r = residual(x)
     for _ in range(iterations):
@@ -173,7 +194,8 @@ def _log_many(R: np.ndarray) -> np.ndarray:
 
 def calibrate(samples: list[Sample], truth: np.ndarray | None = None, bootstrap: int = 50,
               seed: int = 0) -> Calibration:
-    """Every method, the chosen one (the stillest socket), its bootstrap uncertainty."""
+    """Every method, the chosen one (the smallest ``fit_error``: no truth is used), its
+    bootstrap uncertainty."""
     if len(samples) < MIN_FRAMES:
         raise HandEyeError(f"hand-eye calibration needs at least {MIN_FRAMES} frames with a trusted socket pose "
                            f"and a robot pose, got {len(samples)}")
@@ -182,13 +204,13 @@ def calibrate(samples: list[Sample], truth: np.ndarray | None = None, bootstrap:
         raise HandEyeError("the robot turned by less than 1° over the frames: hand-eye calibration needs "
                            "rotations about at least two axes")
     results = [_evaluate(name, samples, _opencv(samples, flag)) for name, flag in OPENCV_METHODS.items()]
-    best = min(results, key=lambda m: m.residual_mm)
+    best = min(results, key=lambda m: m.fit)
     results.append(_evaluate(REFINED, samples, refine(samples, best.X)))
     if truth is not None:
         for m in results:
             m.error_mm = float(np.linalg.norm(m.X[:3, 3] - truth[:3, 3]))
             m.error_deg = angle_deg(truth[:3, :3].T @ m.X[:3, :3])
-    chosen = min(results, key=lambda m: m.residual_mm)
+    chosen = min(results, key=lambda m: m.fit)
     cal = Calibration(chosen, results, [s.name for s in samples])
     if bootstrap > 0:
         cal.sigma_mm, cal.sigma_deg = _bootstrap(samples, chosen, bootstrap, seed)

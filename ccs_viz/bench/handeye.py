@@ -85,8 +85,8 @@ def _one(folder: Path, seed: int, n: int, bootstrap: int) -> dict:
 
 def _row(r: dict) -> str:
     methods = ", ".join(f"{m} {r[m + '_mm']:.1f} mm/{r[m + '_deg']:.2f}°"
-                        for m in ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS"))
+                        for m in ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS", "REFINED"))
     return (f"seed {r['seed']}: {r['frames']} trusted frames; {r['method']} {r['err_mm']:.2f} mm {r['err_deg']:.3f}° "
             f"from the truth (σ {r['sigma_mm']:.2f} mm {r['sigma_deg']:.3f}°); socket in base RMS "
             f"{r['base_rms_mm']:.2f} mm (true X {r['true_rms_mm']:.2f}, fixed permutation {r['nominal_rms_mm']:.1f}); "
-            f"OpenCV: {methods}")
+            f"methods: {methods}")

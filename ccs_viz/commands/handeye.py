@@ -109,13 +109,14 @@ def _read_results(path: Path) -> list[dict]:
 
 
 def table(cal, skipped: dict[str, int]) -> str:
-    """The methods side by side: residual (how still the socket stands) and, with a truth, the error."""
+    """The methods side by side: the fit they are ranked by (1: errors the size the pipeline makes),
+    the residual (how still the socket stands in the base frame) and, with a truth, the error."""
     with_truth = cal.methods[0].error_mm is not None
-    head = f"{'method':<11} {'residual mm':>11} {'residual °':>10}" + (f" {'error mm':>9} {'error °':>8}" if with_truth else "")
+    head = f"{'method':<11} {'fit':>7} {'residual mm':>11} {'residual °':>10}" + (f" {'error mm':>9} {'error °':>8}" if with_truth else "")
     lines = [f"hand-eye from {len(cal.frames)} frames"
              + "".join(f"; {v} skipped ({k})" for k, v in skipped.items() if v), head]
     for m in cal.methods:
-        row = f"{m.method:<11} {m.residual_mm:11.2f} {m.residual_deg:10.3f}"
+        row = f"{m.method:<11} {m.fit:7.2f} {m.residual_mm:11.2f} {m.residual_deg:10.3f}"
         if with_truth:
             row += f" {m.error_mm:9.2f} {m.error_deg:8.3f}"
         lines.append(row + ("   <- chosen" if m is cal.chosen else ""))
