@@ -131,3 +131,16 @@ def test_run_adds_the_socket_in_the_base_frame(tmp_path: Path):
     assert "robot" in ok[0]  # the old field stays
     assert lines[2]["base"] is None and "not readable JSON" in lines[2]["base_reason"]
     assert "socket in the base frame" in r.output
+
+
+def test_a_robot_dataset_plays_with_its_arm(tmp_path: Path):
+    runner = CliRunner()
+    data = tmp_path / "d"
+    assert runner.invoke(cli, ["simulate", str(data), "--frames", "2", "--trajectory", "approach", "--seed", "4",
+                               "--quiet"]).exit_code == 0
+    out = tmp_path / "s.rrd"
+    r = runner.invoke(cli, ["live", "folder", str(data), "--save", str(out)], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    comps, series = _entities(out)
+    assert "/robot/arm/links" in comps and "/robot/socket_truth" in comps  # the dataset's own cell
+    assert len(series["/robot/series/joints_deg/j1"]) == 2
