@@ -63,6 +63,9 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     set_opencv_threads()
     src = _open(open_source, source, arg, frames, depth_mm, seed, model)
     src = _with_robot(src, robot_spec, source, arg, seed)  # robot hook (#22)
+    if hand_eye_path is not None and not hasattr(src, "robot"):
+        src.close()
+        raise UserError("--hand-eye needs the robot's pose beside every frame: add --robot xarm:IP (or sim, dataset)")
     name = f"live {src.name}"
     try:
         session = open_session(options_from(**sink_kw), name, blueprint(robot=hasattr(src, "robot")))

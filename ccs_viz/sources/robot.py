@@ -78,7 +78,12 @@ class SimRobot:
 
 
 class XArmRobot:
-    """A real xArm, read through its SDK; connecting fails in one line, and it never moves the arm."""
+    """A real xArm, read through its SDK; connecting fails in one line, and it never moves the arm
+    (only ``get_position`` and ``get_servo_angle`` are called).
+
+    The pose is the TCP the controller reports, with whatever TCP offset is set on it: a
+    hand-eye calibration is relative to that TCP, so calibrate and run with the same setting.
+    """
 
     def __init__(self, ip: str) -> None:
         self.name = f"xarm:{ip}"
