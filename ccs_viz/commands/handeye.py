@@ -101,7 +101,7 @@ def _read_results(path: Path) -> list[dict]:
         try:
             r = json.loads(line)
             if not isinstance(r, dict) or not isinstance(r.get("frame"), str):
-                raise ValueError("not a result line")
+                raise ValueError("not a result line")  # noqa: TRY004 - a parse error, one line
         except ValueError as e:
             raise DatasetError(f"{path}:{k}: {str(e).splitlines()[0]}") from None
         out.append(r)
