@@ -29,6 +29,25 @@ CHI2_6_999 = 22.46
 """χ²(6) quantile 0.999: the outlier gate."""
 
 
+@dataclass(frozen=True)
+class Prior:
+    """The socket's pose from the previous frames, for the robust method to predict from.
+
+    Socket → camera, X_cam = R @ X_socket + t_mm, as ``Pose``.
+    """
+
+    R: np.ndarray
+    t_mm: np.ndarray
+
+    @classmethod
+    def of(cls, prior: Prior | tuple | None) -> Prior | None:
+        """A ``Prior`` from itself, a bare ``(R, t_mm)`` pair, or None."""
+        if prior is None or isinstance(prior, Prior):
+            return prior
+        R, t_mm = prior
+        return cls(np.asarray(R), np.asarray(t_mm))
+
+
 @dataclass
 class TrackState:
     """The track after one frame."""
@@ -42,6 +61,11 @@ class TrackState:
     sigma_rot_deg: np.ndarray | None = None
     mahalanobis2: float | None = None
     robot: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def prior(self) -> Prior | None:
+        """The track's pose for the next frame to predict from; None while lost."""
+        return None if self.R is None or self.t_mm is None else Prior(self.R, self.t_mm)
 
     def to_json(self) -> dict:
         out: dict = {"frame": self.frame, "status": self.status, "mahalanobis2": self.mahalanobis2}

@@ -18,6 +18,7 @@ from typing import Any
 from ccs_pose.frame import Frame
 from ccs_pose.params import Params
 from ccs_pose.trace import Trace
+from ccs_pose.track import Prior
 
 from . import log
 from .pointcloud import CloudSettings
@@ -64,7 +65,7 @@ def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
         yield seq, frame, log.capture_ns(frame, now - t0)
 
 
-def run_pipeline(frame: Frame, params: Params, prior: tuple | None = None) -> Trace:
+def run_pipeline(frame: Frame, params: Params, prior: Prior | None = None) -> Trace:
     """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on."""
     from ccs_pose import run
 
@@ -116,7 +117,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             t1 = time.perf_counter()
             trace = run_pipeline(frame, params, prior)
             state = tracker.update(trace) if tracker is not None else None
-            prior = (state.R, state.t_mm) if state is not None and state.R is not None else None
+            prior = state.prior if state is not None else None
             t2 = time.perf_counter()
             log.log_frame(rec, seq, frame, trace, t_ns, cloud)
             if tracker is not None:

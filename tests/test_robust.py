@@ -99,7 +99,7 @@ def test_perspective_correction_makes_exact_ellipse_centres_give_the_exact_pose(
     """PnP on ellipse centres is biased under perspective; correcting them with the pose removes the bias."""
     from ccs_pose.model import CENTRES_MM
     from ccs_pose.pose import refine_lm, solve_ippe
-    from ccs_pose.robust import _perspective_offsets
+    from ccs_pose.robust.solve import perspective_offsets
 
     R, t = rotation_from_euler_deg(20, -15, 0), np.array([0.0, 0.0, 280.0])
     intr = draw_socket().intrinsics
@@ -111,7 +111,7 @@ def test_perspective_correction_makes_exact_ellipse_centres_give_the_exact_pose(
     r, tv = refine_lm(ellipse_uv, CENTRES_MM, intr, sol[0], sol[1])
     naive = np.linalg.norm(tv - t)
     for _ in range(3):
-        uv = ellipse_uv + _perspective_offsets(r, tv, intr.K, cids, ROBUST.replace(rim_depth_mm=0.0))
+        uv = ellipse_uv + perspective_offsets(r, tv, intr.K, cids, ROBUST.replace(rim_depth_mm=0.0))
         r, tv = refine_lm(uv, CENTRES_MM, intr, r, tv)
     assert naive > 0.1
     assert np.linalg.norm(tv - t) < 0.1 * naive
@@ -240,14 +240,15 @@ def test_dc_pair_fallback_is_not_outscored_by_two_junk_candidates():
 def test_plane_pose_from_the_two_dc_centres_and_the_face_plane_predicts_the_j1772_part():
     """Two centres cannot show a 14° tilt; with the depth map's face plane they predict the
     sleeves 40 mm away within a pixel and a half, close enough for their edges."""
-    from ccs_pose.robust import _predict_at_depth, plane_pose
+    from ccs_pose.robust import plane_pose
+    from ccs_pose.robust.predict import at_depth
 
     f = _sim_frame(14.0, -6.0, 4.0, z=400.0, seed=8)
     tc = {int(k): np.array(v) for k, v in f.truth.extra["ellipse_centres_px"].items()}
     R, t = plane_pose(f, Params(), {1: tc[1], 2: tc[2]})
     assert rotation_angle_deg(R, f.truth.R) < 2.0
-    pred = _predict_at_depth(R, t, f.intrinsics.K, Params())
-    assert max(np.hypot(*(pred[c]["ellipse"][0] - tc[c])) for c in (5, 6, 7, 8, 9)) < 1.5
+    pred = at_depth(R, t, f.intrinsics.K, Params())
+    assert max(np.hypot(*(pred[c].centre - tc[c])) for c in (5, 6, 7, 8, 9)) < 1.5
     assert plane_pose(dataclasses.replace(f, depth_mm=None), Params(), {1: tc[1], 2: tc[2]}) is None
     # a centre taken from a neighbour's edge does not lie where the others put it: it is dropped
     R2, _ = plane_pose(f, Params(), {1: tc[1], 2: tc[2], 9: tc[9] + (6.0, -5.0)})

@@ -67,6 +67,6 @@ def test_tracked_frames_skip_the_search_and_keep_the_accuracy():
         if tr.ok:
             errs.append(np.linalg.norm(tr.pose.t_mm - f.truth.t_mm))
         st = trk.update(tr)
-        prior = (st.R, st.t_mm) if st.R is not None else None
+        prior = st.prior
     assert skipped >= 8
     assert len(errs) >= 10 and np.median(errs) < 1.5

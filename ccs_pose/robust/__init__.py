@@ -1,0 +1,152 @@
+"""The robust method: the thesis's candidates, matched by geometry, re-measured, corrected, trusted or not.
+
+On simulated scenes the thesis's method finds most circles to well under a pixel, but in
+most frames it assigns at least one circle to the wrong model point, and such a wrong
+correspondence is what makes the gross pose errors. ``run_robust`` reads as the method;
+each step lives in the module named for it:
+
+* ``boxes``: the crop, and the socket plane as the detector's boxes alone place it;
+* ``tilt``: poses to predict from before PnP has one, tilted to the depth map's face plane;
+* ``candidates``: the thesis's contours and fits, gated by geometry, matched as one pattern;
+* ``predict``: each circle's image ellipse from a plane map or a pose at depth;
+* ``measure``: every circle re-measured on sub-pixel gray edges around its prediction;
+* ``solve``: IPPE + LM, centres corrected for perspective, outliers dropped;
+* ``fuse``: the pose corrected by the depth map's face plane;
+* ``trust``: a doubtful pose reported as 'untrusted' with its reasons;
+* ``state``: what one look at the frame carries between the steps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import trace as T
+from ..classify import mean_depth
+from ..conics import plane_homography
+from ..frame import Frame
+from ..geometry import R_from_rvec, rotation_from_euler_deg
+from ..model import LARGE_RADIUS_MM, SIZE_RATIOS
+from ..params import Params
+from ..pose import make_pose, pose_covariance
+from ..stages import crop_and_stages, timed
+from ..track import Prior
+from . import candidates, fuse, measure, solve, trust
+from .boxes import ONE_BOX_ROLLS_DEG, box_hypothesis, robust_crop
+from .state import Look, Scene
+from .tilt import plane_pose, tilted_box_pose
+
+__all__ = ["Prior", "box_hypothesis", "plane_pose", "robust_crop", "run_robust", "tilted_box_pose"]
+
+
+
+class Shortcut(NamedTuple):
+    """A guess of where the circles are, tried before the contour search."""
+
+    what: str
+    H: np.ndarray
+    """Socket plane → image map to predict the circles from."""
+    good: Callable[[T.Trace], bool]
+    """Whether the look it gives is kept (else the search runs)."""
+    from_boxes: bool
+
+
+def run_robust(frame: Frame, p: Params, prior: Prior | None = None) -> T.Trace:
+    """One frame by the robust method.
+
+    1. crop: the union of the boxes with a margin (one box: extended to where the DC part
+       must be), so jittered or single boxes still hold the socket;
+    2. shortcut: look for the circles where the tracked pose (live) or the boxes put them
+       (the boxes' similarity tilted to the depth map's face plane); a trusted pose from
+       six or more centres ends the frame there, and the thesis's later stage images are
+       computed only if someone reads them;
+    3. candidates and match: the thesis's contours and fits, matched as one pattern;
+    4. measure: every circle on sub-pixel gray edges around the ellipse the guess predicts;
+    5. solve: PnP on the centres, corrected for perspective; measure again from the pose;
+    6. fuse: the depth map's face plane corrects the tilt and distance;
+    7. trust: a doubtful pose is 'untrusted', with its reasons, not a pose. When the search
+       finds fewer centres than a shortcut did, the shortcut's centres are reported.
+    """
+    look = Look(Scene(frame, p, prior), T.Trace(frame=frame.name, params=p))
+    tr = look.scene.tr0 = look.tr
+    if not crop_and_stages(tr, frame, p, robust_crop, lazy=True):
+        return look.finish()
+    tr.z_mean_mm = mean_depth(frame.depth_mm, tr.crop)
+    if tr.z_mean_mm:
+        look.scene.large_px = LARGE_RADIUS_MM * frame.intrinsics.f_mean / tr.z_mean_mm
+        tr.expected_radius_px = {k: r * look.scene.large_px for k, r in SIZE_RATIOS.items()}
+    tried: Look | None = None  # a shortcut that found centres but no pose good enough
+    for cut in _shortcuts(frame, p, prior):
+        look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange)) \
+            if cut.from_boxes and frame.depth_mm is not None else None
+        out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=look_from)
+        if cut.good(out.tr):
+            out.match = f"skipped: circles predicted from {cut.what}"
+            return out.finish()
+        if tried is None or out.tr.n_points > tried.tr.n_points:
+            out.match = f"shortcut: circles predicted from {cut.what}"
+            tried = out
+        look = out.next_look(f"{cut.what}: {out.tr.reason or out.tr.status}")
+    H = candidates.search(look)
+    if H is None:
+        return look.finish()
+    out = _locate(look, H)
+    if not out.tr.ok and tried is not None and tried.tr.n_points > out.tr.n_points:
+        # the search found less than the shortcut did: report the shortcut's centres, and its
+        # failure (no pose is returned either way), rather than fewer
+        tried.search_tried = f"{out.tr.reason or out.tr.status} ({out.tr.n_points} centres)"
+        tried.tr.timings_ms = dict(out.tr.timings_ms)
+        return tried.finish()
+    return out.finish()
+
+
+def _shortcuts(frame: Frame, p: Params, prior: Prior | None) -> list[Shortcut]:
+    """The guesses to try before the contour search: the tracked pose, then the detector's boxes.
+
+    The upper box alone is tried only when the depth map can give the tilt; it shows no
+    roll, so it is tried again turned about the shroud's centre.
+    """
+    cuts = []
+    if prior is not None and p.refine_edges and p.track_skip_candidates:
+        cuts.append(Shortcut("the tracked pose", plane_homography(prior.R, prior.t_mm, frame.intrinsics.K),
+                             lambda t: t.ok or t.failure == T.UNTRUSTED, False))
+    if p.refine_edges and p.boxes_first and (frame.rects.lower is not None or frame.depth_mm is not None):
+        M = box_hypothesis(frame.rects)
+        cuts.append(Shortcut("the detector's boxes", M, _six_trusted, True))
+        if frame.rects.lower is None:
+            cuts += [Shortcut(f"the upper box, turned {roll:+g}°", M @ rotation_from_euler_deg(0.0, 0.0, roll),
+                              _six_trusted, True) for roll in ONE_BOX_ROLLS_DEG]
+    return cuts
+
+
+def _six_trusted(tr: T.Trace) -> bool:
+    return tr.ok and tr.n_points >= 6
+
+
+def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tuple | None = None) -> Look:
+    """Measure → solve → measure again from the pose → fuse with the face plane → trust, from the map H.
+
+    from_boxes: H is the boxes' guess (a first look that only places the pattern); look_from:
+    a pose to predict the first look from instead of H.
+    """
+    tr, frame, p = look.tr, look.frame, look.p
+    with timed(tr, "pnp"):
+        look.edges = {}
+        if p.refine_edges:
+            measure.first_look(look, H, from_boxes, look_from)
+        # a pose only to predict from, when what needs the pose is measured again below: one round will do
+        sol = solve.solve(look, rounds=1 if p.refine_edges and from_boxes else 2)
+        if p.refine_edges and sol is not None:
+            sol = measure.look_again(look, sol, from_boxes)
+        if sol is None:
+            return look
+        rvec, tvec, sols = sol
+        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
+        if p.fuse_depth_plane and frame.depth_mm is not None:
+            rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec, cov)
+        tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, frame.intrinsics, cov)
+        look.ippe, look.covariance = sols, cov
+        trust.judge(look, (rvec, tvec, sols))
+    return look

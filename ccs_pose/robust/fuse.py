@@ -1,0 +1,42 @@
+"""PnP's pose corrected by the depth map's face plane, as a measurement through PnP's covariance."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..geometry import R_from_rvec, rotation_angle_deg
+from ..plane import fit_face_plane, tilt_sigma, update_with_plane
+from .state import Look, PlaneFusion
+
+DISTANCE_GATE_SIGMA = 3.0
+"""The face plane's distance is fused only within this many σ of PnP's."""
+
+
+def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
+                    cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PnP's pose updated with the depth map's face plane (``plane.update_with_plane``).
+
+    Returns (rvec, tvec, covariance after the update); PnP's own when the face has too little depth.
+    """
+    tr, frame, p = look.tr, look.frame, look.p
+    plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
+                           flange=bool(p.depth_plane_flange))
+    if plane is None:
+        look.no_plane = "too few valid depth samples on the face"
+        return rvec, tvec, cov
+    tr.depth_samples = plane.samples
+    s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
+    R = R_from_rvec(rvec)
+    up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
+                           p.depth_plane_sigma_mm, DISTANCE_GATE_SIGMA)
+    gap_mm = round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None  # None: no face depth
+    look.plane = PlaneFusion(
+        normal=plane.normal.round(6).tolist(), points=plane.n_points, flange_points=plane.n_flange,
+        rms_mm=round(plane.rms_mm, 3), sigma_deg=round(math.degrees(s_dep), 4),
+        pnp_sigma_deg=round(math.degrees(tilt_sigma(R, cov[:3, :3])), 4),
+        disagreement_deg=round(up.tilt_gap_deg, 3), distance_gap_mm=gap_mm, distance_used=up.distance_used,
+        moved_deg=round(rotation_angle_deg(R, R_from_rvec(up.rvec)), 3),
+        moved_mm=round(math.dist(up.tvec.tolist(), np.ravel(tvec).tolist()), 3))
+    return up.rvec, up.tvec, up.covariance

@@ -1,0 +1,199 @@
+"""Every circle re-measured on sub-pixel gray-level edges around the ellipse a prediction gives.
+
+Also circles no contour found; each at its depth (the DC pins' tips below the face, measured
+on the side their cylinders do not hide), the J1772 shroud (10) only between the sleeves
+that crowd its rim. The looks before PnP (``first_look``) go from a map to a pose's worth of
+centres; the look after it (``look_again``) measures with the shape the pose predicts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import trace as T
+from ..edges import measure_centres
+from ..frame import Rect
+from ..geometry import R_from_rvec
+from ..match import distinct_centres, plane_map
+from ..model import CIRCLES, LOWER_IDS
+from ..params import Params
+from . import predict
+from .predict import MODEL, Prediction, Predictions
+from .solve import Solution, solve
+from .state import Look
+from .tilt import plane_pose
+
+EDGE_CONTRAST = 3.0
+"""Smallest gradient (gray levels per px) that counts as a rim's edge."""
+LAST_LOOK_CONTRAST = 2.0
+"""... in the last look, from the face plane's pose, when too few centres were found otherwise:
+the pose predicts the rims to a pixel or so, and the frame has nothing left to lose (dark
+sleeve holes in a dark face under glare, seen from 400 mm, stay under the usual threshold)."""
+N_RAYS = 96
+"""Rays per circle: the shroud keeps about a quarter of them between the sleeves."""
+NEEDS_POSE = (3, 4, 10)
+"""Left out of the boxes' first look, as they need the pose: the pins at their depth and on
+their free side, the shroud between its sleeves."""
+WIDE_LOOK = (1, 2, 7, 9)
+"""Looked for again, farther out, when the boxes' first look found fewer than two centres."""
+FIRST_LOOK_RAYS = 16
+"""Rays per circle for the first look from the detector's boxes (every circle is measured again
+from the pose it gives)."""
+SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
+"""Rays this close to a sleeve hole's rim are not cast on the shroud's: the sleeve's tube wall
+(2 mm around the small holes, 2.5 mm around the medium ones on a CCS1 inlet, merged with the
+shroud's wall) and 0.8 mm for its chamfer are there."""
+SHROUD, SLEEVES = 10, (5, 6, 7, 8, 9)
+WINDOW, REACH = 0.2, 0.25
+"""Search half-width around the predicted rim, and how far the found centre may lie from the
+predicted one, both as fractions of the predicted minor semi-axis (the usual look)."""
+WIDE_WINDOW, WIDE_REACH = 0.45, 0.5
+"""... for the wide look, when the boxes were too far off."""
+NARROW_WINDOW = 0.05
+"""... for the last look from a PnP pose, which predicts to a fraction of a pixel."""
+MAX_SIZE_CHANGE, MAX_RIM_RMS_PX = 0.25, 0.6
+"""A measured rim counts when its size is within this fraction of the prediction's and its RMS edge distance below this."""
+PIN_SIDE_MIN_PX = 0.5
+"""A pin's cylinder hides one side of its rim when its axis runs at least this far across the image."""
+
+
+def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | None) -> None:
+    """The looks before PnP, from the map H (the boxes', a match's, the tracked pose's), until
+    PnP has enough centres or nothing is left to try.
+
+    from_boxes: H is the boxes' guess: the first look only has to place the pattern, so fewer
+    rays will do, and what needs the pose (the pins at their depth, the shroud between its
+    sleeves) waits. look_from: a pose to predict from instead of H (the boxes tilted to the
+    face plane); from the tracked pose every circle is predicted at its depth.
+    """
+    tr, p = look.tr, look.p
+    first = [c for c in MODEL if c not in NEEDS_POSE] if from_boxes else list(MODEL)
+    if look_from is None and look.prior is not None and not from_boxes:
+        look_from = (look.prior.R, look.prior.t_mm)
+    first_pred = (predict.from_map(H) if look_from is None else
+                  predict.at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), look.frame.intrinsics.K, p))
+    remeasure(look, first_pred, first, n_rays=FIRST_LOOK_RAYS if from_boxes else N_RAYS)
+    if from_boxes and distinct_centres(look.edge_found()) < 2:
+        # the boxes were too far off for the narrow look (their corners jitter by pixels):
+        # the large circles again, over twice the distance
+        remeasure(look, first_pred, [c for c in WIDE_LOOK if c not in look.edge_found()],
+                  window=WIDE_WINDOW, reach=WIDE_REACH)
+        found = look.edge_found()
+        if len(found) == 1:  # one circle found shows how far the boxes put everything off
+            off = look.centres(found)[found[0]] - first_pred[found[0]].centre
+            first_pred = {c: v.moved(off) for c, v in first_pred.items()}
+            remeasure(look, first_pred, [c for c in first if c not in found], n_rays=FIRST_LOOK_RAYS)
+    for _ in range(2):  # too few for PnP: a map fitted to what was found predicts the rest better
+        found = look.edge_found()
+        if not 2 <= distinct_centres(found) < p.min_points:
+            break
+        H = plane_map(look.centres(found))
+        if not remeasure(look, predict.from_map(H), [c for c in MODEL if c not in found]):
+            break
+    found = look.edge_found()
+    if distinct_centres(found) < p.min_points:
+        # still too few: the centres and the face plane make a pose to predict from (the DC
+        # bores alone when both were found: a J1772 centre after a poor first look may sit
+        # on a neighbour's edge)
+        dc = [c for c in found if c in LOWER_IDS]
+        if distinct_centres(dc) < 2:  # a bore's edges too rough: its contour fit
+            dc = [c for c in tr.circles if c in LOWER_IDS]
+        use = dc if distinct_centres(dc) == 2 else found
+        pose = plane_pose(look.frame, p, look.centres(use))
+        if pose is not None:
+            remeasure(look, predict.at_depth(*pose, look.frame.intrinsics.K, p), [c for c in MODEL if c not in found],
+                      min_contrast=LAST_LOOK_CONTRAST)
+
+
+def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
+    """The look from PnP's pose, and the pose solved again when it found more.
+
+    After the boxes' first look: every circle again, with all its rays and the shape the pose
+    predicts (the first look's few rays around the boxes' shapes only placed the pattern), and
+    what the first look left out (the pins at their depth, the shroud between its sleeves).
+    In every case look again, narrowly, for what is still missing.
+    """
+    tr = look.tr
+    pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
+    if from_boxes and remeasure(look, pred, list(MODEL)):
+        sol = solve(look) or sol
+    missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
+    if missing and len(tr.centre_ids) < 7:
+        # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
+        if remeasure(look, pred, missing, window=NARROW_WINDOW):
+            sol = solve(look) or sol
+    return sol
+
+
+def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int = N_RAYS,
+              reach: float = REACH, min_contrast: float = EDGE_CONTRAST) -> bool:
+    """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
+
+    A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
+    ``tr.circles``; what each edge measurement saw goes to ``look.edges``.
+    """
+    tr, p = look.tr, look.p
+    crop = tr.crop
+    assert crop is not None and look.edges is not None
+    ids = [c for c in ids if c in pred and _inside(pred[c], crop)]
+    guesses = []
+    for cid in ids:
+        c, ax, ang = pred[cid].ellipse
+        if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
+            c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
+        guesses.append((c, ax, ang))
+    found = _measure(look.scene.blurred_gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window, n_rays,
+                     min_contrast)
+    added = False
+    for cid, mres in zip(ids, found):
+        pc, pax, _ = pred[cid].ellipse
+        if mres is None:
+            look.edges[str(cid)] = "no edge"
+            continue
+        off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
+        size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
+        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < MAX_SIZE_CHANGE and mres.rms_px < MAX_RIM_RMS_PX
+        look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
+                                "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
+        if not ok:
+            continue
+        fit = T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
+                           None, None, None, mres.rms_px, "edges")
+        if cid in tr.circles and tr.fits[tr.circles[cid]].source == "edges":
+            tr.fits[tr.circles[cid]] = fit  # a better measurement of the same circle replaces the first
+        else:
+            tr.fits.append(fit)
+            tr.circles[cid] = len(tr.fits) - 1
+        added = True
+    return added
+
+
+def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
+             p: Params, window: float, n_rays: int = N_RAYS, min_contrast: float = EDGE_CONTRAST) -> list:
+    """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
+
+    Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
+    crosses it), so on most of the shroud's rays the nearest edge is a sleeve's: those rays
+    are not cast. The free arcs keep about a quarter of them, enough for the centre.
+    """
+    exclude: list[np.ndarray | None] = [None] * len(ids)
+    if SHROUD in ids:
+        major, minor = pred[SHROUD].axes
+        px_per_mm = (major + minor) / 2 / CIRCLES[SHROUD].radius_mm
+        exclude[ids.index(SHROUD)] = np.array([
+            [*pred[c].centre, max(pred[c].axes) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
+            for c in SLEEVES if c in pred])
+    hidden: list[np.ndarray | None] = [None] * len(ids)
+    for j, cid in enumerate(ids):
+        d = pred[cid].axis_px
+        if d is not None and float(np.hypot(*d)) > PIN_SIDE_MIN_PX:  # the pin's side shows: keep the rim's far side
+            hidden[j] = d / float(np.hypot(*d))
+    return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=p.min_edge_support,
+                           window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+
+
+def _inside(pred: Prediction, crop: Rect) -> bool:
+    c, ax = pred.centre, pred.axes
+    return crop.x1 + ax[0] < c[0] < crop.x2 - ax[0] and crop.y1 + ax[0] < c[1] < crop.y2 - ax[0]

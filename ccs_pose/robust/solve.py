@@ -1,0 +1,131 @@
+"""The pose from the measured centres: IPPE + Levenberg–Marquardt, centres corrected for perspective.
+
+An ellipse's centre is not the image of its circle's centre (``conics``); with a pose, the
+offset is known, so each centre is corrected and the pose moved to the corrected centres by
+Gauss–Newton steps. A correspondence whose error stands out is dropped (at most two).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+
+import numpy as np
+
+from .. import trace as T
+from ..conics import centre_offsets, homographies_at
+from ..geometry import R_from_rvec, rotation_angle_deg
+from ..model import CENTRE_SOURCES, CENTRES_MM
+from ..params import Params
+from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe
+from .predict import MODEL, circle_z
+from .state import Look
+
+CENTRE_SCATTER = {10: 1.5}
+"""How much more a circle's centre scatters than a whole rim's: the shroud is measured on a
+quarter of its rim (between the sleeves), so its centre is about 1.5 times less certain."""
+MAX_DROPPED = 2
+"""Most correspondences dropped as outliers, and only while more than four remain."""
+OUTLIER_FACTOR, OUTLIER_MIN_PX = 4.0, 0.75
+"""A correspondence stands out when its error exceeds this many times the median and this many px."""
+
+Solution = tuple[np.ndarray, np.ndarray, list]
+"""(rvec, tvec, IPPE's solutions best first, each (rvec, tvec, rms px))."""
+
+
+def median(v: np.ndarray) -> float:
+    """np.median of a short 1-D array, without its general-purpose overhead (called per PnP round)."""
+    s = np.sort(v)
+    n = len(s)
+    return float(0.5 * (s[(n - 1) // 2] + s[n // 2]))
+
+
+def select_centres(measured: Collection[int]) -> tuple[list[int], list[int]]:
+    """Per PnP centre, the circle among ``measured`` (ids) that provides it (rims before the concentric pins)."""
+    ks, cids = [], []
+    for k, sources in enumerate(CENTRE_SOURCES):
+        for cid in sources:
+            if cid in measured:
+                ks.append(k)
+                cids.append(cid)
+                break
+    return ks, cids
+
+
+def solve(look: Look, rounds: int = 2) -> Solution | None:
+    """IPPE + LM on the measured centres, corrected for perspective, with up to two outliers dropped.
+
+    Sets the trace's correspondences (an outlier leaves ``tr.circles``); None when the trace
+    failed (too few centres, no IPPE solution). rounds: solve, correct the centres, solve
+    again (1: no correction, a pose only to predict from).
+    """
+    tr, frame, p, prior = look.tr, look.frame, look.p, look.prior
+    intr = frame.intrinsics
+    ks, cids = select_centres(tr.circles)
+    tr.centre_ids = ks
+    tr.object_points = _object_points(ks, cids, p)
+    tr.image_points = np.array(list(look.centres(cids).values())).reshape(-1, 2)
+    if len(ks) < p.min_points:
+        tr.fail(T.TOO_FEW_CENTRES, f"{len(ks)} distinct centres found, PnP needs {p.min_points}")
+        return None
+    obj, raw_uv = tr.object_points, tr.image_points
+    flat = obj.copy()
+    flat[:, 2] = 0.0  # IPPE needs the plane; LM then uses the effective depths
+    uv = raw_uv.copy()
+    sols: list = []
+    dropped: list[int] = []
+    max_rounds, rounds = (rounds if p.correct_centres else 1), 0
+    nudged = False  # the pose is LM's on these points, and only the corrections moved them since
+    while rounds < max_rounds:
+        if rounds == 0:  # IPPE once: the corrections then move the centres by a fraction of a pixel
+            sols = solve_ippe(uv, flat, intr)
+            if not sols:
+                tr.fail(T.PNP_FAILED, f"IPPE failed on {len(ks)} centres")
+                return None
+            if prior is not None and len(sols) > 1 and len(ks) < 6:
+                sols.sort(key=lambda s: rotation_angle_deg(R_from_rvec(s[0]), prior.R))
+                look.ippe_prior_deg = [round(rotation_angle_deg(R_from_rvec(s[0]), prior.R), 3) for s in sols]
+            rvec, tvec = sols[0][0], sols[0][1]
+        rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
+        worst = _outlier(uv, obj, intr, rvec, tvec, cids)
+        if worst is not None and len(ks) > 4 and len(dropped) < MAX_DROPPED:
+            dropped.append(cids[worst])
+            keep = [j for j in range(len(ks)) if j != worst]
+            ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
+            obj, flat, raw_uv, uv = obj[keep], flat[keep], raw_uv[keep], uv[keep]
+            nudged = False
+            continue
+        rounds += 1
+        if rounds < max_rounds:  # the points of the last round are the ones the pose was solved on
+            uv = raw_uv + perspective_offsets(rvec, tvec, intr.K, cids, p)
+            nudged = True
+    for cid in dropped:
+        tr.circles.pop(cid, None)
+    look.dropped_outliers = dropped
+    correction = (uv - raw_uv).round(4).tolist()
+    look.centre_correction_px = {str(c): correction[j] for j, c in enumerate(cids)}
+    tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
+    return rvec, tvec, sols
+
+
+def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int]) -> int | None:
+    """Index of a correspondence whose reprojection error stands out (> 4× the median and > 0.75 px),
+    each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
+    d = reprojection(obj, rvec, tvec, intr) - uv
+    err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+    j = int(np.argmax(err))
+    return j if err[j] > max(OUTLIER_FACTOR * median(err), OUTLIER_MIN_PX) else None
+
+
+def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
+    obj = CENTRES_MM[ks].copy().reshape(-1, 3)
+    obj[:, 2] = [circle_z(c, p) for c in cids]
+    return obj
+
+
+def perspective_offsets(rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray, cids: list[int],
+                        p: Params) -> np.ndarray:
+    """Projected circle centre minus projected ellipse centre, per circle (px), each at its effective
+    depth (0 for a circle the pose images to no ellipse)."""
+    H = homographies_at(R_from_rvec(rvec), tvec, K, [circle_z(c, p) for c in cids])
+    off = centre_offsets(H, {c: MODEL[c] for c in cids}).reshape(-1, 2)
+    return np.where(np.isfinite(off), off, 0.0)

@@ -1,0 +1,156 @@
+"""What one look at a frame carries from step to step, typed.
+
+A frame gets up to six looks (the tracked pose, the boxes, the boxes turned, then the
+contour search); each look fills a ``Trace`` of its own and keeps here what its later steps
+read: the plane fusion's outcome, the uncertainty, what the tracked pose said about IPPE's
+two solutions. ``Trace.notes`` is written once, from this, when the look is handed back
+(``Look.finish``): notes are for people, never read back by the method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .. import trace as T
+from ..frame import Frame
+from ..params import Params
+from ..track import Prior
+
+GRAY_BLUR_SIGMA_PX = 1.0
+"""Gaussian σ of the gray crop the edges are measured on."""
+
+
+@dataclass
+class Scene:
+    """What every look at one frame shares: the frame, the parameters, the prior, the crop's images."""
+
+    frame: Frame
+    p: Params
+    prior: Prior | None
+    large_px: float | None = None
+    """The DC bores' expected radius at the crop's mean depth, px (None without depth)."""
+    tr0: T.Trace | None = None
+    """The first trace: its crop, stage images and expected radii are every later look's."""
+
+    @cached_property
+    def blurred_gray(self) -> np.ndarray:
+        """The gray crop, smoothed once for every edge measurement of the frame (not kept in the trace)."""
+        assert self.tr0 is not None
+        return cv2.GaussianBlur(self.tr0.images["gray"].astype(np.float32), (0, 0), GRAY_BLUR_SIGMA_PX)
+
+
+@dataclass(frozen=True)
+class PlaneFusion:
+    """What the depth map's face plane made of PnP's pose (``fuse.with_face_plane``).
+
+    Rounded as shown to people; the trust check reads ``disagreement_deg`` as shown.
+    """
+
+    normal: list[float]
+    points: int
+    flange_points: int
+    rms_mm: float
+    sigma_deg: float
+    pnp_sigma_deg: float
+    disagreement_deg: float
+    """Angle between the plane's normal and PnP's, degrees."""
+    distance_gap_mm: float | None
+    """Plane's distance minus PnP's along the face normal; None when the face had no depth."""
+    distance_used: bool
+    moved_deg: float
+    moved_mm: float
+
+    def to_note(self) -> dict[str, Any]:
+        return {"normal": self.normal, "points": self.points, "flange_points": self.flange_points,
+                "rms_mm": self.rms_mm, "sigma_deg": self.sigma_deg, "pnp_sigma_deg": self.pnp_sigma_deg,
+                "disagreement_deg": self.disagreement_deg, "distance_gap_mm": self.distance_gap_mm,
+                "distance_used": self.distance_used, "moved_deg": self.moved_deg, "moved_mm": self.moved_mm}
+
+
+@dataclass
+class Look:
+    """One attempt at the frame's circles and pose: its trace and what its steps pass on."""
+
+    scene: Scene
+    tr: T.Trace
+    match: Any = None
+    """How the circles were first placed (the match, or which shortcut), for the notes."""
+    shortcut_tried: str | None = None
+    """A shortcut that came before this look and was not good enough, and why."""
+    search_tried: str | None = None
+    """When this shortcut's look is reported in place of the search's: what the search gave."""
+    edges: dict[str, Any] | None = None
+    """Per circle id, what its last edge measurement saw (or 'no edge')."""
+    ippe_prior_deg: list[float] | None = None
+    """Angle of each IPPE solution from the prior, best first, when the prior ordered them."""
+    dropped_outliers: list[int] | None = None
+    centre_correction_px: dict[str, list[float]] | None = None
+    plane: PlaneFusion | None = None
+    no_plane: str | None = None
+    """Why no face plane was fitted, when fusion was tried."""
+    ippe: list[tuple[np.ndarray, np.ndarray, float]] = field(default_factory=list)
+    covariance: np.ndarray | None = None
+    """6×6 covariance of (rvec, t_mm) of the pose handed on, after the plane's update."""
+    ambiguity_ratio: float | None = None
+    depth_disagreement_mm: float | None = None
+    judged: bool = False
+    """True once the trust check ran (its two notes are then written, None or not)."""
+
+    @property
+    def frame(self) -> Frame:
+        return self.scene.frame
+
+    @property
+    def p(self) -> Params:
+        return self.scene.p
+
+    @property
+    def prior(self) -> Prior | None:
+        return self.scene.prior
+
+    def centres(self, ids: list[int] | None = None) -> dict[int, np.ndarray]:
+        """Measured image centre (px) of each circle found so far (or of ``ids``), by id."""
+        tr = self.tr
+        return {c: np.array(tr.fits[tr.circles[c]].center) for c in (tr.circles if ids is None else ids)}
+
+    def edge_found(self) -> list[int]:
+        """The circles found on gray-level edges (not only as a contour)."""
+        return [c for c, i in self.tr.circles.items() if self.tr.fits[i].source == "edges"]
+
+    def next_look(self, why: str) -> Look:
+        """A fresh look at the same frame after this one, which ended as ``why``."""
+        tr0 = self.scene.tr0
+        assert tr0 is not None
+        tr = T.Trace(frame=tr0.frame, params=tr0.params, crop=tr0.crop, images=tr0.images, z_mean_mm=tr0.z_mean_mm,
+                     expected_radius_px=tr0.expected_radius_px, timings_ms=dict(self.tr.timings_ms))
+        return Look(self.scene, tr, shortcut_tried=why)
+
+    def finish(self) -> T.Trace:
+        """The trace, its notes written for people from this look's state."""
+        notes: dict[str, Any] = {}
+        prior = self.scene.prior
+        if prior is not None:
+            notes["prior"] = {"R": np.asarray(prior.R).tolist(), "t_mm": np.asarray(prior.t_mm).tolist()}
+        for key, value in (("shortcut_tried", self.shortcut_tried), ("match", self.match),
+                           ("search_tried", self.search_tried), ("edges", self.edges),
+                           ("ippe_prior_deg", self.ippe_prior_deg), ("dropped_outliers", self.dropped_outliers),
+                           ("centre_correction_px", self.centre_correction_px)):
+            if value is not None:
+                notes[key] = value
+        if self.plane is not None or self.no_plane is not None:
+            notes["plane"] = self.plane.to_note() if self.plane is not None else self.no_plane
+        if self.covariance is not None:
+            cov = self.covariance
+            notes["ippe"] = [{"rvec": s[0].tolist(), "t_mm": s[1].tolist(), "rms_px": s[2]} for s in self.ippe]
+            notes["sigma"] = {"t_mm": np.sqrt(np.diag(cov)[3:]).tolist(),
+                              "rot_deg": np.degrees(np.sqrt(np.diag(cov)[:3])).tolist()}
+        if self.judged:
+            notes["ambiguity_ratio"] = self.ambiguity_ratio
+            notes["depth_disagreement_mm"] = self.depth_disagreement_mm
+        self.tr.notes = notes
+        return self.tr

@@ -1,0 +1,91 @@
+"""Whether a pose may be handed on, or is reported as 'untrusted' with its reasons.
+
+A pose is untrusted when its reprojection error is high, its planar ambiguity is unresolved
+with few points, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth,
+a nearly frontal view), it has no face plane and only four centres, or its distance or tilt
+disagrees with the depth map.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .. import trace as T
+from ..frame import Frame, valid_depth
+from ..geometry import R_from_rvec
+from ..model import CIRCLES
+from .solve import Solution, median
+from .state import Look
+
+RING_RADIUS_MM = 17.3
+"""Radius of the face ring sampled for the depth check: the J1772 ring's top, between its bore and its outside."""
+_RING = np.array([[RING_RADIUS_MM * math.cos(a), CIRCLES[10].center_mm[1] + RING_RADIUS_MM * math.sin(a), 0.0]
+                  for a in np.linspace(0, 2 * math.pi, 24, endpoint=False)])
+"""Face points for the depth check, socket frame, mm."""
+PRIOR_RESOLVES_DEG = 3.0
+"""The prior picks IPPE's solution when it is this close to one (and twice as far, plus 1°, from the other)."""
+MIN_DEPTH_SAMPLES = 4
+"""Fewest valid depth samples on the ring for the depth check."""
+
+
+def judge(look: Look, sol: Solution) -> T.Trace:
+    """The look's trace, 'ok' or failed as 'untrusted' with every reason that applies."""
+    tr, frame, p = look.tr, look.frame, look.p
+    rvec, tvec, sols = sol
+    assert tr.pose is not None and look.covariance is not None
+    look.judged = True
+    reasons = []
+    if tr.pose.reprojection_px > p.max_reprojection_px:
+        reasons.append(f"reprojection {tr.pose.reprojection_px:.2f} px > {p.max_reprojection_px:g}")
+    ratio = sols[1][2] / max(sols[0][2], 1e-9) if len(sols) > 1 else math.inf
+    look.ambiguity_ratio = None if math.isinf(ratio) else round(ratio, 3)
+    by_prior = look.ippe_prior_deg
+    resolved_by_prior = bool(by_prior) and by_prior[0] < PRIOR_RESOLVES_DEG and by_prior[1] > 2 * by_prior[0] + 1.0
+    if tr.n_points < 6 and ratio < p.min_ambiguity_ratio and not resolved_by_prior:
+        reasons.append(f"planar ambiguity unresolved with {tr.n_points} centres (ratio {ratio:.2f})")
+    plane = look.plane
+    if plane is not None and p.max_plane_disagreement_deg > 0 and \
+            plane.disagreement_deg > p.max_plane_disagreement_deg:
+        reasons.append(f"depth plane and PnP tilt differ by {plane.disagreement_deg:.1f}°")
+    # no depth, no valid depth on the face, or fusion switched off: nothing but PnP fixed the tilt
+    no_plane = "" if plane is not None else " with no face plane from the depth to check the tilt"
+    if no_plane and tr.n_points < p.min_points_without_depth:
+        reasons.append(f"{tr.n_points} centres{no_plane} (needs {p.min_points_without_depth})")
+    rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
+    if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
+        how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
+        reasons.append(f"rotation uncertain {how}{no_plane}")
+    dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
+    look.depth_disagreement_mm = dz
+    if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:
+        reasons.append(f"depth map disagrees by {dz:+.0f} mm")
+    if reasons:
+        return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
+    tr.status = "ok"
+    return tr
+
+
+def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, frame: Frame) -> float | None:
+    """Median difference (measured − predicted) of the depth on the J1772 ring's top, mm."""
+    if depth is None:
+        return None
+    intr = frame.intrinsics
+    X = _RING @ R_from_rvec(rvec).T + tvec
+    if intr.distorted:
+        uv, _ = cv2.projectPoints(_RING.reshape(-1, 1, 3), rvec.reshape(3, 1), tvec.reshape(3, 1), intr.K,
+                                  intr.dist_array)
+        u, v = uv[:, 0, 0], uv[:, 0, 1]
+    else:  # rectified: the pinhole alone
+        u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
+    u, v = np.round(u).astype(int), np.round(v).astype(int)
+    h, w = depth.shape
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    if not inside.any():
+        return None
+    z = depth[v[inside], u[inside]]
+    ok = valid_depth(z)
+    d = z[ok] - X[inside, 2][ok]
+    return median(d) if len(d) >= MIN_DEPTH_SAMPLES else None
