@@ -12,6 +12,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from .dataset import DatasetError, list_names, read_calibration, read_frame, read_rectangles, read_truth
 from .frame import Frame
 from .params import Params
+from .pipeline import run
 from .trace import error_result
 
 Loaded = tuple[str, "Frame | DatasetError"]
@@ -32,8 +33,6 @@ def load_frames(folder: Path, names: Sequence[str] | None = None) -> list[Loaded
 
 def run_one(name: str, item: "Frame | DatasetError", params: Params) -> dict[str, Any]:
     """The result-contract dict of one loaded frame."""
-    from .pipeline import run
-
     if isinstance(item, DatasetError):
         return error_result(name, str(item))
     return run(item, params).to_result()

@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import itertools
 import math
+import multiprocessing as mp
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import cv2
 import numpy as np
 
+from .batch import load_frames, run_one
 from .metrics import N_CENTRES, centres_detected
 from .model import CIRCLE_IDS
 from .params import Params, field_names
@@ -207,10 +210,6 @@ _LOADED: list = []
 
 def _init_worker(folder: str, names: Sequence[str]) -> None:
     """Per worker: read the training frames once; one OpenCV thread (the workers are the parallelism)."""
-    import cv2
-
-    from .batch import load_frames
-
     cv2.setNumThreads(1)
     _LOADED[:] = load_frames(Path(folder), names)
 
@@ -222,8 +221,6 @@ def _score_cell(task: tuple[int, dict[str, Any], Params]) -> tuple[int, CellScor
 
 def score_loaded(loaded: Sequence, params: Params, values: Mapping[str, Any]) -> CellScore:
     """Run one parameter set on loaded frames and score it."""
-    from .batch import run_one
-
     return score_results(values, [run_one(name, item, params) for name, item in loaded])
 
 
@@ -238,16 +235,12 @@ def run_grid(folder: Path, names: Sequence[str], base: Params, axes: Sequence[Ax
     tasks = [(i, v, base) for i, v in enumerate(cells)]
     out: list[CellScore | None] = [None] * len(cells)
     if jobs <= 1:
-        from .batch import load_frames
-
         loaded = load_frames(Path(folder), names)
         for i, v, b in tasks:
             out[i] = score_loaded(loaded, b.replace(**v), v)
             if progress:
                 progress(1)
         return out  # type: ignore[return-value]
-    import multiprocessing as mp
-
     ctx = mp.get_context("spawn")
     with ctx.Pool(min(jobs, len(cells)), initializer=_init_worker, initargs=(str(folder), list(names))) as pool:
         for i, score in pool.imap_unordered(_score_cell, tasks):

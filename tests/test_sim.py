@@ -301,7 +301,7 @@ def test_render_process_gives_the_same_frames_and_stops_its_child():
     it = iter(SimSource("approach", seed=4, render_process=True))  # endless, left early
     next(it)
     it.close()
-    assert not [c for c in psutil.Process().children() if "ccs_pose.sim.process" in c.cmdline()]
+    assert not [c for c in psutil.Process().children() if "ccs_pose.sim.render_child" in c.cmdline()]
 
 
 def test_render_process_runs_on_one_thread():
@@ -311,7 +311,7 @@ def test_render_process_runs_on_one_thread():
     it = iter(SimSource("approach", seed=4, render_process=True))
     next(it)  # a frame rendered: numpy and OpenCV are loaded and have run
     try:
-        child, = [c for c in psutil.Process().children() if "ccs_pose.sim.process" in c.cmdline()]
+        child, = [c for c in psutil.Process().children() if "ccs_pose.sim.render_child" in c.cmdline()]
         assert child.num_threads() == 1
     finally:
         it.close()
@@ -321,7 +321,7 @@ def test_render_process_that_dies_ends_the_sim_source_cleanly(monkeypatch):
     from ccs_pose.sim import process
     from ccs_viz.sources import open_source
 
-    monkeypatch.setattr(process, "__name__", "ccs_pose.sim.no_such_module")  # the child cannot start
+    monkeypatch.setattr(process, "CHILD", "ccs_pose.sim.no_such_module")  # the child cannot start
     with open_source("sim", frames=5, seed=1) as src:
         got = list(src)
     assert got == [] and "render process ended unexpectedly" in src.end_reason

@@ -10,7 +10,7 @@ small fields; the parent copies them out (about 1 ms) and hands the slot back. F
 rendered from seed ``[seed, i]`` either way, so the bytes are identical to an in-process
 ``SimSource``.
 
-The child is a fresh interpreter (``python -m ccs_pose.sim.process``), not a fork: the
+The child is a fresh interpreter (``python -m ccs_pose.sim.render_child``), not a fork: the
 parent may already run Rerun's encoder threads, and forking a process with threads
 running is unsafe; unlike multiprocessing's "spawn" it does not re-import the caller's
 ``__main__``. The two talk over the child's stdin and stdout: slot numbers one way,
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import os
 import pickle
-import signal
 import struct
 import subprocess
 import sys
@@ -40,6 +39,8 @@ class RenderProcessError(RuntimeError):
 
 SLOTS = 3
 """Frames in flight: one being rendered, one waiting, one being copied out."""
+CHILD = "ccs_pose.sim.render_child"
+"""The module the child process runs (its side of the protocol below)."""
 
 
 def frames_in_process(spec: dict[str, Any], width: int, height: int, *, slots: int = SLOTS) -> Iterator[Frame]:
@@ -51,15 +52,15 @@ def frames_in_process(spec: dict[str, Any], width: int, height: int, *, slots: i
     """
     img_bytes = height * width * 3
     mems = [shared_memory.SharedMemory(create=True, size=img_bytes + height * width * 4) for _ in range(slots)]
-    child = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+    child = subprocess.Popen([sys.executable, "-m", CHILD], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                              env=_one_core_env())
     assert child.stdin is not None and child.stdout is not None
     try:
-        _send(child.stdin, (spec, [m.name for m in mems], width, height))
+        send(child.stdin, (spec, [m.name for m in mems], width, height))
         for k in range(slots):
-            _send(child.stdin, k)
+            send(child.stdin, k)
         while True:
-            msg = _recv(child.stdout)
+            msg = recv(child.stdout)
             if msg is None:
                 return
             if isinstance(msg, str):
@@ -94,18 +95,18 @@ def _one_core_env() -> dict[str, str]:
 def _give_back(pipe: BinaryIO, k: int) -> None:
     """Return slot k to the child; a child that already finished its frames has no use for it."""
     try:
-        _send(pipe, k)
+        send(pipe, k)
     except BrokenPipeError:
         pass  # the next read says whether it ended normally or not
 
 
-def _send(pipe: BinaryIO, obj: Any) -> None:
+def send(pipe: BinaryIO, obj: Any) -> None:
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     pipe.write(struct.pack("<I", len(data)) + data)
     pipe.flush()
 
 
-def _recv(pipe: BinaryIO) -> Any:
+def recv(pipe: BinaryIO) -> Any:
     head = pipe.read(4)
     if len(head) < 4:
         raise EOFError
@@ -128,70 +129,3 @@ def _shutdown(child: subprocess.Popen) -> None:
     except subprocess.TimeoutExpired:
         child.kill()
         child.wait()
-
-
-def _render_loop() -> None:
-    """Child: wait for a free slot, render into it, announce it; stop when stdin closes."""
-    import cv2
-
-    from .source import SimSource
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes our stdin
-    cv2.setNumThreads(1)  # the parent's pipeline has the other core
-    inp, out = sys.stdin.buffer, sys.stdout.buffer
-    sys.stdout = sys.stderr  # nothing but messages on the pipe
-    try:
-        spec, names, width, height = _recv(inp)
-    except EOFError:
-        return
-    mems = [_attach(n) for n in names]
-    img_bytes = height * width * 3
-    views = [(np.frombuffer(m.buf, np.uint8, img_bytes).reshape(height, width, 3),
-              np.frombuffer(m.buf, np.float32, width * height, offset=img_bytes).reshape(height, width)) for m in mems]
-    taken: list[int] = []
-
-    def free_slot() -> tuple[np.ndarray, np.ndarray]:
-        """Wait for a slot the parent has handed back; the next frame is rendered straight into it."""
-        taken.append(_recv(inp))
-        return views[taken[-1]]
-
-    try:
-        for frame in SimSource(**spec).frames_into(free_slot):
-            fields = {"name": frame.name, "intrinsics": frame.intrinsics, "rects": frame.rects, "index": frame.index,
-                      "timestamp_s": frame.timestamp_s, "truth": frame.truth}
-            has_depth = frame.depth_mm is not None
-            # its arrays are views of the slot: none may be left when the segments close, even
-            # when the parent has stopped reading and the send below breaks
-            del frame
-            _send(out, (taken.pop(), fields, has_depth))
-        _send(out, None)
-    except (EOFError, BrokenPipeError):
-        pass  # the parent stopped reading
-    except Exception as e:  # noqa: BLE001 - reported to the parent as one line
-        try:
-            _send(out, f"{type(e).__name__}: {e}")
-        except (BrokenPipeError, OSError):
-            pass
-    finally:
-        views.clear()  # the arrays over the segments go first, or closing them fails
-        for m in mems:
-            try:
-                m.close()
-            except BufferError:
-                pass  # a frame still held by a traceback: the exit unmaps it anyway
-
-
-def _attach(name: str) -> shared_memory.SharedMemory:
-    """Open the parent's segment without letting this process's resource tracker unlink it at exit.
-
-    (Python < 3.13 registers every attached segment as if this process owned it.)
-    """
-    from multiprocessing import resource_tracker
-
-    mem = shared_memory.SharedMemory(name=name)
-    resource_tracker.unregister(mem._name, "shared_memory")  # type: ignore[attr-defined]
-    return mem
-
-
-if __name__ == "__main__":
-    _render_loop()

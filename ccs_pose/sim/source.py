@@ -12,6 +12,7 @@ import numpy as np
 from ..frame import Frame
 from .car import N_CARS
 from .config import SceneConfig
+from .process import frames_in_process
 from .render import Buffers, render
 from .trajectory import Pose, approach, random_poses, thesis_protocol
 
@@ -75,8 +76,6 @@ class SimSource:
     def _rendered(self) -> Iterator[Frame]:
         """Frames as fast as they render, here or in the render process."""
         if self.render_process:
-            from .process import frames_in_process
-
             spec = {"trajectory": self.trajectory, "frames": self._limit(), "seed": self.seed, "config": self.config,
                     "fps": self.fps, "approach_frames": self.approach_frames}
             yield from frames_in_process(spec, self.config.width, self.config.height)
