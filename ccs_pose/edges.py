@@ -19,6 +19,16 @@ import numpy as np
 
 HIDDEN_SIDE_COS = -0.2
 """Rays are cast only where the normal points at least this much away from a hidden side."""
+WINDOW_BASE_PX = 1.5
+"""Each ray searches ±(this + window × minor axis) around the predicted rim."""
+TRIM_SIGMAS, TRIM_FLOOR_PX, TRIM_ROUNDS = 3.0, 0.25, 3
+"""Edge points farther than this many robust σ (but at least the floor) from the fit are
+dropped and the fit repeated, at most this many times."""
+MAD_TO_SIGMA = 1.4826
+"""Median absolute deviation → σ of a normal distribution."""
+VOTE_WIDTH, PEAK_WIDTH = 0.35, 0.6
+"""Widths (fractions of the half window) of the along-ray weights favouring the prediction:
+for the polarity vote, and for picking the edge's peak."""
 
 
 @dataclass(frozen=True)
@@ -165,7 +175,8 @@ def _clear_of_border(c: np.ndarray, axes: np.ndarray, half_window: np.ndarray, s
 def _weights(n_samples: int) -> tuple[np.ndarray, np.ndarray]:
     """Along-ray weights favouring the prediction: squared, for the polarity vote; and for picking the peak."""
     u = np.linspace(-1, 1, n_samples)
-    return (np.exp(-0.5 * (u / 0.35) ** 2).astype(np.float32) ** 2, np.exp(-0.5 * (u / 0.6) ** 2).astype(np.float32))
+    return (np.exp(-0.5 * (u / VOTE_WIDTH) ** 2).astype(np.float32) ** 2,
+            np.exp(-0.5 * (u / PEAK_WIDTH) ** 2).astype(np.float32))
 
 
 def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list[tuple],
@@ -198,7 +209,7 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
     angles = np.array([p[2] for p in predictions], float)
     P, N, radial = _rays(centers, axes, angles, n_rays)
-    half_window = 1.5 + window * axes.min(axis=1)
+    half_window = WINDOW_BASE_PX + window * axes.min(axis=1)
     s, ok = _edge_offsets(gray, origin, P, N, half_window, polarity, n_samples, min_contrast,
                           _clear_of_border(centers - np.asarray(origin, float), axes, half_window, gray.shape))
     cast = np.ones(ok.shape, bool)
@@ -218,15 +229,15 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     G = _normal_products(At, s)
     sel, count, each = ok, ok.sum(axis=1), np.arange(m)
     # fit, then trim at 3 robust σ (MAD) and refit, up to three times: a neighbour's edge must not drag the rim
-    for trim in range(4):
+    for trim in range(TRIM_ROUNDS + 1):
         x = _weighted_lstsq(G, sel)
         res = np.matmul(x[:, None, :], At)[:, 0] - s
-        if trim == 3:
+        if trim == TRIM_ROUNDS:
             break
         ares = np.abs(res)
         med = np.sort(np.where(sel, ares, np.inf), axis=1)[each, np.maximum(count - 1, 0) // 2]
-        sigma = 1.4826 * np.where(count > 0, med, 0.0)
-        new = ok & (ares < np.maximum(3.0 * sigma, 0.25)[:, None])
+        sigma = MAD_TO_SIGMA * np.where(count > 0, med, 0.0)
+        new = ok & (ares < np.maximum(TRIM_SIGMAS * sigma, TRIM_FLOOR_PX)[:, None])
         if not (new ^ sel).any():
             break  # x and res are already those of the final selection
         sel, count = new, new.sum(axis=1)

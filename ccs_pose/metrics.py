@@ -34,7 +34,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .geometry import R_from_rvec, robot_from_pose, rotation_angle_deg, rotation_from_euler_deg
+from .geometry import R_from_rvec, pose_from_robot, robot_from_pose, rotation_angle_deg
 from .model import CIRCLE_IDS, centre_index_of
 
 POSITION_AXES = ("x", "y", "z")
@@ -178,8 +178,7 @@ def _predicted_pose(result: Mapping[str, Any]) -> tuple[dict[str, float], np.nda
             R = R_from_rvec(R)
         t = np.asarray(pose["t_mm"], dtype=np.float64).ravel()
     else:
-        R = rotation_from_euler_deg(robot["pitch"], robot["yaw"], robot["roll"])
-        t = np.array([robot["y"], robot["z"], robot["x"]], dtype=np.float64)
+        R, t = pose_from_robot(robot)
     return (dict(robot) if robot is not None else robot_from_pose(R, t)), R, t
 
 

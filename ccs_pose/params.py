@@ -71,6 +71,35 @@ class Params:
     """Robust: 1 = re-measure every circle on sub-pixel gray-level edges around its predicted ellipse."""
     min_edge_support: float = 0.6
     """Robust: share of rays that must find the edge for a model-guided circle to count."""
+    edge_min_contrast: float = 3.0
+    """Robust: smallest gradient (gray levels per px) that counts as a rim's edge."""
+    edge_min_contrast_last_look: float = 2.0
+    """Robust: the same in the last look, from the face plane's pose, when too few centres were
+    found otherwise: that pose predicts the rims to a pixel or so, and the frame has nothing left
+    to lose (dark sleeve holes in a dark face under glare stay under the usual threshold)."""
+    edge_rays: int = 96
+    """Robust: rays cast per circle (the shroud keeps about a quarter of them, between its sleeves)."""
+    edge_rays_first_look: int = 16
+    """Robust: rays per circle in the first look from the detector's boxes, which only places the
+    pattern (every circle is measured again from the pose it gives)."""
+    edge_max_rms_px: float = 0.6
+    """Robust: a rim measured on edges counts only when its RMS edge distance is below this."""
+    edge_max_size_change: float = 0.25
+    """Robust: ... and its size within this fraction of the predicted ellipse's."""
+    outlier_factor: float = 4.0
+    """Robust: a correspondence is an outlier when its reprojection error (in its circle's own
+    scatter) exceeds this many times the median ..."""
+    outlier_min_px: float = 0.75
+    """Robust: ... and this many pixels."""
+    max_outliers: int = 2
+    """Robust: most correspondences dropped as outliers (only while more than four remain)."""
+    plane_pose_tol_mm: float = 2.0
+    """Robust: how far a centre met on the face plane may lie from where the others put it (half a
+    pixel of centre noise is 0.3 mm at 450 mm; a centre taken from a neighbour's edge is often 3 mm off)."""
+    depth_distance_gate_sigma: float = 3.0
+    """Robust: the face plane's distance is fused only within this many combined σ of PnP's."""
+    pair_size_tol: float = 0.45
+    """Robust: size tolerance of the DC-pair fallback match (a pin's contour often runs round its halo)."""
     correct_centres: int = 1
     """Robust: 1 = correct ellipse centres for perspective with the current pose."""
     max_reprojection_px: float = 1.5
@@ -251,6 +280,22 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
+    for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",
+                 "depth_distance_gate_sigma"):
+        if not getattr(p, name) > 0:
+            yield f"{name} must be > 0, got {getattr(p, name)}"
+    for name in ("edge_rays", "edge_rays_first_look"):
+        if not 8 <= getattr(p, name) <= 720:
+            yield f"{name} must be within 8..720, got {getattr(p, name)}"
+    for name in ("edge_max_size_change", "pair_size_tol"):
+        if not 0 < getattr(p, name) < 1:
+            yield f"{name} must be in (0, 1), got {getattr(p, name)}"
+    if not p.outlier_factor > 1:
+        yield f"outlier_factor must be > 1, got {p.outlier_factor}"
+    if p.outlier_min_px < 0:
+        yield f"outlier_min_px must be >= 0, got {p.outlier_min_px}"
+    if not 0 <= p.max_outliers <= 4:
+        yield f"max_outliers must be within 0..4, got {p.max_outliers}"
     if p.max_depth_disagreement_mm < 0:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
     if not 4 <= p.min_points_without_depth <= 8:

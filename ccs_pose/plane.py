@@ -29,6 +29,8 @@ import cv2
 import numpy as np
 
 from .frame import Intrinsics, valid_depth
+from .geometry import to_pixels
+from .model import CIRCLES
 
 
 def _annulus(cx: float, cy: float, r0: float, r1: float, n: int) -> np.ndarray:
@@ -37,8 +39,16 @@ def _annulus(cx: float, cy: float, r0: float, r1: float, n: int) -> np.ndarray:
     return np.array([[cx + r * math.cos(t), cy + r * math.sin(t), 0.0] for r in rr for t in a])
 
 
-FACE_POINTS_MM = np.vstack([_annulus(0.0, -1.76, 16.8, 18.5, 48), _annulus(-12.67, 39.79, 10.4, 12.0, 32),
-                            _annulus(12.67, 39.79, 10.4, 12.0, 32)])
+SHROUD_XY, DC_XY = CIRCLES[10].center_mm, (CIRCLES[1].center_mm, CIRCLES[2].center_mm)
+"""Centres of the J1772 shroud and of the two DC bores, socket frame, mm (``model``)."""
+RING_FACE_MM, BOSS_FACE_MM = (16.8, 18.5), (10.4, 12.0)
+"""Radii between which the face is sampled: the top of the J1772 ring round the shroud, and the
+DC boss round each bore (clear of the rims and of the ring's outer edge)."""
+RING_HULL_MM, BOSS_HULL_MM = 25.0, 15.7
+"""Radii of the inlet body standing on the flange: round the shroud, and round each bore."""
+
+FACE_POINTS_MM = np.vstack([_annulus(*SHROUD_XY, *RING_FACE_MM, 48),
+                            *(_annulus(*xy, *BOSS_FACE_MM, 32) for xy in DC_XY)])
 """Points of the socket frame on the face (z = 0) away from every bore's rim."""
 
 FLANGE_Z_MM = 8.0
@@ -50,8 +60,9 @@ def _flange_points(step: float = 2.5, margin: float = 4.0, clear: float = 5.0) -
     inside its edge and ``clear`` outside a hull round the inlet body that stands on it (the
     shroud ring taken 6 mm wider, the DC boss 3 mm: the modelled inlet's web is 3 mm wider than
     both), and away from its screws."""
-    ring = [(0.0 + 25.0 * math.cos(a), -1.76 + 25.0 * math.sin(a)) for a in np.linspace(0, 2 * np.pi, 48)]
-    boss = [(x + 15.7 * math.cos(a), 39.79 + 15.7 * math.sin(a)) for x in (-12.67, 12.67)
+    ring = [(SHROUD_XY[0] + RING_HULL_MM * math.cos(a), SHROUD_XY[1] + RING_HULL_MM * math.sin(a))
+            for a in np.linspace(0, 2 * np.pi, 48)]
+    boss = [(x + BOSS_HULL_MM * math.cos(a), y + BOSS_HULL_MM * math.sin(a)) for x, y in DC_XY
             for a in np.linspace(0, 2 * np.pi, 24)]
     body = cv2.convexHull(np.array(ring + boss, np.float32))
     keep = []
@@ -198,15 +209,7 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
 
     Rows, not points: each step is then one long vector operation (the same arithmetic per point).
     """
-    P = _SAMPLES_MM if flange else FACE_POINTS_MM
-    if intr.distorted:
-        uv, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
-                                  np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
-        u, v = uv[:, 0, 0], uv[:, 0, 1]
-    else:  # rectified (ZED, RealSense, the simulator): the pinhole alone
-        R = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
-        X = R @ (_SAMPLES_T if flange else _FACE_T) + np.reshape(tvec, (3, 1))
-        u, v = X[0] / X[2] * intr.fx + intr.cx, X[1] / X[2] * intr.fy + intr.cy
+    u, v, _ = to_pixels(_SAMPLES_T if flange else _FACE_T, rvec, tvec, intr)
     pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
     img_h, img_w = depth_mm.shape
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)

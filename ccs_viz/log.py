@@ -17,6 +17,7 @@ import numpy as np
 
 from ccs_pose import __version__
 from ccs_pose.frame import Frame, Rect, Rectangles
+from ccs_pose.geometry import robot_position
 from ccs_pose.model import CIRCLE_IDS, CIRCLES, circle_points_mm
 from ccs_pose.params import Params
 from ccs_pose.trace import Trace
@@ -542,8 +543,7 @@ def log_track(rec: Any, state: Any) -> None:
                                         mat3x3=np.asarray(state.R, np.float64)), rr.TransformAxes3D(axis_length=0.02))
     for k, path in paths.TRACKED.items():
         rec.log(path, rr.Scalars(float(state.robot[k])))
-    # robot x, y, z are camera z, x, y
-    for k, v in zip(("x", "y", "z"), (state.sigma_t_mm[2], state.sigma_t_mm[0], state.sigma_t_mm[1])):
+    for k, v in robot_position(state.sigma_t_mm).items():
         rec.log(paths.TRACK_SIGMA[k], rr.Scalars(float(v)))
 
 

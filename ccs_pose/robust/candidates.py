@@ -22,8 +22,6 @@ from ..stages import timed
 from .boxes import box_hypothesis
 from .state import Look
 
-PAIR_SIZE_TOL = 0.45
-"""The DC-pair fallback's size tolerance: a pin's contour often runs round its bright halo."""
 MAX_FIT_AXIS_RATIO = 0.99
 """The fits' own axis-ratio gate, left open: ``gate`` judges the ratio on ``candidate_axis_ratio``."""
 SMALLEST_RADIUS_FACTOR, LARGEST_RADIUS_FACTOR = 0.7, 1.35
@@ -73,7 +71,7 @@ def _match(cands: list[Candidate], p: Params, large_px: float | None) -> Match |
         # (seeded by the bores or their pins only: two junk candidates that happen to fit
         # another pair would otherwise outscore the bores)
         pair = match(cands, large_px, tol=p.match_tol, min_distinct=2, anchors=((1, 2), (3, 4)),
-                     size_tol=PAIR_SIZE_TOL)
+                     size_tol=p.pair_size_tol)
         if pair is not None and all(pair.circles.keys() & set(src) for src in CENTRE_SOURCES[:2]):
             m = pair
     return m

@@ -10,9 +10,6 @@ from ..geometry import R_from_rvec, rotation_angle_deg
 from ..plane import fit_face_plane, tilt_sigma, update_with_plane
 from .state import Look, PlaneFusion
 
-DISTANCE_GATE_SIGMA = 3.0
-"""The face plane's distance is fused only within this many σ of PnP's."""
-
 
 def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
                     cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -30,7 +27,7 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
     R = R_from_rvec(rvec)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
-                           p.depth_plane_sigma_mm, DISTANCE_GATE_SIGMA)
+                           p.depth_plane_sigma_mm, p.depth_distance_gate_sigma)
     gap_mm = round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None  # None: no face depth
     look.plane = PlaneFusion(
         normal=plane.normal.round(6).tolist(), points=plane.n_points, flange_points=plane.n_flange,

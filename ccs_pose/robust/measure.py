@@ -25,22 +25,11 @@ from .solve import Solution, solve
 from .state import Look
 from .tilt import plane_pose
 
-EDGE_CONTRAST = 3.0
-"""Smallest gradient (gray levels per px) that counts as a rim's edge."""
-LAST_LOOK_CONTRAST = 2.0
-"""... in the last look, from the face plane's pose, when too few centres were found otherwise:
-the pose predicts the rims to a pixel or so, and the frame has nothing left to lose (dark
-sleeve holes in a dark face under glare, seen from 400 mm, stay under the usual threshold)."""
-N_RAYS = 96
-"""Rays per circle: the shroud keeps about a quarter of them between the sleeves."""
 NEEDS_POSE = (3, 4, 10)
 """Left out of the boxes' first look, as they need the pose: the pins at their depth and on
 their free side, the shroud between its sleeves."""
 WIDE_LOOK = (1, 2, 7, 9)
 """Looked for again, farther out, when the boxes' first look found fewer than two centres."""
-FIRST_LOOK_RAYS = 16
-"""Rays per circle for the first look from the detector's boxes (every circle is measured again
-from the pose it gives)."""
 SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
 """Rays this close to a sleeve hole's rim are not cast on the shroud's: the sleeve's tube wall
 (2 mm around the small holes, 2.5 mm around the medium ones on a CCS1 inlet, merged with the
@@ -53,8 +42,6 @@ WIDE_WINDOW, WIDE_REACH = 0.45, 0.5
 """... for the wide look, when the boxes were too far off."""
 NARROW_WINDOW = 0.05
 """... for the last look from a PnP pose, which predicts to a fraction of a pixel."""
-MAX_SIZE_CHANGE, MAX_RIM_RMS_PX = 0.25, 0.6
-"""A measured rim counts when its size is within this fraction of the prediction's and its RMS edge distance below this."""
 PIN_SIDE_MIN_PX = 0.5
 """A pin's cylinder hides one side of its rim when its axis runs at least this far across the image."""
 
@@ -74,7 +61,7 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
         look_from = (look.prior.R, look.prior.t_mm)
     first_pred = (predict.from_map(H) if look_from is None else
                   predict.at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), look.frame.intrinsics.K, p))
-    remeasure(look, first_pred, first, n_rays=FIRST_LOOK_RAYS if from_boxes else N_RAYS)
+    remeasure(look, first_pred, first, n_rays=p.edge_rays_first_look if from_boxes else p.edge_rays)
     if from_boxes and distinct_centres(look.edge_found()) < 2:
         # the boxes were too far off for the narrow look (their corners jitter by pixels):
         # the large circles again, over twice the distance
@@ -84,7 +71,7 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
         if len(found) == 1:  # one circle found shows how far the boxes put everything off
             off = look.centres(found)[found[0]] - first_pred[found[0]].centre
             first_pred = {c: v.moved(off) for c, v in first_pred.items()}
-            remeasure(look, first_pred, [c for c in first if c not in found], n_rays=FIRST_LOOK_RAYS)
+            remeasure(look, first_pred, [c for c in first if c not in found], n_rays=p.edge_rays_first_look)
     for _ in range(2):  # too few for PnP: a map fitted to what was found predicts the rest better
         found = look.edge_found()
         if not 2 <= distinct_centres(found) < p.min_points:
@@ -104,7 +91,7 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
         pose = plane_pose(look.frame, p, look.centres(use))
         if pose is not None:
             remeasure(look, predict.at_depth(*pose, look.frame.intrinsics.K, p), [c for c in MODEL if c not in found],
-                      min_contrast=LAST_LOOK_CONTRAST)
+                      min_contrast=p.edge_min_contrast_last_look)
 
 
 def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
@@ -127,10 +114,11 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     return sol
 
 
-def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int = N_RAYS,
-              reach: float = REACH, min_contrast: float = EDGE_CONTRAST) -> bool:
+def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int | None = None,
+              reach: float = REACH, min_contrast: float | None = None) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
 
+    n_rays, min_contrast: the parameters' ``edge_rays``, ``edge_min_contrast`` unless given.
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
     ``tr.circles``; what each edge measurement saw goes to ``look.edges``.
     """
@@ -144,8 +132,8 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = _measure(look.scene.blurred_gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window, n_rays,
-                     min_contrast)
+    found = _measure(look.scene.blurred_gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
+                     n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast)
     added = False
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid].ellipse
@@ -154,7 +142,7 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
             continue
         off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
-        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < MAX_SIZE_CHANGE and mres.rms_px < MAX_RIM_RMS_PX
+        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < p.edge_max_size_change and mres.rms_px < p.edge_max_rms_px
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if not ok:
@@ -171,7 +159,7 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-             p: Params, window: float, n_rays: int = N_RAYS, min_contrast: float = EDGE_CONTRAST) -> list:
+             p: Params, window: float, n_rays: int, min_contrast: float) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8

@@ -23,10 +23,6 @@ from .state import Look
 CENTRE_SCATTER = {10: 1.5}
 """How much more a circle's centre scatters than a whole rim's: the shroud is measured on a
 quarter of its rim (between the sleeves), so its centre is about 1.5 times less certain."""
-MAX_DROPPED = 2
-"""Most correspondences dropped as outliers, and only while more than four remain."""
-OUTLIER_FACTOR, OUTLIER_MIN_PX = 4.0, 0.75
-"""A correspondence stands out when its error exceeds this many times the median and this many px."""
 
 Solution = tuple[np.ndarray, np.ndarray, list]
 """(rvec, tvec, IPPE's solutions best first, each (rvec, tvec, rms px))."""
@@ -86,8 +82,8 @@ def solve(look: Look, rounds: int = 2) -> Solution | None:
                 look.ippe_prior_deg = [round(rotation_angle_deg(R_from_rvec(s[0]), prior.R), 3) for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
         rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
-        worst = _outlier(uv, obj, intr, rvec, tvec, cids)
-        if worst is not None and len(ks) > 4 and len(dropped) < MAX_DROPPED:
+        worst = _outlier(uv, obj, intr, rvec, tvec, cids, p)
+        if worst is not None and len(ks) > 4 and len(dropped) < p.max_outliers:
             dropped.append(cids[worst])
             keep = [j for j in range(len(ks)) if j != worst]
             ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
@@ -107,13 +103,13 @@ def solve(look: Look, rounds: int = 2) -> Solution | None:
     return rvec, tvec, sols
 
 
-def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int]) -> int | None:
-    """Index of a correspondence whose reprojection error stands out (> 4× the median and > 0.75 px),
-    each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
+def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params) -> int | None:
+    """Index of a correspondence whose reprojection error stands out (``outlier_factor`` times the
+    median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
     d = reprojection(obj, rvec, tvec, intr) - uv
     err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
     j = int(np.argmax(err))
-    return j if err[j] > max(OUTLIER_FACTOR * median(err), OUTLIER_MIN_PX) else None
+    return j if err[j] > max(p.outlier_factor * median(err), p.outlier_min_px) else None
 
 
 def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:

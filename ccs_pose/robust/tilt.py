@@ -20,9 +20,6 @@ from ..plane import aim_face_plane, align_normal, tangent_basis
 from .predict import circle_z
 from .solve import select_centres
 
-PLANE_POSE_TOL_MM = 2.0
-"""How far a centre met on the face plane may lie from where the others put it (half a pixel
-of centre noise is 0.3 mm at 450 mm; a centre taken from a neighbour's edge is often 3 mm off)."""
 TILT_SETTLED_DEG = 3.0
 """The face plane is sampled again from the tilted pose while the tilt still moves more than this."""
 
@@ -67,7 +64,7 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
     round) are predicted several pixels off on a steep face and their edges are missed.
     The face plane gives the tilt; each centre's ray meets the plane (a pin's at its depth
     below it), and the points' layout in the plane gives the roll and the position; a centre
-    that does not fit that layout (``PLANE_POSE_TOL_MM``) is left out.
+    that does not fit that layout (``Params.plane_pose_tol_mm``) is left out.
     centres: measured image centres by circle id, at least two distinct centres. None when
     there is no depth, no plane, or no two centres that agree.
     """
@@ -104,7 +101,7 @@ def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple
         res = np.full(len(X), np.inf)
         res[keep] = np.hypot(c * mk[:, 0] - s * mk[:, 1] - q[:, 0], s * mk[:, 0] + c * mk[:, 1] - q[:, 1])
         worst = int(np.argmax(np.where(keep, res, -1.0)))
-        if res[worst] <= PLANE_POSE_TOL_MM:
+        if res[worst] <= p.plane_pose_tol_mm:
             break
         if keep.sum() <= 2:
             return None

@@ -10,21 +10,20 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
 from .. import trace as T
 from ..frame import Frame, valid_depth
-from ..geometry import R_from_rvec
+from ..geometry import to_pixels
 from ..model import CIRCLES
 from .solve import Solution, median
 from .state import Look
 
 RING_RADIUS_MM = 17.3
 """Radius of the face ring sampled for the depth check: the J1772 ring's top, between its bore and its outside."""
-_RING = np.array([[RING_RADIUS_MM * math.cos(a), CIRCLES[10].center_mm[1] + RING_RADIUS_MM * math.sin(a), 0.0]
-                  for a in np.linspace(0, 2 * math.pi, 24, endpoint=False)])
-"""Face points for the depth check, socket frame, mm."""
+_RING_ROWS = np.array([[RING_RADIUS_MM * math.cos(a), CIRCLES[10].center_mm[1] + RING_RADIUS_MM * math.sin(a), 0.0]
+                       for a in np.linspace(0, 2 * math.pi, 24, endpoint=False)]).T
+"""Face points for the depth check, socket frame, mm, as rows (x, y, z)."""
 PRIOR_RESOLVES_DEG = 3.0
 """The prior picks IPPE's solution when it is this close to one (and twice as far, plus 1°, from the other)."""
 MIN_DEPTH_SAMPLES = 4
@@ -72,14 +71,7 @@ def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, fr
     """Median difference (measured − predicted) of the depth on the J1772 ring's top, mm."""
     if depth is None:
         return None
-    intr = frame.intrinsics
-    X = _RING @ R_from_rvec(rvec).T + tvec
-    if intr.distorted:
-        uv, _ = cv2.projectPoints(_RING.reshape(-1, 1, 3), rvec.reshape(3, 1), tvec.reshape(3, 1), intr.K,
-                                  intr.dist_array)
-        u, v = uv[:, 0, 0], uv[:, 0, 1]
-    else:  # rectified: the pinhole alone
-        u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
+    u, v, z_pred = to_pixels(_RING_ROWS, rvec, tvec, frame.intrinsics)
     u, v = np.round(u).astype(int), np.round(v).astype(int)
     h, w = depth.shape
     inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
@@ -87,5 +79,5 @@ def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, fr
         return None
     z = depth[v[inside], u[inside]]
     ok = valid_depth(z)
-    d = z[ok] - X[inside, 2][ok]
+    d = z[ok] - z_pred[inside][ok]
     return median(d) if len(d) >= MIN_DEPTH_SAMPLES else None

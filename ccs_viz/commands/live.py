@@ -16,9 +16,8 @@ from ccs_pose.source import SourceError
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options
 from ..sinks import options_from, sink_options
+from ..sources import KINDS
 from ..threads import set_opencv_threads
-
-KINDS = ("sim", "zed", "realsense", "folder", "video")
 
 
 @click.command("live")
