@@ -1,4 +1,4 @@
-"""Dataset folders in the thesis's file format (shared DATASET.md).
+"""Dataset folders in the thesis's file format (docs/data-format.md).
 
 DATASET/
   calibration.json            dict {fx, fy, cx, cy, dist} or list [fx, fy, cx, cy, k1, k2, p1, p2, k3]

@@ -1,6 +1,6 @@
 """The socket detector: a YOLOv8 ONNX export that finds the upper (J1772) and lower (DC) boxes.
 
-The thesis trains a YOLOv8 network to put two rectangles around the socket (SOCKET.md,
+The thesis trains a YOLOv8 network to put two rectangles around the socket (docs/socket-model.md,
 "The detector's two rectangles"); the pipeline only looks for ellipses inside them. This
 module runs such a network exported to ONNX (``yolo export format=onnx``) without the
 ultralytics package, through onnxruntime or OpenCV's DNN module.

@@ -106,8 +106,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     Sx += P0[:, :, 0, None]
     Sy = np.multiply(offs, N32[:, :, 1, None])
     Sy += P0[:, :, 1, None]
-    # one long row where OpenCV allows it (< 32767 columns): remap pays per row, and 13-sample rows
-    # cost it 1.5-2.5 times as much (the same bilinear values)
+    # one long row where OpenCV allows it (< 32767 columns): remap pays per row (the same bilinear values)
     shape = (1, Sx.size) if Sx.size < _REMAP_MAX_COLS else (m * n_rays, n_samples)
     prof = cv2.remap(gray, Sx.reshape(shape), Sy.reshape(shape), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     inside = True if all_inside else _segments_inside(Sx, Sy, gray.shape[1] - 1, gray.shape[0] - 1)
@@ -187,8 +186,7 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     """Re-measure the centres (and scale) of ellipses whose shape the pose predicts.
 
     A free ellipse fit to the edge points drifts where neighbours' edges, lit chamfers or
-    the visible walls of a bore disturb part of the rim (measured on simulated scenes:
-    0.8 px against 1.1 px RMS for a free fit). Here the shape (axis ratio, angle) is the
+    the visible walls of a bore disturb part of the rim. Here the shape (axis ratio, angle) is the
     prediction's, and only the centre shift δ and a scale κ are estimated, by least
     squares over the rays, ``s_i = n_i·δ + κ (p_i − c)·n_i``, trimmed at 3 robust σ.
 

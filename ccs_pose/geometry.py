@@ -1,6 +1,6 @@
 """Rotations and the robot frame, stated once.
 
-Camera frame: OpenCV's (x right, y down, z forward). Socket frame: SOCKET.md (x right,
+Camera frame: OpenCV's (x right, y down, z forward). Socket frame: docs/socket-model.md (x right,
 y down, z into the face). Robot (xArm 5 TCP) frame, thesis Listing A.5:
 x_rob = t_z (towards the socket), y_rob = t_x, z_rob = t_y; roll about the optical axis
 (camera z), pitch about camera x, yaw about camera y, from R = Rz(roll) Ry(yaw) Rx(pitch)

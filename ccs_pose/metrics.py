@@ -2,7 +2,7 @@
 
 Inputs are plain dicts, so a result file written months ago scores the same as a fresh run:
 
-- a *result* is one line of the result contract (shared DATASET.md): ``status``, ``circles``
+- a *result* is one line of the result contract (docs/data-format.md): ``status``, ``circles``
   ``{id: {center, axes, ...}}``, ``n_points``, ``centres``, ``robot``, ``pose``, ``failure``;
 - a *truth* is ``gt/NAME.json``: ``R``, ``t_mm`` (socket → camera), ``condition`` and, from
   the simulator, ``circles_px`` (the true projection of each circle id's 3-D centre).

@@ -62,8 +62,6 @@ CENTRES_MM: np.ndarray = np.array(
 )
 """(8, 3) PnP object points in the socket frame, mm."""
 
-UPPER_IDS = (5, 6, 7, 8, 9, 10)
-"""Circles inside the detector's upper (J1772) rectangle."""
 LOWER_IDS = (1, 2, 3, 4)
 """Circles inside the detector's lower (DC) rectangle."""
 

@@ -130,8 +130,8 @@ class Params:
     (1 = every pixel independent). The stereo noise alone would make it 16 (a matcher's window
     and the smoothing after it; the simulator's, on an 8 px grid bilinearly upsampled, links
     pixels up to 16 px apart), but the plane also errs where its noise model does not see:
-    depth smoothed across the bores' rims, walls seen at an angle. On the tuning sets the
-    pitch and yaw errors together are smallest at 24–32 px, and most even at 32."""
+    depth smoothed across the bores' rims, walls seen at an angle: 32, where the pitch and yaw
+    errors on the simulated tuning sets are smallest and most even."""
     depth_plane_sigma_mm: float = 1.0
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused);
     a distance more than three combined σ from PnP's is not fused."""
@@ -153,15 +153,12 @@ class Params:
     """Robust: a pose from fewer centres is untrusted when no face plane from the depth checks
     it (no depth, none valid on the face, or ``fuse_depth_plane=0``). Four centres leave planar
     PnP two equations to spare, too few to show a misread centre or the wrong one of IPPE's two
-    solutions (the one 4-centre pose on the tuning sets under ``eval --no-depth`` was 30° off;
-    the 5-centre ones were within 1.1°)."""
+    solutions."""
     max_rotation_sigma_deg: float = 2.0
     """Robust: untrusted when the pose's own rotation σ (PnP's Jacobian, after the depth plane's
-    update) exceeds this on any axis (0 = no check). With depth it stays below 2° (at most
-    1.85°, on the farther tuning set). Without depth a nearly frontal pattern's tilt is poorly
-    fixed: on the tuning sets (``eval --no-depth``) this limit took the gross failures from
-    1.2 % of the frames to 0, and from 3.6 % to 1.2 % on the farther set, at the cost of 5 and
-    7 % of the frames' poses."""
+    update) exceeds this on any axis (0 = no check). With depth it stays below this; without
+    depth a nearly frontal pattern's tilt is poorly fixed, and the limit trades a few poses
+    for far fewer gross failures (``eval --no-depth``)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

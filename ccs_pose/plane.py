@@ -9,9 +9,8 @@ of the J1772 ring and the DC boss around the bores, both in the plane z = 0), at
 pixels the current pose predicts, keeps the bores, pins and background out of the fit.
 The housing flange round the inlet is parallel to the face and reaches twice as far to
 the sides (the face's samples span 50 mm across but 70 mm up and down, so the yaw was its
-weak axis); sampling it as well took the plane's own yaw error from 0.49° to 0.13° RMS at
-200–300 mm and from 1.18° to 0.43° beyond (simulated tuning sets). Its distance behind
-the face is fitted, not assumed, so only its direction counts.
+weak axis); it is sampled as well, for the yaw. Its distance behind the face is fitted,
+not assumed, so only its direction counts.
 
 The plane then corrects PnP's pose as a measurement with its own covariance
 (``update_with_plane``): stereo errors are correlated over a matcher's window and more, so
@@ -171,8 +170,8 @@ def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndar
 
 
 FLANGE_MIN_KEPT = 0.7
-"""Share of its samples the fit must keep for the flange to count: at least 0.94 on the
-simulated inlet (tuning sets, at the true pose); fewer means it is not there or not flat."""
+"""Share of its samples the fit must keep for the flange to count (a flat flange keeps nearly
+all); fewer means it is not there or not flat."""
 FLANGE_GATE_CHI2 = 13.8
 """χ² (2 degrees of freedom, 99.9 %) above which the face, fitted alone, is tilted against the
 joint plane by more than its noise: the flange is then not parallel to it (a car's own panel,
@@ -300,7 +299,7 @@ def _independent(px: np.ndarray, cell: int, width: int) -> int:
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors: np.cross's formula without its general-purpose overhead (~15 µs a call)."""
+    """a × b of two 3-vectors: np.cross's formula without its general-purpose overhead (called per frame)."""
     a0, a1, a2 = a.tolist()
     b0, b1, b2 = b.tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

@@ -87,19 +87,6 @@ def make_pose(rvec: np.ndarray, tvec: np.ndarray, image_pts: np.ndarray, object_
 
 
 # --------------------------------------------------------------------------- robust method
-def pose_from_homography(H: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """(rvec, t_mm) from a socket-plane → image homography: K⁻¹H ∝ [r1 r2 t] (Zhang 2000, §3.1)."""
-    M = np.linalg.solve(intr.K, H)
-    lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
-    if M[2, 2] * lam < 0:
-        lam = -lam
-    r1, r2, t = lam * M[:, 0], lam * M[:, 1], lam * M[:, 2]
-    U, _, Vt = np.linalg.svd(np.column_stack([r1, r2, np.cross(r1, r2)]))
-    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    rvec, _ = cv2.Rodrigues(R)
-    return rvec.ravel(), t
-
-
 def solve_ippe(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """Both IPPE solutions of the planar PnP (Collins & Bartoli 2014), best first: (rvec, t_mm, RMS px)."""
     if len(image_pts) < 4 or not np.all(np.isfinite(image_pts)):
@@ -129,12 +116,9 @@ def gauss_newton(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics
     """Gauss–Newton steps of the reprojection error from (rvec, tvec), without LM's damping.
 
     For a pose LM converged to, after the image points moved by a fraction of a pixel (the
-    perspective corrections): two steps land about where LM would, at under half its cost.
-    On 166 such solves of simulated frames: within 0.007 mm and 0.05° of LM's pose (0.015° at
-    the 99th percentile), the error at most 5e-5 of itself above LM's; the largest gaps are
-    along the flat valley of weak 5-centre poses, where one step left 0.09 mm. The steps moved
-    the pose by 0.07° and 0.07 mm (median; 0.84° and 0.43 mm at most, without depth); one that
-    moves it beyond ``GN_MAX_MOVE`` is not trusted to be small, and LM is run instead.
+    perspective corrections): two steps land about where LM would, at under half its cost
+    (two, because one leaves a gap along the flat valley of weak 5-centre poses). A step
+    that moves the pose beyond ``GN_MAX_MOVE`` is not trusted to be small, and LM is run instead.
     """
     obj = object_pts.reshape(-1, 1, 3)
     x0 = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)

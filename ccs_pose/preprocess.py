@@ -76,7 +76,7 @@ class StageImages(Mapping[str, np.ndarray]):
 
     The robust method measures on the gray crop and reaches for the thesis's threshold and
     edges only when its shortcuts fail; a robot that only wants the pose should not pay for
-    them (0.5–0.7 ms a frame, most of it the 7×7 Canny), while the viewer and the tests still
+    them (most of it the 7×7 Canny), while the viewer and the tests still
     find every stage, computed by ``stages`` from the same crop, bit for bit the same.
     """
 

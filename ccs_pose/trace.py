@@ -20,7 +20,6 @@ STAGE_IMAGES = ("gray", "median", "equalized", "gamma", "threshold", "canny")
 """Names of the crop-sized uint8 images of the preprocessing, in pipeline order."""
 
 # Failure codes (stable, for summaries); the one-line ``reason`` says the specifics.
-BAD_INPUT = "bad_input"
 BAD_RECTANGLES = "bad_rectangles"
 NO_DEPTH = "no_depth"
 NO_ELLIPSES = "no_ellipses"
@@ -75,7 +74,7 @@ class Pose:
     t_mm: np.ndarray
     reprojection_px: float
     robot: dict[str, float]
-    """xArm TCP frame: x, y, z (mm), roll, pitch, yaw (degrees); SOCKET.md."""
+    """xArm TCP frame: x, y, z (mm), roll, pitch, yaw (degrees); docs/socket-model.md."""
     covariance: np.ndarray | None = None
     """6×6 covariance of (rvec, t_mm) from the PnP Jacobian, when the method gives one."""
 
@@ -135,7 +134,7 @@ class Trace:
         return None if i is None else self.fits[i]
 
     def to_result(self) -> dict[str, Any]:
-        """The per-frame result contract of DATASET.md (plus a few extra keys)."""
+        """The per-frame result contract (docs/data-format.md)."""
         out: dict[str, Any] = {
             "frame": self.frame,
             "status": self.status,

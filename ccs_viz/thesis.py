@@ -15,10 +15,6 @@ VALIDATION = {"n_frames": 120, "share_ge4": 0.94, "share_ge6": 0.80, "share_all8
 LED = {"n_frames": 93, "share_ge4": 0.98, "share_ge6": 0.91}
 """Figure 5.2: the adequate-LED-light subset of the validation set."""
 
-WEAKEST_CIRCLES = (3, 4, 10)
-
-CHOSEN = {"gamma": 0.7, "block_size": 13}
-
 GAMMAS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 BLOCK_SIZES = (5, 7, 9, 11, 13, 15, 17, 19, 21)
 FIG_4_22 = (  # share of training images with >= 4 centres, rows block size, columns gamma (percent)

@@ -1,4 +1,4 @@
-"""Dataset folders: every encoding DATASET.md allows reads back to the same frame; bad files are one-line errors."""
+"""Dataset folders: every encoding docs/data-format.md allows reads back to the same frame; bad files are one-line errors."""
 
 import json
 

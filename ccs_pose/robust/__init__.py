@@ -27,7 +27,7 @@ from .. import trace as T
 from ..classify import mean_depth
 from ..conics import plane_homography
 from ..frame import Frame
-from ..geometry import R_from_rvec, rotation_from_euler_deg
+from ..geometry import rotation_from_euler_deg
 from ..model import LARGE_RADIUS_MM, SIZE_RATIOS
 from ..params import Params
 from ..pose import make_pose, pose_covariance

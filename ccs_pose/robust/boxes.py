@@ -10,16 +10,23 @@ from ..frame import Rect, Rectangles
 from ..model import CIRCLES
 from ..preprocess import CropError, check_rectangles
 
+CROP_MARGIN = 0.06
+"""The crop's margin round the boxes, as a fraction of their union's size."""
+ONE_BOX_SIDEWAYS, ONE_BOX_DOWN = 0.6, 1.2
+"""With the upper box alone, the DC part is looked for this many box widths to each side and box
+heights below it."""
+MIN_CROP_PX = 8
+"""Smallest crop side that still holds a circle's edges."""
 ONE_BOX_ROLLS_DEG = (6.0, -6.0, 12.0, -12.0)
 """Rolls tried, in turn, when the upper box alone (roll taken as 0) found too little: the first
 look finds the circles within about 3° of roll, and a socket is seldom rolled beyond 15°."""
 
 
 def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
-    """Union of the boxes plus 6 %; with only the upper box, grown down and sideways to the DC part.
+    """Union of the boxes plus a margin (``CROP_MARGIN``); with only the upper box, grown down and sideways to the DC part.
 
     In the socket frame the J1772 box spans about 31 mm and the DC part reaches 35 mm
-    below it and 6.5 mm beyond it on each side (SOCKET.md); one box shows no roll, and
+    below it and 6.5 mm beyond it on each side (docs/socket-model.md); one box shows no roll, and
     rolled by 15° the DC part's lower corners swing 13 mm further out: hence the factors.
     """
     check_rectangles(rects, width, height)
@@ -27,22 +34,23 @@ def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
     assert up is not None
     boxes = [up] if rects.lower is None else [up, rects.lower]
     if rects.lower is None:
-        boxes.append(Rect(up.x1 - 0.6 * up.width, up.y2, up.x2 + 0.6 * up.width, up.y2 + 1.2 * up.height))
+        boxes.append(Rect(up.x1 - ONE_BOX_SIDEWAYS * up.width, up.y2, up.x2 + ONE_BOX_SIDEWAYS * up.width,
+                          up.y2 + ONE_BOX_DOWN * up.height))
     x1, y1 = min(b.x1 for b in boxes), min(b.y1 for b in boxes)
     x2, y2 = max(b.x2 for b in boxes), max(b.y2 for b in boxes)
-    mx, my = 0.06 * (x2 - x1), 0.06 * (y2 - y1)
+    mx, my = CROP_MARGIN * (x2 - x1), CROP_MARGIN * (y2 - y1)
     crop = Rect(max(0, int(x1 - mx)), max(0, int(y1 - my)), min(width, int(math.ceil(x2 + mx))),
                 min(height, int(math.ceil(y2 + my))))
-    if crop.is_inverted or crop.width < 8 or crop.height < 8:
-        raise CropError(f"crop {crop.as_list()} is empty or smaller than 8×8 px")
+    if crop.is_inverted or crop.width < MIN_CROP_PX or crop.height < MIN_CROP_PX:
+        raise CropError(f"crop {crop.as_list()} is empty or smaller than {MIN_CROP_PX}×{MIN_CROP_PX} px")
     return crop
 
 
 def box_hypothesis(rects: Rectangles) -> np.ndarray:
     """Socket plane → image similarity from the detector's boxes alone.
 
-    The upper box is centred on the J1772 shroud (circle 10, centre y = −1.76 mm), the
-    lower on the middle of the DC bores (y = 39.79 mm): two points give scale and roll.
+    The upper box is centred on the J1772 shroud (circle 10), the lower on the middle of
+    the DC bores (docs/socket-model.md): two points give scale and roll.
     With only the upper box, its size gives the scale (the shroud is 31.4 mm across) and
     the roll is taken as zero. Good to a few pixels: enough for the edge search.
     """

@@ -1,6 +1,6 @@
 """``ccs-viz run DATASET --out results.jsonl``: the pipeline over a dataset folder.
 
-One JSON line per frame in name order (DATASET.md's result contract), written and
+One JSON line per frame in name order (the result contract of docs/data-format.md), written and
 flushed as each frame finishes so an interrupted run keeps every finished frame. A
 frame whose files are missing or corrupt gets an ``error`` line and the run goes on.
 """

@@ -26,7 +26,6 @@ from .base import BaseSource, Clock, OnError, depth_to_mm
 
 INSTALL_HINT = ("ZED source needs the ZED SDK's Python API (pyzed): install the ZED SDK from "
                 "stereolabs.com, then run its get_python_api.py")
-SVO_SUFFIXES = (".svo", ".svo2")
 RESOLUTIONS = ("HD2K", "HD1080", "HD1200", "HD720", "SVGA", "VGA", "AUTO")
 # newest first: NEURAL exists from SDK 4, ULTRA until SDK 4
 DEPTH_MODES = ("NEURAL", "ULTRA", "QUALITY", "PERFORMANCE")
