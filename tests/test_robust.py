@@ -329,3 +329,19 @@ def test_a_circle_seen_square_on_has_angle_zero():
     turned = predict_circles(rotation_from_euler_deg(0.0, 20.0, 0.0), np.array([0.0, 0.0, 350.0]), K, {1: (0.0, 0.0, 6.0)})
     (major, minor), angle = turned[1]["ellipse"][1:]
     assert minor < 0.95 * major and abs(angle - 90.0) < 1.0  # turned about the vertical: the horizontal axis shrinks
+
+
+def test_the_robust_methods_timings_name_its_own_steps_and_add_up_to_no_more_than_the_run():
+    """``bench pipeline`` reads the steps from the trace: each is timed apart (no stage inside
+    another), so they show where the time goes and their sum never exceeds the run's."""
+    import time
+
+    f = _sim_frame(8.0, -5.0, 3.0, seed=4)
+    t0 = time.perf_counter()
+    tr = run(f, Params())
+    wall_ms = (time.perf_counter() - t0) * 1e3
+    assert tr.ok
+    assert {"preprocess", "tilt", "predict", "edges", "pnp", "fuse", "trust"} <= set(tr.timings_ms)
+    assert all(v >= 0 for v in tr.timings_ms.values()) and sum(tr.timings_ms.values()) <= wall_ms
+    search = run(f, Params(boxes_first=0))  # no shortcut: the contour search's stages too
+    assert {"contours", "fit", "classify", "edges", "pnp"} <= set(search.timings_ms)

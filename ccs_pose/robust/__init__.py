@@ -79,8 +79,9 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None) -> T.Trace:
         tr.expected_radius_px = {k: r * look.scene.large_px for k, r in SIZE_RATIOS.items()}
     tried: Look | None = None  # a shortcut that found centres but no pose good enough
     for cut in _shortcuts(frame, p, prior):
-        look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange)) \
-            if cut.from_boxes and frame.depth_mm is not None else None
+        with timed(tr, "tilt"):
+            look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange)) \
+                if cut.from_boxes and frame.depth_mm is not None else None
         out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=look_from)
         if cut.good(out.tr):
             out.match = f"skipped: circles predicted from {cut.what}"
@@ -132,21 +133,24 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     a pose to predict the first look from instead of H.
     """
     tr, frame, p = look.tr, look.frame, look.p
+    look.edges = {}
+    if p.refine_edges:
+        measure.first_look(look, H, from_boxes, look_from)
+    # a pose only to predict from, when what needs the pose is measured again below: one round will do
+    sol = solve.solve(look, rounds=1 if p.refine_edges and from_boxes else 2)
+    if p.refine_edges and sol is not None:
+        sol = measure.look_again(look, sol, from_boxes)
+    if sol is None:
+        return look
+    rvec, tvec, sols = sol
     with timed(tr, "pnp"):
-        look.edges = {}
-        if p.refine_edges:
-            measure.first_look(look, H, from_boxes, look_from)
-        # a pose only to predict from, when what needs the pose is measured again below: one round will do
-        sol = solve.solve(look, rounds=1 if p.refine_edges and from_boxes else 2)
-        if p.refine_edges and sol is not None:
-            sol = measure.look_again(look, sol, from_boxes)
-        if sol is None:
-            return look
-        rvec, tvec, sols = sol
         cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
-        if p.fuse_depth_plane and frame.depth_mm is not None:
+    if p.fuse_depth_plane and frame.depth_mm is not None:
+        with timed(tr, "fuse"):
             rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec, cov)
+    with timed(tr, "pnp"):
         tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, frame.intrinsics, cov)
-        look.ippe, look.covariance = sols, cov
+    look.ippe, look.covariance = sols, cov
+    with timed(tr, "trust"):
         trust.judge(look, (rvec, tvec, sols))
     return look

@@ -19,10 +19,12 @@ from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, LOWER_IDS
 from ..params import Params
+from ..stages import timed
 from . import predict
 from .predict import MODEL, Prediction, Predictions
 from .solve import Solution, solve
 from .state import Look
+from ..stages import timed
 from .tilt import plane_pose
 
 NEEDS_POSE = (3, 4, 10)
@@ -59,8 +61,9 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
     first = [c for c in MODEL if c not in NEEDS_POSE] if from_boxes else list(MODEL)
     if look_from is None and look.prior is not None and not from_boxes:
         look_from = (look.prior.R, look.prior.t_mm)
-    first_pred = (predict.from_map(H) if look_from is None else
-                  predict.at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), look.frame.intrinsics.K, p))
+    with timed(tr, "predict"):
+        first_pred = (predict.from_map(H) if look_from is None else
+                      predict.at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), look.frame.intrinsics.K, p))
     remeasure(look, first_pred, first, n_rays=p.edge_rays_first_look if from_boxes else p.edge_rays)
     if from_boxes and distinct_centres(look.edge_found()) < 2:
         # the boxes were too far off for the narrow look (their corners jitter by pixels):
@@ -76,8 +79,9 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
         found = look.edge_found()
         if not 2 <= distinct_centres(found) < p.min_points:
             break
-        H = plane_map(look.centres(found))
-        if not remeasure(look, predict.from_map(H), [c for c in MODEL if c not in found]):
+        with timed(tr, "predict"):
+            pred = predict.from_map(plane_map(look.centres(found)))
+        if not remeasure(look, pred, [c for c in MODEL if c not in found]):
             break
     found = look.edge_found()
     if distinct_centres(found) < p.min_points:
@@ -88,10 +92,12 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
         if distinct_centres(dc) < 2:  # a bore's edges too rough: its contour fit
             dc = [c for c in tr.circles if c in LOWER_IDS]
         use = dc if distinct_centres(dc) == 2 else found
-        pose = plane_pose(look.frame, p, look.centres(use))
-        if pose is not None:
-            remeasure(look, predict.at_depth(*pose, look.frame.intrinsics.K, p), [c for c in MODEL if c not in found],
-                      min_contrast=p.edge_min_contrast_last_look)
+        with timed(tr, "tilt"):
+            pose = plane_pose(look.frame, p, look.centres(use))
+        with timed(tr, "predict"):
+            pred = None if pose is None else predict.at_depth(*pose, look.frame.intrinsics.K, p)
+        if pred is not None:
+            remeasure(look, pred, [c for c in MODEL if c not in found], min_contrast=p.edge_min_contrast_last_look)
 
 
 def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
@@ -103,7 +109,8 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     In every case look again, narrowly, for what is still missing.
     """
     tr = look.tr
-    pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
+    with timed(tr, "predict"):
+        pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
     if from_boxes and remeasure(look, pred, list(MODEL)):
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
@@ -122,6 +129,12 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
     ``tr.circles``; what each edge measurement saw goes to ``look.edges``.
     """
+    with timed(look.tr, "edges"):
+        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast)
+
+
+def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_rays: int | None, reach: float,
+               min_contrast: float | None) -> bool:
     tr, p = look.tr, look.p
     crop = tr.crop
     assert crop is not None and look.edges is not None

@@ -17,6 +17,7 @@ from ..geometry import R_from_rvec, rotation_angle_deg
 from ..model import CENTRE_SOURCES, CENTRES_MM
 from ..params import Params
 from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe
+from ..stages import timed
 from .predict import MODEL, circle_z
 from .state import Look
 
@@ -52,8 +53,13 @@ def solve(look: Look, rounds: int = 2) -> Solution | None:
 
     Sets the trace's correspondences (an outlier leaves ``tr.circles``); None when the trace
     failed (too few centres, no IPPE solution). rounds: solve, correct the centres, solve
-    again (1: no correction, a pose only to predict from).
+    again (1: no correction, a pose only to predict from). Timed as 'pnp'.
     """
+    with timed(look.tr, "pnp"):
+        return _solve(look, rounds)
+
+
+def _solve(look: Look, rounds: int) -> Solution | None:
     tr, frame, p, prior = look.tr, look.frame, look.p, look.prior
     intr = frame.intrinsics
     ks, cids = select_centres(tr.circles)

@@ -1,5 +1,11 @@
 """``ccs-viz bench pipeline``: processing time per 1280×720 frame, per stage and in total.
 
+The stages are the trace's own timings (``Trace.timings_ms``), which add up to the run: for
+the thesis's method its five stages; for the robust method its own steps (tilt: the face
+plane's tilt for a guess; predict, edges, pnp, fuse, trust), with the contour search's (contours, fit, classify) when a frame takes it.
+A stage a frame does not reach is left out of that frame's figures, and the count of frames
+that reached it is shown.
+
 Frames are rendered (or read) before timing starts, so only the pipeline is measured.
 The same run also times baselines on the same frames and the same noisy machine: the
 fit stage done one contour at a time (the shape of the thesis's loop), so the batched
@@ -40,6 +46,14 @@ def _frames(n: int, seed: int, dataset: Path | None) -> list[Frame]:
 
     with SimSource(trajectory="random", frames=n, seed=seed) as src:
         return list(src)
+
+
+STAGE_ORDER = ("preprocess", "tilt", "predict", "edges", "contours", "fit", "classify", "pnp", "fuse", "trust")
+"""The stages in the order a frame meets them (the contour search runs after the shortcuts' looks)."""
+
+
+def _stage_order(stage: str) -> tuple[int, str]:
+    return (STAGE_ORDER.index(stage) if stage in STAGE_ORDER else len(STAGE_ORDER), stage)
 
 
 def _stats(ms: list[float]) -> str:
@@ -89,9 +103,11 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
                     if len(c) >= params.min_contour_points:
                         fit_ellipse(c)
                 loop_fit.append((time.perf_counter() - t0) * 1e3)
-    click.echo("per stage (ms):")
-    for k, v in stage_ms.items():
-        click.echo(f"  {k:<12} {_stats(v)}")
+    click.echo("per stage (ms), over the runs that reached it:")
+    runs = len(total)
+    for k in sorted(stage_ms, key=_stage_order):
+        v = stage_ms[k]
+        click.echo(f"  {k:<12} {_stats(v)}" + ("" if len(v) == runs else f"  ({len(v)} of {runs} runs)"))
     click.echo(f"  {'TOTAL':<12} {_stats(total)}")
     if thesis_ms:
         click.echo(f"baseline, the thesis's method on the same frames (ms): {_stats(thesis_ms)}")
