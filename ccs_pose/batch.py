@@ -6,8 +6,9 @@ result, and the batch goes on.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 from .dataset import DatasetError, list_names, read_calibration, read_frame, read_rectangles, read_truth
 from .frame import Frame
@@ -31,7 +32,7 @@ def load_frames(folder: Path, names: Sequence[str] | None = None) -> list[Loaded
     return out
 
 
-def run_one(name: str, item: "Frame | DatasetError", params: Params) -> dict[str, Any]:
+def run_one(name: str, item: Frame | DatasetError, params: Params) -> dict[str, Any]:
     """The result-contract dict of one loaded frame."""
     if isinstance(item, DatasetError):
         return error_result(name, str(item))

@@ -14,8 +14,8 @@ file; batch runs turn that into the frame's ``error`` result and go on.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import cv2
 import numpy as np
@@ -82,7 +82,8 @@ def read_depth(folder: Path, name: str, shape: tuple[int, int]) -> np.ndarray:
         if path.is_file():
             depth = _decode_depth(path)
             if depth.shape != shape:
-                raise DatasetError(f"{path}: depth is {depth.shape[1]}×{depth.shape[0]}, image is {shape[1]}×{shape[0]}")
+                raise DatasetError(f"{path}: depth is {depth.shape[1]}×{depth.shape[0]}, "
+                                   f"image is {shape[1]}×{shape[0]}")
             return depth
     raise DatasetError(f"{folder / name}_depth.txt: depth missing")
 
@@ -103,7 +104,8 @@ def _decode_depth(path: Path) -> np.ndarray:
                 raise ValueError("rows of unequal length")
             d = np.array(rows, dtype=np.float32)
     except (ValueError, OSError, EOFError) as e:
-        raise DatasetError(f"{path}: corrupt depth ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+        why = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise DatasetError(f"{path}: corrupt depth ({why})") from None
     if d.ndim != 2:
         raise DatasetError(f"{path}: depth must be 2-D, got shape {d.shape}")
     d[~np.isfinite(d)] = np.nan

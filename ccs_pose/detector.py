@@ -19,9 +19,9 @@ class (IoU above ``iou``), and maps the boxes back to image pixels by undoing th
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -349,7 +349,7 @@ class DetectedSource:
     def close(self) -> None:
         self.source.close()
 
-    def __enter__(self) -> "DetectedSource":
+    def __enter__(self) -> DetectedSource:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -154,7 +154,8 @@ def _fit_batch(contours: list[np.ndarray], ids: list[int], gates: FitGates | Non
         elif not ok[k]:
             out.append(_rejected(i, n_l[k], "singular scatter matrix (degenerate contour)"))
         elif n_pos[k] != 1:
-            out.append(_rejected(i, n_l[k], "no elliptical solution" if n_pos[k] == 0 else "ambiguous elliptical solution"))
+            why = "no elliptical solution" if n_pos[k] == 0 else "ambiguous elliptical solution"
+            out.append(_rejected(i, n_l[k], why))
         else:
             out.append(_rejected(i, n_l[k], "conic is not a real ellipse"))
     return out

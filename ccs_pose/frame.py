@@ -6,9 +6,10 @@ recording stores exactly these fields, so a replay starts from the same bytes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -60,7 +61,7 @@ class Intrinsics:
         return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "dist": list(self.dist)}
 
     @classmethod
-    def from_json(cls, obj: Any) -> "Intrinsics":
+    def from_json(cls, obj: Any) -> Intrinsics:
         """Accept both calibration forms of docs/data-format.md: a dict, or the thesis's flat list."""
         if isinstance(obj, dict):
             try:
@@ -75,7 +76,7 @@ class Intrinsics:
         raise ValueError("calibration must be {fx, fy, cx, cy, dist} or [fx, fy, cx, cy, k1, k2, p1, p2, k3]")
 
     @classmethod
-    def zed_mini_hd720(cls) -> "Intrinsics":
+    def zed_mini_hd720(cls) -> Intrinsics:
         """A ZED Mini left camera at HD720, rectified (no distortion)."""
         return cls(700.0, 700.0, 640.0, 360.0)
 
@@ -142,7 +143,7 @@ class Rectangles:
         return [int(round(v)) for v in out]
 
     @classmethod
-    def from_numbers(cls, nums: Sequence[float]) -> "Rectangles":
+    def from_numbers(cls, nums: Sequence[float]) -> Rectangles:
         nums = [int(round(float(n))) for n in nums]
         if len(nums) == 0:
             return cls()
@@ -172,7 +173,7 @@ class Truth:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Truth":
+    def from_dict(cls, d: dict[str, Any]) -> Truth:
         known = {"R", "t_mm", "condition", "centres_px"}
         cp = d.get("centres_px")
         return cls(np.asarray(d["R"], dtype=np.float64), np.asarray(d["t_mm"], dtype=np.float64),

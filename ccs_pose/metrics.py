@@ -29,8 +29,9 @@ thesis's "adequate LED light" set). Pure numpy: no plotting, no logging.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -220,7 +221,7 @@ class AxisStats:
     rms: float
 
     @classmethod
-    def of(cls, values: Iterable[float]) -> "AxisStats":
+    def of(cls, values: Iterable[float]) -> AxisStats:
         v = np.asarray(list(values), dtype=np.float64)
         if v.size == 0:
             return cls(0, math.nan, math.nan, math.nan)
@@ -238,7 +239,7 @@ class PoseErrors:
     axes: dict[str, AxisStats]
 
     @classmethod
-    def of(cls, scores: Sequence[FrameScore]) -> "PoseErrors":
+    def of(cls, scores: Sequence[FrameScore]) -> PoseErrors:
         errs = [s.error for s in scores if s.error is not None]
         return cls(len(errs), {a: AxisStats.of(e[a] for e in errs) for a in AXES})
 
@@ -338,7 +339,8 @@ class GroupSummary:
             "circle_rate": {str(k): _num(v) for k, v in self.circle_rate.items()},
             "circle_rate_mean": _num(self.circle_rate_mean), "circle_rate_std": _num(self.circle_rate_std),
             "n_with_circle_truth": self.n_with_circle_truth,
-            "circle_correct": None if self.circle_correct is None else {str(k): v for k, v in self.circle_correct.items()},
+            "circle_correct": (None if self.circle_correct is None
+                               else {str(k): v for k, v in self.circle_correct.items()}),
             "frames_wrong": self.frames_wrong, "share_wrong": _num(self.share_wrong),
             "n_pose": self.n_pose, "share_pose": _num(self.share_pose), "min_centres": self.min_centres,
             "pose_min_centres": self.pose_min.to_json(), "pose_all": self.pose_all.to_json(),

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 METHODS = ("thesis", "robust")
 
@@ -178,7 +179,7 @@ class Params:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "Params":
+    def from_dict(cls, d: Mapping[str, Any]) -> Params:
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
@@ -186,13 +187,13 @@ class Params:
         return cls(**{k: _coerce(k, v) for k, v in d.items()})
 
     @classmethod
-    def from_json(cls, text: str) -> "Params":
+    def from_json(cls, text: str) -> Params:
         return cls.from_dict(json.loads(text))
 
-    def replace(self, **changes: Any) -> "Params":
+    def replace(self, **changes: Any) -> Params:
         return dataclasses.replace(self, **{k: _coerce(k, v) for k, v in changes.items()})
 
-    def with_overrides(self, assignments: Iterable[str]) -> "Params":
+    def with_overrides(self, assignments: Iterable[str]) -> Params:
         """Apply ``name=value`` strings as given to ``--set``."""
         changes: dict[str, Any] = {}
         for a in assignments:

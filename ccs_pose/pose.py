@@ -87,7 +87,8 @@ def make_pose(rvec: np.ndarray, tvec: np.ndarray, image_pts: np.ndarray, object_
 
 
 # --------------------------------------------------------------------------- robust method
-def solve_ippe(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics) -> list[tuple[np.ndarray, np.ndarray, float]]:
+def solve_ippe(image_pts: np.ndarray, object_pts: np.ndarray,
+               intr: Intrinsics) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """Both IPPE solutions of the planar PnP (Collins & Bartoli 2014), best first: (rvec, t_mm, RMS px)."""
     if len(image_pts) < 4 or not np.all(np.isfinite(image_pts)):
         return []

@@ -125,7 +125,7 @@ class Trace:
     def n_points(self) -> int:
         return len(self.centre_ids)
 
-    def fail(self, failure: str, reason: str, status: str = "no_pose") -> "Trace":
+    def fail(self, failure: str, reason: str, status: str = "no_pose") -> Trace:
         self.status, self.failure, self.reason = status, failure, reason
         return self
 

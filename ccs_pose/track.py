@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import R_from_rvec, rvec_from_R, robot_from_pose
+from .geometry import R_from_rvec, robot_from_pose, rvec_from_R
 from .trace import Trace
 
 CHI2_6_999 = 22.46

@@ -17,9 +17,10 @@ from __future__ import annotations
 import itertools
 import math
 import multiprocessing as mp
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import cv2
 import numpy as np

@@ -1,4 +1,4 @@
-"""Dataset folders: every encoding docs/data-format.md allows reads back to the same frame; bad files are one-line errors."""
+"""Dataset folders: every encoding of docs/data-format.md reads back as the same frame; bad files: one-line errors."""
 
 import json
 
@@ -7,6 +7,7 @@ import pytest
 
 from ccs_pose.dataset import DatasetError, iter_frames, read_frame, write_calibration, write_frame
 from ccs_pose.frame import Intrinsics, Rectangles
+
 from drawing import draw_socket
 
 

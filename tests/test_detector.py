@@ -15,8 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ccs_pose.detector import (DetectorError, Letterbox, YoloDetector, decode, letterbox, nms, parse_class_map,
-                               with_detector)
+from ccs_pose.detector import (
+    DetectorError,
+    Letterbox,
+    YoloDetector,
+    decode,
+    letterbox,
+    nms,
+    parse_class_map,
+    with_detector,
+)
 from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles
 
 onnx = pytest.importorskip("onnx")

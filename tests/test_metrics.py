@@ -110,7 +110,8 @@ def test_metrics_wrong_correspondences_with_tolerance(ev):
     assert g.n_with_circle_truth == 3
     assert g.frames_wrong == 2 and g.share_wrong == pytest.approx(2 / 3)
     assert g.circle_correct[7] == 2 and g.circle_correct[1] == 2 and g.circle_correct[10] == 1
-    strict = score_frame(hand_dataset()[0][0], hand_dataset()[1]["f0"], tolerance=Tolerance(px=3.0, radius_fraction=0.1))
+    strict = score_frame(hand_dataset()[0][0], hand_dataset()[1]["f0"],
+                         tolerance=Tolerance(px=3.0, radius_fraction=0.1))
     assert strict.wrong == (7, 10)
 
 

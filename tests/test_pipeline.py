@@ -10,6 +10,7 @@ from ccs_pose.frame import Frame, Rect, Rectangles
 from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
 from ccs_pose.pose import solve_iterative
 from ccs_pose.trace import STAGE_IMAGES
+
 from drawing import INTR, draw_socket
 
 THESIS = Params(method="thesis")

@@ -118,7 +118,8 @@ def test_face_without_depth_leaves_the_flange_to_give_the_tilt_but_not_the_dista
     rvec, tvec, cov = _pnp_like_error()
     up = update_with_plane(rvec, tvec, cov, plane, np.radians(0.1), 1.0)
     assert not up.distance_used and np.all(np.isfinite(up.rvec)) and np.all(np.isfinite(up.tvec))
-    assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.5 * rotation_angle_deg(cv2.Rodrigues(rvec)[0], R_TRUE)
+    before = rotation_angle_deg(cv2.Rodrigues(rvec)[0], R_TRUE)
+    assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.5 * before
 
 
 def _pnp_like_error():
@@ -169,6 +170,7 @@ def test_plane_update_without_a_usable_pnp_covariance_follows_the_plane():
     rvec, tvec, _ = _pnp_like_error()
     up = update_with_plane(rvec, tvec, np.full((6, 6), np.inf), _true_plane(), np.radians(0.1), 1.0)
     assert np.all(np.isfinite(up.rvec)) and np.all(np.isfinite(up.tvec))
-    assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.5 * rotation_angle_deg(cv2.Rodrigues(rvec)[0], R_TRUE)
+    before = rotation_angle_deg(cv2.Rodrigues(rvec)[0], R_TRUE)
+    assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.5 * before
     n = R_TRUE[:, 2]
     assert abs(float(n @ (up.tvec - T_TRUE))) < 1.0

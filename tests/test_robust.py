@@ -12,6 +12,7 @@ from ccs_pose.frame import Rect, Rectangles
 from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
 from ccs_pose.match import Candidate, match
 from ccs_pose.model import CIRCLES
+
 from drawing import draw_socket
 
 ROBUST = Params(method="robust", rim_depth_mm=0.0, pin_depth_mm=0.0)  # drawn discs: flat, no chamfers
@@ -52,7 +53,8 @@ def test_robust_one_rectangle_and_jittered_boxes():
     tr = run(f, ROBUST)
     assert tr.ok and np.linalg.norm(tr.pose.t_mm - t) < 1.0
     up, lo = draw_socket(**pose).rects.upper, draw_socket(**pose).rects.lower
-    shifted = Rectangles(Rect(up.x1 + 9, up.y1 - 7, up.x2 + 9, up.y2 - 7), Rect(lo.x1 - 8, lo.y1 + 6, lo.x2 - 8, lo.y2 + 6))
+    shifted = Rectangles(Rect(up.x1 + 9, up.y1 - 7, up.x2 + 9, up.y2 - 7),
+                         Rect(lo.x1 - 8, lo.y1 + 6, lo.x2 - 8, lo.y2 + 6))
     tr = run(dataclasses.replace(f, rects=shifted), ROBUST)
     assert tr.ok and np.linalg.norm(tr.pose.t_mm - t) < 1.0
 
@@ -326,7 +328,8 @@ def test_a_circle_seen_square_on_has_angle_zero():
     K = draw_socket().intrinsics.K
     pred = predict_circles(np.eye(3), np.array([3.0, -7.0, 350.0]), K, {1: (5.0, 9.0, 6.0), 10: (0.0, -1.76, 12.0)})
     assert all(p["ellipse"][2] == 0.0 for p in pred.values())
-    turned = predict_circles(rotation_from_euler_deg(0.0, 20.0, 0.0), np.array([0.0, 0.0, 350.0]), K, {1: (0.0, 0.0, 6.0)})
+    turned = predict_circles(rotation_from_euler_deg(0.0, 20.0, 0.0), np.array([0.0, 0.0, 350.0]), K,
+                             {1: (0.0, 0.0, 6.0)})
     (major, minor), angle = turned[1]["ellipse"][1:]
     assert minor < 0.95 * major and abs(angle - 90.0) < 1.0  # turned about the vertical: the horizontal axis shrinks
 

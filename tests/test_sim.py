@@ -13,8 +13,16 @@ from click.testing import CliRunner
 from ccs_pose.dataset import list_names, read_frame
 from ccs_pose.geometry import project, robot_from_pose, rotation_from_euler_deg
 from ccs_pose.model import CENTRES_MM, CIRCLES
-from ccs_pose.sim import (SceneConfig, SimSource, approach, circle_centre_3d, protocol_labels, random_poses, render,
-                          thesis_protocol)
+from ccs_pose.sim import (
+    SceneConfig,
+    SimSource,
+    approach,
+    circle_centre_3d,
+    protocol_labels,
+    random_poses,
+    render,
+    thesis_protocol,
+)
 from ccs_pose.sim.depth import BASELINE_MM
 from ccs_pose.sim.detector import detect
 from ccs_pose.sim.raster import Canvas, unique_rows
@@ -72,7 +80,8 @@ def test_render_truth_centres_are_projectpoints_of_the_model():
                         for a in np.linspace(0, 2 * np.pi, 64, endpoint=False)])
         (eu, ev), _, _ = cv2.fitEllipseDirect(project(rim, R, t, K).astype(np.float32))
         assert f.truth.extra["ellipse_centres_px"][str(cid)] == pytest.approx([eu, ev], abs=0.01)
-        assert f.truth.extra["circles_px"][str(cid)] == pytest.approx(project(np.array([[*c.center_mm, 0.0]]), R, t, K)[0])
+        want = project(np.array([[*c.center_mm, 0.0]]), R, t, K)[0]
+        assert f.truth.extra["circles_px"][str(cid)] == pytest.approx(want)
 
 
 @pytest.mark.parametrize("angles", [(0.0, 0.0, 0.0), (10.0, -15.0, 5.0), (-12.0, 8.0, -3.0)])
@@ -91,8 +100,9 @@ def test_render_rim_outline_is_the_projected_ellipse(angles):
     SceneDrawer(canvas, shader, car(0)).draw()
     for cid in (1, 2):
         c = CIRCLES[cid]
-        rim_px = project(np.array([[c.center_mm[0] + c.radius_mm * math.cos(a), c.center_mm[1] + c.radius_mm * math.sin(a),
-                                    0.0] for a in np.linspace(0, 2 * np.pi, 64, endpoint=False)]), R, t, K)
+        rim_mm = [[c.center_mm[0] + c.radius_mm * math.cos(a), c.center_mm[1] + c.radius_mm * math.sin(a), 0.0]
+                  for a in np.linspace(0, 2 * np.pi, 64, endpoint=False)]
+        rim_px = project(np.array(rim_mm), R, t, K)
         (eu, ev), _, _ = cv2.fitEllipseDirect(rim_px.astype(np.float32))
         outside = project(np.array([[c.center_mm[0], c.center_mm[1] - c.radius_mm - 1.5, 0.0]]), R, t, K)[0]
         face = canvas.label[int(round(outside[1])), int(round(outside[0]))]

@@ -148,13 +148,13 @@ def record_software_device(path: Path, colour_first: bool = False) -> Path:
     """Record N_RS depth + colour frames; ``colour_first`` injects each colour image before its depth."""
     import pyrealsense2 as rs
 
-    def intrinsics(p: dict) -> "rs.intrinsics":
+    def intrinsics(p: dict) -> rs.intrinsics:
         i = rs.intrinsics()
         i.width, i.height, i.fx, i.fy, i.ppx, i.ppy = RS_W, RS_H, p["fx"], p["fy"], p["ppx"], p["ppy"]
         i.model, i.coeffs = rs.distortion.brown_conrady, [0.0] * 5
         return i
 
-    def stream(kind, uid: int, fmt, bpp: int, p: dict) -> "rs.video_stream":
+    def stream(kind, uid: int, fmt, bpp: int, p: dict) -> rs.video_stream:
         s = rs.video_stream()
         s.type, s.index, s.uid, s.width, s.height, s.fps, s.bpp, s.fmt = kind, 0, uid, RS_W, RS_H, 30, bpp, fmt
         s.intrinsics = intrinsics(p)
@@ -163,8 +163,9 @@ def record_software_device(path: Path, colour_first: bool = False) -> Path:
     dev = rs.software_device()
     depth_sensor, colour_sensor = dev.add_sensor("Depth"), dev.add_sensor("Color")
     depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS_M)
-    dp = depth_sensor.add_video_stream(stream(rs.stream.depth, 0, rs.format.z16, 2, DEPTH_INTR)).as_video_stream_profile()
-    cp = colour_sensor.add_video_stream(stream(rs.stream.color, 1, rs.format.rgb8, 3, COLOUR_INTR)).as_video_stream_profile()
+    dp = depth_sensor.add_video_stream(stream(rs.stream.depth, 0, rs.format.z16, 2, DEPTH_INTR))
+    cp = colour_sensor.add_video_stream(stream(rs.stream.color, 1, rs.format.rgb8, 3, COLOUR_INTR))
+    dp, cp = dp.as_video_stream_profile(), cp.as_video_stream_profile()
     same_place = rs.extrinsics()
     same_place.rotation, same_place.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
     dp.register_extrinsics_to(cp, same_place)

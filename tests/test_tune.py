@@ -118,8 +118,8 @@ def test_tune_cli_jobs_1_and_2_agree_with_direct_runs(drawn_dataset, tmp_path):
     r1, r2 = _run_tune(drawn_dataset, tmp_path / "j1", 1), _run_tune(drawn_dataset, tmp_path / "j2", 2)
     assert r1.exit_code == 0, r1.output
     assert r2.exit_code == 0, r2.output
-    rows1 = list(csv.DictReader(open(tmp_path / "j1" / "tune_grid.csv")))
-    rows2 = list(csv.DictReader(open(tmp_path / "j2" / "tune_grid.csv")))
+    rows1, rows2 = (list(csv.DictReader((tmp_path / d / "tune_grid.csv").read_text().splitlines()))
+                    for d in ("j1", "j2"))
     assert rows1 == rows2 and len(rows1) == 4
     assert sum(int(r["chosen"]) for r in rows1) == 1
     # each CSV row equals a direct, single-process count on the training half

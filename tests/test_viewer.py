@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from drawing import draw_socket
 
 from ccs_pose import Params, run
 from ccs_pose.frame import Frame, Rect, Rectangles, Truth
@@ -33,6 +32,8 @@ from ccs_viz.pointcloud import CloudSettings, socket_cloud
 from ccs_viz.rrd import is_complete, open_recording
 from ccs_viz.runtime import runtime, runtime_note
 from ccs_viz.sinks import SinkOptions, open_session
+
+from drawing import draw_socket
 
 FRAMES = 5
 
@@ -157,7 +158,8 @@ def _odd_frames() -> list[Frame]:
     d[40:50, :7] = np.inf
     truth = Truth(np.eye(3), np.array([5.0, -10.0, 350.0]), "drawn", extra={"note": "x"})
     a = dataclasses.replace(a, depth_mm=d, truth=truth, index=7, timestamp_s=12.25)
-    b = dataclasses.replace(draw_socket(name="no-depth"), depth_mm=None, rects=Rectangles(lower=Rect(500, 400, 700, 480)))
+    b = dataclasses.replace(draw_socket(name="no-depth"), depth_mm=None,
+                            rects=Rectangles(lower=Rect(500, 400, 700, 480)))
     c = dataclasses.replace(draw_socket(name="no-rects"), rects=Rectangles(), index=9)
     return [a, b, c]
 
@@ -304,7 +306,7 @@ def test_compare_exit_status_says_whether_runs_agree(session, tmp_path):
     differ = invoke("compare", str(session), str(other))
     assert differ.exit_code == 1, differ.output
     lines = differ.output.splitlines()
-    first_row = lines[lines.index(next(l for l in lines if l.startswith("-----"))) + 1]
+    first_row = lines[lines.index(next(line for line in lines if line.startswith("-----"))) + 1]
     assert "agree" not in first_row.split("  ")[-1], "differing frames come first"
 
 

@@ -23,7 +23,7 @@ look finds the circles within about 3° of roll, and a socket is seldom rolled b
 
 
 def robust_crop(rects: Rectangles, width: int, height: int) -> Rect:
-    """Union of the boxes plus a margin (``CROP_MARGIN``); with only the upper box, grown down and sideways to the DC part.
+    """Union of the boxes plus a margin; with only the upper box, grown down and sideways to the DC part.
 
     In the socket frame the J1772 box spans about 31 mm and the DC part reaches 35 mm
     below it and 6.5 mm beyond it on each side (docs/socket-model.md); one box shows no roll, and

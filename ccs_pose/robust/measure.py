@@ -24,7 +24,6 @@ from . import predict
 from .predict import MODEL, Prediction, Predictions
 from .solve import Solution, solve
 from .state import Look
-from ..stages import timed
 from .tilt import plane_pose
 
 NEEDS_POSE = (3, 4, 10)
@@ -114,10 +113,9 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     if from_boxes and remeasure(look, pred, list(MODEL)):
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
-    if missing and len(tr.centre_ids) < 7:
-        # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
-        if remeasure(look, pred, missing, window=NARROW_WINDOW):
-            sol = solve(look) or sol
+    # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
+    if missing and len(tr.centre_ids) < 7 and remeasure(look, pred, missing, window=NARROW_WINDOW):
+        sol = solve(look) or sol
     return sol
 
 

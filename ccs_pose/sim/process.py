@@ -73,7 +73,8 @@ def frames_in_process(spec: dict[str, Any], width: int, height: int, *, slots: i
             _give_back(child.stdin, k)
             yield Frame(image=image, depth_mm=depth, **fields)
     except EOFError:
-        raise RenderProcessError(f"the simulator's render process ended unexpectedly (exit code {child.wait()})") from None
+        code = child.wait()
+        raise RenderProcessError(f"the simulator's render process ended unexpectedly (exit code {code})") from None
     finally:
         _shutdown(child)
         for m in mems:

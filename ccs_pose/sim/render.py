@@ -9,9 +9,10 @@ import numpy as np
 
 from ..frame import Frame, Truth
 from ..geometry import robot_from_pose
-from ..model import CENTRES_MM, CIRCLES, CIRCLE_IDS
+from ..model import CENTRES_MM, CIRCLE_IDS, CIRCLES
 from . import socket3d as S
-from .car import N_CARS, car as make_car
+from .car import N_CARS
+from .car import car as make_car
 from .config import SceneConfig
 from .depth import stereo_depth
 from .detector import detect, exact_boxes, rim_cnr

@@ -13,9 +13,9 @@ from the rim down to where the opposite rim cuts the light off.
 from __future__ import annotations
 
 import dataclasses
-from functools import cache, cached_property, lru_cache
+from collections.abc import Callable
+from functools import cache, cached_property
 from itertools import combinations
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -57,7 +57,7 @@ def _per_fixed_outline(make: Callable[[np.ndarray, object], tuple], xy: np.ndarr
     return hit[1]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _matte(mat: S.Material) -> S.Material:
     """The material without its specular lobe (for flat-shaded large patches)."""
     return dataclasses.replace(mat, spec=0.0)
@@ -186,7 +186,8 @@ class SceneDrawer:
         self._door_patch: int | None = None
         self.door_label: int | None = None
         """Label of the door's plane once painted (one big single-plane region)."""
-        self._rows: list[tuple] = []  # (shade normal, shade point, ao, light_frac | None, label normal, label point, group)
+        # (shade normal, shade point, ao, light_frac | None, label normal, label point, group)
+        self._rows: list[tuple] = []
         self._shaded: dict[int, np.ndarray] = {}
         """Patches shaded when queued (merged runs of the rounded rims): index → display colour."""
 

@@ -27,7 +27,7 @@ housing) are plausible values for a production inlet, stated here once.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -131,14 +131,14 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-@lru_cache(maxsize=None)
+@cache
 def circle_xy(cx: float, cy: float, r: float, n: int) -> np.ndarray:
     """(n, 2) points on a circle, counter-clockwise in the socket's x–y plane."""
     phi = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
     return _frozen(np.stack([cx + r * np.cos(phi), cy + r * np.sin(phi)], axis=1))
 
 
-@lru_cache(maxsize=None)
+@cache
 def rounded_rect_xy(cx: float, cy: float, hx: float, hy: float, corner: float, n_corner: int = 6) -> np.ndarray:
     """(4·n_corner, 2) convex outline of a rounded rectangle."""
     pts = []
@@ -149,7 +149,7 @@ def rounded_rect_xy(cx: float, cy: float, hx: float, hy: float, corner: float, n
     return _frozen(np.concatenate(pts))
 
 
-@lru_cache(maxsize=None)
+@cache
 def stadium_xy(c1: tuple[float, float], c2: tuple[float, float], r: float, n_half: int = 16) -> np.ndarray:
     """Convex outline of two circles of radius r joined by their tangents (c1 left of c2)."""
     a = np.linspace(0.5 * np.pi, 1.5 * np.pi, n_half)
@@ -159,7 +159,7 @@ def stadium_xy(c1: tuple[float, float], c2: tuple[float, float], r: float, n_hal
     return _frozen(np.concatenate([right, left]))
 
 
-@lru_cache(maxsize=None)
+@cache
 def web_outline_xy() -> np.ndarray:
     """The web plate: convex hull of the shroud ring and the DC boss, 3 mm margin."""
     import cv2

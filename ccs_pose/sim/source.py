@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
 from contextlib import closing
 from itertools import count
-from typing import Callable, Iterator
 
 import numpy as np
 
@@ -126,7 +126,7 @@ class SimSource:
         """Stop iteration after the current frame (idempotent)."""
         self._closed = True
 
-    def __enter__(self) -> "SimSource":
+    def __enter__(self) -> SimSource:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -8,7 +8,7 @@ the image, because the detector's rectangles are assumed to have found it.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -2,7 +2,8 @@
 
 The stages are the trace's own timings (``Trace.timings_ms``), which add up to the run: for
 the thesis's method its five stages; for the robust method its own steps (tilt: the face
-plane's tilt for a guess; predict, edges, pnp, fuse, trust), with the contour search's (contours, fit, classify) when a frame takes it.
+plane's tilt for a guess; predict, edges, pnp, fuse, trust), with the contour search's
+(contours, fit, classify) when a frame takes it.
 A stage a frame does not reach is left out of that frame's figures, and the count of frames
 that reached it is shown.
 
