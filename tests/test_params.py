@@ -23,6 +23,12 @@ def test_params_defaults_are_the_thesis_values():
     (dict(canny_low=400), "canny_low must not exceed canny_high"),
     (dict(method="magic"), "method must be one of"),
     (dict(min_points=3), "min_points"),
+    (dict(edge_min_contrast=0), "edge_min_contrast must be > 0"),
+    (dict(edge_rays=4), "edge_rays must be within 8..720"),
+    (dict(edge_max_size_change=1.0), "edge_max_size_change must be in (0, 1)"),
+    (dict(outlier_factor=1.0), "outlier_factor must be > 1"),
+    (dict(max_outliers=5), "max_outliers must be within 0..4"),
+    (dict(pair_size_tol=0.0), "pair_size_tol must be in (0, 1)"),
 ])
 def test_params_rejects_impossible_values(changes, words):
     with pytest.raises(ValueError, match="invalid parameters") as e:
@@ -44,3 +50,11 @@ def test_params_overrides_from_strings():
         Params().with_overrides(["block_size=11.5"])
     with pytest.raises(ValueError, match="name=value"):
         Params().with_overrides(["gamma"])
+
+
+def test_a_recording_made_before_the_robust_thresholds_were_parameters_replays_with_todays_values():
+    """Params stored before a field existed restore with its default: the value the code used."""
+    old = {k: v for k, v in Params().to_dict().items() if not k.startswith(("edge_", "outlier_"))}
+    restored = Params.from_dict(old)
+    assert restored == Params()
+    assert (restored.edge_rays, restored.outlier_min_px, restored.max_outliers) == (96, 0.75, 2)

@@ -41,7 +41,6 @@ from .tilt import plane_pose, tilted_box_pose
 __all__ = ["Prior", "box_hypothesis", "plane_pose", "robust_crop", "run_robust", "tilted_box_pose"]
 
 
-
 class Shortcut(NamedTuple):
     """A guess of where the circles are, tried before the contour search."""
 
@@ -79,7 +78,7 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None) -> T.Trace:
         tr.expected_radius_px = {k: r * look.scene.large_px for k, r in SIZE_RATIOS.items()}
     tried: Look | None = None  # a shortcut that found centres but no pose good enough
     for cut in _shortcuts(frame, p, prior):
-        with timed(tr, "tilt"):
+        with timed(look.tr, "tilt"):
             look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange)) \
                 if cut.from_boxes and frame.depth_mm is not None else None
         out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=look_from)
