@@ -2,7 +2,7 @@
 
 Inputs are plain dicts, so a result file written months ago scores the same as a fresh run:
 
-- a *result* is one line of the result contract (shared DATASET.md): ``status``, ``circles``
+- a *result* is one line of the result contract (docs/data-format.md): ``status``, ``circles``
   ``{id: {center, axes, ...}}``, ``n_points``, ``centres``, ``robot``, ``pose``, ``failure``;
 - a *truth* is ``gt/NAME.json``: ``R``, ``t_mm`` (socket → camera), ``condition`` and, from
   the simulator, ``circles_px`` (the true projection of each circle id's 3-D centre).
@@ -29,12 +29,13 @@ thesis's "adequate LED light" set). Pure numpy: no plotting, no logging.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from .geometry import R_from_rvec, robot_from_pose, rotation_angle_deg, rotation_from_euler_deg
+from .geometry import R_from_rvec, pose_from_robot, robot_from_pose, rotation_angle_deg
 from .model import CIRCLE_IDS, centre_index_of
 
 POSITION_AXES = ("x", "y", "z")
@@ -178,8 +179,7 @@ def _predicted_pose(result: Mapping[str, Any]) -> tuple[dict[str, float], np.nda
             R = R_from_rvec(R)
         t = np.asarray(pose["t_mm"], dtype=np.float64).ravel()
     else:
-        R = rotation_from_euler_deg(robot["pitch"], robot["yaw"], robot["roll"])
-        t = np.array([robot["y"], robot["z"], robot["x"]], dtype=np.float64)
+        R, t = pose_from_robot(robot)
     return (dict(robot) if robot is not None else robot_from_pose(R, t)), R, t
 
 
@@ -221,7 +221,7 @@ class AxisStats:
     rms: float
 
     @classmethod
-    def of(cls, values: Iterable[float]) -> "AxisStats":
+    def of(cls, values: Iterable[float]) -> AxisStats:
         v = np.asarray(list(values), dtype=np.float64)
         if v.size == 0:
             return cls(0, math.nan, math.nan, math.nan)
@@ -239,7 +239,7 @@ class PoseErrors:
     axes: dict[str, AxisStats]
 
     @classmethod
-    def of(cls, scores: Sequence[FrameScore]) -> "PoseErrors":
+    def of(cls, scores: Sequence[FrameScore]) -> PoseErrors:
         errs = [s.error for s in scores if s.error is not None]
         return cls(len(errs), {a: AxisStats.of(e[a] for e in errs) for a in AXES})
 
@@ -339,7 +339,8 @@ class GroupSummary:
             "circle_rate": {str(k): _num(v) for k, v in self.circle_rate.items()},
             "circle_rate_mean": _num(self.circle_rate_mean), "circle_rate_std": _num(self.circle_rate_std),
             "n_with_circle_truth": self.n_with_circle_truth,
-            "circle_correct": None if self.circle_correct is None else {str(k): v for k, v in self.circle_correct.items()},
+            "circle_correct": (None if self.circle_correct is None
+                               else {str(k): v for k, v in self.circle_correct.items()}),
             "frames_wrong": self.frames_wrong, "share_wrong": _num(self.share_wrong),
             "n_pose": self.n_pose, "share_pose": _num(self.share_pose), "min_centres": self.min_centres,
             "pose_min_centres": self.pose_min.to_json(), "pose_all": self.pose_all.to_json(),

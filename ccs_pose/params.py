@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 METHODS = ("thesis", "robust")
 
@@ -71,6 +72,35 @@ class Params:
     """Robust: 1 = re-measure every circle on sub-pixel gray-level edges around its predicted ellipse."""
     min_edge_support: float = 0.6
     """Robust: share of rays that must find the edge for a model-guided circle to count."""
+    edge_min_contrast: float = 3.0
+    """Robust: smallest gradient (gray levels per px) that counts as a rim's edge."""
+    edge_min_contrast_last_look: float = 2.0
+    """Robust: the same in the last look, from the face plane's pose, when too few centres were
+    found otherwise: that pose predicts the rims to a pixel or so, and the frame has nothing left
+    to lose (dark sleeve holes in a dark face under glare stay under the usual threshold)."""
+    edge_rays: int = 96
+    """Robust: rays cast per circle (the shroud keeps about a quarter of them, between its sleeves)."""
+    edge_rays_first_look: int = 16
+    """Robust: rays per circle in the first look from the detector's boxes, which only places the
+    pattern (every circle is measured again from the pose it gives)."""
+    edge_max_rms_px: float = 0.6
+    """Robust: a rim measured on edges counts only when its RMS edge distance is below this."""
+    edge_max_size_change: float = 0.25
+    """Robust: ... and its size within this fraction of the predicted ellipse's."""
+    outlier_factor: float = 4.0
+    """Robust: a correspondence is an outlier when its reprojection error (in its circle's own
+    scatter) exceeds this many times the median ..."""
+    outlier_min_px: float = 0.75
+    """Robust: ... and this many pixels."""
+    max_outliers: int = 2
+    """Robust: most correspondences dropped as outliers (only while more than four remain)."""
+    plane_pose_tol_mm: float = 2.0
+    """Robust: how far a centre met on the face plane may lie from where the others put it (half a
+    pixel of centre noise is 0.3 mm at 450 mm; a centre taken from a neighbour's edge is often 3 mm off)."""
+    depth_distance_gate_sigma: float = 3.0
+    """Robust: the face plane's distance is fused only within this many combined σ of PnP's."""
+    pair_size_tol: float = 0.45
+    """Robust: size tolerance of the DC-pair fallback match (a pin's contour often runs round its halo)."""
     correct_centres: int = 1
     """Robust: 1 = correct ellipse centres for perspective with the current pose."""
     max_reprojection_px: float = 1.5
@@ -101,8 +131,8 @@ class Params:
     (1 = every pixel independent). The stereo noise alone would make it 16 (a matcher's window
     and the smoothing after it; the simulator's, on an 8 px grid bilinearly upsampled, links
     pixels up to 16 px apart), but the plane also errs where its noise model does not see:
-    depth smoothed across the bores' rims, walls seen at an angle. On the tuning sets the
-    pitch and yaw errors together are smallest at 24–32 px, and most even at 32."""
+    depth smoothed across the bores' rims, walls seen at an angle: 32, where the pitch and yaw
+    errors on the simulated tuning sets are smallest and most even."""
     depth_plane_sigma_mm: float = 1.0
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused);
     a distance more than three combined σ from PnP's is not fused."""
@@ -124,15 +154,12 @@ class Params:
     """Robust: a pose from fewer centres is untrusted when no face plane from the depth checks
     it (no depth, none valid on the face, or ``fuse_depth_plane=0``). Four centres leave planar
     PnP two equations to spare, too few to show a misread centre or the wrong one of IPPE's two
-    solutions (the one 4-centre pose on the tuning sets under ``eval --no-depth`` was 30° off;
-    the 5-centre ones were within 1.1°)."""
+    solutions."""
     max_rotation_sigma_deg: float = 2.0
     """Robust: untrusted when the pose's own rotation σ (PnP's Jacobian, after the depth plane's
-    update) exceeds this on any axis (0 = no check). With depth it stays below 2° (at most
-    1.85°, on the farther tuning set). Without depth a nearly frontal pattern's tilt is poorly
-    fixed: on the tuning sets (``eval --no-depth``) this limit took the gross failures from
-    1.2 % of the frames to 0, and from 3.6 % to 1.2 % on the farther set, at the cost of 5 and
-    7 % of the frames' poses."""
+    update) exceeds this on any axis (0 = no check). With depth it stays below this; without
+    depth a nearly frontal pattern's tilt is poorly fixed, and the limit trades a few poses
+    for far fewer gross failures (``eval --no-depth``)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -152,7 +179,7 @@ class Params:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "Params":
+    def from_dict(cls, d: Mapping[str, Any]) -> Params:
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
@@ -160,13 +187,13 @@ class Params:
         return cls(**{k: _coerce(k, v) for k, v in d.items()})
 
     @classmethod
-    def from_json(cls, text: str) -> "Params":
+    def from_json(cls, text: str) -> Params:
         return cls.from_dict(json.loads(text))
 
-    def replace(self, **changes: Any) -> "Params":
+    def replace(self, **changes: Any) -> Params:
         return dataclasses.replace(self, **{k: _coerce(k, v) for k, v in changes.items()})
 
-    def with_overrides(self, assignments: Iterable[str]) -> "Params":
+    def with_overrides(self, assignments: Iterable[str]) -> Params:
         """Apply ``name=value`` strings as given to ``--set``."""
         changes: dict[str, Any] = {}
         for a in assignments:
@@ -251,6 +278,22 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
+    for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",
+                 "depth_distance_gate_sigma"):
+        if not getattr(p, name) > 0:
+            yield f"{name} must be > 0, got {getattr(p, name)}"
+    for name in ("edge_rays", "edge_rays_first_look"):
+        if not 8 <= getattr(p, name) <= 720:
+            yield f"{name} must be within 8..720, got {getattr(p, name)}"
+    for name in ("edge_max_size_change", "pair_size_tol"):
+        if not 0 < getattr(p, name) < 1:
+            yield f"{name} must be in (0, 1), got {getattr(p, name)}"
+    if not p.outlier_factor > 1:
+        yield f"outlier_factor must be > 1, got {p.outlier_factor}"
+    if p.outlier_min_px < 0:
+        yield f"outlier_min_px must be >= 0, got {p.outlier_min_px}"
+    if not 0 <= p.max_outliers <= 4:
+        yield f"max_outliers must be within 0..4, got {p.max_outliers}"
     if p.max_depth_disagreement_mm < 0:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
     if not 4 <= p.min_points_without_depth <= 8:

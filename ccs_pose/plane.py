@@ -9,9 +9,8 @@ of the J1772 ring and the DC boss around the bores, both in the plane z = 0), at
 pixels the current pose predicts, keeps the bores, pins and background out of the fit.
 The housing flange round the inlet is parallel to the face and reaches twice as far to
 the sides (the face's samples span 50 mm across but 70 mm up and down, so the yaw was its
-weak axis); sampling it as well took the plane's own yaw error from 0.49° to 0.13° RMS at
-200–300 mm and from 1.18° to 0.43° beyond (simulated tuning sets). Its distance behind
-the face is fitted, not assumed, so only its direction counts.
+weak axis); it is sampled as well, for the yaw. Its distance behind the face is fitted,
+not assumed, so only its direction counts.
 
 The plane then corrects PnP's pose as a measurement with its own covariance
 (``update_with_plane``): stereo errors are correlated over a matcher's window and more, so
@@ -29,6 +28,8 @@ import cv2
 import numpy as np
 
 from .frame import Intrinsics, valid_depth
+from .geometry import to_pixels
+from .model import CIRCLES
 
 
 def _annulus(cx: float, cy: float, r0: float, r1: float, n: int) -> np.ndarray:
@@ -37,8 +38,16 @@ def _annulus(cx: float, cy: float, r0: float, r1: float, n: int) -> np.ndarray:
     return np.array([[cx + r * math.cos(t), cy + r * math.sin(t), 0.0] for r in rr for t in a])
 
 
-FACE_POINTS_MM = np.vstack([_annulus(0.0, -1.76, 16.8, 18.5, 48), _annulus(-12.67, 39.79, 10.4, 12.0, 32),
-                            _annulus(12.67, 39.79, 10.4, 12.0, 32)])
+SHROUD_XY, DC_XY = CIRCLES[10].center_mm, (CIRCLES[1].center_mm, CIRCLES[2].center_mm)
+"""Centres of the J1772 shroud and of the two DC bores, socket frame, mm (``model``)."""
+RING_FACE_MM, BOSS_FACE_MM = (16.8, 18.5), (10.4, 12.0)
+"""Radii between which the face is sampled: the top of the J1772 ring round the shroud, and the
+DC boss round each bore (clear of the rims and of the ring's outer edge)."""
+RING_HULL_MM, BOSS_HULL_MM = 25.0, 15.7
+"""Radii of the inlet body standing on the flange: round the shroud, and round each bore."""
+
+FACE_POINTS_MM = np.vstack([_annulus(*SHROUD_XY, *RING_FACE_MM, 48),
+                            *(_annulus(*xy, *BOSS_FACE_MM, 32) for xy in DC_XY)])
 """Points of the socket frame on the face (z = 0) away from every bore's rim."""
 
 FLANGE_Z_MM = 8.0
@@ -50,8 +59,9 @@ def _flange_points(step: float = 2.5, margin: float = 4.0, clear: float = 5.0) -
     inside its edge and ``clear`` outside a hull round the inlet body that stands on it (the
     shroud ring taken 6 mm wider, the DC boss 3 mm: the modelled inlet's web is 3 mm wider than
     both), and away from its screws."""
-    ring = [(0.0 + 25.0 * math.cos(a), -1.76 + 25.0 * math.sin(a)) for a in np.linspace(0, 2 * np.pi, 48)]
-    boss = [(x + 15.7 * math.cos(a), 39.79 + 15.7 * math.sin(a)) for x in (-12.67, 12.67)
+    ring = [(SHROUD_XY[0] + RING_HULL_MM * math.cos(a), SHROUD_XY[1] + RING_HULL_MM * math.sin(a))
+            for a in np.linspace(0, 2 * np.pi, 48)]
+    boss = [(x + BOSS_HULL_MM * math.cos(a), y + BOSS_HULL_MM * math.sin(a)) for x, y in DC_XY
             for a in np.linspace(0, 2 * np.pi, 24)]
     body = cv2.convexHull(np.array(ring + boss, np.float32))
     keep = []
@@ -160,8 +170,8 @@ def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndar
 
 
 FLANGE_MIN_KEPT = 0.7
-"""Share of its samples the fit must keep for the flange to count: at least 0.94 on the
-simulated inlet (tuning sets, at the true pose); fewer means it is not there or not flat."""
+"""Share of its samples the fit must keep for the flange to count (a flat flange keeps nearly
+all); fewer means it is not there or not flat."""
 FLANGE_GATE_CHI2 = 13.8
 """χ² (2 degrees of freedom, 99.9 %) above which the face, fitted alone, is tilted against the
 joint plane by more than its noise: the flange is then not parallel to it (a car's own panel,
@@ -198,15 +208,7 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
 
     Rows, not points: each step is then one long vector operation (the same arithmetic per point).
     """
-    P = _SAMPLES_MM if flange else FACE_POINTS_MM
-    if intr.distorted:
-        uv, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)),
-                                  np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
-        u, v = uv[:, 0, 0], uv[:, 0, 1]
-    else:  # rectified (ZED, RealSense, the simulator): the pinhole alone
-        R = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
-        X = R @ (_SAMPLES_T if flange else _FACE_T) + np.reshape(tvec, (3, 1))
-        u, v = X[0] / X[2] * intr.fx + intr.cx, X[1] / X[2] * intr.fy + intr.cy
+    u, v, _ = to_pixels(_SAMPLES_T if flange else _FACE_T, rvec, tvec, intr)
     pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
     img_h, img_w = depth_mm.shape
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
@@ -297,7 +299,7 @@ def _independent(px: np.ndarray, cell: int, width: int) -> int:
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors: np.cross's formula without its general-purpose overhead (~15 µs a call)."""
+    """a × b of two 3-vectors: np.cross's formula without its general-purpose overhead (called per frame)."""
     a0, a1, a2 = a.tolist()
     b0, b1, b2 = b.tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

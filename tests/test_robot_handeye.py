@@ -23,7 +23,8 @@ def test_robot_file_round_trip(tmp_path: Path):
     pose = files.RobotPose(exp_rotation([0.1, 0.2, 0.3]), np.array([1.0, 2.0, 3.0]), np.arange(5.0))
     files.write_robot(tmp_path, "0001", pose)
     back = files.read_robot(tmp_path, "0001")
-    assert np.allclose(back.R, pose.R) and np.allclose(back.t_mm, pose.t_mm) and np.allclose(back.joints_deg, pose.joints_deg)
+    assert np.allclose(back.R, pose.R) and np.allclose(back.t_mm, pose.t_mm)
+    assert np.allclose(back.joints_deg, pose.joints_deg)
     assert files.read_robot(tmp_path, "0002") is None
 
 

@@ -12,6 +12,7 @@ from ccs_pose.frame import Rect, Rectangles
 from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
 from ccs_pose.match import Candidate, match
 from ccs_pose.model import CIRCLES
+
 from drawing import draw_socket
 
 ROBUST = Params(method="robust", rim_depth_mm=0.0, pin_depth_mm=0.0)  # drawn discs: flat, no chamfers
@@ -52,7 +53,8 @@ def test_robust_one_rectangle_and_jittered_boxes():
     tr = run(f, ROBUST)
     assert tr.ok and np.linalg.norm(tr.pose.t_mm - t) < 1.0
     up, lo = draw_socket(**pose).rects.upper, draw_socket(**pose).rects.lower
-    shifted = Rectangles(Rect(up.x1 + 9, up.y1 - 7, up.x2 + 9, up.y2 - 7), Rect(lo.x1 - 8, lo.y1 + 6, lo.x2 - 8, lo.y2 + 6))
+    shifted = Rectangles(Rect(up.x1 + 9, up.y1 - 7, up.x2 + 9, up.y2 - 7),
+                         Rect(lo.x1 - 8, lo.y1 + 6, lo.x2 - 8, lo.y2 + 6))
     tr = run(dataclasses.replace(f, rects=shifted), ROBUST)
     assert tr.ok and np.linalg.norm(tr.pose.t_mm - t) < 1.0
 
@@ -99,7 +101,7 @@ def test_perspective_correction_makes_exact_ellipse_centres_give_the_exact_pose(
     """PnP on ellipse centres is biased under perspective; correcting them with the pose removes the bias."""
     from ccs_pose.model import CENTRES_MM
     from ccs_pose.pose import refine_lm, solve_ippe
-    from ccs_pose.robust import _perspective_offsets
+    from ccs_pose.robust.solve import perspective_offsets
 
     R, t = rotation_from_euler_deg(20, -15, 0), np.array([0.0, 0.0, 280.0])
     intr = draw_socket().intrinsics
@@ -111,7 +113,7 @@ def test_perspective_correction_makes_exact_ellipse_centres_give_the_exact_pose(
     r, tv = refine_lm(ellipse_uv, CENTRES_MM, intr, sol[0], sol[1])
     naive = np.linalg.norm(tv - t)
     for _ in range(3):
-        uv = ellipse_uv + _perspective_offsets(r, tv, intr.K, cids, ROBUST.replace(rim_depth_mm=0.0))
+        uv = ellipse_uv + perspective_offsets(r, tv, intr.K, cids, ROBUST.replace(rim_depth_mm=0.0))
         r, tv = refine_lm(uv, CENTRES_MM, intr, r, tv)
     assert naive > 0.1
     assert np.linalg.norm(tv - t) < 0.1 * naive
@@ -240,14 +242,15 @@ def test_dc_pair_fallback_is_not_outscored_by_two_junk_candidates():
 def test_plane_pose_from_the_two_dc_centres_and_the_face_plane_predicts_the_j1772_part():
     """Two centres cannot show a 14° tilt; with the depth map's face plane they predict the
     sleeves 40 mm away within a pixel and a half, close enough for their edges."""
-    from ccs_pose.robust import _predict_at_depth, plane_pose
+    from ccs_pose.robust import plane_pose
+    from ccs_pose.robust.predict import at_depth
 
     f = _sim_frame(14.0, -6.0, 4.0, z=400.0, seed=8)
     tc = {int(k): np.array(v) for k, v in f.truth.extra["ellipse_centres_px"].items()}
     R, t = plane_pose(f, Params(), {1: tc[1], 2: tc[2]})
     assert rotation_angle_deg(R, f.truth.R) < 2.0
-    pred = _predict_at_depth(R, t, f.intrinsics.K, Params())
-    assert max(np.hypot(*(pred[c]["ellipse"][0] - tc[c])) for c in (5, 6, 7, 8, 9)) < 1.5
+    pred = at_depth(R, t, f.intrinsics.K, Params())
+    assert max(np.hypot(*(pred[c].centre - tc[c])) for c in (5, 6, 7, 8, 9)) < 1.5
     assert plane_pose(dataclasses.replace(f, depth_mm=None), Params(), {1: tc[1], 2: tc[2]}) is None
     # a centre taken from a neighbour's edge does not lie where the others put it: it is dropped
     R2, _ = plane_pose(f, Params(), {1: tc[1], 2: tc[2], 9: tc[9] + (6.0, -5.0)})
@@ -325,6 +328,23 @@ def test_a_circle_seen_square_on_has_angle_zero():
     K = draw_socket().intrinsics.K
     pred = predict_circles(np.eye(3), np.array([3.0, -7.0, 350.0]), K, {1: (5.0, 9.0, 6.0), 10: (0.0, -1.76, 12.0)})
     assert all(p["ellipse"][2] == 0.0 for p in pred.values())
-    turned = predict_circles(rotation_from_euler_deg(0.0, 20.0, 0.0), np.array([0.0, 0.0, 350.0]), K, {1: (0.0, 0.0, 6.0)})
+    turned = predict_circles(rotation_from_euler_deg(0.0, 20.0, 0.0), np.array([0.0, 0.0, 350.0]), K,
+                             {1: (0.0, 0.0, 6.0)})
     (major, minor), angle = turned[1]["ellipse"][1:]
     assert minor < 0.95 * major and abs(angle - 90.0) < 1.0  # turned about the vertical: the horizontal axis shrinks
+
+
+def test_the_robust_methods_timings_name_its_own_steps_and_add_up_to_no_more_than_the_run():
+    """``bench pipeline`` reads the steps from the trace: each is timed apart (no stage inside
+    another), so they show where the time goes and their sum never exceeds the run's."""
+    import time
+
+    f = _sim_frame(8.0, -5.0, 3.0, seed=4)
+    t0 = time.perf_counter()
+    tr = run(f, Params())
+    wall_ms = (time.perf_counter() - t0) * 1e3
+    assert tr.ok
+    assert {"preprocess", "tilt", "predict", "edges", "pnp", "fuse", "trust"} <= set(tr.timings_ms)
+    assert all(v >= 0 for v in tr.timings_ms.values()) and sum(tr.timings_ms.values()) <= wall_ms
+    search = run(f, Params(boxes_first=0))  # no shortcut: the contour search's stages too
+    assert {"contours", "fit", "classify", "edges", "pnp"} <= set(search.timings_ms)

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
 from contextlib import closing
 from itertools import count
-from typing import Callable, Iterator
 
 import numpy as np
 
 from ..frame import Frame
 from .car import N_CARS
 from .config import SceneConfig
+from .process import frames_in_process
 from .render import Buffers, render
 from .trajectory import Pose, approach, random_poses, thesis_protocol
 
@@ -75,8 +76,6 @@ class SimSource:
     def _rendered(self) -> Iterator[Frame]:
         """Frames as fast as they render, here or in the render process."""
         if self.render_process:
-            from .process import frames_in_process
-
             spec = {"trajectory": self.trajectory, "frames": self._limit(), "seed": self.seed, "config": self.config,
                     "fps": self.fps, "approach_frames": self.approach_frames}
             yield from frames_in_process(spec, self.config.width, self.config.height)
@@ -131,7 +130,7 @@ class SimSource:
         """Stop iteration after the current frame (idempotent)."""
         self._closed = True
 
-    def __enter__(self) -> "SimSource":
+    def __enter__(self) -> SimSource:
         return self
 
     def __exit__(self, *exc: object) -> None:
