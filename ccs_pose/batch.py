@@ -30,13 +30,22 @@ def load_frames(folder: Path, names: Sequence[str] | None = None) -> list[Loaded
     return out
 
 
+PIPELINE_ERROR = "pipeline_error"
+"""The failure of a frame the pipeline raised on: a bug, reported on that frame's line, not the end of the run."""
+
+
 def run_one(name: str, item: "Frame | DatasetError", params: Params) -> dict[str, Any]:
-    """The result-contract dict of one loaded frame."""
+    """The result-contract dict of one loaded frame; a frame the pipeline raises on is its ``error`` line."""
     from .pipeline import run
 
     if isinstance(item, DatasetError):
         return error_result(name, str(item))
-    return run(item, params).to_result()
+    try:
+        return run(item, params).to_result()
+    except Exception as e:  # noqa: BLE001 - one frame's failure must not cost the others
+        text = " ".join(str(e).split())[:200]
+        return error_result(name, f"pipeline failed: {type(e).__name__}" + (f": {text}" if text else ""),
+                            failure=PIPELINE_ERROR)
 
 
 def run_all(loaded: Iterable[Loaded], params: Params,

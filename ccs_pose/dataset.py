@@ -7,8 +7,9 @@ DATASET/
   NAME_depth.{txt,npy,png}    depth in mm (txt: nan/inf invalid; npy: NaN invalid; png: uint16, 0 invalid)
   gt/NAME.json                optional ground truth
 
-Reading a frame raises ``DatasetError`` with a one-line message for a missing or corrupt
-file; batch runs turn that into the frame's ``error`` result and go on.
+Reading a frame raises ``DatasetError`` with a one-line message for a missing, corrupt or
+oversized file (``ccs_pose.limits``: sizes are checked from the file's size or header before
+anything is decoded); batch runs turn that into the frame's ``error`` result and go on.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from . import limits
 from .frame import Frame, Intrinsics, Rectangles, Truth, parse_numbers
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -30,14 +32,30 @@ class DatasetError(ValueError):
     """A dataset file is missing or unreadable; the message is one line."""
 
 
+_PARSE_ERRORS = (ValueError, TypeError, OverflowError, RecursionError, UnicodeDecodeError, OSError)
+"""What reading a stranger's file can raise (JSON nested too deep, a number too large for a
+float, no permission): each becomes the frame's one-line error, not the end of the run."""
+
+
+def _read_text(path: Path, cap: int = limits.MAX_TEXT_BYTES) -> str:
+    """A small text file, refused before reading when it is larger than ``cap``."""
+    limits.check_file_size(path, cap, "the file")
+    return path.read_text(errors="replace")
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
 def read_calibration(folder: Path) -> Intrinsics:
     path = Path(folder) / "calibration.json"
     if not path.is_file():
         raise DatasetError(f"{path}: calibration file missing")
     try:
-        return Intrinsics.from_json(json.loads(path.read_text()))
-    except (json.JSONDecodeError, ValueError, TypeError) as e:
-        raise DatasetError(f"{path}: {str(e).splitlines()[0]}") from None
+        return Intrinsics.from_json(json.loads(_read_text(path)))
+    except _PARSE_ERRORS as e:
+        raise DatasetError(f"{path}: {_first_line(e)}") from None
 
 
 def list_names(folder: Path) -> list[str]:
@@ -59,10 +77,26 @@ def _image_path(folder: Path, name: str) -> Path:
 
 
 def read_image(path: Path) -> np.ndarray:
-    data = np.fromfile(str(path), dtype=np.uint8) if path.is_file() else np.zeros(0, np.uint8)
-    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    """8-bit BGR; the header's size is checked against ``limits`` before OpenCV decodes."""
+    return _decode_image(path, cv2.IMREAD_COLOR, "not a readable image")
+
+
+def _decode_image(path: Path, flags: int, unreadable: str) -> np.ndarray:
+    try:
+        if not path.is_file():
+            raise DatasetError(f"{path}: {unreadable}")
+        limits.check_file_size(path, limits.MAX_IMAGE_FILE_BYTES, "the image file")
+        data = np.fromfile(str(path), dtype=np.uint8)
+        limits.check_encoded_image(data[:1 << 16].tobytes(), "the image header")
+        img = cv2.imdecode(data, flags) if data.size else None
+    except limits.LimitError as e:
+        raise DatasetError(f"{path}: {e}") from None
+    except OSError as e:
+        raise DatasetError(f"{path}: {unreadable} ({e.strerror or e})") from None
+    except cv2.error as e:  # OpenCV's own checks (its pixel cap, a corrupt stream)
+        raise DatasetError(f"{path}: {unreadable} ({_first_line(e)})") from None
     if img is None:
-        raise DatasetError(f"{path}: not a readable image")
+        raise DatasetError(f"{path}: {unreadable}")
     return img
 
 
@@ -70,9 +104,9 @@ def read_rectangles(path: Path) -> Rectangles:
     if not path.is_file():
         raise DatasetError(f"{path}: rectangle file missing")
     try:
-        return Rectangles.from_numbers(parse_numbers(path.read_text(errors="replace")))
-    except ValueError as e:
-        raise DatasetError(f"{path}: {e}") from None
+        return Rectangles.from_numbers(parse_numbers(_read_text(path)))
+    except _PARSE_ERRORS as e:
+        raise DatasetError(f"{path}: {_first_line(e)}") from None
 
 
 def read_depth(folder: Path, name: str, shape: tuple[int, int]) -> np.ndarray:
@@ -90,20 +124,21 @@ def read_depth(folder: Path, name: str, shape: tuple[int, int]) -> np.ndarray:
 def _decode_depth(path: Path) -> np.ndarray:
     try:
         if path.suffix == ".npy":
-            d = np.load(path, allow_pickle=False).astype(np.float32)
+            d = _load_npy(path)
         elif path.suffix == ".png":
-            raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            if raw is None or raw.ndim != 2:
+            raw = _decode_image(path, cv2.IMREAD_UNCHANGED, "not a readable PNG")
+            if raw.ndim != 2:
                 raise ValueError("not a single-channel 16-bit PNG")
             d = raw.astype(np.float32)
             d[raw == 0] = np.nan
         else:
-            rows = [line.split() for line in path.read_text().splitlines() if line.strip()]
-            if not rows or len({len(r) for r in rows}) != 1:
-                raise ValueError("rows of unequal length")
-            d = np.array(rows, dtype=np.float32)
-    except (ValueError, OSError, EOFError) as e:
-        raise DatasetError(f"{path}: corrupt depth ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+            d = _depth_text(path)
+    except DatasetError:
+        raise
+    except limits.LimitError as e:
+        raise DatasetError(f"{path}: {e}") from None
+    except (*_PARSE_ERRORS, EOFError) as e:
+        raise DatasetError(f"{path}: corrupt depth ({_first_line(e)})") from None
     if d.ndim != 2:
         raise DatasetError(f"{path}: depth must be 2-D, got shape {d.shape}")
     d[~np.isfinite(d)] = np.nan
@@ -111,24 +146,75 @@ def _decode_depth(path: Path) -> np.ndarray:
     return d
 
 
+def _load_npy(path: Path) -> np.ndarray:
+    """A 2-D numeric ``.npy``, its header checked (shape, dtype, length) before the data is read.
+
+    Never unpickles: an object array is refused from its header.
+    """
+    from numpy.lib import format as npformat
+
+    with open(path, "rb") as f:
+        version = npformat.read_magic(f)
+        read_header = {(1, 0): npformat.read_array_header_1_0, (2, 0): npformat.read_array_header_2_0}.get(version)
+        if read_header is None:
+            raise ValueError(f"unsupported .npy version {version}")
+        shape, fortran, dtype = read_header(f, max_header_size=10_000)
+        if dtype.hasobject or dtype.kind not in "biuf" or dtype.itemsize > 8:
+            raise ValueError(f"depth must be a numeric array, got dtype {dtype}")
+        if len(shape) != 2:
+            raise ValueError(f"depth must be 2-D, got shape {shape}")
+        limits.check_image_size(int(shape[1]), int(shape[0]), "the depth array")
+        count = int(shape[0]) * int(shape[1])
+        data = np.fromfile(f, dtype=dtype, count=count)
+    if data.size != count:
+        raise ValueError(f"holds {data.size} of its {count} values")
+    return data.reshape(shape, order="F" if fortran else "C").astype(np.float32)
+
+
+def _depth_text(path: Path) -> np.ndarray:
+    """Rows of whitespace-separated numbers (nan/inf for invalid), size-checked as it is read."""
+    limits.check_file_size(path, limits.MAX_DEPTH_TEXT_BYTES, "the depth text")
+    rows: list[list[str]] = []
+    with open(path, errors="replace") as f:
+        for line in f:
+            parts = line.split()
+            if not parts:
+                continue
+            if rows and len(parts) != len(rows[0]):
+                raise ValueError("rows of unequal length")
+            rows.append(parts)
+            if len(rows) > limits.MAX_IMAGE_SIDE:
+                raise limits.LimitError(f"the depth text has over {limits.MAX_IMAGE_SIDE} rows")
+    if not rows:
+        raise ValueError("no rows")
+    limits.check_image_size(len(rows[0]), len(rows), "the depth text")
+    return np.array(rows, dtype=np.float32)
+
+
 def read_truth(folder: Path, name: str) -> Truth | None:
     path = Path(folder) / "gt" / f"{name}.json"
     if not path.is_file():
         return None
     try:
-        return Truth.from_dict(json.loads(path.read_text()))
-    except (json.JSONDecodeError, KeyError, ValueError, TypeError) as e:
-        raise DatasetError(f"{path}: corrupt ground truth ({e})") from None
+        return Truth.from_dict(json.loads(_read_text(path)))
+    except (*_PARSE_ERRORS, KeyError, AttributeError) as e:
+        raise DatasetError(f"{path}: corrupt ground truth ({_first_line(e)})") from None
 
 
 def read_frame(folder: Path, name: str, intrinsics: Intrinsics | None = None, index: int = 0) -> Frame:
+    """One frame's files; whatever is wrong with them is a one-line ``DatasetError``."""
     folder = Path(folder)
     intr = intrinsics or read_calibration(folder)
     image = read_image(_image_path(folder, name))
     rects = read_rectangles(folder / f"{name}.txt")
     depth = read_depth(folder, name, image.shape[:2])
-    return Frame(name=name, image=image, depth_mm=depth, intrinsics=intr, rects=rects, index=index,
-                 truth=read_truth(folder, name))
+    try:
+        return Frame(name=name, image=image, depth_mm=depth, intrinsics=intr, rects=rects, index=index,
+                     truth=read_truth(folder, name))
+    except DatasetError:
+        raise
+    except ValueError as e:
+        raise DatasetError(f"{folder / name}: {_first_line(e)}") from None
 
 
 def iter_frames(folder: Path) -> Iterator[tuple[str, Frame | DatasetError]]:

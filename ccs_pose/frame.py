@@ -12,6 +12,16 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .limits import MAX_PARSED_NUMBERS
+
+
+MAX_PIXELS_VALUE = 1e6
+"""Largest focal length, principal point or rectangle coordinate read from a file, in pixels:
+no camera comes near it, and beyond it a stranger's file only buys an overflow downstream."""
+
+DIST_LENGTHS = (4, 5, 8, 12, 14)
+"""Distortion vectors OpenCV accepts."""
+
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
@@ -34,6 +44,12 @@ class Intrinsics:
             raise ValueError(f"intrinsics must be finite numbers, got {vals}")
         if self.fx <= 0 or self.fy <= 0:
             raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+        if max(self.fx, self.fy, abs(self.cx), abs(self.cy)) > MAX_PIXELS_VALUE:
+            raise ValueError(f"intrinsics beyond {MAX_PIXELS_VALUE:g} px, got fx={self.fx}, fy={self.fy}, "
+                             f"cx={self.cx}, cy={self.cy}")
+        if len(self.dist) not in DIST_LENGTHS:
+            raise ValueError(f"dist must hold {', '.join(map(str, DIST_LENGTHS))} coefficients (OpenCV's), "
+                             f"got {len(self.dist)}")
         object.__setattr__(self, "dist", tuple(float(d) for d in self.dist))
 
     # Built once per Intrinsics (the pipeline asks for them dozens of times a frame), read-only
@@ -62,16 +78,18 @@ class Intrinsics:
     @classmethod
     def from_json(cls, obj: Any) -> "Intrinsics":
         """Accept both calibration forms of DATASET.md: a dict, or the thesis's flat list."""
-        if isinstance(obj, dict):
-            try:
+        try:
+            if isinstance(obj, dict):
                 dist = obj.get("dist", [0.0] * 5)
-                return cls(float(obj["fx"]), float(obj["fy"]), float(obj["cx"]), float(obj["cy"]),
-                           tuple(float(d) for d in dist))
-            except KeyError as e:
-                raise ValueError(f"calibration is missing {e.args[0]!r}") from None
-        if isinstance(obj, (list, tuple)) and len(obj) in (4, 9):
-            v = [float(x) for x in obj]
-            return cls(v[0], v[1], v[2], v[3], tuple(v[4:]) or (0.0,) * 5)
+                if not isinstance(dist, (list, tuple)):
+                    raise ValueError(f"dist must be a list of numbers, got {type(dist).__name__}")
+                return cls(_number(obj["fx"]), _number(obj["fy"]), _number(obj["cx"]), _number(obj["cy"]),
+                           tuple(_number(d) for d in dist))
+            if isinstance(obj, (list, tuple)) and len(obj) in (4, 9):
+                v = [_number(x) for x in obj]
+                return cls(v[0], v[1], v[2], v[3], tuple(v[4:]) or (0.0,) * 5)
+        except KeyError as e:
+            raise ValueError(f"calibration is missing {e.args[0]!r}") from None
         raise ValueError("calibration must be {fx, fy, cx, cy, dist} or [fx, fy, cx, cy, k1, k2, p1, p2, k3]")
 
     @classmethod
@@ -143,6 +161,12 @@ class Rectangles:
 
     @classmethod
     def from_numbers(cls, nums: Sequence[float]) -> "Rectangles":
+        """0, 4 or 8 numbers (rounded to pixels); non-finite or beyond ±1e6 px is a ValueError."""
+        if len(nums) not in (0, 4, 8):
+            raise ValueError(f"rectangles need 0, 4 or 8 numbers, got {len(nums)}")
+        bad = [n for n in nums if not (np.isfinite(float(n)) and abs(float(n)) <= MAX_PIXELS_VALUE)]
+        if bad:
+            raise ValueError(f"rectangle coordinates must be finite pixels within ±{MAX_PIXELS_VALUE:g}, got {bad[0]}")
         nums = [int(round(float(n))) for n in nums]
         if len(nums) == 0:
             return cls()
@@ -173,12 +197,19 @@ class Truth:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Truth":
+        """From ``gt/NAME.json``; a ValueError unless R is 3×3, t_mm 3 and centres_px N×2, all finite."""
+        if not isinstance(d, dict):
+            raise ValueError(f"ground truth must be a JSON object, got {type(d).__name__}")
         known = {"R", "t_mm", "condition", "centres_px"}
         cp = d.get("centres_px")
-        return cls(np.asarray(d["R"], dtype=np.float64), np.asarray(d["t_mm"], dtype=np.float64),
-                   str(d.get("condition", "unknown")),
-                   None if cp is None else np.asarray(cp, dtype=np.float64),
-                   {k: v for k, v in d.items() if k not in known})
+        R, t = np.asarray(d["R"], dtype=np.float64), np.asarray(d["t_mm"], dtype=np.float64)
+        cp = None if cp is None else np.asarray(cp, dtype=np.float64)
+        if R.shape != (3, 3) or t.shape != (3,) or (cp is not None and (cp.ndim != 2 or cp.shape[1] != 2)):
+            raise ValueError(f"ground truth needs R 3×3, t_mm 3 and centres_px N×2, got {R.shape}, {t.shape}"
+                             + ("" if cp is None else f", {cp.shape}"))
+        if not (np.isfinite(R).all() and np.isfinite(t).all() and (cp is None or np.isfinite(cp).all())):
+            raise ValueError("ground truth holds non-finite numbers")
+        return cls(R, t, str(d.get("condition", "unknown")), cp, {k: v for k, v in d.items() if k not in known})
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,8 +256,27 @@ def valid_depth(depth_mm: np.ndarray) -> np.ndarray:
     return np.isfinite(depth_mm) & (depth_mm > 0)
 
 
-def parse_numbers(text: str) -> list[float]:
-    """All numbers in a rectangle file, whatever the separators (brackets, commas, spaces)."""
+def parse_numbers(text: str, cap: int = MAX_PARSED_NUMBERS) -> list[float]:
+    """All numbers in a rectangle file, whatever the separators (brackets, commas, spaces).
+
+    More than ``cap`` numbers is a ValueError (a rectangle file holds 0, 4 or 8), found
+    without building the whole list.
+    """
     import re
 
-    return [float(t) for t in re.findall(r"[-+]?\d+(?:\.\d+)?", text)]
+    out: list[float] = []
+    for m in re.finditer(r"[-+]?\d+(?:\.\d+)?", text):
+        if len(out) >= cap:
+            raise ValueError(f"more than {cap} numbers (rectangles need 0, 4 or 8)")
+        out.append(float(m.group()))
+    return out
+
+
+def _number(x: Any) -> float:
+    """A JSON number as a float; a string, bool, list or null is a ValueError naming it."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise ValueError(f"expected a number, got {x!r:.40}")
+    try:
+        return float(x)
+    except OverflowError:
+        raise ValueError(f"number out of range: {str(x)[:20]}...") from None

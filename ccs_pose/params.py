@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Iterable, Mapping
 
@@ -153,15 +154,20 @@ class Params:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "Params":
+        if not isinstance(d, Mapping):
+            raise ValueError(f"parameters must be a JSON object of name: value, got {type(d).__name__}")
         names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
+        unknown = sorted(str(k) for k in set(d) - names)
         if unknown:
             raise ValueError(f"unknown parameter(s): {', '.join(unknown)}")
         return cls(**{k: _coerce(k, v) for k, v in d.items()})
 
     @classmethod
     def from_json(cls, text: str) -> "Params":
-        return cls.from_dict(json.loads(text))
+        try:
+            return cls.from_dict(json.loads(text))
+        except RecursionError:
+            raise ValueError("parameters: JSON nested too deep") from None
 
     def replace(self, **changes: Any) -> "Params":
         return dataclasses.replace(self, **{k: _coerce(k, v) for k, v in changes.items()})
@@ -190,19 +196,44 @@ def _coerce(name: str, value: Any) -> Any:
     try:
         if name == "extra":
             return dict(json.loads(value) if isinstance(value, str) else value)
+        if isinstance(value, (bool, list, dict)) or value is None:
+            raise TypeError  # JSON's true, [..], {..}, null are no parameter's value
         if t == "int":
             f = float(value)
-            if f != int(f):
+            if not abs(f) <= MAX_MAGNITUDE or f != int(f):
                 raise ValueError
             return int(f)
         if t == "float":
-            return float(value)
+            f = float(value)
+            if not math.isfinite(f):
+                raise ValueError
+            return f
         return str(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"parameter {name} must be {t}, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        what = {"float": "a finite float", "int": f"an int within ±{MAX_MAGNITUDE:g}"}.get(t, t)
+        raise ValueError(f"parameter {name} must be {what}, got {_short(value)}") from None
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+MAX_MAGNITUDE = 1e6
+"""No parameter is meaningful beyond this (kernel sizes, thresholds, pixels, mm): a larger value
+from a stranger's file or a typo only buys an overflow or an hour-long filter downstream."""
 
 
 def _problems(p: Params) -> Iterable[str]:
+    for f in fields(p):
+        v = getattr(p, f.name)
+        if str(f.type) in ("int", "float") and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            yield f"{f.name} must be {f.type}, got {type(v).__name__}"
+            return
+        if str(f.type) == "float" and not math.isfinite(v):
+            yield f"{f.name} must be finite, got {v}"
+        elif str(f.type) in ("int", "float") and abs(v) > MAX_MAGNITUDE:
+            yield f"{f.name} must be within ±{MAX_MAGNITUDE:g}, got {v}"
     if p.method not in METHODS:
         yield f"method must be one of {', '.join(METHODS)}, got {p.method!r}"
     if p.median_ksize < 3 or p.median_ksize % 2 == 0:

@@ -14,9 +14,8 @@ from pathlib import Path
 import click
 
 from ccs_pose import __version__
+from ccs_pose.batch import run_one
 from ccs_pose.dataset import DatasetError, iter_frames, list_names
-from ccs_pose.pipeline import run as run_pipeline
-from ccs_pose.trace import error_result
 
 from ..errors import UserError
 from ..options import build_params, params_options
@@ -48,10 +47,7 @@ def run(dataset: Path, out_path: Path, method: str | None, params_file: Path | N
         with open(out_path, "w") as out, click.progressbar(next_item, length=len(names), label="frames",
                                                            file=None if not quiet else _Null()) as bar:
             for name, item in bar:
-                if isinstance(item, DatasetError):
-                    res = error_result(name, str(item))
-                else:
-                    res = run_pipeline(item, params).to_result()
+                res = run_one(name, item, params)
                 res["version"] = __version__
                 out.write(json.dumps(res) + "\n")
                 out.flush()
