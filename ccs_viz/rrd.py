@@ -7,6 +7,13 @@ complete message and hands that prefix to the reader. A frame counts as recovere
 both its raw rows (``camera/image`` and ``raw/frame``: metadata, calibration, rectangles,
 depth) made it into the file; the others are counted and dropped.
 
+A recording is a stranger's file: reading it runs nothing and unpickles nothing (Arrow data
+through Rerun's reader, JSON texts), every message length is checked against
+``ccs_pose.limits`` before the reader sees the file, every error of the reader (a flipped bit
+shows as "lz4 error", "Arrow IPC deserialization error") ends reading at the damage with
+what came before kept, and every value taken from the file (parameters, format, runtime,
+frame numbers, a frame's fields) is validated with a one-line message.
+
 The .rrd framing (rerun 0.41, ``re_log_encoding``): a 12-byte stream header ``RRF2`` +
 version + options, then messages of a 16-byte header (kind u64 LE, payload length u64 LE)
 and the payload; kind 0 is the end-of-stream message, followed by a 32-byte trailer that
@@ -27,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from ccs_pose import limits
 from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles, Truth
 from ccs_pose.params import Params
 
@@ -40,6 +48,13 @@ STREAM_HEADER = 12
 MESSAGE_HEADER = 16
 CONTENT_KINDS = (1, 2, 3)
 """SetStoreInfo, ArrowMsg, BlueprintActivationCommand (0, end of stream, is never kept)."""
+
+_BAD_VALUE = (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError, RecursionError)
+"""What rebuilding a frame from a file's values can raise (a JSON text that is not an object, a
+missing key, a size that does not match its data): that frame is skipped with its reason."""
+
+_RUNTIME_VALUE = 200
+"""Longest runtime entry (a library's version, a CPU's name) kept from a recording, characters."""
 
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 _FRAME_TEXT = ("meta", "calibration", "rects")
@@ -67,6 +82,8 @@ class Recording:
     """Frames seen with some but not all raw inputs (set after iterating ``frames()``)."""
     damage: str | None = None
     """Why reading stopped early inside the complete part of the file, if it did."""
+    skipped: list[str] = field(default_factory=list)
+    """Frames whose recorded values could not be rebuilt into a Frame, each with its reason."""
     _readable: Path | None = None
     _tmpdir: str | None = field(default=None, repr=False)
 
@@ -79,16 +96,20 @@ class Recording:
 
     @property
     def version(self) -> str:
-        return str(self.properties.get("version", "unknown"))
+        return str(self.properties.get("version", "unknown"))[:40]
 
     @property
     def runtime(self) -> dict[str, Any]:
         """The recording process's libraries and CPU (``ccs_viz.runtime``); {} when not kept."""
         try:
             value = json.loads(str(self.properties.get("runtime", "{}")))
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             return {}
-        return value if isinstance(value, dict) else {}
+        if not isinstance(value, dict):
+            return {}
+        # only short names and scalar values: a runtime block that lies cannot flood the terminal
+        return {str(k)[:40]: v for k, v in value.items()
+                if isinstance(v, (str, int, float)) and not isinstance(v, bool) and len(str(v)) <= _RUNTIME_VALUE}
 
     def frames(self) -> Iterator[RecordedFrame]:
         """Every complete frame, in ``frame`` order.
@@ -100,18 +121,31 @@ class Recording:
         pending: dict[int, dict[str, Any]] = {}
         ready: dict[int, dict[str, Any]] = {}
         self.incomplete = 0
+        self.skipped = []
         next_seq = 0
         for path, seq, value in self._rows(["/" + p for p in _RAW]):
             got = pending.setdefault(seq, {})
             got[path] = value
             if all(p in got for p in _RAW):
                 ready[seq] = pending.pop(seq)
+            if len(ready) > _HELD_FRAMES:  # a frame lost mid-file: do not hold the rest of the file in memory
+                next_seq = min(ready)
             while next_seq in ready:
-                yield _frame(next_seq, ready.pop(next_seq), self.path)
+                yield from self._rebuilt(next_seq, ready.pop(next_seq))
                 next_seq += 1
         for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
-            yield _frame(seq, ready.pop(seq), self.path)
+            yield from self._rebuilt(seq, ready.pop(seq))
         self.incomplete = len(pending)
+
+    def _rebuilt(self, seq: int, got: dict[str, Any]) -> Iterator[RecordedFrame]:
+        """The frame, or nothing (its reason in ``skipped``) when its recorded values do not make one."""
+        try:
+            yield _frame(seq, got, self.path)
+        except UserError as e:
+            self.skipped.append(str(e))
+        except _BAD_VALUE as e:
+            self.skipped.append(f"{self.path}: frame {seq}: recorded values do not make a frame "
+                                f"({type(e).__name__}: {' '.join(str(e).split())[:120]})")
 
     def require_frames(self) -> None:
         """A one-line error unless the file holds raw inputs (a frame's metadata at least)."""
@@ -133,14 +167,22 @@ class Recording:
         """(entity path, frame sequence, decoded value) of every data row under ``content``."""
         from rerun.chunk import RrdReader
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            reader = RrdReader(str(self._readable or self.path))
         try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                reader = RrdReader(str(self._readable or self.path))
             for chunk in reader.stream().filter(content=content, is_static=False):
-                yield from _decode_chunk(chunk)
-        except RuntimeError as e:  # a damaged message past the framing check: keep what came before
-            self.damage = f"stopped reading at a damaged message ({str(e).splitlines()[0]})"
+                for path, seq, value in _decode_chunk(chunk):
+                    limits.check_frame_seq(seq, str(self.path))
+                    yield path, seq, value
+        except limits.LimitError as e:
+            self.damage = f"stopped reading: {e}"
+        except Exception as e:  # noqa: BLE001 - a damaged message past the framing check: keep what came before
+            self.damage = f"stopped reading at a damaged message ({_reader_error(e)})"
+        except BaseException as e:  # pyo3's PanicException (a panic in Rerun's reader) is a BaseException
+            if not _is_panic(e):
+                raise
+            self.damage = f"stopped reading at a damaged message (Rerun's reader panicked: {_reader_error(e)})"
 
     def close(self) -> None:
         if self._tmpdir is not None:
@@ -163,7 +205,24 @@ def open_recording(path: str | Path) -> Recording:
         head = f.read(STREAM_HEADER)
     if head[:4] != FOURCC:
         raise UserError(f"{path}: not a Rerun 0.41 recording (.rrd)")
+    _check_message_sizes(path)
     rec = Recording(path, {})
+    try:
+        return _open_checked(path, rec)
+    except UserError:
+        rec.close()
+        raise
+    except Exception as e:  # noqa: BLE001 - whatever else Rerun's reader raises on a damaged file
+        rec.close()
+        raise UserError(f"{path}: unreadable recording ({_reader_error(e)})") from None
+    except BaseException as e:
+        rec.close()
+        if not _is_panic(e):
+            raise
+        raise UserError(f"{path}: unreadable recording (Rerun's reader panicked: {_reader_error(e)})") from None
+
+
+def _open_checked(path: Path, rec: Recording) -> Recording:
     reader = _try_reader(path)
     if reader is None:
         cut = _recover(path)
@@ -189,11 +248,52 @@ def open_recording(path: str | Path) -> Recording:
     if rec.properties.get("marker") != paths.MARKER:
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (no ccs-viz recording properties)")
-    fmt = int(rec.properties.get("format", 0))
+    fmt = rec.properties.get("format", 0)
     if fmt != paths.FORMAT_VERSION:
         rec.close()
+        fmt = fmt if isinstance(fmt, int) else repr(fmt)[:20]
         raise UserError(f"{path}: recording format {fmt}, this ccs-viz reads format {paths.FORMAT_VERSION}")
+    rec.params  # noqa: B018 - validated now (a one-line UserError), not halfway through a replay
     return rec
+
+
+_HELD_FRAMES = 64
+"""Complete frames ``frames()`` holds back waiting for a lost earlier one before it gives up on it."""
+
+
+def _check_message_sizes(path: Path) -> None:
+    """Refuse a file whose framing declares a message over ``limits.MAX_RRD_MESSAGE_BYTES``.
+
+    Walks the message headers only (seeks, no reads of payloads), before Rerun's reader
+    would allocate what a header asks for. Framing that stops making sense (a cut file,
+    garbage) ends the walk: the recovery and the reader deal with that part.
+    """
+    with open(path, "rb") as f:
+        off = 0
+        while True:
+            f.seek(off)
+            head = f.read(MESSAGE_HEADER)
+            if head[:4] == FOURCC and len(head) >= STREAM_HEADER:
+                off += STREAM_HEADER
+                continue
+            if len(head) < MESSAGE_HEADER:
+                return
+            kind, length = struct.unpack("<QQ", head)
+            if kind not in CONTENT_KINDS:
+                return
+            if length > limits.MAX_RRD_MESSAGE_BYTES:
+                raise UserError(f"{path}: a message at byte {off} declares {length} bytes, over the "
+                                f"{limits.MAX_RRD_MESSAGE_BYTES >> 20} MB ccs-viz reads")
+            off += MESSAGE_HEADER + length
+
+
+def _reader_error(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return (text[:160] or type(e).__name__)
+
+
+def _is_panic(e: BaseException) -> bool:
+    return type(e).__name__ == "PanicException"
 
 
 def is_complete(path: Path) -> bool:
@@ -210,7 +310,11 @@ def _try_reader(path: Path) -> Any | None:
             reader = RrdReader(str(path))
             reader.recordings()  # the reader is lazy: this is where a cut file fails
             return reader
-    except RuntimeError:
+    except Exception:  # noqa: BLE001 - RuntimeError for a cut file; a damaged one can raise others
+        return None
+    except BaseException as e:
+        if not _is_panic(e):
+            raise
         return None
 
 
@@ -252,14 +356,20 @@ def _properties(reader: Any) -> dict[str, Any]:
     """The ``ccs_viz`` recording property's values (strings and numbers)."""
     out: dict[str, Any] = {}
     entity = "/__properties/" + paths.PROPERTY
-    for chunk in reader.stream().filter(content=entity):
-        rb = chunk.to_record_batch()
-        for name in rb.schema.names:
-            if name.startswith("rerun.") or name in ("log_time",):
-                continue
-            cell = rb.column(name)[rb.num_rows - 1].as_py()
-            if cell:
-                out[name] = cell[0]
+    try:
+        for chunk in reader.stream().filter(content=entity):
+            rb = chunk.to_record_batch()
+            for name in rb.schema.names:
+                if name.startswith("rerun.") or name in ("log_time",):
+                    continue
+                cell = rb.column(name)[rb.num_rows - 1].as_py()
+                if cell:
+                    out[name] = cell[0]
+    except Exception:  # noqa: BLE001 - a damaged message further on: the properties before it stand
+        pass  # (reading the frames stops at the same message and says so)
+    except BaseException as e:
+        if not _is_panic(e):
+            raise
     return out
 
 
