@@ -21,6 +21,7 @@ from typing import Any
 from urllib.parse import quote
 
 from .errors import UserError
+from .network import DEFAULT_BIND
 
 APPLICATION_ID = "ccs-viz"
 ROOM_FRAMES = 10
@@ -41,6 +42,8 @@ class SinkOptions:
     connect: str | None = None
     web_port: int = DEFAULT_WEB_PORT
     grpc_port: int = DEFAULT_GRPC_PORT
+    bind: str = DEFAULT_BIND
+    """The address --serve-web / --spawn listen on (``ccs_viz.network``): loopback unless --bind."""
 
     @property
     def any(self) -> bool:
@@ -55,6 +58,8 @@ class Session:
     where: list[str] = field(default_factory=list)
     file: Path | None = None
     serving: bool = False
+    web: Any = None
+    """The web viewer's child process (``network.WebViewer``), stopped by ``close()``."""
 
     def close(self) -> None:
         """Flush everything and close the sinks (writes the .rrd footer, stops a web server).
@@ -68,6 +73,9 @@ class Session:
             self.rec.disconnect()
             raise UserError(f"not every frame reached its sink ({str(e).splitlines()[0]})"
                             + (f"; {self._file_state()}" if self.file else "")) from None
+        finally:
+            if self.web is not None:
+                self.web.close()
         self.rec.disconnect()
 
     def _file_state(self) -> str:
@@ -128,8 +136,8 @@ def resolve(opts: SinkOptions) -> SinkOptions:
     if opts.any:
         return opts
     if has_display():
-        return SinkOptions(spawn=True, web_port=opts.web_port, grpc_port=opts.grpc_port)
-    return SinkOptions(save=default_file(), web_port=opts.web_port, grpc_port=opts.grpc_port)
+        return SinkOptions(spawn=True, web_port=opts.web_port, grpc_port=opts.grpc_port, bind=opts.bind)
+    return SinkOptions(save=default_file(), web_port=opts.web_port, grpc_port=opts.grpc_port, bind=opts.bind)
 
 
 def _check_listening(url: str) -> None:
@@ -150,7 +158,10 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
     """A new recording (own id, never the global one) with the requested sinks attached."""
     import rerun as rr
 
+    from . import network
+
     opts = resolve(opts)
+    bind = network.parse_bind(opts.bind)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     rec.send_recording_name(name)
     sinks: list[Any] = []
@@ -166,12 +177,8 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
     if opts.spawn:
         if not has_display():
             raise UserError("--spawn needs a display (DISPLAY is not set); use --serve-web or --save FILE.rrd")
-        try:
-            rr.spawn(port=opts.grpc_port, connect=False)
-        except (RuntimeError, OSError) as e:  # no `rerun` executable, or it failed to start
-            raise UserError(f"cannot start the Rerun viewer ({str(e).splitlines()[0]}); "
-                            "use --save FILE.rrd or --serve-web") from None
-        url = f"rerun+http://127.0.0.1:{opts.grpc_port}/proxy"
+        network.spawn_viewer(bind, opts.grpc_port)  # rr.spawn() cannot choose the address: 0.0.0.0
+        url = f"rerun+http://{network.connect_host(bind)}:{opts.grpc_port}/proxy"
         _check_listening(url)
         sinks.append(rr.GrpcSink(url))
         session.where.append("viewer spawned")
@@ -182,7 +189,7 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         sinks.append(rr.GrpcSink(opts.connect))
         session.where.append(f"streaming to {opts.connect}")
     if opts.serve_web:
-        sinks.append(rr.GrpcServerSink(port=opts.grpc_port))
+        sinks.append(rr.GrpcServerSink(bind_ip=bind, port=opts.grpc_port))
         session.serving = True
     if session.file is not None:
         _remove_old(session.file)
@@ -191,10 +198,20 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
     except (ValueError, RuntimeError) as e:
         raise UserError(f"cannot open the Rerun sinks: {str(e).splitlines()[0]}") from None
     if opts.serve_web:
-        grpc = f"rerun+http://localhost:{opts.grpc_port}/proxy"
-        rr.serve_web_viewer(web_port=opts.web_port, open_browser=False, connect_to=grpc)
-        session.where.append(f"web viewer at http://localhost:{opts.web_port}/?url={quote(grpc, safe='')} "
-                             "(from another machine: its host name instead of localhost)")
+        grpc = f"rerun+http://{network.connect_host(bind)}:{opts.grpc_port}/proxy"
+        try:
+            session.web = network.serve_web_viewer(bind, opts.web_port, grpc)
+        except UserError:
+            rec.disconnect()
+            raise
+        session.where.append(f"web viewer at {session.web.url}/?url={quote(grpc, safe='')}"
+                             + ("" if network.is_loopback(bind) else
+                                " (from another machine: this one's address instead of "
+                                f"{network.connect_host(bind)})"))
+    warning = network.bind_warning(bind, f"{opts.grpc_port} and {opts.web_port}") if (
+        opts.serve_web or opts.spawn) else None
+    if warning:
+        session.where.insert(0, warning)
     return session
 
 
@@ -207,21 +224,27 @@ def sink_options(fn: Callable) -> Callable:
         click.option("--save", "-o", "save", type=click.Path(dir_okay=False, path_type=Path), default=None,
                      help="Write the recording to FILE.rrd."),
         click.option("--serve-web", is_flag=True,
-                     help="Serve the Rerun web viewer on localhost (for a headless robot computer)."),
+                     help="Serve the Rerun web viewer (for a headless robot computer) on --bind's address, "
+                          "127.0.0.1 by default: reach it from another machine with an SSH tunnel "
+                          "(ssh -L 9090:localhost:9090 -L 9876:localhost:9876 robot) or --bind."),
         click.option("--connect", metavar="URL", default=None,
                      help="Stream to a running viewer, e.g. rerun+http://HOST:9876/proxy."),
         click.option("--web-port", type=int, default=DEFAULT_WEB_PORT, show_default=True,
                      help="HTTP port of --serve-web."),
         click.option("--grpc-port", type=int, default=DEFAULT_GRPC_PORT, show_default=True,
                      help="gRPC port of --spawn / --serve-web."),
+        click.option("--bind", metavar="ADDRESS", default=DEFAULT_BIND, show_default=True,
+                     help="Address --serve-web and --spawn listen on; 0.0.0.0 (or an interface's address) "
+                          "serves the network. The stream is UNAUTHENTICATED: anyone who reaches the ports "
+                          "sees the camera."),
     ]):
         fn = opt(fn)
     return fn
 
 
 def options_from(spawn: bool, save: Path | None, serve_web: bool, connect: str | None, web_port: int,
-                 grpc_port: int) -> SinkOptions:
-    return SinkOptions(spawn, save, serve_web, connect, web_port, grpc_port)
+                 grpc_port: int, bind: str = DEFAULT_BIND) -> SinkOptions:
+    return SinkOptions(spawn, save, serve_web, connect, web_port, grpc_port, bind)
 
 
 def _check_writable(path: Path) -> None:

@@ -32,6 +32,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from ..frame import Frame
+from ..lifetime import child_env, watch_parent
 
 
 class RenderProcessError(RuntimeError):
@@ -52,7 +53,7 @@ def frames_in_process(spec: dict[str, Any], width: int, height: int, *, slots: i
     img_bytes = height * width * 3
     mems = [shared_memory.SharedMemory(create=True, size=img_bytes + height * width * 4) for _ in range(slots)]
     child = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                             env=_one_core_env())
+                             env=child_env(_one_core_env()))
     assert child.stdin is not None and child.stdout is not None
     try:
         _send(child.stdin, (spec, [m.name for m in mems], width, height))
@@ -137,6 +138,7 @@ def _render_loop() -> None:
     from .source import SimSource
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes our stdin
+    watch_parent()  # a parent killed with -9 closes nothing: go with it
     cv2.setNumThreads(1)  # the parent's pipeline has the other core
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing but messages on the pipe
