@@ -192,9 +192,20 @@ def record_software_device(path: Path, colour_first: bool = False) -> Path:
     return path
 
 
+def realsense_or_skip():
+    """pyrealsense2 as the source loads it (its libusb from the libusb-package wheel when the
+    system has none), or a skip that says what cannot run and why."""
+    from ccs_viz.sources.realsense import import_rs
+
+    try:
+        return import_rs()
+    except SourceError as e:
+        pytest.skip(f"RealSense recording and playback cannot run here: {e}")
+
+
 @pytest.fixture(scope="module", params=["depth_first", "colour_first"])
 def rs_recording(request, tmp_path_factory) -> Path:
-    pytest.importorskip("pyrealsense2")
+    realsense_or_skip()
     folder = tmp_path_factory.mktemp("rs")
     colour_first = request.param == "colour_first"
     try:
@@ -232,7 +243,7 @@ def test_realsense_depth_is_aligned_to_colour_pixels(rs_recording):
 
 
 def test_realsense_no_camera_is_one_line():
-    rs_mod = pytest.importorskip("pyrealsense2")
+    rs_mod = realsense_or_skip()
     if len(rs_mod.context().query_devices()):
         pytest.skip("a RealSense camera is connected")
     with pytest.raises(SourceError) as e:
@@ -241,7 +252,7 @@ def test_realsense_no_camera_is_one_line():
 
 
 def test_realsense_missing_recording_and_missing_sdk_are_one_line(tmp_path, monkeypatch):
-    pytest.importorskip("pyrealsense2")
+    realsense_or_skip()
     with pytest.raises(SourceError) as e:
         open_source("realsense", str(tmp_path / "walk.bag"))
     assert "recording not found" in one_line(e)

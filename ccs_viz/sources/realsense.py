@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
-from ccs_pose.optional import optional_import
+from ccs_pose.optional import optional_import, preload_libusb
 from ccs_pose.source import SourceError
 
 from .base import BaseSource, Clock, OnError, depth_to_mm
@@ -35,6 +35,9 @@ POLL_MS = 200
 
 
 def import_rs() -> Any:
+    """pyrealsense2, its libusb taken from the libusb-package wheel when the system has none;
+    a one-line SourceError when it cannot load."""
+    preload_libusb()
     return optional_import("pyrealsense2", INSTALL_HINT, SourceError)
 
 
