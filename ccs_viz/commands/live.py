@@ -27,13 +27,17 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
 @click.option("--frames", type=click.IntRange(min=1), default=None, help="Stop after N frames.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed of the simulator.")
 @click.option("--depth-mm", type=float, default=None, help="Constant depth plane of a video source (mm).")
+@click.option("--inject", metavar="FAULTS", default=None,
+              help="Inject source faults, KIND@FRAME[:SECONDS] comma-separated: stall@30 (stops delivering: "
+                   "the 1.5 s watchdog ends the session), delay@20:0.5, corrupt@10 (frame skipped with its "
+                   "reason), timeout@40 (the driver's timeout ends it), resize@50 (resolution change ends it).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
 @params_options
 @also_option
 @sink_options
-def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, model: Path | None,
-         method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
+def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, inject: str | None,
+         model: Path | None, method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
          **sink_kw: object) -> None:
     """Log every stage of every frame of SOURCE to Rerun (default: the simulator).
 
@@ -56,7 +60,7 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
 
     params = build_params(method, params_file, overrides)
     set_opencv_threads()
-    src = _open(open_source, source, arg, frames, depth_mm, seed, model)
+    src = _open(open_source, source, arg, frames, depth_mm, seed, model, inject)
     name = f"live {src.name}"
     try:
         session = open_session(options_from(**sink_kw), name, blueprint())
@@ -97,10 +101,10 @@ def skipped_line(errors: list, show: int = 3) -> str:
 
 
 def _open(open_source, kind: str, arg: str | None, frames: int | None, depth_mm: float | None, seed: int,
-          model: Path | None):
+          model: Path | None, inject: str | None = None):
     """The source (wrapped with the detector when ``--model`` is given); errors as one line."""
     try:
-        src = open_source(kind, arg, frames=frames, depth_mm=depth_mm, seed=seed)
+        src = open_source(kind, arg, frames=frames, depth_mm=depth_mm, seed=seed, inject=inject)
     except SourceError as e:
         raise UserError(str(e)) from None
     if model is None:

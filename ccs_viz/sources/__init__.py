@@ -36,12 +36,15 @@ _OPTIONS: dict[str, set[str]] = {
 
 
 def open_source(kind: str, arg: str | None = None, *, frames: int | None = None, depth_mm: float | None = None,
-                seed: int = 0, on_error: OnError | None = None, **opts: Any) -> BaseSource:
+                seed: int = 0, on_error: OnError | None = None, inject: str | None = None,
+                frame_timeout_s: float | None | str = "default", **opts: Any) -> BaseSource:
     """Open the source ``kind`` (one of ``KINDS``); see the module table for ``arg``.
 
     frames: stop after this many frames (None = until the source ends). depth_mm: the
     constant depth plane of a ``video`` source. seed: the simulator's random seed.
     on_error: called with each ``FrameError`` (a skipped frame) as it happens.
+    inject: faults to inject (``sources.faulty``: ``stall@30,corrupt@10,resize@50``).
+    frame_timeout_s: the watchdog's wait for a frame (``BaseSource.frame_timeout_s``), None for none.
     Raises ``SourceError`` (one line) when the source cannot be opened.
     """
     if kind not in KINDS:
@@ -51,7 +54,20 @@ def open_source(kind: str, arg: str | None = None, *, frames: int | None = None,
         raise SourceError(f"the {kind} source has no option {', '.join(sorted(unknown))}")
     if depth_mm is not None and kind != "video":
         raise SourceError(f"a fixed depth (--depth-mm) is only for the video source; {kind} measures its own")
+    if inject is not None:
+        from .faulty import FaultySource, parse_faults
+
+        parse_faults(inject)  # a bad spec fails before any device is opened
+        inner = open_source(kind, arg, depth_mm=depth_mm, seed=seed, **opts)
+        return FaultySource(inner, inject, frames=frames, on_error=on_error, frame_timeout_s=frame_timeout_s)
     common = {"frames": frames, "on_error": on_error}
+    src = _open_kind(kind, arg, depth_mm, seed, common, opts)
+    if frame_timeout_s != "default":
+        src.frame_timeout_s = frame_timeout_s  # type: ignore[assignment]
+    return src
+
+
+def _open_kind(kind: str, arg: str | None, depth_mm: float | None, seed: int, common: dict, opts: dict) -> BaseSource:
     if kind == "sim":
         from .sim import SimLiveSource
 

@@ -5,12 +5,23 @@ source runs out (end of file, camera silent, frame limit), so a session always e
 cleanly. A frame that cannot be read does not end the stream: it becomes a ``FrameError``
 appended to ``source.errors`` and passed to ``on_error`` (so the live loop can log it the
 moment it happens), and the next frame follows.
+
+Every source gets a watchdog: its frames are produced on a thread of their own and the
+consumer waits at most ``frame_timeout_s`` for each (``first_frame_timeout_s`` for the
+first, which includes opening the device). A source that stops delivering — a cable pulled,
+a driver hung, a stalled file system — ends the stream within that time with the reason
+in ``end_reason``, and everything logged before stays (the recording is closed as usual).
+A frame whose resolution differs from the stream's first ends the stream too (a camera that
+switched mode is reporting wrong intrinsics); a frame a source cannot decode is skipped with
+its reason (``report``).
 """
 
 from __future__ import annotations
 
+import queue
+import threading
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -38,10 +49,24 @@ class BaseSource:
     """
 
     name: str = "source"
+    frame_timeout_s: float | None = 1.5
+    """Longest wait for a frame after the first; None: no watchdog. A camera delivers every
+    33-100 ms; 1.5 s keeps the end of a dead stream under 2 s."""
+    first_frame_timeout_s: float = 20.0
+    """Longest wait for the first frame: opening a device or starting a render process."""
+    fixed_resolution: bool = True
+    """A camera's resolution is fixed for a session: a frame of another size ends the stream."""
 
-    def __init__(self, name: str, *, frames: int | None = None, on_error: OnError | None = None) -> None:
+    def __init__(self, name: str, *, frames: int | None = None, on_error: OnError | None = None,
+                 frame_timeout_s: float | None | str = "default") -> None:
         if frames is not None and frames < 0:
             raise SourceError(f"frame limit must be >= 0, got {frames}")
+        if frame_timeout_s != "default":
+            if frame_timeout_s is not None and not (isinstance(frame_timeout_s, (int, float)) and frame_timeout_s > 0):
+                raise SourceError(f"frame timeout must be > 0 s, got {frame_timeout_s}")
+            self.frame_timeout_s = frame_timeout_s  # type: ignore[assignment]
+        self._stop = threading.Event()
+        self._producer: threading.Thread | None = None
         self.name = name
         self.max_frames = frames
         self.errors: list[FrameError] = []
@@ -74,7 +99,13 @@ class BaseSource:
                 self.end_reason = "frame limit reached"
                 return
             count = 0
-            for frame in self._frames():
+            size: tuple[int, int] | None = None
+            for frame in self._watched(self._frames()):
+                if self.fixed_resolution and size is not None and frame.size != size:
+                    self.end_reason = (f"the resolution changed from {size[0]}×{size[1]} to "
+                                       f"{frame.size[0]}×{frame.size[1]} at frame {frame.name}")
+                    return
+                size = frame.size
                 yield frame
                 count += 1
                 if self.max_frames is not None and count >= self.max_frames:
@@ -83,10 +114,70 @@ class BaseSource:
         finally:
             self.close()
 
+    def _watched(self, frames: Iterator[Frame]) -> Iterator[Frame]:
+        """``frames``, produced on a thread of their own, each waited for at most the timeout."""
+        if self.frame_timeout_s is None:
+            yield from frames
+            return
+        q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1)
+        self._producer = threading.Thread(target=self._produce, args=(frames, q), name=f"source {self.name}",
+                                          daemon=True)
+        self._producer.start()
+        wait = self.first_frame_timeout_s
+        while True:
+            try:
+                kind, item = q.get(timeout=wait)
+            except queue.Empty:
+                self.end_reason = (f"no frame within {wait:g} s: the source stopped delivering "
+                                   f"(watchdog; {len(self.errors)} frames skipped before)")
+                return
+            if kind == "end":
+                return
+            if kind == "error":
+                raise item
+            yield item
+            wait = self.frame_timeout_s
+
+    def _produce(self, frames: Iterator[Frame], q: queue.Queue) -> None:
+        """Producer thread: hand frames over one at a time until the source ends or is stopped."""
+        try:
+            for frame in frames:
+                if not self._put(q, ("frame", frame)):
+                    return
+            self._put(q, ("end", None))
+        except BaseException as e:  # noqa: BLE001 - re-raised in the consumer's thread
+            self._put(q, ("error", e))
+        finally:
+            close = getattr(frames, "close", None)
+            if close is not None:
+                close()  # in this thread, which owns the generator
+
+    def _put(self, q: queue.Queue, item: tuple[str, Any]) -> bool:
+        while not self._stop.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def stopping(self) -> bool:
+        """True once the source is closed: a source's own waits (a stall, a retry) end early on it."""
+        return self._stop.is_set()
+
+    def wait_or_stop(self, seconds: float) -> bool:
+        """Sleep up to ``seconds``; True when the source was closed meanwhile."""
+        return self._stop.wait(seconds)
+
     def close(self) -> None:
+        """Stop the producer (given a moment to leave the device), then release the device; idempotent."""
         if self._closed:
             return
         self._closed = True
+        self._stop.set()
+        producer = self._producer
+        if producer is not None and producer is not threading.current_thread():
+            producer.join(timeout=1.0)  # a producer stuck in a device call is unblocked by _release
         self._release()
 
     def __enter__(self) -> "BaseSource":

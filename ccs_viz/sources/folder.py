@@ -20,6 +20,8 @@ from .base import BaseSource, OnError
 
 
 class FolderSource(BaseSource):
+    frame_timeout_s = 30.0  # a file, not a camera: a 4K depth map as text takes seconds to parse
+    fixed_resolution = False  # a dataset may mix image sizes; each frame carries its own calibration
     def __init__(self, folder: str | Path, *, fps: float = 30.0, frames: int | None = None,
                  on_error: OnError | None = None) -> None:
         path = Path(folder)
