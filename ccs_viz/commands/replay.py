@@ -68,6 +68,10 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
                                 f"({recording.incomplete} incomplete)")
             if recording.damage is not None:
                 click.echo(f"{session_file}: {recording.damage}", err=True)
+            for reason in recording.skipped[:3]:  # frames whose recorded values do not make a frame
+                click.echo(f"skipped: {reason}", err=True)
+            if len(recording.skipped) > 3:
+                click.echo(f"skipped {len(recording.skipped) - 3} more frames", err=True)
             if recording.truncated_at is not None:
                 click.echo(f"{session_file}: file truncated at byte {recording.truncated_at}: recovered "
                            f"{stats.frames} complete frames, dropped {recording.incomplete} incomplete", err=True)

@@ -67,6 +67,7 @@ class BaseSource:
             self.frame_timeout_s = frame_timeout_s  # type: ignore[assignment]
         self._stop = threading.Event()
         self._producer: threading.Thread | None = None
+        self._consumer_reason: str | None = None
         self.name = name
         self.max_frames = frames
         self.errors: list[FrameError] = []
@@ -102,17 +103,22 @@ class BaseSource:
             size: tuple[int, int] | None = None
             for frame in self._watched(self._frames()):
                 if self.fixed_resolution and size is not None and frame.size != size:
-                    self.end_reason = (f"the resolution changed from {size[0]}×{size[1]} to "
-                                       f"{frame.size[0]}×{frame.size[1]} at frame {frame.name}")
+                    self._end(f"the resolution changed from {size[0]}×{size[1]} to "
+                              f"{frame.size[0]}×{frame.size[1]} at frame {frame.name}")
                     return
                 size = frame.size
                 yield frame
                 count += 1
                 if self.max_frames is not None and count >= self.max_frames:
-                    self.end_reason = "frame limit reached"
+                    self._end("frame limit reached")
                     return
         finally:
             self.close()
+            if self._consumer_reason is not None:  # the consumer's reason, not what the producer ran on to
+                self.end_reason = self._consumer_reason
+
+    def _end(self, reason: str) -> None:
+        self.end_reason = self._consumer_reason = reason
 
     def _watched(self, frames: Iterator[Frame]) -> Iterator[Frame]:
         """``frames``, produced on a thread of their own, each waited for at most the timeout."""
@@ -128,8 +134,8 @@ class BaseSource:
             try:
                 kind, item = q.get(timeout=wait)
             except queue.Empty:
-                self.end_reason = (f"no frame within {wait:g} s: the source stopped delivering "
-                                   f"(watchdog; {len(self.errors)} frames skipped before)")
+                self._end(f"no frame within {wait:g} s: the source stopped delivering "
+                          f"(watchdog; {len(self.errors)} frames skipped before)")
                 return
             if kind == "end":
                 return
