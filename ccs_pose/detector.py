@@ -26,6 +26,7 @@ from typing import Iterator, Mapping, Sequence
 import cv2
 import numpy as np
 
+from . import limits
 from .frame import Frame, Rect, Rectangles
 from .optional import optional_import
 
@@ -266,6 +267,10 @@ class YoloDetector:
         path = Path(model_path)
         if not path.is_file():
             raise DetectorError(f"{path}: model file not found")
+        try:
+            limits.check_file_size(path, limits.MAX_MODEL_BYTES, "the model file")
+        except limits.LimitError as e:
+            raise DetectorError(f"{path}: {e}") from None
         if not (0.0 <= conf <= 1.0 and 0.0 <= iou <= 1.0):
             raise DetectorError(f"conf and iou must be in 0..1, got conf={conf}, iou={iou}")
         self.path, self.conf, self.iou = path, float(conf), float(iou)
@@ -290,6 +295,10 @@ class YoloDetector:
             size = _static_size(self._backend.input_shape) or (640, 640)
         if min(size) < 32 or size[0] % 32 or size[1] % 32:
             raise DetectorError(f"network input must be a multiple of 32 pixels, got {size[0]}×{size[1]}")
+        try:  # the probe below allocates an image of this size: a model must not choose it freely
+            limits.check_image_size(size[1], size[0], f"{self.path}: the network input")
+        except limits.LimitError as e:
+            raise DetectorError(str(e)) from None
         return size
 
     def _probe_classes(self) -> int:
@@ -307,9 +316,12 @@ class YoloDetector:
 
     def _infer(self, blob: np.ndarray) -> np.ndarray:
         try:
-            return self._backend.run(blob)
-        except (cv2.error, RuntimeError, ValueError) as e:
+            out = self._backend.run(blob)
+        except Exception as e:  # noqa: BLE001 - cv2.error, onnxruntime's own types (Fail, InvalidArgument ...)
             raise DetectorError(f"{self.path}: inference failed ({_first_line(e)})") from None
+        if not isinstance(out, np.ndarray) or out.dtype.kind not in "fiu":
+            raise DetectorError(f"{self.path}: the model's first output is not a numeric tensor")
+        return out
 
     def detections(self, image_bgr: np.ndarray) -> list[Detection]:
         """Every box kept after the score threshold and NMS, in image pixels, best first."""
