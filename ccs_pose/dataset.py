@@ -158,7 +158,12 @@ def _load_npy(path: Path) -> np.ndarray:
         read_header = {(1, 0): npformat.read_array_header_1_0, (2, 0): npformat.read_array_header_2_0}.get(version)
         if read_header is None:
             raise ValueError(f"unsupported .npy version {version}")
-        shape, fortran, dtype = read_header(f, max_header_size=10_000)
+        try:
+            shape, fortran, dtype = read_header(f, max_header_size=10_000)
+        except ValueError:
+            raise
+        except Exception as e:  # noqa: BLE001 - numpy parses the header as a Python literal: SyntaxError, TokenError ...
+            raise ValueError(f"corrupt .npy header ({type(e).__name__})") from None
         if dtype.hasobject or dtype.kind not in "biuf" or dtype.itemsize > 8:
             raise ValueError(f"depth must be a numeric array, got dtype {dtype}")
         if len(shape) != 2:

@@ -223,14 +223,28 @@ def open_recording(path: str | Path) -> Recording:
 
 
 def _open_checked(path: Path, rec: Recording) -> Recording:
-    reader = _try_reader(path)
-    if reader is None:
-        cut = _recover(path)
-        if cut is None:
-            raise UserError(f"{path}: damaged beyond recovery (no complete message)")
+    from .rrd_vet import vet
+
+    safe = vet(path, MESSAGE_HEADER, STREAM_HEADER, FOURCC)  # Rerun's reader aborts on some damage
+    if safe is not None:
+        if safe <= STREAM_HEADER:
+            raise UserError(f"{path}: damaged beyond recovery (Rerun's reader crashes on its first message)")
         rec._tmpdir = tempfile.mkdtemp(prefix="ccs-viz-recover-")
         rec._readable = Path(rec._tmpdir) / path.name
-        _copy_prefix(path, rec._readable, cut)
+        _copy_prefix(path, rec._readable, safe)
+        rec.damage = f"stopped reading at byte {safe}: a damaged message there crashes Rerun's reader"
+        path_read = rec._readable
+    else:
+        path_read = path
+    reader = _try_reader(path_read)
+    if reader is None:
+        cut = _recover(path_read)
+        if cut is None:
+            raise UserError(f"{path}: damaged beyond recovery (no complete message)")
+        rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
+        recovered = Path(rec._tmpdir) / ("recovered-" + path.name)
+        _copy_prefix(path_read, recovered, cut)
+        rec._readable = recovered
         rec.truncated_at = path.stat().st_size
         reader = _try_reader(rec._readable)
         if reader is None:

@@ -14,6 +14,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "sim": ("ccs_viz.bench.sim", "bench_sim", "Simulator rendering speed at 1280×720 on one core."),
     "live": ("ccs_viz.bench.live", "bench_live", "Live sim → pipeline → .rrd throughput, bytes per frame, replay speed."),
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
+    "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
 }
 
 

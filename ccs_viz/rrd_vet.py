@@ -1,0 +1,141 @@
+"""Read a stranger's ``.rrd`` once in a child process before this process touches it.
+
+Rerun 0.41's reader is built to abort on a panic: a crafted or bit-flipped Arrow buffer
+("the offset of the new Buffer cannot exceed the existing length", found by ``ccs-viz bench
+fuzz rrd``) kills the reading process with SIGABRT, which no ``except`` can catch. So
+``vet(path)`` has a child (``python -m ccs_viz.rrd_vet FILE``) decode every chunk the way
+``ccs_viz.rrd`` will (the reader, ``to_record_batch``, a full Arrow validation), printing one
+line per chunk. When the child dies or finds a chunk Arrow calls invalid, the file is cut
+before that chunk (its message in the file's framing), the prefix is vetted in turn, and the
+caller reads only that prefix: every frame before the damage still replays, nothing after it
+is decoded here. About 0.1-0.5 s of a child's start-up per recording opened.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+TIMEOUT_S = 120.0
+"""Longest a child may read one recording: 700 MB read in about 3 s."""
+
+_ARROW_MSG = 2
+
+
+def vet(path: Path, message_header: int, stream_header: int, fourcc: bytes) -> int | None:
+    """None when the whole file is safe to read here; else the length of its longest safe prefix (0: none)."""
+    bad = _child(path)
+    if bad is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="ccs-viz-vet-") as tmp:
+        for _ in range(8):  # the prefix must pass too; shorter each time (bounded)
+            cut = _cut_before_chunk(path, bad, message_header, stream_header, fourcc)
+            if cut <= stream_header:
+                return 0
+            probe = Path(tmp) / "prefix.rrd"
+            _copy(path, probe, cut)
+            again = _child(probe)
+            if again is None:
+                return cut
+            bad = min(again, bad - 1)
+            if bad < 0:
+                return 0
+    return 0
+
+
+def _child(path: Path) -> int | None:
+    """None when a child read every chunk; else the number of chunks it read before it failed."""
+    env = {**os.environ, "RUST_BACKTRACE": "0"}
+    try:
+        proc = subprocess.run([sys.executable, "-m", __name__, str(path)], stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, timeout=TIMEOUT_S, env=env)
+    except subprocess.TimeoutExpired:
+        return 0
+    lines = proc.stdout.decode(errors="replace").split()
+    if proc.returncode == 0 and lines and lines[-1] == "done":
+        return None
+    return sum(1 for ln in lines if ln == "ok")
+
+
+def _cut_before_chunk(path: Path, k: int, message_header: int, stream_header: int, fourcc: bytes) -> int:
+    """The byte offset of the k-th Arrow message (0-based): everything before it is kept."""
+    seen = 0
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        off = 0
+        while off < size:
+            f.seek(off)
+            head = f.read(message_header)
+            if head[:4] == fourcc and len(head) >= stream_header:
+                off += stream_header
+                continue
+            if len(head) < message_header:
+                break
+            kind, length = struct.unpack("<QQ", head)
+            if kind == _ARROW_MSG:
+                if seen == k:
+                    return off
+                seen += 1
+            if kind not in (1, 2, 3) or off + message_header + length > size:
+                break
+            off += message_header + length
+    return off
+
+
+def _copy(src: Path, dst: Path, n: int) -> None:
+    with open(src, "rb") as fi, open(dst, "wb") as fo:
+        left = n
+        while left > 0:
+            buf = fi.read(min(left, 1 << 22))
+            if not buf:
+                break
+            fo.write(buf)
+            left -= len(buf)
+
+
+def _read_all(path: str) -> None:
+    """Child: every chunk, as ``ccs_viz.rrd`` reads it, one "ok" line each, then "done"."""
+    from rerun.chunk import RrdReader
+
+    from . import rrd
+
+    readable = Path(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            reader = RrdReader(str(readable))
+            reader.recordings()
+        except Exception:  # noqa: BLE001 - cut short: the parent reads the recovered prefix, so do we
+            cut = rrd._recover(readable)
+            if cut is None:
+                print("done", flush=True)
+                return
+            tmp = Path(tempfile.mkdtemp(prefix="ccs-viz-vet-")) / "r.rrd"
+            _copy(readable, tmp, cut)
+            try:
+                reader = RrdReader(str(tmp))
+                reader.recordings()
+            except Exception:  # noqa: BLE001 - the parent says "damaged beyond recovery"
+                print("done", flush=True)
+                return
+        import pyarrow as pa
+
+        try:
+            for chunk in reader.stream():
+                try:
+                    chunk.to_record_batch().validate(full=True)
+                except pa.ArrowException:  # malformed Arrow data: not safe to touch from Python either
+                    sys.exit(3)
+                print("ok", flush=True)
+        except Exception:  # noqa: BLE001 - a reader error (lz4, IPC): the parent's reading stops there, safely
+            pass
+    print("done", flush=True)
+
+
+if __name__ == "__main__":
+    _read_all(sys.argv[1])
