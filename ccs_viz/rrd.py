@@ -23,6 +23,7 @@ ends in ``RRF2FOOT`` + u32.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import struct
 import tempfile
@@ -225,7 +226,9 @@ def open_recording(path: str | Path) -> Recording:
 def _open_checked(path: Path, rec: Recording) -> Recording:
     from .rrd_vet import vet
 
-    safe = vet(path, MESSAGE_HEADER, STREAM_HEADER, FOURCC)  # Rerun's reader aborts on some damage
+    # Rerun's reader aborts on some damage; $CCS_VIZ_RRD_VET=0 only for `bench fuzz rrd`, which
+    # fuzzes the reading below and counts each abort
+    safe = vet(path, MESSAGE_HEADER, STREAM_HEADER, FOURCC) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
     if safe is not None:
         if safe <= STREAM_HEADER:
             raise UserError(f"{path}: damaged beyond recovery (Rerun's reader crashes on its first message)")

@@ -58,6 +58,9 @@ def bench_fuzz(parser: str, runs: int, seed: int, timeout_s: int, rss_mb: int, c
         stats = _run_child(name, runs, seed, timeout_s, rss_mb, crashes / name)
         total_fail += stats["failures"]
         first = stats["examples"][0] if stats["examples"] else ""
+        if stats["reader_aborts"]:
+            first = (f"{stats['reader_aborts']} inputs abort Rerun's reader in-process; opened as ccs-viz opens "
+                     f"them (rrd_vet first) each ends in a result or one line. " + first)
         click.echo(f"{name:<10} {stats['cases']:>8} {stats['failures']:>8} {stats['seconds']:>8.1f}  {first}")
     click.echo(f"failing inputs kept in {crashes}" if total_fail else "no failures")
     if total_fail:
@@ -65,23 +68,65 @@ def bench_fuzz(parser: str, runs: int, seed: int, timeout_s: int, rss_mb: int, c
 
 
 def _run_child(name: str, runs: int, seed: int, timeout_s: int, rss_mb: int, crashes: Path) -> dict:
+    """Fuzz in child processes until ``runs`` inputs were tried; a child libFuzzer stopped is restarted.
+
+    For ``rrd`` the child reads recordings in-process without the safety of ``rrd_vet`` (which
+    costs a process per file): an input on which Rerun's reader aborts stops that child; it is
+    then opened the way ccs-viz opens it (``vet`` first) in a fresh process, which must end in
+    a result or a one-line error; only when it does not is it a failure of ccs-viz.
+    """
     crashes.mkdir(parents=True, exist_ok=True)
-    stats_path = crashes / "stats.json"
-    stats_path.unlink(missing_ok=True)
-    cmd = [sys.executable, "-m", "ccs_viz.bench.fuzz", name, str(runs), str(stats_path), str(crashes),
-           f"-seed={seed}", f"-runs={runs}", f"-timeout={timeout_s}", f"-rss_limit_mb={rss_mb}",
-           f"-artifact_prefix={crashes}/"]
+    total = {"cases": 0, "failures": 0, "examples": [], "reader_aborts": 0}
     t0 = time.monotonic()
-    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="replace")
-    stats = json.loads(stats_path.read_text()) if stats_path.is_file() else {"cases": 0, "failures": 0, "examples": []}
-    stats["seconds"] = time.monotonic() - t0
-    if proc.returncode != 0 or stats["cases"] < runs:  # libFuzzer stopped it: a hang, memory, a native crash
-        tail = [ln for ln in proc.stderr.splitlines() if "ERROR" in ln or "Error" in ln or "Timeout" in ln]
-        stats["failures"] += 1
-        stats["examples"].insert(0, f"libFuzzer stopped after {stats['cases']} cases (exit {proc.returncode}): "
-                                    + (tail[0][:160] if tail else proc.stderr.strip().splitlines()[-1:][0][:160]
-                                       if proc.stderr.strip() else "no message"))
-    return stats
+    for attempt in range(MAX_RESTARTS):
+        left = runs - total["cases"]
+        if left <= 0:
+            break
+        stats_path = crashes / f"stats-{attempt}.json"
+        artifacts = crashes / f"run{attempt}-"
+        env = {**os.environ, "CCS_VIZ_RRD_VET": "0"}
+        cmd = [sys.executable, "-m", "ccs_viz.bench.fuzz", name, str(left), str(stats_path), str(crashes),
+               f"-seed={seed + attempt}", f"-runs={left}", f"-timeout={timeout_s}", f"-rss_limit_mb={rss_mb}",
+               f"-artifact_prefix={artifacts}"]
+        proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="replace",
+                              env=env)
+        stats = json.loads(stats_path.read_text()) if stats_path.is_file() else {"cases": 0, "failures": 0,
+                                                                                "examples": []}
+        total["cases"] += stats["cases"]
+        total["failures"] += stats["failures"]
+        total["examples"] += stats["examples"][: KEEP_FAILURES - len(total["examples"])]
+        if proc.returncode == 0:
+            continue
+        # libFuzzer stopped: a hang, memory, or a native crash (Rerun's reader aborting)
+        found = sorted(crashes.glob(f"run{attempt}-*"))
+        why = _libfuzzer_reason(proc.stderr)
+        if name == "rrd" and found and "deadly signal" in why and _vetted_ok(found[0]):
+            total["reader_aborts"] += 1
+            continue
+        total["failures"] += 1
+        total["examples"].insert(0, f"libFuzzer stopped after {stats['cases']} cases: {why}")
+        if stats["cases"] == 0:
+            break  # it cannot even start: restarting will not help
+    total["seconds"] = time.monotonic() - t0
+    return total
+
+
+MAX_RESTARTS = 60
+
+
+def _libfuzzer_reason(stderr: str) -> str:
+    lines = [ln.strip() for ln in stderr.splitlines() if "ERROR: libFuzzer" in ln or "panicked" in ln
+             or "Timeout" in ln or "out-of-memory" in ln]
+    return " / ".join(lines[:2])[:200] if lines else (stderr.strip().splitlines() or ["no message"])[-1][:200]
+
+
+def _vetted_ok(path: Path) -> bool:
+    """Whether ccs-viz, opening the file as it does (vet first), ends with a result or one line."""
+    code = ("import sys\nfrom ccs_viz.rrd import open_recording\nfrom ccs_viz.errors import UserError\n"
+            "try:\n    with open_recording(sys.argv[1]) as r:\n        n = sum(1 for _ in r.frames())\n"
+            "    print('frames', n)\nexcept UserError as e:\n    assert '\\n' not in str(e)\n    print('error', e)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=300)
+    return proc.returncode == 0 and proc.stdout.startswith(("frames", "error"))
 
 
 # ----------------------------------------------------------------------------- targets (child process)
@@ -285,7 +330,7 @@ def _child(name: str, runs: int, stats_path: Path, crashes: Path, libfuzzer_args
         except Exception as e:  # noqa: BLE001 - the failure being hunted: counted, kept, fuzzing goes on
             _fail(stats, crashes, data, f"{type(e).__name__}: {' '.join(str(e).split())[:140]} "
                                         f"(at {traceback.extract_tb(e.__traceback__)[-1].name})")
-        if stats["cases"] % 200 == 0 or stats["cases"] >= runs:
+        if stats["cases"] % 10 == 0 or stats["cases"] >= runs:
             save()
 
     save()
