@@ -259,13 +259,15 @@ def valid_depth(depth_mm: np.ndarray) -> np.ndarray:
 def parse_numbers(text: str, cap: int = MAX_PARSED_NUMBERS) -> list[float]:
     """All numbers in a rectangle file, whatever the separators (brackets, commas, spaces).
 
+    Exponents, ``inf`` and ``nan`` are read as numbers (and then refused by ``Rectangles``).
     More than ``cap`` numbers is a ValueError (a rectangle file holds 0, 4 or 8), found
     without building the whole list.
     """
     import re
 
     out: list[float] = []
-    for m in re.finditer(r"[-+]?\d+(?:\.\d+)?", text):
+    # exponents, inf and nan are numbers too: "1e308" must read as one (absurd) number, not as 1 and 308
+    for m in re.finditer(r"[-+]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?|inf(?:inity)?|nan)", text, re.IGNORECASE):
         if len(out) >= cap:
             raise ValueError(f"more than {cap} numbers (rectangles need 0, 4 or 8)")
         out.append(float(m.group()))
