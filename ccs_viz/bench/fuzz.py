@@ -50,7 +50,7 @@ def bench_fuzz(parser: str, runs: int, seed: int, timeout_s: int, rss_mb: int, c
     try:
         import atheris  # noqa: F401
     except ImportError:
-        raise UserError("bench fuzz needs atheris (Linux, CPython <= 3.11 wheels): pip install atheris") from None
+        raise UserError("bench fuzz needs atheris (Linux): pip install atheris, or pip install -e '.[fuzz]'") from None
     crashes = crashes or Path(tempfile.mkdtemp(prefix="ccs-viz-fuzz-"))
     total_fail = 0
     click.echo(f"{'parser':<10} {'cases':>8} {'failures':>8} {'seconds':>8}  first failure")
