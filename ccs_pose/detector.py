@@ -259,11 +259,13 @@ class YoloDetector:
     overlap above which a weaker box of the same class is dropped. class_map: which class
     index is the ``upper`` (J1772) and which the ``lower`` (DC) box; ignored by a one-class
     model. input_size: (H, W) of the network input; read from the model when it is fixed
-    (onnxruntime), else 640×640.
+    (onnxruntime), else 640×640. The model is first loaded and run once in a memory-capped
+    child process (``detector_vet``; ``vetted=True`` is that child).
     """
 
     def __init__(self, model_path: str | Path, backend: str = "auto", conf: float = 0.25, iou: float = 0.45,
-                 class_map: Mapping[str, int] | None = None, input_size: int | tuple[int, int] | None = None):
+                 class_map: Mapping[str, int] | None = None, input_size: int | tuple[int, int] | None = None,
+                 *, vetted: bool = False):
         path = Path(model_path)
         if not path.is_file():
             raise DetectorError(f"{path}: model file not found")
@@ -278,6 +280,14 @@ class YoloDetector:
             self.class_map = validate_class_map(DEFAULT_CLASS_MAP if class_map is None else class_map)
         except ValueError as e:
             raise DetectorError(str(e)) from None
+        if not vetted:  # a model's graph decides its memory: load and run it in a capped process first
+            from .detector_vet import vet
+
+            given = None if input_size is None else ((input_size, input_size) if isinstance(input_size, int)
+                                                     else (int(input_size[0]), int(input_size[1])))
+            reason = vet(path, backend, given)
+            if reason is not None:
+                raise DetectorError(reason)
         self._backend = _open_backend(path, backend)
         self.backend = self._backend.name
         self.input_size = self._input_size(input_size)

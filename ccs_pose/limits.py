@@ -37,6 +37,10 @@ MAX_NPY_BYTES = MAX_IMAGE_PIXELS * 8
 MAX_MODEL_BYTES = 512 << 20
 """An ONNX detector: YOLOv8x is 260 MB in float32."""
 
+MAX_MODEL_MEMORY_BYTES = 4 << 30
+"""Address space a model may take to load and run one inference (``detector_vet``): YOLOv8x at
+640×640 needs about 1.5 GB of it, Python and onnxruntime's libraries another 1 GB."""
+
 MAX_RRD_MESSAGE_BYTES = 1 << 30
 """One message (a chunk) of an ``.rrd``: a frame of raw inputs is about 5 MB, a batch of them some tens."""
 

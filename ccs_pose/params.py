@@ -210,7 +210,7 @@ def _coerce(name: str, value: Any) -> Any:
             return f
         return str(value)
     except (TypeError, ValueError, OverflowError, RecursionError):
-        what = {"float": "a finite float", "int": f"an int within ±{MAX_MAGNITUDE:g}"}.get(t, t)
+        what = {"float": "float (finite)", "int": f"int (within ±{MAX_MAGNITUDE:g})"}.get(t, t)
         raise ValueError(f"parameter {name} must be {what}, got {_short(value)}") from None
 
 

@@ -119,8 +119,8 @@ def serve_web_viewer(bind: str, web_port: int, grpc_url: str, timeout_s: float =
 
 def spawn_viewer(bind: str, grpc_port: int, server_memory_limit: str = "1GiB") -> None:
     """The native viewer, hosting its gRPC server on ``bind:grpc_port``; detached (it outlives the session)."""
-    cmd = [str(rerun_binary()), "--port", str(grpc_port), "--bind", bind, "--server-memory-limit",
-           server_memory_limit]
+    cmd = [str(rerun_binary()), "--port", str(grpc_port), "--bind", bind, "--memory-limit", "75%",
+           "--server-memory-limit", server_memory_limit]
     try:
         subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True)

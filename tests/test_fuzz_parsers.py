@@ -317,3 +317,128 @@ def _npy(a: np.ndarray) -> bytes:
     buf = io.BytesIO()
     np.save(buf, a)
     return buf.getvalue()
+
+
+# ------------------------------------------------------------------------------ the dataset folder
+FILES = ("calibration.json", "f0.png", "f0.txt", "f0_depth.npy", "f1.png", "f1.txt", "f1_depth.npy")
+
+
+@settings(max_examples=25, derandomize=True, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(st.dictionaries(st.sampled_from(FILES[1:]), st.sampled_from(["missing", "garbage", "cut", "empty"]),
+                       max_size=6),
+       st.binary(min_size=1, max_size=64))
+def test_a_dataset_folder_with_any_files_broken_gives_every_frame_a_result(tmp_path_factory, broken, garbage):
+    from ccs_pose.batch import load_frames, run_one
+    from ccs_pose.dataset import write_calibration, write_frame
+    from ccs_pose.frame import Frame
+
+    folder = tmp_path_factory.mktemp("ds")
+    rng = np.random.default_rng(1)
+    intr = Intrinsics(70.0, 70.0, 32.0, 24.0)
+    write_calibration(folder, intr)
+    for i in range(2):
+        write_frame(folder, Frame(f"f{i}", rng.integers(0, 255, (48, 64, 3), dtype=np.uint8),
+                                  rng.uniform(300, 900, (48, 64)).astype(np.float32), intr,
+                                  Rectangles.from_numbers([10, 5, 50, 30])))
+    for name, how in broken.items():
+        path = folder / name
+        if how == "missing":
+            path.unlink()
+        elif how == "garbage":
+            path.write_bytes(garbage)
+        elif how == "cut":
+            path.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 3])
+        else:
+            path.write_bytes(b"")
+    names = [n for n in ("f0", "f1") if (folder / f"{n}.png").exists()]
+    results = [run_one(name, item, Params()) for name, item in load_frames(folder)]
+    assert [r["frame"] for r in results] == names
+    for r in results:
+        assert r["status"] in ("ok", "no_pose", "error") and r.get("failure") != "pipeline_error"
+        assert "\n" not in str(r.get("reason", ""))
+    for n in names:
+        damaged = {f"{n}.png", f"{n}.txt", f"{n}_depth.npy"} & set(broken)
+        if not damaged:
+            assert next(r for r in results if r["frame"] == n)["status"] != "error"
+
+
+# ------------------------------------------------------------------------------ ONNX models
+def _tiny_model(input_hw: tuple[int, int] = (64, 64)) -> bytes:
+    from ccs_viz.bench.fuzz import _tiny_onnx
+
+    data = _tiny_onnx()
+    if input_hw == (64, 64):
+        return data
+    import onnx
+
+    model = onnx.load_from_string(data)
+    dims = model.graph.input[0].type.tensor_type.shape.dim
+    dims[2].dim_value, dims[3].dim_value = input_hw
+    return model.SerializeToString()
+
+
+@settings(max_examples=8, derandomize=True, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.integers(0, 10**6), st.binary(max_size=16), st.sampled_from(["cut", "flip", "insert", "random"]))
+def test_any_model_file_loads_or_is_one_line(tmp_path_factory, where, junk, how):
+    pytest.importorskip("onnxruntime")
+    from ccs_pose.detector import DetectorError, YoloDetector
+
+    good = _tiny_model()
+    i = where % len(good)
+    data = {"cut": good[:i], "flip": good[:i] + bytes([good[i] ^ 0x55]) + good[i + 1:],
+            "insert": good[:i] + junk + good[i:], "random": junk * 8}[how]
+    path = tmp_path_factory.mktemp("m") / "m.onnx"
+    path.write_bytes(data)
+    try:
+        YoloDetector(path, backend="onnxruntime")
+    except DetectorError as e:
+        one_line(e)
+
+
+def test_a_model_that_asks_for_gigabytes_is_refused_without_taking_them(tmp_path):
+    pytest.importorskip("onnxruntime")
+    import onnx
+    from onnx import numpy_helper
+
+    from ccs_pose.detector import DetectorError, YoloDetector
+
+    from onnx import TensorProto, helper
+
+    # a valid YOLOv8 layout (1, 6, N) whose N is 2**28: 6.4 GB of float32 for one inference
+    nodes = [helper.make_node("ReduceMean", ["images"], ["m"], keepdims=0, axes=[1, 2, 3]),
+             helper.make_node("Reshape", ["m", "one"], ["m1"]),
+             helper.make_node("Expand", ["m1", "shape"], ["output0"])]
+    graph = helper.make_graph(
+        nodes, "greedy", [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, 64, 64])],
+        [helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, 6, "N"])],
+        [numpy_helper.from_array(np.array([1, 1, 1], np.int64), "one"),
+         numpy_helper.from_array(np.array([1, 6, 2**28], np.int64), "shape")])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    (tmp_path / "greedy.onnx").write_bytes(model.SerializeToString())
+    rss = psutil_rss()
+    with pytest.raises(DetectorError, match="allocate|MB") as e:
+        YoloDetector(tmp_path / "greedy.onnx", backend="onnxruntime")
+    one_line(e.value)
+    assert psutil_rss() - rss < 200 << 20
+
+
+def psutil_rss() -> int:
+    import psutil
+
+    return psutil.Process().memory_info().rss
+
+
+def test_a_model_declaring_a_huge_input_is_refused_before_allocating(tmp_path):
+    pytest.importorskip("onnxruntime")
+    from ccs_pose.detector import DetectorError, YoloDetector
+
+    (tmp_path / "big.onnx").write_bytes(_tiny_model((32768, 32768)))
+    t = time.perf_counter()
+    with pytest.raises(DetectorError, match="cap"):
+        YoloDetector(tmp_path / "big.onnx", backend="onnxruntime")
+    assert time.perf_counter() - t < 5.0
+    (tmp_path / "tiny.onnx").write_bytes(_tiny_model())
+    assert YoloDetector(tmp_path / "tiny.onnx", backend="onnxruntime").n_classes == 2

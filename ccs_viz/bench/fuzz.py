@@ -140,6 +140,7 @@ def targets(work: Path) -> dict[str, Callable[[bytes], None]]:
 
     folder = work / "ds"
     folder.mkdir(parents=True, exist_ok=True)
+    counts: dict[str, int] = {}
 
     def write(name: str, data: bytes) -> Path:
         path = work / name
@@ -184,9 +185,21 @@ def targets(work: Path) -> dict[str, Callable[[bytes], None]]:
                 raise AssertionError(res["reason"])
 
     def onnx_model(data: bytes) -> None:
-        from ccs_pose.detector import YoloDetector
+        """In this process, capped (``_child``), without the vetting child: a model that hits the cap
+        is then checked to be refused by the vetting child, as ccs-viz loads models."""
+        from ccs_pose.detector import DetectorError, YoloDetector
+        from ccs_pose.detector_vet import vet
 
-        YoloDetector(write("model.onnx", data), backend="onnxruntime")
+        path = write("model.onnx", data)
+        try:
+            YoloDetector(path, backend="onnxruntime", vetted=True)
+        except (MemoryError, DetectorError) as e:
+            if isinstance(e, DetectorError) and "alloc" not in str(e).lower():
+                raise
+            counts["memory_capped"] = counts.get("memory_capped", 0) + 1
+            if counts["memory_capped"] <= 3 and vet(path, "onnxruntime") is None:
+                raise AssertionError("a model over the memory cap passed the vetting child") from None
+            raise DetectorError("over the memory cap (refused by the vetting child)") from None
 
     def rrd(data: bytes) -> None:
         from ..rrd import open_recording
@@ -253,10 +266,9 @@ def _npy(a) -> bytes:
 def _tiny_onnx() -> bytes:
     """A YOLOv8-layout model (1, 6, N) small enough to fuzz: 64×64 input, 2 classes."""
     import numpy as np
-    import onnx
     from onnx import TensorProto, helper, numpy_helper
 
-    n = 4
+    n = 8
     boxes = np.tile(np.array([[16], [16], [8], [8]], np.float32), (1, n))[None]
     nodes = [helper.make_node("ReduceMean", ["images"], ["m"], keepdims=0, axes=[1, 2, 3]),
              helper.make_node("Reshape", ["m", "one"], ["m1"]),
@@ -308,6 +320,12 @@ def _child(name: str, runs: int, stats_path: Path, crashes: Path, libfuzzer_args
     from ..errors import UserError
 
     expected = (DatasetError, UserError, DetectorError)
+    if name == "onnx":  # as the vetting child runs a model: in a capped address space
+        import resource
+
+        from ccs_pose.limits import MAX_MODEL_MEMORY_BYTES
+
+        resource.setrlimit(resource.RLIMIT_AS, (MAX_MODEL_MEMORY_BYTES, MAX_MODEL_MEMORY_BYTES))
     work = Path(tempfile.mkdtemp(prefix=f"ccs-viz-fuzz-{name}-"))
     target = targets(work)[name]
     corpus = work / "corpus"

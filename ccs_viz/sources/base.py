@@ -67,6 +67,7 @@ class BaseSource:
             self.frame_timeout_s = frame_timeout_s  # type: ignore[assignment]
         self._stop = threading.Event()
         self._producer: threading.Thread | None = None
+        self._queue: queue.Queue | None = None
         self._consumer_reason: str | None = None
         self.name = name
         self.max_frames = frames
@@ -85,8 +86,14 @@ class BaseSource:
 
     # -- shared behaviour
     def report(self, name: str, index: int, reason: str) -> None:
-        """Record a skipped frame and tell the caller now."""
+        """Record a skipped frame and tell the caller now (in stream order, on the consumer's thread)."""
         err = FrameError(str(name), int(index), " ".join(str(reason).split()))
+        if self._queue is not None and threading.current_thread() is self._producer:
+            self._put(self._queue, ("report", err))  # delivered between the frames it came between
+            return
+        self._deliver(err)
+
+    def _deliver(self, err: FrameError) -> None:
         self.errors.append(err)
         if self._on_error is not None:
             self._on_error(err)
@@ -126,6 +133,7 @@ class BaseSource:
             yield from frames
             return
         q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1)
+        self._queue = q
         self._producer = threading.Thread(target=self._produce, args=(frames, q), name=f"source {self.name}",
                                           daemon=True)
         self._producer.start()
@@ -141,6 +149,9 @@ class BaseSource:
                 return
             if kind == "error":
                 raise item
+            if kind == "report":
+                self._deliver(item)
+                continue
             yield item
             wait = self.frame_timeout_s
 
