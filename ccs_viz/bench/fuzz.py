@@ -351,6 +351,11 @@ def _child(name: str, runs: int, stats_path: Path, crashes: Path, libfuzzer_args
         if stats["cases"] % 10 == 0 or stats["cases"] >= runs:
             save()
 
+    for data in seed_inputs:  # warm up: the first call's lazy imports must not count against --timeout
+        try:
+            target(data)
+        except Exception:  # noqa: BLE001 - a seed that fails is found again by the fuzzer
+            pass
     save()
     max_len = max(len(s) for s in seed_inputs) * 2 + 64
     atheris.Setup([sys.argv[0], *libfuzzer_args, f"-max_len={max_len}", str(corpus)], one)
