@@ -215,7 +215,7 @@ def test_a_stalled_source_ends_within_two_seconds_with_its_reason():
         got.append(f.name)
         last = time.monotonic()
     assert len(got) == 3 and time.monotonic() - last < 2.0
-    assert "no frame within 1.5 s" in src.end_reason
+    assert "no frame within 1.25 s" in src.end_reason
 
 
 def test_late_corrupt_resized_and_timed_out_frames():

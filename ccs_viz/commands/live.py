@@ -29,7 +29,7 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
 @click.option("--depth-mm", type=float, default=None, help="Constant depth plane of a video source (mm).")
 @click.option("--inject", metavar="FAULTS", default=None,
               help="Inject source faults, KIND@FRAME[:SECONDS] comma-separated: stall@30 (stops delivering: "
-                   "the 1.5 s watchdog ends the session), delay@20:0.5, corrupt@10 (frame skipped with its "
+                   "the 1.25 s watchdog ends the session), delay@20:0.5, corrupt@10 (frame skipped with its "
                    "reason), timeout@40 (the driver's timeout ends it), resize@50 (resolution change ends it).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")

@@ -49,9 +49,9 @@ class BaseSource:
     """
 
     name: str = "source"
-    frame_timeout_s: float | None = 1.5
+    frame_timeout_s: float | None = 1.25
     """Longest wait for a frame after the first; None: no watchdog. A camera delivers every
-    33-100 ms; 1.5 s keeps the end of a dead stream under 2 s."""
+    33-100 ms; 1.25 s (plus stopping the producer) keeps the end of a dead stream under 2 s."""
     first_frame_timeout_s: float = 20.0
     """Longest wait for the first frame: opening a device or starting a render process."""
     fixed_resolution: bool = True

@@ -5,7 +5,7 @@
 
 | fault          | what the camera does                                   | what the session does                      |
 |----------------|--------------------------------------------------------|--------------------------------------------|
-| ``stall@N[:S]``| stops delivering before frame N (for S s, default 60)  | the watchdog ends it within 1.5 s          |
+| ``stall@N[:S]``| stops delivering before frame N (for S s, default 60)  | the watchdog ends it within 1.25 s         |
 | ``delay@N[:S]``| delivers frame N S s late (default 0.5)                | goes on                                    |
 | ``corrupt@N``  | delivers frame N with half its pixel buffer            | skips the frame, its reason logged         |
 | ``timeout@N``  | its driver reports a timeout at frame N                | ends with the driver's message, exit 2     |
