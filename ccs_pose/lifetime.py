@@ -4,13 +4,13 @@ A parent that exits normally stops its children itself (the simulator's render p
 stdin EOF, the web viewer in ``Session.close``). A parent killed with SIGKILL runs no
 cleanup, and a child left behind keeps a camera, a port or shared memory. Two mechanisms:
 
-- ``watch_parent()``, called inside a Python child: a daemon thread that polls the parent's
-  pid and ends the child within ``POLL_S`` once the parent is gone (any OS; no dependence on
-  which of the parent's threads started the child, unlike Linux's PDEATHSIG, which fires
-  when that *thread* exits).
+- ``watch_parent()``, called inside a Python child: on Linux ``prctl(PR_SET_PDEATHSIG,
+  SIGKILL)`` (no thread: the render process must stay single-threaded), elsewhere a daemon
+  thread that polls the parent's pid every ``POLL_S``. Linux sends the signal when the
+  *thread* that started the child exits, so start such a child from the thread that also
+  stops it (the render process is started and reaped by the generator that reads it).
 - ``pdeathsig_preexec()``: for a child that is not ours to change (Rerun's web-viewer
-  binary), ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` between fork and exec on Linux; start such a
-  child from a thread that lives as long as the process (the main thread).
+  binary), the same prctl between fork and exec; started from the main thread.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def child_env(env: dict[str, str] | None = None) -> dict[str, str]:
 
 
 def watch_parent(exit_code: int = 1) -> threading.Thread | None:
-    """End this process (``os._exit``) as soon as its parent is gone; returns the watch thread.
+    """End this process as soon as its parent is gone; returns the watch thread where one is needed.
 
     The parent is ``$CCS_VIZ_PARENT_PID`` when set (so a parent that died before this call is
     noticed too), else the current parent.
@@ -52,6 +52,10 @@ def watch_parent(exit_code: int = 1) -> threading.Thread | None:
     def gone() -> bool:
         return os.getppid() != parent
 
+    if _set_pdeathsig():
+        if gone():  # the parent died before the prctl
+            os._exit(exit_code)
+        return None
     if gone():
         os._exit(exit_code)
 
@@ -63,6 +67,18 @@ def watch_parent(exit_code: int = 1) -> threading.Thread | None:
     t = threading.Thread(target=loop, name="watch-parent", daemon=True)
     t.start()
     return t
+
+
+def _set_pdeathsig() -> bool:
+    """SIGKILL this process when its parent thread exits (Linux); False where unavailable."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def pdeathsig_preexec() -> Callable[[], None] | None:
