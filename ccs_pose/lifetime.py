@@ -20,7 +20,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 POLL_S = 0.1
 """How often the watch thread looks at the parent: a child outlives it by at most this."""

@@ -399,12 +399,9 @@ def test_any_model_file_loads_or_is_one_line(tmp_path_factory, where, junk, how)
 
 def test_a_model_that_asks_for_gigabytes_is_refused_without_taking_them(tmp_path):
     pytest.importorskip("onnxruntime")
-    import onnx
-    from onnx import numpy_helper
+    from onnx import TensorProto, helper, numpy_helper
 
     from ccs_pose.detector import DetectorError, YoloDetector
-
-    from onnx import TensorProto, helper
 
     # a valid YOLOv8 layout (1, 6, N) whose N is 2**28: 6.4 GB of float32 for one inference
     nodes = [helper.make_node("ReduceMean", ["images"], ["m"], keepdims=0, axes=[1, 2, 3]),

@@ -9,7 +9,6 @@ format is), never built by hand; damage is done to the bytes of such a file.
 from __future__ import annotations
 
 import json
-import os
 import random
 import signal
 import struct
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
+from drawing import draw_socket
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -31,7 +31,6 @@ from ccs_pose.source import SourceError
 from ccs_viz.errors import UserError
 from ccs_viz.rrd import open_recording
 from ccs_viz.sources import open_source
-from drawing import draw_socket
 
 DATA = Path(__file__).parent / "data"
 

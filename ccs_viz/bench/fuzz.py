@@ -24,8 +24,8 @@ import sys
 import tempfile
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import click
 
@@ -305,17 +305,17 @@ def _child(name: str, runs: int, stats_path: Path, crashes: Path, libfuzzer_args
     import atheris
 
     with atheris.instrument_imports(include=["ccs_pose", "ccs_viz"]):  # coverage of our code only: fast
-        import ccs_pose.batch  # noqa: F401
-        import ccs_pose.dataset  # noqa: F401
-        import ccs_pose.detector  # noqa: F401
-        import ccs_pose.frame  # noqa: F401
-        import ccs_pose.limits  # noqa: F401
-        import ccs_pose.params  # noqa: F401
+        import ccs_pose.batch
+        import ccs_pose.dataset
+        import ccs_pose.detector
+        import ccs_pose.frame
+        import ccs_pose.limits
+        import ccs_pose.params
         import ccs_pose.pipeline  # noqa: F401
-        import ccs_viz.options  # noqa: F401
+        import ccs_viz.options
         import ccs_viz.rrd  # noqa: F401
-    from ccs_pose.detector import DetectorError
     from ccs_pose.dataset import DatasetError
+    from ccs_pose.detector import DetectorError
 
     from ..errors import UserError
 

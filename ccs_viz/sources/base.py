@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import queue
 import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -197,7 +198,7 @@ class BaseSource:
             producer.join(timeout=1.0)  # a producer stuck in a device call is unblocked by _release
         self._release()
 
-    def __enter__(self) -> "BaseSource":
+    def __enter__(self) -> BaseSource:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -17,8 +17,8 @@ In every case the frames before the fault are recorded and the file is complete.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
-from typing import Iterator
 
 import cv2
 import numpy as np
