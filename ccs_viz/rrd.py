@@ -141,7 +141,11 @@ class Recording:
     def _rebuilt(self, seq: int, got: dict[str, Any]) -> Iterator[RecordedFrame]:
         """The frame, or nothing (its reason in ``skipped``) when its recorded values do not make one."""
         try:
-            yield _frame(seq, got, self.path)
+            rf = _frame(seq, got, self.path)
+            limits.check_image_size(rf.frame.size[0], rf.frame.size[1], f"frame {seq}'s image")
+            yield rf
+        except limits.LimitError as e:
+            self.skipped.append(f"{self.path}: {e}")
         except UserError as e:
             self.skipped.append(str(e))
         except _BAD_VALUE as e:
