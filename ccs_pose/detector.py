@@ -26,6 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from . import limits
 from .frame import Frame, Rect, Rectangles
 from .optional import optional_import
 
@@ -258,14 +259,20 @@ class YoloDetector:
     overlap above which a weaker box of the same class is dropped. class_map: which class
     index is the ``upper`` (J1772) and which the ``lower`` (DC) box; ignored by a one-class
     model. input_size: (H, W) of the network input; read from the model when it is fixed
-    (onnxruntime), else 640×640.
+    (onnxruntime), else 640×640. The model is first loaded and run once in a memory-capped
+    child process (``detector_vet``; ``vetted=True`` is that child).
     """
 
     def __init__(self, model_path: str | Path, backend: str = "auto", conf: float = 0.25, iou: float = 0.45,
-                 class_map: Mapping[str, int] | None = None, input_size: int | tuple[int, int] | None = None):
+                 class_map: Mapping[str, int] | None = None, input_size: int | tuple[int, int] | None = None,
+                 *, vetted: bool = False):
         path = Path(model_path)
         if not path.is_file():
             raise DetectorError(f"{path}: model file not found")
+        try:
+            limits.check_file_size(path, limits.MAX_MODEL_BYTES, "the model file")
+        except limits.LimitError as e:
+            raise DetectorError(f"{path}: {e}") from None
         if not (0.0 <= conf <= 1.0 and 0.0 <= iou <= 1.0):
             raise DetectorError(f"conf and iou must be in 0..1, got conf={conf}, iou={iou}")
         self.path, self.conf, self.iou = path, float(conf), float(iou)
@@ -273,6 +280,14 @@ class YoloDetector:
             self.class_map = validate_class_map(DEFAULT_CLASS_MAP if class_map is None else class_map)
         except ValueError as e:
             raise DetectorError(str(e)) from None
+        if not vetted:  # a model's graph decides its memory: load and run it in a capped process first
+            from .detector_vet import vet
+
+            given = None if input_size is None else ((input_size, input_size) if isinstance(input_size, int)
+                                                     else (int(input_size[0]), int(input_size[1])))
+            reason = vet(path, backend, given)
+            if reason is not None:
+                raise DetectorError(reason)
         self._backend = _open_backend(path, backend)
         self.backend = self._backend.name
         self.input_size = self._input_size(input_size)
@@ -290,6 +305,10 @@ class YoloDetector:
             size = _static_size(self._backend.input_shape) or (640, 640)
         if min(size) < 32 or size[0] % 32 or size[1] % 32:
             raise DetectorError(f"network input must be a multiple of 32 pixels, got {size[0]}×{size[1]}")
+        try:  # the probe below allocates an image of this size: a model must not choose it freely
+            limits.check_image_size(size[1], size[0], f"{self.path}: the network input")
+        except limits.LimitError as e:
+            raise DetectorError(str(e)) from None
         return size
 
     def _probe_classes(self) -> int:
@@ -307,9 +326,12 @@ class YoloDetector:
 
     def _infer(self, blob: np.ndarray) -> np.ndarray:
         try:
-            return self._backend.run(blob)
-        except (cv2.error, RuntimeError, ValueError) as e:
+            out = self._backend.run(blob)
+        except Exception as e:  # noqa: BLE001 - cv2.error, onnxruntime's own types (Fail, InvalidArgument ...)
             raise DetectorError(f"{self.path}: inference failed ({_first_line(e)})") from None
+        if not isinstance(out, np.ndarray) or out.dtype.kind not in "fiu":
+            raise DetectorError(f"{self.path}: the model's first output is not a numeric tensor")
+        return out
 
     def detections(self, image_bgr: np.ndarray) -> list[Detection]:
         """Every box kept after the score threshold and NMS, in image pixels, best first."""

@@ -31,6 +31,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from ..frame import Frame
+from ..lifetime import child_env
 
 
 class RenderProcessError(RuntimeError):
@@ -53,7 +54,7 @@ def frames_in_process(spec: dict[str, Any], width: int, height: int, *, slots: i
     img_bytes = height * width * 3
     mems = [shared_memory.SharedMemory(create=True, size=img_bytes + height * width * 4) for _ in range(slots)]
     child = subprocess.Popen([sys.executable, "-m", CHILD], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                             env=_one_core_env())
+                             env=child_env(_one_core_env()))
     assert child.stdin is not None and child.stdout is not None
     try:
         send(child.stdin, (spec, [m.name for m in mems], width, height))

@@ -13,6 +13,7 @@ from multiprocessing import resource_tracker, shared_memory
 import cv2
 import numpy as np
 
+from ..lifetime import watch_parent
 from .process import recv, send
 from .source import SimSource
 
@@ -20,6 +21,7 @@ from .source import SimSource
 def _render_loop() -> None:
     """Child: wait for a free slot, render into it, announce it; stop when stdin closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes our stdin
+    watch_parent()  # a parent killed with -9 closes nothing: go with it
     cv2.setNumThreads(1)  # the parent's pipeline has the other core
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing but messages on the pipe

@@ -16,6 +16,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "handeye": ("ccs_viz.bench.handeye", "bench_handeye",
                 "Hand-eye calibration and the socket in the base frame on simulated robot approaches."),
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
+    "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
 }
 
 
