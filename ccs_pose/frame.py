@@ -181,12 +181,39 @@ class Truth:
                    {k: v for k, v in d.items() if k not in known})
 
 
+DEPTH_STEP_MM = 0.1
+"""Every frame's depth is rounded to this step once, when the Frame is made: far below any stereo
+camera's noise (a ZED Mini's is millimetres at 0.3 m), and it lets a recording hold the depth the
+pipeline read exactly in a third of the bytes of the float (``ccs_viz.log``)."""
+
+
+def quantise_depth(depth_mm: np.ndarray, step_mm: float = DEPTH_STEP_MM) -> np.ndarray:
+    """``rint(d / step) · step`` in float32, in place when the array allows it; NaN, ±inf stay.
+
+    Idempotent (a quantised map comes back bit for bit), so a Frame rebuilt from another one or
+    from a recording holds the same numbers. ``x / 10`` rather than ``x * 0.1``: the division
+    is correctly rounded, so the recording's decoder can repeat it exactly from the integer.
+    """
+    d = depth_mm if depth_mm.flags.writeable else depth_mm.copy()
+    scale = np.float32(1.0 / step_mm)
+    np.multiply(d, scale, out=d)
+    np.rint(d, out=d)
+    np.divide(d, scale, out=d)
+    return d
+
+
 @dataclass(frozen=True, eq=False)
 class Frame:
     """One frame of input.
 
     image: (H, W, 3) uint8 BGR, the left camera.
-    depth_mm: (H, W) float32 millimetres, NaN where invalid; None for cameras without depth.
+    depth_mm: (H, W) float32 millimetres in ``DEPTH_STEP_MM`` steps, NaN where invalid; None for
+    cameras without depth.
+    depth_step_mm: the step the depth is rounded to (0: kept as given, the recordings made before
+    the step existed).
+    stored: for a frame rebuilt from a recording, what the recording holds of it
+    (``ccs_pose.reach.Stored``: the regions of image and depth kept exactly); None for a
+    frame whose every pixel is real.
     """
 
     name: str
@@ -197,6 +224,8 @@ class Frame:
     index: int = 0
     timestamp_s: float | None = None
     truth: Truth | None = None
+    depth_step_mm: float = DEPTH_STEP_MM
+    stored: Any = None
 
     def __post_init__(self) -> None:
         img = self.image
@@ -208,7 +237,10 @@ class Frame:
             if not isinstance(d, np.ndarray) or d.shape != img.shape[:2]:
                 raise ValueError(f"frame {self.name}: depth must be {img.shape[:2]}, got {getattr(d, 'shape', None)}")
             if d.dtype != np.float32:
-                object.__setattr__(self, "depth_mm", d.astype(np.float32))
+                d = d.astype(np.float32)
+            if self.depth_step_mm > 0:
+                d = quantise_depth(d, self.depth_step_mm)
+            object.__setattr__(self, "depth_mm", d)
 
     @property
     def size(self) -> tuple[int, int]:

@@ -42,7 +42,9 @@ DEPTH_SAMPLE_COLORS = np.array([[255, 255, 255, 110], [0, 220, 255, 110], [255, 
 """The face plane's depth samples: on the face, on the flange, and trimmed by its fit."""
 MM = 1e-3
 """Millimetres → metres, the unit of the 3-D view."""
-DEFAULT_CLOUD = CloudSettings()
+DEFAULT_CLOUD = CloudSettings(voxel_m=0.003)
+"""The recorded cloud: 3 mm voxels, about half the points (and bytes) of 2 mm; the socket's
+depth is also in the face-plane samples on the image."""
 
 
 def capture_ns(frame: Frame, fallback_s: float) -> int:
@@ -78,10 +80,11 @@ def set_time(rec: Any, seq: int, t_ns: int) -> None:
 
 
 def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
-              cloud: CloudSettings = DEFAULT_CLOUD) -> None:
-    """Everything for one frame: raw inputs, then every view of the trace."""
+              cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region") -> None:
+    """Everything for one frame: raw inputs (``raw``: one of ``RAW_MODES``), then every view of
+    the trace. Safe from any thread: it only reads its arguments."""
     set_time(rec, seq, t_ns)
-    log_raw(rec, frame, t_ns)
+    log_raw(rec, frame, t_ns, trace, raw)
     log_trace(rec, frame, trace, cloud)
 
 
@@ -102,27 +105,176 @@ def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAU
 
 
 # ----------------------------------------------------------------------------- raw inputs
-def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
-    """The Frame exactly: lossless BGR image, float32 depth (NaNs kept), calibration, rects, meta."""
+RAW_MODES = ("region", "full")
+"""``region``: the image and depth exactly where the pipeline reads them, the whole image as a
+JPEG for the views; ``full``: the whole image and depth exactly (to run another detector later)."""
+REPLAY_MARGIN = (0.05, 8)
+"""What a recording keeps around the pipeline's reach (fraction of the region's size, pixels), so
+that a replay with other parameters (a crop or a pose that moves) still finds its pixels."""
+CONTEXT_JPEG_QUALITY = 80
+
+
+def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region") -> None:
+    """The Frame for replay: calibration, rects, meta; the image and depth (exactly) over the
+    region the pipeline reads plus ``REPLAY_MARGIN`` (``raw="full"``: all of them); the whole
+    image as a JPEG for the views.
+
+    A frame rebuilt from a recording (``frame.stored``) is stored as it was recorded, its
+    encoded bytes reused: never more than the recording held.
+    """
     import rerun as rr
 
-    rec.log(paths.RAW_IMAGE, image_u8(frame.image, "BGR"))
+    from ccs_pose.reach import Stored
+
+    stored = frame.stored if isinstance(frame.stored, Stored) else None
+    w, h = frame.size
+    if stored is not None:
+        region_image, region_depth = stored.image, stored.depth
+    elif raw == "full":
+        region_image = Rect(0, 0, w, h)
+        region_depth = None if frame.depth_mm is None else region_image
+    else:
+        region_image, region_depth = stored_regions(frame, trace)
+    blobs = dict(stored.blobs) if stored is not None and stored.blobs else {}
+    if "image_png" not in blobs and region_image is not None:
+        blobs["image_png"] = encode_png(_cut(frame.image, region_image))
+    depth_encoding = blobs.pop("depth_encoding", None)
+    if frame.depth_mm is not None and region_depth is not None and "depth_png0" not in blobs:
+        depth_encoding, planes = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm)
+        blobs.update({f"depth_png{k}": b for k, b in enumerate(planes)})
     meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
-            "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None,
+            "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None, "width": w, "height": h,
+            "depth_step_mm": frame.depth_step_mm, "raw": "full" if raw == "full" and stored is None else "region",
+            "image_region": _rect_json(region_image), "depth_region": _rect_json(region_depth),
             "truth": None if frame.truth is None else frame.truth.to_dict()}
     values: dict[str, Any] = {"meta": json.dumps(meta, default=_json_default),
                               "calibration": json.dumps(frame.intrinsics.to_dict()),
                               "rects": json.dumps(rects_to_json(frame.rects))}
+    if depth_encoding is not None:
+        values["depth_encoding"] = depth_encoding
+    for k, b in blobs.items():
+        values[k] = _arrow_bytes(b)
+    context = stored.context if stored is not None and stored.context else encode_jpeg(frame.image)
+    rec.log(paths.RAW_IMAGE, rr.EncodedImage(contents=context, media_type="image/jpeg"))
     if frame.depth_mm is not None:
-        h, w = frame.depth_mm.shape
-        values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h)
-        values.update({f"depth_plane{k}": _arrow_view(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
         rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
     else:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
-    # one row: with depth it is several MB and leaves the batcher at once, so a file cut
-    # short holds every earlier frame's raw inputs whole
+    # one row: it leaves the batcher whole, so a file cut short holds every earlier frame's raw inputs whole
     rec.log(paths.RAW_FRAME, rr.AnyValues(**{k: _arrow(v) for k, v in values.items()}))
+
+
+def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect | None]:
+    """The regions of image and depth a recording keeps exactly: what either method (the flange's
+    reach included) can read with the trace's parameters, what the run did read
+    (``trace.notes["reads"]``), and ``REPLAY_MARGIN`` around both."""
+    import dataclasses
+
+    from ccs_pose.reach import grow, read_region, union
+
+    w, h = frame.size
+    has_depth = frame.depth_mm is not None
+    p = trace.params if trace is not None else Params()
+    image = depth = None
+    for method in ("robust", "thesis"):
+        reach = read_region(frame.rects, w, h, dataclasses.replace(p, method=method, depth_plane_flange=1), has_depth)
+        image, depth = union(image, reach.image), union(depth, reach.depth)
+    reads = (trace.notes.get("reads") if trace is not None else None) or {}
+    for key in ("image", "depth"):
+        r = reads.get(key)
+        if r is not None:
+            if key == "image":
+                image = union(image, Rect(*r))
+            else:
+                depth = union(depth, Rect(*r))
+    fraction, pixels = REPLAY_MARGIN
+    return grow(image, fraction, pixels, w, h), (grow(depth, fraction, pixels, w, h) if has_depth else None)
+
+
+def _cut(a: np.ndarray, r: Rect) -> np.ndarray:
+    return a[int(r.y1):int(r.y2), int(r.x1):int(r.x2)]
+
+
+def _rect_json(r: Rect | None) -> list[int] | None:
+    return None if r is None else [int(v) for v in r.as_list()]
+
+
+def encode_png(a: np.ndarray) -> bytes:
+    """Lossless PNG (zlib level 1, Huffman only after PNG's row filters: as small as the default
+    strategy on these images at half its time)."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(a), [cv2.IMWRITE_PNG_COMPRESSION, 1,
+                                                             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def encode_jpeg(img: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, CONTEXT_JPEG_QUALITY])
+    if not ok:
+        raise RuntimeError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+DEPTH_CODES = {"nan": -(2**31), "+inf": 2**31 - 1, "-inf": -(2**31) + 1}
+"""The integer depth's codes for what is not a number of steps."""
+
+
+def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
+    """The depth region exactly, as PNGs of 16-bit planes.
+
+    Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the integer count of steps
+    (int32: low and high halves, NaN and ±inf as ``DEPTH_CODES``): 0.6 bytes a pixel on simulated
+    depth, against 2.2 for the float's bits. Anything else (a frame recorded before the step, a
+    count the integer cannot hold) keeps the float32's two 16-bit halves. Either way the decoder
+    gives back the very same bits, which is checked here before it is trusted.
+    """
+    d = np.ascontiguousarray(depth, dtype=np.float32)
+    if step_mm > 0:
+        scale = np.float32(1.0 / step_mm)
+        with np.errstate(invalid="ignore", over="ignore"):
+            k = np.rint(d * scale)
+            ok = np.isfinite(k) & (np.abs(k) < 2**31 - 2)
+            n = np.where(ok, k, 0).astype(np.int32)
+        n[np.isnan(d)] = DEPTH_CODES["nan"]
+        n[d == np.inf] = DEPTH_CODES["+inf"]
+        n[d == -np.inf] = DEPTH_CODES["-inf"]
+        encoding = f"steps-int32:{step_mm!r}"
+        if np.all(ok | ~np.isfinite(d)) and decode_depth(encoding, [n], *d.shape[::-1]).tobytes() == d.tobytes():
+            u = n.view(np.uint16).reshape(d.shape[0], d.shape[1], 2)
+            return encoding, [encode_png(u[..., 0]), encode_png(u[..., 1])]
+    u = d.view(np.uint16).reshape(d.shape[0], d.shape[1], 2)
+    return "float32-halves-png", [encode_png(u[..., 0]), encode_png(u[..., 1])]
+
+
+def decode_depth(encoding: str, planes: list[np.ndarray], width: int, height: int) -> np.ndarray:
+    """Inverse of ``encode_depth``: planes are the int32 counts (one array) or the two uint16 halves."""
+    if len(planes) == 2:
+        both = np.empty((height, width, 2), np.uint16)
+        both[..., 0], both[..., 1] = planes[0].reshape(height, width), planes[1].reshape(height, width)
+        raw = both.view(np.int32 if encoding.startswith("steps-int32:") else np.float32).reshape(height, width)
+    else:
+        raw = np.asarray(planes[0]).reshape(height, width)
+    if not encoding.startswith("steps-int32:"):
+        return np.ascontiguousarray(raw, dtype=np.float32)
+    scale = np.float32(1.0 / float(encoding.split(":", 1)[1]))
+    out = raw.astype(np.float32)
+    np.divide(out, scale, out=out)
+    out[raw == DEPTH_CODES["nan"]] = np.nan
+    out[raw == DEPTH_CODES["+inf"]] = np.inf
+    out[raw == DEPTH_CODES["-inf"]] = -np.inf
+    return out
+
+
+def _arrow_bytes(b: bytes) -> Any:
+    """One binary AnyValues value (the PNGs): stored as it is, not parsed."""
+    import pyarrow as pa
+
+    return pa.array([b], pa.binary())
 
 
 def image_u8(img: np.ndarray, color_model: str) -> Any:
@@ -211,8 +363,8 @@ def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.n
     return out.view(np.float32).reshape(height, width)
 
 
-PREVIEW_STEP = 4
-"""The depth view shows every 4th pixel of every 4th row."""
+PREVIEW_STEP = 8
+"""The depth view shows every 8th pixel of every 8th row (a picture of where depth is; 29 KB a frame at 720p, against 115 KB at every 4th)."""
 
 
 def depth_preview(depth_mm: np.ndarray) -> np.ndarray:

@@ -9,8 +9,8 @@ annotations and nothing else. Two coordinate systems appear:
 * ``world/**``: the 3-D view, the left camera frame in **metres** (x right, y down,
   z forward: RDF). The socket sits under ``world/socket`` with its PnP pose.
 
-``raw/**`` (and ``camera/image``, which is logged once, losslessly, as the raw input
-and the view at the same time) holds exactly what a replay needs to rebuild each Frame.
+``raw/**`` holds exactly what a replay needs to rebuild each Frame where the pipeline reads
+it; ``camera/image`` is the whole image (a JPEG) for the views and the replay's context.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from ccs_pose.trace import STAGE_IMAGES
 
 # --- the left image and what annotates it (full-image pixels) -----------------------------
 IMAGE = "camera/image"
-"""Left image, BGR uint8, lossless: the camera view and the raw input in one."""
+"""Left image, a JPEG of the whole frame (format 2: BGR uint8, lossless, the raw input too)."""
 RECTS = "camera/image/rects"
 """Detector rectangles (upper J1772, lower DC)."""
 IMAGE_ELLIPSES = "camera/image/ellipses"
@@ -106,12 +106,17 @@ RAW_FRAME = "raw/frame"
 and ``rects`` (JSON), and the depth (float32 mm, NaN kept, exactly) as planes
 ``depth_plane0..`` with ``depth_width``, ``depth_height``, ``depth_encoding``."""
 DEPTH_ENCODING = "float32-halves"
-"""How new recordings store the depth: its low and its high 16 bits as two uint16 planes."""
+"""How format 2 stored the depth: its low and its high 16 bits as two uint16 planes."""
 DEPTH_PLANES = {"float32-halves": 2, "float32-byte-planes": 4}
-"""Depth encodings replay reads, with their plane counts (four byte planes: older recordings)."""
+"""Format 2's depth encodings, with their plane counts (four byte planes: older recordings)."""
 
 PROPERTY = "ccs_viz"
 """Recording property (entity ``/__properties/ccs_viz``) carrying marker, version, Params."""
 MARKER = "ccs-viz recording"
-FORMAT_VERSION = 2
-"""Bumped when the raw-input layout changes, so an old reader refuses a newer file."""
+FORMAT_VERSION = 3
+"""Bumped when the raw-input layout changes, so an old reader refuses a newer file. Format 3:
+``camera/image`` is a JPEG for the views, ``raw/frame`` holds the image and the depth exactly
+(PNG) over the regions in its ``meta`` (``image_region``, ``depth_region``)."""
+READ_FORMATS = (2, 3)
+"""Formats replay reads: 2 is the whole frame, lossless (``camera/image`` an rr.Image, the depth
+as arrow planes), the format of the recordings made before format 3."""

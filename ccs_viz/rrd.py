@@ -32,7 +32,7 @@ from ccs_pose.params import Params
 
 from . import paths
 from .errors import UserError
-from .log import depth_from_planes
+from .log import decode_depth, depth_from_planes
 from .sinks import APPLICATION_ID
 
 FOURCC = b"RRF2"
@@ -44,6 +44,8 @@ CONTENT_KINDS = (1, 2, 3)
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 _FRAME_TEXT = ("meta", "calibration", "rects")
 _FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
+_FRAME_BLOBS = ("image_png", "depth_png0", "depth_png1")
+"""Format 3: the exact regions, PNG."""
 
 
 @dataclass(frozen=True)
@@ -190,9 +192,10 @@ def open_recording(path: str | Path) -> Recording:
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (no ccs-viz recording properties)")
     fmt = int(rec.properties.get("format", 0))
-    if fmt != paths.FORMAT_VERSION:
+    if fmt not in paths.READ_FORMATS:
         rec.close()
-        raise UserError(f"{path}: recording format {fmt}, this ccs-viz reads format {paths.FORMAT_VERSION}")
+        raise UserError(f"{path}: recording format {fmt}, this ccs-viz reads formats "
+                        f"{', '.join(map(str, paths.READ_FORMATS))}")
     return rec
 
 
@@ -272,6 +275,13 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
         return
     seqs = rb.column("frame").to_numpy(zero_copy_only=False)
     if path == paths.RAW_IMAGE:
+        if "EncodedImage:blob" in names:  # format 3: the context JPEG
+            blobs = rb.column("EncodedImage:blob")
+            for i, seq in enumerate(seqs):
+                cell = blobs[i]
+                if cell.is_valid and len(cell):
+                    yield path, int(seq), cell.values[0].as_py()
+            return
         if "Image:buffer" not in names or "Image:format" not in names:
             return
         bufs, fmts = rb.column("Image:buffer"), rb.column("Image:format")
@@ -297,10 +307,13 @@ def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[st
     if not set(_FRAME_TEXT) <= names:
         return
     depth = set(_FRAME_DEPTH) <= names
-    cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH or k.startswith("depth_plane")}
+    cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH + _FRAME_BLOBS
+            or k.startswith("depth_plane")}
     for i, seq in enumerate(seqs):
         row: dict[str, Any] = {}
-        for k in _FRAME_TEXT + (_FRAME_DEPTH if depth else ()):
+        for k in _FRAME_TEXT + _FRAME_BLOBS + ("depth_encoding",) + (_FRAME_DEPTH[1:] if depth else ()):
+            if k not in cols:
+                continue
             cell = cols[k][i].as_py()
             if cell:
                 row[k] = cell[0]
@@ -315,11 +328,14 @@ def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[st
 
 
 def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
-    """Rebuild the exact Frame from its raw rows."""
+    """Rebuild the Frame from its raw rows: format 3's exact regions (``_frame_regions``) or
+    format 2's whole frame."""
     import rerun as rr
 
     row = got[paths.RAW_FRAME]
     meta = json.loads(row["meta"])
+    if isinstance(got[paths.RAW_IMAGE], bytes) or "image_region" in meta:
+        return _frame_regions(seq, row, meta, got[paths.RAW_IMAGE], src)
     data, fmt = got[paths.RAW_IMAGE]
     if fmt.get("color_model") != rr.ColorModel.BGR.value or fmt.get("channel_datatype") != rr.ChannelDatatype.U8.value:
         raise UserError(f"{src}: frame {seq}: raw image is not 8-bit BGR")
@@ -340,7 +356,67 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
         rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
                          lower=None if rects["lower"] is None else Rect(*rects["lower"])),
         index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
-        truth=None if truth is None else Truth.from_dict(truth))
+        truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=0.0)  # the float, as recorded
     return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
+
+
+def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context: Any, src: Path) -> RecordedFrame:
+    """Format 3: the image and depth exactly over their recorded regions; elsewhere the image is
+    black and the depth NaN, and ``Frame.stored`` says so (a replay that reads there is failed
+    as ``outside_recording``, ``ccs_pose.reach``)."""
+    import cv2
+
+    from ccs_pose.reach import Stored
+
+    def bad(what: str) -> UserError:
+        return UserError(f"{src}: frame {seq}: {what}")
+
+    try:
+        w, h = int(meta["width"]), int(meta["height"])
+        regions = [None if meta.get(k) is None else Rect(*(int(v) for v in meta[k]))
+                   for k in ("image_region", "depth_region")]
+    except (KeyError, TypeError, ValueError):
+        raise bad("raw frame has no readable size or regions") from None
+    image = np.zeros((h, w, 3), np.uint8)
+    blobs: dict[str, Any] = {}
+    if regions[0] is not None:
+        r = regions[0]
+        crop = _png(row.get("image_png"), cv2.IMREAD_COLOR)
+        if crop is None or crop.shape != (r.height, r.width, 3) or not r.inside_image(w, h):
+            raise bad("raw image region unreadable or not of its size")
+        image[r.y1:r.y2, r.x1:r.x2] = crop
+        blobs["image_png"] = row["image_png"]
+    depth = None
+    step = float(meta.get("depth_step_mm") or 0.0)
+    if meta.get("has_depth"):
+        depth = np.full((h, w), np.nan, np.float32)
+        r, encoding = regions[1], row.get("depth_encoding")
+        if r is not None:
+            planes = [_png(row.get(f"depth_png{k}"), cv2.IMREAD_UNCHANGED) for k in (0, 1)]
+            if (not isinstance(encoding, str) or any(p is None or p.shape != (r.height, r.width) or p.dtype != np.uint16
+                                                     for p in planes) or not r.inside_image(w, h)):
+                raise bad("raw depth region unreadable or not of its size")
+            depth[r.y1:r.y2, r.x1:r.x2] = decode_depth(encoding, planes, int(r.width), int(r.height))
+            blobs.update(depth_encoding=encoding, depth_png0=row["depth_png0"], depth_png1=row["depth_png1"])
+    rects = json.loads(row["rects"])
+    truth = meta.get("truth")
+    stored = Stored(regions[0], regions[1] if depth is not None else None,
+                    context if isinstance(context, bytes) else None, "image/jpeg", blobs)
+    frame = Frame(
+        name=meta["name"], image=image, depth_mm=depth,
+        intrinsics=Intrinsics.from_json(json.loads(row["calibration"])),
+        rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
+                         lower=None if rects["lower"] is None else Rect(*rects["lower"])),
+        index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
+        truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=step, stored=stored)
+    return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
+
+
+def _png(blob: Any, flags: int) -> np.ndarray | None:
+    import cv2
+
+    if not isinstance(blob, bytes) or not blob:
+        return None
+    return cv2.imdecode(np.frombuffer(blob, np.uint8), flags)
 
 

@@ -163,12 +163,13 @@ def _odd_frames() -> list[Frame]:
 
 
 def test_raw_inputs_round_trip_exactly(tmp_path):
+    """``--raw full``: the whole image and depth come back bit for bit (NaN, inf), and the rest."""
     out = tmp_path / "raw.rrd"
     frames, params = _odd_frames(), Params(gamma=0.6)
     s = open_session(SinkOptions(save=out), "test", None)
     log_session(s.rec, params, source="drawn")
     for seq, f in enumerate(frames):
-        log_frame(s.rec, seq, f, run(f, params), 40_000_000 * seq)
+        log_frame(s.rec, seq, f, run(f, params), 40_000_000 * seq, raw="full")
     s.close()
     with open_recording(out) as rec:
         back = list(rec.frames())
@@ -187,26 +188,52 @@ def test_raw_inputs_round_trip_exactly(tmp_path):
     assert back[2].capture_ns == 80_000_000
 
 
-def test_recordings_with_the_older_byte_plane_depth_still_replay_exactly(tmp_path, monkeypatch):
-    """Recordings attached to old bug reports stored the depth as four byte planes."""
-    from ccs_viz import log
+def test_region_recording_holds_exactly_what_the_run_read(tmp_path):
+    """The default recording keeps image and depth exactly over regions that hold every pixel
+    the run read (NaN and inf depth included), and nothing of a frame without boxes."""
+    from ccs_viz.recorder import run_pipeline
 
-    def byte_planes(depth_mm):
-        d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint8).reshape(-1, 4)
-        return [np.ascontiguousarray(d[:, k]) for k in range(4)]
-
-    monkeypatch.setattr(log, "depth_planes", byte_planes)  # uint8 planes: logged as uint8 arrays
-    monkeypatch.setattr(paths, "DEPTH_ENCODING", "float32-byte-planes")
-    out = tmp_path / "old.rrd"
-    f = _odd_frames()[0]
+    out = tmp_path / "region.rrd"
+    frames, params = _odd_frames(), Params()
     s = open_session(SinkOptions(save=out), "test", None)
-    log_session(s.rec, Params(), source="drawn")
-    log_frame(s.rec, 0, f, run(f, Params()), 0)
+    log_session(s.rec, params, source="drawn")
+    traces = [run_pipeline(f, params) for f in frames]
+    for seq, (f, tr) in enumerate(zip(frames, traces)):
+        log_frame(s.rec, seq, f, tr, 0)
     s.close()
-    monkeypatch.undo()
     with open_recording(out) as rec:
-        (back,) = list(rec.frames())
-    assert back.frame.depth_mm.tobytes() == f.depth_mm.tobytes()
+        back = [r.frame for r in rec.frames()]
+    for f, g, tr in zip(frames, back, traces):
+        st, reads = g.stored, tr.notes["reads"]
+        for key, have in (("image", st.image), ("depth", st.depth)):
+            if reads[key] is not None:
+                x1, y1, x2, y2 = reads[key]
+                assert have.x1 <= x1 and have.y1 <= y1 and x2 <= have.x2 and y2 <= have.y2
+        r = st.image
+        if r is not None:
+            assert g.image[r.y1:r.y2, r.x1:r.x2].tobytes() == f.image[r.y1:r.y2, r.x1:r.x2].tobytes()
+        if f.depth_mm is not None and st.depth is not None:
+            r = st.depth
+            assert g.depth_mm[r.y1:r.y2, r.x1:r.x2].tobytes() == f.depth_mm[r.y1:r.y2, r.x1:r.x2].tobytes()
+    assert back[0].stored.image is not None and back[0].stored.depth is not None and back[1].depth_mm is None
+    for g in back[1:]:  # a lower box alone, no boxes: no crop, nothing read, nothing stored
+        assert g.stored.image is None and g.stored.depth is None
+
+
+def test_recordings_of_format_2_still_replay_exactly(tmp_path):
+    """Recordings attached to bug reports before format 3 held the whole frame losslessly
+    (tests/data/format2.rrd: two drawn frames, written by that version): they replay to their
+    recorded results, and the replay's own recording replays again."""
+    fixture = Path(__file__).resolve().parent / "data" / "format2.rrd"
+    with open_recording(fixture) as rec:
+        assert int(rec.properties["format"]) == 2
+        (a, _) = [r.frame for r in rec.frames()]
+    assert a.stored is None and a.depth_step_mm == 0.0 and a.image.shape == (720, 1280, 3)
+    again = tmp_path / "again.rrd"
+    res = invoke("replay", str(fixture), "-o", str(again), "--compare")
+    assert res.exit_code == 0 and "2 frames: 0 differ, 2 agree" in res.output, res.output
+    res = invoke("replay", str(again), "-o", str(tmp_path / "third.rrd"), "--compare")
+    assert res.exit_code == 0 and "2 frames: 0 differ, 2 agree" in res.output, res.output
 
 
 # ----------------------------------------------------------------------------- replay / compare

@@ -1,0 +1,161 @@
+"""The recording format (format 3): a replay of what was recorded equals the live run, for both
+methods, with and without tracking and depth, on every lighting condition; a replay that
+needs pixels the recording lacks says so instead of computing on them; depth steps."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ccs_pose import Params, run
+from ccs_pose.frame import DEPTH_STEP_MM, Frame, quantise_depth
+from ccs_pose.geometry import rotation_from_euler_deg
+from ccs_pose.reach import OUTSIDE_RECORDING, read_region
+from ccs_pose.sim import render
+from ccs_pose.sim.lighting import CONDITIONS
+from ccs_viz import log
+from ccs_viz.compare import diff_runs
+from ccs_viz.log import log_session
+from ccs_viz.recorder import live_items, record, record_recording, run_pipeline
+from ccs_viz.rrd import open_recording
+from ccs_viz.sinks import SinkOptions, open_session
+
+
+@pytest.fixture(scope="module")
+def frames() -> list[Frame]:
+    """Six frames of a short approach, every lighting condition among them."""
+    out = []
+    for k in range(6):
+        R = rotation_from_euler_deg(4.0 - k, 8.0 - 2.5 * k, 3.0)
+        t = np.array([6.0 - k, -4.0 + 0.5 * k, 420.0 - 12.0 * k])
+        out.append(render(R, t, CONDITIONS[k % len(CONDITIONS)], 100 + k, name=f"f{k}", index=k,
+                          timestamp_s=k / 30))
+    return out
+
+
+def _record(path: Path, frames: list[Frame], params: Params):
+    s = open_session(SinkOptions(save=path), "test", None)
+    try:
+        log_session(s.rec, params, source="test")
+        stats = record(live_items(frames), s.rec, params)
+    finally:
+        s.close()
+    return stats
+
+
+def _replay(path: Path, params: Params):
+    s = open_session(SinkOptions(save=path.with_suffix(".replay.rrd")), "test", None)
+    try:
+        with open_recording(path) as rec:
+            return record_recording(rec, s.rec, params)
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize("method", ["robust", "thesis"])
+@pytest.mark.parametrize("track", [0, 1])
+@pytest.mark.parametrize("depth", [True, False])
+def test_replay_equals_live(tmp_path, frames, method, track, depth):
+    conds = {f.truth.condition for f in frames}
+    assert conds == set(CONDITIONS)
+    if not depth:
+        frames = [dataclasses.replace(f, depth_mm=None) for f in frames]
+    params = Params(method=method, track=track)
+    live = _record(tmp_path / "live.rrd", frames, params)
+    again = _replay(tmp_path / "live.rrd", params)
+    assert again.frames == live.frames == len(frames)
+    if method == "robust" and depth:
+        assert live.status["ok"] >= 4, live.status  # the frames exercise the depth samplers
+    diffs = diff_runs(live.results, again.results)
+    assert all(d.agree for d in diffs), [d.changes for d in diffs if not d.agree]
+    for s in live.results:  # the tracker's state too, when tracking
+        assert live.results[s].get("track") == again.results[s].get("track")
+
+
+def test_recording_is_small(tmp_path, frames):
+    """Everything logged, 1280×720 with depth: well under half a megabyte a frame."""
+    path = tmp_path / "live.rrd"
+    _record(path, frames, Params())
+    assert path.stat().st_size / len(frames) < 500_000
+
+
+def test_watching_the_reads_changes_no_result(frames):
+    p = Params()
+    for f in frames[:3]:
+        a, b = run(f, p).to_result(), run_pipeline(f, p).to_result()
+        a.pop("timings_ms"), b.pop("timings_ms")
+        assert a == b
+
+
+def test_reads_lie_inside_the_a_priori_region(frames):
+    """``read_region`` bounds what both methods read, the flange's samples included."""
+    for method in ("robust", "thesis"):
+        p = Params(method=method)
+        for f in frames:
+            need = read_region(f.rects, *f.size, p)
+            reads = run_pipeline(f, p).notes["reads"]
+            for key, have in (("image", need.image), ("depth", need.depth)):
+                if reads[key] is not None:
+                    x1, y1, x2, y2 = reads[key]
+                    assert have.x1 <= x1 and have.y1 <= y1 and x2 <= have.x2 and y2 <= have.y2, (method, key)
+
+
+def test_other_parameters_replay_as_live_or_report_the_frame_outside(tmp_path, frames, monkeypatch):
+    """Recorded with no margin beyond what the run read, a replay whose pose (so whose depth
+    samples) moves either finds every pixel it reads and gives the live run's result with the
+    new parameters, or fails the frame as outside the recording with where it read."""
+    def reads_only(frame, trace):
+        r = trace.notes["reads"]
+        from ccs_pose.frame import Rect
+
+        return tuple(None if r[k] is None else Rect(*r[k]) for k in ("image", "depth"))
+
+    monkeypatch.setattr(log, "stored_regions", reads_only)
+    path = tmp_path / "tight.rrd"
+    _record(path, frames, Params(track=0))  # no tracker: each frame's result is its own
+    monkeypatch.undo()
+    changed = Params(track=0, rim_depth_mm=4.0, depth_noise_cell_px=8)
+    again = _replay(path, changed)
+    truth = {k: run_pipeline(f, changed).to_result() for k, f in enumerate(frames)}
+    outside = [s for s, r in again.results.items() if r["status"] == OUTSIDE_RECORDING]
+    assert outside, "the moved samples should leave a recording of the reads alone"
+    for s, r in again.results.items():
+        if s in outside:
+            assert "the recording holds" in r["reason"]
+        else:
+            assert all(d.agree for d in diff_runs({s: truth[s]}, {s: r}))
+    same = _replay(path, Params(track=0))  # with the recorded parameters it reads what was read
+    assert all(r["status"] != OUTSIDE_RECORDING for r in same.results.values())
+
+
+def test_depth_is_in_steps_once_and_stays_so(frames):
+    d = frames[0].depth_mm
+    ok = np.isfinite(d)
+    k = d[ok] / np.float32(DEPTH_STEP_MM)
+    assert np.array_equal(np.rint(k), np.rint(k)) and np.max(np.abs(k - np.rint(k))) < 1e-3
+    again = quantise_depth(d.copy())
+    assert again.tobytes() == d.tobytes()  # a second rounding changes no bit
+    g = dataclasses.replace(frames[0], name="again")
+    assert g.depth_mm.tobytes() == d.tobytes()
+
+
+def test_depth_encoding_gives_back_every_bit():
+    rng = np.random.default_rng(3)
+    d = quantise_depth((rng.random((40, 60)) * 900 + 100).astype(np.float32))
+    d[0, :4] = [np.nan, np.inf, -np.inf, 0.0]
+    d[1, :2] = [-3.2, 5e7]
+    enc, planes = log.encode_depth(d, DEPTH_STEP_MM)
+    assert enc.startswith("steps-int32")
+    import cv2
+
+    back = log.decode_depth(enc, [cv2.imdecode(np.frombuffer(p, np.uint8), cv2.IMREAD_UNCHANGED) for p in planes],
+                            60, 40)
+    assert back.tobytes() == d.tobytes()
+    raw = (rng.random((10, 10)) * 900).astype(np.float32)  # not in steps (a format-2 frame): the float's bits
+    enc, planes = log.encode_depth(raw, 0.0)
+    back = log.decode_depth(enc, [cv2.imdecode(np.frombuffer(p, np.uint8), cv2.IMREAD_UNCHANGED) for p in planes],
+                            10, 10)
+    assert enc == "float32-halves-png" and back.tobytes() == raw.tobytes()
