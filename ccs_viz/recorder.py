@@ -98,7 +98,8 @@ Room = Callable[[int], "str | None"]
 
 def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int | None = None,
            cloud: CloudSettings = log.DEFAULT_CLOUD, on_frame: Callable[[int, Trace], None] | None = None,
-           stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None) -> Stats:
+           stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None,
+           raw: str = "region") -> Stats:
     """Run and log every item until the items end, ``max_frames``, a stop request, Ctrl-C or
     (``room``) a disk about to fill up.
 
@@ -125,7 +126,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             state = tracker.update(trace) if tracker is not None else None
             prior = (state.R, state.t_mm) if state is not None and state.R is not None else None
             t2 = time.perf_counter()
-            log.log_frame(rec, seq, frame, trace, t_ns, cloud)
+            log.log_frame(rec, seq, frame, trace, t_ns, cloud, raw=raw)
             if tracker is not None:
                 log.log_track(rec, state)
             if also is not None:
@@ -202,7 +203,7 @@ def graceful_stop() -> Iterator[StopRequest]:
 
 def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
                   stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None,
-                  also: Params | None = None, room: Room | None = None) -> Stats:
+                  also: Params | None = None, room: Room | None = None, raw: str = "region") -> Stats:
     """A live source's frames, run and logged, one after the other.
 
     Frames the source had to skip (``src.errors``) go to the status log as they show up.
@@ -212,7 +213,7 @@ def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None 
     Python thread only adds GIL hand-overs.
     """
     return record(live_items(_errors_logged(src, src, rec)), rec, params, max_frames=max_frames, stop=stop,
-                  on_frame=on_frame, also=also, room=room)
+                  on_frame=on_frame, also=also, room=room, raw=raw)
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,

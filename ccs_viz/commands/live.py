@@ -29,11 +29,14 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
 @click.option("--depth-mm", type=float, default=None, help="Constant depth plane of a video source (mm).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
+@click.option("--raw", "raw", type=click.Choice(["region", "full"]), default="region", show_default=True,
+              help="Raw inputs recorded exactly: where the pipeline reads them (small), or the whole image and "
+                   "depth (to run another detector on the recording later).")
 @params_options
 @also_option
 @sink_options
 def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, model: Path | None,
-         method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
+         raw: str, method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
          **sink_kw: object) -> None:
     """Log every stage of every frame of SOURCE to Rerun (default: the simulator).
 
@@ -70,7 +73,7 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
             log_session(session.rec, params, source=src.name)
             with graceful_stop() as stop:
                 stats = record_source(src, session.rec, params, max_frames=frames, stop=stop,
-                                      also=also_params(also, params), room=session.out_of_room)
+                                      also=also_params(also, params), room=session.out_of_room, raw=raw)
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:
