@@ -8,8 +8,8 @@ everything it needs. Two answers, both here so that the pipeline's reach is defi
   region of the image (the method's crop: the edge rays and the stage images never leave the
   gray crop) and of the depth map (the crop's mean depth, the face plane's and the flange's
   samples, the ring-top check) that the stages can reach. The depth samplers sit where a pose
-  projects the socket model, so their reach is the model's farthest sample, scaled from the
-  J1772 box (31 mm across), around that box, with a perspective allowance.
+  projects the socket model, so their reach is the box round the model's samples, scaled
+  from the J1772 box (31 mm across), on that box, turned by the roll the boxes show.
 * ``run_watched``: the pipeline on a frame whose arrays record every read (slices and index
   arrays), so a recording can store what the live run really read, and a replay can prove it
   read nothing outside what was stored (a frame that did is failed as ``outside_recording``,
@@ -31,10 +31,6 @@ OUTSIDE_RECORDING = "outside_recording"
 """Failure code of a replayed frame whose run read pixels the recording does not hold."""
 J1772_BOX_MM = 31.0
 """Width of the J1772 part the upper box encloses (SOCKET.md): the boxes' scale, px per mm."""
-FLANGE_REACH_MM = 74.8
-"""Farthest face-plane sample from the shroud's centre with the flange (``plane.FLANGE_POINTS_MM``) ..."""
-FACE_REACH_MM = 55.4
-"""... and without it (``plane.FACE_POINTS_MM``; the ring-top check reaches less)."""
 PERSPECTIVE = 1.15
 """Allowance for a tilted face: its near side images larger than the box's scale says."""
 
@@ -91,12 +87,43 @@ def read_region(rects: Rectangles, width: int, height: int, params: Params, has_
         return Reach(crop, None)
     depth = crop
     if params.method == "robust" and rects.upper is not None:
-        up = rects.upper
-        scale = max(up.width, up.height) / J1772_BOX_MM
-        reach = scale * (FLANGE_REACH_MM if params.depth_plane_flange else FACE_REACH_MM) * PERSPECTIVE
-        cu, cv = up.center
-        depth = union(crop, grow(Rect(cu, cv, cu, cv), 0.0, math.ceil(reach), width, height))
+        depth = union(crop, sampler_reach(rects, width, height, bool(params.depth_plane_flange)))
     return Reach(crop, depth)
+
+
+SAMPLES_BOX_MM = {True: (-38.0, 38.0, -33.3, 69.3), False: (-24.7, 24.7, -18.5, 53.6)}
+"""Where the face plane's samples lie (x min, x max, y min, y max; mm from the shroud's centre,
+socket frame) with the flange and without it (``plane.FLANGE_POINTS_MM``, ``FACE_POINTS_MM``)."""
+ROLL_SLACK_DEG = 15.0
+"""How far the socket's roll may be from the line through the two boxes' centres."""
+
+
+def sampler_reach(rects: Rectangles, width: int, height: int, flange: bool) -> Rect | None:
+    """The image rectangle the depth samplers can reach: their box in the socket frame, scaled
+    from the J1772 box (``J1772_BOX_MM`` across; ``PERSPECTIVE`` for a tilted face), placed on
+    that box's centre and turned by the roll the two boxes show (give or take ``ROLL_SLACK_DEG``);
+    with the upper box alone, any roll."""
+    up = rects.upper
+    if up is None:
+        return None
+    scale = max(up.width, up.height) / J1772_BOX_MM * PERSPECTIVE
+    x0, x1, y0, y1 = SAMPLES_BOX_MM[flange]
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) * scale
+    lo = rects.lower
+    if lo is None:
+        rolls = np.radians(np.arange(0.0, 360.0, 5.0))
+        pad = float(np.max(np.hypot(corners[:, 0], corners[:, 1])) * (1 - math.cos(math.radians(2.5))))
+    else:
+        du, dv = lo.center[0] - up.center[0], lo.center[1] - up.center[1]
+        roll = math.atan2(-du, dv)
+        rolls = roll + np.radians(np.linspace(-ROLL_SLACK_DEG, ROLL_SLACK_DEG, 7))
+        pad = float(np.max(np.hypot(corners[:, 0], corners[:, 1])) * (1 - math.cos(math.radians(2.5))))
+    c, s = np.cos(rolls)[:, None], np.sin(rolls)[:, None]
+    u = corners[:, 0] * c - corners[:, 1] * s
+    v = corners[:, 0] * s + corners[:, 1] * c
+    cu, cv = up.center
+    return grow(Rect(cu + float(u.min()), cv + float(v.min()), cu + float(u.max()), cv + float(v.max())),
+                0.0, math.ceil(pad), width, height)
 
 
 # ----------------------------------------------------------------------------- the reads themselves
@@ -197,6 +224,8 @@ class Stored:
     depth: Rect | None
     context: bytes | None = None
     context_media: str | None = None
+    tracker: dict[str, Any] | None = None
+    """The live tracker's state before this frame (``Tracker.snapshot``), when it tracked."""
     blobs: dict[str, Any] | None = None
     """The recording's own encodings of the regions (and ``depth_encoding``), reused as they are
     when a replay logs the frame again: decoded, they are the frame's pixels bit for bit."""

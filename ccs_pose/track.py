@@ -66,6 +66,25 @@ class Tracker:
         self.x = self.P = None
         self.misses = 0
 
+    def snapshot(self) -> dict:
+        """Everything the next update depends on, as JSON numbers (floats round-trip exactly):
+        a recording keeps it per frame, so a clip that starts mid-session replays with the
+        tracker the live run had there."""
+        return {"x": None if self.x is None else self.x.tolist(), "P": None if self.P is None else self.P.tolist(),
+                "misses": self.misses}
+
+    def restore(self, snap: dict) -> None:
+        """Back to a ``snapshot``."""
+        self.x = None if snap.get("x") is None else np.asarray(snap["x"], np.float64)
+        self.P = None if snap.get("P") is None else np.asarray(snap["P"], np.float64)
+        self.misses = int(snap.get("misses", 0))
+
+    def prior(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(R, t_mm) the next frame gets from the track, as ``update``'s state gives it; None when lost."""
+        if self.x is None:
+            return None
+        return R_from_rvec(self.x[:3]), self.x[3:].copy()
+
     def update(self, tr: Trace) -> TrackState:
         z, Rz = self._measurement(tr)
         if self.x is not None:

@@ -14,6 +14,7 @@ from .lazy import LazyGroup
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "live": ("ccs_viz.commands.live", "live", "Run the pipeline on a live or simulated source and log every stage to Rerun."),
     "replay": ("ccs_viz.commands.replay", "replay", "Re-run a recorded session (optionally with other parameters)."),
+    "clip": ("ccs_viz.commands.clip", "clip", "Cut frames A:B of a recording into a self-contained one (a bug report)."),
     "compare": ("ccs_viz.commands.compare", "compare", "Compare two recordings frame by frame; exit 1 when they differ."),
     "run": ("ccs_viz.commands.run", "run", "Run the pipeline on a dataset folder and write one JSON line per frame."),
     "simulate": ("ccs_viz.commands.simulate", "simulate", "Render simulated CCS Type 1 scenes with ground truth."),

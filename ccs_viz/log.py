@@ -80,11 +80,12 @@ def set_time(rec: Any, seq: int, t_ns: int) -> None:
 
 
 def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
-              cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region") -> None:
-    """Everything for one frame: raw inputs (``raw``: one of ``RAW_MODES``), then every view of
-    the trace. Safe from any thread: it only reads its arguments."""
+              cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region", tracker: dict | None = None) -> None:
+    """Everything for one frame: raw inputs (``raw``: one of ``RAW_MODES``; ``tracker``: the
+    tracker's state before the frame, ``Tracker.snapshot``), then every view of the trace.
+    Safe from any thread: it only reads its arguments."""
     set_time(rec, seq, t_ns)
-    log_raw(rec, frame, t_ns, trace, raw)
+    log_raw(rec, frame, t_ns, trace, raw, tracker)
     log_trace(rec, frame, trace, cloud)
 
 
@@ -109,12 +110,14 @@ RAW_MODES = ("region", "full")
 """``region``: the image and depth exactly where the pipeline reads them, the whole image as a
 JPEG for the views; ``full``: the whole image and depth exactly (to run another detector later)."""
 REPLAY_MARGIN = (0.05, 8)
-"""What a recording keeps around the pipeline's reach (fraction of the region's size, pixels), so
-that a replay with other parameters (a crop or a pose that moves) still finds its pixels."""
-CONTEXT_JPEG_QUALITY = 80
+"""What a recording keeps of the depth around the pipeline's reach (fraction of the region's size,
+pixels), so that a replay with other parameters (a pose, so samples, that move) still finds its
+pixels. The image needs none: the crops are fixed by the boxes, whatever the parameters."""
+CONTEXT_JPEG_QUALITY = 75
 
 
-def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region") -> None:
+def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
+            tracker: dict | None = None) -> None:
     """The Frame for replay: calibration, rects, meta; the image and depth (exactly) over the
     region the pipeline reads plus ``REPLAY_MARGIN`` (``raw="full"``: all of them); the whole
     image as a JPEG for the views.
@@ -146,7 +149,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: 
             "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None, "width": w, "height": h,
             "depth_step_mm": frame.depth_step_mm, "raw": "full" if raw == "full" and stored is None else "region",
             "image_region": _rect_json(region_image), "depth_region": _rect_json(region_depth),
-            "truth": None if frame.truth is None else frame.truth.to_dict()}
+            "tracker": tracker, "truth": None if frame.truth is None else frame.truth.to_dict()}
     values: dict[str, Any] = {"meta": json.dumps(meta, default=_json_default),
                               "calibration": json.dumps(frame.intrinsics.to_dict()),
                               "rects": json.dumps(rects_to_json(frame.rects))}
@@ -188,7 +191,7 @@ def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect
             else:
                 depth = union(depth, Rect(*r))
     fraction, pixels = REPLAY_MARGIN
-    return grow(image, fraction, pixels, w, h), (grow(depth, fraction, pixels, w, h) if has_depth else None)
+    return image, (grow(depth, fraction, pixels, w, h) if has_depth else None)
 
 
 def _cut(a: np.ndarray, r: Rect) -> np.ndarray:
@@ -400,7 +403,9 @@ def log_rects(rec: Any, rects: Rectangles) -> None:
 
 
 def log_stages(rec: Any, trace: Trace) -> None:
-    """The six crop-sized preprocessing images; cleared when the frame never got a crop."""
+    """The six crop-sized preprocessing images, as PNGs (the thresholded and edge images are
+    nearly all one value: 106 KB of pixels a frame at 720p come to about a third); cleared
+    when the frame never got a crop."""
     import rerun as rr
 
     for name, path in paths.STAGES.items():
@@ -408,7 +413,7 @@ def log_stages(rec: Any, trace: Trace) -> None:
         if img is None:
             rec.log(path, rr.Clear(recursive=False))
         else:
-            rec.log(path, image_u8(img, "L"))
+            rec.log(path, rr.EncodedImage(contents=encode_png(img), media_type="image/png"))
 
 
 def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:

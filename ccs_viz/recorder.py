@@ -122,11 +122,15 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             except StopIteration:
                 break
             t1 = time.perf_counter()
+            if tracker is not None and stats.frames == 0 and getattr(frame.stored, "tracker", None) is not None:
+                tracker.restore(frame.stored.tracker)  # a clip: the tracker the live run had at its first frame
+                prior = tracker.prior()
+            before = tracker.snapshot() if tracker is not None else None
             trace = run_pipeline(frame, params, prior)
             state = tracker.update(trace) if tracker is not None else None
             prior = (state.R, state.t_mm) if state is not None and state.R is not None else None
             t2 = time.perf_counter()
-            log.log_frame(rec, seq, frame, trace, t_ns, cloud, raw=raw)
+            log.log_frame(rec, seq, frame, trace, t_ns, cloud, raw=raw, tracker=before)
             if tracker is not None:
                 log.log_track(rec, state)
             if also is not None:

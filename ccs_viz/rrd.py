@@ -279,8 +279,8 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
             blobs = rb.column("EncodedImage:blob")
             for i, seq in enumerate(seqs):
                 cell = blobs[i]
-                if cell.is_valid and len(cell):
-                    yield path, int(seq), cell.values[0].as_py()
+                if cell.is_valid and len(cell):  # a list<uint8> cell: its bytes without a Python list
+                    yield path, int(seq), cell.values[0].values.to_numpy(zero_copy_only=False).tobytes()
             return
         if "Image:buffer" not in names or "Image:format" not in names:
             return
@@ -400,8 +400,10 @@ def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context:
             blobs.update(depth_encoding=encoding, depth_png0=row["depth_png0"], depth_png1=row["depth_png1"])
     rects = json.loads(row["rects"])
     truth = meta.get("truth")
+    tracker = meta.get("tracker")
     stored = Stored(regions[0], regions[1] if depth is not None else None,
-                    context if isinstance(context, bytes) else None, "image/jpeg", blobs)
+                    context if isinstance(context, bytes) else None, "image/jpeg",
+                    tracker if isinstance(tracker, dict) else None, blobs)
     frame = Frame(
         name=meta["name"], image=image, depth_mm=depth,
         intrinsics=Intrinsics.from_json(json.loads(row["calibration"])),

@@ -61,13 +61,16 @@ def stage_image(path: Path, stage: str) -> dict[int, bytes]:
     """Raw bytes of one crop stage image per frame, read back from a recording."""
     from rerun.chunk import RrdReader
 
+    import cv2
+
     out: dict[int, bytes] = {}
     for c in RrdReader(str(path)).stream().filter(content="/" + paths.STAGES[stage]):
         rb = c.to_record_batch()
-        if "Image:buffer" not in rb.schema.names:
+        if "EncodedImage:blob" not in rb.schema.names:
             continue
-        for seq, buf in zip(rb.column("frame").to_pylist(), rb.column("Image:buffer")):
-            out[seq] = buf.values[0].values.to_numpy(zero_copy_only=False).tobytes()
+        for seq, blob in zip(rb.column("frame").to_pylist(), rb.column("EncodedImage:blob").to_pylist()):
+            if blob:
+                out[seq] = cv2.imdecode(np.asarray(blob[0], np.uint8), cv2.IMREAD_UNCHANGED).tobytes()
     return out
 
 

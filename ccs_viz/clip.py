@@ -1,0 +1,129 @@
+"""Cut frames out of a recording into a self-contained one: what a bug report attaches.
+
+The clip is the recording's own chunks for those frames (raw inputs, every view, the
+results, the tracker's state before each frame), its recording properties (Params,
+version, the recording machine's runtime) and the layout; nothing is re-encoded or
+recomputed, so the clip replays exactly as the session did on those frames. Frames are
+renumbered from 0 on the ``frame`` timeline (the reader streams them in that order); their
+names, source indices and capture times stay, and the properties' ``note`` says where the
+clip came from.
+"""
+
+from __future__ import annotations
+
+import re
+import uuid
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from . import paths
+from .errors import UserError
+
+_SLICE = re.compile(r"^\s*(-?\d+)?\s*:\s*(-?\d+)?\s*(?::\s*(-?\d+)?\s*)?$")
+
+
+def parse_frames(spec: str) -> slice:
+    """``A:B`` (or ``A:B:STEP``) as a Python slice of the recording's frames; ``N`` alone is frame N."""
+    if re.fullmatch(r"\s*-?\d+\s*", spec):
+        i = int(spec)
+        return slice(i, i + 1 if i != -1 else None)
+    m = _SLICE.match(spec)
+    if m is None:
+        raise UserError(f"--frames {spec!r}: expected A:B as in Python slices (e.g. 10:70, -60:, :30, 5)")
+    a, b, step = (None if g is None else int(g) for g in m.groups())
+    if step == 0:
+        raise UserError(f"--frames {spec!r}: the step cannot be 0")
+    return slice(a, b, step)
+
+
+@dataclass(frozen=True)
+class ClipInfo:
+    frames: int
+    of: int
+    first: int
+    last: int
+    out: Path
+
+
+def clip(src: Path, out: Path, spec: str) -> ClipInfo:
+    """Write frames ``spec`` of ``src`` into ``out``; a one-line UserError for a bad slice or file."""
+    from .blueprint import blueprint
+    from .rrd import open_recording
+    from .sinks import SinkOptions, open_session
+
+    sel = parse_frames(spec)
+    if out.exists() and out.resolve() == Path(src).resolve():
+        raise UserError(f"{out}: that is the recording being clipped; write the clip to another file")
+    with open_recording(src) as recording:
+        reader_path = str(recording._readable or recording.path)
+        seqs = recorded_frames(reader_path)
+        if not seqs:
+            raise UserError(f"{src}: no raw inputs to clip (no frame was recorded)")
+        chosen = seqs[sel]
+        if not chosen:
+            raise UserError(f"--frames {spec}: selects none of the {len(seqs)} frames of {src} "
+                            f"(0..{len(seqs) - 1}, or negative from the end)")
+        renumber = {s: k for k, s in enumerate(chosen)}
+        session = open_session(SinkOptions(save=out), f"clip {spec} of {Path(src).name}", blueprint())
+        try:
+            _copy(reader_path, session.rec, renumber)
+            _note(session.rec, recording.properties, f"frames {spec} of {Path(src).name} "
+                  f"(its frames {chosen[0]}..{chosen[-1]}, {len(chosen)} of {len(seqs)})")
+        finally:
+            session.close()
+    return ClipInfo(len(chosen), len(seqs), chosen[0], chosen[-1], out)
+
+
+def recorded_frames(path: str) -> list[int]:
+    """The ``frame`` positions that hold raw inputs, in order."""
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+    seen: set[int] = set()
+    for chunk in reader.stream().filter(content="/" + paths.RAW_FRAME, is_static=False):
+        rb = chunk.to_record_batch()
+        if "frame" in rb.schema.names:
+            seen.update(int(v) for v in rb.column("frame").to_pylist() if v is not None)
+    return sorted(seen)
+
+
+def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
+    """Every static chunk, and the rows of the chosen frames of every temporal one, renumbered."""
+    import numpy as np
+    import pyarrow as pa
+    from rerun.chunk import Chunk, RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+    keys = np.array(sorted(renumber), np.int64)
+    values = np.array([renumber[k] for k in sorted(renumber)], np.int64)
+    for chunk in reader.stream():
+        if chunk.is_static:
+            rec.send_chunks(chunk)
+            continue
+        rb = chunk.to_record_batch()
+        if "frame" not in rb.schema.names:
+            continue  # nothing ccs-viz logs is off the frame timeline
+        i = rb.schema.get_field_index("frame")
+        frame = rb.column(i).to_numpy(zero_copy_only=False)
+        keep = np.isin(frame, keys)
+        if not keep.any():
+            continue
+        sub = rb.filter(pa.array(keep))
+        new = values[np.searchsorted(keys, frame[keep])]
+        sub = sub.set_column(i, rb.schema.field(i), pa.array(new, pa.int64()))
+        for c in Chunk.from_record_batch(sub, entity_path=chunk.entity_path):
+            rec.send_chunks(c)
+
+
+def _note(rec: Any, props: dict[str, Any], where: str) -> None:
+    """The recording's properties again (the last row is what readers take), noting the clip."""
+    import rerun as rr
+
+    note = str(props.get("note") or "")
+    rec.send_property(paths.PROPERTY, rr.AnyValues(**{**props, "note": (note + "; " if note else "") + "clip: " + where}))
