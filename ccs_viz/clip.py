@@ -12,7 +12,6 @@ clip came from.
 from __future__ import annotations
 
 import re
-import uuid
 import warnings
 from dataclasses import dataclass
 from pathlib import Path

@@ -159,3 +159,68 @@ def test_depth_encoding_gives_back_every_bit():
     back = log.decode_depth(enc, [cv2.imdecode(np.frombuffer(p, np.uint8), cv2.IMREAD_UNCHANGED) for p in planes],
                             10, 10)
     assert enc == "float32-halves-png" and back.tobytes() == raw.tobytes()
+
+
+# ----------------------------------------------------------------------------- clip and folders
+def _invoke(*args: str):
+    from click.testing import CliRunner
+
+    from ccs_viz.cli import cli
+
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory, frames) -> Path:
+    """Six frames, robust with tracking and the thesis method beside it."""
+    path = tmp_path_factory.mktemp("session") / "session.rrd"
+    _record(path, frames, Params(track=1))
+    return path
+
+
+def test_clip_is_self_contained_and_replays_exactly(tmp_path, session):
+    out = tmp_path / "bug.rrd"
+    res = _invoke("clip", str(session), "--frames", "2:5", "-o", str(out))
+    assert res.exit_code == 0 and "3 of 6 frames (2..4)" in res.output, res.output
+    with open_recording(session) as a, open_recording(out) as b:
+        full, part = [r.frame for r in a.frames()], [r.frame for r in b.frames()]
+        assert b.params == a.params and b.runtime == a.runtime and "clip: frames 2:5" in b.properties["note"]
+        assert [r["frame"] for r in b.results().values()] == ["f2", "f3", "f4"]
+    assert [f.name for f in part] == ["f2", "f3", "f4"]
+    assert part[0].stored.context == full[2].stored.context  # the JPEG as recorded, not re-encoded
+    assert part[0].stored.tracker == full[2].stored.tracker and part[0].stored.tracker["x"] is not None
+    res = _invoke("replay", str(out), "-o", str(tmp_path / "again.rrd"), "--compare")
+    assert res.exit_code == 0 and "3 frames: 0 differ, 3 agree" in res.output, res.output
+    res = _invoke("clip", str(session), "--frames", "-2:", "-o", str(tmp_path / "last.rrd"))
+    assert res.exit_code == 0 and "2 of 6 frames (4..5)" in res.output, res.output
+
+
+@pytest.mark.parametrize("spec, message", [("4:2", "selects none of the 6 frames"), ("a:b", "as in Python slices"),
+                                           ("::0", "step cannot be 0"), ("99", "selects none")])
+def test_clip_bad_slice_is_one_line_error(tmp_path, session, spec, message):
+    from ccs_viz.clip import clip as write_clip
+    from ccs_viz.errors import UserError
+
+    with pytest.raises(UserError, match=message):
+        write_clip(session, tmp_path / "x.rrd", spec)
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_replay_folder_compare_is_a_regression_suite(tmp_path, session):
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    _invoke("clip", str(session), "--frames", ":3", "-o", str(suite / "a.rrd"))
+    (suite / "old.rrd").write_bytes((Path(__file__).parent / "data" / "format2.rrd").read_bytes())
+    res = _invoke("replay", str(suite), "--compare")
+    assert res.exit_code == 0 and "2 recordings, 5 frames: all agree" in res.output, res.output
+    res = _invoke("replay", str(suite), "--compare", "--set", "method=thesis")  # --set applies to every one
+    assert res.exit_code == 1 and "(a.rrd, old.rrd)" in res.output, res.output
+    (suite / "broken.rrd").write_bytes(b"not a recording")
+    res = _invoke("replay", str(suite), "--compare")
+    assert res.exit_code == 1, res.output
+    row = next(line for line in res.output.splitlines() if line.startswith("broken.rrd"))
+    assert "unreadable: not a Rerun 0.41 recording" in row
+    from ccs_viz.errors import UserError
+
+    with pytest.raises(UserError, match="with --compare"):  # one line, exit 2, from ccs-viz's main
+        _invoke("replay", str(suite))

@@ -34,7 +34,15 @@ from ..threads import set_opencv_threads
 def replay(session_file: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
            also: str | None, compare_runs: bool, show_all: bool, tol_mm: float, tol_deg: float, tol_px: float,
            **sink_kw: object) -> None:
-    """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording."""
+    """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording.
+
+    SESSION.rrd may be a folder with --compare: every recording in it is replayed and compared
+    (the same overrides for each), one row per recording; exit 1 when any differs.
+    """
+    if session_file.is_dir():
+        _replay_folder(session_file, method, params_file, overrides, compare_runs, also,
+                       Tolerance(tol_mm, tol_deg, tol_px), sink_kw)
+        return
     from ..blueprint import blueprint
     from ..log import log_session
     from ..recorder import graceful_stop, record_recording
@@ -83,6 +91,26 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
     if stats.stopped:
         raise UserError(stats.stopped_message(session.file))
     if differ:
+        sys.exit(1)
+
+
+def _replay_folder(folder: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
+                   compare_runs: bool, also: str | None, tol: Tolerance, sink_kw: dict) -> None:
+    """``replay DIR --compare``: the folder's recordings as a regression suite (``ccs_viz.replay_dir``)."""
+    from ..replay_dir import recordings_in, replay_folder, summary, table
+
+    if not compare_runs:
+        raise UserError(f"{folder}: a folder is replayed with --compare (a table of which recordings agree)")
+    if also is not None or any(v not in (None, False) for k, v in sink_kw.items() if k not in ("web_port", "grpc_port")):
+        raise UserError(f"{folder}: a folder's replays are compared, not logged; drop --also and the sink options")
+    build_params(method, params_file, overrides)  # a bad --set is one error up front, not one per file
+    set_opencv_threads()
+    click.echo(f"replaying {len(recordings_in(folder))} recordings in {folder}", err=True)
+    rows = replay_folder(folder, lambda base: build_params(method, params_file, overrides, base=base), tol,
+                         on_row=lambda r: click.echo(f"  {r.name}: {r.word}", err=True))
+    click.echo(table(rows))
+    click.echo(summary(rows))
+    if not all(r.agree for r in rows):
         sys.exit(1)
 
 
