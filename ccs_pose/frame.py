@@ -238,7 +238,7 @@ class Frame:
                 raise ValueError(f"frame {self.name}: depth must be {img.shape[:2]}, got {getattr(d, 'shape', None)}")
             if d.dtype != np.float32:
                 d = d.astype(np.float32)
-            if self.depth_step_mm > 0:
+            if self.depth_step_mm > 0 and self.stored is None:  # a recording's depth is in its steps already
                 d = quantise_depth(d, self.depth_step_mm)
             object.__setattr__(self, "depth_mm", d)
 

@@ -142,9 +142,9 @@ def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: 
     if "image_png" not in blobs and region_image is not None:
         blobs["image_png"] = encode_png(_cut(frame.image, region_image))
     depth_encoding = blobs.pop("depth_encoding", None)
-    if frame.depth_mm is not None and region_depth is not None and "depth_png0" not in blobs:
-        depth_encoding, planes = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm)
-        blobs.update({f"depth_png{k}": b for k, b in enumerate(planes)})
+    if frame.depth_mm is not None and region_depth is not None and "depth_zlib" not in blobs:
+        depth_encoding, (blob,) = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm)
+        blobs["depth_zlib"] = blob
     meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
             "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None, "width": w, "height": h,
             "depth_step_mm": frame.depth_step_mm, "raw": "full" if raw == "full" and stored is None else "region",
@@ -223,53 +223,72 @@ def encode_jpeg(img: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-DEPTH_CODES = {"nan": -(2**31), "+inf": 2**31 - 1, "-inf": -(2**31) + 1}
-"""The integer depth's codes for what is not a number of steps."""
-
-
 def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
-    """The depth region exactly, as PNGs of 16-bit planes.
+    """The depth region exactly, as one compressed blob.
 
-    Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the integer count of steps
-    (int32: low and high halves, NaN and ±inf as ``DEPTH_CODES``): 0.6 bytes a pixel on simulated
-    depth, against 2.2 for the float's bits. Anything else (a frame recorded before the step, a
-    count the integer cannot hold) keeps the float32's two 16-bit halves. Either way the decoder
+    Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the count of steps: as
+    uint16 (up to 6.5 m at 0.1 mm) differenced along each row (wrapping: exact), zlib'd, with a
+    zlib'd plane that marks NaN and ±inf; on a 416×377 simulated region 87 KB, against 116 KB
+    as PNGs of the count's halves and 134 KB as its int32's byte planes. Counts that uint16
+    cannot hold (a negative depth, beyond 6.5 m) take the int32 form, and a depth not in steps
+    (a frame recorded before the step) the float32's bits the same way. Either way the decoder
     gives back the very same bits, which is checked here before it is trusted.
     """
     d = np.ascontiguousarray(depth, dtype=np.float32)
+    h, w = d.shape
     if step_mm > 0:
         scale = np.float32(1.0 / step_mm)
         with np.errstate(invalid="ignore", over="ignore"):
             k = np.rint(d * scale)
-            ok = np.isfinite(k) & (np.abs(k) < 2**31 - 2)
-            n = np.where(ok, k, 0).astype(np.int32)
-        n[np.isnan(d)] = DEPTH_CODES["nan"]
-        n[d == np.inf] = DEPTH_CODES["+inf"]
-        n[d == -np.inf] = DEPTH_CODES["-inf"]
-        encoding = f"steps-int32:{step_mm!r}"
-        if np.all(ok | ~np.isfinite(d)) and decode_depth(encoding, [n], *d.shape[::-1]).tobytes() == d.tobytes():
-            u = n.view(np.uint16).reshape(d.shape[0], d.shape[1], 2)
-            return encoding, [encode_png(u[..., 0]), encode_png(u[..., 1])]
-    u = d.view(np.uint16).reshape(d.shape[0], d.shape[1], 2)
-    return "float32-halves-png", [encode_png(u[..., 0]), encode_png(u[..., 1])]
+        finite = np.isfinite(d)
+        for encoding, fits, dtype in ((f"steps-u16-zlib:{step_mm!r}", (k >= 0) & (k <= 65535), np.uint16),
+                                      (f"steps-i32-zlib:{step_mm!r}", np.abs(k) < 2**31 - 1, np.int32)):
+            if not np.all(fits | ~finite):
+                continue
+            n = np.where(finite, k, 0).astype(dtype)
+            marks = np.zeros((h, w), np.uint8)
+            marks[np.isnan(d)], marks[d == np.inf], marks[d == -np.inf] = 1, 2, 3
+            blob = _pack(n, marks)
+            if decode_depth(encoding, [blob], w, h).tobytes() == d.tobytes():
+                return encoding, [blob]
+    return "float32-zlib", [_pack(d.view(np.int32), np.zeros((h, w), np.uint8))]
 
 
-def decode_depth(encoding: str, planes: list[np.ndarray], width: int, height: int) -> np.ndarray:
-    """Inverse of ``encode_depth``: planes are the int32 counts (one array) or the two uint16 halves."""
-    if len(planes) == 2:
-        both = np.empty((height, width, 2), np.uint16)
-        both[..., 0], both[..., 1] = planes[0].reshape(height, width), planes[1].reshape(height, width)
-        raw = both.view(np.int32 if encoding.startswith("steps-int32:") else np.float32).reshape(height, width)
-    else:
-        raw = np.asarray(planes[0]).reshape(height, width)
-    if not encoding.startswith("steps-int32:"):
-        return np.ascontiguousarray(raw, dtype=np.float32)
-    scale = np.float32(1.0 / float(encoding.split(":", 1)[1]))
-    out = raw.astype(np.float32)
-    np.divide(out, scale, out=out)
-    out[raw == DEPTH_CODES["nan"]] = np.nan
-    out[raw == DEPTH_CODES["+inf"]] = np.inf
-    out[raw == DEPTH_CODES["-inf"]] = -np.inf
+def _pack(n: np.ndarray, marks: np.ndarray) -> bytes:
+    """Each row's differences of ``n`` (its own integer type, wrapping), zlib level 1; then the marks."""
+    import zlib
+
+    diff = np.empty_like(n)
+    diff[:, 0] = n[:, 0]
+    np.subtract(n[:, 1:], n[:, :-1], out=diff[:, 1:])
+    values = zlib.compress(diff.tobytes(), 1)
+    return len(values).to_bytes(4, "little") + values + zlib.compress(marks.tobytes(), 1)
+
+
+def _unpack(blob: bytes, dtype: type, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    import zlib
+
+    cut = 4 + int.from_bytes(blob[:4], "little")
+    diff = np.frombuffer(zlib.decompress(blob[4:cut]), dtype)
+    marks = np.frombuffer(zlib.decompress(blob[cut:]), np.uint8)
+    if diff.size != width * height or marks.size != width * height:
+        raise ValueError(f"depth blob holds {diff.size} values, {width}x{height} needs {width * height}")
+    return np.cumsum(diff.reshape(height, width), axis=1, dtype=dtype), marks.reshape(height, width)
+
+
+def decode_depth(encoding: str, blobs: list[Any], width: int, height: int) -> np.ndarray:
+    """Inverse of ``encode_depth`` (``blobs``: its one blob)."""
+    kind, _, step = encoding.partition(":")
+    dtype = {"steps-u16-zlib": np.uint16, "steps-i32-zlib": np.int32, "float32-zlib": np.int32}.get(kind)
+    if dtype is None:
+        raise ValueError(f"unknown depth encoding {encoding!r}")
+    n, marks = _unpack(blobs[0], dtype, width, height)
+    if kind == "float32-zlib":
+        return n.view(np.float32)
+    out = n.astype(np.float32)
+    np.divide(out, np.float32(1.0 / float(step)), out=out)
+    if marks.any():
+        out[marks == 1], out[marks == 2], out[marks == 3] = np.nan, np.inf, -np.inf
     return out
 
 

@@ -20,6 +20,7 @@ import shutil
 import struct
 import tempfile
 import warnings
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,8 +45,8 @@ CONTENT_KINDS = (1, 2, 3)
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 _FRAME_TEXT = ("meta", "calibration", "rects")
 _FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
-_FRAME_BLOBS = ("image_png", "depth_png0", "depth_png1")
-"""Format 3: the exact regions, PNG."""
+_FRAME_BLOBS = ("image_png", "depth_zlib")
+"""Format 3: the exact regions (the image a PNG, the depth ``log.encode_depth``'s blob)."""
 
 
 @dataclass(frozen=True)
@@ -392,12 +393,14 @@ def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context:
         depth = np.full((h, w), np.nan, np.float32)
         r, encoding = regions[1], row.get("depth_encoding")
         if r is not None:
-            planes = [_png(row.get(f"depth_png{k}"), cv2.IMREAD_UNCHANGED) for k in (0, 1)]
-            if (not isinstance(encoding, str) or any(p is None or p.shape != (r.height, r.width) or p.dtype != np.uint16
-                                                     for p in planes) or not r.inside_image(w, h)):
-                raise bad("raw depth region unreadable or not of its size")
-            depth[r.y1:r.y2, r.x1:r.x2] = decode_depth(encoding, planes, int(r.width), int(r.height))
-            blobs.update(depth_encoding=encoding, depth_png0=row["depth_png0"], depth_png1=row["depth_png1"])
+            blob = row.get("depth_zlib")
+            if not isinstance(encoding, str) or not isinstance(blob, bytes) or not r.inside_image(w, h):
+                raise bad("raw depth region missing or outside the image")
+            try:
+                depth[r.y1:r.y2, r.x1:r.x2] = decode_depth(encoding, [blob], int(r.width), int(r.height))
+            except (ValueError, zlib.error) as e:
+                raise bad(f"raw depth region unreadable ({e})") from None
+            blobs.update(depth_encoding=encoding, depth_zlib=blob)
     rects = json.loads(row["rects"])
     truth = meta.get("truth")
     tracker = meta.get("tracker")

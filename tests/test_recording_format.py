@@ -147,18 +147,17 @@ def test_depth_encoding_gives_back_every_bit():
     d = quantise_depth((rng.random((40, 60)) * 900 + 100).astype(np.float32))
     d[0, :4] = [np.nan, np.inf, -np.inf, 0.0]
     d[1, :2] = [-3.2, 5e7]
-    enc, planes = log.encode_depth(d, DEPTH_STEP_MM)
-    assert enc.startswith("steps-int32")
-    import cv2
-
-    back = log.decode_depth(enc, [cv2.imdecode(np.frombuffer(p, np.uint8), cv2.IMREAD_UNCHANGED) for p in planes],
-                            60, 40)
-    assert back.tobytes() == d.tobytes()
+    enc, blobs = log.encode_depth(d, DEPTH_STEP_MM)
+    assert enc.startswith("steps-i32-zlib")  # a negative depth: not a uint16 count
+    assert log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
+    d[1, :2] = [np.nan, 6553.5]
+    enc, blobs = log.encode_depth(d, DEPTH_STEP_MM)
+    assert enc.startswith("steps-u16-zlib") and log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
     raw = (rng.random((10, 10)) * 900).astype(np.float32)  # not in steps (a format-2 frame): the float's bits
-    enc, planes = log.encode_depth(raw, 0.0)
-    back = log.decode_depth(enc, [cv2.imdecode(np.frombuffer(p, np.uint8), cv2.IMREAD_UNCHANGED) for p in planes],
-                            10, 10)
-    assert enc == "float32-halves-png" and back.tobytes() == raw.tobytes()
+    enc, blobs = log.encode_depth(raw, 0.0)
+    assert enc == "float32-zlib" and log.decode_depth(enc, blobs, 10, 10).tobytes() == raw.tobytes()
+    with pytest.raises(ValueError, match="needs"):
+        log.decode_depth(enc, blobs, 11, 10)
 
 
 # ----------------------------------------------------------------------------- clip and folders

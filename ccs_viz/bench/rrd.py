@@ -1,0 +1,194 @@
+"""``ccs-viz bench rrd``: what a recording costs on disk and how fast it replays.
+
+Measured on frames rendered before any timing starts (the simulator at 1280×720: an
+approach, and a ``ccs-viz simulate`` dataset played with the folder source), everything
+logged as ``ccs-viz live --save`` logs it (the same ``record`` loop):
+
+* bytes per frame of the recording (format 3), against ``--raw full`` in the same run;
+* where a frame's bytes go (decoded size per entity);
+* replay frames per second without a viewer: reading and rebuilding the frames with the
+  pipeline (no logging), and the same logged to a new file; median of ``--repeats``;
+* a clip of the last 60 frames (the closest, largest ones): its size;
+* the whole image as context: JPEG (``rr.EncodedImage``) against H.264 (``rr.VideoStream``,
+  PyAV's libx264), bytes and encoding CPU per frame.
+
+Replays are compared with the recording: they must all agree (printed).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+
+
+@click.command("rrd")
+@click.option("--frames", type=click.IntRange(min=60), default=90, show_default=True,
+              help="Frames of the simulated approach.")
+@click.option("--dataset-frames", type=click.IntRange(min=1), default=40, show_default=True,
+              help="Frames of the simulated dataset played with the folder source.")
+@click.option("--repeats", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+def bench_rrd(frames: int, dataset_frames: int, repeats: int, seed: int) -> None:
+    """Recording bytes per frame (sim approach, live folder), replay frames/s, a 60-frame clip, JPEG vs H.264."""
+    from ccs_pose import Params
+    from ccs_pose.sim import SimSource
+
+    from ..threads import set_opencv_threads
+
+    set_opencv_threads()
+    params = Params()
+    with SimSource("approach", frames=frames, seed=seed) as src:
+        sim = list(src)
+    with tempfile.TemporaryDirectory(prefix="ccs-viz-bench-rrd-") as tmp:
+        tmpd = Path(tmp)
+        region = _record(tmpd / "region.rrd", sim, params, "region")
+        full = _record(tmpd / "full.rrd", sim[:10], params, "full")
+        click.echo(f"sim approach 1280×720, {frames} frames, everything logged:")
+        click.echo(f"  .rrd: {_mb(region)} a frame ({(tmpd / 'region.rrd').stat().st_size / 1e6:.1f} MB); "
+                   f"--raw full: {_mb(full)} a frame (first 10 frames)")
+        _breakdown(tmpd / "region.rrd", frames)
+        _replays(tmpd / "region.rrd", params, repeats)
+        clip_mb = _clip(tmpd / "region.rrd", tmpd / "clip.rrd")
+        click.echo(f"  clip of the last 60 frames: {clip_mb:.1f} MB")
+        folder = _dataset(tmpd / "dataset", dataset_frames, seed)
+        click.echo(f"live folder on a simulated dataset ({dataset_frames} frames, 200–450 mm, ±15°, 4 lightings):")
+        ds = _record(tmpd / "folder.rrd", folder, params, "region")
+        click.echo(f"  .rrd: {_mb(ds)} a frame ({(tmpd / 'folder.rrd').stat().st_size / 1e6:.1f} MB)")
+        _replays(tmpd / "folder.rrd", params, 1)
+    _context(sim[: min(60, frames)])
+
+
+def _mb(total: int, n: int | None = None) -> str:
+    return f"{total / 1e6:.3f} MB" if n is None else f"{total / n / 1e6:.3f} MB"
+
+
+def _record(path: Path, frames: list[Any], params: Any, raw: str) -> int:
+    """Bytes per frame of ``frames`` logged as ``live --save`` logs them."""
+    from ..blueprint import blueprint
+    from ..log import log_session
+    from ..recorder import live_items, record
+    from ..sinks import SinkOptions, open_session
+
+    s = open_session(SinkOptions(save=path), "bench rrd", blueprint())
+    try:
+        log_session(s.rec, params, source="bench")
+        record(live_items(frames), s.rec, params, raw=raw)
+    finally:
+        s.close()
+    return path.stat().st_size // len(frames)
+
+
+def _breakdown(path: Path, n: int) -> None:
+    import collections
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sizes: collections.Counter = collections.Counter()
+        for chunk in RrdReader(str(path)).stream():
+            sizes[chunk.entity_path] += chunk.to_record_batch().nbytes
+    top = ", ".join(f"{k.lstrip('/')} {v / n / 1e3:.0f}" for k, v in sizes.most_common(6))
+    click.echo(f"  decoded KB a frame: {top}; all {sum(sizes.values()) / n / 1e3:.0f}")
+
+
+def _replays(path: Path, params: Any, repeats: int) -> None:
+    """Replay frames/s: read + pipeline (nothing logged), and logged to a new file; all must agree."""
+    from ..compare import diff_runs
+    from ..recorder import record_recording
+    from ..replay_dir import NullRecording
+    from ..rrd import open_recording
+    from ..sinks import SinkOptions, open_session
+
+    bare, logged, read = [], [], []
+    agree = True
+    for _ in range(repeats):
+        with open_recording(path) as rec:
+            t0 = time.perf_counter()
+            n = sum(1 for _ in rec.frames())
+            read.append(n / (time.perf_counter() - t0))
+        with open_recording(path) as rec:
+            t0 = time.perf_counter()
+            stats = record_recording(rec, NullRecording(), params)
+            bare.append(stats.frames / (time.perf_counter() - t0))
+            recorded = rec.results()
+        agree &= all(d.agree for d in diff_runs(recorded, stats.results))
+        out = path.with_suffix(".replay.rrd")
+        s = open_session(SinkOptions(save=out), "bench replay", None)
+        try:
+            with open_recording(path) as rec:
+                t0 = time.perf_counter()
+                stats = record_recording(rec, s.rec, params)
+        finally:
+            s.close()
+        logged.append(stats.frames / (time.perf_counter() - t0))
+    click.echo(f"  replay without a viewer: {statistics.median(bare):.0f} frames/s (read + pipeline; reading alone "
+               f"{statistics.median(read):.0f}/s), {statistics.median(logged):.0f} frames/s logged to a file; "
+               f"median of {repeats}; {'all frames agree' if agree else 'FRAMES DIFFER'}")
+
+
+def _clip(path: Path, out: Path) -> float:
+    from ..clip import clip
+
+    clip(path, out, "-60:")
+    return out.stat().st_size / 1e6
+
+
+def _dataset(folder: Path, n: int, seed: int) -> list[Any]:
+    """A ``ccs-viz simulate`` dataset (random poses), read back through the folder source."""
+    from click.testing import CliRunner
+
+    from ..cli import cli
+    from ..sources import open_source
+
+    res = CliRunner().invoke(cli, ["simulate", str(folder), "--frames", str(n), "--seed", str(seed), "--quiet"])
+    if res.exit_code != 0:
+        raise click.ClickException(f"simulate failed: {res.output.strip()}")
+    with open_source("folder", str(folder)) as src:
+        return list(src)
+
+
+def _context(frames: list[Any]) -> None:
+    """JPEG (q as logged) against H.264 (libx264 through PyAV, a keyframe every 30 frames) of the
+    same images: bytes and encoding milliseconds a frame."""
+    import cv2
+
+    from ..log import CONTEXT_JPEG_QUALITY, encode_jpeg
+
+    t0 = time.perf_counter()
+    jpeg = [len(encode_jpeg(f.image)) for f in frames]
+    jpeg_ms = (time.perf_counter() - t0) * 1e3 / len(frames)
+    blob = encode_jpeg(frames[0].image)
+    t0 = time.perf_counter()
+    for _ in range(10):
+        cv2.imdecode(__import__("numpy").frombuffer(blob, "uint8"), cv2.IMREAD_COLOR)
+    dec_ms = (time.perf_counter() - t0) * 1e2
+    click.echo(f"context image, {len(frames)} frames: JPEG q{CONTEXT_JPEG_QUALITY} {statistics.median(jpeg) / 1e3:.0f} KB, "
+               f"{jpeg_ms:.1f} ms to encode, {dec_ms:.1f} ms to decode a frame")
+    try:
+        import av
+    except ImportError:
+        click.echo("  H.264: PyAV not installed")
+        return
+    for preset, crf in (("ultrafast", 28), ("veryfast", 28)):
+        h, w = frames[0].image.shape[:2]
+        codec = av.CodecContext.create("libx264", "w")
+        codec.width, codec.height, codec.pix_fmt = w, h, "yuv420p"
+        codec.time_base = __import__("fractions").Fraction(1, 30)
+        codec.options = {"preset": preset, "crf": str(crf), "g": "30", "bf": "0", "tune": "zerolatency"}
+        total = 0
+        t0 = time.process_time()
+        for k, f in enumerate(frames):
+            vf = av.VideoFrame.from_ndarray(f.image, format="bgr24").reformat(format="yuv420p")
+            vf.pts = k
+            total += sum(p.size for p in codec.encode(vf))
+        total += sum(p.size for p in codec.encode(None))
+        cpu = (time.process_time() - t0) * 1e3 / len(frames)
+        click.echo(f"  H.264 {preset} crf {crf}, keyframe every 30: {total / len(frames) / 1e3:.0f} KB a frame, "
+                   f"{cpu:.1f} ms CPU a frame to encode")
