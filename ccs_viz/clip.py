@@ -90,8 +90,15 @@ def recorded_frames(path: str) -> list[int]:
     return sorted(seen)
 
 
+FLUSH_BYTES = 8_000_000
+"""The clip's rows are regrouped into chunks of many frames, up to this many bytes held at a time:
+a session's file holds a chunk per entity and frame (its batcher flushes every frame), and
+each chunk's schema costs about 1.5 KB (a 60-frame clip: 18.4 MB as copied, see the commit)."""
+
+
 def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
-    """Every static chunk, and the rows of the chosen frames of every temporal one, renumbered."""
+    """Every static chunk, and the rows of the chosen frames of every temporal one, renumbered
+    and regrouped per entity (and column set) into chunks of many frames."""
     import numpy as np
     import pyarrow as pa
     from rerun.chunk import Chunk, RrdReader
@@ -101,6 +108,17 @@ def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
         reader = RrdReader(path)
     keys = np.array(sorted(renumber), np.int64)
     values = np.array([renumber[k] for k in sorted(renumber)], np.int64)
+    groups: dict[tuple[str, Any], list[Any]] = {}
+    held = 0
+
+    def flush() -> None:
+        for (entity, _), batches in groups.items():
+            schema = batches[0].schema  # the chunk-level metadata (its id) of the first, the columns of all
+            rows = pa.concat_batches([pa.RecordBatch.from_arrays(b.columns, schema=schema) for b in batches])
+            for c in Chunk.from_record_batch(rows, entity_path=entity):
+                rec.send_chunks(c)
+        groups.clear()
+
     for chunk in reader.stream():
         if chunk.is_static:
             rec.send_chunks(chunk)
@@ -116,8 +134,13 @@ def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
         sub = rb.filter(pa.array(keep))
         new = values[np.searchsorted(keys, frame[keep])]
         sub = sub.set_column(i, rb.schema.field(i), pa.array(new, pa.int64()))
-        for c in Chunk.from_record_batch(sub, entity_path=chunk.entity_path):
-            rec.send_chunks(c)
+        columns = tuple((f.name, str(f.type), tuple(sorted((f.metadata or {}).items()))) for f in sub.schema)
+        groups.setdefault((chunk.entity_path, columns), []).append(sub)
+        held += sub.nbytes
+        if held > FLUSH_BYTES:
+            flush()
+            held = 0
+    flush()
 
 
 def _note(rec: Any, props: dict[str, Any], where: str) -> None:
