@@ -83,7 +83,10 @@ def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
               cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region", tracker: dict | None = None) -> None:
     """Everything for one frame: raw inputs (``raw``: one of ``RAW_MODES``; ``tracker``: the
     tracker's state before the frame, ``Tracker.snapshot``), then every view of the trace.
-    Safe from any thread: it only reads its arguments."""
+    Safe from any thread: it only reads its arguments. A stream that ``discards`` (a replay
+    whose results alone count) is handed nothing, so nothing is encoded for it."""
+    if getattr(rec, "discards", False):
+        return
     set_time(rec, seq, t_ns)
     log_raw(rec, frame, t_ns, trace, raw, tracker)
     log_trace(rec, frame, trace, cloud)
@@ -299,19 +302,6 @@ def _arrow_bytes(b: bytes) -> Any:
     return pa.array([b], pa.binary())
 
 
-def image_u8(img: np.ndarray, color_model: str) -> Any:
-    """An 8-bit rr.Image whose buffer is the array's own memory (no copy).
-
-    rerun's ``rr.Image(array)`` copies the pixels through ``tobytes()`` (~0.7 ms for
-    1280×720×3); the arrow buffer here wraps the array instead. Frames and traces are never
-    mutated after logging, so the shared memory is safe. img: (H, W, 3) BGR or (H, W) gray.
-    """
-    import rerun as rr
-
-    return rr.Image.from_fields(buffer=_image_buffer(img, np.uint8),
-                                format=_image_format(img.shape[1], img.shape[0], color_model, "U8"))
-
-
 def depth_image_u16(depth: np.ndarray, meter: float) -> Any:
     """``rr.DepthImage(depth, meter=meter)`` for (H, W) uint16, without its copy and conversions."""
     import rerun as rr
@@ -364,21 +354,9 @@ def _arrow_view(a: np.ndarray) -> Any:
     return pa.Array.from_buffers(pa.from_numpy_dtype(a.dtype), a.size, [None, pa.py_buffer(a)])
 
 
-def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
-    """float32 depth as its low and high 16 bits, each (H·W,) uint16: exact, and after LZ4 40 %
-    smaller than the float32 bytes would be.
-
-    The high halves (sign, exponent, the leading mantissa bits) barely change from pixel
-    to pixel, so storing them apart from the noisy low halves lets the recording's LZ4
-    compress them away (within 2 % of what splitting all four bytes gives, at half the cost).
-    """
-    d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint16).reshape(-1, 2)
-    return [np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])]  # little-endian: low half first
-
-
 def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.ndarray:
-    """Inverse of ``depth_planes`` (two 16-bit halves, or the older recordings' four byte planes):
-    the identical (H, W) float32 array, NaNs included."""
+    """Format 2's depth (its float32's two 16-bit halves, or the older recordings' four byte
+    planes) as the identical (H, W) float32 array, NaNs included."""
     out = np.empty((height * width, len(planes)), np.dtype(f"u{4 // len(planes)}"))
     for k, p in enumerate(planes):
         out[:, k] = p
@@ -711,6 +689,9 @@ def log_track(rec: Any, state: Any) -> None:
     """The tracker's smoothed pose and its 1-σ uncertainty (``ccs_pose.track.TrackState``)."""
     import rerun as rr
 
+    if getattr(rec, "discards", False):
+        return
+
     if state is None or state.R is None:
         rec.log(paths.TRACK, rr.Clear(recursive=True))
         return
@@ -726,6 +707,9 @@ def log_track(rec: Any, state: Any) -> None:
 def log_other(rec: Any, trace: Trace) -> None:
     """A second method's result on the same frame: its ellipses, its pose, its series and status."""
     import rerun as rr
+
+    if getattr(rec, "discards", False):
+        return
 
     fits = [(trace.fits[i], cid) for cid, i in sorted(trace.circles.items())]
     if fits:

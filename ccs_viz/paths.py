@@ -101,10 +101,12 @@ circle's edge measurement, dropped outliers, the face plane and how far it moved
 # --- raw inputs (with IMAGE) --------------------------------------------------------------
 RAW_IMAGE = IMAGE
 RAW_FRAME = "raw/frame"
-"""Everything else a Frame holds, in one row per frame, so it reaches the file in one piece:
-``meta`` (name, source index, timestamp, capture time, ground truth: JSON), ``calibration``
-and ``rects`` (JSON), and the depth (float32 mm, NaN kept, exactly) as planes
-``depth_plane0..`` with ``depth_width``, ``depth_height``, ``depth_encoding``."""
+"""Everything a replay needs of a frame, in one row per frame, so it reaches the file in one piece:
+``meta`` (name, source index, timestamp, capture time, size, the regions kept exactly
+``image_region``/``depth_region``, ``depth_step_mm``, the tracker's state before the frame,
+ground truth: JSON), ``calibration`` and ``rects`` (JSON), ``image_png`` (the image region) and
+``depth_zlib`` with ``depth_encoding`` (the depth region, ``log.encode_depth``). Format 2 held
+the whole depth as planes ``depth_plane0..`` with ``depth_width``, ``depth_height``."""
 DEPTH_ENCODING = "float32-halves"
 """How format 2 stored the depth: its low and its high 16 bits as two uint16 planes."""
 DEPTH_PLANES = {"float32-halves": 2, "float32-byte-planes": 4}

@@ -50,7 +50,9 @@ def _short(text: str, n: int = 90) -> str:
 
 
 class NullRecording:
-    """A recording stream that keeps nothing: the loop's logging calls land here."""
+    """A recording stream that keeps nothing: ``ccs_viz.log`` skips its encoding for it."""
+
+    discards = True
 
     def log(self, *args: Any, **kwargs: Any) -> None:
         pass

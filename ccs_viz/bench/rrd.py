@@ -8,7 +8,8 @@ logged as ``ccs-viz live --save`` logs it (the same ``record`` loop):
 * where a frame's bytes go (decoded size per entity);
 * replay frames per second without a viewer: reading and rebuilding the frames with the
   pipeline (no logging), and the same logged to a new file; median of ``--repeats``;
-* a clip of the last 60 frames (the closest, largest ones): its size;
+* a clip of the last 60 frames (the closest, largest ones): its size, and its replay (a clip
+  holds chunks of many frames, a live file a chunk per entity and frame: reading differs);
 * the whole image as context: JPEG (``rr.EncodedImage``) against H.264 (``rr.VideoStream``,
   PyAV's libx264), bytes and encoding CPU per frame.
 
@@ -52,9 +53,11 @@ def bench_rrd(frames: int, dataset_frames: int, repeats: int, seed: int) -> None
         click.echo(f"  .rrd: {_mb(region)} a frame ({(tmpd / 'region.rrd').stat().st_size / 1e6:.1f} MB); "
                    f"--raw full: {_mb(full)} a frame (first 10 frames)")
         _breakdown(tmpd / "region.rrd", frames)
+        _pipeline_alone(sim, params, repeats)
         _replays(tmpd / "region.rrd", params, repeats)
         clip_mb = _clip(tmpd / "region.rrd", tmpd / "clip.rrd")
-        click.echo(f"  clip of the last 60 frames: {clip_mb:.1f} MB")
+        click.echo(f"  clip of the last 60 frames: {clip_mb:.1f} MB (its rows in chunks of many frames):")
+        _replays(tmpd / "clip.rrd", params, repeats)
         folder = _dataset(tmpd / "dataset", dataset_frames, seed)
         click.echo(f"live folder on a simulated dataset ({dataset_frames} frames, 200–450 mm, ±15°, 4 lightings):")
         ds = _record(tmpd / "folder.rrd", folder, params, "region")
@@ -92,10 +95,12 @@ def _breakdown(path: Path, n: int) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sizes: collections.Counter = collections.Counter()
+        chunks = 0
         for chunk in RrdReader(str(path)).stream():
             sizes[chunk.entity_path] += chunk.to_record_batch().nbytes
+            chunks += 1
     top = ", ".join(f"{k.lstrip('/')} {v / n / 1e3:.0f}" for k, v in sizes.most_common(6))
-    click.echo(f"  decoded KB a frame: {top}; all {sum(sizes.values()) / n / 1e3:.0f}")
+    click.echo(f"  decoded KB a frame: {top}; all {sum(sizes.values()) / n / 1e3:.0f}; {chunks} chunks")
 
 
 def _replays(path: Path, params: Any, repeats: int) -> None:
@@ -131,6 +136,20 @@ def _replays(path: Path, params: Any, repeats: int) -> None:
     click.echo(f"  replay without a viewer: {statistics.median(bare):.0f} frames/s (read + pipeline; reading alone "
                f"{statistics.median(read):.0f}/s), {statistics.median(logged):.0f} frames/s logged to a file; "
                f"median of {repeats}; {'all frames agree' if agree else 'FRAMES DIFFER'}")
+
+
+def _pipeline_alone(frames: list[Any], params: Any, repeats: int) -> None:
+    """The baseline of the same run: the pipeline (with the tracker) on the frames in memory."""
+    from ..recorder import live_items, record
+    from ..replay_dir import NullRecording
+
+    fps = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        stats = record(live_items(frames), NullRecording(), params)
+        fps.append(stats.frames / (time.perf_counter() - t0))
+    click.echo(f"  the pipeline alone on these frames in memory: {statistics.median(fps):.0f} frames/s "
+               f"(median of {repeats}; the replay's ceiling on this machine now)")
 
 
 def _clip(path: Path, out: Path) -> float:
