@@ -23,7 +23,7 @@ from ..threads import set_opencv_threads
 
 
 @click.command("replay")
-@click.argument("session_file", metavar="SESSION.rrd", type=click.Path(path_type=Path))
+@click.argument("session_file", metavar="SESSION.rrd|DIR", type=click.Path(path_type=Path))
 @params_options
 @also_option
 @sink_options
