@@ -140,7 +140,7 @@ class Recording:
             warnings.simplefilter("ignore")
             reader = RrdReader(str(self._readable or self.path))
         try:
-            for chunk in reader.stream().filter(content=content, is_static=False):
+            for chunk in _chunks(reader).filter(content=content, is_static=False):
                 yield from _decode_chunk(chunk)
         except RuntimeError as e:  # a damaged message past the framing check: keep what came before
             self.damage = f"stopped reading at a damaged message ({str(e).splitlines()[0]})"
@@ -203,6 +203,16 @@ def open_recording(path: str | Path) -> Recording:
 def is_complete(path: Path) -> bool:
     """Whether Rerun's reader takes the whole file (not cut short); about 0.2 s for 700 MB."""
     return path.is_file() and _try_reader(path) is not None
+
+
+def _chunks(reader: Any) -> Any:
+    """The file's chunks, through its manifest when it has one (a complete file): only the
+    chunks a filter keeps are then read (the raw rows of a replay: a third of the time of
+    streaming the whole file); a file cut short has no manifest and is streamed."""
+    try:
+        return reader.store().stream()
+    except RuntimeError:
+        return reader.stream()
 
 
 def _try_reader(path: Path) -> Any | None:
