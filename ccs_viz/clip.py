@@ -82,8 +82,10 @@ def recorded_frames(path: str) -> list[int]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         reader = RrdReader(path)
+    from .rrd import _chunks
+
     seen: set[int] = set()
-    for chunk in reader.stream().filter(content="/" + paths.RAW_FRAME, is_static=False):
+    for chunk in _chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False):
         rb = chunk.to_record_batch()
         if "frame" in rb.schema.names:
             seen.update(int(v) for v in rb.column("frame").to_pylist() if v is not None)

@@ -266,7 +266,7 @@ def _properties(reader: Any) -> dict[str, Any]:
     """The ``ccs_viz`` recording property's values (strings and numbers)."""
     out: dict[str, Any] = {}
     entity = "/__properties/" + paths.PROPERTY
-    for chunk in reader.stream().filter(content=entity):
+    for chunk in _chunks(reader).filter(content=entity):
         rb = chunk.to_record_batch()
         for name in rb.schema.names:
             if name.startswith("rerun.") or name in ("log_time",):
