@@ -4,8 +4,9 @@ Reading uses rerun-sdk's own reader (``rerun.chunk.RrdReader``). A ``.rrd`` cut 
 killed process, a full disk, a power loss) has no footer and ends inside a message; the
 reader refuses such a file, so ``_recover`` walks the file's message framing, keeps every
 complete message and hands that prefix to the reader. A frame counts as recovered when
-both its raw rows (``camera/image`` and ``raw/frame``: metadata, calibration, rectangles,
-depth) made it into the file; the others are counted and dropped.
+its raw rows made it into the file: ``raw/frame`` (metadata, calibration, rectangles, the
+exact image and depth regions) and, in format 2, ``camera/image`` (the whole lossless image;
+format 3's is a JPEG for the views, taken when it is there); the others are counted and dropped.
 
 The .rrd framing (rerun 0.41, ``re_log_encoding``): a 12-byte stream header ``RRF2`` +
 version + options, then messages of a 16-byte header (kind u64 LE, payload length u64 LE)
@@ -112,6 +113,8 @@ class Recording:
             while next_seq in ready:
                 yield _frame(next_seq, ready.pop(next_seq), self.path)
                 next_seq += 1
+        for seq in [s for s, got in pending.items() if _regions_only(got)]:
+            ready[seq] = pending.pop(seq)  # format 3 replays without its context JPEG (a file cut short)
         for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
             yield _frame(seq, ready.pop(seq), self.path)
         self.incomplete = len(pending)
@@ -338,6 +341,13 @@ def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[st
         yield paths.RAW_FRAME, int(seq), row
 
 
+def _regions_only(got: dict[str, Any]) -> bool:
+    """A format-3 frame whose ``raw/frame`` row came without its context JPEG: it holds every
+    pixel the pipeline reads, so it replays (its replay logs a context made of those pixels)."""
+    row = got.get(paths.RAW_FRAME)
+    return row is not None and '"image_region"' in row.get("meta", "")
+
+
 def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
     """Rebuild the Frame from its raw rows: format 3's exact regions (``_frame_regions``) or
     format 2's whole frame."""
@@ -345,8 +355,8 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
 
     row = got[paths.RAW_FRAME]
     meta = json.loads(row["meta"])
-    if isinstance(got[paths.RAW_IMAGE], bytes) or "image_region" in meta:
-        return _frame_regions(seq, row, meta, got[paths.RAW_IMAGE], src)
+    if isinstance(got.get(paths.RAW_IMAGE), bytes) or "image_region" in meta:
+        return _frame_regions(seq, row, meta, got.get(paths.RAW_IMAGE), src)
     data, fmt = got[paths.RAW_IMAGE]
     if fmt.get("color_model") != rr.ColorModel.BGR.value or fmt.get("channel_datatype") != rr.ChannelDatatype.U8.value:
         raise UserError(f"{src}: frame {seq}: raw image is not 8-bit BGR")
