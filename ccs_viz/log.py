@@ -43,7 +43,9 @@ DEPTH_SAMPLE_COLORS = np.array([[255, 255, 255, 110], [0, 220, 255, 110], [255, 
 """The face plane's depth samples: on the face, on the flange, and trimmed by its fit."""
 MM = 1e-3
 """Millimetres → metres, the unit of the 3-D view."""
-DEFAULT_CLOUD = CloudSettings()
+DEFAULT_CLOUD = CloudSettings(voxel_m=0.003)
+"""The recorded cloud: 3 mm voxels, about half the points (and bytes) of 2 mm; the socket's
+depth is also in the face-plane samples on the image."""
 
 
 def capture_ns(frame: Frame, fallback_s: float) -> int:
@@ -79,11 +81,21 @@ def set_time(rec: Any, seq: int, t_ns: int) -> None:
 
 
 def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
-              cloud: CloudSettings = DEFAULT_CLOUD) -> None:
-    """Everything for one frame: raw inputs, then every view of the trace."""
+              cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region", tracker: dict | None = None) -> None:
+    """Everything for one frame: raw inputs (``raw``: one of ``RAW_MODES``; ``tracker``: the
+    tracker's state before the frame, ``Tracker.snapshot``), then every view of the trace.
+    Safe from any thread: it only reads its arguments. A stream that ``discards`` (a replay
+    whose results alone count) is handed nothing, so nothing is encoded for it."""
+    if getattr(rec, "discards", False):
+        return
     set_time(rec, seq, t_ns)
-    log_raw(rec, frame, t_ns)
+    log_raw(rec, frame, t_ns, trace, raw, tracker)
     log_trace(rec, frame, trace, cloud)
+    # the frame's rows leave the batcher now (not waited for): a file cut short (kill -9, power
+    # loss) holds every earlier frame whole, as when a frame's raw row was megabytes and left at once
+    flush = getattr(rec, "flush", None)
+    if flush is not None:
+        flush(timeout_sec=0)
 
 
 def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAULT_CLOUD) -> None:
@@ -103,40 +115,197 @@ def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAU
 
 
 # ----------------------------------------------------------------------------- raw inputs
-def log_raw(rec: Any, frame: Frame, t_ns: int) -> None:
-    """The Frame exactly: lossless BGR image, float32 depth (NaNs kept), calibration, rects, meta."""
-    import rerun as rr
-
-    rec.log(paths.RAW_IMAGE, image_u8(frame.image, "BGR"))
-    meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
-            "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None,
-            "truth": None if frame.truth is None else frame.truth.to_dict()}
-    values: dict[str, Any] = {"meta": json.dumps(meta, default=_json_default),
-                              "calibration": json.dumps(frame.intrinsics.to_dict()),
-                              "rects": json.dumps(rects_to_json(frame.rects))}
-    if frame.depth_mm is not None:
-        h, w = frame.depth_mm.shape
-        values.update(depth_encoding=paths.DEPTH_ENCODING, depth_width=w, depth_height=h)
-        values.update({f"depth_plane{k}": _arrow_view(p) for k, p in enumerate(depth_planes(frame.depth_mm))})
-        rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
-    else:
-        rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
-    # one row: with depth it is several MB and leaves the batcher at once, so a file cut
-    # short holds every earlier frame's raw inputs whole
-    rec.log(paths.RAW_FRAME, rr.AnyValues(**{k: _arrow(v) for k, v in values.items()}))
+RAW_MODES = ("region", "full")
+"""``region``: the image and depth exactly where the pipeline reads them, the whole image as a
+JPEG for the views; ``full``: the whole image and depth exactly (to run another detector later)."""
+REPLAY_MARGIN = (0.05, 8)
+"""What a recording keeps of the depth around the pipeline's reach (fraction of the region's size,
+pixels), so that a replay with other parameters (a pose, so samples, that move) still finds its
+pixels. The image needs none: the crops are fixed by the boxes, whatever the parameters."""
+CONTEXT_JPEG_QUALITY = 75
 
 
-def image_u8(img: np.ndarray, color_model: str) -> Any:
-    """An 8-bit rr.Image whose buffer is the array's own memory (no copy).
+def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
+            tracker: dict | None = None) -> None:
+    """The Frame for replay: calibration, rects, meta; the image and depth (exactly) over the
+    region the pipeline reads plus ``REPLAY_MARGIN`` (``raw="full"``: all of them); the whole
+    image as a JPEG for the views.
 
-    rerun's ``rr.Image(array)`` copies the pixels through ``tobytes()`` (~0.7 ms for
-    1280×720×3); the arrow buffer here wraps the array instead. Frames and traces are never
-    mutated after logging, so the shared memory is safe. img: (H, W, 3) BGR or (H, W) gray.
+    A frame rebuilt from a recording (``frame.stored``) is stored as it was recorded, its
+    encoded bytes reused: never more than the recording held.
     """
     import rerun as rr
 
-    return rr.Image.from_fields(buffer=_image_buffer(img, np.uint8),
-                                format=_image_format(img.shape[1], img.shape[0], color_model, "U8"))
+    from ccs_pose.reach import Stored
+
+    stored = frame.stored if isinstance(frame.stored, Stored) else None
+    w, h = frame.size
+    if stored is not None:
+        region_image, region_depth = stored.image, stored.depth
+    elif raw == "full":
+        region_image = Rect(0, 0, w, h)
+        region_depth = None if frame.depth_mm is None else region_image
+    else:
+        region_image, region_depth = stored_regions(frame, trace)
+    blobs = dict(stored.blobs) if stored is not None and stored.blobs else {}
+    if "image_png" not in blobs and region_image is not None:
+        blobs["image_png"] = encode_png(_cut(frame.image, region_image))
+    depth_encoding = blobs.pop("depth_encoding", None)
+    if frame.depth_mm is not None and region_depth is not None and "depth_zlib" not in blobs:
+        depth_encoding, (blob,) = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm)
+        blobs["depth_zlib"] = blob
+    meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
+            "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None, "width": w, "height": h,
+            "depth_step_mm": frame.depth_step_mm, "raw": "full" if raw == "full" and stored is None else "region",
+            "image_region": _rect_json(region_image), "depth_region": _rect_json(region_depth),
+            "tracker": tracker, "truth": None if frame.truth is None else frame.truth.to_dict()}
+    values: dict[str, Any] = {"meta": json.dumps(meta, default=_json_default),
+                              "calibration": json.dumps(frame.intrinsics.to_dict()),
+                              "rects": json.dumps(rects_to_json(frame.rects))}
+    if depth_encoding is not None:
+        values["depth_encoding"] = depth_encoding
+    for k, b in blobs.items():
+        values[k] = _arrow_bytes(b)
+    context = stored.context if stored is not None and stored.context else encode_jpeg(frame.image)
+    rec.log(paths.RAW_IMAGE, rr.EncodedImage(contents=context, media_type="image/jpeg"))
+    if frame.depth_mm is not None:
+        rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
+    else:
+        rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
+    # one row: it leaves the batcher whole, so a file cut short holds every earlier frame's raw inputs whole
+    rec.log(paths.RAW_FRAME, rr.AnyValues(**{k: _arrow(v) for k, v in values.items()}))
+
+
+def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect | None]:
+    """The regions of image and depth a recording keeps exactly: what either method (the flange's
+    reach included) can read with the trace's parameters, what the run did read
+    (``trace.notes["reads"]``), and ``REPLAY_MARGIN`` around both."""
+    import dataclasses
+
+    from ccs_pose.reach import grow, read_region, union
+
+    w, h = frame.size
+    has_depth = frame.depth_mm is not None
+    p = trace.params if trace is not None else Params()
+    image = depth = None
+    for method in ("robust", "thesis"):
+        reach = read_region(frame.rects, w, h, dataclasses.replace(p, method=method, depth_plane_flange=1), has_depth)
+        image, depth = union(image, reach.image), union(depth, reach.depth)
+    reads = (trace.notes.get("reads") if trace is not None else None) or {}
+    for key in ("image", "depth"):
+        r = reads.get(key)
+        if r is not None:
+            if key == "image":
+                image = union(image, Rect(*r))
+            else:
+                depth = union(depth, Rect(*r))
+    fraction, pixels = REPLAY_MARGIN
+    return image, (grow(depth, fraction, pixels, w, h) if has_depth else None)
+
+
+def _cut(a: np.ndarray, r: Rect) -> np.ndarray:
+    return a[int(r.y1):int(r.y2), int(r.x1):int(r.x2)]
+
+
+def _rect_json(r: Rect | None) -> list[int] | None:
+    return None if r is None else [int(v) for v in r.as_list()]
+
+
+def encode_png(a: np.ndarray) -> bytes:
+    """Lossless PNG (zlib level 1, Huffman only after PNG's row filters: as small as the default
+    strategy on these images at half its time)."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(a), [cv2.IMWRITE_PNG_COMPRESSION, 1,
+                                                             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def encode_jpeg(img: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, CONTEXT_JPEG_QUALITY])
+    if not ok:
+        raise RuntimeError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
+    """The depth region exactly, as one compressed blob.
+
+    Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the count of steps: as
+    uint16 (up to 6.5 m at 0.1 mm) differenced along each row (wrapping: exact), zlib'd, with a
+    zlib'd plane that marks NaN and ±inf; on a 416×377 simulated region 87 KB, against 116 KB
+    as PNGs of the count's halves and 134 KB as its int32's byte planes. Counts that uint16
+    cannot hold (a negative depth, beyond 6.5 m) take the int32 form, and a depth not in steps
+    (a frame recorded before the step) the float32's bits the same way. Either way the decoder
+    gives back the very same bits, which is checked here before it is trusted.
+    """
+    d = np.ascontiguousarray(depth, dtype=np.float32)
+    h, w = d.shape
+    if step_mm > 0:
+        scale = np.float32(1.0 / step_mm)
+        with np.errstate(invalid="ignore", over="ignore"):
+            k = np.rint(d * scale)
+        finite = np.isfinite(d)
+        for encoding, fits, dtype in ((f"steps-u16-zlib:{step_mm!r}", (k >= 0) & (k <= 65535), np.uint16),
+                                      (f"steps-i32-zlib:{step_mm!r}", np.abs(k) < 2**31 - 1, np.int32)):
+            if not np.all(fits | ~finite):
+                continue
+            n = np.where(finite, k, 0).astype(dtype)
+            marks = np.zeros((h, w), np.uint8)
+            marks[np.isnan(d)], marks[d == np.inf], marks[d == -np.inf] = 1, 2, 3
+            blob = _pack(n, marks)
+            if decode_depth(encoding, [blob], w, h).tobytes() == d.tobytes():
+                return encoding, [blob]
+    return "float32-zlib", [_pack(d.view(np.int32), np.zeros((h, w), np.uint8))]
+
+
+def _pack(n: np.ndarray, marks: np.ndarray) -> bytes:
+    """Each row's differences of ``n`` (its own integer type, wrapping), zlib level 1; then the marks."""
+    import zlib
+
+    diff = np.empty_like(n)
+    diff[:, 0] = n[:, 0]
+    np.subtract(n[:, 1:], n[:, :-1], out=diff[:, 1:])
+    values = zlib.compress(diff.tobytes(), 1)
+    return len(values).to_bytes(4, "little") + values + zlib.compress(marks.tobytes(), 1)
+
+
+def _unpack(blob: bytes, dtype: type, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    import zlib
+
+    cut = 4 + int.from_bytes(blob[:4], "little")
+    diff = np.frombuffer(zlib.decompress(blob[4:cut]), dtype)
+    marks = np.frombuffer(zlib.decompress(blob[cut:]), np.uint8)
+    if diff.size != width * height or marks.size != width * height:
+        raise ValueError(f"depth blob holds {diff.size} values, {width}x{height} needs {width * height}")
+    return np.cumsum(diff.reshape(height, width), axis=1, dtype=dtype), marks.reshape(height, width)
+
+
+def decode_depth(encoding: str, blobs: list[Any], width: int, height: int) -> np.ndarray:
+    """Inverse of ``encode_depth`` (``blobs``: its one blob)."""
+    kind, _, step = encoding.partition(":")
+    dtype = {"steps-u16-zlib": np.uint16, "steps-i32-zlib": np.int32, "float32-zlib": np.int32}.get(kind)
+    if dtype is None:
+        raise ValueError(f"unknown depth encoding {encoding!r}")
+    n, marks = _unpack(blobs[0], dtype, width, height)
+    if kind == "float32-zlib":
+        return n.view(np.float32)
+    out = n.astype(np.float32)
+    np.divide(out, np.float32(1.0 / float(step)), out=out)
+    if marks.any():
+        out[marks == 1], out[marks == 2], out[marks == 3] = np.nan, np.inf, -np.inf
+    return out
+
+
+def _arrow_bytes(b: bytes) -> Any:
+    """One binary AnyValues value (the PNGs): stored as it is, not parsed."""
+    import pyarrow as pa
+
+    return pa.array([b], pa.binary())
 
 
 def depth_image_u16(depth: np.ndarray, meter: float) -> Any:
@@ -191,29 +360,17 @@ def _arrow_view(a: np.ndarray) -> Any:
     return pa.Array.from_buffers(pa.from_numpy_dtype(a.dtype), a.size, [None, pa.py_buffer(a)])
 
 
-def depth_planes(depth_mm: np.ndarray) -> list[np.ndarray]:
-    """float32 depth as its low and high 16 bits, each (H·W,) uint16: exact, and after LZ4 40 %
-    smaller than the float32 bytes would be.
-
-    The high halves (sign, exponent, the leading mantissa bits) barely change from pixel
-    to pixel, so storing them apart from the noisy low halves lets the recording's LZ4
-    compress them away (within 2 % of what splitting all four bytes gives, at half the cost).
-    """
-    d = np.ascontiguousarray(depth_mm, dtype=np.float32).view(np.uint16).reshape(-1, 2)
-    return [np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])]  # little-endian: low half first
-
-
 def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.ndarray:
-    """Inverse of ``depth_planes`` (two 16-bit halves, or the older recordings' four byte planes):
-    the identical (H, W) float32 array, NaNs included."""
+    """Format 2's depth (its float32's two 16-bit halves, or the older recordings' four byte
+    planes) as the identical (H, W) float32 array, NaNs included."""
     out = np.empty((height * width, len(planes)), np.dtype(f"u{4 // len(planes)}"))
     for k, p in enumerate(planes):
         out[:, k] = p
     return out.view(np.float32).reshape(height, width)
 
 
-PREVIEW_STEP = 4
-"""The depth view shows every 4th pixel of every 4th row."""
+PREVIEW_STEP = 8
+"""The depth view shows every 8th pixel of every 8th row (a picture of where depth is; 29 KB a frame at 720p, against 115 KB at every 4th)."""
 
 
 def depth_preview(depth_mm: np.ndarray) -> np.ndarray:
@@ -249,7 +406,9 @@ def log_rects(rec: Any, rects: Rectangles) -> None:
 
 
 def log_stages(rec: Any, trace: Trace) -> None:
-    """The six crop-sized preprocessing images; cleared when the frame never got a crop."""
+    """The six crop-sized preprocessing images, as PNGs (the thresholded and edge images are
+    nearly all one value: 106 KB of pixels a frame at 720p come to about a third); cleared
+    when the frame never got a crop."""
     import rerun as rr
 
     for name, path in paths.STAGES.items():
@@ -257,7 +416,7 @@ def log_stages(rec: Any, trace: Trace) -> None:
         if img is None:
             rec.log(path, rr.Clear(recursive=False))
         else:
-            rec.log(path, image_u8(img, "L"))
+            rec.log(path, rr.EncodedImage(contents=encode_png(img), media_type="image/png"))
 
 
 def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:
@@ -536,6 +695,9 @@ def log_track(rec: Any, state: Any) -> None:
     """The tracker's smoothed pose and its 1-σ uncertainty (``ccs_pose.track.TrackState``)."""
     import rerun as rr
 
+    if getattr(rec, "discards", False):
+        return
+
     if state is None or state.R is None:
         rec.log(paths.TRACK, rr.Clear(recursive=True))
         return
@@ -550,6 +712,9 @@ def log_track(rec: Any, state: Any) -> None:
 def log_other(rec: Any, trace: Trace) -> None:
     """A second method's result on the same frame: its ellipses, its pose, its series and status."""
     import rerun as rr
+
+    if getattr(rec, "discards", False):
+        return
 
     fits = [(trace.fits[i], cid) for cid, i in sorted(trace.circles.items())]
     if fits:

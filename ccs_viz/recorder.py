@@ -66,11 +66,18 @@ def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
 
 
 def run_pipeline(frame: Frame, params: Params, prior: Prior | None = None) -> Trace:
-    """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on."""
-    from ccs_pose import run
+    """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on.
+
+    The run notes where it read the frame (``trace.notes["reads"]``): the recording keeps those
+    pixels exactly, and a replay that read outside what its recording holds says so
+    (``ccs_pose.reach``).
+    """
+    from ccs_pose.reach import run_watched
 
     try:
-        return run(frame, params, prior)
+        trace, reads = run_watched(frame, params, prior)
+        trace.notes["reads"] = reads.to_json()
+        return trace
     except Exception as e:  # noqa: BLE001 - a bug on one frame must not end the recording; it is reported
         tr = Trace(frame=frame.name, params=params)
         return tr.fail("pipeline_error", f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}",
@@ -92,7 +99,8 @@ Room = Callable[[int], "str | None"]
 
 def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int | None = None,
            cloud: CloudSettings = log.DEFAULT_CLOUD, on_frame: Callable[[int, Trace], None] | None = None,
-           stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None) -> Stats:
+           stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None,
+           raw: str = "region") -> Stats:
     """Run and log every item until the items end, ``max_frames``, a stop request, Ctrl-C or
     (``room``) a disk about to fill up.
 
@@ -115,11 +123,15 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             except StopIteration:
                 break
             t1 = time.perf_counter()
+            if tracker is not None and stats.frames == 0 and getattr(frame.stored, "tracker", None) is not None:
+                tracker.restore(frame.stored.tracker)  # a clip: the tracker the live run had at its first frame
+                prior = tracker.prior()
+            before = tracker.snapshot() if tracker is not None else None
             trace = run_pipeline(frame, params, prior)
             state = tracker.update(trace) if tracker is not None else None
             prior = state.prior if state is not None else None
             t2 = time.perf_counter()
-            log.log_frame(rec, seq, frame, trace, t_ns, cloud)
+            log.log_frame(rec, seq, frame, trace, t_ns, cloud, raw=raw, tracker=before)
             if tracker is not None:
                 log.log_track(rec, state)
             if also is not None:
@@ -196,7 +208,7 @@ def graceful_stop() -> Iterator[StopRequest]:
 
 def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
                   stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None,
-                  also: Params | None = None, room: Room | None = None) -> Stats:
+                  also: Params | None = None, room: Room | None = None, raw: str = "region") -> Stats:
     """A live source's frames, run and logged, one after the other.
 
     Frames the source had to skip (``src.errors``) go to the status log as they show up.
@@ -206,7 +218,7 @@ def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None 
     Python thread only adds GIL hand-overs.
     """
     return record(live_items(_errors_logged(src, src, rec)), rec, params, max_frames=max_frames, stop=stop,
-                  on_frame=on_frame, also=also, room=room)
+                  on_frame=on_frame, also=also, room=room, raw=raw)
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,

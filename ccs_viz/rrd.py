@@ -4,8 +4,9 @@ Reading uses rerun-sdk's own reader (``rerun.chunk.RrdReader``). A ``.rrd`` cut 
 killed process, a full disk, a power loss) has no footer and ends inside a message; the
 reader refuses such a file, so ``_recover`` walks the file's message framing, keeps every
 complete message and hands that prefix to the reader. A frame counts as recovered when
-both its raw rows (``camera/image`` and ``raw/frame``: metadata, calibration, rectangles,
-depth) made it into the file; the others are counted and dropped.
+its raw rows made it into the file: ``raw/frame`` (metadata, calibration, rectangles, the
+exact image and depth regions) and, in format 2, ``camera/image`` (the whole lossless image;
+format 3's is a JPEG for the views, taken when it is there); the others are counted and dropped.
 
 A recording is a stranger's file: reading it runs nothing and unpickles nothing (Arrow data
 through Rerun's reader, JSON texts), every message length is checked against
@@ -28,6 +29,7 @@ import shutil
 import struct
 import tempfile
 import warnings
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,7 +43,7 @@ from ccs_pose.params import Params
 
 from . import paths
 from .errors import UserError
-from .log import depth_from_planes
+from .log import decode_depth, depth_from_planes
 from .sinks import APPLICATION_ID
 
 FOURCC = b"RRF2"
@@ -60,6 +62,8 @@ _RUNTIME_VALUE = 200
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 _FRAME_TEXT = ("meta", "calibration", "rects")
 _FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
+_FRAME_BLOBS = ("image_png", "depth_zlib")
+"""Format 3: the exact regions (the image a PNG, the depth ``log.encode_depth``'s blob)."""
 
 
 @dataclass(frozen=True)
@@ -134,6 +138,8 @@ class Recording:
             while next_seq in ready:
                 yield from self._rebuilt(next_seq, ready.pop(next_seq))
                 next_seq += 1
+        for seq in [s for s, got in pending.items() if _regions_only(got)]:
+            ready[seq] = pending.pop(seq)  # format 3 replays without its context JPEG (a file cut short)
         for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
             yield from self._rebuilt(seq, ready.pop(seq))
         self.incomplete = len(pending)
@@ -176,7 +182,7 @@ class Recording:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 reader = RrdReader(str(self._readable or self.path))
-            for chunk in reader.stream().filter(content=content, is_static=False):
+            for chunk in _chunks(reader).filter(content=content, is_static=False):
                 for path, seq, value in _decode_chunk(chunk):
                     limits.check_frame_seq(seq, str(self.path))
                     yield path, seq, value
@@ -270,10 +276,11 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (no ccs-viz recording properties)")
     fmt = rec.properties.get("format", 0)
-    if fmt != paths.FORMAT_VERSION:
+    if not isinstance(fmt, int) or fmt not in paths.READ_FORMATS:
         rec.close()
         fmt = fmt if isinstance(fmt, int) else repr(fmt)[:20]
-        raise UserError(f"{path}: recording format {fmt}, this ccs-viz reads format {paths.FORMAT_VERSION}")
+        raise UserError(f"{path}: recording format {fmt}, this ccs-viz reads formats "
+                        f"{', '.join(map(str, paths.READ_FORMATS))}")
     rec.params  # noqa: B018 - validated now (a one-line UserError), not halfway through a replay
     return rec
 
@@ -320,6 +327,16 @@ def _is_panic(e: BaseException) -> bool:
 def is_complete(path: Path) -> bool:
     """Whether Rerun's reader takes the whole file (not cut short); about 0.2 s for 700 MB."""
     return path.is_file() and _try_reader(path) is not None
+
+
+def _chunks(reader: Any) -> Any:
+    """The file's chunks, through its manifest when it has one (a complete file): only the
+    chunks a filter keeps are then read (the raw rows of a replay: a third of the time of
+    streaming the whole file); a file cut short has no manifest and is streamed."""
+    try:
+        return reader.store().stream()
+    except RuntimeError:
+        return reader.stream()
 
 
 def _try_reader(path: Path) -> Any | None:
@@ -378,7 +395,7 @@ def _properties(reader: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     entity = "/__properties/" + paths.PROPERTY
     try:
-        for chunk in reader.stream().filter(content=entity):
+        for chunk in _chunks(reader).filter(content=entity):
             rb = chunk.to_record_batch()
             for name in rb.schema.names:
                 if name.startswith("rerun.") or name in ("log_time",):
@@ -403,6 +420,13 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
         return
     seqs = rb.column("frame").to_numpy(zero_copy_only=False)
     if path == paths.RAW_IMAGE:
+        if "EncodedImage:blob" in names:  # format 3: the context JPEG
+            blobs = rb.column("EncodedImage:blob")
+            for i, seq in enumerate(seqs):
+                cell = blobs[i]
+                if cell.is_valid and len(cell):  # a list<uint8> cell: its bytes without a Python list
+                    yield path, int(seq), cell.values[0].values.to_numpy(zero_copy_only=False).tobytes()
+            return
         if "Image:buffer" not in names or "Image:format" not in names:
             return
         bufs, fmts = rb.column("Image:buffer"), rb.column("Image:format")
@@ -428,10 +452,13 @@ def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[st
     if not set(_FRAME_TEXT) <= names:
         return
     depth = set(_FRAME_DEPTH) <= names
-    cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH or k.startswith("depth_plane")}
+    cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH + _FRAME_BLOBS
+            or k.startswith("depth_plane")}
     for i, seq in enumerate(seqs):
         row: dict[str, Any] = {}
-        for k in _FRAME_TEXT + (_FRAME_DEPTH if depth else ()):
+        for k in _FRAME_TEXT + _FRAME_BLOBS + ("depth_encoding",) + (_FRAME_DEPTH[1:] if depth else ()):
+            if k not in cols:
+                continue
             cell = cols[k][i].as_py()
             if cell:
                 row[k] = cell[0]
@@ -445,12 +472,22 @@ def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[st
         yield paths.RAW_FRAME, int(seq), row
 
 
+def _regions_only(got: dict[str, Any]) -> bool:
+    """A format-3 frame whose ``raw/frame`` row came without its context JPEG: it holds every
+    pixel the pipeline reads, so it replays (its replay logs a context made of those pixels)."""
+    row = got.get(paths.RAW_FRAME)
+    return row is not None and '"image_region"' in row.get("meta", "")
+
+
 def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
-    """Rebuild the exact Frame from its raw rows."""
+    """Rebuild the Frame from its raw rows: format 3's exact regions (``_frame_regions``) or
+    format 2's whole frame."""
     import rerun as rr
 
     row = got[paths.RAW_FRAME]
     meta = json.loads(row["meta"])
+    if isinstance(got.get(paths.RAW_IMAGE), bytes) or "image_region" in meta:
+        return _frame_regions(seq, row, meta, got.get(paths.RAW_IMAGE), src)
     data, fmt = got[paths.RAW_IMAGE]
     if fmt.get("color_model") != rr.ColorModel.BGR.value or fmt.get("channel_datatype") != rr.ChannelDatatype.U8.value:
         raise UserError(f"{src}: frame {seq}: raw image is not 8-bit BGR")
@@ -471,7 +508,71 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
         rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
                          lower=None if rects["lower"] is None else Rect(*rects["lower"])),
         index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
-        truth=None if truth is None else Truth.from_dict(truth))
+        truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=0.0)  # the float, as recorded
     return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
+
+
+def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context: Any, src: Path) -> RecordedFrame:
+    """Format 3: the image and depth exactly over their recorded regions; elsewhere the image is
+    black and the depth NaN, and ``Frame.stored`` says so (a replay that reads there is failed
+    as ``outside_recording``, ``ccs_pose.reach``)."""
+    import cv2
+
+    from ccs_pose.reach import Stored
+
+    def bad(what: str) -> UserError:
+        return UserError(f"{src}: frame {seq}: {what}")
+
+    try:
+        w, h = int(meta["width"]), int(meta["height"])
+        regions = [None if meta.get(k) is None else Rect(*(int(v) for v in meta[k]))
+                   for k in ("image_region", "depth_region")]
+    except (KeyError, TypeError, ValueError):
+        raise bad("raw frame has no readable size or regions") from None
+    image = np.zeros((h, w, 3), np.uint8)
+    blobs: dict[str, Any] = {}
+    if regions[0] is not None:
+        r = regions[0]
+        crop = _png(row.get("image_png"), cv2.IMREAD_COLOR)
+        if crop is None or crop.shape != (r.height, r.width, 3) or not r.inside_image(w, h):
+            raise bad("raw image region unreadable or not of its size")
+        image[r.y1:r.y2, r.x1:r.x2] = crop
+        blobs["image_png"] = row["image_png"]
+    depth = None
+    step = float(meta.get("depth_step_mm") or 0.0)
+    if meta.get("has_depth"):
+        depth = np.full((h, w), np.nan, np.float32)
+        r, encoding = regions[1], row.get("depth_encoding")
+        if r is not None:
+            blob = row.get("depth_zlib")
+            if not isinstance(encoding, str) or not isinstance(blob, bytes) or not r.inside_image(w, h):
+                raise bad("raw depth region missing or outside the image")
+            try:
+                depth[r.y1:r.y2, r.x1:r.x2] = decode_depth(encoding, [blob], int(r.width), int(r.height))
+            except (ValueError, zlib.error) as e:
+                raise bad(f"raw depth region unreadable ({e})") from None
+            blobs.update(depth_encoding=encoding, depth_zlib=blob)
+    rects = json.loads(row["rects"])
+    truth = meta.get("truth")
+    tracker = meta.get("tracker")
+    stored = Stored(regions[0], regions[1] if depth is not None else None,
+                    context if isinstance(context, bytes) else None, "image/jpeg",
+                    tracker if isinstance(tracker, dict) else None, blobs)
+    frame = Frame(
+        name=meta["name"], image=image, depth_mm=depth,
+        intrinsics=Intrinsics.from_json(json.loads(row["calibration"])),
+        rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
+                         lower=None if rects["lower"] is None else Rect(*rects["lower"])),
+        index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
+        truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=step, stored=stored)
+    return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
+
+
+def _png(blob: Any, flags: int) -> np.ndarray | None:
+    import cv2
+
+    if not isinstance(blob, bytes) or not blob:
+        return None
+    return cv2.imdecode(np.frombuffer(blob, np.uint8), flags)
 
 

@@ -32,6 +32,9 @@ from ..threads import set_opencv_threads
                    "reason), timeout@40 (the driver's timeout ends it), resize@50 (resolution change ends it).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
+@click.option("--raw", "raw", type=click.Choice(["region", "full"]), default="region", show_default=True,
+              help="Raw inputs recorded exactly: where the pipeline reads them (small), or the whole image and "
+                   "depth (to run another detector on the recording later).")
 @params_options
 @also_option
 @click.option("--robot", "robot_spec", default=None, metavar="sim|dataset|xarm:IP|none",
@@ -41,8 +44,8 @@ from ..threads import set_opencv_threads
               help="Camera → TCP calibration (ccs-viz handeye --json): the socket in the robot's base frame.")
 @sink_options
 def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, inject: str | None,
-         model: Path | None, method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
-         robot_spec: str | None, hand_eye_path: Path | None, **sink_kw: object) -> None:
+         model: Path | None, raw: str, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
+         also: str | None, robot_spec: str | None, hand_eye_path: Path | None, **sink_kw: object) -> None:
     """Log every stage of every frame of SOURCE to Rerun (default: the simulator).
 
     \b
@@ -87,7 +90,8 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
                 on_frame = RobotLogger(session.rec, src, hand_eye_path)
             with graceful_stop() as stop:
                 stats = record_source(src, session.rec, params, max_frames=frames, stop=stop,
-                                      also=also_params(also, params), room=session.out_of_room, on_frame=on_frame)
+                                      also=also_params(also, params), room=session.out_of_room, on_frame=on_frame,
+                                      raw=raw)
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:
