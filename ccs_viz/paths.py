@@ -79,6 +79,8 @@ OTHER_SERIES = {k: f"series/other/{k}" for k in ("x", "y", "z", "roll", "pitch",
 """The second method's pose (robot frame) and centres found."""
 CENTRES_FOUND = "series/quality/centres"
 REPROJECTION = "series/quality/reprojection_px"
+LOG_DROPPED = "series/quality/log_dropped"
+"""Frames dropped from the log so far (the writer fell behind; the pipeline ran them): 0 when none."""
 STAGE_MS = "series/stage_ms"
 """Parent of one series per pipeline stage (``series/stage_ms/<stage>``) plus ``total``."""
 
@@ -105,6 +107,9 @@ RAW_FRAME = "raw/frame"
 ``meta`` (name, source index, timestamp, capture time, ground truth: JSON), ``calibration``
 and ``rects`` (JSON), and the depth (float32 mm, NaN kept, exactly) as planes
 ``depth_plane0..`` with ``depth_width``, ``depth_height``, ``depth_encoding``."""
+RAW_DROPPED = "raw/dropped"
+"""``seqs``: the frames the live loop ran but did not log (the writer was behind), at the next
+logged frame; a replay skips them instead of waiting for a frame that never comes."""
 DEPTH_ENCODING = "float32-halves"
 """How new recordings store the depth: its low and its high 16 bits as two uint16 planes."""
 DEPTH_PLANES = {"float32-halves": 2, "float32-byte-planes": 4}

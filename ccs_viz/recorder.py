@@ -13,6 +13,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from ccs_pose.frame import Frame
@@ -21,6 +22,7 @@ from ccs_pose.trace import Trace
 
 from . import log
 from .pointcloud import CloudSettings
+from .writer import Durable, LogItem, LogWriter
 
 Item = tuple[int, Frame, int]
 """(position on the ``frame`` timeline, the frame, capture time in ns)."""
@@ -40,11 +42,17 @@ class Stats:
     interrupted: bool = False
     stopped: str | None = None
     """Why the loop stopped early on its own (the disk nearly full), else None."""
+    writer: Any = None
+    """The session's ``LogWriter`` (frames dropped from the log, logging failures), None without a log."""
+
+    @property
+    def dropped(self) -> int:
+        return 0 if self.writer is None else self.writer.dropped
 
     def summary(self) -> str:
         parts = ", ".join(f"{n} {s}" for s, n in sorted(self.status.items()))
         return (f"{_frames(self.frames)} ({parts or 'none'})" + (", interrupted" if self.interrupted else "")
-                + (", stopped early" if self.stopped else ""))
+                + (", stopped early" if self.stopped else "") + (self.writer.summary() if self.writer else ""))
 
     def stopped_message(self, file: Any) -> str:
         """The one line for a session that stopped early: why, and that its file is whole."""
@@ -91,18 +99,32 @@ Room = Callable[[int], "str | None"]
 
 def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int | None = None,
            cloud: CloudSettings = log.DEFAULT_CLOUD, on_frame: Callable[[int, Trace], None] | None = None,
-           stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None) -> Stats:
-    """Run and log every item until the items end, ``max_frames``, a stop request, Ctrl-C or
-    (``room``) a disk about to fill up.
+           stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None,
+           drop: bool = False, durable_file: Path | None = None, on_item: Callable[[LogItem], None] | None = None,
+           keep_results: bool = True, errors_from: Any = None) -> Stats:
+    """Run every item through the pipeline and hand it to the log, until the items end,
+    ``max_frames``, a stop request, Ctrl-C or (``room``) a disk about to fill up.
 
+    The logging runs on a writer thread (``ccs_viz.writer``); ``rec`` None logs nothing.
+    ``drop``: a live session drops a frame from the log when the writer is behind (the
+    pipeline never waits for the log); a replay (``drop`` False) waits instead, so it logs
+    every frame. ``durable_file``: the recording's file, fsynced once a second.
     With tracking on (``make_tracker``), each frame gets the previous frames' tracked pose as
     its prior and the tracker's state is logged; a replay runs the same loop, so it gets the
     same priors. ``also``: a second method run on every frame and shown next to the first.
+    ``on_item``: sees every frame's ``LogItem`` (the snapshot ring), logged or not.
+    ``keep_results``: keep every frame's result in ``Stats.results`` (replay compares them;
+    a live session need not hold them all). ``errors_from``: a source whose ``errors`` (frames
+    it had to skip) go to the status log as they show up.
     """
     stats = Stats()
+    writer = None if rec is None else LogWriter(rec, cloud=cloud, durable=None if durable_file is None
+                                                else Durable(durable_file))
+    stats.writer = writer
     it = iter(items)
     tracker = make_tracker(params)
     prior = None
+    errors_seen = 0
     try:
         while max_frames is None or stats.frames < max_frames:
             if stop:
@@ -113,31 +135,37 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                 seq, frame, t_ns = next(it)
             except StopIteration:
                 break
+            errors_seen = _note_errors(errors_from, errors_seen, writer)
             t1 = time.perf_counter()
             trace = run_pipeline(frame, params, prior)
             state = tracker.update(trace) if tracker is not None else None
             prior = (state.R, state.t_mm) if state is not None and state.R is not None else None
+            other = run_pipeline(frame, also) if also is not None else None
             t2 = time.perf_counter()
-            log.log_frame(rec, seq, frame, trace, t_ns, cloud)
-            if tracker is not None:
-                log.log_track(rec, state)
-            if also is not None:
-                log.log_other(rec, run_pipeline(frame, also))
+            item = LogItem(seq, frame, trace, t_ns, tracked=tracker is not None, state=state, other=other)
+            if writer is not None:
+                if drop:
+                    writer.submit(item)
+                else:
+                    writer.put(item)
+            if on_item is not None:
+                on_item(item)
             t3 = time.perf_counter()
             stats.frames += 1
             if stats.frames == 1:
                 _settle_gc()
             stats.status[trace.status] += 1
-            stats.results[seq] = trace.to_result()
-            if state is not None:
-                stats.results[seq]["track"] = state.to_json()
+            if keep_results:
+                stats.results[seq] = trace.to_result()
+                if state is not None:
+                    stats.results[seq]["track"] = state.to_json()
             stats.pipeline_ms.append((t2 - t1) * 1e3)
             stats.log_ms.append((t3 - t2) * 1e3)
             stats.frame_ms.append((t3 - t0) * 1e3)
             if on_frame is not None:
                 on_frame(seq, trace)
             if room is not None:
-                stats.stopped = room(frame.image.nbytes + (0 if frame.depth_mm is None else frame.depth_mm.nbytes))
+                stats.stopped = room(item.nbytes)
                 if stats.stopped:
                     break
     except KeyboardInterrupt:
@@ -146,7 +174,19 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
         close = getattr(it, "close", None)
         if close is not None:
             close()
+        if writer is not None:
+            _note_errors(errors_from, errors_seen, writer)
+            writer.close()
     return stats
+
+
+def _note_errors(src: Any, seen: int, writer: LogWriter | None) -> int:
+    """Hand the source's new skipped frames to the status log; how many have been handed."""
+    errors = getattr(src, "errors", None) or []
+    if writer is not None:
+        for err in errors[seen:]:
+            writer.note_source_error(err.name, err.reason)
+    return len(errors)
 
 
 def _settle_gc() -> None:
@@ -195,32 +235,23 @@ def graceful_stop() -> Iterator[StopRequest]:
 
 def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
                   stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None,
-                  also: Params | None = None, room: Room | None = None) -> Stats:
-    """A live source's frames, run and logged, one after the other.
+                  also: Params | None = None, room: Room | None = None, durable_file: Path | None = None,
+                  on_item: Callable[[LogItem], None] | None = None, keep_results: bool = True) -> Stats:
+    """A live source's frames, run and logged, one after the other; the log drops frames
+    rather than hold the pipeline back (``record``).
 
     Frames the source had to skip (``src.errors``) go to the status log as they show up.
-    The caller still owns (and closes) the source. Reading the source in a thread was
-    measured slower on two cores (bench live: 18 vs 22 frames/s): the render, the
-    pipeline and Rerun's encoder threads already keep both cores busy, and a second
-    Python thread only adds GIL hand-overs.
+    The caller still owns (and closes) the source.
     """
-    return record(live_items(_errors_logged(src, src, rec)), rec, params, max_frames=max_frames, stop=stop,
-                  on_frame=on_frame, also=also, room=room)
+    return record(live_items(src), rec, params, max_frames=max_frames, stop=stop, on_frame=on_frame, also=also,
+                  room=room, drop=True, durable_file=durable_file, on_item=on_item, keep_results=keep_results,
+                  errors_from=src)
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,
                      on_frame: Callable[[int, Trace], None] | None = None, also: Params | None = None,
-                     room: Room | None = None) -> Stats:
-    """Replay: a recording's frames (``ccs_viz.rrd.Recording``) on their recorded timelines."""
+                     room: Room | None = None, durable_file: Path | None = None) -> Stats:
+    """Replay: a recording's frames (``ccs_viz.rrd.Recording``) on their recorded timelines,
+    every one logged (the loop waits for the writer)."""
     return record(((r.seq, r.frame, r.capture_ns) for r in recording.frames()), rec, params, stop=stop,
-                  on_frame=on_frame, also=also, room=room)
-
-
-def _errors_logged(frames: Iterable[Frame], src: Any, rec: Any) -> Iterator[Frame]:
-    seen = 0
-    for frame in frames:
-        errors = getattr(src, "errors", [])
-        for err in errors[seen:]:
-            log.log_source_error(rec, err.name, err.reason)
-        seen = len(errors)
-        yield frame
+                  on_frame=on_frame, also=also, room=room, durable_file=durable_file)

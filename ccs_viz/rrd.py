@@ -101,17 +101,26 @@ class Recording:
         ready: dict[int, dict[str, Any]] = {}
         self.incomplete = 0
         next_seq = 0
+        dropped = self.dropped()  # frames the live loop ran but did not log: no gap to wait at
         for path, seq, value in self._rows(["/" + p for p in _RAW]):
             got = pending.setdefault(seq, {})
             got[path] = value
             if all(p in got for p in _RAW):
                 ready[seq] = pending.pop(seq)
-            while next_seq in ready:
-                yield _frame(next_seq, ready.pop(next_seq), self.path)
+            while next_seq in ready or next_seq in dropped:
+                if next_seq in ready:
+                    yield _frame(next_seq, ready.pop(next_seq), self.path)
                 next_seq += 1
         for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
             yield _frame(seq, ready.pop(seq), self.path)
         self.incomplete = len(pending)
+
+    def dropped(self) -> set[int]:
+        """The frames the live session ran but dropped from its log (``paths.RAW_DROPPED``)."""
+        out: set[int] = set()
+        for _, _, seqs in self._rows(["/" + paths.RAW_DROPPED]):
+            out.update(int(s) for s in seqs)
+        return out
 
     def require_frames(self) -> None:
         """A one-line error unless the file holds raw inputs (a frame's metadata at least)."""
@@ -282,6 +291,12 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
         return
     if path == paths.RAW_FRAME:
         yield from _frame_rows(rb, names, seqs)
+        return
+    if path == paths.RAW_DROPPED:
+        if "seqs" in names:
+            col = rb.column("seqs")
+            for i, seq in enumerate(seqs):
+                yield path, int(seq), col[i].as_py() or []
         return
     if path != paths.RESULT or "TextDocument:text" not in names:
         return

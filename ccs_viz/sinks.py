@@ -23,8 +23,9 @@ from urllib.parse import quote
 from .errors import UserError
 
 APPLICATION_ID = "ccs-viz"
-ROOM_FRAMES = 10
-"""A session stops when fewer than this many frames (raw size) fit on its file's disk ..."""
+ROOM_FRAMES = 20
+"""A session stops when fewer than this many frames (raw size) fit on its file's disk (what the
+writer's queue and Rerun's may still hold) ..."""
 ROOM_SPARE_BYTES = 16 * 2**20
 """... plus this much for the footer and whatever else writes there."""
 DEFAULT_GRPC_PORT = 9876

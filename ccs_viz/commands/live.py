@@ -70,7 +70,8 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
             log_session(session.rec, params, source=src.name)
             with graceful_stop() as stop:
                 stats = record_source(src, session.rec, params, max_frames=frames, stop=stop,
-                                      also=also_params(also, params), room=session.out_of_room)
+                                      also=also_params(also, params), room=session.out_of_room,
+                                      durable_file=session.file, keep_results=False)
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:

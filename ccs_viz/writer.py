@@ -1,0 +1,284 @@
+"""Logging off the critical path: the pipeline hands each frame to a writer thread.
+
+The session loop (``ccs_viz.recorder``) runs the pipeline and puts what it produced
+(``LogItem``) into a bounded queue; the writer thread turns it into Rerun entities
+(``ccs_viz.log``) and Rerun's own threads encode and write them. The arrays are not copied:
+frames and traces are never mutated after the pipeline, so the writer reads them as they are.
+
+When the writer falls behind, the queue is full and the newest frame is dropped from the
+LOG, never from the pipeline: its result still counts, the tracker still saw it. Each drop
+is counted; the count is a series in the viewer (``paths.LOG_DROPPED``), the frames dropped
+are listed in the recording (``paths.RAW_DROPPED``, so a replay knows the gap is not a cut)
+and the console summary says how many. Nothing here grows without bound: the queue holds
+``LOG_QUEUE_FRAMES`` frames, the list of dropped frames is kept as ranges, and once a second
+the writer waits for Rerun to hand everything to the file (``rec.flush``), so Rerun's own
+queues hold at most about a second of data.
+
+Durability (``Durable``): what was logged before the first frame (the recording's
+properties: marker, parameters, runtime) is flushed and fsynced before any frame is logged,
+so a file cut at any byte either holds them or holds no frame. After that the file is
+fsynced once a second: a ``kill -9`` loses what Rerun had not written yet (well under a
+second); a power cut loses at most what came after the last fsync (about a second plus the
+writer's queue), and ``ccs-viz replay`` recovers every complete frame before that.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ccs_pose.frame import Frame
+from ccs_pose.trace import Trace
+
+from . import log
+from .pointcloud import CloudSettings
+
+LOG_QUEUE_FRAMES = 8
+"""Frames waiting for the writer at most: ~50 MB of 1280×720 frames with depth, ~130 ms at 60 fps."""
+SYNC_EVERY_S = 1.0
+"""How often the writer hands everything to the file and fsyncs it (the power-loss window)."""
+FLUSH_TIMEOUT_S = 30.0
+NOTES_MAX = 256
+"""Source-error lines waiting for the writer at most (more are counted, not kept)."""
+
+
+@dataclass(frozen=True)
+class LogItem:
+    """What one frame of a session logs: the frame, its trace, the tracker's state, ``--also``'s trace."""
+
+    seq: int
+    frame: Frame
+    trace: Trace
+    t_ns: int
+    tracked: bool = False
+    """The session tracks (``state`` is then logged, None meaning 'no track')."""
+    state: Any = None
+    other: Trace | None = None
+
+    @property
+    def nbytes(self) -> int:
+        """The raw bytes the item holds alive (image and depth)."""
+        d = self.frame.depth_mm
+        return self.frame.image.nbytes + (0 if d is None else d.nbytes)
+
+
+def log_item(rec: Any, item: LogItem, cloud: CloudSettings = log.DEFAULT_CLOUD) -> None:
+    """Everything one frame logs, in the order the loop always logged it."""
+    log.log_frame(rec, item.seq, item.frame, item.trace, item.t_ns, cloud)
+    if item.tracked:
+        log.log_track(rec, item.state)
+    if item.other is not None:
+        log.log_other(rec, item.other)
+
+
+class Durable:
+    """fsync of the recording file, opened a second time read-only (Rerun owns the writing one)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fd: int | None = None
+        self.syncs = 0
+
+    def sync(self) -> None:
+        """fsync what Rerun has written so far; the first call also fsyncs the folder (the file's name)."""
+        try:
+            if self._fd is None:
+                self._fd = os.open(self.path, os.O_RDONLY)
+                _fsync_dir(self.path.parent)
+            os.fsync(self._fd)
+            self.syncs += 1
+        except OSError:
+            pass  # a file system without fsync (or the file gone): durability is best effort, the log goes on
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def flush_durably(rec: Any, durable: Durable | None) -> None:
+    """Everything logged so far into the file (Rerun's batcher and file sink), then onto the disk."""
+    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    if durable is not None:
+        durable.sync()
+
+
+class Drops:
+    """Frames dropped from the log, as ranges (bounded however long the writer stays behind)."""
+
+    def __init__(self) -> None:
+        self.total = 0
+        self._pending: list[list[int]] = []
+        self._lock = threading.Lock()
+
+    def add(self, seq: int) -> None:
+        with self._lock:
+            self.total += 1
+            if self._pending and self._pending[-1][1] == seq - 1:
+                self._pending[-1][1] = seq
+            else:
+                self._pending.append([seq, seq])
+
+    def take(self) -> tuple[list[list[int]], int]:
+        """The ranges dropped since the last call, and the total so far."""
+        with self._lock:
+            out, self._pending = self._pending, []
+            return out, self.total
+
+
+class LogWriter:
+    """A thread that logs ``LogItem``s to ``rec`` in order; ``submit`` never waits.
+
+    ``close()`` logs what is still queued, flushes and fsyncs, and stops the thread. A frame
+    whose logging raises is counted (``failed``, first message in ``failure``) and the
+    writer goes on with the next.
+    """
+
+    def __init__(self, rec: Any, *, capacity: int = LOG_QUEUE_FRAMES, cloud: CloudSettings = log.DEFAULT_CLOUD,
+                 durable: Durable | None = None, sync_every_s: float = SYNC_EVERY_S,
+                 on_logged: Callable[[LogItem], None] | None = None) -> None:
+        self.rec, self.cloud, self.durable, self.sync_every_s = rec, cloud, durable, sync_every_s
+        self.on_logged = on_logged
+        self.drops = Drops()
+        self.logged = 0
+        self.failed = 0
+        self.failure: str | None = None
+        self.notes_dropped = 0
+        self.max_queued = 0
+        self._q: queue.Queue[LogItem | None] = queue.Queue(maxsize=capacity)
+        self._notes: queue.Queue[tuple[str, str]] = queue.Queue(maxsize=NOTES_MAX)
+        self._thread = threading.Thread(target=self._run, name="ccs-viz-log", daemon=True)
+        self._closed = False
+        flush_durably(rec, durable)  # the properties (logged before) are the first thing on the disk
+        self._thread.start()
+
+    @property
+    def dropped(self) -> int:
+        return self.drops.total
+
+    def submit(self, item: LogItem) -> bool:
+        """Queue a frame for the log; False (and counted) when the writer is behind and it was dropped."""
+        try:
+            self._q.put_nowait(item)
+        except queue.Full:
+            self.drops.add(item.seq)
+            return False
+        self.max_queued = max(self.max_queued, self._q.qsize())
+        return True
+
+    def put(self, item: LogItem) -> None:
+        """Queue a frame for the log, waiting while the queue is full (a replay logs every frame)."""
+        self._q.put(item)
+        self.max_queued = max(self.max_queued, self._q.qsize())
+
+    def note_source_error(self, name: str, reason: str) -> None:
+        """A frame the source skipped, for the status log (logged before the next frame)."""
+        try:
+            self._notes.put_nowait((name, reason))
+        except queue.Full:
+            self.notes_dropped += 1
+
+    def close(self) -> None:
+        """Log everything queued, flush, fsync; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._q.put(None)
+        self._thread.join()
+        try:
+            self._log_notes()
+            flush_durably(self.rec, self.durable)
+        finally:
+            if self.durable is not None:
+                self.durable.close()
+
+    def summary(self) -> str:
+        """'; 12 frames not logged (the writer fell behind)' or ''."""
+        parts = []
+        if self.dropped:
+            parts.append(f"{self.dropped} frame{'s' if self.dropped != 1 else ''} not logged (the writer fell behind; "
+                         "the viewer's series/quality/log_dropped shows when)")
+        if self.failed:
+            parts.append(f"{self.failed} frame{'s' if self.failed != 1 else ''} failed to log ({self.failure})")
+        return "".join(f"; {p}" for p in parts)
+
+    # ------------------------------------------------------------------ the thread
+    def _run(self) -> None:
+        last_sync = time.monotonic()
+        while True:
+            try:
+                item = self._q.get(timeout=0.1)
+            except queue.Empty:
+                item = False
+            if item is None:
+                return
+            self._log_notes()
+            if item is not False:
+                self._log(item)
+            if time.monotonic() - last_sync >= self.sync_every_s:
+                try:
+                    flush_durably(self.rec, self.durable)
+                except RuntimeError as e:  # a sink that cannot take more: the caller's close() reports it
+                    self._fail(e)
+                last_sync = time.monotonic()
+
+    def _log(self, item: LogItem) -> None:
+        try:
+            ranges, total = self.drops.take()
+            log.set_time(self.rec, item.seq, item.t_ns)
+            log_drops(self.rec, ranges, total)
+            log_item(self.rec, item, self.cloud)
+            self.logged += 1
+            if self.on_logged is not None:
+                self.on_logged(item)
+        except Exception as e:  # noqa: BLE001 - one frame that cannot be logged must not end the session
+            self._fail(e)
+
+    def _fail(self, e: BaseException) -> None:
+        self.failed += 1
+        if self.failure is None:
+            self.failure = f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+
+    def _log_notes(self) -> None:
+        while True:
+            try:
+                name, reason = self._notes.get_nowait()
+            except queue.Empty:
+                return
+            log.log_source_error(self.rec, name, reason)
+
+
+def log_drops(rec: Any, ranges: list[list[int]], total: int) -> None:
+    """The running count of frames dropped from the log (a series), and which frames (one row
+    per gap, read by the replay so that a gap is known to be one); at the current time."""
+    import rerun as rr
+
+    from . import paths
+
+    rec.log(paths.LOG_DROPPED, rr.Scalars(float(total)))
+    if not ranges:
+        return
+    seqs = [s for a, b in ranges for s in range(a, b + 1)]
+    rec.log(paths.RAW_DROPPED, rr.AnyValues(seqs=seqs))
+    text = ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in ranges)
+    rec.log(paths.STATUS_LOG, rr.TextLog(f"frames {text} not logged: the writer fell behind ({total} in all)",
+                                         level=rr.TextLogLevel.WARN))

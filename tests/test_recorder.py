@@ -1,0 +1,40 @@
+"""The recording pipeline: the writer thread, what is durable first, dropped frames, kill -9.
+
+Headless (files only). Trial-heavy versions live in ``ccs-viz bench crash`` and ``bench soak``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from rerun.chunk import RrdReader
+
+from ccs_viz import paths
+from ccs_viz.rrd import open_recording
+
+
+def cli_env(*args: str, env: dict[str, str] | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", *args],
+                          capture_output=True, text=True, timeout=timeout, check=False,
+                          env={**os.environ, **(env or {})})
+
+
+def chunk_order(path: Path) -> list[tuple[str, bool]]:
+    return [(c.entity_path.lstrip("/"), c.is_static) for c in RrdReader(str(path)).stream()]
+
+
+def test_properties_reach_the_file_before_any_frame_whatever_the_batcher_timing(tmp_path):
+    # a batcher that would hold small chunks for 30 s (a slow or busy machine, exaggerated):
+    # the frames' raw rows are megabytes and leave at once, the properties would not
+    out = tmp_path / "s.rrd"
+    p = cli_env("live", "sim", "--frames", "3", "--save", str(out), env={"RERUN_FLUSH_TICK_SECS": "30"})
+    assert p.returncode == 0, p.stderr
+    order = chunk_order(out)
+    first_frame = next(i for i, (_, static) in enumerate(order) if not static)
+    props = order.index(("__properties/" + paths.PROPERTY, True))
+    assert props < first_frame, order[: first_frame + 1]  # so every prefix that holds a frame is replayable
+    with open_recording(out) as rec:
+        assert len(list(rec.frames())) == 3
