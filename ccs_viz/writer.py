@@ -28,6 +28,7 @@ import os
 import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -164,6 +165,10 @@ class LogWriter:
         self.failure: str | None = None
         self.notes_dropped = 0
         self.max_queued = 0
+        self.log_ms: deque[float] = deque(maxlen=10_000)
+        """Wall time of logging each of the last frames, on the writer thread."""
+        self.cpu_s = 0.0
+        """The writer thread's CPU time (set when it ends)."""
         self._q: queue.Queue[LogItem | None] = queue.Queue(maxsize=capacity)
         self._notes: queue.Queue[tuple[str, str]] = queue.Queue(maxsize=NOTES_MAX)
         self._thread = threading.Thread(target=self._run, name="ccs-viz-log", daemon=True)
@@ -223,6 +228,12 @@ class LogWriter:
 
     # ------------------------------------------------------------------ the thread
     def _run(self) -> None:
+        try:
+            self._loop()
+        finally:
+            self.cpu_s = time.thread_time()
+
+    def _loop(self) -> None:
         last_sync = time.monotonic()
         while True:
             try:
@@ -242,12 +253,14 @@ class LogWriter:
                 last_sync = time.monotonic()
 
     def _log(self, item: LogItem) -> None:
+        t0 = time.perf_counter()
         try:
             ranges, total = self.drops.take()
             log.set_time(self.rec, item.seq, item.t_ns)
             log_drops(self.rec, ranges, total)
             log_item(self.rec, item, self.cloud)
             self.logged += 1
+            self.log_ms.append((time.perf_counter() - t0) * 1e3)
             if self.on_logged is not None:
                 self.on_logged(item)
         except Exception as e:  # noqa: BLE001 - one frame that cannot be logged must not end the session

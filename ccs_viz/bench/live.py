@@ -32,7 +32,15 @@ import click
               help="Pipeline method (default: Params' default).")
 @click.option("--keep", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Keep the live recording here instead of a temporary file.")
-def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Path | None) -> None:
+@click.option("--preloaded", is_flag=True,
+              help="Render the frames before timing starts (--distinct of them, played again and again), "
+                   "so the simulator's cost does not count.")
+@click.option("--distinct", type=click.IntRange(min=1), default=30, show_default=True,
+              help="With --preloaded: how many distinct frames to render (about 6.5 MB of memory each).")
+@click.option("--rate", type=click.FloatRange(min=0), default=0.0, show_default=True,
+              help="With --preloaded: deliver frames at this rate like a camera (0: as fast as the loop takes them).")
+def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Path | None, preloaded: bool,
+               distinct: int, rate: float) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
     from ccs_pose import Params
     from ccs_pose.source import SourceError
@@ -50,18 +58,27 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         raise UserError(f"--warmup ({warmup}) must be below --frames ({frames})")
     params = Params() if method is None else Params(method=method)
     set_opencv_threads()  # as ``ccs-viz live`` does
+    if rate and not preloaded:
+        raise UserError("--rate paces preloaded frames; add --preloaded")
     render_ms = _render_baseline(seed)
+    pool = None
+    if preloaded:
+        from .frames import PreloadedSource, render
+
+        click.echo(f"rendering {min(distinct, frames)} frames before timing starts ...", err=True)
+        pool = render(min(distinct, frames), seed)
     with tempfile.TemporaryDirectory(prefix="ccs-viz-bench-") as tmp:
         live_file = keep or Path(tmp) / "live.rrd"
         try:
-            src = open_source("sim", None, frames=frames, seed=seed)
+            src = PreloadedSource(pool, frames, rate) if pool else open_source("sim", None, frames=frames, seed=seed)
         except SourceError as e:
             raise UserError(str(e)) from None
         live = _Clock(warmup)
         session = open_session(SinkOptions(save=live_file), "bench live", blueprint())
         try:
             log_session(session.rec, params, source=src.name)
-            stats = record_source(src, session.rec, params, on_frame=live.tick, room=session.out_of_room)
+            stats = record_source(src, session.rec, params, on_frame=live.tick, room=session.out_of_room,
+                                  durable_file=live_file, keep_results=False)
             session.rec.flush(timeout_sec=30.0)  # Rerun's threads end with the session: read them first
             live.threads_done()
         finally:
@@ -91,15 +108,23 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
 
     cfg = SceneConfig()  # what open_source("sim") renders
     size = f"{cfg.width}×{cfg.height}"
+    w = stats.writer
+    what = (f"preloaded ({len(pool)} distinct, rendered before timing"
+            + (f", delivered at {rate:g} fps" if rate else ", as fast as the loop takes them") + ")") if pool else "sim"
+    logged_ms = list(w.log_ms)[warmup:]
     rows = [
-        ("frames", (f"{stats.frames} sim frames at {size}, seed {seed}, method {params.method} "
+        ("frames", (f"{stats.frames} {what} frames at {size}, seed {seed}, method {params.method} "
                     f"({warmup} warm-up frames not timed)")),
+        ("frames logged / dropped from the log",
+         f"{w.logged} / {w.dropped}  (the writer queue held at most {w.max_queued})"),
+        ("writer: logging ms per frame (median)", f"{med(logged_ms):.2f}" if logged_ms else "none"),
+        ("writer: thread CPU ms per logged frame", f"{1e3 * w.cpu_s / max(w.logged, 1):.1f}  (its whole life)"),
         ("live fps (until the file is complete)", f"{live.fps():.1f}"),
         ("live fps (median frame interval)", f"{1000.0 / med(stats.frame_ms[skip]):.1f}"),
         ("  last frame to file complete ms", f"{live.tail_ms():.0f}"),
         ("  wait for next frame ms (median)", f"{med(wait):.2f}"),
         ("  pipeline ms (median)", f"{med(stats.pipeline_ms[skip]):.2f}"),
-        ("  logging ms (median)", f"{med(stats.log_ms[skip]):.2f}"),
+        ("  hand-off to the writer ms (median)", f"{med(stats.log_ms[skip]):.2f}"),
         ("  CPU ms per frame, this process", f"{live.cpu_ms():.1f}  (all threads, Rerun's included)"),
         ("    by thread", live.threads_ms() or "unknown (no /proc)"),
         ("  CPU ms per frame, render process",
@@ -111,8 +136,10 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
          f"{render_ms:.1f} median of {BASELINE_FRAMES}, before the run (how fast this machine is right now)"),
     ]
     fps = round(live.fps(), 1)  # judged as printed
-    rows.append(("target: live fps >= 30 (until complete)",
-                 f"{'met' if fps >= TARGET_FPS else 'NOT met'} ({fps:.1f})"))
+    target = TARGET_PRELOADED_FPS if pool else TARGET_FPS
+    ok = fps >= target and w.dropped == 0
+    rows.append((f"target: live fps >= {target:g} (until complete), every frame logged",
+                 f"{'met' if ok else 'NOT met'} ({fps:.1f} fps, {w.dropped} dropped from the log)"))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"{k.ljust(width)}  {v}")
@@ -123,6 +150,8 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
 BASELINE_FRAMES = 30
 TARGET_FPS = 30.0
 """Issue 4's target, judged on the stricter of the two rates (until the file is complete)."""
+TARGET_PRELOADED_FPS = 60.0
+"""Issue 18's target for ``--preloaded`` (a 60 fps camera), with no frame dropped from the log."""
 
 
 def _render_baseline(seed: int) -> float:
