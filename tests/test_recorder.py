@@ -38,3 +38,12 @@ def test_properties_reach_the_file_before_any_frame_whatever_the_batcher_timing(
     assert props < first_frame, order[: first_frame + 1]  # so every prefix that holds a frame is replayable
     with open_recording(out) as rec:
         assert len(list(rec.frames())) == 3
+
+
+def test_kill_9_loses_at_most_the_last_second(tmp_path):
+    # one of ``ccs-viz bench crash``'s trials (it runs 20 at random moments)
+    from ccs_viz.bench.crash import run_trial
+
+    t = run_trial(tmp_path / "t.rrd", 1.6, distinct=2, rate=30.0, seed=0)
+    assert t.ok, t
+    assert t.required > 0 and t.replayed + t.dropped >= t.required, t
