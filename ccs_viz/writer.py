@@ -6,7 +6,7 @@ The session loop (``ccs_viz.recorder``) runs the pipeline and puts what it produ
 frames and traces are never mutated after the pipeline, so the writer reads them as they are.
 
 When the writer falls behind, the queue is full and the newest frame is dropped from the
-LOG, never from the pipeline: its result still counts, the tracker still saw it. Each drop
+LOG, never from the pipeline (as is a frame that waited more than ``MAX_LAG_S``): its result still counts, the tracker still saw it. Each drop
 is counted; the count is a series in the viewer (``paths.LOG_DROPPED``), the frames dropped
 are listed in the recording (``paths.RAW_DROPPED``, so a replay knows the gap is not a cut)
 and the console summary says how many. Nothing here grows without bound: the queue holds
@@ -42,6 +42,9 @@ from .pointcloud import CloudSettings
 
 LOG_QUEUE_FRAMES = 8
 """Frames waiting for the writer at most: ~50 MB of 1280×720 frames with depth, ~130 ms at 60 fps."""
+MAX_LAG_S = 0.5
+"""A live frame that waited longer than this for the writer is dropped from the log: what the log
+holds is never more than this behind the pipeline, so a kill -9 costs at most about a second."""
 SYNC_EVERY_S = 1.0
 """How often the writer hands everything to the file and fsyncs it (the power-loss window)."""
 FLUSH_TIMEOUT_S = 30.0
@@ -169,7 +172,7 @@ class LogWriter:
         """Wall time of logging each of the last frames, on the writer thread."""
         self.cpu_s = 0.0
         """The writer thread's CPU time (set when it ends)."""
-        self._q: queue.Queue[LogItem | None] = queue.Queue(maxsize=capacity)
+        self._q: queue.Queue[tuple[float, LogItem, bool] | None] = queue.Queue(maxsize=capacity)
         self._notes: queue.Queue[tuple[str, str]] = queue.Queue(maxsize=NOTES_MAX)
         self._thread = threading.Thread(target=self._run, name="ccs-viz-log", daemon=True)
         self._closed = False
@@ -183,7 +186,7 @@ class LogWriter:
     def submit(self, item: LogItem) -> bool:
         """Queue a frame for the log; False (and counted) when the writer is behind and it was dropped."""
         try:
-            self._q.put_nowait(item)
+            self._q.put_nowait((time.monotonic(), item, True))
         except queue.Full:
             self.drops.add(item.seq)
             return False
@@ -192,7 +195,7 @@ class LogWriter:
 
     def put(self, item: LogItem) -> None:
         """Queue a frame for the log, waiting while the queue is full (a replay logs every frame)."""
-        self._q.put(item)
+        self._q.put((time.monotonic(), item, False))
         self.max_queued = max(self.max_queued, self._q.qsize())
 
     def note_source_error(self, name: str, reason: str) -> None:
@@ -237,14 +240,19 @@ class LogWriter:
         last_sync = time.monotonic()
         while True:
             try:
-                item = self._q.get(timeout=0.1)
+                got = self._q.get(timeout=0.1)
             except queue.Empty:
-                item = False
-            if item is None:
+                got = False
+            if got is None:
                 return
             self._log_notes()
-            if item is not False:
-                self._log(item)
+            if got is not False:
+                queued_at, item, droppable = got
+                if droppable and time.monotonic() - queued_at > MAX_LAG_S:
+                    self.drops.add(item.seq)
+                    self._log_drops(item)
+                else:
+                    self._log(item)
             if time.monotonic() - last_sync >= self.sync_every_s:
                 try:
                     flush_durably(self.rec, self.durable)
@@ -255,9 +263,7 @@ class LogWriter:
     def _log(self, item: LogItem) -> None:
         t0 = time.perf_counter()
         try:
-            ranges, total = self.drops.take()
-            log.set_time(self.rec, item.seq, item.t_ns)
-            log_drops(self.rec, ranges, total)
+            self._log_drops(item)
             log_item(self.rec, item, self.cloud)
             self.logged += 1
             self.log_ms.append((time.perf_counter() - t0) * 1e3)
@@ -265,6 +271,15 @@ class LogWriter:
                 self.on_logged(item)
         except Exception as e:  # noqa: BLE001 - one frame that cannot be logged must not end the session
             self._fail(e)
+
+    def _log_drops(self, item: LogItem) -> None:
+        """The drops since the last frame logged, at ``item``'s time, sent on at once (they are
+        small and would wait in Rerun's batcher, while the frames after them leave it at once)."""
+        log.set_time(self.rec, item.seq, item.t_ns)
+        ranges, total = self.drops.take()
+        log_drops(self.rec, ranges, total)
+        if ranges:
+            self.rec.flush(timeout_sec=0.0)
 
     def _fail(self, e: BaseException) -> None:
         self.failed += 1
