@@ -47,3 +47,23 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path):
     t = run_trial(tmp_path / "t.rrd", 1.6, distinct=2, rate=30.0, seed=0)
     assert t.ok, t
     assert t.required > 0 and t.replayed + t.dropped >= t.required, t
+
+
+def test_snapshot_writes_a_replayable_recording_around_a_failing_frame_and_nothing_else(tmp_path):
+    # sim random: frames 2, 6, 7, 10 ... fail (bad_rectangles, the detector boxes it simulates)
+    snaps = tmp_path / "snaps"
+    p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "live", "sim", "random",
+                        "--frames", "9", "--snapshot", "60", "--snapshot-dir", str(snaps)],
+                       capture_output=True, text=True, timeout=120, check=False, cwd=tmp_path,
+                       env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    assert p.returncode == 0, p.stderr
+    files = sorted(snaps.glob("*.rrd"))
+    assert len(files) == 1, p.stderr  # one per 60 s: the later failures joined it
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["snaps"]  # no session file without --save
+    assert f"snapshot: {files[0]}" in p.stderr and "bad_rectangles at frame 2" in p.stderr
+    with open_recording(files[0]) as rec:
+        results = rec.results()
+        assert rec.params.to_dict() and "snapshot" in rec.properties["note"]
+    assert results[2]["status"] == "no_pose" and set(range(2 + 5 + 1)) <= set(results)
+    r = cli_env("replay", str(files[0]), "--compare", "-o", str(tmp_path / "replayed.rrd"))
+    assert r.returncode == 0, r.stdout + r.stderr

@@ -29,12 +29,17 @@ KINDS = ("sim", "zed", "realsense", "folder", "video")
 @click.option("--depth-mm", type=float, default=None, help="Constant depth plane of a video source (mm).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
+@click.option("--snapshot", "snapshot_s", type=click.FloatRange(min=0.1), default=None, metavar="SECONDS",
+              help="Keep the last SECONDS in memory and write a recording around each failing frame and on "
+                   "SIGUSR1 (rosbag2's snapshot mode); without --save nothing else is written.")
+@click.option("--snapshot-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder of the snapshot recordings (default: recordings/).")
 @params_options
 @also_option
 @sink_options
 def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: float | None, model: Path | None,
-         method: str | None, params_file: Path | None, overrides: tuple[str, ...], also: str | None,
-         **sink_kw: object) -> None:
+         snapshot_s: float | None, snapshot_dir: Path | None, method: str | None, params_file: Path | None,
+         overrides: tuple[str, ...], also: str | None, **sink_kw: object) -> None:
     """Log every stage of every frame of SOURCE to Rerun (default: the simulator).
 
     \b
@@ -46,48 +51,69 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
       video FILE|INDEX                 a video file or camera index (depth: --depth-mm, or none)
 
     With no sink option, spawns the viewer when there is a display, else saves into
-    recordings/ and prints the path. Ctrl-C stops after the current frame; the file is complete.
+    recordings/ and prints the path (with --snapshot: only the snapshots are written).
+    Ctrl-C stops after the current frame; the file is complete. A frame the writer cannot
+    log in time is dropped from the recording (never from the pipeline) and counted.
     """
     from ..blueprint import blueprint
     from ..log import log_session
     from ..recorder import graceful_stop, record_source
     from ..sinks import open_session
+    from ..snapshot import DEFAULT_DIR, Snapshots, on_sigusr1
     from ..sources import open_source
 
     params = build_params(method, params_file, overrides)
+    if snapshot_dir is not None and snapshot_s is None:
+        raise UserError("--snapshot-dir is the folder of --snapshot's recordings; add --snapshot SECONDS")
     set_opencv_threads()
+    opts = options_from(**sink_kw)
     src = _open(open_source, source, arg, frames, depth_mm, seed, model)
     name = f"live {src.name}"
     try:
-        session = open_session(options_from(**sink_kw), name, blueprint())
+        session = open_session(opts, name, blueprint()) if opts.any or snapshot_s is None else None
     except BaseException:
         src.close()
         raise
-    for line in session.where:
+    snaps = None
+    if snapshot_s is not None:
+        snaps = Snapshots(snapshot_s, snapshot_dir or DEFAULT_DIR, params, src.name, blueprint(),
+                          echo=lambda line: click.echo(line, err=True))
+        click.echo(f"snapshot: keeping the last {snapshot_s:g} s in memory; a recording around each failing frame "
+                   f"(and on SIGUSR1) goes into {snaps.folder}/", err=True)
+    for line in session.where if session else []:
         click.echo(line, err=True)
     try:
         try:
-            log_session(session.rec, params, source=src.name)
-            with graceful_stop() as stop:
-                stats = record_source(src, session.rec, params, max_frames=frames, stop=stop,
-                                      also=also_params(also, params), room=session.out_of_room,
-                                      durable_file=session.file, keep_results=False)
+            if session is not None:
+                log_session(session.rec, params, source=src.name)
+            with graceful_stop() as stop, on_sigusr1(snaps):
+                stats = record_source(src, session.rec if session else None, params, max_frames=frames, stop=stop,
+                                      also=also_params(also, params),
+                                      room=session.out_of_room if session else None,
+                                      durable_file=session.file if session else None, keep_results=False,
+                                      on_item=snaps.see if snaps else None)
         except SourceError as e:  # the source broke mid-stream: what was logged stays, the file is closed
             raise UserError(f"{src.name}: {e}") from None
         finally:
             src.close()
+            if snaps is not None:
+                snaps.close()
         end = getattr(src, "end_reason", None)
         click.echo(stats.summary() + (f"; source: {end}" if end and not stats.interrupted else ""), err=True)
         skipped = getattr(src, "errors", [])
         if skipped:
             click.echo(skipped_line(skipped), err=True)
-        if session.file is not None:
+        if snaps is not None:
+            click.echo(snaps.summary(), err=True)
+        if session is not None and session.file is not None:
             click.echo(f"recording: {session.file}")
-        session.serve_until_interrupted()
+        if session is not None:
+            session.serve_until_interrupted()
     finally:
-        session.close()
+        if session is not None:
+            session.close()
     if stats.stopped:
-        raise UserError(stats.stopped_message(session.file))
+        raise UserError(stats.stopped_message(session.file if session else None))
 
 
 def skipped_line(errors: list, show: int = 3) -> str:
