@@ -6,20 +6,23 @@ The session loop (``ccs_viz.recorder``) runs the pipeline and puts what it produ
 frames and traces are never mutated after the pipeline, so the writer reads them as they are.
 
 When the writer falls behind, the queue is full and the newest frame is dropped from the
-LOG, never from the pipeline (as is a frame that waited more than ``MAX_LAG_S``): its result still counts, the tracker still saw it. Each drop
-is counted; the count is a series in the viewer (``paths.LOG_DROPPED``), the frames dropped
-are listed in the recording (``paths.RAW_DROPPED``, so a replay knows the gap is not a cut)
-and the console summary says how many. Nothing here grows without bound: the queue holds
-``LOG_QUEUE_FRAMES`` frames, the list of dropped frames is kept as ranges, and once a second
-the writer waits for Rerun to hand everything to the file (``rec.flush``), so Rerun's own
-queues hold at most about a second of data.
+LOG, never from the pipeline (so is a frame that waited more than ``MAX_LAG_S``): its
+result still counts, the tracker still saw it. Each drop is counted; the count is a series
+in the viewer (``paths.LOG_DROPPED``), the frames dropped are listed in the recording
+(``paths.RAW_DROPPED``, so a replay knows the gap is not a cut) and the console summary
+says how many. Nothing here grows without bound: the queue holds ``LOG_QUEUE_FRAMES``
+frames, the dropped frames are kept as ranges, and every ``FLUSH_EVERY_S`` the writer waits
+for Rerun to hand everything logged to the file (``rec.flush``), so Rerun's own queues
+(its batcher, its file sink's channel) hold at most about that much.
 
-Durability (``Durable``): what was logged before the first frame (the recording's
-properties: marker, parameters, runtime) is flushed and fsynced before any frame is logged,
-so a file cut at any byte either holds them or holds no frame. After that the file is
-fsynced once a second: a ``kill -9`` loses what Rerun had not written yet (well under a
-second); a power cut loses at most what came after the last fsync (about a second plus the
-writer's queue), and ``ccs-viz replay`` recovers every complete frame before that.
+Durability: what was logged before the first frame (the recording's properties: marker,
+parameters, runtime) is flushed and fsynced before any frame is logged, so a file cut at
+any byte either holds them or holds no frame. A ``kill -9`` loses what had not reached the
+file: at most ``MAX_LAG_S`` in the queue plus ``FLUSH_EVERY_S`` in Rerun's queues, under a
+second (``ccs-viz bench crash``). For a power cut, ``Durable`` fsyncs the file once a
+second on a thread of its own: the disk holds everything up to the last fsync, so a power
+cut loses at most about 1.8 s (those windows plus ``SYNC_EVERY_S``), and ``ccs-viz replay``
+recovers every complete frame before it.
 """
 
 from __future__ import annotations
@@ -42,11 +45,13 @@ from .pointcloud import CloudSettings
 
 LOG_QUEUE_FRAMES = 8
 """Frames waiting for the writer at most: ~50 MB of 1280×720 frames with depth, ~130 ms at 60 fps."""
-MAX_LAG_S = 0.5
+MAX_LAG_S = 0.3
 """A live frame that waited longer than this for the writer is dropped from the log: what the log
 holds is never more than this behind the pipeline, so a kill -9 costs at most about a second."""
+FLUSH_EVERY_S = 0.5
+"""How often the writer waits for Rerun to hand everything logged to the file (bounds Rerun's queues)."""
 SYNC_EVERY_S = 1.0
-"""How often the writer hands everything to the file and fsyncs it (the power-loss window)."""
+"""How often the file is fsynced (by a thread of its own: an fsync may take a while)."""
 FLUSH_TIMEOUT_S = 30.0
 NOTES_MAX = 256
 """Source-error lines waiting for the writer at most (more are counted, not kept)."""
@@ -82,28 +87,47 @@ def log_item(rec: Any, item: LogItem, cloud: CloudSettings = log.DEFAULT_CLOUD) 
 
 
 class Durable:
-    """fsync of the recording file, opened a second time read-only (Rerun owns the writing one)."""
+    """fsync of the recording file once a second, on a thread of its own, through a second
+    read-only descriptor (Rerun owns the writing one; an fsync of any descriptor of a file
+    writes all of its data). ``sync()`` fsyncs now."""
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+    def __init__(self, path: Path, every_s: float = SYNC_EVERY_S) -> None:
+        self.path, self.every_s = path, every_s
         self._fd: int | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
         self.syncs = 0
 
     def sync(self) -> None:
         """fsync what Rerun has written so far; the first call also fsyncs the folder (the file's name)."""
-        try:
-            if self._fd is None:
-                self._fd = os.open(self.path, os.O_RDONLY)
-                _fsync_dir(self.path.parent)
-            os.fsync(self._fd)
-            self.syncs += 1
-        except OSError:
-            pass  # a file system without fsync (or the file gone): durability is best effort, the log goes on
+        with self._lock:
+            try:
+                if self._fd is None:
+                    self._fd = os.open(self.path, os.O_RDONLY)
+                    _fsync_dir(self.path.parent)
+                os.fsync(self._fd)
+                self.syncs += 1
+            except OSError:
+                pass  # a file system without fsync (or the file gone): durability is best effort, the log goes on
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="ccs-viz-fsync", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.every_s):
+            self.sync()
 
     def close(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        with self._lock:
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -158,9 +182,9 @@ class LogWriter:
     """
 
     def __init__(self, rec: Any, *, capacity: int = LOG_QUEUE_FRAMES, cloud: CloudSettings = log.DEFAULT_CLOUD,
-                 durable: Durable | None = None, sync_every_s: float = SYNC_EVERY_S,
+                 durable: Durable | None = None, flush_every_s: float = FLUSH_EVERY_S,
                  on_logged: Callable[[LogItem], None] | None = None) -> None:
-        self.rec, self.cloud, self.durable, self.sync_every_s = rec, cloud, durable, sync_every_s
+        self.rec, self.cloud, self.durable, self.flush_every_s = rec, cloud, durable, flush_every_s
         self.on_logged = on_logged
         self.drops = Drops()
         self.logged = 0
@@ -177,6 +201,8 @@ class LogWriter:
         self._thread = threading.Thread(target=self._run, name="ccs-viz-log", daemon=True)
         self._closed = False
         flush_durably(rec, durable)  # the properties (logged before) are the first thing on the disk
+        if durable is not None:
+            durable.start()
         self._thread.start()
 
     @property
@@ -253,9 +279,9 @@ class LogWriter:
                     self._log_drops(item)
                 else:
                     self._log(item)
-            if time.monotonic() - last_sync >= self.sync_every_s:
+            if time.monotonic() - last_sync >= self.flush_every_s:
                 try:
-                    flush_durably(self.rec, self.durable)
+                    self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
                 except RuntimeError as e:  # a sink that cannot take more: the caller's close() reports it
                     self._fail(e)
                 last_sync = time.monotonic()

@@ -14,6 +14,8 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "sim": ("ccs_viz.bench.sim", "bench_sim", "Simulator rendering speed at 1280×720 on one core."),
     "live": ("ccs_viz.bench.live", "bench_live", "Live sim → pipeline → .rrd throughput, bytes per frame, replay speed."),
     "crash": ("ccs_viz.bench.crash", "bench_crash", "kill -9 recording sessions at random moments; replay the files."),
+    "overhead": ("ccs_viz.bench.overhead", "bench_overhead",
+                 "CPU per frame of live folder --save against run, on the same frames."),
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
 }
 
