@@ -101,7 +101,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
            cloud: CloudSettings = log.DEFAULT_CLOUD, on_frame: Callable[[int, Trace], None] | None = None,
            stop: StopRequest | None = None, also: Params | None = None, room: Room | None = None,
            drop: bool = False, durable_file: Path | None = None, on_item: Callable[[LogItem], None] | None = None,
-           keep_results: bool = True, errors_from: Any = None) -> Stats:
+           keep_results: bool = True, errors_from: Any = None, stats: Stats | None = None) -> Stats:
     """Run every item through the pipeline and hand it to the log, until the items end,
     ``max_frames``, a stop request, Ctrl-C or (``room``) a disk about to fill up.
 
@@ -117,7 +117,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
     a live session need not hold them all). ``errors_from``: a source whose ``errors`` (frames
     it had to skip) go to the status log as they show up.
     """
-    stats = Stats()
+    stats = stats if stats is not None else Stats()  # a caller's, to watch it while the loop runs
     writer = None if rec is None else LogWriter(rec, cloud=cloud, durable=None if durable_file is None
                                                 else Durable(durable_file))
     stats.writer = writer
@@ -236,7 +236,8 @@ def graceful_stop() -> Iterator[StopRequest]:
 def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None = None,
                   stop: StopRequest | None = None, on_frame: Callable[[int, Trace], None] | None = None,
                   also: Params | None = None, room: Room | None = None, durable_file: Path | None = None,
-                  on_item: Callable[[LogItem], None] | None = None, keep_results: bool = True) -> Stats:
+                  on_item: Callable[[LogItem], None] | None = None, keep_results: bool = True,
+                  stats: Stats | None = None) -> Stats:
     """A live source's frames, run and logged, one after the other; the log drops frames
     rather than hold the pipeline back (``record``).
 
@@ -245,7 +246,7 @@ def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None 
     """
     return record(live_items(src), rec, params, max_frames=max_frames, stop=stop, on_frame=on_frame, also=also,
                   room=room, drop=True, durable_file=durable_file, on_item=on_item, keep_results=keep_results,
-                  errors_from=src)
+                  errors_from=src, stats=stats)
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,

@@ -28,6 +28,13 @@ ROOM_FRAMES = 20
 writer's queue and Rerun's may still hold) ..."""
 ROOM_SPARE_BYTES = 16 * 2**20
 """... plus this much for the footer and whatever else writes there."""
+SERVER_MEMORY_LIMIT = "512MiB"
+"""What the gRPC server (``--serve-web``, and the spawned viewer's own) keeps for viewers that
+connect late: past it the oldest data is dropped (static data never), so a session of hours
+holds the last minutes and the process's memory stays bounded. Rerun's default is 1 GiB."""
+VIEWER_MEMORY_LIMIT = "25%"
+"""What the spawned viewer may use of the machine's memory before it drops the oldest data
+(Rerun's default is 75 %: a robot computer has other work to do)."""
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
 
@@ -168,7 +175,8 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         if not has_display():
             raise UserError("--spawn needs a display (DISPLAY is not set); use --serve-web or --save FILE.rrd")
         try:
-            rr.spawn(port=opts.grpc_port, connect=False)
+            rr.spawn(port=opts.grpc_port, connect=False, memory_limit=VIEWER_MEMORY_LIMIT,
+                     server_memory_limit=SERVER_MEMORY_LIMIT)
         except (RuntimeError, OSError) as e:  # no `rerun` executable, or it failed to start
             raise UserError(f"cannot start the Rerun viewer ({str(e).splitlines()[0]}); "
                             "use --save FILE.rrd or --serve-web") from None
@@ -183,7 +191,7 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         sinks.append(rr.GrpcSink(opts.connect))
         session.where.append(f"streaming to {opts.connect}")
     if opts.serve_web:
-        sinks.append(rr.GrpcServerSink(port=opts.grpc_port))
+        sinks.append(rr.GrpcServerSink(port=opts.grpc_port, server_memory_limit=SERVER_MEMORY_LIMIT))
         session.serving = True
     if session.file is not None:
         _remove_old(session.file)
@@ -208,7 +216,8 @@ def sink_options(fn: Callable) -> Callable:
         click.option("--save", "-o", "save", type=click.Path(dir_okay=False, path_type=Path), default=None,
                      help="Write the recording to FILE.rrd."),
         click.option("--serve-web", is_flag=True,
-                     help="Serve the Rerun web viewer on localhost (for a headless robot computer)."),
+                     help="Serve the Rerun web viewer on localhost (for a headless robot computer); it keeps "
+                          f"the last {SERVER_MEMORY_LIMIT} of the session for late viewers."),
         click.option("--connect", metavar="URL", default=None,
                      help="Stream to a running viewer, e.g. rerun+http://HOST:9876/proxy."),
         click.option("--web-port", type=int, default=DEFAULT_WEB_PORT, show_default=True,

@@ -16,6 +16,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "crash": ("ccs_viz.bench.crash", "bench_crash", "kill -9 recording sessions at random moments; replay the files."),
     "overhead": ("ccs_viz.bench.overhead", "bench_overhead",
                  "CPU per frame of live folder --save against run, on the same frames."),
+    "soak": ("ccs_viz.bench.soak", "bench_soak", "A long live session: resident memory and fps over time."),
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
 }
 
