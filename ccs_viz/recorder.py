@@ -238,15 +238,30 @@ def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None 
                   also: Params | None = None, room: Room | None = None, durable_file: Path | None = None,
                   on_item: Callable[[LogItem], None] | None = None, keep_results: bool = True,
                   stats: Stats | None = None) -> Stats:
-    """A live source's frames, run and logged, one after the other; the log drops frames
-    rather than hold the pipeline back (``record``).
+    """A live source's frames, run and logged, one after the other.
 
+    A camera (``keeps_own_pace``) delivers whether or not the loop keeps up: the log drops
+    frames rather than hold the pipeline back. A file, a dataset folder or the simulator
+    waits for the loop, so the loop waits for the writer and the log holds every frame.
     Frames the source had to skip (``src.errors``) go to the status log as they show up.
     The caller still owns (and closes) the source.
     """
     return record(live_items(src), rec, params, max_frames=max_frames, stop=stop, on_frame=on_frame, also=also,
-                  room=room, drop=True, durable_file=durable_file, on_item=on_item, keep_results=keep_results,
-                  errors_from=src, stats=stats)
+                  room=room, drop=keeps_own_pace(src), durable_file=durable_file, on_item=on_item,
+                  keep_results=keep_results, errors_from=src, stats=stats)
+
+
+def keeps_own_pace(src: Any) -> bool:
+    """Whether ``src`` delivers frames at its own pace (a camera), not when the loop asks
+    (a recorded file, a dataset folder, the simulator). ``src.realtime``, when a source has
+    it, decides; an unknown source counts as a camera."""
+    flag = getattr(src, "realtime", None)
+    if flag is not None:
+        return bool(flag)
+    name = str(getattr(src, "name", ""))
+    if name.startswith(("folder:", "sim:", "video:")):
+        return False
+    return getattr(src, "svo", None) is None and getattr(src, "recording", None) is None
 
 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,

@@ -427,7 +427,10 @@ def test_bench_live_reports_fps_bytes_replay_and_where_the_cpu_goes(tmp_path):
     rows = dict(m.groups() for m in map(re.compile(r"^\s*(.+?)\s{2,}(.*)$").match, res.output.splitlines()) if m)
     fps = float(rows["live fps (until the file is complete)"])
     assert fps > 0
-    assert rows["target: live fps >= 30 (until complete)"].split()[0] == ("met" if fps >= 30 else "NOT")
+    logged, dropped = (int(v) for v in rows["frames logged / dropped from the log"].split()[:3:2])
+    assert (logged, dropped) == (12, 0)  # the simulator waits for the loop: every frame logged
+    target = rows["target: live fps >= 30 (until complete), every frame logged"]
+    assert target.split()[0] == ("met" if fps >= 30 else "NOT")
     assert float(rows["replay fps (read + pipeline + log)"].split()[0]) > 0
     assert 0 <= float(rows["last frame to file complete ms"]) < 1e3 * 12 / fps
     assert int(rows[".rrd bytes per frame"].split()[0].replace(",", "")) * 12 <= keep.stat().st_size + 12

@@ -33,6 +33,8 @@ class PreloadedSource:
             raise ValueError("no frames to play")
         self.pool, self.frames, self.rate = pool, frames, rate
         self.name = f"preloaded:{len(pool)}"
+        self.realtime = rate > 0
+        """Paced like a camera: the live loop drops frames from the log rather than wait."""
         self.errors: list = []
 
     def __iter__(self) -> Iterator[Frame]:
