@@ -5,10 +5,11 @@ The session loop (``ccs_viz.recorder``) runs the pipeline and puts what it produ
 (``ccs_viz.log``) and Rerun's own threads encode and write them. The arrays are not copied:
 frames and traces are never mutated after the pipeline, so the writer reads them as they are.
 
-When the writer falls behind, the queue is full and the newest frame is dropped from the
-LOG, never from the pipeline (so is a frame that waited more than ``MAX_LAG_S``): its
-result still counts, the tracker still saw it. Each drop is counted; the count is a series
-in the viewer (``paths.LOG_DROPPED``), the frames dropped are listed in the recording
+With a camera's frames (``submit``), when the writer falls behind, the queue is full and the
+newest frame is dropped from the LOG, never from the pipeline (so is a frame that waited
+more than ``MAX_LAG_S``); a replay, a file or the simulator waits instead (``put``). A
+dropped frame's result still counts, the tracker still saw it. Each drop is counted; the
+count is a series in the viewer (``paths.LOG_DROPPED``), the frames dropped are listed in the recording
 (``paths.RAW_DROPPED``, so a replay knows the gap is not a cut) and the console summary
 says how many. Nothing here grows without bound: the queue holds ``LOG_QUEUE_FRAMES``
 frames, the dropped frames are kept as ranges, and every ``FLUSH_EVERY_S`` the writer waits
