@@ -201,6 +201,7 @@ class LogWriter:
         self._notes: queue.Queue[tuple[str, str]] = queue.Queue(maxsize=NOTES_MAX)
         self._thread = threading.Thread(target=self._run, name="ccs-viz-log", daemon=True)
         self._closed = False
+        self._last: LogItem | None = None
         flush_durably(rec, durable)  # the properties (logged before) are the first thing on the disk
         if durable is not None:
             durable.start()
@@ -241,6 +242,8 @@ class LogWriter:
         self._thread.join()
         try:
             self._log_notes()
+            if self._last is not None:  # drops after the last frame logged
+                self._log_drops(self._last)
             flush_durably(self.rec, self.durable)
         finally:
             if self.durable is not None:
@@ -293,6 +296,7 @@ class LogWriter:
             self._log_drops(item)
             log_item(self.rec, item, self.cloud)
             self.logged += 1
+            self._last = item
             self.log_ms.append((time.perf_counter() - t0) * 1e3)
             if self.on_logged is not None:
                 self.on_logged(item)

@@ -67,3 +67,44 @@ def test_snapshot_writes_a_replayable_recording_around_a_failing_frame_and_nothi
     assert results[2]["status"] == "no_pose" and set(range(2 + 5 + 1)) <= set(results)
     r = cli_env("replay", str(files[0]), "--compare", "-o", str(tmp_path / "replayed.rrd"))
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_frames_the_writer_cannot_take_are_dropped_from_the_log_counted_and_skipped_by_replay(tmp_path):
+    import dataclasses
+    import threading
+    import time
+
+    from ccs_pose import Params, run
+    from ccs_pose.sim import SimSource
+    from ccs_viz.log import log_session
+    from ccs_viz.sinks import SinkOptions, open_session
+    from ccs_viz.writer import LogItem, LogWriter
+
+    frame = next(iter(SimSource("approach", frames=1, seed=0)))
+    trace = run(frame, Params())
+    out = tmp_path / "drops.rrd"
+    session = open_session(SinkOptions(save=out), "drops", None)
+    log_session(session.rec, Params(), source="test")
+    hold = threading.Event()
+    writer = LogWriter(session.rec, capacity=2, on_logged=lambda it: it.seq == 0 and hold.wait(10))
+
+    def item(seq: int) -> LogItem:
+        return LogItem(seq, dataclasses.replace(frame, name=f"{seq:06d}", index=seq), trace, seq * 33_000_000)
+
+    assert writer.submit(item(0))
+    while writer._q.qsize():  # frame 0 in the writer's hands, held there
+        time.sleep(0.01)
+    taken = [writer.submit(item(s)) for s in range(1, 10)]
+    assert taken == [True, True] + [False] * 7 and writer.dropped == 7  # the queue holds two
+    hold.set()
+    while writer.logged < 3:
+        time.sleep(0.01)
+    assert writer.submit(item(10))
+    writer.close()
+    session.close()
+    assert "7 frames not logged" in writer.summary()
+    with open_recording(out) as rec:
+        assert rec.dropped() == set(range(3, 10))
+        assert [r.seq for r in rec.frames()] == [0, 1, 2, 10]  # no wait at the gap, nothing invented
+    drops = [c for c in RrdReader(str(out)).stream() if c.entity_path.lstrip("/") == paths.LOG_DROPPED]
+    assert drops  # the viewer's series of frames dropped from the log

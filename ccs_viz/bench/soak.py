@@ -108,10 +108,10 @@ def _null_session(blueprint: object):
 
     import rerun as rr
 
-    from ..sinks import APPLICATION_ID, Session
+    from ..sinks import APPLICATION_ID, WRITE_FOOTER, Session
 
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
-    rec.set_sinks(rr.FileSink("/dev/null"), default_blueprint=blueprint)
+    rec.set_sinks(rr.FileSink("/dev/null", write_footer=WRITE_FOOTER), default_blueprint=blueprint)
     return Session(rec)
 
 
