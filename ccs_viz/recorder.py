@@ -28,6 +28,10 @@ Item = tuple[int, Frame, int]
 """(position on the ``frame`` timeline, the frame, capture time in ns)."""
 
 
+TIMINGS_MAX = 200_000
+"""Frames whose times ``Stats`` keeps at most (an hour at 60 fps is 216,000)."""
+
+
 @dataclass
 class Stats:
     """What a session did, for the summary line, ``--compare`` and the benchmark."""
@@ -48,6 +52,13 @@ class Stats:
     @property
     def dropped(self) -> int:
         return 0 if self.writer is None else self.writer.dropped
+
+    def timings(self, pipeline_ms: float, log_ms: float, frame_ms: float) -> None:
+        """One frame's times; past ``TIMINGS_MAX`` frames the older half goes (a session of hours)."""
+        for lst, v in ((self.pipeline_ms, pipeline_ms), (self.log_ms, log_ms), (self.frame_ms, frame_ms)):
+            if len(lst) >= TIMINGS_MAX:
+                del lst[: TIMINGS_MAX // 2]
+            lst.append(v)
 
     def summary(self) -> str:
         parts = ", ".join(f"{n} {s}" for s, n in sorted(self.status.items()))
@@ -159,9 +170,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                 stats.results[seq] = trace.to_result()
                 if state is not None:
                     stats.results[seq]["track"] = state.to_json()
-            stats.pipeline_ms.append((t2 - t1) * 1e3)
-            stats.log_ms.append((t3 - t2) * 1e3)
-            stats.frame_ms.append((t3 - t0) * 1e3)
+            stats.timings((t2 - t1) * 1e3, (t3 - t2) * 1e3, (t3 - t0) * 1e3)
             if on_frame is not None:
                 on_frame(seq, trace)
             if room is not None:

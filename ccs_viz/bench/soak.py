@@ -4,7 +4,8 @@ The live loop exactly as ``ccs-viz live --save`` runs it (``record_source``: the
 the writer thread, Rerun's batcher and file sink, the fsync thread) on preloaded simulator
 frames (``bench.frames``), sampled every ``--every`` frames: resident memory (RSS) of the
 process, frames per second over the interval, frames dropped from the log so far. Flat
-means: the last samples within a few MB of the first after the warm-up, fps steady.
+means: over the second half of the run (the first half fills the allocators' pools) RSS
+grows by at most ``FLAT_MB``; a leak of a few KB a frame shows there.
 
 The file goes to ``/dev/null`` by default (today's format is ~5 MB a frame: 10,000 frames
 would be 50 GB), which still runs all of Rerun's encoding and its file sink; ``--file``
@@ -20,8 +21,8 @@ from pathlib import Path
 
 import click
 
-FLAT_MB = 32.0
-"""Growth from the first sample after the warm-up to the last that still counts as flat."""
+FLAT_MB = 16.0
+"""Growth over the second half of the run (after the allocators' warm-up) that still counts as flat."""
 
 
 @click.command("soak")
@@ -125,9 +126,13 @@ def _report(samples: list[tuple[int, float, float, float, int]], stats: object, 
         click.echo(f"  {n:6d}  {t:7.1f}  {fps:5.1f}  {rss:6.1f}  {d:7d}")
     if len(rows) >= 2:
         base, end = rows[0][3], rows[-1][3]
+        mid = rows[(len(rows) - 1) // 2]
         peak = max(r[3] for r in rows)
         fps = [r[2] for r in rows]
-        flat = end - base <= FLAT_MB
-        click.echo(f"RSS {base:.0f} MB after the first {rows[0][0]} frames, {end:.0f} MB at the end (peak {peak:.0f}): "
-                   f"{'flat' if flat else 'GROWING'} ({end - base:+.0f} MB); fps median {statistics.median(fps):.1f}, "
-                   f"first {fps[0]:.1f}, last {fps[-1]:.1f}")
+        flat = end - mid[3] <= FLAT_MB
+        click.echo(f"RSS {base:.0f} MB after the first {rows[0][0]} frames, {mid[3]:.0f} MB at frame {mid[0]}, "
+                   f"{end:.0f} MB at the end (peak {peak:.0f}): over the second half {end - mid[3]:+.1f} MB, "
+                   f"{1e3 * (end - mid[3]) / max(rows[-1][0] - mid[0], 1):+.2f} KB a frame: "
+                   f"{'flat' if flat else 'GROWING'}")
+        click.echo(f"fps per interval: median {statistics.median(fps):.1f}, min {min(fps):.1f}, max {max(fps):.1f}, "
+                   f"first {fps[0]:.1f}, last {fps[-1]:.1f} (the machine is shared: compare with --no-log)")
