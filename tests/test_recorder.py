@@ -108,3 +108,17 @@ def test_frames_the_writer_cannot_take_are_dropped_from_the_log_counted_and_skip
         assert [r.seq for r in rec.frames()] == [0, 1, 2, 10]  # no wait at the gap, nothing invented
     drops = [c for c in RrdReader(str(out)).stream() if c.entity_path.lstrip("/") == paths.LOG_DROPPED]
     assert drops  # the viewer's series of frames dropped from the log
+
+
+def test_only_a_camera_has_frames_dropped_from_the_log():
+    # a camera delivers whether or not the loop keeps up; a file, a folder, the simulator wait for it
+    from types import SimpleNamespace as S
+
+    from ccs_viz.recorder import keeps_own_pace
+
+    waits = [S(name="folder:data"), S(name="sim:approach"), S(name="video:a.mp4"),
+             S(name="zed:a.svo", svo="a.svo"), S(name="realsense:a.bag", recording="a.bag", svo=None),
+             S(name="zed:camera", svo=None, realtime=False)]
+    drops = [S(name="zed:camera", svo=None), S(name="realsense:camera", recording=None), S(name="camera:0"),
+             S(name="sim:approach", realtime=True)]
+    assert not any(map(keeps_own_pace, waits)) and all(map(keeps_own_pace, drops))

@@ -11,6 +11,13 @@ thread by thread, where /proc tells) and of the
 render process (its whole life, start-up included): what a machine needs per frame
 whatever else runs on it, ``.rrd`` bytes per frame, replay
 frames per second. The first ``--warmup`` frames (imports, caches) are not timed.
+
+The logging runs on the writer thread (``ccs_viz.writer``): its ms and CPU per frame are
+rows of their own, and the main thread's "hand-off" is what the loop waited for it. With
+``--preloaded`` the frames are rendered before timing starts and played again and again, so
+the simulator's cost does not count; they wait for the loop (every frame logged: the fps is
+what the machine sustains with everything logged) unless ``--rate`` paces them like a
+camera, when the frames the writer cannot take are dropped from the log and counted.
 """
 
 from __future__ import annotations
