@@ -177,7 +177,7 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         path = Path(opts.save)
         if path.suffix != ".rrd":
             raise UserError(f"{path}: a recording file must end in .rrd")
-        _check_writable(path)
+        check_writable(path)
         sinks.append(rr.FileSink(str(path), write_footer=WRITE_FOOTER))
         session.file = path
         session.where.append(f"saving to {path}")
@@ -244,7 +244,7 @@ def options_from(spawn: bool, save: Path | None, serve_web: bool, connect: str |
     return SinkOptions(spawn, save, serve_web, connect, web_port, grpc_port)
 
 
-def _check_writable(path: Path) -> None:
+def check_writable(path: Path) -> None:
     """A one-line error now, rather than from Rerun later, when the recording cannot be written.
 
     Creates a nameless file in the folder to find out, not the recording itself: Rerun's file

@@ -96,6 +96,9 @@ class Snapshots:
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
+        from .sinks import check_writable
+
+        check_writable(self.folder / "snapshot.rrd")  # a one-line error now, not at the first failure
         self._thread = threading.Thread(target=self._write_loop, name="ccs-viz-snapshot", daemon=True)
         self._wake = threading.Event()
         self._closing = False

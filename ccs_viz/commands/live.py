@@ -58,13 +58,15 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     from ..blueprint import blueprint
     from ..log import log_session
     from ..recorder import graceful_stop, record_source
-    from ..sinks import open_session
+    from ..sinks import check_writable, open_session
     from ..snapshot import DEFAULT_DIR, Snapshots, on_sigusr1
     from ..sources import open_source
 
     params = build_params(method, params_file, overrides)
     if snapshot_dir is not None and snapshot_s is None:
         raise UserError("--snapshot-dir is the folder of --snapshot's recordings; add --snapshot SECONDS")
+    if snapshot_s is not None:
+        check_writable((snapshot_dir or DEFAULT_DIR) / "snapshot.rrd")  # before any source or sink is open
     set_opencv_threads()
     opts = options_from(**sink_kw)
     src = _open(open_source, source, arg, frames, depth_mm, seed, model)
