@@ -117,9 +117,9 @@ def serve_web_viewer(bind: str, web_port: int, grpc_url: str, timeout_s: float =
     raise UserError(f"the web viewer did not listen on {bind}:{web_port} within {timeout_s:.0f} s")
 
 
-def spawn_viewer(bind: str, grpc_port: int, server_memory_limit: str = "1GiB") -> None:
+def spawn_viewer(bind: str, grpc_port: int, server_memory_limit: str = "1GiB", memory_limit: str = "75%") -> None:
     """The native viewer, hosting its gRPC server on ``bind:grpc_port``; detached (it outlives the session)."""
-    cmd = [str(rerun_binary()), "--port", str(grpc_port), "--bind", bind, "--memory-limit", "75%",
+    cmd = [str(rerun_binary()), "--port", str(grpc_port), "--bind", bind, "--memory-limit", memory_limit,
            "--server-memory-limit", server_memory_limit]
     try:
         subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -79,6 +79,8 @@ OTHER_SERIES = {k: f"series/other/{k}" for k in ("x", "y", "z", "roll", "pitch",
 """The second method's pose (robot frame) and centres found."""
 CENTRES_FOUND = "series/quality/centres"
 REPROJECTION = "series/quality/reprojection_px"
+LOG_DROPPED = "series/quality/log_dropped"
+"""Frames dropped from the log so far (the writer fell behind; the pipeline ran them): 0 when none."""
 STAGE_MS = "series/stage_ms"
 """Parent of one series per pipeline stage (``series/stage_ms/<stage>``) plus ``total``."""
 
@@ -107,6 +109,9 @@ RAW_FRAME = "raw/frame"
 ground truth: JSON), ``calibration`` and ``rects`` (JSON), ``image_png`` (the image region) and
 ``depth_zlib`` with ``depth_encoding`` (the depth region, ``log.encode_depth``). Format 2 held
 the whole depth as planes ``depth_plane0..`` with ``depth_width``, ``depth_height``."""
+RAW_DROPPED = "raw/dropped"
+"""``seqs``: the frames the live loop ran but did not log (the writer was behind), at the next
+logged frame; a replay skips them instead of waiting for a frame that never comes."""
 DEPTH_ENCODING = "float32-halves"
 """How format 2 stored the depth: its low and its high 16 bits as two uint16 planes."""
 DEPTH_PLANES = {"float32-halves": 2, "float32-byte-planes": 4}

@@ -128,6 +128,7 @@ class Recording:
         self.incomplete = 0
         self.skipped = []
         next_seq = 0
+        dropped = self.dropped()  # frames the live loop ran but did not log: no gap to wait at
         for path, seq, value in self._rows(["/" + p for p in _RAW]):
             got = pending.setdefault(seq, {})
             got[path] = value
@@ -135,8 +136,9 @@ class Recording:
                 ready[seq] = pending.pop(seq)
             if len(ready) > _HELD_FRAMES:  # a frame lost mid-file: do not hold the rest of the file in memory
                 next_seq = min(ready)
-            while next_seq in ready:
-                yield from self._rebuilt(next_seq, ready.pop(next_seq))
+            while next_seq in ready or next_seq in dropped:
+                if next_seq in ready:
+                    yield from self._rebuilt(next_seq, ready.pop(next_seq))
                 next_seq += 1
         for seq in [s for s, got in pending.items() if _regions_only(got)]:
             ready[seq] = pending.pop(seq)  # format 3 replays without its context JPEG (a file cut short)
@@ -157,6 +159,13 @@ class Recording:
         except _BAD_VALUE as e:
             self.skipped.append(f"{self.path}: frame {seq}: recorded values do not make a frame "
                                 f"({type(e).__name__}: {' '.join(str(e).split())[:120]})")
+
+    def dropped(self) -> set[int]:
+        """The frames the live session ran but dropped from its log (``paths.RAW_DROPPED``)."""
+        out: set[int] = set()
+        for _, _, seqs in self._rows(["/" + paths.RAW_DROPPED]):
+            out.update(int(s) for s in seqs)
+        return out
 
     def require_frames(self) -> None:
         """A one-line error unless the file holds raw inputs (a frame's metadata at least)."""
@@ -437,6 +446,12 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
         return
     if path == paths.RAW_FRAME:
         yield from _frame_rows(rb, names, seqs)
+        return
+    if path == paths.RAW_DROPPED:
+        if "seqs" in names:
+            col = rb.column("seqs")
+            for i, seq in enumerate(seqs):
+                yield path, int(seq), col[i].as_py() or []
         return
     if path != paths.RESULT or "TextDocument:text" not in names:
         return

@@ -23,11 +23,29 @@ from urllib.parse import quote
 from .errors import UserError
 from .network import DEFAULT_BIND
 
+WRITE_FOOTER = False
+"""Rerun's file sink keeps every chunk's manifest entry in memory until it writes them as the
+file's footer at the end: measured 66 KB a frame (382 MB after 1,600 frames against 325 MB
+without), the resident-memory growth of long sessions. Without it the file is the same valid
+recording (Rerun's reader and the viewer read it whole, ``ccs-viz replay`` replays it, a cut
+copy still recovers); ``rerun rrd optimize`` adds a footer afterwards for random access."""
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
+"""Rerun's warning on every footer-less file sink, once per session, says what ``WRITE_FOOTER``
+says; read when rerun starts, so set before it is imported (the commands import it lazily)."""
+
 APPLICATION_ID = "ccs-viz"
-ROOM_FRAMES = 10
-"""A session stops when fewer than this many frames (raw size) fit on its file's disk ..."""
+ROOM_FRAMES = 20
+"""A session stops when fewer than this many frames (raw size) fit on its file's disk (what the
+writer's queue and Rerun's may still hold) ..."""
 ROOM_SPARE_BYTES = 16 * 2**20
 """... plus this much for the footer and whatever else writes there."""
+SERVER_MEMORY_LIMIT = "512MiB"
+"""What the gRPC server (``--serve-web``, and the spawned viewer's own) keeps for viewers that
+connect late: past it the oldest data is dropped (static data never), so a session of hours
+holds the last minutes and the process's memory stays bounded. Rerun's default is 1 GiB."""
+VIEWER_MEMORY_LIMIT = "25%"
+"""What the spawned viewer may use of the machine's memory before it drops the oldest data
+(Rerun's default is 75 %: a robot computer has other work to do)."""
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
 
@@ -170,14 +188,14 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         path = Path(opts.save)
         if path.suffix != ".rrd":
             raise UserError(f"{path}: a recording file must end in .rrd")
-        _check_writable(path)
-        sinks.append(rr.FileSink(str(path)))
+        check_writable(path)
+        sinks.append(rr.FileSink(str(path), write_footer=WRITE_FOOTER))
         session.file = path
         session.where.append(f"saving to {path}")
     if opts.spawn:
         if not has_display():
             raise UserError("--spawn needs a display (DISPLAY is not set); use --serve-web or --save FILE.rrd")
-        network.spawn_viewer(bind, opts.grpc_port)  # rr.spawn() cannot choose the address: 0.0.0.0
+        network.spawn_viewer(bind, opts.grpc_port, SERVER_MEMORY_LIMIT, VIEWER_MEMORY_LIMIT)  # rr.spawn() cannot choose the address: 0.0.0.0
         url = f"rerun+http://{network.connect_host(bind)}:{opts.grpc_port}/proxy"
         _check_listening(url)
         sinks.append(rr.GrpcSink(url))
@@ -189,7 +207,7 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
         sinks.append(rr.GrpcSink(opts.connect))
         session.where.append(f"streaming to {opts.connect}")
     if opts.serve_web:
-        sinks.append(rr.GrpcServerSink(bind_ip=bind, port=opts.grpc_port))
+        sinks.append(rr.GrpcServerSink(bind_ip=bind, port=opts.grpc_port, server_memory_limit=SERVER_MEMORY_LIMIT))
         session.serving = True
     if session.file is not None:
         _remove_old(session.file)
@@ -226,7 +244,8 @@ def sink_options(fn: Callable) -> Callable:
         click.option("--serve-web", is_flag=True,
                      help="Serve the Rerun web viewer (for a headless robot computer) on --bind's address, "
                           "127.0.0.1 by default: reach it from another machine with an SSH tunnel "
-                          "(ssh -L 9090:localhost:9090 -L 9876:localhost:9876 robot) or --bind."),
+                          "(ssh -L 9090:localhost:9090 -L 9876:localhost:9876 robot) or --bind; it keeps "
+                          f"the last {SERVER_MEMORY_LIMIT} of the session for late viewers."),
         click.option("--connect", metavar="URL", default=None,
                      help="Stream to a running viewer, e.g. rerun+http://HOST:9876/proxy."),
         click.option("--web-port", type=int, default=DEFAULT_WEB_PORT, show_default=True,
@@ -247,7 +266,7 @@ def options_from(spawn: bool, save: Path | None, serve_web: bool, connect: str |
     return SinkOptions(spawn, save, serve_web, connect, web_port, grpc_port, bind)
 
 
-def _check_writable(path: Path) -> None:
+def check_writable(path: Path) -> None:
     """A one-line error now, rather than from Rerun later, when the recording cannot be written.
 
     Creates a nameless file in the folder to find out, not the recording itself: Rerun's file

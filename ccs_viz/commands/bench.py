@@ -16,6 +16,10 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "handeye": ("ccs_viz.bench.handeye", "bench_handeye",
                 "Hand-eye calibration and the socket in the base frame on simulated robot approaches."),
     "rrd": ("ccs_viz.bench.rrd", "bench_rrd", "Recording bytes per frame, replay frames/s, a 60-frame clip, JPEG vs H.264."),
+    "crash": ("ccs_viz.bench.crash", "bench_crash", "kill -9 recording sessions at random moments; replay the files."),
+    "overhead": ("ccs_viz.bench.overhead", "bench_overhead",
+                 "CPU per frame of live folder --save against run, on the same frames."),
+    "soak": ("ccs_viz.bench.soak", "bench_soak", "A long live session: resident memory and fps over time."),
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
     "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
 }
