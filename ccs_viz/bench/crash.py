@@ -13,6 +13,8 @@ must be the one that was played.
 
 from __future__ import annotations
 
+from typing import Any
+
 import os
 import random
 import signal
@@ -130,10 +132,20 @@ def run_trial(out: Path, kill_after_s: float, *, distinct: int, rate: float, see
     from .frames import render
 
     pool = render(distinct, seed) if frames else []
-    corrupt = [s for s, f in frames.items() if not (f.image == pool[s % distinct].image).all()]
+    corrupt = [s for s, f in frames.items() if not _intact(f, pool[s % distinct])]
     missing = sorted(required - set(frames) - dropped)
     return Trial(kill_after_s, len(finished), len(required), len(frames), len(dropped & set(finished)), missing,
                  corrupt)
+
+
+def _intact(replayed: Any, rendered: Any) -> bool:
+    """The replayed frame's exact pixels equal the rendered frame's: the whole image (``--raw
+    full``, format 2) or the region the recording keeps exactly (format 3's ``stored.image``)."""
+    region = getattr(replayed.stored, "image", None)
+    if region is None:
+        return bool((replayed.image == rendered.image).all())
+    x1, y1, x2, y2 = (int(v) for v in (region.x1, region.y1, region.x2, region.y2))
+    return bool((replayed.image[y1:y2, x1:x2] == rendered.image[y1:y2, x1:x2]).all())
 
 
 @click.command("crash")
