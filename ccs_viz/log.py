@@ -84,10 +84,7 @@ def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
               cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region", tracker: dict | None = None) -> None:
     """Everything for one frame: raw inputs (``raw``: one of ``RAW_MODES``; ``tracker``: the
     tracker's state before the frame, ``Tracker.snapshot``), then every view of the trace.
-    Safe from any thread: it only reads its arguments. A stream that ``discards`` (a replay
-    whose results alone count) is handed nothing, so nothing is encoded for it."""
-    if getattr(rec, "discards", False):
-        return
+    Safe from any thread: it only reads its arguments."""
     set_time(rec, seq, t_ns)
     log_raw(rec, frame, t_ns, trace, raw, tracker)
     log_trace(rec, frame, trace, cloud)
@@ -695,9 +692,6 @@ def log_track(rec: Any, state: Any) -> None:
     """The tracker's smoothed pose and its 1-σ uncertainty (``ccs_pose.track.TrackState``)."""
     import rerun as rr
 
-    if getattr(rec, "discards", False):
-        return
-
     if state is None or state.R is None:
         rec.log(paths.TRACK, rr.Clear(recursive=True))
         return
@@ -712,9 +706,6 @@ def log_track(rec: Any, state: Any) -> None:
 def log_other(rec: Any, trace: Trace) -> None:
     """A second method's result on the same frame: its ellipses, its pose, its series and status."""
     import rerun as rr
-
-    if getattr(rec, "discards", False):
-        return
 
     fits = [(trace.fits[i], cid) for cid, i in sorted(trace.circles.items())]
     if fits:

@@ -49,21 +49,6 @@ def _short(text: str, n: int = 90) -> str:
     return text if len(text) <= n else text[: n - 3] + "..."
 
 
-class NullRecording:
-    """A recording stream that keeps nothing: ``ccs_viz.log`` skips its encoding for it."""
-
-    discards = True
-
-    def log(self, *args: Any, **kwargs: Any) -> None:
-        pass
-
-    def set_time(self, *args: Any, **kwargs: Any) -> None:
-        pass
-
-    def send_property(self, *args: Any, **kwargs: Any) -> None:
-        pass
-
-
 def recordings_in(folder: Path) -> list[Path]:
     if not folder.is_dir():
         raise UserError(f"{folder}: no such folder")
@@ -86,7 +71,7 @@ def replay_folder(folder: Path, params_for: Callable[[Any], Any], tol: Tolerance
             with open_recording(path) as recording:
                 recording.require_frames()
                 params = params_for(recording.params)
-                stats = record_recording(recording, NullRecording(), params)
+                stats = record_recording(recording, None, params)  # None: nothing logged
                 recorded = recording.results()
                 if recording.truncated_at is not None:
                     row.changes.append(f"cut short at byte {recording.truncated_at}")

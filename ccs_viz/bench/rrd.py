@@ -107,7 +107,6 @@ def _replays(path: Path, params: Any, repeats: int) -> None:
     """Replay frames/s: read + pipeline (nothing logged), and logged to a new file; all must agree."""
     from ..compare import diff_runs
     from ..recorder import record_recording
-    from ..replay_dir import NullRecording
     from ..rrd import open_recording
     from ..sinks import SinkOptions, open_session
 
@@ -120,7 +119,7 @@ def _replays(path: Path, params: Any, repeats: int) -> None:
             read.append(n / (time.perf_counter() - t0))
         with open_recording(path) as rec:
             t0 = time.perf_counter()
-            stats = record_recording(rec, NullRecording(), params)
+            stats = record_recording(rec, None, params)
             bare.append(stats.frames / (time.perf_counter() - t0))
             recorded = rec.results()
         agree &= all(d.agree for d in diff_runs(recorded, stats.results))
@@ -141,12 +140,11 @@ def _replays(path: Path, params: Any, repeats: int) -> None:
 def _pipeline_alone(frames: list[Any], params: Any, repeats: int) -> None:
     """The baseline of the same run: the pipeline (with the tracker) on the frames in memory."""
     from ..recorder import live_items, record
-    from ..replay_dir import NullRecording
 
     fps = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        stats = record(live_items(frames), NullRecording(), params)
+        stats = record(live_items(frames), None, params)
         fps.append(stats.frames / (time.perf_counter() - t0))
     click.echo(f"  the pipeline alone on these frames in memory: {statistics.median(fps):.0f} frames/s "
                f"(median of {repeats}; the replay's ceiling on this machine now)")
