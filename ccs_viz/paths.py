@@ -119,6 +119,9 @@ DEPTH_PLANES = {"float32-halves": 2, "float32-byte-planes": 4}
 
 PROPERTY = "ccs_viz"
 """Recording property (entity ``/__properties/ccs_viz``) carrying marker, version, Params."""
+END_PROPERTY = "ccs_viz_end"
+"""Recording property written when a session closes its file: Rerun's file sink writes no
+footer (``sinks.WRITE_FOOTER``), so a file cut between two messages would read as whole without it."""
 MARKER = "ccs-viz recording"
 FORMAT_VERSION = 3
 """Bumped when the raw-input layout changes, so an old reader refuses a newer file. Format 3:

@@ -281,6 +281,8 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (application {stores[0].application_id!r})")
     rec.properties = _properties(reader)
+    if rec.truncated_at is None and not _has_footer(reader) and not rec.properties.get("closed"):
+        rec.truncated_at = path.stat().st_size  # cut between two messages: whole messages, no end
     if rec.properties.get("marker") != paths.MARKER:
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (no ccs-viz recording properties)")
@@ -334,8 +336,21 @@ def _is_panic(e: BaseException) -> bool:
 
 
 def is_complete(path: Path) -> bool:
-    """Whether Rerun's reader takes the whole file (not cut short); about 0.2 s for 700 MB."""
-    return path.is_file() and _try_reader(path) is not None
+    """Whether the file is whole: Rerun's reader takes it, and it has Rerun's footer (older
+    recordings) or the session's closing property (``paths.END_PROPERTY``): a footer-less file
+    cut between two messages reads without an error."""
+    if not path.is_file():
+        return False
+    reader = _try_reader(path)
+    return reader is not None and (_has_footer(reader) or bool(_properties(reader).get("closed")))
+
+
+def _has_footer(reader: Any) -> bool:
+    try:
+        reader.store()
+    except RuntimeError:
+        return False
+    return True
 
 
 def _chunks(reader: Any) -> Any:
@@ -403,8 +418,12 @@ def _properties(reader: Any) -> dict[str, Any]:
     """The ``ccs_viz`` recording property's values (strings and numbers)."""
     out: dict[str, Any] = {}
     entity = "/__properties/" + paths.PROPERTY
+    end = "/__properties/" + paths.END_PROPERTY
     try:
-        for chunk in _chunks(reader).filter(content=entity):
+        for chunk in _chunks(reader).filter(content=[entity, end]):
+            if chunk.entity_path == end:
+                out["closed"] = True  # the session closed its file (see ``paths.END_PROPERTY``)
+                continue
             rb = chunk.to_record_batch()
             for name in rb.schema.names:
                 if name.startswith("rerun.") or name in ("log_time",):

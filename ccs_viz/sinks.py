@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
+from . import paths
 from .errors import UserError
 from .network import DEFAULT_BIND
 
@@ -86,6 +87,10 @@ class Session:
         completed, and the loss is one line.
         """
         try:
+            if self.file is not None:
+                import rerun as rr
+
+                self.rec.send_property(paths.END_PROPERTY, rr.AnyValues(closed=True))
             self.rec.flush(timeout_sec=30.0)
         except RuntimeError as e:
             self.rec.disconnect()
