@@ -4,7 +4,8 @@ DATASET/
   calibration.json            dict {fx, fy, cx, cy, dist} or list [fx, fy, cx, cy, k1, k2, p1, p2, k3]
   NAME.png | NAME.jpg         left image, BGR
   NAME.txt                    rectangles: 0, 4 (upper) or 8 (upper, lower) integers, any separators
-  NAME_depth.{txt,npy,png}    depth in mm (txt: nan/inf invalid; npy: NaN invalid; png: uint16, 0 invalid)
+  NAME_depth.{txt,npy,png}    optional depth in mm (txt: nan/inf invalid; npy: NaN invalid; png: uint16,
+                              0 invalid); none means a camera without depth (a photograph)
   gt/NAME.json                optional ground truth
 
 Reading a frame raises ``DatasetError`` with a one-line message for a missing or corrupt
@@ -75,8 +76,12 @@ def read_rectangles(path: Path) -> Rectangles:
         raise DatasetError(f"{path}: {e}") from None
 
 
-def read_depth(folder: Path, name: str, shape: tuple[int, int]) -> np.ndarray:
-    """Depth in mm as float32 with NaN for invalid, from whichever encoding exists."""
+def read_depth(folder: Path, name: str, shape: tuple[int, int]) -> np.ndarray | None:
+    """Depth in mm as float32 with NaN for invalid, from whichever encoding exists.
+
+    None when the frame has no depth file: a photograph from a camera without depth runs on
+    the circles' known sizes alone, as a live camera without depth does.
+    """
     for suf in DEPTH_SUFFIXES:
         path = folder / f"{name}{suf}"
         if path.is_file():
@@ -84,7 +89,7 @@ def read_depth(folder: Path, name: str, shape: tuple[int, int]) -> np.ndarray:
             if depth.shape != shape:
                 raise DatasetError(f"{path}: depth is {depth.shape[1]}×{depth.shape[0]}, image is {shape[1]}×{shape[0]}")
             return depth
-    raise DatasetError(f"{folder / name}_depth.txt: depth missing")
+    return None
 
 
 def _decode_depth(path: Path) -> np.ndarray:

@@ -65,7 +65,6 @@ def test_dataset_calibration_list_form(tmp_path):
 @pytest.mark.parametrize("damage,words", [
     (lambda d: (d / "a.png").write_bytes(b"\x89PNG broken"), "not a readable image"),
     (lambda d: (d / "a_depth.npy").write_bytes(b"nope"), "corrupt depth"),
-    (lambda d: (d / "a_depth.npy").unlink(), "depth missing"),
     (lambda d: (d / "a.txt").unlink(), "rectangle file missing"),
     (lambda d: (d / "a.txt").write_text("1 2 3"), "0, 4 or 8 numbers"),
 ])
@@ -76,6 +75,24 @@ def test_dataset_bad_files_are_one_line_errors(folder, damage, words):
     items = dict(iter_frames(folder))
     assert isinstance(items["a"], DatasetError) and words in str(items["a"]) and "\n" not in str(items["a"])
     assert not isinstance(items["b"], DatasetError), "the next frame still reads"
+
+
+def test_a_folder_without_depth_files_runs_without_depth(folder, tmp_path):
+    """A photograph from a camera without depth: no depth file means no depth, and `ccs-viz run` finds the pose."""
+    from click.testing import CliRunner
+
+    from ccs_viz.cli import cli
+
+    for name in ("a", "b"):
+        write_frame(folder, draw_socket(name=name))
+        (folder / f"{name}_depth.npy").unlink()
+    assert read_frame(folder, "a").depth_mm is None
+    out = tmp_path / "res.jsonl"
+    r = CliRunner().invoke(cli, ["run", str(folder), "--out", str(out), "--quiet"])
+    assert r.exit_code == 0, r.output
+    lines = [json.loads(x) for x in out.read_text().splitlines()]
+    assert len(lines) == 2 and not any(x.get("error") for x in lines)
+    assert all(x["status"] == "ok" and x["n_points"] >= 6 and x["pose"] for x in lines), lines[0]
 
 
 def test_dataset_empty_rectangles_mean_nothing_detected(folder):
