@@ -77,10 +77,49 @@ def detect(canvas: Canvas, condition: str, rng: np.random.Generator, jitter_px: 
     return Rectangles(upper=up, lower=_to_rect(lower + jit[4:], canvas.w, canvas.h))
 
 
+def detect_always(canvas: Canvas, rng: np.random.Generator, jitter_px: float) -> Rectangles:
+    """Both boxes on every frame, jittered: a network trained with brightness augmentation,
+    which still fires on a dark socket (what the method is held to: boxes on every frame)."""
+    upper, lower = exact_boxes(canvas)
+    jit = rng.normal(0.0, jitter_px, size=8) if jitter_px > 0 else np.zeros(8)
+    return Rectangles(upper=_to_rect(upper + jit[:4], canvas.w, canvas.h),
+                      lower=_to_rect(lower + jit[4:], canvas.w, canvas.h))
+
+
 def visibility(cnr: float) -> float:
     """0..1: how far the socket's rims stand out of the noise, on the Rose criterion's ramp."""
     lo, hi = ROSE_CNR
     return float(np.clip((cnr - lo) / (hi - lo), 0.0, 1.0))
+
+
+def rim_levels(image: np.ndarray, canvas: Canvas) -> tuple[float, float]:
+    """(face, hole): median gray levels just outside and just inside the rims of circles 1, 2, 10."""
+    pairs = _rim_level_pairs(image, canvas)
+    if not pairs:
+        return 0.0, 0.0
+    return float(np.median([a for a, _ in pairs])), float(np.median([b for _, b in pairs]))
+
+
+def _rim_level_pairs(image: np.ndarray, canvas: Canvas) -> list[tuple[float, float]]:
+    h, w = image.shape[:2]
+    phi = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+    rings = [(cid, k) for cid, ks in ((1, (1.15, 0.75)), (2, (1.15, 0.75)), (10, (1.05, 0.97))) for k in ks]
+    pts = np.concatenate([np.stack([CIRCLES[c].center_mm[0] + k * CIRCLES[c].radius_mm * np.cos(phi),
+                                    CIRCLES[c].center_mm[1] + k * CIRCLES[c].radius_mm * np.sin(phi),
+                                    np.zeros_like(phi)], axis=1) for c, k in rings])
+    uv = np.round(canvas.project(pts)).astype(int).reshape(len(rings), len(phi), 2)  # one projection for all
+    ok = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
+    out = []
+    for j in range(0, len(rings), 2):  # (outside, inside) ring pairs
+        levels = []
+        for r in (j, j + 1):
+            if ok[r].sum() < 16:
+                break
+            bgr = image[uv[r, ok[r], 1], uv[r, ok[r], 0]].astype(np.float64)
+            levels.append(float(np.median(bgr @ np.array([0.114, 0.587, 0.299]))))
+        if len(levels) == 2:
+            out.append((levels[0], levels[1]))
+    return out
 
 
 def rim_cnr(image: np.ndarray, canvas: Canvas, noise_sigma: np.ndarray) -> float:
@@ -92,25 +131,10 @@ def rim_cnr(image: np.ndarray, canvas: Canvas, noise_sigma: np.ndarray) -> float
     display value, from the sensor model). The median over the three rims is returned;
     0 when they are out of the image.
     """
-    h, w = image.shape[:2]
-    phi = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
-    rings = [(cid, k) for cid, ks in ((1, (1.15, 0.75)), (2, (1.15, 0.75)), (10, (1.05, 0.97))) for k in ks]
-    pts = np.concatenate([np.stack([CIRCLES[c].center_mm[0] + k * CIRCLES[c].radius_mm * np.cos(phi),
-                                    CIRCLES[c].center_mm[1] + k * CIRCLES[c].radius_mm * np.sin(phi),
-                                    np.zeros_like(phi)], axis=1) for c, k in rings])
-    uv = np.round(canvas.project(pts)).astype(int).reshape(len(rings), len(phi), 2)  # one projection for all
-    ok = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
     ratios = []
-    for j in range(0, len(rings), 2):  # (outside, inside) ring pairs
-        levels = []
-        for r in (j, j + 1):
-            if ok[r].sum() < 16:
-                break
-            bgr = image[uv[r, ok[r], 1], uv[r, ok[r], 0]].astype(np.float64)
-            levels.append(float(np.median(bgr @ np.array([0.114, 0.587, 0.299]))))
-        if len(levels) == 2:
-            face = int(np.clip(round(levels[0]), 0, 255))
-            ratios.append(abs(levels[0] - levels[1]) / max(float(noise_sigma[face]), 0.25))
+    for outside, inside in _rim_level_pairs(image, canvas):
+        face = int(np.clip(round(outside), 0, 255))
+        ratios.append(abs(outside - inside) / max(float(noise_sigma[face]), 0.25))
     return float(np.median(ratios)) if ratios else 0.0
 
 

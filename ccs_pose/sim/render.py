@@ -14,7 +14,8 @@ from . import socket3d as S
 from .car import N_CARS, car as make_car
 from .config import SceneConfig
 from .depth import stereo_depth
-from .detector import detect, exact_boxes, rim_cnr
+from . import variants as V
+from .detector import detect, detect_always, exact_boxes, rim_cnr, rim_levels
 from .lighting import Shader, sample_lighting
 from .raster import Canvas, inside_convex
 from .scene import SceneDrawer
@@ -41,7 +42,7 @@ def circle_centre_3d(cid: int) -> np.ndarray:
 def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLike = 0,
            config: SceneConfig | None = None, *, name: str = "sim", index: int = 0,
            timestamp_s: float | None = None, timings: dict[str, float] | None = None,
-           car: int | None = None, out: Buffers | None = None) -> Frame:
+           car: int | None = None, out: Buffers | None = None, variant: V.Variant | None = None) -> Frame:
     """Render the CCS Type 1 inlet seen from the pose (socket → camera: X_cam = R X + t, mm).
 
     Everything random (lights, car, noise, jitter, detector outcome) comes from ``seed``,
@@ -51,6 +52,7 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     approach); the seed's own draw still happens, so lights and noise stay as they were.
     ``out``: (H, W, 3) uint8 and (H, W) float32 arrays (shared memory, say) that the image
     and the depth are written into, and that the Frame then holds; the same bytes.
+    ``variant``: the inlet's make and the camera's picture (``variants``); None is the default.
     """
     config = config or SceneConfig()
     R, t = _check_pose(R, t_mm)
@@ -64,25 +66,61 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     lighting = sample_lighting(condition, rng, canvas.cam_pos, R)
     shader = Shader(lighting, canvas.cam_pos)
     exposure = shader.auto_expose(car.paint, S.BLACK_PLASTIC)
-    drawer = SceneDrawer(canvas, shader, car)
+    v = variant or V.Variant()
+    drawer = SceneDrawer(canvas, shader, car, variant=v)
     drawer.draw()
     glare_px = add_glare(canvas, lighting, S.BODY_Z, S.FACE_Z)
     clock.lap("scene")
     roi = drawer.detail_roi()
     image = apply_optics(canvas.image, lighting, roi)
+    if v != V.Variant(family=v.family, boxes_always=v.boxes_always):
+        image = _vary_picture(image, canvas, v)
     clock.lap("optics")
     gain = max(1.0, exposure)
     cnr = rim_cnr(image, canvas, noise_sigma(gain, lighting.gain_noise))
-    image = add_noise(image, gain, lighting.gain_noise, rng, dst=out_image)
+    processed = v.denoise > 0 or v.sharpen > 0 or v.jpeg_quality > 0
+    image = add_noise(image, gain, lighting.gain_noise, rng, dst=None if processed else out_image)
+    if processed:
+        image = V.process(image, v)
+        if out_image is not None:
+            out_image[...] = image
+            image = out_image
     clock.lap("noise")
-    rects = detect(canvas, condition, rng, config.rect_jitter_px, cnr)
+    if v.boxes_always:
+        rects = detect_always(canvas, rng, config.rect_jitter_px)
+    else:
+        rects = detect(canvas, condition, rng, config.rect_jitter_px, cnr)
     clock.lap("rects")
     depth = _depth(canvas, drawer, image, condition, rng, config, out_depth) if config.depth else None
     clock.lap("depth")
     truth = _truth(canvas, drawer, condition, seed, car.index, exposure, gain, glare_px, cnr)
+    if variant is not None:
+        truth.extra["family"] = v.family
+        truth.extra["variant"] = v.to_json()
     clock.lap("truth")
     return Frame(name=name, image=image, depth_mm=depth, intrinsics=intr, rects=rects, index=index,
                  timestamp_s=timestamp_s, truth=truth)
+
+
+def _vary_picture(image: np.ndarray, canvas: Canvas, v: V.Variant) -> np.ndarray:
+    """The Variant's tone, spot, optics and exposure on the optics' image (before the noise)."""
+    if v.tone is not None:
+        face, hole = rim_levels(image, canvas)
+        image = V.tone(image, v, face, hole)
+    if v.spot is not None:
+        x, y, sig_px, peak = v.spot
+        uv = canvas.project(np.array([[x, y, 0.0]]))[0]
+        image = image.copy()
+        V.add_spot(image, (float(uv[0]), float(uv[1])), sig_px, peak)
+    image = V.optics(image, v)
+    if v.exposure != 1.0 or v.target_mean is not None:
+        upper, lower = exact_boxes(canvas)
+        x0, y0 = np.floor(np.minimum(upper[:2], lower[:2])).astype(int)
+        x1, y1 = np.ceil(np.maximum(upper[2:], lower[2:])).astype(int)
+        mask = np.zeros(image.shape[:2], bool)
+        mask[max(0, y0):max(0, y1), max(0, x0):max(0, x1)] = True
+        image = V.expose(image, v, mask)
+    return image
 
 
 def _depth(canvas: Canvas, drawer: SceneDrawer, image: np.ndarray, condition: str, rng: np.random.Generator,
@@ -183,9 +221,10 @@ def _visible(canvas: Canvas, drawer: SceneDrawer, c3s: np.ndarray) -> list[bool]
     for k, cid in enumerate(CIRCLE_IDS):
         if cid in (3, 4) and out[k]:
             bore = CIRCLES[cid - 2]
-            ring = np.stack([bore.center_mm[0] + (bore.radius_mm - S.CHAMFER_MM) * np.cos(phi),
-                             bore.center_mm[1] + (bore.radius_mm - S.CHAMFER_MM) * np.sin(phi),
-                             np.full_like(phi, S.CHAMFER_MM)], axis=1)
+            rho = drawer.v.chamfer_mm
+            ring = np.stack([bore.center_mm[0] + (bore.radius_mm - rho) * np.cos(phi),
+                             bore.center_mm[1] + (bore.radius_mm - rho) * np.sin(phi),
+                             np.full_like(phi, rho)], axis=1)
             out[k] = bool(inside_convex(canvas.project(ring), uv[k]).all())
     return out
 

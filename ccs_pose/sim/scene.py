@@ -25,6 +25,7 @@ from . import socket3d as S
 from .car import Car, reflection_texture
 from .lighting import Shader
 from .raster import Canvas, clip_convex, clip_convex_many, clip_near, convex_hull
+from .variants import Variant
 
 Z_AXIS_OUT = np.array([0.0, 0.0, -1.0])
 """Normal of every face-parallel surface: towards the camera side (−z)."""
@@ -172,8 +173,11 @@ def _area(xy: np.ndarray) -> float:
 class SceneDrawer:
     """Draws one frame's scene into a ``Canvas`` with a ``Shader``."""
 
-    def __init__(self, canvas: Canvas, shader: Shader, car: Car, n_facets: int = 24) -> None:
+    def __init__(self, canvas: Canvas, shader: Shader, car: Car, n_facets: int = 24,
+                 variant: Variant | None = None) -> None:
         self.c = canvas
+        self.v = variant or Variant()
+        """The inlet's make: chamfers, sleeve tolerances, housing flange, plastic."""
         self.sh = shader
         self.car = car
         self.n = n_facets
@@ -486,7 +490,7 @@ class SceneDrawer:
         for b in range(bands):
             # shade the band now and paint runs of facets whose colours differ by at most three
             # levels (below the sensor noise) as one non-convex, simple polygon: a fraction of the fills
-            cols = self.sh.shade(S.BLACK_PLASTIC, normals[b], cents[b], 0.9)
+            cols = self.sh.shade(self.v.plastic, normals[b], cents[b], 0.9)
             self._queue_runs(rings, b * (n + 1), (b + 1) * (n + 1), _colour_runs(cols, 3.0), normals[b], cents[b],
                              (cx, cy, zcs[b]))
 
@@ -510,7 +514,7 @@ class SceneDrawer:
         for (i0, _, col), end in zip(runs, ends):
             self._shaded[len(self._polys)] = col
             self._polys.append(pts[start:end])
-            self._mats.append(S.BLACK_PLASTIC)
+            self._mats.append(self.v.plastic)
             self._rows.append((normals[i0], cents[i0], 0.9, None, Z_AXIS_OUT, label_point, 1))
             start = end
 
@@ -615,32 +619,33 @@ class SceneDrawer:
         self.flat(xy, S.POCKET_FLOOR_Z, S.POCKET, ao=0.7, clip=clip, spec=False)
 
     def flange(self) -> None:
-        xy = S.rounded_rect_xy(*S.FLANGE_CENTRE, *S.FLANGE_HALF, S.FLANGE_CORNER)
-        self.flat(xy, S.FLANGE_Z, S.BLACK_PLASTIC, ao=0.8, clip=self.pocket_px, spec=False)
-        for sx, sy in S.SCREWS:
+        h = self.v.housing
+        xy = S.rounded_rect_xy(*S.FLANGE_CENTRE, *h.flange_half, h.flange_corner)
+        self.flat(xy, h.flange_z, self.v.plastic, ao=0.8, clip=self.pocket_px, spec=False)
+        for sx, sy in h.screws:
             head = S.circle_xy(sx, sy, S.SCREW_RADIUS, 8)
-            self.flat(head, S.FLANGE_Z - 1.2, S.SCREW, ao=0.9)
+            self.flat(head, h.flange_z - 1.2, S.SCREW, ao=0.9)
             hexa = S.circle_xy(sx, sy, 1.2, 6)
-            self.flat(hexa, S.FLANGE_Z - 1.2, S.MATTE_PLASTIC, ao=0.3)
+            self.flat(hexa, h.flange_z - 1.2, S.MATTE_PLASTIC, ao=0.3)
 
     def inlet_body(self) -> None:
         xy = S.web_outline_xy()
-        self.prism_sides(xy, S.WEB_Z, S.FLANGE_Z, S.BLACK_PLASTIC, outward=True, ao=0.8)
-        self.flat(xy, S.WEB_Z, S.BLACK_PLASTIC, ao=0.9, spec=False)
+        self.prism_sides(xy, S.WEB_Z, self.v.housing.flange_z, self.v.plastic, outward=True, ao=0.8)
+        self.flat(xy, S.WEB_Z, self.v.plastic, ao=0.9, spec=False)
 
     def latch(self) -> None:
         x1, x2, y1, y2, zf = S.LATCH
         xy = np.array([[x1, y1], [x2, y1], [x2, y2], [x1, y2]])
-        self.prism_sides(xy, zf, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
-        self.flat(xy, zf, S.BLACK_PLASTIC, ao=1.0, spec=False)
+        self.prism_sides(xy, zf, S.WEB_Z, self.v.plastic, outward=True, ao=0.9)
+        self.flat(xy, zf, self.v.plastic, ao=1.0, spec=False)
 
     # ================================================================== the inlet's two parts
     def dc_part(self) -> None:
         c1, c2 = S.dc_centres()
         r_boss = CIRCLES[1].radius_mm + S.DC_BOSS_MARGIN
         boss = S.stadium_xy(c1, c2, r_boss, 12)
-        self.prism_sides(boss, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
-        self.flat(boss, S.FACE_Z, S.BLACK_PLASTIC, spec=False)
+        self.prism_sides(boss, S.FACE_Z, S.WEB_Z, self.v.plastic, outward=True, ao=0.9)
+        self.flat(boss, S.FACE_Z, self.v.plastic, spec=False)
         for cid, pin_id in ((1, 3), (2, 4)):
             cx, cy = CIRCLES[cid].center_mm
             r_pin = CIRCLES[pin_id].radius_mm
@@ -649,39 +654,40 @@ class SceneDrawer:
                 self.pin(cx, cy, r_pin, S.DC_PIN_TIP_Z, S.DC_BORE_DEPTH, S.METAL, clip, 16,
                          cap=(S.DC_CAP_RADIUS, S.DC_CAP_Z, S.CAP_PLASTIC))
 
-            self.bore(cx, cy, CIRCLES[cid].radius_mm, S.CHAMFER_MM, S.DC_BORE_DEPTH, S.MATTE_PLASTIC,
+            self.bore(cx, cy, CIRCLES[cid].radius_mm, self.v.chamfer_mm, S.DC_BORE_DEPTH, S.MATTE_PLASTIC,
                       S.MATTE_PLASTIC, self.n, contents)
 
     def j1772_part(self) -> None:
         sx, sy = S.shroud_centre()
         ring = S.circle_xy(sx, sy, S.SHROUD_RING_OUTER, self.n)
-        self.prism_sides(ring, S.FACE_Z, S.WEB_Z, S.BLACK_PLASTIC, outward=True, ao=0.9)
-        self.flat(ring, S.FACE_Z, S.BLACK_PLASTIC, spec=False)
+        self.prism_sides(ring, S.FACE_Z, S.WEB_Z, self.v.plastic, outward=True, ao=0.9)
+        self.flat(ring, S.FACE_Z, self.v.plastic, spec=False)
         order = sorted(S.sleeve_ids(), key=lambda i: -np.linalg.norm(
             self.c.cam_pos - np.array([*CIRCLES[i].center_mm, 0.5 * S.SHROUD_DEPTH])))
 
         def sleeve_sides(clip):
             for i in order:
                 x, y = CIRCLES[i].center_mm
-                tube = S.circle_xy(x, y, S.sleeve_outer_radius(i), 10)
-                self.prism_sides(tube, S.FACE_Z, S.SHROUD_DEPTH, S.BLACK_PLASTIC, outward=True, ao=0.6, clip=clip,
+                tube = S.circle_xy(x, y, S.sleeve_outer_radius(i) + self.v.sleeve_delta(i), 10)
+                self.prism_sides(tube, S.FACE_Z, S.SHROUD_DEPTH, self.v.plastic, outward=True, ao=0.6, clip=clip,
                                  exact_planes=False)
 
         def sleeve_tops(_clip):
             for i in order:
                 self.sleeve_top(i)
 
-        self.bore(sx, sy, CIRCLES[10].radius_mm, S.CHAMFER_MM, S.SHROUD_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC,
+        self.bore(sx, sy, CIRCLES[10].radius_mm, self.v.chamfer_mm, S.SHROUD_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC,
                   self.n + 8, sleeve_sides, after_chamfer=sleeve_tops)
 
     def sleeve_top(self, cid: int) -> None:
         circ = CIRCLES[cid]
         x, y = circ.center_mm
-        self.flat(S.circle_xy(x, y, S.sleeve_outer_radius(cid), 20), S.FACE_Z, S.BLACK_PLASTIC, spec=False)
-        r_hole = circ.radius_mm
+        self.flat(S.circle_xy(x, y, S.sleeve_outer_radius(cid) + self.v.sleeve_delta(cid), 20), S.FACE_Z,
+                  self.v.plastic, spec=False)
+        r_hole = circ.radius_mm + self.v.sleeve_delta(cid)
         r_pin = S.SLEEVE_PIN_RADIUS[circ.size]
 
         def contents(clip):
             self.pin(x, y, r_pin, S.SLEEVE_PIN_TIP_Z, S.SLEEVE_HOLE_DEPTH, S.METAL, clip, 8)
 
-        self.bore(x, y, r_hole, S.SLEEVE_RIM_MM, S.SLEEVE_HOLE_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC, 12, contents)
+        self.bore(x, y, r_hole, self.v.sleeve_rim_mm, S.SLEEVE_HOLE_DEPTH, S.MATTE_PLASTIC, S.MATTE_PLASTIC, 12, contents)

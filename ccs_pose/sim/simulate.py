@@ -11,6 +11,7 @@ import numpy as np
 from ..dataset import write_calibration, write_frame
 from .config import SceneConfig
 from .render import render
+from .variants import draw_variant
 from .trajectory import approach, random_poses, thesis_protocol
 
 DATASET_TRAJECTORIES = ("random", "protocol", "approach")
@@ -19,13 +20,17 @@ DATASET_TRAJECTORIES = ("random", "protocol", "approach")
 def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, conditions: Sequence[str] | None = None,
                      distance_mm: Sequence[float] | None = None, max_angle_deg: float | None = None,
                      config: SceneConfig | None = None, trajectory: str = "random", depth_format: str = "npy",
-                     progress: Callable[[int, int], None] | None = None) -> list[str]:
+                     progress: Callable[[int, int], None] | None = None, families: Sequence[str] | None = None,
+                     boxes_always: bool = False) -> list[str]:
     """Render ``frames`` frames into ``out_dir`` (DATASET.md layout plus ``gt/NAME.json``).
 
     Frame i uses the condition ``conditions[i % len(conditions)]`` and the seed
     ``[seed, i]``, so any frame can be re-rendered alone. Poses: ``random`` within
     the distance and angle ranges, ``protocol`` the thesis's 36 poses (cycled), or
-    ``approach`` robot approaches of 60 frames. Returns the frame names.
+    ``approach`` robot approaches of 60 frames. ``families``: variation families
+    (``variants.FAMILIES``), frame i of the ``(i // len(conditions)) mod len(families)``-th, so
+    every family sees every condition; each frame's draw is seeded by ``[seed, i, 0xFA]``.
+    ``boxes_always``: detector boxes on every frame. Returns the frame names.
     """
     if frames < 0:
         raise ValueError(f"frames must be >= 0, got {frames}")
@@ -42,6 +47,10 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
     if max_angle_deg is not None:
         changes["max_angle_deg"] = float(max_angle_deg)
     cfg = dataclasses.replace(cfg, **changes) if changes else cfg
+    fams = tuple(families) if families else None
+    if fams or boxes_always:
+        for f in fams or ("default",):
+            draw_variant(f, np.random.default_rng(0))  # an unknown name fails before any frame is written
     poses = _poses(trajectory, frames, seed, cfg)
     out = Path(out_dir)
     write_calibration(out, cfg.intrinsics)
@@ -50,7 +59,11 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
     for i, (R, t) in enumerate(poses):
         name = f"{i:0{width}d}"
         cond = cfg.conditions[i % len(cfg.conditions)]
-        write_frame(out, render(R, t, cond, [seed, i], cfg, name=name, index=i), depth_format)
+        variant = None
+        if fams or boxes_always:
+            fam = fams[(i // len(cfg.conditions)) % len(fams)] if fams else "default"
+            variant = draw_variant(fam, np.random.default_rng([seed, i, 0xFA]), boxes_always)
+        write_frame(out, render(R, t, cond, [seed, i], cfg, name=name, index=i, variant=variant), depth_format)
         names.append(name)
         if progress is not None:
             progress(i + 1, frames)

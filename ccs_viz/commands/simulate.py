@@ -46,10 +46,17 @@ def parse_range(text: str) -> tuple[float, float]:
               show_default=True, help="random poses, the thesis's 36 protocol poses, or robot approaches.")
 @click.option("--depth-format", type=click.Choice(["npy", "txt", "png"]), default="npy", show_default=True)
 @click.option("--jitter", type=float, default=None, help="Detector rectangle jitter in px (default 2).")
+@click.option("--family", "families", multiple=True, metavar="NAME",
+              help="Variation family (repeatable; a+b composes): frames cycle through them, each family "
+                   "through every condition. Known: default, chamfer0, chamfer1, chamfer2, tolerance, housing, "
+                   "material, exposure, dark, processing, real.")
+@click.option("--boxes", type=click.Choice(["network", "always"]), default="network", show_default=True,
+              help="network: the emulated detector misses dark sockets; always: both boxes on every frame.")
 @click.option("--force", is_flag=True, help="Write into OUT even if it already holds a dataset.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def simulate(out: Path, n: int, seed: int, conditions: str, distance: str, angles: float, trajectory: str,
-             depth_format: str, jitter: float | None, force: bool, quiet: bool) -> None:
+             depth_format: str, jitter: float | None, families: tuple[str, ...], boxes: str, force: bool,
+             quiet: bool) -> None:
     """Render simulated CCS Type 1 scenes with ground truth into the dataset folder OUT."""
     from ccs_pose.sim import SceneConfig, simulate_dataset
 
@@ -63,6 +70,12 @@ def simulate(out: Path, n: int, seed: int, conditions: str, distance: str, angle
                           **({} if jitter is None else {"rect_jitter_px": jitter}))
     except ValueError as e:
         raise UserError(str(e)) from None
+    from ccs_pose.sim.variants import FAMILIES
+
+    for fam in families:
+        bad = [f for f in fam.split("+") if f not in FAMILIES]
+        if bad:
+            raise UserError(f"unknown family {bad[0]!r}; known: {', '.join(FAMILIES)}")
     t0 = time.perf_counter()
     done = [0]
 
@@ -73,7 +86,8 @@ def simulate(out: Path, n: int, seed: int, conditions: str, distance: str, angle
     with click.progressbar(length=n, label="rendering", file=None if not quiet else _Null()) as bar:
         try:
             names = simulate_dataset(out, n, seed, config=cfg, trajectory=trajectory, depth_format=depth_format,
-                                     progress=progress)
+                                     progress=progress, families=families or None,
+                                     boxes_always=boxes == "always")
         except OSError as e:
             raise UserError(_write_failed(out, done[0], e)) from None
         except ValueError as e:
