@@ -84,3 +84,72 @@ def circle_points_mm(circle_id: int, n: int = 64) -> np.ndarray:
         [c.center_mm[0] + c.radius_mm * np.cos(phi), c.center_mm[1] + c.radius_mm * np.sin(phi), np.zeros(n)],
         axis=1,
     )
+
+
+# ----------------------------------------------------------------------------- the inlet's depths
+# Where each number comes from. The standards that fix a CCS Type 1 inlet's dimensions are
+# SAE J1772 (the AC part: shroud, five sleeves) and IEC 62196-3:2022, configuration FF
+# ("Combo 1": the DC part); their standard sheets are not public and were not consulted, so
+# no number below is quoted from them. The circles' positions and radii are the thesis's
+# (its Figure 4.20 and its size ratios: measured by the thesis on a real inlet, see the
+# reference SOCKET.md). Everything else is ASSUMED: plausible values for a production inlet,
+# which the simulator renders and the pipeline never relies on as exact (the rims' edge depth
+# is estimated per frame: ``rim_depth``). Replace an assumed value by a measured one by
+# measuring a real inlet with callipers and a depth gauge; the tolerances say how far the
+# simulator varies it (``sim.variants``, family ``tolerance``).
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One dimension of the inlet: nominal value, ± tolerance the simulator varies, its source."""
+
+    mm: float
+    tolerance_mm: float
+    source: str
+
+
+THESIS = "thesis (Fig. 4.20 and size ratios; measured by the thesis on a real inlet)"
+ASSUMED = "assumed (no public standard sheet consulted; plausible for a moulded inlet)"
+
+DIMENSIONS: dict[str, Dimension] = {
+    "large_radius": Dimension(LARGE_RADIUS_MM, 0.2, THESIS),
+    "rim_chamfer": Dimension(0.6, 0.6, ASSUMED + "; rounded rim of the DC bores and the shroud, 0–2 mm on real makes"),
+    "sleeve_rim_chamfer": Dimension(0.3, 0.3, ASSUMED + "; rounded rim of the five sleeve holes"),
+    "sleeve_hole_radius": Dimension(0.0, 0.2, ASSUMED + "; deviation of a sleeve hole from the thesis's radius"),
+    "dc_bore_depth": Dimension(20.0, 2.0, ASSUMED),
+    "dc_pin_tip_depth": Dimension(5.0, 1.0, ASSUMED + "; tips of the DC pins below the face (circles 3, 4)"),
+    "shroud_depth": Dimension(15.0, 2.0, ASSUMED + "; J1772 shroud bore"),
+    "shroud_ring_outer_radius": Dimension(19.0, 0.5, ASSUMED + "; outside of the raised J1772 ring"),
+    "dc_boss_margin": Dimension(3.2, 0.5, ASSUMED + "; DC boss face beyond the bores' rims"),
+    "flange_depth": Dimension(8.0, 4.0, ASSUMED + "; housing flange behind the face, varies by make"),
+}
+"""Every dimension of the inlet beyond the circles' centres, with its tolerance and source."""
+
+RIM_CHAMFER_MM = DIMENSIONS["rim_chamfer"].mm
+PIN_TIP_DEPTH_MM = DIMENSIONS["dc_pin_tip_depth"].mm
+SHROUD_RING_OUTER_MM = DIMENSIONS["shroud_ring_outer_radius"].mm
+DC_BOSS_MARGIN_MM = DIMENSIONS["dc_boss_margin"].mm
+
+
+def _face_clear_points() -> np.ndarray:
+    """Points on the face (z = 0) clear of every bore, rounded rim and the latch by ≥ 1.2 mm.
+
+    The J1772 ring's top between the shroud's rim (15.7 mm) and the ring's outside (19 mm),
+    at 16.9–17.8 mm, without the top where the latch stands. Depth maps smear across an
+    edge, so the points keep their distance from every one. (The DC boss's face round the
+    bores is flat too, but only 3.2 mm wide beside 20 mm deep bores: on the simulator's
+    depth it doubled the error of the face's distance, so it is left out.)
+    """
+    pts = []
+    sx, sy = CIRCLES[10].center_mm
+    for r in (16.9, 17.35, 17.8):
+        for a in np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False):
+            x, y = sx + r * np.cos(a), sy + r * np.sin(a)
+            if abs(x) < 6.5 and y < sy:  # the latch on top of the ring
+                continue
+            pts.append((x, y, 0.0))
+    return np.array(pts, dtype=np.float64)
+
+
+FACE_CLEAR_POINTS_MM: np.ndarray = _face_clear_points()
+"""(n, 3) socket-frame points on the flat face, for measuring the face's depth in a depth map."""
