@@ -53,6 +53,7 @@ from .params import Params
 from .pipeline import _timed, crop_and_stages
 from .pose import gauss_newton, make_pose, pose_covariance, refine_lm, reprojection, solve_ippe
 from .preprocess import CropError, check_rectangles, contours
+from .rim_depth import correct_distance
 
 _MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
 # Face points for the depth check: the top of the J1772 ring, between its bore and its outside.
@@ -458,6 +459,9 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
     cov = pose_covariance(tr.image_points, tr.object_points, intr, rvec, tvec)
     if p.fuse_depth_plane and frame.depth_mm is not None:
         rvec, tvec, cov = _fuse_plane(tr, frame, p, rvec, tvec, cov)
+    if p.rim_depth_from_depth and frame.depth_mm is not None:  # the rims' edge depth, measured (rim_depth.py)
+        tvec = correct_distance(tr.notes, tr.object_points, frame.depth_mm, intr, R_from_rvec(rvec), tvec,
+                                np.isclose(tr.object_points[:, 2], p.rim_depth_mm))
     tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, intr, cov)
     tr.notes["ippe"] = [{"rvec": s[0].tolist(), "t_mm": s[1].tolist(), "rms_px": s[2]} for s in sols]
     tr.notes["sigma"] = {"t_mm": np.sqrt(np.diag(cov)[3:]).tolist(),
