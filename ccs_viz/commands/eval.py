@@ -213,13 +213,19 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
               help="Drop every frame's lower (DC) box first: the detector's one-rectangle case.")
 @click.option("--no-depth", is_flag=True,
               help="Drop every frame's depth first: a camera without depth (the distance from the circles' sizes).")
+@click.option("--by", "axes", multiple=True, type=click.Choice(["cnr", "family"]),
+              help="Also a table along the truth's rim CNR or variation family (repeatable); with --out, "
+                   "cnr also writes by_cnr.png (>= 6 centres and gross against CNR).")
+@click.option("--tuned-on", "tuned_on", default="", metavar="FAMILIES",
+              help="Comma-separated families the parameters were tuned on: adds the leave-one-family-out "
+                   "table (each family against the rest, and all the never-tuned-on families together).")
 @click.option("--no-thesis", is_flag=True, help="Leave out the thesis's published numbers.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str, ...], compare_methods: bool,
              params_file: Path | None, overrides: tuple[str, ...], json_path: Path | None, out_dir: Path | None,
              rrd: Path | None, min_centres: int, led: tuple[str, ...], tolerance_px: float, tolerance_radius: float,
-             names_file: Path | None, detected_only: bool, upper_only: bool, no_depth: bool, no_thesis: bool,
-             quiet: bool) -> None:
+             names_file: Path | None, detected_only: bool, upper_only: bool, no_depth: bool,
+             axes: tuple[str, ...], tuned_on: str, no_thesis: bool, quiet: bool) -> None:
     """Score results on DATASET against DATASET/gt, as the thesis's chapter 5."""
     from ..report import format_evaluation
 
@@ -232,7 +238,31 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
                                Tolerance(tolerance_px, tolerance_radius), quiet, detected_only,
                                read_names(names_file) if names_file else None, upper_only, no_depth)
     table = format_evaluation(evaluations, show_thesis=not no_thesis)
+    tuned = [f.strip() for f in tuned_on.split(",") if f.strip()]
+    if axes or tuned:
+        table += "\n" + _axis_tables(dataset, evaluations, axes, tuned, out_dir)
     click.echo(f"{dataset}: {evaluations[0].overall.n_frames} frames with ground truth")
     click.echo(table)
     for p in write_outputs(dataset, evaluations, table, json_path, out_dir, rrd):
         click.echo(f"wrote {p}")
+
+
+def _axis_tables(dataset: Path, evaluations: list[Evaluation], axes: Sequence[str], tuned: Sequence[str],
+                 out_dir: Path | None) -> str:
+    """The --by tables and the leave-one-family-out table (and by_cnr.png into OUT)."""
+    from .. import axes as A
+
+    try:
+        truths = load_truths(dataset)
+    except DatasetError as e:
+        raise UserError(str(e)) from None
+    parts = [A.axis_table(evaluations, truths, a) for a in dict.fromkeys(axes)]
+    if tuned:
+        parts.append(A.holdout_table(evaluations, truths, tuned))
+    if "cnr" in axes and out_dir is not None:
+        img = A.cnr_figure(evaluations, truths)
+        if img is not None:
+            from ..plots import save_png
+
+            click.echo(f"wrote {save_png(out_dir / 'by_cnr.png', img)}")
+    return "\n".join(parts)
