@@ -1,0 +1,118 @@
+"""The image the rims' edges are measured on, adapted to how far the crop's contrast stands out of its noise.
+
+A dark frame's crop is a few gray levels of contrast under a sensor noise of several (the
+gain is high): each pixel's contrast-to-noise ratio is well below 1, yet a person still
+sees a bore, because the eye integrates over its area. The edge measurement integrates
+along rays, but only over the few pixels its fixed 1 px smoothing spans, and its contrast
+threshold is in gray levels: in the dark every edge falls under it.
+
+So the crop's noise σ is estimated (Immerkær's Laplacian estimator, robust to the image's
+structure) and its contrast (the spread of the heavily smoothed crop); from their ratio a
+smoothing σ is chosen, growing as the contrast sinks into the noise (a circle's centre is
+unbiased by symmetric smoothing; its edges only soften), and the smoothed crop is scaled so
+that the edge threshold stands at a fixed multiple of the gradient noise left after it.
+A crop whose contrast stands clear of its noise (every well-lit frame) is measured exactly
+as before: 1 px smoothing, no gain.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+BASE_SIGMA_PX = 1.0
+"""The smoothing of a clean crop (what the edge measurement has always used)."""
+MAX_SIGMA_PX = 5.0
+"""The most smoothing: a sleeve hole at 450 mm is about 5 px in radius."""
+CLEAN_CNR = 6.0
+"""Crop contrast-to-noise ratio from which the crop is clean (no extra smoothing, no gain)."""
+EDGE_CONTRAST = 3.0
+"""The edge measurement's threshold (gray levels per px) that the gain is matched to."""
+THRESHOLD_SIGMAS = 3.5
+"""The threshold, in units of the gradient noise left after smoothing."""
+
+_LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+
+
+def noise_sigma(gray: np.ndarray) -> float:
+    """Immerkær (1996): σ of additive noise from the mean |Laplacian-difference| (gray levels)."""
+    h, w = gray.shape[:2]
+    if h < 3 or w < 3:
+        return 0.0
+    r = cv2.filter2D(gray.astype(np.float32), -1, _LAPLACE)[1:-1, 1:-1]
+    return float(math.sqrt(math.pi / 2.0) * float(np.abs(r).mean()) / 6.0)
+
+
+def crop_contrast(gray: np.ndarray) -> float:
+    """Spread (90th − 10th percentile) of the crop smoothed by 3 px: face against holes."""
+    b = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), 3.0)[::2, ::2]
+    lo, hi = np.percentile(b, (10.0, 90.0))
+    return float(hi - lo)
+
+
+def smoothing_for(cnr: float) -> float:
+    """Smoothing σ (px) for a crop of this contrast-to-noise ratio: 1 px when clean, growing
+    as √(CLEAN_CNR / cnr) below (the noise on an edge falls as the smoothing area grows)."""
+    if not cnr < CLEAN_CNR:
+        return BASE_SIGMA_PX
+    return float(min(MAX_SIGMA_PX, BASE_SIGMA_PX * math.sqrt(CLEAN_CNR / max(cnr, 1e-3))))
+
+
+def edge_image(gray: np.ndarray, notes: dict | None = None) -> np.ndarray:
+    """The float32 crop the edges are measured on (see the module); ``notes["darkness"]`` says what was done."""
+    g = gray.astype(np.float32)
+    sigma_n = noise_sigma(gray)
+    contrast = crop_contrast(gray)
+    cnr = contrast / max(sigma_n, 0.05)
+    s = smoothing_for(cnr)
+    out = cv2.GaussianBlur(g, (0, 0), s)
+    gain = 1.0
+    if s > BASE_SIGMA_PX:
+        # gradient noise after smoothing: the central difference of Gaussian-smoothed white noise
+        sigma_grad = sigma_n / (2.0 * math.sqrt(2.0 * math.pi) * s * s) * math.sqrt(2.0)
+        gain = max(1.0, EDGE_CONTRAST / (THRESHOLD_SIGMAS * max(sigma_grad, 1e-6)))
+        out *= np.float32(gain)
+    if notes is not None:
+        notes["darkness"] = {"noise_sigma": round(sigma_n, 2), "contrast": round(contrast, 1),
+                             "cnr": round(cnr, 2), "smoothing_px": round(s, 2), "gain": round(gain, 2)}
+    return out
+
+
+SIZE_TOLERANCE = 0.25
+"""How far a measured circle's size may differ from the predicted one's (a fraction), clean crops."""
+DARK_SIZE_TOLERANCE = 0.4
+"""... on a smoothed dark crop: there the lit chamfers and the face's shading next to a rim
+sink into the noise, and the strongest gradient left lies further inside the rim (on the
+simulator's dark frames 0.71–0.77 of the predicted size, against 0.89–0.93 when lit)."""
+
+
+def size_tolerance(notes: dict) -> float:
+    """The size tolerance for the crop ``edge_image`` described in ``notes``."""
+    d = notes.get("darkness")
+    smoothed = isinstance(d, dict) and d.get("smoothing_px", BASE_SIGMA_PX) > BASE_SIGMA_PX
+    return DARK_SIZE_TOLERANCE if smoothed else SIZE_TOLERANCE
+
+
+DARK_MIN_CENTRES = 6
+"""Centres a pose from a smoothed dark crop needs; 7 when no face plane from the depth checks its tilt."""
+DARK_MAX_ROTATION_SIGMA_DEG = 1.0
+"""The most rotation uncertainty (1σ, PnP's covariance) trusted on a smoothed dark crop. The
+covariance comes from the fit's residuals, which smoothing makes look small: on the simulator's
+dark frames the rotation errors ran at 2–4 times it."""
+
+
+def dark_reasons(notes: dict, n_points: int, has_plane: bool, rotation_sigma_deg: float) -> list[str]:
+    """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted)."""
+    d = notes.get("darkness")
+    if not (isinstance(d, dict) and d.get("smoothing_px", BASE_SIGMA_PX) > BASE_SIGMA_PX):
+        return []
+    need = DARK_MIN_CENTRES if has_plane else DARK_MIN_CENTRES + 1
+    out = []
+    if n_points < need:
+        out.append(f"dark crop (CNR {d['cnr']:g}): {n_points} centres, needs {need}"
+                   + ("" if has_plane else " without a face plane"))
+    if not rotation_sigma_deg <= DARK_MAX_ROTATION_SIGMA_DEG:
+        out.append(f"dark crop: rotation uncertain by {rotation_sigma_deg:.1f}° > {DARK_MAX_ROTATION_SIGMA_DEG:g}°")
+    return out
