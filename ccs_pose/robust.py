@@ -53,6 +53,7 @@ from .params import Params
 from .pipeline import _timed, crop_and_stages
 from .pose import gauss_newton, make_pose, pose_covariance, refine_lm, reprojection, solve_ippe
 from .preprocess import CropError, check_rectangles, contours
+from .darkness import dark_reasons, edge_image, size_tolerance
 from .rim_depth import correct_distance
 
 _MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
@@ -590,7 +591,8 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
     crop = tr.crop
     assert crop is not None
     if "blur" not in tr.notes:  # the smoothed gray is shared by both passes, not kept in the trace
-        tr.notes["blur"] = cv2.GaussianBlur(tr.images["gray"].astype(np.float32), (0, 0), 1.0)
+        tr.notes["blur"] = edge_image(tr.images["gray"], tr.notes) if p.dark_adapt else \
+            cv2.GaussianBlur(tr.images["gray"].astype(np.float32), (0, 0), 1.0)  # darkness.py
     gray = tr.notes["blur"]
     ids = [c for c in ids if c in pred and _inside(pred[c]["ellipse"], crop)]
     guesses = []
@@ -608,7 +610,7 @@ def _remeasure(tr: T.Trace, p: Params, pred: dict, measured: dict, ids: list[int
             continue
         off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
-        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < 0.25 and mres.rms_px < 0.6
+        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < size_tolerance(tr.notes) and mres.rms_px < 0.6
         tr.notes["edges"][str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                        "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if not ok:
@@ -731,6 +733,7 @@ def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
         reasons.append(f"rotation uncertain {how}{no_plane}")
+    reasons += dark_reasons(tr.notes, tr.n_points, not no_plane, rot_sigma)  # darkness.py
     dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
     tr.notes["depth_disagreement_mm"] = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:
