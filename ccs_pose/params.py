@@ -88,6 +88,9 @@ class Params:
     its flat parts (J1772 ring top, DC boss) against the pose's, the pose moved along the
     socket's axis to meet it (``rim_depth.py``); ``rim_depth_mm`` is then only the start,
     and the depth for frames without depth."""
+    dark_adapt: int = 1
+    """Robust: 1 = smooth and scale the crop the edges are measured on by how far its contrast
+    stands out of its noise (``darkness.py``; a clean crop is measured as with 0)."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
@@ -250,7 +253,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
-    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "depth_plane_flange", "track",
+    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
+                 "depth_plane_flange", "track",
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
