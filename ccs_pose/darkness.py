@@ -31,6 +31,12 @@ CLEAN_CNR = 6.0
 EDGE_CONTRAST = 3.0
 """The edge measurement's threshold (gray levels per px) that the gain is matched to."""
 THRESHOLD_SIGMAS = 3.5
+LOW_CONTRAST = 20.0
+"""A crop whose contrast (gray levels) is under this gets the gain even when it is not noisy:
+black plastic in a photograph, holes 10–30 levels darker than the face behind soft edges."""
+NOISE_FLOOR = 1.0
+"""The least noise σ (gray levels) the gain assumes: a camera's denoising and compression leave
+an estimate far below what they leave in the image (blocks, smeared texture)."""
 """The threshold, in units of the gradient noise left after smoothing."""
 
 _LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
@@ -69,9 +75,9 @@ def edge_image(gray: np.ndarray, notes: dict | None = None) -> np.ndarray:
     s = smoothing_for(cnr)
     out = cv2.GaussianBlur(g, (0, 0), s)
     gain = 1.0
-    if s > BASE_SIGMA_PX:
+    if s > BASE_SIGMA_PX or contrast < LOW_CONTRAST:
         # gradient noise after smoothing: the central difference of Gaussian-smoothed white noise
-        sigma_grad = sigma_n / (2.0 * math.sqrt(2.0 * math.pi) * s * s) * math.sqrt(2.0)
+        sigma_grad = max(sigma_n, NOISE_FLOOR) / (2.0 * math.sqrt(2.0 * math.pi) * s * s) * math.sqrt(2.0)
         gain = max(1.0, EDGE_CONTRAST / (THRESHOLD_SIGMAS * max(sigma_grad, 1e-6)))
         out *= np.float32(gain)
     if notes is not None:
