@@ -119,6 +119,9 @@ def dark_reasons(notes: dict, n_points: int, has_plane: bool, rotation_sigma_deg
     if n_points < need:
         out.append(f"dark crop (CNR {d['cnr']:g}): {n_points} centres, needs {need}"
                    + ("" if has_plane else " without a face plane"))
+    rim = notes.get("rim_depth")
+    if isinstance(rim, dict) and not rim.get("used", True):
+        out.append(f"dark crop: the depth map puts the face {-rim['mm']:+.1f} mm from where the circles do")
     if not rotation_sigma_deg <= DARK_MAX_ROTATION_SIGMA_DEG:
         out.append(f"dark crop: rotation uncertain by {rotation_sigma_deg:.1f}° > {DARK_MAX_ROTATION_SIGMA_DEG:g}°")
     return out

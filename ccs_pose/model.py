@@ -131,25 +131,27 @@ SHROUD_RING_OUTER_MM = DIMENSIONS["shroud_ring_outer_radius"].mm
 DC_BOSS_MARGIN_MM = DIMENSIONS["dc_boss_margin"].mm
 
 
-def _face_clear_points() -> np.ndarray:
-    """Points on the face (z = 0) clear of every bore, rounded rim and the latch by ≥ 1.2 mm.
+def _ring_top_profile() -> tuple[np.ndarray, np.ndarray]:
+    """Points across the J1772 ring's flat top (z = 0), on eleven radii from 16.2 to 18.7 mm.
 
-    The J1772 ring's top between the shroud's rim (15.7 mm) and the ring's outside (19 mm),
-    at 16.9–17.8 mm, without the top where the latch stands. Depth maps smear across an
-    edge, so the points keep their distance from every one. (The DC boss's face round the
-    bores is flat too, but only 3.2 mm wide beside 20 mm deep bores: on the simulator's
-    depth it doubled the error of the face's distance, so it is left out.)
+    The top runs from the shroud's rim (15.7 mm) to the ring's outside (19 mm); the points
+    leave the top where the latch stands. A depth map smears each edge over a few pixels,
+    so the points sample the whole profile across the top: ``rim_depth`` fits the face's
+    depth and the smear from both sides together.
     """
-    pts = []
+    pts, radii = [], []
     sx, sy = CIRCLES[10].center_mm
-    for r in (16.9, 17.35, 17.8):
+    for r in np.linspace(16.2, 18.7, 11):
         for a in np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False):
             x, y = sx + r * np.cos(a), sy + r * np.sin(a)
             if abs(x) < 6.5 and y < sy:  # the latch on top of the ring
                 continue
             pts.append((x, y, 0.0))
-    return np.array(pts, dtype=np.float64)
+            radii.append(r)
+    return np.array(pts, dtype=np.float64), np.array(radii, dtype=np.float64)
 
 
-FACE_CLEAR_POINTS_MM: np.ndarray = _face_clear_points()
-"""(n, 3) socket-frame points on the flat face, for measuring the face's depth in a depth map."""
+RING_TOP_POINTS_MM, RING_TOP_RADII_MM = _ring_top_profile()
+"""(n, 3) socket-frame points on the ring's flat top and (n,) their radii from the shroud's centre."""
+RING_TOP_EDGES_MM = (CIRCLES[10].radius_mm, SHROUD_RING_OUTER_MM)
+"""Inner and outer radius of the ring's flat top: the shroud's rim and the ring's outside."""

@@ -2,18 +2,26 @@
 
 PnP on the circles' centres fixes the pose of the plane the *measured* edges lie in, not of
 the face: a rim's strongest gradient sits wherever its chamfer, the wall seen inside it and
-the light put it (on our renderer from 0.5 mm with a sharp edge to 1.1 mm with a 2 mm
+the light put it (on our renderer from 0.5 mm with a sharp edge to 1.3 mm with a 1 mm
 chamfer; 1.6 mm less on an independent one). Moving every rim point by the same depth ``d``
 along the socket's axis moves the solved pose by ``d`` along that axis and changes nothing
 in the image, so the circles alone cannot tell ``d``: the error is all along the optical
-axis. The depth map can. Where the face is flat and clear of every bore (the J1772 ring's
-top, the DC boss round its bores: ``model.FACE_CLEAR_POINTS_MM``), it measures the face's
-distance directly; the median of measured minus predicted depth there is ``−d``, and the
-pose is moved by it along the socket's axis.
+axis. The depth map can: the J1772 ring's flat top (``model.RING_TOP_POINTS_MM``) shows the
+face's own depth, and measured minus predicted depth there is ``−d``.
 
-The depth map's own noise averages over the face's few hundred samples; its own bias (a
-stereo camera's calibration) passes into the distance unchanged, as it does in the face
-plane's fusion. Without depth the rims stay at ``Params.rim_depth_mm``.
+The top is only 3.3 mm wide, 6–12 px, between the 15 mm deep shroud and the web 3 mm behind
+the face, and a depth camera smears every edge over a few pixels (its matching window and
+the smoothing after it): a median over the top reads the face 0.2–0.6 mm too deep, more
+the farther the socket. So the samples span the whole top, and the fit takes the smear for
+what it is: per sample, measured − predicted = −d + a·α_in + b·α_out, where α is the share of
+a Gaussian footprint of σ = ``Params.depth_smoothing_px`` that falls over the shroud's rim
+(inside) or the ring's edge (outside), from the sample's distance to each in pixels; ``a``
+and ``b`` (how much deeper what lies beyond each edge looks) are fitted with ``d``,
+iteratively reweighted against outliers.
+
+The depth map's own bias (a stereo camera's calibration) passes into the distance
+unchanged, as it does in the face plane's fusion. Without depth the rims stay at
+``Params.rim_depth_mm``.
 """
 
 from __future__ import annotations
@@ -24,9 +32,9 @@ import cv2
 import numpy as np
 
 from .frame import Intrinsics, valid_depth
-from .model import FACE_CLEAR_POINTS_MM
+from .model import RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
 
-MIN_SAMPLES = 30
+MIN_SAMPLES = 60
 MAX_EDGE_DEPTH_MM = 4.0
 """An edge deeper (or higher) than this is no rim's: twice the deepest chamfer in the socket
 model's range. Beyond it the depth map and the circles disagree about the distance itself
@@ -49,26 +57,55 @@ class RimDepth:
         return self.spread_mm / max(np.sqrt(self.samples / 8.0), 1.0)
 
 
-def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray) -> RimDepth | None:
-    """Median (measured − predicted) depth on the clear face, as a ``RimDepth`` of its negative."""
-    X = FACE_CLEAR_POINTS_MM @ R.T + t
+def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray,
+                smoothing_px: float = 2.0) -> RimDepth | None:
+    """The rims' edge depth from the ring top's depth profile at the pose (R, t) (see the module)."""
+    pts = RING_TOP_POINTS_MM
+    X = pts @ R.T + t
     if intr.distorted:
         rvec, _ = cv2.Rodrigues(R)
-        uv, _ = cv2.projectPoints(FACE_CLEAR_POINTS_MM.reshape(-1, 1, 3), rvec, t.reshape(3, 1), intr.K,
-                                  intr.dist_array)
+        uv, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), rvec, t.reshape(3, 1), intr.K, intr.dist_array)
         u, v = uv[:, 0, 0], uv[:, 0, 1]
     else:
         u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
     u, v = np.round(u).astype(int), np.round(v).astype(int)
     h, w = depth.shape
     inside = (u >= 0) & (u < w) & (v >= 0) & (v < h) & (X[:, 2] > 0)
-    z = depth[v[inside], u[inside]]
+    z = np.full(len(pts), np.nan, np.float32)
+    z[inside] = depth[v[inside], u[inside]]
     ok = valid_depth(z)
-    d = z[ok] - X[inside, 2][ok]
-    if len(d) < MIN_SAMPLES:
+    if ok.sum() < MIN_SAMPLES:
         return None
-    med = float(np.median(d))
-    return RimDepth(mm=-med, samples=int(len(d)), spread_mm=float(1.4826 * np.median(np.abs(d - med))))
+    d = (z[ok] - X[ok, 2]).astype(np.float64)
+    cols = [np.ones_like(d)]
+    if smoothing_px > 0:
+        px_per_mm = intr.f_mean / X[ok, 2]
+        r = RING_TOP_RADII_MM[ok]
+        cols += [_gauss_tail((r - RING_TOP_EDGES_MM[0]) * px_per_mm / smoothing_px),
+                 _gauss_tail((RING_TOP_EDGES_MM[1] - r) * px_per_mm / smoothing_px)]
+    A = np.stack(cols, axis=1)
+    sol, resid = _irls(A, d)
+    spread = float(1.4826 * np.median(np.abs(resid)))
+    return RimDepth(mm=-float(sol[0]), samples=int(len(d)), spread_mm=spread)
+
+
+def _gauss_tail(x: np.ndarray) -> np.ndarray:
+    """P(N(0, 1) > x): the share of a Gaussian footprint beyond an edge x σ away (tanh approximation,
+    within 0.002 of the normal CDF)."""
+    y = -x
+    return 0.5 * (1.0 + np.tanh(0.7978845608 * (y + 0.044715 * y ** 3)))
+
+
+def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares with Huber weights at 2 robust σ: blotches and glare in a depth map are outliers."""
+    wt = np.ones_like(d)
+    sol = np.zeros(A.shape[1])
+    for _ in range(rounds):
+        sol = np.linalg.lstsq(A * wt[:, None], d * wt, rcond=None)[0]
+        res = d - A @ sol
+        s = 1.4826 * float(np.median(np.abs(res))) + 1e-6
+        wt = 1.0 / np.maximum(1.0, np.abs(res) / (2.0 * s))
+    return sol, d - A @ sol
 
 
 def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
@@ -79,16 +116,17 @@ def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
 
 
 def correct_distance(notes: dict, object_points: np.ndarray | None, depth: np.ndarray, intr: Intrinsics,
-                     R: np.ndarray, t: np.ndarray, rim_rows: np.ndarray | None = None) -> np.ndarray:
+                     R: np.ndarray, t: np.ndarray, rim_rows: np.ndarray | None = None,
+                     smoothing_px: float = 2.0) -> np.ndarray:
     """The pose's translation with the rims' edge depth found on this frame's depth map.
 
     Records the estimate in ``notes["rim_depth"]`` (or why there is none) and deepens the
     rims' object points by it (``rim_rows`` marks them; not the pins'), so the reprojection
     reported stays the one of the pose. Returns ``t`` unchanged when there is no estimate.
     """
-    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3))
+    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px)
     if rim is None:
-        notes["rim_depth"] = f"fewer than {MIN_SAMPLES} valid depth samples on the clear face"
+        notes["rim_depth"] = f"fewer than {MIN_SAMPLES} valid depth samples on the ring's top"
         return t
     notes["rim_depth"] = {"mm": round(rim.mm, 3), "samples": rim.samples, "spread_mm": round(rim.spread_mm, 3),
                           "sigma_mm": round(rim.sigma_mm, 3), "used": abs(rim.mm) <= MAX_EDGE_DEPTH_MM}
