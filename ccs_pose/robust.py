@@ -462,7 +462,7 @@ def _measure_and_solve(tr: T.Trace, frame: Frame, p: Params, H: np.ndarray, prio
         rvec, tvec, cov = _fuse_plane(tr, frame, p, rvec, tvec, cov)
     if p.rim_depth_from_depth and frame.depth_mm is not None:  # the rims' edge depth, measured (rim_depth.py)
         tvec = correct_distance(tr.notes, tr.object_points, frame.depth_mm, intr, R_from_rvec(rvec), tvec,
-                                np.isclose(tr.object_points[:, 2], p.rim_depth_mm))
+                                np.isclose(tr.object_points[:, 2], p.rim_depth_mm), p.depth_smoothing_px)
     tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, intr, cov)
     tr.notes["ippe"] = [{"rvec": s[0].tolist(), "t_mm": s[1].tolist(), "rms_px": s[2]} for s in sols]
     tr.notes["sigma"] = {"t_mm": np.sqrt(np.diag(cov)[3:]).tolist(),
