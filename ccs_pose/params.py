@@ -88,6 +88,12 @@ class Params:
     its flat parts (J1772 ring top, DC boss) against the pose's, the pose moved along the
     socket's axis to meet it (``rim_depth.py``); ``rim_depth_mm`` is then only the start,
     and the depth for frames without depth."""
+    depth_smoothing_px: float = 2.0
+    """Robust: σ (px) of the depth camera's smoothing footprint, a property of the camera (its
+    matching window and the smoothing after it): the rims' edge depth is fitted with the smear
+    it puts on the ring's narrow top (``rim_depth.py``; 0 = no smear). The simulator's depth,
+    a 3×3 box on a half-resolution grid upsampled bilinearly, has σ ≈ 1.9 px; measure a real
+    camera's on a flat step target (the width of its depth edge)."""
     dark_adapt: int = 1
     """Robust: 1 = smooth and scale the crop the edges are measured on by how far its contrast
     stands out of its noise (``darkness.py``; a clean crop is measured as with 0)."""
@@ -258,6 +264,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
+    if not 0 <= p.depth_smoothing_px <= 20:
+        yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
     if p.max_depth_disagreement_mm < 0:
