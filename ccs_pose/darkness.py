@@ -102,7 +102,14 @@ def size_tolerance(notes: dict) -> float:
 
 
 DARK_MIN_CENTRES = 6
-"""Centres a pose from a smoothed dark crop needs; 7 when no face plane from the depth checks its tilt."""
+"""Centres a pose from a smoothed dark crop needs. It also needs the face plane from the depth
+map: the smoothed edges agree with the shape they were measured around, so the centres' fit
+looks better than it is (on the simulator's dark frames without a face plane, 3 of 3 poses
+were 2.7-16° off with reprojection errors of 0.02-0.2 px)."""
+DARK_MAX_DISTANCE_GAP_MM = 6.0
+"""The most the face plane's distance may differ from the circles' on a smoothed dark crop (the
+plane's own distance errs by a few mm: its flange offset is fitted and a dark face loses
+most of its depth)."""
 DARK_MAX_ROTATION_SIGMA_DEG = 1.0
 """The most rotation uncertainty (1σ, PnP's covariance) trusted on a smoothed dark crop. The
 covariance comes from the fit's residuals, which smoothing makes look small: on the simulator's
@@ -114,14 +121,18 @@ def dark_reasons(notes: dict, n_points: int, has_plane: bool, rotation_sigma_deg
     d = notes.get("darkness")
     if not (isinstance(d, dict) and d.get("smoothing_px", BASE_SIGMA_PX) > BASE_SIGMA_PX):
         return []
-    need = DARK_MIN_CENTRES if has_plane else DARK_MIN_CENTRES + 1
     out = []
-    if n_points < need:
-        out.append(f"dark crop (CNR {d['cnr']:g}): {n_points} centres, needs {need}"
-                   + ("" if has_plane else " without a face plane"))
+    if n_points < DARK_MIN_CENTRES:
+        out.append(f"dark crop (CNR {d['cnr']:g}): {n_points} centres, needs {DARK_MIN_CENTRES}")
+    if not has_plane:
+        out.append("dark crop: no face plane from the depth to check the tilt")
     rim = notes.get("rim_depth")
     if isinstance(rim, dict) and not rim.get("used", True):
         out.append(f"dark crop: the depth map puts the face {-rim['mm']:+.1f} mm from where the circles do")
+    plane = notes.get("plane")
+    gap = plane.get("distance_gap_mm") if isinstance(plane, dict) else None
+    if gap is not None and abs(gap) > DARK_MAX_DISTANCE_GAP_MM:
+        out.append(f"dark crop: the face plane's distance differs from the circles' by {gap:+.1f} mm")
     if not rotation_sigma_deg <= DARK_MAX_ROTATION_SIGMA_DEG:
         out.append(f"dark crop: rotation uncertain by {rotation_sigma_deg:.1f}° > {DARK_MAX_ROTATION_SIGMA_DEG:g}°")
     return out

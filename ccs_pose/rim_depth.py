@@ -136,3 +136,20 @@ def correct_distance(notes: dict, object_points: np.ndarray | None, depth: np.nd
         rows = np.ones(len(object_points), bool) if rim_rows is None else rim_rows
         object_points[rows, 2] += rim.mm
     return shift_to_face(R, np.asarray(t, np.float64).reshape(3), rim).reshape(np.shape(t))
+
+
+DISAGREEMENT_SHARE = 0.01
+"""A depth camera's distance error that is not the circles' fault: 1 % of the distance (a ZED
+Mini's stated accuracy at these ranges is of this order)."""
+
+
+def trust_reasons(notes: dict, distance_mm: float) -> list[str]:
+    """Why the pose is not to be trusted from the ring top's depth: it puts the face farther from
+    the circles' distance than any rim's edge depth plus the camera's own distance error."""
+    rim = notes.get("rim_depth")
+    if not isinstance(rim, dict):
+        return []
+    limit = MAX_EDGE_DEPTH_MM + DISAGREEMENT_SHARE * distance_mm
+    if abs(rim["mm"]) <= limit:
+        return []
+    return [f"the ring top's depth puts the face {-rim['mm']:+.1f} mm from the circles' distance (limit {limit:.1f})"]
