@@ -55,6 +55,7 @@ from .pose import gauss_newton, make_pose, pose_covariance, refine_lm, reproject
 from .preprocess import CropError, check_rectangles, contours
 from .darkness import dark_reasons, edge_image, size_tolerance
 from .rim_depth import correct_distance
+from .rim_depth import trust_reasons as rim_trust_reasons
 
 _MODEL = {cid: (*c.center_mm, c.radius_mm) for cid, c in CIRCLES.items()}
 # Face points for the depth check: the top of the J1772 ring, between its bore and its outside.
@@ -734,6 +735,7 @@ def _trust(tr: T.Trace, frame: Frame, p: Params, sols, rvec, tvec) -> T.Trace:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
         reasons.append(f"rotation uncertain {how}{no_plane}")
     reasons += dark_reasons(tr.notes, tr.n_points, not no_plane, rot_sigma)  # darkness.py
+    reasons += rim_trust_reasons(tr.notes, float(np.ravel(tvec)[2]))  # rim_depth.py
     dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
     tr.notes["depth_disagreement_mm"] = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:
