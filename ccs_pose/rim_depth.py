@@ -86,7 +86,7 @@ def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarra
     A = np.stack(cols, axis=1)
     sol, resid = _irls(A, d)
     spread = float(1.4826 * np.median(np.abs(resid)))
-    return RimDepth(mm=-float(sol[0]), samples=int(len(d)), spread_mm=spread)
+    return RimDepth(mm=-float(sol[0]), samples=len(d), spread_mm=spread)
 
 
 def _gauss_tail(x: np.ndarray) -> np.ndarray:

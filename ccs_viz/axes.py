@@ -11,7 +11,9 @@ on some families is seen on the ones it was not tuned on.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from itertools import pairwise
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +32,7 @@ def bin_of(axis: str, truth: Mapping[str, Any]) -> str | None:
     cnr = truth.get("rim_cnr")
     if cnr is None or not math.isfinite(float(cnr)):
         return None
-    for lo, hi in zip(CNR_EDGES, CNR_EDGES[1:]):
+    for lo, hi in pairwise(CNR_EDGES):
         if lo <= float(cnr) < hi:
             return cnr_label(lo, hi)
     return None
@@ -71,7 +73,7 @@ def grouped(ev: Evaluation, truths: Mapping[str, Mapping[str, Any]], axis: str) 
         if b is not None:
             groups.setdefault(b, []).append(s)
     if axis == "cnr":
-        order = [cnr_label(lo, hi) for lo, hi in zip(CNR_EDGES, CNR_EDGES[1:])]
+        order = [cnr_label(lo, hi) for lo, hi in pairwise(CNR_EDGES)]
         return {b: groups[b] for b in order if b in groups}
     return dict(sorted(groups.items()))
 
@@ -89,8 +91,8 @@ def _cell(key: str, v: float, fmt) -> str:
 
 def axis_table(evaluations: Sequence[Evaluation], truths: Mapping[str, Mapping[str, Any]], axis: str) -> str:
     """One block per method: a row per bin, the figures in columns (RMS and mean over non-gross poses)."""
-    lines = [f"By {'rim CNR' if axis == 'cnr' else 'family'} (pose figures over non-gross poses; "
-             f"axis mean = mean error along the optical axis)"]
+    lines = [(f"By {'rim CNR' if axis == 'cnr' else 'family'} (pose figures over non-gross poses; "
+              f"axis mean = mean error along the optical axis)")]
     for ev in evaluations:
         groups = grouped(ev, truths, axis)
         if not groups:
@@ -112,8 +114,8 @@ def holdout_table(evaluations: Sequence[Evaluation], truths: Mapping[str, Mappin
                   tuned_on: Sequence[str]) -> str:
     """Leave-one-family-out: per family, its figures against all the others', and whether the
     parameters were tuned on it (``tuned_on``: the families the parameters were tuned on)."""
-    lines = [f"Leave one family out (parameters tuned on: {', '.join(tuned_on) or 'none named'}); "
-             "each row: the held-out family, then every other family together"]
+    lines = [(f"Leave one family out (parameters tuned on: {', '.join(tuned_on) or 'none named'}); "
+              "each row: the held-out family, then every other family together")]
     for ev in evaluations:
         groups = grouped(ev, truths, "family")
         lines.append(f"  {ev.method}")
@@ -145,7 +147,7 @@ def cnr_figure(evaluations: Sequence[Evaluation], truths: Mapping[str, Mapping[s
         for b in grouped(ev, truths, "cnr"):
             if b not in labels:
                 labels.append(b)
-    order = [cnr_label(lo, hi) for lo, hi in zip(CNR_EDGES, CNR_EDGES[1:])]
+    order = [cnr_label(lo, hi) for lo, hi in pairwise(CNR_EDGES)]
     labels.sort(key=order.index)
     if not labels:
         return None

@@ -13,8 +13,9 @@ the Variant's draw, so a result can be traced back to what the frame varied.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -204,7 +205,7 @@ def expose(image: np.ndarray, v: Variant, inlet_mask: np.ndarray | None) -> np.n
     k = v.exposure
     if v.target_mean is not None and inlet_mask is not None and inlet_mask.any():
         lin = _LIN[image[inlet_mask]].mean()
-        k = float(_LIN[int(round(v.target_mean))] / max(lin, 1e-6))
+        k = float(_LIN[round(v.target_mean)] / max(lin, 1e-6))
     if k == 1.0:
         return image
     lut = np.clip(np.round(255.0 * _to_display(np.minimum(_LIN_ALL * k, 1.0))), 0, 255).astype(np.uint8)
