@@ -52,9 +52,14 @@ def noise_sigma(gray: np.ndarray) -> float:
 
 
 def crop_contrast(gray: np.ndarray) -> float:
-    """Spread (90th − 10th percentile) of the crop smoothed by 3 px: face against holes."""
-    b = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), 3.0)[::2, ::2]
-    lo, hi = np.percentile(b, (10.0, 90.0))
+    """Spread (90th − 10th percentile) of the crop smoothed by 3 px: face against holes (on the
+    crop halved, which a 3 px smoothing loses nothing to)."""
+    h, w = gray.shape[:2]
+    half = cv2.resize(gray, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA).astype(np.float32)
+    b = cv2.GaussianBlur(half, (0, 0), 1.5)[::2, ::2].ravel()  # smooth: every other sample suffices
+    k = len(b)
+    part = np.partition(b, (k // 10, (9 * k) // 10))
+    lo, hi = part[k // 10], part[(9 * k) // 10]
     return float(hi - lo)
 
 
@@ -86,19 +91,26 @@ def edge_image(gray: np.ndarray, notes: dict | None = None) -> np.ndarray:
     return out
 
 
+DARK_CNR = 2.0
+"""A crop whose contrast is under this many noise σ is dark: there the edges' sizes and the
+pose are held to the dark crop's rules below (a dim but lit crop, 2–6 σ, is only smoothed)."""
 SIZE_TOLERANCE = 0.25
 """How far a measured circle's size may differ from the predicted one's (a fraction), clean crops."""
 DARK_SIZE_TOLERANCE = 0.4
-"""... on a smoothed dark crop: there the lit chamfers and the face's shading next to a rim
+"""... on a dark crop: there the lit chamfers and the face's shading next to a rim
 sink into the noise, and the strongest gradient left lies further inside the rim (on the
 simulator's dark frames 0.71–0.77 of the predicted size, against 0.89–0.93 when lit)."""
 
 
+def is_dark(notes: dict) -> bool:
+    """Whether ``edge_image`` found the crop dark: its contrast under ``DARK_CNR`` noise σ."""
+    d = notes.get("darkness")
+    return isinstance(d, dict) and d.get("cnr", CLEAN_CNR) < DARK_CNR
+
+
 def size_tolerance(notes: dict) -> float:
     """The size tolerance for the crop ``edge_image`` described in ``notes``."""
-    d = notes.get("darkness")
-    smoothed = isinstance(d, dict) and d.get("smoothing_px", BASE_SIGMA_PX) > BASE_SIGMA_PX
-    return DARK_SIZE_TOLERANCE if smoothed else SIZE_TOLERANCE
+    return DARK_SIZE_TOLERANCE if is_dark(notes) else SIZE_TOLERANCE
 
 
 DARK_MIN_CENTRES = 6
@@ -118,9 +130,9 @@ dark frames the rotation errors ran at 2–4 times it."""
 
 def dark_reasons(notes: dict, n_points: int, has_plane: bool, rotation_sigma_deg: float) -> list[str]:
     """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted)."""
-    d = notes.get("darkness")
-    if not (isinstance(d, dict) and d.get("smoothing_px", BASE_SIGMA_PX) > BASE_SIGMA_PX):
+    if not is_dark(notes):
         return []
+    d = notes["darkness"]
     out = []
     if n_points < DARK_MIN_CENTRES:
         out.append(f"dark crop (CNR {d['cnr']:g}): {n_points} centres, needs {DARK_MIN_CENTRES}")

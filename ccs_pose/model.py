@@ -132,7 +132,7 @@ DC_BOSS_MARGIN_MM = DIMENSIONS["dc_boss_margin"].mm
 
 
 def _ring_top_profile() -> tuple[np.ndarray, np.ndarray]:
-    """Points across the J1772 ring's flat top (z = 0), on eleven radii from 16.2 to 18.7 mm.
+    """Points across the J1772 ring's flat top (z = 0), on six radii from 16.2 to 18.7 mm.
 
     The top runs from the shroud's rim (15.7 mm) to the ring's outside (19 mm); the points
     leave the top where the latch stands. A depth map smears each edge over a few pixels,
@@ -141,8 +141,8 @@ def _ring_top_profile() -> tuple[np.ndarray, np.ndarray]:
     """
     pts, radii = [], []
     sx, sy = CIRCLES[10].center_mm
-    for r in np.linspace(16.2, 18.7, 11):
-        for a in np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False):
+    for r in np.linspace(16.2, 18.7, 6):
+        for a in np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False):
             x, y = sx + r * np.cos(a), sy + r * np.sin(a)
             if abs(x) < 6.5 and y < sy:  # the latch on top of the ring
                 continue

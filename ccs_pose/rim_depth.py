@@ -34,7 +34,7 @@ import numpy as np
 from .frame import Intrinsics, valid_depth
 from .model import RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
 
-MIN_SAMPLES = 60
+MIN_SAMPLES = 40
 MAX_EDGE_DEPTH_MM = 4.0
 """An edge deeper (or higher) than this is no rim's: twice the deepest chamfer in the socket
 model's range. Beyond it the depth map and the circles disagree about the distance itself
@@ -97,11 +97,16 @@ def _gauss_tail(x: np.ndarray) -> np.ndarray:
 
 
 def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """Least squares with Huber weights at 2 robust σ: blotches and glare in a depth map are outliers."""
+    """Least squares with Huber weights at 2 robust σ: blotches and glare in a depth map are outliers.
+    (Normal equations: three unknowns, a few hundred rows; lstsq's SVD costs several times more.)"""
     wt = np.ones_like(d)
     sol = np.zeros(A.shape[1])
     for _ in range(rounds):
-        sol = np.linalg.lstsq(A * wt[:, None], d * wt, rcond=None)[0]
+        Aw = A * wt[:, None]
+        try:
+            sol = np.linalg.solve(Aw.T @ A + 1e-9 * np.eye(A.shape[1]), Aw.T @ d)
+        except np.linalg.LinAlgError:
+            break
         res = d - A @ sol
         s = 1.4826 * float(np.median(np.abs(res))) + 1e-6
         wt = 1.0 / np.maximum(1.0, np.abs(res) / (2.0 * s))
