@@ -34,7 +34,7 @@ import numpy as np
 from .frame import Intrinsics, valid_depth
 from .model import RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
 
-MIN_SAMPLES = 40
+MIN_SAMPLES = 80
 MAX_EDGE_DEPTH_MM = 4.0
 """An edge deeper (or higher) than this is no rim's: twice the deepest chamfer in the socket
 model's range. Beyond it the depth map and the circles disagree about the distance itself
