@@ -113,6 +113,20 @@ class Params:
     """Robust: depth below the face at which the rims' measured edges behave. A chamfer or a
     visible wall pulls the far side of a rim inwards, so the measured circle acts as if it lay
     a little deeper than the face; calibrate it on data with ground truth (``ccs-viz tune``)."""
+    rim_depth_from_depth: int = 1
+    """Robust: 1 = measure the rims' edge depth on every frame with depth: the face's depth on
+    its flat parts (J1772 ring top, DC boss) against the pose's, the pose moved along the
+    socket's axis to meet it (``rim_depth.py``); ``rim_depth_mm`` is then only the start,
+    and the depth for frames without depth."""
+    depth_smoothing_px: float = 2.0
+    """Robust: σ (px) of the depth camera's smoothing footprint, a property of the camera (its
+    matching window and the smoothing after it): the rims' edge depth is fitted with the smear
+    it puts on the ring's narrow top (``rim_depth.py``; 0 = no smear). The simulator's depth,
+    a 3×3 box on a half-resolution grid upsampled bilinearly, has σ ≈ 1.9 px; measure a real
+    camera's on a flat step target (the width of its depth edge)."""
+    dark_adapt: int = 1
+    """Robust: 1 = smooth and scale the crop the edges are measured on by how far its contrast
+    stands out of its noise (``darkness.py``; a clean crop is measured as with 0)."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
@@ -272,10 +286,13 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
-    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "depth_plane_flange", "track",
+    for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
+                 "depth_plane_flange", "track",
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
+    if not 0 <= p.depth_smoothing_px <= 20:
+        yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
     for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",

@@ -1,4 +1,5 @@
-"""PnP's pose corrected by the depth map's face plane, as a measurement through PnP's covariance."""
+"""PnP's pose corrected by the depth map: its face plane, as a measurement through PnP's covariance,
+then the distance by the depth at which the rims' edges are seen (``rim_depth``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 
 from ..geometry import R_from_rvec, rotation_angle_deg
 from ..plane import fit_face_plane, tilt_sigma, update_with_plane
+from ..rim_depth import correct_distance
 from .state import Look, PlaneFusion
 
 
@@ -37,3 +39,18 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
         moved_deg=round(rotation_angle_deg(R, R_from_rvec(up.rvec)), 3),
         moved_mm=round(math.dist(up.tvec.tolist(), np.ravel(tvec).tolist()), 3))
     return up.rvec, up.tvec, up.covariance
+
+
+def with_rim_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
+    """The translation once the rims' edges sit at the depth the ring top's depth shows
+    (``rim_depth.correct_distance``); the rims' object points in the trace move with them.
+
+    Kept in ``look.rim_depth`` for the trust check and the notes.
+    """
+    tr, p = look.tr, look.p
+    assert tr.object_points is not None and look.frame.depth_mm is not None
+    tvec, look.rim_depth = correct_distance(tr.object_points, look.frame.depth_mm, look.frame.intrinsics,
+                                            R_from_rvec(rvec), tvec, np.isclose(tr.object_points[:, 2], p.rim_depth_mm),
+                                            p.depth_smoothing_px)
+    look.rim_depth_tried = True
+    return tvec

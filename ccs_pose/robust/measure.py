@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .. import trace as T
+from ..darkness import size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
@@ -127,6 +128,7 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
     ``tr.circles``; what each edge measurement saw goes to ``look.edges``.
     """
+    look.scene.edge_image(look.tr)  # made on the first call (its darkness estimate timed on its own)
     with timed(look.tr, "edges"):
         return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast)
 
@@ -143,9 +145,10 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = _measure(look.scene.blurred_gray, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
+    found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
                      n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast)
     added = False
+    size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid].ellipse
         if mres is None:
@@ -153,7 +156,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
             continue
         off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
-        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < p.edge_max_size_change and mres.rms_px < p.edge_max_rms_px
+        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < p.edge_max_rms_px
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if not ok:

@@ -10,15 +10,17 @@ two solutions. ``Trace.notes`` is written once, from this, when the look is hand
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import Any
 
 import cv2
 import numpy as np
 
 from .. import trace as T
+from ..darkness import Darkness, edge_image
 from ..frame import Frame
 from ..params import Params
+from ..rim_depth import NO_ESTIMATE, RimDepth
+from ..stages import timed
 from ..track import Prior
 
 GRAY_BLUR_SIGMA_PX = 1.0
@@ -36,12 +38,24 @@ class Scene:
     """The DC bores' expected radius at the crop's mean depth, px (None without depth)."""
     tr0: T.Trace | None = None
     """The first trace: its crop, stage images and expected radii are every later look's."""
+    darkness: Darkness | None = None
+    """What ``darkness.edge_image`` found in the crop (None: not measured, or ``dark_adapt`` off)."""
 
-    @cached_property
-    def blurred_gray(self) -> np.ndarray:
-        """The gray crop, smoothed once for every edge measurement of the frame (not kept in the trace)."""
-        assert self.tr0 is not None
-        return cv2.GaussianBlur(self.tr0.images["gray"].astype(np.float32), (0, 0), GRAY_BLUR_SIGMA_PX)
+    _edge_image: np.ndarray | None = field(default=None, repr=False)
+
+    def edge_image(self, tr: T.Trace) -> np.ndarray:
+        """The gray crop every edge measurement of the frame reads (made once, not kept in the
+        trace): smoothed by 1 px, or with ``dark_adapt`` as far as its contrast stands out of its
+        noise (``darkness``, timed as a stage of its own on ``tr``)."""
+        if self._edge_image is None:
+            assert self.tr0 is not None
+            gray = self.tr0.images["gray"]
+            with timed(tr, "darkness" if self.p.dark_adapt else "edges"):
+                if self.p.dark_adapt:
+                    self._edge_image, self.darkness = edge_image(gray)
+                else:
+                    self._edge_image = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), GRAY_BLUR_SIGMA_PX)
+        return self._edge_image
 
 
 @dataclass(frozen=True)
@@ -94,6 +108,10 @@ class Look:
     no_plane: str | None = None
     """Why no face plane was fitted, when fusion was tried."""
     ippe: list[tuple[np.ndarray, np.ndarray, float]] = field(default_factory=list)
+    rim_depth: RimDepth | None = None
+    """The rims' edge depth the depth map gave (``rim_depth.correct_distance``)."""
+    rim_depth_tried: bool = False
+    """True once the edge depth was looked for (its note is then written, an estimate or why none)."""
     covariance: np.ndarray | None = None
     """6×6 covariance of (rvec, t_mm) of the pose handed on, after the plane's update."""
     ambiguity_ratio: float | None = None
@@ -144,6 +162,10 @@ class Look:
                 notes[key] = value
         if self.plane is not None or self.no_plane is not None:
             notes["plane"] = self.plane.to_note() if self.plane is not None else self.no_plane
+        if self.scene.darkness is not None:
+            notes["darkness"] = self.scene.darkness.to_note()
+        if self.rim_depth_tried:
+            notes["rim_depth"] = self.rim_depth.to_note() if self.rim_depth is not None else NO_ESTIMATE
         if self.covariance is not None:
             cov = self.covariance
             notes["ippe"] = [{"rvec": s[0].tolist(), "t_mm": s[1].tolist(), "rms_px": s[2]} for s in self.ippe]

@@ -1,0 +1,165 @@
+"""The image the rims' edges are measured on, adapted to how far the crop's contrast stands out of its noise.
+
+A dark frame's crop is a few gray levels of contrast under a sensor noise of several (the
+gain is high): each pixel's contrast-to-noise ratio is well below 1, yet a person still
+sees a bore, because the eye integrates over its area. The edge measurement integrates
+along rays, but only over the few pixels its fixed 1 px smoothing spans, and its contrast
+threshold is in gray levels: in the dark every edge falls under it.
+
+So the crop's noise σ is estimated (Immerkær's Laplacian estimator, robust to the image's
+structure) and its contrast (the spread of the heavily smoothed crop); from their ratio a
+smoothing σ is chosen, growing as the contrast sinks into the noise (a circle's centre is
+unbiased by symmetric smoothing; its edges only soften), and the smoothed crop is scaled so
+that the edge threshold stands at a fixed multiple of the gradient noise left after it.
+A crop whose contrast stands clear of its noise (every well-lit frame) is measured exactly
+as before: 1 px smoothing, no gain.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+BASE_SIGMA_PX = 1.0
+"""The smoothing of a clean crop (what the edge measurement has always used)."""
+MAX_SIGMA_PX = 5.0
+"""The most smoothing: a sleeve hole at 450 mm is about 5 px in radius."""
+CLEAN_CNR = 6.0
+"""Crop contrast-to-noise ratio from which the crop is clean (no extra smoothing, no gain)."""
+EDGE_CONTRAST = 3.0
+"""The edge measurement's threshold (gray levels per px) that the gain is matched to."""
+THRESHOLD_SIGMAS = 3.5
+"""The threshold, in units of the gradient noise left after smoothing."""
+LOW_CONTRAST = 20.0
+"""A crop whose contrast (gray levels) is under this gets the gain even when it is not noisy:
+black plastic in a photograph, holes 10–30 levels darker than the face behind soft edges."""
+NOISE_FLOOR = 1.0
+"""The least noise σ (gray levels) the gain assumes: a camera's denoising and compression leave
+an estimate far below what they leave in the image (blocks, smeared texture)."""
+
+_LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+
+
+def noise_sigma(gray: np.ndarray) -> float:
+    """Immerkær (1996): σ of additive noise from the mean |Laplacian-difference| (gray levels)."""
+    h, w = gray.shape[:2]
+    if h < 3 or w < 3:
+        return 0.0
+    r = cv2.filter2D(gray.astype(np.float32), -1, _LAPLACE)[1:-1, 1:-1]
+    return float(math.sqrt(math.pi / 2.0) * float(np.abs(r).mean()) / 6.0)
+
+
+def crop_contrast(gray: np.ndarray) -> float:
+    """Spread (90th − 10th percentile) of the crop smoothed by 3 px: face against holes (on the
+    crop halved, which a 3 px smoothing loses nothing to)."""
+    h, w = gray.shape[:2]
+    half = cv2.resize(gray, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA).astype(np.float32)
+    b = cv2.GaussianBlur(half, (0, 0), 1.5)[::2, ::2].ravel()  # smooth: every other sample suffices
+    k = len(b)
+    part = np.partition(b, (k // 10, (9 * k) // 10))
+    lo, hi = part[k // 10], part[(9 * k) // 10]
+    return float(hi - lo)
+
+
+def smoothing_for(cnr: float) -> float:
+    """Smoothing σ (px) for a crop of this contrast-to-noise ratio: 1 px when clean, growing
+    as √(CLEAN_CNR / cnr) below (the noise on an edge falls as the smoothing area grows)."""
+    if not cnr < CLEAN_CNR:
+        return BASE_SIGMA_PX
+    return float(min(MAX_SIGMA_PX, BASE_SIGMA_PX * math.sqrt(CLEAN_CNR / max(cnr, 1e-3))))
+
+
+@dataclass(frozen=True)
+class Darkness:
+    """What ``edge_image`` found in a crop and did to it, rounded as shown to people (the
+    dark crop's rules read ``cnr`` as shown)."""
+
+    noise_sigma: float
+    contrast: float
+    cnr: float
+    smoothing_px: float
+    gain: float
+
+    @property
+    def dark(self) -> bool:
+        """The crop's contrast is under ``DARK_CNR`` noise σ: the dark crop's rules apply."""
+        return self.cnr < DARK_CNR
+
+    def to_note(self) -> dict[str, float]:
+        return {"noise_sigma": self.noise_sigma, "contrast": self.contrast, "cnr": self.cnr,
+                "smoothing_px": self.smoothing_px, "gain": self.gain}
+
+
+def edge_image(gray: np.ndarray) -> tuple[np.ndarray, Darkness]:
+    """The float32 crop the edges are measured on (see the module), and what was done to it."""
+    g = gray.astype(np.float32)
+    sigma_n = noise_sigma(gray)
+    contrast = crop_contrast(gray)
+    cnr = contrast / max(sigma_n, 0.05)
+    s = smoothing_for(cnr)
+    out = cv2.GaussianBlur(g, (0, 0), s)
+    gain = 1.0
+    if s > BASE_SIGMA_PX or contrast < LOW_CONTRAST:
+        # gradient noise after smoothing: the central difference of Gaussian-smoothed white noise
+        sigma_grad = max(sigma_n, NOISE_FLOOR) / (2.0 * math.sqrt(2.0 * math.pi) * s * s) * math.sqrt(2.0)
+        gain = max(1.0, EDGE_CONTRAST / (THRESHOLD_SIGMAS * max(sigma_grad, 1e-6)))
+        out *= np.float32(gain)
+    return out, Darkness(noise_sigma=round(sigma_n, 2), contrast=round(contrast, 1), cnr=round(cnr, 2),
+                         smoothing_px=round(s, 2), gain=round(gain, 2))
+
+
+DARK_CNR = 2.0
+"""A crop whose contrast is under this many noise σ is dark: there the edges' sizes and the
+pose are held to the dark crop's rules below (a dim but lit crop, 2–6 σ, is only smoothed)."""
+DARK_SIZE_TOLERANCE = 0.4
+"""How far a measured circle's size may differ from the predicted one's on a dark crop (a
+fraction; a lit crop's is ``Params.edge_max_size_change``): there the lit chamfers and the face's shading next to a rim
+sink into the noise, and the strongest gradient left lies further inside the rim (on the
+simulator's dark frames 0.71–0.77 of the predicted size, against 0.89–0.93 when lit)."""
+
+
+def size_tolerance(darkness: Darkness | None, clean: float) -> float:
+    """How far a measured circle's size may differ from the predicted one's: ``clean`` (the
+    parameters' ``edge_max_size_change``) unless ``edge_image`` found the crop dark."""
+    return DARK_SIZE_TOLERANCE if darkness is not None and darkness.dark else clean
+
+
+DARK_MIN_CENTRES = 6
+"""Centres a pose from a smoothed dark crop needs. It also needs the face plane from the depth
+map: the smoothed edges agree with the shape they were measured around, so the centres' fit
+looks better than it is (on the simulator's dark frames without a face plane, 3 of 3 poses
+were 2.7-16° off with reprojection errors of 0.02-0.2 px)."""
+DARK_MAX_DISTANCE_GAP_MM = 6.0
+"""The most the face plane's distance may differ from the circles' on a smoothed dark crop (the
+plane's own distance errs by a few mm: its flange offset is fitted and a dark face loses
+most of its depth)."""
+DARK_MAX_ROTATION_SIGMA_DEG = 1.0
+"""The most rotation uncertainty (1σ, PnP's covariance) trusted on a smoothed dark crop. The
+covariance comes from the fit's residuals, which smoothing makes look small: on the simulator's
+dark frames the rotation errors ran at 2–4 times it."""
+
+
+def dark_reasons(darkness: Darkness | None, n_points: int, has_plane: bool, rotation_sigma_deg: float,
+                 rim_mm: float | None = None, distance_gap_mm: float | None = None) -> list[str]:
+    """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted).
+
+    rim_mm: the edge depth the depth map gave (``rim_depth``), when it is beyond what any rim's
+    is (not used); distance_gap_mm: the face plane's distance minus the circles' (``fuse``).
+    """
+    if darkness is None or not darkness.dark:
+        return []
+    out = []
+    if n_points < DARK_MIN_CENTRES:
+        out.append(f"dark crop (CNR {darkness.cnr:g}): {n_points} centres, needs {DARK_MIN_CENTRES}")
+    if not has_plane:
+        out.append("dark crop: no face plane from the depth to check the tilt")
+    if rim_mm is not None:
+        out.append(f"dark crop: the depth map puts the face {-rim_mm:+.1f} mm from where the circles do")
+    if distance_gap_mm is not None and abs(distance_gap_mm) > DARK_MAX_DISTANCE_GAP_MM:
+        out.append(f"dark crop: the face plane's distance differs from the circles' by {distance_gap_mm:+.1f} mm")
+    if not rotation_sigma_deg <= DARK_MAX_ROTATION_SIGMA_DEG:
+        out.append(f"dark crop: rotation uncertain by {rotation_sigma_deg:.1f}° > {DARK_MAX_ROTATION_SIGMA_DEG:g}°")
+    return out
