@@ -63,7 +63,7 @@ class RimDepth:
 
     def to_note(self) -> dict[str, float | int | bool]:
         return {"mm": round(self.mm, 3), "samples": self.samples, "spread_mm": round(self.spread_mm, 3),
-                "sigma_mm": round(self.sigma_mm, 3), "used": self.used}
+                "sigma_mm": round(float(self.sigma_mm), 3), "used": self.used}
 
 
 NO_ESTIMATE = f"fewer than {MIN_SAMPLES} valid depth samples on the ring's top"
@@ -90,39 +90,52 @@ def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarra
     if ok.sum() < MIN_SAMPLES:
         return None
     d = (z[ok] - X[ok, 2]).astype(np.float64)
-    cols = [np.ones_like(d)]
     if smoothing_px > 0:
-        px_per_mm = intr.f_mean / X[ok, 2]
-        r = RING_TOP_RADII_MM[ok]
-        cols += [_gauss_tail((r - RING_TOP_EDGES_MM[0]) * px_per_mm / smoothing_px),
-                 _gauss_tail((RING_TOP_EDGES_MM[1] - r) * px_per_mm / smoothing_px)]
-    A = np.stack(cols, axis=1)
+        # the share of each sample's footprint beyond the shroud's rim (column 1) and the ring's edge (column 2)
+        r, scale = RING_TOP_RADII_MM[ok], intr.f_mean / smoothing_px / X[ok, 2]
+        A = np.empty((len(d), 3))
+        A[:, 0] = 1.0
+        A[:, 1] = _gauss_tail((r - RING_TOP_EDGES_MM[0]) * scale)
+        A[:, 2] = _gauss_tail((RING_TOP_EDGES_MM[1] - r) * scale)
+    else:
+        A = np.ones((len(d), 1))
     sol, resid = _irls(A, d)
-    spread = float(1.4826 * np.median(np.abs(resid)))
+    spread = float(1.4826 * _median(np.abs(resid)))
     return RimDepth(mm=-float(sol[0]), samples=len(d), spread_mm=spread)
 
 
 def _gauss_tail(x: np.ndarray) -> np.ndarray:
     """P(N(0, 1) > x): the share of a Gaussian footprint beyond an edge x σ away (tanh approximation,
-    within 0.002 of the normal CDF)."""
-    y = -x
-    return 0.5 * (1.0 + np.tanh(0.7978845608 * (y + 0.044715 * y ** 3)))
+    within 0.002 of the normal CDF; the cube as products: ``**`` is many times slower)."""
+    return 0.5 * (1.0 - np.tanh(0.7978845608 * (x + 0.044715 * (x * x * x))))
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a 1-D array without NaN, without its overhead (a few times its partition's cost)."""
+    n = len(x)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, (k - 1, k))
+    return float((part[k - 1] + part[k]) / 2.0)
 
 
 def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Least squares with Huber weights at 2 robust σ: blotches and glare in a depth map are outliers.
-    (Normal equations: three unknowns, a few hundred rows; lstsq's SVD costs several times more.)"""
+    (Normal equations: three unknowns, a few hundred rows; lstsq's SVD costs several times more, and
+    numpy's solve several times OpenCV's on a 3×3.)"""
     wt = np.ones_like(d)
     sol = np.zeros(A.shape[1])
+    ridge = 1e-9 * np.eye(A.shape[1])
     for _ in range(rounds):
         Aw = A * wt[:, None]
-        try:
-            sol = np.linalg.solve(Aw.T @ A + 1e-9 * np.eye(A.shape[1]), Aw.T @ d)
-        except np.linalg.LinAlgError:
+        solved, x = cv2.solve(Aw.T @ A + ridge, (Aw.T @ d)[:, None], flags=cv2.DECOMP_LU)
+        if not solved:
             break
-        res = d - A @ sol
-        s = 1.4826 * float(np.median(np.abs(res))) + 1e-6
-        wt = 1.0 / np.maximum(1.0, np.abs(res) / (2.0 * s))
+        sol = x.ravel()
+        res = np.abs(d - A @ sol)
+        s = 1.4826 * _median(res) + 1e-6
+        wt = 1.0 / np.maximum(1.0, res / (2.0 * s))
     return sol, d - A @ sol
 
 

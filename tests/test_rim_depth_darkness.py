@@ -1,0 +1,66 @@
+"""The rims' edge depth read off a face's depth, and the darkness-adapted edge image, on synthetic input."""
+
+import cv2
+import numpy as np
+
+from ccs_pose import darkness, rim_depth
+from ccs_pose.frame import Intrinsics
+from ccs_pose.geometry import rotation_from_euler_deg
+
+INTR = Intrinsics(fx=700.0, fy=700.0, cx=640.0, cy=360.0)
+R = rotation_from_euler_deg(3.0, -2.0, 1.0)  # nearly frontal
+T = np.array([10.0, -5.0, 320.0])
+
+
+def _face_depth(t: np.ndarray) -> np.ndarray:
+    """The depth map of the socket's face plane (z = 0 in the socket frame) at the pose (R, t)."""
+    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], axis=-1)
+    n = R[:, 2]
+    return ((n @ t) / (rays @ n)).astype(np.float32)  # z of the ray's hit on the plane n·X = n·t
+
+
+def test_the_edge_depth_is_how_far_the_pose_sits_from_the_face_the_depth_map_shows():
+    depth = _face_depth(T)
+    assert abs(rim_depth.face_offset(depth, INTR, R, T).mm) < 0.02
+    # a pose 1.5 mm behind the face along its axis: the rims' edges look 1.5 mm deep, and the shift undoes it
+    behind = T + R[:, 2] * 1.5
+    est = rim_depth.face_offset(depth, INTR, R, behind)
+    assert abs(est.mm - 1.5) < 0.01 and est.used
+    assert np.allclose(rim_depth.shift_to_face(R, behind, est), T, atol=0.01)
+
+
+def test_an_edge_depth_beyond_any_rims_leaves_the_pose_and_is_reported():
+    depth = _face_depth(T)
+    far = T + R[:, 2] * 12.0
+    pts = np.zeros((4, 3))
+    t, est = rim_depth.correct_distance(pts, depth, INTR, R, far)
+    assert est is not None and not est.used and np.array_equal(t, far) and not pts.any()
+    assert rim_depth.trust_reasons(est, 320.0), "12 mm is beyond 4 mm + 1 % of the distance"
+    t, est = rim_depth.correct_distance(pts, np.full_like(depth, np.nan), INTR, R, far)
+    assert est is None and np.array_equal(t, far), "no valid depth: no estimate"
+
+
+def test_the_fits_median_is_numpys():
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 7, 254):
+        x = rng.normal(size=n)
+        assert rim_depth._median(x) == np.median(x)
+
+
+def test_a_clean_crop_is_measured_as_before_and_a_dark_one_is_smoothed_and_held_to_the_dark_rules():
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:120, 0:160]
+    hole = (xx - 80) ** 2 + (yy - 60) ** 2 < 30 ** 2
+    clean = np.where(hole, 40, 160).astype(np.uint8)
+    clean = np.clip(clean + rng.normal(0, 2, clean.shape), 0, 255).astype(np.uint8)
+    image, d = darkness.edge_image(clean)
+    assert not d.dark and d.smoothing_px == 1.0 and d.gain == 1.0
+    assert np.array_equal(image, cv2.GaussianBlur(clean.astype(np.float32), (0, 0), 1.0))
+    dark = np.clip(np.where(hole, 4, 8) + rng.normal(0, 3, clean.shape), 0, 255).astype(np.uint8)
+    image, d = darkness.edge_image(dark)
+    assert d.dark and d.smoothing_px > 2 and d.gain > 1
+    assert darkness.size_tolerance(d, 0.25) > 0.25 and darkness.size_tolerance(None, 0.25) == 0.25
+    why = darkness.dark_reasons(d, 5, False, 2.0, rim_mm=5.0, distance_gap_mm=8.0)
+    assert len(why) == 5, why
+    assert darkness.dark_reasons(None, 4, False, 9.0) == []
