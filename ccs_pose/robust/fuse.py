@@ -49,8 +49,9 @@ def with_rim_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray
     """
     tr, p = look.tr, look.p
     assert tr.object_points is not None and look.frame.depth_mm is not None
+    # the rims' rows: at the rims' depth (np.isclose's test written out: it costs ten times more)
+    rims = np.abs(tr.object_points[:, 2] - p.rim_depth_mm) <= 1e-8 + 1e-5 * abs(p.rim_depth_mm)
     tvec, look.rim_depth = correct_distance(tr.object_points, look.frame.depth_mm, look.frame.intrinsics,
-                                            R_from_rvec(rvec), tvec, np.isclose(tr.object_points[:, 2], p.rim_depth_mm),
-                                            p.depth_smoothing_px)
+                                            R_from_rvec(rvec), tvec, rims, p.depth_smoothing_px)
     look.rim_depth_tried = True
     return tvec
