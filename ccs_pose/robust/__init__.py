@@ -11,7 +11,8 @@ each step lives in the module named for it:
 * ``predict``: each circle's image ellipse from a plane map or a pose at depth;
 * ``measure``: every circle re-measured on sub-pixel gray edges around its prediction;
 * ``solve``: IPPE + LM, centres corrected for perspective, outliers dropped;
-* ``fuse``: the pose corrected by the depth map's face plane;
+* ``fuse``: the pose corrected by the depth map's face plane, and moved to the rims' edge depth
+  the depth map shows (``rim_depth``);
 * ``trust``: a doubtful pose reported as 'untrusted' with its reasons;
 * ``state``: what one look at the frame carries between the steps.
 """
@@ -64,7 +65,8 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None) -> T.Trace:
     3. candidates and match: the thesis's contours and fits, matched as one pattern;
     4. measure: every circle on sub-pixel gray edges around the ellipse the guess predicts;
     5. solve: PnP on the centres, corrected for perspective; measure again from the pose;
-    6. fuse: the depth map's face plane corrects the tilt and distance;
+    6. fuse: the depth map's face plane corrects the tilt and distance, and its ring top the
+       depth of the rims' edges (so the distance);
     7. trust: a doubtful pose is 'untrusted', with its reasons, not a pose. When the search
        finds fewer centres than a shortcut did, the shortcut's centres are reported.
     """
@@ -126,7 +128,8 @@ def _six_trusted(tr: T.Trace) -> bool:
 
 
 def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tuple | None = None) -> Look:
-    """Measure → solve → measure again from the pose → fuse with the face plane → trust, from the map H.
+    """Measure → solve → measure again from the pose → fuse with the face plane and the rims' edge
+    depth → trust, from the map H.
 
     from_boxes: H is the boxes' guess (a first look that only places the pattern); look_from:
     a pose to predict the first look from instead of H.
@@ -147,6 +150,9 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     if p.fuse_depth_plane and frame.depth_mm is not None:
         with timed(tr, "fuse"):
             rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec, cov)
+    if p.rim_depth_from_depth and frame.depth_mm is not None:
+        with timed(tr, "rim_depth"):
+            tvec = fuse.with_rim_depth(look, rvec, tvec)
     with timed(tr, "pnp"):
         tr.pose, tr.reprojected = make_pose(rvec, tvec, tr.image_points, tr.object_points, frame.intrinsics, cov)
     look.ippe, look.covariance = sols, cov

@@ -2,8 +2,9 @@
 
 A pose is untrusted when its reprojection error is high, its planar ambiguity is unresolved
 with few points, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth,
-a nearly frontal view), it has no face plane and only four centres, or its distance or tilt
-disagrees with the depth map.
+a nearly frontal view), it has no face plane and only four centres, its distance or tilt
+disagrees with the depth map (the ring top's depth included: ``rim_depth``), or it was measured
+on a dark crop and misses what such a pose needs (``darkness``).
 """
 
 from __future__ import annotations
@@ -13,9 +14,11 @@ import math
 import numpy as np
 
 from .. import trace as T
+from ..darkness import dark_reasons
 from ..frame import Frame, valid_depth
 from ..geometry import to_pixels
 from ..model import CIRCLES
+from ..rim_depth import trust_reasons as rim_trust_reasons
 from .solve import Solution, median
 from .state import Look
 
@@ -57,6 +60,11 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
         reasons.append(f"rotation uncertain {how}{no_plane}")
+    rim = look.rim_depth
+    reasons += dark_reasons(look.scene.darkness, tr.n_points, plane is not None, rot_sigma,
+                            rim_mm=rim.mm if rim is not None and not rim.used else None,
+                            distance_gap_mm=plane.distance_gap_mm if plane is not None else None)
+    reasons += rim_trust_reasons(rim, float(np.ravel(tvec)[2]))
     dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
     look.depth_disagreement_mm = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:

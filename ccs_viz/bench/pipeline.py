@@ -2,7 +2,8 @@
 
 The stages are the trace's own timings (``Trace.timings_ms``), which add up to the run: for
 the thesis's method its five stages; for the robust method its own steps (tilt: the face
-plane's tilt for a guess; predict, edges, pnp, fuse, trust), with the contour search's
+plane's tilt for a guess; predict; darkness: the crop's noise and contrast, when ``dark_adapt``;
+edges, pnp, fuse; rim_depth: the rims' edge depth from the ring top's depth; trust), with the contour search's
 (contours, fit, classify) when a frame takes it.
 A stage a frame does not reach is left out of that frame's figures, and the count of frames
 that reached it is shown.
@@ -49,7 +50,8 @@ def _frames(n: int, seed: int, dataset: Path | None) -> list[Frame]:
         return list(src)
 
 
-STAGE_ORDER = ("preprocess", "tilt", "predict", "edges", "contours", "fit", "classify", "pnp", "fuse", "trust")
+STAGE_ORDER = ("preprocess", "tilt", "predict", "darkness", "edges", "contours", "fit", "classify", "pnp", "fuse",
+               "rim_depth", "trust")
 """The stages in the order a frame meets them (the contour search runs after the shortcuts' looks)."""
 
 
