@@ -141,9 +141,14 @@ def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np
 
 def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
     """The translation once the rims are ``rim.mm`` deeper than assumed: the face moves towards
-    the camera along the socket's axis until its predicted depth meets the measured one."""
+    the camera along the socket's axis until its predicted depth meets the measured one.
+
+    The face plane ``n·X = d`` seen along the ray through the socket's centre (``t / t_z``) is
+    at depth ``d t_z / (n·t)``; moving it by ``s`` along ``n`` changes that depth by
+    ``s t_z / (n·t)``, so a depth offset ``mm`` is the shift ``s = mm (n·t) / t_z``.
+    """
     axis = R[:, 2]
-    return t - axis * (rim.mm / max(float(axis[2]), 0.3))
+    return t - axis * (rim.mm * float(axis @ t) / float(t[2]))
 
 
 def correct_distance(object_points: np.ndarray | None, depth: np.ndarray, intr: Intrinsics, R: np.ndarray,

@@ -12,11 +12,11 @@ R = rotation_from_euler_deg(3.0, -2.0, 1.0)  # nearly frontal
 T = np.array([10.0, -5.0, 320.0])
 
 
-def _face_depth(t: np.ndarray) -> np.ndarray:
-    """The depth map of the socket's face plane (z = 0 in the socket frame) at the pose (R, t)."""
+def _face_depth(t: np.ndarray, rot: np.ndarray = R) -> np.ndarray:
+    """The depth map of the socket's face plane (z = 0 in the socket frame) at the pose (rot, t)."""
     v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
     rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], axis=-1)
-    n = R[:, 2]
+    n = rot[:, 2]
     return ((n @ t) / (rays @ n)).astype(np.float32)  # z of the ray's hit on the plane n·X = n·t
 
 
@@ -64,3 +64,13 @@ def test_a_clean_crop_is_measured_as_before_and_a_dark_one_is_smoothed_and_held_
     why = darkness.dark_reasons(d, 5, False, 2.0, rim_mm=5.0, distance_gap_mm=8.0)
     assert len(why) == 5, why
     assert darkness.dark_reasons(None, 4, False, 9.0) == []
+
+
+def test_the_shift_undoes_an_edge_depth_on_a_tilted_off_axis_view():
+    # the depth offset is seen along the ray to the socket, not the optical axis: at 20° and off
+    # to the side, dividing by n_z alone would overshoot by a few tenths of a millimetre
+    rot, t = rotation_from_euler_deg(0.0, 20.0, 0.0), np.array([60.0, 20.0, 300.0])
+    behind = t + rot[:, 2] * 1.5
+    est = rim_depth.face_offset(_face_depth(t, rot), INTR, rot, behind)
+    assert est.used
+    assert np.linalg.norm(rim_depth.shift_to_face(rot, behind, est) - t) < 0.03
