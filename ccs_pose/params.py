@@ -18,6 +18,10 @@ from typing import Any
 
 METHODS = ("thesis", "robust")
 
+BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0}
+"""Switches added after recordings were made, with the value that gives the method as it was
+before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
+
 
 @dataclass(frozen=True)
 class Params:
@@ -209,6 +213,18 @@ class Params:
             return cls.from_dict(json.loads(text))
         except RecursionError:
             raise ValueError("parameters: JSON nested too deep") from None
+
+    @classmethod
+    def from_recorded(cls, text: str) -> Params:
+        """A recording's parameters: those it does not name (it predates them) as they were
+        before they existed (``BEFORE_THEY_EXISTED``), so an old recording replays exactly."""
+        try:
+            d = json.loads(text)
+        except RecursionError:
+            raise ValueError("parameters: JSON nested too deep") from None
+        if isinstance(d, Mapping):
+            d = {**{k: v for k, v in BEFORE_THEY_EXISTED.items() if k not in d}, **d}
+        return cls.from_dict(d)
 
     def replace(self, **changes: Any) -> Params:
         return dataclasses.replace(self, **{k: _coerce(k, v) for k, v in changes.items()})

@@ -95,7 +95,7 @@ class Recording:
     @property
     def params(self) -> Params:
         try:
-            return Params.from_json(self.properties["params"])
+            return Params.from_recorded(self.properties["params"])
         except (KeyError, ValueError, TypeError) as e:
             raise UserError(f"{self.path}: recorded parameters unreadable ({str(e).splitlines()[0]})") from None
 

@@ -1,8 +1,10 @@
 """Params: thesis defaults, validation with clear messages, exact round trips, --set overrides."""
 
+import json
+
 import pytest
 
-from ccs_pose.params import Params
+from ccs_pose.params import BEFORE_THEY_EXISTED, Params
 
 
 def test_params_defaults_are_the_thesis_values():
@@ -58,3 +60,12 @@ def test_a_recording_made_before_the_robust_thresholds_were_parameters_replays_w
     restored = Params.from_dict(old)
     assert restored == Params()
     assert (restored.edge_rays, restored.outlier_min_px, restored.max_outliers) == (96, 0.75, 2)
+
+
+def test_a_recording_that_predates_a_switch_replays_with_the_method_as_it_was():
+    old = Params().to_dict()
+    for name in BEFORE_THEY_EXISTED:
+        del old[name]
+    p = Params.from_recorded(json.dumps(old))
+    assert all(getattr(p, k) == v for k, v in BEFORE_THEY_EXISTED.items())
+    assert Params.from_recorded(Params().to_json()) == Params()  # a new recording names them all
