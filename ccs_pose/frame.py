@@ -215,7 +215,7 @@ class Truth:
 DEPTH_STEP_MM = 0.1
 """Every frame's depth is rounded to this step once, when the Frame is made: far below any stereo
 camera's noise (a ZED Mini's is millimetres at 0.3 m), and it lets a recording hold the depth the
-pipeline read exactly in a third of the bytes of the float (``ccs_viz.log``)."""
+pipeline read exactly in a third of the bytes of the float (``ccs_viz.recording.log``)."""
 
 
 def quantise_depth(depth_mm: np.ndarray, step_mm: float = DEPTH_STEP_MM) -> np.ndarray:

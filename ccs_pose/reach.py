@@ -1,7 +1,7 @@
 """Which pixels of a frame the pipeline reads: the a-priori bound, and the reads themselves.
 
 A recording keeps the image and the depth losslessly only where the pipeline reads them
-(``ccs_viz.log``); a replay must then know, for its own parameters, whether the frame holds
+(``ccs_viz.recording.log``); a replay must then know, for its own parameters, whether the frame holds
 everything it needs. Two answers, both here so that the pipeline's reach is defined next to it:
 
 * ``read_region``: a pure function of the frame's boxes, its size and the parameters; the

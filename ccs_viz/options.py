@@ -30,7 +30,7 @@ def tolerance_options(fn: Callable) -> Callable:
     The defaults agree only to the last digits of one machine; between machines (another CPU,
     NumPy or OpenCV: ``ccs_viz.runtime``) 1e-3 lets floating-point differences agree.
     """
-    from .compare import Tolerance
+    from .reports.diff import Tolerance
 
     for name, what in (("px", "circle-centre"), ("deg", "rotation"), ("mm", "translation")):
         fn = click.option(f"--tol-{name}", type=float, default=getattr(Tolerance(), name), show_default=True,

@@ -26,9 +26,9 @@ from hypothesis import strategies as st
 
 from ccs_pose.dataset import write_calibration, write_frame
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 from ccs_viz.errors import UserError
-from ccs_viz.rrd import open_recording
+from ccs_viz.reading.rrd import open_recording
 from ccs_viz.sources import open_source
 
 from drawing import draw_socket
@@ -179,8 +179,8 @@ def _recording_with_properties(path: Path, **props) -> None:
     """A recording whose ccs-viz properties say what the test wants (nothing else in it)."""
     import rerun as rr
 
-    from ccs_viz import paths
-    from ccs_viz.sinks import APPLICATION_ID
+    from ccs_viz.recording import paths
+    from ccs_viz.recording.sinks import APPLICATION_ID
 
     rec = rr.RecordingStream(APPLICATION_ID, recording_id="t")
     rec.save(str(path))
@@ -303,7 +303,7 @@ def test_serve_web_listens_on_loopback_only_and_its_viewer_dies_with_it(tmp_path
 
 
 def test_bind_parses_addresses_and_warns_off_loopback():
-    from ccs_viz.network import bind_warning, parse_bind
+    from ccs_viz.recording.network import bind_warning, parse_bind
 
     assert parse_bind("localhost") == "127.0.0.1" and parse_bind("::1") == "::1"
     assert bind_warning("127.0.0.1", "9876") is None and bind_warning("::1", "9876") is None

@@ -16,12 +16,12 @@ from ccs_pose.geometry import rotation_from_euler_deg
 from ccs_pose.reach import OUTSIDE_RECORDING, read_region
 from ccs_pose.sim import render
 from ccs_pose.sim.lighting import CONDITIONS
-from ccs_viz import log
-from ccs_viz.compare import diff_runs
-from ccs_viz.log import log_session
-from ccs_viz.recorder import live_items, record, record_recording, run_pipeline
-from ccs_viz.rrd import open_recording
-from ccs_viz.sinks import SinkOptions, open_session
+from ccs_viz.reading.rrd import open_recording
+from ccs_viz.recording import log
+from ccs_viz.recording.log import log_session
+from ccs_viz.recording.recorder import live_items, record, record_recording, run_pipeline
+from ccs_viz.recording.sinks import SinkOptions, open_session
+from ccs_viz.reports.diff import diff_runs
 
 
 @pytest.fixture(scope="module")
@@ -197,8 +197,8 @@ def test_clip_is_self_contained_and_replays_exactly(tmp_path, session):
 @pytest.mark.parametrize("spec, message", [("4:2", "selects none of the 6 frames"), ("a:b", "as in Python slices"),
                                            ("::0", "step cannot be 0"), ("99", "selects none")])
 def test_clip_bad_slice_is_one_line_error(tmp_path, session, spec, message):
-    from ccs_viz.clip import clip as write_clip
     from ccs_viz.errors import UserError
+    from ccs_viz.reading.clip import clip as write_clip
 
     with pytest.raises(UserError, match=message):
         write_clip(session, tmp_path / "x.rrd", spec)

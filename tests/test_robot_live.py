@@ -17,7 +17,7 @@ from ccs_pose.robot import files
 from ccs_pose.robot.cell import Cell
 from ccs_pose.robot.transforms import inv
 from ccs_pose.sim import SimSource
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 from ccs_viz.cli import cli
 from ccs_viz.sources.robot import SimRobot, XArmRobot, open_robot
 

@@ -262,7 +262,7 @@ def test_the_flange_in_the_face_plane_sharpens_the_tilt_on_simulated_scenes():
     on the same rendered frames (350–450 mm, where stereo depth is poorest) the socket's normal
     is closer to the truth than from the face alone."""
     from ccs_pose.sim.config import SceneConfig
-    from ccs_pose.sim.source import SimSource
+    from ccs_pose.sim.sim_source import SimSource
 
     config = SceneConfig(conditions=("led", "daylight"), distance_mm=(350.0, 450.0))
     errors = {1: [], 0: []}

@@ -19,7 +19,7 @@ import pytest
 
 from ccs_pose.dataset import write_calibration, write_frame
 from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles, Truth
-from ccs_pose.source import Source, SourceError
+from ccs_pose.source_protocol import Source, SourceError
 from ccs_viz.sources import FrameError, open_source
 
 

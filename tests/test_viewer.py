@@ -24,14 +24,14 @@ from click.testing import CliRunner
 from ccs_pose import Params, run
 from ccs_pose.frame import Frame, Rect, Rectangles, Truth
 from ccs_pose.sim import SimSource
-from ccs_viz import paths
 from ccs_viz.cli import cli
 from ccs_viz.errors import UserError
-from ccs_viz.log import log_frame, log_session
-from ccs_viz.pointcloud import CloudSettings, socket_cloud
-from ccs_viz.rrd import is_complete, open_recording
+from ccs_viz.reading.rrd import is_complete, open_recording
+from ccs_viz.recording import paths
+from ccs_viz.recording.log import log_frame, log_session
+from ccs_viz.recording.pointcloud import CloudSettings, socket_cloud
+from ccs_viz.recording.sinks import SinkOptions, open_session
 from ccs_viz.runtime import runtime, runtime_note
-from ccs_viz.sinks import SinkOptions, open_session
 
 from drawing import draw_socket
 
@@ -195,7 +195,7 @@ def test_raw_inputs_round_trip_exactly(tmp_path):
 def test_region_recording_holds_exactly_what_the_run_read(tmp_path):
     """The default recording keeps image and depth exactly over regions that hold every pixel
     the run read (NaN and inf depth included), and nothing of a frame without boxes."""
-    from ccs_viz.recorder import run_pipeline
+    from ccs_viz.recording.recorder import run_pipeline
 
     out = tmp_path / "region.rrd"
     frames, params = _odd_frames(), Params()
@@ -276,7 +276,7 @@ def test_saving_over_a_recording_replaces_it_and_a_reader_keeps_the_old_one(sess
 def test_live_stops_before_the_disk_is_full_and_leaves_a_complete_file(tmp_path, monkeypatch, capfd):
     import shutil as real_shutil
 
-    from ccs_viz import sinks
+    from ccs_viz.recording import sinks
 
     calls = []
 
@@ -303,7 +303,7 @@ def test_unwritable_recording_path_is_one_line_error():
 
 
 def test_result_document_reads_back_as_the_result_with_a_line_per_circle():
-    from ccs_viz.log import readable_json
+    from ccs_viz.recording.log import readable_json
 
     frame = next(iter(SimSource("random", frames=1, seed=3)))
     result = run(frame, Params()).to_result()
@@ -343,7 +343,7 @@ def test_replay_and_compare_name_another_machines_libraries_and_cpu(tmp_path, mo
     # a recording made elsewhere: another NumPy, another CPU (what changes the last digits);
     # values no real machine reports, so that they differ from this one's wherever the test runs
     elsewhere = {**runtime(), "numpy": "0.0.0+elsewhere", "simd": "AVX1024"}
-    monkeypatch.setattr("ccs_viz.log.runtime", lambda: elsewhere)
+    monkeypatch.setattr("ccs_viz.recording.log.runtime", lambda: elsewhere)
     there, here = tmp_path / "there.rrd", tmp_path / "here.rrd"
     assert invoke("live", "sim", "--frames", "2", "--save", str(there)).exit_code == 0
     monkeypatch.undo()
@@ -421,7 +421,7 @@ def test_pointcloud_backprojects_plane_at_its_depth():
 
 
 def test_pointcloud_numpy_fallback_matches_open3d(monkeypatch):
-    from ccs_viz import pointcloud
+    from ccs_viz.recording import pointcloud
 
     f = draw_socket(rx=20, t=(10, 0, 380))
     crop = Rect(560, 260, 760, 460)

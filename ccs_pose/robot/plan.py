@@ -29,7 +29,7 @@ def pre_insertion(socket_in_base: np.ndarray, standoff_mm: float = PRE_INSERTION
 
 @dataclass(frozen=True)
 class RobotView:
-    """Everything the 3-D robot view of one frame shows (``ccs_viz.robot_log`` only draws it)."""
+    """Everything the 3-D robot view of one frame shows (``ccs_viz.recording.robot_log`` only draws it)."""
 
     joints_deg: np.ndarray | None
     tcp: np.ndarray

@@ -14,8 +14,8 @@ from ..frame import Frame, Truth
 from .config import SceneConfig
 from .lighting import CONDITIONS
 from .render import circle_centre_3d, ellipse_centre_px, render
+from .sim_source import TRAJECTORIES, SimSource
 from .simulate import simulate_dataset
-from .source import TRAJECTORIES, SimSource
 from .trajectory import approach, protocol_labels, random_poses, thesis_protocol
 
 __all__ = ["SceneConfig", "render", "Frame", "Truth", "CONDITIONS", "TRAJECTORIES", "SimSource",

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..lifetime import watch_parent
 from .process import recv, send
-from .source import SimSource
+from .sim_source import SimSource
 
 
 def _render_loop() -> None:

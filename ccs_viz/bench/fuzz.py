@@ -122,7 +122,7 @@ def _libfuzzer_reason(stderr: str) -> str:
 
 def _vetted_ok(path: Path) -> bool:
     """Whether ccs-viz, opening the file as it does (vet first), ends with a result or one line."""
-    code = ("import sys\nfrom ccs_viz.rrd import open_recording\nfrom ccs_viz.errors import UserError\n"
+    code = ("import sys\nfrom ccs_viz.reading.rrd import open_recording\nfrom ccs_viz.errors import UserError\n"
             "try:\n    with open_recording(sys.argv[1]) as r:\n        n = sum(1 for _ in r.frames())\n"
             "    print('frames', n)\nexcept UserError as e:\n    assert '\\n' not in str(e)\n    print('error', e)\n")
     proc = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=300)
@@ -202,7 +202,7 @@ def targets(work: Path) -> dict[str, Callable[[bytes], None]]:
             raise DetectorError("over the memory cap (refused by the vetting child)") from None
 
     def rrd(data: bytes) -> None:
-        from ..rrd import open_recording
+        from ..reading.rrd import open_recording
 
         with open_recording(write("r.rrd", data)) as recording:
             recording.require_frames()
@@ -313,7 +313,7 @@ def _child(name: str, runs: int, stats_path: Path, crashes: Path, libfuzzer_args
         import ccs_pose.params
         import ccs_pose.pipeline  # noqa: F401
         import ccs_viz.options
-        import ccs_viz.rrd  # noqa: F401
+        import ccs_viz.reading.rrd  # noqa: F401
     from ccs_pose.dataset import DatasetError
     from ccs_pose.detector import DetectorError
 

@@ -35,14 +35,14 @@ import click
 def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Path | None) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
     from ccs_pose import Params
-    from ccs_pose.source import SourceError
+    from ccs_pose.source_protocol import SourceError
 
-    from ..blueprint import blueprint
+    from ..recording.blueprint import blueprint
     from ..errors import UserError
-    from ..log import log_session
-    from ..recorder import record_recording, record_source
-    from ..rrd import open_recording
-    from ..sinks import SinkOptions, open_session
+    from ..recording.log import log_session
+    from ..recording.recorder import record_recording, record_source
+    from ..reading.rrd import open_recording
+    from ..recording.sinks import SinkOptions, open_session
     from ..sources import open_source
     from ..threads import set_opencv_threads
 

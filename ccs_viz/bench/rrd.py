@@ -72,10 +72,10 @@ def _mb(total: int, n: int | None = None) -> str:
 
 def _record(path: Path, frames: list[Any], params: Any, raw: str) -> int:
     """Bytes per frame of ``frames`` logged as ``live --save`` logs them."""
-    from ..blueprint import blueprint
-    from ..log import log_session
-    from ..recorder import live_items, record
-    from ..sinks import SinkOptions, open_session
+    from ..recording.blueprint import blueprint
+    from ..recording.log import log_session
+    from ..recording.recorder import live_items, record
+    from ..recording.sinks import SinkOptions, open_session
 
     s = open_session(SinkOptions(save=path), "bench rrd", blueprint())
     try:
@@ -105,11 +105,11 @@ def _breakdown(path: Path, n: int) -> None:
 
 def _replays(path: Path, params: Any, repeats: int) -> None:
     """Replay frames/s: read + pipeline (nothing logged), and logged to a new file; all must agree."""
-    from ..compare import diff_runs
-    from ..recorder import record_recording
-    from ..replay_dir import NullRecording
-    from ..rrd import open_recording
-    from ..sinks import SinkOptions, open_session
+    from ..reports.diff import diff_runs
+    from ..recording.recorder import record_recording
+    from ..reading.replay_dir import NullRecording
+    from ..reading.rrd import open_recording
+    from ..recording.sinks import SinkOptions, open_session
 
     bare, logged, read = [], [], []
     agree = True
@@ -140,8 +140,8 @@ def _replays(path: Path, params: Any, repeats: int) -> None:
 
 def _pipeline_alone(frames: list[Any], params: Any, repeats: int) -> None:
     """The baseline of the same run: the pipeline (with the tracker) on the frames in memory."""
-    from ..recorder import live_items, record
-    from ..replay_dir import NullRecording
+    from ..recording.recorder import live_items, record
+    from ..reading.replay_dir import NullRecording
 
     fps = []
     for _ in range(repeats):
@@ -153,7 +153,7 @@ def _pipeline_alone(frames: list[Any], params: Any, repeats: int) -> None:
 
 
 def _clip(path: Path, out: Path) -> float:
-    from ..clip import clip
+    from ..reading.clip import clip
 
     clip(path, out, "-60:")
     return out.stat().st_size / 1e6
@@ -178,7 +178,7 @@ def _context(frames: list[Any]) -> None:
     same images: bytes and encoding milliseconds a frame."""
     import cv2
 
-    from ..log import CONTEXT_JPEG_QUALITY, encode_jpeg
+    from ..recording.log import CONTEXT_JPEG_QUALITY, encode_jpeg
 
     t0 = time.perf_counter()
     jpeg = [len(encode_jpeg(f.image)) for f in frames]

@@ -20,7 +20,7 @@ def clip(session_file: Path, spec: str, out: Path) -> None:
     the parameters, the recording machine's runtime and the layout: `ccs-viz replay bug.rrd
     --compare` reproduces them.
     """
-    from ..clip import clip as write_clip
+    from ..reading.clip import clip as write_clip
 
     info = write_clip(session_file, out, spec)
     size = info.out.stat().st_size

@@ -1,7 +1,7 @@
 """``ccs-viz compare A.rrd B.rrd``: per-frame differences of two runs; exit 0 = agree, 1 = differ.
 
 Reads each recording's logged per-frame results (nothing is recomputed); the definition
-of "agree" and its tolerances are in ``ccs_viz.compare``.
+of "agree" and its tolerances are in ``ccs_viz.reports.diff``.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from ..options import tolerance_options
 @click.option("--all", "show_all", is_flag=True, help="List every frame, not only the first 40.")
 def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show_all: bool) -> None:
     """Compare two recordings frame by frame (differing frames first); exit 1 when they differ."""
-    from ..compare import Tolerance, diff_runs, summary, table
+    from ..reports.diff import Tolerance, diff_runs, summary, table
     from ..errors import UserError
-    from ..rrd import open_recording
+    from ..reading.rrd import open_recording
     from ..runtime import runtime_note
 
     results, runtimes = [], []

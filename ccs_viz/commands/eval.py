@@ -167,14 +167,14 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
         written.append(json_path)
     if out_dir is None and rrd is None:
         return written
-    from ..figures import eval_figures
-    from ..plots import save_png
+    from ..reports.figures import eval_figures
+    from ..reports.plots import save_png
 
     figures = eval_figures(evaluations)
     if out_dir is not None:
         written += [save_png(out_dir / f"{name}.png", img) for name, img in figures.items()]
         rrd = rrd or out_dir / "eval.rrd"
-    from ..stats_log import log_evaluation, open_recording
+    from ..reports.stats_log import log_evaluation, open_recording
 
     rec = open_recording(rrd, f"eval {Path(dataset).name}")
     log_evaluation(rec, evaluations, table, figures)
@@ -221,7 +221,7 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
              names_file: Path | None, detected_only: bool, upper_only: bool, no_depth: bool, no_thesis: bool,
              quiet: bool) -> None:
     """Score results on DATASET against DATASET/gt, as the thesis's chapter 5."""
-    from ..report import format_evaluation
+    from ..reports.tables import format_evaluation
 
     if results_files and (methods or compare_methods or overrides or params_file or upper_only or no_depth):
         raise UserError("--results scores existing results; it cannot be combined with "

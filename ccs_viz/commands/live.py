@@ -11,11 +11,11 @@ from pathlib import Path
 
 import click
 
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options
-from ..sinks import options_from, sink_options
+from ..recording.sinks import options_from, sink_options
 from ..sources import KINDS
 from ..threads import set_opencv_threads
 
@@ -59,10 +59,10 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     With no sink option, spawns the viewer when there is a display, else saves into
     recordings/ and prints the path. Ctrl-C stops after the current frame; the file is complete.
     """
-    from ..blueprint import blueprint
-    from ..log import log_session
-    from ..recorder import graceful_stop, record_source
-    from ..sinks import open_session
+    from ..recording.blueprint import blueprint
+    from ..recording.log import log_session
+    from ..recording.recorder import graceful_stop, record_source
+    from ..recording.sinks import open_session
     from ..sources import open_source
 
     params = build_params(method, params_file, overrides)
@@ -85,7 +85,7 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
             log_session(session.rec, params, source=src.name)
             on_frame = None
             if hasattr(src, "robot"):  # robot hook (#22)
-                from ..robot_session import RobotLogger
+                from ..recording.robot_session import RobotLogger
 
                 on_frame = RobotLogger(session.rec, src, hand_eye_path)
             with graceful_stop() as stop:

@@ -15,10 +15,10 @@ import click
 
 from ccs_pose import __version__
 
-from ..compare import Tolerance
+from ..reports.diff import Tolerance
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options, tolerance_options
-from ..sinks import options_from, sink_options
+from ..recording.sinks import options_from, sink_options
 from ..threads import set_opencv_threads
 
 
@@ -43,12 +43,12 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
         _replay_folder(session_file, method, params_file, overrides, compare_runs, also,
                        Tolerance(tol_mm, tol_deg, tol_px), sink_kw)
         return
-    from ..blueprint import blueprint
-    from ..log import log_session
-    from ..recorder import graceful_stop, record_recording
-    from ..rrd import open_recording
+    from ..recording.blueprint import blueprint
+    from ..recording.log import log_session
+    from ..recording.recorder import graceful_stop, record_recording
+    from ..reading.rrd import open_recording
     from ..runtime import runtime, runtime_note
-    from ..sinks import open_session
+    from ..recording.sinks import open_session
 
     with open_recording(session_file) as recording:
         recording.require_frames()
@@ -100,8 +100,8 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
 
 def _replay_folder(folder: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
                    compare_runs: bool, also: str | None, tol: Tolerance, sink_kw: dict) -> None:
-    """``replay DIR --compare``: the folder's recordings as a regression suite (``ccs_viz.replay_dir``)."""
-    from ..replay_dir import recordings_in, replay_folder, summary, table
+    """``replay DIR --compare``: the folder's recordings as a regression suite (``ccs_viz.reading.replay_dir``)."""
+    from ..reading.replay_dir import recordings_in, replay_folder, summary, table
 
     if not compare_runs:
         raise UserError(f"{folder}: a folder is replayed with --compare (a table of which recordings agree)")
@@ -126,7 +126,7 @@ def _check_output(session_file: Path, out: object) -> None:
 
 def _compare(recorded: dict, replayed: dict, tol: Tolerance, show_all: bool) -> bool:
     """Print the per-frame table of the recorded run against the replay; True when they differ."""
-    from ..compare import diff_runs, summary, table
+    from ..reports.diff import diff_runs, summary, table
 
     diffs = diff_runs({s: r for s, r in recorded.items() if s in replayed}, replayed, tol)
     click.echo(table(diffs, None if show_all else 40))

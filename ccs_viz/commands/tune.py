@@ -73,8 +73,8 @@ def write_csv(path: Path, axes: Sequence[Axis], cells: Sequence[CellScore], sel:
 
 
 def grid_tables(axes: Sequence[Axis], cells: Sequence[CellScore], sel: Selection) -> str:
-    from ..figures import grid_matrix
-    from ..report import format_grid
+    from ..reports.figures import grid_matrix
+    from ..reports.tables import format_grid
 
     a, b = axes[0], (axes[1] if len(axes) > 1 else None)
     fixed = sel.cell.values
@@ -94,16 +94,16 @@ def grid_tables(axes: Sequence[Axis], cells: Sequence[CellScore], sel: Selection
 
 def thesis_table(axes: Sequence[Axis]) -> str | None:
     """Figure 4.22 for the grid's (gamma, block size) values, when the grid is those two axes."""
-    from .. import thesis
-    from ..report import format_grid
+    from ..reports import thesis_numbers
+    from ..reports.tables import format_grid
 
     if [a.name for a in axes] != ["gamma", "block_size"]:
         return None
-    cols = [g for g in axes[0].values if g in thesis.GAMMAS]
-    rows = [b for b in axes[1].values if b in thesis.BLOCK_SIZES]
+    cols = [g for g in axes[0].values if g in thesis_numbers.GAMMAS]
+    rows = [b for b in axes[1].values if b in thesis_numbers.BLOCK_SIZES]
     if not cols or not rows:
         return None
-    m = [[thesis.FIG_4_22[thesis.BLOCK_SIZES.index(b)][thesis.GAMMAS.index(g)] / 100 for g in cols] for b in rows]
+    m = [[thesis_numbers.FIG_4_22[thesis_numbers.BLOCK_SIZES.index(b)][thesis_numbers.GAMMAS.index(g)] / 100 for g in cols] for b in rows]
     mark = (rows.index(13), cols.index(0.7)) if 13 in rows and 0.7 in cols else None
     return format_grid("Thesis Fig. 4.22 (real images, 123 training frames); * = the thesis's choice", m,
                        "block_size", [str(b) for b in rows], "gamma", [_label(g) for g in cols], mark)
@@ -123,7 +123,7 @@ def selection_text(axes: Sequence[Axis], cells: Sequence[CellScore], sel: Select
 def validate(dataset: Path, names: list[str], base: Params, chosen: dict[str, Any], quiet: bool) -> str:
     """The chosen cell and the base parameters on the validation frames, chapter-5 table if gt exists."""
     from ccs_pose.metrics import evaluate
-    from ..report import format_evaluation
+    from ..reports.tables import format_evaluation
 
     loaded = load_frames(dataset, names)
     runs = [("chosen", base.replace(**chosen))]
@@ -226,9 +226,9 @@ def tune(dataset: Path, gamma: str | None, block_size: str | None, axes_generic:
 def write_outputs(out_dir: Path, axes: Sequence[Axis], cells: Sequence[CellScore], sel: Selection,
                   report: str, train: Sequence[str], val: Sequence[str]) -> list[Path]:
     """tune_grid.csv, training.txt / validation.txt (frame names), the PNGs, tune.rrd."""
-    from ..figures import grid_matrix, tune_figures
-    from ..plots import save_png
-    from ..stats_log import log_tune, open_recording
+    from ..reports.figures import grid_matrix, tune_figures
+    from ..reports.plots import save_png
+    from ..reports.stats_log import log_tune, open_recording
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [out_dir / "tune_grid.csv"]

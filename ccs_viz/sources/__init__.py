@@ -9,7 +9,7 @@
 | ``video``   | video file, or camera index ``0``     | ``depth_mm`` plane or none | none          |
 
 "none" rectangles are what ``ccs_pose.detector.with_detector`` fills in. Every source is
-a ``ccs_pose.source.Source`` (closeable, context manager, iterated once) plus:
+a ``ccs_pose.source_protocol.Source`` (closeable, context manager, iterated once) plus:
 ``errors`` (``FrameError`` list of skipped frames, also passed to ``on_error`` as they
 happen) and ``end_reason`` (why the stream ended). Camera SDKs are imported only when
 their source is opened; a missing SDK, camera or file is a one-line ``SourceError``.
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ccs_pose.source import Source, SourceError
+from ccs_pose.source_protocol import Source, SourceError
 
 from .base import BaseSource, FrameError, OnError
 
@@ -69,7 +69,7 @@ def open_source(kind: str, arg: str | None = None, *, frames: int | None = None,
 
 def _open_kind(kind: str, arg: str | None, depth_mm: float | None, seed: int, common: dict, opts: dict) -> BaseSource:
     if kind == "sim":
-        from .sim import SimLiveSource
+        from .sim_live import SimLiveSource
 
         return SimLiveSource(arg, seed=seed, **common, **opts)
     if kind == "folder":

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ccs_pose.frame import Frame, valid_depth
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 
 @dataclass(frozen=True)

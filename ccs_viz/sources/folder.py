@@ -14,7 +14,7 @@ from typing import Iterator
 
 from ccs_pose.dataset import DatasetError, iter_frames, list_names, read_calibration
 from ccs_pose.frame import Frame
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 from .base import BaseSource, OnError
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
 from ccs_pose.optional import optional_import, preload_libusb
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 from .base import BaseSource, Clock, OnError, depth_to_mm
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from ccs_pose.frame import Frame
 from ccs_pose.robot.files import RobotPose
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 XARM_PORT = 502
 """The xArm controller's TCP control port (the SDK's ``TCP_CONTROL_PORT``)."""

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 from .base import BaseSource, Clock, OnError
 

@@ -16,8 +16,8 @@ from typing import Any
 
 from ccs_pose.reach import OUTSIDE_RECORDING
 
-from .compare import Tolerance, diff_runs
-from .errors import UserError
+from ..reports.diff import Tolerance, diff_runs
+from ..errors import UserError
 
 
 @dataclass
@@ -50,7 +50,7 @@ def _short(text: str, n: int = 90) -> str:
 
 
 class NullRecording:
-    """A recording stream that keeps nothing: ``ccs_viz.log`` skips its encoding for it."""
+    """A recording stream that keeps nothing: ``ccs_viz.recording.log`` skips its encoding for it."""
 
     discards = True
 
@@ -76,7 +76,7 @@ def recordings_in(folder: Path) -> list[Path]:
 def replay_folder(folder: Path, params_for: Callable[[Any], Any], tol: Tolerance,
                   on_row: Callable[[Row], None] | None = None) -> list[Row]:
     """One row per recording of ``folder``; ``params_for(recorded Params)`` gives the replay's."""
-    from .recorder import record_recording
+    from ..recording.recorder import record_recording
     from .rrd import open_recording
 
     rows = []

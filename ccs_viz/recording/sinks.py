@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
-from .errors import UserError
+from ..errors import UserError
 from .network import DEFAULT_BIND
 
 APPLICATION_ID = "ccs-viz"
@@ -43,7 +43,7 @@ class SinkOptions:
     web_port: int = DEFAULT_WEB_PORT
     grpc_port: int = DEFAULT_GRPC_PORT
     bind: str = DEFAULT_BIND
-    """The address --serve-web / --spawn listen on (``ccs_viz.network``): loopback unless --bind."""
+    """The address --serve-web / --spawn listen on (``ccs_viz.recording.network``): loopback unless --bind."""
 
     @property
     def any(self) -> bool:
@@ -79,7 +79,7 @@ class Session:
         self.rec.disconnect()
 
     def _file_state(self) -> str:
-        from .rrd import is_complete
+        from ..reading.rrd import is_complete
 
         assert self.file is not None
         if is_complete(self.file):

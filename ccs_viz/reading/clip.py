@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import paths
-from .errors import UserError
+from ..recording import paths
+from ..errors import UserError
 
 _SLICE = re.compile(r"^\s*(-?\d+)?\s*:\s*(-?\d+)?\s*(?::\s*(-?\d+)?\s*)?$")
 
@@ -48,9 +48,9 @@ class ClipInfo:
 
 def clip(src: Path, out: Path, spec: str) -> ClipInfo:
     """Write frames ``spec`` of ``src`` into ``out``; a one-line UserError for a bad slice or file."""
-    from .blueprint import blueprint
+    from ..recording.blueprint import blueprint
     from .rrd import open_recording
-    from .sinks import SinkOptions, open_session
+    from ..recording.sinks import SinkOptions, open_session
 
     sel = parse_frames(spec)
     if out.exists() and out.resolve() == Path(src).resolve():

@@ -15,7 +15,7 @@ import numpy as np
 from ccs_pose.trace import Trace
 
 from . import robot_log
-from .errors import UserError
+from ..errors import UserError
 
 PATH_KEEP = 600
 """TCP positions kept for the drawn path (20 s at 30 frames/s)."""

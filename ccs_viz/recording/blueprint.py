@@ -3,7 +3,7 @@
 Top: the left image with the detector's boxes (a tab holds the raw depth), the ellipse
 overlay on the gray crop, and the six stage images as a 3 × 2 grid. Bottom: the 3-D view
 (point cloud, camera frustum, socket model under its PnP pose), the time series and the
-per-frame status log. Every origin is a path from ``ccs_viz.paths``.
+per-frame status log. Every origin is a path from ``ccs_viz.recording.paths``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _log_columns() -> Any:
 
 
 def _robot_series(robot: bool) -> list[Any]:
-    """The robot's time series (``ccs_viz.robot_log``): the socket in the base frame must stand still."""
+    """The robot's time series (``ccs_viz.recording.robot_log``): the socket in the base frame must stand still."""
     if not robot:
         return []
     import rerun.blueprint as rrb

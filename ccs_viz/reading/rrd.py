@@ -41,10 +41,10 @@ from ccs_pose import limits
 from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles, Truth
 from ccs_pose.params import Params
 
-from . import paths
-from .errors import UserError
-from .log import decode_depth, depth_from_planes
-from .sinks import APPLICATION_ID
+from ..recording import paths
+from ..errors import UserError
+from ..recording.log import decode_depth, depth_from_planes
+from ..recording.sinks import APPLICATION_ID
 
 FOURCC = b"RRF2"
 STREAM_HEADER = 12

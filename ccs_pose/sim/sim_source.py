@@ -1,4 +1,4 @@
-"""The simulator as a frame source (``ccs_pose.source.Source``): the camera every user has."""
+"""The simulator as a frame source (``ccs_pose.source_protocol.Source``): the camera every user has."""
 
 from __future__ import annotations
 

@@ -82,7 +82,7 @@ def log_robot_session(rec: Any, socket_truth: np.ndarray | None = None) -> None:
 
 def log_robot(rec: Any, view: RobotView, intrinsics: Any, image_size: tuple[int, int],
               path_mm: np.ndarray | None = None) -> None:
-    """One frame's robot view, at the time the frame's logging set (``ccs_viz.log.set_time``)."""
+    """One frame's robot view, at the time the frame's logging set (``ccs_viz.recording.log.set_time``)."""
     import rerun as rr
 
     if view.joints_deg is not None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any, Iterator
 
 from ccs_pose.frame import Frame
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 from .base import BaseSource, OnError
 

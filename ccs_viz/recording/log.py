@@ -3,7 +3,7 @@
 Nothing here recomputes a pipeline stage; everything drawn is read off the Trace.
 Whatever a frame does not have (no crop, no pose, no depth) is cleared, so the viewer
 never shows the previous frame's stale result next to the current image.
-Entity paths come from ``ccs_viz.paths``; units are stated there.
+Entity paths come from ``ccs_viz.recording.paths``; units are stated there.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from ccs_pose.trace import Trace
 
 from . import paths
 from .pointcloud import CloudSettings, socket_cloud
-from .runtime import runtime
+from ..runtime import runtime
 
 SIZE_COLORS: dict[str, tuple[int, int, int]] = {
     "small": (255, 160, 0), "medium": (60, 220, 90), "large": (70, 150, 255), "xlarge": (230, 70, 230)}

@@ -224,7 +224,7 @@ def record_source(src: Any, rec: Any, params: Params, *, max_frames: int | None 
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,
                      on_frame: Callable[[int, Trace], None] | None = None, also: Params | None = None,
                      room: Room | None = None) -> Stats:
-    """Replay: a recording's frames (``ccs_viz.rrd.Recording``) on their recorded timelines."""
+    """Replay: a recording's frames (``ccs_viz.reading.rrd.Recording``) on their recorded timelines."""
     return record(((r.seq, r.frame, r.capture_ns) for r in recording.frames()), rec, params, stop=stop,
                   on_frame=on_frame, also=also, room=room)
 

@@ -13,7 +13,8 @@ from ccs_pose.metrics import AXES, Evaluation, GroupSummary
 from ccs_pose.model import CIRCLE_IDS
 from ccs_pose.tuning import Axis, CellScore, Selection
 
-from . import plots, thesis
+from . import plots
+from . import thesis_numbers
 
 
 def eval_series(evaluations: Sequence[Evaluation]) -> list[tuple[str, GroupSummary]]:
@@ -39,7 +40,7 @@ def eval_figures(evaluations: Sequence[Evaluation]) -> dict[str, np.ndarray]:
     n_min = evaluations[0].min_centres
     errs = {f"{ev.method} method, std": [ev.overall.pose_min.axes[a].std for a in AXES] for ev in evaluations}
     errs.update({f"{ev.method} method, rms": [ev.overall.pose_min.axes[a].rms for a in AXES] for ev in evaluations})
-    errs["thesis published, std"] = [thesis.VALIDATION["std"][a] for a in AXES]
+    errs["thesis published, std"] = [thesis_numbers.VALIDATION["std"][a] for a in AXES]
     figs["pose_errors"] = plots.bar_chart(
         f"Pose error, poses from >= {n_min} centres (thesis Tab. 5.1, 5.2)",
         ["x mm", "y mm", "z mm", "roll deg", "pitch deg", "yaw deg"], errs, ylabel="error (mm | deg)",

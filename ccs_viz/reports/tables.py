@@ -2,7 +2,7 @@
 
 A table is a list of columns (one ``GroupSummary`` each: a method on a set of frames) and a
 fixed list of rows; adding a method is adding columns. The thesis's published numbers
-(``ccs_viz.thesis``) stand in two extra columns where the thesis has a value.
+(``ccs_viz.reports.thesis_numbers``) stand in two extra columns where the thesis has a value.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Callable, Sequence
 from ccs_pose.metrics import POSITION_AXES, ROTATION_AXES, Evaluation, GroupSummary
 from ccs_pose.model import CIRCLE_IDS
 
-from . import thesis
+from . import thesis_numbers
 
 
 @dataclass(frozen=True)
@@ -152,9 +152,9 @@ def format_evaluation(evaluations: Sequence[Evaluation], *, led_subset: str | No
     codes = sorted({c for ev in evaluations for c in ev.overall.failures})
     reference: list[tuple[str, dict]] = []
     if show_thesis:
-        reference.append(("thesis", thesis.VALIDATION))
+        reference.append(("thesis", thesis_numbers.VALIDATION))
         if led_subset and any(led_subset in ev.subsets for ev in evaluations):
-            reference.append((f"thesis {led_subset}", thesis.LED))
+            reference.append((f"thesis {led_subset}", thesis_numbers.LED))
     text = render(columns_of(evaluations, groups), eval_rows(ev0.min_centres, with_truth, codes), reference)
     notes = ["Errors: predicted - true, robot (TCP) frame; population mean/std/RMS. Gross: > 10 mm or > 5 deg."]
     if show_thesis:

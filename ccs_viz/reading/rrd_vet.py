@@ -3,8 +3,8 @@
 Rerun 0.41's reader is built to abort on a panic: a crafted or bit-flipped Arrow buffer
 ("the offset of the new Buffer cannot exceed the existing length", found by ``ccs-viz bench
 fuzz rrd``) kills the reading process with SIGABRT, which no ``except`` can catch. So
-``vet(path)`` has a child (``python -m ccs_viz.rrd_vet FILE``) decode every chunk the way
-``ccs_viz.rrd`` will (the reader, ``to_record_batch``, a full Arrow validation), printing one
+``vet(path)`` has a child (``python -m ccs_viz.reading.rrd_vet FILE``) decode every chunk the way
+``ccs_viz.reading.rrd`` will (the reader, ``to_record_batch``, a full Arrow validation), printing one
 line per chunk. When the child dies or finds a chunk Arrow calls invalid, the file is cut
 before that chunk (its message in the file's framing), the prefix is vetted in turn, and the
 caller reads only that prefix: every frame before the damage still replays, nothing after it
@@ -99,7 +99,7 @@ def _copy(src: Path, dst: Path, n: int) -> None:
 
 
 def _read_all(path: str) -> None:
-    """Child: every chunk, as ``ccs_viz.rrd`` reads it, one "ok" line each, then "done"."""
+    """Child: every chunk, as ``ccs_viz.reading.rrd`` reads it, one "ok" line each, then "done"."""
     from rerun.chunk import RrdReader
 
     from . import rrd
