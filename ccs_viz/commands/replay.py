@@ -105,7 +105,7 @@ def _replay_folder(folder: Path, method: str | None, params_file: Path | None, o
 
     if not compare_runs:
         raise UserError(f"{folder}: a folder is replayed with --compare (a table of which recordings agree)")
-    if also is not None or any(v not in (None, False) for k, v in sink_kw.items() if k not in ("web_port", "grpc_port")):
+    if also is not None or any(v not in (None, False) for k, v in sink_kw.items() if k not in ("web_port", "grpc_port", "bind")):
         raise UserError(f"{folder}: a folder's replays are compared, not logged; drop --also and the sink options")
     build_params(method, params_file, overrides)  # a bad --set is one error up front, not one per file
     set_opencv_threads()
