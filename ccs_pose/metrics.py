@@ -12,7 +12,7 @@ Definitions (the thesis's where it has one):
 - *detected centres* of a frame: the distinct PnP centres (0..7) its classified circles give
   (circle 1 or 3 → centre 0, 2 or 4 → centre 1, ...); Figure 5.1 counts these, max 8.
 - a circle is *detected* when the result classifies it (Figure 5.3); it is *correct* when, in
-  addition, its centre lies within ``Tolerance`` of the true projection of that id (or of
+  addition, its centre lies within ``CorrespondenceTolerance`` of the true projection of that id (or of
   the true image-ellipse centre, when the truth has it), and a *wrong correspondence*
   otherwise.
 - *pose error* per robot axis: predicted robot pose minus ``robot_from_pose(gt R, gt t_mm)``,
@@ -49,7 +49,7 @@ MISSING = "missing"
 
 
 @dataclass(frozen=True)
-class Tolerance:
+class CorrespondenceTolerance:
     """How far (pixels) a classified circle's centre may be from its id's true projection.
 
     The larger of ``px`` and ``radius_fraction`` × the fitted ellipse's mean semi-axis; the
@@ -150,7 +150,8 @@ def _detected_ids(result: Mapping[str, Any]) -> tuple[int, ...]:
     return tuple(sorted(int(k) for k in (result.get("circles") or {})))
 
 
-def _wrong_ids(result: Mapping[str, Any], truth_px: dict[int, list[np.ndarray]], tol: Tolerance) -> tuple[int, ...]:
+def _wrong_ids(result: Mapping[str, Any], truth_px: dict[int, list[np.ndarray]],
+               tol: CorrespondenceTolerance) -> tuple[int, ...]:
     wrong = []
     for key, c in (result.get("circles") or {}).items():
         cid = int(key)
@@ -184,7 +185,7 @@ def _predicted_pose(result: Mapping[str, Any]) -> tuple[dict[str, float], np.nda
 
 
 def score_frame(result: Mapping[str, Any] | None, truth: Mapping[str, Any], name: str = "",
-                tolerance: Tolerance = Tolerance()) -> FrameScore:
+                tolerance: CorrespondenceTolerance = CorrespondenceTolerance()) -> FrameScore:
     """Score one frame; ``result=None`` is a frame with truth but no result line (a failure)."""
     condition = str(truth.get("condition", "unknown"))
     truth_px = circles_px_of(truth)
@@ -381,7 +382,7 @@ class Evaluation:
 
     method: str
     min_centres: int
-    tolerance: Tolerance
+    tolerance: CorrespondenceTolerance
     frames: tuple[FrameScore, ...]
     overall: GroupSummary
     conditions: dict[str, GroupSummary]
@@ -425,7 +426,8 @@ class Evaluation:
 
 
 def evaluate(results: Iterable[Mapping[str, Any]], truths: Mapping[str, Mapping[str, Any]], *,
-             method: str | None = None, min_centres: int = 6, tolerance: Tolerance = Tolerance(),
+             method: str | None = None, min_centres: int = 6,
+             tolerance: CorrespondenceTolerance = CorrespondenceTolerance(),
              subsets: Mapping[str, Sequence[str]] | None = None) -> Evaluation:
     """Score results (one dict per frame, keyed by ``frame``) against truths (frame name → dict).
 

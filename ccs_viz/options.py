@@ -30,10 +30,10 @@ def tolerance_options(fn: Callable) -> Callable:
     The defaults agree only to the last digits of one machine; between machines (another CPU,
     NumPy or OpenCV: ``ccs_viz.runtime``) 1e-3 lets floating-point differences agree.
     """
-    from .reports.diff import Tolerance
+    from .reports.diff import AgreementTolerance
 
     for name, what in (("px", "circle-centre"), ("deg", "rotation"), ("mm", "translation")):
-        fn = click.option(f"--tol-{name}", type=float, default=getattr(Tolerance(), name), show_default=True,
+        fn = click.option(f"--tol-{name}", type=float, default=getattr(AgreementTolerance(), name), show_default=True,
                           help=f"Largest {what} difference that agrees.")(fn)
     return fn
 

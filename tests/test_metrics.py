@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from ccs_pose.geometry import rotation_from_euler_deg
-from ccs_pose.metrics import Tolerance, evaluate, score_frame, wrap_deg
+from ccs_pose.metrics import CorrespondenceTolerance, evaluate, score_frame, wrap_deg
 from ccs_pose.model import CIRCLE_IDS
 
 T0 = [0.0, 0.0, 300.0]  # robot frame: x = 300, y = z = 0, all angles 0
@@ -111,7 +111,7 @@ def test_metrics_wrong_correspondences_with_tolerance(ev):
     assert g.frames_wrong == 2 and g.share_wrong == pytest.approx(2 / 3)
     assert g.circle_correct[7] == 2 and g.circle_correct[1] == 2 and g.circle_correct[10] == 1
     strict = score_frame(hand_dataset()[0][0], hand_dataset()[1]["f0"],
-                         tolerance=Tolerance(px=3.0, radius_fraction=0.1))
+                         tolerance=CorrespondenceTolerance(px=3.0, radius_fraction=0.1))
     assert strict.wrong == (7, 10)
 
 

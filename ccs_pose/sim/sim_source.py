@@ -14,7 +14,7 @@ from .car import N_CARS
 from .config import SceneConfig
 from .process import frames_in_process
 from .render import Buffers, render
-from .trajectory import Pose, approach, random_poses, thesis_protocol
+from .trajectory import SocketToCamera, approach, random_poses, thesis_protocol
 
 TRAJECTORIES = ("approach", "random", "protocol")
 
@@ -96,7 +96,7 @@ class SimSource:
             yield render(R, t, condition, [self.seed, i], self.config, name=f"{i:06d}", index=i,
                          timestamp_s=i / self.fps, car=car, out=None if buffers is None else buffers())
 
-    def _poses(self) -> Iterator[tuple[Pose, str, int | None]]:
+    def _poses(self) -> Iterator[tuple[SocketToCamera, str, int | None]]:
         """Endless (pose, condition, car) for the trajectory; car None: the frame's seed picks it.
 
         An approach keeps one car, as a robot closing in on one car does (and a new car body

@@ -21,7 +21,9 @@ from .detector import rim_points
 if TYPE_CHECKING:
     from ccs_pose.robot.cell import Cell
 
-Pose = tuple[np.ndarray, np.ndarray]
+SocketToCamera = tuple[np.ndarray, np.ndarray]
+"""(R, t_mm): a socket point X (mm) is at ``R @ X + t_mm`` in the camera frame; one viewpoint of a
+trajectory (``ccs_pose.trace.Pose`` is an estimate, with its reprojection error and covariance)."""
 
 AIM_MM = np.array([0.0, 17.0, 0.0])
 """The point a camera aims at: the middle of the inlet, between shroud and DC bores."""
@@ -36,7 +38,7 @@ def _rng(rng: np.random.Generator | int | None) -> np.random.Generator:
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
 
-def pose_aiming(R: np.ndarray, distance_mm: float, uv: tuple[float, float], intr: Intrinsics) -> Pose:
+def pose_aiming(R: np.ndarray, distance_mm: float, uv: tuple[float, float], intr: Intrinsics) -> SocketToCamera:
     """The pose with rotation R that puts the aim point at pixel ``uv``, ``distance_mm`` along the axis."""
     ray = np.linalg.solve(intr.K, np.array([uv[0], uv[1], 1.0]))
     t = distance_mm * ray - R @ AIM_MM
@@ -57,7 +59,7 @@ def in_image(R: np.ndarray, t: np.ndarray, intr: Intrinsics, width: int, height:
 
 def random_poses(n: int, rng: np.random.Generator | int | None = None, distance_mm: Sequence[float] = (200.0, 450.0),
                  max_angle_deg: float = 15.0, intrinsics: Intrinsics | None = None, width: int = 1280,
-                 height: int = 720) -> list[Pose]:
+                 height: int = 720) -> list[SocketToCamera]:
     """``n`` poses: distance uniform in the range, roll, pitch and yaw each uniform in ±max.
 
     The aim point lands uniformly in the central 40 % of the image (the robot has been
@@ -72,7 +74,7 @@ def random_poses(n: int, rng: np.random.Generator | int | None = None, distance_
         raise ValueError(f"max_angle_deg must be >= 0, got {max_angle_deg}")
     rng = _rng(rng)
     intr = intrinsics or Intrinsics.zed_mini_hd720()
-    out: list[Pose] = []
+    out: list[SocketToCamera] = []
     while len(out) < n:
         for _ in range(200):
             a = rng.uniform(-max_angle_deg, max_angle_deg, size=3)
@@ -89,7 +91,8 @@ def random_poses(n: int, rng: np.random.Generator | int | None = None, distance_
     return out
 
 
-def thesis_protocol(distance_mm: float = 350.0, max_angle_deg: float = 15.0, step_deg: float = 5.0) -> list[Pose]:
+def thesis_protocol(distance_mm: float = 350.0, max_angle_deg: float = 15.0,
+                    step_deg: float = 5.0) -> list[SocketToCamera]:
     """The thesis's evaluation poses (§5.2): 18 camera positions, then angle sweeps.
 
     * positions: three distances (distance − 50, distance, distance + 50 mm) × three
@@ -100,7 +103,7 @@ def thesis_protocol(distance_mm: float = 350.0, max_angle_deg: float = 15.0, ste
       solution is the opposite angle, as in the thesis.
     Labels in the same order: ``protocol_labels``.
     """
-    out: list[Pose] = []
+    out: list[SocketToCamera] = []
     for z in (distance_mm - 50.0, distance_mm, distance_mm + 50.0):
         for x in (-40.0, 0.0, 40.0):
             for y in (-25.0, 25.0):
@@ -133,7 +136,7 @@ def _sweep(max_angle_deg: float, step_deg: float) -> list[float]:
 def approach(n: int = 150, rng: np.random.Generator | int | None = None, start_distance_mm: float = 450.0,
              end_distance_mm: float = 200.0, start_offset_mm: tuple[float, float] = (60.0, 40.0),
              max_angle_deg: float = 12.0, intrinsics: Intrinsics | None = None, width: int = 1280,
-             height: int = 720, cell: Cell | None = None) -> list[Pose]:
+             height: int = 720, cell: Cell | None = None) -> list[SocketToCamera]:
     """A smooth robot approach: from a random offset, tilted start to aligned and close.
 
     Position and angles ease in and out (smoothstep) from the start to the aligned pose
@@ -150,7 +153,7 @@ def approach(n: int = 150, rng: np.random.Generator | int | None = None, start_d
 class RobotApproach:
     """An approach flown by the modelled xArm 5 with the camera on its flange."""
 
-    poses: list[Pose]
+    poses: list[SocketToCamera]
     """Socket → camera at the pose the joints reach (what is rendered)."""
     joints_deg: np.ndarray
     """(n, 5) joint angles."""
@@ -175,7 +178,7 @@ def robot_approach(n: int = 150, rng: np.random.Generator | int | None = None, c
 def _approach(n: int, rng: np.random.Generator | int | None, start_distance_mm: float = 450.0,
               end_distance_mm: float = 200.0, start_offset_mm: tuple[float, float] = (60.0, 40.0),
               max_angle_deg: float = 12.0, intrinsics: Intrinsics | None = None, width: int = 1280,
-              height: int = 720, cell: Cell | None = None) -> tuple[list[Pose], RobotApproach | None]:
+              height: int = 720, cell: Cell | None = None) -> tuple[list[SocketToCamera], RobotApproach | None]:
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
     rng = _rng(rng)
@@ -213,7 +216,7 @@ _UNREACHABLE = object()
 """``_fly``'s answer for a path the arm cannot follow (a position out of reach or past a limit)."""
 
 
-def _fly(asked: list[Pose], cell: Cell) -> RobotApproach | object:
+def _fly(asked: list[SocketToCamera], cell: Cell) -> RobotApproach | object:
     from ccs_pose.robot import ik
     from ccs_pose.robot.transforms import inv, make
 

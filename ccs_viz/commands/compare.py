@@ -21,7 +21,7 @@ from ..options import tolerance_options
 @click.option("--all", "show_all", is_flag=True, help="List every frame, not only the first 40.")
 def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show_all: bool) -> None:
     """Compare two recordings frame by frame (differing frames first); exit 1 when they differ."""
-    from ..reports.diff import Tolerance, diff_runs, summary, table
+    from ..reports.diff import AgreementTolerance, diff_runs, summary, table
     from ..errors import UserError
     from ..reading.rrd import open_recording
     from ..runtime import runtime_note
@@ -41,7 +41,7 @@ def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show
     for path, res in zip((a, b), results):
         if not res:
             raise UserError(f"{path}: no per-frame results to compare")
-    diffs = diff_runs(results[0], results[1], Tolerance(tol_mm, tol_deg, tol_px))
+    diffs = diff_runs(results[0], results[1], AgreementTolerance(tol_mm, tol_deg, tol_px))
     click.echo(f"A = {a}\nB = {b}")
     click.echo(table(diffs, None if show_all else 40))
     click.echo(summary(diffs))

@@ -21,7 +21,7 @@ import click
 from ccs_pose.batch import load_frames, load_truths, run_all, with_detections
 from ccs_pose.dataset import DatasetError
 from ccs_pose.frame import Frame, Rectangles
-from ccs_pose.metrics import Evaluation, Tolerance, evaluate
+from ccs_pose.metrics import Evaluation, CorrespondenceTolerance, evaluate
 from ccs_pose.params import METHODS
 
 from ..errors import UserError
@@ -73,7 +73,7 @@ def _method_of(results: list[dict[str, Any]], path: Path) -> str:
 
 
 def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence[str], params_file: Path | None,
-                 overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: Tolerance,
+                 overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: CorrespondenceTolerance,
                  quiet: bool = False, detected_only: bool = False,
                  only: Sequence[str] | None = None, upper_only: bool = False,
                  no_depth: bool = False) -> list[Evaluation]:
@@ -174,9 +174,9 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
     if out_dir is not None:
         written += [save_png(out_dir / f"{name}.png", img) for name, img in figures.items()]
         rrd = rrd or out_dir / "eval.rrd"
-    from ..reports.stats_log import log_evaluation, open_recording
+    from ..reports.stats_log import log_evaluation, stats_recording
 
-    rec = open_recording(rrd, f"eval {Path(dataset).name}")
+    rec = stats_recording(rrd, f"eval {Path(dataset).name}")
     log_evaluation(rec, evaluations, table, figures)
     rec.flush()
     written.append(rrd)
@@ -229,7 +229,7 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
     if compare_methods:
         methods = tuple(dict.fromkeys((*methods, "thesis", "robust")))
     evaluations = evaluate_all(dataset, results_files, methods, params_file, overrides, led, min_centres,
-                               Tolerance(tolerance_px, tolerance_radius), quiet, detected_only,
+                               CorrespondenceTolerance(tolerance_px, tolerance_radius), quiet, detected_only,
                                read_names(names_file) if names_file else None, upper_only, no_depth)
     table = format_evaluation(evaluations, show_thesis=not no_thesis)
     click.echo(f"{dataset}: {evaluations[0].overall.n_frames} frames with ground truth")

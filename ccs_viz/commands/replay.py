@@ -15,7 +15,7 @@ import click
 
 from ccs_pose import __version__
 
-from ..reports.diff import Tolerance
+from ..reports.diff import AgreementTolerance
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options, tolerance_options
 from ..recording.sinks import options_from, sink_options
@@ -41,7 +41,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
     """
     if session_file.is_dir():
         _replay_folder(session_file, method, params_file, overrides, compare_runs, also,
-                       Tolerance(tol_mm, tol_deg, tol_px), sink_kw)
+                       AgreementTolerance(tol_mm, tol_deg, tol_px), sink_kw)
         return
     from ..recording.blueprint import blueprint
     from ..recording.log import log_session
@@ -87,7 +87,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
                        + (f" with {changed}" if changed else " with the recorded parameters"), err=True)
             if session.file is not None:
                 click.echo(f"recording: {session.file}")
-            tol = Tolerance(tol_mm, tol_deg, tol_px)
+            tol = AgreementTolerance(tol_mm, tol_deg, tol_px)
             differ = _compare(recording.results(), stats.results, tol, show_all) if compare_runs else False
             session.serve_until_interrupted()
         finally:
@@ -99,7 +99,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
 
 
 def _replay_folder(folder: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
-                   compare_runs: bool, also: str | None, tol: Tolerance, sink_kw: dict) -> None:
+                   compare_runs: bool, also: str | None, tol: AgreementTolerance, sink_kw: dict) -> None:
     """``replay DIR --compare``: the folder's recordings as a regression suite (``ccs_viz.reading.replay_dir``)."""
     from ..reading.replay_dir import recordings_in, replay_folder, summary, table
 
@@ -124,7 +124,7 @@ def _check_output(session_file: Path, out: object) -> None:
         raise UserError(f"{out}: that is the recording being replayed; write the new run to another file")
 
 
-def _compare(recorded: dict, replayed: dict, tol: Tolerance, show_all: bool) -> bool:
+def _compare(recorded: dict, replayed: dict, tol: AgreementTolerance, show_all: bool) -> bool:
     """Print the per-frame table of the recorded run against the replay; True when they differ."""
     from ..reports.diff import diff_runs, summary, table
 

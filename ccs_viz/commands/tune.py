@@ -228,7 +228,7 @@ def write_outputs(out_dir: Path, axes: Sequence[Axis], cells: Sequence[CellScore
     """tune_grid.csv, training.txt / validation.txt (frame names), the PNGs, tune.rrd."""
     from ..reports.figures import grid_matrix, tune_figures
     from ..reports.plots import save_png
-    from ..reports.stats_log import log_tune, open_recording
+    from ..reports.stats_log import log_tune, stats_recording
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [out_dir / "tune_grid.csv"]
@@ -238,7 +238,7 @@ def write_outputs(out_dir: Path, axes: Sequence[Axis], cells: Sequence[CellScore
         written.append(out_dir / fname)
     figures = tune_figures(axes, cells, sel)
     written += [save_png(out_dir / f"{name}.png", img) for name, img in figures.items()]
-    rec = open_recording(out_dir / "tune.rrd", f"tune {out_dir.name}")
+    rec = stats_recording(out_dir / "tune.rrd", f"tune {out_dir.name}")
     matrices = {k: grid_matrix(axes, cells, k, sel.cell.values) for k in (4, 6)}
     log_tune(rec, axes, cells, sel, matrices, report, figures)
     rec.flush()

@@ -16,7 +16,7 @@ from typing import Any
 
 from ccs_pose.reach import OUTSIDE_RECORDING
 
-from ..reports.diff import Tolerance, diff_runs
+from ..reports.diff import AgreementTolerance, diff_runs
 from ..errors import UserError
 
 
@@ -73,7 +73,7 @@ def recordings_in(folder: Path) -> list[Path]:
     return files
 
 
-def replay_folder(folder: Path, params_for: Callable[[Any], Any], tol: Tolerance,
+def replay_folder(folder: Path, params_for: Callable[[Any], Any], tol: AgreementTolerance,
                   on_row: Callable[[Row], None] | None = None) -> list[Row]:
     """One row per recording of ``folder``; ``params_for(recorded Params)`` gives the replay's."""
     from ..recording.recorder import record_recording

@@ -21,7 +21,9 @@ import numpy as np
 
 
 @dataclass(frozen=True)
-class Tolerance:
+class AgreementTolerance:
+    """How far two runs' results may differ on a frame and still agree (``tol_mm``, ``tol_deg``, ``tol_px``)."""
+
     mm: float = 1e-6
     deg: float = 1e-6
     px: float = 1e-6
@@ -45,7 +47,7 @@ class FrameDiff:
         return str((self.a or self.b or {}).get("frame", "?"))
 
 
-def diff_frame(seq: int, a: dict[str, Any] | None, b: dict[str, Any] | None, tol: Tolerance = Tolerance()) -> FrameDiff:
+def diff_frame(seq: int, a: dict[str, Any] | None, b: dict[str, Any] | None, tol: AgreementTolerance = AgreementTolerance()) -> FrameDiff:
     d = FrameDiff(seq, a, b)
     if a is None or b is None:
         d.changes.append("only in " + ("B" if a is None else "A"))
@@ -99,7 +101,7 @@ def _dist(p: Any, q: Any) -> float:
     return float(np.hypot(p[0] - q[0], p[1] - q[1]))
 
 
-def diff_runs(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]], tol: Tolerance = Tolerance()) -> list[FrameDiff]:
+def diff_runs(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]], tol: AgreementTolerance = AgreementTolerance()) -> list[FrameDiff]:
     """One FrameDiff per frame of either run: differing frames first, each group in frame order."""
     diffs = [diff_frame(s, a.get(s), b.get(s), tol) for s in sorted(set(a) | set(b))]
     return [d for d in diffs if not d.agree] + [d for d in diffs if d.agree]

@@ -30,7 +30,7 @@ def _slug(s: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s) or "_"
 
 
-def open_recording(path: Path, name: str):
+def stats_recording(path: Path, name: str):
     """A recording streamed to ``path`` (parent folders created)."""
     import uuid
 
