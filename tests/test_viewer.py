@@ -360,6 +360,20 @@ def test_replay_and_compare_name_another_machines_libraries_and_cpu(tmp_path, mo
     assert runtime_note(runtime(), runtime(), "same") is None
 
 
+def test_rerun_internals_hold_for_the_installed_rerun():
+    """What ccs_viz.rerun_internals takes from Rerun without Rerun promising it: this fails first
+    on a Rerun upgrade (the recovery and round-trip tests exercise the file framing)."""
+    import rerun as rr
+    from rerun.components import ImageBufferBatch, LineStrip2DBatch
+
+    from ccs_viz.rerun_internals import RERUN_CHECKED, arrow_type
+
+    assert rr.__version__.startswith(RERUN_CHECKED + "."), "re-check ccs_viz/rerun_internals.py for this Rerun"
+    # the Arrow columns log.py builds itself are of the very types Rerun builds
+    assert arrow_type(ImageBufferBatch) == ImageBufferBatch([np.zeros(4, np.uint8)]).as_arrow_array().type
+    assert arrow_type(LineStrip2DBatch) == LineStrip2DBatch([np.zeros((2, 2), np.float32)]).as_arrow_array().type
+
+
 def test_replay_recovers_truncated_file(session, tmp_path):
     data = session.read_bytes()
     assert is_complete(session)

@@ -15,10 +15,8 @@ shows as "lz4 error", "Arrow IPC deserialization error") ends reading at the dam
 what came before kept, and every value taken from the file (parameters, format, runtime,
 frame numbers, a frame's fields) is validated with a one-line message.
 
-The .rrd framing (rerun 0.41, ``re_log_encoding``): a 12-byte stream header ``RRF2`` +
-version + options, then messages of a 16-byte header (kind u64 LE, payload length u64 LE)
-and the payload; kind 0 is the end-of-stream message, followed by a 32-byte trailer that
-ends in ``RRF2FOOT`` + u32.
+The file framing walked here, and the other parts of Rerun this relies on without Rerun
+promising them, are in ``ccs_viz.rerun_internals``.
 """
 
 from __future__ import annotations
@@ -26,7 +24,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import struct
 import tempfile
 import warnings
 import zlib
@@ -45,12 +42,9 @@ from ..recording import paths
 from ..errors import UserError
 from ..recording.log import decode_depth, depth_from_planes
 from ..recording.sinks import APPLICATION_ID
-
-FOURCC = b"RRF2"
-STREAM_HEADER = 12
-MESSAGE_HEADER = 16
-CONTENT_KINDS = (1, 2, 3)
-"""SetStoreInfo, ArrowMsg, BlueprintActivationCommand (0, end of stream, is never kept)."""
+from ..rerun_internals import (ENCODED_IMAGE_BLOB, IMAGE_BUFFER, IMAGE_FORMAT, MESSAGE_HEADER, STREAM_HEADER,
+                               TEXT_DOCUMENT_TEXT, MessageHeaders, is_panic, is_rerun_column, is_rrd,
+                               property_entity)
 
 _BAD_VALUE = (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError, RecursionError)
 """What rebuilding a frame from a file's values can raise (a JSON text that is not an object, a
@@ -191,7 +185,7 @@ class Recording:
         except Exception as e:  # noqa: BLE001 - a damaged message past the framing check: keep what came before
             self.damage = f"stopped reading at a damaged message ({_reader_error(e)})"
         except BaseException as e:  # pyo3's PanicException (a panic in Rerun's reader) is a BaseException
-            if not _is_panic(e):
+            if not is_panic(e):
                 raise
             self.damage = f"stopped reading at a damaged message (Rerun's reader panicked: {_reader_error(e)})"
 
@@ -214,7 +208,7 @@ def open_recording(path: str | Path) -> Recording:
         raise UserError(f"{path}: no such file")
     with open(path, "rb") as f:
         head = f.read(STREAM_HEADER)
-    if head[:4] != FOURCC:
+    if not is_rrd(head):
         raise UserError(f"{path}: not a Rerun 0.41 recording (.rrd)")
     _check_message_sizes(path)
     rec = Recording(path, {})
@@ -228,7 +222,7 @@ def open_recording(path: str | Path) -> Recording:
         raise UserError(f"{path}: unreadable recording ({_reader_error(e)})") from None
     except BaseException as e:
         rec.close()
-        if not _is_panic(e):
+        if not is_panic(e):
             raise
         raise UserError(f"{path}: unreadable recording (Rerun's reader panicked: {_reader_error(e)})") from None
 
@@ -238,7 +232,7 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
 
     # Rerun's reader aborts on some damage; $CCS_VIZ_RRD_VET=0 only for `bench fuzz rrd`, which
     # fuzzes the reading below and counts each abort
-    safe = vet(path, MESSAGE_HEADER, STREAM_HEADER, FOURCC) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
+    safe = vet(path) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
     if safe is not None:
         if safe <= STREAM_HEADER:
             raise UserError(f"{path}: damaged beyond recovery (Rerun's reader crashes on its first message)")
@@ -297,31 +291,15 @@ def _check_message_sizes(path: Path) -> None:
     garbage) ends the walk: the recovery and the reader deal with that part.
     """
     with open(path, "rb") as f:
-        off = 0
-        while True:
-            f.seek(off)
-            head = f.read(MESSAGE_HEADER)
-            if head[:4] == FOURCC and len(head) >= STREAM_HEADER:
-                off += STREAM_HEADER
-                continue
-            if len(head) < MESSAGE_HEADER:
-                return
-            kind, length = struct.unpack("<QQ", head)
-            if kind not in CONTENT_KINDS:
-                return
+        for off, _, length in MessageHeaders(f):
             if length > limits.MAX_RRD_MESSAGE_BYTES:
                 raise UserError(f"{path}: a message at byte {off} declares {length} bytes, over the "
                                 f"{limits.MAX_RRD_MESSAGE_BYTES >> 20} MB ccs-viz reads")
-            off += MESSAGE_HEADER + length
 
 
 def _reader_error(e: BaseException) -> str:
     text = " ".join(str(e).split())
     return (text[:160] or type(e).__name__)
-
-
-def _is_panic(e: BaseException) -> bool:
-    return type(e).__name__ == "PanicException"
 
 
 def is_complete(path: Path) -> bool:
@@ -351,7 +329,7 @@ def _try_reader(path: Path) -> Any | None:
     except Exception:  # noqa: BLE001 - RuntimeError for a cut file; a damaged one can raise others
         return None
     except BaseException as e:
-        if not _is_panic(e):
+        if not is_panic(e):
             raise
         return None
 
@@ -360,22 +338,12 @@ def _recover(path: Path) -> int | None:
     """Length of the longest prefix made of whole messages (no end-of-stream), or None."""
     size = path.stat().st_size
     good: int | None = None
-    with open(path, "rb") as f:
-        off = 0
-        while True:
-            f.seek(off)
-            head = f.read(MESSAGE_HEADER)
-            if head[:4] == FOURCC and len(head) >= STREAM_HEADER:
-                off += STREAM_HEADER
-                continue
-            if len(head) < MESSAGE_HEADER:
-                break
-            kind, length = struct.unpack("<QQ", head)
+    with open(path, "rb") as f:  # the walk ends at an end-of-stream with a lost trailer, or garbage
+        for off, _, length in MessageHeaders(f):
             end = off + MESSAGE_HEADER + length
-            if kind not in CONTENT_KINDS or end > size:
-                break  # end-of-stream with a lost trailer, garbage, or a message cut short
-            off = end
-            good = off
+            if end > size:
+                break  # a message cut short
+            good = end
     return good
 
 
@@ -393,12 +361,12 @@ def _copy_prefix(src: Path, dst: Path, n: int) -> None:
 def _properties(reader: Any) -> dict[str, Any]:
     """The ``ccs_viz`` recording property's values (strings and numbers)."""
     out: dict[str, Any] = {}
-    entity = "/__properties/" + paths.PROPERTY
+    entity = property_entity(paths.PROPERTY)
     try:
         for chunk in _chunks(reader).filter(content=entity):
             rb = chunk.to_record_batch()
             for name in rb.schema.names:
-                if name.startswith("rerun.") or name in ("log_time",):
+                if is_rerun_column(name):
                     continue
                 cell = rb.column(name)[rb.num_rows - 1].as_py()
                 if cell:
@@ -406,7 +374,7 @@ def _properties(reader: Any) -> dict[str, Any]:
     except Exception:  # noqa: BLE001 - a damaged message further on: the properties before it stand
         pass  # (reading the frames stops at the same message and says so)
     except BaseException as e:
-        if not _is_panic(e):
+        if not is_panic(e):
             raise
     return out
 
@@ -420,16 +388,16 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
         return
     seqs = rb.column("frame").to_numpy(zero_copy_only=False)
     if path == paths.RAW_IMAGE:
-        if "EncodedImage:blob" in names:  # format 3: the context JPEG
-            blobs = rb.column("EncodedImage:blob")
+        if ENCODED_IMAGE_BLOB in names:  # format 3: the context JPEG
+            blobs = rb.column(ENCODED_IMAGE_BLOB)
             for i, seq in enumerate(seqs):
                 cell = blobs[i]
                 if cell.is_valid and len(cell):  # a list<uint8> cell: its bytes without a Python list
                     yield path, int(seq), cell.values[0].values.to_numpy(zero_copy_only=False).tobytes()
             return
-        if "Image:buffer" not in names or "Image:format" not in names:
+        if IMAGE_BUFFER not in names or IMAGE_FORMAT not in names:
             return
-        bufs, fmts = rb.column("Image:buffer"), rb.column("Image:format")
+        bufs, fmts = rb.column(IMAGE_BUFFER), rb.column(IMAGE_FORMAT)
         for i, seq in enumerate(seqs):
             b, f = bufs[i], fmts[i].as_py()
             if b.is_valid and len(b) and f:
@@ -438,9 +406,9 @@ def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
     if path == paths.RAW_FRAME:
         yield from _frame_rows(rb, names, seqs)
         return
-    if path != paths.RESULT or "TextDocument:text" not in names:
+    if path != paths.RESULT or TEXT_DOCUMENT_TEXT not in names:
         return
-    col = rb.column("TextDocument:text")
+    col = rb.column(TEXT_DOCUMENT_TEXT)
     for i, seq in enumerate(seqs):
         cell = col[i].as_py()
         if cell:

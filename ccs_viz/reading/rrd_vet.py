@@ -14,28 +14,27 @@ is decoded here. About 0.1-0.5 s of a child's start-up per recording opened.
 from __future__ import annotations
 
 import os
-import struct
 import subprocess
 import sys
 import tempfile
 import warnings
 from pathlib import Path
 
+from ..rerun_internals import ARROW_MSG, MESSAGE_HEADER, STREAM_HEADER, MessageHeaders
+
 TIMEOUT_S = 120.0
 """Longest a child may read one recording: 700 MB read in about 3 s."""
 
-_ARROW_MSG = 2
 
-
-def vet(path: Path, message_header: int, stream_header: int, fourcc: bytes) -> int | None:
+def vet(path: Path) -> int | None:
     """None when the whole file is safe to read here; else the length of its longest safe prefix (0: none)."""
     bad = _child(path)
     if bad is None:
         return None
     with tempfile.TemporaryDirectory(prefix="ccs-viz-vet-") as tmp:
         for _ in range(8):  # the prefix must pass too; shorter each time (bounded)
-            cut = _cut_before_chunk(path, bad, message_header, stream_header, fourcc)
-            if cut <= stream_header:
+            cut = _cut_before_chunk(path, bad)
+            if cut <= STREAM_HEADER:
                 return 0
             probe = Path(tmp) / "prefix.rrd"
             _copy(path, probe, cut)
@@ -62,29 +61,21 @@ def _child(path: Path) -> int | None:
     return sum(1 for ln in lines if ln == "ok")
 
 
-def _cut_before_chunk(path: Path, k: int, message_header: int, stream_header: int, fourcc: bytes) -> int:
-    """The byte offset of the k-th Arrow message (0-based): everything before it is kept."""
+def _cut_before_chunk(path: Path, k: int) -> int:
+    """The byte offset of the k-th Arrow message (0-based): everything before it is kept; where
+    the framing ends (a message cut short, garbage) when the file has fewer."""
     seen = 0
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
-        off = 0
-        while off < size:
-            f.seek(off)
-            head = f.read(message_header)
-            if head[:4] == fourcc and len(head) >= stream_header:
-                off += stream_header
-                continue
-            if len(head) < message_header:
-                break
-            kind, length = struct.unpack("<QQ", head)
-            if kind == _ARROW_MSG:
+        headers = MessageHeaders(f)
+        for off, kind, length in headers:
+            if kind == ARROW_MSG:
                 if seen == k:
                     return off
                 seen += 1
-            if kind not in (1, 2, 3) or off + message_header + length > size:
-                break
-            off += message_header + length
-    return off
+            if off + MESSAGE_HEADER + length > size:
+                return off
+    return headers.end
 
 
 def _copy(src: Path, dst: Path, n: int) -> None:

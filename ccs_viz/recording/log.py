@@ -24,6 +24,7 @@ from ccs_pose.trace import Trace
 
 from . import paths
 from .pointcloud import CloudSettings, socket_cloud
+from ..rerun_internals import arrow_type
 from ..runtime import runtime
 
 SIZE_COLORS: dict[str, tuple[int, int, int]] = {
@@ -323,7 +324,7 @@ def _image_buffer(img: np.ndarray, dtype: type) -> Any:
 
     flat = np.ascontiguousarray(img, dtype=dtype).reshape(-1).view(np.uint8)
     return pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), _arrow_view(flat),
-                                    type=ImageBufferBatch._ARROW_DATATYPE)
+                                    type=arrow_type(ImageBufferBatch))
 
 
 @functools.lru_cache(maxsize=32)
@@ -438,7 +439,7 @@ def strips2d(strips: list[np.ndarray] | np.ndarray, offset: np.ndarray | None = 
     import pyarrow as pa
     from rerun.components import LineStrip2DBatch
 
-    dt = LineStrip2DBatch._ARROW_DATATYPE
+    dt = arrow_type(LineStrip2DBatch)
     lens = np.fromiter((len(s) for s in strips), np.int32, len(strips))
     offsets = np.zeros(len(strips) + 1, np.int32)
     np.cumsum(lens, out=offsets[1:])
@@ -581,6 +582,14 @@ def _model(kind: str = "estimate") -> Any:
                            colors=[SIZE_COLORS[CIRCLES[c].size] for c in CIRCLE_IDS], radii=0.0006, show_labels=False)
 
 
+def pose_transform(t_mm: Any, R: Any) -> Any:
+    """A pose (rotation ``R``, translation in mm: child frame → parent frame) as the 3-D view's
+    ``Transform3D``, in metres."""
+    import rerun as rr
+
+    return rr.Transform3D(translation=np.asarray(t_mm, np.float64) * MM, mat3x3=np.asarray(R, np.float64))
+
+
 def log_socket(rec: Any, trace: Trace) -> None:
     """PnP pose as Transform3D (socket → camera), the model's rims and the socket's axes."""
     import rerun as rr
@@ -588,10 +597,7 @@ def log_socket(rec: Any, trace: Trace) -> None:
     if not trace.ok or trace.pose is None:
         rec.log(paths.SOCKET, rr.Clear(recursive=True))
         return
-    p = trace.pose
-    rec.log(paths.SOCKET, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
-                                         mat3x3=np.asarray(p.R, np.float64)),
-            rr.TransformAxes3D(axis_length=0.03))
+    rec.log(paths.SOCKET, pose_transform(trace.pose.t_mm, trace.pose.R), rr.TransformAxes3D(axis_length=0.03))
     rec.log(paths.SOCKET_MODEL, _model("estimate"))
 
 
@@ -602,8 +608,7 @@ def log_truth(rec: Any, frame: Frame) -> None:
     if frame.truth is None:
         rec.log(paths.TRUTH, rr.Clear(recursive=True))
         return
-    rec.log(paths.TRUTH, rr.Transform3D(translation=np.asarray(frame.truth.t_mm, np.float64) * MM,
-                                        mat3x3=np.asarray(frame.truth.R, np.float64)))
+    rec.log(paths.TRUTH, pose_transform(frame.truth.t_mm, frame.truth.R))
     rec.log(paths.TRUTH_MODEL, _model("truth"))
 
 
@@ -701,8 +706,7 @@ def log_track(rec: Any, state: Any) -> None:
     if state is None or state.R is None:
         rec.log(paths.TRACK, rr.Clear(recursive=True))
         return
-    rec.log(paths.TRACK, rr.Transform3D(translation=np.asarray(state.t_mm, np.float64) * MM,
-                                        mat3x3=np.asarray(state.R, np.float64)), rr.TransformAxes3D(axis_length=0.02))
+    rec.log(paths.TRACK, pose_transform(state.t_mm, state.R), rr.TransformAxes3D(axis_length=0.02))
     for k, path in paths.TRACKED.items():
         rec.log(path, rr.Scalars(float(state.robot[k])))
     for k, v in robot_position(state.sigma_t_mm).items():
@@ -729,8 +733,7 @@ def log_other(rec: Any, trace: Trace) -> None:
     rec.log(paths.OTHER_SERIES["centres"], rr.Scalars(float(trace.n_points)))
     if trace.ok and trace.pose is not None:
         p = trace.pose
-        rec.log(paths.OTHER, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
-                                            mat3x3=np.asarray(p.R, np.float64)), rr.TransformAxes3D(axis_length=0.015))
+        rec.log(paths.OTHER, pose_transform(p.t_mm, p.R), rr.TransformAxes3D(axis_length=0.015))
         rec.log(paths.OTHER_MODEL, _model("other"))
         for k in ("x", "y", "z", "roll", "pitch", "yaw"):
             rec.log(paths.OTHER_SERIES[k], rr.Scalars(float(p.robot[k])))

@@ -31,6 +31,8 @@ from ccs_pose.model import CIRCLE_IDS, circle_points_mm
 from ccs_pose.robot import xarm5
 from ccs_pose.robot.plan import RobotView
 
+from .log import pose_transform
+
 ROOT = "robot"
 BASE = "robot/base"
 LINKS = "robot/arm/links"
@@ -192,9 +194,8 @@ def _z_to(v: np.ndarray) -> Any:
 
 
 def _transform(T: np.ndarray) -> Any:
-    import rerun as rr
-
-    return rr.Transform3D(translation=np.asarray(T[:3, 3], np.float64) * MM, mat3x3=np.asarray(T[:3, :3], np.float64))
+    """A 4 × 4 homogeneous transform (mm) as ``Transform3D`` (metres)."""
+    return pose_transform(T[:3, 3], T[:3, :3])
 
 
 def _rims(color: tuple) -> Any:

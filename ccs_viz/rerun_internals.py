@@ -1,0 +1,111 @@
+"""Everything ccs-viz takes from Rerun that Rerun does not promise to keep: one place to check.
+
+Checked against rerun-sdk ``RERUN_CHECKED`` (pyproject.toml pins it). On a Rerun upgrade,
+check each item below against the new release: ``test_rerun_internals_hold_for_the_installed_rerun``
+(tests/test_viewer.py) fails first and checks item 1; the recovery of a file cut short, the
+damaged-file and the round-trip tests exercise the others.
+
+1. ``_ARROW_DATATYPE`` of ``rerun.components.ImageBufferBatch`` and ``LineStrip2DBatch``
+   (``arrow_type``): ``recording.log`` builds those Arrow columns itself, without Rerun's
+   per-call conversions; the column must have exactly the type Rerun would build.
+2. The ``.rrd`` file framing (Rerun's ``re_log_encoding``), which ``reading.rrd`` and
+   ``reading.rrd_vet`` walk by hand to recover a file cut short and to cut a damaged one
+   before the damage: a 12-byte stream header ``RRF2`` + version + options, then messages of
+   a 16-byte header (kind u64 LE, payload length u64 LE) and the payload; kinds 1-3 carry
+   content (``CONTENT_KINDS``), kind 0 ends the stream and is followed by a 32-byte trailer
+   ending in ``RRF2FOOT`` + u32. A stream header may appear again mid-file (concatenated
+   streams). ``message_headers`` is the walk.
+3. Recording properties are stored under the entity ``/__properties/<name>``
+   (``property_entity``), where ``send_property`` puts them.
+4. A chunk's record batch (``Chunk.to_record_batch``) names Rerun's own columns ``rerun.*``
+   and its default timeline ``log_time`` (``is_rerun_column``); the components' columns are
+   ``Archetype:field`` (``ENCODED_IMAGE_BLOB`` ...).
+5. A panic inside Rerun's reader surfaces as pyo3's ``PanicException``, a ``BaseException``
+   (``is_panic``).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from typing import Any, BinaryIO
+
+RERUN_CHECKED = "0.41"
+"""The rerun-sdk release (major.minor) every item here was checked against."""
+
+# ----------------------------------------------------------------------------- 1. Arrow types
+def arrow_type(batch: type) -> Any:
+    """The Arrow type of a Rerun component batch class's column (``ImageBufferBatch`` ...)."""
+    return batch._ARROW_DATATYPE
+
+
+# ----------------------------------------------------------------------------- 2. file framing
+FOURCC = b"RRF2"
+STREAM_HEADER = 12
+MESSAGE_HEADER = 16
+ARROW_MSG = 2
+CONTENT_KINDS = (1, ARROW_MSG, 3)
+"""SetStoreInfo, ArrowMsg, BlueprintActivationCommand (0, end of stream, is never kept)."""
+
+
+def is_rrd(head: bytes) -> bool:
+    """Whether a file's first bytes are a Rerun 0.41 stream header."""
+    return head[:4] == FOURCC
+
+
+class MessageHeaders:
+    """The content messages' headers of an open ``.rrd`` file, in file order, as (byte offset,
+    kind, payload length); stream headers are skipped.
+
+    The walk reads headers only (it seeks over payloads) and ends where the framing stops
+    making sense: a header cut short, the end of the file, or a kind that is not content (the
+    end-of-stream message, garbage). A message's declared length is not checked against the
+    file's size: the caller decides what a message that runs past the end means. ``end`` is
+    then the offset where the walk stopped.
+    """
+
+    def __init__(self, f: BinaryIO) -> None:
+        self.f = f
+        self.end = 0
+
+    def __iter__(self) -> Iterator[tuple[int, int, int]]:
+        off = 0
+        while True:
+            self.f.seek(off)
+            head = self.f.read(MESSAGE_HEADER)
+            if is_rrd(head) and len(head) >= STREAM_HEADER:
+                off += STREAM_HEADER
+                continue
+            self.end = off
+            if len(head) < MESSAGE_HEADER:
+                return
+            kind, length = struct.unpack("<QQ", head)
+            if kind not in CONTENT_KINDS:
+                return
+            yield off, kind, length
+            off += MESSAGE_HEADER + length
+
+
+# ----------------------------------------------------------------------------- 3. properties
+def property_entity(name: str) -> str:
+    """The entity path of the recording property ``name``."""
+    return "/__properties/" + name
+
+
+# ----------------------------------------------------------------------------- 4. columns
+RERUN_TIMELINES = ("log_time",)
+ENCODED_IMAGE_BLOB = "EncodedImage:blob"
+IMAGE_BUFFER = "Image:buffer"
+IMAGE_FORMAT = "Image:format"
+TEXT_DOCUMENT_TEXT = "TextDocument:text"
+
+
+def is_rerun_column(name: str) -> bool:
+    """A record-batch column Rerun adds itself (row ids, its own timeline), not logged data."""
+    return name.startswith("rerun.") or name in RERUN_TIMELINES
+
+
+# ----------------------------------------------------------------------------- 5. panics
+def is_panic(e: BaseException) -> bool:
+    """Whether ``e`` is a panic in Rerun's Rust code (pyo3's ``PanicException``)."""
+    return type(e).__name__ == "PanicException"
