@@ -211,10 +211,6 @@ class Reads:
     image: Rect | None
     depth: Rect | None
 
-    def to_json(self) -> dict[str, list[int] | None]:
-        return {k: None if r is None else [int(v) for v in r.as_list()] for k, r in
-                (("image", self.image), ("depth", self.depth))}
-
 
 @dataclass(frozen=True)
 class Stored:

@@ -9,12 +9,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .frame import Rect
 from .params import Params
+
+if TYPE_CHECKING:
+    from .reach import Reads
 
 STAGE_IMAGES = ("gray", "median", "equalized", "gamma", "threshold", "canny")
 """Names of the crop-sized uint8 images of the preprocessing, in pipeline order."""
@@ -116,6 +119,9 @@ class Trace:
     timings_ms: dict[str, float] = field(default_factory=dict)
     notes: dict[str, Any] = field(default_factory=dict)
     """Method-specific extras (candidate poses, plane fit, tracking state ...)."""
+    reads: Reads | None = None
+    """Where the run read its frame (``ccs_pose.reach.run_watched``), when it was watched: a
+    recording keeps those pixels exactly. Not part of the result."""
 
     @property
     def ok(self) -> bool:

@@ -96,10 +96,10 @@ def test_reads_lie_inside_the_a_priori_region(frames):
         p = Params(method=method)
         for f in frames:
             need = read_region(f.rects, *f.size, p)
-            reads = run_pipeline(f, p).notes["reads"]
-            for key, have in (("image", need.image), ("depth", need.depth)):
-                if reads[key] is not None:
-                    x1, y1, x2, y2 = reads[key]
+            reads = run_pipeline(f, p).reads
+            for key, got, have in (("image", reads.image, need.image), ("depth", reads.depth, need.depth)):
+                if got is not None:
+                    x1, y1, x2, y2 = got.as_list()
                     assert have.x1 <= x1 and have.y1 <= y1 and x2 <= have.x2 and y2 <= have.y2, (method, key)
 
 
@@ -108,10 +108,7 @@ def test_other_parameters_replay_as_live_or_report_the_frame_outside(tmp_path, f
     samples) moves either finds every pixel it reads and gives the live run's result with the
     new parameters, or fails the frame as outside the recording with where it read."""
     def reads_only(frame, trace):
-        r = trace.notes["reads"]
-        from ccs_pose.frame import Rect
-
-        return tuple(None if r[k] is None else Rect(*r[k]) for k in ("image", "depth"))
+        return trace.reads.image, trace.reads.depth
 
     monkeypatch.setattr(log, "stored_regions", reads_only)
     path = tmp_path / "tight.rrd"

@@ -208,10 +208,10 @@ def test_region_recording_holds_exactly_what_the_run_read(tmp_path):
     with open_recording(out) as rec:
         back = [r.frame for r in rec.frames()]
     for f, g, tr in zip(frames, back, traces):
-        st, reads = g.stored, tr.notes["reads"]
-        for key, have in (("image", st.image), ("depth", st.depth)):
-            if reads[key] is not None:
-                x1, y1, x2, y2 = reads[key]
+        st, reads = g.stored, tr.reads
+        for got, have in ((reads.image, st.image), (reads.depth, st.depth)):
+            if got is not None:
+                x1, y1, x2, y2 = got.as_list()
                 assert have.x1 <= x1 and have.y1 <= y1 and x2 <= have.x2 and y2 <= have.y2
         r = st.image
         if r is not None:

@@ -180,7 +180,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: 
 def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect | None]:
     """The regions of image and depth a recording keeps exactly: what either method (the flange's
     reach included) can read with the trace's parameters, what the run did read
-    (``trace.notes["reads"]``), and ``REPLAY_MARGIN`` around both."""
+    (``trace.reads``), and ``REPLAY_MARGIN`` around both."""
     import dataclasses
 
     from ccs_pose.reach import grow, read_region, union
@@ -192,14 +192,9 @@ def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect
     for method in ("robust", "thesis"):
         reach = read_region(frame.rects, w, h, dataclasses.replace(p, method=method, depth_plane_flange=1), has_depth)
         image, depth = union(image, reach.image), union(depth, reach.depth)
-    reads = (trace.notes.get("reads") if trace is not None else None) or {}
-    for key in ("image", "depth"):
-        r = reads.get(key)
-        if r is not None:
-            if key == "image":
-                image = union(image, Rect(*r))
-            else:
-                depth = union(depth, Rect(*r))
+    reads = trace.reads if trace is not None else None
+    if reads is not None:
+        image, depth = union(image, reads.image), union(depth, reads.depth)
     fraction, pixels = REPLAY_MARGIN
     return image, (grow(depth, fraction, pixels, w, h) if has_depth else None)
 

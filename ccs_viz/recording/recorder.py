@@ -68,15 +68,14 @@ def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
 def run_pipeline(frame: Frame, params: Params, prior: Prior | None = None) -> Trace:
     """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on.
 
-    The run notes where it read the frame (``trace.notes["reads"]``): the recording keeps those
+    The trace says where the run read the frame (``trace.reads``): the recording keeps those
     pixels exactly, and a replay that read outside what its recording holds says so
     (``ccs_pose.reach``).
     """
     from ccs_pose.reach import run_watched
 
     try:
-        trace, reads = run_watched(frame, params, prior)
-        trace.notes["reads"] = reads.to_json()
+        trace, trace.reads = run_watched(frame, params, prior)
         return trace
     except Exception as e:  # noqa: BLE001 - a bug on one frame must not end the recording; it is reported
         tr = Trace(frame=frame.name, params=params)
