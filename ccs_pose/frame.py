@@ -77,7 +77,7 @@ class Intrinsics:
 
     @classmethod
     def from_json(cls, obj: Any) -> Intrinsics:
-        """Accept both calibration forms of DATASET.md: a dict, or the thesis's flat list."""
+        """Accept both calibration forms of docs/data-format.md: a dict, or the thesis's flat list."""
         try:
             if isinstance(obj, dict):
                 dist = obj.get("dist", [0.0] * 5)

@@ -30,7 +30,7 @@ from .params import Params
 OUTSIDE_RECORDING = "outside_recording"
 """Failure code of a replayed frame whose run read pixels the recording does not hold."""
 J1772_BOX_MM = 31.0
-"""Width of the J1772 part the upper box encloses (SOCKET.md): the boxes' scale, px per mm."""
+"""Width of the J1772 part the upper box encloses (docs/socket-model.md): the boxes' scale, px per mm."""
 PERSPECTIVE = 1.15
 """Allowance for a tilted face: its near side images larger than the box's scale says."""
 

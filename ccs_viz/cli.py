@@ -12,13 +12,17 @@ from .lazy import LazyGroup
 
 # name -> (module, attribute, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "live": ("ccs_viz.commands.live", "live", "Run the pipeline on a live or simulated source and log every stage to Rerun."),
+    "live": ("ccs_viz.commands.live", "live",
+             "Run the pipeline on a live or simulated source and log every stage to Rerun."),
     "replay": ("ccs_viz.commands.replay", "replay", "Re-run a recorded session (optionally with other parameters)."),
-    "clip": ("ccs_viz.commands.clip", "clip", "Cut frames A:B of a recording into a self-contained one (a bug report)."),
-    "compare": ("ccs_viz.commands.compare", "compare", "Compare two recordings frame by frame; exit 1 when they differ."),
+    "clip": ("ccs_viz.commands.clip", "clip",
+             "Cut frames A:B of a recording into a self-contained one (a bug report)."),
+    "compare": ("ccs_viz.commands.compare", "compare",
+                "Compare two recordings frame by frame; exit 1 when they differ."),
     "run": ("ccs_viz.commands.run", "run", "Run the pipeline on a dataset folder and write one JSON line per frame."),
     "simulate": ("ccs_viz.commands.simulate", "simulate", "Render simulated CCS Type 1 scenes with ground truth."),
-    "handeye": ("ccs_viz.commands.handeye", "handeye", "Calibrate the camera → TCP transform from socket and robot poses."),
+    "handeye": ("ccs_viz.commands.handeye", "handeye",
+                "Calibrate the camera → TCP transform from socket and robot poses."),
     "eval": ("ccs_viz.commands.eval", "eval_cmd", "Score results against ground truth, as the thesis's chapter 5."),
     "tune": ("ccs_viz.commands.tune", "tune", "Grid-search parameters as the thesis's section 4.7."),
     "bench": ("ccs_viz.commands.bench", "bench", "Benchmarks: pipeline, sim, live, tune."),

@@ -2,6 +2,6 @@
 5-DoF arm cannot take, hand-eye calibration and the robot files of a dataset.
 
 Frames, stated once: base (the xArm's, z up, millimetres); TCP (the flange, tool z out of
-it); camera (OpenCV's); socket (SOCKET.md). A transform ``(R, t)`` named ``a → b`` maps
+it); camera (OpenCV's); socket (docs/socket-model.md). A transform ``(R, t)`` named ``a → b`` maps
 X_b = R X_a + t, as the pipeline's pose does (socket → camera).
 """

@@ -22,7 +22,7 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
                      distance_mm: Sequence[float] | None = None, max_angle_deg: float | None = None,
                      config: SceneConfig | None = None, trajectory: str = "random", depth_format: str = "npy",
                      progress: Callable[[int, int], None] | None = None) -> list[str]:
-    """Render ``frames`` frames into ``out_dir`` (DATASET.md layout plus ``gt/NAME.json``).
+    """Render ``frames`` frames into ``out_dir`` (the layout of docs/data-format.md, ``gt/NAME.json`` included).
 
     Frame i uses the condition ``conditions[i % len(conditions)]`` and the seed
     ``[seed, i]``, so any frame can be re-rendered alone. Poses: ``random`` within

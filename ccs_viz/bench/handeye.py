@@ -69,7 +69,8 @@ def _one(folder: Path, seed: int, n: int, bootstrap: int) -> dict:
     for r in results:
         if r["status"] == "ok":
             rp = files.read_robot(folder, r["frame"])
-            samples.append(handeye.Sample(r["frame"], rp.T, make(np.array(r["pose"]["R"]), np.array(r["pose"]["t_mm"]))))
+            socket_to_camera = make(np.array(r["pose"]["R"]), np.array(r["pose"]["t_mm"]))
+            samples.append(handeye.Sample(r["frame"], rp.T, socket_to_camera))
     cal = handeye.calibrate(samples, X_true, bootstrap=bootstrap, seed=seed)
 
     def rms(X: np.ndarray) -> float:
@@ -80,7 +81,8 @@ def _one(folder: Path, seed: int, n: int, bootstrap: int) -> dict:
             "err_deg": cal.chosen.error_deg, "sigma_mm": cal.sigma_mm or float("nan"),
             "sigma_deg": cal.sigma_deg or float("nan"), "base_rms_mm": rms(cal.chosen.X), "true_rms_mm": rms(X_true),
             "nominal_rms_mm": rms(make(NOMINAL_MOUNT, np.zeros(3))),
-            **{f"{m.method}_mm": m.error_mm for m in cal.methods}, **{f"{m.method}_deg": m.error_deg for m in cal.methods}}
+            **{f"{m.method}_mm": m.error_mm for m in cal.methods},
+            **{f"{m.method}_deg": m.error_deg for m in cal.methods}}
 
 
 def _row(r: dict) -> str:

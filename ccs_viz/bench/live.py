@@ -37,11 +37,11 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
     from ccs_pose import Params
     from ccs_pose.source_protocol import SourceError
 
-    from ..recording.blueprint import blueprint
     from ..errors import UserError
+    from ..reading.rrd import open_recording
+    from ..recording.blueprint import blueprint
     from ..recording.log import log_session
     from ..recording.recorder import record_recording, record_source
-    from ..reading.rrd import open_recording
     from ..recording.sinks import SinkOptions, open_session
     from ..sources import open_source
     from ..threads import set_opencv_threads

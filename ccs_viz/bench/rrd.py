@@ -105,11 +105,11 @@ def _breakdown(path: Path, n: int) -> None:
 
 def _replays(path: Path, params: Any, repeats: int) -> None:
     """Replay frames/s: read + pipeline (nothing logged), and logged to a new file; all must agree."""
-    from ..reports.diff import diff_runs
-    from ..recording.recorder import record_recording
     from ..reading.replay_dir import NullRecording
     from ..reading.rrd import open_recording
+    from ..recording.recorder import record_recording
     from ..recording.sinks import SinkOptions, open_session
+    from ..reports.diff import diff_runs
 
     bare, logged, read = [], [], []
     agree = True
@@ -140,8 +140,8 @@ def _replays(path: Path, params: Any, repeats: int) -> None:
 
 def _pipeline_alone(frames: list[Any], params: Any, repeats: int) -> None:
     """The baseline of the same run: the pipeline (with the tracker) on the frames in memory."""
-    from ..recording.recorder import live_items, record
     from ..reading.replay_dir import NullRecording
+    from ..recording.recorder import live_items, record
 
     fps = []
     for _ in range(repeats):
@@ -188,7 +188,8 @@ def _context(frames: list[Any]) -> None:
     for _ in range(10):
         cv2.imdecode(__import__("numpy").frombuffer(blob, "uint8"), cv2.IMREAD_COLOR)
     dec_ms = (time.perf_counter() - t0) * 1e2
-    click.echo(f"context image, {len(frames)} frames: JPEG q{CONTEXT_JPEG_QUALITY} {statistics.median(jpeg) / 1e3:.0f} KB, "
+    click.echo(f"context image, {len(frames)} frames: JPEG q{CONTEXT_JPEG_QUALITY} "
+               f"{statistics.median(jpeg) / 1e3:.0f} KB, "
                f"{jpeg_ms:.1f} ms to encode, {dec_ms:.1f} ms to decode a frame")
     try:
         import av

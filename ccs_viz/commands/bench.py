@@ -12,10 +12,12 @@ from ..lazy import LazyGroup
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "pipeline": ("ccs_viz.bench.pipeline", "bench_pipeline", "Pipeline time per 1280×720 frame, per stage."),
     "sim": ("ccs_viz.bench.sim", "bench_sim", "Simulator rendering speed at 1280×720 on one core."),
-    "live": ("ccs_viz.bench.live", "bench_live", "Live sim → pipeline → .rrd throughput, bytes per frame, replay speed."),
+    "live": ("ccs_viz.bench.live", "bench_live",
+             "Live sim → pipeline → .rrd throughput, bytes per frame, replay speed."),
     "handeye": ("ccs_viz.bench.handeye", "bench_handeye",
                 "Hand-eye calibration and the socket in the base frame on simulated robot approaches."),
-    "rrd": ("ccs_viz.bench.rrd", "bench_rrd", "Recording bytes per frame, replay frames/s, a 60-frame clip, JPEG vs H.264."),
+    "rrd": ("ccs_viz.bench.rrd", "bench_rrd",
+            "Recording bytes per frame, replay frames/s, a 60-frame clip, JPEG vs H.264."),
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
     "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
 }

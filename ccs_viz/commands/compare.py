@@ -21,9 +21,9 @@ from ..options import tolerance_options
 @click.option("--all", "show_all", is_flag=True, help="List every frame, not only the first 40.")
 def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show_all: bool) -> None:
     """Compare two recordings frame by frame (differing frames first); exit 1 when they differ."""
-    from ..reports.diff import AgreementTolerance, diff_runs, summary, table
     from ..errors import UserError
     from ..reading.rrd import open_recording
+    from ..reports.diff import AgreementTolerance, diff_runs, summary, table
     from ..runtime import runtime_note
 
     results, runtimes = [], []

@@ -13,15 +13,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import click
 
 from ccs_pose.batch import load_frames, load_truths, run_all, with_detections
 from ccs_pose.dataset import DatasetError
 from ccs_pose.frame import Frame, Rectangles
-from ccs_pose.metrics import Evaluation, CorrespondenceTolerance, evaluate
+from ccs_pose.metrics import CorrespondenceTolerance, Evaluation, evaluate
 from ccs_pose.params import METHODS
 
 from ..errors import UserError

@@ -112,7 +112,8 @@ def table(cal, skipped: dict[str, int]) -> str:
     """The methods side by side: the fit they are ranked by (1: errors the size the pipeline makes),
     the residual (how still the socket stands in the base frame) and, with a truth, the error."""
     with_truth = cal.methods[0].error_mm is not None
-    head = f"{'method':<11} {'fit':>7} {'residual mm':>11} {'residual °':>10}" + (f" {'error mm':>9} {'error °':>8}" if with_truth else "")
+    head = (f"{'method':<11} {'fit':>7} {'residual mm':>11} {'residual °':>10}"
+            + (f" {'error mm':>9} {'error °':>8}" if with_truth else ""))
     lines = [f"hand-eye from {len(cal.frames)} frames"
              + "".join(f"; {v} skipped ({k})" for k, v in skipped.items() if v), head]
     for m in cal.methods:

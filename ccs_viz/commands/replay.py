@@ -15,10 +15,10 @@ import click
 
 from ccs_pose import __version__
 
-from ..reports.diff import AgreementTolerance
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options, tolerance_options
 from ..recording.sinks import options_from, sink_options
+from ..reports.diff import AgreementTolerance
 from ..threads import set_opencv_threads
 
 
@@ -43,12 +43,12 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
         _replay_folder(session_file, method, params_file, overrides, compare_runs, also,
                        AgreementTolerance(tol_mm, tol_deg, tol_px), sink_kw)
         return
+    from ..reading.rrd import open_recording
     from ..recording.blueprint import blueprint
     from ..recording.log import log_session
     from ..recording.recorder import graceful_stop, record_recording
-    from ..reading.rrd import open_recording
-    from ..runtime import runtime, runtime_note
     from ..recording.sinks import open_session
+    from ..runtime import runtime, runtime_note
 
     with open_recording(session_file) as recording:
         recording.require_frames()
@@ -105,7 +105,8 @@ def _replay_folder(folder: Path, method: str | None, params_file: Path | None, o
 
     if not compare_runs:
         raise UserError(f"{folder}: a folder is replayed with --compare (a table of which recordings agree)")
-    if also is not None or any(v not in (None, False) for k, v in sink_kw.items() if k not in ("web_port", "grpc_port", "bind")):
+    given = [k for k, v in sink_kw.items() if k not in ("web_port", "grpc_port", "bind") and v not in (None, False)]
+    if also is not None or given:
         raise UserError(f"{folder}: a folder's replays are compared, not logged; drop --also and the sink options")
     build_params(method, params_file, overrides)  # a bad --set is one error up front, not one per file
     set_opencv_threads()

@@ -12,16 +12,26 @@ from __future__ import annotations
 import csv
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import click
 
 from ccs_pose.batch import load_frames, load_truths, run_all, truth_names, with_detections
 from ccs_pose.dataset import DatasetError, list_names
 from ccs_pose.params import Params
-from ccs_pose.tuning import Axis, CellScore, Selection, grid_cells, parse_axis, run_grid, score_results, select, \
-    split_names
+from ccs_pose.tuning import (
+    Axis,
+    CellScore,
+    Selection,
+    grid_cells,
+    parse_axis,
+    run_grid,
+    score_results,
+    select,
+    split_names,
+)
 
 from ..errors import UserError
 from ..options import build_params, params_options
@@ -103,7 +113,8 @@ def thesis_table(axes: Sequence[Axis]) -> str | None:
     rows = [b for b in axes[1].values if b in thesis_numbers.BLOCK_SIZES]
     if not cols or not rows:
         return None
-    m = [[thesis_numbers.FIG_4_22[thesis_numbers.BLOCK_SIZES.index(b)][thesis_numbers.GAMMAS.index(g)] / 100 for g in cols] for b in rows]
+    fig = thesis_numbers.FIG_4_22
+    m = [[fig[thesis_numbers.BLOCK_SIZES.index(b)][thesis_numbers.GAMMAS.index(g)] / 100 for g in cols] for b in rows]
     mark = (rows.index(13), cols.index(0.7)) if 13 in rows and 0.7 in cols else None
     return format_grid("Thesis Fig. 4.22 (real images, 123 training frames); * = the thesis's choice", m,
                        "block_size", [str(b) for b in rows], "gamma", [_label(g) for g in cols], mark)
@@ -123,6 +134,7 @@ def selection_text(axes: Sequence[Axis], cells: Sequence[CellScore], sel: Select
 def validate(dataset: Path, names: list[str], base: Params, chosen: dict[str, Any], quiet: bool) -> str:
     """The chosen cell and the base parameters on the validation frames, chapter-5 table if gt exists."""
     from ccs_pose.metrics import evaluate
+
     from ..reports.tables import format_evaluation
 
     loaded = load_frames(dataset, names)

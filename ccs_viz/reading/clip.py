@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..recording import paths
 from ..errors import UserError
+from ..recording import paths
 
 _SLICE = re.compile(r"^\s*(-?\d+)?\s*:\s*(-?\d+)?\s*(?::\s*(-?\d+)?\s*)?$")
 
@@ -49,8 +49,8 @@ class ClipInfo:
 def clip(src: Path, out: Path, spec: str) -> ClipInfo:
     """Write frames ``spec`` of ``src`` into ``out``; a one-line UserError for a bad slice or file."""
     from ..recording.blueprint import blueprint
-    from .rrd import open_recording
     from ..recording.sinks import SinkOptions, open_session
+    from .rrd import open_recording
 
     sel = parse_frames(spec)
     if out.exists() and out.resolve() == Path(src).resolve():
@@ -150,4 +150,5 @@ def _note(rec: Any, props: dict[str, Any], where: str) -> None:
     import rerun as rr
 
     note = str(props.get("note") or "")
-    rec.send_property(paths.PROPERTY, rr.AnyValues(**{**props, "note": (note + "; " if note else "") + "clip: " + where}))
+    note = (note + "; " if note else "") + "clip: " + where
+    rec.send_property(paths.PROPERTY, rr.AnyValues(**{**props, "note": note}))

@@ -16,8 +16,8 @@ from typing import Any
 
 from ccs_pose.reach import OUTSIDE_RECORDING
 
-from ..reports.diff import AgreementTolerance, diff_runs
 from ..errors import UserError
+from ..reports.diff import AgreementTolerance, diff_runs
 
 
 @dataclass
@@ -109,7 +109,10 @@ def table(rows: list[Row]) -> str:
     head = ("recording", "frames", "differ", "outside", "result")
     cells = [r.cells() for r in rows]
     widths = [max(len(c[i]) for c in [head, *cells]) for i in range(len(head) - 1)]
-    fmt = lambda c: "  ".join([*(x.ljust(w) for x, w in zip(c[:-1], widths)), c[-1]]).rstrip()
+
+    def fmt(c: tuple[str, ...]) -> str:
+        return "  ".join([*(x.ljust(w) for x, w in zip(c[:-1], widths)), c[-1]]).rstrip()
+
     return "\n".join([fmt(head), fmt(tuple("-" * w for w in widths) + ("-" * 6,)), *(fmt(c) for c in cells)])
 
 

@@ -38,13 +38,23 @@ from ccs_pose import limits
 from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles, Truth
 from ccs_pose.params import Params
 
-from ..recording import paths
 from ..errors import UserError
+from ..recording import paths
 from ..recording.log import decode_depth, depth_from_planes
 from ..recording.sinks import APPLICATION_ID
-from ..rerun_internals import (ENCODED_IMAGE_BLOB, IMAGE_BUFFER, IMAGE_FORMAT, MESSAGE_HEADER, STREAM_HEADER,
-                               TEXT_DOCUMENT_TEXT, MessageHeaders, is_panic, is_rerun_column, is_rrd,
-                               property_entity)
+from ..rerun_internals import (
+    ENCODED_IMAGE_BLOB,
+    IMAGE_BUFFER,
+    IMAGE_FORMAT,
+    MESSAGE_HEADER,
+    STREAM_HEADER,
+    TEXT_DOCUMENT_TEXT,
+    MessageHeaders,
+    is_panic,
+    is_rerun_column,
+    is_rrd,
+    property_entity,
+)
 
 _BAD_VALUE = (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError, RecursionError)
 """What rebuilding a frame from a file's values can raise (a JSON text that is not an object, a

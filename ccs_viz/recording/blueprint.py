@@ -68,8 +68,8 @@ def blueprint(robot: bool = False) -> Any:
         rrb.Grid(*stages, grid_columns=3, name="stages"),
         column_shares=[3, 2, 3],
     )
-    world = rrb.Spatial3DView(origin=paths.WORLD, name="3-D (camera frame, m)",
-                              eye_controls=rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0)))
+    eye = rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0))
+    world = rrb.Spatial3DView(origin=paths.WORLD, name="3-D (camera frame, m)", eye_controls=eye)
     bottom = rrb.Horizontal(
         rrb.Tabs(world, rrb.Spatial3DView(origin="robot", name="robot (base frame, m)")) if robot else world,
         series,

@@ -22,10 +22,10 @@ from ccs_pose.model import CIRCLE_IDS, CIRCLES, circle_points_mm
 from ccs_pose.params import Params
 from ccs_pose.trace import Trace
 
-from . import paths
-from .pointcloud import CloudSettings, socket_cloud
 from ..rerun_internals import arrow_type
 from ..runtime import runtime
+from . import paths
+from .pointcloud import CloudSettings, socket_cloud
 
 SIZE_COLORS: dict[str, tuple[int, int, int]] = {
     "small": (255, 160, 0), "medium": (60, 220, 90), "large": (70, 150, 255), "xlarge": (230, 70, 230)}
@@ -212,8 +212,8 @@ def encode_png(a: np.ndarray) -> bytes:
     strategy on these images at half its time)."""
     import cv2
 
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(a), [cv2.IMWRITE_PNG_COMPRESSION, 1,
-                                                             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY])
+    flags = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(a), flags)
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
@@ -366,15 +366,16 @@ def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.n
 
 
 PREVIEW_STEP = 8
-"""The depth view shows every 8th pixel of every 8th row (a picture of where depth is; 29 KB a frame at 720p, against 115 KB at every 4th)."""
+"""The depth view shows every 8th pixel of every 8th row: a picture of where depth is, in a
+64th of the pixels."""
 
 
 def depth_preview(depth_mm: np.ndarray) -> np.ndarray:
-    """Quarter-resolution uint16 millimetres (0 = invalid) for the depth view; never read back.
+    """The depth at 1/``PREVIEW_STEP`` resolution, uint16 millimetres (0 = invalid), for the depth
+    view; never read back.
 
     It is only a picture of where the depth is and where it is missing (the exact depth is
-    in the raw row, the metric one in the point cloud); a quarter of the size is a sixteenth
-    of the bytes to encode and store.
+    in the raw row, the metric one in the point cloud), so its bytes are kept few.
     """
     import cv2
 
@@ -467,8 +468,9 @@ def log_fits(rec: Any, trace: Trace) -> None:
          [SIZE_COLORS[CIRCLES[circle_of[i]].size] if i in circle_of else UNCLASSIFIED for i, _ in acc]),
         (paths.REJECTED, rej, [f.reason or "" for _, f in rej], REJECTED),
     ):
-        rec.log(path, rr.LineStrips2D(strips2d(_strips(fits), o), labels=labels, colors=colors, radii=1.0 if path == paths.ACCEPTED else 0.5,
-                                      show_labels=path == paths.ACCEPTED))
+        accepted = path == paths.ACCEPTED
+        rec.log(path, rr.LineStrips2D(strips2d(_strips(fits), o), labels=labels, colors=colors,
+                                      radii=1.0 if accepted else 0.5, show_labels=accepted))
     classified = [(cid, trace.fits[i]) for cid, i in sorted(trace.circles.items())]
     # on the whole image the socket is a few dozen pixels wide: ten labels there hide it (they
     # show on hover; the crop view labels every circle)

@@ -41,7 +41,8 @@ def parse_bind(address: str) -> str:
     try:
         return str(ipaddress.ip_address(text))
     except ValueError:
-        raise UserError(f"--bind expects an IP address (127.0.0.1, 0.0.0.0, 192.168.1.5, ::1), got {address!r}") from None
+        raise UserError(f"--bind expects an IP address (127.0.0.1, 0.0.0.0, 192.168.1.5, ::1), "
+                        f"got {address!r}") from None
 
 
 def is_loopback(address: str) -> bool:
@@ -125,7 +126,8 @@ def spawn_viewer(bind: str, grpc_port: int, server_memory_limit: str = "1GiB") -
         subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True)
     except OSError as e:
-        raise UserError(f"cannot start the Rerun viewer ({e.strerror or e}); use --save FILE.rrd or --serve-web") from None
+        raise UserError(f"cannot start the Rerun viewer ({e.strerror or e}); "
+                        "use --save FILE.rrd or --serve-web") from None
     deadline = time.monotonic() + 15.0
     while time.monotonic() < deadline and not _listening(connect_host(bind).strip("[]"), grpc_port):
         time.sleep(0.1)

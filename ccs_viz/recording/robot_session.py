@@ -14,8 +14,8 @@ import numpy as np
 
 from ccs_pose.trace import Trace
 
-from . import robot_log
 from ..errors import UserError
+from . import robot_log
 
 PATH_KEEP = 600
 """TCP positions kept for the drawn path (20 s at 30 frames/s)."""

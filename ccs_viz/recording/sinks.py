@@ -103,7 +103,8 @@ class Session:
         need = ROOM_FRAMES * frame_bytes + ROOM_SPARE_BYTES
         if free >= need:
             return None
-        return f"{free / 2**20:.0f} MB left on the disk of {self.file}, under the {need / 2**20:.0f} MB a session keeps free"
+        return (f"{free / 2**20:.0f} MB left on the disk of {self.file}, "
+                f"under the {need / 2**20:.0f} MB a session keeps free")
 
     def serve_until_interrupted(self) -> None:
         """With ``--serve-web``, keep serving the finished session until Ctrl-C; else return at once.

@@ -47,7 +47,8 @@ class FrameDiff:
         return str((self.a or self.b or {}).get("frame", "?"))
 
 
-def diff_frame(seq: int, a: dict[str, Any] | None, b: dict[str, Any] | None, tol: AgreementTolerance = AgreementTolerance()) -> FrameDiff:
+def diff_frame(seq: int, a: dict[str, Any] | None, b: dict[str, Any] | None,
+               tol: AgreementTolerance = AgreementTolerance()) -> FrameDiff:
     d = FrameDiff(seq, a, b)
     if a is None or b is None:
         d.changes.append("only in " + ("B" if a is None else "A"))
@@ -101,7 +102,8 @@ def _dist(p: Any, q: Any) -> float:
     return float(np.hypot(p[0] - q[0], p[1] - q[1]))
 
 
-def diff_runs(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]], tol: AgreementTolerance = AgreementTolerance()) -> list[FrameDiff]:
+def diff_runs(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]],
+              tol: AgreementTolerance = AgreementTolerance()) -> list[FrameDiff]:
     """One FrameDiff per frame of either run: differing frames first, each group in frame order."""
     diffs = [diff_frame(s, a.get(s), b.get(s), tol) for s in sorted(set(a) | set(b))]
     return [d for d in diffs if not d.agree] + [d for d in diffs if d.agree]
@@ -118,7 +120,10 @@ def table(diffs: list[FrameDiff], limit: int | None = None) -> str:
                      "-" if d.dt_mm is None else f"{d.dt_mm:.2e}", "-" if d.dr_deg is None else f"{d.dr_deg:.2e}",
                      "; ".join(d.changes) or "agree"))
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    fmt = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
+
+    def fmt(r: tuple[str, ...]) -> str:
+        return "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
+
     out = [fmt(head), fmt(tuple("-" * w for w in widths)), *(fmt(r) for r in rows)]
     if limit is not None and len(diffs) > limit:
         out.append(f"... {len(diffs) - limit} more (--all shows every frame)")

@@ -5,7 +5,7 @@ Names are the PNG file stems; the same images go into the Rerun recording.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -13,8 +13,7 @@ from ccs_pose.metrics import AXES, Evaluation, GroupSummary
 from ccs_pose.model import CIRCLE_IDS
 from ccs_pose.tuning import Axis, CellScore, Selection
 
-from . import plots
-from . import thesis_numbers
+from . import plots, thesis_numbers
 
 
 def eval_series(evaluations: Sequence[Evaluation]) -> list[tuple[str, GroupSummary]]:

@@ -7,8 +7,8 @@ axes, the value printed on every bar and cell. Every function returns a BGR uint
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -165,7 +165,7 @@ def line_chart(title: str, x: Sequence[float], series: Mapping[str, Sequence[flo
         for xa in range(ax.l, ax.r, 12):
             cv2.line(img, (xa, yy), (min(xa + 6, ax.r), yy), (90, 90, 90), 1)
         _text(img, hline[1], (ax.r - 4, yy - 5), 0.42, anchor="right")
-    for j, n in enumerate(names):
+    for j in range(len(names)):
         c = PALETTE[j % len(PALETTE)]
         pts = [(px(xv), ax.y(float(np.clip(v, *ylim)))) for xv, v in zip(xs, vals[j]) if math.isfinite(v)]
         if len(pts) > 1:
@@ -181,7 +181,8 @@ def line_chart(title: str, x: Sequence[float], series: Mapping[str, Sequence[flo
 
 
 def heat_map(title: str, values: Sequence[Sequence[float]], row_labels: Sequence[str], col_labels: Sequence[str],
-             *, subtitle: str = "", row_title: str = "", col_title: str = "", fmt: Callable[[float], str] = lambda v: f"{100 * v:.1f}",
+             *, subtitle: str = "", row_title: str = "", col_title: str = "",
+             fmt: Callable[[float], str] = lambda v: f"{100 * v:.1f}",
              vrange: tuple[float, float] | None = None, mark: tuple[int, int] | None = None,
              outline: Sequence[Sequence[bool]] | None = None, cell: tuple[int, int] = (78, 40)) -> np.ndarray:
     """A table of coloured cells (viridis) with the value printed in each.

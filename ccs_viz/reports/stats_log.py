@@ -14,8 +14,8 @@ Entity paths (one tree, for the logging and the blueprint):
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import cv2
 import numpy as np

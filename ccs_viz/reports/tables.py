@@ -8,8 +8,8 @@ fixed list of rows; adding a method is adding columns. The thesis's published nu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 from ccs_pose.metrics import POSITION_AXES, ROTATION_AXES, Evaluation, GroupSummary
 from ccs_pose.model import CIRCLE_IDS

@@ -5,7 +5,7 @@
 | ``sim``     | trajectory (default ``approach``)     | simulated, mm          | simulated         |
 | ``zed``     | none = camera, or an ``.svo`` file    | SDK depth, mm          | none              |
 | ``realsense``| none / serial = camera, or a ``.bag``/``.db3`` | aligned to colour, mm | none   |
-| ``folder``  | dataset folder (DATASET.md)           | the folder's           | the folder's      |
+| ``folder``  | dataset folder (docs/data-format.md)  | the folder's           | the folder's      |
 | ``video``   | video file, or camera index ``0``     | ``depth_mm`` plane or none | none          |
 
 "none" rectangles are what ``ccs_pose.detector.with_detector`` fills in. Every source is

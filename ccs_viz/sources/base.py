@@ -107,16 +107,14 @@ class BaseSource:
             if self.max_frames == 0:
                 self.end_reason = "frame limit reached"
                 return
-            count = 0
             size: tuple[int, int] | None = None
-            for frame in self._watched(self._frames()):
+            for count, frame in enumerate(self._watched(self._frames()), 1):
                 if self.fixed_resolution and size is not None and frame.size != size:
                     self._end(f"the resolution changed from {size[0]}×{size[1]} to "
                               f"{frame.size[0]}×{frame.size[1]} at frame {frame.name}")
                     return
                 size = frame.size
                 yield frame
-                count += 1
                 if self.max_frames is not None and count >= self.max_frames:
                     self._end("frame limit reached")
                     return

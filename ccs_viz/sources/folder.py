@@ -1,4 +1,4 @@
-"""A dataset folder (DATASET.md) played as a stream, in name order.
+"""A dataset folder (docs/data-format.md) played as a stream, in name order.
 
 Frames keep the folder's rectangles, depth and ground truth. A dataset has no capture
 times, so frame i is stamped ``i / fps`` seconds (fps 30 unless given). A frame whose
@@ -9,8 +9,8 @@ kept free, so indices stay the frames' positions in the folder.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from ccs_pose.dataset import DatasetError, iter_frames, list_names, read_calibration
 from ccs_pose.frame import Frame

@@ -17,8 +17,9 @@ The stream ends cleanly at the end of a recording, or when a camera delivers not
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any
 
 import cv2
 import numpy as np

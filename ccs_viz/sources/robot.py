@@ -99,7 +99,8 @@ class XArmRobot:
                 self._arm = api(ip, do_not_open=True)
                 self._arm.connect()
         except Exception as e:  # noqa: BLE001 - the SDK raises bare Exception
-            raise SourceError(f"xarm:{ip}: the SDK could not connect ({str(e).splitlines()[0] if str(e) else e!r})") from None
+            why = str(e).splitlines()[0] if str(e) else repr(e)
+            raise SourceError(f"xarm:{ip}: the SDK could not connect ({why})") from None
 
     def read(self, frame: Frame) -> RobotSample:
         from ccs_pose.geometry import rotation_from_euler_deg
@@ -194,7 +195,8 @@ def open_robot(spec: str | None, *, seed: int = 0, kind: str = "sim", arg: str |
         return SimRobot(seed)
     if spec == "dataset":
         if kind != "folder" or not arg:
-            raise SourceError("--robot dataset reads NAME_robot.json beside the frames: use it with 'live folder DATASET'")
+            raise SourceError("--robot dataset reads NAME_robot.json beside the frames: "
+                              "use it with 'live folder DATASET'")
         return DatasetRobot(arg)
     kind, _, ip = spec.partition(":")
     if kind != "xarm" or not ip.strip():

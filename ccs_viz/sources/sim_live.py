@@ -6,7 +6,8 @@ the failure the scene simulates) and ground truth; the viewer can show both.
 
 from __future__ import annotations
 
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 from ccs_pose.frame import Frame
 from ccs_pose.source_protocol import SourceError

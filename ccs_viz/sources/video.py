@@ -3,7 +3,7 @@
 - ``arg``: a file path, or an integer camera index ("0").
 - depth: ``depth_mm`` gives every frame a constant depth plane (a socket held at a known
   distance); without it frames have no depth.
-- intrinsics: a calibration JSON (DATASET.md's forms) when given; otherwise a guess — a
+- intrinsics: a calibration JSON (either form of docs/data-format.md) when given; otherwise a guess — a
   ZED Mini's HD720 left camera (fx = fy = 700 px at 1280 wide, ≈85° horizontal field of
   view) scaled to the video's width, principal point at the image centre, no distortion.
   Poses from guessed intrinsics are only roughly to scale.
@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 import cv2
 import numpy as np

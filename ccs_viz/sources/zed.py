@@ -13,8 +13,9 @@ conversion and is tested without the SDK.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -107,7 +108,8 @@ class ZedSource(BaseSource):
             raise SourceError(f"{self.svo}: the ZED SDK cannot open this SVO file ({err})")
         if err == getattr(self.sl.ERROR_CODE, "CAMERA_NOT_DETECTED", None):
             raise SourceError("no ZED camera found: plug the ZED Mini / ZED 2 into a USB 3 port, or pass an .svo file")
-        raise SourceError(f"the ZED camera did not open ({err}); check the USB 3 cable and the ZED SDK's ZED_Diagnostic")
+        raise SourceError(f"the ZED camera did not open ({err}); "
+                          "check the USB 3 cable and the ZED SDK's ZED_Diagnostic")
 
     def _frames(self) -> Iterator[Frame]:
         sl = self.sl
