@@ -3,9 +3,8 @@ libraries and the CPU's vector instructions.
 
 NumPy and OpenCV choose their SIMD code paths when they start (SSE4, AVX2, AVX-512, NEON),
 and each path sums and fuses multiply-adds in its own order, so the same recording replayed
-on another machine can move a pose by micrometres (seen here: the example recording, replayed
-by the same code a day later on another host, moved by up to 3e-4 mm, degrees and px under
-each of four NumPy and OpenCV versions tried). A recording keeps these so that a replay that
+on another machine can move a pose by micrometres (seen on the example recording, replayed
+on another host). A recording keeps these so that a replay that
 does not agree to the last digit can say why, and which tolerance to use.
 """
 

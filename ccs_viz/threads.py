@@ -1,10 +1,9 @@
 """OpenCV's own worker threads, set by each command that runs the pipeline.
 
 The pipeline's OpenCV calls work on crops a few hundred pixels wide, where splitting a
-call over threads costs about what it saves (one thread: 2–3 % faster on this 2-core
-machine, the same frames timed alternately in one process), and what runs beside the
-pipeline has the other core: the simulator's render process and Rerun's encoder
-threads in ``live``, the other worker in ``tune``. The library leaves the setting alone
+call over threads costs about what it saves (one thread measured a little faster), and
+what runs beside the pipeline has the other core: the simulator's render process and
+Rerun's encoder threads in ``live``, the other worker in ``tune``. The library leaves the setting alone
 (it is process-wide); the commands choose. Results do not depend on it.
 """
 

@@ -95,7 +95,7 @@ def recorded_frames(path: str) -> list[int]:
 FLUSH_BYTES = 8_000_000
 """The clip's rows are regrouped into chunks of many frames, up to this many bytes held at a time:
 a session's file holds a chunk per entity and frame (its batcher flushes every frame), and
-each chunk's schema costs about 1.5 KB (a 60-frame clip: 18.4 MB as copied, see the commit)."""
+each chunk carries its own schema, which a clip of many small chunks would repeat."""
 
 
 def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:

@@ -233,8 +233,8 @@ def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
 
     Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the count of steps: as
     uint16 (up to 6.5 m at 0.1 mm) differenced along each row (wrapping: exact), zlib'd, with a
-    zlib'd plane that marks NaN and ±inf; on a 416×377 simulated region 87 KB, against 116 KB
-    as PNGs of the count's halves and 134 KB as its int32's byte planes. Counts that uint16
+    zlib'd plane that marks NaN and ±inf: smaller than PNGs of the count's halves or of its
+    int32's byte planes. Counts that uint16
     cannot hold (a negative depth, beyond 6.5 m) take the int32 form, and a depth not in steps
     (a frame recorded before the step) the float32's bits the same way. Either way the decoder
     gives back the very same bits, which is checked here before it is trusted.
@@ -325,7 +325,7 @@ def _image_buffer(img: np.ndarray, dtype: type) -> Any:
 @functools.lru_cache(maxsize=32)
 def _image_format(width: int, height: int, color_model: str | None, channel_datatype: str) -> Any:
     """The ImageFormat component as its arrow array, built once per size and kind: rerun
-    converts a format object afresh on every call (~0.1 ms, most of what logging a small image
+    converts a format object afresh on every call (most of what logging a small image
     costs here), and the six stage images of a frame share one size, the raw image and the
     depth view keep theirs all session."""
     import rerun as rr
@@ -338,7 +338,7 @@ def _image_format(width: int, height: int, color_model: str | None, channel_data
 
 def _arrow(v: Any) -> Any:
     """One AnyValues value as the arrow array rerun would infer (string, int64), built directly:
-    rerun's inference tries several parsers per value (~0.1 ms each, every frame)."""
+    rerun's inference tries several parsers per value, every frame."""
     import pyarrow as pa
 
     if isinstance(v, str):
@@ -404,7 +404,7 @@ def log_rects(rec: Any, rects: Rectangles) -> None:
 
 def log_stages(rec: Any, trace: Trace) -> None:
     """The six crop-sized preprocessing images, as PNGs (the thresholded and edge images are
-    nearly all one value: 106 KB of pixels a frame at 720p come to about a third); cleared
+    nearly all one value, and compress well); cleared
     when the frame never got a crop."""
     import rerun as rr
 
@@ -428,7 +428,7 @@ def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndar
 
 
 def strips2d(strips: list[np.ndarray] | np.ndarray, offset: np.ndarray | None = None) -> Any:
-    """Polylines as the LineStrip2D arrow column, built in one go (rerun's per-strip path costs ~10 µs each).
+    """Polylines as the LineStrip2D arrow column, built in one go (rerun's own path converts strip by strip).
 
     strips: (N_i, 2) arrays or one (K, N, 2) array, pixels; ``offset`` is subtracted from every point.
     """
@@ -662,9 +662,8 @@ def readable_json(d: dict[str, Any]) -> str:
     """JSON laid out for reading in the viewer: a line per entry, and a line per entry of a
     nested mapping (a circle, a note); lists and deeper levels stay on their line.
 
-    ``json.dumps(indent=...)`` puts every number on a line of its own (190 lines for one
-    result) and runs in pure Python; here each line is one call of the C encoder (0.16 vs
-    0.23 ms for a result). Any JSON reader gets the same values back.
+    ``json.dumps(indent=...)`` puts every number on a line of its own and runs in pure
+    Python; here each line is one call of the C encoder. Any JSON reader gets the same values back.
     """
     def dumps(v: Any) -> str:
         return json.dumps(v, default=_json_default)
