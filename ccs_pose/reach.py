@@ -26,6 +26,7 @@ import numpy as np
 
 from .frame import Frame, Rect, Rectangles
 from .params import Params
+from .trace import Reads
 
 OUTSIDE_RECORDING = "outside_recording"
 """Failure code of a replayed frame whose run read pixels the recording does not hold."""
@@ -202,14 +203,6 @@ def _span(k: Any, n: int) -> tuple[int, int] | None:
         lo, hi = int(k.min()), int(k.max())
         return (lo % n, hi % n + 1) if lo >= 0 else (0, n)
     return None
-
-
-@dataclass(frozen=True)
-class Reads:
-    """Where one run read its frame (None: not at all)."""
-
-    image: Rect | None
-    depth: Rect | None
 
 
 @dataclass(frozen=True)

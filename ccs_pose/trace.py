@@ -9,15 +9,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .frame import Rect
 from .params import Params
-
-if TYPE_CHECKING:
-    from .reach import Reads
 
 STAGE_IMAGES = ("gray", "median", "equalized", "gamma", "threshold", "canny")
 """Names of the crop-sized uint8 images of the preprocessing, in pipeline order."""
@@ -83,6 +80,14 @@ class Pose:
 
     def to_json(self) -> dict[str, Any]:
         return {"R": np.asarray(self.R).tolist(), "t_mm": np.asarray(self.t_mm).tolist()}
+
+
+@dataclass(frozen=True)
+class Reads:
+    """Where one run read its frame (None: not at all); ``ccs_pose.reach.run_watched`` notes it."""
+
+    image: Rect | None
+    depth: Rect | None
 
 
 @dataclass

@@ -14,7 +14,7 @@ damaged-file and the round-trip tests exercise the others.
    a 16-byte header (kind u64 LE, payload length u64 LE) and the payload; kinds 1-3 carry
    content (``CONTENT_KINDS``), kind 0 ends the stream and is followed by a 32-byte trailer
    ending in ``RRF2FOOT`` + u32. A stream header may appear again mid-file (concatenated
-   streams). ``message_headers`` is the walk.
+   streams). ``MessageHeaders`` is the walk, ``complete_prefix`` the recovery of a file cut short.
 3. Recording properties are stored under the entity ``/__properties/<name>``
    (``property_entity``), where ``send_property`` puts them.
 4. A chunk's record batch (``Chunk.to_record_batch``) names Rerun's own columns ``rerun.*``
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any, BinaryIO
 
 RERUN_CHECKED = "0.41"
@@ -84,6 +85,20 @@ class MessageHeaders:
                 return
             yield off, kind, length
             off += MESSAGE_HEADER + length
+
+
+def complete_prefix(path: Path) -> int | None:
+    """Length of the longest prefix of the file made of whole messages (no end-of-stream), or
+    None: what Rerun's reader takes from a file cut short."""
+    size = path.stat().st_size
+    good: int | None = None
+    with open(path, "rb") as f:  # the walk ends at an end-of-stream with a lost trailer, or garbage
+        for off, _, length in MessageHeaders(f):
+            end = off + MESSAGE_HEADER + length
+            if end > size:
+                break  # a message cut short
+            good = end
+    return good
 
 
 # ----------------------------------------------------------------------------- 3. properties

@@ -2,7 +2,7 @@
 
 Reading uses rerun-sdk's own reader (``rerun.chunk.RrdReader``). A ``.rrd`` cut short (a
 killed process, a full disk, a power loss) has no footer and ends inside a message; the
-reader refuses such a file, so ``_recover`` walks the file's message framing, keeps every
+reader refuses such a file, so ``rerun_internals.complete_prefix`` walks the file's message framing, keeps every
 complete message and hands that prefix to the reader. A frame counts as recovered when
 its raw rows made it into the file: ``raw/frame`` (metadata, calibration, rectangles, the
 exact image and depth regions) and, in format 2, ``camera/image`` (the whole lossless image;
@@ -41,15 +41,14 @@ from ccs_pose.params import Params
 from ..errors import UserError
 from ..recording import paths
 from ..recording.log import decode_depth, depth_from_planes
-from ..recording.sinks import APPLICATION_ID
 from ..rerun_internals import (
     ENCODED_IMAGE_BLOB,
     IMAGE_BUFFER,
     IMAGE_FORMAT,
-    MESSAGE_HEADER,
     STREAM_HEADER,
     TEXT_DOCUMENT_TEXT,
     MessageHeaders,
+    complete_prefix,
     is_panic,
     is_rerun_column,
     is_rrd,
@@ -255,7 +254,7 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
         path_read = path
     reader = _try_reader(path_read)
     if reader is None:
-        cut = _recover(path_read)
+        cut = complete_prefix(path_read)
         if cut is None:
             raise UserError(f"{path}: damaged beyond recovery (no complete message)")
         rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
@@ -272,7 +271,7 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
         rec.close()
         what = "cut short before any frame was written" if rec.truncated_at else "holds no recording"
         raise UserError(f"{path}: {what}")
-    if not any(s.application_id == APPLICATION_ID for s in stores):
+    if not any(s.application_id == paths.APPLICATION_ID for s in stores):
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (application {stores[0].application_id!r})")
     rec.properties = _properties(reader)
@@ -342,19 +341,6 @@ def _try_reader(path: Path) -> Any | None:
         if not is_panic(e):
             raise
         return None
-
-
-def _recover(path: Path) -> int | None:
-    """Length of the longest prefix made of whole messages (no end-of-stream), or None."""
-    size = path.stat().st_size
-    good: int | None = None
-    with open(path, "rb") as f:  # the walk ends at an end-of-stream with a lost trailer, or garbage
-        for off, _, length in MessageHeaders(f):
-            end = off + MESSAGE_HEADER + length
-            if end > size:
-                break  # a message cut short
-            good = end
-    return good
 
 
 def _copy_prefix(src: Path, dst: Path, n: int) -> None:

@@ -20,7 +20,7 @@ import tempfile
 import warnings
 from pathlib import Path
 
-from ..rerun_internals import ARROW_MSG, MESSAGE_HEADER, STREAM_HEADER, MessageHeaders
+from ..rerun_internals import ARROW_MSG, MESSAGE_HEADER, STREAM_HEADER, MessageHeaders, complete_prefix
 
 TIMEOUT_S = 120.0
 """Longest a child may read one recording: 700 MB read in about 3 s."""
@@ -93,8 +93,6 @@ def _read_all(path: str) -> None:
     """Child: every chunk, as ``ccs_viz.reading.rrd`` reads it, one "ok" line each, then "done"."""
     from rerun.chunk import RrdReader
 
-    from . import rrd
-
     readable = Path(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -102,7 +100,7 @@ def _read_all(path: str) -> None:
             reader = RrdReader(str(readable))
             reader.recordings()
         except Exception:  # noqa: BLE001 - cut short: the parent reads the recovered prefix, so do we
-            cut = rrd._recover(readable)
+            cut = complete_prefix(readable)
             if cut is None:
                 print("done", flush=True)
                 return

@@ -112,6 +112,8 @@ DEPTH_ENCODING = "float32-halves"
 DEPTH_PLANES = {"float32-halves": 2, "float32-byte-planes": 4}
 """Format 2's depth encodings, with their plane counts (four byte planes: older recordings)."""
 
+APPLICATION_ID = "ccs-viz"
+"""The Rerun application id of every session recording (a reader refuses others)."""
 PROPERTY = "ccs_viz"
 """Recording property (entity ``/__properties/ccs_viz``) carrying marker, version, Params."""
 MARKER = "ccs-viz recording"

@@ -22,8 +22,8 @@ from urllib.parse import quote
 
 from ..errors import UserError
 from .network import DEFAULT_BIND
+from .paths import APPLICATION_ID
 
-APPLICATION_ID = "ccs-viz"
 ROOM_FRAMES = 10
 """A session stops when fewer than this many frames (raw size) fit on its file's disk ..."""
 ROOM_SPARE_BYTES = 16 * 2**20
