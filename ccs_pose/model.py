@@ -89,8 +89,8 @@ def circle_points_mm(circle_id: int, n: int = 64) -> np.ndarray:
 # SAE J1772 (the AC part: shroud, five sleeves) and IEC 62196-3:2022, configuration FF
 # ("Combo 1": the DC part); their standard sheets are not public and were not consulted, so
 # no number below is quoted from them. The circles' positions and radii are the thesis's
-# (its Figure 4.20 and its size ratios: measured by the thesis on a real inlet, see the
-# reference SOCKET.md). Everything else is ASSUMED: plausible values for a production inlet,
+# (its Figure 4.20 and its size ratios: measured by the thesis on a real inlet; see
+# docs/socket-model.md). Everything else is ASSUMED: plausible values for a production inlet,
 # which the simulator renders and the pipeline never relies on as exact (the rims' edge depth
 # is estimated per frame: ``rim_depth``). Replace an assumed value by a measured one by
 # measuring a real inlet with callipers and a depth gauge; the tolerances say how far the

@@ -1,7 +1,7 @@
 """Which pixels of a frame the pipeline reads: the a-priori bound, and the reads themselves.
 
 A recording keeps the image and the depth losslessly only where the pipeline reads them
-(``ccs_viz.log``); a replay must then know, for its own parameters, whether the frame holds
+(``ccs_viz.recording.log``); a replay must then know, for its own parameters, whether the frame holds
 everything it needs. Two answers, both here so that the pipeline's reach is defined next to it:
 
 * ``read_region``: a pure function of the frame's boxes, its size and the parameters; the
@@ -26,11 +26,12 @@ import numpy as np
 
 from .frame import Frame, Rect, Rectangles
 from .params import Params
+from .trace import Reads
 
 OUTSIDE_RECORDING = "outside_recording"
 """Failure code of a replayed frame whose run read pixels the recording does not hold."""
 J1772_BOX_MM = 31.0
-"""Width of the J1772 part the upper box encloses (SOCKET.md): the boxes' scale, px per mm."""
+"""Width of the J1772 part the upper box encloses (docs/socket-model.md): the boxes' scale, px per mm."""
 PERSPECTIVE = 1.15
 """Allowance for a tilted face: its near side images larger than the box's scale says."""
 
@@ -202,18 +203,6 @@ def _span(k: Any, n: int) -> tuple[int, int] | None:
         lo, hi = int(k.min()), int(k.max())
         return (lo % n, hi % n + 1) if lo >= 0 else (0, n)
     return None
-
-
-@dataclass(frozen=True)
-class Reads:
-    """Where one run read its frame (None: not at all)."""
-
-    image: Rect | None
-    depth: Rect | None
-
-    def to_json(self) -> dict[str, list[int] | None]:
-        return {k: None if r is None else [int(v) for v in r.as_list()] for k, r in
-                (("image", self.image), ("depth", self.depth))}
 
 
 @dataclass(frozen=True)

@@ -82,6 +82,14 @@ class Pose:
         return {"R": np.asarray(self.R).tolist(), "t_mm": np.asarray(self.t_mm).tolist()}
 
 
+@dataclass(frozen=True)
+class Reads:
+    """Where one run read its frame (None: not at all); ``ccs_pose.reach.run_watched`` notes it."""
+
+    image: Rect | None
+    depth: Rect | None
+
+
 @dataclass
 class Trace:
     """The record of one frame through the pipeline."""
@@ -116,6 +124,9 @@ class Trace:
     timings_ms: dict[str, float] = field(default_factory=dict)
     notes: dict[str, Any] = field(default_factory=dict)
     """Method-specific extras (candidate poses, plane fit, tracking state ...)."""
+    reads: Reads | None = None
+    """Where the run read its frame (``ccs_pose.reach.run_watched``), when it was watched: a
+    recording keeps those pixels exactly. Not part of the result."""
 
     @property
     def ok(self) -> bool:

@@ -12,8 +12,8 @@ from pathlib import Path
 
 from rerun.chunk import RrdReader
 
-from ccs_viz import paths
-from ccs_viz.rrd import open_recording
+from ccs_viz.reading.rrd import open_recording
+from ccs_viz.recording import paths
 
 
 def cli_env(*args: str, env: dict[str, str] | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -76,9 +76,9 @@ def test_frames_the_writer_cannot_take_are_dropped_from_the_log_counted_and_skip
 
     from ccs_pose import Params, run
     from ccs_pose.sim import SimSource
-    from ccs_viz.log import log_session
-    from ccs_viz.sinks import SinkOptions, open_session
-    from ccs_viz.writer import LogItem, LogWriter
+    from ccs_viz.recording.log import log_session
+    from ccs_viz.recording.sinks import SinkOptions, open_session
+    from ccs_viz.recording.writer import LogItem, LogWriter
 
     frame = next(iter(SimSource("approach", frames=1, seed=0)))
     trace = run(frame, Params())
@@ -114,7 +114,7 @@ def test_only_a_camera_has_frames_dropped_from_the_log():
     # a camera delivers whether or not the loop keeps up; a file, a folder, the simulator wait for it
     from types import SimpleNamespace as S
 
-    from ccs_viz.recorder import keeps_own_pace
+    from ccs_viz.recording.recorder import keeps_own_pace
 
     waits = [S(name="folder:data"), S(name="sim:approach"), S(name="video:a.mp4"),
              S(name="zed:a.svo", svo="a.svo"), S(name="realsense:a.bag", recording="a.bag", svo=None),

@@ -16,12 +16,12 @@ from ccs_pose.geometry import rotation_from_euler_deg
 from ccs_pose.reach import OUTSIDE_RECORDING, read_region
 from ccs_pose.sim import render
 from ccs_pose.sim.lighting import CONDITIONS
-from ccs_viz import log
-from ccs_viz.compare import diff_runs
-from ccs_viz.log import log_session
-from ccs_viz.recorder import live_items, record, record_recording, run_pipeline
-from ccs_viz.rrd import open_recording
-from ccs_viz.sinks import SinkOptions, open_session
+from ccs_viz.reading.rrd import open_recording
+from ccs_viz.recording import log
+from ccs_viz.recording.log import log_session
+from ccs_viz.recording.recorder import live_items, record, record_recording, run_pipeline
+from ccs_viz.recording.sinks import SinkOptions, open_session
+from ccs_viz.reports.diff import diff_runs
 
 
 @pytest.fixture(scope="module")
@@ -96,10 +96,10 @@ def test_reads_lie_inside_the_a_priori_region(frames):
         p = Params(method=method)
         for f in frames:
             need = read_region(f.rects, *f.size, p)
-            reads = run_pipeline(f, p).notes["reads"]
-            for key, have in (("image", need.image), ("depth", need.depth)):
-                if reads[key] is not None:
-                    x1, y1, x2, y2 = reads[key]
+            reads = run_pipeline(f, p).reads
+            for key, got, have in (("image", reads.image, need.image), ("depth", reads.depth, need.depth)):
+                if got is not None:
+                    x1, y1, x2, y2 = got.as_list()
                     assert have.x1 <= x1 and have.y1 <= y1 and x2 <= have.x2 and y2 <= have.y2, (method, key)
 
 
@@ -108,10 +108,7 @@ def test_other_parameters_replay_as_live_or_report_the_frame_outside(tmp_path, f
     samples) moves either finds every pixel it reads and gives the live run's result with the
     new parameters, or fails the frame as outside the recording with where it read."""
     def reads_only(frame, trace):
-        r = trace.notes["reads"]
-        from ccs_pose.frame import Rect
-
-        return tuple(None if r[k] is None else Rect(*r[k]) for k in ("image", "depth"))
+        return trace.reads.image, trace.reads.depth
 
     monkeypatch.setattr(log, "stored_regions", reads_only)
     path = tmp_path / "tight.rrd"
@@ -197,8 +194,8 @@ def test_clip_is_self_contained_and_replays_exactly(tmp_path, session):
 @pytest.mark.parametrize("spec, message", [("4:2", "selects none of the 6 frames"), ("a:b", "as in Python slices"),
                                            ("::0", "step cannot be 0"), ("99", "selects none")])
 def test_clip_bad_slice_is_one_line_error(tmp_path, session, spec, message):
-    from ccs_viz.clip import clip as write_clip
     from ccs_viz.errors import UserError
+    from ccs_viz.reading.clip import clip as write_clip
 
     with pytest.raises(UserError, match=message):
         write_clip(session, tmp_path / "x.rrd", spec)

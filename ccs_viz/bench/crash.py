@@ -13,8 +13,6 @@ must be the one that was played.
 
 from __future__ import annotations
 
-from typing import Any
-
 import os
 import random
 import signal
@@ -25,6 +23,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -58,10 +57,10 @@ def child(out: str, distinct: int, rate: float, seed: int) -> None:
     """The recording process of one trial (run in a child by ``run_trial``)."""
     from ccs_pose import Params
 
-    from ..blueprint import blueprint
-    from ..log import log_session
-    from ..recorder import record_source
-    from ..sinks import SinkOptions, open_session
+    from ..recording.blueprint import blueprint
+    from ..recording.log import log_session
+    from ..recording.recorder import record_source
+    from ..recording.sinks import SinkOptions, open_session
     from ..threads import set_opencv_threads
     from .frames import PreloadedSource, render
 
@@ -88,7 +87,7 @@ def run_trial(out: Path, kill_after_s: float, *, distinct: int, rate: float, see
     import threading
 
     from ..errors import UserError
-    from ..rrd import open_recording
+    from ..reading.rrd import open_recording
 
     code = f"from ccs_viz.bench.crash import child; child({str(out)!r}, {distinct}, {rate}, {seed})"
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,

@@ -12,7 +12,7 @@ render process (its whole life, start-up included): what a machine needs per fra
 whatever else runs on it, ``.rrd`` bytes per frame, replay
 frames per second. The first ``--warmup`` frames (imports, caches) are not timed.
 
-The logging runs on the writer thread (``ccs_viz.writer``): its ms and CPU per frame are
+The logging runs on the writer thread (``ccs_viz.recording.writer``): its ms and CPU per frame are
 rows of their own, and the main thread's "hand-off" is what the loop waited for it. With
 ``--preloaded`` the frames are rendered before timing starts and played again and again, so
 the simulator's cost does not count; they wait for the loop (every frame logged: the fps is
@@ -50,14 +50,14 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
                distinct: int, rate: float) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
     from ccs_pose import Params
-    from ccs_pose.source import SourceError
+    from ccs_pose.source_protocol import SourceError
 
-    from ..blueprint import blueprint
     from ..errors import UserError
-    from ..log import log_session
-    from ..recorder import record_recording, record_source
-    from ..rrd import open_recording
-    from ..sinks import SinkOptions, open_session
+    from ..reading.rrd import open_recording
+    from ..recording.blueprint import blueprint
+    from ..recording.log import log_session
+    from ..recording.recorder import record_recording, record_source
+    from ..recording.sinks import SinkOptions, open_session
     from ..sources import open_source
     from ..threads import set_opencv_threads
 

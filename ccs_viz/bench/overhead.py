@@ -67,7 +67,8 @@ def bench_overhead(frames: int, repeats: int, dataset: Path | None, seed: int) -
     click.echo(f"frames: {n} ({dataset.name if dataset else ''}), {repeats} repeats, CPU of all threads and children, "
                "start-up removed (the same command on the first frame alone)")
     for k, label in (("run", "run DATASET"), ("live", "live folder DATASET --save")):
-        click.echo(f"  {label:28s} {med[k]:6.1f} ms CPU per frame (median; runs {', '.join(f'{v:.1f}' for v in runs[k])})")
+        each = ", ".join(f"{v:.1f}" for v in runs[k])
+        click.echo(f"  {label:28s} {med[k]:6.1f} ms CPU per frame (median; runs {each})")
     click.echo(f"  ratio                        {ratio:6.2f}×")
     click.echo(f"target: ratio <= {TARGET_RATIO:g}  {'met' if ratio <= TARGET_RATIO else 'NOT met'} ({ratio:.2f}×)")
 

@@ -47,10 +47,10 @@ def bench_soak(frames: int, every: int, distinct: int, rate: float, to_file: boo
 
     from ccs_pose import Params
 
-    from ..blueprint import blueprint
-    from ..log import log_session
-    from ..recorder import Stats, record_source
-    from ..sinks import SinkOptions, open_session
+    from ..recording.blueprint import blueprint
+    from ..recording.log import log_session
+    from ..recording.recorder import Stats, record_source
+    from ..recording.sinks import SinkOptions, open_session
     from ..threads import set_opencv_threads
     from .frames import PreloadedSource, render
 
@@ -109,7 +109,7 @@ def _null_session(blueprint: object):
 
     import rerun as rr
 
-    from ..sinks import APPLICATION_ID, WRITE_FOOTER, Session
+    from ..recording.sinks import APPLICATION_ID, WRITE_FOOTER, Session
 
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     rec.set_sinks(rr.FileSink("/dev/null", write_footer=WRITE_FOOTER), default_blueprint=blueprint)

@@ -1,7 +1,7 @@
 """``ccs-viz compare A.rrd B.rrd``: per-frame differences of two runs; exit 0 = agree, 1 = differ.
 
 Reads each recording's logged per-frame results (nothing is recomputed); the definition
-of "agree" and its tolerances are in ``ccs_viz.compare``.
+of "agree" and its tolerances are in ``ccs_viz.reports.diff``.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from ..options import tolerance_options
 @click.option("--all", "show_all", is_flag=True, help="List every frame, not only the first 40.")
 def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show_all: bool) -> None:
     """Compare two recordings frame by frame (differing frames first); exit 1 when they differ."""
-    from ..compare import Tolerance, diff_runs, summary, table
     from ..errors import UserError
-    from ..rrd import open_recording
+    from ..reading.rrd import open_recording
+    from ..reports.diff import AgreementTolerance, diff_runs, summary, table
     from ..runtime import runtime_note
 
     results, runtimes = [], []
@@ -41,7 +41,7 @@ def compare(a: Path, b: Path, tol_mm: float, tol_deg: float, tol_px: float, show
     for path, res in zip((a, b), results):
         if not res:
             raise UserError(f"{path}: no per-frame results to compare")
-    diffs = diff_runs(results[0], results[1], Tolerance(tol_mm, tol_deg, tol_px))
+    diffs = diff_runs(results[0], results[1], AgreementTolerance(tol_mm, tol_deg, tol_px))
     click.echo(f"A = {a}\nB = {b}")
     click.echo(table(diffs, None if show_all else 40))
     click.echo(summary(diffs))

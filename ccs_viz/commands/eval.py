@@ -13,15 +13,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import click
 
 from ccs_pose.batch import load_frames, load_truths, run_all, with_detections
 from ccs_pose.dataset import DatasetError
 from ccs_pose.frame import Frame, Rectangles
-from ccs_pose.metrics import Evaluation, Tolerance, evaluate
+from ccs_pose.metrics import CorrespondenceTolerance, Evaluation, evaluate
 from ccs_pose.params import METHODS
 
 from ..errors import UserError
@@ -73,7 +74,7 @@ def _method_of(results: list[dict[str, Any]], path: Path) -> str:
 
 
 def evaluate_all(dataset: Path, results_files: Sequence[Path], methods: Sequence[str], params_file: Path | None,
-                 overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: Tolerance,
+                 overrides: Sequence[str], led: Sequence[str], min_centres: int, tol: CorrespondenceTolerance,
                  quiet: bool = False, detected_only: bool = False,
                  only: Sequence[str] | None = None, upper_only: bool = False,
                  no_depth: bool = False) -> list[Evaluation]:
@@ -167,16 +168,16 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
         written.append(json_path)
     if out_dir is None and rrd is None:
         return written
-    from ..figures import eval_figures
-    from ..plots import save_png
+    from ..reports.figures import eval_figures
+    from ..reports.plots import save_png
 
     figures = eval_figures(evaluations)
     if out_dir is not None:
         written += [save_png(out_dir / f"{name}.png", img) for name, img in figures.items()]
         rrd = rrd or out_dir / "eval.rrd"
-    from ..stats_log import log_evaluation, open_recording
+    from ..reports.stats_log import log_evaluation, stats_recording
 
-    rec = open_recording(rrd, f"eval {Path(dataset).name}")
+    rec = stats_recording(rrd, f"eval {Path(dataset).name}")
     log_evaluation(rec, evaluations, table, figures)
     rec.flush()
     written.append(rrd)
@@ -227,7 +228,7 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
              names_file: Path | None, detected_only: bool, upper_only: bool, no_depth: bool,
              axes: tuple[str, ...], tuned_on: str, no_thesis: bool, quiet: bool) -> None:
     """Score results on DATASET against DATASET/gt, as the thesis's chapter 5."""
-    from ..report import format_evaluation
+    from ..reports.tables import format_evaluation
 
     if results_files and (methods or compare_methods or overrides or params_file or upper_only or no_depth):
         raise UserError("--results scores existing results; it cannot be combined with "
@@ -235,7 +236,7 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
     if compare_methods:
         methods = tuple(dict.fromkeys((*methods, "thesis", "robust")))
     evaluations = evaluate_all(dataset, results_files, methods, params_file, overrides, led, min_centres,
-                               Tolerance(tolerance_px, tolerance_radius), quiet, detected_only,
+                               CorrespondenceTolerance(tolerance_px, tolerance_radius), quiet, detected_only,
                                read_names(names_file) if names_file else None, upper_only, no_depth)
     table = format_evaluation(evaluations, show_thesis=not no_thesis)
     tuned = [f.strip() for f in tuned_on.split(",") if f.strip()]
@@ -250,7 +251,7 @@ def eval_cmd(dataset: Path, results_files: tuple[Path, ...], methods: tuple[str,
 def _axis_tables(dataset: Path, evaluations: list[Evaluation], axes: Sequence[str], tuned: Sequence[str],
                  out_dir: Path | None) -> str:
     """The --by tables and the leave-one-family-out table (and by_cnr.png into OUT)."""
-    from .. import axes as A
+    from ..reports import axes as A
 
     try:
         truths = load_truths(dataset)
@@ -262,7 +263,7 @@ def _axis_tables(dataset: Path, evaluations: list[Evaluation], axes: Sequence[st
     if "cnr" in axes and out_dir is not None:
         img = A.cnr_figure(evaluations, truths)
         if img is not None:
-            from ..plots import save_png
+            from ..reports.plots import save_png
 
             click.echo(f"wrote {save_png(out_dir / 'by_cnr.png', img)}")
     return "\n".join(parts)

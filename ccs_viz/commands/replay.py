@@ -15,10 +15,10 @@ import click
 
 from ccs_pose import __version__
 
-from ..compare import Tolerance
 from ..errors import UserError
 from ..options import also_option, also_params, build_params, params_options, tolerance_options
-from ..sinks import options_from, sink_options
+from ..recording.sinks import options_from, sink_options
+from ..reports.diff import AgreementTolerance
 from ..threads import set_opencv_threads
 
 
@@ -41,14 +41,14 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
     """
     if session_file.is_dir():
         _replay_folder(session_file, method, params_file, overrides, compare_runs, also,
-                       Tolerance(tol_mm, tol_deg, tol_px), sink_kw)
+                       AgreementTolerance(tol_mm, tol_deg, tol_px), sink_kw)
         return
-    from ..blueprint import blueprint
-    from ..log import log_session
-    from ..recorder import graceful_stop, record_recording
-    from ..rrd import open_recording
+    from ..reading.rrd import open_recording
+    from ..recording.blueprint import blueprint
+    from ..recording.log import log_session
+    from ..recording.recorder import graceful_stop, record_recording
+    from ..recording.sinks import open_session
     from ..runtime import runtime, runtime_note
-    from ..sinks import open_session
 
     with open_recording(session_file) as recording:
         recording.require_frames()
@@ -87,7 +87,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
                        + (f" with {changed}" if changed else " with the recorded parameters"), err=True)
             if session.file is not None:
                 click.echo(f"recording: {session.file}")
-            tol = Tolerance(tol_mm, tol_deg, tol_px)
+            tol = AgreementTolerance(tol_mm, tol_deg, tol_px)
             differ = _compare(recording.results(), stats.results, tol, show_all) if compare_runs else False
             session.serve_until_interrupted()
         finally:
@@ -99,13 +99,14 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
 
 
 def _replay_folder(folder: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
-                   compare_runs: bool, also: str | None, tol: Tolerance, sink_kw: dict) -> None:
-    """``replay DIR --compare``: the folder's recordings as a regression suite (``ccs_viz.replay_dir``)."""
-    from ..replay_dir import recordings_in, replay_folder, summary, table
+                   compare_runs: bool, also: str | None, tol: AgreementTolerance, sink_kw: dict) -> None:
+    """``replay DIR --compare``: the folder's recordings as a regression suite (``ccs_viz.reading.replay_dir``)."""
+    from ..reading.replay_dir import recordings_in, replay_folder, summary, table
 
     if not compare_runs:
         raise UserError(f"{folder}: a folder is replayed with --compare (a table of which recordings agree)")
-    if also is not None or any(v not in (None, False) for k, v in sink_kw.items() if k not in ("web_port", "grpc_port", "bind")):
+    given = [k for k, v in sink_kw.items() if k not in ("web_port", "grpc_port", "bind") and v not in (None, False)]
+    if also is not None or given:
         raise UserError(f"{folder}: a folder's replays are compared, not logged; drop --also and the sink options")
     build_params(method, params_file, overrides)  # a bad --set is one error up front, not one per file
     set_opencv_threads()
@@ -124,9 +125,9 @@ def _check_output(session_file: Path, out: object) -> None:
         raise UserError(f"{out}: that is the recording being replayed; write the new run to another file")
 
 
-def _compare(recorded: dict, replayed: dict, tol: Tolerance, show_all: bool) -> bool:
+def _compare(recorded: dict, replayed: dict, tol: AgreementTolerance, show_all: bool) -> bool:
     """Print the per-frame table of the recorded run against the replay; True when they differ."""
-    from ..compare import diff_runs, summary, table
+    from ..reports.diff import diff_runs, summary, table
 
     diffs = diff_runs({s: r for s, r in recorded.items() if s in replayed}, replayed, tol)
     click.echo(table(diffs, None if show_all else 40))

@@ -17,15 +17,16 @@ The stream ends cleanly at the end of a recording, or when a camera delivers not
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any
 
 import cv2
 import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
 from ccs_pose.optional import optional_import, preload_libusb
-from ccs_pose.source import SourceError
+from ccs_pose.source_protocol import SourceError
 
 from .base import BaseSource, Clock, OnError, depth_to_mm
 

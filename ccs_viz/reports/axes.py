@@ -132,7 +132,8 @@ def holdout_table(evaluations: Sequence[Evaluation], truths: Mapping[str, Mappin
         untuned = [s for f, g in groups.items() if f not in tuned_on for s in g]
         st = stats(untuned)
         lines.append("    " + f"{'never tuned on':<16}{'':>7}" + "".join(f"{c:>9}" for c in (
-            _cell("", st["ge6"], None), "", _cell("", st["gross"], None), _cell("", st["pos_rms"], lambda v: f"{v:.2f}"),
+            _cell("", st["ge6"], None), "", _cell("", st["gross"], None),
+            _cell("", st["pos_rms"], lambda v: f"{v:.2f}"),
             "", _cell("", st["axis_mean"], lambda v: f"{v:+.2f}"), _cell("", st["rot_rms"], lambda v: f"{v:.2f}"))))
     return "\n".join(lines)
 

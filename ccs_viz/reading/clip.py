@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import paths
-from .errors import UserError
+from ..errors import UserError
+from ..recording import paths
 
 _SLICE = re.compile(r"^\s*(-?\d+)?\s*:\s*(-?\d+)?\s*(?::\s*(-?\d+)?\s*)?$")
 
@@ -48,9 +48,9 @@ class ClipInfo:
 
 def clip(src: Path, out: Path, spec: str) -> ClipInfo:
     """Write frames ``spec`` of ``src`` into ``out``; a one-line UserError for a bad slice or file."""
-    from .blueprint import blueprint
+    from ..recording.blueprint import blueprint
+    from ..recording.sinks import SinkOptions, open_session
     from .rrd import open_recording
-    from .sinks import SinkOptions, open_session
 
     sel = parse_frames(spec)
     if out.exists() and out.resolve() == Path(src).resolve():
@@ -95,7 +95,7 @@ def recorded_frames(path: str) -> list[int]:
 FLUSH_BYTES = 8_000_000
 """The clip's rows are regrouped into chunks of many frames, up to this many bytes held at a time:
 a session's file holds a chunk per entity and frame (its batcher flushes every frame), and
-each chunk's schema costs about 1.5 KB (a 60-frame clip: 18.4 MB as copied, see the commit)."""
+each chunk carries its own schema, which a clip of many small chunks would repeat."""
 
 
 def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
@@ -150,4 +150,5 @@ def _note(rec: Any, props: dict[str, Any], where: str) -> None:
     import rerun as rr
 
     note = str(props.get("note") or "")
-    rec.send_property(paths.PROPERTY, rr.AnyValues(**{**props, "note": (note + "; " if note else "") + "clip: " + where}))
+    note = (note + "; " if note else "") + "clip: " + where
+    rec.send_property(paths.PROPERTY, rr.AnyValues(**{**props, "note": note}))

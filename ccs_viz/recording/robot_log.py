@@ -31,6 +31,8 @@ from ccs_pose.model import CIRCLE_IDS, circle_points_mm
 from ccs_pose.robot import xarm5
 from ccs_pose.robot.plan import RobotView
 
+from .log import pose_transform
+
 ROOT = "robot"
 BASE = "robot/base"
 LINKS = "robot/arm/links"
@@ -82,7 +84,7 @@ def log_robot_session(rec: Any, socket_truth: np.ndarray | None = None) -> None:
 
 def log_robot(rec: Any, view: RobotView, intrinsics: Any, image_size: tuple[int, int],
               path_mm: np.ndarray | None = None) -> None:
-    """One frame's robot view, at the time the frame's logging set (``ccs_viz.log.set_time``)."""
+    """One frame's robot view, at the time the frame's logging set (``ccs_viz.recording.log.set_time``)."""
     import rerun as rr
 
     if view.joints_deg is not None:
@@ -192,9 +194,8 @@ def _z_to(v: np.ndarray) -> Any:
 
 
 def _transform(T: np.ndarray) -> Any:
-    import rerun as rr
-
-    return rr.Transform3D(translation=np.asarray(T[:3, 3], np.float64) * MM, mat3x3=np.asarray(T[:3, :3], np.float64))
+    """A 4 × 4 homogeneous transform (mm) as ``Transform3D`` (metres)."""
+    return pose_transform(T[:3, 3], T[:3, :3])
 
 
 def _rims(color: tuple) -> Any:

@@ -1,8 +1,8 @@
 """Logging off the critical path: the pipeline hands each frame to a writer thread.
 
-The session loop (``ccs_viz.recorder``) runs the pipeline and puts what it produced
+The session loop (``ccs_viz.recording.recorder``) runs the pipeline and puts what it produced
 (``LogItem``) into a bounded queue; the writer thread turns it into Rerun entities
-(``ccs_viz.log``) and Rerun's own threads encode and write them. The arrays are not copied:
+(``ccs_viz.recording.log``) and Rerun's own threads encode and write them. The arrays are not copied:
 frames and traces are never mutated after the pipeline, so the writer reads them as they are.
 
 With a camera's frames (``submit``), when the writer falls behind, the queue is full and the

@@ -3,7 +3,7 @@
 Top: the left image with the detector's boxes (a tab holds the raw depth), the ellipse
 overlay on the gray crop, and the six stage images as a 3 × 2 grid. Bottom: the 3-D view
 (point cloud, camera frustum, socket model under its PnP pose), the time series and the
-per-frame status log. Every origin is a path from ``ccs_viz.paths``.
+per-frame status log. Every origin is a path from ``ccs_viz.recording.paths``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _log_columns() -> Any:
 
 
 def _robot_series(robot: bool) -> list[Any]:
-    """The robot's time series (``ccs_viz.robot_log``): the socket in the base frame must stand still."""
+    """The robot's time series (``ccs_viz.recording.robot_log``): the socket in the base frame must stand still."""
     if not robot:
         return []
     import rerun.blueprint as rrb
@@ -68,8 +68,8 @@ def blueprint(robot: bool = False) -> Any:
         rrb.Grid(*stages, grid_columns=3, name="stages"),
         column_shares=[3, 2, 3],
     )
-    world = rrb.Spatial3DView(origin=paths.WORLD, name="3-D (camera frame, m)",
-                              eye_controls=rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0)))
+    eye = rrb.EyeControls3D(position=EYE_M, look_target=LOOK_AT_M, eye_up=(0.0, -1.0, 0.0))
+    world = rrb.Spatial3DView(origin=paths.WORLD, name="3-D (camera frame, m)", eye_controls=eye)
     bottom = rrb.Horizontal(
         rrb.Tabs(world, rrb.Spatial3DView(origin="robot", name="robot (base frame, m)")) if robot else world,
         series,

@@ -3,7 +3,7 @@
 Nothing here recomputes a pipeline stage; everything drawn is read off the Trace.
 Whatever a frame does not have (no crop, no pose, no depth) is cleared, so the viewer
 never shows the previous frame's stale result next to the current image.
-Entity paths come from ``ccs_viz.paths``; units are stated there.
+Entity paths come from ``ccs_viz.recording.paths``; units are stated there.
 """
 
 from __future__ import annotations
@@ -22,9 +22,10 @@ from ccs_pose.model import CIRCLE_IDS, CIRCLES, circle_points_mm
 from ccs_pose.params import Params
 from ccs_pose.trace import Trace
 
+from ..rerun_internals import arrow_type
+from ..runtime import runtime
 from . import paths
 from .pointcloud import CloudSettings, socket_cloud
-from .runtime import runtime
 
 SIZE_COLORS: dict[str, tuple[int, int, int]] = {
     "small": (255, 160, 0), "medium": (60, 220, 90), "large": (70, 150, 255), "xlarge": (230, 70, 230)}
@@ -176,7 +177,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: 
 def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect | None]:
     """The regions of image and depth a recording keeps exactly: what either method (the flange's
     reach included) can read with the trace's parameters, what the run did read
-    (``trace.notes["reads"]``), and ``REPLAY_MARGIN`` around both."""
+    (``trace.reads``), and ``REPLAY_MARGIN`` around both."""
     import dataclasses
 
     from ccs_pose.reach import grow, read_region, union
@@ -188,14 +189,9 @@ def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect
     for method in ("robust", "thesis"):
         reach = read_region(frame.rects, w, h, dataclasses.replace(p, method=method, depth_plane_flange=1), has_depth)
         image, depth = union(image, reach.image), union(depth, reach.depth)
-    reads = (trace.notes.get("reads") if trace is not None else None) or {}
-    for key in ("image", "depth"):
-        r = reads.get(key)
-        if r is not None:
-            if key == "image":
-                image = union(image, Rect(*r))
-            else:
-                depth = union(depth, Rect(*r))
+    reads = trace.reads if trace is not None else None
+    if reads is not None:
+        image, depth = union(image, reads.image), union(depth, reads.depth)
     fraction, pixels = REPLAY_MARGIN
     return image, (grow(depth, fraction, pixels, w, h) if has_depth else None)
 
@@ -213,8 +209,8 @@ def encode_png(a: np.ndarray) -> bytes:
     strategy on these images at half its time)."""
     import cv2
 
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(a), [cv2.IMWRITE_PNG_COMPRESSION, 1,
-                                                             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY])
+    flags = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(a), flags)
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
@@ -234,8 +230,8 @@ def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
 
     Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the count of steps: as
     uint16 (up to 6.5 m at 0.1 mm) differenced along each row (wrapping: exact), zlib'd, with a
-    zlib'd plane that marks NaN and ±inf; on a 416×377 simulated region 87 KB, against 116 KB
-    as PNGs of the count's halves and 134 KB as its int32's byte planes. Counts that uint16
+    zlib'd plane that marks NaN and ±inf: smaller than PNGs of the count's halves or of its
+    int32's byte planes. Counts that uint16
     cannot hold (a negative depth, beyond 6.5 m) take the int32 form, and a depth not in steps
     (a frame recorded before the step) the float32's bits the same way. Either way the decoder
     gives back the very same bits, which is checked here before it is trusted.
@@ -320,13 +316,13 @@ def _image_buffer(img: np.ndarray, dtype: type) -> Any:
 
     flat = np.ascontiguousarray(img, dtype=dtype).reshape(-1).view(np.uint8)
     return pa.ListArray.from_arrays(pa.array([0, flat.size], pa.int32()), _arrow_view(flat),
-                                    type=ImageBufferBatch._ARROW_DATATYPE)
+                                    type=arrow_type(ImageBufferBatch))
 
 
 @functools.lru_cache(maxsize=32)
 def _image_format(width: int, height: int, color_model: str | None, channel_datatype: str) -> Any:
     """The ImageFormat component as its arrow array, built once per size and kind: rerun
-    converts a format object afresh on every call (~0.1 ms, most of what logging a small image
+    converts a format object afresh on every call (most of what logging a small image
     costs here), and the six stage images of a frame share one size, the raw image and the
     depth view keep theirs all session."""
     import rerun as rr
@@ -339,7 +335,7 @@ def _image_format(width: int, height: int, color_model: str | None, channel_data
 
 def _arrow(v: Any) -> Any:
     """One AnyValues value as the arrow array rerun would infer (string, int64), built directly:
-    rerun's inference tries several parsers per value (~0.1 ms each, every frame)."""
+    rerun's inference tries several parsers per value, every frame."""
     import pyarrow as pa
 
     if isinstance(v, str):
@@ -367,15 +363,16 @@ def depth_from_planes(planes: list[np.ndarray], width: int, height: int) -> np.n
 
 
 PREVIEW_STEP = 8
-"""The depth view shows every 8th pixel of every 8th row (a picture of where depth is; 29 KB a frame at 720p, against 115 KB at every 4th)."""
+"""The depth view shows every 8th pixel of every 8th row: a picture of where depth is, in a
+64th of the pixels."""
 
 
 def depth_preview(depth_mm: np.ndarray) -> np.ndarray:
-    """Quarter-resolution uint16 millimetres (0 = invalid) for the depth view; never read back.
+    """The depth at 1/``PREVIEW_STEP`` resolution, uint16 millimetres (0 = invalid), for the depth
+    view; never read back.
 
     It is only a picture of where the depth is and where it is missing (the exact depth is
-    in the raw row, the metric one in the point cloud); a quarter of the size is a sixteenth
-    of the bytes to encode and store.
+    in the raw row, the metric one in the point cloud), so its bytes are kept few.
     """
     import cv2
 
@@ -404,7 +401,7 @@ def log_rects(rec: Any, rects: Rectangles) -> None:
 
 def log_stages(rec: Any, trace: Trace) -> None:
     """The six crop-sized preprocessing images, as PNGs (the thresholded and edge images are
-    nearly all one value: 106 KB of pixels a frame at 720p come to about a third); cleared
+    nearly all one value, and compress well); cleared
     when the frame never got a crop."""
     import rerun as rr
 
@@ -428,14 +425,14 @@ def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndar
 
 
 def strips2d(strips: list[np.ndarray] | np.ndarray, offset: np.ndarray | None = None) -> Any:
-    """Polylines as the LineStrip2D arrow column, built in one go (rerun's per-strip path costs ~10 µs each).
+    """Polylines as the LineStrip2D arrow column, built in one go (rerun's own path converts strip by strip).
 
     strips: (N_i, 2) arrays or one (K, N, 2) array, pixels; ``offset`` is subtracted from every point.
     """
     import pyarrow as pa
     from rerun.components import LineStrip2DBatch
 
-    dt = LineStrip2DBatch._ARROW_DATATYPE
+    dt = arrow_type(LineStrip2DBatch)
     lens = np.fromiter((len(s) for s in strips), np.int32, len(strips))
     offsets = np.zeros(len(strips) + 1, np.int32)
     np.cumsum(lens, out=offsets[1:])
@@ -468,8 +465,9 @@ def log_fits(rec: Any, trace: Trace) -> None:
          [SIZE_COLORS[CIRCLES[circle_of[i]].size] if i in circle_of else UNCLASSIFIED for i, _ in acc]),
         (paths.REJECTED, rej, [f.reason or "" for _, f in rej], REJECTED),
     ):
-        rec.log(path, rr.LineStrips2D(strips2d(_strips(fits), o), labels=labels, colors=colors, radii=1.0 if path == paths.ACCEPTED else 0.5,
-                                      show_labels=path == paths.ACCEPTED))
+        accepted = path == paths.ACCEPTED
+        rec.log(path, rr.LineStrips2D(strips2d(_strips(fits), o), labels=labels, colors=colors,
+                                      radii=1.0 if accepted else 0.5, show_labels=accepted))
     classified = [(cid, trace.fits[i]) for cid, i in sorted(trace.circles.items())]
     # on the whole image the socket is a few dozen pixels wide: ten labels there hide it (they
     # show on hover; the crop view labels every circle)
@@ -578,6 +576,14 @@ def _model(kind: str = "estimate") -> Any:
                            colors=[SIZE_COLORS[CIRCLES[c].size] for c in CIRCLE_IDS], radii=0.0006, show_labels=False)
 
 
+def pose_transform(t_mm: Any, R: Any) -> Any:
+    """A pose (rotation ``R``, translation in mm: child frame → parent frame) as the 3-D view's
+    ``Transform3D``, in metres."""
+    import rerun as rr
+
+    return rr.Transform3D(translation=np.asarray(t_mm, np.float64) * MM, mat3x3=np.asarray(R, np.float64))
+
+
 def log_socket(rec: Any, trace: Trace) -> None:
     """PnP pose as Transform3D (socket → camera), the model's rims and the socket's axes."""
     import rerun as rr
@@ -585,10 +591,7 @@ def log_socket(rec: Any, trace: Trace) -> None:
     if not trace.ok or trace.pose is None:
         rec.log(paths.SOCKET, rr.Clear(recursive=True))
         return
-    p = trace.pose
-    rec.log(paths.SOCKET, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
-                                         mat3x3=np.asarray(p.R, np.float64)),
-            rr.TransformAxes3D(axis_length=0.03))
+    rec.log(paths.SOCKET, pose_transform(trace.pose.t_mm, trace.pose.R), rr.TransformAxes3D(axis_length=0.03))
     rec.log(paths.SOCKET_MODEL, _model("estimate"))
 
 
@@ -599,8 +602,7 @@ def log_truth(rec: Any, frame: Frame) -> None:
     if frame.truth is None:
         rec.log(paths.TRUTH, rr.Clear(recursive=True))
         return
-    rec.log(paths.TRUTH, rr.Transform3D(translation=np.asarray(frame.truth.t_mm, np.float64) * MM,
-                                        mat3x3=np.asarray(frame.truth.R, np.float64)))
+    rec.log(paths.TRUTH, pose_transform(frame.truth.t_mm, frame.truth.R))
     rec.log(paths.TRUTH_MODEL, _model("truth"))
 
 
@@ -657,9 +659,8 @@ def readable_json(d: dict[str, Any]) -> str:
     """JSON laid out for reading in the viewer: a line per entry, and a line per entry of a
     nested mapping (a circle, a note); lists and deeper levels stay on their line.
 
-    ``json.dumps(indent=...)`` puts every number on a line of its own (190 lines for one
-    result) and runs in pure Python; here each line is one call of the C encoder (0.16 vs
-    0.23 ms for a result). Any JSON reader gets the same values back.
+    ``json.dumps(indent=...)`` puts every number on a line of its own and runs in pure
+    Python; here each line is one call of the C encoder. Any JSON reader gets the same values back.
     """
     def dumps(v: Any) -> str:
         return json.dumps(v, default=_json_default)
@@ -695,8 +696,7 @@ def log_track(rec: Any, state: Any) -> None:
     if state is None or state.R is None:
         rec.log(paths.TRACK, rr.Clear(recursive=True))
         return
-    rec.log(paths.TRACK, rr.Transform3D(translation=np.asarray(state.t_mm, np.float64) * MM,
-                                        mat3x3=np.asarray(state.R, np.float64)), rr.TransformAxes3D(axis_length=0.02))
+    rec.log(paths.TRACK, pose_transform(state.t_mm, state.R), rr.TransformAxes3D(axis_length=0.02))
     for k, path in paths.TRACKED.items():
         rec.log(path, rr.Scalars(float(state.robot[k])))
     for k, v in robot_position(state.sigma_t_mm).items():
@@ -720,8 +720,7 @@ def log_other(rec: Any, trace: Trace) -> None:
     rec.log(paths.OTHER_SERIES["centres"], rr.Scalars(float(trace.n_points)))
     if trace.ok and trace.pose is not None:
         p = trace.pose
-        rec.log(paths.OTHER, rr.Transform3D(translation=np.asarray(p.t_mm, np.float64) * MM,
-                                            mat3x3=np.asarray(p.R, np.float64)), rr.TransformAxes3D(axis_length=0.015))
+        rec.log(paths.OTHER, pose_transform(p.t_mm, p.R), rr.TransformAxes3D(axis_length=0.015))
         rec.log(paths.OTHER_MODEL, _model("other"))
         for k in ("x", "y", "z", "roll", "pitch", "yaw"):
             rec.log(paths.OTHER_SERIES[k], rr.Scalars(float(p.robot[k])))

@@ -20,9 +20,10 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
+from ..errors import UserError
 from . import paths
-from .errors import UserError
 from .network import DEFAULT_BIND
+from .paths import APPLICATION_ID
 
 WRITE_FOOTER = False
 """Rerun's file sink keeps every chunk's manifest entry in memory until it writes them as the
@@ -34,7 +35,6 @@ os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
 """Rerun's warning on every footer-less file sink, once per session, says what ``WRITE_FOOTER``
 says; read when rerun starts, so set before it is imported (the commands import it lazily)."""
 
-APPLICATION_ID = "ccs-viz"
 ROOM_FRAMES = 20
 """A session stops when fewer than this many frames (raw size) fit on its file's disk (what the
 writer's queue and Rerun's may still hold) ..."""
@@ -62,7 +62,7 @@ class SinkOptions:
     web_port: int = DEFAULT_WEB_PORT
     grpc_port: int = DEFAULT_GRPC_PORT
     bind: str = DEFAULT_BIND
-    """The address --serve-web / --spawn listen on (``ccs_viz.network``): loopback unless --bind."""
+    """The address --serve-web / --spawn listen on (``ccs_viz.recording.network``): loopback unless --bind."""
 
     @property
     def any(self) -> bool:
@@ -102,7 +102,7 @@ class Session:
         self.rec.disconnect()
 
     def _file_state(self) -> str:
-        from .rrd import is_complete
+        from ..reading.rrd import is_complete
 
         assert self.file is not None
         if is_complete(self.file):
@@ -126,7 +126,8 @@ class Session:
         need = ROOM_FRAMES * frame_bytes + ROOM_SPARE_BYTES
         if free >= need:
             return None
-        return f"{free / 2**20:.0f} MB left on the disk of {self.file}, under the {need / 2**20:.0f} MB a session keeps free"
+        return (f"{free / 2**20:.0f} MB left on the disk of {self.file}, "
+                f"under the {need / 2**20:.0f} MB a session keeps free")
 
     def serve_until_interrupted(self) -> None:
         """With ``--serve-web``, keep serving the finished session until Ctrl-C; else return at once.
@@ -200,7 +201,8 @@ def open_session(opts: SinkOptions, name: str, blueprint: Any) -> Session:
     if opts.spawn:
         if not has_display():
             raise UserError("--spawn needs a display (DISPLAY is not set); use --serve-web or --save FILE.rrd")
-        network.spawn_viewer(bind, opts.grpc_port, SERVER_MEMORY_LIMIT, VIEWER_MEMORY_LIMIT)  # rr.spawn() cannot choose the address: 0.0.0.0
+        # rr.spawn() cannot choose the address (it binds 0.0.0.0)
+        network.spawn_viewer(bind, opts.grpc_port, SERVER_MEMORY_LIMIT, VIEWER_MEMORY_LIMIT)
         url = f"rerun+http://{network.connect_host(bind)}:{opts.grpc_port}/proxy"
         _check_listening(url)
         sinks.append(rr.GrpcSink(url))

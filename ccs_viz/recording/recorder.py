@@ -87,15 +87,14 @@ def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
 def run_pipeline(frame: Frame, params: Params, prior: Prior | None = None) -> Trace:
     """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on.
 
-    The run notes where it read the frame (``trace.notes["reads"]``): the recording keeps those
+    The trace says where the run read the frame (``trace.reads``): the recording keeps those
     pixels exactly, and a replay that read outside what its recording holds says so
     (``ccs_pose.reach``).
     """
     from ccs_pose.reach import run_watched
 
     try:
-        trace, reads = run_watched(frame, params, prior)
-        trace.notes["reads"] = reads.to_json()
+        trace, trace.reads = run_watched(frame, params, prior)
         return trace
     except Exception as e:  # noqa: BLE001 - a bug on one frame must not end the recording; it is reported
         tr = Trace(frame=frame.name, params=params)
@@ -125,7 +124,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
     """Run every item through the pipeline and hand it to the log, until the items end,
     ``max_frames``, a stop request, Ctrl-C or (``room``) a disk about to fill up.
 
-    The logging runs on a writer thread (``ccs_viz.writer``); ``rec`` None logs nothing.
+    The logging runs on a writer thread (``ccs_viz.recording.writer``); ``rec`` None logs nothing.
     ``drop``: a live session drops a frame from the log when the writer is behind (the
     pipeline never waits for the log); a replay (``drop`` False) waits instead, so it logs
     every frame. ``durable_file``: the recording's file, fsynced once a second.
@@ -292,7 +291,7 @@ def keeps_own_pace(src: Any) -> bool:
 def record_recording(recording: Any, rec: Any, params: Params, *, stop: StopRequest | None = None,
                      on_frame: Callable[[int, Trace], None] | None = None, also: Params | None = None,
                      room: Room | None = None, durable_file: Path | None = None) -> Stats:
-    """Replay: a recording's frames (``ccs_viz.rrd.Recording``) on their recorded timelines,
+    """Replay: a recording's frames (``ccs_viz.reading.rrd.Recording``) on their recorded timelines,
     every one logged (the loop waits for the writer)."""
     return record(((r.seq, r.frame, r.capture_ns) for r in recording.frames()), rec, params, stop=stop,
                   on_frame=on_frame, also=also, room=room, durable_file=durable_file)
