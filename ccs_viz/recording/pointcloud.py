@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ccs_pose.frame import Intrinsics, Rect, valid_depth
+from ccs_pose.optional import preload_libusb
 
 _OPEN3D: object | None = None
 _OPEN3D_TRIED = False
@@ -39,6 +40,7 @@ def _open3d():
     global _OPEN3D, _OPEN3D_TRIED
     if not _OPEN3D_TRIED:
         _OPEN3D_TRIED = True
+        preload_libusb()  # open3d's Linux wheels link libusb-1.0, which a fresh machine may lack
         try:
             import open3d
 
