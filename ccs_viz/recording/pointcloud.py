@@ -35,7 +35,7 @@ class CloudSettings:
     """Voxel edge of the down-sampling, metres."""
 
 
-def _open3d():
+def load_open3d():
     """open3d, or None (with a single notice on stderr) when it cannot be imported."""
     global _OPEN3D, _OPEN3D_TRIED
     if not _OPEN3D_TRIED:
@@ -94,7 +94,7 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
     d = np.ascontiguousarray(d[::s, ::s])
     rgb = np.ascontiguousarray(image_bgr[r.y1:r.y2:s, r.x1:r.x2:s, ::-1])
     fx, fy, cx, cy = intr.fx / s, intr.fy / s, (intr.cx - r.x1) / s, (intr.cy - r.y1) / s
-    o3d = _open3d()
+    o3d = load_open3d()
     if o3d is not None:
         return _cloud_open3d(o3d, d, rgb, fx, fy, cx, cy, settings.voxel_m)
     return _cloud_numpy(d, rgb, fx, fy, cx, cy, settings.voxel_m)

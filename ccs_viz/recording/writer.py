@@ -42,7 +42,7 @@ from ccs_pose.frame import Frame
 from ccs_pose.trace import Trace
 
 from . import log
-from .pointcloud import CloudSettings
+from .pointcloud import CloudSettings, load_open3d
 
 LOG_QUEUE_FRAMES = 8
 """Frames waiting for the writer at most: ~50 MB of 1280×720 frames with depth, ~130 ms at 60 fps."""
@@ -209,6 +209,7 @@ class LogWriter:
         flush_durably(rec, durable)  # the properties (logged before) are the first thing on the disk
         if durable is not None:
             durable.start()
+        load_open3d()  # its import (a second or more) before the first frame, not while frames wait and age
         self._thread.start()
 
     @property
