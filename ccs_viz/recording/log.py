@@ -89,6 +89,11 @@ def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
     set_time(rec, seq, t_ns)
     log_raw(rec, frame, t_ns, trace, raw, tracker)
     log_trace(rec, frame, trace, cloud)
+    # the frame's rows leave the batcher now (not waited for): a file cut short (kill -9, power
+    # loss) holds every earlier frame whole, however few frames the session had
+    flush = getattr(rec, "flush", None)
+    if flush is not None:
+        flush(timeout_sec=0)
 
 
 def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAULT_CLOUD) -> None:
