@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from . import limits
+from .detector_vet import vet
 from .frame import Frame, Rect, Rectangles
 from .optional import optional_import
 
@@ -281,8 +282,6 @@ class YoloDetector:
         except ValueError as e:
             raise DetectorError(str(e)) from None
         if not vetted:  # a model's graph decides its memory: load and run it in a capped process first
-            from .detector_vet import vet
-
             given = None if input_size is None else ((input_size, input_size) if isinstance(input_size, int)
                                                      else (int(input_size[0]), int(input_size[1])))
             reason = vet(path, backend, given)
