@@ -246,7 +246,7 @@ def open_recording(path: str | Path) -> Recording:
 
 
 def _open_checked(path: Path, rec: Recording) -> Recording:
-    from .rrd_vet import vet
+    from .rrd_vet import copy_prefix, vet
 
     # Rerun's reader aborts on some damage; $CCS_VIZ_RRD_VET=0 only for `bench fuzz rrd`, which
     # fuzzes the reading below and counts each abort
@@ -256,7 +256,7 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
             raise UserError(f"{path}: damaged beyond recovery (Rerun's reader crashes on its first message)")
         rec._tmpdir = tempfile.mkdtemp(prefix="ccs-viz-recover-")
         rec._readable = Path(rec._tmpdir) / path.name
-        _copy_prefix(path, rec._readable, safe)
+        copy_prefix(path, rec._readable, safe)
         rec.damage = f"stopped reading at byte {safe}: a damaged message there crashes Rerun's reader"
         path_read = rec._readable
     else:
@@ -268,7 +268,7 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
             raise UserError(f"{path}: damaged beyond recovery (no complete message)")
         rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
         recovered = Path(rec._tmpdir) / ("recovered-" + path.name)
-        _copy_prefix(path_read, recovered, cut)
+        copy_prefix(path_read, recovered, cut)
         rec._readable = recovered
         rec.truncated_at = path.stat().st_size
         reader = _try_reader(rec._readable)
@@ -367,15 +367,6 @@ def _try_reader(path: Path) -> Any | None:
         return None
 
 
-def _copy_prefix(src: Path, dst: Path, n: int) -> None:
-    with open(src, "rb") as fi, open(dst, "wb") as fo:
-        left = n
-        while left > 0:
-            buf = fi.read(min(left, 1 << 22))
-            if not buf:
-                break
-            fo.write(buf)
-            left -= len(buf)
 
 
 def _properties(reader: Any) -> dict[str, Any]:
@@ -498,16 +489,7 @@ def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
                 or any(len(p) != w * h for p in planes)):
             raise UserError(f"{src}: frame {seq}: raw depth is not one of {', '.join(paths.DEPTH_PLANES)} of its size")
         depth = depth_from_planes(planes, w, h)
-    rects = json.loads(row["rects"])
-    truth = meta.get("truth")
-    frame = Frame(
-        name=meta["name"], image=image, depth_mm=depth,
-        intrinsics=Intrinsics.from_json(json.loads(row["calibration"])),
-        rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
-                         lower=None if rects["lower"] is None else Rect(*rects["lower"])),
-        index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
-        truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=0.0)  # the float, as recorded
-    return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
+    return _recorded(seq, meta, row, image, depth, step_mm=0.0)  # format 2: the float, as recorded
 
 
 def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context: Any, src: Path) -> RecordedFrame:
@@ -550,19 +532,25 @@ def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context:
             except (ValueError, zlib.error) as e:
                 raise bad(f"raw depth region unreadable ({e})") from None
             blobs.update(depth_encoding=encoding, depth_zlib=blob)
-    rects = json.loads(row["rects"])
-    truth = meta.get("truth")
     tracker = meta.get("tracker")
     stored = Stored(regions[0], regions[1] if depth is not None else None,
                     context if isinstance(context, bytes) else None, "image/jpeg",
                     tracker if isinstance(tracker, dict) else None, blobs)
+    return _recorded(seq, meta, row, image, depth, step_mm=step, stored=stored)
+
+
+def _recorded(seq: int, meta: dict[str, Any], row: dict[str, Any], image: np.ndarray, depth: np.ndarray | None,
+              step_mm: float, stored: Any = None) -> RecordedFrame:
+    """The Frame a recorded row rebuilds: its image and depth, with the row's calibration,
+    rectangles and metadata (``stored``: format 3's ``ccs_pose.reach.Stored``)."""
+    rects, truth = json.loads(row["rects"]), meta.get("truth")
     frame = Frame(
         name=meta["name"], image=image, depth_mm=depth,
         intrinsics=Intrinsics.from_json(json.loads(row["calibration"])),
         rects=Rectangles(upper=None if rects["upper"] is None else Rect(*rects["upper"]),
                          lower=None if rects["lower"] is None else Rect(*rects["lower"])),
         index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
-        truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=step, stored=stored)
+        truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=step_mm, stored=stored)
     return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
 
 

@@ -37,7 +37,7 @@ def vet(path: Path) -> int | None:
             if cut <= STREAM_HEADER:
                 return 0
             probe = Path(tmp) / "prefix.rrd"
-            _copy(path, probe, cut)
+            copy_prefix(path, probe, cut)
             again = _child(probe)
             if again is None:
                 return cut
@@ -78,7 +78,8 @@ def _cut_before_chunk(path: Path, k: int) -> int:
     return headers.end
 
 
-def _copy(src: Path, dst: Path, n: int) -> None:
+def copy_prefix(src: Path, dst: Path, n: int) -> None:
+    """The first ``n`` bytes of ``src`` into ``dst`` (a cut or vetted prefix that the reader takes)."""
     with open(src, "rb") as fi, open(dst, "wb") as fo:
         left = n
         while left > 0:
@@ -105,7 +106,7 @@ def _read_all(path: str) -> None:
                 print("done", flush=True)
                 return
             tmp = Path(tempfile.mkdtemp(prefix="ccs-viz-vet-")) / "r.rrd"
-            _copy(readable, tmp, cut)
+            copy_prefix(readable, tmp, cut)
             try:
                 reader = RrdReader(str(tmp))
                 reader.recordings()
