@@ -1,5 +1,6 @@
 """Optional dependencies (camera SDKs, onnxruntime): imported where used, with a message that
-tells a missing package from an installed one that does not load.
+tells a missing package from an installed one that does not load; and OpenCV's log level,
+whose API moved between the versions the project admits.
 
 "pip install pyrealsense2" is the wrong advice when pyrealsense2 is installed but was built
 against another numpy, or lacks a shared library: the user would reinstall the same thing.
@@ -8,7 +9,27 @@ against another numpy, or lacks a shared library: the user would reinstall the s
 from __future__ import annotations
 
 import importlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import ModuleType
+
+import cv2
+
+OPENCV_SILENT, OPENCV_ERRORS = 0, 2
+"""OpenCV's ``cv::utils::logging`` levels LOG_LEVEL_SILENT and LOG_LEVEL_ERROR."""
+
+
+@contextmanager
+def opencv_log_level(level: int) -> Iterator[None]:
+    """OpenCV's own log at ``level`` for the duration (``cv2.utils.logging`` from OpenCV 4.13,
+    ``cv2.setLogLevel`` before it)."""
+    log = getattr(cv2.utils, "logging", cv2)
+    before = log.getLogLevel()
+    log.setLogLevel(level)
+    try:
+        yield
+    finally:
+        log.setLogLevel(before)
 
 
 def preload_libusb() -> bool:

@@ -44,7 +44,7 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path):
     # one of ``ccs-viz bench crash``'s trials (it runs 20 at random moments)
     from ccs_viz.bench.crash import run_trial
 
-    t = run_trial(tmp_path / "t.rrd", 2.6, distinct=2, rate=30.0, seed=0)  # past start-up (open3d) by 1.5 s
+    t = run_trial(tmp_path / "t.rrd", 1.6, distinct=2, rate=30.0, seed=0)  # 1.6 s after its first frame
     assert t.ok, t
     assert t.required > 0 and t.replayed + t.dropped >= t.required, t
 

@@ -207,9 +207,14 @@ def test_replay_folder_compare_is_a_regression_suite(tmp_path, session):
     suite.mkdir()
     _invoke("clip", str(session), "--frames", ":3", "-o", str(suite / "a.rrd"))
     (suite / "old.rrd").write_bytes((Path(__file__).parent / "data" / "format2.rrd").read_bytes())
-    res = _invoke("replay", str(suite), "--compare")
+    from ccs_viz.reading.rrd import open_recording
+    from ccs_viz.runtime import runtime
+
+    with open_recording(suite / "old.rrd") as rec:  # the fixture's libraries may not be these
+        tol = [] if rec.runtime == runtime() else ["--tol-mm", "0.5", "--tol-deg", "0.5", "--tol-px", "0.5"]
+    res = _invoke("replay", str(suite), "--compare", *tol)
     assert res.exit_code == 0 and "2 recordings, 5 frames: all agree" in res.output, res.output
-    res = _invoke("replay", str(suite), "--compare", "--set", "method=thesis")  # --set applies to every one
+    res = _invoke("replay", str(suite), "--compare", *tol, "--set", "method=thesis")  # --set applies to every one
     assert res.exit_code == 1 and "(a.rrd, old.rrd)" in res.output, res.output
     (suite / "broken.rrd").write_bytes(b"not a recording")
     res = _invoke("replay", str(suite), "--compare")

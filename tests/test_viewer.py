@@ -233,8 +233,11 @@ def test_recordings_of_format_2_still_replay_exactly(tmp_path):
         assert int(rec.properties["format"]) == 2
         (a, _) = [r.frame for r in rec.frames()]
     assert a.stored is None and a.depth_step_mm == 0.0 and a.image.shape == (720, 1280, 3)
+    with open_recording(fixture) as rec:
+        # exact under the libraries it was recorded with; another OpenCV/NumPy rounds otherwise
+        tol = [] if rec.runtime == runtime() else ["--tol-mm", "0.5", "--tol-deg", "0.5", "--tol-px", "0.5"]
     again = tmp_path / "again.rrd"
-    res = invoke("replay", str(fixture), "-o", str(again), "--compare")
+    res = invoke("replay", str(fixture), "-o", str(again), "--compare", *tol)
     assert res.exit_code == 0 and "2 frames: 0 differ, 2 agree" in res.output, res.output
     res = invoke("replay", str(again), "-o", str(tmp_path / "third.rrd"), "--compare")
     assert res.exit_code == 0 and "2 frames: 0 differ, 2 agree" in res.output, res.output

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..optional import OPENCV_SILENT, opencv_log_level
 from .transforms import angle_deg, exp_rotation, inv, make, orthonormal
 
 OPENCV_METHODS = {"TSAI": cv2.CALIB_HAND_EYE_TSAI, "PARK": cv2.CALIB_HAND_EYE_PARK,
@@ -86,13 +87,9 @@ class Calibration:
 def _opencv(samples: list[Sample], flag: int) -> np.ndarray:
     """One OpenCV method; its own complaints (Tsai's "not enough informative motions") stay off
     the terminal: the comparison table shows how far each method is off."""
-    level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-    try:
+    with opencv_log_level(OPENCV_SILENT):
         R, t = cv2.calibrateHandEye([s.tcp[:3, :3] for s in samples], [s.tcp[:3, 3] for s in samples],
                                     [s.cam[:3, :3] for s in samples], [s.cam[:3, 3] for s in samples], method=flag)
-    finally:
-        cv2.utils.logging.setLogLevel(level)
     if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
         raise HandEyeError("the hand-eye problem is degenerate (the robot's rotations are too alike)")
     return make(orthonormal(R), t.ravel())

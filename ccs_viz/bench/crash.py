@@ -68,7 +68,6 @@ def child(out: str, distinct: int, rate: float, seed: int) -> None:
     pool = render(distinct, seed)
     params = Params()
     session = open_session(SinkOptions(save=Path(out)), "bench crash", blueprint())
-    print("start", time.monotonic(), flush=True)
     log_session(session.rec, params, source="preloaded")
 
     def done(seq: int, _trace: object) -> None:
@@ -83,7 +82,7 @@ def child(out: str, distinct: int, rate: float, seed: int) -> None:
 
 def run_trial(out: Path, kill_after_s: float, *, distinct: int, rate: float, seed: int,
               window_s: float = WINDOW_S) -> Trial:
-    """One child, killed ``kill_after_s`` after it opened its session; the file checked."""
+    """One child, killed ``kill_after_s`` after its first frame ran; the file checked."""
     import threading
 
     from ..errors import UserError
@@ -101,17 +100,16 @@ def run_trial(out: Path, kill_after_s: float, *, distinct: int, rate: float, see
             parts = line.split()
             if not line.endswith("\n"):
                 continue  # cut by the kill
-            if parts[:1] == ["start"]:
-                started.set()
-            elif parts[:1] == ["done"] and len(parts) == 3:
+            if parts[:1] == ["done"] and len(parts) == 3:
                 done[int(parts[1])] = float(parts[2])
+                started.set()  # the clock starts at the first frame: a loaded machine's start-up varies
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     if not started.wait(timeout=120):
         p.kill()
         p.wait()
-        raise click.ClickException("the recording child did not start within 120 s")
+        raise click.ClickException("the recording child ran no frame within 120 s")
     time.sleep(kill_after_s)
     t_kill = time.monotonic()
     p.send_signal(signal.SIGKILL)
@@ -150,7 +148,7 @@ def _intact(replayed: Any, rendered: Any) -> bool:
 @click.command("crash")
 @click.option("--trials", type=click.IntRange(min=1), default=20, show_default=True)
 @click.option("--max-s", type=click.FloatRange(min=0.1), default=4.0, show_default=True,
-              help="Kill at a uniformly random moment up to this many seconds into the session.")
+              help="Kill at a uniformly random moment up to this many seconds after the first frame ran.")
 @click.option("--rate", type=click.FloatRange(min=1), default=30.0, show_default=True,
               help="Frames per second the preloaded source delivers (a camera's pace).")
 @click.option("--distinct", type=click.IntRange(min=1), default=10, show_default=True)

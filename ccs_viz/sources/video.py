@@ -16,34 +16,18 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rectangles
+from ccs_pose.optional import OPENCV_ERRORS, opencv_log_level
 from ccs_pose.source_protocol import SourceError
 
 from .base import BaseSource, Clock, OnError
 
 ZED_FX_PER_WIDTH = 700.0 / 1280.0
-_LOG_LEVEL_ERROR = 2  # OpenCV's cv::utils::logging::LOG_LEVEL_ERROR
-
-
-@contextmanager
-def _opencv_errors_only() -> Iterator[None]:
-    """OpenCV's own log at errors only, for the duration.
-
-    The API moved: ``cv2.utils.logging`` from OpenCV 4.13, ``cv2.setLogLevel`` before it.
-    """
-    log = getattr(cv2.utils, "logging", cv2)
-    before = log.getLogLevel()
-    log.setLogLevel(_LOG_LEVEL_ERROR)
-    try:
-        yield
-    finally:
-        log.setLogLevel(before)
 
 
 def guess_intrinsics(width: int, height: int) -> Intrinsics:
@@ -98,7 +82,7 @@ class VideoSource(BaseSource):
             raise SourceError(f"{arg}: video file not found")
         if index is None and not Path(str(arg)).is_file():  # a folder, /dev/null, a pipe
             raise SourceError(f"{arg}: not a video file")
-        with _opencv_errors_only():  # our one line, not OpenCV's warnings
+        with opencv_log_level(OPENCV_ERRORS):  # our one line, not OpenCV's warnings
             cap = cv2.VideoCapture(index if index is not None else str(arg))
         if not cap.isOpened():
             cap.release()
