@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -78,10 +79,15 @@ def within_limits(joints_deg: np.ndarray, margin_deg: float = 0.0) -> bool:
 
 def frames(joints_deg: np.ndarray) -> list[np.ndarray]:
     """Base → joint-i frame for i = 1…5 (4×4, mm); the last is the TCP (flange) frame."""
+    return _chain(XARM5, joints_deg)
+
+
+def _chain(joints: tuple[Any, ...], joints_deg: np.ndarray) -> list[np.ndarray]:
+    """Base → frame i of a chain of joints (each with ``transform(q_rad)``), one per joint angle."""
     q = np.radians(check_joints(joints_deg))
     T = np.eye(4)
     out = []
-    for joint, qi in zip(XARM5, q):
+    for joint, qi in zip(joints, q):
         T = T @ joint.transform(float(qi))
         out.append(T)
     return out
@@ -116,13 +122,7 @@ geometry (the tests hold the DH chain to it), and the frames the links are drawn
 
 def urdf_frames(joints_deg: np.ndarray) -> list[np.ndarray]:
     """Base → link-i frame of the ROS description, i = 1…5 (4×4, mm)."""
-    q = np.radians(check_joints(joints_deg))
-    T = np.eye(4)
-    out = []
-    for joint, qi in zip(XARM5_URDF, q):
-        T = T @ joint.transform(float(qi))
-        out.append(T)
-    return out
+    return _chain(XARM5_URDF, joints_deg)
 
 
 def link_points(joints_deg: np.ndarray) -> np.ndarray:
