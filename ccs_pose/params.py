@@ -18,7 +18,7 @@ from typing import Any
 
 METHODS = ("thesis", "robust")
 
-BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0}
+BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -132,6 +132,11 @@ class Params:
     dark_adapt: int = 1
     """Robust: 1 = smooth and scale the crop the edges are measured on by how far its contrast
     stands out of its noise (``darkness.py``; a clean crop is measured as with 0)."""
+    dark_pins: int = 1
+    """Robust: 1 = on a dark crop, place the pin circles (3–9) by their pins' bright blobs where
+    no edge was found (``robust/pins.py``)."""
+    dark_pin_sigmas: float = 5.0
+    """Robust: how many noise σ of the blob filter a pin's peak must stand clear."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
@@ -334,7 +339,7 @@ def _problems(p: Params) -> Iterable[str]:
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
-                 "depth_plane_flange", "track",
+                 "dark_pins", "depth_plane_flange", "track",
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
@@ -362,6 +367,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
+    if not p.dark_pin_sigmas > 0:
+        yield f"dark_pin_sigmas must be > 0, got {p.dark_pin_sigmas}"
     if p.max_rotation_sigma_deg < 0:
         yield f"max_rotation_sigma_deg must be >= 0, got {p.max_rotation_sigma_deg}"
     if p.min_ambiguity_ratio < 1:

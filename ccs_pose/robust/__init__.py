@@ -28,13 +28,13 @@ from .. import trace as T
 from ..classify import mean_depth
 from ..conics import plane_homography
 from ..frame import Frame
-from ..geometry import rotation_from_euler_deg
+from ..geometry import R_from_rvec, rotation_from_euler_deg
 from ..model import LARGE_RADIUS_MM, SIZE_RATIOS
 from ..params import Params
 from ..pose import make_pose, pose_covariance
 from ..stages import crop_and_stages, timed
 from ..track import Prior
-from . import candidates, fuse, measure, solve, trust
+from . import candidates, fuse, measure, pins, predict, solve, trust
 from .boxes import ONE_BOX_ROLLS_DEG, box_hypothesis, robust_crop
 from .state import Look, Scene
 from .tilt import plane_pose, tilted_box_pose
@@ -138,10 +138,13 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     look.edges = {}
     if p.refine_edges:
         measure.first_look(look, H, from_boxes, look_from)
+        pins.look_for(look, pins.guess(look, H, look_from))  # a dark crop's pins, by their blobs
     # a pose only to predict from, when what needs the pose is measured again below: one round will do
     sol = solve.solve(look, rounds=1 if p.refine_edges and from_boxes else 2)
     if p.refine_edges and sol is not None:
         sol = measure.look_again(look, sol, from_boxes)
+        if pins.look_for(look, predict.at_depth(R_from_rvec(sol[0]), sol[1], frame.intrinsics.K, p)):
+            sol = solve.solve(look) or sol
     if sol is None:
         return look
     rvec, tvec, sols = sol

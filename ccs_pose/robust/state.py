@@ -40,6 +40,8 @@ class Scene:
     """The first trace: its crop, stage images and expected radii are every later look's."""
     darkness: Darkness | None = None
     """What ``darkness.edge_image`` found in the crop (None: not measured, or ``dark_adapt`` off)."""
+    pin_blobs: tuple[np.ndarray, float] | None = field(default=None, repr=False)
+    """The dark crop's blob image and its noise σ (``pins``), made on first use."""
 
     _edge_image: np.ndarray | None = field(default=None, repr=False)
 

@@ -1,0 +1,145 @@
+"""On a dark crop, the pins found as the bright blobs they are, near where a guess puts them.
+
+In the dark the black face, its bores and the rims' chamfers sink into the sensor's noise,
+but the metal pins still reflect the light: the DC pins (3, 4) and the pins standing in
+sleeves 5–9 are the few bright blobs of the crop, each a few pixels across (the eye sees
+them at once; a rim's edge, a gray step of a fraction of the noise, it does not). An edge
+measurement needs the rim; a blob needs only its pixels summed, which a smoothing at the
+blob's own size does: its peak stands several noise σ clear where no single pixel does.
+
+So each pin is looked for as the strongest peak of a difference of Gaussians (the blob's
+size minus its surroundings) within its hole around the predicted position; the peak
+must stand ``Params.dark_pin_sigmas`` noise σ of the same filter clear, and lie inside
+the window, not on its border (a neighbour's flank). The centre is the peak, to a fraction
+of a pixel by a parabola each way. A sleeve's pin stands concentric in its hole (its tip
+a little below the face), so its blob's centre is that circle's centre; a DC pin's is
+its tip's (circle 3, 4 at ``pin_depth_mm``). A pin's blob only places the pattern: the
+dark crop's trust rules (``darkness.dark_reasons``) still decide what its pose is worth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .. import trace as T
+from ..match import distinct_centres, plane_map
+from ..model import LARGE_RADIUS_MM
+from ..stages import timed
+from . import predict
+from .predict import Predictions
+from .state import Look
+
+PIN_IDS = (3, 4, 5, 6, 7, 8, 9)
+"""The circles a pin marks: the DC pins themselves, and the sleeves their pins stand in."""
+BLOB_RADIUS_MM = 1.2
+"""The pins' blob size the filter is matched to (the sleeve pins are 0.8–1.4 mm in radius, a
+DC pin's lit ring about 2–3 mm): one scale for all, as the filter's response is broad."""
+SURROUND = 2.5
+"""The surround Gaussian's σ, in units of the blob's."""
+WINDOW = {3: 0.5, 4: 0.5}
+"""Search radius as a fraction of the predicted circle's minor semi-axis: the DC pins within
+half their bore; a sleeve's pin (default 0.9) anywhere in its hole but not in the next one."""
+WINDOW_SLEEVE = 0.9
+WINDOW_MIN_PX = 2.5
+"""The least search radius: a box's jitter, and the parallax of a pin's depth on a tilted face."""
+SOURCE = "pin"
+"""``EllipseFit.source`` of a circle placed by its pin's blob."""
+
+
+def look_for(look: Look, pred: Predictions) -> bool:
+    """Add, for each pin circle not yet found, its pin's blob near the prediction; True if any
+    was added. Does nothing unless the crop is dark and ``Params.dark_pins`` is on."""
+    darkness = look.scene.darkness
+    if not look.p.dark_pins or darkness is None or not darkness.dark:
+        return False
+    tr = look.tr
+    with timed(tr, "pins"):
+        missing = [c for c in PIN_IDS if c in pred and c not in tr.circles]
+        added = _search(look, pred, missing)
+        still = [c for c in PIN_IDS if c in pred and c not in tr.circles]
+        if added and still and distinct_centres(list(tr.circles)) >= 3:
+            # what was found places the rest better than the first guess did
+            H = plane_map(look.centres(list(tr.circles)))
+            if H is not None:
+                added |= _search(look, predict.from_map(H), still)
+    return added
+
+
+def guess(look: Look, H: np.ndarray, look_from: tuple | None) -> Predictions:
+    """Where the first look predicted the circles: from ``look_from`` or the tracked pose at
+    depth (the pins at their tips), else through the plane map H."""
+    if look_from is None and look.prior is not None:
+        look_from = (look.prior.R, look.prior.t_mm)
+    if look_from is None:
+        return predict.from_map(H)
+    return predict.at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), look.frame.intrinsics.K, look.p)
+
+
+def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
+    if not ids:
+        return False
+    tr = look.tr
+    assert tr.crop is not None
+    dog, sigma = _blob_image(look)
+    x0, y0 = int(tr.crop.x1), int(tr.crop.y1)
+    h, w = dog.shape
+    added = False
+    for cid in ids:
+        c, (_, minor), angle = pred[cid].ellipse
+        reach = max(WINDOW_MIN_PX, WINDOW.get(cid, WINDOW_SLEEVE) * minor)
+        peak = _peak(dog, c[0] - x0, c[1] - y0, reach, w, h)
+        if peak is None or peak[2] < look.p.dark_pin_sigmas * sigma:
+            continue
+        centre = (peak[0] + x0, peak[1] + y0)
+        fit = T.EllipseFit(-1, 0, centre, tuple(pred[cid].axes), float(angle), None, None, None, None, SOURCE)
+        tr.fits.append(fit)
+        tr.circles[cid] = len(tr.fits) - 1
+        added = True
+    return added
+
+
+def _blob_image(look: Look) -> tuple[np.ndarray, float]:
+    """The crop's difference of Gaussians at the pins' size, and its noise σ (made once a frame)."""
+    scene = look.scene
+    if scene.pin_blobs is not None:
+        return scene.pin_blobs
+    gray = scene.tr0.images["gray"].astype(np.float32)  # type: ignore[union-attr]
+    large = scene.large_px or 20.0
+    s = max(1.0, BLOB_RADIUS_MM / LARGE_RADIUS_MM * large)
+    inner = cv2.GaussianBlur(gray, (0, 0), s)
+    dog = inner - cv2.GaussianBlur(inner, (0, 0), s * math.sqrt(SURROUND ** 2 - 1))
+    sample = dog[::2, ::2].ravel()
+    sigma = 1.4826 * float(np.median(np.abs(sample - np.median(sample))))
+    scene.pin_blobs = (dog, max(sigma, 1e-3))
+    return scene.pin_blobs
+
+
+def _peak(dog: np.ndarray, u: float, v: float, reach: float, w: int, h: int) -> tuple[float, float, float] | None:
+    """The strongest response within ``reach`` px of (u, v) (crop px), refined by parabolas: (u, v,
+    response); None when it lies on the window's border or the window leaves the crop."""
+    r = int(math.ceil(reach))
+    iu, iv = int(round(u)), int(round(v))
+    if iu - r - 1 < 0 or iv - r - 1 < 0 or iu + r + 2 > w or iv + r + 2 > h:
+        return None
+    win = dog[iv - r:iv + r + 1, iu - r:iu + r + 1]
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    inside = (xx + iu - u) ** 2 + (yy + iv - v) ** 2 <= reach * reach
+    masked = np.where(inside, win, -np.inf)
+    k = int(np.argmax(masked))
+    ky, kx = divmod(k, win.shape[1])
+    if not all(inside[ky + dy, kx + dx] for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1))
+               if 0 <= ky + dy < win.shape[0] and 0 <= kx + dx < win.shape[1]) \
+            or kx in (0, win.shape[1] - 1) or ky in (0, win.shape[0] - 1):
+        return None  # the window's border: a neighbour's flank, not a blob of its own
+    py, px = iv - r + ky, iu - r + kx
+    return (px + _vertex(dog[py, px - 1], dog[py, px], dog[py, px + 1]),
+            py + _vertex(dog[py - 1, px], dog[py, px], dog[py + 1, px]), float(dog[py, px]))
+
+
+def _vertex(a: float, b: float, c: float) -> float:
+    den = a - 2 * b + c
+    return 0.0 if abs(den) < 1e-9 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
