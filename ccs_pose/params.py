@@ -137,6 +137,8 @@ class Params:
     no edge was found (``robust/pins.py``)."""
     dark_pin_sigmas: float = 5.0
     """Robust: how many noise σ of the blob filter a pin's peak must stand clear."""
+    sleeve_pin_depth_mm: float = 2.5
+    """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax)."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
@@ -367,6 +369,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
+    if not -20 <= p.sleeve_pin_depth_mm <= 20:
+        yield "sleeve_pin_depth_mm must be within ±20 mm"
     if not p.dark_pin_sigmas > 0:
         yield f"dark_pin_sigmas must be > 0, got {p.dark_pin_sigmas}"
     if p.max_rotation_sigma_deg < 0:

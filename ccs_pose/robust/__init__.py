@@ -28,13 +28,13 @@ from .. import trace as T
 from ..classify import mean_depth
 from ..conics import plane_homography
 from ..frame import Frame
-from ..geometry import R_from_rvec, rotation_from_euler_deg
+from ..geometry import rotation_from_euler_deg
 from ..model import LARGE_RADIUS_MM, SIZE_RATIOS
 from ..params import Params
 from ..pose import make_pose, pose_covariance
 from ..stages import crop_and_stages, timed
 from ..track import Prior
-from . import candidates, fuse, measure, pins, predict, solve, trust
+from . import candidates, fuse, measure, pins, solve, trust
 from .boxes import ONE_BOX_ROLLS_DEG, box_hypothesis, robust_crop
 from .state import Look, Scene
 from .tilt import plane_pose, tilted_box_pose
@@ -143,8 +143,7 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     sol = solve.solve(look, rounds=1 if p.refine_edges and from_boxes else 2)
     if p.refine_edges and sol is not None:
         sol = measure.look_again(look, sol, from_boxes)
-        if pins.look_for(look, predict.at_depth(R_from_rvec(sol[0]), sol[1], frame.intrinsics.K, p)):
-            sol = solve.solve(look) or sol
+        sol = pins.after_pose(look, sol)
     if sol is None:
         return look
     rvec, tvec, sols = sol

@@ -20,29 +20,32 @@ dark crop's trust rules (``darkness.dark_reasons``) still decide what its pose i
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
 
 from .. import trace as T
+from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
-from ..model import LARGE_RADIUS_MM
+from ..model import CIRCLES, LARGE_RADIUS_MM
 from ..stages import timed
 from . import predict
 from .predict import Predictions
+from .solve import Solution, solve
 from .state import Look
 
-PIN_IDS = (3, 4, 5, 6, 7, 8, 9)
-"""The circles a pin marks: the DC pins themselves, and the sleeves their pins stand in."""
+PIN_IDS = (5, 6, 7, 8, 9)
+"""The circles a pin marks: the sleeves their pins stand in (a DC pin's lit ring around its dark
+cap is no blob: its edges are measured as they are)."""
 BLOB_RADIUS_MM = 1.2
 """The pins' blob size the filter is matched to (the sleeve pins are 0.8–1.4 mm in radius, a
 DC pin's lit ring about 2–3 mm): one scale for all, as the filter's response is broad."""
 SURROUND = 2.5
 """The surround Gaussian's σ, in units of the blob's."""
-WINDOW = {3: 0.5, 4: 0.5}
-"""Search radius as a fraction of the predicted circle's minor semi-axis: the DC pins within
-half their bore; a sleeve's pin (default 0.9) anywhere in its hole but not in the next one."""
-WINDOW_SLEEVE = 0.9
+WINDOW = 0.9
+"""Search radius as a fraction of the predicted circle's minor semi-axis: a sleeve's pin anywhere
+in its hole but not in the next one."""
 WINDOW_MIN_PX = 2.5
 """The least search radius: a box's jitter, and the parallax of a pin's depth on a tilted face."""
 SOURCE = "pin"
@@ -68,6 +71,44 @@ def look_for(look: Look, pred: Predictions) -> bool:
     return added
 
 
+def after_pose(look: Look, sol: Solution) -> Solution:
+    """With PnP's pose: the pins still missing looked for where it puts them, each sleeve's blob
+    moved from its pin's tip to its rim by the pose's parallax, and the pose solved again."""
+    if not look.p.dark_pins or look.scene.darkness is None or not look.scene.darkness.dark:
+        return sol
+    K, p = look.frame.intrinsics.K, look.p
+    changed = look_for(look, predict.at_depth(R_from_rvec(sol[0]), sol[1], K, p))
+    changed |= _tips_to_rims(look, sol)
+    return (solve(look) or sol) if changed else sol
+
+
+def _tips_to_rims(look: Look, sol: Solution) -> bool:
+    """Each sleeve's centre where the pose images its rim. On a dark crop what is seen of a
+    sleeve is its pin's tip, whether as a blob or as the edge of its smoothed glow: its image
+    is moved by the offset the pose gives from the tip (``sleeve_pin_depth_mm``) to the rim
+    (``rim_depth_mm``). The tip's image is kept (``Look.pin_tips``) so that moving twice does
+    not move further."""
+    tr, p = look.tr, look.p
+    ids = [c for c in PIN_IDS if c in tr.circles and tr.fits[tr.circles[c]].source in (SOURCE, "edges")]
+    if not ids:
+        return False
+    xy = np.array([CIRCLES[c].center_mm for c in ids], float)
+    R, t, K = R_from_rvec(sol[0]), np.ravel(sol[1]), look.frame.intrinsics.K
+    for c, rim, tip in zip(ids, _project(xy, p.rim_depth_mm, R, t, K), _project(xy, p.sleeve_pin_depth_mm, R, t, K)):
+        i = tr.circles[c]
+        seen = look.pin_tips.get(c)
+        u, v = seen[0] if seen is not None and seen[1] is tr.fits[i] else tr.fits[i].center
+        tr.fits[i] = replace(tr.fits[i], center=(float(u + rim[0] - tip[0]), float(v + rim[1] - tip[1])))
+        look.pin_tips[c] = ((u, v), tr.fits[i])
+    return True
+
+
+def _project(xy: np.ndarray, z: float, R: np.ndarray, t: np.ndarray, K: np.ndarray) -> np.ndarray:
+    X = np.column_stack([xy, np.full(len(xy), z)]) @ R.T + t
+    uv = X @ K.T
+    return uv[:, :2] / uv[:, 2:]
+
+
 def guess(look: Look, H: np.ndarray, look_from: tuple | None) -> Predictions:
     """Where the first look predicted the circles: from ``look_from`` or the tracked pose at
     depth (the pins at their tips), else through the plane map H."""
@@ -89,7 +130,7 @@ def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
     added = False
     for cid in ids:
         c, (_, minor), angle = pred[cid].ellipse
-        reach = max(WINDOW_MIN_PX, WINDOW.get(cid, WINDOW_SLEEVE) * minor)
+        reach = max(WINDOW_MIN_PX, WINDOW * minor)
         peak = _peak(dog, c[0] - x0, c[1] - y0, reach, w, h)
         if peak is None or peak[2] < look.p.dark_pin_sigmas * sigma:
             continue

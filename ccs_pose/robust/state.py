@@ -106,6 +106,8 @@ class Look:
     """Angle of each IPPE solution from the prior, best first, when the prior ordered them."""
     dropped_outliers: list[int] | None = None
     centre_correction_px: dict[str, list[float]] | None = None
+    pin_tips: dict[int, tuple[Any, Any]] = field(default_factory=dict)
+    """Per sleeve on a dark crop (``pins``): its pin tip's image, and the fit moved from it to the rim."""
     plane: PlaneFusion | None = None
     no_plane: str | None = None
     """Why no face plane was fitted, when fusion was tried."""
