@@ -143,23 +143,27 @@ dark frames the rotation errors ran at 2–4 times it."""
 
 
 def dark_reasons(darkness: Darkness | None, n_points: int, has_plane: bool, rotation_sigma_deg: float,
-                 rim_mm: float | None = None, distance_gap_mm: float | None = None) -> list[str]:
+                 rim_mm: float | None = None, distance_gap_mm: float | None = None,
+                 by_blobs: bool = False) -> list[str]:
     """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted).
 
     rim_mm: the edge depth the depth map gave (``rim_depth``), when it is beyond what any rim's
-    is (not used); distance_gap_mm: the face plane's distance minus the circles' (``fuse``).
+    is (not used); distance_gap_mm: the face plane's distance minus the circles' (``fuse``);
+    by_blobs: some centres were placed by pins' blobs (``robust.pins``), which are held to the
+    same rules on a crop that is not dark.
     """
-    if darkness is None or not darkness.dark:
+    if darkness is None or not (darkness.dark or by_blobs):
         return []
+    what = "dark crop" if darkness.dark else "pins seen as blobs"
     out = []
     if n_points < DARK_MIN_CENTRES:
-        out.append(f"dark crop (CNR {darkness.cnr:g}): {n_points} centres, needs {DARK_MIN_CENTRES}")
+        out.append(f"{what} (CNR {darkness.cnr:g}): {n_points} centres, needs {DARK_MIN_CENTRES}")
     if not has_plane:
-        out.append("dark crop: no face plane from the depth to check the tilt")
+        out.append(f"{what}: no face plane from the depth to check the tilt")
     if rim_mm is not None:
-        out.append(f"dark crop: the depth map puts the face {-rim_mm:+.1f} mm from where the circles do")
+        out.append(f"{what}: the depth map puts the face {-rim_mm:+.1f} mm from where the circles do")
     if distance_gap_mm is not None and abs(distance_gap_mm) > DARK_MAX_DISTANCE_GAP_MM:
-        out.append(f"dark crop: the face plane's distance differs from the circles' by {distance_gap_mm:+.1f} mm")
+        out.append(f"{what}: the face plane's distance differs from the circles' by {distance_gap_mm:+.1f} mm")
     if not rotation_sigma_deg <= DARK_MAX_ROTATION_SIGMA_DEG:
-        out.append(f"dark crop: rotation uncertain by {rotation_sigma_deg:.1f}° > {DARK_MAX_ROTATION_SIGMA_DEG:g}°")
+        out.append(f"{what}: rotation uncertain by {rotation_sigma_deg:.1f}° > {DARK_MAX_ROTATION_SIGMA_DEG:g}°")
     return out

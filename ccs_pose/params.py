@@ -137,6 +137,8 @@ class Params:
     no edge was found (``robust/pins.py``)."""
     dark_pin_sigmas: float = 5.0
     """Robust: how many noise σ of the blob filter a pin's peak must stand clear."""
+    dark_pin_max_cnr: float = 2.0
+    """Robust: the crop's contrast-to-noise ratio (``darkness``) under which the pins are looked for."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax)."""
     pin_depth_mm: float = 5.0

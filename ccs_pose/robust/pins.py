@@ -48,15 +48,16 @@ WINDOW = 0.9
 in its hole but not in the next one."""
 WINDOW_MIN_PX = 2.5
 """The least search radius: a box's jitter, and the parallax of a pin's depth on a tilted face."""
+FEW_CENTRES = 6
+"""A crop not dim but whose edges gave fewer centres than this has its pins looked for too."""
 SOURCE = "pin"
 """``EllipseFit.source`` of a circle placed by its pin's blob."""
 
 
-def look_for(look: Look, pred: Predictions) -> bool:
+def look_for(look: Look, pred: Predictions, with_pose: bool = False) -> bool:
     """Add, for each pin circle not yet found, its pin's blob near the prediction; True if any
     was added. Does nothing unless the crop is dark and ``Params.dark_pins`` is on."""
-    darkness = look.scene.darkness
-    if not look.p.dark_pins or darkness is None or not darkness.dark:
+    if not _applies(look, with_pose):
         return False
     tr = look.tr
     with timed(tr, "pins"):
@@ -74,22 +75,23 @@ def look_for(look: Look, pred: Predictions) -> bool:
 def after_pose(look: Look, sol: Solution) -> Solution:
     """With PnP's pose: the pins still missing looked for where it puts them, each sleeve's blob
     moved from its pin's tip to its rim by the pose's parallax, and the pose solved again."""
-    if not look.p.dark_pins or look.scene.darkness is None or not look.scene.darkness.dark:
+    if not _applies(look, with_pose=True):
         return sol
     K, p = look.frame.intrinsics.K, look.p
-    changed = look_for(look, predict.at_depth(R_from_rvec(sol[0]), sol[1], K, p))
+    changed = look_for(look, predict.at_depth(R_from_rvec(sol[0]), sol[1], K, p), with_pose=True)
     changed |= _tips_to_rims(look, sol)
     return (solve(look) or sol) if changed else sol
 
 
 def _tips_to_rims(look: Look, sol: Solution) -> bool:
-    """Each sleeve's centre where the pose images its rim. On a dark crop what is seen of a
-    sleeve is its pin's tip, whether as a blob or as the edge of its smoothed glow: its image
+    """Each sleeve's centre where the pose images its rim. What a blob shows of a sleeve is its
+    pin's tip, and so does its edge on a dark crop (the edge of the pin's smoothed glow): its image
     is moved by the offset the pose gives from the tip (``sleeve_pin_depth_mm``) to the rim
     (``rim_depth_mm``). The tip's image is kept (``Look.pin_tips``) so that moving twice does
     not move further."""
     tr, p = look.tr, look.p
-    ids = [c for c in PIN_IDS if c in tr.circles and tr.fits[tr.circles[c]].source in (SOURCE, "edges")]
+    seen_as = (SOURCE, "edges") if look.scene.darkness is not None and look.scene.darkness.dark else (SOURCE,)
+    ids = [c for c in PIN_IDS if c in tr.circles and tr.fits[tr.circles[c]].source in seen_as]
     if not ids:
         return False
     xy = np.array([CIRCLES[c].center_mm for c in ids], float)
@@ -117,6 +119,24 @@ def guess(look: Look, H: np.ndarray, look_from: tuple | None) -> Predictions:
     if look_from is None:
         return predict.from_map(H)
     return predict.at_depth(np.asarray(look_from[0]), np.asarray(look_from[1]), look.frame.intrinsics.K, look.p)
+
+
+def _applies(look: Look, with_pose: bool = False) -> bool:
+    """Whether the pins are looked for as blobs: on a crop dim enough (``dark_pin_max_cnr``), or on
+    any crop whose edges gave too few centres for PnP, or, once PnP has a pose to predict from,
+    fewer than six (black plastic behind soft edges, a camera's denoising)."""
+    d = look.scene.darkness
+    if not look.p.dark_pins or d is None:
+        return False
+    return d.cnr < look.p.dark_pin_max_cnr or \
+        distinct_centres(list(look.tr.circles)) < (FEW_CENTRES if with_pose else look.p.min_points)
+
+
+def used(look: Look) -> bool:
+    """Whether a centre PnP used was placed by a pin's blob (its pose is then held to the dark
+    crop's rules, ``darkness.dark_reasons``)."""
+    tr = look.tr
+    return any(c in tr.circles and tr.fits[tr.circles[c]].source == SOURCE for c in PIN_IDS)
 
 
 def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:

@@ -19,6 +19,7 @@ from ..frame import Frame, valid_depth
 from ..geometry import to_pixels
 from ..model import CIRCLES
 from ..rim_depth import trust_reasons as rim_trust_reasons
+from . import pins
 from .solve import Solution, median
 from .state import Look
 
@@ -63,7 +64,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     rim = look.rim_depth
     reasons += dark_reasons(look.scene.darkness, tr.n_points, plane is not None, rot_sigma,
                             rim_mm=rim.mm if rim is not None and not rim.used else None,
-                            distance_gap_mm=plane.distance_gap_mm if plane is not None else None)
+                            distance_gap_mm=plane.distance_gap_mm if plane is not None else None,
+                            by_blobs=pins.used(look))
     reasons += rim_trust_reasons(rim, float(np.ravel(tvec)[2]))
     dz = _face_depth(frame.depth_mm, rvec, tvec, frame)
     look.depth_disagreement_mm = dz
