@@ -18,7 +18,8 @@ from typing import Any
 
 METHODS = ("thesis", "robust")
 
-BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0}
+BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0,
+                                       "stack_frames": 1}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -141,6 +142,12 @@ class Params:
     """Robust: the crop's contrast-to-noise ratio (``darkness``) under which the pins are looked for."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax)."""
+    stack_frames: int = 8
+    """Robust, live: average the crop over up to this many frames while the socket stands still
+    (``stack.py``; 1 = each frame alone). A dataset's frames are always run alone."""
+    stack_still_px: float = 0.5
+    """Robust, live: the most the circles may move between two frames (median, px) for the socket
+    to count as still."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
@@ -371,6 +378,10 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
+    if not 1 <= p.stack_frames <= 64:
+        yield f"stack_frames must be within 1..64, got {p.stack_frames}"
+    if not p.stack_still_px > 0:
+        yield f"stack_still_px must be > 0, got {p.stack_still_px}"
     if not -20 <= p.sleeve_pin_depth_mm <= 20:
         yield "sleeve_pin_depth_mm must be within ±20 mm"
     if not p.dark_pin_sigmas > 0:

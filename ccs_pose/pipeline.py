@@ -16,24 +16,26 @@ from .params import Params
 from .pose import correspondences, initial_translation, make_pose, solve_iterative
 from .preprocess import contours, thesis_crop
 from .robust import run_robust
+from .stack import Stack
 from .stages import crop_and_stages, timed
 from .track import Prior
 
 
-def run(frame: Frame, params: Params, prior: Prior | tuple | None = None) -> T.Trace:
+def run(frame: Frame, params: Params, prior: Prior | tuple | None = None, stack: Stack | None = None) -> T.Trace:
     """One frame through the method ``params.method`` selects.
 
     prior: the socket's pose from the previous frames (the live tracker's ``Prior``, or a
     bare ``(R, t_mm)``), used by the robust method to find the circles when the contours
     alone do not, and to pick between the two planar PnP solutions when few centres are
-    found. The thesis method ignores it.
+    found. stack: earlier frames' crops of a still socket (live, ``stack.Stacker``), averaged
+    with this frame's by the robust method. The thesis method ignores both.
     """
     if not isinstance(frame, Frame):
         raise TypeError(f"run() needs a Frame, got {type(frame).__name__}")
     if not isinstance(params, Params):
         raise TypeError(f"run() needs Params, got {type(params).__name__}")
     if params.method == "robust":
-        return run_robust(frame, params, Prior.of(prior))
+        return run_robust(frame, params, Prior.of(prior), stack)
     return run_thesis(frame, params)
 
 

@@ -221,7 +221,7 @@ class Stored:
     when a replay logs the frame again: decoded, they are the frame's pixels bit for bit."""
 
 
-def run_watched(frame: Frame, params: Params, prior: tuple | None = None) -> tuple[Any, Reads]:
+def run_watched(frame: Frame, params: Params, prior: tuple | None = None, stack: Any = None) -> tuple[Any, Reads]:
     """``ccs_pose.run`` on ``frame``, with the regions it read.
 
     For a frame rebuilt from a recording (``frame.stored``), a run that read outside what the
@@ -237,7 +237,7 @@ def run_watched(frame: Frame, params: Params, prior: tuple | None = None) -> tup
     seen = copy.copy(frame)  # the same frame, reads noted (no second __post_init__: it is valid already)
     object.__setattr__(seen, "image", image)
     object.__setattr__(seen, "depth_mm", depth)
-    trace = run(seen, params, prior)
+    trace = run(seen, params, prior, stack)
     reads = Reads(image.extent.rect, None if depth is None else depth.extent.rect)
     stored = frame.stored
     if stored is not None:

@@ -32,6 +32,7 @@ from ..geometry import rotation_from_euler_deg
 from ..model import LARGE_RADIUS_MM, SIZE_RATIOS
 from ..params import Params
 from ..pose import make_pose, pose_covariance
+from ..stack import Stack
 from ..stages import crop_and_stages, timed
 from ..track import Prior
 from . import candidates, fuse, measure, pins, solve, trust
@@ -53,7 +54,7 @@ class Shortcut(NamedTuple):
     from_boxes: bool
 
 
-def run_robust(frame: Frame, p: Params, prior: Prior | None = None) -> T.Trace:
+def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack | None = None) -> T.Trace:
     """One frame by the robust method.
 
     1. crop: the union of the boxes with a margin (one box: extended to where the DC part
@@ -70,7 +71,7 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None) -> T.Trace:
     7. trust: a doubtful pose is 'untrusted', with its reasons, not a pose. When the search
        finds fewer centres than a shortcut did, the shortcut's centres are reported.
     """
-    look = Look(Scene(frame, p, prior), T.Trace(frame=frame.name, params=p))
+    look = Look(Scene(frame, p, prior, stack=stack), T.Trace(frame=frame.name, params=p))
     tr = look.scene.tr0 = look.tr
     if not crop_and_stages(tr, frame, p, robust_crop, lazy=True):
         return look.finish()

@@ -167,7 +167,7 @@ def _blob_image(look: Look) -> tuple[np.ndarray, float]:
     scene = look.scene
     if scene.pin_blobs is not None:
         return scene.pin_blobs
-    gray = scene.tr0.images["gray"].astype(np.float32)  # type: ignore[union-attr]
+    gray = scene.gray().astype(np.float32)
     large = scene.large_px or 20.0
     s = max(1.0, BLOB_RADIUS_MM / LARGE_RADIUS_MM * large)
     inner = cv2.GaussianBlur(gray, (0, 0), s)

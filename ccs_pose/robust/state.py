@@ -20,6 +20,7 @@ from ..darkness import Darkness, edge_image
 from ..frame import Frame
 from ..params import Params
 from ..rim_depth import NO_ESTIMATE, RimDepth
+from ..stack import Stack
 from ..stages import timed
 from ..track import Prior
 
@@ -40,10 +41,21 @@ class Scene:
     """The first trace: its crop, stage images and expected radii are every later look's."""
     darkness: Darkness | None = None
     """What ``darkness.edge_image`` found in the crop (None: not measured, or ``dark_adapt`` off)."""
+    stack: Stack | None = None
+    """Earlier frames' crops of a still socket (live), averaged with this one's (``gray``)."""
     pin_blobs: tuple[np.ndarray, float] | None = field(default=None, repr=False)
     """The dark crop's blob image and its noise σ (``pins``), made on first use."""
 
     _edge_image: np.ndarray | None = field(default=None, repr=False)
+
+    def gray(self) -> np.ndarray:
+        """The gray crop the edges and blobs are measured on: the frame's own, or averaged with the
+        stack's (live, a still socket: ``stack``)."""
+        assert self.tr0 is not None and self.tr0.crop is not None
+        gray = self.tr0.images["gray"]
+        if self.stack is None or not len(self.stack) or self.p.stack_frames <= 1:
+            return gray
+        return self.stack.average(gray, int(self.tr0.crop.x1), int(self.tr0.crop.y1))
 
     def edge_image(self, tr: T.Trace) -> np.ndarray:
         """The gray crop every edge measurement of the frame reads (made once, not kept in the
@@ -51,7 +63,7 @@ class Scene:
         noise (``darkness``, timed as a stage of its own on ``tr``)."""
         if self._edge_image is None:
             assert self.tr0 is not None
-            gray = self.tr0.images["gray"]
+            gray = self.gray()
             with timed(tr, "darkness" if self.p.dark_adapt else "edges"):
                 if self.p.dark_adapt:
                     self._edge_image, self.darkness = edge_image(gray)

@@ -13,10 +13,12 @@ from ..robot import files as robot_files
 from ..robot.cell import Cell
 from .config import SceneConfig
 from .render import render
-from .trajectory import random_poses, robot_approach, thesis_protocol
+from .trajectory import random_poses, robot_approach, still_holds, thesis_protocol
 from .variants import draw_variant
 
-DATASET_TRAJECTORIES = ("random", "protocol", "approach")
+DATASET_TRAJECTORIES = ("random", "protocol", "approach", "still")
+STILL_HOLD = 30
+"""Frames a ``still`` trajectory holds each pose for."""
 
 
 def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, conditions: Sequence[str] | None = None,
@@ -29,9 +31,10 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
     Frame i uses the condition ``conditions[i % len(conditions)]`` and the seed
     ``[seed, i]``, so any frame can be re-rendered alone. Poses: ``random`` within
     the distance and angle ranges, ``protocol`` the thesis's 36 poses (cycled), or
-    ``approach`` robot approaches of 60 frames. ``families``: variation families
-    (``variants.FAMILIES``), frame i of the ``(i // len(conditions)) mod len(families)``-th, so
-    every family sees every condition; each frame's draw is seeded by ``[seed, i, 0xFA]``.
+    ``approach`` robot approaches of 60 frames, ``still`` holds of ``STILL_HOLD`` frames at one
+    pose. ``families``: variation families (``variants.FAMILIES``), frame i of the
+    ``(i // len(conditions)) mod len(families)``-th, so every family sees every condition; each
+    frame's draw is seeded by ``[seed, i, 0xFA]``.
     ``boxes_always``: detector boxes on every frame. Returns the frame names.
     """
     if frames < 0:
@@ -83,6 +86,8 @@ def _poses(trajectory: str, n: int, seed: int, cfg: SceneConfig) -> tuple[list, 
     kw = dict(intrinsics=cfg.intrinsics, width=cfg.width, height=cfg.height)
     if trajectory == "random":
         return random_poses(n, rng, cfg.distance_mm, cfg.max_angle_deg, **kw), None
+    if trajectory == "still":
+        return still_holds(n, rng, STILL_HOLD, distance_mm=cfg.distance_mm, max_angle_deg=cfg.max_angle_deg, **kw), None
     if trajectory == "protocol":
         base = thesis_protocol()
         return [base[i % len(base)] for i in range(n)], None

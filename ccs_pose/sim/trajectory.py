@@ -91,6 +91,16 @@ def random_poses(n: int, rng: np.random.Generator | int | None = None, distance_
     return out
 
 
+def still_holds(n: int, rng: np.random.Generator | int | None = None, hold: int = 30, **kw) -> list[SocketToCamera]:
+    """``n`` poses in holds of ``hold`` frames, each hold one ``random_poses`` pose repeated: a
+    socket that stands still in front of the camera (each frame still renders its own noise),
+    for the temporal averaging of the crop (``ccs_pose.stack``). kw: ``random_poses``'s."""
+    if hold < 1:
+        raise ValueError(f"hold must be >= 1, got {hold}")
+    holds = random_poses(-(-n // hold), rng, **kw)
+    return [holds[i // hold] for i in range(n)]
+
+
 def thesis_protocol(distance_mm: float = 350.0, max_angle_deg: float = 15.0,
                     step_deg: float = 5.0) -> list[SocketToCamera]:
     """The thesis's evaluation poses (§5.2): 18 camera positions, then angle sweeps.

@@ -23,6 +23,8 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
                  "CPU per frame of live folder --save against run, on the same frames."),
     "soak": ("ccs_viz.bench.soak", "bench_soak", "A long live session: resident memory and fps over time."),
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
+    "stack": ("ccs_viz.bench.stack", "bench_stack",
+              "Temporal averaging of the crop on a still, dark socket: each frame alone against stacked."),
     "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
 }
 

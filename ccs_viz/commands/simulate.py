@@ -42,8 +42,9 @@ def parse_range(text: str) -> tuple[float, float]:
 @click.option("--distance", default="200:450", show_default=True, help="Distance range MIN:MAX in mm.")
 @click.option("--angles", type=float, default=15.0, show_default=True,
               help="Roll, pitch and yaw each uniform within ± this many degrees.")
-@click.option("--trajectory", type=click.Choice(["random", "protocol", "approach"]), default="random",
-              show_default=True, help="random poses, the thesis's 36 protocol poses, or robot approaches.")
+@click.option("--trajectory", type=click.Choice(["random", "protocol", "approach", "still"]), default="random",
+              show_default=True, help="random poses, the thesis's 36 protocol poses, robot approaches, or "
+                                      "holds of 30 frames at one pose (a still socket).")
 @click.option("--depth-format", type=click.Choice(["npy", "txt", "png"]), default="npy", show_default=True)
 @click.option("--jitter", type=float, default=None, help="Detector rectangle jitter in px (default 2).")
 @click.option("--family", "families", multiple=True, metavar="NAME",

@@ -18,6 +18,7 @@ from typing import Any
 
 from ccs_pose.frame import Frame
 from ccs_pose.params import Params
+from ccs_pose.stack import make_stacker
 from ccs_pose.trace import Trace
 from ccs_pose.track import Prior
 
@@ -84,7 +85,7 @@ def live_items(frames: Iterable[Frame]) -> Iterator[Item]:
         yield seq, frame, log.capture_ns(frame, now - t0)
 
 
-def run_pipeline(frame: Frame, params: Params, prior: Prior | None = None) -> Trace:
+def run_pipeline(frame: Frame, params: Params, prior: Prior | None = None, stack: Any = None) -> Trace:
     """``ccs_pose.run``; a pipeline crash becomes this frame's error trace and the session goes on.
 
     The trace says where the run read the frame (``trace.reads``): the recording keeps those
@@ -94,7 +95,7 @@ def run_pipeline(frame: Frame, params: Params, prior: Prior | None = None) -> Tr
     from ccs_pose.reach import run_watched
 
     try:
-        trace, trace.reads = run_watched(frame, params, prior)
+        trace, trace.reads = run_watched(frame, params, prior, stack)
         return trace
     except Exception as e:  # noqa: BLE001 - a bug on one frame must not end the recording; it is reported
         tr = Trace(frame=frame.name, params=params)
@@ -143,6 +144,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
     it = iter(items)
     tracker = make_tracker(params)
     prior = None
+    stacker, stack = make_stacker(params), None  # a still socket's crops (ccs_pose.stack)
     errors_seen = 0
     try:
         while max_frames is None or stats.frames < max_frames:
@@ -160,7 +162,8 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                 tracker.restore(frame.stored.tracker)  # a clip: the tracker the live run had at its first frame
                 prior = tracker.prior()
             before = tracker.snapshot() if tracker is not None else None
-            trace = run_pipeline(frame, params, prior)
+            trace = run_pipeline(frame, params, prior, stack)
+            stack = stacker.after(trace) if stacker is not None else None
             state = tracker.update(trace) if tracker is not None else None
             prior = state.prior if state is not None else None
             other = run_pipeline(frame, also) if also is not None else None

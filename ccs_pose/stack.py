@@ -1,0 +1,98 @@
+"""Temporal averaging of the crop while the socket stands still (live).
+
+A dark crop's rims sink into the sensor's noise; N frames of a socket that does not move
+average it down by √N, so circles too faint for one frame stand out of the mean of eight.
+A robot that holds the camera in front of the socket, or a car parked under a wall box,
+gives such frames.
+
+The stack is derived from what the pipeline itself read: after each frame, the ``Stacker``
+keeps that frame's gray crop (``Trace.images['gray']``, from pixels a recording holds) while
+the circles it found stand where the previous frame's did (``still_px``, median over the
+circles both found); a frame whose circles moved, or that found too few, starts it again.
+The next frame's robust run averages its own crop with the stack (``Scene.gray``), where
+the crops overlap. A replay runs the same frames through the same loop, so it builds the
+same stack and gets the same results; only a clip that starts while a stack was held
+starts without it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .trace import Trace
+
+MIN_COMMON = 3
+"""Circles two frames must both have found to tell whether the socket stood still."""
+
+
+@dataclass(frozen=True)
+class Stack:
+    """Earlier frames' gray crops of a still socket, each with its crop's top-left corner (full-image px)."""
+
+    crops: tuple[tuple[int, int, np.ndarray], ...]
+
+    def __len__(self) -> int:
+        return len(self.crops)
+
+    def average(self, gray: np.ndarray, x0: int, y0: int) -> np.ndarray:
+        """The crop ``gray`` (top-left at x0, y0) averaged, pixel by pixel, with every stacked crop
+        that covers the pixel (float32; a pixel no earlier crop covers keeps its own value)."""
+        total = gray.astype(np.float32)
+        count = np.ones(gray.shape[:2], np.float32)
+        h, w = gray.shape[:2]
+        for cx, cy, g in self.crops:
+            # the overlap, in the current crop's coordinates
+            u1, v1 = max(0, cx - x0), max(0, cy - y0)
+            u2, v2 = min(w, cx - x0 + g.shape[1]), min(h, cy - y0 + g.shape[0])
+            if u2 <= u1 or v2 <= v1:
+                continue
+            total[v1:v2, u1:u2] += g[v1 + y0 - cy:v2 + y0 - cy, u1 + x0 - cx:u2 + x0 - cx]
+            count[v1:v2, u1:u2] += 1.0
+        return total / count
+
+
+class Stacker:
+    """Keeps the still socket's last crops; ``after`` each frame gives the stack for the next."""
+
+    def __init__(self, frames: int, still_px: float) -> None:
+        if frames < 1:
+            raise ValueError(f"frames must be >= 1, got {frames}")
+        self.still_px = still_px
+        self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
+        self._centres: dict[int, np.ndarray] = {}
+
+    def after(self, trace: Trace) -> Stack | None:
+        """Take the frame just run (its crop and the circles it found); the stack for the next frame,
+        or None when the socket moved, the frame found too few circles or had no crop."""
+        centres = {c: np.asarray(trace.fits[i].center, float) for c, i in trace.circles.items()
+                   if trace.fits[i].center is not None}
+        gray = trace.images.get("gray") if trace.images else None
+        if trace.crop is None or gray is None or len(centres) < MIN_COMMON or self._crops.maxlen == 0:
+            self._reset(centres)
+            return None
+        if not self._still(centres):
+            self._crops.clear()
+        self._centres = centres
+        self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
+        return Stack(tuple(self._crops))
+
+    def _still(self, centres: dict[int, np.ndarray]) -> bool:
+        common = [c for c in centres if c in self._centres]
+        if len(common) < MIN_COMMON:
+            return False
+        moved = [float(np.hypot(*(centres[c] - self._centres[c]))) for c in common]
+        return float(np.median(moved)) <= self.still_px
+
+    def _reset(self, centres: dict[int, np.ndarray]) -> None:
+        self._crops.clear()
+        self._centres = centres
+
+
+def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported lazily by its callers
+    """The live stacker when the parameters ask for one (robust method, ``stack_frames`` > 1), else None."""
+    if params.method != "robust" or params.stack_frames <= 1:
+        return None
+    return Stacker(params.stack_frames, params.stack_still_px)
