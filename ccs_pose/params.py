@@ -144,10 +144,11 @@ class Params:
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax)."""
     stack_frames: int = 8
     """Robust, live: average the crop over up to this many frames while the socket stands still
-    (``stack.py``; 1 = each frame alone). A dataset's frames are always run alone."""
-    stack_still_px: float = 0.5
-    """Robust, live: the most the circles may move between two frames (median, px) for the socket
-    to count as still."""
+    and its crop is dim (``stack.py``; 1 = each frame alone). ``run`` and ``eval`` run every frame
+    alone; live and replay stack."""
+    stack_still_px: float = 1.0
+    """Robust, live: the most the circles may move from where the stack's first frame found them
+    (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1

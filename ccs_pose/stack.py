@@ -7,10 +7,12 @@ gives such frames.
 
 The stack is derived from what the pipeline itself read: after each frame, the ``Stacker``
 keeps that frame's gray crop (``Trace.images['gray']``, from pixels a recording holds) while
-the circles it found stand where the previous frame's did (``still_px``, median over the
-circles both found); a frame whose circles moved, or that found too few, starts it again.
+the circles it found stand where the stack's first frame found them (``still_px``, median
+over the circles both found: a slow drift ends the stack too); a frame whose circles moved,
+or that found too few, starts it again.
 The next frame's robust run averages its own crop with the stack (``Scene.gray``), where
-the crops overlap. A replay runs the same frames through the same loop, so it builds the
+the crops overlap. Only a dim crop (its own contrast under ``darkness.CLEAN_CNR`` noise σ) is
+stacked: a clean one gains nothing from it. A replay runs the same frames through the same loop, so it builds the
 same stack and gets the same results; only a clip that starts while a stack was held
 starts without it.
 """
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .darkness import CLEAN_CNR, crop_contrast, noise_sigma
 from .trace import Trace
 
 MIN_COMMON = 3
@@ -70,12 +73,13 @@ class Stacker:
         centres = {c: np.asarray(trace.fits[i].center, float) for c, i in trace.circles.items()
                    if trace.fits[i].center is not None}
         gray = trace.images.get("gray") if trace.images else None
-        if trace.crop is None or gray is None or len(centres) < MIN_COMMON or self._crops.maxlen == 0:
+        if trace.crop is None or gray is None or len(centres) < MIN_COMMON or self._crops.maxlen == 0 \
+                or not _dim(gray):
             self._reset(centres)
             return None
-        if not self._still(centres):
+        if not self._crops or not self._still(centres):
             self._crops.clear()
-        self._centres = centres
+            self._centres = centres  # the stack's first frame: where the socket stands
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
         return Stack(tuple(self._crops))
 
@@ -89,6 +93,13 @@ class Stacker:
     def _reset(self, centres: dict[int, np.ndarray]) -> None:
         self._crops.clear()
         self._centres = centres
+
+
+def _dim(gray: np.ndarray) -> bool:
+    """Whether the frame's own crop is dim enough to gain from averaging (``darkness.CLEAN_CNR``:
+    a clean crop is measured alone, at no cost)."""
+    cnr = crop_contrast(gray) / max(noise_sigma(gray), 0.05)
+    return cnr < CLEAN_CNR
 
 
 def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported lazily by its callers
