@@ -142,10 +142,10 @@ class Params:
     """Robust: the crop's contrast-to-noise ratio (``darkness``) under which the pins are looked for."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax)."""
-    stack_frames: int = 8
+    stack_frames: int = 1
     """Robust, live: average the crop over up to this many frames while the socket stands still
-    and its crop is dim (``stack.py``; 1 = each frame alone). ``run`` and ``eval`` run every frame
-    alone; live and replay stack."""
+    and its crop is dim (``stack.py``; 1 = each frame alone, the default: a recording's frames
+    then replay alone too). ``run`` and ``eval`` run every frame alone; live and replay stack."""
     stack_still_px: float = 1.0
     """Robust, live: the most the circles may move from where the stack's first frame found them
     (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""

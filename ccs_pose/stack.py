@@ -9,12 +9,16 @@ The stack is derived from what the pipeline itself read: after each frame, the `
 keeps that frame's gray crop (``Trace.images['gray']``, from pixels a recording holds) while
 the circles it found stand where the stack's first frame found them (``still_px``, median
 over the circles both found: a slow drift ends the stack too); a frame whose circles moved,
-or that found too few, starts it again.
-The next frame's robust run averages its own crop with the stack (``Scene.gray``), where
-the crops overlap. Only a dim crop (its own contrast under ``darkness.CLEAN_CNR`` noise σ) is
-stacked: a clean one gains nothing from it. A replay runs the same frames through the same loop, so it builds the
-same stack and gets the same results; only a clip that starts while a stack was held
-starts without it.
+or that found too few, starts it again. Once the socket has stood still over two frames,
+the next frame's robust run averages its own crop with the stack (``Scene.gray``), where the
+crops overlap (a frame in which the socket starts to move is averaged once: its circles then
+end the stack). Only a dim crop (its own contrast under ``darkness.CLEAN_CNR`` noise σ) is
+stacked: a clean one gains nothing from it.
+
+A replay runs the same frames through the same loop, so it builds the same stack and gets
+the same results. A frame the live log dropped is missing from the replay: live drops the
+stack with it, and a replay drops it at the gap, so both run the next frame alone. Only a
+clip that starts while a stack was held starts without it (its first frames may differ).
 """
 
 from __future__ import annotations
@@ -29,6 +33,9 @@ from .trace import Trace
 
 MIN_COMMON = 3
 """Circles two frames must both have found to tell whether the socket stood still."""
+MIN_STILL = 2
+"""Frames the socket must have stood still over before the next is averaged with them: one
+frame alone says nothing of whether the socket moves."""
 
 
 @dataclass(frozen=True)
@@ -66,10 +73,26 @@ class Stacker:
         self.still_px = still_px
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._centres: dict[int, np.ndarray] = {}
+        self._last_seq: int | None = None
 
-    def after(self, trace: Trace) -> Stack | None:
-        """Take the frame just run (its crop and the circles it found); the stack for the next frame,
-        or None when the socket moved, the frame found too few circles or had no crop."""
+    def before(self, seq: int) -> Stack | None:
+        """The stack for frame ``seq``: None (and the stack dropped) unless the previous frame
+        taken was ``seq - 1``. A replay lacks a frame the live log dropped; live drops the stack
+        with it (``dropped``), so both run the next frame alone."""
+        if self._last_seq is None or seq != self._last_seq + 1:
+            self._reset({})
+            return None
+        return Stack(tuple(self._crops)) if len(self._crops) >= MIN_STILL else None
+
+    def dropped(self) -> None:
+        """The frame just taken did not reach the log: the stack goes with it."""
+        self._reset({})
+        self._last_seq = None
+
+    def after(self, trace: Trace, seq: int) -> Stack | None:
+        """Take frame ``seq`` just run (its crop and the circles it found); the stack for the next
+        frame, or None when the socket moved, the frame found too few circles or had no crop."""
+        self._last_seq = seq
         centres = {c: np.asarray(trace.fits[i].center, float) for c, i in trace.circles.items()
                    if trace.fits[i].center is not None}
         gray = trace.images.get("gray") if trace.images else None

@@ -76,8 +76,13 @@ def test_the_stack_grows_while_the_circles_stand_still_and_starts_again_when_the
         return tr
 
     s = Stacker(4, 1.0)
-    sizes = [len(s.after(look(dx))) for dx in (0.0, 0.3, -0.4, 0.2, 0.1, 3.0, 3.2)]
-    assert sizes == [1, 2, 3, 3, 3, 1, 2]  # at most 3 earlier crops; the move to +3 px starts again
+    sizes = []
+    for seq, dx in enumerate((0.0, 0.3, -0.4, 0.2, 0.1, 3.0, 3.2)):
+        stack = s.before(seq)
+        sizes.append(0 if stack is None else len(stack))
+        s.after(look(dx), seq)
+    assert sizes == [0, 0, 2, 3, 3, 3, 0]  # from two still frames on, at most 3; the move to +3 px ends it
+    assert s.before(9) is None, "a frame missing (not logged, or not in the recording): no stack"
 
 
 def _still_frames(n: int = 4) -> list[Frame]:
@@ -90,7 +95,7 @@ def _still_frames(n: int = 4) -> list[Frame]:
 
 def test_a_still_sequence_is_averaged_live_and_its_replay_reproduces_it_exactly(tmp_path: Path):
     frames = _still_frames()
-    p = Params()
+    p = Params(stack_frames=8)
     path = tmp_path / "still.rrd"
     s = open_session(SinkOptions(save=path), "test", None)
     try:
@@ -98,7 +103,7 @@ def test_a_still_sequence_is_averaged_live_and_its_replay_reproduces_it_exactly(
         live = record(live_items(frames), s.rec, p)
     finally:
         s.close()
-    alone = record(live_items(frames), None, Params(stack_frames=1))
+    alone = record(live_items(frames), None, Params())
     assert any(diff.changes for diff in diff_runs(alone.results, live.results)), "the stack changed nothing"
     s = open_session(SinkOptions(save=tmp_path / "again.rrd"), "test", None)
     try:

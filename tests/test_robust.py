@@ -290,11 +290,14 @@ def test_one_box_rolled_socket_is_found_by_turning_the_box(roll):
     t = np.array([0.0, 0.0, 330.0]) - R @ AIM_MM
     frame = render(R, t, "led", 4)
     one = dataclasses.replace(frame, rects=Rectangles(frame.rects.upper, None))
-    tr = run(one, Params())
+    # without the pins' blobs (robust/pins.py), which place the pattern from the box at roll 0
+    tr = run(one, Params(dark_pins=0))
     assert tr.ok, tr.reason
     assert "turned" in tr.notes["match"]
-    assert tr.n_points >= 7 and {1, 2} <= set(tr.circles)
-    assert np.linalg.norm(tr.pose.t_mm - t) < 1.5 and rotation_angle_deg(tr.pose.R, R) < 1.0
+    for look in (tr, run(one, Params())):
+        assert look.ok, look.reason
+        assert look.n_points >= 7 and {1, 2} <= set(look.circles)
+        assert np.linalg.norm(look.pose.t_mm - t) < 1.5 and rotation_angle_deg(look.pose.R, R) < 1.0
 
 
 def test_predicted_ellipses_are_where_the_projected_circles_are():

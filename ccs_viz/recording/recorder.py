@@ -144,7 +144,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
     it = iter(items)
     tracker = make_tracker(params)
     prior = None
-    stacker, stack = make_stacker(params), None  # a still socket's crops (ccs_pose.stack)
+    stacker = make_stacker(params)  # a still socket's crops (ccs_pose.stack)
     errors_seen = 0
     try:
         while max_frames is None or stats.frames < max_frames:
@@ -162,8 +162,10 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                 tracker.restore(frame.stored.tracker)  # a clip: the tracker the live run had at its first frame
                 prior = tracker.prior()
             before = tracker.snapshot() if tracker is not None else None
+            stack = stacker.before(seq) if stacker is not None else None
             trace = run_pipeline(frame, params, prior, stack)
-            stack = stacker.after(trace) if stacker is not None else None
+            if stacker is not None:
+                stacker.after(trace, seq)
             state = tracker.update(trace) if tracker is not None else None
             prior = state.prior if state is not None else None
             other = run_pipeline(frame, also) if also is not None else None
@@ -172,7 +174,8 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                            raw=raw, tracker_before=before)
             if writer is not None:
                 if drop:
-                    writer.submit(item)
+                    if not writer.submit(item) and stacker is not None:
+                        stacker.dropped()
                 else:
                     writer.put(item)
             if on_item is not None:
