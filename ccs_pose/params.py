@@ -18,7 +18,8 @@ from typing import Any
 
 METHODS = ("thesis", "robust")
 
-BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0}
+BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0,
+                                       "stack_frames": 1}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -132,6 +133,22 @@ class Params:
     dark_adapt: int = 1
     """Robust: 1 = smooth and scale the crop the edges are measured on by how far its contrast
     stands out of its noise (``darkness.py``; a clean crop is measured as with 0)."""
+    dark_pins: int = 1
+    """Robust: 1 = on a dark crop, place the pin circles (3–9) by their pins' bright blobs where
+    no edge was found (``robust/pins.py``)."""
+    dark_pin_sigmas: float = 5.0
+    """Robust: how many noise σ of the blob filter a pin's peak must stand clear."""
+    dark_pin_max_cnr: float = 2.0
+    """Robust: the crop's contrast-to-noise ratio (``darkness``) under which the pins are looked for."""
+    sleeve_pin_depth_mm: float = 2.5
+    """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax)."""
+    stack_frames: int = 1
+    """Robust, live: average the crop over up to this many frames while the socket stands still
+    and its crop is dim (``stack.py``; 1 = each frame alone, the default: a recording's frames
+    then replay alone too). ``run`` and ``eval`` run every frame alone; live and replay stack."""
+    stack_still_px: float = 1.0
+    """Robust, live: the most the circles may move from where the stack's first frame found them
+    (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
@@ -334,7 +351,7 @@ def _problems(p: Params) -> Iterable[str]:
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
-                 "depth_plane_flange", "track",
+                 "dark_pins", "depth_plane_flange", "track",
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
@@ -362,6 +379,14 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
+    if not 1 <= p.stack_frames <= 64:
+        yield f"stack_frames must be within 1..64, got {p.stack_frames}"
+    if not p.stack_still_px > 0:
+        yield f"stack_still_px must be > 0, got {p.stack_still_px}"
+    if not -20 <= p.sleeve_pin_depth_mm <= 20:
+        yield "sleeve_pin_depth_mm must be within ±20 mm"
+    if not p.dark_pin_sigmas > 0:
+        yield f"dark_pin_sigmas must be > 0, got {p.dark_pin_sigmas}"
     if p.max_rotation_sigma_deg < 0:
         yield f"max_rotation_sigma_deg must be >= 0, got {p.max_rotation_sigma_deg}"
     if p.min_ambiguity_ratio < 1:
