@@ -116,6 +116,7 @@ DIMENSIONS: dict[str, Dimension] = {
     "sleeve_hole_radius": Dimension(0.0, 0.2, ASSUMED + "; deviation of a sleeve hole from the thesis's radius"),
     "dc_bore_depth": Dimension(20.0, 2.0, ASSUMED),
     "dc_pin_tip_depth": Dimension(5.0, 1.0, ASSUMED + "; tips of the DC pins below the face (circles 3, 4)"),
+    "sleeve_pin_tip_depth": Dimension(2.5, 1.0, ASSUMED + "; tips of the pins in sleeves 5–9 below the face"),
     "shroud_depth": Dimension(15.0, 2.0, ASSUMED + "; J1772 shroud bore"),
     "shroud_ring_outer_radius": Dimension(19.0, 0.5, ASSUMED + "; outside of the raised J1772 ring"),
     "dc_boss_margin": Dimension(3.2, 0.5, ASSUMED + "; DC boss face beyond the bores' rims"),
@@ -125,6 +126,7 @@ DIMENSIONS: dict[str, Dimension] = {
 
 RIM_CHAMFER_MM = DIMENSIONS["rim_chamfer"].mm
 PIN_TIP_DEPTH_MM = DIMENSIONS["dc_pin_tip_depth"].mm
+SLEEVE_PIN_TIP_DEPTH_MM = DIMENSIONS["sleeve_pin_tip_depth"].mm
 SHROUD_RING_OUTER_MM = DIMENSIONS["shroud_ring_outer_radius"].mm
 DC_BOSS_MARGIN_MM = DIMENSIONS["dc_boss_margin"].mm
 

@@ -141,7 +141,8 @@ class Params:
     dark_pin_max_cnr: float = 2.0
     """Robust: the crop's contrast-to-noise ratio (``darkness``) under which the pins are looked for."""
     sleeve_pin_depth_mm: float = 2.5
-    """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax)."""
+    """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
+    ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
     stack_frames: int = 1
     """Robust, live: average the crop over up to this many frames while the socket stands still
     and its crop is dim (``stack.py``; 1 = each frame alone, the default: a recording's frames
