@@ -18,7 +18,8 @@ from typing import Any
 
 METHODS = ("thesis", "robust")
 
-BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0}
+BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "shroud_min_support": 0.0,
+                                       "shroud_max_rms_px": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -179,6 +180,14 @@ class Params:
     update) exceeds this on any axis (0 = no check). With depth it stays below this; without
     depth a nearly frontal pattern's tilt is poorly fixed, and the limit trades a few poses
     for far fewer gross failures (``eval --no-depth``)."""
+
+    shroud_min_support: float = 0.4
+    """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
+    graze the sleeves' walls and the ring's latch, so fewer of them keep an edge; the kept
+    ones still fit its rim to a fraction of a pixel (0 = as every circle)."""
+    shroud_max_rms_px: float = 1.0
+    """Robust: ``edge_max_rms_px`` for the shroud: its rim is five times a sleeve's, and its
+    rounded edge is seen at a depth that varies round it (0 = as every circle)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -342,6 +351,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
+    if not 0 <= p.shroud_min_support <= 1 or p.shroud_max_rms_px < 0:
+        yield "shroud_min_support must be in [0, 1] and shroud_max_rms_px >= 0 (0: as every circle)"
     for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",
                  "depth_distance_gate_sigma"):
         if not getattr(p, name) > 0:

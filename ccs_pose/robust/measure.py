@@ -111,30 +111,33 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     tr = look.tr
     with timed(tr, "predict"):
         pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
-    if from_boxes and remeasure(look, pred, list(MODEL)):
+    if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True):
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
-    if missing and len(tr.centre_ids) < 7 and remeasure(look, pred, missing, window=NARROW_WINDOW):
+    if missing and len(tr.centre_ids) < 7 and remeasure(look, pred, missing, window=NARROW_WINDOW,
+                                                                from_pnp=True):
         sol = solve(look) or sol
     return sol
 
 
 def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int | None = None,
-              reach: float = REACH, min_contrast: float | None = None) -> bool:
+              reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
 
     n_rays, min_contrast: the parameters' ``edge_rays``, ``edge_min_contrast`` unless given.
+    from_pnp: pred is a PnP pose's, close enough for the shroud's own gates (``_gates``): from
+    a rougher guess, a shroud on few rays may sit on a sleeve's edge and drag the pose.
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
     ``tr.circles``; what each edge measurement saw goes to ``look.edges``.
     """
     look.scene.edge_image(look.tr)  # made on the first call (its darkness estimate timed on its own)
     with timed(look.tr, "edges"):
-        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast)
+        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp)
 
 
 def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_rays: int | None, reach: float,
-               min_contrast: float | None) -> bool:
+               min_contrast: float | None, from_pnp: bool) -> bool:
     tr, p = look.tr, look.p
     crop = tr.crop
     assert crop is not None and look.edges is not None
@@ -146,7 +149,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
     found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
-                     n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast)
+                     n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp)
     added = False
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     for cid, mres in zip(ids, found):
@@ -156,7 +159,9 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
             continue
         off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
-        ok = off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < p.edge_max_rms_px
+        min_support, max_rms = _gates(cid, p, from_pnp)
+        ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < max_rms
+              and mres.support >= min_support)
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if not ok:
@@ -173,7 +178,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-             p: Params, window: float, n_rays: int, min_contrast: float) -> list:
+             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
@@ -192,8 +197,19 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
         d = pred[cid].axis_px
         if d is not None and float(np.hypot(*d)) > PIN_SIDE_MIN_PX:  # the pin's side shows: keep the rim's far side
             hidden[j] = d / float(np.hypot(*d))
-    return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=p.min_edge_support,
+    # each circle's own support is gated in _remeasure: here the lowest any of them may have
+    min_support = min(_gates(c, p, from_pnp)[0] for c in ids) if ids else p.min_edge_support
+    return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
                            window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+
+
+def _gates(cid: int, p: Params, from_pnp: bool) -> tuple[float, float]:
+    """(least support, largest RMS px) a circle's edge measurement must meet: the shroud's own
+    from a PnP pose (``shroud_min_support``, ``shroud_max_rms_px``; 0 = as every circle's),
+    else every circle's."""
+    if cid == SHROUD and from_pnp:
+        return p.shroud_min_support or p.min_edge_support, p.shroud_max_rms_px or p.edge_max_rms_px
+    return p.min_edge_support, p.edge_max_rms_px
 
 
 def _inside(pred: Prediction, crop: Rect) -> bool:
