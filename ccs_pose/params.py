@@ -19,7 +19,7 @@ from typing import Any
 METHODS = ("thesis", "robust")
 
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "shroud_min_support": 0.0,
-                                       "shroud_max_rms_px": 0.0}
+                                       "large_rim_max_rms_px": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -185,9 +185,10 @@ class Params:
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
     graze the sleeves' walls and the ring's latch, so fewer of them keep an edge; the kept
     ones still fit its rim to a fraction of a pixel (0 = as every circle)."""
-    shroud_max_rms_px: float = 1.0
-    """Robust: ``edge_max_rms_px`` for the shroud: its rim is five times a sleeve's, and its
-    rounded edge is seen at a depth that varies round it (0 = as every circle)."""
+    large_rim_max_rms_px: float = 1.0
+    """Robust: ``edge_max_rms_px`` for the large rims (the DC bores 1, 2 and the shroud 10)
+    re-measured from a PnP pose: a rounded rim three to five times a sleeve's, seen where its
+    chamfer or its wall meets the light, departs from one ellipse by more (0 = as every circle)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -351,8 +352,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
-    if not 0 <= p.shroud_min_support <= 1 or p.shroud_max_rms_px < 0:
-        yield "shroud_min_support must be in [0, 1] and shroud_max_rms_px >= 0 (0: as every circle)"
+    if not 0 <= p.shroud_min_support <= 1 or p.large_rim_max_rms_px < 0:
+        yield "shroud_min_support must be in [0, 1] and large_rim_max_rms_px >= 0 (0: as every circle)"
     for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",
                  "depth_distance_gate_sigma"):
         if not getattr(p, name) > 0:

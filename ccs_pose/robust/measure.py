@@ -37,6 +37,8 @@ SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
 (2 mm around the small holes, 2.5 mm around the medium ones on a CCS1 inlet, merged with the
 shroud's wall) and 0.8 mm for its chamfer are there."""
 SHROUD, SLEEVES = 10, (5, 6, 7, 8, 9)
+LARGE_RIMS = (1, 2, SHROUD)
+"""The rims ``large_rim_max_rms_px`` gates (from a PnP pose)."""
 WINDOW, REACH = 0.2, 0.25
 """Search half-width around the predicted rim, and how far the found centre may lie from the
 predicted one, both as fractions of the predicted minor semi-axis (the usual look)."""
@@ -204,12 +206,13 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
 
 
 def _gates(cid: int, p: Params, from_pnp: bool) -> tuple[float, float]:
-    """(least support, largest RMS px) a circle's edge measurement must meet: the shroud's own
-    from a PnP pose (``shroud_min_support``, ``shroud_max_rms_px``; 0 = as every circle's),
-    else every circle's."""
-    if cid == SHROUD and from_pnp:
-        return p.shroud_min_support or p.min_edge_support, p.shroud_max_rms_px or p.edge_max_rms_px
-    return p.min_edge_support, p.edge_max_rms_px
+    """(least support, largest RMS px) a circle's edge measurement must meet: from a PnP pose the
+    shroud's own support (``shroud_min_support``) and the large rims' RMS (``large_rim_max_rms_px``;
+    0 = as every circle's), else every circle's."""
+    if not from_pnp or cid not in LARGE_RIMS:
+        return p.min_edge_support, p.edge_max_rms_px
+    support = (p.shroud_min_support or p.min_edge_support) if cid == SHROUD else p.min_edge_support
+    return support, p.large_rim_max_rms_px or p.edge_max_rms_px
 
 
 def _inside(pred: Prediction, crop: Rect) -> bool:
