@@ -142,17 +142,19 @@ class Params:
     the face; on the modelled inlet 8 mm behind it, but its offset is fitted, not assumed).
     It reaches twice as far to the sides as the face, so the depth shows the yaw twice as
     well. 0 for an inlet without a flat flange, or one hidden by the car's pocket."""
-    depth_plane_sigma_floor_deg: float = 0.3
+    depth_plane_sigma_floor_deg: float = 0.15
     """Robust: σ added (in quadrature) to the face plane's own σ of its normal, for what the
-    fit cannot see (a face not quite flat, depth biased near the bores' edges)."""
-    depth_noise_cell_px: int = 32
+    fit cannot see (a face not quite flat, depth biased near the bores' edges). The plane
+    fixes the tilt three times better than PnP's eight centres (pitch and yaw RMS about 0.3°
+    against 0.7-1°), so the floor is kept low."""
+    depth_noise_cell_px: int = 24
     """Robust: width (px) over which the depth map's errors are taken as correlated. The face
     plane counts one sample per cell as independent when it weighs its normal against PnP's
     (1 = every pixel independent). The stereo noise alone would make it 16 (a matcher's window
     and the smoothing after it; the simulator's, on an 8 px grid bilinearly upsampled, links
     pixels up to 16 px apart), but the plane also errs where its noise model does not see:
-    depth smoothed across the bores' rims, walls seen at an angle: 32, where the pitch and yaw
-    errors on the simulated tuning sets are smallest and most even."""
+    depth smoothed across the bores' rims, walls seen at an angle: 24 (with the 0.15° floor),
+    where the pitch and yaw errors on the simulated tuning set (tune13) are smallest."""
     depth_plane_sigma_mm: float = 1.0
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused);
     a distance more than three combined σ from PnP's is not fused."""
