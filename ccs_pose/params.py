@@ -19,7 +19,7 @@ from typing import Any
 METHODS = ("thesis", "robust")
 
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "shroud_min_support": 0.0,
-                                       "large_rim_max_rms_px": 0.0}
+                                       "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -192,6 +192,12 @@ class Params:
     re-measured from a PnP pose: a rounded rim three to five times a sleeve's, seen where its
     chamfer or its wall meets the light, departs from one ellipse by more (0 = as every circle)."""
 
+    pnp_sigma_floor_px: float = 0.3
+    """Robust: least σ (px) of a centre credited to PnP's pose where the face plane corrects it
+    (0 = its residuals' alone, floored at 0.05). The centres' residuals show their noise, not
+    what moves them all alike (a chamfer lit from one side, a wall seen inside a rim): PnP's
+    tilt is then off by degrees while its residuals claim tenths, and the fusion would follow it."""
+
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
 
@@ -354,6 +360,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
+    if not 0 <= p.pnp_sigma_floor_px <= 5:
+        yield f"pnp_sigma_floor_px must be within 0..5, got {p.pnp_sigma_floor_px}"
     if not 0 <= p.shroud_min_support <= 1 or p.large_rim_max_rms_px < 0:
         yield "shroud_min_support must be in [0, 1] and large_rim_max_rms_px >= 0 (0: as every circle)"
     for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",

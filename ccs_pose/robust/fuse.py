@@ -9,6 +9,7 @@ import numpy as np
 
 from ..geometry import R_from_rvec, rotation_angle_deg
 from ..plane import fit_face_plane, tilt_sigma, update_with_plane
+from ..pose import pose_covariance
 from ..rim_depth import correct_distance
 from .state import Look, PlaneFusion
 
@@ -17,7 +18,8 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
                     cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PnP's pose updated with the depth map's face plane (``plane.update_with_plane``).
 
-    Returns (rvec, tvec, covariance after the update); PnP's own when the face has too little depth.
+    PnP's covariance is floored at ``pnp_sigma_floor_px`` per centre first. Returns (rvec, tvec,
+    covariance after the update); PnP's own when the face has too little depth.
     """
     tr, frame, p = look.tr, look.frame, look.p
     plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
@@ -26,6 +28,9 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
         look.no_plane = "too few valid depth samples on the face"
         return rvec, tvec, cov
     tr.depth_samples = plane.samples
+    if p.pnp_sigma_floor_px > 0:  # PnP as much as its centres' shared errors let it be trusted
+        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec,
+                              sigma_floor_px=p.pnp_sigma_floor_px)
     s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
     R = R_from_rvec(rvec)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
