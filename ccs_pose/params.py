@@ -19,7 +19,8 @@ from typing import Any
 METHODS = ("thesis", "robust")
 
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "shroud_min_support": 0.0,
-                                       "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0}
+                                       "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
+                                       "rim_depth_prior_sigma_mm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -198,6 +199,13 @@ class Params:
     what moves them all alike (a chamfer lit from one side, a wall seen inside a rim): PnP's
     tilt is then off by degrees while its residuals claim tenths, and the fusion would follow it."""
 
+    rim_depth_prior_sigma_mm: float = 1.0
+    """Robust: how far (σ, mm) the rims' edge depth may lie from ``rim_depth_mm`` before the
+    frame's depth shows it: each frame's estimate is weighed against it by its own σ
+    (``rim_depth.shrunk``; 0 = the estimate alone). Wide: the edge's depth on real inlets is
+    not known (chamfers of 0-2 mm; an independent renderer's edges sat 1.6 mm off ours), and
+    an edge that far off keeps over 90 % of its estimate at a typical frame's σ of 0.3 mm."""
+
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
 
@@ -360,6 +368,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
+    if p.rim_depth_prior_sigma_mm < 0:
+        yield f"rim_depth_prior_sigma_mm must be >= 0, got {p.rim_depth_prior_sigma_mm}"
     if not 0 <= p.pnp_sigma_floor_px <= 5:
         yield f"pnp_sigma_floor_px must be within 0..5, got {p.pnp_sigma_floor_px}"
     if not 0 <= p.shroud_min_support <= 1 or p.large_rim_max_rms_px < 0:

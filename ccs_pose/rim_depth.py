@@ -26,7 +26,7 @@ unchanged, as it does in the face plane's fusion. Without depth the rims stay at
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -152,21 +152,32 @@ def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
 
 
 def correct_distance(object_points: np.ndarray | None, depth: np.ndarray, intr: Intrinsics, R: np.ndarray,
-                     t: np.ndarray, rim_rows: np.ndarray | None = None,
-                     smoothing_px: float = 2.0) -> tuple[np.ndarray, RimDepth | None]:
+                     t: np.ndarray, rim_rows: np.ndarray | None = None, smoothing_px: float = 2.0,
+                     prior_sigma_mm: float = 0.0) -> tuple[np.ndarray, RimDepth | None]:
     """The pose's translation with the rims' edge depth found on this frame's depth map, and the estimate.
 
     Deepens the rims' object points by it (``rim_rows`` marks them; not the pins'), so the
     reprojection reported stays the one of the pose. Returns ``t`` unchanged when there is no
-    estimate (None) or it is not used (``RimDepth.used``).
+    estimate (None) or it is not used (``RimDepth.used``). prior_sigma_mm > 0: the estimate is
+    weighed against the assumed depth (``shrunk``) by its own σ and this one.
     """
     rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px)
     if rim is None or not rim.used:
         return t, rim
+    if prior_sigma_mm > 0:
+        rim = shrunk(rim, prior_sigma_mm)
     if object_points is not None and len(object_points):
         rows = np.ones(len(object_points), bool) if rim_rows is None else rim_rows
         object_points[rows, 2] += rim.mm
     return shift_to_face(R, np.asarray(t, np.float64).reshape(3), rim).reshape(np.shape(t)), rim
+
+
+def shrunk(rim: RimDepth, prior_sigma_mm: float) -> RimDepth:
+    """The estimate weighed against the rims' assumed depth (offset 0, σ ``prior_sigma_mm``): a far
+    socket's ring top is a few noisy pixels wide, and its estimate alone moved the distance by
+    its noise; a near one's, well measured, keeps nearly all of its own."""
+    w = prior_sigma_mm**2 / (prior_sigma_mm**2 + float(rim.sigma_mm) ** 2)
+    return replace(rim, mm=rim.mm * w)
 
 
 DISAGREEMENT_SHARE = 0.01

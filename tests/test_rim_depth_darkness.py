@@ -74,3 +74,16 @@ def test_the_shift_undoes_an_edge_depth_on_a_tilted_off_axis_view():
     est = rim_depth.face_offset(_face_depth(t, rot), INTR, rot, behind)
     assert est.used
     assert np.linalg.norm(rim_depth.shift_to_face(rot, behind, est) - t) < 0.03
+
+
+def test_a_noisy_rim_depth_estimate_is_weighed_against_the_assumed_depth_a_clear_one_is_kept():
+    """The rims' edge depth from a far socket's ring top (few samples, a noisy face) moves the
+    pose by less than its noise; an edge 1.6 mm off the assumed depth (another make's chamfer),
+    measured as a typical frame measures it, keeps all but a tenth of a millimetre of it."""
+    from ccs_pose.rim_depth import RimDepth, shrunk
+
+    clear = RimDepth(mm=1.6, samples=250, spread_mm=1.7)  # σ about 0.3 mm
+    noisy = RimDepth(mm=1.6, samples=90, spread_mm=6.0)  # σ about 1.8 mm
+    assert abs(shrunk(clear, 1.0).mm - 1.6) < 0.2
+    assert shrunk(noisy, 1.0).mm < 0.5 * 1.6
+    assert shrunk(clear, 1.0).samples == clear.samples

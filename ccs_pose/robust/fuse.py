@@ -57,6 +57,7 @@ def with_rim_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray
     # the rims' rows: at the rims' depth (np.isclose's test written out: it costs ten times more)
     rims = np.abs(tr.object_points[:, 2] - p.rim_depth_mm) <= 1e-8 + 1e-5 * abs(p.rim_depth_mm)
     tvec, look.rim_depth = correct_distance(tr.object_points, look.frame.depth_mm, look.frame.intrinsics,
-                                            R_from_rvec(rvec), tvec, rims, p.depth_smoothing_px)
+                                            R_from_rvec(rvec), tvec, rims, p.depth_smoothing_px,
+                                            p.rim_depth_prior_sigma_mm)
     look.rim_depth_tried = True
     return tvec
