@@ -156,9 +156,11 @@ class Params:
     pixels up to 16 px apart), but the plane also errs where its noise model does not see:
     depth smoothed across the bores' rims, walls seen at an angle: 24 (with the 0.15° floor),
     where the pitch and yaw errors on the simulated tuning set (tune13) are smallest."""
-    depth_plane_sigma_mm: float = 1.0
+    depth_plane_sigma_mm: float = 0.5
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused);
-    a distance more than three combined σ from PnP's is not fused."""
+    a distance more than three combined σ from PnP's is not fused. 0.5 where the 3-D position
+    errors on the tuning sets (tune13; seed 7's chamfers 0 and 2) are smallest: the plane
+    averages hundreds of depth samples, PnP's distance rests on the pattern's 50 mm scale."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
