@@ -378,3 +378,26 @@ def test_on_lit_frames_the_shroud_and_the_dc_bores_are_found_from_the_pose():
         found["now"] += len(tr.circles)
         found["before"] += len(run(frame, before).circles)
     assert found["now"] >= 16 * 10 - 2 and found["before"] <= found["now"] - 4, found
+
+
+def test_lit_poses_at_300_to_450_mm_keep_position_rms_within_0_6_mm_and_rotation_within_0_65_deg():
+    """The accuracy a user is promised on lit frames (daylight, LED; four inlet families, ±10°,
+    300–450 mm, where stereo depth is poorest): every frame gives a pose from six centres or more,
+    3-D position RMS within 0.6 mm and orientation RMS within 0.65° (the face plane decides the
+    tilt, PnP's centres the roll, both the distance)."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.trajectory import AIM_MM
+    from ccs_pose.sim.variants import draw_variant
+
+    rng = np.random.default_rng(23)
+    pos, rot = [], []
+    for i in range(48):
+        family, condition = ("chamfer1", "chamfer2", "default", "housing")[i % 4], ("daylight", "led")[i % 2]
+        R = rotation_from_euler_deg(*rng.uniform(-10.0, 10.0, 3))
+        t = np.array([0.0, 0.0, rng.uniform(300.0, 450.0)]) - R @ AIM_MM
+        frame = render(R, t, condition, [23, i], variant=draw_variant(family, np.random.default_rng([23, i]), True))
+        tr = run(frame, Params())
+        assert tr.ok and tr.n_points >= 6, (i, tr.reason)
+        pos.append(np.linalg.norm(tr.pose.t_mm - frame.truth.t_mm))
+        rot.append(rotation_angle_deg(tr.pose.R, frame.truth.R))
+    assert np.sqrt(np.mean(np.square(pos))) < 0.6 and np.sqrt(np.mean(np.square(rot))) < 0.65, (pos, rot)
