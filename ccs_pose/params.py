@@ -20,7 +20,7 @@ METHODS = ("thesis", "robust")
 
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "shroud_min_support": 0.0,
                                        "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
-                                       "rim_depth_prior_sigma_mm": 0.0}
+                                       "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -208,6 +208,11 @@ class Params:
     not known (chamfers of 0-2 mm; an independent renderer's edges sat 1.6 mm off ours), and
     an edge that far off keeps over 90 % of its estimate at a typical frame's σ of 0.3 mm."""
 
+    sleeve_min_support: float = 0.5
+    """Robust: ``min_edge_support`` for the sleeves (5-9) re-measured from a PnP pose on a crop
+    that is not dark: a glare spot or the pin standing in the hole takes some of a 3-5 mm rim's
+    rays, and the pose already says where the rest must be (0 = as every circle)."""
+
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
 
@@ -374,6 +379,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"rim_depth_prior_sigma_mm must be >= 0, got {p.rim_depth_prior_sigma_mm}"
     if not 0 <= p.pnp_sigma_floor_px <= 5:
         yield f"pnp_sigma_floor_px must be within 0..5, got {p.pnp_sigma_floor_px}"
+    if not 0 <= p.sleeve_min_support <= 1:
+        yield f"sleeve_min_support must be in [0, 1], got {p.sleeve_min_support}"
     if not 0 <= p.shroud_min_support <= 1 or p.large_rim_max_rms_px < 0:
         yield "shroud_min_support must be in [0, 1] and large_rim_max_rms_px >= 0 (0: as every circle)"
     for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",

@@ -154,6 +154,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
                      n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp)
     added = False
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
+    dark = look.scene.darkness is not None and look.scene.darkness.dark
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid].ellipse
         if mres is None:
@@ -161,7 +162,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
             continue
         off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
-        min_support, max_rms = _gates(cid, p, from_pnp)
+        min_support, max_rms = _gates(cid, p, from_pnp, dark)
         ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < max_rms
               and mres.support >= min_support)
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
@@ -200,15 +201,18 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
         if d is not None and float(np.hypot(*d)) > PIN_SIDE_MIN_PX:  # the pin's side shows: keep the rim's far side
             hidden[j] = d / float(np.hypot(*d))
     # each circle's own support is gated in _remeasure: here the lowest any of them may have
-    min_support = min(_gates(c, p, from_pnp)[0] for c in ids) if ids else p.min_edge_support
+    min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
     return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
                            window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
 
 
-def _gates(cid: int, p: Params, from_pnp: bool) -> tuple[float, float]:
+def _gates(cid: int, p: Params, from_pnp: bool, dark: bool) -> tuple[float, float]:
     """(least support, largest RMS px) a circle's edge measurement must meet: from a PnP pose the
-    shroud's own support (``shroud_min_support``) and the large rims' RMS (``large_rim_max_rms_px``;
-    0 = as every circle's), else every circle's."""
+    shroud's own support (``shroud_min_support``), the sleeves' on a crop that is not dark
+    (``sleeve_min_support``) and the large rims' RMS (``large_rim_max_rms_px``; 0 = as every
+    circle's), else every circle's. (The lowest any may have: ``dark`` False.)"""
+    if from_pnp and cid in SLEEVES and not dark:
+        return p.sleeve_min_support or p.min_edge_support, p.edge_max_rms_px
     if not from_pnp or cid not in LARGE_RIMS:
         return p.min_edge_support, p.edge_max_rms_px
     support = (p.shroud_min_support or p.min_edge_support) if cid == SHROUD else p.min_edge_support
