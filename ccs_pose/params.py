@@ -19,7 +19,9 @@ from typing import Any
 METHODS = ("thesis", "robust")
 
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0,
-                                       "stack_frames": 1}
+                                       "stack_frames": 1, "shroud_min_support": 0.0,
+                                       "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
+                                       "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -159,20 +161,24 @@ class Params:
     the face; on the modelled inlet 8 mm behind it, but its offset is fitted, not assumed).
     It reaches twice as far to the sides as the face, so the depth shows the yaw twice as
     well. 0 for an inlet without a flat flange, or one hidden by the car's pocket."""
-    depth_plane_sigma_floor_deg: float = 0.3
+    depth_plane_sigma_floor_deg: float = 0.15
     """Robust: σ added (in quadrature) to the face plane's own σ of its normal, for what the
-    fit cannot see (a face not quite flat, depth biased near the bores' edges)."""
-    depth_noise_cell_px: int = 32
+    fit cannot see (a face not quite flat, depth biased near the bores' edges). The plane
+    fixes the tilt three times better than PnP's eight centres (pitch and yaw RMS about 0.3°
+    against 0.7-1°), so the floor is kept low."""
+    depth_noise_cell_px: int = 24
     """Robust: width (px) over which the depth map's errors are taken as correlated. The face
     plane counts one sample per cell as independent when it weighs its normal against PnP's
     (1 = every pixel independent). The stereo noise alone would make it 16 (a matcher's window
     and the smoothing after it; the simulator's, on an 8 px grid bilinearly upsampled, links
     pixels up to 16 px apart), but the plane also errs where its noise model does not see:
-    depth smoothed across the bores' rims, walls seen at an angle: 32, where the pitch and yaw
-    errors on the simulated tuning sets are smallest and most even."""
-    depth_plane_sigma_mm: float = 1.0
+    depth smoothed across the bores' rims, walls seen at an angle: 24 (with the 0.15° floor),
+    where the pitch and yaw errors on the simulated tuning set (tune13) are smallest."""
+    depth_plane_sigma_mm: float = 0.5
     """Robust: σ credited to the face plane's distance, to fuse it with PnP's (0 = not fused);
-    a distance more than three combined σ from PnP's is not fused."""
+    a distance more than three combined σ from PnP's is not fused. 0.5 where the 3-D position
+    errors on the tuning sets (tune13; seed 7's chamfers 0 and 2) are smallest: the plane
+    averages hundreds of depth samples, PnP's distance rests on the pattern's 50 mm scale."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -197,6 +203,33 @@ class Params:
     update) exceeds this on any axis (0 = no check). With depth it stays below this; without
     depth a nearly frontal pattern's tilt is poorly fixed, and the limit trades a few poses
     for far fewer gross failures (``eval --no-depth``)."""
+
+    shroud_min_support: float = 0.4
+    """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
+    graze the sleeves' walls and the ring's latch, so fewer of them keep an edge; the kept
+    ones still fit its rim to a fraction of a pixel (0 = as every circle)."""
+    large_rim_max_rms_px: float = 1.0
+    """Robust: ``edge_max_rms_px`` for the large rims (the DC bores 1, 2 and the shroud 10)
+    re-measured from a PnP pose: a rounded rim three to five times a sleeve's, seen where its
+    chamfer or its wall meets the light, departs from one ellipse by more (0 = as every circle)."""
+
+    pnp_sigma_floor_px: float = 0.3
+    """Robust: least σ (px) of a centre credited to PnP's pose where the face plane corrects it
+    (0 = its residuals' alone, floored at 0.05). The centres' residuals show their noise, not
+    what moves them all alike (a chamfer lit from one side, a wall seen inside a rim): PnP's
+    tilt is then off by degrees while its residuals claim tenths, and the fusion would follow it."""
+
+    rim_depth_prior_sigma_mm: float = 1.0
+    """Robust: how far (σ, mm) the rims' edge depth may lie from ``rim_depth_mm`` before the
+    frame's depth shows it: each frame's estimate is weighed against it by its own σ
+    (``rim_depth.shrunk``; 0 = the estimate alone). Wide: the edge's depth on real inlets is
+    not known (chamfers of 0-2 mm; an independent renderer's edges sat 1.6 mm off ours), and
+    an edge that far off keeps over 90 % of its estimate at a typical frame's σ of 0.3 mm."""
+
+    sleeve_min_support: float = 0.5
+    """Robust: ``min_edge_support`` for the sleeves (5-9) re-measured from a PnP pose on a crop
+    that is not dark: a glare spot or the pin standing in the hole takes some of a 3-5 mm rim's
+    rays, and the pose already says where the rest must be (0 = as every circle)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -360,6 +393,14 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
+    if p.rim_depth_prior_sigma_mm < 0:
+        yield f"rim_depth_prior_sigma_mm must be >= 0, got {p.rim_depth_prior_sigma_mm}"
+    if not 0 <= p.pnp_sigma_floor_px <= 5:
+        yield f"pnp_sigma_floor_px must be within 0..5, got {p.pnp_sigma_floor_px}"
+    if not 0 <= p.sleeve_min_support <= 1:
+        yield f"sleeve_min_support must be in [0, 1], got {p.sleeve_min_support}"
+    if not 0 <= p.shroud_min_support <= 1 or p.large_rim_max_rms_px < 0:
+        yield "shroud_min_support must be in [0, 1] and large_rim_max_rms_px >= 0 (0: as every circle)"
     for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",
                  "depth_distance_gate_sigma"):
         if not getattr(p, name) > 0:
