@@ -93,6 +93,8 @@ class Recording:
     skipped: list[str] = field(default_factory=list)
     """Frames whose recorded values could not be rebuilt into a Frame, each with its reason."""
     _readable: Path | None = None
+    _results_text: dict[int, str] | None = field(default=None, repr=False)
+    """The results text by frame, kept by the last ``frames()`` pass that reached the end."""
     _tmpdir: str | None = field(default=None, repr=False)
 
     @property
@@ -120,23 +122,46 @@ class Recording:
                 if isinstance(v, (str, int, float)) and not isinstance(v, bool) and len(str(v)) <= _RUNTIME_VALUE}
 
     def frames(self) -> Iterator[RecordedFrame]:
-        """Every complete frame, in ``frame`` order.
+        """Every complete frame, in ``frame`` order, rebuilt ahead of the caller on a thread.
+
+        One pass over the file (``_frames_pass``) reads the raw rows, the dropped frames and
+        the logged results together (``results()`` then reads nothing); the PNG and zlib
+        decoding of the next frames, which release the GIL, run while the caller's pipeline
+        works on this one (``ccs_viz.reading.prefetch``).
+        """
+        from .prefetch import prefetched
+
+        return prefetched(self._frames_pass())
+
+    def _frames_pass(self) -> Iterator[RecordedFrame]:
+        """``frames()`` in the caller's thread.
 
         A frame's image and its ``raw/frame`` row can reach the file in different chunks
         (a frame without depth is small and waits in Rerun's batcher), so complete frames
         are held until the frames before them are out; the writer numbers frames 0, 1, 2 ...
+        A frame the live loop ran but did not log is named in a ``raw/dropped`` row at the
+        next logged frame: no gap to wait at from then on.
         """
         pending: dict[int, dict[str, Any]] = {}
         ready: dict[int, dict[str, Any]] = {}
+        results: dict[int, str] = {}
+        dropped: set[int] = set()
         self.incomplete = 0
         self.skipped = []
+        self._results_text = None
         next_seq = 0
-        dropped = self.dropped()  # frames the live loop ran but did not log: no gap to wait at
-        for path, seq, value in self._rows(["/" + p for p in _RAW]):
-            got = pending.setdefault(seq, {})
-            got[path] = value
-            if all(p in got for p in _RAW):
-                ready[seq] = pending.pop(seq)
+        content = ["/" + p for p in (*_RAW, paths.RAW_DROPPED, paths.RESULT)]
+        for path, seq, value in self._rows(content):
+            if path == paths.RESULT:
+                results[seq] = value
+                continue
+            if path == paths.RAW_DROPPED:
+                dropped.update(int(s) for s in value)
+            else:
+                got = pending.setdefault(seq, {})
+                got[path] = value
+                if all(p in got for p in _RAW):
+                    ready[seq] = pending.pop(seq)
             if len(ready) > _HELD_FRAMES:  # a frame lost mid-file: do not hold the rest of the file in memory
                 next_seq = min(ready)
             while next_seq in ready or next_seq in dropped:
@@ -148,6 +173,7 @@ class Recording:
         for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
             yield from self._rebuilt(seq, ready.pop(seq))
         self.incomplete = len(pending)
+        self._results_text = results
 
     def _rebuilt(self, seq: int, got: dict[str, Any]) -> Iterator[RecordedFrame]:
         """The frame, or nothing (its reason in ``skipped``) when its recorded values do not make one."""
@@ -177,9 +203,12 @@ class Recording:
         raise UserError(f"{self.path}: no raw inputs to replay (no frame was recorded)")
 
     def results(self) -> dict[int, dict[str, Any]]:
-        """The logged ``Trace.to_result()`` of every frame, by ``frame`` sequence."""
+        """The logged ``Trace.to_result()`` of every frame, by ``frame`` sequence (kept by a
+        finished ``frames()`` pass, else read)."""
         out: dict[int, dict[str, Any]] = {}
-        for _, seq, text in self._rows(["/" + paths.RESULT]):
+        rows = (((paths.RESULT, seq, text) for seq, text in self._results_text.items())
+                if self._results_text is not None else self._rows(["/" + paths.RESULT]))
+        for _, seq, text in rows:
             try:
                 out[seq] = json.loads(text)
             except json.JSONDecodeError:
