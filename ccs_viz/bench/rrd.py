@@ -6,8 +6,10 @@ logged as ``ccs-viz live --save`` logs it (the same ``record`` loop):
 
 * bytes per frame of the recording (format 3), against ``--raw full`` in the same run;
 * where a frame's bytes go (decoded size per entity);
-* replay frames per second without a viewer: reading and rebuilding the frames with the
-  pipeline (no logging), and the same logged to a new file; median of ``--repeats``;
+* replay frames per second without a viewer (``_REPLAY_CHILD``: what ``ccs-viz replay S.rrd
+  --compare`` does, with no output and with ``-o``), in fresh processes: the file opened for the
+  first time and again, and ``--baseline``'s older code on the same files, interleaved; against
+  the pipeline alone on the same frames in memory (the replay's ceiling); median of ``--repeats``;
 * a clip of the last 60 frames (the closest, largest ones): its size, and its replay (a clip
   holds chunks of many frames, a live file a chunk per entity and frame: reading differs);
 * the whole image as context: JPEG (``rr.EncodedImage``) against H.264 (``rr.VideoStream``,
@@ -34,7 +36,10 @@ import click
               help="Frames of the simulated dataset played with the folder source.")
 @click.option("--repeats", type=click.IntRange(min=1), default=3, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
-def bench_rrd(frames: int, dataset_frames: int, repeats: int, seed: int) -> None:
+@click.option("--baseline", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="A tree of older ccs-viz code (e.g. `git worktree add --detach DIR main`) whose replay "
+                   "is timed in the same run, interleaved, on the same files.")
+def bench_rrd(frames: int, dataset_frames: int, repeats: int, seed: int, baseline: Path | None) -> None:
     """Recording bytes per frame (sim approach, live folder), replay frames/s, a 60-frame clip, JPEG vs H.264."""
     from ccs_pose import Params
     from ccs_pose.sim import SimSource
@@ -54,15 +59,15 @@ def bench_rrd(frames: int, dataset_frames: int, repeats: int, seed: int) -> None
                    f"--raw full: {_mb(full)} a frame (first 10 frames)")
         _breakdown(tmpd / "region.rrd", frames)
         _pipeline_alone(sim, params, repeats)
-        _replays(tmpd / "region.rrd", params, repeats)
+        _replays(tmpd / "region.rrd", repeats, baseline)
         clip_mb = _clip(tmpd / "region.rrd", tmpd / "clip.rrd")
         click.echo(f"  clip of the last 60 frames: {clip_mb:.1f} MB (its rows in chunks of many frames):")
-        _replays(tmpd / "clip.rrd", params, repeats)
+        _replays(tmpd / "clip.rrd", repeats, baseline, logged=False)
         folder = _dataset(tmpd / "dataset", dataset_frames, seed)
         click.echo(f"live folder on a simulated dataset ({dataset_frames} frames, 200–450 mm, ±15°, 4 lightings):")
         ds = _record(tmpd / "folder.rrd", folder, params, "region")
         click.echo(f"  .rrd: {_mb(ds)} a frame ({(tmpd / 'folder.rrd').stat().st_size / 1e6:.1f} MB)")
-        _replays(tmpd / "folder.rrd", params, 1)
+        _replays(tmpd / "folder.rrd", repeats, baseline, logged=False)
     _context(sim[: min(60, frames)])
 
 
@@ -103,38 +108,79 @@ def _breakdown(path: Path, n: int) -> None:
     click.echo(f"  decoded KB a frame: {top}; all {sum(sizes.values()) / n / 1e3:.0f}; {chunks} chunks")
 
 
-def _replays(path: Path, params: Any, repeats: int) -> None:
-    """Replay frames/s: read + pipeline (nothing logged), and logged to a new file; all must agree."""
-    from ..reading.rrd import open_recording
-    from ..recording.recorder import record_recording
-    from ..recording.sinks import SinkOptions, open_session
-    from ..reports.diff import diff_runs
+_REPLAY_CHILD = r"""
+import json, sys, time
+from pathlib import Path
+from ccs_viz.reading.rrd import open_recording
+from ccs_viz.recording.recorder import record_recording
+from ccs_viz.recording.sinks import SinkOptions, open_session
+from ccs_viz.reports.diff import diff_runs
+from ccs_viz.threads import set_opencv_threads
+import cv2, rerun  # noqa: F401 - imported before the clock starts, as the CLI has by then
 
-    bare, logged, read = [], [], []
+set_opencv_threads()
+path, out = Path(sys.argv[1]), sys.argv[2]
+t0 = time.perf_counter()
+session = open_session(SinkOptions(save=Path(out)), "bench replay", None) if out else None
+try:
+    with open_recording(path) as rec:
+        rec.require_frames()
+        stats = record_recording(rec, None if session is None else session.rec, rec.params)
+        recorded = rec.results()
+finally:
+    if session is not None:
+        session.close()
+seconds = time.perf_counter() - t0
+diffs = diff_runs({s: r for s, r in recorded.items() if s in stats.results}, stats.results)
+print(json.dumps({"frames": stats.frames, "seconds": seconds, "agree": all(d.agree for d in diffs) and len(diffs) > 0}))
+"""
+"""A replay as ``ccs-viz replay S.rrd [-o out.rrd] --compare`` does it, timed from opening the
+file to the last frame replayed and the recorded results read (the vet, every read, the
+pipeline, the output file closed); the process's start-up and imports are not counted. Only
+the API both this tree and an older one have, so ``--baseline TREE`` times the same code there."""
+
+
+def _replays(path: Path, repeats: int, baseline: Path | None, logged: bool = True) -> None:
+    """Replay frames/s of ``path``, median of ``repeats`` fresh processes each, interleaved:
+    this tree opening the file for the first time (its vet in a child) and again (the vet's
+    verdict remembered, ``rrd_vet``), and ``baseline``'s code; with no output and with ``-o``."""
+    import os
+
+    kinds = [("first open", "first"), ("opened again", "again")] + ([("baseline", "base")] if baseline else [])
+    outs = [("no output", "")] + ([("-o file", str(path.with_suffix(".replay.rrd")))] if logged else [])
+    cache = Path(tempfile.mkdtemp(prefix="vet-again-", dir=path.parent))
+    fps: dict[tuple[str, str], list[float]] = {}
     agree = True
     for _ in range(repeats):
-        with open_recording(path) as rec:
-            t0 = time.perf_counter()
-            n = sum(1 for _ in rec.frames())
-            read.append(n / (time.perf_counter() - t0))
-        with open_recording(path) as rec:
-            t0 = time.perf_counter()
-            stats = record_recording(rec, None, params)
-            bare.append(stats.frames / (time.perf_counter() - t0))
-            recorded = rec.results()
-        agree &= all(d.agree for d in diff_runs(recorded, stats.results))
-        out = path.with_suffix(".replay.rrd")
-        s = open_session(SinkOptions(save=out), "bench replay", None)
-        try:
-            with open_recording(path) as rec:
-                t0 = time.perf_counter()
-                stats = record_recording(rec, s.rec, params)
-        finally:
-            s.close()
-        logged.append(stats.frames / (time.perf_counter() - t0))
-    click.echo(f"  replay without a viewer: {statistics.median(bare):.0f} frames/s (read + pipeline; reading alone "
-               f"{statistics.median(read):.0f}/s), {statistics.median(logged):.0f} frames/s logged to a file; "
-               f"median of {repeats}; {'all frames agree' if agree else 'FRAMES DIFFER'}")
+        for _, kind in kinds:
+            for _, out in outs:
+                fresh = cache if kind == "again" else tempfile.mkdtemp(prefix="vet-first-", dir=path.parent)
+                env = {**os.environ, "CCS_VIZ_CACHE_DIR": str(fresh)}
+                if kind == "base":
+                    env["PYTHONPATH"] = str(baseline)
+                if kind == "again" and not any(cache.rglob("*")):
+                    _child_replay(path, "", env)  # the verdict remembered before the timed runs
+                got = _child_replay(path, out, env)
+                agree &= got["agree"]
+                fps.setdefault((kind, out), []).append(got["frames"] / got["seconds"])
+    for label, kind in kinds:
+        cells = "; ".join(f"{olabel} {statistics.median(fps[(kind, out)]):.0f}" for olabel, out in outs)
+        click.echo(f"    replay frames/s, {label}{' (' + str(baseline) + ')' if kind == 'base' else ''}: {cells}")
+    click.echo(f"    (median of {repeats} processes each, from opening the file to the results compared; "
+               f"{'every replay agrees with the recording' if agree else 'REPLAYS DIFFER FROM THE RECORDING'})")
+
+
+def _child_replay(path: Path, out: str, env: dict[str, str]) -> dict[str, Any]:
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", _REPLAY_CHILD, str(path), out], env=env,
+                          capture_output=True, text=True)
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode != 0 or not lines:
+        raise click.ClickException(f"replay of {path} failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")
+    return json.loads(lines[-1])
 
 
 def _pipeline_alone(frames: list[Any], params: Any, repeats: int) -> None:

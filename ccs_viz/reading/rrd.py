@@ -50,9 +50,7 @@ from ..rerun_internals import (
     MessageHeaders,
     complete_prefix,
     is_panic,
-    is_rerun_column,
     is_rrd,
-    property_entity,
 )
 
 _BAD_VALUE = (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError, RecursionError)
@@ -279,7 +277,8 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
 
     # Rerun's reader aborts on some damage; $CCS_VIZ_RRD_VET=0 only for `bench fuzz rrd`, which
     # fuzzes the reading below and counts each abort
-    safe = vet(path) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
+    vetted = vet(path) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
+    safe = None if vetted is None else vetted.safe
     if safe is not None:
         if safe <= STREAM_HEADER:
             raise UserError(f"{path}: damaged beyond recovery (Rerun's reader crashes on its first message)")
@@ -312,8 +311,12 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
     if not any(s.application_id == paths.APPLICATION_ID for s in stores):
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (application {stores[0].application_id!r})")
-    rec.properties = _properties(reader)
-    if rec.truncated_at is None and not _has_footer(reader) and not rec.properties.get("closed"):
+    footer = _has_footer(reader)
+    # the vetting child read the properties from these very bytes on its way; a file with Rerun's
+    # footer is read through its manifest (its chunks in another order), so read as before
+    said = None if vetted is None or footer else vetted.properties
+    rec.properties = dict(said) if said is not None else _properties(reader)
+    if rec.truncated_at is None and not footer and not rec.properties.get("closed"):
         rec.truncated_at = path.stat().st_size  # cut between two messages: whole messages, no end
     if rec.properties.get("marker") != paths.MARKER:
         rec.close()
@@ -399,22 +402,13 @@ def _try_reader(path: Path) -> Any | None:
 
 
 def _properties(reader: Any) -> dict[str, Any]:
-    """The ``ccs_viz`` recording property's values (strings and numbers)."""
+    """The ``ccs_viz`` recording property's values (strings and numbers), and ``closed``."""
+    from .rrd_vet import PROPERTY_ENTITIES, read_property
+
     out: dict[str, Any] = {}
-    entity = property_entity(paths.PROPERTY)
-    end = property_entity(paths.END_PROPERTY)
     try:
-        for chunk in _chunks(reader).filter(content=[entity, end]):
-            if chunk.entity_path == end:
-                out["closed"] = True  # the session closed its file (see ``paths.END_PROPERTY``)
-                continue
-            rb = chunk.to_record_batch()
-            for name in rb.schema.names:
-                if is_rerun_column(name):
-                    continue
-                cell = rb.column(name)[rb.num_rows - 1].as_py()
-                if cell:
-                    out[name] = cell[0]
+        for chunk in _chunks(reader).filter(content=list(PROPERTY_ENTITIES)):
+            read_property(chunk.entity_path, chunk.to_record_batch, out)
     except Exception:  # noqa: BLE001 - a damaged message further on: the properties before it stand
         pass  # (reading the frames stops at the same message and says so)
     except BaseException as e:

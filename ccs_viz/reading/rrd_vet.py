@@ -8,57 +8,191 @@ fuzz rrd``) kills the reading process with SIGABRT, which no ``except`` can catc
 line per chunk. When the child dies or finds a chunk Arrow calls invalid, the file is cut
 before that chunk (its message in the file's framing), the prefix is vetted in turn, and the
 caller reads only that prefix: every frame before the damage still replays, nothing after it
-is decoded here. About 0.1-0.5 s of a child's start-up per recording opened.
+is decoded here. About 1 s (mostly the child's start-up: Rerun's import) per recording opened.
+
+A verdict "safe to read whole" depends on nothing but the file's bytes and the Rerun that
+reads them, so it is remembered (``remembered``): a file opened again (a folder of bug-report
+recordings replayed after every change to the pipeline) is hashed, 0.07 s for 32 MB, not
+read by a child. A damaged file's verdict is never remembered; it is worked out each time.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import subprocess
 import sys
 import tempfile
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from ..rerun_internals import ARROW_MSG, MESSAGE_HEADER, STREAM_HEADER, MessageHeaders, complete_prefix
+from ..recording import paths
+from ..rerun_internals import (
+    ARROW_MSG,
+    MESSAGE_HEADER,
+    STREAM_HEADER,
+    MessageHeaders,
+    complete_prefix,
+    is_rerun_column,
+    property_entity,
+)
 
 TIMEOUT_S = 120.0
 """Longest a child may read one recording: 700 MB read in about 3 s."""
 
 
-def vet(path: Path) -> int | None:
-    """None when the whole file is safe to read here; else the length of its longest safe prefix (0: none)."""
-    bad = _child(path)
+VERDICTS_KEPT = 2000
+"""Remembered verdicts at most (empty files named by a hash); past it the oldest half goes."""
+
+_VET_VERSION = "1"
+"""Part of every remembered verdict's key: raise it when what the child checks changes."""
+
+
+@dataclass(frozen=True)
+class Vetted:
+    """What vetting found: ``safe`` None when the whole file is safe to read here, else the length
+    of its longest safe prefix (0: none); ``properties``: the recording properties the child read
+    on its way (``read_property``) from what the parent will read, None when not known."""
+
+    safe: int | None
+    properties: dict[str, Any] | None = None
+
+
+def vet(path: Path) -> Vetted:
+    """Vet ``path`` (a remembered verdict, else a child reads it)."""
+    key = _verdict_key(path)
+    if key is not None:
+        known = _recalled(key)
+        if known is not None:
+            return known
+    bad, props = _child(path)
     if bad is None:
-        return None
+        if key is not None:
+            _remember(key, props)
+        return Vetted(None, props)
     with tempfile.TemporaryDirectory(prefix="ccs-viz-vet-") as tmp:
         for _ in range(8):  # the prefix must pass too; shorter each time (bounded)
             cut = _cut_before_chunk(path, bad)
             if cut <= STREAM_HEADER:
-                return 0
+                return Vetted(0)
             probe = Path(tmp) / "prefix.rrd"
             copy_prefix(path, probe, cut)
-            again = _child(probe)
+            again, props = _child(probe)
             if again is None:
-                return cut
+                return Vetted(cut, props)
             bad = min(again, bad - 1)
             if bad < 0:
-                return 0
-    return 0
+                return Vetted(0)
+    return Vetted(0)
 
 
-def _child(path: Path) -> int | None:
-    """None when a child read every chunk; else the number of chunks it read before it failed."""
+_PROPERTY = property_entity(paths.PROPERTY)
+_END = property_entity(paths.END_PROPERTY)
+
+
+def read_property(entity: str, rb: Any, out: dict[str, Any]) -> None:
+    """Fold one chunk's recording-property rows into ``out`` (``rb``: its record batch, made
+    when needed): the ``ccs_viz`` property's last values, and ``closed`` when the session's
+    closing property (``paths.END_PROPERTY``) is there."""
+    if entity == _END:
+        out["closed"] = True
+        return
+    if entity != _PROPERTY:
+        return
+    rb = rb() if callable(rb) else rb
+    for name in rb.schema.names:
+        if is_rerun_column(name):
+            continue
+        cell = rb.column(name)[rb.num_rows - 1].as_py()
+        if cell:
+            out[name] = cell[0]
+
+
+PROPERTY_ENTITIES = (_PROPERTY, _END)
+
+
+def verdicts_dir() -> Path:
+    """Where "safe" verdicts are kept: ``$CCS_VIZ_CACHE_DIR``, else ``$XDG_CACHE_HOME/ccs-viz``,
+    else ``~/.cache/ccs-viz``; a ``vetted`` folder in it."""
+    base = os.environ.get("CCS_VIZ_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "ccs-viz")
+    return Path(base) / "vetted"
+
+
+def _verdict_key(path: Path) -> str | None:
+    """SHA-256 of the file's bytes, the reading Rerun's version and the vet's; None when unreadable."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        rerun = version("rerun-sdk")
+    except PackageNotFoundError:
+        return None
+    h = hashlib.sha256(f"ccs-viz vet {_VET_VERSION} rerun {rerun}\n".encode())
+    try:
+        with open(path, "rb") as f:
+            while buf := f.read(1 << 20):
+                h.update(buf)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def _recalled(key: str) -> Vetted | None:
+    """A remembered "safe" verdict with its properties (None in it when unreadable), or None."""
+    try:
+        text = (verdicts_dir() / key).read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+    try:
+        props = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        props = None
+    return Vetted(None, props if isinstance(props, dict) else None)
+
+
+def _remember(key: str, props: dict[str, Any] | None) -> None:
+    """Keep a "safe" verdict and the properties read; a cache that cannot be written (a read-only
+    home) is no error."""
+    folder = verdicts_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{key}.{os.getpid()}"
+        tmp.write_text("" if props is None else json.dumps(props))
+        tmp.replace(folder / key)
+        kept = list(folder.iterdir())
+        if len(kept) > VERDICTS_KEPT:
+            kept.sort(key=lambda f: f.stat().st_mtime)
+            for f in kept[: len(kept) // 2]:
+                f.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
+def _child(path: Path) -> tuple[int | None, dict[str, Any] | None]:
+    """(None when a child read every chunk, else the number of chunks it read before it failed;
+    the properties it read, None when it did not say)."""
     env = {**os.environ, "RUST_BACKTRACE": "0"}
     try:
         proc = subprocess.run([sys.executable, "-m", __name__, str(path)], stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, timeout=TIMEOUT_S, env=env)
     except subprocess.TimeoutExpired:
-        return 0
-    lines = proc.stdout.decode(errors="replace").split()
+        return 0, None
+    lines = proc.stdout.decode(errors="replace").splitlines()
     if proc.returncode == 0 and lines and lines[-1] == "done":
+        return None, _said_properties(lines)
+    return sum(1 for ln in lines if ln == "ok"), None
+
+
+def _said_properties(lines: list[str]) -> dict[str, Any] | None:
+    said = [ln[len("properties "):] for ln in lines if ln.startswith("properties ")]
+    try:
+        props = json.loads(said[-1]) if said else None
+    except (json.JSONDecodeError, RecursionError):
         return None
-    return sum(1 for ln in lines if ln == "ok")
+    return props if isinstance(props, dict) else None
 
 
 def _cut_before_chunk(path: Path, k: int) -> int:
@@ -91,7 +225,8 @@ def copy_prefix(src: Path, dst: Path, n: int) -> None:
 
 
 def _read_all(path: str) -> None:
-    """Child: every chunk, as ``ccs_viz.reading.rrd`` reads it, one "ok" line each, then "done"."""
+    """Child: every chunk, as ``ccs_viz.reading.rrd`` reads it, one "ok" line each, then the
+    recording properties read on the way ("properties {json}", when they make JSON) and "done"."""
     from rerun.chunk import RrdReader
 
     readable = Path(path)
@@ -115,15 +250,23 @@ def _read_all(path: str) -> None:
                 return
         import pyarrow as pa
 
+        props: dict[str, Any] = {}
         try:
             for chunk in reader.stream():
                 try:
-                    chunk.to_record_batch().validate(full=True)
+                    rb = chunk.to_record_batch()
+                    rb.validate(full=True)
                 except pa.ArrowException:  # malformed Arrow data: not safe to touch from Python either
                     sys.exit(3)
                 print("ok", flush=True)
+                if chunk.entity_path in PROPERTY_ENTITIES:
+                    read_property(chunk.entity_path, rb, props)
         except Exception:  # noqa: BLE001 - a reader error (lz4, IPC): the parent's reading stops there, safely
             pass
+    try:
+        print("properties " + json.dumps(props, allow_nan=True), flush=True)
+    except (TypeError, ValueError):  # values JSON cannot hold: the parent reads the properties itself
+        pass
     print("done", flush=True)
 
 
