@@ -15,6 +15,9 @@ damaged-file and the round-trip tests exercise the others.
    content (``CONTENT_KINDS``), kind 0 ends the stream and is followed by a 32-byte trailer
    ending in ``RRF2FOOT`` + u32. A stream header may appear again mid-file (concatenated
    streams). ``MessageHeaders`` is the walk, ``complete_prefix`` the recovery of a file cut short.
+   An ArrowMsg's payload is a protobuf whose first field (tag ``0x0a``, length-delimited) is its
+   store's id (``arrow_msg_store``): a recording's messages and its blueprint's are told apart
+   by it, without decoding (``reading.rows_index``, which checks what it builds by reading it back).
 3. Recording properties are stored under the entity ``/__properties/<name>``
    (``property_entity``), where ``send_property`` puts them.
 4. A chunk's record batch (``Chunk.to_record_batch``) names Rerun's own columns ``rerun.*``
@@ -99,6 +102,23 @@ def complete_prefix(path: Path) -> int | None:
                 break  # a message cut short
             good = end
     return good
+
+
+def arrow_msg_store(payload_head: bytes) -> bytes | None:
+    """The store-id field of an ArrowMsg from the first bytes of its payload, None when they do
+    not start with it (a field 1, length-delimited, complete within ``payload_head``)."""
+    if len(payload_head) < 2 or payload_head[0] != 0x0A:
+        return None
+    length, shift, i = 0, 0, 1
+    while i < len(payload_head) and i < 6:
+        b = payload_head[i]
+        length |= (b & 0x7F) << shift
+        shift += 7
+        i += 1
+        if not b & 0x80:
+            end = i + length
+            return payload_head[:end] if end <= len(payload_head) else None
+    return None
 
 
 # ----------------------------------------------------------------------------- 3. properties

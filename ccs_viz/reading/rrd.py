@@ -91,6 +91,8 @@ class Recording:
     skipped: list[str] = field(default_factory=list)
     """Frames whose recorded values could not be rebuilt into a Frame, each with its reason."""
     _readable: Path | None = None
+    _rows_file: Path | None = None
+    """Only the messages of the rows a replay reads (``rows_index``), when the vet found them."""
     _results_text: dict[int, str] | None = field(default=None, repr=False)
     """The results text by frame, kept by the last ``frames()`` pass that reached the end."""
     _tmpdir: str | None = field(default=None, repr=False)
@@ -217,10 +219,13 @@ class Recording:
         """(entity path, frame sequence, decoded value) of every data row under ``content``."""
         from rerun.chunk import RrdReader
 
+        from .rows_index import ROW_ENTITIES
+
+        small = self._rows_file is not None and set(content) <= ROW_ENTITIES
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                reader = RrdReader(str(self._readable or self.path))
+                reader = RrdReader(str(self._rows_file if small else self._readable or self.path))
             for chunk in _chunks(reader).filter(content=content, is_static=False):
                 for path, seq, value in _decode_chunk(chunk):
                     limits.check_frame_seq(seq, str(self.path))
@@ -316,6 +321,12 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
     # footer is read through its manifest (its chunks in another order), so read as before
     said = None if vetted is None or footer else vetted.properties
     rec.properties = dict(said) if said is not None else _properties(reader)
+    if vetted is not None and vetted.rows is not None and not footer:
+        from .rows_index import write_rows_file
+
+        rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
+        rec._rows_file = Path(rec._tmpdir) / ("rows-" + path.name)
+        write_rows_file(path, rec._rows_file, vetted.rows)
     if rec.truncated_at is None and not footer and not rec.properties.get("closed"):
         rec.truncated_at = path.stat().st_size  # cut between two messages: whole messages, no end
     if rec.properties.get("marker") != paths.MARKER:

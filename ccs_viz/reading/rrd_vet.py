@@ -47,7 +47,7 @@ TIMEOUT_S = 120.0
 VERDICTS_KEPT = 2000
 """Remembered verdicts at most (empty files named by a hash); past it the oldest half goes."""
 
-_VET_VERSION = "1"
+_VET_VERSION = "2"
 """Part of every remembered verdict's key: raise it when what the child checks changes."""
 
 
@@ -55,10 +55,12 @@ _VET_VERSION = "1"
 class Vetted:
     """What vetting found: ``safe`` None when the whole file is safe to read here, else the length
     of its longest safe prefix (0: none); ``properties``: the recording properties the child read
-    on its way (``read_property``) from what the parent will read, None when not known."""
+    on its way (``read_property``) from what the parent will read, None when not known; ``rows``."""
 
     safe: int | None
     properties: dict[str, Any] | None = None
+    rows: list[tuple[int, int]] | None = None
+    """The messages a replay reads (``rows_index``), None when not known: read the whole file."""
 
 
 def vet(path: Path) -> Vetted:
@@ -68,11 +70,11 @@ def vet(path: Path) -> Vetted:
         known = _recalled(key)
         if known is not None:
             return known
-    bad, props = _child(path)
+    bad, props, rows = _child(path)
     if bad is None:
         if key is not None:
-            _remember(key, props)
-        return Vetted(None, props)
+            _remember(key, props, rows)
+        return Vetted(None, props, rows)
     with tempfile.TemporaryDirectory(prefix="ccs-viz-vet-") as tmp:
         for _ in range(8):  # the prefix must pass too; shorter each time (bounded)
             cut = _cut_before_chunk(path, bad)
@@ -80,9 +82,9 @@ def vet(path: Path) -> Vetted:
                 return Vetted(0)
             probe = Path(tmp) / "prefix.rrd"
             copy_prefix(path, probe, cut)
-            again, props = _child(probe)
+            again, props, rows = _child(probe)
             if again is None:
-                return Vetted(cut, props)
+                return Vetted(cut, props, rows)
             bad = min(again, bad - 1)
             if bad < 0:
                 return Vetted(0)
@@ -147,20 +149,31 @@ def _recalled(key: str) -> Vetted | None:
     except (OSError, UnicodeDecodeError):
         return None
     try:
-        props = json.loads(text)
+        known = json.loads(text)
     except (json.JSONDecodeError, RecursionError):
-        props = None
-    return Vetted(None, props if isinstance(props, dict) else None)
+        known = None
+    known = known if isinstance(known, dict) else {}
+    props = known.get("properties")
+    return Vetted(None, props if isinstance(props, dict) else None, _spans_of(known.get("rows")))
 
 
-def _remember(key: str, props: dict[str, Any] | None) -> None:
+def _spans_of(value: Any) -> list[tuple[int, int]] | None:
+    """Message spans from JSON, None unless a list of [offset, length] pairs of non-negative ints."""
+    if not isinstance(value, list):
+        return None
+    spans = [tuple(v) for v in value if isinstance(v, list) and len(v) == 2
+             and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v)]
+    return spans if len(spans) == len(value) else None
+
+
+def _remember(key: str, props: dict[str, Any] | None, rows: list[tuple[int, int]] | None) -> None:
     """Keep a "safe" verdict and the properties read; a cache that cannot be written (a read-only
     home) is no error."""
     folder = verdicts_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)
         tmp = folder / f".{key}.{os.getpid()}"
-        tmp.write_text("" if props is None else json.dumps(props))
+        tmp.write_text(json.dumps({"properties": props, "rows": rows}))
         tmp.replace(folder / key)
         kept = list(folder.iterdir())
         if len(kept) > VERDICTS_KEPT:
@@ -171,28 +184,28 @@ def _remember(key: str, props: dict[str, Any] | None) -> None:
         pass
 
 
-def _child(path: Path) -> tuple[int | None, dict[str, Any] | None]:
+def _child(path: Path) -> tuple[int | None, dict[str, Any] | None, list[tuple[int, int]] | None]:
     """(None when a child read every chunk, else the number of chunks it read before it failed;
-    the properties it read, None when it did not say)."""
+    the properties it read and the rows' messages, None when it did not say)."""
     env = {**os.environ, "RUST_BACKTRACE": "0"}
     try:
         proc = subprocess.run([sys.executable, "-m", __name__, str(path)], stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, timeout=TIMEOUT_S, env=env)
     except subprocess.TimeoutExpired:
-        return 0, None
+        return 0, None, None
     lines = proc.stdout.decode(errors="replace").splitlines()
     if proc.returncode == 0 and lines and lines[-1] == "done":
-        return None, _said_properties(lines)
-    return sum(1 for ln in lines if ln == "ok"), None
+        props = _said(lines, "properties ")
+        return None, props if isinstance(props, dict) else None, _spans_of(_said(lines, "rows "))
+    return sum(1 for ln in lines if ln == "ok"), None, None
 
 
-def _said_properties(lines: list[str]) -> dict[str, Any] | None:
-    said = [ln[len("properties "):] for ln in lines if ln.startswith("properties ")]
+def _said(lines: list[str], word: str) -> Any:
+    said = [ln[len(word):] for ln in lines if ln.startswith(word)]
     try:
-        props = json.loads(said[-1]) if said else None
+        return json.loads(said[-1]) if said else None
     except (json.JSONDecodeError, RecursionError):
         return None
-    return props if isinstance(props, dict) else None
 
 
 def _cut_before_chunk(path: Path, k: int) -> int:
@@ -229,9 +242,9 @@ def _read_all(path: str) -> None:
     recording properties read on the way ("properties {json}", when they make JSON) and "done"."""
     from rerun.chunk import RrdReader
 
-    readable = Path(path)
-    with warnings.catch_warnings():
+    with tempfile.TemporaryDirectory(prefix="ccs-viz-vet-") as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        readable = Path(path)
         try:
             reader = RrdReader(str(readable))
             reader.recordings()
@@ -240,34 +253,48 @@ def _read_all(path: str) -> None:
             if cut is None:
                 print("done", flush=True)
                 return
-            tmp = Path(tempfile.mkdtemp(prefix="ccs-viz-vet-")) / "r.rrd"
-            copy_prefix(readable, tmp, cut)
+            readable = Path(tmp) / "r.rrd"
+            copy_prefix(Path(path), readable, cut)
             try:
-                reader = RrdReader(str(tmp))
+                reader = RrdReader(str(readable))
                 reader.recordings()
             except Exception:  # noqa: BLE001 - the parent says "damaged beyond recovery"
                 print("done", flush=True)
                 return
-        import pyarrow as pa
+        _read_chunks(reader, readable)
+    print("done", flush=True)
 
-        props: dict[str, Any] = {}
-        try:
-            for chunk in reader.stream():
-                try:
-                    rb = chunk.to_record_batch()
-                    rb.validate(full=True)
-                except pa.ArrowException:  # malformed Arrow data: not safe to touch from Python either
-                    sys.exit(3)
-                print("ok", flush=True)
-                if chunk.entity_path in PROPERTY_ENTITIES:
-                    read_property(chunk.entity_path, rb, props)
-        except Exception:  # noqa: BLE001 - a reader error (lz4, IPC): the parent's reading stops there, safely
-            pass
+
+def _read_chunks(reader: Any, readable: Path) -> None:
+    """Child: the "ok" lines, then "properties {json}" and, when every chunk read, "rows [spans]"
+    (``rows_index``: the messages of the rows a replay reads)."""
+    import pyarrow as pa
+
+    from .rows_index import ROW_ENTITIES, plan
+
+    props: dict[str, Any] = {}
+    chunks: list[tuple[str, bool]] = []
+    try:
+        for chunk in reader.stream():
+            try:
+                rb = chunk.to_record_batch()
+                rb.validate(full=True)
+            except pa.ArrowException:  # malformed Arrow data: not safe to touch from Python either
+                sys.exit(3)
+            print("ok", flush=True)
+            entity = chunk.entity_path
+            if entity in PROPERTY_ENTITIES:
+                read_property(entity, rb, props)
+            chunks.append((chunk.id, entity in ROW_ENTITIES))
+    except Exception:  # noqa: BLE001 - a reader error (lz4, IPC): the parent's reading stops there, safely
+        chunks = []
     try:
         print("properties " + json.dumps(props, allow_nan=True), flush=True)
     except (TypeError, ValueError):  # values JSON cannot hold: the parent reads the properties itself
         pass
-    print("done", flush=True)
+    spans = plan(readable, chunks) if chunks else None
+    if spans is not None:
+        print("rows " + json.dumps(spans), flush=True)
 
 
 if __name__ == "__main__":
