@@ -109,7 +109,7 @@ def _breakdown(path: Path, n: int) -> None:
 
 
 _REPLAY_CHILD = r"""
-import json, sys, time
+import json, os, sys, time
 from pathlib import Path
 from ccs_viz.reading.rrd import open_recording
 from ccs_viz.recording.recorder import record_recording
@@ -120,7 +120,7 @@ import cv2, rerun  # noqa: F401 - imported before the clock starts, as the CLI h
 
 set_opencv_threads()
 path, out = Path(sys.argv[1]), sys.argv[2]
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), os.times()
 session = open_session(SinkOptions(save=Path(out)), "bench replay", None) if out else None
 try:
     with open_recording(path) as rec:
@@ -130,9 +130,11 @@ try:
 finally:
     if session is not None:
         session.close()
-seconds = time.perf_counter() - t0
+seconds, c1 = time.perf_counter() - t0, os.times()
+cpu = sum(c1[:4]) - sum(c0[:4])  # this process's threads and the vetting child's
 diffs = diff_runs({s: r for s, r in recorded.items() if s in stats.results}, stats.results)
-print(json.dumps({"frames": stats.frames, "seconds": seconds, "agree": all(d.agree for d in diffs) and len(diffs) > 0}))
+agree = all(d.agree for d in diffs) and len(diffs) > 0
+print(json.dumps({"frames": stats.frames, "seconds": seconds, "cpu": cpu, "agree": agree}))
 """
 """A replay as ``ccs-viz replay S.rrd [-o out.rrd] --compare`` does it, timed from opening the
 file to the last frame replayed and the recorded results read (the vet, every read, the
@@ -150,6 +152,7 @@ def _replays(path: Path, repeats: int, baseline: Path | None, logged: bool = Tru
     outs = [("no output", "")] + ([("-o file", str(path.with_suffix(".replay.rrd")))] if logged else [])
     cache = Path(tempfile.mkdtemp(prefix="vet-again-", dir=path.parent))
     fps: dict[tuple[str, str], list[float]] = {}
+    cpu: dict[tuple[str, str], list[float]] = {}
     agree = True
     for _ in range(repeats):
         for _, kind in kinds:
@@ -163,8 +166,10 @@ def _replays(path: Path, repeats: int, baseline: Path | None, logged: bool = Tru
                 got = _child_replay(path, out, env)
                 agree &= got["agree"]
                 fps.setdefault((kind, out), []).append(got["frames"] / got["seconds"])
+                cpu.setdefault((kind, out), []).append(got["cpu"] * 1e3 / got["frames"])
     for label, kind in kinds:
-        cells = "; ".join(f"{olabel} {statistics.median(fps[(kind, out)]):.0f}" for olabel, out in outs)
+        cells = "; ".join(f"{olabel} {statistics.median(fps[(kind, out)]):.0f} "
+                          f"({statistics.median(cpu[(kind, out)]):.1f} ms CPU a frame)" for olabel, out in outs)
         click.echo(f"    replay frames/s, {label}{' (' + str(baseline) + ')' if kind == 'base' else ''}: {cells}")
     click.echo(f"    (median of {repeats} processes each, from opening the file to the results compared; "
                f"{'every replay agrees with the recording' if agree else 'REPLAYS DIFFER FROM THE RECORDING'})")
