@@ -122,3 +122,22 @@ def test_prefetch_keeps_order_raises_where_the_generator_did_and_stops_when_clos
     assert next(it) == 0
     it.close()
     assert closed.is_set()
+
+
+def test_replay_no_log_compares_and_writes_nothing(session, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from ccs_viz.cli import cli
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    res = CliRunner().invoke(cli, ["replay", str(session), "--compare", "--no-log"])
+    assert res.exit_code == 0 and "8 agree" in res.output, res.output
+    assert not list(tmp_path.rglob("*.rrd"))  # no viewer, no file in recordings/
+    from ccs_viz.errors import UserError
+
+    res = CliRunner().invoke(cli, ["replay", str(session), "--no-log"])
+    assert isinstance(res.exception, UserError) and "is for --compare" in str(res.exception)
+    res = CliRunner().invoke(cli, ["replay", str(session), "--compare", "--no-log", "-o", str(tmp_path / "x.rrd")])
+    assert isinstance(res.exception, UserError) and "sink options" in str(res.exception)
+    assert not (tmp_path / "x.rrd").exists()

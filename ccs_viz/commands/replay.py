@@ -30,15 +30,19 @@ from ..threads import set_opencv_threads
 @click.option("--compare", "compare_runs", is_flag=True,
               help="Compare the new run with the recorded one; exit 1 when they differ.")
 @click.option("--all", "show_all", is_flag=True, help="With --compare: list every frame, not only the first 40.")
+@click.option("--no-log", "no_log", is_flag=True,
+              help="With --compare: compare only; log the new run nowhere (no viewer, no file).")
 @tolerance_options
 def replay(session_file: Path, method: str | None, params_file: Path | None, overrides: tuple[str, ...],
-           also: str | None, compare_runs: bool, show_all: bool, tol_mm: float, tol_deg: float, tol_px: float,
-           **sink_kw: object) -> None:
+           also: str | None, compare_runs: bool, show_all: bool, no_log: bool, tol_mm: float, tol_deg: float,
+           tol_px: float, **sink_kw: object) -> None:
     """Re-run SESSION.rrd with its recorded parameters (or overrides) and log a new recording.
 
     SESSION.rrd may be a folder with --compare: every recording in it is replayed and compared
     (the same overrides for each), one row per recording; exit 1 when any differs.
     """
+    if no_log:
+        _check_no_log(compare_runs, also, sink_kw)
     if session_file.is_dir():
         _replay_folder(session_file, method, params_file, overrides, compare_runs, also,
                        AgreementTolerance(tol_mm, tol_deg, tol_px), sink_kw)
@@ -62,12 +66,13 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
             click.echo(f"note: {note}", err=True)
         changed = _changed(recording.params, params)
         name = f"replay {session_file.name}" + (f" ({changed})" if changed else "")
-        session = open_session(options_from(**sink_kw), name, blueprint())
+        session = _Unlogged() if no_log else open_session(options_from(**sink_kw), name, blueprint())
         for line in session.where:
             click.echo(line, err=True)
         try:
-            log_session(session.rec, params, source=f"replay:{session_file.name}",
-                        note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
+            if session.rec is not None:
+                log_session(session.rec, params, source=f"replay:{session_file.name}",
+                            note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
             with graceful_stop() as stop:
                 stats = record_recording(recording, session.rec, params, stop=stop, also=also_params(also, params),
                                          room=session.out_of_room)
@@ -117,6 +122,30 @@ def _replay_folder(folder: Path, method: str | None, params_file: Path | None, o
     click.echo(summary(rows))
     if not all(r.agree for r in rows):
         sys.exit(1)
+
+
+class _Unlogged:
+    """``--no-log``: the session a replay logs nowhere (``record`` with no recording logs nothing)."""
+
+    rec = None
+    file = None
+    where: tuple[str, ...] = ()
+    out_of_room = None
+
+    def serve_until_interrupted(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _check_no_log(compare_runs: bool, also: str | None, sink_kw: dict) -> None:
+    """``--no-log`` only with ``--compare`` (else the replay would show nothing) and no sink."""
+    if not compare_runs:
+        raise UserError("--no-log: a replay that logs nowhere is for --compare (a table of what changed)")
+    given = [k for k, v in sink_kw.items() if k not in ("web_port", "grpc_port", "bind") and v not in (None, False)]
+    if also is not None or given:
+        raise UserError("--no-log logs the new run nowhere; drop --also and the sink options")
 
 
 def _check_output(session_file: Path, out: object) -> None:
