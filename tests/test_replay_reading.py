@@ -141,3 +141,17 @@ def test_replay_no_log_compares_and_writes_nothing(session, tmp_path, monkeypatc
     res = CliRunner().invoke(cli, ["replay", str(session), "--compare", "--no-log", "-o", str(tmp_path / "x.rrd")])
     assert isinstance(res.exception, UserError) and "sink options" in str(res.exception)
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_a_remembered_verdict_whose_spans_are_not_messages_reads_the_whole_file(session, monkeypatch, tmp_path):
+    import json
+
+    monkeypatch.setenv("CCS_VIZ_CACHE_DIR", str(tmp_path))
+    first = _read(session, small=True)
+    (verdict,) = (tmp_path / "vetted").iterdir()
+    known = json.loads(verdict.read_text())
+    known["rows"] = [[off + 1, n] for off, n in known["rows"]]  # not where the file's messages start
+    verdict.write_text(json.dumps(known))
+    again = _read(session, small=False)
+    _same_frames(first[0], again[0])
+    assert first[1:] == again[1:]

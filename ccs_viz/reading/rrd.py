@@ -45,6 +45,7 @@ from ..rerun_internals import (
     ENCODED_IMAGE_BLOB,
     IMAGE_BUFFER,
     IMAGE_FORMAT,
+    MESSAGE_HEADER,
     STREAM_HEADER,
     TEXT_DOCUMENT_TEXT,
     MessageHeaders,
@@ -260,10 +261,10 @@ def open_recording(path: str | Path) -> Recording:
         head = f.read(STREAM_HEADER)
     if not is_rrd(head):
         raise UserError(f"{path}: not a Rerun 0.41 recording (.rrd)")
-    _check_message_sizes(path)
+    messages = _check_message_sizes(path)
     rec = Recording(path, {})
     try:
-        return _open_checked(path, rec)
+        return _open_checked(path, rec, messages)
     except UserError:
         rec.close()
         raise
@@ -277,7 +278,7 @@ def open_recording(path: str | Path) -> Recording:
         raise UserError(f"{path}: unreadable recording (Rerun's reader panicked: {_reader_error(e)})") from None
 
 
-def _open_checked(path: Path, rec: Recording) -> Recording:
+def _open_checked(path: Path, rec: Recording, messages: set[tuple[int, int]]) -> Recording:
     from .rrd_vet import copy_prefix, vet
 
     # Rerun's reader aborts on some damage; $CCS_VIZ_RRD_VET=0 only for `bench fuzz rrd`, which
@@ -321,7 +322,8 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
     # footer is read through its manifest (its chunks in another order), so read as before
     said = None if vetted is None or footer else vetted.properties
     rec.properties = dict(said) if said is not None else _properties(reader)
-    if vetted is not None and vetted.rows is not None and not footer:
+    # the rows' spans must be whole messages of this file (a remembered verdict is a file of the cache's)
+    if vetted is not None and vetted.rows is not None and not footer and set(vetted.rows) <= messages:
         from .rows_index import write_rows_file
 
         rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
@@ -346,18 +348,22 @@ _HELD_FRAMES = 64
 """Complete frames ``frames()`` holds back waiting for a lost earlier one before it gives up on it."""
 
 
-def _check_message_sizes(path: Path) -> None:
-    """Refuse a file whose framing declares a message over ``limits.MAX_RRD_MESSAGE_BYTES``.
+def _check_message_sizes(path: Path) -> set[tuple[int, int]]:
+    """Refuse a file whose framing declares a message over ``limits.MAX_RRD_MESSAGE_BYTES``; the
+    (offset, length) of every message walked.
 
     Walks the message headers only (seeks, no reads of payloads), before Rerun's reader
     would allocate what a header asks for. Framing that stops making sense (a cut file,
     garbage) ends the walk: the recovery and the reader deal with that part.
     """
+    seen: set[tuple[int, int]] = set()
     with open(path, "rb") as f:
         for off, _, length in MessageHeaders(f):
             if length > limits.MAX_RRD_MESSAGE_BYTES:
                 raise UserError(f"{path}: a message at byte {off} declares {length} bytes, over the "
                                 f"{limits.MAX_RRD_MESSAGE_BYTES >> 20} MB ccs-viz reads")
+            seen.add((off, MESSAGE_HEADER + length))
+    return seen
 
 
 def _reader_error(e: BaseException) -> str:
