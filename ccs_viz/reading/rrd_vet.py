@@ -188,16 +188,26 @@ def _child(path: Path) -> tuple[int | None, dict[str, Any] | None, list[tuple[in
     """(None when a child read every chunk, else the number of chunks it read before it failed;
     the properties it read and the rows' messages, None when it did not say)."""
     env = {**os.environ, "RUST_BACKTRACE": "0"}
-    try:
-        proc = subprocess.run([sys.executable, "-m", __name__, str(path)], stdout=subprocess.PIPE,
-                              stderr=subprocess.DEVNULL, timeout=TIMEOUT_S, env=env)
-    except subprocess.TimeoutExpired:
-        return 0, None, None
-    lines = proc.stdout.decode(errors="replace").splitlines()
+    with subprocess.Popen([sys.executable, "-m", __name__, str(path)], stdout=subprocess.PIPE,
+                          stderr=subprocess.DEVNULL, env=env) as proc:
+        _warm()
+        try:
+            out, _ = proc.communicate(timeout=TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            return 0, None, None
+    lines = out.decode(errors="replace").splitlines()
     if proc.returncode == 0 and lines and lines[-1] == "done":
         props = _said(lines, "properties ")
         return None, props if isinstance(props, dict) else None, _spans_of(_said(lines, "rows "))
     return sum(1 for ln in lines if ln == "ok"), None, None
+
+
+def _warm() -> None:
+    """While the child reads: import what this process reads the file with next (Rerun's import,
+    half a second, then overlaps the child's instead of following it)."""
+    import rerun.chunk  # noqa: F401
 
 
 def _said(lines: list[str], word: str) -> Any:
