@@ -45,14 +45,13 @@ from ..rerun_internals import (
     ENCODED_IMAGE_BLOB,
     IMAGE_BUFFER,
     IMAGE_FORMAT,
+    MESSAGE_HEADER,
     STREAM_HEADER,
     TEXT_DOCUMENT_TEXT,
     MessageHeaders,
     complete_prefix,
     is_panic,
-    is_rerun_column,
     is_rrd,
-    property_entity,
 )
 
 _BAD_VALUE = (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError, RecursionError)
@@ -93,6 +92,10 @@ class Recording:
     skipped: list[str] = field(default_factory=list)
     """Frames whose recorded values could not be rebuilt into a Frame, each with its reason."""
     _readable: Path | None = None
+    _rows_file: Path | None = None
+    """Only the messages of the rows a replay reads (``rows_index``), when the vet found them."""
+    _results_text: dict[int, str] | None = field(default=None, repr=False)
+    """The results text by frame, kept by the last ``frames()`` pass that reached the end."""
     _tmpdir: str | None = field(default=None, repr=False)
 
     @property
@@ -120,23 +123,46 @@ class Recording:
                 if isinstance(v, (str, int, float)) and not isinstance(v, bool) and len(str(v)) <= _RUNTIME_VALUE}
 
     def frames(self) -> Iterator[RecordedFrame]:
-        """Every complete frame, in ``frame`` order.
+        """Every complete frame, in ``frame`` order, rebuilt ahead of the caller on a thread.
+
+        One pass over the file (``_frames_pass``) reads the raw rows, the dropped frames and
+        the logged results together (``results()`` then reads nothing); the PNG and zlib
+        decoding of the next frames, which release the GIL, run while the caller's pipeline
+        works on this one (``ccs_viz.reading.prefetch``).
+        """
+        from .prefetch import prefetched
+
+        return prefetched(self._frames_pass())
+
+    def _frames_pass(self) -> Iterator[RecordedFrame]:
+        """``frames()`` in the caller's thread.
 
         A frame's image and its ``raw/frame`` row can reach the file in different chunks
         (a frame without depth is small and waits in Rerun's batcher), so complete frames
         are held until the frames before them are out; the writer numbers frames 0, 1, 2 ...
+        A frame the live loop ran but did not log is named in a ``raw/dropped`` row at the
+        next logged frame: no gap to wait at from then on.
         """
         pending: dict[int, dict[str, Any]] = {}
         ready: dict[int, dict[str, Any]] = {}
+        results: dict[int, str] = {}
+        dropped: set[int] = set()
         self.incomplete = 0
         self.skipped = []
+        self._results_text = None
         next_seq = 0
-        dropped = self.dropped()  # frames the live loop ran but did not log: no gap to wait at
-        for path, seq, value in self._rows(["/" + p for p in _RAW]):
-            got = pending.setdefault(seq, {})
-            got[path] = value
-            if all(p in got for p in _RAW):
-                ready[seq] = pending.pop(seq)
+        content = ["/" + p for p in (*_RAW, paths.RAW_DROPPED, paths.RESULT)]
+        for path, seq, value in self._rows(content):
+            if path == paths.RESULT:
+                results[seq] = value
+                continue
+            if path == paths.RAW_DROPPED:
+                dropped.update(int(s) for s in value)
+            else:
+                got = pending.setdefault(seq, {})
+                got[path] = value
+                if all(p in got for p in _RAW):
+                    ready[seq] = pending.pop(seq)
             if len(ready) > _HELD_FRAMES:  # a frame lost mid-file: do not hold the rest of the file in memory
                 next_seq = min(ready)
             while next_seq in ready or next_seq in dropped:
@@ -148,6 +174,7 @@ class Recording:
         for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
             yield from self._rebuilt(seq, ready.pop(seq))
         self.incomplete = len(pending)
+        self._results_text = results
 
     def _rebuilt(self, seq: int, got: dict[str, Any]) -> Iterator[RecordedFrame]:
         """The frame, or nothing (its reason in ``skipped``) when its recorded values do not make one."""
@@ -177,9 +204,12 @@ class Recording:
         raise UserError(f"{self.path}: no raw inputs to replay (no frame was recorded)")
 
     def results(self) -> dict[int, dict[str, Any]]:
-        """The logged ``Trace.to_result()`` of every frame, by ``frame`` sequence."""
+        """The logged ``Trace.to_result()`` of every frame, by ``frame`` sequence (kept by a
+        finished ``frames()`` pass, else read)."""
         out: dict[int, dict[str, Any]] = {}
-        for _, seq, text in self._rows(["/" + paths.RESULT]):
+        rows = (((paths.RESULT, seq, text) for seq, text in self._results_text.items())
+                if self._results_text is not None else self._rows(["/" + paths.RESULT]))
+        for _, seq, text in rows:
             try:
                 out[seq] = json.loads(text)
             except json.JSONDecodeError:
@@ -190,10 +220,13 @@ class Recording:
         """(entity path, frame sequence, decoded value) of every data row under ``content``."""
         from rerun.chunk import RrdReader
 
+        from .rows_index import ROW_ENTITIES
+
+        small = self._rows_file is not None and set(content) <= ROW_ENTITIES
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                reader = RrdReader(str(self._readable or self.path))
+                reader = RrdReader(str(self._rows_file if small else self._readable or self.path))
             for chunk in _chunks(reader).filter(content=content, is_static=False):
                 for path, seq, value in _decode_chunk(chunk):
                     limits.check_frame_seq(seq, str(self.path))
@@ -228,10 +261,10 @@ def open_recording(path: str | Path) -> Recording:
         head = f.read(STREAM_HEADER)
     if not is_rrd(head):
         raise UserError(f"{path}: not a Rerun 0.41 recording (.rrd)")
-    _check_message_sizes(path)
+    messages = _check_message_sizes(path)
     rec = Recording(path, {})
     try:
-        return _open_checked(path, rec)
+        return _open_checked(path, rec, messages)
     except UserError:
         rec.close()
         raise
@@ -245,12 +278,13 @@ def open_recording(path: str | Path) -> Recording:
         raise UserError(f"{path}: unreadable recording (Rerun's reader panicked: {_reader_error(e)})") from None
 
 
-def _open_checked(path: Path, rec: Recording) -> Recording:
+def _open_checked(path: Path, rec: Recording, messages: set[tuple[int, int]]) -> Recording:
     from .rrd_vet import copy_prefix, vet
 
     # Rerun's reader aborts on some damage; $CCS_VIZ_RRD_VET=0 only for `bench fuzz rrd`, which
     # fuzzes the reading below and counts each abort
-    safe = vet(path) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
+    vetted = vet(path) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
+    safe = None if vetted is None else vetted.safe
     if safe is not None:
         if safe <= STREAM_HEADER:
             raise UserError(f"{path}: damaged beyond recovery (Rerun's reader crashes on its first message)")
@@ -283,8 +317,19 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
     if not any(s.application_id == paths.APPLICATION_ID for s in stores):
         rec.close()
         raise UserError(f"{path}: not a ccs-viz recording (application {stores[0].application_id!r})")
-    rec.properties = _properties(reader)
-    if rec.truncated_at is None and not _has_footer(reader) and not rec.properties.get("closed"):
+    footer = _has_footer(reader)
+    # the vetting child read the properties from these very bytes on its way; a file with Rerun's
+    # footer is read through its manifest (its chunks in another order), so read as before
+    said = None if vetted is None or footer else vetted.properties
+    rec.properties = dict(said) if said is not None else _properties(reader)
+    # the rows' spans must be whole messages of this file (a remembered verdict is a file of the cache's)
+    if vetted is not None and vetted.rows is not None and not footer and set(vetted.rows) <= messages:
+        from .rows_index import write_rows_file
+
+        rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
+        rec._rows_file = Path(rec._tmpdir) / ("rows-" + path.name)
+        write_rows_file(path, rec._rows_file, vetted.rows)
+    if rec.truncated_at is None and not footer and not rec.properties.get("closed"):
         rec.truncated_at = path.stat().st_size  # cut between two messages: whole messages, no end
     if rec.properties.get("marker") != paths.MARKER:
         rec.close()
@@ -303,18 +348,22 @@ _HELD_FRAMES = 64
 """Complete frames ``frames()`` holds back waiting for a lost earlier one before it gives up on it."""
 
 
-def _check_message_sizes(path: Path) -> None:
-    """Refuse a file whose framing declares a message over ``limits.MAX_RRD_MESSAGE_BYTES``.
+def _check_message_sizes(path: Path) -> set[tuple[int, int]]:
+    """Refuse a file whose framing declares a message over ``limits.MAX_RRD_MESSAGE_BYTES``; the
+    (offset, length) of every message walked.
 
     Walks the message headers only (seeks, no reads of payloads), before Rerun's reader
     would allocate what a header asks for. Framing that stops making sense (a cut file,
     garbage) ends the walk: the recovery and the reader deal with that part.
     """
+    seen: set[tuple[int, int]] = set()
     with open(path, "rb") as f:
         for off, _, length in MessageHeaders(f):
             if length > limits.MAX_RRD_MESSAGE_BYTES:
                 raise UserError(f"{path}: a message at byte {off} declares {length} bytes, over the "
                                 f"{limits.MAX_RRD_MESSAGE_BYTES >> 20} MB ccs-viz reads")
+            seen.add((off, MESSAGE_HEADER + length))
+    return seen
 
 
 def _reader_error(e: BaseException) -> str:
@@ -370,22 +419,13 @@ def _try_reader(path: Path) -> Any | None:
 
 
 def _properties(reader: Any) -> dict[str, Any]:
-    """The ``ccs_viz`` recording property's values (strings and numbers)."""
+    """The ``ccs_viz`` recording property's values (strings and numbers), and ``closed``."""
+    from .rrd_vet import PROPERTY_ENTITIES, read_property
+
     out: dict[str, Any] = {}
-    entity = property_entity(paths.PROPERTY)
-    end = property_entity(paths.END_PROPERTY)
     try:
-        for chunk in _chunks(reader).filter(content=[entity, end]):
-            if chunk.entity_path == end:
-                out["closed"] = True  # the session closed its file (see ``paths.END_PROPERTY``)
-                continue
-            rb = chunk.to_record_batch()
-            for name in rb.schema.names:
-                if is_rerun_column(name):
-                    continue
-                cell = rb.column(name)[rb.num_rows - 1].as_py()
-                if cell:
-                    out[name] = cell[0]
+        for chunk in _chunks(reader).filter(content=list(PROPERTY_ENTITIES)):
+            read_property(chunk.entity_path, chunk.to_record_batch, out)
     except Exception:  # noqa: BLE001 - a damaged message further on: the properties before it stand
         pass  # (reading the frames stops at the same message and says so)
     except BaseException as e:
