@@ -5,6 +5,7 @@ needs pixels the recording lacks says so instead of computing on them; depth ste
 from __future__ import annotations
 
 import dataclasses
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -149,12 +150,38 @@ def test_depth_encoding_gives_back_every_bit():
     assert log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
     d[1, :2] = [np.nan, 6553.5]
     enc, blobs = log.encode_depth(d, DEPTH_STEP_MM)
-    assert enc.startswith("steps-u16-zlib") and log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
+    assert enc.startswith("steps-u16d8-zlib") and log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
     raw = (rng.random((10, 10)) * 900).astype(np.float32)  # not in steps (a format-2 frame): the float's bits
     enc, blobs = log.encode_depth(raw, 0.0)
     assert enc == "float32-zlib" and log.decode_depth(enc, blobs, 10, 10).tobytes() == raw.tobytes()
     with pytest.raises(ValueError, match="needs"):
         log.decode_depth(enc, blobs, 11, 10)
+
+
+def test_depth_in_one_byte_differences_gives_back_every_bit_and_old_blobs_still_read():
+    """The byte-per-difference form: smooth depth, steps of every size (escaped ones), holes,
+    a -0.0 (which no count gives back: the float's form), and the two-byte form of the
+    recordings made before it; a damaged blob is a ValueError, never a wrong depth."""
+    rng = np.random.default_rng(5)
+    for shape in ((1, 1), (3, 200), (97, 61)):
+        d = quantise_depth((400 + np.cumsum(rng.normal(0, 0.4, shape), axis=1)).astype(np.float32))
+        d.flat[rng.integers(0, d.size, d.size // 7)] = np.nan
+        d.flat[rng.integers(0, d.size, 3)] = quantise_depth(rng.uniform(0, 6500, 3).astype(np.float32))
+        d.flat[0] = 6553.5
+        enc, blobs = log.encode_depth(d, DEPTH_STEP_MM)
+        assert enc.startswith("steps-u16d8-zlib:")
+        assert log.decode_depth(enc, blobs, shape[1], shape[0]).tobytes() == d.tobytes()
+        counts = np.rint(np.nan_to_num(d) * np.float32(1 / DEPTH_STEP_MM)).astype(np.uint16)
+        marks = np.isnan(d).astype(np.uint8)
+        old = log._pack(counts, marks)  # what recordings before the one-byte form hold
+        assert log.decode_depth(f"steps-u16-zlib:{DEPTH_STEP_MM!r}", [old], shape[1], shape[0]).tobytes() == d.tobytes()
+    d[0, 0] = -0.0
+    enc, blobs = log.encode_depth(d, DEPTH_STEP_MM)
+    assert enc == "float32-zlib" and log.decode_depth(enc, blobs, 61, 97).tobytes() == d.tobytes()
+    enc, (blob,) = log.encode_depth(np.abs(d), DEPTH_STEP_MM)
+    for bad in (blob[:-5], blob[:9], b"\xff\xff\xff\x7f" + blob[4:]):
+        with pytest.raises((ValueError, zlib.error)):
+            log.decode_depth(enc, [bad], 61, 97)
 
 
 # ----------------------------------------------------------------------------- clip and folders

@@ -59,18 +59,23 @@ def results_without_timings(res: dict[int, dict]) -> dict[int, dict]:
 
 
 def stage_image(path: Path, stage: str) -> dict[int, bytes]:
-    """Raw bytes of one crop stage image per frame, read back from a recording."""
+    """Raw bytes of one crop stage image per frame, read back from a recording (an 8-bit gray
+    ``Image``, or the PNG of the recordings made before)."""
     import cv2
     from rerun.chunk import RrdReader
 
     out: dict[int, bytes] = {}
     for c in RrdReader(str(path)).stream().filter(content="/" + paths.STAGES[stage]):
         rb = c.to_record_batch()
-        if "EncodedImage:blob" not in rb.schema.names:
-            continue
-        for seq, blob in zip(rb.column("frame").to_pylist(), rb.column("EncodedImage:blob").to_pylist()):
-            if blob:
-                out[seq] = cv2.imdecode(np.asarray(blob[0], np.uint8), cv2.IMREAD_UNCHANGED).tobytes()
+        seqs = rb.column("frame").to_pylist()
+        if "Image:buffer" in rb.schema.names:
+            for seq, buf in zip(seqs, rb.column("Image:buffer").to_pylist()):
+                if buf:
+                    out[seq] = bytes(buf[0])
+        elif "EncodedImage:blob" in rb.schema.names:
+            for seq, blob in zip(seqs, rb.column("EncodedImage:blob").to_pylist()):
+                if blob:
+                    out[seq] = cv2.imdecode(np.asarray(blob[0], np.uint8), cv2.IMREAD_UNCHANGED).tobytes()
     return out
 
 

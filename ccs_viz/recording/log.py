@@ -87,13 +87,8 @@ def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
     tracker's state before the frame, ``Tracker.snapshot``), then every view of the trace.
     Safe from any thread: it only reads its arguments."""
     set_time(rec, seq, t_ns)
-    log_raw(rec, frame, t_ns, trace, raw, tracker)
+    log_raw(rec, frame, t_ns, trace, raw, tracker, seq=seq)
     log_trace(rec, frame, trace, cloud)
-    # the frame's rows leave the batcher now (not waited for): a file cut short (kill -9, power
-    # loss) holds every earlier frame whole, however few frames the session had
-    flush = getattr(rec, "flush", None)
-    if flush is not None:
-        flush(timeout_sec=0)
 
 
 def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAULT_CLOUD) -> None:
@@ -124,10 +119,15 @@ CONTEXT_JPEG_QUALITY = 75
 
 
 def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
-            tracker: dict | None = None) -> None:
+            tracker: dict | None = None, *, seq: int) -> None:
     """The Frame for replay: calibration, rects, meta; the image and depth (exactly) over the
     region the pipeline reads plus ``REPLAY_MARGIN`` (``raw="full"``: all of them); the whole
     image as a JPEG for the views.
+
+    The raw row and the JPEG go to the file at once, each its own chunk (``send_now``), while
+    the views wait in Rerun's batcher and leave it many frames to a chunk: a file cut short
+    (kill -9, power loss) holds every earlier frame's raw inputs whole however short the
+    session, and the views do not pay a chunk (its schema, its encoding) per entity and frame.
 
     A frame rebuilt from a recording (``frame.stored``) is stored as it was recorded, its
     encoded bytes reused: never more than the recording held.
@@ -165,13 +165,33 @@ def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: 
     for k, b in blobs.items():
         values[k] = _arrow_bytes(b)
     context = stored.context if stored is not None and stored.context else encode_jpeg(frame.image)
-    rec.log(paths.RAW_IMAGE, rr.EncodedImage(contents=context, media_type="image/jpeg"))
+    # the raw row first: a file cut between the two still replays the frame (its regions are exact)
+    send_now(rec, paths.RAW_FRAME, seq, t_ns, rr.AnyValues.columns(**{k: _arrow(v) for k, v in values.items()}))
+    send_now(rec, paths.RAW_IMAGE, seq, t_ns, rr.EncodedImage.columns(blob=_blob_column(context),
+                                                                       media_type=["image/jpeg"]))
     if frame.depth_mm is not None:
         rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
     else:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
-    # one row: it leaves the batcher whole, so a file cut short holds every earlier frame's raw inputs whole
-    rec.log(paths.RAW_FRAME, rr.AnyValues(**{k: _arrow(v) for k, v in values.items()}))
+
+
+def send_now(rec: Any, path: str, seq: int, t_ns: int, columns: Any) -> None:
+    """One row at frame ``seq`` (capture time ``t_ns``) as a chunk of its own, past Rerun's
+    batcher (``send_columns``): it reaches the sinks at once, in the order sent, and with the
+    timelines ``rec.log`` gives a row (``log_time`` included), so readers see the same columns."""
+    import time
+
+    import rerun as rr
+
+    rec.send_columns(path, indexes=[
+        rr.TimeColumn("frame", sequence=[seq]),
+        rr.TimeColumn("capture_time", duration=np.array([t_ns], "timedelta64[ns]")),
+        rr.TimeColumn("log_time", timestamp=np.array([time.time_ns()], "datetime64[ns]"))], columns=columns)
+
+
+def _blob_column(b: bytes) -> list[np.ndarray]:
+    """One Blob cell (an encoded image's bytes) for ``*.columns(blob=...)``."""
+    return [np.frombuffer(b, np.uint8)]
 
 
 def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect | None]:
@@ -228,65 +248,146 @@ def encode_jpeg(img: np.ndarray) -> bytes:
 def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
     """The depth region exactly, as one compressed blob.
 
-    Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the count of steps: as
-    uint16 (up to 6.5 m at 0.1 mm) differenced along each row (wrapping: exact), zlib'd, with a
-    zlib'd plane that marks NaN and ±inf: smaller than PNGs of the count's halves or of its
-    int32's byte planes. Counts that uint16
-    cannot hold (a negative depth, beyond 6.5 m) take the int32 form, and a depth not in steps
-    (a frame recorded before the step) the float32's bits the same way. Either way the decoder
-    gives back the very same bits, which is checked here before it is trusted.
+    Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the count of steps, up to
+    6.5 m at 0.1 mm as uint16, differenced along each row (wrapping: exact): a stereo camera's
+    depth changes by a few steps from one pixel to the next, so each difference within ±127 is
+    one signed byte and any other the escape byte -128 with the difference itself in a list of
+    their own (``steps-u16d8-zlib``: half the bytes for zlib to go through, and smaller, than
+    the two-byte differences of the recordings made before, ``steps-u16-zlib``, still read);
+    zlib'd, with a zlib'd plane that marks NaN and ±inf. Counts that uint16 cannot hold (a
+    negative depth, beyond 6.5 m) take the two-step ``steps-i32-zlib`` form, and a depth not in
+    steps (a frame recorded before the step) the float32's bits the same way.
+
+    Either way the decoder gives back the very same bits: the differences, their running sum,
+    the escapes and zlib are lossless by construction (``tests/test_recording_format.py``
+    round-trips them), so what is checked here is the one step that may not be, the counts:
+    ``decode_depth``'s division of each count must give the very bits of the depth (a -0.0, a
+    depth off the steps fail it and take the float's form).
     """
     d = np.ascontiguousarray(depth, dtype=np.float32)
     h, w = d.shape
-    if step_mm > 0:
-        scale = np.float32(1.0 / step_mm)
+    finite = np.isfinite(d)
+    marks = np.zeros((h, w), np.uint8)
+    if not finite.all():
+        marks[np.isnan(d)], marks[d == np.inf], marks[d == -np.inf] = 1, 2, 3
+    if step_mm > 0 and d.size:
         with np.errstate(invalid="ignore", over="ignore"):
-            k = np.rint(d * scale)
-        finite = np.isfinite(d)
-        for encoding, fits, dtype in ((f"steps-u16-zlib:{step_mm!r}", (k >= 0) & (k <= 65535), np.uint16),
-                                      (f"steps-i32-zlib:{step_mm!r}", np.abs(k) < 2**31 - 1, np.int32)):
-            if not np.all(fits | ~finite):
-                continue
-            n = np.where(finite, k, 0).astype(dtype)
-            marks = np.zeros((h, w), np.uint8)
-            marks[np.isnan(d)], marks[d == np.inf], marks[d == -np.inf] = 1, 2, 3
-            blob = _pack(n, marks)
-            if decode_depth(encoding, [blob], w, h).tobytes() == d.tobytes():
-                return encoding, [blob]
+            k = np.rint(d * np.float32(1.0 / step_mm))
+        k[~finite] = 0
+        lo, hi = float(k.min()), float(k.max())
+        if 0 <= lo and hi <= 65535:
+            n = k.astype(np.uint16)
+            if _counts_exact(n, d, finite, step_mm):
+                return f"steps-u16d8-zlib:{step_mm!r}", [_pack_d8(n, marks)]
+        elif -(2**31 - 1) < lo and hi < 2**31 - 1:
+            n = k.astype(np.int32)
+            if _counts_exact(n, d, finite, step_mm):
+                return f"steps-i32-zlib:{step_mm!r}", [_pack(n, marks)]
     return "float32-zlib", [_pack(d.view(np.int32), np.zeros((h, w), np.uint8))]
+
+
+def _counts_exact(n: np.ndarray, d: np.ndarray, finite: np.ndarray, step_mm: float) -> bool:
+    """Whether ``decode_depth``'s float of each count is ``d``'s very bits wherever ``d`` is finite."""
+    back = n.astype(np.float32)
+    np.divide(back, np.float32(1.0 / float(step_mm)), out=back)
+    differ = back.view(np.uint32) != d.view(np.uint32)
+    differ &= finite
+    return not differ.any()
+
+
+def _row_differences(n: np.ndarray) -> np.ndarray:
+    """Each row's first value, then the differences along it, in ``n``'s own integer type (wrapping)."""
+    diff = np.empty_like(n)
+    diff[:, 0] = n[:, 0]
+    np.subtract(n[:, 1:], n[:, :-1], out=diff[:, 1:])
+    return diff
+
+
+def _framed(*parts: bytes) -> bytes:
+    """Every part but the last after its length (4 bytes, little-endian), then the last."""
+    return b"".join(len(p).to_bytes(4, "little") + p for p in parts[:-1]) + parts[-1]
 
 
 def _pack(n: np.ndarray, marks: np.ndarray) -> bytes:
     """Each row's differences of ``n`` (its own integer type, wrapping), zlib level 1; then the marks."""
     import zlib
 
-    diff = np.empty_like(n)
-    diff[:, 0] = n[:, 0]
-    np.subtract(n[:, 1:], n[:, :-1], out=diff[:, 1:])
-    values = zlib.compress(diff.tobytes(), 1)
-    return len(values).to_bytes(4, "little") + values + zlib.compress(marks.tobytes(), 1)
+    return _framed(zlib.compress(_row_differences(n).tobytes(), 1), zlib.compress(marks.tobytes(), 1))
+
+
+ESCAPE = -128
+"""``steps-u16d8-zlib``: the byte of a difference beyond ±127, which is in the escapes' list instead."""
+
+
+def _pack_d8(n: np.ndarray, marks: np.ndarray) -> bytes:
+    """uint16 counts as one signed byte per row difference (``ESCAPE`` for the others, kept as
+    int16 in order), each stream zlib level 1; then the marks."""
+    import zlib
+
+    diff = _row_differences(n).view(np.int16)
+    far = (diff < -127) | (diff > 127)
+    small = diff.astype(np.int8)
+    small[far] = ESCAPE
+    return _framed(zlib.compress(small.tobytes(), 1), zlib.compress(diff[far].tobytes(), 1),
+                   zlib.compress(marks.tobytes(), 1))
+
+
+def _parts(blob: bytes, count: int) -> list[bytes]:
+    """``_framed``'s parts back; a ValueError when the lengths do not fit the blob."""
+    out, at = [], 0
+    for _ in range(count - 1):
+        size = int.from_bytes(blob[at:at + 4], "little")
+        if len(blob) < at + 4 + size:
+            raise ValueError("depth blob shorter than its parts' lengths")
+        out.append(blob[at + 4:at + 4 + size])
+        at += 4 + size
+    return [*out, blob[at:]]
+
+
+def _inflate(data: bytes, size: int, what: str) -> bytes:
+    """zlib's ``data`` back, which must be ``size`` bytes: never more is inflated (a stranger's
+    file may hold a blob that inflates to gigabytes)."""
+    import zlib
+
+    z = zlib.decompressobj()
+    out = z.decompress(data, size + 1)
+    if len(out) != size or not z.eof:
+        raise ValueError(f"depth blob's {what} is not the {size} bytes its size needs")
+    return out
 
 
 def _unpack(blob: bytes, dtype: type, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    import zlib
+    values, marks = _parts(blob, 2)
+    npx = width * height
+    diff = np.frombuffer(_inflate(values, npx * np.dtype(dtype).itemsize, "values"), dtype)
+    marks_a = np.frombuffer(_inflate(marks, npx, "marks"), np.uint8)
+    return np.cumsum(diff.reshape(height, width), axis=1, dtype=dtype), marks_a.reshape(height, width)
 
-    cut = 4 + int.from_bytes(blob[:4], "little")
-    diff = np.frombuffer(zlib.decompress(blob[4:cut]), dtype)
-    marks = np.frombuffer(zlib.decompress(blob[cut:]), np.uint8)
-    if diff.size != width * height or marks.size != width * height:
-        raise ValueError(f"depth blob holds {diff.size} values, {width}x{height} needs {width * height}")
-    return np.cumsum(diff.reshape(height, width), axis=1, dtype=dtype), marks.reshape(height, width)
+
+def _unpack_d8(blob: bytes, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    small, far, marks = _parts(blob, 3)
+    npx = width * height
+    diff = np.frombuffer(_inflate(small, npx, "values"), np.int8).astype(np.int16)
+    escaped = diff == ESCAPE
+    n_far = int(np.count_nonzero(escaped))
+    diff[escaped] = np.frombuffer(_inflate(far, 2 * n_far, "escapes"), np.int16)
+    marks_a = np.frombuffer(_inflate(marks, npx, "marks"), np.uint8)
+    n = np.cumsum(diff.view(np.uint16).reshape(height, width), axis=1, dtype=np.uint16)
+    return n, marks_a.reshape(height, width)
 
 
 def decode_depth(encoding: str, blobs: list[Any], width: int, height: int) -> np.ndarray:
-    """Inverse of ``encode_depth`` (``blobs``: its one blob)."""
+    """Inverse of ``encode_depth`` (``blobs``: its one blob), for every encoding it ever wrote."""
     kind, _, step = encoding.partition(":")
-    dtype = {"steps-u16-zlib": np.uint16, "steps-i32-zlib": np.int32, "float32-zlib": np.int32}.get(kind)
-    if dtype is None:
-        raise ValueError(f"unknown depth encoding {encoding!r}")
-    n, marks = _unpack(blobs[0], dtype, width, height)
-    if kind == "float32-zlib":
-        return n.view(np.float32)
+    if kind == "steps-u16d8-zlib":
+        n, marks = _unpack_d8(blobs[0], width, height)
+    else:
+        dtype = {"steps-u16-zlib": np.uint16, "steps-i32-zlib": np.int32, "float32-zlib": np.int32}.get(kind)
+        if dtype is None:
+            raise ValueError(f"unknown depth encoding {encoding!r}")
+        n, marks = _unpack(blobs[0], dtype, width, height)
+        if kind == "float32-zlib":
+            return n.view(np.float32)
     out = n.astype(np.float32)
     np.divide(out, np.float32(1.0 / float(step)), out=out)
     if marks.any():
@@ -400,9 +501,10 @@ def log_rects(rec: Any, rects: Rectangles) -> None:
 
 
 def log_stages(rec: Any, trace: Trace) -> None:
-    """The six crop-sized preprocessing images, as PNGs (the thresholded and edge images are
-    nearly all one value, and compress well); cleared
-    when the frame never got a crop."""
+    """The six crop-sized preprocessing images, as they are (8-bit gray): a crop is a few
+    thousand pixels, so a PNG's fixed cost per image is most of what encoding it would cost,
+    and the file's LZ4 takes the thresholded and edge images (nearly all one value) to little;
+    cleared when the frame never got a crop."""
     import rerun as rr
 
     for name, path in paths.STAGES.items():
@@ -410,7 +512,15 @@ def log_stages(rec: Any, trace: Trace) -> None:
         if img is None:
             rec.log(path, rr.Clear(recursive=False))
         else:
-            rec.log(path, rr.EncodedImage(contents=encode_png(img), media_type="image/png"))
+            rec.log(path, gray_image(img))
+
+
+def gray_image(img: np.ndarray) -> Any:
+    """``rr.Image(img, color_model="L")`` for (H, W) uint8, without its copy and conversions."""
+    import rerun as rr
+
+    return rr.Image.from_fields(buffer=_image_buffer(img, np.uint8),
+                                format=_image_format(img.shape[1], img.shape[0], "L", "U8"))
 
 
 def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:
