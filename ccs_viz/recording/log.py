@@ -11,6 +11,8 @@ from __future__ import annotations
 import functools
 import json
 import math
+from concurrent.futures import Executor
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -82,13 +84,20 @@ def set_time(rec: Any, seq: int, t_ns: int) -> None:
 
 
 def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
-              cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region", tracker: dict | None = None) -> None:
-    """Everything for one frame: raw inputs (``raw``: one of ``RAW_MODES``; ``tracker``: the
-    tracker's state before the frame, ``Tracker.snapshot``), then every view of the trace.
+              cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region", tracker: dict | None = None,
+              encoder: Executor | None = None) -> None:
+    """Everything for one frame: every view of the trace, then the raw inputs (``raw``: one of
+    ``RAW_MODES``; ``tracker``: the tracker's state before the frame, ``Tracker.snapshot``).
+    ``encoder``: where the raw inputs are encoded (``encode_raw``: PNG, JPEG, zlib, which let
+    go of the GIL) while this thread logs the views; None encodes them here first.
     Safe from any thread: it only reads its arguments."""
     set_time(rec, seq, t_ns)
-    log_raw(rec, frame, t_ns, trace, raw, tracker, seq=seq)
+    args = (frame, t_ns, trace, raw, tracker)
+    pending = encoder.submit(encode_raw, *args) if encoder is not None else None
+    row = encode_raw(*args) if pending is None else None
+    log_depth_view(rec, frame)
     log_trace(rec, frame, trace, cloud)
+    send_raw(rec, seq, t_ns, row if pending is None else pending.result())
 
 
 def log_trace(rec: Any, frame: Frame, trace: Trace, cloud: CloudSettings = DEFAULT_CLOUD) -> None:
@@ -118,22 +127,32 @@ pixels. The image needs none: the crops are fixed by the boxes, whatever the par
 CONTEXT_JPEG_QUALITY = 75
 
 
+@dataclass(frozen=True)
+class RawRow:
+    """A frame's raw inputs, encoded (``encode_raw``) and ready to send (``send_raw``)."""
+
+    values: dict[str, Any]
+    """The ``raw/frame`` row: JSON texts, the depth's encoding, the exact regions' blobs."""
+    context: bytes
+    """The whole image, a JPEG, for the views (``camera/image``)."""
+
+
 def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
             tracker: dict | None = None, *, seq: int) -> None:
+    """The Frame for replay (``encode_raw``), sent (``send_raw``), and the depth view."""
+    send_raw(rec, seq, t_ns, encode_raw(frame, t_ns, trace, raw, tracker))
+    log_depth_view(rec, frame)
+
+
+def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
+               tracker: dict | None = None) -> RawRow:
     """The Frame for replay: calibration, rects, meta; the image and depth (exactly) over the
     region the pipeline reads plus ``REPLAY_MARGIN`` (``raw="full"``: all of them); the whole
-    image as a JPEG for the views.
-
-    The raw row and the JPEG go to the file at once, each its own chunk (``send_now``), while
-    the views wait in Rerun's batcher and leave it many frames to a chunk: a file cut short
-    (kill -9, power loss) holds every earlier frame's raw inputs whole however short the
-    session, and the views do not pay a chunk (its schema, its encoding) per entity and frame.
+    image as a JPEG for the views. Touches no recording (any thread may run it).
 
     A frame rebuilt from a recording (``frame.stored``) is stored as it was recorded, its
     encoded bytes reused: never more than the recording held.
     """
-    import rerun as rr
-
     from ccs_pose.reach import Stored
 
     stored = frame.stored if isinstance(frame.stored, Stored) else None
@@ -165,10 +184,26 @@ def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: 
     for k, b in blobs.items():
         values[k] = _arrow_bytes(b)
     context = stored.context if stored is not None and stored.context else encode_jpeg(frame.image)
-    # the raw row first: a file cut between the two still replays the frame (its regions are exact)
-    send_now(rec, paths.RAW_FRAME, seq, t_ns, rr.AnyValues.columns(**{k: _arrow(v) for k, v in values.items()}))
-    send_now(rec, paths.RAW_IMAGE, seq, t_ns, rr.EncodedImage.columns(blob=_blob_column(context),
+    return RawRow(values, context)
+
+
+def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow) -> None:
+    """The raw row and the JPEG, to the file at once, each a chunk of its own (``send_now``),
+    while the views wait in Rerun's batcher and leave it many frames to a chunk: a file cut
+    short (kill -9, power loss) holds every earlier frame's raw inputs whole however short the
+    session, and the views do not pay a chunk (its schema, its encoding) per entity and frame.
+    The raw row first: a file cut between the two still replays the frame (its regions are exact)."""
+    import rerun as rr
+
+    send_now(rec, paths.RAW_FRAME, seq, t_ns, rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
+    send_now(rec, paths.RAW_IMAGE, seq, t_ns, rr.EncodedImage.columns(blob=_blob_column(row.context),
                                                                        media_type=["image/jpeg"]))
+
+
+def log_depth_view(rec: Any, frame: Frame) -> None:
+    """The depth at a glance (``depth_preview``), cleared for a frame without depth."""
+    import rerun as rr
+
     if frame.depth_mm is not None:
         rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
     else:

@@ -2,8 +2,9 @@
 
 The session loop (``ccs_viz.recording.recorder``) runs the pipeline and puts what it produced
 (``LogItem``) into a bounded queue; the writer thread turns it into Rerun entities
-(``ccs_viz.recording.log``) and Rerun's own threads encode and write them. The arrays are not copied:
-frames and traces are never mutated after the pipeline, so the writer reads them as they are.
+(``ccs_viz.recording.log``), its ``Encoder`` thread encoding the frame's raw inputs meanwhile,
+and Rerun's own threads encode and write them. The arrays are not copied: frames and traces
+are never mutated after the pipeline, so the writer reads them as they are.
 
 With a camera's frames (``submit``), when the writer falls behind, the queue is full and the
 newest frame is dropped from the LOG, never from the pipeline (so is a frame that waited
@@ -18,9 +19,12 @@ for Rerun to hand everything logged to the file (``rec.flush``), so Rerun's own 
 
 Durability: what was logged before the first frame (the recording's properties: marker,
 parameters, runtime) is flushed and fsynced before any frame is logged, so a file cut at
-any byte either holds them or holds no frame. A ``kill -9`` loses what had not reached the
-file: at most ``MAX_LAG_S`` in the queue plus ``FLUSH_EVERY_S`` in Rerun's queues, under a
-second (``ccs-viz bench crash``). For a power cut, ``Durable`` fsyncs the file once a
+any byte either holds them or holds no frame. Each frame's raw inputs leave for the file as
+a chunk of their own once the frame is logged (``log.send_raw``); its views follow within
+Rerun's batching tick. A ``kill -9`` loses what had not reached the file: at most
+``MAX_LAG_S`` in the queue and the frame in hand, under a second (``ccs-viz bench crash``);
+a file cut at any byte replays every frame whose raw chunk it holds whole, however short
+the session. For a power cut, ``Durable`` fsyncs the file once a
 second on a thread of its own: the disk holds everything up to the last fsync, so a power
 cut loses at most about 1.8 s (those windows plus ``SYNC_EVERY_S``), and ``ccs-viz replay``
 recovers every complete frame before it.
@@ -34,6 +38,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -82,9 +87,11 @@ class LogItem:
         return self.frame.image.nbytes + (0 if d is None else d.nbytes)
 
 
-def log_item(rec: Any, item: LogItem, cloud: CloudSettings = log.DEFAULT_CLOUD) -> None:
-    """Everything one frame logs, in the order the loop always logged it."""
-    log.log_frame(rec, item.seq, item.frame, item.trace, item.t_ns, cloud, raw=item.raw, tracker=item.tracker_before)
+def log_item(rec: Any, item: LogItem, cloud: CloudSettings = log.DEFAULT_CLOUD, encoder: Executor | None = None
+             ) -> None:
+    """Everything one frame logs, in the order the loop always logged it (``encoder``: see ``log.log_frame``)."""
+    log.log_frame(rec, item.seq, item.frame, item.trace, item.t_ns, cloud, raw=item.raw, tracker=item.tracker_before,
+                  encoder=encoder)
     if item.tracked:
         log.log_track(rec, item.state)
     if item.other is not None:
@@ -178,6 +185,26 @@ class Drops:
             return out, self.total
 
 
+class Encoder(ThreadPoolExecutor):
+    """The writer's second thread: it encodes each frame's raw inputs (``log.encode_raw``: PNG,
+    JPEG, zlib, which let go of the GIL) while the writer logs the frame's views, so on two
+    cores the log keeps up with twice the frames. ``cpu_s``: the CPU time of that work."""
+
+    def __init__(self) -> None:
+        super().__init__(max_workers=1, thread_name_prefix="ccs-viz-encode")
+        self.cpu_s = 0.0
+
+    def submit(self, fn: Callable, /, *args: Any, **kwargs: Any) -> Future:
+        def timed() -> Any:
+            t0 = time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.cpu_s += time.thread_time() - t0
+
+        return super().submit(timed)
+
+
 class LogWriter:
     """A thread that logs ``LogItem``s to ``rec`` in order; ``submit`` never waits.
 
@@ -201,11 +228,13 @@ class LogWriter:
         """Wall time of logging each of the last frames, on the writer thread."""
         self.cpu_s = 0.0
         """The writer thread's CPU time (set when it ends)."""
+        self.encoder = Encoder()
         self._q: queue.Queue[tuple[float, LogItem, bool] | None] = queue.Queue(maxsize=capacity)
         self._notes: queue.Queue[tuple[str, str]] = queue.Queue(maxsize=NOTES_MAX)
         self._thread = threading.Thread(target=self._run, name="ccs-viz-log", daemon=True)
         self._closed = False
         self._last: LogItem | None = None
+        self._drops_shown: int | None = None
         flush_durably(rec, durable)  # the properties (logged before) are the first thing on the disk
         if durable is not None:
             durable.start()
@@ -245,6 +274,7 @@ class LogWriter:
         self._closed = True
         self._q.put(None)
         self._thread.join()
+        self.encoder.shutdown()
         try:
             self._log_notes()
             if self._last is not None:  # drops after the last frame logged
@@ -299,7 +329,7 @@ class LogWriter:
         t0 = time.perf_counter()
         try:
             self._log_drops(item)
-            log_item(self.rec, item, self.cloud)
+            log_item(self.rec, item, self.cloud, self.encoder)
             self.logged += 1
             self._last = item
             self.log_ms.append((time.perf_counter() - t0) * 1e3)
@@ -310,10 +340,14 @@ class LogWriter:
 
     def _log_drops(self, item: LogItem) -> None:
         """The drops since the last frame logged, at ``item``'s time, sent on at once (they are
-        small and would wait in Rerun's batcher, while the frames after them leave it at once)."""
+        small and would wait in Rerun's batcher, while the frames after them leave it at once);
+        the count's series gets a point where it changes (and at the first frame), not every frame."""
         log.set_time(self.rec, item.seq, item.t_ns)
         ranges, total = self.drops.take()
+        if total == self._drops_shown:
+            return
         log_drops(self.rec, ranges, total)
+        self._drops_shown = total
         if ranges:
             self.rec.flush(timeout_sec=0.0)
 
