@@ -188,16 +188,32 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
 
 
 def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow) -> None:
-    """The raw row and the JPEG, to the file at once, each a chunk of its own (``send_now``),
+    """The raw row and the JPEG, to the file at once, each a chunk of its own (``row_time``),
     while the views wait in Rerun's batcher and leave it many frames to a chunk: a file cut
     short (kill -9, power loss) holds every earlier frame's raw inputs whole however short the
     session, and the views do not pay a chunk (its schema, its encoding) per entity and frame.
     The raw row first: a file cut between the two still replays the frame (its regions are exact)."""
     import rerun as rr
 
-    send_now(rec, paths.RAW_FRAME, seq, t_ns, rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
-    send_now(rec, paths.RAW_IMAGE, seq, t_ns, rr.EncodedImage.columns(blob=_blob_column(row.context),
-                                                                       media_type=["image/jpeg"]))
+    at = row_time(seq, t_ns)
+    rec.send_columns(paths.RAW_FRAME, indexes=at,
+                     columns=rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
+    rec.send_columns(paths.RAW_IMAGE, indexes=at,
+                     columns=rr.EncodedImage.columns(blob=_blob_column(row.context), media_type=["image/jpeg"]))
+
+
+def row_time(seq: int, t_ns: int) -> list[Any]:
+    """The time columns of one row sent with ``send_columns`` (a chunk of its own, past Rerun's
+    batcher: it reaches the sinks at once, in the order sent) at frame ``seq`` and capture time
+    ``t_ns``: the timelines ``rec.log`` gives a row (``log_time`` included), so readers see the
+    same columns either way."""
+    import time
+
+    import rerun as rr
+
+    return [rr.TimeColumn("frame", sequence=[seq]),
+            rr.TimeColumn("capture_time", duration=np.array([t_ns], "timedelta64[ns]")),
+            rr.TimeColumn("log_time", timestamp=np.array([time.time_ns()], "datetime64[ns]"))]
 
 
 def log_depth_view(rec: Any, frame: Frame) -> None:
@@ -208,20 +224,6 @@ def log_depth_view(rec: Any, frame: Frame) -> None:
         rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
     else:
         rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
-
-
-def send_now(rec: Any, path: str, seq: int, t_ns: int, columns: Any) -> None:
-    """One row at frame ``seq`` (capture time ``t_ns``) as a chunk of its own, past Rerun's
-    batcher (``send_columns``): it reaches the sinks at once, in the order sent, and with the
-    timelines ``rec.log`` gives a row (``log_time`` included), so readers see the same columns."""
-    import time
-
-    import rerun as rr
-
-    rec.send_columns(path, indexes=[
-        rr.TimeColumn("frame", sequence=[seq]),
-        rr.TimeColumn("capture_time", duration=np.array([t_ns], "timedelta64[ns]")),
-        rr.TimeColumn("log_time", timestamp=np.array([time.time_ns()], "datetime64[ns]"))], columns=columns)
 
 
 def _blob_column(b: bytes) -> list[np.ndarray]:
