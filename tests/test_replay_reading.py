@@ -76,7 +76,9 @@ def test_a_remembered_verdict_reads_as_the_first(session, monkeypatch, tmp_path)
 def test_a_cut_file_recovers_its_complete_frames_either_way(session, monkeypatch, tmp_path):
     data = session.read_bytes()
     cut = tmp_path / "cut.rrd"
-    cut.write_bytes(data[: len(data) * 2 // 3])
+    # raw rows reach the file as they are made, the views in batches: a cut in the raw rows' stretch
+    # (a third into this file) is one that loses frames
+    cut.write_bytes(data[: len(data) // 3])
     fast = _read(cut, small=True)
     monkeypatch.setenv("CCS_VIZ_RRD_VET", "0")
     slow = _read(cut, small=False)
