@@ -2,6 +2,8 @@
 
 DATASET/
   calibration.json            dict {fx, fy, cx, cy, dist} or list [fx, fy, cx, cy, k1, k2, p1, p2, k3]
+  NAME_calibration.json       optional: this frame's own intrinsics, in place of calibration.json's
+                              (a folder of frames from several lenses: the simulator's distortion family)
   NAME.png | NAME.jpg         left image, BGR
   NAME.txt                    rectangles: 0, 4 (upper) or 8 (upper, lower) integers, any separators
   NAME_depth.{txt,npy,png}    optional depth in mm (txt: nan/inf invalid; npy: NaN invalid; png: uint16,
@@ -49,10 +51,18 @@ def _first_line(e: BaseException) -> str:
     return text.splitlines()[0] if text else type(e).__name__
 
 
+FRAME_CALIBRATION = "_calibration.json"
+"""A frame's own intrinsics file: ``NAME`` + this."""
+
+
 def read_calibration(folder: Path) -> Intrinsics:
     path = Path(folder) / "calibration.json"
     if not path.is_file():
         raise DatasetError(f"{path}: calibration file missing")
+    return _read_intrinsics(path)
+
+
+def _read_intrinsics(path: Path) -> Intrinsics:
     try:
         return Intrinsics.from_json(json.loads(_read_text(path)))
     except _PARSE_ERRORS as e:
@@ -213,9 +223,13 @@ def read_truth(folder: Path, name: str) -> Truth | None:
 
 
 def read_frame(folder: Path, name: str, intrinsics: Intrinsics | None = None, index: int = 0) -> Frame:
-    """One frame's files; whatever is wrong with them is a one-line ``DatasetError``."""
+    """One frame's files; whatever is wrong with them is a one-line ``DatasetError``.
+
+    ``intrinsics``: the folder's (read when None); the frame's own ``NAME_calibration.json``
+    wins over them."""
     folder = Path(folder)
-    intr = intrinsics or read_calibration(folder)
+    own = folder / f"{name}{FRAME_CALIBRATION}"
+    intr = _read_intrinsics(own) if own.is_file() else intrinsics or read_calibration(folder)
     image = read_image(_image_path(folder, name))
     rects = read_rectangles(folder / f"{name}.txt")
     depth = read_depth(folder, name, image.shape[:2])
@@ -245,8 +259,10 @@ def write_calibration(folder: Path, intr: Intrinsics) -> None:
     (Path(folder) / "calibration.json").write_text(json.dumps(intr.to_dict(), indent=2) + "\n")
 
 
-def write_frame(folder: Path, frame: Frame, depth_format: str = "npy") -> None:
+def write_frame(folder: Path, frame: Frame, depth_format: str = "npy", calibration: Intrinsics | None = None) -> None:
     """Write a frame in the dataset format (and its ground truth, when it has one).
+
+    ``calibration``: the folder's intrinsics; a frame whose own differ gets ``NAME_calibration.json``.
 
     All or nothing: when a file cannot be written (a full disk), the frame's files written so far
     are removed before the error goes on, so the folder never holds half a frame (a cut depth
@@ -268,6 +284,8 @@ def write_frame(folder: Path, frame: Frame, depth_format: str = "npy") -> None:
         target(folder / f"{frame.name}.txt").write_text(" ".join(pairs) + ("\n" if pairs else ""))
         if frame.depth_mm is not None:
             write_depth(target(folder / f"{frame.name}_depth.{depth_format}"), frame.depth_mm)
+        if calibration is not None and frame.intrinsics != calibration:
+            target(folder / f"{frame.name}{FRAME_CALIBRATION}").write_text(json.dumps(frame.intrinsics.to_dict()) + "\n")
         if frame.truth is not None:
             (folder / "gt").mkdir(exist_ok=True)
             target(folder / "gt" / f"{frame.name}.json").write_text(json.dumps(frame.truth.to_dict()) + "\n")

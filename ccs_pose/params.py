@@ -19,7 +19,7 @@ from typing import Any
 METHODS = ("thesis", "robust")
 
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0,
-                                       "stack_frames": 1}
+                                       "stack_frames": 1, "rectify": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -149,6 +149,9 @@ class Params:
     stack_still_px: float = 1.0
     """Robust, live: the most the circles may move from where the stack's first frame found them
     (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""
+    rectify: int = 1
+    """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
+    camera with its K, the trace's points moved back onto the image (``rectify.py``)."""
     pin_depth_mm: float = 5.0
     """Robust: depth below the face of the DC pins' tips (circles 3, 4), for the parallax."""
     fuse_depth_plane: int = 1
@@ -351,7 +354,7 @@ def _problems(p: Params) -> Iterable[str]:
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
-                 "dark_pins", "depth_plane_flange", "track",
+                 "dark_pins", "depth_plane_flange", "track", "rectify",
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"

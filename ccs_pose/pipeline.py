@@ -15,6 +15,7 @@ from .frame import Frame
 from .params import Params
 from .pose import correspondences, initial_translation, make_pose, solve_iterative
 from .preprocess import contours, thesis_crop
+from .rectify import on_the_camera_image, rectified
 from .robust import run_robust
 from .stack import Stack
 from .stages import crop_and_stages, timed
@@ -35,6 +36,9 @@ def run(frame: Frame, params: Params, prior: Prior | tuple | None = None, stack:
     if not isinstance(params, Params):
         raise TypeError(f"run() needs Params, got {type(params).__name__}")
     if params.method == "robust":
+        if params.rectify and frame.intrinsics.distorted:  # the method's geometry is the pinhole's
+            tr = run_robust(rectified(frame), params, Prior.of(prior), stack)
+            return on_the_camera_image(tr, frame.intrinsics)
         return run_robust(frame, params, Prior.of(prior), stack)
     return run_thesis(frame, params)
 

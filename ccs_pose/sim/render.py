@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
 import numpy as np
 
-from ..frame import Frame, Truth
+from ..frame import Frame, Rect, Rectangles, Truth
 from ..geometry import robot_from_pose
 from ..model import CENTRES_MM, CIRCLE_IDS, CIRCLES
+from . import lens
 from . import socket3d as S
 from . import variants as V
 from .car import N_CARS
@@ -64,6 +66,7 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     car_index = config.car if config.car is not None else int(rng.integers(N_CARS))
     car = make_car(car_index if car is None else car)
     canvas = Canvas(np.empty((config.height, config.width, 3), np.uint8), R, t, intr.K, intr.dist_array)
+    lens_dist = variant.dist if variant is not None and variant.dist and not intr.distorted else ()
     lighting = sample_lighting(condition, rng, canvas.cam_pos, R)
     shader = Shader(lighting, canvas.cam_pos)
     exposure = shader.auto_expose(car.paint, S.BLACK_PLASTIC)
@@ -76,10 +79,12 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     image = apply_optics(canvas.image, lighting, roi)
     if v != V.Variant(family=v.family, boxes_always=v.boxes_always):
         image = _vary_picture(image, canvas, v)
+    if lens_dist:  # the rim's CNR is the pinhole picture's: the warp moves the rims, not their contrast
+        cnr_image, image = image, lens.distort_image(image, intr.K, lens_dist)
     clock.lap("optics")
     gain = max(1.0, exposure)
-    cnr = rim_cnr(image, canvas, noise_sigma(gain, lighting.gain_noise))
-    processed = v.denoise > 0 or v.sharpen > 0 or v.jpeg_quality > 0
+    cnr = rim_cnr(cnr_image if lens_dist else image, canvas, noise_sigma(gain, lighting.gain_noise))
+    processed = v.denoise > 0 or v.sharpen > 0 or v.jpeg_quality > 0 or v.h264_crf > 0
     image = add_noise(image, gain, lighting.gain_noise, rng, dst=None if processed else out_image)
     if processed:
         image = V.process(image, v)
@@ -91,13 +96,21 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
         rects = detect_always(canvas, rng, config.rect_jitter_px)
     else:
         rects = detect(canvas, condition, rng, config.rect_jitter_px, cnr)
+    if lens_dist:
+        rects = _distort_rects(rects, intr.K, lens_dist, canvas.w, canvas.h)
     clock.lap("rects")
     depth = _depth(canvas, drawer, image, condition, rng, config, out_depth) if config.depth else None
+    if lens_dist and depth is not None:
+        warped = lens.distort_image(depth, intr.K, lens_dist, nearest=True)
+        depth[...] = warped  # in place: ``out``'s buffer stays the Frame's
     clock.lap("depth")
     truth = _truth(canvas, drawer, condition, seed, car.index, exposure, gain, glare_px, cnr)
     if variant is not None:
         truth.extra["family"] = v.family
         truth.extra["variant"] = v.to_json()
+    if lens_dist:
+        truth = _distort_truth(truth, intr.K, lens_dist)
+        intr = dataclasses.replace(intr, dist=tuple(float(d) for d in lens_dist))
     clock.lap("truth")
     return Frame(name=name, image=image, depth_mm=depth, intrinsics=intr, rects=rects, index=index,
                  timestamp_s=timestamp_s, truth=truth)
@@ -122,6 +135,30 @@ def _vary_picture(image: np.ndarray, canvas: Canvas, v: V.Variant) -> np.ndarray
         mask[max(0, y0):max(0, y1), max(0, x0):max(0, x1)] = True
         image = V.expose(image, v, mask)
     return image
+
+
+def _distort_rects(rects: Rectangles, K: np.ndarray, dist: tuple[float, ...], w: int, h: int) -> Rectangles:
+    """The detector's boxes on the distorted picture: around each box's outline as the lens shows it."""
+    def one(r: Rect | None) -> Rect | None:
+        if r is None:
+            return None
+        x0, y0, x1, y1 = lens.distort_box(np.array(r.as_list(), np.float64), K, dist)
+        return Rect(int(np.clip(np.floor(x0), 0, w - 1)), int(np.clip(np.floor(y0), 0, h - 1)),
+                    int(np.clip(np.ceil(x1), 1, w)), int(np.clip(np.ceil(y1), 1, h)))
+    return Rectangles(upper=one(rects.upper), lower=one(rects.lower))
+
+
+def _distort_truth(truth: Truth, K: np.ndarray, dist: tuple[float, ...]) -> Truth:
+    """The truth's pixels where the distorting lens shows them (the pose stays the camera's)."""
+    ex = truth.extra
+    for key in ("circles_px", "ellipse_centres_px"):
+        ex[key] = {c: [float(x) for x in lens.distort_points(np.array([uv]), K, dist)[0]] for c, uv in ex[key].items()}
+    if ex.get("glare_px"):
+        ex["glare_px"] = [[round(float(u), 1), round(float(v), 1)]
+                          for u, v in lens.distort_points(np.array(ex["glare_px"]), K, dist)]
+    ex["rects_exact"] = {k: [round(float(x), 2) for x in lens.distort_box(np.array(b), K, dist)]
+                         for k, b in ex["rects_exact"].items()}
+    return dataclasses.replace(truth, centres_px=lens.distort_points(truth.centres_px, K, dist))
 
 
 def _depth(canvas: Canvas, drawer: SceneDrawer, image: np.ndarray, condition: str, rng: np.random.Generator,

@@ -12,6 +12,7 @@ from ..dataset import write_calibration, write_frame
 from ..robot import files as robot_files
 from ..robot.cell import Cell
 from .config import SceneConfig
+from .lens import require_av
 from .render import render
 from .trajectory import random_poses, robot_approach, still_holds, thesis_protocol
 from .variants import draw_variant
@@ -56,6 +57,8 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
     if fams or boxes_always:
         for f in fams or ("default",):
             draw_variant(f, np.random.default_rng(0))  # an unknown name fails before any frame is written
+        if any("video" in f.split("+") for f in fams or ()):
+            require_av()
     poses, robot = _poses(trajectory, frames, seed, cfg)
     out = Path(out_dir)
     write_calibration(out, cfg.intrinsics)
@@ -70,7 +73,8 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
         if fams or boxes_always:
             fam = fams[(i // len(cfg.conditions)) % len(fams)] if fams else "default"
             variant = draw_variant(fam, np.random.default_rng([seed, i, 0xFA]), boxes_always)
-        write_frame(out, render(R, t, cond, [seed, i], cfg, name=name, index=i, variant=variant), depth_format)
+        write_frame(out, render(R, t, cond, [seed, i], cfg, name=name, index=i, variant=variant), depth_format,
+                    cfg.intrinsics)
         if robot is not None:
             robot_files.write_sample(out, name, *robot[i])
         names.append(name)

@@ -81,6 +81,13 @@ class Variant:
     """JPEG round trip at this quality after everything (0 = none)."""
     boxes_always: bool = False
     """Detector boxes on every frame (a network trained with brightness augmentation)."""
+    dist: tuple[float, ...] = ()
+    """Lens distortion, OpenCV's (k1, k2, p1, p2, k3): the camera is not rectified, and the
+    frame's intrinsics carry these (empty = the rectified pinhole)."""
+    h264_crf: int = 0
+    """H.264 round trip at this constant rate factor after everything (0 = none; ``lens``)."""
+    h264_shift_px: tuple[float, float] = (0.0, 0.0)
+    """The camera's motion between the GOP's frames (px per frame), for the P-frame artefacts."""
 
     def sleeve_delta(self, cid: int) -> float:
         return self.sleeve_deltas_mm[cid - 5]
@@ -171,6 +178,24 @@ def _real(rng: np.random.Generator) -> dict[str, Any]:
             **_material(rng)}
 
 
+def _distortion(rng: np.random.Generator) -> dict[str, Any]:
+    """An uncalibrated wide lens: barrel to mild pincushion (k1 −0.3..0.1), a k2 and k3 that keep
+    the radial map monotonic (k2 > 0.45 k1², k3 ≥ 0: a real lens's image does not fold), a
+    slightly decentred lens (p1, p2 within ±0.002)."""
+    k1 = float(rng.uniform(-0.3, 0.1))
+    k2 = 0.5 * k1 * k1 + float(rng.uniform(0.0, 0.05))
+    p1, p2 = (float(v) for v in rng.uniform(-0.002, 0.002, 2))
+    k3 = float(rng.uniform(0.0, 0.01))
+    return {"dist": (k1, k2, p1, p2, k3)}
+
+
+def _video(rng: np.random.Generator) -> dict[str, Any]:
+    """A robot's video link: libx264 at crf 28–38, a P-frame of a camera moving 0.3–2 px a frame."""
+    speed, ang = float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.0, 2.0 * np.pi))
+    return {"h264_crf": int(rng.integers(28, 39)),
+            "h264_shift_px": (speed * float(np.cos(ang)), speed * float(np.sin(ang)))}
+
+
 FAMILIES: dict[str, Draw] = {
     "default": lambda rng: {},
     "chamfer0": _fixed_chamfer(0.0),
@@ -183,9 +208,12 @@ FAMILIES: dict[str, Draw] = {
     "dark": _dark,
     "processing": _processing,
     "real": _real,
+    "distortion": _distortion,
+    "video": _video,
 }
 """Family name → its draw. ``default`` is the renderer as it was; the others each vary one
-thing real inlets or cameras vary (``real`` several at once, as a photograph does)."""
+thing real inlets or cameras vary (``real`` several at once, as a photograph does;
+``distortion`` an unrectified lens, ``video`` a P-frame of an H.264 stream)."""
 
 
 def draw_variant(family: str, rng: np.random.Generator, boxes_always: bool = False) -> Variant:
@@ -256,7 +284,7 @@ def add_spot(image: np.ndarray, uv: tuple[float, float], sigma_px: float, peak: 
 
 
 def process(image: np.ndarray, v: Variant) -> np.ndarray:
-    """What the camera's processing does after the sensor: denoise, sharpen, JPEG."""
+    """What the camera's processing does after the sensor: denoise, sharpen, JPEG, H.264."""
     out = image
     if v.denoise > 0:
         out = cv2.bilateralFilter(out, 5, v.denoise, 3.0)
@@ -267,6 +295,10 @@ def process(image: np.ndarray, v: Variant) -> np.ndarray:
         ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(v.jpeg_quality)])
         if ok:
             out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    if v.h264_crf > 0:
+        from .lens import h264_round_trip
+
+        out = h264_round_trip(out, v.h264_crf, v.h264_shift_px)
     return out
 
 
