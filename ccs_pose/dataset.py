@@ -285,7 +285,8 @@ def write_frame(folder: Path, frame: Frame, depth_format: str = "npy", calibrati
         if frame.depth_mm is not None:
             write_depth(target(folder / f"{frame.name}_depth.{depth_format}"), frame.depth_mm)
         if calibration is not None and frame.intrinsics != calibration:
-            target(folder / f"{frame.name}{FRAME_CALIBRATION}").write_text(json.dumps(frame.intrinsics.to_dict()) + "\n")
+            own = target(folder / f"{frame.name}{FRAME_CALIBRATION}")
+            own.write_text(json.dumps(frame.intrinsics.to_dict()) + "\n")
         if frame.truth is not None:
             (folder / "gt").mkdir(exist_ok=True)
             target(folder / "gt" / f"{frame.name}.json").write_text(json.dumps(frame.truth.to_dict()) + "\n")
