@@ -27,9 +27,12 @@ PINHOLE = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @functools.lru_cache(maxsize=4)
-def _maps(intr: Intrinsics, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
-    """The rectifying maps of one camera at one size (a live camera's stay cached)."""
-    return cv2.initUndistortRectifyMap(intr.K, intr.dist_array, None, intr.K, (w, h), cv2.CV_32FC1)
+def _maps(intr: Intrinsics, w: int, h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rectifying maps of one camera at one size (a live camera's stay cached): fixed-point
+    for the image (remapped in half the time of float maps), float for the depth's nearest."""
+    mx, my = cv2.initUndistortRectifyMap(intr.K, intr.dist_array, None, intr.K, (w, h), cv2.CV_32FC1)
+    fixed, frac = cv2.convertMaps(mx, my, cv2.CV_16SC2)
+    return fixed, frac, mx, my
 
 
 def rectified(frame: Frame) -> Frame:
@@ -38,8 +41,8 @@ def rectified(frame: Frame) -> Frame:
     if not intr.distorted:
         return frame
     h, w = frame.image.shape[:2]
-    mx, my = _maps(intr, w, h)
-    image = cv2.remap(frame.image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    fixed, frac, mx, my = _maps(intr, w, h)
+    image = cv2.remap(frame.image, fixed, frac, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     depth = None if frame.depth_mm is None else cv2.remap(
         frame.depth_mm, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
     rects = Rectangles(upper=_box(frame.rects.upper, intr, w, h), lower=_box(frame.rects.lower, intr, w, h))

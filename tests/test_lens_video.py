@@ -80,3 +80,32 @@ def test_video_frames_are_reproducible_and_show_compression():
     # and the pose still comes out of it
     tr = run(a, Params())
     assert tr.ok and _errors(tr, a.truth)[0] < 2.0
+
+
+def test_a_corrupt_frame_calibration_is_a_one_line_error(tmp_path):
+    import pytest
+
+    from ccs_pose.dataset import DatasetError
+
+    f = _distorted()
+    write_frame(tmp_path, f, calibration=Intrinsics.zed_mini_hd720())
+    (tmp_path / f"{f.name}_calibration.json").write_text('{"fx": 700, "fy": "wide"}')
+    with pytest.raises(DatasetError, match=f"{f.name}_calibration.json") as e:
+        read_frame(tmp_path, f.name, Intrinsics.zed_mini_hd720())
+    assert "\n" not in str(e.value)
+
+
+def test_the_video_family_without_pyav_says_so_before_writing_anything(tmp_path, monkeypatch):
+    import sys
+
+    from click.testing import CliRunner
+
+    from ccs_viz.cli import cli
+    from ccs_viz.errors import UserError
+
+    monkeypatch.setitem(sys.modules, "av", None)  # as if PyAV were not installed
+    res = CliRunner().invoke(cli, ["simulate", str(tmp_path / "v"), "--frames", "2", "--family", "video", "--quiet"],
+                             standalone_mode=False)
+    assert isinstance(res.exception, UserError) and "PyAV" in str(res.exception), res.output
+    assert "\n" not in str(res.exception)
+    assert not (tmp_path / "v").exists() or not list((tmp_path / "v").glob("*.png"))
