@@ -21,7 +21,8 @@ METHODS = ("thesis", "robust")
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0,
                                        "stack_frames": 1, "shroud_min_support": 0.0,
                                        "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
-                                       "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0}
+                                       "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
+                                       "faint_rims": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -142,6 +143,11 @@ class Params:
     """Robust: how many noise σ of the blob filter a pin's peak must stand clear."""
     dark_pin_max_cnr: float = 2.0
     """Robust: the crop's contrast-to-noise ratio (``darkness``) under which the pins are looked for."""
+    faint_rims: int = 1
+    """Robust: 1 = on a dark crop, once a pose exists, find the large rims (1, 2, 10) the edges
+    missed by averaging their profiles along the predicted ellipses (``robust/faint.py``)."""
+    faint_rim_sigmas: float = 5.0
+    """Robust: how many noise σ the averaged step of a large rim must stand clear (``faint``)."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -385,7 +391,7 @@ def _problems(p: Params) -> Iterable[str]:
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
-                 "dark_pins", "depth_plane_flange", "track",
+                 "dark_pins", "faint_rims", "depth_plane_flange", "track",
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
@@ -429,6 +435,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "sleeve_pin_depth_mm must be within ±20 mm"
     if not p.dark_pin_sigmas > 0:
         yield f"dark_pin_sigmas must be > 0, got {p.dark_pin_sigmas}"
+    if not p.faint_rim_sigmas > 0:
+        yield f"faint_rim_sigmas must be > 0, got {p.faint_rim_sigmas}"
     if p.max_rotation_sigma_deg < 0:
         yield f"max_rotation_sigma_deg must be >= 0, got {p.max_rotation_sigma_deg}"
     if p.min_ambiguity_ratio < 1:

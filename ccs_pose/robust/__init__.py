@@ -35,7 +35,7 @@ from ..pose import make_pose, pose_covariance
 from ..stack import Stack
 from ..stages import crop_and_stages, timed
 from ..track import Prior
-from . import candidates, fuse, measure, pins, solve, trust
+from . import candidates, faint, fuse, measure, pins, solve, trust
 from .boxes import ONE_BOX_ROLLS_DEG, box_hypothesis, robust_crop
 from .state import Look, Scene
 from .tilt import plane_pose, tilted_box_pose
@@ -145,6 +145,7 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     if p.refine_edges and sol is not None:
         sol = measure.look_again(look, sol, from_boxes)
         sol = pins.after_pose(look, sol)
+        sol = faint.after_pose(look, sol)  # a dark crop's large rims, integrated along their ellipses
     if sol is None:
         return look
     rvec, tvec, sols = sol

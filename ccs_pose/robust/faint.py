@@ -1,0 +1,178 @@
+"""On a dark crop, the large rims (DC bores 1, 2 and the J1772 shroud 10) found by integrating along
+the ellipses a pose predicts.
+
+In the dark a rim's step (the bore a few gray levels darker than the face) is a fraction of
+the noise σ of a pixel, and a ray's edge search, even on the smoothed crop, finds noise. But
+once the pins have given a pose, each large rim's ellipse is known to a pixel or two, and
+its edge runs over hundreds of pixels: averaged along the ellipse, the radial profile's
+noise falls by the square root of the rim's length in pixels (10–17× for these rims).
+
+So each rim is sampled on rays normal to its predicted ellipse (one ray per pixel of its
+length, on the crop as it came: the averaging is the smoothing), the rays' profiles averaged
+over angular sectors, and each sector's edge located where the profile's step (the mean
+just outside minus the mean just inside, bore darker than the face) is largest. The step of
+the whole rim must stand ``Params.faint_rim_sigmas`` noise σ clear, σ being the pixels'
+noise over the √ of the pixels averaged, and each sector kept its own step clear by half of
+that; from the sectors' edges the centre's shift and the rim's scale are fitted by least
+squares, as the edge measurement does from its rays. A rim not clearly there stays missing.
+On the shroud, the rays the sleeves crowd are not cast (as in ``measure``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .. import trace as T
+from ..edges import _rays
+from ..geometry import R_from_rvec
+from ..model import CIRCLES
+from ..stages import timed
+from . import predict
+from .measure import SHROUD, SLEEVE_CLEARANCE_MM, SLEEVES
+from .predict import Predictions
+from .solve import Solution, solve
+from .state import Look
+
+RIMS = (1, 2, SHROUD)
+"""The large rims integrated along: long enough for the averaging to lift their step out of the noise."""
+SOURCE = "faint"
+"""``EllipseFit.source`` of a rim found by integration along its predicted ellipse."""
+SECTORS = 16
+"""Angular sectors whose edges are located separately (their normals fix the centre's shift)."""
+MIN_SECTORS = 4
+"""Sectors that must find their edge for a rim to be placed (on the shroud, of those cast)."""
+STEP_PX = 0.5
+"""Radial sampling step along each ray, px."""
+BAND_PX = 3.0
+"""Width of the bands just inside and just outside a candidate edge whose means make its step."""
+MAX_SHIFT = 0.15
+"""The most the found centre may lie from the predicted one, as a fraction of the minor semi-axis
+(plus 1 px)."""
+MAX_SIZE_CHANGE = 0.3
+"""The most the rim may be smaller than predicted (a third of it larger): a dark rim's strongest
+step lies inside its lit edge."""
+SIZE_STEP = 0.025
+"""The scale's search step."""
+
+
+def after_pose(look: Look, sol: Solution) -> Solution:
+    """With PnP's pose, on a dark crop: each large rim not found on its edges looked for by
+    integration along its predicted ellipse, and the pose solved again when one was found."""
+    d, p, tr = look.scene.darkness, look.p, look.tr
+    if not p.faint_rims or d is None or not d.dark:
+        return sol
+    missing = [c for c in RIMS if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
+    if not missing:
+        return sol
+    with timed(tr, "faint"):
+        pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, p)
+        added = False
+        for cid in missing:
+            if cid in pred:
+                added |= _place(look, pred, cid, max(d.noise_sigma, 0.05))
+    return (solve(look) or sol) if added else sol
+
+
+def _place(look: Look, pred: Predictions, cid: int, sigma_n: float) -> bool:
+    """Find rim ``cid`` along its predicted ellipse; True (and the fit added) if it stands clear."""
+    tr = look.tr
+    assert tr.crop is not None and look.edges is not None
+    centre, axes, angle = pred[cid].ellipse
+    found = measure_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), centre, axes, angle, sigma_n,
+                        look.p.faint_rim_sigmas, _crowding(pred, cid))
+    if found is None:
+        look.edges[f"{cid} faint"] = "not clear of the noise"
+        return False
+    uv, scale, step_sigmas, sectors = found
+    look.edges[f"{cid} faint"] = {"step_sigmas": round(step_sigmas, 1), "sectors": sectors,
+                                  "offset_px": round(float(np.hypot(*(uv - centre))), 3), "scale": round(scale, 3)}
+    fit = T.EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (axes[0] * scale, axes[1] * scale), float(angle),
+                       None, None, None, None, SOURCE)
+    if cid in tr.circles:
+        tr.fits[tr.circles[cid]] = fit  # a contour's fit of a dark rim is the weaker measurement
+    else:
+        tr.fits.append(fit)
+        tr.circles[cid] = len(tr.fits) - 1
+    return True
+
+
+def _crowding(pred: Predictions, cid: int) -> np.ndarray | None:
+    """The sleeves' discs (cx, cy, r px) no shroud ray is cast from (``measure.SLEEVE_CLEARANCE_MM``)."""
+    if cid != SHROUD:
+        return None
+    major, minor = pred[SHROUD].axes
+    px_per_mm = (major + minor) / 2 / CIRCLES[SHROUD].radius_mm
+    return np.array([[*pred[c].centre, max(pred[c].axes) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
+                     for c in SLEEVES if c in pred])
+
+
+def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
+                angle_deg: float, sigma_n: float, sigmas: float, exclude: np.ndarray | None = None
+                ) -> tuple[np.ndarray, float, float, int] | None:
+    """A dark rim's centre (full-image px) and scale from profiles averaged along its predicted
+    ellipse: (centre, scale, the whole rim's step in noise σ, sectors used), or None when the
+    step does not stand ``sigmas`` σ clear or too few sectors find it.
+
+    gray: the crop (unsmoothed) at ``origin``; sigma_n: its pixels' noise σ; exclude: discs
+    (cx, cy, r) no ray may start in.
+    """
+    a, b = float(axes[0]), float(axes[1])
+    n = int(min(720, max(32, 2 * math.pi * math.sqrt((a * a + b * b) / 2))))  # a ray per px of rim
+    P, N, radial = (v[0] for v in _rays(np.reshape(np.asarray(centre, float), (1, 2)),
+                                        np.array([[a, b]]), np.array([angle_deg]), n))
+    keep = np.ones(n, bool)
+    if exclude is not None and len(exclude):
+        dx, dy = P[:, 0:1] - exclude[:, 0], P[:, 1:2] - exclude[:, 1]
+        keep = ~(dx * dx + dy * dy < exclude[:, 2] ** 2).any(axis=1)
+    shift_max = MAX_SHIFT * b + 1.0
+    sizes = np.arange(-MAX_SIZE_CHANGE, MAX_SIZE_CHANGE / 3 + 1e-9, SIZE_STEP)
+    reach = shift_max + float(np.abs(sizes).max()) * a + 1.0
+    s = np.arange(-reach - BAND_PX, reach + BAND_PX + 1e-9, STEP_PX)
+    xy = P[:, None, :] + N[:, None, :] * s[None, :, None] - np.asarray(origin, float)
+    h, w = gray.shape[:2]
+    keep &= ((xy[..., 0] >= 0) & (xy[..., 0] <= w - 1) & (xy[..., 1] >= 0) & (xy[..., 1] <= h - 1)).all(axis=1)
+    rows = np.flatnonzero(keep)
+    sector = (rows * SECTORS) // n
+    if len(np.unique(sector)) < MIN_SECTORS:
+        return None
+    xy = xy[rows].astype(np.float32)
+    prof = cv2.remap(np.ascontiguousarray(gray, dtype=np.float32), xy[..., 0], xy[..., 1], cv2.INTER_LINEAR)
+    band = int(round(BAND_PX / STEP_PX))
+    # each sector's mean profile, and its step (outside band's mean minus inside band's) at each position
+    used = np.unique(sector)
+    counts = np.array([(sector == k).sum() for k in used], float)
+    mean = np.array([prof[sector == k].mean(axis=0) for k in used])
+    c = np.concatenate([np.zeros((len(used), 1)), np.cumsum(mean, axis=1)], axis=1)
+    at = np.arange(band, len(s) - band)
+    step = (c[:, at + band] - c[:, at]) / band - (c[:, at] - c[:, at - band]) / band
+    pos = s[at]
+    normals = np.array([N[rows[sector == k]].mean(axis=0) for k in used])
+    rads = np.array([radial[rows[sector == k]].mean() for k in used])
+    # every hypothesis (shift, scale): the sectors' steps where it puts the edge, weighed by their rays
+    g = np.arange(-shift_max, shift_max + 1e-9, STEP_PX)
+    dx, dy, ds = np.meshgrid(g, g, sizes, indexing="ij")
+    off = dx[..., None] * normals[:, 0] + dy[..., None] * normals[:, 1] + ds[..., None] * rads
+    j = np.clip((off - pos[0]) / STEP_PX, 0, len(pos) - 1.001)
+    j0 = j.astype(int)
+    f = j - j0
+    k = np.arange(len(used))
+    score = ((step[k, j0] * (1 - f) + step[k, j0 + 1] * f) * counts).sum(axis=-1) / counts.sum()
+    best = np.unravel_index(int(np.argmax(score)), score.shape)
+    # noise of the step: two bands of BAND_PX px on every ray (rays ~1 px apart: independent pixels)
+    step_sigmas = float(score[best] / (sigma_n * math.sqrt(2.0 / (len(rows) * BAND_PX))))
+    if not step_sigmas >= sigmas:
+        return None
+    ix, iy, iz = best
+    if ix in (0, len(g) - 1) or iy in (0, len(g) - 1):
+        return None  # at the search's border: no peak of its own
+    shift = np.array([g[ix] + STEP_PX * _vertex(*score[ix - 1:ix + 2, iy, iz]),
+                      g[iy] + STEP_PX * _vertex(*score[ix, iy - 1:iy + 2, iz])])
+    return np.asarray(centre, float) + shift, 1.0 + float(sizes[iz]), step_sigmas, len(used)
+
+
+def _vertex(a: float, b: float, c: float) -> float:
+    den = a - 2 * b + c
+    return 0.0 if abs(den) < 1e-12 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
