@@ -16,6 +16,11 @@ noise over the √ of the pixels averaged, and each sector kept its own step cle
 that; from the sectors' edges the centre's shift and the rim's scale are fitted by least
 squares, as the edge measurement does from its rays. A rim not clearly there stays missing.
 On the shroud, the rays the sleeves crowd are not cast (as in ``measure``).
+
+The centre's shift and the rim's scale are searched, in turn, over a grid: each hypothesis
+reads the sectors' steps where it puts the edge, and the best is refined by parabolas. A DC
+bore found takes its pin's place in PnP (rims before their concentric pins,
+``model.CENTRE_SOURCES``): the whole rim's average is the steadier centre in the dark.
 """
 
 from __future__ import annotations
@@ -51,9 +56,10 @@ BAND_PX = 3.0
 MAX_SHIFT = 0.15
 """The most the found centre may lie from the predicted one, as a fraction of the minor semi-axis
 (plus 1 px)."""
-MAX_SIZE_CHANGE = 0.3
-"""The most the rim may be smaller than predicted (a third of it larger): a dark rim's strongest
-step lies inside its lit edge."""
+MAX_SHRINK, MAX_GROWTH = 0.15, 0.1
+"""The most the rim may be smaller, larger than predicted (fractions): a dark rim's strongest step
+lies a little inside its lit edge, and the shroud must not take the ring of its sleeves' holes,
+0.7 of its size, for its own rim."""
 SIZE_STEP = 0.025
 """The scale's search step."""
 
@@ -128,48 +134,59 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
         dx, dy = P[:, 0:1] - exclude[:, 0], P[:, 1:2] - exclude[:, 1]
         keep = ~(dx * dx + dy * dy < exclude[:, 2] ** 2).any(axis=1)
     shift_max = MAX_SHIFT * b + 1.0
-    sizes = np.arange(-MAX_SIZE_CHANGE, MAX_SIZE_CHANGE / 3 + 1e-9, SIZE_STEP)
+    sizes = np.arange(-MAX_SHRINK, MAX_GROWTH + 1e-9, SIZE_STEP)
     reach = shift_max + float(np.abs(sizes).max()) * a + 1.0
     s = np.arange(-reach - BAND_PX, reach + BAND_PX + 1e-9, STEP_PX)
-    xy = P[:, None, :] + N[:, None, :] * s[None, :, None] - np.asarray(origin, float)
+    P = P - np.asarray(origin, float)
     h, w = gray.shape[:2]
-    keep &= ((xy[..., 0] >= 0) & (xy[..., 0] <= w - 1) & (xy[..., 1] >= 0) & (xy[..., 1] <= h - 1)).all(axis=1)
+    for end in (P + N * s[0], P + N * s[-1]):  # a ray inside the crop at both ends is inside all along
+        keep &= (end[:, 0] >= 0) & (end[:, 0] <= w - 1) & (end[:, 1] >= 0) & (end[:, 1] <= h - 1)
     rows = np.flatnonzero(keep)
     sector = (rows * SECTORS) // n
-    if len(np.unique(sector)) < MIN_SECTORS:
+    used, first, counts = np.unique(sector, return_index=True, return_counts=True)
+    if len(used) < MIN_SECTORS:
         return None
-    xy = xy[rows].astype(np.float32)
-    prof = cv2.remap(np.ascontiguousarray(gray, dtype=np.float32), xy[..., 0], xy[..., 1], cv2.INTER_LINEAR)
+    Pk, Nk = P[rows].astype(np.float32), N[rows].astype(np.float32)
+    sf = s.astype(np.float32)
+    prof = cv2.remap(np.ascontiguousarray(gray, dtype=np.float32), Pk[:, None, 0] + Nk[:, None, 0] * sf,
+                     Pk[:, None, 1] + Nk[:, None, 1] * sf, cv2.INTER_LINEAR)
     band = int(round(BAND_PX / STEP_PX))
-    # each sector's mean profile, and its step (outside band's mean minus inside band's) at each position
-    used = np.unique(sector)
-    counts = np.array([(sector == k).sum() for k in used], float)
-    mean = np.array([prof[sector == k].mean(axis=0) for k in used])
+    # each sector's mean profile (rows are in sector order), and its step at each position: the
+    # mean of the band just outside minus the band just inside
+    mean = np.add.reduceat(prof, first, axis=0) / counts[:, None]
     c = np.concatenate([np.zeros((len(used), 1)), np.cumsum(mean, axis=1)], axis=1)
     at = np.arange(band, len(s) - band)
-    step = (c[:, at + band] - c[:, at]) / band - (c[:, at] - c[:, at - band]) / band
+    step = (c[:, at + band] - 2 * c[:, at] + c[:, at - band]) / band
     pos = s[at]
-    normals = np.array([N[rows[sector == k]].mean(axis=0) for k in used])
-    rads = np.array([radial[rows[sector == k]].mean() for k in used])
-    # every hypothesis (shift, scale): the sectors' steps where it puts the edge, weighed by their rays
+    normals = np.add.reduceat(N[rows], first, axis=0) / counts[:, None]
+    rads = np.add.reduceat(radial[rows], first) / counts
+    k, weight = np.arange(len(used)), counts / float(counts.sum())
+
+    def score(dx: np.ndarray, dy: np.ndarray, ds: np.ndarray) -> np.ndarray:
+        """The rim's mean step where each hypothesis (shift dx, dy; scale 1 + ds) puts its edge."""
+        off = dx[..., None] * normals[:, 0] + dy[..., None] * normals[:, 1] + ds[..., None] * rads
+        j = np.clip((off - pos[0]) / STEP_PX, 0, len(pos) - 1.001)
+        j0 = j.astype(int)
+        f = j - j0
+        return ((step[k, j0] * (1 - f) + step[k, j0 + 1] * f) * weight).sum(axis=-1)
+
+    # the scale and the shift searched in turn (the one radial, the other antisymmetric, they
+    # hardly interact): twice each, the sectors' steps read where each hypothesis puts the edge
     g = np.arange(-shift_max, shift_max + 1e-9, STEP_PX)
-    dx, dy, ds = np.meshgrid(g, g, sizes, indexing="ij")
-    off = dx[..., None] * normals[:, 0] + dy[..., None] * normals[:, 1] + ds[..., None] * rads
-    j = np.clip((off - pos[0]) / STEP_PX, 0, len(pos) - 1.001)
-    j0 = j.astype(int)
-    f = j - j0
-    k = np.arange(len(used))
-    score = ((step[k, j0] * (1 - f) + step[k, j0 + 1] * f) * counts).sum(axis=-1) / counts.sum()
-    best = np.unravel_index(int(np.argmax(score)), score.shape)
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    ix = iy = len(g) // 2
+    for _ in range(2):
+        iz = int(np.argmax(score(np.full(len(sizes), g[ix]), np.full(len(sizes), g[iy]), sizes)))
+        grid = score(gx, gy, np.full(gx.shape, sizes[iz]))
+        ix, iy = np.unravel_index(int(np.argmax(grid)), grid.shape)
     # noise of the step: two bands of BAND_PX px on every ray (rays ~1 px apart: independent pixels)
-    step_sigmas = float(score[best] / (sigma_n * math.sqrt(2.0 / (len(rows) * BAND_PX))))
+    step_sigmas = float(grid[ix, iy] / (sigma_n * math.sqrt(2.0 / (len(rows) * BAND_PX))))
     if not step_sigmas >= sigmas:
         return None
-    ix, iy, iz = best
     if ix in (0, len(g) - 1) or iy in (0, len(g) - 1):
         return None  # at the search's border: no peak of its own
-    shift = np.array([g[ix] + STEP_PX * _vertex(*score[ix - 1:ix + 2, iy, iz]),
-                      g[iy] + STEP_PX * _vertex(*score[ix, iy - 1:iy + 2, iz])])
+    shift = np.array([g[ix] + STEP_PX * _vertex(*grid[ix - 1:ix + 2, iy]),
+                      g[iy] + STEP_PX * _vertex(*grid[ix, iy - 1:iy + 2])])
     return np.asarray(centre, float) + shift, 1.0 + float(sizes[iz]), step_sigmas, len(used)
 
 
