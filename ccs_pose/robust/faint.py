@@ -8,19 +8,16 @@ its edge runs over hundreds of pixels: averaged along the ellipse, the radial pr
 noise falls by the square root of the rim's length in pixels (10–17× for these rims).
 
 So each rim is sampled on rays normal to its predicted ellipse (one ray per pixel of its
-length, on the crop as it came: the averaging is the smoothing), the rays' profiles averaged
-over angular sectors, and each sector's edge located where the profile's step (the mean
-just outside minus the mean just inside, bore darker than the face) is largest. The step of
-the whole rim must stand ``Params.faint_rim_sigmas`` noise σ clear, σ being the pixels'
-noise over the √ of the pixels averaged, and each sector kept its own step clear by half of
-that; from the sectors' edges the centre's shift and the rim's scale are fitted by least
-squares, as the edge measurement does from its rays. A rim not clearly there stays missing.
-On the shroud, the rays the sleeves crowd are not cast (as in ``measure``).
-
-The centre's shift and the rim's scale are searched, in turn, over a grid: each hypothesis
-reads the sectors' steps where it puts the edge, and the best is refined by parabolas. A DC
-bore found takes its pin's place in PnP (rims before their concentric pins,
-``model.CENTRE_SOURCES``): the whole rim's average is the steadier centre in the dark.
+length, on the crop as it came: the averaging is the smoothing), and the rays' profiles
+averaged over angular sectors; a sector's step at a radial position is the mean just
+outside minus the mean just inside (the bore darker than the face). The centre's shift and
+the rim's scale are searched, in turn, over a grid: each hypothesis reads every sector's
+step where it puts the edge, and the best is refined by parabolas. Its mean step must stand
+``Params.faint_rim_sigmas`` noise σ clear, σ being the pixels' noise over the √ of the
+pixels averaged: a rim not clearly there stays missing. On the shroud, the rays the sleeves
+crowd are not cast (as in ``measure``). A DC bore found takes its pin's place in PnP (rims
+before their concentric pins, ``model.CENTRE_SOURCES``): the whole rim's average is the
+steadier centre in the dark.
 """
 
 from __future__ import annotations
@@ -46,9 +43,9 @@ RIMS = (1, 2, SHROUD)
 SOURCE = "faint"
 """``EllipseFit.source`` of a rim found by integration along its predicted ellipse."""
 SECTORS = 16
-"""Angular sectors whose edges are located separately (their normals fix the centre's shift)."""
+"""Angular sectors whose profiles are averaged apart (their normals make the centre's shift seen)."""
 MIN_SECTORS = 4
-"""Sectors that must find their edge for a rim to be placed (on the shroud, of those cast)."""
+"""Sectors with rays cast that a rim needs (the shroud keeps about a quarter of its rim)."""
 STEP_PX = 0.5
 """Radial sampling step along each ray, px."""
 BAND_PX = 3.0
