@@ -34,7 +34,7 @@ from ..model import CIRCLES
 from ..stages import timed
 from . import predict
 from .measure import SHROUD, SLEEVE_CLEARANCE_MM, SLEEVES
-from .predict import Predictions
+from .predict import Predictions, circle_z
 from .solve import Solution, solve
 from .state import Look
 
@@ -42,6 +42,13 @@ RIMS = (1, 2, SHROUD)
 """The large rims integrated along: long enough for the averaging to lift their step out of the noise."""
 SOURCE = "faint"
 """``EllipseFit.source`` of a rim found by integration along its predicted ellipse."""
+PINS = {1: 3, 2: 4}
+"""Each DC bore's concentric pin."""
+CENTRE_PX_AT_ONE_SIGMA = 6.5
+"""A found rim's centre scatters by this over its step's σ (px, each axis): on the tuning sets'
+dark frames about 1.1 px at 6 σ."""
+PIN_CENTRE_PX = 0.7
+"""How far a dark DC pin's centre scatters (px, each axis) on the tuning sets' dark frames."""
 SECTORS = 16
 """Angular sectors whose profiles are averaged apart (their normals make the centre's shift seen)."""
 MIN_SECTORS = 4
@@ -75,12 +82,16 @@ def after_pose(look: Look, sol: Solution) -> Solution:
         added = False
         for cid in missing:
             if cid in pred:
-                added |= _place(look, pred, cid, max(d.noise_sigma, 0.05))
+                added |= _place(look, pred, cid, max(d.noise_sigma, 0.05), sol)
     return (solve(look) or sol) if added else sol
 
 
-def _place(look: Look, pred: Predictions, cid: int, sigma_n: float) -> bool:
-    """Find rim ``cid`` along its predicted ellipse; True (and the fit added) if it stands clear."""
+def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solution) -> bool:
+    """Find rim ``cid`` along its predicted ellipse; True (and the fit added) if it stands clear.
+
+    A DC bore's centre is PnP's in place of its pin's (``model.CENTRE_SOURCES``), so where the
+    pin was found the two are averaged, each weighed by its scatter, the pin's moved by the
+    pose's parallax from its tip to the rim's depth."""
     tr = look.tr
     assert tr.crop is not None and look.edges is not None
     centre, axes, angle = pred[cid].ellipse
@@ -90,6 +101,10 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float) -> bool:
         look.edges[f"{cid} faint"] = "not clear of the noise"
         return False
     uv, scale, step_sigmas, sectors = found
+    pin = PINS.get(cid)
+    if pin in tr.circles:
+        w_rim, w_pin = (step_sigmas / CENTRE_PX_AT_ONE_SIGMA) ** 2, PIN_CENTRE_PX ** -2
+        uv = (w_rim * uv + w_pin * _pin_at_rim(look, sol, cid, pin)) / (w_rim + w_pin)
     look.edges[f"{cid} faint"] = {"step_sigmas": round(step_sigmas, 1), "sectors": sectors,
                                   "offset_px": round(float(np.hypot(*(uv - centre))), 3), "scale": round(scale, 3)}
     fit = T.EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (axes[0] * scale, axes[1] * scale), float(angle),
@@ -100,6 +115,16 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float) -> bool:
         tr.fits.append(fit)
         tr.circles[cid] = len(tr.fits) - 1
     return True
+
+
+def _pin_at_rim(look: Look, sol: Solution, cid: int, pin: int) -> np.ndarray:
+    """The pin's centre moved from its tip's depth to the rim's, as the pose images them."""
+    p, K = look.p, look.frame.intrinsics.K
+    R, t = R_from_rvec(sol[0]), np.ravel(sol[1])
+    X = np.array([[*CIRCLES[cid].center_mm, circle_z(cid, p)], [*CIRCLES[cid].center_mm, circle_z(pin, p)]])
+    uv = (X @ R.T + t) @ K.T
+    uv = uv[:, :2] / uv[:, 2:]
+    return np.array(look.tr.fits[look.tr.circles[pin]].center) + uv[0] - uv[1]
 
 
 def _crowding(pred: Predictions, cid: int) -> np.ndarray | None:
