@@ -66,6 +66,8 @@ lies a little inside its lit edge, and the shroud must not take the ring of its 
 0.7 of its size, for its own rim."""
 SIZE_STEP = 0.025
 """The scale's search step."""
+FINE = 3
+"""The fine search of the shift spans this many steps each way around the coarse search's best."""
 
 
 def after_pose(look: Look, sol: Solution) -> Solution:
@@ -193,22 +195,29 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
         return ((step[k, j0] * (1 - f) + step[k, j0 + 1] * f) * weight).sum(axis=-1)
 
     # the scale and the shift searched in turn (the one radial, the other antisymmetric, they
-    # hardly interact): twice each, the sectors' steps read where each hypothesis puts the edge
+    # hardly interact), the sectors' steps read where each hypothesis puts the edge: the shift
+    # first over every other point of the grid, then over the fine grid around the best
     g = np.arange(-shift_max, shift_max + 1e-9, STEP_PX)
-    gx, gy = np.meshgrid(g, g, indexing="ij")
     ix = iy = len(g) // 2
-    for _ in range(2):
+    best = 0.0
+    for fine in (False, True):
         iz = int(np.argmax(score(np.full(len(sizes), g[ix]), np.full(len(sizes), g[iy]), sizes)))
+        xs, ys = ((np.arange(max(0, i - FINE), min(len(g), i + FINE + 1)) for i in (ix, iy)) if fine
+                  else (np.arange(0, len(g), 2),) * 2)
+        gx, gy = np.meshgrid(g[xs], g[ys], indexing="ij")
         grid = score(gx, gy, np.full(gx.shape, sizes[iz]))
-        ix, iy = np.unravel_index(int(np.argmax(grid)), grid.shape)
+        a, b = np.unravel_index(int(np.argmax(grid)), grid.shape)
+        ix, iy, best = int(xs[a]), int(ys[b]), float(grid[a, b])
     # noise of the step: two bands of BAND_PX px on every ray (rays ~1 px apart: independent pixels)
-    step_sigmas = float(grid[ix, iy] / (sigma_n * math.sqrt(2.0 / (len(rows) * BAND_PX))))
+    step_sigmas = best / (sigma_n * math.sqrt(2.0 / (len(rows) * BAND_PX)))
     if not step_sigmas >= sigmas:
         return None
     if ix in (0, len(g) - 1) or iy in (0, len(g) - 1):
         return None  # at the search's border: no peak of its own
-    shift = np.array([g[ix] + STEP_PX * _vertex(*grid[ix - 1:ix + 2, iy]),
-                      g[iy] + STEP_PX * _vertex(*grid[ix, iy - 1:iy + 2])])
+    three = np.arange(-1, 2)
+    along_x = score(g[ix + three], np.full(3, g[iy]), np.full(3, sizes[iz]))
+    along_y = score(np.full(3, g[ix]), g[iy + three], np.full(3, sizes[iz]))
+    shift = np.array([g[ix] + STEP_PX * _vertex(*along_x), g[iy] + STEP_PX * _vertex(*along_y)])
     return np.asarray(centre, float) + shift, 1.0 + float(sizes[iz]), step_sigmas, len(used)
 
 
