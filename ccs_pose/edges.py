@@ -57,12 +57,12 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
     Returns (m, n, 2) points and (m, n, 2) normals (squeezed to (n, 2) for one ellipse).
     """
     single = np.ndim(angle_deg) == 0
-    pts, nrm, _ = _rays(np.atleast_2d(np.asarray(center, float)), np.atleast_2d(np.asarray(axes, float)),
-                        np.atleast_1d(np.asarray(angle_deg, float)), n)
+    pts, nrm, _ = rays(np.atleast_2d(np.asarray(center, float)), np.atleast_2d(np.asarray(axes, float)),
+                       np.atleast_1d(np.asarray(angle_deg, float)), n)
     return (pts[0], nrm[0]) if single else (pts, nrm)
 
 
-def _rays(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rays(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``ellipse_points`` of (m, 2) centres and semi-axes and (m,) angles, and (m, n) each point's
     offset from its centre along its normal, (p − c)·n̂ = a·b / |∇|: rotating both leaves it as in
     the ellipse's own frame, where it is a·cos t · b·cos t + b·sin t · a·sin t over the gradient's length."""
@@ -206,7 +206,7 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     centers = np.array([p[0] for p in predictions], float).reshape(m, 2)
     axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
     angles = np.array([p[2] for p in predictions], float)
-    P, N, radial = _rays(centers, axes, angles, n_rays)
+    P, N, radial = rays(centers, axes, angles, n_rays)
     half_window = WINDOW_BASE_PX + window * axes.min(axis=1)
     s, ok = _edge_offsets(gray, origin, P, N, half_window, polarity, n_samples, min_contrast,
                           _clear_of_border(centers - np.asarray(origin, float), axes, half_window, gray.shape))

@@ -1,0 +1,226 @@
+"""On a dark crop, the large rims (DC bores 1, 2 and the J1772 shroud 10) found by integrating along
+the ellipses a pose predicts.
+
+In the dark a rim's step (the bore a few gray levels darker than the face) is a fraction of
+the noise σ of a pixel, and a ray's edge search, even on the smoothed crop, finds noise. But
+once the pins have given a pose, each large rim's ellipse is known to a pixel or two, and
+its edge runs over hundreds of pixels: averaged along the ellipse, the radial profile's
+noise falls by the square root of the rim's length in pixels (10–17× for these rims).
+
+So each rim is sampled on rays normal to its predicted ellipse (one ray per pixel of its
+length, on the crop as it came: the averaging is the smoothing), and the rays' profiles
+averaged over angular sectors; a sector's step at a radial position is the mean just
+outside minus the mean just inside (the bore darker than the face). The centre's shift and
+the rim's scale are searched, in turn, over a grid: each hypothesis reads every sector's
+step where it puts the edge, and the best is refined by parabolas. Its mean step must stand
+``Params.faint_rim_sigmas`` noise σ clear, σ being the pixels' noise over the √ of the
+pixels averaged: a rim not clearly there stays missing. On the shroud, the rays the sleeves
+crowd are not cast (as in ``measure``). A DC bore found takes its pin's place in PnP (rims
+before their concentric pins, ``model.CENTRE_SOURCES``): the whole rim's average is the
+steadier centre in the dark.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .. import trace as T
+from ..edges import rays
+from ..geometry import R_from_rvec
+from ..model import CIRCLES
+from ..stages import timed
+from . import predict
+from .measure import SHROUD, SLEEVE_CLEARANCE_MM, SLEEVES
+from .predict import Predictions, circle_z
+from .solve import Solution, solve
+from .state import Look
+
+RIMS = (1, 2, SHROUD)
+"""The large rims integrated along: long enough for the averaging to lift their step out of the noise."""
+SOURCE = "faint"
+"""``EllipseFit.source`` of a rim found by integration along its predicted ellipse."""
+PINS = {1: 3, 2: 4}
+"""Each DC bore's concentric pin."""
+CENTRE_PX_AT_ONE_SIGMA = 6.5
+"""A found rim's centre scatters by this over its step's σ (px, each axis): on the tuning sets'
+dark frames about 1.1 px at 6 σ."""
+PIN_CENTRE_PX = 0.7
+"""How far a dark DC pin's centre scatters (px, each axis) on the tuning sets' dark frames."""
+SECTORS = 16
+"""Angular sectors whose profiles are averaged apart (their normals make the centre's shift seen)."""
+MIN_SECTORS = 4
+"""Sectors with rays cast that a rim needs (the shroud keeps about a quarter of its rim)."""
+STEP_PX = 0.5
+"""Radial sampling step along each ray, px."""
+BAND_PX = 3.0
+"""Width of the bands just inside and just outside a candidate edge whose means make its step."""
+MAX_SHIFT = 0.15
+"""The most the found centre may lie from the predicted one, as a fraction of the minor semi-axis
+(plus 1 px)."""
+MAX_SHRINK, MAX_GROWTH = 0.15, 0.1
+"""The most the rim may be smaller, larger than predicted (fractions): a dark rim's strongest step
+lies a little inside its lit edge, and the shroud must not take the ring of its sleeves' holes,
+0.7 of its size, for its own rim."""
+SIZE_STEP = 0.025
+"""The scale's search step."""
+FINE = 3
+"""The fine search of the shift spans this many steps each way around the coarse search's best."""
+
+
+def after_pose(look: Look, sol: Solution) -> Solution:
+    """With PnP's pose, on a dark crop: each large rim not found on its edges looked for by
+    integration along its predicted ellipse, and the pose solved again when one was found."""
+    d, p, tr = look.scene.darkness, look.p, look.tr
+    if not p.faint_rims or d is None or not d.dark:
+        return sol
+    missing = [c for c in RIMS if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
+    if not missing:
+        return sol
+    with timed(tr, "faint"):
+        pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, p)
+        added = False
+        for cid in missing:
+            if cid in pred:
+                added |= _place(look, pred, cid, max(d.noise_sigma, 0.05), sol)
+    return (solve(look) or sol) if added else sol
+
+
+def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solution) -> bool:
+    """Find rim ``cid`` along its predicted ellipse; True (and the fit added) if it stands clear.
+
+    A DC bore's centre is PnP's in place of its pin's (``model.CENTRE_SOURCES``), so where the
+    pin was found the two are averaged, each weighed by its scatter, the pin's moved by the
+    pose's parallax from its tip to the rim's depth."""
+    tr = look.tr
+    assert tr.crop is not None and look.edges is not None
+    centre, axes, angle = pred[cid].ellipse
+    found = measure_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), centre, axes, angle, sigma_n,
+                        look.p.faint_rim_sigmas, _crowding(pred, cid))
+    if found is None:
+        look.edges[f"{cid} faint"] = "not clear of the noise"
+        return False
+    uv, scale, step_sigmas, sectors = found
+    pin = PINS.get(cid)
+    if pin in tr.circles:
+        w_rim, w_pin = (step_sigmas / CENTRE_PX_AT_ONE_SIGMA) ** 2, PIN_CENTRE_PX ** -2
+        uv = (w_rim * uv + w_pin * _pin_at_rim(look, sol, cid, pin)) / (w_rim + w_pin)
+    look.edges[f"{cid} faint"] = {"step_sigmas": round(step_sigmas, 1), "sectors": sectors,
+                                  "offset_px": round(float(np.hypot(*(uv - centre))), 3), "scale": round(scale, 3)}
+    fit = T.EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (axes[0] * scale, axes[1] * scale), float(angle),
+                       None, None, None, None, SOURCE)
+    if cid in tr.circles:
+        tr.fits[tr.circles[cid]] = fit  # a contour's fit of a dark rim is the weaker measurement
+    else:
+        tr.fits.append(fit)
+        tr.circles[cid] = len(tr.fits) - 1
+    return True
+
+
+def _pin_at_rim(look: Look, sol: Solution, cid: int, pin: int) -> np.ndarray:
+    """The pin's centre moved from its tip's depth to the rim's, as the pose images them."""
+    p, K = look.p, look.frame.intrinsics.K
+    R, t = R_from_rvec(sol[0]), np.ravel(sol[1])
+    X = np.array([[*CIRCLES[cid].center_mm, circle_z(cid, p)], [*CIRCLES[cid].center_mm, circle_z(pin, p)]])
+    uv = (X @ R.T + t) @ K.T
+    uv = uv[:, :2] / uv[:, 2:]
+    return np.array(look.tr.fits[look.tr.circles[pin]].center) + uv[0] - uv[1]
+
+
+def _crowding(pred: Predictions, cid: int) -> np.ndarray | None:
+    """The sleeves' discs (cx, cy, r px) no shroud ray is cast from (``measure.SLEEVE_CLEARANCE_MM``)."""
+    if cid != SHROUD:
+        return None
+    major, minor = pred[SHROUD].axes
+    px_per_mm = (major + minor) / 2 / CIRCLES[SHROUD].radius_mm
+    return np.array([[*pred[c].centre, max(pred[c].axes) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
+                     for c in SLEEVES if c in pred])
+
+
+def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
+                angle_deg: float, sigma_n: float, sigmas: float, exclude: np.ndarray | None = None
+                ) -> tuple[np.ndarray, float, float, int] | None:
+    """A dark rim's centre (full-image px) and scale from profiles averaged along its predicted
+    ellipse: (centre, scale, the whole rim's step in noise σ, sectors used), or None when the
+    step does not stand ``sigmas`` σ clear or too few sectors find it.
+
+    gray: the crop (unsmoothed) at ``origin``; sigma_n: its pixels' noise σ; exclude: discs
+    (cx, cy, r) no ray may start in.
+    """
+    a, b = float(axes[0]), float(axes[1])
+    n = int(min(720, max(32, 2 * math.pi * math.sqrt((a * a + b * b) / 2))))  # a ray per px of rim
+    P, N, radial = (v[0] for v in rays(np.reshape(np.asarray(centre, float), (1, 2)),
+                                        np.array([[a, b]]), np.array([angle_deg]), n))
+    keep = np.ones(n, bool)
+    if exclude is not None and len(exclude):
+        dx, dy = P[:, 0:1] - exclude[:, 0], P[:, 1:2] - exclude[:, 1]
+        keep = ~(dx * dx + dy * dy < exclude[:, 2] ** 2).any(axis=1)
+    shift_max = MAX_SHIFT * b + 1.0
+    sizes = np.arange(-MAX_SHRINK, MAX_GROWTH + 1e-9, SIZE_STEP)
+    reach = shift_max + float(np.abs(sizes).max()) * a + 1.0
+    s = np.arange(-reach - BAND_PX, reach + BAND_PX + 1e-9, STEP_PX)
+    P = P - np.asarray(origin, float)
+    h, w = gray.shape[:2]
+    for end in (P + N * s[0], P + N * s[-1]):  # a ray inside the crop at both ends is inside all along
+        keep &= (end[:, 0] >= 0) & (end[:, 0] <= w - 1) & (end[:, 1] >= 0) & (end[:, 1] <= h - 1)
+    rows = np.flatnonzero(keep)
+    sector = (rows * SECTORS) // n
+    used, first, counts = np.unique(sector, return_index=True, return_counts=True)
+    if len(used) < MIN_SECTORS:
+        return None
+    Pk, Nk = P[rows].astype(np.float32), N[rows].astype(np.float32)
+    sf = s.astype(np.float32)
+    prof = cv2.remap(np.ascontiguousarray(gray, dtype=np.float32), Pk[:, None, 0] + Nk[:, None, 0] * sf,
+                     Pk[:, None, 1] + Nk[:, None, 1] * sf, cv2.INTER_LINEAR)
+    band = int(round(BAND_PX / STEP_PX))
+    # each sector's mean profile (rows are in sector order), and its step at each position: the
+    # mean of the band just outside minus the band just inside
+    mean = np.add.reduceat(prof, first, axis=0) / counts[:, None]
+    c = np.concatenate([np.zeros((len(used), 1)), np.cumsum(mean, axis=1)], axis=1)
+    at = np.arange(band, len(s) - band)
+    step = (c[:, at + band] - 2 * c[:, at] + c[:, at - band]) / band
+    pos = s[at]
+    normals = np.add.reduceat(N[rows], first, axis=0) / counts[:, None]
+    rads = np.add.reduceat(radial[rows], first) / counts
+    k, weight = np.arange(len(used)), counts / float(counts.sum())
+
+    def score(dx: np.ndarray, dy: np.ndarray, ds: np.ndarray) -> np.ndarray:
+        """The rim's mean step where each hypothesis (shift dx, dy; scale 1 + ds) puts its edge."""
+        off = dx[..., None] * normals[:, 0] + dy[..., None] * normals[:, 1] + ds[..., None] * rads
+        j = np.clip((off - pos[0]) / STEP_PX, 0, len(pos) - 1.001)
+        j0 = j.astype(int)
+        f = j - j0
+        return ((step[k, j0] * (1 - f) + step[k, j0 + 1] * f) * weight).sum(axis=-1)
+
+    # the scale and the shift searched in turn (the one radial, the other antisymmetric, they
+    # hardly interact), the sectors' steps read where each hypothesis puts the edge: the shift
+    # first over every other point of the grid, then over the fine grid around the best
+    g = np.arange(-shift_max, shift_max + 1e-9, STEP_PX)
+    ix = iy = len(g) // 2
+    best = 0.0
+    for fine in (False, True):
+        iz = int(np.argmax(score(np.full(len(sizes), g[ix]), np.full(len(sizes), g[iy]), sizes)))
+        xs, ys = ((np.arange(max(0, i - FINE), min(len(g), i + FINE + 1)) for i in (ix, iy)) if fine
+                  else (np.arange(0, len(g), 2),) * 2)
+        gx, gy = np.meshgrid(g[xs], g[ys], indexing="ij")
+        grid = score(gx, gy, np.full(gx.shape, sizes[iz]))
+        a, b = np.unravel_index(int(np.argmax(grid)), grid.shape)
+        ix, iy, best = int(xs[a]), int(ys[b]), float(grid[a, b])
+    # noise of the step: two bands of BAND_PX px on every ray (rays ~1 px apart: independent pixels)
+    step_sigmas = best / (sigma_n * math.sqrt(2.0 / (len(rows) * BAND_PX)))
+    if not step_sigmas >= sigmas:
+        return None
+    if ix in (0, len(g) - 1) or iy in (0, len(g) - 1):
+        return None  # at the search's border: no peak of its own
+    three = np.arange(-1, 2)
+    along_x = score(g[ix + three], np.full(3, g[iy]), np.full(3, sizes[iz]))
+    along_y = score(np.full(3, g[ix]), g[iy + three], np.full(3, sizes[iz]))
+    shift = np.array([g[ix] + STEP_PX * _vertex(*along_x), g[iy] + STEP_PX * _vertex(*along_y)])
+    return np.asarray(centre, float) + shift, 1.0 + float(sizes[iz]), step_sigmas, len(used)
+
+
+def _vertex(a: float, b: float, c: float) -> float:
+    den = a - 2 * b + c
+    return 0.0 if abs(den) < 1e-12 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
