@@ -65,7 +65,9 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
        computed only if someone reads them;
     3. candidates and match: the thesis's contours and fits, matched as one pattern;
     4. measure: every circle on sub-pixel gray edges around the ellipse the guess predicts;
-    5. solve: PnP on the centres, corrected for perspective; measure again from the pose;
+       on a dark crop the pins by their bright blobs (``pins``);
+    5. solve: PnP on the centres, corrected for perspective; measure again from the pose (a
+       dark crop's large rims by integrating along their predicted ellipses, ``faint``);
     6. fuse: the depth map's face plane corrects the tilt and distance, and its ring top the
        depth of the rims' edges (so the distance);
     7. trust: a doubtful pose is 'untrusted', with its reasons, not a pose. When the search
