@@ -5,6 +5,7 @@ needs pixels the recording lacks says so instead of computing on them; depth ste
 from __future__ import annotations
 
 import dataclasses
+import json
 import zlib
 from pathlib import Path
 
@@ -74,6 +75,46 @@ def test_replay_equals_live(tmp_path, frames, method, track, depth):
     assert all(d.agree for d in diffs), [d.changes for d in diffs if not d.agree]
     for s in live.results:  # the tracker's state too, when tracking
         assert live.results[s].get("track") == again.results[s].get("track")
+
+
+def test_recording_of_the_compressed_forms_still_replays_exactly(tmp_path, frames, monkeypatch):
+    """The recordings made before the raw forms (the image region a PNG, the depth's bytes
+    zlib'd: ``steps-u16d8-zlib``) replay exactly, and their frames read back bit for bit."""
+    encode_raw = log.encode_raw
+
+    def compressed(frame, *args):
+        row = encode_raw(frame, *args)
+        v = dict(row.values)
+        meta = json.loads(v["meta"])
+        x1, y1, x2, y2 = meta["image_region"]
+        v.pop("image_bgr")
+        v["image_png"] = log._arrow_bytes(log.encode_png(frame.image[y1:y2, x1:x2]))
+        x1, y1, x2, y2 = meta["depth_region"]
+        enc, (blob,) = log.encode_depth(frame.depth_mm[y1:y2, x1:x2], frame.depth_step_mm)
+        assert enc.startswith("steps-u16d8-raw:")
+        counts, marks = log._unpack_d8(blob, x2 - x1, y2 - y1, compressed=False)
+        v["depth_encoding"] = enc.replace("-raw:", "-zlib:")
+        v["depth_zlib"] = log._arrow_bytes(log._pack_d8(counts, marks, compress=True))
+        return log.RawRow(v, row.context)
+
+    monkeypatch.setattr(log, "encode_raw", compressed)
+    params = Params(track=1)
+    live = _record(tmp_path / "old.rrd", frames, params)
+    monkeypatch.undo()
+    with open_recording(tmp_path / "old.rrd") as rec:
+        by_name = {f.name: f for f in frames}
+        for got in rec.frames():  # a frame the writer was too busy for is not among them
+            f = by_name[got.frame.name]
+            st = got.frame.stored
+            assert set(st.blobs) >= {"image_png", "depth_zlib"} and "image_bgr" not in st.blobs
+            r = st.image
+            assert got.frame.image[r.y1:r.y2, r.x1:r.x2].tobytes() == f.image[r.y1:r.y2, r.x1:r.x2].tobytes()
+            r = st.depth
+            assert got.frame.depth_mm[r.y1:r.y2, r.x1:r.x2].tobytes() == f.depth_mm[r.y1:r.y2, r.x1:r.x2].tobytes()
+    again = _replay(tmp_path / "old.rrd", params)
+    assert again.frames >= 3  # the slower encoding here may leave the writer a frame behind
+    diffs = diff_runs({s: live.results[s] for s in again.results}, again.results)
+    assert all(d.agree for d in diffs), [d.changes for d in diffs if not d.agree]
 
 
 def test_recording_is_small(tmp_path, frames):
@@ -150,7 +191,7 @@ def test_depth_encoding_gives_back_every_bit():
     assert log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
     d[1, :2] = [np.nan, 6553.5]
     enc, blobs = log.encode_depth(d, DEPTH_STEP_MM)
-    assert enc.startswith("steps-u16d8-zlib") and log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
+    assert enc.startswith("steps-u16d8-raw") and log.decode_depth(enc, blobs, 60, 40).tobytes() == d.tobytes()
     raw = (rng.random((10, 10)) * 900).astype(np.float32)  # not in steps (a format-2 frame): the float's bits
     enc, blobs = log.encode_depth(raw, 0.0)
     assert enc == "float32-zlib" and log.decode_depth(enc, blobs, 10, 10).tobytes() == raw.tobytes()
@@ -169,10 +210,15 @@ def test_depth_in_one_byte_differences_gives_back_every_bit_and_old_blobs_still_
         d.flat[rng.integers(0, d.size, 3)] = quantise_depth(rng.uniform(0, 6500, 3).astype(np.float32))
         d.flat[0] = 6553.5
         enc, blobs = log.encode_depth(d, DEPTH_STEP_MM)
-        assert enc.startswith("steps-u16d8-zlib:")
+        assert enc.startswith("steps-u16d8-raw:")
         assert log.decode_depth(enc, blobs, shape[1], shape[0]).tobytes() == d.tobytes()
         counts = np.rint(np.nan_to_num(d) * np.float32(1 / DEPTH_STEP_MM)).astype(np.uint16)
         marks = np.isnan(d).astype(np.uint8)
+        zlibbed = log._pack_d8(counts, marks, compress=True)  # the same bytes zlib'd, as recordings before hold
+        assert log.decode_depth(f"steps-u16d8-zlib:{DEPTH_STEP_MM!r}", [zlibbed], shape[1], shape[0]).tobytes() \
+            == d.tobytes()
+        with pytest.raises(ValueError, match="needs"):
+            log.decode_depth(enc, [blobs[0][:-1]], shape[1], shape[0])
         old = log._pack(counts, marks)  # what recordings before the one-byte form hold
         assert log.decode_depth(f"steps-u16-zlib:{DEPTH_STEP_MM!r}", [old], shape[1], shape[0]).tobytes() == d.tobytes()
     d[0, 0] = -0.0

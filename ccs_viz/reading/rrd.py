@@ -64,8 +64,9 @@ _RUNTIME_VALUE = 200
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 _FRAME_TEXT = ("meta", "calibration", "rects")
 _FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
-_FRAME_BLOBS = ("image_png", "depth_zlib")
-"""Format 3: the exact regions (the image a PNG, the depth ``log.encode_depth``'s blob)."""
+_FRAME_BLOBS = ("image_bgr", "image_png", "depth_zlib")
+"""Format 3: the exact regions (the image its BGR bytes or, before, a PNG; the depth
+``log.encode_depth``'s blob)."""
 
 
 @dataclass(frozen=True)
@@ -553,11 +554,13 @@ def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context:
     blobs: dict[str, Any] = {}
     if regions[0] is not None:
         r = regions[0]
-        crop = _png(row.get("image_png"), cv2.IMREAD_COLOR)
+        key = "image_bgr" if row.get("image_bgr") is not None else "image_png"
+        crop = (_bgr(row[key], r.width, r.height) if key == "image_bgr"
+                else _png(row.get("image_png"), cv2.IMREAD_COLOR))
         if crop is None or crop.shape != (r.height, r.width, 3) or not r.inside_image(w, h):
             raise bad("raw image region unreadable or not of its size")
         image[r.y1:r.y2, r.x1:r.x2] = crop
-        blobs["image_png"] = row["image_png"]
+        blobs[key] = row[key]
     depth = None
     step = float(meta.get("depth_step_mm") or 0.0)
     if meta.get("has_depth"):
@@ -592,6 +595,13 @@ def _recorded(seq: int, meta: dict[str, Any], row: dict[str, Any], image: np.nda
         index=int(meta["index"]), timestamp_s=meta.get("timestamp_s"),
         truth=None if truth is None else Truth.from_dict(truth), depth_step_mm=step_mm, stored=stored)
     return RecordedFrame(seq, frame, int(meta["capture_time_ns"]))
+
+
+def _bgr(blob: Any, width: int, height: int) -> np.ndarray | None:
+    """The image region's BGR bytes as an image; None unless they are exactly its size."""
+    if not isinstance(blob, bytes) or width < 0 or height < 0 or len(blob) != width * height * 3:
+        return None
+    return np.frombuffer(blob, np.uint8).reshape(height, width, 3)
 
 
 def _png(blob: Any, flags: int) -> np.ndarray | None:

@@ -125,6 +125,9 @@ REPLAY_MARGIN = (0.05, 8)
 pixels), so that a replay with other parameters (a pose, so samples, that move) still finds its
 pixels. The image needs none: the crops are fixed by the boxes, whatever the parameters."""
 CONTEXT_JPEG_QUALITY = 75
+IMAGE_BLOBS = ("image_bgr", "image_png")
+"""The image region's forms: its BGR bytes as they are (the file's LZ4 compresses them, at a
+fraction of a PNG's CPU), or a PNG (the recordings made before, still read)."""
 
 
 @dataclass(frozen=True)
@@ -165,8 +168,8 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
     else:
         region_image, region_depth = stored_regions(frame, trace)
     blobs = dict(stored.blobs) if stored is not None and stored.blobs else {}
-    if "image_png" not in blobs and region_image is not None:
-        blobs["image_png"] = encode_png(_cut(frame.image, region_image))
+    if not blobs.keys() & IMAGE_BLOBS and region_image is not None:
+        blobs["image_bgr"] = np.ascontiguousarray(_cut(frame.image, region_image)).tobytes()
     depth_encoding = blobs.pop("depth_encoding", None)
     if frame.depth_mm is not None and region_depth is not None and "depth_zlib" not in blobs:
         depth_encoding, (blob,) = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm)
@@ -289,9 +292,11 @@ def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
     6.5 m at 0.1 mm as uint16, differenced along each row (wrapping: exact): a stereo camera's
     depth changes by a few steps from one pixel to the next, so each difference within ±127 is
     one signed byte and any other the escape byte -128 with the difference itself in a list of
-    their own (``steps-u16d8-zlib``: half the bytes for zlib to go through, and smaller, than
-    the two-byte differences of the recordings made before, ``steps-u16-zlib``, still read);
-    zlib'd, with a zlib'd plane that marks NaN and ±inf. Counts that uint16 cannot hold (a
+    their own, with a plane that marks NaN and ±inf (``steps-u16d8-raw``). Those bytes are stored
+    as they are: Rerun compresses every chunk it writes with LZ4, at a fraction of zlib's CPU
+    (zlib was most of the cost of logging a frame) for a somewhat larger file. The recordings made
+    before hold the same bytes zlib'd (``steps-u16d8-zlib``) or two-byte differences zlib'd
+    (``steps-u16-zlib``), both still read. Counts that uint16 cannot hold (a
     negative depth, beyond 6.5 m) take the two-step ``steps-i32-zlib`` form, and a depth not in
     steps (a frame recorded before the step) the float32's bits the same way.
 
@@ -315,7 +320,7 @@ def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
         if 0 <= lo and hi <= 65535:
             n = k.astype(np.uint16)
             if _counts_exact(n, d, finite, step_mm):
-                return f"steps-u16d8-zlib:{step_mm!r}", [_pack_d8(n, marks)]
+                return f"steps-u16d8-raw:{step_mm!r}", [_pack_d8(n, marks)]
         elif -(2**31 - 1) < lo and hi < 2**31 - 1:
             n = k.astype(np.int32)
             if _counts_exact(n, d, finite, step_mm):
@@ -356,17 +361,18 @@ ESCAPE = -128
 """``steps-u16d8-zlib``: the byte of a difference beyond ±127, which is in the escapes' list instead."""
 
 
-def _pack_d8(n: np.ndarray, marks: np.ndarray) -> bytes:
+def _pack_d8(n: np.ndarray, marks: np.ndarray, compress: bool = False) -> bytes:
     """uint16 counts as one signed byte per row difference (``ESCAPE`` for the others, kept as
-    int16 in order), each stream zlib level 1; then the marks."""
+    int16 in order); then the marks. Each stream as it is (``steps-u16d8-raw``: the file's LZ4
+    compresses it) or, ``compress``, zlib level 1 (``steps-u16d8-zlib``, the recordings before)."""
     import zlib
 
     diff = _row_differences(n).view(np.int16)
     far = (diff < -127) | (diff > 127)
     small = diff.astype(np.int8)
     small[far] = ESCAPE
-    return _framed(zlib.compress(small.tobytes(), 1), zlib.compress(diff[far].tobytes(), 1),
-                   zlib.compress(marks.tobytes(), 1))
+    parts = (small.tobytes(), diff[far].tobytes(), marks.tobytes())
+    return _framed(*(zlib.compress(p, 1) for p in parts) if compress else parts)
 
 
 def _parts(blob: bytes, count: int) -> list[bytes]:
@@ -393,6 +399,13 @@ def _inflate(data: bytes, size: int, what: str) -> bytes:
     return out
 
 
+def _sized(data: bytes, size: int, what: str) -> bytes:
+    """A stored part as it is, which must be ``size`` bytes."""
+    if len(data) != size:
+        raise ValueError(f"depth blob's {what} is not the {size} bytes its size needs")
+    return data
+
+
 def _unpack(blob: bytes, dtype: type, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     values, marks = _parts(blob, 2)
     npx = width * height
@@ -401,14 +414,15 @@ def _unpack(blob: bytes, dtype: type, width: int, height: int) -> tuple[np.ndarr
     return np.cumsum(diff.reshape(height, width), axis=1, dtype=dtype), marks_a.reshape(height, width)
 
 
-def _unpack_d8(blob: bytes, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+def _unpack_d8(blob: bytes, width: int, height: int, compressed: bool) -> tuple[np.ndarray, np.ndarray]:
     small, far, marks = _parts(blob, 3)
     npx = width * height
-    diff = np.frombuffer(_inflate(small, npx, "values"), np.int8).astype(np.int16)
+    unpack = _inflate if compressed else _sized
+    diff = np.frombuffer(unpack(small, npx, "values"), np.int8).astype(np.int16)
     escaped = diff == ESCAPE
     n_far = int(np.count_nonzero(escaped))
-    diff[escaped] = np.frombuffer(_inflate(far, 2 * n_far, "escapes"), np.int16)
-    marks_a = np.frombuffer(_inflate(marks, npx, "marks"), np.uint8)
+    diff[escaped] = np.frombuffer(unpack(far, 2 * n_far, "escapes"), np.int16)
+    marks_a = np.frombuffer(unpack(marks, npx, "marks"), np.uint8)
     n = np.cumsum(diff.view(np.uint16).reshape(height, width), axis=1, dtype=np.uint16)
     return n, marks_a.reshape(height, width)
 
@@ -416,8 +430,8 @@ def _unpack_d8(blob: bytes, width: int, height: int) -> tuple[np.ndarray, np.nda
 def decode_depth(encoding: str, blobs: list[Any], width: int, height: int) -> np.ndarray:
     """Inverse of ``encode_depth`` (``blobs``: its one blob), for every encoding it ever wrote."""
     kind, _, step = encoding.partition(":")
-    if kind == "steps-u16d8-zlib":
-        n, marks = _unpack_d8(blobs[0], width, height)
+    if kind in ("steps-u16d8-raw", "steps-u16d8-zlib"):
+        n, marks = _unpack_d8(blobs[0], width, height, compressed=kind.endswith("zlib"))
     else:
         dtype = {"steps-u16-zlib": np.uint16, "steps-i32-zlib": np.int32, "float32-zlib": np.int32}.get(kind)
         if dtype is None:

@@ -106,7 +106,7 @@ RAW_FRAME = "raw/frame"
 """Everything a replay needs of a frame, in one row per frame, so it reaches the file in one piece:
 ``meta`` (name, source index, timestamp, capture time, size, the regions kept exactly
 ``image_region``/``depth_region``, ``depth_step_mm``, the tracker's state before the frame,
-ground truth: JSON), ``calibration`` and ``rects`` (JSON), ``image_png`` (the image region) and
+ground truth: JSON), ``calibration`` and ``rects`` (JSON), ``image_bgr`` (the image region; ``image_png`` before) and
 ``depth_zlib`` with ``depth_encoding`` (the depth region, ``log.encode_depth``). Format 2 held
 the whole depth as planes ``depth_plane0..`` with ``depth_width``, ``depth_height``."""
 RAW_DROPPED = "raw/dropped"
