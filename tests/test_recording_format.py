@@ -214,9 +214,9 @@ def test_depth_in_one_byte_differences_gives_back_every_bit_and_old_blobs_still_
         assert log.decode_depth(enc, blobs, shape[1], shape[0]).tobytes() == d.tobytes()
         counts = np.rint(np.nan_to_num(d) * np.float32(1 / DEPTH_STEP_MM)).astype(np.uint16)
         marks = np.isnan(d).astype(np.uint8)
-        zlibbed = log._pack_d8(counts, marks, compress=True)  # the same bytes zlib'd, as recordings before hold
-        assert log.decode_depth(f"steps-u16d8-zlib:{DEPTH_STEP_MM!r}", [zlibbed], shape[1], shape[0]).tobytes() \
-            == d.tobytes()
+        zenc, zblobs = log.encode_depth(d, DEPTH_STEP_MM, compress=True)  # --raw full, and the recordings before
+        assert zenc.startswith("steps-u16d8-zlib:") and (d.size < 1000 or len(zblobs[0]) < len(blobs[0]))
+        assert log.decode_depth(zenc, zblobs, shape[1], shape[0]).tobytes() == d.tobytes()
         with pytest.raises(ValueError, match="needs"):
             log.decode_depth(enc, [blobs[0][:-1]], shape[1], shape[0])
         old = log._pack(counts, marks)  # what recordings before the one-byte form hold

@@ -127,7 +127,8 @@ pixels. The image needs none: the crops are fixed by the boxes, whatever the par
 CONTEXT_JPEG_QUALITY = 75
 IMAGE_BLOBS = ("image_bgr", "image_png")
 """The image region's forms: its BGR bytes as they are (the file's LZ4 compresses them, at a
-fraction of a PNG's CPU), or a PNG (the recordings made before, still read)."""
+fraction of a PNG's CPU), or a PNG (the whole image of ``--raw full``, and the recordings made
+before)."""
 
 
 @dataclass(frozen=True)
@@ -168,11 +169,13 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
     else:
         region_image, region_depth = stored_regions(frame, trace)
     blobs = dict(stored.blobs) if stored is not None and stored.blobs else {}
+    whole = raw == "full" and stored is None  # the whole frame: the compressed forms, twice smaller there
     if not blobs.keys() & IMAGE_BLOBS and region_image is not None:
-        blobs["image_bgr"] = np.ascontiguousarray(_cut(frame.image, region_image)).tobytes()
+        crop = np.ascontiguousarray(_cut(frame.image, region_image))
+        blobs["image_png" if whole else "image_bgr"] = encode_png(crop) if whole else crop.tobytes()
     depth_encoding = blobs.pop("depth_encoding", None)
     if frame.depth_mm is not None and region_depth is not None and "depth_zlib" not in blobs:
-        depth_encoding, (blob,) = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm)
+        depth_encoding, (blob,) = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm, compress=whole)
         blobs["depth_zlib"] = blob
     meta = {"name": frame.name, "index": frame.index, "timestamp_s": frame.timestamp_s,
             "capture_time_ns": t_ns, "has_depth": frame.depth_mm is not None, "width": w, "height": h,
@@ -285,7 +288,7 @@ def encode_jpeg(img: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
+def encode_depth(depth: np.ndarray, step_mm: float, compress: bool = False) -> tuple[str, list[bytes]]:
     """The depth region exactly, as one compressed blob.
 
     Depth in ``step_mm`` steps (``Frame.depth_step_mm``) is stored as the count of steps, up to
@@ -296,7 +299,8 @@ def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
     as they are: Rerun compresses every chunk it writes with LZ4, at a fraction of zlib's CPU
     (zlib was most of the cost of logging a frame) for a somewhat larger file. The recordings made
     before hold the same bytes zlib'd (``steps-u16d8-zlib``) or two-byte differences zlib'd
-    (``steps-u16-zlib``), both still read. Counts that uint16 cannot hold (a
+    (``steps-u16-zlib``), both still read; ``compress`` writes ``steps-u16d8-zlib`` (a whole
+    frame, ``--raw full``, where the bytes matter more than the CPU). Counts that uint16 cannot hold (a
     negative depth, beyond 6.5 m) take the two-step ``steps-i32-zlib`` form, and a depth not in
     steps (a frame recorded before the step) the float32's bits the same way.
 
@@ -320,7 +324,8 @@ def encode_depth(depth: np.ndarray, step_mm: float) -> tuple[str, list[bytes]]:
         if 0 <= lo and hi <= 65535:
             n = k.astype(np.uint16)
             if _counts_exact(n, d, finite, step_mm):
-                return f"steps-u16d8-raw:{step_mm!r}", [_pack_d8(n, marks)]
+                form = "zlib" if compress else "raw"
+                return f"steps-u16d8-{form}:{step_mm!r}", [_pack_d8(n, marks, compress)]
         elif -(2**31 - 1) < lo and hi < 2**31 - 1:
             n = k.astype(np.int32)
             if _counts_exact(n, d, finite, step_mm):
