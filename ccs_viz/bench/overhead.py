@@ -93,7 +93,7 @@ def _first_frame_copy(dataset: Path, out: Path) -> Path:
         if f.is_dir():
             continue
         rel = f.relative_to(dataset)
-        stem = f.name.split(".")[0]
+        stem = f.name.split(".")[0].removesuffix("_depth")  # 0001.png, 0001_depth.npy, gt/0001.json
         if stem in names and stem != first:
             continue
         (out / rel).parent.mkdir(parents=True, exist_ok=True)
