@@ -8,7 +8,7 @@ kept free, so indices stay the frames' positions in the folder.
 
 from __future__ import annotations
 
-import dataclasses
+import copy
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -44,7 +44,15 @@ class FolderSource(BaseSource):
                 if isinstance(item, DatasetError):
                     self.report(name, index, str(item))
                     continue
-                yield dataclasses.replace(item, timestamp_s=item.index / self.fps)
+                yield _stamped(item, item.index / self.fps)
         except DatasetError as e:  # calibration deleted while playing: nothing more can be read
             self.report("calibration", -1, str(e))
         self.end_reason = "end of dataset"
+
+
+def _stamped(frame: Frame, timestamp_s: float) -> Frame:
+    """``frame`` with its timestamp: a copy, not ``dataclasses.replace``, whose validation would
+    quantise the whole depth map again (it is in its steps already, from ``read_frame``)."""
+    out = copy.copy(frame)
+    object.__setattr__(out, "timestamp_s", timestamp_s)
+    return out
