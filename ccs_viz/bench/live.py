@@ -127,7 +127,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
         ("writer: logging ms per frame (median)", f"{med(logged_ms):.2f}" if logged_ms else "none"),
         ("writer: thread CPU ms per logged frame", f"{1e3 * w.cpu_s / max(w.logged, 1):.1f}  (its whole life)"),
         ("writer: encoder thread CPU ms per logged frame",
-         f"{1e3 * w.encoder.cpu_s / max(w.logged, 1):.1f}  (the raw inputs: PNG, JPEG, zlib)"),
+         f"{1e3 * w.encoder.cpu_s / max(w.logged, 1):.1f}  (the raw inputs: the context JPEG, the exact regions)"),
         ("live fps (until the file is complete)", f"{live.fps():.1f}"),
         ("live fps (median frame interval)", f"{1000.0 / med(stats.frame_ms[skip]):.1f}"),
         ("  last frame to file complete ms", f"{live.tail_ms():.0f}"),

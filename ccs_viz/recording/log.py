@@ -88,7 +88,7 @@ def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
               encoder: Executor | None = None) -> None:
     """Everything for one frame: every view of the trace, then the raw inputs (``raw``: one of
     ``RAW_MODES``; ``tracker``: the tracker's state before the frame, ``Tracker.snapshot``).
-    ``encoder``: where the raw inputs are encoded (``encode_raw``: PNG, JPEG, zlib, which let
+    ``encoder``: where the raw inputs are encoded (``encode_raw``: JPEG, NumPy, which let
     go of the GIL) while this thread logs the views; None encodes them here first.
     Safe from any thread: it only reads its arguments."""
     set_time(rec, seq, t_ns)
