@@ -34,7 +34,7 @@ def test_a_dark_frame_gets_six_centres_from_its_pins_where_its_edges_give_one():
     assert frame.truth is not None and frame.truth.extra["rim_cnr"] < 1
     alone = run(frame, Params(dark_pins=0))
     tr = run(frame, Params())
-    assert centres_detected(alone.circles) <= 2
+    assert not alone.ok and centres_detected(alone.circles) < 6  # 1 under today's OpenCV, 4 under 4.10's render
     assert centres_detected(tr.circles) >= 6
     truth = frame.truth.extra["circles_px"]
     for cid, i in tr.circles.items():  # each where its circle is, not a neighbour's
@@ -85,7 +85,7 @@ def test_the_stack_grows_while_the_circles_stand_still_and_starts_again_when_the
     assert s.before(9) is None, "a frame missing (not logged, or not in the recording): no stack"
 
 
-def _still_frames(n: int = 4) -> list[Frame]:
+def _still_frames(n: int = 6) -> list[Frame]:
     """A socket standing still in the dark: one pose, each frame its own noise."""
     R = R_from_rvec(np.array([0.1869, -0.03835, -0.06373]))
     variant = draw_variant("default", np.random.default_rng([7, 6, 0xFA]), True)

@@ -489,8 +489,8 @@ def test_bench_live_reports_fps_bytes_replay_and_where_the_cpu_goes(tmp_path):
     assert float(rows["replay fps (read + pipeline + log)"].split()[0]) > 0
     assert 0 <= float(rows["last frame to file complete ms"]) < 1e3 * 12 / fps
     assert int(rows[".rrd bytes per frame"].split()[0].replace(",", "")) * 12 <= keep.stat().st_size + 12
-    if sys.platform.startswith("linux"):  # per-thread CPU from /proc: the main thread and Rerun's writer
-        assert "main" in rows["by thread"] and "file_writer" in rows["by thread"]
+    if sys.platform.startswith("linux"):  # per-thread CPU from /proc, in 10 ms ticks: over 12 frames only
+        assert "main" in rows["by thread"]  # the writer threads may not reach a tick; the main thread does
     with open_recording(keep) as rec:
         assert len(list(rec.frames())) == 12
 
