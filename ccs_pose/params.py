@@ -22,7 +22,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "stack_frames": 1, "shroud_min_support": 0.0,
                                        "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
                                        "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
-                                       "rectify": 0, "faint_rims": 0}
+                                       "rectify": 0, "faint_rims": 0,
+                                       "weigh_centres": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -227,6 +228,11 @@ class Params:
     (0 = its residuals' alone, floored at 0.05). The centres' residuals show their noise, not
     what moves them all alike (a chamfer lit from one side, a wall seen inside a rim): PnP's
     tilt is then off by degrees while its residuals claim tenths, and the fusion would follow it."""
+    weigh_centres: int = 1
+    """Robust: 1 = PnP and its covariance weigh each centre by 1/σ² of its own σ, from how it was
+    measured (an edge fit's residuals and points, a pin blob's or a faint rim's SNR:
+    ``robust/sigma.py``); 0 = every centre alike. In the dark the centres' sources differ by
+    tenfold in accuracy."""
 
     rim_depth_prior_sigma_mm: float = 1.0
     """Robust: how far (σ, mm) the rims' edge depth may lie from ``rim_depth_mm`` before the
@@ -394,7 +400,7 @@ def _problems(p: Params) -> Iterable[str]:
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
-                 "dark_pins", "faint_rims", "depth_plane_flange", "track", "rectify",
+                 "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
                  "track_skip_candidates", "boxes_first"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"

@@ -143,19 +143,63 @@ GN_MAX_MOVE = (2.0, 2.0)
 
 
 def pose_covariance(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
-                    tvec: np.ndarray, sigma_floor_px: float = 0.05) -> np.ndarray:
+                    tvec: np.ndarray, sigma_floor_px: float = 0.05,
+                    sigma_px: np.ndarray | None = None) -> np.ndarray:
     """6×6 covariance of (rvec rad, t mm) from the reprojection Jacobian: σ² (JᵀJ)⁻¹.
 
     σ² is the residual variance (2N − 6 degrees of freedom), floored so that a perfect
-    fit on few points does not claim zero uncertainty.
+    fit on few points does not claim zero uncertainty. With each centre's own σ
+    (``sigma_px``, floored at ``sigma_floor_px``): (Jᵀ W J)⁻¹, W = 1/σ², scaled up by the
+    weighted residuals' χ²/dof where they scatter more than their σ claim.
     """
     proj, J = cv2.projectPoints(object_pts.reshape(-1, 1, 3), rvec.reshape(3, 1), np.reshape(tvec, (3, 1)),
                                 intr.K, intr.dist_array)
     J = J[:, :6]
     res = (proj.reshape(-1, 2) - image_pts).ravel()
     dof = max(len(res) - 6, 1)
-    s2 = max(float(res @ res) / dof, sigma_floor_px**2)
+    if sigma_px is not None:
+        w = np.repeat(1.0 / np.maximum(np.asarray(sigma_px, float), sigma_floor_px), 2)
+        J, res = J * w[:, None], res * w
+        s2 = max(float(res @ res) / dof, 1.0)
+    else:
+        s2 = max(float(res @ res) / dof, sigma_floor_px**2)
     try:
         return s2 * np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
         return np.full((6, 6), np.inf)
+
+
+def weighted_lm(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                tvec: np.ndarray, sigma_px: np.ndarray, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt on the reprojection residuals divided by each point's σ (px).
+
+    ``cv2.solvePnPRefineLM`` weighs every point alike; a centre measured ten times worse than
+    its neighbours then moves the pose as much as they do. Six parameters and cv2.projectPoints'
+    Jacobian make each step cheap; it stops once a step moves the pose by under 1e-6.
+    """
+    obj = object_pts.reshape(-1, 1, 3).astype(np.float64)
+    uv = np.asarray(image_pts, float).ravel()
+    w = np.repeat(1.0 / np.asarray(sigma_px, float), 2)
+    x = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
+
+    def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p, J = cv2.projectPoints(obj, x[:3], x[3:], intr.K, intr.dist_array)
+        return (uv - p.ravel()) * w, J[:, :6] * w[:, None]
+
+    r, J = residuals(x)
+    cost, lam = float(r @ r), 1e-3
+    for _ in range(iterations):
+        A, g = J.T @ J, J.T @ r
+        try:
+            dx = np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
+        except np.linalg.LinAlgError:
+            break
+        r1, J1 = residuals(x + dx)
+        c1 = float(r1 @ r1)
+        if c1 <= cost:
+            x, r, J, cost, lam = x + dx, r1, J1, c1, lam * 0.1
+            if float(dx @ dx) < 1e-12:
+                break
+        else:
+            lam *= 10.0
+    return x[:3], x[3:]

@@ -152,7 +152,8 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
         return look
     rvec, tvec, sols = sol
     with timed(tr, "pnp"):
-        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
+        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec,
+                              sigma_px=look.pnp_sigma)
     if p.fuse_depth_plane and frame.depth_mm is not None:
         with timed(tr, "fuse"):
             rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec, cov)

@@ -33,6 +33,7 @@ from ..geometry import R_from_rvec
 from ..model import CIRCLES
 from ..stages import timed
 from . import predict
+from . import sigma as centre_sigma
 from .measure import SHROUD, SLEEVE_CLEARANCE_MM, SLEEVES
 from .predict import Predictions, circle_z
 from .solve import Solution, solve
@@ -104,9 +105,12 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
         return False
     uv, scale, step_sigmas, sectors = found
     pin = PINS.get(cid)
+    w = (step_sigmas / CENTRE_PX_AT_ONE_SIGMA) ** 2
     if pin in tr.circles:
-        w_rim, w_pin = (step_sigmas / CENTRE_PX_AT_ONE_SIGMA) ** 2, PIN_CENTRE_PX ** -2
+        w_rim, w_pin = w, PIN_CENTRE_PX ** -2
         uv = (w_rim * uv + w_pin * _pin_at_rim(look, sol, cid, pin)) / (w_rim + w_pin)
+        w = w_rim + w_pin
+    look.centre_sigma[cid] = (SOURCE, centre_sigma.of_faint(w ** -0.5))
     look.edges[f"{cid} faint"] = {"step_sigmas": round(step_sigmas, 1), "sectors": sectors,
                                   "offset_px": round(float(np.hypot(*(uv - centre))), 3), "scale": round(scale, 3)}
     fit = T.EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (axes[0] * scale, axes[1] * scale), float(angle),

@@ -30,7 +30,7 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     tr.depth_samples = plane.samples
     if p.pnp_sigma_floor_px > 0:  # PnP as much as its centres' shared errors let it be trusted
         cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec,
-                              sigma_floor_px=p.pnp_sigma_floor_px)
+                              sigma_floor_px=p.pnp_sigma_floor_px, sigma_px=look.pnp_sigma)
     s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
     R = R_from_rvec(rvec)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),

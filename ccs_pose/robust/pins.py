@@ -31,6 +31,7 @@ from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, LARGE_RADIUS_MM
 from ..stages import timed
 from . import predict
+from . import sigma as centre_sigma
 from .predict import Predictions
 from .solve import Solution, solve
 from .state import Look
@@ -158,6 +159,7 @@ def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
         fit = T.EllipseFit(-1, 0, centre, tuple(pred[cid].axes), float(angle), None, None, None, None, SOURCE)
         tr.fits.append(fit)
         tr.circles[cid] = len(tr.fits) - 1
+        look.centre_sigma[cid] = (SOURCE, centre_sigma.of_pin(peak[2] / sigma))
         added = True
     return added
 

@@ -16,8 +16,9 @@ from ..conics import centre_offsets, homographies_at
 from ..geometry import R_from_rvec, rotation_angle_deg
 from ..model import CENTRE_SOURCES, CENTRES_MM
 from ..params import Params
-from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe
+from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe, weighted_lm
 from ..stages import timed
+from . import sigma as centre_sigma
 from .predict import MODEL, circle_z
 from .state import Look
 
@@ -66,6 +67,7 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     tr.centre_ids = ks
     tr.object_points = _object_points(ks, cids, p)
     tr.image_points = np.array(list(look.centres(cids).values())).reshape(-1, 2)
+    look.pnp_sigma = centre_sigma.centres(look, cids) if p.weigh_centres else None
     if len(ks) < p.min_points:
         tr.fail(T.TOO_FEW_CENTRES, f"{len(ks)} distinct centres found, PnP needs {p.min_points}")
         return None
@@ -87,8 +89,12 @@ def _solve(look: Look, rounds: int) -> Solution | None:
                 sols.sort(key=lambda s: rotation_angle_deg(R_from_rvec(s[0]), prior.R))
                 look.ippe_prior_deg = [round(rotation_angle_deg(R_from_rvec(s[0]), prior.R), 3) for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
-        rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
-        worst = _outlier(uv, obj, intr, rvec, tvec, cids, p)
+        sigma = centre_sigma.centres(look, cids) if p.weigh_centres else None
+        if sigma is not None:
+            rvec, tvec = weighted_lm(uv, obj, intr, rvec, tvec, sigma)
+        else:
+            rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
+        worst = _outlier(uv, obj, intr, rvec, tvec, cids, p, sigma)
         if worst is not None and len(ks) > 4 and len(dropped) < p.max_outliers:
             dropped.append(cids[worst])
             keep = [j for j in range(len(ks)) if j != worst]
@@ -105,15 +111,23 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     look.dropped_outliers = dropped
     correction = (uv - raw_uv).round(4).tolist()
     look.centre_correction_px = {str(c): correction[j] for j, c in enumerate(cids)}
+    look.pnp_sigma = centre_sigma.centres(look, cids) if p.weigh_centres else None
+    if look.pnp_sigma is not None:
+        look.centre_sigma_px = {str(c): round(float(v), 3) for c, v in zip(cids, look.pnp_sigma)}
     tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
     return rvec, tvec, sols
 
 
-def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params) -> int | None:
+def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params,
+             sigma: np.ndarray | None = None) -> int | None:
     """Index of a correspondence whose reprojection error stands out (``outlier_factor`` times the
-    median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
+    median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``,
+    or the centre's own σ when PnP weighed them)."""
     d = reprojection(obj, rvec, tvec, intr) - uv
-    err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+    if sigma is not None:  # each error in its own σ, scaled back to a typical centre's px
+        err = np.hypot(d[:, 0], d[:, 1]) / sigma * median(sigma)
+    else:
+        err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
     j = int(np.argmax(err))
     return j if err[j] > max(p.outlier_factor * median(err), p.outlier_min_px) else None
 

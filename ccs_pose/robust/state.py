@@ -120,6 +120,13 @@ class Look:
     centre_correction_px: dict[str, list[float]] | None = None
     pin_tips: dict[int, tuple[Any, Any]] = field(default_factory=dict)
     """Per sleeve on a dark crop (``pins``): its pin tip's image, and the fit moved from it to the rim."""
+    centre_sigma: dict[int, tuple[str, float]] = field(default_factory=dict)
+    """Per circle id, (source, σ px) of a centre whose σ was known where it was found (a pin's
+    blob, a faint rim; ``sigma``): used while the circle's fit is still of that source."""
+    pnp_sigma: np.ndarray | None = None
+    """σ (px) of each centre of the trace's correspondences, in their order, when PnP weighed them."""
+    centre_sigma_px: dict[str, float] | None = None
+    """σ (px) of each centre PnP used, by circle id, when the centres were weighed (for the notes)."""
     plane: PlaneFusion | None = None
     no_plane: str | None = None
     """Why no face plane was fitted, when fusion was tried."""
@@ -173,7 +180,8 @@ class Look:
         for key, value in (("shortcut_tried", self.shortcut_tried), ("match", self.match),
                            ("search_tried", self.search_tried), ("edges", self.edges),
                            ("ippe_prior_deg", self.ippe_prior_deg), ("dropped_outliers", self.dropped_outliers),
-                           ("centre_correction_px", self.centre_correction_px)):
+                           ("centre_correction_px", self.centre_correction_px),
+                           ("centre_sigma_px", self.centre_sigma_px)):
             if value is not None:
                 notes[key] = value
         if self.plane is not None or self.no_plane is not None:
