@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Collection
 
+import cv2
 import numpy as np
 
 from .. import trace as T
@@ -121,15 +122,37 @@ def _solve(look: Look, rounds: int) -> Solution | None:
 def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params,
              sigma: np.ndarray | None = None) -> int | None:
     """Index of a correspondence whose reprojection error stands out (``outlier_factor`` times the
-    median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``,
-    or the centre's own σ when PnP weighed them)."""
-    d = reprojection(obj, rvec, tvec, intr) - uv
-    if sigma is not None:  # each error in its own σ, scaled back to a typical centre's px
-        err = np.hypot(d[:, 0], d[:, 1]) / sigma * median(sigma)
+    median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``),
+    or, when PnP weighed the centres, in its own σ over the median centre's where that is larger (a
+    pin's blob or a faint rim in the dark is not dropped for scattering as much as it was said to;
+    none is held stricter than it was without weights)."""
+    scatter = np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+    if sigma is None:
+        d = reprojection(obj, rvec, tvec, intr) - uv
+        err = np.hypot(d[:, 0], d[:, 1]) / scatter
     else:
-        err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+        err = _weighed_errors(uv, obj, intr, rvec, tvec, np.maximum(scatter, sigma / median(sigma)), sigma)
     j = int(np.argmax(err))
     return j if err[j] > max(p.outlier_factor * median(err), p.outlier_min_px) else None
+
+
+def _weighed_errors(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, scatter: np.ndarray,
+                    sigma: np.ndarray) -> np.ndarray:
+    """Each centre's reprojection error over its scatter, made up for the pull its weight gave it.
+
+    A weighted fit bends towards the centres it trusts most and leaves the others their whole
+    error: each residual is divided by √(1 − h), h its share of the fit (the weighted hat
+    matrix's diagonal, per centre), so a lightly weighted centre is not dropped for standing
+    out only because the fit did not follow it."""
+    p, J = cv2.projectPoints(obj.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)), np.reshape(tvec, (3, 1)),
+                             intr.K, intr.dist_array)
+    d = p.reshape(-1, 2) - uv
+    Jw = J[:, :6] / np.repeat(sigma, 2)[:, None]
+    try:
+        h = np.einsum("ij,jk,ik->i", Jw, np.linalg.inv(Jw.T @ Jw), Jw).reshape(-1, 2).mean(axis=1)
+    except np.linalg.LinAlgError:
+        h = np.zeros(len(uv))
+    return np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0))
 
 
 def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
