@@ -175,30 +175,34 @@ def weighted_lm(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics,
 
     ``cv2.solvePnPRefineLM`` weighs every point alike; a centre measured ten times worse than
     its neighbours then moves the pose as much as they do. Six parameters and cv2.projectPoints'
-    Jacobian make each step cheap; it stops once a step moves the pose by under 1e-6.
+    Jacobian make each step cheap; it stops once a step lowers the cost by under a millionth of it.
     """
     obj = object_pts.reshape(-1, 1, 3).astype(np.float64)
     uv = np.asarray(image_pts, float).ravel()
     w = np.repeat(1.0 / np.asarray(sigma_px, float), 2)
     x = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
 
+    K, dist, wc = intr.K, intr.dist_array, w[:, None]
+
     def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p, J = cv2.projectPoints(obj, x[:3], x[3:], intr.K, intr.dist_array)
-        return (uv - p.ravel()) * w, J[:, :6] * w[:, None]
+        p, J = cv2.projectPoints(obj, x[:3], x[3:], K, dist)
+        return (uv - p.ravel()) * w, J[:, :6] * wc
 
     r, J = residuals(x)
     cost, lam = float(r @ r), 1e-3
     for _ in range(iterations):
         A, g = J.T @ J, J.T @ r
-        try:
-            dx = np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
-        except np.linalg.LinAlgError:
+        A.flat[::7] *= 1.0 + lam
+        ok, dx = cv2.solve(A, g.reshape(6, 1), flags=cv2.DECOMP_CHOLESKY)
+        if not ok:
             break
+        dx = dx.ravel()
         r1, J1 = residuals(x + dx)
         c1 = float(r1 @ r1)
         if c1 <= cost:
+            converged = cost - c1 <= 1e-6 * cost or float(dx @ dx) < 1e-12
             x, r, J, cost, lam = x + dx, r1, J1, c1, lam * 0.1
-            if float(dx @ dx) < 1e-12:
+            if converged:
                 break
         else:
             lam *= 10.0
