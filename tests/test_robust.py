@@ -372,7 +372,7 @@ def test_on_lit_frames_the_shroud_and_the_dc_bores_are_found_from_the_pose():
     large rims (1, 2, 10) a rounder edge: on rendered daylight and glare frames every circle of
     every frame is found (without those gates, as before them, some are not), and the pose stays
     within a degree."""
-    before = Params(shroud_min_support=0.0, large_rim_max_rms_px=0.0)
+    before = Params(shroud_min_support=0.0, large_rim_max_rms_px=0.0, weigh_centres=0)
     found = {"now": 0, "before": 0}
     for frame in _lit_variant_frames():
         tr = run(frame, Params())

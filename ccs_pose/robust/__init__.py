@@ -10,7 +10,8 @@ each step lives in the module named for it:
 * ``candidates``: the thesis's contours and fits, gated by geometry, matched as one pattern;
 * ``predict``: each circle's image ellipse from a plane map or a pose at depth;
 * ``measure``: every circle re-measured on sub-pixel gray edges around its prediction;
-* ``solve``: IPPE + LM, centres corrected for perspective, outliers dropped;
+* ``solve``: IPPE + LM, centres corrected for perspective, outliers dropped, each centre weighed
+  by its own σ (``sigma``);
 * ``fuse``: the pose corrected by the depth map's face plane, and moved to the rims' edge depth
   the depth map shows (``rim_depth``);
 * ``trust``: a doubtful pose reported as 'untrusted' with its reasons;
@@ -152,8 +153,7 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
         return look
     rvec, tvec, sols = sol
     with timed(tr, "pnp"):
-        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec,
-                              sigma_px=look.pnp_sigma)
+        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
     if p.fuse_depth_plane and frame.depth_mm is not None:
         with timed(tr, "fuse"):
             rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec, cov)

@@ -18,7 +18,9 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
                     cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PnP's pose updated with the depth map's face plane (``plane.update_with_plane``).
 
-    PnP's covariance is floored at ``pnp_sigma_floor_px`` per centre first. Returns (rvec, tvec,
+    PnP's covariance is floored at ``pnp_sigma_floor_px`` per centre first, each centre at its own σ
+    where PnP weighed them (``Look.pnp_sigma``: a frame of pins and faint rims then leans on the
+    plane for its tilt, one of crisp edges on its centres). Returns (rvec, tvec,
     covariance after the update); PnP's own when the face has too little depth.
     """
     tr, frame, p = look.tr, look.frame, look.p
