@@ -171,7 +171,15 @@ def pose_covariance(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrins
 
 def weighted_lm(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
                 tvec: np.ndarray, sigma_px: np.ndarray, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
-    """Levenberg–Marquardt on the reprojection residuals divided by each point's σ (px).
+    """Levenberg–Marquardt on the reprojection residuals divided by each point's σ (px): (rvec, tvec)."""
+    return weighted_lm_fit(image_pts, object_pts, intr, rvec, tvec, sigma_px, iterations)[:2]
+
+
+def weighted_lm_fit(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                    tvec: np.ndarray, sigma_px: np.ndarray, iterations: int = 8
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt on the reprojection residuals divided by each point's σ (px): (rvec, tvec,
+    and at them the weighted residuals (measured − projected)/σ, 2N, and their Jacobian, 2N × 6).
 
     ``cv2.solvePnPRefineLM`` weighs every point alike; a centre measured ten times worse than
     its neighbours then moves the pose as much as they do. Six parameters and cv2.projectPoints'
@@ -206,4 +214,4 @@ def weighted_lm(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics,
                 break
         else:
             lam *= 10.0
-    return x[:3], x[3:]
+    return x[:3], x[3:], r, J

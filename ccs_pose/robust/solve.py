@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Collection
 
-import cv2
 import numpy as np
 
 from .. import trace as T
@@ -19,7 +18,7 @@ from ..conics import centre_offsets, homographies_at
 from ..geometry import R_from_rvec, rotation_angle_deg
 from ..model import CENTRE_SOURCES, CENTRES_MM
 from ..params import Params
-from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe, weighted_lm
+from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe, weighted_lm_fit
 from ..stages import timed
 from . import sigma as centre_sigma
 from .predict import MODEL, circle_z
@@ -92,17 +91,20 @@ def _solve(look: Look, rounds: int) -> Solution | None:
                 sols.sort(key=lambda s: rotation_angle_deg(R_from_rvec(s[0]), prior.R))
                 look.ippe_prior_deg = [round(rotation_angle_deg(R_from_rvec(s[0]), prior.R), 3) for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
-        sigma = centre_sigma.centres(look, cids) if p.weigh_centres else None
+        sigma = look.pnp_sigma
         if sigma is not None:
-            rvec, tvec = weighted_lm(uv, obj, intr, rvec, tvec, sigma)
+            rvec, tvec, res, jac = weighted_lm_fit(uv, obj, intr, rvec, tvec, sigma)
+            worst = _weighed_outlier(res, jac, sigma, cids, p)
         else:
             rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
-        worst = _outlier(uv, obj, intr, rvec, tvec, cids, p, sigma)
+            worst = _outlier(uv, obj, intr, rvec, tvec, cids, p)
         if worst is not None and len(ks) > 4 and len(dropped) < p.max_outliers:
             dropped.append(cids[worst])
             keep = [j for j in range(len(ks)) if j != worst]
             ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
             obj, flat, raw_uv, uv = obj[keep], flat[keep], raw_uv[keep], uv[keep]
+            if look.pnp_sigma is not None:
+                look.pnp_sigma = look.pnp_sigma[keep]
             nudged = False
             continue
         rounds += 1
@@ -114,47 +116,41 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     look.dropped_outliers = dropped
     correction = (uv - raw_uv).round(4).tolist()
     look.centre_correction_px = {str(c): correction[j] for j, c in enumerate(cids)}
-    look.pnp_sigma = centre_sigma.centres(look, cids) if p.weigh_centres else None
     if look.pnp_sigma is not None:
         look.centre_sigma_px = {str(c): round(float(v), 3) for c, v in zip(cids, look.pnp_sigma)}
     tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
     return rvec, tvec, sols
 
 
-def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params,
-             sigma: np.ndarray | None = None) -> int | None:
+def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params) -> int | None:
     """Index of a correspondence whose reprojection error stands out (``outlier_factor`` times the
-    median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``),
-    or, when PnP weighed the centres, in its own σ over the median centre's where that is larger (a
-    pin's blob or a faint rim in the dark is not dropped for scattering as much as it was said to;
-    none is held stricter than it was without weights)."""
-    scatter = np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
-    if sigma is None:
-        d = reprojection(obj, rvec, tvec, intr) - uv
-        err = np.hypot(d[:, 0], d[:, 1]) / scatter
-    else:
-        err = _weighed_errors(uv, obj, intr, rvec, tvec, np.maximum(scatter, sigma / median(sigma)), sigma)
+    median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
+    d = reprojection(obj, rvec, tvec, intr) - uv
+    err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+    return _standing_out(err, p)
+
+
+def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: list[int], p: Params) -> int | None:
+    """``_outlier`` among centres PnP weighed by their σ, from the weighted residuals and Jacobian
+    at its pose: each error in its own σ over the median centre's where that is larger than its
+    ``CENTRE_SCATTER`` (a pin's blob or a faint rim in the dark is not dropped for scattering as
+    much as it was said to; none is held stricter than without weights), and made up for the
+    pull its weight gave it. A weighted fit bends towards the centres it trusts most and leaves
+    the others their whole error: each residual is divided by √(1 − h), h its share of the fit
+    (the weighted hat matrix's diagonal, per centre), so a lightly weighted centre is not dropped
+    for standing out only because the fit did not follow it."""
+    scatter = np.maximum(np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids]), sigma / median(sigma))
+    d = res.reshape(-1, 2) * sigma[:, None]
+    try:
+        h = ((jac @ np.linalg.inv(jac.T @ jac)) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
+    except np.linalg.LinAlgError:
+        h = np.zeros(len(sigma))
+    return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0)), p)
+
+
+def _standing_out(err: np.ndarray, p: Params) -> int | None:
     j = int(np.argmax(err))
     return j if err[j] > max(p.outlier_factor * median(err), p.outlier_min_px) else None
-
-
-def _weighed_errors(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, scatter: np.ndarray,
-                    sigma: np.ndarray) -> np.ndarray:
-    """Each centre's reprojection error over its scatter, made up for the pull its weight gave it.
-
-    A weighted fit bends towards the centres it trusts most and leaves the others their whole
-    error: each residual is divided by √(1 − h), h its share of the fit (the weighted hat
-    matrix's diagonal, per centre), so a lightly weighted centre is not dropped for standing
-    out only because the fit did not follow it."""
-    p, J = cv2.projectPoints(obj.reshape(-1, 1, 3), np.reshape(rvec, (3, 1)), np.reshape(tvec, (3, 1)),
-                             intr.K, intr.dist_array)
-    d = p.reshape(-1, 2) - uv
-    Jw = J[:, :6] / np.repeat(sigma, 2)[:, None]
-    try:
-        h = np.einsum("ij,jk,ik->i", Jw, np.linalg.inv(Jw.T @ Jw), Jw).reshape(-1, 2).mean(axis=1)
-    except np.linalg.LinAlgError:
-        h = np.zeros(len(uv))
-    return np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0))
 
 
 def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
