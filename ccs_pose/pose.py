@@ -143,19 +143,75 @@ GN_MAX_MOVE = (2.0, 2.0)
 
 
 def pose_covariance(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
-                    tvec: np.ndarray, sigma_floor_px: float = 0.05) -> np.ndarray:
+                    tvec: np.ndarray, sigma_floor_px: float = 0.05,
+                    sigma_px: np.ndarray | None = None) -> np.ndarray:
     """6×6 covariance of (rvec rad, t mm) from the reprojection Jacobian: σ² (JᵀJ)⁻¹.
 
     σ² is the residual variance (2N − 6 degrees of freedom), floored so that a perfect
-    fit on few points does not claim zero uncertainty.
+    fit on few points does not claim zero uncertainty. With each centre's own σ
+    (``sigma_px``, floored at ``sigma_floor_px``): (Jᵀ W J)⁻¹, W = 1/σ², scaled up by the
+    weighted residuals' χ²/dof where they scatter more than their σ claim.
     """
     proj, J = cv2.projectPoints(object_pts.reshape(-1, 1, 3), rvec.reshape(3, 1), np.reshape(tvec, (3, 1)),
                                 intr.K, intr.dist_array)
     J = J[:, :6]
     res = (proj.reshape(-1, 2) - image_pts).ravel()
     dof = max(len(res) - 6, 1)
-    s2 = max(float(res @ res) / dof, sigma_floor_px**2)
+    if sigma_px is not None:
+        w = np.repeat(1.0 / np.maximum(np.asarray(sigma_px, float), sigma_floor_px), 2)
+        J, res = J * w[:, None], res * w
+        s2 = max(float(res @ res) / dof, 1.0)
+    else:
+        s2 = max(float(res @ res) / dof, sigma_floor_px**2)
     try:
         return s2 * np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
         return np.full((6, 6), np.inf)
+
+
+def weighted_lm(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                tvec: np.ndarray, sigma_px: np.ndarray, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt on the reprojection residuals divided by each point's σ (px): (rvec, tvec)."""
+    return weighted_lm_fit(image_pts, object_pts, intr, rvec, tvec, sigma_px, iterations)[:2]
+
+
+def weighted_lm_fit(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                    tvec: np.ndarray, sigma_px: np.ndarray, iterations: int = 8
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt on the reprojection residuals divided by each point's σ (px): (rvec, tvec,
+    and at them the weighted residuals (measured − projected)/σ, 2N, and their Jacobian, 2N × 6).
+
+    ``cv2.solvePnPRefineLM`` weighs every point alike; a centre measured ten times worse than
+    its neighbours then moves the pose as much as they do. Six parameters and cv2.projectPoints'
+    Jacobian make each step cheap; it stops once a step lowers the cost by under a millionth of it.
+    """
+    obj = object_pts.reshape(-1, 1, 3).astype(np.float64)
+    uv = np.asarray(image_pts, float).ravel()
+    w = np.repeat(1.0 / np.asarray(sigma_px, float), 2)
+    x = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
+
+    K, dist, wc = intr.K, intr.dist_array, w[:, None]
+
+    def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p, J = cv2.projectPoints(obj, x[:3], x[3:], K, dist)
+        return (uv - p.ravel()) * w, J[:, :6] * wc
+
+    r, J = residuals(x)
+    cost, lam = float(r @ r), 1e-3
+    for _ in range(iterations):
+        A, g = J.T @ J, J.T @ r
+        A.flat[::7] *= 1.0 + lam
+        ok, dx = cv2.solve(A, g.reshape(6, 1), flags=cv2.DECOMP_CHOLESKY)
+        if not ok:
+            break
+        dx = dx.ravel()
+        r1, J1 = residuals(x + dx)
+        c1 = float(r1 @ r1)
+        if c1 <= cost:
+            converged = cost - c1 <= 1e-6 * cost or float(dx @ dx) < 1e-12
+            x, r, J, cost, lam = x + dx, r1, J1, c1, lam * 0.1
+            if converged:
+                break
+        else:
+            lam *= 10.0
+    return x[:3], x[3:], r, J

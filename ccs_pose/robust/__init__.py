@@ -10,7 +10,8 @@ each step lives in the module named for it:
 * ``candidates``: the thesis's contours and fits, gated by geometry, matched as one pattern;
 * ``predict``: each circle's image ellipse from a plane map or a pose at depth;
 * ``measure``: every circle re-measured on sub-pixel gray edges around its prediction;
-* ``solve``: IPPE + LM, centres corrected for perspective, outliers dropped;
+* ``solve``: IPPE + LM, centres corrected for perspective, outliers dropped, each centre weighed
+  by its own σ (``sigma``);
 * ``fuse``: the pose corrected by the depth map's face plane, and moved to the rims' edge depth
   the depth map shows (``rim_depth``);
 * ``trust``: a doubtful pose reported as 'untrusted' with its reasons;

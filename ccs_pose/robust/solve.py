@@ -2,7 +2,9 @@
 
 An ellipse's centre is not the image of its circle's centre (``conics``); with a pose, the
 offset is known, so each centre is corrected and the pose moved to the corrected centres by
-Gauss–Newton steps. A correspondence whose error stands out is dropped (at most two).
+Gauss–Newton steps. A correspondence whose error stands out is dropped (at most two). With
+``Params.weigh_centres`` each centre counts by its own σ (``sigma``): a weighted LM in place of
+OpenCV's, and the outlier test in each centre's own scatter.
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from ..conics import centre_offsets, homographies_at
 from ..geometry import R_from_rvec, rotation_angle_deg
 from ..model import CENTRE_SOURCES, CENTRES_MM
 from ..params import Params
-from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe
+from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe, weighted_lm_fit
 from ..stages import timed
+from . import sigma as centre_sigma
 from .predict import MODEL, circle_z
 from .state import Look
 
@@ -66,6 +69,7 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     tr.centre_ids = ks
     tr.object_points = _object_points(ks, cids, p)
     tr.image_points = np.array(list(look.centres(cids).values())).reshape(-1, 2)
+    look.pnp_sigma = centre_sigma.centres(look, cids) if p.weigh_centres else None
     if len(ks) < p.min_points:
         tr.fail(T.TOO_FEW_CENTRES, f"{len(ks)} distinct centres found, PnP needs {p.min_points}")
         return None
@@ -87,13 +91,20 @@ def _solve(look: Look, rounds: int) -> Solution | None:
                 sols.sort(key=lambda s: rotation_angle_deg(R_from_rvec(s[0]), prior.R))
                 look.ippe_prior_deg = [round(rotation_angle_deg(R_from_rvec(s[0]), prior.R), 3) for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
-        rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
-        worst = _outlier(uv, obj, intr, rvec, tvec, cids, p)
+        sigma = look.pnp_sigma
+        if sigma is not None:
+            rvec, tvec, res, jac = weighted_lm_fit(uv, obj, intr, rvec, tvec, sigma)
+            worst = _weighed_outlier(res, jac, sigma, cids, p)
+        else:
+            rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
+            worst = _outlier(uv, obj, intr, rvec, tvec, cids, p)
         if worst is not None and len(ks) > 4 and len(dropped) < p.max_outliers:
             dropped.append(cids[worst])
             keep = [j for j in range(len(ks)) if j != worst]
             ks, cids = [ks[j] for j in keep], [cids[j] for j in keep]
             obj, flat, raw_uv, uv = obj[keep], flat[keep], raw_uv[keep], uv[keep]
+            if look.pnp_sigma is not None:
+                look.pnp_sigma = look.pnp_sigma[keep]
             nudged = False
             continue
         rounds += 1
@@ -105,6 +116,8 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     look.dropped_outliers = dropped
     correction = (uv - raw_uv).round(4).tolist()
     look.centre_correction_px = {str(c): correction[j] for j, c in enumerate(cids)}
+    if look.pnp_sigma is not None:
+        look.centre_sigma_px = {str(c): round(float(v), 3) for c, v in zip(cids, look.pnp_sigma)}
     tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
     return rvec, tvec, sols
 
@@ -114,6 +127,28 @@ def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int],
     median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
     d = reprojection(obj, rvec, tvec, intr) - uv
     err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+    return _standing_out(err, p)
+
+
+def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: list[int], p: Params) -> int | None:
+    """``_outlier`` among centres PnP weighed by their σ, from the weighted residuals and Jacobian
+    at its pose: each error in its own σ over the median centre's where that is larger than its
+    ``CENTRE_SCATTER`` (a pin's blob or a faint rim in the dark is not dropped for scattering as
+    much as it was said to; none is held stricter than without weights), and made up for the
+    pull its weight gave it. A weighted fit bends towards the centres it trusts most and leaves
+    the others their whole error: each residual is divided by √(1 − h), h its share of the fit
+    (the weighted hat matrix's diagonal, per centre), so a lightly weighted centre is not dropped
+    for standing out only because the fit did not follow it."""
+    scatter = np.maximum(np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids]), sigma / median(sigma))
+    d = res.reshape(-1, 2) * sigma[:, None]
+    try:
+        h = ((jac @ np.linalg.inv(jac.T @ jac)) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
+    except np.linalg.LinAlgError:
+        h = np.zeros(len(sigma))
+    return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0)), p)
+
+
+def _standing_out(err: np.ndarray, p: Params) -> int | None:
     j = int(np.argmax(err))
     return j if err[j] > max(p.outlier_factor * median(err), p.outlier_min_px) else None
 
