@@ -380,7 +380,7 @@ def test_on_lit_frames_the_shroud_and_the_dc_bores_are_found_from_the_pose():
         assert rotation_angle_deg(tr.pose.R, frame.truth.R) < 1.5
         found["now"] += len(tr.circles)
         found["before"] += len(run(frame, before).circles)
-    # 158 of 160 under today's OpenCV, 156 under the oldest pyproject admits (its renders differ)
+    # 158 of 160 under today's OpenCV, 156–157 under the oldest pyproject admits (its renders differ)
     assert found["now"] >= 16 * 10 - 5 and found["before"] < found["now"], found
 
 
