@@ -417,7 +417,7 @@ def _problems(p: Params) -> Iterable[str]:
     if not 0 <= p.shroud_min_support <= 1 or p.large_rim_max_rms_px < 0:
         yield "shroud_min_support must be in [0, 1] and large_rim_max_rms_px >= 0 (0: as every circle)"
     for name in ("edge_min_contrast", "edge_min_contrast_last_look", "edge_max_rms_px", "plane_pose_tol_mm",
-                 "depth_distance_gate_sigma"):
+                 "depth_distance_gate_sigma", "stack_still_px", "dark_pin_sigmas", "faint_rim_sigmas"):
         if not getattr(p, name) > 0:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     for name in ("edge_rays", "edge_rays_first_look"):
@@ -438,14 +438,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
     if not 1 <= p.stack_frames <= 64:
         yield f"stack_frames must be within 1..64, got {p.stack_frames}"
-    if not p.stack_still_px > 0:
-        yield f"stack_still_px must be > 0, got {p.stack_still_px}"
     if not -20 <= p.sleeve_pin_depth_mm <= 20:
         yield "sleeve_pin_depth_mm must be within ±20 mm"
-    if not p.dark_pin_sigmas > 0:
-        yield f"dark_pin_sigmas must be > 0, got {p.dark_pin_sigmas}"
-    if not p.faint_rim_sigmas > 0:
-        yield f"faint_rim_sigmas must be > 0, got {p.faint_rim_sigmas}"
     if p.max_rotation_sigma_deg < 0:
         yield f"max_rotation_sigma_deg must be >= 0, got {p.max_rotation_sigma_deg}"
     if p.min_ambiguity_ratio < 1:
