@@ -186,9 +186,9 @@ class Drops:
 
 
 class Encoder(ThreadPoolExecutor):
-    """The writer's second thread: it encodes each frame's raw inputs (``log.encode_raw``: PNG,
-    JPEG, zlib, which let go of the GIL) while the writer logs the frame's views, so on two
-    cores the log keeps up with twice the frames. ``cpu_s``: the CPU time of that work."""
+    """The writer's second thread: it encodes each frame's raw inputs (``log.encode_raw``: the
+    context JPEG and the exact regions' bytes; cv2 lets go of the GIL) while the writer logs the
+    frame's views, so on two cores the log keeps up with more frames. ``cpu_s``: the CPU time of that work."""
 
     def __init__(self) -> None:
         super().__init__(max_workers=1, thread_name_prefix="ccs-viz-encode")
