@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from sessions import record_to
 
 from ccs_pose import Params, run
 from ccs_pose.frame import Frame
@@ -16,7 +17,6 @@ from ccs_pose.sim.trajectory import AIM_MM
 from ccs_pose.sim.variants import draw_variant
 from ccs_pose.stack import Stack, Stacker
 from ccs_viz.reading.rrd import open_recording
-from ccs_viz.recording.log import log_session
 from ccs_viz.recording.recorder import live_items, record, record_recording
 from ccs_viz.recording.sinks import SinkOptions, open_session
 from ccs_viz.reports.diff import diff_runs
@@ -97,12 +97,7 @@ def test_a_still_sequence_is_averaged_live_and_its_replay_reproduces_it_exactly(
     frames = _still_frames()
     p = Params(stack_frames=8)
     path = tmp_path / "still.rrd"
-    s = open_session(SinkOptions(save=path), "test", None)
-    try:
-        log_session(s.rec, p, source="test")
-        live = record(live_items(frames), s.rec, p)
-    finally:
-        s.close()
+    live = record_to(path, frames, p)
     alone = record(live_items(frames), None, Params())
     assert any(diff.changes for diff in diff_runs(alone.results, live.results)), "the stack changed nothing"
     s = open_session(SinkOptions(save=tmp_path / "again.rrd"), "test", None)

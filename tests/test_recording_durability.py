@@ -10,13 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from sessions import record_to
 
 from ccs_pose import Params
 from ccs_pose.sim import SimSource
 from ccs_viz.reading.rrd import open_recording
-from ccs_viz.recording.log import log_session
-from ccs_viz.recording.recorder import live_items, record
-from ccs_viz.recording.sinks import SinkOptions, open_session
 from ccs_viz.rerun_internals import MESSAGE_HEADER, MessageHeaders
 
 FRAMES = 4
@@ -28,12 +26,7 @@ def short_session(tmp_path_factory) -> tuple[Path, dict[int, str]]:
     thread), a session far shorter than Rerun's batching tick; and the frames' image names."""
     frames = list(SimSource("approach", frames=FRAMES, seed=7))
     path = tmp_path_factory.mktemp("short") / "short.rrd"
-    session = open_session(SinkOptions(save=path), "short", None)
-    try:
-        log_session(session.rec, Params(), source="test")
-        stats = record(live_items(frames), session.rec, Params(), durable_file=path)
-    finally:
-        session.close()
+    stats = record_to(path, frames, Params(), app="short", durable_file=path)
     assert stats.frames == FRAMES and stats.writer.logged == FRAMES
     return path, {k: f.name for k, f in enumerate(frames)}
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sessions import record_to
 
 from ccs_pose import Params, run
 from ccs_pose.frame import DEPTH_STEP_MM, Frame, quantise_depth
@@ -20,8 +21,7 @@ from ccs_pose.sim import render
 from ccs_pose.sim.lighting import CONDITIONS
 from ccs_viz.reading.rrd import open_recording
 from ccs_viz.recording import log
-from ccs_viz.recording.log import log_session
-from ccs_viz.recording.recorder import live_items, record, record_recording, run_pipeline
+from ccs_viz.recording.recorder import record_recording, run_pipeline
 from ccs_viz.recording.sinks import SinkOptions, open_session
 from ccs_viz.reports.diff import diff_runs
 
@@ -39,13 +39,7 @@ def frames() -> list[Frame]:
 
 
 def _record(path: Path, frames: list[Frame], params: Params):
-    s = open_session(SinkOptions(save=path), "test", None)
-    try:
-        log_session(s.rec, params, source="test")
-        stats = record(live_items(frames), s.rec, params)
-    finally:
-        s.close()
-    return stats
+    return record_to(path, frames, params)
 
 
 def _replay(path: Path, params: Params):

@@ -9,15 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sessions import record_to
 
 from ccs_pose import Params
 from ccs_pose.sim import SimSource
 from ccs_viz.reading import rrd_vet
 from ccs_viz.reading.prefetch import prefetched
 from ccs_viz.reading.rrd import open_recording
-from ccs_viz.recording.log import log_session
-from ccs_viz.recording.recorder import live_items, record
-from ccs_viz.recording.sinks import SinkOptions, open_session
 
 
 @pytest.fixture(scope="module")
@@ -26,12 +24,7 @@ def session(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("reading") / "s.rrd"
     with SimSource("approach", frames=8, seed=3) as src:
         frames = list(src)
-    s = open_session(SinkOptions(save=path), "test", None)
-    try:
-        log_session(s.rec, Params(), source="test")
-        record(live_items(frames), s.rec, Params())
-    finally:
-        s.close()
+    record_to(path, frames, Params())
     return path
 
 
