@@ -408,8 +408,6 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"depth_smoothing_px must be within 0..20, got {p.depth_smoothing_px}"
     if not 0 < p.min_edge_support <= 1:
         yield f"min_edge_support must be in (0, 1], got {p.min_edge_support}"
-    if p.rim_depth_prior_sigma_mm < 0:
-        yield f"rim_depth_prior_sigma_mm must be >= 0, got {p.rim_depth_prior_sigma_mm}"
     if not 0 <= p.pnp_sigma_floor_px <= 5:
         yield f"pnp_sigma_floor_px must be within 0..5, got {p.pnp_sigma_floor_px}"
     if not 0 <= p.sleeve_min_support <= 1:
@@ -420,6 +418,9 @@ def _problems(p: Params) -> Iterable[str]:
                  "depth_distance_gate_sigma", "stack_still_px", "dark_pin_sigmas", "faint_rim_sigmas"):
         if not getattr(p, name) > 0:
             yield f"{name} must be > 0, got {getattr(p, name)}"
+    for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg"):
+        if getattr(p, name) < 0:
+            yield f"{name} must be >= 0, got {getattr(p, name)}"
     for name in ("edge_rays", "edge_rays_first_look"):
         if not 8 <= getattr(p, name) <= 720:
             yield f"{name} must be within 8..720, got {getattr(p, name)}"
@@ -428,19 +429,13 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be in (0, 1), got {getattr(p, name)}"
     if not p.outlier_factor > 1:
         yield f"outlier_factor must be > 1, got {p.outlier_factor}"
-    if p.outlier_min_px < 0:
-        yield f"outlier_min_px must be >= 0, got {p.outlier_min_px}"
     if not 0 <= p.max_outliers <= 4:
         yield f"max_outliers must be within 0..4, got {p.max_outliers}"
-    if p.max_depth_disagreement_mm < 0:
-        yield f"max_depth_disagreement_mm must be >= 0, got {p.max_depth_disagreement_mm}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
     if not 1 <= p.stack_frames <= 64:
         yield f"stack_frames must be within 1..64, got {p.stack_frames}"
     if not -20 <= p.sleeve_pin_depth_mm <= 20:
         yield "sleeve_pin_depth_mm must be within ±20 mm"
-    if p.max_rotation_sigma_deg < 0:
-        yield f"max_rotation_sigma_deg must be >= 0, got {p.max_rotation_sigma_deg}"
     if p.min_ambiguity_ratio < 1:
         yield f"min_ambiguity_ratio must be >= 1, got {p.min_ambiguity_ratio}"
