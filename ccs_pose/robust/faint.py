@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import trace as T
 from ..edges import rays
-from ..geometry import R_from_rvec
+from ..geometry import R_from_rvec, to_pixels
 from ..model import CIRCLES
 from ..stages import timed
 from . import predict
@@ -125,12 +125,10 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
 
 def _pin_at_rim(look: Look, sol: Solution, cid: int, pin: int) -> np.ndarray:
     """The pin's centre moved from its tip's depth to the rim's, as the pose images them."""
-    p, K = look.p, look.frame.intrinsics.K
-    R, t = R_from_rvec(sol[0]), np.ravel(sol[1])
+    p = look.p
     X = np.array([[*CIRCLES[cid].center_mm, circle_z(cid, p)], [*CIRCLES[cid].center_mm, circle_z(pin, p)]])
-    uv = (X @ R.T + t) @ K.T
-    uv = uv[:, :2] / uv[:, 2:]
-    return np.array(look.tr.fits[look.tr.circles[pin]].center) + uv[0] - uv[1]
+    u, v, _ = to_pixels(X.T, sol[0], sol[1], look.frame.intrinsics)
+    return np.array(look.tr.fits[look.tr.circles[pin]].center) + (u[0] - u[1], v[0] - v[1])
 
 
 def _crowding(pred: Predictions, cid: int) -> np.ndarray | None:

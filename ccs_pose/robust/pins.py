@@ -26,7 +26,8 @@ import cv2
 import numpy as np
 
 from .. import trace as T
-from ..geometry import R_from_rvec
+from ..frame import Intrinsics
+from ..geometry import R_from_rvec, to_pixels
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, LARGE_RADIUS_MM
 from ..stages import timed
@@ -96,8 +97,8 @@ def _tips_to_rims(look: Look, sol: Solution) -> bool:
     if not ids:
         return False
     xy = np.array([CIRCLES[c].center_mm for c in ids], float)
-    R, t, K = R_from_rvec(sol[0]), np.ravel(sol[1]), look.frame.intrinsics.K
-    for c, rim, tip in zip(ids, _project(xy, p.rim_depth_mm, R, t, K), _project(xy, p.sleeve_pin_depth_mm, R, t, K)):
+    rims, tips = (_project(xy, z, sol, look.frame.intrinsics) for z in (p.rim_depth_mm, p.sleeve_pin_depth_mm))
+    for c, rim, tip in zip(ids, rims, tips):
         i = tr.circles[c]
         seen = look.pin_tips.get(c)
         u, v = seen[0] if seen is not None and seen[1] is tr.fits[i] else tr.fits[i].center
@@ -106,10 +107,10 @@ def _tips_to_rims(look: Look, sol: Solution) -> bool:
     return True
 
 
-def _project(xy: np.ndarray, z: float, R: np.ndarray, t: np.ndarray, K: np.ndarray) -> np.ndarray:
-    X = np.column_stack([xy, np.full(len(xy), z)]) @ R.T + t
-    uv = X @ K.T
-    return uv[:, :2] / uv[:, 2:]
+def _project(xy: np.ndarray, z: float, sol: Solution, intr: Intrinsics) -> np.ndarray:
+    """The pixels (N, 2) of socket-plane points ``xy`` at depth ``z`` below the face, at the pose ``sol``."""
+    u, v, _ = to_pixels(np.column_stack([xy, np.full(len(xy), z)]).T, sol[0], sol[1], intr)
+    return np.column_stack([u, v])
 
 
 def guess(look: Look, H: np.ndarray, look_from: tuple | None) -> Predictions:
