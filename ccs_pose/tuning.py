@@ -7,7 +7,9 @@ and chose among the cells with ≥ 93 % on the first the one best on the second.
 - ``parse_axis`` turns ``a:b:step`` (inclusive) or ``v1,v2,...`` into validated values;
 - ``split_names`` halves a dataset deterministically (seeded shuffle);
 - ``run_grid`` scores every cell on the training frames, frames loaded once per worker;
-- ``select`` applies the thesis's rule (ties: higher ≥ 4 share, then nearest the defaults).
+- ``select`` applies the thesis's rule (ties: higher ≥ 4 share, then nearest the defaults);
+- ``leave_one_family_out`` re-applies that rule once per variation family, on every other
+  family's frames, so each family is scored with parameters chosen without it.
 
 Pure library code: no logging, no plotting; progress is a callback.
 """
@@ -215,37 +217,85 @@ def _init_worker(folder: str, names: Sequence[str]) -> None:
     _LOADED[:] = load_frames(Path(folder), names)
 
 
-def _score_cell(task: tuple[int, dict[str, Any], Params]) -> tuple[int, CellScore]:
+def _run_cell(task: tuple[int, dict[str, Any], Params]) -> tuple[int, list[dict[str, Any]]]:
     index, values, base = task
-    return index, score_loaded(_LOADED, base.replace(**values), values)
+    return index, run_loaded(_LOADED, base.replace(**values))
+
+
+def run_loaded(loaded: Sequence, params: Params) -> list[dict[str, Any]]:
+    """One parameter set's result dicts on loaded frames, in their order."""
+    return [run_one(name, item, params) for name, item in loaded]
 
 
 def score_loaded(loaded: Sequence, params: Params, values: Mapping[str, Any]) -> CellScore:
     """Run one parameter set on loaded frames and score it."""
-    return score_results(values, [run_one(name, item, params) for name, item in loaded])
+    return score_results(values, run_loaded(loaded, params))
 
 
 def run_grid(folder: Path, names: Sequence[str], base: Params, axes: Sequence[Axis], jobs: int = 2,
              progress: Callable[[int], None] | None = None) -> list[CellScore]:
-    """Score every cell of the grid on the named frames; cells in ``grid_cells`` order.
+    """Score every cell of the grid on the named frames; cells in ``grid_cells`` order."""
+    results = run_grid_results(folder, names, base, axes, jobs, progress)
+    return [score_results(v, r) for v, r in zip(grid_cells(axes), results)]
+
+
+def run_grid_results(folder: Path, names: Sequence[str], base: Params, axes: Sequence[Axis], jobs: int = 2,
+                     progress: Callable[[int], None] | None = None) -> list[list[dict[str, Any]]]:
+    """Every cell's result dicts on the named frames (frame order); cells in ``grid_cells`` order.
 
     ``jobs`` processes (spawned, so safe whatever threads OpenCV has started) each load the
     frames once and take whole cells; ``progress(1)`` is called as each cell finishes.
+    Kept whole, not scored, so one grid run can be scored on any subset of its frames.
     """
     cells = grid_cells(axes)
     tasks = [(i, v, base) for i, v in enumerate(cells)]
-    out: list[CellScore | None] = [None] * len(cells)
+    out: list[list[dict[str, Any]] | None] = [None] * len(cells)
     if jobs <= 1:
         loaded = load_frames(Path(folder), names)
         for i, v, b in tasks:
-            out[i] = score_loaded(loaded, b.replace(**v), v)
+            out[i] = run_loaded(loaded, b.replace(**v))
             if progress:
                 progress(1)
         return out  # type: ignore[return-value]
     ctx = mp.get_context("spawn")
     with ctx.Pool(min(jobs, len(cells)), initializer=_init_worker, initargs=(str(folder), list(names))) as pool:
-        for i, score in pool.imap_unordered(_score_cell, tasks):
-            out[i] = score
+        for i, results in pool.imap_unordered(_run_cell, tasks):
+            out[i] = results
             if progress:
                 progress(1)
     return out  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------- leave one family out
+@dataclass(frozen=True)
+class Fold:
+    """One family held out: the cell the selection rule picks on all the other families' frames."""
+
+    family: str
+    held: tuple[int, ...]
+    """Indices (frame order) of the held-out family's frames."""
+    selection: Selection
+    """The rule applied to the other families' frames only."""
+
+
+def leave_one_family_out(values: Sequence[Mapping[str, Any]], results: Sequence[Sequence[Mapping[str, Any]]],
+                         families: Sequence[str], min_share4: float = 0.93,
+                         default: Mapping[str, Any] | None = None) -> list[Fold]:
+    """Per family (name order), the grid cell chosen without it.
+
+    ``results[c][i]`` is cell ``c``'s result on frame ``i``, whose family is ``families[i]``.
+    A family whose fold picks the same cell as the whole set shows the rule does not lean on
+    it; one whose fold picks another shows where a constant was fitted to that family.
+    """
+    if not results or any(len(r) != len(families) for r in results):
+        raise ValueError("every cell needs one result per frame")
+    names = sorted(set(families))
+    if len(names) < 2:
+        raise ValueError(f"leaving one family out needs at least 2 families, got {names or 'none'}")
+    folds = []
+    for fam in names:
+        held = tuple(i for i, f in enumerate(families) if f == fam)
+        rest = [i for i, f in enumerate(families) if f != fam]
+        scores = [score_results(v, [r[i] for i in rest]) for v, r in zip(values, results)]
+        folds.append(Fold(fam, held, select(scores, min_share4, default)))
+    return folds

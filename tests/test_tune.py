@@ -194,3 +194,57 @@ def test_bench_on_a_folder_without_frames_is_one_line(tmp_path, bench):
 
     r = CliRunner().invoke(cli, ["bench", bench, "--dataset", str(tmp_path), "--frames", "2"])
     assert isinstance(r.exception, UserError) and str(tmp_path) in str(r.exception)  # main() prints it, exit 2
+
+
+def _result(n_centres):
+    """A result dict whose circles give exactly n distinct PnP centres (ids 1, 2, 5..10)."""
+    ids = (1, 2, 5, 6, 7, 8, 9, 10)[:n_centres]
+    return {"circles": {str(i): {} for i in ids}, "status": "no_pose"}
+
+
+def test_leave_one_family_out_chooses_each_fold_without_its_family():
+    """Cell A wins only because of family 'a'; every other fold must pick B, and a's fold picks B too."""
+    from ccs_pose.tuning import leave_one_family_out
+
+    families = ["a", "a", "b", "b", "c", "c"]
+    values = [{"gamma": 0.5}, {"gamma": 0.7}]
+    a_cell = [_result(8), _result(8), _result(6), _result(5), _result(6), _result(5)]  # >= 6: 4 of 6
+    b_cell = [_result(4), _result(4), _result(6), _result(6), _result(6), _result(6)]  # >= 6: 4 of 6, closer to 0.7
+    folds = leave_one_family_out(values, [a_cell, b_cell], families, min_share4=0.0)
+    assert [f.family for f in folds] == ["a", "b", "c"]
+    assert [f.held for f in folds] == [(0, 1), (2, 3), (4, 5)]
+    # without 'a' B is better (4 of 4 at >= 6 against 2 of 4); without 'b' or 'c', A is (4 of 4 against 2 of 4)
+    assert [f.selection.index for f in folds] == [1, 0, 0]
+    assert folds[0].selection.cell.n_frames == 4
+    with pytest.raises(ValueError, match="at least 2 families"):
+        leave_one_family_out(values, [a_cell, b_cell], ["a"] * 6)
+    with pytest.raises(ValueError, match="one result per frame"):
+        leave_one_family_out(values, [a_cell[:5], b_cell], families)
+
+
+def test_tune_leave_one_family_out_cli_scores_each_family_and_writes_the_table(tmp_path):
+    from ccs_viz.cli import cli
+
+    ds = tmp_path / "ds"
+    r = CliRunner().invoke(cli, ["simulate", str(ds), "--frames", "6", "--seed", "4", "--conditions", "led,dark",
+                                 "--family", "default", "--family", "real", "--family", "dark", "--boxes", "always",
+                                 "--quiet"])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["tune", str(ds), "--leave-one-family-out", "--method", "robust", "--axis",
+                                 "edge_min_contrast=3,6", "--jobs", "1", "--quiet", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader((tmp_path / "o" / "lofo.csv").read_text().splitlines()))
+    assert [x["held_out"] for x in rows] == ["dark", "default", "real", "pooled", "in-sample", "base"]
+    assert [int(x["n"]) for x in rows] == [2, 2, 2, 6, 6, 6]
+    assert all(x["chosen"] for x in rows) and "Leave one family out, re-tuned per fold" in r.output
+    # the pooled row is the three folds' frames together, each scored with its own fold's choice
+    for key in ("ge4", "ge6", "ge8", "gross"):
+        assert float(rows[3][key]) == pytest.approx(sum(float(x[key]) * int(x["n"]) for x in rows[:3]) / 6)
+    # a dataset without families is refused in one line, before any work
+    plain = tmp_path / "plain"
+    CliRunner().invoke(cli, ["simulate", str(plain), "--frames", "2", "--seed", "1", "--quiet"])
+    r = CliRunner().invoke(cli, ["tune", str(plain), "--leave-one-family-out", "--axis", "gamma=0.5,0.7",
+                                 "--jobs", "1", "--quiet"])
+    from ccs_viz.errors import UserError
+
+    assert isinstance(r.exception, UserError) and "needs each truth's 'family'" in str(r.exception)

@@ -4,7 +4,8 @@ Halves the frames (seeded), scores every grid cell on the training half by the s
 frames with ≥ 4 and ≥ 6 detected centres (Figures 4.22 / 4.23), picks a cell by the
 thesis's rule (≥ 93 % on ≥ 4, then the best ≥ 6) and scores it — and the defaults — on
 the validation half. Writes the grid as CSV, the heat-maps and curves as PNG, and all
-of it to a Rerun recording.
+of it to a Rerun recording. With ``--leave-one-family-out`` the grid runs on every frame
+and the rule is re-applied once per variation family without it (``reports/lofo.py``).
 """
 
 from __future__ import annotations
@@ -26,8 +27,11 @@ from ccs_pose.tuning import (
     CellScore,
     Selection,
     grid_cells,
+    leave_one_family_out,
     parse_axis,
     run_grid,
+    run_grid_results,
+    run_loaded,
     score_results,
     select,
     split_names,
@@ -188,11 +192,14 @@ class _Null:
 @click.option("--detected-only", is_flag=True,
               help="Only frames with detector rectangles (the thesis's 240 images all had them).")
 @click.option("--no-validation", is_flag=True, help="Only the grid on the training half.")
+@click.option("--leave-one-family-out", "lofo", is_flag=True,
+              help="Grid on every frame; per variation family (the truth's 'family'), choose by the rule on the "
+                   "other families and score the held-out one with that choice.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def tune(dataset: Path, gamma: str | None, block_size: str | None, axes_generic: tuple[str, ...], split: float,
          seed: int, jobs: int, select_min4: float, method: str | None, params_file: Path | None,
          overrides: tuple[str, ...], out_dir: Path | None, detected_only: bool, no_validation: bool,
-         quiet: bool) -> None:
+         lofo: bool, quiet: bool) -> None:
     """Grid-search parameters on half of DATASET and score the choice on the other half."""
     base = build_params(method, params_file, overrides)
     axes = build_axes(gamma, block_size, axes_generic, base)
@@ -201,6 +208,8 @@ def tune(dataset: Path, gamma: str | None, block_size: str | None, axes_generic:
         if detected_only:
             n_all, names = len(names), with_detections(dataset, names)
             click.echo(f"--detected-only: {len(names)} of {n_all} frames have detector rectangles")
+        if lofo:
+            return tune_by_family(dataset, names, base, axes, jobs, select_min4, out_dir, quiet)
         train, val = split_names(names, split, seed)
     except (DatasetError, ValueError) as e:
         raise UserError(str(e)) from None
@@ -233,6 +242,50 @@ def tune(dataset: Path, gamma: str | None, block_size: str | None, axes_generic:
     if out_dir is not None:
         for p in write_outputs(out_dir, axes, cells, sel, report, train, val):
             click.echo(f"wrote {p}")
+
+
+def family_of_each(dataset: Path, names: Sequence[str]) -> tuple[dict[str, Any], list[str]]:
+    """The truths and each frame's family; a frame without either is a user error, named."""
+    truths = load_truths(dataset, names)
+    missing = [n for n in names if n not in truths]
+    if missing:
+        raise UserError(f"--leave-one-family-out needs ground truth for every frame; {len(missing)} have none "
+                        f"(first: {missing[0]})")
+    no_family = [n for n in names if truths[n].get("family") is None]
+    if no_family:
+        raise UserError(f"--leave-one-family-out needs each truth's 'family' (ccs-viz simulate --family ...); "
+                        f"{len(no_family)} frames have none (first: {no_family[0]})")
+    return truths, [str(truths[n]["family"]) for n in names]
+
+
+def tune_by_family(dataset: Path, names: list[str], base: Params, axes: Sequence[Axis], jobs: int,
+                   select_min4: float, out_dir: Path | None, quiet: bool) -> None:
+    """The grid once on every frame, then the selection rule once per family held out."""
+    from ..reports.lofo import fold_rows, lofo_table, write_lofo_csv
+
+    truths, families = family_of_each(dataset, names)
+    cells_values = grid_cells(axes)
+    n_cells = len(cells_values)
+    click.echo(f"{dataset}: {len(names)} frames in {len(set(families))} families; grid "
+               f"{' x '.join(f'{a.name}[{len(a.values)}]' for a in axes)} = {n_cells} cells; {jobs} job(s)")
+    t0 = time.perf_counter()
+    with click.progressbar(length=n_cells, label="grid", file=sys.stderr if not quiet else _Null(),
+                           show_eta=True) as bar:
+        results = run_grid_results(dataset, names, base, axes, jobs, bar.update)
+    base_values = {a.name: getattr(base, a.name) for a in axes}
+    base_results = (results[cells_values.index(base_values)] if base_values in cells_values
+                    else run_loaded(load_frames(dataset, names), base))
+    click.echo(f"grid: {n_cells} cells x {len(names)} frames in {time.perf_counter() - t0:.1f} s")
+    try:
+        folds = leave_one_family_out(cells_values, results, families, select_min4, Params().to_dict())
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    whole = select([score_results(v, r) for v, r in zip(cells_values, results)], select_min4, Params().to_dict())
+    rows = fold_rows(axes, results, names, truths, folds, whole, base_results)
+    rule = f">= 4 share >= {100 * select_min4:.0f}%, then the best >= 6"
+    click.echo(lofo_table(axes, rows, rule))
+    if out_dir is not None:
+        click.echo(f"wrote {write_lofo_csv(out_dir / 'lofo.csv', rows)}")
 
 
 def write_outputs(out_dir: Path, axes: Sequence[Axis], cells: Sequence[CellScore], sel: Selection,

@@ -83,7 +83,7 @@ _COLS = (("n", "n", lambda v: f"{v:.0f}"), ("≥4", "ge4", None), ("≥6", "ge6"
          ("axis mean mm", "axis_mean", lambda v: f"{v:+.2f}"), ("rot RMS °", "rot_rms", lambda v: f"{v:.2f}"))
 
 
-def _cell(key: str, v: float, fmt) -> str:
+def cell(key: str, v: float, fmt) -> str:
     if not math.isfinite(v):
         return "-"
     return fmt(v) if fmt else f"{100 * v:.1f}%"
@@ -102,11 +102,11 @@ def axis_table(evaluations: Sequence[Evaluation], truths: Mapping[str, Mapping[s
         lines.append("    " + f"{'bin':<14}" + "".join(f"{h:>13}" for h, _, _ in _COLS))
         for b, scores in [*groups.items(), ("all", list(ev.frames))]:
             st = stats(scores)
-            lines.append("    " + f"{b:<14}" + "".join(f"{_cell(k, st[k], f):>13}" for _, k, f in _COLS))
+            lines.append("    " + f"{b:<14}" + "".join(f"{cell(k, st[k], f):>13}" for _, k, f in _COLS))
         if axis == "cnr":
             hi = [s for s in ev.frames if float(truths.get(s.frame, {}).get("rim_cnr", 0) or 0) >= 3.0]
             st = stats(hi)
-            lines.append("    " + f"{'CNR ≥ 3':<14}" + "".join(f"{_cell(k, st[k], f):>13}" for _, k, f in _COLS))
+            lines.append("    " + f"{'CNR ≥ 3':<14}" + "".join(f"{cell(k, st[k], f):>13}" for _, k, f in _COLS))
     return "\n".join(lines)
 
 
@@ -125,16 +125,16 @@ def holdout_table(evaluations: Sequence[Evaluation], truths: Mapping[str, Mappin
         for fam, scores in groups.items():
             rest = [s for f, g in groups.items() if f != fam for s in g]
             a, r = stats(scores), stats(rest)
-            row = [_cell("", a["ge6"], None), _cell("", r["ge6"], None), _cell("", a["gross"], None),
-                   _cell("", a["pos_rms"], lambda v: f"{v:.2f}"), _cell("", r["pos_rms"], lambda v: f"{v:.2f}"),
-                   _cell("", a["axis_mean"], lambda v: f"{v:+.2f}"), _cell("", a["rot_rms"], lambda v: f"{v:.2f}")]
+            row = [cell("", a["ge6"], None), cell("", r["ge6"], None), cell("", a["gross"], None),
+                   cell("", a["pos_rms"], lambda v: f"{v:.2f}"), cell("", r["pos_rms"], lambda v: f"{v:.2f}"),
+                   cell("", a["axis_mean"], lambda v: f"{v:+.2f}"), cell("", a["rot_rms"], lambda v: f"{v:.2f}")]
             lines.append("    " + f"{fam:<16}{'yes' if fam in tuned_on else 'no':>7}" + "".join(f"{c:>9}" for c in row))
         untuned = [s for f, g in groups.items() if f not in tuned_on for s in g]
         st = stats(untuned)
         lines.append("    " + f"{'never tuned on':<16}{'':>7}" + "".join(f"{c:>9}" for c in (
-            _cell("", st["ge6"], None), "", _cell("", st["gross"], None),
-            _cell("", st["pos_rms"], lambda v: f"{v:.2f}"),
-            "", _cell("", st["axis_mean"], lambda v: f"{v:+.2f}"), _cell("", st["rot_rms"], lambda v: f"{v:.2f}"))))
+            cell("", st["ge6"], None), "", cell("", st["gross"], None),
+            cell("", st["pos_rms"], lambda v: f"{v:.2f}"),
+            "", cell("", st["axis_mean"], lambda v: f"{v:+.2f}"), cell("", st["rot_rms"], lambda v: f"{v:.2f}"))))
     return "\n".join(lines)
 
 
