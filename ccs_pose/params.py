@@ -23,7 +23,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
                                        "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
                                        "rectify": 0, "faint_rims": 0,
-                                       "weigh_centres": 0}
+                                       "weigh_centres": 0, "plane_disagreement_sigmas": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -203,6 +203,11 @@ class Params:
     """Tracker: how far (σ, degrees) it may turn between two frames."""
     max_plane_disagreement_deg: float = 6.0
     """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
+    plane_disagreement_sigmas: float = 3.0
+    """Robust: ... unless they differ by less than this many σ of the two tilts together (PnP's and
+    the plane's, ``fuse``): where PnP's own tilt is uncertain by degrees (a dark crop's pin blobs
+    span too little to fix it), a gap of 6° is noise, and the fused pose follows the plane
+    (0 = the degrees alone)."""
     min_points_without_depth: int = 5
     """Robust: a pose from fewer centres is untrusted when no face plane from the depth checks
     it (no depth, none valid on the face, or ``fuse_depth_plane=0``). Four centres leave planar
@@ -418,7 +423,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "depth_distance_gate_sigma", "stack_still_px", "dark_pin_sigmas", "faint_rim_sigmas"):
         if not getattr(p, name) > 0:
             yield f"{name} must be > 0, got {getattr(p, name)}"
-    for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg"):
+    for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg",
+                 "plane_disagreement_sigmas"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     for name in ("edge_rays", "edge_rays_first_look"):

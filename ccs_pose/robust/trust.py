@@ -1,8 +1,9 @@
 """Whether a pose may be handed on, or is reported as 'untrusted' with its reasons.
 
 A pose is untrusted when its reprojection error is high, its planar ambiguity is unresolved
-with few points, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth,
-a nearly frontal view), it has no face plane and only four centres, its distance or tilt
+with few points, its tilt and the face plane's differ beyond the parameters' degrees and
+their σ, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth, a
+nearly frontal view), it has no face plane and only four centres, its distance or tilt
 disagrees with the depth map (the ring top's depth included: ``rim_depth``), or it was measured
 on a dark crop and misses what such a pose needs (``darkness``).
 """
@@ -21,7 +22,7 @@ from ..model import CIRCLES
 from ..rim_depth import trust_reasons as rim_trust_reasons
 from . import pins
 from .solve import Solution, median
-from .state import Look
+from .state import Look, PlaneFusion
 
 RING_RADIUS_MM = 17.3
 """Radius of the face ring sampled for the depth check: the J1772 ring's top, between its bore and its outside."""
@@ -50,9 +51,10 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     if tr.n_points < 6 and ratio < p.min_ambiguity_ratio and not resolved_by_prior:
         reasons.append(f"planar ambiguity unresolved with {tr.n_points} centres (ratio {ratio:.2f})")
     plane = look.plane
-    if plane is not None and p.max_plane_disagreement_deg > 0 and \
-            plane.disagreement_deg > p.max_plane_disagreement_deg:
-        reasons.append(f"depth plane and PnP tilt differ by {plane.disagreement_deg:.1f}°")
+    if plane is not None and p.max_plane_disagreement_deg > 0:
+        limit = _plane_disagreement_limit(plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas)
+        if plane.disagreement_deg > limit:
+            reasons.append(f"depth plane and PnP tilt differ by {plane.disagreement_deg:.1f}° > {limit:.1f}°")
     # no depth, no valid depth on the face, or fusion switched off: nothing but PnP fixed the tilt
     no_plane = "" if plane is not None else " with no face plane from the depth to check the tilt"
     if no_plane and tr.n_points < p.min_points_without_depth:
@@ -75,6 +77,13 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
     tr.status = "ok"
     return tr
+
+
+def _plane_disagreement_limit(plane: PlaneFusion, degrees: float, sigmas: float) -> float:
+    """The most the face plane's tilt and PnP's may differ, degrees: ``degrees``, or ``sigmas`` σ of
+    the two tilts together when that is wider (a test of the fusion's innovation: where PnP's
+    tilt is itself uncertain by degrees, a gap of a few is what its noise makes)."""
+    return max(degrees, sigmas * math.hypot(plane.pnp_sigma_deg, plane.sigma_deg))
 
 
 def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, frame: Frame) -> float | None:
