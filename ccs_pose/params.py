@@ -23,7 +23,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
                                        "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
                                        "rectify": 0, "faint_rims": 0,
-                                       "weigh_centres": 0, "plane_disagreement_sigmas": 0.0}
+                                       "weigh_centres": 0, "plane_disagreement_sigmas": 0.0,
+                                       "edge_rms_relative": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -251,6 +252,13 @@ class Params:
     that is not dark: a glare spot or the pin standing in the hole takes some of a 3-5 mm rim's
     rays, and the pose already says where the rest must be (0 = as every circle)."""
 
+    edge_rms_relative: float = 2.0
+    """Robust: in the looks from a PnP pose on a crop that is not dark, a circle's RMS edge
+    distance may reach this many times the median of the circles measured with it, when that
+    is more than its own limit (``edge_max_rms_px``, ``large_rim_max_rms_px``): soft edges
+    scatter every rim's points alike, and the pose already says where each rim must be (0 = the
+    fixed limits alone)."""
+
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
 
@@ -424,7 +432,7 @@ def _problems(p: Params) -> Iterable[str]:
         if not getattr(p, name) > 0:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg",
-                 "plane_disagreement_sigmas"):
+                 "plane_disagreement_sigmas", "edge_rms_relative"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     for name in ("edge_rays", "edge_rays_first_look"):

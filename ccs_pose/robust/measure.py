@@ -155,6 +155,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
     added = False
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
+    typical_rms = _typical_rms(found) if from_pnp and not dark and p.edge_rms_relative > 0 else 0.0
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid].ellipse
         if mres is None:
@@ -163,6 +164,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         off = math.hypot(mres.center[0] - pc[0], mres.center[1] - pc[1])
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
         min_support, max_rms = _gates(cid, p, from_pnp, dark)
+        max_rms = max(max_rms, p.edge_rms_relative * typical_rms)
         ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < max_rms
               and mres.support >= min_support)
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
@@ -217,6 +219,14 @@ def _gates(cid: int, p: Params, from_pnp: bool, dark: bool) -> tuple[float, floa
         return p.min_edge_support, p.edge_max_rms_px
     support = (p.shroud_min_support or p.min_edge_support) if cid == SHROUD else p.min_edge_support
     return support, p.large_rim_max_rms_px or p.edge_max_rms_px
+
+
+def _typical_rms(found: list) -> float:
+    """The median RMS edge distance of the circles measured together (0 when fewer than three):
+    how far this frame's edges scatter (soft edges, a camera's denoising and compression make
+    every rim's edge points scatter alike)."""
+    rms = [m.rms_px for m in found if m is not None]
+    return float(np.median(rms)) if len(rms) >= 3 else 0.0
 
 
 def _inside(pred: Prediction, crop: Rect) -> bool:
