@@ -1,0 +1,57 @@
+"""Soft edges keep their rims; a dark pose whose PnP tilt is uncertain is judged against that uncertainty."""
+
+import numpy as np
+
+from ccs_pose import Params, run
+from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
+from ccs_pose.robust.state import PlaneFusion
+from ccs_pose.robust.trust import _plane_disagreement_limit
+
+
+def _real_frames(n: int, seed: int):
+    """Rendered lit frames of the `real` family (black plastic, soft edges, a bright spot in the ring)."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.trajectory import AIM_MM
+    from ccs_pose.sim.variants import draw_variant
+
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        R = rotation_from_euler_deg(*rng.uniform(-10.0, 10.0, 3))
+        t = np.array([0.0, 0.0, rng.uniform(250.0, 450.0)]) - R @ AIM_MM
+        yield render(R, t, ("daylight", "led", "glare")[i % 3], [seed, i],
+                     variant=draw_variant("real", np.random.default_rng([seed, i]), True))
+
+
+def test_soft_edged_rims_are_kept_where_the_pose_puts_them_and_land_on_their_true_centres():
+    """On real-looking frames every rim's edge points scatter more than a clean render's: judged
+    against the frame's own scatter, more circles are kept than with the fixed RMS limit alone,
+    each one kept only now within 3 px of its true centre (eval's tolerance), and no pose is lost
+    or turned by more than a degree."""
+    before = Params(edge_rms_relative=0.0)
+    found = {"now": 0, "before": 0}
+    for frame in _real_frames(12, seed=1921):
+        tr, old = run(frame, Params()), run(frame, before)
+        assert tr.ok or not old.ok, (frame.name, tr.reason)
+        if tr.ok:
+            assert rotation_angle_deg(tr.pose.R, frame.truth.R) < 1.0
+        truth = frame.truth.extra["ellipse_centres_px"]
+        for cid in set(tr.circles) - set(old.circles):
+            off = np.hypot(*(np.array(tr.fits[tr.circles[cid]].center) - truth[str(cid)]))
+            assert off < 3.0, (frame.name, cid, off)
+        found["now"] += len(tr.circles)
+        found["before"] += len(old.circles)
+    assert found["now"] > found["before"], found
+
+
+def _plane(disagreement_deg: float, pnp_sigma_deg: float, sigma_deg: float) -> PlaneFusion:
+    return PlaneFusion(normal=[0.0, 0.0, 1.0], points=80, flange_points=40, rms_mm=0.6, sigma_deg=sigma_deg,
+                       pnp_sigma_deg=pnp_sigma_deg, disagreement_deg=disagreement_deg, distance_gap_mm=0.0,
+                       distance_used=True, moved_deg=0.0, moved_mm=0.0)
+
+
+def test_the_tilt_check_widens_with_pnps_own_uncertainty_and_never_narrows_below_the_degrees():
+    """A well-fixed PnP tilt (σ 0.5°) is held to the 6° of the parameters; one uncertain by 4°
+    (pin blobs in the dark) to 3 σ of the two tilts together, 12°; with 0 σ, the degrees alone."""
+    assert _plane_disagreement_limit(_plane(5.0, 0.5, 0.3), 6.0, 3.0) == 6.0
+    assert abs(_plane_disagreement_limit(_plane(8.0, 4.0, 0.8), 6.0, 3.0) - 3.0 * np.hypot(4.0, 0.8)) < 1e-9
+    assert _plane_disagreement_limit(_plane(8.0, 4.0, 0.8), 6.0, 0.0) == 6.0
