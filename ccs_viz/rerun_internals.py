@@ -25,6 +25,15 @@ damaged-file and the round-trip tests exercise the others.
    ``Archetype:field`` (``ENCODED_IMAGE_BLOB`` ...).
 5. A panic inside Rerun's reader surfaces as pyo3's ``PanicException``, a ``BaseException``
    (``is_panic``).
+6. The reader without the ``rerun`` package (``open_reader``): ``rerun_bindings.RrdReaderInternal``
+   is what ``rerun.chunk.RrdReader`` wraps. On a file without Rerun's footer (every session file)
+   it warns through ``rerun.error_utils.RerunWarning``, which imports the whole ``rerun`` package
+   (half a second, 500 modules) for one warning. The reading child (``reading.rows_child``), a
+   process of its own that imports nothing else of Rerun, puts a one-class stand-in for that
+   module in ``sys.modules`` first; any doubt (the bindings gone, another name asked for) falls
+   back to the public ``RrdReader``. ``test_reader_internals_hold`` (tests/test_read_stream.py)
+   fails when this stops holding. ``COLOR_MODEL_BGR``/``CHANNEL_U8`` are ``rr.ColorModel.BGR`` and
+   ``rr.ChannelDatatype.U8``'s values (format 2's raw image), so a replay need not import ``rerun``.
 """
 
 from __future__ import annotations
@@ -144,3 +153,73 @@ def is_rerun_column(name: str) -> bool:
 def is_panic(e: BaseException) -> bool:
     """Whether ``e`` is a panic in Rerun's Rust code (pyo3's ``PanicException``)."""
     return type(e).__name__ == "PanicException"
+
+
+# ----------------------------------------------------------------------------- 6. the reader alone
+COLOR_MODEL_BGR = 4
+CHANNEL_U8 = 6
+
+
+class Reader:
+    """Rerun's reader of one ``.rrd``: ``rerun_bindings.RrdReaderInternal`` without the ``rerun``
+    package when the bindings allow (item 6), else the public ``rerun.chunk.RrdReader``.
+
+    Only for a process that imports no other part of Rerun (the reading child): the stand-in
+    module would hide the real one from a later ``import rerun``. Raises what the reader raises
+    on a file it refuses (a cut file: ``RuntimeError``).
+    """
+
+    def __init__(self, path: str) -> None:
+        import sys
+        import warnings
+
+        self.internal = False
+        stand_in = getattr(sys.modules.get("rerun"), "__ccs_viz_stand_in__", False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if "rerun" not in sys.modules or stand_in:
+                try:
+                    from rerun_bindings import RrdReaderInternal
+
+                    if not stand_in:
+                        _stand_in_warning_module()
+                    self._reader = RrdReaderInternal(path)
+                    self._stores = [s.application_id for s in self._reader.store_entries() if s.kind == "recording"]
+                    self.internal = True
+                    return
+                except (ImportError, AttributeError, TypeError):  # the bindings moved: the public API
+                    for name in ("rerun.error_utils", "rerun"):
+                        if getattr(sys.modules.get(name), "__ccs_viz_stand_in__", False):
+                            del sys.modules[name]
+            from rerun.chunk import RrdReader
+
+            self._reader = RrdReader(path)
+            self._stores = [s.application_id for s in self._reader.recordings()]
+
+    def recordings(self) -> list[str]:
+        """The application ids of the file's recording stores."""
+        return self._stores
+
+    def chunks(self, content: list[str]) -> Any:
+        """The chunks of the entities ``content``, through Rerun's manifest when the file has its
+        footer (only those chunks are read), else streamed; (chunks, whether through a footer)."""
+        try:
+            return self._reader.store().stream().filter(content=content), True
+        except (RuntimeError, ValueError):
+            return self._reader.stream().filter(content=content), False
+
+
+def _stand_in_warning_module() -> None:
+    """``rerun.error_utils.RerunWarning`` in ``sys.modules``, with nothing else of Rerun."""
+    import sys
+    import types
+
+    pkg, mod = types.ModuleType("rerun"), types.ModuleType("rerun.error_utils")
+
+    class RerunWarning(Warning):
+        """Stand-in for Rerun's warning class (``open_reader``)."""
+
+    mod.RerunWarning = RerunWarning
+    pkg.error_utils = mod
+    pkg.__ccs_viz_stand_in__ = mod.__ccs_viz_stand_in__ = True
+    sys.modules["rerun"], sys.modules["rerun.error_utils"] = pkg, mod

@@ -1,9 +1,11 @@
-"""The fast replay read path: only the messages of the rows a replay reads (``reading.rows_index``),
-a vet verdict remembered (``reading.rrd_vet``), frames rebuilt ahead on a thread
-(``reading.prefetch``) — each must give the very frames and results of reading the whole file."""
+"""The replay read path: a child reads the file once and streams the rows (``reading.rows_child``,
+``rows_stream``), frames are rebuilt ahead on a thread (``reading.prefetch``); what the replay
+gets must be what the file holds, and a reader that dies mid-file must cost only the rest."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -13,27 +15,26 @@ from sessions import record_to
 
 from ccs_pose import Params
 from ccs_pose.sim import SimSource
-from ccs_viz.reading import rrd_vet
+from ccs_viz.reading import rows_stream
 from ccs_viz.reading.prefetch import prefetched
 from ccs_viz.reading.rrd import open_recording
 
 
 @pytest.fixture(scope="module")
-def session(tmp_path_factory) -> Path:
-    """Eight frames of the simulated approach, tracked, everything logged."""
+def recorded(tmp_path_factory) -> tuple[Path, list]:
+    """Eight frames of the simulated approach, tracked, everything logged; and the frames."""
     path = tmp_path_factory.mktemp("reading") / "s.rrd"
     with SimSource("approach", frames=8, seed=3) as src:
         frames = list(src)
     record_to(path, frames, Params())
-    return path
+    return path, frames
 
 
-def _read(path: Path, small: bool | None = None) -> tuple[list, dict, dict, int | None]:
+def _read(path: Path) -> tuple[list, dict, dict, int | None, str | None]:
     with open_recording(path) as rec:
-        if small is not None:
-            assert (rec._rows_file is not None) == small  # read from the rows' messages alone, or not
+        rec.require_frames()
         frames = list(rec.frames())
-        return frames, rec.results(), rec.properties, rec.truncated_at
+        return frames, rec.results(), rec.properties, rec.truncated_at, rec.damage
 
 
 def _same_frames(a: list, b: list) -> None:
@@ -45,52 +46,84 @@ def _same_frames(a: list, b: list) -> None:
         assert x.frame.intrinsics == y.frame.intrinsics and x.frame.rects == y.frame.rects
 
 
-def test_the_rows_file_and_the_whole_file_give_the_same_frames(session, monkeypatch):
-    plan = rrd_vet.vet(session)
-    assert plan.safe is None and plan.rows is not None and plan.properties["format"] == 3
-    fast = _read(session, small=True)
-    monkeypatch.setenv("CCS_VIZ_RRD_VET", "0")  # no vet: the whole file streamed, properties read here
-    slow = _read(session, small=False)
-    _same_frames(fast[0], slow[0])
-    assert fast[1] == slow[1] and len(fast[1]) == 8
-    assert fast[2] == slow[2] and fast[3] is None and slow[3] is None
+def test_the_streamed_frames_hold_the_recorded_pixels_and_depth(recorded):
+    path, source = recorded
+    frames, results, props, truncated, damage = _read(path)
+    assert len(frames) == len(source) == len(results) == 8 and truncated is None and damage is None
+    assert props["format"] == 3 and props.get("closed")
+    for got, want in zip(frames, source):
+        st = got.frame.stored
+        r = st.image
+        assert got.frame.name == want.name
+        assert np.array_equal(got.frame.image[r.y1:r.y2, r.x1:r.x2], want.image[r.y1:r.y2, r.x1:r.x2])
+        d = st.depth
+        assert np.allclose(got.frame.depth_mm[d.y1:d.y2, d.x1:d.x2], want.depth_mm[d.y1:d.y2, d.x1:d.x2],
+                           atol=got.frame.depth_step_mm, equal_nan=True)
 
 
-def test_a_remembered_verdict_reads_as_the_first(session, monkeypatch, tmp_path):
-    monkeypatch.setenv("CCS_VIZ_CACHE_DIR", str(tmp_path))
-    first = _read(session, small=True)
-    assert len(list((tmp_path / "vetted").iterdir())) == 1
-    monkeypatch.setattr(rrd_vet, "_child", lambda path: pytest.fail("a remembered file was read by a child"))
-    again = _read(session, small=True)
-    _same_frames(first[0], again[0])
-    assert first[1:] == again[1:]
+def test_the_child_and_an_in_process_reading_give_the_same_rows(recorded, monkeypatch):
+    path, _ = recorded
+    child = _read(path)
+    monkeypatch.setenv("CCS_VIZ_RRD_VET", "0")  # the same reading code in this process (the fuzz bench's way)
+    here = _read(path)
+    _same_frames(child[0], here[0])
+    assert child[1:] == here[1:]
 
 
-def test_a_cut_file_recovers_its_complete_frames_either_way(session, monkeypatch, tmp_path):
-    data = session.read_bytes()
-    cut = tmp_path / "cut.rrd"
-    # raw rows reach the file as they are made, the views in batches: a cut in the raw rows' stretch
-    # (a third into this file) is one that loses frames
-    cut.write_bytes(data[: len(data) // 3])
-    fast = _read(cut, small=True)
-    monkeypatch.setenv("CCS_VIZ_RRD_VET", "0")
-    slow = _read(cut, small=False)
-    _same_frames(fast[0], slow[0])
-    assert 0 < len(fast[0]) < 8 and fast[3] == slow[3] == cut.stat().st_size
-    assert fast[1] == slow[1]
+def test_results_before_frames_and_frames_twice_read_again(recorded):
+    path, _ = recorded
+    with open_recording(path) as rec:
+        results = rec.results()  # the opening reading is drained here: the frames need a new one
+        a = list(rec.frames())
+        b = list(rec.frames())
+        assert len(results) == 8 and rec.dropped() == set()
+    _same_frames(a, b)
 
 
-def test_a_changed_file_is_vetted_again(session, tmp_path, monkeypatch):
-    monkeypatch.setenv("CCS_VIZ_CACHE_DIR", str(tmp_path))
-    copy = tmp_path / "c.rrd"
-    copy.write_bytes(session.read_bytes())
-    rrd_vet.vet(copy)
-    copy.write_bytes(session.read_bytes()[:-100])  # other bytes: the verdict is not theirs
-    calls = []
-    real = rrd_vet._child
-    monkeypatch.setattr(rrd_vet, "_child", lambda path: calls.append(path) or real(path))
-    rrd_vet.vet(copy)
-    assert calls
+def test_a_reader_that_dies_mid_file_keeps_the_frames_before_and_says_so(recorded, monkeypatch):
+    path, _ = recorded
+    full = _read(path)
+    # the real child, aborting (as Rerun's reader does on a crafted chunk) after its 12th message
+    dying = ("import os, sys\nfrom pathlib import Path\nfrom ccs_viz.reading.rows_child import messages\n"
+             "for k, m in enumerate(messages(Path(sys.argv[1]))):\n"
+             "    if k == 12:\n        sys.stdout.buffer.flush(); os.abort()\n    sys.stdout.buffer.write(m)\n")
+    monkeypatch.setattr(rows_stream, "_child_command", lambda p: [sys.executable, "-c", dying, str(p)])
+    frames, results, _, _, damage = _read(path)
+    assert 0 < len(frames) < 8 and "crashed" in damage and "\n" not in damage
+    _same_frames(frames, full[0][: len(frames)])
+    assert all(full[1][s] == r for s, r in results.items())
+
+
+def test_the_replay_imports_nothing_of_rerun_when_it_logs_nowhere(recorded):
+    path, _ = recorded
+    code = ("import sys\nfrom ccs_viz.cli import main\nsys.argv = ['ccs-viz', 'replay', sys.argv[1], '--compare', "
+            "'--no-log']\ntry:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+            "print('rerun' in sys.modules, 'pyarrow' in sys.modules)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip().splitlines()[-1] == "False False" and "8 agree" in proc.stdout
+
+
+def test_reader_internals_hold(recorded):
+    """``rerun_internals.Reader`` reads with Rerun's bindings alone (the stand-in warning module) and
+    gives the chunks the public ``rerun.chunk.RrdReader`` gives; fails when Rerun moves either."""
+    path, _ = recorded
+    code = ("import sys\nfrom ccs_viz.rerun_internals import Reader\nr = Reader(sys.argv[1])\n"
+            "chunks, _ = r.chunks(['/raw/frame', '/results/frame'])\n"
+            "print(r.internal, sorted(m for m in sys.modules if m.split('.')[0] == 'rerun'), r.recordings(),\n"
+            "      [(c.entity_path, c.num_rows) for c in chunks])\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        public = RrdReader(str(path))
+        want = [(c.entity_path, c.num_rows) for c in public.stream().filter(content=["/raw/frame", "/results/frame"])]
+        apps = [s.application_id for s in public.recordings()]
+    assert proc.stdout.strip() == f"True ['rerun', 'rerun.error_utils'] {apps} {want}"
 
 
 def test_prefetch_keeps_order_raises_where_the_generator_did_and_stops_when_closed():
@@ -119,11 +152,12 @@ def test_prefetch_keeps_order_raises_where_the_generator_did_and_stops_when_clos
     assert closed.is_set()
 
 
-def test_replay_no_log_compares_and_writes_nothing(session, tmp_path, monkeypatch):
+def test_replay_no_log_compares_and_writes_nothing(recorded, tmp_path, monkeypatch):
     from click.testing import CliRunner
 
     from ccs_viz.cli import cli
 
+    session, _ = recorded
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("DISPLAY", raising=False)
     res = CliRunner().invoke(cli, ["replay", str(session), "--compare", "--no-log"])
@@ -136,17 +170,3 @@ def test_replay_no_log_compares_and_writes_nothing(session, tmp_path, monkeypatc
     res = CliRunner().invoke(cli, ["replay", str(session), "--compare", "--no-log", "-o", str(tmp_path / "x.rrd")])
     assert isinstance(res.exception, UserError) and "sink options" in str(res.exception)
     assert not (tmp_path / "x.rrd").exists()
-
-
-def test_a_remembered_verdict_whose_spans_are_not_messages_reads_the_whole_file(session, monkeypatch, tmp_path):
-    import json
-
-    monkeypatch.setenv("CCS_VIZ_CACHE_DIR", str(tmp_path))
-    first = _read(session, small=True)
-    (verdict,) = (tmp_path / "vetted").iterdir()
-    known = json.loads(verdict.read_text())
-    known["rows"] = [[off + 1, n] for off, n in known["rows"]]  # not where the file's messages start
-    verdict.write_text(json.dumps(known))
-    again = _read(session, small=False)
-    _same_frames(first[0], again[0])
-    assert first[1:] == again[1:]

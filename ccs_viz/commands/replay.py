@@ -48,10 +48,7 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
                        AgreementTolerance(tol_mm, tol_deg, tol_px), sink_kw)
         return
     from ..reading.rrd import open_recording
-    from ..recording.blueprint import blueprint
-    from ..recording.log import log_session
     from ..recording.recorder import graceful_stop, record_recording
-    from ..recording.sinks import open_session
     from ..runtime import runtime, runtime_note
 
     with open_recording(session_file) as recording:
@@ -66,11 +63,13 @@ def replay(session_file: Path, method: str | None, params_file: Path | None, ove
             click.echo(f"note: {note}", err=True)
         changed = _changed(recording.params, params)
         name = f"replay {session_file.name}" + (f" ({changed})" if changed else "")
-        session = _Unlogged() if no_log else open_session(options_from(**sink_kw), name, blueprint())
+        session = _Unlogged() if no_log else _logged(sink_kw, name)  # --no-log: Rerun is never imported
         for line in session.where:
             click.echo(line, err=True)
         try:
             if session.rec is not None:
+                from ..recording.log import log_session
+
                 log_session(session.rec, params, source=f"replay:{session_file.name}",
                             note=f"replay of {session_file.name}" + (f" with {changed}" if changed else ""))
             with graceful_stop() as stop:
@@ -122,6 +121,14 @@ def _replay_folder(folder: Path, method: str | None, params_file: Path | None, o
     click.echo(summary(rows))
     if not all(r.agree for r in rows):
         sys.exit(1)
+
+
+def _logged(sink_kw: dict, name: str):
+    """The session the replay logs to (a file, a viewer), with the layout."""
+    from ..recording.blueprint import blueprint
+    from ..recording.sinks import open_session
+
+    return open_session(options_from(**sink_kw), name, blueprint())
 
 
 class _Unlogged:

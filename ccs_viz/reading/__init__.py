@@ -1,2 +1,3 @@
-"""Reading a recording back: its Params, raw Frames and results (``rrd``), vetted first in a
-child (``rrd_vet``); cutting clips; replaying a folder of recordings as a regression suite."""
+"""Reading a recording back: its Params, raw Frames and results (``rrd``), read by a child
+process that streams the rows (``rows_child``, ``rows_stream``); cutting clips; replaying a
+folder of recordings as a regression suite."""

@@ -12,6 +12,7 @@ clip came from.
 from __future__ import annotations
 
 import re
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,8 +56,8 @@ def clip(src: Path, out: Path, spec: str) -> ClipInfo:
     sel = parse_frames(spec)
     if out.exists() and out.resolve() == Path(src).resolve():
         raise UserError(f"{out}: that is the recording being clipped; write the clip to another file")
-    with open_recording(src) as recording:
-        reader_path = str(recording._readable or recording.path)
+    with open_recording(src) as recording, tempfile.TemporaryDirectory(prefix="ccs-viz-clip-") as tmp:
+        reader_path = str(_readable(Path(src), Path(tmp)))
         seqs = recorded_frames(reader_path)
         if not seqs:
             raise UserError(f"{src}: no raw inputs to clip (no frame was recorded)")
@@ -75,6 +76,25 @@ def clip(src: Path, out: Path, spec: str) -> ClipInfo:
     return ClipInfo(len(chosen), len(seqs), chosen[0], chosen[-1], out)
 
 
+def _readable(src: Path, tmp: Path) -> Path:
+    """What of ``src`` this process may read with Rerun's reader: the part a vetting child read
+    safely (``rrd_vet``), and of that, when it is cut short, its complete messages."""
+    from ..rerun_internals import complete_prefix
+    from .rrd import _try_reader
+    from .rrd_vet import copy_prefix, safe_copy
+
+    path, safe = safe_copy(src, tmp)
+    if safe is not None and safe <= 0:
+        raise UserError(f"{src}: damaged beyond recovery (Rerun's reader crashes on its first message)")
+    if _try_reader(path) is None:
+        cut = complete_prefix(path)
+        if cut is None:
+            raise UserError(f"{src}: damaged beyond recovery (no complete message)")
+        copy_prefix(path, tmp / ("complete-" + src.name), cut)
+        path = tmp / ("complete-" + src.name)
+    return path
+
+
 def recorded_frames(path: str) -> list[int]:
     """The ``frame`` positions that hold raw inputs, in order."""
     from rerun.chunk import RrdReader
@@ -82,10 +102,10 @@ def recorded_frames(path: str) -> list[int]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         reader = RrdReader(path)
-    from .rrd import _chunks
+    from .rrd import chunks
 
     seen: set[int] = set()
-    for chunk in _chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False):
+    for chunk in chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False):
         rb = chunk.to_record_batch()
         if "frame" in rb.schema.names:
             seen.update(int(v) for v in rb.column("frame").to_pylist() if v is not None)

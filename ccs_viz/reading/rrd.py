@@ -1,32 +1,31 @@
 """Read a ccs-viz recording back: its Params and version, its raw Frames, its per-frame results.
 
-Reading uses rerun-sdk's own reader (``rerun.chunk.RrdReader``). A ``.rrd`` cut short (a
-killed process, a full disk, a power loss) has no footer and ends inside a message; the
-reader refuses such a file, so ``rerun_internals.complete_prefix`` walks the file's message framing, keeps every
-complete message and hands that prefix to the reader. A frame counts as recovered when
-its raw rows made it into the file: ``raw/frame`` (metadata, calibration, rectangles, the
-exact image and depth regions) and, in format 2, ``camera/image`` (the whole lossless image;
-format 3's is a JPEG for the views, taken when it is there); the others are counted and dropped.
+Rerun's reader runs in a child process (``rows_child``), never here: it aborts on some damage,
+and a replay must end in its frames and a one-line reason, not a dead process. The child reads
+the file once and streams what a replay reads of it (properties, raw rows, dropped frames,
+results) while this process rebuilds frames and runs the pipeline (``rows_stream``); this
+process imports nothing of Rerun to replay (a replay that logs nowhere never loads it).
 
-A recording is a stranger's file: reading it runs nothing and unpickles nothing (Arrow data
-through Rerun's reader, JSON texts), every message length is checked against
+A ``.rrd`` cut short (a killed process, a full disk, a power loss) has no footer and ends
+inside a message; the child reads its complete messages (``rerun_internals.complete_prefix``).
+A frame counts as recovered when its raw rows made it into the file: ``raw/frame`` (metadata,
+calibration, rectangles, the exact image and depth regions) and, in format 2, ``camera/image``
+(the whole lossless image; format 3's is a JPEG for the views, taken when it is there); the
+others are counted and dropped.
+
+A recording is a stranger's file: reading it runs nothing and unpickles nothing (Arrow data in
+the child, JSON texts and bytes here), every message length is checked against
 ``ccs_pose.limits`` before the reader sees the file, every error of the reader (a flipped bit
-shows as "lz4 error", "Arrow IPC deserialization error") ends reading at the damage with
-what came before kept, and every value taken from the file (parameters, format, runtime,
-frame numbers, a frame's fields) is validated with a one-line message.
-
-The file framing walked here, and the other parts of Rerun this relies on without Rerun
-promising them, are in ``ccs_viz.rerun_internals``.
+shows as "lz4 error", "Arrow IPC deserialization error", an abort as the child's death) ends
+reading at the damage with what came before kept, and every value taken from the file
+(parameters, format, runtime, frame numbers, a frame's fields) is validated with a one-line message.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
-import warnings
 import zlib
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,18 +40,7 @@ from ccs_pose.params import Params
 from ..errors import UserError
 from ..recording import paths
 from ..recording.log import decode_depth, depth_from_planes
-from ..rerun_internals import (
-    ENCODED_IMAGE_BLOB,
-    IMAGE_BUFFER,
-    IMAGE_FORMAT,
-    MESSAGE_HEADER,
-    STREAM_HEADER,
-    TEXT_DOCUMENT_TEXT,
-    MessageHeaders,
-    complete_prefix,
-    is_panic,
-    is_rrd,
-)
+from ..rerun_internals import CHANNEL_U8, COLOR_MODEL_BGR, STREAM_HEADER, MessageHeaders, is_panic, is_rrd
 
 _BAD_VALUE = (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError, RecursionError)
 """What rebuilding a frame from a file's values can raise (a JSON text that is not an object, a
@@ -62,11 +50,10 @@ _RUNTIME_VALUE = 200
 """Longest runtime entry (a library's version, a CPU's name) kept from a recording, characters."""
 
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
-_FRAME_TEXT = ("meta", "calibration", "rects")
-_FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
-_FRAME_BLOBS = ("image_bgr", "image_png", "depth_zlib")
-"""Format 3: the exact regions (the image its BGR bytes or, before, a PNG; the depth
-``log.encode_depth``'s blob)."""
+
+_HELD_BYTES = 256 << 20
+"""Most bytes of rows held while looking ahead (for the properties on opening, for a first
+frame in ``require_frames``): a file that makes this process wait longer is refused or read on."""
 
 
 @dataclass(frozen=True)
@@ -78,37 +65,86 @@ class RecordedFrame:
     capture_ns: int
 
 
+class _Pass:
+    """One reading of the file by the child (``rows_stream.RowStream``), with the rows read
+    ahead of whoever takes them (``held``)."""
+
+    def __init__(self, path: Path) -> None:
+        from .rows_stream import RowStream
+
+        self.stream = RowStream(path)
+        self.messages = iter(self.stream)
+        self.held: deque[tuple[str, dict[str, Any]]] = deque()
+        self.held_bytes = 0
+        self.taken = False
+
+    def next(self) -> tuple[str, dict[str, Any]] | None:
+        if self.held:
+            return self.held.popleft()
+        return next(self.messages, None)
+
+    def hold(self, kind: str, fields: dict[str, Any]) -> None:
+        self.held.append((kind, fields))
+        self.held_bytes += _size(fields.get("v"))
+
+
+def _size(v: Any) -> int:
+    if isinstance(v, (bytes, str)):
+        return len(v)
+    if isinstance(v, np.ndarray):
+        return v.nbytes
+    if isinstance(v, dict):
+        return sum(_size(x) for x in v.values())
+    if isinstance(v, list):
+        return sum(_size(x) for x in v)
+    return 8
+
+
 @dataclass
 class Recording:
-    """An opened ccs-viz recording. Use as a context manager (a truncated file needs a temp copy)."""
+    """An opened ccs-viz recording. Use as a context manager (it ends its reading child)."""
 
     path: Path
     properties: dict[str, Any]
-    truncated_at: int | None = None
-    """File size when the file was cut short; None when complete."""
     incomplete: int = 0
     """Frames seen with some but not all raw inputs (set after iterating ``frames()``)."""
     damage: str | None = None
     """Why reading stopped early inside the complete part of the file, if it did."""
     skipped: list[str] = field(default_factory=list)
     """Frames whose recorded values could not be rebuilt into a Frame, each with its reason."""
-    _readable: Path | None = None
-    _rows_file: Path | None = None
-    """Only the messages of the rows a replay reads (``rows_index``), when the vet found them."""
+    _cut: bool = False
+    """The file ends inside a message (read as far as its complete messages go)."""
+    _footer: bool | None = None
+    """Whether the file has Rerun's footer; None until a reading got there."""
+    _params: Params | None = field(default=None, repr=False)
+    _pass: _Pass | None = field(default=None, repr=False)
     _results_text: dict[int, str] | None = field(default=None, repr=False)
-    """The results text by frame, kept by the last ``frames()`` pass that reached the end."""
-    _tmpdir: str | None = field(default=None, repr=False)
+    """The results text by frame, kept by the last reading that reached the end."""
+    _dropped: set[int] | None = field(default=None, repr=False)
 
     @property
     def params(self) -> Params:
-        try:
-            return Params.from_recorded(self.properties["params"])
-        except (KeyError, ValueError, TypeError) as e:
-            raise UserError(f"{self.path}: recorded parameters unreadable ({str(e).splitlines()[0]})") from None
+        """The recorded parameters, as the file held them when it was opened."""
+        if self._params is None:
+            try:
+                self._params = Params.from_recorded(self.properties["params"])
+            except (KeyError, ValueError, TypeError) as e:
+                raise UserError(f"{self.path}: recorded parameters unreadable ({str(e).splitlines()[0]})") from None
+        return self._params
 
     @property
     def version(self) -> str:
         return str(self.properties.get("version", "unknown"))[:40]
+
+    @property
+    def truncated_at(self) -> int | None:
+        """File size when the file was cut short (inside a message, or between two without the
+        session's closing property); None when complete. Known once a reading reached the end."""
+        if not self._cut and self._footer is None:
+            self._drain()
+        if self._cut or (not self._footer and not self.properties.get("closed")):
+            return self.path.stat().st_size
+        return None
 
     @property
     def runtime(self) -> dict[str, Any]:
@@ -126,10 +162,10 @@ class Recording:
     def frames(self) -> Iterator[RecordedFrame]:
         """Every complete frame, in ``frame`` order, rebuilt ahead of the caller on a thread.
 
-        One pass over the file (``_frames_pass``) reads the raw rows, the dropped frames and
-        the logged results together (``results()`` then reads nothing); the PNG and zlib
-        decoding of the next frames, which release the GIL, run while the caller's pipeline
-        works on this one (``ccs_viz.reading.prefetch``).
+        One reading (``_frames_pass``) takes the raw rows, the dropped frames and the logged
+        results together (``results()`` then reads nothing); the child reads the file on its
+        own core while the decoding of the next frames here (``zlib``, releasing the GIL) runs
+        while the caller's pipeline works on this one (``ccs_viz.reading.prefetch``).
         """
         from .prefetch import prefetched
 
@@ -146,17 +182,11 @@ class Recording:
         """
         pending: dict[int, dict[str, Any]] = {}
         ready: dict[int, dict[str, Any]] = {}
-        results: dict[int, str] = {}
         dropped: set[int] = set()
         self.incomplete = 0
         self.skipped = []
-        self._results_text = None
         next_seq = 0
-        content = ["/" + p for p in (*_RAW, paths.RAW_DROPPED, paths.RESULT)]
-        for path, seq, value in self._rows(content):
-            if path == paths.RESULT:
-                results[seq] = value
-                continue
+        for path, seq, value in self._rows(_RAW + (paths.RAW_DROPPED,)):
             if path == paths.RAW_DROPPED:
                 dropped.update(int(s) for s in value)
             else:
@@ -175,7 +205,6 @@ class Recording:
         for seq in sorted(ready):  # after a gap (a frame lost mid-file): the rest, in order
             yield from self._rebuilt(seq, ready.pop(seq))
         self.incomplete = len(pending)
-        self._results_text = results
 
     def _rebuilt(self, seq: int, got: dict[str, Any]) -> Iterator[RecordedFrame]:
         """The frame, or nothing (its reason in ``skipped``) when its recorded values do not make one."""
@@ -193,58 +222,102 @@ class Recording:
 
     def dropped(self) -> set[int]:
         """The frames the live session ran but dropped from its log (``paths.RAW_DROPPED``)."""
-        out: set[int] = set()
-        for _, _, seqs in self._rows(["/" + paths.RAW_DROPPED]):
-            out.update(int(s) for s in seqs)
-        return out
+        if self._dropped is None:
+            self._drain()
+        return set(self._dropped or ())
 
     def require_frames(self) -> None:
         """A one-line error unless the file holds raw inputs (a frame's metadata at least)."""
-        for _ in self._rows(["/" + paths.RAW_FRAME]):
-            return
+        p = self._pass if self._pass is not None and not self._pass.taken else None
+        if p is not None:  # look ahead in the reading the replay takes next
+            for kind, fields in p.held:
+                if kind == "row" and fields.get("p") == paths.RAW_FRAME:
+                    return
+            while p.held_bytes <= _HELD_BYTES:
+                got = next(p.messages, None)
+                if got is None:
+                    break
+                p.hold(*got)
+                if got[0] == "row" and got[1].get("p") == paths.RAW_FRAME:
+                    return
+            if p.held_bytes > _HELD_BYTES:
+                return  # no frame yet in all that: the replay finds out (no complete frame)
+        else:
+            for _ in self._rows((paths.RAW_FRAME,)):
+                return
         raise UserError(f"{self.path}: no raw inputs to replay (no frame was recorded)")
 
     def results(self) -> dict[int, dict[str, Any]]:
         """The logged ``Trace.to_result()`` of every frame, by ``frame`` sequence (kept by a
-        finished ``frames()`` pass, else read)."""
+        reading that reached the end, else read)."""
+        if self._results_text is None:
+            self._drain()
         out: dict[int, dict[str, Any]] = {}
-        rows = (((paths.RESULT, seq, text) for seq, text in self._results_text.items())
-                if self._results_text is not None else self._rows(["/" + paths.RESULT]))
-        for _, seq, text in rows:
+        for seq, text in (self._results_text or {}).items():
             try:
                 out[seq] = json.loads(text)
-            except json.JSONDecodeError:
+            except (json.JSONDecodeError, TypeError, RecursionError):
                 raise UserError(f"{self.path}: frame {seq} has an unreadable result") from None
         return out
 
-    def _rows(self, content: list[str]) -> Iterator[tuple[str, int, Any]]:
-        """(entity path, frame sequence, decoded value) of every data row under ``content``."""
-        from rerun.chunk import RrdReader
+    def _drain(self) -> None:
+        for _ in self._rows(()):
+            pass
 
-        from .rows_index import ROW_ENTITIES
-
-        small = self._rows_file is not None and set(content) <= ROW_ENTITIES
+    def _rows(self, content: tuple[str, ...]) -> Iterator[tuple[str, int, Any]]:
+        """(entity path, frame sequence, decoded value) of every data row of the entities
+        ``content``, from the reading opened with the file (once), else a new one. Every reading
+        keeps the results, the dropped frames, the properties and how it ended."""
+        p = self._pass if self._pass is not None and not self._pass.taken else self._new_pass()
+        p.taken = True
+        results: dict[int, str] = {}
+        dropped: set[int] = set()
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                reader = RrdReader(str(self._rows_file if small else self._readable or self.path))
-            for chunk in _chunks(reader).filter(content=content, is_static=False):
-                for path, seq, value in _decode_chunk(chunk):
+            while (got := p.next()) is not None:
+                kind, fields = got
+                if kind != "row":
+                    self._note(kind, fields)
+                    continue
+                path, seq, value = fields.get("p"), fields.get("s"), fields.get("v")
+                if not isinstance(seq, int) or isinstance(seq, bool):
+                    continue
+                try:
                     limits.check_frame_seq(seq, str(self.path))
+                except limits.LimitError as e:
+                    self.damage = f"stopped reading: {e}"
+                    return
+                if path == paths.RESULT and isinstance(value, str):
+                    results[seq] = value
+                elif path == paths.RAW_DROPPED and isinstance(value, list):
+                    dropped.update(s for s in value if isinstance(s, int) and not isinstance(s, bool))
+                if path in content:
                     yield path, seq, value
-        except limits.LimitError as e:
-            self.damage = f"stopped reading: {e}"
-        except Exception as e:  # noqa: BLE001 - a damaged message past the framing check: keep what came before
-            self.damage = f"stopped reading at a damaged message ({_reader_error(e)})"
-        except BaseException as e:  # pyo3's PanicException (a panic in Rerun's reader) is a BaseException
-            if not is_panic(e):
-                raise
-            self.damage = f"stopped reading at a damaged message (Rerun's reader panicked: {_reader_error(e)})"
+            if p.stream.error is not None:
+                self.damage = f"stopped reading: {p.stream.error}"
+            self._results_text, self._dropped = results, dropped
+            self._footer = bool(self._footer)
+        finally:
+            p.stream.close()
+
+    def _new_pass(self) -> _Pass:
+        p = _Pass(self.path)
+        while (got := next(p.messages, None)) is not None and got[0] != "stores":
+            self._note(*got)
+        return p
+
+    def _note(self, kind: str, fields: dict[str, Any]) -> None:
+        """A reading's message other than a row: the properties, the footer, how it ended."""
+        if kind == "prop" and isinstance(fields.get("values"), dict):
+            self.properties.update(fields["values"])
+        elif kind == "footer":
+            self._footer = bool(fields.get("footer"))
+        elif kind == "end" and fields.get("error"):
+            self.damage = f"stopped reading at a damaged message ({str(fields['error'])[:200]})"
+            self._footer = bool(self._footer)
 
     def close(self) -> None:
-        if self._tmpdir is not None:
-            shutil.rmtree(self._tmpdir, ignore_errors=True)
-            self._tmpdir = None
+        if self._pass is not None:
+            self._pass.stream.close()
 
     def __enter__(self) -> Recording:
         return self
@@ -262,82 +335,51 @@ def open_recording(path: str | Path) -> Recording:
         head = f.read(STREAM_HEADER)
     if not is_rrd(head):
         raise UserError(f"{path}: not a Rerun 0.41 recording (.rrd)")
-    messages = _check_message_sizes(path)
+    _check_message_sizes(path)
     rec = Recording(path, {})
     try:
-        return _open_checked(path, rec, messages)
-    except UserError:
+        return _open_checked(path, rec)
+    except BaseException:
         rec.close()
         raise
-    except Exception as e:  # noqa: BLE001 - whatever else Rerun's reader raises on a damaged file
-        rec.close()
-        raise UserError(f"{path}: unreadable recording ({_reader_error(e)})") from None
-    except BaseException as e:
-        rec.close()
-        if not is_panic(e):
-            raise
-        raise UserError(f"{path}: unreadable recording (Rerun's reader panicked: {_reader_error(e)})") from None
 
 
-def _open_checked(path: Path, rec: Recording, messages: set[tuple[int, int]]) -> Recording:
-    from .rrd_vet import copy_prefix, vet
-
-    # Rerun's reader aborts on some damage; $CCS_VIZ_RRD_VET=0 only for `bench fuzz rrd`, which
-    # fuzzes the reading below and counts each abort
-    vetted = vet(path) if os.environ.get("CCS_VIZ_RRD_VET") != "0" else None
-    safe = None if vetted is None else vetted.safe
-    if safe is not None:
-        if safe <= STREAM_HEADER:
-            raise UserError(f"{path}: damaged beyond recovery (Rerun's reader crashes on its first message)")
-        rec._tmpdir = tempfile.mkdtemp(prefix="ccs-viz-recover-")
-        rec._readable = Path(rec._tmpdir) / path.name
-        copy_prefix(path, rec._readable, safe)
-        rec.damage = f"stopped reading at byte {safe}: a damaged message there crashes Rerun's reader"
-        path_read = rec._readable
-    else:
-        path_read = path
-    reader = _try_reader(path_read)
-    if reader is None:
-        cut = complete_prefix(path_read)
-        if cut is None:
-            raise UserError(f"{path}: damaged beyond recovery (no complete message)")
-        rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
-        recovered = Path(rec._tmpdir) / ("recovered-" + path.name)
-        copy_prefix(path_read, recovered, cut)
-        rec._readable = recovered
-        rec.truncated_at = path.stat().st_size
-        reader = _try_reader(rec._readable)
-        if reader is None:
-            rec.close()
-            raise UserError(f"{path}: damaged beyond recovery (the Rerun reader refuses its complete part)")
-    stores = reader.recordings()
-    if not stores:
-        rec.close()
-        what = "cut short before any frame was written" if rec.truncated_at else "holds no recording"
+def _open_checked(path: Path, rec: Recording) -> Recording:
+    """Start the reading, take its stores and properties (rows before them are held), validate."""
+    p = rec._pass = _Pass(path)
+    stores = None
+    while (got := next(p.messages, None)) is not None:
+        kind, fields = got
+        if kind == "stores":
+            stores, rec._cut = fields.get("apps"), bool(fields.get("cut"))
+        elif kind == "end" and fields.get("refused"):
+            raise UserError(f"{path}: damaged beyond recovery ({str(fields.get('error'))[:200]})")
+        elif kind == "row":
+            p.hold(kind, fields)
+            if "marker" in rec.properties or p.held_bytes > _HELD_BYTES:
+                break
+            continue
+        else:
+            rec._note(kind, fields)
+            if kind == "end":
+                p.hold(kind, fields)
+        if kind == "prop" and "marker" in rec.properties:
+            break
+    if stores is None:
+        why = p.stream.error or "no recording in it"
+        raise UserError(f"{path}: damaged beyond recovery ({why}, on its first message)")
+    if not isinstance(stores, list) or not stores:
+        what = "cut short before any frame was written" if rec._cut else "holds no recording"
         raise UserError(f"{path}: {what}")
-    if not any(s.application_id == paths.APPLICATION_ID for s in stores):
-        rec.close()
-        raise UserError(f"{path}: not a ccs-viz recording (application {stores[0].application_id!r})")
-    footer = _has_footer(reader)
-    # the vetting child read the properties from these very bytes on its way; a file with Rerun's
-    # footer is read through its manifest (its chunks in another order), so read as before
-    said = None if vetted is None or footer else vetted.properties
-    rec.properties = dict(said) if said is not None else _properties(reader)
-    # the rows' spans must be whole messages of this file (a remembered verdict is a file of the cache's)
-    if vetted is not None and vetted.rows is not None and not footer and set(vetted.rows) <= messages:
-        from .rows_index import write_rows_file
-
-        rec._tmpdir = rec._tmpdir or tempfile.mkdtemp(prefix="ccs-viz-recover-")
-        rec._rows_file = Path(rec._tmpdir) / ("rows-" + path.name)
-        write_rows_file(path, rec._rows_file, vetted.rows)
-    if rec.truncated_at is None and not footer and not rec.properties.get("closed"):
-        rec.truncated_at = path.stat().st_size  # cut between two messages: whole messages, no end
+    if paths.APPLICATION_ID not in stores:
+        raise UserError(f"{path}: not a ccs-viz recording (application {str(stores[0])[:60]!r})")
     if rec.properties.get("marker") != paths.MARKER:
-        rec.close()
+        if rec.damage is not None or p.stream.error is not None:
+            raise UserError(f"{path}: damaged before its recording properties "
+                            f"({(p.stream.error or rec.damage or '')[:200]})")
         raise UserError(f"{path}: not a ccs-viz recording (no ccs-viz recording properties)")
     fmt = rec.properties.get("format", 0)
     if not isinstance(fmt, int) or fmt not in paths.READ_FORMATS:
-        rec.close()
         fmt = fmt if isinstance(fmt, int) else repr(fmt)[:20]
         raise UserError(f"{path}: recording format {fmt}, this ccs-viz reads formats "
                         f"{', '.join(map(str, paths.READ_FORMATS))}")
@@ -349,22 +391,18 @@ _HELD_FRAMES = 64
 """Complete frames ``frames()`` holds back waiting for a lost earlier one before it gives up on it."""
 
 
-def _check_message_sizes(path: Path) -> set[tuple[int, int]]:
-    """Refuse a file whose framing declares a message over ``limits.MAX_RRD_MESSAGE_BYTES``; the
-    (offset, length) of every message walked.
+def _check_message_sizes(path: Path) -> None:
+    """Refuse a file whose framing declares a message over ``limits.MAX_RRD_MESSAGE_BYTES``.
 
     Walks the message headers only (seeks, no reads of payloads), before Rerun's reader
     would allocate what a header asks for. Framing that stops making sense (a cut file,
     garbage) ends the walk: the recovery and the reader deal with that part.
     """
-    seen: set[tuple[int, int]] = set()
     with open(path, "rb") as f:
         for off, _, length in MessageHeaders(f):
             if length > limits.MAX_RRD_MESSAGE_BYTES:
                 raise UserError(f"{path}: a message at byte {off} declares {length} bytes, over the "
                                 f"{limits.MAX_RRD_MESSAGE_BYTES >> 20} MB ccs-viz reads")
-            seen.add((off, MESSAGE_HEADER + length))
-    return seen
 
 
 def _reader_error(e: BaseException) -> str:
@@ -372,10 +410,12 @@ def _reader_error(e: BaseException) -> str:
     return (text[:160] or type(e).__name__)
 
 
+# ----------------------------------------------------------------------------- a file of our own
 def is_complete(path: Path) -> bool:
-    """Whether the file is whole: Rerun's reader takes it, and it has Rerun's footer (older
-    recordings) or the session's closing property (``paths.END_PROPERTY``): a footer-less file
-    cut between two messages reads without an error."""
+    """Whether a file this process wrote is whole: Rerun's reader takes it, and it has Rerun's
+    footer (older recordings) or the session's closing property (``paths.END_PROPERTY``): a
+    footer-less file cut between two messages reads without an error. In this process: only
+    for a file of its own (a stranger's is read by the child)."""
     if not path.is_file():
         return False
     reader = _try_reader(path)
@@ -390,10 +430,9 @@ def _has_footer(reader: Any) -> bool:
     return True
 
 
-def _chunks(reader: Any) -> Any:
-    """The file's chunks, through its manifest when it has one (a complete file): only the
-    chunks a filter keeps are then read (the raw rows of a replay: a third of the time of
-    streaming the whole file); a file cut short has no manifest and is streamed."""
+def chunks(reader: Any) -> Any:
+    """A ``rerun.chunk.RrdReader``'s chunks, through its manifest when it has one (a complete
+    file): only the chunks a filter keeps are then read; a file cut short is streamed."""
     try:
         return reader.store().stream()
     except RuntimeError:
@@ -401,6 +440,8 @@ def _chunks(reader: Any) -> Any:
 
 
 def _try_reader(path: Path) -> Any | None:
+    import warnings
+
     from rerun.chunk import RrdReader
 
     try:
@@ -417,89 +458,20 @@ def _try_reader(path: Path) -> Any | None:
         return None
 
 
-
-
 def _properties(reader: Any) -> dict[str, Any]:
     """The ``ccs_viz`` recording property's values (strings and numbers), and ``closed``."""
-    from .rrd_vet import PROPERTY_ENTITIES, read_property
+    from .rows_child import PROPERTY_ENTITIES, read_property
 
     out: dict[str, Any] = {}
     try:
-        for chunk in _chunks(reader).filter(content=list(PROPERTY_ENTITIES)):
+        for chunk in chunks(reader).filter(content=list(PROPERTY_ENTITIES)):
             read_property(chunk.entity_path, chunk.to_record_batch, out)
     except Exception:  # noqa: BLE001 - a damaged message further on: the properties before it stand
-        pass  # (reading the frames stops at the same message and says so)
+        pass
     except BaseException as e:
         if not is_panic(e):
             raise
     return out
-
-
-# ----------------------------------------------------------------------------- decoding
-def _decode_chunk(chunk: Any) -> Iterator[tuple[str, int, Any]]:
-    path = chunk.entity_path.lstrip("/")
-    rb = chunk.to_record_batch()
-    names = set(rb.schema.names)
-    if "frame" not in names:
-        return
-    seqs = rb.column("frame").to_numpy(zero_copy_only=False)
-    if path == paths.RAW_IMAGE:
-        if ENCODED_IMAGE_BLOB in names:  # format 3: the context JPEG
-            blobs = rb.column(ENCODED_IMAGE_BLOB)
-            for i, seq in enumerate(seqs):
-                cell = blobs[i]
-                if cell.is_valid and len(cell):  # a list<uint8> cell: its bytes without a Python list
-                    yield path, int(seq), cell.values[0].values.to_numpy(zero_copy_only=False).tobytes()
-            return
-        if IMAGE_BUFFER not in names or IMAGE_FORMAT not in names:
-            return
-        bufs, fmts = rb.column(IMAGE_BUFFER), rb.column(IMAGE_FORMAT)
-        for i, seq in enumerate(seqs):
-            b, f = bufs[i], fmts[i].as_py()
-            if b.is_valid and len(b) and f:
-                yield path, int(seq), (b.values[0].values.to_numpy(zero_copy_only=False), f[0])
-        return
-    if path == paths.RAW_FRAME:
-        yield from _frame_rows(rb, names, seqs)
-        return
-    if path == paths.RAW_DROPPED:
-        if "seqs" in names:
-            col = rb.column("seqs")
-            for i, seq in enumerate(seqs):
-                yield path, int(seq), col[i].as_py() or []
-        return
-    if path != paths.RESULT or TEXT_DOCUMENT_TEXT not in names:
-        return
-    col = rb.column(TEXT_DOCUMENT_TEXT)
-    for i, seq in enumerate(seqs):
-        cell = col[i].as_py()
-        if cell:
-            yield path, int(seq), cell[0]
-
-
-def _frame_rows(rb: Any, names: set[str], seqs: np.ndarray) -> Iterator[tuple[str, int, Any]]:
-    """raw/frame rows as dicts: the JSON texts, and the depth's planes and size when present."""
-    if not set(_FRAME_TEXT) <= names:
-        return
-    depth = set(_FRAME_DEPTH) <= names
-    cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH + _FRAME_BLOBS
-            or k.startswith("depth_plane")}
-    for i, seq in enumerate(seqs):
-        row: dict[str, Any] = {}
-        for k in _FRAME_TEXT + _FRAME_BLOBS + ("depth_encoding",) + (_FRAME_DEPTH[1:] if depth else ()):
-            if k not in cols:
-                continue
-            cell = cols[k][i].as_py()
-            if cell:
-                row[k] = cell[0]
-        if not all(k in row for k in _FRAME_TEXT):
-            continue
-        if depth and "depth_encoding" in row:
-            cells = [cols.get(f"depth_plane{k}") for k in range(paths.DEPTH_PLANES.get(row["depth_encoding"], 0))]
-            planes = [c[i] for c in cells if c is not None]
-            if planes and len(planes) == len(cells) and all(p.is_valid and len(p) for p in planes):
-                row["depth_planes"] = [p.values.to_numpy(zero_copy_only=False) for p in planes]
-        yield paths.RAW_FRAME, int(seq), row
 
 
 def _regions_only(got: dict[str, Any]) -> bool:
@@ -512,14 +484,12 @@ def _regions_only(got: dict[str, Any]) -> bool:
 def _frame(seq: int, got: dict[str, Any], src: Path) -> RecordedFrame:
     """Rebuild the Frame from its raw rows: format 3's exact regions (``_frame_regions``) or
     format 2's whole frame."""
-    import rerun as rr
-
     row = got[paths.RAW_FRAME]
     meta = json.loads(row["meta"])
     if isinstance(got.get(paths.RAW_IMAGE), bytes) or "image_region" in meta:
         return _frame_regions(seq, row, meta, got.get(paths.RAW_IMAGE), src)
     data, fmt = got[paths.RAW_IMAGE]
-    if fmt.get("color_model") != rr.ColorModel.BGR.value or fmt.get("channel_datatype") != rr.ChannelDatatype.U8.value:
+    if fmt.get("color_model") != COLOR_MODEL_BGR or fmt.get("channel_datatype") != CHANNEL_U8:
         raise UserError(f"{src}: frame {seq}: raw image is not 8-bit BGR")
     image = np.array(data, dtype=np.uint8).reshape(fmt["height"], fmt["width"], 3)
     depth = None

@@ -1,0 +1,250 @@
+"""The reading child: the one process that runs Rerun's reader on a stranger's ``.rrd``.
+
+``python -m ccs_viz.reading.rows_child FILE`` reads the file once and writes, on its stdout
+(``rows_wire``), what a replay reads of it, as it reads: the recording stores, the recording
+properties, then every row of the frames' raw inputs, the dropped frames and the logged
+results (``ROW_ENTITIES``), decoded to texts, numbers and bytes; last an ``end`` message (with
+the reader's error, if it stopped at one). The replaying process (``rows_stream``) rebuilds
+frames and runs the pipeline on them meanwhile, on the other core.
+
+Why a child: Rerun 0.41's reader aborts the process on some damage (a crafted or bit-flipped
+Arrow buffer, found by ``ccs-viz bench fuzz rrd``), which no ``except`` can catch. Here an abort
+ends the child, never the replay: the rows sent before it stand (every frame before the
+damage replays) and the replay says where it stopped. A chunk Arrow calls invalid ends the
+reading the same way, before any value of it is touched. The child imports only Rerun's
+bindings and PyArrow (``rerun_internals.Reader``): its start-up is what the first frame waits for.
+
+A file cut short (no footer, a message cut in half) is read as far as its complete messages
+go (``rerun_internals.complete_prefix``), a copy of that prefix in a temporary folder.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from ..recording import paths
+from ..rerun_internals import (
+    ENCODED_IMAGE_BLOB,
+    IMAGE_BUFFER,
+    IMAGE_FORMAT,
+    TEXT_DOCUMENT_TEXT,
+    Reader,
+    complete_prefix,
+    is_panic,
+    is_rerun_column,
+    property_entity,
+)
+from .rows_wire import encode
+
+PROPERTY_ENTITY = property_entity(paths.PROPERTY)
+END_ENTITY = property_entity(paths.END_PROPERTY)
+PROPERTY_ENTITIES = (PROPERTY_ENTITY, END_ENTITY)
+ROW_ENTITIES = tuple("/" + p for p in (paths.RAW_IMAGE, paths.RAW_FRAME, paths.RAW_DROPPED, paths.RESULT))
+"""The entities whose temporal rows a replay reads (frames, dropped frames, results)."""
+
+_FRAME_TEXT = ("meta", "calibration", "rects")
+_FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
+_FRAME_BLOBS = ("image_bgr", "image_png", "depth_zlib")
+"""Format 3: the exact regions (the image its BGR bytes or, before, a PNG; the depth
+``log.encode_depth``'s blob)."""
+
+
+def messages(path: Path) -> Iterator[bytes]:
+    """The child's messages for ``path``, in order (``rows_wire``), ``end`` last."""
+    with tempfile.TemporaryDirectory(prefix="ccs-viz-read-") as tmp:
+        try:
+            reader, cut = _reader(path, Path(tmp))
+        except _Refused as e:
+            yield encode("end", error=str(e), refused=True)
+            return
+        yield encode("stores", apps=reader.recordings(), cut=cut)
+        error = None
+        try:
+            yield from _rows(reader)
+        except _Invalid as e:
+            error = str(e)
+        except Exception as e:  # noqa: BLE001 - a reader error (lz4, IPC): what came before stands
+            error = _text(e)
+        except BaseException as e:  # pyo3's PanicException (a panic in Rerun's reader)
+            if not is_panic(e):
+                raise
+            error = "Rerun's reader panicked: " + _text(e)
+        yield encode("end", error=error)
+
+
+class _Refused(Exception):
+    """The file does not open at all (the replaying process says "damaged beyond recovery")."""
+
+
+class _Invalid(Exception):
+    """A chunk whose Arrow data is not valid: not touched, reading ends there."""
+
+
+def _reader(path: Path, tmp: Path) -> tuple[Reader, bool]:
+    """Rerun's reader of the file, or of its complete messages when it is cut short; (reader, cut)."""
+    try:
+        return Reader(str(path)), False
+    except Exception:  # noqa: BLE001 - RuntimeError for a cut file; a damaged one can raise others
+        pass
+    except BaseException as e:
+        if not is_panic(e):
+            raise
+    n = complete_prefix(path)
+    if n is None:
+        raise _Refused("no complete message")
+    prefix = tmp / "prefix.rrd"
+    with open(path, "rb") as fi, open(prefix, "wb") as fo:
+        fo.write(fi.read(n))
+    try:
+        return Reader(str(prefix)), True
+    except Exception as e:  # noqa: BLE001
+        raise _Refused(f"the Rerun reader refuses its complete part: {_text(e)}") from None
+    except BaseException as e:
+        if not is_panic(e):
+            raise
+        raise _Refused(f"Rerun's reader panicked: {_text(e)}") from None
+
+
+def _rows(reader: Reader) -> Iterator[bytes]:
+    """The properties and rows, as messages. Through Rerun's footer (a file that has one) the
+    properties are read first: its manifest orders chunks its own way."""
+    chunks, footer = reader.chunks(list(ROW_ENTITIES + PROPERTY_ENTITIES))
+    if footer:
+        props, _ = reader.chunks(list(PROPERTY_ENTITIES))
+        for chunk in props:
+            yield from _chunk_messages(chunk, rows=False)
+    for chunk in chunks:
+        yield from _chunk_messages(chunk, rows=True, props=not footer)
+    yield encode("footer", footer=footer)
+
+
+def _chunk_messages(chunk: Any, rows: bool, props: bool = True) -> Iterator[bytes]:
+    import pyarrow as pa
+
+    entity = chunk.entity_path
+    if entity in PROPERTY_ENTITIES:
+        if not props:
+            return
+        out: dict[str, Any] = {}
+        read_property(entity, lambda: _valid(chunk, pa), out)
+        yield encode("prop", values=out)
+        return
+    if not rows or chunk.is_static:
+        return
+    for path, seq, value in decode_chunk(entity, _valid(chunk, pa)):
+        yield encode("row", p=path, s=seq, v=value)
+
+
+def _valid(chunk: Any, pa: Any) -> Any:
+    rb = chunk.to_record_batch()
+    try:
+        rb.validate(full=True)
+    except pa.ArrowException as e:  # malformed Arrow data: not safe to touch from Python either
+        raise _Invalid(f"invalid Arrow data in a chunk of {chunk.entity_path[:80]} ({_text(e)})") from None
+    return rb
+
+
+def _text(e: BaseException) -> str:
+    return " ".join(str(e).split())[:160] or type(e).__name__
+
+
+def read_property(entity: str, rb: Any, out: dict[str, Any]) -> None:
+    """Fold one chunk's recording-property rows into ``out`` (``rb``: its record batch, made
+    when needed): the ``ccs_viz`` property's last values, and ``closed`` when the session's
+    closing property (``paths.END_PROPERTY``) is there."""
+    if entity == END_ENTITY:
+        out["closed"] = True
+        return
+    if entity != PROPERTY_ENTITY:
+        return
+    rb = rb() if callable(rb) else rb
+    for name in rb.schema.names:
+        if is_rerun_column(name):
+            continue
+        cell = rb.column(name)[rb.num_rows - 1].as_py()
+        if cell:
+            out[name] = cell[0]
+
+
+# ----------------------------------------------------------------------------- decoding
+def decode_chunk(entity: str, rb: Any) -> Iterator[tuple[str, int, Any]]:
+    """(entity path, frame sequence, value) of a chunk's rows on the ``frame`` timeline."""
+    path = entity.lstrip("/")
+    names = set(rb.schema.names)
+    if "frame" not in names:
+        return
+    seqs = rb.column("frame").to_numpy(zero_copy_only=False)
+    if path == paths.RAW_IMAGE:
+        if ENCODED_IMAGE_BLOB in names:  # format 3: the context JPEG
+            blobs = rb.column(ENCODED_IMAGE_BLOB)
+            for i, seq in enumerate(seqs):
+                cell = blobs[i]
+                if cell.is_valid and len(cell):  # a list<uint8> cell: its bytes without a Python list
+                    yield path, int(seq), cell.values[0].values.to_numpy(zero_copy_only=False).tobytes()
+            return
+        if IMAGE_BUFFER not in names or IMAGE_FORMAT not in names:
+            return
+        bufs, fmts = rb.column(IMAGE_BUFFER), rb.column(IMAGE_FORMAT)
+        for i, seq in enumerate(seqs):
+            b, f = bufs[i], fmts[i].as_py()
+            if b.is_valid and len(b) and f:
+                yield path, int(seq), (b.values[0].values.to_numpy(zero_copy_only=False), f[0])
+        return
+    if path == paths.RAW_FRAME:
+        yield from _frame_rows(rb, names, seqs)
+        return
+    if path == paths.RAW_DROPPED:
+        if "seqs" in names:
+            col = rb.column("seqs")
+            for i, seq in enumerate(seqs):
+                yield path, int(seq), col[i].as_py() or []
+        return
+    if path != paths.RESULT or TEXT_DOCUMENT_TEXT not in names:
+        return
+    col = rb.column(TEXT_DOCUMENT_TEXT)
+    for i, seq in enumerate(seqs):
+        cell = col[i].as_py()
+        if cell:
+            yield path, int(seq), cell[0]
+
+
+def _frame_rows(rb: Any, names: set[str], seqs: Any) -> Iterator[tuple[str, int, Any]]:
+    """raw/frame rows as dicts: the JSON texts, and the depth's planes and size when present."""
+    if not set(_FRAME_TEXT) <= names:
+        return
+    depth = set(_FRAME_DEPTH) <= names
+    cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH + _FRAME_BLOBS
+            or k.startswith("depth_plane")}
+    for i, seq in enumerate(seqs):
+        row: dict[str, Any] = {}
+        for k in _FRAME_TEXT + _FRAME_BLOBS + ("depth_encoding",) + (_FRAME_DEPTH[1:] if depth else ()):
+            if k not in cols:
+                continue
+            cell = cols[k][i].as_py()
+            if cell:
+                row[k] = cell[0]
+        if not all(k in row for k in _FRAME_TEXT):
+            continue
+        if depth and "depth_encoding" in row:
+            cells = [cols.get(f"depth_plane{k}") for k in range(paths.DEPTH_PLANES.get(row["depth_encoding"], 0))]
+            planes = [c[i] for c in cells if c is not None]
+            if planes and len(planes) == len(cells) and all(p.is_valid and len(p) for p in planes):
+                row["depth_planes"] = [p.values.to_numpy(zero_copy_only=False) for p in planes]
+        yield paths.RAW_FRAME, int(seq), row
+
+
+def main(path: str) -> None:
+    out = sys.stdout.buffer
+    for message in messages(Path(path)):
+        out.write(message)
+    out.flush()
+    os._exit(0)  # no teardown of Rerun's threads: the parent has all it needs
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
