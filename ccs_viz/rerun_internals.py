@@ -161,15 +161,15 @@ CHANNEL_U8 = 6
 
 
 class Reader:
-    """Rerun's reader of one ``.rrd``: ``rerun_bindings.RrdReaderInternal`` without the ``rerun``
-    package when the bindings allow (item 6), else the public ``rerun.chunk.RrdReader``.
+    """Rerun's reader of one ``.rrd``: with ``alone``, ``rerun_bindings.RrdReaderInternal`` without
+    the ``rerun`` package when the bindings allow (item 6), else the public ``rerun.chunk.RrdReader``.
 
-    Only for a process that imports no other part of Rerun (the reading child): the stand-in
-    module would hide the real one from a later ``import rerun``. Raises what the reader raises
-    on a file it refuses (a cut file: ``RuntimeError``).
+    ``alone`` only in a process that imports no other part of Rerun (the reading child): the
+    stand-in module would hide the real one from a later ``import rerun``. Raises what the
+    reader raises on a file it refuses (a cut file: ``RuntimeError``).
     """
 
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, alone: bool = False) -> None:
         import sys
         import warnings
 
@@ -177,7 +177,7 @@ class Reader:
         stand_in = getattr(sys.modules.get("rerun"), "__ccs_viz_stand_in__", False)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            if "rerun" not in sys.modules or stand_in:
+            if alone and ("rerun" not in sys.modules or stand_in):
                 try:
                     from rerun_bindings import RrdReaderInternal
 

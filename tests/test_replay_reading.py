@@ -84,10 +84,10 @@ def test_a_reader_that_dies_mid_file_keeps_the_frames_before_and_says_so(recorde
     path, _ = recorded
     full = _read(path)
     # the real child, aborting (as Rerun's reader does on a crafted chunk) after its 12th message
-    dying = ("import os, sys\nfrom pathlib import Path\nfrom ccs_viz.reading.rows_child import messages\n"
-             "for k, m in enumerate(messages(Path(sys.argv[1]))):\n"
+    dying = ("import os, sys\nfrom pathlib import Path\nfrom ccs_viz.reading.rows_child import Layout, messages\n"
+             "for k, m in enumerate(messages(Path(sys.argv[1]), Layout.of_paths(), alone=True)):\n"
              "    if k == 12:\n        sys.stdout.buffer.flush(); os.abort()\n    sys.stdout.buffer.write(m)\n")
-    monkeypatch.setattr(rows_stream, "_child_command", lambda p: [sys.executable, "-c", dying, str(p)])
+    monkeypatch.setattr(rows_stream, "_child_command", lambda p, layout: [sys.executable, "-c", dying, str(p)])
     frames, results, _, _, damage = _read(path)
     assert 0 < len(frames) < 8 and "crashed" in damage and "\n" not in damage
     _same_frames(frames, full[0][: len(frames)])
@@ -108,7 +108,7 @@ def test_reader_internals_hold(recorded):
     """``rerun_internals.Reader`` reads with Rerun's bindings alone (the stand-in warning module) and
     gives the chunks the public ``rerun.chunk.RrdReader`` gives; fails when Rerun moves either."""
     path, _ = recorded
-    code = ("import sys\nfrom ccs_viz.rerun_internals import Reader\nr = Reader(sys.argv[1])\n"
+    code = ("import sys\nfrom ccs_viz.rerun_internals import Reader\nr = Reader(sys.argv[1], alone=True)\n"
             "chunks, _ = r.chunks(['/raw/frame', '/results/frame'])\n"
             "print(r.internal, sorted(m for m in sys.modules if m.split('.')[0] == 'rerun'), r.recordings(),\n"
             "      [(c.entity_path, c.num_rows) for c in chunks])\n")

@@ -116,7 +116,7 @@ from ccs_viz.recording.recorder import record_recording
 from ccs_viz.recording.sinks import SinkOptions, open_session
 from ccs_viz.reports.diff import diff_runs
 from ccs_viz.threads import set_opencv_threads
-import cv2, rerun  # noqa: F401 - imported before the clock starts, as the CLI has by then
+import cv2, rerun  # noqa: F401 - before the clock, as an older CLI had by then (this one: only for -o)
 
 set_opencv_threads()
 path, out = Path(sys.argv[1]), sys.argv[2]
@@ -144,11 +144,13 @@ the API both this tree and an older one have, so ``--baseline TREE`` times the s
 
 def _replays(path: Path, repeats: int, baseline: Path | None, logged: bool = True) -> None:
     """Replay frames/s of ``path``, median of ``repeats`` fresh processes each, interleaved:
-    this tree opening the file for the first time (its vet in a child) and again (the vet's
-    verdict remembered, ``rrd_vet``), and ``baseline``'s code; with no output and with ``-o``."""
+    this tree opening the file for the first time and again (the file in the page cache; an
+    older tree remembered its vet's verdict then), and ``baseline``'s code both ways; with no
+    output and with ``-o``."""
     import os
 
-    kinds = [("first open", "first"), ("opened again", "again")] + ([("baseline", "base")] if baseline else [])
+    kinds = [("first open", "first"), ("opened again", "again")] + (
+        [("baseline, first open", "base"), ("baseline, opened again", "base-again")] if baseline else [])
     outs = [("no output", "")] + ([("-o file", str(path.with_suffix(".replay.rrd")))] if logged else [])
     cache = Path(tempfile.mkdtemp(prefix="vet-again-", dir=path.parent))
     fps: dict[tuple[str, str], list[float]] = {}
@@ -157,12 +159,14 @@ def _replays(path: Path, repeats: int, baseline: Path | None, logged: bool = Tru
     for _ in range(repeats):
         for _, kind in kinds:
             for _, out in outs:
-                fresh = cache if kind == "again" else tempfile.mkdtemp(prefix="vet-first-", dir=path.parent)
+                again = kind.endswith("again")
+                fresh = cache / kind if again else Path(tempfile.mkdtemp(prefix="vet-first-", dir=path.parent))
                 env = {**os.environ, "CCS_VIZ_CACHE_DIR": str(fresh)}
-                if kind == "base":
+                if kind.startswith("base"):
                     env["PYTHONPATH"] = str(baseline)
-                if kind == "again" and not any(cache.rglob("*")):
-                    _child_replay(path, "", env)  # the verdict remembered before the timed runs
+                if again and not fresh.exists():
+                    fresh.mkdir()
+                    _child_replay(path, "", env)  # opened once before the timed runs (an older tree's cache)
                 got = _child_replay(path, out, env)
                 agree &= got["agree"]
                 fps.setdefault((kind, out), []).append(got["frames"] / got["seconds"])

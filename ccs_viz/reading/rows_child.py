@@ -1,9 +1,9 @@
 """The reading child: the one process that runs Rerun's reader on a stranger's ``.rrd``.
 
-``python -m ccs_viz.reading.rows_child FILE`` reads the file once and writes, on its stdout
+``python -m ccs_viz.reading.rows_child FILE LAYOUT`` reads the file once and writes, on its stdout
 (``rows_wire``), what a replay reads of it, as it reads: the recording stores, the recording
 properties, then every row of the frames' raw inputs, the dropped frames and the logged
-results (``ROW_ENTITIES``), decoded to texts, numbers and bytes; last an ``end`` message (with
+results (``Layout.row_entities``), decoded to texts, numbers and bytes; last an ``end`` message (with
 the reader's error, if it stopped at one). The replaying process (``rows_stream``) rebuilds
 frames and runs the pipeline on them meanwhile, on the other core.
 
@@ -20,14 +20,15 @@ go (``rerun_internals.complete_prefix``), a copy of that prefix in a temporary f
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import tempfile
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..recording import paths
 from ..rerun_internals import (
     ENCODED_IMAGE_BLOB,
     IMAGE_BUFFER,
@@ -41,11 +42,38 @@ from ..rerun_internals import (
 )
 from .rows_wire import encode
 
-PROPERTY_ENTITY = property_entity(paths.PROPERTY)
-END_ENTITY = property_entity(paths.END_PROPERTY)
-PROPERTY_ENTITIES = (PROPERTY_ENTITY, END_ENTITY)
-ROW_ENTITIES = tuple("/" + p for p in (paths.RAW_IMAGE, paths.RAW_FRAME, paths.RAW_DROPPED, paths.RESULT))
-"""The entities whose temporal rows a replay reads (frames, dropped frames, results)."""
+
+@dataclass(frozen=True)
+class Layout:
+    """The entities a replay reads (``ccs_viz.recording.paths``' names, handed to the child on its
+    command line: it need not import the ``ccs_pose`` package that ``paths`` does)."""
+
+    RAW_IMAGE: str
+    RAW_FRAME: str
+    RAW_DROPPED: str
+    RESULT: str
+    PROPERTY: str
+    END_PROPERTY: str
+    DEPTH_PLANES: dict[str, int] = field(default_factory=dict)
+
+    @staticmethod
+    def of_paths() -> Layout:
+        from ..recording import paths
+
+        return Layout(paths.RAW_IMAGE, paths.RAW_FRAME, paths.RAW_DROPPED, paths.RESULT, paths.PROPERTY,
+                      paths.END_PROPERTY, dict(paths.DEPTH_PLANES))
+
+    def to_json(self) -> str:
+        return json.dumps(self.__dict__)
+
+    @property
+    def property_entities(self) -> tuple[str, str]:
+        return property_entity(self.PROPERTY), property_entity(self.END_PROPERTY)
+
+    @property
+    def row_entities(self) -> tuple[str, ...]:
+        """The entities whose temporal rows a replay reads (frames, dropped frames, results)."""
+        return tuple("/" + p for p in (self.RAW_IMAGE, self.RAW_FRAME, self.RAW_DROPPED, self.RESULT))
 
 _FRAME_TEXT = ("meta", "calibration", "rects")
 _FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
@@ -54,18 +82,19 @@ _FRAME_BLOBS = ("image_bgr", "image_png", "depth_zlib")
 ``log.encode_depth``'s blob)."""
 
 
-def messages(path: Path) -> Iterator[bytes]:
-    """The child's messages for ``path``, in order (``rows_wire``), ``end`` last."""
+def messages(path: Path, layout: Layout, alone: bool = False) -> Iterator[bytes]:
+    """The child's messages for ``path``, in order (``rows_wire``), ``end`` last; ``alone``: in
+    the child, whose reader may do without the ``rerun`` package (``rerun_internals.Reader``)."""
     with tempfile.TemporaryDirectory(prefix="ccs-viz-read-") as tmp:
         try:
-            reader, cut = _reader(path, Path(tmp))
+            reader, cut = _reader(path, Path(tmp), alone)
         except _Refused as e:
             yield encode("end", error=str(e), refused=True)
             return
         yield encode("stores", apps=reader.recordings(), cut=cut)
         error = None
         try:
-            yield from _rows(reader)
+            yield from _rows(reader, layout)
         except _Invalid as e:
             error = str(e)
         except Exception as e:  # noqa: BLE001 - a reader error (lz4, IPC): what came before stands
@@ -85,10 +114,10 @@ class _Invalid(Exception):
     """A chunk whose Arrow data is not valid: not touched, reading ends there."""
 
 
-def _reader(path: Path, tmp: Path) -> tuple[Reader, bool]:
+def _reader(path: Path, tmp: Path, alone: bool) -> tuple[Reader, bool]:
     """Rerun's reader of the file, or of its complete messages when it is cut short; (reader, cut)."""
     try:
-        return Reader(str(path)), False
+        return Reader(str(path), alone), False
     except Exception:  # noqa: BLE001 - RuntimeError for a cut file; a damaged one can raise others
         pass
     except BaseException as e:
@@ -101,7 +130,7 @@ def _reader(path: Path, tmp: Path) -> tuple[Reader, bool]:
     with open(path, "rb") as fi, open(prefix, "wb") as fo:
         fo.write(fi.read(n))
     try:
-        return Reader(str(prefix)), True
+        return Reader(str(prefix), alone), True
     except Exception as e:  # noqa: BLE001
         raise _Refused(f"the Rerun reader refuses its complete part: {_text(e)}") from None
     except BaseException as e:
@@ -110,33 +139,33 @@ def _reader(path: Path, tmp: Path) -> tuple[Reader, bool]:
         raise _Refused(f"Rerun's reader panicked: {_text(e)}") from None
 
 
-def _rows(reader: Reader) -> Iterator[bytes]:
+def _rows(reader: Reader, layout: Layout) -> Iterator[bytes]:
     """The properties and rows, as messages. Through Rerun's footer (a file that has one) the
     properties are read first: its manifest orders chunks its own way."""
-    chunks, footer = reader.chunks(list(ROW_ENTITIES + PROPERTY_ENTITIES))
+    chunks, footer = reader.chunks(list(layout.row_entities + layout.property_entities))
     if footer:
-        props, _ = reader.chunks(list(PROPERTY_ENTITIES))
+        props, _ = reader.chunks(list(layout.property_entities))
         for chunk in props:
-            yield from _chunk_messages(chunk, rows=False)
+            yield from _chunk_messages(chunk, layout, rows=False)
     for chunk in chunks:
-        yield from _chunk_messages(chunk, rows=True, props=not footer)
+        yield from _chunk_messages(chunk, layout, rows=True, props=not footer)
     yield encode("footer", footer=footer)
 
 
-def _chunk_messages(chunk: Any, rows: bool, props: bool = True) -> Iterator[bytes]:
+def _chunk_messages(chunk: Any, layout: Layout, rows: bool, props: bool = True) -> Iterator[bytes]:
     import pyarrow as pa
 
     entity = chunk.entity_path
-    if entity in PROPERTY_ENTITIES:
+    if entity in layout.property_entities:
         if not props:
             return
         out: dict[str, Any] = {}
-        read_property(entity, lambda: _valid(chunk, pa), out)
+        read_property(entity, lambda: _valid(chunk, pa), out, layout)
         yield encode("prop", values=out)
         return
     if not rows or chunk.is_static:
         return
-    for path, seq, value in decode_chunk(entity, _valid(chunk, pa)):
+    for path, seq, value in decode_chunk(entity, _valid(chunk, pa), layout):
         yield encode("row", p=path, s=seq, v=value)
 
 
@@ -153,14 +182,15 @@ def _text(e: BaseException) -> str:
     return " ".join(str(e).split())[:160] or type(e).__name__
 
 
-def read_property(entity: str, rb: Any, out: dict[str, Any]) -> None:
+def read_property(entity: str, rb: Any, out: dict[str, Any], layout: Layout) -> None:
     """Fold one chunk's recording-property rows into ``out`` (``rb``: its record batch, made
     when needed): the ``ccs_viz`` property's last values, and ``closed`` when the session's
     closing property (``paths.END_PROPERTY``) is there."""
-    if entity == END_ENTITY:
+    prop, end = layout.property_entities
+    if entity == end:
         out["closed"] = True
         return
-    if entity != PROPERTY_ENTITY:
+    if entity != prop:
         return
     rb = rb() if callable(rb) else rb
     for name in rb.schema.names:
@@ -172,7 +202,7 @@ def read_property(entity: str, rb: Any, out: dict[str, Any]) -> None:
 
 
 # ----------------------------------------------------------------------------- decoding
-def decode_chunk(entity: str, rb: Any) -> Iterator[tuple[str, int, Any]]:
+def decode_chunk(entity: str, rb: Any, paths: Layout) -> Iterator[tuple[str, int, Any]]:
     """(entity path, frame sequence, value) of a chunk's rows on the ``frame`` timeline."""
     path = entity.lstrip("/")
     names = set(rb.schema.names)
@@ -196,7 +226,7 @@ def decode_chunk(entity: str, rb: Any) -> Iterator[tuple[str, int, Any]]:
                 yield path, int(seq), (b.values[0].values.to_numpy(zero_copy_only=False), f[0])
         return
     if path == paths.RAW_FRAME:
-        yield from _frame_rows(rb, names, seqs)
+        yield from _frame_rows(rb, names, seqs, paths)
         return
     if path == paths.RAW_DROPPED:
         if "seqs" in names:
@@ -213,7 +243,7 @@ def decode_chunk(entity: str, rb: Any) -> Iterator[tuple[str, int, Any]]:
             yield path, int(seq), cell[0]
 
 
-def _frame_rows(rb: Any, names: set[str], seqs: Any) -> Iterator[tuple[str, int, Any]]:
+def _frame_rows(rb: Any, names: set[str], seqs: Any, paths: Layout) -> Iterator[tuple[str, int, Any]]:
     """raw/frame rows as dicts: the JSON texts, and the depth's planes and size when present."""
     if not set(_FRAME_TEXT) <= names:
         return
@@ -238,13 +268,13 @@ def _frame_rows(rb: Any, names: set[str], seqs: Any) -> Iterator[tuple[str, int,
         yield paths.RAW_FRAME, int(seq), row
 
 
-def main(path: str) -> None:
+def main(path: str, layout: str) -> None:
     out = sys.stdout.buffer
-    for message in messages(Path(path)):
+    for message in messages(Path(path), Layout(**json.loads(layout)), alone=True):
         out.write(message)
     out.flush()
     os._exit(0)  # no teardown of Rerun's threads: the parent has all it needs
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(sys.argv[1], sys.argv[2])

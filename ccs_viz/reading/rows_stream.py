@@ -39,15 +39,19 @@ class RowStream:
         """Why the messages ended early (the child died, hung, or broke the framing); None if not."""
         self.ended = False
         self._proc: subprocess.Popen | None = None
+        from .rows_child import Layout
+
+        layout = Layout.of_paths()
         if os.environ.get("CCS_VIZ_RRD_VET") == "0":
             from .rows_child import messages
 
-            self._chunks: Iterator[bytes] | None = messages(path)
+            self._chunks: Iterator[bytes] | None = messages(path, layout)
             self._buf = b""
         else:
             self._chunks = None
-            self._proc = subprocess.Popen(_child_command(path), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                          stderr=subprocess.DEVNULL, env=_child_env(), bufsize=0)
+            self._proc = subprocess.Popen(_child_command(path, layout.to_json()), stdin=subprocess.DEVNULL,
+                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=_child_env(),
+                                          bufsize=0)
 
     def __iter__(self) -> Iterator[tuple[str, dict[str, Any]]]:
         while not self.ended:
@@ -115,9 +119,9 @@ class RowStream:
         self._chunks = None
 
 
-def _child_command(path: Path) -> list[str]:
+def _child_command(path: Path, layout: str) -> list[str]:
     # -S: no site processing (the editable install's finder, .pth files): the path is handed over
-    return [sys.executable, "-S", "-m", "ccs_viz.reading.rows_child", str(path)]
+    return [sys.executable, "-S", "-m", "ccs_viz.reading.rows_child", str(path), layout]
 
 
 def _child_env() -> dict[str, str]:

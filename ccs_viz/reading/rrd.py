@@ -347,6 +347,7 @@ def open_recording(path: str | Path) -> Recording:
 def _open_checked(path: Path, rec: Recording) -> Recording:
     """Start the reading, take its stores and properties (rows before them are held), validate."""
     p = rec._pass = _Pass(path)
+    _warm()
     stores = None
     while (got := next(p.messages, None)) is not None:
         kind, fields = got
@@ -385,6 +386,15 @@ def _open_checked(path: Path, rec: Recording) -> Recording:
                         f"{', '.join(map(str, paths.READ_FORMATS))}")
     rec.params  # noqa: B018 - validated now (a one-line UserError), not halfway through a replay
     return rec
+
+
+def _warm() -> None:
+    """While the child starts (its interpreter, PyArrow: a quarter of a second): import what a
+    replay runs next (the pipeline, loaded lazily on its first frame), so that it overlaps the
+    child's start-up instead of following it."""
+    import ccs_pose.pipeline  # noqa: F401
+    import ccs_pose.reach  # noqa: F401
+    import ccs_pose.track  # noqa: F401
 
 
 _HELD_FRAMES = 64
@@ -460,12 +470,13 @@ def _try_reader(path: Path) -> Any | None:
 
 def _properties(reader: Any) -> dict[str, Any]:
     """The ``ccs_viz`` recording property's values (strings and numbers), and ``closed``."""
-    from .rows_child import PROPERTY_ENTITIES, read_property
+    from .rows_child import Layout, read_property
 
+    layout = Layout.of_paths()
     out: dict[str, Any] = {}
     try:
-        for chunk in chunks(reader).filter(content=list(PROPERTY_ENTITIES)):
-            read_property(chunk.entity_path, chunk.to_record_batch, out)
+        for chunk in chunks(reader).filter(content=list(layout.property_entities)):
+            read_property(chunk.entity_path, chunk.to_record_batch, out, layout)
     except Exception:  # noqa: BLE001 - a damaged message further on: the properties before it stand
         pass
     except BaseException as e:
