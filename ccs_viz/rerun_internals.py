@@ -9,15 +9,12 @@ damaged-file and the round-trip tests exercise the others.
    (``arrow_type``): ``recording.log`` builds those Arrow columns itself, without Rerun's
    per-call conversions; the column must have exactly the type Rerun would build.
 2. The ``.rrd`` file framing (Rerun's ``re_log_encoding``), which ``reading.rrd`` and
-   ``reading.rrd_vet`` walk by hand to recover a file cut short and to cut a damaged one
-   before the damage: a 12-byte stream header ``RRF2`` + version + options, then messages of
-   a 16-byte header (kind u64 LE, payload length u64 LE) and the payload; kinds 1-3 carry
+   ``reading.rrd_vet`` walk by hand to check message sizes, to recover a file cut short and to
+   cut a damaged one before the damage: a 12-byte stream header ``RRF2`` + version + options,
+   then messages of a 16-byte header (kind u64 LE, payload length u64 LE) and the payload; kinds 1-3 carry
    content (``CONTENT_KINDS``), kind 0 ends the stream and is followed by a 32-byte trailer
    ending in ``RRF2FOOT`` + u32. A stream header may appear again mid-file (concatenated
    streams). ``MessageHeaders`` is the walk, ``complete_prefix`` the recovery of a file cut short.
-   An ArrowMsg's payload is a protobuf whose first field (tag ``0x0a``, length-delimited) is its
-   store's id (``arrow_msg_store``): a recording's messages and its blueprint's are told apart
-   by it, without decoding (``reading.rows_index``, which checks what it builds by reading it back).
 3. Recording properties are stored under the entity ``/__properties/<name>``
    (``property_entity``), where ``send_property`` puts them.
 4. A chunk's record batch (``Chunk.to_record_batch``) names Rerun's own columns ``rerun.*``
@@ -25,13 +22,13 @@ damaged-file and the round-trip tests exercise the others.
    ``Archetype:field`` (``ENCODED_IMAGE_BLOB`` ...).
 5. A panic inside Rerun's reader surfaces as pyo3's ``PanicException``, a ``BaseException``
    (``is_panic``).
-6. The reader without the ``rerun`` package (``open_reader``): ``rerun_bindings.RrdReaderInternal``
+6. The reader without the ``rerun`` package (``Reader``): ``rerun_bindings.RrdReaderInternal``
    is what ``rerun.chunk.RrdReader`` wraps. On a file without Rerun's footer (every session file)
    it warns through ``rerun.error_utils.RerunWarning``, which imports the whole ``rerun`` package
    (half a second, 500 modules) for one warning. The reading child (``reading.rows_child``), a
    process of its own that imports nothing else of Rerun, puts a one-class stand-in for that
    module in ``sys.modules`` first; any doubt (the bindings gone, another name asked for) falls
-   back to the public ``RrdReader``. ``test_reader_internals_hold`` (tests/test_read_stream.py)
+   back to the public ``RrdReader``. ``test_reader_internals_hold`` (tests/test_replay_reading.py)
    fails when this stops holding. ``COLOR_MODEL_BGR``/``CHANNEL_U8`` are ``rr.ColorModel.BGR`` and
    ``rr.ChannelDatatype.U8``'s values (format 2's raw image), so a replay need not import ``rerun``.
 """
@@ -111,23 +108,6 @@ def complete_prefix(path: Path) -> int | None:
                 break  # a message cut short
             good = end
     return good
-
-
-def arrow_msg_store(payload_head: bytes) -> bytes | None:
-    """The store-id field of an ArrowMsg from the first bytes of its payload, None when they do
-    not start with it (a field 1, length-delimited, complete within ``payload_head``)."""
-    if len(payload_head) < 2 or payload_head[0] != 0x0A:
-        return None
-    length, shift, i = 0, 0, 1
-    while i < len(payload_head) and i < 6:
-        b = payload_head[i]
-        length |= (b & 0x7F) << shift
-        shift += 7
-        i += 1
-        if not b & 0x80:
-            end = i + length
-            return payload_head[:end] if end <= len(payload_head) else None
-    return None
 
 
 # ----------------------------------------------------------------------------- 3. properties

@@ -124,6 +124,11 @@ def test_reader_internals_hold(recorded):
         want = [(c.entity_path, c.num_rows) for c in public.stream().filter(content=["/raw/frame", "/results/frame"])]
         apps = [s.application_id for s in public.recordings()]
     assert proc.stdout.strip() == f"True ['rerun', 'rerun.error_utils'] {apps} {want}"
+    import rerun as rr
+
+    from ccs_viz.rerun_internals import CHANNEL_U8, COLOR_MODEL_BGR
+
+    assert (COLOR_MODEL_BGR, CHANNEL_U8) == (rr.ColorModel.BGR.value, rr.ChannelDatatype.U8.value)
 
 
 def test_prefetch_keeps_order_raises_where_the_generator_did_and_stops_when_closed():

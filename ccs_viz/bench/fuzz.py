@@ -60,7 +60,7 @@ def bench_fuzz(parser: str, runs: int, seed: int, timeout_s: int, rss_mb: int, c
         first = stats["examples"][0] if stats["examples"] else ""
         if stats["reader_aborts"]:
             first = (f"{stats['reader_aborts']} inputs abort Rerun's reader in-process; opened as ccs-viz opens "
-                     f"them (rrd_vet first) each ends in a result or one line. " + first)
+                     f"them (its reading child) each ends in a result or one line. " + first)
         click.echo(f"{name:<10} {stats['cases']:>8} {stats['failures']:>8} {stats['seconds']:>8.1f}  {first}")
     click.echo(f"failing inputs kept in {crashes}" if total_fail else "no failures")
     if total_fail:
@@ -70,9 +70,9 @@ def bench_fuzz(parser: str, runs: int, seed: int, timeout_s: int, rss_mb: int, c
 def _run_child(name: str, runs: int, seed: int, timeout_s: int, rss_mb: int, crashes: Path) -> dict:
     """Fuzz in child processes until ``runs`` inputs were tried; a child libFuzzer stopped is restarted.
 
-    For ``rrd`` the child reads recordings in-process without the safety of ``rrd_vet`` (which
-    costs a process per file): an input on which Rerun's reader aborts stops that child; it is
-    then opened the way ccs-viz opens it (``vet`` first) in a fresh process, which must end in
+    For ``rrd`` the child reads recordings in-process without the safety of the reading child
+    (``reading.rows_stream``, a process per file): an input on which Rerun's reader aborts stops
+    that child; it is then opened the way ccs-viz opens it (in its reading child) in a fresh process, which must end in
     a result or a one-line error; only when it does not is it a failure of ccs-viz.
     """
     crashes.mkdir(parents=True, exist_ok=True)
@@ -121,7 +121,7 @@ def _libfuzzer_reason(stderr: str) -> str:
 
 
 def _vetted_ok(path: Path) -> bool:
-    """Whether ccs-viz, opening the file as it does (vet first), ends with a result or one line."""
+    """Whether ccs-viz, opening the file as it does (its reading child), ends with a result or one line."""
     code = ("import sys\nfrom ccs_viz.reading.rrd import open_recording\nfrom ccs_viz.errors import UserError\n"
             "try:\n    with open_recording(sys.argv[1]) as r:\n        n = sum(1 for _ in r.frames())\n"
             "    print('frames', n)\nexcept UserError as e:\n    assert '\\n' not in str(e)\n    print('error', e)\n")
