@@ -184,8 +184,10 @@ def _child_replay(path: Path, out: str, env: dict[str, str]) -> dict[str, Any]:
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-c", _REPLAY_CHILD, str(path), out], env=env,
-                          capture_output=True, text=True)
+    # cwd: `python -c` puts the working folder first on the import path, where it would shadow
+    # PYTHONPATH (a --baseline run from this tree's folder would time this tree's code)
+    proc = subprocess.run([sys.executable, "-c", _REPLAY_CHILD, str(path.resolve()), out], env=env,
+                          capture_output=True, text=True, cwd=path.parent)
     lines = proc.stdout.strip().splitlines()
     if proc.returncode != 0 or not lines:
         raise click.ClickException(f"replay of {path} failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")

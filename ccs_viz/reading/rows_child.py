@@ -40,7 +40,11 @@ from ..rerun_internals import (
     is_rerun_column,
     property_entity,
 )
-from .rows_wire import encode
+from .rows_wire import Raw, encode
+
+_DTYPES = {"uint8": "|u1", "uint16": "<u2", "uint32": "<u4", "float": "<f4", "int8": "|i1", "int16": "<i2",
+           "int32": "<i4", "int64": "<i8", "uint64": "<u8", "double": "<f8"}
+"""Arrow's primitive types as NumPy dtype strings (``Raw``)."""
 
 
 @dataclass(frozen=True)
@@ -203,54 +207,68 @@ def read_property(entity: str, rb: Any, out: dict[str, Any], layout: Layout) -> 
 
 # ----------------------------------------------------------------------------- decoding
 def decode_chunk(entity: str, rb: Any, paths: Layout) -> Iterator[tuple[str, int, Any]]:
-    """(entity path, frame sequence, value) of a chunk's rows on the ``frame`` timeline."""
+    """(entity path, frame sequence, value) of a chunk's rows on the ``frame`` timeline; arrays as
+    their bytes (``Raw``), read from Arrow's buffers without NumPy."""
     path = entity.lstrip("/")
     names = set(rb.schema.names)
     if "frame" not in names:
         return
-    seqs = rb.column("frame").to_numpy(zero_copy_only=False)
+    seqs = rb.column("frame").to_pylist()
+    rows = [(i, s) for i, s in enumerate(seqs) if isinstance(s, int)]
     if path == paths.RAW_IMAGE:
         if ENCODED_IMAGE_BLOB in names:  # format 3: the context JPEG
             blobs = rb.column(ENCODED_IMAGE_BLOB)
-            for i, seq in enumerate(seqs):
+            for i, seq in rows:
                 cell = blobs[i]
                 if cell.is_valid and len(cell):  # a list<uint8> cell: its bytes without a Python list
-                    yield path, int(seq), cell.values[0].values.to_numpy(zero_copy_only=False).tobytes()
+                    raw = _raw(cell.values[0].values)
+                    if raw is not None:
+                        yield path, seq, raw.data
             return
         if IMAGE_BUFFER not in names or IMAGE_FORMAT not in names:
             return
         bufs, fmts = rb.column(IMAGE_BUFFER), rb.column(IMAGE_FORMAT)
-        for i, seq in enumerate(seqs):
+        for i, seq in rows:
             b, f = bufs[i], fmts[i].as_py()
             if b.is_valid and len(b) and f:
-                yield path, int(seq), (b.values[0].values.to_numpy(zero_copy_only=False), f[0])
+                yield path, seq, (_raw(b.values[0].values), f[0])
         return
     if path == paths.RAW_FRAME:
-        yield from _frame_rows(rb, names, seqs, paths)
+        yield from _frame_rows(rb, names, rows, paths)
         return
     if path == paths.RAW_DROPPED:
         if "seqs" in names:
             col = rb.column("seqs")
-            for i, seq in enumerate(seqs):
-                yield path, int(seq), col[i].as_py() or []
+            for i, seq in rows:
+                yield path, seq, col[i].as_py() or []
         return
     if path != paths.RESULT or TEXT_DOCUMENT_TEXT not in names:
         return
     col = rb.column(TEXT_DOCUMENT_TEXT)
-    for i, seq in enumerate(seqs):
+    for i, seq in rows:
         cell = col[i].as_py()
         if cell:
-            yield path, int(seq), cell[0]
+            yield path, seq, cell[0]
 
 
-def _frame_rows(rb: Any, names: set[str], seqs: Any, paths: Layout) -> Iterator[tuple[str, int, Any]]:
+def _raw(arr: Any) -> Raw | None:
+    """A primitive Arrow array's values (its data buffer, over its offset and length)."""
+    dtype = _DTYPES.get(str(arr.type))
+    buffers = arr.buffers()
+    if dtype is None or len(buffers) < 2 or buffers[1] is None:
+        return None
+    size = arr.type.bit_width // 8
+    return Raw(buffers[1].slice(arr.offset * size, len(arr) * size).to_pybytes(), dtype)
+
+
+def _frame_rows(rb: Any, names: set[str], rows: list[tuple[int, int]], paths: Layout) -> Iterator[tuple[str, int, Any]]:
     """raw/frame rows as dicts: the JSON texts, and the depth's planes and size when present."""
     if not set(_FRAME_TEXT) <= names:
         return
     depth = set(_FRAME_DEPTH) <= names
     cols = {k: rb.column(k) for k in names if k in _FRAME_TEXT + _FRAME_DEPTH + _FRAME_BLOBS
             or k.startswith("depth_plane")}
-    for i, seq in enumerate(seqs):
+    for i, seq in rows:
         row: dict[str, Any] = {}
         for k in _FRAME_TEXT + _FRAME_BLOBS + ("depth_encoding",) + (_FRAME_DEPTH[1:] if depth else ()):
             if k not in cols:
@@ -264,11 +282,26 @@ def _frame_rows(rb: Any, names: set[str], seqs: Any, paths: Layout) -> Iterator[
             cells = [cols.get(f"depth_plane{k}") for k in range(paths.DEPTH_PLANES.get(row["depth_encoding"], 0))]
             planes = [c[i] for c in cells if c is not None]
             if planes and len(planes) == len(cells) and all(p.is_valid and len(p) for p in planes):
-                row["depth_planes"] = [p.values.to_numpy(zero_copy_only=False) for p in planes]
-        yield paths.RAW_FRAME, int(seq), row
+                row["depth_planes"] = [_raw(p.values) for p in planes]
+        yield paths.RAW_FRAME, seq, row
+
+
+def _pyarrow_alone() -> None:
+    """PyArrow without NumPy (optional to it): it starts in a third of the time, and nothing here
+    needs NumPy (arrays are sent as their bytes). A PyArrow that insists gets NumPy after all."""
+    if "numpy" in sys.modules:
+        return
+    sys.modules["numpy"] = None  # type: ignore[assignment]
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        for name in [m for m in sys.modules if m == "numpy" or m.split(".")[0] == "pyarrow"]:
+            del sys.modules[name]
+        import pyarrow  # noqa: F401
 
 
 def main(path: str, layout: str) -> None:
+    _pyarrow_alone()
     out = sys.stdout.buffer
     for message in messages(Path(path), Layout(**json.loads(layout)), alone=True):
         out.write(message)

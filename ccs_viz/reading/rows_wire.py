@@ -27,11 +27,23 @@ class WireError(ValueError):
     """A message that does not follow this framing."""
 
 
+class Raw:
+    """An array's bytes and NumPy dtype string, sent as an array (the child has no NumPy)."""
+
+    __slots__ = ("data", "dtype")
+
+    def __init__(self, data: bytes, dtype: str) -> None:
+        self.data, self.dtype = data, dtype
+
+
 def encode(kind: str, **fields: Any) -> bytes:
     """One message: ``fields`` (JSON values, bytes, NumPy arrays, nested in lists and dicts)."""
     blobs: list[bytes] = []
 
     def pack(v: Any) -> Any:
+        if isinstance(v, Raw):
+            blobs.append(v.data)
+            return {"$a": len(blobs) - 1, "t": v.dtype}
         if isinstance(v, (bytes, bytearray, memoryview)):
             blobs.append(bytes(v))
             return {"$b": len(blobs) - 1}
