@@ -35,10 +35,13 @@ damaged-file and the round-trip tests exercise the others.
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Iterator
-from pathlib import Path
-from typing import Any, BinaryIO
+
+TYPE_CHECKING = False
+if TYPE_CHECKING:  # not imported at run time: the reading child starts without ``typing`` and ``pathlib``
+    from typing import Any, BinaryIO
 
 RERUN_CHECKED = "0.41"
 """The rerun-sdk release (major.minor) every item here was checked against."""
@@ -96,10 +99,10 @@ class MessageHeaders:
             off += MESSAGE_HEADER + length
 
 
-def complete_prefix(path: Path) -> int | None:
+def complete_prefix(path: str | os.PathLike) -> int | None:
     """Length of the longest prefix of the file made of whole messages (no end-of-stream), or
     None: what Rerun's reader takes from a file cut short."""
-    size = path.stat().st_size
+    size = os.path.getsize(path)
     good: int | None = None
     with open(path, "rb") as f:  # the walk ends at an end-of-stream with a lost trailer, or garbage
         for off, _, length in MessageHeaders(f):

@@ -23,11 +23,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 from ..rerun_internals import (
     ENCODED_IMAGE_BLOB,
@@ -42,23 +38,24 @@ from ..rerun_internals import (
 )
 from .rows_wire import Raw, encode
 
+TYPE_CHECKING = False
+if TYPE_CHECKING:  # not imported at run time: the child starts without ``typing`` and ``pathlib``
+    from pathlib import Path
+    from typing import Any
+
 _DTYPES = {"uint8": "|u1", "uint16": "<u2", "uint32": "<u4", "float": "<f4", "int8": "|i1", "int16": "<i2",
            "int32": "<i4", "int64": "<i8", "uint64": "<u8", "double": "<f8"}
 """Arrow's primitive types as NumPy dtype strings (``Raw``)."""
 
 
-@dataclass(frozen=True)
 class Layout:
     """The entities a replay reads (``ccs_viz.recording.paths``' names, handed to the child on its
     command line: it need not import the ``ccs_pose`` package that ``paths`` does)."""
 
-    RAW_IMAGE: str
-    RAW_FRAME: str
-    RAW_DROPPED: str
-    RESULT: str
-    PROPERTY: str
-    END_PROPERTY: str
-    DEPTH_PLANES: dict[str, int] = field(default_factory=dict)
+    def __init__(self, RAW_IMAGE: str, RAW_FRAME: str, RAW_DROPPED: str, RESULT: str,  # noqa: N803
+                 PROPERTY: str, END_PROPERTY: str, DEPTH_PLANES: dict[str, int]) -> None:  # noqa: N803
+        self.RAW_IMAGE, self.RAW_FRAME, self.RAW_DROPPED, self.RESULT = RAW_IMAGE, RAW_FRAME, RAW_DROPPED, RESULT
+        self.PROPERTY, self.END_PROPERTY, self.DEPTH_PLANES = PROPERTY, END_PROPERTY, dict(DEPTH_PLANES)
 
     @staticmethod
     def of_paths() -> Layout:
@@ -68,7 +65,7 @@ class Layout:
                       paths.END_PROPERTY, dict(paths.DEPTH_PLANES))
 
     def to_json(self) -> str:
-        return json.dumps(self.__dict__)
+        return json.dumps(vars(self))
 
     @property
     def property_entities(self) -> tuple[str, str]:
@@ -86,28 +83,39 @@ _FRAME_BLOBS = ("image_bgr", "image_png", "depth_zlib")
 ``log.encode_depth``'s blob)."""
 
 
-def messages(path: Path, layout: Layout, alone: bool = False) -> Iterator[bytes]:
+def messages(path: str | Path, layout: Layout, alone: bool = False) -> Iterator[bytes]:
     """The child's messages for ``path``, in order (``rows_wire``), ``end`` last; ``alone``: in
     the child, whose reader may do without the ``rerun`` package (``rerun_internals.Reader``)."""
-    with tempfile.TemporaryDirectory(prefix="ccs-viz-read-") as tmp:
-        try:
-            reader, cut = _reader(path, Path(tmp), alone)
-        except _Refused as e:
-            yield encode("end", error=str(e), refused=True)
-            return
-        yield encode("stores", apps=reader.recordings(), cut=cut)
-        error = None
-        try:
-            yield from _rows(reader, layout)
-        except _Invalid as e:
-            error = str(e)
-        except Exception as e:  # noqa: BLE001 - a reader error (lz4, IPC): what came before stands
-            error = _text(e)
-        except BaseException as e:  # pyo3's PanicException (a panic in Rerun's reader)
-            if not is_panic(e):
-                raise
-            error = "Rerun's reader panicked: " + _text(e)
-        yield encode("end", error=error)
+    tmp: list[str] = []  # a folder for the complete part of a file cut short, made when needed
+    try:
+        yield from _messages(str(path), layout, alone, tmp)
+    finally:
+        if tmp:
+            import shutil
+
+            shutil.rmtree(tmp[0], ignore_errors=True)
+
+
+def _messages(path: str, layout: Layout, alone: bool, tmp: list[str]) -> Iterator[bytes]:
+    """``messages``; ``tmp`` gets the folder it makes, if it makes one."""
+    try:
+        reader, cut = _reader(path, tmp, alone)
+    except _Refused as e:
+        yield encode("end", error=str(e), refused=True)
+        return
+    yield encode("stores", apps=reader.recordings(), cut=cut)
+    error = None
+    try:
+        yield from _rows(reader, layout)
+    except _Invalid as e:
+        error = str(e)
+    except Exception as e:  # noqa: BLE001 - a reader error (lz4, IPC): what came before stands
+        error = _text(e)
+    except BaseException as e:  # pyo3's PanicException (a panic in Rerun's reader)
+        if not is_panic(e):
+            raise
+        error = "Rerun's reader panicked: " + _text(e)
+    yield encode("end", error=error)
 
 
 class _Refused(Exception):
@@ -118,10 +126,10 @@ class _Invalid(Exception):
     """A chunk whose Arrow data is not valid: not touched, reading ends there."""
 
 
-def _reader(path: Path, tmp: Path, alone: bool) -> tuple[Reader, bool]:
+def _reader(path: str, tmp: list[str], alone: bool) -> tuple[Reader, bool]:
     """Rerun's reader of the file, or of its complete messages when it is cut short; (reader, cut)."""
     try:
-        return Reader(str(path), alone), False
+        return Reader(path, alone), False
     except Exception:  # noqa: BLE001 - RuntimeError for a cut file; a damaged one can raise others
         pass
     except BaseException as e:
@@ -130,11 +138,14 @@ def _reader(path: Path, tmp: Path, alone: bool) -> tuple[Reader, bool]:
     n = complete_prefix(path)
     if n is None:
         raise _Refused("no complete message")
-    prefix = tmp / "prefix.rrd"
+    import tempfile
+
+    tmp.append(tempfile.mkdtemp(prefix="ccs-viz-read-"))
+    prefix = os.path.join(tmp[0], "prefix.rrd")
     with open(path, "rb") as fi, open(prefix, "wb") as fo:
         fo.write(fi.read(n))
     try:
-        return Reader(str(prefix), alone), True
+        return Reader(prefix, alone), True
     except Exception as e:  # noqa: BLE001
         raise _Refused(f"the Rerun reader refuses its complete part: {_text(e)}") from None
     except BaseException as e:
@@ -303,7 +314,7 @@ def _pyarrow_alone() -> None:
 def main(path: str, layout: str) -> None:
     _pyarrow_alone()
     out = sys.stdout.buffer
-    for message in messages(Path(path), Layout(**json.loads(layout)), alone=True):
+    for message in messages(path, Layout(**json.loads(layout)), alone=True):
         out.write(message)
     out.flush()
     os._exit(0)  # no teardown of Rerun's threads: the parent has all it needs

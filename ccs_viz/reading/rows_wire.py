@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import json
 import struct
-from typing import Any
+
+TYPE_CHECKING = False
+if TYPE_CHECKING:  # the reading child starts without ``typing``
+    from typing import Any
 
 HEAD = struct.Struct("<II")
 
