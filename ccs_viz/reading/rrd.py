@@ -140,11 +140,11 @@ class Recording:
     def truncated_at(self) -> int | None:
         """File size when the file was cut short (inside a message, or between two without the
         session's closing property); None when complete. Known once a reading reached the end."""
-        if not self._cut and self._footer is None:
-            self._drain()
-        if self._cut or (not self._footer and not self.properties.get("closed")):
+        if not self._cut and self._footer is None and self._pass is not None and not self._pass.taken:
+            self._drain()  # asked before any reading: read to the end now
+        if self._cut or (self._footer is False and not self.properties.get("closed")):
             return self.path.stat().st_size
-        return None
+        return None  # complete, or not known (a reading stopped early: a replay interrupted)
 
     @property
     def runtime(self) -> dict[str, Any]:
