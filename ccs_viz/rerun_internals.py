@@ -9,15 +9,12 @@ damaged-file and the round-trip tests exercise the others.
    (``arrow_type``): ``recording.log`` builds those Arrow columns itself, without Rerun's
    per-call conversions; the column must have exactly the type Rerun would build.
 2. The ``.rrd`` file framing (Rerun's ``re_log_encoding``), which ``reading.rrd`` and
-   ``reading.rrd_vet`` walk by hand to recover a file cut short and to cut a damaged one
-   before the damage: a 12-byte stream header ``RRF2`` + version + options, then messages of
-   a 16-byte header (kind u64 LE, payload length u64 LE) and the payload; kinds 1-3 carry
+   ``reading.rrd_vet`` walk by hand to check message sizes, to recover a file cut short and to
+   cut a damaged one before the damage: a 12-byte stream header ``RRF2`` + version + options,
+   then messages of a 16-byte header (kind u64 LE, payload length u64 LE) and the payload; kinds 1-3 carry
    content (``CONTENT_KINDS``), kind 0 ends the stream and is followed by a 32-byte trailer
    ending in ``RRF2FOOT`` + u32. A stream header may appear again mid-file (concatenated
    streams). ``MessageHeaders`` is the walk, ``complete_prefix`` the recovery of a file cut short.
-   An ArrowMsg's payload is a protobuf whose first field (tag ``0x0a``, length-delimited) is its
-   store's id (``arrow_msg_store``): a recording's messages and its blueprint's are told apart
-   by it, without decoding (``reading.rows_index``, which checks what it builds by reading it back).
 3. Recording properties are stored under the entity ``/__properties/<name>``
    (``property_entity``), where ``send_property`` puts them.
 4. A chunk's record batch (``Chunk.to_record_batch``) names Rerun's own columns ``rerun.*``
@@ -25,14 +22,26 @@ damaged-file and the round-trip tests exercise the others.
    ``Archetype:field`` (``ENCODED_IMAGE_BLOB`` ...).
 5. A panic inside Rerun's reader surfaces as pyo3's ``PanicException``, a ``BaseException``
    (``is_panic``).
+6. The reader without the ``rerun`` package (``Reader``): ``rerun_bindings.RrdReaderInternal``
+   is what ``rerun.chunk.RrdReader`` wraps. On a file without Rerun's footer (every session file)
+   it warns through ``rerun.error_utils.RerunWarning``, which imports the whole ``rerun`` package
+   (half a second, 500 modules) for one warning. The reading child (``reading.rows_child``), a
+   process of its own that imports nothing else of Rerun, puts a one-class stand-in for that
+   module in ``sys.modules`` first; any doubt (the bindings gone, another name asked for) falls
+   back to the public ``RrdReader``. ``test_reader_internals_hold`` (tests/test_replay_reading.py)
+   fails when this stops holding. ``COLOR_MODEL_BGR``/``CHANNEL_U8`` are ``rr.ColorModel.BGR`` and
+   ``rr.ChannelDatatype.U8``'s values (format 2's raw image), so a replay need not import ``rerun``.
 """
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Iterator
-from pathlib import Path
-from typing import Any, BinaryIO
+
+TYPE_CHECKING = False
+if TYPE_CHECKING:  # not imported at run time: the reading child starts without ``typing`` and ``pathlib``
+    from typing import Any, BinaryIO
 
 RERUN_CHECKED = "0.41"
 """The rerun-sdk release (major.minor) every item here was checked against."""
@@ -90,10 +99,10 @@ class MessageHeaders:
             off += MESSAGE_HEADER + length
 
 
-def complete_prefix(path: Path) -> int | None:
+def complete_prefix(path: str | os.PathLike) -> int | None:
     """Length of the longest prefix of the file made of whole messages (no end-of-stream), or
     None: what Rerun's reader takes from a file cut short."""
-    size = path.stat().st_size
+    size = os.path.getsize(path)
     good: int | None = None
     with open(path, "rb") as f:  # the walk ends at an end-of-stream with a lost trailer, or garbage
         for off, _, length in MessageHeaders(f):
@@ -102,23 +111,6 @@ def complete_prefix(path: Path) -> int | None:
                 break  # a message cut short
             good = end
     return good
-
-
-def arrow_msg_store(payload_head: bytes) -> bytes | None:
-    """The store-id field of an ArrowMsg from the first bytes of its payload, None when they do
-    not start with it (a field 1, length-delimited, complete within ``payload_head``)."""
-    if len(payload_head) < 2 or payload_head[0] != 0x0A:
-        return None
-    length, shift, i = 0, 0, 1
-    while i < len(payload_head) and i < 6:
-        b = payload_head[i]
-        length |= (b & 0x7F) << shift
-        shift += 7
-        i += 1
-        if not b & 0x80:
-            end = i + length
-            return payload_head[:end] if end <= len(payload_head) else None
-    return None
 
 
 # ----------------------------------------------------------------------------- 3. properties
@@ -144,3 +136,73 @@ def is_rerun_column(name: str) -> bool:
 def is_panic(e: BaseException) -> bool:
     """Whether ``e`` is a panic in Rerun's Rust code (pyo3's ``PanicException``)."""
     return type(e).__name__ == "PanicException"
+
+
+# ----------------------------------------------------------------------------- 6. the reader alone
+COLOR_MODEL_BGR = 4
+CHANNEL_U8 = 6
+
+
+class Reader:
+    """Rerun's reader of one ``.rrd``: with ``alone``, ``rerun_bindings.RrdReaderInternal`` without
+    the ``rerun`` package when the bindings allow (item 6), else the public ``rerun.chunk.RrdReader``.
+
+    ``alone`` only in a process that imports no other part of Rerun (the reading child): the
+    stand-in module would hide the real one from a later ``import rerun``. Raises what the
+    reader raises on a file it refuses (a cut file: ``RuntimeError``).
+    """
+
+    def __init__(self, path: str, alone: bool = False) -> None:
+        import sys
+        import warnings
+
+        self.internal = False
+        stand_in = getattr(sys.modules.get("rerun"), "__ccs_viz_stand_in__", False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if alone and ("rerun" not in sys.modules or stand_in):
+                try:
+                    from rerun_bindings import RrdReaderInternal
+
+                    if not stand_in:
+                        _stand_in_warning_module()
+                    self._reader = RrdReaderInternal(path)
+                    self._stores = [s.application_id for s in self._reader.store_entries() if s.kind == "recording"]
+                    self.internal = True
+                    return
+                except (ImportError, AttributeError, TypeError):  # the bindings moved: the public API
+                    for name in ("rerun.error_utils", "rerun"):
+                        if getattr(sys.modules.get(name), "__ccs_viz_stand_in__", False):
+                            del sys.modules[name]
+            from rerun.chunk import RrdReader
+
+            self._reader = RrdReader(path)
+            self._stores = [s.application_id for s in self._reader.recordings()]
+
+    def recordings(self) -> list[str]:
+        """The application ids of the file's recording stores."""
+        return self._stores
+
+    def chunks(self, content: list[str]) -> Any:
+        """The chunks of the entities ``content``, through Rerun's manifest when the file has its
+        footer (only those chunks are read), else streamed; (chunks, whether through a footer)."""
+        try:
+            return self._reader.store().stream().filter(content=content), True
+        except (RuntimeError, ValueError):
+            return self._reader.stream().filter(content=content), False
+
+
+def _stand_in_warning_module() -> None:
+    """``rerun.error_utils.RerunWarning`` in ``sys.modules``, with nothing else of Rerun."""
+    import sys
+    import types
+
+    pkg, mod = types.ModuleType("rerun"), types.ModuleType("rerun.error_utils")
+
+    class RerunWarning(Warning):
+        """Stand-in for Rerun's warning class (``open_reader``)."""
+
+    mod.RerunWarning = RerunWarning
+    pkg.error_utils = mod
+    pkg.__ccs_viz_stand_in__ = mod.__ccs_viz_stand_in__ = True
+    sys.modules["rerun"], sys.modules["rerun.error_utils"] = pkg, mod
