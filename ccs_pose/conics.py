@@ -66,20 +66,26 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
         Q = H @ D @ H.transpose(0, 2, 1)
         w = -Q[:, 2, 2]
         ph = (H @ centres_h)[:, :, 0]
-        cx, cy = -Q[:, 0, 2] / w, -Q[:, 1, 2] / w
-        s11, s12, s22 = Q[:, 0, 0] / w + cx * cx, Q[:, 0, 1] / w + cx * cy, Q[:, 1, 1] / w + cy * cy
-        mid, rad = 0.5 * (s11 + s22), 0.5 * np.hypot(s11 - s22, 2 * s12)
-        small = mid - rad
-        major, minor = np.sqrt(mid + rad), np.sqrt(small)
-        # a circle's angle is 0, not whatever the rounding of a zero-width difference gives: it
-        # decides where measure_centres starts its rays, and so should not vary with the machine
-        angle = np.where(rad > CIRCULAR * mid, np.degrees(0.5 * np.arctan2(2 * s12, s11 - s22)) % 180.0, 0.0)
+        centre = -Q[:, :2, 2] / w[:, None]  # (n, 2), both coordinates in one division
+        major, minor, angle, small = _shapes(Q[:, :2, :2] / w[:, None, None] + centre[:, :, None] * centre[:, None, :])
         proj = ph[:, :2] / ph[:, 2:3]
-    ok = ((w > 0) & (small > 0) & (ph[:, 2] > 0) & np.isfinite(major) & np.isfinite(cx) & np.isfinite(cy)).tolist()
-    centre = np.column_stack([cx, cy])
+    ok = ((w > 0) & (small > 0) & (ph[:, 2] > 0) & np.isfinite(major) & np.isfinite(centre).all(axis=1)).tolist()
     major, minor, angle = major.tolist(), minor.tolist(), angle.tolist()  # Python floats, as float() gave
     return {cid: {"ellipse": (centre[k], (major[k], minor[k]), angle[k]), "centre_px": proj[k]}
             for k, cid in enumerate(ids) if ok[k]}
+
+
+def _shapes(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Semi-axes (major, minor), angle (degrees in [0, 180)) and the smaller eigenvalue of (n, 2, 2)
+    ellipse shape matrices (only S₁₁, S₁₂, S₂₂ are read); NaN where a matrix is no ellipse's."""
+    s11, s12, s22 = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+    diff, twice = s11 - s22, 2 * s12
+    mid, rad = 0.5 * (s11 + s22), 0.5 * np.hypot(diff, twice)
+    small = mid - rad
+    # a circle's angle is 0, not whatever the rounding of a zero-width difference gives: it
+    # decides where measure_centres starts its rays, and so should not vary with the machine
+    angle = np.where(rad > CIRCULAR * mid, np.degrees(0.5 * np.arctan2(twice, diff)) % 180.0, 0.0)
+    return np.sqrt(mid + rad), np.sqrt(small), angle, small
 
 
 CIRCULAR = 1e-9

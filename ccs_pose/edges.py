@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from itertools import accumulate
 
 import cv2
 import numpy as np
@@ -45,9 +46,12 @@ class EdgeMeasurement:
 
 
 @lru_cache(maxsize=8)
-def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)[None, :]
-    return np.cos(t), np.sin(t)
+def _unit_circle(n: int) -> np.ndarray:
+    """(2, 1, n): cos t and sin t of n angles round the circle (read-only: shared between calls)."""
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    trig = np.stack([np.cos(t), np.sin(t)])[:, None, :]
+    trig.flags.writeable = False
+    return trig
 
 
 def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -64,24 +68,39 @@ def ellipse_points(center, axes, angle_deg, n: int) -> tuple[np.ndarray, np.ndar
 
 def rays(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``ellipse_points`` of (m, 2) centres and semi-axes and (m,) angles, and (m, n) each point's
-    offset from its centre along its normal, (p − c)·n̂ = a·b / |∇|: rotating both leaves it as in
-    the ellipse's own frame, where it is a·cos t · b·cos t + b·sin t · a·sin t over the gradient's length."""
-    th = np.radians(angle_deg)[:, None]
-    cos_t, sin_t = _unit_circle(n)
-    a, b = A[:, :1], A[:, 1:2]
-    c, s = np.cos(th), np.sin(th)
-    x, y = a * cos_t, b * sin_t
-    # written into preallocated (m, n, 2) arrays: np.stack and np.linalg.norm over a last axis of
-    # two cost more than the arithmetic itself (the same operations, the same values)
-    pts = np.empty((len(C), n, 2))
-    pts[..., 0] = C[:, :1] + c * x - s * y
-    pts[..., 1] = C[:, 1:2] + s * x + c * y
-    nx, ny = b * cos_t, a * sin_t  # gradient of the implicit form, in the ellipse frame
-    ux, uy = c * nx - s * ny, s * nx + c * ny
-    length = np.sqrt(ux * ux + uy * uy)
-    nrm = np.empty_like(pts)
-    nrm[..., 0], nrm[..., 1] = ux / length, uy / length
-    return pts, nrm, (a * b) / length
+    offset from its centre along its normal (``ray_planes``, with x and y as the last axis)."""
+    pts, nrm, radial = ray_planes(C, A, angle_deg, n)
+    return np.moveaxis(pts, 0, -1).copy(), np.moveaxis(nrm, 0, -1).copy(), radial
+
+
+def ray_planes(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(2, m, n) points on ellipses and their unit outward normals, x and y as two planes, and
+    (m, n) each point's offset from its centre along its normal, (p − c)·n̂ = a·b / |∇|.
+
+    Planes rather than (x, y) pairs: both coordinates are one operation each step, and the
+    samples along the rays are laid out from them without interleaving. In the ellipse's own
+    frame the point is (a cos t, b sin t) and the implicit form's gradient (b cos t, a sin t);
+    the offset is a·cos t · b·cos t + b·sin t · a·sin t over the gradient's length, which the
+    rotation leaves as it is.
+    """
+    m = len(C)
+    turn = np.empty((3, m, 1))  # −sin θ, cos θ, sin θ: [1:] turns a frame's x, [:2] its y
+    th = np.radians(angle_deg)
+    np.cos(th, out=turn[1, :, 0])
+    np.sin(th, out=turn[2, :, 0])
+    np.negative(turn[2], out=turn[0])
+    trig = _unit_circle(n)
+    ab = A.T[:, :, None]
+    xy, grad = ab * trig, ab[::-1] * trig
+    pts = C.T[:, :, None] + turn[1:] * xy[0]
+    pts += turn[:2] * xy[1]
+    nrm = turn[1:] * grad[0]
+    nrm += turn[:2] * grad[1]
+    sq = nrm * nrm
+    length = np.sqrt(sq[0] + sq[1])
+    nrm /= length
+    return pts, nrm, (A[:, 0] * A[:, 1])[:, None] / length
 
 
 def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_window: np.ndarray,
@@ -91,51 +110,50 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     The gradient peak nearest the prediction (weighted towards it, then climbed to the
     unweighted local maximum) is located by a parabola through its three samples.
 
-    P, N: (m, rays, 2) ray origins (on the predicted ellipse) and unit outward normals;
-    half_window: (m,) px searched either side. polarity: (m,) +1 where the image gets
-    brighter outwards (a hole in the face), -1 where darker (a bright pin), None to take
-    each ellipse's dominant sign. all_inside: the caller knows every ray lies inside the image.
+    P, N: (2, m, rays) ray origins (on the predicted ellipse) and unit outward normals, x and y
+    planes (``ray_planes``); half_window: (m,) px searched either side. polarity: (m,) +1 where
+    the image gets brighter outwards (a hole in the face), -1 where darker (a bright pin), None
+    to take each ellipse's dominant sign. all_inside: the caller knows every ray lies inside the image.
+
+    The samples are laid out sample-major, (samples, m × rays): each sample position along
+    every ray is one contiguous row, so the gradient, the climb and the parabola read a
+    sample's neighbours as the rows above and below (with a zero row padded either side),
+    and the operations run over long rows rather than 13-sample ones.
     """
-    m, n_rays = P.shape[:2]
+    _, m, n_rays = P.shape
+    n = m * n_rays
     step = 2 * half_window / (n_samples - 1)  # (m,) px between samples
-    offs = (_sample_offsets(n_samples)[None, None, :] * step[:, None, None]).astype(np.float32)
-    P0 = (P - np.asarray(origin, float)).astype(np.float32)
-    N32 = N.astype(np.float32)
-    # sample positions, x and y apart (two single-channel maps for remap: no interleaving)
-    Sx = np.multiply(offs, N32[:, :, 0, None])
-    Sx += P0[:, :, 0, None]
-    Sy = np.multiply(offs, N32[:, :, 1, None])
-    Sy += P0[:, :, 1, None]
+    offs = (_sample_offsets(n_samples)[:, None, None] * step[:, None]).astype(np.float32)  # (samples, m, 1)
+    P0 = (P - np.asarray(origin, float)[:, None, None]).astype(np.float32)
+    # sample positions, (2, samples, m, rays): x and y apart (two single-channel maps for remap)
+    S = offs * N.astype(np.float32)[:, None]
+    S += P0[:, None]
     # one long row where OpenCV allows it (< 32767 columns): remap pays per row (the same bilinear values)
-    shape = (1, Sx.size) if Sx.size < _REMAP_MAX_COLS else (m * n_rays, n_samples)
-    prof = cv2.remap(gray, Sx.reshape(shape), Sy.reshape(shape), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    inside = True if all_inside else _segments_inside(Sx, Sy, gray.shape[1] - 1, gray.shape[0] - 1)
-    # gradient along each ray, zero-padded at both ends; taken on the flattened profiles (one
-    # contiguous difference, cheaper than on 13-sample rows), whose differences across two rays
-    # are then zeroed with the ends. It sits in a buffer with one spare zero either side, so that
-    # a sample's neighbours are read by flat index without bounds checks.
-    flat = prof.ravel()
-    buf = np.empty(flat.size + 2, np.float32)
-    buf[0] = buf[1] = buf[-2] = buf[-1] = 0.0
-    buf[2:-2] = (flat[2:] - flat[:-2]) * 0.5
-    g = buf[1:-1].reshape(m * n_rays, n_samples)
-    g[:, 0] = g[:, -1] = 0.0
+    shape = (1, n * n_samples) if n * n_samples < _REMAP_MAX_COLS else (n_samples * m, n_rays)
+    prof = cv2.remap(gray, S[0].reshape(shape), S[1].reshape(shape), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).reshape(n_samples, n)
+    inside = True if all_inside else _segments_inside(*(np.moveaxis(s, 0, -1) for s in S),
+                                                      gray.shape[1] - 1, gray.shape[0] - 1)
+    # the gradient along each ray, zero at both ends, in a buffer with one more zero row either side
+    buf = np.empty((n_samples + 2, n), np.float32)
+    buf[:2] = buf[-2:] = 0.0
+    np.subtract(prof[2:], prof[:-2], out=buf[2:-2])
+    buf[2:-2] *= 0.5
+    g = buf[1:-1]
     near_w2, pick_w = _weights(n_samples)
     if polarity is None:  # the sign that dominates close to the prediction, per ellipse:
         # Σ max(wg, 0)² ≥ Σ min(wg, 0)², i.e. Σ w²·g·|g| ≥ 0, with the along-ray sum a matrix product
-        vote = (g * np.abs(g)) @ near_w2
+        vote = near_w2 @ (g * np.abs(g))
         polarity = np.where(vote.reshape(m, n_rays).sum(axis=1) >= 0, 1.0, -1.0)
     # per px, and signed so that the edge sought is a maximum (one product: ±1/step per ray)
-    g3 = g.reshape(m, n_rays, n_samples)
-    g3 *= (np.asarray(polarity, float) / step).astype(np.float32)[:, None, None]
-    rows = np.arange(m * n_rays)
-    k = _climb(g, rows, np.argmax(g * pick_w, axis=1))
-    at = rows * n_samples + k + 1  # the peak's index in buf
-    peak, km, kp = buf[at], buf[at - 1], buf[at + 1]  # (at a row's end a neighbour is another row's: never kept)
+    g.reshape(n_samples, m, n_rays)[:] *= (np.asarray(polarity, float) / step).astype(np.float32)[:, None]
+    at = _climb(g, cv2.reduceArgMax(g * pick_w[:, None], 0).ravel())  # the peak's flat index in g
+    flat = buf.ravel()
+    peak, km, kp = flat[at + n], flat[at], flat[at + 2 * n]  # (at a ray's end its zero padding)
     den = km - 2 * peak + kp
     den[np.abs(den) <= 1e-9] = np.inf  # no parabola: the peak sample itself (0.5 (km − kp) / ∞ = 0)
     frac = 0.5 * (km - kp) / den
-    k, peak = k.reshape(m, n_rays), peak.reshape(m, n_rays)
+    k, peak = (at // n).reshape(m, n_rays), peak.reshape(m, n_rays)
     s = (k - (n_samples - 1) / 2 + frac.reshape(m, n_rays).clip(-0.5, 0.5)) * step[:, None]
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
 
@@ -203,50 +221,67 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     m = len(predictions)
     if m == 0:
         return []
-    centers = np.array([p[0] for p in predictions], float).reshape(m, 2)
-    axes = np.maximum(np.array([p[1] for p in predictions], float).reshape(m, 2), 1.0)
-    angles = np.array([p[2] for p in predictions], float)
-    P, N, radial = rays(centers, axes, angles, n_rays)
+    flat = np.array([(p[0][0], p[0][1], p[1][0], p[1][1], p[2]) for p in predictions], float)
+    centers, axes, angles = flat[:, :2], np.maximum(flat[:, 2:4], 1.0), flat[:, 4]
+    P, N, radial = ray_planes(centers, axes, angles, n_rays)
     half_window = WINDOW_BASE_PX + window * axes.min(axis=1)
     s, ok = _edge_offsets(gray, origin, P, N, half_window, polarity, n_samples, min_contrast,
                           _clear_of_border(centers - np.asarray(origin, float), axes, half_window, gray.shape))
-    cast = np.ones(ok.shape, bool)
+    cast = _cast(P, N, exclude, hidden_side)
+    x, res, sel, count = _trimmed_fit(N, radial, s, ok & cast)
+    rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
+    return _measurements(centers, axes, angles, P + s * N, x, sel, count, cast.sum(axis=1), rms, min_support)
+
+
+def _cast(P: np.ndarray, N: np.ndarray, exclude: list[np.ndarray | None] | None,
+          hidden_side: list[np.ndarray | None] | None) -> np.ndarray:
+    """(m, rays) which rays are cast: not from inside an excluded disc, nor towards a hidden side
+    (P, N: ``ray_planes``; exclude, hidden_side: as ``measure_centres``)."""
+    cast = np.ones(P.shape[1:], bool)
     for i, discs in enumerate(exclude or []):
         if discs is not None and len(discs):
             d = np.asarray(discs, float).reshape(-1, 3)
-            dx, dy = P[i][:, 0:1] - d[:, 0], P[i][:, 1:2] - d[:, 1]
+            dx, dy = P[0, i][:, None] - d[:, 0], P[1, i][:, None] - d[:, 1]
             cast[i] = ~(dx * dx + dy * dy < d[:, 2] ** 2).any(axis=1)
-    for i, d in enumerate(hidden_side or []):
-        if d is not None:
-            cast[i] &= N[i] @ np.asarray(d, float) < HIDDEN_SIDE_COS
-    ok &= cast
+    if any(d is not None for d in hidden_side or []):
+        rows = np.moveaxis(N, 0, -1).copy()  # (m, rays, 2): the product with d the same, to the last bit, as ever
+        for i, d in enumerate(hidden_side or []):
+            if d is not None:
+                cast[i] &= rows[i] @ np.asarray(d, float) < HIDDEN_SIDE_COS
+    return cast
+
+
+def _trimmed_fit(N: np.ndarray, radial: np.ndarray, s: np.ndarray, ok: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per ellipse, (δx, δy, κ) from the rays where ok, refitted after trimming at 3 robust σ (MAD),
+    up to three times, so that a neighbour's edge does not drag the rim: (m, 3) solutions, (m,
+    rays) residuals, the final selection and its count per ellipse."""
+    m, n_rays = s.shape
     # per ray, s = a·(δx, δy, κ) with a = (n̂x, n̂y, radial): rows of rays, one (m, 3, rays) array
     At = np.empty((m, 3, n_rays))
-    At[:, 0], At[:, 1], At[:, 2] = N[..., 0], N[..., 1], radial
-    n_cast = cast.sum(axis=1)
+    At[:, :2], At[:, 2] = N.transpose(1, 0, 2), radial
     G = _normal_products(At, s)
     sel, count, each = ok, ok.sum(axis=1), np.arange(m)
-    # fit, then trim at 3 robust σ (MAD) and refit, up to three times: a neighbour's edge must not drag the rim
     for trim in range(TRIM_ROUNDS + 1):
         x = _weighted_lstsq(G, sel)
         res = np.matmul(x[:, None, :], At)[:, 0] - s
         if trim == TRIM_ROUNDS:
             break
         ares = np.abs(res)
-        med = np.sort(np.where(sel, ares, np.inf), axis=1)[each, np.maximum(count - 1, 0) // 2]
-        sigma = MAD_TO_SIGMA * np.where(count > 0, med, 0.0)
-        new = ok & (ares < np.maximum(TRIM_SIGMAS * sigma, TRIM_FLOOR_PX)[:, None])
+        # the kept rays' median |res| (the lower one): with the others set to −1 it is sorted count // 2
+        # from the end; with none kept it is the −1, so that the threshold is its floor
+        med = np.sort(np.where(sel, ares, -1.0), axis=1)[each, (n_rays - 1) - count // 2]
+        new = ok & (ares < np.maximum(TRIM_SIGMAS * (MAD_TO_SIGMA * med), TRIM_FLOOR_PX)[:, None])
         if not (new ^ sel).any():
             break  # x and res are already those of the final selection
         sel, count = new, new.sum(axis=1)
-    rms = np.sqrt(np.where(sel, res**2, 0.0).sum(axis=1) / np.maximum(count, 1))
-    return _measurements(centers, axes, angles, P + s[..., None] * N, x, sel, count, n_cast, rms, min_support)
+    return x, res, sel, count
 
 
 def _measurements(centers: np.ndarray, axes: np.ndarray, angles: np.ndarray, edges: np.ndarray, x: np.ndarray,
                   sel: np.ndarray, count: np.ndarray, n_cast: np.ndarray, rms: np.ndarray,
                   min_support: float) -> list[EdgeMeasurement | None]:
-    """One ``EdgeMeasurement`` per ellipse from the batched fit (edges: (m, rays, 2) edge points).
+    """One ``EdgeMeasurement`` per ellipse from the batched fit (edges: (2, m, rays) edge points).
 
     The per-ellipse values are read as Python lists first: indexing numpy scalars one by one
     costs more than the arithmetic.
@@ -255,10 +290,11 @@ def _measurements(centers: np.ndarray, axes: np.ndarray, angles: np.ndarray, edg
     shift = (centers + x[:, :2]).tolist()
     scaled = (axes * (1.0 + x[:, 2:3])).tolist()
     angle, rms_px = angles.tolist(), rms.tolist()
-    kept = edges[sel]  # every ellipse's kept points in one gather; each one's are a view into it
-    ends = np.cumsum(count).tolist()
+    kept = edges[:, sel].T.copy()  # every ellipse's kept points in one gather; each one's are a view into it
+    counts = count.tolist()
+    ends = list(accumulate(counts))
     out: list[EdgeMeasurement | None] = []
-    for i, (n_sel, n_all) in enumerate(zip(count.tolist(), n_cast.tolist())):
+    for i, (n_sel, n_all) in enumerate(zip(counts, n_cast.tolist())):
         support = n_sel / max(n_all, 1)
         if n_sel < 8 or support < min_support or not finite[i]:
             out.append(None)
@@ -290,33 +326,48 @@ _RIDGE = np.eye(3) * 1e-9
 def _weighted_lstsq(G: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Per ellipse, least squares over the rays where w is true, from ``_normal_products`` G."""
     sums = np.matmul(G, w[:, :, None].astype(float))[..., 0]  # (m, 9)
-    AtA = sums[:, _SYMMETRIC].reshape(-1, 3, 3) + _RIDGE
-    return np.linalg.solve(AtA, sums[:, 6:, None])[..., 0]
+    AtA = sums.take(_SYMMETRIC, axis=1).reshape(-1, 3, 3) + _RIDGE
+    return _solve(AtA, sums[:, 6:, None])[..., 0]
 
 
-def _climb(g: np.ndarray, rows: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Move each chosen sample uphill to the local maximum of the unweighted profile (g: rays × samples).
+try:  # LAPACK's batched solve, which np.linalg.solve wraps: its checks and error state cost more than
+    # solving a few 3×3 systems, and with the ridge the systems are never singular (the same values)
+    from numpy.linalg._umath_linalg import solve as _solve
+except ImportError:  # pragma: no cover - numpy moved it
+    _solve = np.linalg.solve
 
-    Each sample's step (+1 to a higher right neighbour not below the left one, −1 to a higher
-    left one, 0 at a maximum) is tabulated once, on the flattened profiles (contiguous
-    comparisons are much cheaper than on 13-sample rows; the rows' ends are then patched), so
-    the three climbing steps are one gather each.
+
+@lru_cache(maxsize=8)
+def _arange(n: int) -> np.ndarray:
+    a = np.arange(n)
+    a.flags.writeable = False
+    return a
+
+
+def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Move each ray's chosen sample uphill to the local maximum of its unweighted profile; the
+    flat index into g (samples × rays, sample-major) of where each ray ends.
+
+    Each sample's move (+1 to a higher next sample not below the previous one, −1 to a higher
+    previous one, 0 at a maximum) is tabulated once over the whole array: long contiguous
+    comparisons, with only the first and last rows patched. The three climbing steps then
+    gather the moves where the rays are, one row each.
     """
     n = g.shape[1]
-    f = g.ravel()
-    rise = np.empty(f.size, bool)  # the right neighbour is higher
-    rise[:-1] = f[1:] > f[:-1]
-    rise.reshape(-1, n)[:, -1] = False
-    fall = np.empty(f.size, bool)  # the left neighbour is higher
-    fall[1:] = f[:-1] > f[1:]
-    fall.reshape(-1, n)[:, 0] = False
-    not_below = np.empty(f.size, bool)  # the right neighbour not below the left one (at a row's start: itself)
-    not_below[1:-1] = f[2:] >= f[:-2]
-    not_below.reshape(-1, n)[:, 0] = True
-    not_below[-1] = True
-    up = rise & not_below
-    step = up.view(np.int8) - (fall & ~up).view(np.int8)
-    base = rows * n  # flat indices: cheaper than (row, column) pairs
+    rise = np.empty(g.shape, bool)  # the next sample is higher
+    np.greater(g[1:], g[:-1], out=rise[:-1])
+    rise[-1] = False
+    fall = np.empty(g.shape, bool)  # the previous sample is higher
+    np.greater(g[:-1], g[1:], out=fall[1:])
+    fall[0] = False
+    up = np.empty(g.shape, bool)  # the next sample not below the previous one (at either end: True)
+    np.greater_equal(g[2:], g[:-2], out=up[1:-1])
+    up[0] = up[-1] = True
+    up &= rise
+    fall &= ~up
+    step = (up.view(np.int8) - fall.view(np.int8)).ravel()
+    at = k * n + _arange(n)
+    row = np.intp(n)  # (a NumPy integer: the int8 steps times it are flat indices, not int8)
     for _ in range(3):
-        k = k + step[base + k]
-    return k
+        at += step[at] * row
+    return at
