@@ -132,8 +132,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     shape = (1, n * n_samples) if n * n_samples < _REMAP_MAX_COLS else (n_samples * m, n_rays)
     prof = cv2.remap(gray, S[0].reshape(shape), S[1].reshape(shape), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE).reshape(n_samples, n)
-    inside = True if all_inside else _segments_inside(*(np.moveaxis(s, 0, -1) for s in S),
-                                                      gray.shape[1] - 1, gray.shape[0] - 1)
+    inside = True if all_inside else _segments_inside(S[0], S[1], gray.shape[1] - 1, gray.shape[0] - 1, axis=0)
     # the gradient along each ray, zero at both ends, in a buffer with one more zero row either side
     buf = np.empty((n_samples + 2, n), np.float32)
     buf[:2] = buf[-2:] = 0.0
@@ -154,7 +153,8 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     den[np.abs(den) <= 1e-9] = np.inf  # no parabola: the peak sample itself (0.5 (km − kp) / ∞ = 0)
     frac = 0.5 * (km - kp) / den
     k, peak = (at // n).reshape(m, n_rays), peak.reshape(m, n_rays)
-    s = (k - (n_samples - 1) / 2 + frac.reshape(m, n_rays).clip(-0.5, 0.5)) * step[:, None]
+    frac = np.minimum(np.maximum(frac, -0.5), 0.5)  # clipped (what ndarray.clip does, without its checks)
+    s = (k - (n_samples - 1) / 2 + frac.reshape(m, n_rays)) * step[:, None]
     return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
 
 
@@ -168,13 +168,14 @@ def _sample_offsets(n_samples: int) -> np.ndarray:
     return np.arange(n_samples) - (n_samples - 1) / 2
 
 
-def _segments_inside(Sx: np.ndarray, Sy: np.ndarray, x_max: float, y_max: float) -> np.ndarray:
-    """(m, rays) whether each ray's segment (samples along the last axis) lies in [0, x_max] × [0, y_max]:
-    a segment is inside when both its ends are."""
-    inside = np.ones(Sx.shape[:2], bool)
+def _segments_inside(Sx: np.ndarray, Sy: np.ndarray, x_max: float, y_max: float, axis: int = -1) -> np.ndarray:
+    """Whether each ray's segment (its samples along ``axis``) lies in [0, x_max] × [0, y_max], over the
+    other axes: a segment is inside when both its ends are (a coordinate's two ends tested as one slice)."""
+    inside = None
     for S, hi in ((Sx, x_max), (Sy, y_max)):
-        for end in (S[:, :, 0], S[:, :, -1]):
-            inside &= (end >= 0) & (end <= hi)
+        ends = np.moveaxis(S, axis, 0)[::max(S.shape[axis] - 1, 1)]  # the first and the last samples
+        ok = ((ends >= 0) & (ends <= hi)).all(axis=0)
+        inside = ok if inside is None else inside & ok
     return inside
 
 

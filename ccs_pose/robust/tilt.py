@@ -129,7 +129,10 @@ def _roll_to_boxes(R: np.ndarray, t: np.ndarray, K: np.ndarray, rects: Rectangle
         return math.remainder(math.atan2(want[1], want[0]) - math.atan2(have[1], have[0]), math.tau)
 
     n = R[:, 2]
-    for _ in range(2):
-        a = miss(R)
-        R = min((R_from_rvec(s * a * n) @ R for s in (1.0, -1.0)), key=lambda Rr: abs(miss(Rr)))
+    a = miss(R)
+    for _ in range(2):  # turned by the miss either way, the one that misses less (the first on a tie)
+        turned = [R_from_rvec(s * a * n) @ R for s in (1.0, -1.0)]
+        misses = [miss(Rr) for Rr in turned]
+        j = 1 if abs(misses[1]) < abs(misses[0]) else 0
+        R, a = turned[j], misses[j]  # the kept turn's miss is the next round's
     return R
