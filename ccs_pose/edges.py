@@ -183,10 +183,14 @@ def _clear_of_border(c: np.ndarray, axes: np.ndarray, half_window: np.ndarray, s
     """Whether every ray of every ellipse (centres c in the gray image's px) stays inside it: each
     ray lies within the major semi-axis plus its half window of its centre (1 px spare for the
     float32 samples). The usual case, as the crop has a margin; ``_segments_inside`` then need
-    not test each ray's ends (the same answer)."""
-    reach = (axes.max(axis=1) + half_window + 1.0)[:, None]
-    return bool((c - reach >= 0).all() and (c[:, 0:1] + reach <= shape[1] - 1).all()
-                and (c[:, 1:2] + reach <= shape[0] - 1).all())
+    not test each ray's ends (the same answer). In Python floats: for a few ellipses a dozen
+    array operations cost more than the loop (the same arithmetic, so the same answer)."""
+    x_max, y_max = shape[1] - 1, shape[0] - 1
+    for (x, y), (a, b), h in zip(c.tolist(), axes.tolist(), half_window.tolist()):
+        reach = max(a, b) + h + 1.0
+        if not (x - reach >= 0 and y - reach >= 0 and x + reach <= x_max and y + reach <= y_max):
+            return False
+    return True
 
 
 @lru_cache(maxsize=4)
