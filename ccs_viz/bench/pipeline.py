@@ -9,6 +9,9 @@ A stage a frame does not reach is left out of that frame's figures, and the coun
 that reached it is shown.
 
 Frames are rendered (or read) before timing starts, so only the pipeline is measured.
+Beside the wall-clock figures (the target's), the process's CPU time per frame is shown: on
+a machine shared with other work it is far steadier, as the time the pipeline waits for a
+core is left out.
 The same run also times baselines on the same frames and the same noisy machine: the
 fit stage done one contour at a time (the shape of the thesis's loop), so the batched
 fit's gain is measured; and, for any other method, the thesis's method itself, run
@@ -87,16 +90,18 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
         run(f, params)  # warm-up: imports, OpenCV's lazy init
     thesis = Params(method="thesis") if params.method != "thesis" else None
     stage_ms: dict[str, list[float]] = {}
-    total, loop_fit, batched_fit, thesis_ms = [], [], [], []
+    total, loop_fit, batched_fit, thesis_ms, cpu, thesis_cpu = [], [], [], [], [], []
     for _ in range(repeat):
         for f in frames:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             tr = run(f, params)
             total.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
             if thesis is not None:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 run(f, thesis)
                 thesis_ms.append((time.perf_counter() - t0) * 1e3)
+                thesis_cpu.append((time.process_time() - c0) * 1e3)
             for k, v in tr.timings_ms.items():
                 stage_ms.setdefault(k, []).append(v)
             if tr.contours and "fit" in tr.timings_ms:
@@ -123,5 +128,9 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
         if thesis_ms:
             line += f"; the thesis's method: {np.median(np.min(np.reshape(thesis_ms, (repeat, -1)), axis=0)):.3f}"
         click.echo(line)
+    line = f"CPU time of the process per frame, median (ms): {np.median(cpu):.3f}"
+    if thesis_cpu:
+        line += f"; the thesis's method: {np.median(thesis_cpu):.3f}"
+    click.echo(line)
     click.echo(f"target: median total <= 5 ms -> {'met' if np.median(total) <= 5 else 'NOT met'} "
                f"({np.median(total):.2f} ms)")
