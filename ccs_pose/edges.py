@@ -146,7 +146,7 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
         polarity = np.where(vote.reshape(m, n_rays).sum(axis=1) >= 0, 1.0, -1.0)
     # per px, and signed so that the edge sought is a maximum (one product: ±1/step per ray)
     g.reshape(n_samples, m, n_rays)[:] *= (np.asarray(polarity, float) / step).astype(np.float32)[:, None]
-    at = _climb(g, cv2.reduceArgMax(g * pick_w[:, None], 0).ravel())  # the peak's flat index in g
+    at = _climb(buf, cv2.reduceArgMax(g * pick_w[:, None], 0).ravel())  # the peak's flat index in g
     flat = buf.ravel()
     peak, km, kp = flat[at + n], flat[at], flat[at + 2 * n]  # (at a ray's end its zero padding)
     den = km - 2 * peak + kp
@@ -349,26 +349,22 @@ def _arange(n: int) -> np.ndarray:
     return a
 
 
-def _climb(g: np.ndarray, k: np.ndarray) -> np.ndarray:
+def _climb(padded: np.ndarray, k: np.ndarray) -> np.ndarray:
     """Move each ray's chosen sample uphill to the local maximum of its unweighted profile; the
-    flat index into g (samples × rays, sample-major) of where each ray ends.
+    flat index into the profiles (samples × rays, sample-major) of where each ray ends.
 
-    Each sample's move (+1 to a higher next sample not below the previous one, −1 to a higher
-    previous one, 0 at a maximum) is tabulated once over the whole array: long contiguous
-    comparisons, with only the first and last rows patched. The three climbing steps then
-    gather the moves where the rays are, one row each.
+    padded: the profiles with a zero row either side; k: each ray's starting sample. Each
+    sample's move (+1 to a higher next sample not below the previous one, −1 to a higher
+    previous one, 0 at a maximum) is tabulated once over the whole array, as three long
+    comparisons of shifted rows. The zero rows stand in for the neighbours beyond a ray's ends:
+    its end samples are zero too, so nothing climbs past them (the first sample's move up needs
+    only the next one higher, as the previous zero cannot be above it then). The three climbing
+    steps gather the moves where the rays are, one row each.
     """
-    n = g.shape[1]
-    rise = np.empty(g.shape, bool)  # the next sample is higher
-    np.greater(g[1:], g[:-1], out=rise[:-1])
-    rise[-1] = False
-    fall = np.empty(g.shape, bool)  # the previous sample is higher
-    np.greater(g[:-1], g[1:], out=fall[1:])
-    fall[0] = False
-    up = np.empty(g.shape, bool)  # the next sample not below the previous one (at either end: True)
-    np.greater_equal(g[2:], g[:-2], out=up[1:-1])
-    up[0] = up[-1] = True
-    up &= rise
+    n = padded.shape[1]
+    below, here, above = padded[:-2], padded[1:-1], padded[2:]
+    up = (above > here) & (above >= below)
+    fall = below > here
     fall &= ~up
     step = (up.view(np.int8) - fall.view(np.int8)).ravel()
     at = k * n + _arange(n)
