@@ -155,7 +155,10 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     k, peak = (at // n).reshape(m, n_rays), peak.reshape(m, n_rays)
     frac = np.minimum(np.maximum(frac, -0.5), 0.5)  # clipped (what ndarray.clip does, without its checks)
     s = (k - (n_samples - 1) / 2 + frac.reshape(m, n_rays)) * step[:, None]
-    return s, inside & (peak >= min_contrast) & (k > 0) & (k < n_samples - 1)
+    ok = inside & (peak >= min_contrast)
+    if min_contrast <= 0:  # (else no end sample is kept anyway: the gradient there is zero)
+        ok &= (k > 0) & (k < n_samples - 1)
+    return s, ok
 
 
 _REMAP_MAX_COLS = 32767
@@ -295,7 +298,7 @@ def _measurements(centers: np.ndarray, axes: np.ndarray, angles: np.ndarray, edg
     shift = (centers + x[:, :2]).tolist()
     scaled = (axes * (1.0 + x[:, 2:3])).tolist()
     angle, rms_px = angles.tolist(), rms.tolist()
-    kept = edges[:, sel].T.copy()  # every ellipse's kept points in one gather; each one's are a view into it
+    kept = np.stack((edges[0][sel], edges[1][sel]), axis=1)  # every ellipse's kept points; each one's a view
     counts = count.tolist()
     ends = list(accumulate(counts))
     out: list[EdgeMeasurement | None] = []
