@@ -13,6 +13,15 @@ unbiased by symmetric smoothing; its edges only soften), and the smoothed crop i
 that the edge threshold stands at a fixed multiple of the gradient noise left after it.
 A crop whose contrast stands clear of its noise (every well-lit frame) is measured exactly
 as before: 1 px smoothing, no gain.
+
+A camera's denoising or a video encoder takes the noise out of a dark crop, not the darkness:
+its noise estimate then reads a fraction of a gray level and its CNR that of a clean crop, while
+its whole face-to-hole contrast spans a handful of gray levels (the sensor's noise became the
+encoder's blocks and smeared texture, which no per-pixel estimator sees). So a crop that shows
+less noise than an 8-bit sensor ever keeps (``NOISE_FLOOR``) and whose contrast is that low too
+(``Params.dark_smoothed_contrast``) is dark whatever its CNR reads, and is measured against the
+floor: both read the crop's gray levels, neither what a renderer does. A smoothed crop of more
+contrast (a lit frame through the same encoder) is measured as before.
 """
 
 from __future__ import annotations
@@ -78,26 +87,42 @@ class Darkness:
     dark crop's rules read ``cnr`` as shown)."""
 
     noise_sigma: float
+    """The noise σ the crop is measured against: the estimate, at least ``NOISE_FLOOR`` on a
+    crop the camera smoothed."""
     contrast: float
     cnr: float
     smoothing_px: float
     gain: float
+    smoothed: bool = False
+    """The crop shows less noise than ``NOISE_FLOOR`` (a camera's denoising, a video encoder) and
+    less contrast than ``edge_image``'s ``smoothed_contrast`` gray levels: dark, measured against
+    the floor."""
 
     @property
     def dark(self) -> bool:
-        """The crop's contrast is under ``DARK_CNR`` noise σ: the dark crop's rules apply."""
-        return self.cnr < DARK_CNR
+        """The crop's contrast is under ``DARK_CNR`` noise σ, or it is a smoothed crop of a few
+        gray levels of contrast: the dark crop's rules apply."""
+        return self.cnr < DARK_CNR or self.smoothed
 
     def to_note(self) -> dict[str, float]:
-        return {"noise_sigma": self.noise_sigma, "contrast": self.contrast, "cnr": self.cnr,
+        note = {"noise_sigma": self.noise_sigma, "contrast": self.contrast, "cnr": self.cnr,
                 "smoothing_px": self.smoothing_px, "gain": self.gain}
+        if self.smoothed:
+            note["smoothed"] = 1.0
+        return note
 
 
-def edge_image(gray: np.ndarray) -> tuple[np.ndarray, Darkness]:
-    """The float32 crop the edges are measured on (see the module), and what was done to it."""
+def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0) -> tuple[np.ndarray, Darkness]:
+    """The float32 crop the edges are measured on (see the module), and what was done to it.
+
+    smoothed_contrast: ``Params.dark_smoothed_contrast`` (0: the noise estimate is taken as it
+    reads, as before it existed)."""
     g = gray.astype(np.float32)
     sigma_n = noise_sigma(gray)
     contrast = crop_contrast(gray)
+    smoothed = smoothed_contrast > 0 and sigma_n < NOISE_FLOOR and contrast < smoothed_contrast
+    if smoothed:
+        sigma_n = NOISE_FLOOR
     cnr = contrast / max(sigma_n, 0.05)
     s = smoothing_for(cnr)
     out = cv2.GaussianBlur(g, (0, 0), s)
@@ -108,7 +133,7 @@ def edge_image(gray: np.ndarray) -> tuple[np.ndarray, Darkness]:
         gain = max(1.0, EDGE_CONTRAST / (THRESHOLD_SIGMAS * max(sigma_grad, 1e-6)))
         out *= np.float32(gain)
     return out, Darkness(noise_sigma=round(sigma_n, 2), contrast=round(contrast, 1), cnr=round(cnr, 2),
-                         smoothing_px=round(s, 2), gain=round(gain, 2))
+                         smoothing_px=round(s, 2), gain=round(gain, 2), smoothed=smoothed)
 
 
 DARK_CNR = 2.0

@@ -24,7 +24,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
                                        "rectify": 0, "faint_rims": 0,
                                        "weigh_centres": 0, "plane_disagreement_sigmas": 0.0,
-                                       "edge_rms_relative": 0.0}
+                                       "edge_rms_relative": 0.0, "dark_smoothed_contrast": 0.0,
+                                       "sleeve_pin_check": 0, "narrow_look_until": 7}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -259,6 +260,25 @@ class Params:
     scatter every rim's points alike, and the pose already says where each rim must be (0 = the
     fixed limits alone)."""
 
+    dark_smoothed_contrast: float = 6.0
+    """Robust: a crop showing less noise than an 8-bit sensor keeps (a camera's denoising, a video
+    encoder: ``darkness.NOISE_FLOOR``) and whose contrast is under this many gray levels is dark,
+    measured against that floor, whatever its noise estimate reads: the encoder took the noise
+    away, not the darkness (0 = the noise estimate as it reads). 6: ``DARK_CNR``
+    times the few gray levels (about 3) of noise a sensor at a dark frame's gain shows before
+    its camera smooths it; a dim lit crop spans 8 and more."""
+
+    sleeve_pin_check: int = 0
+    """Robust: 1 = on a crop that is not dark, a sleeve's (5-9) edge fit smaller than its hole at the
+    frame's scale by more than the hole's edge can sit inside it (its radius tolerance and its
+    rounded rim, ``model.DIMENSIONS``) is its pin, not the hole, and is not used (``measure``).
+    Off by default: on soft-edged frames (the real family) a medium sleeve's own edge is seen
+    further inside than that (its blur), and the rule then drops a true hole."""
+    narrow_look_until: int = 8
+    """Robust: the last, narrow look from PnP's pose for the circles still missing is made, on a crop
+    that is not dark, while fewer than this many centres are found (7: only for a frame with six
+    or fewer; a dark crop keeps 7, ``measure.DARK_NARROW_UNTIL``)."""
+
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
 
@@ -414,7 +434,7 @@ def _problems(p: Params) -> Iterable[str]:
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
-                 "track_skip_candidates", "boxes_first"):
+                 "track_skip_candidates", "boxes_first", "sleeve_pin_check"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
@@ -432,9 +452,11 @@ def _problems(p: Params) -> Iterable[str]:
         if not getattr(p, name) > 0:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg",
-                 "plane_disagreement_sigmas", "edge_rms_relative"):
+                 "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
+    if not 4 <= p.narrow_look_until <= 8:
+        yield f"narrow_look_until must be within 4..8, got {p.narrow_look_until}"
     for name in ("edge_rays", "edge_rays_first_look"):
         if not 8 <= getattr(p, name) <= 720:
             yield f"{name} must be within 8..720, got {getattr(p, name)}"

@@ -66,6 +66,23 @@ def test_a_clean_crop_is_measured_as_before_and_a_dark_one_is_smoothed_and_held_
     assert darkness.dark_reasons(None, 4, False, 9.0) == []
 
 
+def test_a_dark_crop_whose_noise_the_camera_smoothed_away_is_still_dark_but_a_smoothed_lit_one_is_not():
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[0:120, 0:160]
+    hole = (xx - 80) ** 2 + (yy - 60) ** 2 < 30 ** 2
+    noisy = np.where(hole, 4, 8) + rng.normal(0, 3, hole.shape)
+    # a denoiser or video encoder: the noise gone, the few gray levels of contrast left
+    wiped = np.clip(cv2.GaussianBlur(noisy.astype(np.float32), (0, 0), 4.0), 0, 255).round().astype(np.uint8)
+    _, before = darkness.edge_image(wiped)
+    assert before.noise_sigma < darkness.NOISE_FLOOR and not before.dark, "the noise estimate alone reads it clean"
+    _, d = darkness.edge_image(wiped, smoothed_contrast=8.0)
+    assert d.dark and d.smoothed and d.noise_sigma == darkness.NOISE_FLOOR and d.gain > 1
+    lit = cv2.GaussianBlur(np.where(hole, 40.0, 160.0).astype(np.float32), (0, 0), 1.0).round().astype(np.uint8)
+    _, d = darkness.edge_image(lit, smoothed_contrast=8.0)
+    _, before = darkness.edge_image(lit)
+    assert d == before and not d.dark and d.smoothing_px == 1.0, "a smoothed crop of ample contrast is as before"
+
+
 def test_the_shift_undoes_an_edge_depth_on_a_tilted_off_axis_view():
     # the depth offset is seen along the ray to the socket, not the optical axis: at 20° and off
     # to the side, dividing by n_z alone would overshoot by a few tenths of a millimetre

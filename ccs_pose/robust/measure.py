@@ -18,7 +18,7 @@ from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
-from ..model import CIRCLES, LOWER_IDS
+from ..model import CIRCLES, DIMENSIONS, LOWER_IDS
 from ..params import Params
 from ..stages import timed
 from . import predict
@@ -46,8 +46,17 @@ WIDE_WINDOW, WIDE_REACH = 0.45, 0.5
 """... for the wide look, when the boxes were too far off."""
 NARROW_WINDOW = 0.05
 """... for the last look from a PnP pose, which predicts to a fraction of a pixel."""
+DARK_NARROW_UNTIL = 7
+"""On a dark crop the narrow look is made only for a frame with six centres or fewer: there PnP's
+pose is uncertain by degrees (pins' blobs, smoothed edges), no fraction of a pixel, and what it
+would replace is a pin's blob or a faint rim placed by its own, surer, rule."""
 PIN_SIDE_MIN_PX = 0.5
 """A pin's cylinder hides one side of its rim when its axis runs at least this far across the image."""
+SLEEVE_EDGE_INSIDE_MM = (DIMENSIONS["sleeve_hole_radius"].tolerance_mm + DIMENSIONS["sleeve_rim_chamfer"].mm
+                         + DIMENSIONS["sleeve_rim_chamfer"].tolerance_mm)
+"""The farthest a sleeve hole's edge may be seen inside the radius the frame's other rims scale it
+to: its radius tolerance, and its rounded rim at the largest (where on the rounding the light
+puts the edge is not known). A fit smaller than that is the pin standing in the hole."""
 
 
 def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | None) -> None:
@@ -108,7 +117,8 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     After the boxes' first look: every circle again, with all its rays and the shape the pose
     predicts (the first look's few rays around the boxes' shapes only placed the pattern), and
     what the first look left out (the pins at their depth, the shroud between its sleeves).
-    In every case look again, narrowly, for what is still missing.
+    In every case look again, narrowly, for what is still missing, while fewer centres than
+    ``Params.narrow_look_until`` are found (on a dark crop ``DARK_NARROW_UNTIL``).
     """
     tr = look.tr
     with timed(tr, "predict"):
@@ -117,8 +127,10 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
-    if missing and len(tr.centre_ids) < 7 and remeasure(look, pred, missing, window=NARROW_WINDOW,
-                                                                from_pnp=True):
+    d = look.scene.darkness
+    until = DARK_NARROW_UNTIL if d is not None and d.dark else look.p.narrow_look_until
+    if missing and len(tr.centre_ids) < until and \
+            remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True):
         sol = solve(look) or sol
     return sol
 
@@ -156,6 +168,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
     typical_rms = _typical_rms(found) if from_pnp and not dark and p.edge_rms_relative > 0 else 0.0
+    scale = _typical_size(look.edges, ids, found, pred) if p.sleeve_pin_check and not dark else 0.0
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid].ellipse
         if mres is None:
@@ -165,10 +178,13 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         size = (mres.axes[0] + mres.axes[1]) / (pax[0] + pax[1])
         min_support, max_rms = _gates(cid, p, from_pnp, dark)
         max_rms = max(max_rms, p.edge_rms_relative * typical_rms)
+        pin = scale > 0 and _is_pin(cid, size, scale)
         ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < max_rms
-              and mres.support >= min_support)
+              and mres.support >= min_support and not pin)
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
+        if pin:
+            look.edges[str(cid)]["pin"] = True
         if not ok:
             continue
         fit = T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
@@ -227,6 +243,29 @@ def _typical_rms(found: list) -> float:
     every rim's edge points scatter alike)."""
     rms = [m.rms_px for m in found if m is not None]
     return float(np.median(rms)) if len(rms) >= 3 else 0.0
+
+
+def _typical_size(edges: dict, ids: list[int], found: list, pred: Predictions) -> float:
+    """The median size ratio (measured / predicted) of the circles other than the sleeves found so
+    far on this look, or 1 when fewer than three: the scale the frame's rims are seen at (a rim's
+    edge sits a little inside or outside its nominal radius, alike on every rim of a frame)."""
+    sizes = {int(c): e["size_ratio"] for c, e in edges.items() if isinstance(e, dict) and e.get("used")}
+    for cid, m in zip(ids, found):
+        if m is not None:
+            pax = pred[cid].axes
+            sizes[cid] = (m.axes[0] + m.axes[1]) / (pax[0] + pax[1])
+    rims = [v for c, v in sizes.items() if c not in SLEEVES]
+    return float(np.median(rims)) if len(rims) >= 3 else 1.0
+
+
+def _is_pin(cid: int, size: float, scale: float) -> bool:
+    """Whether a sleeve's fit of this size ratio is its pin, not its hole: smaller than the hole at
+    the frame's scale by more than the hole's edge can sit inside it (``SLEEVE_EDGE_INSIDE_MM``).
+    The pin stands concentric in its hole, so its edge passes every other gate, often with a
+    smaller RMS than the hole's own (which would make PnP trust it most)."""
+    if cid not in SLEEVES:
+        return False
+    return size < scale * (1.0 - SLEEVE_EDGE_INSIDE_MM / CIRCLES[cid].radius_mm)
 
 
 def _inside(pred: Prediction, crop: Rect) -> bool:

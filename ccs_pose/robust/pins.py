@@ -124,13 +124,14 @@ def guess(look: Look, H: np.ndarray, look_from: tuple | None) -> Predictions:
 
 
 def _applies(look: Look, with_pose: bool = False) -> bool:
-    """Whether the pins are looked for as blobs: on a crop dim enough (``dark_pin_max_cnr``), or on
+    """Whether the pins are looked for as blobs: on a crop dim enough (``dark_pin_max_cnr``) or
+    dark once its camera's smoothing is seen through (``darkness``), or on
     any crop whose edges gave too few centres for PnP, or, once PnP has a pose to predict from,
     fewer than six (black plastic behind soft edges, a camera's denoising)."""
     d = look.scene.darkness
     if not look.p.dark_pins or d is None:
         return False
-    return d.cnr < look.p.dark_pin_max_cnr or \
+    return d.cnr < look.p.dark_pin_max_cnr or d.smoothed or \
         distinct_centres(list(look.tr.circles)) < (FEW_CENTRES if with_pose else look.p.min_points)
 
 

@@ -66,7 +66,7 @@ class Scene:
             gray = self.gray()
             with timed(tr, "darkness" if self.p.dark_adapt else "edges"):
                 if self.p.dark_adapt:
-                    self._edge_image, self.darkness = edge_image(gray)
+                    self._edge_image, self.darkness = edge_image(gray, self.p.dark_smoothed_contrast)
                 else:
                     self._edge_image = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), GRAY_BLUR_SIGMA_PX)
         return self._edge_image
