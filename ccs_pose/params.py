@@ -23,7 +23,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
                                        "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
                                        "rectify": 0, "faint_rims": 0,
-                                       "weigh_centres": 0}
+                                       "weigh_centres": 0, "depth_plane_distance_from_fit": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -189,6 +189,11 @@ class Params:
     a distance more than three combined σ from PnP's is not fused. 0.5 where the 3-D position
     errors on the tuning sets (tune13; seed 7's chamfers 0 and 2) are smallest: the plane
     averages hundreds of depth samples, PnP's distance rests on the pattern's 50 mm scale."""
+    depth_plane_distance_from_fit: int = 1
+    """Robust: 1 = the face plane's distance is weighed by the frame's own σ, estimated from the
+    fit (its face samples' residuals over the independent cells they fill, and the normal's
+    error over the lever to the socket's origin, correlated with the tilt: ``plane.measurement_noise``);
+    ``depth_plane_sigma_mm`` then only says whether it is fused. 0 = that fixed σ on every frame."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -401,7 +406,7 @@ def _problems(p: Params) -> Iterable[str]:
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
-                 "track_skip_candidates", "boxes_first"):
+                 "track_skip_candidates", "boxes_first", "depth_plane_distance_from_fit"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -105,6 +105,12 @@ class FacePlane:
     """How many of the points were on the flange."""
     samples: np.ndarray | None = None
     """(N, 4) int32 of every depth sample: pixel u, v; level (0 face, 1 flange); 1 if the fit kept it."""
+    offset_sigma_mm: float = math.nan
+    """σ of the face's offset where its samples are centred (``face_centroid_mm``), from the face
+    samples' own residuals and how many independent cells they fill; NaN without face samples."""
+    face_centroid_mm: np.ndarray | None = None
+    """Camera-frame centroid (mm) of the face samples the fit kept: the offset is measured there,
+    so a tilt error of the normal moves the distance at the socket's origin by the lever between."""
 
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
@@ -120,7 +126,7 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
     if found is None:
         return None
-    fit, px, n_face, inflate = found
+    fit, px, n_face, inflate, X = found
     n, V, sigma, keep = fit.normal, fit.axes, fit.sigma, fit.keep
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
@@ -135,7 +141,24 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     samples[:, :2] = px.T
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
     samples[:, 3] = keep
-    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples)
+    off_sigma, centroid = _offset_sigma(X[:, :n_face], px[:, :n_face], keep[:n_face], n, fit.offsets[0],
+                                        cell_px, depth_mm.shape[1])
+    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
+                     off_sigma, centroid)
+
+
+def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray, offset: float, cell_px: int,
+                  width: int) -> tuple[float, np.ndarray | None]:
+    """(σ mm of the face's offset at its kept samples' centroid, that centroid) from the face
+    samples X (3, M), their pixels and which the fit kept: their residual σ over the root of the
+    independent cells they fill (correlated depth counts once per cell, as for the normal)."""
+    m = int(np.count_nonzero(keep))
+    if m < 3 or not math.isfinite(offset):
+        return math.nan, None
+    Xk = X[:, keep]
+    res = n @ Xk - offset
+    cells = _independent(px[:, keep], cell_px, width)
+    return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), Xk.mean(axis=1)
 
 
 def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
@@ -148,9 +171,10 @@ def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
 
 
 def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray, min_points: int,
-         cell_px: int, flange: bool) -> tuple[_PlaneFit, np.ndarray, int, float] | None:
+         cell_px: int, flange: bool) -> tuple[_PlaneFit, np.ndarray, int, float, np.ndarray] | None:
     """The trimmed plane (the face's alone when the flange does not agree with it), with its
-    samples' pixels, how many of them are on the face, and the correlation's inflation."""
+    samples' pixels, how many of them are on the face, the correlation's inflation and the
+    samples' camera-frame points."""
     px, X, n_face = _face_samples(depth_mm, intr, rvec, tvec, flange)
     N = X.shape[1]
     if N < min_points:
@@ -166,7 +190,7 @@ def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndar
         keep[:n_face] = alone.keep
         fit = alone._replace(keep=keep)
         inflate = np.count_nonzero(keep) / _independent(px[:, keep], cell_px, width)
-    return fit, px, n_face, inflate
+    return fit, px, n_face, inflate, X
 
 
 FLANGE_MIN_KEPT = 0.7
@@ -322,6 +346,26 @@ def tilt_sigma(R: np.ndarray, rot_cov: np.ndarray) -> float:
     return math.sqrt(max((float(np.trace(rot_cov)) - float(n @ rot_cov @ n)) / 2.0, 0.0))
 
 
+def measurement_noise(plane: FacePlane, B: np.ndarray, t: np.ndarray, sigma_floor_rad: float,
+                      sigma_distance_mm: float, from_fit: bool) -> np.ndarray:
+    """3×3 covariance of the plane's measurement (tilt along the tangent axes B, distance).
+
+    The offset is measured where the face's samples are centred (c), the distance wanted at the
+    socket's origin t: an error δn of the normal moves it by δn·(c − t), some 20 mm of lever, so
+    the distance's variance gains the normal's along it and shares its covariance with the tilt.
+    """
+    Sn = plane.normal_cov + sigma_floor_rad**2 * (np.eye(3) - np.outer(plane.normal, plane.normal))
+    Rm = np.zeros((3, 3))
+    Rm[:2, :2] = B.T @ Sn @ B
+    if from_fit and math.isfinite(plane.offset_sigma_mm) and plane.face_centroid_mm is not None:
+        lever = plane.face_centroid_mm - t
+        Rm[:2, 2] = Rm[2, :2] = B.T @ Sn @ lever
+        Rm[2, 2] = plane.offset_sigma_mm**2 + float(lever @ Sn @ lever)
+    else:
+        Rm[2, 2] = sigma_distance_mm**2
+    return Rm
+
+
 @dataclass(frozen=True)
 class PlaneUpdate:
     rvec: np.ndarray
@@ -347,7 +391,8 @@ def tangent_basis(n: np.ndarray) -> np.ndarray:
 
 
 def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane: FacePlane, sigma_floor_rad: float,
-                      sigma_distance_mm: float, gate_sigma: float = 3.0) -> PlaneUpdate:
+                      sigma_distance_mm: float, gate_sigma: float = 3.0,
+                      distance_from_fit: bool = False) -> PlaneUpdate:
     """PnP's pose corrected by the face plane as a measurement (an iterated Kalman update).
 
     The plane measures two things of the pose: the direction of its z axis (2 degrees of
@@ -360,6 +405,11 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     only the tilt is used. ``sigma_distance_mm`` 0: the tilt only. ``sigma_floor_rad`` is
     added (in quadrature) to the plane's own σ of the normal, for what the fit cannot see
     (a face that is not quite flat, depth that is biased near edges).
+
+    ``distance_from_fit``: the distance's σ is the frame's own (``measurement_noise``: the face
+    samples' residuals, and the normal's error times the lever from where they are centred to
+    the socket's origin, correlated with the tilt's), ``sigma_distance_mm`` only when the fit
+    has none. Depth noise grows with the square of the distance, so one σ fits no frame.
     """
     B = tangent_basis(plane.normal)
     Bt = B.T
@@ -381,9 +431,9 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         P = np.diag([1.0] * 3 + [1e4] * 3)
     h0, H0 = h_and_jacobian(x0)
     r0 = z - h0
-    Rm = np.zeros((3, 3))
-    Rm[:2, :2] = np.eye(2) * sigma_floor_rad**2 + B.T @ plane.normal_cov @ B
-    Rm[2, 2] = sigma_distance_mm**2
+    Rm = measurement_noise(plane, B, x0[3:], sigma_floor_rad, sigma_distance_mm, distance_from_fit)
+    if distance_from_fit and not math.isfinite(plane.offset_sigma_mm):
+        sigma_distance_mm = 0.0  # no face samples: the flange's offset is no distance
     use = 2  # the measurement's first rows used: the tilt, and the distance if it passes the gate
     if sigma_distance_mm > 0 and abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2]):
         use = 3

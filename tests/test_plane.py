@@ -174,3 +174,45 @@ def test_plane_update_without_a_usable_pnp_covariance_follows_the_plane():
     assert rotation_angle_deg(cv2.Rodrigues(up.rvec)[0], R_TRUE) < 0.5 * before
     n = R_TRUE[:, 2]
     assert abs(float(n @ (up.tvec - T_TRUE))) < 1.0
+
+
+def test_face_offset_sigma_is_the_frames_own_and_honest():
+    """The plane's distance σ comes from the frame's depth: twice the noise, twice the σ, and the
+    offsets found over many noise draws scatter as the σ says (correlated cells counted once)."""
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    truth = float(R_TRUE[:, 2] @ T_TRUE)
+    found = {1.0: [], 2.0: []}
+    for seed in range(30):
+        for noise, out in found.items():
+            plane = fit_face_plane(_plane_depth(np.random.default_rng(seed), noise), INTR, rvec, T_TRUE, cell_px=16)
+            centre = plane.face_centroid_mm
+            # the offset at the samples' centroid, to compare with the truth there
+            out.append((plane.offset_mm - truth - float((plane.normal - R_TRUE[:, 2]) @ centre), plane.offset_sigma_mm))
+    e1, s1 = np.array(found[1.0]).T
+    e2, s2 = np.array(found[2.0]).T
+    assert np.median(s2) == pytest.approx(2.0 * np.median(s1), rel=0.15)
+    assert 0.5 < np.sqrt(np.mean(e2**2)) / np.median(s2) < 2.0
+
+
+def test_edge_depth_doubt_lets_the_plane_move_the_pose_along_the_socket_axis_only():
+    """PnP's pose from rims whose edges lie 1 mm deeper than assumed is 1 mm too far along the
+    socket's axis, which its own covariance cannot know. With the edge depth's doubt folded in,
+    the plane's distance moves it back along that axis (not sideways along the line of sight)
+    and says by how much deeper the edges lie."""
+    from ccs_pose.robust.fuse import edge_depth_moved, with_edge_depth_doubt
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    a = R_TRUE[:, 2]
+    t_pnp = T_TRUE + 1.0 * a  # the edges' plane taken 1 mm too shallow: the pose 1 mm too far
+    uv = cv2.projectPoints(CENTRES_MM, rvec, t_pnp, INTR.K, None)[0].reshape(-1, 2)
+    cov = pose_covariance(uv, CENTRES_MM, INTR, rvec, t_pnp, sigma_floor_px=0.3)
+    plane = FacePlane(a, float(a @ T_TRUE), np.radians(0.2), 300, 1.0,
+                      np.radians(0.2) ** 2 * (np.eye(3) - np.outer(a, a)), offset_sigma_mm=0.1,
+                      face_centroid_mm=T_TRUE + R_TRUE @ np.array([0.0, 22.0, 0.0]))
+    doubt = with_edge_depth_doubt(cov, R_TRUE, 1.0)
+    up = update_with_plane(rvec, t_pnp, doubt, plane, np.radians(0.1), 0.5, distance_from_fit=True)
+    assert up.distance_used
+    assert np.linalg.norm(up.tvec - T_TRUE) < 0.3  # back where it is, sideways too
+    plain = update_with_plane(rvec, t_pnp, cov, plane, np.radians(0.1), 0.5, distance_from_fit=True)
+    assert np.linalg.norm(plain.tvec - T_TRUE) > np.linalg.norm(up.tvec - T_TRUE)
+    # deeper, by the share of the move the edge depth's doubt takes against PnP's own distance noise
+    assert 0.2 < edge_depth_moved(doubt, R_TRUE, 1.0, rvec, t_pnp, up.rvec, up.tvec) <= 1.1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from ..geometry import R_from_rvec, rotation_angle_deg
@@ -35,8 +36,14 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
                               sigma_floor_px=p.pnp_sigma_floor_px, sigma_px=look.pnp_sigma)
     s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
     R = R_from_rvec(rvec)
+    doubt = bool(p.depth_plane_distance_from_fit) and p.rim_depth_prior_sigma_mm > 0
+    if doubt:
+        cov = with_edge_depth_doubt(cov, R, p.rim_depth_prior_sigma_mm)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
-                           p.depth_plane_sigma_mm, p.depth_distance_gate_sigma)
+                           p.depth_plane_sigma_mm, p.depth_distance_gate_sigma, bool(p.depth_plane_distance_from_fit))
+    if doubt and up.distance_used:
+        look.plane_edge_depth_mm = edge_depth_moved(cov, R, p.rim_depth_prior_sigma_mm, rvec, tvec, up.rvec, up.tvec)
+        _deepen_rims(look, look.plane_edge_depth_mm, 0.0)
     gap_mm = round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None  # None: no face depth
     look.plane = PlaneFusion(
         normal=plane.normal.round(6).tolist(), points=plane.n_points, flange_points=plane.n_flange,
@@ -48,6 +55,45 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     return up.rvec, up.tvec, up.covariance
 
 
+def with_edge_depth_doubt(cov: np.ndarray, R: np.ndarray, sigma_mm: float) -> np.ndarray:
+    """PnP's covariance widened along the socket's axis by the rims' edge depth's own doubt.
+
+    PnP places the plane the rims' measured edges lie in; where that is below the face is not
+    known to within ``sigma_mm`` (``rim_depth``), and it moves the pose along the socket's axis
+    only. Without it PnP's distance looks surer than it is, and a depth plane credited with its
+    own σ would pull the pose along the line of sight instead, moving it sideways too.
+    """
+    a = R[:, 2]
+    out = np.array(cov, np.float64)
+    out[3:, 3:] += sigma_mm**2 * np.outer(a, a)
+    return out
+
+
+def edge_depth_moved(cov: np.ndarray, R: np.ndarray, sigma_mm: float, rvec: np.ndarray, tvec: np.ndarray,
+                     rvec_new: np.ndarray, tvec_new: np.ndarray) -> float:
+    """How much deeper (mm) the rims' edges lie for the plane's update to have moved PnP's pose as it
+    did: the edge depth is the state ``with_edge_depth_doubt`` folded into the covariance ``cov``, and
+    a Kalman update moves it by −σ² aᵀ P⁻¹ Δx (its covariance with the pose, −σ² a, over the pose's).
+    Edges a millimetre deeper than assumed put the socket a millimetre nearer along its axis a."""
+    dx = np.concatenate([np.ravel(rvec_new) - np.ravel(rvec), np.ravel(tvec_new) - np.ravel(tvec)])
+    ok, w = cv2.solve(np.asarray(cov, np.float64), dx.reshape(6, 1), flags=cv2.DECOMP_SVD)
+    if not ok or not np.isfinite(w).all():
+        return 0.0
+    return -float(sigma_mm**2 * (R[:, 2] @ w.ravel()[3:]))  # deeper edges: the socket nearer, along −axis
+
+
+def _deepen_rims(look: Look, mm: float, already_mm: float) -> np.ndarray:
+    """Deepen the trace's rims' object points (those at ``rim_depth_mm`` + ``already_mm``) by ``mm``, so
+    the reprojection reported is the moved pose's; returns which rows they are."""
+    tr, p = look.tr, look.p
+    assert tr.object_points is not None
+    z0 = p.rim_depth_mm + already_mm
+    # np.isclose's test written out: it costs ten times more
+    rims = np.abs(tr.object_points[:, 2] - z0) <= 1e-8 + 1e-5 * abs(z0)
+    tr.object_points[rims, 2] += mm
+    return rims
+
+
 def with_rim_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
     """The translation once the rims' edges sit at the depth the ring top's depth shows
     (``rim_depth.correct_distance``); the rims' object points in the trace move with them.
@@ -56,8 +102,8 @@ def with_rim_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray
     """
     tr, p = look.tr, look.p
     assert tr.object_points is not None and look.frame.depth_mm is not None
-    # the rims' rows: at the rims' depth (np.isclose's test written out: it costs ten times more)
-    rims = np.abs(tr.object_points[:, 2] - p.rim_depth_mm) <= 1e-8 + 1e-5 * abs(p.rim_depth_mm)
+    # the rims' rows: at the rims' depth, as the plane's update left it
+    rims = _deepen_rims(look, 0.0, look.plane_edge_depth_mm)
     tvec, look.rim_depth = correct_distance(tr.object_points, look.frame.depth_mm, look.frame.intrinsics,
                                             R_from_rvec(rvec), tvec, rims, p.depth_smoothing_px,
                                             p.rim_depth_prior_sigma_mm)

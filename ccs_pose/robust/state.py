@@ -134,6 +134,9 @@ class Look:
     rim_depth: RimDepth | None = None
     """The rims' edge depth the depth map gave (``rim_depth.correct_distance``)."""
     rim_depth_tried: bool = False
+    plane_edge_depth_mm: float = 0.0
+    """How much deeper than ``rim_depth_mm`` the face plane's distance put the rims' edges
+    (``fuse.edge_depth_moved``; their object points in the trace moved with it)."""
     """True once the edge depth was looked for (its note is then written, an estimate or why none)."""
     covariance: np.ndarray | None = None
     """6×6 covariance of (rvec, t_mm) of the pose handed on, after the plane's update."""
