@@ -23,7 +23,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "large_rim_max_rms_px": 0.0, "pnp_sigma_floor_px": 0.0,
                                        "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
                                        "rectify": 0, "faint_rims": 0,
-                                       "weigh_centres": 0, "depth_plane_distance_from_fit": 0}
+                                       "weigh_centres": 0, "depth_plane_distance_from_fit": 0,
+                                       "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -194,6 +195,15 @@ class Params:
     fit (its face samples' residuals over the independent cells they fill, and the normal's
     error over the lever to the socket's origin, correlated with the tilt: ``plane.measurement_noise``);
     ``depth_plane_sigma_mm`` then only says whether it is fused. 0 = that fixed σ on every frame."""
+    depth_plane_cell_dof: int = 1
+    """Robust: 1 = the face plane's residual variance is taken over the degrees of freedom its
+    independent cells leave, not its samples' (``plane.fit_face_plane``): a dark face with depth
+    on a patch or two fits them nearly exactly and would otherwise claim a tilt it does not know."""
+    depth_plane_keeps_roll: int = 1
+    """Robust: 1 = the face plane's update turns PnP's pose to the fused normal by the least turn,
+    keeping PnP's roll about the socket's axis, which the plane does not see
+    (``plane.update_with_plane``); 0 = the roll moved through PnP's covariance too, by a coupling
+    to the tilt that holds for independent centre errors, not for those the centres share."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -406,7 +416,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
-                 "track_skip_candidates", "boxes_first", "depth_plane_distance_from_fit"):
+                 "track_skip_candidates", "boxes_first", "depth_plane_distance_from_fit",
+                 "depth_plane_cell_dof", "depth_plane_keeps_roll"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

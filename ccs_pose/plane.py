@@ -114,7 +114,8 @@ class FacePlane:
 
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
-                   min_points: int = 30, cell_px: int = 1, flange: bool = True) -> FacePlane | None:
+                   min_points: int = 30, cell_px: int = 1, flange: bool = True,
+                   cell_dof: bool = False) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
 
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
@@ -122,6 +123,10 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     ``flange``: also sample the housing flange. It is parallel to the face but its distance
     behind it differs between inlets, so each of the two has its own offset and they share
     only the normal.
+    ``cell_dof``: the residuals' variance is taken over the independent cells' degrees of
+    freedom, not the points': a plane through a few cells' worth of correlated samples (a dark
+    face keeps the depth of a patch or two) passes near all of them, and its residuals alone
+    would claim it exact.
     """
     found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
     if found is None:
@@ -133,6 +138,12 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     # the matcher's window, so only one point per window-sized cell counts as independent.
     # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
     n_kept = int(np.count_nonzero(keep))
+    if cell_dof:
+        # the fit's unknowns: the normal's two angles and an offset per level that has points
+        cells, unknowns = n_kept / inflate, 2 + sum(math.isfinite(o) for o in fit.offsets)
+        if cells <= unknowns + 1:
+            return None  # as many cells as unknowns: the residuals say nothing of the noise
+        sigma *= math.sqrt(cells / (cells - unknowns))
     lam = np.maximum(fit.eigenvalues[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
@@ -142,23 +153,29 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
     samples[:, 3] = keep
     off_sigma, centroid = _offset_sigma(X[:, :n_face], px[:, :n_face], keep[:n_face], n, fit.offsets[0],
-                                        cell_px, depth_mm.shape[1])
+                                        cell_px, depth_mm.shape[1], 3 if cell_dof else 0)
     return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
                      off_sigma, centroid)
 
 
 def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray, offset: float, cell_px: int,
-                  width: int) -> tuple[float, np.ndarray | None]:
+                  width: int, unknowns: int = 0) -> tuple[float, np.ndarray | None]:
     """(σ mm of the face's offset at its kept samples' centroid, that centroid) from the face
     samples X (3, M), their pixels and which the fit kept: their residual σ over the root of the
-    independent cells they fill (correlated depth counts once per cell, as for the normal)."""
+    independent cells they fill (correlated depth counts once per cell, as for the normal).
+    ``unknowns`` > 0: the residuals' variance over the cells' degrees of freedom (``cell_dof``);
+    NaN when they leave none."""
     m = int(np.count_nonzero(keep))
     if m < 3 or not math.isfinite(offset):
         return math.nan, None
     Xk = X[:, keep]
     res = n @ Xk - offset
     cells = _independent(px[:, keep], cell_px, width)
-    return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), Xk.mean(axis=1)
+    if not unknowns:
+        return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), Xk.mean(axis=1)
+    if cells <= unknowns + 1:
+        return math.nan, None
+    return math.sqrt(float(res @ res) / m / (cells - unknowns)), Xk.mean(axis=1)
 
 
 def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
@@ -392,7 +409,7 @@ def tangent_basis(n: np.ndarray) -> np.ndarray:
 
 def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane: FacePlane, sigma_floor_rad: float,
                       sigma_distance_mm: float, gate_sigma: float = 3.0,
-                      distance_from_fit: bool = False) -> PlaneUpdate:
+                      distance_from_fit: bool = False, keep_roll: bool = False) -> PlaneUpdate:
     """PnP's pose corrected by the face plane as a measurement (an iterated Kalman update).
 
     The plane measures two things of the pose: the direction of its z axis (2 degrees of
@@ -410,6 +427,11 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     samples' residuals, and the normal's error times the lever from where they are centred to
     the socket's origin, correlated with the tilt's), ``sigma_distance_mm`` only when the fit
     has none. Depth noise grows with the square of the distance, so one σ fits no frame.
+
+    ``keep_roll``: the turn about the socket's axis stays PnP's. The plane does not see it; the
+    update would move it only through PnP's covariance, whose coupling of roll to tilt holds for
+    independent centre errors, not for what moves them all alike (the rims' edge depth, light
+    from one side), and in the dark that moved the roll more wrong than right.
     """
     B = tangent_basis(plane.normal)
     Bt = B.T
@@ -450,5 +472,8 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
             break
         hx, Hx = h_and_jacobian(x)
     P_new = (np.eye(6) - K @ H) @ P
+    if keep_roll:  # the fused normal, reached from PnP's rotation by the least turn: PnP's roll
+        R0, R1 = cv2.Rodrigues(x0[:3].reshape(3, 1))[0], cv2.Rodrigues(x[:3].reshape(3, 1))[0]
+        x = np.concatenate([cv2.Rodrigues(align_normal(R0, R1[:, 2]))[0].ravel(), x[3:]])
     tilt = math.degrees(math.asin(min(1.0, math.hypot(h0[0], h0[1]))))  # PnP's normal off the plane's
     return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3)

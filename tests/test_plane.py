@@ -216,3 +216,35 @@ def test_edge_depth_doubt_lets_the_plane_move_the_pose_along_the_socket_axis_onl
     assert np.linalg.norm(plain.tvec - T_TRUE) > np.linalg.norm(up.tvec - T_TRUE)
     # deeper, by the share of the move the edge depth's doubt takes against PnP's own distance noise
     assert 0.2 < edge_depth_moved(doubt, R_TRUE, 1.0, rvec, t_pnp, up.rvec, up.tvec) <= 1.1
+
+
+def test_plane_update_can_keep_pnps_roll():
+    """keep_roll: the plane corrects the tilt as before, and the pose reaches it from PnP's by the least
+    turn (its axis in the plane of the two normals), so the roll about the socket's axis stays PnP's."""
+    rvec, tvec, cov = _pnp_like_error()
+    free = update_with_plane(rvec, tvec, cov, _true_plane(), np.radians(0.1), 1.0)
+    kept = update_with_plane(rvec, tvec, cov, _true_plane(), np.radians(0.1), 1.0, keep_roll=True)
+    R0, R1 = cv2.Rodrigues(rvec)[0], cv2.Rodrigues(kept.rvec)[0]
+    assert np.degrees(np.arccos(min(1.0, float(R1[:, 2] @ cv2.Rodrigues(free.rvec)[0][:, 2])))) < 1e-6
+    axis = cv2.Rodrigues(R1 @ R0.T)[0].ravel()
+    assert abs(float(axis @ R0[:, 2])) < 1e-9 and abs(float(axis @ R1[:, 2])) < 1e-9
+
+
+def test_a_face_with_depth_on_a_few_cells_claims_no_exact_tilt():
+    """A dark face keeps depth on a patch or two: a plane through a handful of correlated cells
+    nearly interpolates them. cell_dof counts the cells' degrees of freedom, so the normal's σ it
+    claims covers its error on most noise draws; counting samples, it is overconfident."""
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    v, u = np.mgrid[0:720, 0:1280]
+    patch = (u >= 608) & (u < 672) & (v >= 396) & (v < 444)  # a few cells round the DC bosses' face
+    m2 = {False: [], True: []}
+    for seed in range(30):
+        depth = _plane_depth(np.random.default_rng(100 + seed), sigma_mm=1.5)
+        depth[~patch] = np.nan
+        for dof, out in m2.items():
+            plane = fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=16, flange=False, cell_dof=dof)
+            if plane is not None:
+                out.append(_mahalanobis2(plane))
+    assert len(m2[True]) >= 20
+    assert np.median(m2[True]) < np.median(m2[False])
+    assert np.median(m2[True]) < 3.0

@@ -26,7 +26,7 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     """
     tr, frame, p = look.tr, look.frame, look.p
     plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
-                           flange=bool(p.depth_plane_flange))
+                           flange=bool(p.depth_plane_flange), cell_dof=bool(p.depth_plane_cell_dof))
     if plane is None:
         look.no_plane = "too few valid depth samples on the face"
         return rvec, tvec, cov
@@ -40,7 +40,8 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     if doubt:
         cov = with_edge_depth_doubt(cov, R, p.rim_depth_prior_sigma_mm)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
-                           p.depth_plane_sigma_mm, p.depth_distance_gate_sigma, bool(p.depth_plane_distance_from_fit))
+                           p.depth_plane_sigma_mm, p.depth_distance_gate_sigma, bool(p.depth_plane_distance_from_fit),
+                           bool(p.depth_plane_keeps_roll))
     if doubt and up.distance_used:
         look.plane_edge_depth_mm = edge_depth_moved(cov, R, p.rim_depth_prior_sigma_mm, rvec, tvec, up.rvec, up.tvec)
         _deepen_rims(look, look.plane_edge_depth_mm, 0.0)
