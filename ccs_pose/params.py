@@ -24,7 +24,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "rim_depth_prior_sigma_mm": 0.0, "sleeve_min_support": 0.0,
                                        "rectify": 0, "faint_rims": 0,
                                        "weigh_centres": 0, "depth_plane_distance_from_fit": 0,
-                                       "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0}
+                                       "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
+                                       "weigh_prediction_centres": 1, "outlier_leverage_alike": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -248,6 +249,16 @@ class Params:
     measured (an edge fit's residuals and points, a pin blob's or a faint rim's SNR:
     ``robust/sigma.py``); 0 = every centre alike. In the dark the centres' sources differ by
     tenfold in accuracy."""
+    weigh_prediction_centres: int = 0
+    """Robust, with ``weigh_centres``: 1 = also weigh them in the one-round pose the boxes' first
+    look gives only to predict the circles from; 0 = that pose weighs them alike, as the circles
+    are then looked for again round its prediction: weighed, it fits the shroud's (10) less
+    certain centre less closely, and more of its edges are then missed (all 8 less often)."""
+    outlier_leverage_alike: int = 1
+    """Robust, with ``weigh_centres``: 1 = a weighed centre is judged an outlier on the residual a
+    fit weighing the centres alike would have left it (``solve._weighed_outlier``), as the
+    outlier rule's factor and floor were chosen; 0 = on its weighed fit's residual over √(1 − h),
+    which held a lightly weighted shroud stricter than without weights."""
 
     rim_depth_prior_sigma_mm: float = 1.0
     """Robust: how far (σ, mm) the rims' edge depth may lie from ``rim_depth_mm`` before the
@@ -417,7 +428,8 @@ def _problems(p: Params) -> Iterable[str]:
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
                  "track_skip_candidates", "boxes_first", "depth_plane_distance_from_fit",
-                 "depth_plane_cell_dof", "depth_plane_keeps_roll"):
+                 "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
+                 "outlier_leverage_alike"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -79,3 +79,27 @@ def test_a_centre_said_to_be_far_off_does_not_move_the_pose():
     cov = pose_covariance(uv, obj, intr, r, t, sigma_floor_px=0.05, sigma_px=sigma)
     seven = pose_covariance(uv[keep], obj[keep], intr, r, t, sigma_floor_px=0.05, sigma_px=sigma[keep])
     assert np.allclose(np.sqrt(np.diag(cov)), np.sqrt(np.diag(seven)), rtol=0.05)
+
+
+def _weighed_outlier_among(shroud_off_px: float, alike: int) -> int | None:
+    """The weighed outlier rule on seven crisp centres (σ 0.17 px) and a shroud (σ 0.45 px) moved off."""
+    from ccs_pose.robust.solve import _weighed_outlier
+    intr = Intrinsics(fx=700.0, fy=700.0, cx=640.0, cy=360.0)
+    R = rotation_from_euler_deg(4.0, -6.0, 2.0)
+    rvec, t = cv2.Rodrigues(R)[0].ravel(), np.array([5.0, -10.0, 340.0])
+    uv = cv2.projectPoints(CENTRES_MM, rvec, t, intr.K, None)[0].reshape(-1, 2)
+    uv += np.random.default_rng(5).normal(0.0, 0.1, uv.shape)
+    uv[7] += [shroud_off_px, 0.0]  # centre 7: the shroud (10)
+    sigma = np.array([0.17] * 7 + [0.45])
+    from ccs_pose.pose import weighted_lm_fit
+    _, _, res, jac = weighted_lm_fit(uv, CENTRES_MM, intr, rvec, t, sigma)
+    return _weighed_outlier(res, jac, sigma, [1, 2, 5, 6, 7, 8, 9, 10], Params(outlier_leverage_alike=alike))
+
+
+def test_a_lightly_weighted_shroud_two_pixels_off_is_kept_and_a_misread_one_dropped():
+    """The weighed outlier rule judges a centre on the residual an unweighted fit would have left it,
+    as the rule's thresholds were chosen: a daylit shroud 2 px off is not dropped (it was, held
+    stricter by its light weight), one taken from a wrong edge 4 px off still is."""
+    assert _weighed_outlier_among(2.0, alike=0) == 7
+    assert _weighed_outlier_among(2.0, alike=1) is None
+    assert _weighed_outlier_among(4.0, alike=1) == 7

@@ -69,7 +69,11 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     tr.centre_ids = ks
     tr.object_points = _object_points(ks, cids, p)
     tr.image_points = np.array(list(look.centres(cids).values())).reshape(-1, 2)
-    look.pnp_sigma = centre_sigma.centres(look, cids) if p.weigh_centres else None
+    # a pose only to predict from (one round) weighs its centres alike unless told otherwise: weighed, it
+    # fits the shroud's less certain centre less closely, and the shroud's edges looked for again
+    # round that prediction are then missed more often than the pose gains by it
+    weigh = p.weigh_centres and (rounds > 1 or p.weigh_prediction_centres)
+    look.pnp_sigma = centre_sigma.centres(look, cids) if weigh else None
     if len(ks) < p.min_points:
         tr.fail(T.TOO_FEW_CENTRES, f"{len(ks)} distinct centres found, PnP needs {p.min_points}")
         return None
@@ -138,14 +142,33 @@ def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: 
     pull its weight gave it. A weighted fit bends towards the centres it trusts most and leaves
     the others their whole error: each residual is divided by √(1 − h), h its share of the fit
     (the weighted hat matrix's diagonal, per centre), so a lightly weighted centre is not dropped
-    for standing out only because the fit did not follow it."""
+    for standing out only because the fit did not follow it.
+
+    ``outlier_leverage_alike``: rather, the residual a fit weighing the centres alike would have
+    left it, the one the rule's factor and floor were chosen on: its deletion residual r / (1 − h)
+    times (1 − h₁), h₁ its share of that fit. Divided by √(1 − h) alone, a lightly weighted rim (the
+    shroud, measured on a quarter of its rim) was held stricter than without weights, and a
+    daylit one a pixel off was dropped that the unweighted rule kept."""
     scatter = np.maximum(np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids]), sigma / median(sigma))
     d = res.reshape(-1, 2) * sigma[:, None]
     try:
-        h = ((jac @ np.linalg.inv(jac.T @ jac)) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
+        h = _leverage(jac)
     except np.linalg.LinAlgError:
         h = np.zeros(len(sigma))
+    if p.outlier_leverage_alike:
+        try:
+            h_alike = _leverage(jac * np.repeat(sigma, 2)[:, None])
+        except np.linalg.LinAlgError:
+            h_alike = np.zeros(len(sigma))
+        give = np.clip(1.0 - h_alike, 0.1, 1.0) / np.clip(1.0 - h, 0.1, 1.0)
+        return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter * give, p)
     return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0)), p)
+
+
+def _leverage(jac: np.ndarray) -> np.ndarray:
+    """Each centre's share of the fit (the hat matrix's diagonal over its two rows, averaged) for the
+    Jacobian ``jac`` (2n × 6)."""
+    return ((jac @ np.linalg.inv(jac.T @ jac)) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
 
 
 def _standing_out(err: np.ndarray, p: Params) -> int | None:
