@@ -371,14 +371,21 @@ def measurement_noise(plane: FacePlane, B: np.ndarray, t: np.ndarray, sigma_floo
     socket's origin t: an error δn of the normal moves it by δn·(c − t), some 20 mm of lever, so
     the distance's variance gains the normal's along it and shares its covariance with the tilt.
     """
-    Sn = plane.normal_cov + sigma_floor_rad**2 * (np.eye(3) - np.outer(plane.normal, plane.normal))
-    Rm = np.zeros((3, 3))
-    Rm[:2, :2] = B.T @ Sn @ B
+    # the normal's covariance is plane.normal_cov + floor² (I − n nᵀ); B ⟂ n, so the floor's part is
+    # floor² I on the tangent axes (written out: building the 3×3 costs more than the rest)
+    f2, C = sigma_floor_rad**2, plane.normal_cov
+    Rm = np.empty((3, 3))
+    Rm[:2, :2] = B.T @ (C @ B)
+    Rm[0, 0] += f2
+    Rm[1, 1] += f2
     if from_fit and math.isfinite(plane.offset_sigma_mm) and plane.face_centroid_mm is not None:
         lever = plane.face_centroid_mm - t
-        Rm[:2, 2] = Rm[2, :2] = B.T @ Sn @ lever
-        Rm[2, 2] = plane.offset_sigma_mm**2 + float(lever @ Sn @ lever)
+        Cl = C @ lever
+        Rm[:2, 2] = Rm[2, :2] = B.T @ Cl + f2 * (B.T @ lever)
+        along = float(plane.normal @ lever)
+        Rm[2, 2] = plane.offset_sigma_mm**2 + float(lever @ Cl) + f2 * (float(lever @ lever) - along * along)
     else:
+        Rm[:2, 2] = Rm[2, :2] = 0.0
         Rm[2, 2] = sigma_distance_mm**2
     return Rm
 

@@ -77,7 +77,7 @@ def edge_depth_moved(cov: np.ndarray, R: np.ndarray, sigma_mm: float, rvec: np.n
     a Kalman update moves it by −σ² aᵀ P⁻¹ Δx (its covariance with the pose, −σ² a, over the pose's).
     Edges a millimetre deeper than assumed put the socket a millimetre nearer along its axis a."""
     dx = np.concatenate([np.ravel(rvec_new) - np.ravel(rvec), np.ravel(tvec_new) - np.ravel(tvec)])
-    ok, w = cv2.solve(np.asarray(cov, np.float64), dx.reshape(6, 1), flags=cv2.DECOMP_SVD)
+    ok, w = cv2.solve(np.asarray(cov, np.float64), dx.reshape(6, 1), flags=cv2.DECOMP_CHOLESKY)
     if not ok or not np.isfinite(w).all():
         return 0.0
     return -float(sigma_mm**2 * (R[:, 2] @ w.ravel()[3:]))  # deeper edges: the socket nearer, along −axis

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Collection
 
+import cv2
 import numpy as np
 
 from .. import trace as T
@@ -99,6 +100,9 @@ def _solve(look: Look, rounds: int) -> Solution | None:
         if sigma is not None:
             rvec, tvec, res, jac = weighted_lm_fit(uv, obj, intr, rvec, tvec, sigma)
             worst = _weighed_outlier(res, jac, sigma, cids, p)
+        elif p.weigh_centres:  # weighing, but not this pose: alike, by the same LM (cheaper than OpenCV's here)
+            rvec, tvec, res, _ = weighted_lm_fit(uv, obj, intr, rvec, tvec, np.ones(len(ks)))
+            worst = _standing_out(_scattered(res.reshape(-1, 2), cids), p)
         else:
             rvec, tvec = (gauss_newton if nudged else refine_lm)(uv, obj, intr, rvec, tvec)
             worst = _outlier(uv, obj, intr, rvec, tvec, cids, p)
@@ -129,9 +133,12 @@ def _solve(look: Look, rounds: int) -> Solution | None:
 def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params) -> int | None:
     """Index of a correspondence whose reprojection error stands out (``outlier_factor`` times the
     median and ``outlier_min_px``), each error measured in its circle's own scatter (``CENTRE_SCATTER``)."""
-    d = reprojection(obj, rvec, tvec, intr) - uv
-    err = np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
-    return _standing_out(err, p)
+    return _standing_out(_scattered(reprojection(obj, rvec, tvec, intr) - uv, cids), p)
+
+
+def _scattered(d: np.ndarray, cids: list[int]) -> np.ndarray:
+    """Each reprojection error ((n, 2) px) in its circle's own scatter (``CENTRE_SCATTER``)."""
+    return np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
 
 
 def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: list[int], p: Params) -> int | None:
@@ -151,24 +158,21 @@ def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: 
     daylit one a pixel off was dropped that the unweighted rule kept."""
     scatter = np.maximum(np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids]), sigma / median(sigma))
     d = res.reshape(-1, 2) * sigma[:, None]
-    try:
-        h = _leverage(jac)
-    except np.linalg.LinAlgError:
-        h = np.zeros(len(sigma))
+    h = _leverage(jac)
     if p.outlier_leverage_alike:
-        try:
-            h_alike = _leverage(jac * np.repeat(sigma, 2)[:, None])
-        except np.linalg.LinAlgError:
-            h_alike = np.zeros(len(sigma))
-        give = np.clip(1.0 - h_alike, 0.1, 1.0) / np.clip(1.0 - h, 0.1, 1.0)
+        give = np.clip(1.0 - _leverage(jac * np.repeat(sigma, 2)[:, None]), 0.1, 1.0) / np.clip(1.0 - h, 0.1, 1.0)
         return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter * give, p)
     return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0)), p)
 
 
 def _leverage(jac: np.ndarray) -> np.ndarray:
     """Each centre's share of the fit (the hat matrix's diagonal over its two rows, averaged) for the
-    Jacobian ``jac`` (2n × 6)."""
-    return ((jac @ np.linalg.inv(jac.T @ jac)) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
+    Jacobian ``jac`` (2n × 6); 0 where JᵀJ is singular. (OpenCV's Cholesky inverse of the 6×6: numpy's
+    costs many times more at this size.)"""
+    ok, inv = cv2.invert(jac.T @ jac, flags=cv2.DECOMP_CHOLESKY)
+    if not ok:
+        return np.zeros(len(jac) // 2)
+    return ((jac @ inv) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
 
 
 def _standing_out(err: np.ndarray, p: Params) -> int | None:
