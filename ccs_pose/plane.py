@@ -402,6 +402,9 @@ class PlaneUpdate:
     """The plane's offset minus PnP's, along the plane's normal, before the update."""
     distance_used: bool
     """False when the distances disagreed beyond their noise and only the tilt was fused."""
+    information: np.ndarray | None = None
+    """P⁻¹ (x − x₀) = Hᵀ S⁻¹ r of the last step: the move in PnP's covariance's inverse metric,
+    which a state folded into that covariance (``fuse.edge_depth_moved``) is moved by."""
 
 
 def tangent_basis(n: np.ndarray) -> np.ndarray:
@@ -471,7 +474,8 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     for _ in range(3):  # iterated: relinearised at the estimate (the tilt can move by degrees)
         H = Hx[:use]
         r = (z - hx)[:use] - H @ (x0 - x)
-        K = P @ H.T @ cv2.invert(H @ P @ H.T + Rm)[1]  # 2×2 or 3×3: OpenCV inverts these in closed form
+        Sinv = cv2.invert(H @ P @ H.T + Rm)[1]  # 2×2 or 3×3: OpenCV inverts these in closed form
+        K = P @ H.T @ Sinv
         x_new = x0 + K @ r
         done = float(np.abs(x_new - x).max()) < 1e-9
         x = x_new
@@ -483,4 +487,5 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         R0, R1 = cv2.Rodrigues(x0[:3].reshape(3, 1))[0], cv2.Rodrigues(x[:3].reshape(3, 1))[0]
         x = np.concatenate([cv2.Rodrigues(align_normal(R0, R1[:, 2]))[0].ravel(), x[3:]])
     tilt = math.degrees(math.asin(min(1.0, math.hypot(h0[0], h0[1]))))  # PnP's normal off the plane's
-    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3)
+    info = H.T @ (Sinv @ r)
+    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3, info)

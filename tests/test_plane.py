@@ -215,7 +215,7 @@ def test_edge_depth_doubt_lets_the_plane_move_the_pose_along_the_socket_axis_onl
     plain = update_with_plane(rvec, t_pnp, cov, plane, np.radians(0.1), 0.5, distance_from_fit=True)
     assert np.linalg.norm(plain.tvec - T_TRUE) > np.linalg.norm(up.tvec - T_TRUE)
     # deeper, by the share of the move the edge depth's doubt takes against PnP's own distance noise
-    assert 0.2 < edge_depth_moved(doubt, R_TRUE, 1.0, rvec, t_pnp, up.rvec, up.tvec) <= 1.1
+    assert 0.2 < edge_depth_moved(up, R_TRUE, 1.0) <= 1.1
 
 
 def test_plane_update_can_keep_pnps_roll():

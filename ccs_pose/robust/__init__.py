@@ -152,11 +152,13 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     if sol is None:
         return look
     rvec, tvec, sols = sol
-    with timed(tr, "pnp"):
-        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
+    cov = None  # PnP's own covariance, made only where the plane's fusion does not make its own
     if p.fuse_depth_plane and frame.depth_mm is not None:
         with timed(tr, "fuse"):
-            rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec, cov)
+            rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec)
+    if cov is None:
+        with timed(tr, "pnp"):
+            cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
     if p.rim_depth_from_depth and frame.depth_mm is not None:
         with timed(tr, "rim_depth"):
             tvec = fuse.with_rim_depth(look, rvec, tvec)

@@ -5,24 +5,24 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
 from ..geometry import R_from_rvec, rotation_angle_deg
-from ..plane import fit_face_plane, tilt_sigma, update_with_plane
+from ..plane import PlaneUpdate, fit_face_plane, tilt_sigma, update_with_plane
 from ..pose import pose_covariance
 from ..rim_depth import correct_distance
 from .state import Look, PlaneFusion
 
 
 def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
-                    cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    cov: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """PnP's pose updated with the depth map's face plane (``plane.update_with_plane``).
 
     PnP's covariance is floored at ``pnp_sigma_floor_px`` per centre first, each centre at its own σ
     where PnP weighed them (``Look.pnp_sigma``: a frame of pins and faint rims then leans on the
     plane for its tilt, one of crisp edges on its centres). Returns (rvec, tvec,
-    covariance after the update); PnP's own when the face has too little depth.
+    covariance after the update); PnP's own ``cov`` when the face has too little depth (None if
+    not given: the caller makes it then, and only then).
     """
     tr, frame, p = look.tr, look.frame, look.p
     plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
@@ -34,6 +34,8 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     if p.pnp_sigma_floor_px > 0:  # PnP as much as its centres' shared errors let it be trusted
         cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec,
                               sigma_floor_px=p.pnp_sigma_floor_px, sigma_px=look.pnp_sigma)
+    elif cov is None:
+        cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
     s_dep = math.hypot(plane.sigma_rad, math.radians(p.depth_plane_sigma_floor_deg))
     R = R_from_rvec(rvec)
     doubt = bool(p.depth_plane_distance_from_fit) and p.rim_depth_prior_sigma_mm > 0
@@ -43,7 +45,7 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
                            p.depth_plane_sigma_mm, p.depth_distance_gate_sigma, bool(p.depth_plane_distance_from_fit),
                            bool(p.depth_plane_keeps_roll))
     if doubt and up.distance_used:
-        look.plane_edge_depth_mm = edge_depth_moved(cov, R, p.rim_depth_prior_sigma_mm, rvec, tvec, up.rvec, up.tvec)
+        look.plane_edge_depth_mm = edge_depth_moved(up, R, p.rim_depth_prior_sigma_mm)
         _deepen_rims(look, look.plane_edge_depth_mm, 0.0)
     gap_mm = round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None  # None: no face depth
     look.plane = PlaneFusion(
@@ -66,21 +68,19 @@ def with_edge_depth_doubt(cov: np.ndarray, R: np.ndarray, sigma_mm: float) -> np
     """
     a = R[:, 2]
     out = np.array(cov, np.float64)
-    out[3:, 3:] += sigma_mm**2 * np.outer(a, a)
+    out[3:, 3:] += (sigma_mm**2 * a)[:, None] * a
     return out
 
 
-def edge_depth_moved(cov: np.ndarray, R: np.ndarray, sigma_mm: float, rvec: np.ndarray, tvec: np.ndarray,
-                     rvec_new: np.ndarray, tvec_new: np.ndarray) -> float:
-    """How much deeper (mm) the rims' edges lie for the plane's update to have moved PnP's pose as it
-    did: the edge depth is the state ``with_edge_depth_doubt`` folded into the covariance ``cov``, and
-    a Kalman update moves it by −σ² aᵀ P⁻¹ Δx (its covariance with the pose, −σ² a, over the pose's).
-    Edges a millimetre deeper than assumed put the socket a millimetre nearer along its axis a."""
-    dx = np.concatenate([np.ravel(rvec_new) - np.ravel(rvec), np.ravel(tvec_new) - np.ravel(tvec)])
-    ok, w = cv2.solve(np.asarray(cov, np.float64), dx.reshape(6, 1), flags=cv2.DECOMP_CHOLESKY)
-    if not ok or not np.isfinite(w).all():
+def edge_depth_moved(up: PlaneUpdate, R: np.ndarray, sigma_mm: float) -> float:
+    """How much deeper (mm) the rims' edges lie for the plane's update ``up`` to have moved PnP's pose
+    as it did: the edge depth is the state ``with_edge_depth_doubt`` folded into PnP's covariance P
+    along the socket's axis a, and a Kalman update moves it by −σ² aᵀ P⁻¹ Δx (its covariance with the
+    pose, −σ² a, over the pose's; ``PlaneUpdate.information``). Edges a millimetre deeper than
+    assumed put the socket a millimetre nearer along a."""
+    if up.information is None or not np.isfinite(up.information).all():
         return 0.0
-    return -float(sigma_mm**2 * (R[:, 2] @ w.ravel()[3:]))  # deeper edges: the socket nearer, along −axis
+    return -float(sigma_mm**2 * (R[:, 2] @ up.information[3:]))
 
 
 def _deepen_rims(look: Look, mm: float, already_mm: float) -> np.ndarray:
