@@ -25,7 +25,10 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "rectify": 0, "faint_rims": 0,
                                        "weigh_centres": 0, "plane_disagreement_sigmas": 0.0,
                                        "edge_rms_relative": 0.0, "dark_smoothed_contrast": 0.0,
-                                       "sleeve_pin_check": 0, "narrow_look_until": 7}
+                                       "sleeve_pin_check": 0, "narrow_look_until": 7,
+                                       "depth_plane_distance_from_fit": 0,
+                                       "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
+                                       "weigh_prediction_centres": 1, "outlier_leverage_alike": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -191,6 +194,20 @@ class Params:
     a distance more than three combined σ from PnP's is not fused. 0.5 where the 3-D position
     errors on the tuning sets (tune13; seed 7's chamfers 0 and 2) are smallest: the plane
     averages hundreds of depth samples, PnP's distance rests on the pattern's 50 mm scale."""
+    depth_plane_distance_from_fit: int = 1
+    """Robust: 1 = the face plane's distance is weighed by the frame's own σ, estimated from the
+    fit (its face samples' residuals over the independent cells they fill, and the normal's
+    error over the lever to the socket's origin, correlated with the tilt: ``plane.measurement_noise``);
+    ``depth_plane_sigma_mm`` then only says whether it is fused. 0 = that fixed σ on every frame."""
+    depth_plane_cell_dof: int = 1
+    """Robust: 1 = the face plane's residual variance is taken over the degrees of freedom its
+    independent cells leave, not its samples' (``plane.fit_face_plane``): a dark face with depth
+    on a patch or two fits them nearly exactly and would otherwise claim a tilt it does not know."""
+    depth_plane_keeps_roll: int = 1
+    """Robust: 1 = the face plane's update turns PnP's pose to the fused normal by the least turn,
+    keeping PnP's roll about the socket's axis, which the plane does not see
+    (``plane.update_with_plane``); 0 = the roll moved through PnP's covariance too, by a coupling
+    to the tilt that holds for independent centre errors, not for those the centres share."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -240,6 +257,16 @@ class Params:
     measured (an edge fit's residuals and points, a pin blob's or a faint rim's SNR:
     ``robust/sigma.py``); 0 = every centre alike. In the dark the centres' sources differ by
     tenfold in accuracy."""
+    weigh_prediction_centres: int = 0
+    """Robust, with ``weigh_centres``: 1 = also weigh them in the one-round pose the boxes' first
+    look gives only to predict the circles from; 0 = that pose weighs them alike, as the circles
+    are then looked for again round its prediction: weighed, it fits the shroud's (10) less
+    certain centre less closely, and more of its edges are then missed (all 8 less often)."""
+    outlier_leverage_alike: int = 1
+    """Robust, with ``weigh_centres``: 1 = a weighed centre is judged an outlier on the residual a
+    fit weighing the centres alike would have left it (``solve._weighed_outlier``), as the
+    outlier rule's factor and floor were chosen; 0 = on its weighed fit's residual over √(1 − h),
+    which held a lightly weighted shroud stricter than without weights."""
 
     rim_depth_prior_sigma_mm: float = 1.0
     """Robust: how far (σ, mm) the rims' edge depth may lie from ``rim_depth_mm`` before the
@@ -434,7 +461,9 @@ def _problems(p: Params) -> Iterable[str]:
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
-                 "track_skip_candidates", "boxes_first", "sleeve_pin_check"):
+                 "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
+                 "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
+                 "outlier_leverage_alike"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -105,10 +105,17 @@ class FacePlane:
     """How many of the points were on the flange."""
     samples: np.ndarray | None = None
     """(N, 4) int32 of every depth sample: pixel u, v; level (0 face, 1 flange); 1 if the fit kept it."""
+    offset_sigma_mm: float = math.nan
+    """σ of the face's offset where its samples are centred (``face_centroid_mm``), from the face
+    samples' own residuals and how many independent cells they fill; NaN without face samples."""
+    face_centroid_mm: np.ndarray | None = None
+    """Camera-frame centroid (mm) of the face samples the fit kept: the offset is measured there,
+    so a tilt error of the normal moves the distance at the socket's origin by the lever between."""
 
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
-                   min_points: int = 30, cell_px: int = 1, flange: bool = True) -> FacePlane | None:
+                   min_points: int = 30, cell_px: int = 1, flange: bool = True,
+                   cell_dof: bool = False) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
 
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
@@ -116,17 +123,27 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     ``flange``: also sample the housing flange. It is parallel to the face but its distance
     behind it differs between inlets, so each of the two has its own offset and they share
     only the normal.
+    ``cell_dof``: the residuals' variance is taken over the independent cells' degrees of
+    freedom, not the points': a plane through a few cells' worth of correlated samples (a dark
+    face keeps the depth of a patch or two) passes near all of them, and its residuals alone
+    would claim it exact.
     """
     found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
     if found is None:
         return None
-    fit, px, n_face, inflate = found
+    fit, px, n_face, inflate, X = found
     n, V, sigma, keep = fit.normal, fit.axes, fit.sigma, fit.keep
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
     # the matcher's window, so only one point per window-sized cell counts as independent.
     # The normal tilts towards in-plane axis k with variance σ² / eigenvalue_k.
     n_kept = int(np.count_nonzero(keep))
+    if cell_dof:
+        # the fit's unknowns: the normal's two angles and an offset per level that has points
+        cells, unknowns = n_kept / inflate, 2 + sum(math.isfinite(o) for o in fit.offsets)
+        if cells <= unknowns + 1:
+            return None  # as many cells as unknowns: the residuals say nothing of the noise
+        sigma *= math.sqrt(cells / (cells - unknowns))
     lam = np.maximum(fit.eigenvalues[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
@@ -135,7 +152,30 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     samples[:, :2] = px.T
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
     samples[:, 3] = keep
-    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples)
+    off_sigma, centroid = _offset_sigma(X[:, :n_face], px[:, :n_face], keep[:n_face], n, fit.offsets[0],
+                                        cell_px, depth_mm.shape[1], 3 if cell_dof else 0)
+    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
+                     off_sigma, centroid)
+
+
+def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray, offset: float, cell_px: int,
+                  width: int, unknowns: int = 0) -> tuple[float, np.ndarray | None]:
+    """(σ mm of the face's offset at its kept samples' centroid, that centroid) from the face
+    samples X (3, M), their pixels and which the fit kept: their residual σ over the root of the
+    independent cells they fill (correlated depth counts once per cell, as for the normal).
+    ``unknowns`` > 0: the residuals' variance over the cells' degrees of freedom (``cell_dof``);
+    NaN when they leave none."""
+    m = int(np.count_nonzero(keep))
+    if m < 3 or not math.isfinite(offset):
+        return math.nan, None
+    Xk = X[:, keep]
+    res = n @ Xk - offset
+    cells = _independent(px[:, keep], cell_px, width)
+    if not unknowns:
+        return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), Xk.mean(axis=1)
+    if cells <= unknowns + 1:
+        return math.nan, None
+    return math.sqrt(float(res @ res) / m / (cells - unknowns)), Xk.mean(axis=1)
 
 
 def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
@@ -148,9 +188,10 @@ def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
 
 
 def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray, min_points: int,
-         cell_px: int, flange: bool) -> tuple[_PlaneFit, np.ndarray, int, float] | None:
+         cell_px: int, flange: bool) -> tuple[_PlaneFit, np.ndarray, int, float, np.ndarray] | None:
     """The trimmed plane (the face's alone when the flange does not agree with it), with its
-    samples' pixels, how many of them are on the face, and the correlation's inflation."""
+    samples' pixels, how many of them are on the face, the correlation's inflation and the
+    samples' camera-frame points."""
     px, X, n_face = _face_samples(depth_mm, intr, rvec, tvec, flange)
     N = X.shape[1]
     if N < min_points:
@@ -166,7 +207,7 @@ def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndar
         keep[:n_face] = alone.keep
         fit = alone._replace(keep=keep)
         inflate = np.count_nonzero(keep) / _independent(px[:, keep], cell_px, width)
-    return fit, px, n_face, inflate
+    return fit, px, n_face, inflate, X
 
 
 FLANGE_MIN_KEPT = 0.7
@@ -322,6 +363,33 @@ def tilt_sigma(R: np.ndarray, rot_cov: np.ndarray) -> float:
     return math.sqrt(max((float(np.trace(rot_cov)) - float(n @ rot_cov @ n)) / 2.0, 0.0))
 
 
+def measurement_noise(plane: FacePlane, B: np.ndarray, t: np.ndarray, sigma_floor_rad: float,
+                      sigma_distance_mm: float, from_fit: bool) -> np.ndarray:
+    """3×3 covariance of the plane's measurement (tilt along the tangent axes B, distance).
+
+    The offset is measured where the face's samples are centred (c), the distance wanted at the
+    socket's origin t: an error δn of the normal moves it by δn·(c − t), some 20 mm of lever, so
+    the distance's variance gains the normal's along it and shares its covariance with the tilt.
+    """
+    # the normal's covariance is plane.normal_cov + floor² (I − n nᵀ); B ⟂ n, so the floor's part is
+    # floor² I on the tangent axes (written out: building the 3×3 costs more than the rest)
+    f2, C = sigma_floor_rad**2, plane.normal_cov
+    Rm = np.empty((3, 3))
+    Rm[:2, :2] = B.T @ (C @ B)
+    Rm[0, 0] += f2
+    Rm[1, 1] += f2
+    if from_fit and math.isfinite(plane.offset_sigma_mm) and plane.face_centroid_mm is not None:
+        lever = plane.face_centroid_mm - t
+        Cl = C @ lever
+        Rm[:2, 2] = Rm[2, :2] = B.T @ Cl + f2 * (B.T @ lever)
+        along = float(plane.normal @ lever)
+        Rm[2, 2] = plane.offset_sigma_mm**2 + float(lever @ Cl) + f2 * (float(lever @ lever) - along * along)
+    else:
+        Rm[:2, 2] = Rm[2, :2] = 0.0
+        Rm[2, 2] = sigma_distance_mm**2
+    return Rm
+
+
 @dataclass(frozen=True)
 class PlaneUpdate:
     rvec: np.ndarray
@@ -334,6 +402,9 @@ class PlaneUpdate:
     """The plane's offset minus PnP's, along the plane's normal, before the update."""
     distance_used: bool
     """False when the distances disagreed beyond their noise and only the tilt was fused."""
+    information: np.ndarray | None = None
+    """P⁻¹ (x − x₀) = Hᵀ S⁻¹ r of the last step: the move in PnP's covariance's inverse metric,
+    which a state folded into that covariance (``fuse.edge_depth_moved``) is moved by."""
 
 
 def tangent_basis(n: np.ndarray) -> np.ndarray:
@@ -347,7 +418,8 @@ def tangent_basis(n: np.ndarray) -> np.ndarray:
 
 
 def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane: FacePlane, sigma_floor_rad: float,
-                      sigma_distance_mm: float, gate_sigma: float = 3.0) -> PlaneUpdate:
+                      sigma_distance_mm: float, gate_sigma: float = 3.0,
+                      distance_from_fit: bool = False, keep_roll: bool = False) -> PlaneUpdate:
     """PnP's pose corrected by the face plane as a measurement (an iterated Kalman update).
 
     The plane measures two things of the pose: the direction of its z axis (2 degrees of
@@ -360,6 +432,16 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     only the tilt is used. ``sigma_distance_mm`` 0: the tilt only. ``sigma_floor_rad`` is
     added (in quadrature) to the plane's own σ of the normal, for what the fit cannot see
     (a face that is not quite flat, depth that is biased near edges).
+
+    ``distance_from_fit``: the distance's σ is the frame's own (``measurement_noise``: the face
+    samples' residuals, and the normal's error times the lever from where they are centred to
+    the socket's origin, correlated with the tilt's), ``sigma_distance_mm`` only when the fit
+    has none. Depth noise grows with the square of the distance, so one σ fits no frame.
+
+    ``keep_roll``: the turn about the socket's axis stays PnP's. The plane does not see it; the
+    update would move it only through PnP's covariance, whose coupling of roll to tilt holds for
+    independent centre errors, not for what moves them all alike (the rims' edge depth, light
+    from one side), and in the dark that moved the roll more wrong than right.
     """
     B = tangent_basis(plane.normal)
     Bt = B.T
@@ -381,9 +463,9 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         P = np.diag([1.0] * 3 + [1e4] * 3)
     h0, H0 = h_and_jacobian(x0)
     r0 = z - h0
-    Rm = np.zeros((3, 3))
-    Rm[:2, :2] = np.eye(2) * sigma_floor_rad**2 + B.T @ plane.normal_cov @ B
-    Rm[2, 2] = sigma_distance_mm**2
+    Rm = measurement_noise(plane, B, x0[3:], sigma_floor_rad, sigma_distance_mm, distance_from_fit)
+    if distance_from_fit and not math.isfinite(plane.offset_sigma_mm):
+        sigma_distance_mm = 0.0  # no face samples: the flange's offset is no distance
     use = 2  # the measurement's first rows used: the tilt, and the distance if it passes the gate
     if sigma_distance_mm > 0 and abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2]):
         use = 3
@@ -392,7 +474,8 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     for _ in range(3):  # iterated: relinearised at the estimate (the tilt can move by degrees)
         H = Hx[:use]
         r = (z - hx)[:use] - H @ (x0 - x)
-        K = P @ H.T @ cv2.invert(H @ P @ H.T + Rm)[1]  # 2×2 or 3×3: OpenCV inverts these in closed form
+        Sinv = cv2.invert(H @ P @ H.T + Rm)[1]  # 2×2 or 3×3: OpenCV inverts these in closed form
+        K = P @ H.T @ Sinv
         x_new = x0 + K @ r
         done = float(np.abs(x_new - x).max()) < 1e-9
         x = x_new
@@ -400,5 +483,9 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
             break
         hx, Hx = h_and_jacobian(x)
     P_new = (np.eye(6) - K @ H) @ P
+    if keep_roll:  # the fused normal, reached from PnP's rotation by the least turn: PnP's roll
+        R0, R1 = cv2.Rodrigues(x0[:3].reshape(3, 1))[0], cv2.Rodrigues(x[:3].reshape(3, 1))[0]
+        x = np.concatenate([cv2.Rodrigues(align_normal(R0, R1[:, 2]))[0].ravel(), x[3:]])
     tilt = math.degrees(math.asin(min(1.0, math.hypot(h0[0], h0[1]))))  # PnP's normal off the plane's
-    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3)
+    info = H.T @ (Sinv @ r)
+    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3, info)
