@@ -27,6 +27,7 @@ from ccs_pose.trace import Trace
 from ..rerun_internals import arrow_type
 from ..runtime import runtime
 from . import paths
+from .components import clear, fixed, part, parts
 from .pointcloud import CloudSettings, socket_cloud
 
 SIZE_COLORS: dict[str, tuple[int, int, int]] = {
@@ -224,12 +225,10 @@ def row_time(seq: int, t_ns: int) -> list[Any]:
 
 def log_depth_view(rec: Any, frame: Frame) -> None:
     """The depth at a glance (``depth_preview``), cleared for a frame without depth."""
-    import rerun as rr
-
     if frame.depth_mm is not None:
         rec.log(paths.DEPTH_VIEW, depth_image_u16(depth_preview(frame.depth_mm), 1000.0))
     else:
-        rec.log(paths.DEPTH_VIEW, rr.Clear(recursive=False))
+        rec.log(paths.DEPTH_VIEW, clear(False))
 
 
 def _blob_column(b: bytes) -> list[np.ndarray]:
@@ -241,8 +240,6 @@ def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect
     """The regions of image and depth a recording keeps exactly: what either method (the flange's
     reach included) can read with the trace's parameters, what the run did read
     (``trace.reads``), and ``REPLAY_MARGIN`` around both."""
-    import dataclasses
-
     from ccs_pose.reach import grow, read_region, union
 
     w, h = frame.size
@@ -250,13 +247,30 @@ def stored_regions(frame: Frame, trace: Trace | None) -> tuple[Rect | None, Rect
     p = trace.params if trace is not None else Params()
     image = depth = None
     for method in ("robust", "thesis"):
-        reach = read_region(frame.rects, w, h, dataclasses.replace(p, method=method, depth_plane_flange=1), has_depth)
+        reach = read_region(frame.rects, w, h, _widest(p, method), has_depth)
         image, depth = union(image, reach.image), union(depth, reach.depth)
     reads = trace.reads if trace is not None else None
     if reads is not None:
         image, depth = union(image, reads.image), union(depth, reads.depth)
     fraction, pixels = REPLAY_MARGIN
     return image, (grow(depth, fraction, pixels, w, h) if has_depth else None)
+
+
+def _widest(p: Params, method: str) -> Params:
+    """``p`` for ``method`` with the flange's reach: built (and validated) once per session's
+    parameters (a session's are the same object every frame), not every frame."""
+    import dataclasses
+
+    key = (id(p), method)
+    hit = _WIDEST.get(key)
+    if hit is None or hit[0] is not p:
+        if len(_WIDEST) >= 8:
+            _WIDEST.clear()
+        hit = _WIDEST[key] = (p, dataclasses.replace(p, method=method, depth_plane_flange=1))
+    return hit[1]
+
+
+_WIDEST: dict[tuple[int, str], tuple[Params, Params]] = {}
 
 
 def _cut(a: np.ndarray, r: Rect) -> np.ndarray:
@@ -459,11 +473,12 @@ def _arrow_bytes(b: bytes) -> Any:
 
 
 def depth_image_u16(depth: np.ndarray, meter: float) -> Any:
-    """``rr.DepthImage(depth, meter=meter)`` for (H, W) uint16, without its copy and conversions."""
+    """What ``rr.DepthImage(depth, meter=meter)`` logs for (H, W) uint16, without its copy and conversions."""
     import rerun as rr
 
-    return rr.DepthImage.from_fields(buffer=_image_buffer(depth, np.uint16),
-                                     format=_image_format(depth.shape[1], depth.shape[0], None, "U16"), meter=meter)
+    return [part(rr.DepthImage, "buffer", _image_buffer(depth, np.uint16)),
+            part(rr.DepthImage, "format", _image_format(depth.shape[1], depth.shape[0], None, "U16")),
+            *fixed(rr.DepthImage, meter=float(meter))]
 
 
 def _image_buffer(img: np.ndarray, dtype: type) -> Any:
@@ -550,10 +565,12 @@ def log_rects(rec: Any, rects: Rectangles) -> None:
     import rerun as rr
 
     boxes = [(name, r) for name, r in (("upper", rects.upper), ("lower", rects.lower)) if r is not None]
-    rec.log(paths.RECTS, rr.Boxes2D(
-        mins=[(r.x1, r.y1) for _, r in boxes], sizes=[(r.width, r.height) for _, r in boxes],
-        labels=[n for n, _ in boxes], colors=[RECT_COLORS[n] for n, _ in boxes],
-        show_labels=False))  # drawn under each box they would cover the socket's lower half; on hover
+    mins = np.array([(r.x1, r.y1) for _, r in boxes], np.float64).reshape(-1, 2)
+    half = np.array([(r.width, r.height) for _, r in boxes], np.float64).reshape(-1, 2) / 2
+    names = tuple(n for n, _ in boxes)
+    rec.log(paths.RECTS, [*parts(rr.Boxes2D, centers=mins + half, half_sizes=half),
+                          *fixed(rr.Boxes2D, labels=names, colors=tuple(RECT_COLORS[n] for n in names),
+                                 show_labels=False)])  # drawn under each box they would cover the socket's lower half
 
 
 def log_stages(rec: Any, trace: Trace) -> None:
@@ -561,22 +578,18 @@ def log_stages(rec: Any, trace: Trace) -> None:
     thousand pixels, so a PNG's fixed cost per image is most of what encoding it would cost,
     and the file's LZ4 takes the thresholded and edge images (nearly all one value) to little;
     cleared when the frame never got a crop."""
-    import rerun as rr
 
     for name, path in paths.STAGES.items():
         img = trace.images.get(name)
-        if img is None:
-            rec.log(path, rr.Clear(recursive=False))
-        else:
-            rec.log(path, gray_image(img))
+        rec.log(path, clear(False) if img is None else gray_image(img))
 
 
 def gray_image(img: np.ndarray) -> Any:
-    """``rr.Image(img, color_model="L")`` for (H, W) uint8, without its copy and conversions."""
+    """What ``rr.Image(img, color_model="L")`` logs for (H, W) uint8, without its copy and conversions."""
     import rerun as rr
 
-    return rr.Image.from_fields(buffer=_image_buffer(img, np.uint8),
-                                format=_image_format(img.shape[1], img.shape[0], "L", "U8"))
+    return parts(rr.Image, buffer=_image_buffer(img, np.uint8),
+                 format=_image_format(img.shape[1], img.shape[0], "L", "U8"))
 
 
 def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:
@@ -621,25 +634,35 @@ def log_fits(rec: Any, trace: Trace) -> None:
     import rerun as rr
 
     o = _origin(trace)
-    rec.log(paths.CONTOURS, rr.LineStrips2D(strips2d(trace.contours, o), colors=CONTOUR, radii=0.3))
+    rec.log(paths.CONTOURS, [part(rr.LineStrips2D, "strips", strips2d(trace.contours, o)),
+                             *fixed(rr.LineStrips2D, colors=CONTOUR, radii=0.3)])
     circle_of = {i: cid for cid, i in trace.circles.items()}
     drawable = [(i, f) for i, f in enumerate(trace.fits) if _drawable(f, trace.crop)]
     acc = [(i, f) for i, f in drawable if f.accepted]
     rej = [(i, f) for i, f in drawable if not f.accepted]
-    for path, fits, labels, colors in (
-        (paths.ACCEPTED, acc, [str(circle_of.get(i, "")) for i, _ in acc],
-         [SIZE_COLORS[CIRCLES[circle_of[i]].size] if i in circle_of else UNCLASSIFIED for i, _ in acc]),
-        (paths.REJECTED, rej, [f.reason or "" for _, f in rej], REJECTED),
-    ):
-        accepted = path == paths.ACCEPTED
-        rec.log(path, rr.LineStrips2D(strips2d(_strips(fits), o), labels=labels, colors=colors,
-                                      radii=1.0 if accepted else 0.5, show_labels=accepted))
+    rec.log(paths.ACCEPTED, [
+        *parts(rr.LineStrips2D, strips=strips2d(_strips(acc), o), labels=[str(circle_of.get(i, "")) for i, _ in acc],
+               colors=_colors([SIZE_COLORS[CIRCLES[circle_of[i]].size] if i in circle_of else UNCLASSIFIED
+                               for i, _ in acc])),
+        *fixed(rr.LineStrips2D, radii=1.0, show_labels=True)])
+    rec.log(paths.REJECTED, [
+        *parts(rr.LineStrips2D, strips=strips2d(_strips(rej), o), labels=[f.reason or "" for _, f in rej]),
+        *fixed(rr.LineStrips2D, colors=REJECTED, radii=0.5, show_labels=False)])
     classified = [(cid, trace.fits[i]) for cid, i in sorted(trace.circles.items())]
     # on the whole image the socket is a few dozen pixels wide: ten labels there hide it (they
     # show on hover; the crop view labels every circle)
-    rec.log(paths.IMAGE_ELLIPSES, rr.LineStrips2D(
-        strips2d(_strips(classified)), labels=[str(c) for c, _ in classified],
-        colors=[SIZE_COLORS[CIRCLES[c].size] for c, _ in classified], radii=1.5, show_labels=False))
+    rec.log(paths.IMAGE_ELLIPSES, [
+        *parts(rr.LineStrips2D, strips=strips2d(_strips(classified)), labels=[str(c) for c, _ in classified],
+               colors=_colors([SIZE_COLORS[CIRCLES[c].size] for c, _ in classified])),
+        *fixed(rr.LineStrips2D, radii=1.5, show_labels=False)])
+
+
+def _colors(colors: list[tuple[int, ...]]) -> np.ndarray:
+    """Colours (RGB or RGBA tuples) as the packed 0xRRGGBBAA uint32 Rerun stores, built in one go."""
+    rgba = np.full((len(colors), 4), 255, np.uint32)
+    for k, c in enumerate(colors):
+        rgba[k, :len(c)] = c
+    return (rgba[:, 0] << 24) | (rgba[:, 1] << 16) | (rgba[:, 2] << 8) | rgba[:, 3]
 
 
 def _drawable(fit: Any, crop: Rect | None) -> bool:
@@ -665,9 +688,10 @@ def log_subrects(rec: Any, trace: Trace) -> None:
 
     o = _origin(trace)
     items = sorted(trace.subrects.items())
-    rec.log(paths.SUBRECTS, rr.Boxes2D(
-        mins=[(r.x1 - o[0], r.y1 - o[1]) for _, r in items], sizes=[(r.width, r.height) for _, r in items],
-        labels=[n for n, _ in items], colors=(255, 255, 255, 120), radii=0.5, show_labels=False))
+    mins = np.array([(r.x1 - o[0], r.y1 - o[1]) for _, r in items], np.float64).reshape(-1, 2)
+    half = np.array([(r.width, r.height) for _, r in items], np.float64).reshape(-1, 2) / 2
+    rec.log(paths.SUBRECTS, [*parts(rr.Boxes2D, centers=mins + half, half_sizes=half, labels=[n for n, _ in items]),
+                             *fixed(rr.Boxes2D, colors=(255, 255, 255, 120), radii=0.5, show_labels=False)])
 
 
 def log_centres(rec: Any, trace: Trace) -> None:
@@ -677,12 +701,15 @@ def log_centres(rec: Any, trace: Trace) -> None:
     o = _origin(trace)
     pts = np.asarray(trace.image_points, np.float64).reshape(-1, 2)
     labels = [f"c{k}" for k in trace.centre_ids]
-    rec.log(paths.CENTRES, rr.Points2D(pts - o, labels=labels, colors=CENTRE, radii=1.5, show_labels=False))
+    rec.log(paths.CENTRES, [*parts(rr.Points2D, positions=pts - o, labels=labels),
+                            *fixed(rr.Points2D, colors=CENTRE, radii=1.5, show_labels=False)])
     rep = np.asarray(trace.reprojected, np.float64).reshape(-1, 2)
     if not trace.ok:
         rep = np.zeros((0, 2))
-    rec.log(paths.REPROJECTED, rr.Points2D(rep - o, colors=REPROJECTED, radii=1.5))
-    rec.log(paths.IMAGE_REPROJECTED, rr.Points2D(rep, colors=REPROJECTED, radii=2.5))
+    rec.log(paths.REPROJECTED, [part(rr.Points2D, "positions", rep - o),
+                                *fixed(rr.Points2D, colors=REPROJECTED, radii=1.5)])
+    rec.log(paths.IMAGE_REPROJECTED, [part(rr.Points2D, "positions", rep),
+                                      *fixed(rr.Points2D, colors=REPROJECTED, radii=2.5)])
 
 
 def log_depth_samples(rec: Any, trace: Trace) -> None:
@@ -692,20 +719,29 @@ def log_depth_samples(rec: Any, trace: Trace) -> None:
 
     s = trace.depth_samples
     if s is None or len(s) == 0:
-        rec.log(paths.IMAGE_DEPTH_SAMPLES, rr.Points2D(np.zeros((0, 2))))
+        rec.log(paths.IMAGE_DEPTH_SAMPLES, [part(rr.Points2D, "positions", np.zeros((0, 2), np.float32))])
         return
     kind = np.where(s[:, 3] == 1, s[:, 2], 2)
-    rec.log(paths.IMAGE_DEPTH_SAMPLES, rr.Points2D(s[:, :2].astype(np.float32), colors=DEPTH_SAMPLE_COLORS[kind],
-                                                   radii=1.0))
+    rec.log(paths.IMAGE_DEPTH_SAMPLES, [*parts(rr.Points2D, positions=s[:, :2].astype(np.float32),
+                                               colors=DEPTH_SAMPLE_COLORS[kind]), *fixed(rr.Points2D, radii=1.0)])
 
 
 # ----------------------------------------------------------------------------- 3-D views
 def log_camera(rec: Any, frame: Frame) -> None:
-    import rerun as rr
 
     w, h = frame.size
-    rec.log(paths.CAMERA, rr.Pinhole(image_from_camera=frame.intrinsics.K, resolution=[w, h],
-                                     image_plane_distance=0.05))
+    K = np.asarray(frame.intrinsics.K, np.float64)
+    rec.log(paths.CAMERA, _pinhole(tuple(K.T.ravel().tolist()), w, h))
+
+
+@functools.lru_cache(maxsize=8)
+def _pinhole(k_columns: tuple[float, ...], w: int, h: int) -> tuple[Any, ...]:
+    """What ``rr.Pinhole(image_from_camera=K, resolution=[w, h], image_plane_distance=0.05)`` logs
+    (``k_columns``: K column by column, Rerun's order); a session's camera keeps its intrinsics."""
+    import rerun as rr
+
+    K = np.array(k_columns, np.float64).reshape(3, 3).T
+    return tuple(rr.Pinhole(image_from_camera=K, resolution=[w, h], image_plane_distance=0.05).as_component_batches())
 
 
 def log_points(rec: Any, frame: Frame, trace: Trace, settings: CloudSettings) -> None:
@@ -713,10 +749,11 @@ def log_points(rec: Any, frame: Frame, trace: Trace, settings: CloudSettings) ->
 
     crop = trace.crop or _union(frame.rects)
     if frame.depth_mm is None or crop is None:
-        rec.log(paths.POINTS, rr.Clear(recursive=False))
+        rec.log(paths.POINTS, clear(False))
         return
     pts, cols = socket_cloud(frame.depth_mm, frame.image, frame.intrinsics, crop, trace.z_mean_mm, settings)
-    rec.log(paths.POINTS, rr.Points3D(pts, colors=cols, radii=0.6 * settings.voxel_m))
+    rec.log(paths.POINTS, [*parts(rr.Points3D, positions=pts, colors=cols),
+                           *fixed(rr.Points3D, radii=0.6 * settings.voxel_m)])
 
 
 def _union(rects: Rectangles) -> Rect | None:
@@ -727,9 +764,14 @@ def _union(rects: Rectangles) -> Rect | None:
 
 
 @functools.lru_cache(maxsize=3)
-def _model(kind: str = "estimate") -> Any:
-    """The ten rims in the socket frame, metres, closed: built once, logged under each pose.
-    kind: "estimate" (coloured by size), "truth" (grey) or "other" (the second method's, white)."""
+def _model(kind: str = "estimate") -> tuple[Any, ...]:
+    """The ten rims in the socket frame, metres, closed: built once (its component batches),
+    logged under each pose. kind: "estimate" (coloured by size), "truth" (grey) or "other" (the
+    second method's, white)."""
+    return tuple(_model_archetype(kind).as_component_batches())
+
+
+def _model_archetype(kind: str) -> Any:
     import rerun as rr
 
     strips = []
@@ -750,43 +792,54 @@ def pose_transform(t_mm: Any, R: Any) -> Any:
     return rr.Transform3D(translation=np.asarray(t_mm, np.float64) * MM, mat3x3=np.asarray(R, np.float64))
 
 
+def pose_parts(t_mm: Any, R: Any) -> list[Any]:
+    """What ``pose_transform`` logs, built directly (``components``)."""
+    import rerun as rr
+
+    return parts(rr.Transform3D, translation=np.asarray(t_mm, np.float64) * MM, mat3x3=np.asarray(R, np.float64))
+
+
 def log_socket(rec: Any, trace: Trace) -> None:
     """PnP pose as Transform3D (socket → camera), the model's rims and the socket's axes."""
     import rerun as rr
 
     if not trace.ok or trace.pose is None:
-        rec.log(paths.SOCKET, rr.Clear(recursive=True))
+        rec.log(paths.SOCKET, clear(True))
         return
-    rec.log(paths.SOCKET, pose_transform(trace.pose.t_mm, trace.pose.R), rr.TransformAxes3D(axis_length=0.03))
+    rec.log(paths.SOCKET, [*pose_parts(trace.pose.t_mm, trace.pose.R), *fixed(rr.TransformAxes3D, axis_length=0.03)])
     rec.log(paths.SOCKET_MODEL, _model("estimate"))
 
 
 def log_truth(rec: Any, frame: Frame) -> None:
     """The simulator's ground-truth pose, dimmed, to compare with the estimate."""
-    import rerun as rr
-
     if frame.truth is None:
-        rec.log(paths.TRUTH, rr.Clear(recursive=True))
+        rec.log(paths.TRUTH, clear(True))
         return
-    rec.log(paths.TRUTH, pose_transform(frame.truth.t_mm, frame.truth.R))
+    rec.log(paths.TRUTH, pose_parts(frame.truth.t_mm, frame.truth.R))
     rec.log(paths.TRUTH_MODEL, _model("truth"))
 
 
 # ----------------------------------------------------------------------------- series and text
 def log_series(rec: Any, trace: Trace) -> None:
     """Pose (robot frame), centres found, reprojection error, per-stage milliseconds."""
-    import rerun as rr
 
-    rec.log(paths.CENTRES_FOUND, rr.Scalars(float(trace.n_points)))
+    rec.log(paths.CENTRES_FOUND, scalar(trace.n_points))
     if trace.ok and trace.pose is not None:
         robot = trace.pose.robot
         for k, path in {**paths.POSITION, **paths.ROTATION}.items():
-            rec.log(path, rr.Scalars(float(robot[k])))
-        rec.log(paths.REPROJECTION, rr.Scalars(float(trace.pose.reprojection_px)))
+            rec.log(path, scalar(robot[k]))
+        rec.log(paths.REPROJECTION, scalar(trace.pose.reprojection_px))
     for stage, ms in trace.timings_ms.items():
-        rec.log(paths.stage_ms(stage), rr.Scalars(float(ms)))
+        rec.log(paths.stage_ms(stage), scalar(ms))
     if trace.timings_ms:
-        rec.log(paths.stage_ms("total"), rr.Scalars(float(sum(trace.timings_ms.values()))))
+        rec.log(paths.stage_ms("total"), scalar(sum(trace.timings_ms.values())))
+
+
+def scalar(v: Any) -> list[Any]:
+    """What ``rr.Scalars(float(v))`` logs."""
+    import rerun as rr
+
+    return [part(rr.Scalars, "scalars", float(v))]
 
 
 def status_line(trace: Trace) -> str:
@@ -802,7 +855,7 @@ def log_status(rec: Any, trace: Trace) -> None:
     import rerun as rr
 
     level = {"ok": rr.TextLogLevel.INFO, "error": rr.TextLogLevel.ERROR}.get(trace.status, rr.TextLogLevel.WARN)
-    rec.log(paths.STATUS_LOG, rr.TextLog(status_line(trace), level=level))
+    rec.log(paths.STATUS_LOG, parts(rr.TextLog, text=status_line(trace), level=level))
 
 
 def log_source_error(rec: Any, name: str, reason: str) -> None:
@@ -815,10 +868,16 @@ def log_source_error(rec: Any, name: str, reason: str) -> None:
 def log_result(rec: Any, trace: Trace) -> None:
     """The per-frame result contract as JSON (what ``ccs-viz compare`` reads back), and the
     method's notes on how it got there."""
+
+    rec.log(paths.RESULT, text_document(readable_json(trace.to_result())))
+    rec.log(paths.NOTES, text_document(readable_json(trace.notes)))
+
+
+def text_document(text: str) -> list[Any]:
+    """What ``rr.TextDocument(text, media_type=rr.MediaType.TEXT)`` logs."""
     import rerun as rr
 
-    rec.log(paths.RESULT, rr.TextDocument(readable_json(trace.to_result()), media_type=rr.MediaType.TEXT))
-    rec.log(paths.NOTES, rr.TextDocument(readable_json(trace.notes), media_type=rr.MediaType.TEXT))
+    return [part(rr.TextDocument, "text", text), *fixed(rr.TextDocument, media_type=rr.MediaType.TEXT)]
 
 
 def readable_json(d: dict[str, Any]) -> str:
@@ -828,8 +887,7 @@ def readable_json(d: dict[str, Any]) -> str:
     ``json.dumps(indent=...)`` puts every number on a line of its own and runs in pure
     Python; here each line is one call of the C encoder. Any JSON reader gets the same values back.
     """
-    def dumps(v: Any) -> str:
-        return json.dumps(v, default=_json_default)
+    dumps = _ENCODER.encode
 
     def entry(k: Any, v: Any, pad: str) -> str:
         return f"{pad}{dumps(str(k))}: {dumps(v)}"
@@ -854,19 +912,24 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+_ENCODER = json.JSONEncoder(default=_json_default)
+"""``json.dumps(v, default=_json_default)`` without a new encoder per call (``readable_json``
+calls it for every line)."""
+
+
 # ----------------------------------------------------------------------------- tracking and a second method
 def log_track(rec: Any, state: Any) -> None:
     """The tracker's smoothed pose and its 1-σ uncertainty (``ccs_pose.track.TrackState``)."""
     import rerun as rr
 
     if state is None or state.R is None:
-        rec.log(paths.TRACK, rr.Clear(recursive=True))
+        rec.log(paths.TRACK, clear(True))
         return
-    rec.log(paths.TRACK, pose_transform(state.t_mm, state.R), rr.TransformAxes3D(axis_length=0.02))
+    rec.log(paths.TRACK, [*pose_parts(state.t_mm, state.R), *fixed(rr.TransformAxes3D, axis_length=0.02)])
     for k, path in paths.TRACKED.items():
-        rec.log(path, rr.Scalars(float(state.robot[k])))
+        rec.log(path, scalar(state.robot[k]))
     for k, v in robot_position(state.sigma_t_mm).items():
-        rec.log(paths.TRACK_SIGMA[k], rr.Scalars(float(v)))
+        rec.log(paths.TRACK_SIGMA[k], scalar(v))
 
 
 def log_other(rec: Any, trace: Trace) -> None:
@@ -878,19 +941,21 @@ def log_other(rec: Any, trace: Trace) -> None:
         f = np.array([x.center for x, _ in fits], float)
         ax = np.array([x.axes for x, _ in fits], float)
         ang = np.array([x.angle_deg for x, _ in fits], float)
-        rec.log(paths.IMAGE_OTHER, rr.LineStrips2D(list(ellipse_polylines(f, ax, ang)), colors=OTHER,
-                                                   radii=0.5, labels=[f"{trace.params.method} {c}" for _, c in fits],
-                                                   show_labels=False))
+        rec.log(paths.IMAGE_OTHER, [
+            *parts(rr.LineStrips2D, strips=strips2d(ellipse_polylines(f, ax, ang)),
+                   labels=[f"{trace.params.method} {c}" for _, c in fits]),
+            *fixed(rr.LineStrips2D, colors=OTHER, radii=0.5, show_labels=False)])
     else:
-        rec.log(paths.IMAGE_OTHER, rr.Clear(recursive=True))
-    rec.log(paths.OTHER_SERIES["centres"], rr.Scalars(float(trace.n_points)))
+        rec.log(paths.IMAGE_OTHER, clear(True))
+    rec.log(paths.OTHER_SERIES["centres"], scalar(trace.n_points))
     if trace.ok and trace.pose is not None:
         p = trace.pose
-        rec.log(paths.OTHER, pose_transform(p.t_mm, p.R), rr.TransformAxes3D(axis_length=0.015))
+        rec.log(paths.OTHER, [*pose_parts(p.t_mm, p.R), *fixed(rr.TransformAxes3D, axis_length=0.015)])
         rec.log(paths.OTHER_MODEL, _model("other"))
         for k in ("x", "y", "z", "roll", "pitch", "yaw"):
-            rec.log(paths.OTHER_SERIES[k], rr.Scalars(float(p.robot[k])))
+            rec.log(paths.OTHER_SERIES[k], scalar(p.robot[k]))
     else:
-        rec.log(paths.OTHER, rr.Clear(recursive=True))
-    rec.log(paths.STATUS_LOG, rr.TextLog(f"[{trace.params.method}] {status_line(trace)}", level=rr.TextLogLevel.DEBUG))
-    rec.log(paths.RESULT_OTHER, rr.TextDocument(readable_json(trace.to_result()), media_type=rr.MediaType.TEXT))
+        rec.log(paths.OTHER, clear(True))
+    rec.log(paths.STATUS_LOG, parts(rr.TextLog, text=f"[{trace.params.method}] {status_line(trace)}",
+                                    level=rr.TextLogLevel.DEBUG))
+    rec.log(paths.RESULT_OTHER, text_document(readable_json(trace.to_result())))
