@@ -7,7 +7,7 @@ again, renumbered, optionally paced like a camera.
 
 from __future__ import annotations
 
-import dataclasses
+import copy
 import time
 from collections.abc import Iterator
 
@@ -44,8 +44,17 @@ class PreloadedSource:
                 wait = t0 + i / self.rate - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
-            f = self.pool[i % len(self.pool)]
-            yield dataclasses.replace(f, name=f"{i:06d}", index=i, timestamp_s=None)
+            yield renamed(self.pool[i % len(self.pool)], i)
 
     def close(self) -> None:
         pass
+
+
+def renamed(frame: Frame, i: int) -> Frame:
+    """``frame`` as the ``i``-th new frame: a copy with its name, index and no timestamp, not
+    ``dataclasses.replace``, whose validation would quantise the whole depth map again (it is in
+    its steps already: the source did that once, when the frame was rendered, before timing)."""
+    out = copy.copy(frame)
+    for k, v in (("name", f"{i:06d}"), ("index", i), ("timestamp_s", None)):
+        object.__setattr__(out, k, v)
+    return out
