@@ -84,3 +84,23 @@ class _both:
 
     def as_component_batches(self):
         return [b for a in self.archetypes for b in a.as_component_batches()]
+
+
+class _Rec:
+    """Keeps what one ``rec.log`` call was given."""
+
+    def log(self, path, batches) -> None:
+        self.path, self.batches = path, batches
+
+
+def test_detector_boxes_log_what_the_archetype_logs_with_none_one_or_both():
+    from ccs_pose.frame import Rect, Rectangles
+
+    for rects in (Rectangles(None, None), Rectangles(Rect(10, 20, 50, 61), None), Rectangles(None, Rect(1, 2, 30, 40)),
+                  Rectangles(Rect(10, 20, 50, 61), Rect(12, 70, 48, 99))):
+        rec = _Rec()
+        log.log_rects(rec, rects)
+        boxes = [(n, r) for n, r in (("upper", rects.upper), ("lower", rects.lower)) if r is not None]
+        assert_same(rec.batches, rr.Boxes2D(mins=[(r.x1, r.y1) for _, r in boxes],
+                                            sizes=[(r.width, r.height) for _, r in boxes], labels=[n for n, _ in boxes],
+                                            colors=[log.RECT_COLORS[n] for n, _ in boxes], show_labels=False))
