@@ -75,23 +75,23 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
     r = region(crop, (w, h), settings.margin)
     if r is None:
         return _empty()
-    d = np.array(depth_mm[r.y1:r.y2, r.x1:r.x2], dtype=np.float32)
-    valid = valid_depth(d)
     if z_ref_mm is None or not np.isfinite(z_ref_mm):
         inner = depth_mm[max(crop.y1, 0):crop.y2, max(crop.x1, 0):crop.x2]
         good = inner[valid_depth(inner)]
         if good.size == 0:
             return _empty()
         z_ref_mm = float(np.median(good))
+    # Pixels much finer than the voxel only cost time: keep every s-th row and column so that
+    # one and a half to three samples still fall across each voxel (pixel footprint = z / f mm);
+    # at 450 mm that is every second pixel: a quarter of the points, half the time to fill voxels.
+    # The rows and columns are taken first, so the masks below see only the pixels kept.
+    s = max(1, round(settings.voxel_m * 1000.0 / (2.0 * z_ref_mm / intr.f_mean)))
+    d = np.array(depth_mm[r.y1:r.y2:s, r.x1:r.x2:s], dtype=np.float32)
+    valid = valid_depth(d)
     valid &= np.abs(d - z_ref_mm) <= settings.band_mm
     if not valid.any():
         return _empty()
     d[~valid] = 0.0
-    # Pixels much finer than the voxel only cost time: keep every s-th row and column so that
-    # one and a half to three samples still fall across each voxel (pixel footprint = z / f mm);
-    # at 450 mm that is every second pixel: a quarter of the points, half the time to fill voxels.
-    s = max(1, round(settings.voxel_m * 1000.0 / (2.0 * z_ref_mm / intr.f_mean)))
-    d = np.ascontiguousarray(d[::s, ::s])
     rgb = np.ascontiguousarray(image_bgr[r.y1:r.y2:s, r.x1:r.x2:s, ::-1])
     fx, fy, cx, cy = intr.fx / s, intr.fy / s, (intr.cx - r.x1) / s, (intr.cy - r.y1) / s
     o3d = load_open3d()
