@@ -173,7 +173,7 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
     whole = raw == "full" and stored is None  # the whole frame: the compressed forms, twice smaller there
     if not blobs.keys() & IMAGE_BLOBS and region_image is not None:
         crop = np.ascontiguousarray(_cut(frame.image, region_image))
-        blobs["image_png" if whole else "image_bgr"] = encode_png(crop) if whole else crop.tobytes()
+        blobs["image_png" if whole else "image_bgr"] = encode_png(crop) if whole else crop  # its bytes, as they are
     depth_encoding = blobs.pop("depth_encoding", None)
     if frame.depth_mm is not None and region_depth is not None and "depth_zlib" not in blobs:
         depth_encoding, (blob,) = encode_depth(_cut(frame.depth_mm, region_depth), frame.depth_step_mm, compress=whole)
@@ -465,11 +465,14 @@ def decode_depth(encoding: str, blobs: list[Any], width: int, height: int) -> np
     return out
 
 
-def _arrow_bytes(b: bytes) -> Any:
-    """One binary AnyValues value (the PNGs): stored as it is, not parsed."""
+def _arrow_bytes(b: bytes | np.ndarray) -> Any:
+    """One binary AnyValues value (a blob's bytes, or a contiguous array's): stored as it is,
+    not parsed, over the object's own memory (``pa.array([b])`` copied it)."""
     import pyarrow as pa
 
-    return pa.array([b], pa.binary())
+    data = pa.py_buffer(b)
+    offsets = pa.py_buffer(np.array([0, data.size], np.int32))
+    return pa.Array.from_buffers(pa.binary(), 1, [None, offsets, data])
 
 
 def depth_image_u16(depth: np.ndarray, meter: float) -> Any:
