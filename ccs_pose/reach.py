@@ -219,6 +219,10 @@ class Stored:
     blobs: dict[str, Any] | None = None
     """The recording's own encodings of the regions (and ``depth_encoding``), reused as they are
     when a replay logs the frame again: decoded, they are the frame's pixels bit for bit."""
+    stack: dict[str, Any] | None = None
+    """The live stack this frame ran with (``ccs_pose.stack.Stacker.state``), when one was held."""
+    lead_in: dict[int, Any] | None = None
+    """A clip's first frame: the stack's member frames (``Frame``) by offset, from the clip's lead-in."""
 
 
 def run_watched(frame: Frame, params: Params, prior: tuple | None = None, stack: Any = None) -> tuple[Any, Reads]:

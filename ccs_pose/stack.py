@@ -17,8 +17,11 @@ stacked: a clean one gains nothing from it.
 
 A replay runs the same frames through the same loop, so it builds the same stack and gets
 the same results. A frame the live log dropped is missing from the replay: live drops the
-stack with it, and a replay drops it at the gap, so both run the next frame alone. Only a
-clip that starts while a stack was held starts without it (its first frames may differ).
+stack with it, and a replay drops it at the gap, so both run the next frame alone. A clip
+that starts while a stack was held gets it from the recording: each frame records the stack
+it runs with (``Stacker.state``: its members' offsets and crops, the still run's reference
+centres, a few hundred bytes), the clip carries the members' raw inputs as lead-in frames,
+and the replay rebuilds the stack from them (``Stacker.restore``) before its first frame.
 """
 
 from __future__ import annotations
@@ -72,6 +75,8 @@ class Stacker:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
+        self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
+        """The frame each of ``_crops`` came from."""
         self._centres: dict[int, np.ndarray] = {}
         self._last_seq: int | None = None
 
@@ -101,10 +106,43 @@ class Stacker:
             self._reset(centres)
             return None
         if not self._crops or not self._still(centres):
-            self._crops.clear()
-            self._centres = centres  # the stack's first frame: where the socket stands
+            self._reset(centres)  # the stack's first frame: where the socket stands
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
+        self._seqs.append(seq)
         return Stack(tuple(self._crops))
+
+    def state(self, seq: int) -> dict | None:
+        """What frame ``seq`` is about to run with, compactly (JSON), for the recording: each
+        member's offset from ``seq`` and its crop (x0, y0, width, height), and the reference
+        centres the next frames are held to; None when it runs alone and nothing is held (a
+        fresh stacker then behaves the same). Called before ``before(seq)``."""
+        if self._last_seq is None or seq != self._last_seq + 1 or not self._crops:
+            return None
+        members = [[s - seq, x, y, int(g.shape[1]), int(g.shape[0])] for s, (x, y, g) in zip(self._seqs, self._crops)]
+        return {"members": members, "centres": {str(c): [float(v[0]), float(v[1])] for c, v in self._centres.items()}}
+
+    def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray]) -> bool:
+        """Hold the stack ``state`` (``state(seq)`` as recorded) again, its members' crops given
+        as ``grays`` by offset (``member_gray`` of the lead-in frames): a clip's first frame then
+        runs with the stack it ran with live. False, and nothing held, when a member's crop is
+        missing or not of its recorded size, or the state is not one ``state`` writes."""
+        try:
+            members = [(int(d), int(x), int(y), int(w), int(h)) for d, x, y, w, h in state["members"]]
+            centres = {int(c): np.asarray([float(u), float(v)], float) for c, (u, v) in state["centres"].items()}
+        except (KeyError, TypeError, ValueError, AttributeError):
+            return False
+        crops = []
+        for d, x, y, w, h in members:
+            g = grays.get(d)
+            if d >= 0 or g is None or g.shape[:2] != (h, w):
+                return False
+            crops.append((seq + d, (x, y, g)))
+        self._reset(centres)
+        for s, c in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
+            self._seqs.append(s)
+            self._crops.append(c)
+        self._last_seq = seq - 1
+        return True
 
     def _still(self, centres: dict[int, np.ndarray]) -> bool:
         common = [c for c in centres if c in self._centres]
@@ -115,6 +153,7 @@ class Stacker:
 
     def _reset(self, centres: dict[int, np.ndarray]) -> None:
         self._crops.clear()
+        self._seqs.clear()
         self._centres = centres
 
 
@@ -125,8 +164,45 @@ def _dim(gray: np.ndarray) -> bool:
     return cnr < CLEAN_CNR
 
 
+def member_gray(frame, params, member: list[int]) -> np.ndarray | None:  # noqa: ANN001 - Frame, Params
+    """The gray crop (x0, y0, width, height of ``member``, a ``Stacker.state`` member) of the
+    image the robust method reads in ``frame`` (rectified first when it rectifies), as the
+    pipeline made it (``preprocess``); None when it reaches outside the image."""
+    import cv2
+
+    _, x, y, w, h = (int(v) for v in member)
+    if params.rectify and frame.intrinsics.distorted:
+        from .rectify import rectified
+
+        frame = rectified(frame)
+    image = frame.image
+    if x < 0 or y < 0 or w <= 0 or h <= 0 or x + w > image.shape[1] or y + h > image.shape[0]:
+        return None
+    return cv2.cvtColor(image[y:y + h, x:x + w], cv2.COLOR_BGR2GRAY)
+
+
 def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported lazily by its callers
     """The live stacker when the parameters ask for one (robust method, ``stack_frames`` > 1), else None."""
     if params.method != "robust" or params.stack_frames <= 1:
         return None
     return Stacker(params.stack_frames, params.stack_still_px)
+
+
+def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params
+    """Hold again the stack ``frame`` ran with live (``frame.stored.stack``), from the lead-in
+    frames its recording carries (``frame.stored.lead_in``, a clip's); False when they are not
+    all there (the frame then runs alone, as before clips carried them)."""
+    stored = frame.stored
+    state, lead = getattr(stored, "stack", None), getattr(stored, "lead_in", None) or {}
+    if not isinstance(state, dict) or not isinstance(state.get("members"), list):
+        return False
+    grays: dict[int, np.ndarray] = {}
+    for member in state["members"]:
+        try:
+            d = int(member[0])
+            g = member_gray(lead[d], params, member) if d in lead else None
+        except (TypeError, ValueError, IndexError):
+            return False
+        if g is not None:
+            grays[d] = g
+    return stacker.restore(state, seq, grays)

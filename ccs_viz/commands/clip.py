@@ -25,4 +25,7 @@ def clip(session_file: Path, spec: str, out: Path) -> None:
     info = write_clip(session_file, out, spec)
     size = info.out.stat().st_size
     click.echo(f"clip: {info.frames} of {info.of} frames ({info.first}..{info.last}), {size / 1e6:.1f} MB")
+    if info.lead_in:
+        click.echo(f"lead-in: the raw inputs of {info.lead_in} earlier frames, the stack frame {info.first} "
+                   "was averaged with (not replayed as frames)")
     click.echo(f"recording: {info.out}")

@@ -7,6 +7,11 @@ recomputed, so the clip replays exactly as the session did on those frames. Fram
 renumbered from 0 on the ``frame`` timeline (the reader streams them in that order); their
 names, source indices and capture times stay, and the properties' ``note`` says where the
 clip came from.
+
+A clip that starts while a stack was held (``--set stack_frames``, ``ccs_pose.stack``) also
+carries the raw inputs (``raw/frame`` only) of the stack's member frames as lead-in frames,
+at frames -1, -2 ... before its first: the replay rebuilds from them the stack the first frame
+ran with live (its recorded ``stack`` state), and never replays them as frames of their own.
 """
 
 from __future__ import annotations
@@ -45,6 +50,8 @@ class ClipInfo:
     first: int
     last: int
     out: Path
+    lead_in: int = 0
+    """Frames carried before the first as the stack it ran with (``_stack_members``)."""
 
 
 def clip(src: Path, out: Path, spec: str) -> ClipInfo:
@@ -66,14 +73,15 @@ def clip(src: Path, out: Path, spec: str) -> ClipInfo:
             raise UserError(f"--frames {spec}: selects none of the {len(seqs)} frames of {src} "
                             f"(0..{len(seqs) - 1}, or negative from the end)")
         renumber = {s: k for k, s in enumerate(chosen)}
+        lead_in = {s: s - chosen[0] for s in _stack_members(reader_path, chosen[0]) if s not in renumber}
         session = open_session(SinkOptions(save=out), f"clip {spec} of {Path(src).name}", blueprint())
         try:
-            _copy(reader_path, session.rec, renumber)
+            _copy(reader_path, session.rec, renumber, lead_in)
             _note(session.rec, recording.properties, f"frames {spec} of {Path(src).name} "
                   f"(its frames {chosen[0]}..{chosen[-1]}, {len(chosen)} of {len(seqs)})")
         finally:
             session.close()
-    return ClipInfo(len(chosen), len(seqs), chosen[0], chosen[-1], out)
+    return ClipInfo(len(chosen), len(seqs), chosen[0], chosen[-1], out, len(lead_in))
 
 
 def _readable(src: Path, tmp: Path) -> Path:
@@ -108,8 +116,37 @@ def recorded_frames(path: str) -> list[int]:
     for chunk in chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False):
         rb = chunk.to_record_batch()
         if "frame" in rb.schema.names:
-            seen.update(int(v) for v in rb.column("frame").to_pylist() if v is not None)
-    return sorted(seen)
+            seen.update(int(v) for v in rb.column("frame").to_pylist() if v is not None and v >= 0)
+    return sorted(seen)  # a clip's lead-in (frames < 0) is no frame of its own
+
+
+def _stack_members(path: str, seq: int) -> list[int]:
+    """The frames whose crops frame ``seq`` was averaged with live (its recorded ``stack``
+    state, ``ccs_pose.stack.Stacker.state``); [] when it ran alone or the recording predates it."""
+    import json
+
+    from rerun.chunk import RrdReader
+
+    from .rrd import LEAD_IN_MAX, chunks
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+    for chunk in chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False):
+        rb = chunk.to_record_batch()
+        if "frame" not in rb.schema.names or "meta" not in rb.schema.names:
+            continue
+        for i, s in enumerate(rb.column("frame").to_pylist()):
+            if s != seq:
+                continue
+            cell = rb.column("meta")[i].as_py()
+            try:
+                state = json.loads(cell[0]).get("stack") if cell else None
+                members = [int(m[0]) for m in state["members"]] if isinstance(state, dict) else []
+            except (ValueError, TypeError, KeyError, IndexError, AttributeError):
+                return []
+            return [seq + d for d in members if -LEAD_IN_MAX <= d < 0]
+    return []
 
 
 FLUSH_BYTES = 8_000_000
@@ -118,9 +155,10 @@ a session's file holds a chunk per entity and frame (its batcher flushes every f
 each chunk carries its own schema, which a clip of many small chunks would repeat."""
 
 
-def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
+def _copy(path: str, rec: Any, renumber: dict[int, int], lead_in: dict[int, int] | None = None) -> None:
     """Every static chunk, and the rows of the chosen frames of every temporal one, renumbered
-    and regrouped per entity (and column set) into chunks of many frames."""
+    and regrouped per entity (and column set) into chunks of many frames; of the ``lead_in``
+    frames (renumbered to their offsets, < 0) the ``raw/frame`` rows only."""
     import numpy as np
     import pyarrow as pa
     from rerun.chunk import Chunk, RrdReader
@@ -130,6 +168,9 @@ def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
         reader = RrdReader(path)
     keys = np.array(sorted(renumber), np.int64)
     values = np.array([renumber[k] for k in sorted(renumber)], np.int64)
+    raw_map = {**renumber, **(lead_in or {})}
+    raw_keys = np.array(sorted(raw_map), np.int64)
+    raw_values = np.array([raw_map[k] for k in sorted(raw_map)], np.int64)
     groups: dict[tuple[str, Any], list[Any]] = {}
     held = 0
 
@@ -150,11 +191,12 @@ def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
             continue  # nothing ccs-viz logs is off the frame timeline
         i = rb.schema.get_field_index("frame")
         frame = rb.column(i).to_numpy(zero_copy_only=False)
-        keep = np.isin(frame, keys)
+        k, v = (raw_keys, raw_values) if chunk.entity_path.lstrip("/") == paths.RAW_FRAME else (keys, values)
+        keep = np.isin(frame, k)
         if not keep.any():
             continue
         sub = rb.filter(pa.array(keep))
-        new = values[np.searchsorted(keys, frame[keep])]
+        new = v[np.searchsorted(k, frame[keep])]
         sub = sub.set_column(i, rb.schema.field(i), pa.array(new, pa.int64()))
         columns = tuple((f.name, str(f.type), tuple(sorted((f.metadata or {}).items()))) for f in sub.schema)
         groups.setdefault((chunk.entity_path, columns), []).append(sub)

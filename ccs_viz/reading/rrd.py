@@ -51,6 +51,10 @@ _RUNTIME_VALUE = 200
 
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 
+LEAD_IN_MAX = 64
+"""A clip's lead-in frames sit at frames -1 .. -LEAD_IN_MAX (``clip``): the raw inputs of the
+stack its first frame ran with (``Params.stack_frames`` is at most 64), read, never replayed."""
+
 _HELD_BYTES = 256 << 20
 """Most bytes of rows held while looking ahead (for the properties on opening, for a first
 frame in ``require_frames``): a file that makes this process wait longer is refused or read on."""
@@ -121,6 +125,8 @@ class Recording:
     _results_text: dict[int, str] | None = field(default=None, repr=False)
     """The results text by frame, kept by the last reading that reached the end."""
     _dropped: set[int] | None = field(default=None, repr=False)
+    _lead_in: dict[int, Frame] = field(default_factory=dict, repr=False)
+    """A clip's lead-in frames read so far, by their (negative) ``frame`` position."""
 
     @property
     def params(self) -> Params:
@@ -186,7 +192,12 @@ class Recording:
         self.incomplete = 0
         self.skipped = []
         next_seq = 0
+        self._lead_in = {}
         for path, seq, value in self._rows(_RAW + (paths.RAW_DROPPED,)):
+            if seq < 0:  # a clip's lead-in: its regions are all a stack needs of it
+                if path == paths.RAW_FRAME:
+                    self._lead_in.update((rf.seq, rf.frame) for rf in self._rebuilt(seq, {path: value}))
+                continue
             if path == paths.RAW_DROPPED:
                 dropped.update(int(s) for s in value)
             else:
@@ -211,6 +222,9 @@ class Recording:
         try:
             rf = _frame(seq, got, self.path)
             limits.check_image_size(rf.frame.size[0], rf.frame.size[1], f"frame {seq}'s image")
+            if seq >= 0 and self._lead_in:
+                rf = _with_lead_in(rf, self._lead_in)
+                self._lead_in = {}  # the clip's first frame holds them; none after it needs them
             yield rf
         except limits.LimitError as e:
             self.skipped.append(f"{self.path}: {e}")
@@ -282,7 +296,8 @@ class Recording:
                 if not isinstance(seq, int) or isinstance(seq, bool):
                     continue
                 try:
-                    limits.check_frame_seq(seq, str(self.path))
+                    if not -LEAD_IN_MAX <= seq < 0:
+                        limits.check_frame_seq(seq, str(self.path))
                 except limits.LimitError as e:
                     self.damage = f"stopped reading: {e}"
                     return
@@ -556,11 +571,32 @@ def _frame_regions(seq: int, row: dict[str, Any], meta: dict[str, Any], context:
             except (ValueError, zlib.error) as e:
                 raise bad(f"raw depth region unreadable ({e})") from None
             blobs.update(depth_encoding=encoding, depth_zlib=blob)
-    tracker = meta.get("tracker")
+    tracker, stack = meta.get("tracker"), meta.get("stack")
     stored = Stored(regions[0], regions[1] if depth is not None else None,
                     context if isinstance(context, bytes) else None, "image/jpeg",
-                    tracker if isinstance(tracker, dict) else None, blobs)
+                    tracker if isinstance(tracker, dict) else None, blobs,
+                    stack if isinstance(stack, dict) else None)
     return _recorded(seq, meta, row, image, depth, step_mm=step, stored=stored)
+
+
+def _with_lead_in(rf: RecordedFrame, lead_in: dict[int, Frame]) -> RecordedFrame:
+    """``rf`` with the lead-in frames its recorded stack names (``Stored.lead_in``, by offset),
+    when it names any: what a replay rebuilds the stack from (``ccs_pose.stack.restore_stack``)."""
+    from dataclasses import replace
+
+    stored = rf.frame.stored
+    state = getattr(stored, "stack", None)
+    members = state.get("members") if isinstance(state, dict) else None
+    if not isinstance(members, list):
+        return rf
+    found = {}
+    for m in members:
+        d = m[0] if isinstance(m, list) and m else None
+        if isinstance(d, int) and rf.seq + d in lead_in:
+            found[d] = lead_in[rf.seq + d]
+    if not found:
+        return rf
+    return RecordedFrame(rf.seq, replace(rf.frame, stored=replace(stored, lead_in=found)), rf.capture_ns)
 
 
 def _recorded(seq: int, meta: dict[str, Any], row: dict[str, Any], image: np.ndarray, depth: np.ndarray | None,

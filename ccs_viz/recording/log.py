@@ -85,14 +85,14 @@ def set_time(rec: Any, seq: int, t_ns: int) -> None:
 
 def log_frame(rec: Any, seq: int, frame: Frame, trace: Trace, t_ns: int,
               cloud: CloudSettings = DEFAULT_CLOUD, raw: str = "region", tracker: dict | None = None,
-              encoder: Executor | None = None) -> None:
+              encoder: Executor | None = None, stack: dict | None = None) -> None:
     """Everything for one frame: every view of the trace, then the raw inputs (``raw``: one of
     ``RAW_MODES``; ``tracker``: the tracker's state before the frame, ``Tracker.snapshot``).
     ``encoder``: where the raw inputs are encoded (``encode_raw``: JPEG, NumPy, which let
     go of the GIL) while this thread logs the views; None encodes them here first.
     Safe from any thread: it only reads its arguments."""
     set_time(rec, seq, t_ns)
-    args = (frame, t_ns, trace, raw, tracker)
+    args = (frame, t_ns, trace, raw, tracker, stack)  # stack: ``Stacker.state``, None without one
     pending = encoder.submit(encode_raw, *args) if encoder is not None else None
     row = encode_raw(*args) if pending is None else None
     log_depth_view(rec, frame)
@@ -149,7 +149,7 @@ def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: 
 
 
 def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
-               tracker: dict | None = None) -> RawRow:
+               tracker: dict | None = None, stack: dict | None = None) -> RawRow:
     """The Frame for replay: calibration, rects, meta; the image and depth (exactly) over the
     region the pipeline reads plus ``REPLAY_MARGIN`` (``raw="full"``: all of them); the whole
     image as a JPEG for the views. Touches no recording (any thread may run it).
@@ -182,6 +182,8 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
             "depth_step_mm": frame.depth_step_mm, "raw": "full" if raw == "full" and stored is None else "region",
             "image_region": _rect_json(region_image), "depth_region": _rect_json(region_depth),
             "tracker": tracker, "truth": None if frame.truth is None else frame.truth.to_dict()}
+    if stack is not None:  # only with a stack held: the meta of every other frame stays as it was
+        meta["stack"] = stack
     values: dict[str, Any] = {"meta": json.dumps(meta, default=_json_default),
                               "calibration": json.dumps(frame.intrinsics.to_dict()),
                               "rects": json.dumps(rects_to_json(frame.rects))}

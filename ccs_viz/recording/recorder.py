@@ -18,7 +18,7 @@ from typing import Any
 
 from ccs_pose.frame import Frame
 from ccs_pose.params import Params
-from ccs_pose.stack import make_stacker
+from ccs_pose.stack import make_stacker, restore_stack
 from ccs_pose.trace import Trace
 from ccs_pose.track import Prior
 
@@ -162,6 +162,9 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                 tracker.restore(frame.stored.tracker)  # a clip: the tracker the live run had at its first frame
                 prior = tracker.prior()
             before = tracker.snapshot() if tracker is not None else None
+            if stacker is not None and stats.frames == 0 and getattr(frame.stored, "stack", None) is not None:
+                restore_stack(stacker, frame, seq, params)  # a clip: the stack the live run had at its first frame
+            stack_before = stacker.state(seq) if stacker is not None else None
             stack = stacker.before(seq) if stacker is not None else None
             trace = run_pipeline(frame, params, prior, stack)
             if stacker is not None:
@@ -171,7 +174,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             other = run_pipeline(frame, also) if also is not None else None
             t2 = time.perf_counter()
             item = LogItem(seq, frame, trace, t_ns, tracked=tracker is not None, state=state, other=other,
-                           raw=raw, tracker_before=before)
+                           raw=raw, tracker_before=before, stack_before=stack_before)
             if writer is not None:
                 if drop:
                     if not writer.submit(item) and stacker is not None:

@@ -79,6 +79,8 @@ class LogItem:
     """What of the frame is recorded exactly: ``region`` (where the pipeline reads) or ``full``."""
     tracker_before: dict | None = None
     """The tracker's state before this frame (``Tracker.snapshot``), so a clip starting here replays."""
+    stack_before: dict | None = None
+    """The stack this frame runs with (``ccs_pose.stack.Stacker.state``), for the same reason."""
 
     @property
     def nbytes(self) -> int:
@@ -91,7 +93,7 @@ def log_item(rec: Any, item: LogItem, cloud: CloudSettings = log.DEFAULT_CLOUD, 
              ) -> None:
     """Everything one frame logs, in the order the loop always logged it (``encoder``: see ``log.log_frame``)."""
     log.log_frame(rec, item.seq, item.frame, item.trace, item.t_ns, cloud, raw=item.raw, tracker=item.tracker_before,
-                  encoder=encoder)
+                  encoder=encoder, stack=item.stack_before)
     if item.tracked:
         log.log_track(rec, item.state)
     if item.other is not None:
