@@ -1,0 +1,57 @@
+"""A clip that starts while a stack of a still socket's crops was held (``--set stack_frames``)
+replays exactly: it carries the stack's member frames as lead-in and the replay rebuilds it."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from click.testing import CliRunner
+from sessions import record_to
+from test_dark_pins_stack import _still_frames
+
+from ccs_pose import Params
+from ccs_viz.cli import cli
+from ccs_viz.reading.rrd import open_recording
+from ccs_viz.recording.recorder import record
+from ccs_viz.reports.diff import diff_runs
+
+
+def _invoke(*args: str):
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+def test_a_clip_starting_inside_a_stack_replays_every_frame_exactly(tmp_path: Path):
+    p = Params(stack_frames=8)
+    session = tmp_path / "still.rrd"
+    record_to(session, _still_frames(8), p)
+    with open_recording(session) as rec:
+        stacked = [r.seq for r in rec.frames() if r.frame.stored.stack is not None]
+    assert stacked, "no frame of the still dark session ran with a stack"
+    first = stacked[0] + 1  # inside the stack: held over two frames at least
+    out = tmp_path / "bug.rrd"
+    res = _invoke("clip", str(session), "--frames", f"{first}:", "-o", str(out))
+    assert res.exit_code == 0 and "lead-in: the raw inputs of" in res.output, res.output
+
+    with open_recording(out) as clip:
+        frames = list(clip.frames())
+        logged = clip.results()
+    assert [r.seq for r in frames] == list(range(8 - first)) and sorted(logged) == [r.seq for r in frames]
+    assert frames[0].frame.stored.lead_in, "the clip's first frame has no lead-in to rebuild its stack from"
+    res = _invoke("replay", str(out), "-o", str(tmp_path / "again.rrd"), "--compare")
+    assert res.exit_code == 0 and f"{8 - first} frames: 0 differ, {8 - first} agree" in res.output, res.output
+
+    # without its lead-in the first frame runs alone, and the clip disagrees with the session (the defect)
+    bare = [(r.seq, r.frame, r.capture_ns) for r in frames]
+    bare[0] = (0, replace(bare[0][1], stored=replace(bare[0][1].stored, lead_in=None)), bare[0][2])
+    alone = record(bare, None, p)
+    assert not all(d.agree for d in diff_runs(logged, alone.results))
+
+
+def test_a_clip_where_no_stack_is_held_carries_no_lead_in(tmp_path: Path):
+    session = tmp_path / "plain.rrd"
+    record_to(session, _still_frames(3), Params())
+    res = _invoke("clip", str(session), "--frames", "1:", "-o", str(tmp_path / "c.rrd"))
+    assert res.exit_code == 0 and "lead-in" not in res.output, res.output
+    with open_recording(session) as rec:
+        assert all(r.frame.stored.stack is None for r in rec.frames())
