@@ -38,8 +38,9 @@ def test_a_clip_starting_inside_a_stack_replays_every_frame_exactly(tmp_path: Pa
         logged = clip.results()
     assert [r.seq for r in frames] == list(range(8 - first)) and sorted(logged) == [r.seq for r in frames]
     assert frames[0].frame.stored.lead_in, "the clip's first frame has no lead-in to rebuild its stack from"
-    res = _invoke("replay", str(out), "-o", str(tmp_path / "again.rrd"), "--compare")
-    assert res.exit_code == 0 and f"{8 - first} frames: 0 differ, {8 - first} agree" in res.output, res.output
+    for src, again in ((out, "again.rrd"), (tmp_path / "again.rrd", "again2.rrd")):  # the replay's file keeps it
+        res = _invoke("replay", str(src), "-o", str(tmp_path / again), "--compare")
+        assert res.exit_code == 0 and f"{8 - first} frames: 0 differ, {8 - first} agree" in res.output, res.output
 
     # without its lead-in the first frame runs alone, and the clip disagrees with the session (the defect)
     bare = [(r.seq, r.frame, r.capture_ns) for r in frames]

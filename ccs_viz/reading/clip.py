@@ -76,7 +76,9 @@ def clip(src: Path, out: Path, spec: str) -> ClipInfo:
         lead_in = {s: s - chosen[0] for s in _stack_members(reader_path, chosen[0]) if s not in renumber}
         session = open_session(SinkOptions(save=out), f"clip {spec} of {Path(src).name}", blueprint())
         try:
-            _copy(reader_path, session.rec, renumber, lead_in)
+            if lead_in:
+                _copy(reader_path, session.rec, lead_in, raw_only=True)
+            _copy(reader_path, session.rec, renumber)
             _note(session.rec, recording.properties, f"frames {spec} of {Path(src).name} "
                   f"(its frames {chosen[0]}..{chosen[-1]}, {len(chosen)} of {len(seqs)})")
         finally:
@@ -155,10 +157,11 @@ a session's file holds a chunk per entity and frame (its batcher flushes every f
 each chunk carries its own schema, which a clip of many small chunks would repeat."""
 
 
-def _copy(path: str, rec: Any, renumber: dict[int, int], lead_in: dict[int, int] | None = None) -> None:
+def _copy(path: str, rec: Any, renumber: dict[int, int], raw_only: bool = False) -> None:
     """Every static chunk, and the rows of the chosen frames of every temporal one, renumbered
-    and regrouped per entity (and column set) into chunks of many frames; of the ``lead_in``
-    frames (renumbered to their offsets, < 0) the ``raw/frame`` rows only."""
+    and regrouped per entity (and column set) into chunks of many frames. ``raw_only``: the
+    ``raw/frame`` rows only, nothing static (a stack's lead-in, copied first so that the
+    replay has read it all when the clip's first frame comes)."""
     import numpy as np
     import pyarrow as pa
     from rerun.chunk import Chunk, RrdReader
@@ -168,9 +171,6 @@ def _copy(path: str, rec: Any, renumber: dict[int, int], lead_in: dict[int, int]
         reader = RrdReader(path)
     keys = np.array(sorted(renumber), np.int64)
     values = np.array([renumber[k] for k in sorted(renumber)], np.int64)
-    raw_map = {**renumber, **(lead_in or {})}
-    raw_keys = np.array(sorted(raw_map), np.int64)
-    raw_values = np.array([raw_map[k] for k in sorted(raw_map)], np.int64)
     groups: dict[tuple[str, Any], list[Any]] = {}
     held = 0
 
@@ -182,7 +182,10 @@ def _copy(path: str, rec: Any, renumber: dict[int, int], lead_in: dict[int, int]
                 rec.send_chunks(c)
         groups.clear()
 
-    for chunk in reader.stream():
+    from .rrd import chunks
+
+    source = chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False) if raw_only else reader.stream()
+    for chunk in source:
         if chunk.is_static:
             rec.send_chunks(chunk)
             continue
@@ -191,12 +194,11 @@ def _copy(path: str, rec: Any, renumber: dict[int, int], lead_in: dict[int, int]
             continue  # nothing ccs-viz logs is off the frame timeline
         i = rb.schema.get_field_index("frame")
         frame = rb.column(i).to_numpy(zero_copy_only=False)
-        k, v = (raw_keys, raw_values) if chunk.entity_path.lstrip("/") == paths.RAW_FRAME else (keys, values)
-        keep = np.isin(frame, k)
+        keep = np.isin(frame, keys)
         if not keep.any():
             continue
         sub = rb.filter(pa.array(keep))
-        new = v[np.searchsorted(k, frame[keep])]
+        new = values[np.searchsorted(keys, frame[keep])]
         sub = sub.set_column(i, rb.schema.field(i), pa.array(new, pa.int64()))
         columns = tuple((f.name, str(f.type), tuple(sorted((f.metadata or {}).items()))) for f in sub.schema)
         groups.setdefault((chunk.entity_path, columns), []).append(sub)
@@ -205,6 +207,31 @@ def _copy(path: str, rec: Any, renumber: dict[int, int], lead_in: dict[int, int]
             flush()
             held = 0
     flush()
+
+
+def rebuild_stack(stacker: Any, frame: Any, seq: int, params: Any, rec: Any) -> bool:
+    """A replay's first frame ``seq``: the stack it ran with live, rebuilt from the clip's lead-in
+    (``ccs_pose.stack.restore_stack``), and the lead-in logged again into ``rec`` (None: nowhere)."""
+    from ccs_pose.stack import restore_stack
+
+    if not restore_stack(stacker, frame, seq, params):
+        return False
+    if rec is not None:
+        send_lead_in(rec, frame.stored.lead_in, seq)
+    return True
+
+
+def send_lead_in(rec: Any, frames: dict[int, Any], seq: int) -> None:
+    """The lead-in ``frames`` (by offset from frame ``seq``) logged again, ``raw/frame`` rows only:
+    a replay of a clip saved to a file keeps what its first frame's stack is rebuilt from."""
+    import rerun as rr
+
+    from ..recording.log import _arrow, encode_raw, row_time
+
+    for d, frame in sorted(frames.items()):
+        row = encode_raw(frame, 0)  # a frame rebuilt from its recording: stored as it was recorded
+        rec.send_columns(paths.RAW_FRAME, indexes=row_time(seq + d, 0),
+                         columns=rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
 
 
 def _note(rec: Any, props: dict[str, Any], where: str) -> None:

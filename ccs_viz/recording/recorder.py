@@ -18,7 +18,7 @@ from typing import Any
 
 from ccs_pose.frame import Frame
 from ccs_pose.params import Params
-from ccs_pose.stack import make_stacker, restore_stack
+from ccs_pose.stack import make_stacker
 from ccs_pose.trace import Trace
 from ccs_pose.track import Prior
 
@@ -163,7 +163,9 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
                 prior = tracker.prior()
             before = tracker.snapshot() if tracker is not None else None
             if stacker is not None and stats.frames == 0 and getattr(frame.stored, "stack", None) is not None:
-                restore_stack(stacker, frame, seq, params)  # a clip: the stack the live run had at its first frame
+                from ..reading.clip import rebuild_stack
+
+                rebuild_stack(stacker, frame, seq, params, rec)  # a clip: the stack the live run had at its first frame
             stack_before = stacker.state(seq) if stacker is not None else None
             stack = stacker.before(seq) if stacker is not None else None
             trace = run_pipeline(frame, params, prior, stack)
