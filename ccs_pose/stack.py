@@ -201,7 +201,7 @@ def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: A
         try:
             d = int(member[0])
             g = member_gray(lead[d], params, member) if d in lead else None
-        except (TypeError, ValueError, IndexError):
+        except (TypeError, ValueError, IndexError, KeyError):
             return False
         if g is not None:
             grays[d] = g

@@ -56,3 +56,28 @@ def test_a_clip_where_no_stack_is_held_carries_no_lead_in(tmp_path: Path):
     assert res.exit_code == 0 and "lead-in" not in res.output, res.output
     with open_recording(session) as rec:
         assert all(r.frame.stored.stack is None for r in rec.frames())
+
+
+def test_a_recorded_stack_that_does_not_add_up_is_not_restored():
+    import numpy as np
+
+    from ccs_pose.reach import Stored
+    from ccs_pose.stack import Stacker, restore_stack
+
+    frame = _still_frames(1)[0]
+    good = {"members": [[-1, 0, 0, 4, 3]], "centres": {"1": [2.0, 1.5]}}
+    lead = {-1: frame}
+    for state in ({"members": "x"}, {"members": [{"a": 1}]}, {"members": [[-1, 0, 0, 4]]},
+                  {"members": [[2, 0, 0, 4, 3]], "centres": {}}, {"members": [[-1, 0, 0, 10 ** 6, 3]], "centres": {}},
+                  {"members": [[-2, 0, 0, 4, 3]], "centres": {}}, {**good, "centres": [1, 2]}):
+        f = replace(frame, stored=Stored(None, None, stack=state, lead_in=lead))
+        s = Stacker(8, 1.0)
+        assert not restore_stack(s, f, 5, Params(stack_frames=8)), state
+        assert s.before(5) is None
+    s = Stacker(8, 1.0)
+    assert restore_stack(s, replace(frame, stored=Stored(None, None, stack=good, lead_in=lead)), 5, Params())
+    assert s.state(5) == good  # as recorded: the member, its crop and the reference centres
+    import cv2
+
+    (x, y, g), = s._crops  # one crop held: the next frame (two still) is averaged with it
+    assert (x, y) == (0, 0) and np.array_equal(g, cv2.cvtColor(frame.image[:3, :4], cv2.COLOR_BGR2GRAY))
