@@ -18,11 +18,15 @@ def clip(session_file: Path, spec: str, out: Path) -> None:
 
     The clip holds those frames' raw inputs, every view, their results, the tracker's state,
     the parameters, the recording machine's runtime and the layout: `ccs-viz replay bug.rrd
-    --compare` reproduces them.
+    --compare` reproduces them. A clip that starts while the crop was averaged over a still
+    socket's frames (--set stack_frames) carries those frames' raw inputs too, as lead-in.
     """
     from ..reading.clip import clip as write_clip
 
     info = write_clip(session_file, out, spec)
     size = info.out.stat().st_size
     click.echo(f"clip: {info.frames} of {info.of} frames ({info.first}..{info.last}), {size / 1e6:.1f} MB")
+    if info.lead_in:
+        click.echo(f"lead-in: the raw inputs of {info.lead_in} earlier frames, the stack frame {info.first} "
+                   "was averaged with (not replayed as frames)")
     click.echo(f"recording: {info.out}")

@@ -7,6 +7,11 @@ recomputed, so the clip replays exactly as the session did on those frames. Fram
 renumbered from 0 on the ``frame`` timeline (the reader streams them in that order); their
 names, source indices and capture times stay, and the properties' ``note`` says where the
 clip came from.
+
+A clip that starts while a stack was held (``--set stack_frames``, ``ccs_pose.stack``) also
+carries the raw inputs (``raw/frame`` only) of the stack's member frames as lead-in frames,
+at frames -1, -2 ... before its first: the replay rebuilds from them the stack the first frame
+ran with live (its recorded ``stack`` state), and never replays them as frames of their own.
 """
 
 from __future__ import annotations
@@ -45,6 +50,8 @@ class ClipInfo:
     first: int
     last: int
     out: Path
+    lead_in: int = 0
+    """Frames carried before the first as the stack it ran with (``_stack_members``)."""
 
 
 def clip(src: Path, out: Path, spec: str) -> ClipInfo:
@@ -66,14 +73,17 @@ def clip(src: Path, out: Path, spec: str) -> ClipInfo:
             raise UserError(f"--frames {spec}: selects none of the {len(seqs)} frames of {src} "
                             f"(0..{len(seqs) - 1}, or negative from the end)")
         renumber = {s: k for k, s in enumerate(chosen)}
+        lead_in = {s: s - chosen[0] for s in _stack_members(reader_path, chosen[0]) if s not in renumber}
         session = open_session(SinkOptions(save=out), f"clip {spec} of {Path(src).name}", blueprint())
         try:
+            if lead_in:
+                _copy(reader_path, session.rec, lead_in, raw_only=True)
             _copy(reader_path, session.rec, renumber)
             _note(session.rec, recording.properties, f"frames {spec} of {Path(src).name} "
                   f"(its frames {chosen[0]}..{chosen[-1]}, {len(chosen)} of {len(seqs)})")
         finally:
             session.close()
-    return ClipInfo(len(chosen), len(seqs), chosen[0], chosen[-1], out)
+    return ClipInfo(len(chosen), len(seqs), chosen[0], chosen[-1], out, len(lead_in))
 
 
 def _readable(src: Path, tmp: Path) -> Path:
@@ -108,8 +118,37 @@ def recorded_frames(path: str) -> list[int]:
     for chunk in chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False):
         rb = chunk.to_record_batch()
         if "frame" in rb.schema.names:
-            seen.update(int(v) for v in rb.column("frame").to_pylist() if v is not None)
-    return sorted(seen)
+            seen.update(int(v) for v in rb.column("frame").to_pylist() if v is not None and v >= 0)
+    return sorted(seen)  # a clip's lead-in (frames < 0) is no frame of its own
+
+
+def _stack_members(path: str, seq: int) -> list[int]:
+    """The frames whose crops frame ``seq`` was averaged with live (its recorded ``stack``
+    state, ``ccs_pose.stack.Stacker.state``); [] when it ran alone or the recording predates it."""
+    import json
+
+    from rerun.chunk import RrdReader
+
+    from .rrd import LEAD_IN_MAX, chunks
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+    for chunk in chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False):
+        rb = chunk.to_record_batch()
+        if "frame" not in rb.schema.names or "meta" not in rb.schema.names:
+            continue
+        for i, s in enumerate(rb.column("frame").to_pylist()):
+            if s != seq:
+                continue
+            cell = rb.column("meta")[i].as_py()
+            try:
+                state = json.loads(cell[0]).get("stack") if cell else None
+                members = [int(m[0]) for m in state["members"]] if isinstance(state, dict) else []
+            except (ValueError, TypeError, KeyError, IndexError, AttributeError):
+                return []
+            return [seq + d for d in members if -LEAD_IN_MAX <= d < 0]
+    return []
 
 
 FLUSH_BYTES = 8_000_000
@@ -118,9 +157,11 @@ a session's file holds a chunk per entity and frame (its batcher flushes every f
 each chunk carries its own schema, which a clip of many small chunks would repeat."""
 
 
-def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
+def _copy(path: str, rec: Any, renumber: dict[int, int], raw_only: bool = False) -> None:
     """Every static chunk, and the rows of the chosen frames of every temporal one, renumbered
-    and regrouped per entity (and column set) into chunks of many frames."""
+    and regrouped per entity (and column set) into chunks of many frames. ``raw_only``: the
+    ``raw/frame`` rows only, nothing static (a stack's lead-in, copied first so that the
+    replay has read it all when the clip's first frame comes)."""
     import numpy as np
     import pyarrow as pa
     from rerun.chunk import Chunk, RrdReader
@@ -141,7 +182,10 @@ def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
                 rec.send_chunks(c)
         groups.clear()
 
-    for chunk in reader.stream():
+    from .rrd import chunks
+
+    source = chunks(reader).filter(content="/" + paths.RAW_FRAME, is_static=False) if raw_only else reader.stream()
+    for chunk in source:
         if chunk.is_static:
             rec.send_chunks(chunk)
             continue
@@ -163,6 +207,31 @@ def _copy(path: str, rec: Any, renumber: dict[int, int]) -> None:
             flush()
             held = 0
     flush()
+
+
+def rebuild_stack(stacker: Any, frame: Any, seq: int, params: Any, rec: Any) -> bool:
+    """A replay's first frame ``seq``: the stack it ran with live, rebuilt from the clip's lead-in
+    (``ccs_pose.stack.restore_stack``), and the lead-in logged again into ``rec`` (None: nowhere)."""
+    from ccs_pose.stack import restore_stack
+
+    if not restore_stack(stacker, frame, seq, params):
+        return False
+    if rec is not None:
+        send_lead_in(rec, frame.stored.lead_in, seq)
+    return True
+
+
+def send_lead_in(rec: Any, frames: dict[int, Any], seq: int) -> None:
+    """The lead-in ``frames`` (by offset from frame ``seq``) logged again, ``raw/frame`` rows only:
+    a replay of a clip saved to a file keeps what its first frame's stack is rebuilt from."""
+    import rerun as rr
+
+    from ..recording.log import _arrow, encode_raw, row_time
+
+    for d, frame in sorted(frames.items()):
+        row = encode_raw(frame, 0)  # a frame rebuilt from its recording: stored as it was recorded
+        rec.send_columns(paths.RAW_FRAME, indexes=row_time(seq + d, 0),
+                         columns=rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
 
 
 def _note(rec: Any, props: dict[str, Any], where: str) -> None:
