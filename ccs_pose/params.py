@@ -281,7 +281,8 @@ class Params:
     rays, and the pose already says where the rest must be (0 = as every circle)."""
 
     edge_rms_relative: float = 2.0
-    """Robust: in the looks from a PnP pose on a crop that is not dark, a circle's RMS edge
+    """Robust: in the looks from a PnP pose on a crop clear of its noise
+    (CNR ≥ ``darkness.CLEAN_CNR``), a circle's RMS edge
     distance may reach this many times the median of the circles measured with it, when that
     is more than its own limit (``edge_max_rms_px``, ``large_rim_max_rms_px``): soft edges
     scatter every rim's points alike, and the pose already says where each rim must be (0 = the

@@ -58,3 +58,17 @@ def test_the_tilt_check_widens_with_pnps_own_uncertainty_and_never_narrows_below
     assert _plane_disagreement_limit(_plane(5.0, 0.5, 0.3), 6.0, 3.0) == 6.0
     assert abs(_plane_disagreement_limit(_plane(8.0, 4.0, 0.8), 6.0, 3.0) - 3.0 * np.hypot(4.0, 0.8)) < 1e-9
     assert _plane_disagreement_limit(_plane(8.0, 4.0, 0.8), 6.0, 0.0) == 6.0
+
+
+def test_the_relative_edge_limit_is_for_soft_edges_not_for_noise():
+    """A crop a little above the dark limit but still noisy (CNR 2.4: a denoised night frame) scatters
+    every rim alike from noise, not blur: there a fit twice the others' scatter is as likely a wrong
+    edge, and once turned a 416 mm night frame's pose 70° with four wrong circles. Only a crop clear
+    of its noise gets the relative limit; a clean, low-contrast photograph of black plastic does."""
+    from ccs_pose.darkness import Darkness
+    from ccs_pose.robust.measure import _soft_not_noisy
+
+    assert not _soft_not_noisy(Darkness(noise_sigma=1.35, contrast=3.3, cnr=2.44, smoothing_px=1.57, gain=5.5))
+    assert not _soft_not_noisy(Darkness(noise_sigma=3.0, contrast=4.0, cnr=1.3, smoothing_px=3.0, gain=9.0))
+    assert _soft_not_noisy(Darkness(noise_sigma=1.0, contrast=18.0, cnr=18.0, smoothing_px=1.0, gain=1.4))
+    assert _soft_not_noisy(None)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .. import trace as T
-from ..darkness import size_tolerance
+from ..darkness import CLEAN_CNR, Darkness, size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
@@ -167,7 +167,8 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
     added = False
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
-    typical_rms = _typical_rms(found) if from_pnp and not dark and p.edge_rms_relative > 0 else 0.0
+    soft = from_pnp and p.edge_rms_relative > 0 and _soft_not_noisy(look.scene.darkness)
+    typical_rms = _typical_rms(found) if soft else 0.0
     scale = _typical_size(look.edges, ids, found, pred) if p.sleeve_pin_check and not dark else 0.0
     for cid, mres in zip(ids, found):
         pc, pax, _ = pred[cid].ellipse
@@ -222,6 +223,13 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
     return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
                            window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+
+
+def _soft_not_noisy(d: Darkness | None) -> bool:
+    """Whether every rim's scatter can be put down to soft edges: the crop stands clear of its
+    noise (``darkness.CLEAN_CNR``), so noise does not explain it. A noisy crop scatters every rim
+    alike too, but there a fit twice the others' scatter is as likely a wrong edge as a soft one."""
+    return d is None or (not d.dark and d.cnr >= CLEAN_CNR)
 
 
 def _gates(cid: int, p: Params, from_pnp: bool, dark: bool) -> tuple[float, float]:
