@@ -53,8 +53,10 @@ class Layout:
     command line: it need not import the ``ccs_pose`` package that ``paths`` does)."""
 
     def __init__(self, RAW_IMAGE: str, RAW_FRAME: str, RAW_DROPPED: str, RESULT: str,  # noqa: N803
-                 PROPERTY: str, END_PROPERTY: str, DEPTH_PLANES: dict[str, int]) -> None:  # noqa: N803
+                 PROPERTY: str, END_PROPERTY: str, DEPTH_PLANES: dict[str, int],  # noqa: N803
+                 CONTEXT: str = "camera/image/context") -> None:  # noqa: N803
         self.RAW_IMAGE, self.RAW_FRAME, self.RAW_DROPPED, self.RESULT = RAW_IMAGE, RAW_FRAME, RAW_DROPPED, RESULT
+        self.CONTEXT = CONTEXT
         self.PROPERTY, self.END_PROPERTY, self.DEPTH_PLANES = PROPERTY, END_PROPERTY, dict(DEPTH_PLANES)
 
     @staticmethod
@@ -62,7 +64,7 @@ class Layout:
         from ..recording import paths
 
         return Layout(paths.RAW_IMAGE, paths.RAW_FRAME, paths.RAW_DROPPED, paths.RESULT, paths.PROPERTY,
-                      paths.END_PROPERTY, dict(paths.DEPTH_PLANES))
+                      paths.END_PROPERTY, dict(paths.DEPTH_PLANES), paths.CONTEXT)
 
     def to_json(self) -> str:
         return json.dumps(vars(self))
@@ -73,8 +75,9 @@ class Layout:
 
     @property
     def row_entities(self) -> tuple[str, ...]:
-        """The entities whose temporal rows a replay reads (frames, dropped frames, results)."""
-        return tuple("/" + p for p in (self.RAW_IMAGE, self.RAW_FRAME, self.RAW_DROPPED, self.RESULT))
+        """The entities whose temporal rows a replay reads (frames, dropped frames, results; the
+        context image where the recordings before held it and where it is now)."""
+        return tuple("/" + p for p in (self.RAW_IMAGE, self.CONTEXT, self.RAW_FRAME, self.RAW_DROPPED, self.RESULT))
 
 _FRAME_TEXT = ("meta", "calibration", "rects")
 _FRAME_DEPTH = ("depth_encoding", "depth_width", "depth_height")
@@ -226,15 +229,15 @@ def decode_chunk(entity: str, rb: Any, paths: Layout) -> Iterator[tuple[str, int
         return
     seqs = rb.column("frame").to_pylist()
     rows = [(i, s) for i, s in enumerate(seqs) if isinstance(s, int)]
-    if path == paths.RAW_IMAGE:
-        if ENCODED_IMAGE_BLOB in names:  # format 3: the context JPEG
+    if path in (paths.RAW_IMAGE, paths.CONTEXT):
+        if ENCODED_IMAGE_BLOB in names:  # format 3: the context JPEG (handed on as RAW_IMAGE's)
             blobs = rb.column(ENCODED_IMAGE_BLOB)
             for i, seq in rows:
                 cell = blobs[i]
                 if cell.is_valid and len(cell):  # a list<uint8> cell: its bytes without a Python list
                     raw = _raw(cell.values[0].values)
                     if raw is not None:
-                        yield path, seq, raw.data
+                        yield paths.RAW_IMAGE, seq, raw.data
             return
         if IMAGE_BUFFER not in names or IMAGE_FORMAT not in names:
             return

@@ -126,6 +126,10 @@ REPLAY_MARGIN = (0.05, 8)
 pixels), so that a replay with other parameters (a pose, so samples, that move) still finds its
 pixels. The image needs none: the crops are fixed by the boxes, whatever the parameters."""
 CONTEXT_JPEG_QUALITY = 75
+CONTEXT_SCALES = {"region": 2, "full": 1}
+"""How much smaller than the frame each ``RAW_MODES``' context JPEG is (``paths.CONTEXT``): half
+the width and height for ``region`` (a quarter of the pixels to encode: a picture for the
+views, the pipeline's pixels being exact in the raw row), the full resolution with ``--raw full``."""
 IMAGE_BLOBS = ("image_bgr", "image_png")
 """The image region's forms: its BGR bytes as they are (the file's LZ4 compresses them, at a
 fraction of a PNG's CPU), or a PNG (the whole image of ``--raw full``, and the recordings made
@@ -139,7 +143,9 @@ class RawRow:
     values: dict[str, Any]
     """The ``raw/frame`` row: JSON texts, the depth's encoding, the exact regions' blobs."""
     context: bytes
-    """The whole image, a JPEG, for the views (``camera/image``)."""
+    """The whole image, a JPEG, for the views (``paths.CONTEXT``)."""
+    context_scale: int = 1
+    """The frame's size over the JPEG's (``CONTEXT_SCALES``): its ``Transform3D`` scale."""
 
 
 def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
@@ -190,8 +196,39 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
         values["depth_encoding"] = depth_encoding
     for k, b in blobs.items():
         values[k] = _arrow_bytes(b)
-    context = stored.context if stored is not None and stored.context else encode_jpeg(frame.image)
-    return RawRow(values, context)
+    if stored is not None and stored.context:
+        context = stored.context
+        scale = max(1, round(w / (jpeg_width(context) or w)))  # a recording's before held it at full size
+    else:
+        scale = CONTEXT_SCALES.get(raw, 1)
+        context = encode_jpeg(_shrink(frame.image, scale))
+    return RawRow(values, context, scale)
+
+
+def _shrink(img: np.ndarray, scale: int) -> np.ndarray:
+    """``img`` at 1/``scale`` of its width and height (pixel areas averaged)."""
+    import cv2
+
+    if scale == 1:
+        return img
+    h, w = img.shape[:2]
+    return cv2.resize(img, (max(1, w // scale), max(1, h // scale)), interpolation=cv2.INTER_AREA)
+
+
+def jpeg_width(b: bytes) -> int | None:
+    """A JPEG's width from its frame header (SOFn), None when it has none: no decoding."""
+    at = 2
+    while at + 9 <= len(b):
+        if b[at] != 0xFF:
+            return None
+        marker = b[at + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            at += 2
+            continue
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            return int.from_bytes(b[at + 7:at + 9], "big")
+        at += 2 + int.from_bytes(b[at + 2:at + 4], "big")
+    return None
 
 
 def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow) -> None:
@@ -205,8 +242,19 @@ def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow) -> None:
     at = row_time(seq, t_ns)
     rec.send_columns(paths.RAW_FRAME, indexes=at,
                      columns=rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
-    rec.send_columns(paths.RAW_IMAGE, indexes=at,
-                     columns=rr.EncodedImage.columns(blob=_blob_column(row.context), media_type=["image/jpeg"]))
+    rec.send_columns(paths.CONTEXT, indexes=at,
+                     columns=[*rr.EncodedImage.columns(blob=_blob_column(row.context), media_type=["image/jpeg"]),
+                              *_scale_column(row.context_scale)])
+
+
+@functools.lru_cache(maxsize=4)
+def _scale_column(scale: int) -> tuple[Any, ...]:
+    """The one-row ``Transform3D(scale=scale)`` column of the context image (built once): Rerun
+    applies a transform between 2-D spaces to an image, so the smaller JPEG covers the whole
+    frame in full-image pixels, under the overlays."""
+    import rerun as rr
+
+    return tuple(rr.Transform3D.columns(scale=[[float(scale)] * 3]))
 
 
 def row_time(seq: int, t_ns: int) -> list[Any]:

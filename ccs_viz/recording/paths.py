@@ -26,6 +26,10 @@ IMAGE_ELLIPSES = "camera/image/ellipses"
 """Accepted, classified ellipses, labelled with their circle id."""
 IMAGE_REPROJECTED = "camera/image/reprojected"
 """The socket model's PnP centres reprojected with the estimated pose."""
+CONTEXT = "camera/image/context"
+"""The whole image for the views, a JPEG at 1/``log.CONTEXT_SCALES`` resolution under a
+``Transform3D`` scale that places it in full-image pixels (every overlay stays in those); the
+recordings before held it at full resolution on ``camera/image`` itself (the reader takes either)."""
 IMAGE_DEPTH_SAMPLES = "camera/image/depth_samples"
 """Where the face plane read the depth: on the face, on the flange, and what its fit trimmed."""
 DEPTH_VIEW = "camera/depth"
@@ -102,6 +106,8 @@ circle's edge measurement, dropped outliers, the face plane and how far it moved
 
 # --- raw inputs (with IMAGE) --------------------------------------------------------------
 RAW_IMAGE = IMAGE
+"""Where the recordings before held the context JPEG (format 3) or the whole image (format 2); a
+reader hands on ``CONTEXT``'s rows under this name."""
 RAW_FRAME = "raw/frame"
 """Everything a replay needs of a frame, in one row per frame, so it reaches the file in one piece:
 ``meta`` (name, source index, timestamp, capture time, size, the regions kept exactly
