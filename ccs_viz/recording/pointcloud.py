@@ -33,6 +33,10 @@ class CloudSettings:
     """Keep points within this distance (along z) of the socket's depth."""
     voxel_m: float = 0.002
     """Voxel edge of the down-sampling, metres."""
+    average: bool = True
+    """Average the samples in each voxel (open3d's ``voxel_down_sample``); False: one pixel
+    every ``voxel_m`` at the socket's depth, back-projected as it is (a picture of the same
+    density, at a fraction of the CPU: no voxel grid to fill)."""
 
 
 def load_open3d():
@@ -85,7 +89,8 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
     # one and a half to three samples still fall across each voxel (pixel footprint = z / f mm);
     # at 450 mm that is every second pixel: a quarter of the points, half the time to fill voxels.
     # The rows and columns are taken first, so the masks below see only the pixels kept.
-    s = max(1, round(settings.voxel_m * 1000.0 / (2.0 * z_ref_mm / intr.f_mean)))
+    per_voxel = 1.0 if not settings.average else 2.0
+    s = max(1, round(settings.voxel_m * 1000.0 / (per_voxel * z_ref_mm / intr.f_mean)))
     d = np.array(depth_mm[r.y1:r.y2:s, r.x1:r.x2:s], dtype=np.float32)
     valid = valid_depth(d)
     valid &= np.abs(d - z_ref_mm) <= settings.band_mm
@@ -94,6 +99,8 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
     d[~valid] = 0.0
     rgb = np.ascontiguousarray(image_bgr[r.y1:r.y2:s, r.x1:r.x2:s, ::-1])
     fx, fy, cx, cy = intr.fx / s, intr.fy / s, (intr.cx - r.x1) / s, (intr.cy - r.y1) / s
+    if not settings.average:
+        return _cloud_grid(d, rgb, fx, fy, cx, cy)
     o3d = load_open3d()
     if o3d is not None:
         return _cloud_open3d(o3d, d, rgb, fx, fy, cx, cy, settings.voxel_m)
@@ -102,6 +109,18 @@ def socket_cloud(depth_mm: np.ndarray, image_bgr: np.ndarray, intr: Intrinsics, 
 
 def _empty() -> tuple[np.ndarray, np.ndarray]:
     return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8)
+
+
+def _cloud_grid(d: np.ndarray, rgb: np.ndarray, fx: float, fy: float, cx: float, cy: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Every valid sample (``d > 0``, mm) back-projected, metres, with its colour."""
+    v, u = np.nonzero(d > 0)
+    z = d[v, u] * np.float32(1e-3)
+    pts = np.empty((len(z), 3), np.float32)
+    pts[:, 0] = (u.astype(np.float32) - np.float32(cx)) * z / np.float32(fx)
+    pts[:, 1] = (v.astype(np.float32) - np.float32(cy)) * z / np.float32(fy)
+    pts[:, 2] = z
+    return pts, rgb[v, u]
 
 
 def _cloud_open3d(o3d, d: np.ndarray, rgb: np.ndarray, fx: float, fy: float, cx: float, cy: float,
