@@ -90,12 +90,12 @@ def session(tmp_path_factory) -> Path:
 # ----------------------------------------------------------------------------- live
 def test_live_logs_every_stage_entity(session):
     found = entities(session)
-    expected = {paths.IMAGE, paths.RECTS, paths.IMAGE_ELLIPSES, paths.IMAGE_REPROJECTED, paths.IMAGE_DEPTH_SAMPLES,
+    expected = {paths.CONTEXT, paths.RECTS, paths.IMAGE_ELLIPSES, paths.IMAGE_REPROJECTED, paths.IMAGE_DEPTH_SAMPLES,
                 *paths.STAGES.values(),
                 paths.CONTOURS, paths.ACCEPTED, paths.REJECTED, paths.SUBRECTS, paths.CENTRES, paths.REPROJECTED,
                 paths.WORLD, paths.CAMERA, paths.POINTS, paths.SOCKET, paths.SOCKET_MODEL,
                 *paths.POSITION.values(), *paths.ROTATION.values(), paths.CENTRES_FOUND, paths.REPROJECTION,
-                paths.stage_ms("preprocess"), paths.stage_ms("total"), paths.STATUS_LOG, paths.RESULT, paths.NOTES,
+                paths.STAGE_MS, paths.STATUS_LOG, paths.RESULT, paths.NOTES,
                 paths.DEPTH_VIEW, paths.RAW_FRAME,
                 "__properties/" + paths.PROPERTY}
     assert expected <= found, f"missing: {sorted(expected - found)}"

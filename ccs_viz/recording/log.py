@@ -77,6 +77,7 @@ def log_session(rec: Any, params: Params, *, source: str, note: str = "") -> Non
               paths.CENTRES_FOUND: "centres found (of 8)", paths.REPROJECTION: "reprojection error (px)"}
     for path, name in series.items():
         rec.log(path, rr.SeriesLines(names=name), rr.SeriesPoints(names=name, marker_sizes=2.0), static=True)
+    rec.log(paths.STAGE_MS, rr.SeriesLines(names=list(paths.STAGE_SERIES)), static=True)
 
 
 def set_time(rec: Any, seq: int, t_ns: int) -> None:
@@ -881,10 +882,28 @@ def log_series(rec: Any, trace: Trace) -> None:
         for k, path in {**paths.POSITION, **paths.ROTATION}.items():
             rec.log(path, scalar(robot[k]))
         rec.log(paths.REPROJECTION, scalar(trace.pose.reprojection_px))
-    for stage, ms in trace.timings_ms.items():
-        rec.log(paths.stage_ms(stage), scalar(ms))
     if trace.timings_ms:
-        rec.log(paths.stage_ms("total"), scalar(sum(trace.timings_ms.values())))
+        rec.log(paths.STAGE_MS, stage_scalars(rec, trace.timings_ms))
+
+
+_STAGE_AT = {stage: k for k, stage in enumerate(paths.STAGE_SERIES)}
+
+
+def stage_scalars(rec: Any, timings_ms: dict[str, float]) -> list[Any]:
+    """The stages' milliseconds and their total as one ``Scalars`` row of ``paths.STAGE_SERIES``
+    (NaN: the stage did not run; one call instead of one per stage); a stage not in it is logged
+    on its own entity here."""
+    import rerun as rr
+
+    row = np.full(len(paths.STAGE_SERIES), np.nan)
+    for stage, ms in timings_ms.items():
+        k = _STAGE_AT.get(stage)
+        if k is None:
+            rec.log(paths.stage_ms(stage), scalar(ms))
+        else:
+            row[k] = ms
+    row[-1] = sum(timings_ms.values())
+    return [part(rr.Scalars, "scalars", row)]
 
 
 def scalar(v: Any) -> list[Any]:

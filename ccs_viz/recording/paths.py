@@ -86,7 +86,15 @@ REPROJECTION = "series/quality/reprojection_px"
 LOG_DROPPED = "series/quality/log_dropped"
 """Frames dropped from the log so far (the writer fell behind; the pipeline ran them): 0 when none."""
 STAGE_MS = "series/stage_ms"
-"""Parent of one series per pipeline stage (``series/stage_ms/<stage>``) plus ``total``."""
+"""The pipeline stages' milliseconds: one series per ``STAGE_SERIES`` name on this entity (the recordings
+before: one entity per stage, ``series/stage_ms/<stage>``, plus ``total``)."""
+
+
+STAGE_SERIES = ("preprocess", "tilt", "predict", "darkness", "edges", "contours", "fit", "classify", "faint",
+                "pins", "pnp", "fuse", "rim_depth", "trust", "total")
+"""The stages timed (``Trace.timings_ms``) and their total, in the order a frame meets them: one
+series each on ``STAGE_MS`` (one ``Scalars`` row a frame, NaN where a stage did not run). A stage
+not named here gets an entity of its own (``stage_ms``), as every stage did in the recordings before."""
 
 
 def stage_ms(stage: str) -> str:
