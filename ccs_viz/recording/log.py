@@ -378,12 +378,14 @@ def encode_depth(depth: np.ndarray, step_mm: float, compress: bool = False) -> t
     h, w = d.shape
     finite = np.isfinite(d)
     marks = np.zeros((h, w), np.uint8)
-    if not finite.all():
-        marks[np.isnan(d)], marks[d == np.inf], marks[d == -np.inf] = 1, 2, 3
+    holes = np.flatnonzero(~finite)  # a few percent of a stereo camera's pixels: looked at alone
+    if holes.size:
+        v = d.ravel()[holes]
+        marks.ravel()[holes] = np.where(np.isnan(v), 1, np.where(v > 0, 2, 3))
     if step_mm > 0 and d.size:
         with np.errstate(invalid="ignore", over="ignore"):
             k = np.rint(d * np.float32(1.0 / step_mm))
-        k[~finite] = 0
+        k.ravel()[holes] = 0
         lo, hi = float(k.min()), float(k.max())
         if 0 <= lo and hi <= 65535:
             n = k.astype(np.uint16)
@@ -437,7 +439,7 @@ def _pack_d8(n: np.ndarray, marks: np.ndarray, compress: bool = False) -> bytes:
     import zlib
 
     diff = _row_differences(n).view(np.int16)
-    far = (diff < -127) | (diff > 127)
+    far = (diff + np.int16(127)).view(np.uint16) > 254  # outside ±127 (wrapping: one pass, not three)
     small = diff.astype(np.int8)
     small[far] = ESCAPE
     parts = (small.tobytes(), diff[far].tobytes(), marks.tobytes())
