@@ -33,8 +33,9 @@ from ..threads import set_opencv_threads
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Detector (YOLOv8 ONNX) that supplies the rectangles, e.g. socket.onnx.")
 @click.option("--raw", "raw", type=click.Choice(["region", "full"]), default="region", show_default=True,
-              help="Raw inputs recorded exactly: where the pipeline reads them (small), or the whole image and "
-                   "depth (to run another detector on the recording later).")
+              help="Raw inputs recorded exactly: where the pipeline reads them (small; the whole image for the "
+                   "views as a half-resolution JPEG), or the whole image and depth (to run another detector on "
+                   "the recording later; the views' JPEG at full resolution).")
 @click.option("--snapshot", "snapshot_s", type=click.FloatRange(min=0.1), default=None, metavar="SECONDS",
               help="Keep the last SECONDS in memory and write a recording around each failing frame and on "
                    "SIGUSR1 (rosbag2's snapshot mode); without --save nothing else is written.")

@@ -238,7 +238,8 @@ class LogWriter:
         flush_durably(rec, durable)  # the properties (logged before) are the first thing on the disk
         if durable is not None:
             durable.start()
-        load_open3d()  # its import (a second or more) before the first frame, not while frames wait and age
+        if cloud.average:
+            load_open3d()  # its import (a second or more) before the first frame, not while frames wait and age
         self._thread.start()
 
     @property
