@@ -101,6 +101,37 @@ def test_live_logs_every_stage_entity(session):
     assert expected <= found, f"missing: {sorted(expected - found)}"
 
 
+def context_images(path: Path) -> list[tuple[np.ndarray, list[float]]]:
+    """Each frame's context image (decoded) and its Transform3D scale, read back from a recording."""
+    import cv2
+    from rerun.chunk import RrdReader
+
+    out = []
+    for c in RrdReader(str(path)).stream().filter(content="/" + paths.CONTEXT):
+        rb = c.to_record_batch()
+        scales = rb.column("Transform3D:scale").to_pylist()
+        for blob, scale in zip(rb.column("EncodedImage:blob").to_pylist(), scales):
+            out.append((cv2.imdecode(np.asarray(blob[0], np.uint8), cv2.IMREAD_COLOR), scale[0]))
+    return out
+
+
+def test_context_image_is_half_size_and_scaled_onto_the_full_image(session, tmp_path):
+    """The views' whole image is a JPEG of half the width and height, scaled by 2 so that it lies
+    under the overlays in full-image pixels; ``--raw full`` keeps it at full size (scale 1); a
+    replay of a recording made before (its context full size on camera/image) keeps its size."""
+    w, h = 1280, 720  # the simulator's frames
+    got = context_images(session)
+    assert len(got) == FRAMES
+    assert all(img.shape[:2] == (h // 2, w // 2) and scale == [2.0, 2.0, 2.0] for img, scale in got)
+    full = tmp_path / "full.rrd"
+    assert invoke("live", "sim", "protocol", "--frames", "2", "--raw", "full", "--save", str(full)).exit_code == 0
+    assert all(img.shape[:2] == (h, w) and scale == [1.0, 1.0, 1.0] for img, scale in context_images(full))
+    again = tmp_path / "again.rrd"
+    res = invoke("replay", str(Path(__file__).parents[1] / "recordings" / "example.rrd"), "-o", str(again))
+    assert res.exit_code == 0, res.output
+    assert [(img.shape[1], scale) for img, scale in context_images(again)] == [(1280, [1.0, 1.0, 1.0])] * 2
+
+
 def test_live_recording_carries_params_version_and_blueprint(session):
     from rerun.chunk import RrdReader
 

@@ -649,13 +649,22 @@ def gray_image(img: np.ndarray) -> Any:
 
 def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:
     """(K, n + 1, 2) closed polylines of K rotated ellipses (semi-axes, angle of the major axis)."""
-    t = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    cos_t, sin_t = _unit_circle(n)
     a, b = axes[:, 0:1], axes[:, 1:2]
     th = np.radians(angles_deg)[:, None]
-    x, y = a * np.cos(t), b * np.sin(t)
+    x, y = a * cos_t, b * sin_t
     u = centers[:, 0:1] + x * np.cos(th) - y * np.sin(th)
     v = centers[:, 1:2] + x * np.sin(th) + y * np.cos(th)
     return np.stack([u, v], axis=2)
+
+
+@functools.lru_cache(maxsize=4)
+def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of n + 1 angles from 0 to 2π (the last closes the polyline), computed once."""
+    t = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    cos_t, sin_t = np.cos(t), np.sin(t)
+    cos_t.flags.writeable = sin_t.flags.writeable = False
+    return cos_t, sin_t
 
 
 def strips2d(strips: list[np.ndarray] | np.ndarray, offset: np.ndarray | None = None) -> Any:
