@@ -10,7 +10,7 @@ annotations and nothing else. Two coordinate systems appear:
   z forward: RDF). The socket sits under ``world/socket`` with its PnP pose.
 
 ``raw/**`` holds exactly what a replay needs to rebuild each Frame where the pipeline reads
-it; ``camera/image`` is the whole image (a JPEG) for the views and the replay's context.
+it; ``camera/image/context`` is the whole image (a JPEG, half size) for the views and the replay's context.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from ccs_pose.trace import STAGE_IMAGES
 
 # --- the left image and what annotates it (full-image pixels) -----------------------------
 IMAGE = "camera/image"
-"""Left image, a JPEG of the whole frame (format 2: BGR uint8, lossless, the raw input too)."""
+"""The left image's 2-D space: its overlays and its context image (``CONTEXT``). The recordings
+before held the image itself here: a JPEG of the whole frame (format 2: BGR uint8, lossless, the raw input too)."""
 RECTS = "camera/image/rects"
 """Detector rectangles (upper J1772, lower DC)."""
 IMAGE_ELLIPSES = "camera/image/ellipses"
