@@ -47,9 +47,10 @@ DEPTH_SAMPLE_COLORS = np.array([[255, 255, 255, 110], [0, 220, 255, 110], [255, 
 """The face plane's depth samples: on the face, on the flange, and trimmed by its fit."""
 MM = 1e-3
 """Millimetres → metres, the unit of the 3-D view."""
-DEFAULT_CLOUD = CloudSettings(voxel_m=0.003)
-"""The recorded cloud: 3 mm voxels, about half the points (and bytes) of 2 mm; the socket's
-depth is also in the face-plane samples on the image."""
+DEFAULT_CLOUD = CloudSettings(voxel_m=0.003, average=False)
+"""The recorded cloud: a sample every 3 mm, about half the points (and bytes) of 2 mm, not
+averaged (a picture of where the depth is: the socket's depth is also in the face-plane
+samples on the image, the exact depth in the raw row)."""
 
 
 def capture_ns(frame: Frame, fallback_s: float) -> int:
@@ -76,6 +77,7 @@ def log_session(rec: Any, params: Params, *, source: str, note: str = "") -> Non
               paths.CENTRES_FOUND: "centres found (of 8)", paths.REPROJECTION: "reprojection error (px)"}
     for path, name in series.items():
         rec.log(path, rr.SeriesLines(names=name), rr.SeriesPoints(names=name, marker_sizes=2.0), static=True)
+    rec.log(paths.STAGE_MS, rr.SeriesLines(names=list(paths.STAGE_SERIES)), static=True)
 
 
 def set_time(rec: Any, seq: int, t_ns: int) -> None:
@@ -126,6 +128,10 @@ REPLAY_MARGIN = (0.05, 8)
 pixels), so that a replay with other parameters (a pose, so samples, that move) still finds its
 pixels. The image needs none: the crops are fixed by the boxes, whatever the parameters."""
 CONTEXT_JPEG_QUALITY = 75
+CONTEXT_SCALES = {"region": 2, "full": 1}
+"""How much smaller than the frame each ``RAW_MODES``' context JPEG is (``paths.CONTEXT``): half
+the width and height for ``region`` (a quarter of the pixels to encode: a picture for the
+views, the pipeline's pixels being exact in the raw row), the full resolution with ``--raw full``."""
 IMAGE_BLOBS = ("image_bgr", "image_png")
 """The image region's forms: its BGR bytes as they are (the file's LZ4 compresses them, at a
 fraction of a PNG's CPU), or a PNG (the whole image of ``--raw full``, and the recordings made
@@ -139,7 +145,9 @@ class RawRow:
     values: dict[str, Any]
     """The ``raw/frame`` row: JSON texts, the depth's encoding, the exact regions' blobs."""
     context: bytes
-    """The whole image, a JPEG, for the views (``camera/image``)."""
+    """The whole image, a JPEG, for the views (``paths.CONTEXT``)."""
+    context_scale: int = 1
+    """The frame's size over the JPEG's (``CONTEXT_SCALES``): its ``Transform3D`` scale."""
 
 
 def log_raw(rec: Any, frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "region",
@@ -192,8 +200,39 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
         values["depth_encoding"] = depth_encoding
     for k, b in blobs.items():
         values[k] = _arrow_bytes(b)
-    context = stored.context if stored is not None and stored.context else encode_jpeg(frame.image)
-    return RawRow(values, context)
+    if stored is not None and stored.context:
+        context = stored.context
+        scale = max(1, round(w / (jpeg_width(context) or w)))  # a recording's before held it at full size
+    else:
+        scale = CONTEXT_SCALES.get(raw, 1)
+        context = encode_jpeg(_shrink(frame.image, scale))
+    return RawRow(values, context, scale)
+
+
+def _shrink(img: np.ndarray, scale: int) -> np.ndarray:
+    """``img`` at 1/``scale`` of its width and height (pixel areas averaged)."""
+    import cv2
+
+    if scale == 1:
+        return img
+    h, w = img.shape[:2]
+    return cv2.resize(img, (max(1, w // scale), max(1, h // scale)), interpolation=cv2.INTER_AREA)
+
+
+def jpeg_width(b: bytes) -> int | None:
+    """A JPEG's width from its frame header (SOFn), None when it has none: no decoding."""
+    at = 2
+    while at + 9 <= len(b):
+        if b[at] != 0xFF:
+            return None
+        marker = b[at + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            at += 2
+            continue
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            return int.from_bytes(b[at + 7:at + 9], "big")
+        at += 2 + int.from_bytes(b[at + 2:at + 4], "big")
+    return None
 
 
 def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow) -> None:
@@ -207,8 +246,19 @@ def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow) -> None:
     at = row_time(seq, t_ns)
     rec.send_columns(paths.RAW_FRAME, indexes=at,
                      columns=rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
-    rec.send_columns(paths.RAW_IMAGE, indexes=at,
-                     columns=rr.EncodedImage.columns(blob=_blob_column(row.context), media_type=["image/jpeg"]))
+    rec.send_columns(paths.CONTEXT, indexes=at,
+                     columns=[*rr.EncodedImage.columns(blob=_blob_column(row.context), media_type=["image/jpeg"]),
+                              *_scale_column(row.context_scale)])
+
+
+@functools.lru_cache(maxsize=4)
+def _scale_column(scale: int) -> tuple[Any, ...]:
+    """The one-row ``Transform3D(scale=scale)`` column of the context image (built once): Rerun
+    applies a transform between 2-D spaces to an image, so the smaller JPEG covers the whole
+    frame in full-image pixels, under the overlays."""
+    import rerun as rr
+
+    return tuple(rr.Transform3D.columns(scale=[[float(scale)] * 3]))
 
 
 def row_time(seq: int, t_ns: int) -> list[Any]:
@@ -330,12 +380,14 @@ def encode_depth(depth: np.ndarray, step_mm: float, compress: bool = False) -> t
     h, w = d.shape
     finite = np.isfinite(d)
     marks = np.zeros((h, w), np.uint8)
-    if not finite.all():
-        marks[np.isnan(d)], marks[d == np.inf], marks[d == -np.inf] = 1, 2, 3
+    holes = np.flatnonzero(~finite)  # a few percent of a stereo camera's pixels: looked at alone
+    if holes.size:
+        v = d.ravel()[holes]
+        marks.ravel()[holes] = np.where(np.isnan(v), 1, np.where(v > 0, 2, 3))
     if step_mm > 0 and d.size:
         with np.errstate(invalid="ignore", over="ignore"):
             k = np.rint(d * np.float32(1.0 / step_mm))
-        k[~finite] = 0
+        k.ravel()[holes] = 0
         lo, hi = float(k.min()), float(k.max())
         if 0 <= lo and hi <= 65535:
             n = k.astype(np.uint16)
@@ -389,7 +441,7 @@ def _pack_d8(n: np.ndarray, marks: np.ndarray, compress: bool = False) -> bytes:
     import zlib
 
     diff = _row_differences(n).view(np.int16)
-    far = (diff < -127) | (diff > 127)
+    far = (diff + np.int16(127)).view(np.uint16) > 254  # outside ±127 (wrapping: one pass, not three)
     small = diff.astype(np.int8)
     small[far] = ESCAPE
     parts = (small.tobytes(), diff[far].tobytes(), marks.tobytes())
@@ -599,13 +651,22 @@ def gray_image(img: np.ndarray) -> Any:
 
 def ellipse_polylines(centers: np.ndarray, axes: np.ndarray, angles_deg: np.ndarray, n: int = 48) -> np.ndarray:
     """(K, n + 1, 2) closed polylines of K rotated ellipses (semi-axes, angle of the major axis)."""
-    t = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    cos_t, sin_t = _unit_circle(n)
     a, b = axes[:, 0:1], axes[:, 1:2]
     th = np.radians(angles_deg)[:, None]
-    x, y = a * np.cos(t), b * np.sin(t)
+    x, y = a * cos_t, b * sin_t
     u = centers[:, 0:1] + x * np.cos(th) - y * np.sin(th)
     v = centers[:, 1:2] + x * np.sin(th) + y * np.cos(th)
     return np.stack([u, v], axis=2)
+
+
+@functools.lru_cache(maxsize=4)
+def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of n + 1 angles from 0 to 2π (the last closes the polyline), computed once."""
+    t = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    cos_t, sin_t = np.cos(t), np.sin(t)
+    cos_t.flags.writeable = sin_t.flags.writeable = False
+    return cos_t, sin_t
 
 
 def strips2d(strips: list[np.ndarray] | np.ndarray, offset: np.ndarray | None = None) -> Any:
@@ -834,10 +895,28 @@ def log_series(rec: Any, trace: Trace) -> None:
         for k, path in {**paths.POSITION, **paths.ROTATION}.items():
             rec.log(path, scalar(robot[k]))
         rec.log(paths.REPROJECTION, scalar(trace.pose.reprojection_px))
-    for stage, ms in trace.timings_ms.items():
-        rec.log(paths.stage_ms(stage), scalar(ms))
     if trace.timings_ms:
-        rec.log(paths.stage_ms("total"), scalar(sum(trace.timings_ms.values())))
+        rec.log(paths.STAGE_MS, stage_scalars(rec, trace.timings_ms))
+
+
+_STAGE_AT = {stage: k for k, stage in enumerate(paths.STAGE_SERIES)}
+
+
+def stage_scalars(rec: Any, timings_ms: dict[str, float]) -> list[Any]:
+    """The stages' milliseconds and their total as one ``Scalars`` row of ``paths.STAGE_SERIES``
+    (NaN: the stage did not run; one call instead of one per stage); a stage not in it is logged
+    on its own entity here."""
+    import rerun as rr
+
+    row = np.full(len(paths.STAGE_SERIES), np.nan)
+    for stage, ms in timings_ms.items():
+        k = _STAGE_AT.get(stage)
+        if k is None:
+            rec.log(paths.stage_ms(stage), scalar(ms))
+        else:
+            row[k] = ms
+    row[-1] = sum(timings_ms.values())
+    return [part(rr.Scalars, "scalars", row)]
 
 
 def scalar(v: Any) -> list[Any]:

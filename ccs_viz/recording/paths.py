@@ -10,7 +10,7 @@ annotations and nothing else. Two coordinate systems appear:
   z forward: RDF). The socket sits under ``world/socket`` with its PnP pose.
 
 ``raw/**`` holds exactly what a replay needs to rebuild each Frame where the pipeline reads
-it; ``camera/image`` is the whole image (a JPEG) for the views and the replay's context.
+it; ``camera/image/context`` is the whole image (a JPEG, half size) for the views and the replay's context.
 """
 
 from __future__ import annotations
@@ -19,13 +19,18 @@ from ccs_pose.trace import STAGE_IMAGES
 
 # --- the left image and what annotates it (full-image pixels) -----------------------------
 IMAGE = "camera/image"
-"""Left image, a JPEG of the whole frame (format 2: BGR uint8, lossless, the raw input too)."""
+"""The left image's 2-D space: its overlays and its context image (``CONTEXT``). The recordings
+before held the image itself here: a JPEG of the whole frame (format 2: BGR uint8, lossless, the raw input too)."""
 RECTS = "camera/image/rects"
 """Detector rectangles (upper J1772, lower DC)."""
 IMAGE_ELLIPSES = "camera/image/ellipses"
 """Accepted, classified ellipses, labelled with their circle id."""
 IMAGE_REPROJECTED = "camera/image/reprojected"
 """The socket model's PnP centres reprojected with the estimated pose."""
+CONTEXT = "camera/image/context"
+"""The whole image for the views, a JPEG at 1/``log.CONTEXT_SCALES`` resolution under a
+``Transform3D`` scale that places it in full-image pixels (every overlay stays in those); the
+recordings before held it at full resolution on ``camera/image`` itself (the reader takes either)."""
 IMAGE_DEPTH_SAMPLES = "camera/image/depth_samples"
 """Where the face plane read the depth: on the face, on the flange, and what its fit trimmed."""
 DEPTH_VIEW = "camera/depth"
@@ -82,7 +87,15 @@ REPROJECTION = "series/quality/reprojection_px"
 LOG_DROPPED = "series/quality/log_dropped"
 """Frames dropped from the log so far (the writer fell behind; the pipeline ran them): 0 when none."""
 STAGE_MS = "series/stage_ms"
-"""Parent of one series per pipeline stage (``series/stage_ms/<stage>``) plus ``total``."""
+"""The pipeline stages' milliseconds: one series per ``STAGE_SERIES`` name on this entity (the recordings
+before: one entity per stage, ``series/stage_ms/<stage>``, plus ``total``)."""
+
+
+STAGE_SERIES = ("preprocess", "tilt", "predict", "darkness", "edges", "contours", "fit", "classify", "faint",
+                "pins", "pnp", "fuse", "rim_depth", "trust", "total")
+"""The stages timed (``Trace.timings_ms``) and their total, in the order a frame meets them: one
+series each on ``STAGE_MS`` (one ``Scalars`` row a frame, NaN where a stage did not run). A stage
+not named here gets an entity of its own (``stage_ms``), as every stage did in the recordings before."""
 
 
 def stage_ms(stage: str) -> str:
@@ -102,6 +115,8 @@ circle's edge measurement, dropped outliers, the face plane and how far it moved
 
 # --- raw inputs (with IMAGE) --------------------------------------------------------------
 RAW_IMAGE = IMAGE
+"""Where the recordings before held the context JPEG (format 3) or the whole image (format 2); a
+reader hands on ``CONTEXT``'s rows under this name."""
 RAW_FRAME = "raw/frame"
 """Everything a replay needs of a frame, in one row per frame, so it reaches the file in one piece:
 ``meta`` (name, source index, timestamp, capture time, size, the regions kept exactly
