@@ -47,10 +47,11 @@ DEPTH_SAMPLE_COLORS = np.array([[255, 255, 255, 110], [0, 220, 255, 110], [255, 
 """The face plane's depth samples: on the face, on the flange, and trimmed by its fit."""
 MM = 1e-3
 """Millimetres → metres, the unit of the 3-D view."""
-DEFAULT_CLOUD = CloudSettings(voxel_m=0.003, average=False)
-"""The recorded cloud: a sample every 3 mm, about half the points (and bytes) of 2 mm, not
-averaged (a picture of where the depth is: the socket's depth is also in the face-plane
-samples on the image, the exact depth in the raw row)."""
+DEFAULT_CLOUD = CloudSettings(voxel_m=0.003)
+"""The recorded cloud: Open3D's voxel average at 3 mm, about half the points (and bytes) of
+2 mm. Averaged, the cloud shows the face's plane through the depth noise, which is what the
+axes are judged against in the 3-D view; ``average=False`` (a sample every 3 mm as it is) costs
+0.06 ms a frame against 0.48 but shows the noise, not the surface."""
 
 
 def capture_ns(frame: Frame, fallback_s: float) -> int:
