@@ -28,7 +28,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "sleeve_pin_check": 0, "narrow_look_until": 7,
                                        "depth_plane_distance_from_fit": 0,
                                        "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
-                                       "weigh_prediction_centres": 1, "outlier_leverage_alike": 0}
+                                       "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
+                                       "noisy_needs_face_plane": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -237,6 +238,13 @@ class Params:
     update) exceeds this on any axis (0 = no check). With depth it stays below this; without
     depth a nearly frontal pattern's tilt is poorly fixed, and the limit trades a few poses
     for far fewer gross failures (``eval --no-depth``)."""
+    noisy_needs_face_plane: int = 1
+    """Robust: a pose measured on a crop not clear of its noise (CNR < ``darkness.CLEAN_CNR``,
+    though not dark) is untrusted without a face plane from the depth to check its tilt, as a
+    dark crop's is (0 = dark crops only). There every centre's σ is inflated by the noise, a
+    wrong edge passes the edge gates as easily as a soft one, and several misread centres can
+    agree on a pose tilted by tens of degrees: PnP's residuals, and so its own rotation σ, then
+    say nothing of the error."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
@@ -464,7 +472,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
-                 "outlier_leverage_alike"):
+                 "outlier_leverage_alike", "noisy_needs_face_plane"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -1,0 +1,49 @@
+"""A pose from a noisy crop is not trusted without a face plane to check its tilt."""
+
+import numpy as np
+import pytest
+
+from ccs_pose import Params, run
+from ccs_pose.darkness import CLEAN_CNR
+from ccs_pose.geometry import rotation_angle_deg
+
+# two denoised night frames (family `processing`, lighting `dark`) of `ccs-viz simulate --seed 1911
+# --family processing --conditions dark --boxes always --distance 390:450`: frames 257 and 466
+_FRAMES = {
+    257: ([[0.9772163703802477, -0.2014242173393575, 0.06690627870448274],
+           [0.18559026209771518, 0.963868910971914, 0.1910836912881837],
+           [-0.10297776495611094, -0.1743129574387509, 0.9792908519911744]],
+          [-92.9729668521137, 8.746706491614585, 420.23385774116394]),
+    466: ([[0.9697905843255294, 0.21682794528668295, 0.11176701076929328],
+           [-0.18867153882636167, 0.9571356907159794, -0.21975968691854705],
+           [-0.15462623642332113, 0.19203362127606804, 0.9691304428760654]],
+          [42.12462768854079, 5.814414810447971, 395.55357055200477]),
+}
+
+
+def _frame(i: int):
+    from ccs_pose.sim import render
+    from ccs_pose.sim.variants import draw_variant
+
+    R, t = (np.array(v, dtype=np.float64) for v in _FRAMES[i])
+    variant = draw_variant("processing", np.random.default_rng([1911, i, 0xFA]), True)
+    return render(R, t, "dark", [1911, i], name=f"{i:04d}", index=i, variant=variant)
+
+
+@pytest.mark.parametrize("i", sorted(_FRAMES))
+def test_a_noisy_crop_without_a_face_plane_gives_no_trusted_pose(i, monkeypatch):
+    """On these frames the face has too few valid depth samples for a plane, and the crop is noisy
+    (CNR 2-3: above the dark limit, below CLEAN_CNR). With the relative edge limit let onto noisy
+    crops again (the entry point commit 2146d74 closed), three wrong circles agree on a pose 24-42°
+    off, at a reprojection under a pixel and a rotation σ under 2°: PnP alone cannot see it. Such
+    a pose is reported untrusted, saying why; without the rule it was trusted."""
+    from ccs_pose.robust import measure
+
+    monkeypatch.setattr(measure, "_soft_not_noisy", lambda d: d is None or not d.dark)
+    frame = _frame(i)
+    old = run(frame, Params(noisy_needs_face_plane=0))
+    assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 10.0, old.reason
+    tr = run(frame, Params())
+    assert not tr.ok and tr.failure == "untrusted", tr.status
+    assert "not clear of its noise" in tr.reason and "no face plane" in tr.reason, tr.reason
+    assert f"< {CLEAN_CNR:g}" in tr.reason
