@@ -240,11 +240,13 @@ class Params:
     for far fewer gross failures (``eval --no-depth``)."""
     noisy_needs_face_plane: int = 1
     """Robust: a pose measured on a crop not clear of its noise (CNR < ``darkness.CLEAN_CNR``,
-    though not dark) is untrusted without a face plane from the depth to check its tilt, as a
-    dark crop's is (0 = dark crops only). There every centre's σ is inflated by the noise, a
-    wrong edge passes the edge gates as easily as a soft one, and several misread centres can
-    agree on a pose tilted by tens of degrees: PnP's residuals, and so its own rotation σ, then
-    say nothing of the error."""
+    though not dark) is untrusted when the frame has depth but too few valid samples on the face
+    for a plane to check its tilt, as a dark crop's is (0 = dark crops only). There a wrong edge
+    passes the edge gates as easily as a soft one, and several misread centres can agree on a
+    pose tilted by tens of degrees: PnP's residuals, and so its own rotation σ, then say nothing
+    of the error. A frame without any depth (``eval --no-depth``) is left to
+    ``min_points_without_depth`` and ``max_rotation_sigma_deg``: held to this, most lit ones
+    would lose their pose."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves

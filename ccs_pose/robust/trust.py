@@ -3,8 +3,8 @@
 A pose is untrusted when its reprojection error is high, its planar ambiguity is unresolved
 with few points, its tilt and the face plane's differ beyond the parameters' degrees and
 their σ, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth, a
-nearly frontal view), it has no face plane and only four centres (or was measured on a crop
-not clear of its noise: ``noisy_needs_face_plane``), its distance or tilt
+nearly frontal view), it has no face plane and only four centres (or the depth map missed the
+face of a crop not clear of its noise: ``noisy_needs_face_plane``), its distance or tilt
 disagrees with the depth map (the ring top's depth included: ``rim_depth``), or it was measured
 on a dark crop and misses what such a pose needs (``darkness``).
 """
@@ -60,8 +60,9 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     no_plane = "" if plane is not None else " with no face plane from the depth to check the tilt"
     if no_plane and tr.n_points < p.min_points_without_depth:
         reasons.append(f"{tr.n_points} centres{no_plane} (needs {p.min_points_without_depth})")
-    if no_plane and p.noisy_needs_face_plane and _noisy(look.scene.darkness):
-        reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}){no_plane}")
+    if look.no_plane is not None and p.noisy_needs_face_plane and _noisy(look.scene.darkness):
+        reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}) and "
+                       f"no face plane: {look.no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
