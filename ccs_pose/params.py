@@ -29,7 +29,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_distance_from_fit": 0,
                                        "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
-                                       "noisy_needs_face_plane": 0}
+                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -247,6 +247,12 @@ class Params:
     of the error. A frame without any depth (``eval --no-depth``) is left to
     ``min_points_without_depth`` and ``max_rotation_sigma_deg``: held to this, most lit ones
     would lose their pose."""
+    gated_distance_needs_ring: int = 1
+    """Robust: untrusted when the face plane's distance and PnP's differ by more than
+    ``depth_distance_gate_sigma`` of their combined σ (so the fusion left it out) and the ring
+    top has too few valid depth samples to say which is right (``max_depth_disagreement_mm``):
+    two measurements of one distance beyond their noise mean one of them is wrong, and on dark,
+    denoised faces it was PnP's, misled by wrong centres, 5-15 mm (0 = the pose as fused)."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
@@ -474,7 +480,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
-                 "outlier_leverage_alike", "noisy_needs_face_plane"):
+                 "outlier_leverage_alike", "noisy_needs_face_plane",
+                 "gated_distance_needs_ring"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

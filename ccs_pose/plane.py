@@ -405,6 +405,9 @@ class PlaneUpdate:
     information: np.ndarray | None = None
     """P⁻¹ (x − x₀) = Hᵀ S⁻¹ r of the last step: the move in PnP's covariance's inverse metric,
     which a state folded into that covariance (``fuse.edge_depth_moved``) is moved by."""
+    distance_gated: bool = False
+    """The distance was left out by the gate: it and PnP's differ by more than ``gate_sigma`` of
+    their combined σ (one of the two is wrong)."""
 
 
 def tangent_basis(n: np.ndarray) -> np.ndarray:
@@ -467,8 +470,10 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
     if distance_from_fit and not math.isfinite(plane.offset_sigma_mm):
         sigma_distance_mm = 0.0  # no face samples: the flange's offset is no distance
     use = 2  # the measurement's first rows used: the tilt, and the distance if it passes the gate
-    if sigma_distance_mm > 0 and abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2]):
-        use = 3
+    gated = False
+    if sigma_distance_mm > 0:
+        gated = not abs(r0[2]) <= gate_sigma * math.sqrt(float(H0[2] @ P @ H0[2]) + Rm[2, 2])
+        use = 2 if gated else 3
     Rm = Rm[:use, :use]
     x, hx, Hx = x0, h0, H0
     for _ in range(3):  # iterated: relinearised at the estimate (the tilt can move by degrees)
@@ -488,4 +493,4 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         x = np.concatenate([cv2.Rodrigues(align_normal(R0, R1[:, 2]))[0].ravel(), x[3:]])
     tilt = math.degrees(math.asin(min(1.0, math.hypot(h0[0], h0[1]))))  # PnP's normal off the plane's
     info = H.T @ (Sinv @ r)
-    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3, info)
+    return PlaneUpdate(x[:3], x[3:], 0.5 * (P_new + P_new.T), tilt, float(r0[2]), use == 3, info, gated)

@@ -1,4 +1,5 @@
-"""A pose from a noisy crop is not trusted without a face plane to check its tilt."""
+"""A pose from a noisy crop is not trusted without a face plane to check its tilt, nor one whose
+distance the face plane contradicts beyond their noise with no ring depth to decide."""
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from ccs_pose.darkness import CLEAN_CNR
 from ccs_pose.geometry import rotation_angle_deg
 
 # two denoised night frames (family `processing`, lighting `dark`) of `ccs-viz simulate --seed 1911
-# --family processing --conditions dark --boxes always --distance 390:450`: frames 257 and 466
+# --family processing --conditions dark --boxes always --distance 390:450`: frames 257, 348 and 466
 _FRAMES = {
     257: ([[0.9772163703802477, -0.2014242173393575, 0.06690627870448274],
            [0.18559026209771518, 0.963868910971914, 0.1910836912881837],
@@ -18,6 +19,10 @@ _FRAMES = {
            [-0.18867153882636167, 0.9571356907159794, -0.21975968691854705],
            [-0.15462623642332113, 0.19203362127606804, 0.9691304428760654]],
           [42.12462768854079, 5.814414810447971, 395.55357055200477]),
+    348: ([[0.9586460669286285, -0.20517135215848192, -0.19723700113247397],
+           [0.224357549908228, 0.9712018591452555, 0.08019126256629415],
+           [0.17510399242007116, -0.12112664878654711, 0.9770705843450064]],
+          [-113.04986441871881, -93.18677763853378, 442.8579460206504]),
 }
 
 
@@ -30,7 +35,7 @@ def _frame(i: int):
     return render(R, t, "dark", [1911, i], name=f"{i:04d}", index=i, variant=variant)
 
 
-@pytest.mark.parametrize("i", sorted(_FRAMES))
+@pytest.mark.parametrize("i", [257, 466])
 def test_a_noisy_crop_without_a_face_plane_gives_no_trusted_pose(i, monkeypatch):
     """On these frames the face has too few valid depth samples for a plane, and the crop is noisy
     (CNR 2-3: above the dark limit, below CLEAN_CNR). With the relative edge limit let onto noisy
@@ -47,3 +52,16 @@ def test_a_noisy_crop_without_a_face_plane_gives_no_trusted_pose(i, monkeypatch)
     assert not tr.ok and tr.failure == "untrusted", tr.status
     assert "not clear of its noise" in tr.reason and "no face plane" in tr.reason, tr.reason
     assert f"< {CLEAN_CNR:g}" in tr.reason
+
+
+def test_a_distance_the_face_plane_contradicts_is_not_trusted_without_the_ring_top():
+    """Frame 348: three of six centres wrong put the socket 15 mm too far, at a reprojection of
+    0.4 px and a tilt the face plane agrees with. The plane's distance is right, 15 mm nearer:
+    beyond three σ of the two, so the fusion left it out, and the ring top had too few depth
+    samples to check either. Two measurements of one distance beyond their noise: untrusted."""
+    frame = _frame(348)
+    old = run(frame, Params(gated_distance_needs_ring=0))
+    assert old.ok and np.linalg.norm(old.pose.t_mm - frame.truth.t_mm) > 10.0, old.reason
+    tr = run(frame, Params())
+    assert not tr.ok and tr.failure == "untrusted", tr.status
+    assert "face plane's distance differs" in tr.reason and "ring top" in tr.reason, tr.reason

@@ -54,7 +54,8 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
         pnp_sigma_deg=round(math.degrees(tilt_sigma(R, cov[:3, :3])), 4),
         disagreement_deg=round(up.tilt_gap_deg, 3), distance_gap_mm=gap_mm, distance_used=up.distance_used,
         moved_deg=round(rotation_angle_deg(R, R_from_rvec(up.rvec)), 3),
-        moved_mm=round(math.dist(up.tvec.tolist(), np.ravel(tvec).tolist()), 3))
+        moved_mm=round(math.dist(up.tvec.tolist(), np.ravel(tvec).tolist()), 3),
+        distance_gated=up.distance_gated)
     return up.rvec, up.tvec, up.covariance
 
 

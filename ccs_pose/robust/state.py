@@ -92,6 +92,8 @@ class PlaneFusion:
     distance_used: bool
     moved_deg: float
     moved_mm: float
+    distance_gated: bool = False
+    """The plane's distance and PnP's differ beyond the fusion's gate (``plane.update_with_plane``)."""
 
     def to_note(self) -> dict[str, Any]:
         return {"normal": self.normal, "points": self.points, "flange_points": self.flange_points,

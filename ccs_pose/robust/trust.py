@@ -5,7 +5,9 @@ with few points, its tilt and the face plane's differ beyond the parameters' deg
 their σ, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth, a
 nearly frontal view), it has no face plane and only four centres (or the depth map missed the
 face of a crop not clear of its noise: ``noisy_needs_face_plane``), its distance or tilt
-disagrees with the depth map (the ring top's depth included: ``rim_depth``), or it was measured
+disagrees with the depth map (the ring top's depth included: ``rim_depth``; or the face plane's
+distance and PnP's differ beyond their noise and the ring top cannot decide:
+``gated_distance_needs_ring``), or it was measured
 on a dark crop and misses what such a pose needs (``darkness``).
 """
 
@@ -77,6 +79,10 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     look.depth_disagreement_mm = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:
         reasons.append(f"depth map disagrees by {dz:+.0f} mm")
+    if p.gated_distance_needs_ring and plane is not None and plane.distance_gated and dz is None:
+        reasons.append(f"the face plane's distance differs from the circles' by {plane.distance_gap_mm:+.1f} mm, "
+                       f"beyond {p.depth_distance_gate_sigma:g}σ of the two, and the ring top has too little "
+                       "depth to tell which is right")
     if reasons:
         return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
     tr.status = "ok"
