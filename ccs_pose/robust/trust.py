@@ -3,8 +3,11 @@
 A pose is untrusted when its reprojection error is high, its planar ambiguity is unresolved
 with few points, its tilt and the face plane's differ beyond the parameters' degrees and
 their σ, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth, a
-nearly frontal view), it has no face plane and only four centres, its distance or tilt
-disagrees with the depth map (the ring top's depth included: ``rim_depth``), or it was measured
+nearly frontal view), it has no face plane and only four centres (or the depth map missed the
+face of a crop not clear of its noise: ``noisy_needs_face_plane``), its distance or tilt
+disagrees with the depth map (the ring top's depth included: ``rim_depth``; or the face plane's
+distance and PnP's differ beyond their noise and the ring top cannot decide:
+``gated_distance_needs_ring``), or it was measured
 on a dark crop and misses what such a pose needs (``darkness``).
 """
 
@@ -15,7 +18,7 @@ import math
 import numpy as np
 
 from .. import trace as T
-from ..darkness import dark_reasons
+from ..darkness import CLEAN_CNR, Darkness, dark_reasons
 from ..frame import Frame, valid_depth
 from ..geometry import to_pixels
 from ..model import CIRCLES
@@ -59,6 +62,9 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     no_plane = "" if plane is not None else " with no face plane from the depth to check the tilt"
     if no_plane and tr.n_points < p.min_points_without_depth:
         reasons.append(f"{tr.n_points} centres{no_plane} (needs {p.min_points_without_depth})")
+    if look.no_plane is not None and p.noisy_needs_face_plane and _noisy(look.scene.darkness):
+        reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}) and "
+                       f"no face plane: {look.no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
@@ -73,10 +79,20 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     look.depth_disagreement_mm = dz
     if p.max_depth_disagreement_mm > 0 and dz is not None and abs(dz) > p.max_depth_disagreement_mm:
         reasons.append(f"depth map disagrees by {dz:+.0f} mm")
+    if p.gated_distance_needs_ring and plane is not None and plane.distance_gated and dz is None:
+        reasons.append(f"the face plane's distance differs from the circles' by {plane.distance_gap_mm:+.1f} mm, "
+                       f"beyond {p.depth_distance_gate_sigma:g}σ of the two, and the ring top has too little "
+                       "depth to tell which is right")
     if reasons:
         return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
     tr.status = "ok"
     return tr
+
+
+def _noisy(d: Darkness | None) -> bool:
+    """A crop not dark yet not clear of its noise (``darkness.CLEAN_CNR``): a dark one is held to
+    the dark rules (``dark_reasons``), which already ask for the face plane."""
+    return d is not None and not d.dark and d.cnr < CLEAN_CNR
 
 
 def _plane_disagreement_limit(plane: PlaneFusion, degrees: float, sigmas: float) -> float:
