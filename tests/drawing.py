@@ -58,3 +58,11 @@ def draw_socket(rx: float = 0.0, ry: float = 0.0, rz: float = 0.0, t=(0.0, -10.0
     rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u, float)], -1)
     depth = (n @ t / (rays @ n)).astype(np.float32)
     return Frame(name, cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), depth, INTR, rr)
+
+
+OPENCV = tuple(int(v) for v in cv2.__version__.split(".")[:2])
+PICKED_UNDER_THIS_OPENCV = OPENCV >= (4, 11)
+"""Whether frames a test names by seed render as when they were picked (OpenCV 4.11 and later).
+OpenCV 4.10, the oldest pyproject admits, antialiases the simulator's drawing a little
+differently: a frame picked to show a failure may not show it there. Such a test checks its
+safety property under every version and the failure it guards against only under this one."""

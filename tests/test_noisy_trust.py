@@ -8,6 +8,8 @@ from ccs_pose import Params, run
 from ccs_pose.darkness import CLEAN_CNR
 from ccs_pose.geometry import rotation_angle_deg
 
+from drawing import PICKED_UNDER_THIS_OPENCV
+
 # two denoised night frames (family `processing`, lighting `dark`) of `ccs-viz simulate --seed 1911
 # --family processing --conditions dark --boxes always --distance 390:450`: frames 257, 348 and 466
 _FRAMES = {
@@ -47,11 +49,14 @@ def test_a_noisy_crop_without_a_face_plane_gives_no_trusted_pose(i, monkeypatch)
     monkeypatch.setattr(measure, "_soft_not_noisy", lambda d: d is None or not d.dark)
     frame = _frame(i)
     old = run(frame, Params(noisy_needs_face_plane=0))
-    assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 10.0, old.reason
+    hole = old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 10.0
+    assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
     tr = run(frame, Params())
-    assert not tr.ok and tr.failure == "untrusted", tr.status
-    assert "not clear of its noise" in tr.reason and "no face plane" in tr.reason, tr.reason
-    assert f"< {CLEAN_CNR:g}" in tr.reason
+    assert not (tr.ok and rotation_angle_deg(tr.pose.R, frame.truth.R) > 5.0)
+    if hole:
+        assert not tr.ok and tr.failure == "untrusted", tr.status
+        assert "not clear of its noise" in tr.reason and "no face plane" in tr.reason, tr.reason
+        assert f"< {CLEAN_CNR:g}" in tr.reason
 
 
 def test_a_distance_the_face_plane_contradicts_is_not_trusted_without_the_ring_top():
@@ -61,7 +66,10 @@ def test_a_distance_the_face_plane_contradicts_is_not_trusted_without_the_ring_t
     samples to check either. Two measurements of one distance beyond their noise: untrusted."""
     frame = _frame(348)
     old = run(frame, Params(gated_distance_needs_ring=0))
-    assert old.ok and np.linalg.norm(old.pose.t_mm - frame.truth.t_mm) > 10.0, old.reason
+    hole = old.ok and np.linalg.norm(old.pose.t_mm - frame.truth.t_mm) > 10.0
+    assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
     tr = run(frame, Params())
-    assert not tr.ok and tr.failure == "untrusted", tr.status
-    assert "face plane's distance differs" in tr.reason and "ring top" in tr.reason, tr.reason
+    assert not (tr.ok and np.linalg.norm(tr.pose.t_mm - frame.truth.t_mm) > 10.0)
+    if hole:
+        assert not tr.ok and tr.failure == "untrusted", tr.status
+        assert "face plane's distance differs" in tr.reason and "ring top" in tr.reason, tr.reason
