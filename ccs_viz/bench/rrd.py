@@ -149,6 +149,8 @@ def _replays(path: Path, repeats: int, baseline: Path | None, logged: bool = Tru
     output and with ``-o``."""
     import os
 
+    if baseline is not None and not _baseline_reads(path, baseline):
+        baseline = None
     kinds = [("first open", "first"), ("opened again", "again")] + (
         [("baseline, first open", "base"), ("baseline, opened again", "base-again")] if baseline else [])
     outs = [("no output", "")] + ([("-o file", str(path.with_suffix(".replay.rrd")))] if logged else [])
@@ -177,6 +179,22 @@ def _replays(path: Path, repeats: int, baseline: Path | None, logged: bool = Tru
         click.echo(f"    replay frames/s, {label}{' (' + str(baseline) + ')' if kind == 'base' else ''}: {cells}")
     click.echo(f"    (median of {repeats} processes each, from opening the file to the results compared; "
                f"{'every replay agrees with the recording' if agree else 'REPLAYS DIFFER FROM THE RECORDING'})")
+
+
+def _baseline_reads(path: Path, baseline: Path) -> bool:
+    """Whether the older tree can replay this tree's recording at all: one that records
+    parameters the older code does not know is refused there, rightly (it would not replay
+    as recorded). Then say so and time this tree alone; the older tree's own ``ccs-viz bench
+    rrd`` gives its figures on its own recordings of the same frames."""
+    import os
+
+    try:
+        _child_replay(path, "", {**os.environ, "PYTHONPATH": str(baseline)})
+    except click.ClickException as e:
+        click.echo(f"    baseline ({baseline}) cannot replay this recording ({e.message.split(': ')[-1][:160]}); "
+                   f"for its figures run `ccs-viz bench rrd` in that tree")
+        return False
+    return True
 
 
 def _child_replay(path: Path, out: str, env: dict[str, str]) -> dict[str, Any]:
