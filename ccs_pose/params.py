@@ -29,6 +29,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_distance_from_fit": 0,
                                        "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
+                                       "max_position_sigma_mm": 0.0,
                                        "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
@@ -238,6 +239,13 @@ class Params:
     update) exceeds this on any axis (0 = no check). With depth it stays below this; without
     depth a nearly frontal pattern's tilt is poorly fixed, and the limit trades a few poses
     for far fewer gross failures (``eval --no-depth``)."""
+    max_position_sigma_mm: float = 2.0
+    """Robust: on a frame with depth, untrusted when the pose's own position σ (after the depth
+    plane's update) exceeds this on any axis (0 = no check). A pose whose distance rests on a few
+    pin blobs in the dark, the face plane's distance not fused, says it is unsure by several
+    millimetres, and it is as far off as it says; a plug needs the socket to a millimetre or two.
+    Without depth the σ of a distance from the circles' sizes is wider than its errors, and
+    ``max_rotation_sigma_deg`` and ``min_points_without_depth`` judge such a pose."""
     noisy_needs_face_plane: int = 1
     """Robust: a pose measured on a crop not clear of its noise (CNR < ``darkness.CLEAN_CNR``,
     though not dark) is untrusted when the frame has depth but too few valid samples on the face
@@ -499,6 +507,7 @@ def _problems(p: Params) -> Iterable[str]:
         if not getattr(p, name) > 0:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg",
+                 "max_position_sigma_mm",
                  "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"

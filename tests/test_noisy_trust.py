@@ -48,7 +48,7 @@ def test_a_noisy_crop_without_a_face_plane_gives_no_trusted_pose(i, monkeypatch)
 
     monkeypatch.setattr(measure, "_soft_not_noisy", lambda d: d is None or not d.dark)
     frame = _frame(i)
-    old = run(frame, Params(noisy_needs_face_plane=0))
+    old = run(frame, Params(noisy_needs_face_plane=0, max_position_sigma_mm=0.0))
     hole = old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 10.0
     assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
     tr = run(frame, Params())
@@ -65,7 +65,7 @@ def test_a_distance_the_face_plane_contradicts_is_not_trusted_without_the_ring_t
     beyond three σ of the two, so the fusion left it out, and the ring top had too few depth
     samples to check either. Two measurements of one distance beyond their noise: untrusted."""
     frame = _frame(348)
-    old = run(frame, Params(gated_distance_needs_ring=0))
+    old = run(frame, Params(gated_distance_needs_ring=0, max_position_sigma_mm=0.0))
     hole = old.ok and np.linalg.norm(old.pose.t_mm - frame.truth.t_mm) > 10.0
     assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
     tr = run(frame, Params())
@@ -73,3 +73,38 @@ def test_a_distance_the_face_plane_contradicts_is_not_trusted_without_the_ring_t
     if hole:
         assert not tr.ok and tr.failure == "untrusted", tr.status
         assert "face plane's distance differs" in tr.reason and "ring top" in tr.reason, tr.reason
+
+
+# two night frames of `ccs-viz simulate --seed 43 --boxes always` (families chamfer1, tolerance; lighting
+# dark; rim CNR 0.2-0.4), found in the final evaluation of the session that added the rule
+_FAR_OFF = {
+    114: ("chamfer1", [[0.9944243402452162, 0.09526328917558648, 0.045223193864600324],
+           [-0.08079572762346059, 0.9638795430542022, -0.25378785802204573],
+           [-0.06776637754566937, 0.24871898242207216, 0.9662021454422811]],
+          [-5.2802026113436265, 28.952532278752358, 353.3239966865493]),
+    122: ("tolerance", [[0.9921503378433446, 0.050032549851409015, -0.11460563281402596],
+           [-0.027855889252988625, 0.9818700801035005, 0.18749718726282422],
+           [0.12190880424014627, -0.18283295587205173, 0.9755564328606655]],
+          [-99.34377441876603, -7.723800459864361, 315.9476016190675]),
+}
+
+
+@pytest.mark.parametrize("i", sorted(_FAR_OFF))
+def test_a_pose_unsure_of_its_distance_by_millimetres_is_not_trusted(i):
+    """The dark face's plane gives a tilt but its distance is not fused; the pose rests on pin blobs
+    along the line of sight and says it is unsure there by 2-5 mm (1σ). It is that far off
+    (3.8-4.8 mm): a plug needs a millimetre or two, so the pose is untrusted, saying why."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.variants import draw_variant
+
+    family, R, t = _FAR_OFF[i]
+    R, t = np.array(R, dtype=np.float64), np.array(t, dtype=np.float64)
+    frame = render(R, t, "dark", [43, i], name=f"{i:04d}", index=i,
+                   variant=draw_variant(family, np.random.default_rng([43, i, 0xFA]), True))
+    old = run(frame, Params(max_position_sigma_mm=0.0))
+    hole = old.ok and np.linalg.norm(old.pose.t_mm - t) > 3.0
+    assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
+    tr = run(frame, Params())
+    assert not (tr.ok and np.linalg.norm(tr.pose.t_mm - t) > 3.0)
+    if hole:
+        assert not tr.ok and "position uncertain by" in tr.reason, tr.reason

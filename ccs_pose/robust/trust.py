@@ -69,6 +69,12 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
         reasons.append(f"rotation uncertain {how}{no_plane}")
+    # with depth: a distance the depth map could have fixed and did not (without depth the σ of a
+    # distance from the circles' sizes alone is wider than its errors: ``eval --no-depth``)
+    pos_sigma = float(np.sqrt(np.max(np.diag(look.covariance)[3:])))  # mm, the pose's least certain axis
+    if p.max_position_sigma_mm > 0 and frame.depth_mm is not None and not pos_sigma <= p.max_position_sigma_mm:
+        how = f"by {pos_sigma:.1f} mm (1σ) > {p.max_position_sigma_mm:g} mm" if math.isfinite(pos_sigma) else "unknown"
+        reasons.append(f"position uncertain {how}")
     rim = look.rim_depth
     reasons += dark_reasons(look.scene.darkness, tr.n_points, plane is not None, rot_sigma,
                             rim_mm=rim.mm if rim is not None and not rim.used else None,
