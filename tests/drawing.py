@@ -66,3 +66,27 @@ PICKED_UNDER_THIS_OPENCV = OPENCV >= (4, 11)
 OpenCV 4.10, the oldest pyproject admits, antialiases the simulator's drawing a little
 differently: a frame picked to show a failure may not show it there. Such a test checks its
 safety property under every version and the failure it guards against only under this one."""
+
+
+def lit_family_frames(n: int, seed: int, family: str, tilt_deg: float, near_mm: float):
+    """``n`` rendered lit frames (daylight, led, glare in turn) of a simulator family, seeded: a
+    random tilt within ±``tilt_deg`` on each axis, the socket's aim ``near_mm``–450 mm away."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.trajectory import AIM_MM
+    from ccs_pose.sim.variants import draw_variant
+
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        R = rotation_from_euler_deg(*rng.uniform(-tilt_deg, tilt_deg, 3))
+        t = np.array([0.0, 0.0, rng.uniform(near_mm, 450.0)]) - R @ AIM_MM
+        yield render(R, t, ("daylight", "led", "glare")[i % 3], [seed, i],
+                     variant=draw_variant(family, np.random.default_rng([seed, i]), True))
+
+
+def assert_new_circles_on_truth(tr, old, frame, tolerance_px: float = 3.0) -> None:
+    """Every circle ``tr`` classified and ``old`` did not lies within ``tolerance_px`` (eval's
+    tolerance) of its true projected centre."""
+    truth = frame.truth.extra["ellipse_centres_px"]
+    for cid in set(tr.circles) - set(old.circles):
+        off = np.hypot(*(np.array(tr.fits[tr.circles[cid]].center) - truth[str(cid)]))
+        assert off < tolerance_px, (frame.name, cid, off)

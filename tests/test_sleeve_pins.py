@@ -1,24 +1,11 @@
 """A sleeve's pin is not taken for its hole, so the last narrow look may run until all eight centres are found."""
 
-import numpy as np
-
 from ccs_pose import Params, run
-from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
+from ccs_pose.geometry import rotation_angle_deg
 from ccs_pose.model import CIRCLES, DIMENSIONS
 from ccs_pose.robust import measure
 
-
-def _lit_frames(n: int, seed: int, family: str):
-    from ccs_pose.sim import render
-    from ccs_pose.sim.trajectory import AIM_MM
-    from ccs_pose.sim.variants import draw_variant
-
-    rng = np.random.default_rng(seed)
-    for i in range(n):
-        R = rotation_from_euler_deg(*rng.uniform(-12.0, 12.0, 3))
-        t = np.array([0.0, 0.0, rng.uniform(220.0, 450.0)]) - R @ AIM_MM
-        yield render(R, t, ("daylight", "led", "glare")[i % 3], [seed, i],
-                     variant=draw_variant(family, np.random.default_rng([seed, i]), True))
+from drawing import assert_new_circles_on_truth, lit_family_frames
 
 
 def test_a_fit_smaller_than_its_hole_by_more_than_the_holes_edge_can_sit_inside_is_the_pin():
@@ -37,16 +24,13 @@ def test_looking_until_all_eight_finds_more_centres_each_on_its_true_centre_and_
     centre (eval's tolerance); no pose is lost or turned 0.3° further from the truth."""
     before = Params(narrow_look_until=7)
     found = {"now": 0, "before": 0}
-    for frame in _lit_frames(14, 1943, "real"):
+    for frame in lit_family_frames(14, 1943, "real", tilt_deg=12.0, near_mm=220.0):
         tr, old = run(frame, Params()), run(frame, before)
         assert tr.ok or not old.ok, (frame.name, tr.reason)
         if tr.ok:
             err = rotation_angle_deg(tr.pose.R, frame.truth.R)
             assert err < (rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3 if old.ok else 1.0), frame.name
-        truth = frame.truth.extra["ellipse_centres_px"]
-        for cid in set(tr.circles) - set(old.circles):
-            off = np.hypot(*(np.array(tr.fits[tr.circles[cid]].center) - truth[str(cid)]))
-            assert off < 3.0, (frame.name, cid, off)
+        assert_new_circles_on_truth(tr, old, frame)
         found["now"] += len(tr.centre_ids)
         found["before"] += len(old.centre_ids)
     assert found["now"] > found["before"], found

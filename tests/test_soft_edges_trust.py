@@ -3,23 +3,11 @@
 import numpy as np
 
 from ccs_pose import Params, run
-from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
+from ccs_pose.geometry import rotation_angle_deg
 from ccs_pose.robust.state import PlaneFusion
 from ccs_pose.robust.trust import _plane_disagreement_limit
 
-
-def _real_frames(n: int, seed: int):
-    """Rendered lit frames of the `real` family (black plastic, soft edges, a bright spot in the ring)."""
-    from ccs_pose.sim import render
-    from ccs_pose.sim.trajectory import AIM_MM
-    from ccs_pose.sim.variants import draw_variant
-
-    rng = np.random.default_rng(seed)
-    for i in range(n):
-        R = rotation_from_euler_deg(*rng.uniform(-10.0, 10.0, 3))
-        t = np.array([0.0, 0.0, rng.uniform(250.0, 450.0)]) - R @ AIM_MM
-        yield render(R, t, ("daylight", "led", "glare")[i % 3], [seed, i],
-                     variant=draw_variant("real", np.random.default_rng([seed, i]), True))
+from drawing import assert_new_circles_on_truth, lit_family_frames
 
 
 def test_soft_edged_rims_are_kept_where_the_pose_puts_them_and_land_on_their_true_centres():
@@ -31,16 +19,13 @@ def test_soft_edged_rims_are_kept_where_the_pose_puts_them_and_land_on_their_tru
     real family is about 0.5°): what the rule must not do is move them."""
     before = Params(edge_rms_relative=0.0)
     found = {"now": 0, "before": 0}
-    for frame in _real_frames(12, seed=1921):
+    for frame in lit_family_frames(12, 1921, "real", tilt_deg=10.0, near_mm=250.0):
         tr, old = run(frame, Params()), run(frame, before)
         assert tr.ok or not old.ok, (frame.name, tr.reason)
         if tr.ok:
             ref = old.pose.R if old.ok else frame.truth.R
             assert rotation_angle_deg(tr.pose.R, ref) < 1.0, frame.name
-        truth = frame.truth.extra["ellipse_centres_px"]
-        for cid in set(tr.circles) - set(old.circles):
-            off = np.hypot(*(np.array(tr.fits[tr.circles[cid]].center) - truth[str(cid)]))
-            assert off < 3.0, (frame.name, cid, off)
+        assert_new_circles_on_truth(tr, old, frame)
         found["now"] += len(tr.circles)
         found["before"] += len(old.circles)
     assert found["now"] > found["before"], found
