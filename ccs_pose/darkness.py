@@ -104,6 +104,12 @@ class Darkness:
         gray levels of contrast: the dark crop's rules apply."""
         return self.cnr < DARK_CNR or self.smoothed
 
+    @property
+    def clear(self) -> bool:
+        """The crop stands clear of its noise (``CLEAN_CNR``): what scatter its edges show is not
+        noise's, and no rule for a noisy crop applies."""
+        return not self.dark and self.cnr >= CLEAN_CNR
+
     def to_note(self) -> dict[str, float]:
         note = {"noise_sigma": self.noise_sigma, "contrast": self.contrast, "cnr": self.cnr,
                 "smoothing_px": self.smoothing_px, "gain": self.gain}

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .. import trace as T
-from ..darkness import CLEAN_CNR, Darkness, size_tolerance
+from ..darkness import Darkness, size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
@@ -229,7 +229,7 @@ def _soft_not_noisy(d: Darkness | None) -> bool:
     """Whether every rim's scatter can be put down to soft edges: the crop stands clear of its
     noise (``darkness.CLEAN_CNR``), so noise does not explain it. A noisy crop scatters every rim
     alike too, but there a fit twice the others' scatter is as likely a wrong edge as a soft one."""
-    return d is None or (not d.dark and d.cnr >= CLEAN_CNR)
+    return d is None or d.clear
 
 
 def _gates(cid: int, p: Params, from_pnp: bool, dark: bool) -> tuple[float, float]:

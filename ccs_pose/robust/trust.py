@@ -99,7 +99,7 @@ def judge(look: Look, sol: Solution) -> T.Trace:
 def _noisy(d: Darkness | None) -> bool:
     """A crop not dark yet not clear of its noise (``darkness.CLEAN_CNR``): a dark one is held to
     the dark rules (``dark_reasons``), which already ask for the face plane."""
-    return d is not None and not d.dark and d.cnr < CLEAN_CNR
+    return d is not None and not d.dark and not d.clear
 
 
 def _plane_disagreement_limit(plane: PlaneFusion, degrees: float, sigmas: float) -> float:
