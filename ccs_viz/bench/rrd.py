@@ -248,20 +248,24 @@ def _dataset(folder: Path, n: int, seed: int) -> list[Any]:
 
 def _context(frames: list[Any]) -> None:
     """JPEG (q as logged) against H.264 (libx264 through PyAV, a keyframe every 30 frames) of the
-    same images: bytes and encoding milliseconds a frame."""
+    same images at the size the context is stored (``CONTEXT_SCALES``): bytes and encoding
+    milliseconds a frame."""
     import cv2
 
-    from ..recording.log import CONTEXT_JPEG_QUALITY, encode_jpeg
+    from ..recording.log import CONTEXT_JPEG_QUALITY, CONTEXT_SCALES, context_image, encode_jpeg
 
+    scale = CONTEXT_SCALES["region"]
+    images = [context_image(f.image, scale) for f in frames]
     t0 = time.perf_counter()
-    jpeg = [len(encode_jpeg(f.image)) for f in frames]
+    jpeg = [len(encode_jpeg(im)) for im in images]
     jpeg_ms = (time.perf_counter() - t0) * 1e3 / len(frames)
-    blob = encode_jpeg(frames[0].image)
+    blob = encode_jpeg(images[0])
     t0 = time.perf_counter()
     for _ in range(10):
         cv2.imdecode(__import__("numpy").frombuffer(blob, "uint8"), cv2.IMREAD_COLOR)
     dec_ms = (time.perf_counter() - t0) * 1e2
-    click.echo(f"context image, {len(frames)} frames: JPEG q{CONTEXT_JPEG_QUALITY} "
+    h, w = images[0].shape[:2]
+    click.echo(f"context image ({w}×{h}, 1/{scale} of the frame), {len(frames)} frames: JPEG q{CONTEXT_JPEG_QUALITY} "
                f"{statistics.median(jpeg) / 1e3:.0f} KB, "
                f"{jpeg_ms:.1f} ms to encode, {dec_ms:.1f} ms to decode a frame")
     try:
@@ -270,15 +274,14 @@ def _context(frames: list[Any]) -> None:
         click.echo("  H.264: PyAV not installed")
         return
     for preset, crf in (("ultrafast", 28), ("veryfast", 28)):
-        h, w = frames[0].image.shape[:2]
         codec = av.CodecContext.create("libx264", "w")
         codec.width, codec.height, codec.pix_fmt = w, h, "yuv420p"
         codec.time_base = __import__("fractions").Fraction(1, 30)
         codec.options = {"preset": preset, "crf": str(crf), "g": "30", "bf": "0", "tune": "zerolatency"}
         total = 0
         t0 = time.process_time()
-        for k, f in enumerate(frames):
-            vf = av.VideoFrame.from_ndarray(f.image, format="bgr24").reformat(format="yuv420p")
+        for k, im in enumerate(images):
+            vf = av.VideoFrame.from_ndarray(im, format="bgr24").reformat(format="yuv420p")
             vf.pts = k
             total += sum(p.size for p in codec.encode(vf))
         total += sum(p.size for p in codec.encode(None))

@@ -206,12 +206,13 @@ def encode_raw(frame: Frame, t_ns: int, trace: Trace | None = None, raw: str = "
         scale = max(1, round(w / (jpeg_width(context) or w)))  # a recording's before held it at full size
     else:
         scale = CONTEXT_SCALES.get(raw, 1)
-        context = encode_jpeg(_shrink(frame.image, scale))
+        context = encode_jpeg(context_image(frame.image, scale))
     return RawRow(values, context, scale)
 
 
-def _shrink(img: np.ndarray, scale: int) -> np.ndarray:
-    """``img`` at 1/``scale`` of its width and height (pixel areas averaged)."""
+def context_image(img: np.ndarray, scale: int) -> np.ndarray:
+    """``img`` at 1/``scale`` of its width and height (pixel areas averaged): the context image as
+    it is stored."""
     import cv2
 
     if scale == 1:
