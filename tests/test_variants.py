@@ -37,6 +37,25 @@ def test_dark_frames_get_boxes_and_the_inlet_is_as_dark_as_the_family_says():
     assert f.truth.extra["family"] == "dark" and f.truth.extra["variant"]["target_mean"] == round(v.target_mean, 3)
 
 
+def test_the_stereo_family_varies_the_depth_map_only():
+    """Same seed, same noise field: the depth error scales with the disparity σ, the picture stays."""
+    import dataclasses
+
+    from ccs_pose.sim.variants import Variant
+
+    base, _ = _frame("default")  # disparity σ 0.5 px
+    diff = {}
+    for sigma_px, scale in ((2.0, 3.0), (0.25, 1.0)):
+        v = dataclasses.replace(Variant(family="stereo", boxes_always=True), disparity_px=sigma_px, invalid_scale=scale)
+        f = render(*POSE, "led", [3, 1], variant=v)
+        assert np.array_equal(f.image, base.image), "the picture is the default family's"
+        diff[sigma_px] = np.nanstd(f.depth_mm - base.depth_mm)
+        lost, lost0 = np.isnan(f.depth_mm).mean(), np.isnan(base.depth_mm).mean()
+        assert (lost > lost0 + 0.02) if scale > 1 else (abs(lost - lost0) < 1e-3)
+    # the noise moved by (σ − 0.5)/0.5 of the default's: ×3 at 2 px, ×−0.5 at 0.25 px
+    assert 5.0 < diff[2.0] / diff[0.25] < 7.0
+
+
 def test_real_looking_frames_have_a_dark_grey_face_and_shallow_holes():
     f, v = _frame("real")
     from ccs_pose.sim.raster import Canvas

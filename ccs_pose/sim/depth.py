@@ -104,9 +104,11 @@ def scene_depth_range(canvas: Canvas) -> tuple[float, float]:
 
 def stereo_depth(canvas: Canvas, image: np.ndarray, condition: str, rng: np.random.Generator,
                  sigma_disparity_px: float = 0.5, roi: Box | None = None,
-                 single_planes: tuple[tuple[Box, int], ...] = (), dst: np.ndarray | None = None) -> np.ndarray:
+                 single_planes: tuple[tuple[Box, int], ...] = (), dst: np.ndarray | None = None,
+                 invalid_scale: float = 1.0) -> np.ndarray:
     """(H, W) float32 mm with NaN where invalid: what the stereo camera would report
-    (written into ``dst`` when given).
+    (written into ``dst`` when given); ``invalid_scale`` multiplies the lighting's share of
+    random blotches.
 
     Computed on a half-resolution grid and upsampled bilinearly: stereo depth has no
     full-resolution detail (the matching window is several pixels wide), and a quarter
@@ -129,7 +131,7 @@ def stereo_depth(canvas: Canvas, image: np.ndarray, condition: str, rng: np.rand
     np.add(z, _upsample(noise_small, zw, zh, c), out=z, casting="unsafe")
     # invalid: blotches, dark texture-less areas, burnt-out glare — decided on the coarse grid
     blot = cv2.GaussianBlur(rng.standard_normal((hs, ws), dtype=np.float32), (0, 0), 1.5)
-    frac = INVALID_FRACTION.get(condition, 0.03)
+    frac = min(0.5, INVALID_FRACTION.get(condition, 0.03) * invalid_scale)
     blot -= np.float32(np.quantile(blot, 1.0 - frac))
     g_small = cv2.cvtColor(np.ascontiguousarray(image[COARSE // 2::COARSE, COARSE // 2::COARSE][:hs - 2, :ws - 2]),
                            cv2.COLOR_BGR2GRAY)

@@ -99,7 +99,7 @@ def render(R: np.ndarray, t_mm: np.ndarray, condition: str = "led", seed: SeedLi
     if lens_dist:
         rects = _distort_rects(rects, intr.K, lens_dist, canvas.w, canvas.h)
     clock.lap("rects")
-    depth = _depth(canvas, drawer, image, condition, rng, config, out_depth) if config.depth else None
+    depth = _depth(canvas, drawer, image, condition, rng, config, v, out_depth) if config.depth else None
     if lens_dist and depth is not None:
         warped = lens.distort_image(depth, intr.K, lens_dist, nearest=True)
         depth[...] = warped  # in place: ``out``'s buffer stays the Frame's
@@ -162,12 +162,13 @@ def _distort_truth(truth: Truth, K: np.ndarray, dist: tuple[float, ...]) -> Trut
 
 
 def _depth(canvas: Canvas, drawer: SceneDrawer, image: np.ndarray, condition: str, rng: np.random.Generator,
-           config: SceneConfig, dst: np.ndarray | None = None) -> np.ndarray:
+           config: SceneConfig, v: V.Variant, dst: np.ndarray | None = None) -> np.ndarray:
     doors = ()
     if drawer.door_px is not None and drawer.door_label is not None:
         doors = ((drawer.box_of(drawer.door_px, 2), drawer.door_label),)
-    return stereo_depth(canvas, image, condition, rng, config.sigma_disparity_px, drawer.detail_roi(door=False), doors,
-                        dst)
+    sigma_px = config.sigma_disparity_px if v.disparity_px is None else v.disparity_px
+    return stereo_depth(canvas, image, condition, rng, sigma_px, drawer.detail_roi(door=False), doors, dst,
+                        v.invalid_scale)
 
 
 def _check_out(out: Buffers | None, config: SceneConfig) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -88,6 +88,10 @@ class Variant:
     """H.264 round trip at this constant rate factor after everything (0 = none; ``lens``)."""
     h264_shift_px: tuple[float, float] = (0.0, 0.0)
     """The camera's motion between the GOP's frames (px per frame), for the P-frame artefacts."""
+    disparity_px: float | None = None
+    """The stereo matcher's disparity error σ (px); None: the scene config's (0.5, the ZED Mini's)."""
+    invalid_scale: float = 1.0
+    """How many times more of the depth map is lost to blotches than the lighting's share."""
 
     def sleeve_delta(self, cid: int) -> float:
         return self.sleeve_deltas_mm[cid - 5]
@@ -196,6 +200,13 @@ def _video(rng: np.random.Generator) -> dict[str, Any]:
             "h264_shift_px": (speed * float(np.cos(ang)), speed * float(np.sin(ang)))}
 
 
+def _stereo(rng: np.random.Generator) -> dict[str, Any]:
+    """A depth map of another quality: disparity σ 0.25–2 px, log-uniform (a better camera to a
+    poor match in low light or on black plastic), and up to three times the invalid blotches."""
+    return {"disparity_px": float(np.exp(rng.uniform(np.log(0.25), np.log(2.0)))),
+            "invalid_scale": float(rng.uniform(1.0, 3.0))}
+
+
 FAMILIES: dict[str, Draw] = {
     "default": lambda rng: {},
     "chamfer0": _fixed_chamfer(0.0),
@@ -210,10 +221,12 @@ FAMILIES: dict[str, Draw] = {
     "real": _real,
     "distortion": _distortion,
     "video": _video,
+    "stereo": _stereo,
 }
 """Family name → its draw. ``default`` is the renderer as it was; the others each vary one
 thing real inlets or cameras vary (``real`` several at once, as a photograph does;
-``distortion`` an unrectified lens, ``video`` a P-frame of an H.264 stream)."""
+``distortion`` an unrectified lens, ``video`` a P-frame of an H.264 stream, ``stereo`` the
+depth map's quality)."""
 
 
 def draw_variant(family: str, rng: np.random.Generator, boxes_always: bool = False) -> Variant:

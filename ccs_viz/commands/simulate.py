@@ -51,7 +51,8 @@ def parse_range(text: str) -> tuple[float, float]:
               help="Variation family (repeatable; a+b composes): frames cycle through them, each family "
                    "through every condition. Known: default, chamfer0, chamfer1, chamfer2, tolerance, housing, "
                    "material, exposure, dark, processing, real, distortion (an unrectified lens: each "
-                   "frame's NAME_calibration.json), video (H.264; needs PyAV: pip install 'ccs-viz[video]').")
+                   "frame's NAME_calibration.json), video (H.264; needs PyAV: pip install 'ccs-viz[video]'), "
+                   "stereo (the depth map's quality: disparity σ 0.25–2 px, more invalid blotches).")
 @click.option("--boxes", type=click.Choice(["network", "always"]), default="network", show_default=True,
               help="network: the emulated detector misses dark sockets; always: both boxes on every frame.")
 @click.option("--force", is_flag=True, help="Write into OUT even if it already holds a dataset.")
