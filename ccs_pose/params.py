@@ -30,7 +30,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
                                        "max_position_sigma_mm": 0.0,
-                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0}
+                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
+                                       "edge_rms_pose_false_alarm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -330,6 +331,12 @@ class Params:
     """Robust: the last, narrow look from PnP's pose for the circles still missing is made, on a crop
     that is not dark, while fewer than this many centres are found (7: only for a frame with six
     or fewer; a dark crop keeps 7, ``measure.DARK_NARROW_UNTIL``)."""
+    edge_rms_pose_false_alarm: float = 0.01
+    """Robust: in the looks from PnP's pose, a circle's edge fit over its RMS limit is kept when its
+    centre lies where the pose predicts it, tested at this false-alarm rate against the pose's
+    own scatter and the fit's (``measure._where_the_pose_says``): soft, denoised or compressed
+    edges scatter a small sleeve's points past any fixed limit, while a wrong edge moves its
+    centre off the prediction (0 = the RMS limits alone)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -513,6 +520,8 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     if not 4 <= p.narrow_look_until <= 8:
         yield f"narrow_look_until must be within 4..8, got {p.narrow_look_until}"
+    if not 0 <= p.edge_rms_pose_false_alarm < 1:
+        yield f"edge_rms_pose_false_alarm must be in [0, 1), got {p.edge_rms_pose_false_alarm}"
     for name in ("edge_rays", "edge_rays_first_look"):
         if not 8 <= getattr(p, name) <= 720:
             yield f"{name} must be within 8..720, got {getattr(p, name)}"

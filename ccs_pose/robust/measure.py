@@ -20,6 +20,7 @@ from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, DIMENSIONS, LOWER_IDS
 from ..params import Params
+from ..pose import reprojection
 from ..stages import timed
 from . import predict
 from .predict import MODEL, Prediction, Predictions
@@ -123,35 +124,51 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     tr = look.tr
     with timed(tr, "predict"):
         pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
-    if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True):
+        scatter = _pose_scatter(look, sol)
+    if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True, pose_scatter_px=scatter):
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
     d = look.scene.darkness
     until = DARK_NARROW_UNTIL if d is not None and d.dark else look.p.narrow_look_until
     if missing and len(tr.centre_ids) < until and \
-            remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True):
+            remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter):
         sol = solve(look) or sol
     return sol
 
 
+def _pose_scatter(look: Look, sol: Solution) -> float:
+    """σ (px, per image axis) of PnP's centres about the pose they were solved for, unbiased for
+    the pose's six parameters (0 when too few to say): how far that pose's prediction of any
+    circle's centre can be off, whatever makes it so (noise, a rim's edge depth, the lens)."""
+    tr = look.tr
+    n = len(tr.image_points)
+    if n < 4 or look.p.edge_rms_pose_false_alarm <= 0:
+        return 0.0
+    d = reprojection(tr.object_points, sol[0], sol[1], look.frame.intrinsics) - tr.image_points
+    return float(math.sqrt(float((d * d).sum()) / (2 * n - 6)))
+
+
 def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int | None = None,
-              reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False) -> bool:
+              reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False,
+              pose_scatter_px: float = 0.0) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
 
     n_rays, min_contrast: the parameters' ``edge_rays``, ``edge_min_contrast`` unless given.
     from_pnp: pred is a PnP pose's, close enough for the shroud's own gates (``_gates``): from
     a rougher guess, a shroud on few rays may sit on a sleeve's edge and drag the pose.
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
-    ``tr.circles``; what each edge measurement saw goes to ``look.edges``.
+    ``tr.circles``; what each edge measurement saw goes to ``look.edges``. pose_scatter_px: the
+    σ of PnP's centres about pred's pose (``_pose_scatter``): a fit over its RMS limit is kept
+    where that pose says its centre is (``_where_the_pose_says``).
     """
     look.scene.edge_image(look.tr)  # made on the first call (its darkness estimate timed on its own)
     with timed(look.tr, "edges"):
-        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp)
+        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp, pose_scatter_px)
 
 
 def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_rays: int | None, reach: float,
-               min_contrast: float | None, from_pnp: bool) -> bool:
+               min_contrast: float | None, from_pnp: bool, pose_scatter_px: float) -> bool:
     tr, p = look.tr, look.p
     crop = tr.crop
     assert crop is not None and look.edges is not None
@@ -180,7 +197,8 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         min_support, max_rms = _gates(cid, p, from_pnp, dark)
         max_rms = max(max_rms, p.edge_rms_relative * typical_rms)
         pin = scale > 0 and _is_pin(cid, size, scale)
-        ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < max_rms
+        rough_ok = _where_the_pose_says(off, mres, pose_scatter_px, p.edge_rms_pose_false_alarm)
+        ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and (mres.rms_px < max_rms or rough_ok)
               and mres.support >= min_support and not pin)
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
@@ -223,6 +241,20 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
     return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
                            window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+
+
+def _where_the_pose_says(off: float, mres, scatter_px: float, false_alarm: float) -> bool:
+    """Whether a fit's centre lies where PnP's pose predicts it, within what the pose's own
+    scatter (``_pose_scatter``) and the fit's (its RMS over √(N/2) per axis, N edge points)
+    allow at the false-alarm rate: the squared offset over their summed variances is χ² with
+    two degrees of freedom, exceeded with probability exp(−x/2). Such a fit is kept whatever its
+    RMS: a rough rim (soft, denoised, compressed edges scatter a small sleeve's points most) on
+    its predicted centre is the rim; a neighbour's edge or a reflection taken for it moves the
+    centre off the prediction. 0 scatter (no pose, too few centres) or rate: the RMS limit alone."""
+    if scatter_px <= 0 or false_alarm <= 0 or len(mres.points) < 6:
+        return False
+    var = scatter_px ** 2 + 2.0 * mres.rms_px ** 2 / len(mres.points)
+    return off * off <= -2.0 * math.log(false_alarm) * var
 
 
 def _soft_not_noisy(d: Darkness | None) -> bool:

@@ -1,0 +1,42 @@
+"""A rim whose edge points scatter past the RMS limit is kept where PnP's pose says its centre is."""
+
+import math
+
+from ccs_pose import Params, run
+from ccs_pose.geometry import rotation_angle_deg
+from ccs_pose.robust import measure
+
+from drawing import assert_new_circles_on_truth, lit_family_frames
+
+
+class _Fit:
+    def __init__(self, rms_px: float, n: int):
+        self.rms_px, self.points = rms_px, [None] * n
+
+
+def test_a_rough_fit_counts_only_within_the_poses_and_its_own_scatter_at_the_false_alarm_rate():
+    k = math.sqrt(-2.0 * math.log(0.01))  # χ² with 2 dof exceeded with probability 1 %
+    fit = _Fit(0.9, 72)  # the centre's σ per axis: 0.9 / 6 = 0.15 px
+    sigma = math.hypot(0.2, 0.15)
+    assert measure._where_the_pose_says(0.99 * k * sigma, fit, 0.2, 0.01)
+    assert not measure._where_the_pose_says(1.01 * k * sigma, fit, 0.2, 0.01)
+    assert not measure._where_the_pose_says(0.0, fit, 0.0, 0.01), "no pose scatter: the RMS limit alone"
+    assert not measure._where_the_pose_says(0.0, fit, 0.2, 0.0), "rate 0: the RMS limit alone"
+
+
+def test_rough_rims_on_their_predicted_centres_give_more_centres_each_on_its_true_centre():
+    """Lit real-looking frames (soft, denoised edges): keeping a fit over its RMS limit that lies
+    where the pose predicts it finds more centres than the RMS limits alone, each new one within
+    3 px of its true centre (eval's tolerance); no pose is lost or turned 0.3° further off."""
+    before = Params(edge_rms_pose_false_alarm=0.0)
+    found = {"now": 0, "before": 0}
+    for frame in lit_family_frames(12, 2613, "real", tilt_deg=12.0, near_mm=220.0):
+        tr, old = run(frame, Params()), run(frame, before)
+        assert tr.ok or not old.ok, (frame.name, tr.reason)
+        if tr.ok:
+            err = rotation_angle_deg(tr.pose.R, frame.truth.R)
+            assert err < (rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3 if old.ok else 1.0), frame.name
+        assert_new_circles_on_truth(tr, old, frame)
+        found["now"] += len(tr.centre_ids)
+        found["before"] += len(old.centre_ids)
+    assert found["now"] > found["before"], found
