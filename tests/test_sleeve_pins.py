@@ -34,3 +34,21 @@ def test_looking_until_all_eight_finds_more_centres_each_on_its_true_centre_and_
         found["now"] += len(tr.centre_ids)
         found["before"] += len(old.centre_ids)
     assert found["now"] > found["before"], found
+
+
+def test_a_sleeve_whose_pin_took_the_edge_vote_is_measured_past_its_pin_on_its_true_centre():
+    """Lit processed frames: a sleeve's fit too small for its hole (its bright pin's edge took the
+    polarity vote) is measured again with each polarity forced; more centres are found than when
+    that fit is only rejected, each new one within 3 px of its true centre, and no pose is lost
+    or turned 0.3° further from the truth."""
+    before = Params(sleeve_past_pin=0)
+    found = {"now": 0, "before": 0}
+    for frame in lit_family_frames(12, 2622, "processing", tilt_deg=12.0, near_mm=220.0):
+        tr, old = run(frame, Params()), run(frame, before)
+        assert tr.ok or not old.ok, (frame.name, tr.reason)
+        if tr.ok and old.ok:
+            assert rotation_angle_deg(tr.pose.R, frame.truth.R) < rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3
+        assert_new_circles_on_truth(tr, old, frame)
+        found["now"] += len(tr.centre_ids)
+        found["before"] += len(old.centre_ids)
+    assert found["now"] > found["before"], found

@@ -179,11 +179,13 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
-                     n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp)
-    added = False
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
+    past_pin = size_tol if from_pnp and p.sleeve_past_pin and not dark else 0.0
+    found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
+                     n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp,
+                     past_pin)
+    added = False
     soft = from_pnp and p.edge_rms_relative > 0 and _soft_not_noisy(look.scene.darkness)
     typical_rms = _typical_rms(found) if soft else 0.0
     scale = _typical_size(look.edges, ids, found, pred) if p.sleeve_pin_check and not dark else 0.0
@@ -197,7 +199,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         min_support, max_rms = _gates(cid, p, from_pnp, dark)
         max_rms = max(max_rms, p.edge_rms_relative * typical_rms)
         pin = scale > 0 and _is_pin(cid, size, scale)
-        rough_ok = _where_the_pose_says(off, mres, pose_scatter_px, p.edge_rms_pose_false_alarm)
+        rough_ok = not dark and _where_the_pose_says(off, mres, pose_scatter_px, p.edge_rms_pose_false_alarm)
         ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and (mres.rms_px < max_rms or rough_ok)
               and mres.support >= min_support and not pin)
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
@@ -218,8 +220,10 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool) -> list:
-    """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
+             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool, past_pin: float) -> list:
+    """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves;
+    a sleeve's again past its pin (``_past_the_pin``) when its fit is too small for its hole by
+    more than past_pin (the size gate; 0: not looked past, as before a PnP pose or on a dark crop).
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
     crosses it), so on most of the shroud's rays the nearest edge is a sleeve's: those rays
@@ -239,8 +243,38 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
             hidden[j] = d / float(np.hypot(*d))
     # each circle's own support is gated in _remeasure: here the lowest any of them may have
     min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
-    return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
-                           window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+    found = measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
+                            window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+    small = [j for j, cid in enumerate(ids) if past_pin > 0 and cid in SLEEVES and found[j] is not None
+             and _size_ratio(found[j], pred[cid]) < 1.0 - past_pin]
+    if small:
+        found = _past_the_pin(gray, origin, ids, guesses, pred, found, small, dict(
+            min_contrast=min_contrast, min_support=min_support, window=window, n_rays=n_rays), past_pin)
+    return found
+
+
+def _size_ratio(mres, pred: Prediction) -> float:
+    return (mres.axes[0] + mres.axes[1]) / (pred.axes[0] + pred.axes[1])
+
+
+def _past_the_pin(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
+                  found: list, small: list[int], kw: dict, size_tol: float) -> list:
+    """The sleeves whose fit is too small to be their hole measured again, once with each edge
+    polarity forced. The pin stands concentric in its hole, inside the search window, and its
+    edge (a bright metal tip against the dark gap) is often the strongest there: it takes the
+    polarity vote, and the hole's own edge, of the other sign, is never looked at. With the pin's
+    sign forced out, the hole's edge is found if it shows; the fit of either sign whose size
+    passes the gate, the one with more support, replaces the pin's (else the pin's stays, to be
+    rejected)."""
+    found = list(found)
+    sub = [guesses[j] for j in small]
+    tries = [measure_centres(gray, origin, sub, polarity=np.full(len(sub), sign), **kw) for sign in (1.0, -1.0)]
+    for k, j in enumerate(small):
+        fits = [t[k] for t in tries if t[k] is not None
+                and abs(_size_ratio(t[k], pred[ids[j]]) - 1.0) < size_tol]
+        if fits:
+            found[j] = max(fits, key=lambda m: m.support)
+    return found
 
 
 def _where_the_pose_says(off: float, mres, scatter_px: float, false_alarm: float) -> bool:
@@ -250,7 +284,9 @@ def _where_the_pose_says(off: float, mres, scatter_px: float, false_alarm: float
     two degrees of freedom, exceeded with probability exp(−x/2). Such a fit is kept whatever its
     RMS: a rough rim (soft, denoised, compressed edges scatter a small sleeve's points most) on
     its predicted centre is the rim; a neighbour's edge or a reflection taken for it moves the
-    centre off the prediction. 0 scatter (no pose, too few centres) or rate: the RMS limit alone."""
+    centre off the prediction. 0 scatter (no pose, too few centres) or rate: the RMS limit alone.
+    Not on a dark crop (``_remeasure``): there PnP's pose, on pins' blobs and smoothed edges, is
+    off by degrees while its centres' scatter claims tenths of a pixel."""
     if scatter_px <= 0 or false_alarm <= 0 or len(mres.points) < 6:
         return False
     var = scatter_px ** 2 + 2.0 * mres.rms_px ** 2 / len(mres.points)
