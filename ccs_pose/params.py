@@ -31,7 +31,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
                                        "max_position_sigma_mm": 0.0,
                                        "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
-                                       "edge_rms_pose_false_alarm": 0.0, "sleeve_past_pin": 0}
+                                       "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -337,11 +337,12 @@ class Params:
     own scatter and the fit's (``measure._where_the_pose_says``): soft, denoised or compressed
     edges scatter a small sleeve's points past any fixed limit, while a wrong edge moves its
     centre off the prediction (0 = the RMS limits alone)."""
-    sleeve_past_pin: int = 1
-    """Robust: 1 = a sleeve's (5-9) edge fit too small for its hole (``edge_max_size_change``) is
-    measured again with each edge polarity forced: the concentric pin's edge, of the opposite
-    sign to the hole's, took the polarity vote (``measure._past_the_pin``); 0 = the pin's fit is
-    rejected and the sleeve missed."""
+    edge_both_polarities: int = 1
+    """Robust: 1 = in the looks from PnP's pose on a crop that is not dark, a circle with no edge fit,
+    or one whose size is off by the size gate (``edge_max_size_change``), is measured again with
+    each edge polarity forced (``measure._other_polarity``): a stronger edge of the other sign
+    near the rim (a sleeve's concentric pin, a glare spot, a lit chamfer) won the polarity vote;
+    0 = the voted fit alone."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

@@ -41,7 +41,7 @@ def test_a_sleeve_whose_pin_took_the_edge_vote_is_measured_past_its_pin_on_its_t
     polarity vote) is measured again with each polarity forced; more centres are found than when
     that fit is only rejected, each new one within 3 px of its true centre, and no pose is lost
     or turned 0.3° further from the truth."""
-    before = Params(sleeve_past_pin=0)
+    before = Params(edge_both_polarities=0)
     found = {"now": 0, "before": 0}
     for frame in lit_family_frames(12, 2622, "processing", tilt_deg=12.0, near_mm=220.0):
         tr, old = run(frame, Params()), run(frame, before)

@@ -181,10 +181,10 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         guesses.append((c, ax, ang))
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
-    past_pin = size_tol if from_pnp and p.sleeve_past_pin and not dark else 0.0
+    retry_size = size_tol if from_pnp and p.edge_both_polarities and not dark else 0.0
     found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
                      n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp,
-                     past_pin)
+                     retry_size)
     added = False
     soft = from_pnp and p.edge_rms_relative > 0 and _soft_not_noisy(look.scene.darkness)
     typical_rms = _typical_rms(found) if soft else 0.0
@@ -220,10 +220,11 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool, past_pin: float) -> list:
+             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool, retry_size: float) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves;
-    a sleeve's again past its pin (``_past_the_pin``) when its fit is too small for its hole by
-    more than past_pin (the size gate; 0: not looked past, as before a PnP pose or on a dark crop).
+    a circle's again with each edge polarity forced (``_other_polarity``) when it has no fit or one
+    whose size is off by retry_size (the size gate) or more (0: not, as before a PnP pose or on a
+    dark crop).
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
     crosses it), so on most of the shroud's rays the nearest edge is a sleeve's: those rays
@@ -245,11 +246,12 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
     found = measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
                             window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
-    small = [j for j, cid in enumerate(ids) if past_pin > 0 and cid in SLEEVES and found[j] is not None
-             and _size_ratio(found[j], pred[cid]) < 1.0 - past_pin]
-    if small:
-        found = _past_the_pin(gray, origin, ids, guesses, pred, found, small, dict(
-            min_contrast=min_contrast, min_support=min_support, window=window, n_rays=n_rays), past_pin)
+    retry = [j for j, cid in enumerate(ids) if retry_size > 0 and (
+        found[j] is None or abs(_size_ratio(found[j], pred[cid]) - 1.0) >= retry_size)]
+    if retry:
+        found = _other_polarity(gray, origin, ids, guesses, pred, found, retry, dict(
+            min_contrast=min_contrast, min_support=min_support, window=window, n_rays=n_rays, exclude=exclude,
+            hidden_side=hidden), retry_size)
     return found
 
 
@@ -257,21 +259,21 @@ def _size_ratio(mres, pred: Prediction) -> float:
     return (mres.axes[0] + mres.axes[1]) / (pred.axes[0] + pred.axes[1])
 
 
-def _past_the_pin(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-                  found: list, small: list[int], kw: dict, size_tol: float) -> list:
-    """The sleeves whose fit is too small to be their hole measured again, once with each edge
-    polarity forced. The pin stands concentric in its hole, inside the search window, and its
-    edge (a bright metal tip against the dark gap) is often the strongest there: it takes the
-    polarity vote, and the hole's own edge, of the other sign, is never looked at. With the pin's
-    sign forced out, the hole's edge is found if it shows; the fit of either sign whose size
-    passes the gate, the one with more support, replaces the pin's (else the pin's stays, to be
-    rejected)."""
+def _other_polarity(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
+                    found: list, retry: list[int], kw: dict, size_tol: float) -> list:
+    """The circles with no edge fit, or one whose size is not their rim's, measured again with each
+    edge polarity forced. Each ray's edge sign is voted near the prediction, and a stronger edge
+    of the other sign there wins the vote: a sleeve's concentric pin (a bright metal tip against
+    the dark gap), a glare spot's rim, a lit chamfer. The rim's own edge, of the other sign, is
+    then never looked at. With each sign forced, the fit whose size passes the gate (size_tol),
+    the one with more support, replaces the voted one (which else stays, to be rejected); every
+    other gate is still to pass."""
     found = list(found)
-    sub = [guesses[j] for j in small]
-    tries = [measure_centres(gray, origin, sub, polarity=np.full(len(sub), sign), **kw) for sign in (1.0, -1.0)]
-    for k, j in enumerate(small):
-        fits = [t[k] for t in tries if t[k] is not None
-                and abs(_size_ratio(t[k], pred[ids[j]]) - 1.0) < size_tol]
+    sub = [guesses[j] for j in retry]
+    sub_kw = dict(kw, exclude=[kw["exclude"][j] for j in retry], hidden_side=[kw["hidden_side"][j] for j in retry])
+    tries = [measure_centres(gray, origin, sub, polarity=np.full(len(sub), sign), **sub_kw) for sign in (1.0, -1.0)]
+    for k, j in enumerate(retry):
+        fits = [t[k] for t in tries if t[k] is not None and abs(_size_ratio(t[k], pred[ids[j]]) - 1.0) < size_tol]
         if fits:
             found[j] = max(fits, key=lambda m: m.support)
     return found
