@@ -181,10 +181,10 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         guesses.append((c, ax, ang))
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
-    retry_size = size_tol if from_pnp and p.edge_both_polarities and not dark else 0.0
+    retry = (size_tol, pose_scatter_px) if from_pnp and p.edge_both_polarities and not dark else None
     found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
                      n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp,
-                     retry_size)
+                     retry)
     added = False
     soft = from_pnp and p.edge_rms_relative > 0 and _soft_not_noisy(look.scene.darkness)
     typical_rms = _typical_rms(found) if soft else 0.0
@@ -220,11 +220,12 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool, retry_size: float) -> list:
+             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool,
+             retry: tuple[float, float] | None) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves;
     a circle's again with each edge polarity forced (``_other_polarity``) when it has no fit or one
-    whose size is off by retry_size (the size gate) or more (0: not, as before a PnP pose or on a
-    dark crop).
+    whose size is off by the size gate or more. retry: (the size gate, the PnP pose's scatter,
+    ``_pose_scatter``), or None: not (before a PnP pose, on a dark crop).
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
     crosses it), so on most of the shroud's rays the nearest edge is a sleeve's: those rays
@@ -246,12 +247,12 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
     found = measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
                             window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
-    retry = [j for j, cid in enumerate(ids) if retry_size > 0 and (
-        found[j] is None or abs(_size_ratio(found[j], pred[cid]) - 1.0) >= retry_size)]
-    if retry:
-        found = _other_polarity(gray, origin, ids, guesses, pred, found, retry, dict(
+    again = [] if retry is None else [j for j, cid in enumerate(ids) if found[j] is None
+                                      or abs(_size_ratio(found[j], pred[cid]) - 1.0) >= retry[0]]
+    if again and retry is not None:
+        found = _other_polarity(gray, origin, ids, guesses, pred, found, again, dict(
             min_contrast=min_contrast, min_support=min_support, window=window, n_rays=n_rays, exclude=exclude,
-            hidden_side=hidden), retry_size)
+            hidden_side=hidden), retry, p.edge_rms_pose_false_alarm)
     return found
 
 
@@ -260,20 +261,26 @@ def _size_ratio(mres, pred: Prediction) -> float:
 
 
 def _other_polarity(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-                    found: list, retry: list[int], kw: dict, size_tol: float) -> list:
+                    found: list, again: list[int], kw: dict, retry: tuple[float, float], false_alarm: float) -> list:
     """The circles with no edge fit, or one whose size is not their rim's, measured again with each
     edge polarity forced. Each ray's edge sign is voted near the prediction, and a stronger edge
     of the other sign there wins the vote: a sleeve's concentric pin (a bright metal tip against
     the dark gap), a glare spot's rim, a lit chamfer. The rim's own edge, of the other sign, is
-    then never looked at. With each sign forced, the fit whose size passes the gate (size_tol),
-    the one with more support, replaces the voted one (which else stays, to be rejected); every
-    other gate is still to pass."""
+    then never looked at. With each sign forced, a fit whose size passes the gate and whose centre
+    lies where the pose says (``_where_the_pose_says``, at the false-alarm rate: the vote is
+    overruled only where the pose vouches for the fit), the one with more support, replaces the
+    voted one (which else stays, to be rejected); every other gate is still to pass.
+    retry: (the size gate, the pose's scatter px)."""
     found = list(found)
-    sub = [guesses[j] for j in retry]
-    sub_kw = dict(kw, exclude=[kw["exclude"][j] for j in retry], hidden_side=[kw["hidden_side"][j] for j in retry])
+    size_tol, scatter = retry
+    sub = [guesses[j] for j in again]
+    sub_kw = dict(kw, exclude=[kw["exclude"][j] for j in again], hidden_side=[kw["hidden_side"][j] for j in again])
     tries = [measure_centres(gray, origin, sub, polarity=np.full(len(sub), sign), **sub_kw) for sign in (1.0, -1.0)]
-    for k, j in enumerate(retry):
-        fits = [t[k] for t in tries if t[k] is not None and abs(_size_ratio(t[k], pred[ids[j]]) - 1.0) < size_tol]
+    for k, j in enumerate(again):
+        c = pred[ids[j]].centre
+        fits = [t[k] for t in tries if t[k] is not None and abs(_size_ratio(t[k], pred[ids[j]]) - 1.0) < size_tol
+                and _where_the_pose_says(math.hypot(t[k].center[0] - c[0], t[k].center[1] - c[1]), t[k], scatter,
+                                         false_alarm)]
         if fits:
             found[j] = max(fits, key=lambda m: m.support)
     return found
@@ -286,13 +293,17 @@ def _where_the_pose_says(off: float, mres, scatter_px: float, false_alarm: float
     two degrees of freedom, exceeded with probability exp(−x/2). Such a fit is kept whatever its
     RMS: a rough rim (soft, denoised, compressed edges scatter a small sleeve's points most) on
     its predicted centre is the rim; a neighbour's edge or a reflection taken for it moves the
-    centre off the prediction. 0 scatter (no pose, too few centres) or rate: the RMS limit alone.
+    centre off the prediction. A fit whose own σ exceeds the pose's is not kept so: the wider its
+    scatter, the more a wrong edge passes the test (a shroud's few rays grazing the sleeves'
+    walls). 0 scatter (no pose, too few centres) or rate: the RMS limit alone.
     Not on a dark crop (``_remeasure``): there PnP's pose, on pins' blobs and smoothed edges, is
     off by degrees while its centres' scatter claims tenths of a pixel."""
     if scatter_px <= 0 or false_alarm <= 0 or len(mres.points) < 6:
         return False
-    var = scatter_px ** 2 + 2.0 * mres.rms_px ** 2 / len(mres.points)
-    return off * off <= -2.0 * math.log(false_alarm) * var
+    own = 2.0 * mres.rms_px ** 2 / len(mres.points)
+    if own > scatter_px ** 2:  # places its centre less surely than the pose does: the test says little
+        return False
+    return off * off <= -2.0 * math.log(false_alarm) * (scatter_px ** 2 + own)
 
 
 def _soft_not_noisy(d: Darkness | None) -> bool:
