@@ -134,12 +134,24 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0) -> tuple[np.nda
     out = cv2.GaussianBlur(g, (0, 0), s)
     gain = 1.0
     if s > BASE_SIGMA_PX or contrast < LOW_CONTRAST:
-        # gradient noise after smoothing: the central difference of Gaussian-smoothed white noise
-        sigma_grad = max(sigma_n, NOISE_FLOOR) / (2.0 * math.sqrt(2.0 * math.pi) * s * s) * math.sqrt(2.0)
+        sigma_grad = _gradient_noise(sigma_n, s)
         gain = max(1.0, EDGE_CONTRAST / (THRESHOLD_SIGMAS * max(sigma_grad, 1e-6)))
         out *= np.float32(gain)
     return out, Darkness(noise_sigma=round(sigma_n, 2), contrast=round(contrast, 1), cnr=round(cnr, 2),
                          smoothing_px=round(s, 2), gain=round(gain, 2), smoothed=smoothed)
+
+
+def _gradient_noise(sigma_n: float, s: float) -> float:
+    """σ of the edge image's gradient (gray levels a pixel) from white noise of σ ``sigma_n`` (at
+    least ``NOISE_FLOOR``) smoothed by a Gaussian of σ ``s`` px: the central difference of
+    Gaussian-smoothed white noise."""
+    return max(sigma_n, NOISE_FLOOR) / (2.0 * math.sqrt(2.0 * math.pi) * s * s) * math.sqrt(2.0)
+
+
+def gradient_noise(d: Darkness) -> float:
+    """σ of the gradient noise in the edge image ``edge_image`` made (its gain included), in the
+    units of the edge threshold."""
+    return d.gain * _gradient_noise(d.noise_sigma, d.smoothing_px)
 
 
 DARK_CNR = 2.0

@@ -31,7 +31,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
                                        "max_position_sigma_mm": 0.0,
                                        "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
-                                       "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0}
+                                       "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0,
+                                       "narrow_look_noise_threshold": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -343,6 +344,11 @@ class Params:
     each edge polarity forced (``measure._other_polarity``): a stronger edge of the other sign
     near the rim (a sleeve's concentric pin, a glare spot, a lit chamfer) won the polarity vote;
     0 = the voted fit alone."""
+    narrow_look_noise_threshold: int = 1
+    """Robust: 1 = the narrow look from PnP's pose on a crop that is not dark takes an edge that
+    clears the crop's gradient noise (``darkness.THRESHOLD_SIGMAS`` σ) when that is under
+    ``edge_min_contrast`` (``measure._narrow_contrast``): a search a pixel or two wide round a rim
+    the pose predicts needs no margin over faint structure; 0 = ``edge_min_contrast``."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

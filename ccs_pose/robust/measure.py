@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .. import trace as T
-from ..darkness import Darkness, size_tolerance
+from ..darkness import THRESHOLD_SIGMAS, Darkness, gradient_noise, size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
@@ -131,10 +131,31 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
     d = look.scene.darkness
     until = DARK_NARROW_UNTIL if d is not None and d.dark else look.p.narrow_look_until
-    if missing and len(tr.centre_ids) < until and \
-            remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter):
-        sol = solve(look) or sol
-    return sol
+    if not missing or len(tr.centre_ids) >= until:
+        return sol
+    found = remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter)
+    faint = _narrow_contrast(look)
+    missing = [c for c in missing if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
+    if faint is not None and missing:  # what the usual threshold missed: at the noise's, where the pose vouches
+        found |= remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter,
+                           min_contrast=faint)
+    return (solve(look) or sol) if found else sol
+
+
+def _narrow_contrast(look: Look) -> float | None:
+    """The edge threshold of a second narrow look from PnP's pose on a crop that is not dark, for
+    what the usual one (``edge_min_contrast``) missed: ``darkness.THRESHOLD_SIGMAS`` times the
+    crop's gradient noise, when that is lower. The usual threshold stands far above the noise of a clean crop (3 gray
+    levels a pixel against a few hundredths), to keep a wide search off faint structure; a
+    search a pixel or two wide round a rim the pose predicts needs only to clear the noise (a
+    shroud's rim under glare, a sleeve's on black plastic, show 1-3 levels a pixel); a fit on
+    such edges counts only where the pose vouches for it (``_where_the_pose_says``). None: the
+    usual threshold only (dark crops have their own rules; ``narrow_look_noise_threshold`` 0)."""
+    d = look.scene.darkness
+    if not look.p.narrow_look_noise_threshold or d is None or d.dark:
+        return None
+    faint = THRESHOLD_SIGMAS * gradient_noise(d)
+    return faint if faint < look.p.edge_min_contrast else None
 
 
 def _pose_scatter(look: Look, sol: Solution) -> float:
@@ -187,6 +208,8 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
                      retry)
     added = False
     soft = from_pnp and p.edge_rms_relative > 0 and _soft_not_noisy(look.scene.darkness)
+    # edges under the usual threshold, from PnP's pose (``_narrow_contrast``): only where the pose vouches
+    faint = from_pnp and min_contrast is not None and min_contrast < p.edge_min_contrast
     typical_rms = _typical_rms(found) if soft else 0.0
     scale = _typical_size(look.edges, ids, found, pred) if p.sleeve_pin_check and not dark else 0.0
     for cid, mres in zip(ids, found):
@@ -201,7 +224,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         pin = scale > 0 and _is_pin(cid, size, scale)
         rough_ok = not dark and _where_the_pose_says(off, mres, pose_scatter_px, p.edge_rms_pose_false_alarm)
         ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and (mres.rms_px < max_rms or rough_ok)
-              and mres.support >= min_support and not pin)
+              and mres.support >= min_support and not pin and (rough_ok or not faint))
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if pin:
