@@ -13,13 +13,14 @@ import math
 import numpy as np
 
 from .. import trace as T
-from ..darkness import Darkness, size_tolerance
+from ..darkness import THRESHOLD_SIGMAS, Darkness, gradient_noise, size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, DIMENSIONS, LOWER_IDS
 from ..params import Params
+from ..pose import reprojection
 from ..stages import timed
 from . import predict
 from .predict import MODEL, Prediction, Predictions
@@ -123,35 +124,72 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     tr = look.tr
     with timed(tr, "predict"):
         pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
-    if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True):
+        scatter = _pose_scatter(look, sol)
+    if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True, pose_scatter_px=scatter):
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
     d = look.scene.darkness
     until = DARK_NARROW_UNTIL if d is not None and d.dark else look.p.narrow_look_until
-    if missing and len(tr.centre_ids) < until and \
-            remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True):
-        sol = solve(look) or sol
-    return sol
+    if not missing or len(tr.centre_ids) >= until:
+        return sol
+    found = remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter)
+    faint = _narrow_contrast(look)
+    missing = [c for c in missing if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
+    if faint is not None and missing:  # what the usual threshold missed: at the noise's, where the pose vouches
+        found |= remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter,
+                           min_contrast=faint)
+    return (solve(look) or sol) if found else sol
+
+
+def _narrow_contrast(look: Look) -> float | None:
+    """The edge threshold of a second narrow look from PnP's pose on a crop that is not dark, for
+    what the usual one (``edge_min_contrast``) missed: ``darkness.THRESHOLD_SIGMAS`` times the
+    crop's gradient noise, when that is lower. The usual threshold stands far above the noise of a clean crop (3 gray
+    levels a pixel against a few hundredths), to keep a wide search off faint structure; a
+    search a pixel or two wide round a rim the pose predicts needs only to clear the noise (a
+    shroud's rim under glare, a sleeve's on black plastic, show 1-3 levels a pixel); a fit on
+    such edges counts only where the pose vouches for it (``_where_the_pose_says``). None: the
+    usual threshold only (dark crops have their own rules; ``narrow_look_noise_threshold`` 0)."""
+    d = look.scene.darkness
+    if not look.p.narrow_look_noise_threshold or d is None or d.dark:
+        return None
+    faint = THRESHOLD_SIGMAS * gradient_noise(d)
+    return faint if faint < look.p.edge_min_contrast else None
+
+
+def _pose_scatter(look: Look, sol: Solution) -> float:
+    """σ (px, per image axis) of PnP's centres about the pose they were solved for, unbiased for
+    the pose's six parameters (0 when too few to say): how far that pose's prediction of any
+    circle's centre can be off, whatever makes it so (noise, a rim's edge depth, the lens)."""
+    tr = look.tr
+    n = len(tr.image_points)
+    if n < 4 or look.p.edge_rms_pose_false_alarm <= 0:
+        return 0.0
+    d = reprojection(tr.object_points, sol[0], sol[1], look.frame.intrinsics) - tr.image_points
+    return float(math.sqrt(float((d * d).sum()) / (2 * n - 6)))
 
 
 def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int | None = None,
-              reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False) -> bool:
+              reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False,
+              pose_scatter_px: float = 0.0) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
 
     n_rays, min_contrast: the parameters' ``edge_rays``, ``edge_min_contrast`` unless given.
     from_pnp: pred is a PnP pose's, close enough for the shroud's own gates (``_gates``): from
     a rougher guess, a shroud on few rays may sit on a sleeve's edge and drag the pose.
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
-    ``tr.circles``; what each edge measurement saw goes to ``look.edges``.
+    ``tr.circles``; what each edge measurement saw goes to ``look.edges``. pose_scatter_px: the
+    σ of PnP's centres about pred's pose (``_pose_scatter``): a fit over its RMS limit is kept
+    where that pose says its centre is (``_where_the_pose_says``).
     """
     look.scene.edge_image(look.tr)  # made on the first call (its darkness estimate timed on its own)
     with timed(look.tr, "edges"):
-        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp)
+        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp, pose_scatter_px)
 
 
 def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_rays: int | None, reach: float,
-               min_contrast: float | None, from_pnp: bool) -> bool:
+               min_contrast: float | None, from_pnp: bool, pose_scatter_px: float) -> bool:
     tr, p = look.tr, look.p
     crop = tr.crop
     assert crop is not None and look.edges is not None
@@ -162,12 +200,16 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         if cid in tr.circles and tr.fits[tr.circles[cid]].source == "contour":
             c = np.array(tr.fits[tr.circles[cid]].center)  # the matched contour's centre is the closer guess
         guesses.append((c, ax, ang))
-    found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
-                     n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp)
-    added = False
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
+    retry = (size_tol, pose_scatter_px) if from_pnp and p.edge_both_polarities and not dark else None
+    found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
+                     n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp,
+                     retry)
+    added = False
     soft = from_pnp and p.edge_rms_relative > 0 and _soft_not_noisy(look.scene.darkness)
+    # edges under the usual threshold, from PnP's pose (``_narrow_contrast``): only where the pose vouches
+    faint = from_pnp and min_contrast is not None and min_contrast < p.edge_min_contrast
     typical_rms = _typical_rms(found) if soft else 0.0
     scale = _typical_size(look.edges, ids, found, pred) if p.sleeve_pin_check and not dark else 0.0
     for cid, mres in zip(ids, found):
@@ -180,8 +222,9 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         min_support, max_rms = _gates(cid, p, from_pnp, dark)
         max_rms = max(max_rms, p.edge_rms_relative * typical_rms)
         pin = scale > 0 and _is_pin(cid, size, scale)
-        ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and mres.rms_px < max_rms
-              and mres.support >= min_support and not pin)
+        rough_ok = not dark and _where_the_pose_says(off, mres, pose_scatter_px, p.edge_rms_pose_false_alarm)
+        ok = (off < reach * pax[1] + 1.0 and abs(size - 1) < size_tol and (mres.rms_px < max_rms or rough_ok)
+              and mres.support >= min_support and not pin and (rough_ok or not faint))
         look.edges[str(cid)] = {"support": round(mres.support, 3), "rms_px": round(mres.rms_px, 3),
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if pin:
@@ -200,8 +243,12 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
-             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool) -> list:
-    """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves.
+             p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool,
+             retry: tuple[float, float] | None) -> list:
+    """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves;
+    a circle's again with each edge polarity forced (``_other_polarity``) when it has no fit or one
+    whose size is off by the size gate or more. retry: (the size gate, the PnP pose's scatter,
+    ``_pose_scatter``), or None: not (before a PnP pose, on a dark crop).
 
     Sleeves 5–9 stand inside the shroud bore within about a millimetre of its rim (sleeve 8
     crosses it), so on most of the shroud's rays the nearest edge is a sleeve's: those rays
@@ -221,8 +268,65 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
             hidden[j] = d / float(np.hypot(*d))
     # each circle's own support is gated in _remeasure: here the lowest any of them may have
     min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
-    return measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
-                           window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+    found = measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
+                            window=window, exclude=exclude, hidden_side=hidden, n_rays=n_rays)
+    again = [] if retry is None else [j for j, cid in enumerate(ids) if found[j] is None
+                                      or abs(_size_ratio(found[j], pred[cid]) - 1.0) >= retry[0]]
+    if again and retry is not None:
+        found = _other_polarity(gray, origin, ids, guesses, pred, found, again, dict(
+            min_contrast=min_contrast, min_support=min_support, window=window, n_rays=n_rays, exclude=exclude,
+            hidden_side=hidden), retry, p.edge_rms_pose_false_alarm)
+    return found
+
+
+def _size_ratio(mres, pred: Prediction) -> float:
+    return (mres.axes[0] + mres.axes[1]) / (pred.axes[0] + pred.axes[1])
+
+
+def _other_polarity(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
+                    found: list, again: list[int], kw: dict, retry: tuple[float, float], false_alarm: float) -> list:
+    """The circles with no edge fit, or one whose size is not their rim's, measured again with each
+    edge polarity forced. Each ray's edge sign is voted near the prediction, and a stronger edge
+    of the other sign there wins the vote: a sleeve's concentric pin (a bright metal tip against
+    the dark gap), a glare spot's rim, a lit chamfer. The rim's own edge, of the other sign, is
+    then never looked at. With each sign forced, a fit whose size passes the gate and whose centre
+    lies where the pose says (``_where_the_pose_says``, at the false-alarm rate: the vote is
+    overruled only where the pose vouches for the fit), the one with more support, replaces the
+    voted one (which else stays, to be rejected); every other gate is still to pass.
+    retry: (the size gate, the pose's scatter px)."""
+    found = list(found)
+    size_tol, scatter = retry
+    sub = [guesses[j] for j in again]
+    sub_kw = dict(kw, exclude=[kw["exclude"][j] for j in again], hidden_side=[kw["hidden_side"][j] for j in again])
+    tries = [measure_centres(gray, origin, sub, polarity=np.full(len(sub), sign), **sub_kw) for sign in (1.0, -1.0)]
+    for k, j in enumerate(again):
+        c = pred[ids[j]].centre
+        fits = [t[k] for t in tries if t[k] is not None and abs(_size_ratio(t[k], pred[ids[j]]) - 1.0) < size_tol
+                and _where_the_pose_says(math.hypot(t[k].center[0] - c[0], t[k].center[1] - c[1]), t[k], scatter,
+                                         false_alarm)]
+        if fits:
+            found[j] = max(fits, key=lambda m: m.support)
+    return found
+
+
+def _where_the_pose_says(off: float, mres, scatter_px: float, false_alarm: float) -> bool:
+    """Whether a fit's centre lies where PnP's pose predicts it, within what the pose's own
+    scatter (``_pose_scatter``) and the fit's (its RMS over √(N/2) per axis, N edge points)
+    allow at the false-alarm rate: the squared offset over their summed variances is χ² with
+    two degrees of freedom, exceeded with probability exp(−x/2). Such a fit is kept whatever its
+    RMS: a rough rim (soft, denoised, compressed edges scatter a small sleeve's points most) on
+    its predicted centre is the rim; a neighbour's edge or a reflection taken for it moves the
+    centre off the prediction. A fit whose own σ exceeds the pose's is not kept so: the wider its
+    scatter, the more a wrong edge passes the test (a shroud's few rays grazing the sleeves'
+    walls). 0 scatter (no pose, too few centres) or rate: the RMS limit alone.
+    Not on a dark crop (``_remeasure``): there PnP's pose, on pins' blobs and smoothed edges, is
+    off by degrees while its centres' scatter claims tenths of a pixel."""
+    if scatter_px <= 0 or false_alarm <= 0 or len(mres.points) < 6:
+        return False
+    own = 2.0 * mres.rms_px ** 2 / len(mres.points)
+    if own > scatter_px ** 2:  # places its centre less surely than the pose does: the test says little
+        return False
+    return off * off <= -2.0 * math.log(false_alarm) * (scatter_px ** 2 + own)
 
 
 def _soft_not_noisy(d: Darkness | None) -> bool:
