@@ -30,7 +30,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
                                        "max_position_sigma_mm": 0.0,
-                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0}
+                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
+                                       "faint_false_alarm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -155,7 +156,13 @@ class Params:
     """Robust: 1 = on a dark crop, once a pose exists, find the large rims (1, 2, 10) the edges
     missed by averaging their profiles along the predicted ellipses (``robust/faint.py``)."""
     faint_rim_sigmas: float = 5.0
-    """Robust: how many noise σ the averaged step of a large rim must stand clear (``faint``)."""
+    """Robust: how many noise σ the averaged step of a large rim must stand clear (``faint``), when
+    ``faint_false_alarm`` is 0."""
+    faint_false_alarm: float = 1e-3
+    """Robust: the chance that noise alone passes a faint rim's gate over its whole search, a rim
+    and a frame (``faint``): the search spans 3 σ of the centre the pose predicts, and the gate is
+    set from the number of independent hypotheses it tries (0 = the fixed ±(0.15·b + 1) px search
+    and ``faint_rim_sigmas``, as before it existed)."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -511,6 +518,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
+    if not 0 <= p.faint_false_alarm < 0.5:
+        yield f"faint_false_alarm must be in [0, 0.5), got {p.faint_false_alarm}"
     if not 4 <= p.narrow_look_until <= 8:
         yield f"narrow_look_until must be within 4..8, got {p.narrow_look_until}"
     for name in ("edge_rays", "edge_rays_first_look"):

@@ -18,11 +18,23 @@ pixels averaged: a rim not clearly there stays missing. On the shroud, the rays 
 crowd are not cast (as in ``measure``). A DC bore found takes its pin's place in PnP (rims
 before their concentric pins, ``model.CENTRE_SOURCES``): the whole rim's average is the
 steadier centre in the dark.
+
+How far to search and how high the gate stand together (``Params.faint_false_alarm``): the
+gate must hold noise alone under a false-alarm rate over every hypothesis the search tries,
+and the search tries more the wider it is (look-elsewhere). The pose from the pins knows the
+rim's centre far better than a fixed fraction of its size: its covariance, carried to the
+rim's centre, gives that centre's σ, and the shift is searched over ``SHIFT_SIGMAS`` of it.
+The step statistic of two hypotheses about ``BAND_PX`` apart (in shift or in size) reads
+nearly independent noise, so the search holds about (1 + 2·range/BAND_PX) independent cells
+along each of its three axes; their product M sets the gate at the one-sided Gaussian
+quantile of α/M.
 """
 
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -31,6 +43,7 @@ from .. import trace as T
 from ..edges import rays
 from ..geometry import R_from_rvec, to_pixels
 from ..model import CIRCLES
+from ..pose import pose_covariance
 from ..stages import timed
 from . import predict
 from . import sigma as centre_sigma
@@ -69,6 +82,13 @@ SIZE_STEP = 0.025
 """The scale's search step."""
 FINE = 3
 """The fine search of the shift spans this many steps each way around the coarse search's best."""
+SHIFT_SIGMAS = 3.0
+"""The shift searched spans this many σ of the predicted centre each way (``faint_false_alarm``)."""
+MIN_SHIFT_PX = 1.5
+"""The narrowest shift search: a peak within 1 px, with grid points (0.5 px steps) beyond it each way."""
+EDGE_DEPTH_MM = 1.0
+"""The σ of the depth at which a dark rim's edge is seen about ``rim_depth_mm`` (chamfers of 0–2 mm,
+``model.DIMENSIONS``), which moves its predicted centre by the face's parallax on top of the pose's σ."""
 
 
 def after_pose(look: Look, sol: Solution) -> Solution:
@@ -82,14 +102,56 @@ def after_pose(look: Look, sol: Solution) -> Solution:
         return sol
     with timed(tr, "faint"):
         pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, p)
+        spread = _centre_sigmas(look, sol, [c for c in missing if c in pred]) if p.faint_false_alarm > 0 else {}
         added = False
         for cid in missing:
             if cid in pred:
-                added |= _place(look, pred, cid, max(d.noise_sigma, 0.05), sol)
+                added |= _place(look, pred, cid, max(d.noise_sigma, 0.05), sol, spread.get(cid))
     return (solve(look) or sol) if added else sol
 
 
-def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solution) -> bool:
+def _centre_sigmas(look: Look, sol: Solution, cids: list[int]) -> dict[int, float]:
+    """Each rim's predicted centre's σ (px, its larger axis) from the pose's covariance (PnP's
+    centres weighed by their own σ, ``solve``), carried through the projection of the rim's
+    centre, and the parallax of its edge's depth (``EDGE_DEPTH_MM``); empty when the
+    covariance is not finite."""
+    tr, p = look.tr, look.p
+    if not cids or tr.image_points is None or len(tr.image_points) < 4:
+        return {}
+    intr = look.frame.intrinsics
+    cov = pose_covariance(tr.image_points, tr.object_points, intr, sol[0], sol[1], p.pnp_sigma_floor_px or 0.05,
+                          look.pnp_sigma)
+    if not np.isfinite(cov).all():
+        return {}
+    X = np.array([[*CIRCLES[c].center_mm, circle_z(c, p) + dz] for c in cids for dz in (0.0, EDGE_DEPTH_MM)])
+    uv, J = cv2.projectPoints(X.reshape(-1, 1, 3), np.reshape(sol[0], (3, 1)), np.reshape(sol[1], (3, 1)),
+                              intr.K, intr.dist_array)
+    uv, J = uv.reshape(len(cids), 2, 2), J[::2, :6].reshape(len(cids), 2, 6)
+    out = {}
+    for i, c in enumerate(cids):
+        depth = uv[i, 1] - uv[i, 0]  # the parallax of the edge's depth being EDGE_DEPTH_MM off
+        out[c] = float(math.sqrt(max(np.linalg.eigvalsh(J[i] @ cov @ J[i].T + np.outer(depth, depth)).max(), 0.0)))
+    return out
+
+
+def search_and_gate(b: float, a: float, centre_sigma_px: float | None, false_alarm: float) -> tuple[float, float]:
+    """The shift search's half-width (px) and the gate (noise σ) for a rim of semi-axes a ≥ b.
+
+    With no false-alarm rate (or no centre σ), the fixed ±(``MAX_SHIFT``·b + 1) px; else
+    ``SHIFT_SIGMAS`` of the predicted centre's σ, at least ``MIN_SHIFT_PX`` and at most the
+    fixed width, with the gate at the Gaussian quantile of ``false_alarm`` over the search's
+    independent cells (see the module). The gate is returned as 0 when ``false_alarm`` is 0
+    (the caller's fixed gate then applies)."""
+    fixed = MAX_SHIFT * b + 1.0
+    if not false_alarm > 0:
+        return fixed, 0.0
+    shift = fixed if centre_sigma_px is None else min(fixed, max(MIN_SHIFT_PX, SHIFT_SIGMAS * centre_sigma_px))
+    cells = (1.0 + 2.0 * shift / BAND_PX) ** 2 * (1.0 + (MAX_SHRINK + MAX_GROWTH) * a / BAND_PX)
+    return shift, NormalDist().inv_cdf(1.0 - false_alarm / cells)
+
+
+def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solution,
+           centre_sigma_px: float | None = None) -> bool:
     """Find rim ``cid`` along its predicted ellipse; True (and the fit added) if it stands clear.
 
     A DC bore's centre is PnP's in place of its pin's (``model.CENTRE_SOURCES``), so where the
@@ -98,8 +160,9 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
     tr = look.tr
     assert tr.crop is not None and look.edges is not None
     centre, axes, angle = pred[cid].ellipse
+    shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, look.p.faint_false_alarm)
     found = measure_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), centre, axes, angle, sigma_n,
-                        look.p.faint_rim_sigmas, _crowding(pred, cid))
+                        gate or look.p.faint_rim_sigmas, _crowding(pred, cid), shift)
     if found is None:
         look.edges[f"{cid} faint"] = "not clear of the noise"
         return False
@@ -141,16 +204,26 @@ def _crowding(pred: Predictions, cid: int) -> np.ndarray | None:
                      for c in SLEEVES if c in pred])
 
 
-def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
-                angle_deg: float, sigma_n: float, sigmas: float, exclude: np.ndarray | None = None
-                ) -> tuple[np.ndarray, float, float, int] | None:
-    """A dark rim's centre (full-image px) and scale from profiles averaged along its predicted
-    ellipse: (centre, scale, the whole rim's step in noise σ, sectors used), or None when the
-    step does not stand ``sigmas`` σ clear or too few sectors find it.
+class _Steps(NamedTuple):
+    """A rim's sectors' steps along their rays' radial positions (``_sector_steps``)."""
 
-    gray: the crop (unsmoothed) at ``origin``; sigma_n: its pixels' noise σ; exclude: discs
-    (cx, cy, r) no ray may start in.
-    """
+    step: np.ndarray
+    """(sectors, positions): mean outside minus mean inside at each radial position."""
+    pos: np.ndarray
+    """The radial positions (px from the ellipse, outward)."""
+    normals: np.ndarray
+    rads: np.ndarray
+    weight: np.ndarray
+    """Each sector's share of the rays."""
+    rays: int
+    sectors: int
+
+
+def _sector_steps(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
+                  angle_deg: float, reach: float, exclude: np.ndarray | None) -> _Steps | None:
+    """The rays normal to the ellipse (one per px of its length, none starting in ``exclude``'s
+    discs, each reaching ``reach`` + a band each way inside the crop), their profiles averaged
+    per sector and turned into the step at each radial position; None with too few sectors."""
     a, b = float(axes[0]), float(axes[1])
     n = int(min(720, max(32, 2 * math.pi * math.sqrt((a * a + b * b) / 2))))  # a ray per px of rim
     P, N, radial = (v[0] for v in rays(np.reshape(np.asarray(centre, float), (1, 2)),
@@ -159,9 +232,6 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
     if exclude is not None and len(exclude):
         dx, dy = P[:, 0:1] - exclude[:, 0], P[:, 1:2] - exclude[:, 1]
         keep = ~(dx * dx + dy * dy < exclude[:, 2] ** 2).any(axis=1)
-    shift_max = MAX_SHIFT * b + 1.0
-    sizes = np.arange(-MAX_SHRINK, MAX_GROWTH + 1e-9, SIZE_STEP)
-    reach = shift_max + float(np.abs(sizes).max()) * a + 1.0
     s = np.arange(-reach - BAND_PX, reach + BAND_PX + 1e-9, STEP_PX)
     P = P - np.asarray(origin, float)
     h, w = gray.shape[:2]
@@ -183,10 +253,50 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
     c = np.concatenate([np.zeros((len(used), 1)), np.cumsum(mean, axis=1)], axis=1)
     at = np.arange(band, len(s) - band)
     step = (c[:, at + band] - 2 * c[:, at] + c[:, at - band]) / band
-    pos = s[at]
     normals = np.add.reduceat(N[rows], first, axis=0) / counts[:, None]
     rads = np.add.reduceat(radial[rows], first) / counts
-    k, weight = np.arange(len(used)), counts / float(counts.sum())
+    return _Steps(step, s[at], normals, rads, counts / float(counts.sum()), len(rows), len(used))
+
+
+def step_noise(sigma_n: float, n_rays: int) -> float:
+    """The noise σ of a rim's mean step: two bands of ``BAND_PX`` px on every ray (rays ~1 px
+    apart: independent pixels), each pixel's noise ``sigma_n``."""
+    return sigma_n * math.sqrt(2.0 / (n_rays * BAND_PX))
+
+
+def rim_step(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
+             angle_deg: float, sigma_n: float, exclude: np.ndarray | None = None) -> tuple[float, int] | None:
+    """The rim's mean step exactly on the given ellipse (no search), in units of its noise σ, and
+    the sectors used; None with too few sectors inside the crop. What an observer that knows
+    where the rim is reads (``visibility``); arguments as ``measure_rim``'s."""
+    st = _sector_steps(gray, origin, centre, axes, angle_deg, 0.0, exclude)
+    if st is None:
+        return None
+    j = int(np.argmin(np.abs(st.pos)))  # the position 0 (the grid holds it)
+    return float((st.step[:, j] * st.weight).sum()) / step_noise(sigma_n, st.rays), st.sectors
+
+
+def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
+                angle_deg: float, sigma_n: float, sigmas: float, exclude: np.ndarray | None = None,
+                shift_max: float | None = None) -> tuple[np.ndarray, float, float, int] | None:
+    """A dark rim's centre (full-image px) and scale from profiles averaged along its predicted
+    ellipse: (centre, scale, the whole rim's step in noise σ, sectors used), or None when the
+    step does not stand ``sigmas`` σ clear or too few sectors find it.
+
+    gray: the crop (unsmoothed) at ``origin``; sigma_n: its pixels' noise σ; exclude: discs
+    (cx, cy, r) no ray may start in; shift_max: the centre's search half-width, px (None: the
+    fixed ``MAX_SHIFT``·b + 1).
+    """
+    a, b = float(axes[0]), float(axes[1])
+    if shift_max is None:
+        shift_max = MAX_SHIFT * b + 1.0
+    sizes = np.arange(-MAX_SHRINK, MAX_GROWTH + 1e-9, SIZE_STEP)
+    st = _sector_steps(gray, origin, centre, axes, angle_deg, shift_max + float(np.abs(sizes).max()) * a + 1.0,
+                       exclude)
+    if st is None:
+        return None
+    step, pos, normals, rads, weight = st.step, st.pos, st.normals, st.rads, st.weight
+    k = np.arange(st.sectors)
 
     def score(dx: np.ndarray, dy: np.ndarray, ds: np.ndarray) -> np.ndarray:
         """The rim's mean step where each hypothesis (shift dx, dy; scale 1 + ds) puts its edge."""
@@ -210,8 +320,7 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
         grid = score(gx, gy, np.full(gx.shape, sizes[iz]))
         a, b = np.unravel_index(int(np.argmax(grid)), grid.shape)
         ix, iy, best = int(xs[a]), int(ys[b]), float(grid[a, b])
-    # noise of the step: two bands of BAND_PX px on every ray (rays ~1 px apart: independent pixels)
-    step_sigmas = best / (sigma_n * math.sqrt(2.0 / (len(rows) * BAND_PX)))
+    step_sigmas = best / step_noise(sigma_n, st.rays)
     if not step_sigmas >= sigmas:
         return None
     if ix in (0, len(g) - 1) or iy in (0, len(g) - 1):
@@ -220,7 +329,7 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
     along_x = score(g[ix + three], np.full(3, g[iy]), np.full(3, sizes[iz]))
     along_y = score(np.full(3, g[ix]), g[iy + three], np.full(3, sizes[iz]))
     shift = np.array([g[ix] + STEP_PX * _vertex(*along_x), g[iy] + STEP_PX * _vertex(*along_y)])
-    return np.asarray(centre, float) + shift, 1.0 + float(sizes[iz]), step_sigmas, len(used)
+    return np.asarray(centre, float) + shift, 1.0 + float(sizes[iz]), step_sigmas, st.sectors
 
 
 def _vertex(a: float, b: float, c: float) -> float:

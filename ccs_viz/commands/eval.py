@@ -216,7 +216,8 @@ def write_outputs(dataset: Path, evaluations: list[Evaluation], table: str, json
               help="Drop every frame's depth first: a camera without depth (the distance from the circles' sizes).")
 @click.option("--by", "axes", multiple=True, type=click.Choice(["cnr", "family"]),
               help="Also a table along the truth's rim CNR or variation family (repeatable); with --out, "
-                   "cnr also writes by_cnr.png (>= 6 centres and gross against CNR).")
+                   "cnr also writes by_cnr.png (>= 6 centres and gross against CNR) and the ideal observer's "
+                   "bound (which circles one frame shows at all, per condition and CNR bin).")
 @click.option("--tuned-on", "tuned_on", default="", metavar="FAMILIES",
               help="Comma-separated families the parameters were tuned on: adds the leave-one-family-out "
                    "table (each family against the rest, and all the never-tuned-on families together).")
@@ -260,6 +261,12 @@ def _axis_tables(dataset: Path, evaluations: list[Evaluation], axes: Sequence[st
     parts = [A.axis_table(evaluations, truths, a) for a in dict.fromkeys(axes)]
     if tuned:
         parts.append(A.holdout_table(evaluations, truths, tuned))
+    if "cnr" in axes:
+        from ccs_pose.params import Params
+
+        from ..reports.bound import bound_table, frame_steps
+
+        parts.append(bound_table(evaluations, truths, frame_steps(dataset, truths, Params().dark_smoothed_contrast)))
     if "cnr" in axes and out_dir is not None:
         img = A.cnr_figure(evaluations, truths)
         if img is not None:
