@@ -70,10 +70,15 @@ class Stack:
 class Stacker:
     """Keeps the still socket's last crops; ``after`` each frame gives the stack for the next."""
 
-    def __init__(self, frames: int, still_px: float) -> None:
+    def __init__(self, frames: int, still_px: float, by_mean: bool = False) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
+        self.by_mean = by_mean
+        """Whether stillness is judged against the mean of the still run's centres and by their common
+        shift (``Params.stack_still_by_mean``), else against its first frame's, circle by circle."""
+        self._count = 1
+        """Frames whose centres ``_centres`` averages (``by_mean``)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
         """The frame each of ``_crops`` came from."""
@@ -107,6 +112,8 @@ class Stacker:
             return None
         if not self._crops or not self._still(centres):
             self._reset(centres)  # the stack's first frame: where the socket stands
+        elif self.by_mean:
+            self._average_in(centres)
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
         self._seqs.append(seq)
         return Stack(tuple(self._crops))
@@ -119,7 +126,10 @@ class Stacker:
         if self._last_seq is None or seq != self._last_seq + 1 or not self._crops:
             return None
         members = [[s - seq, x, y, int(g.shape[1]), int(g.shape[0])] for s, (x, y, g) in zip(self._seqs, self._crops)]
-        return {"members": members, "centres": {str(c): [float(v[0]), float(v[1])] for c, v in self._centres.items()}}
+        out = {"members": members, "centres": {str(c): [float(v[0]), float(v[1])] for c, v in self._centres.items()}}
+        if self.by_mean:
+            out["count"] = self._count
+        return out
 
     def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray]) -> bool:
         """Hold the stack ``state`` (``state(seq)`` as recorded) again, its members' crops given
@@ -129,6 +139,7 @@ class Stacker:
         try:
             members = [(int(d), int(x), int(y), int(w), int(h)) for d, x, y, w, h in state["members"]]
             centres = {int(c): np.asarray([float(u), float(v)], float) for c, (u, v) in state["centres"].items()}
+            count = max(1, int(state.get("count", 1)))
         except (KeyError, TypeError, ValueError, AttributeError):
             return False
         crops = []
@@ -138,6 +149,7 @@ class Stacker:
                 return False
             crops.append((seq + d, (x, y, g)))
         self._reset(centres)
+        self._count = count
         for s, c in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
             self._seqs.append(s)
             self._crops.append(c)
@@ -145,16 +157,31 @@ class Stacker:
         return True
 
     def _still(self, centres: dict[int, np.ndarray]) -> bool:
+        """Whether the circles stand where the still run's stood. Circle by circle, a dark frame's
+        centres scatter by about as much as ``still_px`` (each against one noisy first frame): the
+        median move then passes half the time and a still socket's stack keeps restarting. With
+        ``by_mean`` the reference is the run's mean centres, and the move their common shift (the
+        per-axis median of the circles' moves), whose noise falls with the circles' number."""
         common = [c for c in centres if c in self._centres]
         if len(common) < MIN_COMMON:
             return False
+        if self.by_mean:
+            d = np.array([centres[c] - self._centres[c] for c in common])
+            return float(np.hypot(*np.median(d, axis=0))) <= self.still_px
         moved = [float(np.hypot(*(centres[c] - self._centres[c]))) for c in common]
         return float(np.median(moved)) <= self.still_px
+
+    def _average_in(self, centres: dict[int, np.ndarray]) -> None:
+        """The run's mean centres with this frame's in (a circle it did not find keeps its mean)."""
+        n = self._count
+        self._centres = {c: (v * n + centres[c]) / (n + 1) if c in centres else v for c, v in self._centres.items()}
+        self._count = n + 1
 
     def _reset(self, centres: dict[int, np.ndarray]) -> None:
         self._crops.clear()
         self._seqs.clear()
         self._centres = centres
+        self._count = 1
 
 
 def _dim(gray: np.ndarray) -> bool:
@@ -185,7 +212,7 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
     """The live stacker when the parameters ask for one (robust method, ``stack_frames`` > 1), else None."""
     if params.method != "robust" or params.stack_frames <= 1:
         return None
-    return Stacker(params.stack_frames, params.stack_still_px)
+    return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params

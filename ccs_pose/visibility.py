@@ -23,10 +23,9 @@ This reads the truth: it belongs to evaluation (``ccs-viz eval``), never to the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
-
-import math
 
 import cv2
 import numpy as np

@@ -74,7 +74,7 @@ def bound_table(evaluations: Sequence[Evaluation], truths: Mapping[str, Mapping[
         sm = summary([steps[n] for n in names])
         line = f"{label:<14}{len(names):>5}{_pct(sm['all8']):>9}{_pct(sm['ge6']):>7}{_pct(sm['ge4']):>7}"
         ideal = [n for n in names if full[n]]
-        for m, got in score.items():
+        for got in score.values():
             scored = [n for n in names if n in got]
             line += f"{_pct(_share(scored, got)):>13}{_pct(_share([n for n in ideal if n in got], got)):>11}"
         lines.append("  " + line)

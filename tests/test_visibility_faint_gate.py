@@ -1,0 +1,91 @@
+"""The ideal observer's bound, the faint rims' gate set by their search, and the still test of the stack."""
+
+import numpy as np
+
+from ccs_pose.params import Params
+from ccs_pose.robust.faint import measure_rim, rim_step, search_and_gate, step_noise
+from ccs_pose.stack import Stacker
+from ccs_pose.trace import EllipseFit, Rect, Trace
+from ccs_pose.visibility import IDEAL_SIGMAS, pnp_visible, summary
+
+
+def _disc(step: float, sigma: float, seed: int, r: float = 30.0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[:160, :160]
+    return (10 + step * (np.hypot(xx - 80, yy - 80) > r) + sigma * rng.standard_normal((160, 160))).astype(np.float32)
+
+
+def test_the_ideal_step_is_in_units_of_its_noise():
+    """On pure noise the step on a fixed ellipse scatters by about 1 σ (at most); a rim of known step
+    reads what its rays' count says it should."""
+    null = [rim_step(_disc(0.0, 8.0, s), (0, 0), np.array([80.0, 80.0]), (30.0, 30.0), 0.0, 8.0)[0]
+            for s in range(60)]
+    assert 0.6 < np.std(null) < 1.1 and abs(np.mean(null)) < 0.4
+    rays = int(2 * np.pi * 30)
+    want = 3.0 / step_noise(8.0, rays)
+    got = rim_step(_disc(3.0, 8.0, 1), (0, 0), np.array([80.0, 80.0]), (30.0, 30.0), 0.0, 8.0)[0]
+    assert abs(got - want) < 2.0
+
+
+def test_a_narrower_search_gets_a_lower_gate_and_holds_its_false_alarm_rate():
+    wide, g_wide = search_and_gate(30.0, 30.0, None, 0.05)
+    narrow, g_narrow = search_and_gate(30.0, 30.0, 0.3, 0.05)
+    assert narrow < wide and g_narrow < g_wide
+    assert search_and_gate(30.0, 30.0, 0.3, 0.0) == (30.0 * 0.15 + 1.0, 0.0)  # as before the rate existed
+    hits = 0
+    for s in range(80):
+        got = measure_rim(_disc(0.0, 8.0, 100 + s), (0, 0), np.array([80.0, 80.0]), (30.0, 30.0), 0.0, 8.0,
+                          g_narrow, None, narrow)
+        hits += got is not None
+    assert hits <= 8  # 5 % asked for; at most twice that in 80 trials
+
+
+def test_a_faint_rim_is_found_in_the_narrow_search_under_the_old_gate():
+    """A rim of about 4.5 σ: missed at the fixed 5 σ, found by the narrow search's gate, at its centre."""
+    img = _disc(1.5, 8.0, 7)
+    centre = np.array([80.4, 79.7])  # the pose's prediction, a fraction of a pixel off
+    shift, gate = search_and_gate(30.0, 30.0, 0.3, 1e-3)
+    assert measure_rim(img, (0, 0), centre, (30.0, 30.0), 0.0, 8.0, 5.0) is None or gate < 5.0
+    got = measure_rim(img, (0, 0), centre, (30.0, 30.0), 0.0, 8.0, gate, None, shift)
+    assert got is not None and np.hypot(*(got[0] - 80.0)) < 1.0
+
+
+def test_a_frame_is_all_8_visible_only_when_every_centre_is():
+    steps = {1: 1.0, 3: 9.0, 2: 8.0, 5: 4.0, 6: 4.0, 7: 4.0, 8: 4.0, 9: 4.0, 10: 3.5}
+    assert all(pnp_visible(steps))  # the DC bore 1 through its pin
+    faint_shroud = {**steps, 10: IDEAL_SIGMAS - 0.1}
+    assert sum(pnp_visible(faint_shroud)) == 7
+    s = summary([steps, faint_shroud])
+    assert s["all8"] == 0.5 and s["ge6"] == 1.0 and s["c10"] == 0.5 and s["c1"] == 0.0
+
+
+def _trace(centres: dict[int, np.ndarray]) -> Trace:
+    tr = Trace(frame="f", params=Params())
+    tr.crop = Rect(0, 0, 40, 40)
+    tr.images = {"gray": (np.random.default_rng(0).normal(10, 8, (40, 40))).clip(0, 255).astype(np.uint8)}
+    for c, uv in centres.items():
+        tr.fits.append(EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (5.0, 5.0), 0.0, None, None, None, None,
+                                  "edges"))
+        tr.circles[c] = len(tr.fits) - 1
+    return tr
+
+
+def test_a_still_dark_socket_keeps_its_stack_and_a_move_ends_it():
+    """Centres scattering 0.7 px (a dark frame's): judged circle by circle against the first frame the
+    stack keeps restarting; against the run's mean, by the circles' common shift, it fills; a 2 px
+    move of the socket still ends it."""
+    rng = np.random.default_rng(3)
+    truth = {c: np.array([100.0 + 10 * c, 200.0 - 7 * c]) for c in range(3, 10)}
+    lengths = {}
+    for by_mean in (False, True):
+        s, longest = Stacker(8, 1.0, by_mean), 0
+        for seq in range(40):
+            s.before(seq)
+            st = s.after(_trace({c: v + rng.normal(0, 0.7, 2) for c, v in truth.items()}), seq)
+            longest = max(longest, len(st) if st else 0)
+        lengths[by_mean] = longest
+        if by_mean:
+            s.before(40)
+            moved = s.after(_trace({c: v + (2.0, 0.0) + rng.normal(0, 0.7, 2) for c, v in truth.items()}), 40)
+            assert moved is not None and len(moved) == 1  # started again where the socket now stands
+    assert lengths[True] == 7 and lengths[False] < 7
