@@ -11,7 +11,7 @@ from sessions import record_to
 from ccs_pose import Params, run
 from ccs_pose.frame import Frame
 from ccs_pose.geometry import R_from_rvec, rotation_from_euler_deg
-from ccs_pose.metrics import centres_detected
+from ccs_pose.metrics import CorrespondenceTolerance, centres_detected
 from ccs_pose.sim import render
 from ccs_pose.sim.trajectory import AIM_MM
 from ccs_pose.sim.variants import draw_variant
@@ -37,8 +37,9 @@ def test_a_dark_frame_gets_six_centres_from_its_pins_where_its_edges_give_one():
     assert not alone.ok and centres_detected(alone.circles) < 6  # 1 under today's OpenCV, 4 under 4.10's render
     assert centres_detected(tr.circles) >= 6
     truth = frame.truth.extra["circles_px"]
-    for cid, i in tr.circles.items():  # each where its circle is, not a neighbour's
-        assert np.hypot(*(np.array(tr.fits[i].center) - truth[str(cid)])) < 3.0, cid
+    for cid, i in tr.circles.items():  # each where its circle is, not a neighbour's (eval's own tolerance)
+        limit = CorrespondenceTolerance().limit_px(tr.fits[i].axes)
+        assert np.hypot(*(np.array(tr.fits[i].center) - truth[str(cid)])) < limit, cid
     if tr.ok:  # a pose it hands on is close to the truth
         assert np.linalg.norm(np.ravel(tr.pose.t_mm) - frame.truth.t_mm) < 5.0
 
