@@ -89,3 +89,24 @@ def test_a_still_dark_socket_keeps_its_stack_and_a_move_ends_it():
             moved = s.after(_trace({c: v + (2.0, 0.0) + rng.normal(0, 0.7, 2) for c, v in truth.items()}), 40)
             assert moved is not None and len(moved) == 1  # started again where the socket now stands
     assert lengths[True] == 7 and lengths[False] < 7
+
+
+def test_a_restored_stack_judges_stillness_as_the_one_it_was_recorded_from():
+    """The mean centres and their count travel in ``state``: a stacker restored from it takes or
+    refuses the next frame as the original does."""
+    rng = np.random.default_rng(5)
+    truth = {c: np.array([100.0 + 10 * c, 200.0 - 7 * c]) for c in range(3, 10)}
+    s = Stacker(8, 1.0, True)
+    for seq in range(5):
+        s.before(seq)
+        s.after(_trace({c: v + rng.normal(0, 0.7, 2) for c, v in truth.items()}), seq)
+    state = s.state(5)
+    assert state is not None and state["count"] == 5
+    grays = {m[0]: np.zeros((m[4], m[3]), np.uint8) for m in state["members"]}
+    r = Stacker(8, 1.0, True)
+    assert r.restore(state, 5, grays) and r.state(5) == state
+    for shift in (0.6, 1.4):
+        nxt = _trace({c: v + (shift, 0.0) for c, v in truth.items()})
+        a, b = (x.after(nxt, 5) for x in (s, r))
+        assert len(a) == len(b)
+        s.restore(state, 5, grays), r.restore(state, 5, grays)
