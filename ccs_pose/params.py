@@ -175,8 +175,8 @@ class Params:
     (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""
     stack_still_by_mean: int = 1
     """Robust, live: 1 = the circles' common shift from the still run's mean centres is held to
-    ``stack_still_px`` (``stack.Stacker._still``); 0 = each circle's move from the run's first
-    frame, median over the circles, as before it existed."""
+    ``stack_still_px`` beyond what the frame's centres' σ alone give it (``stack.Stacker._still``);
+    0 = each circle's move from the run's first frame, median over the circles, as before it existed."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""

@@ -36,6 +36,8 @@ from .trace import Trace
 
 MIN_COMMON = 3
 """Circles two frames must both have found to tell whether the socket stood still."""
+SHIFT_SIGMAS = 2.45
+"""The common shift's noise allowance, in its σ: a 2-D Gaussian stays within 2.45 σ 19 times in 20."""
 MIN_STILL = 2
 """Frames the socket must have stood still over before the next is averaged with them: one
 frame alone says nothing of whether the socket moves."""
@@ -110,7 +112,7 @@ class Stacker:
                 or not _dim(gray):
             self._reset(centres)
             return None
-        if not self._crops or not self._still(centres):
+        if not self._crops or not self._still(centres, _sigmas(trace)):
             self._reset(centres)  # the stack's first frame: where the socket stands
         elif self.by_mean:
             self._average_in(centres)
@@ -156,20 +158,33 @@ class Stacker:
         self._last_seq = seq - 1
         return True
 
-    def _still(self, centres: dict[int, np.ndarray]) -> bool:
+    def _still(self, centres: dict[int, np.ndarray], sigmas: dict[int, float] | None = None) -> bool:
         """Whether the circles stand where the still run's stood. Circle by circle, a dark frame's
         centres scatter by about as much as ``still_px`` (each against one noisy first frame): the
         median move then passes half the time and a still socket's stack keeps restarting. With
         ``by_mean`` the reference is the run's mean centres, and the move their common shift (the
-        per-axis median of the circles' moves), whose noise falls with the circles' number."""
+        per-axis median of the circles' moves), whose noise falls with the circles' number; the
+        socket may move ``still_px`` beyond what that noise alone gives 19 times in 20
+        (``SHIFT_SIGMAS`` of it, from the frame's own centres' σ: ``sigmas``)."""
         common = [c for c in centres if c in self._centres]
         if len(common) < MIN_COMMON:
             return False
         if self.by_mean:
             d = np.array([centres[c] - self._centres[c] for c in common])
-            return float(np.hypot(*np.median(d, axis=0))) <= self.still_px
+            return float(np.hypot(*np.median(d, axis=0))) <= self.still_px + SHIFT_SIGMAS * self._shift_sigma(
+                common, sigmas or {})
         moved = [float(np.hypot(*(centres[c] - self._centres[c]))) for c in common]
         return float(np.median(moved)) <= self.still_px
+
+    def _shift_sigma(self, common: list[int], sigmas: dict[int, float]) -> float:
+        """The σ (px, each axis) of the circles' common shift that noise alone gives: each circle's
+        move scatters by its centre's σ against the mean of ``_count`` such (√(1 + 1/n) of it),
+        and their median by 1.25 of that over √(circles). 0 when the frame gives no σ."""
+        s = [sigmas[c] for c in common if c in sigmas]
+        if not s:
+            return 0.0
+        rms = float(np.sqrt(np.mean(np.square(s)))) * np.sqrt(1.0 + 1.0 / self._count)
+        return 1.2533 * rms / np.sqrt(len(common))
 
     def _average_in(self, centres: dict[int, np.ndarray]) -> None:
         """The run's mean centres with this frame's in (a circle it did not find keeps its mean)."""
@@ -182,6 +197,18 @@ class Stacker:
         self._seqs.clear()
         self._centres = centres
         self._count = 1
+
+
+def _sigmas(trace: Trace) -> dict[int, float]:
+    """Each PnP centre's σ (px) as the pipeline weighed it (``notes['centre_sigma_px']``)."""
+    raw = (trace.notes or {}).get("centre_sigma_px") or {}
+    out = {}
+    for c, v in raw.items():
+        try:
+            out[int(c)] = float(v)
+        except (TypeError, ValueError):
+            continue
+    return out
 
 
 def _dim(gray: np.ndarray) -> bool:

@@ -110,3 +110,19 @@ def test_a_restored_stack_judges_stillness_as_the_one_it_was_recorded_from():
         a, b = (x.after(nxt, 5) for x in (s, r))
         assert len(a) == len(b)
         s.restore(state, 5, grays), r.restore(state, 5, grays)
+
+
+def test_the_still_test_allows_the_shift_its_centres_noise_gives_and_no_more():
+    """Centres of σ 1.5 px (a dark frame alone) against a two-frame mean: over seven circles their
+    noise gives the common shift up to about 2 px 19 times in 20, so 1.8 px is still and 4 px a
+    move; without their σ, 1.8 px is a move (``still_px`` alone)."""
+    truth = {c: np.array([100.0 + 10 * c, 200.0 - 7 * c]) for c in range(3, 10)}
+    for shift, sigma, still in ((1.8, 1.5, True), (4.0, 1.5, False), (1.8, None, False)):
+        s = Stacker(8, 1.0, True)
+        for seq in range(2):
+            s.before(seq)
+            s.after(_trace(truth), seq)
+        nxt = _trace({c: v + (shift, 0.0) for c, v in truth.items()})
+        if sigma is not None:
+            nxt.notes["centre_sigma_px"] = {str(c): sigma for c in truth}
+        assert (len(s.after(nxt, 2)) == 3) is still, (shift, sigma)
