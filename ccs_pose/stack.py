@@ -37,7 +37,7 @@ from .trace import Trace
 MIN_COMMON = 3
 """Circles two frames must both have found to tell whether the socket stood still."""
 SHIFT_SIGMAS = 2.45
-"""The common shift's noise allowance, in its σ: a 2-D Gaussian stays within 2.45 σ 19 times in 20."""
+"""The fitted motion's noise allowance, in its σ: a 2-D Gaussian stays within 2.45 σ 19 times in 20."""
 MIN_STILL = 2
 """Frames the socket must have stood still over before the next is averaged with them: one
 frame alone says nothing of whether the socket moves."""
@@ -162,29 +162,35 @@ class Stacker:
         """Whether the circles stand where the still run's stood. Circle by circle, a dark frame's
         centres scatter by about as much as ``still_px`` (each against one noisy first frame): the
         median move then passes half the time and a still socket's stack keeps restarting. With
-        ``by_mean`` the reference is the run's mean centres, and the move their common shift (the
-        per-axis median of the circles' moves), whose noise falls with the circles' number; the
-        socket may move ``still_px`` beyond what that noise alone gives 19 times in 20
+        ``by_mean`` the reference is the run's mean centres, and the move is the similarity (shift,
+        roll, scale: an approach spreads the circles apart without shifting them) that takes those
+        to this frame's, at the circle it moves most; its noise falls with the circles' number, and
+        the socket may move ``still_px`` beyond what that noise alone gives 19 times in 20
         (``SHIFT_SIGMAS`` of it, from the frame's own centres' σ: ``sigmas``)."""
         common = [c for c in centres if c in self._centres]
         if len(common) < MIN_COMMON:
             return False
         if self.by_mean:
-            d = np.array([centres[c] - self._centres[c] for c in common])
-            return float(np.hypot(*np.median(d, axis=0))) <= self.still_px + SHIFT_SIGMAS * self._shift_sigma(
-                common, sigmas or {})
+            return self._similar(common, centres, sigmas or {})
         moved = [float(np.hypot(*(centres[c] - self._centres[c]))) for c in common]
         return float(np.median(moved)) <= self.still_px
 
-    def _shift_sigma(self, common: list[int], sigmas: dict[int, float]) -> float:
-        """The σ (px, each axis) of the circles' common shift that noise alone gives: each circle's
-        move scatters by its centre's σ against the mean of ``_count`` such (√(1 + 1/n) of it),
-        and their median by 1.25 of that over √(circles). 0 when the frame gives no σ."""
+    def _similar(self, common: list[int], centres: dict[int, np.ndarray], sigmas: dict[int, float]) -> bool:
+        """The least-squares similarity from the run's mean centres to ``centres`` moves no circle by
+        more than ``still_px`` plus ``SHIFT_SIGMAS`` of what the centres' noise gives it there."""
+        ref = np.array([self._centres[c] for c in common])
+        new = np.array([centres[c] for c in common])
+        z, w = ref[:, 0] + 1j * ref[:, 1], new[:, 0] + 1j * new[:, 1]
+        zc, wc = z - z.mean(), w - w.mean()
+        spread = float(np.sum(np.abs(zc) ** 2))
+        a = complex(np.sum(np.conj(zc) * wc) / spread) if spread > 0 else 1.0
+        moved = np.abs((a - 1.0) * zc + (w.mean() - z.mean()))
         s = [sigmas[c] for c in common if c in sigmas]
-        if not s:
-            return 0.0
-        rms = float(np.sqrt(np.mean(np.square(s)))) * np.sqrt(1.0 + 1.0 / self._count)
-        return 1.2533 * rms / np.sqrt(len(common))
+        sigma = float(np.sqrt(np.mean(np.square(s)))) * np.sqrt(1.0 + 1.0 / self._count) if s else 0.0
+        # the fitted motion's noise at each circle: its shift's (σ/√n) and its roll and scale's, growing
+        # with the circle's distance from the centroid
+        noise = sigma * np.sqrt(1.0 / len(common) + np.abs(zc) ** 2 / max(spread, 1e-9))
+        return bool(np.all(moved <= self.still_px + SHIFT_SIGMAS * noise))
 
     def _average_in(self, centres: dict[int, np.ndarray]) -> None:
         """The run's mean centres with this frame's in (a circle it did not find keeps its mean)."""
