@@ -32,7 +32,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "max_position_sigma_mm": 0.0,
                                        "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
                                        "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0,
-                                       "narrow_look_noise_threshold": 0}
+                                       "narrow_look_noise_threshold": 0,
+                                       "faint_false_alarm": 0.0, "stack_still_by_mean": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -157,7 +158,13 @@ class Params:
     """Robust: 1 = on a dark crop, once a pose exists, find the large rims (1, 2, 10) the edges
     missed by averaging their profiles along the predicted ellipses (``robust/faint.py``)."""
     faint_rim_sigmas: float = 5.0
-    """Robust: how many noise σ the averaged step of a large rim must stand clear (``faint``)."""
+    """Robust: how many noise σ the averaged step of a large rim must stand clear (``faint``), when
+    ``faint_false_alarm`` is 0."""
+    faint_false_alarm: float = 1e-3
+    """Robust: the chance that noise alone passes a faint rim's gate over its whole search, a rim
+    and a frame (``faint``): the search spans 3 σ of the centre the pose predicts, and the gate is
+    set from the number of independent hypotheses it tries (0 = the fixed ±(0.15·b + 1) px search
+    and ``faint_rim_sigmas``, as before it existed)."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -168,6 +175,10 @@ class Params:
     stack_still_px: float = 1.0
     """Robust, live: the most the circles may move from where the stack's first frame found them
     (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""
+    stack_still_by_mean: int = 1
+    """Robust, live: 1 = the circles' common shift from the still run's mean centres is held to
+    ``stack_still_px`` beyond what the frame's centres' σ alone give it (``stack.Stacker._still``);
+    0 = each circle's move from the run's first frame, median over the circles, as before it existed."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""
@@ -504,7 +515,8 @@ def _problems(p: Params) -> Iterable[str]:
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
-                 "dark_pins", "faint_rims", "weigh_centres", "depth_plane_flange", "track", "rectify",
+                 "dark_pins", "faint_rims", "stack_still_by_mean", "weigh_centres", "depth_plane_flange", "track",
+                 "rectify",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
@@ -530,6 +542,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
+    if not 0 <= p.faint_false_alarm < 0.5:
+        yield f"faint_false_alarm must be in [0, 0.5), got {p.faint_false_alarm}"
     if not 4 <= p.narrow_look_until <= 8:
         yield f"narrow_look_until must be within 4..8, got {p.narrow_look_until}"
     if not 0 <= p.edge_rms_pose_false_alarm < 1:

@@ -36,6 +36,8 @@ from .trace import Trace
 
 MIN_COMMON = 3
 """Circles two frames must both have found to tell whether the socket stood still."""
+SHIFT_SIGMAS = 2.45
+"""The fitted motion's noise allowance, in its σ: a 2-D Gaussian stays within 2.45 σ 19 times in 20."""
 MIN_STILL = 2
 """Frames the socket must have stood still over before the next is averaged with them: one
 frame alone says nothing of whether the socket moves."""
@@ -70,10 +72,15 @@ class Stack:
 class Stacker:
     """Keeps the still socket's last crops; ``after`` each frame gives the stack for the next."""
 
-    def __init__(self, frames: int, still_px: float) -> None:
+    def __init__(self, frames: int, still_px: float, by_mean: bool = False) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
+        self.by_mean = by_mean
+        """Whether stillness is judged against the mean of the still run's centres and by their common
+        shift (``Params.stack_still_by_mean``), else against its first frame's, circle by circle."""
+        self._count = 1
+        """Frames whose centres ``_centres`` averages (``by_mean``)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
         """The frame each of ``_crops`` came from."""
@@ -105,8 +112,10 @@ class Stacker:
                 or not _dim(gray):
             self._reset(centres)
             return None
-        if not self._crops or not self._still(centres):
+        if not self._crops or not self._still(centres, _sigmas(trace)):
             self._reset(centres)  # the stack's first frame: where the socket stands
+        elif self.by_mean:
+            self._average_in(centres)
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
         self._seqs.append(seq)
         return Stack(tuple(self._crops))
@@ -119,7 +128,10 @@ class Stacker:
         if self._last_seq is None or seq != self._last_seq + 1 or not self._crops:
             return None
         members = [[s - seq, x, y, int(g.shape[1]), int(g.shape[0])] for s, (x, y, g) in zip(self._seqs, self._crops)]
-        return {"members": members, "centres": {str(c): [float(v[0]), float(v[1])] for c, v in self._centres.items()}}
+        out = {"members": members, "centres": {str(c): [float(v[0]), float(v[1])] for c, v in self._centres.items()}}
+        if self.by_mean:
+            out["count"] = self._count
+        return out
 
     def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray]) -> bool:
         """Hold the stack ``state`` (``state(seq)`` as recorded) again, its members' crops given
@@ -129,6 +141,7 @@ class Stacker:
         try:
             members = [(int(d), int(x), int(y), int(w), int(h)) for d, x, y, w, h in state["members"]]
             centres = {int(c): np.asarray([float(u), float(v)], float) for c, (u, v) in state["centres"].items()}
+            count = max(1, int(state.get("count", 1)))
         except (KeyError, TypeError, ValueError, AttributeError):
             return False
         crops = []
@@ -138,23 +151,70 @@ class Stacker:
                 return False
             crops.append((seq + d, (x, y, g)))
         self._reset(centres)
+        self._count = count
         for s, c in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
             self._seqs.append(s)
             self._crops.append(c)
         self._last_seq = seq - 1
         return True
 
-    def _still(self, centres: dict[int, np.ndarray]) -> bool:
+    def _still(self, centres: dict[int, np.ndarray], sigmas: dict[int, float] | None = None) -> bool:
+        """Whether the circles stand where the still run's stood. Circle by circle, a dark frame's
+        centres scatter by about as much as ``still_px`` (each against one noisy first frame): the
+        median move then passes half the time and a still socket's stack keeps restarting. With
+        ``by_mean`` the reference is the run's mean centres, and the move is the similarity (shift,
+        roll, scale: an approach spreads the circles apart without shifting them) that takes those
+        to this frame's, at the circle it moves most; its noise falls with the circles' number, and
+        the socket may move ``still_px`` beyond what that noise alone gives 19 times in 20
+        (``SHIFT_SIGMAS`` of it, from the frame's own centres' σ: ``sigmas``)."""
         common = [c for c in centres if c in self._centres]
         if len(common) < MIN_COMMON:
             return False
+        if self.by_mean:
+            return self._similar(common, centres, sigmas or {})
         moved = [float(np.hypot(*(centres[c] - self._centres[c]))) for c in common]
         return float(np.median(moved)) <= self.still_px
+
+    def _similar(self, common: list[int], centres: dict[int, np.ndarray], sigmas: dict[int, float]) -> bool:
+        """The least-squares similarity from the run's mean centres to ``centres`` moves no circle by
+        more than ``still_px`` plus ``SHIFT_SIGMAS`` of what the centres' noise gives it there."""
+        ref = np.array([self._centres[c] for c in common])
+        new = np.array([centres[c] for c in common])
+        z, w = ref[:, 0] + 1j * ref[:, 1], new[:, 0] + 1j * new[:, 1]
+        zc, wc = z - z.mean(), w - w.mean()
+        spread = float(np.sum(np.abs(zc) ** 2))
+        a = complex(np.sum(np.conj(zc) * wc) / spread) if spread > 0 else 1.0
+        moved = np.abs((a - 1.0) * zc + (w.mean() - z.mean()))
+        s = [sigmas[c] for c in common if c in sigmas]
+        sigma = float(np.sqrt(np.mean(np.square(s)))) * np.sqrt(1.0 + 1.0 / self._count) if s else 0.0
+        # the fitted motion's noise at each circle: its shift's (σ/√n) and its roll and scale's, growing
+        # with the circle's distance from the centroid
+        noise = sigma * np.sqrt(1.0 / len(common) + np.abs(zc) ** 2 / max(spread, 1e-9))
+        return bool(np.all(moved <= self.still_px + SHIFT_SIGMAS * noise))
+
+    def _average_in(self, centres: dict[int, np.ndarray]) -> None:
+        """The run's mean centres with this frame's in (a circle it did not find keeps its mean)."""
+        n = self._count
+        self._centres = {c: (v * n + centres[c]) / (n + 1) if c in centres else v for c, v in self._centres.items()}
+        self._count = n + 1
 
     def _reset(self, centres: dict[int, np.ndarray]) -> None:
         self._crops.clear()
         self._seqs.clear()
         self._centres = centres
+        self._count = 1
+
+
+def _sigmas(trace: Trace) -> dict[int, float]:
+    """Each PnP centre's σ (px) as the pipeline weighed it (``notes['centre_sigma_px']``)."""
+    raw = (trace.notes or {}).get("centre_sigma_px") or {}
+    out = {}
+    for c, v in raw.items():
+        try:
+            out[int(c)] = float(v)
+        except (TypeError, ValueError):
+            continue
+    return out
 
 
 def _dim(gray: np.ndarray) -> bool:
@@ -185,7 +245,7 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
     """The live stacker when the parameters ask for one (robust method, ``stack_frames`` > 1), else None."""
     if params.method != "robust" or params.stack_frames <= 1:
         return None
-    return Stacker(params.stack_frames, params.stack_still_px)
+    return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params
