@@ -1,0 +1,240 @@
+"""``ccs-viz bench pose-budget``: where the robust method's orientation error comes from.
+
+On a simulated dataset (its ground truth), every frame with a robust pose is taken apart:
+
+* each PnP centre against the truth's image-ellipse centre of its circle at the depth the model
+  puts it (``predict.circle_z``): bias and scatter per circle, and the scatter left once the
+  frame's common shift (which moves the position, not the rotation) is taken out;
+* the pose from the TRUE centres through the method's own solve (``solve.solve``), with and
+  without the perspective correction: not ~0 means the model or the correction is wrong;
+* PnP alone on the measured centres (the same solve, no depth), the face plane's tilt alone
+  against the σ it claims, and the fused pose, per socket axis (the two tilts, the roll about
+  the socket's axis, which the plane does not see), by distance band and by rim CNR.
+
+Lens-distorted frames are left out (the method runs them rectified). Not a unit test: it takes
+about a tenth of a second a frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+DISTANCE_BANDS = ((0.0, 300.0), (300.0, 380.0), (380.0, math.inf))
+CNR_BANDS = ((0.0, 1.0), (1.0, 3.0), (3.0, 10.0), (10.0, 20.0), (20.0, math.inf))
+
+
+def truth_centres(R: np.ndarray, t: np.ndarray, K: np.ndarray, cids: Sequence[int], zs: Sequence[float]) -> np.ndarray:
+    """(n, 2) image-ellipse centres of the model's circles ``cids``, each in the plane z = ``zs`` (mm
+    below the face), at the pose (R, t): what an exact measurement of each rim would give."""
+    from ccs_pose.conics import centre_offsets, homographies_at
+    from ccs_pose.robust.predict import MODEL
+
+    H = homographies_at(R, t, K, list(zs))
+    off = centre_offsets(H, {c: MODEL[c] for c in cids}).reshape(-1, 2)
+    X = np.array([[MODEL[c][0], MODEL[c][1], z] for c, z in zip(cids, zs)]) @ R.T + np.ravel(t)
+    uv = X @ K.T
+    return uv[:, :2] / uv[:, 2:] - off
+
+
+def solve_on(frame: Any, p: Any, fits: Mapping[int, Any], correct: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
+    """(R, t_mm) the method's own PnP (``robust.solve.solve``: IPPE, the centres weighed by their σ,
+    outliers dropped, corrected for perspective unless ``correct`` is False) gives on these fits
+    (circle id → ``EllipseFit``); None when it gives none."""
+    import dataclasses
+
+    from ccs_pose import trace as T
+    from ccs_pose.geometry import R_from_rvec
+    from ccs_pose.robust import solve
+    from ccs_pose.robust.state import Look, Scene
+
+    q = p if correct else dataclasses.replace(p, correct_centres=0)
+    tr = T.Trace(frame=frame.name, params=q)
+    tr.fits = list(fits.values())
+    tr.circles = {c: i for i, c in enumerate(fits)}
+    sol = solve.solve(Look(Scene(frame, q, None), tr))
+    return None if sol is None else (R_from_rvec(sol[0]), np.ravel(sol[1]))
+
+
+def socket_axes_deg(R: np.ndarray, R_true: np.ndarray) -> np.ndarray:
+    """The rotation error as a rotation vector in the socket's frame, degrees: the tilt about the
+    socket's x and y axes, and the roll about its axis (z)."""
+    from ccs_pose.geometry import rvec_from_R
+
+    return np.degrees(np.ravel(rvec_from_R(R_true.T @ R)))
+
+
+@dataclass
+class FrameBudget:
+    """One frame's terms."""
+
+    distance_mm: float
+    cnr: float
+    final: np.ndarray
+    """Socket-axis rotation error (deg) of the method's pose."""
+    pnp: np.ndarray | None
+    """... of PnP alone on the measured centres."""
+    true_corrected: np.ndarray | None
+    true_uncorrected: np.ndarray | None
+    plane_tilt_deg: float | None
+    plane_sigma_deg: float | None
+    pnp_tilt_deg: float | None
+    pnp_sigma_deg: float | None
+    position_mm: np.ndarray
+    """Camera-frame position error of the method's pose."""
+    centre_errors: dict[int, np.ndarray]
+    """Per PnP circle: measured minus exact centre, px."""
+
+
+def frame_budget(frame: Any, truth: Mapping[str, Any], p: Any) -> FrameBudget | None:
+    """The budget of one frame, or None when the method gave no pose."""
+    from ccs_pose import trace as T
+    from ccs_pose.pipeline import run
+    from ccs_pose.robust.predict import circle_z
+
+    tr = run(frame, p)
+    if not tr.ok or tr.pose is None:
+        return None
+    R_true, t_true = np.asarray(truth["R"], float), np.asarray(truth["t_mm"], float).ravel()
+    K = frame.intrinsics.K
+    used = [c for c in tr.circles if _provides_centre(c, tr.circles)]
+    fits = {c: tr.fits[tr.circles[c]] for c in used}
+    exact = truth_centres(R_true, t_true, K, used, [circle_z(c, p) for c in used])
+    errors = {c: np.asarray(fits[c].center, float) - exact[j] for j, c in enumerate(used)}
+    true_fits = {c: T.EllipseFit(-1, fits[c].n_points, tuple(exact[j]), fits[c].axes, fits[c].angle_deg, None, None,
+                                 None, fits[c].edge_rms, fits[c].source) for j, c in enumerate(used)}
+
+    def err(sol: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
+        return None if sol is None else socket_axes_deg(sol[0], R_true)
+
+    pnp = solve_on(frame, p, fits)
+    plane = tr.notes.get("plane")
+    plane_tilt = plane_sigma = pnp_sigma = None
+    if isinstance(plane, dict):
+        plane_tilt = _tilt_deg(np.asarray(plane["normal"], float), R_true)
+        plane_sigma, pnp_sigma = plane["sigma_deg"], plane["pnp_sigma_deg"]
+    return FrameBudget(
+        distance_mm=float(t_true[2]), cnr=float(truth.get("rim_cnr", math.nan)),
+        final=socket_axes_deg(tr.pose.R, R_true), pnp=err(pnp),
+        true_corrected=err(solve_on(frame, p, true_fits)), true_uncorrected=err(solve_on(frame, p, true_fits, False)),
+        plane_tilt_deg=plane_tilt, plane_sigma_deg=plane_sigma,
+        pnp_tilt_deg=None if pnp is None else _tilt_deg(pnp[0][:, 2], R_true),
+        pnp_sigma_deg=pnp_sigma, position_mm=np.ravel(tr.pose.t_mm) - t_true, centre_errors=errors)
+
+
+def _tilt_deg(normal: np.ndarray, R_true: np.ndarray) -> float:
+    """Angle (deg) between a face normal and the true socket axis."""
+    return math.degrees(math.acos(min(1.0, abs(float(normal @ R_true[:, 2])))))
+
+
+def _provides_centre(cid: int, circles: Mapping[int, int]) -> bool:
+    """Whether circle ``cid`` is the one PnP takes its centre from (a DC bore's rim before its pin)."""
+    from ccs_pose.model import CENTRE_SOURCES
+
+    for sources in CENTRE_SOURCES:
+        if cid in sources:
+            return next(c for c in sources if c in circles) == cid
+    return False
+
+
+def rms(values: Sequence[float] | np.ndarray) -> float:
+    v = np.asarray(values, float)
+    return float(np.sqrt(np.mean(v * v))) if v.size else math.nan
+
+
+def whole_rms(errs: Sequence[np.ndarray | None]) -> float:
+    """RMS of the whole rotation angle (deg) over the frames that have the pose."""
+    return rms([float(np.linalg.norm(e)) for e in errs if e is not None])
+
+
+def summary_lines(rows: Sequence[FrameBudget]) -> list[str]:
+    """The budget as text: per circle, the rotation terms, the plane, and the bands."""
+    out = [f"{len(rows)} frames with a pose", "",
+           "per PnP circle: measured - exact centre (px): mean u, v | sd u, v | "
+           "sd once each frame's median shift is out"]
+    per: dict[int, list[np.ndarray]] = defaultdict(list)
+    rest: dict[int, list[np.ndarray]] = defaultdict(list)
+    for r in rows:
+        med = np.median(np.array(list(r.centre_errors.values())), axis=0)
+        for c, e in r.centre_errors.items():
+            per[c].append(e)
+            rest[c].append(e - med)
+    for c in sorted(per):
+        a, b = np.array(per[c]), np.array(rest[c])
+        out.append(f"  {c:2d}  n {len(a):4d}  ({a[:, 0].mean():+.3f}, {a[:, 1].mean():+.3f}) | "
+                   f"({a[:, 0].std():.3f}, {a[:, 1].std():.3f}) | ({b[:, 0].std():.3f}, {b[:, 1].std():.3f})")
+    out += ["", "rotation error RMS, deg: whole angle | tilt about x, y, roll about the socket's axis"]
+    for label, key in (("the method's pose", "final"), ("PnP alone, measured centres", "pnp"),
+                       ("PnP on the exact centres, corrected", "true_corrected"),
+                       ("PnP on the exact centres, not corrected", "true_uncorrected")):
+        errs = [getattr(r, key) for r in rows]
+        have = np.array([e for e in errs if e is not None]).reshape(-1, 3)
+        axes = " ".join(f"{v:6.3f}" for v in np.sqrt((have**2).mean(0)))
+        out.append(f"  {label:42s} {whole_rms(errs):7.3f} | {axes}")
+    pos = np.array([r.position_mm for r in rows]).reshape(-1, 3)
+    out.append(f"  position error, camera x y z: mean {np.round(pos.mean(0), 3).tolist()} rms "
+               f"{np.round(np.sqrt((pos**2).mean(0)), 3).tolist()}; 3-D rms {rms(np.linalg.norm(pos, axis=1)):.3f} mm")
+    out += ["", "by band: n | method's rot RMS | its tilt, roll | plane tilt RMS (claimed median) | "
+            "PnP tilt RMS (claimed median)"]
+    for what, key, bands in (("distance mm", "distance_mm", DISTANCE_BANDS), ("rim CNR", "cnr", CNR_BANDS)):
+        for lo, hi in bands:
+            sel = [r for r in rows if lo <= getattr(r, key) < hi]
+            if sel:
+                out.append(f"  {what} {lo:g}-{hi:g}: " + _band_line(sel))
+    return out
+
+
+def _band_line(rows: Sequence[FrameBudget]) -> str:
+    f = np.array([r.final for r in rows])
+    planes = [r for r in rows if r.plane_tilt_deg is not None]
+    plane = (f"{rms([r.plane_tilt_deg for r in planes]):.3f} ({np.median([r.plane_sigma_deg for r in planes]):.3f})"
+             if planes else "-")
+    pnps = [r for r in rows if r.pnp_tilt_deg is not None and r.pnp_sigma_deg is not None]
+    pnp = (f"{rms([r.pnp_tilt_deg for r in pnps]):.3f} ({np.median([r.pnp_sigma_deg for r in pnps]):.3f})"
+           if pnps else "-")
+    return (f"n {len(rows):4d} | {whole_rms(list(f)):.3f} | {rms(np.hypot(f[:, 0], f[:, 1])):.3f}, "
+            f"{rms(f[:, 2]):.3f} | {plane} | {pnp}")
+
+
+@click.command("pose-budget")
+@click.argument("dataset", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--frames", type=click.IntRange(min=1), default=None, help="Only the first N frames.")
+@click.option("--min-cnr", type=float, default=None, help="Only frames whose rim CNR is at least this.")
+@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE", help="Parameter override (repeatable).")
+def bench_pose_budget(dataset: Path, frames: int | None, min_cnr: float | None, overrides: tuple[str, ...]) -> None:
+    """The robust method's orientation error taken apart on a simulated dataset's ground truth."""
+    from ccs_pose.batch import load_frames, load_truths
+    from ccs_pose.dataset import DatasetError
+    from ccs_pose.params import Params
+
+    from ..errors import UserError
+
+    try:
+        p = Params().with_overrides(list(overrides)) if overrides else Params()
+        loaded = load_frames(dataset)[:frames]
+        truths = load_truths(dataset, [n for n, _ in loaded])
+    except (DatasetError, ValueError, OSError) as e:
+        raise UserError(str(e).splitlines()[0]) from None
+    if p.method != "robust":
+        raise UserError("pose-budget takes the robust method apart; drop method=thesis")
+    rows = []
+    for name, frame in loaded:
+        truth = truths[name]
+        if isinstance(frame, DatasetError) or frame.intrinsics.distorted:
+            continue
+        if min_cnr is not None and not truth.get("rim_cnr", -math.inf) >= min_cnr:
+            continue
+        row = frame_budget(frame, truth, p)
+        if row is not None:
+            rows.append(row)
+    if not rows:
+        raise UserError(f"{dataset}: no frame with a pose and ground truth")
+    for line in summary_lines(rows):
+        click.echo(line)
