@@ -1,0 +1,61 @@
+"""The orientation budget's first term: the robust solve on exact centres is exact, and the
+perspective correction is what makes it so (``bench pose-budget``)."""
+
+import numpy as np
+import pytest
+
+from ccs_pose import trace as T
+from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
+from ccs_pose.params import Params
+from ccs_pose.robust.predict import MODEL, circle_z
+from ccs_viz.bench.pose_budget import socket_axes_deg, solve_on, summary_lines, truth_centres
+
+from drawing import draw_socket
+
+RIMS = (1, 2, 5, 6, 7, 8, 9, 10)
+
+
+def _exact_fits(R: np.ndarray, t: np.ndarray, p: Params, K: np.ndarray) -> dict[int, T.EllipseFit]:
+    """Every PnP rim as an edge fit on its circle's exact image-ellipse centre at the model's depth."""
+    uv = truth_centres(R, t, K, RIMS, [circle_z(c, p) for c in RIMS])
+    return {c: T.EllipseFit(-1, 200, tuple(uv[j]), (MODEL[c][2] * 2.0,) * 2, 0.0, None, None, None, 0.1, "edges")
+            for j, c in enumerate(RIMS)}
+
+
+POSES = [((12.0, -9.0, 5.0), (-40.0, 25.0, 430.0)), ((-14.0, 11.0, -8.0), (35.0, -20.0, 230.0))]
+
+
+@pytest.mark.parametrize("angles, t", POSES)
+def test_the_robust_solve_on_exact_centres_gives_the_true_pose_and_needs_its_perspective_correction(angles, t):
+    p = Params()
+    frame = draw_socket(*angles, t=t)
+    R, t = rotation_from_euler_deg(*angles), np.asarray(t, float)
+    fits = _exact_fits(R, t, p, frame.intrinsics.K)
+    exact = solve_on(frame, p, fits)
+    assert exact is not None
+    assert rotation_angle_deg(exact[0], R) < 0.01 and np.linalg.norm(exact[1] - t) < 0.01
+    uncorrected = solve_on(frame, p, fits, correct=False)
+    assert uncorrected is not None
+    # an ellipse's centre is not its circle's: uncorrected, a tilted off-axis pattern's pose is a tenth of a degree off
+    assert rotation_angle_deg(uncorrected[0], R) > 0.05
+
+
+def test_the_socket_axes_split_a_turn_about_the_socket_axis_from_its_tilts():
+    R = rotation_from_euler_deg(10.0, -5.0, 20.0)
+    roll = R @ rotation_from_euler_deg(0.0, 0.0, 0.4)  # turned about the socket's own z axis
+    assert np.allclose(socket_axes_deg(roll, R), [0.0, 0.0, 0.4], atol=1e-9)
+    tilt = R @ rotation_from_euler_deg(0.3, 0.0, 0.0)
+    assert np.allclose(socket_axes_deg(tilt, R), [0.3, 0.0, 0.0], atol=1e-9)
+
+
+def test_the_summary_names_every_term_and_band():
+    from ccs_viz.bench.pose_budget import FrameBudget
+
+    rows = [FrameBudget(250.0 + 100 * i, 15.0, np.array([0.1, -0.2, 0.05]), np.array([1.0, 0.5, 0.05]),
+                        np.zeros(3), np.array([0.1, 0.1, 0.0]), 0.2, 0.25, 1.0, 1.1, np.array([0.1, -0.1, 0.3]),
+                        {1: np.array([0.1, 0.2]), 5: np.array([-0.1, 0.0])}) for i in range(3)]
+    text = "\n".join(summary_lines(rows))
+    for term in ("the method's pose", "PnP alone", "exact centres, corrected", "not corrected", "distance mm 0-300",
+                 "distance mm 380-inf", "rim CNR 10-20"):
+        assert term in text
+    assert "0.229" in text  # the method's whole-angle RMS: |(0.1, -0.2, 0.05)|
