@@ -182,7 +182,7 @@ def summary_lines(rows: Sequence[FrameBudget]) -> list[str]:
     out.append(f"  position error, camera x y z: mean {np.round(pos.mean(0), 3).tolist()} rms "
                f"{np.round(np.sqrt((pos**2).mean(0)), 3).tolist()}; 3-D rms {rms(np.linalg.norm(pos, axis=1)):.3f} mm")
     out += ["", "by band: n | method's rot RMS | its tilt, roll | plane tilt RMS (claimed median) | "
-            "PnP tilt RMS (claimed median)"]
+            "PnP tilt RMS (claimed median)", "  all: " + _band_line(rows)]
     for what, key, bands in (("distance mm", "distance_mm", DISTANCE_BANDS), ("rim CNR", "cnr", CNR_BANDS)):
         for lo, hi in bands:
             sel = [r for r in rows if lo <= getattr(r, key) < hi]
