@@ -30,7 +30,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
                                        "max_position_sigma_mm": 0.0,
-                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0}
+                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
+                                       "rim_depth_boss": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -298,6 +299,11 @@ class Params:
     (``rim_depth.shrunk``; 0 = the estimate alone). Wide: the edge's depth on real inlets is
     not known (chamfers of 0-2 mm; an independent renderer's edges sat 1.6 mm off ours), and
     an edge that far off keeps over 90 % of its estimate at a typical frame's σ of 0.3 mm."""
+    rim_depth_boss: int = 1
+    """Robust: 1 = the rims' edge depth is read off the DC boss's flat top as well as the J1772
+    ring's, each top's estimate weighed by the σ its own fit gives with the depth's errors shared
+    within ``depth_noise_cell_px`` (``rim_depth.face_offset``); that σ is also the one weighed
+    against ``rim_depth_prior_sigma_mm``. 0 = the ring top's alone, its σ from its samples' spread."""
 
     sleeve_min_support: float = 0.5
     """Robust: ``min_edge_support`` for the sleeves (5-9) re-measured from a PnP pose on a crop
@@ -489,7 +495,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
-                 "gated_distance_needs_ring"):
+                 "gated_distance_needs_ring", "rim_depth_boss"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

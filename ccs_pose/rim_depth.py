@@ -19,6 +19,13 @@ a Gaussian footprint of σ = ``Params.depth_smoothing_px`` that falls over the s
 and ``b`` (how much deeper what lies beyond each edge looks) are fitted with ``d``,
 iteratively reweighted against outliers.
 
+The DC boss's flat top (a stadium 3.2 mm round the two bores, 6 mm wide between them) is
+read the same way (``Params.rim_depth_boss``), each top fitted with its own two smears and
+weighed by the σ its fit gives when the depth's errors are shared within the camera's
+correlation cells (``Params.depth_noise_cell_px``): near, the boss's samples halve the
+noise; far, where both tops are a few pixels wide and the smears hard to tell from the depth,
+each counts as much as its fit knows.
+
 The depth map's own bias (a stereo camera's calibration) passes into the distance
 unchanged, as it does in the face plane's fusion. Without depth the rims stay at
 ``Params.rim_depth_mm``.
@@ -26,13 +33,14 @@ unchanged, as it does in the face plane's fusion. Without depth the rims stay at
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from .frame import Intrinsics, valid_depth
-from .model import RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
+from .model import CIRCLES, DC_BOSS_MARGIN_MM, LOWER_IDS, RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
 
 MIN_SAMPLES = 80
 """Fewer valid face samples than this give no estimate (the face mostly out of view or hidden)."""
@@ -51,9 +59,13 @@ class RimDepth:
     samples: int
     spread_mm: float
     """1.4826 × the median absolute deviation of the samples (the depth noise on the face)."""
+    fit_sigma_mm: float | None = None
+    """σ of ``mm`` from the fit itself (``face_offset`` with ``cell_px``), None: from the spread alone."""
 
     @property
     def sigma_mm(self) -> float:
+        if self.fit_sigma_mm is not None:
+            return self.fit_sigma_mm
         return self.spread_mm / max(np.sqrt(self.samples / 8.0), 1.0)
 
     @property
@@ -70,10 +82,64 @@ NO_ESTIMATE = f"fewer than {MIN_SAMPLES} valid depth samples on the ring's top"
 """What the notes say when a frame's depth gives no edge depth."""
 
 
+BOSS_STEP_MM = 1.2
+"""Grid step of the DC boss's samples: as many per mm² as the ring top's (``model._ring_top_profile``)."""
+
+
+def _boss_top() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points on the DC boss's flat top (z = 0): the stadium ``DC_BOSS_MARGIN_MM`` wider than the two
+    bores all round, less the bores; and each one's distance (mm) to the nearest bore's rim and to
+    the boss's outside (the web beyond it lies behind the face). The top is as narrow as the ring's
+    round the bores (3.2 mm), 6 mm wide between them."""
+    (x1, y1), (x2, _) = (CIRCLES[c].center_mm for c in LOWER_IDS[:2])
+    r_bore = CIRCLES[LOWER_IDS[0]].radius_mm
+    r_boss = r_bore + DC_BOSS_MARGIN_MM
+    xs, ys = np.meshgrid(np.arange(x1 - r_boss, x2 + r_boss + 1e-9, BOSS_STEP_MM),
+                         np.arange(y1 - r_boss, y1 + r_boss + 1e-9, BOSS_STEP_MM))
+    xs, ys = xs.ravel(), ys.ravel()
+    to_rim = np.minimum(np.hypot(xs - x1, ys - y1), np.hypot(xs - x2, ys - y1)) - r_bore
+    to_out = r_boss - np.hypot(xs - np.clip(xs, x1, x2), ys - y1)  # the stadium round the bores' centre line
+    on = (to_rim > 0.0) & (to_out > 0.0)
+    return np.stack([xs[on], ys[on], np.zeros(int(on.sum()))], axis=1), to_rim[on], to_out[on]
+
+
+BOSS_TOP_POINTS_MM, BOSS_TO_RIM_MM, BOSS_TO_OUTSIDE_MM = _boss_top()
+"""(n, 3) socket-frame points on the DC boss's flat top, their distances (mm) to the nearest bore's
+rim and to the boss's outside."""
+_SURFACES = ((RING_TOP_POINTS_MM, RING_TOP_RADII_MM - RING_TOP_EDGES_MM[0], RING_TOP_EDGES_MM[1] - RING_TOP_RADII_MM),
+             (BOSS_TOP_POINTS_MM, BOSS_TO_RIM_MM, BOSS_TO_OUTSIDE_MM))
+"""The face's flat tops: points, distance to the inner edge (a bore's rim), distance to the outer edge."""
+
+
 def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray,
-                smoothing_px: float = 2.0) -> RimDepth | None:
-    """The rims' edge depth from the ring top's depth profile at the pose (R, t) (see the module)."""
-    pts = RING_TOP_POINTS_MM
+                smoothing_px: float = 2.0, cell_px: int = 0) -> RimDepth | None:
+    """The rims' edge depth from the face's depth profile at the pose (R, t) (see the module).
+
+    cell_px = 0: the ring top's alone, its σ from the samples' spread as if one in eight were
+    independent. cell_px > 0: the ring top's and the DC boss's apart, each from at least
+    ``MIN_SAMPLES`` samples, each with the σ its own fit gives when the depth's errors are
+    shared within cells that wide (``Params.depth_noise_cell_px``, as the face plane takes
+    them), weighed together by them. A far socket's tops are a few pixels wide and every
+    sample on them partly smeared: the depth and the smears are then hard to tell apart, and
+    how hard differs between the ring and the boss (its top runs between two bores).
+    """
+    if cell_px <= 0:
+        return _surface_offset(depth, intr, R, t, smoothing_px, *_SURFACES[0], 0)
+    found = [e for e in (_surface_offset(depth, intr, R, t, smoothing_px, *surf, cell_px) for surf in _SURFACES)
+             if e is not None and e.fit_sigma_mm is not None and e.fit_sigma_mm > 0]
+    if not found:
+        return None
+    w = [1.0 / float(e.fit_sigma_mm) ** 2 for e in found]
+    mm = sum(wi * e.mm for wi, e in zip(w, found)) / sum(w)
+    spread = math.sqrt(sum(e.spread_mm**2 * e.samples for e in found) / sum(e.samples for e in found))
+    return RimDepth(mm=mm, samples=sum(e.samples for e in found), spread_mm=spread,
+                    fit_sigma_mm=1.0 / math.sqrt(sum(w)))
+
+
+def _surface_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray, smoothing_px: float,
+                    pts: np.ndarray, to_inner: np.ndarray, to_outer: np.ndarray, cell_px: int) -> RimDepth | None:
+    """The edge depth from one flat top's samples ``pts`` (their distances to its inner and outer
+    edge, mm): its depth, and how much deeper what lies beyond each edge looks, fitted together."""
     X = pts @ R.T + t
     if intr.distorted:
         rvec, _ = cv2.Rodrigues(R)
@@ -91,17 +157,32 @@ def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarra
         return None
     d = (z[ok] - X[ok, 2]).astype(np.float64)
     if smoothing_px > 0:
-        # the share of each sample's footprint beyond the shroud's rim (column 1) and the ring's edge (column 2)
-        r, scale = RING_TOP_RADII_MM[ok], intr.f_mean / smoothing_px / X[ok, 2]
+        # the share of each sample's footprint beyond the inner edge (column 1) and the outer one (column 2)
+        scale = intr.f_mean / smoothing_px / X[ok, 2]
         A = np.empty((len(d), 3))
         A[:, 0] = 1.0
-        A[:, 1] = _gauss_tail((r - RING_TOP_EDGES_MM[0]) * scale)
-        A[:, 2] = _gauss_tail((RING_TOP_EDGES_MM[1] - r) * scale)
+        A[:, 1] = _gauss_tail(to_inner[ok] * scale)
+        A[:, 2] = _gauss_tail(to_outer[ok] * scale)
     else:
         A = np.ones((len(d), 1))
-    sol, resid = _irls(A, d)
+    sol, resid, wt = _irls(A, d)
     spread = float(1.4826 * _median(np.abs(resid)))
-    return RimDepth(mm=-float(sol[0]), samples=len(d), spread_mm=spread)
+    fit_sigma = _cell_sigma(A, wt, u[ok], v[ok], cell_px, spread) if cell_px > 0 else None
+    return RimDepth(mm=-float(sol[0]), samples=len(d), spread_mm=spread, fit_sigma_mm=fit_sigma)
+
+
+def _cell_sigma(A: np.ndarray, wt: np.ndarray, u: np.ndarray, v: np.ndarray, cell_px: int, spread: float) -> float:
+    """σ of the fit's first unknown (the depth) when each sample's error is ``spread`` and shared by
+    every sample in its cell_px-wide cell, independent between cells: each sample pulls the depth
+    by its row of W A (AᵀWA)⁻¹; a cell's pulls add up before their squares do."""
+    Aw = A * wt[:, None]
+    solved, inv = cv2.invert(Aw.T @ A, flags=cv2.DECOMP_LU)
+    if not solved:
+        return math.inf
+    pull = Aw @ inv[:, 0]
+    cells = (v // cell_px) * (int(u.max()) // cell_px + 1) + u // cell_px
+    per_cell = np.bincount(cells - cells.min(), weights=pull)
+    return spread * math.sqrt(float(per_cell @ per_cell))
 
 
 def _gauss_tail(x: np.ndarray) -> np.ndarray:
@@ -120,10 +201,10 @@ def _median(x: np.ndarray) -> float:
     return float((part[k - 1] + part[k]) / 2.0)
 
 
-def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray]:
+def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least squares with Huber weights at 2 robust σ: blotches and glare in a depth map are outliers.
     (Normal equations: three unknowns, a few hundred rows; lstsq's SVD costs several times more, and
-    numpy's solve several times OpenCV's on a 3×3.)"""
+    numpy's solve several times OpenCV's on a 3×3.) Returns (solution, residuals, the last weights)."""
     wt = np.ones_like(d)
     sol = np.zeros(A.shape[1])
     ridge = 1e-9 * np.eye(A.shape[1])
@@ -136,7 +217,7 @@ def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np
         res = np.abs(d - A @ sol)
         s = 1.4826 * _median(res) + 1e-6
         wt = 1.0 / np.maximum(1.0, res / (2.0 * s))
-    return sol, d - A @ sol
+    return sol, d - A @ sol, wt
 
 
 def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
@@ -153,15 +234,16 @@ def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
 
 def correct_distance(object_points: np.ndarray | None, depth: np.ndarray, intr: Intrinsics, R: np.ndarray,
                      t: np.ndarray, rim_rows: np.ndarray | None = None, smoothing_px: float = 2.0,
-                     prior_sigma_mm: float = 0.0) -> tuple[np.ndarray, RimDepth | None]:
+                     prior_sigma_mm: float = 0.0, cell_px: int = 0) -> tuple[np.ndarray, RimDepth | None]:
     """The pose's translation with the rims' edge depth found on this frame's depth map, and the estimate.
 
     Deepens the rims' object points by it (``rim_rows`` marks them; not the pins'), so the
     reprojection reported stays the one of the pose. Returns ``t`` unchanged when there is no
     estimate (None) or it is not used (``RimDepth.used``). prior_sigma_mm > 0: the estimate is
-    weighed against the assumed depth (``shrunk``) by its own σ and this one.
+    weighed against the assumed depth (``shrunk``) by its own σ and this one. cell_px > 0: the DC
+    boss's top too, each top weighed by its own fit's σ (``face_offset``).
     """
-    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px)
+    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px, cell_px)
     if rim is None or not rim.used:
         return t, rim
     if prior_sigma_mm > 0:

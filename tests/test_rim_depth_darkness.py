@@ -104,3 +104,50 @@ def test_a_noisy_rim_depth_estimate_is_weighed_against_the_assumed_depth_a_clear
     assert abs(shrunk(clear, 1.0).mm - 1.6) < 0.2
     assert shrunk(noisy, 1.0).mm < 0.5 * 1.6
     assert shrunk(clear, 1.0).samples == clear.samples
+
+
+def _socket_depth(t: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """A depth camera's map of the inlet's face at (rot, t), without its noise: the J1772 ring's and
+    the DC boss's flat tops at the face, the shroud 15 mm and the DC bores 20 mm deep, the web 3 mm
+    behind; smeared by σ = 2 px."""
+    from ccs_pose.model import CIRCLES, SHROUD_RING_OUTER_MM
+
+    face = _face_depth(t, rot).astype(np.float64)
+    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
+    X = np.stack([(u - INTR.cx) / INTR.fx * face, (v - INTR.cy) / INTR.fy * face, face], axis=-1) - t
+    xs, ys = (X @ rot)[..., 0], (X @ rot)[..., 1]  # socket-frame point of the face each pixel sees
+    (sx, sy), (x1, y1), (x2, _) = CIRCLES[10].center_mm, CIRCLES[1].center_mm, CIRCLES[2].center_mm
+    r_shroud, r_bore = np.hypot(xs - sx, ys - sy), np.minimum(np.hypot(xs - x1, ys - y1), np.hypot(xs - x2, ys - y1))
+    boss = np.hypot(xs - np.clip(xs, x1, x2), ys - y1) < CIRCLES[1].radius_mm + rim_depth.DC_BOSS_MARGIN_MM
+    behind = np.where((r_shroud < SHROUD_RING_OUTER_MM) | boss, 0.0, 3.0)
+    behind[r_shroud < CIRCLES[10].radius_mm] = 15.0
+    behind[r_bore < CIRCLES[1].radius_mm] = 20.0
+    return cv2.GaussianBlur(face + behind * rot[2, 2], (0, 0), 2.0).astype(np.float32)
+
+
+def _noisy(depth: np.ndarray, rng: np.random.Generator, noise_mm: float) -> np.ndarray:
+    """The depth with errors shared over 8 px (a coarse field, bilinearly upsampled), as a stereo
+    matcher's window makes them."""
+    coarse = rng.standard_normal((720 // 8 + 2, 1280 // 8 + 2)).astype(np.float32) * noise_mm
+    big = cv2.resize(coarse, (coarse.shape[1] * 8, coarse.shape[0] * 8), interpolation=cv2.INTER_LINEAR)
+    return depth + big[8:728, 8:1288]
+
+
+def test_the_dc_boss_sharpens_the_rims_edge_depth_and_each_tops_sigma_is_honest():
+    """With the DC boss's top read too, each top weighed by its own fit's σ (errors shared within
+    24 px cells), the face's depth under a smoothed, noisy depth map errs less than from the ring
+    top alone, and the σ each estimate claims is its real scatter to within a factor of two."""
+    rot, t = rotation_from_euler_deg(6.0, -8.0, 3.0), np.array([15.0, -10.0, 340.0])
+    rng, clean = np.random.default_rng(19), _socket_depth(t, rot)
+    assert abs(rim_depth.face_offset(clean, INTR, rot, t, 2.0, cell_px=24).mm) < 0.1  # the smears fitted away
+    ring, both, both_sigma = [], [], []
+    for _ in range(16):
+        depth = _noisy(clean, rng, noise_mm=2.0)
+        alone = rim_depth.face_offset(depth, INTR, rot, t, 2.0, cell_px=0)
+        est = rim_depth.face_offset(depth, INTR, rot, t, 2.0, cell_px=24)
+        ring.append(alone.mm)
+        both.append(est.mm)
+        both_sigma.append(est.sigma_mm)
+    rms_ring, rms_both = float(np.sqrt(np.mean(np.square(ring)))), float(np.sqrt(np.mean(np.square(both))))
+    assert rms_both < 0.85 * rms_ring
+    assert 0.5 < rms_both / float(np.median(both_sigma)) < 2.0
