@@ -106,9 +106,12 @@ def _boss_top() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 BOSS_TOP_POINTS_MM, BOSS_TO_RIM_MM, BOSS_TO_OUTSIDE_MM = _boss_top()
 """(n, 3) socket-frame points on the DC boss's flat top, their distances (mm) to the nearest bore's
 rim and to the boss's outside."""
-_SURFACES = ((RING_TOP_POINTS_MM, RING_TOP_RADII_MM - RING_TOP_EDGES_MM[0], RING_TOP_EDGES_MM[1] - RING_TOP_RADII_MM),
-             (BOSS_TOP_POINTS_MM, BOSS_TO_RIM_MM, BOSS_TO_OUTSIDE_MM))
-"""The face's flat tops: points, distance to the inner edge (a bore's rim), distance to the outer edge."""
+_TOPS_MM = np.vstack([RING_TOP_POINTS_MM, BOSS_TOP_POINTS_MM])
+_TO_INNER_MM = np.concatenate([RING_TOP_RADII_MM - RING_TOP_EDGES_MM[0], BOSS_TO_RIM_MM])
+_TO_OUTER_MM = np.concatenate([RING_TOP_EDGES_MM[1] - RING_TOP_RADII_MM, BOSS_TO_OUTSIDE_MM])
+_N_RING = len(RING_TOP_POINTS_MM)
+"""The face's flat tops, the ring's points then the boss's, and each point's distance (mm) to its
+top's inner edge (a bore's rim) and outer edge."""
 
 
 def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray,
@@ -123,23 +126,30 @@ def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarra
     sample on them partly smeared: the depth and the smears are then hard to tell apart, and
     how hard differs between the ring and the boss (its top runs between two bores).
     """
+    n = _N_RING if cell_px <= 0 else len(_TOPS_MM)
+    ok, d, u, v, scale = _sampled(depth, intr, R, t, _TOPS_MM[:n], smoothing_px)
+    tops = [np.flatnonzero(ok[top]) + top.start for top in (slice(0, _N_RING), slice(_N_RING, n))]
+    tops = [sel for sel in tops if len(sel) >= MIN_SAMPLES]
+    if not tops:
+        return None
     if cell_px <= 0:
-        return _surface_offset(depth, intr, R, t, smoothing_px, *_SURFACES[0], 0)
-    found = [e for e in (_surface_offset(depth, intr, R, t, smoothing_px, *surf, cell_px) for surf in _SURFACES)
-             if e is not None and e.fit_sigma_mm is not None and e.fit_sigma_mm > 0]
+        sel = tops[0] if tops[0][0] < _N_RING else None
+        return None if sel is None else _top_offset([sel], d, scale, u, v, 0)[0]
+    found = [e for e in _top_offset(tops, d, scale, u, v, cell_px)
+             if e.fit_sigma_mm is not None and 0 < e.fit_sigma_mm < math.inf]
     if not found:
         return None
     w = [1.0 / float(e.fit_sigma_mm) ** 2 for e in found]
     mm = sum(wi * e.mm for wi, e in zip(w, found)) / sum(w)
-    spread = math.sqrt(sum(e.spread_mm**2 * e.samples for e in found) / sum(e.samples for e in found))
-    return RimDepth(mm=mm, samples=sum(e.samples for e in found), spread_mm=spread,
+    return RimDepth(mm=mm, samples=sum(e.samples for e in found), spread_mm=found[0].spread_mm,
                     fit_sigma_mm=1.0 / math.sqrt(sum(w)))
 
 
-def _surface_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray, smoothing_px: float,
-                    pts: np.ndarray, to_inner: np.ndarray, to_outer: np.ndarray, cell_px: int) -> RimDepth | None:
-    """The edge depth from one flat top's samples ``pts`` (their distances to its inner and outer
-    edge, mm): its depth, and how much deeper what lies beyond each edge looks, fitted together."""
+def _sampled(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray, pts: np.ndarray,
+             smoothing_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Per point of ``pts`` (socket frame): whether the depth map holds a valid depth where the pose
+    puts it, measured minus predicted depth (mm), its pixel (u, v), and pixels per σ of the
+    camera's smoothing at its distance (None without smoothing)."""
     X = pts @ R.T + t
     if intr.distorted:
         rvec, _ = cv2.Rodrigues(R)
@@ -153,36 +163,53 @@ def _surface_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.nd
     z = np.full(len(pts), np.nan, np.float32)
     z[inside] = depth[v[inside], u[inside]]
     ok = valid_depth(z)
-    if ok.sum() < MIN_SAMPLES:
-        return None
-    d = (z[ok] - X[ok, 2]).astype(np.float64)
-    if smoothing_px > 0:
-        # the share of each sample's footprint beyond the inner edge (column 1) and the outer one (column 2)
-        scale = intr.f_mean / smoothing_px / X[ok, 2]
-        A = np.empty((len(d), 3))
-        A[:, 0] = 1.0
-        A[:, 1] = _gauss_tail(to_inner[ok] * scale)
-        A[:, 2] = _gauss_tail(to_outer[ok] * scale)
-    else:
-        A = np.ones((len(d), 1))
-    sol, resid, wt = _irls(A, d)
+    d = z.astype(np.float64) - X[:, 2]
+    scale = intr.f_mean / smoothing_px / X[:, 2] if smoothing_px > 0 else None
+    return ok, d, u, v, scale
+
+
+def _top_offset(tops: list[np.ndarray], d: np.ndarray, scale: np.ndarray | None, u: np.ndarray, v: np.ndarray,
+                cell_px: int) -> list[RimDepth]:
+    """The edge depth from each flat top's valid samples (``tops``: their indices into the measured
+    minus predicted depths ``d``): per top its depth, and how much deeper what lies beyond each of
+    its edges looks, fitted together in one reweighted fit (the tops share the camera's noise);
+    each top's σ from its own columns (``_cell_sigma``) when ``cell_px`` > 0."""
+    rows = np.concatenate(tops)
+    k = 3 if scale is not None else 1
+    A = np.zeros((len(rows), k * len(tops)))
+    start = 0
+    for j, sel in enumerate(tops):
+        block = slice(start, start + len(sel))
+        A[block, k * j] = 1.0
+        if scale is not None:
+            # the share of each sample's footprint beyond the inner edge and the outer one
+            A[block, k * j + 1] = _gauss_tail(_TO_INNER_MM[sel] * scale[sel])
+            A[block, k * j + 2] = _gauss_tail(_TO_OUTER_MM[sel] * scale[sel])
+        start += len(sel)
+    sol, resid, wt = _irls(A, d[rows])
     spread = float(1.4826 * _median(np.abs(resid)))
-    fit_sigma = _cell_sigma(A, wt, u[ok], v[ok], cell_px, spread) if cell_px > 0 else None
-    return RimDepth(mm=-float(sol[0]), samples=len(d), spread_mm=spread, fit_sigma_mm=fit_sigma)
+    sigmas = _cell_sigma(A, wt, u[rows], v[rows], cell_px, spread, [k * j for j in range(len(tops))]) \
+        if cell_px > 0 else [None] * len(tops)
+    return [RimDepth(mm=-float(sol[k * j]), samples=len(sel), spread_mm=spread, fit_sigma_mm=sigmas[j])
+            for j, sel in enumerate(tops)]
 
 
-def _cell_sigma(A: np.ndarray, wt: np.ndarray, u: np.ndarray, v: np.ndarray, cell_px: int, spread: float) -> float:
-    """σ of the fit's first unknown (the depth) when each sample's error is ``spread`` and shared by
-    every sample in its cell_px-wide cell, independent between cells: each sample pulls the depth
-    by its row of W A (AᵀWA)⁻¹; a cell's pulls add up before their squares do."""
+def _cell_sigma(A: np.ndarray, wt: np.ndarray, u: np.ndarray, v: np.ndarray, cell_px: int, spread: float,
+                columns: list[int]) -> list[float]:
+    """σ of each of the fit's unknowns ``columns`` (the tops' depths) when each sample's error is
+    ``spread`` and shared by every sample in its cell_px-wide cell, independent between cells: each
+    sample pulls an unknown by its row of W A (AᵀWA)⁻¹; a cell's pulls add up before their squares do."""
     Aw = A * wt[:, None]
     solved, inv = cv2.invert(Aw.T @ A, flags=cv2.DECOMP_LU)
     if not solved:
-        return math.inf
-    pull = Aw @ inv[:, 0]
+        return [math.inf] * len(columns)
     cells = (v // cell_px) * (int(u.max()) // cell_px + 1) + u // cell_px
-    per_cell = np.bincount(cells - cells.min(), weights=pull)
-    return spread * math.sqrt(float(per_cell @ per_cell))
+    cells -= cells.min()
+    out = []
+    for c in columns:
+        per_cell = np.bincount(cells, weights=Aw @ inv[:, c])
+        out.append(spread * math.sqrt(float(per_cell @ per_cell)))
+    return out
 
 
 def _gauss_tail(x: np.ndarray) -> np.ndarray:
