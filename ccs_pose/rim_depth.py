@@ -19,6 +19,13 @@ a Gaussian footprint of σ = ``Params.depth_smoothing_px`` that falls over the s
 and ``b`` (how much deeper what lies beyond each edge looks) are fitted with ``d``,
 iteratively reweighted against outliers.
 
+The DC boss's flat top (a stadium 3.2 mm round the two bores, 6 mm wide between them) is
+read the same way (``Params.rim_depth_boss``), each top fitted with its own two smears and
+weighed by the σ its fit gives when the depth's errors are shared within the camera's
+correlation cells (``Params.depth_noise_cell_px``): near, the boss's samples halve the
+noise; far, where both tops are a few pixels wide and the smears hard to tell from the depth,
+each counts as much as its fit knows.
+
 The depth map's own bias (a stereo camera's calibration) passes into the distance
 unchanged, as it does in the face plane's fusion. Without depth the rims stay at
 ``Params.rim_depth_mm``.
@@ -26,13 +33,14 @@ unchanged, as it does in the face plane's fusion. Without depth the rims stay at
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from .frame import Intrinsics, valid_depth
-from .model import RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
+from .model import CIRCLES, DC_BOSS_MARGIN_MM, LOWER_IDS, RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
 
 MIN_SAMPLES = 80
 """Fewer valid face samples than this give no estimate (the face mostly out of view or hidden)."""
@@ -51,9 +59,13 @@ class RimDepth:
     samples: int
     spread_mm: float
     """1.4826 × the median absolute deviation of the samples (the depth noise on the face)."""
+    fit_sigma_mm: float | None = None
+    """σ of ``mm`` from the fit itself (``face_offset`` with ``cell_px``), None: from the spread alone."""
 
     @property
     def sigma_mm(self) -> float:
+        if self.fit_sigma_mm is not None:
+            return self.fit_sigma_mm
         return self.spread_mm / max(np.sqrt(self.samples / 8.0), 1.0)
 
     @property
@@ -70,10 +82,74 @@ NO_ESTIMATE = f"fewer than {MIN_SAMPLES} valid depth samples on the ring's top"
 """What the notes say when a frame's depth gives no edge depth."""
 
 
+BOSS_STEP_MM = 1.2
+"""Grid step of the DC boss's samples: as many per mm² as the ring top's (``model._ring_top_profile``)."""
+
+
+def _boss_top() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points on the DC boss's flat top (z = 0): the stadium ``DC_BOSS_MARGIN_MM`` wider than the two
+    bores all round, less the bores; and each one's distance (mm) to the nearest bore's rim and to
+    the boss's outside (the web beyond it lies behind the face). The top is as narrow as the ring's
+    round the bores (3.2 mm), 6 mm wide between them."""
+    (x1, y1), (x2, _) = (CIRCLES[c].center_mm for c in LOWER_IDS[:2])
+    r_bore = CIRCLES[LOWER_IDS[0]].radius_mm
+    r_boss = r_bore + DC_BOSS_MARGIN_MM
+    xs, ys = np.meshgrid(np.arange(x1 - r_boss, x2 + r_boss + 1e-9, BOSS_STEP_MM),
+                         np.arange(y1 - r_boss, y1 + r_boss + 1e-9, BOSS_STEP_MM))
+    xs, ys = xs.ravel(), ys.ravel()
+    to_rim = np.minimum(np.hypot(xs - x1, ys - y1), np.hypot(xs - x2, ys - y1)) - r_bore
+    to_out = r_boss - np.hypot(xs - np.clip(xs, x1, x2), ys - y1)  # the stadium round the bores' centre line
+    on = (to_rim > 0.0) & (to_out > 0.0)
+    return np.stack([xs[on], ys[on], np.zeros(int(on.sum()))], axis=1), to_rim[on], to_out[on]
+
+
+BOSS_TOP_POINTS_MM, BOSS_TO_RIM_MM, BOSS_TO_OUTSIDE_MM = _boss_top()
+"""(n, 3) socket-frame points on the DC boss's flat top, their distances (mm) to the nearest bore's
+rim and to the boss's outside."""
+_TOPS_MM = np.vstack([RING_TOP_POINTS_MM, BOSS_TOP_POINTS_MM])
+_TO_INNER_MM = np.concatenate([RING_TOP_RADII_MM - RING_TOP_EDGES_MM[0], BOSS_TO_RIM_MM])
+_TO_OUTER_MM = np.concatenate([RING_TOP_EDGES_MM[1] - RING_TOP_RADII_MM, BOSS_TO_OUTSIDE_MM])
+_N_RING = len(RING_TOP_POINTS_MM)
+"""The face's flat tops, the ring's points then the boss's, and each point's distance (mm) to its
+top's inner edge (a bore's rim) and outer edge."""
+
+
 def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray,
-                smoothing_px: float = 2.0) -> RimDepth | None:
-    """The rims' edge depth from the ring top's depth profile at the pose (R, t) (see the module)."""
-    pts = RING_TOP_POINTS_MM
+                smoothing_px: float = 2.0, cell_px: int = 0) -> RimDepth | None:
+    """The rims' edge depth from the face's depth profile at the pose (R, t) (see the module).
+
+    cell_px = 0: the ring top's alone, its σ from the samples' spread as if one in eight were
+    independent. cell_px > 0: the ring top's and the DC boss's apart, each from at least
+    ``MIN_SAMPLES`` samples, each with the σ its own fit gives when the depth's errors are
+    shared within cells that wide (``Params.depth_noise_cell_px``, as the face plane takes
+    them), weighed together by them. A far socket's tops are a few pixels wide and every
+    sample on them partly smeared: the depth and the smears are then hard to tell apart, and
+    how hard differs between the ring and the boss (its top runs between two bores).
+    """
+    n = _N_RING if cell_px <= 0 else len(_TOPS_MM)
+    ok, d, u, v, scale = _sampled(depth, intr, R, t, _TOPS_MM[:n], smoothing_px)
+    tops = [np.flatnonzero(ok[top]) + top.start for top in (slice(0, _N_RING), slice(_N_RING, n))]
+    tops = [sel for sel in tops if len(sel) >= MIN_SAMPLES]
+    if not tops:
+        return None
+    if cell_px <= 0:
+        sel = tops[0] if tops[0][0] < _N_RING else None
+        return None if sel is None else _top_offset([sel], d, scale, u, v, 0)[0]
+    found = [e for e in _top_offset(tops, d, scale, u, v, cell_px)
+             if e.fit_sigma_mm is not None and 0 < e.fit_sigma_mm < math.inf]
+    if not found:
+        return None
+    w = [1.0 / float(e.fit_sigma_mm) ** 2 for e in found]
+    mm = sum(wi * e.mm for wi, e in zip(w, found)) / sum(w)
+    return RimDepth(mm=mm, samples=sum(e.samples for e in found), spread_mm=found[0].spread_mm,
+                    fit_sigma_mm=1.0 / math.sqrt(sum(w)))
+
+
+def _sampled(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray, pts: np.ndarray,
+             smoothing_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Per point of ``pts`` (socket frame): whether the depth map holds a valid depth where the pose
+    puts it, measured minus predicted depth (mm), its pixel (u, v), and pixels per σ of the
+    camera's smoothing at its distance (None without smoothing)."""
     X = pts @ R.T + t
     if intr.distorted:
         rvec, _ = cv2.Rodrigues(R)
@@ -87,21 +163,53 @@ def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarra
     z = np.full(len(pts), np.nan, np.float32)
     z[inside] = depth[v[inside], u[inside]]
     ok = valid_depth(z)
-    if ok.sum() < MIN_SAMPLES:
-        return None
-    d = (z[ok] - X[ok, 2]).astype(np.float64)
-    if smoothing_px > 0:
-        # the share of each sample's footprint beyond the shroud's rim (column 1) and the ring's edge (column 2)
-        r, scale = RING_TOP_RADII_MM[ok], intr.f_mean / smoothing_px / X[ok, 2]
-        A = np.empty((len(d), 3))
-        A[:, 0] = 1.0
-        A[:, 1] = _gauss_tail((r - RING_TOP_EDGES_MM[0]) * scale)
-        A[:, 2] = _gauss_tail((RING_TOP_EDGES_MM[1] - r) * scale)
-    else:
-        A = np.ones((len(d), 1))
-    sol, resid = _irls(A, d)
+    d = z.astype(np.float64) - X[:, 2]
+    scale = intr.f_mean / smoothing_px / X[:, 2] if smoothing_px > 0 else None
+    return ok, d, u, v, scale
+
+
+def _top_offset(tops: list[np.ndarray], d: np.ndarray, scale: np.ndarray | None, u: np.ndarray, v: np.ndarray,
+                cell_px: int) -> list[RimDepth]:
+    """The edge depth from each flat top's valid samples (``tops``: their indices into the measured
+    minus predicted depths ``d``): per top its depth, and how much deeper what lies beyond each of
+    its edges looks, fitted together in one reweighted fit (the tops share the camera's noise);
+    each top's σ from its own columns (``_cell_sigma``) when ``cell_px`` > 0."""
+    rows = np.concatenate(tops)
+    k = 3 if scale is not None else 1
+    A = np.zeros((len(rows), k * len(tops)))
+    start = 0
+    for j, sel in enumerate(tops):
+        block = slice(start, start + len(sel))
+        A[block, k * j] = 1.0
+        if scale is not None:
+            # the share of each sample's footprint beyond the inner edge and the outer one
+            A[block, k * j + 1] = _gauss_tail(_TO_INNER_MM[sel] * scale[sel])
+            A[block, k * j + 2] = _gauss_tail(_TO_OUTER_MM[sel] * scale[sel])
+        start += len(sel)
+    sol, resid, wt = _irls(A, d[rows])
     spread = float(1.4826 * _median(np.abs(resid)))
-    return RimDepth(mm=-float(sol[0]), samples=len(d), spread_mm=spread)
+    sigmas = _cell_sigma(A, wt, u[rows], v[rows], cell_px, spread, [k * j for j in range(len(tops))]) \
+        if cell_px > 0 else [None] * len(tops)
+    return [RimDepth(mm=-float(sol[k * j]), samples=len(sel), spread_mm=spread, fit_sigma_mm=sigmas[j])
+            for j, sel in enumerate(tops)]
+
+
+def _cell_sigma(A: np.ndarray, wt: np.ndarray, u: np.ndarray, v: np.ndarray, cell_px: int, spread: float,
+                columns: list[int]) -> list[float]:
+    """σ of each of the fit's unknowns ``columns`` (the tops' depths) when each sample's error is
+    ``spread`` and shared by every sample in its cell_px-wide cell, independent between cells: each
+    sample pulls an unknown by its row of W A (AᵀWA)⁻¹; a cell's pulls add up before their squares do."""
+    Aw = A * wt[:, None]
+    solved, inv = cv2.invert(Aw.T @ A, flags=cv2.DECOMP_LU)
+    if not solved:
+        return [math.inf] * len(columns)
+    cells = (v // cell_px) * (int(u.max()) // cell_px + 1) + u // cell_px
+    cells -= cells.min()
+    out = []
+    for c in columns:
+        per_cell = np.bincount(cells, weights=Aw @ inv[:, c])
+        out.append(spread * math.sqrt(float(per_cell @ per_cell)))
+    return out
 
 
 def _gauss_tail(x: np.ndarray) -> np.ndarray:
@@ -120,10 +228,10 @@ def _median(x: np.ndarray) -> float:
     return float((part[k - 1] + part[k]) / 2.0)
 
 
-def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray]:
+def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least squares with Huber weights at 2 robust σ: blotches and glare in a depth map are outliers.
     (Normal equations: three unknowns, a few hundred rows; lstsq's SVD costs several times more, and
-    numpy's solve several times OpenCV's on a 3×3.)"""
+    numpy's solve several times OpenCV's on a 3×3.) Returns (solution, residuals, the last weights)."""
     wt = np.ones_like(d)
     sol = np.zeros(A.shape[1])
     ridge = 1e-9 * np.eye(A.shape[1])
@@ -136,7 +244,7 @@ def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np
         res = np.abs(d - A @ sol)
         s = 1.4826 * _median(res) + 1e-6
         wt = 1.0 / np.maximum(1.0, res / (2.0 * s))
-    return sol, d - A @ sol
+    return sol, d - A @ sol, wt
 
 
 def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
@@ -153,15 +261,16 @@ def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
 
 def correct_distance(object_points: np.ndarray | None, depth: np.ndarray, intr: Intrinsics, R: np.ndarray,
                      t: np.ndarray, rim_rows: np.ndarray | None = None, smoothing_px: float = 2.0,
-                     prior_sigma_mm: float = 0.0) -> tuple[np.ndarray, RimDepth | None]:
+                     prior_sigma_mm: float = 0.0, cell_px: int = 0) -> tuple[np.ndarray, RimDepth | None]:
     """The pose's translation with the rims' edge depth found on this frame's depth map, and the estimate.
 
     Deepens the rims' object points by it (``rim_rows`` marks them; not the pins'), so the
     reprojection reported stays the one of the pose. Returns ``t`` unchanged when there is no
     estimate (None) or it is not used (``RimDepth.used``). prior_sigma_mm > 0: the estimate is
-    weighed against the assumed depth (``shrunk``) by its own σ and this one.
+    weighed against the assumed depth (``shrunk``) by its own σ and this one. cell_px > 0: the DC
+    boss's top too, each top weighed by its own fit's σ (``face_offset``).
     """
-    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px)
+    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px, cell_px)
     if rim is None or not rim.used:
         return t, rim
     if prior_sigma_mm > 0:
