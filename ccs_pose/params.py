@@ -30,7 +30,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_cell_dof": 0, "depth_plane_keeps_roll": 0,
                                        "weigh_prediction_centres": 1, "outlier_leverage_alike": 0,
                                        "max_position_sigma_mm": 0.0,
-                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0}
+                                       "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
+                                       "no_plane_false_alarm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -261,6 +262,14 @@ class Params:
     top has too few valid depth samples to say which is right (``max_depth_disagreement_mm``):
     two measurements of one distance beyond their noise mean one of them is wrong, and on dark,
     denoised faces it was PnP's, misled by wrong centres, 5-15 mm (0 = the pose as fused)."""
+    no_plane_false_alarm: float = 0.001
+    """Robust: with no face plane to check the tilt, the chance at which the centres' own noise
+    may untrust a right pose (0 = no check): untrusted when the centres fit the pose worse than
+    their σ allow at this rate (χ² of the residuals, a wrong centre or a misread rim), or when
+    IPPE's mirrored pose (the planar pose's other solution, refined on the same centres) is not
+    this many times less likely than the pose and lies beyond 3σ of the pose's own rotation. Far
+    or nearly frontal, the perspective that tells the two tilts apart shrinks under the centres'
+    noise, and the mirror, tilted the other way, fits as well whatever the centres' count."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
@@ -523,6 +532,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"outlier_factor must be > 1, got {p.outlier_factor}"
     if not 0 <= p.max_outliers <= 4:
         yield f"max_outliers must be within 0..4, got {p.max_outliers}"
+    if not 0 <= p.no_plane_false_alarm < 1:
+        yield f"no_plane_false_alarm must be in [0, 1), got {p.no_plane_false_alarm}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
     if not 1 <= p.stack_frames <= 64:

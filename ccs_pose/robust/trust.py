@@ -15,14 +15,17 @@ on a dark crop and misses what such a pose needs (``darkness``).
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
 
+import cv2
 import numpy as np
 
 from .. import trace as T
 from ..darkness import CLEAN_CNR, Darkness, dark_reasons
 from ..frame import Frame, valid_depth
-from ..geometry import to_pixels
+from ..geometry import R_from_rvec, rotation_angle_deg, to_pixels
 from ..model import CIRCLES
+from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
 from . import pins
 from .solve import Solution, median
@@ -67,6 +70,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}) and "
                        f"no face plane: {look.no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
+    if no_plane and p.no_plane_false_alarm > 0:
+        reasons += _pnp_alone_doubts(look, rvec, tvec, sols, p.no_plane_false_alarm, rot_sigma)
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
         reasons.append(f"rotation uncertain {how}{no_plane}")
@@ -94,6 +99,59 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
     tr.status = "ok"
     return tr
+
+
+MIRROR_SIGMAS = 3.0
+"""A mirrored pose within this many of the pose's own rotation σ is the same pose, not a rival."""
+
+
+def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list, alpha: float,
+                      rot_sigma_deg: float) -> list[str]:
+    """Why a pose nothing but its centres fixed is doubtful, each test wrong on a right pose at
+    the rate ``alpha`` by the centres' own σ (``sigma``; none when PnP did not weigh them):
+
+    * the centres fit the pose worse than their σ allow (χ² beyond its 1 − alpha quantile): a
+      centre on the wrong feature, or rims misread alike, moves the pose by more than its σ says;
+    * IPPE's other solution, refined on the same centres, fits them not 1/alpha times less likely
+      (their σ scaled up where the residuals show more) and lies beyond ``MIRROR_SIGMAS`` of the
+      pose's rotation σ: the mirrored tilt cannot be ruled out.
+    """
+    sigma = look.pnp_sigma
+    uv, obj, intr = look.tr.image_points, look.tr.object_points, look.frame.intrinsics
+    if sigma is None or len(sigma) != len(uv):
+        return []
+    out = []
+    chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
+    dof = max(2 * len(uv) - 6, 1)
+    limit = chi2_quantile(1.0 - alpha, dof)
+    if chi0 > limit:
+        out.append(f"the {len(uv)} centres fit the pose beyond their σ (χ² {chi0:.0f} > {limit:.0f}, {dof} dof)")
+    if len(sols) < 2:
+        return out
+    r_alt, _, res, _ = weighted_lm_fit(uv, obj, intr, sols[1][0], sols[1][1], sigma)
+    apart = rotation_angle_deg(R_from_rvec(r_alt), R_from_rvec(rvec))
+    if not apart > MIRROR_SIGMAS * rot_sigma_deg:
+        return out
+    gap = (float(res @ res) - chi0) / max(1.0, chi0 / dof)  # the centres' σ as their residuals show them
+    if gap < 2.0 * math.log(1.0 / alpha):
+        out.append(f"planar ambiguity: the mirrored pose, {apart:.0f}° away, fits the centres only "
+                   f"{math.exp(min(max(gap, 0.0), 700.0) / 2):.3g} times less likely (needs {1 / alpha:g})")
+    return out
+
+
+def chi2_quantile(q: float, dof: int) -> float:
+    """The χ² distribution's q quantile (Wilson–Hilferty: within a few % from 2 dof up)."""
+    z = NormalDist().inv_cdf(q)
+    h = 2.0 / (9.0 * dof)
+    return dof * (1.0 - h + z * math.sqrt(h)) ** 3
+
+
+def _chi2(uv: np.ndarray, obj: np.ndarray, intr, rvec: np.ndarray, tvec: np.ndarray, sigma: np.ndarray) -> float:
+    """Σ of the squared reprojection residuals in units of each centre's σ."""
+    proj, _ = cv2.projectPoints(obj.reshape(-1, 1, 3).astype(np.float64), np.ravel(rvec).astype(np.float64),
+                                np.ravel(tvec).astype(np.float64), intr.K, intr.dist_array)
+    r = (np.asarray(uv, float).reshape(-1, 2) - proj.reshape(-1, 2)) / np.asarray(sigma, float)[:, None]
+    return float(np.sum(r * r))
 
 
 def _noisy(d: Darkness | None) -> bool:

@@ -25,6 +25,8 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "tune": ("ccs_viz.bench.tune", "bench_tune", "Grid-search wall time (10 × 9 grid on 120 frames)."),
     "stack": ("ccs_viz.bench.stack", "bench_stack",
               "Temporal averaging of the crop on a still, dark socket: each frame alone against stacked."),
+    "trust": ("ccs_viz.bench.trust", "bench_trust",
+              "Trusted and untrusted poses against good, bad and gross ones, by condition."),
     "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
 }
 
