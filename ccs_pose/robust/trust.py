@@ -71,7 +71,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
                        f"no face plane: {look.no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
     if no_plane and p.no_plane_false_alarm > 0:
-        reasons += _pnp_alone_doubts(look, rvec, tvec, sols, p.no_plane_false_alarm, rot_sigma)
+        reasons += [f"{why},{no_plane}" for why in _pnp_alone_doubts(look, rvec, tvec, sols, p.no_plane_false_alarm,
+                                                                        rot_sigma)]
     if p.max_rotation_sigma_deg > 0 and not rot_sigma <= p.max_rotation_sigma_deg:
         how = f"by {rot_sigma:.1f}° (1σ) > {p.max_rotation_sigma_deg:g}°" if math.isfinite(rot_sigma) else "unknown"
         reasons.append(f"rotation uncertain {how}{no_plane}")
@@ -120,12 +121,9 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     uv, obj, intr = look.tr.image_points, look.tr.object_points, look.frame.intrinsics
     if sigma is None or len(sigma) != len(uv):
         return []
-    out = []
+    out = _fit_doubt(look, rvec, tvec, alpha)
     chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
     dof = max(2 * len(uv) - 6, 1)
-    limit = chi2_quantile(1.0 - alpha, dof)
-    if chi0 > limit:
-        out.append(f"the {len(uv)} centres fit the pose beyond their σ (χ² {chi0:.0f} > {limit:.0f}, {dof} dof)")
     if len(sols) < 2:
         return out
     r_alt, _, res, _ = weighted_lm_fit(uv, obj, intr, sols[1][0], sols[1][1], sigma)
@@ -137,6 +135,23 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
         out.append(f"planar ambiguity: the mirrored pose, {apart:.0f}° away, fits the centres only "
                    f"{math.exp(min(max(gap, 0.0), 700.0) / 2):.3g} times less likely (needs {1 / alpha:g})")
     return out
+
+
+def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float) -> list[str]:
+    """The centres fit the pose worse than their σ allow: their χ² beyond its 1 − alpha quantile
+    (2 per centre less the pose's 6). Not asked of a pose the face plane checks: there the σ
+    model's neglect of a chamfer lit from one side would cost good poses, and the plane checks
+    the tilt better."""
+    sigma = look.pnp_sigma
+    uv, obj, intr = look.tr.image_points, look.tr.object_points, look.frame.intrinsics
+    if sigma is None or len(sigma) != len(uv):
+        return []
+    chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
+    dof = max(2 * len(uv) - 6, 1)
+    limit = chi2_quantile(1.0 - alpha, dof)
+    if chi0 > limit:
+        return [f"the {len(uv)} centres fit the pose beyond their σ (χ² {chi0:.0f} > {limit:.0f}, {dof} dof)"]
+    return []
 
 
 def chi2_quantile(q: float, dof: int) -> float:
