@@ -95,16 +95,25 @@ def table(rows: Sequence[Judged], key: str) -> list[str]:
 
 
 def reason_tally(rows: Sequence[Judged]) -> list[str]:
-    """How often each rule untrusted a good pose and a bad or gross one (a rule's numbers elided)."""
+    """How often each rule untrusted a good pose and a bad or gross one (a rule's numbers elided),
+    and how often it was the only reason: what loosening that rule alone would let through."""
     tally: dict[str, Counter] = defaultdict(Counter)
+    alone: dict[str, Counter] = defaultdict(Counter)
     for r in rows:
         if r.trusted:
             continue
-        for part in r.reason.removeprefix("untrusted pose: ").split("; "):
-            tally[re.sub(r"[-+]?\d+(\.\d+)?", "#", part)][r.kind] += 1
-    lines = [f"{'good':>5} {'bad':>4} {'gross':>5}  untrusted because"]
+        said = r.reason.removeprefix("untrusted pose: ").split("; ")
+        parts = {re.sub(r"[-+]?\d+(\.\d+)?", "#", part) for part in said}
+        for rule in parts:
+            tally[rule][r.kind] += 1
+            if len(parts) == 1:
+                alone[rule][r.kind] += 1
+    lines = [f"{'good':>5} {'bad':>4} {'gross':>5} | {'only reason: good':>17} {'bad':>4} {'gross':>5}  "
+             "untrusted because"]
     for rule, c in sorted(tally.items(), key=lambda kv: -sum(kv[1].values())):
-        lines.append(f"{c['good']:>5} {c['bad']:>4} {c['gross']:>5}  {rule}")
+        a = alone[rule]
+        lines.append(f"{c['good']:>5} {c['bad']:>4} {c['gross']:>5} | {a['good']:>17} {a['bad']:>4} {a['gross']:>5}  "
+                     f"{rule}")
     return lines
 
 
@@ -129,8 +138,9 @@ def listing(rows: Sequence[Judged], which: str) -> list[str]:
               help="Table rows (repeatable; default condition).")
 @click.option("--list", "lists", type=click.Choice(["loose", "strict"]), multiple=True,
               help="List the trusted bad and gross poses (loose) or the untrusted good ones (strict).")
+@click.option("--condition", "only_condition", default=None, help="Tally the reasons of this lighting only.")
 def bench_trust(dataset: Path, no_depth: bool, upper_only: bool, overrides: Sequence[str], bad_mm: float,
-                bad_deg: float, by: Sequence[str], lists: Sequence[str]) -> None:
+                bad_deg: float, by: Sequence[str], lists: Sequence[str], only_condition: str | None) -> None:
     """Trusted and untrusted poses against good, bad and gross ones, by condition."""
     from ccs_pose.batch import load_frames, load_truths
 
@@ -147,6 +157,8 @@ def bench_trust(dataset: Path, no_depth: bool, upper_only: bool, overrides: Sequ
                + (" (no depth)" if no_depth else "") + (" (upper box only)" if upper_only else ""))
     for key in by or ("condition",):
         click.echo("\n".join(["", *table(rows, key)]))
-    click.echo("\n".join(["", *reason_tally(rows)]))
+    tallied = [r for r in rows if only_condition is None or r.condition == only_condition]
+    click.echo("\n".join(["", *([f"reasons, {only_condition} frames only:"] if only_condition else []),
+                           *reason_tally(tallied)]))
     for which in lists:
         click.echo("\n".join(["", f"{which}:", *listing(rows, which)]))
