@@ -264,7 +264,8 @@ class Params:
     denoised faces it was PnP's, misled by wrong centres, 5-15 mm (0 = the pose as fused)."""
     no_plane_false_alarm: float = 0.001
     """Robust: with no face plane to check the tilt, the chance at which the centres' own noise
-    may untrust a right pose (0 = no check): untrusted when the centres fit the pose worse than
+    may untrust a right pose (0 = no check): untrusted when the pose's own rotation σ at this
+    two-sided rate reaches a gross failure's 5° (1.5° at 0.001), when the centres fit the pose worse than
     their σ allow at this rate (χ² of the residuals, a wrong centre or a misread rim), or when
     IPPE's mirrored pose (the planar pose's other solution, refined on the same centres) is not
     this many times less likely than the pose and lies beyond 3σ of the pose's own rotation. Far

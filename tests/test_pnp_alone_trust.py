@@ -27,6 +27,11 @@ _FRAMES = {
                    [-0.06224775255686232, 0.9940951649944358, -0.08888205801119202],
                    [0.3735085002757733, 0.10578620696147156, 0.9215751074320787]],
                   [104.49303870014873, 6.153000344075647, 291.6728025088571]),
+    (2617, 251): ("real", "glare",
+                  [[0.9330050604125669, 0.34231750481104184, 0.11099677087413284],
+                   [-0.3451354913400028, 0.9385293110959521, 0.006650175279828842],
+                   [-0.10189725149402806, -0.044513572241508426, 0.9937985168152862]],
+                  [197.62694220256648, 32.906201440554085, 580.910611425456]),
 }
 
 
@@ -46,11 +51,14 @@ def _gross(tr, frame) -> bool:
                       or np.linalg.norm(tr.pose.t_mm - frame.truth.t_mm) > 10.0)
 
 
-@pytest.mark.parametrize(("key", "says"), [((2611, 57), "mirrored pose"), ((2617, 263), "beyond their σ")])
+@pytest.mark.parametrize(("key", "says"), [((2611, 57), "mirrored pose"), ((2617, 263), "beyond their σ"),
+                                           ((2617, 251), "of a gross failure")])
 def test_a_pose_only_its_centres_fixed_is_untrusted_when_they_cannot_tell(key, says):
     """2611/57, 595 mm, tilted 16°: IPPE's two tilts fit the eight centres alike (0.20 against
     0.21 px), and the one taken is 36° off at a rotation σ of 1.6°. 2617/263, glare: seven centres
-    agree on a pose 12° and 12 mm off at a χ² of 98 on 8 dof. Both were trusted before the rule."""
+    agree on a pose 12° and 12 mm off at a χ² of 98 on 8 dof. 2617/251, 581 mm: the pose says its
+    rotation σ is 1.9°, so 3.3σ (a 0.001 chance) reach past a gross failure's 5°, and it is 7.6° and
+    20 mm off. All three were trusted before the rule."""
     frame = _frame(key)
     old = run(frame, Params(no_plane_false_alarm=0.0))
     assert _gross(old, frame) or not PICKED_UNDER_THIS_OPENCV, old.reason

@@ -24,6 +24,7 @@ from .. import trace as T
 from ..darkness import CLEAN_CNR, Darkness, dark_reasons
 from ..frame import Frame, valid_depth
 from ..geometry import R_from_rvec, rotation_angle_deg, to_pixels
+from ..metrics import GROSS_DEG
 from ..model import CIRCLES
 from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
@@ -111,6 +112,8 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     """Why a pose nothing but its centres fixed is doubtful, each test wrong on a right pose at
     the rate ``alpha`` by the centres' own σ (``sigma``; none when PnP did not weigh them):
 
+    * the pose's own rotation σ, at the two-sided ``alpha`` quantile, reaches the rotation error
+      of a gross failure (``metrics.GROSS_DEG``: a plug's tilt no compliance takes up);
     * the centres fit the pose worse than their σ allow (χ² beyond its 1 − alpha quantile): a
       centre on the wrong feature, or rims misread alike, moves the pose by more than its σ says;
     * IPPE's other solution, refined on the same centres, fits them not 1/alpha times less likely
@@ -122,6 +125,10 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     if sigma is None or len(sigma) != len(uv):
         return []
     out = _fit_doubt(look, rvec, tvec, alpha)
+    z = NormalDist().inv_cdf(1.0 - alpha / 2.0)
+    if z * rot_sigma_deg > GROSS_DEG:
+        out.append(f"rotation uncertain by {rot_sigma_deg:.1f}° (1σ): {z:.1f}σ of it pass the {GROSS_DEG:g}° "
+                   "of a gross failure")
     chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
     dof = max(2 * len(uv) - 6, 1)
     if len(sols) < 2:
