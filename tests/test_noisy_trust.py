@@ -48,7 +48,7 @@ def test_a_noisy_crop_without_a_face_plane_gives_no_trusted_pose(i, monkeypatch)
 
     monkeypatch.setattr(measure, "_soft_not_noisy", lambda d: d is None or not d.dark)
     frame = _frame(i)
-    old = run(frame, Params(noisy_needs_face_plane=0, max_position_sigma_mm=0.0))
+    old = run(frame, Params(noisy_needs_face_plane=0, max_position_sigma_mm=0.0, no_plane_false_alarm=0.0))
     hole = old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 10.0
     assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
     tr = run(frame, Params())
