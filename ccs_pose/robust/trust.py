@@ -10,6 +10,11 @@ disagrees with the depth map (the ring top's depth included: ``rim_depth``; or t
 distance and PnP's differ beyond their noise and the ring top cannot decide:
 ``gated_distance_needs_ring``), or it was measured
 on a dark crop and misses what such a pose needs (``darkness``).
+
+A pose no face plane checks (no depth, or none on the face) is also held to what its centres'
+own noise can promise, each test wrong on a right pose at ``no_plane_false_alarm``: its rotation
+σ must keep a gross failure's 5° beyond that quantile, its centres must fit it within their σ
+(χ²), and IPPE's mirrored tilt must fit them that many times less likely (``_pnp_alone_doubts``).
 """
 
 from __future__ import annotations
