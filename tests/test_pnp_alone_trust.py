@@ -46,6 +46,11 @@ def _frame(key):
     return dataclasses.replace(frame, depth_mm=None)
 
 
+# the lit frames' edge measurement as these frames were picked under (since then it finds 2617/263's
+# glare frame other centres, which fail the reprojection limit before this rule is asked)
+_PICKED_UNDER = {"edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0, "narrow_look_noise_threshold": 0}
+
+
 def _gross(tr, frame) -> bool:
     return tr.ok and (rotation_angle_deg(tr.pose.R, frame.truth.R) > 5.0
                       or np.linalg.norm(tr.pose.t_mm - frame.truth.t_mm) > 10.0)
@@ -60,10 +65,10 @@ def test_a_pose_only_its_centres_fixed_is_untrusted_when_they_cannot_tell(key, s
     rotation σ is 1.9°, so 3.3σ (a 0.001 chance) reach past a gross failure's 5°, and it is 7.6° and
     20 mm off. All three were trusted before the rule."""
     frame = _frame(key)
-    old = run(frame, Params(no_plane_false_alarm=0.0))
+    old = run(frame, Params(no_plane_false_alarm=0.0, **_PICKED_UNDER))
     assert _gross(old, frame) or not PICKED_UNDER_THIS_OPENCV, old.reason
-    tr = run(frame, Params())
-    assert not _gross(tr, frame)
+    tr = run(frame, Params(**_PICKED_UNDER))
+    assert not _gross(tr, frame) and not _gross(run(frame, Params()), frame)
     if _gross(old, frame):
         assert not tr.ok and tr.failure == "untrusted", tr.status
         assert says in tr.reason and "no face plane" in tr.reason, tr.reason
