@@ -83,3 +83,36 @@ def test_a_recorded_stack_that_does_not_add_up_is_not_restored():
 
     (x, y, g), = s._crops  # one crop held: the next frame (two still) is averaged with it
     assert (x, y) == (0, 0) and np.array_equal(g, cv2.cvtColor(frame.image[:3, :4], cv2.COLOR_BGR2GRAY))
+
+
+def test_a_snapshot_starting_inside_a_stack_carries_its_members_and_replays_exactly(tmp_path: Path):
+    """``live --snapshot`` around a failing frame whose crop was averaged with earlier ones: the
+    ring keeps those frames beyond its seconds, the file holds their raw rows as lead-in, and the
+    replay rebuilds the stack; without the lead-in the first frame runs alone and disagrees."""
+    from ccs_viz.recording.recorder import live_items
+    from ccs_viz.recording.snapshot import Snapshots
+
+    p, frames = Params(stack_frames=8), _still_frames(8)
+    held = {}
+    record(live_items(frames), None, p, on_item=lambda it: held.setdefault(it.seq, it.stack_before))
+    # a window of no seconds: a snapshot holds its failing frame and those after it, nothing before
+    snaps = Snapshots(0.0, tmp_path / "snaps", p, "test", echo=lambda _: None)
+    record(live_items(frames), None, p, on_item=snaps.see)
+    snaps.close()
+    inside = [w for w in snaps.written if held[w.first] is not None]
+    assert not snaps.errors and inside, (snaps.written, held)  # the dark hold fails on some frames
+    for w in snaps.written:
+        assert w.lead_in == (len(held[w.first]["members"]) if held[w.first] else 0), w
+        res = _invoke("replay", str(w.path), "-o", str(tmp_path / f"again{w.first}.rrd"), "--compare")
+        assert res.exit_code == 0 and f"{w.frames} frames: 0 differ, {w.frames} agree" in res.output, res.output
+    w = inside[0]
+    assert "averaged with" in w.line()
+    with open_recording(w.path) as snap:
+        got = list(snap.frames())
+        logged = snap.results()
+    assert [r.seq for r in got] == list(range(w.first, w.first + w.frames)) and sorted(logged) == [r.seq for r in got]
+    assert got[0].frame.stored.lead_in, "the snapshot's first frame has no lead-in to rebuild its stack from"
+    bare = [(r.seq, r.frame, r.capture_ns) for r in got]
+    bare[0] = (w.first, replace(bare[0][1], stored=replace(bare[0][1].stored, lead_in=None)), bare[0][2])
+    alone = record(bare, None, p)
+    assert not all(d.agree for d in diff_runs(logged, alone.results)) or not PICKED_UNDER_THIS_OPENCV

@@ -52,8 +52,9 @@ _RUNTIME_VALUE = 200
 _RAW = (paths.RAW_IMAGE, paths.RAW_FRAME)
 
 LEAD_IN_MAX = 64
-"""A clip's lead-in frames sit at frames -1 .. -LEAD_IN_MAX (``clip``): the raw inputs of the
-stack its first frame ran with (``Params.stack_frames`` is at most 64), read, never replayed."""
+"""A clip's or a snapshot's lead-in frames sit at frames -1 .. -LEAD_IN_MAX, each at its offset
+from the recording's first frame (``clip``, ``recording.snapshot``): the raw inputs of the stack
+that first frame ran with (``Params.stack_frames`` is at most 64), read, never replayed."""
 
 _HELD_BYTES = 256 << 20
 """Most bytes of rows held while looking ahead (for the properties on opening, for a first
@@ -590,10 +591,10 @@ def _with_lead_in(rf: RecordedFrame, lead_in: dict[int, Frame]) -> RecordedFrame
     if not isinstance(members, list):
         return rf
     found = {}
-    for m in members:
+    for m in members:  # a lead-in frame sits at its offset from the first frame (``LEAD_IN_MAX``)
         d = m[0] if isinstance(m, list) and m else None
-        if isinstance(d, int) and rf.seq + d in lead_in:
-            found[d] = lead_in[rf.seq + d]
+        if isinstance(d, int) and d in lead_in:
+            found[d] = lead_in[d]
     if not found:
         return rf
     return RecordedFrame(rf.seq, replace(rf.frame, stored=replace(stored, lead_in=found)), rf.capture_ns)

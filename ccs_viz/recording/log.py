@@ -237,17 +237,20 @@ def jpeg_width(b: bytes) -> int | None:
     return None
 
 
-def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow) -> None:
+def send_raw(rec: Any, seq: int, t_ns: int, row: RawRow, context: bool = True) -> None:
     """The raw row and the JPEG, to the file at once, each a chunk of its own (``row_time``),
     while the views wait in Rerun's batcher and leave it many frames to a chunk: a file cut
     short (kill -9, power loss) holds every earlier frame's raw inputs whole however short the
     session, and the views do not pay a chunk (its schema, its encoding) per entity and frame.
-    The raw row first: a file cut between the two still replays the frame (its regions are exact)."""
+    The raw row first: a file cut between the two still replays the frame (its regions are exact).
+    ``context`` False: the raw row alone (a lead-in frame, which no view shows)."""
     import rerun as rr
 
     at = row_time(seq, t_ns)
     rec.send_columns(paths.RAW_FRAME, indexes=at,
                      columns=rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
+    if not context:
+        return
     rec.send_columns(paths.CONTEXT, indexes=at,
                      columns=[*rr.EncodedImage.columns(blob=_blob_column(row.context), media_type=["image/jpeg"]),
                               *_scale_column(row.context_scale)])

@@ -14,6 +14,11 @@ So that a run of failures does not write a flood of files:
 - at most one snapshot opens per ``SECONDS`` (failures in between are counted, and named
   in the next file's note), and at most ``MAX_FILES`` per session.
 
+A snapshot that starts while a still socket's crops are averaged (``Params.stack_frames``)
+also holds the raw inputs of the stack's member frames as lead-in, as a clip does
+(``reading.clip``): the ring keeps up to ``stack_frames − 1`` frames beyond its seconds for
+them, and the replay rebuilds the stack its first frame ran with.
+
 Files are written by a thread of their own, one at a time, beside the live loop; a failure
 while one file waits to be written opens none. Memory: the ring, the open snapshot and the
 file being written, each at most ``MEMORY_MAX`` of raw frames (they share most frames).
@@ -53,6 +58,8 @@ class _Open:
     opened_at: float
     nbytes: int = 0
     limit_frames: int = 0
+    lead_in: list[LogItem] = field(default_factory=list)
+    """The stack members of the first frame, from before it (written as raw rows only)."""
 
 
 @dataclass
@@ -62,10 +69,13 @@ class Written:
     last: int
     frames: int
     reasons: list[str]
+    lead_in: int = 0
 
     def line(self) -> str:
         why = "; ".join(self.reasons[:3]) + (f"; {len(self.reasons) - 3} more" if len(self.reasons) > 3 else "")
-        return f"snapshot: {self.path} (frames {self.first}-{self.last}, {self.frames} frames: {why})"
+        lead = f", and the raw inputs of the {self.lead_in} frames its first one was averaged with" \
+            if self.lead_in else ""
+        return f"snapshot: {self.path} (frames {self.first}-{self.last}, {self.frames} frames{lead}: {why})"
 
 
 @dataclass
@@ -147,9 +157,13 @@ class Snapshots:
         return out
 
     def _remember(self, now: float, item: LogItem) -> None:
+        """The ring: the last ``seconds`` of frames, and as many before them as a stack may hold
+        (a snapshot's lead-in), within ``memory_max``."""
         self._ring.append((now, item))
         self._ring_bytes += item.nbytes
-        while self._ring and (now - self._ring[0][0] > self.seconds or self._ring_bytes > self.memory_max):
+        extra = max(0, self.params.stack_frames - 1)
+        while self._ring and (self._ring_bytes > self.memory_max
+                              or (len(self._ring) > extra and now - self._ring[extra][0] > self.seconds)):
             self._ring_bytes -= self._ring.popleft()[1].nbytes
 
     def _start(self, now: float, item: LogItem, reason: str) -> None:
@@ -158,14 +172,21 @@ class Snapshots:
         if now - self._last_opened < self.seconds or self._files >= MAX_FILES or waiting:
             self.skipped += 1  # (waiting: the file before is not even started; memory stays bounded)
             return
-        items = [it for _, it in self._ring if it.seq > self._last_seq]
-        per_s = len(self._ring) / max(self.seconds, 1e-9)
+        items = [it for t, it in self._ring if it.seq > self._last_seq and now - t <= self.seconds]
+        per_s = len(items) / max(self.seconds, 1e-9)
         self._open = _Open(items, [reason], item.seq + AFTER_FRAMES, now, sum(it.nbytes for it in items),
-                           limit_frames=max(len(items) + AFTER_FRAMES, int(2 * self.seconds * per_s) + 1))
+                           limit_frames=max(len(items) + AFTER_FRAMES, int(2 * self.seconds * per_s) + 1),
+                           lead_in=self._members(items[0]))
         self._last_opened = now
         self._files += 1
         if item.seq >= self._open.end_seq:
             self._close()
+
+    def _members(self, first: LogItem) -> list[LogItem]:
+        """The ring's frames the stack of ``first`` was made of (its recorded ``stack_before``)."""
+        state = first.stack_before
+        wanted = {first.seq + m[0] for m in state.get("members", ())} if isinstance(state, dict) else set()
+        return [it for _, it in self._ring if it.seq in wanted]
 
     def _close(self) -> None:
         snap, self._open = self._open, None
@@ -189,7 +210,7 @@ class Snapshots:
                     break
                 try:
                     w = write_snapshot(snap.items, snap.reasons, self.folder, self.params, self.source,
-                                       self.blueprint)
+                                       self.blueprint, snap.lead_in)
                 except Exception as e:  # noqa: BLE001 - a snapshot that cannot be written is reported; live goes on
                     msg = f"snapshot not written: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
                     self.errors.append(msg)
@@ -204,9 +225,11 @@ class Snapshots:
 
 
 def write_snapshot(items: list[LogItem], reasons: list[str], folder: Path, params: Params, source: str,
-                   blueprint: Any = None) -> Written:
-    """One self-contained recording of ``items``: properties, blueprint, every frame."""
-    from .log import log_session
+                   blueprint: Any = None, lead_in: list[LogItem] | tuple = ()) -> Written:
+    """One self-contained recording of ``items``: properties, blueprint, every frame; before them
+    the raw rows of ``lead_in`` (the first frame's stack members), each at its offset from the
+    first frame (``reading.rrd.LEAD_IN_MAX``)."""
+    from .log import encode_raw, log_session, send_raw
     from .sinks import SinkOptions, open_session
 
     first, last = items[0].seq, items[-1].seq
@@ -215,11 +238,14 @@ def write_snapshot(items: list[LogItem], reasons: list[str], folder: Path, param
     try:
         log_session(session.rec, params, source=source, note="snapshot: " + "; ".join(reasons))
         session.rec.flush(timeout_sec=30.0)  # the properties first in the file
+        for it in lead_in:
+            row = encode_raw(it.frame, it.t_ns, it.trace, it.raw, it.tracker_before, it.stack_before)
+            send_raw(session.rec, it.seq - first, it.t_ns, row, context=False)
         for it in items:
             log_item(session.rec, it)
     finally:
         session.close()
-    return Written(path, first, last, len(items), reasons)
+    return Written(path, first, last, len(items), reasons, len(lead_in))
 
 
 @contextmanager
