@@ -22,6 +22,23 @@ less noise than an 8-bit sensor ever keeps (``NOISE_FLOOR``) and whose contrast 
 (``Params.dark_smoothed_contrast``) is dark whatever its CNR reads, and is measured against the
 floor: both read the crop's gray levels, neither what a renderer does. A smoothed crop of more
 contrast (a lit frame through the same encoder) is measured as before.
+
+Two statistics of a photograph's crop mislead both ways (``Params.dark_rim_statistics``). Its
+contrast: a bright reflection or an indicator in the J1772 ring fills the upper tail of the
+crop's levels, so the spread between its 90th and 10th percentiles is the spot's, not the rims'.
+The rims are the face (the crop's median) against its darker holes, so that contrast is read off
+the lower tail alone: no more than twice the median's height over the 10th percentile
+(``rim_contrast``; a crop without a spot, whose upper tail spans less, reads as before). Its
+noise: a camera's denoiser flattens the noise pixel to pixel and leaves it as blotches a few
+pixels wide, the scale of the rims' edges, where the per-pixel estimate no longer sees it. So
+the noise is also measured on the crop binned 2 × 2 (the median absolute Laplacian there, which
+edges do not set, scaled back to one pixel's white noise) and the larger of the two is taken
+(``rim_scale_noise``: white noise reads the same at both scales). A crop these two find dark
+(``DARK_CNR``) is measured by them; any other as before (the two only ever lower the CNR, and
+what is not dark keeps the clean crop's reading and treatment). And a crop dark only by
+``NOISE_FLOOR`` (its smoothing seen through) is held to its CNR against that floor like any other
+(``Darkness.floored``, ``Params.dark_floor_by_cnr``): a lit photograph through a denoiser shows a few gray levels of contrast
+and no noise, which is no dark frame's.
 """
 
 from __future__ import annotations
@@ -73,6 +90,37 @@ def crop_contrast(gray: np.ndarray) -> float:
     return float(hi - lo)
 
 
+def rim_contrast(gray: np.ndarray) -> float:
+    """The crop's contrast as its rims show it (see the module): the smoothed crop's 90th − 10th
+    percentile spread, but no more than twice its median's height over the 10th percentile (the
+    face over its holes), which no bright spot sets."""
+    h, w = gray.shape[:2]
+    half = cv2.resize(gray, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA).astype(np.float32)
+    b = cv2.GaussianBlur(half, (0, 0), 1.5)[::2, ::2].ravel()
+    k = len(b)
+    part = np.partition(b, (k // 10, k // 2, (9 * k) // 10))
+    lo, mid, hi = part[k // 10], part[k // 2], part[(9 * k) // 10]
+    return float(min(hi - lo, 2.0 * (mid - lo)))
+
+
+_MAD_SIGMA = 0.6745
+"""The median absolute value of a unit Gaussian."""
+
+
+def rim_scale_noise(gray: np.ndarray) -> float:
+    """σ of the noise at the rims' scale, as one pixel's white noise (see the module): the median
+    |Laplacian| (robust to the structure's edges) of the crop binned 2 × 2, times 2 (binning 4
+    pixels halves white noise); at least the per-pixel estimate ``noise_sigma``."""
+    h, w = gray.shape[:2]
+    sigma1 = noise_sigma(gray)
+    if h < 6 or w < 6:
+        return sigma1
+    binned = cv2.resize(gray.astype(np.float32), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    r = cv2.filter2D(binned, -1, _LAPLACE)[1:-1, 1:-1]
+    sigma2 = 2.0 * float(np.median(np.abs(r))) / (_MAD_SIGMA * 6.0)
+    return max(sigma1, sigma2)
+
+
 def smoothing_for(cnr: float) -> float:
     """Smoothing σ (px) for a crop of this contrast-to-noise ratio: 1 px when clean, growing
     as √(CLEAN_CNR / cnr) below (the noise on an edge falls as the smoothing area grows)."""
@@ -95,14 +143,17 @@ class Darkness:
     gain: float
     smoothed: bool = False
     """The crop shows less noise than ``NOISE_FLOOR`` (a camera's denoising, a video encoder) and
-    less contrast than ``edge_image``'s ``smoothed_contrast`` gray levels: dark, measured against
-    the floor."""
+    less contrast than ``edge_image``'s ``smoothed_contrast`` gray levels: measured against the
+    floor (and dark, unless ``floored``)."""
+    floored: bool = False
+    """A smoothed crop is dark only when its CNR against ``NOISE_FLOOR`` is under ``DARK_CNR``
+    (``Params.dark_floor_by_cnr``), not whatever it reads."""
 
     @property
     def dark(self) -> bool:
         """The crop's contrast is under ``DARK_CNR`` noise σ, or it is a smoothed crop of a few
-        gray levels of contrast: the dark crop's rules apply."""
-        return self.cnr < DARK_CNR or self.smoothed
+        gray levels of contrast (not ``floored``): the dark crop's rules apply."""
+        return self.cnr < DARK_CNR or (self.smoothed and not self.floored)
 
     @property
     def clear(self) -> bool:
@@ -115,17 +166,25 @@ class Darkness:
                 "smoothing_px": self.smoothing_px, "gain": self.gain}
         if self.smoothed:
             note["smoothed"] = 1.0
+        if self.floored:
+            note["floored"] = 1.0
         return note
 
 
-def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0) -> tuple[np.ndarray, Darkness]:
+def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0,
+               rim_statistics: bool = False, floor_by_cnr: bool = False) -> tuple[np.ndarray, Darkness]:
     """The float32 crop the edges are measured on (see the module), and what was done to it.
 
     smoothed_contrast: ``Params.dark_smoothed_contrast`` (0: the noise estimate is taken as it
-    reads, as before it existed)."""
+    reads, as before it existed); rim_statistics: ``Params.dark_rim_statistics`` (the contrast
+    and noise at the rims' scale, ``rim_contrast`` and ``rim_scale_noise``); floor_by_cnr:
+    ``Params.dark_floor_by_cnr`` (a smoothed crop ``floored``)."""
     g = gray.astype(np.float32)
-    sigma_n = noise_sigma(gray)
-    contrast = crop_contrast(gray)
+    sigma_n, contrast = noise_sigma(gray), crop_contrast(gray)
+    if rim_statistics:
+        rim_sigma, rim_c = rim_scale_noise(gray), rim_contrast(gray)
+        if rim_c < DARK_CNR * max(rim_sigma, 0.05):  # dark as the rims show it: measured so
+            sigma_n, contrast = rim_sigma, rim_c
     smoothed = smoothed_contrast > 0 and sigma_n < NOISE_FLOOR and contrast < smoothed_contrast
     if smoothed:
         sigma_n = NOISE_FLOOR
@@ -138,7 +197,8 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0) -> tuple[np.nda
         gain = max(1.0, EDGE_CONTRAST / (THRESHOLD_SIGMAS * max(sigma_grad, 1e-6)))
         out *= np.float32(gain)
     return out, Darkness(noise_sigma=round(sigma_n, 2), contrast=round(contrast, 1), cnr=round(cnr, 2),
-                         smoothing_px=round(s, 2), gain=round(gain, 2), smoothed=smoothed)
+                         smoothing_px=round(s, 2), gain=round(gain, 2), smoothed=smoothed,
+                         floored=smoothed and floor_by_cnr)
 
 
 def _gradient_noise(sigma_n: float, s: float) -> float:

@@ -34,7 +34,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0,
                                        "narrow_look_noise_threshold": 0,
                                        "faint_false_alarm": 0.0, "stack_still_by_mean": 0,
-                                       "rim_depth_boss": 0, "no_plane_false_alarm": 0.0}
+                                       "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
+                                       "dark_rim_statistics": 0, "dark_floor_by_cnr": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -348,6 +349,17 @@ class Params:
     times the few gray levels (about 3) of noise a sensor at a dark frame's gain shows before
     its camera smooths it; a dim lit crop spans 8 and more."""
 
+    dark_rim_statistics: int = 1
+    """Robust: 1 = the crop's contrast and noise read as its rims show them (``darkness``): the
+    contrast off the face and its darker holes (a bright spot in the ring does not set it), the
+    noise at the rims' scale (what a denoiser leaves as blotches); 0 = the 90-10 spread over the
+    per-pixel noise."""
+    dark_floor_by_cnr: int = 1
+    """Robust: 1 = a crop smoothed below ``darkness.NOISE_FLOOR`` (``dark_smoothed_contrast``) is
+    dark only when its CNR against that floor is under ``darkness.DARK_CNR``, like any other crop
+    (a lit photograph through a denoiser shows a few gray levels of contrast and no noise);
+    0 = every such crop dark."""
+
     sleeve_pin_check: int = 0
     """Robust: 1 = on a crop that is not dark, a sleeve's (5-9) edge fit smaller than its hole at the
     frame's scale by more than the hole's edge can sit inside it (its radius tolerance and its
@@ -535,7 +547,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
-                 "gated_distance_needs_ring", "rim_depth_boss"):
+                 "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
+                 "dark_floor_by_cnr"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
