@@ -37,8 +37,8 @@ edges do not set, scaled back to one pixel's white noise) and the larger of the 
 (``DARK_CNR``) is measured by them; any other as before (the two only ever lower the CNR, and
 what is not dark keeps the clean crop's reading and treatment). And a crop dark only by
 ``NOISE_FLOOR`` (its smoothing seen through) is held to its CNR against that floor like any other
-(``Darkness.floored``, ``Params.dark_floor_by_cnr``): a lit photograph through a denoiser shows a few gray levels of contrast
-and no noise, which is no dark frame's.
+(``Darkness.floored``, ``Params.dark_floor_by_cnr``): a lit photograph through a denoiser shows
+a few gray levels of contrast and no noise, which is no dark frame's.
 """
 
 from __future__ import annotations
