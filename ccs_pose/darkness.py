@@ -33,9 +33,10 @@ noise: a camera's denoiser flattens the noise pixel to pixel and leaves it as bl
 pixels wide, the scale of the rims' edges, where the per-pixel estimate no longer sees it. So
 the noise is also measured on the crop binned 2 × 2 (the median absolute Laplacian there, which
 edges do not set, scaled back to one pixel's white noise) and the larger of the two is taken
-(``rim_scale_noise``: white noise reads the same at both scales). A crop these two find dark
-(``DARK_CNR``) is measured by them; any other as before (the two only ever lower the CNR, and
-what is not dark keeps the clean crop's reading and treatment). And a crop dark only by
+(``rim_scale_noise``: white noise reads the same at both scales). A crop that reads lit but
+these two find dark (``DARK_CNR``) is measured by them; any other as before (the two only ever
+lower the CNR: what they do not find dark keeps its reading and treatment, and so does a crop
+already dark). And a crop dark only by
 ``NOISE_FLOOR`` (its smoothing seen through) is held to its CNR against that floor like any other
 (``Darkness.floored``, ``Params.dark_floor_by_cnr``): a lit photograph through a denoiser shows
 a few gray levels of contrast and no noise, which is no dark frame's.
@@ -181,7 +182,7 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0,
     ``Params.dark_floor_by_cnr`` (a smoothed crop ``floored``)."""
     g = gray.astype(np.float32)
     sigma_n, contrast = noise_sigma(gray), crop_contrast(gray)
-    if rim_statistics:
+    if rim_statistics and contrast >= DARK_CNR * max(sigma_n, 0.05):  # reads lit: is it, as its rims show it?
         rim_sigma, rim_c = rim_scale_noise(gray), rim_contrast(gray)
         if rim_c < DARK_CNR * max(rim_sigma, 0.05):  # dark as the rims show it: measured so
             sigma_n, contrast = rim_sigma, rim_c
