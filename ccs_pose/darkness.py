@@ -249,16 +249,18 @@ dark frames the rotation errors ran at 2–4 times it."""
 def dark_reasons(darkness: Darkness | None, n_points: int, has_plane: bool, rotation_sigma_deg: float,
                  rim_mm: float | None = None, distance_gap_mm: float | None = None,
                  by_blobs: bool = False) -> list[str]:
-    """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted).
+    """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted). A crop
+    smoothed below ``NOISE_FLOOR`` but not dark by its CNR (``Darkness.floored``) is held to them
+    too: what its camera took away may have been a dark frame's noise.
 
     rim_mm: the edge depth the depth map gave (``rim_depth``), when it is beyond what any rim's
     is (not used); distance_gap_mm: the face plane's distance minus the circles' (``fuse``);
     by_blobs: some centres were placed by pins' blobs (``robust.pins``), which are held to the
     same rules on a crop that is not dark.
     """
-    if darkness is None or not (darkness.dark or by_blobs):
+    if darkness is None or not (darkness.dark or darkness.floored or by_blobs):
         return []
-    what = "dark crop" if darkness.dark else "pins seen as blobs"
+    what = "dark crop" if darkness.dark else "smoothed crop" if darkness.floored else "pins seen as blobs"
     out = []
     if n_points < DARK_MIN_CENTRES:
         out.append(f"{what} (CNR {darkness.cnr:g}): {n_points} centres, needs {DARK_MIN_CENTRES}")
