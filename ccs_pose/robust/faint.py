@@ -92,8 +92,9 @@ EDGE_DEPTH_MM = 1.0
 
 
 def after_pose(look: Look, sol: Solution) -> Solution:
-    """With PnP's pose, on a dark crop (or a smoothed one, ``Darkness.floored``): each large rim not found on its edges looked for by
-    integration along its predicted ellipse, and the pose solved again when one was found."""
+    """With PnP's pose, on a dark crop (or a smoothed one, ``Darkness.floored``): each large rim not
+    found on its edges looked for by integration along its predicted ellipse, and the pose solved
+    again when one was found."""
     d, p, tr = look.scene.darkness, look.p, look.tr
     if not p.faint_rims or d is None or not (d.dark or d.floored):  # floored: smoothed, dark or not
         return sol
