@@ -28,6 +28,11 @@ _FRAMES = {
 }
 
 
+CLASSIFIED_AS_WRITTEN = {"dark_rim_statistics": 0, "dark_floor_by_cnr": 0}
+"""The crop's darkness read as when these tests were written: the rims' statistics find these
+frames dark, where the dark crop's rules untrust them before the rules tested here are reached."""
+
+
 def _frame(i: int):
     from ccs_pose.sim import render
     from ccs_pose.sim.variants import draw_variant
@@ -48,10 +53,13 @@ def test_a_noisy_crop_without_a_face_plane_gives_no_trusted_pose(i, monkeypatch)
 
     monkeypatch.setattr(measure, "_soft_not_noisy", lambda d: d is None or not d.dark)
     frame = _frame(i)
-    old = run(frame, Params(noisy_needs_face_plane=0, max_position_sigma_mm=0.0, no_plane_false_alarm=0.0))
+    old = run(frame, Params(noisy_needs_face_plane=0, max_position_sigma_mm=0.0, no_plane_false_alarm=0.0,
+                            **CLASSIFIED_AS_WRITTEN))
     hole = old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 10.0
     assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
-    tr = run(frame, Params())
+    now = run(frame, Params())  # the rims' statistics find it dark: the dark crop's rules
+    assert not (now.ok and rotation_angle_deg(now.pose.R, frame.truth.R) > 5.0)
+    tr = run(frame, Params(**CLASSIFIED_AS_WRITTEN))
     assert not (tr.ok and rotation_angle_deg(tr.pose.R, frame.truth.R) > 5.0)
     if hole:
         assert not tr.ok and tr.failure == "untrusted", tr.status
@@ -65,10 +73,12 @@ def test_a_distance_the_face_plane_contradicts_is_not_trusted_without_the_ring_t
     beyond three σ of the two, so the fusion left it out, and the ring top had too few depth
     samples to check either. Two measurements of one distance beyond their noise: untrusted."""
     frame = _frame(348)
-    old = run(frame, Params(gated_distance_needs_ring=0, max_position_sigma_mm=0.0))
+    old = run(frame, Params(gated_distance_needs_ring=0, max_position_sigma_mm=0.0, **CLASSIFIED_AS_WRITTEN))
     hole = old.ok and np.linalg.norm(old.pose.t_mm - frame.truth.t_mm) > 10.0
     assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
-    tr = run(frame, Params())
+    now = run(frame, Params())
+    assert not (now.ok and np.linalg.norm(now.pose.t_mm - frame.truth.t_mm) > 10.0)
+    tr = run(frame, Params(**CLASSIFIED_AS_WRITTEN))
     assert not (tr.ok and np.linalg.norm(tr.pose.t_mm - frame.truth.t_mm) > 10.0)
     if hole:
         assert not tr.ok and tr.failure == "untrusted", tr.status

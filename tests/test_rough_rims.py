@@ -28,10 +28,11 @@ def test_rough_rims_on_their_predicted_centres_give_more_centres_each_on_its_tru
     """Lit real-looking frames (soft, denoised edges): keeping a fit over its RMS limit that lies
     where the pose predicts it finds more centres than the RMS limits alone, each new one within
     3 px of its true centre (eval's tolerance); no pose is lost or turned 0.3° further off."""
-    before = Params(edge_rms_pose_false_alarm=0.0)
+    as_written = {"dark_rim_statistics": 0, "dark_floor_by_cnr": 0}  # the crops' darkness read as then
+    before = Params(edge_rms_pose_false_alarm=0.0, **as_written)
     found = {"now": 0, "before": 0}
     for frame in lit_family_frames(12, 2613, "real", tilt_deg=12.0, near_mm=220.0):
-        tr, old = run(frame, Params()), run(frame, before)
+        tr, old = run(frame, Params(**as_written)), run(frame, before)
         assert tr.ok or not old.ok, (frame.name, tr.reason)
         if tr.ok:
             err = rotation_angle_deg(tr.pose.R, frame.truth.R)
