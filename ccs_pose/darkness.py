@@ -82,38 +82,38 @@ def noise_sigma(gray: np.ndarray) -> float:
 def crop_contrast(gray: np.ndarray) -> float:
     """Spread (90th − 10th percentile) of the crop smoothed by 3 px: face against holes (on the
     crop halved, which a 3 px smoothing loses nothing to)."""
+    return _contrasts(gray)[0]
+
+
+def _contrasts(gray: np.ndarray) -> tuple[float, float]:
+    """(``crop_contrast``, ``rim_contrast``) from one smoothing and one partition."""
     h, w = gray.shape[:2]
     half = cv2.resize(gray, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA).astype(np.float32)
     b = cv2.GaussianBlur(half, (0, 0), 1.5)[::2, ::2].ravel()  # smooth: every other sample suffices
     k = len(b)
-    part = np.partition(b, (k // 10, (9 * k) // 10))
-    lo, hi = part[k // 10], part[(9 * k) // 10]
-    return float(hi - lo)
+    part = np.partition(b, (k // 10, k // 2, (9 * k) // 10))
+    lo, mid, hi = part[k // 10], part[k // 2], part[(9 * k) // 10]
+    return float(hi - lo), float(min(hi - lo, 2.0 * (mid - lo)))
 
 
 def rim_contrast(gray: np.ndarray) -> float:
     """The crop's contrast as its rims show it (see the module): the smoothed crop's 90th − 10th
     percentile spread, but no more than twice its median's height over the 10th percentile (the
     face over its holes), which no bright spot sets."""
-    h, w = gray.shape[:2]
-    half = cv2.resize(gray, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA).astype(np.float32)
-    b = cv2.GaussianBlur(half, (0, 0), 1.5)[::2, ::2].ravel()
-    k = len(b)
-    part = np.partition(b, (k // 10, k // 2, (9 * k) // 10))
-    lo, mid, hi = part[k // 10], part[k // 2], part[(9 * k) // 10]
-    return float(min(hi - lo, 2.0 * (mid - lo)))
+    return _contrasts(gray)[1]
 
 
 _MAD_SIGMA = 0.6745
 """The median absolute value of a unit Gaussian."""
 
 
-def rim_scale_noise(gray: np.ndarray) -> float:
+def rim_scale_noise(gray: np.ndarray, sigma1: float | None = None) -> float:
     """σ of the noise at the rims' scale, as one pixel's white noise (see the module): the median
     |Laplacian| (robust to the structure's edges) of the crop binned 2 × 2, times 2 (binning 4
-    pixels halves white noise); at least the per-pixel estimate ``noise_sigma``."""
+    pixels halves white noise); at least the per-pixel estimate ``noise_sigma`` (``sigma1``, when
+    already made)."""
     h, w = gray.shape[:2]
-    sigma1 = noise_sigma(gray)
+    sigma1 = noise_sigma(gray) if sigma1 is None else sigma1
     if h < 6 or w < 6:
         return sigma1
     binned = cv2.resize(gray.astype(np.float32), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
@@ -181,9 +181,9 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0,
     and noise at the rims' scale, ``rim_contrast`` and ``rim_scale_noise``); floor_by_cnr:
     ``Params.dark_floor_by_cnr`` (a smoothed crop ``floored``)."""
     g = gray.astype(np.float32)
-    sigma_n, contrast = noise_sigma(gray), crop_contrast(gray)
+    sigma_n, (contrast, rim_c) = noise_sigma(gray), _contrasts(gray)
     if rim_statistics and contrast >= DARK_CNR * max(sigma_n, 0.05):  # reads lit: is it, as its rims show it?
-        rim_sigma, rim_c = rim_scale_noise(gray), rim_contrast(gray)
+        rim_sigma = rim_scale_noise(gray, sigma_n)
         if rim_c < DARK_CNR * max(rim_sigma, 0.05):  # dark as the rims show it: measured so
             sigma_n, contrast = rim_sigma, rim_c
     smoothed = smoothed_contrast > 0 and sigma_n < NOISE_FLOOR and contrast < smoothed_contrast
