@@ -22,6 +22,24 @@ less noise than an 8-bit sensor ever keeps (``NOISE_FLOOR``) and whose contrast 
 (``Params.dark_smoothed_contrast``) is dark whatever its CNR reads, and is measured against the
 floor: both read the crop's gray levels, neither what a renderer does. A smoothed crop of more
 contrast (a lit frame through the same encoder) is measured as before.
+
+Two statistics of a photograph's crop mislead both ways (``Params.dark_rim_statistics``). Its
+contrast: a bright reflection or an indicator in the J1772 ring fills the upper tail of the
+crop's levels, so the spread between its 90th and 10th percentiles is the spot's, not the rims'.
+The rims are the face (the crop's median) against its darker holes, so that contrast is read off
+the lower tail alone: no more than twice the median's height over the 10th percentile
+(``rim_contrast``; a crop without a spot, whose upper tail spans less, reads as before). Its
+noise: a camera's denoiser flattens the noise pixel to pixel and leaves it as blotches a few
+pixels wide, the scale of the rims' edges, where the per-pixel estimate no longer sees it. So
+the noise is also measured on the crop binned 2 × 2 (the median absolute Laplacian there, which
+edges do not set, scaled back to one pixel's white noise) and the larger of the two is taken
+(``rim_scale_noise``: white noise reads the same at both scales). A crop that reads lit but
+these two find dark (``DARK_CNR``) is measured by them; any other as before (the two only ever
+lower the CNR: what they do not find dark keeps its reading and treatment, and so does a crop
+already dark). And a crop dark only by
+``NOISE_FLOOR`` (its smoothing seen through) is held to its CNR against that floor like any other
+(``Darkness.floored``, ``Params.dark_floor_by_cnr``): a lit photograph through a denoiser shows
+a few gray levels of contrast and no noise, which is no dark frame's.
 """
 
 from __future__ import annotations
@@ -64,13 +82,44 @@ def noise_sigma(gray: np.ndarray) -> float:
 def crop_contrast(gray: np.ndarray) -> float:
     """Spread (90th − 10th percentile) of the crop smoothed by 3 px: face against holes (on the
     crop halved, which a 3 px smoothing loses nothing to)."""
+    return _contrasts(gray)[0]
+
+
+def _contrasts(gray: np.ndarray) -> tuple[float, float]:
+    """(``crop_contrast``, ``rim_contrast``) from one smoothing and one partition."""
     h, w = gray.shape[:2]
     half = cv2.resize(gray, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA).astype(np.float32)
     b = cv2.GaussianBlur(half, (0, 0), 1.5)[::2, ::2].ravel()  # smooth: every other sample suffices
     k = len(b)
-    part = np.partition(b, (k // 10, (9 * k) // 10))
-    lo, hi = part[k // 10], part[(9 * k) // 10]
-    return float(hi - lo)
+    part = np.partition(b, (k // 10, k // 2, (9 * k) // 10))
+    lo, mid, hi = part[k // 10], part[k // 2], part[(9 * k) // 10]
+    return float(hi - lo), float(min(hi - lo, 2.0 * (mid - lo)))
+
+
+def rim_contrast(gray: np.ndarray) -> float:
+    """The crop's contrast as its rims show it (see the module): the smoothed crop's 90th − 10th
+    percentile spread, but no more than twice its median's height over the 10th percentile (the
+    face over its holes), which no bright spot sets."""
+    return _contrasts(gray)[1]
+
+
+_MAD_SIGMA = 0.6745
+"""The median absolute value of a unit Gaussian."""
+
+
+def rim_scale_noise(gray: np.ndarray, sigma1: float | None = None) -> float:
+    """σ of the noise at the rims' scale, as one pixel's white noise (see the module): the median
+    |Laplacian| (robust to the structure's edges) of the crop binned 2 × 2, times 2 (binning 4
+    pixels halves white noise); at least the per-pixel estimate ``noise_sigma`` (``sigma1``, when
+    already made)."""
+    h, w = gray.shape[:2]
+    sigma1 = noise_sigma(gray) if sigma1 is None else sigma1
+    if h < 6 or w < 6:
+        return sigma1
+    binned = cv2.resize(gray.astype(np.float32), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    r = cv2.filter2D(binned, -1, _LAPLACE)[1:-1, 1:-1]
+    sigma2 = 2.0 * float(np.median(np.abs(r))) / (_MAD_SIGMA * 6.0)
+    return max(sigma1, sigma2)
 
 
 def smoothing_for(cnr: float) -> float:
@@ -95,14 +144,17 @@ class Darkness:
     gain: float
     smoothed: bool = False
     """The crop shows less noise than ``NOISE_FLOOR`` (a camera's denoising, a video encoder) and
-    less contrast than ``edge_image``'s ``smoothed_contrast`` gray levels: dark, measured against
-    the floor."""
+    less contrast than ``edge_image``'s ``smoothed_contrast`` gray levels: measured against the
+    floor (and dark, unless ``floored``)."""
+    floored: bool = False
+    """A smoothed crop is dark only when its CNR against ``NOISE_FLOOR`` is under ``DARK_CNR``
+    (``Params.dark_floor_by_cnr``), not whatever it reads."""
 
     @property
     def dark(self) -> bool:
         """The crop's contrast is under ``DARK_CNR`` noise σ, or it is a smoothed crop of a few
-        gray levels of contrast: the dark crop's rules apply."""
-        return self.cnr < DARK_CNR or self.smoothed
+        gray levels of contrast (not ``floored``): the dark crop's rules apply."""
+        return self.cnr < DARK_CNR or (self.smoothed and not self.floored)
 
     @property
     def clear(self) -> bool:
@@ -115,17 +167,25 @@ class Darkness:
                 "smoothing_px": self.smoothing_px, "gain": self.gain}
         if self.smoothed:
             note["smoothed"] = 1.0
+        if self.floored:
+            note["floored"] = 1.0
         return note
 
 
-def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0) -> tuple[np.ndarray, Darkness]:
+def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0,
+               rim_statistics: bool = False, floor_by_cnr: bool = False) -> tuple[np.ndarray, Darkness]:
     """The float32 crop the edges are measured on (see the module), and what was done to it.
 
     smoothed_contrast: ``Params.dark_smoothed_contrast`` (0: the noise estimate is taken as it
-    reads, as before it existed)."""
+    reads, as before it existed); rim_statistics: ``Params.dark_rim_statistics`` (the contrast
+    and noise at the rims' scale, ``rim_contrast`` and ``rim_scale_noise``); floor_by_cnr:
+    ``Params.dark_floor_by_cnr`` (a smoothed crop ``floored``)."""
     g = gray.astype(np.float32)
-    sigma_n = noise_sigma(gray)
-    contrast = crop_contrast(gray)
+    sigma_n, (contrast, rim_c) = noise_sigma(gray), _contrasts(gray)
+    if rim_statistics and contrast >= DARK_CNR * max(sigma_n, 0.05):  # reads lit: is it, as its rims show it?
+        rim_sigma = rim_scale_noise(gray, sigma_n)
+        if rim_c < DARK_CNR * max(rim_sigma, 0.05):  # dark as the rims show it: measured so
+            sigma_n, contrast = rim_sigma, rim_c
     smoothed = smoothed_contrast > 0 and sigma_n < NOISE_FLOOR and contrast < smoothed_contrast
     if smoothed:
         sigma_n = NOISE_FLOOR
@@ -138,7 +198,8 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0) -> tuple[np.nda
         gain = max(1.0, EDGE_CONTRAST / (THRESHOLD_SIGMAS * max(sigma_grad, 1e-6)))
         out *= np.float32(gain)
     return out, Darkness(noise_sigma=round(sigma_n, 2), contrast=round(contrast, 1), cnr=round(cnr, 2),
-                         smoothing_px=round(s, 2), gain=round(gain, 2), smoothed=smoothed)
+                         smoothing_px=round(s, 2), gain=round(gain, 2), smoothed=smoothed,
+                         floored=smoothed and floor_by_cnr)
 
 
 def _gradient_noise(sigma_n: float, s: float) -> float:
@@ -188,16 +249,18 @@ dark frames the rotation errors ran at 2–4 times it."""
 def dark_reasons(darkness: Darkness | None, n_points: int, has_plane: bool, rotation_sigma_deg: float,
                  rim_mm: float | None = None, distance_gap_mm: float | None = None,
                  by_blobs: bool = False) -> list[str]:
-    """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted).
+    """Why a pose measured on a smoothed dark crop is not to be trusted (empty: trusted). A crop
+    smoothed below ``NOISE_FLOOR`` but not dark by its CNR (``Darkness.floored``) is held to them
+    too: what its camera took away may have been a dark frame's noise.
 
     rim_mm: the edge depth the depth map gave (``rim_depth``), when it is beyond what any rim's
     is (not used); distance_gap_mm: the face plane's distance minus the circles' (``fuse``);
     by_blobs: some centres were placed by pins' blobs (``robust.pins``), which are held to the
     same rules on a crop that is not dark.
     """
-    if darkness is None or not (darkness.dark or by_blobs):
+    if darkness is None or not (darkness.dark or darkness.floored or by_blobs):
         return []
-    what = "dark crop" if darkness.dark else "pins seen as blobs"
+    what = "dark crop" if darkness.dark else "smoothed crop" if darkness.floored else "pins seen as blobs"
     out = []
     if n_points < DARK_MIN_CENTRES:
         out.append(f"{what} (CNR {darkness.cnr:g}): {n_points} centres, needs {DARK_MIN_CENTRES}")
