@@ -33,7 +33,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "noisy_needs_face_plane": 0, "gated_distance_needs_ring": 0,
                                        "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0,
                                        "narrow_look_noise_threshold": 0,
-                                       "faint_false_alarm": 0.0, "stack_still_by_mean": 0,
+                                       "faint_false_alarm": 0.0, "stack_still_by_mean": 0, "stack_still_by_source": 0,
+                                       "stack_still_robust": 0, "stack_by_crop": 0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
@@ -180,6 +181,21 @@ class Params:
     """Robust, live: 1 = the circles' common shift from the still run's mean centres is held to
     ``stack_still_px`` beyond what the frame's centres' σ alone give it (``stack.Stacker._still``);
     0 = each circle's move from the run's first frame, median over the circles, as before it existed."""
+    stack_still_by_source: int = 1
+    """Robust, live (with ``stack_still_by_mean``): 1 = each circle is held to the still run's mean of
+    the centres measured the same way (a sleeve's rim edge, its pin's blob, a faint rim's average:
+    each has its own offset from the true centre, so a circle whose source changes seems to move);
+    0 = one mean a circle whatever measured it, as before it existed."""
+    stack_still_robust: int = 1
+    """Robust, live (with ``stack_still_by_mean``): 1 = a circle the similarity that moves the others
+    leaves beyond their allowance (a wrong blob, a wrong match) is left out of the still test and of
+    the run's mean, while more than half the circles remain (``stack.Stacker._similar``); 0 = every
+    circle counts, as before it existed."""
+    stack_by_crop: int = 1
+    """Robust, live: 1 = a frame whose crop is centred farther from the stack's newest crop than a DC
+    bore's radius at the crop's depth runs alone (``stack.Stack.moved``: the socket moved, and
+    averaged with where it stood the frame would find it there; without depth it is averaged);
+    0 = averaged whatever its crop, as before it existed."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""
@@ -531,7 +547,7 @@ def _problems(p: Params) -> Iterable[str]:
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "stack_still_by_mean", "weigh_centres", "depth_plane_flange", "track",
-                 "rectify",
+                 "rectify", "stack_still_by_source", "stack_still_robust", "stack_by_crop",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",

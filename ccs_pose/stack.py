@@ -26,6 +26,7 @@ and the replay rebuilds the stack from them (``Stacker.restore``) before its fir
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -38,6 +39,8 @@ MIN_COMMON = 3
 """Circles two frames must both have found to tell whether the socket stood still."""
 SHIFT_SIGMAS = 2.45
 """The fitted motion's noise allowance, in its σ: a 2-D Gaussian stays within 2.45 σ 19 times in 20."""
+Key = int | str
+"""A mean centre's key: the circle's id, or ``"cid:source"`` (``Stacker.by_source``)."""
 MIN_STILL = 2
 """Frames the socket must have stood still over before the next is averaged with them: one
 frame alone says nothing of whether the socket moves."""
@@ -51,6 +54,18 @@ class Stack:
 
     def __len__(self) -> int:
         return len(self.crops)
+
+    def moved(self, x0: int, y0: int, width: int, height: int, radius_px: float) -> bool:
+        """Whether the crop at (x0, y0) of this size is centred farther than ``radius_px`` (a DC bore's
+        radius at the crop's depth) from the stack's newest crop: the boxes of a still socket wander by
+        a few px, and a rim averaged with crops in which it stood a radius away no longer meets itself.
+        Such a frame, averaged with where the socket stood, would find it there."""
+        if not self.crops:
+            return False
+        cx, cy, g = self.crops[-1]
+        du = (x0 + 0.5 * width) - (cx + 0.5 * g.shape[1])
+        dv = (y0 + 0.5 * height) - (cy + 0.5 * g.shape[0])
+        return bool(math.hypot(du, dv) > radius_px)
 
     def average(self, gray: np.ndarray, x0: int, y0: int) -> np.ndarray:
         """The crop ``gray`` (top-left at x0, y0) averaged, pixel by pixel, with every stacked crop
@@ -72,19 +87,30 @@ class Stack:
 class Stacker:
     """Keeps the still socket's last crops; ``after`` each frame gives the stack for the next."""
 
-    def __init__(self, frames: int, still_px: float, by_mean: bool = False) -> None:
+    def __init__(self, frames: int, still_px: float, by_mean: bool = False, by_source: bool = False,
+                 robust: bool = False) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
         self.by_mean = by_mean
         """Whether stillness is judged against the mean of the still run's centres and by their common
         shift (``Params.stack_still_by_mean``), else against its first frame's, circle by circle."""
+        self.by_source = by_mean and by_source
+        """Whether each circle's mean is kept apart for each way it was measured (``"cid:source"`` keys,
+        each with its own count: ``Params.stack_still_by_source``), else one a circle (``cid``)."""
         self._count = 1
         """Frames whose centres ``_centres`` averages (``by_mean``)."""
+        self._counts: dict[Key, int] = {}
+        """Frames each of ``_centres`` averages (``by_source``)."""
+        self.robust = by_mean and robust
+        """Whether a circle the others' motion does not explain is left out of the still test and the
+        run's mean (``Params.stack_still_robust``)."""
+        self._outliers: set[Key] = set()
+        """The circles the last still test left out (``robust``)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
         """The frame each of ``_crops`` came from."""
-        self._centres: dict[int, np.ndarray] = {}
+        self._centres: dict[Key, np.ndarray] = {}
         self._last_seq: int | None = None
 
     def before(self, seq: int) -> Stack | None:
@@ -105,17 +131,17 @@ class Stacker:
         """Take frame ``seq`` just run (its crop and the circles it found); the stack for the next
         frame, or None when the socket moved, the frame found too few circles or had no crop."""
         self._last_seq = seq
-        centres = {c: np.asarray(trace.fits[i].center, float) for c, i in trace.circles.items()
-                   if trace.fits[i].center is not None}
+        centres = {self._key(c, trace.fits[i].source): np.asarray(trace.fits[i].center, float)
+                   for c, i in trace.circles.items() if trace.fits[i].center is not None}
         gray = trace.images.get("gray") if trace.images else None
         if trace.crop is None or gray is None or len(centres) < MIN_COMMON or self._crops.maxlen == 0 \
                 or not _dim(gray):
             self._reset(centres)
             return None
-        if not self._crops or not self._still(centres, _sigmas(trace)):
+        if not self._crops or not self._still(centres, self._by_key(_sigmas(trace), centres)):
             self._reset(centres)  # the stack's first frame: where the socket stands
         elif self.by_mean:
-            self._average_in(centres)
+            self._average_in({c: v for c, v in centres.items() if c not in self._outliers})
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
         self._seqs.append(seq)
         return Stack(tuple(self._crops))
@@ -131,6 +157,8 @@ class Stacker:
         out = {"members": members, "centres": {str(c): [float(v[0]), float(v[1])] for c, v in self._centres.items()}}
         if self.by_mean:
             out["count"] = self._count
+        if self.by_source:
+            out["counts"] = {str(c): n for c, n in self._counts.items()}
         return out
 
     def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray]) -> bool:
@@ -140,8 +168,9 @@ class Stacker:
         missing or not of its recorded size, or the state is not one ``state`` writes."""
         try:
             members = [(int(d), int(x), int(y), int(w), int(h)) for d, x, y, w, h in state["members"]]
-            centres = {int(c): np.asarray([float(u), float(v)], float) for c, (u, v) in state["centres"].items()}
+            centres = {_parse_key(c): np.asarray([float(u), float(v)], float) for c, (u, v) in state["centres"].items()}
             count = max(1, int(state.get("count", 1)))
+            counts = {_parse_key(c): max(1, int(n)) for c, n in (state.get("counts") or {}).items()}
         except (KeyError, TypeError, ValueError, AttributeError):
             return False
         crops = []
@@ -152,13 +181,14 @@ class Stacker:
             crops.append((seq + d, (x, y, g)))
         self._reset(centres)
         self._count = count
+        self._counts.update({c: n for c, n in counts.items() if c in self._centres})
         for s, c in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
             self._seqs.append(s)
             self._crops.append(c)
         self._last_seq = seq - 1
         return True
 
-    def _still(self, centres: dict[int, np.ndarray], sigmas: dict[int, float] | None = None) -> bool:
+    def _still(self, centres: dict[Key, np.ndarray], sigmas: dict[Key, float] | None = None) -> bool:
         """Whether the circles stand where the still run's stood. Circle by circle, a dark frame's
         centres scatter by about as much as ``still_px`` (each against one noisy first frame): the
         median move then passes half the time and a still socket's stack keeps restarting. With
@@ -175,34 +205,83 @@ class Stacker:
         moved = [float(np.hypot(*(centres[c] - self._centres[c]))) for c in common]
         return float(np.median(moved)) <= self.still_px
 
-    def _similar(self, common: list[int], centres: dict[int, np.ndarray], sigmas: dict[int, float]) -> bool:
+    def _similar(self, common: list[Key], centres: dict[Key, np.ndarray], sigmas: dict[Key, float]) -> bool:
         """The least-squares similarity from the run's mean centres to ``centres`` moves no circle by
-        more than ``still_px`` plus ``SHIFT_SIGMAS`` of what the centres' noise gives it there."""
-        ref = np.array([self._centres[c] for c in common])
-        new = np.array([centres[c] for c in common])
-        z, w = ref[:, 0] + 1j * ref[:, 1], new[:, 0] + 1j * new[:, 1]
-        zc, wc = z - z.mean(), w - w.mean()
-        spread = float(np.sum(np.abs(zc) ** 2))
-        a = complex(np.sum(np.conj(zc) * wc) / spread) if spread > 0 else 1.0
-        moved = np.abs((a - 1.0) * zc + (w.mean() - z.mean()))
-        s = [sigmas[c] for c in common if c in sigmas]
-        sigma = float(np.sqrt(np.mean(np.square(s)))) * np.sqrt(1.0 + 1.0 / self._count) if s else 0.0
-        # the fitted motion's noise at each circle: its shift's (σ/√n) and its roll and scale's, growing
-        # with the circle's distance from the centroid
-        noise = sigma * np.sqrt(1.0 / len(common) + np.abs(zc) ** 2 / max(spread, 1e-9))
+        more than ``still_px`` plus ``SHIFT_SIGMAS`` of what the centres' noise gives it there.
+
+        With ``robust``, a circle the similarity leaves farther from where it moves the others than
+        that allowance (a pin's blob found on a glint, a circle matched to the wrong model point) is
+        left out of the fit, one at a time while more than half the circles remain, and out of the
+        run's mean: one wrong circle then neither ends a still run nor drags its mean."""
+        self._outliers = set()
+        keep = list(common)
+        while True:
+            ref = np.array([self._centres[c] for c in keep])
+            new = np.array([centres[c] for c in keep])
+            z, w = ref[:, 0] + 1j * ref[:, 1], new[:, 0] + 1j * new[:, 1]
+            zc, wc = z - z.mean(), w - w.mean()
+            spread = float(np.sum(np.abs(zc) ** 2))
+            a = complex(np.sum(np.conj(zc) * wc) / spread) if spread > 0 else 1.0
+            moved = np.abs((a - 1.0) * zc + (w.mean() - z.mean()))
+            if self.by_source:  # each mean's own count
+                each = np.array([sigmas.get(c, 0.0) ** 2 * (1.0 + 1.0 / self._counts.get(c, 1)) for c in keep])
+                s = [v for c, v in zip(keep, each) if c in sigmas]
+                sigma = float(np.sqrt(np.mean(s))) if s else 0.0
+            else:
+                s = [sigmas[c] for c in keep if c in sigmas]
+                sigma = float(np.sqrt(np.mean(np.square(s)))) * np.sqrt(1.0 + 1.0 / self._count) if s else 0.0
+            # the fitted motion's noise at each circle: its shift's (σ/√n) and its roll and scale's, growing
+            # with the circle's distance from the centroid
+            noise = sigma * np.sqrt(1.0 / len(keep) + np.abs(zc) ** 2 / max(spread, 1e-9))
+            if not self.robust or 2 * (len(keep) - 1) <= len(common) or len(keep) <= MIN_COMMON:
+                break
+            off = np.abs(wc - a * zc)  # each circle's own move beyond the fitted one
+            own = np.sqrt(np.maximum(each, sigma ** 2)) if self.by_source else np.full(len(keep), sigma)
+            worst = int(np.argmax(off - (self.still_px + SHIFT_SIGMAS * own)))
+            if off[worst] <= self.still_px + SHIFT_SIGMAS * own[worst]:
+                break
+            self._outliers.add(keep.pop(worst))
         return bool(np.all(moved <= self.still_px + SHIFT_SIGMAS * noise))
 
-    def _average_in(self, centres: dict[int, np.ndarray]) -> None:
-        """The run's mean centres with this frame's in (a circle it did not find keeps its mean)."""
+    def _average_in(self, centres: dict[Key, np.ndarray]) -> None:
+        """The run's mean centres with this frame's in (a circle it did not find keeps its mean; with
+        ``by_source``, one measured in a way the run had not measured it yet starts a mean of its own)."""
         n = self._count
-        self._centres = {c: (v * n + centres[c]) / (n + 1) if c in centres else v for c, v in self._centres.items()}
+        if self.by_source:
+            for c, v in centres.items():
+                k = self._counts.get(c, 0)
+                self._centres[c] = (self._centres[c] * k + v) / (k + 1) if k else v
+                self._counts[c] = k + 1
+        else:
+            self._centres = {c: (v * n + centres[c]) / (n + 1) if c in centres else v
+                             for c, v in self._centres.items()}
         self._count = n + 1
 
-    def _reset(self, centres: dict[int, np.ndarray]) -> None:
+    def _reset(self, centres: dict[Key, np.ndarray]) -> None:
         self._crops.clear()
         self._seqs.clear()
         self._centres = centres
         self._count = 1
+        self._counts = dict.fromkeys(centres, 1) if self.by_source else {}
+
+    def _key(self, cid: int, source: str) -> Key:
+        """Where a circle's centre measured by ``source`` is averaged: its own mean per source with
+        ``by_source``, else the circle's one mean."""
+        return f"{cid}:{source}" if self.by_source else cid
+
+    def _by_key(self, sigmas: dict[int, float], centres: dict[Key, np.ndarray]) -> dict[Key, float]:
+        """Each circle's σ under the keys ``centres`` holds it by."""
+        return {c: sigmas[_parse_cid(c)] for c in centres if _parse_cid(c) in sigmas}
+
+
+def _parse_key(text: str) -> Key:
+    """A ``state`` key back: ``"cid:source"`` as it is, a bare circle id as an int."""
+    return text if ":" in str(text) else int(text)
+
+
+def _parse_cid(key: Key) -> int:
+    """The circle a key holds."""
+    return key if isinstance(key, int) else int(str(key).split(":", 1)[0])
 
 
 def _sigmas(trace: Trace) -> dict[int, float]:
@@ -245,7 +324,8 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
     """The live stacker when the parameters ask for one (robust method, ``stack_frames`` > 1), else None."""
     if params.method != "robust" or params.stack_frames <= 1:
         return None
-    return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean))
+    return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean),
+                   bool(params.stack_still_by_source), bool(params.stack_still_robust))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params

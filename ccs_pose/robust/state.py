@@ -55,7 +55,11 @@ class Scene:
         gray = self.tr0.images["gray"]
         if self.stack is None or not len(self.stack) or self.p.stack_frames <= 1:
             return gray
-        return self.stack.average(gray, int(self.tr0.crop.x1), int(self.tr0.crop.y1))
+        x0, y0 = int(self.tr0.crop.x1), int(self.tr0.crop.y1)
+        if self.p.stack_by_crop and self.large_px and self.stack.moved(x0, y0, gray.shape[1], gray.shape[0],
+                                                                        self.large_px):
+            return gray  # the boxes say the socket moved: the frame alone
+        return self.stack.average(gray, x0, y0)
 
     def edge_image(self, tr: T.Trace) -> np.ndarray:
         """The gray crop every edge measurement of the frame reads (made once, not kept in the
