@@ -30,6 +30,7 @@ import click
               help="Run this still sequence (frames in name order) instead of simulating one.")
 def bench_stack(n: int, seed: int, stack_frames: int, family: str, dataset: Path | None) -> None:
     """Each frame alone against the crop averaged while still: centres, poses, gross, ms a frame."""
+    from ccs_pose.batch import load_truths
     from ccs_pose.sim import simulate_dataset
 
     with tempfile.TemporaryDirectory(prefix="ccs-bench-stack-") as tmp:
@@ -41,31 +42,77 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, dataset: Path
         alone = _run(folder, 1)
         stacked = _run(folder, stack_frames)
         again = _run(folder, stack_frames)
-        bounds = {k: _bound(folder, k) for k in (1, stack_frames)}
+        steps = {k: _bound_steps(folder, k) for k in (1, stack_frames)}
+        phase = _hold_positions(folder)
+        truths = load_truths(folder)
     for label, (ev, ms, _) in (("alone", alone), (f"stacked {stack_frames}", stacked)):
-        a = ev.overall
-        click.echo(f"{label:>12}: {a.n_frames} frames  >= 4 {100 * a.share_at_least(4):5.1f} %  "
-                   f">= 6 {100 * a.share_at_least(6):5.1f} %  all 8 {100 * a.share_at_least(8):5.1f} %  "
-                   f"pose {100 * a.share_pose:5.1f} %  gross {100 * a.share_gross_of_frames:4.1f} %  "
-                   f"median {ms:.2f} ms/frame")
-    for k, b in bounds.items():
+        click.echo(f"{label:>12}: {_line(ev.overall)}  median {ms:.2f} ms/frame")
+    for k, st in steps.items():
+        b = summary(st)
         click.echo(f"ideal observer, {'each frame alone' if k == 1 else f'the mean of the last {k} still frames'}: "
                    f"all 8 visible on {100 * b['all8']:5.1f} %  >= 6 {100 * b['ge6']:5.1f} %  "
                    f"shroud {100 * b['c10']:5.1f} %")
+    # the frames while a hold's stack builds up (its first stack_frames - 1) against those at a full stack
+    names = sorted(phase)
+    for label, pick in ((f"frames 1-{stack_frames - 1} of a hold", lambda i: i < stack_frames - 1),
+                        (f"frames {stack_frames}+ of a hold", lambda i: i >= stack_frames - 1)):
+        part = [n for n in names if pick(phase[n])]
+        if not part:
+            continue
+        ev = _evaluate(stacked[2], truths, part)
+        b = summary([st for n, st in zip(names, steps[stack_frames]) if pick(phase[n])])
+        click.echo(f"{label}, stacked: {_line(ev.overall)}  (bound: all 8 {100 * b['all8']:5.1f} %)")
     same = _untimed(stacked[2]) == _untimed(again[2])
     click.echo(f"stacked run reproduced exactly by a second run: {'yes' if same else 'NO'}")
 
 
-def _bound(folder: Path, k: int) -> dict[str, float]:
-    """The ideal observer's bound (``ccs_pose.visibility``) on each frame averaged with the up to
-    k − 1 frames before it that show the socket at the same true pose (what a stack of k can hold)."""
+def _line(a) -> str:  # noqa: ANN001 - metrics' overall scores
+    return (f"{a.n_frames} frames  >= 4 {100 * a.share_at_least(4):5.1f} %  >= 6 {100 * a.share_at_least(6):5.1f} %  "
+            f"all 8 {100 * a.share_at_least(8):5.1f} %  pose {100 * a.share_pose:5.1f} %  "
+            f"gross {100 * a.share_gross_of_frames:4.1f} %")
+
+
+def _evaluate(results: list[dict], truths: dict, names: list[str]):  # noqa: ANN202 - Evaluation
+    """``results`` scored on the frames ``names`` only."""
+    from ccs_pose.metrics import evaluate
+
+    keep = set(names)
+    return evaluate([r for r in results if r.get("frame") in keep], {n: truths[n] for n in names}, method="robust")
+
+
+def _hold_positions(folder: Path) -> dict[str, int]:
+    """Each frame's place in its hold (0: the first frame at a new true pose), frames in name order."""
+    from ccs_pose.batch import load_truths
+
+    truths = load_truths(folder)
+    out: dict[str, int] = {}
+    before: dict = {}
+    place = 0
+    for name in sorted(truths):
+        t = truths[name]
+        place = place + 1 if t["R"] == before.get("R") and t["t_mm"] == before.get("t_mm") else 0
+        out[name], before = place, t
+    return out
+
+
+def summary(steps: list) -> dict[str, float]:
+    """The ideal observer's shares over these frames' steps (``visibility.summary``)."""
+    from ccs_pose.visibility import summary as shares
+
+    return shares(steps)
+
+
+def _bound_steps(folder: Path, k: int) -> list[dict[int, float]]:
+    """The ideal observer's steps (``ccs_pose.visibility``) on each frame averaged with the up to
+    k − 1 frames before it that show the socket at the same true pose (what a stack of k can hold),
+    frames in name order."""
     import cv2
     import numpy as np
 
     from ccs_pose.batch import load_truths
     from ccs_pose.dataset import _image_path, read_image
     from ccs_pose.params import Params
-    from ccs_pose.visibility import circle_steps, summary
+    from ccs_pose.visibility import circle_steps
 
     truths = load_truths(folder)
     names = sorted(truths)
@@ -77,7 +124,7 @@ def _bound(folder: Path, k: int) -> dict[str, float]:
         same = truths[name]["R"] == before.get("R") and truths[name]["t_mm"] == before.get("t_mm")
         grays = (grays if same else [])[-(k - 1):] + [g] if k > 1 else [g]
         steps.append(circle_steps(np.mean(grays, axis=0), truths[name], Params().dark_smoothed_contrast))
-    return summary(steps)
+    return steps
 
 
 def _untimed(results: list[dict]) -> str:
