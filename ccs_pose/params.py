@@ -35,6 +35,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "narrow_look_noise_threshold": 0,
                                        "faint_false_alarm": 0.0, "stack_still_by_mean": 0, "stack_still_by_source": 0,
                                        "stack_still_robust": 0, "stack_by_crop": 0,
+                                       "faint_scale_from_run": 0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
@@ -167,6 +168,11 @@ class Params:
     and a frame (``faint``): the search spans 3 σ of the centre the pose predicts, and the gate is
     set from the number of independent hypotheses it tries (0 = the fixed ±(0.15·b + 1) px search
     and ``faint_rim_sigmas``, as before it existed)."""
+    faint_scale_from_run: int = 1
+    """Robust, live (a stacked frame): 1 = a large rim the still run has found by integration is
+    searched at the scale the run found it at, ``faint.SHIFT_SIGMAS`` of its finds' σ each way, not
+    over the whole range a rim's dark step may lie in (``faint.size_range``): the gate falls with
+    the hypotheses tried; 0 = the whole range, as before it existed."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -548,6 +554,7 @@ def _problems(p: Params) -> Iterable[str]:
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "stack_still_by_mean", "weigh_centres", "depth_plane_flange", "track",
                  "rectify", "stack_still_by_source", "stack_still_robust", "stack_by_crop",
+                 "faint_scale_from_run",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",

@@ -41,6 +41,8 @@ SHIFT_SIGMAS = 2.45
 """The fitted motion's noise allowance, in its σ: a 2-D Gaussian stays within 2.45 σ 19 times in 20."""
 Key = int | str
 """A mean centre's key: the circle's id, or ``"cid:source"`` (``Stacker.by_source``)."""
+FAINT_SOURCE = "faint"
+"""``EllipseFit.source`` of a large rim found by integration along its ellipse (``robust.faint.SOURCE``)."""
 MIN_STILL = 2
 """Frames the socket must have stood still over before the next is averaged with them: one
 frame alone says nothing of whether the socket moves."""
@@ -51,6 +53,10 @@ class Stack:
     """Earlier frames' gray crops of a still socket, each with its crop's top-left corner (full-image px)."""
 
     crops: tuple[tuple[int, int, np.ndarray], ...]
+    rims: tuple[tuple[int, float, float, int], ...] = ()
+    """The large rims the still run found by integration along their ellipses (``robust/faint.py``):
+    (circle, mean major semi-axis px, the σ its finds claimed px, finds), for the next frame's
+    search to look at the scale the run saw them at (``Params.faint_scale_from_run``)."""
 
     def __len__(self) -> int:
         return len(self.crops)
@@ -88,7 +94,7 @@ class Stacker:
     """Keeps the still socket's last crops; ``after`` each frame gives the stack for the next."""
 
     def __init__(self, frames: int, still_px: float, by_mean: bool = False, by_source: bool = False,
-                 robust: bool = False) -> None:
+                 robust: bool = False, rims: bool = False) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
@@ -107,6 +113,10 @@ class Stacker:
         run's mean (``Params.stack_still_robust``)."""
         self._outliers: set[Key] = set()
         """The circles the last still test left out (``robust``)."""
+        self.track_rims = rims
+        """Whether the run's faint rims are kept for the next frame's search (``Stack.rims``)."""
+        self._rims: dict[int, list[float]] = {}
+        """Each faint rim the run found: [sum of major semi-axes, sum of σ², finds]."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
         """The frame each of ``_crops`` came from."""
@@ -120,7 +130,7 @@ class Stacker:
         if self._last_seq is None or seq != self._last_seq + 1:
             self._reset({})
             return None
-        return Stack(tuple(self._crops)) if len(self._crops) >= MIN_STILL else None
+        return self._stack() if len(self._crops) >= MIN_STILL else None
 
     def dropped(self) -> None:
         """The frame just taken did not reach the log: the stack goes with it."""
@@ -142,9 +152,25 @@ class Stacker:
             self._reset(centres)  # the stack's first frame: where the socket stands
         elif self.by_mean:
             self._average_in({c: v for c, v in centres.items() if c not in self._outliers})
+        if self.track_rims:
+            self._add_rims(trace)
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
         self._seqs.append(seq)
-        return Stack(tuple(self._crops))
+        return self._stack()
+
+    def _stack(self) -> Stack:
+        rims = tuple((c, m / n, math.sqrt(v / n), int(n)) for c, (m, v, n) in sorted(self._rims.items()))
+        return Stack(tuple(self._crops), rims)
+
+    def _add_rims(self, trace: Trace) -> None:
+        """The frame's faint rims (``robust/faint.py``'s source) into the run's."""
+        sigmas = _sigmas(trace)
+        for c, i in trace.circles.items():
+            fit = trace.fits[i]
+            if fit.source != FAINT_SOURCE or fit.axes is None or c not in sigmas:
+                continue
+            m, v, n = self._rims.get(c, [0.0, 0.0, 0.0])
+            self._rims[c] = [m + float(max(fit.axes)), v + sigmas[c] ** 2, n + 1.0]
 
     def state(self, seq: int) -> dict | None:
         """What frame ``seq`` is about to run with, compactly (JSON), for the recording: each
@@ -159,6 +185,8 @@ class Stacker:
             out["count"] = self._count
         if self.by_source:
             out["counts"] = {str(c): n for c, n in self._counts.items()}
+        if self.track_rims:
+            out["rims"] = {str(c): [float(x) for x in v] for c, v in self._rims.items()}
         return out
 
     def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray]) -> bool:
@@ -171,6 +199,7 @@ class Stacker:
             centres = {_parse_key(c): np.asarray([float(u), float(v)], float) for c, (u, v) in state["centres"].items()}
             count = max(1, int(state.get("count", 1)))
             counts = {_parse_key(c): max(1, int(n)) for c, n in (state.get("counts") or {}).items()}
+            rims = {int(c): [float(m), float(v), float(n)] for c, (m, v, n) in (state.get("rims") or {}).items()}
         except (KeyError, TypeError, ValueError, AttributeError):
             return False
         crops = []
@@ -182,6 +211,7 @@ class Stacker:
         self._reset(centres)
         self._count = count
         self._counts.update({c: n for c, n in counts.items() if c in self._centres})
+        self._rims = rims if self.track_rims else {}
         for s, c in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
             self._seqs.append(s)
             self._crops.append(c)
@@ -263,6 +293,7 @@ class Stacker:
         self._centres = centres
         self._count = 1
         self._counts = dict.fromkeys(centres, 1) if self.by_source else {}
+        self._rims = {}
 
     def _key(self, cid: int, source: str) -> Key:
         """Where a circle's centre measured by ``source`` is averaged: its own mean per source with
@@ -325,7 +356,8 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
     if params.method != "robust" or params.stack_frames <= 1:
         return None
     return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean),
-                   bool(params.stack_still_by_source), bool(params.stack_still_robust))
+                   bool(params.stack_still_by_source), bool(params.stack_still_robust),
+                   bool(params.faint_scale_from_run))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params

@@ -134,19 +134,22 @@ def _centre_sigmas(look: Look, sol: Solution, cids: list[int]) -> dict[int, floa
     return out
 
 
-def search_and_gate(b: float, a: float, centre_sigma_px: float | None, false_alarm: float) -> tuple[float, float]:
+def search_and_gate(b: float, a: float, centre_sigma_px: float | None, false_alarm: float,
+                    sizes: tuple[float, float] | None = None) -> tuple[float, float]:
     """The shift search's half-width (px) and the gate (noise σ) for a rim of semi-axes a ≥ b.
 
     With no false-alarm rate (or no centre σ), the fixed ±(``MAX_SHIFT``·b + 1) px; else
     ``SHIFT_SIGMAS`` of the predicted centre's σ, at least ``MIN_SHIFT_PX`` and at most the
     fixed width, with the gate at the Gaussian quantile of ``false_alarm`` over the search's
     independent cells (see the module). The gate is returned as 0 when ``false_alarm`` is 0
-    (the caller's fixed gate then applies)."""
+    (the caller's fixed gate then applies). ``sizes``: the scale offsets searched (lowest, highest;
+    ``size_range``), else −``MAX_SHRINK`` to ``MAX_GROWTH``."""
     fixed = MAX_SHIFT * b + 1.0
     if not false_alarm > 0:
         return fixed, 0.0
     shift = fixed if centre_sigma_px is None else min(fixed, max(MIN_SHIFT_PX, SHIFT_SIGMAS * centre_sigma_px))
-    cells = (1.0 + 2.0 * shift / BAND_PX) ** 2 * (1.0 + (MAX_SHRINK + MAX_GROWTH) * a / BAND_PX)
+    lo, hi = sizes if sizes is not None else (-MAX_SHRINK, MAX_GROWTH)
+    cells = (1.0 + 2.0 * shift / BAND_PX) ** 2 * (1.0 + (hi - lo) * a / BAND_PX)
     return shift, NormalDist().inv_cdf(1.0 - false_alarm / cells)
 
 
@@ -160,9 +163,10 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
     tr = look.tr
     assert tr.crop is not None and look.edges is not None
     centre, axes, angle = pred[cid].ellipse
-    shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, look.p.faint_false_alarm)
+    sizes = _run_sizes(look, cid, max(axes)) if look.p.faint_scale_from_run else None
+    shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, look.p.faint_false_alarm, sizes)
     found = measure_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), centre, axes, angle, sigma_n,
-                        gate or look.p.faint_rim_sigmas, _crowding(pred, cid), shift)
+                        gate or look.p.faint_rim_sigmas, _crowding(pred, cid), shift, sizes)
     if found is None:
         look.edges[f"{cid} faint"] = "not clear of the noise"
         return False
@@ -184,6 +188,30 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
         tr.fits.append(fit)
         tr.circles[cid] = len(tr.fits) - 1
     return True
+
+
+def size_range(run_major_px: float, run_sigma_px: float, major_px: float) -> tuple[float, float]:
+    """The scale offsets to search for a rim the still run found at ``run_major_px`` (its mean major
+    semi-axis) with a centre σ of ``run_sigma_px`` (the σ its finds claimed), predicted at
+    ``major_px`` now: ``SHIFT_SIGMAS`` of that σ (a find's radius is read off the same rays as its
+    centre) each way around the run's scale, on the search's own grid and within its fixed range."""
+    grid = np.arange(-MAX_SHRINK, MAX_GROWTH + 1e-9, SIZE_STEP)
+    mid = run_major_px / major_px - 1.0
+    half = max(SIZE_STEP, SHIFT_SIGMAS * run_sigma_px / major_px)
+    inside = grid[(grid >= mid - half - 1e-9) & (grid <= mid + half + 1e-9)]
+    if len(inside) == 0:  # the run's scale lies outside the fixed range: the fixed range
+        return float(grid[0]), float(grid[-1])
+    return float(inside[0]), float(inside[-1])
+
+
+def _run_sizes(look: Look, cid: int, major_px: float) -> tuple[float, float] | None:
+    """The scale offsets to search from the still run's finds of rim ``cid`` (``Stack.rims``); None
+    when the frame runs alone or the run has not found it."""
+    stack = look.scene.stack
+    if stack is None or not len(stack) or look.p.stack_frames <= 1:
+        return None
+    found = dict((c, (m, sg)) for c, m, sg, _ in stack.rims).get(cid)
+    return None if found is None else size_range(found[0], found[1], major_px)
 
 
 def _pin_at_rim(look: Look, sol: Solution, cid: int, pin: int) -> np.ndarray:
@@ -278,19 +306,23 @@ def rim_step(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes
 
 def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
                 angle_deg: float, sigma_n: float, sigmas: float, exclude: np.ndarray | None = None,
-                shift_max: float | None = None) -> tuple[np.ndarray, float, float, int] | None:
+                shift_max: float | None = None,
+                size_offsets: tuple[float, float] | None = None) -> tuple[np.ndarray, float, float, int] | None:
     """A dark rim's centre (full-image px) and scale from profiles averaged along its predicted
     ellipse: (centre, scale, the whole rim's step in noise σ, sectors used), or None when the
     step does not stand ``sigmas`` σ clear or too few sectors find it.
 
     gray: the crop (unsmoothed) at ``origin``; sigma_n: its pixels' noise σ; exclude: discs
     (cx, cy, r) no ray may start in; shift_max: the centre's search half-width, px (None: the
-    fixed ``MAX_SHIFT``·b + 1).
+    fixed ``MAX_SHIFT``·b + 1); size_offsets: the scale offsets searched, lowest and highest, on the
+    fixed range's grid (``size_range``; None: the fixed range).
     """
     a, b = float(axes[0]), float(axes[1])
     if shift_max is None:
         shift_max = MAX_SHIFT * b + 1.0
     sizes = np.arange(-MAX_SHRINK, MAX_GROWTH + 1e-9, SIZE_STEP)
+    if size_offsets is not None:
+        sizes = sizes[(sizes >= size_offsets[0] - 1e-9) & (sizes <= size_offsets[1] + 1e-9)]
     st = _sector_steps(gray, origin, centre, axes, angle_deg, shift_max + float(np.abs(sizes).max()) * a + 1.0,
                        exclude)
     if st is None:
