@@ -15,6 +15,14 @@ crops overlap (a frame in which the socket starts to move is averaged once: its 
 end the stack). Only a dim crop (its own contrast under ``darkness.CLEAN_CNR`` noise σ) is
 stacked: a clean one gains nothing from it.
 
+What ends a still run must be the socket moving, not how its circles were measured: in the
+dark a sleeve is found on its rim's edge in one frame and by its pin's blob in the next, each
+with its own offset of a pixel or two, and now and then a blob lands on a glint. So each circle
+is held to the run's mean of the centres measured the same way (``by_source``), a circle the
+others' motion does not explain is left out (``robust``), and a frame whose crop jumped by more
+than a DC bore's radius (the boxes say the socket moved) runs alone (``Stack.moved``) rather
+than finding the socket where the stack still shows it.
+
 A replay runs the same frames through the same loop, so it builds the same stack and gets
 the same results. A frame the live log dropped is missing from the replay: live drops the
 stack with it, and a replay drops it at the gap, so both run the next frame alone. A clip
