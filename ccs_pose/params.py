@@ -34,7 +34,9 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0,
                                        "narrow_look_noise_threshold": 0,
                                        "faint_false_alarm": 0.0, "stack_still_by_mean": 0,
-                                       "rim_depth_boss": 0, "no_plane_false_alarm": 0.0}
+                                       "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
+                                       "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
+                                       "rival_looks": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -284,6 +286,19 @@ class Params:
     this many times less likely than the pose and lies beyond 3σ of the pose's own rotation. Far
     or nearly frontal, the perspective that tells the two tilts apart shrinks under the centres'
     noise, and the mirror, tilted the other way, fits as well whatever the centres' count."""
+    plane_fit_false_alarm: float = 0.001
+    """Robust: with a face plane, the chance at which the centres' own noise may untrust a right
+    pose for fitting no pose within their σ (χ² of the best fit's residuals beyond its 1 − this
+    quantile; 0 = no check). The plane fixes the tilt, not the roll: centres misread alike (a lone
+    DC bore taken for the other, the sleeves then looked for where that pose puts them) can fit a
+    roll tens of degrees off as a pose, but not within their σ."""
+    rival_looks: int = 1
+    """Robust: 1 = a trusted pose is untrusted when an earlier look at the same frame (another
+    shortcut: the boxes, the upper box turned) made a pose more than a gross failure's 5° from it
+    on at least as many centres, with a face plane that agreed with that pose's tilt
+    (``trust.rival``): the plane fixes the tilt, so the two differ in roll, and with one DC bore
+    seen the roll rests on which bore it is, the sleeves then measured where each reading puts
+    them. 0 = the first look trusted is taken."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
@@ -309,6 +324,12 @@ class Params:
     look gives only to predict the circles from; 0 = that pose weighs them alike, as the circles
     are then looked for again round its prediction: weighed, it fits the shroud's (10) less
     certain centre less closely, and more of its edges are then missed (all 8 less often)."""
+    centre_sigma_chamfer: float = 0.25
+    """Robust, with ``weigh_centres``: how far across its chamfer (its fraction of the chamfer's
+    width, ``model.DIMENSIONS``) a light from one side moves a rim's edge on one side more than on
+    the other, as a σ of its centre in the fit's pixels (``sigma.of_chamfer``; 0 = none). Many
+    edge points make a large rim's residual σ a few hundredths of a pixel, yet its centre erred
+    by 0.3-0.45 px where its radius was 12-30 px (lit, own sets), by its chamfer and the light."""
     outlier_leverage_alike: int = 1
     """Robust, with ``weigh_centres``: 1 = a weighed centre is judged an outlier on the residual a
     fit weighing the centres alike would have left it (``solve._weighed_outlier``), as the
@@ -535,7 +556,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
-                 "gated_distance_needs_ring", "rim_depth_boss"):
+                 "gated_distance_needs_ring", "rim_depth_boss", "rival_looks"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
@@ -575,6 +596,10 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"max_outliers must be within 0..4, got {p.max_outliers}"
     if not 0 <= p.no_plane_false_alarm < 1:
         yield f"no_plane_false_alarm must be in [0, 1), got {p.no_plane_false_alarm}"
+    if not 0 <= p.plane_fit_false_alarm < 1:
+        yield f"plane_fit_false_alarm must be in [0, 1), got {p.plane_fit_false_alarm}"
+    if not 0 <= p.centre_sigma_chamfer <= 2:
+        yield f"centre_sigma_chamfer must be within 0..2, got {p.centre_sigma_chamfer}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
     if not 1 <= p.stack_frames <= 64:

@@ -83,6 +83,7 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
         look.scene.large_px = LARGE_RADIUS_MM * frame.intrinsics.f_mean / tr.z_mean_mm
         tr.expected_radius_px = {k: r * look.scene.large_px for k, r in SIZE_RATIOS.items()}
     tried: Look | None = None  # a shortcut that found centres but no pose good enough
+    earlier: list[Look] = []  # the looks before, for a rival reading of the circles (``trust.rival``)
     for cut in _shortcuts(frame, p, prior):
         with timed(look.tr, "tilt"):
             look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange)) \
@@ -90,7 +91,9 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
         out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=look_from)
         if cut.good(out.tr):
             out.match = f"skipped: circles predicted from {cut.what}"
+            trust.rival(out, earlier)
             return out.finish()
+        earlier.append(out)
         if tried is None or out.tr.n_points > tried.tr.n_points:
             out.match = f"shortcut: circles predicted from {cut.what}"
             tried = out
@@ -105,6 +108,7 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
         tried.search_tried = f"{out.tr.reason or out.tr.status} ({out.tr.n_points} centres)"
         tried.tr.timings_ms = dict(out.tr.timings_ms)
         return tried.finish()
+    trust.rival(out, earlier)
     return out.finish()
 
 

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from .. import trace as T
+from ..model import CIRCLES, DIMENSIONS
 from .state import Look
 
 EDGE_FLOOR_PX = 0.15
@@ -41,17 +42,42 @@ PIN_FLOOR_PX = 0.3
 FAINT_FLOOR_PX = 0.5
 """The least σ of a faint rim's centre (the DC bores' scattered 0.82 px on the tuning set's
 dark frames where their steps claimed 0.58)."""
+CHAMFER_MM = {1: DIMENSIONS["rim_chamfer"].mm, 2: DIMENSIONS["rim_chamfer"].mm, 10: DIMENSIONS["rim_chamfer"].mm,
+              **{c: DIMENSIONS["sleeve_rim_chamfer"].mm for c in (5, 6, 7, 8, 9)}}
+"""The rounded rim's nominal chamfer (mm, ``model.DIMENSIONS``) of each circle whose edge lies on
+one; the DC pins (3, 4) have none."""
 SHROUD_SCATTER = 1.2
 """The shroud (10) is measured on a quarter of its rim (between the sleeves): its centre is
 about 1.2 times less certain than a whole rim's of the same residuals."""
 
 
-def of_fit(fit: T.EllipseFit, cid: int, given: tuple[str, float] | None, cnr: float | None = None) -> float:
+def of_fit(fit: T.EllipseFit, cid: int, given: tuple[str, float] | None, cnr: float | None = None,
+           chamfer: float = 0.0) -> float:
     """σ (px) of one circle's centre: ``given`` (source, σ) when the fit is of that source (a pin's
     blob, a faint rim: their σ is known where they were found), else from the fit's residuals
-    and, for an edge fit, the crop's contrast-to-noise ratio ``cnr`` (``darkness``; None: lit)."""
+    and, for an edge fit, the crop's contrast-to-noise ratio ``cnr`` (``darkness``; None: lit),
+    and ``chamfer`` times the rim's chamfer in the fit's pixels (``of_chamfer``)."""
     if given is not None and given[0] == fit.source:
         return given[1]
+    s = _of_residuals(fit, cid, cnr)
+    return math.hypot(s, of_chamfer(fit, cid, chamfer)) if chamfer > 0 else s
+
+
+def of_chamfer(fit: T.EllipseFit, cid: int, fraction: float) -> float:
+    """σ (px) of a rim's centre from where on its chamfer its edge is seen: the strongest gradient
+    lies where the light meets the rounded rim, and a light from one side moves it across
+    ``fraction`` of the chamfer's width (``CHAMFER_MM``) on one side of the rim more than on the
+    other, moving the centre with no residual to show it. In the fit's own pixels (its radius in px
+    over the circle's in mm): so it shrinks with distance as the chamfer does, and is the larger
+    on the large rims, whose residuals over many points claim the least."""
+    if fit.axes is None or cid not in CHAMFER_MM:
+        return 0.0
+    px_per_mm = 0.5 * (fit.axes[0] + fit.axes[1]) / CIRCLES[cid].radius_mm
+    return fraction * CHAMFER_MM[cid] * px_per_mm
+
+
+def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None) -> float:
+    """σ (px) of a fit's centre from its residuals, count, the crop's CNR (edges) and its circle."""
     n = max(int(fit.n_points), 6)
     rms = fit.edge_rms if fit.edge_rms is not None and math.isfinite(fit.edge_rms) else 1.0
     fitted = EDGE_GAIN * rms * math.sqrt(2.0 / n)
@@ -79,4 +105,5 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
     tr = look.tr
     d = look.scene.darkness
     cnr = d.cnr if d is not None and math.isfinite(d.cnr) else None
-    return np.array([of_fit(tr.fits[tr.circles[c]], c, look.centre_sigma.get(c), cnr) for c in cids], float)
+    k = look.p.centre_sigma_chamfer
+    return np.array([of_fit(tr.fits[tr.circles[c]], c, look.centre_sigma.get(c), cnr, k) for c in cids], float)

@@ -76,6 +76,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}) and "
                        f"no face plane: {look.no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
+    if not no_plane and p.plane_fit_false_alarm > 0:
+        reasons += _fit_doubt(look, rvec, tvec, p.plane_fit_false_alarm, at_best=True)
     if no_plane and p.no_plane_false_alarm > 0:
         reasons += [f"{why},{no_plane}" for why in _pnp_alone_doubts(look, rvec, tvec, sols, p.no_plane_false_alarm,
                                                                         rot_sigma)]
@@ -106,6 +108,37 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
     tr.status = "ok"
     return tr
+
+
+def rival(look: Look, earlier: list[Look]) -> T.Trace:
+    """The look's trusted trace, untrusted when an earlier look at the frame read its circles as a
+    pose more than ``metrics.GROSS_DEG`` away on at least as many centres, with a face plane whose
+    tilt agreed with that pose (``_plane_disagreement_limit``): both then sit on the plane, so they
+    differ in roll, which the plane does not see. With one DC bore, which of the two it is sets
+    the roll by 35°, and each reading's sleeves are found where it puts them: the frame holds two
+    readings and no evidence to choose."""
+    tr, p = look.tr, look.p
+    if not (p.rival_looks and tr.ok and tr.pose is not None and look.plane is not None):
+        return tr
+    for other in earlier:
+        o = other.tr
+        if o.pose is None or o.n_points < tr.n_points or other.plane is None or p.max_plane_disagreement_deg <= 0:
+            continue
+        limit = _plane_disagreement_limit(other.plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas)
+        apart = rotation_angle_deg(np.asarray(o.pose.R, float), np.asarray(tr.pose.R, float))
+        if other.plane.disagreement_deg <= limit and apart > GROSS_DEG:
+            return tr.fail(T.UNTRUSTED, f"untrusted pose: another look read the circles as a pose {apart:.0f}° away "
+                                        f"on {o.n_points} centres, as the face plane allows: the roll is not known "
+                                        f"({_dc_seen(tr)})")
+    return tr
+
+
+def _dc_seen(tr: T.Trace) -> str:
+    """Which DC bores the trace's pose rests on, for the rival's reason."""
+    sides = [name for name, ids in (("DC-", (1, 3)), ("DC+", (2, 4))) if any(c in tr.circles for c in ids)]
+    if len(sides) == 1:
+        return f"one DC bore seen, taken for {sides[0]}"
+    return "no DC bore seen" if not sides else "both DC bores seen"
 
 
 MIRROR_SIGMAS = 3.0
@@ -149,20 +182,27 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     return out
 
 
-def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float) -> list[str]:
+def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float, at_best: bool = False) -> list[str]:
     """The centres fit the pose worse than their σ allow: their χ² beyond its 1 − alpha quantile
-    (2 per centre less the pose's 6). Not asked of a pose the face plane checks: there the σ
-    model's neglect of a chamfer lit from one side would cost good poses, and the plane checks
-    the tilt better."""
+    (2 per centre less the pose's 6): a centre on the wrong feature, or rims misread alike.
+
+    at_best: the χ² of the pose that fits the centres best (weighted LM from this one), not of this
+    one: a pose the face plane moved fits them worse by what the plane knew, which the plane's own
+    test (``_plane_disagreement_limit``) judges; this asks only whether any pose fits them."""
     sigma = look.pnp_sigma
     uv, obj, intr = look.tr.image_points, look.tr.object_points, look.frame.intrinsics
     if sigma is None or len(sigma) != len(uv):
         return []
-    chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
+    if at_best:
+        res = weighted_lm_fit(uv, obj, intr, rvec, tvec, sigma)[2]
+        chi0 = float(res @ res)
+    else:
+        chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
     dof = max(2 * len(uv) - 6, 1)
     limit = chi2_quantile(1.0 - alpha, dof)
     if chi0 > limit:
-        return [f"the {len(uv)} centres fit the pose beyond their σ (χ² {chi0:.0f} > {limit:.0f}, {dof} dof)"]
+        what = "any pose" if at_best else "the pose"
+        return [f"the {len(uv)} centres fit {what} beyond their σ (χ² {chi0:.0f} > {limit:.0f}, {dof} dof)"]
     return []
 
 

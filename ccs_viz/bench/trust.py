@@ -11,6 +11,7 @@ reasons that untrusted them). ``eval`` cannot show this: an untrusted pose is no
 
 from __future__ import annotations
 
+import math
 import re
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping, Sequence
@@ -43,6 +44,25 @@ class Judged:
     """good, bad or gross."""
     reason: str
     """Why it was untrusted ('' when trusted)."""
+    centres: tuple[Centre, ...] = ()
+    """Each PnP centre's error against its σ (``--sigma``)."""
+
+
+@dataclass(frozen=True)
+class Centre:
+    """One PnP centre of a pose: how it was measured, the σ the method gave it, and its errors in
+    that σ (per image axis): against the pose's own reprojection, made up for the pull the pose's
+    fit gave it (its leverage), and against the truth's exact centre once the frame's common
+    shift is out (which moves the position only)."""
+
+    cid: int
+    source: str
+    sigma_px: float
+    radius_px: float
+    n_points: int
+    z_pose: tuple[float, float]
+    z_truth: tuple[float, float] | None
+    """None on a lens-distorted frame (the method measures it rectified)."""
 
 
 def kind_of(position_mm: float, rotation_deg: float, bad_mm: float, bad_deg: float) -> str:
@@ -53,7 +73,7 @@ def kind_of(position_mm: float, rotation_deg: float, bad_mm: float, bad_deg: flo
 
 
 def judge_frames(loaded: Iterable[tuple[str, Any]], truths: Mapping[str, Mapping[str, Any]], params: Any,
-                 bad_mm: float, bad_deg: float) -> list[Judged]:
+                 bad_mm: float, bad_deg: float, centres: bool = False) -> list[Judged]:
     """Each frame through the robust method, its pose (trusted or not) scored against its truth."""
     from ccs_pose import trace as T
     from ccs_pose.dataset import DatasetError
@@ -74,8 +94,92 @@ def judge_frames(loaded: Iterable[tuple[str, Any]], truths: Mapping[str, Mapping
         rot = float(rotation_angle_deg(R, np.asarray(truth["R"], dtype=np.float64)))
         out.append(Judged(name, str(truth.get("condition", "unknown")), str(truth.get("family", "default")),
                           tr.n_points, trusted, pos, rot, kind_of(pos, rot, bad_mm, bad_deg),
-                          "" if trusted else str(tr.reason or "")))
+                          "" if trusted else str(tr.reason or ""),
+                          centre_errors(tr, frame, truth) if centres else ()))
     return out
+
+
+def centre_errors(tr: Any, frame: Any, truth: Mapping[str, Any]) -> tuple[Centre, ...]:
+    """Each PnP centre of the trace's pose against its σ (``Centre``); none when PnP did not weigh them."""
+    from ccs_pose.geometry import rvec_from_R
+    from ccs_pose.pose import weighted_lm_fit
+    from ccs_pose.robust.predict import circle_z
+    from ccs_pose.robust.solve import _leverage, select_centres
+
+    from .pose_budget import truth_centres
+
+    sig_note = tr.notes.get("centre_sigma_px") or {}
+    _, cids = select_centres(tr.circles)
+    if len(cids) != len(tr.image_points) or any(str(c) not in sig_note for c in cids):
+        return ()
+    sigma = np.array([sig_note[str(c)] for c in cids], float)
+    rvec, tvec = rvec_from_R(np.asarray(tr.pose.R, float)), np.ravel(np.asarray(tr.pose.t_mm, float))
+    _, _, res, jac = weighted_lm_fit(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec, sigma, 0)
+    h = np.clip(_leverage(jac), 0.0, 0.95)
+    z_pose = res.reshape(-1, 2) / np.sqrt(1.0 - h)[:, None]
+    z_truth = None
+    if not frame.intrinsics.distorted:
+        raw = np.array([tr.fits[tr.circles[c]].center for c in cids], float)
+        p = tr.params
+        exact = truth_centres(np.asarray(truth["R"], float), np.asarray(truth["t_mm"], float), frame.intrinsics.K,
+                              cids, [circle_z(c, p) for c in cids])
+        e = raw - exact
+        z_truth = (e - np.median(e, axis=0)) / sigma[:, None]
+    out = []
+    for j, c in enumerate(cids):
+        f = tr.fits[tr.circles[c]]
+        out.append(Centre(c, f.source, float(sigma[j]), float(np.mean(f.axes)) if f.axes else math.nan,
+                          int(f.n_points), (float(z_pose[j, 0]), float(z_pose[j, 1])),
+                          None if z_truth is None else (float(z_truth[j, 0]), float(z_truth[j, 1]))))
+    return tuple(out)
+
+
+SIGMA_BANDS = {"distance mm": ((0.0, 300.0), (300.0, 400.0), (400.0, 500.0), (500.0, math.inf)),
+               "rim radius px": ((0.0, 6.0), (6.0, 10.0), (10.0, 16.0), (16.0, math.inf))}
+
+
+def robust_scale(z: np.ndarray) -> float:
+    """The scale of errors in σ (1.0 if honest) from their median square, which a few wrong
+    centres among many do not move: √(median z² / 0.455), the median of χ² with 1 dof."""
+    return float(np.sqrt(np.median(np.ravel(z) ** 2) / 0.4549))
+
+
+def sigma_table(rows: Sequence[Judged], truths: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Whether the centres' σ is honest: the RMS of each centre's error in its σ (1.0 if honest; per
+    image axis) against the pose and against the truth, and the share beyond 3.29 σ (0.1 % if
+    honest and Gaussian), by source, circle, distance, rim size, lighting, family and CNR; and the
+    good poses' χ² over its 1e-3 quantile."""
+    from ccs_pose.robust.trust import chi2_quantile
+
+    groups: dict[str, list[Centre]] = defaultdict(list)
+    for r in rows:
+        if r.kind != "good":
+            continue
+        z = float(np.ravel(truths[r.frame]["t_mm"])[2])
+        cnr = truths[r.frame].get("rim_cnr", math.nan)
+        for c in r.centres:
+            keys = [f"source {c.source}", f"circle {c.cid}", f"lighting {r.condition}", f"family {r.family}",
+                    "all", "cnr " + ("<1" if cnr < 1 else "1-3" if cnr < 3 else "3-10" if cnr < 10 else ">=10")]
+            for what, bands in SIGMA_BANDS.items():
+                v = z if what.startswith("distance") else c.radius_px
+                keys += [f"{what} {lo:g}-{hi:g}" for lo, hi in bands if lo <= v < hi]
+            for k in keys:
+                groups[k].append(c)
+    lines = [f"{'good poses centres':>26} {'n':>5} | {'z vs pose RMS':>13} {'>3.29σ':>7} | "
+             f"{'z vs truth RMS':>14} {'robust':>6} {'>3.29σ':>7} | {'σ px median':>11}"]
+    for k in sorted(groups, key=lambda k: (k.split(" ")[0], k)):
+        cs = groups[k]
+        zp = np.array([c.z_pose for c in cs])
+        zt = np.array([c.z_truth for c in cs if c.z_truth is not None]).reshape(-1, 2)
+        t = (f"{np.sqrt(np.mean(zt**2)):14.2f} {robust_scale(zt):6.2f} {100 * np.mean(np.abs(zt) > 3.29):6.1f}%"
+             if len(zt) else f"{'-':>29}")
+        pose = f"{np.sqrt(np.mean(zp**2)):13.2f} {100 * np.mean(np.abs(zp) > 3.29):6.1f}%"
+        lines.append(f"{k:>26} {len(cs):>5} | {pose} | {t} | {np.median([c.sigma_px for c in cs]):11.3f}")
+    chis = [(sum(c.z_pose[0] ** 2 + c.z_pose[1] ** 2 for c in r.centres), 2 * len(r.centres) - 6)
+            for r in rows if r.kind == "good" and len(r.centres) > 3]
+    over = sum(chi > chi2_quantile(1 - 1e-3, dof) for chi, dof in chis)
+    lines.append(f"good poses whose centres' χ² passes its 1e-3 quantile: {over} of {len(chis)}")
+    return lines
 
 
 def table(rows: Sequence[Judged], key: str) -> list[str]:
@@ -139,8 +243,12 @@ def listing(rows: Sequence[Judged], which: str) -> list[str]:
 @click.option("--list", "lists", type=click.Choice(["loose", "strict"]), multiple=True,
               help="List the trusted bad and gross poses (loose) or the untrusted good ones (strict).")
 @click.option("--condition", "only_condition", default=None, help="Tally the reasons of this lighting only.")
+@click.option("--sigma", "sigma", is_flag=True,
+              help="Also check the centres' σ on the good poses: each centre's error in its σ, by source, "
+                   "circle, distance, rim size, lighting, family and CNR.")
 def bench_trust(dataset: Path, no_depth: bool, upper_only: bool, overrides: Sequence[str], bad_mm: float,
-                bad_deg: float, by: Sequence[str], lists: Sequence[str], only_condition: str | None) -> None:
+                bad_deg: float, by: Sequence[str], lists: Sequence[str], only_condition: str | None,
+                sigma: bool) -> None:
     """Trusted and untrusted poses against good, bad and gross ones, by condition."""
     from ccs_pose.batch import load_frames, load_truths
 
@@ -151,7 +259,7 @@ def bench_trust(dataset: Path, no_depth: bool, upper_only: bool, overrides: Sequ
     truths = load_truths(dataset)
     loaded = [(n, f if not hasattr(f, "rects") else _as_if(f, upper_only, no_depth))
               for n, f in load_frames(dataset)]
-    rows = judge_frames(loaded, truths, params, bad_mm, bad_deg)
+    rows = judge_frames(loaded, truths, params, bad_mm, bad_deg, centres=sigma)
     click.echo(f"{dataset}: {len(truths)} frames, {len(rows)} poses from >= {MIN_CENTRES} centres; "
                f"bad: > {bad_mm:g} mm or > {bad_deg:g}°, gross: > {GROSS_MM:g} mm or > {GROSS_DEG:g}°"
                + (" (no depth)" if no_depth else "") + (" (upper box only)" if upper_only else ""))
@@ -162,3 +270,5 @@ def bench_trust(dataset: Path, no_depth: bool, upper_only: bool, overrides: Sequ
                            *reason_tally(tallied)]))
     for which in lists:
         click.echo("\n".join(["", f"{which}:", *listing(rows, which)]))
+    if sigma:
+        click.echo("\n".join(["", *sigma_table(rows, truths)]))

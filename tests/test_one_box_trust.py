@@ -1,0 +1,88 @@
+"""With the detector's upper box alone (`eval --upper-only`) the face plane fixes the tilt and the
+roll rests on the circles: a lone DC bore taken for the other one rolls the pose by 35°, and the
+sleeves are then measured where that pose puts them. Such a pose is untrusted with its reason: the
+centres fit no pose within their σ, or another look read them as a pose 35° away. Frames of
+`ccs-viz simulate --seed 2611 --boxes always --distance 250:600 --angles 22` over the 13 families.
+And the centres' σ holds what a rim's chamfer lit from one side does to its centre."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ccs_pose import Params, run
+from ccs_pose import trace as T
+from ccs_pose.frame import Rectangles
+from ccs_pose.geometry import rotation_angle_deg
+from ccs_pose.robust import sigma
+
+from drawing import PICKED_UNDER_THIS_OPENCV
+
+# (seed, index): (family, lighting, R, t_mm)
+_FRAMES = {
+    (2611, 127): ("housing", "glare",
+                  [[0.9282642393909453, -0.3716905744035378, -0.013100334633810986],
+                   [0.35647278032890084, 0.8791082786288708, 0.3163791891556191],
+                   [-0.10607854991718584, -0.2983534000908184, 0.9485423500833873]],
+                  [10.385283133447047, 11.880444312017548, 560.4709955445422]),
+    (2611, 109): ("chamfer0", "daylight",
+                  [[0.8967111434125318, -0.4254746859653414, 0.12198531420824335],
+                   [0.3418450267472203, 0.8408022716698316, 0.41975411569518023],
+                   [-0.28116027985471564, -0.3346981200388563, 0.8994031718169962]],
+                  [-36.409219269846346, -82.70356541476477, 478.8305872401594]),
+}
+BEFORE = {"centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0, "rival_looks": 0}
+
+
+def _upper_only(key):
+    from ccs_pose.sim import render
+    from ccs_pose.sim.variants import draw_variant
+
+    seed, i = key
+    family, lighting, R, t = _FRAMES[key]
+    variant = draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True)
+    frame = render(np.array(R), np.array(t), lighting, [seed, i], name=f"{i:04d}", index=i, variant=variant)
+    return dataclasses.replace(frame, rects=Rectangles(frame.rects.upper))
+
+
+def _gross(tr, frame) -> bool:
+    return tr.ok and (rotation_angle_deg(tr.pose.R, frame.truth.R) > 5.0
+                      or np.linalg.norm(tr.pose.t_mm - frame.truth.t_mm) > 10.0)
+
+
+@pytest.mark.parametrize(("key", "rules", "says"), [
+    ((2611, 127), ("plane_fit_false_alarm", "rival_looks"), None),
+    ((2611, 109), ("rival_looks",), "the roll is not known (one DC bore seen, taken for DC-)")])
+def test_a_lone_dc_bore_taken_for_the_other_is_untrusted(key, rules, says):
+    """2611/127, 560 mm, glare: the DC+ bore and its pin read as DC-, the sleeves fitted 5-8 px from
+    their rims, a pose 34° off in roll that the face plane cannot see; its six centres' best fit
+    has a χ² of 40 on 6 dof. 2611/109, 479 mm: the same swap 32° off fits within σ, but the look
+    before it (the upper box turned the other way) read seven centres as the right pose, as the
+    face plane allows. Both were trusted before, and are without the rules that now untrust them
+    (127's by either: its frame then reports another look, untrusted for its own reasons)."""
+    frame = _upper_only(key)
+    old = run(frame, Params(**BEFORE))
+    assert _gross(old, frame) or not PICKED_UNDER_THIS_OPENCV, old.reason
+    without = run(frame, dataclasses.replace(Params(), **{rule: BEFORE[rule] for rule in rules}))
+    assert _gross(without, frame) or not PICKED_UNDER_THIS_OPENCV, without.reason
+    tr = run(frame, Params())
+    assert not _gross(tr, frame)
+    if _gross(old, frame):
+        assert not tr.ok and tr.failure == T.UNTRUSTED, tr.status
+        assert says is None or says in tr.reason, tr.reason
+
+
+def _fit(radius_px: float, rms: float = 0.1, n: int = 96) -> T.EllipseFit:
+    return T.EllipseFit(-1, n, (100.0, 100.0), (radius_px, radius_px), 0.0, None, None, None, rms, "edges")
+
+
+def test_a_large_rims_sigma_holds_its_chamfer_and_shrinks_with_distance():
+    """A DC bore (9.5 mm) 25 px across its radius on 96 crisp points claims 0.16 px from its
+    residuals; a light from one side moving its 0.6 mm chamfer's edge by a quarter adds
+    0.25 × 0.6 mm × 2.6 px/mm = 0.39 px. Twice as far it is half that; a DC pin has no chamfer."""
+    near, far = _fit(25.0), _fit(12.5)
+    assert sigma.of_fit(near, 1, None, chamfer=0.0) < 0.17
+    assert sigma.of_chamfer(near, 1, 0.25) == pytest.approx(0.25 * 0.6 * 25.0 / 9.5)
+    assert sigma.of_chamfer(far, 1, 0.25) == pytest.approx(sigma.of_chamfer(near, 1, 0.25) / 2)
+    assert sigma.of_fit(near, 1, None, chamfer=0.25) > 0.4
+    assert sigma.of_chamfer(near, 3, 0.25) == 0.0
