@@ -36,7 +36,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "faint_false_alarm": 0.0, "stack_still_by_mean": 0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
-                                       "rival_looks": 0}
+                                       "rival_looks": 0, "no_plane_edge_depth": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -292,6 +292,11 @@ class Params:
     quantile; 0 = no check). The plane fixes the tilt, not the roll: centres misread alike (a lone
     DC bore taken for the other, the sleeves then looked for where that pose puts them) can fit a
     roll tens of degrees off as a pose, but not within their σ."""
+    no_plane_edge_depth: int = 1
+    """Robust, with ``no_plane_false_alarm``: 1 = the rotation σ a pose with no face plane is held to
+    counts each centre's edge depth too (its chamfer's or tip's tolerance, seen tilted:
+    ``sigma.of_edge_depth``), with the centres' own σ, not their residuals alone; 0 = PnP's
+    covariance from its residuals."""
     rival_looks: int = 1
     """Robust: 1 = a trusted pose is untrusted when an earlier look at the same frame (another
     shortcut: the boxes, the upper box turned) made a pose more than a gross failure's 5° from it
@@ -556,7 +561,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
-                 "gated_distance_needs_ring", "rim_depth_boss", "rival_looks"):
+                 "gated_distance_needs_ring", "rim_depth_boss", "rival_looks",
+                 "no_plane_edge_depth"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

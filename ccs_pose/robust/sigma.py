@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from .. import trace as T
@@ -46,6 +47,11 @@ CHAMFER_MM = {1: DIMENSIONS["rim_chamfer"].mm, 2: DIMENSIONS["rim_chamfer"].mm, 
               **{c: DIMENSIONS["sleeve_rim_chamfer"].mm for c in (5, 6, 7, 8, 9)}}
 """The rounded rim's nominal chamfer (mm, ``model.DIMENSIONS``) of each circle whose edge lies on
 one; the DC pins (3, 4) have none."""
+EDGE_DEPTH_TOLERANCE_MM = {**{c: DIMENSIONS["rim_chamfer"].tolerance_mm for c in (1, 2, 10)},
+                           **{c: DIMENSIONS["sleeve_rim_chamfer"].tolerance_mm for c in (5, 6, 7, 8, 9)},
+                           **{c: DIMENSIONS["dc_pin_tip_depth"].tolerance_mm for c in (3, 4)}}
+"""How far (mm) the depth at which each circle's edge is seen may lie from the model's: its
+chamfer's tolerance (a rim), its tip's (a DC pin; ``model.DIMENSIONS``)."""
 SHROUD_SCATTER = 1.2
 """The shroud (10) is measured on a quarter of its rim (between the sleeves): its centre is
 about 1.2 times less certain than a whole rim's of the same residuals."""
@@ -87,6 +93,24 @@ def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None) -> float:
     else:
         s = math.hypot(CONTOUR_FLOOR_PX, fitted)
     return s * (SHROUD_SCATTER if cid == 10 else 1.0)
+
+
+def of_edge_depth(obj: np.ndarray, cids: list[int], rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray,
+                  dist: np.ndarray) -> np.ndarray:
+    """σ (px) of each centre from its circle's edge depth (``EDGE_DEPTH_TOLERANCE_MM``): the image of
+    a step along the socket's axis that long at the object point ``obj`` (rows, socket mm). Seen
+    tilted, an edge deeper than the model's moves its centre along the axis's image; a depth all
+    circles share moves only the distance, but one rim's chamfer against another's moves the DC
+    bores against the sleeves, which is a tilt to PnP: 0.3 px between them tilted a 578 mm pose
+    by 5° where the centres' residuals claimed 0.08 px."""
+    R, _ = cv2.Rodrigues(np.asarray(rvec, np.float64).reshape(3, 1))
+    tol = np.array([EDGE_DEPTH_TOLERANCE_MM.get(c, 0.0) for c in cids], float)
+    pts = np.asarray(obj, np.float64).reshape(-1, 3)
+    both = np.vstack([pts, pts + np.array([0.0, 0.0, 1.0])])
+    uv, _ = cv2.projectPoints(both.reshape(-1, 1, 3), np.asarray(rvec, np.float64).reshape(3, 1),
+                              np.asarray(tvec, np.float64).reshape(3, 1), K, dist)
+    uv = uv.reshape(-1, 2)
+    return tol * np.hypot(*(uv[len(pts):] - uv[:len(pts)]).T)
 
 
 def of_faint(sigma_px: float) -> float:

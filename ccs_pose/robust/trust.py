@@ -31,9 +31,10 @@ from ..frame import Frame, valid_depth
 from ..geometry import R_from_rvec, rotation_angle_deg, to_pixels
 from ..metrics import GROSS_DEG
 from ..model import CIRCLES
-from ..pose import weighted_lm_fit
+from ..pose import pose_covariance, weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
 from . import pins
+from . import sigma as centre_sigma
 from .solve import Solution, median
 from .state import Look, PlaneFusion
 
@@ -163,6 +164,8 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     if sigma is None or len(sigma) != len(uv):
         return []
     out = _fit_doubt(look, rvec, tvec, alpha)
+    if look.p.no_plane_edge_depth:
+        rot_sigma_deg = max(rot_sigma_deg, _rotation_sigma_with_edge_depth(look, rvec, tvec))
     z = NormalDist().inv_cdf(1.0 - alpha / 2.0)
     if z * rot_sigma_deg > GROSS_DEG:
         out.append(f"rotation uncertain by {rot_sigma_deg:.1f}° (1σ): {z:.1f}σ of it pass the {GROSS_DEG:g}° "
@@ -180,6 +183,23 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
         out.append(f"planar ambiguity: the mirrored pose, {apart:.0f}° away, fits the centres only "
                    f"{math.exp(min(max(gap, 0.0), 700.0) / 2):.3g} times less likely (needs {1 / alpha:g})")
     return out
+
+
+def _rotation_sigma_with_edge_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> float:
+    """The pose's rotation σ (deg, its least certain axis) from its centres' σ with their edge depth's
+    (``sigma.of_edge_depth``) added, scaled up where the residuals scatter more: without a face
+    plane PnP's covariance is its residuals' alone, and eight centres fitting to 0.08 px at 578 mm
+    claimed 1.1° for a tilt 5.5° off, moved by the rims' depths against each other."""
+    from .solve import select_centres
+
+    tr, intr = look.tr, look.frame.intrinsics
+    _, cids = select_centres(tr.circles)
+    if look.pnp_sigma is None or len(cids) != len(tr.image_points) or len(cids) != len(look.pnp_sigma):
+        return 0.0
+    depth = centre_sigma.of_edge_depth(tr.object_points, cids, rvec, tvec, intr.K, intr.dist_array)
+    cov = pose_covariance(tr.image_points, tr.object_points, intr, np.ravel(rvec), np.ravel(tvec),
+                          sigma_px=np.hypot(look.pnp_sigma, depth))
+    return float(np.max(np.degrees(np.sqrt(np.abs(np.diag(cov)[:3])))))
 
 
 def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float, at_best: bool = False) -> list[str]:
