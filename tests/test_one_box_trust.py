@@ -86,3 +86,50 @@ def test_a_large_rims_sigma_holds_its_chamfer_and_shrinks_with_distance():
     assert sigma.of_chamfer(far, 1, 0.25) == pytest.approx(sigma.of_chamfer(near, 1, 0.25) / 2)
     assert sigma.of_fit(near, 1, None, chamfer=0.25) > 0.4
     assert sigma.of_chamfer(near, 3, 0.25) == 0.0
+
+
+_FAR = ("chamfer0", "led",
+        [[0.9276288642989992, -0.3702481473550446, 0.04920365331463074],
+         [0.37254876128616105, 0.9077825369840975, -0.19271296274735333],
+         [0.0266854001936678, 0.19709686686214206, 0.9800207724786403]],
+        [92.12897897817766, -98.28805989998524, 578.0154956996212])
+
+
+def test_a_far_pose_with_no_depth_is_held_to_its_rims_edge_depths():
+    """2611/316 with its depth dropped, 578 mm, tilted 11°: eight centres 0.1-0.3 px from their
+    truth fit the pose to 0.08 px, which claimed a rotation σ of 1.1°; the DC bores against the
+    sleeves (their chamfers' depths) tilted it 5.5°. Counting each circle's edge depth, its σ
+    is 4°, and 3.3σ reach past a gross failure's 5°."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.variants import draw_variant
+
+    family, lighting, R, t = _FAR
+    variant = draw_variant(family, np.random.default_rng([2611, 316, 0xFA]), True)
+    frame = render(np.array(R), np.array(t), lighting, [2611, 316], name="0316", index=316, variant=variant)
+    frame = dataclasses.replace(frame, depth_mm=None)
+    old = run(frame, Params(no_plane_edge_depth=0))
+    assert _gross(old, frame) or not PICKED_UNDER_THIS_OPENCV, old.reason
+    tr = run(frame, Params())
+    assert not _gross(tr, frame)
+    if _gross(old, frame):
+        assert tr.failure == T.UNTRUSTED and "of a gross failure" in tr.reason, tr.reason
+
+
+def test_an_edge_depths_sigma_is_the_axis_image_times_its_tolerance():
+    """Face-on, a step along the socket's axis moves a point towards the image centre only by the
+    perspective; tilted by θ at Z, by about f/Z · sin θ px a mm: a DC bore's 0.6 mm chamfer
+    tolerance at 500 mm tilted 20° is 0.6 × 1.4 × 0.34 = 0.29 px."""
+    import cv2
+
+    from ccs_pose.geometry import rotation_from_euler_deg
+
+    K = np.array([[700.0, 0, 640], [0, 700.0, 360], [0, 0, 1]])
+    obj = np.array([[0.0, 0.0, 1.7]])
+    R = rotation_from_euler_deg(20.0, 0.0, 0.0)
+    rvec = cv2.Rodrigues(R)[0]
+    t = np.array([0.0, 0.0, 500.0])
+    tilted = sigma.of_edge_depth(obj, [1], rvec, t, K, np.zeros(5))[0]
+    assert tilted == pytest.approx(0.6 * 700 / 500 * np.sin(np.radians(20)), rel=0.05)
+    frontal = sigma.of_edge_depth(obj, [1], np.zeros(3), t, K, np.zeros(5))[0]
+    assert frontal < 0.01
+    assert sigma.of_edge_depth(obj, [3], rvec, t, K, np.zeros(5))[0] == pytest.approx(tilted / 0.6 * 1.0, rel=1e-6)
