@@ -39,3 +39,31 @@ def test_bench_trust_runs_a_simulated_set(tmp_path):
     assert "4 frames" in res.output and "untrusted because" in res.output and "loose:" in res.output
     total = next(s for s in res.output.splitlines() if s.split()[:1] == ["all"]).split()
     assert int(total[1]) == sum(int(total[i]) for i in (3, 4, 5, 7, 8, 9))
+
+
+def test_the_sigma_table_scores_each_centre_in_its_sigma():
+    """A centre whose error is its σ scores 1.0 (honest); one 4σ off in u counts one axis of two beyond 3.29σ."""
+    import numpy as np
+
+    from ccs_viz.bench.trust import Centre, robust_scale, sigma_table
+
+    honest = [Centre(5, "edges", 0.2, 6.0, 96, (1.0, -1.0), (1.0, 1.0)) for _ in range(9)]
+    wild = Centre(1, "edges", 0.2, 20.0, 96, (4.0, 0.0), (4.0, 0.0))
+    rows = [Judged(f"{i:04d}", "led", "default", 6, True, 0.5, 0.2, "good", "", (c,))
+            for i, c in enumerate([*honest, wild])]
+    truths = {r.frame: {"t_mm": [0.0, 0.0, 350.0], "rim_cnr": 12.0} for r in rows}
+    lines = sigma_table(rows, truths)
+    sleeve = next(s for s in lines if s.split()[:2] == ["circle", "5"]).split()
+    assert sleeve[2:7] == ["9", "|", "1.00", "0.0%", "|"]
+    bore = next(s for s in lines if s.split()[:2] == ["circle", "1"]).split()
+    assert bore[5] == "50.0%"  # per image axis: 4σ in u, none in v
+    assert robust_scale(np.array([[1.0, 1.0]] * 9 + [[50.0, 50.0]])) == np.sqrt(1 / 0.4549)
+
+
+def test_bench_trust_sigma_runs_a_simulated_set(tmp_path):
+    from ccs_pose.sim import simulate_dataset
+
+    simulate_dataset(tmp_path / "s", 4, 5, boxes_always=True)
+    res = CliRunner().invoke(cli, ["bench", "trust", str(tmp_path / "s"), "--sigma"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "z vs truth RMS" in res.output and "source edges" in res.output
