@@ -115,21 +115,22 @@ def test_a_far_pose_with_no_depth_is_held_to_its_rims_edge_depths():
         assert tr.failure == T.UNTRUSTED and "of a gross failure" in tr.reason, tr.reason
 
 
-def test_an_edge_depths_sigma_is_the_axis_image_times_its_tolerance():
+def test_the_edge_depths_move_each_group_of_circles_along_the_axis_image():
     """Face-on, a step along the socket's axis moves a point towards the image centre only by the
-    perspective; tilted by θ at Z, by about f/Z · sin θ px a mm: a DC bore's 0.6 mm chamfer
-    tolerance at 500 mm tilted 20° is 0.6 × 1.4 × 0.34 = 0.29 px."""
+    perspective; tilted by θ at Z, by about f/Z · sin θ px a mm (1.4 × 0.34 px at 500 mm, 20°),
+    and only the points of its own group (the large rims, the sleeves, the DC pins)."""
     import cv2
 
     from ccs_pose.geometry import rotation_from_euler_deg
 
     K = np.array([[700.0, 0, 640], [0, 700.0, 360], [0, 0, 1]])
-    obj = np.array([[0.0, 0.0, 1.7]])
-    R = rotation_from_euler_deg(20.0, 0.0, 0.0)
-    rvec = cv2.Rodrigues(R)[0]
+    obj = np.array([[-12.67, 39.79, 1.7], [-10.5, 4.63, 1.7], [-12.67, 39.79, 5.0]])
+    rvec = cv2.Rodrigues(rotation_from_euler_deg(20.0, 0.0, 0.0))[0]
     t = np.array([0.0, 0.0, 500.0])
-    tilted = sigma.of_edge_depth(obj, [1], rvec, t, K, np.zeros(5))[0]
-    assert tilted == pytest.approx(0.6 * 700 / 500 * np.sin(np.radians(20)), rel=0.05)
-    frontal = sigma.of_edge_depth(obj, [1], np.zeros(3), t, K, np.zeros(5))[0]
-    assert frontal < 0.01
-    assert sigma.of_edge_depth(obj, [3], rvec, t, K, np.zeros(5))[0] == pytest.approx(tilted / 0.6 * 1.0, rel=1e-6)
+    J, tol = sigma.edge_depth_jacobian(obj, [1, 5, 3], rvec, t, K, np.zeros(5))
+    assert J.shape == (6, 3) and list(tol) == [0.6, 0.3, 1.0]
+    step = np.hypot(J[0::2], J[1::2])  # px a mm, per point and group
+    assert step[0, 0] == pytest.approx(700 / 500 * np.sin(np.radians(20)), rel=0.2)
+    assert step[0, 1] == step[0, 2] == step[1, 0] == step[2, 0] == 0.0 and step[1, 1] > 0 and step[2, 2] > 0
+    J0, _ = sigma.edge_depth_jacobian(obj, [1, 5, 3], np.zeros(3), t, K, np.zeros(5))
+    assert np.hypot(J0[0::2], J0[1::2]).max() < 0.01

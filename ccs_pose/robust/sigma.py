@@ -47,11 +47,13 @@ CHAMFER_MM = {1: DIMENSIONS["rim_chamfer"].mm, 2: DIMENSIONS["rim_chamfer"].mm, 
               **{c: DIMENSIONS["sleeve_rim_chamfer"].mm for c in (5, 6, 7, 8, 9)}}
 """The rounded rim's nominal chamfer (mm, ``model.DIMENSIONS``) of each circle whose edge lies on
 one; the DC pins (3, 4) have none."""
-EDGE_DEPTH_TOLERANCE_MM = {**{c: DIMENSIONS["rim_chamfer"].tolerance_mm for c in (1, 2, 10)},
-                           **{c: DIMENSIONS["sleeve_rim_chamfer"].tolerance_mm for c in (5, 6, 7, 8, 9)},
-                           **{c: DIMENSIONS["dc_pin_tip_depth"].tolerance_mm for c in (3, 4)}}
-"""How far (mm) the depth at which each circle's edge is seen may lie from the model's: its
-chamfer's tolerance (a rim), its tip's (a DC pin; ``model.DIMENSIONS``)."""
+EDGE_DEPTH_GROUPS: tuple[tuple[tuple[int, ...], float], ...] = (
+    ((1, 2, 10), DIMENSIONS["rim_chamfer"].tolerance_mm),
+    ((5, 6, 7, 8, 9), DIMENSIONS["sleeve_rim_chamfer"].tolerance_mm),
+    ((3, 4), DIMENSIONS["dc_pin_tip_depth"].tolerance_mm))
+"""The circles whose edges are seen at one depth the model does not know, and how far (σ, mm) it may
+lie from the model's: the large rims' chamfer, the sleeves' chamfer, the DC pins' tips
+(``model.DIMENSIONS``' tolerances; one make has one chamfer on all its large rims)."""
 SHROUD_SCATTER = 1.2
 """The shroud (10) is measured on a quarter of its rim (between the sleeves): its centre is
 about 1.2 times less certain than a whole rim's of the same residuals."""
@@ -95,22 +97,26 @@ def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None) -> float:
     return s * (SHROUD_SCATTER if cid == 10 else 1.0)
 
 
-def of_edge_depth(obj: np.ndarray, cids: list[int], rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray,
-                  dist: np.ndarray) -> np.ndarray:
-    """σ (px) of each centre from its circle's edge depth (``EDGE_DEPTH_TOLERANCE_MM``): the image of
-    a step along the socket's axis that long at the object point ``obj`` (rows, socket mm). Seen
-    tilted, an edge deeper than the model's moves its centre along the axis's image; a depth all
-    circles share moves only the distance, but one rim's chamfer against another's moves the DC
-    bores against the sleeves, which is a tilt to PnP: 0.3 px between them tilted a 578 mm pose
-    by 5° where the centres' residuals claimed 0.08 px."""
-    R, _ = cv2.Rodrigues(np.asarray(rvec, np.float64).reshape(3, 1))
-    tol = np.array([EDGE_DEPTH_TOLERANCE_MM.get(c, 0.0) for c in cids], float)
+def edge_depth_jacobian(obj: np.ndarray, cids: list[int], rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray,
+                        dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(2n × g Jacobian of the centres' image points on each ``EDGE_DEPTH_GROUPS`` depth, px a mm;
+    the g groups' σ, mm) for the object points ``obj`` (rows, socket mm) of circles ``cids``: a
+    step along the socket's axis seen at the pose. Seen tilted, an edge deeper than the model's
+    moves its centre along the axis's image; a depth every circle shares moves the distance, but
+    the large rims' against the sleeves' moves the DC bores against the sleeves, which PnP takes
+    for a tilt: 0.3 px between them tilted a 578 mm pose by 5°."""
     pts = np.asarray(obj, np.float64).reshape(-1, 3)
     both = np.vstack([pts, pts + np.array([0.0, 0.0, 1.0])])
     uv, _ = cv2.projectPoints(both.reshape(-1, 1, 3), np.asarray(rvec, np.float64).reshape(3, 1),
                               np.asarray(tvec, np.float64).reshape(3, 1), K, dist)
     uv = uv.reshape(-1, 2)
-    return tol * np.hypot(*(uv[len(pts):] - uv[:len(pts)]).T)
+    step = (uv[len(pts):] - uv[:len(pts)]).ravel()
+    groups = [(ids, tol) for ids, tol in EDGE_DEPTH_GROUPS if any(c in ids for c in cids)]
+    J = np.zeros((2 * len(pts), len(groups)))
+    for g, (ids, _) in enumerate(groups):
+        rows = np.repeat([c in ids for c in cids], 2)
+        J[rows, g] = step[rows]
+    return J, np.array([tol for _, tol in groups], float)
 
 
 def of_faint(sigma_px: float) -> float:

@@ -31,7 +31,7 @@ from ..frame import Frame, valid_depth
 from ..geometry import R_from_rvec, rotation_angle_deg, to_pixels
 from ..metrics import GROSS_DEG
 from ..model import CIRCLES
-from ..pose import pose_covariance, weighted_lm_fit
+from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
 from . import pins
 from . import sigma as centre_sigma
@@ -186,20 +186,35 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
 
 
 def _rotation_sigma_with_edge_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> float:
-    """The pose's rotation σ (deg, its least certain axis) from its centres' σ with their edge depth's
-    (``sigma.of_edge_depth``) added, scaled up where the residuals scatter more: without a face
-    plane PnP's covariance is its residuals' alone, and eight centres fitting to 0.08 px at 578 mm
-    claimed 1.1° for a tilt 5.5° off, moved by the rims' depths against each other."""
+    """The pose's rotation σ (deg, its least certain axis) from its centres' σ and the edge depths
+    of its circles' groups (``sigma.edge_depth_jacobian``) as unknowns of the fit with their
+    tolerances as priors, marginalised; scaled up where the residuals scatter more than their σ.
+    Without a face plane PnP's covariance is its residuals' alone: eight centres fitting to 0.08 px
+    at 578 mm claimed 1.1° for a tilt 5.5° off, moved by the rims' depth against the sleeves'."""
+    import cv2
+
     from .solve import select_centres
 
     tr, intr = look.tr, look.frame.intrinsics
     _, cids = select_centres(tr.circles)
-    if look.pnp_sigma is None or len(cids) != len(tr.image_points) or len(cids) != len(look.pnp_sigma):
+    sigma = look.pnp_sigma
+    if sigma is None or len(cids) != len(tr.image_points) or len(cids) != len(sigma):
         return 0.0
-    depth = centre_sigma.of_edge_depth(tr.object_points, cids, rvec, tvec, intr.K, intr.dist_array)
-    cov = pose_covariance(tr.image_points, tr.object_points, intr, np.ravel(rvec), np.ravel(tvec),
-                          sigma_px=np.hypot(look.pnp_sigma, depth))
-    return float(np.max(np.degrees(np.sqrt(np.abs(np.diag(cov)[:3])))))
+    obj = tr.object_points.reshape(-1, 1, 3).astype(np.float64)
+    proj, J = cv2.projectPoints(obj, np.ravel(rvec).astype(np.float64), np.ravel(tvec).astype(np.float64),
+                                intr.K, intr.dist_array)
+    Jz, tol = centre_sigma.edge_depth_jacobian(tr.object_points, cids, rvec, tvec, intr.K, intr.dist_array)
+    w = np.repeat(1.0 / np.asarray(sigma, float), 2)[:, None]
+    A = np.hstack([J[:, :6], Jz]) * w
+    info = A.T @ A
+    info[6:, 6:] += np.diag(1.0 / tol**2)
+    res = (tr.image_points - proj.reshape(-1, 2)).ravel() * w.ravel()
+    s2 = max(float(res @ res) / max(len(res) - 6, 1), 1.0)
+    try:
+        cov = s2 * np.linalg.inv(info)[:3, :3]
+    except np.linalg.LinAlgError:
+        return math.inf
+    return float(np.max(np.degrees(np.sqrt(np.abs(np.diag(cov))))))
 
 
 def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float, at_best: bool = False) -> list[str]:
