@@ -133,4 +133,5 @@ def test_the_edge_depths_move_each_group_of_circles_along_the_axis_image():
     assert step[0, 0] == pytest.approx(700 / 500 * np.sin(np.radians(20)), rel=0.2)
     assert step[0, 1] == step[0, 2] == step[1, 0] == step[2, 0] == 0.0 and step[1, 1] > 0 and step[2, 2] > 0
     J0, _ = sigma.edge_depth_jacobian(obj, [1, 5, 3], np.zeros(3), t, K, np.zeros(5))
-    assert np.hypot(J0[0::2], J0[1::2]).max() < 0.01
+    # face-on only the perspective: f · r / Z² px a mm, 0.11 px for the DC bore 42 mm off the axis
+    assert np.hypot(J0[0::2], J0[1::2])[0, 0] == pytest.approx(700 * np.hypot(12.67, 39.79) / 500**2, rel=0.05)
