@@ -79,13 +79,15 @@ def test_dataset_bad_files_are_one_line_errors(folder, damage, words):
 
 
 def test_a_folder_without_depth_files_runs_without_depth(folder, tmp_path):
-    """A photograph from a camera without depth: no depth file means no depth, and `ccs-viz run` finds the pose."""
+    """A photograph from a camera without depth: no depth file means no depth, and `ccs-viz run` finds the pose
+    (of a socket seen tilted by 15°: face-on, the perspective that fixes the tilt is too weak for the
+    centres' σ, and without depth such a pose is untrusted, ``trust``)."""
     from click.testing import CliRunner
 
     from ccs_viz.cli import cli
 
     for name in ("a", "b"):
-        write_frame(folder, draw_socket(name=name))
+        write_frame(folder, draw_socket(rx=15.0, name=name))
         (folder / f"{name}_depth.npy").unlink()
     assert read_frame(folder, "a").depth_mm is None
     out = tmp_path / "res.jsonl"
