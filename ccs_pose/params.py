@@ -286,12 +286,14 @@ class Params:
     this many times less likely than the pose and lies beyond 3σ of the pose's own rotation. Far
     or nearly frontal, the perspective that tells the two tilts apart shrinks under the centres'
     noise, and the mirror, tilted the other way, fits as well whatever the centres' count."""
-    plane_fit_false_alarm: float = 0.001
+    plane_fit_false_alarm: float = 0.0
     """Robust: with a face plane, the chance at which the centres' own noise may untrust a right
     pose for fitting no pose within their σ (χ² of the best fit's residuals beyond its 1 − this
     quantile; 0 = no check). The plane fixes the tilt, not the roll: centres misread alike (a lone
     DC bore taken for the other, the sleeves then looked for where that pose puts them) can fit a
-    roll tens of degrees off as a pose, but not within their σ."""
+    roll tens of degrees off as a pose, but not within their σ. Off by default: on soft, real-looking
+    rims the centres' σ is still optimistic (``bench trust --sigma``: 1.3× on the family ``real``),
+    and it untrusted good lit poses there; ``rival_looks`` catches the swapped DC bores it did."""
     no_plane_edge_depth: int = 1
     """Robust, with ``no_plane_false_alarm``: 1 = the rotation σ a pose with no face plane is held to
     counts each centre's edge depth too (its chamfer's or tip's tolerance, seen tilted:

@@ -83,7 +83,9 @@ def test_without_depth_a_frontal_tilt_is_uncertain_and_beyond_the_limit_untruste
     flat = dataclasses.replace(f, depth_mm=None)
     with_depth, without = run(f, ROBUST), run(flat, ROBUST)
     sigma = {k: max(tr.notes["sigma"]["rot_deg"]) for k, tr in (("depth", with_depth), ("none", without))}
-    assert with_depth.ok and without.ok, "both within the default limit (2°)"
+    assert with_depth.ok, "within the default limit (2°)"
+    # without depth, held to its centres' σ and edge depths (not its residuals): 3.3σ pass a gross 5°
+    assert without.failure == "untrusted" and "of a gross failure" in without.reason, without.reason
     assert sigma["none"] > 3 * sigma["depth"], f"the face plane should fix the tilt: {sigma}"
     strict = ROBUST.replace(max_rotation_sigma_deg=1.0)
     assert run(f, strict).ok
