@@ -331,12 +331,15 @@ class Params:
     look gives only to predict the circles from; 0 = that pose weighs them alike, as the circles
     are then looked for again round its prediction: weighed, it fits the shroud's (10) less
     certain centre less closely, and more of its edges are then missed (all 8 less often)."""
-    centre_sigma_chamfer: float = 0.25
+    centre_sigma_chamfer: float = 0.0
     """Robust, with ``weigh_centres``: how far across its chamfer (its fraction of the chamfer's
     width, ``model.DIMENSIONS``) a light from one side moves a rim's edge on one side more than on
     the other, as a σ of its centre in the fit's pixels (``sigma.of_chamfer``; 0 = none). Many
     edge points make a large rim's residual σ a few hundredths of a pixel, yet its centre erred
-    by 0.3-0.45 px where its radius was 12-30 px (lit, own sets), by its chamfer and the light."""
+    by 0.3-0.45 px where its radius was 12-30 px (lit, own sets), by its chamfer and the light.
+    0.25 makes the DC bores' σ honest (``bench trust --sigma``) but is off by default: it changes
+    PnP's weights, and without depth it let mirrored poses through the no-plane tests (held41
+    --no-depth: 3 gross where 1 was)."""
     outlier_leverage_alike: int = 1
     """Robust, with ``weigh_centres``: 1 = a weighed centre is judged an outlier on the residual a
     fit weighing the centres alike would have left it (``solve._weighed_outlier``), as the

@@ -22,12 +22,10 @@ def test_looking_until_all_eight_finds_more_centres_each_on_its_true_centre_and_
     """Lit real-looking frames: the narrow look from PnP's pose until all eight are found keeps
     more centres than the look for frames of six or fewer, each new one within 3 px of its true
     centre (eval's tolerance); no pose is lost or turned 0.3° further from the truth."""
-    # under the centres' σ it was written with: with the chamfer's σ one frame's pose turns 0.305°
-    now = Params(centre_sigma_chamfer=0.0)
-    before = now.replace(narrow_look_until=7)
+    before = Params(narrow_look_until=7)
     found = {"now": 0, "before": 0}
     for frame in lit_family_frames(14, 1943, "real", tilt_deg=12.0, near_mm=220.0):
-        tr, old = run(frame, now), run(frame, before)
+        tr, old = run(frame, Params()), run(frame, before)
         assert tr.ok or not old.ok, (frame.name, tr.reason)
         if tr.ok:
             err = rotation_angle_deg(tr.pose.R, frame.truth.R)

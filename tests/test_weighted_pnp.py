@@ -55,7 +55,7 @@ def test_a_lit_frame_keeps_its_pose():
     a, b = run(frame, Params(weigh_centres=0)), run(frame, Params())
     assert a.pose is not None and b.pose is not None and b.n_points == a.n_points
     assert np.linalg.norm(b.pose.t_mm - a.pose.t_mm) < 0.1
-    assert rotation_angle_deg(a.pose.R, b.pose.R) < 0.1  # the DC bores weigh less by their chamfer's σ
+    assert rotation_angle_deg(a.pose.R, b.pose.R) < 0.05
     assert np.linalg.norm(b.pose.t_mm - frame.truth.t_mm) < 1.0
 
 
