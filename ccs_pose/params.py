@@ -37,7 +37,9 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "stack_still_robust": 0, "stack_by_crop": 0,
                                        "faint_scale_from_run": 0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
-                                       "dark_rim_statistics": 0, "dark_floor_by_cnr": 0}
+                                       "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
+                                       "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
+                                       "rival_looks": 0, "no_plane_edge_depth": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -307,6 +309,26 @@ class Params:
     this many times less likely than the pose and lies beyond 3σ of the pose's own rotation. Far
     or nearly frontal, the perspective that tells the two tilts apart shrinks under the centres'
     noise, and the mirror, tilted the other way, fits as well whatever the centres' count."""
+    plane_fit_false_alarm: float = 0.0
+    """Robust: with a face plane, the chance at which the centres' own noise may untrust a right
+    pose for fitting no pose within their σ (χ² of the best fit's residuals beyond its 1 − this
+    quantile; 0 = no check). The plane fixes the tilt, not the roll: centres misread alike (a lone
+    DC bore taken for the other, the sleeves then looked for where that pose puts them) can fit a
+    roll tens of degrees off as a pose, but not within their σ. Off by default: on soft, real-looking
+    rims the centres' σ is still optimistic (``bench trust --sigma``: 1.3× on the family ``real``),
+    and it untrusted good lit poses there; ``rival_looks`` catches the swapped DC bores it did."""
+    no_plane_edge_depth: int = 1
+    """Robust, with ``no_plane_false_alarm``: 1 = the rotation σ a pose with no face plane is held to
+    counts each centre's edge depth too (its chamfer's or tip's tolerance, seen tilted:
+    ``sigma.of_edge_depth``), with the centres' own σ, not their residuals alone; 0 = PnP's
+    covariance from its residuals."""
+    rival_looks: int = 1
+    """Robust: 1 = a trusted pose is untrusted when an earlier look at the same frame (another
+    shortcut: the boxes, the upper box turned) made a pose more than a gross failure's 5° from it
+    on at least as many centres, with a face plane that agreed with that pose's tilt
+    (``trust.rival``): the plane fixes the tilt, so the two differ in roll, and with one DC bore
+    seen the roll rests on which bore it is, the sleeves then measured where each reading puts
+    them. 0 = the first look trusted is taken."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
@@ -332,6 +354,15 @@ class Params:
     look gives only to predict the circles from; 0 = that pose weighs them alike, as the circles
     are then looked for again round its prediction: weighed, it fits the shroud's (10) less
     certain centre less closely, and more of its edges are then missed (all 8 less often)."""
+    centre_sigma_chamfer: float = 0.0
+    """Robust, with ``weigh_centres``: how far across its chamfer (its fraction of the chamfer's
+    width, ``model.DIMENSIONS``) a light from one side moves a rim's edge on one side more than on
+    the other, as a σ of its centre in the fit's pixels (``sigma.of_chamfer``; 0 = none). Many
+    edge points make a large rim's residual σ a few hundredths of a pixel, yet its centre erred
+    by 0.3-0.45 px where its radius was 12-30 px (lit, own sets), by its chamfer and the light.
+    0.25 makes the DC bores' σ honest (``bench trust --sigma``) but is off by default: it changes
+    PnP's weights, and without depth it let mirrored poses through the no-plane tests (held41
+    --no-depth: 3 gross where 1 was)."""
     outlier_leverage_alike: int = 1
     """Robust, with ``weigh_centres``: 1 = a weighed centre is judged an outlier on the residual a
     fit weighing the centres alike would have left it (``solve._weighed_outlier``), as the
@@ -571,7 +602,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
-                 "dark_floor_by_cnr"):
+                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
@@ -611,6 +642,10 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"max_outliers must be within 0..4, got {p.max_outliers}"
     if not 0 <= p.no_plane_false_alarm < 1:
         yield f"no_plane_false_alarm must be in [0, 1), got {p.no_plane_false_alarm}"
+    if not 0 <= p.plane_fit_false_alarm < 1:
+        yield f"plane_fit_false_alarm must be in [0, 1), got {p.plane_fit_false_alarm}"
+    if not 0 <= p.centre_sigma_chamfer <= 2:
+        yield f"centre_sigma_chamfer must be within 0..2, got {p.centre_sigma_chamfer}"
     if not 4 <= p.min_points_without_depth <= 8:
         yield f"min_points_without_depth must be between 4 and 8, got {p.min_points_without_depth}"
     if not 1 <= p.stack_frames <= 64:

@@ -34,6 +34,7 @@ from ..model import CIRCLES
 from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
 from . import pins
+from . import sigma as centre_sigma
 from .solve import Solution, median
 from .state import Look, PlaneFusion
 
@@ -76,6 +77,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}) and "
                        f"no face plane: {look.no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
+    if not no_plane and p.plane_fit_false_alarm > 0:
+        reasons += _fit_doubt(look, rvec, tvec, p.plane_fit_false_alarm, at_best=True)
     if no_plane and p.no_plane_false_alarm > 0:
         reasons += [f"{why},{no_plane}" for why in _pnp_alone_doubts(look, rvec, tvec, sols, p.no_plane_false_alarm,
                                                                         rot_sigma)]
@@ -108,6 +111,37 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     return tr
 
 
+def rival(look: Look, earlier: list[Look]) -> T.Trace:
+    """The look's trusted trace, untrusted when an earlier look at the frame read its circles as a
+    pose more than ``metrics.GROSS_DEG`` away on at least as many centres, with a face plane whose
+    tilt agreed with that pose (``_plane_disagreement_limit``): both then sit on the plane, so they
+    differ in roll, which the plane does not see. With one DC bore, which of the two it is sets
+    the roll by 35°, and each reading's sleeves are found where it puts them: the frame holds two
+    readings and no evidence to choose."""
+    tr, p = look.tr, look.p
+    if not (p.rival_looks and tr.ok and tr.pose is not None and look.plane is not None):
+        return tr
+    for other in earlier:
+        o = other.tr
+        if o.pose is None or o.n_points < tr.n_points or other.plane is None or p.max_plane_disagreement_deg <= 0:
+            continue
+        limit = _plane_disagreement_limit(other.plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas)
+        apart = rotation_angle_deg(np.asarray(o.pose.R, float), np.asarray(tr.pose.R, float))
+        if other.plane.disagreement_deg <= limit and apart > GROSS_DEG:
+            return tr.fail(T.UNTRUSTED, f"untrusted pose: another look read the circles as a pose {apart:.0f}° away "
+                                        f"on {o.n_points} centres, as the face plane allows: the roll is not known "
+                                        f"({_dc_seen(tr)})")
+    return tr
+
+
+def _dc_seen(tr: T.Trace) -> str:
+    """Which DC bores the trace's pose rests on, for the rival's reason."""
+    sides = [name for name, ids in (("DC-", (1, 3)), ("DC+", (2, 4))) if any(c in tr.circles for c in ids)]
+    if len(sides) == 1:
+        return f"one DC bore seen, taken for {sides[0]}"
+    return "no DC bore seen" if not sides else "both DC bores seen"
+
+
 MIRROR_SIGMAS = 3.0
 """A mirrored pose within this many of the pose's own rotation σ is the same pose, not a rival."""
 
@@ -130,6 +164,8 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     if sigma is None or len(sigma) != len(uv):
         return []
     out = _fit_doubt(look, rvec, tvec, alpha)
+    if look.p.no_plane_edge_depth:
+        rot_sigma_deg = max(rot_sigma_deg, _rotation_sigma_with_edge_depth(look, rvec, tvec))
     z = NormalDist().inv_cdf(1.0 - alpha / 2.0)
     if z * rot_sigma_deg > GROSS_DEG:
         out.append(f"rotation uncertain by {rot_sigma_deg:.1f}° (1σ): {z:.1f}σ of it pass the {GROSS_DEG:g}° "
@@ -149,20 +185,59 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     return out
 
 
-def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float) -> list[str]:
+def _rotation_sigma_with_edge_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> float:
+    """The pose's rotation σ (deg, its least certain axis) from its centres' σ and the edge depths
+    of its circles' groups (``sigma.edge_depth_jacobian``) as unknowns of the fit with their
+    tolerances as priors, marginalised; scaled up where the residuals scatter more than their σ.
+    Without a face plane PnP's covariance is its residuals' alone: eight centres fitting to 0.08 px
+    at 578 mm claimed 1.1° for a tilt 5.5° off, moved by the rims' depth against the sleeves'."""
+    import cv2
+
+    from .solve import select_centres
+
+    tr, intr = look.tr, look.frame.intrinsics
+    _, cids = select_centres(tr.circles)
+    sigma = look.pnp_sigma
+    if sigma is None or len(cids) != len(tr.image_points) or len(cids) != len(sigma):
+        return 0.0
+    obj = tr.object_points.reshape(-1, 1, 3).astype(np.float64)
+    proj, J = cv2.projectPoints(obj, np.ravel(rvec).astype(np.float64), np.ravel(tvec).astype(np.float64),
+                                intr.K, intr.dist_array)
+    Jz, tol = centre_sigma.edge_depth_jacobian(tr.object_points, cids, rvec, tvec, intr.K, intr.dist_array)
+    w = np.repeat(1.0 / np.asarray(sigma, float), 2)[:, None]
+    A = np.hstack([J[:, :6], Jz]) * w
+    info = A.T @ A
+    info[6:, 6:] += np.diag(1.0 / tol**2)
+    res = (tr.image_points - proj.reshape(-1, 2)).ravel() * w.ravel()
+    s2 = max(float(res @ res) / max(len(res) - 6, 1), 1.0)
+    try:
+        cov = s2 * np.linalg.inv(info)[:3, :3]
+    except np.linalg.LinAlgError:
+        return math.inf
+    return float(np.max(np.degrees(np.sqrt(np.abs(np.diag(cov))))))
+
+
+def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float, at_best: bool = False) -> list[str]:
     """The centres fit the pose worse than their σ allow: their χ² beyond its 1 − alpha quantile
-    (2 per centre less the pose's 6). Not asked of a pose the face plane checks: there the σ
-    model's neglect of a chamfer lit from one side would cost good poses, and the plane checks
-    the tilt better."""
+    (2 per centre less the pose's 6): a centre on the wrong feature, or rims misread alike.
+
+    at_best: the χ² of the pose that fits the centres best (weighted LM from this one), not of this
+    one: a pose the face plane moved fits them worse by what the plane knew, which the plane's own
+    test (``_plane_disagreement_limit``) judges; this asks only whether any pose fits them."""
     sigma = look.pnp_sigma
     uv, obj, intr = look.tr.image_points, look.tr.object_points, look.frame.intrinsics
     if sigma is None or len(sigma) != len(uv):
         return []
-    chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
+    if at_best:
+        res = weighted_lm_fit(uv, obj, intr, rvec, tvec, sigma)[2]
+        chi0 = float(res @ res)
+    else:
+        chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
     dof = max(2 * len(uv) - 6, 1)
     limit = chi2_quantile(1.0 - alpha, dof)
     if chi0 > limit:
-        return [f"the {len(uv)} centres fit the pose beyond their σ (χ² {chi0:.0f} > {limit:.0f}, {dof} dof)"]
+        what = "any pose" if at_best else "the pose"
+        return [f"the {len(uv)} centres fit {what} beyond their σ (χ² {chi0:.0f} > {limit:.0f}, {dof} dof)"]
     return []
 
 
