@@ -198,7 +198,7 @@ def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndar
         return None
     width = depth_mm.shape[1]
     fit = _trimmed_plane(X, n_face, min_points)
-    inflate = np.count_nonzero(fit.keep) / _independent(px[:, fit.keep], cell_px, width)
+    inflate = np.count_nonzero(fit.keep) / _independent_kept(px, fit.keep, cell_px, width)
     if flange and not _flange_agrees(fit, N - n_face, inflate):
         if n_face < min_points:  # not there, not flat or not parallel: the face alone
             return None
@@ -206,7 +206,7 @@ def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndar
         keep = np.zeros(N, bool)
         keep[:n_face] = alone.keep
         fit = alone._replace(keep=keep)
-        inflate = np.count_nonzero(keep) / _independent(px[:, keep], cell_px, width)
+        inflate = np.count_nonzero(keep) / _independent_kept(px, keep, cell_px, width)
     return fit, px, n_face, inflate, X
 
 
@@ -293,12 +293,15 @@ def _trimmed_plane(X: np.ndarray, n_face: int, min_points: int) -> _PlaneFit:
     within 2.5 σ (at least 0.5 mm)."""
     N = X.shape[1]
     ref = X[:, N // 2].copy()  # centred on any of the points, the sums lose nothing to the 200–600 mm distance
-    Xt = X - ref[:, None]
     # one row per quantity a fit sums, one column per point: its coordinates, their products and
     # a one; a level's sums over any subset of its points are then one matrix–vector product
     F = np.empty((10, N))
-    F[0:3] = Xt
-    F[3:9] = Xt[_UPPER[0]] * Xt[_UPPER[1]]
+    Xt = F[0:3]  # the centred points, written where the sums read them (no copy)
+    np.subtract(X, ref[:, None], out=Xt)
+    # the products in _UPPER's order (xx xy xz, yy yz, zz), each a row times rows, not gathered
+    np.multiply(Xt[0], Xt, out=F[3:6])
+    np.multiply(Xt[1], Xt[1:], out=F[6:8])
+    np.multiply(Xt[2], Xt[2], out=F[8])
     F[9] = 1.0
     keep = np.ones(N, bool)
     s = np.empty((2, 10))  # by level: face, flange
@@ -319,13 +322,19 @@ def _trimmed_plane(X: np.ndarray, n_face: int, min_points: int) -> _PlaneFit:
         sigma = math.sqrt(float(rk @ rk) / len(rk))
         new = np.abs(res) < max(2.5 * sigma, 0.5)
         n_new = int(np.count_nonzero(new))
-        if n_new < min_points or (n_new == len(rk) and np.array_equal(new, keep)):
+        if n_new < min_points or (n_new == len(rk) and not (new ^ keep).any()):
             break
         keep = new
     if n[2] < 0:
         n = -n
     offsets = [float(n @ (cl[j] + ref)) if m[j] > 0 else math.nan for j in (0, 1)]
     return _PlaneFit(n, offsets, vals.ravel()[::-1], vecs[::-1].T, sigma, keep, C[0], int(m[0]))
+
+
+def _independent_kept(px: np.ndarray, keep: np.ndarray, cell: int, width: int) -> int:
+    """``_independent`` of the pixels ``keep`` selects; with cells of one pixel, just how many
+    (without gathering them)."""
+    return int(np.count_nonzero(keep)) if cell <= 1 else _independent(px[:, keep], cell, width)
 
 
 def _independent(px: np.ndarray, cell: int, width: int) -> int:

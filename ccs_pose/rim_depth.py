@@ -235,16 +235,18 @@ def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np
     wt = np.ones_like(d)
     sol = np.zeros(A.shape[1])
     ridge = 1e-9 * np.eye(A.shape[1])
+    resid = None  # d − A sol, once a round has solved (then the last round's, with the sol returned)
     for _ in range(rounds):
         Aw = A * wt[:, None]
         solved, x = cv2.solve(Aw.T @ A + ridge, (Aw.T @ d)[:, None], flags=cv2.DECOMP_LU)
         if not solved:
             break
         sol = x.ravel()
-        res = np.abs(d - A @ sol)
+        resid = d - A @ sol
+        res = np.abs(resid)
         s = 1.4826 * _median(res) + 1e-6
         wt = 1.0 / np.maximum(1.0, res / (2.0 * s))
-    return sol, d - A @ sol, wt
+    return sol, d - A @ sol if resid is None else resid, wt
 
 
 def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
