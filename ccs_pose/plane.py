@@ -254,7 +254,8 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     img_h, img_w = depth_mm.shape
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
     pu, pv = pu[on], pv[on]
-    z = depth_mm[pv, pu].astype(np.float64)
+    # one flat gather where the map is contiguous (the same samples as depth_mm[pv, pu], far cheaper)
+    z = (depth_mm.ravel()[pv * img_w + pu] if depth_mm.flags.c_contiguous else depth_mm[pv, pu]).astype(np.float64)
     good = valid_depth(z)
     n_face = int(np.count_nonzero(good[:np.count_nonzero(on[:len(FACE_POINTS_MM)])]))
     pu, pv, z = pu[good], pv[good], z[good]
@@ -269,6 +270,8 @@ _UPPER = np.triu_indices(3)
 """The six distinct entries of a symmetric 3×3 (row, column) ..."""
 _FULL = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
 """... and the full matrix, row-major, from them."""
+_FULL_SUMS = _FULL + 3
+"""The same, as columns of a fit's sums (the products follow the three coordinates)."""
 
 
 class _PlaneFit(NamedTuple):
@@ -311,7 +314,7 @@ def _trimmed_plane(X: np.ndarray, n_face: int, min_points: int) -> _PlaneFit:
         np.matmul(F[:, n_face:], kf[n_face:], out=s[1])
         m = s[:, 9]
         cl = s[:, :3] / np.maximum(m, 1.0)[:, None]  # each level's centroid
-        C = s[:, 3:9][:, _FULL].reshape(2, 3, 3) - s[:, :3, None] * cl[:, None, :]  # its scatter about it
+        C = s[:, _FULL_SUMS].reshape(2, 3, 3) - s[:, :3, None] * cl[:, None, :]  # its scatter about it
         _, vals, vecs = cv2.eigen(C[0] + C[1])  # descending, as rows: the smallest axis is the normal
         n = vecs[2]
         off = cl @ n
