@@ -11,7 +11,8 @@ that reached it is shown.
 Frames are rendered (or read) before timing starts, so only the pipeline is measured.
 Beside the wall-clock figures (the target's), the process's CPU time per frame is shown: on
 a machine shared with other work it is far steadier, as the time the pipeline waits for a
-core is left out.
+core is left out; and the machine's load average before and after the run, to say how shared
+it was.
 The same run also times baselines on the same frames and the same noisy machine: the
 fit stage done one contour at a time (the shape of the thesis's loop), so the batched
 fit's gain is measured; and, for any other method, the thesis's method itself, run
@@ -20,6 +21,7 @@ right after it on each frame, so both see the same load.
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -62,6 +64,15 @@ def _stage_order(stage: str) -> tuple[int, str]:
     return (STAGE_ORDER.index(stage) if stage in STAGE_ORDER else len(STAGE_ORDER), stage)
 
 
+def _load_average() -> float | None:
+    """The machine's 1-minute load average (None where the system has none): how many runnable
+    processes shared the cores while the frames were timed."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None
+
+
 def _stats(ms: list[float]) -> str:
     a = np.asarray(ms)
     return f"median {np.median(a):7.3f}  p90 {np.percentile(a, 90):7.3f}  mean {a.mean():7.3f}"
@@ -89,6 +100,7 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
     for f in frames[:3]:
         run(f, params)  # warm-up: imports, OpenCV's lazy init
     thesis = Params(method="thesis") if params.method != "thesis" else None
+    load_before = _load_average()
     stage_ms: dict[str, list[float]] = {}
     total, loop_fit, batched_fit, thesis_ms, cpu, thesis_cpu = [], [], [], [], [], []
     for _ in range(repeat):
@@ -132,5 +144,9 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
     if thesis_cpu:
         line += f"; the thesis's method: {np.median(thesis_cpu):.3f}"
     click.echo(line)
+    load_after = _load_average()
+    if load_before is not None and load_after is not None:
+        click.echo(f"load average (1 min) before / after the run: {load_before:.2f} / {load_after:.2f} "
+                   f"on {os.cpu_count()} cores")
     click.echo(f"target: median total <= 5 ms -> {'met' if np.median(total) <= 5 else 'NOT met'} "
                f"({np.median(total):.2f} ms)")
