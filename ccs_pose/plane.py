@@ -254,8 +254,7 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     img_h, img_w = depth_mm.shape
     on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
     pu, pv = pu[on], pv[on]
-    # one flat gather where the map is contiguous (the same samples as depth_mm[pv, pu], far cheaper)
-    z = (depth_mm.ravel()[pv * img_w + pu] if depth_mm.flags.c_contiguous else depth_mm[pv, pu]).astype(np.float64)
+    z = depth_mm[pv, pu].astype(np.float64)
     good = valid_depth(z)
     n_face = int(np.count_nonzero(good[:np.count_nonzero(on[:len(FACE_POINTS_MM)])]))
     pu, pv, z = pu[good], pv[good], z[good]

@@ -161,10 +161,7 @@ def _sampled(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray, 
     h, w = depth.shape
     inside = (u >= 0) & (u < w) & (v >= 0) & (v < h) & (X[:, 2] > 0)
     z = np.full(len(pts), np.nan, np.float32)
-    if depth.flags.c_contiguous:  # one flat gather (the same samples as depth[v, u], far cheaper)
-        z[inside] = depth.ravel()[(v * w + u)[inside]]
-    else:
-        z[inside] = depth[v[inside], u[inside]]
+    z[inside] = depth[v[inside], u[inside]]
     ok = valid_depth(z)
     d = z.astype(np.float64) - X[:, 2]
     scale = intr.f_mean / smoothing_px / X[:, 2] if smoothing_px > 0 else None
