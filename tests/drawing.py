@@ -90,3 +90,26 @@ def assert_new_circles_on_truth(tr, old, frame, tolerance_px: float = 3.0) -> No
     for cid in set(tr.circles) - set(old.circles):
         off = np.hypot(*(np.array(tr.fits[tr.circles[cid]].center) - truth[str(cid)]))
         assert off < tolerance_px, (frame.name, cid, off)
+
+
+def assert_more_centres_on_truth(frames, now, before, new_pose_within_deg: float | None = None) -> None:
+    """``now`` (Params) finds more centres than ``before`` over ``frames``, each new one on its true
+    centre (``assert_new_circles_on_truth``); no pose is lost, none turned 0.3° further from the
+    truth, and a pose only ``now`` gives lies within ``new_pose_within_deg`` of it (None: not asked)."""
+    from ccs_pose import run
+    from ccs_pose.geometry import rotation_angle_deg
+
+    found = {"now": 0, "before": 0}
+    for frame in frames:
+        tr, old = run(frame, now), run(frame, before)
+        assert tr.ok or not old.ok, (frame.name, tr.reason)
+        if tr.ok:
+            err = rotation_angle_deg(tr.pose.R, frame.truth.R)
+            if old.ok:
+                assert err < rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3, frame.name
+            elif new_pose_within_deg is not None:
+                assert err < new_pose_within_deg, frame.name
+        assert_new_circles_on_truth(tr, old, frame)
+        found["now"] += len(tr.centre_ids)
+        found["before"] += len(old.centre_ids)
+    assert found["now"] > found["before"], found

@@ -1,10 +1,9 @@
 """What the narrow look from PnP's pose misses at the usual edge threshold is looked for at the noise's."""
 
-from ccs_pose import Params, run
+from ccs_pose import Params
 from ccs_pose.darkness import THRESHOLD_SIGMAS, Darkness, gradient_noise
-from ccs_pose.geometry import rotation_angle_deg
 
-from drawing import assert_new_circles_on_truth, lit_family_frames
+from drawing import assert_more_centres_on_truth, lit_family_frames
 
 
 def test_the_gradient_noise_follows_the_crops_noise_its_smoothing_and_its_gain():
@@ -20,14 +19,5 @@ def test_faint_rims_the_pose_vouches_for_give_more_centres_each_on_its_true_cent
     """Lit real-looking frames (low contrast behind soft edges, a glare spot): the narrow look's
     second pass at the crop's noise threshold finds more centres than the usual threshold alone,
     each new one within 3 px of its true centre; no pose is lost or turned 0.3° further off."""
-    before = Params(narrow_look_noise_threshold=0)
-    found = {"now": 0, "before": 0}
-    for frame in lit_family_frames(12, 2631, "real", tilt_deg=12.0, near_mm=220.0):
-        tr, old = run(frame, Params()), run(frame, before)
-        assert tr.ok or not old.ok, (frame.name, tr.reason)
-        if tr.ok and old.ok:
-            assert rotation_angle_deg(tr.pose.R, frame.truth.R) < rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3
-        assert_new_circles_on_truth(tr, old, frame)
-        found["now"] += len(tr.centre_ids)
-        found["before"] += len(old.centre_ids)
-    assert found["now"] > found["before"], found
+    assert_more_centres_on_truth(lit_family_frames(12, 2631, "real", tilt_deg=12.0, near_mm=220.0), Params(),
+                                 Params(narrow_look_noise_threshold=0))

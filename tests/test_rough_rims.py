@@ -2,11 +2,10 @@
 
 import math
 
-from ccs_pose import Params, run
-from ccs_pose.geometry import rotation_angle_deg
+from ccs_pose import Params
 from ccs_pose.robust import measure
 
-from drawing import assert_new_circles_on_truth, lit_family_frames
+from drawing import assert_more_centres_on_truth, lit_family_frames
 
 
 class _Fit:
@@ -29,15 +28,6 @@ def test_rough_rims_on_their_predicted_centres_give_more_centres_each_on_its_tru
     where the pose predicts it finds more centres than the RMS limits alone, each new one within
     3 px of its true centre (eval's tolerance); no pose is lost or turned 0.3° further off."""
     as_written = {"dark_rim_statistics": 0, "dark_floor_by_cnr": 0}  # the crops' darkness read as then
-    before = Params(edge_rms_pose_false_alarm=0.0, **as_written)
-    found = {"now": 0, "before": 0}
-    for frame in lit_family_frames(12, 2613, "real", tilt_deg=12.0, near_mm=220.0):
-        tr, old = run(frame, Params(**as_written)), run(frame, before)
-        assert tr.ok or not old.ok, (frame.name, tr.reason)
-        if tr.ok:
-            err = rotation_angle_deg(tr.pose.R, frame.truth.R)
-            assert err < (rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3 if old.ok else 1.0), frame.name
-        assert_new_circles_on_truth(tr, old, frame)
-        found["now"] += len(tr.centre_ids)
-        found["before"] += len(old.centre_ids)
-    assert found["now"] > found["before"], found
+    frames = lit_family_frames(12, 2613, "real", tilt_deg=12.0, near_mm=220.0)
+    assert_more_centres_on_truth(frames, Params(**as_written), Params(edge_rms_pose_false_alarm=0.0, **as_written),
+                                 new_pose_within_deg=1.0)

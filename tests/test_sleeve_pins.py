@@ -1,11 +1,10 @@
 """A sleeve's pin is not taken for its hole, so the last narrow look may run until all eight centres are found."""
 
-from ccs_pose import Params, run
-from ccs_pose.geometry import rotation_angle_deg
+from ccs_pose import Params
 from ccs_pose.model import CIRCLES, DIMENSIONS
 from ccs_pose.robust import measure
 
-from drawing import assert_new_circles_on_truth, lit_family_frames
+from drawing import assert_more_centres_on_truth, lit_family_frames
 
 
 def test_a_fit_smaller_than_its_hole_by_more_than_the_holes_edge_can_sit_inside_is_the_pin():
@@ -22,18 +21,8 @@ def test_looking_until_all_eight_finds_more_centres_each_on_its_true_centre_and_
     """Lit real-looking frames: the narrow look from PnP's pose until all eight are found keeps
     more centres than the look for frames of six or fewer, each new one within 3 px of its true
     centre (eval's tolerance); no pose is lost or turned 0.3° further from the truth."""
-    before = Params(narrow_look_until=7)
-    found = {"now": 0, "before": 0}
-    for frame in lit_family_frames(14, 1943, "real", tilt_deg=12.0, near_mm=220.0):
-        tr, old = run(frame, Params()), run(frame, before)
-        assert tr.ok or not old.ok, (frame.name, tr.reason)
-        if tr.ok:
-            err = rotation_angle_deg(tr.pose.R, frame.truth.R)
-            assert err < (rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3 if old.ok else 1.0), frame.name
-        assert_new_circles_on_truth(tr, old, frame)
-        found["now"] += len(tr.centre_ids)
-        found["before"] += len(old.centre_ids)
-    assert found["now"] > found["before"], found
+    assert_more_centres_on_truth(lit_family_frames(14, 1943, "real", tilt_deg=12.0, near_mm=220.0), Params(),
+                                 Params(narrow_look_until=7), new_pose_within_deg=1.0)
 
 
 def test_a_sleeve_whose_pin_took_the_edge_vote_is_measured_past_its_pin_on_its_true_centre():
@@ -41,14 +30,5 @@ def test_a_sleeve_whose_pin_took_the_edge_vote_is_measured_past_its_pin_on_its_t
     polarity vote) is measured again with each polarity forced; more centres are found than when
     that fit is only rejected, each new one within 3 px of its true centre, and no pose is lost
     or turned 0.3° further from the truth."""
-    before = Params(edge_both_polarities=0)
-    found = {"now": 0, "before": 0}
-    for frame in lit_family_frames(12, 2622, "processing", tilt_deg=12.0, near_mm=220.0):
-        tr, old = run(frame, Params()), run(frame, before)
-        assert tr.ok or not old.ok, (frame.name, tr.reason)
-        if tr.ok and old.ok:
-            assert rotation_angle_deg(tr.pose.R, frame.truth.R) < rotation_angle_deg(old.pose.R, frame.truth.R) + 0.3
-        assert_new_circles_on_truth(tr, old, frame)
-        found["now"] += len(tr.centre_ids)
-        found["before"] += len(old.centre_ids)
-    assert found["now"] > found["before"], found
+    assert_more_centres_on_truth(lit_family_frames(12, 2622, "processing", tilt_deg=12.0, near_mm=220.0), Params(),
+                                 Params(edge_both_polarities=0))
