@@ -17,10 +17,14 @@ def test_soft_edged_rims_are_kept_where_the_pose_puts_them_and_land_on_their_tru
     or turned by more than a degree from the one the fixed limit gave (a new pose within 1° of
     the truth). Against the truth the poses are 0.2-1.4° off either way (rotation RMS on the
     real family is about 0.5°): what the rule must not do is move them."""
-    before = Params(edge_rms_relative=0.0)
+    # the lit edge measurement and the crops' darkness as this rule was written under: later rules
+    # (a rough fit kept where the pose puts it, forced polarities, ...) find some of these circles too
+    as_written = {"edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0, "narrow_look_noise_threshold": 0,
+                  "dark_rim_statistics": 0, "dark_floor_by_cnr": 0}
+    before = Params(edge_rms_relative=0.0, **as_written)
     found = {"now": 0, "before": 0}
     for frame in lit_family_frames(12, 1921, "real", tilt_deg=10.0, near_mm=250.0):
-        tr, old = run(frame, Params()), run(frame, before)
+        tr, old = run(frame, Params(**as_written)), run(frame, before)
         assert tr.ok or not old.ok, (frame.name, tr.reason)
         if tr.ok:
             ref = old.pose.R if old.ok else frame.truth.R
