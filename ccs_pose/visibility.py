@@ -35,16 +35,17 @@ from .darkness import edge_image
 from .frame import Rect, Rectangles
 from .model import CENTRE_SOURCES, CIRCLES, DIMENSIONS, PIN_TIP_DEPTH_MM, RIM_CHAMFER_MM, SLEEVE_PIN_TIP_DEPTH_MM
 from .robust.boxes import robust_crop
+from .robust.faint import PINS as DC_PINS
 from .robust.faint import _crowding, rim_step
+from .robust.measure import SHROUD, SLEEVES
 from .robust.pins import BLOB_RADIUS_MM, SURROUND
 from .robust.predict import Prediction
 
 IDEAL_SIGMAS = 3.0
 """The step (noise σ) from which a circle is visible to the ideal observer: a one-sided false-alarm
 rate of 1.35e-3 a circle (see the module)."""
-PINS = (3, 4)
+PINS = tuple(DC_PINS.values())
 """The DC pins: bright tips in their dark bores, so their step is inside minus outside."""
-SLEEVE_IDS = (5, 6, 7, 8, 9)
 
 
 def circle_steps(gray: np.ndarray, truth: Mapping[str, Any], dark_smoothed_contrast: float) -> dict[int, float]:
@@ -66,7 +67,7 @@ def circle_steps(gray: np.ndarray, truth: Mapping[str, Any], dark_smoothed_contr
     out = {}
     for cid, e in pred.items():
         found = rim_step(sub, origin, e.centre, e.axes, e.angle_deg, sigma_n,
-                         _crowding(pred, cid) if cid == 10 else None)
+                         _crowding(pred, cid) if cid == SHROUD else None)
         if found is not None:
             out[cid] = -found[0] if cid in PINS else found[0]
     blobs = _pin_blobs(sub, origin, R, t, K, sigma_n)
@@ -90,12 +91,12 @@ def _pin_blobs(sub: np.ndarray, origin: tuple[int, int], R: np.ndarray, t: np.nd
     # the DoG's kernel is G(s) − G(s·SURROUND); its L2 norm times the pixels' σ is its noise σ
     norm2 = 1 / (4 * math.pi * s * s) + 1 / (4 * math.pi * s2 * s2) - 1 / (math.pi * (s * s + s2 * s2))
     sigma = sigma_n * math.sqrt(norm2)
-    X = np.array([[*CIRCLES[c].center_mm, SLEEVE_PIN_TIP_DEPTH_MM] for c in SLEEVE_IDS])
+    X = np.array([[*CIRCLES[c].center_mm, SLEEVE_PIN_TIP_DEPTH_MM] for c in SLEEVES])
     uvw = (X @ R.T + np.ravel(t)) @ K.T
     uv = uvw[:, :2] / uvw[:, 2:] - np.asarray(origin, float)
     h, w = dog.shape
     out = {}
-    for c, (u, v) in zip(SLEEVE_IDS, uv):
+    for c, (u, v) in zip(SLEEVES, uv):
         if 0 <= u < w - 1 and 0 <= v < h - 1:
             out[c] = float(cv2.getRectSubPix(dog, (1, 1), (float(u), float(v)))[0, 0]) / sigma
     return out
@@ -106,14 +107,14 @@ def true_ellipses(R: np.ndarray, t: np.ndarray, K: np.ndarray, variant: Mapping[
     variant's, else the socket model's), a pin at its tip."""
     chamfer = float(variant.get("chamfer_mm", RIM_CHAMFER_MM))
     sleeve = float(variant.get("sleeve_rim_mm", DIMENSIONS["sleeve_rim_chamfer"].mm))
-    deltas = list(variant.get("sleeve_deltas_mm") or (0.0,) * len(SLEEVE_IDS))
+    deltas = list(variant.get("sleeve_deltas_mm") or (0.0,) * len(SLEEVES))
     circles = {}
     for cid, c in CIRCLES.items():
         r, z = c.radius_mm, 0.0
         if cid in PINS:
             z = PIN_TIP_DEPTH_MM
-        elif cid in SLEEVE_IDS:
-            r += float(deltas[SLEEVE_IDS.index(cid)]) - sleeve / 2
+        elif cid in SLEEVES:
+            r += float(deltas[SLEEVES.index(cid)]) - sleeve / 2
             z = sleeve / 2
         else:
             r, z = r - chamfer / 2, chamfer / 2
