@@ -35,7 +35,7 @@ from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
 from . import pins
 from . import sigma as centre_sigma
-from .solve import Solution, median
+from .solve import Solution, median, select_centres
 from .state import Look, PlaneFusion
 
 RING_RADIUS_MM = 17.3
@@ -163,14 +163,14 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     uv, obj, intr = look.tr.image_points, look.tr.object_points, look.frame.intrinsics
     if sigma is None or len(sigma) != len(uv):
         return []
-    out = _fit_doubt(look, rvec, tvec, alpha)
+    chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
+    out = _fit_doubt(look, rvec, tvec, alpha, chi0=chi0)
     if look.p.no_plane_edge_depth:
         rot_sigma_deg = max(rot_sigma_deg, _rotation_sigma_with_edge_depth(look, rvec, tvec))
     z = NormalDist().inv_cdf(1.0 - alpha / 2.0)
     if z * rot_sigma_deg > GROSS_DEG:
         out.append(f"rotation uncertain by {rot_sigma_deg:.1f}° (1σ): {z:.1f}σ of it pass the {GROSS_DEG:g}° "
                    "of a gross failure")
-    chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
     dof = max(2 * len(uv) - 6, 1)
     if len(sols) < 2:
         return out
@@ -191,10 +191,6 @@ def _rotation_sigma_with_edge_depth(look: Look, rvec: np.ndarray, tvec: np.ndarr
     tolerances as priors, marginalised; scaled up where the residuals scatter more than their σ.
     Without a face plane PnP's covariance is its residuals' alone: eight centres fitting to 0.08 px
     at 578 mm claimed 1.1° for a tilt 5.5° off, moved by the rims' depth against the sleeves'."""
-    import cv2
-
-    from .solve import select_centres
-
     tr, intr = look.tr, look.frame.intrinsics
     _, cids = select_centres(tr.circles)
     sigma = look.pnp_sigma
@@ -217,13 +213,15 @@ def _rotation_sigma_with_edge_depth(look: Look, rvec: np.ndarray, tvec: np.ndarr
     return float(np.max(np.degrees(np.sqrt(np.abs(np.diag(cov))))))
 
 
-def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float, at_best: bool = False) -> list[str]:
+def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float, at_best: bool = False,
+               chi0: float | None = None) -> list[str]:
     """The centres fit the pose worse than their σ allow: their χ² beyond its 1 − alpha quantile
     (2 per centre less the pose's 6): a centre on the wrong feature, or rims misread alike.
 
     at_best: the χ² of the pose that fits the centres best (weighted LM from this one), not of this
     one: a pose the face plane moved fits them worse by what the plane knew, which the plane's own
-    test (``_plane_disagreement_limit``) judges; this asks only whether any pose fits them."""
+    test (``_plane_disagreement_limit``) judges; this asks only whether any pose fits them.
+    chi0: this pose's χ² when the caller has it already (not with ``at_best``)."""
     sigma = look.pnp_sigma
     uv, obj, intr = look.tr.image_points, look.tr.object_points, look.frame.intrinsics
     if sigma is None or len(sigma) != len(uv):
@@ -231,7 +229,7 @@ def _fit_doubt(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float, at_
     if at_best:
         res = weighted_lm_fit(uv, obj, intr, rvec, tvec, sigma)[2]
         chi0 = float(res @ res)
-    else:
+    elif chi0 is None:
         chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
     dof = max(2 * len(uv) - 6, 1)
     limit = chi2_quantile(1.0 - alpha, dof)
