@@ -1,5 +1,8 @@
 """``ccs-viz bench trust``: each pose, trusted or not, counted once against the truth."""
 
+import subprocess
+import sys
+
 from click.testing import CliRunner
 
 from ccs_viz.bench.trust import Judged, kind_of, reason_tally, table
@@ -67,3 +70,12 @@ def test_bench_trust_sigma_runs_a_simulated_set(tmp_path):
     res = CliRunner().invoke(cli, ["bench", "trust", str(tmp_path / "s"), "--sigma"], catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert "z vs truth RMS" in res.output and "source edges" in res.output
+
+
+def test_a_folder_that_is_no_dataset_is_one_line(tmp_path):
+    (tmp_path / "0000.png").write_bytes(b"")  # a frame but no calibration.json
+    p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "bench", "trust", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120, check=False)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    missing = tmp_path / "calibration.json"
+    assert p.stderr.strip().splitlines() == [f"ccs-viz: error: {missing}: calibration file missing"]

@@ -251,14 +251,19 @@ def bench_trust(dataset: Path, no_depth: bool, upper_only: bool, overrides: Sequ
                 sigma: bool) -> None:
     """Trusted and untrusted poses against good, bad and gross ones, by condition."""
     from ccs_pose.batch import load_frames, load_truths
+    from ccs_pose.dataset import DatasetError
 
     from ..commands.eval import _as_if
+    from ..errors import UserError
     from ..options import build_params
 
     params = build_params("robust", None, overrides)
-    truths = load_truths(dataset)
-    loaded = [(n, f if not hasattr(f, "rects") else _as_if(f, upper_only, no_depth))
-              for n, f in load_frames(dataset)]
+    try:
+        truths = load_truths(dataset)
+        frames = load_frames(dataset)
+    except (DatasetError, ValueError, OSError) as e:  # a folder that is no dataset: one line, as pose-budget
+        raise UserError(str(e).splitlines()[0]) from None
+    loaded = [(n, f if not hasattr(f, "rects") else _as_if(f, upper_only, no_depth)) for n, f in frames]
     rows = judge_frames(loaded, truths, params, bad_mm, bad_deg, centres=sigma)
     click.echo(f"{dataset}: {len(truths)} frames, {len(rows)} poses from >= {MIN_CENTRES} centres; "
                f"bad: > {bad_mm:g} mm or > {bad_deg:g}°, gross: > {GROSS_MM:g} mm or > {GROSS_DEG:g}°"
