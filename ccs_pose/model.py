@@ -121,6 +121,11 @@ DIMENSIONS: dict[str, Dimension] = {
     "shroud_ring_outer_radius": Dimension(19.0, 0.5, ASSUMED + "; outside of the raised J1772 ring"),
     "dc_boss_margin": Dimension(3.2, 0.5, ASSUMED + "; DC boss face beyond the bores' rims"),
     "flange_depth": Dimension(8.0, 4.0, ASSUMED + "; housing flange behind the face, varies by make"),
+    "rim_edge_depth": Dimension(1.0, 1.0, "from rim_chamfer's range on real makes (0-2 mm): a rounded rim's "
+                                "strongest gradient lies on its rounding, between the face (z = 0: a sharp "
+                                "rim, or light grazing the rounding) and the rounding's foot on the wall "
+                                "(z = its radius, up to 2 mm); where between depends on the light and the "
+                                "view, so the whole range, its middle ± half its width"),
 }
 """Every dimension of the inlet beyond the circles' centres, with its tolerance and source."""
 
@@ -129,7 +134,12 @@ PIN_TIP_DEPTH_MM = DIMENSIONS["dc_pin_tip_depth"].mm
 SLEEVE_PIN_TIP_DEPTH_MM = DIMENSIONS["sleeve_pin_tip_depth"].mm
 SHROUD_RING_OUTER_MM = DIMENSIONS["shroud_ring_outer_radius"].mm
 DC_BOSS_MARGIN_MM = DIMENSIONS["dc_boss_margin"].mm
-
+RIM_EDGE_DEPTH_MM = DIMENSIONS["rim_edge_depth"].mm
+"""Where below the face the rims' measured edges are expected before a frame's depth shows it
+(``Params.rim_depth_mm``'s default): the middle of the range a rounded rim's edge can sit in."""
+RIM_EDGE_DEPTH_SIGMA_MM = DIMENSIONS["rim_edge_depth"].tolerance_mm
+"""The doubt about it (``Params.rim_depth_prior_sigma_mm``): half the range, so that 1 σ spans
+every rounding of 0-2 mm and the wall seen inside a sharp rim."""
 
 def _ring_top_profile() -> tuple[np.ndarray, np.ndarray]:
     """Points across the J1772 ring's flat top (z = 0), on six radii from 16.2 to 18.7 mm.

@@ -16,6 +16,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from .model import RIM_EDGE_DEPTH_MM, RIM_EDGE_DEPTH_SIGMA_MM
+
 METHODS = ("thesis", "robust")
 
 BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 0, "dark_pins": 0,
@@ -39,7 +41,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
-                                       "rival_looks": 0, "no_plane_edge_depth": 0}
+                                       "rival_looks": 0, "no_plane_edge_depth": 0,
+                                       "rim_depth_by_cells": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -135,10 +138,14 @@ class Params:
     """Robust: untrusted when PnP's distance and the depth map's disagree by more (0 = no check)."""
     min_ambiguity_ratio: float = 1.5
     """Robust: with fewer than 6 centres, IPPE's second solution must fit this much worse."""
-    rim_depth_mm: float = 1.7
-    """Robust: depth below the face at which the rims' measured edges behave. A chamfer or a
-    visible wall pulls the far side of a rim inwards, so the measured circle acts as if it lay
-    a little deeper than the face; calibrate it on data with ground truth (``ccs-viz tune``)."""
+    rim_depth_mm: float = RIM_EDGE_DEPTH_MM
+    """Robust: depth below the face at which the rims' measured edges behave before a frame's
+    depth shows it, and on frames without depth. A rim's rounding or a visible wall pulls its
+    edge inwards, so the measured circle acts as if it lay a little deeper than the face: the
+    socket model's middle of where a rounded rim's edge can sit (``model.DIMENSIONS
+    ["rim_edge_depth"]``: 0-2 mm, from the chamfers of real makes), not a value fitted to any
+    renderer (recordings made before keep the 1.7 mm they ran with). A user of one make can
+    calibrate it on data with ground truth (``ccs-viz tune``)."""
     rim_depth_from_depth: int = 1
     """Robust: 1 = measure the rims' edge depth on every frame with depth: the face's depth on
     its flat parts (J1772 ring top, DC boss) against the pose's, the pose moved along the
@@ -369,17 +376,25 @@ class Params:
     outlier rule's factor and floor were chosen; 0 = on its weighed fit's residual over √(1 − h),
     which held a lightly weighted shroud stricter than without weights."""
 
-    rim_depth_prior_sigma_mm: float = 1.0
+    rim_depth_prior_sigma_mm: float = RIM_EDGE_DEPTH_SIGMA_MM
     """Robust: how far (σ, mm) the rims' edge depth may lie from ``rim_depth_mm`` before the
     frame's depth shows it: each frame's estimate is weighed against it by its own σ
-    (``rim_depth.shrunk``; 0 = the estimate alone). Wide: the edge's depth on real inlets is
-    not known (chamfers of 0-2 mm; an independent renderer's edges sat 1.6 mm off ours), and
-    an edge that far off keeps over 90 % of its estimate at a typical frame's σ of 0.3 mm."""
+    (``rim_depth.shrunk``; 0 = the estimate alone). Half the range a rounded rim's edge can sit
+    in (``model.RIM_EDGE_DEPTH_SIGMA_MM``): an edge at either end keeps over 90 % of its
+    estimate at a typical frame's σ of 0.3 mm."""
     rim_depth_boss: int = 1
     """Robust: 1 = the rims' edge depth is read off the DC boss's flat top as well as the J1772
     ring's, each top's estimate weighed by the σ its own fit gives with the depth's errors shared
     within ``depth_noise_cell_px`` (``rim_depth.face_offset``); that σ is also the one weighed
     against ``rim_depth_prior_sigma_mm``. 0 = the ring top's alone, its σ from its samples' spread."""
+    rim_depth_by_cells: int = 1
+    """Robust, with ``rim_depth_boss``: 1 = a flat top's edge depth is fitted once its valid depth
+    samples fill more of the camera's independent cells (``depth_noise_cell_px``) than its fit
+    has unknowns plus one (``rim_depth.MIN_CELLS``), however few they are: its own σ then says
+    what they are worth, and the prior (``rim_depth_prior_sigma_mm``) weighs it. A dark frame's
+    stereo depth survives on a few pixels by the lit pins, next to the holes, where the smear
+    reads the face too deep; without the fit its distance stayed there. 0 = at least
+    ``rim_depth.MIN_SAMPLES`` samples a top, as before it existed."""
 
     sleeve_min_support: float = 0.5
     """Robust: ``min_edge_support`` for the sleeves (5-9) re-measured from a PnP pose on a crop
@@ -602,7 +617,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
-                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth"):
+                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

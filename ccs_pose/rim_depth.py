@@ -2,8 +2,8 @@
 
 PnP on the circles' centres fixes the pose of the plane the *measured* edges lie in, not of
 the face: a rim's strongest gradient sits wherever its chamfer, the wall seen inside it and
-the light put it (on our renderer from 0.5 mm with a sharp edge to 1.3 mm with a 1 mm
-chamfer; 1.6 mm less on an independent one). Moving every rim point by the same depth ``d``
+the light put it (between the face and the foot of
+its rounding, 0-2 mm on real makes: ``model.DIMENSIONS["rim_edge_depth"]``). Moving every rim point by the same depth ``d``
 along the socket's axis moves the solved pose by ``d`` along that axis and changes nothing
 in the image, so the circles alone cannot tell ``d``: the error is all along the optical
 axis. The depth map can: the J1772 ring's flat top (``model.RING_TOP_POINTS_MM``) shows the
@@ -28,7 +28,8 @@ each counts as much as its fit knows.
 
 The depth map's own bias (a stereo camera's calibration) passes into the distance
 unchanged, as it does in the face plane's fusion. Without depth the rims stay at
-``Params.rim_depth_mm``.
+``Params.rim_depth_mm``: the socket model's middle of where a rounded rim's edge can sit
+(``model.DIMENSIONS["rim_edge_depth"]``), which is also the estimate's prior (``shrunk``).
 """
 
 from __future__ import annotations
@@ -43,7 +44,11 @@ from .frame import Intrinsics, valid_depth
 from .model import CIRCLES, DC_BOSS_MARGIN_MM, LOWER_IDS, RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
 
 MIN_SAMPLES = 80
-"""Fewer valid face samples than this give no estimate (the face mostly out of view or hidden)."""
+"""Fewer valid face samples than this give no estimate (the face mostly out of view or hidden) ..."""
+MIN_CELLS = 5
+"""... unless they fill at least this many of the depth's independent cells (``face_offset``'s
+``by_cells``): more than a top's three unknowns (its depth and two smears) plus one, so that its
+residuals still say how noisy the depth is, as the face plane asks of its cells."""
 MAX_EDGE_DEPTH_MM = 4.0
 """An edge deeper (or higher) than this is no rim's: twice the deepest chamfer in the socket
 model's range. Beyond it the depth map and the circles disagree about the distance itself
@@ -115,7 +120,7 @@ top's inner edge (a bore's rim) and outer edge."""
 
 
 def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray,
-                smoothing_px: float = 2.0, cell_px: int = 0) -> RimDepth | None:
+                smoothing_px: float = 2.0, cell_px: int = 0, by_cells: bool = False) -> RimDepth | None:
     """The rims' edge depth from the face's depth profile at the pose (R, t) (see the module).
 
     cell_px = 0: the ring top's alone, its σ from the samples' spread as if one in eight were
@@ -125,11 +130,17 @@ def face_offset(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarra
     them), weighed together by them. A far socket's tops are a few pixels wide and every
     sample on them partly smeared: the depth and the smears are then hard to tell apart, and
     how hard differs between the ring and the boss (its top runs between two bores).
+
+    by_cells (with cell_px > 0): a top with fewer than ``MIN_SAMPLES`` valid samples is fitted
+    still when they fill ``MIN_CELLS`` cells. In the dark a stereo camera matches only by the lit
+    pins, so the face keeps a few pixels next to the holes, each smeared deep; the fit's σ says
+    what so few are worth, and ``shrunk`` weighs them by it.
     """
     n = _N_RING if cell_px <= 0 else len(_TOPS_MM)
     ok, d, u, v, scale = _sampled(depth, intr, R, t, _TOPS_MM[:n], smoothing_px)
     tops = [np.flatnonzero(ok[top]) + top.start for top in (slice(0, _N_RING), slice(_N_RING, n))]
-    tops = [sel for sel in tops if len(sel) >= MIN_SAMPLES]
+    tops = [sel for sel in tops if len(sel) >= MIN_SAMPLES
+            or (by_cells and cell_px > 0 and len(sel) > 0 and _cells(u[sel], v[sel], cell_px) >= MIN_CELLS)]
     if not tops:
         return None
     if cell_px <= 0:
@@ -192,6 +203,11 @@ def _top_offset(tops: list[np.ndarray], d: np.ndarray, scale: np.ndarray | None,
         if cell_px > 0 else [None] * len(tops)
     return [RimDepth(mm=-float(sol[k * j]), samples=len(sel), spread_mm=spread, fit_sigma_mm=sigmas[j])
             for j, sel in enumerate(tops)]
+
+
+def _cells(u: np.ndarray, v: np.ndarray, cell_px: int) -> int:
+    """How many cell_px-wide cells of the depth map the pixels (u, v) fall in."""
+    return len(np.unique((v // cell_px) * (int(u.max()) // cell_px + 1) + u // cell_px))
 
 
 def _cell_sigma(A: np.ndarray, wt: np.ndarray, u: np.ndarray, v: np.ndarray, cell_px: int, spread: float,
@@ -263,16 +279,17 @@ def shift_to_face(R: np.ndarray, t: np.ndarray, rim: RimDepth) -> np.ndarray:
 
 def correct_distance(object_points: np.ndarray | None, depth: np.ndarray, intr: Intrinsics, R: np.ndarray,
                      t: np.ndarray, rim_rows: np.ndarray | None = None, smoothing_px: float = 2.0,
-                     prior_sigma_mm: float = 0.0, cell_px: int = 0) -> tuple[np.ndarray, RimDepth | None]:
+                     prior_sigma_mm: float = 0.0, cell_px: int = 0,
+                     by_cells: bool = False) -> tuple[np.ndarray, RimDepth | None]:
     """The pose's translation with the rims' edge depth found on this frame's depth map, and the estimate.
 
     Deepens the rims' object points by it (``rim_rows`` marks them; not the pins'), so the
     reprojection reported stays the one of the pose. Returns ``t`` unchanged when there is no
     estimate (None) or it is not used (``RimDepth.used``). prior_sigma_mm > 0: the estimate is
     weighed against the assumed depth (``shrunk``) by its own σ and this one. cell_px > 0: the DC
-    boss's top too, each top weighed by its own fit's σ (``face_offset``).
+    boss's top too, each top weighed by its own fit's σ (``face_offset``, as ``by_cells``).
     """
-    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px, cell_px)
+    rim = face_offset(depth, intr, R, np.asarray(t, np.float64).reshape(3), smoothing_px, cell_px, by_cells)
     if rim is None or not rim.used:
         return t, rim
     if prior_sigma_mm > 0:

@@ -109,6 +109,7 @@ def with_rim_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray
     tvec, look.rim_depth = correct_distance(tr.object_points, look.frame.depth_mm, look.frame.intrinsics,
                                             R_from_rvec(rvec), tvec, rims, p.depth_smoothing_px,
                                             p.rim_depth_prior_sigma_mm,
-                                            p.depth_noise_cell_px if p.rim_depth_boss else 0)
+                                            p.depth_noise_cell_px if p.rim_depth_boss else 0,
+                                            bool(p.rim_depth_by_cells))
     look.rim_depth_tried = True
     return tvec
