@@ -97,6 +97,11 @@ def circle_points_mm(circle_id: int, n: int = 64) -> np.ndarray:
 # simulator varies it (``sim.variants``, family ``tolerance``).
 
 
+RIM_CHAMFER_RANGE_MM = (0.0, 2.0)
+"""ASSUMED: the radii of the rounded rims of the DC bores and the shroud on real makes, from a
+sharp edge to 2 mm (``DIMENSIONS["rim_chamfer"]`` is the nominal the simulator varies about)."""
+
+
 @dataclass(frozen=True)
 class Dimension:
     """One dimension of the inlet: nominal value, ± tolerance the simulator varies, its source."""
@@ -121,11 +126,12 @@ DIMENSIONS: dict[str, Dimension] = {
     "shroud_ring_outer_radius": Dimension(19.0, 0.5, ASSUMED + "; outside of the raised J1772 ring"),
     "dc_boss_margin": Dimension(3.2, 0.5, ASSUMED + "; DC boss face beyond the bores' rims"),
     "flange_depth": Dimension(8.0, 4.0, ASSUMED + "; housing flange behind the face, varies by make"),
-    "rim_edge_depth": Dimension(1.0, 1.0, "from rim_chamfer's range on real makes (0-2 mm): a rounded rim's "
-                                "strongest gradient lies on its rounding, between the face (z = 0: a sharp "
-                                "rim, or light grazing the rounding) and the rounding's foot on the wall "
-                                "(z = its radius, up to 2 mm); where between depends on the light and the "
-                                "view, so the whole range, its middle ± half its width"),
+    "rim_edge_depth": Dimension(
+        sum(RIM_CHAMFER_RANGE_MM) / 2, (RIM_CHAMFER_RANGE_MM[1] - RIM_CHAMFER_RANGE_MM[0]) / 2,
+        ASSUMED + "; where below the face a rim's measured edge lies: its strongest gradient is on its "
+        "rounding, between the face (a sharp rim, or light grazing the rounding) and the rounding's foot "
+        "on the wall (its radius deep); where between, the light and the view decide, so the middle of "
+        "RIM_CHAMFER_RANGE_MM ± half its width"),
 }
 """Every dimension of the inlet beyond the circles' centres, with its tolerance and source."""
 
@@ -140,6 +146,7 @@ RIM_EDGE_DEPTH_MM = DIMENSIONS["rim_edge_depth"].mm
 RIM_EDGE_DEPTH_SIGMA_MM = DIMENSIONS["rim_edge_depth"].tolerance_mm
 """The doubt about it (``Params.rim_depth_prior_sigma_mm``): half the range, so that 1 σ spans
 every rounding of 0-2 mm and the wall seen inside a sharp rim."""
+
 
 def _ring_top_profile() -> tuple[np.ndarray, np.ndarray]:
     """Points across the J1772 ring's flat top (z = 0), on six radii from 16.2 to 18.7 mm.

@@ -42,7 +42,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
                                        "rival_looks": 0, "no_plane_edge_depth": 0,
-                                       "rim_depth_by_cells": 0}
+                                       "rim_depth_by_cells": 0,
+                                       "no_depth_edge_doubt": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -395,6 +396,11 @@ class Params:
     stereo depth survives on a few pixels by the lit pins, next to the holes, where the smear
     reads the face too deep; without the fit its distance stayed there. 0 = at least
     ``rim_depth.MIN_SAMPLES`` samples a top, as before it existed."""
+    no_depth_edge_doubt: int = 1
+    """Robust: 1 = on a frame without depth, the pose's covariance (its σ in the notes, the tracker's
+    weights) carries the rims' edge-depth doubt along the socket's axis (``rim_depth_prior_sigma_mm``,
+    ``fuse.with_edge_depth_doubt``): the circles fix the plane the rims' edges lie in, and where that
+    is below the face no frame without depth can tell; 0 = PnP's centres' σ alone, as before it existed."""
 
     sleeve_min_support: float = 0.5
     """Robust: ``min_edge_support`` for the sleeves (5-9) re-measured from a PnP pose on a crop
@@ -617,7 +623,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
-                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells"):
+                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
+                 "no_depth_edge_doubt"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -151,3 +151,34 @@ def test_the_dc_boss_sharpens_the_rims_edge_depth_and_each_tops_sigma_is_honest(
     rms_ring, rms_both = float(np.sqrt(np.mean(np.square(ring)))), float(np.sqrt(np.mean(np.square(both))))
     assert rms_both < 0.85 * rms_ring
     assert 0.5 < rms_both / float(np.median(both_sigma)) < 2.0
+
+
+def test_a_dark_frames_few_face_pixels_next_to_the_holes_still_give_the_faces_depth():
+    """In the dark a stereo camera matches only by the lit pins: the face keeps a few patches of
+    depth, each next to a hole and smeared deep by it. Their plain median puts the face too far;
+    fitted with the smear once they fill enough independent cells (``by_cells``), the estimate
+    finds the face, within the σ it claims, and a pose 1 mm off along its axis is seen 1 mm off."""
+    rot, t = rotation_from_euler_deg(4.0, -6.0, 2.0), np.array([10.0, -5.0, 330.0])
+    clean = _socket_depth(t, rot)
+    ok, _, u, v, _ = rim_depth._sampled(clean, INTR, rot, t, rim_depth._TOPS_MM, 2.0)
+    medians, found, behind = [], [], []
+    for seed in range(8):
+        rng = np.random.default_rng([27, seed])
+        keep = np.zeros(clean.shape, bool)
+        for i in rng.choice(np.flatnonzero(ok), 10, replace=False):  # ten 5 px patches somewhere on the tops
+            keep[v[i] - 2:v[i] + 3, u[i] - 2:u[i] + 3] = True
+        sparse = np.where(keep, _noisy(clean, rng, noise_mm=0.3), np.nan).astype(np.float32)
+        got, d, *_ = rim_depth._sampled(sparse, INTR, rot, t, rim_depth._TOPS_MM, 2.0)
+        assert got.sum() < rim_depth.MIN_SAMPLES
+        assert rim_depth.face_offset(sparse, INTR, rot, t, 2.0, cell_px=24) is None  # too few samples
+        est = rim_depth.face_offset(sparse, INTR, rot, t, 2.0, cell_px=24, by_cells=True)
+        if est is None:
+            continue  # the patches fill too few cells
+        medians.append(float(np.median(d[got])))
+        found.append((est.mm, est.sigma_mm))
+        behind.append(rim_depth.face_offset(sparse, INTR, rot, t + rot[:, 2], 2.0, cell_px=24, by_cells=True).mm)
+    assert len(found) >= 5
+    mm, sigma = np.array(found).T
+    assert np.mean(medians) > 0.5  # the smear: the plain samples read the face half a millimetre deep
+    assert abs(mm.mean()) < 0.2 and np.all(np.abs(mm) < 3 * sigma + 0.1)
+    assert abs(np.mean(behind) - 1.0) < 0.2

@@ -29,7 +29,7 @@ from .. import trace as T
 from ..classify import mean_depth
 from ..conics import plane_homography
 from ..frame import Frame
-from ..geometry import rotation_from_euler_deg
+from ..geometry import R_from_rvec, rotation_from_euler_deg
 from ..model import LARGE_RADIUS_MM, SIZE_RATIOS
 from ..params import Params
 from ..pose import make_pose, pose_covariance
@@ -163,6 +163,8 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     if cov is None:
         with timed(tr, "pnp"):
             cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
+            if p.no_depth_edge_doubt and frame.depth_mm is None:  # the distance is the circles' alone
+                cov = fuse.with_edge_depth_doubt(cov, R_from_rvec(rvec), p.rim_depth_prior_sigma_mm)
     if p.rim_depth_from_depth and frame.depth_mm is not None:
         with timed(tr, "rim_depth"):
             tvec = fuse.with_rim_depth(look, rvec, tvec)
