@@ -155,9 +155,11 @@ class Params:
     depth_smoothing_px: float = 2.0
     """Robust: σ (px) of the depth camera's smoothing footprint, a property of the camera (its
     matching window and the smoothing after it): the rims' edge depth is fitted with the smear
-    it puts on the ring's narrow top (``rim_depth.py``; 0 = no smear). The simulator's depth,
-    a 3×3 box on a half-resolution grid upsampled bilinearly, has σ ≈ 1.9 px; measure a real
-    camera's on a flat step target (the width of its depth edge)."""
+    it puts on the ring's narrow top (``rim_depth.py``; 0 = no smear). Like a lens's calibration
+    it must be the camera's own: a pixel off moves the distance by 0.5-2 mm at 340 mm. Measure it
+    on the camera's own frames of an inlet (``ccs-viz bench depth-smear``: the σ the face's flat
+    tops' profiles fit best, median over the frames; no ground truth needed). The default is the
+    ZED-like depth the simulator makes (``bench depth-smear`` reads 2.0-2.1 px on it)."""
     dark_adapt: int = 1
     """Robust: 1 = smooth and scale the crop the edges are measured on by how far its contrast
     stands out of its noise (``darkness.py``; a clean crop is measured as with 0)."""

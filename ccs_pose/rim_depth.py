@@ -2,9 +2,9 @@
 
 PnP on the circles' centres fixes the pose of the plane the *measured* edges lie in, not of
 the face: a rim's strongest gradient sits wherever its chamfer, the wall seen inside it and
-the light put it (between the face and the foot of
-its rounding, 0-2 mm on real makes: ``model.DIMENSIONS["rim_edge_depth"]``). Moving every rim point by the same depth ``d``
-along the socket's axis moves the solved pose by ``d`` along that axis and changes nothing
+the light put it (between the face and the foot of its rounding, 0-2 mm on real makes:
+``model.DIMENSIONS["rim_edge_depth"]``). Moving every rim point by the same depth ``d`` along
+the socket's axis moves the solved pose by ``d`` along that axis and changes nothing
 in the image, so the circles alone cannot tell ``d``: the error is all along the optical
 axis. The depth map can: the J1772 ring's flat top (``model.RING_TOP_POINTS_MM``) shows the
 face's own depth, and measured minus predicted depth there is ``−d``.
@@ -187,22 +187,67 @@ def _top_offset(tops: list[np.ndarray], d: np.ndarray, scale: np.ndarray | None,
     each top's σ from its own columns (``_cell_sigma``) when ``cell_px`` > 0."""
     rows = np.concatenate(tops)
     k = 3 if scale is not None else 1
-    A = np.zeros((len(rows), k * len(tops)))
-    start = 0
-    for j, sel in enumerate(tops):
-        block = slice(start, start + len(sel))
-        A[block, k * j] = 1.0
-        if scale is not None:
-            # the share of each sample's footprint beyond the inner edge and the outer one
-            A[block, k * j + 1] = _gauss_tail(_TO_INNER_MM[sel] * scale[sel])
-            A[block, k * j + 2] = _gauss_tail(_TO_OUTER_MM[sel] * scale[sel])
-        start += len(sel)
+    A = _design(tops, scale)
     sol, resid, wt = _irls(A, d[rows])
     spread = float(1.4826 * _median(np.abs(resid)))
     sigmas = _cell_sigma(A, wt, u[rows], v[rows], cell_px, spread, [k * j for j in range(len(tops))]) \
         if cell_px > 0 else [None] * len(tops)
     return [RimDepth(mm=-float(sol[k * j]), samples=len(sel), spread_mm=spread, fit_sigma_mm=sigmas[j])
             for j, sel in enumerate(tops)]
+
+
+def _design(tops: list[np.ndarray], scale: np.ndarray | None) -> np.ndarray:
+    """The fit's design matrix over the tops' samples (``tops``: their indices), a top after the
+    other: per top its depth's column, and with ``scale`` (pixels per σ of the smoothing) the share
+    of each sample's footprint beyond the top's inner edge and beyond its outer one."""
+    k = 3 if scale is not None else 1
+    A = np.zeros((sum(len(sel) for sel in tops), k * len(tops)))
+    start = 0
+    for j, sel in enumerate(tops):
+        block = slice(start, start + len(sel))
+        A[block, k * j] = 1.0
+        if scale is not None:
+            A[block, k * j + 1] = _gauss_tail(_TO_INNER_MM[sel] * scale[sel])
+            A[block, k * j + 2] = _gauss_tail(_TO_OUTER_MM[sel] * scale[sel])
+        start += len(sel)
+    return A
+
+
+SMEAR_GRID_PX = tuple(float(s) for s in np.arange(0.5, 6.01, 0.25))
+"""The smoothing σ (px) ``smear_sigma_px`` tries: from a camera that barely smooths to one whose
+footprint spans the ring's whole top at arm's length."""
+
+
+def smear_sigma_px(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray,
+                   grid: tuple[float, ...] = SMEAR_GRID_PX) -> float | None:
+    """The depth camera's smoothing σ (px) the face's flat tops show at the pose (R, t): the
+    smoothing whose smears, fitted with each top's depth as ``face_offset`` fits them, leave the
+    least weighted residual over the same samples (refined by a parabola through the best three).
+
+    The shape of a top's profile across its width tells the footprint: a narrow one leaves the
+    middle of the top at the face's depth and bends only at its edges, a wide one bends it all.
+    It does not depend on the pose's distance being right (each top's depth is fitted with it),
+    and it is the camera's, not the frame's: ``Params.depth_smoothing_px`` is set from its median
+    over many frames (``ccs-viz bench depth-smear``), as a lens from its calibration. None when
+    neither top has ``MIN_SAMPLES`` valid samples, or the best σ is the grid's edge."""
+    t = np.asarray(t, np.float64).reshape(3)
+    costs = []
+    for sigma in grid:
+        ok, d, _, _, scale = _sampled(depth, intr, R, t, _TOPS_MM, sigma)
+        tops = [np.flatnonzero(ok[top]) + top.start for top in (slice(0, _N_RING), slice(_N_RING, len(_TOPS_MM)))]
+        tops = [sel for sel in tops if len(sel) >= MIN_SAMPLES]
+        if not tops:
+            return None
+        rows = np.concatenate(tops)
+        _, resid, wt = _irls(_design(tops, scale), d[rows])
+        costs.append(float(wt @ (resid * resid)))
+    i = int(np.argmin(costs))
+    if i == 0 or i == len(grid) - 1:
+        return None
+    c0, c1, c2 = costs[i - 1:i + 2]
+    bend = c0 - 2.0 * c1 + c2
+    step = 0.5 * (c0 - c2) / bend if bend > 0 else 0.0
+    return grid[i] + float(np.clip(step, -1.0, 1.0)) * (grid[i + 1] - grid[i])
 
 
 def _cells(u: np.ndarray, v: np.ndarray, cell_px: int) -> int:

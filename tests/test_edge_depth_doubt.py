@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from ccs_pose import Params, run
+
 from drawing import draw_socket
 
 

@@ -24,5 +24,6 @@ def test_the_rims_edge_depth_prior_is_the_socket_models_and_spans_every_rounding
     p, lo_hi = Params(), model.RIM_CHAMFER_RANGE_MM
     assert p.rim_depth_mm == model.RIM_EDGE_DEPTH_MM == sum(lo_hi) / 2
     assert p.rim_depth_prior_sigma_mm == model.RIM_EDGE_DEPTH_SIGMA_MM
-    assert p.rim_depth_mm - p.rim_depth_prior_sigma_mm <= lo_hi[0] and p.rim_depth_mm + p.rim_depth_prior_sigma_mm >= lo_hi[1]
+    assert p.rim_depth_mm - p.rim_depth_prior_sigma_mm <= lo_hi[0]
+    assert p.rim_depth_mm + p.rim_depth_prior_sigma_mm >= lo_hi[1]
     assert Params.from_recorded('{"method": "robust"}').rim_depth_by_cells == 0  # an older recording as it ran

@@ -59,3 +59,14 @@ def test_the_summary_names_every_term_and_band():
                  "distance mm 380-inf", "rim CNR 10-20"):
         assert term in text
     assert "0.229" in text  # the method's whole-angle RMS: |(0.1, -0.2, 0.05)|
+
+
+def test_bench_depth_smear_on_a_folder_that_is_no_dataset_ends_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "bench", "depth-smear",
+                        str(tmp_path)], capture_output=True, text=True, timeout=120, check=False)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    missing = tmp_path / "calibration.json"
+    assert p.stderr.strip().splitlines() == [f"ccs-viz: error: {missing}: calibration file missing"]

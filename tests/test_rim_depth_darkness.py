@@ -106,10 +106,10 @@ def test_a_noisy_rim_depth_estimate_is_weighed_against_the_assumed_depth_a_clear
     assert shrunk(clear, 1.0).samples == clear.samples
 
 
-def _socket_depth(t: np.ndarray, rot: np.ndarray) -> np.ndarray:
+def _socket_depth(t: np.ndarray, rot: np.ndarray, smear_px: float = 2.0) -> np.ndarray:
     """A depth camera's map of the inlet's face at (rot, t), without its noise: the J1772 ring's and
     the DC boss's flat tops at the face, the shroud 15 mm and the DC bores 20 mm deep, the web 3 mm
-    behind; smeared by σ = 2 px."""
+    behind; smeared by σ = ``smear_px``."""
     from ccs_pose.model import CIRCLES, SHROUD_RING_OUTER_MM
 
     face = _face_depth(t, rot).astype(np.float64)
@@ -122,7 +122,7 @@ def _socket_depth(t: np.ndarray, rot: np.ndarray) -> np.ndarray:
     behind = np.where((r_shroud < SHROUD_RING_OUTER_MM) | boss, 0.0, 3.0)
     behind[r_shroud < CIRCLES[10].radius_mm] = 15.0
     behind[r_bore < CIRCLES[1].radius_mm] = 20.0
-    return cv2.GaussianBlur(face + behind * rot[2, 2], (0, 0), 2.0).astype(np.float32)
+    return cv2.GaussianBlur(face + behind * rot[2, 2], (0, 0), smear_px).astype(np.float32)
 
 
 def _noisy(depth: np.ndarray, rng: np.random.Generator, noise_mm: float) -> np.ndarray:
@@ -182,3 +182,17 @@ def test_a_dark_frames_few_face_pixels_next_to_the_holes_still_give_the_faces_de
     assert np.mean(medians) > 0.5  # the smear: the plain samples read the face half a millimetre deep
     assert abs(mm.mean()) < 0.2 and np.all(np.abs(mm) < 3 * sigma + 0.1)
     assert abs(np.mean(behind) - 1.0) < 0.2
+
+
+def test_the_depth_cameras_smoothing_is_read_off_the_faces_flat_tops_whatever_it_is():
+    """A camera that smooths its depth by 1 px or by 3.5 px: the σ the tops' profiles fit best is
+    its own, to a fraction of a pixel under noise, at the true distance or 1 mm off it (the
+    tops' depth is fitted with it), so ``depth_smoothing_px`` can be measured, not assumed."""
+    rot, t = rotation_from_euler_deg(6.0, -8.0, 3.0), np.array([15.0, -10.0, 340.0])
+    rng = np.random.default_rng(31)
+    for smear in (1.0, 3.5):
+        clean = _socket_depth(t, rot, smear)
+        assert abs(rim_depth.smear_sigma_px(clean, INTR, rot, t + rot[:, 2]) - smear) < 0.2
+        found = [rim_depth.smear_sigma_px(_noisy(clean, rng, noise_mm=2.0), INTR, rot, t) for _ in range(3)]
+        assert abs(float(np.median(found)) - smear) < 0.4, (smear, found)
+    assert rim_depth.smear_sigma_px(np.full_like(clean, np.nan), INTR, rot, t) is None

@@ -27,6 +27,8 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
               "Temporal averaging of the crop on a still, dark socket: each frame alone against stacked."),
     "pose-budget": ("ccs_viz.bench.pose_budget", "bench_pose_budget",
                     "The robust method's orientation error taken apart on a simulated dataset's truth."),
+    "depth-smear": ("ccs_viz.bench.depth_smear", "bench_depth_smear",
+                    "The depth camera's smoothing σ the face's flat tops show (depth_smoothing_px)."),
     "trust": ("ccs_viz.bench.trust", "bench_trust",
               "Trusted and untrusted poses against good, bad and gross ones, by condition."),
     "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
