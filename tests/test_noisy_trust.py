@@ -28,9 +28,14 @@ _FRAMES = {
 }
 
 
-CLASSIFIED_AS_WRITTEN = {"dark_rim_statistics": 0, "dark_floor_by_cnr": 0}
+CLASSIFIED_AS_WRITTEN = {"dark_rim_statistics": 0, "dark_floor_by_cnr": 0, "rim_depth_mm": 1.7, "rim_depth_by_cells": 0}
 """The crop's darkness read as when these tests were written: the rims' statistics find these
-frames dark, where the dark crop's rules untrust them before the rules tested here are reached."""
+frames dark, where the dark crop's rules untrust them before the rules tested here are reached;
+and the rims' edge depth assumed and measured as then (1.7 mm, fitted to the renderer, now the
+socket model's; the ring top needed 80 samples, where now the few a dark frame keeps can show
+the circles' distance wrong before the rules tested here are asked)."""
+PICKED_UNDER = {"rim_depth_mm": 1.7, "rim_depth_by_cells": 0}
+"""The rims' edge depth the far-off frames were picked under, as above."""
 
 
 def _frame(i: int):
@@ -111,10 +116,12 @@ def test_a_pose_unsure_of_its_distance_by_millimetres_is_not_trusted(i):
     R, t = np.array(R, dtype=np.float64), np.array(t, dtype=np.float64)
     frame = render(R, t, "dark", [43, i], name=f"{i:04d}", index=i,
                    variant=draw_variant(family, np.random.default_rng([43, i, 0xFA]), True))
-    old = run(frame, Params(max_position_sigma_mm=0.0))
+    old = run(frame, Params(max_position_sigma_mm=0.0, **PICKED_UNDER))
     hole = old.ok and np.linalg.norm(old.pose.t_mm - t) > 3.0
     assert hole or not PICKED_UNDER_THIS_OPENCV, old.reason
-    tr = run(frame, Params())
+    tr = run(frame, Params(**PICKED_UNDER))
     assert not (tr.ok and np.linalg.norm(tr.pose.t_mm - t) > 3.0)
+    now = run(frame, Params())
+    assert not (now.ok and np.linalg.norm(now.pose.t_mm - t) > 3.0)
     if hole:
         assert not tr.ok and "position uncertain by" in tr.reason, tr.reason

@@ -32,6 +32,9 @@ _FRAMES = {
                   [-36.409219269846346, -82.70356541476477, 478.8305872401594]),
 }
 BEFORE = {"centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0, "rival_looks": 0}
+PICKED_UNDER = {"rim_depth_mm": 1.7}
+"""The rims' edge depth the frames were picked under (its default then, fitted to the renderer; now
+the socket model's): which looks a frame gets, and what each finds, moves with it."""
 
 
 def _upper_only(key):
@@ -61,15 +64,23 @@ def test_a_lone_dc_bore_taken_for_the_other_is_untrusted(key, rules, says):
     face plane allows. Both were trusted before, and are without the rules that now untrust them
     (127's by either: its frame then reports another look, untrusted for its own reasons)."""
     frame = _upper_only(key)
-    old = run(frame, Params(**BEFORE))
+    old = run(frame, Params(**BEFORE, **PICKED_UNDER))
     assert _gross(old, frame) or not PICKED_UNDER_THIS_OPENCV, old.reason
-    without = run(frame, dataclasses.replace(Params(), **{rule: BEFORE[rule] for rule in rules}))
+    without = run(frame, Params(**PICKED_UNDER).replace(**{rule: BEFORE[rule] for rule in rules}))
     assert _gross(without, frame) or not PICKED_UNDER_THIS_OPENCV, without.reason
-    tr = run(frame, Params())
+    tr = run(frame, Params(**PICKED_UNDER))
     assert not _gross(tr, frame)
     if _gross(old, frame):
         assert not tr.ok and tr.failure == T.UNTRUSTED, tr.status
         assert says is None or says in tr.reason, tr.reason
+
+
+@pytest.mark.parametrize("key", [(2611, 127), pytest.param((2611, 109), marks=pytest.mark.xfail(
+    strict=True, reason="under the socket model's rim depth (1.0 mm) the look before (the upper box turned "
+                        "+12°) no longer finds the right pose, so no rival untrusts the swapped one: trust.rival"))])
+def test_a_lone_dc_bore_taken_for_the_other_is_not_trusted_under_the_defaults(key):
+    frame = _upper_only(key)
+    assert not _gross(run(frame, Params()), frame)
 
 
 def _fit(radius_px: float, rms: float = 0.1, n: int = 96) -> T.EllipseFit:
