@@ -34,7 +34,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0,
                                        "narrow_look_noise_threshold": 0,
                                        "faint_false_alarm": 0.0, "stack_still_by_mean": 0, "stack_still_by_source": 0,
-                                       "stack_still_robust": 0, "stack_by_crop": 0,
+                                       "stack_still_robust": 0, "stack_by_crop": 0, "stack_hold_unseen": 0,
+                                       "stack_confirm_move": 0,
                                        "faint_scale_from_run": 0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
@@ -205,6 +206,20 @@ class Params:
     bore's radius at the crop's depth runs alone (``stack.Stack.moved``: the socket moved, and
     averaged with where it stood the frame would find it there; without depth it is averaged);
     0 = averaged whatever its crop, as before it existed."""
+    stack_hold_unseen: int = 1
+    """Robust, live: 1 = a dim frame that found too few circles to tell whether the socket moved,
+    whose crop stands within a DC bore's radius of the stack's newest, neither ends the still run
+    nor is left out of it: its crop joins the stack, up to ``stack.MAX_UNSEEN`` such frames in a
+    row, and the next frame that finds circles is held to the run's centres as usual
+    (``stack.Stacker.after``); 0 = it ends the run, as before it existed (in the dark a frame alone
+    finds nothing, so a run that lost one frame had to start over from frames alone)."""
+    stack_confirm_move: int = 1
+    """Robust, live (with ``stack_still_by_mean``): 1 = a still run ends only when two frames in a row
+    fail its still test; the first, its crop within a DC bore's radius of the stack's newest, joins
+    the stack untested (its centres left out of the run's mean) and the next must pass
+    (``stack.Stacker.after``): in the dark a frame's sleeves are now and then found together a pixel
+    or two off their rims, which no σ of theirs accounts for and which no motion of one frame
+    explains; 0 = the first failing frame ends the run, as before it existed."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""

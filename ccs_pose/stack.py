@@ -54,6 +54,11 @@ FAINT_SOURCE = "faint"
 MIN_STILL = 2
 """Frames the socket must have stood still over before the next is averaged with them: one
 frame alone says nothing of whether the socket moves."""
+MAX_UNSEEN = MIN_STILL
+"""Frames in a row that found too few circles to tell whether the socket moved which a still run
+takes in (``Stacker.hold_unseen``): no more than a run needs to start, so a socket that slowly
+drifted while its frames showed nothing is averaged in for no longer than a fresh run would take
+to find it again."""
 
 
 @dataclass(frozen=True)
@@ -102,7 +107,8 @@ class Stacker:
     """Keeps the still socket's last crops; ``after`` each frame gives the stack for the next."""
 
     def __init__(self, frames: int, still_px: float, by_mean: bool = False, by_source: bool = False,
-                 robust: bool = False, rims: bool = False) -> None:
+                 robust: bool = False, rims: bool = False, hold_unseen: bool = False,
+                 confirm_move: bool = False) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
@@ -125,6 +131,13 @@ class Stacker:
         """Whether the run's faint rims are kept for the next frame's search (``Stack.rims``)."""
         self._rims: dict[int, list[float]] = {}
         """Each faint rim the run found: [sum of major semi-axes, sum of σ², finds]."""
+        self.hold_unseen = hold_unseen
+        """Whether a frame that found too few circles to tell joins the run (``Params.stack_hold_unseen``)."""
+        self.confirm_move = by_mean and confirm_move
+        """Whether a still run ends only when a second frame in a row seems to move
+        (``Params.stack_confirm_move``)."""
+        self._unseen = 0
+        """Frames in a row the run took in without a still test (``hold_unseen``)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
         """The frame each of ``_crops`` came from."""
@@ -152,19 +165,42 @@ class Stacker:
         centres = {self._key(c, trace.fits[i].source): np.asarray(trace.fits[i].center, float)
                    for c, i in trace.circles.items() if trace.fits[i].center is not None}
         gray = trace.images.get("gray") if trace.images else None
-        if trace.crop is None or gray is None or len(centres) < MIN_COMMON or self._crops.maxlen == 0 \
-                or not _dim(gray):
+        if trace.crop is None or gray is None or self._crops.maxlen == 0 or not _dim(gray):
             self._reset(centres)
             return None
-        if not self._crops or not self._still(centres, self._by_key(_sigmas(trace), centres)):
+        untested = False  # joins without its circles testing or moving the run (hold_unseen, confirm_move)
+        if len(centres) < MIN_COMMON:
+            if not self._unseen_joins(trace, gray, self.hold_unseen and self._unseen < MAX_UNSEEN):
+                self._reset(centres)
+                return None
+            untested = True
+        elif not self._crops:
             self._reset(centres)  # the stack's first frame: where the socket stands
+        elif not self._still(centres, self._by_key(_sigmas(trace), centres)):
+            # a first frame that seems to move may join, for the next to confirm the move
+            untested = self._unseen_joins(trace, gray, self.confirm_move and self._unseen == 0)
+            if not untested:
+                self._reset(centres)  # the socket moved: this frame starts the run again
         elif self.by_mean:
             self._average_in({c: v for c, v in centres.items() if c not in self._outliers})
-        if self.track_rims:
+        self._unseen = self._unseen + 1 if untested else 0
+        if self.track_rims and not untested:
             self._add_rims(trace)
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
         self._seqs.append(seq)
         return self._stack()
+
+    def _unseen_joins(self, trace: Trace, gray: np.ndarray, allowed: bool) -> bool:
+        """Whether a frame whose circles do not say the socket stood still joins the run untested
+        (``hold_unseen``: too few of them, ``confirm_move``: the first that seems to move): it is
+        ``allowed``, a run holds crops, and its crop stands within a DC bore's radius of the newest
+        (``Stack.moved``; the bore's expected radius from the crop's depth, else no frame joins)."""
+        radius = (trace.expected_radius_px or {}).get("large")
+        if not allowed or not self._crops or not radius:
+            return False
+        assert trace.crop is not None
+        return not self._stack().moved(int(trace.crop.x1), int(trace.crop.y1), gray.shape[1], gray.shape[0],
+                                       float(radius))
 
     def _stack(self) -> Stack:
         rims = tuple((c, m / n, math.sqrt(v / n), int(n)) for c, (m, v, n) in sorted(self._rims.items()))
@@ -195,6 +231,8 @@ class Stacker:
             out["counts"] = {str(c): n for c, n in self._counts.items()}
         if self.track_rims:
             out["rims"] = {str(c): [float(x) for x in v] for c, v in self._rims.items()}
+        if self.hold_unseen or self.confirm_move:
+            out["unseen"] = self._unseen
         return out
 
     def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray]) -> bool:
@@ -208,6 +246,7 @@ class Stacker:
             count = max(1, int(state.get("count", 1)))
             counts = {_parse_key(c): max(1, int(n)) for c, n in (state.get("counts") or {}).items()}
             rims = {int(c): [float(m), float(v), float(n)] for c, (m, v, n) in (state.get("rims") or {}).items()}
+            unseen = max(0, int(state.get("unseen", 0)))
         except (KeyError, TypeError, ValueError, AttributeError):
             return False
         crops = []
@@ -220,6 +259,7 @@ class Stacker:
         self._count = count
         self._counts.update({c: n for c, n in counts.items() if c in self._centres})
         self._rims = rims if self.track_rims else {}
+        self._unseen = unseen if self.hold_unseen or self.confirm_move else 0
         for s, c in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
             self._seqs.append(s)
             self._crops.append(c)
@@ -302,6 +342,7 @@ class Stacker:
         self._count = 1
         self._counts = dict.fromkeys(centres, 1) if self.by_source else {}
         self._rims = {}
+        self._unseen = 0
 
     def _key(self, cid: int, source: str) -> Key:
         """Where a circle's centre measured by ``source`` is averaged: its own mean per source with
@@ -365,7 +406,8 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
         return None
     return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean),
                    bool(params.stack_still_by_source), bool(params.stack_still_robust),
-                   bool(params.faint_scale_from_run))
+                   bool(params.faint_scale_from_run), bool(params.stack_hold_unseen),
+                   bool(params.stack_confirm_move))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params
