@@ -36,7 +36,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "faint_false_alarm": 0.0, "stack_still_by_mean": 0, "stack_still_by_source": 0,
                                        "stack_still_robust": 0, "stack_by_crop": 0, "stack_hold_unseen": 0,
                                        "stack_confirm_move": 0,
-                                       "faint_scale_from_run": 0,
+                                       "faint_scale_from_run": 0, "faint_widen": 0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
@@ -177,6 +177,14 @@ class Params:
     searched at the scale the run found it at, ``faint.SHIFT_SIGMAS`` of its finds' σ each way, not
     over the whole range a rim's dark step may lie in (``faint.size_range``): the gate falls with
     the hypotheses tried; 0 = the whole range, as before it existed."""
+    faint_widen: int = 1
+    """Robust (with ``faint_false_alarm``): 1 = a large rim not found within 3 σ of where the pose puts
+    it is searched again over the fixed window (``faint.MAX_SHIFT``), ``faint_false_alarm`` split
+    between the two searches (``faint.WIDE_SHARE`` to the wide one) so that noise alone passes
+    either no more often than before:
+    the pose's σ there is its centres' claimed σ carried through, and in the dark those claims run
+    short (the rims' true centres lie beyond 3 of them on about one stacked frame in ten, where
+    the narrow search has no peak of its own); 0 = the pose's window alone, as before it existed."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -612,7 +620,7 @@ def _problems(p: Params) -> Iterable[str]:
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "stack_still_by_mean", "weigh_centres", "depth_plane_flange", "track",
                  "rectify", "stack_still_by_source", "stack_still_robust", "stack_by_crop",
-                 "faint_scale_from_run",
+                 "faint_scale_from_run", "faint_widen", "stack_hold_unseen", "stack_confirm_move",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",

@@ -86,6 +86,10 @@ SHIFT_SIGMAS = 3.0
 """The shift searched spans this many σ of the predicted centre each way (``faint_false_alarm``)."""
 MIN_SHIFT_PX = 1.5
 """The narrowest shift search: a peak within 1 px, with grid points (0.5 px steps) beyond it each way."""
+WIDE_SHARE = 0.1
+"""The share of ``faint_false_alarm`` a second search over the fixed window spends on a rim the pose's
+window missed (``Params.faint_widen``): its gate then stands about 0.9 σ above the window's, so it
+takes only a rim that stands clear, while the window's own gate rises by a few hundredths of a σ."""
 EDGE_DEPTH_MM = 1.0
 """The σ of the depth at which a dark rim's edge is seen about ``rim_depth_mm`` (chamfers of 0–2 mm,
 ``model.DIMENSIONS``), which moves its predicted centre by the face's parallax on top of the pose's σ."""
@@ -165,9 +169,18 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
     assert tr.crop is not None and look.edges is not None
     centre, axes, angle = pred[cid].ellipse
     sizes = _run_sizes(look, cid, max(axes)) if look.p.faint_scale_from_run else None
-    shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, look.p.faint_false_alarm, sizes)
-    found = measure_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), centre, axes, angle, sigma_n,
-                        gate or look.p.faint_rim_sigmas, _crowding(pred, cid), shift, sizes)
+    alpha = look.p.faint_false_alarm
+    wider = bool(look.p.faint_widen) and alpha > 0 and centre_sigma_px is not None
+    shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, alpha * (1 - WIDE_SHARE if wider else 1),
+                                  sizes)
+    origin = (int(tr.crop.x1), int(tr.crop.y1))
+    found = measure_rim(look.scene.gray(), origin, centre, axes, angle, sigma_n, gate or look.p.faint_rim_sigmas,
+                        _crowding(pred, cid), shift, sizes)
+    if found is None and wider:
+        wide, wide_gate = search_and_gate(min(axes), max(axes), None, alpha * WIDE_SHARE, sizes)
+        if wide > shift:
+            found = measure_rim(look.scene.gray(), origin, centre, axes, angle, sigma_n, wide_gate,
+                                _crowding(pred, cid), wide, sizes)
     if found is None:
         look.edges[f"{cid} faint"] = "not clear of the noise"
         return False
