@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from statistics import NormalDist
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import cv2
 import numpy as np
@@ -51,6 +51,9 @@ from .measure import SHROUD, SLEEVE_CLEARANCE_MM, SLEEVES
 from .predict import Predictions, circle_z
 from .solve import Solution, solve
 from .state import Look
+
+if TYPE_CHECKING:
+    from ..params import Params
 
 RIMS = (1, 2, SHROUD)
 """The large rims integrated along: long enough for the averaging to lift their step out of the noise."""
@@ -169,18 +172,8 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
     assert tr.crop is not None and look.edges is not None
     centre, axes, angle = pred[cid].ellipse
     sizes = _run_sizes(look, cid, max(axes)) if look.p.faint_scale_from_run else None
-    alpha = look.p.faint_false_alarm
-    wider = bool(look.p.faint_widen) and alpha > 0 and centre_sigma_px is not None
-    shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, alpha * (1 - WIDE_SHARE if wider else 1),
-                                  sizes)
-    origin = (int(tr.crop.x1), int(tr.crop.y1))
-    found = measure_rim(look.scene.gray(), origin, centre, axes, angle, sigma_n, gate or look.p.faint_rim_sigmas,
-                        _crowding(pred, cid), shift, sizes)
-    if found is None and wider:
-        wide, wide_gate = search_and_gate(min(axes), max(axes), None, alpha * WIDE_SHARE, sizes)
-        if wide > shift:
-            found = measure_rim(look.scene.gray(), origin, centre, axes, angle, sigma_n, wide_gate,
-                                _crowding(pred, cid), wide, sizes)
+    found = find_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), (centre, axes, angle), sigma_n,
+                     centre_sigma_px, look.p, _crowding(pred, cid), sizes)
     if found is None:
         look.edges[f"{cid} faint"] = "not clear of the noise"
         return False
@@ -202,6 +195,26 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
         tr.fits.append(fit)
         tr.circles[cid] = len(tr.fits) - 1
     return True
+
+
+def find_rim(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, sigma_n: float,
+             centre_sigma_px: float | None, p: Params, exclude: np.ndarray | None = None,
+             sizes: tuple[float, float] | None = None) -> tuple[np.ndarray, float, float, int] | None:
+    """``measure_rim`` over the window and under the gate ``faint_false_alarm`` sets around the
+    predicted ``ellipse`` (centre, axes, angle); with ``faint_widen``, a rim not found there is
+    searched again over the fixed window, ``WIDE_SHARE`` of the rate spent on it."""
+    centre, axes, angle = ellipse
+    alpha = p.faint_false_alarm
+    wider = bool(p.faint_widen) and alpha > 0 and centre_sigma_px is not None
+    shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, alpha * (1 - WIDE_SHARE if wider else 1),
+                                  sizes)
+    found = measure_rim(gray, origin, centre, axes, angle, sigma_n, gate or p.faint_rim_sigmas, exclude, shift,
+                        sizes)
+    if found is None and wider:
+        wide, wide_gate = search_and_gate(min(axes), max(axes), None, alpha * WIDE_SHARE, sizes)
+        if wide > shift:
+            found = measure_rim(gray, origin, centre, axes, angle, sigma_n, wide_gate, exclude, wide, sizes)
+    return found
 
 
 def size_range(run_major_px: float, run_sigma_px: float, major_px: float) -> tuple[float, float]:
