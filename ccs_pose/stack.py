@@ -23,6 +23,14 @@ others' motion does not explain is left out (``robust``), and a frame whose crop
 than a DC bore's radius (the boxes say the socket moved) runs alone (``Stack.moved``) rather
 than finding the socket where the stack still shows it.
 
+Nor must a frame that cannot tell end the run: in the dark a frame alone, or one averaged with a
+stack of two, often finds too few circles to test, and a run that started over on each such frame
+stayed a run of frames alone. So such a frame, its crop where the stack's newest stood, joins the
+stack untested (``hold_unseen``), and so does the first frame whose circles alone seem to move
+(``confirm_move``: its sleeves found together a pixel or two off), for the next frame to test: a
+socket that moved fails that test too and ends the run one frame later, and no more than
+``MAX_UNSEEN`` untested frames join in a row.
+
 A replay runs the same frames through the same loop, so it builds the same stack and gets
 the same results. A frame the live log dropped is missing from the replay: live drops the
 stack with it, and a replay drops it at the gap, so both run the next frame alone. A clip
