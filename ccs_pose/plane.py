@@ -115,7 +115,7 @@ class FacePlane:
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
                    min_points: int = 30, cell_px: int = 1, flange: bool = True,
-                   cell_dof: bool = False) -> FacePlane | None:
+                   cell_dof: bool = False, gls_cell_px: int = 0) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
 
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
@@ -127,6 +127,9 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     freedom, not the points': a plane through a few cells' worth of correlated samples (a dark
     face keeps the depth of a patch or two) passes near all of them, and its residuals alone
     would claim it exact.
+    ``gls_cell_px`` > 0: the normal and its covariance are then those of the generalised
+    least-squares plane in inverse depth through the kept samples (``gls_normal``), the depth's
+    errors shared within cells this wide; the offsets stay the trimmed fit's.
     """
     found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
     if found is None:
@@ -148,6 +151,10 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
     N = len(keep)
+    if gls_cell_px > 0:
+        gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, gls_cell_px)
+        if gls is not None:  # its normal; the covariance stays the trimmed fit's (see gls_normal)
+            n = gls[0]
     samples = np.empty((N, 4), np.int32)
     samples[:, :2] = px.T
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
@@ -156,6 +163,34 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
                                         cell_px, depth_mm.shape[1], 3 if cell_dof else 0)
     return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
                      off_sigma, centroid)
+
+
+DEPTH_OWN_SHARE = 0.3
+"""A depth pixel's own error (the matcher's sub-pixel interpolation, its quantisation) as a share
+of the σ it shares with its cell: small, as a matching window's errors are mostly common to it."""
+
+
+def gls_normal(px: np.ndarray, z: np.ndarray, n_face: int, keep: np.ndarray, intr: Intrinsics, normal: np.ndarray,
+               offsets: list[float], cell_px: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(unit normal, its 3 × 3 covariance, rad²) of the generalised least-squares plane through the
+    kept samples (``plane_bound.block_gls_plane``): fitted in inverse depth, where a stereo
+    camera's noise is the same at every distance and a plane stays a plane, with each cell of
+    ``cell_px`` counted once for what its pixels share, and the noise's σ the frame's own (its
+    whitened residuals). Started from the trimmed fit (normal, offsets by level); None if singular."""
+    from .plane_bound import LevelPlane, block_gls_plane, normal_covariance
+
+    level = np.zeros(len(keep), np.int64)
+    level[n_face:] = 1
+    k = keep
+    off = np.array([o if math.isfinite(o) else 1.0 for o in offsets])
+    try:
+        gp, cab, _, _ = block_gls_plane(px[:, k].astype(np.float64), z[k], level[k], intr,
+                                        LevelPlane.from_normal(normal, off), cell_px, DEPTH_OWN_SHARE)
+    except np.linalg.LinAlgError:
+        return None
+    if not (np.isfinite(cab).all() and math.isfinite(gp.alpha) and math.isfinite(gp.beta)):
+        return None
+    return gp.normal, normal_covariance(gp, cab)
 
 
 def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray, offset: float, cell_px: int,

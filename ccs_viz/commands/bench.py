@@ -27,6 +27,8 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
               "Temporal averaging of the crop on a still, dark socket: each frame alone against stacked."),
     "pose-budget": ("ccs_viz.bench.pose_budget", "bench_pose_budget",
                     "The robust method's orientation error taken apart on a simulated dataset's truth."),
+    "plane-bound": ("ccs_viz.bench.plane_bound", "bench_plane_bound",
+                    "The face plane's tilt error against its Cramér–Rao bound under the stereo noise."),
     "trust": ("ccs_viz.bench.trust", "bench_trust",
               "Trusted and untrusted poses against good, bad and gross ones, by condition."),
     "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),

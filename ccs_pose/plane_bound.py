@@ -1,0 +1,213 @@
+"""How well a depth map can fix the socket face's tilt at all, and the fit that gets there.
+
+A stereo camera's depth error is a disparity error: σ_Z = Z²·σ_d / (f·B), so in disparity
+(f·B / Z) the noise is the same everywhere, and a plane in 3-D is exactly a plane in
+(u, v, 1/Z): ``1/Z = w·(α·u' + β·v' + 1)`` with u' = (u − cx)/fx, v' = (v − cy)/fy, its
+normal along (α, β, 1). Several parallel levels (the face, the flange) share α, β and each
+has its own w. The matcher's errors are shared by neighbouring pixels: here a field on a
+grid ``node_px`` wide, interpolated bilinearly (each pixel's error a weighted mean of its
+four nodes'), plus a small independent part ``white`` (as a share of a node's σ). Under that
+model the plane's Cramér–Rao bound is the Fisher information of the samples' disparities;
+the generalised least-squares fit in disparity reaches it (the model is linear but for the
+levels' shared normal).
+
+The covariance is never built as N × N: with K grid nodes, Σ = ε²·I + W·Wᵀ (W: N × K
+bilinear weights, nodes of unit σ) is inverted through the K × K matrix (Woodbury).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .frame import Intrinsics
+
+
+def bilinear_weights(px: np.ndarray, node_px: float, origin_px: float = 0.0) -> np.ndarray:
+    """(N, K) weights of the grid nodes every pixel's error is interpolated from: pixels ``px``
+    (2, N: u, v), nodes every ``node_px`` px from ``origin_px``, only the nodes some pixel uses
+    (K of them)."""
+    g = (np.asarray(px, np.float64) - origin_px) / node_px
+    i0 = np.floor(g).astype(np.int64)
+    f = g - i0
+    cols, wts = [], []
+    for du in (0, 1):
+        for dv in (0, 1):
+            cols.append((i0[0] + du, i0[1] + dv))
+            wts.append((f[0] if du else 1 - f[0]) * (f[1] if dv else 1 - f[1]))
+    keys = np.concatenate([c[0] * 1_000_003 + c[1] for c in cols])
+    uniq, idx = np.unique(keys, return_inverse=True)
+    n = px.shape[1]
+    W = np.zeros((n, len(uniq)))
+    rows = np.tile(np.arange(n), 4)
+    np.add.at(W, (rows, idx), np.concatenate(wts))
+    return W
+
+
+def whiten_solve(W: np.ndarray, white: float, B: np.ndarray) -> np.ndarray:
+    """Σ⁻¹·B for Σ = white²·I + W·Wᵀ (Woodbury: one K × K solve)."""
+    e2 = white * white
+    K = W.shape[1]
+    inner = e2 * np.eye(K) + W.T @ W
+    return (B - W @ np.linalg.solve(inner, W.T @ B)) / e2
+
+
+class LevelPlane(NamedTuple):
+    """Parallel planes 1/Z = w_l (α u' + β v' + 1) in a camera's rays."""
+
+    alpha: float
+    beta: float
+    w: np.ndarray
+    """Per level."""
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit normal, pointing away from the camera."""
+        n = np.array([self.alpha, self.beta, 1.0])
+        return n / math.sqrt(float(n @ n))
+
+    def offsets_mm(self) -> np.ndarray:
+        """n · X = offset per level."""
+        s = math.sqrt(self.alpha**2 + self.beta**2 + 1.0)
+        return 1.0 / (np.asarray(self.w) * s)
+
+    @staticmethod
+    def from_normal(normal: np.ndarray, offsets_mm: np.ndarray) -> LevelPlane:
+        n = np.asarray(normal, float) / float(normal[2])
+        s = math.sqrt(float(n @ n))
+        return LevelPlane(float(n[0]), float(n[1]), 1.0 / (np.asarray(offsets_mm, float) * s))
+
+
+def rays(px: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """(u', v') normalised image coordinates of pixels (2, N)."""
+    return (px[0] - intr.cx) / intr.fx, (px[1] - intr.cy) / intr.fy
+
+
+def design(plane: LevelPlane, up: np.ndarray, vp: np.ndarray, level: np.ndarray, n_levels: int) -> np.ndarray:
+    """(N, 2 + levels) derivative of each sample's inverse depth by (α, β, w_0, w_1, ...)."""
+    w = np.asarray(plane.w)[level]
+    A = np.zeros((len(up), 2 + n_levels))
+    A[:, 0], A[:, 1] = w * up, w * vp
+    A[np.arange(len(up)), 2 + level] = plane.alpha * up + plane.beta * vp + 1.0
+    return A
+
+
+def normal_covariance(plane: LevelPlane, cov_ab: np.ndarray) -> np.ndarray:
+    """3 × 3 covariance (rad²) of the unit normal's direction from that of (α, β)."""
+    n = plane.normal
+    s = math.sqrt(plane.alpha**2 + plane.beta**2 + 1.0)
+    G = np.zeros((3, 2))
+    G[0, 0] = G[1, 1] = 1.0
+    P = np.eye(3) - np.outer(n, n)
+    J = P @ G / s
+    return J @ cov_ab @ J.T
+
+
+def tilt_bound(px: np.ndarray, level: np.ndarray, intr: Intrinsics, plane: LevelPlane, sigma_disp_px: float,
+               baseline_mm: float, node_px: float, white: float, origin_px: float = 0.0) -> np.ndarray:
+    """3 × 3 Cramér–Rao bound (rad²) of the normal's direction from depth samples at pixels ``px``
+    (2, N) on ``level`` (N,: 0 face, 1 flange, ...) of the true ``plane``, for a stereo camera of
+    baseline ``baseline_mm`` whose disparity errors (σ ``sigma_disp_px`` at a grid node) are
+    shared over a grid ``node_px`` wide, with an independent part ``white`` of that σ.
+
+    The whole tilt angle's RMS is at least √trace."""
+    up, vp = rays(px, intr)
+    n_lev = int(level.max()) + 1
+    A = design(plane, up, vp, level, n_lev)
+    used = [0, 1] + [2 + j for j in range(n_lev) if np.any(level == j)]
+    A = A[:, used] * (intr.fx * baseline_mm / sigma_disp_px)  # in disparity, node σ = 1
+    W = bilinear_weights(px, node_px, origin_px)
+    info = A.T @ whiten_solve(W, white, A)
+    return normal_covariance(plane, np.linalg.inv(info)[:2, :2])
+
+
+def gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrinsics, start: LevelPlane,
+              node_px: float, white: float, iterations: int = 4) -> tuple[LevelPlane, np.ndarray, float, int]:
+    """The generalised least-squares plane in inverse depth under the grid model's correlation,
+    Gauss–Newton from ``start``: (plane, its (α, β) covariance with the noise's σ estimated from
+    the whitened residuals, that σ in inverse depth per node, the residual degrees of freedom).
+
+    The σ is the frame's own (Σ's shape is the camera's, its scale is measured), so the
+    covariance says what this frame's depth knew."""
+    up, vp = rays(px, intr)
+    y = 1.0 / np.asarray(z_mm, np.float64)
+    present = sorted(set(level.tolist()))
+    lev = np.searchsorted(present, level)
+    n_lev = len(present)
+    W = bilinear_weights(px, node_px)
+    w0 = np.asarray(start.w, float)[present]
+    plane = LevelPlane(start.alpha, start.beta, w0)
+    scale = float(np.median(y))  # the sums in units of the samples' inverse depth
+    for _ in range(iterations):
+        A = design(plane, up, vp, lev, n_lev) / scale
+        r = (y - np.asarray(plane.w)[lev] * (plane.alpha * up + plane.beta * vp + 1.0)) / scale
+        SA = whiten_solve(W, white, A)
+        info = A.T @ SA
+        step = np.linalg.solve(info, SA.T @ r)
+        plane = LevelPlane(plane.alpha + step[0], plane.beta + step[1], np.asarray(plane.w) + step[2:])
+        if float(np.abs(step[:2]).max()) < 1e-10:
+            break
+    A = design(plane, up, vp, lev, n_lev) / scale
+    r = (y - np.asarray(plane.w)[lev] * (plane.alpha * up + plane.beta * vp + 1.0)) / scale
+    info = A.T @ whiten_solve(W, white, A)
+    dof = max(len(y) - A.shape[1], 1)
+    s2 = float(r @ whiten_solve(W, white, r[:, None]).ravel()) / dof
+    w_full = np.full(len(start.w), math.nan)
+    w_full[present] = plane.w
+    return (LevelPlane(plane.alpha, plane.beta, w_full), np.linalg.inv(info)[:2, :2] * s2,
+            math.sqrt(s2) * scale, dof)
+
+
+def cell_index(px: np.ndarray, cell_px: int) -> np.ndarray:
+    """(N,) dense index 0..C-1 of the cell_px × cell_px block every pixel (2, N) falls in."""
+    key = (px[1].astype(np.int64) // cell_px) * 1_000_003 + px[0].astype(np.int64) // cell_px
+    return np.unique(key, return_inverse=True)[1].ravel()
+
+
+def block_solve(cell: np.ndarray, white: float, B: np.ndarray) -> np.ndarray:
+    """Σ⁻¹·B for Σ = white²·I + one shared error of unit σ per cell (``cell``: each row's cell):
+    block by block (ε²·I + 1·1ᵀ)⁻¹ = (I − 1·1ᵀ/(ε² + m)) / ε², m the cell's members."""
+    e2 = white * white
+    m = np.bincount(cell)
+    out = np.empty_like(B)
+    for j in range(B.shape[1]):
+        sums = np.bincount(cell, weights=B[:, j], minlength=len(m))
+        out[:, j] = (B[:, j] - (sums / (e2 + m))[cell]) / e2
+    return out
+
+
+def block_gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrinsics, start: LevelPlane,
+                    cell_px: int, white: float, iterations: int = 3) -> tuple[LevelPlane, np.ndarray, float, int]:
+    """``gls_plane`` with the depth's errors shared within cells ``cell_px`` wide (plus ``white``
+    of their σ each pixel's own): O(N), no K × K solve."""
+    up, vp = rays(px, intr)
+    y = 1.0 / np.asarray(z_mm, np.float64)
+    present = sorted(set(level.tolist()))
+    lev = np.searchsorted(present, level)
+    n_lev = len(present)
+    cell = cell_index(px, cell_px)
+    plane = LevelPlane(start.alpha, start.beta, np.asarray(start.w, float)[present])
+    scale = float(np.median(y))
+
+    def terms(pl: LevelPlane) -> tuple[np.ndarray, np.ndarray]:
+        A = design(pl, up, vp, lev, n_lev) / scale
+        r = (y - np.asarray(pl.w)[lev] * (pl.alpha * up + pl.beta * vp + 1.0)) / scale
+        return A, r
+
+    for _ in range(iterations):
+        A, r = terms(plane)
+        SA = block_solve(cell, white, A)
+        step = np.linalg.solve(A.T @ SA, SA.T @ r)
+        plane = LevelPlane(plane.alpha + step[0], plane.beta + step[1], np.asarray(plane.w) + step[2:])
+        if float(np.abs(step[:2]).max()) < 1e-10:
+            break
+    A, r = terms(plane)
+    info = A.T @ block_solve(cell, white, A)
+    dof = max(len(y) - A.shape[1], 1)
+    s2 = float(r @ block_solve(cell, white, r[:, None]).ravel()) / dof
+    w_full = np.full(len(start.w), math.nan)
+    w_full[present] = plane.w
+    return (LevelPlane(plane.alpha, plane.beta, w_full), np.linalg.inv(info)[:2, :2] * s2,
+            math.sqrt(s2) * scale, dof)
