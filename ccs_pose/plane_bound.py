@@ -18,6 +18,7 @@ bilinear weights, nodes of unit σ) is inverted through the K × K matrix (Woodb
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -46,12 +47,15 @@ def bilinear_weights(px: np.ndarray, node_px: float, origin_px: float = 0.0) -> 
     return W
 
 
-def whiten_solve(W: np.ndarray, white: float, B: np.ndarray) -> np.ndarray:
-    """Σ⁻¹·B for Σ = white²·I + W·Wᵀ (Woodbury: one K × K solve)."""
+def whitener(W: np.ndarray, white: float) -> Callable[[np.ndarray], np.ndarray]:
+    """B ↦ Σ⁻¹·B for Σ = white²·I + W·Wᵀ (Woodbury: the K × K matrix inverted once)."""
     e2 = white * white
-    K = W.shape[1]
-    inner = e2 * np.eye(K) + W.T @ W
-    return (B - W @ np.linalg.solve(inner, W.T @ B)) / e2
+    inner = np.linalg.inv(e2 * np.eye(W.shape[1]) + W.T @ W)
+
+    def solve(B: np.ndarray) -> np.ndarray:
+        return (B - W @ (inner @ (W.T @ B))) / e2
+
+    return solve
 
 
 class LevelPlane(NamedTuple):
@@ -118,16 +122,17 @@ def tilt_bound(px: np.ndarray, level: np.ndarray, intr: Intrinsics, plane: Level
     A = design(plane, up, vp, level, n_lev)
     used = [0, 1] + [2 + j for j in range(n_lev) if np.any(level == j)]
     A = A[:, used] * (intr.fx * baseline_mm / sigma_disp_px)  # in disparity, node σ = 1
-    W = bilinear_weights(px, node_px, origin_px)
-    info = A.T @ whiten_solve(W, white, A)
+    info = A.T @ whitener(bilinear_weights(px, node_px, origin_px), white)(A)
     return normal_covariance(plane, np.linalg.inv(info)[:2, :2])
 
 
 def gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrinsics, start: LevelPlane,
-              node_px: float, white: float, iterations: int = 4) -> tuple[LevelPlane, np.ndarray, float, int]:
+              node_px: float, white: float, iterations: int = 4,
+              solve: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[LevelPlane, np.ndarray, float, int]:
     """The generalised least-squares plane in inverse depth under the grid model's correlation,
     Gauss–Newton from ``start``: (plane, its (α, β) covariance with the noise's σ estimated from
     the whitened residuals, that σ in inverse depth per node, the residual degrees of freedom).
+    ``solve``: the ``whitener`` of these pixels, when already made.
 
     The σ is the frame's own (Σ's shape is the camera's, its scale is measured), so the
     covariance says what this frame's depth knew."""
@@ -136,14 +141,15 @@ def gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrins
     present = sorted(set(level.tolist()))
     lev = np.searchsorted(present, level)
     n_lev = len(present)
-    W = bilinear_weights(px, node_px)
+    if solve is None:
+        solve = whitener(bilinear_weights(px, node_px), white)
     w0 = np.asarray(start.w, float)[present]
     plane = LevelPlane(start.alpha, start.beta, w0)
     scale = float(np.median(y))  # the sums in units of the samples' inverse depth
     for _ in range(iterations):
         A = design(plane, up, vp, lev, n_lev) / scale
         r = (y - np.asarray(plane.w)[lev] * (plane.alpha * up + plane.beta * vp + 1.0)) / scale
-        SA = whiten_solve(W, white, A)
+        SA = solve(A)
         info = A.T @ SA
         step = np.linalg.solve(info, SA.T @ r)
         plane = LevelPlane(plane.alpha + step[0], plane.beta + step[1], np.asarray(plane.w) + step[2:])
@@ -151,9 +157,9 @@ def gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrins
             break
     A = design(plane, up, vp, lev, n_lev) / scale
     r = (y - np.asarray(plane.w)[lev] * (plane.alpha * up + plane.beta * vp + 1.0)) / scale
-    info = A.T @ whiten_solve(W, white, A)
+    info = A.T @ solve(A)
     dof = max(len(y) - A.shape[1], 1)
-    s2 = float(r @ whiten_solve(W, white, r[:, None]).ravel()) / dof
+    s2 = float(r @ solve(r[:, None]).ravel()) / dof
     w_full = np.full(len(start.w), math.nan)
     w_full[present] = plane.w
     return (LevelPlane(plane.alpha, plane.beta, w_full), np.linalg.inv(info)[:2, :2] * s2,
