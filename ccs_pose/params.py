@@ -250,12 +250,14 @@ class Params:
     keeping PnP's roll about the socket's axis, which the plane does not see
     (``plane.update_with_plane``); 0 = the roll moved through PnP's covariance too, by a coupling
     to the tilt that holds for independent centre errors, not for those the centres share."""
-    depth_plane_gls_cell_px: int = 8
-    """Robust: > 0 = the face plane's normal and its covariance from a generalised least-squares
-    fit in inverse depth (where stereo noise is the same at every distance), each cell this wide
-    counted once for the error its pixels share, the noise's σ measured on the frame
-    (``plane.gls_normal``): the width of a stereo matcher's window, over which its depth errors
-    are common. 0 = the trimmed fit's own normal, its σ from ``depth_noise_cell_px``."""
+    depth_plane_gls_cell_px: int = 0
+    """Robust: > 0 = the face plane's normal from a generalised least-squares fit in inverse depth
+    (where stereo noise is the same at every distance), each cell this wide (a stereo matcher's
+    window, over which its errors are common; 8 for the ZED-like camera) counted once for the
+    error its pixels share (``plane.gls_normal``); its covariance stays the trimmed fit's. 0 =
+    the trimmed fit's own normal. Off by default: it brings the plane's tilt closer to its
+    Cramér–Rao bound (``bench plane-bound``) on noisy depth, but the fused pose's rotation stays
+    where it was and it costs time."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""

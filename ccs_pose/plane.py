@@ -152,9 +152,9 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
     N = len(keep)
     if gls_cell_px > 0:
-        gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, gls_cell_px)
+        gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, gls_cell_px, depth_mm.shape[1])
         if gls is not None:  # its normal; the covariance stays the trimmed fit's (see gls_normal)
-            n = gls[0]
+            n = gls
     samples = np.empty((N, 4), np.int32)
     samples[:, :2] = px.T
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
@@ -171,26 +171,28 @@ of the σ it shares with its cell: small, as a matching window's errors are most
 
 
 def gls_normal(px: np.ndarray, z: np.ndarray, n_face: int, keep: np.ndarray, intr: Intrinsics, normal: np.ndarray,
-               offsets: list[float], cell_px: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(unit normal, its 3 × 3 covariance, rad²) of the generalised least-squares plane through the
-    kept samples (``plane_bound.block_gls_plane``): fitted in inverse depth, where a stereo
-    camera's noise is the same at every distance and a plane stays a plane, with each cell of
-    ``cell_px`` counted once for what its pixels share, and the noise's σ the frame's own (its
-    whitened residuals). Started from the trimmed fit (normal, offsets by level); None if singular."""
-    from .plane_bound import LevelPlane, block_gls_plane, normal_covariance
+               offsets: list[float], cell_px: int, width: int) -> np.ndarray | None:
+    """The unit normal of the generalised least-squares plane through the kept samples
+    (``plane_bound.block_gls_normal``): fitted in inverse depth, where a stereo camera's noise is
+    the same at every distance and a plane stays a plane, each cell of ``cell_px`` counted once
+    for what its pixels share. Started from the trimmed fit (normal, offsets by level); None if
+    singular.
+
+    Its covariance is not used: from the whitened residuals it claims less than it errs (a
+    matcher's errors are smooth, not constant within a cell, so the residuals within cells are
+    small), and the trimmed fit's, counted over ``depth_noise_cell_px`` cells, is the one the
+    fusion with PnP was weighed with."""
+    from .plane_bound import LevelPlane, block_gls_normal
 
     level = np.zeros(len(keep), np.int64)
     level[n_face:] = 1
-    k = keep
     off = np.array([o if math.isfinite(o) else 1.0 for o in offsets])
     try:
-        gp, cab, _, _ = block_gls_plane(px[:, k].astype(np.float64), z[k], level[k], intr,
-                                        LevelPlane.from_normal(normal, off), cell_px, DEPTH_OWN_SHARE)
+        n = block_gls_normal(px[:, keep], z[keep], level[keep], intr, LevelPlane.from_normal(normal, off), cell_px,
+                             DEPTH_OWN_SHARE, width)
     except np.linalg.LinAlgError:
         return None
-    if not (np.isfinite(cab).all() and math.isfinite(gp.alpha) and math.isfinite(gp.beta)):
-        return None
-    return gp.normal, normal_covariance(gp, cab)
+    return n if np.isfinite(n).all() else None
 
 
 def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray, offset: float, cell_px: int,

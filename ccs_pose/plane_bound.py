@@ -166,54 +166,46 @@ def gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrins
             math.sqrt(s2) * scale, dof)
 
 
-def cell_index(px: np.ndarray, cell_px: int) -> np.ndarray:
-    """(N,) dense index 0..C-1 of the cell_px × cell_px block every pixel (2, N) falls in."""
-    key = (px[1].astype(np.int64) // cell_px) * 1_000_003 + px[0].astype(np.int64) // cell_px
-    return np.unique(key, return_inverse=True)[1].ravel()
+def block_gls_normal(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrinsics, start: LevelPlane,
+                     cell_px: int, white: float, width: int, iterations: int = 2) -> np.ndarray:
+    """The unit normal of the generalised least-squares planes (one per level, sharing it) in inverse
+    depth when the depth's errors are shared within cells ``cell_px`` wide, plus ``white`` of their σ
+    each pixel's own: Gauss–Newton steps from a close ``start`` (the trimmed fit), no covariance.
 
-
-def block_solve(cell: np.ndarray, white: float, B: np.ndarray) -> np.ndarray:
-    """Σ⁻¹·B for Σ = white²·I + one shared error of unit σ per cell (``cell``: each row's cell):
-    block by block (ε²·I + 1·1ᵀ)⁻¹ = (I − 1·1ᵀ/(ε² + m)) / ε², m the cell's members."""
-    e2 = white * white
-    m = np.bincount(cell)
-    out = np.empty_like(B)
-    for j in range(B.shape[1]):
-        sums = np.bincount(cell, weights=B[:, j], minlength=len(m))
-        out[:, j] = (B[:, j] - (sums / (e2 + m))[cell]) / e2
-    return out
-
-
-def block_gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrinsics, start: LevelPlane,
-                    cell_px: int, white: float, iterations: int = 3) -> tuple[LevelPlane, np.ndarray, float, int]:
-    """``gls_plane`` with the depth's errors shared within cells ``cell_px`` wide (plus ``white``
-    of their σ each pixel's own): O(N), no K × K solve."""
+    Per cell of m pixels Σ⁻¹ = (I − 1·1ᵀ/(ε² + m)) / ε², so the normal equations need only the
+    samples' products and each cell's sums: O(N), no N × N matrix. ``width``: the image's, for
+    the cells' index."""
     up, vp = rays(px, intr)
     y = 1.0 / np.asarray(z_mm, np.float64)
-    present = sorted(set(level.tolist()))
-    lev = np.searchsorted(present, level)
-    n_lev = len(present)
-    cell = cell_index(px, cell_px)
-    plane = LevelPlane(start.alpha, start.beta, np.asarray(start.w, float)[present])
-    scale = float(np.median(y))
-
-    def terms(pl: LevelPlane) -> tuple[np.ndarray, np.ndarray]:
-        A = design(pl, up, vp, lev, n_lev) / scale
-        r = (y - np.asarray(pl.w)[lev] * (pl.alpha * up + pl.beta * vp + 1.0)) / scale
-        return A, r
-
+    lev = np.asarray(level, np.int64)
+    n_lev = len(start.w)
+    key = (px[1].astype(np.int64) // cell_px) * (width // cell_px + 1) + px[0].astype(np.int64) // cell_px
+    _, idx, m = np.unique(key, return_inverse=True, return_counts=True)
+    idx, m = idx.ravel(), m.astype(np.float64)
+    e2 = white * white
+    shrink_m = m * m / (e2 + m)
+    present = [j for j in range(n_lev) if np.any(lev == j)]
+    cols = [0, 1] + [2 + j for j in present]
+    scale = float(y.mean())
+    alpha, beta, w = start.alpha, start.beta, np.asarray(start.w, np.float64).copy()
     for _ in range(iterations):
-        A, r = terms(plane)
-        SA = block_solve(cell, white, A)
-        step = np.linalg.solve(A.T @ SA, SA.T @ r)
-        plane = LevelPlane(plane.alpha + step[0], plane.beta + step[1], np.asarray(plane.w) + step[2:])
-        if float(np.abs(step[:2]).max()) < 1e-10:
+        wl = w[lev]
+        base = alpha * up + beta * vp + 1.0
+        M = np.zeros((len(y), len(cols) + 1))
+        M[:, 0], M[:, 1] = wl * up, wl * vp
+        for k, j in enumerate(present):
+            M[:, 2 + k] = np.where(lev == j, base, 0.0)
+        M[:, -1] = y - wl * base
+        M /= scale
+        S = np.empty((len(m), M.shape[1]))
+        for k in range(M.shape[1]):
+            S[:, k] = np.bincount(idx, weights=M[:, k], minlength=len(m))
+        mean = S / m[:, None]
+        G = M.T @ M - (mean.T * shrink_m) @ mean  # ε² Mᵀ Σ⁻¹ M
+        step = np.linalg.solve(G[:-1, :-1], G[:-1, -1])
+        alpha, beta = alpha + step[0], beta + step[1]
+        for k, j in enumerate(present):
+            w[j] += step[2 + k]
+        if max(abs(step[0]), abs(step[1])) < 1e-10:
             break
-    A, r = terms(plane)
-    info = A.T @ block_solve(cell, white, A)
-    dof = max(len(y) - A.shape[1], 1)
-    s2 = float(r @ block_solve(cell, white, r[:, None]).ravel()) / dof
-    w_full = np.full(len(start.w), math.nan)
-    w_full[present] = plane.w
-    return (LevelPlane(plane.alpha, plane.beta, w_full), np.linalg.inv(info)[:2, :2] * s2,
-            math.sqrt(s2) * scale, dof)
+    return LevelPlane(alpha, beta, w).normal

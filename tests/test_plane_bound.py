@@ -13,11 +13,11 @@ from ccs_pose.plane import fit_face_plane
 from ccs_pose.plane_bound import (
     LevelPlane,
     bilinear_weights,
-    block_gls_plane,
-    whitener,
+    block_gls_normal,
     gls_plane,
     normal_covariance,
     tilt_bound,
+    whitener,
 )
 
 INTR = Intrinsics(fx=700.0, fy=700.0, cx=640.0, cy=360.0)
@@ -39,8 +39,8 @@ def _samples() -> tuple[np.ndarray, np.ndarray, LevelPlane]:
     X, Y = np.meshgrid(g, g + 17.0)
     ring = np.hypot(X, Y - 17.0) > 30.0
     flange = np.stack([X[ring], Y[ring]])
-    pts = np.concatenate([np.vstack([face, np.zeros(face.shape[1])]), np.vstack([flange, np.full(flange.shape[1], 8.0)])],
-                         axis=1)
+    pts = np.concatenate([np.vstack([face, np.zeros(face.shape[1])]),
+                          np.vstack([flange, np.full(flange.shape[1], 8.0)])], axis=1)
     cam = R_TRUE @ pts + T_TRUE[:, None]
     px = np.unique(np.rint(np.stack([INTR.fx * cam[0] / cam[2] + INTR.cx, INTR.fy * cam[1] / cam[2] + INTR.cy])),
                    axis=1)
@@ -85,24 +85,20 @@ def test_the_gls_plane_reaches_the_bound_and_says_so():
     assert math.sqrt(np.mean(np.square(ols))) > rms
 
 
-def test_the_block_gls_plane_finds_the_tilt_from_correlated_depth():
-    """Errors shared within 8 px cells: the cell-wise fit's normal is within a few of its claimed
-    σ of the truth on every draw, and its RMS error is no larger than the least-squares fit's."""
+def test_the_cellwise_gls_normal_beats_least_squares_on_shared_errors():
+    """Errors shared within 8 px cells (a tenth of that each pixel's own): the cell-wise fit's
+    normal, over 30 draws, errs clearly less than the least-squares plane through the same samples."""
     px, level, plane = _samples()
     cells = (px[1].astype(int) // 8) * 1000 + px[0].astype(int) // 8
     ids = np.unique(cells, return_inverse=True)[1]
     e_gls, e_ls = [], []
     for seed in range(30):
         rng = np.random.default_rng(100 + seed)
-        noise = 0.75 * (rng.standard_normal(ids.max() + 1)[ids] + 0.3 * rng.standard_normal(len(ids)))
+        noise = 0.75 * (rng.standard_normal(ids.max() + 1)[ids] + 0.1 * rng.standard_normal(len(ids)))
         z = _depth(px, level, plane, noise)
-        fit, cab, _, _ = block_gls_plane(px, z, level, INTR, plane, 8, 0.3)
-        m2 = math.radians(_angle_deg(fit.normal)) ** 2 / max(float(np.trace(normal_covariance(fit, cab))), 1e-18)
-        assert m2 < 25.0
-        e_gls.append(_angle_deg(fit.normal))
-        flat, _, _, _ = block_gls_plane(px, z, level, INTR, plane, 8, 1e3)
-        e_ls.append(_angle_deg(flat.normal))
-    assert math.sqrt(np.mean(np.square(e_gls))) <= math.sqrt(np.mean(np.square(e_ls)))
+        e_gls.append(_angle_deg(block_gls_normal(px, z, level, INTR, plane, 8, 0.1, 1280)))
+        e_ls.append(_angle_deg(block_gls_normal(px, z, level, INTR, plane, 8, 1e3, 1280)))
+    assert math.sqrt(np.mean(np.square(e_gls))) < 0.9 * math.sqrt(np.mean(np.square(e_ls)))
 
 
 def test_face_plane_with_gls_normal_is_as_close_on_a_noisy_stereo_face():

@@ -6,11 +6,12 @@ the Cramér–Rao bound of a plane through the same samples under the simulator'
 (``ccs_pose.sim.depth``: a disparity error of σ_d per pixel on average, on a grid ``COARSE`` px
 wide interpolated bilinearly; σ_d from the frame's variant, 0.5 px otherwise):
 
-* the trimmed least-squares fit (``depth_plane_gls_cell_px=0``) and its claimed σ;
-* the generalised least-squares fit in inverse depth (``plane.gls_normal``) and its claimed σ;
+* the trimmed least-squares fit (``depth_plane_gls_cell_px=0``), and the σ it claims (the one
+  the fusion with PnP weighs it by);
+* the generalised least-squares fit in inverse depth (``plane.gls_normal``, cells of ``COARSE``);
 * the bound for the samples the fit kept, and for the face's alone (without the flange).
 
-RMS of the whole tilt angle (deg); claims as √trace of the normal's covariance, the 0.15°
+RMS of the whole tilt angle (deg); the claim as √trace of the normal's covariance, the 0.15°
 floor not included. Not a unit test: about a tenth of a second a frame.
 """
 
@@ -72,14 +73,16 @@ def frame_terms(frame: Any, truth: Mapping[str, Any], cell_px: int) -> dict[str,
                                 COARSE, OWN_SHARE, GRID_ORIGIN_PX))
 
     return {"ols": err(ols.normal), "ols_claim": claim(ols.normal_cov), "gls": err(gls.normal),
-            "gls_claim": claim(gls.normal_cov), "bound": bound(np.ones(len(lev), bool)), "bound_face": bound(lev == 0),
-            "cnr": float(truth.get("rim_cnr", math.nan)), "disparity": sd}
+            "bound": bound(np.ones(len(lev), bool)), "bound_face": bound(lev == 0),
+            "cnr": float(truth.get("rim_cnr", math.nan)), "disparity": sd, "distance": float(t[2])}
 
 
 BANDS: tuple[tuple[str, Callable[[Mapping[str, float]], bool]], ...] = (
     ("all", lambda r: True),
     ("CNR < 1", lambda r: r["cnr"] < 1), ("CNR 1-3", lambda r: 1 <= r["cnr"] < 3),
     ("CNR >= 3", lambda r: r["cnr"] >= 3), ("CNR >= 20", lambda r: r["cnr"] >= 20),
+    ("distance < 300 mm", lambda r: r["distance"] < 300), ("distance 300-380", lambda r: 300 <= r["distance"] < 380),
+    ("distance >= 380", lambda r: r["distance"] >= 380),
     ("disparity σ < 0.4 px", lambda r: r["disparity"] < 0.4),
     ("disparity σ 0.4-0.56", lambda r: 0.4 <= r["disparity"] < 0.56),
     ("disparity σ 0.56-1", lambda r: 0.56 <= r["disparity"] < 1.0),
@@ -89,16 +92,15 @@ BANDS: tuple[tuple[str, Callable[[Mapping[str, float]], bool]], ...] = (
 
 def summary_lines(rows: Sequence[Mapping[str, float]]) -> list[str]:
     """The table: per band, RMS of each term over its frames."""
-    keys = ("ols", "ols_claim", "gls", "gls_claim", "bound", "bound_face")
+    keys = ("ols", "ols_claim", "gls", "bound", "bound_face")
     out = ["face plane's tilt, RMS deg (fitted where the true pose puts the face):",
-           f"  {'band':22s} {'n':>4s} {'LS err':>7s} {'claim':>7s} {'GLS err':>7s} {'claim':>7s} "
-           f"{'CRB':>7s} {'CRB face':>8s}"]
+           f"  {'band':22s} {'n':>4s} {'LS err':>7s} {'claim':>7s} {'GLS err':>7s} {'CRB':>7s} {'CRB face':>8s}"]
     for label, sel in BANDS:
         band = [r for r in rows if sel(r)]
         if not band:
             continue
         vals = [math.sqrt(float(np.nanmean([r[k] ** 2 for r in band]))) for k in keys]
-        out.append(f"  {label:22s} {len(band):4d} " + " ".join(f"{v:7.3f}" for v in vals[:5]) + f" {vals[5]:8.3f}")
+        out.append(f"  {label:22s} {len(band):4d} " + " ".join(f"{v:7.3f}" for v in vals[:4]) + f" {vals[4]:8.3f}")
     return out
 
 
