@@ -40,7 +40,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
                                        "rival_looks": 0, "no_plane_edge_depth": 0,
-                                       "depth_plane_gls_cell_px": 0}
+                                       "depth_plane_corr_px": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -250,14 +250,13 @@ class Params:
     keeping PnP's roll about the socket's axis, which the plane does not see
     (``plane.update_with_plane``); 0 = the roll moved through PnP's covariance too, by a coupling
     to the tilt that holds for independent centre errors, not for those the centres share."""
-    depth_plane_gls_cell_px: int = 0
+    depth_plane_corr_px: float = 0.0
     """Robust: > 0 = the face plane's normal from a generalised least-squares fit in inverse depth
-    (where stereo noise is the same at every distance), each cell this wide (a stereo matcher's
-    window, over which its errors are common; 8 for the ZED-like camera) counted once for the
-    error its pixels share (``plane.gls_normal``); its covariance stays the trimmed fit's. 0 =
-    the trimmed fit's own normal. Off by default: it brings the plane's tilt closer to its
-    Cramér–Rao bound (``bench plane-bound``) on noisy depth, but the fused pose's rotation stays
-    where it was and it costs time."""
+    with the depth's errors correlated over this length (px) wherever the matcher's window falls
+    (``plane.gls_normal``): a stereo matcher's window and the smoothing after it, 8 for the
+    ZED-like camera. Its covariance stays the trimmed fit's. Off by default for its time: an
+    N × N solve over the samples' 8 px bins, a few hundred of them.
+    0 = the trimmed fit's own normal."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -599,8 +598,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "rim_depth_mm and pin_depth_mm must be within ±20 mm"
     if not 1 <= p.depth_noise_cell_px <= 64:
         yield "depth_noise_cell_px must be within 1..64"
-    if not 0 <= p.depth_plane_gls_cell_px <= 64:
-        yield "depth_plane_gls_cell_px must be within 0..64"
+    if not 0 <= p.depth_plane_corr_px <= 64:
+        yield "depth_plane_corr_px must be within 0..64"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):

@@ -115,7 +115,7 @@ class FacePlane:
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
                    min_points: int = 30, cell_px: int = 1, flange: bool = True,
-                   cell_dof: bool = False, gls_cell_px: int = 0) -> FacePlane | None:
+                   cell_dof: bool = False, corr_px: float = 0.0) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
 
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
@@ -127,9 +127,9 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     freedom, not the points': a plane through a few cells' worth of correlated samples (a dark
     face keeps the depth of a patch or two) passes near all of them, and its residuals alone
     would claim it exact.
-    ``gls_cell_px`` > 0: the normal and its covariance are then those of the generalised
-    least-squares plane in inverse depth through the kept samples (``gls_normal``), the depth's
-    errors shared within cells this wide; the offsets stay the trimmed fit's.
+    ``corr_px`` > 0: the normal is then the generalised least-squares plane's in inverse depth
+    through the kept samples, the depth's errors correlated over that length (``gls_normal``);
+    its covariance and the offsets stay the trimmed fit's.
     """
     found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
     if found is None:
@@ -151,8 +151,8 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
     N = len(keep)
-    if gls_cell_px > 0:
-        gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, gls_cell_px, depth_mm.shape[1])
+    if corr_px > 0:
+        gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, corr_px)
         if gls is not None:  # its normal; the covariance stays the trimmed fit's (see gls_normal)
             n = gls
     samples = np.empty((N, 4), np.int32)
@@ -171,25 +171,23 @@ of the σ it shares with its cell: small, as a matching window's errors are most
 
 
 def gls_normal(px: np.ndarray, z: np.ndarray, n_face: int, keep: np.ndarray, intr: Intrinsics, normal: np.ndarray,
-               offsets: list[float], cell_px: int, width: int) -> np.ndarray | None:
+               offsets: list[float], corr_px: float) -> np.ndarray | None:
     """The unit normal of the generalised least-squares plane through the kept samples
-    (``plane_bound.block_gls_normal``): fitted in inverse depth, where a stereo camera's noise is
-    the same at every distance and a plane stays a plane, each cell of ``cell_px`` counted once
-    for what its pixels share. Started from the trimmed fit (normal, offsets by level); None if
-    singular.
+    (``plane_bound.stationary_gls_normal``, in bins ``corr_px`` wide): fitted in inverse depth,
+    where a stereo camera's noise is the same at every distance and a plane stays a plane, the
+    errors correlated as a matcher's are, over ``corr_px`` wherever its windows fall. Started
+    from the trimmed fit (normal, offsets by level); None if singular.
 
-    Its covariance is not used: from the whitened residuals it claims less than it errs (a
-    matcher's errors are smooth, not constant within a cell, so the residuals within cells are
-    small), and the trimmed fit's, counted over ``depth_noise_cell_px`` cells, is the one the
-    fusion with PnP was weighed with."""
-    from .plane_bound import LevelPlane, block_gls_normal
+    Its covariance is not used: the trimmed fit's, counted over ``depth_noise_cell_px`` cells, is
+    the one the fusion with PnP was weighed with."""
+    from .plane_bound import LevelPlane, stationary_gls_normal
 
     level = np.zeros(len(keep), np.int64)
     level[n_face:] = 1
     off = np.array([o if math.isfinite(o) else 1.0 for o in offsets])
     try:
-        n = block_gls_normal(px[:, keep], z[keep], level[keep], intr, LevelPlane.from_normal(normal, off), cell_px,
-                             DEPTH_OWN_SHARE, width)
+        n = stationary_gls_normal(px[:, keep], z[keep], level[keep], intr, LevelPlane.from_normal(normal, off),
+                                  corr_px, DEPTH_OWN_SHARE, max(int(corr_px), 1))
     except np.linalg.LinAlgError:
         return None
     return n if np.isfinite(n).all() else None

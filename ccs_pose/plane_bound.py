@@ -166,42 +166,76 @@ def gls_plane(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrins
             math.sqrt(s2) * scale, dof)
 
 
-def block_gls_normal(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrinsics, start: LevelPlane,
-                     cell_px: int, white: float, width: int, iterations: int = 2) -> np.ndarray:
-    """The unit normal of the generalised least-squares planes (one per level, sharing it) in inverse
-    depth when the depth's errors are shared within cells ``cell_px`` wide, plus ``white`` of their σ
-    each pixel's own: Gauss–Newton steps from a close ``start`` (the trimmed fit), no covariance.
+def spline_correlation(d: np.ndarray) -> np.ndarray:
+    """Correlation of a field interpolated linearly between independent nodes one unit apart, at
+    separation ``d`` (units), averaged over where the nodes fall: the triangle's autocorrelation
+    (a cubic B-spline), 1 at 0, 0 beyond 2 units."""
+    t = np.minimum(np.abs(d), 2.0)
+    far = np.maximum(t - 1.0, 0.0)  # the part beyond one unit
+    near = np.minimum(t, 1.0)
+    # (2 − t)³/4 beyond one unit; 1 − 1.5 t² + 0.75 t³ within it (the two meet at t = 1 with 1/4)
+    return np.where(t <= 1.0, 1.0 - near * near * (1.5 - 0.75 * near), 0.25 * (1.0 - far) ** 3)
 
-    Per cell of m pixels Σ⁻¹ = (I − 1·1ᵀ/(ε² + m)) / ε², so the normal equations need only the
-    samples' products and each cell's sums: O(N), no N × N matrix. ``width``: the image's, for
-    the cells' index."""
+
+def _correlation_matrix(u: np.ndarray, v: np.ndarray, corr_px: float) -> np.ndarray:
+    """``spline_correlation`` of every pair of points (u, v) in u times in v, computed only for the
+    pairs within its support (two units both ways)."""
+    du, dv = np.abs(u[:, None] - u[None]) / corr_px, np.abs(v[:, None] - v[None]) / corr_px
+    near = (du < 2.0) & (dv < 2.0)
+    C = np.zeros(du.shape)
+    C[near] = spline_correlation(du[near]) * spline_correlation(dv[near])
+    return C
+
+
+def stationary_gls_normal(px: np.ndarray, z_mm: np.ndarray, level: np.ndarray, intr: Intrinsics, start: LevelPlane,
+                          corr_px: float, white: float, bin_px: int, iterations: int = 3) -> np.ndarray:
+    """The unit normal of the generalised least-squares planes (one per level, sharing it) in inverse
+    depth when the depth's errors are correlated as a field interpolated between independent
+    nodes ``corr_px`` apart, wherever those fall (``spline_correlation`` in u times in v), plus
+    ``white`` of their σ each pixel's own.
+
+    The samples are first averaged in bins ``bin_px`` wide (a bin's mean keeps its pixels' shared
+    error and 1/m of their own), so the covariance C is one row per bin. Every column of the
+    design is a level's u', v' or 1 times a number, so C⁻¹ is applied once, to those columns and
+    the inverse depths; the Gauss–Newton steps from a close ``start`` (the trimmed fit) then cost
+    nothing."""
     up, vp = rays(px, intr)
     y = 1.0 / np.asarray(z_mm, np.float64)
     lev = np.asarray(level, np.int64)
-    n_lev = len(start.w)
-    key = (px[1].astype(np.int64) // cell_px) * (width // cell_px + 1) + px[0].astype(np.int64) // cell_px
+    key = ((px[1].astype(np.int64) // bin_px) * 100_003 + px[0].astype(np.int64) // bin_px) * 4 + lev
     _, idx, m = np.unique(key, return_inverse=True, return_counts=True)
-    idx, m = idx.ravel(), m.astype(np.float64)
-    e2 = white * white
-    shrink_m = m * m / (e2 + m)
-    present = [j for j in range(n_lev) if np.any(lev == j)]
-    cols = [0, 1] + [2 + j for j in present]
+    idx = idx.ravel()
+
+    def mean(x: np.ndarray) -> np.ndarray:
+        return np.bincount(idx, weights=x, minlength=len(m)) / m
+
+    bu, bv = mean(np.asarray(px[0], np.float64)), mean(np.asarray(px[1], np.float64))
+    blev = np.zeros(len(m), np.int64)
+    blev[idx] = lev
+    C = _correlation_matrix(bu, bv, corr_px)
+    C[np.diag_indices_from(C)] += white * white / m
+    present = [j for j in range(len(start.w)) if np.any(blev == j)]
     scale = float(y.mean())
+    # F: per level u', v', 1 (zero off the level), then y; all in units of the mean inverse depth
+    bup, bvp, by = mean(up), mean(vp), mean(y) / scale
+    F = np.zeros((len(m), 3 * len(present) + 1))
+    for k, j in enumerate(present):
+        on = blev == j
+        F[on, 3 * k], F[on, 3 * k + 1], F[on, 3 * k + 2] = bup[on], bvp[on], 1.0
+    F[:, -1] = by
+    Q = F.T @ np.linalg.solve(C, F)  # Fᵀ C⁻¹ F
     alpha, beta, w = start.alpha, start.beta, np.asarray(start.w, np.float64).copy()
     for _ in range(iterations):
-        wl = w[lev]
-        base = alpha * up + beta * vp + 1.0
-        M = np.zeros((len(y), len(cols) + 1))
-        M[:, 0], M[:, 1] = wl * up, wl * vp
+        # the design M = F T and the residual column: d/dα = w_l u', d/dβ = w_l v',
+        # d/dw_l = α u' + β v' + 1 on level l; residual y − w_l (α u' + β v' + 1)
+        T = np.zeros((F.shape[1], 3 + len(present)))
         for k, j in enumerate(present):
-            M[:, 2 + k] = np.where(lev == j, base, 0.0)
-        M[:, -1] = y - wl * base
-        M /= scale
-        S = np.empty((len(m), M.shape[1]))
-        for k in range(M.shape[1]):
-            S[:, k] = np.bincount(idx, weights=M[:, k], minlength=len(m))
-        mean = S / m[:, None]
-        G = M.T @ M - (mean.T * shrink_m) @ mean  # ε² Mᵀ Σ⁻¹ M
+            wj = w[j] / scale
+            T[3 * k, 0] = T[3 * k + 1, 1] = wj
+            T[3 * k, 2 + k], T[3 * k + 1, 2 + k], T[3 * k + 2, 2 + k] = alpha / scale, beta / scale, 1.0 / scale
+            T[3 * k, -1], T[3 * k + 1, -1], T[3 * k + 2, -1] = -wj * alpha, -wj * beta, -wj
+        T[-1, -1] = 1.0
+        G = T.T @ Q @ T
         step = np.linalg.solve(G[:-1, :-1], G[:-1, -1])
         alpha, beta = alpha + step[0], beta + step[1]
         for k, j in enumerate(present):

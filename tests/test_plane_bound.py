@@ -1,6 +1,6 @@
-"""The face plane's Cramér–Rao bound under correlated stereo noise: no fit beats it, the
-generalised least-squares fit in inverse depth reaches it and says so, and the method's
-face plane is no worse for using that fit."""
+"""The face plane's Cramér–Rao bound under correlated stereo noise: the generalised least-squares
+fit in inverse depth reaches it and says so, and the face plane's normal from such a fit, the
+errors' correlation known only by its length, is closer than the trimmed fit's."""
 
 import math
 
@@ -13,7 +13,6 @@ from ccs_pose.plane import fit_face_plane
 from ccs_pose.plane_bound import (
     LevelPlane,
     bilinear_weights,
-    block_gls_normal,
     gls_plane,
     normal_covariance,
     tilt_bound,
@@ -85,35 +84,20 @@ def test_the_gls_plane_reaches_the_bound_and_says_so():
     assert math.sqrt(np.mean(np.square(ols))) > rms
 
 
-def test_the_cellwise_gls_normal_beats_least_squares_on_shared_errors():
-    """Errors shared within 8 px cells (a tenth of that each pixel's own): the cell-wise fit's
-    normal, over 30 draws, errs clearly less than the least-squares plane through the same samples."""
-    px, level, plane = _samples()
-    cells = (px[1].astype(int) // 8) * 1000 + px[0].astype(int) // 8
-    ids = np.unique(cells, return_inverse=True)[1]
-    e_gls, e_ls = [], []
-    for seed in range(30):
-        rng = np.random.default_rng(100 + seed)
-        noise = 0.75 * (rng.standard_normal(ids.max() + 1)[ids] + 0.1 * rng.standard_normal(len(ids)))
-        z = _depth(px, level, plane, noise)
-        e_gls.append(_angle_deg(block_gls_normal(px, z, level, INTR, plane, 8, 0.1, 1280)))
-        e_ls.append(_angle_deg(block_gls_normal(px, z, level, INTR, plane, 8, 1e3, 1280)))
-    assert math.sqrt(np.mean(np.square(e_gls))) < 0.9 * math.sqrt(np.mean(np.square(e_ls)))
-
-
-def test_face_plane_with_gls_normal_is_as_close_on_a_noisy_stereo_face():
-    """A depth map of the face with stereo noise on an 8 px grid: the face plane's normal from the
-    cell-wise fit (the default) errs no more, over 12 draws, than the trimmed fit's own."""
+def test_face_plane_with_the_stationary_gls_normal_is_closer_on_a_noisy_stereo_face():
+    """Stereo noise on an 8 px grid that the fit does not know the place of: the face plane's normal
+    from the fit that takes the errors as correlated over 8 px wherever the grid falls
+    (``depth_plane_corr_px``) errs less, over 10 draws, than the trimmed fit's own."""
     v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
     n, d = R_TRUE[:, 2], float(R_TRUE[:, 2] @ T_TRUE)
     z = d / (n[0] * (u - INTR.cx) / INTR.fx + n[1] * (v - INTR.cy) / INTR.fy + n[2])
     rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
     e_gls, e_ls = [], []
-    for seed in range(12):
-        rng = np.random.default_rng(seed)
-        coarse = rng.normal(0.0, 1.5, (720 // 8 + 1, 1280 // 8 + 1)).astype(np.float32)
-        noise = cv2.resize(coarse, None, fx=8, fy=8, interpolation=cv2.INTER_LINEAR)[:720, :1280]
+    for seed in range(10):
+        rng = np.random.default_rng(50 + seed)
+        coarse = rng.normal(0.0, 1.5, (720 // 8 + 2, 1280 // 8 + 2)).astype(np.float32)
+        noise = cv2.resize(coarse, None, fx=8, fy=8, interpolation=cv2.INTER_LINEAR)[3:723, 5:1285]
         depth = (z + noise).astype(np.float32)
-        e_gls.append(_angle_deg(fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=24, gls_cell_px=8).normal))
+        e_gls.append(_angle_deg(fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=24, corr_px=8.0).normal))
         e_ls.append(_angle_deg(fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=24).normal))
-    assert math.sqrt(np.mean(np.square(e_gls))) <= 1.05 * math.sqrt(np.mean(np.square(e_ls)))
+    assert math.sqrt(np.mean(np.square(e_gls))) < 0.95 * math.sqrt(np.mean(np.square(e_ls)))

@@ -6,9 +6,9 @@ the Cramér–Rao bound of a plane through the same samples under the simulator'
 (``ccs_pose.sim.depth``: a disparity error of σ_d per pixel on average, on a grid ``COARSE`` px
 wide interpolated bilinearly; σ_d from the frame's variant, 0.5 px otherwise):
 
-* the trimmed least-squares fit (``depth_plane_gls_cell_px=0``), and the σ it claims (the one
+* the trimmed least-squares fit (``depth_plane_corr_px=0``), and the σ it claims (the one
   the fusion with PnP weighs it by);
-* the generalised least-squares fit in inverse depth (``plane.gls_normal``, cells of ``COARSE``);
+* the generalised least-squares fit in inverse depth (``plane.gls_normal``, correlated over ``COARSE``);
 * the bound for the samples the fit kept, and for the face's alone (without the flange).
 
 RMS of the whole tilt angle (deg); the claim as √trace of the normal's covariance, the 0.15°
@@ -58,7 +58,7 @@ def frame_terms(frame: Any, truth: Mapping[str, Any], cell_px: int) -> dict[str,
 
     kw = dict(cell_px=cell_px, flange=True, cell_dof=True)
     ols = fit_face_plane(frame.depth_mm, frame.intrinsics, rv, t, **kw)
-    gls = fit_face_plane(frame.depth_mm, frame.intrinsics, rv, t, gls_cell_px=COARSE, **kw)
+    gls = fit_face_plane(frame.depth_mm, frame.intrinsics, rv, t, corr_px=float(COARSE), **kw)
     if ols is None or gls is None or ols.samples is None:
         return None
     s = ols.samples[ols.samples[:, 3] == 1]
