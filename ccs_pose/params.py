@@ -255,7 +255,8 @@ class Params:
     with the depth's errors correlated over this length (px) wherever the matcher's window falls
     (``plane.gls_normal``): a stereo matcher's window and the smoothing after it, 8 for the
     ZED-like camera. Its covariance stays the trimmed fit's. Off by default for its time: an
-    N × N solve over the samples' 8 px bins, a few hundred of them.
+    N × N solve over the samples' 8 px bins, a few hundred of them (``bench pipeline``: the fuse
+    stage 1 → 5 ms with one BLAS thread, far more when OpenBLAS spreads it over busy cores).
     0 = the trimmed fit's own normal."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
