@@ -29,6 +29,8 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
                     "The robust method's orientation error taken apart on a simulated dataset's truth."),
     "depth-smear": ("ccs_viz.bench.depth_smear", "bench_depth_smear",
                     "The depth camera's smoothing σ the face's flat tops show (depth_smoothing_px)."),
+    "plane-bound": ("ccs_viz.bench.plane_bound", "bench_plane_bound",
+                    "The face plane's tilt error against its Cramér–Rao bound under the stereo noise."),
     "trust": ("ccs_viz.bench.trust", "bench_trust",
               "Trusted and untrusted poses against good, bad and gross ones, by condition."),
     "fuzz": ("ccs_viz.bench.fuzz", "bench_fuzz", "Coverage-guided fuzzing (Atheris) of one input parser, or all."),
