@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 
 from . import trace as T
 from .frame import Frame, Rect, Rectangles
@@ -12,14 +11,23 @@ from .params import Params
 from .preprocess import CropError, StageImages, stages
 
 
-@contextmanager
-def timed(tr: T.Trace, stage: str) -> Iterator[None]:
-    """Add the block's wall time to ``tr.timings_ms[stage]`` (a stage timed twice adds up)."""
-    t0 = time.perf_counter()
-    try:
-        yield
-    finally:
-        tr.timings_ms[stage] = tr.timings_ms.get(stage, 0.0) + (time.perf_counter() - t0) * 1e3
+class timed:
+    """Add the block's wall time to ``tr.timings_ms[stage]`` (a stage timed twice adds up).
+
+    A class rather than a ``contextmanager`` generator: a frame enters a few dozen of these, and
+    the generator's machinery cost more than the clock."""
+
+    __slots__ = ("tr", "stage", "t0")
+
+    def __init__(self, tr: T.Trace, stage: str) -> None:
+        self.tr, self.stage = tr, stage
+
+    def __enter__(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc: object) -> None:
+        t = self.tr.timings_ms
+        t[self.stage] = t.get(self.stage, 0.0) + (time.perf_counter() - self.t0) * 1e3
 
 
 def crop_and_stages(tr: T.Trace, frame: Frame, p: Params, crop: Callable[[Rectangles, int, int], Rect],

@@ -20,6 +20,7 @@ dark crop's trust rules (``darkness.dark_reasons``) still decide what its pose i
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import cv2
@@ -56,11 +57,14 @@ SOURCE = "pin"
 """``EllipseFit.source`` of a circle placed by its pin's blob."""
 
 
-def look_for(look: Look, pred: Predictions, with_pose: bool = False) -> bool:
+def look_for(look: Look, pred: Predictions | Callable[[], Predictions], with_pose: bool = False) -> bool:
     """Add, for each pin circle not yet found, its pin's blob near the prediction; True if any
-    was added. Does nothing unless the crop is dark and ``Params.dark_pins`` is on."""
+    was added. Does nothing unless the crop is dark and ``Params.dark_pins`` is on. pred: the
+    prediction, or what makes it (then made only when the pins are looked for: most crops are lit)."""
     if not _applies(look, with_pose):
         return False
+    if callable(pred):
+        pred = pred()
     tr = look.tr
     with timed(tr, "pins"):
         missing = [c for c in PIN_IDS if c in pred and c not in tr.circles]
