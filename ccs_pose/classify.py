@@ -8,6 +8,7 @@ each circle keeps the first ellipse that qualifies.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,8 +42,13 @@ def mean_depth(depth_mm: np.ndarray | None, crop: Rect) -> float | None:
     if depth_mm is None:
         return None
     d = depth_mm[int(crop.y1):int(crop.y2), int(crop.x1):int(crop.x2)]
-    d = d[valid_depth(d)]
-    return float(d.mean()) if d.size else None
+    # above 0 already leaves out NaN and −inf: only a +inf, which makes the mean infinite, needs
+    # the full test (the same values in the same order, so the same mean)
+    v = d[d > 0]
+    if v.size and not math.isfinite(mean := float(v.mean())):
+        v = d[valid_depth(d)]
+        mean = float(v.mean()) if v.size else 0.0
+    return mean if v.size else None
 
 
 def subrectangles(rects: Rectangles) -> dict[str, Rect]:

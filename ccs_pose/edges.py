@@ -70,7 +70,7 @@ def rays(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int) -> tuple[n
     """``ellipse_points`` of (m, 2) centres and semi-axes and (m,) angles, and (m, n) each point's
     offset from its centre along its normal (``ray_planes``, with x and y as the last axis)."""
     pts, nrm, radial = ray_planes(C, A, angle_deg, n)
-    return np.moveaxis(pts, 0, -1).copy(), np.moveaxis(nrm, 0, -1).copy(), radial
+    return pts.transpose(1, 2, 0).copy(), nrm.transpose(1, 2, 0).copy(), radial
 
 
 def ray_planes(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int
@@ -133,19 +133,21 @@ def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_w
     prof = cv2.remap(gray, S[0].reshape(shape), S[1].reshape(shape), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE).reshape(n_samples, n)
     inside = True if all_inside else _segments_inside(S[0], S[1], gray.shape[1] - 1, gray.shape[0] - 1, axis=0)
-    # the gradient along each ray, zero at both ends, in a buffer with one more zero row either side
+    # the gradient along each ray, zero at both ends, in a buffer with one more zero row either side:
+    # first the difference of the two neighbours (the central difference's halving comes with the
+    # scale below: halving is exact, so the product is the same to the bit)
     buf = np.empty((n_samples + 2, n), np.float32)
     buf[:2] = buf[-2:] = 0.0
     np.subtract(prof[2:], prof[:-2], out=buf[2:-2])
-    buf[2:-2] *= 0.5
     g = buf[1:-1]
     near_w2, pick_w = _weights(n_samples)
     if polarity is None:  # the sign that dominates close to the prediction, per ellipse:
         # Σ max(wg, 0)² ≥ Σ min(wg, 0)², i.e. Σ w²·g·|g| ≥ 0, with the along-ray sum a matrix product
+        # (on the differences, 4 g·|g| exactly: the same signs)
         vote = near_w2 @ (g * np.abs(g))
         polarity = np.where(vote.reshape(m, n_rays).sum(axis=1) >= 0, 1.0, -1.0)
-    # per px, and signed so that the edge sought is a maximum (one product: ±1/step per ray)
-    g.reshape(n_samples, m, n_rays)[:] *= (np.asarray(polarity, float) / step).astype(np.float32)[:, None]
+    # per px, and signed so that the edge sought is a maximum (one product: ±1/(2 step) per ray)
+    g.reshape(n_samples, m, n_rays)[:] *= (np.asarray(polarity, float) / step * 0.5).astype(np.float32)[:, None]
     at = _climb(buf, cv2.reduceArgMax(g * pick_w[:, None], 0).ravel())  # the peak's flat index in g
     flat = buf.ravel()
     peak, km, kp = flat[at + n], flat[at], flat[at + 2 * n]  # (at a ray's end its zero padding)
@@ -252,7 +254,7 @@ def _cast(P: np.ndarray, N: np.ndarray, exclude: list[np.ndarray | None] | None,
             dx, dy = P[0, i][:, None] - d[:, 0], P[1, i][:, None] - d[:, 1]
             cast[i] = ~(dx * dx + dy * dy < d[:, 2] ** 2).any(axis=1)
     if any(d is not None for d in hidden_side or []):
-        rows = np.moveaxis(N, 0, -1).copy()  # (m, rays, 2): the product with d the same, to the last bit, as ever
+        rows = N.transpose(1, 2, 0).copy()  # (m, rays, 2): the product with d the same, to the last bit, as ever
         for i, d in enumerate(hidden_side or []):
             if d is not None:
                 cast[i] &= rows[i] @ np.asarray(d, float) < HIDDEN_SIDE_COS
