@@ -248,3 +248,21 @@ def test_tune_leave_one_family_out_cli_scores_each_family_and_writes_the_table(t
     from ccs_viz.errors import UserError
 
     assert isinstance(r.exception, UserError) and "needs each truth's 'family'" in str(r.exception)
+
+
+def test_bench_pipeline_quotes_the_thesis_method_beside_the_target():
+    """The target line says how fast the host ran: the thesis's method on the same frames, timed in
+    the same run, and the ratio of the medians (a slow host slows both, a slow method only its own)."""
+    import re
+
+    from ccs_viz.cli import cli
+
+    r = CliRunner().invoke(cli, ["bench", "pipeline", "--frames", "1", "--repeat", "1"])
+    assert r.exit_code == 0, r.output
+    target = [ln for ln in r.output.splitlines() if ln.startswith("target: median total <= 5 ms")]
+    m = re.search(r"\(([\d.]+) ms; the thesis's method ([\d.]+) ms in the same run, ratio ([\d.]+)\)$", target[0])
+    assert m is not None, target
+    robust, thesis, ratio = map(float, m.groups())
+    assert thesis > 0 and abs(ratio - robust / thesis) <= 0.01 * ratio + 0.01
+    thesis_alone = CliRunner().invoke(cli, ["bench", "pipeline", "--frames", "1", "--repeat", "1", "--method", "thesis"])
+    assert "the thesis's method" not in thesis_alone.output.splitlines()[-1]  # no baseline against itself

@@ -139,10 +139,11 @@ def compare(base: dict, new: dict) -> list[str]:
     return diffs
 
 
-def _dump_in(tree: str, out: Path, datasets: list[str], methods: list[str]) -> None:
+def _dump_in(tree: str, out: Path, datasets: list[str], methods: list[str]) -> subprocess.Popen:
+    """``dump`` in a subprocess whose ``PYTHONPATH`` is the tree (the two trees run side by side)."""
     env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()))
-    subprocess.run([sys.executable, str(Path(__file__).resolve()), "dump", tree, str(out), *datasets,
-                    *sum((["--method", m] for m in methods), [])], env=env, check=True, cwd=tree)
+    return subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "dump", tree, str(out), *datasets,
+                             *sum((["--method", m] for m in methods), [])], env=env, cwd=tree)
 
 
 def main() -> int:
@@ -165,8 +166,10 @@ def main() -> int:
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         paths = [Path(tmp) / "base.pkl", Path(tmp) / "new.pkl"]
-        for tree, path in zip((a.base, a.new), paths):
-            _dump_in(tree, path, a.datasets, methods)
+        runs = [_dump_in(tree, path, a.datasets, methods) for tree, path in zip((a.base, a.new), paths)]
+        if any(r.wait() for r in runs):
+            print("same_traces: a tree's run failed (see above)", file=sys.stderr)
+            return 2
         base, new = (pickle.loads(p.read_bytes()) for p in paths)
     diffs = compare(base, new)
     for line in diffs[:200]:

@@ -16,7 +16,9 @@ it was.
 The same run also times baselines on the same frames and the same noisy machine: the
 fit stage done one contour at a time (the shape of the thesis's loop), so the batched
 fit's gain is measured; and, for any other method, the thesis's method itself, run
-right after it on each frame, so both see the same load.
+right after it on each frame, so both see the same load. The target line quotes the
+thesis's median and the ratio beside the method's: a slow host slows both alike, a slow
+method only its own.
 """
 
 from __future__ import annotations
@@ -148,5 +150,8 @@ def bench_pipeline(n: int, repeat: int, seed: int, dataset: Path | None, threads
     if load_before is not None and load_after is not None:
         click.echo(f"load average (1 min) before / after the run: {load_before:.2f} / {load_after:.2f} "
                    f"on {os.cpu_count()} cores")
-    click.echo(f"target: median total <= 5 ms -> {'met' if np.median(total) <= 5 else 'NOT met'} "
-               f"({np.median(total):.2f} ms)")
+    line = f"target: median total <= 5 ms -> {'met' if np.median(total) <= 5 else 'NOT met'} ({np.median(total):.2f} ms"
+    if thesis_ms:  # how fast the host ran: the same frames by the thesis's method, timed alongside
+        line += (f"; the thesis's method {np.median(thesis_ms):.2f} ms in the same run, "
+                 f"ratio {np.median(total) / np.median(thesis_ms):.2f}")
+    click.echo(line + ")")
