@@ -172,8 +172,14 @@ def main() -> int:
             return 2
         base, new = (pickle.loads(p.read_bytes()) for p in paths)
     diffs = compare(base, new)
-    for line in diffs[:200]:
+    for line in diffs[:30]:
         print(line)
+    if len(diffs) > 30:
+        tally: dict[str, int] = {}
+        for line in diffs:
+            field = line.rsplit(": ", 1)[-1]
+            tally[field] = tally.get(field, 0) + 1
+        print("... by field: " + ", ".join(f"{k} {v}" for k, v in sorted(tally.items(), key=lambda kv: -kv[1])))
     print(f"{len(base)} traces compared: " + (f"{len(diffs)} field(s) differ" if diffs else "identical"))
     return 1 if diffs else 0
 
