@@ -45,10 +45,13 @@ def mean_depth(depth_mm: np.ndarray | None, crop: Rect) -> float | None:
     # above 0 already leaves out NaN and −inf: only a +inf, which makes the mean infinite, needs
     # the full test (the same values in the same order, so the same mean)
     v = d[d > 0]
-    if v.size and not math.isfinite(mean := float(v.mean())):
-        v = d[valid_depth(d)]
-        mean = float(v.mean()) if v.size else 0.0
-    return mean if v.size else None
+    if not v.size:
+        return None
+    mean = float(v.mean())
+    if math.isfinite(mean):
+        return mean
+    v = d[valid_depth(d)]  # a +inf among them
+    return float(v.mean()) if v.size else None
 
 
 def subrectangles(rects: Rectangles) -> dict[str, Rect]:

@@ -264,5 +264,6 @@ def test_bench_pipeline_quotes_the_thesis_method_beside_the_target():
     assert m is not None, target
     robust, thesis, ratio = map(float, m.groups())
     assert thesis > 0 and abs(ratio - robust / thesis) <= 0.01 * ratio + 0.01
-    thesis_alone = CliRunner().invoke(cli, ["bench", "pipeline", "--frames", "1", "--repeat", "1", "--method", "thesis"])
+    thesis_alone = CliRunner().invoke(cli, ["bench", "pipeline", "--frames", "1", "--repeat", "1",
+                                            "--method", "thesis"])
     assert "the thesis's method" not in thesis_alone.output.splitlines()[-1]  # no baseline against itself
