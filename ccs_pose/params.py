@@ -39,7 +39,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
-                                       "rival_looks": 0, "no_plane_edge_depth": 0}
+                                       "rival_looks": 0, "no_plane_edge_depth": 0,
+                                       "sleeve_by_pin": 0, "centre_sigma_correlated": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -440,6 +441,15 @@ class Params:
     clears the crop's gradient noise (``darkness.THRESHOLD_SIGMAS`` σ) when that is under
     ``edge_min_contrast`` (``measure._narrow_contrast``): a search a pixel or two wide round a rim
     the pose predicts needs no margin over faint structure; 0 = ``edge_min_contrast``."""
+    sleeve_by_pin: int = 1
+    """Robust: 1 = in the looks from PnP's pose on a crop that is not dark, a sleeve (5-9) whose only
+    edge fit is smaller than a hole can be seen (its pin's glow) and centred where the pose puts the
+    sleeve is placed by that pin (``measure._by_pin``), its σ holding where along the pin the glow is
+    centred (``sigma.of_pin_edge``); 0 = such a fit is not used."""
+    centre_sigma_correlated: int = 1
+    """Robust, with ``weigh_centres``: 1 = an edge fit's centre σ counts its points as correlated
+    round the rim, as far as their residuals show (``sigma.edge_gain``: soft edges, denoising and a
+    codec's blocks move neighbouring points alike); 0 = ``sigma.EDGE_GAIN`` for every fit."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

@@ -29,6 +29,7 @@ def test_a_sleeve_whose_pin_took_the_edge_vote_is_measured_past_its_pin_on_its_t
     """Lit processed frames: a sleeve's fit too small for its hole (its bright pin's edge took the
     polarity vote) is measured again with each polarity forced; more centres are found than when
     that fit is only rejected, each new one within 3 px of its true centre, and no pose is lost
-    or turned 0.3° further from the truth."""
-    assert_more_centres_on_truth(lit_family_frames(12, 2622, "processing", tilt_deg=12.0, near_mm=220.0), Params(),
-                                 Params(edge_both_polarities=0))
+    or turned 0.3° further from the truth. (Compared with a sleeve seen by its pin's glow left
+    unused, ``sleeve_by_pin`` 0, as when it was written: that rule now finds some of these too.)"""
+    assert_more_centres_on_truth(lit_family_frames(12, 2622, "processing", tilt_deg=12.0, near_mm=220.0),
+                                 Params(sleeve_by_pin=0), Params(sleeve_by_pin=0, edge_both_polarities=0))

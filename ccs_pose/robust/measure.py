@@ -16,13 +16,14 @@ from .. import trace as T
 from ..darkness import THRESHOLD_SIGMAS, Darkness, gradient_noise, size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
-from ..geometry import R_from_rvec
+from ..geometry import R_from_rvec, to_pixels
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, DIMENSIONS, LOWER_IDS
 from ..params import Params
 from ..pose import reprojection
 from ..stages import timed
 from . import predict
+from . import sigma as centre_sigma
 from .predict import MODEL, Prediction, Predictions
 from .solve import Solution, solve
 from .state import Look
@@ -38,6 +39,8 @@ SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
 (2 mm around the small holes, 2.5 mm around the medium ones on a CCS1 inlet, merged with the
 shroud's wall) and 0.8 mm for its chamfer are there."""
 SHROUD, SLEEVES = 10, (5, 6, 7, 8, 9)
+PIN_EDGE = "pin edge"
+"""``EllipseFit.source`` of a sleeve placed by its pin's edge (``_by_pin``)."""
 LARGE_RIMS = (1, 2, SHROUD)
 """The rims ``large_rim_max_rms_px`` gates (from a PnP pose)."""
 WINDOW, REACH = 0.2, 0.25
@@ -125,7 +128,8 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     with timed(tr, "predict"):
         pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
         scatter = _pose_scatter(look, sol)
-    if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True, pose_scatter_px=scatter):
+        tips = _pin_tips(look, sol)
+    if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True, pose_scatter_px=scatter, tips=tips):
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
@@ -133,12 +137,12 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     until = DARK_NARROW_UNTIL if d is not None and d.dark else look.p.narrow_look_until
     if not missing or len(tr.centre_ids) >= until:
         return sol
-    found = remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter)
+    found = remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter, tips=tips)
     faint = _narrow_contrast(look)
     missing = [c for c in missing if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     if faint is not None and missing:  # what the usual threshold missed: at the noise's, where the pose vouches
         found |= remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter,
-                           min_contrast=faint)
+                           min_contrast=faint, tips=tips)
     return (solve(look) or sol) if found else sol
 
 
@@ -172,7 +176,7 @@ def _pose_scatter(look: Look, sol: Solution) -> float:
 
 def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int | None = None,
               reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False,
-              pose_scatter_px: float = 0.0) -> bool:
+              pose_scatter_px: float = 0.0, tips: dict[int, float] | None = None) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
 
     n_rays, min_contrast: the parameters' ``edge_rays``, ``edge_min_contrast`` unless given.
@@ -181,15 +185,17 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
     ``tr.circles``; what each edge measurement saw goes to ``look.edges``. pose_scatter_px: the
     σ of PnP's centres about pred's pose (``_pose_scatter``): a fit over its RMS limit is kept
-    where that pose says its centre is (``_where_the_pose_says``).
+    where that pose says its centre is (``_where_the_pose_says``). tips: each sleeve's parallax at
+    that pose (``_pin_tips``), for a sleeve seen only by its pin (``_by_pin``).
     """
     look.scene.edge_image(look.tr)  # made on the first call (its darkness estimate timed on its own)
     with timed(look.tr, "edges"):
-        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp, pose_scatter_px)
+        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp, pose_scatter_px, tips)
 
 
 def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_rays: int | None, reach: float,
-               min_contrast: float | None, from_pnp: bool, pose_scatter_px: float) -> bool:
+               min_contrast: float | None, from_pnp: bool, pose_scatter_px: float,
+               tips: dict[int, float] | None = None) -> bool:
     tr, p = look.tr, look.p
     crop = tr.crop
     assert crop is not None and look.edges is not None
@@ -229,17 +235,65 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
                                 "offset_px": round(off, 3), "size_ratio": round(size, 3), "used": bool(ok)}
         if pin:
             look.edges[str(cid)]["pin"] = True
+        source = "edges"
+        if not ok and tips is not None and cid in tips and not dark and mres.support >= min_support \
+                and (cid not in tr.circles or tr.fits[tr.circles[cid]].source != "edges") \
+                and _by_pin(look, cid, mres, pred[cid], size, size_tol, tips[cid], pose_scatter_px):
+            source, ok = PIN_EDGE, True
+            look.edges[str(cid)].update(used=True, by_pin=True)
         if not ok:
             continue
         fit = T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
-                           None, None, None, mres.rms_px, "edges")
-        if cid in tr.circles and tr.fits[tr.circles[cid]].source == "edges":
+                           None, None, None, mres.rms_px, source)
+        if source == "edges" and p.centre_sigma_correlated:
+            _correlated_sigma(look, cid, mres)
+        if cid in tr.circles and tr.fits[tr.circles[cid]].source in ("edges", PIN_EDGE):
             tr.fits[tr.circles[cid]] = fit  # a better measurement of the same circle replaces the first
         else:
             tr.fits.append(fit)
             tr.circles[cid] = len(tr.fits) - 1
         added = True
     return added
+
+
+def _correlated_sigma(look: Look, cid: int, mres) -> None:
+    """The edge fit's gain over independent points (``sigma.edge_gain``), kept for its frame's
+    centre σ (``sigma.centres``)."""
+    gain = centre_sigma.edge_gain(mres.points, mres.center, mres.axes, mres.angle_deg)
+    look.centre_sigma[cid] = (centre_sigma.GAIN_TAG, gain)
+
+
+def _pin_tips(look: Look, sol: Solution) -> dict[int, float] | None:
+    """Each sleeve's parallax at PnP's pose ``sol``: how far (px) its centre's image moves per mm of
+    depth below the face; None unless ``sleeve_by_pin``."""
+    if not look.p.sleeve_by_pin:
+        return None
+    xy = np.array([CIRCLES[c].center_mm for c in SLEEVES], float)
+    pts = np.vstack([np.column_stack([xy, np.full(len(xy), z)]) for z in (0.0, 1.0)])
+    u, v, _ = to_pixels(pts.T, sol[0], sol[1], look.frame.intrinsics)
+    uv = np.column_stack([u, v]).reshape(2, len(xy), 2)
+    return {c: float(np.hypot(*(uv[1, j] - uv[0, j]))) for j, c in enumerate(SLEEVES)}
+
+
+def _by_pin(look: Look, cid: int, mres, pred: Prediction, size: float, size_tol: float,
+            parallax: float, scatter_px: float) -> bool:
+    """Whether a sleeve's fit is its pin's glow, centred where the pose puts the sleeve: smaller than
+    the size gate lets a hole be (``size_tol``), its centre off the prediction by no more than the
+    pose's and the fit's scatter and the glow's depth (``sigma.of_pin_edge``) allow at the false-alarm
+    rate (as ``_where_the_pose_says``). On black plastic under soft focus a sleeve's pin (bright
+    metal) outshines its hole's rim (the face 10-30 levels over the hole), and the blur spreads the
+    pin's glow over the narrow dark gap between them: the only edge left round the sleeve is the
+    glow's, round the pin that stands concentric in the hole. Its centre is kept as measured, its σ
+    holding where along the pin, from the face down to its tip, the glow is centred."""
+    if size >= 1.0 - size_tol or scatter_px <= 0 or len(mres.points) < 6:
+        return False
+    fitted = centre_sigma.EDGE_GAIN * mres.rms_px * math.sqrt(2.0 / len(mres.points))
+    sigma = centre_sigma.of_pin_edge(fitted, parallax, look.p.sleeve_pin_depth_mm)
+    off = math.hypot(mres.center[0] - pred.centre[0], mres.center[1] - pred.centre[1])
+    if off * off > -2.0 * math.log(look.p.edge_rms_pose_false_alarm) * (scatter_px ** 2 + sigma ** 2):
+        return False
+    look.centre_sigma[cid] = (PIN_EDGE, sigma)
+    return True
 
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,

@@ -54,21 +54,50 @@ EDGE_DEPTH_GROUPS: tuple[tuple[tuple[int, ...], float], ...] = (
 """The circles whose edges are seen at one depth the model does not know, and how far (σ, mm) it may
 lie from the model's: the large rims' chamfer, the sleeves' chamfer, the DC pins' tips
 (``model.DIMENSIONS``' tolerances; one make has one chamfer on all its large rims)."""
+GAIN_TAG = "edges: correlation gain"
+"""``Look.centre_sigma``'s source for an edge fit's ``edge_gain`` (not a σ: ``centres`` reads it)."""
 SHROUD_SCATTER = 1.2
 """The shroud (10) is measured on a quarter of its rim (between the sleeves): its centre is
 about 1.2 times less certain than a whole rim's of the same residuals."""
 
 
 def of_fit(fit: T.EllipseFit, cid: int, given: tuple[str, float] | None, cnr: float | None = None,
-           chamfer: float = 0.0) -> float:
+           chamfer: float = 0.0, gain: float = EDGE_GAIN) -> float:
     """σ (px) of one circle's centre: ``given`` (source, σ) when the fit is of that source (a pin's
     blob, a faint rim: their σ is known where they were found), else from the fit's residuals
-    and, for an edge fit, the crop's contrast-to-noise ratio ``cnr`` (``darkness``; None: lit),
-    and ``chamfer`` times the rim's chamfer in the fit's pixels (``of_chamfer``)."""
+    (times ``gain``, ``EDGE_GAIN`` or ``edge_gain``) and, for an edge fit, the crop's
+    contrast-to-noise ratio ``cnr`` (``darkness``; None: lit), and ``chamfer`` times the rim's
+    chamfer in the fit's pixels (``of_chamfer``)."""
     if given is not None and given[0] == fit.source:
         return given[1]
-    s = _of_residuals(fit, cid, cnr)
+    s = _of_residuals(fit, cid, cnr, gain)
     return math.hypot(s, of_chamfer(fit, cid, chamfer)) if chamfer > 0 else s
+
+
+def edge_gain(points: np.ndarray, center: tuple[float, float], axes: tuple[float, float], angle_deg: float) -> float:
+    """How many times less sure an edge fit's centre is than its n points would make it if their
+    errors were independent: √((1 + ρ) / (1 − ρ)), ρ the correlation of neighbouring points'
+    distances to the fitted ellipse (the points run round the rim in order). A soft edge, a
+    camera's denoising and its codec's blocks move the edge alike over several pixels of rim, so
+    neighbouring points err together, and n such points hold n (1 − ρ) / (1 + ρ) independent
+    ones (an AR(1) sequence's). At least ``EDGE_GAIN`` (the rays' shared smoothing on a clean
+    edge); ρ at most 0.9 (a rim of so few independent points has its σ from the residuals alone)."""
+    pts = np.asarray(points, float).reshape(-1, 2)
+    if len(pts) < 8 or min(axes) <= 0:
+        return EDGE_GAIN
+    a = math.radians(angle_deg)
+    d = pts - np.asarray(center, float)
+    x = d[:, 0] * math.cos(a) + d[:, 1] * math.sin(a)
+    y = -d[:, 0] * math.sin(a) + d[:, 1] * math.cos(a)
+    r = np.hypot(x, y)
+    norm = np.hypot(x / axes[0], y / axes[1])
+    res = r - r / np.maximum(norm, 1e-9)  # along the ray from the centre: the point's distance outside the ellipse
+    res = res - res.mean()
+    den = float(res @ res)
+    if den <= 0:
+        return EDGE_GAIN
+    rho = min(max(float(res[1:] @ res[:-1]) / den, 0.0), 0.9)
+    return max(EDGE_GAIN, math.sqrt((1.0 + rho) / (1.0 - rho)))
 
 
 def of_chamfer(fit: T.EllipseFit, cid: int, fraction: float) -> float:
@@ -84,11 +113,11 @@ def of_chamfer(fit: T.EllipseFit, cid: int, fraction: float) -> float:
     return fraction * CHAMFER_MM[cid] * px_per_mm
 
 
-def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None) -> float:
+def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None, gain: float = EDGE_GAIN) -> float:
     """σ (px) of a fit's centre from its residuals, count, the crop's CNR (edges) and its circle."""
     n = max(int(fit.n_points), 6)
     rms = fit.edge_rms if fit.edge_rms is not None and math.isfinite(fit.edge_rms) else 1.0
-    fitted = EDGE_GAIN * rms * math.sqrt(2.0 / n)
+    fitted = gain * rms * math.sqrt(2.0 / n)
     if fit.source == "edges":
         dark = EDGE_PX_AT_CNR_ONE / max(cnr, MIN_CNR) if cnr is not None else 0.0
         s = math.sqrt(EDGE_FLOOR_PX ** 2 + fitted ** 2 + dark ** 2)
@@ -130,10 +159,38 @@ def of_pin(snr: float) -> float:
     return math.hypot(PIN_FLOOR_PX, PIN_PX_AT_ONE_SIGMA / max(snr, 1e-3))
 
 
+def of_pin_edge(fitted_px: float, parallax_px_per_mm: float, tip_depth_mm: float) -> float:
+    """σ (px) of a sleeve's centre from its pin's glow (``measure._by_pin``) whose fit's residuals say
+    ``fitted_px``: the pin not quite concentric in its sleeve (``PIN_FLOOR_PX``), and the glow's
+    centre anywhere along the pin's image from the face to its tip ``tip_depth_mm`` below it (the
+    tip and the lit side of the pin below it, blurred together), with its depth's tolerance
+    (``model.DIMENSIONS``): that span over √3 (spread evenly from the face's end), seen through the
+    pose's parallax (px per mm)."""
+    span = tip_depth_mm + DIMENSIONS["sleeve_pin_tip_depth"].tolerance_mm
+    depth = span / math.sqrt(3.0) * parallax_px_per_mm
+    return math.sqrt(PIN_FLOOR_PX ** 2 + fitted_px ** 2 + depth ** 2)
+
+
 def centres(look: Look, cids: list[int]) -> np.ndarray:
-    """σ (px) of each of ``cids``' centres, in order."""
+    """σ (px) of each of ``cids``' centres, in order. With ``centre_sigma_correlated``, every edge
+    fit's σ times its frame's gain (``frame_gain``)."""
     tr = look.tr
     d = look.scene.darkness
     cnr = d.cnr if d is not None and math.isfinite(d.cnr) else None
     k = look.p.centre_sigma_chamfer
-    return np.array([of_fit(tr.fits[tr.circles[c]], c, look.centre_sigma.get(c), cnr, k) for c in cids], float)
+    fits = [tr.fits[tr.circles[c]] for c in cids]
+    g = frame_gain(look, cids) if look.p.centre_sigma_correlated else 1.0
+    return np.array([of_fit(f, c, look.centre_sigma.get(c), cnr, k) * (g if f.source == "edges" else 1.0)
+                     for f, c in zip(fits, cids)], float)
+
+
+def frame_gain(look: Look, cids: list[int]) -> float:
+    """How many times less sure this frame's edge centres are than ``EDGE_GAIN`` makes them: the
+    median over its edge fits of ``edge_gain`` over ``EDGE_GAIN`` (1 when none was kept). One
+    factor for the frame's every edge fit: what correlates neighbouring edge points (the focus, the
+    camera's denoising, its codec) is the frame's, and a factor they share leaves PnP's weights
+    among them, so its pose, as they were; the σ it gives trust's tests is the honest one."""
+    tr = look.tr
+    gains = [look.centre_sigma[c][1] for c in cids if tr.fits[tr.circles[c]].source == "edges"
+             and look.centre_sigma.get(c, ("", 0.0))[0] == GAIN_TAG]
+    return float(np.median(gains)) / EDGE_GAIN if gains else 1.0

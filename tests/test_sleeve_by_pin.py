@@ -1,0 +1,64 @@
+"""Soft real-looking edges: a sleeve seen only by its pin's glow is placed by that pin, and an edge
+fit's σ counts its points as correlated round the rim."""
+
+import math
+
+import numpy as np
+
+from ccs_pose import Params
+from ccs_pose.model import DIMENSIONS
+from ccs_pose.robust import sigma
+
+from drawing import assert_more_centres_on_truth, lit_family_frames
+
+
+def test_a_sleeve_seen_only_by_its_pins_glow_is_found_on_its_true_centre_and_turns_no_pose():
+    """Lit real-looking frames: more centres than when a fit too small for its hole is only
+    rejected, each new one within 3 px of its true centre (eval's tolerance); no pose is lost or
+    turned 0.3° further from the truth."""
+    assert_more_centres_on_truth(lit_family_frames(12, 2745, "real", tilt_deg=12.0, near_mm=220.0), Params(),
+                                 Params(sleeve_by_pin=0), new_pose_within_deg=1.0)
+
+
+def test_a_pins_glow_is_as_uncertain_as_its_depth_seen_through_the_parallax():
+    face_on = sigma.of_pin_edge(0.05, 0.0, 2.5)
+    assert math.isclose(face_on, math.hypot(sigma.PIN_FLOOR_PX, 0.05))
+    tilted = sigma.of_pin_edge(0.05, 0.4, 2.5)
+    span = 2.5 + DIMENSIONS["sleeve_pin_tip_depth"].tolerance_mm
+    assert math.isclose(tilted ** 2, face_on ** 2 + (span / math.sqrt(3) * 0.4) ** 2)
+
+
+def test_an_edge_fit_whose_neighbouring_points_err_together_is_less_sure_than_its_count_says():
+    rng = np.random.default_rng(27)
+    t = np.linspace(0, 2 * np.pi, 96, endpoint=False)
+    apart = rng.normal(0, 0.3, 96)
+    together = np.convolve(np.tile(rng.normal(0, 0.3, 96), 3), np.ones(9) / 3, "same")[96:192]
+    gains = []
+    for res in (apart, together):
+        r = 10.0 + res
+        pts = np.column_stack([100 + r * np.cos(t), 50 + r * np.sin(t)])
+        gains.append(sigma.edge_gain(pts, (100.0, 50.0), (10.0, 10.0), 0.0))
+    assert gains[0] == sigma.EDGE_GAIN, "independent points: the clean edge's gain"
+    assert gains[1] > 1.5 * sigma.EDGE_GAIN, gains
+
+
+def test_the_centres_sigma_on_soft_real_looking_edges_is_as_large_as_their_errors():
+    """Lit real-looking frames: each edge centre's error against its true centre (``bench trust
+    --sigma``'s: at its edge depth, the frame's common shift taken out), in the σ PnP weighed it
+    by: with the frame's correlation gain (``centre_sigma_correlated``) its robust RMS (1.4826 ×
+    the median |z|) is near 1, where without it is above 1, and its RMS is the smaller."""
+    from ccs_pose import run
+    from ccs_viz.bench.trust import centre_errors
+
+    z = {1: [], 0: []}
+    for frame in lit_family_frames(12, 2751, "real", tilt_deg=12.0, near_mm=220.0):
+        truth = frame.truth.to_dict()
+        for on in z:
+            tr = run(frame, Params(centre_sigma_correlated=on))
+            if tr.ok:
+                z[on].extend(c.z_truth for c in centre_errors(tr, frame, truth) if c.source == "edges")
+    v = {on: np.ravel(x) for on, x in z.items()}
+    robust = {on: 1.4826 * float(np.median(np.abs(x))) for on, x in v.items()}
+    rms = {on: float(np.sqrt(np.mean(x * x))) for on, x in v.items()}
+    assert robust[0] > 1.0 and 0.8 < robust[1] < 1.0, robust
+    assert rms[1] < rms[0] - 0.1, rms
