@@ -40,7 +40,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
                                        "rival_looks": 0, "no_plane_edge_depth": 0,
-                                       "sleeve_by_pin": 0, "centre_sigma_correlated": 0}
+                                       "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
+                                       "spot_exclusion": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -450,6 +451,11 @@ class Params:
     """Robust, with ``weigh_centres``: 1 = an edge fit's centre σ counts its points as correlated
     round the rim, as far as their residuals show (``sigma.edge_gain``: soft edges, denoising and a
     codec's blocks move neighbouring points alike); 0 = ``sigma.EDGE_GAIN`` for every fit."""
+    spot_exclusion: int = 1
+    """Robust: 1 = on a crop that is not dark, the circles still missing after the narrow looks from
+    PnP's pose are measured again with the rays inside a bright spot in the J1772 ring not cast
+    (``measure._spot``: a reflection or an indicator lamp, brighter than the face and its holes
+    show; its flank outweighs a rim's 10-30 level edge on black plastic); 0 = not."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

@@ -1,5 +1,6 @@
-"""Soft real-looking edges: a sleeve seen only by its pin's glow is placed by that pin, and an edge
-fit's σ counts its points as correlated round the rim."""
+"""Soft real-looking edges: a sleeve seen only by its pin's glow is placed by that pin, a bright spot's
+glow is taken out before the circles it hid are looked for again, and an edge fit's σ counts its
+points as correlated round the rim."""
 
 import math
 
@@ -62,3 +63,27 @@ def test_the_centres_sigma_on_soft_real_looking_edges_is_as_large_as_their_error
     rms = {on: float(np.sqrt(np.mean(x * x))) for on, x in v.items()}
     assert robust[0] > 1.0 and 0.8 < robust[1] < 1.0, robust
     assert rms[1] < rms[0] - 0.1, rms
+
+
+def dataset_frames(seed: int, n: int, family: str, picks: tuple[int, ...]):
+    """Frames ``picks`` of ``ccs-viz simulate --frames n --seed seed --boxes always --family family``,
+    rendered alone (each frame's seeds are its own)."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.config import SceneConfig
+    from ccs_pose.sim.simulate import _poses
+    from ccs_pose.sim.variants import draw_variant
+
+    cfg = SceneConfig()
+    poses, _ = _poses("random", n, seed, cfg)
+    for i in picks:
+        R, t = poses[i]
+        yield render(R, t, cfg.conditions[i % len(cfg.conditions)], [seed, i], cfg, name=f"{i:04d}", index=i,
+                     variant=draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True))
+
+
+def test_the_circles_a_bright_spot_in_the_ring_hid_are_found_on_their_true_centres_and_turn_no_pose():
+    """Lit real-looking frames with a bright spot in the J1772 ring (frames of a 160-frame set, seed
+    2731): with the spot's glow taken out, more centres than without, each new one within 3 px of its
+    true centre; no pose is lost or turned 0.3° further from the truth."""
+    assert_more_centres_on_truth(dataset_frames(2731, 160, "real", (8, 43, 57, 108)), Params(),
+                                 Params(spot_exclusion=0), new_pose_within_deg=1.0)

@@ -143,7 +143,83 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     if faint is not None and missing:  # what the usual threshold missed: at the noise's, where the pose vouches
         found |= remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter,
                            min_contrast=faint, tips=tips)
+    missing = [c for c in missing if c not in tr.circles or tr.fits[tr.circles[c]].source not in ("edges", PIN_EDGE)]
+    spot = _spot(look, pred) if missing and look.p.spot_exclusion else None
+    if spot is not None:  # what a bright spot's flank took: again, on the image with its glow taken out
+        found |= remeasure(look, pred, missing, from_pnp=True, pose_scatter_px=scatter, tips=tips, spot=spot)
     return (solve(look) or sol) if found else sol
+
+
+def _spot(look: Look, pred: Predictions) -> tuple[np.ndarray, np.ndarray] | None:
+    """A bright spot inside the J1772 ring (a reflection, an indicator lamp) taken out of the edge
+    image: (the image less the spot's glow, its core as a disc u, v, r px, full image), or None.
+
+    The spot is the brightest point of the edge image within the shroud's predicted ellipse, away
+    from every hole (its pin's glow) by the hole's radius and a blur's width, standing over the face
+    (the crop's median) by more than twice the rims' contrast (``Darkness.contrast`` times the
+    image's gain: brighter than anything a face and its holes show). Its glow is smooth: a Gaussian
+    of its peak's height over the face and of the width at which it falls to half (the median over
+    eight directions) is taken out; within that width of its peak, where what is left is the
+    model's error more than any rim, no ray is cast. Not on a dark crop (its own rules)."""
+    d = look.scene.darkness
+    tr = look.tr
+    if d is None or d.dark or SHROUD not in pred or tr.crop is None:
+        return None
+    img = look.scene.edge_image(tr)
+    x0, y0 = int(tr.crop.x1), int(tr.crop.y1)
+    h, w = img.shape
+    step = d.contrast * d.gain
+    face = float(np.median(img))
+    (cu, cv), (a, b), ang = pred[SHROUD].ellipse
+    r0 = int(math.ceil(a))
+    u1, u2 = max(0, int(cu) - x0 - r0), min(w, int(cu) - x0 + r0 + 1)
+    v1, v2 = max(0, int(cv) - y0 - r0), min(h, int(cv) - y0 + r0 + 1)
+    if u2 - u1 < 3 or v2 - v1 < 3 or step <= 0:
+        return None
+    vv, uu = np.mgrid[v1:v2, u1:u2]
+    uu, vv = uu + x0 - cu, vv + y0 - cv
+    t = math.radians(ang)
+    inside = ((uu * math.cos(t) + vv * math.sin(t)) / a) ** 2 + ((-uu * math.sin(t) + vv * math.cos(t)) / b) ** 2 < 1
+    blur = 2.0 * max(d.smoothing_px, 1.0)
+    for c in (*SLEEVES, 1, 2, 3, 4):
+        if c in pred:
+            pu, pv = pred[c].centre - (cu, cv)
+            inside &= (uu - pu) ** 2 + (vv - pv) ** 2 > (max(pred[c].axes) + blur) ** 2
+    if not inside.any():
+        return None
+    win = np.where(inside, img[v1:v2, u1:u2], -np.inf)
+    kv, ku = divmod(int(np.argmax(win)), win.shape[1])
+    height = float(win[kv, ku]) - face
+    if height < 2.0 * step:
+        return None
+    su, sv = ku + u1, kv + v1
+    half = _fall_radius(img, su, sv, face + 0.5 * height, 2 * r0)
+    if half <= 0:
+        return None
+    sigma = half / math.sqrt(2.0 * math.log(2.0))
+    yy, xx = np.mgrid[0:h, 0:w]
+    glow = height * np.exp(-((xx - su) ** 2 + (yy - sv) ** 2) / (2.0 * sigma * sigma))
+    return (img - glow.astype(np.float32)), np.array([su + x0, sv + y0, half], float)
+
+
+def _fall_radius(img: np.ndarray, u: int, v: int, level: float, cap: int) -> float:
+    """How far from (u, v) (crop px) the image first falls below ``level``: the median over eight
+    directions of those that fall within ``cap`` px and on the crop (one that runs into a pin's glow
+    instead is not counted); 0 when none does."""
+    h, w = img.shape
+    radii = []
+    for a in np.arange(8) * (math.pi / 4):
+        du, dv = math.cos(a), math.sin(a)
+        for r in range(1, cap):
+            x, y = int(round(u + r * du)), int(round(v + r * dv))
+            if not (0 <= x < w and 0 <= y < h):
+                break
+            if img[y, x] < level:
+                radii.append(r - 1 + float((img[int(round(v + (r - 1) * dv)), int(round(u + (r - 1) * du))] - level)
+                                           / max(img[int(round(v + (r - 1) * dv)), int(round(u + (r - 1) * du))]
+                                                 - img[y, x], 1e-6)))
+                break
+    return float(np.median(radii)) if radii else 0.0
 
 
 def _narrow_contrast(look: Look) -> float | None:
@@ -176,7 +252,8 @@ def _pose_scatter(look: Look, sol: Solution) -> float:
 
 def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int | None = None,
               reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False,
-              pose_scatter_px: float = 0.0, tips: dict[int, float] | None = None) -> bool:
+              pose_scatter_px: float = 0.0, tips: dict[int, float] | None = None,
+              spot: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
 
     n_rays, min_contrast: the parameters' ``edge_rays``, ``edge_min_contrast`` unless given.
@@ -186,16 +263,19 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
     ``tr.circles``; what each edge measurement saw goes to ``look.edges``. pose_scatter_px: the
     σ of PnP's centres about pred's pose (``_pose_scatter``): a fit over its RMS limit is kept
     where that pose says its centre is (``_where_the_pose_says``). tips: each sleeve's parallax at
-    that pose (``_pin_tips``), for a sleeve seen only by its pin (``_by_pin``).
+    that pose (``_pin_tips``), for a sleeve seen only by its pin (``_by_pin``). spot: a bright spot's
+    image less its glow and its core's disc (u, v, r px; ``_spot``): measured on that image,
+    with no ray cast from the disc.
     """
     look.scene.edge_image(look.tr)  # made on the first call (its darkness estimate timed on its own)
     with timed(look.tr, "edges"):
-        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp, pose_scatter_px, tips)
+        return _remeasure(look, pred, ids, window, n_rays, reach, min_contrast, from_pnp, pose_scatter_px, tips,
+                          spot)
 
 
 def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_rays: int | None, reach: float,
                min_contrast: float | None, from_pnp: bool, pose_scatter_px: float,
-               tips: dict[int, float] | None = None) -> bool:
+               tips: dict[int, float] | None = None, spot: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     tr, p = look.tr, look.p
     crop = tr.crop
     assert crop is not None and look.edges is not None
@@ -209,9 +289,10 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
     size_tol = size_tolerance(look.scene.darkness, p.edge_max_size_change)
     dark = look.scene.darkness is not None and look.scene.darkness.dark
     retry = (size_tol, pose_scatter_px) if from_pnp and p.edge_both_polarities and not dark else None
-    found = _measure(look.scene.edge_image(tr), (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
+    image = look.scene.edge_image(tr) if spot is None else spot[0]
+    found = _measure(image, (int(crop.x1), int(crop.y1)), ids, guesses, pred, p, window,
                      n_rays or p.edge_rays, p.edge_min_contrast if min_contrast is None else min_contrast, from_pnp,
-                     retry)
+                     retry, None if spot is None else spot[1])
     added = False
     soft = from_pnp and p.edge_rms_relative > 0 and _soft_not_noisy(look.scene.darkness)
     # edges under the usual threshold, from PnP's pose (``_narrow_contrast``): only where the pose vouches
@@ -298,7 +379,7 @@ def _by_pin(look: Look, cid: int, mres, pred: Prediction, size: float, size_tol:
 
 def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses: list, pred: Predictions,
              p: Params, window: float, n_rays: int, min_contrast: float, from_pnp: bool,
-             retry: tuple[float, float] | None) -> list:
+             retry: tuple[float, float] | None, spot: np.ndarray | None = None) -> list:
     """``measure_centres`` for the circles; the shroud's (10) only on the arcs between the sleeves;
     a circle's again with each edge polarity forced (``_other_polarity``) when it has no fit or one
     whose size is off by the size gate or more. retry: (the size gate, the PnP pose's scatter,
@@ -315,6 +396,8 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
         exclude[ids.index(SHROUD)] = np.array([
             [*pred[c].centre, max(pred[c].axes) + SLEEVE_CLEARANCE_MM[CIRCLES[c].size] * px_per_mm]
             for c in SLEEVES if c in pred])
+    if spot is not None:
+        exclude = [np.vstack([e, spot[None]]) if e is not None else spot[None] for e in exclude]
     hidden: list[np.ndarray | None] = [None] * len(ids)
     for j, cid in enumerate(ids):
         d = pred[cid].axis_px
