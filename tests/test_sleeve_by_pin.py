@@ -44,10 +44,10 @@ def test_an_edge_fit_whose_neighbouring_points_err_together_is_less_sure_than_it
 
 
 def test_the_centres_sigma_on_soft_real_looking_edges_is_as_large_as_their_errors():
-    """Lit real-looking frames: each edge centre's error against its true centre (``bench trust
+    """Lit real-looking frames: each centre's error against its true centre (``bench trust
     --sigma``'s: at its edge depth, the frame's common shift taken out), in the σ PnP weighed it
-    by: with the frame's correlation gain (``centre_sigma_correlated``) its robust RMS (1.4826 ×
-    the median |z|) is near 1, where without it is above 1, and its RMS is the smaller."""
+    by, has an RMS near 1 with the frame's correlation gain (``centre_sigma_correlated``), and
+    half as large again without (the σ then claims more than the soft edges give)."""
     from ccs_pose import run
     from ccs_viz.bench.trust import centre_errors
 
@@ -57,12 +57,9 @@ def test_the_centres_sigma_on_soft_real_looking_edges_is_as_large_as_their_error
         for on in z:
             tr = run(frame, Params(centre_sigma_correlated=on))
             if tr.ok:
-                z[on].extend(c.z_truth for c in centre_errors(tr, frame, truth) if c.source == "edges")
-    v = {on: np.ravel(x) for on, x in z.items()}
-    robust = {on: 1.4826 * float(np.median(np.abs(x))) for on, x in v.items()}
-    rms = {on: float(np.sqrt(np.mean(x * x))) for on, x in v.items()}
-    assert robust[0] > 1.0 and 0.8 < robust[1] < 1.0, robust
-    assert rms[1] < rms[0] - 0.1, rms
+                z[on].extend(c.z_truth for c in centre_errors(tr, frame, truth))
+    rms = {on: float(np.sqrt(np.mean(np.square(x)))) for on, x in z.items()}
+    assert rms[0] > 1.35 and 0.85 < rms[1] < 1.25, rms
 
 
 def dataset_frames(seed: int, n: int, family: str, picks: tuple[int, ...]):

@@ -172,24 +172,24 @@ def of_pin_edge(fitted_px: float, parallax_px_per_mm: float, tip_depth_mm: float
 
 
 def centres(look: Look, cids: list[int]) -> np.ndarray:
-    """σ (px) of each of ``cids``' centres, in order. With ``centre_sigma_correlated``, every edge
-    fit's σ times its frame's gain (``frame_gain``)."""
+    """σ (px) of each of ``cids``' centres, in order. With ``centre_sigma_correlated``, every
+    centre's σ times its frame's gain (``frame_gain``)."""
     tr = look.tr
     d = look.scene.darkness
     cnr = d.cnr if d is not None and math.isfinite(d.cnr) else None
     k = look.p.centre_sigma_chamfer
     fits = [tr.fits[tr.circles[c]] for c in cids]
     g = frame_gain(look, cids) if look.p.centre_sigma_correlated else 1.0
-    return np.array([of_fit(f, c, look.centre_sigma.get(c), cnr, k) * (g if f.source == "edges" else 1.0)
-                     for f, c in zip(fits, cids)], float)
+    return g * np.array([of_fit(f, c, look.centre_sigma.get(c), cnr, k) for f, c in zip(fits, cids)], float)
 
 
 def frame_gain(look: Look, cids: list[int]) -> float:
     """How many times less sure this frame's edge centres are than ``EDGE_GAIN`` makes them: the
     median over its edge fits of ``edge_gain`` over ``EDGE_GAIN`` (1 when none was kept). One
-    factor for the frame's every edge fit: what correlates neighbouring edge points (the focus, the
-    camera's denoising, its codec) is the frame's, and a factor they share leaves PnP's weights
-    among them, so its pose, as they were; the σ it gives trust's tests is the honest one."""
+    factor for every centre of the frame: what correlates neighbouring edge points (the focus, the
+    camera's denoising, its codec) is the frame's and blurs its pins' blobs and contours alike, and
+    a factor they all share leaves PnP's weights, so its pose, as they were; the σ it gives
+    trust's tests is the honest one."""
     tr = look.tr
     gains = [look.centre_sigma[c][1] for c in cids if tr.fits[tr.circles[c]].source == "edges"
              and look.centre_sigma.get(c, ("", 0.0))[0] == GAIN_TAG]
