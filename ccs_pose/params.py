@@ -618,7 +618,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
-                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth"):
+                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "sleeve_by_pin",
+                 "centre_sigma_correlated", "spot_exclusion"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
