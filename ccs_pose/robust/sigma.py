@@ -86,13 +86,10 @@ def edge_gain(points: np.ndarray, center: tuple[float, float], axes: tuple[float
     if len(pts) < 8 or min(axes) <= 0:
         return EDGE_GAIN
     a = math.radians(angle_deg)
-    d = pts - np.asarray(center, float)
-    x = d[:, 0] * math.cos(a) + d[:, 1] * math.sin(a)
-    y = -d[:, 0] * math.sin(a) + d[:, 1] * math.cos(a)
-    r = np.hypot(x, y)
-    norm = np.hypot(x / axes[0], y / axes[1])
-    res = r - r / np.maximum(norm, 1e-9)  # along the ray from the centre: the point's distance outside the ellipse
-    res = res - res.mean()
+    c, s = math.cos(a), math.sin(a)
+    xy = (pts - np.asarray(center, float)) @ np.array([[c / axes[0], -s / axes[1]], [s / axes[0], c / axes[1]]])
+    norm = np.sqrt((xy * xy).sum(axis=1))  # 1 on the ellipse
+    res = norm - norm.mean()  # along the ray, in the rim's radii: the correlation is the same as in px
     den = float(res @ res)
     if den <= 0:
         return EDGE_GAIN
