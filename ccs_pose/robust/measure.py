@@ -16,7 +16,7 @@ from .. import trace as T
 from ..darkness import THRESHOLD_SIGMAS, Darkness, gradient_noise, size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
-from ..geometry import R_from_rvec, to_pixels
+from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, DIMENSIONS, LOWER_IDS
 from ..params import Params
@@ -126,9 +126,10 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     """
     tr = look.tr
     with timed(tr, "predict"):
-        pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, look.p)
+        R = R_from_rvec(sol[0])
+        pred = predict.at_depth(R, sol[1], look.frame.intrinsics.K, look.p)
         scatter = _pose_scatter(look, sol)
-        tips = _pin_tips(look, sol)
+        tips = (R, np.ravel(sol[1])) if look.p.sleeve_by_pin else None
     if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True, pose_scatter_px=scatter, tips=tips):
         sol = solve(look) or sol
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
@@ -197,9 +198,13 @@ def _spot(look: Look, pred: Predictions) -> tuple[np.ndarray, np.ndarray] | None
     if half <= 0:
         return None
     sigma = half / math.sqrt(2.0 * math.log(2.0))
-    yy, xx = np.mgrid[0:h, 0:w]
-    glow = height * np.exp(-((xx - su) ** 2 + (yy - sv) ** 2) / (2.0 * sigma * sigma))
-    return (img - glow.astype(np.float32)), np.array([su + x0, sv + y0, half], float)
+    r = int(math.ceil(4.0 * sigma))  # past four σ the glow adds under a thousandth of its height
+    gu1, gu2, gv1, gv2 = max(0, su - r), min(w, su + r + 1), max(0, sv - r), min(h, sv + r + 1)
+    yy, xx = np.mgrid[gv1:gv2, gu1:gu2]
+    out = img.copy()
+    out[gv1:gv2, gu1:gu2] -= (height * np.exp(-((xx - su) ** 2 + (yy - sv) ** 2) / (2.0 * sigma * sigma))
+                              ).astype(np.float32)
+    return out, np.array([su + x0, sv + y0, half], float)
 
 
 def _fall_radius(img: np.ndarray, u: int, v: int, level: float, cap: int) -> float:
@@ -252,7 +257,7 @@ def _pose_scatter(look: Look, sol: Solution) -> float:
 
 def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WINDOW, n_rays: int | None = None,
               reach: float = REACH, min_contrast: float | None = None, from_pnp: bool = False,
-              pose_scatter_px: float = 0.0, tips: dict[int, float] | None = None,
+              pose_scatter_px: float = 0.0, tips: tuple[np.ndarray, np.ndarray] | None = None,
               spot: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     """Measure circles on sub-pixel gray edges around their predicted ellipses; True if any was added.
 
@@ -262,8 +267,8 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
     A circle found replaces its earlier edge measurement, or is added to ``tr.fits`` and
     ``tr.circles``; what each edge measurement saw goes to ``look.edges``. pose_scatter_px: the
     σ of PnP's centres about pred's pose (``_pose_scatter``): a fit over its RMS limit is kept
-    where that pose says its centre is (``_where_the_pose_says``). tips: each sleeve's parallax at
-    that pose (``_pin_tips``), for a sleeve seen only by its pin (``_by_pin``). spot: a bright spot's
+    where that pose says its centre is (``_where_the_pose_says``). tips: that pose (R, t), for a
+    sleeve seen only by its pin (``_by_pin``; None: not looked for). spot: a bright spot's
     image less its glow and its core's disc (u, v, r px; ``_spot``): measured on that image,
     with no ray cast from the disc.
     """
@@ -275,7 +280,8 @@ def remeasure(look: Look, pred: Predictions, ids: list[int], window: float = WIN
 
 def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_rays: int | None, reach: float,
                min_contrast: float | None, from_pnp: bool, pose_scatter_px: float,
-               tips: dict[int, float] | None = None, spot: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
+               tips: tuple[np.ndarray, np.ndarray] | None = None,
+               spot: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     tr, p = look.tr, look.p
     crop = tr.crop
     assert crop is not None and look.edges is not None
@@ -317,9 +323,9 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
         if pin:
             look.edges[str(cid)]["pin"] = True
         source = "edges"
-        if not ok and tips is not None and cid in tips and not dark and mres.support >= min_support \
+        if not ok and tips is not None and cid in SLEEVES and not dark and mres.support >= min_support \
                 and (cid not in tr.circles or tr.fits[tr.circles[cid]].source != "edges") \
-                and _by_pin(look, cid, mres, pred[cid], size, size_tol, tips[cid], pose_scatter_px):
+                and _by_pin(look, cid, mres, pred[cid], size, size_tol, _parallax(look, cid, tips), pose_scatter_px):
             source, ok = PIN_EDGE, True
             look.edges[str(cid)].update(used=True, by_pin=True)
         if not ok:
@@ -344,16 +350,17 @@ def _correlated_sigma(look: Look, cid: int, mres) -> None:
     look.centre_sigma[cid] = (centre_sigma.GAIN_TAG, gain)
 
 
-def _pin_tips(look: Look, sol: Solution) -> dict[int, float] | None:
-    """Each sleeve's parallax at PnP's pose ``sol``: how far (px) its centre's image moves per mm of
-    depth below the face; None unless ``sleeve_by_pin``."""
-    if not look.p.sleeve_by_pin:
-        return None
-    xy = np.array([CIRCLES[c].center_mm for c in SLEEVES], float)
-    pts = np.vstack([np.column_stack([xy, np.full(len(xy), z)]) for z in (0.0, 1.0)])
-    u, v, _ = to_pixels(pts.T, sol[0], sol[1], look.frame.intrinsics)
-    uv = np.column_stack([u, v]).reshape(2, len(xy), 2)
-    return {c: float(np.hypot(*(uv[1, j] - uv[0, j]))) for j, c in enumerate(SLEEVES)}
+def _parallax(look: Look, cid: int, pose: tuple[np.ndarray, np.ndarray]) -> float:
+    """How far (px) circle ``cid``'s centre's image moves per mm of depth below the face at the pose
+    (R, t): the pinhole's derivative along the socket's axis (the lens's distortion is no matter
+    for a σ)."""
+    R, t = pose
+    K = look.frame.intrinsics.K
+    X = R[:, :2] @ np.asarray(CIRCLES[cid].center_mm, float) + t
+    d = R[:, 2]
+    du = K[0, 0] * (d[0] * X[2] - X[0] * d[2]) / (X[2] * X[2])
+    dv = K[1, 1] * (d[1] * X[2] - X[1] * d[2]) / (X[2] * X[2])
+    return float(math.hypot(du, dv))
 
 
 def _by_pin(look: Look, cid: int, mres, pred: Prediction, size: float, size_tol: float,
