@@ -447,10 +447,13 @@ class Params:
     edge fit is smaller than a hole can be seen (its pin's glow) and centred where the pose puts the
     sleeve is placed by that pin (``measure._by_pin``), its σ holding where along the pin the glow is
     centred (``sigma.of_pin_edge``); 0 = such a fit is not used."""
-    centre_sigma_correlated: int = 1
-    """Robust, with ``weigh_centres``: 1 = an edge fit's centre σ counts its points as correlated
-    round the rim, as far as their residuals show (``sigma.edge_gain``: soft edges, denoising and a
-    codec's blocks move neighbouring points alike); 0 = ``sigma.EDGE_GAIN`` for every fit."""
+    centre_sigma_correlated: int = 0
+    """Robust, with ``weigh_centres``: 1 = every centre's σ times its frame's gain (``sigma.frame_gain``:
+    the edge fits' points taken as correlated round the rim as far as their residuals show; PnP's
+    weights, so its poses, unchanged); 0 = ``sigma.EDGE_GAIN`` for every fit. Off by default: it
+    makes the centres' σ honest on soft real-looking and video frames (error/σ RMS 1.80 -> 1.37 and
+    1.66 -> 1.04) but the residuals' correlation is as high on clean renders, where the σ was
+    already honest (1.07 -> 0.67), and without depth the no-plane rules then untrust good poses."""
     spot_exclusion: int = 1
     """Robust: 1 = on a crop that is not dark, the circles still missing after the narrow looks from
     PnP's pose are measured again with the rays inside a bright spot in the J1772 ring not cast
