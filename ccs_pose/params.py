@@ -45,7 +45,9 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "rival_looks": 0, "no_plane_edge_depth": 0,
                                        "rim_depth_by_cells": 0,
                                        "no_depth_edge_doubt": 0,
-                                       "depth_plane_corr_px": 0.0}
+                                       "depth_plane_corr_px": 0.0,
+                                       "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
+                                       "spot_exclusion": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -495,6 +497,26 @@ class Params:
     clears the crop's gradient noise (``darkness.THRESHOLD_SIGMAS`` σ) when that is under
     ``edge_min_contrast`` (``measure._narrow_contrast``): a search a pixel or two wide round a rim
     the pose predicts needs no margin over faint structure; 0 = ``edge_min_contrast``."""
+    sleeve_by_pin: int = 0
+    """Robust: 1 = in the looks from PnP's pose on a crop that is not dark, a sleeve (5-9) whose only
+    edge fit is smaller than a hole can be seen (its pin's glow) and centred where the pose puts the
+    sleeve is placed by that pin (``measure._by_pin``), its σ holding where along the pin the glow is
+    centred (``sigma.of_pin_edge``); 0 = such a fit is not used. Off by default: it finds a few
+    per cent more all 8 on the real family, but with the upper box alone it changed what an earlier
+    look read, and a swapped-DC-bore pose 32° off (tests/test_one_box_trust.py, 2611/109) was
+    trusted where the rival look had untrusted it."""
+    centre_sigma_correlated: int = 0
+    """Robust, with ``weigh_centres``: 1 = every centre's σ times its frame's gain (``sigma.frame_gain``:
+    the edge fits' points taken as correlated round the rim as far as their residuals show; PnP's
+    weights, so its poses, unchanged); 0 = ``sigma.EDGE_GAIN`` for every fit. Off by default: it
+    makes the centres' σ honest on soft real-looking and video frames (error/σ RMS 1.80 -> 1.37 and
+    1.66 -> 1.04) but the residuals' correlation is as high on clean renders, where the σ was
+    already honest (1.07 -> 0.67), and without depth the no-plane rules then untrust good poses."""
+    spot_exclusion: int = 1
+    """Robust: 1 = on a crop that is not dark, the circles still missing after the narrow looks from
+    PnP's pose are measured again with the rays inside a bright spot in the J1772 ring not cast
+    (``measure._spot``: a reflection or an indicator lamp, brighter than the face and its holes
+    show; its flank outweighs a rim's 10-30 level edge on black plastic); 0 = not."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -660,7 +682,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "outlier_leverage_alike", "noisy_needs_face_plane",
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
-                 "no_depth_edge_doubt"):
+                 "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
