@@ -47,7 +47,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "no_depth_edge_doubt": 0,
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
-                                       "spot_exclusion": 0}
+                                       "spot_exclusion": 0, "dc_swap_look": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -373,6 +373,10 @@ class Params:
     (``trust.rival``): the plane fixes the tilt, so the two differ in roll, and with one DC bore
     seen the roll rests on which bore it is, the sleeves then measured where each reading puts
     them. 0 = the first look trusted is taken."""
+    dc_swap_look: int = 1
+    """Robust, with ``rival_looks``: 1 = with the upper box alone and one DC bore seen, the frame is
+    looked at once more from the pose that takes that bore for the other (``boxes.dc_swapped_pose``),
+    and that look is a rival as the earlier ones are; 0 = only the looks the shortcuts made."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
@@ -682,7 +686,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "outlier_leverage_alike", "noisy_needs_face_plane",
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
-                 "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion"):
+                 "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
+                 "dc_swap_look"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -64,23 +64,33 @@ def test_a_lone_dc_bore_taken_for_the_other_is_untrusted(key, rules, says):
     face plane allows. Both were trusted before, and are without the rules that now untrust them
     (127's by either: its frame then reports another look, untrusted for its own reasons)."""
     frame = _upper_only(key)
-    old = run(frame, Params(**BEFORE, **PICKED_UNDER))
+    as_written = {**PICKED_UNDER, "dc_swap_look": 0}  # the look from the other reading came after
+    old = run(frame, Params(**BEFORE, **as_written))
     assert _gross(old, frame) or not PICKED_UNDER_THIS_OPENCV, old.reason
-    without = run(frame, Params(**PICKED_UNDER).replace(**{rule: BEFORE[rule] for rule in rules}))
+    without = run(frame, Params(**as_written).replace(**{rule: BEFORE[rule] for rule in rules}))
     assert _gross(without, frame) or not PICKED_UNDER_THIS_OPENCV, without.reason
-    tr = run(frame, Params(**PICKED_UNDER))
+    tr = run(frame, Params(**as_written))
     assert not _gross(tr, frame)
     if _gross(old, frame):
         assert not tr.ok and tr.failure == T.UNTRUSTED, tr.status
         assert says is None or says in tr.reason, tr.reason
 
 
-@pytest.mark.parametrize("key", [(2611, 127), pytest.param((2611, 109), marks=pytest.mark.xfail(
-    strict=True, reason="under the socket model's rim depth (1.0 mm) the look before (the upper box turned "
-                        "+12°) no longer finds the right pose, so no rival untrusts the swapped one: trust.rival"))])
+@pytest.mark.parametrize("key", [(2611, 127), (2611, 109)])
 def test_a_lone_dc_bore_taken_for_the_other_is_not_trusted_under_the_defaults(key):
     frame = _upper_only(key)
     assert not _gross(run(frame, Params()), frame)
+
+
+def test_the_other_reading_of_a_lone_dc_bore_is_looked_at_and_reported_when_it_reads_more():
+    """2611/109 under the socket model's rim depth: no shortcut's look reads the right roll, so
+    only the look from the swapped reading (``dc_swap_look``) shows it, and it finds all 8."""
+    frame = _upper_only((2611, 109))
+    without = run(frame, Params(dc_swap_look=0))
+    assert _gross(without, frame) or not PICKED_UNDER_THIS_OPENCV, without.reason
+    tr = run(frame, Params())
+    assert tr.ok and not _gross(tr, frame), tr.reason
+    assert tr.n_points == 8 and "taken for the other" in tr.notes["match"]
 
 
 def _fit(radius_px: float, rms: float = 0.1, n: int = 96) -> T.EllipseFit:

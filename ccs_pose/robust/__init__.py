@@ -37,7 +37,7 @@ from ..stack import Stack
 from ..stages import crop_and_stages, timed
 from ..track import Prior
 from . import candidates, faint, fuse, measure, pins, solve, trust
-from .boxes import ONE_BOX_ROLLS_DEG, box_hypothesis, robust_crop
+from .boxes import ONE_BOX_ROLLS_DEG, box_hypothesis, dc_swapped_pose, robust_crop
 from .state import Look, Scene
 from .tilt import plane_pose, tilted_box_pose
 
@@ -91,8 +91,7 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
         out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=look_from)
         if cut.good(out.tr):
             out.match = f"skipped: circles predicted from {cut.what}"
-            trust.rival(out, earlier)
-            return out.finish()
+            return _settled(out, earlier).finish()
         earlier.append(out)
         if tried is None or out.tr.n_points > tried.tr.n_points:
             out.match = f"shortcut: circles predicted from {cut.what}"
@@ -108,8 +107,31 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
         tried.search_tried = f"{out.tr.reason or out.tr.status} ({out.tr.n_points} centres)"
         tried.tr.timings_ms = dict(out.tr.timings_ms)
         return tried.finish()
-    trust.rival(out, earlier)
-    return out.finish()
+    return _settled(out, earlier).finish()
+
+
+def _settled(out: Look, earlier: list[Look]) -> Look:
+    """The look to report, judged against its rivals (``trust.rival``): the earlier looks, and with
+    the upper box alone and one DC bore seen, a look from the pose that takes that bore for the
+    other (``Params.dc_swap_look``). Which bore it is sets the roll by 34°, and the looks the
+    shortcuts happen to make need not include the other reading; when that reading finds more
+    centres and is trusted itself, it is the one reported."""
+    tr, p = out.tr, out.p
+    seen = trust.dc_seen(tr) if tr.ok and tr.pose is not None else []
+    if not (p.dc_swap_look and p.rival_looks and out.frame.rects.lower is None and len(seen) == 1):
+        trust.rival(out, earlier)
+        return out
+    R, t = dc_swapped_pose(tr.pose.R, tr.pose.t_mm, seen[0])
+    swap = _locate(out.next_look(f"a pose on {tr.n_points} centres with one DC bore, read again with it taken "
+                                 "for the other"),
+                   plane_homography(R, t, out.frame.intrinsics.K), look_from=(R, t))
+    if swap.tr.ok and swap.tr.n_points > tr.n_points:
+        swap.match = f"{out.match}, the DC bore then taken for the other"
+        trust.rival(swap, [*earlier, out])
+        return swap
+    tr.timings_ms = dict(swap.tr.timings_ms)
+    trust.rival(out, [*earlier, swap])
+    return out
 
 
 def _shortcuts(frame: Frame, p: Params, prior: Prior | None) -> list[Shortcut]:

@@ -69,3 +69,20 @@ def box_hypothesis(rects: Rectangles) -> np.ndarray:
     M = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])
     M[:2, 2] = cu - M[:2, :2] @ top
     return M
+
+
+def dc_swapped_pose(R: np.ndarray, t_mm: np.ndarray, seen: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pose that takes the DC bore ``seen`` (1 or 2) for the other one: turned about the shroud's
+    centre (about 34°) so that the other bore lands where the pose puts ``seen``.
+
+    With the upper box alone nothing but the circles shows the roll, and a lone DC bore fits either
+    reading; each then finds the sleeves where it puts them. The plane does not tell them apart
+    either: both lie on it."""
+    c = np.array([*CIRCLES[10].center_mm, 0.0])
+    a = np.subtract(CIRCLES[seen].center_mm, c[:2])
+    b = np.subtract(CIRCLES[3 - seen].center_mm, c[:2])
+    psi = math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])  # turns the other bore onto the seen one
+    cos, sin = math.cos(psi), math.sin(psi)
+    Rz = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]])
+    R = np.asarray(R, float)
+    return R @ Rz, np.asarray(t_mm, float).ravel() + R @ (c - Rz @ c)

@@ -134,9 +134,18 @@ def rival(look: Look, earlier: list[Look]) -> T.Trace:
     return tr
 
 
+DC_SIDES = {1: ("DC-", (1, 3)), 2: ("DC+", (2, 4))}
+"""Each DC bore by its outer circle's id: its name and the circles (bore, pin) that place it."""
+
+
+def dc_seen(tr: T.Trace) -> list[int]:
+    """The DC bores (1, 2) the trace's pose rests on, by their bore's or their pin's circle."""
+    return [bore for bore, (_, ids) in DC_SIDES.items() if any(c in tr.circles for c in ids)]
+
+
 def _dc_seen(tr: T.Trace) -> str:
     """Which DC bores the trace's pose rests on, for the rival's reason."""
-    sides = [name for name, ids in (("DC-", (1, 3)), ("DC+", (2, 4))) if any(c in tr.circles for c in ids)]
+    sides = [DC_SIDES[bore][0] for bore in dc_seen(tr)]
     if len(sides) == 1:
         return f"one DC bore seen, taken for {sides[0]}"
     return "no DC bore seen" if not sides else "both DC bores seen"
