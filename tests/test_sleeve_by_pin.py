@@ -12,13 +12,19 @@ from ccs_pose.robust import sigma
 
 from drawing import assert_more_centres_on_truth, lit_family_frames
 
+PICKED_UNDER = {"rim_depth_mm": 1.7}
+"""The rims' edge depth these frames were picked under (its default then, fitted to the renderer;
+now the socket model's 1.0 mm): which circles a look finds, and where the truth's centres are
+taken, move with it."""
+
 
 def test_a_sleeve_seen_only_by_its_pins_glow_is_found_on_its_true_centre_and_turns_no_pose():
     """Lit real-looking frames: more centres than when a fit too small for its hole is only
     rejected, each new one within 3 px of its true centre (eval's tolerance); no pose is lost or
     turned 0.3° further from the truth."""
     assert_more_centres_on_truth(lit_family_frames(12, 2745, "real", tilt_deg=12.0, near_mm=220.0),
-                                 Params(sleeve_by_pin=1), Params(), new_pose_within_deg=1.0)
+                                 Params(sleeve_by_pin=1, **PICKED_UNDER), Params(**PICKED_UNDER),
+                                 new_pose_within_deg=1.0)
 
 
 def test_a_pins_glow_is_as_uncertain_as_its_depth_seen_through_the_parallax():
@@ -55,7 +61,7 @@ def test_the_centres_sigma_on_soft_real_looking_edges_is_as_large_as_their_error
     for frame in lit_family_frames(12, 2751, "real", tilt_deg=12.0, near_mm=220.0):
         truth = frame.truth.to_dict()
         for on in z:
-            tr = run(frame, Params(centre_sigma_correlated=on))
+            tr = run(frame, Params(centre_sigma_correlated=on, **PICKED_UNDER))
             if tr.ok:
                 z[on].extend(c.z_truth for c in centre_errors(tr, frame, truth))
     rms = {on: float(np.sqrt(np.mean(np.square(x)))) for on, x in z.items()}
