@@ -47,7 +47,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "no_depth_edge_doubt": 0,
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
-                                       "spot_exclusion": 0, "dc_swap_look": 0}
+                                       "spot_exclusion": 0, "dc_swap_look": 0,
+                                       "failed_solve_restores": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -128,6 +129,11 @@ class Params:
     """Robust: ... and this many pixels."""
     max_outliers: int = 2
     """Robust: most correspondences dropped as outliers (only while more than four remain)."""
+    failed_solve_restores: int = 1
+    """Robust: 1 = when PnP solved again on more centres fails (IPPE on what its outliers left, too
+    few distinct centres), the pose before stands with the centres, σ and status it was solved on
+    (``solve.again``); 0 = the failed attempt's centres and status stayed beside the earlier pose,
+    where the fusion's covariance could meet more centres than σ."""
     plane_pose_tol_mm: float = 2.0
     """Robust: how far a centre met on the face plane may lie from where the others put it (half a
     pixel of centre noise is 0.3 mm at 450 mm; a centre taken from a neighbour's edge is often 3 mm off)."""
@@ -687,7 +693,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
-                 "dc_swap_look"):
+                 "dc_swap_look", "failed_solve_restores"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

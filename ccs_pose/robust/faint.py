@@ -49,7 +49,7 @@ from . import predict
 from . import sigma as centre_sigma
 from .measure import SHROUD, SLEEVE_CLEARANCE_MM, SLEEVES
 from .predict import Predictions, circle_z
-from .solve import Solution, solve
+from .solve import Solution, again
 from .state import Look
 
 if TYPE_CHECKING:
@@ -115,7 +115,7 @@ def after_pose(look: Look, sol: Solution) -> Solution:
         for cid in missing:
             if cid in pred:
                 added |= _place(look, pred, cid, max(d.noise_sigma, 0.05), sol, spread.get(cid))
-    return (solve(look) or sol) if added else sol
+    return again(look, sol) if added else sol
 
 
 def _centre_sigmas(look: Look, sol: Solution, cids: list[int]) -> dict[int, float]:

@@ -25,7 +25,7 @@ from ..stages import timed
 from . import predict
 from . import sigma as centre_sigma
 from .predict import MODEL, Prediction, Predictions
-from .solve import Solution, solve
+from .solve import Solution, again
 from .state import Look
 from .tilt import plane_pose
 
@@ -131,7 +131,7 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
         scatter = _pose_scatter(look, sol)
         tips = (R, np.ravel(sol[1])) if look.p.sleeve_by_pin else None
     if from_boxes and remeasure(look, pred, list(MODEL), from_pnp=True, pose_scatter_px=scatter, tips=tips):
-        sol = solve(look) or sol
+        sol = again(look, sol)
     missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     # the pose predicts to a fraction of a pixel: a narrow search keeps neighbours' edges out
     d = look.scene.darkness
@@ -148,7 +148,7 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     spot = _spot(look, pred) if missing and look.p.spot_exclusion else None
     if spot is not None:  # what a bright spot's flank took: again, on the image with its glow taken out
         found |= remeasure(look, pred, missing, from_pnp=True, pose_scatter_px=scatter, tips=tips, spot=spot)
-    return (solve(look) or sol) if found else sol
+    return again(look, sol) if found else sol
 
 
 def _spot(look: Look, pred: Predictions) -> tuple[np.ndarray, np.ndarray] | None:

@@ -35,7 +35,7 @@ from ..stages import timed
 from . import predict
 from . import sigma as centre_sigma
 from .predict import Predictions
-from .solve import Solution, solve
+from .solve import Solution, again
 from .state import Look
 
 PIN_IDS = (5, 6, 7, 8, 9)
@@ -86,7 +86,7 @@ def after_pose(look: Look, sol: Solution) -> Solution:
     K, p = look.frame.intrinsics.K, look.p
     changed = look_for(look, predict.at_depth(R_from_rvec(sol[0]), sol[1], K, p), with_pose=True)
     changed |= _tips_to_rims(look, sol)
-    return (solve(look) or sol) if changed else sol
+    return again(look, sol) if changed else sol
 
 
 def _tips_to_rims(look: Look, sol: Solution) -> bool:

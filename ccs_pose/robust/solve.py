@@ -63,6 +63,26 @@ def solve(look: Look, rounds: int = 2) -> Solution | None:
         return _solve(look, rounds)
 
 
+def again(look: Look, sol: Solution) -> Solution:
+    """PnP again on what has been found since ``sol`` was solved. When that fails (too few distinct
+    centres, IPPE on what its outliers left), ``sol`` stands, and with ``Params.failed_solve_restores``
+    the trace and the look keep the centres, σ and status ``sol`` was solved on, not the failed
+    attempt's: the fusion, the covariance and trust read them beside ``sol``."""
+    if not look.p.failed_solve_restores:
+        return solve(look) or sol
+    tr = look.tr
+    kept = ((tr.centre_ids, tr.object_points, tr.image_points, tr.status, tr.failure, tr.reason),
+            (look.pnp_sigma, look.dropped_outliers, look.centre_correction_px, look.centre_sigma_px,
+             look.ippe_prior_deg))
+    new = solve(look)
+    if new is not None:
+        return new
+    (tr.centre_ids, tr.object_points, tr.image_points, tr.status, tr.failure, tr.reason), \
+        (look.pnp_sigma, look.dropped_outliers, look.centre_correction_px, look.centre_sigma_px,
+         look.ippe_prior_deg) = kept
+    return sol
+
+
 def _solve(look: Look, rounds: int) -> Solution | None:
     tr, frame, p, prior = look.tr, look.frame, look.p, look.prior
     intr = frame.intrinsics

@@ -1,0 +1,40 @@
+"""When PnP, solved again on the centres found since, fails, the pose before stands, and the trace
+keeps the centres, σ and status that pose was solved on (``solve.again``). Before, the failed
+attempt's centres stayed beside the earlier pose: the fusion's covariance then met five centres
+and four σ, and the frame ended in an error. Frame 181 of ``ccs-viz simulate --frames 208 --seed 85
+--boxes always --distance 250:600 --angles 22`` over the 13 families (``material``, led)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ccs_pose import Params, run
+from ccs_pose.geometry import rotation_angle_deg
+from ccs_pose.sim import SceneConfig, render
+from ccs_pose.sim.simulate import _poses
+from ccs_pose.sim.variants import draw_variant
+
+from drawing import PICKED_UNDER_THIS_OPENCV
+
+
+def _frame():
+    cfg = dataclasses.replace(SceneConfig(), distance_mm=(250.0, 600.0), max_angle_deg=22.0)
+    poses, _ = _poses("random", 208, 85, cfg)
+    R, t = poses[181]
+    variant = draw_variant("material", np.random.default_rng([85, 181, 0xFA]), True)
+    return render(R, t, cfg.conditions[181 % len(cfg.conditions)], [85, 181], cfg, name="0181", index=181,
+                  variant=variant)
+
+
+def test_a_failed_second_solve_leaves_the_pose_on_the_centres_it_was_solved_on():
+    frame = _frame()
+    if PICKED_UNDER_THIS_OPENCV:  # the premise: the failed attempt's centres beside the earlier pose
+        with pytest.raises(ValueError, match="broadcast"):
+            run(frame, Params(failed_solve_restores=0))
+    tr = run(frame, Params())
+    assert len(tr.image_points) == len(tr.object_points) == tr.n_points
+    assert len(tr.notes.get("centre_sigma_px", {})) in (0, tr.n_points)
+    if tr.ok:
+        assert tr.failure is None and tr.reason is None
+        assert rotation_angle_deg(tr.pose.R, frame.truth.R) < 5.0
