@@ -48,7 +48,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
                                        "spot_exclusion": 0, "dc_swap_look": 0,
-                                       "failed_solve_restores": 0}
+                                       "failed_solve_restores": 0, "first_look_unsolvable": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -129,6 +129,11 @@ class Params:
     """Robust: ... and this many pixels."""
     max_outliers: int = 2
     """Robust: most correspondences dropped as outliers (only while more than four remain)."""
+    first_look_unsolvable: int = 1
+    """Robust: 1 = a first look that found exactly ``min_points`` centres admitting no pose in front of
+    the camera (IPPE finds none: one of them off its circle, none to spare) goes on as one that
+    found too few does: the DC bores and the face plane make a pose, and every other circle is
+    measured again from it (``measure.first_look``); 0 = PnP failed there."""
     failed_solve_restores: int = 1
     """Robust: 1 = when PnP solved again on more centres fails (IPPE on what its outliers left, too
     few distinct centres), the pose before stands with the centres, σ and status it was solved on
@@ -693,7 +698,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
-                 "dc_swap_look", "failed_solve_restores"):
+                 "dc_swap_look", "failed_solve_restores",
+                 "first_look_unsolvable"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

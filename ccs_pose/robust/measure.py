@@ -18,14 +18,14 @@ from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
-from ..model import CIRCLES, DIMENSIONS, LOWER_IDS
+from ..model import CENTRES_MM, CIRCLES, DIMENSIONS, LOWER_IDS
 from ..params import Params
-from ..pose import reprojection
+from ..pose import reprojection, solve_ippe
 from ..stages import timed
 from . import predict
 from . import sigma as centre_sigma
 from .predict import MODEL, Prediction, Predictions
-from .solve import Solution, again
+from .solve import Solution, again, select_centres
 from .state import Look
 from .tilt import plane_pose
 
@@ -61,6 +61,17 @@ SLEEVE_EDGE_INSIDE_MM = (DIMENSIONS["sleeve_hole_radius"].tolerance_mm + DIMENSI
 """The farthest a sleeve hole's edge may be seen inside the radius the frame's other rims scale it
 to: its radius tolerance, and its rounded rim at the largest (where on the rounding the light
 puts the edge is not known). A fit smaller than that is the pin standing in the hole."""
+
+
+def _unsolvable(look: Look, found: list[int]) -> bool:
+    """Whether PnP's fewest centres admit no pose in front of the camera (IPPE finds none): one of
+    them sits off its circle (a neighbour's edge after the boxes' rough guess), and with no centre
+    to spare PnP cannot leave it out, so the look goes on as with too few."""
+    ks, cids = select_centres({c: look.tr.circles[c] for c in found})
+    flat = CENTRES_MM[ks].reshape(-1, 3).copy()
+    flat[:, 2] = 0.0
+    uv = np.array([look.tr.fits[look.tr.circles[c]].center for c in cids], float).reshape(-1, 2)
+    return not solve_ippe(uv, flat, look.frame.intrinsics)
 
 
 def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | None) -> None:
@@ -99,10 +110,12 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
         if not remeasure(look, pred, [c for c in MODEL if c not in found]):
             break
     found = look.edge_found()
-    if distinct_centres(found) < p.min_points:
+    n = distinct_centres(found)
+    unsolvable = n == p.min_points and bool(p.first_look_unsolvable) and _unsolvable(look, found)
+    if n < p.min_points or unsolvable:
         # still too few: the centres and the face plane make a pose to predict from (the DC
         # bores alone when both were found: a J1772 centre after a poor first look may sit
-        # on a neighbour's edge)
+        # on a neighbour's edge, and with PnP's fewest centres unsolvable one of them does)
         dc = [c for c in found if c in LOWER_IDS]
         if distinct_centres(dc) < 2:  # a bore's edges too rough: its contour fit
             dc = [c for c in tr.circles if c in LOWER_IDS]
@@ -112,7 +125,8 @@ def first_look(look: Look, H: np.ndarray, from_boxes: bool, look_from: tuple | N
         with timed(tr, "predict"):
             pred = None if pose is None else predict.at_depth(*pose, look.frame.intrinsics.K, p)
         if pred is not None:
-            remeasure(look, pred, [c for c in MODEL if c not in found], min_contrast=p.edge_min_contrast_last_look)
+            remeasure(look, pred, [c for c in MODEL if c not in (use if unsolvable else found)],
+                      min_contrast=p.edge_min_contrast_last_look)
 
 
 def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
