@@ -38,3 +38,25 @@ def test_a_failed_second_solve_leaves_the_pose_on_the_centres_it_was_solved_on()
     if tr.ok:
         assert tr.failure is None and tr.reason is None
         assert rotation_angle_deg(tr.pose.R, frame.truth.R) < 5.0
+
+
+def _lead81(i: int, family: str):
+    """Frame i of ``ccs-viz simulate --frames 416 --seed 81 --boxes always`` over the 13 families."""
+    cfg = SceneConfig()
+    poses, _ = _poses("random", 416, 81, cfg)
+    R, t = poses[i]
+    variant = draw_variant(family, np.random.default_rng([81, i, 0xFA]), True)
+    return render(R, t, cfg.conditions[i % len(cfg.conditions)], [81, i], cfg, name=f"{i:04d}", index=i,
+                  variant=variant)
+
+
+def test_the_fewest_centres_admitting_no_pose_are_looked_for_again_from_the_dc_bores_and_the_face_plane():
+    """Frame 323 (chamfer1, glare): the boxes' first look finds four centres, one of them off its
+    circle, and IPPE finds no pose in front of the camera on them; before, the frame ended there
+    ("IPPE failed on 4 centres"). Looked for again from the DC bores and the face plane, all 8."""
+    frame = _lead81(323, "chamfer1")
+    old = run(frame, Params(first_look_unsolvable=0))
+    assert old.failure == "pnp_failed" or not PICKED_UNDER_THIS_OPENCV, old.reason
+    tr = run(frame, Params())
+    assert tr.ok and tr.n_points >= 6, tr.reason
+    assert rotation_angle_deg(tr.pose.R, frame.truth.R) < 1.0
