@@ -1,8 +1,10 @@
-"""When PnP, solved again on the centres found since, fails, the pose before stands, and the trace
-keeps the centres, σ and status that pose was solved on (``solve.again``). Before, the failed
-attempt's centres stayed beside the earlier pose: the fusion's covariance then met five centres
-and four σ, and the frame ended in an error. Frame 181 of ``ccs-viz simulate --frames 208 --seed 85
---boxes always --distance 250:600 --angles 22`` over the 13 families (``material``, led)."""
+"""PnP's failures that used to end a frame with a pose in reach. When PnP, solved again on the
+centres found since, fails, the pose before stands, and the trace keeps the centres, σ and status
+that pose was solved on (``solve.again``); before, the failed attempt's centres stayed beside the
+earlier pose, the fusion's covariance met five centres and four σ, and the frame ended in an error
+(frame 181 of ``ccs-viz simulate --frames 208 --seed 85 --boxes always --distance 250:600 --angles
+22`` over the 13 families: ``material``, led). And a first look whose four centres admit no pose
+goes on as one that found too few (``first_look_unsolvable``)."""
 
 import dataclasses
 
