@@ -233,10 +233,9 @@ def _fall_radius(img: np.ndarray, u: int, v: int, level: float, cap: int) -> flo
             x, y = int(round(u + r * du)), int(round(v + r * dv))
             if not (0 <= x < w and 0 <= y < h):
                 break
-            if img[y, x] < level:
-                radii.append(r - 1 + float((img[int(round(v + (r - 1) * dv)), int(round(u + (r - 1) * du))] - level)
-                                           / max(img[int(round(v + (r - 1) * dv)), int(round(u + (r - 1) * du))]
-                                                 - img[y, x], 1e-6)))
+            if img[y, x] < level:  # between the last step above the level and this one, linearly
+                above = img[int(round(v + (r - 1) * dv)), int(round(u + (r - 1) * du))]
+                radii.append(r - 1 + float((above - level) / max(above - img[y, x], 1e-6)))
                 break
     return float(np.median(radii)) if radii else 0.0
 
