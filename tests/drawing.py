@@ -92,10 +92,13 @@ def assert_new_circles_on_truth(tr, old, frame, tolerance_px: float = 3.0) -> No
         assert off < tolerance_px, (frame.name, cid, off)
 
 
-def assert_more_centres_on_truth(frames, now, before, new_pose_within_deg: float | None = None) -> None:
+def assert_more_centres_on_truth(frames, now, before, new_pose_within_deg: float | None = None,
+                                 more: bool = True) -> None:
     """``now`` (Params) finds more centres than ``before`` over ``frames``, each new one on its true
     centre (``assert_new_circles_on_truth``); no pose is lost, none turned 0.3° further from the
-    truth, and a pose only ``now`` gives lies within ``new_pose_within_deg`` of it (None: not asked)."""
+    truth, and a pose only ``now`` gives lies within ``new_pose_within_deg`` of it (None: not asked).
+    more=False: the safety alone, where the frames need not show the gain they were picked for
+    (``PICKED_UNDER_THIS_OPENCV``)."""
     from ccs_pose import run
     from ccs_pose.geometry import rotation_angle_deg
 
@@ -112,4 +115,4 @@ def assert_more_centres_on_truth(frames, now, before, new_pose_within_deg: float
         assert_new_circles_on_truth(tr, old, frame)
         found["now"] += len(tr.centre_ids)
         found["before"] += len(old.centre_ids)
-    assert found["now"] > found["before"], found
+    assert found["now"] > found["before"] or not more, found

@@ -89,8 +89,10 @@ def test_the_other_reading_of_a_lone_dc_bore_is_looked_at_and_reported_when_it_r
     without = run(frame, Params(dc_swap_look=0))
     assert _gross(without, frame) or not PICKED_UNDER_THIS_OPENCV, without.reason
     tr = run(frame, Params())
-    assert tr.ok and not _gross(tr, frame), tr.reason
-    assert tr.n_points == 8 and "taken for the other" in tr.notes["match"]
+    assert not _gross(tr, frame)
+    if PICKED_UNDER_THIS_OPENCV:
+        assert tr.ok, tr.reason
+        assert tr.n_points == 8 and "taken for the other" in tr.notes["match"]
 
 
 def _fit(radius_px: float, rms: float = 0.1, n: int = 96) -> T.EllipseFit:

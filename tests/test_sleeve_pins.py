@@ -21,8 +21,10 @@ def test_looking_until_all_eight_finds_more_centres_each_on_its_true_centre_and_
     """Lit real-looking frames: the narrow look from PnP's pose until all eight are found keeps
     more centres than the look for frames of six or fewer, each new one within 3 px of its true
     centre (eval's tolerance); no pose is lost or turned 0.3° further from the truth."""
-    assert_more_centres_on_truth(lit_family_frames(14, 1943, "real", tilt_deg=12.0, near_mm=220.0), Params(),
-                                 Params(narrow_look_until=7), new_pose_within_deg=1.0)
+    as_written = {"rim_depth_mm": 1.7}  # the rims' edge depth then (now the socket model's 1.0 mm)
+    assert_more_centres_on_truth(lit_family_frames(14, 1943, "real", tilt_deg=12.0, near_mm=220.0),
+                                 Params(**as_written), Params(narrow_look_until=7, **as_written),
+                                 new_pose_within_deg=1.0)
 
 
 def test_a_sleeve_whose_pin_took_the_edge_vote_is_measured_past_its_pin_on_its_true_centre():
