@@ -116,3 +116,23 @@ def assert_more_centres_on_truth(frames, now, before, new_pose_within_deg: float
         found["now"] += len(tr.centre_ids)
         found["before"] += len(old.centre_ids)
     assert found["now"] > found["before"] or not more, found
+
+
+def dim_trace(centres: dict, sigma: float | None = None, x0: int = 0, large_px: float | None = None):
+    """A dim 40×40 crop's trace at x0, these circles' centres found on their edges (and, as the
+    pipeline notes it, their σ); large_px: the DC bore's radius expected at the crop's depth."""
+    from ccs_pose.params import Params
+    from ccs_pose.trace import EllipseFit, Trace
+
+    tr = Trace(frame="f", params=Params())
+    if sigma is not None:
+        tr.notes["centre_sigma_px"] = {str(c): sigma for c in centres}
+    tr.crop = Rect(x0, 0, x0 + 40, 40)
+    if large_px is not None:
+        tr.expected_radius_px = {"large": large_px}
+    tr.images = {"gray": (np.random.default_rng(0).normal(10, 8, (40, 40))).clip(0, 255).astype(np.uint8)}
+    for c, uv in centres.items():
+        tr.fits.append(EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (5.0, 5.0), 0.0, None, None, None, None,
+                                  "edges"))
+        tr.circles[c] = len(tr.fits) - 1
+    return tr

@@ -4,23 +4,16 @@ import numpy as np
 
 from ccs_pose.params import Params
 from ccs_pose.stack import MAX_UNSEEN, Stacker, make_stacker
-from ccs_pose.trace import EllipseFit, Rect, Trace
+from ccs_pose.trace import Trace
+
+from drawing import dim_trace
 
 TRUTH = {c: np.array([100.0 + 10 * c, 200.0 - 7 * c]) for c in range(3, 10)}
 
 
 def _trace(centres: dict[int, np.ndarray], x0: int = 0, sigma: float = 0.7) -> Trace:
     """A dim frame's trace: its crop at x0, these circles found, a DC bore of 15 px expected."""
-    tr = Trace(frame="f", params=Params())
-    tr.notes["centre_sigma_px"] = {str(c): sigma for c in centres}
-    tr.crop = Rect(x0, 0, x0 + 40, 40)
-    tr.expected_radius_px = {"large": 15.0}
-    tr.images = {"gray": (np.random.default_rng(0).normal(10, 8, (40, 40))).clip(0, 255).astype(np.uint8)}
-    for c, uv in centres.items():
-        tr.fits.append(EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (5.0, 5.0), 0.0, None, None, None, None,
-                                  "edges"))
-        tr.circles[c] = len(tr.fits) - 1
-    return tr
+    return dim_trace(centres, sigma, x0, large_px=15.0)
 
 
 def _stacker(**switches: int) -> Stacker:

@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from ccs_pose.params import Params
 from ccs_pose.robust.faint import measure_rim, rim_step, search_and_gate, step_noise
 from ccs_pose.stack import Stacker
-from ccs_pose.trace import EllipseFit, Rect, Trace
 from ccs_pose.visibility import IDEAL_SIGMAS, pnp_visible, summary
+
+from drawing import dim_trace
 
 
 def _disc(step: float, sigma: float, seed: int, r: float = 30.0) -> np.ndarray:
@@ -59,20 +59,6 @@ def test_a_frame_is_all_8_visible_only_when_every_centre_is():
     assert s["all8"] == 0.5 and s["ge6"] == 1.0 and s["c10"] == 0.5 and s["c1"] == 0.0
 
 
-def _trace(centres: dict[int, np.ndarray], sigma: float | None = None) -> Trace:
-    """A frame's trace with these circles' centres found (and, as the pipeline notes it, their σ)."""
-    tr = Trace(frame="f", params=Params())
-    if sigma is not None:
-        tr.notes["centre_sigma_px"] = {str(c): sigma for c in centres}
-    tr.crop = Rect(0, 0, 40, 40)
-    tr.images = {"gray": (np.random.default_rng(0).normal(10, 8, (40, 40))).clip(0, 255).astype(np.uint8)}
-    for c, uv in centres.items():
-        tr.fits.append(EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (5.0, 5.0), 0.0, None, None, None, None,
-                                  "edges"))
-        tr.circles[c] = len(tr.fits) - 1
-    return tr
-
-
 def test_a_still_dark_socket_keeps_its_stack_and_a_move_ends_it():
     """Centres scattering 0.7 px (a dark frame's): judged circle by circle against the first frame the
     stack keeps restarting; against the run's mean, by the circles' common motion and their noise, it
@@ -84,12 +70,12 @@ def test_a_still_dark_socket_keeps_its_stack_and_a_move_ends_it():
         s, longest = Stacker(8, 1.0, by_mean), 0
         for seq in range(40):
             s.before(seq)
-            st = s.after(_trace({c: v + rng.normal(0, 0.7, 2) for c, v in truth.items()}, 0.7), seq)
+            st = s.after(dim_trace({c: v + rng.normal(0, 0.7, 2) for c, v in truth.items()}, 0.7), seq)
             longest = max(longest, len(st) if st else 0)
         lengths[by_mean] = longest
         if by_mean:
             s.before(40)
-            moved = s.after(_trace({c: v + (3.0, 0.0) + rng.normal(0, 0.7, 2) for c, v in truth.items()}, 0.7), 40)
+            moved = s.after(dim_trace({c: v + (3.0, 0.0) + rng.normal(0, 0.7, 2) for c, v in truth.items()}, 0.7), 40)
             assert moved is not None and len(moved) == 1  # started again where the socket now stands
     assert lengths[True] == 7 and lengths[False] < 7
 
@@ -102,14 +88,14 @@ def test_a_restored_stack_judges_stillness_as_the_one_it_was_recorded_from():
     s = Stacker(8, 1.0, True)
     for seq in range(5):
         s.before(seq)
-        s.after(_trace({c: v + rng.normal(0, 0.7, 2) for c, v in truth.items()}, 0.7), seq)
+        s.after(dim_trace({c: v + rng.normal(0, 0.7, 2) for c, v in truth.items()}, 0.7), seq)
     state = s.state(5)
     assert state is not None and state["count"] == 5
     grays = {m[0]: np.zeros((m[4], m[3]), np.uint8) for m in state["members"]}
     r = Stacker(8, 1.0, True)
     assert r.restore(state, 5, grays) and r.state(5) == state
     for shift in (0.6, 1.4):
-        nxt = _trace({c: v + (shift, 0.0) for c, v in truth.items()}, 0.7)
+        nxt = dim_trace({c: v + (shift, 0.0) for c, v in truth.items()}, 0.7)
         a, b = (x.after(nxt, 5) for x in (s, r))
         assert len(a) == len(b)
         s.restore(state, 5, grays), r.restore(state, 5, grays)
@@ -124,8 +110,8 @@ def test_the_still_test_allows_the_shift_its_centres_noise_gives_and_no_more():
         s = Stacker(8, 1.0, True)
         for seq in range(2):
             s.before(seq)
-            s.after(_trace(truth), seq)
-        nxt = _trace({c: v + (shift, 0.0) for c, v in truth.items()}, sigma)
+            s.after(dim_trace(truth), seq)
+        nxt = dim_trace({c: v + (shift, 0.0) for c, v in truth.items()}, sigma)
         assert (len(s.after(nxt, 2)) == 3) is still, (shift, sigma)
 
 
@@ -136,8 +122,8 @@ def test_an_approach_ends_the_stack_though_the_circles_centroid_stays():
     s = Stacker(8, 1.0, True)
     for seq in range(2):
         s.before(seq)
-        s.after(_trace(truth), seq)
+        s.after(dim_trace(truth), seq)
     closer = {c: mid + 1.06 * (v - mid) for c, v in truth.items()}
     assert max(np.hypot(*(closer[c] - truth[c])) for c in truth) > 2.0
     assert np.hypot(*np.median([closer[c] - truth[c] for c in truth], axis=0)) < 1.0
-    assert len(s.after(_trace(closer), 2)) == 1  # started again
+    assert len(s.after(dim_trace(closer), 2)) == 1  # started again
