@@ -62,15 +62,14 @@ about 1.2 times less certain than a whole rim's of the same residuals."""
 
 
 def of_fit(fit: T.EllipseFit, cid: int, given: tuple[str, float] | None, cnr: float | None = None,
-           chamfer: float = 0.0, gain: float = EDGE_GAIN) -> float:
+           chamfer: float = 0.0) -> float:
     """σ (px) of one circle's centre: ``given`` (source, σ) when the fit is of that source (a pin's
     blob, a faint rim: their σ is known where they were found), else from the fit's residuals
-    (times ``gain``, ``EDGE_GAIN`` or ``edge_gain``) and, for an edge fit, the crop's
-    contrast-to-noise ratio ``cnr`` (``darkness``; None: lit), and ``chamfer`` times the rim's
-    chamfer in the fit's pixels (``of_chamfer``)."""
+    and, for an edge fit, the crop's contrast-to-noise ratio ``cnr`` (``darkness``; None: lit),
+    and ``chamfer`` times the rim's chamfer in the fit's pixels (``of_chamfer``)."""
     if given is not None and given[0] == fit.source:
         return given[1]
-    s = _of_residuals(fit, cid, cnr, gain)
+    s = _of_residuals(fit, cid, cnr)
     return math.hypot(s, of_chamfer(fit, cid, chamfer)) if chamfer > 0 else s
 
 
@@ -110,11 +109,11 @@ def of_chamfer(fit: T.EllipseFit, cid: int, fraction: float) -> float:
     return fraction * CHAMFER_MM[cid] * px_per_mm
 
 
-def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None, gain: float = EDGE_GAIN) -> float:
+def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None) -> float:
     """σ (px) of a fit's centre from its residuals, count, the crop's CNR (edges) and its circle."""
     n = max(int(fit.n_points), 6)
     rms = fit.edge_rms if fit.edge_rms is not None and math.isfinite(fit.edge_rms) else 1.0
-    fitted = gain * rms * math.sqrt(2.0 / n)
+    fitted = EDGE_GAIN * rms * math.sqrt(2.0 / n)
     if fit.source == "edges":
         dark = EDGE_PX_AT_CNR_ONE / max(cnr, MIN_CNR) if cnr is not None else 0.0
         s = math.sqrt(EDGE_FLOOR_PX ** 2 + fitted ** 2 + dark ** 2)
