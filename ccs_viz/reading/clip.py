@@ -224,14 +224,11 @@ def rebuild_stack(stacker: Any, frame: Any, seq: int, params: Any, rec: Any) -> 
 def send_lead_in(rec: Any, frames: dict[int, Any], seq: int) -> None:
     """The lead-in ``frames`` (by offset from frame ``seq``) logged again, ``raw/frame`` rows only:
     a replay of a clip saved to a file keeps what its first frame's stack is rebuilt from."""
-    import rerun as rr
-
-    from ..recording.log import _arrow, encode_raw, row_time
+    from ..recording.log import encode_raw, send_raw
 
     for d, frame in sorted(frames.items()):
-        row = encode_raw(frame, 0)  # a frame rebuilt from its recording: stored as it was recorded
-        rec.send_columns(paths.RAW_FRAME, indexes=row_time(seq + d, 0),
-                         columns=rr.AnyValues.columns(**{k: _arrow(v) for k, v in row.values.items()}))
+        # a frame rebuilt from its recording: stored as it was recorded
+        send_raw(rec, seq + d, 0, encode_raw(frame, 0), context=False)
 
 
 def _note(rec: Any, props: dict[str, Any], where: str) -> None:
