@@ -178,7 +178,7 @@ def _segments_inside(Sx: np.ndarray, Sy: np.ndarray, x_max: float, y_max: float,
     other axes: a segment is inside when both its ends are (a coordinate's two ends tested as one slice)."""
     inside = None
     for S, hi in ((Sx, x_max), (Sy, y_max)):
-        ends = np.moveaxis(S, axis, 0)[::max(S.shape[axis] - 1, 1)]  # the first and the last samples
+        ends = (S if axis == 0 else np.moveaxis(S, axis, 0))[::max(S.shape[axis] - 1, 1)]  # the first and last samples
         ok = ((ends >= 0) & (ends <= hi)).all(axis=0)
         inside = ok if inside is None else inside & ok
     return inside
@@ -280,7 +280,9 @@ def _trimmed_fit(N: np.ndarray, radial: np.ndarray, s: np.ndarray, ok: np.ndarra
         ares = np.abs(res)
         # the kept rays' median |res| (the lower one): with the others set to −1 it is sorted count // 2
         # from the end; with none kept it is the −1, so that the threshold is its floor
-        med = np.sort(np.where(sel, ares, -1.0), axis=1)[each, (n_rays - 1) - count // 2]
+        ranked = np.where(sel, ares, -1.0)
+        ranked.sort(axis=1)  # in place: the array is the round's own
+        med = ranked[each, (n_rays - 1) - count // 2]
         new = ok & (ares < np.maximum(TRIM_SIGMAS * (MAD_TO_SIGMA * med), TRIM_FLOOR_PX)[:, None])
         if not (new ^ sel).any():
             break  # x and res are already those of the final selection

@@ -511,7 +511,7 @@ def _typical_rms(found: list) -> float:
     how far this frame's edges scatter (soft edges, a camera's denoising and compression make
     every rim's edge points scatter alike)."""
     rms = [m.rms_px for m in found if m is not None]
-    return float(np.median(rms)) if len(rms) >= 3 else 0.0
+    return _median_of(rms) if len(rms) >= 3 else 0.0
 
 
 def _typical_size(edges: dict, ids: list[int], found: list, pred: Predictions) -> float:
@@ -524,7 +524,18 @@ def _typical_size(edges: dict, ids: list[int], found: list, pred: Predictions) -
             pax = pred[cid].axes
             sizes[cid] = (m.axes[0] + m.axes[1]) / (pax[0] + pax[1])
     rims = [v for c, v in sizes.items() if c not in SLEEVES]
-    return float(np.median(rims)) if len(rims) >= 3 else 1.0
+    return _median_of(rims) if len(rims) >= 3 else 1.0
+
+
+def _median_of(values: list[float]) -> float:
+    """``np.median`` of a few Python floats (the middle one, or the mean of the middle two: the same
+    value; only a zero's sign could differ, and the RMS and size ratios here are positive), without
+    its per-call overhead, which costs many times the sort (called per look)."""
+    if any(v != v for v in values):  # a NaN: numpy's answer (NaN)
+        return float(np.median(values))
+    s = sorted(values)
+    k = len(s) // 2
+    return s[k] if len(s) % 2 else (s[k - 1] + s[k]) / 2.0
 
 
 def _is_pin(cid: int, size: float, scale: float) -> bool:
