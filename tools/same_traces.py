@@ -109,18 +109,21 @@ def dump(out: Path, datasets: list[str], methods: list[str]) -> None:
     set_opencv_threads()
     result: dict[tuple[str, str, str, str], dict[str, str]] = {}
     for ds in datasets:
-        frames = [(n, f) for n, f in iter_frames(Path(ds)) if not isinstance(f, DatasetError)]
         for variant in VARIANTS:
             for method in methods:
                 params = Params(method=method)
-                for name, f in frames:
+                n_frames = 0
+                # read again for each pass rather than held: a 352-frame set is some 2 GB of images, and
+                # the two trees' runs side by side on a shared machine were killed for it
+                for name, f in ((n, f) for n, f in iter_frames(Path(ds)) if not isinstance(f, DatasetError)):
+                    n_frames += 1
                     if variant == "no_depth":
                         f = dataclasses.replace(f, depth_mm=None)
                     elif variant == "upper_only":
                         f = dataclasses.replace(f, rects=Rectangles(f.rects.upper))
                     tr, reads = run_watched(f, params)
                     result[(Path(ds).name, variant, method, name)] = trace_digests(tr, reads)
-        print(f"{ds}: {len(frames)} frames x {len(VARIANTS)} variants x {len(methods)} methods", file=sys.stderr)
+        print(f"{ds}: {n_frames} frames x {len(VARIANTS)} variants x {len(methods)} methods", file=sys.stderr)
     with open(out, "wb") as fh:
         pickle.dump(result, fh)
 
@@ -167,8 +170,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         paths = [Path(tmp) / "base.pkl", Path(tmp) / "new.pkl"]
         runs = [_dump_in(tree, path, a.datasets, methods) for tree, path in zip((a.base, a.new), paths)]
-        if any(r.wait() for r in runs):
-            print("same_traces: a tree's run failed (see above)", file=sys.stderr)
+        codes = [r.wait() for r in runs]  # both waited for, so neither writes into a removed folder
+        if any(codes):
+            print(f"same_traces: a tree's run failed (exit codes {codes}; see above)", file=sys.stderr)
             return 2
         base, new = (pickle.loads(p.read_bytes()) for p in paths)
     diffs = compare(base, new)
