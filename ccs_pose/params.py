@@ -48,7 +48,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
                                        "spot_exclusion": 0, "dc_swap_look": 0,
-                                       "failed_solve_restores": 0, "first_look_unsolvable": 0}
+                                       "failed_solve_restores": 0, "first_look_unsolvable": 0,
+                                       "no_plane_correlated_sigma": 0, "no_plane_sigma_chamfer": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -388,6 +389,15 @@ class Params:
     """Robust, with ``rival_looks``: 1 = with the upper box alone and one DC bore seen, the frame is
     looked at once more from the pose that takes that bore for the other (``boxes.dc_swapped_pose``),
     and that look is a rival as the earlier ones are; 0 = only the looks the shortcuts made."""
+    no_plane_correlated_sigma: int = 1
+    """Robust, with ``no_plane_edge_depth``: 1 = the rotation σ a pose with no face plane is held to
+    takes each edge fit's residual term from its own points' correlation round the rim
+    (``sigma.correlated``: a soft, denoised or compressed rim's n points hold n (1 − ρ) / (1 + ρ)
+    independent ones), PnP's weights and poses unchanged; 0 = ``sigma.EDGE_GAIN`` for every fit."""
+    no_plane_sigma_chamfer: float = 0.25
+    """Robust, with ``no_plane_edge_depth``: the rotation σ a pose with no face plane is held to takes
+    each rim's centre σ as holding this fraction of its chamfer's width (``centre_sigma_chamfer``'s
+    model, ``sigma.of_chamfer``) where that is more, PnP's weights and poses unchanged (0 = none)."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves
@@ -699,7 +709,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores",
-                 "first_look_unsolvable"):
+                 "first_look_unsolvable", "no_plane_correlated_sigma"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
@@ -741,6 +751,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"no_plane_false_alarm must be in [0, 1), got {p.no_plane_false_alarm}"
     if not 0 <= p.plane_fit_false_alarm < 1:
         yield f"plane_fit_false_alarm must be in [0, 1), got {p.plane_fit_false_alarm}"
+    if not 0 <= p.no_plane_sigma_chamfer <= 2:
+        yield f"no_plane_sigma_chamfer must be within 0..2, got {p.no_plane_sigma_chamfer}"
     if not 0 <= p.centre_sigma_chamfer <= 2:
         yield f"centre_sigma_chamfer must be within 0..2, got {p.centre_sigma_chamfer}"
     if not 4 <= p.min_points_without_depth <= 8:

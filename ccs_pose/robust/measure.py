@@ -345,7 +345,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
             continue
         fit = T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
                            None, None, None, mres.rms_px, source)
-        if source == "edges" and from_pnp and p.centre_sigma_correlated:  # the looks whose fits PnP keeps
+        if source == "edges" and from_pnp and (p.centre_sigma_correlated or p.no_plane_correlated_sigma):  # PnP's fits
             _correlated_sigma(look, cid, mres)
         if cid in tr.circles and tr.fits[tr.circles[cid]].source in ("edges", PIN_EDGE):
             tr.fits[tr.circles[cid]] = fit  # a better measurement of the same circle replaces the first

@@ -109,11 +109,12 @@ def of_chamfer(fit: T.EllipseFit, cid: int, fraction: float) -> float:
     return fraction * CHAMFER_MM[cid] * px_per_mm
 
 
-def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None) -> float:
-    """σ (px) of a fit's centre from its residuals, count, the crop's CNR (edges) and its circle."""
+def _of_residuals(fit: T.EllipseFit, cid: int, cnr: float | None, gain: float = EDGE_GAIN) -> float:
+    """σ (px) of a fit's centre from its residuals, count, the crop's CNR (edges) and its circle;
+    ``gain``: the residuals' σ of the centre over rms·√(2/n) (``EDGE_GAIN``, or ``edge_gain``'s)."""
     n = max(int(fit.n_points), 6)
     rms = fit.edge_rms if fit.edge_rms is not None and math.isfinite(fit.edge_rms) else 1.0
-    fitted = EDGE_GAIN * rms * math.sqrt(2.0 / n)
+    fitted = gain * rms * math.sqrt(2.0 / n)
     if fit.source == "edges":
         dark = EDGE_PX_AT_CNR_ONE / max(cnr, MIN_CNR) if cnr is not None else 0.0
         s = math.sqrt(EDGE_FLOOR_PX ** 2 + fitted ** 2 + dark ** 2)
@@ -177,6 +178,31 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
     fits = [tr.fits[tr.circles[c]] for c in cids]
     g = frame_gain(look, cids) if look.p.centre_sigma_correlated else 1.0
     return g * np.array([of_fit(f, c, look.centre_sigma.get(c), cnr, k) for f, c in zip(fits, cids)], float)
+
+
+def correlated(look: Look, cids: list[int], chamfer: float = 0.0) -> np.ndarray:
+    """σ (px) of each of ``cids``' centres as ``centres`` gives it, with each edge fit's residual term
+    from its own points' correlation (``edge_gain``, where measured) instead of ``EDGE_GAIN``: n
+    points round a soft rim that err together hold n (1 − ρ) / (1 + ρ) independent ones. Only the
+    residuals' term grows, not the floor that stands for what they cannot show: a clean rim fits
+    its points to a few hundredths of a pixel, so its σ stays its floor's, while a soft, denoised
+    or compressed one, whose residuals are tenths and correlated over many points, claims what
+    they hold. ``chamfer``: each edge fit's σ also holds that fraction of its rim's chamfer
+    (``of_chamfer``), where it is more than ``centre_sigma_chamfer``'s. For trust's tests, not PnP's
+    weights (``trust._rotation_sigma_with_edge_depth``)."""
+    tr = look.tr
+    d = look.scene.darkness
+    cnr = d.cnr if d is not None and math.isfinite(d.cnr) else None
+    k = max(look.p.centre_sigma_chamfer, chamfer)
+    out = centres(look, cids)
+    for j, c in enumerate(cids):
+        fit, known = tr.fits[tr.circles[c]], look.centre_sigma.get(c)
+        if fit.source != "edges":
+            continue
+        gain = max(EDGE_GAIN, known[1]) if known is not None and known[0] == GAIN_TAG else EDGE_GAIN
+        s = _of_residuals(fit, c, cnr, gain)
+        out[j] = max(out[j], math.hypot(s, of_chamfer(fit, c, k)) if k > 0 else s)
+    return out
 
 
 def frame_gain(look: Look, cids: list[int]) -> float:

@@ -205,6 +205,8 @@ def _rotation_sigma_with_edge_depth(look: Look, rvec: np.ndarray, tvec: np.ndarr
     sigma = look.pnp_sigma
     if sigma is None or len(cids) != len(tr.image_points) or len(cids) != len(sigma):
         return 0.0
+    if look.p.no_plane_correlated_sigma or look.p.no_plane_sigma_chamfer > 0:
+        sigma = np.maximum(sigma, centre_sigma.correlated(look, cids, look.p.no_plane_sigma_chamfer))
     obj = tr.object_points.reshape(-1, 1, 3).astype(np.float64)
     proj, J = cv2.projectPoints(obj, np.ravel(rvec).astype(np.float64), np.ravel(tvec).astype(np.float64),
                                 intr.K, intr.dist_array)
