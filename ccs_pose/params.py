@@ -397,7 +397,10 @@ class Params:
     no_plane_sigma_chamfer: float = 0.25
     """Robust, with ``no_plane_edge_depth``: the rotation σ a pose with no face plane is held to takes
     each rim's centre σ as holding this fraction of its chamfer's width (``centre_sigma_chamfer``'s
-    model, ``sigma.of_chamfer``) where that is more, PnP's weights and poses unchanged (0 = none)."""
+    model, ``sigma.of_chamfer``) where that is more, PnP's weights and poses unchanged (0 = none):
+    a light from one side puts the strongest gradient anywhere across about half the rounded rim
+    on one side more than on the other, evenly (½/√3 ≈ 0.29; a quarter, as ``centre_sigma_chamfer``
+    states it). Lit rims fitted to 0.16 px each tilted a pose 6° with no residual to show it."""
 
     shroud_min_support: float = 0.4
     """Robust: ``min_edge_support`` for the J1772 shroud (10), whose rays between the sleeves

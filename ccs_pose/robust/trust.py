@@ -199,7 +199,11 @@ def _rotation_sigma_with_edge_depth(look: Look, rvec: np.ndarray, tvec: np.ndarr
     of its circles' groups (``sigma.edge_depth_jacobian``) as unknowns of the fit with their
     tolerances as priors, marginalised; scaled up where the residuals scatter more than their σ.
     Without a face plane PnP's covariance is its residuals' alone: eight centres fitting to 0.08 px
-    at 578 mm claimed 1.1° for a tilt 5.5° off, moved by the rims' depth against the sleeves'."""
+    at 578 mm claimed 1.1° for a tilt 5.5° off, moved by the rims' depth against the sleeves'.
+    The centres' σ here is trust's own where that is more (``no_plane_correlated_sigma``,
+    ``no_plane_sigma_chamfer``: ``sigma.correlated``): what moves a rim's centre with no residual
+    to show it (its chamfer lit from one side, its edge points erring together round a soft rim)
+    tilts such a pose as much; PnP weighed the centres by its own σ, so the pose is as it was."""
     tr, intr = look.tr, look.frame.intrinsics
     _, cids = select_centres(tr.circles)
     sigma = look.pnp_sigma
