@@ -345,7 +345,7 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
             continue
         fit = T.EllipseFit(-1, len(mres.points), tuple(mres.center), tuple(mres.axes), mres.angle_deg,
                            None, None, None, mres.rms_px, source)
-        if source == "edges" and from_pnp and (p.centre_sigma_correlated or p.no_plane_correlated_sigma):  # PnP's fits
+        if source == "edges" and from_pnp and _gain_wanted(look):
             _correlated_sigma(look, cid, mres)
         if cid in tr.circles and tr.fits[tr.circles[cid]].source in ("edges", PIN_EDGE):
             tr.fits[tr.circles[cid]] = fit  # a better measurement of the same circle replaces the first
@@ -354,6 +354,17 @@ def _remeasure(look: Look, pred: Predictions, ids: list[int], window: float, n_r
             tr.circles[cid] = len(tr.fits) - 1
         added = True
     return added
+
+
+def _gain_wanted(look: Look) -> bool:
+    """Whether an edge fit's correlation gain is measured (in the looks whose fits PnP keeps): for
+    every centre's σ (``centre_sigma_correlated``), or for trust's rotation σ of a pose no face
+    plane checks (``no_plane_correlated_sigma``), on a frame without depth: with depth, a pose with
+    no face plane is rare and mostly untrusted by the rules that ask for one (none of 89 such poses
+    on three runs with depth was trusted), and is held to the rims' chamfers still (``no_plane_sigma_chamfer``);
+    measuring every lit frame's gains for it would cost every frame time."""
+    p = look.p
+    return bool(p.centre_sigma_correlated or (p.no_plane_correlated_sigma and look.frame.depth_mm is None))
 
 
 def _correlated_sigma(look: Look, cid: int, mres) -> None:
