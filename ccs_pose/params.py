@@ -48,7 +48,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
                                        "spot_exclusion": 0, "dc_swap_look": 0,
-                                       "failed_solve_restores": 0, "first_look_unsolvable": 0}
+                                       "failed_solve_restores": 0, "first_look_unsolvable": 0,
+                                       "rim_depth_fit": 0, "depth_plane_window_px": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -304,6 +305,13 @@ class Params:
     N × N solve over the samples' 8 px bins, a few hundred of them (``bench pipeline``: the fuse
     stage 1 → 5 ms with one BLAS thread, far more when OpenBLAS spreads it over busy cores).
     0 = the trimmed fit's own normal."""
+    depth_plane_window_px: float = 8.0
+    """Robust, without ``depth_plane_corr_px``: > 0 = the face plane's normal from its kept samples'
+    inverse depths averaged in cells this wide (a stereo matcher's window, 8 px for the ZED-like
+    camera; ``plane.cell_normal``), each cell counted once by what its mean knows: a disparity
+    error is the same at every distance in inverse depth and shared within a window, so the
+    trimmed fit in millimetres weighs the far side of a tilted face too much and a cell by its
+    pixels. Its covariance stays the trimmed fit's. 0 = the trimmed fit's normal."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -452,6 +460,13 @@ class Params:
     weights) carries the rims' edge-depth doubt along the socket's axis (``rim_depth_prior_sigma_mm``,
     ``fuse.with_edge_depth_doubt``): the circles fix the plane the rims' edges lie in, and where that
     is below the face no frame without depth can tell; 0 = PnP's centres' σ alone, as before it existed."""
+    rim_depth_fit: int = 1
+    """Robust, with ``weigh_centres``: 1 = where PnP has a DC pin's tip beside rims, the rims' edge
+    depth is one of its unknowns, with the socket model's prior (``rim_depth_mm`` ±
+    ``rim_depth_prior_sigma_mm``, a Gaussian term; ``pose.weighted_lm_fit_depth``): the pin sits
+    4 mm deeper, and in a steep view the rims' plane moves against it by a parallax of tenths of a
+    pixel per mm, as large as the centres' σ. Its σ after the fit is then the one the face plane
+    and the depth map's ring top weigh their distance against. 0 = the rims held at ``rim_depth_mm``."""
 
     sleeve_min_support: float = 0.5
     """Robust: ``min_edge_support`` for the sleeves (5-9) re-measured from a PnP pose on a crop
@@ -684,6 +699,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_noise_cell_px must be within 1..64"
     if not 0 <= p.depth_plane_corr_px <= 64:
         yield "depth_plane_corr_px must be within 0..64"
+    if not 0 <= p.depth_plane_window_px <= 64:
+        yield "depth_plane_window_px must be within 0..64"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
@@ -698,7 +715,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
-                 "dc_swap_look", "failed_solve_restores",
+                 "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
                  "first_look_unsolvable"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"

@@ -115,7 +115,7 @@ class FacePlane:
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
                    min_points: int = 30, cell_px: int = 1, flange: bool = True,
-                   cell_dof: bool = False, corr_px: float = 0.0) -> FacePlane | None:
+                   cell_dof: bool = False, corr_px: float = 0.0, window_px: float = 0.0) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
 
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
@@ -130,12 +130,15 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     ``corr_px`` > 0: the normal is then the generalised least-squares plane's in inverse depth
     through the kept samples, the depth's errors correlated over that length (``gls_normal``);
     its covariance and the offsets stay the trimmed fit's.
+    ``window_px`` > 0 (and no ``corr_px``): the normal is the plane's in inverse depth through the
+    kept samples' means in cells that wide, each cell counted by what its mean knows
+    (``cell_normal``); its covariance and the offsets stay the trimmed fit's.
     """
     found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
     if found is None:
         return None
     fit, px, n_face, inflate, X = found
-    n, V, sigma, keep = fit.normal, fit.axes, fit.sigma, fit.keep
+    n, V, sigma, keep, offset = fit.normal, fit.axes, fit.sigma, fit.keep, fit.offsets[0]
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
     # the matcher's window, so only one point per window-sized cell counts as independent.
@@ -155,13 +158,17 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
         gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, corr_px)
         if gls is not None:  # its normal; the covariance stays the trimmed fit's (see gls_normal)
             n = gls
+    elif window_px > 0:
+        by_cells = cell_normal(px[:, keep], X[2, keep], int(keep[:n_face].sum()), intr, n, fit.offsets, window_px)
+        if by_cells is not None:  # the face's offset for it: through the kept face samples, as the trimmed fit's
+            n, offset = by_cells, float(by_cells @ X[:, :n_face][:, keep[:n_face]].mean(axis=1))
     samples = np.empty((N, 4), np.int32)
     samples[:, :2] = px.T
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
     samples[:, 3] = keep
-    off_sigma, centroid = _offset_sigma(X[:, :n_face], px[:, :n_face], keep[:n_face], n, fit.offsets[0],
+    off_sigma, centroid = _offset_sigma(X[:, :n_face], px[:, :n_face], keep[:n_face], n, offset,
                                         cell_px, depth_mm.shape[1], 3 if cell_dof else 0)
-    return FacePlane(n, fit.offsets[0], sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
+    return FacePlane(n, offset, sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
                      off_sigma, centroid)
 
 
@@ -190,6 +197,67 @@ def gls_normal(px: np.ndarray, z: np.ndarray, n_face: int, keep: np.ndarray, int
                                   corr_px, DEPTH_OWN_SHARE, max(int(corr_px), 1))
     except np.linalg.LinAlgError:
         return None
+    return n if np.isfinite(n).all() else None
+
+
+def cell_normal(px: np.ndarray, z: np.ndarray, n_face: int, intr: Intrinsics, normal: np.ndarray,
+                offsets: list[float], window_px: float, iterations: int = 2) -> np.ndarray | None:
+    """The unit normal of the planes (the face's, the flange's: the first ``n_face`` samples are the
+    face's) through the samples' inverse depths averaged in cells ``window_px`` wide, Gauss–Newton
+    from the trimmed fit's ``normal`` and ``offsets``; None if singular.
+
+    A stereo camera's error is a disparity error: the same at every distance in inverse depth (the
+    trimmed fit in millimetres weighs the far side of a tilted face as much as the near, whose
+    depth is (Z_far/Z_near)² surer), and shared within a matcher's window. A cell's mean keeps its
+    window's shared error and 1/m of its pixels' own (``DEPTH_OWN_SHARE`` of it), so it counts by
+    1/(1 + s²/m), s that share: a cell half in a hole or on the face's edge counts about as a full
+    one, where the trimmed fit counted it by its pixels. What is left correlated between neighbouring
+    cells is stationary, and a plane's design varies slowly across them: the weighted fit on the
+    cells' means is then nearly the generalised least-squares one (``plane_bound``'s bound), with
+    no matrix larger than the unknowns' (two angles, an offset per level) at the cost of a sort.
+    """
+    if len(z) < 8:
+        return None
+    up, vp = (px[0] - intr.cx) / intr.fx, (px[1] - intr.cy) / intr.fy
+    y = 1.0 / np.asarray(z, np.float64)
+    scale = float(y.mean())
+    level = np.zeros(len(z), np.int64)
+    level[n_face:] = 1
+    c = int(max(window_px, 1.0))
+    key = ((px[1].astype(np.int64) // c) * 100_003 + px[0].astype(np.int64) // c) * 2 + level
+    _, idx, m = np.unique(key, return_inverse=True, return_counts=True)
+    idx = idx.ravel()
+    bu, bv, by = (np.bincount(idx, weights=x, minlength=len(m)) / m for x in (up, vp, y / scale))
+    blev = np.zeros(len(m), np.int64)
+    blev[idx] = level
+    wt = 1.0 / (1.0 + DEPTH_OWN_SHARE**2 / m)
+    present = [j for j in (0, 1) if np.any(blev == j) and math.isfinite(offsets[j])]
+    if 0 not in present:
+        return None
+    from .plane_bound import LevelPlane
+
+    start = LevelPlane.from_normal(normal, np.array([o if math.isfinite(o) else 1.0 for o in offsets]))
+    alpha, beta = start.alpha, start.beta
+    w = np.asarray(start.w, np.float64) / scale
+    on = [blev == j for j in present]
+    for _ in range(iterations):
+        # y = w_l (α u' + β v' + 1): derivatives by α, β and each level's w
+        A = np.zeros((len(m), 2 + len(present)))
+        r = by.copy()
+        for k, (j, sel) in enumerate(zip(present, on)):
+            g = alpha * bu[sel] + beta * bv[sel] + 1.0
+            A[sel, 0], A[sel, 1], A[sel, 2 + k] = w[j] * bu[sel], w[j] * bv[sel], g
+            r[sel] -= w[j] * g
+        Aw = A * wt[:, None]
+        ok, step = cv2.solve(Aw.T @ A, (Aw.T @ r)[:, None], flags=cv2.DECOMP_CHOLESKY)
+        if not ok:
+            return None
+        step = step.ravel()
+        alpha, beta = alpha + step[0], beta + step[1]
+        for k, j in enumerate(present):
+            w[j] += step[2 + k]
+    n = np.array([alpha, beta, 1.0])
+    n /= math.sqrt(float(n @ n))
     return n if np.isfinite(n).all() else None
 
 

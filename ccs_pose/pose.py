@@ -215,3 +215,67 @@ def weighted_lm_fit(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrins
         else:
             lam *= 10.0
     return x[:3], x[3:], r, J
+
+
+def weighted_lm_fit_depth(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
+                          tvec: np.ndarray, sigma_px: np.ndarray, group: np.ndarray, prior_sigma_mm: np.ndarray,
+                          iterations: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                        np.ndarray, np.ndarray]:
+    """``weighted_lm_fit`` with more unknowns: for each group g of points (``group``: its index per
+    point, −1 for none), how much deeper (mm) than their object points they lie, with a Gaussian
+    prior 0 ± ``prior_sigma_mm[g]``.
+
+    The rims' edge depth moves every rim centre alike along the socket's axis; with one group
+    alone that is the distance, and the priors hold the depths (where they are left). Two groups
+    at different depths (the rims, a DC pin's tip 4 mm deeper) see one plane move against the
+    other by a parallax that grows with the tilt: the fit reads their depth apart from it where
+    it measures it better than the priors know it, and splits it between them by their priors
+    (each group's depth is the socket model's with its own tolerance). Returns (rvec, tvec, the
+    depths (mm), their σ (mm) from the fit's information, the weighted residuals (2N) and their
+    Jacobian in the pose's six unknowns).
+    """
+    obj0 = object_pts.reshape(-1, 3).astype(np.float64)
+    uv = np.asarray(image_pts, float).ravel()
+    w = np.repeat(1.0 / np.asarray(sigma_px, float), 2)
+    group = np.asarray(group, np.int64)
+    prior = np.asarray(prior_sigma_mm, np.float64)
+    n_g = len(prior)
+    on = [np.repeat(group == g, 2) for g in range(n_g)]
+    K, dist, wc = intr.K, intr.dist_array, w[:, None]
+    n_x = 6 + n_g
+    x = np.concatenate([np.ravel(rvec), np.ravel(tvec), np.zeros(n_g)]).astype(np.float64)
+
+    def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        obj = obj0.copy()
+        for g in range(n_g):
+            obj[group == g, 2] += x[6 + g]
+        p, J = cv2.projectPoints(obj.reshape(-1, 1, 3), x[:3], x[3:6], K, dist)
+        Jt = J[:, 3:6] @ cv2.Rodrigues(x[:3])[0][:, 2]  # a point deeper is that point moved along the axis
+        Jx = np.zeros((len(uv) + n_g, n_x))
+        Jx[:-n_g, :6] = J[:, :6] * wc
+        for g in range(n_g):
+            Jx[:-n_g, 6 + g] = np.where(on[g], Jt, 0.0) * w
+            Jx[len(uv) + g, 6 + g] = 1.0 / prior[g]
+        return np.concatenate([(uv - p.ravel()) * w, -x[6:] / prior]), Jx
+
+    r, J = residuals(x)
+    cost, lam = float(r @ r), 1e-3
+    for _ in range(iterations):
+        A, g = J.T @ J, J.T @ r
+        A.flat[::n_x + 1] *= 1.0 + lam
+        ok, dx = cv2.solve(A, g.reshape(n_x, 1), flags=cv2.DECOMP_CHOLESKY)
+        if not ok:
+            break
+        dx = dx.ravel()
+        r1, J1 = residuals(x + dx)
+        c1 = float(r1 @ r1)
+        if c1 <= cost:
+            converged = cost - c1 <= 1e-6 * cost or float(dx @ dx) < 1e-12
+            x, r, J, cost, lam = x + dx, r1, J1, c1, lam * 0.1
+            if converged:
+                break
+        else:
+            lam *= 10.0
+    ok, inv = cv2.invert(J.T @ J, flags=cv2.DECOMP_CHOLESKY)
+    sigma = np.sqrt(np.maximum(np.diag(inv)[6:], 0.0)) if ok else prior.copy()
+    return x[:3], x[3:6], x[6:].copy(), np.minimum(sigma, prior), r[:-n_g], J[:-n_g, :6]

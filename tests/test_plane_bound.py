@@ -101,3 +101,28 @@ def test_face_plane_with_the_stationary_gls_normal_is_closer_on_a_noisy_stereo_f
         e_gls.append(_angle_deg(fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=24, corr_px=8.0).normal))
         e_ls.append(_angle_deg(fit_face_plane(depth, INTR, rvec, T_TRUE, cell_px=24).normal))
     assert math.sqrt(np.mean(np.square(e_gls))) < 0.95 * math.sqrt(np.mean(np.square(e_ls)))
+
+
+def test_face_plane_normal_by_window_means_is_closer_on_a_steep_stereo_face():
+    """A matcher's disparity error shared within each 8 px window (and a little of each pixel's own),
+    on a face tilted 20° at 420 mm: the normal through the samples' inverse depths averaged in 8 px
+    cells (``depth_plane_window_px``) errs less, over 8 draws, than the trimmed fit's own in
+    millimetres, which counts a window by its samples and the far side of the face as the near."""
+    R = rotation_from_euler_deg(4.0, 20.0, -8.0)
+    t = np.array([-20.0, 15.0, 420.0])
+    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
+    n, d = R[:, 2], float(R[:, 2] @ t)
+    z = d / (n[0] * (u - INTR.cx) / INTR.fx + n[1] * (v - INTR.cy) / INTR.fy + n[2])
+    rvec = cv2.Rodrigues(R)[0].ravel()
+    e_cells, e_ls = [], []
+    for seed in range(8):
+        rng = np.random.default_rng(70 + seed)
+        shared = np.kron(rng.normal(0.0, 0.5, (720 // 8, 1280 // 8)), np.ones((8, 8)))
+        depth = (1.0 / (1.0 / z + (shared + rng.normal(0.0, 0.15, z.shape)) / FB)).astype(np.float32)
+        e_cells.append(_tilt_deg(fit_face_plane(depth, INTR, rvec, t, cell_px=24, window_px=8.0).normal, n))
+        e_ls.append(_tilt_deg(fit_face_plane(depth, INTR, rvec, t, cell_px=24).normal, n))
+    assert math.sqrt(np.mean(np.square(e_cells))) < 0.9 * math.sqrt(np.mean(np.square(e_ls)))
+
+
+def _tilt_deg(normal: np.ndarray, true: np.ndarray) -> float:
+    return math.degrees(math.acos(min(1.0, abs(float(normal @ true)))))

@@ -186,7 +186,7 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
         with timed(tr, "pnp"):
             cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)
             if p.no_depth_edge_doubt and frame.depth_mm is None:  # the distance is the circles' alone
-                cov = fuse.with_edge_depth_doubt(cov, R_from_rvec(rvec), p.rim_depth_prior_sigma_mm)
+                cov = fuse.with_edge_depth_doubt(cov, R_from_rvec(rvec), fuse.edge_depth_sigma(look))
     if p.rim_depth_from_depth and frame.depth_mm is not None:
         with timed(tr, "rim_depth"):
             tvec = fuse.with_rim_depth(look, rvec, tvec)

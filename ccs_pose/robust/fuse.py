@@ -27,7 +27,7 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     tr, frame, p = look.tr, look.frame, look.p
     plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
                            flange=bool(p.depth_plane_flange), cell_dof=bool(p.depth_plane_cell_dof),
-                           corr_px=p.depth_plane_corr_px)
+                           corr_px=p.depth_plane_corr_px, window_px=p.depth_plane_window_px)
     if plane is None:
         look.no_plane = "too few valid depth samples on the face"
         return rvec, tvec, cov
@@ -41,12 +41,12 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     R = R_from_rvec(rvec)
     doubt = bool(p.depth_plane_distance_from_fit) and p.rim_depth_prior_sigma_mm > 0
     if doubt:
-        cov = with_edge_depth_doubt(cov, R, p.rim_depth_prior_sigma_mm)
+        cov = with_edge_depth_doubt(cov, R, edge_depth_sigma(look))
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
                            p.depth_plane_sigma_mm, p.depth_distance_gate_sigma, bool(p.depth_plane_distance_from_fit),
                            bool(p.depth_plane_keeps_roll))
     if doubt and up.distance_used:
-        look.plane_edge_depth_mm = edge_depth_moved(up, R, p.rim_depth_prior_sigma_mm)
+        look.plane_edge_depth_mm = edge_depth_moved(up, R, edge_depth_sigma(look))
         _deepen_rims(look, look.plane_edge_depth_mm, 0.0)
     gap_mm = round(up.distance_gap_mm, 3) if math.isfinite(up.distance_gap_mm) else None  # None: no face depth
     look.plane = PlaneFusion(
@@ -58,6 +58,13 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
         moved_mm=round(math.dist(up.tvec.tolist(), np.ravel(tvec).tolist()), 3),
         distance_gated=up.distance_gated)
     return up.rvec, up.tvec, up.covariance
+
+
+def edge_depth_sigma(look: Look) -> float:
+    """How well PnP's pose knows the rims' edge depth (mm): the socket model's prior
+    (``rim_depth_prior_sigma_mm``), or what PnP made of it where the pins' parallax told it more
+    (``Look.rim_fit_sigma_mm``)."""
+    return look.p.rim_depth_prior_sigma_mm if look.rim_fit_sigma_mm is None else look.rim_fit_sigma_mm
 
 
 def with_edge_depth_doubt(cov: np.ndarray, R: np.ndarray, sigma_mm: float) -> np.ndarray:
@@ -90,7 +97,7 @@ def _deepen_rims(look: Look, mm: float, already_mm: float) -> np.ndarray:
     the reprojection reported is the moved pose's; returns which rows they are."""
     tr, p = look.tr, look.p
     assert tr.object_points is not None
-    z0 = p.rim_depth_mm + already_mm
+    z0 = p.rim_depth_mm + look.rim_fit_mm + already_mm
     # np.isclose's test written out: it costs ten times more
     rims = np.abs(tr.object_points[:, 2] - z0) <= 1e-8 + 1e-5 * abs(z0)
     tr.object_points[rims, 2] += mm
@@ -109,7 +116,7 @@ def with_rim_depth(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray
     rims = _deepen_rims(look, 0.0, look.plane_edge_depth_mm)
     tvec, look.rim_depth = correct_distance(tr.object_points, look.frame.depth_mm, look.frame.intrinsics,
                                             R_from_rvec(rvec), tvec, rims, p.depth_smoothing_px,
-                                            p.rim_depth_prior_sigma_mm,
+                                            edge_depth_sigma(look) if p.rim_depth_prior_sigma_mm > 0 else 0.0,
                                             p.depth_noise_cell_px if p.rim_depth_boss else 0,
                                             bool(p.rim_depth_by_cells))
     look.rim_depth_tried = True

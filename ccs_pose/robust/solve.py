@@ -17,13 +17,16 @@ import numpy as np
 from .. import trace as T
 from ..conics import centre_offsets, homographies_at
 from ..geometry import R_from_rvec, rotation_angle_deg
-from ..model import CENTRE_SOURCES, CENTRES_MM
+from ..model import CENTRE_SOURCES, CENTRES_MM, DIMENSIONS
 from ..params import Params
-from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe, weighted_lm_fit
+from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe, weighted_lm_fit, weighted_lm_fit_depth
 from ..stages import timed
 from . import sigma as centre_sigma
-from .predict import MODEL, circle_z
+from .predict import MODEL, PIN_IDS, circle_z
 from .state import Look
+
+PIN_TIP_SIGMA_MM = DIMENSIONS["dc_pin_tip_depth"].tolerance_mm
+"""How far (σ, mm) the DC pins' tips may lie from ``Params.pin_depth_mm``: the socket model's tolerance."""
 
 CENTRE_SCATTER = {10: 1.5}
 """How much more a circle's centre scatters than a whole rim's: the shroud is measured on a
@@ -73,19 +76,20 @@ def again(look: Look, sol: Solution) -> Solution:
     tr = look.tr
     kept = ((tr.centre_ids, tr.object_points, tr.image_points, tr.status, tr.failure, tr.reason),
             (look.pnp_sigma, look.dropped_outliers, look.centre_correction_px, look.centre_sigma_px,
-             look.ippe_prior_deg))
+             look.ippe_prior_deg, look.rim_fit_mm, look.rim_fit_sigma_mm, look.pin_fit_mm))
     new = solve(look)
     if new is not None:
         return new
     (tr.centre_ids, tr.object_points, tr.image_points, tr.status, tr.failure, tr.reason), \
         (look.pnp_sigma, look.dropped_outliers, look.centre_correction_px, look.centre_sigma_px,
-         look.ippe_prior_deg) = kept
+         look.ippe_prior_deg, look.rim_fit_mm, look.rim_fit_sigma_mm, look.pin_fit_mm) = kept
     return sol
 
 
 def _solve(look: Look, rounds: int) -> Solution | None:
     tr, frame, p, prior = look.tr, look.frame, look.p, look.prior
     intr = frame.intrinsics
+    look.rim_fit_mm, look.rim_fit_sigma_mm, look.pin_fit_mm = 0.0, None, 0.0
     ks, cids = select_centres(tr.circles)
     tr.centre_ids = ks
     tr.object_points = _object_points(ks, cids, p)
@@ -117,7 +121,15 @@ def _solve(look: Look, rounds: int) -> Solution | None:
                 look.ippe_prior_deg = [round(rotation_angle_deg(R_from_rvec(s[0]), prior.R), 3) for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
         sigma = look.pnp_sigma
-        if sigma is not None:
+        groups = _depth_groups(cids, p) if sigma is not None else None
+        if groups is not None:
+            rvec, tvec, depth, depth_sigma, res, jac = weighted_lm_fit_depth(uv, obj, intr, rvec, tvec, sigma,
+                                                                             groups, _depth_priors(p))
+            look.rim_fit_mm, look.rim_fit_sigma_mm = float(depth[0]), float(depth_sigma[0])
+            look.pin_fit_mm = float(depth[1])
+            worst = _weighed_outlier(res, jac, sigma, cids, p)
+        elif sigma is not None:
+            look.rim_fit_mm, look.rim_fit_sigma_mm, look.pin_fit_mm = 0.0, None, 0.0
             rvec, tvec, res, jac = weighted_lm_fit(uv, obj, intr, rvec, tvec, sigma)
             worst = _weighed_outlier(res, jac, sigma, cids, p)
         elif p.weigh_centres:  # weighing, but not this pose: alike, by the same LM (cheaper than OpenCV's here)
@@ -146,8 +158,30 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     look.centre_correction_px = {str(c): correction[j] for j, c in enumerate(cids)}
     if look.pnp_sigma is not None:
         look.centre_sigma_px = {str(c): round(float(v), 3) for c, v in zip(cids, look.pnp_sigma)}
+    if look.rim_fit_sigma_mm is not None:  # the rims and the pins where the fit put them
+        obj = obj.copy()
+        groups = _depth_groups(cids, p)
+        obj[groups == 0, 2] += look.rim_fit_mm
+        obj[groups == 1, 2] += look.pin_fit_mm
     tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
     return rvec, tvec, sols
+
+
+def _depth_groups(cids: list[int], p: Params) -> np.ndarray | None:
+    """Per centre, whose depth PnP fits with its prior (``Params.rim_depth_fit``): 0 the rims', 1 a DC
+    pin's tip. Only where both are there: the pin's parallax against the rims tells their depths
+    apart; among rims alone the depth is the distance's, and the prior would leave it where it
+    is. None when it is not fitted."""
+    if not (p.rim_depth_fit and p.rim_depth_prior_sigma_mm > 0):
+        return None
+    groups = np.array([1 if c in PIN_IDS else 0 for c in cids])
+    return groups if 0 < groups.sum() < len(groups) else None
+
+
+def _depth_priors(p: Params) -> np.ndarray:
+    """σ (mm) of the rims' edge depth about ``rim_depth_mm`` and of the DC pins' tips about
+    ``pin_depth_mm``: the socket model's tolerances (``model.DIMENSIONS``)."""
+    return np.array([p.rim_depth_prior_sigma_mm, PIN_TIP_SIGMA_MM])
 
 
 def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], p: Params) -> int | None:

@@ -142,6 +142,13 @@ class Look:
     rim_depth: RimDepth | None = None
     """The rims' edge depth the depth map gave (``rim_depth.correct_distance``)."""
     rim_depth_tried: bool = False
+    rim_fit_mm: float = 0.0
+    """How much deeper than ``rim_depth_mm`` PnP put the rims' edges (``pose.weighted_lm_fit_depth``;
+    their object points in the trace lie there) ..."""
+    rim_fit_sigma_mm: float | None = None
+    """... and its σ (mm), the prior's narrowed by the pins' parallax; None: not fitted ..."""
+    pin_fit_mm: float = 0.0
+    """... and how much deeper than ``pin_depth_mm`` the DC pins' tips (their object points too)."""
     plane_edge_depth_mm: float = 0.0
     """How much deeper than ``rim_depth_mm`` the face plane's distance put the rims' edges
     (``fuse.edge_depth_moved``; their object points in the trace moved with it)."""
@@ -199,6 +206,9 @@ class Look:
             notes["plane"] = self.plane.to_note() if self.plane is not None else self.no_plane
         if self.scene.darkness is not None:
             notes["darkness"] = self.scene.darkness.to_note()
+        if self.rim_fit_sigma_mm is not None:
+            notes["rim_fit"] = {"mm": round(self.rim_fit_mm, 3), "sigma_mm": round(self.rim_fit_sigma_mm, 3),
+                                "pin_mm": round(self.pin_fit_mm, 3)}
         if self.rim_depth_tried:
             notes["rim_depth"] = self.rim_depth.to_note() if self.rim_depth is not None else NO_ESTIMATE
         if self.covariance is not None:

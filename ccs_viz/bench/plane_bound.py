@@ -9,6 +9,7 @@ wide interpolated bilinearly; σ_d from the frame's variant, 0.5 px otherwise):
 * the trimmed least-squares fit (``depth_plane_corr_px=0``), and the σ it claims (the one
   the fusion with PnP weighs it by);
 * the generalised least-squares fit in inverse depth (``plane.gls_normal``, correlated over ``COARSE``);
+* the cell-mean fit in inverse depth (``plane.cell_normal``, cells ``COARSE`` wide: the default);
 * the bound for the samples the fit kept, and for the face's alone (without the flange).
 
 RMS of the whole tilt angle (deg); the claim as √trace of the normal's covariance, the 0.15°
@@ -59,7 +60,8 @@ def frame_terms(frame: Any, truth: Mapping[str, Any], cell_px: int) -> dict[str,
     kw = dict(cell_px=cell_px, flange=True, cell_dof=True)
     ols = fit_face_plane(frame.depth_mm, frame.intrinsics, rv, t, **kw)
     gls = fit_face_plane(frame.depth_mm, frame.intrinsics, rv, t, corr_px=float(COARSE), **kw)
-    if ols is None or gls is None or ols.samples is None:
+    cells = fit_face_plane(frame.depth_mm, frame.intrinsics, rv, t, window_px=float(COARSE), **kw)
+    if ols is None or gls is None or cells is None or ols.samples is None:
         return None
     s = ols.samples[ols.samples[:, 3] == 1]
     px, lev = s[:, :2].T.astype(np.float64), s[:, 2].astype(np.int64)
@@ -73,6 +75,7 @@ def frame_terms(frame: Any, truth: Mapping[str, Any], cell_px: int) -> dict[str,
                                 COARSE, OWN_SHARE, GRID_ORIGIN_PX))
 
     return {"ols": err(ols.normal), "ols_claim": claim(ols.normal_cov), "gls": err(gls.normal),
+            "cells": err(cells.normal),
             "bound": bound(np.ones(len(lev), bool)), "bound_face": bound(lev == 0),
             "cnr": float(truth.get("rim_cnr", math.nan)), "disparity": sd, "distance": float(t[2])}
 
@@ -92,15 +95,15 @@ BANDS: tuple[tuple[str, Callable[[Mapping[str, float]], bool]], ...] = (
 
 def summary_lines(rows: Sequence[Mapping[str, float]]) -> list[str]:
     """The table: per band, RMS of each term over its frames."""
-    keys = ("ols", "ols_claim", "gls", "bound", "bound_face")
+    keys = ("ols", "ols_claim", "gls", "cells", "bound", "bound_face")
     out = ["face plane's tilt, RMS deg (fitted where the true pose puts the face):",
-           f"  {'band':22s} {'n':>4s} {'LS err':>7s} {'claim':>7s} {'GLS err':>7s} {'CRB':>7s} {'CRB face':>8s}"]
+           f"  {'band':22s} {'n':>4s} {'LS err':>7s} {'claim':>7s} {'GLS err':>7s} {'cells':>7s} {'CRB':>7s} {'CRB face':>8s}"]
     for label, sel in BANDS:
         band = [r for r in rows if sel(r)]
         if not band:
             continue
         vals = [math.sqrt(float(np.nanmean([r[k] ** 2 for r in band]))) for k in keys]
-        out.append(f"  {label:22s} {len(band):4d} " + " ".join(f"{v:7.3f}" for v in vals[:4]) + f" {vals[4]:8.3f}")
+        out.append(f"  {label:22s} {len(band):4d} " + " ".join(f"{v:7.3f}" for v in vals[:5]) + f" {vals[5]:8.3f}")
     return out
 
 
