@@ -97,7 +97,8 @@ def summary_lines(rows: Sequence[Mapping[str, float]]) -> list[str]:
     """The table: per band, RMS of each term over its frames."""
     keys = ("ols", "ols_claim", "gls", "cells", "bound", "bound_face")
     out = ["face plane's tilt, RMS deg (fitted where the true pose puts the face):",
-           f"  {'band':22s} {'n':>4s} {'LS err':>7s} {'claim':>7s} {'GLS err':>7s} {'cells':>7s} {'CRB':>7s} {'CRB face':>8s}"]
+           f"  {'band':22s} {'n':>4s} {'LS err':>7s} {'claim':>7s} {'GLS err':>7s} {'cells':>7s} {'CRB':>7s}"
+           f" {'CRB face':>8s}"]
     for label, sel in BANDS:
         band = [r for r in rows if sel(r)]
         if not band:
