@@ -32,9 +32,10 @@ _FRAMES = {
                   [-36.409219269846346, -82.70356541476477, 478.8305872401594]),
 }
 BEFORE = {"centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0, "rival_looks": 0}
-PICKED_UNDER = {"rim_depth_mm": 1.7}
+PICKED_UNDER = {"rim_depth_mm": 1.7, "rim_depth_fit": 0, "depth_plane_window_px": 0.0}
 """The rims' edge depth the frames were picked under (its default then, fitted to the renderer; now
-the socket model's): which looks a frame gets, and what each finds, moves with it."""
+the socket model's), held fixed in PnP, and the trimmed fit's own face normal: which looks a frame
+gets, and what each finds, moves with them."""
 
 
 def _upper_only(key):
