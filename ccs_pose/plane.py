@@ -214,48 +214,47 @@ def cell_normal(px: np.ndarray, z: np.ndarray, n_face: int, intr: Intrinsics, no
     one, where the trimmed fit counted it by its pixels. What is left correlated between neighbouring
     cells is stationary, and a plane's design varies slowly across them: the weighted fit on the
     cells' means is then nearly the generalised least-squares one (``plane_bound``'s bound), with
-    no matrix larger than the unknowns' (two angles, an offset per level) at the cost of a sort.
+    no matrix larger than the unknowns' (two angles, an offset per level), for a few counts.
     """
     if len(z) < 8:
         return None
+    from .plane_bound import LevelPlane
+
     up, vp = (px[0] - intr.cx) / intr.fx, (px[1] - intr.cy) / intr.fy
     y = 1.0 / np.asarray(z, np.float64)
     scale = float(y.mean())
+    c = int(max(window_px, 1.0))
     level = np.zeros(len(z), np.int64)
     level[n_face:] = 1
-    c = int(max(window_px, 1.0))
-    key = ((px[1].astype(np.int64) // c) * 100_003 + px[0].astype(np.int64) // c) * 2 + level
-    _, idx, m = np.unique(key, return_inverse=True, return_counts=True)
-    idx = idx.ravel()
-    bu, bv, by = (np.bincount(idx, weights=x, minlength=len(m)) / m for x in (up, vp, y / scale))
-    blev = np.zeros(len(m), np.int64)
-    blev[idx] = level
+    cu, cv = px[0].astype(np.int64) // c, px[1].astype(np.int64) // c
+    key = ((cv - cv.min()) * (int(cu.max() - cu.min()) + 1) + (cu - cu.min())) * 2 + level
+    m = np.bincount(key)
+    cells = np.flatnonzero(m)  # a dense count over the samples' box, not a sort
+    m = m[cells]
+    bu, bv, by = (np.bincount(key, weights=x)[cells] / m for x in (up, vp, y / scale))
+    blev = cells % 2
     wt = 1.0 / (1.0 + DEPTH_OWN_SHARE**2 / m)
-    present = [j for j in (0, 1) if np.any(blev == j) and math.isfinite(offsets[j])]
+    present = [j for j in (0, 1) if math.isfinite(offsets[j]) and np.any(blev == j)]
     if 0 not in present:
         return None
-    from .plane_bound import LevelPlane
-
+    if len(present) == 1:  # no flange: its cells (none) and its column left out
+        bu, bv, by, blev, wt = bu[blev == 0], bv[blev == 0], by[blev == 0], blev[blev == 0], wt[blev == 0]
     start = LevelPlane.from_normal(normal, np.array([o if math.isfinite(o) else 1.0 for o in offsets]))
     alpha, beta = start.alpha, start.beta
-    w = np.asarray(start.w, np.float64) / scale
-    on = [blev == j for j in present]
+    w = np.asarray(start.w, np.float64)[:len(present)] / scale
+    rows = np.arange(len(blev))
+    A = np.zeros((len(blev), 2 + len(present)))
     for _ in range(iterations):
-        # y = w_l (α u' + β v' + 1): derivatives by α, β and each level's w
-        A = np.zeros((len(m), 2 + len(present)))
-        r = by.copy()
-        for k, (j, sel) in enumerate(zip(present, on)):
-            g = alpha * bu[sel] + beta * bv[sel] + 1.0
-            A[sel, 0], A[sel, 1], A[sel, 2 + k] = w[j] * bu[sel], w[j] * bv[sel], g
-            r[sel] -= w[j] * g
+        # y = w_l (α u' + β v' + 1): its derivatives by α, β and the cell's level's w
+        g, wl = alpha * bu + beta * bv + 1.0, w[blev]
+        A[:, 0], A[:, 1], A[rows, 2 + blev] = wl * bu, wl * bv, g
+        r = by - wl * g
         Aw = A * wt[:, None]
         ok, step = cv2.solve(Aw.T @ A, (Aw.T @ r)[:, None], flags=cv2.DECOMP_CHOLESKY)
         if not ok:
             return None
         step = step.ravel()
-        alpha, beta = alpha + step[0], beta + step[1]
-        for k, j in enumerate(present):
-            w[j] += step[2 + k]
+        alpha, beta, w = alpha + step[0], beta + step[1], w + step[2:]
     n = np.array([alpha, beta, 1.0])
     n /= math.sqrt(float(n @ n))
     return n if np.isfinite(n).all() else None

@@ -121,7 +121,7 @@ def _solve(look: Look, rounds: int) -> Solution | None:
                 look.ippe_prior_deg = [round(rotation_angle_deg(R_from_rvec(s[0]), prior.R), 3) for s in sols]
             rvec, tvec = sols[0][0], sols[0][1]
         sigma = look.pnp_sigma
-        groups = _depth_groups(cids, p) if sigma is not None else None
+        groups = _depth_groups(cids, p) if sigma is not None and frame.depth_mm is not None else None
         if groups is not None:
             rvec, tvec, depth, depth_sigma, res, jac = weighted_lm_fit_depth(uv, obj, intr, rvec, tvec, sigma,
                                                                              groups, _depth_priors(p))
@@ -158,9 +158,9 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     look.centre_correction_px = {str(c): correction[j] for j, c in enumerate(cids)}
     if look.pnp_sigma is not None:
         look.centre_sigma_px = {str(c): round(float(v), 3) for c, v in zip(cids, look.pnp_sigma)}
-    if look.rim_fit_sigma_mm is not None:  # the rims and the pins where the fit put them
+    groups = _depth_groups(cids, p)
+    if look.rim_fit_sigma_mm is not None and groups is not None:  # the rims and the pins where the fit put them
         obj = obj.copy()
-        groups = _depth_groups(cids, p)
         obj[groups == 0, 2] += look.rim_fit_mm
         obj[groups == 1, 2] += look.pin_fit_mm
     tr.centre_ids, tr.image_points, tr.object_points = ks, uv, obj
@@ -171,7 +171,9 @@ def _depth_groups(cids: list[int], p: Params) -> np.ndarray | None:
     """Per centre, whose depth PnP fits with its prior (``Params.rim_depth_fit``): 0 the rims', 1 a DC
     pin's tip. Only where both are there: the pin's parallax against the rims tells their depths
     apart; among rims alone the depth is the distance's, and the prior would leave it where it
-    is. None when it is not fitted."""
+    is. None when it is not fitted. (``_solve`` fits them only on a frame with depth, whose face
+    plane checks the tilt: without it a far socket's parallax is weak, and the depths freed let
+    its tilt slide towards the mirrored pose, whose covariance claimed less than it erred.)"""
     if not (p.rim_depth_fit and p.rim_depth_prior_sigma_mm > 0):
         return None
     groups = np.array([1 if c in PIN_IDS else 0 for c in cids])
