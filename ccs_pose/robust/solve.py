@@ -17,7 +17,7 @@ import numpy as np
 from .. import trace as T
 from ..conics import centre_offsets, homographies_at
 from ..geometry import R_from_rvec, rotation_angle_deg
-from ..model import CENTRE_SOURCES, CENTRES_MM, DIMENSIONS
+from ..model import CENTRE_SOURCES, CENTRES_MM, DIMENSIONS, RIM_CHAMFER_RANGE_MM
 from ..params import Params
 from ..pose import gauss_newton, refine_lm, reprojection, solve_ippe, weighted_lm_fit, weighted_lm_fit_depth
 from ..stages import timed
@@ -122,9 +122,10 @@ def _solve(look: Look, rounds: int) -> Solution | None:
             rvec, tvec = sols[0][0], sols[0][1]
         sigma = look.pnp_sigma
         groups = _depth_groups(cids, p) if sigma is not None and frame.depth_mm is not None else None
-        if groups is not None:
-            rvec, tvec, depth, depth_sigma, res, jac = weighted_lm_fit_depth(uv, obj, intr, rvec, tvec, sigma,
-                                                                             groups, _depth_priors(p))
+        fitted = None if groups is None else weighted_lm_fit_depth(uv, obj, intr, rvec, tvec, sigma, groups,
+                                                                   _depth_priors(p))
+        if fitted is not None and _socket_depths(fitted[2], p):
+            rvec, tvec, depth, depth_sigma, res, jac = fitted
             look.rim_fit_mm, look.rim_fit_sigma_mm = float(depth[0]), float(depth_sigma[0])
             look.pin_fit_mm = float(depth[1])
             worst = _weighed_outlier(res, jac, sigma, cids, p)
@@ -178,6 +179,16 @@ def _depth_groups(cids: list[int], p: Params) -> np.ndarray | None:
         return None
     groups = np.array([1 if c in PIN_IDS else 0 for c in cids])
     return groups if 0 < groups.sum() < len(groups) else None
+
+
+def _socket_depths(depth: np.ndarray, p: Params) -> bool:
+    """Whether the depths PnP fitted (the rims', the pins' tips, mm below ``rim_depth_mm`` and
+    ``pin_depth_mm``) are a socket's: a rim's edge within ``model.RIM_CHAMFER_RANGE_MM`` (no rounding
+    puts it above the face or below its foot), a pin's tip within its tolerance. Beyond them the
+    centres are not these circles (a pin or a bore taken for another), and freeing the depths would
+    only make such a reading fit: the depths are then held where the model puts them."""
+    lo, hi = RIM_CHAMFER_RANGE_MM
+    return lo <= p.rim_depth_mm + float(depth[0]) <= hi and abs(float(depth[1])) <= PIN_TIP_SIGMA_MM
 
 
 def _depth_priors(p: Params) -> np.ndarray:
