@@ -67,3 +67,16 @@ def test_rims_alone_keep_the_prior_and_the_pose():
     assert np.all(np.abs(d) < 1e-6) and np.all(np.abs(s - 1.0) < 1e-3)
     assert rotation_angle_deg(cv2.Rodrigues(rf)[0], cv2.Rodrigues(rd)[0]) < 1e-3
     assert np.linalg.norm(td - tf) < 1e-2
+
+
+def test_depths_no_socket_has_are_not_kept():
+    """A rim's edge above the face or below its rounding's foot, or a pin's tip beyond its tolerance,
+    is no socket's: the fit that put it there is not taken (the depths stay the model's)."""
+    from ccs_pose import Params
+    from ccs_pose.robust.solve import _socket_depths
+
+    p = Params()
+    assert _socket_depths(np.array([0.8, -0.8]), p)
+    assert not _socket_depths(np.array([-1.3, 0.0]), p)  # the rims' edge 0.3 mm above the face
+    assert not _socket_depths(np.array([1.2, 0.0]), p)  # 2.2 mm deep: past any rounding of 0-2 mm
+    assert not _socket_depths(np.array([0.0, 1.5]), p)  # a pin's tip 6.5 mm deep
