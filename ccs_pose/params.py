@@ -465,7 +465,9 @@ class Params:
     depth is one of its unknowns, with the socket model's prior (``rim_depth_mm`` ±
     ``rim_depth_prior_sigma_mm``, a Gaussian term; ``pose.weighted_lm_fit_depth``): the pin sits
     4 mm deeper, and in a steep view the rims' plane moves against it by a parallax of tenths of a
-    pixel per mm, as large as the centres' σ. Its σ after the fit is then the one the face plane
+    pixel per mm, as large as the centres' σ. The pins' tips are fitted beside them with their own
+    tolerance (``model.DIMENSIONS``), on frames with depth only, and kept only where both depths are
+    a socket's (``solve._socket_depths``). The rims' σ after the fit is then the one the face plane
     and the depth map's ring top weigh their distance against. 0 = the rims held at ``rim_depth_mm``."""
 
     sleeve_min_support: float = 0.5
