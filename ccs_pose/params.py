@@ -38,7 +38,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "faint_false_alarm": 0.0, "stack_still_by_mean": 0, "stack_still_by_source": 0,
                                        "stack_still_robust": 0, "stack_by_crop": 0, "stack_hold_unseen": 0,
                                        "stack_confirm_move": 0,
-                                       "faint_scale_from_run": 0, "faint_widen": 0,
+                                       "faint_scale_from_run": 0, "faint_widen": 0, "faint_exact_noise": 0,
+                                       "dark_pins_plane_pose": 0, "stack_moved_by_corners": 0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
@@ -185,6 +186,9 @@ class Params:
     """Robust: how many noise σ of the blob filter a pin's peak must stand clear."""
     dark_pin_max_cnr: float = 2.0
     """Robust: the crop's contrast-to-noise ratio (``darkness``) under which the pins are looked for."""
+    dark_pins_plane_pose: int = 1
+    """Robust: 1 = when the pins' blobs leave PnP short of centres, those centres and the face plane
+    make a pose the rest are looked for from (``pins.with_face_plane``); 0 = not, as before it existed."""
     faint_rims: int = 1
     """Robust: 1 = on a dark crop, once a pose exists, find the large rims (1, 2, 10) the edges
     missed by averaging their profiles along the predicted ellipses (``robust/faint.py``)."""
@@ -209,6 +213,12 @@ class Params:
     the pose's σ there is its centres' claimed σ carried through, and in the dark those claims run
     short (the rims' true centres lie beyond 3 of them on about one stacked frame in ten, where
     the narrow search has no peak of its own); 0 = the pose's window alone, as before it existed."""
+    faint_exact_noise: int = 1
+    """Robust (``faint``): 1 = a faint rim's mean step is held to its own noise σ, the white-noise norm
+    of the linear statistic it is (each ray's bilinear samples splatted onto the pixels they read:
+    neighbouring samples and rays share pixels, and interpolation averages them), so its gate's
+    false-alarm rate is the one ``faint_false_alarm`` states; 0 = σ from the pixels averaged as if
+    independent (``faint.step_noise``), which claims about 1.15× the step's true σ, as before it existed."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -238,6 +248,10 @@ class Params:
     bore's radius at the crop's depth runs alone (``stack.Stack.moved``: the socket moved, and
     averaged with where it stood the frame would find it there; without depth it is averaged);
     0 = averaged whatever its crop, as before it existed."""
+    stack_moved_by_corners: int = 1
+    """Robust, live (with ``stack_by_crop``): 1 = a crop with a corner farther than that radius from
+    the newest crop's is a move too (``stack.Stack.moved``: a socket that came nearer grows its crop
+    about the same centre); 0 = the centre alone, as before it existed."""
     stack_hold_unseen: int = 1
     """Robust, live: 1 = a dim frame that found too few circles to tell whether the socket moved,
     whose crop stands within a DC bore's radius of the stack's newest, neither ends the still run
@@ -690,8 +704,9 @@ def _problems(p: Params) -> Iterable[str]:
         yield "track_process_mm and track_process_deg must be > 0"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "stack_still_by_mean", "weigh_centres", "depth_plane_flange", "track",
-                 "rectify", "stack_still_by_source", "stack_still_robust", "stack_by_crop",
-                 "faint_scale_from_run", "faint_widen", "stack_hold_unseen", "stack_confirm_move",
+                 "rectify", "stack_still_by_source", "stack_still_robust", "stack_by_crop", "stack_moved_by_corners",
+                 "faint_scale_from_run", "faint_widen", "faint_exact_noise", "dark_pins_plane_pose",
+                 "stack_hold_unseen", "stack_confirm_move",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",

@@ -82,16 +82,23 @@ class Stack:
     def __len__(self) -> int:
         return len(self.crops)
 
-    def moved(self, x0: int, y0: int, width: int, height: int, radius_px: float) -> bool:
+    def moved(self, x0: int, y0: int, width: int, height: int, radius_px: float, corners: bool = False) -> bool:
         """Whether the crop at (x0, y0) of this size is centred farther than ``radius_px`` (a DC bore's
         radius at the crop's depth) from the stack's newest crop: the boxes of a still socket wander by
         a few px, and a rim averaged with crops in which it stood a radius away no longer meets itself.
-        Such a frame, averaged with where the socket stood, would find it there."""
+        Such a frame, averaged with where the socket stood, would find it there.
+
+        corners: a corner of the crop farther than that from the newest crop's is a move too
+        (``Params.stack_moved_by_corners``): a socket that came nearer or went farther keeps its
+        crop's centre where it was but grows or shrinks it, and its rims with it."""
         if not self.crops:
             return False
         cx, cy, g = self.crops[-1]
         du = (x0 + 0.5 * width) - (cx + 0.5 * g.shape[1])
         dv = (y0 + 0.5 * height) - (cy + 0.5 * g.shape[0])
+        if corners:
+            dw, dh = 0.5 * (width - g.shape[1]), 0.5 * (height - g.shape[0])
+            return bool(max(math.hypot(du + a, dv + b) for a in (-dw, dw) for b in (-dh, dh)) > radius_px)
         return bool(math.hypot(du, dv) > radius_px)
 
     def average(self, gray: np.ndarray, x0: int, y0: int) -> np.ndarray:
@@ -116,7 +123,7 @@ class Stacker:
 
     def __init__(self, frames: int, still_px: float, by_mean: bool = False, by_source: bool = False,
                  robust: bool = False, rims: bool = False, hold_unseen: bool = False,
-                 confirm_move: bool = False) -> None:
+                 confirm_move: bool = False, by_corners: bool = False) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
@@ -144,6 +151,8 @@ class Stacker:
         self.confirm_move = by_mean and confirm_move
         """Whether a still run ends only when a second frame in a row seems to move
         (``Params.stack_confirm_move``)."""
+        self.by_corners = by_corners
+        """Whether a crop whose corner moved by a DC bore's radius is a move (``Params.stack_moved_by_corners``)."""
         self._unseen = 0
         """Frames in a row the run took in without a still test (``hold_unseen``)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
@@ -208,7 +217,7 @@ class Stacker:
             return False
         assert trace.crop is not None
         return not self._stack().moved(int(trace.crop.x1), int(trace.crop.y1), gray.shape[1], gray.shape[0],
-                                       float(radius))
+                                       float(radius), self.by_corners)
 
     def _stack(self) -> Stack:
         rims = tuple((c, m / n, math.sqrt(v / n), int(n)) for c, (m, v, n) in sorted(self._rims.items()))
@@ -415,7 +424,7 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
     return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean),
                    bool(params.stack_still_by_source), bool(params.stack_still_robust),
                    bool(params.faint_scale_from_run), bool(params.stack_hold_unseen),
-                   bool(params.stack_confirm_move))
+                   bool(params.stack_confirm_move), bool(params.stack_moved_by_corners))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params

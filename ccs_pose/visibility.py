@@ -6,7 +6,8 @@ stand out. So for each circle the truth's pose and intrinsics put its ellipse wh
 the rim's step is read there exactly as ``robust.faint`` reads it (rays normal to the ellipse,
 outside band minus inside band, sectors weighed by their rays, the sleeves' rays on the shroud
 left out), with no search at all: shift 0, scale 1. In units of the step's noise σ (the crop's
-own noise estimate, as ``darkness.edge_image`` has it), that is what an observer that knows
+own noise estimate, as ``darkness.edge_image`` has it, through the statistic's exact white-noise
+norm, ``Params.faint_exact_noise``), that is what an observer that knows
 where to look sees, with one hypothesis a circle and nothing lost to a search. A sleeve's
 centre is also its pin's, which in the dark is a bright blob where its rim is not: it counts
 as seen when either is, the blob read as ``robust.pins`` reads it (the difference of Gaussians
@@ -67,7 +68,7 @@ def circle_steps(gray: np.ndarray, truth: Mapping[str, Any], dark_smoothed_contr
     out = {}
     for cid, e in pred.items():
         found = rim_step(sub, origin, e.centre, e.axes, e.angle_deg, sigma_n,
-                         _crowding(pred, cid) if cid == SHROUD else None)
+                         _crowding(pred, cid) if cid == SHROUD else None, exact_noise=True)
         if found is not None:
             out[cid] = -found[0] if cid in PINS else found[0]
     blobs = _pin_blobs(sub, origin, R, t, K, sigma_n)

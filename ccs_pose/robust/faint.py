@@ -208,12 +208,13 @@ def find_rim(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, sigma_n:
     wider = bool(p.faint_widen) and alpha > 0 and centre_sigma_px is not None
     shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, alpha * (1 - WIDE_SHARE if wider else 1),
                                   sizes)
+    exact = bool(p.faint_exact_noise)
     found = measure_rim(gray, origin, centre, axes, angle, sigma_n, gate or p.faint_rim_sigmas, exclude, shift,
-                        sizes)
+                        sizes, exact)
     if found is None and wider:
         wide, wide_gate = search_and_gate(min(axes), max(axes), None, alpha * WIDE_SHARE, sizes)
         if wide > shift:
-            found = measure_rim(gray, origin, centre, axes, angle, sigma_n, wide_gate, exclude, wide, sizes)
+            found = measure_rim(gray, origin, centre, axes, angle, sigma_n, wide_gate, exclude, wide, sizes, exact)
     return found
 
 
@@ -272,13 +273,21 @@ class _Steps(NamedTuple):
     """Each sector's share of the rays."""
     rays: int
     sectors: int
+    norm: float | None = None
+    """The mean step's noise σ for a pixel noise σ of 1, exactly (``_statistic_norm``); None when not made."""
+
+    def noise(self, sigma_n: float) -> float:
+        """The mean step's noise σ at the pixels' noise ``sigma_n``: exact when ``norm`` was made, else
+        as if every pixel averaged were independent (``step_noise``)."""
+        return sigma_n * self.norm if self.norm is not None else step_noise(sigma_n, self.rays)
 
 
 def _sector_steps(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
-                  angle_deg: float, reach: float, exclude: np.ndarray | None) -> _Steps | None:
+                  angle_deg: float, reach: float, exclude: np.ndarray | None, exact: bool = False) -> _Steps | None:
     """The rays normal to the ellipse (one per px of its length, none starting in ``exclude``'s
     discs, each reaching ``reach`` + a band each way inside the crop), their profiles averaged
-    per sector and turned into the step at each radial position; None with too few sectors."""
+    per sector and turned into the step at each radial position; None with too few sectors.
+    exact: also the mean step's exact white-noise norm at the radial position 0 (``_statistic_norm``)."""
     a, b = float(axes[0]), float(axes[1])
     n = int(min(720, max(32, 2 * math.pi * math.sqrt((a * a + b * b) / 2))))  # a ray per px of rim
     P, N, radial = (v[0] for v in rays(np.reshape(np.asarray(centre, float), (1, 2)),
@@ -310,7 +319,29 @@ def _sector_steps(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray,
     step = (c[:, at + band] - 2 * c[:, at] + c[:, at - band]) / band
     normals = np.add.reduceat(N[rows], first, axis=0) / counts[:, None]
     rads = np.add.reduceat(radial[rows], first) / counts
-    return _Steps(step, s[at], normals, rads, counts / float(counts.sum()), len(rows), len(used))
+    norm = _statistic_norm(Pk, Nk, sf, int(np.argmin(np.abs(s))), band, gray.shape[1]) if exact else None
+    return _Steps(step, s[at], normals, rads, counts / float(counts.sum()), len(rows), len(used), norm)
+
+
+def _statistic_norm(P: np.ndarray, N: np.ndarray, s: np.ndarray, j: int, band: int, width: int) -> float:
+    """The L2 norm of the mean step at sample ``j`` as a linear map of the pixels: every ray's samples
+    in the band outside (``j`` … ``j + band − 1``) count +1, those inside −1, all over rays × band
+    (the sectors, weighed by their rays, weigh every ray alike), each sample spread over the four
+    pixels its bilinear interpolation reads. White noise of σ 1 gives the step a σ of this norm;
+    counting the samples' pixels as independent (``step_noise``) overstates it, as neighbouring
+    samples and rays read the same pixels and interpolation averages them."""
+    idx = np.r_[j - band:j + band]
+    coef = np.where(idx >= j, 1.0, -1.0) / (len(P) * band)
+    x = (P[:, None, 0] + N[:, None, 0] * s[idx]).ravel()
+    y = (P[:, None, 1] + N[:, None, 1] * s[idx]).ravel()
+    c = np.tile(coef, len(P))
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = x - x0, y - y0
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+    flat = np.concatenate([y0 * width + x0, y0 * width + x0 + 1, (y0 + 1) * width + x0, (y0 + 1) * width + x0 + 1])
+    w = np.concatenate([c * (1 - fx) * (1 - fy), c * fx * (1 - fy), c * (1 - fx) * fy, c * fx * fy])
+    _, inverse = np.unique(flat, return_inverse=True)
+    return float(math.sqrt(float((np.bincount(inverse, weights=w) ** 2).sum())))
 
 
 def step_noise(sigma_n: float, n_rays: int) -> float:
@@ -320,21 +351,22 @@ def step_noise(sigma_n: float, n_rays: int) -> float:
 
 
 def rim_step(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
-             angle_deg: float, sigma_n: float, exclude: np.ndarray | None = None) -> tuple[float, int] | None:
+             angle_deg: float, sigma_n: float, exclude: np.ndarray | None = None,
+             exact_noise: bool = False) -> tuple[float, int] | None:
     """The rim's mean step exactly on the given ellipse (no search), in units of its noise σ, and
     the sectors used; None with too few sectors inside the crop. What an observer that knows
     where the rim is reads (``visibility``); arguments as ``measure_rim``'s."""
-    st = _sector_steps(gray, origin, centre, axes, angle_deg, 0.0, exclude)
+    st = _sector_steps(gray, origin, centre, axes, angle_deg, 0.0, exclude, exact_noise)
     if st is None:
         return None
     j = int(np.argmin(np.abs(st.pos)))  # the position 0 (the grid holds it)
-    return float((st.step[:, j] * st.weight).sum()) / step_noise(sigma_n, st.rays), st.sectors
+    return float((st.step[:, j] * st.weight).sum()) / st.noise(sigma_n), st.sectors
 
 
 def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
                 angle_deg: float, sigma_n: float, sigmas: float, exclude: np.ndarray | None = None,
-                shift_max: float | None = None,
-                size_offsets: tuple[float, float] | None = None) -> tuple[np.ndarray, float, float, int] | None:
+                shift_max: float | None = None, size_offsets: tuple[float, float] | None = None,
+                exact_noise: bool = False) -> tuple[np.ndarray, float, float, int] | None:
     """A dark rim's centre (full-image px) and scale from profiles averaged along its predicted
     ellipse: (centre, scale, the whole rim's step in noise σ, sectors used), or None when the
     step does not stand ``sigmas`` σ clear or too few sectors find it.
@@ -342,7 +374,8 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
     gray: the crop (unsmoothed) at ``origin``; sigma_n: its pixels' noise σ; exclude: discs
     (cx, cy, r) no ray may start in; shift_max: the centre's search half-width, px (None: the
     fixed ``MAX_SHIFT``·b + 1); size_offsets: the scale offsets searched, lowest and highest, on the
-    fixed range's grid (``size_range``; None: the fixed range).
+    fixed range's grid (``size_range``; None: the fixed range); exact_noise: the step held to its
+    exact white-noise σ (``Params.faint_exact_noise``).
     """
     a, b = float(axes[0]), float(axes[1])
     if shift_max is None:
@@ -351,7 +384,7 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
     if size_offsets is not None:
         sizes = sizes[(sizes >= size_offsets[0] - 1e-9) & (sizes <= size_offsets[1] + 1e-9)]
     st = _sector_steps(gray, origin, centre, axes, angle_deg, shift_max + float(np.abs(sizes).max()) * a + 1.0,
-                       exclude)
+                       exclude, exact_noise)
     if st is None:
         return None
     step, pos, normals, rads, weight = st.step, st.pos, st.normals, st.rads, st.weight
@@ -379,7 +412,7 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
         grid = score(gx, gy, np.full(gx.shape, sizes[iz]))
         a, b = np.unravel_index(int(np.argmax(grid)), grid.shape)
         ix, iy, best = int(xs[a]), int(ys[b]), float(grid[a, b])
-    step_sigmas = best / step_noise(sigma_n, st.rays)
+    step_sigmas = best / st.noise(sigma_n)
     if not step_sigmas >= sigmas:
         return None
     if ix in (0, len(g) - 1) or iy in (0, len(g) - 1):

@@ -32,11 +32,12 @@ from ..geometry import R_from_rvec, to_pixels
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, LARGE_RADIUS_MM
 from ..stages import timed
-from . import predict
+from . import measure, predict
 from . import sigma as centre_sigma
 from .predict import Predictions
 from .solve import Solution, again
 from .state import Look
+from .tilt import plane_pose
 
 PIN_IDS = (5, 6, 7, 8, 9)
 """The circles a pin marks: the sleeves their pins stand in (a DC pin's lit ring around its dark
@@ -76,6 +77,39 @@ def look_for(look: Look, pred: Predictions | Callable[[], Predictions], with_pos
             if H is not None:
                 added |= _search(look, predict.from_map(H), still)
     return added
+
+
+def with_face_plane(look: Look) -> bool:
+    """Too few centres for PnP, some of them pins' blobs: those centres and the depth map's face plane
+    make a pose (``tilt.plane_pose``; without a plane, three or more centres' affine map), every circle
+    still missing is measured again from it and the pins still missing are looked for where it puts
+    them; True if any was added (``Params.dark_pins_plane_pose``).
+
+    The look before PnP predicts from the boxes, whose corners jitter by pixels, and on a far dark
+    crop the blobs found there may be only the three of sleeves 7–9 (a straight row PnP cannot
+    use with nothing else). The edges' own first look does this with the edges it found
+    (``measure.first_look``), before the blobs are looked for; this does it with the blobs: the face
+    plane gives the tilt, the blobs the position and the roll, and the rest then lies where that
+    pose says to a pixel or two, not where the boxes guessed."""
+    tr, p = look.tr, look.p
+    if not p.dark_pins_plane_pose or not _applies(look):
+        return False
+    seen = [c for c, i in tr.circles.items() if tr.fits[i].source in ("edges", SOURCE)]
+    if not any(tr.fits[tr.circles[c]].source == SOURCE for c in seen) or \
+            not 2 <= distinct_centres(seen) < p.min_points:
+        return False
+    with timed(tr, "tilt"):
+        pose = plane_pose(look.frame, p, look.centres(seen))
+    with timed(tr, "predict"):
+        if pose is not None:
+            pred = predict.at_depth(*pose, look.frame.intrinsics.K, p)
+        elif distinct_centres(seen) >= 3:  # no face plane (in the dark the depth map has holes): their affine map
+            pred = predict.from_map(plane_map(look.centres(seen)))
+        else:
+            return False
+    added = measure.remeasure(look, pred, [c for c in predict.MODEL if c not in seen],
+                              min_contrast=p.edge_min_contrast_last_look)
+    return look_for(look, pred, with_pose=True) | added
 
 
 def after_pose(look: Look, sol: Solution) -> Solution:

@@ -57,7 +57,8 @@ class Scene:
             return gray
         x0, y0 = int(self.tr0.crop.x1), int(self.tr0.crop.y1)
         if self.p.stack_by_crop and self.large_px and self.stack.moved(x0, y0, gray.shape[1], gray.shape[0],
-                                                                        self.large_px):
+                                                                        self.large_px,
+                                                                        bool(self.p.stack_moved_by_corners)):
             return gray  # the boxes say the socket moved: the frame alone
         return self.stack.average(gray, x0, y0)
 
