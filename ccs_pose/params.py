@@ -40,6 +40,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "stack_confirm_move": 0,
                                        "faint_scale_from_run": 0, "faint_widen": 0, "faint_exact_noise": 0,
                                        "dark_pins_plane_pose": 0, "stack_moved_by_corners": 0,
+                                       "dark_pin_false_alarm": 0.0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
                                        "dark_rim_statistics": 0, "dark_floor_by_cnr": 0,
                                        "centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0,
@@ -189,6 +190,10 @@ class Params:
     dark_pins_plane_pose: int = 1
     """Robust: 1 = when the pins' blobs leave PnP short of centres, those centres and the face plane
     make a pose the rest are looked for from (``pins.with_face_plane``); 0 = not, as before it existed."""
+    dark_pin_false_alarm: float = 1e-3
+    """Robust: the chance that noise alone passes a pin blob's gate within its search window
+    (``pins.gate``: the Gaussian quantile over the window's independent cells, about 3.5–4 σ);
+    0 = the fixed ``dark_pin_sigmas``, as before it existed."""
     faint_rims: int = 1
     """Robust: 1 = on a dark crop, once a pose exists, find the large rims (1, 2, 10) the edges
     missed by averaging their profiles along the predicted ellipses (``robust/faint.py``)."""
@@ -738,6 +743,8 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     if not 0 <= p.faint_false_alarm < 0.5:
         yield f"faint_false_alarm must be in [0, 0.5), got {p.faint_false_alarm}"
+    if not 0 <= p.dark_pin_false_alarm < 0.5:
+        yield f"dark_pin_false_alarm must be in [0, 0.5), got {p.dark_pin_false_alarm}"
     if not 4 <= p.narrow_look_until <= 8:
         yield f"narrow_look_until must be within 4..8, got {p.narrow_look_until}"
     if not 0 <= p.edge_rms_pose_false_alarm < 1:

@@ -9,7 +9,8 @@ blob's own size does: its peak stands several noise σ clear where no single pix
 
 So each pin is looked for as the strongest peak of a difference of Gaussians (the blob's
 size minus its surroundings) within its hole around the predicted position; the peak
-must stand ``Params.dark_pin_sigmas`` noise σ of the same filter clear, and lie inside
+must stand clear of the same filter's noise σ by the gate its window sets (``gate``: a
+false-alarm rate over the window's cells, as ``faint`` gates its rims), and lie inside
 the window, not on its border (a neighbour's flank). The centre is the peak, to a fraction
 of a pixel by a parabola each way. A sleeve's pin stands concentric in its hole (its tip
 a little below the face), so its blob's centre is that circle's centre; a DC pin's is
@@ -22,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from statistics import NormalDist
 
 import cv2
 import numpy as np
@@ -193,7 +195,7 @@ def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
         c, (_, minor), angle = pred[cid].ellipse
         reach = max(WINDOW_MIN_PX, WINDOW * minor)
         peak = _peak(dog, c[0] - x0, c[1] - y0, reach, w, h)
-        if peak is None or peak[2] < look.p.dark_pin_sigmas * sigma:
+        if peak is None or peak[2] < gate(look, reach) * sigma:
             continue
         centre = (peak[0] + x0, peak[1] + y0)
         fit = T.EllipseFit(-1, 0, centre, tuple(pred[cid].axes), float(angle), None, None, None, None, SOURCE)
@@ -202,6 +204,20 @@ def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
         look.centre_sigma[cid] = (SOURCE, centre_sigma.of_pin(peak[2] / sigma))
         added = True
     return added
+
+
+def gate(look: Look, reach_px: float) -> float:
+    """The noise σ a pin's peak must stand clear within a window of radius ``reach_px``: with
+    ``Params.dark_pin_false_alarm``, the one-sided Gaussian quantile of that rate over the window's
+    independent cells (the window's area over a disc of the filter's width, its inner σ each way:
+    the response of two points farther apart reads mostly other pixels), as ``faint`` gates its
+    rims; else the fixed ``Params.dark_pin_sigmas``."""
+    p = look.p
+    if not p.dark_pin_false_alarm > 0:
+        return p.dark_pin_sigmas
+    s = max(1.0, BLOB_RADIUS_MM / LARGE_RADIUS_MM * (look.scene.large_px or 20.0))
+    cells = max(1.0, (reach_px / s) ** 2 / 4.0)
+    return NormalDist().inv_cdf(1.0 - p.dark_pin_false_alarm / cells)
 
 
 def _blob_image(look: Look) -> tuple[np.ndarray, float]:
