@@ -43,3 +43,18 @@ def test_the_new_switches_are_off_before_they_existed():
     """Recordings made before them replay with each off (``BEFORE_THEY_EXISTED``)."""
     for name in ("faint_exact_noise", "dark_pins_plane_pose", "stack_moved_by_corners"):
         assert BEFORE_THEY_EXISTED[name] == 0 and getattr(Params(), name) == 1
+
+
+def test_a_pin_blob_gate_rises_with_its_window_and_is_the_fixed_one_without_a_rate():
+    """A pin looked for in a small window needs less than the fixed 5 σ at a 1e-3 false-alarm rate,
+    one looked for in a wider window more than a narrow one; with no rate the fixed gate stands."""
+    from types import SimpleNamespace
+
+    from ccs_pose.robust.pins import gate
+
+    def look(rate: float) -> SimpleNamespace:
+        return SimpleNamespace(p=Params(dark_pin_false_alarm=rate), scene=SimpleNamespace(large_px=20.0))
+
+    narrow, wide = gate(look(1e-3), 3.0), gate(look(1e-3), 8.0)
+    assert 3.0 < narrow < wide < Params().dark_pin_sigmas
+    assert gate(look(0.0), 3.0) == Params().dark_pin_sigmas
