@@ -9,7 +9,8 @@ blob's own size does: its peak stands several noise σ clear where no single pix
 
 So each pin is looked for as the strongest peak of a difference of Gaussians (the blob's
 size minus its surroundings) within its hole around the predicted position; the peak
-must stand ``Params.dark_pin_sigmas`` noise σ of the same filter clear, and lie inside
+must stand clear of the same filter's noise σ by the gate its window sets (``gate``: a
+false-alarm rate over the window's cells, as ``faint`` gates its rims), and lie inside
 the window, not on its border (a neighbour's flank). The centre is the peak, to a fraction
 of a pixel by a parabola each way. A sleeve's pin stands concentric in its hole (its tip
 a little below the face), so its blob's centre is that circle's centre; a DC pin's is
@@ -22,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from statistics import NormalDist
 
 import cv2
 import numpy as np
@@ -32,11 +34,12 @@ from ..geometry import R_from_rvec, to_pixels
 from ..match import distinct_centres, plane_map
 from ..model import CIRCLES, LARGE_RADIUS_MM
 from ..stages import timed
-from . import predict
+from . import measure, predict
 from . import sigma as centre_sigma
 from .predict import Predictions
 from .solve import Solution, again
 from .state import Look
+from .tilt import plane_pose
 
 PIN_IDS = (5, 6, 7, 8, 9)
 """The circles a pin marks: the sleeves their pins stand in (a DC pin's lit ring around its dark
@@ -76,6 +79,39 @@ def look_for(look: Look, pred: Predictions | Callable[[], Predictions], with_pos
             if H is not None:
                 added |= _search(look, predict.from_map(H), still)
     return added
+
+
+def with_face_plane(look: Look) -> bool:
+    """Too few centres for PnP, some of them pins' blobs: those centres and the depth map's face plane
+    make a pose (``tilt.plane_pose``; without a plane, three or more centres' affine map), every circle
+    still missing is measured again from it and the pins still missing are looked for where it puts
+    them; True if any was added (``Params.dark_pins_plane_pose``).
+
+    The look before PnP predicts from the boxes, whose corners jitter by pixels, and on a far dark
+    crop the blobs found there may be only the three of sleeves 7–9 (a straight row PnP cannot
+    use with nothing else). The edges' own first look does this with the edges it found
+    (``measure.first_look``), before the blobs are looked for; this does it with the blobs: the face
+    plane gives the tilt, the blobs the position and the roll, and the rest then lies where that
+    pose says to a pixel or two, not where the boxes guessed."""
+    tr, p = look.tr, look.p
+    if not p.dark_pins_plane_pose or not _applies(look):
+        return False
+    seen = [c for c, i in tr.circles.items() if tr.fits[i].source in ("edges", SOURCE)]
+    if not any(tr.fits[tr.circles[c]].source == SOURCE for c in seen) or \
+            not 2 <= distinct_centres(seen) < p.min_points:
+        return False
+    with timed(tr, "tilt"):
+        pose = plane_pose(look.frame, p, look.centres(seen))
+    with timed(tr, "predict"):
+        if pose is not None:
+            pred = predict.at_depth(*pose, look.frame.intrinsics.K, p)
+        elif distinct_centres(seen) >= 3:  # no face plane (in the dark the depth map has holes): their affine map
+            pred = predict.from_map(plane_map(look.centres(seen)))
+        else:
+            return False
+    added = measure.remeasure(look, pred, [c for c in predict.MODEL if c not in seen],
+                              min_contrast=p.edge_min_contrast_last_look)
+    return look_for(look, pred, with_pose=True) | added
 
 
 def after_pose(look: Look, sol: Solution) -> Solution:
@@ -159,7 +195,7 @@ def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
         c, (_, minor), angle = pred[cid].ellipse
         reach = max(WINDOW_MIN_PX, WINDOW * minor)
         peak = _peak(dog, c[0] - x0, c[1] - y0, reach, w, h)
-        if peak is None or peak[2] < look.p.dark_pin_sigmas * sigma:
+        if peak is None or peak[2] < gate(look, reach) * sigma:
             continue
         centre = (peak[0] + x0, peak[1] + y0)
         fit = T.EllipseFit(-1, 0, centre, tuple(pred[cid].axes), float(angle), None, None, None, None, SOURCE)
@@ -168,6 +204,20 @@ def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
         look.centre_sigma[cid] = (SOURCE, centre_sigma.of_pin(peak[2] / sigma))
         added = True
     return added
+
+
+def gate(look: Look, reach_px: float) -> float:
+    """The noise σ a pin's peak must stand clear within a window of radius ``reach_px``: with
+    ``Params.dark_pin_false_alarm``, the one-sided Gaussian quantile of that rate over the window's
+    independent cells (the window's area over a disc of the filter's width, its inner σ each way:
+    the response of two points farther apart reads mostly other pixels), as ``faint`` gates its
+    rims; else the fixed ``Params.dark_pin_sigmas``."""
+    p = look.p
+    if not p.dark_pin_false_alarm > 0:
+        return p.dark_pin_sigmas
+    s = max(1.0, BLOB_RADIUS_MM / LARGE_RADIUS_MM * (look.scene.large_px or 20.0))
+    cells = max(1.0, (reach_px / s) ** 2 / 4.0)
+    return NormalDist().inv_cdf(1.0 - p.dark_pin_false_alarm / cells)
 
 
 def _blob_image(look: Look) -> tuple[np.ndarray, float]:
