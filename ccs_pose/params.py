@@ -47,7 +47,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "no_depth_edge_doubt": 0,
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
-                                       "spot_exclusion": 0, "dc_swap_look": 0,
+                                       "spot_exclusion": 0, "dc_swap_look": 0, "spot_clear_of_pins": 0,
                                        "failed_solve_restores": 0, "first_look_unsolvable": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
@@ -532,6 +532,11 @@ class Params:
     PnP's pose are measured again with the rays inside a bright spot in the J1772 ring not cast
     (``measure._spot``: a reflection or an indicator lamp, brighter than the face and its holes
     show; its flank outweighs a rim's 10-30 level edge on black plastic); 0 = not."""
+    spot_clear_of_pins: int = 1
+    """Robust, with ``spot_exclusion``: 1 = the spot is looked for everywhere in the ring but within a
+    sleeve pin's glow (``measure._pin_glows``: the pin's tip at the pose, its radius, its depth's
+    tolerance, a blur); 0 = but within a whole sleeve hole and a blur's width (a spot on a sleeve's
+    rim, the one that takes that rim's edge, was then never looked for)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -699,7 +704,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores",
-                 "first_look_unsolvable"):
+                 "first_look_unsolvable", "spot_clear_of_pins"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

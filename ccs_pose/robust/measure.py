@@ -39,6 +39,9 @@ SLEEVE_CLEARANCE_MM = {"small": 2.8, "medium": 3.3}
 (2 mm around the small holes, 2.5 mm around the medium ones on a CCS1 inlet, merged with the
 shroud's wall) and 0.8 mm for its chamfer are there."""
 SHROUD, SLEEVES = 10, (5, 6, 7, 8, 9)
+SLEEVE_PIN_RADIUS_MM = {"small": 0.8, "medium": 1.4}
+"""ASSUMED (no standard sheet consulted): the radius of the pin standing in a sleeve hole, by the
+hole's size (the signal pins about 1.6 mm across, the AC and ground pins about 2.8 mm)."""
 PIN_EDGE = "pin edge"
 """``EllipseFit.source`` of a sleeve placed by its pin's edge (``_by_pin``)."""
 LARGE_RIMS = (1, 2, SHROUD)
@@ -159,13 +162,14 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
         found |= remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter,
                            min_contrast=faint, tips=tips)
     missing = [c for c in missing if c not in tr.circles or tr.fits[tr.circles[c]].source not in ("edges", PIN_EDGE)]
-    spot = _spot(look, pred) if missing and look.p.spot_exclusion else None
+    spot = _spot(look, pred, (R, np.ravel(sol[1]))) if missing and look.p.spot_exclusion else None
     if spot is not None:  # what a bright spot's flank took: again, on the image with its glow taken out
         found |= remeasure(look, pred, missing, from_pnp=True, pose_scatter_px=scatter, tips=tips, spot=spot)
     return again(look, sol) if found else sol
 
 
-def _spot(look: Look, pred: Predictions) -> tuple[np.ndarray, np.ndarray] | None:
+def _spot(look: Look, pred: Predictions, pose: tuple[np.ndarray, np.ndarray] | None = None
+          ) -> tuple[np.ndarray, np.ndarray] | None:
     """A bright spot inside the J1772 ring (a reflection, an indicator lamp) taken out of the edge
     image: (the image less the spot's glow, its core as a disc u, v, r px, full image), or None.
 
@@ -175,7 +179,11 @@ def _spot(look: Look, pred: Predictions) -> tuple[np.ndarray, np.ndarray] | None
     image's gain: brighter than anything a face and its holes show). Its glow is smooth: a Gaussian
     of its peak's height over the face and of the width at which it falls to half (the median over
     eight directions) is taken out; within that width of its peak, where what is left is the
-    model's error more than any rim, no ray is cast. Not on a dark crop (its own rules)."""
+    model's error more than any rim, no ray is cast. Not on a dark crop (its own rules).
+
+    With ``Params.spot_clear_of_pins`` and PnP's pose (R, t), a sleeve keeps the spot away only
+    from its pin's glow (``_pin_glows``), not from its whole hole: a reflection on a sleeve's rim
+    is the one that takes that rim's edge, and the hole's dark gap round the pin is no glow."""
     d = look.scene.darkness
     tr = look.tr
     if d is None or d.dark or SHROUD not in pred or tr.crop is None:
@@ -196,8 +204,12 @@ def _spot(look: Look, pred: Predictions) -> tuple[np.ndarray, np.ndarray] | None
     t = math.radians(ang)
     inside = ((uu * math.cos(t) + vv * math.sin(t)) / a) ** 2 + ((-uu * math.sin(t) + vv * math.cos(t)) / b) ** 2 < 1
     blur = 2.0 * max(d.smoothing_px, 1.0)
+    glows = _pin_glows(look, pred, pose, blur) if pose is not None and look.p.spot_clear_of_pins else {}
     for c in (*SLEEVES, 1, 2, 3, 4):
-        if c in pred:
+        if c in glows:
+            pu, pv = glows[c][:2] - (cu, cv)
+            inside &= (uu - pu) ** 2 + (vv - pv) ** 2 > glows[c][2] ** 2
+        elif c in pred:
             pu, pv = pred[c].centre - (cu, cv)
             inside &= (uu - pu) ** 2 + (vv - pv) ** 2 > (max(pred[c].axes) + blur) ** 2
     if not inside.any():
@@ -219,6 +231,29 @@ def _spot(look: Look, pred: Predictions) -> tuple[np.ndarray, np.ndarray] | None
     out[gv1:gv2, gu1:gu2] -= (height * np.exp(-((xx - su) ** 2 + (yy - sv) ** 2) / (2.0 * sigma * sigma))
                               ).astype(np.float32)
     return out, np.array([su + x0, sv + y0, half], float)
+
+
+def _pin_glows(look: Look, pred: Predictions, pose: tuple[np.ndarray, np.ndarray], blur: float
+               ) -> dict[int, np.ndarray]:
+    """Sleeve id → the disc (u, v, r px, full image) its pin's glow may reach: round the pin tip's
+    image at the pose (``Params.sleeve_pin_depth_mm`` below the face), the pin's radius
+    (``SLEEVE_PIN_RADIUS_MM`` at the hole's image scale) widened by how far the tip's image moves over
+    its depth's tolerance (``_parallax``) and by a blur's width."""
+    R, t = pose
+    K = look.frame.intrinsics.K
+    depth_tol = DIMENSIONS["sleeve_pin_tip_depth"].tolerance_mm
+    out = {}
+    for c in SLEEVES:
+        if c not in pred:
+            continue
+        X = R @ np.array([*CIRCLES[c].center_mm, look.p.sleeve_pin_depth_mm]) + t
+        if X[2] <= 0:
+            continue
+        u, v = K[0, 0] * X[0] / X[2] + K[0, 2], K[1, 1] * X[1] / X[2] + K[1, 2]
+        px_per_mm = max(pred[c].axes) / CIRCLES[c].radius_mm
+        r = SLEEVE_PIN_RADIUS_MM[CIRCLES[c].size] * px_per_mm + depth_tol * _parallax(look, c, pose) + blur
+        out[c] = np.array([u, v, r])
+    return out
 
 
 def _fall_radius(img: np.ndarray, u: int, v: int, level: float, cap: int) -> float:
