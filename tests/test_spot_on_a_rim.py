@@ -1,0 +1,38 @@
+"""A bright spot in the J1772 ring that sits on a sleeve's rim (a reflection on the rim's rounding):
+it is the spot that takes that rim's edge, so it is looked for there too, everywhere in the ring but
+within a sleeve pin's glow (``measure._pin_glows``)."""
+
+import numpy as np
+
+from ccs_pose import Params
+
+from drawing import PICKED_UNDER_THIS_OPENCV, assert_more_centres_on_truth
+
+FAMILIES = ("real", "chamfer0+real", "real+processing", "video")
+"""``ccs-viz simulate --frames 208 --seed 2801 --boxes always`` with these families (28R's own set)."""
+
+
+def _frames(seed: int, n: int, picks: tuple[int, ...]):
+    """Frames ``picks`` of that set, rendered alone (each frame's seeds are its own)."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.config import SceneConfig
+    from ccs_pose.sim.simulate import _poses
+    from ccs_pose.sim.variants import draw_variant
+
+    cfg = SceneConfig()
+    poses, _ = _poses("random", n, seed, cfg)
+    k = len(cfg.conditions)
+    for i in picks:
+        R, t = poses[i]
+        family = FAMILIES[(i // k) % len(FAMILIES)]
+        yield render(R, t, cfg.conditions[i % k], [seed, i], cfg, name=f"{i:04d}", index=i,
+                     variant=draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True))
+
+
+def test_a_spot_on_a_sleeves_rim_is_taken_out_and_the_sleeve_found_on_its_true_centre():
+    """Frames 1 (a spot on sleeve 9's rim) and 137 (one over sleeve 8's), and two where the spot lies
+    elsewhere: more centres than when a spot within a whole hole's radius of a sleeve is never looked
+    for, each new one within 3 px of its true centre; no pose lost or turned 0.3° further."""
+    assert_more_centres_on_truth(_frames(2801, 208, (1, 137, 9, 83)), Params(),
+                                 Params(spot_clear_of_pins=0), new_pose_within_deg=1.0,
+                                 more=PICKED_UNDER_THIS_OPENCV)
