@@ -512,14 +512,14 @@ class Params:
     clears the crop's gradient noise (``darkness.THRESHOLD_SIGMAS`` σ) when that is under
     ``edge_min_contrast`` (``measure._narrow_contrast``): a search a pixel or two wide round a rim
     the pose predicts needs no margin over faint structure; 0 = ``edge_min_contrast``."""
-    sleeve_by_pin: int = 0
+    sleeve_by_pin: int = 1
     """Robust: 1 = in the looks from PnP's pose on a crop that is not dark, a sleeve (5-9) whose only
     edge fit is smaller than a hole can be seen (its pin's glow) and centred where the pose puts the
     sleeve is placed by that pin (``measure._by_pin``), its σ holding where along the pin the glow is
-    centred (``sigma.of_pin_edge``); 0 = such a fit is not used. Off by default: it finds a few
-    per cent more all 8 on the real family, but with the upper box alone it changed what an earlier
-    look read, and a swapped-DC-bore pose 32° off (tests/test_one_box_trust.py, 2611/109) was
-    trusted where the rival look had untrusted it."""
+    centred (``sigma.of_pin_edge``); 0 = such a fit is not used. Off from 27's merge to 28: with the
+    upper box alone a swapped-DC-bore pose 32° off (tests/test_one_box_trust.py, 2611/109) was then
+    trusted; the look from the other reading of a lone DC bore (``dc_swap_look``) untrusts it now
+    with this on as off."""
     centre_sigma_correlated: int = 0
     """Robust, with ``weigh_centres``: 1 = every centre's σ times its frame's gain (``sigma.frame_gain``:
     the edge fits' points taken as correlated round the rim as far as their residuals show; PnP's

@@ -64,7 +64,9 @@ def test_a_lone_dc_bore_taken_for_the_other_is_untrusted(key, rules, says):
     face plane allows. Both were trusted before, and are without the rules that now untrust them
     (127's by either: its frame then reports another look, untrusted for its own reasons)."""
     frame = _upper_only(key)
-    as_written = {**PICKED_UNDER, "dc_swap_look": 0}  # the look from the other reading came after
+    # the look from the other reading came after; a sleeve placed by its pin's glow (on by default
+    # since) too: these frames show what the rules do without it
+    as_written = {**PICKED_UNDER, "dc_swap_look": 0, "sleeve_by_pin": 0}
     old = run(frame, Params(**BEFORE, **as_written))
     assert _gross(old, frame) or not PICKED_UNDER_THIS_OPENCV, old.reason
     without = run(frame, Params(**as_written).replace(**{rule: BEFORE[rule] for rule in rules}))

@@ -23,7 +23,7 @@ def test_a_sleeve_seen_only_by_its_pins_glow_is_found_on_its_true_centre_and_tur
     rejected, each new one within 3 px of its true centre (eval's tolerance); no pose is lost or
     turned 0.3° further from the truth."""
     assert_more_centres_on_truth(lit_family_frames(12, 2745, "real", tilt_deg=12.0, near_mm=220.0),
-                                 Params(sleeve_by_pin=1, **PICKED_UNDER), Params(**PICKED_UNDER),
+                                 Params(sleeve_by_pin=1, **PICKED_UNDER), Params(sleeve_by_pin=0, **PICKED_UNDER),
                                  new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
 
 
