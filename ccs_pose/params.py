@@ -48,7 +48,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
                                        "spot_exclusion": 0, "dc_swap_look": 0, "spot_clear_of_pins": 0,
-                                       "failed_solve_restores": 0, "first_look_unsolvable": 0}
+                                       "failed_solve_restores": 0, "first_look_unsolvable": 0,
+                                       "look_from_fused": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -537,6 +538,11 @@ class Params:
     sleeve pin's glow (``measure._pin_glows``: the pin's tip at the pose, its radius, its depth's
     tolerance, a blur); 0 = but within a whole sleeve hole and a blur's width (a spot on a sleeve's
     rim, the one that takes that rim's edge, was then never looked for)."""
+    look_from_fused: int = 1
+    """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
+    missing are looked for again from the pose the face plane corrected, and PnP and the plane's
+    fusion run again when one is found (``measure.look_from_fused``: PnP's tilt on centres that
+    leave the socket's far side out is off by degrees); 0 = not."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -704,7 +710,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores",
-                 "first_look_unsolvable", "spot_clear_of_pins"):
+                 "first_look_unsolvable", "spot_clear_of_pins", "look_from_fused"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

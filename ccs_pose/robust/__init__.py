@@ -182,6 +182,10 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     if p.fuse_depth_plane and frame.depth_mm is not None:
         with timed(tr, "fuse"):
             rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec)
+        if p.refine_edges and p.look_from_fused and measure.look_from_fused(look, rvec, tvec):
+            rvec, tvec, sols = sol = solve.again(look, sol)
+            with timed(tr, "fuse"):
+                rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec)
     if cov is None:
         with timed(tr, "pnp"):
             cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)

@@ -168,6 +168,25 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     return again(look, sol) if found else sol
 
 
+def look_from_fused(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> bool:
+    """The circles still missing looked for from the pose the face plane corrected
+    (``Params.look_from_fused``); True if any was found. PnP's pose on centres that leave the
+    socket's far side out (a DC bore missed: the J1772 part alone spans a third of the face) is
+    tilted by degrees its scatter does not show, and predicts that side pixels off; the face plane
+    fixes the tilt. The usual window and gates, PnP's scatter not vouching (it is no longer that
+    pose's). Not on a dark crop (its own rules)."""
+    d = look.scene.darkness
+    tr = look.tr
+    if d is not None and d.dark:
+        return False
+    missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source not in ("edges", PIN_EDGE)]
+    if not missing:
+        return False
+    with timed(tr, "predict"):
+        pred = predict.at_depth(R_from_rvec(rvec), tvec, look.frame.intrinsics.K, look.p)
+    return remeasure(look, pred, missing, from_pnp=True)
+
+
 def _spot(look: Look, pred: Predictions, pose: tuple[np.ndarray, np.ndarray] | None = None
           ) -> tuple[np.ndarray, np.ndarray] | None:
     """A bright spot inside the J1772 ring (a reflection, an indicator lamp) taken out of the edge

@@ -1,6 +1,7 @@
-"""A bright spot in the J1772 ring that sits on a sleeve's rim (a reflection on the rim's rounding):
-it is the spot that takes that rim's edge, so it is looked for there too, everywhere in the ring but
-within a sleeve pin's glow (``measure._pin_glows``)."""
+"""Real-looking frames (28R's own set, seed 2801): a bright spot in the J1772 ring on a sleeve's rim
+(a reflection on the rim's rounding) takes that rim's edge, so it is looked for there too, everywhere
+in the ring but within a sleeve pin's glow (``measure._pin_glows``); and the circles a tilted PnP
+pose missed are looked for again from the pose the face plane corrected."""
 
 import numpy as np
 
@@ -36,3 +37,11 @@ def test_a_spot_on_a_sleeves_rim_is_taken_out_and_the_sleeve_found_on_its_true_c
     assert_more_centres_on_truth(_frames(2801, 208, (1, 137, 9, 83)), Params(),
                                  Params(spot_clear_of_pins=0), new_pose_within_deg=1.0,
                                  more=PICKED_UNDER_THIS_OPENCV)
+
+
+def test_a_dc_bore_the_tilted_pnp_pose_missed_is_found_from_the_fused_pose_on_its_true_centre():
+    """Frame 5 (chamfer0+real, daylight): PnP on seven centres predicts the DC- bore 7 px off; from
+    the face plane's pose it is found, within 3 px of its true centre, and no pose is lost or turned
+    0.3° further (frames 1 and 9: all 8 either way)."""
+    assert_more_centres_on_truth(_frames(2801, 208, (5, 1, 9)), Params(), Params(look_from_fused=0),
+                                 new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
