@@ -18,7 +18,7 @@ from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
 from ..match import distinct_centres, plane_map
-from ..model import CENTRES_MM, CIRCLES, DIMENSIONS, LOWER_IDS
+from ..model import CENTRE_SOURCES, CENTRES_MM, CIRCLES, DIMENSIONS, LOWER_IDS
 from ..params import Params
 from ..pose import reprojection, solve_ippe
 from ..stages import timed
@@ -174,12 +174,13 @@ def look_from_fused(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> bool:
     socket's far side out (a DC bore missed: the J1772 part alone spans a third of the face) is
     tilted by degrees its scatter does not show, and predicts that side pixels off; the face plane
     fixes the tilt. The usual window and gates, PnP's scatter not vouching (it is no longer that
-    pose's). Not on a dark crop (its own rules)."""
+    pose's); only the circles of a PnP centre no fit gives (a contour's, a blob's fit stands; a DC
+    pin whose bore was found would add no centre). Not on a dark crop (its own rules)."""
     d = look.scene.darkness
     tr = look.tr
     if d is not None and d.dark:
         return False
-    missing = [c for c in MODEL if c not in tr.circles or tr.fits[tr.circles[c]].source not in ("edges", PIN_EDGE)]
+    missing = [c for src in CENTRE_SOURCES if not any(s in tr.circles for s in src) for c in src]
     if not missing:
         return False
     with timed(tr, "predict"):
