@@ -49,10 +49,11 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "no_depth_edge_doubt": 0,
                                        "depth_plane_corr_px": 0.0,
                                        "sleeve_by_pin": 0, "centre_sigma_correlated": 0,
-                                       "spot_exclusion": 0, "dc_swap_look": 0,
+                                       "spot_exclusion": 0, "dc_swap_look": 0, "spot_clear_of_pins": 0,
                                        "failed_solve_restores": 0, "first_look_unsolvable": 0,
                                        "no_plane_correlated_sigma": 0, "no_plane_sigma_chamfer": 0.0,
-                                       "rim_depth_fit": 0, "depth_plane_window_px": 0.0}
+                                       "rim_depth_fit": 0, "depth_plane_window_px": 0.0,
+                                       "look_from_fused": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -561,14 +562,14 @@ class Params:
     clears the crop's gradient noise (``darkness.THRESHOLD_SIGMAS`` σ) when that is under
     ``edge_min_contrast`` (``measure._narrow_contrast``): a search a pixel or two wide round a rim
     the pose predicts needs no margin over faint structure; 0 = ``edge_min_contrast``."""
-    sleeve_by_pin: int = 0
+    sleeve_by_pin: int = 1
     """Robust: 1 = in the looks from PnP's pose on a crop that is not dark, a sleeve (5-9) whose only
     edge fit is smaller than a hole can be seen (its pin's glow) and centred where the pose puts the
     sleeve is placed by that pin (``measure._by_pin``), its σ holding where along the pin the glow is
-    centred (``sigma.of_pin_edge``); 0 = such a fit is not used. Off by default: it finds a few
-    per cent more all 8 on the real family, but with the upper box alone it changed what an earlier
-    look read, and a swapped-DC-bore pose 32° off (tests/test_one_box_trust.py, 2611/109) was
-    trusted where the rival look had untrusted it."""
+    centred (``sigma.of_pin_edge``); 0 = such a fit is not used. Off from 27's merge to 28: with the
+    upper box alone a swapped-DC-bore pose 32° off (tests/test_one_box_trust.py, 2611/109) was then
+    trusted; the look from the other reading of a lone DC bore (``dc_swap_look``) untrusts it now
+    with this on as off."""
     centre_sigma_correlated: int = 0
     """Robust, with ``weigh_centres``: 1 = every centre's σ times its frame's gain (``sigma.frame_gain``:
     the edge fits' points taken as correlated round the rim as far as their residuals show; PnP's
@@ -581,6 +582,16 @@ class Params:
     PnP's pose are measured again with the rays inside a bright spot in the J1772 ring not cast
     (``measure._spot``: a reflection or an indicator lamp, brighter than the face and its holes
     show; its flank outweighs a rim's 10-30 level edge on black plastic); 0 = not."""
+    spot_clear_of_pins: int = 1
+    """Robust, with ``spot_exclusion``: 1 = the spot is looked for everywhere in the ring but within a
+    sleeve pin's glow (``measure._pin_glows``: the pin's tip at the pose, its radius, its depth's
+    tolerance, a blur); 0 = but within a whole sleeve hole and a blur's width (a spot on a sleeve's
+    rim, the one that takes that rim's edge, was then never looked for)."""
+    look_from_fused: int = 1
+    """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
+    missing are looked for again from the pose the face plane corrected, and PnP and the plane's
+    fusion run again when one is found (``measure.look_from_fused``: PnP's tilt on centres that
+    leave the socket's far side out is off by degrees); 0 = not."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -751,7 +762,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
-                 "first_look_unsolvable", "no_plane_correlated_sigma"):
+                 "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
+                 "look_from_fused"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
