@@ -493,7 +493,7 @@ class Params:
     weights) carries the rims' edge-depth doubt along the socket's axis (``rim_depth_prior_sigma_mm``,
     ``fuse.with_edge_depth_doubt``): the circles fix the plane the rims' edges lie in, and where that
     is below the face no frame without depth can tell; 0 = PnP's centres' σ alone, as before it existed."""
-    rim_depth_fit: int = 1
+    rim_depth_fit: int = 0
     """Robust, with ``weigh_centres``: 1 = where PnP has a DC pin's tip beside rims, the rims' edge
     depth is one of its unknowns, with the socket model's prior (``rim_depth_mm`` ±
     ``rim_depth_prior_sigma_mm``, a Gaussian term; ``pose.weighted_lm_fit_depth``): the pin sits
@@ -501,7 +501,10 @@ class Params:
     pixel per mm, as large as the centres' σ. The pins' tips are fitted beside them with their own
     tolerance (``model.DIMENSIONS``), on frames with depth only, and kept only where both depths are
     a socket's (``solve._socket_depths``). The rims' σ after the fit is then the one the face plane
-    and the depth map's ring top weigh their distance against. 0 = the rims held at ``rim_depth_mm``."""
+    and the depth map's ring top weigh their distance against. 0 (the default) = the rims held at
+    ``rim_depth_mm``: off, as the pins' parallax moved no orientation on steep views it was meant
+    for (in lit frames PnP's DC centres are the bores' rims, not the pins) and lost all 8 on some of
+    them."""
 
     sleeve_min_support: float = 0.5
     """Robust: ``min_edge_support`` for the sleeves (5-9) re-measured from a PnP pose on a crop
