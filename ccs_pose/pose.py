@@ -196,12 +196,21 @@ def weighted_lm_fit(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrins
         p, J = cv2.projectPoints(obj, x[:3], x[3:], K, dist)
         return (uv - p.ravel()) * w, J[:, :6] * wc
 
+    x, r, J = _levenberg_marquardt(residuals, x, iterations)
+    return x[:3], x[3:], r, J
+
+
+def _levenberg_marquardt(residuals, x: np.ndarray, iterations: int  # noqa: ANN001 - x -> (r, J)
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt from ``x`` on ``residuals(x) -> (r, J)``: (x, r, J) at the end. Stops
+    once a step lowers the cost by under a millionth of it, or after ``iterations`` steps."""
     r, J = residuals(x)
+    n = len(x)
     cost, lam = float(r @ r), 1e-3
     for _ in range(iterations):
         A, g = J.T @ J, J.T @ r
-        A.flat[::7] *= 1.0 + lam
-        ok, dx = cv2.solve(A, g.reshape(6, 1), flags=cv2.DECOMP_CHOLESKY)
+        A.flat[::n + 1] *= 1.0 + lam
+        ok, dx = cv2.solve(A, g.reshape(n, 1), flags=cv2.DECOMP_CHOLESKY)
         if not ok:
             break
         dx = dx.ravel()
@@ -214,7 +223,7 @@ def weighted_lm_fit(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrins
                 break
         else:
             lam *= 10.0
-    return x[:3], x[3:], r, J
+    return x, r, J
 
 
 def weighted_lm_fit_depth(image_pts: np.ndarray, object_pts: np.ndarray, intr: Intrinsics, rvec: np.ndarray,
@@ -258,24 +267,7 @@ def weighted_lm_fit_depth(image_pts: np.ndarray, object_pts: np.ndarray, intr: I
             Jx[len(uv) + g, 6 + g] = 1.0 / prior[g]
         return np.concatenate([(uv - p.ravel()) * w, -x[6:] / prior]), Jx
 
-    r, J = residuals(x)
-    cost, lam = float(r @ r), 1e-3
-    for _ in range(iterations):
-        A, g = J.T @ J, J.T @ r
-        A.flat[::n_x + 1] *= 1.0 + lam
-        ok, dx = cv2.solve(A, g.reshape(n_x, 1), flags=cv2.DECOMP_CHOLESKY)
-        if not ok:
-            break
-        dx = dx.ravel()
-        r1, J1 = residuals(x + dx)
-        c1 = float(r1 @ r1)
-        if c1 <= cost:
-            converged = cost - c1 <= 1e-6 * cost or float(dx @ dx) < 1e-12
-            x, r, J, cost, lam = x + dx, r1, J1, c1, lam * 0.1
-            if converged:
-                break
-        else:
-            lam *= 10.0
+    x, r, J = _levenberg_marquardt(residuals, x, iterations)
     ok, inv = cv2.invert(J.T @ J, flags=cv2.DECOMP_CHOLESKY)
     sigma = np.sqrt(np.maximum(np.diag(inv)[6:], 0.0)) if ok else prior.copy()
     return x[:3], x[3:6], x[6:].copy(), np.minimum(sigma, prior), r[:-n_g], J[:-n_g, :6]
