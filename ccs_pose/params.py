@@ -569,10 +569,10 @@ class Params:
     """Robust: 1 = in the looks from PnP's pose on a crop that is not dark, a sleeve (5-9) whose only
     edge fit is smaller than a hole can be seen (its pin's glow) and centred where the pose puts the
     sleeve is placed by that pin (``measure._by_pin``), its σ holding where along the pin the glow is
-    centred (``sigma.of_pin_edge``); 0 = such a fit is not used. Off from 27's merge to 28: with the
-    upper box alone a swapped-DC-bore pose 32° off (tests/test_one_box_trust.py, 2611/109) was then
-    trusted; the look from the other reading of a lone DC bore (``dc_swap_look``) untrusts it now
-    with this on as off."""
+    centred (``sigma.of_pin_edge``); 0 = such a fit is not used. It was off for a while: with the
+    upper box alone it let a swapped-DC-bore pose 32° off be trusted (tests/test_one_box_trust.py,
+    2611/109); the look from the other reading of a lone DC bore (``dc_swap_look``) now untrusts
+    that pose with this on or off."""
     centre_sigma_correlated: int = 0
     """Robust, with ``weigh_centres``: 1 = every centre's σ times its frame's gain (``sigma.frame_gain``:
     the edge fits' points taken as correlated round the rim as far as their residuals show; PnP's
@@ -748,7 +748,7 @@ def _problems(p: Params) -> Iterable[str]:
     if not 0 <= p.depth_plane_corr_px <= 64:
         yield "depth_plane_corr_px must be within 0..64"
     if not 0 <= p.depth_plane_window_px <= 64:
-        yield "depth_plane_window_px must be within 0..64"
+        yield f"depth_plane_window_px must be within 0..64, got {p.depth_plane_window_px}"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
