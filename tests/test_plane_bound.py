@@ -25,8 +25,19 @@ T_TRUE = np.array([15.0, -10.0, 360.0])
 FB = INTR.fx * 63.0  # a ZED Mini's focal length × baseline, px·mm
 
 
+def _tilt_deg(normal: np.ndarray, true: np.ndarray) -> float:
+    return math.degrees(math.acos(min(1.0, abs(float(normal @ true)))))
+
+
 def _angle_deg(n: np.ndarray) -> float:
-    return math.degrees(math.acos(min(1.0, abs(float(n @ R_TRUE[:, 2])))))
+    return _tilt_deg(n, R_TRUE[:, 2])
+
+
+def _face_depth(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The depth (mm) every pixel of the 1280×720 image sees of the face plane at (R, t), and its rvec."""
+    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
+    n, d = R[:, 2], float(R[:, 2] @ t)
+    return d / (n[0] * (u - INTR.cx) / INTR.fx + n[1] * (v - INTR.cy) / INTR.fy + n[2]), cv2.Rodrigues(R)[0].ravel()
 
 
 def _samples() -> tuple[np.ndarray, np.ndarray, LevelPlane]:
@@ -88,10 +99,7 @@ def test_face_plane_with_the_stationary_gls_normal_is_closer_on_a_noisy_stereo_f
     """Stereo noise on an 8 px grid that the fit does not know the place of: the face plane's normal
     from the fit that takes the errors as correlated over 8 px wherever the grid falls
     (``depth_plane_corr_px``) errs less, over 10 draws, than the trimmed fit's own."""
-    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
-    n, d = R_TRUE[:, 2], float(R_TRUE[:, 2] @ T_TRUE)
-    z = d / (n[0] * (u - INTR.cx) / INTR.fx + n[1] * (v - INTR.cy) / INTR.fy + n[2])
-    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    z, rvec = _face_depth(R_TRUE, T_TRUE)
     e_gls, e_ls = [], []
     for seed in range(10):
         rng = np.random.default_rng(50 + seed)
@@ -110,10 +118,8 @@ def test_face_plane_normal_by_window_means_is_closer_on_a_steep_stereo_face():
     millimetres, which counts a window by its samples and the far side of the face as the near."""
     R = rotation_from_euler_deg(4.0, 20.0, -8.0)
     t = np.array([-20.0, 15.0, 420.0])
-    v, u = np.mgrid[0:720, 0:1280].astype(np.float64)
-    n, d = R[:, 2], float(R[:, 2] @ t)
-    z = d / (n[0] * (u - INTR.cx) / INTR.fx + n[1] * (v - INTR.cy) / INTR.fy + n[2])
-    rvec = cv2.Rodrigues(R)[0].ravel()
+    z, rvec = _face_depth(R, t)
+    n = R[:, 2]
     e_cells, e_ls = [], []
     for seed in range(8):
         rng = np.random.default_rng(70 + seed)
@@ -122,7 +128,3 @@ def test_face_plane_normal_by_window_means_is_closer_on_a_steep_stereo_face():
         e_cells.append(_tilt_deg(fit_face_plane(depth, INTR, rvec, t, cell_px=24, window_px=8.0).normal, n))
         e_ls.append(_tilt_deg(fit_face_plane(depth, INTR, rvec, t, cell_px=24).normal, n))
     assert math.sqrt(np.mean(np.square(e_cells))) < 0.9 * math.sqrt(np.mean(np.square(e_ls)))
-
-
-def _tilt_deg(normal: np.ndarray, true: np.ndarray) -> float:
-    return math.degrees(math.acos(min(1.0, abs(float(normal @ true)))))
