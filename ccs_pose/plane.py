@@ -30,6 +30,7 @@ import numpy as np
 from .frame import Intrinsics, valid_depth
 from .geometry import to_pixels
 from .model import CIRCLES
+from .plane_bound import LevelPlane, stationary_gls_normal
 
 
 def _annulus(cx: float, cy: float, r0: float, r1: float, n: int) -> np.ndarray:
@@ -187,8 +188,6 @@ def gls_normal(px: np.ndarray, z: np.ndarray, n_face: int, keep: np.ndarray, int
 
     Its covariance is not used: the trimmed fit's, counted over ``depth_noise_cell_px`` cells, is
     the one the fusion with PnP was weighed with."""
-    from .plane_bound import LevelPlane, stationary_gls_normal
-
     level = np.zeros(len(keep), np.int64)
     level[n_face:] = 1
     off = np.array([o if math.isfinite(o) else 1.0 for o in offsets])
@@ -218,8 +217,6 @@ def cell_normal(px: np.ndarray, z: np.ndarray, n_face: int, intr: Intrinsics, no
     """
     if len(z) < 8:
         return None
-    from .plane_bound import LevelPlane
-
     up, vp = (px[0] - intr.cx) / intr.fx, (px[1] - intr.cy) / intr.fy
     y = 1.0 / np.asarray(z, np.float64)
     scale = float(y.mean())
