@@ -107,19 +107,38 @@ _MAD_SIGMA = 0.6745
 """The median absolute value of a unit Gaussian."""
 
 
-def rim_scale_noise(gray: np.ndarray, sigma1: float | None = None) -> float:
+def rim_scale_noise(gray: np.ndarray, sigma1: float | None = None, laplacian: np.ndarray | None = None) -> float:
     """σ of the noise at the rims' scale, as one pixel's white noise (see the module): the median
     |Laplacian| (robust to the structure's edges) of the crop binned 2 × 2, times 2 (binning 4
     pixels halves white noise); at least the per-pixel estimate ``noise_sigma`` (``sigma1``, when
-    already made)."""
-    h, w = gray.shape[:2]
+    already made; ``laplacian``: ``_binned_laplacian``'s, when already made)."""
     sigma1 = noise_sigma(gray) if sigma1 is None else sigma1
-    if h < 6 or w < 6:
+    r = _binned_laplacian(gray) if laplacian is None else laplacian
+    if r is None:
         return sigma1
-    binned = cv2.resize(gray.astype(np.float32), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-    r = cv2.filter2D(binned, -1, _LAPLACE)[1:-1, 1:-1]
-    sigma2 = 2.0 * float(np.median(np.abs(r))) / (_MAD_SIGMA * 6.0)
+    sigma2 = 2.0 * float(np.median(r)) / (_MAD_SIGMA * 6.0)
     return max(sigma1, sigma2)
+
+
+def _binned_laplacian(gray: np.ndarray) -> np.ndarray | None:
+    """|Laplacian| of the crop binned 2 × 2 (``rim_scale_noise``), None for a crop under 6 px."""
+    h, w = gray.shape[:2]
+    if h < 6 or w < 6:
+        return None
+    binned = cv2.resize(gray.astype(np.float32), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    return np.abs(cv2.filter2D(binned, -1, _LAPLACE)[1:-1, 1:-1])
+
+
+def _lit_at_rim_scale(laplacian: np.ndarray, sigma1: float, rim_c: float) -> bool:
+    """Whether the crop reads lit at the rims' scale (``edge_image``: ``rim_c`` at least ``DARK_CNR``
+    times ``rim_scale_noise``) without that median: it holds when fewer than half of the binned
+    |Laplacian| exceed the median that would make it dark (with a margin far above the float
+    rounding), a count where the median needs a partition several times dearer (the same
+    decision, so the same image; else the median decides)."""
+    if rim_c < DARK_CNR * max(sigma1, 0.05):
+        return False
+    limit = rim_c / DARK_CNR * (_MAD_SIGMA * 6.0) / 2.0 * (1.0 - 1e-6)  # the median |Laplacian| at that σ
+    return 2 * int(np.count_nonzero(laplacian > limit)) < laplacian.size - 1
 
 
 def smoothing_for(cnr: float) -> float:
@@ -183,7 +202,9 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0,
     g = gray.astype(np.float32)
     sigma_n, (contrast, rim_c) = noise_sigma(gray), _contrasts(gray)
     if rim_statistics and contrast >= DARK_CNR * max(sigma_n, 0.05):  # reads lit: is it, as its rims show it?
-        rim_sigma = rim_scale_noise(gray, sigma_n)
+        lap = _binned_laplacian(gray)
+        rim_sigma = sigma_n if lap is not None and _lit_at_rim_scale(lap, sigma_n, rim_c) else \
+            rim_scale_noise(gray, sigma_n, lap)
         if rim_c < DARK_CNR * max(rim_sigma, 0.05):  # dark as the rims show it: measured so
             sigma_n, contrast = rim_sigma, rim_c
     smoothed = smoothed_contrast > 0 and sigma_n < NOISE_FLOOR and contrast < smoothed_contrast
