@@ -72,3 +72,23 @@ def test_the_switches_replay_old_recordings_as_they_ran():
     assert old.dark_rim_statistics == BEFORE_THEY_EXISTED["dark_rim_statistics"] == 0
     assert old.dark_floor_by_cnr == BEFORE_THEY_EXISTED["dark_floor_by_cnr"] == 0
     assert Params().dark_rim_statistics == 1 and Params().dark_floor_by_cnr == 1
+
+
+def test_the_count_that_spares_the_median_decides_as_the_median_does(monkeypatch):
+    # crops from clean to dark, odd and even sizes, spot or not, real camera or not: the image and the
+    # reading are those the binned |Laplacian|'s median gives, bit for bit
+    crops = [_photo(60.0, step, noise, seed=s, camera=cam)[: 120 - s % 2, : 160 - s % 3]
+             for s, (step, noise, cam) in enumerate([(25.0, 2.0, False), (12.0, 3.0, False), (8.0, 4.0, True),
+                                                     (6.0, 10.0, True), (20.0, 6.0, False), (9.0, 2.5, True)])]
+    for c in crops[:2]:  # where the count says lit, the median does too; well clear of it, the count says so
+        lap = darkness._binned_laplacian(c)
+        sigma2 = 2.0 * float(np.median(lap)) / (darkness._MAD_SIGMA * 6.0)
+        for k in np.linspace(0.5, 2.0, 61):
+            rim_c = darkness.DARK_CNR * sigma2 * k
+            assert not darkness._lit_at_rim_scale(lap, 0.0, rim_c) or rim_c >= darkness.DARK_CNR * sigma2
+        assert darkness._lit_at_rim_scale(lap, 0.0, darkness.DARK_CNR * sigma2 * 1.5)
+    got = [darkness.edge_image(c, 6.0, rim_statistics=True, floor_by_cnr=True) for c in crops]
+    monkeypatch.setattr(darkness, "_lit_at_rim_scale", lambda *_: False)  # the median, always
+    for c, (img, d) in zip(crops, got):
+        img0, d0 = darkness.edge_image(c, 6.0, rim_statistics=True, floor_by_cnr=True)
+        assert d == d0 and np.array_equal(img, img0)
