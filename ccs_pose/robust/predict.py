@@ -61,7 +61,8 @@ def at_depth(R: np.ndarray, t: np.ndarray, K: np.ndarray, p: Params) -> Predicti
         uv = (ends @ R.T + np.ravel(t)) @ K.T
         uv = uv[:, :2] / uv[:, 2:]
         for j, cid in enumerate(pins):
-            pred[cid] = replace(pred[cid], axis_px=uv[2 * j + 1] - uv[2 * j])
+            c = pred[cid]  # (built directly: dataclasses.replace costs more than the projection)
+            pred[cid] = Prediction(c.centre, c.axes, c.angle_deg, uv[2 * j + 1] - uv[2 * j])
     return pred
 
 
