@@ -7,16 +7,29 @@ with each frame alone (``stack_frames=1``) and once stacked; each run is scored 
 truth, and the stacked run is run a second time to show it reproduces itself exactly (what
 a replay of its recording does). Beside them, the ideal observer's bound
 (``ccs_pose.visibility``) on each frame alone and on the mean of the still frames a stack holds.
+
+``--trajectory approach`` runs a robot's approaches instead (a socket that moves all the time,
+slowly where an approach starts and ends), ``--trajectory drift`` holds that alternate with slow
+drifts (``DRIFT_MM`` a frame sideways, a camera creeping or a car settling on its springs): what
+stacking risks where the socket does not stand still, the frames with a wrong correspondence and
+the position error against each frame alone, on the frames that move and on those that stand.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import tempfile
 import time
 from pathlib import Path
 
 import click
+
+HOLD = 30
+"""Frames of each hold and of each drift (``--trajectory drift``), as ``simulate --trajectory still`` holds."""
+DRIFT_MM = 0.2
+"""The drift's speed, mm a frame (6 mm/s at 30 frames/s): at 300 mm about half a pixel a frame,
+within the still test's noise allowance on one frame, a bore's radius in some 20 frames."""
 
 
 @click.command("stack")
@@ -26,25 +39,30 @@ import click
 @click.option("--stack-frames", type=click.IntRange(min=2, max=64), default=8, show_default=True,
               help="Frames averaged when still (the parameter stack_frames).")
 @click.option("--family", default="default", show_default=True, help="Variation family of the frames.")
+@click.option("--trajectory", type=click.Choice(["still", "approach", "drift"]), default="still",
+              show_default=True, help="Holds of 30 frames at one pose, a robot's approaches (always moving), or "
+              "holds and slow drifts in turn.")
 @click.option("--dataset", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
-              help="Run this still sequence (frames in name order) instead of simulating one.")
-def bench_stack(n: int, seed: int, stack_frames: int, family: str, dataset: Path | None) -> None:
+              help="Run this sequence (frames in name order) instead of simulating one.")
+def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: str, dataset: Path | None) -> None:
     """Each frame alone against the crop averaged while still: centres, poses, gross, ms a frame."""
-    from ccs_pose.batch import load_truths
     from ccs_pose.sim import simulate_dataset
 
     with tempfile.TemporaryDirectory(prefix="ccs-bench-stack-") as tmp:
         folder = dataset
         if folder is None:
             folder = Path(tmp) / "still"
-            simulate_dataset(folder, n, seed, conditions=["dark"], trajectory="still", boxes_always=True,
-                             families=[family])
+            if trajectory == "drift":
+                drift_dataset(folder, n, seed, family)
+            else:
+                simulate_dataset(folder, n, seed, conditions=["dark"], trajectory=trajectory, boxes_always=True,
+                                 families=[family])
         alone = _run(folder, 1)
         stacked = _run(folder, stack_frames)
         again = _run(folder, stack_frames)
         steps = {k: _bound_steps(folder, k) for k in (1, stack_frames)}
         phase = _hold_positions(folder)
-        truths = load_truths(folder)
+        truths = _truths(folder)
     for label, (ev, ms, _) in (("alone", alone), (f"stacked {stack_frames}", stacked)):
         click.echo(f"{label:>12}: {_line(ev.overall)}  median {ms:.2f} ms/frame")
     for k, st in steps.items():
@@ -62,14 +80,20 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, dataset: Path
         ev = _evaluate(stacked[2], truths, part)
         b = summary([st for n, st in zip(names, steps[stack_frames]) if pick(phase[n])])
         click.echo(f"{label}, stacked: {_line(ev.overall)}  (bound: all 8 {100 * b['all8']:5.1f} %)")
+        click.echo(f"{label}, alone:   {_line(_evaluate(alone[2], truths, part).overall)}")
+    moving = [n for i, n in enumerate(names) if i and not _same_pose(truths[n], truths[names[i - 1]])]
+    if len(moving) > len(names) // 10:  # frames whose socket moved since the frame before
+        for label, res in (("stacked", stacked), ("alone", alone)):
+            click.echo(f"frames that moved, {label}: {_line(_evaluate(res[2], truths, moving).overall)}")
     same = _untimed(stacked[2]) == _untimed(again[2])
     click.echo(f"stacked run reproduced exactly by a second run: {'yes' if same else 'NO'}")
 
 
 def _line(a) -> str:  # noqa: ANN001 - metrics' overall scores
+    pos = math.sqrt(sum(a.pose_all.axes[k].rms ** 2 for k in ("x", "y", "z"))) if a.pose_all.n else math.nan
     return (f"{a.n_frames} frames  >= 4 {100 * a.share_at_least(4):5.1f} %  >= 6 {100 * a.share_at_least(6):5.1f} %  "
             f"all 8 {100 * a.share_at_least(8):5.1f} %  pose {100 * a.share_pose:5.1f} %  "
-            f"gross {100 * a.share_gross_of_frames:4.1f} %")
+            f"gross {100 * a.share_gross_of_frames:4.1f} %  wrong {100 * a.share_wrong:4.1f} %  pos RMS {pos:.2f} mm")
 
 
 def _evaluate(results: list[dict], truths: dict, names: list[str]):  # noqa: ANN202 - Evaluation
@@ -80,11 +104,50 @@ def _evaluate(results: list[dict], truths: dict, names: list[str]):  # noqa: ANN
     return evaluate([r for r in results if r.get("frame") in keep], {n: truths[n] for n in names}, method="robust")
 
 
+def _truths(folder: Path) -> dict:
+    """The frames' ground truths (an approach's folder also holds the robot's hand-eye truth)."""
+    from ccs_pose.batch import load_truths
+    from ccs_pose.dataset import list_names
+
+    return load_truths(folder, list_names(folder))
+
+
+def _same_pose(a: dict, b: dict) -> bool:
+    return a["R"] == b.get("R") and a["t_mm"] == b.get("t_mm")
+
+
+def drift_dataset(folder: Path, n: int, seed: int, family: str) -> None:
+    """``n`` dark frames: a hold of ``HOLD`` frames at a random pose, then ``HOLD`` frames drifting from
+    it ``DRIFT_MM`` a frame along a random sideways direction, then a jump to the next random pose;
+    each frame its own noise, boxes on every frame."""
+    import numpy as np
+
+    from ccs_pose.dataset import write_calibration, write_frame
+    from ccs_pose.sim.config import SceneConfig
+    from ccs_pose.sim.render import render
+    from ccs_pose.sim.trajectory import random_poses
+    from ccs_pose.sim.variants import draw_variant
+
+    cfg = SceneConfig()
+    rng = np.random.default_rng([seed, 0xD21F7])
+    segments = -(-n // (2 * HOLD))
+    starts = random_poses(segments, rng, cfg.distance_mm, cfg.max_angle_deg, intrinsics=cfg.intrinsics,
+                          width=cfg.width, height=cfg.height)
+    headings = rng.uniform(0.0, 2.0 * np.pi, segments)
+    write_calibration(folder, cfg.intrinsics)
+    for i in range(n):
+        (R, t), a = starts[i // (2 * HOLD)], headings[i // (2 * HOLD)]
+        step = max(0, i % (2 * HOLD) - HOLD + 1)  # 0 while holding, then 1, 2, ... HOLD
+        t = np.asarray(t, float) + DRIFT_MM * step * np.array([np.cos(a), np.sin(a), 0.0])
+        variant = draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True)
+        write_frame(folder, render(R, t, "dark", [seed, i], cfg, name=f"{i:04d}", index=i, variant=variant), "npy",
+                    cfg.intrinsics)
+
+
 def _hold_positions(folder: Path) -> dict[str, int]:
     """Each frame's place in its hold (0: the first frame at a new true pose), frames in name order."""
-    from ccs_pose.batch import load_truths
 
-    truths = load_truths(folder)
+    truths = _truths(folder)
     out: dict[str, int] = {}
     before: dict = {}
     place = 0
@@ -109,12 +172,11 @@ def _bound_steps(folder: Path, k: int) -> list[dict[int, float]]:
     import cv2
     import numpy as np
 
-    from ccs_pose.batch import load_truths
     from ccs_pose.dataset import _image_path, read_image
     from ccs_pose.params import Params
     from ccs_pose.visibility import circle_steps
 
-    truths = load_truths(folder)
+    truths = _truths(folder)
     names = sorted(truths)
     grays: list[np.ndarray] = []
     steps = []
@@ -135,7 +197,7 @@ def _untimed(results: list[dict]) -> str:
 def _run(folder: Path, stack_frames: int):  # noqa: ANN202 - (Evaluation, median ms, results)
     import numpy as np
 
-    from ccs_pose.batch import load_frames, load_truths
+    from ccs_pose.batch import load_frames
     from ccs_pose.metrics import evaluate
     from ccs_pose.params import Params
 
@@ -154,4 +216,4 @@ def _run(folder: Path, stack_frames: int):  # noqa: ANN202 - (Evaluation, median
     times.append(time.perf_counter())
     results = [stats.results[k] for k in sorted(stats.results)]
     ms = float(np.median(np.diff(times))) * 1e3
-    return evaluate(results, load_truths(folder), method="robust"), ms, results
+    return evaluate(results, _truths(folder), method="robust"), ms, results
