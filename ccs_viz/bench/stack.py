@@ -116,8 +116,8 @@ def _same_pose(a: dict, b: dict) -> bool:
     return a["R"] == b.get("R") and a["t_mm"] == b.get("t_mm")
 
 
-def drift_dataset(folder: Path, n: int, seed: int, family: str) -> None:
-    """``n`` dark frames: a hold of ``HOLD`` frames at a random pose, then ``HOLD`` frames drifting from
+def drift_dataset(folder: Path, n: int, seed: int, family: str, hold: int = HOLD) -> None:
+    """``n`` dark frames: a hold of ``hold`` frames at a random pose, then ``hold`` frames drifting from
     it ``DRIFT_MM`` a frame along a random sideways direction, then a jump to the next random pose;
     each frame its own noise, boxes on every frame."""
     import numpy as np
@@ -130,14 +130,14 @@ def drift_dataset(folder: Path, n: int, seed: int, family: str) -> None:
 
     cfg = SceneConfig()
     rng = np.random.default_rng([seed, 0xD21F7])
-    segments = -(-n // (2 * HOLD))
+    segments = -(-n // (2 * hold))
     starts = random_poses(segments, rng, cfg.distance_mm, cfg.max_angle_deg, intrinsics=cfg.intrinsics,
                           width=cfg.width, height=cfg.height)
     headings = rng.uniform(0.0, 2.0 * np.pi, segments)
     write_calibration(folder, cfg.intrinsics)
     for i in range(n):
-        (R, t), a = starts[i // (2 * HOLD)], headings[i // (2 * HOLD)]
-        step = max(0, i % (2 * HOLD) - HOLD + 1)  # 0 while holding, then 1, 2, ... HOLD
+        (R, t), a = starts[i // (2 * hold)], headings[i // (2 * hold)]
+        step = max(0, i % (2 * hold) - hold + 1)  # 0 while holding, then 1, 2, ... hold
         t = np.asarray(t, float) + DRIFT_MM * step * np.array([np.cos(a), np.sin(a), 0.0])
         variant = draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True)
         write_frame(folder, render(R, t, "dark", [seed, i], cfg, name=f"{i:04d}", index=i, variant=variant), "npy",

@@ -1,0 +1,22 @@
+"""bench stack --trajectory drift: a hold, then a slow sideways drift at ``DRIFT_MM`` a frame, then a
+jump to a new pose (what the stack must end on, or lag behind)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ccs_pose.batch import load_truths
+from ccs_pose.dataset import list_names
+from ccs_viz.bench.stack import DRIFT_MM, drift_dataset
+
+
+def test_drift_holds_then_creeps_sideways_then_jumps(tmp_path):
+    drift_dataset(tmp_path, 5, 7, "dark", hold=2)
+    names = list_names(tmp_path)
+    t = [np.asarray(load_truths(tmp_path, names)[n]["t_mm"]) for n in names]
+    assert len(names) == 5
+    assert np.array_equal(t[0], t[1])  # the hold
+    for a, b in ((t[1], t[2]), (t[2], t[3])):  # the drift: DRIFT_MM a frame, sideways, one heading
+        assert abs(np.linalg.norm(b - a) - DRIFT_MM) < 1e-9 and abs(b[2] - a[2]) < 1e-9
+    assert np.allclose(t[3] - t[2], t[2] - t[1])
+    assert np.linalg.norm(t[4] - t[3]) > 5.0  # the next hold's random pose
