@@ -39,6 +39,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "stack_still_robust": 0, "stack_by_crop": 0, "stack_hold_unseen": 0,
                                        "stack_confirm_move": 0,
                                        "faint_scale_from_run": 0, "faint_widen": 0, "faint_exact_noise": 0,
+                                       "faint_confirm_in_run": 0,
                                        "dark_pins_plane_pose": 0, "stack_moved_by_corners": 0,
                                        "dark_pin_false_alarm": 0.0,
                                        "rim_depth_boss": 0, "no_plane_false_alarm": 0.0,
@@ -227,6 +228,12 @@ class Params:
     neighbouring samples and rays share pixels, and interpolation averages them), so its gate's
     false-alarm rate is the one ``faint_false_alarm`` states; 0 = σ from the pixels averaged as if
     independent (``faint.step_noise``), which claims about 1.15× the step's true σ, as before it existed."""
+    faint_confirm_in_run: int = 1
+    """Robust, live (``faint``, with ``faint_false_alarm``): 1 = a large rim the still run has already
+    found by integration (``Stack.rims``) is held, on the next stacked frames, to the gate of
+    ``faint_false_alarm`` for one cell, not the whole search's: its find stood that gate, so the
+    rim is known to be there (hysteresis); 0 = every frame's search under the whole gate, as before
+    it existed."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -757,7 +764,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "dark_pins", "faint_rims", "stack_still_by_mean", "weigh_centres", "depth_plane_flange", "track",
                  "rectify", "stack_still_by_source", "stack_still_robust", "stack_by_crop", "stack_moved_by_corners",
                  "faint_scale_from_run", "faint_widen", "faint_exact_noise", "dark_pins_plane_pose",
-                 "stack_hold_unseen", "stack_confirm_move",
+                 "stack_hold_unseen", "stack_confirm_move", "faint_confirm_in_run",
                  "track_skip_candidates", "boxes_first", "sleeve_pin_check", "depth_plane_distance_from_fit",
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",

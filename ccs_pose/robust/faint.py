@@ -28,6 +28,14 @@ The step statistic of two hypotheses about ``BAND_PX`` apart (in shift or in siz
 nearly independent noise, so the search holds about (1 + 2·range/BAND_PX) independent cells
 along each of its three axes; their product M sets the gate at the one-sided Gaussian
 quantile of α/M.
+
+A rim the still run has already found (``Stack.rims``, ``Params.faint_confirm_in_run``) is known to
+be there: that find stood the whole search's gate, and noise alone passes it at the rate α. What is
+left to ask of the next stacked frame is whether the step at its peak stands clear of the noise
+where a rim stands, not whether some cell of the window does: its gate is the quantile of α for one
+cell (as hysteresis thresholds an edge that a stronger one has started). The window and the
+placement stay the search's, and the centre's σ is the one its step gives (a peak this low places
+the rim to a couple of pixels, which the search's window spans).
 """
 
 from __future__ import annotations
@@ -143,7 +151,7 @@ def _centre_sigmas(look: Look, sol: Solution, cids: list[int]) -> dict[int, floa
 
 
 def search_and_gate(b: float, a: float, centre_sigma_px: float | None, false_alarm: float,
-                    sizes: tuple[float, float] | None = None) -> tuple[float, float]:
+                    sizes: tuple[float, float] | None = None, confirmed: bool = False) -> tuple[float, float]:
     """The shift search's half-width (px) and the gate (noise σ) for a rim of semi-axes a ≥ b.
 
     With no false-alarm rate (or no centre σ), the fixed ±(``MAX_SHIFT``·b + 1) px; else
@@ -151,13 +159,14 @@ def search_and_gate(b: float, a: float, centre_sigma_px: float | None, false_ala
     fixed width, with the gate at the Gaussian quantile of ``false_alarm`` over the search's
     independent cells (see the module). The gate is returned as 0 when ``false_alarm`` is 0
     (the caller's fixed gate then applies). ``sizes``: the scale offsets searched (lowest, highest;
-    ``size_range``), else −``MAX_SHRINK`` to ``MAX_GROWTH``."""
+    ``size_range``), else −``MAX_SHRINK`` to ``MAX_GROWTH``. confirmed: the still run has found the rim
+    (see the module): the gate for one cell."""
     fixed = MAX_SHIFT * b + 1.0
     if not false_alarm > 0:
         return fixed, 0.0
     shift = fixed if centre_sigma_px is None else min(fixed, max(MIN_SHIFT_PX, SHIFT_SIGMAS * centre_sigma_px))
     lo, hi = sizes if sizes is not None else (-MAX_SHRINK, MAX_GROWTH)
-    cells = (1.0 + 2.0 * shift / BAND_PX) ** 2 * (1.0 + (hi - lo) * a / BAND_PX)
+    cells = 1.0 if confirmed else (1.0 + 2.0 * shift / BAND_PX) ** 2 * (1.0 + (hi - lo) * a / BAND_PX)
     return shift, NormalDist().inv_cdf(1.0 - false_alarm / cells)
 
 
@@ -172,8 +181,9 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
     assert tr.crop is not None and look.edges is not None
     centre, axes, angle = pred[cid].ellipse
     sizes = _run_sizes(look, cid, max(axes)) if look.p.faint_scale_from_run else None
+    confirmed = bool(look.p.faint_confirm_in_run) and _run_found(look, cid)
     found = find_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), (centre, axes, angle), sigma_n,
-                     centre_sigma_px, look.p, _crowding(pred, cid), sizes)
+                     centre_sigma_px, look.p, _crowding(pred, cid), sizes, confirmed)
     if found is None:
         look.edges[f"{cid} faint"] = "not clear of the noise"
         return False
@@ -199,15 +209,17 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
 
 def find_rim(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, sigma_n: float,
              centre_sigma_px: float | None, p: Params, exclude: np.ndarray | None = None,
-             sizes: tuple[float, float] | None = None) -> tuple[np.ndarray, float, float, int] | None:
+             sizes: tuple[float, float] | None = None,
+             confirmed: bool = False) -> tuple[np.ndarray, float, float, int] | None:
     """``measure_rim`` over the window and under the gate ``faint_false_alarm`` sets around the
-    predicted ``ellipse`` (centre, axes, angle); with ``faint_widen``, a rim not found there is
-    searched again over the fixed window, ``WIDE_SHARE`` of the rate spent on it."""
+    predicted ``ellipse`` (centre, axes, angle; a rim the still run has found, ``confirmed``, under
+    one cell's gate); with ``faint_widen``, a rim not found there is searched again over the fixed
+    window, ``WIDE_SHARE`` of the rate spent on it, under the whole wide search's gate."""
     centre, axes, angle = ellipse
     alpha = p.faint_false_alarm
     wider = bool(p.faint_widen) and alpha > 0 and centre_sigma_px is not None
     shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, alpha * (1 - WIDE_SHARE if wider else 1),
-                                  sizes)
+                                  sizes, confirmed)
     exact = bool(p.faint_exact_noise)
     found = measure_rim(gray, origin, centre, axes, angle, sigma_n, gate or p.faint_rim_sigmas, exclude, shift,
                         sizes, exact)
@@ -240,6 +252,15 @@ def _run_sizes(look: Look, cid: int, major_px: float) -> tuple[float, float] | N
         return None
     found = dict((c, (m, sg)) for c, m, sg, _ in stack.rims).get(cid)
     return None if found is None else size_range(found[0], found[1], major_px)
+
+
+def _run_found(look: Look, cid: int) -> bool:
+    """Whether the still run this frame is stacked with has found rim ``cid`` by integration
+    (``Stack.rims``); False when the frame runs alone."""
+    stack = look.scene.stack
+    if stack is None or not len(stack) or look.p.stack_frames <= 1:
+        return False
+    return any(c == cid and n > 0 for c, _, _, n in stack.rims)
 
 
 def _pin_at_rim(look: Look, sol: Solution, cid: int, pin: int) -> np.ndarray:
