@@ -53,7 +53,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "failed_solve_restores": 0, "first_look_unsolvable": 0,
                                        "no_plane_correlated_sigma": 0, "no_plane_sigma_chamfer": 0.0,
                                        "rim_depth_fit": 0, "depth_plane_window_px": 0.0,
-                                       "look_from_fused": 0}
+                                       "look_from_fused": 0, "face_textureless_bias_mm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -333,6 +333,12 @@ class Params:
     error is the same at every distance in inverse depth and shared within a window, so the
     trimmed fit in millimetres weighs the far side of a tilted face too much and a cell by its
     pixels. Its covariance stays the trimmed fit's. 0 = the trimmed fit's normal."""
+    face_textureless_bias_mm: float = 1.443
+    """Robust: on a face whose own samples mostly have no depth (a dark face: ``plane.TEXTURED_SHARE``),
+    the σ (mm) of a bias each face group's samples (the ring's top, each DC boss) share, in the face
+    plane's covariance (``plane.group_bias_cov``): what depth is left there is the lit pins' and
+    bores' in the matcher's window, anywhere between the face and the DC pins' tips 5 mm below it
+    (5 / √12, ``plane.TEXTURELESS_BIAS_MM``). 0 = the plane's σ from its residuals alone."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -749,6 +755,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_corr_px must be within 0..64"
     if not 0 <= p.depth_plane_window_px <= 64:
         yield f"depth_plane_window_px must be within 0..64, got {p.depth_plane_window_px}"
+    if not 0 <= p.face_textureless_bias_mm <= 20:
+        yield f"face_textureless_bias_mm must be within 0..20, got {p.face_textureless_bias_mm}"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):

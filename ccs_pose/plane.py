@@ -86,6 +86,8 @@ _SAMPLES_MM = np.vstack([FACE_POINTS_MM, FLANGE_POINTS_MM])
 """Face points, then flange points."""
 _SAMPLES_T, _FACE_T = np.ascontiguousarray(_SAMPLES_MM.T), np.ascontiguousarray(FACE_POINTS_MM.T)
 """The same as rows (x, y, z)."""
+_GROUP_OF = np.repeat(np.arange(4), [48 * 3, 32 * 3, 32 * 3, len(FLANGE_POINTS_MM)])
+"""Each of ``_SAMPLES_MM``' points' group: 0 the J1772 ring's top, 1 the DC- boss, 2 the DC+ boss, 3 the flange."""
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,8 @@ class FacePlane:
 
 def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
                    min_points: int = 30, cell_px: int = 1, flange: bool = True,
-                   cell_dof: bool = False, corr_px: float = 0.0, window_px: float = 0.0) -> FacePlane | None:
+                   cell_dof: bool = False, corr_px: float = 0.0, window_px: float = 0.0,
+                   textureless_bias_mm: float = 0.0) -> FacePlane | None:
     """Least-squares plane through the depth at the face points, trimmed twice at 2.5 σ. None if too few.
 
     ``cell_px``: the depth's errors are taken as correlated over cells this wide, which
@@ -134,11 +137,14 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     ``window_px`` > 0 (and no ``corr_px``): the normal is the plane's in inverse depth through the
     kept samples' means in cells that wide, each cell counted by what its mean knows
     (``cell_normal``); its covariance and the offsets stay the trimmed fit's.
+    ``textureless_bias_mm`` > 0: on a face whose own samples mostly have no depth
+    (``TEXTURED_SHARE``), each face group's kept samples share a bias of this σ, and the normal's
+    covariance holds what those biases tilt it by (``group_bias_cov``).
     """
     found = _fit(depth_mm, intr, rvec, tvec, min_points, cell_px, flange)
     if found is None:
         return None
-    fit, px, n_face, inflate, X = found
+    fit, px, n_face, inflate, X, face_share, groups = found
     n, V, sigma, keep, offset = fit.normal, fit.axes, fit.sigma, fit.keep, fit.offsets[0]
     # Normal direction σ: residual σ over the points' spread along the narrower in-plane axis
     # (√eigenvalue = √N · RMS spread), for independent points. Stereo depth is correlated over
@@ -154,6 +160,9 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     lam = np.maximum(fit.eigenvalues[1:], 1e-18)
     sigma_n = float(sigma * math.sqrt(inflate / lam[0]))
     cov = sigma**2 * inflate * (V[:, 1:] / lam) @ V[:, 1:].T
+    if textureless_bias_mm > 0 and face_share < TEXTURED_SHARE:
+        cov = cov + group_bias_cov(X, n_face, fit, groups, textureless_bias_mm)
+        sigma_n = math.sqrt(max(float(np.linalg.eigvalsh(cov)[-1]), sigma_n**2))
     N = len(keep)
     if corr_px > 0:
         gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, corr_px)
@@ -171,6 +180,40 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
                                         cell_px, depth_mm.shape[1], 3 if cell_dof else 0)
     return FacePlane(n, offset, sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
                      off_sigma, centroid)
+
+
+TEXTURED_SHARE = 0.5
+"""A stereo camera gives depth where its matching window holds texture: on a face with texture of
+its own (lit, or its grain above the noise) most of the face's samples have depth; where fewer
+than this share do, the face has none of its own, and what depth is left on it came from
+something else in its windows (``group_bias_cov``)."""
+TEXTURELESS_BIAS_MM = 5.0 / math.sqrt(12.0)
+"""σ (mm) of a textureless face's depth beside a lit pin: the matching window's disparity is the
+lit feature's, so its depth lies anywhere between the face's and the DC pins' tips 5 mm below it
+(``model.DIMENSIONS['dc_pin_tip_depth']``), uniformly: 5 / √12."""
+
+
+def group_bias_cov(X: np.ndarray, n_face: int, fit: _PlaneFit, groups: np.ndarray, bias_mm: float) -> np.ndarray:
+    """3×3 covariance (rad², camera frame) of the normal from a bias each face group's kept samples
+    share (σ ``bias_mm`` each, independent between groups): the ring's top, each DC boss. On a face
+    with no texture of its own, a group's samples all take their depth from the lit pin or bore
+    wall in their windows, so they err together and do not average down; one bias shared by every
+    group moves the face's offset only, but the groups' differences tilt it, by the plane's
+    least-squares response to a shift of one group's samples (its design: an offset per level, a
+    slope along each in-plane axis). ``groups``: each sample's group (0–2 face, 3 flange)."""
+    V, keep = fit.axes, fit.keep
+    c = X[:, keep]
+    c = c - c.mean(axis=1, keepdims=True)
+    g = groups[keep]
+    A = np.zeros((c.shape[1], 4))
+    A[:, 0], A[:, 1] = g < 3, g == 3
+    A[:, 2], A[:, 3] = V[:, 1] @ c, V[:, 2] @ c
+    if not A[:, 1].any():
+        A = A[:, [0, 2, 3]]
+    H = np.linalg.pinv(A)[-2:]  # the two slopes' response to each sample's residual
+    nz = abs(float(fit.normal[2]))  # a depth error δ moves a sample by δ·n_z along the normal
+    S = np.stack([H[:, g == k].sum(axis=1) for k in range(3)], axis=1) * (bias_mm * nz)
+    return V[:, 1:] @ (S @ S.T) @ V[:, 1:].T
 
 
 DEPTH_OWN_SHARE = 0.3
@@ -287,11 +330,12 @@ def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
 
 
 def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray, min_points: int,
-         cell_px: int, flange: bool) -> tuple[_PlaneFit, np.ndarray, int, float, np.ndarray] | None:
+         cell_px: int, flange: bool) -> tuple[_PlaneFit, np.ndarray, int, float, np.ndarray, float, np.ndarray] | None:
     """The trimmed plane (the face's alone when the flange does not agree with it), with its
-    samples' pixels, how many of them are on the face, the correlation's inflation and the
-    samples' camera-frame points."""
-    px, X, n_face = _face_samples(depth_mm, intr, rvec, tvec, flange)
+    samples' pixels, how many of them are on the face, the correlation's inflation, the
+    samples' camera-frame points, the share of the face's samples in the image that had depth
+    and each sample's group (``_GROUP_OF``)."""
+    px, X, n_face, face_share, groups = _face_samples(depth_mm, intr, rvec, tvec, flange)
     N = X.shape[1]
     if N < min_points:
         return None
@@ -306,7 +350,7 @@ def _fit(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndar
         keep[:n_face] = alone.keep
         fit = alone._replace(keep=keep)
         inflate = np.count_nonzero(keep) / _independent_kept(px, keep, cell_px, width)
-    return fit, px, n_face, inflate, X
+    return fit, px, n_face, inflate, X, face_share, groups
 
 
 FLANGE_MIN_KEPT = 0.7
@@ -342,9 +386,10 @@ def _flange_agrees(fit: _PlaneFit, n_flange: int, inflate: float) -> bool:
 
 
 def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
-                  flange: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
+                  flange: bool = True) -> tuple[np.ndarray, np.ndarray, int, float, np.ndarray]:
     """(pixels (2, N): u, v; camera-frame points (3, N) mm; how many of them, the first ones, are on
-    the face) of the valid depth where the pose puts the face points (and the flange's, after them).
+    the face; the share of the face's samples in the image that have depth; each one's group,
+    ``_GROUP_OF``) of the valid depth where the pose puts the face points (and the flange's, after them).
 
     Rows, not points: each step is then one long vector operation (the same arithmetic per point).
     """
@@ -355,13 +400,15 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     pu, pv = pu[on], pv[on]
     z = depth_mm[pv, pu].astype(np.float64)
     good = valid_depth(z)
-    n_face = int(np.count_nonzero(good[:np.count_nonzero(on[:len(FACE_POINTS_MM)])]))
+    n_on = int(np.count_nonzero(on[:len(FACE_POINTS_MM)]))
+    n_face = int(np.count_nonzero(good[:n_on]))
+    groups = _GROUP_OF[:len(on)][on][good]
     pu, pv, z = pu[good], pv[good], z[good]
     X = np.empty((3, len(z)))
     X[0] = (pu - intr.cx) * (z / intr.fx)
     X[1] = (pv - intr.cy) * (z / intr.fy)
     X[2] = z
-    return np.stack([pu, pv]), X, n_face
+    return np.stack([pu, pv]), X, n_face, n_face / n_on if n_on else 0.0, groups
 
 
 _UPPER = np.triu_indices(3)

@@ -27,7 +27,8 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     tr, frame, p = look.tr, look.frame, look.p
     plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
                            flange=bool(p.depth_plane_flange), cell_dof=bool(p.depth_plane_cell_dof),
-                           corr_px=p.depth_plane_corr_px, window_px=p.depth_plane_window_px)
+                           corr_px=p.depth_plane_corr_px, window_px=p.depth_plane_window_px,
+                           textureless_bias_mm=p.face_textureless_bias_mm)
     if plane is None:
         look.no_plane = "too few valid depth samples on the face"
         return rvec, tvec, cov
