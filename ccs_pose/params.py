@@ -53,7 +53,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "failed_solve_restores": 0, "first_look_unsolvable": 0,
                                        "no_plane_correlated_sigma": 0, "no_plane_sigma_chamfer": 0.0,
                                        "rim_depth_fit": 0, "depth_plane_window_px": 0.0,
-                                       "look_from_fused": 0, "face_textureless_bias_mm": 0.0}
+                                       "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
+                                       "dark_dc_ring_sigma": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -596,6 +597,12 @@ class Params:
     sleeve pin's glow (``measure._pin_glows``: the pin's tip at the pose, its radius, its depth's
     tolerance, a blur); 0 = but within a whole sleeve hole and a blur's width (a spot on a sleeve's
     rim, the one that takes that rim's edge, was then never looked for)."""
+    dark_dc_ring_sigma: int = 1
+    """Robust, with ``weigh_centres``: 1 = on a dark crop, a DC pin's ring fitted on its edges (circle
+    3, 4, or a DC bore's fit no larger than its pin's ring can be) holds, in its centre's σ, that the
+    pin is lit from one side: its bright crescent's edge is the pin's rim on the lit side and the
+    shadow's terminator on the other, so the fit's centre lies anywhere up to the ring's radius
+    towards the light (``sigma.of_lit_ring``); 0 = its σ from its residuals and the crop's CNR alone."""
     look_from_fused: int = 1
     """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
@@ -774,7 +781,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
-                 "look_from_fused"):
+                 "look_from_fused", "dark_dc_ring_sigma"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -177,7 +177,49 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
     k = look.p.centre_sigma_chamfer
     fits = [tr.fits[tr.circles[c]] for c in cids]
     g = frame_gain(look, cids) if look.p.centre_sigma_correlated else 1.0
-    return g * np.array([of_fit(f, c, look.centre_sigma.get(c), cnr, k) for f, c in zip(fits, cids)], float)
+    out = np.array([of_fit(f, c, look.centre_sigma.get(c), cnr, k) for f, c in zip(fits, cids)], float)
+    if look.p.dark_dc_ring_sigma and d is not None and (d.dark or d.floored):
+        scale = _px_per_mm(fits, cids)
+        for j, (f, c) in enumerate(zip(fits, cids)):
+            if f.source == "edges" and _lit_pin_ring(f, c, scale):
+                out[j] = math.hypot(out[j], of_lit_ring(f))
+    return g * out
+
+
+DC_PINS, DC_BORES = (3, 4), (1, 2)
+LIT_RING_SHIFT = 1.0
+"""How far (a fraction of its radius) a ring lit from one side may have its fitted centre moved
+towards the light: its bright crescent's outer edge is the pin's rim on the lit side, its inner
+edge the shadow's terminator, anywhere across the pin from that rim (grazing light) to the far one."""
+
+
+def of_lit_ring(fit: T.EllipseFit) -> float:
+    """σ (px, per axis) of a lit pin ring's centre from the light falling on it from one side: moved
+    by up to ``LIT_RING_SHIFT`` of its radius r, uniformly in size, in a direction the fit does not
+    know: per axis √(E[shift²] / 2) = shift·r / √6."""
+    assert fit.axes is not None
+    return LIT_RING_SHIFT * 0.5 * (fit.axes[0] + fit.axes[1]) / math.sqrt(6.0)
+
+
+def _px_per_mm(fits: list[T.EllipseFit], cids: list[int]) -> float | None:
+    """The frame's scale (px a mm) from its sleeves' and shroud's fits (median): what a DC bore's fit
+    is compared with; None without one."""
+    s = [0.5 * (f.axes[0] + f.axes[1]) / CIRCLES[c].radius_mm for f, c in zip(fits, cids)
+         if c not in DC_PINS + DC_BORES and f.axes is not None]
+    return float(np.median(s)) if s else None
+
+
+def _lit_pin_ring(fit: T.EllipseFit, cid: int, px_per_mm: float | None) -> bool:
+    """Whether an edge fit on a dark crop is a DC pin's lit ring: a pin's (3, 4), or a DC bore's whose
+    radius is nearer its pin's than its own (the pin's crescent taken for the bore's dark rim)."""
+    if fit.axes is None or cid not in DC_PINS + DC_BORES:
+        return False
+    if cid in DC_PINS:
+        return True
+    if px_per_mm is None:
+        return False
+    r_mm = 0.5 * (fit.axes[0] + fit.axes[1]) / px_per_mm
+    return r_mm < 0.5 * (CIRCLES[cid].radius_mm + CIRCLES[cid + 2].radius_mm)
 
 
 def correlated(look: Look, cids: list[int], chamfer: float = 0.0) -> np.ndarray:
