@@ -54,7 +54,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "failed_solve_restores": 0, "first_look_unsolvable": 0,
                                        "no_plane_correlated_sigma": 0, "no_plane_sigma_chamfer": 0.0,
                                        "rim_depth_fit": 0, "depth_plane_window_px": 0.0,
-                                       "look_from_fused": 0}
+                                       "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
+                                       "dark_dc_ring_sigma": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -340,6 +341,12 @@ class Params:
     error is the same at every distance in inverse depth and shared within a window, so the
     trimmed fit in millimetres weighs the far side of a tilted face too much and a cell by its
     pixels. Its covariance stays the trimmed fit's. 0 = the trimmed fit's normal."""
+    face_textureless_bias_mm: float = 1.443
+    """Robust: on a face whose own samples mostly have no depth (a dark face: ``plane.TEXTURED_SHARE``),
+    the σ (mm) of a bias each face group's samples (the ring's top, each DC boss) share, in the face
+    plane's covariance (``plane.group_bias_cov``): what depth is left there is the lit pins' and
+    bores' in the matcher's window, anywhere between the face and the DC pins' tips 5 mm below it
+    (5 / √12, ``plane.TEXTURELESS_BIAS_MM``). 0 = the plane's σ from its residuals alone."""
     boxes_first: int = 1
     """Robust: 1 = first measure the circles where the detector's two boxes put them, and search
     the contours only when that finds fewer than six centres or an untrusted pose."""
@@ -597,6 +604,12 @@ class Params:
     sleeve pin's glow (``measure._pin_glows``: the pin's tip at the pose, its radius, its depth's
     tolerance, a blur); 0 = but within a whole sleeve hole and a blur's width (a spot on a sleeve's
     rim, the one that takes that rim's edge, was then never looked for)."""
+    dark_dc_ring_sigma: int = 1
+    """Robust, with ``weigh_centres``: 1 = on a dark crop, a DC pin's ring fitted on its edges (circle
+    3, 4, or a DC bore's fit no larger than its pin's ring can be) holds, in its centre's σ, that the
+    pin is lit from one side: its bright crescent's edge is the pin's rim on the lit side and the
+    shadow's terminator on the other, so the fit's centre lies anywhere up to the ring's radius
+    towards the light (``sigma.of_lit_ring``); 0 = its σ from its residuals and the crop's CNR alone."""
     look_from_fused: int = 1
     """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
@@ -756,6 +769,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_corr_px must be within 0..64"
     if not 0 <= p.depth_plane_window_px <= 64:
         yield f"depth_plane_window_px must be within 0..64, got {p.depth_plane_window_px}"
+    if not 0 <= p.face_textureless_bias_mm <= 20:
+        yield f"face_textureless_bias_mm must be within 0..20, got {p.face_textureless_bias_mm}"
     if p.depth_plane_sigma_floor_deg < 0 or p.max_plane_disagreement_deg < 0 or p.depth_plane_sigma_mm < 0:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
@@ -773,7 +788,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
-                 "look_from_fused"):
+                 "look_from_fused", "dark_dc_ring_sigma"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
