@@ -48,10 +48,19 @@ def solve_on(frame: Any, p: Any, fits: Mapping[int, Any], correct: bool = True) 
     """(R, t_mm) the method's own PnP (``robust.solve.solve``: IPPE, the centres weighed by their σ,
     outliers dropped, corrected for perspective unless ``correct`` is False) gives on these fits
     (circle id → ``EllipseFit``); None when it gives none."""
+    sol = solve_with_covariance(frame, p, fits, correct)
+    return None if sol is None else sol[:2]
+
+
+def solve_with_covariance(frame: Any, p: Any, fits: Mapping[int, Any],
+                          correct: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``solve_on``'s (R, t_mm) and the covariance of (rvec, t) the fusion gives PnP's pose
+    (``pose_covariance`` floored at ``pnp_sigma_floor_px``, each centre at the σ PnP weighed it by)."""
     import dataclasses
 
     from ccs_pose import trace as T
     from ccs_pose.geometry import R_from_rvec
+    from ccs_pose.pose import pose_covariance
     from ccs_pose.robust import solve
     from ccs_pose.robust.state import Look, Scene
 
@@ -59,8 +68,30 @@ def solve_on(frame: Any, p: Any, fits: Mapping[int, Any], correct: bool = True) 
     tr = T.Trace(frame=frame.name, params=q)
     tr.fits = list(fits.values())
     tr.circles = {c: i for i, c in enumerate(fits)}
-    sol = solve.solve(Look(Scene(frame, q, None), tr))
-    return None if sol is None else (R_from_rvec(sol[0]), np.ravel(sol[1]))
+    look = Look(Scene(frame, q, None), tr)
+    sol = solve.solve(look)
+    if sol is None:
+        return None
+    cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, sol[0], sol[1],
+                          sigma_floor_px=p.pnp_sigma_floor_px, sigma_px=look.pnp_sigma)
+    return R_from_rvec(sol[0]), np.ravel(sol[1]), cov
+
+
+def socket_sigma_deg(rvec: np.ndarray, cov: np.ndarray | None) -> np.ndarray | None:
+    """σ (deg) of the rotation about the socket's x, y and z axes from a covariance of (rvec, t):
+    the rotation vector's covariance carried (numerically) to a small turn in the socket's frame,
+    the frame ``socket_axes_deg`` reports its errors in."""
+    from ccs_pose.geometry import R_from_rvec, rvec_from_R
+
+    if cov is None or not np.isfinite(cov).all():
+        return None
+    r = np.ravel(rvec).astype(float)
+    R = R_from_rvec(r)
+    eps = 1e-3  # central differences (OpenCV's Rodrigues rounds a turn of 1e-6 rad to none)
+    J = np.column_stack([(rvec_from_R(R.T @ R_from_rvec(r + eps * e)) - rvec_from_R(R.T @ R_from_rvec(r - eps * e)))
+                         / (2 * eps) for e in np.eye(3)])
+    C = J @ np.asarray(cov, float)[:3, :3] @ J.T
+    return np.degrees(np.sqrt(np.maximum(np.diag(C), 0.0)))
 
 
 def socket_axes_deg(R: np.ndarray, R_true: np.ndarray) -> np.ndarray:
@@ -91,15 +122,27 @@ class FrameBudget:
     """Camera-frame position error of the method's pose."""
     centre_errors: dict[int, np.ndarray]
     """Per PnP circle: measured minus exact centre, px."""
+    family: str = "?"
+    condition: str = "?"
+    n_centres: int = 0
+    wrong: bool | None = None
+    """Whether the frame carries a wrong correspondence (``metrics``'s definition); None: no truth."""
+    final_sigma: np.ndarray | None = None
+    """σ (deg) about the socket's axes the method's covariance claims."""
+    pnp_axes_sigma: np.ndarray | None = None
+    """... PnP alone's, as the fusion weighs it."""
 
 
 def frame_budget(frame: Any, truth: Mapping[str, Any], p: Any) -> FrameBudget | None:
     """The budget of one frame, or None when the method gave no pose."""
     from ccs_pose import trace as T
+    from ccs_pose.geometry import rvec_from_R
+    from ccs_pose.metrics import score_frame
     from ccs_pose.pipeline import run
     from ccs_pose.robust.predict import circle_z
 
     tr = run(frame, p)
+    score = score_frame(tr.to_result(), truth, frame.name)
     if not tr.ok or tr.pose is None:
         return None
     R_true, t_true = np.asarray(truth["R"], float), np.asarray(truth["t_mm"], float).ravel()
@@ -114,7 +157,8 @@ def frame_budget(frame: Any, truth: Mapping[str, Any], p: Any) -> FrameBudget | 
     def err(sol: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
         return None if sol is None else socket_axes_deg(sol[0], R_true)
 
-    pnp = solve_on(frame, p, fits)
+    pnp_cov = solve_with_covariance(frame, p, fits)
+    pnp = None if pnp_cov is None else pnp_cov[:2]
     plane = tr.notes.get("plane")
     plane_tilt = plane_sigma = pnp_sigma = None
     if isinstance(plane, dict):
@@ -126,7 +170,11 @@ def frame_budget(frame: Any, truth: Mapping[str, Any], p: Any) -> FrameBudget | 
         true_corrected=err(solve_on(frame, p, true_fits)), true_uncorrected=err(solve_on(frame, p, true_fits, False)),
         plane_tilt_deg=plane_tilt, plane_sigma_deg=plane_sigma,
         pnp_tilt_deg=None if pnp is None else _tilt_deg(pnp[0][:, 2], R_true),
-        pnp_sigma_deg=pnp_sigma, position_mm=np.ravel(tr.pose.t_mm) - t_true, centre_errors=errors)
+        pnp_sigma_deg=pnp_sigma, position_mm=np.ravel(tr.pose.t_mm) - t_true, centre_errors=errors,
+        family=str(truth.get("family", "?")), condition=str(truth.get("condition", "?")),
+        n_centres=len(tr.centre_ids or ()), wrong=None if score.wrong is None else bool(score.wrong),
+        final_sigma=socket_sigma_deg(rvec_from_R(tr.pose.R), tr.pose.covariance),
+        pnp_axes_sigma=None if pnp_cov is None else socket_sigma_deg(rvec_from_R(pnp_cov[0]), pnp_cov[2]))
 
 
 def _tilt_deg(normal: np.ndarray, R_true: np.ndarray) -> float:
@@ -188,7 +236,49 @@ def summary_lines(rows: Sequence[FrameBudget]) -> list[str]:
             sel = [r for r in rows if lo <= getattr(r, key) < hi]
             if sel:
                 out.append(f"  {what} {lo:g}-{hi:g}: " + _band_line(sel))
+    return out + group_lines(rows)
+
+
+def group_lines(rows: Sequence[FrameBudget]) -> list[str]:
+    """The rotation error split by what the frame carries (a wrong correspondence, how many centres,
+    lighting, family), the fused pose against PnP alone and the plane alone, and whether each σ is
+    honest: error over claimed σ, RMS per axis (1 when it is)."""
+    out = ["", "by group: n | fused whole, tilt, roll | PnP alone whole, tilt, roll | plane tilt || "
+           "error/sigma RMS: fused tilt, roll | PnP tilt, roll | plane tilt"]
+    groups: list[tuple[str, Any]] = [
+        ("wrong correspondence", lambda r: {True: "yes", False: "no", None: "?"}[r.wrong]),
+        ("centres", lambda r: str(r.n_centres)), ("condition", lambda r: r.condition),
+        ("family", lambda r: r.family)]
+    for what, key in groups:
+        by: dict[str, list[FrameBudget]] = defaultdict(list)
+        for r in rows:
+            by[key(r)].append(r)
+        for name in sorted(by):
+            out.append(f"  {what} {name}: " + _group_line(by[name]))
     return out
+
+
+def _tilt_roll(errs: Sequence[np.ndarray | None]) -> str:
+    e = np.array([x for x in errs if x is not None]).reshape(-1, 3)
+    if not len(e):
+        return "   -      -      -  "
+    return f"{whole_rms(list(e)):6.3f} {rms(np.hypot(e[:, 0], e[:, 1])):6.3f} {rms(e[:, 2]):6.3f}"
+
+
+def _z_scores(pairs: Sequence[tuple[np.ndarray | None, np.ndarray | None]]) -> str:
+    """'tilt, roll' RMS of error / σ per socket axis over the frames that have both."""
+    z = np.array([e / s for e, s in pairs if e is not None and s is not None and (s > 0).all()]).reshape(-1, 3)
+    return "  -     -  " if not len(z) else f"{rms(z[:, :2].ravel()):5.2f} {rms(z[:, 2]):5.2f}"
+
+
+def _group_line(rows: Sequence[FrameBudget]) -> str:
+    planes = [r for r in rows if r.plane_tilt_deg is not None and r.plane_sigma_deg]
+    plane = f"{rms([r.plane_tilt_deg for r in planes]):6.3f}" if planes else "   -  "
+    plane_z = (f"{rms([r.plane_tilt_deg / (r.plane_sigma_deg * math.sqrt(2.0)) for r in planes]):5.2f}"
+               if planes else "  -  ")
+    return (f"n {len(rows):4d} | {_tilt_roll([r.final for r in rows])} | {_tilt_roll([r.pnp for r in rows])} | "
+            f"{plane} || {_z_scores([(r.final, r.final_sigma) for r in rows])} | "
+            f"{_z_scores([(r.pnp, r.pnp_axes_sigma) for r in rows])} | {plane_z}")
 
 
 def _band_line(rows: Sequence[FrameBudget]) -> str:
