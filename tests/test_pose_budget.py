@@ -70,3 +70,36 @@ def test_bench_depth_smear_on_a_folder_that_is_no_dataset_ends_in_one_line(tmp_p
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     missing = tmp_path / "calibration.json"
     assert p.stderr.strip().splitlines() == [f"ccs-viz: error: {missing}: calibration file missing"]
+
+
+def test_a_covariance_of_the_rotation_vector_is_carried_to_the_socket_axes_it_reports_errors_in():
+    from ccs_pose.geometry import R_from_rvec, rvec_from_R
+    from ccs_viz.bench.pose_budget import socket_sigma_deg
+
+    R = rotation_from_euler_deg(14.0, -9.0, 25.0)
+    s = np.radians([0.2, 0.5, 0.1])  # σ about the socket's x, y, z
+    rng = np.random.default_rng(3)
+    turns = rng.normal(size=(4000, 3)) * s
+    # the same turns as rotation vectors of the posed socket, R·exp(turn): their sample covariance
+    rvecs = np.array([rvec_from_R(R @ R_from_rvec(w)) for w in turns])
+    cov = np.zeros((6, 6))
+    cov[:3, :3] = np.cov(rvecs.T)
+    got = socket_sigma_deg(rvec_from_R(R), cov)
+    assert got is not None and np.allclose(got, np.degrees(s), rtol=0.05)
+    assert socket_sigma_deg(rvec_from_R(R), np.full((6, 6), np.inf)) is None
+
+
+def test_the_groups_split_frames_with_a_wrong_correspondence_and_score_each_sigma():
+    from ccs_viz.bench.pose_budget import FrameBudget, group_lines
+
+    def row(wrong: bool, err: float) -> FrameBudget:
+        return FrameBudget(300.0, 15.0, np.array([err, 0.0, 0.0]), np.array([2 * err, 0.0, 0.0]), None, None,
+                           err, err / (2 ** 0.5), 2 * err, 2 * err, np.zeros(3), {1: np.zeros(2)}, family="real",
+                           condition="led", n_centres=8, wrong=wrong, final_sigma=np.array([err, 1.0, 1.0]),
+                           pnp_axes_sigma=np.array([err, 1.0, 1.0]))
+
+    text = "\n".join(group_lines([row(False, 0.3), row(True, 2.0)]))
+    assert "wrong correspondence no: n    1 |  0.300" in text
+    assert "wrong correspondence yes: n    1 |  2.000" in text
+    # each error is its σ on x and 0 on y: per-axis RMS of error/σ over the tilts is √½; the plane's claim is honest
+    assert "||  0.71  0.00 |  1.41  0.00 |  1.00" in text
