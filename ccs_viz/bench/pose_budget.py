@@ -9,7 +9,10 @@ On a simulated dataset (its ground truth), every frame with a robust pose is tak
   without the perspective correction: not ~0 means the model or the correction is wrong;
 * PnP alone on the measured centres (the same solve, no depth), the face plane's tilt alone
   against the σ it claims, and the fused pose, per socket axis (the two tilts, the roll about
-  the socket's axis, which the plane does not see), by distance band and by rim CNR.
+  the socket's axis, which the plane does not see), by distance band and by rim CNR;
+* the same three by group (a wrong correspondence or not, centres, lighting, family), each with
+  its error over the σ it claims per socket axis (the fused covariance, PnP's as the fusion
+  weighs it, the plane's): 1 where the σ is honest, and the fusion weighs them by these.
 
 Lens-distorted frames are left out (the method runs them rectified). Not a unit test: it takes
 about a tenth of a second a frame.
