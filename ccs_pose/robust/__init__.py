@@ -182,11 +182,12 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     cov = None  # PnP's own covariance, made only where the plane's fusion does not make its own
     if p.fuse_depth_plane and frame.depth_mm is not None:
         with timed(tr, "fuse"):
-            rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec)
+            rvec, tvec, cov, sol = fuse.fused(look, sol)
         if p.refine_edges and p.look_from_fused and measure.look_from_fused(look, rvec, tvec):
-            rvec, tvec, sols = sol = solve.again(look, sol)
+            sol = solve.again(look, sol)
             with timed(tr, "fuse"):
-                rvec, tvec, cov = fuse.with_face_plane(look, rvec, tvec)
+                rvec, tvec, cov, sol = fuse.fused(look, sol)
+        sols = sol[2]
     if cov is None:
         with timed(tr, "pnp"):
             cov = pose_covariance(tr.image_points, tr.object_points, frame.intrinsics, rvec, tvec)

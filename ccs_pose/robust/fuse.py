@@ -4,12 +4,15 @@ then the distance by the depth at which the rims' edges are seen (``rim_depth``)
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import cv2
 import numpy as np
 
-from ..geometry import R_from_rvec, rotation_angle_deg
-from ..plane import PlaneUpdate, fit_face_plane, tilt_sigma, update_with_plane
-from ..pose import pose_covariance
+from ..geometry import R_from_rvec, rotation_angle_deg, rvec_from_R
+from ..params import Params
+from ..plane import PlaneUpdate, fit_face_plane, measurement_noise, tangent_basis, tilt_sigma, update_with_plane
+from ..pose import pose_covariance, weighted_lm_fit
 from ..rim_depth import correct_distance
 from .state import Look, PlaneFusion
 
@@ -25,6 +28,7 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     not given: the caller makes it then, and only then).
     """
     tr, frame, p = look.tr, look.frame, look.p
+    look.tilt_gap_sigmas = None
     plane = fit_face_plane(frame.depth_mm, frame.intrinsics, rvec, tvec, cell_px=p.depth_noise_cell_px,
                            flange=bool(p.depth_plane_flange), cell_dof=bool(p.depth_plane_cell_dof),
                            corr_px=p.depth_plane_corr_px, window_px=p.depth_plane_window_px)
@@ -42,6 +46,7 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     doubt = bool(p.depth_plane_distance_from_fit) and p.rim_depth_prior_sigma_mm > 0
     if doubt:
         cov = with_edge_depth_doubt(cov, R, edge_depth_sigma(look))
+    look.tilt_gap_sigmas = tilt_gap_sigmas(R, tvec, cov, plane, p)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
                            p.depth_plane_sigma_mm, p.depth_distance_gate_sigma, bool(p.depth_plane_distance_from_fit),
                            bool(p.depth_plane_keeps_roll))
@@ -58,6 +63,67 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
         moved_mm=round(math.dist(up.tvec.tolist(), np.ravel(tvec).tolist()), 3),
         distance_gated=up.distance_gated)
     return up.rvec, up.tvec, up.covariance
+
+
+def tilt_gap_sigmas(R: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane: Any, p: Params) -> float:
+    """How far PnP's normal lies from the face plane's, in σ of the two together (the Mahalanobis
+    distance of the plane's tilt measurement from PnP's, both 2-D, as the update weighs them)."""
+    B = tangent_basis(plane.normal)
+    _, dR = cv2.Rodrigues(rvec_from_R(R).reshape(3, 1))
+    H = B.T @ dR[:, 2::3].T
+    S = H @ cov[:3, :3] @ H.T + measurement_noise(plane, B, np.ravel(tvec), math.radians(p.depth_plane_sigma_floor_deg),
+                                                  p.depth_plane_sigma_mm, bool(p.depth_plane_distance_from_fit))[:2, :2]
+    gap = B.T @ R[:, 2]
+    ok, Sinv = cv2.invert(S)
+    return math.sqrt(max(float(gap @ Sinv @ gap), 0.0)) if ok and np.isfinite(Sinv).all() else math.inf
+
+
+def fused(look: Look, sol: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, tuple]:
+    """PnP's solution ``sol`` (rvec, tvec, IPPE's solutions) fused with the face plane
+    (``with_face_plane``); with ``Params.mirror_by_plane``, where PnP's tilt lies beyond
+    ``plane_disagreement_sigmas`` of the plane's (the two σ together), IPPE's mirrored solution,
+    refined on the same centres, fused instead if its tilt lies within them (not on a dark crop).
+    A planar pattern seen
+    a few degrees off its axis fits its centres nearly as well tilted either way, and from the wrong
+    one the update, which trusts PnP's tilt by PnP's σ, stops degrees short of the face's (a wide
+    view: PnP 12.9° off, the plane 1.1°, fused 5.6°). Returns (rvec, tvec, covariance, the PnP
+    solution fused: ``sol`` or the mirrored one)."""
+    tr, p = look.tr, look.p
+    look.mirrored_by_plane = None
+    obj = None if tr.object_points is None else tr.object_points.copy()  # the fusion deepens rims in place
+    rvec, tvec, cov = with_face_plane(look, sol[0], sol[1])
+    gap, d = look.tilt_gap_sigmas, look.scene.darkness
+    # not on a dark crop: its pins' blobs and faint rims claim σ their errors exceed (error over σ
+    # of PnP's tilt 1.4-2.1 there, about 1 lit), so a gap of 3 of them is no sign of the mirror
+    if not (p.mirror_by_plane and gap is not None and gap > p.plane_disagreement_sigmas and obj is not None
+            and len(sol[2]) > 1 and not (d is not None and d.dark)):
+        return rvec, tvec, cov, sol
+    mirror = _mirrored(look, sol, obj)
+    if mirror is None:
+        return rvec, tvec, cov, sol
+    first = (rvec, tvec, cov, look.plane, look.no_plane, tr.depth_samples, tr.object_points,
+             look.plane_edge_depth_mm, look.tilt_gap_sigmas)
+    tr.object_points = obj.copy()
+    rvec, tvec, cov = with_face_plane(look, mirror[0], mirror[1])
+    if look.tilt_gap_sigmas is not None and look.tilt_gap_sigmas <= p.plane_disagreement_sigmas:
+        look.mirrored_by_plane = [round(gap, 2), round(look.tilt_gap_sigmas, 2)]
+        return rvec, tvec, cov, mirror
+    (rvec, tvec, cov, look.plane, look.no_plane, tr.depth_samples, tr.object_points,
+     look.plane_edge_depth_mm, look.tilt_gap_sigmas) = first
+    return rvec, tvec, cov, sol
+
+
+def _mirrored(look: Look, sol: tuple, obj: np.ndarray) -> tuple | None:
+    """IPPE's solution farthest from PnP's pose, refined by the same weighted LM on the same centres
+    (object points ``obj``): (rvec, tvec, the solutions with it first); None without weights."""
+    rvec, _, sols = sol
+    sigma, tr = look.pnp_sigma, look.tr
+    if sigma is None or len(sigma) != len(tr.image_points):
+        return None
+    R0 = R_from_rvec(rvec)
+    j = max(range(len(sols)), key=lambda i: rotation_angle_deg(R_from_rvec(sols[i][0]), R0))
+    r1, t1, _, _ = weighted_lm_fit(tr.image_points, obj, look.frame.intrinsics, sols[j][0], sols[j][1], sigma)
+    return r1, t1, [sols[j]] + [s for i, s in enumerate(sols) if i != j]
 
 
 def edge_depth_sigma(look: Look) -> float:

@@ -156,6 +156,11 @@ class Look:
     """True once the edge depth was looked for (its note is then written, an estimate or why none)."""
     covariance: np.ndarray | None = None
     """6×6 covariance of (rvec, t_mm) of the pose handed on, after the plane's update."""
+    tilt_gap_sigmas: float | None = None
+    """How far PnP's normal lay from the face plane's in their σ together, at the last fusion."""
+    mirrored_by_plane: list[float] | None = None
+    """That distance for PnP's branch and for IPPE's mirrored one, when the mirrored was fused
+    instead (``fuse.fused``)."""
     ambiguity_ratio: float | None = None
     depth_disagreement_mm: float | None = None
     judged: bool = False
@@ -200,7 +205,8 @@ class Look:
                            ("search_tried", self.search_tried), ("edges", self.edges),
                            ("ippe_prior_deg", self.ippe_prior_deg), ("dropped_outliers", self.dropped_outliers),
                            ("centre_correction_px", self.centre_correction_px),
-                           ("centre_sigma_px", self.centre_sigma_px)):
+                           ("centre_sigma_px", self.centre_sigma_px),
+                           ("mirrored_by_plane", self.mirrored_by_plane)):
             if value is not None:
                 notes[key] = value
         if self.plane is not None or self.no_plane is not None:
