@@ -595,11 +595,14 @@ class Params:
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
     fusion run again when one is found (``measure.look_from_fused``: PnP's tilt on centres that
     leave the socket's far side out is off by degrees); 0 = not."""
-    mirror_by_plane: int = 1
+    mirror_by_plane: int = 0
     """Robust, with the depth map's face plane: 1 = where PnP's tilt lies beyond
-    ``plane_disagreement_sigmas`` of the plane's, IPPE's mirrored solution, refined on the same
-    centres, is fused instead if its tilt lies within them (``fuse.fused``: a planar pattern's tilt
-    is ambiguous in its sign, the face's depth is not); 0 = PnP's branch stands."""
+    ``plane_disagreement_sigmas`` of the plane's on a crop that is not dark, IPPE's mirrored
+    solution, refined on the same centres, is fused instead if its tilt lies within them
+    (``fuse.fused``: a planar pattern's tilt is ambiguous in its sign, the face's depth is not);
+    0 = PnP's branch stands. Off by default: it takes a trusted pose 5.6° off to 1.5° on a wide view
+    of our own, but on the held-out set the one frame it changed came out further off than PnP's
+    branch fused (its roll and distance are the mirror's, which the plane does not check)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

@@ -1,5 +1,6 @@
 """A planar pattern seen a few degrees off its axis fits its centres nearly as well tilted either
-way; the face plane tells the two apart (``fuse.fused``, ``Params.mirror_by_plane``). Frame 43 of
+way; the face plane tells the two apart (``fuse.fused``, ``Params.mirror_by_plane``, off by
+default). Frame 43 of
 ``ccs-viz simulate --frames 208 --seed 2811 --boxes always --distance 250:600 --angles 22`` over the
 13 families (``real``, glare, 570 mm): PnP took IPPE's mirrored tilt, 12.9° off, the plane's normal
 was 1.1° off, and the fusion, trusting PnP's tilt by its σ, stopped 5.6° off, trusted."""
@@ -33,7 +34,7 @@ def test_the_mirrored_tilt_the_face_plane_rules_out_is_not_fused_into_a_trusted_
     old = run(frame, Params(mirror_by_plane=0))
     if PICKED_UNDER_THIS_OPENCV:  # the premise: PnP's branch fused, trusted, a gross failure
         assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > GROSS_DEG
-    tr = run(frame, Params())
+    tr = run(frame, Params(mirror_by_plane=1))
     assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < 2.5
     if PICKED_UNDER_THIS_OPENCV:
         assert tr.ok and tr.notes["mirrored_by_plane"][0] > 3.0 >= tr.notes["mirrored_by_plane"][1]
