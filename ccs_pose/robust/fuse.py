@@ -46,7 +46,8 @@ def with_face_plane(look: Look, rvec: np.ndarray, tvec: np.ndarray,
     doubt = bool(p.depth_plane_distance_from_fit) and p.rim_depth_prior_sigma_mm > 0
     if doubt:
         cov = with_edge_depth_doubt(cov, R, edge_depth_sigma(look))
-    look.tilt_gap_sigmas = tilt_gap_sigmas(R, tvec, cov, plane, p)
+    if p.mirror_by_plane:  # read only there
+        look.tilt_gap_sigmas = tilt_gap_sigmas(R, tvec, cov, plane, p)
     up = update_with_plane(rvec, tvec, cov, plane, math.radians(p.depth_plane_sigma_floor_deg),
                            p.depth_plane_sigma_mm, p.depth_distance_gate_sigma, bool(p.depth_plane_distance_from_fit),
                            bool(p.depth_plane_keeps_roll))
