@@ -53,7 +53,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "failed_solve_restores": 0, "first_look_unsolvable": 0,
                                        "no_plane_correlated_sigma": 0, "no_plane_sigma_chamfer": 0.0,
                                        "rim_depth_fit": 0, "depth_plane_window_px": 0.0,
-                                       "look_from_fused": 0}
+                                       "look_from_fused": 0, "lit_rims_by_step": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -595,6 +595,12 @@ class Params:
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
     fusion run again when one is found (``measure.look_from_fused``: PnP's tilt on centres that
     leave the socket's far side out is off by degrees); 0 = not."""
+    lit_rims_by_step: int = 1
+    """Robust, with ``faint_rims``: 1 = on a crop that is neither dark nor smoothed, a large rim (the
+    DC bores', the shroud's) whose PnP centre no fit gives after the looks from PnP's pose is
+    placed by its step integrated along the ellipse the pose predicts, as a dark crop's are
+    (``measure.rims_by_step``: soft edges on black plastic leave the shroud a dozen edge points
+    the sleeves' wells pull off); 0 = not."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -766,7 +772,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
-                 "look_from_fused"):
+                 "look_from_fused", "lit_rims_by_step"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

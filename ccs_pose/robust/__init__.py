@@ -176,6 +176,7 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
         sol = measure.look_again(look, sol, from_boxes)
         sol = pins.after_pose(look, sol)
         sol = faint.after_pose(look, sol)  # a dark crop's large rims, integrated along their ellipses
+        sol = measure.rims_by_step(look, sol)  # a lit crop's shroud so, where its edges did not place it
     if sol is None:
         return look
     rvec, tvec, sols = sol

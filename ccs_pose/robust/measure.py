@@ -46,6 +46,12 @@ PIN_EDGE = "pin edge"
 """``EllipseFit.source`` of a sleeve placed by its pin's edge (``_by_pin``)."""
 LARGE_RIMS = (1, 2, SHROUD)
 """The rims ``large_rim_max_rms_px`` gates (from a PnP pose)."""
+LIT_RIMS = (SHROUD,)
+"""The rims a lit crop's look by their integrated step places when their edges did not
+(``rims_by_step``). Not the DC bores: each holds its pin, whose bright tip and the dark gap round
+it make a second concentric step within the search's scales (one real-looking frame's bore was
+placed so at 0.875 of its size, 1.4 px off), where the shroud holds only the sleeves, whose discs
+its rays leave out."""
 WINDOW, REACH = 0.2, 0.25
 """Search half-width around the predicted rim, and how far the found centre may lie from the
 predicted one, both as fractions of the predicted minor semi-axis (the usual look)."""
@@ -166,6 +172,36 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
     if spot is not None:  # what a bright spot's flank took: again, on the image with its glow taken out
         found |= remeasure(look, pred, missing, from_pnp=True, pose_scatter_px=scatter, tips=tips, spot=spot)
     return again(look, sol) if found else sol
+
+
+def rims_by_step(look: Look, sol: Solution) -> Solution:
+    """On a lit crop, a large rim (``LIT_RIMS``) whose PnP centre no fit gives after every look from
+    PnP's pose (the edges', the pins' blobs), found as a dark crop's are (``faint``): by its step
+    integrated along the ellipse the pose predicts, searched within the predicted centre's σ, at
+    ``Params.faint_false_alarm``; the pose solved again when one is found (``Params.lit_rims_by_step``).
+
+    On black plastic under soft focus the J1772 shroud's rim is a step of a few gray levels a few
+    pixels wide, and the sleeves leave it about a quarter of its rays: a dozen edge points on
+    three short arcs, which the sleeves' dark wells and a spot's glow pull by pixels, so PnP drops
+    the fit as an outlier. Summed along the whole free rim the step stands clear all the same (the
+    ideal observer reads it so), and a search over the centre and the scale places it where the
+    step is largest. Not on a dark or smoothed crop: ``faint.after_pose`` looks there already."""
+    d, tr, p = look.scene.darkness, look.tr, look.p
+    if not p.lit_rims_by_step or d is None or d.dark or d.floored or not p.faint_rims:
+        return sol
+    missing = [c for src in CENTRE_SOURCES if not any(s in tr.circles for s in src) for c in src if c in LIT_RIMS]
+    if not missing:
+        return sol
+    from . import faint  # it imports this module
+
+    with timed(tr, "faint"):
+        pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, p)
+        cids = [c for c in missing if c in pred]
+        spread = faint._centre_sigmas(look, sol, cids) if p.faint_false_alarm > 0 else {}
+        added = False
+        for cid in cids:
+            added |= faint._place(look, pred, cid, max(d.noise_sigma, 0.05), sol, spread.get(cid))
+    return again(look, sol) if added else sol
 
 
 def look_from_fused(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> bool:
