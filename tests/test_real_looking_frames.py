@@ -1,7 +1,8 @@
 """Real-looking frames (28R's own set, seed 2801): a bright spot in the J1772 ring on a sleeve's rim
 (a reflection on the rim's rounding) takes that rim's edge, so it is looked for there too, everywhere
-in the ring but within a sleeve pin's glow (``measure._pin_glows``); and the circles a tilted PnP
-pose missed are looked for again from the pose the face plane corrected."""
+in the ring but within a sleeve pin's glow (``measure._pin_glows``); the circles a tilted PnP
+pose missed are looked for again from the pose the face plane corrected; and a lit shroud its edges
+could not place is placed by its integrated step (29A's own set, seed 2901)."""
 
 import numpy as np
 
@@ -44,4 +45,30 @@ def test_a_dc_bore_the_tilted_pnp_pose_missed_is_found_from_the_fused_pose_on_it
     the face plane's pose it is found, within 3 px of its true centre, and no pose is lost or turned
     0.3° further (frames 1 and 9: all 8 either way)."""
     assert_more_centres_on_truth(_frames(2801, 208, (5, 1, 9)), Params(), Params(look_from_fused=0),
+                                 new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
+
+
+def _real_frames(seed: int, n: int, picks: tuple[int, ...]):
+    """Frames ``picks`` of ``ccs-viz simulate --frames n --seed seed --boxes always --family real``
+    (29A's own set, seed 2901), rendered alone."""
+    from ccs_pose.sim import render
+    from ccs_pose.sim.config import SceneConfig
+    from ccs_pose.sim.simulate import _poses
+    from ccs_pose.sim.variants import draw_variant
+
+    cfg = SceneConfig()
+    poses, _ = _poses("random", n, seed, cfg)
+    k = len(cfg.conditions)
+    for i in picks:
+        R, t = poses[i]
+        yield render(R, t, cfg.conditions[i % k], [seed, i], cfg, name=f"{i:04d}", index=i,
+                     variant=draw_variant("real", np.random.default_rng([seed, i, 0xFA]), True))
+
+
+def test_a_lit_shroud_its_edges_could_not_place_is_found_by_its_integrated_step_on_its_true_centre():
+    """Frames 35 and 147 (real, glare): the shroud's dozen edge points, pulled off by the sleeves'
+    wells, are dropped as an outlier; its step summed along the pose's ellipse places it within
+    3 px of its true centre (``measure.rims_by_step``), and no pose is lost or turned 0.3° further
+    (frame 2: all 8 either way)."""
+    assert_more_centres_on_truth(_real_frames(2901, 208, (35, 147, 2)), Params(), Params(lit_rims_by_step=0),
                                  new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
