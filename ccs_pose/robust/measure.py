@@ -46,12 +46,13 @@ PIN_EDGE = "pin edge"
 """``EllipseFit.source`` of a sleeve placed by its pin's edge (``_by_pin``)."""
 LARGE_RIMS = (1, 2, SHROUD)
 """The rims ``large_rim_max_rms_px`` gates (from a PnP pose)."""
-LIT_RIMS = (SHROUD,)
+LIT_RIMS = (SHROUD, *SLEEVES)
 """The rims a lit crop's look by their integrated step places when their edges did not
-(``rims_by_step``). Not the DC bores: each holds its pin, whose bright tip and the dark gap round
-it make a second concentric step within the search's scales (one real-looking frame's bore was
-placed so at 0.875 of its size, 1.4 px off), where the shroud holds only the sleeves, whose discs
-its rays leave out."""
+(``rims_by_step``). A sleeve's pin (0.8-1.4 mm against a 2.3-4 mm hole) steps far below the
+search's smallest scale (``faint.MAX_SHRINK``); the shroud's sleeves are left out of its rays. Not
+the DC bores: their pins' blobs give their centres where the rims fail, and on one real-looking
+frame a bore placed so, at 0.875 of its size (a lit inner wall's step, not its rim's), turned the
+pose 0.5° further."""
 WINDOW, REACH = 0.2, 0.25
 """Search half-width around the predicted rim, and how far the found centre may lie from the
 predicted one, both as fractions of the predicted minor semi-axis (the usual look)."""
@@ -183,9 +184,11 @@ def rims_by_step(look: Look, sol: Solution) -> Solution:
     On black plastic under soft focus the J1772 shroud's rim is a step of a few gray levels a few
     pixels wide, and the sleeves leave it about a quarter of its rays: a dozen edge points on
     three short arcs, which the sleeves' dark wells and a spot's glow pull by pixels, so PnP drops
-    the fit as an outlier. Summed along the whole free rim the step stands clear all the same (the
-    ideal observer reads it so), and a search over the centre and the scale places it where the
-    step is largest. Not on a dark or smoothed crop: ``faint.after_pose`` looks there already."""
+    the fit as an outlier; a small sleeve's rim, blurred into its pin's glow, leaves too few edges
+    over the threshold, or a fit its pose's scatter does not vouch for. Summed along the whole
+    rim the step stands clear all the same (the ideal observer reads it so), and a search over
+    the centre and the scale places it where the step is largest. Not on a dark or smoothed crop:
+    ``faint.after_pose`` looks there already."""
     d, tr, p = look.scene.darkness, look.tr, look.p
     if not p.lit_rims_by_step or d is None or d.dark or d.floored or not p.faint_rims:
         return sol
