@@ -27,7 +27,8 @@ def test_rough_rims_on_their_predicted_centres_give_more_centres_each_on_its_tru
     """Lit real-looking frames (soft, denoised edges): keeping a fit over its RMS limit that lies
     where the pose predicts it finds more centres than the RMS limits alone, each new one within
     3 px of its true centre (eval's tolerance); no pose is lost or turned 0.3° further off."""
-    as_written = {"dark_rim_statistics": 0, "dark_floor_by_cnr": 0}  # the crops' darkness read as then
+    as_written = {"dark_rim_statistics": 0, "dark_floor_by_cnr": 0,  # the crops' darkness read as then
+                  "lit_rims_by_step": 0}  # and no rim placed by its step, which finds these centres too
     frames = lit_family_frames(12, 2613, "real", tilt_deg=12.0, near_mm=220.0)
     assert_more_centres_on_truth(frames, Params(**as_written), Params(edge_rms_pose_false_alarm=0.0, **as_written),
                                  new_pose_within_deg=1.0)
