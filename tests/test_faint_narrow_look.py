@@ -19,6 +19,8 @@ def test_faint_rims_the_pose_vouches_for_give_more_centres_each_on_its_true_cent
     """Lit real-looking frames (low contrast behind soft edges, a glare spot): the narrow look's
     second pass at the crop's noise threshold finds more centres than the usual threshold alone,
     each new one within 3 px of its true centre; no pose is lost or turned 0.3° further off."""
-    picked = Params(rim_depth_mm=1.7)  # the rims' edge depth the frames were picked under (fitted to the renderer)
+    # the rims' edge depth the frames were picked under (fitted to the renderer), and no rim placed by
+    # its integrated step (``measure.rims_by_step``, which finds some of these circles too)
+    picked = Params(rim_depth_mm=1.7, lit_rims_by_step=0)
     assert_more_centres_on_truth(lit_family_frames(12, 2631, "real", tilt_deg=12.0, near_mm=220.0), picked,
                                  picked.replace(narrow_look_noise_threshold=0))

@@ -66,11 +66,12 @@ def test_robust_without_depth_gets_scale_from_the_circles():
     tr = run(f, ROBUST)
     assert tr.ok, tr.reason
     assert np.linalg.norm(tr.pose.t_mm - t) < 2.0 and rotation_angle_deg(tr.pose.R, R) < 1.5
-    # all 8: this view's shroud rim only with its edge polarity forced (measure._other_polarity);
-    # without that, 7. Too few centres for a frame without depth (asking for all 8 of those 7) is
-    # untrusted, and only without depth
+    # all 8: this view's shroud rim only with its edge polarity forced (measure._other_polarity) or
+    # by its integrated step (measure.rims_by_step); without both, 7. Too few centres for a frame
+    # without depth (asking for all 8 of those 7) is untrusted, and only without depth
     assert tr.n_points == 8
-    seven = ROBUST.replace(edge_both_polarities=0)
+    assert run(f, ROBUST.replace(edge_both_polarities=0)).n_points == 8
+    seven = ROBUST.replace(edge_both_polarities=0, lit_rims_by_step=0)
     assert run(f, seven).n_points == 7
     strict = seven.replace(min_points_without_depth=8)
     doubtful = run(f, strict)
@@ -377,10 +378,13 @@ def test_on_lit_frames_the_shroud_and_the_dc_bores_are_found_from_the_pose():
     large rims (1, 2, 10) a rounder edge: on rendered daylight and glare frames all but a few of
     the 160 circles are found (without those gates, as before them, fewer), and the pose stays
     within a degree."""
-    before = Params(shroud_min_support=0.0, large_rim_max_rms_px=0.0, weigh_centres=0)
+    # both without the rims placed by their integrated step (``measure.rims_by_step``), which finds
+    # the shroud where the gates' edges do not
+    now = Params(lit_rims_by_step=0)
+    before = now.replace(shroud_min_support=0.0, large_rim_max_rms_px=0.0, weigh_centres=0)
     found = {"now": 0, "before": 0}
     for frame in _lit_variant_frames():
-        tr = run(frame, Params())
+        tr = run(frame, now)
         assert tr.ok and tr.n_points >= 7, (frame.name, tr.reason, sorted(tr.circles))
         assert rotation_angle_deg(tr.pose.R, frame.truth.R) < 1.5
         found["now"] += len(tr.circles)

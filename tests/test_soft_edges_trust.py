@@ -20,7 +20,7 @@ def test_soft_edged_rims_are_kept_where_the_pose_puts_them_and_land_on_their_tru
     # the lit edge measurement and the crops' darkness as this rule was written under: later rules
     # (a rough fit kept where the pose puts it, forced polarities, ...) find some of these circles too
     as_written = {"edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0, "narrow_look_noise_threshold": 0,
-                  "dark_rim_statistics": 0, "dark_floor_by_cnr": 0}
+                  "dark_rim_statistics": 0, "dark_floor_by_cnr": 0, "lit_rims_by_step": 0}
     before = Params(edge_rms_relative=0.0, **as_written)
     found = {"now": 0, "before": 0}
     for frame in lit_family_frames(12, 1921, "real", tilt_deg=10.0, near_mm=250.0):
