@@ -187,10 +187,13 @@ def rims_by_step(look: Look, sol: Solution) -> Solution:
     the fit as an outlier; a small sleeve's rim, blurred into its pin's glow, leaves too few edges
     over the threshold, or a fit its pose's scatter does not vouch for. Summed along the whole
     rim the step stands clear all the same (the ideal observer reads it so), and a search over
-    the centre and the scale places it where the step is largest. Not on a dark or smoothed crop:
-    ``faint.after_pose`` looks there already."""
+    the centre and the scale places it where the step is largest. Only on a crop clear of its noise
+    (``darkness.CLEAN_CNR``, as ``_soft_not_noisy``): there a rim its edges missed is soft, not
+    noisy, and the largest step along it is its own; on a dim crop (2-6 σ, smoothed) the search over
+    centre and scale finds the noise's steps too (a dim H.264 frame's shroud so placed turned two
+    other circles wrong), and a dark or smoothed crop has ``faint.after_pose``."""
     d, tr, p = look.scene.darkness, look.tr, look.p
-    if not p.lit_rims_by_step or d is None or d.dark or d.floored or not p.faint_rims:
+    if not p.lit_rims_by_step or d is None or not d.clear or d.dark or d.floored or not p.faint_rims:
         return sol
     missing = [c for src in CENTRE_SOURCES if not any(s in tr.circles for s in src) for c in src if c in LIT_RIMS]
     if not missing:
