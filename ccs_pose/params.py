@@ -596,12 +596,12 @@ class Params:
     fusion run again when one is found (``measure.look_from_fused``: PnP's tilt on centres that
     leave the socket's far side out is off by degrees); 0 = not."""
     lit_rims_by_step: int = 1
-    """Robust, with ``faint_rims``: 1 = on a crop clear of its noise (``darkness.CLEAN_CNR``; not dim,
-    dark nor smoothed), the shroud or a sleeve whose PnP centre no fit gives after the looks from
-    PnP's pose is placed by its step integrated along the ellipse the pose predicts, as a dark
-    crop's rims are
-    (``measure.rims_by_step``: soft edges on black plastic leave the shroud a dozen edge points
-    the sleeves' wells pull off, and a small sleeve too few edges over the threshold); 0 = not."""
+    """Robust, with ``faint_rims``: 1 = on a frame with depth, on a crop clear of its noise
+    (``darkness.CLEAN_CNR``; not dim, dark nor smoothed), the shroud or a sleeve whose PnP centre
+    no fit gives after the looks from PnP's pose is placed by its step integrated along the
+    ellipse the pose predicts, as a dark crop's rims are (``measure.rims_by_step``: soft edges on
+    black plastic leave the shroud a dozen edge points the sleeves' wells pull off, and a small
+    sleeve too few edges over the threshold); 0 = not."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

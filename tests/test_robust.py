@@ -66,12 +66,12 @@ def test_robust_without_depth_gets_scale_from_the_circles():
     tr = run(f, ROBUST)
     assert tr.ok, tr.reason
     assert np.linalg.norm(tr.pose.t_mm - t) < 2.0 and rotation_angle_deg(tr.pose.R, R) < 1.5
-    # all 8: this view's shroud rim only with its edge polarity forced (measure._other_polarity) or
-    # by its integrated step (measure.rims_by_step); without both, 7. Too few centres for a frame
-    # without depth (asking for all 8 of those 7) is untrusted, and only without depth
+    # all 8: this view's shroud rim only with its edge polarity forced (measure._other_polarity);
+    # without that, 7 (measure.rims_by_step, which would find it, looks only on frames with depth).
+    # Too few centres for a frame without depth (asking for all 8 of those 7) is untrusted, and only
+    # without depth
     assert tr.n_points == 8
-    assert run(f, ROBUST.replace(edge_both_polarities=0)).n_points == 8
-    seven = ROBUST.replace(edge_both_polarities=0, lit_rims_by_step=0)
+    seven = ROBUST.replace(edge_both_polarities=0)
     assert run(f, seven).n_points == 7
     strict = seven.replace(min_points_without_depth=8)
     doubtful = run(f, strict)

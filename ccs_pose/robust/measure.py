@@ -191,9 +191,12 @@ def rims_by_step(look: Look, sol: Solution) -> Solution:
     (``darkness.CLEAN_CNR``, as ``_soft_not_noisy``): there a rim its edges missed is soft, not
     noisy, and the largest step along it is its own; on a dim crop (2-6 σ, smoothed) the search over
     centre and scale finds the noise's steps too (a dim H.264 frame's shroud so placed turned two
-    other circles wrong), and a dark or smoothed crop has ``faint.after_pose``."""
+    other circles wrong), and a dark or smoothed crop has ``faint.after_pose``. Only on a frame
+    with depth: without it no face plane checks the pose a wrongly placed rim moves (on held41
+    without depth, measured only, one such pose was trusted 5° and more off)."""
     d, tr, p = look.scene.darkness, look.tr, look.p
-    if not p.lit_rims_by_step or d is None or not d.clear or d.dark or d.floored or not p.faint_rims:
+    if not p.lit_rims_by_step or d is None or not d.clear or d.dark or d.floored or not p.faint_rims \
+            or look.frame.depth_mm is None:
         return sol
     missing = [c for src in CENTRE_SOURCES if not any(s in tr.circles for s in src) for c in src if c in LIT_RIMS]
     if not missing:
