@@ -55,7 +55,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "no_plane_correlated_sigma": 0, "no_plane_sigma_chamfer": 0.0,
                                        "rim_depth_fit": 0, "depth_plane_window_px": 0.0,
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
-                                       "dark_dc_ring_sigma": 0, "mirror_by_plane": 0}
+                                       "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
+                                       "lit_rims_by_step": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -623,6 +624,13 @@ class Params:
     0 = PnP's branch stands. Off by default: it takes a trusted pose 5.6° off to 1.5° on a wide view
     of our own, but on the held-out set the one frame it changed came out further off than PnP's
     branch fused (its roll and distance are the mirror's, which the plane does not check)."""
+    lit_rims_by_step: int = 1
+    """Robust, with ``faint_rims``: 1 = on a frame with depth, on a crop clear of its noise
+    (``darkness.CLEAN_CNR``; not dim, dark nor smoothed), the shroud or a sleeve whose PnP centre
+    no fit gives after the looks from PnP's pose is placed by its step integrated along the
+    ellipse the pose predicts, as a dark crop's rims are (``measure.rims_by_step``: soft edges on
+    black plastic leave the shroud a dozen edge points the sleeves' wells pull off, and a small
+    sleeve too few edges over the threshold); 0 = not."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -796,7 +804,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
-                 "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane"):
+                 "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
+                 "lit_rims_by_step"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
