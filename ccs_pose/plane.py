@@ -365,11 +365,7 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
 
 
 _UPPER = np.triu_indices(3)
-"""The six distinct entries of a symmetric 3×3 (row, column) ..."""
-_FULL = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
-"""... and the full matrix, row-major, from them."""
-_FULL_SUMS = _FULL + 3
-"""The same, as columns of a fit's sums (the products follow the three coordinates)."""
+"""The six distinct entries of a symmetric 3×3 (row, column): the order of a fit's products."""
 
 
 class _PlaneFit(NamedTuple):
@@ -411,8 +407,7 @@ def _trimmed_plane(X: np.ndarray, n_face: int, min_points: int) -> _PlaneFit:
         np.matmul(F[:, :n_face], kf[:n_face], out=s[0])
         np.matmul(F[:, n_face:], kf[n_face:], out=s[1])
         m = s[:, 9]
-        cl = s[:, :3] / np.maximum(m, 1.0)[:, None]  # each level's centroid
-        C = s[:, _FULL_SUMS].reshape(2, 3, 3) - s[:, :3, None] * cl[:, None, :]  # its scatter about it
+        cl, C = _level_scatters(s.tolist())
         _, vals, vecs = cv2.eigen(C[0] + C[1])  # descending, as rows: the smallest axis is the normal
         n = vecs[2]
         off = cl @ n
@@ -430,6 +425,21 @@ def _trimmed_plane(X: np.ndarray, n_face: int, min_points: int) -> _PlaneFit:
         n = -n
     offsets = [float(n @ (cl[j] + ref)) if m[j] > 0 else math.nan for j in (0, 1)]
     return _PlaneFit(n, offsets, vals.ravel()[::-1], vecs[::-1].T, sigma, keep, C[0], int(m[0]))
+
+
+def _level_scatters(sums: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """(each level's centroid (2, 3), its scatter about it (2, 3, 3)) from a fit's sums by level
+    (``_trimmed_plane``'s rows: coordinates, products in ``_UPPER``'s order, count). Twenty numbers
+    in Python floats: the same IEEE operations, element by element, as broadcasting them would be
+    (the same bits), without its per-call cost, on each of every fit's rounds."""
+    out_c, out_s = [], []
+    for x, y, z, xx, xy, xz, yy, yz, zz, m in sums:
+        m = max(m, 1.0)
+        cx, cy, cz = x / m, y / m, z / m
+        out_c.append([cx, cy, cz])
+        out_s.append([[xx - x * cx, xy - x * cy, xz - x * cz], [xy - y * cx, yy - y * cy, yz - y * cz],
+                      [xz - z * cx, yz - z * cy, zz - z * cz]])
+    return np.array(out_c), np.array(out_s)
 
 
 def _independent_kept(px: np.ndarray, keep: np.ndarray, cell: int, width: int) -> int:
