@@ -56,7 +56,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "rim_depth_fit": 0, "depth_plane_window_px": 0.0,
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
-                                       "lit_rims_by_step": 0}
+                                       "lit_rims_by_step": 0, "spot_found_again": 0,
+                                       "face_towards_camera": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -605,6 +606,20 @@ class Params:
     sleeve pin's glow (``measure._pin_glows``: the pin's tip at the pose, its radius, its depth's
     tolerance, a blur); 0 = but within a whole sleeve hole and a blur's width (a spot on a sleeve's
     rim, the one that takes that rim's edge, was then never looked for)."""
+    spot_found_again: int = 1
+    """Robust, with ``spot_exclusion``: 1 = after the looks from PnP's pose, the spot is looked for
+    on every crop that is not dark, and a sleeve whose edge fit has its rim through the spot's core
+    (``measure._through_spot``) holds in its centre's σ that the spot's flank, far steeper than a
+    rim's 10-30 level step on black plastic, may have taken its edge on that side: its centre
+    anywhere up to the core's radius r towards it, r/√6 per axis (a fit so pulled lies pixels off
+    at the 0.15 px σ of its residuals, and with no face plane to check the tilt the pose follows
+    it by degrees); then the pose is solved again; 0 = the spot is looked for only when circles are
+    missing, and the sleeves it crosses keep their σ, as before it existed."""
+    face_towards_camera: int = 1
+    """Robust, trust: 1 = a pose that turns the socket's face away from the camera (its axis into the
+    face pointing back at the camera: a face no camera could see) is untrusted; without depth such a
+    pose can fit five centres within their σ (a planar pattern's mirrored and flipped readings);
+    0 = not checked, as before it existed."""
     dark_dc_ring_sigma: int = 1
     """Robust, with ``weigh_centres``: 1 = on a dark crop, a DC pin's ring fitted on its edges (circle
     3, 4, or a DC bore's fit no larger than its pin's ring can be) holds, in its centre's σ, that the
@@ -805,7 +820,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
-                 "lit_rims_by_step"):
+                 "lit_rims_by_step", "spot_found_again",
+                 "face_towards_camera"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

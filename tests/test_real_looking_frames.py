@@ -2,7 +2,9 @@
 (a reflection on the rim's rounding) takes that rim's edge, so it is looked for there too, everywhere
 in the ring but within a sleeve pin's glow (``measure._pin_glows``); the circles a tilted PnP
 pose missed are looked for again from the pose the face plane corrected; and a lit shroud its edges
-could not place is placed by its integrated step (29A's own set, seed 2901)."""
+could not place is placed by its integrated step (29A's own set, seed 2901); without depth, a sleeve a
+spot crosses weighs no more than the spot leaves it, and a pose that shows the face from behind is
+not trusted."""
 
 import numpy as np
 
@@ -70,5 +72,57 @@ def test_a_lit_shroud_its_edges_could_not_place_is_found_by_its_integrated_step_
     wells, are dropped as an outlier; its step summed along the pose's ellipse places it within
     3 px of its true centre (``measure.rims_by_step``), and no pose is lost or turned 0.3° further
     (frame 2: all 8 either way)."""
-    assert_more_centres_on_truth(_real_frames(2901, 208, (35, 147, 2)), Params(), Params(lit_rims_by_step=0),
-                                 new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
+    assert_more_centres_on_truth(_real_frames(2901, 208, (35, 147, 2)), Params(spot_found_again=0),
+                                 Params(lit_rims_by_step=0, spot_found_again=0), new_pose_within_deg=1.0,
+                                 more=PICKED_UNDER_THIS_OPENCV)
+
+
+FAMILIES13 = ("default", "chamfer0", "chamfer1", "chamfer2", "tolerance", "housing", "material", "exposure", "dark",
+              "processing", "real", "distortion", "video")
+"""``ccs-viz simulate --frames 416 --seed S --boxes always`` with these families (28T's set, seed 223;
+the lead's diagnosis set, seed 143)."""
+
+
+def _without_depth(seed: int, i: int):
+    """Frame ``i`` of that 416-frame set, rendered alone, as a camera without depth gives it."""
+    import dataclasses
+
+    from ccs_pose.sim import render
+    from ccs_pose.sim.config import SceneConfig
+    from ccs_pose.sim.simulate import _poses
+    from ccs_pose.sim.variants import draw_variant
+
+    cfg = SceneConfig()
+    poses, _ = _poses("random", 416, seed, cfg)
+    k = len(cfg.conditions)
+    R, t = poses[i]
+    family = FAMILIES13[(i // k) % len(FAMILIES13)]
+    frame = render(R, t, cfg.conditions[i % k], [seed, i], cfg, name=f"{i:04d}", index=i,
+                   variant=draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True))
+    return dataclasses.replace(frame, depth_mm=None)
+
+
+def _no_gross_trusted_and_once_there_was(frame, before: Params) -> None:
+    """No pose 5° or more off is handed on as trusted; under the OpenCV the frame was picked with, one
+    was with ``before``."""
+    from ccs_pose import run
+    from ccs_pose.geometry import rotation_angle_deg
+
+    new = run(frame, Params())
+    assert not (new.ok and rotation_angle_deg(new.pose.R, frame.truth.R) > 5.0)
+    if PICKED_UNDER_THIS_OPENCV:
+        old = run(frame, before)
+        assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 5.0
+
+
+def test_a_sleeve_whose_rim_runs_through_a_bright_spot_does_not_carry_a_pose_without_depth():
+    """28T's frame 196 (real, LED, no depth): a spot on sleeve 9's rim took its edge, the fit pixels off
+    at a 0.15 px σ, and with no face plane the pose followed it 8° off, trusted. With the spot's core
+    in that sleeve's σ, no such pose is handed on."""
+    _no_gross_trusted_and_once_there_was(_without_depth(223, 196), Params(spot_found_again=0))
+
+
+def test_a_pose_that_shows_the_socket_from_behind_is_not_trusted():
+    """The lead's frame 168 (chamfer2, LED, no depth): five centres fit a pose 144° off, its face turned
+    away from the camera, within their σ; it is untrusted for that alone."""
+    _no_gross_trusted_and_once_there_was(_without_depth(143, 168), Params(face_towards_camera=0))

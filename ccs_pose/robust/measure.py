@@ -169,10 +169,35 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
         found |= remeasure(look, pred, missing, window=NARROW_WINDOW, from_pnp=True, pose_scatter_px=scatter,
                            min_contrast=faint, tips=tips)
     missing = [c for c in missing if c not in tr.circles or tr.fits[tr.circles[c]].source not in ("edges", PIN_EDGE)]
-    spot = _spot(look, pred, (R, np.ravel(sol[1]))) if missing and look.p.spot_exclusion else None
-    if spot is not None:  # what a bright spot's flank took: again, on the image with its glow taken out
+    p = look.p
+    spot = _spot(look, pred, (R, np.ravel(sol[1]))) if p.spot_exclusion and (missing or p.spot_found_again) \
+        else None
+    if spot is None:
+        return again(look, sol) if found else sol
+    crossed = _through_spot(look, pred, spot[1]) if p.spot_found_again else []
+    for c in crossed:  # the spot's flank may have taken its edge on that side, up to the core's radius
+        look.spot_sigma[c] = float(spot[1][2]) / math.sqrt(6.0)
+        look.edges[f"{c} spot"] = f"its rim runs through a bright spot: {look.spot_sigma[c]:.2f} px more σ"
+    if missing:  # what a bright spot's flank took: again, on the image with its glow taken out
         found |= remeasure(look, pred, missing, from_pnp=True, pose_scatter_px=scatter, tips=tips, spot=spot)
-    return again(look, sol) if found else sol
+    return again(look, sol) if found or crossed else sol  # solved again: the crossed sleeves weigh less
+
+
+def _through_spot(look: Look, pred: Predictions, disc: np.ndarray) -> list[int]:
+    """The sleeves with an edge fit whose predicted rim passes through the spot's core ``disc`` (u, v,
+    r px; ``_spot``): nearer the disc's centre than its radius at some point of the rim (the rim's
+    distance from it taken between its semi-axes). Not the shroud: the spot lies inside its ring and
+    its core takes a few of the shroud's many rays, which its fit's trimming drops."""
+    tr = look.tr
+    out = []
+    for c, i in tr.circles.items():
+        if c not in SLEEVES or c not in pred or tr.fits[i].source != "edges":
+            continue
+        (cu, cv), axes, _ = pred[c].ellipse
+        d = math.hypot(disc[0] - cu, disc[1] - cv)
+        if min(axes) - disc[2] < d < max(axes) + disc[2]:
+            out.append(c)
+    return out
 
 
 def rims_by_step(look: Look, sol: Solution) -> Solution:

@@ -178,6 +178,9 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
     fits = [tr.fits[tr.circles[c]] for c in cids]
     g = frame_gain(look, cids) if look.p.centre_sigma_correlated else 1.0
     out = np.array([of_fit(f, c, look.centre_sigma.get(c), cnr, k) for f, c in zip(fits, cids)], float)
+    for j, c in enumerate(cids):
+        if c in look.spot_sigma and fits[j].source == "edges":  # a spot's flank on its rim (``measure``)
+            out[j] = math.hypot(out[j], look.spot_sigma[c])
     if look.p.dark_dc_ring_sigma and d is not None and (d.dark or d.floored):
         scale = _px_per_mm(fits, cids)
         for j, (f, c) in enumerate(zip(fits, cids)):

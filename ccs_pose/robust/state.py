@@ -132,6 +132,9 @@ class Look:
     centre_sigma: dict[int, tuple[str, float]] = field(default_factory=dict)
     """Per circle id, (source, σ px) of a centre whose σ was known where it was found (a pin's
     blob, a faint rim; ``sigma``): used while the circle's fit is still of that source."""
+    spot_sigma: dict[int, float] = field(default_factory=dict)
+    """Per sleeve whose rim runs through a bright spot's core, the σ (px, per axis) its centre adds
+    for it (``measure._through_spot``, ``Params.spot_found_again``)."""
     pnp_sigma: np.ndarray | None = None
     """σ (px) of each centre of the trace's correspondences, in their order, when PnP weighed them."""
     centre_sigma_px: dict[str, float] | None = None

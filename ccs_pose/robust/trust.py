@@ -56,6 +56,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     assert tr.pose is not None and look.covariance is not None
     look.judged = True
     reasons = []
+    if p.face_towards_camera and _facing_away(tr.pose.R, tvec):
+        reasons.append("the pose turns the socket's face away from the camera")
     if tr.pose.reprojection_px > p.max_reprojection_px:
         reasons.append(f"reprojection {tr.pose.reprojection_px:.2f} px > {p.max_reprojection_px:g}")
     ratio = sols[1][2] / max(sols[0][2], 1e-9) if len(sols) > 1 else math.inf
@@ -153,6 +155,12 @@ def _dc_seen(tr: T.Trace) -> str:
 
 MIRROR_SIGMAS = 3.0
 """A mirrored pose within this many of the pose's own rotation σ is the same pose, not a rival."""
+
+
+def _facing_away(R: np.ndarray, tvec: np.ndarray) -> bool:
+    """Whether the socket's axis into its face (R's third column) points back at the camera: the
+    face then looks away from it, and no camera sees the circles on it (``Params.face_towards_camera``)."""
+    return float(R[:, 2] @ np.ravel(tvec)) <= 0.0
 
 
 def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list, alpha: float,
