@@ -607,14 +607,15 @@ class Params:
     tolerance, a blur); 0 = but within a whole sleeve hole and a blur's width (a spot on a sleeve's
     rim, the one that takes that rim's edge, was then never looked for)."""
     spot_found_again: int = 1
-    """Robust, with ``spot_exclusion``: 1 = after the looks from PnP's pose, the spot is looked for
-    on every crop that is not dark, and a sleeve whose edge fit has its rim through the spot's core
-    (``measure._through_spot``) holds in its centre's σ that the spot's flank, far steeper than a
-    rim's 10-30 level step on black plastic, may have taken its edge on that side: its centre
-    anywhere up to the core's radius r towards it, r/√6 per axis (a fit so pulled lies pixels off
-    at the 0.15 px σ of its residuals, and with no face plane to check the tilt the pose follows
-    it by degrees); then the pose is solved again; 0 = the spot is looked for only when circles are
-    missing, and the sleeves it crosses keep their σ, as before it existed."""
+    """Robust, with ``spot_exclusion``, on a frame without depth: 1 = after the looks from PnP's pose,
+    the spot is looked for on every crop that is not dark, and a sleeve whose edge fit has its rim
+    through the spot's core (``measure._through_spot``) holds in its centre's σ that the spot's
+    flank, far steeper than a rim's 10-30 level step on black plastic, may have taken its edge on
+    that side: its centre anywhere up to the core's radius r towards it, r/√6 per axis (a fit so
+    pulled lies pixels off at the 0.15 px σ of its residuals, and with no face plane to check the
+    tilt the pose follows it by degrees); then the pose is solved again. Not with depth: the face
+    plane checks the tilt there, and the search would cost every lit frame; 0 = the spot is looked
+    for only when circles are missing, and the sleeves it crosses keep their σ, as before it existed."""
     face_towards_camera: int = 1
     """Robust, trust: 1 = a pose that turns the socket's face away from the camera (its axis into the
     face pointing back at the camera: a face no camera could see) is untrusted; without depth such a

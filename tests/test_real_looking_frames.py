@@ -72,9 +72,8 @@ def test_a_lit_shroud_its_edges_could_not_place_is_found_by_its_integrated_step_
     wells, are dropped as an outlier; its step summed along the pose's ellipse places it within
     3 px of its true centre (``measure.rims_by_step``), and no pose is lost or turned 0.3° further
     (frame 2: all 8 either way)."""
-    assert_more_centres_on_truth(_real_frames(2901, 208, (35, 147, 2)), Params(spot_found_again=0),
-                                 Params(lit_rims_by_step=0, spot_found_again=0), new_pose_within_deg=1.0,
-                                 more=PICKED_UNDER_THIS_OPENCV)
+    assert_more_centres_on_truth(_real_frames(2901, 208, (35, 147, 2)), Params(), Params(lit_rims_by_step=0),
+                                 new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
 
 
 FAMILIES13 = ("default", "chamfer0", "chamfer1", "chamfer2", "tolerance", "housing", "material", "exposure", "dark",

@@ -170,11 +170,11 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
                            min_contrast=faint, tips=tips)
     missing = [c for c in missing if c not in tr.circles or tr.fits[tr.circles[c]].source not in ("edges", PIN_EDGE)]
     p = look.p
-    spot = _spot(look, pred, (R, np.ravel(sol[1]))) if p.spot_exclusion and (missing or p.spot_found_again) \
-        else None
+    crossing = bool(p.spot_found_again) and look.frame.depth_mm is None
+    spot = _spot(look, pred, (R, np.ravel(sol[1]))) if p.spot_exclusion and (missing or crossing) else None
     if spot is None:
         return again(look, sol) if found else sol
-    crossed = _through_spot(look, pred, spot[1]) if p.spot_found_again else []
+    crossed = _through_spot(look, pred, spot[1]) if crossing else []
     for c in crossed:  # the spot's flank may have taken its edge on that side, up to the core's radius
         look.spot_sigma[c] = float(spot[1][2]) / math.sqrt(6.0)
         look.edges[f"{c} spot"] = f"its rim runs through a bright spot: {look.spot_sigma[c]:.2f} px more σ"
