@@ -1,15 +1,15 @@
 """Whether a pose may be handed on, or is reported as 'untrusted' with its reasons.
 
-A pose is untrusted when its reprojection error is high, its planar ambiguity is unresolved
-with few points, its tilt and the face plane's differ beyond the parameters' degrees and
-their σ, its rotation is uncertain beyond ``max_rotation_sigma_deg`` (without depth, a
-nearly frontal view) or, on a frame with depth, its position beyond ``max_position_sigma_mm``
-(a dark face's distance left to pin blobs), it has no face plane and only four centres (or the depth map missed the
-face of a crop not clear of its noise: ``noisy_needs_face_plane``), its distance or tilt
-disagrees with the depth map (the ring top's depth included: ``rim_depth``; or the face plane's
-distance and PnP's differ beyond their noise and the ring top cannot decide:
-``gated_distance_needs_ring``), or it was measured
-on a dark crop and misses what such a pose needs (``darkness``).
+A pose is untrusted when it turns the socket's face away from the camera, its reprojection
+error is high, its planar ambiguity is unresolved with few points, its tilt and the face plane's
+differ beyond the parameters' degrees and their σ, its rotation is uncertain beyond
+``max_rotation_sigma_deg`` (without depth, a nearly frontal view) or, on a frame with depth, its
+position beyond ``max_position_sigma_mm`` (a dark face's distance left to pin blobs), it has no
+face plane and only four centres (or the depth map missed the face of a crop not clear of its
+noise: ``noisy_needs_face_plane``), its distance or tilt disagrees with the depth map (the ring
+top's depth included: ``rim_depth``; or the face plane's distance and PnP's differ beyond their
+noise and the ring top cannot decide: ``gated_distance_needs_ring``), or it was measured on a
+dark crop and misses what such a pose needs (``darkness``).
 
 A pose no face plane checks (no depth, or none on the face) is also held to what its centres'
 own noise can promise, each test wrong on a right pose at ``no_plane_false_alarm``: its rotation
