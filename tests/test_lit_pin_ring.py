@@ -21,7 +21,7 @@ def _fit(cid: int, radius_mm: float, source: str = "edges") -> T.EllipseFit:
 def _look(fits: dict[int, T.EllipseFit], dark: bool, **params) -> SimpleNamespace:
     cnr = 0.3 if dark else 8.0
     tr = SimpleNamespace(fits=list(fits.values()), circles={c: i for i, c in enumerate(fits)})
-    return SimpleNamespace(tr=tr, p=Params(**params), centre_sigma={},
+    return SimpleNamespace(tr=tr, p=Params(**params), centre_sigma={}, spot_sigma={},
                            scene=SimpleNamespace(darkness=Darkness(5.0, 5.0 * cnr, cnr, 3.0, 1.0)))
 
 

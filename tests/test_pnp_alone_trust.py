@@ -49,9 +49,11 @@ def _frame(key):
 # the lit frames' edge measurement as these frames were picked under (since then it finds 2617/263's
 # glare frame other centres, which fail the reprojection limit before this rule is asked), and the
 # rims' edge depth then assumed (1.7 mm, fitted to the renderer; now the socket model's), with no
-# rim placed by its integrated step (measure.rims_by_step: it too finds 2617/263 other centres)
+# rim placed by its integrated step (measure.rims_by_step: it too finds 2617/263 other centres), and
+# no sleeve's σ holding a bright spot's core (measure._through_spot: 2617/251 is then untrusted first
+# for its rotation σ alone)
 _PICKED_UNDER = {"edge_rms_pose_false_alarm": 0.0, "edge_both_polarities": 0, "narrow_look_noise_threshold": 0,
-                 "rim_depth_mm": 1.7, "lit_rims_by_step": 0}
+                 "rim_depth_mm": 1.7, "lit_rims_by_step": 0, "spot_found_again": 0}
 
 
 def _gross(tr, frame) -> bool:
