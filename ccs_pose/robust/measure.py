@@ -186,8 +186,8 @@ def look_again(look: Look, sol: Solution, from_boxes: bool) -> Solution:
 def _through_spot(look: Look, pred: Predictions, disc: np.ndarray) -> list[int]:
     """The sleeves with an edge fit whose predicted rim passes through the spot's core ``disc`` (u, v,
     r px; ``_spot``): nearer the disc's centre than its radius at some point of the rim (the rim's
-    distance from it taken between its semi-axes). Not the shroud: the spot lies inside its ring and
-    its core takes a few of the shroud's many rays, which its fit's trimming drops."""
+    distance from it taken between its semi-axes). Only the sleeves: the poses a spot was seen to turn
+    wrong were a sleeve's, and the shroud's fit rests on several times a sleeve's rays."""
     tr = look.tr
     out = []
     for c, i in tr.circles.items():
