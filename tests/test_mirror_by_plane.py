@@ -13,20 +13,15 @@ import pytest
 from ccs_pose import Params, run
 from ccs_pose.geometry import R_from_rvec, rotation_angle_deg, rotation_from_euler_deg
 from ccs_pose.metrics import GROSS_DEG
-from ccs_pose.sim import SceneConfig, render
-from ccs_pose.sim.simulate import _poses
-from ccs_pose.sim.variants import draw_variant
+from ccs_pose.sim import SceneConfig
+from ccs_pose.sim.simulate import frames_alone
 
 from drawing import PICKED_UNDER_THIS_OPENCV
 
 
 def _wide_frame(i: int, family: str):
     cfg = dataclasses.replace(SceneConfig(), distance_mm=(250.0, 600.0), max_angle_deg=22.0)
-    poses, _ = _poses("random", 208, 2811, cfg)
-    R, t = poses[i]
-    variant = draw_variant(family, np.random.default_rng([2811, i, 0xFA]), True)
-    return render(R, t, cfg.conditions[i % len(cfg.conditions)], [2811, i], cfg, name=f"{i:04d}", index=i,
-                  variant=variant)
+    return next(frames_alone(208, 2811, [i], (family,), cfg))
 
 
 def test_the_mirrored_tilt_the_face_plane_rules_out_is_not_fused_into_a_trusted_gross_pose():

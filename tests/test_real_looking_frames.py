@@ -6,9 +6,10 @@ could not place is placed by its integrated step (29A's own set, seed 2901); wit
 spot crosses weighs no more than the spot leaves it, and a pose that shows the face from behind is
 not trusted."""
 
-import numpy as np
+import dataclasses
 
 from ccs_pose import Params
+from ccs_pose.sim.simulate import frames_alone
 
 from drawing import PICKED_UNDER_THIS_OPENCV, assert_more_centres_on_truth
 
@@ -16,28 +17,11 @@ FAMILIES = ("real", "chamfer0+real", "real+processing", "video")
 """``ccs-viz simulate --frames 208 --seed 2801 --boxes always`` with these families (28R's own set)."""
 
 
-def _frames(seed: int, n: int, picks: tuple[int, ...]):
-    """Frames ``picks`` of that set, rendered alone (each frame's seeds are its own)."""
-    from ccs_pose.sim import render
-    from ccs_pose.sim.config import SceneConfig
-    from ccs_pose.sim.simulate import _poses
-    from ccs_pose.sim.variants import draw_variant
-
-    cfg = SceneConfig()
-    poses, _ = _poses("random", n, seed, cfg)
-    k = len(cfg.conditions)
-    for i in picks:
-        R, t = poses[i]
-        family = FAMILIES[(i // k) % len(FAMILIES)]
-        yield render(R, t, cfg.conditions[i % k], [seed, i], cfg, name=f"{i:04d}", index=i,
-                     variant=draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True))
-
-
 def test_a_spot_on_a_sleeves_rim_is_taken_out_and_the_sleeve_found_on_its_true_centre():
     """Frames 1 (a spot on sleeve 9's rim) and 137 (one over sleeve 8's), and two where the spot lies
     elsewhere: more centres than when a spot within a whole hole's radius of a sleeve is never looked
     for, each new one within 3 px of its true centre; no pose lost or turned 0.3° further."""
-    assert_more_centres_on_truth(_frames(2801, 208, (1, 137, 9, 83)), Params(),
+    assert_more_centres_on_truth(frames_alone(208, 2801, (1, 137, 9, 83), FAMILIES), Params(),
                                  Params(spot_clear_of_pins=0), new_pose_within_deg=1.0,
                                  more=PICKED_UNDER_THIS_OPENCV)
 
@@ -46,34 +30,18 @@ def test_a_dc_bore_the_tilted_pnp_pose_missed_is_found_from_the_fused_pose_on_it
     """Frame 5 (chamfer0+real, daylight): PnP on seven centres predicts the DC- bore 7 px off; from
     the face plane's pose it is found, within 3 px of its true centre, and no pose is lost or turned
     0.3° further (frames 1 and 9: all 8 either way)."""
-    assert_more_centres_on_truth(_frames(2801, 208, (5, 1, 9)), Params(), Params(look_from_fused=0),
+    assert_more_centres_on_truth(frames_alone(208, 2801, (5, 1, 9), FAMILIES), Params(), Params(look_from_fused=0),
                                  new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
-
-
-def _real_frames(seed: int, n: int, picks: tuple[int, ...]):
-    """Frames ``picks`` of ``ccs-viz simulate --frames n --seed seed --boxes always --family real``
-    (29A's own set, seed 2901), rendered alone."""
-    from ccs_pose.sim import render
-    from ccs_pose.sim.config import SceneConfig
-    from ccs_pose.sim.simulate import _poses
-    from ccs_pose.sim.variants import draw_variant
-
-    cfg = SceneConfig()
-    poses, _ = _poses("random", n, seed, cfg)
-    k = len(cfg.conditions)
-    for i in picks:
-        R, t = poses[i]
-        yield render(R, t, cfg.conditions[i % k], [seed, i], cfg, name=f"{i:04d}", index=i,
-                     variant=draw_variant("real", np.random.default_rng([seed, i, 0xFA]), True))
 
 
 def test_a_lit_shroud_its_edges_could_not_place_is_found_by_its_integrated_step_on_its_true_centre():
-    """Frames 35 and 147 (real, glare): the shroud's dozen edge points, pulled off by the sleeves'
+    """Frames 35 and 147 (real, glare) of ``ccs-viz simulate --frames 208 --seed 2901 --boxes always
+    --family real`` (29A's own set): the shroud's dozen edge points, pulled off by the sleeves'
     wells, are dropped as an outlier; its step summed along the pose's ellipse places it within
     3 px of its true centre (``measure.rims_by_step``), and no pose is lost or turned 0.3° further
     (frame 2: all 8 either way)."""
-    assert_more_centres_on_truth(_real_frames(2901, 208, (35, 147, 2)), Params(), Params(lit_rims_by_step=0),
-                                 new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
+    assert_more_centres_on_truth(frames_alone(208, 2901, (35, 147, 2), ("real",)), Params(),
+                                 Params(lit_rims_by_step=0), new_pose_within_deg=1.0, more=PICKED_UNDER_THIS_OPENCV)
 
 
 FAMILIES13 = ("default", "chamfer0", "chamfer1", "chamfer2", "tolerance", "housing", "material", "exposure", "dark",
@@ -83,22 +51,8 @@ the lead's diagnosis set, seed 143)."""
 
 
 def _without_depth(seed: int, i: int):
-    """Frame ``i`` of that 416-frame set, rendered alone, as a camera without depth gives it."""
-    import dataclasses
-
-    from ccs_pose.sim import render
-    from ccs_pose.sim.config import SceneConfig
-    from ccs_pose.sim.simulate import _poses
-    from ccs_pose.sim.variants import draw_variant
-
-    cfg = SceneConfig()
-    poses, _ = _poses("random", 416, seed, cfg)
-    k = len(cfg.conditions)
-    R, t = poses[i]
-    family = FAMILIES13[(i // k) % len(FAMILIES13)]
-    frame = render(R, t, cfg.conditions[i % k], [seed, i], cfg, name=f"{i:04d}", index=i,
-                   variant=draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True))
-    return dataclasses.replace(frame, depth_mm=None)
+    """Frame ``i`` of a 416-frame set over ``FAMILIES13``, as a camera without depth gives it."""
+    return dataclasses.replace(next(frames_alone(416, seed, [i], FAMILIES13)), depth_mm=None)
 
 
 def _no_gross_trusted_and_once_there_was(frame, before: Params) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 from ccs_pose import Params
 from ccs_pose.model import DIMENSIONS
 from ccs_pose.robust import sigma
+from ccs_pose.sim.simulate import frames_alone
 
 from drawing import PICKED_UNDER_THIS_OPENCV, assert_more_centres_on_truth, lit_family_frames
 
@@ -69,25 +70,9 @@ def test_the_centres_sigma_on_soft_real_looking_edges_is_as_large_as_their_error
     assert (rms[0] > 1.35 and 0.85 < rms[1] < 1.25) or not PICKED_UNDER_THIS_OPENCV, rms
 
 
-def dataset_frames(seed: int, n: int, family: str, picks: tuple[int, ...]):
-    """Frames ``picks`` of ``ccs-viz simulate --frames n --seed seed --boxes always --family family``,
-    rendered alone (each frame's seeds are its own)."""
-    from ccs_pose.sim import render
-    from ccs_pose.sim.config import SceneConfig
-    from ccs_pose.sim.simulate import _poses
-    from ccs_pose.sim.variants import draw_variant
-
-    cfg = SceneConfig()
-    poses, _ = _poses("random", n, seed, cfg)
-    for i in picks:
-        R, t = poses[i]
-        yield render(R, t, cfg.conditions[i % len(cfg.conditions)], [seed, i], cfg, name=f"{i:04d}", index=i,
-                     variant=draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True))
-
-
 def test_the_circles_a_bright_spot_in_the_ring_hid_are_found_on_their_true_centres_and_turn_no_pose():
     """Lit real-looking frames with a bright spot in the J1772 ring (frames of a 160-frame set, seed
     2731): with the spot's glow taken out, more centres than without, each new one within 3 px of its
     true centre; no pose is lost or turned 0.3° further from the truth."""
-    assert_more_centres_on_truth(dataset_frames(2731, 160, "real", (8, 43, 57, 108)), Params(),
+    assert_more_centres_on_truth(frames_alone(160, 2731, (8, 43, 57, 108), ("real",)), Params(),
                                  Params(spot_exclusion=0), new_pose_within_deg=1.0)

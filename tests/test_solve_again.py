@@ -8,25 +8,19 @@ goes on as one that found too few (``first_look_unsolvable``)."""
 
 import dataclasses
 
-import numpy as np
 import pytest
 
 from ccs_pose import Params, run
 from ccs_pose.geometry import rotation_angle_deg
-from ccs_pose.sim import SceneConfig, render
-from ccs_pose.sim.simulate import _poses
-from ccs_pose.sim.variants import draw_variant
+from ccs_pose.sim import SceneConfig
+from ccs_pose.sim.simulate import frames_alone
 
 from drawing import PICKED_UNDER_THIS_OPENCV
 
 
 def _frame():
     cfg = dataclasses.replace(SceneConfig(), distance_mm=(250.0, 600.0), max_angle_deg=22.0)
-    poses, _ = _poses("random", 208, 85, cfg)
-    R, t = poses[181]
-    variant = draw_variant("material", np.random.default_rng([85, 181, 0xFA]), True)
-    return render(R, t, cfg.conditions[181 % len(cfg.conditions)], [85, 181], cfg, name="0181", index=181,
-                  variant=variant)
+    return next(frames_alone(208, 85, [181], ("material",), cfg))
 
 
 def test_a_failed_second_solve_leaves_the_pose_on_the_centres_it_was_solved_on():
@@ -44,12 +38,7 @@ def test_a_failed_second_solve_leaves_the_pose_on_the_centres_it_was_solved_on()
 
 def _lead81(i: int, family: str):
     """Frame i of ``ccs-viz simulate --frames 416 --seed 81 --boxes always`` over the 13 families."""
-    cfg = SceneConfig()
-    poses, _ = _poses("random", 416, 81, cfg)
-    R, t = poses[i]
-    variant = draw_variant(family, np.random.default_rng([81, i, 0xFA]), True)
-    return render(R, t, cfg.conditions[i % len(cfg.conditions)], [81, i], cfg, name=f"{i:04d}", index=i,
-                  variant=variant)
+    return next(frames_alone(416, 81, [i], (family,)))
 
 
 def test_the_fewest_centres_admitting_no_pose_are_looked_for_again_from_the_dc_bores_and_the_face_plane():

@@ -66,21 +66,39 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
         robot_files.write_truth(out, robot[0][0].cell)
     width = max(4, len(str(max(frames - 1, 0))))
     names = []
-    for i, (R, t) in enumerate(poses):
+    for i, pose in enumerate(poses):
         name = f"{i:0{width}d}"
-        cond = cfg.conditions[i % len(cfg.conditions)]
-        variant = None
-        if fams or boxes_always:
-            fam = fams[(i // len(cfg.conditions)) % len(fams)] if fams else "default"
-            variant = draw_variant(fam, np.random.default_rng([seed, i, 0xFA]), boxes_always)
-        write_frame(out, render(R, t, cond, [seed, i], cfg, name=name, index=i, variant=variant), depth_format,
-                    cfg.intrinsics)
+        write_frame(out, _frame(i, pose, seed, cfg, fams, boxes_always, name), depth_format, cfg.intrinsics)
         if robot is not None:
             robot_files.write_sample(out, name, *robot[i])
         names.append(name)
         if progress is not None:
             progress(i + 1, frames)
     return names
+
+
+def frames_alone(frames: int, seed: int, picks: Sequence[int], families: Sequence[str] | None = None,
+                 config: SceneConfig | None = None, boxes_always: bool = True):
+    """Frames ``picks`` of ``simulate_dataset(..., frames, seed, config=config, families=families,
+    boxes_always=boxes_always)`` (random poses), each rendered alone: the same frames, truths and
+    bytes, without writing or rendering the others (a test's picked frames of a set)."""
+    cfg = config or SceneConfig()
+    fams = tuple(families) if families else None
+    poses, _ = _poses("random", frames, seed, cfg)
+    width = max(4, len(str(max(frames - 1, 0))))
+    for i in picks:
+        yield _frame(i, poses[i], seed, cfg, fams, boxes_always, f"{i:0{width}d}")
+
+
+def _frame(i: int, pose: tuple, seed: int, cfg: SceneConfig, fams: tuple[str, ...] | None, boxes_always: bool,
+           name: str):
+    """Frame ``i`` of a dataset at ``pose``: its condition, its family's variant, its seeds."""
+    R, t = pose
+    variant = None
+    if fams or boxes_always:
+        fam = fams[(i // len(cfg.conditions)) % len(fams)] if fams else "default"
+        variant = draw_variant(fam, np.random.default_rng([seed, i, 0xFA]), boxes_always)
+    return render(R, t, cfg.conditions[i % len(cfg.conditions)], [seed, i], cfg, name=name, index=i, variant=variant)
 
 
 def _poses(trajectory: str, n: int, seed: int, cfg: SceneConfig) -> tuple[list, list | None]:
