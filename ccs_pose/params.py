@@ -57,7 +57,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0}
+                                       "face_towards_camera": 0, "faint_arc_sigma": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -237,6 +237,13 @@ class Params:
     ``faint_false_alarm`` for one cell, not the whole search's: its find stood that gate, so the
     rim is known to be there (hysteresis); 0 = every frame's search under the whole gate, as before
     it existed."""
+    faint_arc_sigma: int = 1
+    """Robust (``faint``): 1 = the shroud found by its integrated step holds in its centre's σ where
+    on its rounded rim each of its arcs' edge is seen (``faint.arc_sigma``): the sleeves leave it
+    arcs on one side, where an edge seen further in or out on those arcs moves the centre and no
+    arc across from them takes it back, so its step's own scatter claims far too little (centres
+    found 1.3-2.1 px off at σ 0.9-1.3 px, dropped as outliers by PnP); 0 = the step's scatter
+    alone, as before it existed."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -822,7 +829,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
-                 "face_towards_camera"):
+                 "face_towards_camera", "faint_arc_sigma"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -50,7 +50,7 @@ import numpy as np
 from .. import trace as T
 from ..edges import rays
 from ..geometry import R_from_rvec, to_pixels
-from ..model import CIRCLES
+from ..model import CIRCLES, DIMENSIONS
 from ..pose import pose_covariance
 from ..stages import timed
 from . import predict
@@ -194,7 +194,12 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
         w_rim, w_pin = w, PIN_CENTRE_PX ** -2
         uv = (w_rim * uv + w_pin * _pin_at_rim(look, sol, cid, pin)) / (w_rim + w_pin)
         w = w_rim + w_pin
-    look.centre_sigma[cid] = (SOURCE, centre_sigma.of_faint(w ** -0.5))
+    sig = centre_sigma.of_faint(w ** -0.5)
+    if cid == SHROUD and look.p.faint_arc_sigma:
+        spread, rounding = arc_sigma(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)),
+                                     (uv, (axes[0] * scale, axes[1] * scale), angle), _crowding(pred, cid))
+        sig = math.hypot(centre_sigma.of_faint(spread * w ** -0.5), rounding)
+    look.centre_sigma[cid] = (SOURCE, sig)
     look.edges[f"{cid} faint"] = {"step_sigmas": round(step_sigmas, 1), "sectors": sectors,
                                   "offset_px": round(float(np.hypot(*(uv - centre))), 3), "scale": round(scale, 3)}
     fit = T.EllipseFit(-1, 0, (float(uv[0]), float(uv[1])), (axes[0] * scale, axes[1] * scale), float(angle),
@@ -269,6 +274,42 @@ def _pin_at_rim(look: Look, sol: Solution, cid: int, pin: int) -> np.ndarray:
     X = np.array([[*CIRCLES[cid].center_mm, circle_z(cid, p)], [*CIRCLES[cid].center_mm, circle_z(pin, p)]])
     u, v, _ = to_pixels(X.T, sol[0], sol[1], look.frame.intrinsics)
     return np.array(look.tr.fits[look.tr.circles[pin]].center) + (u[0] - u[1], v[0] - v[1])
+
+
+EDGE_ON_RIM_MM = DIMENSIONS["rim_chamfer"].mm + DIMENSIONS["rim_chamfer"].tolerance_mm
+"""The widest rounded rim a large rim may have (``model.DIMENSIONS``): its edge is seen anywhere across it."""
+
+
+def arc_sigma(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, exclude: np.ndarray | None
+              ) -> tuple[float, float]:
+    """What the arcs a large rim's rays keep (``_sector_steps``' sectors, normals nₖ, ray shares wₖ)
+    make of its centre's σ (px, the larger axis), the rim's scale free in both:
+
+    * how much more the step's noise moves the centre than on a rim with rays all round (the
+      scatter ``CENTRE_PX_AT_ONE_SIGMA`` states, measured on the DC bores' full rims): a shift's
+      step changes with Σ wₖ(nₖ·d)² less what the scale takes, M_w = Σ wₖnₖnₖᵀ − (Σ wₖnₖ)(Σ wₖnₖ)ᵀ,
+      ½·I all round, so the factor is √(½ / its least eigenvalue);
+    * where on its rounded rim each sector's edge is seen: anywhere across the widest rounding
+      (``EDGE_ON_RIM_MM``; uniform, σ_r its width over √12), independently from sector to sector,
+      least squares give the centre σ_r²·M⁻¹, M = Σ nₖnₖᵀ − (Σ nₖ)(Σ nₖ)ᵀ/K; at most the
+      rounding's width (no light moves the edge off its rim).
+
+    Where the sectors keep one side of the rim (the shroud's arcs between its sleeves) a shift
+    towards them reads as the scale, and both grow."""
+    centre, axes, angle = ellipse
+    st = _sector_steps(gray, origin, centre, axes, angle, 0.0, exclude)
+    width = EDGE_ON_RIM_MM * 0.5 * (axes[0] + axes[1]) / CIRCLES[SHROUD].radius_mm
+    if st is None:
+        return 1.0, width
+    n = st.normals / np.maximum(np.linalg.norm(st.normals, axis=1, keepdims=True), 1e-9)
+    w = st.weight / st.weight.sum()
+    sw = (n * w[:, None]).sum(axis=0)
+    low_w = float(np.linalg.eigvalsh((n * w[:, None]).T @ n - np.outer(sw, sw))[0])
+    s = n.sum(axis=0)
+    low = float(np.linalg.eigvalsh(n.T @ n - np.outer(s, s) / len(n))[0])
+    sigma_r = width / math.sqrt(12.0)
+    spread = math.sqrt(0.5 / low_w) if low_w > 1e-3 else math.sqrt(0.5 / 1e-3)
+    return spread, width if low <= (sigma_r / width) ** 2 else min(width, sigma_r / math.sqrt(low))
 
 
 def _crowding(pred: Predictions, cid: int) -> np.ndarray | None:
