@@ -57,7 +57,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0}
+                                       "face_towards_camera": 0, "outliers_at_fused_pose": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -640,6 +640,13 @@ class Params:
     0 = PnP's branch stands. Off by default: it takes a trusted pose 5.6° off to 1.5° on a wide view
     of our own, but on the held-out set the one frame it changed came out further off than PnP's
     branch fused (its roll and distance are the mirror's, which the plane does not check)."""
+    outliers_at_fused_pose: int = 0
+    """Robust, with the depth map's face plane: 1 = once the plane has fixed the tilt, the outlier
+    rule of PnP (``outlier_factor``, ``outlier_min_px``, each centre in its own scatter) is applied
+    again to the centres' residuals at the fused pose, and a centre standing out there is dropped
+    and PnP and the fusion run again (``fuse.fused``): PnP alone tilts by degrees to half-fit a
+    wrong centre, hiding it, and the plane then turns the pose back while the roll keeps the
+    wrong centre's pull; 0 = only PnP's own test."""
     lit_rims_by_step: int = 1
     """Robust, with ``faint_rims``: 1 = on a frame with depth, on a crop clear of its noise
     (``darkness.CLEAN_CNR``; not dim, dark nor smoothed), the shroud or a sleeve whose PnP centre
@@ -822,7 +829,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
-                 "face_towards_camera"):
+                 "face_towards_camera", "outliers_at_fused_pose"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

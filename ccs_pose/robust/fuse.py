@@ -10,10 +10,12 @@ import cv2
 import numpy as np
 
 from ..geometry import R_from_rvec, rotation_angle_deg, rvec_from_R
+from ..model import CENTRE_SOURCES
 from ..params import Params
 from ..plane import PlaneUpdate, fit_face_plane, measurement_noise, tangent_basis, tilt_sigma, update_with_plane
 from ..pose import pose_covariance, weighted_lm_fit
 from ..rim_depth import correct_distance
+from . import solve
 from .state import Look, PlaneFusion
 
 
@@ -81,6 +83,43 @@ def tilt_gap_sigmas(R: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane: Any
 
 
 def fused(look: Look, sol: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, tuple]:
+    """PnP's solution ``sol`` fused with the face plane (``_fused_once``); with
+    ``Params.outliers_at_fused_pose``, a centre whose residual at the fused pose stands out
+    (``outlier_at``) is dropped and PnP and the fusion run again, up to ``max_outliers`` in all.
+
+    PnP alone on a wrong centre among right ones tilts by degrees to half-fit it (its tilt is
+    weak, 2-3°), so its own outlier test sees the error shared out; once the plane has fixed the
+    tilt, the wrong centre's residual stands out again, while its pull is left in the roll, which
+    the plane does not see. Returns as ``_fused_once``."""
+    out = _fused_once(look, sol)
+    p, tr = look.p, look.tr
+    while p.outliers_at_fused_pose and look.plane is not None:
+        dropped = list(look.dropped_outliers or [])
+        cid = outlier_at(look, out[0], out[1]) if len(tr.centre_ids) > 4 and len(dropped) < p.max_outliers else None
+        if cid is None:
+            break
+        index = tr.circles.pop(cid)
+        new = solve.again(look, out[3])
+        if new is out[3]:  # PnP failed without it: the first fusion stands
+            tr.circles[cid] = index
+            break
+        look.dropped_outliers = dropped + [cid] + list(look.dropped_outliers or [])
+        out = _fused_once(look, new)
+    return out
+
+
+def outlier_at(look: Look, rvec: np.ndarray, tvec: np.ndarray) -> int | None:
+    """The circle id of the PnP centre whose reprojection error at the pose (rvec, tvec) stands out by
+    PnP's own rule (``solve.standing_out_at``); None when none does."""
+    tr = look.tr
+    cids = [next(c for c in CENTRE_SOURCES[k] if c in tr.circles) for k in tr.centre_ids]
+    sigma = look.pnp_sigma if look.pnp_sigma is not None and len(look.pnp_sigma) == len(cids) else None
+    j = solve.standing_out_at(tr.image_points, tr.object_points, look.frame.intrinsics, rvec, tvec, cids,
+                              sigma, look.p)
+    return None if j is None else cids[j]
+
+
+def _fused_once(look: Look, sol: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, tuple]:
     """PnP's solution ``sol`` (rvec, tvec, IPPE's solutions) fused with the face plane
     (``with_face_plane``); with ``Params.mirror_by_plane``, where PnP's tilt lies beyond
     ``plane_disagreement_sigmas`` of the plane's (the two σ together), IPPE's mirrored solution,

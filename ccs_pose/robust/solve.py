@@ -203,6 +203,19 @@ def _outlier(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int],
     return _standing_out(_scattered(reprojection(obj, rvec, tvec, intr) - uv, cids), p)
 
 
+def standing_out_at(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: list[int], sigma: np.ndarray | None,
+                    p: Params) -> int | None:
+    """Index of the centre whose reprojection error at the pose (rvec, tvec) stands out by PnP's rule
+    (``_standing_out``), each error in its circle's own scatter (``CENTRE_SCATTER``) or, among
+    weighed centres, in its σ over the median centre's where that is larger (as
+    ``_weighed_outlier``); a pose not PnP's own (the face plane's fusion), so no leverage to make up."""
+    scatter = np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
+    if sigma is not None:
+        scatter = np.maximum(scatter, sigma / median(sigma))
+    d = reprojection(obj, rvec, tvec, intr) - uv
+    return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter, p)
+
+
 def _scattered(d: np.ndarray, cids: list[int]) -> np.ndarray:
     """Each reprojection error ((n, 2) px) in its circle's own scatter (``CENTRE_SCATTER``)."""
     return np.hypot(d[:, 0], d[:, 1]) / np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
