@@ -103,3 +103,25 @@ def test_the_groups_split_frames_with_a_wrong_correspondence_and_score_each_sigm
     assert "wrong correspondence yes: n    1 |  2.000" in text
     # each error is its σ on x and 0 on y: per-axis RMS of error/σ over the tilts is √½; the plane's claim is honest
     assert "||  0.71  0.00 |  1.41  0.00 |  1.00" in text
+
+
+def test_the_ellipse_shape_tilt_and_the_bores_size_ratio_score_zero_on_the_truth_and_their_error_otherwise():
+    from ccs_viz.bench.pose_budget import shape_tilts, size_ratio_yaw_deg, truth_axes
+
+    p = Params()
+    R, t = rotation_from_euler_deg(12.0, -9.0, 5.0), np.array([-40.0, 25.0, 430.0])
+    K = np.array([[700.0, 0.0, 640.0], [0.0, 700.0, 360.0], [0.0, 0.0, 1.0]])
+    tr = T.Trace(frame="x", params=p)
+    for j, c in enumerate((10, 1, 2)):
+        A, B = truth_axes(R, t, K, c, circle_z(c, p))
+        tr.fits.append(T.EllipseFit(-1, 200, (0.0, 0.0), (A, B), 0.0, None, None, None, 0.1, "edges"))
+        tr.circles[c] = j
+    tilts = shape_tilts(tr, R, t, K, p)
+    assert set(tilts) == {10, 1, 2}
+    # the pose turns the face 15 deg, and the circles lie off the optical axis: seen 16-21 deg off theirs
+    assert all(abs(e) < 1e-3 and 12.0 < true < 25.0 for e, true in tilts.values())
+    assert abs(size_ratio_yaw_deg(tr, R, t, K, p)) < 1e-6
+    f = tr.fits[1]  # DC- bore's image 1 % larger: ln 1.01 turned by distance over the bores' span
+    tr.fits[1] = T.EllipseFit(-1, 200, (0.0, 0.0), (f.axes[0] * 1.01, f.axes[1] * 1.01), 0.0, None, None, None, 0.1,
+                              "edges")
+    assert size_ratio_yaw_deg(tr, R, t, K, p) == pytest.approx(np.degrees(np.log(1.01) * 430.0 / 25.34), rel=1e-6)

@@ -10,6 +10,9 @@ On a simulated dataset (its ground truth), every frame with a robust pose is tak
 * PnP alone on the measured centres (the same solve, no depth), the face plane's tilt alone
   against the σ it claims, and the fused pose, per socket axis (the two tilts, the roll about
   the socket's axis, which the plane does not see), by distance band and by rim CNR;
+* the tilt the circles' images give without the depth map: each large circle's ellipse shape
+  (acos of its axis ratio, the tilt's magnitude) and the DC bores' size ratio (the yaw), against
+  the truth's, to set beside the plane's;
 * the same three by group (a wrong correspondence or not, centres, lighting, family), each with
   its error over the σ it claims per socket axis (the fused covariance, PnP's as the fusion
   weighs it, the plane's): 1 where the σ is honest, and the fusion weighs them by these.
@@ -134,6 +137,12 @@ class FrameBudget:
     """σ (deg) about the socket's axes the method's covariance claims."""
     pnp_axes_sigma: np.ndarray | None = None
     """... PnP alone's, as the fusion weighs it."""
+    shape_tilt: dict[int, tuple[float, float]] | None = None
+    """Per large circle: the tilt its fitted ellipse's shape gives (acos minor/major) minus the truth
+    ellipse's, and the truth's, deg (``shape_tilts``)."""
+    size_ratio_yaw_deg: float | None = None
+    """The turn about the socket's vertical axis that the two DC bores' fitted sizes give against the
+    truth's (``size_ratio_yaw_deg``), deg."""
 
 
 def frame_budget(frame: Any, truth: Mapping[str, Any], p: Any) -> FrameBudget | None:
@@ -177,7 +186,67 @@ def frame_budget(frame: Any, truth: Mapping[str, Any], p: Any) -> FrameBudget | 
         family=str(truth.get("family", "?")), condition=str(truth.get("condition", "?")),
         n_centres=len(tr.centre_ids or ()), wrong=None if score.wrong is None else bool(score.wrong),
         final_sigma=socket_sigma_deg(rvec_from_R(tr.pose.R), tr.pose.covariance),
-        pnp_axes_sigma=None if pnp_cov is None else socket_sigma_deg(rvec_from_R(pnp_cov[0]), pnp_cov[2]))
+        pnp_axes_sigma=None if pnp_cov is None else socket_sigma_deg(rvec_from_R(pnp_cov[0]), pnp_cov[2]),
+        shape_tilt=shape_tilts(tr, R_true, t_true, K, p),
+        size_ratio_yaw_deg=size_ratio_yaw_deg(tr, R_true, t_true, K, p))
+
+
+SHAPE_CIRCLES = (10, 1, 2, 7, 8, 9)
+"""The circles whose ellipse shapes are scored: the shroud, the DC bores, the medium sleeves."""
+DC_SPAN_MM = 25.34
+"""The DC bores' centres apart (``model``): the lever their size ratio turns the yaw with."""
+
+
+def truth_axes(R: np.ndarray, t: np.ndarray, K: np.ndarray, cid: int, z: float) -> tuple[float, float]:
+    """(major, minor) semi-axes (px) of circle ``cid``'s image at depth ``z`` below the face, pose (R, t)."""
+    import cv2
+
+    from ccs_pose.robust.predict import MODEL
+
+    x, y, r = MODEL[cid]
+    a = np.linspace(0.0, 2.0 * np.pi, 180, endpoint=False)
+    X = np.stack([x + r * np.cos(a), y + r * np.sin(a), np.full_like(a, z)], axis=1) @ R.T + t
+    uv = X @ K.T
+    _, (A, B), _ = cv2.fitEllipse((uv[:, :2] / uv[:, 2:]).astype(np.float32))
+    return max(A, B) / 2.0, min(A, B) / 2.0
+
+
+def _fitted_axes(tr: Any, cid: int) -> tuple[float, float] | None:
+    f = tr.fits[tr.circles[cid]] if cid in tr.circles else None
+    if f is None or f.axes is None or min(f.axes) <= 0:
+        return None
+    return max(f.axes), min(f.axes)
+
+
+def shape_tilts(tr: Any, R: np.ndarray, t: np.ndarray, K: np.ndarray, p: Any) -> dict[int, tuple[float, float]]:
+    """Per circle of ``SHAPE_CIRCLES`` the trace measured: (the tilt its ellipse's axis ratio gives minus the
+    truth ellipse's, the truth's), deg. A circle seen θ off its axis images nearly as an ellipse of axis
+    ratio cos θ: a tilt measurement beside the face plane's, free of the depth map (magnitude only)."""
+    from ccs_pose.robust.predict import circle_z
+
+    out = {}
+    for cid in SHAPE_CIRCLES:
+        fit = _fitted_axes(tr, cid)
+        if fit is None:
+            continue
+        A, B = truth_axes(R, t, K, cid, circle_z(cid, p))
+        true = math.degrees(math.acos(min(1.0, B / A)))
+        out[cid] = (math.degrees(math.acos(min(1.0, fit[1] / fit[0]))) - true, true)
+    return out
+
+
+def size_ratio_yaw_deg(tr: Any, R: np.ndarray, t: np.ndarray, K: np.ndarray, p: Any) -> float | None:
+    """The yaw error (deg) the DC bores' size ratio would give: their images' mean radii go as 1/Z, so
+    ln(r₁/r₂) changes by the span ``DC_SPAN_MM`` over the distance per radian; the fitted ratio's error
+    against the truth's, so turned. None unless both bores were measured."""
+    from ccs_pose.robust.predict import circle_z
+
+    fits = [_fitted_axes(tr, c) for c in (1, 2)]
+    if fits[0] is None or fits[1] is None:
+        return None
+    true = [truth_axes(R, t, K, c, circle_z(c, p)) for c in (1, 2)]
+    err = math.log(sum(fits[0]) / sum(fits[1])) - math.log(sum(true[0]) / sum(true[1]))
+    return math.degrees(err * float(t[2]) / DC_SPAN_MM)
 
 
 def _tilt_deg(normal: np.ndarray, R_true: np.ndarray) -> float:
@@ -239,7 +308,26 @@ def summary_lines(rows: Sequence[FrameBudget]) -> list[str]:
             sel = [r for r in rows if lo <= getattr(r, key) < hi]
             if sel:
                 out.append(f"  {what} {lo:g}-{hi:g}: " + _band_line(sel))
-    return out + group_lines(rows)
+    return out + shape_lines(rows) + group_lines(rows)
+
+
+def shape_lines(rows: Sequence[FrameBudget]) -> list[str]:
+    """The tilt the circles' own images give without the depth map, against the face plane's: per circle
+    the ellipse shape's tilt error (median, RMS, by the truth's tilt), and the DC bores' size ratio's yaw."""
+    out = ["", "tilt without depth, deg: ellipse shape (acos minor/major; magnitude only) minus the truth's | "
+           "RMS where the truth's tilt is < 8, 8-16, >= 16 deg  (beside the plane's tilt RMS above)"]
+    for cid in SHAPE_CIRCLES:
+        pairs = [r.shape_tilt[cid] for r in rows if r.shape_tilt and cid in r.shape_tilt]
+        if not pairs:
+            continue
+        e, th = np.array(pairs).T
+        bands = " ".join(f"{rms(e[(th >= lo) & (th < hi)]) if ((th >= lo) & (th < hi)).any() else math.nan:6.2f}"
+                         for lo, hi in ((0, 8), (8, 16), (16, math.inf)))
+        out.append(f"  circle {cid:2d}: n {len(e):4d} median {np.median(e):+.2f} RMS {rms(e):.2f} | {bands}")
+    yaw = [r.size_ratio_yaw_deg for r in rows if r.size_ratio_yaw_deg is not None]
+    if yaw:
+        out.append(f"  DC bores' size ratio as yaw: n {len(yaw)} median {np.median(yaw):+.2f} RMS {rms(yaw):.2f}")
+    return out
 
 
 def group_lines(rows: Sequence[FrameBudget]) -> list[str]:
