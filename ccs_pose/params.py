@@ -646,7 +646,10 @@ class Params:
     again to the centres' residuals at the fused pose, and a centre standing out there is dropped
     and PnP and the fusion run again (``fuse.fused``): PnP alone tilts by degrees to half-fit a
     wrong centre, hiding it, and the plane then turns the pose back while the roll keeps the
-    wrong centre's pull; 0 = only PnP's own test."""
+    wrong centre's pull; 0 = only PnP's own test. Off by default: on four sets of our own it moved the
+    rotation RMS 0.531 -> 0.526, 0.544 -> 0.537, 0.847 -> 0.826 and 0.734 -> 0.742 deg (position RMS
+    better on all four; a wide real view 1.60 -> 0.25 deg), but dropped right centres on two lit
+    frames of the tuning set (all 8 77.1 -> 76.0 %) and trusted one dark frame with wrong centres."""
     lit_rims_by_step: int = 1
     """Robust, with ``faint_rims``: 1 = on a frame with depth, on a crop clear of its noise
     (``darkness.CLEAN_CNR``; not dim, dark nor smoothed), the shroud or a sleeve whose PnP centre

@@ -32,10 +32,6 @@ CENTRE_SCATTER = {10: 1.5}
 """How much more a circle's centre scatters than a whole rim's: the shroud is measured on a
 quarter of its rim (between the sleeves), so its centre is about 1.5 times less certain."""
 
-FUSED_OUTLIER_FALSE_ALARM = 1e-3
-"""How often a centre whose error is as its σ says would be dropped at the fused pose for standing out
-beyond its own σ (``standing_out_at``): a gate of √(−2 ln 10⁻³) = 3.7 σ."""
-
 Solution = tuple[np.ndarray, np.ndarray, list]
 """(rvec, tvec, IPPE's solutions best first, each (rvec, tvec, rms px))."""
 
@@ -212,18 +208,12 @@ def standing_out_at(uv: np.ndarray, obj: np.ndarray, intr, rvec, tvec, cids: lis
     """Index of the centre whose reprojection error at the pose (rvec, tvec) stands out by PnP's rule
     (``_standing_out``), each error in its circle's own scatter (``CENTRE_SCATTER``) or, among
     weighed centres, in its σ over the median centre's where that is larger (as
-    ``_weighed_outlier``), and then only if it lies beyond its own σ by ``FUSED_OUTLIER_FALSE_ALARM``'s
-    gate; a pose not PnP's own (the face plane's fusion), so no leverage to make up."""
+    ``_weighed_outlier``); a pose not PnP's own (the face plane's fusion), so no leverage to make up."""
     scatter = np.array([CENTRE_SCATTER.get(c, 1.0) for c in cids])
     if sigma is not None:
         scatter = np.maximum(scatter, sigma / median(sigma))
     d = reprojection(obj, rvec, tvec, intr) - uv
-    err = np.hypot(d[:, 0], d[:, 1])
-    j = _standing_out(err / scatter, p)
-    if j is None or sigma is None:
-        return j
-    # and beyond its own σ: a 2-D Gaussian error exceeds g σ with probability exp(−g²/2)
-    return j if err[j] > sigma[j] * np.sqrt(-2.0 * np.log(FUSED_OUTLIER_FALSE_ALARM)) else None
+    return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter, p)
 
 
 def _scattered(d: np.ndarray, cids: list[int]) -> np.ndarray:
