@@ -639,7 +639,9 @@ class Params:
     (``fuse.fused``: a planar pattern's tilt is ambiguous in its sign, the face's depth is not);
     0 = PnP's branch stands. Off by default: it takes a trusted pose 5.6° off to 1.5° on a wide view
     of our own, but on the held-out set the one frame it changed came out further off than PnP's
-    branch fused (its roll and distance are the mirror's, which the plane does not check)."""
+    branch fused (its roll and distance are the mirror's, which the plane does not check). Measured
+    again on four other sets of our own (608 frames): two frames change, one pose gained at 0.64°,
+    one 1.60 -> 1.25° with a wrong correspondence made and the position 0.55 -> 0.79 mm."""
     outliers_at_fused_pose: int = 0
     """Robust, with the depth map's face plane: 1 = once the plane has fixed the tilt, the outlier
     rule of PnP (``outlier_factor``, ``outlier_min_px``, each centre in its own scatter) is applied
