@@ -44,11 +44,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .darkness import CLEAN_CNR, crop_contrast, noise_sigma
+from .image_motion import Motion, image_motion
 from .trace import Trace
 
 MIN_COMMON = 3
@@ -78,6 +79,12 @@ class Stack:
     """The large rims the still run found by integration along their ellipses (``robust/faint.py``):
     (circle, mean major semi-axis px, the σ its finds claimed px, finds), for the next frame's
     search to look at the scale the run saw them at (``Params.faint_scale_from_run``)."""
+    still_px: float = 0.0
+    """The most the frame's own pixels may say the socket moved from the stack's mean, beyond
+    ``SHIFT_SIGMAS`` of what they can tell, for the frame to be averaged with the stack
+    (``Params.stack_still_by_image``: ``image_motion``); 0 = not asked."""
+    _motions: dict = field(default_factory=dict, compare=False, repr=False)
+    """``motion`` once read for a crop (the pipeline asks first, the stacker after it)."""
 
     def __len__(self) -> int:
         return len(self.crops)
@@ -101,6 +108,23 @@ class Stack:
             return bool(max(math.hypot(du + a, dv + b) for a in (-dw, dw) for b in (-dh, dh)) > radius_px)
         return bool(math.hypot(du, dv) > radius_px)
 
+    def motion(self, gray: np.ndarray, x0: int, y0: int) -> Motion | None:
+        """How far the socket moved from the stacked crops' mean to the crop ``gray`` at (x0, y0), as
+        their pixels read it (``image_motion``), read once a crop; None when they cannot tell."""
+        key = (x0, y0, gray.shape[:2])
+        if key not in self._motions:
+            self._motions[key] = image_motion(self.crops, gray, x0, y0)
+        return self._motions[key]
+
+    def moved_in_image(self, gray: np.ndarray, x0: int, y0: int) -> bool:
+        """Whether the frame's own pixels say the socket moved by more than ``still_px`` since the
+        stack's frames, with ``SHIFT_SIGMAS`` of their σ to spare (False when not asked or they cannot
+        tell): such a frame is run alone and starts a new still run."""
+        if self.still_px <= 0 or not self.crops:
+            return False
+        m = self.motion(gray, x0, y0)
+        return m is not None and m.beyond(self.still_px, SHIFT_SIGMAS)
+
     def average(self, gray: np.ndarray, x0: int, y0: int) -> np.ndarray:
         """The crop ``gray`` (top-left at x0, y0) averaged, pixel by pixel, with every stacked crop
         that covers the pixel (float32; a pixel no earlier crop covers keeps its own value)."""
@@ -123,7 +147,7 @@ class Stacker:
 
     def __init__(self, frames: int, still_px: float, by_mean: bool = False, by_source: bool = False,
                  robust: bool = False, rims: bool = False, hold_unseen: bool = False,
-                 confirm_move: bool = False, by_corners: bool = False) -> None:
+                 confirm_move: bool = False, by_corners: bool = False, by_image: bool = False) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
@@ -155,6 +179,11 @@ class Stacker:
         """Whether a crop whose corner moved by a DC bore's radius is a move (``Params.stack_moved_by_corners``)."""
         self._unseen = 0
         """Frames in a row the run took in without a still test (``hold_unseen``)."""
+        self.by_image = by_image
+        """Whether each frame's own pixels are held to the stack's mean (``Params.stack_still_by_image``):
+        a frame they say moved ends the run, whatever its circles say."""
+        self._handed: Stack | None = None
+        """The stack ``before`` gave the frame now running (its motion is read once)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
         """The frame each of ``_crops`` came from."""
@@ -165,10 +194,13 @@ class Stacker:
         """The stack for frame ``seq``: None (and the stack dropped) unless the previous frame
         taken was ``seq - 1``. A replay lacks a frame the live log dropped; live drops the stack
         with it (``dropped``), so both run the next frame alone."""
+        self._handed = None
         if self._last_seq is None or seq != self._last_seq + 1:
             self._reset({})
             return None
-        return self._stack() if len(self._crops) >= MIN_STILL else None
+        if len(self._crops) >= MIN_STILL:
+            self._handed = self._stack()
+        return self._handed
 
     def dropped(self) -> None:
         """The frame just taken did not reach the log: the stack goes with it."""
@@ -186,7 +218,9 @@ class Stacker:
             self._reset(centres)
             return None
         untested = False  # joins without its circles testing or moving the run (hold_unseen, confirm_move)
-        if len(centres) < MIN_COMMON:
+        if self._moved_in_image(trace, gray):
+            self._reset(centres)  # its own pixels say the socket moved: this frame starts the run again
+        elif len(centres) < MIN_COMMON:
             if not self._unseen_joins(trace, gray, self.hold_unseen and self._unseen < MAX_UNSEEN):
                 self._reset(centres)
                 return None
@@ -207,6 +241,15 @@ class Stacker:
         self._seqs.append(seq)
         return self._stack()
 
+    def _moved_in_image(self, trace: Trace, gray: np.ndarray) -> bool:
+        """Whether the frame's own crop stands off the stack's mean by more than ``still_px``
+        (``Stack.moved_in_image``, as the pipeline read it when the frame ran stacked)."""
+        if not self.by_image or not self._crops:
+            return False
+        assert trace.crop is not None
+        stack = self._handed if self._handed is not None else self._stack()
+        return stack.moved_in_image(gray, int(trace.crop.x1), int(trace.crop.y1))
+
     def _unseen_joins(self, trace: Trace, gray: np.ndarray, allowed: bool) -> bool:
         """Whether a frame whose circles do not say the socket stood still joins the run untested
         (``hold_unseen``: too few of them, ``confirm_move``: the first that seems to move): it is
@@ -221,7 +264,7 @@ class Stacker:
 
     def _stack(self) -> Stack:
         rims = tuple((c, m / n, math.sqrt(v / n), int(n)) for c, (m, v, n) in sorted(self._rims.items()))
-        return Stack(tuple(self._crops), rims)
+        return Stack(tuple(self._crops), rims, self.still_px if self.by_image else 0.0)
 
     def _add_rims(self, trace: Trace) -> None:
         """The frame's faint rims (``robust/faint.py``'s source) into the run's."""
@@ -424,7 +467,8 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
     return Stacker(params.stack_frames, params.stack_still_px, bool(params.stack_still_by_mean),
                    bool(params.stack_still_by_source), bool(params.stack_still_robust),
                    bool(params.faint_scale_from_run), bool(params.stack_hold_unseen),
-                   bool(params.stack_confirm_move), bool(params.stack_moved_by_corners))
+                   bool(params.stack_confirm_move), bool(params.stack_moved_by_corners),
+                   bool(params.stack_still_by_image))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params

@@ -60,6 +60,8 @@ class Scene:
                                                                         self.large_px,
                                                                         bool(self.p.stack_moved_by_corners)):
             return gray  # the boxes say the socket moved: the frame alone
+        if self.stack.moved_in_image(gray, x0, y0):
+            return gray  # its own pixels say the socket moved since the stack's frames: alone
         return self.stack.average(gray, x0, y0)
 
     def edge_image(self, tr: T.Trace) -> np.ndarray:
