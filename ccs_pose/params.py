@@ -57,7 +57,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0, "stack_still_by_image": 0}
+                                       "face_towards_camera": 0, "stack_still_image_px": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -284,12 +284,15 @@ class Params:
     (``stack.Stacker.after``): in the dark a frame's sleeves are now and then found together a pixel
     or two off their rims, which no σ of theirs accounts for and which no motion of one frame
     explains; 0 = the first failing frame ends the run, as before it existed."""
-    stack_still_by_image: int = 1
-    """Robust, live: 1 = each frame's own crop is held to the mean of the stack's crops (their pixels,
-    not the circles a stacked frame found, which lag with the stack: ``image_motion``); a frame they
-    say moved by more than ``stack_still_px`` (with ``stack.SHIFT_SIGMAS`` of their σ to spare) runs
-    alone and starts the run again (``stack.Stack.moved_in_image``); 0 = only the circles and the
-    crop's place tell, as before it existed (a slow drift or an approach was averaged in)."""
+    stack_still_image_px: float = 0.5
+    """Robust, live: the most a frame's own crop may stand off the mean of the stack's crops (their
+    pixels, not the circles a stacked frame found, which lag with the stack: ``image_motion``), px at
+    the rims, with ``stack.SHIFT_SIGMAS`` of what the pixels can tell to spare, for the frame to be
+    averaged with them; a frame beyond runs alone and starts the run again
+    (``stack.Stack.moved_in_image``). Half a pixel: a stack that lags by that biases a stacked frame's
+    centres by well under a dark frame's own scatter (about 0.7 px), while the frames of a still
+    socket read 0.1-0.5 px apart (each its own blur and light). 0 = only the circles and the crop's
+    place tell, as before it existed (a slow drift or an approach was averaged in)."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""
@@ -828,7 +831,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
-                 "face_towards_camera", "stack_still_by_image"):
+                 "face_towards_camera"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
@@ -847,7 +850,7 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg",
                  "max_position_sigma_mm",
-                 "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast"):
+                 "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast", "stack_still_image_px"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     if not 0 <= p.faint_false_alarm < 0.5:

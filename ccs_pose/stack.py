@@ -79,10 +79,10 @@ class Stack:
     """The large rims the still run found by integration along their ellipses (``robust/faint.py``):
     (circle, mean major semi-axis px, the σ its finds claimed px, finds), for the next frame's
     search to look at the scale the run saw them at (``Params.faint_scale_from_run``)."""
-    still_px: float = 0.0
+    image_px: float = 0.0
     """The most the frame's own pixels may say the socket moved from the stack's mean, beyond
     ``SHIFT_SIGMAS`` of what they can tell, for the frame to be averaged with the stack
-    (``Params.stack_still_by_image``: ``image_motion``); 0 = not asked."""
+    (``Params.stack_still_image_px``: ``image_motion``); 0 = not asked."""
     _motions: dict = field(default_factory=dict, compare=False, repr=False)
     """``motion`` once read for a crop (the pipeline asks first, the stacker after it)."""
 
@@ -117,13 +117,13 @@ class Stack:
         return self._motions[key]
 
     def moved_in_image(self, gray: np.ndarray, x0: int, y0: int) -> bool:
-        """Whether the frame's own pixels say the socket moved by more than ``still_px`` since the
+        """Whether the frame's own pixels say the socket moved by more than ``image_px`` since the
         stack's frames, with ``SHIFT_SIGMAS`` of their σ to spare (False when not asked or they cannot
         tell): such a frame is run alone and starts a new still run."""
-        if self.still_px <= 0 or not self.crops:
+        if self.image_px <= 0 or not self.crops:
             return False
         m = self.motion(gray, x0, y0)
-        return m is not None and m.beyond(self.still_px, SHIFT_SIGMAS)
+        return m is not None and m.beyond(self.image_px, SHIFT_SIGMAS)
 
     def average(self, gray: np.ndarray, x0: int, y0: int) -> np.ndarray:
         """The crop ``gray`` (top-left at x0, y0) averaged, pixel by pixel, with every stacked crop
@@ -147,7 +147,7 @@ class Stacker:
 
     def __init__(self, frames: int, still_px: float, by_mean: bool = False, by_source: bool = False,
                  robust: bool = False, rims: bool = False, hold_unseen: bool = False,
-                 confirm_move: bool = False, by_corners: bool = False, by_image: bool = False) -> None:
+                 confirm_move: bool = False, by_corners: bool = False, image_px: float = 0.0) -> None:
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
@@ -179,9 +179,10 @@ class Stacker:
         """Whether a crop whose corner moved by a DC bore's radius is a move (``Params.stack_moved_by_corners``)."""
         self._unseen = 0
         """Frames in a row the run took in without a still test (``hold_unseen``)."""
-        self.by_image = by_image
-        """Whether each frame's own pixels are held to the stack's mean (``Params.stack_still_by_image``):
-        a frame they say moved ends the run, whatever its circles say."""
+        self.image_px = image_px
+        """The most each frame's own pixels may say the socket moved from the stack's mean
+        (``Params.stack_still_image_px``; 0 = not asked): a frame beyond ends the run, whatever its
+        circles say."""
         self._handed: Stack | None = None
         """The stack ``before`` gave the frame now running (its motion is read once)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
@@ -242,9 +243,9 @@ class Stacker:
         return self._stack()
 
     def _moved_in_image(self, trace: Trace, gray: np.ndarray) -> bool:
-        """Whether the frame's own crop stands off the stack's mean by more than ``still_px``
+        """Whether the frame's own crop stands off the stack's mean by more than ``image_px``
         (``Stack.moved_in_image``, as the pipeline read it when the frame ran stacked)."""
-        if not self.by_image or not self._crops:
+        if self.image_px <= 0 or not self._crops:
             return False
         assert trace.crop is not None
         stack = self._handed if self._handed is not None else self._stack()
@@ -264,7 +265,7 @@ class Stacker:
 
     def _stack(self) -> Stack:
         rims = tuple((c, m / n, math.sqrt(v / n), int(n)) for c, (m, v, n) in sorted(self._rims.items()))
-        return Stack(tuple(self._crops), rims, self.still_px if self.by_image else 0.0)
+        return Stack(tuple(self._crops), rims, self.image_px)
 
     def _add_rims(self, trace: Trace) -> None:
         """The frame's faint rims (``robust/faint.py``'s source) into the run's."""
@@ -468,7 +469,7 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
                    bool(params.stack_still_by_source), bool(params.stack_still_robust),
                    bool(params.faint_scale_from_run), bool(params.stack_hold_unseen),
                    bool(params.stack_confirm_move), bool(params.stack_moved_by_corners),
-                   bool(params.stack_still_by_image))
+                   float(params.stack_still_image_px))
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params
