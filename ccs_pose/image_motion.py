@@ -14,6 +14,12 @@ is the motion in px (``Motion.px``), and its σ there comes from the spread of t
 cells' own scores (a sandwich estimate, ``MOTION_CELLS``), so neither the noise's level nor its
 correlation need be modelled: a frame's own lights, blur and noise (which change from frame to
 frame in the dark: a stray light, a longer exposure's shake) enter that spread as they are.
+
+The motion read falls short of the true one: the mean's own noise adds to its gradient's energy
+(on a dim crop, with a stack of seven, by about a quarter: a 1 px shift reads as 0.7 px), and
+beyond a pixel and a half one linear step no longer reaches it. Subtracting that noise's share
+(from the difference's spread) undid the first but made the scale and roll, whose curvature
+is mostly noise, too uncertain to tell, so what is read is what the tolerance is held to.
 """
 
 from __future__ import annotations
