@@ -46,8 +46,11 @@ import click
               help="With --preloaded: how many distinct frames to render (about 6.5 MB of memory each).")
 @click.option("--rate", type=click.FloatRange(min=0), default=0.0, show_default=True,
               help="With --preloaded: deliver frames at this rate like a camera (0: as fast as the loop takes them).")
+@click.option("--stack-frames", type=click.IntRange(min=1, max=64), default=None,
+              help="stack_frames of the session (default: live's, commands.live.LIVE_STACK_FRAMES; "
+                   "1: each frame alone).")
 def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Path | None, preloaded: bool,
-               distinct: int, rate: float) -> None:
+               distinct: int, rate: float, stack_frames: int | None) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
     from ccs_pose import Params
     from ccs_pose.source_protocol import SourceError
@@ -63,7 +66,10 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
 
     if warmup >= frames:
         raise UserError(f"--warmup ({warmup}) must be below --frames ({frames})")
-    params = Params() if method is None else Params(method=method)
+    from ..commands.live import LIVE_STACK_FRAMES
+
+    params = Params(stack_frames=LIVE_STACK_FRAMES if stack_frames is None else stack_frames)
+    params = params if method is None else params.replace(method=method)
     set_opencv_threads()  # as ``ccs-viz live`` does
     if rate and not preloaded:
         raise UserError("--rate paces preloaded frames; add --preloaded")
@@ -120,8 +126,8 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
             + (f", delivered at {rate:g} fps" if rate else ", as fast as the loop takes them") + ")") if pool else "sim"
     logged_ms = list(w.log_ms)[warmup:]
     rows = [
-        ("frames", (f"{stats.frames} {what} frames at {size}, seed {seed}, method {params.method} "
-                    f"({warmup} warm-up frames not timed)")),
+        ("frames", (f"{stats.frames} {what} frames at {size}, seed {seed}, method {params.method}, "
+                    f"stack_frames {params.stack_frames} ({warmup} warm-up frames not timed)")),
         ("frames logged / dropped from the log",
          f"{w.logged} / {w.dropped}  (the writer queue held at most {w.max_queued})"),
         ("writer: logging ms per frame (median)", f"{med(logged_ms):.2f}" if logged_ms else "none"),
