@@ -54,10 +54,11 @@ class Motion:
     shift: tuple[float, float]
     """The fitted shift alone (x, y), px."""
 
-    def beyond(self, tolerance_px: float, sigmas: float) -> bool:
-        """Whether the socket moved by more than ``tolerance_px`` with ``sigmas`` of the motion's
-        own σ to spare: a frame whose pixels cannot tell (σ large) is not taken for a move."""
-        return self.px - sigmas * self.sigma_px > tolerance_px
+    def beyond(self, tolerance_px: float) -> bool:
+        """Whether the motion read exceeds ``tolerance_px``. On its own σ it is not held: on a dim crop
+        that is a tenth or two of a pixel, and a margin of it let through the lag of a socket that moved
+        a pixel a frame (a robot's approach, whose every frame moves)."""
+        return self.px > tolerance_px
 
 
 def _band(a: np.ndarray) -> np.ndarray:

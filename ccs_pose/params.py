@@ -287,12 +287,11 @@ class Params:
     stack_still_image_px: float = 0.5
     """Robust, live: the most a frame's own crop may stand off the mean of the stack's crops (their
     pixels, not the circles a stacked frame found, which lag with the stack: ``image_motion``), px at
-    the rims, with ``stack.SHIFT_SIGMAS`` of what the pixels can tell to spare, for the frame to be
-    averaged with them; a frame beyond runs alone and starts the run again
-    (``stack.Stack.moved_in_image``). Half a pixel: a stack that lags by that biases a stacked frame's
-    centres by well under a dark frame's own scatter (about 0.7 px), while the frames of a still
-    socket read 0.1-0.5 px apart (each its own blur and light). 0 = only the circles and the crop's
-    place tell, as before it existed (a slow drift or an approach was averaged in)."""
+    the rims as read, for the frame to be averaged with them; a frame beyond runs alone and starts
+    the run again (``stack.Stack.moved_in_image``). Half a pixel: a stack that lags by that biases a
+    stacked frame's centres by well under a dark frame's own scatter (about 0.7 px), while the frames
+    of a still socket read 0.1-0.5 px apart (each its own blur and light). 0 = only the circles and
+    the crop's place tell, as before it existed (a slow drift or an approach was averaged in)."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""

@@ -80,8 +80,8 @@ class Stack:
     (circle, mean major semi-axis px, the σ its finds claimed px, finds), for the next frame's
     search to look at the scale the run saw them at (``Params.faint_scale_from_run``)."""
     image_px: float = 0.0
-    """The most the frame's own pixels may say the socket moved from the stack's mean, beyond
-    ``SHIFT_SIGMAS`` of what they can tell, for the frame to be averaged with the stack
+    """The most the frame's own pixels may say the socket moved from the stack's mean for the frame
+    to be averaged with the stack
     (``Params.stack_still_image_px``: ``image_motion``); 0 = not asked."""
     _motions: dict = field(default_factory=dict, compare=False, repr=False)
     """``motion`` once read for a crop (the pipeline asks first, the stacker after it)."""
@@ -118,12 +118,12 @@ class Stack:
 
     def moved_in_image(self, gray: np.ndarray, x0: int, y0: int) -> bool:
         """Whether the frame's own pixels say the socket moved by more than ``image_px`` since the
-        stack's frames, with ``SHIFT_SIGMAS`` of their σ to spare (False when not asked or they cannot
-        tell): such a frame is run alone and starts a new still run."""
+        stack's frames (False when not asked or they cannot tell): such a frame is run alone and
+        starts a new still run."""
         if self.image_px <= 0 or not self.crops:
             return False
         m = self.motion(gray, x0, y0)
-        return m is not None and m.beyond(self.image_px, SHIFT_SIGMAS)
+        return m is not None and m.beyond(self.image_px)
 
     def average(self, gray: np.ndarray, x0: int, y0: int) -> np.ndarray:
         """The crop ``gray`` (top-left at x0, y0) averaged, pixel by pixel, with every stacked crop

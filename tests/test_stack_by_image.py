@@ -11,7 +11,7 @@ from ccs_pose import Params
 from ccs_pose import trace as T
 from ccs_pose.frame import Rect
 from ccs_pose.image_motion import image_motion
-from ccs_pose.stack import SHIFT_SIGMAS, Stacker, make_stacker
+from ccs_pose.stack import Stacker, make_stacker
 
 SIZE = 160
 RINGS = ((80.0, 80.0, 50.0), (60.0, 70.0, 9.0), (100.0, 70.0, 9.0), (80.0, 105.0, 12.0), (80.0, 50.0, 6.0))
@@ -40,9 +40,9 @@ def test_a_still_frame_reads_still_and_a_moved_one_moved():
     members = _members()
     for seed in range(10, 16):
         m = image_motion(members, _crop(seed), 100, 50)
-        assert m is not None and m.px < 0.5 and not m.beyond(0.5, SHIFT_SIGMAS), (seed, m)
+        assert m is not None and m.px < 0.5 and not m.beyond(0.5), (seed, m)
     m = image_motion(members, _crop(20, shift=(1.2, 0.0)), 100, 50)
-    assert m is not None and m.beyond(0.5, SHIFT_SIGMAS), m
+    assert m is not None and m.beyond(0.5), m
     assert 0.6 < m.shift[0] < 1.4 and abs(m.shift[1]) < 0.3, m  # read short (the module says why)
 
 
@@ -50,13 +50,13 @@ def test_a_crop_placed_elsewhere_reads_the_socket_in_full_image_pixels():
     # the same socket, its crop's box 5 px to the right: the crops overlap where the pixels agree
     members = _members()
     socket_still = image_motion(members, _crop(30)[:, 5:], 105, 50)
-    assert socket_still is not None and not socket_still.beyond(0.5, SHIFT_SIGMAS), socket_still
+    assert socket_still is not None and not socket_still.beyond(0.5), socket_still
 
 
 def test_an_approach_that_spreads_the_rims_apart_reads_moved():
     # 1.5 % nearer: the rims move apart by up to about a pixel, the crop's centre stays
     m = image_motion(_members(), _crop(40, scale=1.015), 100, 50)
-    assert m is not None and m.beyond(0.5, SHIFT_SIGMAS), m
+    assert m is not None and m.beyond(0.5), m
     assert abs(m.shift[0]) < 0.3 and abs(m.shift[1]) < 0.3, m
 
 
