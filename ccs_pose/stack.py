@@ -31,6 +31,13 @@ stack untested (``hold_unseen``), and so does the first frame whose circles alon
 socket that moved fails that test too and ends the run one frame later, and no more than
 ``MAX_UNSEEN`` untested frames join in a row.
 
+Those circles are measured on the stacked crop, though, so they lag with the stack: a socket
+drifting 0.4 px a frame reads as about 0.1 px a frame, and a robot's approach, whose every frame
+moves, was averaged in. So each frame's own crop is also held to the mean of the stack's crops
+(``image_motion``: their pixels, read as a shift, scale and roll; ``Params.stack_still_image_px``):
+a frame they say moved runs alone (``Stack.moved_in_image``, asked by the pipeline before it
+averages) and starts the run again (``Stacker.after``, which reads the same motion).
+
 A replay runs the same frames through the same loop, so it builds the same stack and gets
 the same results. A frame the live log dropped is missing from the replay: live drops the
 stack with it, and a replay drops it at the gap, so both run the next frame alone. A clip
