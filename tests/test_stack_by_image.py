@@ -97,15 +97,3 @@ def test_a_slow_drift_the_circles_miss_ends_the_run_and_a_still_socket_keeps_it(
     blind = make_stacker(p.replace(stack_still_image_px=0.0))
     assert _sizes(blind, drift) == [0, 0, 2, 3, 4, 5, 6, 7, 7, 7], "without the image test the drift is stacked"
 
-
-def test_live_stacks_by_default_and_run_does_not(tmp_path):
-    from ccs_viz.commands.live import LIVE_STACK_FRAMES, live_params
-    from ccs_viz.options import build_params
-
-    assert live_params(None, None, ()).stack_frames == LIVE_STACK_FRAMES > 1
-    assert live_params(None, None, ("stack_frames=1",)).stack_frames == 1
-    assert live_params("thesis", None, ()).method == "thesis"
-    f = tmp_path / "p.json"
-    f.write_text(Params().to_json())
-    assert live_params(None, f, ()).stack_frames == 1, "a parameters file says every parameter it names"
-    assert build_params(None, None, ()).stack_frames == 1, "run and eval: every frame alone"

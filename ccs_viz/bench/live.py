@@ -47,8 +47,7 @@ import click
 @click.option("--rate", type=click.FloatRange(min=0), default=0.0, show_default=True,
               help="With --preloaded: deliver frames at this rate like a camera (0: as fast as the loop takes them).")
 @click.option("--stack-frames", type=click.IntRange(min=1, max=64), default=None,
-              help="stack_frames of the session (default: live's, commands.live.LIVE_STACK_FRAMES; "
-                   "1: each frame alone).")
+              help="stack_frames of the session (default: Params', 1: each frame alone; as --set stack_frames in live).")
 def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Path | None, preloaded: bool,
                distinct: int, rate: float, stack_frames: int | None) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""
@@ -66,9 +65,7 @@ def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Pa
 
     if warmup >= frames:
         raise UserError(f"--warmup ({warmup}) must be below --frames ({frames})")
-    from ..commands.live import LIVE_STACK_FRAMES
-
-    params = Params(stack_frames=LIVE_STACK_FRAMES if stack_frames is None else stack_frames)
+    params = Params() if stack_frames is None else Params(stack_frames=stack_frames)
     params = params if method is None else params.replace(method=method)
     set_opencv_threads()  # as ``ccs-viz live`` does
     if rate and not preloaded:

@@ -19,12 +19,6 @@ from ..recording.sinks import options_from, sink_options
 from ..sources import KINDS
 from ..threads import set_opencv_threads
 
-LIVE_STACK_FRAMES = 8
-"""``stack_frames`` of a live session unless ``--params`` or ``--set`` say otherwise: a still, dim
-socket's crop is averaged over up to eight frames (``ccs_pose.stack``; a frame whose own pixels say
-the socket moved runs alone: ``Params.stack_still_image_px``). ``run`` and ``eval`` run each frame
-alone (``Params``' own default, 1); a recording keeps its parameters, so its replay stacks as it ran."""
-
 
 @click.command("live")
 @click.argument("source", type=click.Choice(KINDS), default="sim")
@@ -73,8 +67,6 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     recordings/ and prints the path (with --snapshot: only the snapshots are written).
     Ctrl-C stops after the current frame; the file is complete. A frame the writer cannot
     log in time is dropped from the recording (never from the pipeline) and counted.
-    A still, dim socket's crop is averaged over up to 8 frames, ended by a frame whose own
-    pixels say it moved (--set stack_frames=1: every frame alone, as run and eval do).
     """
     from ..recording.blueprint import blueprint
     from ..recording.log import log_session
@@ -83,7 +75,7 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
     from ..recording.snapshot import DEFAULT_DIR, Snapshots, on_sigusr1
     from ..sources import open_source
 
-    params = live_params(method, params_file, overrides)
+    params = build_params(method, params_file, overrides)
     if snapshot_dir is not None and snapshot_s is None:
         raise UserError("--snapshot-dir is the folder of --snapshot's recordings; add --snapshot SECONDS")
     if snapshot_s is not None:
@@ -147,14 +139,6 @@ def live(source: str, arg: str | None, frames: int | None, seed: int, depth_mm: 
             session.close()
     if stats.stopped:
         raise UserError(stats.stopped_message(session.file if session else None))
-
-
-def live_params(method: str | None, params_file: Path | None, overrides: tuple[str, ...] | list[str]):  # noqa: ANN201
-    """The parameters of a live session: ``Params`` with ``LIVE_STACK_FRAMES``, then ``--params`` (a file
-    says every parameter it names, the rest as ``Params`` has them), ``--method`` and ``--set``."""
-    from ccs_pose import Params
-
-    return build_params(method, params_file, overrides, base=Params(stack_frames=LIVE_STACK_FRAMES))
 
 
 def skipped_line(errors: list, show: int = 3) -> str:
