@@ -57,7 +57,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0}
+                                       "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0,
+                                       "stack_still_image_px": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -291,6 +292,14 @@ class Params:
     (``stack.Stacker.after``): in the dark a frame's sleeves are now and then found together a pixel
     or two off their rims, which no σ of theirs accounts for and which no motion of one frame
     explains; 0 = the first failing frame ends the run, as before it existed."""
+    stack_still_image_px: float = 0.5
+    """Robust, live: the most a frame's own crop may stand off the mean of the stack's crops (their
+    pixels, not the circles a stacked frame found, which lag with the stack: ``image_motion``), px at
+    the rims as read, for the frame to be averaged with them; a frame beyond runs alone and starts
+    the run again (``stack.Stack.moved_in_image``). Half a pixel: a stack that lags by that biases a
+    stacked frame's centres by well under a dark frame's own scatter (about 0.7 px), while the frames
+    of a still socket read 0.1-0.5 px apart (each its own blur and light). 0 = only the circles and
+    the crop's place tell, as before it existed (a slow drift or an approach was averaged in)."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""
@@ -860,7 +869,7 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be > 0, got {getattr(p, name)}"
     for name in ("rim_depth_prior_sigma_mm", "outlier_min_px", "max_depth_disagreement_mm", "max_rotation_sigma_deg",
                  "max_position_sigma_mm",
-                 "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast"):
+                 "plane_disagreement_sigmas", "edge_rms_relative", "dark_smoothed_contrast", "stack_still_image_px"):
         if getattr(p, name) < 0:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     if not 0 <= p.faint_false_alarm < 0.5:
