@@ -57,7 +57,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0}
+                                       "face_towards_camera": 0, "tilt_fits": 3}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -647,6 +647,16 @@ class Params:
     ellipse the pose predicts, as a dark crop's rims are (``measure.rims_by_step``: soft edges on
     black plastic leave the shroud a dozen edge points the sleeves' wells pull off, and a small
     sleeve too few edges over the threshold); 0 = not."""
+    tilt_fits: int = 1
+    """Robust: how many times the boxes' shortcut, with both boxes, fits the face plane for the tilt
+    its first look is predicted with, each time sampled where the tilt so far puts the face, while the tilt still
+    moves more than ``tilt.TILT_SETTLED_DEG`` (``tilt.tilted_box_pose``). 1: the plane sampled
+    where the frontal guess puts the face, once. That look only places the pattern for PnP, which
+    every circle is then measured again from, and it searches each rim over 1.5 px and a fifth of
+    its minor semi-axis either side; a tilt a few degrees off moves the rims by a fraction of a
+    pixel there. 3: sampled again from the tilted pose, as the upper box alone still is (its roll
+    and scale are rougher guesses, ``robust._tilt_fits``) and the pose from two centres and the
+    plane (``tilt.plane_pose``: there the plane is the pose's tilt itself)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""
@@ -850,6 +860,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"dark_pin_false_alarm must be in [0, 0.5), got {p.dark_pin_false_alarm}"
     if not 4 <= p.narrow_look_until <= 8:
         yield f"narrow_look_until must be within 4..8, got {p.narrow_look_until}"
+    if not 1 <= p.tilt_fits <= 3:
+        yield f"tilt_fits must be within 1..3, got {p.tilt_fits}"
     if not 0 <= p.edge_rms_pose_false_alarm < 1:
         yield f"edge_rms_pose_false_alarm must be in [0, 1), got {p.edge_rms_pose_false_alarm}"
     for name in ("edge_rays", "edge_rays_first_look"):

@@ -86,7 +86,7 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
     earlier: list[Look] = []  # the looks before, for a rival reading of the circles (``trust.rival``)
     for cut in _shortcuts(frame, p, prior):
         with timed(look.tr, "tilt"):
-            look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange)) \
+            look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange), fits=_tilt_fits(frame, p)) \
                 if cut.from_boxes and frame.depth_mm is not None else None
         out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=look_from)
         if cut.good(out.tr):
@@ -151,6 +151,14 @@ def _shortcuts(frame: Frame, p: Params, prior: Prior | None) -> list[Shortcut]:
             cuts += [Shortcut(f"the upper box, turned {roll:+g}°", M @ rotation_from_euler_deg(0.0, 0.0, roll),
                               _six_trusted, True) for roll in ONE_BOX_ROLLS_DEG]
     return cuts
+
+
+def _tilt_fits(frame: Frame, p: Params) -> int:
+    """How many face-plane fits the boxes' tilt takes (``Params.tilt_fits``): as the parameters say
+    with both boxes; with the upper box alone three, as before. There the roll is a guess (turned
+    by ``ONE_BOX_ROLLS_DEG``) and the scale the one box's size, so the first look's rims start
+    pixels off already and a tilt error has none of the search's margin left to spend."""
+    return p.tilt_fits if frame.rects.lower is not None else 3
 
 
 def _six_trusted(tr: T.Trace) -> bool:

@@ -25,13 +25,14 @@ TILT_SETTLED_DEG = 3.0
 
 
 def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
-                    flange: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
+                    flange: bool = True, fits: int = 3) -> tuple[np.ndarray, np.ndarray] | None:
     """The boxes' similarity as a pose, tilted to the depth map's face plane.
 
     The boxes give where the socket is, how large and how rolled, but they cannot show a tilt;
     seen 15° off in two axes, a frontal guess puts the J1772 circles 3–5 px off, too far for
-    their edges. The face plane, sampled where the frontal guess puts the face, gives the tilt.
-    None when the plane cannot be fitted.
+    their edges. The face plane, sampled where the frontal guess puts the face, gives the tilt;
+    up to ``fits`` times, sampled again where the tilt puts the face while it still moves more
+    than ``TILT_SETTLED_DEG`` (``Params.tilt_fits``). None when the plane cannot be fitted.
     """
     intr = frame.intrinsics
     s = float(np.hypot(M[0, 0], M[1, 0]))  # px per mm
@@ -41,7 +42,7 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
     ray = np.array([(u0[0] - intr.cx) / intr.fx, (u0[1] - intr.cy) / intr.fy, 1.0])
     R, t = np.array([[math.cos(roll), -math.sin(roll), 0.0], [math.sin(roll), math.cos(roll), 0.0],
                      [0.0, 0.0, 1.0]]), ray * z
-    for _ in range(3):  # a steep face seen as frontal puts samples in the bores: sample again where it is
+    for _ in range(fits):  # a steep face seen as frontal puts samples in the bores: sample again where it is
         rv, _ = cv2.Rodrigues(R)
         plane = aim_face_plane(frame.depth_mm, intr, rv.ravel(), t, flange=flange)
         if plane is None or plane[0] @ ray <= 1e-3 or not math.isfinite(plane[1]):
