@@ -649,14 +649,16 @@ class Params:
     sleeve too few edges over the threshold); 0 = not."""
     tilt_fits: int = 1
     """Robust: how many times the boxes' shortcut, with both boxes, fits the face plane for the tilt
-    its first look is predicted with, each time sampled where the tilt so far puts the face, while the tilt still
-    moves more than ``tilt.TILT_SETTLED_DEG`` (``tilt.tilted_box_pose``). 1: the plane sampled
-    where the frontal guess puts the face, once. That look only places the pattern for PnP, which
-    every circle is then measured again from, and it searches each rim over 1.5 px and a fifth of
-    its minor semi-axis either side; a tilt a few degrees off moves the rims by a fraction of a
-    pixel there. 3: sampled again from the tilted pose, as the upper box alone still is (its roll
-    and scale are rougher guesses, ``robust._tilt_fits``) and the pose from two centres and the
-    plane (``tilt.plane_pose``: there the plane is the pose's tilt itself)."""
+    its first look is predicted with, each time sampled where the tilt so far puts the face, while
+    the tilt still moves more than ``tilt.TILT_SETTLED_DEG`` (``tilt.tilted_box_pose``); beyond
+    them, up to three, only while the tilt moved the J1772 ring's top off its samples
+    (``tilt.ring_top_missed``). 1: the plane sampled where the frontal guess puts the face, and again
+    only for a face so steep that the guess missed the ring's top. That look only places the
+    pattern for PnP, which every circle is then measured again from, and it searches each rim over
+    1.5 px and a fifth of its minor semi-axis either side: a tilt a degree or two off moves the rims
+    by a fraction of a pixel there. 3: sampled again whenever the tilt moved, as the upper box
+    alone still is (its roll and scale are rougher guesses, ``robust._tilt_fits``) and the pose
+    from two centres and the plane (``tilt.plane_pose``: there the plane is the pose's tilt itself)."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

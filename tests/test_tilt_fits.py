@@ -11,13 +11,18 @@ from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
 from ccs_pose.robust import tilt
 
 
-@pytest.fixture(scope="module")
-def steep():
+def _frame(pitch: float, yaw: float):
     from ccs_pose.sim import render
     from ccs_pose.sim.trajectory import AIM_MM
 
-    R = rotation_from_euler_deg(12.0, -13.0, 4.0)  # steep enough that a second fit would be taken
+    R = rotation_from_euler_deg(pitch, yaw, 4.0)
     return render(R, np.array([0.0, 0.0, 330.0]) - R @ AIM_MM, "led", 11)
+
+
+@pytest.fixture(scope="module")
+def tilted():
+    """Tilted by about 11°: beyond TILT_SETTLED_DEG, short of the ring's top slipping off the samples."""
+    return _frame(8.0, -8.0)
 
 
 @pytest.fixture
@@ -39,8 +44,8 @@ def fits(monkeypatch):
     return count
 
 
-def test_with_both_boxes_one_fit_aims_the_first_look_and_the_pose_is_the_same(fits, steep):
-    f = steep
+def test_with_both_boxes_one_fit_aims_the_first_look_and_the_pose_is_the_same(fits, tilted):
+    f = tilted
     assert f.rects.lower is not None
     one, n_one = fits(f, Params())
     three, n_three = fits(f, Params(tilt_fits=3))
@@ -52,8 +57,19 @@ def test_with_both_boxes_one_fit_aims_the_first_look_and_the_pose_is_the_same(fi
     assert rotation_angle_deg(one.pose.R, f.truth.R) < 1.0
 
 
-def test_with_the_upper_box_alone_the_plane_is_sampled_again_as_before(fits, steep):
-    alone = dataclasses.replace(steep, rects=Rectangles(steep.rects.upper, None))
+def test_a_face_steep_enough_that_the_frontal_guess_missed_the_ring_top_is_sampled_again(fits):
+    f = _frame(14.0, -14.0)
+    tr, n = fits(f, Params())
+    assert n >= 2 and tr.ok and tr.n_points == 8
+
+
+def test_the_ring_top_is_missed_from_about_15_degrees():
+    assert not tilt.ring_top_missed(10.0, 300.0) and tilt.ring_top_missed(20.0, 300.0)
+    assert tilt.ring_top_missed(14.5, 200.0) and not tilt.ring_top_missed(14.5, 450.0)  # nearer: more perspective
+
+
+def test_with_the_upper_box_alone_the_plane_is_sampled_again_as_before(fits, tilted):
+    alone = dataclasses.replace(tilted, rects=Rectangles(tilted.rects.upper, None))
     _, n_default = fits(alone, Params())
     _, n_three = fits(alone, Params(tilt_fits=3))
     assert n_default == n_three >= 2

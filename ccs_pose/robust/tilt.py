@@ -16,7 +16,7 @@ from ..geometry import R_from_rvec
 from ..match import plane_map
 from ..model import CENTRES_MM, CIRCLES, centre_index_of
 from ..params import Params
-from ..plane import aim_face_plane, align_normal, tangent_basis
+from ..plane import RING_FACE_MM, aim_face_plane, align_normal, tangent_basis
 from .predict import circle_z
 from .solve import select_centres
 
@@ -31,8 +31,9 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
     The boxes give where the socket is, how large and how rolled, but they cannot show a tilt;
     seen 15° off in two axes, a frontal guess puts the J1772 circles 3–5 px off, too far for
     their edges. The face plane, sampled where the frontal guess puts the face, gives the tilt;
-    up to ``fits`` times, sampled again where the tilt puts the face while it still moves more
-    than ``TILT_SETTLED_DEG`` (``Params.tilt_fits``). None when the plane cannot be fitted.
+    ``fits`` times, sampled again where the tilt puts the face while it still moves more than
+    ``TILT_SETTLED_DEG``, and beyond them (up to three) while the move took the ring's top off its
+    samples (``ring_top_missed``; ``Params.tilt_fits``). None when the plane cannot be fitted.
     """
     intr = frame.intrinsics
     s = float(np.hypot(M[0, 0], M[1, 0]))  # px per mm
@@ -42,7 +43,7 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
     ray = np.array([(u0[0] - intr.cx) / intr.fx, (u0[1] - intr.cy) / intr.fy, 1.0])
     R, t = np.array([[math.cos(roll), -math.sin(roll), 0.0], [math.sin(roll), math.cos(roll), 0.0],
                      [0.0, 0.0, 1.0]]), ray * z
-    for _ in range(fits):  # a steep face seen as frontal puts samples in the bores: sample again where it is
+    for k in range(3):  # a steep face seen as frontal puts samples in the bores: sample again where it is
         rv, _ = cv2.Rodrigues(R)
         plane = aim_face_plane(frame.depth_mm, intr, rv.ravel(), t, flange=flange)
         if plane is None or plane[0] @ ray <= 1e-3 or not math.isfinite(plane[1]):
@@ -50,11 +51,21 @@ def tilted_box_pose(frame: Frame, M: np.ndarray, roll_to_boxes: bool = True,
         normal, offset = plane
         tilt = math.degrees(math.acos(min(max(float(R[:, 2] @ normal), -1.0), 1.0)))
         R, t = align_normal(R, normal), ray * (offset / float(normal @ ray))
-        if tilt < TILT_SETTLED_DEG:
+        if tilt < TILT_SETTLED_DEG or (k + 1 >= fits and not ring_top_missed(tilt, float(t[2]))):
             break
     if roll_to_boxes and frame.rects.lower is not None:
         R = _roll_to_boxes(R, t, intr.K, frame.rects)
     return R, t
+
+
+def ring_top_missed(tilt_deg: float, z_mm: float) -> bool:
+    """Whether the face's samples on the J1772 ring's top, placed by a pose whose tilt is ``tilt_deg``
+    off at ``z_mm``, miss the top: where the tilt turns the ring, its samples move by the
+    foreshortening of its radius and by the perspective of its depth change, r (1 − cos θ) +
+    r² sin θ / z, and beyond half the top's width no sample along the tilt's axis is on it."""
+    r = 0.5 * (RING_FACE_MM[0] + RING_FACE_MM[1])
+    th = math.radians(tilt_deg)
+    return r * (1.0 - math.cos(th)) + r * r * math.sin(th) / max(z_mm, 1.0) > 0.5 * (RING_FACE_MM[1] - RING_FACE_MM[0])
 
 
 def plane_pose(frame: Frame, p: Params, centres: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
