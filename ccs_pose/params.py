@@ -57,7 +57,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0}
+                                       "face_towards_camera": 0, "dark_bore_glow": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -627,6 +627,12 @@ class Params:
     pin is lit from one side: its bright crescent's edge is the pin's rim on the lit side and the
     shadow's terminator on the other, so the fit's centre lies anywhere up to the ring's radius
     towards the light (``sigma.of_lit_ring``); 0 = its σ from its residuals and the crop's CNR alone."""
+    dark_bore_glow: int = 1
+    """Robust, with ``dark_dc_ring_sigma``: 1 = a DC bore's fit is told from its pin's ring by the
+    pin's glow, not its bare rim: the pin's radius widened by the blur (twice the crop's smoothing,
+    as ``measure`` clears a pin's glow), at the scale of the crop's depth where it has one (the
+    sleeves' fits, the scale otherwise, shrink alike in the dark: about 0.7 of their rims on a
+    smoothed dark crop); 0 = the bare pin's radius at the sleeves' and shroud's fits' scale."""
     look_from_fused: int = 1
     """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
@@ -822,7 +828,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
-                 "face_towards_camera"):
+                 "face_towards_camera", "dark_bore_glow"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from .. import trace as T
-from ..model import CIRCLES, DIMENSIONS
+from ..model import CIRCLES, DIMENSIONS, LARGE_RADIUS_MM
 from .state import Look
 
 EDGE_FLOOR_PX = 0.15
@@ -182,9 +182,12 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
         if c in look.spot_sigma and fits[j].source == "edges":  # a spot's flank on its rim (``measure``)
             out[j] = math.hypot(out[j], look.spot_sigma[c])
     if look.p.dark_dc_ring_sigma and d is not None and (d.dark or d.floored):
-        scale = _px_per_mm(fits, cids)
+        scale, glow = _px_per_mm(fits, cids), 0.0
+        if look.p.dark_bore_glow:
+            scale = look.scene.large_px / LARGE_RADIUS_MM if look.scene.large_px else scale
+            glow = GLOW_BLURS * max(d.smoothing_px, 1.0)
         for j, (f, c) in enumerate(zip(fits, cids)):
-            if f.source == "edges" and _lit_pin_ring(f, c, scale):
+            if f.source == "edges" and _lit_pin_ring(f, c, scale, glow):
                 out[j] = math.hypot(out[j], of_lit_ring(f))
     return g * out
 
@@ -212,17 +215,23 @@ def _px_per_mm(fits: list[T.EllipseFit], cids: list[int]) -> float | None:
     return float(np.median(s)) if s else None
 
 
-def _lit_pin_ring(fit: T.EllipseFit, cid: int, px_per_mm: float | None) -> bool:
+GLOW_BLURS = 2.0
+"""How far (in the crop's smoothing σ) a lit pin's glow reaches beyond the pin's rim: the blur's
+width, as ``measure`` clears a pin's glow from the shroud's spot search."""
+
+
+def _lit_pin_ring(fit: T.EllipseFit, cid: int, px_per_mm: float | None, glow_px: float = 0.0) -> bool:
     """Whether an edge fit on a dark crop is a DC pin's lit ring: a pin's (3, 4), or a DC bore's whose
-    radius is nearer its pin's than its own (the pin's crescent taken for the bore's dark rim)."""
+    radius is nearer its pin's than its own (the pin's crescent taken for the bore's dark rim), the
+    pin's radius widened by ``glow_px`` (its glow's reach in the blurred crop, px)."""
     if fit.axes is None or cid not in DC_PINS + DC_BORES:
         return False
     if cid in DC_PINS:
         return True
     if px_per_mm is None:
         return False
-    r_mm = 0.5 * (fit.axes[0] + fit.axes[1]) / px_per_mm
-    return r_mm < 0.5 * (CIRCLES[cid].radius_mm + CIRCLES[cid + 2].radius_mm)
+    r_px = 0.5 * (fit.axes[0] + fit.axes[1])
+    return r_px < 0.5 * ((CIRCLES[cid].radius_mm + CIRCLES[cid + 2].radius_mm) * px_per_mm + glow_px)
 
 
 def correlated(look: Look, cids: list[int], chamfer: float = 0.0) -> np.ndarray:
