@@ -57,7 +57,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0, "dark_bore_glow": 0}
+                                       "face_towards_camera": 0, "dark_bore_glow": 0,
+                                       "dark_sleeve_glow": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -633,6 +634,12 @@ class Params:
     as ``measure`` clears a pin's glow), at the scale of the crop's depth where it has one (the
     sleeves' fits, the scale otherwise, shrink alike in the dark: about 0.7 of their rims on a
     smoothed dark crop); 0 = the bare pin's radius at the sleeves' and shroud's fits' scale."""
+    dark_sleeve_glow: int = 1
+    """Robust, with ``weigh_centres``, on a dark crop with depth: 1 = a sleeve's edge fit nearer its
+    pin's glow than its rim (``dark_bore_glow``'s test, the sleeve's pin ``measure.SLEEVE_PIN_RADIUS_MM``)
+    holds in its centre's σ that the pin is lit from one side: its glow's centre anywhere up to the
+    pin's radius towards the light (``sigma.of_sleeve_glow``); 0 = its σ from its residuals and the
+    crop's CNR alone, as before it existed."""
     look_from_fused: int = 1
     """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
@@ -828,7 +835,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
-                 "face_towards_camera", "dark_bore_glow"):
+                 "face_towards_camera", "dark_bore_glow",
+                 "dark_sleeve_glow"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

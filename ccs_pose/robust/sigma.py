@@ -189,6 +189,13 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
         for j, (f, c) in enumerate(zip(fits, cids)):
             if f.source == "edges" and _lit_pin_ring(f, c, scale, glow):
                 out[j] = math.hypot(out[j], of_lit_ring(f))
+    if look.p.dark_sleeve_glow and d is not None and (d.dark or d.floored) and look.scene.large_px:
+        scale, glow = look.scene.large_px / LARGE_RADIUS_MM, GLOW_BLURS * max(d.smoothing_px, 1.0)
+        for j, (f, c) in enumerate(zip(fits, cids)):
+            if f.source == "edges" and c in SLEEVES and f.axes is not None:
+                r_pin = _sleeve_pin_mm(c) * scale
+                if 0.5 * (f.axes[0] + f.axes[1]) < 0.5 * (CIRCLES[c].radius_mm * scale + r_pin + glow):
+                    out[j] = math.hypot(out[j], of_sleeve_glow(r_pin))
     return g * out
 
 
@@ -205,6 +212,22 @@ def of_lit_ring(fit: T.EllipseFit) -> float:
     know: per axis √(E[shift²] / 2) = shift·r / √6."""
     assert fit.axes is not None
     return LIT_RING_SHIFT * 0.5 * (fit.axes[0] + fit.axes[1]) / math.sqrt(6.0)
+
+
+SLEEVES = (5, 6, 7, 8, 9)
+
+
+def of_sleeve_glow(pin_radius_px: float) -> float:
+    """σ (px, per axis) of a sleeve's centre fitted on its pin's glow: the pin lit from one side, the
+    glow's centre anywhere up to the pin's radius towards the light (as ``of_lit_ring``'s)."""
+    return LIT_RING_SHIFT * pin_radius_px / math.sqrt(6.0)
+
+
+def _sleeve_pin_mm(cid: int) -> float:
+    """The radius (mm) of the pin standing in sleeve ``cid`` (``measure.SLEEVE_PIN_RADIUS_MM``)."""
+    from .measure import SLEEVE_PIN_RADIUS_MM  # measure imports this module
+
+    return SLEEVE_PIN_RADIUS_MM[CIRCLES[cid].size]
 
 
 def _px_per_mm(fits: list[T.EllipseFit], cids: list[int]) -> float | None:
