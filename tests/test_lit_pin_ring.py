@@ -22,7 +22,7 @@ def _look(fits: dict[int, T.EllipseFit], dark: bool, **params) -> SimpleNamespac
     cnr = 0.3 if dark else 8.0
     tr = SimpleNamespace(fits=list(fits.values()), circles={c: i for i, c in enumerate(fits)})
     return SimpleNamespace(tr=tr, p=Params(**params), centre_sigma={}, spot_sigma={},
-                           scene=SimpleNamespace(darkness=Darkness(5.0, 5.0 * cnr, cnr, 3.0, 1.0)))
+                           scene=SimpleNamespace(darkness=Darkness(5.0, 5.0 * cnr, cnr, 3.0, 1.0), large_px=None))
 
 
 SLEEVES = {c: CIRCLES[c].radius_mm for c in (5, 6, 7, 8, 9)}
