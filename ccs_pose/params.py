@@ -58,7 +58,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
                                        "face_towards_camera": 0, "dark_bore_glow": 0,
-                                       "dark_sleeve_glow": 0}
+                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -640,6 +640,13 @@ class Params:
     holds in its centre's σ that the pin is lit from one side: its glow's centre anywhere up to the
     pin's radius towards the light (``sigma.of_sleeve_glow``); 0 = its σ from its residuals and the
     crop's CNR alone, as before it existed."""
+    no_plane_bore_pin: int = 1
+    """Robust, trust, with ``no_plane_false_alarm``: 1 = a pose no face plane checks, resting on a DC
+    bore whose own pin was fitted too, is untrusted when the two centres lie apart otherwise than the
+    pose's parallax puts a rim and a pin tip of their depths (``trust._bore_pin_doubts``: their σ, the
+    rim's and the tip's depth tolerances) at that false-alarm rate: one bore fitted 3.5 px off at a σ
+    of 0.34 px tilted an eight-centre pose by 21° while its pin's fit lay on the truth; 0 = not
+    checked, as before it existed."""
     look_from_fused: int = 1
     """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
@@ -836,7 +843,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "dark_bore_glow",
-                 "dark_sleeve_glow"):
+                 "dark_sleeve_glow", "no_plane_bore_pin"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

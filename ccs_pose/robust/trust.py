@@ -30,11 +30,12 @@ from ..darkness import CLEAN_CNR, Darkness, dark_reasons
 from ..frame import Frame, valid_depth
 from ..geometry import R_from_rvec, rotation_angle_deg, to_pixels
 from ..metrics import GROSS_DEG
-from ..model import CIRCLES
+from ..model import CIRCLES, DIMENSIONS, RIM_EDGE_DEPTH_SIGMA_MM
 from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
 from . import pins
 from . import sigma as centre_sigma
+from .predict import circle_z
 from .solve import Solution, median, select_centres
 from .state import Look, PlaneFusion
 
@@ -182,6 +183,8 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
         return []
     chi0 = _chi2(uv, obj, intr, rvec, tvec, sigma)
     out = _fit_doubt(look, rvec, tvec, alpha, chi0=chi0)
+    if look.p.no_plane_bore_pin:
+        out += _bore_pin_doubts(look, rvec, tvec, alpha)
     if look.p.no_plane_edge_depth:
         rot_sigma_deg = max(rot_sigma_deg, _rotation_sigma_with_edge_depth(look, rvec, tvec))
     z = NormalDist().inv_cdf(1.0 - alpha / 2.0)
@@ -199,6 +202,43 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     if gap < 2.0 * math.log(1.0 / alpha):
         out.append(f"planar ambiguity: the mirrored pose, {apart:.0f}° away, fits the centres only "
                    f"{math.exp(min(max(gap, 0.0), 700.0) / 2):.3g} times less likely (needs {1 / alpha:g})")
+    return out
+
+
+def _bore_pin_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float) -> list[str]:
+    """Each DC bore the pose rests on whose pin (3, 4) was fitted too, when the bore's centre and the
+    pin's lie apart otherwise than the pose puts them: the pin's tip stands ``Params.pin_depth_mm``
+    deep, the rim's edge ``rim_depth_mm``, and seen off the socket's axis the two centres part by that
+    depth's parallax. Their σ: the bore's as PnP weighed it, the pin's from its fit (``sigma.of_fit``),
+    and the image shift of each depth's tolerance (``model.DIMENSIONS``: the pin tip's, the rim edge's),
+    per axis; a gap whose χ² (2 dof) passes the 1 − alpha quantile is a fit on another feature, which
+    PnP, preferring the bore (``model.CENTRE_SOURCES``), followed with nothing else to check it."""
+    tr, p, intr = look.tr, look.p, look.frame.intrinsics
+    _, cids = select_centres(tr.circles)
+    d = look.scene.darkness
+    cnr = d.cnr if d is not None and math.isfinite(d.cnr) else None
+    out = []
+    if look.pnp_sigma is None or len(look.pnp_sigma) != len(cids):
+        return []
+    for name, (b, pin) in DC_SIDES.values():
+        if b not in cids or pin not in tr.circles:
+            continue
+        fb, fp = tr.fits[tr.circles[b]], tr.fits[tr.circles[pin]]
+        x, y = CIRCLES[b].center_mm
+        zb, zp = circle_z(b, p), circle_z(pin, p)
+        obj = np.array([[x, y, zb], [x, y, zp], [x, y, zb + RIM_EDGE_DEPTH_SIGMA_MM],
+                        [x, y, zp + DIMENSIONS["dc_pin_tip_depth"].tolerance_mm]], np.float64)
+        uv, _ = cv2.projectPoints(obj.reshape(-1, 1, 3), np.ravel(rvec).astype(np.float64),
+                                  np.ravel(tvec).astype(np.float64), intr.K, intr.dist_array)
+        uv = uv.reshape(-1, 2)
+        gap = (np.asarray(fb.center, float) - np.asarray(fp.center, float)) - (uv[0] - uv[1])
+        s_pin = centre_sigma.of_fit(fp, pin, look.centre_sigma.get(pin), cnr, p.centre_sigma_chamfer)
+        var = (float(look.pnp_sigma[cids.index(b)]) ** 2 + s_pin ** 2 + float(np.sum((uv[2] - uv[0]) ** 2))
+               + float(np.sum((uv[3] - uv[1]) ** 2)))
+        chi = float(gap @ gap) / var
+        if chi > chi2_quantile(1.0 - alpha, 2):
+            out.append(f"the {name} bore's centre and its pin's lie {math.hypot(*gap):.1f} px from where the pose "
+                       f"parts them ({math.sqrt(chi):.1f}σ)")
     return out
 
 
