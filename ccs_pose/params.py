@@ -58,7 +58,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
                                        "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0,
-                                       "stack_still_image_px": 0.0, "tilt_fits": 3}
+                                       "stack_still_image_px": 0.0, "tilt_fits": 3, "dark_bore_glow": 0,
+                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -643,6 +644,25 @@ class Params:
     pin is lit from one side: its bright crescent's edge is the pin's rim on the lit side and the
     shadow's terminator on the other, so the fit's centre lies anywhere up to the ring's radius
     towards the light (``sigma.of_lit_ring``); 0 = its σ from its residuals and the crop's CNR alone."""
+    dark_bore_glow: int = 1
+    """Robust, with ``dark_dc_ring_sigma``: 1 = a DC bore's fit is told from its pin's ring by the
+    pin's glow, not its bare rim: the pin's radius widened by the blur (twice the crop's smoothing,
+    as ``measure`` clears a pin's glow), at the scale of the crop's depth where it has one (the
+    sleeves' fits, the scale otherwise, shrink alike in the dark: about 0.7 of their rims on a
+    smoothed dark crop); 0 = the bare pin's radius at the sleeves' and shroud's fits' scale."""
+    dark_sleeve_glow: int = 1
+    """Robust, with ``weigh_centres``, on a dark crop with depth: 1 = a sleeve's edge fit nearer its
+    pin's glow than its rim (``dark_bore_glow``'s test, the sleeve's pin ``measure.SLEEVE_PIN_RADIUS_MM``)
+    holds in its centre's σ that the pin is lit from one side: its glow's centre anywhere up to the
+    pin's radius towards the light (``sigma.of_sleeve_glow``); 0 = its σ from its residuals and the
+    crop's CNR alone, as before it existed."""
+    no_plane_bore_pin: int = 1
+    """Robust, trust, with ``no_plane_false_alarm``: 1 = a pose no face plane checks, resting on a DC
+    bore whose own pin was fitted too, is untrusted when the two centres lie apart otherwise than the
+    pose's parallax puts a rim and a pin tip of their depths (``trust._bore_pin_doubts``: their σ, the
+    rim's and the tip's depth tolerances) at that false-alarm rate: one bore fitted 3.5 px off at a σ
+    of 0.34 px tilted an eight-centre pose by 21° while its pin's fit lay on the truth; 0 = not
+    checked, as before it existed."""
     look_from_fused: int = 1
     """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
@@ -862,7 +882,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
-                 "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose"):
+                 "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
+                 "dark_sleeve_glow", "no_plane_bore_pin"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

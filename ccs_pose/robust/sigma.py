@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from .. import trace as T
-from ..model import CIRCLES, DIMENSIONS
+from ..model import CIRCLES, DIMENSIONS, LARGE_RADIUS_MM
 from .state import Look
 
 EDGE_FLOOR_PX = 0.15
@@ -182,10 +182,20 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
         if c in look.spot_sigma and fits[j].source == "edges":  # a spot's flank on its rim (``measure``)
             out[j] = math.hypot(out[j], look.spot_sigma[c])
     if look.p.dark_dc_ring_sigma and d is not None and (d.dark or d.floored):
-        scale = _px_per_mm(fits, cids)
+        scale, glow = _px_per_mm(fits, cids), 0.0
+        if look.p.dark_bore_glow:
+            scale = look.scene.large_px / LARGE_RADIUS_MM if look.scene.large_px else scale
+            glow = GLOW_BLURS * max(d.smoothing_px, 1.0)
         for j, (f, c) in enumerate(zip(fits, cids)):
-            if f.source == "edges" and _lit_pin_ring(f, c, scale):
+            if f.source == "edges" and _lit_pin_ring(f, c, scale, glow):
                 out[j] = math.hypot(out[j], of_lit_ring(f))
+    if look.p.dark_sleeve_glow and d is not None and (d.dark or d.floored) and look.scene.large_px:
+        scale, glow = look.scene.large_px / LARGE_RADIUS_MM, GLOW_BLURS * max(d.smoothing_px, 1.0)
+        for j, (f, c) in enumerate(zip(fits, cids)):
+            if f.source == "edges" and c in SLEEVES and f.axes is not None:
+                r_pin = _sleeve_pin_mm(c) * scale
+                if 0.5 * (f.axes[0] + f.axes[1]) < 0.5 * (CIRCLES[c].radius_mm * scale + r_pin + glow):
+                    out[j] = math.hypot(out[j], of_sleeve_glow(r_pin))
     return g * out
 
 
@@ -204,6 +214,22 @@ def of_lit_ring(fit: T.EllipseFit) -> float:
     return LIT_RING_SHIFT * 0.5 * (fit.axes[0] + fit.axes[1]) / math.sqrt(6.0)
 
 
+SLEEVES = (5, 6, 7, 8, 9)
+
+
+def of_sleeve_glow(pin_radius_px: float) -> float:
+    """σ (px, per axis) of a sleeve's centre fitted on its pin's glow: the pin lit from one side, the
+    glow's centre anywhere up to the pin's radius towards the light (as ``of_lit_ring``'s)."""
+    return LIT_RING_SHIFT * pin_radius_px / math.sqrt(6.0)
+
+
+def _sleeve_pin_mm(cid: int) -> float:
+    """The radius (mm) of the pin standing in sleeve ``cid`` (``measure.SLEEVE_PIN_RADIUS_MM``)."""
+    from .measure import SLEEVE_PIN_RADIUS_MM  # measure imports this module
+
+    return SLEEVE_PIN_RADIUS_MM[CIRCLES[cid].size]
+
+
 def _px_per_mm(fits: list[T.EllipseFit], cids: list[int]) -> float | None:
     """The frame's scale (px a mm) from its sleeves' and shroud's fits (median): what a DC bore's fit
     is compared with; None without one."""
@@ -212,17 +238,23 @@ def _px_per_mm(fits: list[T.EllipseFit], cids: list[int]) -> float | None:
     return float(np.median(s)) if s else None
 
 
-def _lit_pin_ring(fit: T.EllipseFit, cid: int, px_per_mm: float | None) -> bool:
+GLOW_BLURS = 2.0
+"""How far (in the crop's smoothing σ) a lit pin's glow reaches beyond the pin's rim: the blur's
+width, as ``measure`` clears a pin's glow from the shroud's spot search."""
+
+
+def _lit_pin_ring(fit: T.EllipseFit, cid: int, px_per_mm: float | None, glow_px: float = 0.0) -> bool:
     """Whether an edge fit on a dark crop is a DC pin's lit ring: a pin's (3, 4), or a DC bore's whose
-    radius is nearer its pin's than its own (the pin's crescent taken for the bore's dark rim)."""
+    radius is nearer its pin's than its own (the pin's crescent taken for the bore's dark rim), the
+    pin's radius widened by ``glow_px`` (its glow's reach in the blurred crop, px)."""
     if fit.axes is None or cid not in DC_PINS + DC_BORES:
         return False
     if cid in DC_PINS:
         return True
     if px_per_mm is None:
         return False
-    r_mm = 0.5 * (fit.axes[0] + fit.axes[1]) / px_per_mm
-    return r_mm < 0.5 * (CIRCLES[cid].radius_mm + CIRCLES[cid + 2].radius_mm)
+    r_px = 0.5 * (fit.axes[0] + fit.axes[1])
+    return r_px < 0.5 * ((CIRCLES[cid].radius_mm + CIRCLES[cid + 2].radius_mm) * px_per_mm + glow_px)
 
 
 def correlated(look: Look, cids: list[int], chamfer: float = 0.0) -> np.ndarray:
