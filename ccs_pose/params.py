@@ -57,7 +57,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "look_from_fused": 0, "face_textureless_bias_mm": 0.0,
                                        "dark_dc_ring_sigma": 0, "mirror_by_plane": 0,
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
-                                       "face_towards_camera": 0}
+                                       "face_towards_camera": 0, "no_plane_rim_shape": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -621,6 +621,12 @@ class Params:
     face pointing back at the camera: a face no camera could see) is untrusted; without depth such a
     pose can fit five centres within their σ (a planar pattern's mirrored and flipped readings);
     0 = not checked, as before it existed."""
+    no_plane_rim_shape: int = 1
+    """Robust, trust, with ``no_plane_false_alarm``: 1 = a pose no face plane checks is untrusted when
+    the shapes of its large rims (the shroud, the DC bores), fitted freely to their edge points, and
+    the ellipses the pose predicts for them differ beyond their σ at that rate (``robust.shape``):
+    centres misread alike can fit a pose tens of degrees off, whose rims would look otherwise;
+    0 = not checked, as before it existed."""
     dark_dc_ring_sigma: int = 1
     """Robust, with ``weigh_centres``: 1 = on a dark crop, a DC pin's ring fitted on its edges (circle
     3, 4, or a DC bore's fit no larger than its pin's ring can be) holds, in its centre's σ, that the
@@ -822,7 +828,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
-                 "face_towards_camera"):
+                 "face_towards_camera", "no_plane_rim_shape"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -33,7 +33,7 @@ from ..metrics import GROSS_DEG
 from ..model import CIRCLES
 from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
-from . import pins
+from . import pins, shape
 from . import sigma as centre_sigma
 from .solve import Solution, median, select_centres
 from .state import Look, PlaneFusion
@@ -107,6 +107,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"the face plane's distance differs from the circles' by {plane.distance_gap_mm:+.1f} mm, "
                        f"beyond {p.depth_distance_gate_sigma:g}σ of the two, and the ring top has too little "
                        "depth to tell which is right")
+    if no_plane and not reasons and p.no_plane_false_alarm > 0 and p.no_plane_rim_shape:
+        reasons += [f"{why},{no_plane}" for why in shape.doubts(look, rvec, tvec, p.no_plane_false_alarm)]
     if reasons:
         return tr.fail(T.UNTRUSTED, "untrusted pose: " + "; ".join(reasons))
     tr.status = "ok"
