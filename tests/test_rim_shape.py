@@ -61,3 +61,46 @@ def test_the_switch_is_off_for_recordings_made_before_it():
     assert Params().no_plane_rim_shape == 1
     with pytest.raises(ValueError, match="no_plane_rim_shape must be 0 or 1"):
         Params(no_plane_rim_shape=2)
+
+
+FAMILIES = ("default", "chamfer0", "chamfer1", "chamfer2", "tolerance", "housing", "material", "exposure", "dark",
+            "processing", "real", "distortion", "video")
+"""``ccs-viz simulate --frames 208 --seed 3101 --boxes always`` with these 13 families."""
+
+
+def _judged_look(monkeypatch, i: int):
+    """Frame i of seed 3101 without depth, run; the look the rims' test was asked about last."""
+    import dataclasses
+
+    from ccs_pose import run
+    from ccs_pose.sim.simulate import frames_alone
+
+    frame = dataclasses.replace(next(frames_alone(208, 3101, [i], FAMILIES)), depth_mm=None)
+    looks = []
+    doubts = shape.doubts
+
+    def kept(look, rvec, tvec, alpha):
+        looks.append((look, np.ravel(rvec).copy(), np.ravel(tvec).copy()))
+        return doubts(look, rvec, tvec, alpha)
+
+    monkeypatch.setattr(shape, "doubts", kept)
+    return frame, run(frame, Params()), looks
+
+
+def test_the_rims_seen_contradict_a_pose_tilted_away_from_the_truth_and_not_the_truth(monkeypatch):
+    from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg
+
+    frame, tr, looks = _judged_look(monkeypatch, 0)  # default, LED, a lit frame
+    alpha = Params().no_plane_false_alarm
+    if not looks:  # (OpenCV 4.10 may untrust it first for another reason: then nothing to ask)
+        from drawing import PICKED_UNDER_THIS_OPENCV
+        assert not PICKED_UNDER_THIS_OPENCV
+        return
+    look, _, _ = looks[-1]
+    R, t = frame.truth.R, np.asarray(frame.truth.t_mm, float)
+    assert shape.doubts(look, cv2.Rodrigues(R)[0], t, alpha) == []
+    for tilt in ((40.0, 0.0, 0.0), (0.0, -40.0, 0.0)):  # the face turned 40° about an in-image axis
+        turned = R @ rotation_from_euler_deg(*tilt)
+        assert rotation_angle_deg(turned, R) > 35.0
+        why = shape.doubts(look, cv2.Rodrigues(turned)[0], t, alpha)
+        assert why and "rims' shapes contradict the pose" in why[0]
