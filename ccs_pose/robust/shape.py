@@ -10,6 +10,12 @@ found again along rays cast from a circle, with a window as wide as the shapes a
 ``MAX_VIEW_DEG`` can take, the ellipse fitted to them freely (centre, scale and shape), and its
 shape compared with the one the pose predicts, in their two σ together (the fit's from its
 residuals, the prediction's from the pose's covariance), at the false-alarm rate of a right pose.
+
+What it cannot tell: IPPE's mirrored pose, the planar ambiguity's other tilt, turns the face as far
+from the line of sight the other way and so predicts nearly the same ellipses (a mirror 53° off can
+predict the shroud's shape within 0.02 of the truth's); the mirror test in
+``trust._pnp_alone_doubts`` is for that one. Nor a roll about the face's axis, which leaves every
+shape as it is.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ enough points for five unknowns (their σ counts the rays' closer spacing: ``_el
 N_SAMPLES = 25
 """Samples along each ray of the wide first pass (its window is some 0.4 radius either side)."""
 FINE_WINDOW = 0.1
+"""The narrow passes search ±(1.5 px + this × minor axis) round the last pass's free fit."""
 FINE_PASSES = 3
 SETTLED_PX = 0.25
 """The narrow passes go on until the fit's centre moves less than this (a fit still moving has
@@ -46,14 +53,14 @@ edges of more than one contour in its window)."""
 UNUSED_RIMS = (1, 2)
 """The rims looked for from the pose's prediction when PnP did not use them: the DC bores, clear of
 other rims (the shroud's free arcs, between its sleeves, are too short for a search this wide)."""
-"""The second pass searches ±(1.5 px + this × minor axis) round the first pass's free fit."""
 TRIM_SIGMAS = 3.0
 """Edge points farther than this many robust σ from the free fit are dropped (a neighbour's edge)."""
 
 
 def doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, alpha: float) -> list[str]:
     """Why the large rims' image shapes contradict the pose: their free fits' shapes and the
-    pose's predicted ones differ beyond the 1 − alpha quantile of χ² (2 per rim tested)."""
+    pose's predicted ones differ beyond the 1 − alpha quantile of χ² (2 per rim PnP used, 4 per DC
+    bore it did not: ``_rim_test``)."""
     tests = [t for cid in SHAPE_RIMS if (t := _rim_test(look, cid, rvec, tvec)) is not None]
     if not tests:
         return []
@@ -121,8 +128,8 @@ def _chamfer_sigma(cid: int, fraction: float) -> float:
 
 
 def _sleeve_discs(look: Look, cid: int, rvec: np.ndarray, tvec: np.ndarray, r0: float) -> np.ndarray | None:
-    """(k, 3) discs (u, v, r px) round the sleeves the shroud's rays must not start in or cross
-    (as ``measure`` excludes them, with the wide window's reach added); None for a DC bore."""
+    """(k, 3) discs (u, v, r px) round the sleeves the shroud's rays must not start in (as
+    ``measure`` excludes them: a sleeve's tube wall and clearance); None for a DC bore."""
     from .measure import SLEEVE_CLEARANCE_MM, SLEEVES
     if cid != 10:
         return None
