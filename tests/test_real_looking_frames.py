@@ -77,5 +77,7 @@ def test_a_sleeve_whose_rim_runs_through_a_bright_spot_does_not_carry_a_pose_wit
 
 def test_a_pose_that_shows_the_socket_from_behind_is_not_trusted():
     """The lead's frame 168 (chamfer2, LED, no depth): five centres fit a pose 144° off, its face turned
-    away from the camera, within their σ; it is untrusted for that alone."""
-    _no_gross_trusted_and_once_there_was(_without_depth(143, 168), Params(face_towards_camera=0))
+    away from the camera, within their σ; it is untrusted for that alone (and for its rims' shapes:
+    ``no_plane_rim_shape``)."""
+    _no_gross_trusted_and_once_there_was(_without_depth(143, 168), Params(face_towards_camera=0,
+                                                                          no_plane_rim_shape=0))
