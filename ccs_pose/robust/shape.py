@@ -220,13 +220,8 @@ def _ellipse_fit(pts: np.ndarray, start: np.ndarray | None = None):
     by √(``N_RAYS``/48) for these rays' closer spacing), or None."""
     x = np.array([*pts.mean(axis=0), float(np.mean(np.hypot(*(pts - pts.mean(axis=0)).T))), 0.0, 0.0]) \
         if start is None else np.array(start, float)
-    J = np.empty((len(pts), 5))
     for _ in range(12):
-        r = _residuals(x, pts)
-        for j in range(5):
-            h = np.zeros(5)
-            h[j] = 1e-6 * max(1.0, abs(x[2])) if j < 3 else 1e-6
-            J[:, j] = (_residuals(x + h, pts) - _residuals(x - h, pts)) / (2 * h[j])
+        r, J = _residuals_jacobian(x, pts)
         try:
             step = np.linalg.lstsq(J, -r, rcond=None)[0]
         except np.linalg.LinAlgError:
@@ -244,6 +239,25 @@ def _ellipse_fit(pts: np.ndarray, start: np.ndarray | None = None):
     except np.linalg.LinAlgError:
         return None
     return x, cov
+
+
+def _residuals_jacobian(x: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``_residuals`` and their (n, 5) derivatives by (cx, cy, scale, e1, e2), analytic: with
+    k = 1/√(1 − |e|²) and m = dᵀ[[1+e1, e2], [e2, 1−e1]]d, the form is q = k·m and the residual √q − s."""
+    d = pts - x[:2]
+    e1, e2 = float(x[3]), float(x[4])
+    k = 1.0 / math.sqrt(max(1.0 - e1 * e1 - e2 * e2, 1e-12))
+    dx, dy = d[:, 0], d[:, 1]
+    Ad = np.column_stack([(1.0 + e1) * dx + e2 * dy, e2 * dx + (1.0 - e1) * dy])
+    m = dx * Ad[:, 0] + dy * Ad[:, 1]
+    root = np.sqrt(np.maximum(k * m, 1e-24))
+    J = np.empty((len(pts), 5))
+    J[:, :2] = -(k * Ad) / root[:, None]
+    J[:, 2] = -1.0
+    k3m = k**3 * m
+    J[:, 3] = (k * (dx * dx - dy * dy) + k3m * e1) / (2.0 * root)
+    J[:, 4] = (k * 2.0 * dx * dy + k3m * e2) / (2.0 * root)
+    return root - x[2], J
 
 
 def _as_ellipse(params: np.ndarray) -> tuple[np.ndarray, tuple[float, float], float]:
@@ -266,9 +280,9 @@ def _predicted(look: Look, cid: int, rvec: np.ndarray, tvec: np.ndarray) -> tupl
     obj = circle_points_mm(cid, 48)
     base = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
 
-    def ellipse(x: np.ndarray) -> np.ndarray:
+    def ellipse(x: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
         uv = _project(look, obj, x[:3], x[3:])
-        fit = _ellipse_fit(uv)
+        fit = _ellipse_fit(uv, start)
         return np.array([*uv.mean(axis=0), 0.0, 0.0, 0.0]) if fit is None else fit[0]
 
     x0 = ellipse(base)
@@ -276,7 +290,7 @@ def _predicted(look: Look, cid: int, rvec: np.ndarray, tvec: np.ndarray) -> tupl
     for j in range(6):
         h = np.zeros(6)
         h[j] = 1e-4 if j < 3 else 1e-2
-        J[:, j] = (ellipse(base + h) - ellipse(base - h)) / (2 * h[j])
+        J[:, j] = (ellipse(base + h, x0) - ellipse(base - h, x0)) / (2 * h[j])  # (a step away: from x0)
     return x0, J @ np.asarray(look.covariance, float) @ J.T
 
 
