@@ -107,6 +107,7 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"the face plane's distance differs from the circles' by {plane.distance_gap_mm:+.1f} mm, "
                        f"beyond {p.depth_distance_gate_sigma:g}σ of the two, and the ring top has too little "
                        "depth to tell which is right")
+    # the rims' free fits (``shape``) cost milliseconds: only for a pose nothing else untrusted
     if no_plane and not reasons and p.no_plane_false_alarm > 0 and p.no_plane_rim_shape:
         reasons += [f"{why},{no_plane}" for why in shape.doubts(look, rvec, tvec, p.no_plane_false_alarm)]
     if reasons:
