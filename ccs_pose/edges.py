@@ -103,7 +103,7 @@ def ray_planes(C: np.ndarray, A: np.ndarray, angle_deg: np.ndarray, n: int
     return pts, nrm, (A[:, 0] * A[:, 1])[:, None] / length
 
 
-def _edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_window: np.ndarray,
+def edge_offsets(gray: np.ndarray, origin, P: np.ndarray, N: np.ndarray, half_window: np.ndarray,
                   polarity: np.ndarray | None, n_samples: int, min_contrast: float, all_inside: bool = False):
     """Sub-pixel offset of the edge along each ray, and which rays found one.
 
@@ -235,7 +235,7 @@ def measure_centres(gray: np.ndarray, origin: tuple[int, int], predictions: list
     centers, axes, angles = flat[:, :2], np.maximum(flat[:, 2:4], 1.0), flat[:, 4]
     P, N, radial = ray_planes(centers, axes, angles, n_rays)
     half_window = WINDOW_BASE_PX + window * axes.min(axis=1)
-    s, ok = _edge_offsets(gray, origin, P, N, half_window, polarity, n_samples, min_contrast,
+    s, ok = edge_offsets(gray, origin, P, N, half_window, polarity, n_samples, min_contrast,
                           _clear_of_border(centers - np.asarray(origin, float), axes, half_window, gray.shape))
     cast = _cast(P, N, exclude, hidden_side)
     x, res, sel, count = _trimmed_fit(N, radial, s, ok & cast)

@@ -25,7 +25,7 @@ import math
 import cv2
 import numpy as np
 
-from ..edges import WINDOW_BASE_PX, _edge_offsets, ray_planes
+from ..edges import WINDOW_BASE_PX, edge_offsets, ray_planes
 from ..model import CIRCLES, RIM_CHAMFER_RANGE_MM, circle_points_mm
 from .sigma import EDGE_GAIN
 from .state import Look
@@ -164,7 +164,7 @@ def _fit_rays(image: np.ndarray, origin: tuple[int, int], c: np.ndarray, axes: t
     """Edge points along rays from an ellipse, fitted freely: ((centre, semi-axes, angle), shape,
     its covariance), or None."""
     P, N, _ = ray_planes(np.asarray(c, float)[None], np.asarray(axes, float)[None], np.array([float(ang)]), N_RAYS)
-    s, ok = _edge_offsets(image, origin, P, N, np.array([half_window]), np.array([1.0]), n_samples, 3.0)
+    s, ok = edge_offsets(image, origin, P, N, np.array([half_window]), np.array([1.0]), n_samples, 3.0)
     ok = ok[0]
     if discs is not None and len(discs):
         ok &= ~_crosses(P[:, 0], N[:, 0], half_window, discs)
