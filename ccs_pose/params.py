@@ -701,7 +701,7 @@ class Params:
     ellipse the pose predicts, as a dark crop's rims are (``measure.rims_by_step``: soft edges on
     black plastic leave the shroud a dozen edge points the sleeves' wells pull off, and a small
     sleeve too few edges over the threshold); 0 = not."""
-    tilt_fits: int = 1
+    tilt_fits: int = 3
     """Robust: how many times the boxes' shortcut, with both boxes, fits the face plane for the tilt
     its first look is predicted with, each time sampled where the tilt so far puts the face, while
     the tilt still moves more than ``tilt.TILT_SETTLED_DEG`` (``tilt.tilted_box_pose``); beyond
@@ -712,7 +712,10 @@ class Params:
     1.5 px and a fifth of its minor semi-axis either side: a tilt a degree or two off moves the rims
     by a fraction of a pixel there. 3: sampled again whenever the tilt moved, as the upper box
     alone still is (its roll and scale are rougher guesses, ``robust._tilt_fits``) and the pose
-    from two centres and the plane (``tilt.plane_pose``: there the plane is the pose's tilt itself)."""
+    from two centres and the plane (``tilt.plane_pose``: there the plane is the pose's tilt itself).
+    3 is the default: on steep, far views (250–600 mm, ±22°) the one fit's first look, a degree or
+    two off, placed the sleeves a circle over on one lit frame (trusted 4.9° off) and moved the
+    pose of others, for about 4 % of a frame's CPU."""
 
     extra: Mapping[str, Any] = field(default_factory=dict)
     """Free-form, for experiments; stored with the recording like every other field."""

@@ -26,11 +26,10 @@ def _wide_frame(i: int, family: str):
 
 def test_the_mirrored_tilt_the_face_plane_rules_out_is_not_fused_into_a_trusted_gross_pose():
     frame = _wide_frame(43, "real")
-    # the boxes' tilt sampled again as the frame was picked under (with one fit PnP's branch is 3.6° off)
-    old = run(frame, Params(mirror_by_plane=0, tilt_fits=3))
+    old = run(frame, Params(mirror_by_plane=0))
     if PICKED_UNDER_THIS_OPENCV:  # the premise: PnP's branch fused, trusted, a gross failure
         assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > GROSS_DEG
-    tr = run(frame, Params(mirror_by_plane=1, tilt_fits=3))
+    tr = run(frame, Params(mirror_by_plane=1))
     assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < 2.5
     if PICKED_UNDER_THIS_OPENCV:
         assert tr.ok and tr.notes["mirrored_by_plane"][0] > 3.0 >= tr.notes["mirrored_by_plane"][1]

@@ -34,14 +34,11 @@ frames dark, where the dark crop's rules untrust them before the rules tested he
 and the rims' edge depth assumed and measured as then (1.7 mm, fitted to the renderer, now the
 socket model's; the ring top needed 80 samples, where now the few a dark frame keeps can show
 the circles' distance wrong before the rules tested here are asked)."""
-PICKED_UNDER = {"rim_depth_mm": 1.7, "rim_depth_by_cells": 0, "face_textureless_bias_mm": 0.0, "dark_dc_ring_sigma": 0,
-                "tilt_fits": 3}
+PICKED_UNDER = {"rim_depth_mm": 1.7, "rim_depth_by_cells": 0, "face_textureless_bias_mm": 0.0, "dark_dc_ring_sigma": 0}
 """The rims' edge depth the far-off frames were picked under, as above, and the dark face plane's and
 DC pin rings' σ as then, from their residuals alone: with the pins' rings held to their light from
 one side (``dark_dc_ring_sigma``) PnP weighs them less and frame 114's pose is 0.5 mm off, with no
-hole for the rule tested here to close; and the boxes' tilt fitted up to three times, as then (with one
-fit and a dark sleeve on its pin's glow held to the glow's σ, ``dark_sleeve_glow``, frame 114's pose
-is 0.24 mm off: no hole either)."""
+hole for the rule tested here to close."""
 
 
 def _frame(i: int):

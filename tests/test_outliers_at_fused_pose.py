@@ -61,15 +61,13 @@ def test_a_centre_is_judged_in_its_own_scatter():
 def test_a_wide_view_whose_wrong_sleeve_pnp_hid_in_its_tilt_comes_out_right_once_the_plane_fixed_the_tilt():
     """Frame 93 of ``ccs-viz simulate --frames 104 --seed 2933 --boxes always --distance 250:600 --angles 22``
     over the 13 families (``real``, daylight, 504 mm): sleeve 7's centre is off, PnP shares its error out
-    over a tilt the plane then takes back, and the roll keeps it: 1.6° off, trusted. Run with the tilt its
-    frame was picked under (``tilt_fits`` 3: with one fit the first look lands elsewhere, and the sleeve
-    is then not the one left off)."""
+    over a tilt the plane then takes back, and the roll keeps it: 1.6° off, trusted."""
     cfg = dataclasses.replace(SceneConfig(), distance_mm=(250.0, 600.0), max_angle_deg=22.0)
     frame = next(frames_alone(104, 2933, [93], ("real",), cfg))
-    old = run(frame, Params(outliers_at_fused_pose=0, tilt_fits=3))
+    old = run(frame, Params(outliers_at_fused_pose=0))
     if PICKED_UNDER_THIS_OPENCV:  # the premise
         assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > 1.2
-    tr = run(frame, Params(outliers_at_fused_pose=1, tilt_fits=3))
+    tr = run(frame, Params(outliers_at_fused_pose=1))
     assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < GROSS_DEG
     if PICKED_UNDER_THIS_OPENCV:
         assert tr.ok and rotation_angle_deg(tr.pose.R, frame.truth.R) < 0.5 and 7 in tr.notes["dropped_outliers"]

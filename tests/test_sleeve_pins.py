@@ -22,10 +22,8 @@ def test_looking_until_all_eight_finds_more_centres_each_on_its_true_centre_and_
     more centres than the look for frames of six or fewer, each new one within 3 px of its true
     centre (eval's tolerance); no pose is lost or turned 0.3° further from the truth."""
     # the rims' edge depth then (now the socket model's 1.0 mm), and the trimmed fit's own face normal
-    # (its cell-mean normal turns one frame's 8-centre pose 0.06° further, past the 0.3° margin), and the
-    # boxes' tilt sampled again whenever it moved (with one fit one frame's first look misplaces the
-    # pattern under the narrow look until 8: untrusted, its tilt 31° off the plane's)
-    as_written = {"rim_depth_mm": 1.7, "depth_plane_window_px": 0.0, "tilt_fits": 3}
+    # (its cell-mean normal turns one frame's 8-centre pose 0.06° further, past the 0.3° margin)
+    as_written = {"rim_depth_mm": 1.7, "depth_plane_window_px": 0.0}
     assert_more_centres_on_truth(lit_family_frames(14, 1943, "real", tilt_deg=12.0, near_mm=220.0),
                                  Params(**as_written), Params(narrow_look_until=7, **as_written),
                                  new_pose_within_deg=1.0)

@@ -47,7 +47,7 @@ def fits(monkeypatch):
 def test_with_both_boxes_one_fit_aims_the_first_look_and_the_pose_is_the_same(fits, tilted):
     f = tilted
     assert f.rects.lower is not None
-    one, n_one = fits(f, Params())
+    one, n_one = fits(f, Params(tilt_fits=1))
     three, n_three = fits(f, Params(tilt_fits=3))
     assert n_one == 1 and n_three >= 2  # the frontal guess's tilt moved beyond TILT_SETTLED_DEG
     assert one.ok and three.ok and one.n_points == three.n_points == 8
@@ -59,7 +59,7 @@ def test_with_both_boxes_one_fit_aims_the_first_look_and_the_pose_is_the_same(fi
 
 def test_a_face_steep_enough_that_the_frontal_guess_missed_the_ring_top_is_sampled_again(fits):
     f = _frame(14.0, -14.0)
-    tr, n = fits(f, Params())
+    tr, n = fits(f, Params(tilt_fits=1))
     assert n >= 2 and tr.ok and tr.n_points == 8
 
 
@@ -70,13 +70,13 @@ def test_the_ring_top_is_missed_from_about_15_degrees():
 
 def test_with_the_upper_box_alone_the_plane_is_sampled_again_as_before(fits, tilted):
     alone = dataclasses.replace(tilted, rects=Rectangles(tilted.rects.upper, None))
-    _, n_default = fits(alone, Params())
+    _, n_default = fits(alone, Params(tilt_fits=1))
     _, n_three = fits(alone, Params(tilt_fits=3))
     assert n_default == n_three >= 2
 
 
 def test_recordings_made_before_it_replay_with_the_tilt_sampled_again():
     assert Params.from_recorded('{"method": "robust"}').tilt_fits == 3
-    assert Params().tilt_fits == 1
+    assert Params().tilt_fits == 3  # one fit moved steep far views' poses (params.tilt_fits)
     with pytest.raises(ValueError, match="tilt_fits"):
         Params(tilt_fits=0)
