@@ -3,6 +3,9 @@ jump to a new pose (what the stack must end on, or lag behind)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 
 from ccs_pose.batch import load_truths
@@ -20,3 +23,19 @@ def test_drift_holds_then_creeps_sideways_then_jumps(tmp_path):
         assert abs(np.linalg.norm(b - a) - DRIFT_MM) < 1e-9 and abs(b[2] - a[2]) < 1e-9
     assert np.allclose(t[3] - t[2], t[2] - t[1])
     assert np.linalg.norm(t[4] - t[3]) > 5.0  # the next hold's random pose
+
+
+def test_bench_stack_takes_parameter_overrides_and_refuses_a_bad_one_in_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from ccs_viz.cli import cli
+
+    drift_dataset(tmp_path, 4, 7, "dark", hold=2)
+    bad = subprocess.run([sys.executable, "-c", "from ccs_viz.cli import main; main()", "bench", "stack", "--dataset",
+                          str(tmp_path), "--set", "no_such_field=1"], capture_output=True, text=True, timeout=120,
+                         check=False)
+    assert bad.returncode == 2 and bad.stderr.startswith("ccs-viz: error: unknown parameter 'no_such_field'")
+    assert bad.stderr.count("\n") == 1, bad.stderr
+    ok = CliRunner().invoke(cli, ["bench", "stack", "--dataset", str(tmp_path), "--stack-frames", "2",
+                                  "--set", "stack_still_image_px=0"], catch_exceptions=False)
+    assert ok.exit_code == 0 and "stacked 2:" in ok.output and "reproduced exactly by a second run: yes" in ok.output

@@ -44,9 +44,16 @@ within the still test's noise allowance on one frame, a bore's radius in some 20
               "holds and slow drifts in turn.")
 @click.option("--dataset", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
               help="Run this sequence (frames in name order) instead of simulating one.")
-def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: str, dataset: Path | None) -> None:
+@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+              help="Override one parameter in both runs (repeatable); stack_frames is the option's.")
+def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: str, dataset: Path | None,
+                overrides: tuple[str, ...] = ()) -> None:
     """Each frame alone against the crop averaged while still: centres, poses, gross, ms a frame."""
     from ccs_pose.sim import simulate_dataset
+
+    from ..options import build_params
+
+    base = build_params("robust", None, overrides)
 
     with tempfile.TemporaryDirectory(prefix="ccs-bench-stack-") as tmp:
         folder = dataset
@@ -57,9 +64,9 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
             else:
                 simulate_dataset(folder, n, seed, conditions=["dark"], trajectory=trajectory, boxes_always=True,
                                  families=[family])
-        alone = _run(folder, 1)
-        stacked = _run(folder, stack_frames)
-        again = _run(folder, stack_frames)
+        alone = _run(folder, 1, base)
+        stacked = _run(folder, stack_frames, base)
+        again = _run(folder, stack_frames, base)
         steps = {k: _bound_steps(folder, k) for k in (1, stack_frames)}
         phase = _hold_positions(folder)
         truths = _truths(folder)
@@ -194,7 +201,9 @@ def _untimed(results: list[dict]) -> str:
     return json.dumps([{k: v for k, v in r.items() if k != "timings_ms"} for r in results], sort_keys=True)
 
 
-def _run(folder: Path, stack_frames: int):  # noqa: ANN202 - (Evaluation, median ms, results)
+def _run(folder: Path, stack_frames: int, base=None):  # noqa: ANN001, ANN202 - Params; (Evaluation, median ms, results)
+    import dataclasses
+
     import numpy as np
 
     from ccs_pose.batch import load_frames
@@ -203,7 +212,7 @@ def _run(folder: Path, stack_frames: int):  # noqa: ANN202 - (Evaluation, median
 
     from ..recording.recorder import record
 
-    p = Params(stack_frames=stack_frames)
+    p = dataclasses.replace(base if base is not None else Params(), stack_frames=stack_frames)
     frames = [f for _, f in load_frames(folder)]
     times: list[float] = []
 
