@@ -30,7 +30,10 @@ def test_a_dc_bore_the_tilted_pnp_pose_missed_is_found_from_the_fused_pose_on_it
     """Frame 5 (chamfer0+real, daylight): PnP on seven centres predicts the DC- bore 7 px off; from
     the face plane's pose it is found, within 3 px of its true centre, and no pose is lost or turned
     0.3° further (frames 1 and 9: all 8 either way)."""
-    as_picked = Params(tilt_fits=3)  # the boxes' tilt sampled again as the frames were picked under
+    # as the frames were picked under: the boxes' tilt sampled again, and a step-found shroud's σ from
+    # its step alone (under OpenCV 4.10 ``faint_arc_sigma`` leaves frame 5 untrusted either way, with
+    # a DC pin 12 px off in the untrusted trace: no pose, but no look from the fused pose to test)
+    as_picked = Params(tilt_fits=3, faint_arc_sigma=0)
     assert_more_centres_on_truth(frames_alone(208, 2801, (5, 1, 9), FAMILIES), as_picked,
                                  as_picked.replace(look_from_fused=0), new_pose_within_deg=1.0,
                                  more=PICKED_UNDER_THIS_OPENCV)
