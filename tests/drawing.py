@@ -136,3 +136,14 @@ def dim_trace(centres: dict, sigma: float | None = None, x0: int = 0, large_px: 
                                   "edges"))
         tr.circles[c] = len(tr.fits) - 1
     return tr
+
+
+def stack_sizes(stacker, looks) -> list[int]:  # noqa: ANN001 - a Stacker, Traces
+    """How many crops the stacker hands each of ``looks`` (frames 0, 1, ...) to average with, each
+    look then taken (``Stacker.after``): 0 where the frame runs alone."""
+    sizes = []
+    for seq, tr in enumerate(looks):
+        stack = stacker.before(seq)
+        sizes.append(0 if stack is None else len(stack))
+        stacker.after(tr, seq)
+    return sizes

@@ -11,7 +11,9 @@ from ccs_pose import Params
 from ccs_pose import trace as T
 from ccs_pose.frame import Rect
 from ccs_pose.image_motion import image_motion
-from ccs_pose.stack import Stacker, make_stacker
+from ccs_pose.stack import make_stacker
+
+from drawing import stack_sizes
 
 SIZE = 160
 RINGS = ((80.0, 80.0, 50.0), (60.0, 70.0, 9.0), (100.0, 70.0, 9.0), (80.0, 105.0, 12.0), (80.0, 50.0, 6.0))
@@ -77,23 +79,15 @@ def _look(gray: np.ndarray) -> T.Trace:
     return tr
 
 
-def _sizes(stacker: Stacker, grays: list[np.ndarray]) -> list[int]:
-    sizes = []
-    for seq, g in enumerate(grays):
-        stack = stacker.before(seq)
-        sizes.append(0 if stack is None else len(stack))
-        stacker.after(_look(g), seq)
-    return sizes
-
-
 def test_a_slow_drift_the_circles_miss_ends_the_run_and_a_still_socket_keeps_it():
     p = Params(stack_frames=8)
     still = [_crop(seed) for seed in range(10)]
-    assert _sizes(make_stacker(p), still) == [0, 0, 2, 3, 4, 5, 6, 7, 7, 7]
+    assert stack_sizes(make_stacker(p), [_look(g) for g in still]) == [0, 0, 2, 3, 4, 5, 6, 7, 7, 7]
     # 0.3 px a frame sideways after four still frames: the circles say still, the pixels do not
     drift = still[:4] + [_crop(60 + i, shift=(0.3 * (i + 1), 0.0)) for i in range(6)]
-    sizes = _sizes(make_stacker(p), drift)
+    sizes = stack_sizes(make_stacker(p), [_look(g) for g in drift])
     assert 0 in sizes[5:9], f"the drift (a pixel behind the stack's mean by the 4th frame) was stacked: {sizes}"
     blind = make_stacker(p.replace(stack_still_image_px=0.0))
-    assert _sizes(blind, drift) == [0, 0, 2, 3, 4, 5, 6, 7, 7, 7], "without the image test the drift is stacked"
+    assert stack_sizes(blind, [_look(g) for g in drift]) == [0, 0, 2, 3, 4, 5, 6, 7, 7, 7], \
+        "without the image test the drift is stacked"
 

@@ -10,6 +10,8 @@ from ccs_pose import trace as T
 from ccs_pose.frame import Rect
 from ccs_pose.stack import Stack, Stacker, make_stacker
 
+from drawing import stack_sizes
+
 SPOTS = ((10.0, 10.0), (20.0, 10.0), (15.0, 20.0), (8.0, 22.0), (24.0, 22.0))
 
 
@@ -28,36 +30,27 @@ def _look(moves: dict[int, tuple[float, float]] | None = None, sources: dict[int
     return tr
 
 
-def _sizes(stacker: Stacker, looks: list[T.Trace]) -> list[int]:
-    sizes = []
-    for seq, tr in enumerate(looks):
-        stack = stacker.before(seq)
-        sizes.append(0 if stack is None else len(stack))
-        stacker.after(tr, seq)
-    return sizes
-
-
 def test_a_circle_measured_another_way_does_not_end_the_stack():
     # two sleeves found by their pins' blobs for three frames, then on their rims' edges 3 px away
     # (each way has its own offset from the true centre): the socket has not moved
     blob = {5: "pin", 6: "pin"}
     looks = [_look(sources=blob) for _ in range(3)] + [_look(moves={5: (3.0, 0.0), 6: (3.0, 0.0)})] * 3
-    assert _sizes(Stacker(8, 1.0, by_mean=True, by_source=True), looks) == [0, 0, 2, 3, 4, 5]
-    assert _sizes(Stacker(8, 1.0, by_mean=True), looks)[4] == 0, "one mean a circle: a restart"
+    assert stack_sizes(Stacker(8, 1.0, by_mean=True, by_source=True), looks) == [0, 0, 2, 3, 4, 5]
+    assert stack_sizes(Stacker(8, 1.0, by_mean=True), looks)[4] == 0, "one mean a circle: a restart"
 
 
 def test_one_wrong_circle_neither_ends_the_stack_nor_drags_its_mean():
     looks = [_look() for _ in range(3)] + [_look(moves={7: (40.0, -30.0)})] + [_look() for _ in range(2)]
     robust = Stacker(8, 1.0, by_mean=True, by_source=True, robust=True)
-    assert _sizes(robust, looks) == [0, 0, 2, 3, 4, 5]
+    assert stack_sizes(robust, looks) == [0, 0, 2, 3, 4, 5]
     assert np.allclose(robust._centres["7:edges"], SPOTS[2]), "the wrong circle was averaged in"
-    assert _sizes(Stacker(8, 1.0, by_mean=True, by_source=True), looks)[4] == 0
+    assert stack_sizes(Stacker(8, 1.0, by_mean=True, by_source=True), looks)[4] == 0
 
 
 def test_a_socket_that_moved_still_ends_the_stack_with_the_robust_test():
     # every circle moved 3 px: no circle is an outlier of the others' motion
     looks = [_look() for _ in range(3)] + [_look(dx=3.0)] * 2
-    assert _sizes(Stacker(8, 1.0, by_mean=True, by_source=True, robust=True), looks) == [0, 0, 2, 3, 0]
+    assert stack_sizes(Stacker(8, 1.0, by_mean=True, by_source=True, robust=True), looks) == [0, 0, 2, 3, 0]
 
 
 def test_a_crop_that_jumped_by_more_than_a_bore_radius_is_not_averaged():
@@ -71,7 +64,7 @@ def test_a_stack_held_by_source_is_restored_from_its_recorded_state():
     live = make_stacker(p)
     assert live is not None and live.by_source and live.robust
     looks = [_look(sources={5: "pin"}) for _ in range(4)]
-    _sizes(live, looks)
+    stack_sizes(live, looks)
     state = live.state(4)
     assert state is not None and "5:pin" in state["centres"] and state["counts"]["5:pin"] == 4
     again = make_stacker(p)

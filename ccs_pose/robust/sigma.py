@@ -181,16 +181,19 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
     for j, c in enumerate(cids):
         if c in look.spot_sigma and fits[j].source == "edges":  # a spot's flank on its rim (``measure``)
             out[j] = math.hypot(out[j], look.spot_sigma[c])
-    if look.p.dark_dc_ring_sigma and d is not None and (d.dark or d.floored):
-        scale, glow = _px_per_mm(fits, cids), 0.0
+    if d is None or not (d.dark or d.floored):
+        return g * out
+    by_depth = look.scene.large_px / LARGE_RADIUS_MM if look.scene.large_px else None  # px a mm
+    glow = GLOW_BLURS * max(d.smoothing_px, 1.0)
+    if look.p.dark_dc_ring_sigma:
+        scale, reach = _px_per_mm(fits, cids), 0.0
         if look.p.dark_bore_glow:
-            scale = look.scene.large_px / LARGE_RADIUS_MM if look.scene.large_px else scale
-            glow = GLOW_BLURS * max(d.smoothing_px, 1.0)
+            scale, reach = by_depth or scale, glow
         for j, (f, c) in enumerate(zip(fits, cids)):
-            if f.source == "edges" and _lit_pin_ring(f, c, scale, glow):
+            if f.source == "edges" and _lit_pin_ring(f, c, scale, reach):
                 out[j] = math.hypot(out[j], of_lit_ring(f))
-    if look.p.dark_sleeve_glow and d is not None and (d.dark or d.floored) and look.scene.large_px:
-        scale, glow = look.scene.large_px / LARGE_RADIUS_MM, GLOW_BLURS * max(d.smoothing_px, 1.0)
+    if look.p.dark_sleeve_glow and by_depth:
+        scale = by_depth
         for j, (f, c) in enumerate(zip(fits, cids)):
             if f.source == "edges" and c in SLEEVES and f.axes is not None:
                 r_pin = _sleeve_pin_mm(c) * scale
