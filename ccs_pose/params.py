@@ -59,7 +59,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
                                        "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0,
                                        "stack_still_image_px": 0.0, "tilt_fits": 3, "dark_bore_glow": 0,
-                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0}
+                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
+                                       "plane_gate_bounded": 0, "free_roll_false_alarm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -644,6 +645,17 @@ class Params:
     the ellipses the pose predicts for them differ beyond their σ at that rate (``robust.shape``):
     centres misread alike can fit a pose tens of degrees off, whose rims would look otherwise;
     0 = not checked, as before it existed."""
+    plane_gate_bounded: int = 1
+    """Robust, trust, with ``plane_disagreement_sigmas``: 1 = the gap allowed between the face plane's
+    tilt and PnP's widens with their σ no further than ``max_plane_disagreement_deg`` plus that many
+    of the plane's own σ (``trust._plane_disagreement_limit``): beyond it only PnP's σ widens the
+    gate, which then passes any PnP tilt and vouches for nothing; 0 = unbounded, as before it existed."""
+    free_roll_false_alarm: float = 0.001
+    """Robust, trust, without a lower (DC) box, on a crop whose pins are looked for as blobs: a pose is
+    untrusted when the pins' glows, found in windows wide enough for a roll error of tens of degrees
+    (``robust.roll``), turn it about the camera's axis beyond their σ at this false-alarm rate: with
+    the upper box alone the DC side's fits are made where the pose's roll guess puts them, and a roll
+    5-10° off fits them within their σ; 0 = not checked, as before it existed."""
     dark_dc_ring_sigma: int = 1
     """Robust, with ``weigh_centres``: 1 = on a dark crop, a DC pin's ring fitted on its edges (circle
     3, 4, or a DC bore's fit no larger than its pin's ring can be) holds, in its centre's σ, that the
@@ -892,7 +904,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
-                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape"):
+                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape", "plane_gate_bounded"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:
@@ -938,6 +950,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield f"no_plane_false_alarm must be in [0, 1), got {p.no_plane_false_alarm}"
     if not 0 <= p.plane_fit_false_alarm < 1:
         yield f"plane_fit_false_alarm must be in [0, 1), got {p.plane_fit_false_alarm}"
+    if not 0 <= p.free_roll_false_alarm < 1:
+        yield f"free_roll_false_alarm must be in [0, 1), got {p.free_roll_false_alarm}"
     if not 0 <= p.no_plane_sigma_chamfer <= 2:
         yield f"no_plane_sigma_chamfer must be within 0..2, got {p.no_plane_sigma_chamfer}"
     if not 0 <= p.centre_sigma_chamfer <= 2:

@@ -56,7 +56,7 @@ def test_a_dark_sleeve_fitted_on_its_pins_glow_holds_the_pin_lit_from_one_side()
             5: _fit(SHRUNK * CIRCLES[5].radius_mm), 8: _fit(CIRCLES[8].radius_mm)}
     on, off = _sigmas(fits), _sigmas(fits, dark_sleeve_glow=0)
     for c in (7, 5):
-        pin = sigma._sleeve_pin_mm(c) * PX_PER_MM
+        pin = sigma.sleeve_pin_mm(c) * PX_PER_MM
         assert math.isclose(on[c], math.hypot(off[c], sigma.of_sleeve_glow(pin)))
         assert on[c] > off[c]
     for c in (9, 8):  # a rim's size: its own edge

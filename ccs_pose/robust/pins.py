@@ -137,7 +137,7 @@ def _tips_to_rims(look: Look, sol: Solution) -> bool:
     if not ids:
         return False
     xy = np.array([CIRCLES[c].center_mm for c in ids], float)
-    rims, tips = (_project(xy, z, sol, look.frame.intrinsics) for z in (p.rim_depth_mm, p.sleeve_pin_depth_mm))
+    rims, tips = (project(xy, z, sol, look.frame.intrinsics) for z in (p.rim_depth_mm, p.sleeve_pin_depth_mm))
     for c, rim, tip in zip(ids, rims, tips):
         i = tr.circles[c]
         seen = look.pin_tips.get(c)
@@ -147,7 +147,7 @@ def _tips_to_rims(look: Look, sol: Solution) -> bool:
     return True
 
 
-def _project(xy: np.ndarray, z: float, sol: Solution, intr: Intrinsics) -> np.ndarray:
+def project(xy: np.ndarray, z: float, sol: Solution, intr: Intrinsics) -> np.ndarray:
     """The pixels (N, 2) of socket-plane points ``xy`` at depth ``z`` below the face, at the pose ``sol``."""
     u, v, _ = to_pixels(np.column_stack([xy, np.full(len(xy), z)]).T, sol[0], sol[1], intr)
     return np.column_stack([u, v])
@@ -187,14 +187,14 @@ def _search(look: Look, pred: Predictions, ids: list[int]) -> bool:
         return False
     tr = look.tr
     assert tr.crop is not None
-    dog, sigma = _blob_image(look)
+    dog, sigma = blob_image(look)
     x0, y0 = int(tr.crop.x1), int(tr.crop.y1)
     h, w = dog.shape
     added = False
     for cid in ids:
         c, (_, minor), angle = pred[cid].ellipse
         reach = max(WINDOW_MIN_PX, WINDOW * minor)
-        peak = _peak(dog, c[0] - x0, c[1] - y0, reach, w, h)
+        peak = strongest(dog, c[0] - x0, c[1] - y0, reach, w, h)
         if peak is None or peak[2] < gate(look, reach) * sigma:
             continue
         centre = (peak[0] + x0, peak[1] + y0)
@@ -220,7 +220,7 @@ def gate(look: Look, reach_px: float) -> float:
     return NormalDist().inv_cdf(1.0 - p.dark_pin_false_alarm / cells)
 
 
-def _blob_image(look: Look) -> tuple[np.ndarray, float]:
+def blob_image(look: Look) -> tuple[np.ndarray, float]:
     """The crop's difference of Gaussians at the pins' size, and its noise σ (made once a frame)."""
     scene = look.scene
     if scene.pin_blobs is not None:
@@ -236,7 +236,7 @@ def _blob_image(look: Look) -> tuple[np.ndarray, float]:
     return scene.pin_blobs
 
 
-def _peak(dog: np.ndarray, u: float, v: float, reach: float, w: int, h: int) -> tuple[float, float, float] | None:
+def strongest(dog: np.ndarray, u: float, v: float, reach: float, w: int, h: int) -> tuple[float, float, float] | None:
     """The strongest response within ``reach`` px of (u, v) (crop px), refined by parabolas: (u, v,
     response); None when it lies on the window's border or the window leaves the crop."""
     r = int(math.ceil(reach))

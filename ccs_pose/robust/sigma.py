@@ -196,7 +196,7 @@ def centres(look: Look, cids: list[int]) -> np.ndarray:
         scale = by_depth
         for j, (f, c) in enumerate(zip(fits, cids)):
             if f.source == "edges" and c in SLEEVES and f.axes is not None:
-                r_pin = _sleeve_pin_mm(c) * scale
+                r_pin = sleeve_pin_mm(c) * scale
                 if 0.5 * (f.axes[0] + f.axes[1]) < 0.5 * (CIRCLES[c].radius_mm * scale + r_pin + glow):
                     out[j] = math.hypot(out[j], of_sleeve_glow(r_pin))
     return g * out
@@ -226,7 +226,7 @@ def of_sleeve_glow(pin_radius_px: float) -> float:
     return LIT_RING_SHIFT * pin_radius_px / math.sqrt(6.0)
 
 
-def _sleeve_pin_mm(cid: int) -> float:
+def sleeve_pin_mm(cid: int) -> float:
     """The radius (mm) of the pin standing in sleeve ``cid`` (``measure.SLEEVE_PIN_RADIUS_MM``)."""
     from .measure import SLEEVE_PIN_RADIUS_MM  # measure imports this module
 

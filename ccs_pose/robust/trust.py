@@ -33,7 +33,7 @@ from ..metrics import GROSS_DEG
 from ..model import CIRCLES, DIMENSIONS, RIM_EDGE_DEPTH_SIGMA_MM
 from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
-from . import pins, shape
+from . import pins, roll, shape
 from . import sigma as centre_sigma
 from .predict import circle_z
 from .solve import Solution, median, select_centres
@@ -69,9 +69,12 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"planar ambiguity unresolved with {tr.n_points} centres (ratio {ratio:.2f})")
     plane = look.plane
     if plane is not None and p.max_plane_disagreement_deg > 0:
-        limit = _plane_disagreement_limit(plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas)
+        limit = _plane_disagreement_limit(plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas,
+                                          p.plane_gate_bounded)
         if plane.disagreement_deg > limit:
-            reasons.append(f"depth plane and PnP tilt differ by {plane.disagreement_deg:.1f}° > {limit:.1f}°")
+            capped = " (PnP's tilt too unsure to widen it further)" if limit < _plane_disagreement_limit(
+                plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas) else ""
+            reasons.append(f"depth plane and PnP tilt differ by {plane.disagreement_deg:.1f}° > {limit:.1f}°{capped}")
     # no depth, no valid depth on the face, or fusion switched off: nothing but PnP fixed the tilt
     no_plane = "" if plane is not None else " with no face plane from the depth to check the tilt"
     if no_plane and tr.n_points < p.min_points_without_depth:
@@ -108,6 +111,8 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"the face plane's distance differs from the circles' by {plane.distance_gap_mm:+.1f} mm, "
                        f"beyond {p.depth_distance_gate_sigma:g}σ of the two, and the ring top has too little "
                        "depth to tell which is right")
+    if p.free_roll_false_alarm > 0 and roll.applies(look):  # the upper box alone: the roll from the pins' glows
+        reasons += roll.doubts(look, rvec, tvec, p.free_roll_false_alarm)
     # the rims' free fits (``shape``) cost milliseconds: only for a pose nothing else untrusted
     if no_plane and not reasons and p.no_plane_false_alarm > 0 and p.no_plane_rim_shape:
         reasons += [f"{why},{no_plane}" for why in shape.doubts(look, rvec, tvec, p.no_plane_false_alarm)]
@@ -131,7 +136,8 @@ def rival(look: Look, earlier: list[Look]) -> T.Trace:
         o = other.tr
         if o.pose is None or o.n_points < tr.n_points or other.plane is None or p.max_plane_disagreement_deg <= 0:
             continue
-        limit = _plane_disagreement_limit(other.plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas)
+        limit = _plane_disagreement_limit(other.plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas,
+                                          p.plane_gate_bounded)
         apart = rotation_angle_deg(np.asarray(o.pose.R, float), np.asarray(tr.pose.R, float))
         if other.plane.disagreement_deg <= limit and apart > GROSS_DEG:
             return tr.fail(T.UNTRUSTED, f"untrusted pose: another look read the circles as a pose {apart:.0f}° away "
@@ -326,11 +332,18 @@ def _noisy(d: Darkness | None) -> bool:
     return d is not None and not d.dark and not d.clear
 
 
-def _plane_disagreement_limit(plane: PlaneFusion, degrees: float, sigmas: float) -> float:
+def _plane_disagreement_limit(plane: PlaneFusion, degrees: float, sigmas: float, bounded: int = 0) -> float:
     """The most the face plane's tilt and PnP's may differ, degrees: ``degrees``, or ``sigmas`` σ of
     the two tilts together when that is wider (a test of the fusion's innovation: where PnP's
-    tilt is itself uncertain by degrees, a gap of a few is what its noise makes)."""
-    return max(degrees, sigmas * math.hypot(plane.pnp_sigma_deg, plane.sigma_deg))
+    tilt is itself uncertain by degrees, a gap of a few is what its noise makes).
+
+    bounded (``Params.plane_gate_bounded``): the widening stops at ``degrees`` plus ``sigmas`` of the
+    plane's own σ. Past that, what widens the gate is PnP's σ alone, and a gate that opens as fast as
+    PnP grows unsure vouches for nothing: any PnP tilt then passes, and centres misread together
+    (a dark crop's DC pins fitted a roll off, which tilts PnP to half-fit them) pass with it, the
+    plane then turning the tilt back and keeping the roll they pulled."""
+    limit = max(degrees, sigmas * math.hypot(plane.pnp_sigma_deg, plane.sigma_deg))
+    return min(limit, degrees + sigmas * plane.sigma_deg) if bounded else limit
 
 
 def _face_depth(depth: np.ndarray | None, rvec: np.ndarray, tvec: np.ndarray, frame: Frame) -> float | None:
