@@ -9,7 +9,8 @@ face plane and only four centres (or the depth map missed the face of a crop not
 noise: ``noisy_needs_face_plane``), its distance or tilt disagrees with the depth map (the ring
 top's depth included: ``rim_depth``; or the face plane's distance and PnP's differ beyond their
 noise and the ring top cannot decide: ``gated_distance_needs_ring``), or it was measured on a
-dark crop and misses what such a pose needs (``darkness``).
+dark crop and misses what such a pose needs (``darkness``), or, with no lower box, the pins' glows
+found free of its roll turn it beyond their σ (``roll``).
 
 A pose no face plane checks (no depth, or none on the face) is also held to what its centres'
 own noise can promise, each test wrong on a right pose at ``no_plane_false_alarm``: its rotation
