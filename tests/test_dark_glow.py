@@ -75,6 +75,8 @@ def test_a_dark_real_frame_whose_ac_sleeves_are_their_pins_glow_is_no_trusted_gr
     frame = _as_if(next(frames_alone(208, 2901, [202], ("real",))), True, False)
     tr = run(frame, Params())
     assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < GROSS_DEG
+    alone = run(frame, Params(dark_sleeve_glow=0))  # the pins' glows' roll (``robust.roll``) untrusts it too
+    assert not alone.ok or rotation_angle_deg(alone.pose.R, frame.truth.R) < GROSS_DEG
     if PICKED_UNDER_THIS_OPENCV:
-        old = run(frame, Params(dark_sleeve_glow=0))
+        old = run(frame, Params(dark_sleeve_glow=0, free_roll_false_alarm=0.0))
         assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > GROSS_DEG

@@ -31,7 +31,8 @@ _FRAMES = {
                    [-0.28116027985471564, -0.3346981200388563, 0.8994031718169962]],
                   [-36.409219269846346, -82.70356541476477, 478.8305872401594]),
 }
-BEFORE = {"centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0, "rival_looks": 0}
+BEFORE = {"centre_sigma_chamfer": 0.0, "plane_fit_false_alarm": 0.0, "rival_looks": 0, "plane_gate_bounded": 0,
+          "free_roll_false_alarm": 0.0}
 PICKED_UNDER = {"rim_depth_mm": 1.7, "rim_depth_fit": 0, "depth_plane_window_px": 0.0}
 """The rims' edge depth the frames were picked under (its default then, fitted to the renderer; now
 the socket model's), held fixed in PnP, and the trimmed fit's own face normal: which looks a frame
@@ -55,7 +56,7 @@ def _gross(tr, frame) -> bool:
 
 
 @pytest.mark.parametrize(("key", "rules", "says"), [
-    ((2611, 127), ("plane_fit_false_alarm", "rival_looks"), None),
+    ((2611, 127), ("plane_fit_false_alarm", "rival_looks", "plane_gate_bounded"), None),
     ((2611, 109), ("rival_looks",), "the roll is not known (one DC bore seen, taken for DC-)")])
 def test_a_lone_dc_bore_taken_for_the_other_is_untrusted(key, rules, says):
     """2611/127, 560 mm, glare: the DC+ bore and its pin read as DC-, the sleeves fitted 5-8 px from
@@ -63,7 +64,8 @@ def test_a_lone_dc_bore_taken_for_the_other_is_untrusted(key, rules, says):
     has a χ² of 40 on 6 dof. 2611/109, 479 mm: the same swap 32° off fits within σ, but the look
     before it (the upper box turned the other way) read seven centres as the right pose, as the
     face plane allows. Both were trusted before, and are without the rules that now untrust them
-    (127's by either: its frame then reports another look, untrusted for its own reasons)."""
+    (127's by any of three, the bounded plane gate one: its frame then reports another look, untrusted
+    for its own reasons)."""
     frame = _upper_only(key)
     # the look from the other reading came after; a sleeve placed by its pin's glow (on by default
     # since) too: these frames show what the rules do without it

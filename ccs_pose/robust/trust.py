@@ -137,8 +137,8 @@ def rival(look: Look, earlier: list[Look]) -> T.Trace:
         o = other.tr
         if o.pose is None or o.n_points < tr.n_points or other.plane is None or p.max_plane_disagreement_deg <= 0:
             continue
-        limit = _plane_disagreement_limit(other.plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas,
-                                          p.plane_gate_bounded)
+        # unbounded (``plane_gate_bounded`` is the judge's): a rival the plane may allow is doubt enough
+        limit = _plane_disagreement_limit(other.plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas)
         apart = rotation_angle_deg(np.asarray(o.pose.R, float), np.asarray(tr.pose.R, float))
         if other.plane.disagreement_deg <= limit and apart > GROSS_DEG:
             return tr.fail(T.UNTRUSTED, f"untrusted pose: another look read the circles as a pose {apart:.0f}° away "
