@@ -646,10 +646,11 @@ class Params:
     centres misread alike can fit a pose tens of degrees off, whose rims would look otherwise;
     0 = not checked, as before it existed."""
     plane_gate_bounded: int = 1
-    """Robust, trust, with ``plane_disagreement_sigmas``: 1 = the gap allowed between the face plane's
-    tilt and PnP's widens with their σ no further than ``max_plane_disagreement_deg`` plus that many
-    of the plane's own σ (``trust._plane_disagreement_limit``): beyond it only PnP's σ widens the
-    gate, which then passes any PnP tilt and vouches for nothing; 0 = unbounded, as before it existed."""
+    """Robust, trust, with ``plane_disagreement_sigmas``, on a frame without a lower (DC) box: 1 = the gap
+    allowed between the face plane's tilt and PnP's widens with their σ no further than
+    ``max_plane_disagreement_deg`` plus that many of the plane's own σ (``trust._plane_disagreement_limit``):
+    beyond it only PnP's σ widens the gate, which then passes any PnP tilt and vouches for nothing (with
+    a lower box the detector placed the DC side); 0 = unbounded, as before it existed."""
     free_roll_false_alarm: float = 0.001
     """Robust, trust, without a lower (DC) box, on a crop whose pins are looked for as blobs: a pose is
     untrusted when the pins' glows, found in windows wide enough for a roll error of tens of degrees

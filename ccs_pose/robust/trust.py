@@ -70,8 +70,9 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"planar ambiguity unresolved with {tr.n_points} centres (ratio {ratio:.2f})")
     plane = look.plane
     if plane is not None and p.max_plane_disagreement_deg > 0:
+        # bounded where no lower box placed the DC side: nothing else then holds the centres it lets pass
         limit = _plane_disagreement_limit(plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas,
-                                          p.plane_gate_bounded)
+                                          p.plane_gate_bounded and frame.rects.lower is None)
         if plane.disagreement_deg > limit:
             capped = " (PnP's tilt too unsure to widen it further)" if limit < _plane_disagreement_limit(
                 plane, p.max_plane_disagreement_deg, p.plane_disagreement_sigmas) else ""
@@ -338,11 +339,12 @@ def _plane_disagreement_limit(plane: PlaneFusion, degrees: float, sigmas: float,
     the two tilts together when that is wider (a test of the fusion's innovation: where PnP's
     tilt is itself uncertain by degrees, a gap of a few is what its noise makes).
 
-    bounded (``Params.plane_gate_bounded``): the widening stops at ``degrees`` plus ``sigmas`` of the
-    plane's own σ. Past that, what widens the gate is PnP's σ alone, and a gate that opens as fast as
-    PnP grows unsure vouches for nothing: any PnP tilt then passes, and centres misread together
-    (a dark crop's DC pins fitted a roll off, which tilts PnP to half-fit them) pass with it, the
-    plane then turning the tilt back and keeping the roll they pulled."""
+    bounded (``Params.plane_gate_bounded``, on a frame without a lower box): the widening stops at
+    ``degrees`` plus ``sigmas`` of the plane's own σ. Past that, what widens the gate is PnP's σ
+    alone, and a gate that opens as fast as PnP grows unsure vouches for nothing: any PnP tilt then
+    passes, and centres misread together pass with it (a dark crop's DC pins fitted a roll off,
+    which tilts PnP to half-fit them), the plane then turning the tilt back and keeping the roll
+    they pulled. With a lower box the detector placed the DC side, which holds the roll."""
     limit = max(degrees, sigmas * math.hypot(plane.pnp_sigma_deg, plane.sigma_deg))
     return min(limit, degrees + sigmas * plane.sigma_deg) if bounded else limit
 
