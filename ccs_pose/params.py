@@ -59,7 +59,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
                                        "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0,
                                        "stack_still_image_px": 0.0, "tilt_fits": 3, "dark_bore_glow": 0,
-                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0}
+                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
+                                       "no_plane_pin_mirror": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -669,6 +670,12 @@ class Params:
     rim's and the tip's depth tolerances) at that false-alarm rate: one bore fitted 3.5 px off at a σ
     of 0.34 px tilted an eight-centre pose by 21° while its pin's fit lay on the truth; 0 = not
     checked, as before it existed."""
+    no_plane_pin_mirror: int = 1
+    """Robust, trust, with ``no_plane_false_alarm``: 1 = a pose no face plane checks, with a PnP centre
+    placed by a DC pin whose bore was not found, is untrusted unless its other centres alone rule
+    out IPPE's mirror at that rate (``robust.mirror``): a pin's tip lies deeper than the face, so its
+    parallax decides the mirror, and a pin's ring fitted on the bore's shadow 8-10 px off decided it
+    wrongly (53°) with nothing to check it; 0 = not checked, as before it existed."""
     look_from_fused: int = 1
     """Robust, with the depth map's face plane: 1 = on a crop that is not dark, the circles still
     missing are looked for again from the pose the face plane corrected, and PnP and the plane's
@@ -892,7 +899,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
-                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape"):
+                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape", "no_plane_pin_mirror"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

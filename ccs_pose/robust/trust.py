@@ -33,7 +33,7 @@ from ..metrics import GROSS_DEG
 from ..model import CIRCLES, DIMENSIONS, RIM_EDGE_DEPTH_SIGMA_MM
 from ..pose import weighted_lm_fit
 from ..rim_depth import trust_reasons as rim_trust_reasons
-from . import pins, shape
+from . import mirror, pins, shape
 from . import sigma as centre_sigma
 from .predict import circle_z
 from .solve import Solution, median, select_centres
@@ -194,6 +194,8 @@ def _pnp_alone_doubts(look: Look, rvec: np.ndarray, tvec: np.ndarray, sols: list
     if z * rot_sigma_deg > GROSS_DEG:
         out.append(f"rotation uncertain by {rot_sigma_deg:.1f}° (1σ): {z:.1f}σ of it pass the {GROSS_DEG:g}° "
                    "of a gross failure")
+    if look.p.no_plane_pin_mirror:
+        out += mirror.pin_doubts(look, rvec, tvec, sols, alpha, MIRROR_SIGMAS * rot_sigma_deg)
     dof = max(2 * len(uv) - 6, 1)
     if len(sols) < 2:
         return out
