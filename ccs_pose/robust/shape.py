@@ -13,9 +13,9 @@ residuals, the prediction's from the pose's covariance), at the false-alarm rate
 
 What it cannot tell: IPPE's mirrored pose, the planar ambiguity's other tilt, turns the face as far
 from the line of sight the other way and so predicts nearly the same ellipses (a mirror 53° off can
-predict the shroud's shape within 0.02 of the truth's); the mirror test in
-``trust._pnp_alone_doubts`` is for that one. Nor a roll about the face's axis, which leaves every
-shape as it is.
+predict the shroud's shape within 0.02 of the truth's); the mirror tests in
+``trust._pnp_alone_doubts`` and ``mirror`` (without DC pins no bore confirms) are for that one. Nor
+a roll about the face's axis, which leaves every shape as it is.
 """
 
 from __future__ import annotations
