@@ -5,9 +5,10 @@ mirror, the face turned as far from the line of sight the other way (IPPE's two 
 face's own centres tell them apart only by perspective, weakly at a distance; a DC pin's tip,
 standing ``Params.pin_depth_mm`` below the face, tells them apart by its parallax, which points
 opposite ways under the two. That is strong evidence when the pin is where its fit says, and
-none when the fit is on another feature: a pin's ring fitted on the bore's shadow above the pin,
-8-10 px off at a σ of 0.3 px, moved by the mirror's parallax, and PnP on it took the mirror (53°
-off) with every centre fitting. Where the pin's bore was found, its rim checks the pin
+none when the fit followed a prediction: PnP on the face's centres alone can take the mirror, the
+pins are then looked for where the mirror's parallax puts them, and their rings are fitted there
+on the bore's shadow above the pins (8-10 px off at a σ of 0.3 px), which confirms the mirror
+(53° off) with every centre fitting. Where the pin's bore was found, its rim checks the pin
 (``trust._bore_pin_doubts``); where it was not, nothing does.
 
 So a pose no face plane checks, with a PnP centre placed by a DC pin whose bore was not found,
