@@ -19,7 +19,7 @@ def _bore(step: float, sigma: float, seed: int, r: float = 30.0, ramp: float = 3
 
 
 def test_the_band_follows_the_bores_scale_and_leaves_the_shroud_as_it_was():
-    assert band_for(1, (30.0, 28.0), 1.6) == 1.6 * 29.0 / 9.5  # about 4.9 px a side at this scale
+    assert abs(band_for(1, (30.0, 28.0), 1.6) - 1.6 * 29.0 / 9.5) < 1e-9  # about 4.9 px a side at this scale
     assert band_for(2, (10.0, 9.0), 1.6) == BAND_PX  # far off: never narrower than before
     assert band_for(SHROUD, (50.0, 48.0), 1.6) == BAND_PX  # its rays run between the sleeves' holes
     assert band_for(1, (30.0, 28.0), 0.0) == BAND_PX  # as before it existed
