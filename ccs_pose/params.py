@@ -60,7 +60,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0,
                                        "stack_still_image_px": 0.0, "tilt_fits": 3, "dark_bore_glow": 0,
                                        "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
-                                       "faint_bore_band_mm": 0.0, "faint_shroud_after_bores": 0}
+                                       "faint_bore_band_mm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -253,11 +253,6 @@ class Params:
     rim (``faint.BORE_GAP_MM``, the DC boss's 3.2 mm margin), so that neither band reaches the boss's
     edge or the pin however the rim is placed within its search. 0 = ``faint.BAND_PX`` (3 px) at any
     scale, as before it existed."""
-    faint_shroud_after_bores: int = 1
-    """Robust (``faint``): 1 = on a dark crop the shroud is searched for after the DC bores, from the
-    pose solved again on what they added (its centre predicted closer, its window narrower and its
-    gate lower at the same ``faint_false_alarm``); 0 = all three from the same pose, as before it
-    existed."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -904,7 +899,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
-                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape", "faint_shroud_after_bores"):
+                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -112,29 +112,20 @@ EDGE_DEPTH_MM = 1.0
 def after_pose(look: Look, sol: Solution) -> Solution:
     """With PnP's pose, on a dark crop (or a smoothed one, ``Darkness.floored``): each large rim not
     found on its edges looked for by integration along its predicted ellipse, and the pose solved
-    again when one was found. With ``Params.faint_shroud_after_bores`` the DC bores first, and the
-    shroud from the pose solved again on what they added: the shroud keeps a quarter of its rays
-    and stands least clear of the three, and a pose that holds the bores' rims (the whole rim's
-    average, steadier than their pins' blobs) predicts its centre closer and with a smaller σ,
-    whose narrower window has fewer cells and so a lower gate at the same false-alarm rate."""
+    again when one was found."""
     d, p, tr = look.scene.darkness, look.p, look.tr
     if not p.faint_rims or d is None or not (d.dark or d.floored):  # floored: smoothed, dark or not
         return sol
     missing = [c for c in RIMS if c not in tr.circles or tr.fits[tr.circles[c]].source != "edges"]
     if not missing:
         return sol
-    groups = [[c for c in missing if c != SHROUD], [SHROUD] if SHROUD in missing else []] \
-        if p.faint_shroud_after_bores else [missing]
-    added = False
-    for group in (g for g in groups if g):
-        if added:  # the bores found: the pose solved on them predicts the shroud
-            sol, added = again(look, sol), False
-        with timed(tr, "faint"):
-            pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, p)
-            spread = _centre_sigmas(look, sol, [c for c in group if c in pred]) if p.faint_false_alarm > 0 else {}
-            for cid in group:
-                if cid in pred:
-                    added |= _place(look, pred, cid, max(d.noise_sigma, 0.05), sol, spread.get(cid))
+    with timed(tr, "faint"):
+        pred = predict.at_depth(R_from_rvec(sol[0]), sol[1], look.frame.intrinsics.K, p)
+        spread = _centre_sigmas(look, sol, [c for c in missing if c in pred]) if p.faint_false_alarm > 0 else {}
+        added = False
+        for cid in missing:
+            if cid in pred:
+                added |= _place(look, pred, cid, max(d.noise_sigma, 0.05), sol, spread.get(cid))
     return again(look, sol) if added else sol
 
 
