@@ -62,3 +62,28 @@ def test_a_bore_the_fixed_bands_miss_is_found_in_the_wider_ones_at_its_centre():
     assert n_new > n_old
     errors = [np.hypot(*(f[0] - 80.0)) for f in found[wide] if f is not None]
     assert max(errors) < 2.5 and np.mean(errors) < 1.2  # a 5-6 σ step places a centre to about a pixel
+
+
+def test_a_bore_found_in_the_wide_bands_claims_the_narrow_bands_step_for_its_centre():
+    """The wide bands' peak places the edge by about a band's width over the step's σ, so a find's
+    centre σ is read from the fixed bands' step where it is placed again (``CENTRE_PX_AT_ONE_SIGMA`` was
+    measured there), never from the wide bands' higher one; its centre scatters about as the fixed
+    bands' finds do."""
+    p = Params()
+    predicted = ((80.4, 79.7), (30.0, 30.0), 0.0)
+    wide = band_for(1, (30.0, 30.0), p.faint_bore_band_mm)
+    finds = {b: [find_rim(_bore(3.0, 8.0, 900 + s), (0, 0), predicted, 8.0, 0.5, p, band_px=b) for s in range(30)]
+             for b in (BAND_PX, wide)}
+    narrow_at, wide_at = [], []
+    for s, f in enumerate(finds[wide]):
+        if f is None:
+            continue
+        img, at = _bore(3.0, 8.0, 900 + s), (30.0 * f[1], 30.0 * f[1])
+        narrow_at.append(rim_step(img, (0, 0), f[0], at, 0.0, 8.0, exact_noise=True)[0])
+        wide_at.append(rim_step(img, (0, 0), f[0], at, 0.0, 8.0, exact_noise=True, band_px=wide)[0])
+        assert abs(f[2] - narrow_at[-1]) < 0.5  # the narrow bands' step where it was placed
+    assert np.mean(wide_at) > np.mean(narrow_at) + 0.5  # not the wide ones', which stand higher
+    rms = {b: float(np.sqrt(np.mean([np.sum((f[0] - 80.0) ** 2) for f in fs if f is not None])))
+           for b, fs in finds.items()}
+    assert sum(f is not None for f in finds[wide]) >= sum(f is not None for f in finds[BAND_PX])
+    assert rms[wide] <= 1.3 * rms[BAND_PX] + 0.1

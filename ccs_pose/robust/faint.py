@@ -252,7 +252,29 @@ def find_rim(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, sigma_n:
         if wide > shift:
             found = measure_rim(gray, origin, centre, axes, angle, sigma_n, wide_gate, exclude, wide, sizes, exact,
                                 band_px)
+    if found is not None and band_px > BAND_PX:
+        found = placed_in_narrow_bands(gray, origin, ellipse, sigma_n, exclude, exact, found, band_px)
     return found
+
+
+def placed_in_narrow_bands(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, sigma_n: float,
+                           exclude: np.ndarray | None, exact: bool, found: tuple[np.ndarray, float, float, int],
+                           band_px: float) -> tuple[np.ndarray, float, float, int]:
+    """A rim found in bands of ``band_px`` (``band_for``) placed again in the fixed ``BAND_PX`` ones,
+    within ``MIN_SHIFT_PX`` and a scale step of where it was found, and its step there returned: the
+    wide bands lift a rim's step out of the noise, but the step they read falls off over a band's
+    width either side of the edge, so their peak places the edge by about that width over the step's
+    σ, and a wider band places it worse; the narrow bands' peak, so close to it, is the steadier, and
+    its step is what ``CENTRE_PX_AT_ONE_SIGMA`` (measured in the narrow bands) turns into the centre's
+    σ. Where the narrow bands find no peak of their own there (or a step under 1 σ), the wide bands'
+    placement stands, its step taken down by ``BAND_PX`` / ``band_px`` (its centre's σ so up)."""
+    uv, scale, step_sigmas, sectors = found
+    _, axes, angle = ellipse
+    near = measure_rim(gray, origin, uv, (axes[0] * scale, axes[1] * scale), angle, sigma_n, 1.0, exclude,
+                       MIN_SHIFT_PX, (-SIZE_STEP, SIZE_STEP), exact)
+    if near is None:
+        return uv, scale, step_sigmas * BAND_PX / band_px, sectors
+    return near[0], scale * near[1], near[2], sectors
 
 
 def size_range(run_major_px: float, run_sigma_px: float, major_px: float) -> tuple[float, float]:
