@@ -59,8 +59,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
                                        "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0,
                                        "stack_still_image_px": 0.0, "tilt_fits": 3, "dark_bore_glow": 0,
-                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
-                                       "faint_bore_band_mm": 0.0}
+                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -247,12 +246,6 @@ class Params:
     arc across from them takes it back, so its step's own scatter claims far too little (centres
     found 1.3-2.1 px off at σ 0.9-1.3 px, dropped as outliers by PnP); 0 = the step's scatter
     alone, as before it existed."""
-    faint_bore_band_mm: float = 1.6
-    """Robust (``faint``): the width (mm on the rim) of the bands of face and hole a DC bore's
-    integrated step averages, at least ``faint.BAND_PX`` px: half the narrowest clear face beside the
-    rim (``faint.BORE_GAP_MM``, the DC boss's 3.2 mm margin), so that neither band reaches the boss's
-    edge or the pin however the rim is placed within its search. 0 = ``faint.BAND_PX`` (3 px) at any
-    scale, as before it existed."""
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
@@ -923,8 +916,6 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     if not 0 <= p.faint_false_alarm < 0.5:
         yield f"faint_false_alarm must be in [0, 0.5), got {p.faint_false_alarm}"
-    if not 0 <= p.faint_bore_band_mm <= 5:
-        yield f"faint_bore_band_mm must be within 0..5 mm, got {p.faint_bore_band_mm}"
     if not 0 <= p.dark_pin_false_alarm < 0.5:
         yield f"dark_pin_false_alarm must be in [0, 0.5), got {p.dark_pin_false_alarm}"
     if not 4 <= p.narrow_look_until <= 8:

@@ -8,9 +8,7 @@ outside band minus inside band, sectors weighed by their rays, the sleeves' rays
 left out), with no search at all: shift 0, scale 1. In units of the step's noise σ (the crop's
 own noise estimate, as ``darkness.edge_image`` has it, through the statistic's exact white-noise
 norm, ``Params.faint_exact_noise``), that is what an observer that knows
-where to look sees, with one hypothesis a circle and nothing lost to a search. It reads every rim
-in the fixed ``faint.BAND_PX`` bands, also a DC bore the method detects in wider ones
-(``Params.faint_bore_band_mm``): the bound stays the one earlier runs were measured against. A sleeve's
+where to look sees, with one hypothesis a circle and nothing lost to a search. A sleeve's
 centre is also its pin's, which in the dark is a bright blob where its rim is not: it counts
 as seen when either is, the blob read as ``robust.pins`` reads it (the difference of Gaussians
 at the pin's size) at the pin tip's true image, over that filter's white-noise σ.

@@ -89,9 +89,6 @@ MAX_SHRINK, MAX_GROWTH = 0.15, 0.1
 """The most the rim may be smaller, larger than predicted (fractions): a dark rim's strongest step
 lies a little inside its lit edge, and the shroud must not take the ring of its sleeves' holes,
 0.7 of its size, for its own rim."""
-BORE_GAP_MM = min(DIMENSIONS["dc_boss_margin"].mm, CIRCLES[1].radius_mm - CIRCLES[3].radius_mm)
-"""The narrowest clear face either side of a DC bore's rim (``model.DIMENSIONS``): the boss's margin
-outside it, the gap to its pin inside (``Params.faint_bore_band_mm`` takes half of it)."""
 SIZE_STEP = 0.025
 """The scale's search step."""
 FINE = 3
@@ -154,8 +151,7 @@ def _centre_sigmas(look: Look, sol: Solution, cids: list[int]) -> dict[int, floa
 
 
 def search_and_gate(b: float, a: float, centre_sigma_px: float | None, false_alarm: float,
-                    sizes: tuple[float, float] | None = None, confirmed: bool = False,
-                    band_px: float = BAND_PX) -> tuple[float, float]:
+                    sizes: tuple[float, float] | None = None, confirmed: bool = False) -> tuple[float, float]:
     """The shift search's half-width (px) and the gate (noise σ) for a rim of semi-axes a ≥ b.
 
     With no false-alarm rate (or no centre σ), the fixed ±(``MAX_SHIFT``·b + 1) px; else
@@ -164,27 +160,14 @@ def search_and_gate(b: float, a: float, centre_sigma_px: float | None, false_ala
     independent cells (see the module). The gate is returned as 0 when ``false_alarm`` is 0
     (the caller's fixed gate then applies). ``sizes``: the scale offsets searched (lowest, highest;
     ``size_range``), else −``MAX_SHRINK`` to ``MAX_GROWTH``. confirmed: the still run has found the rim
-    (see the module): the gate for one cell. band_px: the statistic's bands (``band_for``), whose
-    width also sets how far apart two hypotheses read independent noise."""
+    (see the module): the gate for one cell."""
     fixed = MAX_SHIFT * b + 1.0
     if not false_alarm > 0:
         return fixed, 0.0
     shift = fixed if centre_sigma_px is None else min(fixed, max(MIN_SHIFT_PX, SHIFT_SIGMAS * centre_sigma_px))
     lo, hi = sizes if sizes is not None else (-MAX_SHRINK, MAX_GROWTH)
-    cells = 1.0 if confirmed else (1.0 + 2.0 * shift / band_px) ** 2 * (1.0 + (hi - lo) * a / band_px)
+    cells = 1.0 if confirmed else (1.0 + 2.0 * shift / BAND_PX) ** 2 * (1.0 + (hi - lo) * a / BAND_PX)
     return shift, NormalDist().inv_cdf(1.0 - false_alarm / cells)
-
-
-def band_for(cid: int, axes: tuple[float, float], band_mm: float) -> float:
-    """The width (px) of the bands a rim's step averages (``Params.faint_bore_band_mm``): on a DC bore
-    ``band_mm`` at the rim's scale, at least ``BAND_PX``; on the shroud, or with ``band_mm`` 0,
-    ``BAND_PX``. The wider the bands, the more pixels of the face and of the hole each ray averages
-    (the step's noise falls as the square root of the band) as long as they stay on them: a DC
-    bore has clear face on both sides (``BORE_GAP_MM``), the shroud's rays run between the
-    sleeves' holes, which come within a millimetre of its rim."""
-    if cid not in PINS or not band_mm > 0:
-        return BAND_PX
-    return max(BAND_PX, band_mm * 0.5 * (axes[0] + axes[1]) / CIRCLES[cid].radius_mm)
 
 
 def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solution,
@@ -200,8 +183,7 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
     sizes = _run_sizes(look, cid, max(axes)) if look.p.faint_scale_from_run else None
     confirmed = bool(look.p.faint_confirm_in_run) and _run_found(look, cid)
     found = find_rim(look.scene.gray(), (int(tr.crop.x1), int(tr.crop.y1)), (centre, axes, angle), sigma_n,
-                     centre_sigma_px, look.p, _crowding(pred, cid), sizes, confirmed,
-                     band_for(cid, axes, look.p.faint_bore_band_mm))
+                     centre_sigma_px, look.p, _crowding(pred, cid), sizes, confirmed)
     if found is None:
         look.edges[f"{cid} faint"] = "not clear of the noise"
         return False
@@ -232,49 +214,25 @@ def _place(look: Look, pred: Predictions, cid: int, sigma_n: float, sol: Solutio
 
 def find_rim(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, sigma_n: float,
              centre_sigma_px: float | None, p: Params, exclude: np.ndarray | None = None,
-             sizes: tuple[float, float] | None = None, confirmed: bool = False,
-             band_px: float = BAND_PX) -> tuple[np.ndarray, float, float, int] | None:
+             sizes: tuple[float, float] | None = None,
+             confirmed: bool = False) -> tuple[np.ndarray, float, float, int] | None:
     """``measure_rim`` over the window and under the gate ``faint_false_alarm`` sets around the
     predicted ``ellipse`` (centre, axes, angle; a rim the still run has found, ``confirmed``, under
     one cell's gate); with ``faint_widen``, a rim not found there is searched again over the fixed
-    window, ``WIDE_SHARE`` of the rate spent on it, under the whole wide search's gate. band_px: the
-    statistic's bands (``band_for``)."""
+    window, ``WIDE_SHARE`` of the rate spent on it, under the whole wide search's gate."""
     centre, axes, angle = ellipse
     alpha = p.faint_false_alarm
     wider = bool(p.faint_widen) and alpha > 0 and centre_sigma_px is not None
     shift, gate = search_and_gate(min(axes), max(axes), centre_sigma_px, alpha * (1 - WIDE_SHARE if wider else 1),
-                                  sizes, confirmed, band_px)
+                                  sizes, confirmed)
     exact = bool(p.faint_exact_noise)
     found = measure_rim(gray, origin, centre, axes, angle, sigma_n, gate or p.faint_rim_sigmas, exclude, shift,
-                        sizes, exact, band_px)
+                        sizes, exact)
     if found is None and wider:
-        wide, wide_gate = search_and_gate(min(axes), max(axes), None, alpha * WIDE_SHARE, sizes, band_px=band_px)
+        wide, wide_gate = search_and_gate(min(axes), max(axes), None, alpha * WIDE_SHARE, sizes)
         if wide > shift:
-            found = measure_rim(gray, origin, centre, axes, angle, sigma_n, wide_gate, exclude, wide, sizes, exact,
-                                band_px)
-    if found is not None and band_px > BAND_PX:
-        found = placed_in_narrow_bands(gray, origin, ellipse, sigma_n, exclude, exact, found, band_px)
+            found = measure_rim(gray, origin, centre, axes, angle, sigma_n, wide_gate, exclude, wide, sizes, exact)
     return found
-
-
-def placed_in_narrow_bands(gray: np.ndarray, origin: tuple[int, int], ellipse: tuple, sigma_n: float,
-                           exclude: np.ndarray | None, exact: bool, found: tuple[np.ndarray, float, float, int],
-                           band_px: float) -> tuple[np.ndarray, float, float, int]:
-    """A rim found in bands of ``band_px`` (``band_for``) placed again in the fixed ``BAND_PX`` ones,
-    within ``MIN_SHIFT_PX`` and a scale step of where it was found, and its step there returned: the
-    wide bands lift a rim's step out of the noise, but the step they read falls off over a band's
-    width either side of the edge, so their peak places the edge by about that width over the step's
-    σ, and a wider band places it worse; the narrow bands' peak, so close to it, is the steadier, and
-    its step is what ``CENTRE_PX_AT_ONE_SIGMA`` (measured in the narrow bands) turns into the centre's
-    σ. Where the narrow bands find no peak of their own there (or a step under 1 σ), the wide bands'
-    placement stands, its step taken down by ``BAND_PX`` / ``band_px`` (its centre's σ so up)."""
-    uv, scale, step_sigmas, sectors = found
-    _, axes, angle = ellipse
-    near = measure_rim(gray, origin, uv, (axes[0] * scale, axes[1] * scale), angle, sigma_n, 1.0, exclude,
-                       MIN_SHIFT_PX, (-SIZE_STEP, SIZE_STEP), exact)
-    if near is None:
-        return uv, scale, step_sigmas * BAND_PX / band_px, sectors
-    return near[0], scale * near[1], near[2], sectors
 
 
 def size_range(run_major_px: float, run_sigma_px: float, major_px: float) -> tuple[float, float]:
@@ -379,22 +337,19 @@ class _Steps(NamedTuple):
     sectors: int
     norm: float | None = None
     """The mean step's noise σ for a pixel noise σ of 1, exactly (``_statistic_norm``); None when not made."""
-    band_px: float = BAND_PX
 
     def noise(self, sigma_n: float) -> float:
         """The mean step's noise σ at the pixels' noise ``sigma_n``: exact when ``norm`` was made, else
         as if every pixel averaged were independent (``step_noise``)."""
-        return sigma_n * self.norm if self.norm is not None else step_noise(sigma_n, self.rays, self.band_px)
+        return sigma_n * self.norm if self.norm is not None else step_noise(sigma_n, self.rays)
 
 
 def _sector_steps(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
-                  angle_deg: float, reach: float, exclude: np.ndarray | None, exact: bool = False,
-                  band_px: float = BAND_PX) -> _Steps | None:
+                  angle_deg: float, reach: float, exclude: np.ndarray | None, exact: bool = False) -> _Steps | None:
     """The rays normal to the ellipse (one per px of its length, none starting in ``exclude``'s
     discs, each reaching ``reach`` + a band each way inside the crop), their profiles averaged
     per sector and turned into the step at each radial position; None with too few sectors.
-    exact: also the mean step's exact white-noise norm at the radial position 0 (``_statistic_norm``);
-    band_px: the bands' width (``band_for``)."""
+    exact: also the mean step's exact white-noise norm at the radial position 0 (``_statistic_norm``)."""
     a, b = float(axes[0]), float(axes[1])
     n = int(min(720, max(32, 2 * math.pi * math.sqrt((a * a + b * b) / 2))))  # a ray per px of rim
     P, N, radial = (v[0] for v in rays(np.reshape(np.asarray(centre, float), (1, 2)),
@@ -403,8 +358,7 @@ def _sector_steps(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray,
     if exclude is not None and len(exclude):
         dx, dy = P[:, 0:1] - exclude[:, 0], P[:, 1:2] - exclude[:, 1]
         keep = ~(dx * dx + dy * dy < exclude[:, 2] ** 2).any(axis=1)
-    band = int(round(band_px / STEP_PX))
-    s = np.arange(-reach - band * STEP_PX, reach + band * STEP_PX + 1e-9, STEP_PX)
+    s = np.arange(-reach - BAND_PX, reach + BAND_PX + 1e-9, STEP_PX)
     P = P - np.asarray(origin, float)
     h, w = gray.shape[:2]
     for end in (P + N * s[0], P + N * s[-1]):  # a ray inside the crop at both ends is inside all along
@@ -418,6 +372,7 @@ def _sector_steps(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray,
     sf = s.astype(np.float32)
     prof = cv2.remap(np.ascontiguousarray(gray, dtype=np.float32), Pk[:, None, 0] + Nk[:, None, 0] * sf,
                      Pk[:, None, 1] + Nk[:, None, 1] * sf, cv2.INTER_LINEAR)
+    band = int(round(BAND_PX / STEP_PX))
     # each sector's mean profile (rows are in sector order), and its step at each position: the
     # mean of the band just outside minus the band just inside
     mean = np.add.reduceat(prof, first, axis=0) / counts[:, None]
@@ -427,8 +382,7 @@ def _sector_steps(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray,
     normals = np.add.reduceat(N[rows], first, axis=0) / counts[:, None]
     rads = np.add.reduceat(radial[rows], first) / counts
     norm = _statistic_norm(Pk, Nk, sf, int(np.argmin(np.abs(s))), band, gray.shape[1]) if exact else None
-    return _Steps(step, s[at], normals, rads, counts / float(counts.sum()), len(rows), len(used), norm,
-                  band * STEP_PX)
+    return _Steps(step, s[at], normals, rads, counts / float(counts.sum()), len(rows), len(used), norm)
 
 
 def _statistic_norm(P: np.ndarray, N: np.ndarray, s: np.ndarray, j: int, band: int, width: int) -> float:
@@ -452,19 +406,19 @@ def _statistic_norm(P: np.ndarray, N: np.ndarray, s: np.ndarray, j: int, band: i
     return float(math.sqrt(float((np.bincount(inverse, weights=w) ** 2).sum())))
 
 
-def step_noise(sigma_n: float, n_rays: int, band_px: float = BAND_PX) -> float:
-    """The noise σ of a rim's mean step: two bands of ``band_px`` px on every ray (rays ~1 px
+def step_noise(sigma_n: float, n_rays: int) -> float:
+    """The noise σ of a rim's mean step: two bands of ``BAND_PX`` px on every ray (rays ~1 px
     apart: independent pixels), each pixel's noise ``sigma_n``."""
-    return sigma_n * math.sqrt(2.0 / (n_rays * band_px))
+    return sigma_n * math.sqrt(2.0 / (n_rays * BAND_PX))
 
 
 def rim_step(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
              angle_deg: float, sigma_n: float, exclude: np.ndarray | None = None,
-             exact_noise: bool = False, band_px: float = BAND_PX) -> tuple[float, int] | None:
+             exact_noise: bool = False) -> tuple[float, int] | None:
     """The rim's mean step exactly on the given ellipse (no search), in units of its noise σ, and
     the sectors used; None with too few sectors inside the crop. What an observer that knows
     where the rim is reads (``visibility``); arguments as ``measure_rim``'s."""
-    st = _sector_steps(gray, origin, centre, axes, angle_deg, 0.0, exclude, exact_noise, band_px)
+    st = _sector_steps(gray, origin, centre, axes, angle_deg, 0.0, exclude, exact_noise)
     if st is None:
         return None
     j = int(np.argmin(np.abs(st.pos)))  # the position 0 (the grid holds it)
@@ -474,7 +428,7 @@ def rim_step(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes
 def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, axes: tuple[float, float],
                 angle_deg: float, sigma_n: float, sigmas: float, exclude: np.ndarray | None = None,
                 shift_max: float | None = None, size_offsets: tuple[float, float] | None = None,
-                exact_noise: bool = False, band_px: float = BAND_PX) -> tuple[np.ndarray, float, float, int] | None:
+                exact_noise: bool = False) -> tuple[np.ndarray, float, float, int] | None:
     """A dark rim's centre (full-image px) and scale from profiles averaged along its predicted
     ellipse: (centre, scale, the whole rim's step in noise σ, sectors used), or None when the
     step does not stand ``sigmas`` σ clear or too few sectors find it.
@@ -483,7 +437,7 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
     (cx, cy, r) no ray may start in; shift_max: the centre's search half-width, px (None: the
     fixed ``MAX_SHIFT``·b + 1); size_offsets: the scale offsets searched, lowest and highest, on the
     fixed range's grid (``size_range``; None: the fixed range); exact_noise: the step held to its
-    exact white-noise σ (``Params.faint_exact_noise``); band_px: the step's bands (``band_for``).
+    exact white-noise σ (``Params.faint_exact_noise``).
     """
     a, b = float(axes[0]), float(axes[1])
     if shift_max is None:
@@ -492,7 +446,7 @@ def measure_rim(gray: np.ndarray, origin: tuple[int, int], centre: np.ndarray, a
     if size_offsets is not None:
         sizes = sizes[(sizes >= size_offsets[0] - 1e-9) & (sizes <= size_offsets[1] + 1e-9)]
     st = _sector_steps(gray, origin, centre, axes, angle_deg, shift_max + float(np.abs(sizes).max()) * a + 1.0,
-                       exclude, exact_noise, band_px)
+                       exclude, exact_noise)
     if st is None:
         return None
     step, pos, normals, rads, weight = st.step, st.pos, st.normals, st.rads, st.weight
