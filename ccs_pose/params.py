@@ -59,7 +59,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "lit_rims_by_step": 0, "spot_found_again": 0,
                                        "face_towards_camera": 0, "faint_arc_sigma": 0, "outliers_at_fused_pose": 0,
                                        "stack_still_image_px": 0.0, "tilt_fits": 3, "dark_bore_glow": 0,
-                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0}
+                                       "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
+                                       "dim_rims_by_step": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -701,6 +702,10 @@ class Params:
     ellipse the pose predicts, as a dark crop's rims are (``measure.rims_by_step``: soft edges on
     black plastic leave the shroud a dozen edge points the sleeves' wells pull off, and a small
     sleeve too few edges over the threshold); 0 = not."""
+    dim_rims_by_step: int = 1
+    """Robust, with ``lit_rims_by_step``: 1 = on a dim crop too (lit, its contrast 2-6 noise σ), its
+    step held to the noise at the rims' scale (``darkness.rim_scale_noise``), under the same
+    ``faint_false_alarm``; 0 = only on a crop clear of its noise, as before it existed."""
     tilt_fits: int = 3
     """Robust: how many times the boxes' shortcut, with both boxes, fits the face plane for the tilt
     its first look is predicted with, each time sampled where the tilt so far puts the face, while
@@ -892,7 +897,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "look_from_fused", "dark_dc_ring_sigma", "mirror_by_plane",
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
-                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape"):
+                 "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape", "dim_rims_by_step"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .. import trace as T
-from ..darkness import THRESHOLD_SIGMAS, Darkness, gradient_noise, size_tolerance
+from ..darkness import THRESHOLD_SIGMAS, Darkness, gradient_noise, rim_scale_noise, size_tolerance
 from ..edges import measure_centres
 from ..frame import Rect
 from ..geometry import R_from_rvec
@@ -216,11 +216,15 @@ def rims_by_step(look: Look, sol: Solution) -> Solution:
     (``darkness.CLEAN_CNR``, as ``_soft_not_noisy``): there a rim its edges missed is soft, not
     noisy, and the largest step along it is its own; on a dim crop (2-6 σ, smoothed) the search over
     centre and scale finds the noise's steps too (a dim H.264 frame's shroud so placed turned two
-    other circles wrong), and a dark or smoothed crop has ``faint.after_pose``. Only on a frame
+    other circles wrong), and a dark or smoothed crop has ``faint.after_pose``. With
+    ``Params.dim_rims_by_step`` a dim crop too, its step held to the noise at the rims' scale
+    (``darkness.rim_scale_noise``: an encoder's or a denoiser's blotches, which the per-pixel
+    estimate does not see and the bands average as they do the rim). Only on a frame
     with depth: without it no face plane checks the pose a wrongly placed rim moves (on held41
     without depth, measured only, one such pose was trusted 5° and more off)."""
     d, tr, p = look.scene.darkness, look.tr, look.p
-    if not p.lit_rims_by_step or d is None or not d.clear or d.dark or d.floored or not p.faint_rims \
+    dim = bool(p.dim_rims_by_step) and d is not None and not d.clear
+    if not p.lit_rims_by_step or d is None or not (d.clear or dim) or d.dark or d.floored or not p.faint_rims \
             or look.frame.depth_mm is None:
         return sol
     missing = [c for src in CENTRE_SOURCES if not any(s in tr.circles for s in src) for c in src if c in LIT_RIMS]
@@ -233,8 +237,9 @@ def rims_by_step(look: Look, sol: Solution) -> Solution:
         cids = [c for c in missing if c in pred]
         spread = faint._centre_sigmas(look, sol, cids) if p.faint_false_alarm > 0 else {}
         added = False
+        noise = max(d.noise_sigma, rim_scale_noise(look.scene.gray()) if dim else 0.0, 0.05)
         for cid in cids:
-            added |= faint._place(look, pred, cid, max(d.noise_sigma, 0.05), sol, spread.get(cid))
+            added |= faint._place(look, pred, cid, noise, sol, spread.get(cid))
     return again(look, sol) if added else sol
 
 
