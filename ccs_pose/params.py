@@ -61,7 +61,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "stack_still_image_px": 0.0, "tilt_fits": 3, "dark_bore_glow": 0,
                                        "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
                                        "plane_gate_bounded": 0, "free_roll_false_alarm": 0.0,
-                                       "no_plane_pin_mirror": 0, "dim_rims_by_step": 0}
+                                       "no_plane_pin_mirror": 0, "dim_rims_by_step": 0,
+                                       "outlier_false_alarm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -503,6 +504,13 @@ class Params:
     fit weighing the centres alike would have left it (``solve._weighed_outlier``), as the
     outlier rule's factor and floor were chosen; 0 = on its weighed fit's residual over √(1 − h),
     which held a lightly weighted shroud stricter than without weights."""
+    outlier_false_alarm: float = 1e-3
+    """Robust, with ``weigh_centres``: a weighed centre that stands out by the outlier rule is dropped
+    only if its residual is also improbable under its own σ: its studentised residual (over
+    √(1 − h), h its share of the weighted fit) beyond the χ² (2 dof) quantile this rate of a
+    right centre exceeds (``solve._beyond_own_sigma``). A faint rim found 1.4 px off with a
+    claimed σ of 1.5-1.9 px stood out only against the pins' and bores' tenths of a pixel,
+    and was dropped. 0 = the factor and floor alone."""
 
     rim_depth_prior_sigma_mm: float = RIM_EDGE_DEPTH_SIGMA_MM
     """Robust: how far (σ, mm) the rims' edge depth may lie from ``rim_depth_mm`` before the
@@ -941,6 +949,8 @@ def _problems(p: Params) -> Iterable[str]:
             yield f"{name} must be >= 0, got {getattr(p, name)}"
     if not 0 <= p.faint_false_alarm < 0.5:
         yield f"faint_false_alarm must be in [0, 0.5), got {p.faint_false_alarm}"
+    if not 0 <= p.outlier_false_alarm < 0.5:
+        yield f"outlier_false_alarm must be in [0, 0.5), got {p.outlier_false_alarm}"
     if not 0 <= p.dark_pin_false_alarm < 0.5:
         yield f"dark_pin_false_alarm must be in [0, 0.5), got {p.dark_pin_false_alarm}"
     if not 4 <= p.narrow_look_until <= 8:

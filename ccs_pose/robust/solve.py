@@ -241,8 +241,23 @@ def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: 
     h = _leverage(jac)
     if p.outlier_leverage_alike:
         give = np.clip(1.0 - _leverage(jac * np.repeat(sigma, 2)[:, None]), 0.1, 1.0) / np.clip(1.0 - h, 0.1, 1.0)
-        return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter * give, p)
-    return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0)), p)
+        err = np.hypot(d[:, 0], d[:, 1]) / scatter * give
+    else:
+        err = np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0))
+    if p.outlier_false_alarm > 0:
+        err = np.where(_beyond_own_sigma(res, h, p.outlier_false_alarm), err, 0.0)
+    return _standing_out(err, p)
+
+
+def _beyond_own_sigma(res: np.ndarray, h: np.ndarray, false_alarm: float) -> np.ndarray:
+    """Per centre, whether its residual is improbable under its own σ: ``res`` the fit's residuals
+    (2n, each in its centre's σ), ``h`` each centre's share of that fit. A right centre's residual
+    is that σ's noise less what the fit absorbed of it, so over √(1 − h) its squared length is
+    χ² with 2 degrees of freedom, beyond −2 ln(rate) only at that rate. A centre the others'
+    small errors make stand out but that lies within its own scatter is no outlier: dropping it
+    throws away a circle the pose agrees with."""
+    t2 = (res.reshape(-1, 2) ** 2).sum(axis=1) / np.clip(1.0 - h, 1e-6, 1.0)
+    return t2 > -2.0 * np.log(false_alarm)
 
 
 def _leverage(jac: np.ndarray) -> np.ndarray:
