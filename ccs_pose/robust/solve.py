@@ -244,8 +244,8 @@ def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: 
         err = np.hypot(d[:, 0], d[:, 1]) / scatter * give
     else:
         err = np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0))
-    if p.outlier_false_alarm > 0:
-        err = np.where(_beyond_own_sigma(res, h, p.outlier_false_alarm), err, 0.0)
+    if p.outlier_false_alarm > 0:  # stands out against the others' median, and is beyond its own σ
+        return _standing_out(err, p, _beyond_own_sigma(res, h, p.outlier_false_alarm))
     return _standing_out(err, p)
 
 
@@ -270,9 +270,14 @@ def _leverage(jac: np.ndarray) -> np.ndarray:
     return ((jac @ inv) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
 
 
-def _standing_out(err: np.ndarray, p: Params) -> int | None:
+def _standing_out(err: np.ndarray, p: Params, eligible: np.ndarray | None = None) -> int | None:
+    """Index of the largest error beyond ``outlier_factor`` times the median of all and
+    ``outlier_min_px``, among the ``eligible`` centres only (None: all)."""
+    limit = max(p.outlier_factor * median(err), p.outlier_min_px)
+    if eligible is not None:
+        err = np.where(eligible, err, 0.0)
     j = int(np.argmax(err))
-    return j if err[j] > max(p.outlier_factor * median(err), p.outlier_min_px) else None
+    return j if err[j] > limit else None
 
 
 def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
