@@ -4,7 +4,8 @@ An ellipse's centre is not the image of its circle's centre (``conics``); with a
 offset is known, so each centre is corrected and the pose moved to the corrected centres by
 Gauss–Newton steps. A correspondence whose error stands out is dropped (at most two). With
 ``Params.weigh_centres`` each centre counts by its own σ (``sigma``): a weighted LM in place of
-OpenCV's, and the outlier test in each centre's own scatter.
+OpenCV's, and the outlier test in each centre's own scatter; with ``Params.outlier_false_alarm`` a
+centre standing out is dropped only where its own σ makes its residual improbable.
 """
 
 from __future__ import annotations
