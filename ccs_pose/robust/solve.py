@@ -4,7 +4,8 @@ An ellipse's centre is not the image of its circle's centre (``conics``); with a
 offset is known, so each centre is corrected and the pose moved to the corrected centres by
 Gauss–Newton steps. A correspondence whose error stands out is dropped (at most two). With
 ``Params.weigh_centres`` each centre counts by its own σ (``sigma``): a weighted LM in place of
-OpenCV's, and the outlier test in each centre's own scatter.
+OpenCV's, and the outlier test in each centre's own scatter; with ``Params.outlier_false_alarm`` a
+centre standing out is dropped only where its own σ makes its residual improbable.
 """
 
 from __future__ import annotations
@@ -241,8 +242,23 @@ def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: 
     h = _leverage(jac)
     if p.outlier_leverage_alike:
         give = np.clip(1.0 - _leverage(jac * np.repeat(sigma, 2)[:, None]), 0.1, 1.0) / np.clip(1.0 - h, 0.1, 1.0)
-        return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter * give, p)
-    return _standing_out(np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0)), p)
+        err = np.hypot(d[:, 0], d[:, 1]) / scatter * give
+    else:
+        err = np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0))
+    if p.outlier_false_alarm > 0:  # stands out against the others' median, and is beyond its own σ
+        return _standing_out(err, p, _beyond_own_sigma(res, h, p.outlier_false_alarm))
+    return _standing_out(err, p)
+
+
+def _beyond_own_sigma(res: np.ndarray, h: np.ndarray, false_alarm: float) -> np.ndarray:
+    """Per centre, whether its residual is improbable under its own σ: ``res`` the fit's residuals
+    (2n, each in its centre's σ), ``h`` each centre's share of that fit. A right centre's residual
+    is that σ's noise less what the fit absorbed of it, so over √(1 − h) its squared length is
+    χ² with 2 degrees of freedom, beyond −2 ln(rate) only at that rate. A centre the others'
+    small errors make stand out but that lies within its own scatter is no outlier: dropping it
+    throws away a circle the pose agrees with."""
+    t2 = (res.reshape(-1, 2) ** 2).sum(axis=1) / np.clip(1.0 - h, 1e-6, 1.0)
+    return t2 > -2.0 * np.log(false_alarm)
 
 
 def _leverage(jac: np.ndarray) -> np.ndarray:
@@ -255,9 +271,14 @@ def _leverage(jac: np.ndarray) -> np.ndarray:
     return ((jac @ inv) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
 
 
-def _standing_out(err: np.ndarray, p: Params) -> int | None:
+def _standing_out(err: np.ndarray, p: Params, eligible: np.ndarray | None = None) -> int | None:
+    """Index of the largest error beyond ``outlier_factor`` times the median of all and
+    ``outlier_min_px``, among the ``eligible`` centres only (None: all)."""
+    limit = max(p.outlier_factor * median(err), p.outlier_min_px)
+    if eligible is not None:
+        err = np.where(eligible, err, 0.0)
     j = int(np.argmax(err))
-    return j if err[j] > max(p.outlier_factor * median(err), p.outlier_min_px) else None
+    return j if err[j] > limit else None
 
 
 def _object_points(ks: list[int], cids: list[int], p: Params) -> np.ndarray:
