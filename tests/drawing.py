@@ -11,7 +11,8 @@ import cv2
 import numpy as np
 
 from ccs_pose.frame import Frame, Intrinsics, Rect, Rectangles
-from ccs_pose.geometry import rotation_from_euler_deg, rvec_from_R
+from ccs_pose.geometry import rotation_angle_deg, rotation_from_euler_deg, rvec_from_R
+from ccs_pose.metrics import GROSS_DEG
 from ccs_pose.model import CIRCLES
 
 INTR = Intrinsics(700.0, 700.0, 640.0, 360.0)
@@ -147,3 +148,9 @@ def stack_sizes(stacker, looks) -> list[int]:  # noqa: ANN001 - a Stacker, Trace
         sizes.append(0 if stack is None else len(stack))
         stacker.after(tr, seq)
     return sizes
+
+
+def trusted_gross(tr, frame: Frame) -> bool:  # noqa: ANN001 - a Trace
+    """Whether the trace hands on a pose beyond a gross failure's rotation (``metrics.GROSS_DEG``)
+    from the frame's truth: what a trust rule must never let through."""
+    return bool(tr.ok) and rotation_angle_deg(tr.pose.R, frame.truth.R) > GROSS_DEG

@@ -3,11 +3,9 @@ pin's: a bore fitted on another feature tilts the pose by degrees at a σ of ten
 fitted too is an independent witness: the two centres must part as the pose's parallax parts a rim
 and a pin tip of their depths (``no_plane_bore_pin``)."""
 
-from ccs_pose.geometry import rotation_angle_deg
-from ccs_pose.metrics import GROSS_DEG
 from ccs_pose.params import Params
 
-from drawing import PICKED_UNDER_THIS_OPENCV
+from drawing import PICKED_UNDER_THIS_OPENCV, trusted_gross
 
 FAMILIES = ("default", "chamfer0", "chamfer1", "chamfer2", "tolerance", "housing", "material", "exposure", "dark",
             "processing", "real", "distortion", "video")
@@ -23,8 +21,8 @@ def test_a_bore_its_own_pin_contradicts_is_no_trusted_gross_pose_without_depth()
 
     frame = _as_if(next(frames_alone(208, 3037, [168], FAMILIES)), False, True)
     tr = run(frame, Params())
-    assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < GROSS_DEG
+    assert not trusted_gross(tr, frame)
     if PICKED_UNDER_THIS_OPENCV:
         assert "bore's centre and its pin's" in (tr.reason or "")
         old = run(frame, Params(no_plane_bore_pin=0))
-        assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > GROSS_DEG
+        assert trusted_gross(old, frame)

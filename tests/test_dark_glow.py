@@ -8,13 +8,11 @@ from types import SimpleNamespace
 
 from ccs_pose import trace as T
 from ccs_pose.darkness import Darkness
-from ccs_pose.geometry import rotation_angle_deg
-from ccs_pose.metrics import GROSS_DEG
 from ccs_pose.model import CIRCLES, LARGE_RADIUS_MM
 from ccs_pose.params import Params
 from ccs_pose.robust import sigma
 
-from drawing import PICKED_UNDER_THIS_OPENCV
+from drawing import PICKED_UNDER_THIS_OPENCV, trusted_gross
 
 PX_PER_MM = 1.64  # a socket about 427 mm away at f = 700 px
 SMOOTHING_PX = 3.0
@@ -74,9 +72,9 @@ def test_a_dark_real_frame_whose_ac_sleeves_are_their_pins_glow_is_no_trusted_gr
 
     frame = _as_if(next(frames_alone(208, 2901, [202], ("real",))), True, False)
     tr = run(frame, Params())
-    assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < GROSS_DEG
+    assert not trusted_gross(tr, frame)
     alone = run(frame, Params(dark_sleeve_glow=0))  # the pins' glows' roll (``robust.roll``) untrusts it too
-    assert not alone.ok or rotation_angle_deg(alone.pose.R, frame.truth.R) < GROSS_DEG
+    assert not trusted_gross(alone, frame)
     if PICKED_UNDER_THIS_OPENCV:
         old = run(frame, Params(dark_sleeve_glow=0, free_roll_false_alarm=0.0))
-        assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > GROSS_DEG
+        assert trusted_gross(old, frame)

@@ -12,11 +12,10 @@ import pytest
 
 from ccs_pose import Params, run
 from ccs_pose.geometry import R_from_rvec, rotation_angle_deg, rotation_from_euler_deg
-from ccs_pose.metrics import GROSS_DEG
 from ccs_pose.sim import SceneConfig
 from ccs_pose.sim.simulate import frames_alone
 
-from drawing import PICKED_UNDER_THIS_OPENCV
+from drawing import PICKED_UNDER_THIS_OPENCV, trusted_gross
 
 
 def _wide_frame(i: int, family: str):
@@ -28,7 +27,7 @@ def test_the_mirrored_tilt_the_face_plane_rules_out_is_not_fused_into_a_trusted_
     frame = _wide_frame(43, "real")
     old = run(frame, Params(mirror_by_plane=0))
     if PICKED_UNDER_THIS_OPENCV:  # the premise: PnP's branch fused, trusted, a gross failure
-        assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > GROSS_DEG
+        assert trusted_gross(old, frame)
     tr = run(frame, Params(mirror_by_plane=1))
     assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < 2.5
     if PICKED_UNDER_THIS_OPENCV:

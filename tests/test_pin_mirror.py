@@ -4,10 +4,9 @@ face. A pin whose bore was not found has nothing to check its fit, so the face's
 rule out the mirror too (``no_plane_pin_mirror``)."""
 
 from ccs_pose.geometry import rotation_angle_deg
-from ccs_pose.metrics import GROSS_DEG
 from ccs_pose.params import Params
 
-from drawing import PICKED_UNDER_THIS_OPENCV
+from drawing import PICKED_UNDER_THIS_OPENCV, trusted_gross
 
 FAMILIES = ("video", "processing", "real", "default")
 """The families of the set the frame was picked from (``simulate --seed 3411 --frames 312``)."""
@@ -28,11 +27,11 @@ def test_a_pose_whose_tilt_rests_on_unconfirmed_dc_pins_is_no_trusted_gross_pose
 
     frame = _frame(155)
     tr = run(frame, Params())
-    assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < GROSS_DEG
+    assert not trusted_gross(tr, frame)
     if PICKED_UNDER_THIS_OPENCV:
         assert "without the DC pins 3 and 4" in (tr.reason or "")
         old = run(frame, Params(no_plane_pin_mirror=0))
-        assert old.ok and rotation_angle_deg(old.pose.R, frame.truth.R) > GROSS_DEG
+        assert trusted_gross(old, frame)
 
 
 def test_a_dc_pin_without_its_bore_keeps_a_pose_its_face_decides():
@@ -42,7 +41,7 @@ def test_a_dc_pin_without_its_bore_keeps_a_pose_its_face_decides():
 
     frame = _frame(60)
     tr = run(frame, Params())
-    assert not tr.ok or rotation_angle_deg(tr.pose.R, frame.truth.R) < GROSS_DEG
+    assert not trusted_gross(tr, frame)
     if PICKED_UNDER_THIS_OPENCV:
         assert 3 in tr.circles and 1 not in tr.circles
         assert tr.ok and rotation_angle_deg(tr.pose.R, frame.truth.R) < 1.0
