@@ -154,3 +154,17 @@ def trusted_gross(tr, frame: Frame) -> bool:  # noqa: ANN001 - a Trace
     """Whether the trace hands on a pose beyond a gross failure's rotation (``metrics.GROSS_DEG``)
     from the frame's truth: what a trust rule must never let through."""
     return bool(tr.ok) and rotation_angle_deg(tr.pose.R, frame.truth.R) > GROSS_DEG
+
+
+def assert_rule_untrusts_a_gross_pose(frame: Frame, reason: str, **before) -> None:  # noqa: ANN003 - Params fields
+    """The frame hands on no trusted gross pose; on a frame picked under this OpenCV, because of the
+    rule whose reason names ``reason``, and with the parameters from before that rule (``before``)
+    the pose it hands on is a trusted gross one."""
+    from ccs_pose import run
+    from ccs_pose.params import Params
+
+    tr = run(frame, Params())
+    assert not trusted_gross(tr, frame)
+    if PICKED_UNDER_THIS_OPENCV:
+        assert reason in (tr.reason or "")
+        assert trusted_gross(run(frame, Params(**before)), frame)

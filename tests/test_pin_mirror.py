@@ -6,7 +6,7 @@ rule out the mirror too (``no_plane_pin_mirror``)."""
 from ccs_pose.geometry import rotation_angle_deg
 from ccs_pose.params import Params
 
-from drawing import PICKED_UNDER_THIS_OPENCV, trusted_gross
+from drawing import PICKED_UNDER_THIS_OPENCV, assert_rule_untrusts_a_gross_pose, trusted_gross
 
 FAMILIES = ("video", "processing", "real", "default")
 """The families of the set the frame was picked from (``simulate --seed 3411 --frames 312``)."""
@@ -23,15 +23,7 @@ def test_a_pose_whose_tilt_rests_on_unconfirmed_dc_pins_is_no_trusted_gross_pose
     """Frame 155 (real, glare): neither DC bore found, both pins on the truth within a pixel, the
     sleeves 1.5-3.4 px off on soft edges; the eight centres fit a pose 5.8° off within their σ, and
     the six face centres alone fit its mirror, 52° away, nearly as well."""
-    from ccs_pose import run
-
-    frame = _frame(155)
-    tr = run(frame, Params())
-    assert not trusted_gross(tr, frame)
-    if PICKED_UNDER_THIS_OPENCV:
-        assert "without the DC pins 3 and 4" in (tr.reason or "")
-        old = run(frame, Params(no_plane_pin_mirror=0))
-        assert trusted_gross(old, frame)
+    assert_rule_untrusts_a_gross_pose(_frame(155), "without the DC pins 3 and 4", no_plane_pin_mirror=0)
 
 
 def test_a_dc_pin_without_its_bore_keeps_a_pose_its_face_decides():
