@@ -225,15 +225,18 @@ def blob_image(look: Look) -> tuple[np.ndarray, float]:
     scene = look.scene
     if scene.pin_blobs is not None:
         return scene.pin_blobs
-    gray = scene.gray().astype(np.float32)
     large = scene.large_px or 20.0
-    s = max(1.0, BLOB_RADIUS_MM / LARGE_RADIUS_MM * large)
+    scene.pin_blobs = dog_at(scene.gray().astype(np.float32), max(1.0, BLOB_RADIUS_MM / LARGE_RADIUS_MM * large))
+    return scene.pin_blobs
+
+
+def dog_at(gray: np.ndarray, s: float) -> tuple[np.ndarray, float]:
+    """The difference of Gaussians of inner σ ``s`` px (its surround ``SURROUND`` times wider), and its
+    noise σ: the median absolute deviation over every other pixel, which the few blobs do not move."""
     inner = cv2.GaussianBlur(gray, (0, 0), s)
     dog = inner - cv2.GaussianBlur(inner, (0, 0), s * math.sqrt(SURROUND ** 2 - 1))
     sample = dog[::2, ::2].ravel()
-    sigma = 1.4826 * float(np.median(np.abs(sample - np.median(sample))))
-    scene.pin_blobs = (dog, max(sigma, 1e-3))
-    return scene.pin_blobs
+    return dog, max(1.4826 * float(np.median(np.abs(sample - np.median(sample)))), 1e-3)
 
 
 def strongest(dog: np.ndarray, u: float, v: float, reach: float, w: int, h: int) -> tuple[float, float, float] | None:

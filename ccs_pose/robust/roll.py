@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 from statistics import NormalDist
 
-import cv2
 import numpy as np
 
 from ..geometry import R_from_rvec
@@ -144,9 +143,6 @@ def _glow(cid: int, dog: np.ndarray, noise: float, at: np.ndarray, reach: float,
 def _dc_blob_image(look: Look, r_px: float) -> tuple[np.ndarray, float, float]:
     """The crop's difference of Gaussians at a DC pin's size (its inner σ r/√2, a disc's best match),
     its noise σ and that inner σ."""
-    gray = look.scene.gray().astype(np.float32)
     s = max(1.0, r_px / math.sqrt(2.0))
-    inner = cv2.GaussianBlur(gray, (0, 0), s)
-    dog = inner - cv2.GaussianBlur(inner, (0, 0), s * math.sqrt(pins.SURROUND ** 2 - 1))
-    sample = dog[::2, ::2].ravel()
-    return dog, max(1.4826 * float(np.median(np.abs(sample - np.median(sample)))), 1e-3), s
+    dog, sigma = pins.dog_at(look.scene.gray().astype(np.float32), s)
+    return dog, sigma, s
