@@ -1,0 +1,329 @@
+"""The robust method's rotation error budget: roll against tilt, each against the σ the pose claims.
+
+``ccs-viz eval`` gives one orientation RMS, the whole angle. This splits every trusted frame's
+rotation error in the socket's own frame, ω = log(R_trueᵀ R) (so the same for every view), into
+the **roll** about the face normal (socket z) and the **tilt** (socket x and y), and holds each
+against what the method said of it:
+
+- ``claimed``: the pose's covariance as the trace keeps it (PnP's, fused with the face plane),
+  carried into the socket frame: roll z-score ω_z / σ_z, tilt χ² (2 dof) over 2, both 1 on
+  average where the claim is honest;
+- ``pnp``: what the centres' own claimed σ (``notes.centre_sigma_px``) give PnP alone,
+  (Jᵀ W J)⁻¹ at the pose, not scaled by the fit's residuals: the method's own Cramér–Rao bound;
+- every centre's true error, e = measured − projected at the true pose (its object point as
+  the method placed it, edge depth included), in px, over its σ, and in socket mm; carried
+  through PnP's weighted solution G = (Jᵀ W J)⁻¹ Jᵀ W it gives the linearised PnP roll each
+  circle put in (``share``), so a biased circle shows as its mean, a noisy one as its RMS.
+
+Tables by family, rim CNR band, distance band, with or without the face plane and by how many
+centres; then one row per circle. The simulator renders the circles at the model's centres
+(``sim/socket3d``: "the ten circles keep the positions and radii of ``model.CIRCLES``"; the
+``tolerance`` family changes the sleeves' radii and the chamfers, not the centres), so a rendered
+frame holds no physical floor from the socket's geometry: what is left is measurement.
+
+    python tools/rot_budget.py DATASET [--no-depth] [--set NAME=VALUE ...] [--jsonl OUT]
+    python tools/rot_budget.py --from OUT.jsonl [--tuned-on a,b]
+
+``--jsonl`` keeps one line a frame so the tables can be made again (``--from``) without running.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+H_RAD = 1e-6
+
+
+def rot_log(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (rad) of rotation matrix R (cv2.Rodrigues gives 0 below 1e-5 rad, where the
+    derivatives here step)."""
+    R = np.asarray(R, np.float64)
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s, c = float(np.linalg.norm(v)), 0.5 * (float(np.trace(R)) - 1.0)
+    theta = math.atan2(s, c)
+    return v * (theta / s if s > 1e-12 else 1.0)
+
+
+def rvec_to_socket(rvec: np.ndarray) -> np.ndarray:
+    """3×3 A with log(R(r)ᵀ R(r + δ)) ≈ A δ: a step of the pose's rvec as a rotation in the socket frame
+    (the trace's covariance is of the camera-side rvec)."""
+    from ccs_pose.geometry import R_from_rvec
+
+    r = np.asarray(rvec, np.float64).ravel()
+    R0 = R_from_rvec(r)
+    A = np.zeros((3, 3))
+    for i in range(3):
+        d = np.zeros(3)
+        d[i] = H_RAD
+        A[:, i] = rot_log(R0.T @ R_from_rvec(r + d)) / H_RAD
+    return A
+
+
+def row_circles(tr: Any) -> list[int]:
+    """The circle id each PnP row was measured on (a DC centre from its bore or its pin)."""
+    from ccs_pose.model import CENTRE_SOURCES
+
+    return [next(c for c in CENTRE_SOURCES[k] if c in tr.circles) for k in tr.centre_ids]
+
+
+def socket_mm_jacobian(obj: np.ndarray, rvec: np.ndarray, tvec: np.ndarray, intr: Any) -> np.ndarray:
+    """(n, 2, 2) image px per socket mm (x, y) at each object point: to read a centre's error in the socket's terms."""
+    import cv2
+
+    pts = np.asarray(obj, np.float64).reshape(-1, 3)
+    out = np.zeros((len(pts), 2, 2))
+    base = cv2.projectPoints(pts.reshape(-1, 1, 3), rvec, tvec, intr.K, intr.dist_array)[0].reshape(-1, 2)
+    for a in range(2):
+        moved = pts.copy()
+        moved[:, a] += 1e-3
+        uv = cv2.projectPoints(moved.reshape(-1, 1, 3), rvec, tvec, intr.K, intr.dist_array)[0].reshape(-1, 2)
+        out[:, :, a] = (uv - base) / 1e-3
+    return out
+
+
+def frame_budget(tr: Any, truth: dict[str, Any], intr: Any) -> dict[str, Any]:
+    """One ok trace's rotation error split and held against its claims (see the module)."""
+    import cv2
+
+    from ccs_pose.geometry import R_from_rvec, rvec_from_R
+
+    R, t = np.asarray(tr.pose.R, np.float64), np.asarray(tr.pose.t_mm, np.float64).ravel()
+    R_gt, t_gt = np.asarray(truth["R"], np.float64), np.asarray(truth["t_mm"], np.float64).ravel()
+    w = rot_log(R_gt.T @ R)  # socket frame
+    rvec = rvec_from_R(R).reshape(3, 1)
+    A = rvec_to_socket(rvec)
+    out: dict[str, Any] = {"roll": math.degrees(w[2]), "tilt": [math.degrees(w[0]), math.degrees(w[1])],
+                           "whole": math.degrees(float(np.linalg.norm(w)))}
+    cov = tr.pose.covariance
+    if cov is not None and np.isfinite(cov[:3, :3]).all():
+        C = A @ cov[:3, :3] @ A.T
+        out["claimed"] = _claim(C, w)
+    cids = row_circles(tr)
+    sig_note = tr.notes.get("centre_sigma_px") or {}
+    if len(cids) < 4 or not all(str(c) in sig_note for c in cids):
+        return out
+    sigma = np.array([float(sig_note[str(c)]) for c in cids])
+    obj, img = np.asarray(tr.object_points, np.float64), np.asarray(tr.image_points, np.float64)
+    proj, J = cv2.projectPoints(obj.reshape(-1, 1, 3), rvec, t.reshape(3, 1), intr.K, intr.dist_array)
+    J = J[:, :6]
+    Wh = np.repeat(1.0 / sigma, 2)
+    Jw = J * Wh[:, None]
+    info = Jw.T @ Jw
+    ok, cov_pnp = cv2.invert(info)
+    if not ok:
+        return out
+    out["pnp"] = _claim(A @ cov_pnp[:3, :3] @ A.T, w)
+    rv_gt = rvec_from_R(R_gt).reshape(3, 1)
+    truth_uv = cv2.projectPoints(obj.reshape(-1, 1, 3), rv_gt, t_gt.reshape(3, 1), intr.K, intr.dist_array)[0]
+    e = img - truth_uv.reshape(-1, 2)  # measured − true, px
+    G = cov_pnp @ (Jw.T * Wh[None, :])  # δpose = G e  (6 × 2n)
+    Gs = A @ G[:3]  # socket-frame rotation per px
+    Jmm = socket_mm_jacobian(obj, rv_gt, t_gt.reshape(3, 1), intr)
+    circles = {}
+    for k, c in enumerate(cids):
+        share = Gs[:, 2 * k:2 * k + 2] @ e[k]
+        mm = np.linalg.solve(Jmm[k], e[k])
+        circles[str(c)] = {"e_px": e[k].round(4).tolist(), "sigma_px": float(sigma[k]),
+                           "mm": mm.round(4).tolist(), "roll_share": round(math.degrees(share[2]), 5),
+                           "tilt_share": np.degrees(share[:2]).round(5).tolist(),
+                           "source": tr.fits[tr.circles[c]].source}
+    lin = Gs @ e.ravel()
+    out["circles"] = circles
+    out["pnp_linear"] = {"roll": math.degrees(lin[2]), "tilt": np.degrees(lin[:2]).tolist()}
+    return out
+
+
+def _claim(C: np.ndarray, w: np.ndarray) -> dict[str, float]:
+    """σ of roll and tilt (deg) claimed by the socket-frame rotation covariance C, and the error
+    ω's roll z-score and tilt χ² (2 dof) against it."""
+    s_roll = math.sqrt(max(C[2, 2], 1e-30))
+    Cxy = C[:2, :2]
+    try:
+        chi2 = float(w[:2] @ np.linalg.solve(Cxy, w[:2]))
+    except np.linalg.LinAlgError:
+        chi2 = math.inf
+    return {"roll_sigma": math.degrees(s_roll), "tilt_sigma": math.degrees(math.sqrt(max(np.trace(Cxy), 0.0))),
+            "roll_z": float(w[2] / s_roll), "tilt_chi2": chi2}
+
+
+def frame_record(name: str, frame: Any, truth: dict[str, Any], p: Any) -> dict[str, Any]:
+    """One frame run and budgeted: its labels (family, CNR, distance, depth, circles) and ``frame_budget``."""
+    from ccs_pose import run
+
+    tr = run(frame, p)
+    plane = tr.notes.get("plane")
+    rec: dict[str, Any] = {"name": name, "family": truth.get("family"), "condition": truth.get("condition"),
+                           "rim_cnr": truth.get("rim_cnr"), "distance_mm": float(np.linalg.norm(truth["t_mm"])),
+                           "status": tr.status, "failure": tr.failure,
+                           "camera_socket_mm": (-np.asarray(truth["R"]).T @ np.asarray(truth["t_mm"])).round(3).tolist(),
+                           "plane": isinstance(plane, dict), "n_points": tr.n_points,
+                           "plane_sigma_deg": plane.get("sigma_deg") if isinstance(plane, dict) else None,
+                           "centres": sorted(tr.centre_ids)}
+    if tr.ok and tr.pose is not None:
+        rec.update(frame_budget(tr, truth, frame.intrinsics))
+    return rec
+
+
+def run_dataset(folder: Path, no_depth: bool, overrides: list[str]) -> Iterable[dict[str, Any]]:
+    """Every frame with truth run and budgeted, in name order."""
+    import dataclasses
+
+    from ccs_pose import dataset
+    from ccs_pose.batch import load_truths
+    from ccs_pose.params import Params
+
+    p = Params().with_overrides(overrides)
+    truths = load_truths(folder)
+    for name, frame in dataset.iter_frames(folder):
+        if name not in truths or isinstance(frame, Exception):
+            continue
+        if no_depth:
+            frame = dataclasses.replace(frame, depth_mm=None)
+        yield frame_record(name, frame, dict(truths[name]), p)
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+def cnr_band(r: dict[str, Any]) -> str:
+    c = r.get("rim_cnr")
+    return "?" if c is None else "CNR<1" if c < 1 else "CNR 1-3" if c < 3 else "CNR>=3"
+
+
+def distance_band(r: dict[str, Any]) -> str:
+    d = r["distance_mm"]
+    return "<280mm" if d < 280 else "280-360mm" if d < 360 else ">=360mm"
+
+
+def centres_label(r: dict[str, Any]) -> str:
+    n = r["n_points"]
+    if n == 8:
+        return "8 centres"
+    missing = sorted(set(range(8)) - set(r["centres"]))
+    return f"{n} (no {','.join(map(str, missing))})" if n >= 6 else f"{n} centres"
+
+
+GROUPS: dict[str, Callable[[dict[str, Any]], str]] = {
+    "family": lambda r: str(r["family"]), "cnr": cnr_band, "distance": distance_band,
+    "plane": lambda r: "face plane" if r["plane"] else "no plane", "centres": centres_label,
+    "condition": lambda r: str(r["condition"])}
+
+
+def _rms(v: list[float]) -> float:
+    return math.sqrt(sum(x * x for x in v) / len(v)) if v else math.nan
+
+
+def _mean_se(v: list[float]) -> tuple[float, float]:
+    if len(v) < 2:
+        return (v[0] if v else math.nan), math.nan
+    m = sum(v) / len(v)
+    return m, math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v))
+
+
+HEADER = (f"{'group':<22}{'n':>4} {'whole':>6} {'roll':>6} {'tilt':>6} {'roll mean±se':>14} "
+          f"{'tilt x mean':>12} {'tilt y mean':>12} | {'σroll':>6} {'zroll':>6} {'σtilt':>6} {'χ²/2':>6} "
+          f"| {'pnpσr':>6} {'pnp zr':>6} {'pnpσt':>6} {'lin r':>6}")
+
+
+def row(label: str, rs: list[dict[str, Any]]) -> str:
+    """One group's line: RMS (deg) of the whole angle, roll, tilt (both axes); roll and tilt means (bias) ± their
+    standard errors; the fused claim (RMS σ, RMS z of roll, RMS σ of tilt, mean χ²/2) and PnP's own
+    (RMS σ, RMS z of roll against it, RMS tilt σ, RMS of the linearised PnP roll from the centres' true errors)."""
+    rs = [r for r in rs if "roll" in r]
+    if not rs:
+        return f"{label:<22}{0:>4}"
+    roll = [r["roll"] for r in rs]
+    tx, ty = [r["tilt"][0] for r in rs], [r["tilt"][1] for r in rs]
+    m, se = _mean_se(roll)
+    mx, sx = _mean_se(tx)
+    my, sy = _mean_se(ty)
+    cl = [r["claimed"] for r in rs if "claimed" in r]
+    pn = [r["pnp"] for r in rs if "pnp" in r]
+    lin = [r["pnp_linear"]["roll"] for r in rs if "pnp_linear" in r]
+    f = (f"{label:<22}{len(rs):>4} {_rms([r['whole'] for r in rs]):6.3f} {_rms(roll):6.3f} "
+         f"{math.sqrt(_rms(tx) ** 2 + _rms(ty) ** 2):6.3f} {m:+7.3f}±{se:5.3f} {mx:+6.3f}±{sx:5.3f} {my:+6.3f}±{sy:5.3f} | ")
+    f += (f"{_rms([c['roll_sigma'] for c in cl]):6.3f} {_rms([c['roll_z'] for c in cl]):6.2f} "
+          f"{_rms([c['tilt_sigma'] for c in cl]):6.3f} {np.mean([min(c['tilt_chi2'], 1e6) for c in cl]) / 2:6.2f} | ")
+    f += (f"{_rms([c['roll_sigma'] for c in pn]):6.3f} {_rms([c['roll_z'] for c in pn]):6.2f} "
+          f"{_rms([c['tilt_sigma'] for c in pn]):6.3f} {_rms(lin):6.3f}")
+    return f
+
+
+def circle_table(rs: list[dict[str, Any]]) -> list[str]:
+    """One line per circle: frames, its true centre error in socket mm (mean ± se, x and y), RMS of e/σ per axis,
+    the roll it put into PnP (mean ± se: a bias; RMS: its share of the scatter), deg."""
+    by: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rs:
+        for c, v in (r.get("circles") or {}).items():
+            by[c].append(v)
+    lines = [f"{'circle':<8}{'n':>5} {'x mm mean±se':>16} {'y mm mean±se':>16} {'rms |e| px':>10} {'rms e/σ':>8} "
+             f"{'roll mean±se':>15} {'roll rms':>8}"]
+    for c in sorted(by, key=int):
+        vs = by[c]
+        mx, sx = _mean_se([v["mm"][0] for v in vs])
+        my, sy = _mean_se([v["mm"][1] for v in vs])
+        epx = _rms([math.hypot(*v["e_px"]) for v in vs])
+        z = _rms([x / v["sigma_px"] for v in vs for x in v["e_px"]])
+        rm, rse = _mean_se([v["roll_share"] for v in vs])
+        lines.append(f"{c:<8}{len(vs):>5} {mx:+8.4f}±{sx:6.4f} {my:+8.4f}±{sy:6.4f} {epx:10.3f} {z:8.2f} "
+                     f"{rm:+8.4f}±{rse:6.4f} {_rms([v['roll_share'] for v in vs]):8.4f}")
+    return lines
+
+
+def report(recs: list[dict[str, Any]], tuned_on: set[str], groups: list[str]) -> str:
+    """The tables: all, never-tuned, each grouping, then the circles."""
+    ok = [r for r in recs if "roll" in r]
+    out = [f"{len(ok)} ok frames of {len(recs)} (rotation in the socket frame; deg)", HEADER, row("all", ok)]
+    if tuned_on:
+        out.append(row("never-tuned", [r for r in ok if r["family"] not in tuned_on]))
+    for g in groups:
+        out.append(f"-- by {g}")
+        labels: dict[str, list[dict[str, Any]]] = defaultdict(list)
+        for r in ok:
+            labels[GROUPS[g](r)].append(r)
+        out.extend(row(k, v) for k, v in sorted(labels.items()))
+    out.append("-- circles (true centre error at the true pose; roll it puts into PnP's solution)")
+    out.extend(circle_table(ok))
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dataset", nargs="?", type=Path)
+    ap.add_argument("--from", dest="source", type=Path, help="tabulate a --jsonl file instead of running")
+    ap.add_argument("--no-depth", action="store_true", help="drop every frame's depth first")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--jsonl", type=Path, help="write one line a frame here")
+    ap.add_argument("--tuned-on", default="default,chamfer1,housing,material,exposure,dark")
+    ap.add_argument("--by", action="append", choices=sorted(GROUPS), help="groupings (default: all but condition)")
+    a = ap.parse_args(argv)
+    if (a.dataset is None) == (a.source is None):
+        print("rot_budget: error: give a DATASET or --from JSONL", file=sys.stderr)
+        return 2
+    if a.source is not None:
+        recs = [json.loads(line) for line in a.source.read_text().splitlines() if line.strip()]
+    else:
+        recs = []
+        sink = a.jsonl.open("w") if a.jsonl else None
+        for rec in run_dataset(a.dataset, a.no_depth, a.overrides):
+            recs.append(rec)
+            if sink:
+                sink.write(json.dumps(rec) + "\n")
+        if sink:
+            sink.close()
+    tuned = {s for s in a.tuned_on.split(",") if s}
+    print(report(recs, tuned, a.by or ["family", "cnr", "distance", "plane", "centres"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
