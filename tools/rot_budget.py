@@ -92,12 +92,10 @@ def socket_mm_jacobian(obj: np.ndarray, rvec: np.ndarray, tvec: np.ndarray, intr
 
 def frame_budget(tr: Any, truth: dict[str, Any], intr: Any) -> dict[str, Any]:
     """One ok trace's rotation error split and held against its claims (see the module)."""
-    import cv2
+    from ccs_pose.geometry import rvec_from_R
 
-    from ccs_pose.geometry import R_from_rvec, rvec_from_R
-
-    R, t = np.asarray(tr.pose.R, np.float64), np.asarray(tr.pose.t_mm, np.float64).ravel()
-    R_gt, t_gt = np.asarray(truth["R"], np.float64), np.asarray(truth["t_mm"], np.float64).ravel()
+    R = np.asarray(tr.pose.R, np.float64)
+    R_gt = np.asarray(truth["R"], np.float64)
     w = rot_log(R_gt.T @ R)  # socket frame
     rvec = rvec_from_R(R).reshape(3, 1)
     A = rvec_to_socket(rvec)
@@ -105,41 +103,103 @@ def frame_budget(tr: Any, truth: dict[str, Any], intr: Any) -> dict[str, Any]:
                            "whole": math.degrees(float(np.linalg.norm(w)))}
     cov = tr.pose.covariance
     if cov is not None and np.isfinite(cov[:3, :3]).all():
-        C = A @ cov[:3, :3] @ A.T
-        out["claimed"] = _claim(C, w)
+        out["claimed"] = _claim(A @ cov[:3, :3] @ A.T, w)
     cids = row_circles(tr)
-    sig_note = tr.notes.get("centre_sigma_px") or {}
-    if len(cids) < 4 or not all(str(c) in sig_note for c in cids):
-        return out
-    sigma = np.array([float(sig_note[str(c)]) for c in cids])
+    notes = tr.notes.get("centre_sigma_px") or {}
+    if len(cids) >= 4 and all(str(c) in notes for c in cids):
+        sigma = np.array([float(notes[str(c)]) for c in cids])
+        out.update(centre_terms(tr, truth, intr, sigma, w, A))
+        out.update(alone(tr, truth, intr, sigma))
+    return out
+
+
+def centre_terms(tr: Any, truth: dict[str, Any], intr: Any, sigma: np.ndarray, w: np.ndarray,
+                 A: np.ndarray) -> dict[str, Any]:
+    """PnP's own bound at the pose from the centres' claimed σ ((Jᵀ W J)⁻¹, unscaled), each centre's
+    true error e (px; socket mm) and what it puts into PnP's rotation (G e), and e over σ before and
+    after the part a pose explains is taken out."""
+    import cv2
+
+    from ccs_pose.geometry import rvec_from_R
+
+    rvec, t = rvec_from_R(np.asarray(tr.pose.R)).reshape(3, 1), np.asarray(tr.pose.t_mm, np.float64).reshape(3, 1)
     obj, img = np.asarray(tr.object_points, np.float64), np.asarray(tr.image_points, np.float64)
-    proj, J = cv2.projectPoints(obj.reshape(-1, 1, 3), rvec, t.reshape(3, 1), intr.K, intr.dist_array)
-    J = J[:, :6]
+    J = cv2.projectPoints(obj.reshape(-1, 1, 3), rvec, t, intr.K, intr.dist_array)[1][:, :6]
     Wh = np.repeat(1.0 / sigma, 2)
     Jw = J * Wh[:, None]
-    info = Jw.T @ Jw
-    ok, cov_pnp = cv2.invert(info)
+    ok, cov = cv2.invert(Jw.T @ Jw)
     if not ok:
-        return out
-    out["pnp"] = _claim(A @ cov_pnp[:3, :3] @ A.T, w)
-    rv_gt = rvec_from_R(R_gt).reshape(3, 1)
-    truth_uv = cv2.projectPoints(obj.reshape(-1, 1, 3), rv_gt, t_gt.reshape(3, 1), intr.K, intr.dist_array)[0]
-    e = img - truth_uv.reshape(-1, 2)  # measured − true, px
-    G = cov_pnp @ (Jw.T * Wh[None, :])  # δpose = G e  (6 × 2n)
+        return {}
+    rv_gt = rvec_from_R(np.asarray(truth["R"], np.float64)).reshape(3, 1)
+    t_gt = np.asarray(truth["t_mm"], np.float64).reshape(3, 1)
+    e = img - cv2.projectPoints(obj.reshape(-1, 1, 3), rv_gt, t_gt, intr.K, intr.dist_array)[0].reshape(-1, 2)
+    G = cov @ (Jw.T * Wh[None, :])  # δpose = G e  (6 × 2n)
     Gs = A @ G[:3]  # socket-frame rotation per px
-    Jmm = socket_mm_jacobian(obj, rv_gt, t_gt.reshape(3, 1), intr)
+    Jmm = socket_mm_jacobian(obj, rv_gt, t_gt, intr)
     circles = {}
-    for k, c in enumerate(cids):
+    for k, c in enumerate(row_circles(tr)):
         share = Gs[:, 2 * k:2 * k + 2] @ e[k]
-        mm = np.linalg.solve(Jmm[k], e[k])
         circles[str(c)] = {"e_px": e[k].round(4).tolist(), "sigma_px": float(sigma[k]),
-                           "mm": mm.round(4).tolist(), "roll_share": round(math.degrees(share[2]), 5),
+                           "mm": np.linalg.solve(Jmm[k], e[k]).round(4).tolist(),
+                           "roll_share": round(math.degrees(share[2]), 5),
                            "tilt_share": np.degrees(share[:2]).round(5).tolist(),
                            "source": tr.fits[tr.circles[c]].source}
     lin = Gs @ e.ravel()
-    out["circles"] = circles
-    out["pnp_linear"] = {"roll": math.degrees(lin[2]), "tilt": np.degrees(lin[:2]).tolist()}
+    ez = e.ravel() * Wh
+    left = (ez - Jw @ (G @ e.ravel())) * math.sqrt(len(ez) / max(len(ez) - 6, 1))
+    return {"pnp": _claim(A @ cov[:3, :3] @ A.T, w), "circles": circles,
+            "e_over_sigma": {"at_truth": float(np.sqrt(np.mean(ez ** 2))),
+                             "after_pose": float(np.sqrt(np.mean(left ** 2)))},
+            "pnp_linear": {"roll": math.degrees(lin[2]), "tilt": np.degrees(lin[:2]).tolist()}}
+
+
+def alone(tr: Any, truth: dict[str, Any], intr: Any, sigma: np.ndarray) -> dict[str, Any]:
+    """The two measurements the fusion weighs, each alone against the truth: PnP's own weighted
+    solution on the trace's centres (from the fused pose) and its tilt's claimed covariance
+    (``pnp_sigma_floor_px`` as the fusion floors it), and the face plane's normal (socket-frame
+    tilt error ω_x = −n_y, ω_y = n_x of R_trueᵀ n) with its claimed σ (``notes.plane.sigma_deg``)."""
+    from ccs_pose.geometry import R_from_rvec, rvec_from_R
+    from ccs_pose.pose import pose_covariance, weighted_lm_fit
+
+    R_gt = np.asarray(truth["R"], np.float64)
+    obj, img = np.asarray(tr.object_points, np.float64), np.asarray(tr.image_points, np.float64)
+    r0, t0 = rvec_from_R(np.asarray(tr.pose.R)), np.asarray(tr.pose.t_mm, np.float64)
+    r1, t1, _, _ = weighted_lm_fit(img, obj, intr, r0, t0, sigma)
+    w = rot_log(R_gt.T @ R_from_rvec(r1))
+    floor = tr.params.pnp_sigma_floor_px or 0.05
+    cov = pose_covariance(img, obj, intr, np.ravel(r1), np.ravel(t1), sigma_floor_px=floor, sigma_px=sigma)
+    A1 = rvec_to_socket(r1)
+    deep = with_edge_depths(img, obj, intr, r1, t1, np.maximum(sigma, floor), row_circles(tr))
+    out: dict[str, Any] = {"pnp_alone": {"roll": math.degrees(w[2]), "tilt": np.degrees(w[:2]).tolist(),
+                                         **_claim(A1 @ cov[:3, :3] @ A1.T, w)},
+                           "pnp_alone_depths": _claim(A1 @ deep[:3, :3] @ A1.T, w)}
+    plane = tr.notes.get("plane")
+    if isinstance(plane, dict):
+        n = R_gt.T @ np.asarray(plane["normal"], np.float64)
+        n = n if n[2] > 0 else -n
+        tilt = np.degrees([-n[1], n[0]])
+        s = float(plane["sigma_deg"])
+        out["plane_alone"] = {"tilt": tilt.tolist(), "sigma": s, "chi2": float(tilt @ tilt) / s**2}
     return out
+
+
+def with_edge_depths(img: np.ndarray, obj: np.ndarray, intr: Any, rvec: np.ndarray, tvec: np.ndarray,
+                     sigma: np.ndarray, cids: list[int]) -> np.ndarray:
+    """PnP's 6×6 covariance (σ² (Jᵀ W J)⁻¹ as ``pose.pose_covariance``) with the circles' groups' edge depths
+    (``sigma.edge_depth_jacobian``: the socket model's tolerances) as unknowns of the fit, marginalised."""
+    import cv2
+
+    from ccs_pose.robust import sigma as S
+
+    proj, J = cv2.projectPoints(obj.reshape(-1, 1, 3), np.ravel(rvec), np.ravel(tvec), intr.K, intr.dist_array)
+    Jz, tol = S.edge_depth_jacobian(obj, cids, rvec, tvec, intr.K, intr.dist_array)
+    w = np.repeat(1.0 / sigma, 2)
+    A = np.hstack([J[:, :6], Jz]) * w[:, None]
+    info = A.T @ A
+    info[6:, 6:] += np.diag(1.0 / tol**2)
+    res = (img - proj.reshape(-1, 2)).ravel() * w
+    s2 = max(float(res @ res) / max(len(res) - 6, 1), 1.0)
+    return s2 * np.linalg.inv(info)[:6, :6]
 
 
 def _claim(C: np.ndarray, w: np.ndarray) -> dict[str, float]:
@@ -155,6 +215,11 @@ def _claim(C: np.ndarray, w: np.ndarray) -> dict[str, float]:
             "roll_z": float(w[2] / s_roll), "tilt_chi2": chi2}
 
 
+def camera_in_socket(truth: dict[str, Any]) -> list[float]:
+    """The camera's position in the socket's frame (mm), true pose."""
+    return (-np.asarray(truth["R"], float).T @ np.asarray(truth["t_mm"], float)).round(3).tolist()
+
+
 def frame_record(name: str, frame: Any, truth: dict[str, Any], p: Any) -> dict[str, Any]:
     """One frame run and budgeted: its labels (family, CNR, distance, depth, circles) and ``frame_budget``."""
     from ccs_pose import run
@@ -164,7 +229,7 @@ def frame_record(name: str, frame: Any, truth: dict[str, Any], p: Any) -> dict[s
     rec: dict[str, Any] = {"name": name, "family": truth.get("family"), "condition": truth.get("condition"),
                            "rim_cnr": truth.get("rim_cnr"), "distance_mm": float(np.linalg.norm(truth["t_mm"])),
                            "status": tr.status, "failure": tr.failure,
-                           "camera_socket_mm": (-np.asarray(truth["R"]).T @ np.asarray(truth["t_mm"])).round(3).tolist(),
+                           "camera_socket_mm": camera_in_socket(truth),
                            "plane": isinstance(plane, dict), "n_points": tr.n_points,
                            "plane_sigma_deg": plane.get("sigma_deg") if isinstance(plane, dict) else None,
                            "centres": sorted(tr.centre_ids)}
@@ -250,7 +315,8 @@ def row(label: str, rs: list[dict[str, Any]]) -> str:
     pn = [r["pnp"] for r in rs if "pnp" in r]
     lin = [r["pnp_linear"]["roll"] for r in rs if "pnp_linear" in r]
     f = (f"{label:<22}{len(rs):>4} {_rms([r['whole'] for r in rs]):6.3f} {_rms(roll):6.3f} "
-         f"{math.sqrt(_rms(tx) ** 2 + _rms(ty) ** 2):6.3f} {m:+7.3f}±{se:5.3f} {mx:+6.3f}±{sx:5.3f} {my:+6.3f}±{sy:5.3f} | ")
+         f"{math.sqrt(_rms(tx) ** 2 + _rms(ty) ** 2):6.3f} {m:+7.3f}±{se:5.3f} {mx:+6.3f}±{sx:5.3f} "
+         f"{my:+6.3f}±{sy:5.3f} | ")
     f += (f"{_rms([c['roll_sigma'] for c in cl]):6.3f} {_rms([c['roll_z'] for c in cl]):6.2f} "
           f"{_rms([c['tilt_sigma'] for c in cl]):6.3f} {np.mean([min(c['tilt_chi2'], 1e6) for c in cl]) / 2:6.2f} | ")
     f += (f"{_rms([c['roll_sigma'] for c in pn]):6.3f} {_rms([c['roll_z'] for c in pn]):6.2f} "
@@ -258,15 +324,40 @@ def row(label: str, rs: list[dict[str, Any]]) -> str:
     return f
 
 
+def seen_depth(rows: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float]:
+    """How much deeper (mm, ± its standard error) than its object point a circle's edge is seen, from its
+    centre's error in socket mm across views: a point Δ deeper than assumed is seen where the ray to it
+    crosses the assumed plane, shifted by −Δ·(d_x, d_y)/d_z (d: the camera from the circle, socket
+    frame); fitted with a constant offset per axis (which moves the position only). ``rows``: (error
+    mm, d) per frame."""
+    n = len(rows)
+    X, y = np.zeros((2 * n, 3)), np.zeros(2 * n)
+    for i, (e, d) in enumerate(rows):
+        X[i, 0] = X[n + i, 1] = 1.0
+        X[i, 2], X[n + i, 2] = -d[0] / d[2], -d[1] / d[2]
+        y[i], y[n + i] = e[0], e[1]
+    b = np.linalg.lstsq(X, y, rcond=None)[0]
+    r = y - X @ b
+    cov = float(r @ r) / max(2 * n - 3, 1) * np.linalg.pinv(X.T @ X)
+    return float(b[2]), math.sqrt(max(cov[2, 2], 0.0))
+
+
 def circle_table(rs: list[dict[str, Any]]) -> list[str]:
     """One line per circle: frames, its true centre error in socket mm (mean ± se, x and y), RMS of e/σ per axis,
-    the roll it put into PnP (mean ± se: a bias; RMS: its share of the scatter), deg."""
+    how much deeper than its object point its edge is seen (``seen_depth``), the roll it put into PnP (mean ± se:
+    a bias; RMS: its share of the scatter), deg."""
+    from ccs_pose.model import CIRCLES
+
     by: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    views: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
     for r in rs:
         for c, v in (r.get("circles") or {}).items():
             by[c].append(v)
+            if "camera_socket_mm" in r:
+                d = np.asarray(r["camera_socket_mm"], float) - np.array([*CIRCLES[int(c)].center_mm, 0.0])
+                views[c].append((np.asarray(v["mm"], float), d))
     lines = [f"{'circle':<8}{'n':>5} {'x mm mean±se':>16} {'y mm mean±se':>16} {'rms |e| px':>10} {'rms e/σ':>8} "
-             f"{'roll mean±se':>15} {'roll rms':>8}"]
+             f"{'deeper mm±se':>14} {'roll mean±se':>15} {'roll rms':>8}"]
     for c in sorted(by, key=int):
         vs = by[c]
         mx, sx = _mean_se([v["mm"][0] for v in vs])
@@ -274,9 +365,42 @@ def circle_table(rs: list[dict[str, Any]]) -> list[str]:
         epx = _rms([math.hypot(*v["e_px"]) for v in vs])
         z = _rms([x / v["sigma_px"] for v in vs for x in v["e_px"]])
         rm, rse = _mean_se([v["roll_share"] for v in vs])
+        dz, dse = seen_depth(views[c]) if len(views[c]) >= 10 else (math.nan, math.nan)
         lines.append(f"{c:<8}{len(vs):>5} {mx:+8.4f}±{sx:6.4f} {my:+8.4f}±{sy:6.4f} {epx:10.3f} {z:8.2f} "
-                     f"{rm:+8.4f}±{rse:6.4f} {_rms([v['roll_share'] for v in vs]):8.4f}")
+                     f"{dz:+7.3f}±{dse:5.3f} {rm:+8.4f}±{rse:6.4f} {_rms([v['roll_share'] for v in vs]):8.4f}")
     return lines
+
+
+FUSION_HEADER = (f"{'group':<22}{'n':>4} {'fused':>6} {'plane':>6} {'claim':>6} {'χ²/2':>5} {'pnp':>6} {'claim':>6} "
+                 f"{'χ²/2':>5} {'x mean':>7} {'scalar':>7} {'+depths':>7}")
+
+
+def fusion_row(label: str, rs: list[dict[str, Any]]) -> str:
+    """The tilt (2-D RMS, deg) of the fused pose, of the face plane alone and of PnP alone, each alone with its
+    RMS claimed σ and mean χ²/2; PnP's mean tilt about socket x; and what an inverse-variance mean of
+    the two alone gives with their claimed σ (``scalar``) and with PnP's σ holding the edge depths
+    (``+depths``): where ``fused`` is above ``plane`` the fusion lost to the plane alone."""
+    rs = [r for r in rs if "plane_alone" in r and "pnp_alone" in r]
+    if not rs:
+        return f"{label:<22}{0:>4}"
+    P = np.array([r["pnp_alone"]["tilt"] for r in rs])
+    L = np.array([r["plane_alone"]["tilt"] for r in rs])
+    F = np.array([r["tilt"] for r in rs])
+    sl = np.array([r["plane_alone"]["sigma"] for r in rs])
+
+    def rms2(X: np.ndarray) -> float:
+        return float(np.sqrt((X ** 2).sum(axis=1).mean()))
+
+    def mixed(key: str) -> float:
+        wp = 2.0 / np.array([r[key]["tilt_sigma"] for r in rs]) ** 2  # per axis
+        wl = 1.0 / sl ** 2
+        return rms2((P * wp[:, None] + L * wl[:, None]) / (wp + wl)[:, None])
+
+    return (f"{label:<22}{len(rs):>4} {rms2(F):6.3f} {rms2(L):6.3f} {math.sqrt(2.0 * np.mean(sl ** 2)):6.3f} "
+            f"{np.mean([r['plane_alone']['chi2'] for r in rs]) / 2:5.2f} {rms2(P):6.3f} "
+            f"{_rms([r['pnp_alone']['tilt_sigma'] for r in rs]):6.3f} "
+            f"{np.mean([min(r['pnp_alone']['tilt_chi2'], 1e6) for r in rs]) / 2:5.2f} {P[:, 0].mean():+7.3f} "
+            f"{mixed('pnp_alone'):7.3f} {mixed('pnp_alone_depths'):7.3f}")
 
 
 def report(recs: list[dict[str, Any]], tuned_on: set[str], groups: list[str]) -> str:
@@ -291,6 +415,18 @@ def report(recs: list[dict[str, Any]], tuned_on: set[str], groups: list[str]) ->
         for r in ok:
             labels[GROUPS[g](r)].append(r)
         out.extend(row(k, v) for k, v in sorted(labels.items()))
+    ez = [r["e_over_sigma"] for r in ok if "e_over_sigma" in r]
+    if ez:
+        out.append(f"centres' true error over their claimed σ, RMS per axis: {_rms([z['at_truth'] for z in ez]):.2f} "
+                   f"at the true pose, {_rms([z['after_pose'] for z in ez]):.2f} of it not explained by a pose "
+                   "(dof-corrected)")
+    out += ["-- tilt: the fused pose against the face plane alone and PnP alone (deg)", FUSION_HEADER,
+            fusion_row("all", ok)]
+    for g in ("cnr", "distance"):
+        labels = defaultdict(list)
+        for r in ok:
+            labels[GROUPS[g](r)].append(r)
+        out.extend(fusion_row(k, v) for k, v in sorted(labels.items()))
     out.append("-- circles (true centre error at the true pose; roll it puts into PnP's solution)")
     out.extend(circle_table(ok))
     return "\n".join(out)
