@@ -94,3 +94,20 @@ def test_the_tables_name_roll_and_tilt_and_every_grouping(drawn, tmp_path):
            **rb.frame_budget(tr, _truth_off_by(tr, (0.1, 0.0, 0.2)), frame.intrinsics)}
     text = rb.report([rec], {"default"}, ["family", "cnr", "distance", "plane", "centres"])
     assert "roll" in text and "tilt" in text and "-- by centres" in text and "CNR>=3" in text
+
+
+def test_averaging_a_still_holds_poses_shrinks_the_noise_and_keeps_the_bias():
+    """Tilt errors independent frame to frame halve over 4 frames; a roll each hold keeps does not."""
+    rng = np.random.default_rng(3)
+    recs = []
+    for h in range(40):
+        bias = rng.choice([-0.1, 0.1])
+        for _ in range(8):
+            recs.append({"camera_socket_mm": [float(h), 0.0, -300.0], "roll": bias,
+                         "tilt": rng.normal(0.0, 0.3, 2).tolist()})
+    hs = rb.holds(recs)
+    assert len(hs) == 40
+    one, four = rb.window_errors(hs, 1), rb.window_errors(hs, 4)
+    assert four["n"] == 80
+    assert four["tilt"] == pytest.approx(one["tilt"] / 2, rel=0.15)
+    assert four["roll"] == pytest.approx(one["roll"], rel=1e-9) == pytest.approx(0.1)

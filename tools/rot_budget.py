@@ -403,7 +403,52 @@ def fusion_row(label: str, rs: list[dict[str, Any]]) -> str:
             f"{mixed('pnp_alone'):7.3f} {mixed('pnp_alone_depths'):7.3f}")
 
 
-def report(recs: list[dict[str, Any]], tuned_on: set[str], groups: list[str]) -> str:
+def holds(recs: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """Runs of consecutive frames at one true pose (a still socket: ``simulate --trajectory still``)."""
+    out: list[list[dict[str, Any]]] = []
+    for r in recs:
+        if out and out[-1][-1].get("camera_socket_mm") == r.get("camera_socket_mm"):
+            out[-1].append(r)
+        else:
+            out.append([r])
+    return [h for h in out if len(h) > 1]
+
+
+def window_errors(hs: list[list[dict[str, Any]]], k: int) -> dict[str, float] | None:
+    """RMS (deg) of the mean of k consecutive ok frames' socket-frame errors within the holds ``hs``: whole,
+    roll, tilt, and the face plane's tilt averaged alike; None without a window of k ok frames."""
+    roll, tilt, plane = [], [], []
+    for h in hs:
+        for s in range(0, len(h) - k + 1, k):
+            win = h[s:s + k]
+            if all("roll" in r for r in win):
+                roll.append(float(np.mean([r["roll"] for r in win])))
+                tilt.append(np.mean([r["tilt"] for r in win], axis=0))
+                if all("plane_alone" in r for r in win):
+                    plane.append(np.mean([r["plane_alone"]["tilt"] for r in win], axis=0))
+    if not roll:
+        return None
+    t2 = float(np.mean([float(v @ v) for v in tilt]))
+    p2 = float(np.mean([float(v @ v) for v in plane])) if plane else math.nan
+    return {"n": len(roll), "whole": math.sqrt(_rms(roll) ** 2 + t2), "roll": _rms(roll), "tilt": math.sqrt(t2),
+            "plane": math.sqrt(p2)}
+
+
+def window_lines(recs: list[dict[str, Any]], sizes: list[int]) -> list[str]:
+    """``window_errors`` for k = 1 and each of ``sizes``: what averaging the poses of a still socket
+    reaches, roll and tilt apart. A part that does not average down is the pose's own (the same
+    error every frame of the hold), the rest the frames' noise."""
+    hs = holds(recs)
+    out = [f"-- still holds: {len(hs)} of {sum(len(h) for h in hs)} frames; the mean of k consecutive ok poses"]
+    for k in [1] + sizes:
+        e = window_errors(hs, k)
+        if e is not None:
+            out.append(f"k={k:<3} {e['n']:>4} windows  whole {e['whole']:.3f}  roll {e['roll']:.3f}  "
+                       f"tilt {e['tilt']:.3f}  (face plane alone {e['plane']:.3f})")
+    return out
+
+
+def report(recs: list[dict[str, Any]], tuned_on: set[str], groups: list[str], windows: list[int] | None = None) -> str:
     """The tables: all, never-tuned, each grouping, then the circles."""
     ok = [r for r in recs if "roll" in r]
     out = [f"{len(ok)} ok frames of {len(recs)} (rotation in the socket frame; deg)", HEADER, row("all", ok)]
@@ -429,6 +474,8 @@ def report(recs: list[dict[str, Any]], tuned_on: set[str], groups: list[str]) ->
         out.extend(fusion_row(k, v) for k, v in sorted(labels.items()))
     out.append("-- circles (true centre error at the true pose; roll it puts into PnP's solution)")
     out.extend(circle_table(ok))
+    if windows:
+        out.extend(window_lines(recs, windows))
     return "\n".join(out)
 
 
@@ -440,6 +487,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--jsonl", type=Path, help="write one line a frame here")
     ap.add_argument("--tuned-on", default="default,chamfer1,housing,material,exposure,dark")
+    ap.add_argument("--windows", default="", help="for still holds: average k consecutive poses, e.g. 4,8")
     ap.add_argument("--by", action="append", choices=sorted(GROUPS), help="groupings (default: all but condition)")
     a = ap.parse_args(argv)
     if (a.dataset is None) == (a.source is None):
@@ -457,7 +505,12 @@ def main(argv: list[str] | None = None) -> int:
         if sink:
             sink.close()
     tuned = {s for s in a.tuned_on.split(",") if s}
-    print(report(recs, tuned, a.by or ["family", "cnr", "distance", "plane", "centres"]))
+    try:
+        windows = [int(k) for k in a.windows.split(",") if k]
+    except ValueError:
+        print(f"rot_budget: error: --windows wants whole numbers, got {a.windows!r}", file=sys.stderr)
+        return 2
+    print(report(recs, tuned, a.by or ["family", "cnr", "distance", "plane", "centres"], windows))
     return 0
 
 
