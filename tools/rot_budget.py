@@ -1,6 +1,7 @@
 """The robust method's rotation error budget: roll against tilt, each against the σ the pose claims.
 
-``ccs-viz eval`` gives one orientation RMS, the whole angle. This splits every trusted frame's
+``ccs-viz eval`` gives one orientation RMS, the whole angle (``bench pose-budget`` takes it apart by
+socket axis and group). This splits every ok frame's
 rotation error in the socket's own frame, ω = log(R_trueᵀ R) (so the same for every view), into
 the **roll** about the face normal (socket z) and the **tilt** (socket x and y), and holds each
 against what the method said of it:
@@ -16,13 +17,16 @@ against what the method said of it:
   circle put in (``share``), so a biased circle shows as its mean, a noisy one as its RMS.
 
 Tables by family, rim CNR band, distance band, with or without the face plane and by how many
-centres; then one row per circle. The simulator renders the circles at the model's centres
+centres; the tilt of the fused pose beside the face plane's alone and PnP's alone; one row per
+circle, with the depth its edge is seen at against its object point (``seen_depth``); and for a
+still sequence (``--windows``) the error of the mean of k consecutive poses, which shows what part
+of each error is the frames' noise and what part the pose's own. The simulator renders the circles at the model's centres
 (``sim/socket3d``: "the ten circles keep the positions and radii of ``model.CIRCLES``"; the
 ``tolerance`` family changes the sleeves' radii and the chamfers, not the centres), so a rendered
 frame holds no physical floor from the socket's geometry: what is left is measurement.
 
-    python tools/rot_budget.py DATASET [--no-depth] [--set NAME=VALUE ...] [--jsonl OUT]
-    python tools/rot_budget.py --from OUT.jsonl [--tuned-on a,b]
+    python tools/rot_budget.py DATASET [--no-depth] [--set NAME=VALUE ...] [--jsonl OUT] [--windows 4,8]
+    python tools/rot_budget.py --from OUT.jsonl [--tuned-on a,b] [--by family ...]
 
 ``--jsonl`` keeps one line a frame so the tables can be made again (``--from``) without running.
 """
