@@ -1,10 +1,9 @@
 """The robust method's rotation error budget: roll against tilt, each against the σ the pose claims.
 
 ``ccs-viz eval`` gives one orientation RMS, the whole angle (``bench pose-budget`` takes it apart by
-socket axis and group). This splits every ok frame's
-rotation error in the socket's own frame, ω = log(R_trueᵀ R) (so the same for every view), into
-the **roll** about the face normal (socket z) and the **tilt** (socket x and y), and holds each
-against what the method said of it:
+socket axis and group). This splits every ok frame's rotation error in the socket's own frame, ω =
+log(R_trueᵀ R) (so the same for every view), into the **roll** about the face normal (socket z) and
+the **tilt** (socket x and y), and holds each against what the method said of it:
 
 - ``claimed``: the pose's covariance as the trace keeps it (PnP's, fused with the face plane),
   carried into the socket frame: roll z-score ω_z / σ_z, tilt χ² (2 dof) over 2, both 1 on
@@ -20,10 +19,12 @@ Tables by family, rim CNR band, distance band, with or without the face plane an
 centres; the tilt of the fused pose beside the face plane's alone and PnP's alone; one row per
 circle, with the depth its edge is seen at against its object point (``seen_depth``); and for a
 still sequence (``--windows``) the error of the mean of k consecutive poses, which shows what part
-of each error is the frames' noise and what part the pose's own. The simulator renders the circles at the model's centres
-(``sim/socket3d``: "the ten circles keep the positions and radii of ``model.CIRCLES``"; the
-``tolerance`` family changes the sleeves' radii and the chamfers, not the centres), so a rendered
-frame holds no physical floor from the socket's geometry: what is left is measurement.
+of each error is the frames' noise and what part the pose's own.
+
+The simulator renders the circles at the model's centres (``sim/socket3d``: "the ten circles keep
+the positions and radii of ``model.CIRCLES``"; the ``tolerance`` family changes the sleeves' radii
+and the chamfers, not the centres), so a rendered frame holds no physical floor from the socket's
+geometry: what is left is measurement.
 
     python tools/rot_budget.py DATASET [--no-depth] [--set NAME=VALUE ...] [--jsonl OUT] [--windows 4,8]
     python tools/rot_budget.py --from OUT.jsonl [--tuned-on a,b] [--by family ...]
