@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from .frame import Intrinsics, valid_depth
-from .geometry import to_pixels
+from .geometry import pixel_rows
 from .model import CIRCLES
 from .plane_bound import LevelPlane, stationary_gls_normal
 
@@ -391,24 +391,28 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     the face; the share of the face's samples in the image that have depth; each one's group,
     ``_GROUP_OF``) of the valid depth where the pose puts the face points (and the flange's, after them).
 
-    Rows, not points: each step is then one long vector operation (the same arithmetic per point).
+    Rows, not points: each step is then one long vector operation (the same arithmetic per point),
+    u and v one (2, N) array of pixels. As unsigned integers a negative pixel lies past the
+    image's far edge, so one comparison a coordinate tests both of its edges. The depth is tested
+    as stored (float32: a valid depth is valid in float64 too) and widened where valid.
     """
-    u, v, _ = to_pixels(_SAMPLES_T if flange else _FACE_T, rvec, tvec, intr)
-    pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
+    uv, _ = pixel_rows(_SAMPLES_T if flange else _FACE_T, rvec, tvec, intr)
+    uv = np.rint(uv).astype(np.intp)
     img_h, img_w = depth_mm.shape
-    on = (pu >= 0) & (pu < img_w) & (pv >= 0) & (pv < img_h)
-    pu, pv = pu[on], pv[on]
-    z = depth_mm[pv, pu].astype(np.float64)
+    inside = uv.view(np.uintp) < np.array([[img_w], [img_h]], np.uintp)
+    on = inside[0] & inside[1]
+    px = uv[:, on]
+    z = depth_mm[px[1], px[0]]
     good = valid_depth(z)
     n_on = int(np.count_nonzero(on[:len(FACE_POINTS_MM)]))
     n_face = int(np.count_nonzero(good[:n_on]))
     groups = _GROUP_OF[:len(on)][on][good]
-    pu, pv, z = pu[good], pv[good], z[good]
+    px, z = px[:, good], z[good].astype(np.float64)
     X = np.empty((3, len(z)))
-    X[0] = (pu - intr.cx) * (z / intr.fx)
-    X[1] = (pv - intr.cy) * (z / intr.fy)
+    X[0] = (px[0] - intr.cx) * (z / intr.fx)
+    X[1] = (px[1] - intr.cy) * (z / intr.fy)
     X[2] = z
-    return np.stack([pu, pv]), X, n_face, n_face / n_on if n_on else 0.0, groups
+    return px, X, n_face, n_face / n_on if n_on else 0.0, groups
 
 
 _UPPER = np.triu_indices(3)
