@@ -12,6 +12,7 @@ corrects measured centres before PnP.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -69,8 +70,11 @@ def predict_circles_h(H: np.ndarray, circles: dict[int, tuple[float, float, floa
         centre = -Q[:, :2, 2] / w[:, None]  # (n, 2), both coordinates in one division
         major, minor, angle, small = _shapes(Q[:, :2, :2] / w[:, None, None] + centre[:, :, None] * centre[:, None, :])
         proj = ph[:, :2] / ph[:, 2:3]
-    ok = ((w > 0) & (small > 0) & (ph[:, 2] > 0) & np.isfinite(major) & np.isfinite(centre).all(axis=1)).tolist()
     major, minor, angle = major.tolist(), minor.tolist(), angle.tolist()  # Python floats, as float() gave
+    # which are ellipses, tested in Python floats: a dozen circles' flags cost less so than as arrays
+    ok = [w_k > 0 and small_k > 0 and z_k > 0 and math.isfinite(major_k) and math.isfinite(u) and math.isfinite(v)
+          for w_k, small_k, z_k, major_k, (u, v) in zip(w.tolist(), small.tolist(), ph[:, 2].tolist(), major,
+                                                          centre.tolist())]
     return {cid: {"ellipse": (centre[k], (major[k], minor[k]), angle[k]), "centre_px": proj[k]}
             for k, cid in enumerate(ids) if ok[k]}
 

@@ -96,29 +96,14 @@ def project(points_mm: np.ndarray, R: np.ndarray, t_mm: np.ndarray, K: np.ndarra
 
 def to_pixels(points_rows_mm: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
               intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Socket-frame points given as rows (3, N) → their pixels u, v and camera-frame depth z (mm)
-    (``pixel_rows``, u and v apart)."""
-    uv, z = pixel_rows(points_rows_mm, rvec, tvec, intr)
-    return uv[0], uv[1], z
-
-
-def pixel_rows(points_rows_mm: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
-               intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Socket-frame points given as rows (3, N) → their pixels as rows (2, N): u, v; and their
-    camera-frame depth z (mm).
+    """Socket-frame points given as rows (3, N) → their pixels u, v and camera-frame depth z (mm).
 
     Through OpenCV's distortion model when the intrinsics have one; for rectified images
-    (ZED, RealSense, the simulator) the pinhole alone, the same to rounding and far cheaper:
-    x/z · f + c with f and c K's columns, three operations over both rows (per point the same
-    IEEE operations as ``x / z * fx + cx``, six operations over one row each).
+    (ZED, RealSense, the simulator) the pinhole alone, the same to rounding and far cheaper.
     """
     X = R_from_rvec(rvec) @ points_rows_mm + np.reshape(tvec, (3, 1))
     if intr.distorted:
         uv, _ = cv2.projectPoints(np.ascontiguousarray(points_rows_mm.T).reshape(-1, 1, 3),
                                   np.reshape(rvec, (3, 1)), np.reshape(tvec, (3, 1)), intr.K, intr.dist_array)
-        return uv[:, 0].T, X[2]
-    K = intr.K
-    uv = X[:2] / X[2]
-    uv *= np.diagonal(K)[:2, None]  # fx, fy
-    uv += K[:2, 2:]  # cx, cy
-    return uv, X[2]
+        return uv[:, 0, 0], uv[:, 0, 1], X[2]
+    return X[0] / X[2] * intr.fx + intr.cx, X[1] / X[2] * intr.fy + intr.cy, X[2]

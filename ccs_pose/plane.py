@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from .frame import Intrinsics, valid_depth
-from .geometry import pixel_rows
+from .geometry import to_pixels
 from .model import CIRCLES
 from .plane_bound import LevelPlane, stationary_gls_normal
 
@@ -171,7 +171,7 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
     elif window_px > 0:
         by_cells = cell_normal(px[:, keep], X[2, keep], int(keep[:n_face].sum()), intr, n, fit.offsets, window_px)
         if by_cells is not None:  # the face's offset for it: through the kept face samples, as the trimmed fit's
-            n, offset = by_cells, float(by_cells @ X[:, :n_face][:, keep[:n_face]].mean(axis=1))
+            n, offset = by_cells, float(by_cells @ _mean_rows(X[:, :n_face][:, keep[:n_face]]))
     samples = np.empty((N, 4), np.int32)
     samples[:, :2] = px.T
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
@@ -262,19 +262,20 @@ def cell_normal(px: np.ndarray, z: np.ndarray, n_face: int, intr: Intrinsics, no
         return None
     up, vp = (px[0] - intr.cx) / intr.fx, (px[1] - intr.cy) / intr.fy
     y = 1.0 / np.asarray(z, np.float64)
-    scale = float(y.mean())
+    scale = float(y.sum()) / len(y)  # y.mean(): the same sum over the same count, without its wrapper
     c = int(max(window_px, 1.0))
-    level = np.zeros(len(z), np.int64)
-    level[n_face:] = 1
     cu, cv = px[0].astype(np.int64) // c, px[1].astype(np.int64) // c
-    key = ((cv - cv.min()) * (int(cu.max() - cu.min()) + 1) + (cu - cu.min())) * 2 + level
+    u0 = cu.min()
+    key = ((cv - cv.min()) * (int(cu.max() - u0) + 1) + (cu - u0)) * 2
+    key[n_face:] += 1  # the flange's cells apart from the face's
     m = np.bincount(key)
     cells = np.flatnonzero(m)  # a dense count over the samples' box, not a sort
     m = m[cells]
     bu, bv, by = (np.bincount(key, weights=x)[cells] / m for x in (up, vp, y / scale))
     blev = cells % 2
     wt = 1.0 / (1.0 + DEPTH_OWN_SHARE**2 / m)
-    present = [j for j in (0, 1) if math.isfinite(offsets[j]) and np.any(blev == j)]
+    n_flange = int(np.count_nonzero(blev))
+    present = [j for j, cells_j in ((0, len(blev) - n_flange), (1, n_flange)) if math.isfinite(offsets[j]) and cells_j]
     if 0 not in present:
         return None
     if len(present) == 1:  # no flange: its cells (none) and its column left out
@@ -314,10 +315,16 @@ def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray
     res = n @ Xk - offset
     cells = _independent(px[:, keep], cell_px, width)
     if not unknowns:
-        return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), Xk.mean(axis=1)
+        return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), _mean_rows(Xk)
     if cells <= unknowns + 1:
         return math.nan, None
-    return math.sqrt(float(res @ res) / m / (cells - unknowns)), Xk.mean(axis=1)
+    return math.sqrt(float(res @ res) / m / (cells - unknowns)), _mean_rows(Xk)
+
+
+def _mean_rows(X: np.ndarray) -> np.ndarray:
+    """``X.mean(axis=1)``: the same sums over the same count (what ``mean`` computes), without its
+    wrapper's cost."""
+    return X.sum(axis=1) / X.shape[1]
 
 
 def aim_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec: np.ndarray,
@@ -392,27 +399,26 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     ``_GROUP_OF``) of the valid depth where the pose puts the face points (and the flange's, after them).
 
     Rows, not points: each step is then one long vector operation (the same arithmetic per point),
-    u and v one (2, N) array of pixels. As unsigned integers a negative pixel lies past the
-    image's far edge, so one comparison a coordinate tests both of its edges. The depth is tested
-    as stored (float32: a valid depth is valid in float64 too) and widened where valid.
+    each on a row and a scalar (numpy's fast path: broadcasting u and v as one (2, N) array against
+    a column costs more than the two rows apart). As unsigned integers a negative pixel lies past
+    the image's far edge, so one comparison a coordinate tests both of its edges.
     """
-    uv, _ = pixel_rows(_SAMPLES_T if flange else _FACE_T, rvec, tvec, intr)
-    uv = np.rint(uv).astype(np.intp)
+    u, v, _ = to_pixels(_SAMPLES_T if flange else _FACE_T, rvec, tvec, intr)
+    pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
     img_h, img_w = depth_mm.shape
-    inside = uv.view(np.uintp) < np.array([[img_w], [img_h]], np.uintp)
-    on = inside[0] & inside[1]
-    px = uv[:, on]
-    z = depth_mm[px[1], px[0]]
+    on = (pu.view(np.uintp) < img_w) & (pv.view(np.uintp) < img_h)
+    pu, pv = pu[on], pv[on]
+    z = depth_mm[pv, pu].astype(np.float64)
     good = valid_depth(z)
     n_on = int(np.count_nonzero(on[:len(FACE_POINTS_MM)]))
     n_face = int(np.count_nonzero(good[:n_on]))
     groups = _GROUP_OF[:len(on)][on][good]
-    px, z = px[:, good], z[good].astype(np.float64)
+    pu, pv, z = pu[good], pv[good], z[good]
     X = np.empty((3, len(z)))
-    X[0] = (px[0] - intr.cx) * (z / intr.fx)
-    X[1] = (px[1] - intr.cy) * (z / intr.fy)
+    X[0] = (pu - intr.cx) * (z / intr.fx)
+    X[1] = (pv - intr.cy) * (z / intr.fy)
     X[2] = z
-    return px, X, n_face, n_face / n_on if n_on else 0.0, groups
+    return np.stack([pu, pv]), X, n_face, n_face / n_on if n_on else 0.0, groups
 
 
 _UPPER = np.triu_indices(3)

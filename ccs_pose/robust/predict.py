@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
-from ..conics import predict_circles_at, predict_circles_h
+from ..conics import homographies_at, predict_circles_h
 from ..model import CIRCLES
 from ..params import Params
 
@@ -53,17 +54,36 @@ def from_map(H: np.ndarray) -> Predictions:
 
 def at_depth(R: np.ndarray, t: np.ndarray, K: np.ndarray, p: Params) -> Predictions:
     """Each circle's image ellipse with the pose, at its effective depth (rims, pin tips), and for
-    the pins the image direction in which their cylinders run (``axis_px``)."""
-    pred = _typed(predict_circles_at(R, t, K, {c: (*MODEL[c], circle_z(c, p)) for c in MODEL}))
-    pins = [cid for cid in PIN_IDS if cid in pred]
+    the pins the image direction in which their cylinders run (``axis_px``).
+
+    ``predict_circles_at`` of the model at its depths, which depend on the parameters alone: the
+    depths and the pins' ends are made once per parameters (``_depths``, ``_pin_ends``), not on
+    each of a frame's predictions."""
+    pred = _typed(predict_circles_h(homographies_at(R, t, K, _depths(p.pin_depth_mm, p.rim_depth_mm)), MODEL))
+    pins = tuple(cid for cid in PIN_IDS if cid in pred)
     if pins:  # each pin's tip and foot, projected together
-        ends = np.array([(*CIRCLES[cid].center_mm, z) for cid in pins for z in (circle_z(cid, p), PIN_BASE_MM)])
+        ends = _pin_ends(pins, p.pin_depth_mm)
         uv = (ends @ R.T + np.ravel(t)) @ K.T
         uv = uv[:, :2] / uv[:, 2:]
         for j, cid in enumerate(pins):
             c = pred[cid]  # (built directly: dataclasses.replace costs more than the projection)
             pred[cid] = Prediction(c.centre, c.axes, c.angle_deg, uv[2 * j + 1] - uv[2 * j])
     return pred
+
+
+@lru_cache(maxsize=8)
+def _depths(pin_depth_mm: float, rim_depth_mm: float) -> tuple[float, ...]:
+    """Each of ``MODEL``'s circles' effective depth (``circle_z``), in its order."""
+    return tuple(pin_depth_mm if c in PIN_IDS else rim_depth_mm for c in MODEL)
+
+
+@lru_cache(maxsize=8)
+def _pin_ends(pins: tuple[int, ...], pin_depth_mm: float) -> np.ndarray:
+    """(2 × pins, 3) each pin's tip (at its effective depth) and foot (``PIN_BASE_MM``), socket frame
+    (read-only: shared between calls)."""
+    ends = np.array([(*CIRCLES[cid].center_mm, z) for cid in pins for z in (pin_depth_mm, PIN_BASE_MM)])
+    ends.flags.writeable = False
+    return ends
 
 
 def _typed(raw: dict[int, dict]) -> Predictions:
