@@ -248,3 +248,27 @@ def test_a_face_with_depth_on_a_few_cells_claims_no_exact_tilt():
     assert len(m2[True]) >= 20
     assert np.median(m2[True]) < np.median(m2[False])
     assert np.median(m2[True]) < 3.0
+
+
+@pytest.mark.parametrize("corner", [(-1, -1), (1, 1)])
+def test_a_face_partly_out_of_the_image_is_sampled_where_it_is_in_it(corner):
+    """The face points whose pixel lies off the image (left and above: negative pixels; right and
+    below: past the last column and row) are left out, every other one with depth is kept."""
+    from ccs_pose.geometry import to_pixels
+    from ccs_pose.plane import _FACE_T, _SAMPLES_T, _face_samples
+
+    depth = np.full((720, 1280), 380.0, np.float32)
+    depth[::7, ::5] = np.nan  # some samples without depth
+    sx, sy = corner
+    t = np.array([sx * 660.0 * 380.0 / 700.0, sy * 370.0 * 380.0 / 700.0, 380.0])  # the socket on a corner
+    rvec = cv2.Rodrigues(R_TRUE)[0].ravel()
+    px, X, n_face, _, _ = _face_samples(depth, INTR, rvec, t)
+    u, v, _ = to_pixels(_SAMPLES_T, rvec, t, INTR)
+    pu, pv = np.rint(u).astype(int), np.rint(v).astype(int)
+    inside = (pu >= 0) & (pu < 1280) & (pv >= 0) & (pv < 720)
+    assert 0 < inside.sum() < len(pu)  # the corner cuts the face
+    keep = inside.copy()
+    keep[inside] = np.isfinite(depth[pv[inside], pu[inside]])
+    assert np.array_equal(px, np.stack([pu[keep], pv[keep]]))
+    assert n_face == int(keep[:_FACE_T.shape[1]].sum())
+    assert np.allclose(X[2], 380.0)
