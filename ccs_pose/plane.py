@@ -169,7 +169,8 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
         if gls is not None:  # its normal; the covariance stays the trimmed fit's (see gls_normal)
             n = gls
     elif window_px > 0:
-        by_cells = cell_normal(px[:, keep], X[2, keep], int(keep[:n_face].sum()), intr, n, fit.offsets, window_px)
+        by_cells = cell_normal(px.compress(keep, axis=1), X[2].compress(keep), int(keep[:n_face].sum()), intr, n,
+                               fit.offsets, window_px)
         if by_cells is not None:  # the face's offset for it: through the kept face samples, as the trimmed fit's
             n, offset = by_cells, float(by_cells @ _mean_rows(X[:, :n_face][:, keep[:n_face]]))
     samples = np.empty((N, 4), np.int32)
@@ -313,7 +314,7 @@ def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray
         return math.nan, None
     Xk = X[:, keep]
     res = n @ Xk - offset
-    cells = _independent(px[:, keep], cell_px, width)
+    cells = _independent(px.compress(keep, axis=1), cell_px, width)
     if not unknowns:
         return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), _mean_rows(Xk)
     if cells <= unknowns + 1:
@@ -502,12 +503,17 @@ def _level_scatters(sums: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
 def _independent_kept(px: np.ndarray, keep: np.ndarray, cell: int, width: int) -> int:
     """``_independent`` of the pixels ``keep`` selects; with cells of one pixel, just how many
     (without gathering them)."""
-    return int(np.count_nonzero(keep)) if cell <= 1 else _independent(px[:, keep], cell, width)
+    return int(np.count_nonzero(keep)) if cell <= 1 else _independent(px.compress(keep, axis=1), cell, width)
 
 
 def _independent(px: np.ndarray, cell: int, width: int) -> int:
     """How many cell × cell blocks the pixels ((2, N): u, v, of an image ``width`` wide) fall in:
-    the independent samples among them."""
+    the independent samples among them.
+
+    The kept samples' pixels are picked with ``compress``, not ``px[:, keep]``: numpy's boolean
+    index beside a slice costs several times more, and gives the same values (laid out
+    otherwise, which only element by element arithmetic like this may ignore: a product or a sum
+    over the points is taken on ``X[:, keep]``'s own layout, as it always was)."""
     if cell <= 1:
         return px.shape[1]
     idx = (px[1] // cell) * (width // cell + 1) + px[0] // cell
