@@ -62,7 +62,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
                                        "plane_gate_bounded": 0, "free_roll_false_alarm": 0.0,
                                        "no_plane_pin_mirror": 0, "dim_rims_by_step": 0,
-                                       "outlier_false_alarm": 0.0}
+                                       "outlier_false_alarm": 0.0, "noisy_at_rim_scale": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -414,6 +414,11 @@ class Params:
     of the error. A frame without any depth (``eval --no-depth``) is left to
     ``min_points_without_depth`` and ``max_rotation_sigma_deg``: held to this, most lit ones
     would lose their pose."""
+    noisy_at_rim_scale: int = 1
+    """Robust: 1 = a crop is clear of its noise for the trust rules (``noisy_needs_face_plane``) only
+    if it is so at the rims' scale too (``darkness.Darkness.rim_cnr``): a denoiser leaves its noise
+    as blotches a few pixels wide that err a rim's edge points together, and the centres' σ, from
+    their scatter, does not show it; 0 = the per-pixel noise alone, as before it existed."""
     gated_distance_needs_ring: int = 1
     """Robust: untrusted when the face plane's distance and PnP's differ by more than
     ``depth_distance_gate_sigma`` of their combined σ (so the fusion left it out) and the ring
@@ -917,7 +922,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "depth_plane_cell_dof", "depth_plane_keeps_roll", "weigh_prediction_centres",
                  "outlier_leverage_alike", "noisy_needs_face_plane",
                  "gated_distance_needs_ring", "rim_depth_boss", "dark_rim_statistics",
-                 "dark_floor_by_cnr", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
+                 "dark_floor_by_cnr", "noisy_at_rim_scale", "rival_looks", "no_plane_edge_depth", "rim_depth_by_cells",
                  "no_depth_edge_doubt", "sleeve_by_pin", "centre_sigma_correlated", "spot_exclusion",
                  "dc_swap_look", "failed_solve_restores", "rim_depth_fit",
                  "first_look_unsolvable", "no_plane_correlated_sigma", "spot_clear_of_pins",

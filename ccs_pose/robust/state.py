@@ -75,7 +75,7 @@ class Scene:
                 if self.p.dark_adapt:
                     self._edge_image, self.darkness = edge_image(
                         gray, self.p.dark_smoothed_contrast, bool(self.p.dark_rim_statistics),
-                        bool(self.p.dark_floor_by_cnr))
+                        bool(self.p.dark_floor_by_cnr), bool(self.p.noisy_at_rim_scale))
                 else:
                     self._edge_image = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), GRAY_BLUR_SIGMA_PX)
         return self._edge_image

@@ -84,6 +84,9 @@ def judge(look: Look, sol: Solution) -> T.Trace:
     if look.no_plane is not None and p.noisy_needs_face_plane and _noisy(look.scene.darkness):
         reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}) and "
                        f"no face plane: {look.no_plane}")
+    elif no_plane and p.noisy_at_rim_scale and _noisy_at_rim_scale(look.scene.darkness):
+        reasons.append(f"crop not clear of its noise at the rims' scale (CNR {look.scene.darkness.rim_cnr:.2g} < "
+                       f"{CLEAN_CNR:g}: correlated noise, which the centres' σ does not show){no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
     if not no_plane and p.plane_fit_false_alarm > 0:
         reasons += _fit_doubt(look, rvec, tvec, p.plane_fit_false_alarm, at_best=True)
@@ -334,6 +337,14 @@ def _noisy(d: Darkness | None) -> bool:
     """A crop not dark yet not clear of its noise (``darkness.CLEAN_CNR``): a dark one is held to
     the dark rules (``dark_reasons``), which already ask for the face plane."""
     return d is not None and not d.dark and not d.clear
+
+
+def _noisy_at_rim_scale(d: Darkness | None) -> bool:
+    """A crop clear of its per-pixel noise that is not so at the rims' scale (``Darkness.rim_cnr``):
+    its noise is correlated over the rims' width, so its edges' points err together and the
+    centres' σ, from their scatter, under-claims; nothing the σ-based tests of a pose without a
+    face plane ask can then vouch for it (a crop dim pixel to pixel, of white noise, they judge)."""
+    return d is not None and d.clear and not d.clear_at_rim_scale
 
 
 def _plane_disagreement_limit(plane: PlaneFusion, degrees: float, sigmas: float, bounded: int = 0) -> float:
