@@ -415,10 +415,11 @@ class Params:
     ``min_points_without_depth`` and ``max_rotation_sigma_deg``: held to this, most lit ones
     would lose their pose."""
     noisy_at_rim_scale: int = 1
-    """Robust: 1 = a crop is clear of its noise for the trust rules (``noisy_needs_face_plane``) only
-    if it is so at the rims' scale too (``darkness.Darkness.rim_cnr``): a denoiser leaves its noise
+    """Robust: 1 = a pose no face plane checks is untrusted on a crop clear of its noise pixel to
+    pixel but not at the rims' scale (``darkness.Darkness.rim_cnr``): a denoiser leaves its noise
     as blotches a few pixels wide that err a rim's edge points together, and the centres' σ, from
-    their scatter, does not show it; 0 = the per-pixel noise alone, as before it existed."""
+    their scatter, does not show it (the rule ``noisy_needs_face_plane`` applies to a crop dim pixel
+    to pixel); 0 = the per-pixel noise alone, as before it existed."""
     gated_distance_needs_ring: int = 1
     """Robust: untrusted when the face plane's distance and PnP's differ by more than
     ``depth_distance_gate_sigma`` of their combined σ (so the fusion left it out) and the ring
