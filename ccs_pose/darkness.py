@@ -45,7 +45,7 @@ A denoised crop the rims' scale does not find dark may still not stand clear the
 read a noise of one or two gray levels, its blotches several, and a contrast of some 25 levels
 is then clear of the first and only 4-5 σ of the second. Its edges' points err together over
 the blotches' width, which the rays' scatter (whence a centre's σ) does not show, so what a
-clear crop's pose is trusted on is not so there. ``Darkness.rim_cnr`` is the crop's contrast
+clear crop's pose is trusted on is not so there. ``Darkness.rim_scale_cnr`` is the crop's contrast
 over the noise at the rims' scale wherever that noise is correlated over it
 (``CORRELATED_NOISE_RATIO``) and puts the crop under ``CLEAN_CNR`` (``Params.
 noisy_at_rim_scale``); ``Darkness.clear_at_rim_scale`` then reads it not clear. Only the trust
@@ -179,7 +179,7 @@ class Darkness:
     floored: bool = False
     """A smoothed crop is dark only when its CNR against ``NOISE_FLOOR`` is under ``DARK_CNR``
     (``Params.dark_floor_by_cnr``), not whatever it reads."""
-    rim_cnr: float | None = None
+    rim_scale_cnr: float | None = None
     """The contrast over the noise at the rims' scale (``rim_scale_noise``, at least ``noise_sigma``)
     when that is under ``CLEAN_CNR`` on a crop ``cnr`` reads clear (``Params.noisy_at_rim_scale``);
     None: not asked, or clear there too."""
@@ -198,9 +198,9 @@ class Darkness:
 
     @property
     def clear_at_rim_scale(self) -> bool:
-        """``clear``, and at the rims' scale too (``rim_cnr``): a denoised crop's blotches err its
+        """``clear``, and at the rims' scale too (``rim_scale_cnr``): a denoised crop's blotches err its
         edges' points together, which no rule for a clear crop allows for."""
-        return self.clear and self.rim_cnr is None
+        return self.clear and self.rim_scale_cnr is None
 
     def to_note(self) -> dict[str, float]:
         note = {"noise_sigma": self.noise_sigma, "contrast": self.contrast, "cnr": self.cnr,
@@ -209,8 +209,8 @@ class Darkness:
             note["smoothed"] = 1.0
         if self.floored:
             note["floored"] = 1.0
-        if self.rim_cnr is not None:
-            note["rim_cnr"] = self.rim_cnr
+        if self.rim_scale_cnr is not None:
+            note["rim_scale_cnr"] = self.rim_scale_cnr
         return note
 
 
@@ -222,7 +222,7 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0, rim_statistics:
     reads, as before it existed); rim_statistics: ``Params.dark_rim_statistics`` (the contrast
     and noise at the rims' scale, ``rim_contrast`` and ``rim_scale_noise``); floor_by_cnr:
     ``Params.dark_floor_by_cnr`` (a smoothed crop ``floored``); clear_at_rim_scale:
-    ``Params.noisy_at_rim_scale`` (``Darkness.rim_cnr``)."""
+    ``Params.noisy_at_rim_scale`` (``Darkness.rim_scale_cnr``)."""
     g = gray.astype(np.float32)
     sigma_n, (contrast, rim_c) = noise_sigma(gray), _contrasts(gray)
     lap = None
@@ -236,7 +236,7 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0, rim_statistics:
     if smoothed:
         sigma_n = NOISE_FLOOR
     cnr = contrast / max(sigma_n, 0.05)
-    rim_cnr = _rim_cnr(gray, lap, sigma_n, contrast) if clear_at_rim_scale and cnr >= CLEAN_CNR else None
+    rim_scale_cnr = _rim_scale_cnr(gray, lap, sigma_n, contrast) if clear_at_rim_scale and cnr >= CLEAN_CNR else None
     s = smoothing_for(cnr)
     out = cv2.GaussianBlur(g, (0, 0), s)
     gain = 1.0
@@ -247,18 +247,19 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0, rim_statistics:
     return out, Darkness(noise_sigma=round(sigma_n, 2), contrast=round(contrast, 1), cnr=round(cnr, 2),
                          smoothing_px=round(s, 2), gain=round(gain, 2), smoothed=smoothed,
                          floored=smoothed and floor_by_cnr,
-                         rim_cnr=None if rim_cnr is None or rim_cnr >= CLEAN_CNR else round(rim_cnr, 2))
+                         rim_scale_cnr=None if rim_scale_cnr is None or rim_scale_cnr >= CLEAN_CNR
+                         else round(rim_scale_cnr, 2))
 
 
 CORRELATED_NOISE_RATIO = 2.0
 """How many times the per-pixel noise the rims' scale must show before a crop's noise counts as
-correlated over it (``Darkness.rim_cnr``): white noise reads the same at both scales, and noise
+correlated over it (``Darkness.rim_scale_cnr``): white noise reads the same at both scales, and noise
 that does not average down at all over the 2 × 2 bin, as a denoiser's blotches, reads twice.
 Below it the two estimates differ by what the binned Laplacian picks up of a clean crop's own
 edges and mildly smoothed noise (a lens's rectification), which the centres' scatter still shows."""
 
 
-def _rim_cnr(gray: np.ndarray, lap: np.ndarray | None, sigma_n: float, contrast: float) -> float | None:
+def _rim_scale_cnr(gray: np.ndarray, lap: np.ndarray | None, sigma_n: float, contrast: float) -> float | None:
     """``contrast`` over the noise at the rims' scale (``rim_scale_noise``), or None where that
     stands ``CLEAN_CNR`` clear or the noise there is not ``CORRELATED_NOISE_RATIO`` times
     ``sigma_n`` (the noise the crop is measured against): told by a count as

@@ -416,7 +416,7 @@ class Params:
     would lose their pose."""
     noisy_at_rim_scale: int = 1
     """Robust: 1 = a pose no face plane checks is untrusted on a crop clear of its noise pixel to
-    pixel but not at the rims' scale (``darkness.Darkness.rim_cnr``): a denoiser leaves its noise
+    pixel but not at the rims' scale (``darkness.Darkness.rim_scale_cnr``): a denoiser leaves its noise
     as blotches a few pixels wide that err a rim's edge points together, and the centres' σ, from
     their scatter, does not show it (the rule ``noisy_needs_face_plane`` applies to a crop dim pixel
     to pixel); 0 = the per-pixel noise alone, as before it existed."""

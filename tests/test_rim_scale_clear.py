@@ -1,5 +1,5 @@
 """A denoised crop is clear of its noise pixel to pixel and not at the rims' scale, where its
-blotches err the edges' points together (``darkness.Darkness.rim_cnr``, ``noisy_at_rim_scale``)."""
+blotches err the edges' points together (``darkness.Darkness.rim_scale_cnr``, ``noisy_at_rim_scale``)."""
 
 import cv2
 import numpy as np
@@ -32,10 +32,10 @@ def test_a_blotchy_crop_reads_clear_pixel_to_pixel_and_not_at_the_rims_scale():
         assert rim_scale_noise(g) > 4 * noise_sigma(g)  # the pixels hide what the blotches hold
         _, d = edge_image(g, 6.0, True, True, clear_at_rim_scale=True)
         assert d.clear and not d.dark  # as the per-pixel noise has it: measured as before
-        assert d.rim_cnr is not None and d.rim_cnr < CLEAN_CNR and not d.clear_at_rim_scale
-        assert d.to_note()["rim_cnr"] == d.rim_cnr
+        assert d.rim_scale_cnr is not None and d.rim_scale_cnr < CLEAN_CNR and not d.clear_at_rim_scale
+        assert d.to_note()["rim_scale_cnr"] == d.rim_scale_cnr
         _, old = edge_image(g, 6.0, True, True)
-        assert old.rim_cnr is None and old.clear_at_rim_scale  # not asked: as before it existed
+        assert old.rim_scale_cnr is None and old.clear_at_rim_scale  # not asked: as before it existed
         assert (old.noise_sigma, old.cnr, old.smoothing_px, old.gain) == (d.noise_sigma, d.cnr, d.smoothing_px,
                                                                           d.gain)
 
@@ -43,8 +43,8 @@ def test_a_blotchy_crop_reads_clear_pixel_to_pixel_and_not_at_the_rims_scale():
 def test_white_noise_reads_the_same_at_both_scales():
     for seed in range(3):
         _, d = edge_image(_crop(seed, 2.0), 6.0, True, True, clear_at_rim_scale=True)
-        assert d.clear and d.rim_cnr is None and d.clear_at_rim_scale
-        assert "rim_cnr" not in d.to_note()
+        assert d.clear and d.rim_scale_cnr is None and d.clear_at_rim_scale
+        assert "rim_scale_cnr" not in d.to_note()
 
 
 def test_recordings_before_the_switch_replay_without_it():

@@ -85,7 +85,7 @@ def judge(look: Look, sol: Solution) -> T.Trace:
         reasons.append(f"crop not clear of its noise (CNR {look.scene.darkness.cnr:.2g} < {CLEAN_CNR:g}) and "
                        f"no face plane: {look.no_plane}")
     elif no_plane and p.noisy_at_rim_scale and _noisy_at_rim_scale(look.scene.darkness):
-        reasons.append(f"crop not clear of its noise at the rims' scale (CNR {look.scene.darkness.rim_cnr:.2g} < "
+        reasons.append(f"crop not clear of its noise at the rims' scale (CNR {look.scene.darkness.rim_scale_cnr:.2g} < "
                        f"{CLEAN_CNR:g}: correlated noise, which the centres' σ does not show){no_plane}")
     rot_sigma = float(np.max(np.degrees(np.sqrt(np.diag(look.covariance)[:3]))))  # NaN: PnP's Jacobian singular
     if not no_plane and p.plane_fit_false_alarm > 0:
@@ -340,7 +340,7 @@ def _noisy(d: Darkness | None) -> bool:
 
 
 def _noisy_at_rim_scale(d: Darkness | None) -> bool:
-    """A crop clear of its per-pixel noise that is not so at the rims' scale (``Darkness.rim_cnr``):
+    """A crop clear of its per-pixel noise that is not so at the rims' scale (``Darkness.rim_scale_cnr``):
     its noise is correlated over the rims' width, so its edges' points err together and the
     centres' σ, from their scatter, under-claims; nothing the σ-based tests of a pose without a
     face plane ask can then vouch for it (a crop dim pixel to pixel, of white noise, they judge)."""
