@@ -62,7 +62,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
                                        "plane_gate_bounded": 0, "free_roll_false_alarm": 0.0,
                                        "no_plane_pin_mirror": 0, "dim_rims_by_step": 0,
-                                       "outlier_false_alarm": 0.0}
+                                       "outlier_false_alarm": 0.0, "stack_depth": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -304,6 +304,13 @@ class Params:
     stacked frame's centres by well under a dark frame's own scatter (about 0.7 px), while the frames
     of a still socket read 0.1-0.5 px apart (each its own blur and light). 0 = only the circles and
     the crop's place tell, as before it existed (a slow drift or an approach was averaged in)."""
+    stack_depth: int = 1
+    """Robust, live: 1 = while the stack's tests say the socket stands still, the face plane (its
+    fusion and the boxes' tilt) is fitted on the still run's mean depth, per pixel over its frames'
+    valid samples, lit crops held as well as dim ones (only dim crops' gray is averaged:
+    ``stack.with_mean_depth``); the plane's σ comes from the mean's own residuals, so a depth noise
+    that repeats frame to frame claims no gain. 0 = each frame's own depth, only dim crops held, as
+    before it existed."""
     rectify: int = 1
     """Robust: 1 = a frame whose intrinsics carry lens distortion is run rectified to the pinhole
     camera with its K, the trace's points moved back onto the image (``rectify.py``)."""
@@ -925,7 +932,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
                  "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape", "plane_gate_bounded",
-                 "no_plane_pin_mirror", "dim_rims_by_step"):
+                 "no_plane_pin_mirror", "dim_rims_by_step", "stack_depth"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -90,6 +90,14 @@ class Stack:
     """The most the frame's own pixels may say the socket moved from the stack's mean for the frame
     to be averaged with the stack
     (``Params.stack_still_image_px``: ``image_motion``); 0 = not asked."""
+    depths: tuple[tuple[int, int, np.ndarray, np.ndarray] | None, ...] = ()
+    """Each member's depth map where its own frame's pipeline can read it (``member_depth``: top-left
+    corner, full-image px, and the window's ``depth_sums``), aligned with ``crops`` (None: that frame
+    had no depth);
+    () when the stack keeps no depth (``Params.stack_depth`` off)."""
+    dim: tuple[bool, ...] = ()
+    """Whether each member's crop was dim (``_dim``), aligned with ``crops``: only those are averaged
+    into the gray; () = every member is (without ``depths`` only dim crops are held)."""
     _motions: dict = field(default_factory=dict, compare=False, repr=False)
     """``motion`` once read for a crop (the pipeline asks first, the stacker after it)."""
 
@@ -133,12 +141,16 @@ class Stack:
         return m is not None and m.beyond(self.image_px)
 
     def average(self, gray: np.ndarray, x0: int, y0: int) -> np.ndarray:
-        """The crop ``gray`` (top-left at x0, y0) averaged, pixel by pixel, with every stacked crop
-        that covers the pixel (float32; a pixel no earlier crop covers keeps its own value)."""
+        """The crop ``gray`` (top-left at x0, y0) averaged, pixel by pixel, with every stacked dim crop
+        that covers the pixel (float32; a pixel no earlier crop covers keeps its own value). A stack
+        held for its depth alone (every member lit, ``dim``) leaves the crop as it is."""
+        crops = [c for i, c in enumerate(self.crops) if not self.dim or self.dim[i]]
+        if not crops:
+            return gray
         total = gray.astype(np.float32)
         count = np.ones(gray.shape[:2], np.float32)
         h, w = gray.shape[:2]
-        for cx, cy, g in self.crops:
+        for cx, cy, g in crops:
             # the overlap, in the current crop's coordinates
             u1, v1 = max(0, cx - x0), max(0, cy - y0)
             u2, v2 = min(w, cx - x0 + g.shape[1]), min(h, cy - y0 + g.shape[0])
@@ -149,12 +161,46 @@ class Stack:
         return total / count
 
 
+    def mean_depth(self, depth: np.ndarray, window: tuple[int, int, int, int]) -> tuple[np.ndarray, int]:
+        """``depth`` (the frame's own map, left as it is) with the pixels of ``window`` (x1, y1, x2,
+        y2) replaced by their mean over the frame and every member whose depth covers them, valid
+        samples only (``frame.valid_depth``; NaN where none is), and the most frames a pixel averages.
+        Outside the window the frame's own depth stays. The sums run in the members' order, so a
+        replay that holds the same members gets the same map bit for bit."""
+        x1, y1, x2, y2 = window
+        total, count = depth_sums(np.asarray(depth[y1:y2, x1:x2]))  # a watched map (``reach``) notes the read
+        for member in self.depths:
+            if member is None:
+                continue
+            mx, my, values, valid = member
+            u1, v1 = max(x1, mx), max(y1, my)
+            u2, v2 = min(x2, mx + values.shape[1]), min(y2, my + values.shape[0])
+            if u2 <= u1 or v2 <= v1:
+                continue
+            total[v1 - y1:v2 - y1, u1 - x1:u2 - x1] += values[v1 - my:v2 - my, u1 - mx:u2 - mx]
+            count[v1 - y1:v2 - y1, u1 - x1:u2 - x1] += valid[v1 - my:v2 - my, u1 - mx:u2 - mx]
+        out = np.array(np.asarray(depth), np.float32, copy=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[y1:y2, x1:x2] = total / count  # 0 / 0: NaN, no valid sample
+        return out, int(count.max()) if count.size else 0
+
+
+def depth_sums(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A depth window as the sums a mean adds: its values with invalid ones 0, and 1 where valid
+    (both float32: the sums of up to 64 depths in 0.1 mm steps are exact to well under a micron)."""
+    from .frame import valid_depth
+
+    valid = valid_depth(depth)
+    return np.where(valid, depth, 0.0).astype(np.float32), valid.astype(np.float32)
+
+
 class Stacker:
     """Keeps the still socket's last crops; ``after`` each frame gives the stack for the next."""
 
     def __init__(self, frames: int, still_px: float, by_mean: bool = False, by_source: bool = False,
                  robust: bool = False, rims: bool = False, hold_unseen: bool = False,
-                 confirm_move: bool = False, by_corners: bool = False, image_px: float = 0.0) -> None:
+                 confirm_move: bool = False, by_corners: bool = False, image_px: float = 0.0,
+                 depth_params=None) -> None:  # noqa: ANN001 - Params, imported lazily by its callers
         if frames < 1:
             raise ValueError(f"frames must be >= 1, got {frames}")
         self.still_px = still_px
@@ -190,11 +236,19 @@ class Stacker:
         """The most each frame's own pixels may say the socket moved from the stack's mean
         (``Params.stack_still_image_px``; 0 = not asked): a frame beyond ends the run, whatever its
         circles say."""
+        self.depth_params = depth_params
+        """The parameters whose reach (``reach.read_region``) each member's depth is kept over, when
+        the still run's depth is averaged too (``Params.stack_depth``: lit crops are then held as
+        well); None = no depth is kept and only dim crops are held."""
         self._handed: Stack | None = None
         """The stack ``before`` gave the frame now running (its motion is read once)."""
         self._crops: deque[tuple[int, int, np.ndarray]] = deque(maxlen=max(frames - 1, 0))
         self._seqs: deque[int] = deque(maxlen=max(frames - 1, 0))
         """The frame each of ``_crops`` came from."""
+        self._depths: deque[tuple[int, int, np.ndarray, np.ndarray] | None] = deque(maxlen=max(frames - 1, 0))
+        """Each of ``_crops``' depth where its pipeline could read it (``depth_params``)."""
+        self._dims: deque[bool] = deque(maxlen=max(frames - 1, 0))
+        """Whether each of ``_crops`` was dim (``depth_params``: lit ones are held for their depth)."""
         self._centres: dict[Key, np.ndarray] = {}
         self._last_seq: int | None = None
 
@@ -215,14 +269,18 @@ class Stacker:
         self._reset({})
         self._last_seq = None
 
-    def after(self, trace: Trace, seq: int) -> Stack | None:
-        """Take frame ``seq`` just run (its crop and the circles it found); the stack for the next
-        frame, or None when the socket moved, the frame found too few circles or had no crop."""
+    def after(self, trace: Trace, seq: int, frame=None) -> Stack | None:  # noqa: ANN001 - Frame
+        """Take frame ``seq`` just run (its crop and the circles it found; ``frame``, its input, for its
+        depth with ``depth_params``); the stack for the next frame, or None when the socket moved, the
+        frame found too few circles or had no crop, or its crop was lit and no depth is kept."""
         self._last_seq = seq
         centres = {self._key(c, trace.fits[i].source): np.asarray(trace.fits[i].center, float)
                    for c, i in trace.circles.items() if trace.fits[i].center is not None}
         gray = trace.images.get("gray") if trace.images else None
-        if trace.crop is None or gray is None or self._crops.maxlen == 0 or not _dim(gray):
+        dim = gray is not None and _dim(gray)
+        depth = member_depth(frame, self.depth_params) if self.depth_params is not None and frame is not None \
+            else None
+        if trace.crop is None or gray is None or self._crops.maxlen == 0 or not (dim or depth is not None):
             self._reset(centres)
             return None
         untested = False  # joins without its circles testing or moving the run (hold_unseen, confirm_move)
@@ -247,6 +305,8 @@ class Stacker:
             self._add_rims(trace)
         self._crops.append((int(trace.crop.x1), int(trace.crop.y1), np.array(gray, copy=True)))
         self._seqs.append(seq)
+        self._depths.append(depth)
+        self._dims.append(dim)
         return self._stack()
 
     def _moved_in_image(self, trace: Trace, gray: np.ndarray) -> bool:
@@ -272,7 +332,9 @@ class Stacker:
 
     def _stack(self) -> Stack:
         rims = tuple((c, m / n, math.sqrt(v / n), int(n)) for c, (m, v, n) in sorted(self._rims.items()))
-        return Stack(tuple(self._crops), rims, self.image_px)
+        if self.depth_params is None:
+            return Stack(tuple(self._crops), rims, self.image_px)
+        return Stack(tuple(self._crops), rims, self.image_px, tuple(self._depths), tuple(self._dims))
 
     def _add_rims(self, trace: Trace) -> None:
         """The frame's faint rims (``robust/faint.py``'s source) into the run's."""
@@ -303,9 +365,11 @@ class Stacker:
             out["unseen"] = self._unseen
         return out
 
-    def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray]) -> bool:
+    def restore(self, state: dict, seq: int, grays: dict[int, np.ndarray],
+                depths: dict[int, tuple[int, int, np.ndarray, np.ndarray] | None] | None = None) -> bool:
         """Hold the stack ``state`` (``state(seq)`` as recorded) again, its members' crops given
-        as ``grays`` by offset (``member_gray`` of the lead-in frames): a clip's first frame then
+        as ``grays`` by offset (``member_gray`` of the lead-in frames) and, with ``depth_params``,
+        their depth as ``depths`` (``member_depth`` of the same frames): a clip's first frame then
         runs with the stack it ran with live. False, and nothing held, when a member's crop is
         missing or not of its recorded size, or the state is not one ``state`` writes."""
         try:
@@ -322,15 +386,17 @@ class Stacker:
             g = grays.get(d)
             if d >= 0 or g is None or g.shape[:2] != (h, w):
                 return False
-            crops.append((seq + d, (x, y, g)))
+            crops.append((seq + d, (x, y, g), (depths or {}).get(d), _dim(g)))
         self._reset(centres)
         self._count = count
         self._counts.update({c: n for c, n in counts.items() if c in self._centres})
         self._rims = rims if self.track_rims else {}
         self._unseen = unseen if self.hold_unseen or self.confirm_move else 0
-        for s, c in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
+        for s, c, depth, dim in crops[-self._crops.maxlen:] if self._crops.maxlen else ():
             self._seqs.append(s)
             self._crops.append(c)
+            self._depths.append(depth if self.depth_params is not None else None)
+            self._dims.append(dim)
         self._last_seq = seq - 1
         return True
 
@@ -406,6 +472,8 @@ class Stacker:
     def _reset(self, centres: dict[Key, np.ndarray]) -> None:
         self._crops.clear()
         self._seqs.clear()
+        self._depths.clear()
+        self._dims.clear()
         self._centres = centres
         self._count = 1
         self._counts = dict.fromkeys(centres, 1) if self.by_source else {}
@@ -468,6 +536,63 @@ def member_gray(frame, params, member: list[int]) -> np.ndarray | None:  # noqa:
     return cv2.cvtColor(image[y:y + h, x:x + w], cv2.COLOR_BGR2GRAY)
 
 
+def member_depth(frame, params) -> tuple[int, int, np.ndarray, np.ndarray] | None:  # noqa: ANN001 - Frame, Params
+    """The depth map of ``frame`` (rectified first when the robust method rectifies it) where the
+    pipeline with ``params`` can read it (``reach.read_region``, a pure function of the frame's
+    boxes: a recording keeps exactly that, so a replay rebuilds the same window from the frame's
+    raw inputs), as (x1, y1, and the window's ``depth_sums``); None without depth or a crop."""
+    if frame is None or frame.depth_mm is None:
+        return None
+    if params.rectify and frame.intrinsics.distorted:
+        from .rectify import rectified
+
+        frame = rectified(frame)
+    window = depth_window(frame, params)
+    if window is None:
+        return None
+    x1, y1, x2, y2 = window
+    return x1, y1, *depth_sums(np.asarray(frame.depth_mm[y1:y2, x1:x2]))
+
+
+def depth_window(frame, params) -> tuple[int, int, int, int] | None:  # noqa: ANN001 - Frame, Params
+    """(x1, y1, x2, y2) of the depth the pipeline with ``params`` can read of ``frame``
+    (``reach.read_region``); None when it reads none."""
+    from .reach import read_region
+
+    w, h = frame.size
+    r = read_region(frame.rects, w, h, params, frame.depth_mm is not None).depth
+    if r is None:
+        return None
+    x1, y1 = max(0, math.floor(r.x1)), max(0, math.floor(r.y1))
+    x2, y2 = min(w, math.ceil(r.x2)), min(h, math.ceil(r.y2))
+    return (x1, y1, x2, y2) if x2 > x1 and y2 > y1 else None
+
+
+def with_mean_depth(frame, stack: Stack, params):  # noqa: ANN001, ANN201 - Frame, Params; (Frame, int)
+    """``frame`` with its depth the still run's mean (``Stack.mean_depth``) where the pipeline reads
+    it, and the most frames a pixel averages; ``frame`` itself and 1 when the stack holds no depth.
+
+    Camera and socket stand still, so the members' maps are pixel-aligned and their mean is the
+    same face with its frame-to-frame noise averaged down. The face plane's σ is then the mean's own
+    (``plane.fit_face_plane``: from its residuals, one sample per correlated cell), so it falls only
+    as far as the noise did: a camera whose depth errors repeat on a static scene (a stereo
+    matcher's on the same texture) gives a mean as noisy as one frame, and claims no better.
+    A frame read through ``reach.watch`` keeps noting its reads on the mean (the same extent)."""
+    import copy
+
+    window = depth_window(frame, params)
+    if frame.depth_mm is None or window is None or not any(d is not None for d in stack.depths):
+        return frame, 1
+    mean, frames = stack.mean_depth(frame.depth_mm, window)
+    extent = getattr(frame.depth_mm, "extent", None)
+    if extent is not None:  # reach.Watched: the pipeline's reads of the mean are the frame's reads
+        mean = mean.view(type(frame.depth_mm))
+        mean.extent = extent
+    out = copy.copy(frame)  # no second __post_init__: the mean is kept as it is, not rounded to steps
+    object.__setattr__(out, "depth_mm", mean)
+    return out, frames
+
+
 def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported lazily by its callers
     """The live stacker when the parameters ask for one (robust method, ``stack_frames`` > 1), else None."""
     if params.method != "robust" or params.stack_frames <= 1:
@@ -476,7 +601,7 @@ def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported l
                    bool(params.stack_still_by_source), bool(params.stack_still_robust),
                    bool(params.faint_scale_from_run), bool(params.stack_hold_unseen),
                    bool(params.stack_confirm_move), bool(params.stack_moved_by_corners),
-                   float(params.stack_still_image_px))
+                   float(params.stack_still_image_px), params if params.stack_depth else None)
 
 
 def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: ANN001 - Frame, Params
@@ -488,6 +613,7 @@ def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: A
     if not isinstance(state, dict) or not isinstance(state.get("members"), list):
         return False
     grays: dict[int, np.ndarray] = {}
+    depths: dict[int, tuple[int, int, np.ndarray, np.ndarray] | None] = {}
     for member in state["members"]:
         try:
             d = int(member[0])
@@ -496,4 +622,6 @@ def restore_stack(stacker: Stacker, frame, seq: int, params) -> bool:  # noqa: A
             return False
         if g is not None:
             grays[d] = g
-    return stacker.restore(state, seq, grays)
+            if stacker.depth_params is not None:
+                depths[d] = member_depth(lead[d], stacker.depth_params)
+    return stacker.restore(state, seq, grays, depths)

@@ -82,6 +82,7 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
     if tr.z_mean_mm:
         look.scene.large_px = LARGE_RADIUS_MM * frame.intrinsics.f_mean / tr.z_mean_mm
         tr.expected_radius_px = {k: r * look.scene.large_px for k, r in SIZE_RATIOS.items()}
+    frame = look.scene.with_stack_depth()  # live, a still socket: the still run's mean depth
     tried: Look | None = None  # a shortcut that found centres but no pose good enough
     earlier: list[Look] = []  # the looks before, for a rival reading of the circles (``trust.rival``)
     for cut in _shortcuts(frame, p, prior):

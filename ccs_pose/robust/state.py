@@ -20,7 +20,7 @@ from ..darkness import Darkness, edge_image
 from ..frame import Frame
 from ..params import Params
 from ..rim_depth import NO_ESTIMATE, RimDepth
-from ..stack import Stack
+from ..stack import Stack, with_mean_depth
 from ..stages import timed
 from ..track import Prior
 
@@ -43,6 +43,8 @@ class Scene:
     """What ``darkness.edge_image`` found in the crop (None: not measured, or ``dark_adapt`` off)."""
     stack: Stack | None = None
     """Earlier frames' crops of a still socket (live), averaged with this one's (``gray``)."""
+    depth_frames: int = 1
+    """The most frames the depth the looks read averages at a pixel (``with_stack_depth``)."""
     pin_blobs: tuple[np.ndarray, float] | None = field(default=None, repr=False)
     """The dark crop's blob image and its noise σ (``pins``), made on first use."""
 
@@ -53,16 +55,32 @@ class Scene:
         stack's (live, a still socket: ``stack``)."""
         assert self.tr0 is not None and self.tr0.crop is not None
         gray = self.tr0.images["gray"]
+        stack = self.still_stack()
+        return gray if stack is None else stack.average(gray, int(self.tr0.crop.x1), int(self.tr0.crop.y1))
+
+    def still_stack(self) -> Stack | None:
+        """The stack this frame is averaged with (gray and depth alike), None when it runs alone: no
+        stack, or the boxes or the crop's own pixels say the socket moved since the stack's frames."""
+        assert self.tr0 is not None and self.tr0.crop is not None
+        gray = self.tr0.images["gray"]
         if self.stack is None or not len(self.stack) or self.p.stack_frames <= 1:
-            return gray
+            return None
         x0, y0 = int(self.tr0.crop.x1), int(self.tr0.crop.y1)
         if self.p.stack_by_crop and self.large_px and self.stack.moved(x0, y0, gray.shape[1], gray.shape[0],
                                                                         self.large_px,
                                                                         bool(self.p.stack_moved_by_corners)):
-            return gray  # the boxes say the socket moved: the frame alone
+            return None  # the boxes say the socket moved: the frame alone
         if self.stack.moved_in_image(gray, x0, y0):
-            return gray  # its own pixels say the socket moved since the stack's frames: alone
-        return self.stack.average(gray, x0, y0)
+            return None  # its own pixels say the socket moved since the stack's frames: alone
+        return self.stack
+
+    def with_stack_depth(self) -> Frame:
+        """The frame, its depth the still run's mean where the stack holds depth and the socket
+        stood still (``Params.stack_depth``, ``stack.with_mean_depth``); every look reads it."""
+        stack = self.still_stack() if self.p.stack_depth else None
+        if stack is not None and stack.depths:
+            self.frame, self.depth_frames = with_mean_depth(self.frame, stack, self.p)
+        return self.frame
 
     def edge_image(self, tr: T.Trace) -> np.ndarray:
         """The gray crop every edge measurement of the frame reads (made once, not kept in the
@@ -218,6 +236,8 @@ class Look:
             notes["plane"] = self.plane.to_note() if self.plane is not None else self.no_plane
         if self.scene.darkness is not None:
             notes["darkness"] = self.scene.darkness.to_note()
+        if self.scene.depth_frames > 1:
+            notes["stack_depth_frames"] = self.scene.depth_frames
         if self.rim_fit_sigma_mm is not None:
             notes["rim_fit"] = {"mm": round(self.rim_fit_mm, 3), "sigma_mm": round(self.rim_fit_sigma_mm, 3),
                                 "pin_mm": round(self.pin_fit_mm, 3)}

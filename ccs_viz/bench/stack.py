@@ -13,6 +13,16 @@ slowly where an approach starts and ends), ``--trajectory drift`` holds that alt
 drifts (``DRIFT_MM`` a frame sideways, a camera creeping or a car settling on its springs): what
 stacking risks where the socket does not stand still, the frames with a wrong correspondence and
 the position error against each frame alone, on the frames that move and on those that stand.
+
+``--condition`` sets the lighting (dark by default; led, daylight, glare: lit crops, whose gray is
+never averaged but whose depth is, ``Params.stack_depth``). Every run also gets its orientation
+error split about the socket's axes (whole angle, roll about the face normal, tilt) with the
+position error, on the frames every run posed, and the tilt error over the σ the pose claims for
+it (1 when the claim is honest, below 1 when it is too modest, above when too confident).
+``--compare-depth`` adds the stacked run with ``stack_depth=0`` (the gray stack alone) beside it;
+``--fixed-depth`` gives every frame of a hold its first frame's depth map (a camera whose depth
+noise repeats on a static scene, as a stereo matcher's does), where the mean depth gains nothing
+and must claim nothing.
 """
 
 from __future__ import annotations
@@ -46,9 +56,17 @@ within the still test's noise allowance on one frame, a bore's radius in some 20
               help="Run this sequence (frames in name order) instead of simulating one.")
 @click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
               help="Override one parameter in both runs (repeatable); stack_frames is the option's.")
+@click.option("--condition", type=click.Choice(["dark", "led", "daylight", "glare"]), default="dark",
+              show_default=True, help="The frames' lighting (simulated sequences).")
+@click.option("--compare-depth", is_flag=True, help="Also run stacked with stack_depth=0 (the gray stack alone).")
+@click.option("--fixed-depth", is_flag=True,
+              help="Every frame of a hold carries its first frame's depth map (the depth noise repeats).")
 def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: str, dataset: Path | None,
-                overrides: tuple[str, ...] = ()) -> None:
+                overrides: tuple[str, ...] = (), condition: str = "dark", compare_depth: bool = False,
+                fixed_depth: bool = False) -> None:
     """Each frame alone against the crop averaged while still: centres, poses, gross, ms a frame."""
+    import dataclasses
+
     from ccs_pose.sim import simulate_dataset
 
     from ..options import build_params
@@ -60,18 +78,25 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
         if folder is None:
             folder = Path(tmp) / "still"
             if trajectory == "drift":
-                drift_dataset(folder, n, seed, family)
+                drift_dataset(folder, n, seed, family, condition=condition)
             else:
-                simulate_dataset(folder, n, seed, conditions=["dark"], trajectory=trajectory, boxes_always=True,
+                simulate_dataset(folder, n, seed, conditions=[condition], trajectory=trajectory, boxes_always=True,
                                  families=[family])
+            if fixed_depth:
+                repeat_hold_depth(folder)
         alone = _run(folder, 1, base)
         stacked = _run(folder, stack_frames, base)
         again = _run(folder, stack_frames, base)
+        gray_only = _run(folder, stack_frames, dataclasses.replace(base, stack_depth=0)) if compare_depth else None
         steps = {k: _bound_steps(folder, k) for k in (1, stack_frames)}
         phase = _hold_positions(folder)
         truths = _truths(folder)
-    for label, (ev, ms, _) in (("alone", alone), (f"stacked {stack_frames}", stacked)):
+    runs = {"alone": alone, f"stacked {stack_frames}": stacked}
+    if gray_only is not None:
+        runs[f"stacked {stack_frames}, depth off"] = gray_only
+    for label, (ev, ms, *_) in runs.items():
         click.echo(f"{label:>12}: {_line(ev.overall)}  median {ms:.2f} ms/frame")
+    _rotation_lines(runs, truths, phase, stack_frames)
     for k, st in steps.items():
         b = summary(st)
         click.echo(f"ideal observer, {'each frame alone' if k == 1 else f'the mean of the last {k} still frames'}: "
@@ -94,6 +119,56 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
             click.echo(f"frames that moved, {label}: {_line(_evaluate(res[2], truths, moving).overall)}")
     same = _untimed(stacked[2]) == _untimed(again[2])
     click.echo(f"stacked run reproduced exactly by a second run: {'yes' if same else 'NO'}")
+
+
+def _rotation_lines(runs: dict, truths: dict, phase: dict[str, int], k: int) -> None:
+    """Each run's orientation (whole, roll, tilt) and position RMS, and its tilt error over its claim,
+    on the frames every run posed: all of them, and those at a full stack (place k - 1 on of a
+    hold, whose stack holds k frames when the socket stood still throughout)."""
+    posed = [set(r["frame"] for r in res[2] if r["status"] == "ok" and r.get("pose")) for res in runs.values()]
+    common = sorted(set.intersection(*posed)) if posed else []
+    for label, part in (("posed by every run", common), (f"of them at place {k}+ of a hold",
+                                                          [m for m in common if phase[m] >= k - 1])):
+        click.echo(f"rotation, {label} ({len(part)} frames):")
+        for name, res in runs.items():
+            click.echo(f"  {name:>24}: {_rotation_line(res, truths, part)}")
+
+
+def _rotation_line(res: tuple, truths: dict, names: list[str]) -> str:
+    """RMS whole angle, roll, tilt (deg) and position (mm), the RMS of tilt over its claimed σ, and the
+    frames whose depth was a mean, over ``names``."""
+    import numpy as np
+
+    from .pose_budget import socket_axes_deg
+
+    if not names:
+        return "no frame"
+    by, claims = {r["frame"]: r for r in res[2]}, res[3]
+    e = np.array([socket_axes_deg(np.asarray(by[m]["pose"]["R"]), np.asarray(truths[m]["R"])) for m in names])
+    pos = np.array([np.subtract(by[m]["pose"]["t_mm"], truths[m]["t_mm"]) for m in names])
+    tilt = np.hypot(e[:, 0], e[:, 1])
+    claim = np.array([claims.get(m, (math.nan, 1))[0] for m in names])
+    z = tilt / claim
+    mean = sum(claims.get(m, (math.nan, 1))[1] > 1 for m in names)
+    return (f"whole {math.sqrt(np.mean(np.sum(e ** 2, 1))):.3f}  roll {math.sqrt(np.mean(e[:, 2] ** 2)):.3f}  "
+            f"tilt {math.sqrt(np.mean(tilt ** 2)):.3f} deg  pos {math.sqrt(np.mean(np.sum(pos ** 2, 1))):.3f} mm  "
+            f"tilt/claimed {math.sqrt(np.nanmean(z ** 2)):.2f} (claimed {math.sqrt(np.nanmean(claim ** 2)):.3f})  "
+            f"mean depth on {mean}")
+
+
+def repeat_hold_depth(folder: Path) -> None:
+    """Every frame of a hold (the same true pose as the frame before) gets the depth map of the hold's
+    first frame: a static scene whose depth noise does not change from frame to frame."""
+    import shutil
+
+    truths = _truths(folder)
+    first, before = None, {}
+    for name in sorted(truths):
+        if _same_pose(truths[name], before) and first is not None:
+            shutil.copyfile(folder / f"{first}_depth.npy", folder / f"{name}_depth.npy")
+        else:
+            first = name
+        before = truths[name]
 
 
 def _line(a) -> str:  # noqa: ANN001 - metrics' overall scores
@@ -123,8 +198,8 @@ def _same_pose(a: dict, b: dict) -> bool:
     return a["R"] == b.get("R") and a["t_mm"] == b.get("t_mm")
 
 
-def drift_dataset(folder: Path, n: int, seed: int, family: str, hold: int = HOLD) -> None:
-    """``n`` dark frames: a hold of ``hold`` frames at a random pose, then ``hold`` frames drifting from
+def drift_dataset(folder: Path, n: int, seed: int, family: str, hold: int = HOLD, condition: str = "dark") -> None:
+    """``n`` frames at the lighting ``condition``: a hold of ``hold`` frames at a random pose, then ``hold`` frames drifting from
     it ``DRIFT_MM`` a frame along a random sideways direction, then a jump to the next random pose;
     each frame its own noise, boxes on every frame."""
     import numpy as np
@@ -147,7 +222,7 @@ def drift_dataset(folder: Path, n: int, seed: int, family: str, hold: int = HOLD
         step = max(0, i % (2 * hold) - hold + 1)  # 0 while holding, then 1, 2, ... hold
         t = np.asarray(t, float) + DRIFT_MM * step * np.array([np.cos(a), np.sin(a), 0.0])
         variant = draw_variant(family, np.random.default_rng([seed, i, 0xFA]), True)
-        write_frame(folder, render(R, t, "dark", [seed, i], cfg, name=f"{i:04d}", index=i, variant=variant), "npy",
+        write_frame(folder, render(R, t, condition, [seed, i], cfg, name=f"{i:04d}", index=i, variant=variant), "npy",
                     cfg.intrinsics)
 
 
@@ -201,7 +276,9 @@ def _untimed(results: list[dict]) -> str:
     return json.dumps([{k: v for k, v in r.items() if k != "timings_ms"} for r in results], sort_keys=True)
 
 
-def _run(folder: Path, stack_frames: int, base=None):  # noqa: ANN001, ANN202 - Params; (Evaluation, median ms, results)
+def _run(folder: Path, stack_frames: int, base=None):  # noqa: ANN001, ANN202 - Params; (Evaluation, median ms, results, claims)
+    """The live loop over the folder's frames; with each frame's claim: (its tilt σ, deg, from the pose's
+    covariance; the frames its depth averaged) by name."""
     import dataclasses
 
     import numpy as np
@@ -221,8 +298,16 @@ def _run(folder: Path, stack_frames: int, base=None):  # noqa: ANN001, ANN202 - 
             times.append(time.perf_counter())
             yield seq, frame, seq * 33_333_333
 
-    stats = record(items(), None, p)
+    claims: dict[str, tuple[float, int]] = {}
+
+    def claim(item) -> None:  # noqa: ANN001 - LogItem
+        notes = item.trace.notes or {}
+        rot = (notes.get("sigma") or {}).get("rot_deg")
+        claims[item.trace.frame] = (math.hypot(rot[0], rot[1]) if rot else math.nan,
+                                    int(notes.get("stack_depth_frames", 1)))
+
+    stats = record(items(), None, p, on_item=claim)
     times.append(time.perf_counter())
     results = [stats.results[k] for k in sorted(stats.results)]
     ms = float(np.median(np.diff(times))) * 1e3
-    return evaluate(results, _truths(folder), method="robust"), ms, results
+    return evaluate(results, _truths(folder), method="robust"), ms, results, claims

@@ -170,7 +170,7 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             stack = stacker.before(seq) if stacker is not None else None
             trace = run_pipeline(frame, params, prior, stack)
             if stacker is not None:
-                stacker.after(trace, seq)
+                stacker.after(trace, seq, frame)
             state = tracker.update(trace) if tracker is not None else None
             prior = state.prior if state is not None else None
             other = run_pipeline(frame, also) if also is not None else None
