@@ -92,7 +92,8 @@ def test_a_snapshot_starting_inside_a_stack_carries_its_members_and_replays_exac
     from ccs_viz.recording.recorder import live_items
     from ccs_viz.recording.snapshot import Snapshots
 
-    p, frames = Params(stack_frames=8), _still_frames(8)
+    # the gray stack alone: on the still run's mean depth every frame of this hold is posed, no snapshot opens
+    p, frames = Params(stack_frames=8, stack_depth=0), _still_frames(8)
     held = {}
     record(live_items(frames), None, p, on_item=lambda it: held.setdefault(it.seq, it.stack_before))
     # a window of no seconds: a snapshot holds its failing frame and those after it, nothing before

@@ -72,6 +72,8 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
     from ..options import build_params
 
     base = build_params("robust", None, overrides)
+    if fixed_depth and dataset is not None:
+        raise click.UsageError("--fixed-depth rewrites a simulated sequence's depth: not with --dataset")
 
     with tempfile.TemporaryDirectory(prefix="ccs-bench-stack-") as tmp:
         folder = dataset
@@ -199,9 +201,9 @@ def _same_pose(a: dict, b: dict) -> bool:
 
 
 def drift_dataset(folder: Path, n: int, seed: int, family: str, hold: int = HOLD, condition: str = "dark") -> None:
-    """``n`` frames at the lighting ``condition``: a hold of ``hold`` frames at a random pose, then ``hold`` frames drifting from
-    it ``DRIFT_MM`` a frame along a random sideways direction, then a jump to the next random pose;
-    each frame its own noise, boxes on every frame."""
+    """``n`` frames at the lighting ``condition``: a hold of ``hold`` frames at a random pose, then
+    ``hold`` frames drifting from it ``DRIFT_MM`` a frame along a random sideways direction, then a
+    jump to the next random pose; each frame its own noise, boxes on every frame."""
     import numpy as np
 
     from ccs_pose.dataset import write_calibration, write_frame

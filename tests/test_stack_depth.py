@@ -1,0 +1,127 @@
+"""The face plane on a still run's mean depth (``Params.stack_depth``, ``ccs_pose.stack``): lit crops
+are held for their depth, the mean is per pixel over valid samples, it claims no gain where the
+depth noise repeats, and a clip or a full replay rebuilds the same mean."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+from sessions import record_to
+
+from ccs_pose import Params
+from ccs_pose.frame import Frame
+from ccs_pose.geometry import R_from_rvec
+from ccs_pose.sim import render
+from ccs_pose.sim.variants import draw_variant
+from ccs_pose.stack import Stack, depth_sums
+from ccs_viz.cli import cli
+from ccs_viz.reading.rrd import open_recording
+from ccs_viz.recording.recorder import live_items, record
+
+from drawing import PICKED_UNDER_THIS_OPENCV
+
+POSE = (np.array([0.12, -0.15, 0.05]), np.array([-8.0, 5.0, 380.0]))
+"""A still socket 380 mm away, tilted some 11°: far enough for the face plane's noise to show."""
+
+
+def _lit_hold(n: int, seed: int = 3991, same_depth: bool = False) -> list[Frame]:
+    """``n`` led frames of a socket standing still, each its own noise (``same_depth``: every frame
+    the first one's depth map, a camera whose depth noise repeats on a static scene)."""
+    R, t = R_from_rvec(POSE[0]), POSE[1]
+    variant = draw_variant("default", np.random.default_rng([seed, 0xFA]), True)
+    frames = [render(R, t, "led", [seed, k], variant=variant, name=f"h{k}", index=k, timestamp_s=k / 30)
+              for k in range(n)]
+    if same_depth:
+        frames = [Frame(f.name, f.image, frames[0].depth_mm.copy(), f.intrinsics, f.rects, f.index, f.timestamp_s,
+                        f.truth) for f in frames]
+    return frames
+
+
+def _run(frames: list[Frame], params: Params) -> tuple[dict, dict]:
+    """The live loop's results by frame, and each frame's trace notes."""
+    notes = {}
+    stats = record(live_items(frames), None, params, on_item=lambda it: notes.setdefault(it.trace.frame,
+                                                                                        it.trace.notes or {}))
+    return {r["frame"]: r for r in stats.results.values()}, notes
+
+
+def _tilt_deg(result: dict, frame: Frame) -> float:
+    from ccs_viz.bench.pose_budget import socket_axes_deg
+
+    e = socket_axes_deg(np.asarray(result["pose"]["R"]), np.asarray(frame.truth.R))
+    return float(math.hypot(e[0], e[1]))
+
+
+def test_the_mean_depth_averages_valid_samples_only_and_leaves_the_rest_of_the_map():
+    depth = np.full((6, 8), 300.0, np.float32)
+    depth[1, 2] = np.nan  # invalid in this frame only
+    depth[4, 4] = np.nan  # invalid in every frame
+    member = np.full((4, 6), 302.0, np.float32)
+    member[0, 0] = 0.0  # the member's (1, 2) is invalid too: a camera's 0
+    member[3, 2], member[3, 3] = np.nan, np.nan  # (4, 4) and (4, 5)
+    other = np.full((4, 6), 304.0, np.float32)
+    other[3, 2] = np.inf
+    stack = Stack(((0, 0, np.zeros((2, 2), np.uint8)),) * 2,
+                  depths=((2, 1, *depth_sums(member)), None, (2, 1, *depth_sums(other))), dim=(False, False))
+    out, frames = stack.mean_depth(depth, (1, 1, 7, 5))
+    assert frames == 3
+    assert out[2, 3] == np.float32((300 + 302 + 304) / 3)
+    assert out[1, 2] == 304.0  # valid only in the third frame
+    assert math.isnan(out[4, 4])
+    assert out[4, 5] == np.float32((300 + 304) / 2)  # the member's NaN left out
+    assert out[0, 0] == 300.0 and out[5, 7] == 300.0 and out[1, 1] == 300.0  # outside the window: its own
+    assert depth[2, 3] == 300.0  # the frame's own map is left as it is
+    # a stack of lit crops held for their depth leaves the gray alone
+    gray = np.full((2, 2), 40, np.uint8)
+    assert stack.average(gray, 0, 0) is gray
+
+
+def test_a_lit_still_hold_fits_its_face_plane_on_the_mean_depth_and_tilts_less():
+    frames = _lit_hold(10)
+    alone, _ = _run(frames, Params(stack_frames=8, stack_depth=0))
+    mean, notes = _run(frames, Params(stack_frames=8))
+    averaged = [f for f in frames if notes[f.name].get("stack_depth_frames", 1) > 1]
+    assert len(averaged) >= 6, {f.name: notes[f.name].get("stack_depth_frames") for f in frames}
+    assert max(notes[f.name]["stack_depth_frames"] for f in averaged) == 8
+    assert all(alone[f.name]["status"] == "ok" and mean[f.name]["status"] == "ok" for f in frames)
+    late = frames[6:]  # a full stack, or nearly
+    rms = {k: math.sqrt(np.mean([_tilt_deg(r[f.name], f) ** 2 for f in late])) for k, r in (("alone", alone),
+                                                                                           ("mean", mean))}
+    assert rms["mean"] < rms["alone"] or not PICKED_UNDER_THIS_OPENCV, rms
+
+
+def test_a_depth_noise_that_repeats_frame_to_frame_gains_no_confidence():
+    """Every frame of the hold carries the same depth map: its mean is that map, so the σ the face
+    plane claims is one frame's, however many frames are averaged (the pose itself still moves by
+    the pixels its samples fall on, as a frame alone's does)."""
+    frames = _lit_hold(8, same_depth=True)
+    _, alone = _run(frames, Params(stack_frames=8, stack_depth=0))
+    _, notes = _run(frames, Params(stack_frames=8))
+    averaged = [f.name for f in frames if notes[f.name].get("stack_depth_frames", 1) > 1 and "plane" in notes[f.name]]
+    assert len(averaged) >= 4, notes
+    for name in averaged:
+        assert notes[name]["plane"]["sigma_deg"] >= 0.97 * alone[name]["plane"]["sigma_deg"], name
+        assert abs(notes[name]["plane"]["rms_mm"] - alone[name]["plane"]["rms_mm"]) <= 0.02, name
+
+
+def test_a_clip_and_a_full_replay_rebuild_the_same_mean_depth(tmp_path: Path):
+    frames = _lit_hold(8)
+    p = Params(stack_frames=8)
+    session = tmp_path / "lit.rrd"
+    notes = {}
+    record_to(session, frames, p, on_item=lambda it: notes.setdefault(it.seq, it.trace.notes or {}))
+    assert sum(n.get("stack_depth_frames", 1) > 1 for n in notes.values()) >= 4, notes
+    with open_recording(session) as rec:
+        held = [r.seq for r in rec.frames() if r.frame.stored.stack is not None]
+    assert held, "no lit frame ran with a stack"
+    first = held[0] + 2
+    clip = tmp_path / "clip.rrd"
+    run = CliRunner().invoke
+    res = run(cli, ["clip", str(session), "--frames", f"{first}:", "-o", str(clip)], catch_exceptions=False)
+    assert res.exit_code == 0 and "lead-in: the raw inputs of" in res.output, res.output
+    for src, n in ((session, 8), (clip, 8 - first)):
+        res = run(cli, ["replay", str(src), "--no-log", "--compare"], catch_exceptions=False)
+        assert res.exit_code == 0 and f"{n} frames: 0 differ, {n} agree" in res.output, res.output
