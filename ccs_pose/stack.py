@@ -12,8 +12,18 @@ over the circles both found: a slow drift ends the stack too); a frame whose cir
 or that found too few, starts it again. Once the socket has stood still over two frames,
 the next frame's robust run averages its own crop with the stack (``Scene.gray``), where the
 crops overlap (a frame in which the socket starts to move is averaged once: its circles then
-end the stack). Only a dim crop (its own contrast under ``darkness.CLEAN_CNR`` noise σ) is
-stacked: a clean one gains nothing from it.
+end the stack). Only a dim crop (its own contrast under ``darkness.CLEAN_CNR`` noise σ) has its
+gray stacked: a clean one gains nothing from it.
+
+The depth is another matter: a lit crop's circles are sharp, but its face plane, which sets the
+pose's tilt (PnP alone tilts by degrees), carries the depth camera's frame-to-frame noise, and a
+still socket's tilt then scatters by some 0.4° frame to frame. So with ``Params.stack_depth``
+every frame the same tests call still, lit or dim, also keeps its depth map where its pipeline can
+read it (``member_depth``: ``reach.read_region``, which a recording holds exactly), and the next
+frame's face plane is fitted on the mean of those maps and its own, per pixel over their valid
+samples (``with_mean_depth``, made where the robust run starts); only dim members' gray is
+averaged. The plane's σ comes from the mean's own residuals, so it falls only where the noise did:
+a depth noise that repeats on a static scene gives a mean as noisy as one frame and claims no gain.
 
 What ends a still run must be the socket moving, not how its circles were measured: in the
 dark a sleeve is found on its rim's edge in one frame and by its pin's blob in the next, each

@@ -61,10 +61,10 @@ class Scene:
     def still_stack(self) -> Stack | None:
         """The stack this frame is averaged with (gray and depth alike), None when it runs alone: no
         stack, or the boxes or the crop's own pixels say the socket moved since the stack's frames."""
-        assert self.tr0 is not None and self.tr0.crop is not None
-        gray = self.tr0.images["gray"]
         if self.stack is None or not len(self.stack) or self.p.stack_frames <= 1:
             return None
+        assert self.tr0 is not None and self.tr0.crop is not None
+        gray = self.tr0.images["gray"]
         x0, y0 = int(self.tr0.crop.x1), int(self.tr0.crop.y1)
         if self.p.stack_by_crop and self.large_px and self.stack.moved(x0, y0, gray.shape[1], gray.shape[0],
                                                                         self.large_px,
