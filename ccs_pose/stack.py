@@ -171,14 +171,17 @@ class Stack:
         return total / count
 
 
-    def mean_depth(self, depth: np.ndarray, window: tuple[int, int, int, int]) -> tuple[np.ndarray, int]:
+    def mean_depth(self, depth: np.ndarray, window: tuple[int, int, int, int],
+                   cell_px: int = 24) -> tuple[np.ndarray, int]:
         """``depth`` (the frame's own map, left as it is) with the pixels of ``window`` (x1, y1, x2,
-        y2) replaced by their mean over the frame and every member whose depth covers them, valid
+        y2) replaced by their mean over the frame and every member whose depth covers them and stands
+        where the frame's does (``depth_moved``, its noise counted over ``cell_px`` cells), valid
         samples only (``frame.valid_depth``; NaN where none is), and the most frames a pixel averages.
         Outside the window the frame's own depth stays. The sums run in the members' order, so a
         replay that holds the same members gets the same map bit for bit."""
         x1, y1, x2, y2 = window
-        total, count = depth_sums(np.asarray(depth[y1:y2, x1:x2]))  # a watched map (``reach``) notes the read
+        own = np.asarray(depth[y1:y2, x1:x2])  # a watched map (``reach``) notes the read
+        total, count = depth_sums(own)
         for member in self.depths:
             if member is None:
                 continue
@@ -187,12 +190,46 @@ class Stack:
             u2, v2 = min(x2, mx + values.shape[1]), min(y2, my + values.shape[0])
             if u2 <= u1 or v2 <= v1:
                 continue
-            total[v1 - y1:v2 - y1, u1 - x1:u2 - x1] += values[v1 - my:v2 - my, u1 - mx:u2 - mx]
-            count[v1 - y1:v2 - y1, u1 - x1:u2 - x1] += valid[v1 - my:v2 - my, u1 - mx:u2 - mx]
+            part, ok = values[v1 - my:v2 - my, u1 - mx:u2 - mx], valid[v1 - my:v2 - my, u1 - mx:u2 - mx]
+            if depth_moved(own[v1 - y1:v2 - y1, u1 - x1:u2 - x1], part, ok, cell_px):
+                continue
+            total[v1 - y1:v2 - y1, u1 - x1:u2 - x1] += part
+            count[v1 - y1:v2 - y1, u1 - x1:u2 - x1] += ok
         out = np.array(np.asarray(depth), np.float32, copy=True)
         with np.errstate(invalid="ignore", divide="ignore"):
             out[y1:y2, x1:x2] = total / count  # 0 / 0: NaN, no valid sample
         return out, int(count.max()) if count.size else 0
+
+
+DEPTH_STILL_SIGMAS = 3.29
+"""How far (in its σ) the median depth difference between a frame and a stack member may lie from 0
+for the member to be averaged into the frame's depth (``depth_moved``): two-sided, a member of a
+still socket is left out once in a thousand under Gaussian noise."""
+DEPTH_TEST_STRIDE = 4
+"""Every how many pixels (each way) the depth test samples the window: far finer than the noise's
+cells, a sixteenth of the work."""
+
+
+def depth_moved(own: np.ndarray, values: np.ndarray, valid: np.ndarray, cell_px: int) -> bool:
+    """Whether a member's depth (``values`` where ``valid``, ``depth_sums``) stands off the frame's own
+    ``own`` by more than their noise: the median of their differences beyond ``DEPTH_STILL_SIGMAS``
+    of its σ, which is the differences' own spread (1.4826 MAD) over the independent cells they
+    span (``cell_px``, as the face plane counts them) times 1.2533 (a median's). The circles and
+    the crop's pixels barely see a socket move along the camera's axis (an approach of a third of
+    a millimetre a frame scales its image by 0.1 %), the depth sees it whole: averaged in, it would
+    lag the distance by half the stack's motion. No allowance beyond the noise, so what lag there
+    is stays within it. True when they share too few valid samples to tell."""
+    s = DEPTH_TEST_STRIDE
+    a, b, ok = own[::s, ::s], values[::s, ::s], valid[::s, ::s] > 0
+    both = ok & np.isfinite(a) & (a > 0)
+    n = int(np.count_nonzero(both))
+    cells = n * s * s / float(cell_px * cell_px)
+    if n < 16 or cells < 2:
+        return True
+    d = (a[both] - b[both]).astype(np.float64)
+    med = float(np.median(d))
+    spread = 1.4826 * float(np.median(np.abs(d - med)))
+    return abs(med) > DEPTH_STILL_SIGMAS * 1.2533 * spread / math.sqrt(cells)
 
 
 def depth_sums(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -593,7 +630,7 @@ def with_mean_depth(frame, stack: Stack, params):  # noqa: ANN001, ANN201 - Fram
     window = depth_window(frame, params)
     if frame.depth_mm is None or window is None or not any(d is not None for d in stack.depths):
         return frame, 1
-    mean, frames = stack.mean_depth(frame.depth_mm, window)
+    mean, frames = stack.mean_depth(frame.depth_mm, window, int(params.depth_noise_cell_px))
     extent = getattr(frame.depth_mm, "extent", None)
     if extent is not None:  # reach.Watched: the pipeline's reads of the mean are the frame's reads
         mean = mean.view(type(frame.depth_mm))

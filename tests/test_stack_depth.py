@@ -56,27 +56,47 @@ def _tilt_deg(result: dict, frame: Frame) -> float:
 
 
 def test_the_mean_depth_averages_valid_samples_only_and_leaves_the_rest_of_the_map():
-    depth = np.full((6, 8), 300.0, np.float32)
-    depth[1, 2] = np.nan  # invalid in this frame only
-    depth[4, 4] = np.nan  # invalid in every frame
-    member = np.full((4, 6), 302.0, np.float32)
-    member[0, 0] = 0.0  # the member's (1, 2) is invalid too: a camera's 0
-    member[3, 2], member[3, 3] = np.nan, np.nan  # (4, 4) and (4, 5)
-    other = np.full((4, 6), 304.0, np.float32)
-    other[3, 2] = np.inf
-    stack = Stack(((0, 0, np.zeros((2, 2), np.uint8)),) * 2,
-                  depths=((2, 1, *depth_sums(member)), None, (2, 1, *depth_sums(other))), dim=(False, False))
-    out, frames = stack.mean_depth(depth, (1, 1, 7, 5))
+    rng = np.random.default_rng(3991)
+    depth = (300.0 + rng.normal(0, 1, (70, 80))).astype(np.float32)
+    depth[11, 12] = np.nan  # invalid in this frame only
+    depth[40, 44] = np.nan  # invalid in every frame
+    member = (300.0 + rng.normal(0, 1, (60, 70))).astype(np.float32)
+    member[1, 2] = 0.0  # the member's (11, 12) is invalid too: a camera's 0
+    member[30, 34], member[30, 35] = np.nan, np.nan  # (40, 44) and (40, 45)
+    other = (300.0 + rng.normal(0, 1, (60, 70))).astype(np.float32)
+    other[30, 34] = np.inf
+    moved = other + np.float32(3.0)  # the same socket 3 mm farther: left out
+    stack = Stack(((0, 0, np.zeros((2, 2), np.uint8)),) * 4,
+                  depths=((10, 10, *depth_sums(member)), None, (10, 10, *depth_sums(other)),
+                          (10, 10, *depth_sums(moved))), dim=(False,) * 4)
+    out, frames = stack.mean_depth(depth, (5, 5, 75, 65), cell_px=4)
     assert frames == 3
-    assert out[2, 3] == np.float32((300 + 302 + 304) / 3)
-    assert out[1, 2] == 304.0  # valid only in the third frame
-    assert math.isnan(out[4, 4])
-    assert out[4, 5] == np.float32((300 + 304) / 2)  # the member's NaN left out
-    assert out[0, 0] == 300.0 and out[5, 7] == 300.0 and out[1, 1] == 300.0  # outside the window: its own
-    assert depth[2, 3] == 300.0  # the frame's own map is left as it is
+    assert out[20, 30] == np.float32((np.float32(depth[20, 30]) + member[10, 20] + other[10, 20]) / np.float32(3))
+    assert out[11, 12] == other[1, 2]  # valid only in the third frame
+    assert math.isnan(out[40, 44])
+    assert out[40, 45] == np.float32((depth[40, 45] + other[30, 35]) / np.float32(2))  # the member's NaN left out
+    assert out[0, 0] == depth[0, 0] and out[69, 79] == depth[69, 79] and out[7, 7] == depth[7, 7]  # outside: own
+    assert out[7, 12] == depth[7, 12]  # inside the window, no member there: its own
+    assert np.isnan(depth[11, 12])  # the frame's own map is left as it is
     # a stack of lit crops held for their depth leaves the gray alone
     gray = np.full((2, 2), 40, np.uint8)
     assert stack.average(gray, 0, 0) is gray
+
+
+def test_a_member_whose_depth_stands_off_beyond_its_noise_is_left_out():
+    from ccs_pose.stack import depth_moved
+
+    rng = np.random.default_rng(3993)
+    own = (350.0 + rng.normal(0, 2, (240, 240))).astype(np.float32)
+    ok = np.ones_like(own)
+    same = [depth_moved(own, (350.0 + rng.normal(0, 2, own.shape)).astype(np.float32), ok, 24) for _ in range(200)]
+    assert sum(same) <= 3  # 1e-3 asked; a few of 200 at most
+    def off(mm: float) -> np.ndarray:
+        return (350.0 - mm + rng.normal(0, 2, own.shape)).astype(np.float32)
+
+    assert depth_moved(own, off(1.5), ok, 24)  # 1.5 mm: 100 cells of 2.8 mm noise tell it (3.29 sigma: 1.2 mm)
+    assert not depth_moved(own, off(0.1), ok, 24)
+    assert depth_moved(own[:8, :8], own[:8, :8], ok[:8, :8], 24)  # too few samples to tell: left out
 
 
 def test_a_lit_still_hold_fits_its_face_plane_on_the_mean_depth_and_tilts_less():

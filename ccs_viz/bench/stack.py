@@ -125,12 +125,18 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
 
 def _rotation_lines(runs: dict, truths: dict, phase: dict[str, int], k: int) -> None:
     """Each run's orientation (whole, roll, tilt) and position RMS, and its tilt error over its claim,
-    on the frames every run posed: all of them, and those at a full stack (place k - 1 on of a
-    hold, whose stack holds k frames when the socket stood still throughout)."""
+    on the frames every run posed: all of them, those at a full stack (place k - 1 on of a hold,
+    whose stack holds k frames when the socket stood still throughout), and those whose socket
+    moved since the frame before (when more than a tenth did)."""
     posed = [set(r["frame"] for r in res[2] if r["status"] == "ok" and r.get("pose")) for res in runs.values()]
     common = sorted(set.intersection(*posed)) if posed else []
-    for label, part in (("posed by every run", common), (f"of them at place {k}+ of a hold",
-                                                          [m for m in common if phase[m] >= k - 1])):
+    names = sorted(truths)
+    moved = {n for i, n in enumerate(names) if i and not _same_pose(truths[n], truths[names[i - 1]])}
+    parts = [("posed by every run", common), (f"of them at place {k}+ of a hold",
+                                              [m for m in common if phase[m] >= k - 1])]
+    if len(moved) > len(names) // 10:
+        parts.append(("of them moved since the frame before", [m for m in common if m in moved]))
+    for label, part in parts:
         click.echo(f"rotation, {label} ({len(part)} frames):")
         for name, res in runs.items():
             click.echo(f"  {name:>24}: {_rotation_line(res, truths, part)}")
