@@ -145,3 +145,21 @@ def test_a_clip_and_a_full_replay_rebuild_the_same_mean_depth(tmp_path: Path):
     for src, n in ((session, 8), (clip, 8 - first)):
         res = run(cli, ["replay", str(src), "--no-log", "--compare"], catch_exceptions=False)
         assert res.exit_code == 0 and f"{n} frames: 0 differ, {n} agree" in res.output, res.output
+
+
+def test_a_socket_coming_nearer_is_not_averaged_into_its_distance():
+    """An approach along the camera's axis at 1 mm a frame (30 mm/s), which the circles and the crop's
+    pixels barely see: the members' depth stands off the frame's, so the distance does not lag."""
+    R, t = R_from_rvec(POSE[0]), POSE[1]
+    variant = draw_variant("default", np.random.default_rng([3991, 0xFA]), True)
+    frames = [render(R, t - np.array([0.0, 0.0, 1.0 * k]), "led", [3991, k], variant=variant, name=f"a{k}", index=k,
+                     timestamp_s=k / 30) for k in range(10)]
+    alone, _ = _run(frames, Params(stack_frames=8, stack_depth=0))
+    mean, notes = _run(frames, Params(stack_frames=8))
+    assert sum(notes[f.name].get("stack_depth_frames", 1) > 2 for f in frames) <= 1, notes
+
+    def along(r: dict, f: Frame) -> float:
+        return float(np.subtract(r[f.name]["pose"]["t_mm"], f.truth.t_mm)[2])
+
+    lag = np.mean([along(mean, f) - along(alone, f) for f in frames[2:]])
+    assert abs(lag) < 0.15, lag  # averaged in, 7 frames of it would lag by some 3 mm
