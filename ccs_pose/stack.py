@@ -170,7 +170,6 @@ class Stack:
             count[v1:v2, u1:u2] += 1.0
         return total / count
 
-
     def mean_depth(self, depth: np.ndarray, window: tuple[int, int, int, int],
                    cell_px: int = 24) -> tuple[np.ndarray, int]:
         """``depth`` (the frame's own map, left as it is) with the pixels of ``window`` (x1, y1, x2,
