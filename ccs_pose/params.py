@@ -62,7 +62,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "dark_sleeve_glow": 0, "no_plane_bore_pin": 0, "no_plane_rim_shape": 0,
                                        "plane_gate_bounded": 0, "free_roll_false_alarm": 0.0,
                                        "no_plane_pin_mirror": 0, "dim_rims_by_step": 0,
-                                       "outlier_false_alarm": 0.0, "noisy_at_rim_scale": 0, "stack_depth": 0}
+                                       "outlier_false_alarm": 0.0, "noisy_at_rim_scale": 0, "stack_depth": 0,
+                                       "upper_box_rivals": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -462,6 +463,14 @@ class Params:
     (``trust.rival``): the plane fixes the tilt, so the two differ in roll, and with one DC bore
     seen the roll rests on which bore it is, the sleeves then measured where each reading puts
     them. 0 = the first look trusted is taken."""
+    upper_box_rivals: int = 1
+    """Robust, with ``rival_looks`` and the upper box alone: 1 = a look trusted from the boxes is
+    held against the looks from the box turned by the other ``boxes.ONE_BOX_ROLLS_DEG`` too (not
+    only those tried before it): a roll guessed 12° or more off can still find every circle on
+    other features and fit them within their σ, which the face plane, blind to the roll, lets
+    pass; where another turn reads the circles as a pose as well supported, the roll is not known.
+    The upper-box frames then take up to four more looks. 0 = the looks before it alone, as before
+    it existed."""
     dc_swap_look: int = 1
     """Robust, with ``rival_looks``: 1 = with the upper box alone and one DC bore seen, the frame is
     looked at once more from the pose that takes that bore for the other (``boxes.dc_swapped_pose``),
@@ -938,7 +947,7 @@ def _problems(p: Params) -> Iterable[str]:
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
                  "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape", "plane_gate_bounded",
-                 "no_plane_pin_mirror", "dim_rims_by_step", "stack_depth"):
+                 "no_plane_pin_mirror", "dim_rims_by_step", "stack_depth", "upper_box_rivals"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

@@ -63,7 +63,8 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
     2. shortcut: look for the circles where the tracked pose (live) or the boxes put them
        (the boxes' similarity tilted to the depth map's face plane); a trusted pose from
        six or more centres ends the frame there, and the thesis's later stage images are
-       computed only if someone reads them;
+       computed only if someone reads them (with the upper box alone, not before the box's
+       other turns have looked too: ``_rival_turns``);
     3. candidates and match: the thesis's contours and fits, matched as one pattern;
     4. measure: every circle on sub-pixel gray edges around the ellipse the guess predicts;
        on a dark crop the pins by their bright blobs (``pins``);
@@ -85,14 +86,12 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
     frame = look.scene.with_stack_depth()  # live, a still socket: the still run's mean depth
     tried: Look | None = None  # a shortcut that found centres but no pose good enough
     earlier: list[Look] = []  # the looks before, for a rival reading of the circles (``trust.rival``)
-    for cut in _shortcuts(frame, p, prior):
-        with timed(look.tr, "tilt"):
-            look_from = tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange), fits=_tilt_fits(frame, p)) \
-                if cut.from_boxes and frame.depth_mm is not None else None
-        out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=look_from)
+    cuts = _shortcuts(frame, p, prior)
+    for i, cut in enumerate(cuts):
+        out = _locate(look, cut.H, from_boxes=cut.from_boxes, look_from=_look_from(look, cut))
         if cut.good(out.tr):
             out.match = f"skipped: circles predicted from {cut.what}"
-            return _settled(out, earlier).finish()
+            return _settled(out, earlier + _rival_turns(out, cuts[i + 1:])).finish()
         earlier.append(out)
         if tried is None or out.tr.n_points > tried.tr.n_points:
             out.match = f"shortcut: circles predicted from {cut.what}"
@@ -109,6 +108,32 @@ def run_robust(frame: Frame, p: Params, prior: Prior | None = None, stack: Stack
         tried.tr.timings_ms = dict(out.tr.timings_ms)
         return tried.finish()
     return _settled(out, earlier).finish()
+
+
+def _look_from(look: Look, cut: Shortcut) -> tuple | None:
+    """The pose the cut's first look predicts from: the boxes' map tilted to the face plane."""
+    frame, p = look.frame, look.p
+    with timed(look.tr, "tilt"):
+        return tilted_box_pose(frame, cut.H, flange=bool(p.depth_plane_flange), fits=_tilt_fits(frame, p)) \
+            if cut.from_boxes and frame.depth_mm is not None else None
+
+
+def _rival_turns(out: Look, rest: list[Shortcut]) -> list[Look]:
+    """With the upper box alone (``Params.upper_box_rivals``), the looks from the turned boxes a
+    trusted look did not need: a roll guessed 12° off can still find every circle on other features
+    (pins' shadows, sleeves' flanks) and fit them within their σ, and the face plane does not see the
+    roll; ``trust.rival`` then holds the look against these."""
+    if not (out.p.upper_box_rivals and out.p.rival_looks and out.frame.rects.lower is None and out.tr.ok):
+        return []
+    looks = []
+    for cut in rest:
+        if not cut.from_boxes:
+            continue
+        other = out.next_look(f"{cut.what}: a rival reading")
+        other = _locate(other, cut.H, from_boxes=True, look_from=_look_from(other, cut))
+        out.tr.timings_ms = dict(other.tr.timings_ms)
+        looks.append(other)
+    return looks
 
 
 def _settled(out: Look, earlier: list[Look]) -> Look:
