@@ -464,13 +464,14 @@ class Params:
     seen the roll rests on which bore it is, the sleeves then measured where each reading puts
     them. 0 = the first look trusted is taken."""
     upper_box_rivals: int = 1
-    """Robust, with ``rival_looks`` and the upper box alone: 1 = a look trusted from the boxes is
-    held against the looks from the box turned by the other ``boxes.ONE_BOX_ROLLS_DEG`` too (not
-    only those tried before it): a roll guessed 12° or more off can still find every circle on
-    other features and fit them within their σ, which the face plane, blind to the roll, lets
-    pass; where another turn reads the circles as a pose as well supported, the roll is not known.
-    The upper-box frames then take up to four more looks. 0 = the looks before it alone, as before
-    it existed."""
+    """Robust, with ``rival_looks`` and the upper box alone: 1 = a look trusted from the boxes that
+    found neither DC bore (circles 1, 2) is held against the looks from the box turned by the other
+    ``boxes.ONE_BOX_ROLLS_DEG`` too, not only those tried before it. The DC side is the roll's
+    lever; without a bore it rests on the small pins, and a roll guessed a dozen degrees off finds
+    them, and the sleeves, on other features (the bores' shadows, the sleeves' flanks), all within
+    their σ, which the face plane, blind to the roll, lets pass. Where another turn reads the
+    circles as a pose as well supported, the roll is not known. Such frames take up to four more
+    looks. 0 = the looks before it alone, as before it existed."""
     dc_swap_look: int = 1
     """Robust, with ``rival_looks``: 1 = with the upper box alone and one DC bore seen, the frame is
     looked at once more from the pose that takes that bore for the other (``boxes.dc_swapped_pose``),

@@ -1,6 +1,6 @@
-"""With the upper box alone, a look trusted from the boxes is held against the box's other turns
-(``Params.upper_box_rivals``): a roll guessed a dozen degrees off can find every circle on other
-features and fit them within their σ, and the face plane does not see the roll."""
+"""With the upper box alone and neither DC bore found, a look trusted from the boxes is held against
+the box's other turns (``Params.upper_box_rivals``): a roll guessed a dozen degrees off can find the
+pins and sleeves on other features within their σ, and the face plane does not see the roll."""
 
 from ccs_pose.params import BEFORE_THEY_EXISTED, Params
 

@@ -119,11 +119,12 @@ def _look_from(look: Look, cut: Shortcut) -> tuple | None:
 
 
 def _rival_turns(out: Look, rest: list[Shortcut]) -> list[Look]:
-    """With the upper box alone (``Params.upper_box_rivals``), the looks from the turned boxes a
-    trusted look did not need: a roll guessed 12° off can still find every circle on other features
-    (pins' shadows, sleeves' flanks) and fit them within their σ, and the face plane does not see the
-    roll; ``trust.rival`` then holds the look against these."""
-    if not (out.p.upper_box_rivals and out.p.rival_looks and out.frame.rects.lower is None and out.tr.ok):
+    """With the upper box alone (``Params.upper_box_rivals``) and neither DC bore found, the looks
+    from the box's other turns that a trusted look made unneeded: a roll guessed a dozen degrees off
+    can find the pins and sleeves on other features within their σ, and the face plane does not see
+    the roll; ``trust.rival`` then holds the look against these."""
+    if not (out.p.upper_box_rivals and out.p.rival_looks and out.frame.rects.lower is None and out.tr.ok
+            and not any(bore in out.tr.circles for bore in (1, 2))):
         return []
     looks = []
     for cut in rest:
