@@ -75,6 +75,8 @@ def test_a_dark_real_frame_whose_ac_sleeves_are_their_pins_glow_is_no_trusted_gr
     assert not trusted_gross(tr, frame)
     alone = run(frame, Params(dark_sleeve_glow=0))  # the pins' glows' roll (``robust.roll``) untrusts it too
     assert not trusted_gross(alone, frame)
+    rivals = run(frame, Params(dark_sleeve_glow=0, free_roll_false_alarm=0.0))  # the box's other turns (no DC bore)
+    assert not trusted_gross(rivals, frame)
     if PICKED_UNDER_THIS_OPENCV:
-        old = run(frame, Params(dark_sleeve_glow=0, free_roll_false_alarm=0.0))
+        old = run(frame, Params(dark_sleeve_glow=0, free_roll_false_alarm=0.0, upper_box_rivals=0))
         assert trusted_gross(old, frame)
