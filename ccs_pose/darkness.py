@@ -148,7 +148,14 @@ def _lit_at_rim_scale(laplacian: np.ndarray, sigma1: float, rim_c: float) -> boo
     decision, so the same image; else the median decides)."""
     if rim_c < DARK_CNR * max(sigma1, 0.05):
         return False
-    limit = rim_c / DARK_CNR * (_MAD_SIGMA * 6.0) / 2.0 * (1.0 - 1e-6)  # the median |Laplacian| at that σ
+    return _rim_noise_under(laplacian, rim_c / DARK_CNR)
+
+
+def _rim_noise_under(laplacian: np.ndarray, sigma: float) -> bool:
+    """Whether ``rim_scale_noise``'s binned estimate (its median |Laplacian|, ``laplacian``) lies
+    under ``sigma``: fewer than half of the |Laplacian| exceed the median that σ gives (with a
+    margin far above the float rounding), a count where the median needs a dearer partition."""
+    limit = sigma * (_MAD_SIGMA * 6.0) / 2.0 * (1.0 - 1e-6)  # the median |Laplacian| at that σ
     return 2 * int(np.count_nonzero(laplacian > limit)) < laplacian.size - 1
 
 
@@ -262,17 +269,14 @@ edges and mildly smoothed noise (a lens's rectification), which the centres' sca
 def _rim_scale_cnr(gray: np.ndarray, lap: np.ndarray | None, sigma_n: float, contrast: float) -> float | None:
     """``contrast`` over the noise at the rims' scale (``rim_scale_noise``), or None where that
     stands ``CLEAN_CNR`` clear or the noise there is not ``CORRELATED_NOISE_RATIO`` times
-    ``sigma_n`` (the noise the crop is measured against): told by a count as
-    ``_lit_at_rim_scale`` does, the median made only for a crop it does not clear."""
+    ``sigma_n`` (the noise the crop is measured against): told by a count
+    (``_rim_noise_under``), the median made only for a crop it does not clear."""
     lap = _binned_laplacian(gray) if lap is None else lap
     if lap is None:
         return None
-    least = max(contrast / CLEAN_CNR, CORRELATED_NOISE_RATIO * sigma_n)
-    limit = least * (_MAD_SIGMA * 6.0) / 2.0 * (1.0 - 1e-6)  # the median |Laplacian| at that σ
-    if 2 * int(np.count_nonzero(lap > limit)) < lap.size - 1:
+    if _rim_noise_under(lap, max(contrast / CLEAN_CNR, CORRELATED_NOISE_RATIO * sigma_n)):
         return None
-    return contrast / max(rim_scale_noise(gray, sigma_n, lap), sigma_n, 0.05)
-
+    return contrast / max(rim_scale_noise(gray, sigma_n, lap), 0.05)  # (at least sigma_n already)
 
 
 def _gradient_noise(sigma_n: float, s: float) -> float:
