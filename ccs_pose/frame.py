@@ -6,6 +6,7 @@ recording stores exactly these fields, so a replay starts from the same bytes.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -277,6 +278,16 @@ class Frame:
     def size(self) -> tuple[int, int]:
         """(width, height) in pixels."""
         return (self.image.shape[1], self.image.shape[0])
+
+
+def with_fields(frame: Frame, **fields: Any) -> Frame:
+    """``frame`` with ``fields`` replaced, as a copy that skips ``__post_init__``: for a frame already
+    valid, whose depth is in its steps (``dataclasses.replace`` would check it and quantise the
+    whole map again), or must stay as given (a watched map, a still run's mean)."""
+    out = copy.copy(frame)
+    for name, value in fields.items():
+        object.__setattr__(out, name, value)
+    return out
 
 
 def valid_depth(depth_mm: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .frame import Frame, Rect, Rectangles
+from .frame import Frame, Rect, Rectangles, with_fields
 from .params import Params
 from .trace import Reads
 
@@ -232,15 +232,11 @@ def run_watched(frame: Frame, params: Params, prior: tuple | None = None, stack:
     recording holds is failed as ``outside_recording`` with the regions in its reason: its
     result came from pixels that were not recorded.
     """
-    import copy
-
     from .pipeline import run
 
     image = watch(frame.image)
     depth = None if frame.depth_mm is None else watch(frame.depth_mm)
-    seen = copy.copy(frame)  # the same frame, reads noted (no second __post_init__: it is valid already)
-    object.__setattr__(seen, "image", image)
-    object.__setattr__(seen, "depth_mm", depth)
+    seen = with_fields(frame, image=image, depth_mm=depth)  # the same frame, reads noted
     trace = run(seen, params, prior, stack)
     reads = Reads(image.extent.rect, None if depth is None else depth.extent.rect)
     stored = frame.stored

@@ -66,6 +66,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .darkness import CLEAN_CNR, crop_contrast, noise_sigma
+from .frame import valid_depth, with_fields
 from .image_motion import Motion, image_motion
 from .trace import Trace
 
@@ -234,8 +235,6 @@ def depth_moved(own: np.ndarray, values: np.ndarray, valid: np.ndarray, cell_px:
 def depth_sums(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A depth window as the sums a mean adds: its values with invalid ones 0, and 1 where valid
     (both float32: the sums of up to 64 depths in 0.1 mm steps are exact to well under a micron)."""
-    from .frame import valid_depth
-
     valid = valid_depth(depth)
     return np.where(valid, depth, 0.0).astype(np.float32), valid.astype(np.float32)
 
@@ -624,8 +623,6 @@ def with_mean_depth(frame, stack: Stack, params):  # noqa: ANN001, ANN201 - Fram
     as far as the noise did: a camera whose depth errors repeat on a static scene (a stereo
     matcher's on the same texture) gives a mean as noisy as one frame, and claims no better.
     A frame read through ``reach.watch`` keeps noting its reads on the mean (the same extent)."""
-    import copy
-
     window = depth_window(frame, params)
     if frame.depth_mm is None or window is None or not any(d is not None for d in stack.depths):
         return frame, 1
@@ -634,9 +631,7 @@ def with_mean_depth(frame, stack: Stack, params):  # noqa: ANN001, ANN201 - Fram
     if extent is not None:  # reach.Watched: the pipeline's reads of the mean are the frame's reads
         mean = mean.view(type(frame.depth_mm))
         mean.extent = extent
-    out = copy.copy(frame)  # no second __post_init__: the mean is kept as it is, not rounded to steps
-    object.__setattr__(out, "depth_mm", mean)
-    return out, frames
+    return with_fields(frame, depth_mm=mean), frames  # the mean as it is, not rounded to steps
 
 
 def make_stacker(params) -> Stacker | None:  # noqa: ANN001 - Params, imported lazily by its callers

@@ -8,12 +8,11 @@ kept free, so indices stay the frames' positions in the folder.
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Iterator
 from pathlib import Path
 
 from ccs_pose.dataset import DatasetError, iter_frames, list_names, read_calibration
-from ccs_pose.frame import Frame
+from ccs_pose.frame import Frame, with_fields
 from ccs_pose.source_protocol import SourceError
 
 from .base import BaseSource, OnError
@@ -53,6 +52,4 @@ class FolderSource(BaseSource):
 def _stamped(frame: Frame, timestamp_s: float) -> Frame:
     """``frame`` with its timestamp: a copy, not ``dataclasses.replace``, whose validation would
     quantise the whole depth map again (it is in its steps already, from ``read_frame``)."""
-    out = copy.copy(frame)
-    object.__setattr__(out, "timestamp_s", timestamp_s)
-    return out
+    return with_fields(frame, timestamp_s=timestamp_s)
