@@ -86,6 +86,12 @@ def test_no_dataset_is_one_line_and_exit_2(capsys):
     assert capsys.readouterr().err.strip().count("\n") == 0
 
 
+def test_a_missing_dataset_is_one_line_and_exit_2(capsys, tmp_path):
+    assert rb.main([str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("rot_budget: error:") and "calibration" in err and err.count("\n") == 0
+
+
 def test_the_tables_name_roll_and_tilt_and_every_grouping(drawn, tmp_path):
     frame, tr = drawn
     rec = {"name": "0000", "family": "default", "condition": "led", "rim_cnr": 5.0, "distance_mm": 340.0,

@@ -484,6 +484,23 @@ def report(recs: list[dict[str, Any]], tuned_on: set[str], groups: list[str], wi
     return "\n".join(out)
 
 
+def _records(a: argparse.Namespace) -> list[dict[str, Any]]:
+    """The frames' records: read from ``--from``, or run on the dataset (and kept in ``--jsonl``)."""
+    if a.source is not None:
+        return [json.loads(line) for line in a.source.read_text().splitlines() if line.strip()]
+    recs = []
+    sink = a.jsonl.open("w") if a.jsonl else None
+    try:
+        for rec in run_dataset(a.dataset, a.no_depth, a.overrides):
+            recs.append(rec)
+            if sink:
+                sink.write(json.dumps(rec) + "\n")
+    finally:
+        if sink:
+            sink.close()
+    return recs
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dataset", nargs="?", type=Path)
@@ -498,17 +515,13 @@ def main(argv: list[str] | None = None) -> int:
     if (a.dataset is None) == (a.source is None):
         print("rot_budget: error: give a DATASET or --from JSONL", file=sys.stderr)
         return 2
-    if a.source is not None:
-        recs = [json.loads(line) for line in a.source.read_text().splitlines() if line.strip()]
-    else:
-        recs = []
-        sink = a.jsonl.open("w") if a.jsonl else None
-        for rec in run_dataset(a.dataset, a.no_depth, a.overrides):
-            recs.append(rec)
-            if sink:
-                sink.write(json.dumps(rec) + "\n")
-        if sink:
-            sink.close()
+    from ccs_pose.dataset import DatasetError
+
+    try:
+        recs = _records(a)
+    except (DatasetError, OSError, ValueError) as e:  # a missing folder or file, a bad --set or line
+        print(f"rot_budget: error: {e}", file=sys.stderr)
+        return 2
     tuned = {s for s in a.tuned_on.split(",") if s}
     try:
         windows = [int(k) for k in a.windows.split(",") if k]
