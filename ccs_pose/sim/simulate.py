@@ -22,6 +22,12 @@ STILL_HOLD = 30
 """Frames a ``still`` trajectory holds each pose for."""
 
 
+def scene_index(i: int, trajectory: str) -> int:
+    """The index that picks frame i's lighting and family (``_frame``): i itself, or for a
+    ``still`` trajectory its hold's, so a hold is one scene."""
+    return i // STILL_HOLD if trajectory == "still" else i
+
+
 def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, conditions: Sequence[str] | None = None,
                      distance_mm: Sequence[float] | None = None, max_angle_deg: float | None = None,
                      config: SceneConfig | None = None, trajectory: str = "random", depth_format: str = "npy",
@@ -30,12 +36,13 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
     """Render ``frames`` frames into ``out_dir`` (the layout of docs/data-format.md, ``gt/NAME.json`` included).
 
     Frame i uses the condition ``conditions[i % len(conditions)]`` and the seed
-    ``[seed, i]``, so any frame can be re-rendered alone. Poses: ``random`` within
+    ``[seed, i]``, so any frame can be re-rendered alone (a ``still`` trajectory: see below). Poses: ``random`` within
     the distance and angle ranges, ``protocol`` the thesis's 36 poses (cycled), or
     ``approach`` robot approaches of 60 frames, ``still`` holds of ``STILL_HOLD`` frames at one
     pose. ``families``: variation families (``variants.FAMILIES``), frame i of the
     ``(i // len(conditions)) mod len(families)``-th, so every family sees every condition; each
-    frame's draw is seeded by ``[seed, i, 0xFA]``.
+    frame's draw is seeded by ``[seed, i, 0xFA]``. A ``still`` hold is one scene: its lighting,
+    family and draw are those of its hold's index in place of i (each frame keeps its own noise).
     ``boxes_always``: detector boxes on every frame. Returns the frame names.
     """
     if frames < 0:
@@ -68,7 +75,8 @@ def simulate_dataset(out_dir: Path | str, frames: int = 240, seed: int = 0, cond
     names = []
     for i, pose in enumerate(poses):
         name = f"{i:0{width}d}"
-        write_frame(out, _frame(i, pose, seed, cfg, fams, boxes_always, name), depth_format, cfg.intrinsics)
+        write_frame(out, _frame(i, pose, seed, cfg, fams, boxes_always, name, scene_index(i, trajectory)),
+                    depth_format, cfg.intrinsics)
         if robot is not None:
             robot_files.write_sample(out, name, *robot[i])
         names.append(name)
@@ -91,14 +99,19 @@ def frames_alone(frames: int, seed: int, picks: Sequence[int], families: Sequenc
 
 
 def _frame(i: int, pose: tuple, seed: int, cfg: SceneConfig, fams: tuple[str, ...] | None, boxes_always: bool,
-           name: str):
-    """Frame ``i`` of a dataset at ``pose``: its condition, its family's variant, its seeds."""
+           name: str, scene: int | None = None):
+    """Frame ``i`` of a dataset at ``pose``: its condition, its family's variant, its seeds.
+
+    scene: the index that picks the lighting, the family and the variant's draw (default ``i``; a
+    still hold's index, so the inlet, its make and its light stay while the socket stands still: a
+    hold whose chamfer or lamp changed every frame would be no still scene to average)."""
     R, t = pose
+    k = i if scene is None else scene
     variant = None
     if fams or boxes_always:
-        fam = fams[(i // len(cfg.conditions)) % len(fams)] if fams else "default"
-        variant = draw_variant(fam, np.random.default_rng([seed, i, 0xFA]), boxes_always)
-    return render(R, t, cfg.conditions[i % len(cfg.conditions)], [seed, i], cfg, name=name, index=i, variant=variant)
+        fam = fams[(k // len(cfg.conditions)) % len(fams)] if fams else "default"
+        variant = draw_variant(fam, np.random.default_rng([seed, k, 0xFA]), boxes_always)
+    return render(R, t, cfg.conditions[k % len(cfg.conditions)], [seed, i], cfg, name=name, index=i, variant=variant)
 
 
 def _poses(trajectory: str, n: int, seed: int, cfg: SceneConfig) -> tuple[list, list | None]:

@@ -19,6 +19,10 @@ never averaged but whose depth is, ``Params.stack_depth``). Every run also gets 
 error split about the socket's axes (whole angle, roll about the face normal, tilt) with the
 position error, on the frames every run posed, and the tilt error over the σ the pose claims for
 it (1 when the claim is honest, below 1 when it is too modest, above when too confident).
+``--condition`` and ``--family`` also take comma-separated lists, or ``all`` (with ``--trajectory still``:
+the holds cycle through them, each a scene of its own), and every run ends with issue 19's targets
+(``target_table``) for each frame alone, stacked, and stacked at a full stack, with a table by family
+when there are several: the targets as the live loop, which stacks a still socket's frames, meets them.
 ``--compare-depth`` adds the stacked run with ``stack_depth=0`` (the gray stack alone) beside it;
 ``--fixed-depth`` gives every frame of a hold its first frame's depth map (a camera whose depth
 noise repeats on a static scene, as a stereo matcher's does), where the mean depth gains nothing
@@ -48,7 +52,9 @@ within the still test's noise allowance on one frame, a bore's radius in some 20
 @click.option("--seed", type=int, default=5, show_default=True)
 @click.option("--stack-frames", type=click.IntRange(min=2, max=64), default=8, show_default=True,
               help="Frames averaged when still (the parameter stack_frames).")
-@click.option("--family", default="default", show_default=True, help="Variation family of the frames.")
+@click.option("--family", default="default", show_default=True,
+              help="Variation family of the frames; comma-separated, or 'all', with --trajectory still: the "
+                   "holds cycle through them, each family through every condition.")
 @click.option("--trajectory", type=click.Choice(["still", "approach", "drift"]), default="still",
               show_default=True, help="Holds of 30 frames at one pose, a robot's approaches (always moving), or "
               "holds and slow drifts in turn.")
@@ -56,8 +62,9 @@ within the still test's noise allowance on one frame, a bore's radius in some 20
               help="Run this sequence (frames in name order) instead of simulating one.")
 @click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
               help="Override one parameter in both runs (repeatable); stack_frames is the option's.")
-@click.option("--condition", type=click.Choice(["dark", "led", "daylight", "glare"]), default="dark",
-              show_default=True, help="The frames' lighting (simulated sequences).")
+@click.option("--condition", default="dark", show_default=True,
+              help="The frames' lighting (simulated sequences): dark, led, daylight or glare; comma-separated, or "
+                   "'all', with --trajectory still (a hold is one lighting).")
 @click.option("--compare-depth", is_flag=True, help="Also run stacked with stack_depth=0 (the gray stack alone).")
 @click.option("--fixed-depth", is_flag=True,
               help="Every frame of a hold carries its first frame's depth map (the depth noise repeats).")
@@ -74,16 +81,19 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
     base = build_params("robust", None, overrides)
     if fixed_depth and dataset is not None:
         raise click.UsageError("--fixed-depth rewrites a simulated sequence's depth: not with --dataset")
+    conditions, families = _choices(condition, CONDITIONS, "--condition"), _choices(family, ALL_FAMILIES, "--family")
+    if trajectory != "still" and len(conditions) * len(families) > 1:
+        raise click.UsageError("several conditions or families only with --trajectory still (a hold is one scene)")
 
     with tempfile.TemporaryDirectory(prefix="ccs-bench-stack-") as tmp:
         folder = dataset
         if folder is None:
             folder = Path(tmp) / "still"
             if trajectory == "drift":
-                drift_dataset(folder, n, seed, family, condition=condition)
+                drift_dataset(folder, n, seed, families[0], condition=conditions[0])
             else:
-                simulate_dataset(folder, n, seed, conditions=[condition], trajectory=trajectory, boxes_always=True,
-                                 families=[family])
+                simulate_dataset(folder, n, seed, conditions=conditions, trajectory=trajectory, boxes_always=True,
+                                 families=families)
             if fixed_depth:
                 repeat_hold_depth(folder)
         alone = _run(folder, 1, base)
@@ -121,6 +131,66 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
             click.echo(f"frames that moved, {label}: {_line(_evaluate(res[2], truths, moving).overall)}")
     same = _untimed(stacked[2]) == _untimed(again[2])
     click.echo(f"stacked run reproduced exactly by a second run: {'yes' if same else 'NO'}")
+    full = [n for n in names if phase[n] >= stack_frames - 1]
+    click.echo(target_table({"alone": alone[0], f"stacked {stack_frames}": stacked[0],
+                             f"stacked, place {stack_frames}+": _evaluate(stacked[2], truths, full)}, truths))
+    if len(conditions) * len(families) > 1:
+        from ..reports.axes import axis_table
+
+        click.echo(axis_table([dataclasses.replace(alone[0], method="alone"),
+                               dataclasses.replace(stacked[0], method=f"stacked {stack_frames}")], truths, "family"))
+
+
+CONDITIONS = ("led", "daylight", "dark", "glare")
+ALL_FAMILIES = ("default", "chamfer0", "chamfer1", "chamfer2", "tolerance", "housing", "material", "exposure", "dark",
+                "processing", "real", "video", "stereo")
+"""'all' of ``--family``: every family but ``distortion`` (its frames carry their own lens, which a
+held sequence of one camera would not change hold to hold)."""
+TARGETS = (("≥ 6 centres ≥ 98 %", "ge6", lambda v: v >= 0.98), ("≥ 4 centres ≥ 99.5 %", "ge4", lambda v: v >= 0.995),
+           ("all 8 ≥ 85 %", "ge8", lambda v: v >= 0.85), ("gross 0", "gross", lambda v: v == 0),
+           ("position RMS ≤ 0.5 mm", "pos_rms", lambda v: v <= 0.5),
+           ("optical-axis mean within ±0.2 mm", "axis_mean", lambda v: abs(v) <= 0.2),
+           ("orientation RMS ≤ 0.3°", "rot_rms", lambda v: v <= 0.3))
+"""Issue 19's targets over a run's frames (``reports.axes.stats``; pose figures over its non-gross poses)."""
+
+
+def _choices(text: str, known: tuple[str, ...], option: str) -> list[str]:
+    """A comma-separated option's names ('all': ``known``), each checked (a family ``a+b`` composes)."""
+    names = list(known) if text.strip() == "all" else [t.strip() for t in text.split(",") if t.strip()]
+    if option == "--family":
+        from ccs_pose.sim.variants import FAMILIES
+
+        known = tuple(FAMILIES)
+    bad = [n for n in names for part in n.split("+") if part not in known]
+    if not names or bad:
+        raise click.UsageError(f"{option}: {'nothing given' if not names else 'unknown ' + ', '.join(bad)}; "
+                               f"known: {', '.join(known)}, or all")
+    return names
+
+
+def target_table(runs: dict, truths: dict) -> str:
+    """Issue 19's targets, a column per run (label → ``Evaluation``), met or not, and ≥ 6 where the
+    rim CNR is ≥ 3 (target ≥ 95 %)."""
+    from ..reports.axes import cell, stats
+
+    figures = {label: stats(list(ev.frames)) for label, ev in runs.items()}
+    clear = {label: stats([s for s in ev.frames if float(truths[s.frame].get("rim_cnr") or 0) >= 3.0])
+             for label, ev in runs.items()}
+    rows = [*((name, {k: f[key] for k, f in figures.items()}, ok) for name, key, ok in TARGETS),
+            ("≥ 6 where rim CNR ≥ 3 ≥ 95 %", {k: f["ge6"] for k, f in clear.items()}, lambda v: v >= 0.95)]
+    fmt = {"position RMS ≤ 0.5 mm": "{:.2f} mm", "optical-axis mean within ±0.2 mm": "{:+.2f} mm",
+           "orientation RMS ≤ 0.3°": "{:.2f}°"}
+    lines = ["issue 19's targets (pose figures over non-gross poses):",
+             f"  {'target':<34}" + "".join(f"{label:>26}" for label in runs)]
+    for name, values, ok in rows:
+        cells = []
+        for v in values.values():
+            text = cell("", v, (lambda x, f=fmt[name]: f.format(x)) if name in fmt else None)
+            cells.append(f"{text} {'met' if math.isfinite(v) and ok(v) else 'NOT met'}")
+        lines.append(f"  {name:<34}" + "".join(f"{c:>26}" for c in cells))
+    n = {label: len(ev.frames) for label, ev in runs.items()}
+    lines.append(f"  {'frames':<34}" + "".join(f"{v:>26}" for v in n.values()))
+    return "\n".join(lines)
 
 
 def _rotation_lines(runs: dict, truths: dict, phase: dict[str, int], k: int) -> None:

@@ -38,13 +38,15 @@ def parse_range(text: str) -> tuple[float, float]:
 @click.option("--frames", "n", type=click.IntRange(min=1), default=240, show_default=True, help="Frames to render.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Same seed, same bytes.")
 @click.option("--conditions", default="led,daylight,dark,glare", show_default=True,
-              help="Lighting conditions, comma-separated; frame i gets the (i mod n)-th.")
+              help="Lighting conditions, comma-separated; frame i gets the (i mod n)-th (with --trajectory still, "
+                   "hold i: a hold is one scene).")
 @click.option("--distance", default="200:450", show_default=True, help="Distance range MIN:MAX in mm.")
 @click.option("--angles", type=float, default=15.0, show_default=True,
               help="Roll, pitch and yaw each uniform within ± this many degrees.")
 @click.option("--trajectory", type=click.Choice(["random", "protocol", "approach", "still"]), default="random",
               show_default=True, help="random poses, the thesis's 36 protocol poses, robot approaches, or "
-                                      "holds of 30 frames at one pose (a still socket).")
+                                      "holds of 30 frames at one pose (a still socket: one lighting and one family's "
+                                      "draw a hold, each frame its own noise).")
 @click.option("--depth-format", type=click.Choice(["npy", "txt", "png"]), default="npy", show_default=True)
 @click.option("--jitter", type=float, default=None, help="Detector rectangle jitter in px (default 2).")
 @click.option("--family", "families", multiple=True, metavar="NAME",
@@ -62,6 +64,7 @@ def simulate(out: Path, n: int, seed: int, conditions: str, distance: str, angle
              quiet: bool) -> None:
     """Render simulated CCS Type 1 scenes with ground truth into the dataset folder OUT."""
     from ccs_pose.sim import SceneConfig, simulate_dataset
+    from ccs_pose.sim.simulate import scene_index
 
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a folder")
@@ -96,7 +99,7 @@ def simulate(out: Path, n: int, seed: int, conditions: str, distance: str, angle
         except ValueError as e:
             raise UserError(str(e).splitlines()[0]) from None
     dt = time.perf_counter() - t0
-    per = Counter(conds[i % len(conds)] for i in range(len(names)))
+    per = Counter(conds[scene_index(i, trajectory) % len(conds)] for i in range(len(names)))
     click.echo(f"wrote {len(names)} frames to {out} in {dt:.1f} s "
                f"({', '.join(f'{c} {k}' for c, k in per.items())}; seed {seed})")
 
