@@ -39,3 +39,17 @@ def test_bench_stack_takes_parameter_overrides_and_refuses_a_bad_one_in_one_line
     ok = CliRunner().invoke(cli, ["bench", "stack", "--dataset", str(tmp_path), "--stack-frames", "2",
                                   "--set", "stack_still_image_px=0"], catch_exceptions=False)
     assert ok.exit_code == 0 and "stacked 2:" in ok.output and "reproduced exactly by a second run: yes" in ok.output
+    # issue 19's targets, for each frame alone, stacked and at a full stack
+    assert "issue 19's targets" in ok.output and "orientation RMS ≤ 0.3°" in ok.output
+    assert ok.output.count("all 8 ≥ 85 %") == 1 and "stacked, place 2+" in ok.output
+
+
+def test_bench_stack_refuses_an_unknown_family_and_several_scenes_on_a_moving_trajectory():
+    from click.testing import CliRunner
+
+    from ccs_viz.cli import cli
+
+    bad = CliRunner().invoke(cli, ["bench", "stack", "--family", "default,no_such"])
+    assert bad.exit_code == 2 and "--family: unknown no_such" in bad.output
+    moving = CliRunner().invoke(cli, ["bench", "stack", "--trajectory", "approach", "--condition", "led,dark"])
+    assert moving.exit_code == 2 and "only with --trajectory still" in moving.output
