@@ -68,6 +68,7 @@ import numpy as np
 from .darkness import CLEAN_CNR, crop_contrast, noise_sigma
 from .frame import valid_depth, with_fields
 from .image_motion import Motion, image_motion
+from .stats import median
 from .trace import Trace
 
 MIN_COMMON = 3
@@ -227,8 +228,8 @@ def depth_moved(own: np.ndarray, values: np.ndarray, valid: np.ndarray, cell_px:
     if n < 16 or cells < 2:
         return True
     d = (a[both] - b[both]).astype(np.float64)
-    med = float(np.median(d))
-    spread = 1.4826 * float(np.median(np.abs(d - med)))
+    med = median(d)
+    spread = 1.4826 * median(np.abs(d - med))
     return abs(med) > DEPTH_STILL_SIGMAS * 1.2533 * spread / math.sqrt(cells)
 
 
