@@ -227,7 +227,7 @@ def depth_moved(own: np.ndarray, values: np.ndarray, valid: np.ndarray, cell_px:
     cells = n * s * s / float(cell_px * cell_px)
     if n < 16 or cells < 2:
         return True
-    d = (a[both] - b[both]).astype(np.float64)
+    d = np.compress(both.ravel(), np.subtract(a, b)).astype(np.float64)  # a[both] - b[both], one gather
     med = median(d)
     spread = 1.4826 * median(np.abs(d - med))
     return abs(med) > DEPTH_STILL_SIGMAS * 1.2533 * spread / math.sqrt(cells)
