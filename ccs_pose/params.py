@@ -63,7 +63,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "plane_gate_bounded": 0, "free_roll_false_alarm": 0.0,
                                        "no_plane_pin_mirror": 0, "dim_rims_by_step": 0,
                                        "outlier_false_alarm": 0.0, "noisy_at_rim_scale": 0, "stack_depth": 0,
-                                       "upper_box_rivals": 0}
+                                       "upper_box_rivals": 0, "prior_own_look": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -385,6 +385,13 @@ class Params:
     track_skip_candidates: int = 1
     """Robust, when tracking: 1 = measure the circles where the tracked pose predicts them and skip
     the contours and the pattern match (falls back to them when that finds too little)."""
+    prior_own_look: int = 1
+    """Robust, when tracking: 1 = the tracked pose predicts its own look only; the looks from the
+    detector's boxes (a dark crop's pins' first guess) and the contour search's fallback predict
+    from the boxes. Once the socket jumped (the camera turned, frames were lost), the tracker coasts
+    on the old pose for up to ``Tracker.max_misses`` frames: a look from the boxes that reads the
+    old pose again finds nothing, and a dark frame that alone gives a pose gives none, frame after
+    frame. 0 = the tracked pose in those looks too, as before."""
     track_process_mm: float = 2.0
     """Tracker: how far (σ, mm) the socket may move relative to the camera between two frames."""
     track_process_deg: float = 0.5
@@ -948,7 +955,8 @@ def _problems(p: Params) -> Iterable[str]:
                  "lit_rims_by_step", "spot_found_again",
                  "face_towards_camera", "faint_arc_sigma", "outliers_at_fused_pose", "dark_bore_glow",
                  "dark_sleeve_glow", "no_plane_bore_pin", "no_plane_rim_shape", "plane_gate_bounded",
-                 "no_plane_pin_mirror", "dim_rims_by_step", "stack_depth", "upper_box_rivals"):
+                 "no_plane_pin_mirror", "dim_rims_by_step", "stack_depth", "upper_box_rivals",
+                 "prior_own_look"):
         if getattr(p, name) not in (0, 1):
             yield f"{name} must be 0 or 1, got {getattr(p, name)}"
     if not 0 <= p.depth_smoothing_px <= 20:

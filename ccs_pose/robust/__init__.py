@@ -203,7 +203,7 @@ def _locate(look: Look, H: np.ndarray, from_boxes: bool = False, look_from: tupl
     look.edges = {}
     if p.refine_edges:
         measure.first_look(look, H, from_boxes, look_from)
-        pins.look_for(look, lambda: pins.guess(look, H, look_from))  # a dark crop's pins, by their blobs
+        pins.look_for(look, lambda: pins.guess(look, H, look_from, from_boxes))  # a dark crop's pins, by their blobs
         pins.with_face_plane(look)  # too few for PnP with them: they and the face plane predict the rest
     # a pose only to predict from, when what needs the pose is measured again below: one round will do
     sol = solve.solve(look, rounds=1 if p.refine_edges and from_boxes else 2)

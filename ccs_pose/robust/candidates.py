@@ -33,8 +33,8 @@ MIN_RADIUS_PX_NO_DEPTH = 1.5
 def search(look: Look) -> np.ndarray | None:
     """Contours, fits and the pattern match; the plane map to measure from (None: the trace failed).
 
-    Without a match, the circles are predicted from the tracked pose or the detector's boxes
-    (when edges are measured at all).
+    Without a match, the circles are predicted from the tracked pose (unless it had a look of its
+    own already, ``Params.prior_own_look``) or the detector's boxes (when edges are measured at all).
     """
     tr, frame, p, prior, large_px = look.tr, look.frame, look.p, look.prior, look.scene.large_px
     with timed(tr, "contours"):
@@ -52,7 +52,7 @@ def search(look: Look) -> np.ndarray | None:
             look.match = {"circles": dict(m.circles), "hypotheses": m.hypotheses, "score": round(m.score, 3)}
             tr.circles = dict(m.circles)
             return m.H
-        if prior is not None and p.refine_edges:
+        if prior is not None and p.refine_edges and not (p.prior_own_look and p.track_skip_candidates):
             look.match = "none: circles predicted from the tracked pose"
             return plane_homography(prior.R, prior.t_mm, frame.intrinsics.K)
         if p.refine_edges:

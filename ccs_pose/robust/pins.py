@@ -153,10 +153,13 @@ def project(xy: np.ndarray, z: float, sol: Solution, intr: Intrinsics) -> np.nda
     return np.column_stack([u, v])
 
 
-def guess(look: Look, H: np.ndarray, look_from: tuple | None) -> Predictions:
+def guess(look: Look, H: np.ndarray, look_from: tuple | None, from_boxes: bool = False) -> Predictions:
     """Where the first look predicted the circles: from ``look_from`` or the tracked pose at
-    depth (the pins at their tips), else through the plane map H."""
-    if look_from is None and look.prior is not None:
+    depth (the pins at their tips), else through the plane map H. A look from the boxes
+    (``from_boxes``) takes no tracked pose (``Params.prior_own_look``): the tracked pose had a
+    look of its own, and failed."""
+    own = from_boxes and bool(look.p.prior_own_look)
+    if look_from is None and look.prior is not None and not own:
         look_from = (look.prior.R, look.prior.t_mm)
     if look_from is None:
         return predict.from_map(H)
