@@ -63,7 +63,8 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "plane_gate_bounded": 0, "free_roll_false_alarm": 0.0,
                                        "no_plane_pin_mirror": 0, "dim_rims_by_step": 0,
                                        "outlier_false_alarm": 0.0, "noisy_at_rim_scale": 0, "stack_depth": 0,
-                                       "upper_box_rivals": 0, "prior_own_look": 0}
+                                       "upper_box_rivals": 0, "prior_own_look": 0,
+                                       "track_restart_after": 0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -396,6 +397,11 @@ class Params:
     """Tracker: how far (σ, mm) the socket may move relative to the camera between two frames."""
     track_process_deg: float = 0.5
     """Tracker: how far (σ, degrees) it may turn between two frames."""
+    track_restart_after: int = 2
+    """Tracker: this many trusted poses in a row outside the track's gate, each within the gate of
+    the one before, restart the track from the latest (``Tracker.restart_after``): two frames that
+    agree with each other are a socket that moved, not a misread frame, and a track that waited for
+    its ``max_misses`` would hand the old pose on for five more frames. 0 = wait, as before."""
     max_plane_disagreement_deg: float = 6.0
     """Robust: untrusted when the face plane's normal and PnP's differ by more (0 = no check)."""
     plane_disagreement_sigmas: float = 3.0
@@ -938,6 +944,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
+    if not 0 <= p.track_restart_after <= 10:
+        yield f"track_restart_after must be within 0..10, got {p.track_restart_after}"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",
                  "dark_pins", "faint_rims", "stack_still_by_mean", "weigh_centres", "depth_plane_flange", "track",
                  "rectify", "stack_still_by_source", "stack_still_robust", "stack_by_crop", "stack_moved_by_corners",

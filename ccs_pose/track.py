@@ -10,7 +10,11 @@ pose with its uncertainty:
 * inside the gate it is fused by inverse-covariance weighting (an information-form
   update of a random-walk model whose process noise allows for the robot's motion);
 * after ``max_misses`` frames without an accepted pose the track is dropped and the
-  next pose starts a new one, so a socket that really moved is followed again.
+  next pose starts a new one, so a socket that really moved is followed again;
+* sooner where the outliers agree (``restart_after``): that many outliers in a row, each
+  within the gate of the one before, are a socket that moved (the camera turned, frames were
+  lost), not misreads, and the track restarts from the latest. A misread frame is one frame;
+  until the restart the old track is what the next frames are given to predict from.
 
 The tracker is pure state over traces: it never changes a frame's own result.
 """
@@ -54,7 +58,7 @@ class TrackState:
 
     frame: str
     status: str
-    """'tracking' | 'outlier' | 'coasting' | 'lost' | 'started'."""
+    """'tracking' | 'outlier' | 'coasting' | 'lost' | 'started' | 'restarted' (``restart_after``)."""
     R: np.ndarray | None = None
     t_mm: np.ndarray | None = None
     sigma_t_mm: np.ndarray | None = None
@@ -79,29 +83,39 @@ class Tracker:
     """Smoothed socket pose over a stream of traces."""
 
     def __init__(self, process_t_mm: float = 2.0, process_rot_deg: float = 0.5, max_misses: int = 5,
-                 gate: float = CHI2_6_999) -> None:
+                 gate: float = CHI2_6_999, restart_after: int = 0) -> None:
         self.q = np.diag([math.radians(process_rot_deg) ** 2] * 3 + [process_t_mm**2] * 3)
-        self.max_misses, self.gate = max_misses, gate
+        self.max_misses, self.gate, self.restart_after = max_misses, gate, restart_after
         self.x: np.ndarray | None = None  # (rvec, t_mm)
         self.P: np.ndarray | None = None
         self.misses = 0
+        self.pending: tuple[np.ndarray, np.ndarray, int] | None = None
+        """The latest outlier (measurement, its covariance grown by the process noise since, how many
+        agreeing outliers in a row it ends), while ``restart_after`` is set."""
 
     def reset(self) -> None:
         self.x = self.P = None
         self.misses = 0
+        self.pending = None
 
     def snapshot(self) -> dict:
         """Everything the next update depends on, as JSON numbers (floats round-trip exactly):
         a recording keeps it per frame, so a clip that starts mid-session replays with the
         tracker the live run had there."""
-        return {"x": None if self.x is None else self.x.tolist(), "P": None if self.P is None else self.P.tolist(),
-                "misses": self.misses}
+        out = {"x": None if self.x is None else self.x.tolist(), "P": None if self.P is None else self.P.tolist(),
+               "misses": self.misses}
+        if self.pending is not None:
+            out["pending"] = [self.pending[0].tolist(), self.pending[1].tolist(), self.pending[2]]
+        return out
 
     def restore(self, snap: dict) -> None:
         """Back to a ``snapshot``."""
         self.x = None if snap.get("x") is None else np.asarray(snap["x"], np.float64)
         self.P = None if snap.get("P") is None else np.asarray(snap["P"], np.float64)
         self.misses = int(snap.get("misses", 0))
+        pending = snap.get("pending")
+        self.pending = None if pending is None else (np.asarray(pending[0], np.float64),
+                                                     np.asarray(pending[1], np.float64), int(pending[2]))
 
     def prior(self) -> Prior | None:
         """The pose the next frame gets from the track, as ``update``'s state gives it; None when lost."""
@@ -113,19 +127,25 @@ class Tracker:
         z, Rz = self._measurement(tr)
         if self.x is not None:
             self.P = self.P + self.q  # random walk: the socket may have moved relative to the camera
+        if self.pending is not None:
+            self.pending = (self.pending[0], self.pending[1] + self.q, self.pending[2])
         if z is None:
             return self._miss(tr.frame)
         if self.x is None:
             self.x, self.P, self.misses = z, Rz, 0
             return self._state(tr.frame, "started", None)
-        d = z - self.x
-        d[:3] = _rot_diff(z[:3], self.x[:3])
-        S = self.P + Rz
-        m2 = float(d @ np.linalg.solve(S, d))
+        m2 = self._mahalanobis2(z, Rz, self.x, self.P)
         if m2 > self.gate:
+            if self._confirmed(z, Rz):
+                self.x, self.P, self.misses, self.pending = z, Rz, 0, None
+                return self._state(tr.frame, "restarted", m2)
             st = self._miss(tr.frame, "outlier")
             st.mahalanobis2 = m2
             return st
+        self.pending = None
+        d = z - self.x
+        d[:3] = _rot_diff(z[:3], self.x[:3])
+        S = self.P + Rz
         K = self.P @ np.linalg.inv(S)
         upd = K @ d
         self.x = np.concatenate([rvec_from_R(R_from_rvec(upd[:3]) @ R_from_rvec(self.x[:3])), self.x[3:] + upd[3:]])
@@ -134,6 +154,22 @@ class Tracker:
         return self._state(tr.frame, "tracking", m2)
 
     # ------------------------------------------------------------------ internals
+    def _mahalanobis2(self, z: np.ndarray, Rz: np.ndarray, x: np.ndarray, P: np.ndarray) -> float:
+        """How far the measurement z (covariance Rz) lies from the state x (covariance P), squared, in σ."""
+        d = z - x
+        d[:3] = _rot_diff(z[:3], x[:3])
+        return float(d @ np.linalg.solve(P + Rz, d))
+
+    def _confirmed(self, z: np.ndarray, Rz: np.ndarray) -> bool:
+        """Whether the outlier z is the ``restart_after``-th in a row that agrees with the one
+        before it (within the gate); else it becomes the one the next is held to."""
+        if self.restart_after <= 0:
+            return False
+        run = 1
+        if self.pending is not None and self._mahalanobis2(z, Rz, self.pending[0], self.pending[1]) <= self.gate:
+            run = self.pending[2] + 1
+        self.pending = (z, Rz, run)
+        return run >= self.restart_after
     @staticmethod
     def _measurement(tr: Trace) -> tuple[np.ndarray | None, np.ndarray | None]:
         if not tr.ok or tr.pose is None or tr.pose.covariance is None:

@@ -70,3 +70,44 @@ def test_tracked_frames_skip_the_search_and_keep_the_accuracy():
         prior = st.prior
     assert skipped >= 8
     assert len(errs) >= 10 and np.median(errs) < 1.5
+
+
+def test_two_agreeing_outliers_restart_the_track_and_a_lone_misread_does_not():
+    """A socket that moved (two poses in a row that agree with each other, not with the track) is
+    followed from the second; a single misread frame is still rejected, and a gap between the two
+    (a frame with no pose) does not stop them confirming each other."""
+    rng = np.random.default_rng(3)
+    R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
+    trk = Tracker(restart_after=2)
+    for i in range(10):
+        trk.update(_trace(i, *_noisy(rng, R0, t0)))
+    assert trk.update(_trace(10, R0, t0 + [0, 0, 40.0])).status == "outlier"  # a misread frame
+    assert trk.update(_trace(11, *_noisy(rng, R0, t0))).status == "tracking"  # and the socket where it was
+    assert trk.update(_trace(12, R0, t0 + [0, 25.0, 0])).status == "outlier"  # it moved ...
+    assert trk.update(_trace(13, R0, t0, ok=False)).status == "coasting"
+    moved = trk.update(_trace(14, *_noisy(rng, R0, t0 + [0, 25.0, 0])))  # ... and stays there
+    assert moved.status == "restarted" and abs(moved.t_mm[1] - 25.0) < 1.5
+    assert trk.update(_trace(15, *_noisy(rng, R0, t0 + [0, 25.0, 0]))).status == "tracking"
+
+
+def test_a_restarting_tracker_snapshot_replays_the_pending_outlier():
+    """A clip that starts between the two outliers replays the restart the live run made."""
+    rng = np.random.default_rng(4)
+    R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
+    live = Tracker(restart_after=2)
+    for i in range(6):
+        live.update(_trace(i, *_noisy(rng, R0, t0)))
+    live.update(_trace(6, R0, t0 + [30.0, 0, 0]))
+    clip = Tracker(restart_after=2)
+    clip.restore(live.snapshot())
+    nxt = _trace(7, R0, t0 + [30.2, 0, 0])
+    a, b = live.update(nxt), clip.update(nxt)
+    assert a.status == b.status == "restarted" and np.array_equal(a.t_mm, b.t_mm)
+
+
+def test_without_restart_after_the_track_waits_for_its_misses_as_before():
+    trk = Tracker(max_misses=3)
+    R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
+    trk.update(_trace(0, R0, t0))
+    states = [trk.update(_trace(1 + k, R0, t0 + [0, 0, 40.0])).status for k in range(5)]
+    assert states[:3] == ["outlier"] * 3 and "restarted" not in states

@@ -134,7 +134,7 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
     full = [n for n in names if phase[n] >= stack_frames - 1]
     click.echo(target_table({"alone": alone[0], f"stacked {stack_frames}": stacked[0],
                              f"stacked, place {stack_frames}+": _evaluate(stacked[2], truths, full)}, truths))
-    if len(conditions) * len(families) > 1:
+    if len({t.get("family") for t in truths.values()}) > 1:
         from ..reports.axes import axis_table
 
         click.echo(axis_table([dataclasses.replace(alone[0], method="alone"),

@@ -109,7 +109,7 @@ def make_tracker(params: Params) -> Any:
         return None
     from ccs_pose.track import Tracker
 
-    return Tracker(params.track_process_mm, params.track_process_deg)
+    return Tracker(params.track_process_mm, params.track_process_deg, restart_after=int(params.track_restart_after))
 
 
 Room = Callable[[int], "str | None"]
