@@ -254,10 +254,13 @@ class Params:
     sleeve_pin_depth_mm: float = 2.5
     """Robust: depth below the face of the tips of the pins in sleeves 5–9 (their blobs' parallax;
     ``model.DIMENSIONS["sleeve_pin_tip_depth"]``)."""
-    stack_frames: int = 1
-    """Robust, live: average the crop over up to this many frames while the socket stands still
-    and its crop is dim (``stack.py``; 1 = each frame alone, the default: a recording's frames
-    then replay alone too). ``run`` and ``eval`` run every frame alone; live and replay stack."""
+    stack_frames: int = 8
+    """Robust, live: while the socket stands still, average over up to this many frames a dim crop's
+    gray and every crop's depth where the face plane is read (``stack.py``, ``stack_depth``; 1 = each
+    frame alone). ``run`` and ``eval`` run every frame alone; live and replay stack, and a recording
+    keeps what a replay needs to stack the same (a clip, the lead-in frames). On still holds of the
+    13 families in every lighting (``bench stack --family all --condition all``) it takes all 8
+    centres from 82.5 to 93 % of frames and the orientation error from 0.50 to 0.33° RMS."""
     stack_still_px: float = 1.0
     """Robust, live: the most the circles may move from where the stack's first frame found them
     (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""

@@ -53,7 +53,7 @@ def test_a_clip_starting_inside_a_stack_replays_every_frame_exactly(tmp_path: Pa
 
 def test_a_clip_where_no_stack_is_held_carries_no_lead_in(tmp_path: Path):
     session = tmp_path / "plain.rrd"
-    record_to(session, _still_frames(3), Params())
+    record_to(session, _still_frames(3), Params(stack_frames=1))  # a session that does not stack
     res = _invoke("clip", str(session), "--frames", "1:", "-o", str(tmp_path / "c.rrd"))
     assert res.exit_code == 0 and "lead-in" not in res.output, res.output
     with open_recording(session) as rec:

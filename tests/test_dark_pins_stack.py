@@ -99,7 +99,7 @@ def test_a_still_sequence_is_averaged_live_and_its_replay_reproduces_it_exactly(
     p = Params(stack_frames=8)
     path = tmp_path / "still.rrd"
     live = record_to(path, frames, p)
-    alone = record(live_items(frames), None, Params())
+    alone = record(live_items(frames), None, Params(stack_frames=1))
     assert any(diff.changes for diff in diff_runs(alone.results, live.results)), "the stack changed nothing"
     s = open_session(SinkOptions(save=tmp_path / "again.rrd"), "test", None)
     try:

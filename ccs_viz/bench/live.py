@@ -47,7 +47,8 @@ import click
 @click.option("--rate", type=click.FloatRange(min=0), default=0.0, show_default=True,
               help="With --preloaded: deliver frames at this rate like a camera (0: as fast as the loop takes them).")
 @click.option("--stack-frames", type=click.IntRange(min=1, max=64), default=None,
-              help="stack_frames of the session (default: Params', 1: each frame alone; --set stack_frames in live).")
+              help="stack_frames of the session (default: Params', 8; 1: each frame alone; --set stack_frames in "
+                   "live).")
 def bench_live(frames: int, warmup: int, seed: int, method: str | None, keep: Path | None, preloaded: bool,
                distinct: int, rate: float, stack_frames: int | None) -> None:
     """Sim 1280×720 → pipeline → .rrd, then replay of that file; fps, bytes/frame, where time goes."""

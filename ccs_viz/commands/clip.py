@@ -19,7 +19,7 @@ def clip(session_file: Path, spec: str, out: Path) -> None:
     The clip holds those frames' raw inputs, every view, their results, the tracker's state,
     the parameters, the recording machine's runtime and the layout: `ccs-viz replay bug.rrd
     --compare` reproduces them. A clip that starts while the crop was averaged over a still
-    socket's frames (--set stack_frames) carries those frames' raw inputs too, as lead-in.
+    socket's frames (live's default, stack_frames) carries those frames' raw inputs too, as lead-in.
     """
     from ..reading.clip import clip as write_clip
 

@@ -8,7 +8,7 @@ renumbered from 0 on the ``frame`` timeline (the reader streams them in that ord
 names, source indices and capture times stay, and the properties' ``note`` says where the
 clip came from.
 
-A clip that starts while a stack was held (``--set stack_frames``, ``ccs_pose.stack``) also
+A clip that starts while a stack was held (``stack_frames``, on in live by default; ``ccs_pose.stack``) also
 carries the raw inputs (``raw/frame`` only) of the stack's member frames as lead-in frames,
 at frames -1, -2 ... before its first: the replay rebuilds from them the stack the first frame
 ran with live (its recorded ``stack`` state), and never replays them as frames of their own.
