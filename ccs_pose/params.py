@@ -64,7 +64,7 @@ BEFORE_THEY_EXISTED: dict[str, Any] = {"rim_depth_from_depth": 0, "dark_adapt": 
                                        "no_plane_pin_mirror": 0, "dim_rims_by_step": 0,
                                        "outlier_false_alarm": 0.0, "noisy_at_rim_scale": 0, "stack_depth": 0,
                                        "upper_box_rivals": 0, "prior_own_look": 0,
-                                       "track_restart_after": 0}
+                                       "track_restart_after": 0, "track_still_process_mm": 0.0}
 """Switches added after recordings were made, with the value that gives the method as it was
 before them: a recording that does not name one replays as it ran (``Params.from_recorded``)."""
 
@@ -400,6 +400,15 @@ class Params:
     """Tracker: how far (σ, mm) the socket may move relative to the camera between two frames."""
     track_process_deg: float = 0.5
     """Tracker: how far (σ, degrees) it may turn between two frames."""
+    track_still_process_mm: float = 0.2
+    """Tracker, live with ``stack_frames`` > 1: how far (σ, mm) the socket may move between two
+    frames while the stacker sees it stand still (its circles where the frames before had them):
+    the drift the still test cannot tell from one frame's noise (``bench stack``'s ``DRIFT_MM``, 6
+    mm/s at 30 frames/s), so the track averages a still socket's frames instead of following their
+    noise. 0 = the general ``track_process_mm`` and ``_deg`` always, as before."""
+    track_still_process_deg: float = 0.05
+    """... and how far (σ, degrees) it may turn: a camera turned by 0.05° moves the image by half a
+    pixel at the ZED Mini's focal length, what the still test also cannot tell from noise."""
     track_restart_after: int = 2
     """Tracker: this many trusted poses in a row outside the track's gate, each within the gate of
     the one before, restart the track from the latest (``Tracker.restart_after``): two frames that
@@ -947,6 +956,8 @@ def _problems(p: Params) -> Iterable[str]:
         yield "depth_plane_sigma_floor_deg and max_plane_disagreement_deg must be >= 0"
     if not (p.track_process_mm > 0 and p.track_process_deg > 0):
         yield "track_process_mm and track_process_deg must be > 0"
+    if not (0 <= p.track_still_process_mm <= 100 and 0 < p.track_still_process_deg <= 90):
+        yield "track_still_process_mm must be within 0..100 and track_still_process_deg within (0, 90]"
     if not 0 <= p.track_restart_after <= 10:
         yield f"track_restart_after must be within 0..10, got {p.track_restart_after}"
     for name in ("refine_edges", "correct_centres", "fuse_depth_plane", "rim_depth_from_depth", "dark_adapt",

@@ -14,7 +14,11 @@ pose with its uncertainty:
 * sooner where the outliers agree (``restart_after``): that many outliers in a row, each
   within the gate of the one before, are a socket that moved (the camera turned, frames were
   lost), not misreads, and the track restarts from the latest. A misread frame is one frame;
-  until the restart the old track is what the next frames are given to predict from.
+  until the restart the old track is what the next frames are given to predict from;
+* while the socket stands still (``update(still=True)``: live's stacker saw this frame's circles
+  where the frames before had them), the random walk is the still one (``still_process``): the
+  robot's motion the general one allows is not there, and the track averages the frames' noise
+  down as a stack does.
 
 The tracker is pure state over traces: it never changes a frame's own result.
 """
@@ -83,8 +87,10 @@ class Tracker:
     """Smoothed socket pose over a stream of traces."""
 
     def __init__(self, process_t_mm: float = 2.0, process_rot_deg: float = 0.5, max_misses: int = 5,
-                 gate: float = CHI2_6_999, restart_after: int = 0) -> None:
-        self.q = np.diag([math.radians(process_rot_deg) ** 2] * 3 + [process_t_mm**2] * 3)
+                 gate: float = CHI2_6_999, restart_after: int = 0,
+                 still_process: tuple[float, float] | None = None) -> None:
+        self.q = _process(process_t_mm, process_rot_deg)
+        self.q_still = None if still_process is None else _process(*still_process)
         self.max_misses, self.gate, self.restart_after = max_misses, gate, restart_after
         self.x: np.ndarray | None = None  # (rvec, t_mm)
         self.P: np.ndarray | None = None
@@ -123,12 +129,15 @@ class Tracker:
             return None
         return Prior(R_from_rvec(self.x[:3]), self.x[3:].copy())
 
-    def update(self, tr: Trace) -> TrackState:
+    def update(self, tr: Trace, still: bool = False) -> TrackState:
+        """The track after the frame ``tr``; ``still``: the frame's circles stood where the frames
+        before had them (the still random walk, ``still_process``, when one is given)."""
         z, Rz = self._measurement(tr)
+        q = self.q_still if still and self.q_still is not None else self.q
         if self.x is not None:
-            self.P = self.P + self.q  # random walk: the socket may have moved relative to the camera
+            self.P = self.P + q  # random walk: the socket may have moved relative to the camera
         if self.pending is not None:
-            self.pending = (self.pending[0], self.pending[1] + self.q, self.pending[2])
+            self.pending = (self.pending[0], self.pending[1] + q, self.pending[2])
         if z is None:
             return self._miss(tr.frame)
         if self.x is None:
@@ -193,6 +202,11 @@ class Tracker:
         R, t = R_from_rvec(self.x[:3]), self.x[3:].copy()
         sd = np.sqrt(np.maximum(np.diag(self.P), 0.0))
         return TrackState(frame, status, R, t, sd[3:], np.degrees(sd[:3]), m2, robot_from_pose(R, t))
+
+
+def _process(t_mm: float, rot_deg: float) -> np.ndarray:
+    """The random walk's covariance a frame: rotation (rad²) then translation (mm²)."""
+    return np.diag([math.radians(rot_deg) ** 2] * 3 + [t_mm**2] * 3)
 
 
 def _rot_diff(r_new: np.ndarray, r_old: np.ndarray) -> np.ndarray:

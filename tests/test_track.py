@@ -111,3 +111,20 @@ def test_without_restart_after_the_track_waits_for_its_misses_as_before():
     trk.update(_trace(0, R0, t0))
     states = [trk.update(_trace(1 + k, R0, t0 + [0, 0, 40.0])).status for k in range(5)]
     assert states[:3] == ["outlier"] * 3 and "restarted" not in states
+
+
+def test_a_still_socket_is_averaged_by_the_still_random_walk_and_a_moving_one_followed():
+    """While the stacker sees the socket still (``still=True``) the track averages the frames' noise
+    far more than the general random walk lets it; frames not marked still are followed as before."""
+    rng = np.random.default_rng(5)
+    R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
+    frames = [_noisy(rng, R0, t0) for _ in range(40)]
+    err = {}
+    for still in (False, True):
+        trk = Tracker(still_process=(0.2, 0.05))
+        states = [trk.update(_trace(i, R, t), still=still) for i, (R, t) in enumerate(frames)]
+        err[still] = np.mean([np.linalg.norm(s.t_mm - t0) for s in states[20:]])
+    assert err[True] < 0.5 * err[False]
+    plain, aware = Tracker(), Tracker(still_process=(0.2, 0.05))
+    for i, (R, t) in enumerate(frames[:10]):  # not marked still: the same track as without a still walk
+        assert np.array_equal(plain.update(_trace(i, R, t)).t_mm, aware.update(_trace(i, R, t)).t_mm)

@@ -134,6 +134,8 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
     full = [n for n in names if phase[n] >= stack_frames - 1]
     click.echo(target_table({"alone": alone[0], f"stacked {stack_frames}": stacked[0],
                              f"stacked, place {stack_frames}+": _evaluate(stacked[2], truths, full)}, truths))
+    for label, res in runs.items():
+        click.echo(f"tracked pose, {label:>12}: {_tracked_line(res[2], truths, names)}")
     if len({t.get("family") for t in truths.values()}) > 1:
         from ..reports.axes import axis_table
 
@@ -166,6 +168,27 @@ def _choices(text: str, known: tuple[str, ...], option: str) -> list[str]:
         raise click.UsageError(f"{option}: {'nothing given' if not names else 'unknown ' + ', '.join(bad)}; "
                                f"known: {', '.join(known)}, or all")
     return names
+
+
+def _tracked_line(results: list[dict], truths: dict, names: list[str]) -> str:
+    """The tracker's pose (what the live loop hands a robot) against the truth, on the frames whose
+    own pose it took (tracking, started or restarted): orientation and position RMS, and how many."""
+    import numpy as np
+
+    from ccs_pose.geometry import rotation_angle_deg
+
+    by = {r["frame"]: r for r in results}
+    rot, pos = [], []
+    for n in names:
+        st = (by.get(n) or {}).get("track") or {}
+        if st.get("status") not in ("tracking", "started", "restarted") or st.get("R") is None:
+            continue
+        rot.append(rotation_angle_deg(np.asarray(st["R"]), np.asarray(truths[n]["R"])))
+        pos.append(float(np.linalg.norm(np.subtract(st["t_mm"], truths[n]["t_mm"]))))
+    if not rot:
+        return "no frame"
+    return (f"orientation RMS {math.sqrt(np.mean(np.square(rot))):.3f} deg  position RMS "
+            f"{math.sqrt(np.mean(np.square(pos))):.3f} mm  over {len(rot)} frames")
 
 
 def target_table(runs: dict, truths: dict) -> str:

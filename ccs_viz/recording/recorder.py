@@ -18,7 +18,7 @@ from typing import Any
 
 from ccs_pose.frame import Frame
 from ccs_pose.params import Params
-from ccs_pose.stack import make_stacker
+from ccs_pose.stack import MIN_STILL, make_stacker
 from ccs_pose.trace import Trace
 from ccs_pose.track import Prior
 
@@ -109,7 +109,10 @@ def make_tracker(params: Params) -> Any:
         return None
     from ccs_pose.track import Tracker
 
-    return Tracker(params.track_process_mm, params.track_process_deg, restart_after=int(params.track_restart_after))
+    still = (params.track_still_process_mm, params.track_still_process_deg) \
+        if params.track_still_process_mm > 0 else None
+    return Tracker(params.track_process_mm, params.track_process_deg, restart_after=int(params.track_restart_after),
+                   still_process=still)
 
 
 Room = Callable[[int], "str | None"]
@@ -169,9 +172,9 @@ def record(items: Iterable[Item], rec: Any, params: Params, *, max_frames: int |
             stack_before = stacker.state(seq) if stacker is not None else None
             stack = stacker.before(seq) if stacker is not None else None
             trace = run_pipeline(frame, params, prior, stack)
-            if stacker is not None:
-                stacker.after(trace, seq, frame)
-            state = tracker.update(trace) if tracker is not None else None
+            held = stacker.after(trace, seq, frame) if stacker is not None else None
+            state = tracker.update(trace, still=held is not None and len(held) >= MIN_STILL) \
+                if tracker is not None else None
             prior = state.prior if state is not None else None
             other = run_pipeline(frame, also) if also is not None else None
             t2 = time.perf_counter()
