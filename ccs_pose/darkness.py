@@ -86,7 +86,7 @@ def noise_sigma(gray: np.ndarray) -> float:
     h, w = gray.shape[:2]
     if h < 3 or w < 3:
         return 0.0
-    r = cv2.filter2D(gray.astype(np.float32), -1, _LAPLACE)[1:-1, 1:-1]
+    r = cv2.filter2D(np.asarray(gray, np.float32), -1, _LAPLACE)[1:-1, 1:-1]  # (a float32 crop not copied)
     return float(math.sqrt(math.pi / 2.0) * float(np.abs(r).mean()) / 6.0)
 
 
@@ -136,7 +136,7 @@ def _binned_laplacian(gray: np.ndarray) -> np.ndarray | None:
     h, w = gray.shape[:2]
     if h < 6 or w < 6:
         return None
-    binned = cv2.resize(gray.astype(np.float32), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    binned = cv2.resize(np.asarray(gray, np.float32), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
     return np.abs(cv2.filter2D(binned, -1, _LAPLACE)[1:-1, 1:-1])
 
 
@@ -230,20 +230,20 @@ def edge_image(gray: np.ndarray, smoothed_contrast: float = 0.0, rim_statistics:
     and noise at the rims' scale, ``rim_contrast`` and ``rim_scale_noise``); floor_by_cnr:
     ``Params.dark_floor_by_cnr`` (a smoothed crop ``floored``); clear_at_rim_scale:
     ``Params.noisy_at_rim_scale`` (``Darkness.rim_scale_cnr``)."""
-    g = gray.astype(np.float32)
-    sigma_n, (contrast, rim_c) = noise_sigma(gray), _contrasts(gray)
+    g = gray.astype(np.float32)  # the noise's and the binned Laplacian's input too (the same values, one copy)
+    sigma_n, (contrast, rim_c) = noise_sigma(g), _contrasts(gray)
     lap = None
     if rim_statistics and contrast >= DARK_CNR * max(sigma_n, 0.05):  # reads lit: is it, as its rims show it?
-        lap = _binned_laplacian(gray)
+        lap = _binned_laplacian(g)
         rim_sigma = sigma_n if lap is not None and _lit_at_rim_scale(lap, sigma_n, rim_c) else \
-            rim_scale_noise(gray, sigma_n, lap)
+            rim_scale_noise(g, sigma_n, lap)
         if rim_c < DARK_CNR * max(rim_sigma, 0.05):  # dark as the rims show it: measured so
             sigma_n, contrast = rim_sigma, rim_c
     smoothed = smoothed_contrast > 0 and sigma_n < NOISE_FLOOR and contrast < smoothed_contrast
     if smoothed:
         sigma_n = NOISE_FLOOR
     cnr = contrast / max(sigma_n, 0.05)
-    rim_scale_cnr = _rim_scale_cnr(gray, lap, sigma_n, contrast) if clear_at_rim_scale and cnr >= CLEAN_CNR else None
+    rim_scale_cnr = _rim_scale_cnr(g, lap, sigma_n, contrast) if clear_at_rim_scale and cnr >= CLEAN_CNR else None
     s = smoothing_for(cnr)
     out = cv2.GaussianBlur(g, (0, 0), s)
     gain = 1.0

@@ -271,7 +271,8 @@ def _trimmed_fit(N: np.ndarray, radial: np.ndarray, s: np.ndarray, ok: np.ndarra
     At = np.empty((m, 3, n_rays))
     At[:, :2], At[:, 2] = N.transpose(1, 0, 2), radial
     G = _normal_products(At, s)
-    sel, count, each = ok, ok.sum(axis=1), np.arange(m)
+    sel, count = ok, ok.sum(axis=1)
+    last = _arange(m) * n_rays + (n_rays - 1)  # each ellipse's last ray, flat
     for trim in range(TRIM_ROUNDS + 1):
         x = _weighted_lstsq(G, sel)
         res = np.matmul(x[:, None, :], At)[:, 0] - s
@@ -282,7 +283,7 @@ def _trimmed_fit(N: np.ndarray, radial: np.ndarray, s: np.ndarray, ok: np.ndarra
         # from the end; with none kept it is the −1, so that the threshold is its floor
         ranked = np.where(sel, ares, -1.0)
         ranked.sort(axis=1)  # in place: the array is the round's own
-        med = ranked[each, (n_rays - 1) - count // 2]
+        med = ranked.ravel().take(last - count // 2)  # (ranked[each, (n_rays − 1) − count // 2], flat)
         new = ok & (ares < np.maximum(TRIM_SIGMAS * (MAD_TO_SIGMA * med), TRIM_FLOOR_PX)[:, None])
         if not (new ^ sel).any():
             break  # x and res are already those of the final selection
@@ -302,7 +303,9 @@ def _measurements(centers: np.ndarray, axes: np.ndarray, angles: np.ndarray, edg
     shift = (centers + x[:, :2]).tolist()
     scaled = (axes * (1.0 + x[:, 2:3])).tolist()
     angle, rms_px = angles.tolist(), rms.tolist()
-    kept = np.stack((edges[0][sel], edges[1][sel]), axis=1)  # every ellipse's kept points; each one's a view
+    # every ellipse's kept points, (M, 2) (the rays picked with ``compress``, a boolean index's values at less
+    # cost), each one's a view
+    kept = edges.reshape(2, -1).compress(sel.ravel(), axis=1).T.copy()
     counts = count.tolist()
     ends = list(accumulate(counts))
     out: list[EdgeMeasurement | None] = []

@@ -290,6 +290,16 @@ def with_fields(frame: Frame, **fields: Any) -> Frame:
     return out
 
 
+def depth_at(depth_mm: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``depth_mm[v, u]`` at integer pixels inside the map: as the flat map's entries (one ``take``,
+    not a 2-D gather, at a fraction of its cost: the same values) where the map is a plain
+    C-contiguous array; else indexed as ever, so that a map that notes where it is read
+    (``reach.Watched``) sees the same reads."""
+    if type(depth_mm) is np.ndarray and depth_mm.flags.c_contiguous:
+        return depth_mm.ravel().take(v * depth_mm.shape[1] + u)
+    return depth_mm[v, u]
+
+
 def valid_depth(depth_mm: np.ndarray) -> np.ndarray:
     """Where a depth map (or samples of one) holds a distance: not NaN, not ±inf, above 0.
 

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from .frame import Intrinsics, valid_depth
+from .frame import Intrinsics, depth_at, valid_depth
 from .geometry import to_pixels
 from .model import CIRCLES
 from .plane_bound import LevelPlane, stationary_gls_normal
@@ -164,21 +164,25 @@ def fit_face_plane(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tve
         cov = cov + group_bias_cov(X, n_face, fit, groups, textureless_bias_mm)
         sigma_n = math.sqrt(max(float(np.linalg.eigvalsh(cov)[-1]), sigma_n**2))
     N = len(keep)
+    face_keep = keep[:n_face]
+    kept = X[:, :n_face][:, face_keep]  # the face samples the fit kept: the offset's (and its σ's) points
+    centroid = None
     if corr_px > 0:
         gls = gls_normal(px, X[2], n_face, keep, intr, n, fit.offsets, corr_px)
         if gls is not None:  # its normal; the covariance stays the trimmed fit's (see gls_normal)
             n = gls
     elif window_px > 0:
-        by_cells = cell_normal(px.compress(keep, axis=1), X[2].compress(keep), int(keep[:n_face].sum()), intr, n,
+        by_cells = cell_normal(px.compress(keep, axis=1), X[2].compress(keep), kept.shape[1], intr, n,
                                fit.offsets, window_px)
         if by_cells is not None:  # the face's offset for it: through the kept face samples, as the trimmed fit's
-            n, offset = by_cells, float(by_cells @ _mean_rows(X[:, :n_face][:, keep[:n_face]]))
+            centroid = _mean_rows(kept)
+            n, offset = by_cells, float(by_cells @ centroid)
     samples = np.empty((N, 4), np.int32)
     samples[:, :2] = px.T
     samples[:n_face, 2], samples[n_face:, 2] = 0, 1
     samples[:, 3] = keep
-    off_sigma, centroid = _offset_sigma(X[:, :n_face], px[:, :n_face], keep[:n_face], n, offset,
-                                        cell_px, depth_mm.shape[1], 3 if cell_dof else 0)
+    off_sigma, centroid = _offset_sigma(kept, px[:, :n_face], face_keep, n, offset,
+                                        cell_px, depth_mm.shape[1], 3 if cell_dof else 0, centroid)
     return FacePlane(n, offset, sigma_n, n_kept, sigma, cov, int(np.count_nonzero(keep[n_face:])), samples,
                      off_sigma, centroid)
 
@@ -265,7 +269,7 @@ def cell_normal(px: np.ndarray, z: np.ndarray, n_face: int, intr: Intrinsics, no
     y = 1.0 / np.asarray(z, np.float64)
     scale = float(y.sum()) / len(y)  # y.mean(): the same sum over the same count, without its wrapper
     c = int(max(window_px, 1.0))
-    cu, cv = px[0].astype(np.int64) // c, px[1].astype(np.int64) // c
+    cu, cv = px[0] // c, px[1] // c  # (the pixels are integers already: no copy first)
     u0 = cu.min()
     key = ((cv - cv.min()) * (int(cu.max() - u0) + 1) + (cu - u0)) * 2
     key[n_face:] += 1  # the flange's cells apart from the face's
@@ -302,24 +306,24 @@ def cell_normal(px: np.ndarray, z: np.ndarray, n_face: int, intr: Intrinsics, no
     return n if np.isfinite(n).all() else None
 
 
-def _offset_sigma(X: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray, offset: float, cell_px: int,
-                  width: int, unknowns: int = 0) -> tuple[float, np.ndarray | None]:
+def _offset_sigma(Xk: np.ndarray, px: np.ndarray, keep: np.ndarray, n: np.ndarray, offset: float, cell_px: int,
+                  width: int, unknowns: int = 0, centroid: np.ndarray | None = None) -> tuple[float, np.ndarray | None]:
     """(σ mm of the face's offset at its kept samples' centroid, that centroid) from the face
-    samples X (3, M), their pixels and which the fit kept: their residual σ over the root of the
-    independent cells they fill (correlated depth counts once per cell, as for the normal).
-    ``unknowns`` > 0: the residuals' variance over the cells' degrees of freedom (``cell_dof``);
-    NaN when they leave none."""
-    m = int(np.count_nonzero(keep))
+    samples the fit kept, Xk (3, M), and all the face samples' pixels and which the fit kept: their
+    residual σ over the root of the independent cells they fill (correlated depth counts once per
+    cell, as for the normal). ``unknowns`` > 0: the residuals' variance over the cells' degrees of
+    freedom (``cell_dof``); NaN when they leave none. ``centroid``: Xk's, when already made."""
+    m = Xk.shape[1]
     if m < 3 or not math.isfinite(offset):
         return math.nan, None
-    Xk = X[:, keep]
     res = n @ Xk - offset
     cells = _independent(px.compress(keep, axis=1), cell_px, width)
-    if not unknowns:
-        return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), _mean_rows(Xk)
-    if cells <= unknowns + 1:
+    if unknowns and cells <= unknowns + 1:
         return math.nan, None
-    return math.sqrt(float(res @ res) / m / (cells - unknowns)), _mean_rows(Xk)
+    centroid = _mean_rows(Xk) if centroid is None else centroid
+    if not unknowns:
+        return math.sqrt(float(res @ res) / (m - 1) / max(cells, 1)), centroid
+    return math.sqrt(float(res @ res) / m / (cells - unknowns)), centroid
 
 
 def _mean_rows(X: np.ndarray) -> np.ndarray:
@@ -405,16 +409,16 @@ def _face_samples(depth_mm: np.ndarray, intr: Intrinsics, rvec: np.ndarray, tvec
     the image's far edge, so one comparison a coordinate tests both of its edges.
     """
     u, v, _ = to_pixels(_SAMPLES_T if flange else _FACE_T, rvec, tvec, intr)
-    pu, pv = np.rint(u).astype(np.intp), np.rint(v).astype(np.intp)
+    pu, pv = np.rint(u, out=u).astype(np.intp), np.rint(v, out=v).astype(np.intp)  # (u, v: to_pixels' own)
     img_h, img_w = depth_mm.shape
-    on = (pu.view(np.uintp) < img_w) & (pv.view(np.uintp) < img_h)
-    pu, pv = pu[on], pv[on]
-    z = depth_mm[pv, pu].astype(np.float64)
-    good = valid_depth(z)
-    n_on = int(np.count_nonzero(on[:len(FACE_POINTS_MM)]))
-    n_face = int(np.count_nonzero(good[:n_on]))
-    groups = _GROUP_OF[:len(on)][on][good]
-    pu, pv, z = pu[good], pv[good], z[good]
+    on = np.flatnonzero((pu.view(np.uintp) < img_w) & (pv.view(np.uintp) < img_h))  # on the image, by index
+    pu, pv = pu.take(on), pv.take(on)
+    z = depth_at(depth_mm, pv, pu).astype(np.float64)
+    good = np.flatnonzero(valid_depth(z))
+    n_on = int(np.searchsorted(on, len(FACE_POINTS_MM)))  # ``on`` ascends: how many face points are on it
+    n_face = int(np.searchsorted(good, n_on))
+    groups = _GROUP_OF.take(on.take(good))
+    pu, pv, z = pu.take(good), pv.take(good), z.take(good)
     X = np.empty((3, len(z)))
     X[0] = (pu - intr.cx) * (z / intr.fx)
     X[1] = (pv - intr.cy) * (z / intr.fy)
@@ -472,7 +476,7 @@ def _trimmed_plane(X: np.ndarray, n_face: int, min_points: int) -> _PlaneFit:
         res = n @ Xt
         res[:n_face] -= off[0]
         res[n_face:] -= off[1]
-        rk = res[keep]
+        rk = res.compress(keep)  # (res[keep]'s values, without the boolean index's cost)
         sigma = math.sqrt(float(rk @ rk) / len(rk))
         new = np.abs(res) < max(2.5 * sigma, 0.5)
         n_new = int(np.count_nonzero(new))
@@ -659,7 +663,7 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         use = 2 if gated else 3
     Rm = Rm[:use, :use]
     x, hx, Hx = x0, h0, H0
-    for _ in range(3):  # iterated: relinearised at the estimate (the tilt can move by degrees)
+    for step in range(3):  # iterated: relinearised at the estimate (the tilt can move by degrees)
         H = Hx[:use]
         r = (z - hx)[:use] - H @ (x0 - x)
         Sinv = cv2.invert(H @ P @ H.T + Rm)[1]  # 2×2 or 3×3: OpenCV inverts these in closed form
@@ -667,7 +671,7 @@ def update_with_plane(rvec: np.ndarray, tvec: np.ndarray, cov: np.ndarray, plane
         x_new = x0 + K @ r
         done = float(np.abs(x_new - x).max()) < 1e-9
         x = x_new
-        if done:
+        if done or step == 2:  # (after the last step no linearisation is read)
             break
         hx, Hx = h_and_jacobian(x)
     P_new = (np.eye(6) - K @ H) @ P

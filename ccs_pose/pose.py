@@ -209,16 +209,17 @@ def _levenberg_marquardt(residuals, x: np.ndarray, iterations: int  # noqa: ANN0
     cost, lam = float(r @ r), 1e-3
     for _ in range(iterations):
         A, g = J.T @ J, J.T @ r
-        A.flat[::n + 1] *= 1.0 + lam
+        A.reshape(-1)[::n + 1] *= 1.0 + lam  # the diagonal, as a view (``A.flat``'s iterator costs more)
         ok, dx = cv2.solve(A, g.reshape(n, 1), flags=cv2.DECOMP_CHOLESKY)
         if not ok:
             break
         dx = dx.ravel()
-        r1, J1 = residuals(x + dx)
+        x1 = x + dx
+        r1, J1 = residuals(x1)
         c1 = float(r1 @ r1)
         if c1 <= cost:
             converged = cost - c1 <= 1e-6 * cost or float(dx @ dx) < 1e-12
-            x, r, J, cost, lam = x + dx, r1, J1, c1, lam * 0.1
+            x, r, J, cost, lam = x1, r1, J1, c1, lam * 0.1
             if converged:
                 break
         else:

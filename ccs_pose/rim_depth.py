@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from .frame import Intrinsics, valid_depth
+from .frame import Intrinsics, depth_at, valid_depth
 from .model import CIRCLES, DC_BOSS_MARGIN_MM, LOWER_IDS, RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
 
 MIN_SAMPLES = 80
@@ -168,11 +168,13 @@ def _sampled(depth: np.ndarray, intr: Intrinsics, R: np.ndarray, t: np.ndarray, 
         u, v = uv[:, 0, 0], uv[:, 0, 1]
     else:
         u, v = X[:, 0] / X[:, 2] * intr.fx + intr.cx, X[:, 1] / X[:, 2] * intr.fy + intr.cy
-    u, v = np.round(u).astype(int), np.round(v).astype(int)
+    u, v = np.round(u).astype(np.intp), np.round(v).astype(np.intp)
     h, w = depth.shape
-    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h) & (X[:, 2] > 0)
+    # as unsigned integers a negative pixel lies past the far edge: one comparison a coordinate
+    inside = np.flatnonzero((u.view(np.uintp) < w) & (v.view(np.uintp) < h) & (X[:, 2] > 0))
     z = np.full(len(pts), np.nan, np.float32)
-    z[inside] = depth[v[inside], u[inside]]
+    ui, vi = u.take(inside), v.take(inside)
+    z[inside] = depth_at(depth, vi, ui)
     ok = valid_depth(z)
     d = z.astype(np.float64) - X[:, 2]
     scale = intr.f_mean / smoothing_px / X[:, 2] if smoothing_px > 0 else None

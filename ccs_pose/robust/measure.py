@@ -562,8 +562,9 @@ def _measure(gray: np.ndarray, origin: tuple[int, int], ids: list[int], guesses:
     hidden: list[np.ndarray | None] = [None] * len(ids)
     for j, cid in enumerate(ids):
         d = pred[cid].axis_px
-        if d is not None and float(np.hypot(*d)) > PIN_SIDE_MIN_PX:  # the pin's side shows: keep the rim's far side
-            hidden[j] = d / float(np.hypot(*d))
+        length = 0.0 if d is None else float(np.hypot(*d))
+        if length > PIN_SIDE_MIN_PX:  # the pin's side shows: keep the rim's far side
+            hidden[j] = d / length
     # each circle's own support is gated in _remeasure: here the lowest any of them may have
     min_support = min(_gates(c, p, from_pnp, False)[0] for c in ids) if ids else p.min_edge_support
     found = measure_centres(gray, origin, guesses, min_contrast=min_contrast, min_support=min_support,
@@ -595,8 +596,11 @@ def _other_polarity(gray: np.ndarray, origin: tuple[int, int], ids: list[int], g
     found = list(found)
     size_tol, scatter = retry
     sub = [guesses[j] for j in again]
-    sub_kw = dict(kw, exclude=[kw["exclude"][j] for j in again], hidden_side=[kw["hidden_side"][j] for j in again])
-    tries = [measure_centres(gray, origin, sub, polarity=np.full(len(sub), sign), **sub_kw) for sign in (1.0, -1.0)]
+    # both signs in one batch (each ellipse's measurement is its own, whatever else is measured with it)
+    exclude, hidden = [kw["exclude"][j] for j in again], [kw["hidden_side"][j] for j in again]
+    both = measure_centres(gray, origin, sub + sub, polarity=np.repeat((1.0, -1.0), len(sub)),
+                           **dict(kw, exclude=exclude + exclude, hidden_side=hidden + hidden))
+    tries = [both[:len(sub)], both[len(sub):]]
     for k, j in enumerate(again):
         c = pred[ids[j]].centre
         fits = [t[k] for t in tries if t[k] is not None and abs(_size_ratio(t[k], pred[ids[j]]) - 1.0) < size_tol
@@ -690,5 +694,5 @@ def _is_pin(cid: int, size: float, scale: float) -> bool:
 
 
 def _inside(pred: Prediction, crop: Rect) -> bool:
-    c, ax = pred.centre, pred.axes
-    return crop.x1 + ax[0] < c[0] < crop.x2 - ax[0] and crop.y1 + ax[0] < c[1] < crop.y2 - ax[0]
+    (u, v), a = pred.centre.tolist(), pred.axes[0]  # Python floats: the same comparisons, without numpy scalars
+    return crop.x1 + a < u < crop.x2 - a and crop.y1 + a < v < crop.y2 - a

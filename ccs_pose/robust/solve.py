@@ -241,10 +241,10 @@ def _weighed_outlier(res: np.ndarray, jac: np.ndarray, sigma: np.ndarray, cids: 
     d = res.reshape(-1, 2) * sigma[:, None]
     h = _leverage(jac)
     if p.outlier_leverage_alike:
-        give = np.clip(1.0 - _leverage(jac * np.repeat(sigma, 2)[:, None]), 0.1, 1.0) / np.clip(1.0 - h, 0.1, 1.0)
+        give = _clip(1.0 - _leverage(jac * np.repeat(sigma, 2)[:, None]), 0.1, 1.0) / _clip(1.0 - h, 0.1, 1.0)
         err = np.hypot(d[:, 0], d[:, 1]) / scatter * give
     else:
-        err = np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(np.clip(1.0 - h, 0.1, 1.0))
+        err = np.hypot(d[:, 0], d[:, 1]) / scatter / np.sqrt(_clip(1.0 - h, 0.1, 1.0))
     if p.outlier_false_alarm > 0:  # stands out against the others' median, and is beyond its own σ
         return _standing_out(err, p, _beyond_own_sigma(res, h, p.outlier_false_alarm))
     return _standing_out(err, p)
@@ -257,7 +257,7 @@ def _beyond_own_sigma(res: np.ndarray, h: np.ndarray, false_alarm: float) -> np.
     χ² with 2 degrees of freedom, beyond −2 ln(rate) only at that rate. A centre the others'
     small errors make stand out but that lies within its own scatter is no outlier: dropping it
     throws away a circle the pose agrees with."""
-    t2 = (res.reshape(-1, 2) ** 2).sum(axis=1) / np.clip(1.0 - h, 1e-6, 1.0)
+    t2 = (res.reshape(-1, 2) ** 2).sum(axis=1) / _clip(1.0 - h, 1e-6, 1.0)
     return t2 > -2.0 * np.log(false_alarm)
 
 
@@ -268,7 +268,13 @@ def _leverage(jac: np.ndarray) -> np.ndarray:
     ok, inv = cv2.invert(jac.T @ jac, flags=cv2.DECOMP_CHOLESKY)
     if not ok:
         return np.zeros(len(jac) // 2)
-    return ((jac @ inv) * jac).sum(axis=1).reshape(-1, 2).mean(axis=1)
+    rows = ((jac @ inv) * jac).sum(axis=1)
+    return (rows[0::2] + rows[1::2]) / 2  # the mean of each centre's two rows (what ``mean(axis=1)`` sums and divides)
+
+
+def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``np.clip`` of an array by two floats (the same values, NaN kept), without its wrapper's cost."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _standing_out(err: np.ndarray, p: Params, eligible: np.ndarray | None = None) -> int | None:
