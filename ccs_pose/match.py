@@ -105,7 +105,11 @@ def _assign(centres: np.ndarray, radii: np.ndarray, cands: list[Candidate], cand
 
 def distinct_centres(circles: Collection[int]) -> int:
     """How many PnP centres the circle ids give (a bore and its pin are one); a dict counts its keys."""
-    return sum(any(c in circles for c in src) for src in CENTRE_SOURCES)
+    return len({_CENTRE_OF[c] for c in circles if c in _CENTRE_OF})
+
+
+_CENTRE_OF = {c: k for k, src in enumerate(CENTRE_SOURCES) for c in src}
+"""Circle id → the PnP centre it gives (``CENTRE_SOURCES``' index): each id is in one source."""
 
 
 _IA = np.array([int(np.flatnonzero(_IDS == a)[0]) for a, _ in _ANCHORS])

@@ -80,7 +80,8 @@ def make_pose(rvec: np.ndarray, tvec: np.ndarray, image_pts: np.ndarray, object_
               intr: Intrinsics, covariance: np.ndarray | None = None) -> tuple[Pose, np.ndarray]:
     """Pose with its robot-frame form and RMS reprojection error; also the reprojected points."""
     proj = reprojection(object_pts, rvec, tvec, intr)
-    rms = float(np.sqrt(np.mean(np.sum((proj - image_pts) ** 2, axis=1)))) if len(proj) else 0.0
+    # √(mean of the squared distances): the same sums and division as np.mean's, without its wrappers
+    rms = math.sqrt(float(((proj - image_pts) ** 2).sum(axis=1).sum()) / len(proj)) if len(proj) else 0.0
     R = R_from_rvec(rvec)
     return Pose(R=R, t_mm=np.asarray(tvec, dtype=np.float64), reprojection_px=rms,
                 robot=robot_from_pose(R, tvec), covariance=covariance), proj

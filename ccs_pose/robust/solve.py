@@ -94,7 +94,8 @@ def _solve(look: Look, rounds: int) -> Solution | None:
     ks, cids = select_centres(tr.circles)
     tr.centre_ids = ks
     tr.object_points = _object_points(ks, cids, p)
-    tr.image_points = np.array(list(look.centres(cids).values())).reshape(-1, 2)
+    # (``look.centres``' values, built as one array: the same numbers)
+    tr.image_points = np.array([tr.fits[tr.circles[c]].center for c in cids]).reshape(-1, 2)
     # a pose only to predict from (one round) weighs its centres alike unless told otherwise: weighed, it
     # fits the shroud's less certain centre less closely, and the shroud's edges looked for again
     # round that prediction are then missed more often than the pose gains by it
