@@ -80,7 +80,8 @@ def make_pose(rvec: np.ndarray, tvec: np.ndarray, image_pts: np.ndarray, object_
               intr: Intrinsics, covariance: np.ndarray | None = None) -> tuple[Pose, np.ndarray]:
     """Pose with its robot-frame form and RMS reprojection error; also the reprojected points."""
     proj = reprojection(object_pts, rvec, tvec, intr)
-    rms = float(np.sqrt(np.mean(np.sum((proj - image_pts) ** 2, axis=1)))) if len(proj) else 0.0
+    # √(mean of the squared distances): the same sums and division as np.mean's, without its wrappers
+    rms = math.sqrt(float(((proj - image_pts) ** 2).sum(axis=1).sum()) / len(proj)) if len(proj) else 0.0
     R = R_from_rvec(rvec)
     return Pose(R=R, t_mm=np.asarray(tvec, dtype=np.float64), reprojection_px=rms,
                 robot=robot_from_pose(R, tvec), covariance=covariance), proj
@@ -209,16 +210,17 @@ def _levenberg_marquardt(residuals, x: np.ndarray, iterations: int  # noqa: ANN0
     cost, lam = float(r @ r), 1e-3
     for _ in range(iterations):
         A, g = J.T @ J, J.T @ r
-        A.flat[::n + 1] *= 1.0 + lam
+        A.reshape(-1)[::n + 1] *= 1.0 + lam  # the diagonal, as a view (``A.flat``'s iterator costs more)
         ok, dx = cv2.solve(A, g.reshape(n, 1), flags=cv2.DECOMP_CHOLESKY)
         if not ok:
             break
         dx = dx.ravel()
-        r1, J1 = residuals(x + dx)
+        x1 = x + dx
+        r1, J1 = residuals(x1)
         c1 = float(r1 @ r1)
         if c1 <= cost:
             converged = cost - c1 <= 1e-6 * cost or float(dx @ dx) < 1e-12
-            x, r, J, cost, lam = x + dx, r1, J1, c1, lam * 0.1
+            x, r, J, cost, lam = x1, r1, J1, c1, lam * 0.1
             if converged:
                 break
         else:
