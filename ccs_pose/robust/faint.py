@@ -402,8 +402,10 @@ def _statistic_norm(P: np.ndarray, N: np.ndarray, s: np.ndarray, j: int, band: i
     x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
     flat = np.concatenate([y0 * width + x0, y0 * width + x0 + 1, (y0 + 1) * width + x0, (y0 + 1) * width + x0 + 1])
     w = np.concatenate([c * (1 - fx) * (1 - fy), c * fx * (1 - fy), c * (1 - fx) * fy, c * fx * fy])
-    _, inverse = np.unique(flat, return_inverse=True)
-    return float(math.sqrt(float((np.bincount(inverse, weights=w) ** 2).sum())))
+    # each pixel's weight summed, the pixels read in index order (as a sort of their indices would
+    # give them), by counting into the crop's pixels rather than sorting the samples' indices
+    touched = np.bincount(flat) > 0
+    return float(math.sqrt(float((np.bincount(flat, weights=w)[touched] ** 2).sum())))
 
 
 def step_noise(sigma_n: float, n_rays: int) -> float:
