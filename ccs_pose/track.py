@@ -179,6 +179,7 @@ class Tracker:
             run = self.pending[2] + 1
         self.pending = (z, Rz, run)
         return run >= self.restart_after
+
     @staticmethod
     def _measurement(tr: Trace) -> tuple[np.ndarray | None, np.ndarray | None]:
         if not tr.ok or tr.pose is None or tr.pose.covariance is None:
