@@ -400,12 +400,15 @@ class Params:
     """Tracker: how far (σ, mm) the socket may move relative to the camera between two frames."""
     track_process_deg: float = 0.5
     """Tracker: how far (σ, degrees) it may turn between two frames."""
-    track_still_process_mm: float = 0.2
+    track_still_process_mm: float = 0.0
     """Tracker, live with ``stack_frames`` > 1: how far (σ, mm) the socket may move between two
-    frames while the stacker sees it stand still (its circles where the frames before had them):
-    the drift the still test cannot tell from one frame's noise (``bench stack``'s ``DRIFT_MM``, 6
-    mm/s at 30 frames/s), so the track averages a still socket's frames instead of following their
-    noise. 0 = the general ``track_process_mm`` and ``_deg`` always, as before."""
+    frames while the stacker sees it stand still (its circles where the frames before had them),
+    e.g. 0.2, the drift the still test cannot tell from one frame's noise (``bench stack``'s
+    ``DRIFT_MM``, 6 mm/s at 30 frames/s), so the track averages a still socket's frames instead of
+    following their noise. 0 = the general ``track_process_mm`` and ``_deg`` always: the default,
+    since at 0.2 mm and 0.05° a robot's approach that starts slowly, within the still test's pixel,
+    leaves the tight track frame after frame (16 outliers and 13 restarts in 240 frames against 5
+    and 5), while a still hold's tracked orientation gains 0.27 -> 0.23°."""
     track_still_process_deg: float = 0.05
     """... and how far (σ, degrees) it may turn: a camera turned by 0.05° moves the image by half a
     pixel at the ZED Mini's focal length, what the still test also cannot tell from noise."""
