@@ -259,8 +259,9 @@ class Params:
     gray and every crop's depth where the face plane is read (``stack.py``, ``stack_depth``; 1 = each
     frame alone). ``run`` and ``eval`` run every frame alone; live and replay stack, and a recording
     keeps what a replay needs to stack the same (a clip, the lead-in frames). On still holds of the
-    13 families in every lighting (``bench stack --family all --condition all``) it takes all 8
-    centres from 82.5 to 93 % of frames and the orientation error from 0.50 to 0.33° RMS."""
+    13 families in every lighting (``bench stack --family all --condition all --frames 1560 --seed
+    4209``) it takes all 8 centres from 79 to 91 % of frames and the orientation error from 0.44 to
+    0.32° RMS."""
     stack_still_px: float = 1.0
     """Robust, live: the most the circles may move from where the stack's first frame found them
     (median, px) for the socket to count as still (a dark frame's centres scatter by about 0.7 px)."""
