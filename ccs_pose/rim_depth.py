@@ -42,6 +42,7 @@ import numpy as np
 
 from .frame import Intrinsics, depth_at, valid_depth
 from .model import CIRCLES, DC_BOSS_MARGIN_MM, LOWER_IDS, RING_TOP_EDGES_MM, RING_TOP_POINTS_MM, RING_TOP_RADII_MM
+from .stats import median
 
 MIN_SAMPLES = 80
 """Fewer valid face samples than this give no estimate (the face mostly out of view or hidden) ..."""
@@ -191,7 +192,7 @@ def _top_offset(tops: list[np.ndarray], d: np.ndarray, scale: np.ndarray | None,
     k = 3 if scale is not None else 1
     A = _design(tops, scale)
     sol, resid, wt = _irls(A, d[rows])
-    spread = float(1.4826 * _median(np.abs(resid)))
+    spread = float(1.4826 * median(np.abs(resid)))
     sigmas = _cell_sigma(A, wt, u[rows], v[rows], cell_px, spread, [k * j for j in range(len(tops))]) \
         if cell_px > 0 else [None] * len(tops)
     return [RimDepth(mm=-float(sol[k * j]), samples=len(sel), spread_mm=spread, fit_sigma_mm=sigmas[j])
@@ -281,16 +282,6 @@ def _gauss_tail(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 - np.tanh(0.7978845608 * (x + 0.044715 * (x * x * x))))
 
 
-def _median(x: np.ndarray) -> float:
-    """``np.median`` of a 1-D array without NaN, without its overhead (a few times its partition's cost)."""
-    n = len(x)
-    k = n // 2
-    if n % 2:
-        return float(np.partition(x, k)[k])
-    part = np.partition(x, (k - 1, k))
-    return float((part[k - 1] + part[k]) / 2.0)
-
-
 def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least squares with Huber weights at 2 robust σ: blotches and glare in a depth map are outliers.
     (Normal equations: three unknowns, a few hundred rows; lstsq's SVD costs several times more, and
@@ -307,7 +298,7 @@ def _irls(A: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np
         sol = x.ravel()
         resid = d - A @ sol
         res = np.abs(resid)
-        s = 1.4826 * _median(res) + 1e-6
+        s = 1.4826 * median(res) + 1e-6
         wt = 1.0 / np.maximum(1.0, res / (2.0 * s))
     return sol, d - A @ sol if resid is None else resid, wt
 

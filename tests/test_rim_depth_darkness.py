@@ -45,7 +45,7 @@ def test_the_fits_median_is_numpys():
     rng = np.random.default_rng(4)
     for n in (1, 2, 7, 254):
         x = rng.normal(size=n)
-        assert rim_depth._median(x) == np.median(x)
+        assert rim_depth.median(x) == np.median(x)  # stats.median, as the fit reads it
 
 
 def test_a_clean_crop_is_measured_as_before_and_a_dark_one_is_smoothed_and_held_to_the_dark_rules():
