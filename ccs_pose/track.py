@@ -143,7 +143,9 @@ class Tracker:
         if self.x is None:
             self.x, self.P, self.misses = z, Rz, 0
             return self._state(tr.frame, "started", None)
-        m2 = self._mahalanobis2(z, Rz, self.x, self.P)
+        d = _innovation(z, self.x)
+        S = self.P + Rz
+        m2 = float(d @ np.linalg.solve(S, d))
         if m2 > self.gate:
             if self._confirmed(z, Rz):
                 self.x, self.P, self.misses, self.pending = z, Rz, 0, None
@@ -152,9 +154,6 @@ class Tracker:
             st.mahalanobis2 = m2
             return st
         self.pending = None
-        d = z - self.x
-        d[:3] = _rot_diff(z[:3], self.x[:3])
-        S = self.P + Rz
         K = self.P @ np.linalg.inv(S)
         upd = K @ d
         self.x = np.concatenate([rvec_from_R(R_from_rvec(upd[:3]) @ R_from_rvec(self.x[:3])), self.x[3:] + upd[3:]])
@@ -163,20 +162,16 @@ class Tracker:
         return self._state(tr.frame, "tracking", m2)
 
     # ------------------------------------------------------------------ internals
-    def _mahalanobis2(self, z: np.ndarray, Rz: np.ndarray, x: np.ndarray, P: np.ndarray) -> float:
-        """How far the measurement z (covariance Rz) lies from the state x (covariance P), squared, in σ."""
-        d = z - x
-        d[:3] = _rot_diff(z[:3], x[:3])
-        return float(d @ np.linalg.solve(P + Rz, d))
-
     def _confirmed(self, z: np.ndarray, Rz: np.ndarray) -> bool:
         """Whether the outlier z is the ``restart_after``-th in a row that agrees with the one
         before it (within the gate); else it becomes the one the next is held to."""
         if self.restart_after <= 0:
             return False
         run = 1
-        if self.pending is not None and self._mahalanobis2(z, Rz, self.pending[0], self.pending[1]) <= self.gate:
-            run = self.pending[2] + 1
+        if self.pending is not None:
+            d = _innovation(z, self.pending[0])
+            if float(d @ np.linalg.solve(self.pending[1] + Rz, d)) <= self.gate:
+                run = self.pending[2] + 1
         self.pending = (z, Rz, run)
         return run >= self.restart_after
 
@@ -203,6 +198,13 @@ class Tracker:
         R, t = R_from_rvec(self.x[:3]), self.x[3:].copy()
         sd = np.sqrt(np.maximum(np.diag(self.P), 0.0))
         return TrackState(frame, status, R, t, sd[3:], np.degrees(sd[:3]), m2, robot_from_pose(R, t))
+
+
+def _innovation(z: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The measurement z less the state x (rvec, t_mm), the rotation as the turn from x's to z's."""
+    d = z - x
+    d[:3] = _rot_diff(z[:3], x[:3])
+    return d
 
 
 def _process(t_mm: float, rot_deg: float) -> np.ndarray:
