@@ -81,7 +81,11 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
     base = build_params("robust", None, overrides)
     if fixed_depth and dataset is not None:
         raise click.UsageError("--fixed-depth rewrites a simulated sequence's depth: not with --dataset")
-    conditions, families = _choices(condition, CONDITIONS, "--condition"), _choices(family, ALL_FAMILIES, "--family")
+    from ccs_pose.sim.lighting import CONDITIONS
+    from ccs_pose.sim.variants import FAMILIES
+
+    conditions = _choices(condition, CONDITIONS, CONDITIONS, "--condition")
+    families = _choices(family, tuple(f for f in FAMILIES if f not in HELD_APART), tuple(FAMILIES), "--family")
     if trajectory != "still" and len(conditions) * len(families) > 1:
         raise click.UsageError("several conditions or families only with --trajectory still (a hold is one scene)")
 
@@ -143,11 +147,9 @@ def bench_stack(n: int, seed: int, stack_frames: int, family: str, trajectory: s
                                dataclasses.replace(stacked[0], method=f"stacked {stack_frames}")], truths, "family"))
 
 
-CONDITIONS = ("led", "daylight", "dark", "glare")
-ALL_FAMILIES = ("default", "chamfer0", "chamfer1", "chamfer2", "tolerance", "housing", "material", "exposure", "dark",
-                "processing", "real", "video", "stereo")
-"""'all' of ``--family``: every family but ``distortion`` (its frames carry their own lens, which a
-held sequence of one camera would not change hold to hold)."""
+HELD_APART = ("distortion",)
+"""The families ``--family all`` leaves out: ``distortion``'s frames carry their own lens, which a held
+sequence of one camera would not change hold to hold."""
 TARGETS = (("≥ 6 centres ≥ 98 %", "ge6", lambda v: v >= 0.98), ("≥ 4 centres ≥ 99.5 %", "ge4", lambda v: v >= 0.995),
            ("all 8 ≥ 85 %", "ge8", lambda v: v >= 0.85), ("gross 0", "gross", lambda v: v == 0),
            ("position RMS ≤ 0.5 mm", "pos_rms", lambda v: v <= 0.5),
@@ -156,13 +158,9 @@ TARGETS = (("≥ 6 centres ≥ 98 %", "ge6", lambda v: v >= 0.98), ("≥ 4 centr
 """Issue 19's targets over a run's frames (``reports.axes.stats``; pose figures over its non-gross poses)."""
 
 
-def _choices(text: str, known: tuple[str, ...], option: str) -> list[str]:
-    """A comma-separated option's names ('all': ``known``), each checked (a family ``a+b`` composes)."""
-    names = list(known) if text.strip() == "all" else [t.strip() for t in text.split(",") if t.strip()]
-    if option == "--family":
-        from ccs_pose.sim.variants import FAMILIES
-
-        known = tuple(FAMILIES)
+def _choices(text: str, every: tuple[str, ...], known: tuple[str, ...], option: str) -> list[str]:
+    """A comma-separated option's names ('all': ``every``), each one of ``known`` (``a+b`` composes)."""
+    names = list(every) if text.strip() == "all" else [t.strip() for t in text.split(",") if t.strip()]
     bad = [n for n in names for part in n.split("+") if part not in known]
     if not names or bad:
         raise click.UsageError(f"{option}: {'nothing given' if not names else 'unknown ' + ', '.join(bad)}; "
