@@ -22,6 +22,13 @@ def _noisy(rng, R, t):
     return dR @ R, t + rng.normal(0, 0.5, 3)
 
 
+def _tracking(trk: Tracker, rng, R, t, n: int) -> Tracker:
+    """``trk`` after ``n`` noisy frames (0 .. n-1) of a socket standing at (R, t)."""
+    for i in range(n):
+        trk.update(_trace(i, *_noisy(rng, R, t)))
+    return trk
+
+
 def test_track_is_smoother_than_single_frames():
     rng = np.random.default_rng(1)
     R0, t0 = rotation_from_euler_deg(3, -2, 1), np.array([5.0, -3.0, 350.0])
@@ -40,9 +47,7 @@ def test_track_is_smoother_than_single_frames():
 def test_track_rejects_a_misread_frame_and_follows_a_real_move():
     rng = np.random.default_rng(2)
     R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
-    trk = Tracker(max_misses=3)
-    for i in range(10):
-        trk.update(_trace(i, *_noisy(rng, R0, t0)))
+    trk = _tracking(Tracker(max_misses=3), rng, R0, t0, 10)
     jump = trk.update(_trace(10, R0, t0 + [0, 0, 40.0]))
     assert jump.status == "outlier" and jump.mahalanobis2 > 22
     assert abs(jump.t_mm[2] - 300) < 1.5, "the outlier is not fused"
@@ -78,9 +83,7 @@ def test_two_agreeing_outliers_restart_the_track_and_a_lone_misread_does_not():
     (a frame with no pose) does not stop them confirming each other."""
     rng = np.random.default_rng(3)
     R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
-    trk = Tracker(restart_after=2)
-    for i in range(10):
-        trk.update(_trace(i, *_noisy(rng, R0, t0)))
+    trk = _tracking(Tracker(restart_after=2), rng, R0, t0, 10)
     assert trk.update(_trace(10, R0, t0 + [0, 0, 40.0])).status == "outlier"  # a misread frame
     assert trk.update(_trace(11, *_noisy(rng, R0, t0))).status == "tracking"  # and the socket where it was
     assert trk.update(_trace(12, R0, t0 + [0, 25.0, 0])).status == "outlier"  # it moved ...
@@ -94,9 +97,7 @@ def test_a_restarting_tracker_snapshot_replays_the_pending_outlier():
     """A clip that starts between the two outliers replays the restart the live run made."""
     rng = np.random.default_rng(4)
     R0, t0 = np.eye(3), np.array([0.0, 0.0, 300.0])
-    live = Tracker(restart_after=2)
-    for i in range(6):
-        live.update(_trace(i, *_noisy(rng, R0, t0)))
+    live = _tracking(Tracker(restart_after=2), rng, R0, t0, 6)
     live.update(_trace(6, R0, t0 + [30.0, 0, 0]))
     clip = Tracker(restart_after=2)
     clip.restore(live.snapshot())
